@@ -1,0 +1,508 @@
+"""The grid model: coordinates, moves, heuristics and the paper's map preprocessing.
+
+This is the only module that does coordinate arithmetic. Conventions (used everywhere):
+
+* A map is an occupancy array ``occ[row, col]`` of ``bool``, ``True`` = obstacle; row 0 is the
+  top row (as in an image or a MovingAI file).
+* A cell is ``(row, col)``; a flat index is ``row * width + col`` (:func:`to_flat`,
+  :func:`from_flat`).
+* Continuous positions (APF, Bezier curves) are ``(row, col)`` floats: cell ``(r, c)`` is the
+  unit square centred on ``(r, c)``.
+* The paper speaks in Cartesian ``(x, y)``, 1-based, origin at the lower-left cell:
+  :func:`paper_to_rc` and :func:`rc_to_paper` convert (``row = H - y``, ``col = x - 1``).
+
+Moves are the 8-neighbourhood with cost 1 (straight) and ``float32(sqrt(2))`` (diagonal).
+The diagonal rule decides when a diagonal move is legal; it looks at the two orthogonal
+cells the move passes:
+
+* ``"no_corner_cutting"`` (default; the MovingAI rule and the paper's fix of Fig. 12):
+  both must be free;
+* ``"no_squeeze"``: at least one must be free (no squeezing between two diagonal blocks);
+* ``"allow"``: always legal.
+
+Preprocessing (paper section 2, Fig. 4): :func:`inflate` grows obstacles by the robot
+radius; :func:`close_concave` fills the free cells of concave obstacle pockets with virtual
+obstacles. The JAX adaptation of the closing is explained in its docstring: it is a local,
+table-driven rule applied in nine interleaved phases, so every sweep is a handful of
+whole-array shifts and one gather, and it is exact (it provably keeps every shortest
+distance between the cells it keeps).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+DiagonalRule = Literal["no_corner_cutting", "no_squeeze", "allow"]
+Heuristic = Literal["euclidean", "manhattan", "chebyshev", "octile"]
+DIAGONAL_RULES: tuple[str, ...] = ("no_corner_cutting", "no_squeeze", "allow")
+HEURISTICS: tuple[str, ...] = ("euclidean", "manhattan", "chebyshev", "octile")
+
+SQRT2 = np.float32(math.sqrt(2.0))
+#: The 8 moves as ``(d_row, d_col)``: the 4 straight moves first (N, E, S, W), then the
+#: diagonals (NE, SE, SW, NW).
+OFFSETS = np.array(
+    [(-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1)], dtype=np.int32
+)
+#: Cost of each move in :data:`OFFSETS`, float32.
+MOVE_COST = np.array([1, 1, 1, 1, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float32)
+
+
+# --------------------------------------------------------------------------------------
+# Coordinates
+# --------------------------------------------------------------------------------------
+
+
+def paper_to_rc(x, y, height: int):
+    """Paper Cartesian ``(x, y)`` (1-based, origin lower-left) to ``(row, col)``.
+
+    Works on Python numbers, NumPy and JAX arrays, integer or float (continuous points).
+
+    >>> paper_to_rc(6, 3, 20)
+    (17, 5)
+    """
+    return height - y, x - 1
+
+
+def rc_to_paper(row, col, height: int):
+    """``(row, col)`` to the paper's Cartesian ``(x, y)``; inverse of :func:`paper_to_rc`.
+
+    >>> rc_to_paper(17, 5, 20)
+    (6, 3)
+    """
+    return col + 1, height - row
+
+
+def to_flat(rc, width: int):
+    """``(..., 2)`` ``(row, col)`` cells to flat indices ``row * width + col``."""
+    rc = jnp.asarray(rc)
+    return rc[..., 0] * width + rc[..., 1]
+
+
+def from_flat(idx, width: int):
+    """Flat indices to ``(..., 2)`` ``(row, col)`` int32 cells."""
+    idx = jnp.asarray(idx)
+    return jnp.stack([idx // width, idx % width], axis=-1).astype(jnp.int32)
+
+
+def in_bounds(rc, shape) -> Bool[Array, "..."]:
+    """Whether ``(..., 2)`` cells lie inside a map of ``shape = (H, W)``."""
+    rc = jnp.asarray(rc)
+    return (rc[..., 0] >= 0) & (rc[..., 0] < shape[0]) & (rc[..., 1] >= 0) & (rc[..., 1] < shape[1])
+
+
+def cell_of(p: Float[Array, "... 2"]) -> Int[Array, "... 2"]:
+    """The cell ``(row, col)`` that contains the continuous point ``p`` (round half up)."""
+    return jnp.floor(jnp.asarray(p) + 0.5).astype(jnp.int32)
+
+
+# --------------------------------------------------------------------------------------
+# Exact float32 arithmetic helpers
+# --------------------------------------------------------------------------------------
+
+
+def rounded(x: Array) -> Array:
+    """Return ``x`` unchanged but force it to be rounded to float32 here.
+
+    XLA contracts ``a * b + c`` into a fused multiply-add, which rounds once instead of
+    twice; the result then differs in the last bit from a NumPy or Python reference. Passing
+    the product through an integer bit-or with an opaque zero (``x != x`` is ``False`` for
+    every non-NaN ``x``) stops the contraction at no measurable cost, so search keys equal
+    the reference's ``fl(fl(w * g) + fl((1 - w) * h))`` exactly.
+    """
+    x = jnp.asarray(x, jnp.float32)
+    bits = lax.bitcast_convert_type(x, jnp.int32) | (x != x).astype(jnp.int32)
+    return lax.bitcast_convert_type(bits, jnp.float32)
+
+
+def weighted_key(w, g, h):
+    """The paper's eq. (8) key ``f = w * g + (1 - w) * h`` in float32, each product rounded."""
+    w = jnp.asarray(w, jnp.float32)
+    return rounded(w * g) + rounded((jnp.float32(1.0) - w) * h)
+
+
+# --------------------------------------------------------------------------------------
+# Heuristics (eq. 10-12 and octile)
+# --------------------------------------------------------------------------------------
+
+
+def heuristic_value(d_row, d_col, kind: str = "euclidean"):
+    """Heuristic from absolute row / column differences (float32 arrays), eq. (10)-(12).
+
+    ``octile`` is ``max + (sqrt(2) - 1) * min``, the exact 8-connected free-space distance.
+    """
+    dr = jnp.abs(jnp.asarray(d_row, jnp.float32))
+    dc = jnp.abs(jnp.asarray(d_col, jnp.float32))
+    if kind == "euclidean":
+        return jnp.sqrt(dr * dr + dc * dc)
+    if kind == "manhattan":
+        return dr + dc
+    if kind == "chebyshev":
+        return jnp.maximum(dr, dc)
+    if kind == "octile":
+        return jnp.maximum(dr, dc) + rounded(jnp.float32(SQRT2 - 1) * jnp.minimum(dr, dc))
+    raise ValueError(f"heuristic must be one of {HEURISTICS}, got {kind!r}")
+
+
+def heuristic_map(goal: Int[Array, "2"], shape: tuple[int, int], kind: str = "euclidean"):
+    """``h[row, col]``: heuristic from every cell to ``goal``, ``Float[Array, "H W"]``."""
+    goal = jnp.asarray(goal, jnp.int32)
+    rows = jnp.arange(shape[0], dtype=jnp.int32)[:, None]
+    cols = jnp.arange(shape[1], dtype=jnp.int32)[None, :]
+    return heuristic_value(rows - goal[0], cols - goal[1], kind)
+
+
+# --------------------------------------------------------------------------------------
+# Moves
+# --------------------------------------------------------------------------------------
+
+
+def shift(a: Array, d_row: int, d_col: int, fill=False) -> Array:
+    """``b[r, c] = a[r + d_row, c + d_col]``, ``fill`` outside the map (static offsets)."""
+    h, w = a.shape[-2:]
+    p = max(abs(d_row), abs(d_col))
+    if p == 0:
+        return a
+    pad = [(0, 0)] * (a.ndim - 2) + [(p, p), (p, p)]
+    ap = jnp.pad(a, pad, constant_values=fill)
+    return ap[..., p + d_row : p + d_row + h, p + d_col : p + d_col + w]
+
+
+def _diagonal_ok(side1, side2, diagonal: str):
+    if diagonal == "no_corner_cutting":
+        return side1 & side2
+    if diagonal == "no_squeeze":
+        return side1 | side2
+    if diagonal == "allow":
+        return jnp.ones_like(side1)
+    raise ValueError(f"diagonal must be one of {DIAGONAL_RULES}, got {diagonal!r}")
+
+
+def move_mask(
+    occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutting"
+) -> Bool[Array, "8 H W"]:
+    """``valid[k, r, c]``: the move ``OFFSETS[k]`` from free cell ``(r, c)`` is legal."""
+    free = ~jnp.asarray(occ, bool)
+    out = []
+    for dr, dc in OFFSETS.tolist():
+        ok = free & shift(free, dr, dc)
+        if dr != 0 and dc != 0:
+            ok = ok & _diagonal_ok(shift(free, dr, 0), shift(free, 0, dc), diagonal)
+        out.append(ok)
+    return jnp.stack(out)
+
+
+def neighbour_moves(
+    occ: Bool[Array, "H W"], cell: Int[Array, "2"], diagonal: DiagonalRule = "no_corner_cutting"
+):
+    """The 8 neighbours of one cell and whether each move is legal.
+
+    Returns ``(nbr, valid)``: ``Int[Array, "8 2"]`` cells (clipped into the map where the
+    move is invalid) and ``Bool[Array, "8"]``. Costs are :data:`MOVE_COST`. One gather per
+    neighbour: O(1) per call, used inside search loops.
+    """
+    h, w = occ.shape
+    cell = jnp.asarray(cell, jnp.int32)
+    offs = jnp.asarray(OFFSETS)
+    nbr = cell[None, :] + offs
+
+    def free_at(rc):
+        inside = in_bounds(rc, (h, w))
+        rcc = jnp.clip(rc, 0, jnp.array([h - 1, w - 1]))
+        return inside & ~occ[rcc[..., 0], rcc[..., 1]]
+
+    ok = free_at(nbr)
+    side1 = free_at(cell[None, :] + offs * jnp.array([1, 0]))
+    side2 = free_at(cell[None, :] + offs * jnp.array([0, 1]))
+    diag = (offs[:, 0] != 0) & (offs[:, 1] != 0)
+    ok = ok & jnp.where(diag, _diagonal_ok(side1, side2, diagonal), True) & free_at(cell)
+    return jnp.clip(nbr, 0, jnp.array([h - 1, w - 1])), ok
+
+
+# --------------------------------------------------------------------------------------
+# Preprocessing: robot size
+# --------------------------------------------------------------------------------------
+
+
+def disc_offsets(radius: float) -> list[tuple[int, int]]:
+    """Cell offsets within Euclidean distance ``radius`` of the origin (static)."""
+    r = int(math.floor(radius))
+    return [(i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius * radius + 1e-9]
+
+
+def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
+    """Grow obstacles by the robot radius (in cells, static): a cell becomes an obstacle if
+    the centre of an obstacle cell lies within ``radius`` of its centre. ``radius < 1`` is
+    the identity. The map border is not treated as an obstacle.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
+    >>> int(inflate(occ, 1.0).sum())
+    5
+    """
+    occ = jnp.asarray(occ, bool)
+    out = occ
+    for dr, dc in disc_offsets(radius):
+        if (dr, dc) != (0, 0):
+            out = out | shift(occ, dr, dc)
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Preprocessing: closing concave obstacles
+# --------------------------------------------------------------------------------------
+
+def _peel_rows(occ: Array, protected: Array, max_pocket: int) -> Array:
+    """One peeling step for pockets closed *below*: the cells of every qualifying horizontal
+    run (see :func:`close_concave`), as a bool mask. Other orientations are handled by the
+    caller by flipping / transposing the map."""
+    h, w = occ.shape
+    free = ~occ
+    inside = jnp.ones_like(occ)
+    L = max_pocket
+
+    def at(a, dr, dc, fill):
+        return shift(a, dr, dc, fill)
+
+    # a, b: free cells to the left / right of each cell within its row run (capped at L+1)
+    a = jnp.zeros(occ.shape, jnp.int32)
+    b = jnp.zeros(occ.shape, jnp.int32)
+    alive_l = free
+    alive_r = free
+    for t in range(1, L + 1):
+        alive_l = alive_l & at(free, 0, -t, False)
+        alive_r = alive_r & at(free, 0, t, False)
+        a = a + alive_l.astype(jnp.int32)
+        b = b + alive_r.astype(jnp.int32)
+    length = a + b + 1
+    ok = free & (length <= L)
+    # both ends are real obstacles (not the border), and no protected cell in the run
+    end_l = jnp.zeros(occ.shape, bool)
+    end_r = jnp.zeros(occ.shape, bool)
+    has_prot = jnp.zeros(occ.shape, bool)
+    below_blocked = jnp.ones(occ.shape, bool)
+    above_free_prev = jnp.zeros(occ.shape, bool)
+    rises = jnp.zeros(occ.shape, jnp.int32)
+    for t in range(-L - 1, L + 2):
+        in_run = (t >= -a) & (t <= b)
+        in_win = (t >= -a - 1) & (t <= b + 1)
+        end_l = end_l | ((t == -a - 1) & at(occ, 0, t, False))
+        end_r = end_r | ((t == b + 1) & at(occ, 0, t, False))
+        has_prot = has_prot | (in_run & at(protected, 0, t, False))
+        below_blocked = below_blocked & (~in_win | at(occ, 1, t, False))
+        af = in_win & at(free, -1, t, False) & at(inside, -1, t, False)
+        rises = rises + (af & ~above_free_prev).astype(jnp.int32)
+        above_free_prev = af
+    return ok & end_l & end_r & ~has_prot & below_blocked & (rises <= 1)
+
+
+def close_concave(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    *,
+    max_pocket: int = 8,
+    max_sweeps: int | None = None,
+) -> Bool[Array, "H W"]:
+    """Fill the free cells of concave obstacle pockets with virtual obstacles (Fig. 4).
+
+    Algorithm (jittable, vmappable over maps, starts and goals): *peel pockets one row at a
+    time from their closed end*. A horizontal *run* is a maximal row segment of free cells
+    of length at most ``max_pocket`` (static) whose two ends are real obstacles (not the map
+    border). The run is filled when
+
+    * the whole row on its closed side (below, say), from one end obstacle to the other,
+      is obstacle,
+    * the free cells of the row on its open side (same span) form one contiguous segment,
+    * it contains neither the start nor the goal.
+
+    Then the only free cells next to the run lie in one straight free segment, so any path
+    that entered the run can be replaced by the straight segment, which is never longer:
+    every shortest distance between the remaining cells is unchanged (for every diagonal
+    rule). Runs closed below, above, left and right (the last two on the transposed map) are
+    peeled in turn; sweeps repeat until nothing changes (static cap ``max_sweeps``, default
+    ``H + W``). U- and C-shaped pockets up to ``max_pocket`` wide are filled from the bottom
+    to the line of their arm tips; open space, corridors with two exits, L corners (no
+    closed side) and the map border are left alone. Run it after :func:`inflate` and use
+    the result for the search only (the APF keeps repelling from the real obstacles).
+
+    Per sweep: 4 orientations x ``2 * max_pocket + 3`` whole-array shifts; no heap, no
+    labelling, no data-dependent shapes.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((7, 7), bool)
+    >>> occ = occ.at[1:6, 1].set(True).at[1:6, 5].set(True).at[5, 1:6].set(True)  # a U
+    >>> closed = close_concave(occ, jnp.array([0, 3]), jnp.array([6, 3]))
+    >>> int(closed.sum() - occ.sum())  # the 4 x 3 pocket is filled
+    12
+    """
+    occ = jnp.asarray(occ, bool)
+    h, w = occ.shape
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    rows = jnp.arange(h)[:, None]
+    cols = jnp.arange(w)[None, :]
+    protected = ((rows == start[0]) & (cols == start[1])) | ((rows == goal[0]) & (cols == goal[1]))
+    cap = (h + w) if max_sweeps is None else max_sweeps
+    views = [
+        (lambda a: a, lambda a: a),  # runs closed below
+        (lambda a: a[::-1], lambda a: a[::-1]),  # closed above
+        (lambda a: a.T, lambda a: a.T),  # closed right (columns of the transposed map)
+        (lambda a: a.T[::-1], lambda a: a[::-1].T),  # closed left
+    ]
+
+    def sweep(o):
+        for fwd, back in views:
+            o = o | back(_peel_rows(fwd(o), fwd(protected), max_pocket))
+        return o
+
+    def cond(state):
+        o, prev, i = state
+        return jnp.any(o != prev) & (i < cap)
+
+    def body(state):
+        o, _, i = state
+        return sweep(o), o, i + 1
+
+    out, _, _ = lax.while_loop(cond, body, (sweep(occ), occ, jnp.int32(1)))
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Reachability
+# --------------------------------------------------------------------------------------
+
+
+def component_labels(
+    occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutting", max_iters: int | None = None
+) -> Int[Array, "H W"]:
+    """Connected components of the free cells under the 8-move graph: each free cell gets
+    the smallest flat index of its component, obstacles ``-1``.
+
+    Min-label propagation with pointer jumping (``label = label[label]``) until stable;
+    a few dozen whole-array sweeps on typical maps, capped by ``max_iters`` (default H*W).
+    Two cells are mutually reachable iff their labels are equal (all moves are symmetric).
+    """
+    occ = jnp.asarray(occ, bool)
+    h, w = occ.shape
+    n = h * w
+    moves = move_mask(occ, diagonal)
+    big = jnp.int32(n)
+    init = jnp.where(occ, big, jnp.arange(n, dtype=jnp.int32).reshape(h, w))
+    cap = n if max_iters is None else max_iters
+
+    def step(lab):
+        best = lab
+        for k, (dr, dc) in enumerate(OFFSETS.tolist()):
+            best = jnp.minimum(best, jnp.where(moves[k], shift(lab, dr, dc, fill=n), big))
+        flat = best.reshape(-1)
+        jumped = flat[jnp.clip(flat, 0, n - 1)]
+        flat = jnp.where(flat < n, jnp.minimum(flat, jumped), flat)
+        return flat.reshape(h, w)
+
+    def cond(s):
+        lab, prev, i = s
+        return jnp.any(lab != prev) & (i < cap)
+
+    def body(s):
+        lab, _, i = s
+        return step(lab), lab, i + 1
+
+    lab, _, _ = lax.while_loop(cond, body, (step(init), init, jnp.int32(1)))
+    return jnp.where(occ, -1, lab)
+
+
+# --------------------------------------------------------------------------------------
+# Python-boundary validation (before jit)
+# --------------------------------------------------------------------------------------
+
+
+def as_occupancy(occ, name: str = "occ") -> np.ndarray:
+    """Validate and convert a map to a NumPy ``bool[H, W]`` (raises ``ValueError``)."""
+    try:
+        arr = np.asarray(occ)
+    except Exception as e:  # pragma: no cover - exotic inputs
+        raise ValueError(f"{name} must be a 2-D boolean-convertible array, got {type(occ).__name__}") from e
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be 2-D (H, W), got shape {arr.shape}")
+    if arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ValueError(f"{name} must be non-empty, got shape {arr.shape}")
+    if arr.dtype == bool:
+        return arr
+    if arr.dtype.kind in "iuf":
+        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or inf")
+        vals = np.unique(arr)
+        if not np.all(np.isin(vals, [0, 1])):
+            raise ValueError(f"{name} must contain only 0/1 or booleans, found values {vals[:5].tolist()}")
+        return arr.astype(bool)
+    raise ValueError(f"{name} must be boolean-convertible, got dtype {arr.dtype}")
+
+
+def check_cell(occ: np.ndarray, cell, name: str) -> np.ndarray:
+    """Validate one ``(row, col)`` cell against a NumPy map (raises ``ValueError``)."""
+    c = np.asarray(cell)
+    if c.shape != (2,) or c.dtype.kind not in "iu":
+        if c.shape == (2,) and c.dtype.kind == "f" and np.all(np.mod(c, 1) == 0):
+            c = c.astype(np.int64)
+        else:
+            raise ValueError(f"{name} must be an integer (row, col) pair, got {cell!r}")
+    r, k = int(c[0]), int(c[1])
+    h, w = occ.shape
+    if not (0 <= r < h and 0 <= k < w):
+        raise ValueError(f"{name}={(r, k)} is outside the map of shape {(h, w)}")
+    if occ[r, k]:
+        raise ValueError(f"{name}={(r, k)} is on an obstacle")
+    return np.array([r, k], dtype=np.int32)
+
+
+def check_choice(value: str, choices: tuple[str, ...], name: str) -> str:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+    return value
+
+
+def check_unit_interval(value, name: str) -> float:
+    """A float in [0, 1] (not NaN), for ``w`` at the API boundary."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}") from e
+    if not (0.0 <= v <= 1.0):  # False for NaN too
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    return v
+
+
+__all__ = [
+    "DIAGONAL_RULES",
+    "HEURISTICS",
+    "MOVE_COST",
+    "OFFSETS",
+    "SQRT2",
+    "as_occupancy",
+    "cell_of",
+    "check_cell",
+    "check_choice",
+    "check_unit_interval",
+    "close_concave",
+    "component_labels",
+    "disc_offsets",
+    "from_flat",
+    "heuristic_map",
+    "heuristic_value",
+    "in_bounds",
+    "inflate",
+    "move_mask",
+    "neighbour_moves",
+    "paper_to_rc",
+    "rc_to_paper",
+    "rounded",
+    "shift",
+    "to_flat",
+    "weighted_key",
+]
