@@ -46,9 +46,7 @@ HEURISTICS: tuple[str, ...] = ("euclidean", "manhattan", "chebyshev", "octile")
 SQRT2 = np.float32(math.sqrt(2.0))
 #: The 8 moves as ``(d_row, d_col)``: the 4 straight moves first (N, E, S, W), then the
 #: diagonals (NE, SE, SW, NW).
-OFFSETS = np.array(
-    [(-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1)], dtype=np.int32
-)
+OFFSETS = np.array([(-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1)], dtype=np.int32)
 #: Cost of each move in :data:`OFFSETS`, float32.
 MOVE_COST = np.array([1, 1, 1, 1, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float32)
 
@@ -183,9 +181,7 @@ def _diagonal_ok(side1, side2, diagonal: str):
     raise ValueError(f"diagonal must be one of {DIAGONAL_RULES}, got {diagonal!r}")
 
 
-def move_mask(
-    occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutting"
-) -> Bool[Array, "8 H W"]:
+def move_mask(occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutting") -> Bool[Array, "8 H W"]:
     """``valid[k, r, c]``: the move ``OFFSETS[k]`` from free cell ``(r, c)`` is legal."""
     free = ~jnp.asarray(occ, bool)
     out = []
@@ -232,7 +228,9 @@ def neighbour_moves(
 def disc_offsets(radius: float) -> list[tuple[int, int]]:
     """Cell offsets within Euclidean distance ``radius`` of the origin (static)."""
     r = int(math.floor(radius))
-    return [(i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius * radius + 1e-9]
+    return [
+        (i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius * radius + 1e-9
+    ]
 
 
 def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
@@ -256,6 +254,7 @@ def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
 # --------------------------------------------------------------------------------------
 # Preprocessing: closing concave obstacles
 # --------------------------------------------------------------------------------------
+
 
 def _peel_rows(occ: Array, protected: Array, max_pocket: int) -> Array:
     """One peeling step for pockets closed *below*: the cells of every qualifying horizontal

@@ -35,7 +35,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
@@ -127,8 +126,10 @@ def search_core(
     g_flat = grid.to_flat(goal, wd)
     move_cost = jnp.asarray(grid.MOVE_COST)
 
-    key0 = jnp.full((h, wd), _INF).at[start[0], start[1]].set(
-        grid.weighted_key(w, jnp.float32(0.0), hmap[start[0], start[1]])
+    key0 = (
+        jnp.full((h, wd), _INF)
+        .at[start[0], start[1]]
+        .set(grid.weighted_key(w, jnp.float32(0.0), hmap[start[0], start[1]]))
     )
     rk, rh, rc = _row_best(key0, hmap)
     state = _State(
@@ -257,9 +258,7 @@ def extract_path(parent, s_flat, g_flat, found, width: int, max_path: int):
     return path.astype(jnp.int32), n_cells.astype(jnp.int32), overflow
 
 
-_search_jit = jax.jit(
-    search_core, static_argnames=("heuristic", "diagonal", "max_expansions", "max_path")
-)
+_search_jit = jax.jit(search_core, static_argnames=("heuristic", "diagonal", "max_expansions", "max_path"))
 
 
 def _is_traced(*xs) -> bool:
@@ -323,5 +322,3 @@ def astar(
 
 
 __all__ = ["AStarResult", "astar", "default_max_path", "extract_path", "search_core"]
-
-
