@@ -148,10 +148,24 @@ def heuristic_value(d_row, d_col, kind: str = "euclidean"):
 
 
 def heuristic_map(goal: Int[Array, "2"], shape: tuple[int, int], kind: str = "euclidean"):
-    """``h[row, col]``: heuristic from every cell to ``goal``, ``Float[Array, "H W"]``."""
+    """``h[row, col]``: heuristic from every cell to ``goal``, ``Float[Array, "H W"]``.
+
+    Bit-exact under ``jit``: the octile term ``fl32(fl32(sqrt(2) - 1) * min)`` is read from a
+    table built in NumPy (index ``min``), because when the differences come from integers
+    LLVM proves the product is never NaN, folds the ``x != x`` of :func:`rounded` away and
+    contracts ``max + k * min`` into an FMA (1 ulp off the documented value on ~1/8 of the
+    cells; found by the heapq reference test). A gathered value cannot be contracted.
+    """
     goal = jnp.asarray(goal, jnp.int32)
     rows = jnp.arange(shape[0], dtype=jnp.int32)[:, None]
     cols = jnp.arange(shape[1], dtype=jnp.int32)[None, :]
+    if kind == "octile":
+        dr = jnp.abs(rows - goal[0])
+        dc = jnp.abs(cols - goal[1])
+        n = max(int(shape[0]), int(shape[1]))
+        table = jnp.asarray(np.float32(SQRT2 - 1) * np.arange(n, dtype=np.float32))  # (max(H, W),)
+        lo = jnp.clip(jnp.minimum(dr, dc), 0, n - 1)
+        return jnp.maximum(dr, dc).astype(jnp.float32) + table[lo]
     return heuristic_value(rows - goal[0], cols - goal[1], kind)
 
 
@@ -256,48 +270,39 @@ def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
 # --------------------------------------------------------------------------------------
 
 
-def _peel_rows(occ: Array, protected: Array, max_pocket: int) -> Array:
+def _peel_rows(occ: Array, protected: Array, max_pocket) -> Array:
     """One peeling step for pockets closed *below*: the cells of every qualifying horizontal
     run (see :func:`close_concave`), as a bool mask. Other orientations are handled by the
-    caller by flipping / transposing the map."""
+    caller by flipping / transposing the map. Row prefix sums and running max / min of
+    obstacle columns give every cell its run's ends, so the cost is a few whole-array
+    scans, independent of ``max_pocket``."""
     h, w = occ.shape
     free = ~occ
-    inside = jnp.ones_like(occ)
-    L = max_pocket
+    cols = jnp.broadcast_to(jnp.arange(w, dtype=jnp.int32), (h, w))
+    # end obstacles of each cell's run: -1 / w mean the map border
+    left = lax.cummax(jnp.where(occ, cols, -1), axis=1)
+    right = lax.cummin(jnp.where(occ, cols, w), axis=1, reverse=True)
+    ends_real = (left >= 0) & (right <= w - 1)
+    length = right - left - 1
+    lo = jnp.clip(left, 0, w - 1)  # window [left, right] (the run plus its two end cells)
+    hi = jnp.clip(right, 0, w - 1)
 
-    def at(a, dr, dc, fill):
-        return shift(a, dr, dc, fill)
+    def window_sum(x):  # sum of x[r, lo..hi] per cell, x int32 (H, W)
+        cs = jnp.cumsum(x, axis=1)
+        upto_hi = jnp.take_along_axis(cs, hi, axis=1)
+        before_lo = jnp.where(lo > 0, jnp.take_along_axis(cs, jnp.maximum(lo - 1, 0), axis=1), 0)
+        return upto_hi - before_lo
 
-    # a, b: free cells to the left / right of each cell within its row run (capped at L+1)
-    a = jnp.zeros(occ.shape, jnp.int32)
-    b = jnp.zeros(occ.shape, jnp.int32)
-    alive_l = free
-    alive_r = free
-    for t in range(1, L + 1):
-        alive_l = alive_l & at(free, 0, -t, False)
-        alive_r = alive_r & at(free, 0, t, False)
-        a = a + alive_l.astype(jnp.int32)
-        b = b + alive_r.astype(jnp.int32)
-    length = a + b + 1
-    ok = free & (length <= L)
-    # both ends are real obstacles (not the border), and no protected cell in the run
-    end_l = jnp.zeros(occ.shape, bool)
-    end_r = jnp.zeros(occ.shape, bool)
-    has_prot = jnp.zeros(occ.shape, bool)
-    below_blocked = jnp.ones(occ.shape, bool)
-    above_free_prev = jnp.zeros(occ.shape, bool)
-    rises = jnp.zeros(occ.shape, jnp.int32)
-    for t in range(-L - 1, L + 2):
-        in_run = (t >= -a) & (t <= b)
-        in_win = (t >= -a - 1) & (t <= b + 1)
-        end_l = end_l | ((t == -a - 1) & at(occ, 0, t, False))
-        end_r = end_r | ((t == b + 1) & at(occ, 0, t, False))
-        has_prot = has_prot | (in_run & at(protected, 0, t, False))
-        below_blocked = below_blocked & (~in_win | at(occ, 1, t, False))
-        af = in_win & at(free, -1, t, False) & at(inside, -1, t, False)
-        rises = rises + (af & ~above_free_prev).astype(jnp.int32)
-        above_free_prev = af
-    return ok & end_l & end_r & ~has_prot & below_blocked & (rises <= 1)
+    below_free = shift(free, 1, 0, False).astype(jnp.int32)  # the closed side: real obstacles,
+    below_inside = shift(jnp.ones_like(occ), 1, 0, False).astype(jnp.int32)  # not the border
+    above = shift(free, -1, 0, False)
+    rising = (above & ~shift(above, 0, -1, False)).astype(jnp.int32)
+    first_above = jnp.take_along_axis(above, lo, axis=1).astype(jnp.int32)
+    first_rising = jnp.take_along_axis(rising, lo, axis=1)
+    n_runs_above = window_sum(rising) - first_rising + first_above
+    closed_below = (window_sum(below_free) == 0) & (window_sum(below_inside) == hi - lo + 1)
+    no_prot = window_sum(protected.astype(jnp.int32)) == 0
+    return free & ends_real & (length <= max_pocket) & closed_below & (n_runs_above <= 1) & no_prot
 
 
 def close_concave(
@@ -330,8 +335,8 @@ def close_concave(
     closed side) and the map border are left alone. Run it after :func:`inflate` and use
     the result for the search only (the APF keeps repelling from the real obstacles).
 
-    Per sweep: 4 orientations x ``2 * max_pocket + 3`` whole-array shifts; no heap, no
-    labelling, no data-dependent shapes.
+    Per sweep: 4 orientations x a few row scans (prefix sums, running max / min); no heap,
+    no labelling, no data-dependent shapes. ``max_pocket`` may be traced.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((7, 7), bool)

@@ -1,0 +1,166 @@
+"""Matplotlib drawing helpers: maps, search sets, paths, trajectories, sweep results.
+
+Every helper draws on a given ``Axes`` in the map's own frame: the x axis is the column,
+the y axis the row (row 0 on top, as the array is stored), cell centres at integers. Tick
+labels can show the paper's 1-based Cartesian coordinates (``paper_ticks=True``).
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+
+from jaxplan import grid  # noqa: E402
+
+#: Colours (shared by all figures so they read the same way).
+COLORS = {
+    "obstacle": "#222222",
+    "virtual": "#8ecae6",  # virtual obstacles added by preprocessing (paper: light blue)
+    "closed": "#90be6d",  # expanded nodes (paper: green circles)
+    "opened": "#f9c74f",  # generated, never expanded
+    "path": "#1d4ed8",
+    "traj": "#d62828",
+    "moving": "#e63946",
+    "start": "#2a9d8f",
+    "goal": "#e76f51",
+}
+
+
+def _np(a):
+    return None if a is None else np.asarray(a)
+
+
+def draw_map(ax, occ, *, virtual=None, paper_ticks: bool = True, grid_lines: bool = True):
+    """Obstacles in dark grey, optional virtual obstacles (``virtual & ~occ``) in light blue."""
+    occ = _np(occ).astype(bool)
+    h, w = occ.shape
+    img = np.zeros((h, w), dtype=int)
+    if virtual is not None:
+        img[_np(virtual).astype(bool) & ~occ] = 1
+    img[occ] = 2
+    cmap = ListedColormap(["white", COLORS["virtual"], COLORS["obstacle"]])
+    ax.imshow(img, cmap=cmap, vmin=0, vmax=2, extent=(-0.5, w - 0.5, h - 0.5, -0.5), interpolation="nearest")
+    if grid_lines and max(h, w) <= 64:
+        ax.set_xticks(np.arange(-0.5, w, 1), minor=True)
+        ax.set_yticks(np.arange(-0.5, h, 1), minor=True)
+        ax.grid(which="minor", color="#cccccc", linewidth=0.4)
+        ax.tick_params(which="minor", length=0)
+    if paper_ticks and max(h, w) <= 64:
+        step = 1 if max(h, w) <= 20 else 5
+        cols = np.arange(0, w, step)
+        rows = np.arange(h - 1, -1, -step)
+        ax.set_xticks(cols, [str(grid.rc_to_paper(0, c, h)[0]) for c in cols], fontsize=6)
+        ax.set_yticks(rows, [str(grid.rc_to_paper(r, 0, h)[1]) for r in rows], fontsize=6)
+    ax.set_xlim(-0.5, w - 0.5)
+    ax.set_ylim(h - 0.5, -0.5)
+    ax.set_aspect("equal")
+    return ax
+
+
+def draw_search(ax, closed=None, opened=None, *, size: float = 14):
+    """Expanded nodes (green) and generated-but-not-expanded nodes (yellow) as dots."""
+    if opened is not None:
+        op = _np(opened).astype(bool)
+        if closed is not None:
+            op = op & ~_np(closed).astype(bool)
+        r, c = np.nonzero(op)
+        ax.scatter(c, r, s=size, color=COLORS["opened"], edgecolors="none", label="generated", zorder=3)
+    if closed is not None:
+        r, c = np.nonzero(_np(closed).astype(bool))
+        ax.scatter(c, r, s=size, color=COLORS["closed"], edgecolors="none", label="expanded", zorder=3)
+    return ax
+
+
+def draw_path(ax, path, n=None, *, color=None, label="path", lw=1.8, marker=None, **kw):
+    """A ``(P, 2)`` (row, col) path, the first ``n`` points (padding ignored)."""
+    p = _np(path)
+    n = len(p) if n is None else int(n)
+    p = p[:n]
+    if n == 0:
+        return ax
+    ax.plot(
+        p[:, 1], p[:, 0], color=color or COLORS["path"], lw=lw, label=label, marker=marker, zorder=4, **kw
+    )
+    return ax
+
+
+def draw_endpoints(ax, start, goal, *, size: float = 60):
+    s, g = _np(start), _np(goal)
+    ax.scatter([s[1]], [s[0]], s=size, marker="o", color=COLORS["start"], zorder=6, label="start")
+    ax.scatter([g[1]], [g[0]], s=size * 1.4, marker="*", color=COLORS["goal"], zorder=6, label="goal")
+    return ax
+
+
+def draw_moving(ax, positions, *, alpha=1.0, label="moving obstacle", radius=0.45):
+    """Moving obstacles at one time stamp: ``(M, 2)`` (row, col) centres as red discs."""
+    pos = _np(positions)
+    for i, (r, c) in enumerate(pos):
+        ax.add_patch(
+            plt.Circle(
+                (c, r), radius, color=COLORS["moving"], alpha=alpha, zorder=5, label=label if i == 0 else None
+            )
+        )
+    return ax
+
+
+def new_figure(n: int = 1, *, size: float = 3.6, ncols: int | None = None):
+    """A row (or grid) of ``n`` square axes."""
+    ncols = n if ncols is None else ncols
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(size * ncols, size * nrows + 0.3), squeeze=False)
+    axes = axes.ravel()
+    for ax in axes[n:]:
+        ax.axis("off")
+    return fig, axes[:n]
+
+
+def save(fig, out_dir, name: str, *, pdf: bool = True) -> list[str]:
+    """Save ``name.png`` (and ``name.pdf``) under ``out_dir``; returns the paths written."""
+    import os
+
+    os.makedirs(out_dir, exist_ok=True)
+    paths = [os.path.join(out_dir, f"{name}.png")]
+    fig.savefig(paths[0], dpi=150, bbox_inches="tight")
+    if pdf:
+        paths.append(os.path.join(out_dir, f"{name}.pdf"))
+        fig.savefig(paths[1], bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def sweep_heatmap(
+    ax, values, xs, ys, *, xlabel: str, ylabel: str, title: str = "", fmt: str = "{:.2f}", cmap="viridis"
+):
+    """A 2-D parameter-sweep summary (``values[len(ys), len(xs)]``) with annotated cells."""
+    v = _np(values)
+    im = ax.imshow(v, origin="lower", cmap=cmap, aspect="auto")
+    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
+    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=9)
+    if v.size <= 100:
+        for i in range(v.shape[0]):
+            for j in range(v.shape[1]):
+                ax.text(j, i, fmt.format(v[i, j]), ha="center", va="center", fontsize=6, color="white")
+    plt.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+    return ax
+
+
+__all__ = [
+    "COLORS",
+    "draw_endpoints",
+    "draw_map",
+    "draw_moving",
+    "draw_path",
+    "draw_search",
+    "new_figure",
+    "save",
+    "sweep_heatmap",
+]
