@@ -1,14 +1,20 @@
 """Maps: keyed random generators, the built-in paper scenario, and file IO."""
 
 from jaxplan.maps.generators import random_free_cells, random_map, random_problem, random_problems
+from jaxplan.maps.movingai import ScenQueries, printed_tolerance, read_map, read_scen, write_map
 from jaxplan.maps.scenario import Scenario, ascii_map, paper_scenario
 
 __all__ = [
+    "ScenQueries",
     "Scenario",
     "ascii_map",
     "paper_scenario",
+    "printed_tolerance",
     "random_free_cells",
     "random_map",
     "random_problem",
     "random_problems",
+    "read_map",
+    "read_scen",
+    "write_map",
 ]

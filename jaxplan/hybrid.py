@@ -1,0 +1,280 @@
+"""The fusion planner (paper section 2, "Algorithm combination process", eq. 25).
+
+Pipeline of :func:`hybrid_plan`, one problem, every stage a pure function:
+
+1. map preprocessing: :func:`jaxplan.grid.inflate` by the robot radius, then
+   :func:`jaxplan.grid.close_concave` (search map only);
+2. weighted A* (eq. 8, 10) on the search map (:func:`jaxplan.search.astar.search_core`);
+3. redundant-node removal (:func:`jaxplan.path.prune_path`, line of sight on the search map);
+4. Bezier smoothing (:func:`jaxplan.path.smooth_path`, segmented eq. 14 by default, eq. 13
+   on request) checked against the search map;
+5. trajectory points at arc-length ``spacing`` (:func:`jaxplan.path.resample`);
+6. the APF rollout (:func:`jaxplan.apf.rollout`) on the inflated map (without the virtual
+   pocket obstacles), with the two moving obstacles.
+
+Reading of eq. (25). As printed, ``F_att_tra(q) = k_att_tra * d(q, q_g) * d(q, q_r)`` mixes
+the goal and obstacle distances into a force called "the gravity of each point on the
+trajectory" and gives no potential. We read it as a *sub-goal* attraction, in line with the
+text ("discretize the optimal trajectory into trajectory points and create the gravitational
+potential energy field U_att_tra ... so that ... along the trajectory the line is used for
+obstacle avoidance and tracking") and with Table 3 (a gain ``k_att_tra`` and a radius
+``rho0_tra`` for the trajectory points):
+
+* the current trajectory point ``q_t`` attracts with ``U_att_tra = 0.5 * k_att_tra *
+  d(q, q_g) * d(q, q_t)^2``: the printed product ``k_att_tra * d(q, q_g) * d(q, .)`` read as
+  the magnitude of the pull toward the trajectory point, the second distance taken to that
+  point (``config.apf.traj_gain="goal_scaled"``, default; its gradient adds a small
+  ``0.5 * k_att_tra * d(q, q_t)^2`` pull toward the goal). ``traj_gain="constant"`` drops the
+  ``d(q, q_g)`` factor (eq. 15 with gain ``k_att_tra``);
+* ``q_t`` is the first trajectory point not yet passed that lies at least ``rho0_tra`` from
+  the robot: once the robot comes within ``rho0_tra`` of a point, the next one takes over
+  (the index never goes back; the last point is the goal);
+* the final goal attracts with ``k_att`` (eq. 15) only once the sub-goal is the last point
+  (``config.apf.goal_attraction="final"``, default) or at all times (``"always"``);
+* static and moving obstacles repel with the improved potential (eq. 21), whose
+  ``sqrt(d(q, q_g))`` factor uses the final goal (``rep_goal="goal"``, default) or the
+  current sub-goal (``"subgoal"``).
+
+Why these defaults: with the Table 3 gains the goal pull ``k_att * d(q, q_g)`` (hundreds,
+far from the goal) swamps a constant sub-goal pull ``k_att_tra * d(q, q_t)`` (about 3), so
+with ``goal_attraction="always"`` or ``traj_gain="constant"`` the robot ignores the
+trajectory and stalls like plain APF on the paper scenario; the defaults reach the goal
+there, forward and backward, with and without the moving obstacles (``tests/test_hybrid.py``).
+
+Forces are ``-jax.grad`` of the sum, and the robot steps ``step_apf`` along the resultant's
+unit vector, as in plain APF (:func:`apf_plan` is the same rollout without trajectory points).
+
+JAX adaptation: every stage has static capacities (path ``P``, dense curve
+``2 + (P - 2) * samples``, trajectory ``T``, rollout ``max_steps + 1``) and a count, so the
+whole pipeline is one traced function; ``jax.jit(jax.vmap(hybrid_plan, ...))`` batches maps,
+starts, goals and :class:`HybridParams` without recompiling. A failed search (or a
+trajectory overflow) starts the rollout at the goal, so that lane ends at step 0 and the
+batch does not wait for it; ``status`` then reports the search failure.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan import apf, grid
+from jaxplan import path as jpath
+from jaxplan.search.astar import default_max_path, search_core
+from jaxplan.status import Status
+
+#: Number of times :func:`hybrid_plan` has been traced.
+TRACE_COUNT = 0
+
+
+class HybridParams(NamedTuple):
+    """Traced parameters of the fusion planner (a pytree; ``vmap`` over any leaf)."""
+
+    w: Float[Array, ""] | float = 0.5  # (), float32: A* weight of eq. (8)
+    clearance: Float[Array, ""] | float = 0.5  # (), float32: shortcut / smoothing clearance (cells)
+    corner_trim: Float[Array, ""] | float = 2.0  # (), float32: turn curves start <= this from the node
+    spacing: Float[Array, ""] | float = 0.5  # (), float32: trajectory point spacing (arc length)
+    apf: apf.APFParams = apf.APFParams()  # APF gains, radii, step (Table 3 defaults)
+
+
+class HybridConfig(NamedTuple):
+    """Static configuration of the fusion planner (hashable)."""
+
+    apf: apf.APFConfig = apf.APFConfig()  # rollout cap, window, repulsion mode, improved
+    robot_radius: float = 0.0  # grid.inflate radius (cells); < 1 leaves the map unchanged
+    close_concave: bool = True  # fill concave pockets of the search map
+    max_pocket: int = 8  # grid.close_concave max_pocket
+    heuristic: str = "euclidean"  # A* heuristic
+    diagonal: str = "no_corner_cutting"  # A* diagonal rule
+    max_path: int | None = None  # A* path capacity P (default 4 * (H + W))
+    smoothing: str = "segmented"  # "segmented", "global" or "none"
+    samples: int = 16  # points per turn curve (clearance sampling density)
+    max_traj: int | None = None  # trajectory capacity T (default 2 * P + 2: spacing >= 0.5)
+
+
+DEFAULT_CONFIG = HybridConfig()
+
+
+class HybridResult(NamedTuple):
+    """Result of :func:`hybrid_plan` (add a leading batch axis under ``vmap``)."""
+
+    status: Int[Array, ""]  # (), int32: search status if not OK, PATH_OVERFLOW if the
+    #   trajectory overflowed, else the rollout status
+    search_status: Int[Array, ""]  # (), int32: A* status
+    search_cost: Float[Array, ""]  # (), float32: A* path cost, inf if none
+    search_path: Int[Array, "P 2"]  # (P, 2), int32: A* grid path, -1 padded
+    search_path_len: Int[Array, ""]  # (), int32: cells in search_path
+    expanded: Int[Array, ""]  # (), int32: A* closed-list count
+    generated: Int[Array, ""]  # (), int32: A* open-list count
+    nodes: Int[Array, "P 2"]  # (P, 2), int32: key nodes after pruning, -1 padded
+    n_nodes: Int[Array, ""]  # (), int32: number of key nodes
+    traj_points: Float[Array, "T 2"]  # (T, 2), float32: trajectory points (tail repeats the last)
+    n_traj: Int[Array, ""]  # (), int32: number of trajectory points
+    traj_length: Float[Array, ""]  # (), float32: arc length of the smoothed curve
+    traj_curvature: Float[Array, "T"]  # (T,), float32: Menger curvature per trajectory point
+    n_sharp: Int[Array, ""]  # (), int32: turns kept sharp (smoothing failed the clearance check)
+    search_occ: Bool[Array, "H W"]  # (H, W), bool: the preprocessed search map
+    rollout: apf.Rollout  # the APF rollout along the trajectory points
+
+
+def default_params(**apf_overrides) -> HybridParams:
+    """Table 3 parameters (``w = 0.5`` and the APF gains) as float32 arrays.
+
+    >>> p = default_params(step_apf=0.1)
+    >>> float(p.w), round(float(p.apf.step_apf), 6)
+    (0.5, 0.1)
+    """
+    base = HybridParams()
+    return HybridParams(
+        w=jnp.float32(base.w),
+        clearance=jnp.float32(base.clearance),
+        corner_trim=jnp.float32(base.corner_trim),
+        spacing=jnp.float32(base.spacing),
+        apf=apf.default_params(**apf_overrides),
+    )
+
+
+def _moving(moving_ends, moving_speed):
+    if moving_ends is None:
+        return jnp.zeros((0, 2, 2), jnp.float32), jnp.zeros((0,), jnp.float32)
+    return jnp.asarray(moving_ends, jnp.float32), jnp.asarray(moving_speed, jnp.float32)
+
+
+def hybrid_plan(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    params: HybridParams,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
+    *,
+    config: HybridConfig = DEFAULT_CONFIG,
+) -> HybridResult:
+    """A* + pruning + Bezier + trajectory points + APF rollout (the paper's fusion) on one map.
+
+    Args:
+      occ: ``bool[H, W]`` static obstacles, ``[row, col]``, True = obstacle.
+      start, goal: ``(row, col)`` int cells.
+      params: :class:`HybridParams` (traced; e.g. :func:`default_params`).
+      moving_ends, moving_speed: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` and
+        ``(M,)`` speeds in cells per time unit (``None``: none). To batch problems with
+        different numbers of moving obstacles, park the unused ones far off the map.
+      config: :class:`HybridConfig` (static).
+
+    Returns:
+      :class:`HybridResult`.
+
+    Example:
+      >>> import jax, jax.numpy as jnp
+      >>> occ = jnp.zeros((8, 8), bool).at[2:6, 4].set(True)
+      >>> cfg = HybridConfig(apf=apf.APFConfig(max_steps=400), close_concave=False)
+      >>> plan = jax.jit(lambda o, s, g, p: hybrid_plan(o, s, g, p, config=cfg))
+      >>> res = plan(occ, jnp.array([4, 1]), jnp.array([4, 7]), default_params(step_apf=0.1))
+      >>> int(res.status), int(res.search_status)
+      (0, 0)
+    """
+    global TRACE_COUNT
+    TRACE_COUNT += 1
+    occ = jnp.asarray(occ, bool)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    cap_path = default_max_path(occ.shape) if config.max_path is None else int(config.max_path)
+    cap_traj = 2 * cap_path + 2 if config.max_traj is None else int(config.max_traj)
+    moving_ends, moving_speed = _moving(moving_ends, moving_speed)
+
+    occ_inf = grid.inflate(occ, config.robot_radius)
+    search_occ = (
+        grid.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
+        if config.close_concave
+        else occ_inf
+    )
+    res = search_core(
+        search_occ,
+        start,
+        goal,
+        params.w,
+        heuristic=config.heuristic,
+        diagonal=config.diagonal,
+        max_path=cap_path,
+    )
+    pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance)
+    sm = jpath.smooth_path(
+        search_occ,
+        pr.nodes,
+        pr.n_nodes,
+        params.clearance,
+        params.corner_trim,
+        mode=config.smoothing,
+        samples=config.samples,
+    )
+    tr = jpath.resample(sm.points, sm.n_points, params.spacing, cap_traj)
+    ok = (res.status == Status.OK) & ~tr.overflow
+    q0 = jnp.where(ok, start, goal).astype(jnp.float32)
+    ro = apf.rollout(
+        occ_inf,
+        q0,
+        goal,
+        params.apf,
+        moving_ends,
+        moving_speed,
+        tr.points,
+        jnp.where(ok, tr.n_points, 1),
+        config=config.apf,
+    )
+    status = jnp.where(
+        res.status != Status.OK, res.status, jnp.where(tr.overflow, Status.PATH_OVERFLOW, ro.status)
+    ).astype(jnp.int32)
+    return HybridResult(
+        status=status,
+        search_status=res.status,
+        search_cost=res.cost,
+        search_path=res.path,
+        search_path_len=res.path_len,
+        expanded=res.expanded,
+        generated=res.generated,
+        nodes=pr.nodes,
+        n_nodes=pr.n_nodes,
+        traj_points=tr.points,
+        n_traj=tr.n_points,
+        traj_length=tr.length,
+        traj_curvature=tr.curvature,
+        n_sharp=sm.n_fallback,
+        search_occ=search_occ,
+        rollout=ro,
+    )
+
+
+def apf_plan(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    params: HybridParams | apf.APFParams,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
+    *,
+    config: HybridConfig | apf.APFConfig = DEFAULT_CONFIG,
+) -> apf.Rollout:
+    """APF alone (no search, no trajectory points) on the inflated map.
+
+    Accepts the same ``params`` / ``config`` as :func:`hybrid_plan` (or the bare APF ones),
+    so one parameter pytree drives both planners in a comparison.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((6, 6), bool)
+    >>> r = apf_plan(occ, jnp.array([0, 0]), jnp.array([5, 5]), default_params(),
+    ...              config=apf.APFConfig(max_steps=300))
+    >>> int(r.status)
+    0
+    """
+    p = params.apf if isinstance(params, HybridParams) else params
+    if isinstance(config, HybridConfig):
+        acfg, radius = config.apf, config.robot_radius
+    else:
+        acfg, radius = config, 0.0
+    moving_ends, moving_speed = _moving(moving_ends, moving_speed)
+    occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
+    return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)
+
+
+__all__ = ["HybridConfig", "HybridParams", "HybridResult", "apf_plan", "default_params", "hybrid_plan"]

@@ -1,0 +1,242 @@
+"""MovingAI grid benchmark files (N. Sturtevant, IEEE TCIAIG 4(2), 2012): ``.map`` and ``.scen``.
+
+* ``.map``: ``type octile``, ``height H``, ``width W``, ``map``, then H rows of W characters.
+  ``.`` and ``G`` are passable; ``@``, ``O``, ``T``, ``S`` (swamp) and ``W`` (water) are
+  blocked (the plain benchmark's reading). Row 0 is the top row, as in jaxplan.
+* ``.scen``: ``version 1``, then one query per line, 9 tab-separated fields: bucket, map
+  file, map width, map height, start x, start y, goal x, goal y, optimal length. ``x`` is
+  the column, ``y`` the row: a start is ``(row, col) = (start_y, start_x)``.
+
+Optimal lengths are printed with ``%g`` (old files: ``1``, ``3.41421``) or 8 decimals (new
+ones): compare with :func:`printed_tolerance`, half a unit of the last printed digit, plus a
+tiny relative slack for the files' rounded ``sqrt 2`` (:data:`SQRT2_SLACK`,
+:attr:`ScenQueries.tolerance`).
+
+Malformed input raises ``ValueError`` naming the file and the (1-based) line.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import NamedTuple
+
+import numpy as np
+
+#: Relative slack on top of the printed precision. The 8-decimal ``random512-10-0`` lengths
+#: match ``n_straight + n_diagonal * 1.414213562`` (sqrt 2 rounded to 9 decimals) to within
+#: half the last digit, not the exact ``sqrt(2)``: they sit up to 2e-8 below the exact float64
+#: length of an optimal path. That rounding is below ``3.8e-10`` per diagonal move, i.e. below
+#: ``2.7e-10`` times the length.
+SQRT2_SLACK = 3e-10
+PASSABLE = frozenset(".G")
+BLOCKED = frozenset("@OTSW")
+
+
+class ScenQueries(NamedTuple):
+    """The queries of one ``.scen`` file, as arrays of length Q (one entry per query)."""
+
+    bucket: np.ndarray  # (Q,), int32
+    map_name: np.ndarray  # (Q,), str: the map file named by each query
+    width: np.ndarray  # (Q,), int32: map width (columns)
+    height: np.ndarray  # (Q,), int32: map height (rows)
+    start_x: np.ndarray  # (Q,), int32: start column
+    start_y: np.ndarray  # (Q,), int32: start row
+    goal_x: np.ndarray  # (Q,), int32: goal column
+    goal_y: np.ndarray  # (Q,), int32: goal row
+    optimal: np.ndarray  # (Q,), float64: optimal length as printed
+    optimal_text: tuple  # (Q,) str: the optimal length exactly as printed (for tolerances)
+
+    @property
+    def start_rc(self) -> np.ndarray:
+        """``(Q, 2)`` int32 ``(row, col)`` starts."""
+        return np.stack([self.start_y, self.start_x], axis=-1).astype(np.int32)
+
+    @property
+    def goal_rc(self) -> np.ndarray:
+        """``(Q, 2)`` int32 ``(row, col)`` goals."""
+        return np.stack([self.goal_y, self.goal_x], axis=-1).astype(np.int32)
+
+    @property
+    def tolerance(self) -> np.ndarray:
+        """``(Q,)`` float64: half the last printed digit of each optimal length, plus
+        :data:`SQRT2_SLACK` times the length (see there)."""
+        printed = np.array([printed_tolerance(t) for t in self.optimal_text], np.float64)
+        return printed + SQRT2_SLACK * self.optimal
+
+
+def _err(path, line_no: int, msg: str) -> ValueError:
+    return ValueError(f"{os.fspath(path)}:{line_no}: {msg}")
+
+
+def _header_int(path, lines, i: int, name: str) -> int:
+    if i >= len(lines):
+        raise _err(path, i + 1, f"expected '{name} N', got end of file")
+    parts = lines[i].split()
+    if len(parts) != 2 or parts[0] != name:
+        raise _err(path, i + 1, f"expected '{name} N', got {lines[i]!r}")
+    try:
+        v = int(parts[1])
+    except ValueError:
+        raise _err(path, i + 1, f"{name} must be an integer, got {parts[1]!r}") from None
+    if v < 1:
+        raise _err(path, i + 1, f"{name} must be positive, got {v}")
+    return v
+
+
+def read_map(path) -> np.ndarray:
+    """Read a MovingAI ``.map`` file as ``bool[H, W]`` occupancy (True = blocked).
+
+    >>> import tempfile, os
+    >>> p = os.path.join(tempfile.mkdtemp(), "t.map")
+    >>> _ = open(p, "w").write("type octile\\nheight 2\\nwidth 3\\nmap\\n.@.\\nG.T\\n")
+    >>> read_map(p).astype(int).tolist()
+    [[0, 1, 0], [0, 0, 1]]
+    """
+    with open(path, encoding="ascii", errors="replace") as f:
+        lines = f.read().splitlines()
+    if not lines or lines[0].split() != ["type", "octile"]:
+        raise _err(path, 1, f"expected 'type octile', got {lines[0] if lines else ''!r}")
+    h = _header_int(path, lines, 1, "height")
+    w = _header_int(path, lines, 2, "width")
+    if len(lines) < 4 or lines[3].strip() != "map":
+        raise _err(path, 4, f"expected 'map', got {lines[3] if len(lines) > 3 else 'end of file'!r}")
+    rows = lines[4:]
+    while rows and not rows[-1].strip() and len(rows) > h:
+        rows.pop()  # trailing blank lines
+    if len(rows) != h:
+        raise _err(path, 4 + min(len(rows), h) + 1, f"expected {h} map rows, found {len(rows)}")
+    occ = np.zeros((h, w), bool)
+    for r, row in enumerate(rows):
+        line_no = 5 + r
+        if len(row) != w:
+            raise _err(path, line_no, f"expected {w} characters, found {len(row)}")
+        for c, ch in enumerate(row):
+            if ch in BLOCKED:
+                occ[r, c] = True
+            elif ch not in PASSABLE:
+                raise _err(path, line_no, f"unknown terrain character {ch!r} at column {c}")
+    return occ
+
+
+def write_map(path, occ) -> None:
+    """Write ``bool[H, W]`` occupancy as a MovingAI ``.map`` (``@`` blocked, ``.`` free)."""
+    occ = np.asarray(occ, bool)
+    if occ.ndim != 2:
+        raise ValueError(f"occ must be 2-D (H, W), got shape {occ.shape}")
+    h, w = occ.shape
+    body = "\n".join("".join("@" if v else "." for v in row) for row in occ)
+    with open(path, "w", encoding="ascii") as f:
+        f.write(f"type octile\nheight {h}\nwidth {w}\nmap\n{body}\n")
+
+
+def read_scen(path) -> ScenQueries:
+    """Read a MovingAI ``.scen`` file (``version 1``, 9 tab-separated fields per query)."""
+    with open(path, encoding="ascii", errors="replace") as f:
+        lines = f.read().splitlines()
+    if not lines or lines[0].split() not in (["version", "1"], ["version", "1.0"]):
+        raise _err(path, 1, f"expected 'version 1', got {lines[0] if lines else ''!r}")
+    cols: list[list] = [[] for _ in range(9)]
+    for i, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        parts = line.split("\t")
+        if len(parts) != 9:
+            parts = line.split()
+        if len(parts) != 9:
+            raise _err(path, i, f"expected 9 tab-separated fields, found {len(parts)}")
+        try:
+            ints = [int(parts[k]) for k in (0, 2, 3, 4, 5, 6, 7)]
+            opt = float(parts[8])
+        except ValueError as e:
+            raise _err(path, i, f"bad number ({e})") from None
+        b, w, h, sx, sy, gx, gy = ints
+        if not (np.isfinite(opt) and opt >= 0):
+            raise _err(path, i, f"optimal length must be finite and >= 0, got {parts[8]!r}")
+        if w < 1 or h < 1 or not (0 <= sx < w and 0 <= gx < w and 0 <= sy < h and 0 <= gy < h):
+            raise _err(path, i, f"start/goal outside the {w} x {h} map")
+        for k, v in enumerate([b, parts[1], w, h, sx, sy, gx, gy, (opt, parts[8].strip())]):
+            cols[k].append(v)
+    i32 = lambda a: np.array(a, np.int32)  # noqa: E731
+    return ScenQueries(
+        bucket=i32(cols[0]),
+        map_name=np.array(cols[1], dtype=str),
+        width=i32(cols[2]),
+        height=i32(cols[3]),
+        start_x=i32(cols[4]),
+        start_y=i32(cols[5]),
+        goal_x=i32(cols[6]),
+        goal_y=i32(cols[7]),
+        optimal=np.array([o for o, _ in cols[8]], np.float64),
+        optimal_text=tuple(t for _, t in cols[8]),
+    )
+
+
+def printed_tolerance(text: str, min_significant: int = 5) -> float:
+    """Half a unit of the last printed digit of a decimal number.
+
+    Old ``.scen`` files print with ``%g`` (trailing zeros stripped: ``1`` means ``1.00000``),
+    so the printed number is taken to carry at least ``min_significant`` significant digits:
+    the tolerance is the smaller of half the last printed digit and half a unit of the
+    ``min_significant``-th significant digit (a printed ``0`` gets ``5e-5``).
+
+    >>> printed_tolerance("3.41421"), printed_tolerance("2.41421356"), printed_tolerance("1")
+    (5e-06, 5e-09, 5e-05)
+    """
+    text = text.strip().lower()
+    mant, _, exp = text.partition("e")
+    decimals = len(mant.partition(".")[2])
+    e = int(exp) if exp else 0
+    tol = 0.5 * 10.0 ** (e - decimals)
+    v = abs(float(text))
+    lead = math.floor(math.log10(v)) if v > 0 else 0
+    return min(tol, 0.5 * 10.0 ** (lead - (min_significant - 1)))
+
+
+def path_cost64(path, path_len) -> np.ndarray:
+    """Exact float64 length of grid paths: straight moves count 1, diagonal moves sqrt(2).
+
+    ``path`` is ``(..., P, 2)`` ``(row, col)`` padded with -1 and ``path_len`` ``(...)`` the
+    number of valid cells; returns ``(...)`` float64 (``inf`` where ``path_len == 0``). This
+    is what to compare with a ``.scen`` optimal length: a float32 ``g`` accumulated over
+    hundreds of moves carries a rounding error far above 8 printed decimals.
+
+    >>> path_cost64(np.array([[0, 0], [1, 1], [1, 2], [-1, -1]]), 3).round(6).item()
+    2.414214
+    """
+    path = np.asarray(path, np.int64)
+    n = np.asarray(path_len, np.int64)
+    steps = np.abs(np.diff(path, axis=-2))  # (..., P-1, 2)
+    valid = np.arange(path.shape[-2] - 1) < (n[..., None] - 1)
+    diag = (steps[..., 0] > 0) & (steps[..., 1] > 0) & valid
+    straight = ((steps[..., 0] > 0) ^ (steps[..., 1] > 0)) & valid
+    cost = straight.sum(-1) + math.sqrt(2.0) * diag.sum(-1)
+    return np.where(n > 0, cost, np.inf)
+
+
+def check_scen_map(scen: ScenQueries, occ: np.ndarray, path="scenario") -> None:
+    """Raise ``ValueError`` if the queries do not fit the map (size, blocked start/goal)."""
+    h, w = occ.shape
+    bad = np.nonzero((scen.width != w) | (scen.height != h))[0]
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"{path}: query {i} is for a {scen.width[i]} x {scen.height[i]} map, the map is {w} x {h}"
+        )
+    blocked = occ[scen.start_y, scen.start_x] | occ[scen.goal_y, scen.goal_x]
+    if blocked.any():
+        raise ValueError(f"{path}: query {int(np.nonzero(blocked)[0][0])} starts or ends on a blocked cell")
+
+
+__all__ = [
+    "BLOCKED",
+    "PASSABLE",
+    "SQRT2_SLACK",
+    "ScenQueries",
+    "check_scen_map",
+    "path_cost64",
+    "printed_tolerance",
+    "read_map",
+    "read_scen",
+    "write_map",
+]

@@ -1,0 +1,165 @@
+"""Metrics: discrete Frechet distance, path symmetry, and per-run numbers (paper section 3).
+
+What it implements. The paper judges a planner by path length, number of trajectory nodes,
+search effort, smoothness (turns, turning angle) and clearance, and insists the optimal
+path is *symmetric*: planning ``s -> g`` and ``g -> s`` gives the same path. Here:
+
+* :func:`path_symmetric`: exact equality of the forward grid path and the reversed
+  backward grid path (bool);
+* :func:`discrete_frechet`: the discrete Frechet distance (Eiter and Mannila's coupling
+  DP) between two padded point sequences, and :func:`trajectory_symmetry`, the distance
+  between a forward trajectory and the reversed backward one;
+* :func:`run_metrics`: one dict of arrays per run (works under ``vmap``).
+
+JAX adaptation. The Frechet DP ``c[i, j] = max(d(i, j), min(c[i-1, j], c[i-1, j-1],
+c[i, j-1]))`` has a sequential dependency along rows and columns but not along
+anti-diagonals, so it runs as a ``lax.fori_loop`` over the ``N + M - 1`` anti-diagonals
+``k = i + j`` (static cap), each a vectorised update of ``N`` cells from the two previous
+diagonals: O((N + M) * N) work, O(N) memory, no recursion. Cells beyond the counts are
+``inf`` and the answer is read at ``(n - 1, m - 1)``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan import apf
+from jaxplan import path as jpath
+from jaxplan.hybrid import HybridResult
+
+
+def reverse_padded(points: Array, n: Int[Array, ""]) -> Array:
+    """Reverse the first ``n`` rows of a padded buffer; the tail repeats the new last row."""
+    points = jnp.asarray(points)
+    i = jnp.arange(points.shape[0])
+    idx = jnp.clip(n - 1 - i, 0, points.shape[0] - 1)
+    return jnp.where((i < n)[:, None], points[idx], points[0])
+
+
+def discrete_frechet(
+    p: Float[Array, "N 2"], n: Int[Array, ""], q: Float[Array, "M 2"], m: Int[Array, ""]
+) -> Float[Array, ""]:
+    """Discrete Frechet distance between ``p[:n]`` and ``q[:m]`` (``inf`` if a count is 0).
+
+    >>> import jax.numpy as jnp
+    >>> p = jnp.array([[0.0, 0.0], [0.0, 1.0], [0.0, 2.0]])
+    >>> q = jnp.array([[1.0, 0.0], [1.0, 2.0], [9.0, 9.0]])
+    >>> float(discrete_frechet(p, jnp.int32(3), q, jnp.int32(2)))
+    1.4142135381698608
+    """
+    p = jnp.asarray(p, jnp.float32)
+    q = jnp.asarray(q, jnp.float32)
+    n = jnp.asarray(n, jnp.int32)
+    m = jnp.asarray(m, jnp.int32)
+    nn, mm = p.shape[0], q.shape[0]
+    i = jnp.arange(nn)
+    inf = jnp.float32(jnp.inf)
+
+    def diag(k, carry):
+        prev1, prev2, ans = carry  # diagonals k-1 and k-2, indexed by i
+        j = k - i
+        valid = (j >= 0) & (j < m) & (i < n)
+        qj = q[jnp.clip(j, 0, mm - 1)]
+        d = jnp.sqrt(jnp.sum((p - qj) ** 2, axis=-1))
+        up = jnp.concatenate([jnp.full((1,), inf), prev1[:-1]])  # c[i-1, j]
+        left = prev1  # c[i, j-1]
+        corner = jnp.concatenate([jnp.full((1,), inf), prev2[:-1]])  # c[i-1, j-1]
+        best = jnp.minimum(jnp.minimum(up, left), corner)
+        best = jnp.where(k == 0, 0.0, best)
+        cur = jnp.where(valid, jnp.maximum(d, best), inf)
+        ans = jnp.where(k == n + m - 2, cur[jnp.clip(n - 1, 0, nn - 1)], ans)
+        return cur, prev1, ans
+
+    init = (jnp.full((nn,), inf), jnp.full((nn,), inf), inf)
+    _, _, ans = lax.fori_loop(0, nn + mm - 1, diag, init)
+    return jnp.where((n > 0) & (m > 0), ans, inf)
+
+
+def path_symmetric(
+    path_fwd: Int[Array, "P 2"], len_fwd: Int[Array, ""], path_bwd: Int[Array, "Q 2"], len_bwd: Int[Array, ""]
+) -> Bool[Array, ""]:
+    """Whether the backward grid path, reversed, equals the forward one cell by cell.
+
+    >>> import jax.numpy as jnp
+    >>> f = jnp.array([[0, 0], [1, 1], [2, 1]])
+    >>> bool(path_symmetric(f, jnp.int32(3), f[::-1], jnp.int32(3)))
+    True
+    """
+    path_fwd = jnp.asarray(path_fwd)
+    rev = reverse_padded(jnp.asarray(path_bwd), len_bwd)
+    k = min(path_fwd.shape[0], rev.shape[0])
+    i = jnp.arange(k)
+    same = jnp.all((path_fwd[:k] == rev[:k]) | (i >= len_fwd)[:, None])
+    return (len_fwd == len_bwd) & (len_fwd > 0) & same
+
+
+def trajectory_symmetry(
+    traj_fwd: Float[Array, "N 2"], n_fwd: Int[Array, ""], traj_bwd: Float[Array, "M 2"], n_bwd: Int[Array, ""]
+) -> Float[Array, ""]:
+    """Discrete Frechet distance between a forward trajectory and the reversed backward one."""
+    return discrete_frechet(traj_fwd, n_fwd, reverse_padded(traj_bwd, n_bwd), n_bwd)
+
+
+def run_metrics(occ: Bool[Array, "H W"], result: HybridResult | apf.Rollout, turn_tol: float = 1e-3) -> dict:
+    """Per-run metrics as a dict of scalar arrays (``vmap`` gives a dict of batches).
+
+    For a :class:`jaxplan.hybrid.HybridResult`: ``status``, ``search_status``,
+    ``search_cost`` (A* path length), ``expanded``, ``generated``, ``grid_nodes``,
+    ``key_nodes``, ``traj_nodes`` and the geometry of the planned trajectory points
+    (``traj_length``, ``traj_turns``, ``traj_turn_angle``, ``traj_max_curvature``,
+    ``traj_min_clearance``), then for the executed rollout (also for a bare
+    :class:`jaxplan.apf.Rollout`): ``steps``, ``length``, ``turns``, ``turn_angle``,
+    ``max_curvature``, ``min_clear_static`` (exact, whole map), ``min_clear_moving``.
+    """
+    occ = jnp.asarray(occ, bool)
+    ro = result.rollout if isinstance(result, HybridResult) else result
+    m_ro = jpath.path_metrics(occ, ro.traj, ro.n_points, turn_tol)
+    out = {}
+    if isinstance(result, HybridResult):
+        m_tr = jpath.path_metrics(occ, result.traj_points, result.n_traj, turn_tol)
+        out.update(
+            status=result.status,
+            search_status=result.search_status,
+            search_cost=result.search_cost,
+            expanded=result.expanded,
+            generated=result.generated,
+            grid_nodes=result.search_path_len,
+            key_nodes=result.n_nodes,
+            traj_nodes=result.n_traj,
+            traj_length=m_tr.length,
+            traj_turns=m_tr.n_turns,
+            traj_turn_angle=m_tr.total_turn,
+            traj_max_curvature=m_tr.max_curvature,
+            traj_min_clearance=m_tr.min_clearance,
+        )
+    else:
+        out.update(status=ro.status)
+    out.update(
+        rollout_status=ro.status,
+        steps=ro.steps,
+        length=m_ro.length,
+        turns=m_ro.n_turns,
+        turn_angle=m_ro.total_turn,
+        max_curvature=m_ro.max_curvature,
+        min_clear_static=m_ro.min_clearance,
+        min_clear_moving=ro.min_clear_moving,
+    )
+    return out
+
+
+def batch_run_metrics(occ: Bool[Array, "B H W"], result) -> dict:
+    """:func:`run_metrics` over a leading batch axis (maps and results batched together)."""
+    return jax.vmap(run_metrics)(occ, result)
+
+
+__all__ = [
+    "batch_run_metrics",
+    "discrete_frechet",
+    "path_symmetric",
+    "reverse_padded",
+    "run_metrics",
+    "trajectory_symmetry",
+]

@@ -1,0 +1,535 @@
+"""Path post-processing: redundant-node removal, Bezier smoothing (eq. 13-14), trajectory points.
+
+What it implements. The paper's step 4-5 (section 2, "Bezier curve optimization" and
+"Algorithm combination process"): the A* grid path loses its redundant nodes, is smoothed
+with Bezier curves and is discretised into trajectory points for the APF.
+
+* :func:`prune_path`: drop collinear nodes, then greedy line-of-sight shortcutting (drop
+  node ``i`` when the last kept node sees node ``i + 1``). Line of sight is exact and
+  conservative: a segment is free when it does not touch the closed square of any obstacle
+  cell grown by ``clearance`` on every side (an axis-aligned box, a superset of the rounded
+  Minkowski sum, so it never accepts a segment closer than ``clearance``). With
+  ``clearance = 0`` touching a corner already blocks, so shortcuts never cut obstacle
+  corners, and every edge of a ``no_corner_cutting`` A* path passes the test: the pruned path
+  is collision free and never longer than the grid path.
+* :func:`bezier`: the n-order Bezier curve of eq. (13) in Bernstein form with binomial
+  coefficients, evaluated in the log domain (``lgamma`` and ``xlogy``) so padded control
+  polygons and ``t in {0, 1}`` are exact; fine up to a few dozen control points in float32.
+* :func:`smooth_path`: one global curve can cut closer to obstacles than the polygon of its
+  key nodes, so the default is *segmented* smoothing: at every turn a quadratic Bezier
+  (eq. 14) from a point ``A`` on the incoming segment through the control point at the node
+  to a point ``C`` on the outgoing segment, ``A`` and ``C`` trimmed to
+  ``min(trim, half the segment)`` from the node (``trim >= any segment`` gives the
+  midpoints). Each turn curve is checked at ``samples`` points: every sample must have
+  clearance ``> clearance + h / 2`` (``h`` the largest gap between samples); a turn that
+  fails keeps its straight polyline ``A -> node -> C``. The global n-order curve is
+  offered (``mode="global"``) and is verified the same way; if it fails, the segmented
+  curve is used and ``global_ok`` says so.
+* :func:`resample`: trajectory points at a fixed arc-length spacing, the last point exactly
+  at the goal, with a discrete (Menger, three-point) curvature per point.
+* :func:`path_metrics`: length, nodes, turns, total turning angle, max curvature and the
+  minimum clearance to the static obstacle squares.
+
+JAX adaptation. Everything is a fixed-capacity buffer with a count: pruned nodes keep the
+A* path capacity ``P`` (``-1`` padded like :class:`jaxplan.AStarResult`), the dense curve has
+``2 + (P - 2) * samples`` points (the tail repeats the last point, so it has zero length and
+needs no mask), the trajectory has a static capacity ``T`` and an overflow flag. The
+shortcut pass is one ``lax.fori_loop`` over ``P`` nodes, each iteration one vectorised slab
+test against all ``H * W`` cells (O(P * H * W) per path, no data-dependent shapes);
+clearance is an exact min over all obstacle squares. All functions are written for one
+path; ``jax.vmap`` them over maps, paths and parameters.
+
+Geometry convention (from :mod:`jaxplan.grid`): points are ``(row, col)`` floats, cell
+``(r, c)`` is the unit square centred on ``(r, c)``; :func:`square_distance` is the one
+place here that uses it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jax.scipy.special import gammaln, xlogy
+from jaxtyping import Array, Bool, Float, Int
+
+_BIG = 1e9
+
+
+class PrunedPath(NamedTuple):
+    """Key nodes after redundant-node removal (add a leading axis under ``vmap``)."""
+
+    nodes: Int[Array, "P 2"]  # (P, 2), int32: kept (row, col) cells, start -> goal, -1 padded
+    n_nodes: Int[Array, ""]  # (), int32: number of valid rows of `nodes`
+
+
+class SmoothPath(NamedTuple):
+    """A smoothed path as a dense polyline (add a leading axis under ``vmap``)."""
+
+    points: Float[Array, "Q 2"]  # (Q, 2), float32: dense curve points; tail repeats the last point
+    n_points: Int[Array, ""]  # (), int32: number of meaningful points (<= Q)
+    corner_ok: Bool[Array, "P"]  # (P,), bool: turn at key node i was smoothed (False: kept sharp)
+    n_fallback: Int[Array, ""]  # (), int32: turns that failed the clearance check (kept sharp)
+    global_ok: Bool[Array, ""]  # (), bool: mode="global" curve passed the check (False otherwise)
+
+
+class Trajectory(NamedTuple):
+    """Trajectory points resampled at a fixed arc-length spacing."""
+
+    points: Float[Array, "T 2"]  # (T, 2), float32: (row, col); tail repeats the last point
+    n_points: Int[Array, ""]  # (), int32: number of valid points (start and goal included)
+    length: Float[Array, ""]  # (), float32: arc length of the curve that was resampled
+    curvature: Float[Array, "T"]  # (T,), float32: Menger curvature per point, 0 at the ends/tail
+    overflow: Bool[Array, ""]  # (), bool: needed more than T points (the curve is truncated)
+
+
+class PathMetrics(NamedTuple):
+    """Geometric metrics of one polyline (add a leading axis under ``vmap``)."""
+
+    length: Float[Array, ""]  # (), float32: sum of segment lengths
+    n_nodes: Int[Array, ""]  # (), int32: number of points
+    n_turns: Int[Array, ""]  # (), int32: interior points where the heading changes > turn_tol
+    total_turn: Float[Array, ""]  # (), float32: sum of absolute heading changes (radians)
+    max_curvature: Float[Array, ""]  # (), float32: max Menger curvature over interior points
+    min_clearance: Float[Array, ""]  # (), float32: min distance point -> obstacle square (inf if none)
+
+
+# --------------------------------------------------------------------------------------
+# Geometry helpers
+# --------------------------------------------------------------------------------------
+
+
+def fill_tail(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Array, "N 2"]:
+    """Replace rows ``>= n`` by row ``n - 1`` (so padded tails have zero length)."""
+    points = jnp.asarray(points, jnp.float32)
+    idx = jnp.minimum(jnp.arange(points.shape[0]), jnp.maximum(n - 1, 0))
+    return points[idx]
+
+
+def _cell_centres(shape: tuple[int, int]) -> Float[Array, "H W 2"]:
+    rows, cols = jnp.meshgrid(jnp.arange(shape[0]), jnp.arange(shape[1]), indexing="ij")
+    return jnp.stack([rows, cols], axis=-1).astype(jnp.float32)
+
+
+def square_distance(p: Float[Array, "2"], centres: Float[Array, "... 2"]) -> Float[Array, "..."]:
+    """Euclidean distance from point ``p`` to the closed unit squares centred on ``centres``.
+
+    Zero inside or on a square. Not clamped (see :mod:`jaxplan.apf` for the clamped,
+    differentiable version).
+    """
+    d = jnp.maximum(jnp.abs(jnp.asarray(p, jnp.float32) - centres) - 0.5, 0.0)
+    return jnp.sqrt(jnp.sum(d * d, axis=-1))
+
+
+def point_clearance(occ: Bool[Array, "H W"], p: Float[Array, "2"]) -> Float[Array, ""]:
+    """Distance from ``p`` to the nearest static obstacle square (``inf`` on an empty map).
+
+    Exact: a min over all ``H * W`` cells.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
+    >>> float(point_clearance(occ, jnp.array([2.0, 0.0])))
+    1.5
+    """
+    occ = jnp.asarray(occ, bool)
+    d = square_distance(p, _cell_centres(occ.shape))
+    return jnp.min(jnp.where(occ, d, jnp.inf))
+
+
+def segment_free(
+    occ: Bool[Array, "H W"], a: Float[Array, "2"], b: Float[Array, "2"], clearance=0.0
+) -> Bool[Array, ""]:
+    """Whether segment ``a -> b`` stays clear of every obstacle square grown by ``clearance``.
+
+    Exact slab (Liang-Barsky) test of the segment against the closed box
+    ``[c - 0.5 - clearance, c + 0.5 + clearance]`` of every obstacle cell: touching counts
+    as blocked (no corner cutting), and the box contains the rounded clearance region, so the
+    test is conservative. O(H * W).
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((3, 3), bool).at[0, 1].set(True)
+    >>> bool(segment_free(occ, jnp.array([0.0, 0.0]), jnp.array([1.0, 1.0])))  # touches the corner
+    False
+    >>> bool(segment_free(occ, jnp.array([1.0, 0.0]), jnp.array([1.0, 2.0])))
+    True
+    """
+    occ = jnp.asarray(occ, bool)
+    a = jnp.asarray(a, jnp.float32)
+    b = jnp.asarray(b, jnp.float32)
+    c = _cell_centres(occ.shape)
+    half = 0.5 + jnp.asarray(clearance, jnp.float32)
+    lo = c - half
+    hi = c + half
+    d = b - a
+    small = jnp.abs(d) < 1e-12
+    d_safe = jnp.where(small, 1.0, d)
+    t1 = (lo - a) / d_safe
+    t2 = (hi - a) / d_safe
+    tmin_ax = jnp.where(small, -jnp.inf, jnp.minimum(t1, t2))
+    tmax_ax = jnp.where(small, jnp.inf, jnp.maximum(t1, t2))
+    inside_ax = jnp.where(small, (a >= lo) & (a <= hi), True)
+    tmin = jnp.maximum(jnp.max(tmin_ax, axis=-1), 0.0)
+    tmax = jnp.minimum(jnp.min(tmax_ax, axis=-1), 1.0)
+    hit = jnp.all(inside_ax, axis=-1) & (tmin <= tmax)
+    return ~jnp.any(hit & occ)
+
+
+# --------------------------------------------------------------------------------------
+# Redundant-node removal
+# --------------------------------------------------------------------------------------
+
+
+def _compact(points: Int[Array, "P 2"], keep: Bool[Array, "P"]):
+    """Move the rows where ``keep`` to the front (stable), pad with -1; returns (out, count)."""
+    p = points.shape[0]
+    pos = jnp.cumsum(keep) - 1
+    tgt = jnp.where(keep, pos, p)
+    out = jnp.full_like(points, -1).at[tgt].set(points, mode="drop")
+    return out, jnp.sum(keep).astype(jnp.int32)
+
+
+def remove_collinear(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> PrunedPath:
+    """Drop interior nodes where the grid path goes straight on (same move in and out).
+
+    >>> import jax.numpy as jnp
+    >>> path = jnp.array([[0, 0], [0, 1], [0, 2], [1, 3], [-1, -1]])
+    >>> r = remove_collinear(path, jnp.int32(4))
+    >>> r.nodes[: int(r.n_nodes)].tolist()
+    [[0, 0], [0, 2], [1, 3]]
+    """
+    path = jnp.asarray(path, jnp.int32)
+    n = jnp.asarray(path_len, jnp.int32)
+    p = path.shape[0]
+    i = jnp.arange(p)
+    prev = path[jnp.clip(i - 1, 0, p - 1)]
+    nxt = path[jnp.clip(i + 1, 0, p - 1)]
+    straight = jnp.all((path - prev) == (nxt - path), axis=-1)
+    interior = (i > 0) & (i < n - 1)
+    keep = (i < n) & ~(interior & straight)
+    out, cnt = _compact(path, keep)
+    return PrunedPath(out, cnt)
+
+
+def shortcut(
+    occ: Bool[Array, "H W"], nodes: Int[Array, "P 2"], n_nodes: Int[Array, ""], clearance=0.0
+) -> PrunedPath:
+    """Greedy line-of-sight shortcutting: drop node ``i`` when the last kept node sees ``i + 1``.
+
+    Endpoints are always kept; one pass over the nodes (``lax.fori_loop`` of ``P``
+    iterations, each one :func:`segment_free` test).
+    """
+    nodes = jnp.asarray(nodes, jnp.int32)
+    n = jnp.asarray(n_nodes, jnp.int32)
+    p = nodes.shape[0]
+    pts = nodes.astype(jnp.float32)
+
+    def body(i, carry):
+        keep, last = carry
+        interior = (i > 0) & (i < n - 1)
+        sees = segment_free(occ, pts[last], pts[jnp.minimum(i + 1, p - 1)], clearance)
+        drop = interior & sees
+        keep = keep.at[i].set((i < n) & ~drop)
+        last = jnp.where(interior & ~drop, i, last)
+        return keep, last
+
+    keep, _ = lax.fori_loop(0, p, body, (jnp.zeros((p,), bool), jnp.int32(0)))
+    out, cnt = _compact(nodes, keep)
+    return PrunedPath(out, cnt)
+
+
+def prune_path(
+    occ: Bool[Array, "H W"], path: Int[Array, "P 2"], path_len: Int[Array, ""], clearance=0.0
+) -> PrunedPath:
+    """Redundant-node removal: :func:`remove_collinear`, then :func:`shortcut`.
+
+    Args:
+      occ: ``bool[H, W]`` map used for line of sight (the preprocessed search map).
+      path: ``(P, 2)`` int32 grid path, ``-1`` padded (e.g. ``AStarResult.path``).
+      path_len: number of valid rows.
+      clearance: shortcuts keep at least this distance from every obstacle square (may be
+        traced). Edges of the original path are kept whatever their clearance.
+
+    Returns:
+      :class:`PrunedPath` with the same capacity ``P``.
+
+    Example:
+      >>> import jax.numpy as jnp
+      >>> occ = jnp.zeros((4, 4), bool).at[1, 1].set(True)
+      >>> path = jnp.array([[0, 0], [0, 1], [0, 2], [1, 3], [2, 3], [3, 3]])
+      >>> r = prune_path(occ, path, jnp.int32(6))
+      >>> r.nodes[: int(r.n_nodes)].tolist()
+      [[0, 0], [0, 2], [3, 3]]
+    """
+    r = remove_collinear(path, path_len)
+    return shortcut(occ, r.nodes, r.n_nodes, clearance)
+
+
+# --------------------------------------------------------------------------------------
+# Bezier curves (eq. 13, 14)
+# --------------------------------------------------------------------------------------
+
+
+def bernstein(order: Int[Array, ""], t: Float[Array, "T"], k: int) -> Float[Array, "T K"]:
+    """Bernstein weights ``C(n, i) (1 - t)^(n - i) t^i`` for ``i < k`` (0 for ``i > n``)."""
+    nf = jnp.asarray(order, jnp.float32)
+    i = jnp.arange(k, dtype=jnp.float32)
+    t = jnp.asarray(t, jnp.float32)[:, None]
+    valid = i <= nf
+    ni = jnp.where(valid, nf - i, 0.0)
+    logc = gammaln(nf + 1.0) - gammaln(i + 1.0) - gammaln(ni + 1.0)
+    logw = logc + xlogy(i, t) + xlogy(ni, 1.0 - t)
+    return jnp.where(valid, jnp.exp(logw), 0.0)
+
+
+def bezier(ctrl: Float[Array, "K 2"], n_ctrl: Int[Array, ""], t: Float[Array, "T"]) -> Float[Array, "T 2"]:
+    """The n-order Bezier curve of eq. (13), ``B(t) = sum_i C(n, i) (1-t)^(n-i) t^i P_i``.
+
+    ``n = n_ctrl - 1``; rows ``>= n_ctrl`` of ``ctrl`` are ignored (may be traced).
+
+    >>> import jax.numpy as jnp
+    >>> ctrl = jnp.array([[0.0, 0.0], [0.0, 2.0], [2.0, 2.0], [9.0, 9.0]])
+    >>> bezier(ctrl, jnp.int32(3), jnp.array([0.0, 0.5, 1.0])).round(4).tolist()
+    [[0.0, 0.0], [0.5, 1.5], [2.0, 2.0]]
+    """
+    ctrl = jnp.asarray(ctrl, jnp.float32)
+    w = bernstein(jnp.asarray(n_ctrl) - 1, t, ctrl.shape[0])
+    return w @ ctrl
+
+
+def quadratic_bezier(p0, p1, p2, t: Float[Array, "T"]) -> Float[Array, "T 2"]:
+    """Eq. (14): ``(1-t)^2 P0 + 2 t (1-t) P1 + t^2 P2``."""
+    t = jnp.asarray(t, jnp.float32)[:, None]
+    return (1 - t) ** 2 * p0 + 2 * t * (1 - t) * p1 + t**2 * p2
+
+
+# --------------------------------------------------------------------------------------
+# Smoothing
+# --------------------------------------------------------------------------------------
+
+
+def _curve_clear(occ, pts, clearance):
+    """All points of a sampled curve have clearance > clearance + half the largest gap."""
+    gaps = jnp.sqrt(jnp.sum(jnp.diff(pts, axis=0) ** 2, axis=-1))
+    margin = 0.5 * jnp.max(gaps, initial=0.0)
+    clr = jax.vmap(lambda q: point_clearance(occ, q))(pts)
+    return jnp.all(clr > clearance + margin)
+
+
+def _segmented(occ, key, n, clearance, trim, samples):
+    p = key.shape[0]
+    i = jnp.arange(p)
+    prev = key[jnp.clip(i - 1, 0, p - 1)]
+    nxt = key[jnp.clip(i + 1, 0, p - 1)]
+    l_in = jnp.linalg.norm(key - prev, axis=-1)
+    l_out = jnp.linalg.norm(nxt - key, axis=-1)
+    a_in = jnp.minimum(trim, 0.5 * l_in) / jnp.maximum(l_in, 1e-9)
+    a_out = jnp.minimum(trim, 0.5 * l_out) / jnp.maximum(l_out, 1e-9)
+    pa = key + a_in[:, None] * (prev - key)
+    pc = key + a_out[:, None] * (nxt - key)
+    t = jnp.linspace(0.0, 1.0, samples)
+    curve = jax.vmap(lambda a, b, c: quadratic_bezier(a, b, c, t))(pa, key, pc)  # (P, S, 2)
+    # the straight fallback A -> node -> C, sampled with the same number of points
+    s2 = 2.0 * t[:, None]
+    poly = jnp.where(
+        (t < 0.5)[None, :, None],
+        pa[:, None] + s2[None] * (key - pa)[:, None],
+        key[:, None] + (s2[None] - 1.0) * (pc - key)[:, None],
+    )
+    interior = (i > 0) & (i < n - 1)
+    ok = jax.vmap(lambda c: _curve_clear(occ, c, clearance))(curve) & interior
+    body = jnp.where(ok[:, None, None], curve, poly)
+    body = jnp.where(interior[:, None, None], body, key[:, None, :])  # ends / padding: a point
+    dense = jnp.concatenate([key[:1], body[1:-1].reshape(-1, 2), key[-1:]], axis=0)
+    n_dense = 2 + jnp.maximum(n - 2, 0) * samples
+    n_fail = jnp.sum(interior & ~ok).astype(jnp.int32)
+    return dense, n_dense.astype(jnp.int32), ok, n_fail
+
+
+def smooth_path(
+    occ: Bool[Array, "H W"],
+    nodes: Int[Array, "P 2"],
+    n_nodes: Int[Array, ""],
+    clearance=0.0,
+    trim=2.0,
+    *,
+    mode: str = "segmented",
+    samples: int = 16,
+) -> SmoothPath:
+    """Smooth key nodes into a dense polyline (see the module docstring for the checks).
+
+    Args:
+      occ: ``bool[H, W]`` map whose obstacle squares the curve must keep clear of.
+      nodes, n_nodes: key nodes (e.g. :func:`prune_path`), ``-1`` padded.
+      clearance: required distance from every obstacle square (traced).
+      trim: turn curves start and end ``min(trim, half the segment)`` from the node (traced).
+      mode: ``"segmented"`` (default), ``"global"`` (one n-order curve, eq. 13; falls back to
+        segmented if it fails the check) or ``"none"`` (the polyline itself), static.
+      samples: points per turn curve (static), also the clearance sampling density; the
+        global curve uses ``samples * P`` points.
+
+    Returns:
+      :class:`SmoothPath` with ``Q = 2 + (P - 2) * samples`` points.
+
+    Example:
+      >>> import jax.numpy as jnp
+      >>> occ = jnp.zeros((5, 5), bool)
+      >>> nodes = jnp.array([[0, 0], [0, 4], [4, 4]])
+      >>> sp = smooth_path(occ, nodes, jnp.int32(3), samples=5)
+      >>> sp.points.shape, int(sp.n_points), int(sp.n_fallback)
+      ((7, 2), 7, 0)
+    """
+    if mode not in ("segmented", "global", "none"):
+        raise ValueError(f"mode must be 'segmented', 'global' or 'none', got {mode!r}")
+    occ = jnp.asarray(occ, bool)
+    n = jnp.asarray(n_nodes, jnp.int32)
+    key = fill_tail(nodes, n)
+    p = key.shape[0]
+    clearance = jnp.asarray(clearance, jnp.float32)
+    trim = jnp.asarray(trim, jnp.float32)
+    if mode == "none":
+        q = 2 + max(p - 2, 0) * samples
+        dense = jnp.concatenate([key, jnp.broadcast_to(key[-1:], (q - p, 2))], axis=0)
+        no = jnp.zeros((p,), bool)
+        return SmoothPath(fill_tail(dense, n), n, no, jnp.int32(0), jnp.bool_(False))
+    dense, n_dense, ok, n_fail = _segmented(occ, key, n, clearance, trim, samples)
+    if mode == "segmented":
+        return SmoothPath(fill_tail(dense, n_dense), n_dense, ok, n_fail, jnp.bool_(False))
+    q = dense.shape[0]
+    t = jnp.linspace(0.0, 1.0, q)
+    g = bezier(key, n, t)
+    g_ok = _curve_clear(occ, g, clearance) & (n >= 2)
+    pts = jnp.where(g_ok, g, fill_tail(dense, n_dense))
+    return SmoothPath(
+        pts,
+        jnp.where(g_ok, q, n_dense).astype(jnp.int32),
+        jnp.where(g_ok, jnp.ones_like(ok), ok),
+        jnp.where(g_ok, 0, n_fail).astype(jnp.int32),
+        g_ok,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Resampling, curvature, metrics
+# --------------------------------------------------------------------------------------
+
+
+def menger_curvature(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Array, "N"]:
+    """Discrete curvature ``4 * area / (|ab| |bc| |ca|)`` at each interior point (0 elsewhere)."""
+    pts = fill_tail(points, n)
+    a = jnp.roll(pts, 1, axis=0)
+    c = jnp.roll(pts, -1, axis=0)
+    ab = pts - a
+    bc = c - pts
+    ca = a - c
+    cross = jnp.abs(ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0])
+    la, lb, lc = (jnp.sqrt(jnp.sum(v * v, axis=-1)) for v in (ab, bc, ca))
+    den = la * lb * lc
+    k = jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
+    i = jnp.arange(pts.shape[0])
+    return jnp.where((i > 0) & (i < n - 1), k, 0.0)
+
+
+def resample(points: Float[Array, "Q 2"], n_points: Int[Array, ""], spacing, capacity: int) -> Trajectory:
+    """Resample a polyline at arc-length ``spacing`` into ``capacity`` points (static).
+
+    Points sit at arc lengths ``0, spacing, 2 * spacing, ...`` plus the exact end point
+    (when the remainder exceeds ``1e-3 * spacing``).
+
+    >>> import jax.numpy as jnp
+    >>> tr = resample(jnp.array([[0.0, 0.0], [0.0, 2.5]]), jnp.int32(2), 1.0, 8)
+    >>> int(tr.n_points), tr.points[: int(tr.n_points), 1].tolist()
+    (4, [0.0, 1.0, 2.0, 2.5])
+    """
+    pts = fill_tail(points, n_points)
+    spacing = jnp.asarray(spacing, jnp.float32)
+    seg = jnp.sqrt(jnp.sum(jnp.diff(pts, axis=0) ** 2, axis=-1))
+    s = jnp.concatenate([jnp.zeros((1,)), jnp.cumsum(seg)])
+    total = s[-1]
+    n_full = jnp.floor(total / spacing + 1e-6).astype(jnp.int32)
+    extra = (total - n_full * spacing) > 1e-3 * spacing
+    need = n_full + 1 + extra.astype(jnp.int32)
+    m = jnp.minimum(need, capacity)
+    j = jnp.arange(capacity)
+    sj = jnp.where(j == need - 1, total, j * spacing)
+    sj = jnp.minimum(sj, total)
+    sj = jnp.where(j < m, sj, sj[jnp.maximum(m - 1, 0)])
+    idx = jnp.clip(jnp.searchsorted(s, sj, side="right") - 1, 0, pts.shape[0] - 2)
+    seg_len = seg[idx]
+    frac = jnp.where(seg_len > 0, (sj - s[idx]) / jnp.where(seg_len > 0, seg_len, 1.0), 0.0)
+    out = pts[idx] + jnp.clip(frac, 0.0, 1.0)[:, None] * (pts[idx + 1] - pts[idx])
+    out = fill_tail(out, m)
+    return Trajectory(out, m.astype(jnp.int32), total, menger_curvature(out, m), need > capacity)
+
+
+def path_metrics(
+    occ: Bool[Array, "H W"], points: Float[Array, "N 2"], n: Int[Array, ""], turn_tol: float = 1e-3
+) -> PathMetrics:
+    """Length, nodes, turns, total turning angle, max curvature, min static clearance.
+
+    ``points`` may be a grid path (int, ``-1`` padded) or a trajectory; only the first ``n``
+    rows count. Consecutive duplicate points are ignored for headings.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((4, 4), bool).at[3, 0].set(True)
+    >>> m = path_metrics(occ, jnp.array([[0, 0], [0, 2], [2, 2]]), jnp.int32(3))
+    >>> float(m.length), int(m.n_turns), round(float(m.total_turn), 4), round(float(m.min_clearance), 4)
+    (4.0, 1, 1.5708, 1.5811)
+    """
+    occ = jnp.asarray(occ, bool)
+    n = jnp.asarray(n, jnp.int32)
+    pts = fill_tail(points, n)
+    d = jnp.diff(pts, axis=0)
+    seg = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    length = jnp.sum(seg)
+    moving = seg > 1e-6
+    ang = jnp.arctan2(d[:, 1], d[:, 0])
+
+    # heading change between consecutive non-degenerate segments
+    def scan_fn(prev, x):
+        a, mv = x
+        has_prev, prev_a = prev
+        dth = jnp.abs(jnp.arctan2(jnp.sin(a - prev_a), jnp.cos(a - prev_a)))
+        turn = jnp.where(mv & has_prev, dth, 0.0)
+        return (has_prev | mv, jnp.where(mv, a, prev_a)), turn
+
+    _, turns = lax.scan(scan_fn, (jnp.bool_(False), jnp.float32(0.0)), (ang, moving))
+    clr = jax.vmap(lambda q: point_clearance(occ, q))(pts)
+    curv = menger_curvature(pts, n)
+    return PathMetrics(
+        length=length,
+        n_nodes=n,
+        n_turns=jnp.sum(turns > turn_tol).astype(jnp.int32),
+        total_turn=jnp.sum(turns),
+        max_curvature=jnp.max(curv),
+        min_clearance=jnp.min(clr),
+    )
+
+
+def default_traj_capacity(shape: tuple[int, int], spacing: float) -> int:
+    """A trajectory capacity large enough for a path of ``4 * (H + W)`` cells."""
+    return int(math.ceil(4 * (shape[0] + shape[1]) / spacing)) + 2
+
+
+__all__ = [
+    "PathMetrics",
+    "PrunedPath",
+    "SmoothPath",
+    "Trajectory",
+    "bernstein",
+    "bezier",
+    "default_traj_capacity",
+    "fill_tail",
+    "menger_curvature",
+    "path_metrics",
+    "point_clearance",
+    "prune_path",
+    "quadratic_bezier",
+    "remove_collinear",
+    "resample",
+    "segment_free",
+    "shortcut",
+    "smooth_path",
+    "square_distance",
+]

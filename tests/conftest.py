@@ -1,0 +1,9 @@
+"""Shared test setup: make ``tests/reference.py`` importable as ``reference`` whatever the
+pytest import mode (the test folder is not a package)."""
+
+import os
+import sys
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)

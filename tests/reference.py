@@ -1,0 +1,209 @@
+"""Independent references for the search tests: a plain-Python heapq weighted A* and a
+scipy Dijkstra.
+
+Nothing here imports jaxplan: the move rules, heuristics and key arithmetic are written out
+again from the documented semantics (``jaxplan.search.astar`` module docstring), so a bug in
+``jaxplan.grid`` or ``jaxplan.search.astar`` shows up as a disagreement.
+
+* :func:`astar_ref`: weighted A* with ``key = fl32(fl32(w * g) + fl32((1 - w) * h))``, every
+  arithmetic step on ``np.float32`` scalars (NumPy never fuses a multiply and an add), heap
+  entries ``(key, h, flat)`` with lazy deletion, so the expansion order is the smallest
+  ``(key, h, flat index)``; a neighbour is updated only when its new ``g`` is strictly
+  smaller; closed nodes are never reopened; goal test on pop.
+* :func:`dijkstra_ref`: optimal costs on the same move graph, in float64, with
+  ``scipy.sparse.csgraph.dijkstra``.
+* :func:`legal_moves`: the move graph itself (cells, neighbours, costs) per diagonal rule.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from typing import NamedTuple
+
+import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+
+F32 = np.float32
+SQRT2_F32 = F32(math.sqrt(2.0))
+# (d_row, d_col), straight first; the order does not matter for the reference.
+MOVES = [(-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1)]
+DIAGONAL_RULES = ("no_corner_cutting", "no_squeeze", "allow")
+HEURISTICS = ("euclidean", "manhattan", "chebyshev", "octile")
+
+
+class RefResult(NamedTuple):
+    found: bool
+    cost: float  # float32 value as a Python float, inf if not found
+    path: list  # [(row, col), ...] start -> goal, [] if not found
+    expanded: int  # nodes moved to the closed list (start and goal included)
+    generated: int  # distinct nodes ever put on the open list (start included)
+
+
+def _free(occ: np.ndarray, r: int, c: int) -> bool:
+    h, w = occ.shape
+    return 0 <= r < h and 0 <= c < w and not occ[r, c]
+
+
+def legal_moves(occ: np.ndarray, r: int, c: int, diagonal: str = "no_corner_cutting"):
+    """Legal moves from free cell ``(r, c)``: list of ``(row, col, is_diagonal)``."""
+    if diagonal not in DIAGONAL_RULES:
+        raise ValueError(diagonal)
+    out = []
+    if not _free(occ, r, c):
+        return out
+    for dr, dc in MOVES:
+        nr, nc = r + dr, c + dc
+        if not _free(occ, nr, nc):
+            continue
+        diag = dr != 0 and dc != 0
+        if diag:
+            a = _free(occ, r + dr, c)
+            b = _free(occ, r, c + dc)
+            if diagonal == "no_corner_cutting" and not (a and b):
+                continue
+            if diagonal == "no_squeeze" and not (a or b):
+                continue
+        out.append((nr, nc, diag))
+    return out
+
+
+def heuristic_grid(goal, shape, kind: str) -> np.ndarray:
+    """float32 ``h[row, col]`` to ``goal`` (vectorised NumPy, one rounding per operation)."""
+    h, w = shape
+    dr = np.abs(np.arange(h, dtype=np.int64)[:, None] - int(goal[0])).astype(F32)
+    dc = np.abs(np.arange(w, dtype=np.int64)[None, :] - int(goal[1])).astype(F32)
+    dr, dc = np.broadcast_arrays(dr, dc)
+    if kind == "euclidean":
+        return np.sqrt(dr * dr + dc * dc).astype(F32)
+    if kind == "manhattan":
+        return (dr + dc).astype(F32)
+    if kind == "chebyshev":
+        return np.maximum(dr, dc).astype(F32)
+    if kind == "octile":
+        k = F32(SQRT2_F32 - F32(1.0))
+        return (np.maximum(dr, dc) + (k * np.minimum(dr, dc)).astype(F32)).astype(F32)
+    raise ValueError(kind)
+
+
+def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corner_cutting") -> RefResult:
+    """Plain heapq weighted A* with jaxplan's documented semantics (see module docstring)."""
+    occ = np.asarray(occ, bool)
+    hgt, wid = occ.shape
+    sr, sc = int(start[0]), int(start[1])
+    gr, gc = int(goal[0]), int(goal[1])
+    w = F32(w)
+    one_minus_w = F32(F32(1.0) - w)
+    hmap = heuristic_grid((gr, gc), (hgt, wid), heuristic)
+    zero = F32(0.0)
+    cost_of = {False: F32(1.0), True: SQRT2_F32}
+
+    def key_of(g, h):
+        return F32(F32(w * g) + F32(one_minus_w * h))
+
+    s_flat, g_flat = sr * wid + sc, gr * wid + gc
+    g = {s_flat: zero}
+    parent = {}
+    closed = set()
+    seen = {s_flat}
+    h0 = hmap[sr, sc]
+    heap = [(key_of(zero, h0), h0, s_flat)]
+    expanded = 0
+    found = False
+    while heap:
+        k, hh, cur = heapq.heappop(heap)
+        if cur in closed:
+            continue  # a stale entry (lazy deletion)
+        closed.add(cur)
+        expanded += 1
+        if cur == g_flat:
+            found = True
+            break
+        r, c = divmod(cur, wid)
+        g_cur = g[cur]
+        for nr, nc, diag in legal_moves(occ, r, c, diagonal):
+            nf = nr * wid + nc
+            if nf in closed:
+                continue
+            g_new = F32(g_cur + cost_of[diag])
+            old = g.get(nf)
+            if old is not None and not (g_new < old):
+                continue
+            g[nf] = g_new
+            parent[nf] = cur
+            seen.add(nf)
+            hn = hmap[nr, nc]
+            heapq.heappush(heap, (key_of(g_new, hn), hn, nf))
+    if not found:
+        return RefResult(False, math.inf, [], expanded, len(seen))
+    path = [g_flat]
+    while path[-1] != s_flat:
+        path.append(parent[path[-1]])
+    path = [divmod(f, wid) for f in reversed(path)]
+    return RefResult(True, float(g[g_flat]), path, expanded, len(seen))
+
+
+def move_graph(occ, diagonal: str = "no_corner_cutting") -> scipy.sparse.csr_matrix:
+    """Sparse ``(H*W, H*W)`` float64 adjacency of the legal moves (cost 1 / sqrt 2).
+
+    Vectorised with NumPy slicing of a padded free mask (a second, independent encoding of
+    the rules in :func:`legal_moves`; ``tests/test_grid.py`` checks that they agree).
+    """
+    if diagonal not in DIAGONAL_RULES:
+        raise ValueError(diagonal)
+    occ = np.asarray(occ, bool)
+    hgt, wid = occ.shape
+    free = np.pad(~occ, 1, constant_values=False)
+
+    def view(dr, dc):
+        return free[1 + dr : 1 + dr + hgt, 1 + dc : 1 + dc + wid]
+
+    rows, cols, vals = [], [], []
+    for dr, dc in MOVES:
+        ok = view(0, 0) & view(dr, dc)
+        if dr != 0 and dc != 0:
+            a, b = view(dr, 0), view(0, dc)
+            if diagonal == "no_corner_cutting":
+                ok &= a & b
+            elif diagonal == "no_squeeze":
+                ok &= a | b
+        r, c = np.nonzero(ok)
+        rows.append(r * wid + c)
+        cols.append((r + dr) * wid + (c + dc))
+        vals.append(np.full(r.size, math.sqrt(2.0) if dr and dc else 1.0))
+    n = hgt * wid
+    return scipy.sparse.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+
+
+def dijkstra_ref(occ, start, diagonal: str = "no_corner_cutting", graph=None) -> np.ndarray:
+    """float64 optimal costs ``d[row, col]`` from ``start`` (inf where unreachable)."""
+    occ = np.asarray(occ, bool)
+    hgt, wid = occ.shape
+    graph = move_graph(occ, diagonal) if graph is None else graph
+    d = scipy.sparse.csgraph.dijkstra(graph, directed=True, indices=int(start[0]) * wid + int(start[1]))
+    return d.reshape(hgt, wid)
+
+
+def bfs_labels(occ, diagonal: str = "no_corner_cutting") -> np.ndarray:
+    """Connected components by breadth-first search: smallest flat index per component, -1
+    on obstacles."""
+    occ = np.asarray(occ, bool)
+    hgt, wid = occ.shape
+    lab = np.full((hgt, wid), -1, np.int64)
+    for r0 in range(hgt):
+        for c0 in range(wid):
+            if occ[r0, c0] or lab[r0, c0] >= 0:
+                continue
+            root = r0 * wid + c0
+            lab[r0, c0] = root
+            todo = [(r0, c0)]
+            while todo:
+                r, c = todo.pop()
+                for nr, nc, _ in legal_moves(occ, r, c, diagonal):
+                    if lab[nr, nc] < 0:
+                        lab[nr, nc] = root
+                        todo.append((nr, nc))
+    return lab

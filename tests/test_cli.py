@@ -1,0 +1,86 @@
+"""The ``jaxplan`` command line: ``scen`` on the arena benchmark, ``plan``, forwarding."""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from jaxplan import cli
+
+DATA = "/work/shared/data/movingai"
+needs_data = pytest.mark.skipif(not os.path.isdir(DATA), reason="MovingAI sample not found")
+
+
+@needs_data
+def test_scen_on_arena(tmp_path, capsys):
+    out = tmp_path / "arena.csv"
+    rc = cli.main(["scen", f"{DATA}/arena.map", f"{DATA}/arena.map.scen", "--out", str(out), "--batch", "64"])
+    printed = capsys.readouterr()
+    assert rc == 0, printed.err
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == [
+        "start_x",
+        "start_y",
+        "goal_x",
+        "goal_y",
+        "found",
+        "cost",
+        "optimal",
+        "expanded",
+        "generated",
+    ]
+    assert len(rows) == 161
+    assert "queries=160" in printed.out and "mismatches=0" in printed.out
+    body = rows[1:]
+    assert all(r[4] == "1" for r in body)
+    cost = np.array([float(r[5]) for r in body])
+    opt = np.array([float(r[6]) for r in body])
+    assert np.abs(cost - opt).max() <= 5e-5
+    # rows are in file order: the first query of arena.map.scen is (1, 11) -> (1, 12), length 1
+    assert body[0][:4] == ["1", "11", "1", "12"] and body[0][6] == "1"
+    assert all(int(r[7]) >= 1 and int(r[8]) >= int(r[7]) for r in body)
+
+
+@needs_data
+def test_scen_reports_mismatches(tmp_path, capsys):
+    scen = tmp_path / "wrong.scen"
+    scen.write_text("version 1\n0\tarena.map\t49\t49\t1\t11\t1\t12\t2\n")  # true length is 1
+    rc = cli.main(["scen", f"{DATA}/arena.map", str(scen), "--out", str(tmp_path / "o.csv"), "--quiet"])
+    assert rc == 1
+    assert "mismatches=1" in capsys.readouterr().out
+
+
+def test_plan_prints_one_line(tmp_path, capsys):
+    occ = np.zeros((5, 5), bool)
+    occ[1:4, 2] = True
+    np.save(tmp_path / "m.npy", occ)
+    rc = cli.main(["plan", str(tmp_path / "m.npy"), "--start", "2", "0", "--goal", "2", "4"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert rc == 0 and len(out) == 1
+    assert "status=OK" in out[0] and "cost=6.828427" in out[0] and "path_len=7" in out[0]
+    rc = cli.main(["plan", str(tmp_path / "m.npy"), "--start", "2", "2", "--goal", "2", "4"])
+    assert rc == 2 and "start" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", sorted(cli.FORWARDED))
+def test_forwarding_subcommands(monkeypatch, name):
+    seen = {}
+    fake = types.ModuleType(f"jaxplan.{name}")
+    fake.main = lambda argv: seen.setdefault("argv", argv) and 0
+    monkeypatch.setitem(sys.modules, f"jaxplan.{name}", fake)
+    assert cli.main([name, "--fast", "x", "--help"]) == 0
+    assert seen["argv"] == ["--fast", "x", "--help"]
+
+
+def test_help_lists_all_subcommands(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    text = capsys.readouterr().out
+    for name in ("demo", "plan", "scen", "sweep", "bench", "figures"):
+        assert name in text

@@ -1,0 +1,251 @@
+"""jaxplan.grid: coordinates, moves, inflation, components and concave-pocket closing,
+each against a brute-force NumPy / scipy / BFS reference."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.ndimage
+from reference import DIAGONAL_RULES, MOVES, bfs_labels, dijkstra_ref, legal_moves, move_graph
+
+import jaxplan
+from jaxplan import grid
+from jaxplan.maps import paper_scenario
+
+# ---------------------------------------------------------------------------------------
+# coordinates
+# ---------------------------------------------------------------------------------------
+
+
+def test_paper_coordinates_round_trip():
+    h = 20
+    xs, ys = np.meshgrid(np.arange(1, 21), np.arange(1, 21))
+    r, c = grid.paper_to_rc(xs, ys, h)
+    assert r.min() == 0 and r.max() == 19 and c.min() == 0 and c.max() == 19
+    x2, y2 = grid.rc_to_paper(r, c, h)
+    assert np.array_equal(x2, xs) and np.array_equal(y2, ys)
+    assert grid.paper_to_rc(1, 1, h) == (19, 0)  # origin: lower-left cell
+    assert grid.paper_to_rc(1, 20, h) == (0, 0)  # top-left
+    assert grid.paper_to_rc(6, 3, h) == (17, 5)
+    # continuous points and JAX arrays
+    r, c = grid.paper_to_rc(jnp.float32(2.5), jnp.float32(3.25), h)
+    assert (float(r), float(c)) == (16.75, 1.5)
+    assert grid.rc_to_paper(*grid.paper_to_rc(2.5, 3.25, h), h) == (2.5, 3.25)
+
+
+def test_flat_round_trip():
+    h, w = 7, 11
+    rc = np.stack(np.meshgrid(np.arange(h), np.arange(w), indexing="ij"), -1).reshape(-1, 2)
+    flat = np.asarray(grid.to_flat(rc, w))
+    assert np.array_equal(flat, np.arange(h * w))  # row-major
+    assert np.array_equal(np.asarray(grid.from_flat(flat, w)), rc)
+    assert np.asarray(grid.from_flat(jnp.arange(h * w), w)).dtype == np.int32
+
+
+# ---------------------------------------------------------------------------------------
+# moves
+# ---------------------------------------------------------------------------------------
+
+
+def moves_from(mask, r, c):
+    return {tuple(grid.OFFSETS[k]) for k in range(8) if mask[k, r, c]}
+
+
+def test_move_mask_fig12_corner_case():
+    # two diagonal obstacles at (0, 1) and (1, 0): the move (0,0) -> (1,1) squeezes between
+    occ = np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]], bool)
+    m = {d: np.asarray(grid.move_mask(occ, d)) for d in DIAGONAL_RULES}
+    assert moves_from(m["allow"], 0, 0) == {(1, 1)}
+    assert moves_from(m["no_squeeze"], 0, 0) == set()
+    assert moves_from(m["no_corner_cutting"], 0, 0) == set()
+    # one side blocked: no_squeeze allows it, no_corner_cutting forbids it
+    occ1 = np.array([[0, 1, 0], [0, 0, 0], [0, 0, 0]], bool)
+    m1 = {d: np.asarray(grid.move_mask(occ1, d)) for d in DIAGONAL_RULES}
+    assert (1, 1) in moves_from(m1["no_squeeze"], 0, 0)
+    assert (1, 1) in moves_from(m1["allow"], 0, 0)
+    assert moves_from(m1["no_corner_cutting"], 0, 0) == {(1, 0)}
+    # from the centre of an empty 3 x 3 map all 8 moves, from a corner 3; none from obstacles
+    free = np.zeros((3, 3), bool)
+    mf = np.asarray(grid.move_mask(free))
+    assert len(moves_from(mf, 1, 1)) == 8 and moves_from(mf, 0, 0) == {(0, 1), (1, 0), (1, 1)}
+    assert not np.asarray(grid.move_mask(occ))[:, 0, 1].any()
+
+
+@pytest.mark.parametrize("diagonal", DIAGONAL_RULES)
+def test_move_mask_and_neighbour_moves_match_reference(diagonal):
+    rng = np.random.default_rng(1)
+    nb = jax.jit(jax.vmap(lambda o, c: grid.neighbour_moves(o, c, diagonal), in_axes=(None, 0)))
+    for trial in range(6):
+        h, w = rng.integers(3, 14, size=2)
+        occ = rng.random((h, w)) < rng.uniform(0.1, 0.5)
+        mask = np.asarray(grid.move_mask(occ, diagonal))
+        cells = np.stack(np.meshgrid(np.arange(h), np.arange(w), indexing="ij"), -1).reshape(-1, 2)
+        nbr, ok = (np.asarray(a) for a in nb(occ, cells))
+        graph = move_graph(occ, diagonal).tocoo()
+        edges = set(zip(graph.row.tolist(), graph.col.tolist()))
+        for i, (r, c) in enumerate(cells):
+            ref = {(nr - r, nc - c) for nr, nc, _ in legal_moves(occ, r, c, diagonal)}
+            assert moves_from(mask, r, c) == ref, (trial, r, c)
+            assert {tuple(nbr[i, k] - (r, c)) for k in range(8) if ok[i, k]} == ref
+            # the two encodings of the reference agree with each other too
+            assert {((r + dr) * w + c + dc) for dr, dc in ref} == {b for a, b in edges if a == r * w + c}
+
+
+# ---------------------------------------------------------------------------------------
+# inflation
+# ---------------------------------------------------------------------------------------
+
+
+def inflate_brute(occ, radius):
+    h, w = occ.shape
+    out = occ.copy()
+    obs = np.argwhere(occ)
+    for r in range(h):
+        for c in range(w):
+            if len(obs) and (((obs - (r, c)) ** 2).sum(1) <= radius * radius + 1e-9).any():
+                out[r, c] = True
+    return out
+
+
+@pytest.mark.parametrize("radius", [0.0, 0.5, 1.0, 1.5, 2.0, 2.3, 3.0])
+def test_inflate_matches_brute_force(radius):
+    rng = np.random.default_rng(int(radius * 10))
+    for _ in range(4):
+        h, w = rng.integers(5, 20, size=2)
+        occ = rng.random((h, w)) < 0.1
+        assert np.array_equal(np.asarray(grid.inflate(occ, radius)), inflate_brute(occ, radius))
+
+
+# ---------------------------------------------------------------------------------------
+# components
+# ---------------------------------------------------------------------------------------
+
+
+def same_partition(a, b):
+    """Two labelings define the same components (and the same obstacle cells)."""
+    if not np.array_equal(a < 0, b < 0):
+        return False
+    pairs = set(zip(a[a >= 0].tolist(), b[b >= 0].tolist()))
+    return len(pairs) == len(set(a[a >= 0].tolist())) == len(set(b[b >= 0].tolist()))
+
+
+@pytest.mark.parametrize("diagonal", DIAGONAL_RULES)
+def test_component_labels_against_bfs_and_scipy(diagonal):
+    rng = np.random.default_rng(2)
+    labels = jax.jit(lambda o: grid.component_labels(o, diagonal))
+    for _ in range(8):
+        h, w = 17, 23
+        occ = rng.random((h, w)) < rng.uniform(0.2, 0.55)
+        lab = np.asarray(labels(occ))
+        ref = bfs_labels(occ, diagonal)
+        assert np.array_equal(lab, ref)  # same convention: smallest flat index, -1 obstacles
+        if diagonal == "allow":  # plain 8-connectivity
+            sl, _ = scipy.ndimage.label(~occ, structure=np.ones((3, 3)))
+            assert same_partition(lab, np.where(occ, -1, sl))
+        if diagonal == "no_corner_cutting":  # equals 4-connectivity (a diagonal needs a free side)
+            sl, _ = scipy.ndimage.label(~occ)
+            assert same_partition(lab, np.where(occ, -1, sl))
+
+
+# ---------------------------------------------------------------------------------------
+# closing concave pockets
+# ---------------------------------------------------------------------------------------
+
+
+close_jit = jax.jit(grid.close_concave)
+
+
+def search(occ, start, goal, diagonal="no_corner_cutting"):
+    res = jaxplan.astar(occ, start, goal, w=0.5, heuristic="euclidean", diagonal=diagonal, max_path=400)
+    return float(res.cost), int(res.expanded)
+
+
+def c_shape():
+    occ = np.zeros((15, 15), bool)
+    occ[3, 5:10] = True  # top arm
+    occ[11, 5:10] = True  # bottom arm
+    occ[3:12, 9] = True  # back wall: the pocket opens to the left, toward the start
+    return occ, (7, 1), (7, 13)
+
+
+def u_shape():
+    occ = np.zeros((15, 15), bool)
+    occ[4:10, 4] = True
+    occ[4:10, 10] = True
+    occ[9, 4:11] = True  # bottom: the pocket opens upward, toward the start
+    return occ, (1, 7), (13, 7)
+
+
+@pytest.mark.parametrize("make", [c_shape, u_shape], ids=["C", "U"])
+def test_close_concave_fills_pockets_toward_the_start(make):
+    occ, start, goal = make()
+    closed = np.asarray(close_jit(occ, start, goal))
+    assert (closed >= occ).all() and closed.sum() > occ.sum()
+    assert not closed[start] and not closed[goal]
+    c0, e0 = search(occ, start, goal)
+    c1, e1 = search(closed, start, goal)
+    assert c1 == pytest.approx(c0) and np.isfinite(c0)
+    assert e1 < e0, (e0, e1)
+
+
+def test_close_concave_leaves_an_l_corner_alone():
+    occ = np.zeros((15, 15), bool)
+    occ[9, 3:10] = True
+    occ[3:10, 9] = True  # L: corner at (9, 9), open above and to the left
+    start, goal = (2, 2), (13, 13)
+    closed = np.asarray(close_jit(occ, start, goal))
+    assert np.array_equal(closed, occ)
+    c0, e0 = search(occ, start, goal)
+    c1, e1 = search(closed, start, goal)
+    assert c1 == pytest.approx(c0) and e1 <= e0
+
+
+def test_close_concave_paper_scenario():
+    sc = paper_scenario()
+    closed = np.asarray(close_jit(sc.occ, sc.start, sc.goal))
+    assert closed.sum() > sc.occ.sum() and (closed >= sc.occ).all()
+    c0, _ = search(sc.occ, sc.start, sc.goal)
+    c1, _ = search(closed, sc.start, sc.goal)
+    assert c1 == pytest.approx(c0) and np.isfinite(c0)
+
+
+@functools.cache
+def batched_close(shape):
+    return jax.jit(jax.vmap(lambda o, s, g: grid.close_concave(o, s, g)))
+
+
+CLOSE_SHAPES = ((10, 10), (14, 27), (22, 22), (31, 17), (40, 40))
+
+
+@pytest.mark.parametrize("shape", CLOSE_SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
+def test_close_concave_random_property(shape):
+    n = 44  # 5 shapes x 44 = 220 maps
+    key = jax.random.key(shape[0] * 100 + shape[1])
+    dens = jnp.linspace(0.1, 0.4, n)
+    occ, start, goal = (np.asarray(a) for a in jaxplan.maps.random_problems(key, n, shape, dens))
+    closed = np.asarray(batched_close(shape)(occ, start, goal))
+    n_filled = 0
+    for i in range(n):
+        s, g = tuple(start[i]), tuple(goal[i])
+        assert (closed[i] >= occ[i]).all()
+        assert not closed[i][s] and not closed[i][g]
+        n_filled += int(closed[i].sum() - occ[i].sum())
+        kept = ~closed[i]
+        for diagonal in DIAGONAL_RULES:
+            d0 = dijkstra_ref(occ[i], s, diagonal)
+            d1 = dijkstra_ref(closed[i], s, diagonal)
+            # every kept cell keeps its shortest distance from the start (so the goal's
+            # reachability and optimal cost are unchanged)
+            np.testing.assert_allclose(d1[kept], d0[kept], rtol=1e-12, err_msg=f"map {i}, {diagonal}")
+            assert np.isfinite(d1[g]) == np.isfinite(d0[g])
+    assert n_filled > 0, "the sample must exercise the filling"
+
+
+def test_offsets_and_costs_are_the_documented_moves():
+    assert {tuple(o) for o in grid.OFFSETS.tolist()} == set(MOVES)
+    for (dr, dc), cost in zip(grid.OFFSETS.tolist(), grid.MOVE_COST.tolist()):
+        assert cost == (1.0 if dr == 0 or dc == 0 else float(np.float32(np.sqrt(2))))

@@ -1,0 +1,131 @@
+"""MovingAI benchmark maps: parsing, malformed files, and A* costs against the published
+optimal lengths (w = 0.5, octile heuristic, no corner cutting: the benchmark's rules)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from jaxplan import Status
+from jaxplan.cli import plan_queries
+from jaxplan.maps import movingai, read_map, read_scen, write_map
+
+DATA = "/work/shared/data/movingai"
+if not os.path.isdir(DATA):  # pragma: no cover - the sample ships in the shared folder
+    DATA = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "movingai")
+pytestmark = pytest.mark.skipif(not os.path.isdir(DATA), reason="MovingAI sample not found")
+
+
+def load(name):
+    occ = read_map(os.path.join(DATA, f"{name}.map"))
+    scen = read_scen(os.path.join(DATA, f"{name}.map.scen"))
+    movingai.check_scen_map(scen, occ, name)
+    return occ, scen
+
+
+def check_queries(occ, scen, idx, **kw):
+    out = plan_queries(occ, scen.start_rc[idx], scen.goal_rc[idx], w=0.5, heuristic="octile", **kw)
+    assert (out["status"] == Status.OK).all(), np.unique(out["status"], return_counts=True)
+    err = np.abs(out["length"] - scen.optimal[idx])
+    bad = np.nonzero(err > scen.tolerance[idx])[0]
+    assert bad.size == 0, [(int(idx[i]), float(out["length"][i]), scen.optimal_text[idx[i]]) for i in bad[:5]]
+    # the float32 g agrees with the exact length of the returned path, within the float32
+    # rounding of each addition and of sqrt 2 (each at most 2**-24 of the running sum)
+    bound = 2.0 * out["path_len"] * np.maximum(out["length"], 1.0) * 2.0**-24
+    assert (np.abs(out["cost"] - out["length"]) <= bound).all()
+    return out
+
+
+def test_map_and_scen_parsing():
+    occ, scen = load("den312d")
+    assert occ.shape == (81, 65)  # height 81 rows, width 65 columns
+    assert len(scen.bucket) == 320 and (scen.width == 65).all() and (scen.height == 81).all()
+    assert scen.start_rc.shape == (320, 2)
+    # first query: "0 maps/dao/den312d.map 65 81 10 11 13 12 3.41421": x = column, y = row
+    assert scen.start_rc[0].tolist() == [11, 10] and scen.goal_rc[0].tolist() == [12, 13]
+    assert scen.optimal_text[0] == "3.41421" and scen.tolerance[0] == pytest.approx(5e-6, rel=1e-3)
+    assert not occ[11, 10] and not occ[12, 13]
+    occ5, scen5 = load("random512-10-0")
+    assert occ5.shape == (512, 512) and len(scen5.bucket) == 1780
+    assert scen5.tolerance[0] == pytest.approx(5e-9 + 3e-10 * 2.41421356)
+    # '@' and 'T' are blocked, '.' is free: count them in the raw text
+    text = open(os.path.join(DATA, "arena.map")).read().splitlines()[4:]
+    arena = read_map(os.path.join(DATA, "arena.map"))
+    assert arena.sum() == sum(row.count("T") + row.count("@") for row in text)
+
+
+@pytest.mark.parametrize("name", ["arena", "den312d"])
+def test_all_queries_match_optimal(name):
+    occ, scen = load(name)
+    check_queries(occ, scen, np.arange(len(scen.bucket)))
+
+
+def test_random512_sample_matches_optimal():
+    occ, scen = load("random512-10-0")
+    idx = np.arange(0, len(scen.bucket), 7)  # 255 queries over all buckets, short and long
+    assert scen.bucket[idx].max() == scen.bucket.max()
+    check_queries(occ, scen, idx, max_path=2048, batch=64)
+
+
+@pytest.mark.slow
+def test_random512_all_queries_match_optimal():
+    occ, scen = load("random512-10-0")
+    check_queries(occ, scen, np.arange(len(scen.bucket)), max_path=2048, batch=64)
+
+
+def test_write_map_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    occ = rng.random((7, 11)) < 0.3
+    p = tmp_path / "r.map"
+    write_map(p, occ)
+    assert np.array_equal(read_map(p), occ)
+
+
+def test_printed_tolerance():
+    assert movingai.printed_tolerance("3.41421") == pytest.approx(5e-6)
+    assert movingai.printed_tolerance("708.51385192") == pytest.approx(5e-9)
+    assert movingai.printed_tolerance("62.1543") == pytest.approx(5e-5)
+    assert movingai.printed_tolerance("2") == pytest.approx(5e-5)  # %g: "2" is "2.0000"
+    assert movingai.printed_tolerance("1.5e-3") == pytest.approx(5e-5 * 1e-3)
+
+
+GOOD_MAP = "type octile\nheight 2\nwidth 3\nmap\n..@\nT.G\n"
+
+
+@pytest.mark.parametrize(
+    "text, line",
+    [
+        ("type hex\nheight 2\nwidth 3\nmap\n..@\nT.G\n", 1),
+        ("type octile\nheight two\nwidth 3\nmap\n..@\nT.G\n", 2),
+        ("type octile\nheight 2\nwidth 3\nmop\n..@\nT.G\n", 4),
+        ("type octile\nheight 2\nwidth 3\nmap\n..@\nT.\n", 6),  # short row
+        ("type octile\nheight 2\nwidth 3\nmap\n..@\nT?G\n", 6),  # unknown terrain
+        ("type octile\nheight 3\nwidth 3\nmap\n..@\nT.G\n", 7),  # missing row
+    ],
+)
+def test_malformed_map_names_file_and_line(tmp_path, text, line):
+    p = tmp_path / "bad.map"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=rf"bad\.map:{line}:"):
+        read_map(p)
+    (tmp_path / "good.map").write_text(GOOD_MAP)
+    assert read_map(tmp_path / "good.map").tolist() == [[False, False, True], [True, False, False]]
+
+
+@pytest.mark.parametrize(
+    "body, line",
+    [
+        ("version 2\n", 1),
+        ("version 1\n0\tm.map\t3\t2\t0\t0\t1\t1\t1.41421\n0\tm.map\t3\t2\t0\t0\t1\t1\n", 3),  # 8 fields
+        ("version 1\n0\tm.map\t3\t2\tx\t0\t1\t1\t1.41421\n", 2),  # not a number
+        ("version 1\n0\tm.map\t3\t2\t0\t0\t1\t1\tnan\n", 2),
+        ("version 1\n\n0\tm.map\t3\t2\t0\t0\t3\t1\t2\n", 3),  # goal outside the map
+    ],
+)
+def test_malformed_scen_names_file_and_line(tmp_path, body, line):
+    p = tmp_path / "bad.scen"
+    p.write_text(body)
+    with pytest.raises(ValueError, match=rf"bad\.scen:{line}:"):
+        read_scen(p)

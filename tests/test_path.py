@@ -1,0 +1,141 @@
+from math import comb
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import astar
+from jaxplan import path as jpath
+from jaxplan.maps import random_problems
+
+
+def _de_casteljau(ctrl, t):
+    pts = [np.array(p, np.float64) for p in ctrl]
+    while len(pts) > 1:
+        pts = [(1 - t) * a + t * b for a, b in zip(pts[:-1], pts[1:])]
+    return pts[0]
+
+
+def test_bezier_matches_de_casteljau_and_bernstein():
+    rng = np.random.default_rng(0)
+    ts = np.linspace(0, 1, 17)
+    f = jax.jit(jpath.bezier)
+    for n in range(2, 10):
+        ctrl = rng.uniform(0, 20, size=(n, 2)).astype(np.float32)
+        padded = np.concatenate([ctrl, np.full((12 - n, 2), 99.0, np.float32)])
+        got = np.asarray(f(padded, jnp.int32(n), ts))
+        want = np.array([_de_casteljau(ctrl, t) for t in ts])
+        np.testing.assert_allclose(got, want, atol=2e-3)
+        # eq. 13 with explicit binomial coefficients
+        k = n - 1
+        eq13 = sum(comb(k, i) * (1 - ts[:, None]) ** (k - i) * ts[:, None] ** i * ctrl[i] for i in range(n))
+        np.testing.assert_allclose(got, eq13, atol=2e-3)
+    q = jpath.quadratic_bezier(
+        jnp.array([0.0, 0.0]), jnp.array([1.0, 1.0]), jnp.array([2.0, 0.0]), jnp.array([0.5])
+    )
+    np.testing.assert_allclose(np.asarray(q), [[1.0, 0.5]])
+
+
+def _seg_clear_ref(occ, a, b, clearance, n=400):
+    """Dense sampling reference: every sample keeps > clearance from every obstacle square."""
+    cells = np.argwhere(occ)
+    if len(cells) == 0:
+        return True
+    for t in np.linspace(0, 1, n):
+        p = a + t * (b - a)
+        gap = np.maximum(np.abs(p - cells) - 0.5, 0.0)
+        if np.min(np.hypot(gap[:, 0], gap[:, 1])) <= clearance:
+            return False
+    return True
+
+
+def test_prune_keeps_endpoints_free_and_shorter():
+    key = jax.random.key(3)
+    occ, s, g = random_problems(key, 12, (12, 12), 0.25)
+    res = jax.vmap(lambda o, a, b: astar(o, a, b))(occ, s, g)
+
+    @jax.jit
+    @jax.vmap
+    def run(o, path, n, clr):
+        pr = jpath.prune_path(o, path, n, clr)
+        grid_len = jpath.path_metrics(o, path, n).length
+        pr_len = jpath.path_metrics(o, pr.nodes, pr.n_nodes).length
+        return pr, grid_len, pr_len
+
+    clr = jnp.where(jnp.arange(12) % 2 == 0, 0.0, 0.3)
+    pr, grid_len, pr_len = run(occ, res.path, res.path_len, clr)
+    checked = 0
+    for b in range(12):
+        if int(res.status[b]) != 0:
+            continue
+        checked += 1
+        n, k = int(res.path_len[b]), int(pr.n_nodes[b])
+        nodes = np.asarray(pr.nodes[b, :k])
+        path = np.asarray(res.path[b, :n])
+        assert (nodes[0] == path[0]).all() and (nodes[-1] == path[-1]).all()
+        assert np.all(np.asarray(pr.nodes[b, k:]) == -1)
+        assert float(pr_len[b]) <= float(grid_len[b]) + 1e-4
+        o = np.asarray(occ[b])
+        grid_edges = {(tuple(a), tuple(c)) for a, c in zip(path[:-1], path[1:])}
+        for a, c in zip(nodes[:-1], nodes[1:]):
+            if (tuple(a), tuple(c)) in grid_edges:
+                continue  # an original edge is kept whatever its clearance
+            assert _seg_clear_ref(o, a.astype(float), c.astype(float), float(clr[b]) - 1e-3), (b, a, c)
+            assert _seg_clear_ref(o, a.astype(float), c.astype(float), -1e-6)  # never touches
+    assert checked >= 6
+
+
+def test_segment_free_blocks_corner_cutting():
+    occ = jnp.zeros((4, 4), bool).at[1, 2].set(True)
+    assert not bool(jpath.segment_free(occ, jnp.array([1.0, 1.0]), jnp.array([2.0, 3.0])))
+    assert not bool(jpath.segment_free(occ, jnp.array([0.0, 1.0]), jnp.array([1.0, 3.0])))
+    assert bool(jpath.segment_free(occ, jnp.array([0.0, 0.0]), jnp.array([0.0, 3.0])))
+    assert not bool(jpath.segment_free(occ, jnp.array([0.0, 0.0]), jnp.array([0.0, 3.0]), 0.6))
+
+
+def test_smooth_and_resample_keep_clearance_and_spacing():
+    occ = np.zeros((12, 12), bool)
+    occ[4:8, 4:8] = True
+    nodes = jnp.array([[2, 2], [2, 9], [9, 9], [-1, -1]])
+    for clr in (0.0, 1.0, 1.6):
+        sp = jpath.smooth_path(occ, nodes, jnp.int32(3), clr, 3.0, samples=12)
+        pts = np.asarray(sp.points[: int(sp.n_points)])
+        np.testing.assert_array_equal(pts[0], [2, 2])
+        np.testing.assert_array_equal(pts[-1], [9, 9])
+        corner_ok = bool(sp.corner_ok[1])
+        if corner_ok:
+            clr_pts = np.asarray(jax.vmap(lambda q: jpath.point_clearance(occ, q))(jnp.asarray(pts)))
+            assert clr_pts.min() > clr
+        assert int(sp.n_fallback) == (0 if corner_ok else 1)
+    # clearance 1.6 cannot be kept at the corner (2, 9): the turn stays sharp
+    assert int(sp.n_fallback) == 1
+    tr = jpath.resample(sp.points, sp.n_points, 0.5, 64)
+    m = int(tr.n_points)
+    d = np.linalg.norm(np.diff(np.asarray(tr.points[:m]), axis=0), axis=1)
+    assert np.all(d <= 0.5 + 1e-4) and np.all(d[:-2] > 0.3)
+    np.testing.assert_allclose(np.asarray(tr.points[m - 1]), [9, 9], atol=1e-5)
+    assert not bool(tr.overflow)
+    over = jpath.resample(sp.points, sp.n_points, 0.5, 8)
+    assert bool(over.overflow) and int(over.n_points) == 8
+
+
+def test_global_bezier_checked_and_metrics():
+    occ = np.zeros((12, 12), bool)
+    occ[4:8, 4:8] = True
+    nodes = jnp.array([[2, 2], [2, 9], [9, 9], [-1, -1]])
+    # the one global curve cuts into the block (B(0.5) = (3.75, 7.25)): it is rejected
+    g = jpath.smooth_path(occ, nodes, jnp.int32(3), 0.0, mode="global", samples=12)
+    seg = jpath.smooth_path(occ, nodes, jnp.int32(3), 0.0, mode="segmented", samples=12)
+    assert not bool(g.global_ok)
+    np.testing.assert_allclose(np.asarray(g.points), np.asarray(seg.points))
+    free = np.zeros((12, 12), bool)
+    free[10, 0] = True
+    g = jpath.smooth_path(free, nodes, jnp.int32(3), 0.5, mode="global", samples=12)
+    assert bool(g.global_ok)
+    pts = np.asarray(g.points[: int(g.n_points)])
+    want = np.array([_de_casteljau(np.asarray(nodes[:3], float), t) for t in np.linspace(0, 1, len(pts))])
+    np.testing.assert_allclose(pts, want, atol=1e-3)
+    m = jpath.path_metrics(occ, nodes, jnp.int32(3))
+    assert float(m.length) == 14.0 and int(m.n_turns) == 1
+    np.testing.assert_allclose(float(m.total_turn), np.pi / 2, rtol=1e-5)
+    np.testing.assert_allclose(float(m.min_clearance), np.hypot(1.5, 1.5), rtol=1e-5)  # at the points
