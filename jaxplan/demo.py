@@ -67,6 +67,9 @@ def _astar_fn(heuristic="euclidean", diagonal="no_corner_cutting", batched_w=Fal
 _close = jax.jit(grid.close_concave)
 
 
+LEGEND = dict(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3, frameon=False)
+
+
 def _astar_panel(ax, occ, res, start, goal, title, virtual=None):
     plot.draw_map(ax, occ, virtual=virtual)
     plot.draw_search(ax, res.closed, res.opened)
@@ -97,6 +100,7 @@ def experiment_preprocessing(out_dir, lines):
         f"(b) preprocessed: {int(pre.expanded)} expanded, {int(pre.generated)} generated",
         virtual=closed_map,
     )
+    axes[0].legend(**LEGEND)
     files = plot.save(fig, out_dir, "fig11_preprocessing")
     lines += [
         "## Table 1: map preprocessing (Fig. 11)",
@@ -180,6 +184,7 @@ def experiment_weights(out_dir, lines):
             f"w = {wv}: {int(res.expanded)} expanded, cost {float(res.cost):.2f}",
             virtual=closed_map,
         )
+    axes[0].legend(**LEGEND)
     files = plot.save(fig, out_dir, "fig13_weights")
     lines += [
         "## Table 2: weight coefficient w (Fig. 13), preprocessed map, Euclidean heuristic",

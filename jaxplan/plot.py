@@ -134,11 +134,24 @@ def save(fig, out_dir, name: str, *, pdf: bool = True) -> list[str]:
 
 
 def sweep_heatmap(
-    ax, values, xs, ys, *, xlabel: str, ylabel: str, title: str = "", fmt: str = "{:.2f}", cmap="viridis"
+    ax,
+    values,
+    xs,
+    ys,
+    *,
+    xlabel: str,
+    ylabel: str,
+    title: str = "",
+    fmt: str = "{:.2f}",
+    cmap="viridis",
+    vmin=None,
+    vmax=None,
 ):
     """A 2-D parameter-sweep summary (``values[len(ys), len(xs)]``) with annotated cells."""
     v = _np(values)
-    im = ax.imshow(v, origin="lower", cmap=cmap, aspect="auto")
+    im = ax.imshow(v, origin="lower", cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
+    lo = np.nanmin(v) if vmin is None else vmin
+    hi = np.nanmax(v) if vmax is None else vmax
     ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], fontsize=7)
     ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
     ax.set_xlabel(xlabel)
@@ -148,7 +161,16 @@ def sweep_heatmap(
     if v.size <= 100:
         for i in range(v.shape[0]):
             for j in range(v.shape[1]):
-                ax.text(j, i, fmt.format(v[i, j]), ha="center", va="center", fontsize=6, color="white")
+                light = (v[i, j] - lo) > 0.6 * (hi - lo)
+                ax.text(
+                    j,
+                    i,
+                    fmt.format(v[i, j]),
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="black" if light else "white",
+                )
     plt.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     return ax
 
