@@ -1,5 +1,28 @@
-"""Search engines: exact weighted A* (:mod:`.astar`)."""
+"""Search engines: exact weighted A* (:mod:`.astar`), Band A* and Bellman-Ford
+(:mod:`.wavefront`), and the batch driver (:mod:`.batched`)."""
 
-from jaxplan.search.astar import AStarResult, astar, default_max_path, extract_path, search_core
+from jaxplan.search.astar import (
+    AStarResult,
+    astar,
+    default_max_path,
+    extract_path,
+    search_batched,
+    search_core,
+)
+from jaxplan.search.batched import BatchResult, plan_batch
+from jaxplan.search.wavefront import BandResult, BFResult, band_astar, bellman_ford
 
-__all__ = ["AStarResult", "astar", "default_max_path", "extract_path", "search_core"]
+__all__ = [
+    "AStarResult",
+    "BFResult",
+    "BandResult",
+    "BatchResult",
+    "astar",
+    "band_astar",
+    "bellman_ford",
+    "default_max_path",
+    "extract_path",
+    "plan_batch",
+    "search_batched",
+    "search_core",
+]

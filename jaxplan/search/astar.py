@@ -19,23 +19,49 @@ Semantics pinned down here and reproduced by the plain-Python reference in the t
   counts distinct nodes ever put on the open list, the start included.
 
 JAX adaptation. The binary heap is replaced by a dense key array plus a per-row minimum
-(``row_key, row_h, row_col``, one entry per map row). Selecting the next node is an argmin
-over the H row minima; after an expansion only the (at most three) rows touched by the
-8-neighbourhood are re-reduced, so one expansion costs O(H + W) vector work instead of the
-O(H * W) of a whole-grid argmin, with no data-dependent shapes. The loop is a
-``lax.while_loop`` capped statically at ``max_expansions`` (default ``H * W``, which can
-never be hit, since each node is expanded at most once). Under ``vmap`` every lane runs
-until the slowest finishes; finished lanes are masked. The path is read back from the
-parent array into a fixed buffer of ``max_path`` cells padded with ``-1``.
+(``row_key, row_h, row_col``, one entry per map row). Selecting the next node is a min over
+the H row minima; after an expansion the two neighbouring rows only *merge* their old
+minimum with their (at most three) improved neighbours, since keys only decrease there, and
+only the expanded node's own row is re-reduced in full (its minimum left it). One expansion
+thus costs O(H + W) vector work instead of the O(H * W) of a whole-grid argmin, with no
+data-dependent shapes. The loop is a ``lax.while_loop`` capped statically at
+``max_expansions`` (default ``H * W``, which can never be hit, since each node is expanded
+at most once). The path is read back from the parent array into a fixed buffer of
+``max_path`` cells padded with ``-1``.
+
+Batching. The search is written on an explicit batch axis (:func:`search_batched`), and
+:func:`search_core` (one map) is a ``jax.custom_batching.custom_vmap`` function whose
+batching rule calls it: a plain ``vmap`` of a ``while_loop`` with a per-lane condition makes
+XLA ``select`` between the old and new value of *every* state array of every lane at every
+step (O(B * H * W) per step, plus copies), which is what made the straightforward version
+slower than a Python heapq A*. Here the loop condition is the scalar ``any(active)``,
+finished lanes do O(1) masked no-op updates (scatters to a dropped index), and nested
+``vmap`` (maps x weights) folds into the one batch axis. Per-cell state is flat over
+``B * H * W`` (one 1-D gather / scatter per array per step): ``g``, ``parent`` and ``key``
+only; "seen" is ``g < inf`` and "closed" is ``g < inf and key == inf``, so no mask arrays are
+scattered, and the popped node's key reset shares the neighbours' scatter. The legal moves
+of every cell are packed into one ``uint8`` before the loop (one gather per expansion
+instead of 24 occupancy look-ups), and the tie-break reductions are plain ``min`` over an
+iota (XLA:CPU vectorises them; the (value, index) reduction of ``argmax`` it does not).
+Measured on the 2-core CPU (BENCHMARKS.md, same maps, batch 256 of 64 x 64): 32.7 ms per map
+before, 2.0 ms after; the pieces, in order: no whole-state select 2.9x, derived masks 1.9x,
+min-over-iota 1.35x, incremental neighbour rows 1.4x, packed moves within noise (kept: it
+also removes 24 gathers from the compiled loop). A two-level (segment) tree over each row
+was not tried: at these widths the full re-reduction of one row is already a minority of
+the step, which is dominated by the ~20 small gathers / scatters of a lane-step (about
+0.4 us per lane-step at 20 x 20, 0.75 us at 64 x 64).
 """
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
+from jax.custom_batching import custom_vmap
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
@@ -63,28 +89,297 @@ class AStarResult(NamedTuple):
 
 
 class _State(NamedTuple):
-    g: Float[Array, "N"]  # (H*W,), float32, inf if unseen
-    parent: Int[Array, "N"]  # (H*W,), int32, -1 if none
-    key: Float[Array, "H W"]  # (H, W), float32: key of open nodes, inf elsewhere
-    closed: Bool[Array, "H W"]
-    seen: Bool[Array, "H W"]
-    row_key: Float[Array, "H"]  # per-row minimum key (inf if the row has no open node)
-    row_h: Float[Array, "H"]  # h of that row's best node
-    row_col: Int[Array, "H"]  # column of that row's best node
-    expanded: Int[Array, ""]
-    generated: Int[Array, ""]
-    steps: Int[Array, ""]
-    done: Bool[Array, ""]
-    found: Bool[Array, ""]
+    """Loop state of a batch of ``B`` searches; per-cell arrays are flat over ``B * H * W``."""
+
+    g: Float[Array, "BN"]  # (B*H*W,), float32, inf if unseen
+    parent: Int[Array, "BN"]  # (B*H*W,), int32 flat index within its map, -1 if none
+    key: Float[Array, "BN"]  # (B*H*W,), float32: key of open nodes, inf elsewhere
+    # seen = isfinite(g), closed = isfinite(g) & (key == inf): no separate masks to scatter
+    row_key: Float[Array, "B H"]  # per-row minimum key (inf if the row has no open node)
+    row_h: Float[Array, "B H"]  # h of that row's best node
+    row_col: Int[Array, "B H"]  # column of that row's best node
+    expanded: Int[Array, "B"]
+    generated: Int[Array, "B"]
+    steps: Int[Array, "B"]
+    done: Bool[Array, "B"]
+    found: Bool[Array, "B"]
 
 
 def _row_best(keys, hs):
-    """Lexicographic (key, h, col) minimum of each row of ``keys`` / ``hs`` (R, W)."""
+    """Lexicographic (key, h, col) minimum of each row of ``keys`` / ``hs`` (..., W)."""
     kmin = jnp.min(keys, axis=-1)
     m = keys == kmin[..., None]
     hmin = jnp.min(jnp.where(m, hs, _INF), axis=-1)
-    col = jnp.argmax(m & (hs == hmin[..., None]), axis=-1).astype(jnp.int32)
+    # a plain min over an iota, not argmax: XLA:CPU vectorises min but not the (value, index)
+    # reduction of argmax; an all-inf row gives col W (never read: its key is inf)
+    iota = lax.broadcasted_iota(jnp.int32, keys.shape, keys.ndim - 1)
+    col = jnp.min(jnp.where(m & (hs == hmin[..., None]), iota, keys.shape[-1]), axis=-1)
     return kmin, hmin, col
+
+
+#: Neighbours (indices into grid.OFFSETS) in the row above / below the expanded node.
+_UP = np.array([k for k, (dr, _) in enumerate(grid.OFFSETS.tolist()) if dr == -1])
+_DOWN = np.array([k for k, (dr, _) in enumerate(grid.OFFSETS.tolist()) if dr == 1])
+
+
+def _lex_min(keys, hs, cols):
+    """Lexicographic (key, h, col) minimum over the last axis of candidate triples."""
+    kmin = jnp.min(keys, axis=-1)
+    m = keys == kmin[..., None]
+    hmin = jnp.min(jnp.where(m, hs, _INF), axis=-1)
+    cmin = jnp.min(jnp.where(m & (hs == hmin[..., None]), cols, jnp.iinfo(jnp.int32).max), axis=-1)
+    return kmin, hmin, cmin
+
+
+def _search_batched_impl(occ, start, goal, w, *, heuristic, diagonal, max_expansions, max_path):
+    """The search on an explicit batch: ``occ (B, H, W)``, ``start, goal (B, 2)``, ``w (B,)``.
+
+    The loop condition is the scalar ``any(active)``, so no per-step select over the whole
+    state is needed (a ``vmap``-ped ``while_loop`` would add one); inactive lanes do masked,
+    O(1) no-op updates.
+    """
+    global TRACE_COUNT
+    TRACE_COUNT += 1
+    occ = jnp.asarray(occ, bool)
+    b, h, wd = occ.shape
+    n = h * wd
+    oob = b * n  # scatter target that is dropped
+    cap = n if max_expansions is None else int(max_expansions)
+    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    w = jnp.asarray(w, jnp.float32)
+    hi = jnp.array([h - 1, wd - 1], jnp.int32)
+    lane = jnp.arange(b, dtype=jnp.int32)
+    base = lane * n  # (B,) offset of each map in the flat arrays
+    occ_flat = occ.reshape(-1)
+
+    def free_at(rc):  # rc (B, ..., 2) -> (B, ...) bool
+        inside = grid.in_bounds(rc, (h, wd))
+        rcc = jnp.clip(rc, 0, hi)
+        idx = base.reshape((b,) + (1,) * (rc.ndim - 2)) + rcc[..., 0] * wd + rcc[..., 1]
+        return inside & ~occ_flat[idx]
+
+    valid = free_at(start[:, None])[:, 0] & free_at(goal[:, None])[:, 0] & (w >= 0.0) & (w <= 1.0)
+    start = jnp.clip(start, 0, hi)
+    goal = jnp.clip(goal, 0, hi)
+    hmap = jax.vmap(lambda gl: grid.heuristic_map(gl, (h, wd), heuristic))(goal)  # (B, H, W)
+    h_flat = hmap.reshape(-1)
+    s_flat = start[:, 0] * wd + start[:, 1]
+    g_flat = goal[:, 0] * wd + goal[:, 1]
+    move_cost = jnp.asarray(grid.MOVE_COST)
+    offs = jnp.asarray(grid.OFFSETS)
+    # legal moves of every cell packed into one uint8 (bit k = move OFFSETS[k]): one gather
+    # per expansion instead of 24 occupancy look-ups
+    legal = jax.vmap(lambda o: grid.move_mask(o, diagonal))(occ)  # (B, 8, H, W)
+    bits = jnp.left_shift(jnp.uint8(1), jnp.arange(8, dtype=jnp.uint8))
+    moves = jnp.sum(jnp.where(legal, bits[None, :, None, None], jnp.uint8(0)), axis=1, dtype=jnp.uint8)
+    moves = moves.reshape(-1)
+    s_glob = base + s_flat
+
+    key0 = jnp.full((b * n,), _INF).at[s_glob].set(grid.weighted_key(w, jnp.float32(0.0), h_flat[s_glob]))
+    rk, rh, rc = _row_best(key0.reshape(b, h, wd), hmap)
+    state = _State(
+        g=jnp.full((b * n,), _INF).at[s_glob].set(0.0),
+        parent=jnp.full((b * n,), -1, jnp.int32),
+        key=key0,
+        row_key=rk,
+        row_h=rh,
+        row_col=rc,
+        expanded=jnp.zeros((b,), jnp.int32),
+        generated=jnp.ones((b,), jnp.int32),
+        steps=jnp.zeros((b,), jnp.int32),
+        done=~valid,
+        found=jnp.zeros((b,), bool),
+    )
+
+    def cond(s: _State):
+        return jnp.any(~s.done & (s.steps < cap))
+
+    def body(s: _State) -> _State:
+        active = ~s.done & (s.steps < cap)
+        kmin = jnp.min(s.row_key, axis=-1)
+        m = s.row_key == kmin[:, None]
+        hmin = jnp.min(jnp.where(m, s.row_h, _INF), axis=-1)
+        iota_h = lax.broadcasted_iota(jnp.int32, (b, h), 1)
+        r = jnp.min(jnp.where(m & (s.row_h == hmin[:, None]), iota_h, h - 1), axis=-1)
+        empty = kmin == _INF
+        pop = active & ~empty
+        c = jnp.take_along_axis(s.row_col, r[:, None], axis=-1)[:, 0]
+        cur_flat = r * wd + c
+        cur_glob = base + cur_flat
+        is_goal = pop & (cur_flat == g_flat)
+
+        cur = jnp.stack([r, c], axis=-1)  # (B, 2)
+        nbr = cur[:, None, :] + offs[None]  # (B, 8, 2)
+        ok = (moves[cur_glob][:, None] & bits[None]) != 0  # (B, 8)
+        nbr = jnp.clip(nbr, 0, hi)
+        nbr_glob = base[:, None] + nbr[..., 0] * wd + nbr[..., 1]  # (B, 8)
+        g_new = s.g[cur_glob][:, None] + move_cost[None]
+        expand = pop & ~is_goal
+        g_nbr = s.g[nbr_glob]
+        closed_nbr = (g_nbr < _INF) & (s.key[nbr_glob] == _INF)
+        better = ok & expand[:, None] & ~closed_nbr & (g_new < g_nbr)
+        newly = better & (g_nbr == _INF)
+        # invalid / not-improving moves scatter out of range and are dropped (their clipped
+        # cells may coincide with a real neighbour); the popped node's key becomes inf in the
+        # same scatter (it is never one of its own legal neighbours)
+        tgt = jnp.where(better, nbr_glob, oob)
+        g = s.g.at[tgt.reshape(-1)].set(g_new.reshape(-1), mode="drop")
+        parent = s.parent.at[tgt.reshape(-1)].set(
+            jnp.broadcast_to(cur_flat[:, None], (b, 8)).reshape(-1), mode="drop"
+        )
+        new_key = grid.weighted_key(w[:, None], g_new, h_flat[nbr_glob])
+        ktgt = jnp.concatenate([jnp.where(pop, cur_glob, oob)[:, None], tgt], axis=1).reshape(-1)
+        kval = jnp.concatenate([jnp.full((b, 1), _INF), new_key], axis=1).reshape(-1)
+        key = s.key.at[ktgt].set(kval, mode="drop")
+
+        # Row minima. Keys only decrease, except the popped node's, which leaves row r: rows
+        # r - 1 and r + 1 merge their old best with their <= 3 improved neighbours (O(1));
+        # only row r is re-reduced in full (O(W)).
+        cand_k = jnp.where(better, new_key, _INF)  # (B, 8)
+        cand_h = h_flat[nbr_glob]
+        cand_c = nbr[..., 1]
+        tg, vk, vh, vc = [], [], [], []
+        for dr, ks in ((-1, _UP), (1, _DOWN)):
+            rr = r + dr
+            inside = (rr >= 0) & (rr < h) & pop
+            rrc = jnp.clip(rr, 0, h - 1)[:, None]
+            ok_k = jnp.take_along_axis(s.row_key, rrc, axis=1)
+            ok_h = jnp.take_along_axis(s.row_h, rrc, axis=1)
+            ok_c = jnp.take_along_axis(s.row_col, rrc, axis=1)
+            mk, mh, mc = _lex_min(
+                jnp.concatenate([ok_k, cand_k[:, ks]], axis=1),
+                jnp.concatenate([ok_h, cand_h[:, ks]], axis=1),
+                jnp.concatenate([ok_c, cand_c[:, ks]], axis=1),
+            )
+            tg.append(jnp.where(inside, lane * h + rrc[:, 0], b * h))
+            vk.append(mk)
+            vh.append(mh)
+            vc.append(mc)
+        grow = lane * h + r
+        rk, rh, rc = _row_best(key.reshape(b * h, wd)[grow], hmap.reshape(b * h, wd)[grow])
+        # inactive lanes would rewrite their own (unchanged) rows: drop them instead
+        tg.append(jnp.where(pop, grow, b * h))
+        vk.append(rk)
+        vh.append(rh)
+        vc.append(rc)
+        gtgt = jnp.concatenate(tg)
+        return _State(
+            g=g,
+            parent=parent,
+            key=key,
+            row_key=s.row_key.reshape(-1).at[gtgt].set(jnp.concatenate(vk), mode="drop").reshape(b, h),
+            row_h=s.row_h.reshape(-1).at[gtgt].set(jnp.concatenate(vh), mode="drop").reshape(b, h),
+            row_col=s.row_col.reshape(-1).at[gtgt].set(jnp.concatenate(vc), mode="drop").reshape(b, h),
+            expanded=s.expanded + pop.astype(jnp.int32),
+            generated=s.generated + jnp.sum(newly, axis=-1).astype(jnp.int32),
+            steps=s.steps + active.astype(jnp.int32),
+            done=s.done | (active & (empty | is_goal)),
+            found=s.found | is_goal,
+        )
+
+    s = lax.while_loop(cond, body, state)
+    found = s.found
+    path, path_len, overflow = _extract_paths(s.parent, s_flat, g_flat, found, n, wd, pcap)
+    status = jnp.where(
+        ~valid,
+        Status.INVALID_INPUT,
+        jnp.where(
+            found,
+            jnp.where(overflow, Status.PATH_OVERFLOW, Status.OK),
+            jnp.where(s.done, Status.NO_PATH, Status.OUT_OF_STEPS),
+        ),
+    ).astype(jnp.int32)
+    return AStarResult(
+        found=found,
+        status=status,
+        cost=jnp.where(found, s.g[base + g_flat], _INF),
+        path=path,
+        path_len=path_len,
+        expanded=s.expanded,
+        generated=jnp.where(valid, s.generated, 0),
+        steps=s.steps,
+        closed=((s.g < _INF) & (s.key == _INF)).reshape(b, h, wd) & valid[:, None, None],
+        opened=(s.g < _INF).reshape(b, h, wd) & valid[:, None, None],
+    )
+
+
+def _extract_paths(parent, s_flat, g_flat, found, n: int, width: int, max_path: int):
+    """Batched :func:`extract_path` on flat ``(B * N,)`` parents (scalar loop condition)."""
+    b = s_flat.shape[0]
+    base = jnp.arange(b, dtype=jnp.int32) * n
+
+    def cond(c):
+        node, i, rev = c
+        return jnp.any((node >= 0) & (i < max_path))
+
+    def body(c):
+        node, i, rev = c
+        live = (node >= 0) & (i < max_path)
+        rev = rev.at[jnp.where(live, jnp.arange(b) * max_path + i, b * max_path)].set(node, mode="drop")
+        nxt = jnp.where(node == s_flat, -1, parent[base + jnp.maximum(node, 0)])
+        return jnp.where(live, nxt, node), i + live.astype(jnp.int32), rev
+
+    rev0 = jnp.full((b * max_path,), -1, jnp.int32)
+    node0 = jnp.where(found, g_flat, -1).astype(jnp.int32)
+    node, n_cells, rev = lax.while_loop(cond, body, (node0, jnp.zeros((b,), jnp.int32), rev0))
+    rev = rev.reshape(b, max_path)
+    overflow = node >= 0
+    j = jnp.arange(max_path)[None]
+    idx = jnp.clip(n_cells[:, None] - 1 - j, 0, max_path - 1)
+    flat = jnp.where(j < n_cells[:, None], jnp.take_along_axis(rev, idx, axis=1), -1)
+    path = jnp.where(flat[..., None] >= 0, grid.from_flat(jnp.maximum(flat, 0), width), -1)
+    return path.astype(jnp.int32), n_cells.astype(jnp.int32), overflow
+
+
+@functools.cache
+def _batched_fn(heuristic, diagonal, max_expansions, max_path):
+    """``f(occ[B,H,W], start[B,2], goal[B,2], w[B]) -> AStarResult`` with a batch axis, as a
+    ``custom_vmap`` function: a further ``vmap`` folds its axis into the batch axis instead of
+    batching the ``while_loop`` (which would add a whole-state select per step)."""
+    kw = dict(heuristic=heuristic, diagonal=diagonal, max_expansions=max_expansions, max_path=max_path)
+
+    @custom_vmap
+    def f(occ, start, goal, w):
+        return _search_batched_impl(occ, start, goal, w, **kw)
+
+    @f.def_vmap
+    def _rule(axis_size, in_batched, occ, start, goal, w):
+        args = [
+            a if bat else jnp.broadcast_to(a, (axis_size,) + a.shape)
+            for a, bat in zip((occ, start, goal, w), in_batched)
+        ]
+        inner = args[0].shape[1]
+        flat = [a.reshape((axis_size * inner,) + a.shape[2:]) for a in args]
+        out = f(*flat)
+        out = jax.tree.map(lambda x: x.reshape((axis_size, inner) + x.shape[1:]), out)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return f
+
+
+@functools.cache
+def _single_fn(heuristic, diagonal, max_expansions, max_path):
+    """One-map search as a ``custom_vmap`` function whose batching rule calls the batched
+    search (see :func:`_batched_fn`)."""
+    fb = _batched_fn(heuristic, diagonal, max_expansions, max_path)
+
+    @custom_vmap
+    def f(occ, start, goal, w):
+        out = fb(occ[None], start[None], goal[None], w[None])
+        return jax.tree.map(lambda x: x[0], out)
+
+    @f.def_vmap
+    def _rule(axis_size, in_batched, occ, start, goal, w):
+        args = [
+            a if bat else jnp.broadcast_to(a, (axis_size,) + a.shape)
+            for a, bat in zip((occ, start, goal, w), in_batched)
+        ]
+        out = fb(*args)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return f
 
 
 def search_core(
@@ -102,125 +397,40 @@ def search_core(
 
     Invalid inputs (start / goal outside the map or on an obstacle, ``w`` outside [0, 1] or
     NaN) give ``status = INVALID_INPUT`` and no search, so this is safe inside ``vmap``.
+    Under ``vmap`` (nested too) it runs :func:`search_batched` on the flattened batch.
     """
-    global TRACE_COUNT
-    TRACE_COUNT += 1
     occ = jnp.asarray(occ, bool)
-    h, wd = occ.shape
-    n = h * wd
-    cap = n if max_expansions is None else int(max_expansions)
-    pcap = default_max_path(occ.shape) if max_path is None else int(max_path)
-    start = jnp.asarray(start, jnp.int32)
-    goal = jnp.asarray(goal, jnp.int32)
-    w = jnp.asarray(w, jnp.float32)
-
-    def cell_ok(c):
-        cc = jnp.clip(c, 0, jnp.array([h - 1, wd - 1]))
-        return grid.in_bounds(c, (h, wd)) & ~occ[cc[0], cc[1]]
-
-    valid = cell_ok(start) & cell_ok(goal) & (w >= 0.0) & (w <= 1.0)
-    start = jnp.clip(start, 0, jnp.array([h - 1, wd - 1]))
-    goal = jnp.clip(goal, 0, jnp.array([h - 1, wd - 1]))
-    hmap = grid.heuristic_map(goal, (h, wd), heuristic)
-    s_flat = grid.to_flat(start, wd)
-    g_flat = grid.to_flat(goal, wd)
-    move_cost = jnp.asarray(grid.MOVE_COST)
-
-    key0 = (
-        jnp.full((h, wd), _INF)
-        .at[start[0], start[1]]
-        .set(grid.weighted_key(w, jnp.float32(0.0), hmap[start[0], start[1]]))
+    f = _single_fn(
+        heuristic,
+        diagonal,
+        None if max_expansions is None else int(max_expansions),
+        None if max_path is None else int(max_path),
     )
-    rk, rh, rc = _row_best(key0, hmap)
-    state = _State(
-        g=jnp.full((n,), _INF).at[s_flat].set(0.0),
-        parent=jnp.full((n,), -1, jnp.int32),
-        key=key0,
-        closed=jnp.zeros((h, wd), bool),
-        seen=jnp.zeros((h, wd), bool).at[start[0], start[1]].set(True),
-        row_key=rk,
-        row_h=rh,
-        row_col=rc,
-        expanded=jnp.int32(0),
-        generated=jnp.int32(1),
-        steps=jnp.int32(0),
-        done=~valid,
-        found=jnp.bool_(False),
+    return f(occ, jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32), jnp.asarray(w, jnp.float32))
+
+
+def search_batched(
+    occ: Bool[Array, "B H W"],
+    start: Int[Array, "B 2"],
+    goal: Int[Array, "B 2"],
+    w: Float[Array, "B"],
+    *,
+    heuristic: str = "euclidean",
+    diagonal: str = "no_corner_cutting",
+    max_expansions: int | None = None,
+    max_path: int | None = None,
+) -> AStarResult:
+    """:func:`search_core` on an explicit leading batch axis (every field gets it)."""
+    f = _batched_fn(
+        heuristic,
+        diagonal,
+        None if max_expansions is None else int(max_expansions),
+        None if max_path is None else int(max_path),
     )
-
-    def cond(s: _State):
-        return ~s.done & (s.steps < cap)
-
-    def body(s: _State) -> _State:
-        kmin = jnp.min(s.row_key)
-        m = s.row_key == kmin
-        hmin = jnp.min(jnp.where(m, s.row_h, _INF))
-        r = jnp.argmax(m & (s.row_h == hmin)).astype(jnp.int32)
-        empty = kmin == _INF
-        c = s.row_col[r]
-        cur = jnp.stack([r, c])
-        cur_flat = r * wd + c
-        is_goal = ~empty & (cur_flat == g_flat)
-
-        closed = s.closed.at[r, c].set(s.closed[r, c] | ~empty)
-        key = s.key.at[r, c].set(jnp.where(empty, s.key[r, c], _INF))
-
-        nbr, ok = grid.neighbour_moves(occ, cur, diagonal)
-        nbr_flat = grid.to_flat(nbr, wd)
-        g_new = s.g[cur_flat] + move_cost
-        better = ok & ~closed[nbr[:, 0], nbr[:, 1]] & (g_new < s.g[nbr_flat]) & ~empty & ~is_goal
-        # invalid / not-improving moves scatter out of range and are dropped (their clipped
-        # cells may coincide with a real neighbour)
-        tgt = jnp.where(better, nbr_flat, n)
-        g = s.g.at[tgt].set(g_new, mode="drop")
-        parent = s.parent.at[tgt].set(cur_flat, mode="drop")
-        new_key = grid.weighted_key(w, g_new, hmap[nbr[:, 0], nbr[:, 1]])
-        key = key.reshape(-1).at[tgt].set(new_key, mode="drop").reshape(h, wd)
-        newly = better & ~s.seen[nbr[:, 0], nbr[:, 1]]
-        seen = s.seen.reshape(-1).at[tgt].set(True, mode="drop").reshape(h, wd)
-
-        rows = jnp.clip(r + jnp.array([-1, 0, 1], jnp.int32), 0, h - 1)
-        rk, rh, rc = _row_best(key[rows], hmap[rows])
-        return _State(
-            g=g,
-            parent=parent,
-            key=key,
-            closed=closed,
-            seen=seen,
-            row_key=s.row_key.at[rows].set(rk),
-            row_h=s.row_h.at[rows].set(rh),
-            row_col=s.row_col.at[rows].set(rc),
-            expanded=s.expanded + (~empty).astype(jnp.int32),
-            generated=s.generated + jnp.sum(newly).astype(jnp.int32),
-            steps=s.steps + 1,
-            done=empty | is_goal,
-            found=is_goal,
-        )
-
-    s = lax.while_loop(cond, body, state)
-    found = s.found
-    path, path_len, overflow = extract_path(s.parent, s_flat, g_flat, found, wd, pcap)
-    status = jnp.where(
-        ~valid,
-        Status.INVALID_INPUT,
-        jnp.where(
-            found,
-            jnp.where(overflow, Status.PATH_OVERFLOW, Status.OK),
-            jnp.where(s.done, Status.NO_PATH, Status.OUT_OF_STEPS),
-        ),
-    ).astype(jnp.int32)
-    return AStarResult(
-        found=found,
-        status=status,
-        cost=jnp.where(found, s.g[g_flat], _INF),
-        path=path,
-        path_len=path_len,
-        expanded=s.expanded,
-        generated=jnp.where(valid, s.generated, 0),
-        steps=s.steps,
-        closed=s.closed,
-        opened=s.seen & valid,
-    )
+    occ = jnp.asarray(occ, bool)
+    b = occ.shape[0]
+    w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (b,))
+    return f(occ, jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32), w)
 
 
 def default_max_path(shape: tuple[int, int]) -> int:
@@ -321,4 +531,4 @@ def astar(
     return _search_jit(jnp.asarray(occ_np), jnp.asarray(s), jnp.asarray(g), jnp.float32(wv), **kw)
 
 
-__all__ = ["AStarResult", "astar", "default_max_path", "extract_path", "search_core"]
+__all__ = ["AStarResult", "astar", "default_max_path", "extract_path", "search_batched", "search_core"]

@@ -1,0 +1,297 @@
+"""Batch driver: many queries through one compiled search, with stragglers kept in check.
+
+A ``vmap``-ped search loop runs until its slowest lane finishes, so the driver arranges the
+work before searching:
+
+1. **Screening.** A query whose goal is unreachable is answered ``NO_PATH`` without a
+   search (otherwise A* closes the start's whole component: the worst straggler). Default
+   ``"local"``: a fixed number of flood sweeps from both ends (:func:`enclosed`) proves
+   unreachability whenever the start's or the goal's component is small (the usual case on
+   random maps: a goal walled into a pocket); ``"labels"``: exact component labels
+   (:func:`jaxplan.grid.component_labels`), measured slower than the search itself on
+   4096 maps of 20 x 20 (2.5 s vs about 1 s), because its loop runs to the slowest map.
+   Queries with a start / goal off the map or on an obstacle are ``INVALID_INPUT``.
+2. **Grouping.** The remaining queries are sorted by a difficulty estimate (the octile
+   distance from start to goal, a lower bound on the path and a good proxy for the number
+   of expansions) and cut into chunks of ``chunk`` queries, so lanes of one chunk finish at
+   about the same step.
+3. **Chunking.** Every chunk has the same static shape (the last one is padded by repeating
+   its last query), so one compilation serves all; results go back to the input order.
+
+``BatchResult.useful_fraction`` is the fraction of loop-step slots (lane x step of every
+chunk, padding lanes included) in which a lane did useful work.
+The search itself is :func:`jaxplan.search.astar.search_batched` (``mode="exact"``),
+:func:`jaxplan.search.wavefront.band_astar` (``"band"``) or
+:func:`jaxplan.search.wavefront.bellman_ford` (``"bf"``).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import grid
+from jaxplan.search.astar import default_max_path, search_batched
+from jaxplan.search.wavefront import band_astar, bellman_ford
+from jaxplan.status import Status
+
+MODES = ("exact", "band", "bf")
+
+
+class BatchResult(NamedTuple):
+    """Results of :func:`plan_batch`, NumPy arrays in the input order (Q queries)."""
+
+    found: np.ndarray  # (Q,), bool
+    status: np.ndarray  # (Q,), int32 jaxplan.Status codes
+    cost: np.ndarray  # (Q,), float32, inf if not found
+    path: np.ndarray  # (Q, max_path, 2), int32, -1 padded
+    path_len: np.ndarray  # (Q,), int32
+    expanded: np.ndarray  # (Q,), int32 (0 for screened queries; -1 in mode "bf")
+    generated: np.ndarray  # (Q,), int32 (0 for screened queries; -1 in mode "bf")
+    steps: np.ndarray  # (Q,), int32 loop iterations (0 for screened queries)
+    useful_fraction: float  # useful lane-steps / all lane-step slots of the searched chunks
+    n_chunks: int  # compiled-search calls
+    n_screened: int  # queries answered without a search (NO_PATH or INVALID_INPUT)
+
+
+@functools.cache
+def _labels_fn(diagonal: str):
+    return jax.jit(jax.vmap(lambda o: grid.component_labels(o, diagonal)))
+
+
+@functools.cache
+def _search_fn(mode: str, shared: bool, heuristic: str, diagonal: str, cap, max_path: int):
+    """Jitted search over a chunk; ``occ`` is ``(H, W)`` if ``shared`` else ``(B, H, W)``."""
+    if mode == "exact":
+
+        def one(o, s, g, w, d):
+            b = s.shape[0]
+            o = jnp.broadcast_to(o, (b,) + o.shape[-2:])
+            r = search_batched(
+                o, s, g, w, heuristic=heuristic, diagonal=diagonal, max_expansions=cap, max_path=max_path
+            )
+            return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
+
+    elif mode == "band":
+
+        def one(o, s, g, w, d):
+            f = jax.vmap(
+                lambda o1, s1, g1, w1: band_astar(
+                    o1,
+                    s1,
+                    g1,
+                    w1,
+                    d,
+                    heuristic=heuristic,
+                    diagonal=diagonal,
+                    max_steps=cap,
+                    max_path=max_path,
+                ),
+                in_axes=(None if shared else 0, 0, 0, 0),
+            )
+            r = f(o, s, g, w)
+            return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
+
+    elif mode == "bf":
+
+        def one(o, s, g, w, d):
+            f = jax.vmap(
+                lambda o1, s1, g1: bellman_ford(
+                    o1, s1, g1, diagonal=diagonal, max_iters=cap, max_path=max_path
+                ),
+                in_axes=(None if shared else 0, 0, 0),
+            )
+            r = f(o, s, g)
+            neg = jnp.full_like(r.steps, -1)
+            return r.found, r.status, r.cost, r.path, r.path_len, neg, neg, r.steps
+
+    else:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    return jax.jit(one)
+
+
+def difficulty(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Octile distance start -> goal, ``(Q,)`` float64: the grouping key."""
+    d = np.abs(np.asarray(starts, np.float64) - np.asarray(goals, np.float64))
+    return d.max(-1) + (np.sqrt(2.0) - 1.0) * d.min(-1)
+
+
+def enclosed(occ, start, goal, diagonal: str = "no_corner_cutting", sweeps: int = 16):
+    """Whether ``goal`` is provably unreachable from ``start`` after ``sweeps`` (static) flood
+    sweeps from both ends: a flood that stopped growing is a whole component, so if the
+    start's or the goal's component is complete and lacks the other end, there is no path.
+    ``False`` means "not proven" (both components are larger than the sweeps reach).
+    Fixed cost ``O(sweeps * 8 * H * W)`` bit operations, no straggling under ``vmap``."""
+    occ = jnp.asarray(occ, bool)
+    h, w = occ.shape
+    legal = grid.move_mask(occ, diagonal)
+    rows = jnp.arange(h)[:, None]
+    cols = jnp.arange(w)[None, :]
+    a0 = (rows == start[0]) & (cols == start[1])
+    b0 = (rows == goal[0]) & (cols == goal[1])
+    src = [grid.shift(legal[k], -dr, -dc, fill=False) for k, (dr, dc) in enumerate(grid.OFFSETS.tolist())]
+
+    def grow(m):
+        out = m
+        for k, (dr, dc) in enumerate(grid.OFFSETS.tolist()):
+            out = out | (grid.shift(m, -dr, -dc, fill=False) & src[k])
+        return out
+
+    def body(_, c):
+        a, b, da, db = c
+        na, nb = grow(a), grow(b)
+        return na, nb, jnp.any(na != a), jnp.any(nb != b)
+
+    a, b, ga, gb = jax.lax.fori_loop(0, sweeps, body, (a0, b0, True, True))
+    return (~ga & ~jnp.any(a & b0)) | (~gb & ~jnp.any(b & a0))
+
+
+@functools.cache
+def _enclosed_fn(diagonal: str, shared: bool, sweeps: int):
+    f = jax.vmap(lambda o, s, g: enclosed(o, s, g, diagonal, sweeps), in_axes=(None if shared else 0, 0, 0))
+    return jax.jit(f)
+
+
+def screen(
+    occ: np.ndarray,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    diagonal: str = "no_corner_cutting",
+    method: str = "local",
+    sweeps: int = 16,
+):
+    """``(valid, reachable)`` bool ``(Q,)`` arrays; ``occ`` is ``(H, W)`` or ``(Q, H, W)``.
+
+    ``method="labels"``: exact, by component labels (:func:`jaxplan.grid.component_labels`;
+    its loop runs until the slowest map's labels settle, which on 4096 small maps costs more
+    than the search). ``method="local"`` (default): :func:`enclosed` with ``sweeps`` flood
+    sweeps; ``reachable`` is then "not proven unreachable" (a pair of large, separate
+    components still goes to the search, which reports ``NO_PATH``)."""
+    occ = np.asarray(occ, bool)
+    shared = occ.ndim == 2
+    q = len(starts)
+    h, w = occ.shape[-2:]
+    s = np.asarray(starts, np.int64)
+    g = np.asarray(goals, np.int64)
+
+    def inside(c):
+        return (c[:, 0] >= 0) & (c[:, 0] < h) & (c[:, 1] >= 0) & (c[:, 1] < w)
+
+    ok = inside(s) & inside(g)
+    sc, gc = np.clip(s, 0, [h - 1, w - 1]), np.clip(g, 0, [h - 1, w - 1])
+    lane = np.zeros(q, np.int64) if shared else np.arange(q)
+    maps = occ[None] if shared else occ
+    ok &= ~maps[lane, sc[:, 0], sc[:, 1]] & ~maps[lane, gc[:, 0], gc[:, 1]]
+    if method == "labels":
+        labels = np.asarray(_labels_fn(diagonal)(jnp.asarray(maps)))
+        reach = ok & (labels[lane, sc[:, 0], sc[:, 1]] == labels[lane, gc[:, 0], gc[:, 1]])
+    elif method == "local":
+        enc = _enclosed_fn(diagonal, shared, int(sweeps))(jnp.asarray(occ), jnp.asarray(sc), jnp.asarray(gc))
+        reach = ok & ~np.asarray(enc)
+    else:
+        raise ValueError(f"method must be 'local' or 'labels', got {method!r}")
+    return ok, reach
+
+
+def plan_batch(
+    occ,
+    starts,
+    goals,
+    *,
+    w=0.5,
+    mode: str = "exact",
+    delta: float = 1.0,
+    heuristic: str = "euclidean",
+    diagonal: str = "no_corner_cutting",
+    chunk: int = 1024,
+    group: bool = True,
+    screen_unreachable: bool = True,
+    screen_method: str = "local",
+    max_steps: int | None = None,
+    max_path: int | None = None,
+) -> BatchResult:
+    """Plan ``Q`` queries: screen, group by difficulty, search in fixed-size chunks.
+
+    Args:
+      occ: ``bool[H, W]`` (one map shared by all queries) or ``bool[Q, H, W]``.
+      starts, goals: ``int[Q, 2]`` ``(row, col)``.
+      w: scalar or ``(Q,)`` weights (ignored by ``"bf"``). delta: band width (``"band"``).
+      mode: ``"exact"``, ``"band"`` or ``"bf"``. chunk: queries per compiled call (static).
+      group: sort by difficulty before chunking. screen_unreachable: screen unreachable goals
+        first; screen_method: ``"local"`` (capped flood, default) or ``"labels"`` (see :func:`screen`).
+      max_steps: static loop cap (expansions / steps / sweeps). max_path: path buffer.
+
+    Example:
+      >>> import numpy as np
+      >>> occ = np.zeros((6, 6), bool); occ[:, 3] = True  # a wall: right half unreachable
+      >>> res = plan_batch(occ, [[0, 0], [0, 0]], [[5, 2], [0, 5]], chunk=2)
+      >>> [int(s) for s in res.status], res.n_screened
+      ([0, 1], 1)
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
+    grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
+    occ = np.asarray(occ, bool)
+    starts = np.asarray(starts, np.int32).reshape(-1, 2)
+    goals = np.asarray(goals, np.int32).reshape(-1, 2)
+    q = len(starts)
+    shared = occ.ndim == 2
+    h, wd = occ.shape[-2:]
+    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
+    wq = np.broadcast_to(np.asarray(w, np.float32), (q,)).copy()
+
+    if screen_unreachable:
+        valid, reach = screen(occ, starts, goals, diagonal, method=screen_method)
+    else:
+        valid = np.ones(q, bool)
+        reach = np.ones(q, bool)
+    valid &= (wq >= 0) & (wq <= 1)
+    todo = np.flatnonzero(valid & reach)
+    if group:
+        todo = todo[np.argsort(difficulty(starts[todo], goals[todo]), kind="stable")]
+
+    out = dict(
+        found=np.zeros(q, bool),
+        status=np.where(valid, Status.NO_PATH, Status.INVALID_INPUT).astype(np.int32),
+        cost=np.full(q, np.inf, np.float32),
+        path=np.full((q, pcap, 2), -1, np.int32),
+        path_len=np.zeros(q, np.int32),
+        expanded=np.zeros(q, np.int32),
+        generated=np.zeros(q, np.int32),
+        steps=np.zeros(q, np.int32),
+    )
+    names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
+    b = max(1, min(int(chunk), len(todo))) if len(todo) else 0
+    useful = slots = 0
+    n_chunks = 0
+    if b:
+        fn = _search_fn(mode, shared, heuristic, diagonal, max_steps, pcap)
+        occ_dev = jnp.asarray(occ) if shared else None
+        for lo in range(0, len(todo), b):
+            idx = todo[lo : lo + b]
+            pad = np.concatenate([idx, np.full(b - len(idx), idx[-1])])
+            o = occ_dev if shared else jnp.asarray(occ[pad])
+            res = fn(
+                o, jnp.asarray(starts[pad]), jnp.asarray(goals[pad]), jnp.asarray(wq[pad]), jnp.float32(delta)
+            )
+            res = [np.asarray(x) for x in res]
+            for name, val in zip(names, res):
+                out[name][idx] = val[: len(idx)]
+            st = res[-1]
+            useful += int(st[: len(idx)].sum())
+            slots += int(st.max()) * b
+            n_chunks += 1
+    return BatchResult(
+        **out,
+        useful_fraction=(useful / slots) if slots else 1.0,
+        n_chunks=n_chunks,
+        n_screened=int(q - (valid & reach).sum()),
+    )
+
+
+__all__ = ["MODES", "BatchResult", "difficulty", "plan_batch", "screen"]

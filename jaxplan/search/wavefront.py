@@ -1,0 +1,329 @@
+"""Wavefront search: Band A* (many expansions per step) and a goal-bounded Bellman-Ford.
+
+Both are written for one map as whole-grid stencils (``jit(vmap(...))`` at the caller). They
+trade the exact expansion order of :mod:`jaxplan.search.astar` for parallelism: one loop
+step touches every cell with a handful of shifted array operations (O(8 H W) vector work,
+no gathers or scatters, nothing data-dependent), and the number of *steps* is what drops.
+
+**Band A*** (:func:`band_astar`). Keys are the paper's eq. (8), ``f = w g + (1 - w) h``.
+Each step expands *every* open node (the goal excepted) whose key is within ``delta`` of
+the smallest open key, relaxing all their moves at once (a min-plus stencil over the 8
+moves); a node whose ``g`` strictly improves is (re)opened, closed ones included, so this
+is weighted A* with reopening. ``delta = 0`` expands exact ties together. The search stops
+when the goal's key ``w g(goal)`` is no larger than every other open key (or the open list
+is empty). Guarantee, for an admissible heuristic (``euclidean``, ``octile``,
+``chebyshev``; ``manhattan`` is *not* admissible with sqrt(2) diagonals): some open node
+``n`` on an optimal path always has its optimal ``g``, and ``f(n) <= max(w, 1 - w) C*``, so at
+termination ``g(goal) <= C*`` when ``w >= 0.5`` (optimal, for every ``delta``) and
+``g(goal) <= eps C*`` with ``eps = (1 - w) / w`` below it (``w = 0`` stops as soon as the goal
+is generated: no bound). Counts: ``steps`` loop iterations, ``expanded`` node expansions
+summed over steps (reexpansions counted again), ``generated`` distinct nodes ever opened.
+
+**Bellman-Ford** (:func:`bellman_ford`). A synchronous min-plus relaxation of the cost-to-go
+field ``d`` from the goal (moves are symmetric, so ``d`` is also the cost from each cell *to*
+the goal). Goal-bounded: a cell is relaxed only while ``d + h_start < d(start)`` (``h_start``
+the octile distance to the start, admissible), and the loop stops when every cell that
+changed in the last sweep has ``d + h_start >= d(start)``: values propagated from a change
+only grow, so ``d(start)`` is then final and exact (the optimum, up to float32 rounding of
+the sums). With ``bounded=False`` it runs until nothing changes and returns the full exact
+cost-to-go field. The path is read by descending the field from the start.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan import grid
+from jaxplan.search.astar import default_max_path, extract_path
+from jaxplan.status import Status
+
+_INF = jnp.float32(jnp.inf)
+
+
+class BandResult(NamedTuple):
+    """Result of :func:`band_astar` (add a leading batch axis under ``vmap``)."""
+
+    found: Bool[Array, ""]  # (), bool: a path to the goal was found
+    status: Int[Array, ""]  # (), int32: a jaxplan.Status code
+    cost: Float[Array, ""]  # (), float32: path cost, inf if not found
+    path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) start -> goal, -1 padded
+    path_len: Int[Array, ""]  # (), int32: valid rows of `path` (0 if not found)
+    expanded: Int[Array, ""]  # (), int32: expansions summed over steps (re-expansions too)
+    generated: Int[Array, ""]  # (), int32: distinct nodes ever opened (start included)
+    steps: Int[Array, ""]  # (), int32: loop iterations (parallel expansion rounds)
+    g: Float[Array, "H W"]  # (H, W), float32: final g values (inf where never reached)
+
+
+class BFResult(NamedTuple):
+    """Result of :func:`bellman_ford` (add a leading batch axis under ``vmap``)."""
+
+    found: Bool[Array, ""]  # (), bool: the goal is reachable from the start
+    status: Int[Array, ""]  # (), int32: a jaxplan.Status code
+    cost: Float[Array, ""]  # (), float32: optimal cost start -> goal, inf if unreachable
+    path: Int[Array, "P 2"]  # (max_path, 2), int32: an optimal path start -> goal, -1 padded
+    path_len: Int[Array, ""]  # (), int32: valid rows of `path`
+    steps: Int[Array, ""]  # (), int32: relaxation sweeps
+    field: Float[Array, "H W"]  # (H, W), float32: cost-to-go to the goal (exact everywhere if
+    #   bounded=False; if bounded, exact where field + octile(start) <= cost, else an upper bound)
+
+
+def _pad_inf(a):
+    """Pad an ``(H, W)`` float array with one ring of inf (so shifted views are slices)."""
+    return jnp.pad(a, 1, constant_values=jnp.inf)
+
+
+def _legal_f32(occ, diagonal):
+    """Move legality as ``(8, H, W)`` bool (move k from cell (r, c) is legal)."""
+    return grid.move_mask(occ, diagonal)
+
+
+def _validate(occ, start, goal, w):
+    h, wd = occ.shape
+
+    def cell_ok(c):
+        cc = jnp.clip(c, 0, jnp.array([h - 1, wd - 1]))
+        return grid.in_bounds(c, (h, wd)) & ~occ[cc[0], cc[1]]
+
+    valid = cell_ok(start) & cell_ok(goal) & (w >= 0.0) & (w <= 1.0)
+    hi = jnp.array([h - 1, wd - 1])
+    return valid, jnp.clip(start, 0, hi), jnp.clip(goal, 0, hi)
+
+
+def band_astar(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    w: Float[Array, ""] | float = 0.5,
+    delta: Float[Array, ""] | float = 0.0,
+    *,
+    heuristic: str = "euclidean",
+    diagonal: str = "no_corner_cutting",
+    max_steps: int | None = None,
+    max_path: int | None = None,
+) -> BandResult:
+    """Band A* on one map (see the module docstring); ``w`` and ``delta`` may be traced.
+
+    Args:
+      occ: ``bool[H, W]``, True = obstacle. start, goal: ``(row, col)``.
+      w: weight of eq. (8) in [0, 1]. delta: band width (>= 0) above the minimum open key.
+      heuristic, diagonal: as :func:`jaxplan.astar` (static).
+      max_steps: static cap on steps (default ``4 * H * W``; ``OUT_OF_STEPS`` if hit).
+      max_path: static path buffer length (default :func:`default_max_path`).
+
+    Example:
+      >>> import jax.numpy as jnp
+      >>> occ = jnp.zeros((5, 5), bool).at[1:4, 2].set(True)
+      >>> res = band_astar(occ, jnp.array([2, 0]), jnp.array([2, 4]), 0.5, 1.0)
+      >>> int(res.status), round(float(res.cost), 4), int(res.path_len)
+      (0, 6.8284, 7)
+    """
+    occ = jnp.asarray(occ, bool)
+    h, wd = occ.shape
+    n = h * wd
+    cap = 4 * n if max_steps is None else int(max_steps)
+    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    w = jnp.asarray(w, jnp.float32)
+    delta = jnp.maximum(jnp.asarray(delta, jnp.float32), 0.0)
+    valid, start, goal = _validate(occ, start, goal, w)
+    hmap = grid.heuristic_map(goal, (h, wd), heuristic)
+    legal = _legal_f32(occ, diagonal)
+    flat = jnp.arange(n, dtype=jnp.int32).reshape(h, wd)
+    is_goal = flat == grid.to_flat(goal, wd)
+    s_flat = grid.to_flat(start, wd)
+    g_flat = grid.to_flat(goal, wd)
+    # incoming moves: cand_k[t] comes from source t - OFFSETS[k] through move k
+    src_ok = [grid.shift(legal[k], -dr, -dc, fill=False) for k, (dr, dc) in enumerate(grid.OFFSETS.tolist())]
+    src_idx = [flat - (dr * wd + dc) for dr, dc in grid.OFFSETS.tolist()]
+
+    g0 = jnp.full((h, wd), _INF).at[start[0], start[1]].set(0.0)
+    open0 = (flat == s_flat) & valid
+
+    def keys(g, opn):
+        return jnp.where(opn, grid.weighted_key(w, g, hmap), _INF)
+
+    def cond(c):
+        g, opn, parent, steps, exp, done = c
+        return ~done & (steps < cap)
+
+    def body(c):
+        g, opn, parent, steps, exp, done = c
+        k = keys(g, opn)
+        k_other = jnp.where(is_goal, _INF, k)
+        kmin = jnp.min(k_other)
+        goal_key = k[goal[0], goal[1]]  # inf unless the goal is open
+        stop = (goal_key <= kmin) | (kmin == _INF)
+        band = (k_other <= kmin + delta) & ~stop
+        gb = _pad_inf(jnp.where(band, g, _INF))  # one pad per step, then 8 slices
+        best = jnp.full((h, wd), _INF)
+        bpar = parent
+        for kk, (dr, dc) in enumerate(grid.OFFSETS.tolist()):
+            cand = gb[1 - dr : 1 - dr + h, 1 - dc : 1 - dc + wd] + grid.MOVE_COST[kk]
+            cand = jnp.where(src_ok[kk], cand, _INF)
+            take = cand < best
+            best = jnp.where(take, cand, best)
+            bpar = jnp.where(take, src_idx[kk], bpar)
+        better = best < g
+        g = jnp.where(better, best, g)
+        parent = jnp.where(better, bpar, parent)
+        opn = (opn & ~band) | better
+        return g, opn, parent, steps + (~stop).astype(jnp.int32), exp + jnp.sum(band, dtype=jnp.int32), stop
+
+    init = (g0, open0, jnp.full((h, wd), -1, jnp.int32), jnp.int32(0), jnp.int32(0), ~valid)
+    g, opn, parent, steps, exp, done = lax.while_loop(cond, body, init)
+    found = done & valid & (g[goal[0], goal[1]] < _INF)
+    path, path_len, overflow = extract_path(parent.reshape(-1), s_flat, g_flat, found, wd, pcap)
+    status = jnp.where(
+        ~valid,
+        Status.INVALID_INPUT,
+        jnp.where(
+            found,
+            jnp.where(overflow, Status.PATH_OVERFLOW, Status.OK),
+            jnp.where(done, Status.NO_PATH, Status.OUT_OF_STEPS),
+        ),
+    ).astype(jnp.int32)
+    return BandResult(
+        found=found,
+        status=status,
+        # parents of nodes reopened after the goal was reached may have improved since: the
+        # path read back is then cheaper than g(goal); report the returned path's own cost
+        cost=jnp.where(found, path_cost(path, path_len), _INF),
+        path=path,
+        path_len=path_len,
+        expanded=exp,
+        generated=jnp.where(valid, jnp.sum(g < _INF, dtype=jnp.int32), 0),
+        steps=steps,
+        g=g,
+    )
+
+
+def bellman_ford(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    *,
+    diagonal: str = "no_corner_cutting",
+    bounded: bool = True,
+    max_iters: int | None = None,
+    max_path: int | None = None,
+) -> BFResult:
+    """Exact optimal cost and cost-to-go field by min-plus sweeps (see the module docstring).
+
+    Args:
+      occ: ``bool[H, W]``, True = obstacle. start, goal: ``(row, col)``.
+      diagonal: move rule (static). bounded: stop once ``d(start)`` is final (static).
+      max_iters: static cap on sweeps (default ``H * W``, never hit: each sweep fixes at
+        least one more edge of every shortest path). max_path: path buffer length.
+
+    Example:
+      >>> import jax.numpy as jnp
+      >>> occ = jnp.zeros((5, 5), bool).at[1:4, 2].set(True)
+      >>> res = bellman_ford(occ, jnp.array([2, 0]), jnp.array([2, 4]), bounded=False)
+      >>> round(float(res.cost), 4), int(res.path_len), round(float(res.field[0, 0]), 4)
+      (6.8284, 7, 5.4142)
+    """
+    occ = jnp.asarray(occ, bool)
+    h, wd = occ.shape
+    n = h * wd
+    cap = n if max_iters is None else int(max_iters)
+    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    valid, start, goal = _validate(occ, start, goal, jnp.float32(0.5))
+    legal = _legal_f32(occ, diagonal)
+    h_start = grid.heuristic_map(start, (h, wd), "octile")
+    d0 = jnp.full((h, wd), _INF).at[goal[0], goal[1]].set(0.0)
+    d0 = jnp.where(valid, d0, _INF)
+
+    def live_of(d, changed):
+        """Cells whose value changed in the last sweep and can still improve d(start)."""
+        if bounded:
+            return changed & (d + h_start < d[start[0], start[1]])
+        return changed
+
+    def cond(c):
+        d, live, it = c
+        return jnp.any(live) & (it < cap)
+
+    def body(c):
+        d, live, it = c
+        src = _pad_inf(jnp.where(live, d, _INF))  # one pad, then 8 slices (1.65x vs 8 shifts)
+        best = d
+        for kk, (dr, dc) in enumerate(grid.OFFSETS.tolist()):
+            cand = src[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + wd] + grid.MOVE_COST[kk]
+            best = jnp.minimum(best, jnp.where(legal[kk], cand, _INF))
+        return best, live_of(best, best < d), it + 1
+
+    d, _, it = lax.while_loop(cond, body, (d0, live_of(d0, d0 < _INF), jnp.int32(0)))
+    cost = d[start[0], start[1]]
+    found = valid & (cost < _INF)
+    path, path_len, overflow = descend(d, legal, start, goal, found, pcap)
+    status = jnp.where(
+        ~valid,
+        Status.INVALID_INPUT,
+        jnp.where(found, jnp.where(overflow, Status.PATH_OVERFLOW, Status.OK), Status.NO_PATH),
+    ).astype(jnp.int32)
+    return BFResult(
+        found=found,
+        status=status,
+        cost=jnp.where(found, cost, _INF),
+        path=path,
+        path_len=path_len,
+        steps=it,
+        field=d,
+    )
+
+
+def descend(field, legal, start, goal, found, max_path: int):
+    """Path from ``start`` to ``goal`` down a cost-to-go ``field``: each step takes the legal
+    move minimising ``cost + field[next]`` (ties: first in :data:`jaxplan.grid.OFFSETS`).
+    Returns ``(path, path_len, overflow)`` like :func:`jaxplan.search.astar.extract_path`."""
+    h, wd = field.shape
+    offs = jnp.asarray(grid.OFFSETS)
+    mc = jnp.asarray(grid.MOVE_COST)
+    hi = jnp.array([h - 1, wd - 1])
+
+    def cond(c):
+        cell, i, buf, fin = c
+        return ~fin & (i < max_path)
+
+    def body(c):
+        cell, i, buf, fin = c
+        buf = buf.at[i].set(cell)
+        at_goal = jnp.all(cell == goal)
+        nb = jnp.clip(cell[None] + offs, 0, hi)
+        val = jnp.where(legal[:, cell[0], cell[1]], mc + field[nb[:, 0], nb[:, 1]], _INF)
+        nxt = nb[jnp.argmin(val)]
+        return nxt, i + 1, buf, at_goal
+
+    buf0 = jnp.full((max_path, 2), -1, jnp.int32)
+    cell, i, buf, fin = lax.while_loop(cond, body, (start, jnp.int32(0), buf0, ~found))
+    n_cells = jnp.where(found, i, 0)
+    overflow = found & ~fin
+    buf = jnp.where(found, buf, -1)
+    return buf, n_cells.astype(jnp.int32), overflow
+
+
+def path_cost(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> Float[Array, ""]:
+    """float32 sum of the move costs along a ``-1``-padded path (0 for one cell)."""
+    d = jnp.abs(jnp.diff(path, axis=0)).sum(-1)  # 1 straight, 2 diagonal
+    step = jnp.where(d == 2, grid.SQRT2, jnp.float32(1.0))
+    live = jnp.arange(path.shape[0] - 1) < path_len - 1
+    return jnp.sum(jnp.where(live, step, 0.0))
+
+
+def eps_bound(w) -> np.ndarray:
+    """Suboptimality factor of weighted A* at weight ``w``: 1 for ``w >= 0.5``, else
+    ``(1 - w) / w`` (inf at 0)."""
+    w = np.asarray(w, np.float64)
+    with np.errstate(divide="ignore"):
+        return np.where(w >= 0.5, 1.0, (1.0 - w) / w)
+
+
+__all__ = ["BFResult", "BandResult", "band_astar", "bellman_ford", "descend", "eps_bound", "path_cost"]
