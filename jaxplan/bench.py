@@ -45,7 +45,6 @@ from importlib import metadata
 
 import numpy as np
 
-DATA_DIR = os.environ.get("JAXPLAN_MOVINGAI", "/work/shared/data/movingai")
 MOVINGAI = ("arena", "den312d", "random512-10-0")
 PEERS = ("pyastar2d", "pathfinding", "networkx", "python-motion-planning", "scikit-image")
 #: movement rule of each peer: (diagonal rule, diagonal move cost)
@@ -276,8 +275,8 @@ def random_set(size: int, n: int, seed: int, density: float = 0.25):
 def movingai_set(name: str):
     from jaxplan.maps import movingai
 
-    occ = movingai.read_map(os.path.join(DATA_DIR, f"{name}.map"))
-    sc = movingai.read_scen(os.path.join(DATA_DIR, f"{name}.map.scen"))
+    occ = movingai.read_map(os.path.join(movingai.data_dir(), f"{name}.map"))
+    sc = movingai.read_scen(os.path.join(movingai.data_dir(), f"{name}.map.scen"))
     return occ, sc
 
 

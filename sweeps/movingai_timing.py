@@ -27,8 +27,9 @@ import numpy as np
 
 import jaxplan
 from jaxplan.maps import read_map, read_scen
+from jaxplan.maps.movingai import data_dir as movingai_data_dir
 
-DATA = "/work/shared/data/movingai"
+DATA = movingai_data_dir()
 
 
 def median_time(fn, repeats):

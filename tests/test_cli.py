@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import os
 import sys
 import types
 
@@ -11,12 +10,11 @@ import numpy as np
 import pytest
 
 from jaxplan import cli
+from jaxplan.maps.movingai import data_dir as movingai_data_dir
 
-DATA = "/work/shared/data/movingai"
-needs_data = pytest.mark.skipif(not os.path.isdir(DATA), reason="MovingAI sample not found")
+DATA = movingai_data_dir()
 
 
-@needs_data
 def test_scen_on_arena(tmp_path, capsys):
     out = tmp_path / "arena.csv"
     rc = cli.main(["scen", f"{DATA}/arena.map", f"{DATA}/arena.map.scen", "--out", str(out), "--batch", "64"])
@@ -47,7 +45,6 @@ def test_scen_on_arena(tmp_path, capsys):
     assert all(int(r[7]) >= 1 and int(r[8]) >= int(r[7]) for r in body)
 
 
-@needs_data
 def test_scen_reports_mismatches(tmp_path, capsys):
     scen = tmp_path / "wrong.scen"
     scen.write_text("version 1\n0\tarena.map\t49\t49\t1\t11\t1\t12\t2\n")  # true length is 1

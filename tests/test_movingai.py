@@ -11,11 +11,9 @@ import pytest
 from jaxplan import Status
 from jaxplan.cli import plan_queries
 from jaxplan.maps import movingai, read_map, read_scen, write_map
+from jaxplan.maps.movingai import data_dir
 
-DATA = "/work/shared/data/movingai"
-if not os.path.isdir(DATA):  # pragma: no cover - the sample ships in the shared folder
-    DATA = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "movingai")
-pytestmark = pytest.mark.skipif(not os.path.isdir(DATA), reason="MovingAI sample not found")
+DATA = data_dir()  # the sample ships beside the repository; a missing one fails loudly
 
 
 def load(name):

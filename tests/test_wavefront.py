@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,10 +9,11 @@ import pytest
 from reference import dijkstra_ref
 
 from jaxplan.maps import random_problems
+from jaxplan.maps.movingai import data_dir as movingai_data_dir
 from jaxplan.search.wavefront import band_astar, bellman_ford, eps_bound
 from jaxplan.status import Status
 
-DATA = "/work/shared/data/movingai"
+DATA = movingai_data_dir()
 
 
 def _problems(seed, n=24, shape=(16, 16), density=0.3):
@@ -108,7 +107,6 @@ def test_invalid_input():
     assert int(r.status) == Status.INVALID_INPUT
 
 
-@pytest.mark.skipif(not os.path.exists(f"{DATA}/arena.map"), reason="MovingAI sample not available")
 def test_movingai_optimal_lengths():
     from jaxplan.maps import movingai
 

@@ -65,6 +65,21 @@ class ScenQueries(NamedTuple):
         return printed + SQRT2_SLACK * self.optimal
 
 
+def data_dir() -> str:
+    """Folder of the MovingAI sample: ``$JAXPLAN_MOVINGAI``, else ``shared/data/movingai``
+    beside the repository checkout (``<repo>/../shared/data/movingai``).
+
+    Raises ``FileNotFoundError`` naming the places looked at when neither exists.
+    """
+    env = os.environ.get("JAXPLAN_MOVINGAI")
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    beside = os.path.join(os.path.dirname(repo), "shared", "data", "movingai")
+    for cand in ([env] if env else []) + [beside]:
+        if os.path.isdir(cand):
+            return cand
+    raise FileNotFoundError(f"MovingAI sample not found (looked at $JAXPLAN_MOVINGAI={env!r} and {beside})")
+
+
 def _err(path, line_no: int, msg: str) -> ValueError:
     return ValueError(f"{os.fspath(path)}:{line_no}: {msg}")
 
@@ -229,6 +244,7 @@ def check_scen_map(scen: ScenQueries, occ: np.ndarray, path="scenario") -> None:
 
 
 __all__ = [
+    "data_dir",
     "BLOCKED",
     "PASSABLE",
     "SQRT2_SLACK",

@@ -3,10 +3,12 @@
 The key is the paper's eq. (8), ``f = w * g + (1 - w) * h`` with ``w`` in [0, 1]. This is
 weighted A* in disguise: ``f = w * (g + eps * h)`` with ``eps = (1 - w) / w``, so
 ``w = 0.5`` is plain A*, ``w = 1`` is Dijkstra (``h`` ignored), ``w = 0`` is greedy
-best-first (``g`` ignored). With an admissible heuristic (all four are admissible for the
-8-connected grid with cost sqrt(2) diagonals) the path is optimal for ``w >= 0.5``; below
-that its cost is at most ``eps`` times the optimum (closed nodes are never reopened; that is
-the standard bounded-suboptimal weighted A*).
+best-first (``g`` ignored). With an admissible heuristic (``euclidean``, ``chebyshev`` and
+``octile`` are admissible on the 8-connected grid with cost sqrt(2) diagonals) the path is
+optimal for ``w >= 0.5``; below that its cost is at most ``eps`` times the optimum (closed
+nodes are never reopened; that is the standard bounded-suboptimal weighted A*).
+``manhattan`` overestimates a diagonal move (2 for a move of cost sqrt(2)), so it is *not*
+admissible here: costs are then bounded by ``max(1, eps) * sqrt(2)`` times the optimum.
 
 Semantics pinned down here and reproduced by the plain-Python reference in the tests:
 
