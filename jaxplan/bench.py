@@ -7,7 +7,9 @@ sample maps, one map per file with all its queries):
 * jaxplan ``exact`` (:func:`jaxplan.search.astar.search_batched`, octile heuristic, w=0.5),
   ``band`` (Band A*, ``delta = --delta``) and ``bf`` (goal-bounded Bellman-Ford), each
   through :func:`jaxplan.search.batched.plan_batch` (screening, difficulty grouping,
-  fixed-size chunks), at several batch sizes;
+  fixed-size chunks), at several batch sizes; opt-in ``--modes refill``: exact A* with lane
+  refill (``plan_batch(..., refill=True)``, :mod:`jaxplan.search.refill`, ``--chunk`` lanes;
+  its compile time is that of the whole padded queue, whose length is part of the shape);
 * the peers of the ``bench`` extra, each per query in a Python loop: pyastar2d (C++),
   pathfinding (``DiagonalMovement.only_when_no_obstacle``), networkx ``astar_path`` on a
   grid graph with no-corner-cutting diagonal edges, python-motion-planning ``AStar``,
@@ -307,15 +309,34 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     shared = occ.ndim == 2
     b = min(chunk, q)
     pcap = default_max_path(occ.shape[-2:])
-    fn = batched._search_fn(mode, shared, heuristic, "no_corner_cutting", None, pcap)
-    o = jnp.asarray(occ if shared else occ[:b])
-    args = (
-        o,
-        jnp.asarray(starts[:b]),
-        jnp.asarray(goals[:b]),
-        jnp.full((b,), 0.5, jnp.float32),
-        jnp.float32(delta),
-    )
+    refill = mode == "refill"  # exact A* with lane refill (plan_batch(..., refill=True))
+    pmode = "exact" if refill else mode
+    if refill:  # compile the exact queue shape plan_batch will use (screening decides it)
+        valid, reach = batched.screen(occ, starts, goals)
+        todo = np.flatnonzero(valid & reach)
+        b = max(1, min(b, len(todo)))
+        fn, args, _ = batched.refill_call(
+            occ,
+            starts,
+            goals,
+            np.full(q, 0.5, np.float32),
+            todo,
+            b,
+            heuristic,
+            "no_corner_cutting",
+            None,
+            pcap,
+        )
+    else:
+        fn = batched._search_fn(mode, shared, heuristic, "no_corner_cutting", None, pcap)
+        o = jnp.asarray(occ if shared else occ[:b])
+        args = (
+            o,
+            jnp.asarray(starts[:b]),
+            jnp.asarray(goals[:b]),
+            jnp.full((b,), 0.5, jnp.float32),
+            jnp.float32(delta),
+        )
     t0 = time.perf_counter()
     compiled = fn.lower(*args).compile()
     t_compile = time.perf_counter() - t0
@@ -335,7 +356,7 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
 
     def call():
         _last["res"] = batched.plan_batch(
-            occ, starts, goals, w=0.5, mode=mode, delta=delta, heuristic=heuristic, chunk=b
+            occ, starts, goals, w=0.5, mode=pmode, delta=delta, heuristic=heuristic, chunk=b, refill=refill
         )
         return _last["res"]
 
@@ -344,7 +365,8 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
             occ, starts[:b], goals[:b], w=0.5, mode=mode, delta=delta, heuristic=heuristic, chunk=b
         )
 
-    med, ts = _median_time(call, repeats, warm if light_warmup else None)
+    # refill: the queue length is part of the compiled shape, so the warm-up is a full call
+    med, ts = _median_time(call, repeats, warm if light_warmup and not refill else None)
     res = _last["res"]
     return {
         "mode": mode,
@@ -477,7 +499,12 @@ def build_parser():
     p.add_argument("--out", default=None, help="write all numbers as JSON here")
     p.add_argument("--sizes", type=int, nargs="*", default=None)
     p.add_argument("--batches", type=int, nargs="*", default=None)
-    p.add_argument("--modes", nargs="*", default=["exact", "band", "bf"])
+    p.add_argument(
+        "--modes",
+        nargs="*",
+        default=["exact", "band", "bf"],
+        help="exact, band, bf, refill (exact + lane refill)",
+    )
     p.add_argument("--peers", nargs="*", default=list(PEERS))
     p.add_argument("--movingai", nargs="*", default=None, help="MovingAI maps (default: all three)")
     p.add_argument("--delta", type=float, default=2.0, help="band width of Band A* (default 2.0)")
@@ -569,11 +596,11 @@ def main(argv=None) -> int:
         q = len(s)
         big = occ.size > 10000
         for mode in args.modes:
-            # big maps: exact on every query, one timed run; the dense wavefront modes cost
+            # big maps: exact (and refill) on every query, one timed run; the dense wavefront modes cost
             # O(H * W) per sweep, so they run on a spread sample of 64 queries
             idx = (
                 np.arange(q)
-                if (not big or mode == "exact")
+                if (not big or mode in ("exact", "refill"))
                 else np.linspace(0, q - 1, 64).round().astype(int)
             )
             chunk = min(len(idx), args.chunk)

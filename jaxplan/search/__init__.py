@@ -1,5 +1,6 @@
 """Search engines: exact weighted A* (:mod:`.astar`), Band A* and Bellman-Ford
-(:mod:`.wavefront`), and the batch driver (:mod:`.batched`)."""
+(:mod:`.wavefront`), lane-refill exact A* (:mod:`.refill`), and the batch driver
+(:mod:`.batched`)."""
 
 from jaxplan.search.astar import (
     AStarResult,
@@ -10,6 +11,7 @@ from jaxplan.search.astar import (
     search_core,
 )
 from jaxplan.search.batched import BatchResult, plan_batch
+from jaxplan.search.refill import RefillResult, search_refill
 from jaxplan.search.wavefront import BandResult, BFResult, band_astar, bellman_ford
 
 __all__ = [
@@ -17,6 +19,7 @@ __all__ = [
     "BFResult",
     "BandResult",
     "BatchResult",
+    "RefillResult",
     "astar",
     "band_astar",
     "bellman_ford",
@@ -25,4 +28,5 @@ __all__ = [
     "plan_batch",
     "search_batched",
     "search_core",
+    "search_refill",
 ]

@@ -20,6 +20,13 @@ work before searching:
 
 ``BatchResult.useful_fraction`` is the fraction of loop-step slots (lane x step of every
 chunk, padding lanes included) in which a lane did useful work.
+With ``refill=True`` (mode ``"exact"`` only) steps 2-3 are replaced by **lane refill**
+(:func:`jaxplan.search.refill.search_refill`): all searched queries go into one queue,
+hardest first (descending octile distance, so the long ones do not form the tail), and
+``chunk`` lanes take the next query as soon as theirs ends; ``useful_fraction`` is then
+sum of steps / (loop iterations x lanes) and ``n_chunks`` is 1. The queue is padded to a
+multiple of ``chunk`` with invalid dummy queries (one step each) so that screening does not
+change the compiled shape at every call.
 The search itself is :func:`jaxplan.search.astar.search_batched` (``mode="exact"``),
 :func:`jaxplan.search.wavefront.band_astar` (``"band"``) or
 :func:`jaxplan.search.wavefront.bellman_ford` (``"bf"``).
@@ -36,6 +43,7 @@ import numpy as np
 
 from jaxplan import grid
 from jaxplan.search.astar import default_max_path, search_batched
+from jaxplan.search.refill import _refill_fn
 from jaxplan.search.wavefront import band_astar, bellman_ford
 from jaxplan.status import Status
 
@@ -112,6 +120,18 @@ def _search_fn(mode: str, shared: bool, heuristic: str, diagonal: str, cap, max_
     else:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     return jax.jit(one)
+
+
+def refill_call(occ, starts, goals, wq, todo, lanes, heuristic, diagonal, cap, pcap):
+    """``(fn, args, n_padded)`` of the lane-refill search of queries ``todo`` (in that queue
+    order), padded to a multiple of ``lanes`` with invalid dummies (``w = -1``)."""
+    npad = -(-len(todo) // lanes) * lanes
+    idx = np.concatenate([todo, np.full(npad - len(todo), todo[-1])])
+    wv = wq[idx].copy()
+    wv[len(todo) :] = -1.0
+    o = jnp.asarray(occ) if occ.ndim == 2 else jnp.asarray(occ[idx])
+    fn = _refill_fn(int(lanes), heuristic, diagonal, cap, pcap, 8, 4)
+    return fn, (o, jnp.asarray(starts[idx]), jnp.asarray(goals[idx]), jnp.asarray(wv)), npad
 
 
 def difficulty(starts: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -213,6 +233,7 @@ def plan_batch(
     screen_method: str = "local",
     max_steps: int | None = None,
     max_path: int | None = None,
+    refill: bool = False,
 ) -> BatchResult:
     """Plan ``Q`` queries: screen, group by difficulty, search in fixed-size chunks.
 
@@ -224,6 +245,8 @@ def plan_batch(
       group: sort by difficulty before chunking. screen_unreachable: screen unreachable goals
         first; screen_method: ``"local"`` (capped flood, default) or ``"labels"`` (see :func:`screen`).
       max_steps: static loop cap (expansions / steps / sweeps). max_path: path buffer.
+      refill: mode ``"exact"`` only: lane refill with ``chunk`` lanes instead of chunks
+        (same per-query results, bit for bit; see the module docstring).
 
     Example:
       >>> import numpy as np
@@ -234,6 +257,8 @@ def plan_batch(
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if refill and mode != "exact":
+        raise ValueError(f"refill=True needs mode 'exact', got {mode!r}")
     grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
     grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
     occ = np.asarray(occ, bool)
@@ -253,7 +278,8 @@ def plan_batch(
     valid &= (wq >= 0) & (wq <= 1)
     todo = np.flatnonzero(valid & reach)
     if group:
-        todo = todo[np.argsort(difficulty(starts[todo], goals[todo]), kind="stable")]
+        d = difficulty(starts[todo], goals[todo])
+        todo = todo[np.argsort(-d if refill else d, kind="stable")]
 
     out = dict(
         found=np.zeros(q, bool),
@@ -269,7 +295,15 @@ def plan_batch(
     b = max(1, min(int(chunk), len(todo))) if len(todo) else 0
     useful = slots = 0
     n_chunks = 0
-    if b:
+    if b and refill:
+        fn, args, nq = refill_call(occ, starts, goals, wq, todo, b, heuristic, diagonal, max_steps, pcap)
+        res = fn(*args)
+        it = int(res.iterations)
+        res = [np.asarray(getattr(res, name))[: len(todo)] for name in names]
+        for name, val in zip(names, res):
+            out[name][todo] = val
+        useful, slots, n_chunks = int(res[-1].sum()), it * b, 1
+    elif b:
         fn = _search_fn(mode, shared, heuristic, diagonal, max_steps, pcap)
         occ_dev = jnp.asarray(occ) if shared else None
         for lo in range(0, len(todo), b):
