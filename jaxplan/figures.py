@@ -1,8 +1,9 @@
 """``jaxplan figures``: regenerate every figure of the docs into ``figures/``.
 
-Runs the demo (the paper's experiments on the built-in scenario) and the w sweep over
-random maps (``--quick`` for a small version). Thin: all the work is in :mod:`jaxplan.demo`
-and ``sweeps/w_sweep.py``.
+Runs the demo (the paper's experiments on the built-in scenario), the w sweep over 4096
+random maps and the APF gain sweep over 1024 (``--quick``: small versions). Thin: all the
+work is in :mod:`jaxplan.demo`, ``sweeps/w_sweep.py`` and ``sweeps/apf_sweep.py``; sweep
+results stay under ``--runs`` (resumable).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import argparse
 import os
 import pathlib
 import runpy
+import shutil
 import sys
 
 
@@ -23,13 +25,15 @@ def main(argv=None) -> int:
     from jaxplan import demo
 
     demo.run(args.out, quick=args.quick)
-    script = pathlib.Path(__file__).resolve().parent.parent / "sweeps" / "w_sweep.py"
-    if script.exists():
-        sweep_out = os.path.join(args.runs, "w_sweep_quick" if args.quick else "w_sweep")
-        argv_s = ["w_sweep.py", "--out", sweep_out] + (["--quick"] if args.quick else [])
+    sweeps = pathlib.Path(__file__).resolve().parent.parent / "sweeps"
+    for name in ("w_sweep", "apf_sweep"):
+        script = sweeps / f"{name}.py"
+        if not script.exists():  # an installed package without the repository's scripts
+            continue
+        sweep_out = os.path.join(args.runs, f"{name}_quick" if args.quick else name)
         old = sys.argv
         try:
-            sys.argv = argv_s
+            sys.argv = [script.name, "--out", sweep_out] + (["--quick"] if args.quick else [])
             runpy.run_path(str(script), run_name="__main__")
         except SystemExit as e:
             if e.code:
@@ -37,9 +41,12 @@ def main(argv=None) -> int:
         finally:
             sys.argv = old
         for ext in ("png", "pdf"):
-            src = os.path.join(sweep_out, f"w_sweep.{ext}")
+            src = os.path.join(sweep_out, f"{name}.{ext}")
             if os.path.exists(src):
-                os.replace(src, os.path.join(args.out, f"w_sweep.{ext}"))
+                shutil.copy(src, os.path.join(args.out, f"{name}.{ext}"))
+        summary = os.path.join(sweep_out, "summary.md")
+        if os.path.exists(summary):
+            shutil.copy(summary, os.path.join(args.out, f"{name}_summary.md"))
     print(f"figures written to {args.out}/")
     return 0
 
