@@ -133,6 +133,113 @@ def _lex_min(keys, hs, cols):
     return kmin, hmin, cmin
 
 
+class _Step(NamedTuple):
+    """What one expansion step changes (all with a leading lane axis)."""
+
+    g: Array  # (L*N,) float32
+    parent: Array  # (L*N,) int32
+    key: Array  # (L*N,) float32
+    row_key: Array  # (L, H) float32
+    row_h: Array  # (L, H) float32
+    row_col: Array  # (L, H) int32
+    pop: Array  # (L,) bool: a node was moved to the closed list
+    is_goal: Array  # (L,) bool: that node is the goal
+    empty: Array  # (L,) bool: the open list is empty
+    newly: Array  # (L, 8) bool: neighbours opened for the first time
+    g_cur: Array  # (L,) float32: g of the popped node
+
+
+def _expand_step(
+    g0, parent0, key0, row_key, row_h, row_col, active, g_flat, w, base, move_base, moves, h_flat, shape
+):
+    """One exact A* expansion for every active lane (shared by the chunked and refill loops).
+
+    ``base`` offsets each lane's cells in the flat ``g`` / ``parent`` / ``key`` / ``h_flat``
+    arrays, ``move_base`` its cells in ``moves`` (packed legal-move bytes). Inactive lanes do
+    masked no-op updates (scatters to a dropped index).
+    """
+    n_lanes, h = row_key.shape
+    wd = shape[1]
+    oob = g0.shape[0]
+    hi = jnp.array([h - 1, wd - 1], jnp.int32)
+    lane = jnp.arange(n_lanes, dtype=jnp.int32)
+    move_cost = jnp.asarray(grid.MOVE_COST)
+    offs = jnp.asarray(grid.OFFSETS)
+    bits = jnp.left_shift(jnp.uint8(1), jnp.arange(8, dtype=jnp.uint8))
+
+    kmin = jnp.min(row_key, axis=-1)
+    m = row_key == kmin[:, None]
+    hmin = jnp.min(jnp.where(m, row_h, _INF), axis=-1)
+    iota_h = lax.broadcasted_iota(jnp.int32, (n_lanes, h), 1)
+    r = jnp.min(jnp.where(m & (row_h == hmin[:, None]), iota_h, h - 1), axis=-1)
+    empty = kmin == _INF
+    pop = active & ~empty
+    c = jnp.clip(jnp.take_along_axis(row_col, r[:, None], axis=-1)[:, 0], 0, wd - 1)
+    cur_flat = r * wd + c
+    cur_glob = base + cur_flat
+    is_goal = pop & (cur_flat == g_flat)
+
+    cur = jnp.stack([r, c], axis=-1)  # (L, 2)
+    nbr = jnp.clip(cur[:, None, :] + offs[None], 0, hi)  # (L, 8, 2)
+    ok = (moves[move_base + cur_flat][:, None] & bits[None]) != 0  # (L, 8)
+    nbr_glob = base[:, None] + nbr[..., 0] * wd + nbr[..., 1]  # (L, 8)
+    g_cur = g0[cur_glob]
+    g_new = g_cur[:, None] + move_cost[None]
+    expand = pop & ~is_goal
+    g_nbr = g0[nbr_glob]
+    closed_nbr = (g_nbr < _INF) & (key0[nbr_glob] == _INF)
+    better = ok & expand[:, None] & ~closed_nbr & (g_new < g_nbr)
+    newly = better & (g_nbr == _INF)
+    # invalid / not-improving moves scatter out of range and are dropped (their clipped
+    # cells may coincide with a real neighbour); the popped node's key becomes inf in the
+    # same scatter (it is never one of its own legal neighbours)
+    tgt = jnp.where(better, nbr_glob, oob)
+    g = g0.at[tgt.reshape(-1)].set(g_new.reshape(-1), mode="drop")
+    parent = parent0.at[tgt.reshape(-1)].set(
+        jnp.broadcast_to(cur_flat[:, None], (n_lanes, 8)).reshape(-1), mode="drop"
+    )
+    h_nbr = h_flat[nbr_glob]
+    new_key = grid.weighted_key(w[:, None], g_new, h_nbr)
+    ktgt = jnp.concatenate([jnp.where(pop, cur_glob, oob)[:, None], tgt], axis=1).reshape(-1)
+    kval = jnp.concatenate([jnp.full((n_lanes, 1), _INF), new_key], axis=1).reshape(-1)
+    key = key0.at[ktgt].set(kval, mode="drop")
+
+    # Row minima. Keys only decrease, except the popped node's, which leaves row r: rows
+    # r - 1 and r + 1 merge their old best with their <= 3 improved neighbours (O(1));
+    # only row r is re-reduced in full (O(W)).
+    cand_k = jnp.where(better, new_key, _INF)  # (L, 8)
+    cand_c = nbr[..., 1]
+    tg, vk, vh, vc = [], [], [], []
+    for dr, ks in ((-1, _UP), (1, _DOWN)):
+        rr = r + dr
+        inside = (rr >= 0) & (rr < h) & pop
+        rrc = jnp.clip(rr, 0, h - 1)[:, None]
+        mk, mh, mc = _lex_min(
+            jnp.concatenate([jnp.take_along_axis(row_key, rrc, axis=1), cand_k[:, ks]], axis=1),
+            jnp.concatenate([jnp.take_along_axis(row_h, rrc, axis=1), h_nbr[:, ks]], axis=1),
+            jnp.concatenate([jnp.take_along_axis(row_col, rrc, axis=1), cand_c[:, ks]], axis=1),
+        )
+        tg.append(jnp.where(inside, lane * h + rrc[:, 0], n_lanes * h))
+        vk.append(mk)
+        vh.append(mh)
+        vc.append(mc)
+    grow = lane * h + r
+    rk, rh, rc = _row_best(key.reshape(-1, wd)[grow], h_flat.reshape(-1, wd)[grow])
+    # inactive lanes would rewrite their own (unchanged) rows: drop them instead
+    tg.append(jnp.where(pop, grow, n_lanes * h))
+    vk.append(rk)
+    vh.append(rh)
+    vc.append(rc)
+    gtgt = jnp.concatenate(tg)
+
+    def put(rows, vals):
+        return rows.reshape(-1).at[gtgt].set(jnp.concatenate(vals), mode="drop").reshape(n_lanes, h)
+
+    return _Step(
+        g, parent, key, put(row_key, vk), put(row_h, vh), put(row_col, vc), pop, is_goal, empty, newly, g_cur
+    )
+
+
 def _search_batched_impl(occ, start, goal, w, *, heuristic, diagonal, max_expansions, max_path):
     """The search on an explicit batch: ``occ (B, H, W)``, ``start, goal (B, 2)``, ``w (B,)``.
 
@@ -145,7 +252,6 @@ def _search_batched_impl(occ, start, goal, w, *, heuristic, diagonal, max_expans
     occ = jnp.asarray(occ, bool)
     b, h, wd = occ.shape
     n = h * wd
-    oob = b * n  # scatter target that is dropped
     cap = n if max_expansions is None else int(max_expansions)
     pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
     start = jnp.asarray(start, jnp.int32)
@@ -169,8 +275,6 @@ def _search_batched_impl(occ, start, goal, w, *, heuristic, diagonal, max_expans
     h_flat = hmap.reshape(-1)
     s_flat = start[:, 0] * wd + start[:, 1]
     g_flat = goal[:, 0] * wd + goal[:, 1]
-    move_cost = jnp.asarray(grid.MOVE_COST)
-    offs = jnp.asarray(grid.OFFSETS)
     # legal moves of every cell packed into one uint8 (bit k = move OFFSETS[k]): one gather
     # per expansion instead of 24 occupancy look-ups
     legal = jax.vmap(lambda o: grid.move_mask(o, diagonal))(occ)  # (B, 8, H, W)
@@ -200,85 +304,34 @@ def _search_batched_impl(occ, start, goal, w, *, heuristic, diagonal, max_expans
 
     def body(s: _State) -> _State:
         active = ~s.done & (s.steps < cap)
-        kmin = jnp.min(s.row_key, axis=-1)
-        m = s.row_key == kmin[:, None]
-        hmin = jnp.min(jnp.where(m, s.row_h, _INF), axis=-1)
-        iota_h = lax.broadcasted_iota(jnp.int32, (b, h), 1)
-        r = jnp.min(jnp.where(m & (s.row_h == hmin[:, None]), iota_h, h - 1), axis=-1)
-        empty = kmin == _INF
-        pop = active & ~empty
-        c = jnp.take_along_axis(s.row_col, r[:, None], axis=-1)[:, 0]
-        cur_flat = r * wd + c
-        cur_glob = base + cur_flat
-        is_goal = pop & (cur_flat == g_flat)
-
-        cur = jnp.stack([r, c], axis=-1)  # (B, 2)
-        nbr = cur[:, None, :] + offs[None]  # (B, 8, 2)
-        ok = (moves[cur_glob][:, None] & bits[None]) != 0  # (B, 8)
-        nbr = jnp.clip(nbr, 0, hi)
-        nbr_glob = base[:, None] + nbr[..., 0] * wd + nbr[..., 1]  # (B, 8)
-        g_new = s.g[cur_glob][:, None] + move_cost[None]
-        expand = pop & ~is_goal
-        g_nbr = s.g[nbr_glob]
-        closed_nbr = (g_nbr < _INF) & (s.key[nbr_glob] == _INF)
-        better = ok & expand[:, None] & ~closed_nbr & (g_new < g_nbr)
-        newly = better & (g_nbr == _INF)
-        # invalid / not-improving moves scatter out of range and are dropped (their clipped
-        # cells may coincide with a real neighbour); the popped node's key becomes inf in the
-        # same scatter (it is never one of its own legal neighbours)
-        tgt = jnp.where(better, nbr_glob, oob)
-        g = s.g.at[tgt.reshape(-1)].set(g_new.reshape(-1), mode="drop")
-        parent = s.parent.at[tgt.reshape(-1)].set(
-            jnp.broadcast_to(cur_flat[:, None], (b, 8)).reshape(-1), mode="drop"
+        st = _expand_step(
+            s.g,
+            s.parent,
+            s.key,
+            s.row_key,
+            s.row_h,
+            s.row_col,
+            active,
+            g_flat,
+            w,
+            base,
+            base,
+            moves,
+            h_flat,
+            (h, wd),
         )
-        new_key = grid.weighted_key(w[:, None], g_new, h_flat[nbr_glob])
-        ktgt = jnp.concatenate([jnp.where(pop, cur_glob, oob)[:, None], tgt], axis=1).reshape(-1)
-        kval = jnp.concatenate([jnp.full((b, 1), _INF), new_key], axis=1).reshape(-1)
-        key = s.key.at[ktgt].set(kval, mode="drop")
-
-        # Row minima. Keys only decrease, except the popped node's, which leaves row r: rows
-        # r - 1 and r + 1 merge their old best with their <= 3 improved neighbours (O(1));
-        # only row r is re-reduced in full (O(W)).
-        cand_k = jnp.where(better, new_key, _INF)  # (B, 8)
-        cand_h = h_flat[nbr_glob]
-        cand_c = nbr[..., 1]
-        tg, vk, vh, vc = [], [], [], []
-        for dr, ks in ((-1, _UP), (1, _DOWN)):
-            rr = r + dr
-            inside = (rr >= 0) & (rr < h) & pop
-            rrc = jnp.clip(rr, 0, h - 1)[:, None]
-            ok_k = jnp.take_along_axis(s.row_key, rrc, axis=1)
-            ok_h = jnp.take_along_axis(s.row_h, rrc, axis=1)
-            ok_c = jnp.take_along_axis(s.row_col, rrc, axis=1)
-            mk, mh, mc = _lex_min(
-                jnp.concatenate([ok_k, cand_k[:, ks]], axis=1),
-                jnp.concatenate([ok_h, cand_h[:, ks]], axis=1),
-                jnp.concatenate([ok_c, cand_c[:, ks]], axis=1),
-            )
-            tg.append(jnp.where(inside, lane * h + rrc[:, 0], b * h))
-            vk.append(mk)
-            vh.append(mh)
-            vc.append(mc)
-        grow = lane * h + r
-        rk, rh, rc = _row_best(key.reshape(b * h, wd)[grow], hmap.reshape(b * h, wd)[grow])
-        # inactive lanes would rewrite their own (unchanged) rows: drop them instead
-        tg.append(jnp.where(pop, grow, b * h))
-        vk.append(rk)
-        vh.append(rh)
-        vc.append(rc)
-        gtgt = jnp.concatenate(tg)
         return _State(
-            g=g,
-            parent=parent,
-            key=key,
-            row_key=s.row_key.reshape(-1).at[gtgt].set(jnp.concatenate(vk), mode="drop").reshape(b, h),
-            row_h=s.row_h.reshape(-1).at[gtgt].set(jnp.concatenate(vh), mode="drop").reshape(b, h),
-            row_col=s.row_col.reshape(-1).at[gtgt].set(jnp.concatenate(vc), mode="drop").reshape(b, h),
-            expanded=s.expanded + pop.astype(jnp.int32),
-            generated=s.generated + jnp.sum(newly, axis=-1).astype(jnp.int32),
+            g=st.g,
+            parent=st.parent,
+            key=st.key,
+            row_key=st.row_key,
+            row_h=st.row_h,
+            row_col=st.row_col,
+            expanded=s.expanded + st.pop.astype(jnp.int32),
+            generated=s.generated + jnp.sum(st.newly, axis=-1).astype(jnp.int32),
             steps=s.steps + active.astype(jnp.int32),
-            done=s.done | (active & (empty | is_goal)),
-            found=s.found | is_goal,
+            done=s.done | (active & (st.empty | st.is_goal)),
+            found=s.found | st.is_goal,
         )
 
     s = lax.while_loop(cond, body, state)

@@ -40,7 +40,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxplan import grid
-from jaxplan.search.astar import _DOWN, _UP, AStarResult, _lex_min, _row_best, default_max_path
+from jaxplan.search.astar import AStarResult, _expand_step, default_max_path
 from jaxplan.status import Status
 
 _INF = jnp.float32(jnp.inf)
@@ -120,8 +120,6 @@ def _refill_impl(
     bits = jnp.left_shift(jnp.uint8(1), jnp.arange(8, dtype=jnp.uint8))
     moves = jnp.sum(jnp.where(legal, bits[None, :, None, None], jnp.uint8(0)), axis=1, dtype=jnp.uint8)
     moves = moves.reshape(-1)  # (M * N,)
-    move_cost = jnp.asarray(grid.MOVE_COST)
-    offs = jnp.asarray(grid.OFFSETS)
     lane = jnp.arange(L, dtype=jnp.int32)
     base = lane * n
     oob = (L + 1) * n
@@ -184,77 +182,34 @@ def _refill_impl(
         mbase = s.lp[:, 3]
         srch = s.phase == SEARCH
         active = srch & valid & (s.steps < cap)
-        kmin = jnp.min(s.row_key, axis=-1)
-        m = s.row_key == kmin[:, None]
-        hmin = jnp.min(jnp.where(m, s.row_h, _INF), axis=-1)
-        iota_h = lax.broadcasted_iota(jnp.int32, (L, h), 1)
-        r = jnp.min(jnp.where(m & (s.row_h == hmin[:, None]), iota_h, h - 1), axis=-1)
-        empty = kmin == _INF
-        pop = active & ~empty
-        c = jnp.take_along_axis(s.row_col, r[:, None], axis=-1)[:, 0]
-        c = jnp.clip(c, 0, wd - 1)
-        cur_flat = r * wd + c
-        cur_glob = base + cur_flat
-        is_goal = pop & (cur_flat == g_flat)
-
-        cur = jnp.stack([r, c], axis=-1)
-        nbr = cur[:, None, :] + offs[None]
-        ok = (moves[mbase + cur_flat][:, None] & bits[None]) != 0
-        nbr = jnp.clip(nbr, 0, hi)
-        nbr_glob = base[:, None] + nbr[..., 0] * wd + nbr[..., 1]
-        g_cur = s.g[cur_glob]
-        g_new = g_cur[:, None] + move_cost[None]
-        expand = pop & ~is_goal
-        g_nbr = s.g[nbr_glob]
-        closed_nbr = (g_nbr < _INF) & (s.key[nbr_glob] == _INF)
-        better = ok & expand[:, None] & ~closed_nbr & (g_new < g_nbr)
-        newly = better & (g_nbr == _INF)
-        tgt = jnp.where(better, nbr_glob, oob)
-        g = s.g.at[tgt.reshape(-1)].set(g_new.reshape(-1), mode="drop")
-        parent = s.parent.at[tgt.reshape(-1)].set(
-            jnp.broadcast_to(cur_flat[:, None], (L, 8)).reshape(-1), mode="drop"
+        st = _expand_step(
+            s.g,
+            s.parent,
+            s.key,
+            s.row_key,
+            s.row_h,
+            s.row_col,
+            active,
+            g_flat,
+            w_l,
+            base,
+            mbase,
+            moves,
+            s.hm,
+            (h, wd),
         )
-        h_nbr = s.hm[nbr_glob]
-        new_key = grid.weighted_key(w_l[:, None], g_new, h_nbr)
-        ktgt = jnp.concatenate([jnp.where(pop, cur_glob, oob)[:, None], tgt], axis=1).reshape(-1)
-        kval = jnp.concatenate([jnp.full((L, 1), _INF), new_key], axis=1).reshape(-1)
-        key = s.key.at[ktgt].set(kval, mode="drop")
-
-        cand_k = jnp.where(better, new_key, _INF)
-        cand_c = nbr[..., 1]
-        tg, vk, vh, vc = [], [], [], []
-        for dr, ks in ((-1, _UP), (1, _DOWN)):
-            rr = r + dr
-            inside = (rr >= 0) & (rr < h) & pop
-            rrc = jnp.clip(rr, 0, h - 1)[:, None]
-            mk, mh, mc = _lex_min(
-                jnp.concatenate([jnp.take_along_axis(s.row_key, rrc, axis=1), cand_k[:, ks]], axis=1),
-                jnp.concatenate([jnp.take_along_axis(s.row_h, rrc, axis=1), h_nbr[:, ks]], axis=1),
-                jnp.concatenate([jnp.take_along_axis(s.row_col, rrc, axis=1), cand_c[:, ks]], axis=1),
-            )
-            tg.append(jnp.where(inside, lane * h + rrc[:, 0], L * h))
-            vk.append(mk)
-            vh.append(mh)
-            vc.append(mc)
-        grow = lane * h + r
-        # whole-row gathers (as search_core), not W element gathers
-        rk, rh, rc = _row_best(key.reshape(-1, wd)[grow], s.hm.reshape(-1, wd)[grow])
-        tg.append(jnp.where(pop, grow, L * h))
-        vk.append(rk)
-        vh.append(rh)
-        vc.append(rc)
-        gtgt = jnp.concatenate(tg)
+        is_goal, empty = st.is_goal, st.empty
         upd = dict(
-            g=g,
-            parent=parent,
-            key=key,
-            row_key=s.row_key.reshape(-1).at[gtgt].set(jnp.concatenate(vk), mode="drop").reshape(L, h),
-            row_h=s.row_h.reshape(-1).at[gtgt].set(jnp.concatenate(vh), mode="drop").reshape(L, h),
-            row_col=s.row_col.reshape(-1).at[gtgt].set(jnp.concatenate(vc), mode="drop").reshape(L, h),
-            expanded=s.expanded + pop.astype(jnp.int32),
-            generated=s.generated + jnp.sum(newly, axis=-1).astype(jnp.int32),
+            g=st.g,
+            parent=st.parent,
+            key=st.key,
+            row_key=st.row_key,
+            row_h=st.row_h,
+            row_col=st.row_col,
+            expanded=s.expanded + st.pop.astype(jnp.int32),
+            generated=s.generated + jnp.sum(st.newly, axis=-1).astype(jnp.int32),
             steps=s.steps + active.astype(jnp.int32),
-            cost=jnp.where(is_goal, g_cur, s.cost),
+            cost=jnp.where(is_goal, st.g_cur, s.cost),
         )
         # ends: goal popped -> TRACE; invalid / empty / cap -> FREE with a status
         fail = srch & ~is_goal & (~valid | (active & empty) | (s.steps >= cap))
