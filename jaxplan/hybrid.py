@@ -56,16 +56,15 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import apf, grid
 from jaxplan import path as jpath
 from jaxplan.search.astar import default_max_path, search_core
 from jaxplan.status import Status
-
-#: Number of times :func:`hybrid_plan` has been traced.
-TRACE_COUNT = 0
 
 
 class HybridParams(NamedTuple):
@@ -91,9 +90,34 @@ class HybridConfig(NamedTuple):
     smoothing: str = "segmented"  # "segmented", "global" or "none"
     samples: int = 16  # points per turn curve (clearance sampling density)
     max_traj: int | None = None  # trajectory capacity T (default 2 * P + 2: spacing >= 0.5)
+    clear_cap: float = 2.0  # smoothing checks clearance within this distance (path.smooth_path)
 
 
 DEFAULT_CONFIG = HybridConfig()
+
+
+class HybridPlan(NamedTuple):
+    """The stage before the rollout: search, pruning, smoothing, trajectory points.
+
+    It depends on the map, the start, the goal, ``w`` and the smoothing parameters only, so a
+    sweep computes it once and runs every APF setting on it (:func:`follow`).
+    """
+
+    search_status: Int[Array, ""]  # (), int32: A* status (INVALID_INPUT also for bad smoothing params)
+    search_cost: Float[Array, ""]  # (), float32: A* path cost, inf if none
+    search_path: Int[Array, "P 2"]  # (P, 2), int32: A* grid path, -1 padded
+    search_path_len: Int[Array, ""]  # (), int32: cells in search_path
+    expanded: Int[Array, ""]  # (), int32: A* closed-list count
+    generated: Int[Array, ""]  # (), int32: A* open-list count
+    nodes: Int[Array, "P 2"]  # (P, 2), int32: key nodes after pruning, -1 padded
+    n_nodes: Int[Array, ""]  # (), int32: number of key nodes
+    traj_points: Float[Array, "T 2"]  # (T, 2), float32: trajectory points (tail repeats the last)
+    n_traj: Int[Array, ""]  # (), int32: number of trajectory points
+    traj_length: Float[Array, ""]  # (), float32: arc length of the smoothed curve
+    traj_curvature: Float[Array, "T"]  # (T,), float32: Menger curvature per trajectory point
+    traj_overflow: Bool[Array, ""]  # (), bool: the trajectory did not fit T points
+    n_sharp: Int[Array, ""]  # (), int32: turns kept sharp (smoothing failed the clearance check)
+    search_occ: Bool[Array, "H W"]  # (H, W), bool: the preprocessed search map
 
 
 class HybridResult(NamedTuple):
@@ -135,54 +159,70 @@ def default_params(**apf_overrides) -> HybridParams:
     )
 
 
+#: field -> (lower bound, whether the bound is allowed); w is also at most 1
+_RULES = {"w": (0.0, True), "clearance": (0.0, True), "corner_trim": (0.0, True), "spacing": (0.0, False)}
+
+
+def _ok(name, v, xp=jnp):
+    """The rule of field ``name`` on ``v`` (``xp``: jnp for traced values, np for concrete)."""
+    lo, inclusive = _RULES[name]
+    good = xp.isfinite(v) & ((v >= lo) if inclusive else (v > lo))
+    return good & (v <= 1.0) if name == "w" else good
+
+
+def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) -> None:
+    """Raise ``ValueError`` naming the first field of ``params`` (or ``params.apf``) out of range.
+
+    Concrete values only; tracers are skipped (their lanes get ``Status.INVALID_INPUT``).
+
+    >>> check_params(default_params()._replace(w=1.5))
+    Traceback (most recent call last):
+    ...
+    ValueError: HybridParams.w must be a finite number in [0, 1] (got 1.5)
+    """
+    for name in _RULES:
+        value = getattr(params, name)
+        if isinstance(value, jax.core.Tracer):
+            continue
+        v = np.asarray(value, np.float32)
+        ok = _ok(name, v, np)
+        if not np.all(ok):
+            lo, inclusive = _RULES[name]
+            rule = "in [0, 1]" if name == "w" else f"{'>=' if inclusive else '>'} {lo:g}"
+            bad = v[~ok].ravel()[0] if v.ndim else v
+            raise ValueError(f"HybridParams.{name} must be a finite number {rule} (got {float(bad)!r})")
+    if not isinstance(params.clearance, jax.core.Tracer) and np.any(
+        np.asarray(params.clearance) >= config.clear_cap
+    ):
+        raise ValueError(
+            f"HybridParams.clearance must stay below HybridConfig.clear_cap = {config.clear_cap:g} "
+            f"(got {float(np.max(np.asarray(params.clearance)))!r}); raise clear_cap"
+        )
+    apf.check_params(params.apf, config.apf)
+
+
 def _moving(moving_ends, moving_speed):
-    if moving_ends is None:
-        return jnp.zeros((0, 2, 2), jnp.float32), jnp.zeros((0,), jnp.float32)
-    return jnp.asarray(moving_ends, jnp.float32), jnp.asarray(moving_speed, jnp.float32)
+    return apf.no_moving(moving_ends, moving_speed)
 
 
-def hybrid_plan(
+def prepare(
     occ: Bool[Array, "H W"],
     start: Int[Array, "2"],
     goal: Int[Array, "2"],
     params: HybridParams,
-    moving_ends: Float[Array, "M 2 2"] | None = None,
-    moving_speed: Float[Array, "M"] | None = None,
     *,
     config: HybridConfig = DEFAULT_CONFIG,
-) -> HybridResult:
-    """A* + pruning + Bezier + trajectory points + APF rollout (the paper's fusion) on one map.
+) -> HybridPlan:
+    """Stages 1-5 of the pipeline (preprocessing, A*, pruning, smoothing, trajectory points).
 
-    Args:
-      occ: ``bool[H, W]`` static obstacles, ``[row, col]``, True = obstacle.
-      start, goal: ``(row, col)`` int cells.
-      params: :class:`HybridParams` (traced; e.g. :func:`default_params`).
-      moving_ends, moving_speed: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` and
-        ``(M,)`` speeds in cells per time unit (``None``: none). To batch problems with
-        different numbers of moving obstacles, park the unused ones far off the map.
-      config: :class:`HybridConfig` (static).
-
-    Returns:
-      :class:`HybridResult`.
-
-    Example:
-      >>> import jax, jax.numpy as jnp
-      >>> occ = jnp.zeros((8, 8), bool).at[2:6, 4].set(True)
-      >>> cfg = HybridConfig(apf=apf.APFConfig(max_steps=400), close_concave=False)
-      >>> plan = jax.jit(lambda o, s, g, p: hybrid_plan(o, s, g, p, config=cfg))
-      >>> res = plan(occ, jnp.array([4, 1]), jnp.array([4, 7]), default_params(step_apf=0.1))
-      >>> int(res.status), int(res.search_status)
-      (0, 0)
+    Reads ``params.w``, ``clearance``, ``corner_trim`` and ``spacing`` (not ``params.apf``).
+    Traced inputs; use :func:`hybrid_plan` for validated concrete ones.
     """
-    global TRACE_COUNT
-    TRACE_COUNT += 1
     occ = jnp.asarray(occ, bool)
     start = jnp.asarray(start, jnp.int32)
     goal = jnp.asarray(goal, jnp.int32)
     cap_path = default_max_path(occ.shape) if config.max_path is None else int(config.max_path)
     cap_traj = 2 * cap_path + 2 if config.max_traj is None else int(config.max_traj)
-    moving_ends, moving_speed = _moving(moving_ends, moving_speed)
-
     occ_inf = grid.inflate(occ, config.robot_radius)
     search_occ = (
         grid.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
@@ -207,27 +247,15 @@ def hybrid_plan(
         params.corner_trim,
         mode=config.smoothing,
         samples=config.samples,
+        clear_cap=config.clear_cap,
     )
     tr = jpath.resample(sm.points, sm.n_points, params.spacing, cap_traj)
-    ok = (res.status == Status.OK) & ~tr.overflow
-    q0 = jnp.where(ok, start, goal).astype(jnp.float32)
-    ro = apf.rollout(
-        occ_inf,
-        q0,
-        goal,
-        params.apf,
-        moving_ends,
-        moving_speed,
-        tr.points,
-        jnp.where(ok, tr.n_points, 1),
-        config=config.apf,
-    )
-    status = jnp.where(
-        res.status != Status.OK, res.status, jnp.where(tr.overflow, Status.PATH_OVERFLOW, ro.status)
-    ).astype(jnp.int32)
-    return HybridResult(
-        status=status,
-        search_status=res.status,
+    valid = jnp.bool_(True)
+    for name in _RULES:
+        valid = valid & _ok(name, jnp.asarray(getattr(params, name), jnp.float32))
+    valid = valid & (jnp.asarray(params.clearance, jnp.float32) < config.clear_cap)
+    return HybridPlan(
+        search_status=jnp.where(valid, res.status, Status.INVALID_INPUT).astype(jnp.int32),
         search_cost=res.cost,
         search_path=res.path,
         search_path_len=res.path_len,
@@ -239,8 +267,125 @@ def hybrid_plan(
         n_traj=tr.n_points,
         traj_length=tr.length,
         traj_curvature=tr.curvature,
+        traj_overflow=tr.overflow,
         n_sharp=sm.n_fallback,
         search_occ=search_occ,
+    )
+
+
+def plan_status(plan: HybridPlan, rollout_status: Int[Array, ""]) -> Int[Array, ""]:
+    """The fusion's status: the search status if it failed, PATH_OVERFLOW, else the rollout's."""
+    return jnp.where(
+        plan.search_status != Status.OK,
+        plan.search_status,
+        jnp.where(plan.traj_overflow, Status.PATH_OVERFLOW, rollout_status),
+    ).astype(jnp.int32)
+
+
+def follow(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    plan: HybridPlan,
+    params: apf.APFParams,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
+    *,
+    config: HybridConfig = DEFAULT_CONFIG,
+) -> apf.Rollout:
+    """Stage 6: the APF rollout along ``plan``'s trajectory points, on the inflated map.
+
+    A failed search (or an overflowing trajectory) starts the rollout at the goal, so the
+    lane ends at step 0; :func:`plan_status` then reports the failure. ``vmap`` over the
+    APF parameters with ``plan`` unbatched runs every setting on one stored trajectory.
+    """
+    moving_ends, moving_speed = _moving(moving_ends, moving_speed)
+    occ_inf = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
+    ok = (plan.search_status == Status.OK) & ~plan.traj_overflow
+    q0 = jnp.where(ok, jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32)).astype(jnp.float32)
+    return apf.rollout_one(
+        occ_inf,
+        plan.traj_points,
+        q0,
+        jnp.asarray(goal, jnp.float32),
+        params,
+        moving_ends,
+        moving_speed,
+        jnp.where(ok, plan.n_traj, 1),
+        config=config.apf,
+        use_traj=True,
+    )
+
+
+def _check(occ, start, goal, params, moving_ends, moving_speed, config):
+    """Validate concrete inputs of hybrid_plan (``ValueError`` naming the argument)."""
+    apf.params.check_config(config.apf)
+    check_params(params, config)
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((occ, start, goal))):
+        return
+    occ_np = grid.as_occupancy(occ)
+    grid.check_cell(occ_np, start, "start")
+    grid.check_cell(occ_np, goal, "goal")
+    apf.check_inputs(
+        occ_np, np.asarray(start), np.asarray(goal), params.apf, moving_ends, moving_speed, config.apf
+    )
+
+
+def hybrid_plan(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    params: HybridParams,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
+    *,
+    config: HybridConfig = DEFAULT_CONFIG,
+) -> HybridResult:
+    """A* + pruning + Bezier + trajectory points + APF rollout (the paper's fusion) on one map.
+
+    Args:
+      occ: ``bool[H, W]`` static obstacles, ``[row, col]``, True = obstacle.
+      start, goal: ``(row, col)`` int cells.
+      params: :class:`HybridParams` (traced; e.g. :func:`default_params`).
+      moving_ends, moving_speed: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` and
+        ``(M,)`` speeds in cells per time unit (``None``: none). To batch problems with
+        different numbers of moving obstacles, park the unused ones far off the map.
+      config: :class:`HybridConfig` (static).
+
+    Returns:
+      :class:`HybridResult`. Concrete inputs are validated first (``ValueError`` naming the
+      argument); inside ``jit`` / ``vmap`` a bad problem gets ``Status.INVALID_INPUT``.
+      ``jax.jit(jax.vmap(hybrid_plan))`` batches maps, starts, goals and parameters; the
+      rollouts of the batch run in the APF batch engine (:mod:`jaxplan.apf.engine`).
+
+    Example:
+      >>> import jax, jax.numpy as jnp
+      >>> occ = jnp.zeros((8, 8), bool).at[2:6, 4].set(True)
+      >>> cfg = HybridConfig(apf=apf.APFConfig(max_steps=400), close_concave=False)
+      >>> plan = jax.jit(lambda o, s, g, p: hybrid_plan(o, s, g, p, config=cfg))
+      >>> res = plan(occ, jnp.array([4, 1]), jnp.array([4, 7]), default_params(step_apf=0.1))
+      >>> int(res.status), int(res.search_status)
+      (0, 0)
+    """
+    _check(occ, start, goal, params, moving_ends, moving_speed, config)
+    pl = prepare(occ, start, goal, params, config=config)
+    ro = follow(occ, start, goal, pl, params.apf, moving_ends, moving_speed, config=config)
+    return HybridResult(
+        status=plan_status(pl, ro.status),
+        search_status=pl.search_status,
+        search_cost=pl.search_cost,
+        search_path=pl.search_path,
+        search_path_len=pl.search_path_len,
+        expanded=pl.expanded,
+        generated=pl.generated,
+        nodes=pl.nodes,
+        n_nodes=pl.n_nodes,
+        traj_points=pl.traj_points,
+        n_traj=pl.n_traj,
+        traj_length=pl.traj_length,
+        traj_curvature=pl.traj_curvature,
+        n_sharp=pl.n_sharp,
+        search_occ=pl.search_occ,
         rollout=ro,
     )
 
@@ -258,7 +403,8 @@ def apf_plan(
     """APF alone (no search, no trajectory points) on the inflated map.
 
     Accepts the same ``params`` / ``config`` as :func:`hybrid_plan` (or the bare APF ones),
-    so one parameter pytree drives both planners in a comparison.
+    so one parameter pytree drives both planners in a comparison. Validated like
+    :func:`jaxplan.apf.rollout`; ``jax.jit(jax.vmap(apf_plan))`` runs the batch engine.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((6, 6), bool)
@@ -272,9 +418,20 @@ def apf_plan(
         acfg, radius = config.apf, config.robot_radius
     else:
         acfg, radius = config, 0.0
-    moving_ends, moving_speed = _moving(moving_ends, moving_speed)
     occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
     return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)
 
 
-__all__ = ["HybridConfig", "HybridParams", "HybridResult", "apf_plan", "default_params", "hybrid_plan"]
+__all__ = [
+    "HybridConfig",
+    "HybridParams",
+    "HybridPlan",
+    "HybridResult",
+    "apf_plan",
+    "check_params",
+    "default_params",
+    "follow",
+    "hybrid_plan",
+    "plan_status",
+    "prepare",
+]

@@ -103,51 +103,62 @@ def trajectory_symmetry(
     return discrete_frechet(traj_fwd, n_fwd, reverse_padded(traj_bwd, n_bwd), n_bwd)
 
 
-def run_metrics(occ: Bool[Array, "H W"], result: HybridResult | apf.Rollout, turn_tol: float = 1e-3) -> dict:
-    """Per-run metrics as a dict of scalar arrays (``vmap`` gives a dict of batches).
-
-    For a :class:`jaxplan.hybrid.HybridResult`: ``status``, ``search_status``,
-    ``search_cost`` (A* path length), ``expanded``, ``generated``, ``grid_nodes``,
-    ``key_nodes``, ``traj_nodes`` and the geometry of the planned trajectory points
-    (``traj_length``, ``traj_turns``, ``traj_turn_angle``, ``traj_max_curvature``,
-    ``traj_min_clearance``), then for the executed rollout (also for a bare
-    :class:`jaxplan.apf.Rollout`): ``steps``, ``length``, ``turns``, ``turn_angle``,
-    ``max_curvature``, ``min_clear_static`` (exact, whole map), ``min_clear_moving``.
+def plan_metrics(
+    occ: Bool[Array, "H W"], plan, turn_tol: float = 1e-3, clear_cap: float | None = None
+) -> dict:
+    """Metrics of the stage before the rollout (a :class:`jaxplan.hybrid.HybridPlan` or
+    :class:`jaxplan.hybrid.HybridResult`): ``search_status``, ``search_cost`` (A* path
+    length), ``expanded``, ``generated``, ``grid_nodes``, ``key_nodes``, ``traj_nodes`` and the
+    geometry of the trajectory points (``traj_length``, ``traj_turns``, ``traj_turn_angle``,
+    ``traj_max_curvature``, ``traj_min_clearance``; clearance capped at ``clear_cap`` if given).
     """
-    occ = jnp.asarray(occ, bool)
-    ro = result.rollout if isinstance(result, HybridResult) else result
-    m_ro = jpath.path_metrics(occ, ro.traj, ro.n_points, turn_tol)
-    out = {}
-    if isinstance(result, HybridResult):
-        m_tr = jpath.path_metrics(occ, result.traj_points, result.n_traj, turn_tol)
-        out.update(
-            status=result.status,
-            search_status=result.search_status,
-            search_cost=result.search_cost,
-            expanded=result.expanded,
-            generated=result.generated,
-            grid_nodes=result.search_path_len,
-            key_nodes=result.n_nodes,
-            traj_nodes=result.n_traj,
-            traj_length=m_tr.length,
-            traj_turns=m_tr.n_turns,
-            traj_turn_angle=m_tr.total_turn,
-            traj_max_curvature=m_tr.max_curvature,
-            traj_min_clearance=m_tr.min_clearance,
-        )
-    else:
-        out.update(status=ro.status)
-    out.update(
+    m_tr = jpath.path_metrics(occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap)
+    return dict(
+        search_status=plan.search_status,
+        search_cost=plan.search_cost,
+        expanded=plan.expanded,
+        generated=plan.generated,
+        grid_nodes=plan.search_path_len,
+        key_nodes=plan.n_nodes,
+        traj_nodes=plan.n_traj,
+        traj_length=m_tr.length,
+        traj_turns=m_tr.n_turns,
+        traj_turn_angle=m_tr.total_turn,
+        traj_max_curvature=m_tr.max_curvature,
+        traj_min_clearance=m_tr.min_clearance,
+    )
+
+
+def rollout_metrics(ro: apf.Rollout) -> dict:
+    """Metrics of an executed rollout, all computed while it ran (so any ``record`` mode):
+    ``rollout_status``, ``steps``, ``length``, ``turns``, ``turn_angle``, ``max_curvature``,
+    ``min_clear_static`` (capped at ``APFConfig.rho0_max``), ``min_clear_moving``."""
+    return dict(
         rollout_status=ro.status,
         steps=ro.steps,
-        length=m_ro.length,
-        turns=m_ro.n_turns,
-        turn_angle=m_ro.total_turn,
-        max_curvature=m_ro.max_curvature,
-        min_clear_static=m_ro.min_clearance,
+        length=ro.length,
+        turns=ro.n_turns,
+        turn_angle=ro.turn_angle,
+        max_curvature=ro.max_curvature,
+        min_clear_static=ro.min_clear_static,
         min_clear_moving=ro.min_clear_moving,
     )
-    return out
+
+
+def run_metrics(
+    occ: Bool[Array, "H W"], result: HybridResult | apf.Rollout, turn_tol: float = 1e-3, clear_cap=None
+) -> dict:
+    """Per-run metrics as a dict of scalar arrays (``vmap`` gives a dict of batches).
+
+    ``status``, then for a :class:`jaxplan.hybrid.HybridResult` :func:`plan_metrics`, and for
+    the executed rollout (also for a bare :class:`jaxplan.apf.Rollout`)
+    :func:`rollout_metrics`.
+    """
+    occ = jnp.asarray(occ, bool)
+    if isinstance(result, HybridResult):
+        out = dict(status=result.status, **plan_metrics(occ, result, turn_tol, clear_cap))
+        return dict(out, **rollout_metrics(result.rollout))
+    return dict(status=result.status, **rollout_metrics(result))
 
 
 def batch_run_metrics(occ: Bool[Array, "B H W"], result) -> dict:
@@ -157,6 +168,8 @@ def batch_run_metrics(occ: Bool[Array, "B H W"], result) -> dict:
 
 __all__ = [
     "batch_run_metrics",
+    "plan_metrics",
+    "rollout_metrics",
     "discrete_frechet",
     "path_symmetric",
     "reverse_padded",

@@ -55,6 +55,8 @@ from jax import lax
 from jax.scipy.special import gammaln, xlogy
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan.grid import rounded
+
 _BIG = 1e9
 
 
@@ -123,19 +125,48 @@ def square_distance(p: Float[Array, "2"], centres: Float[Array, "... 2"]) -> Flo
     return jnp.sqrt(jnp.sum(d * d, axis=-1))
 
 
-def point_clearance(occ: Bool[Array, "H W"], p: Float[Array, "2"]) -> Float[Array, ""]:
-    """Distance from ``p`` to the nearest static obstacle square (``inf`` on an empty map).
+def point_clearance(
+    occ: Bool[Array, "H W"], p: Float[Array, "2"], cap: float | None = None
+) -> Float[Array, ""]:
+    """Distance from ``p`` to the nearest static obstacle square.
 
-    Exact: a min over all ``H * W`` cells.
+    ``cap=None``: exact, a min over all ``H * W`` cells (``inf`` on an empty map). A static
+    ``cap``: ``min(distance, cap)``, also exact, from the ``(2m+1)^2`` cells around ``p``'s
+    cell (``m = ceil(cap)``: every square outside is at least ``m`` away), independent of
+    the map size.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
-    >>> float(point_clearance(occ, jnp.array([2.0, 0.0])))
-    1.5
+    >>> float(point_clearance(occ, jnp.array([2.0, 0.0]))), float(point_clearance(occ, jnp.array([0.0, 0.0]), 1.0))
+    (1.5, 1.0)
     """
     occ = jnp.asarray(occ, bool)
-    d = square_distance(p, _cell_centres(occ.shape))
-    return jnp.min(jnp.where(occ, d, jnp.inf))
+    if cap is None:
+        d = square_distance(p, _cell_centres(occ.shape))
+        return jnp.min(jnp.where(occ, d, jnp.inf))
+    m = max(int(math.ceil(cap)), 1)
+    return _capped_clearance(jnp.pad(occ, m, constant_values=False), p, m, cap)
+
+
+def _capped_clearance(occ_pad, p, m: int, cap: float):
+    """``min(clearance, cap)`` of ``p`` from the map padded by ``m >= cap`` (see point_clearance)."""
+    p = jnp.asarray(p, jnp.float32)
+    hp, wp = occ_pad.shape
+    c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), -m, jnp.array([hp - m - 1, wp - m - 1]))
+    sub = lax.dynamic_slice(occ_pad, (c[0], c[1]), (2 * m + 1, 2 * m + 1))
+    off = jnp.arange(-m, m + 1, dtype=jnp.float32)
+    centres = jnp.stack(jnp.meshgrid(off, off, indexing="ij"), axis=-1) + c.astype(jnp.float32)
+    d = square_distance(p, centres)
+    return jnp.minimum(jnp.min(jnp.where(sub, d, jnp.inf)), jnp.float32(cap))
+
+
+def _clearances(occ, pts, cap):
+    """:func:`point_clearance` of every row of ``pts`` (the map padded once)."""
+    if cap is None:
+        return jax.vmap(lambda q: point_clearance(occ, q))(pts)
+    m = max(int(math.ceil(cap)), 1)
+    pad = jnp.pad(jnp.asarray(occ, bool), m, constant_values=False)
+    return jax.vmap(lambda q: _capped_clearance(pad, q, m, cap))(pts)
 
 
 def segment_free(
@@ -217,8 +248,9 @@ def shortcut(
 ) -> PrunedPath:
     """Greedy line-of-sight shortcutting: drop node ``i`` when the last kept node sees ``i + 1``.
 
-    Endpoints are always kept; one pass over the nodes (``lax.fori_loop`` of ``P``
-    iterations, each one :func:`segment_free` test).
+    Endpoints are always kept; one pass over the ``n_nodes`` valid nodes (a
+    ``lax.while_loop``, each iteration one :func:`segment_free` test; under ``vmap`` the
+    batch runs until its longest path is done, not for the whole capacity ``P``).
     """
     nodes = jnp.asarray(nodes, jnp.int32)
     n = jnp.asarray(n_nodes, jnp.int32)
@@ -234,7 +266,14 @@ def shortcut(
         last = jnp.where(interior & ~drop, i, last)
         return keep, last
 
-    keep, _ = lax.fori_loop(0, p, body, (jnp.zeros((p,), bool), jnp.int32(0)))
+    def cond(c):
+        return c[0] < n
+
+    def step(c):
+        i, keep, last = c
+        return (i + 1, *body(i, (keep, last)))
+
+    _, keep, _ = lax.while_loop(cond, step, (jnp.int32(0), jnp.zeros((p,), bool), jnp.int32(0)))
     out, cnt = _compact(nodes, keep)
     return PrunedPath(out, cnt)
 
@@ -309,15 +348,14 @@ def quadratic_bezier(p0, p1, p2, t: Float[Array, "T"]) -> Float[Array, "T 2"]:
 # --------------------------------------------------------------------------------------
 
 
-def _curve_clear(occ, pts, clearance):
+def _curve_clear(occ, pts, clearance, cap):
     """All points of a sampled curve have clearance > clearance + half the largest gap."""
     gaps = jnp.sqrt(jnp.sum(jnp.diff(pts, axis=0) ** 2, axis=-1))
     margin = 0.5 * jnp.max(gaps, initial=0.0)
-    clr = jax.vmap(lambda q: point_clearance(occ, q))(pts)
-    return jnp.all(clr > clearance + margin)
+    return jnp.all(_clearances(occ, pts, cap) > clearance + margin)
 
 
-def _segmented(occ, key, n, clearance, trim, samples):
+def _segmented(occ, key, n, clearance, trim, samples, cap):
     p = key.shape[0]
     i = jnp.arange(p)
     prev = key[jnp.clip(i - 1, 0, p - 1)]
@@ -338,7 +376,14 @@ def _segmented(occ, key, n, clearance, trim, samples):
         key[:, None] + (s2[None] - 1.0) * (pc - key)[:, None],
     )
     interior = (i > 0) & (i < n - 1)
-    ok = jax.vmap(lambda c: _curve_clear(occ, c, clearance))(curve) & interior
+
+    # only the n - 2 real turns are checked (under vmap: until the longest path is done)
+    def check(c):
+        j, ok = c
+        return j + 1, ok.at[j].set(_curve_clear(occ, curve[j], clearance, cap))
+
+    _, ok = lax.while_loop(lambda c: c[0] < n - 1, check, (jnp.int32(1), jnp.zeros((p,), bool)))
+    ok = ok & interior
     body = jnp.where(ok[:, None, None], curve, poly)
     body = jnp.where(interior[:, None, None], body, key[:, None, :])  # ends / padding: a point
     dense = jnp.concatenate([key[:1], body[1:-1].reshape(-1, 2), key[-1:]], axis=0)
@@ -356,6 +401,7 @@ def smooth_path(
     *,
     mode: str = "segmented",
     samples: int = 16,
+    clear_cap: float | None = None,
 ) -> SmoothPath:
     """Smooth key nodes into a dense polyline (see the module docstring for the checks).
 
@@ -368,6 +414,11 @@ def smooth_path(
         segmented if it fails the check) or ``"none"`` (the polyline itself), static.
       samples: points per turn curve (static), also the clearance sampling density; the
         global curve uses ``samples * P`` points.
+      clear_cap: static bound of the clearance checks (:func:`point_clearance` ``cap``):
+        ``None`` checks against every cell of the map; a number only within that distance,
+        which gives the same answer whenever ``clearance + trim / (samples - 1)`` (the
+        threshold plus the largest half gap between samples) is below it, and otherwise
+        keeps the turn sharp (never accepts a curve the exact check would refuse).
 
     Returns:
       :class:`SmoothPath` with ``Q = 2 + (P - 2) * samples`` points.
@@ -393,13 +444,13 @@ def smooth_path(
         dense = jnp.concatenate([key, jnp.broadcast_to(key[-1:], (q - p, 2))], axis=0)
         no = jnp.zeros((p,), bool)
         return SmoothPath(fill_tail(dense, n), n, no, jnp.int32(0), jnp.bool_(False))
-    dense, n_dense, ok, n_fail = _segmented(occ, key, n, clearance, trim, samples)
+    dense, n_dense, ok, n_fail = _segmented(occ, key, n, clearance, trim, samples, clear_cap)
     if mode == "segmented":
         return SmoothPath(fill_tail(dense, n_dense), n_dense, ok, n_fail, jnp.bool_(False))
     q = dense.shape[0]
     t = jnp.linspace(0.0, 1.0, q)
     g = bezier(key, n, t)
-    g_ok = _curve_clear(occ, g, clearance) & (n >= 2)
+    g_ok = _curve_clear(occ, g, clearance, clear_cap) & (n >= 2)
     pts = jnp.where(g_ok, g, fill_tail(dense, n_dense))
     return SmoothPath(
         pts,
@@ -423,8 +474,10 @@ def menger_curvature(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Ar
     ab = pts - a
     bc = c - pts
     ca = a - c
-    cross = jnp.abs(ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0])
-    la, lb, lc = (jnp.sqrt(jnp.sum(v * v, axis=-1)) for v in (ab, bc, ca))
+    # products rounded one by one (no fused multiply-add), so the bits do not depend on how
+    # XLA fuses the batch this runs in
+    cross = jnp.abs(rounded(ab[:, 0] * bc[:, 1]) - rounded(ab[:, 1] * bc[:, 0]))
+    la, lb, lc = (jnp.sqrt(rounded(v[:, 0] * v[:, 0]) + rounded(v[:, 1] * v[:, 1])) for v in (ab, bc, ca))
     den = la * lb * lc
     k = jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
     i = jnp.arange(pts.shape[0])
@@ -464,12 +517,18 @@ def resample(points: Float[Array, "Q 2"], n_points: Int[Array, ""], spacing, cap
 
 
 def path_metrics(
-    occ: Bool[Array, "H W"], points: Float[Array, "N 2"], n: Int[Array, ""], turn_tol: float = 1e-3
+    occ: Bool[Array, "H W"],
+    points: Float[Array, "N 2"],
+    n: Int[Array, ""],
+    turn_tol: float = 1e-3,
+    clear_cap: float | None = None,
 ) -> PathMetrics:
     """Length, nodes, turns, total turning angle, max curvature, min static clearance.
 
     ``points`` may be a grid path (int, ``-1`` padded) or a trajectory; only the first ``n``
-    rows count. Consecutive duplicate points are ignored for headings.
+    rows count. Consecutive duplicate points are ignored for headings. ``clear_cap``: the
+    clearance is ``min(clearance, clear_cap)`` from a window per point (see
+    :func:`point_clearance`); ``None``: exact over the whole map.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((4, 4), bool).at[3, 0].set(True)
@@ -482,26 +541,27 @@ def path_metrics(
     pts = fill_tail(points, n)
     d = jnp.diff(pts, axis=0)
     seg = jnp.sqrt(jnp.sum(d * d, axis=-1))
-    length = jnp.sum(seg)
     moving = seg > 1e-6
     ang = jnp.arctan2(d[:, 1], d[:, 0])
 
-    # heading change between consecutive non-degenerate segments
+    # heading change between consecutive non-degenerate segments; the sums run in this
+    # sequential scan (a fixed order: the same bits alone and in a batch)
     def scan_fn(prev, x):
-        a, mv = x
-        has_prev, prev_a = prev
+        a, mv, sg = x
+        has_prev, prev_a, length, total = prev
         dth = jnp.abs(jnp.arctan2(jnp.sin(a - prev_a), jnp.cos(a - prev_a)))
         turn = jnp.where(mv & has_prev, dth, 0.0)
-        return (has_prev | mv, jnp.where(mv, a, prev_a)), turn
+        return (has_prev | mv, jnp.where(mv, a, prev_a), length + sg, total + turn), turn
 
-    _, turns = lax.scan(scan_fn, (jnp.bool_(False), jnp.float32(0.0)), (ang, moving))
-    clr = jax.vmap(lambda q: point_clearance(occ, q))(pts)
+    z = jnp.float32(0.0)
+    (_, _, length, total_turn), turns = lax.scan(scan_fn, (jnp.bool_(False), z, z, z), (ang, moving, seg))
+    clr = _clearances(occ, pts, clear_cap)
     curv = menger_curvature(pts, n)
     return PathMetrics(
         length=length,
         n_nodes=n,
         n_turns=jnp.sum(turns > turn_tol).astype(jnp.int32),
-        total_turn=jnp.sum(turns),
+        total_turn=total_turn,
         max_curvature=jnp.max(curv),
         min_clearance=jnp.min(clr),
     )

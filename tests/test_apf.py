@@ -163,7 +163,6 @@ def test_status_codes_and_no_retrace():
             (0, 0, 0, None, 0),
         )
     )
-    before = apf.TRACE_COUNT
     r = f(maps, starts, goals, apf.default_params(), ends)
     assert r.status.tolist() == [Status.OK, Status.COLLISION, Status.STALLED, Status.OUT_OF_STEPS]
     assert int(r.steps[3]) == 400 and int(r.n_points[3]) == 401
@@ -174,13 +173,16 @@ def test_status_codes_and_no_retrace():
     assert float(r.min_clear_moving[1]) == 0.0
     # new parameter values reuse the compiled function
     r2 = f(maps, starts, goals, apf.default_params(k_rep=10.0, step_apf=0.1), ends)
-    assert apf.TRACE_COUNT == before + 1
+    assert f._cache_size() == 1
     assert int(r2.steps[0]) < int(r.steps[0])
-    # start inside an obstacle: COLLISION at step 0
-    r3 = apf.rollout(
-        np.ones((3, 3), bool), jnp.array([1.0, 1.0]), jnp.array([0.0, 0.0]), apf.default_params()
+    # start inside an obstacle: refused at the door, INVALID_INPUT at step 0 inside jit
+    occ = np.ones((3, 3), bool)
+    with pytest.raises(ValueError, match="start"):
+        apf.rollout(occ, jnp.array([1.0, 1.0]), jnp.array([0.0, 0.0]), apf.default_params())
+    r3 = jax.jit(lambda o, s, g: apf.rollout(o, s, g, apf.default_params()))(
+        occ, jnp.array([1.0, 1.0]), jnp.array([0.0, 0.0])
     )
-    assert int(r3.status) == Status.COLLISION and int(r3.steps) == 0
+    assert int(r3.status) == Status.INVALID_INPUT and int(r3.steps) == 0
 
 
 def test_goal_near_obstacle_case():

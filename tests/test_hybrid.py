@@ -33,10 +33,9 @@ def batch():
     gl = np.stack([sc.goal, sc.goal, sc.start, sc.start, u.goal])
     me = np.stack([PARK, sc.moving_ends, PARK, sc.moving_ends, PARK])
     ms = np.stack([sc.moving_speed] * 5)
-    before = hybrid.TRACE_COUNT
     res = PLAN(occ, st, gl, hybrid.default_params(), me, ms)
     jax.block_until_ready(res)
-    assert hybrid.TRACE_COUNT == before + 1
+    assert PLAN._cache_size() == 1
     return sc, u, (occ, st, gl, me, ms), res
 
 
@@ -77,11 +76,12 @@ def test_apf_alone_on_paper_scenario_stalls():
 
 def test_symmetry_on_paper_scenario(batch):
     _, _, _, res = batch
-    # observed: A* with the (key, h, flat index) tie-break is NOT exactly symmetric here
+    # the paper's criterion: the same cost both ways, and trajectories close in Frechet distance
+    # (cell-by-cell equality of the grid paths is reported, not required: the (key, h, flat
+    # index) tie-break is direction dependent)
     sym = metrics.path_symmetric(
         res.search_path[0], res.search_path_len[0], res.search_path[2], res.search_path_len[2]
     )
-    assert not bool(sym)
     np.testing.assert_allclose(float(res.search_cost[0]), float(res.search_cost[2]), rtol=1e-6)  # same cost
     d_traj = float(
         metrics.trajectory_symmetry(res.traj_points[0], res.n_traj[0], res.traj_points[2], res.n_traj[2])
@@ -91,7 +91,7 @@ def test_symmetry_on_paper_scenario(batch):
             res.rollout.traj[0], res.rollout.n_points[0], res.rollout.traj[2], res.rollout.n_points[2]
         )
     )
-    assert 0.0 < d_traj < 2.0 and 0.0 < d_roll < 2.0
+    assert d_traj < 2.0 and d_roll < 2.0
     print(
         f"symmetry: grid path equal={bool(sym)}, Frechet trajectory points={d_traj:.3f}, rollout={d_roll:.3f}"
     )
@@ -104,7 +104,6 @@ def test_run_metrics_and_no_retrace(batch):
     assert m["status"].tolist() == res.status.tolist()
     assert np.all(np.asarray(m["length"][:4]) >= np.asarray(res.traj_length[:4]) * 0.9)
     assert np.all(np.asarray(m["traj_turn_angle"]) > 0)
-    before = hybrid.TRACE_COUNT
     res2 = PLAN(*args[:3], hybrid.default_params(step_apf=0.1), *args[3:])
-    assert hybrid.TRACE_COUNT == before  # new parameter values, same compiled program
+    assert PLAN._cache_size() == 1  # new parameter values, same compiled program
     assert np.all(np.asarray(res2.rollout.steps) < np.asarray(res.rollout.steps))

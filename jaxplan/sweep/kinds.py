@@ -1,56 +1,246 @@
-"""What a sweep can run: one function per kind, ``(occ, start, goal, params, **static) -> dict``.
+"""What a sweep can run: one :class:`Kind` per planner (``astar``, ``hybrid``, ``apf``).
 
-Each kind is written for one problem and one parameter combination (``params`` maps a
-parameter name to a traced float32 scalar); the runner vmaps it over maps and combinations.
-Every returned value is a scalar array (a metric), so results stack into
-``(n_maps, n_combos)`` tables.
+A kind splits its swept parameters into two stages. The *outer* parameters drive the
+stage that is shared (for the fusion: preprocessing, A*, pruning, smoothing and the
+trajectory points, which depend on ``w``, ``clearance``, ``corner_trim`` and ``spacing``);
+the *inner* ones drive the stage run on top of it (the APF rollout: ``k_att``, ``k_rep``,
+``rho0``, ``k_att_tra``, ``rho0_tra``, ``step_apf``, ...). The runner evaluates the outer
+stage once per (map, outer combination) and every inner combination on its result, so a
+sweep of 4 ``w`` x 64 APF settings runs 4 searches per map, not 256.
+
+``kind.build(static)`` returns ``fn(occ, start, goal, outer, inner) -> dict``: one map, one
+outer combination (``outer`` maps names to scalars), every inner combination (``inner``
+maps names to ``(C_in,)`` arrays); each value of the dict is a ``(C_in,)`` metric.
+:func:`check_spec` validates names, values and static options before any work starts.
 """
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import math
+from collections.abc import Callable
+from typing import NamedTuple
 
-from jaxplan import grid
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import apf, grid, hybrid, metrics
 from jaxplan.search.astar import search_core
 
-
-def astar_kind(
-    occ, start, goal, params, *, heuristic="euclidean", diagonal="no_corner_cutting", preprocess=True
-):
-    """Weighted A* (swept: ``w``), optionally on the preprocessed map (concave closing)."""
-    w = params.get("w", jnp.float32(0.5))
-    occ_s = grid.close_concave(occ, start, goal) if preprocess else occ
-    res = search_core(occ_s, start, goal, w, heuristic=heuristic, diagonal=diagonal)
-    return {
-        "status": res.status,
-        "found": res.found,
-        "cost": res.cost,
-        "expanded": res.expanded,
-        "generated": res.generated,
-        "steps": res.steps,
-        "path_len": res.path_len,
-    }
+APF_FIELDS = tuple(apf.APFParams._fields)
+PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
+#: APFConfig options a sweep may set (``record`` is always "none": metrics are online)
+APF_STATIC = tuple(f for f in apf.APFConfig._fields if f != "record" and f != "record_every")
+HYBRID_STATIC = tuple(f for f in hybrid.HybridConfig._fields if f != "apf")
+#: the rollout cap of a sweep unless --static sets max_steps
+SWEEP_MAX_STEPS = 1500
 
 
-def _hybrid_kind(*args, **kw):
-    from jaxplan.sweep import hybrid_kinds
+class Kind(NamedTuple):
+    """A planner a sweep can run (see the module docstring)."""
 
-    return hybrid_kinds.hybrid_kind(*args, **kw)
-
-
-def _apf_kind(*args, **kw):
-    from jaxplan.sweep import hybrid_kinds
-
-    return hybrid_kinds.apf_kind(*args, **kw)
-
-
-KINDS = {"astar": astar_kind, "hybrid": _hybrid_kind, "apf": _apf_kind}
+    name: str
+    outer: tuple[str, ...]  # parameters of the shared first stage
+    inner: tuple[str, ...]  # parameters of the stage run on top of it
+    static: tuple[str, ...]  # static option names (compile-time)
+    defaults: Callable[[], dict]  # name -> default value of every sweepable parameter
+    build: Callable  # (static: dict, params: dict of value lists) -> fn(occ, start, goal, outer, inner)
+    check: Callable  # (params: dict of value lists, static: dict) -> None, raises ValueError
 
 
-def get_kind(name: str):
+# --------------------------------------------------------------------------------------
+# astar
+# --------------------------------------------------------------------------------------
+
+_ASTAR_STATIC = ("heuristic", "diagonal", "preprocess")
+
+
+def _astar_build(static: dict, params: dict):
+    heuristic = static.get("heuristic", "euclidean")
+    diagonal = static.get("diagonal", "no_corner_cutting")
+    preprocess = bool(static.get("preprocess", True))
+
+    def fn(occ, start, goal, outer, inner):
+        w = outer.get("w", jnp.float32(0.5))
+        occ_s = grid.close_concave(occ, start, goal) if preprocess else occ
+        res = search_core(occ_s, start, goal, w, heuristic=heuristic, diagonal=diagonal)
+        out = dict(
+            status=res.status,
+            found=res.found,
+            cost=res.cost,
+            expanded=res.expanded,
+            generated=res.generated,
+            steps=res.steps,
+            path_len=res.path_len,
+        )
+        return {k: v[None] for k, v in out.items()}
+
+    return fn
+
+
+def _astar_check(params: dict, static: dict) -> None:
+    if "heuristic" in static:
+        grid.check_choice(static["heuristic"], grid.HEURISTICS, "heuristic")
+    if "diagonal" in static:
+        grid.check_choice(static["diagonal"], grid.DIAGONAL_RULES, "diagonal")
+    if "preprocess" in static and not isinstance(static["preprocess"], bool):
+        raise ValueError(f"static option preprocess must be true or false, got {static['preprocess']!r}")
+    for v in params.get("w", []):
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise ValueError(f"w must be in [0, 1], got {v!r}")
+
+
+# --------------------------------------------------------------------------------------
+# hybrid and apf
+# --------------------------------------------------------------------------------------
+
+
+def _configs(static: dict, params: dict) -> tuple[apf.APFConfig, hybrid.HybridConfig]:
+    """The APF and hybrid configs of a sweep: static options, rollout cap 1500, no recorded
+    trajectory, and a repulsion window wide enough for the largest swept rho0."""
+    a = {k: v for k, v in static.items() if k in APF_STATIC}
+    a.setdefault("max_steps", SWEEP_MAX_STEPS)
+    rho0 = params.get("rho0", [])
+    a.setdefault("rho0_max", max([apf.APFConfig().rho0_max, *rho0]))
+    acfg = apf.APFConfig(record="none", **a)
+    h = {k: v for k, v in static.items() if k in HYBRID_STATIC}
+    return acfg, hybrid.HybridConfig(apf=acfg, **h)
+
+
+def _apf_values(inner: dict) -> apf.APFParams:
+    base = apf.default_params()
+    return base._replace(**{k: v for k, v in inner.items() if k in APF_FIELDS})
+
+
+def _hybrid_build(static: dict, params: dict):
+    acfg, cfg = _configs(static, params)
+
+    def fn(occ, start, goal, outer, inner):
+        base = hybrid.default_params()
+        p = base._replace(**{k: v for k, v in outer.items() if k in PLAN_FIELDS})
+        plan = hybrid.prepare(occ, start, goal, p, config=cfg)
+        pm = metrics.plan_metrics(occ, plan, clear_cap=acfg.rho0_max)
+        n_in = next(iter(inner.values())).shape[0] if inner else 1
+
+        def one(values):
+            ro = hybrid.follow(occ, start, goal, plan, _apf_values(values), config=cfg)
+            return dict(status=hybrid.plan_status(plan, ro.status), **metrics.rollout_metrics(ro))
+
+        rm = jax.vmap(one)(inner) if inner else jax.tree.map(lambda x: x[None], one({}))
+        return {**rm, **{k: jnp.broadcast_to(v, (n_in,)) for k, v in pm.items()}}
+
+    return fn
+
+
+def _apf_build(static: dict, params: dict):
+    acfg, cfg = _configs(static, params)
+
+    def fn(occ, start, goal, outer, inner):
+        def one(values):
+            ro = hybrid.apf_plan(occ, start, goal, _apf_values(values), config=cfg)
+            return dict(status=ro.status, **metrics.rollout_metrics(ro))
+
+        return jax.vmap(one)(inner) if inner else jax.tree.map(lambda x: x[None], one({}))
+
+    return fn
+
+
+def _planner_check(kind: str):
+    def check(params: dict, static: dict) -> None:
+        for name in ("improved", "close_concave"):
+            if name in static and not isinstance(static[name], bool):
+                raise ValueError(f"static option {name} must be true or false, got {static[name]!r}")
+        try:
+            acfg, cfg = _configs(static, params)
+        except TypeError as e:
+            raise ValueError(f"bad static options {static}: {e}") from e
+        apf.params.check_config(acfg)
+        for name in ("heuristic", "diagonal"):
+            choices = grid.HEURISTICS if name == "heuristic" else grid.DIAGONAL_RULES
+            grid.check_choice(getattr(cfg, name), choices, name)
+        if cfg.smoothing not in ("segmented", "global", "none"):
+            raise ValueError(
+                f"static option smoothing must be segmented, global or none, got {cfg.smoothing!r}"
+            )
+        p = hybrid.default_params()
+        ap = p.apf._replace(**{k: np.asarray(v, np.float32) for k, v in params.items() if k in APF_FIELDS})
+        top = {k: np.asarray(v, np.float32) for k, v in params.items() if k in PLAN_FIELDS}
+        if kind == "hybrid":
+            hybrid.check_params(p._replace(apf=ap, **top), cfg)
+        else:
+            apf.check_params(ap, acfg)
+
+    return check
+
+
+def _defaults(names) -> Callable[[], dict]:
+    def defaults() -> dict:
+        p = hybrid.HybridParams()
+        base = {
+            **{k: float(getattr(p.apf, k)) for k in APF_FIELDS},
+            **{k: float(getattr(p, k)) for k in PLAN_FIELDS},
+        }
+        return {k: base[k] for k in names}
+
+    return defaults
+
+
+KINDS = {
+    "astar": Kind("astar", ("w",), (), _ASTAR_STATIC, lambda: {"w": 0.5}, _astar_build, _astar_check),
+    "hybrid": Kind(
+        "hybrid",
+        PLAN_FIELDS,
+        APF_FIELDS,
+        APF_STATIC + HYBRID_STATIC,
+        _defaults(PLAN_FIELDS + APF_FIELDS),
+        _hybrid_build,
+        _planner_check("hybrid"),
+    ),
+    "apf": Kind(
+        "apf",
+        (),
+        APF_FIELDS,
+        APF_STATIC + ("robot_radius",),
+        _defaults(APF_FIELDS),
+        _apf_build,
+        _planner_check("apf"),
+    ),
+}
+
+
+def get_kind(name: str) -> Kind:
     if name not in KINDS:
         raise ValueError(f"kind must be one of {sorted(KINDS)}, got {name!r}")
     return KINDS[name]
 
 
-__all__ = ["KINDS", "astar_kind", "get_kind"]
+def check_spec(kind_name: str, params: dict, static: dict) -> Kind:
+    """Validate the swept parameters and static options of a sweep (``ValueError``)."""
+    kind = get_kind(kind_name)
+    allowed = kind.outer + kind.inner
+    if not params:
+        raise ValueError(
+            f"params must name at least one swept parameter of {kind.name}: {', '.join(allowed)}"
+        )
+    for name, values in params.items():
+        if name not in allowed:
+            raise ValueError(
+                f"unknown parameter {name!r} for kind {kind.name}; choose from {', '.join(allowed)}"
+            )
+        if not isinstance(values, (list, tuple)) or not values:
+            raise ValueError(f"parameter {name} needs a non-empty list of values, got {values!r}")
+        for v in values:
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise ValueError(f"parameter {name} has a value that is not a finite number: {v!r}")
+        if len(set(values)) != len(values):
+            raise ValueError(f"parameter {name} repeats a value: {values}")
+    for name in static:
+        if name not in kind.static:
+            raise ValueError(
+                f"unknown static option {name!r} for kind {kind.name}; choose from {', '.join(kind.static)}"
+            )
+    kind.check(params, static)
+    return kind
+
+
+__all__ = ["APF_FIELDS", "KINDS", "PLAN_FIELDS", "Kind", "check_spec", "get_kind"]

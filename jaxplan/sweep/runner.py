@@ -1,16 +1,27 @@
-"""Parameter sweeps over thousands of random maps: chunked, resumable, sharded.
+"""Parameter sweeps over thousands of random maps: chunked, resumable, bounded memory.
 
 A sweep is the cartesian product of a set of random problems (``n_maps`` maps of one size
 and density, each with a free start and goal, drawn from ``jax.random.fold_in(key(seed), i)``
 so any map can be regenerated alone) and a grid of parameter values. Each chunk of maps runs
-as one ``jit(vmap(vmap(kind)))`` call over maps x parameter combinations, so changing the
-values never recompiles. Results are written chunk by chunk as ``chunk_XXXXX.npz`` (atomic
-rename) under the output folder, with a ``manifest.json`` holding the spec, the versions
-and the root seed; rerunning the same command skips finished chunks, so an interrupted run
-loses at most the chunk in flight. With several devices the map axis of a chunk is sharded
-with ``jax.sharding`` (``Mesh`` + ``NamedSharding``); with several processes
-(``jax.distributed``) each process takes the chunks ``i % process_count == process_index``
-and writes its own files.
+as one compiled call: ``vmap`` over the maps, ``vmap`` over the combinations of the kind's
+outer parameters (the shared stage, e.g. the fusion's search and smoothing for each ``w``),
+and inside it every combination of the inner ones (the APF rollouts, which ``vmap`` hands to
+the batch engine of :mod:`jaxplan.apf.engine` as one queue of problems). Changing the values
+never recompiles.
+
+Storage. Results are written chunk by chunk as ``chunk_XXXXX.npz`` (atomic rename) under the
+output folder, beside a ``manifest.json`` holding the spec, the chunk size, the versions and
+the root seed; rerunning the same command skips finished chunks, so an interrupted run loses
+at most the chunks in flight. Nothing accumulates in memory across chunks (a sweep of 10,000
+maps has the peak memory of one of 1,000); :func:`load_results` reads a folder back and
+:func:`write_csv` streams it to CSV chunk by chunk.
+
+Memory. The number of maps per chunk comes from a memory budget (``memory_gib``, default 2):
+the compiled chunk's own estimate (XLA's ``memory_analysis``: arguments, outputs and
+temporaries) must fit in half the budget, the other half being left to the process (JAX,
+NumPy, the compiler). Several local devices (e.g. ``--xla_force_host_platform_device_count``
+on a multi-core CPU) each take whole chunks, dispatched side by side. Several processes split
+the chunks (see :mod:`jaxplan.sweep.distributed`).
 """
 
 from __future__ import annotations
@@ -27,7 +38,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan.maps.generators import random_problem
-from jaxplan.sweep.kinds import KINDS, get_kind
+from jaxplan.sweep.kinds import check_spec, get_kind
+
+#: maps per chunk are a multiple of this (and at most the sweep's map count)
+CHUNK_QUANTUM = 8
 
 
 class SweepSpec(NamedTuple):
@@ -39,18 +53,45 @@ class SweepSpec(NamedTuple):
     density: float  # obstacle probability per cell
     seed: int  # root seed; map i uses fold_in(key(seed), i)
     params: dict  # parameter name -> list of values (cartesian product)
-    chunk: int = 256  # maps per chunk (one compiled call per chunk)
-    static: dict = {}  # static options of the kind (heuristic, diagonal, preprocess, ...)
+    chunk: int | None = None  # maps per compiled call; None: from memory_gib
+    static: dict = {}  # static options of the kind (heuristic, max_steps, rho0_max, ...)
+    memory_gib: float = 2.0  # memory budget of the run (sets the chunk when chunk is None)
+
+    def split(self) -> tuple[list[str], list[str]]:
+        """Swept names of the kind's outer (shared) and inner stages, each sorted."""
+        kind = get_kind(self.kind)
+        outer = sorted(n for n in self.params if n in kind.outer)
+        inner = sorted(n for n in self.params if n in kind.inner)
+        return outer, inner
 
     def combos(self) -> list[dict]:
-        names = sorted(self.params)
-        return [dict(zip(names, vals)) for vals in itertools.product(*(self.params[n] for n in names))]
-
-    def n_chunks(self) -> int:
-        return (self.n_maps + self.chunk - 1) // self.chunk
+        """Every parameter combination, outer-major (the order of the result columns)."""
+        outer, inner = self.split()
+        o = list(itertools.product(*(self.params[n] for n in outer)))
+        i = list(itertools.product(*(self.params[n] for n in inner)))
+        return [dict(zip(outer + inner, a + b)) for a in o for b in i]
 
     def to_json(self) -> dict:
         return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self._asdict().items()}
+
+
+def check(spec: SweepSpec) -> None:
+    """Validate a whole spec (kind, counts, parameter names and values, static options)."""
+    if not isinstance(spec.n_maps, int) or spec.n_maps < 1:
+        raise ValueError(f"n_maps must be an integer >= 1, got {spec.n_maps!r}")
+    if not isinstance(spec.size, int) or spec.size < 2:
+        raise ValueError(f"size must be an integer >= 2, got {spec.size!r}")
+    if not (isinstance(spec.density, (int, float)) and 0.0 <= spec.density < 1.0):
+        raise ValueError(f"density must be in [0, 1), got {spec.density!r}")
+    if not isinstance(spec.seed, int) or spec.seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {spec.seed!r}")
+    if spec.chunk is not None and (not isinstance(spec.chunk, int) or spec.chunk < 1):
+        raise ValueError(f"chunk must be an integer >= 1 (or None), got {spec.chunk!r}")
+    if not (isinstance(spec.memory_gib, (int, float)) and spec.memory_gib > 0):
+        raise ValueError(f"memory_gib must be > 0, got {spec.memory_gib!r}")
+    if not isinstance(spec.params, dict) or not isinstance(spec.static, dict):
+        raise ValueError("params and static must be dicts")
+    check_spec(spec.kind, spec.params, spec.static)
 
 
 def problems_for(spec: SweepSpec, indices: np.ndarray):
@@ -61,28 +102,66 @@ def problems_for(spec: SweepSpec, indices: np.ndarray):
     return jax.vmap(lambda k: random_problem(k, shape, spec.density))(keys)
 
 
-def _chunk_fn(spec: SweepSpec):
+def _param_arrays(spec: SweepSpec) -> tuple[dict, dict]:
+    """Outer arrays ``(C_out,)`` and inner arrays ``(C_in,)`` of the combination grid."""
+    outer, inner = spec.split()
+    o = list(itertools.product(*(spec.params[n] for n in outer)))
+    i = list(itertools.product(*(spec.params[n] for n in inner)))
+    oa = {n: jnp.asarray([c[k] for c in o], jnp.float32) for k, n in enumerate(outer)}
+    ia = {n: jnp.asarray([c[k] for c in i], jnp.float32) for k, n in enumerate(inner)}
+    return oa, ia
+
+
+def chunk_fn(spec: SweepSpec):
+    """``f(occ[c], start[c], goal[c], outer, inner) -> {metric: (c, C)}`` for one chunk."""
     kind = get_kind(spec.kind)
-    static = dict(spec.static)
+    fn = kind.build(dict(spec.static), spec.params)
 
-    def one(occ, start, goal, params):
-        return kind(occ, start, goal, params, **static)
+    def per_map(occ, start, goal, outer, inner):
+        if outer:
+            out = jax.vmap(lambda o: fn(occ, start, goal, o, inner))(outer)  # (C_out, C_in)
+        else:
+            out = jax.tree.map(lambda x: x[None], fn(occ, start, goal, {}, inner))
+        return jax.tree.map(lambda x: x.reshape(-1), out)
 
-    over_params = jax.vmap(one, in_axes=(None, None, None, 0))
-    return jax.jit(jax.vmap(over_params, in_axes=(0, 0, 0, None)))
-
-
-def _param_arrays(spec: SweepSpec) -> dict:
-    combos = spec.combos()
-    return {n: jnp.asarray([c[n] for c in combos], jnp.float32) for n in sorted(spec.params)}
+    return jax.jit(jax.vmap(per_map, in_axes=(0, 0, 0, None, None)))
 
 
-def _shard(x, mesh):
-    from jax.sharding import NamedSharding
-    from jax.sharding import PartitionSpec as P
+def _compile(spec: SweepSpec, chunk: int):
+    fn = chunk_fn(spec)
+    outer, inner = _param_arrays(spec)
+    occ = jax.ShapeDtypeStruct((chunk, spec.size, spec.size), jnp.bool_)
+    cell = jax.ShapeDtypeStruct((chunk, 2), jnp.int32)
+    return fn.lower(occ, cell, cell, outer, inner).compile()
 
-    spec = P("maps", *([None] * (x.ndim - 1)))
-    return jax.device_put(x, NamedSharding(mesh, spec))
+
+def compiled_bytes(compiled) -> int:
+    """XLA's estimate of the memory a compiled call needs (arguments + outputs + temporaries)."""
+    m = compiled.memory_analysis()
+    if m is None:
+        return 0
+    return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes)
+
+
+def plan_chunk(spec: SweepSpec) -> tuple[int, object]:
+    """Maps per chunk and the compiled chunk function.
+
+    A given ``spec.chunk`` is used as is. Otherwise a probe chunk of ``CHUNK_QUANTUM`` maps is
+    compiled, its memory estimate scaled to half of ``memory_gib`` (rounded down to a multiple
+    of ``CHUNK_QUANTUM``, at most the sweep's map count), and the final size compiled.
+    """
+    if spec.chunk is not None:
+        c = min(spec.chunk, spec.n_maps)
+        return c, _compile(spec, c)
+    probe = min(CHUNK_QUANTUM, spec.n_maps)
+    compiled = _compile(spec, probe)
+    per_map = max(compiled_bytes(compiled) / probe, 1.0)
+    budget = 0.5 * spec.memory_gib * 2**30
+    c = int(budget // per_map) // CHUNK_QUANTUM * CHUNK_QUANTUM
+    c = max(min(c, spec.n_maps), probe)
+    if c == probe:
+        return c, compiled
+    return c, _compile(spec, c)
 
 
 def _write_atomic(path: str, arrays: dict) -> None:
@@ -91,99 +170,178 @@ def _write_atomic(path: str, arrays: dict) -> None:
     os.replace(tmp, path)
 
 
-def run_sweep(spec: SweepSpec, out_dir: str, *, progress: bool = True, max_chunks: int | None = None) -> dict:
-    """Run (or resume) a sweep; returns :func:`load_results` of the folder.
+def chunk_path(out_dir: str, i: int) -> str:
+    return os.path.join(out_dir, f"chunk_{i:05d}.npz")
 
-    ``max_chunks`` stops after that many new chunks (for tests of interruption).
-    """
-    from tqdm.auto import tqdm
 
-    if spec.kind not in KINDS:
-        raise ValueError(f"kind must be one of {sorted(KINDS)}, got {spec.kind!r}")
-    if spec.n_maps < 1 or spec.chunk < 1 or spec.size < 2:
-        raise ValueError(
-            f"n_maps, chunk must be >= 1 and size >= 2, got {spec.n_maps}, {spec.chunk}, {spec.size}"
-        )
-    if not spec.params:
-        raise ValueError("params must name at least one swept parameter")
-    os.makedirs(out_dir, exist_ok=True)
-    manifest_path = os.path.join(out_dir, "manifest.json")
-    manifest = {
+def _manifest(spec: SweepSpec, chunk: int) -> dict:
+    return {
         "spec": spec.to_json(),
+        "chunk_maps": chunk,
+        "n_chunks": -(-spec.n_maps // chunk),
         "combos": spec.combos(),
         "jax": jax.__version__,
         "backend": jax.default_backend(),
-        "devices": [str(d) for d in jax.devices()],
+        "devices": [str(d) for d in jax.local_devices()],
     }
-    if os.path.exists(manifest_path):
-        with open(manifest_path) as fh:
-            old = json.load(fh)
-        if old["spec"] != manifest["spec"]:
-            raise ValueError(f"{out_dir} holds a different sweep ({old['spec']}); use another --out")
-    elif jax.process_index() == 0:
-        with open(manifest_path, "w") as fh:
-            json.dump(manifest, fh, indent=1)
 
-    fn = _chunk_fn(spec)
-    params = _param_arrays(spec)
-    n_dev = jax.local_device_count()
-    mesh = None
-    if n_dev > 1:
-        from jax.sharding import Mesh
 
-        mesh = Mesh(np.array(jax.devices()), ("maps",))
-    mine = [i for i in range(spec.n_chunks()) if i % jax.process_count() == jax.process_index()]
-    todo = [i for i in mine if not os.path.exists(_chunk_path(out_dir, i))]
-    n_done = len(mine) - len(todo)
+def _open_folder(spec: SweepSpec, out_dir: str):
+    """The manifest of ``out_dir`` if it holds this sweep (None if new); raises if another."""
+    path = os.path.join(out_dir, "manifest.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as fh:
+        old = json.load(fh)
+    if old["spec"] != spec.to_json():
+        raise ValueError(f"{out_dir} holds a different sweep ({old['spec']}); use another --out")
+    return old
+
+
+def my_chunks(n_chunks: int, process_index: int, process_count: int) -> list[int]:
+    """The chunks a process runs: ``i % process_count == process_index``."""
+    return [i for i in range(n_chunks) if i % process_count == process_index]
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str,
+    *,
+    progress: bool = True,
+    max_chunks: int | None = None,
+    load: bool = True,
+    process_index: int | None = None,
+    process_count: int | None = None,
+    devices=None,
+):
+    """Run (or resume) a sweep into ``out_dir``.
+
+    Args:
+      spec: the sweep (validated whole before anything is written).
+      out_dir: output folder (created; reused to resume).
+      progress: a progress bar with runs (maps x combinations) per second.
+      max_chunks: stop after that many new chunks (tests of interruption).
+      load: return :func:`load_results` of the folder (else a small summary dict: keep it
+        False for sweeps too large to hold in memory).
+      process_index, process_count: this process's share of the chunks (default: from
+        ``jax.distributed``, i.e. 0 of 1 in a single process).
+      devices: devices that take chunks side by side (default ``jax.local_devices()``).
+
+    On ``KeyboardInterrupt`` the finished chunks stay on disk, a one-line resume hint is
+    printed and ``KeyboardInterrupt`` propagates.
+    """
+    from tqdm.auto import tqdm
+
+    check(spec)
+    pi = jax.process_index() if process_index is None else process_index
+    pc = jax.process_count() if process_count is None else process_count
+    old = _open_folder(spec, out_dir)
+    if old is not None:
+        chunk, compiled = old["chunk_maps"], None
+    else:
+        chunk, compiled = plan_chunk(spec)
+    n_chunks = -(-spec.n_maps // chunk)
+    mine = my_chunks(n_chunks, pi, pc)
+    todo = [i for i in mine if not os.path.exists(chunk_path(out_dir, i))]
     if max_chunks is not None:
         todo = todo[:max_chunks]
-    bar = tqdm(total=len(mine), initial=n_done, disable=not progress, desc=f"sweep {spec.kind}", unit="chunk")
+    os.makedirs(out_dir, exist_ok=True)
+    if old is None and pi == 0:
+        _write_atomic_json(os.path.join(out_dir, "manifest.json"), _manifest(spec, chunk))
+    if todo and compiled is None:
+        compiled = _compile(spec, chunk)
+    outer, inner = _param_arrays(spec)
+    n_combo = len(spec.combos())
+    devs = list(jax.local_devices() if devices is None else devices)
+    done_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine if i not in todo) * n_combo
+    total_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine) * n_combo
+    bar = tqdm(
+        total=total_runs,
+        initial=done_runs,
+        disable=not progress,
+        desc=f"sweep {spec.kind}",
+        unit="run",
+        unit_scale=True,
+        smoothing=0.1,
+    )
+
+    def launch(ci, dev):
+        lo = ci * chunk
+        hi = min(lo + chunk, spec.n_maps)
+        idx = np.arange(lo, lo + chunk) % spec.n_maps  # every chunk has the compiled shape
+        occ, start, goal = problems_for(spec, idx)
+        args = (occ, start, goal, outer, inner)
+        if len(devs) > 1:  # jit compiles once per device; the one-device path reuses `compiled`
+            out = chunk_fn(spec)(*jax.device_put(args, dev))
+        else:
+            out = compiled(*args)
+        return ci, lo, hi, time.perf_counter(), start, goal, out
+
+    def finish(item):
+        ci, lo, hi, t0, start, goal, out = item
+        arrays = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
+        arrays["map_index"] = np.arange(lo, hi)
+        arrays["start"] = np.asarray(start)[: hi - lo]
+        arrays["goal"] = np.asarray(goal)[: hi - lo]
+        arrays["wall_s"] = np.float64(time.perf_counter() - t0)
+        _write_atomic(chunk_path(out_dir, ci), arrays)
+        bar.update((hi - lo) * n_combo)
+
+    in_flight = []
     try:
-        for ci in todo:
-            t0 = time.perf_counter()
-            lo = ci * spec.chunk
-            hi = min(lo + spec.chunk, spec.n_maps)
-            # every chunk is padded to the full chunk size (one compiled shape), and to a
-            # multiple of the device count when sharding
-            n_pad = spec.chunk + (-spec.chunk) % n_dev
-            idx = np.arange(lo, lo + n_pad) % spec.n_maps
-            occ, start, goal = problems_for(spec, idx)
-            if mesh is not None:
-                occ, start, goal = (_shard(x, mesh) for x in (occ, start, goal))
-            out = jax.block_until_ready(fn(occ, start, goal, params))
-            arrays = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
-            arrays["map_index"] = np.arange(lo, hi)
-            arrays["start"] = np.asarray(start)[: hi - lo]
-            arrays["goal"] = np.asarray(goal)[: hi - lo]
-            arrays["wall_s"] = np.float64(time.perf_counter() - t0)
-            _write_atomic(_chunk_path(out_dir, ci), arrays)
-            bar.update(1)
+        for k, ci in enumerate(todo):
+            in_flight.append(launch(ci, devs[k % len(devs)]))
+            if len(in_flight) >= len(devs):
+                finish(in_flight.pop(0))
+        while in_flight:
+            finish(in_flight.pop(0))
     except KeyboardInterrupt:
         bar.close()
         print(f"\ninterrupted: finished chunks are kept in {out_dir}; rerun the same command to resume")
         raise
     bar.close()
-    return load_results(out_dir)
+    if load:
+        return load_results(out_dir)
+    present = sum(os.path.exists(chunk_path(out_dir, i)) for i in range(n_chunks))
+    return {"out_dir": out_dir, "chunk_maps": chunk, "n_chunks": n_chunks, "chunks_done": present}
 
 
-def _chunk_path(out_dir: str, i: int) -> str:
-    return os.path.join(out_dir, f"chunk_{i:05d}.npz")
+def _write_atomic_json(path: str, obj) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(obj, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def _chunk_files(out_dir: str) -> list[str]:
+    return sorted(
+        f for f in os.listdir(out_dir) if f.startswith("chunk_") and f.endswith(".npz") and ".tmp" not in f
+    )
+
+
+def read_manifest(out_dir: str) -> dict:
+    path = os.path.join(out_dir, "manifest.json")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{out_dir} has no manifest.json: not a sweep folder")
+    with open(path) as fh:
+        return json.load(fh)
 
 
 def load_results(out_dir: str) -> dict:
     """All finished chunks of a sweep folder, concatenated along the map axis.
 
     Returns a dict: every metric as ``(n_done_maps, n_combos)``, ``map_index (n,)``,
-    ``combos`` (list of parameter dicts), ``spec`` and ``complete`` (all chunks present).
+    ``combos`` (list of parameter dicts), ``spec``, ``complete`` (all chunks present) and
+    ``missing`` (indices of absent chunks).
     """
-    with open(os.path.join(out_dir, "manifest.json")) as fh:
-        manifest = json.load(fh)
+    manifest = read_manifest(out_dir)
     spec = SweepSpec(**manifest["spec"])
-    files = sorted(
-        f for f in os.listdir(out_dir) if f.startswith("chunk_") and f.endswith(".npz") and ".tmp" not in f
-    )
+    n_chunks = manifest["n_chunks"]
+    files = _chunk_files(out_dir)
+    present = {int(f[6:11]) for f in files}
+    missing = [i for i in range(n_chunks) if i not in present]
     parts = [dict(np.load(os.path.join(out_dir, f))) for f in files]
-    out: dict = {"combos": manifest["combos"], "spec": spec, "complete": len(files) == spec.n_chunks()}
+    out: dict = {"combos": manifest["combos"], "spec": spec, "complete": not missing, "missing": missing}
     if parts:
         for k in parts[0]:
             if k == "wall_s":
@@ -193,21 +351,50 @@ def load_results(out_dir: str) -> dict:
     return out
 
 
-def write_csv(results: dict, path: str) -> None:
-    """Long-format CSV: one row per (map, parameter combination)."""
-    combos = results["combos"]
-    metrics = [
-        k
-        for k, v in results.items()
-        if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == len(combos)
-    ]
-    names = sorted(combos[0]) if combos else []
+def write_csv(source, path: str) -> int:
+    """Long-format CSV, one row per (map, parameter combination); returns the row count.
+
+    ``source`` is a sweep folder (streamed chunk by chunk, memory bounded) or a dict from
+    :func:`load_results`.
+    """
+    if isinstance(source, (str, os.PathLike)):
+        combos = read_manifest(str(source))["combos"]
+        parts = (dict(np.load(os.path.join(source, f))) for f in _chunk_files(str(source)))
+    else:
+        combos = source["combos"]
+        parts = iter([source])
+    names = list(combos[0]) if combos else []
+    rows = 0
     with open(path, "w", newline="") as fh:
         wr = csv.writer(fh)
-        wr.writerow(["map_index", *names, *metrics])
-        for i, mi in enumerate(results.get("map_index", [])):
-            for j, c in enumerate(combos):
-                wr.writerow([int(mi), *[c[n] for n in names], *[results[m][i, j].item() for m in metrics]])
+        header = None
+        for part in parts:
+            metrics = [
+                k
+                for k, v in part.items()
+                if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == len(combos)
+            ]
+            if header is None:
+                header = metrics
+                wr.writerow(["map_index", *names, *metrics])
+            for i, mi in enumerate(part.get("map_index", [])):
+                for j, c in enumerate(combos):
+                    wr.writerow([int(mi), *[c[n] for n in names], *[part[m][i, j].item() for m in header]])
+                    rows += 1
+    return rows
 
 
-__all__ = ["SweepSpec", "load_results", "problems_for", "run_sweep", "write_csv"]
+__all__ = [
+    "CHUNK_QUANTUM",
+    "SweepSpec",
+    "check",
+    "chunk_fn",
+    "compiled_bytes",
+    "load_results",
+    "my_chunks",
+    "plan_chunk",
+    "problems_for",
+    "read_manifest",
+    "run_sweep",
+    "write_csv",
+]

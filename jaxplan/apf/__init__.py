@@ -1,0 +1,203 @@
+"""Artificial potential fields (paper eq. 15-24), moving obstacles and the rollout.
+
+* :mod:`jaxplan.apf.params`: :class:`APFParams` (traced), :class:`APFConfig` (static),
+  :class:`Rollout` and the validation rules;
+* :mod:`jaxplan.apf.potentials`: the potentials, written once, and ``-jax.grad`` of them;
+* :mod:`jaxplan.apf.engine`: the rollout engine (one step function for one run and for
+  batches, closed-form forces, online metrics, lane refill, ``custom_vmap`` wiring).
+
+:func:`rollout` is the public entry point for one run; ``jax.jit(jax.vmap(rollout))`` runs
+the batch engine (see :mod:`jaxplan.apf.engine`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan.apf import engine, params, potentials
+from jaxplan.apf.engine import force_at, rollout_one
+from jaxplan.apf.params import (
+    DEFAULT_CONFIG,
+    GOAL_ATTRACTION,
+    RECORD_MODES,
+    REPULSION_MODES,
+    APFConfig,
+    APFParams,
+    Rollout,
+    check_config,
+    check_params,
+    check_point,
+    default_params,
+    window_half,
+)
+from jaxplan.apf.potentials import (
+    attractive_potential,
+    clamped_norm,
+    classic_repulsive,
+    goal_distance,
+    improved_repulsive,
+    moving_positions,
+    obstacle_distance,
+    potential_force,
+    repulsive_from_distances,
+    total_potential,
+)
+
+
+def _is_traced(*trees) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
+
+
+def no_moving(moving_ends=None, moving_speed=None):
+    """``(M, 2, 2)`` ends and ``(M,)`` speeds as float32, ``M = 0`` for ``None``."""
+    if moving_ends is None:
+        return jnp.zeros((0, 2, 2), jnp.float32), jnp.zeros((0,), jnp.float32)
+    return jnp.asarray(moving_ends, jnp.float32), jnp.asarray(moving_speed, jnp.float32)
+
+
+def check_inputs(occ, start, goal, params, moving_ends, moving_speed, config) -> None:
+    """Validate concrete rollout inputs (``ValueError`` naming the argument); tracers skipped."""
+    check_config(config)
+    check_params(params, config)
+    if _is_traced(occ, start, goal):
+        return
+    occ_np = np.asarray(occ)
+    if occ_np.ndim != 2:
+        raise ValueError(f"occ must be a 2-D boolean map, got shape {occ_np.shape}")
+    for name, p in (("start", start), ("goal", goal)):
+        v = check_point(p, occ_np.shape, name)
+        cell = np.floor(v + 0.5).astype(int)
+        if occ_np[cell[0], cell[1]]:
+            raise ValueError(f"{name}={tuple(v.tolist())} is on an obstacle")
+    if moving_ends is not None and not _is_traced(moving_ends, moving_speed):
+        me, ms = np.asarray(moving_ends, np.float64), np.asarray(moving_speed, np.float64)
+        if me.ndim != 3 or me.shape[1:] != (2, 2) or ms.shape != me.shape[:1]:
+            raise ValueError(
+                f"moving_ends must be (M, 2, 2) and moving_speed (M,), got {me.shape}, {ms.shape}"
+            )
+        if not (np.all(np.isfinite(me)) and np.all(np.isfinite(ms)) and np.all(ms >= 0)):
+            raise ValueError("moving_ends and moving_speed must be finite, speeds >= 0")
+
+
+def rollout(
+    occ: Bool[Array, "H W"],
+    start: Float[Array, "2"],
+    goal: Float[Array, "2"],
+    params: APFParams,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
+    traj: Float[Array, "T 2"] | None = None,
+    n_traj: Int[Array, ""] | None = None,
+    *,
+    config: APFConfig = DEFAULT_CONFIG,
+) -> Rollout:
+    """Fixed-step APF rollout from ``start`` to ``goal`` (plain APF, or the fusion with ``traj``).
+
+    Args:
+      occ: ``bool[H, W]`` static obstacles (the real map, not the search map).
+      start, goal: ``(row, col)`` points (int cells or floats), in the map and not on an
+        obstacle.
+      params: :class:`APFParams` (traced).
+      moving_ends, moving_speed: ``(M, 2, 2)`` segment endpoints and ``(M,)`` speeds, or
+        ``None`` for no moving obstacles.
+      traj, n_traj: trajectory points and their count for the fusion (eq. 25, see
+        :mod:`jaxplan.hybrid`): the current point attracts with ``k_att_tra`` and advances
+        once the robot is within ``rho0_tra``. ``None``: plain APF.
+      config: :class:`APFConfig` (static).
+
+    Returns:
+      :class:`Rollout`. Concrete inputs are validated first (``ValueError``); inside
+      ``jit`` / ``vmap`` a bad problem ends at step 0 with ``Status.INVALID_INPUT``.
+      ``jax.vmap`` of this function runs the batch engine with lane refill.
+
+    Example:
+      >>> import jax, jax.numpy as jnp
+      >>> occ = jnp.zeros((6, 6), bool)
+      >>> r = rollout(occ, jnp.array([0, 0]), jnp.array([0, 5]), default_params(),
+      ...             config=APFConfig(max_steps=200))
+      >>> int(r.status), int(r.steps)
+      (0, 98)
+      >>> many = jax.vmap(lambda k: rollout(occ, jnp.array([0, 0]), jnp.array([0, 5]),
+      ...                                   default_params(k_att=k), config=APFConfig(max_steps=200)))
+      >>> many(jnp.array([10.0, 20.0])).steps.tolist()
+      [98, 98]
+    """
+    check_inputs(occ, start, goal, params, moving_ends, moving_speed, config)
+    me, ms = no_moving(moving_ends, moving_speed)
+    use_traj = traj is not None
+    if use_traj:
+        traj = jnp.asarray(traj, jnp.float32)
+        n_traj = jnp.asarray(traj.shape[0] if n_traj is None else n_traj, jnp.int32)
+    else:
+        traj = jnp.zeros((1, 2), jnp.float32)
+        n_traj = jnp.int32(0)
+    return rollout_one(
+        jnp.asarray(occ, bool),
+        traj,
+        jnp.asarray(start, jnp.float32),
+        jnp.asarray(goal, jnp.float32),
+        params,
+        me,
+        ms,
+        n_traj,
+        config=config,
+        use_traj=use_traj,
+    )
+
+
+def apf_force(
+    occ: Bool[Array, "H W"],
+    q: Float[Array, "2"],
+    goal: Float[Array, "2"],
+    params: APFParams,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
+    t=0.0,
+    *,
+    config: APFConfig = DEFAULT_CONFIG,
+) -> Float[Array, "2"]:
+    """The plain APF resultant force at ``q`` as the rollout computes it, ``(2,)`` float32.
+
+    Equal (to float rounding) to :func:`potential_force`, ``-jax.grad`` of the potentials.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((5, 5), bool)
+    >>> apf_force(occ, jnp.array([0.0, 0.0]), jnp.array([0.0, 1.0]), default_params())[1].item()
+    20.0
+    """
+    me, ms = no_moving(moving_ends, moving_speed)
+    return force_at(occ, q, goal, params, me, ms, t, None, None, config=config)
+
+
+__all__ = [
+    "DEFAULT_CONFIG",
+    "GOAL_ATTRACTION",
+    "RECORD_MODES",
+    "REPULSION_MODES",
+    "APFConfig",
+    "APFParams",
+    "Rollout",
+    "apf_force",
+    "attractive_potential",
+    "check_inputs",
+    "check_params",
+    "clamped_norm",
+    "classic_repulsive",
+    "default_params",
+    "engine",
+    "goal_distance",
+    "improved_repulsive",
+    "moving_positions",
+    "no_moving",
+    "obstacle_distance",
+    "params",
+    "potential_force",
+    "potentials",
+    "repulsive_from_distances",
+    "rollout",
+    "total_potential",
+    "window_half",
+]

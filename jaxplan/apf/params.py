@@ -1,0 +1,234 @@
+"""APF parameters (traced), configuration (static), the rollout result, and input validation.
+
+:class:`APFParams` holds everything a sweep may vary (one scalar per field; ``vmap`` over any
+of them). :class:`APFConfig` fixes shapes, loop caps and the variant of the planner; it is
+hashable and changing it recompiles. :func:`check_params` is the one place that says which
+values are legal: the public entry points call it on concrete inputs (``ValueError`` naming
+the parameter), and the rollout engine evaluates :func:`params_valid`, the same rules on
+traced values, so a bad lane inside ``jit`` / ``vmap`` ends at step 0 with
+``Status.INVALID_INPUT``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+REPULSION_MODES = ("sum", "nearest")
+GOAL_ATTRACTION = ("always", "final")
+TRAJ_GAINS = ("goal_scaled", "constant")
+REP_GOALS = ("goal", "subgoal")
+RECORD_MODES = ("full", "every_k", "none")
+
+
+class APFParams(NamedTuple):
+    """Traced APF parameters (each a scalar; ``vmap`` over any of them). Table 3 defaults."""
+
+    k_att: Float[Array, ""] | float = 20.0  # (), float32: goal attraction gain (eq. 15), >= 0
+    k_rep: Float[Array, ""] | float = 20.0  # (), float32: repulsion gain (eq. 17, 21), >= 0
+    rho0: Float[Array, ""] | float = 2.0  # (), float32: repulsion radius, in (0, config.rho0_max]
+    k_att_tra: Float[Array, ""] | float = 3.0  # (), float32: trajectory-point attraction (eq. 25), >= 0
+    rho0_tra: Float[Array, ""] | float = 1.0  # (), float32: sub-goal advance radius (eq. 25), >= 0
+    step_apf: Float[Array, ""] | float = 0.05  # (), float32: fixed step length (cells), > 0
+    goal_tol: Float[Array, ""] | float = 0.1  # (), float32: reached when within this of the goal, >= 0
+    stall_ratio: Float[Array, ""] | float = 0.1  # (), float32: stall if displacement over the
+    #   window < stall_ratio * stall_window * step_apf, >= 0
+    robot_speed: Float[Array, ""] | float = 1.0  # (), float32: cells per time unit (sets dt), > 0
+    eps: Float[Array, ""] | float = 1e-3  # (), float32: clamp of d(q, q_r) and d(q, q_g), > 0
+
+
+class APFConfig(NamedTuple):
+    """Static APF configuration (hashable; changing it recompiles).
+
+    The last four fields only tune the batch engine (how many problems run side by side and
+    how often finished lanes take new ones); results do not depend on them.
+    """
+
+    max_steps: int = 2000  # rollout cap
+    rho0_max: float = 2.0  # largest rho0 the repulsion window must cover (window half k = ceil + 1)
+    repulsion: str = "sum"  # "sum" over window cells within rho0, or "nearest" only
+    improved: bool = True  # eq. (21) improved repulsion (False: classic eq. 17)
+    stall_window: int = 160  # steps over which net displacement is measured (8 cells at step 0.05)
+    goal_attraction: str = "final"  # fusion only: goal attracts only at the "final" sub-goal, or "always"
+    traj_gain: str = "goal_scaled"  # fusion only: k_att_tra * d(q, q_g) (eq. 25) or "constant"
+    rep_goal: str = "goal"  # fusion only: sqrt factor of eq. 21 uses the final "goal" or the "subgoal"
+    # (see jaxplan.hybrid for the reading of eq. 25 behind the three fusion options)
+    record: str = "full"  # trajectory kept: "full" (every step), "every_k" or "none" (final point)
+    record_every: int = 10  # the k of record="every_k"
+    turn_tol: float = 1e-3  # heading changes above this (radians) count as turns
+    lanes: int = 1024  # engine: problems advanced side by side (at most the batch size)
+    refill_every: int = 8  # engine: steps between two refills of finished lanes
+
+
+DEFAULT_CONFIG = APFConfig()
+
+
+class Rollout(NamedTuple):
+    """Result of one APF rollout (add a leading batch axis under ``vmap``).
+
+    Every metric is computed while the robot moves, so it is there whatever ``record`` is.
+    """
+
+    traj: Float[Array, "R 2"]  # (R, 2), float32: recorded positions, tail repeats the last
+    #   (R = max_steps + 1 for record="full", ceil(max_steps / k) + 1 for "every_k", 1 for "none")
+    n_points: Int[Array, ""]  # (), int32: valid rows of traj
+    steps: Int[Array, ""]  # (), int32: steps taken
+    status: Int[Array, ""]  # (), int32: OK / COLLISION / STALLED / OUT_OF_STEPS / INVALID_INPUT
+    final: Float[Array, "2"]  # (2,), float32: final position (row, col)
+    length: Float[Array, ""]  # (), float32: travelled length (sum of step lengths)
+    turn_angle: Float[Array, ""]  # (), float32: sum of heading changes between steps (radians)
+    n_turns: Int[Array, ""]  # (), int32: heading changes above config.turn_tol
+    max_curvature: Float[Array, ""]  # (), float32: max three-point (Menger) curvature of the path
+    min_clear_static: Float[Array, ""]  # (), float32: min distance to a static square (capped at k)
+    min_clear_moving: Float[Array, ""]  # (), float32: min distance to a moving square (inf if M = 0)
+    subgoal: Int[Array, ""]  # (), int32: final trajectory-point index (fusion; 0 for plain APF)
+
+
+def default_params(**overrides) -> APFParams:
+    """Table 3 parameters as float32 arrays (override any field by keyword).
+
+    >>> p = default_params(k_rep=5.0)
+    >>> float(p.k_att), float(p.k_rep)
+    (20.0, 5.0)
+    """
+    return APFParams(**{k: jnp.float32(v) for k, v in APFParams()._replace(**overrides)._asdict().items()})
+
+
+def as_f32(params: APFParams) -> APFParams:
+    """Every field as a float32 array."""
+    return APFParams(*(jnp.asarray(v, jnp.float32) for v in params))
+
+
+def window_half(config: APFConfig) -> int:
+    """Half width ``k = ceil(rho0_max) + 1`` of the static repulsion window."""
+    return int(math.ceil(config.rho0_max)) + 1
+
+
+def record_rows(config: APFConfig) -> int:
+    """Rows ``R`` of :attr:`Rollout.traj` for ``config.record``."""
+    if config.record == "full":
+        return int(config.max_steps) + 1
+    if config.record == "every_k":
+        return -(-int(config.max_steps) // int(config.record_every)) + 1
+    return 1
+
+
+# --------------------------------------------------------------------------------------
+# Validation: one set of rules, checked on concrete values (raise) and traced ones (status)
+# --------------------------------------------------------------------------------------
+
+#: field -> (lower bound, whether the bound itself is allowed); rho0 is also capped by rho0_max
+_RULES = {
+    "k_att": (0.0, True),
+    "k_rep": (0.0, True),
+    "rho0": (0.0, False),
+    "k_att_tra": (0.0, True),
+    "rho0_tra": (0.0, True),
+    "step_apf": (0.0, False),
+    "goal_tol": (0.0, True),
+    "stall_ratio": (0.0, True),
+    "robot_speed": (0.0, False),
+    "eps": (0.0, False),
+}
+
+
+def _rule_text(name: str, config: APFConfig) -> str:
+    lo, inclusive = _RULES[name]
+    text = f"a finite number {'>=' if inclusive else '>'} {lo:g}"
+    if name == "rho0":
+        text += f" and <= rho0_max = {config.rho0_max:g} (raise APFConfig.rho0_max to sweep larger radii)"
+    return text
+
+
+def check_config(config: APFConfig) -> None:
+    """Raise ``ValueError`` for an unusable static configuration."""
+    choices = {
+        "repulsion": REPULSION_MODES,
+        "goal_attraction": GOAL_ATTRACTION,
+        "traj_gain": TRAJ_GAINS,
+        "rep_goal": REP_GOALS,
+        "record": RECORD_MODES,
+    }
+    for name, allowed in choices.items():
+        if getattr(config, name) not in allowed:
+            raise ValueError(f"APFConfig.{name} must be one of {allowed}, got {getattr(config, name)!r}")
+    for name in ("max_steps", "stall_window", "record_every", "lanes", "refill_every"):
+        v = getattr(config, name)
+        if int(v) != v or v < (0 if name == "max_steps" else 1):
+            raise ValueError(
+                f"APFConfig.{name} must be an integer >= {0 if name == 'max_steps' else 1}, got {v!r}"
+            )
+    if not (math.isfinite(config.rho0_max) and config.rho0_max > 0):
+        raise ValueError(f"APFConfig.rho0_max must be a finite number > 0, got {config.rho0_max!r}")
+
+
+def check_params(params: APFParams, config: APFConfig = DEFAULT_CONFIG) -> None:
+    """Raise ``ValueError`` naming the first field of ``params`` outside its range.
+
+    Concrete values only (arrays are checked element-wise, so a batched ``APFParams`` is
+    checked whole); tracers are skipped (the engine gives such lanes ``INVALID_INPUT``).
+
+    >>> check_params(APFParams(k_rep=-1.0))
+    Traceback (most recent call last):
+    ...
+    ValueError: APFParams.k_rep must be a finite number >= 0 (got -1.0)
+    """
+    for name, value in zip(APFParams._fields, params):
+        if isinstance(value, jax.core.Tracer):
+            continue
+        v = np.asarray(value, np.float64)
+        lo, inclusive = _RULES[name]
+        ok = np.isfinite(v) & ((v >= lo) if inclusive else (v > lo))
+        if name == "rho0":
+            ok &= v <= np.float32(config.rho0_max)
+        if not np.all(ok):
+            bad = v[~ok].ravel()[0] if v.ndim else float(v)
+            raise ValueError(f"APFParams.{name} must be {_rule_text(name, config)} (got {float(bad)!r})")
+
+
+def params_valid(params: APFParams, config: APFConfig) -> Bool[Array, "..."]:
+    """The rules of :func:`check_params` on (traced) arrays: True where every field is legal."""
+    ok = jnp.bool_(True)
+    for name, value in zip(APFParams._fields, params):
+        v = jnp.asarray(value, jnp.float32)
+        lo, inclusive = _RULES[name]
+        good = jnp.isfinite(v) & ((v >= lo) if inclusive else (v > lo))
+        if name == "rho0":
+            good = good & (v <= jnp.float32(config.rho0_max))
+        ok = ok & good
+    return ok
+
+
+def check_point(value, shape: tuple[int, int], name: str) -> np.ndarray:
+    """Validate a concrete ``(row, col)`` point (int cell or float position) inside the map."""
+    v = np.asarray(value, np.float64)
+    if v.shape != (2,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be a finite (row, col) pair, got {value!r}")
+    cell = np.floor(v + 0.5)
+    if not (0 <= cell[0] < shape[0] and 0 <= cell[1] < shape[1]):
+        raise ValueError(f"{name}={tuple(v.tolist())} is outside the map of shape {tuple(shape)}")
+    return v.astype(np.float32)
+
+
+__all__ = [
+    "APFConfig",
+    "APFParams",
+    "DEFAULT_CONFIG",
+    "GOAL_ATTRACTION",
+    "RECORD_MODES",
+    "REPULSION_MODES",
+    "Rollout",
+    "as_f32",
+    "check_config",
+    "check_params",
+    "check_point",
+    "default_params",
+    "params_valid",
+    "record_rows",
+    "window_half",
+]

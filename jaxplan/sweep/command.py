@@ -1,0 +1,135 @@
+"""``jaxplan sweep``: parse the command line into a :class:`SweepSpec`, validate it whole,
+then run it (resumable: rerun the same command after an interruption)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+from jaxplan.sweep.kinds import KINDS
+from jaxplan.sweep.runner import SweepSpec, check, run_sweep, write_csv
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports one line and exits 2 (no usage dump)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def parse_param(text: str) -> tuple[str, list[float]]:
+    """``name=v1,v2,...`` or ``name=start:stop:num`` (inclusive linspace)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--param expects name=v1,v2,... or name=a:b:n, got {text!r}")
+    name, vals = text.split("=", 1)
+    try:
+        if vals.count(":") == 2:
+            a, b, n = vals.split(":")
+            if int(n) < 1:
+                raise ValueError(f"the count {n} must be >= 1")
+            values = [float(v) for v in np.linspace(float(a), float(b), int(n))]
+        else:
+            values = [float(v) for v in vals.split(",") if v.strip()]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"bad values in --param {text!r}: {e}") from e
+    if not values:
+        raise argparse.ArgumentTypeError(f"--param {text!r} has no values")
+    return name.strip(), values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(
+        prog="jaxplan sweep",
+        description="Sweep parameters over many random maps (chunked, resumable: rerun to resume).",
+    )
+    ap.add_argument("--kind", default="astar", choices=sorted(KINDS))
+    ap.add_argument("--maps", type=int, default=1024, help="number of random maps")
+    ap.add_argument("--size", type=int, default=32, help="maps are SIZE x SIZE")
+    ap.add_argument("--density", type=float, default=0.25, help="obstacle probability per cell")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chunk", type=int, default=None, help="maps per compiled call (default: from --memory)")
+    ap.add_argument("--memory", type=float, default=2.0, help="memory budget in GiB (default 2)")
+    ap.add_argument(
+        "--param",
+        action="append",
+        type=parse_param,
+        default=[],
+        help="swept parameter: name=v1,v2 or name=a:b:n (repeat for a grid)",
+    )
+    ap.add_argument("--static", default="{}", help='JSON of static options, e.g. {"max_steps": 1000}')
+    ap.add_argument("--out", required=True, help="output folder (reused to resume)")
+    ap.add_argument("--no-csv", action="store_true", help="keep the chunk files only (no results.csv)")
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def spec_from_args(ap: argparse.ArgumentParser, args) -> SweepSpec:
+    names = [n for n, _ in args.param]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        ap.error(f"--param {dup[0]} is given twice")
+    params = dict(args.param)
+    if not params:  # a one-combination sweep of the kind's first parameter at its default
+        params = {"k_rep": [20.0]} if args.kind == "apf" else {"w": [0.5]}
+    try:
+        static = json.loads(args.static)
+    except json.JSONDecodeError as e:
+        ap.error(f"--static is not valid JSON: {e}")
+    if not isinstance(static, dict):
+        ap.error(f"--static must be a JSON object, got {args.static!r}")
+    spec = SweepSpec(
+        args.kind, args.maps, args.size, args.density, args.seed, params, args.chunk, static, args.memory
+    )
+    try:
+        check(spec)
+    except ValueError as e:
+        text = str(e)
+        for field, option in _OPTIONS.items():
+            if text.startswith(field + " "):
+                text = option + text[len(field) :]
+        if "parameter" in text and not text.startswith("--"):
+            text = "--param: " + text
+        elif ("static" in text or "APFConfig" in text) and not text.startswith("--"):
+            text = "--static: " + text
+        ap.error(text)
+    return spec
+
+
+#: spec fields -> the options that set them (for error messages)
+_OPTIONS = {
+    "n_maps": "--maps",
+    "size": "--size",
+    "density": "--density",
+    "seed": "--seed",
+    "chunk": "--chunk",
+    "memory_gib": "--memory",
+}
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    spec = spec_from_args(ap, args)
+    try:
+        summary = run_sweep(spec, args.out, progress=not args.no_progress, load=False)
+    except KeyboardInterrupt:
+        return 130
+    except ValueError as e:  # e.g. the folder holds another sweep
+        ap.error(str(e))
+    n_combos = len(spec.combos())
+    msg = f"{spec.n_maps} maps x {n_combos} combinations"
+    if summary["chunks_done"] < summary["n_chunks"]:
+        msg += f" ({summary['chunks_done']} of {summary['n_chunks']} chunks done; rerun to finish)"
+    if not args.no_csv:
+        csv_path = os.path.join(args.out, "results.csv")
+        rows = write_csv(args.out, csv_path)
+        msg += f" -> {csv_path} ({rows} rows)"
+    print(msg, file=sys.stdout)
+    return 0
+
+
+__all__ = ["build_parser", "main", "parse_param", "spec_from_args"]
