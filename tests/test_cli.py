@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import sys
 import types
 
@@ -10,9 +11,8 @@ import numpy as np
 import pytest
 
 from jaxplan import cli
-from jaxplan.maps.movingai import data_dir as movingai_data_dir
 
-DATA = movingai_data_dir()
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "movingai")  # in the repository
 
 
 def test_scen_on_arena(tmp_path, capsys):

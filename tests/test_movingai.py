@@ -4,6 +4,9 @@ optimal lengths (w = 0.5, octile heuristic, no corner cutting: the benchmark's r
 from __future__ import annotations
 
 import os
+import pathlib
+import re
+import subprocess
 
 import numpy as np
 import pytest
@@ -13,7 +16,17 @@ from jaxplan.cli import plan_queries
 from jaxplan.maps import movingai, read_map, read_scen, write_map
 from jaxplan.maps.movingai import data_dir
 
-DATA = data_dir()  # the sample ships beside the repository; a missing one fails loudly
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+DATA = str(ROOT / "tests" / "data" / "movingai")  # the sample ships inside the repository
+SAMPLE = [f"{m}.map{ext}" for m in ("arena", "den312d", "random512-10-0") for ext in ("", ".scen")]
+
+
+def git_files(*paths) -> list[str]:
+    """Files under ``paths`` that git tracks (the contents of a fresh clone)."""
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    cmd = ["git", "ls-files", "--", *paths]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
 
 
 def load(name):
@@ -34,6 +47,41 @@ def check_queries(occ, scen, idx, **kw):
     bound = 2.0 * out["path_len"] * np.maximum(out["length"], 1.0) * 2.0**-24
     assert (np.abs(out["cost"] - out["length"]) <= bound).all()
     return out
+
+
+def test_sample_ships_in_the_repository(monkeypatch):
+    """A fresh clone finds the sample: ``data_dir()`` defaults to the tracked in-repo copy."""
+    monkeypatch.delenv("JAXPLAN_MOVINGAI", raising=False)
+    assert pathlib.Path(data_dir()).resolve() == pathlib.Path(DATA)
+    tracked = git_files("tests/data/movingai")
+    assert sorted(tracked) == sorted(f"tests/data/movingai/{f}" for f in SAMPLE + ["README.md"])
+    readme = (ROOT / "tests" / "data" / "movingai" / "README.md").read_text()
+    for words in ("Sturtevant", "Benchmarks for Grid-Based Pathfinding", "4(2)", "2012", "ODC-By"):
+        assert words in readme
+
+
+def test_data_dir_override(monkeypatch, tmp_path):
+    monkeypatch.setenv("JAXPLAN_MOVINGAI", str(tmp_path))
+    assert data_dir() == str(tmp_path)
+    monkeypatch.setenv("JAXPLAN_MOVINGAI", str(tmp_path / "missing"))
+    with pytest.raises(FileNotFoundError, match="JAXPLAN_MOVINGAI"):
+        data_dir()
+
+
+def test_nothing_refers_to_a_folder_outside_the_repository():
+    """Code, tests, scripts and build files use only what the clone contains. (The pattern is
+    assembled from pieces so that this file does not match it.)"""
+    word = "sha" + "red"
+    # a path through the folder ("<word>/data", "../<word>"), os.path.join(..., "<word>",
+    # "data") or pathlib's / "<word>"; the word alone (a test parameter name) is fine
+    pattern = re.compile(rf"{word}[/\\]|[\"']{word}[\"']\s*,\s*[\"']data|/\s*[\"']{word}[\"']")
+    listed = git_files(
+        "jaxplan", "tests", "sweeps", "figures", "notebooks", "Makefile", "pyproject.toml", "README.md", ".ci"
+    )
+    texts = [f for f in listed if not f.endswith((".png", ".pdf", ".map", ".scen"))]
+    assert len(texts) > 40
+    hits = [f for f in texts if pattern.search((ROOT / f).read_text(encoding="utf-8"))]
+    assert hits == []
 
 
 def test_map_and_scen_parsing():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,11 +11,10 @@ import pytest
 from reference import dijkstra_ref
 
 from jaxplan.maps import random_problems
-from jaxplan.maps.movingai import data_dir as movingai_data_dir
 from jaxplan.search.wavefront import band_astar, bellman_ford, eps_bound
 from jaxplan.status import Status
 
-DATA = movingai_data_dir()
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "movingai")  # in the repository
 
 
 def _problems(seed, n=24, shape=(16, 16), density=0.3):

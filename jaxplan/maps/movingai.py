@@ -66,18 +66,26 @@ class ScenQueries(NamedTuple):
 
 
 def data_dir() -> str:
-    """Folder of the MovingAI sample: ``$JAXPLAN_MOVINGAI``, else ``shared/data/movingai``
-    beside the repository checkout (``<repo>/../shared/data/movingai``).
+    """Folder of the MovingAI sample: ``$JAXPLAN_MOVINGAI`` if set, else the copy in the
+    repository checkout, ``tests/data/movingai`` (three maps with their ``.scen`` files and
+    the attribution, ``README.md`` there).
 
-    Raises ``FileNotFoundError`` naming the places looked at when neither exists.
+    Raises ``FileNotFoundError`` when ``$JAXPLAN_MOVINGAI`` names no folder, or when it is
+    unset and the package does not sit in a checkout (an installed wheel ships no sample).
     """
     env = os.environ.get("JAXPLAN_MOVINGAI")
+    if env:
+        if not os.path.isdir(env):
+            raise FileNotFoundError(f"$JAXPLAN_MOVINGAI={env!r} is not a folder")
+        return env
     repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    beside = os.path.join(os.path.dirname(repo), "shared", "data", "movingai")
-    for cand in ([env] if env else []) + [beside]:
-        if os.path.isdir(cand):
-            return cand
-    raise FileNotFoundError(f"MovingAI sample not found (looked at $JAXPLAN_MOVINGAI={env!r} and {beside})")
+    sample = os.path.join(repo, "tests", "data", "movingai")
+    if not os.path.isdir(sample):
+        raise FileNotFoundError(
+            f"MovingAI sample not found at {sample} (not a repository checkout?): "
+            "set $JAXPLAN_MOVINGAI to a folder of .map / .scen files"
+        )
+    return sample
 
 
 def _err(path, line_no: int, msg: str) -> ValueError:
