@@ -5,9 +5,9 @@
   one compilation serves all), writes one CSV row per query and prints a summary. A query
   is a *mismatch* when it was not solved (status other than OK) or when the exact float64
   length of the returned path differs from the printed optimal length by more than half
-  its last printed digit plus a 3e-10 relative slack for the files' rounded sqrt 2
-  (:attr:`jaxplan.maps.movingai.ScenQueries.tolerance`). The ``cost``
-  column is that float64 path length. Exit code 1 if there are mismatches.
+  its last printed digit plus ``1e-5`` of the length (the files print float32 sums:
+  :attr:`jaxplan.maps.movingai.ScenQueries.tolerance`). The ``cost`` column is that
+  float64 path length. Exit code 1 if there are mismatches.
 * ``jaxplan plan MAP --start R C --goal R C`` plans one query (``.map`` or ``.npy`` map,
   ``(row, col)`` cells) and prints a one-line result.
 * ``demo``, ``sweep``, ``bench`` and ``figures`` forward the rest of the command line to

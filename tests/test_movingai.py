@@ -42,6 +42,13 @@ def check_queries(occ, scen, idx, **kw):
     err = np.abs(out["length"] - scen.optimal[idx])
     bad = np.nonzero(err > scen.tolerance[idx])[0]
     assert bad.size == 0, [(int(idx[i]), float(out["length"][i]), scen.optimal_text[idx[i]]) for i in bad[:5]]
+    # the sample's lengths are tighter than the tolerance allows for (which covers float32
+    # optima): within half the last printed digit plus 3e-10 relative (their sqrt 2 has 9
+    # decimals), so the paths are optimal to the printed precision
+    strict = (
+        np.array([movingai.printed_tolerance(scen.optimal_text[i]) for i in idx]) + 3e-10 * scen.optimal[idx]
+    )
+    assert (err <= strict).all(), np.nonzero(err > strict)[0][:5]
     # the float32 g agrees with the exact length of the returned path, within the float32
     # rounding of each addition and of sqrt 2 (each at most 2**-24 of the running sum)
     bound = 2.0 * out["path_len"] * np.maximum(out["length"], 1.0) * 2.0**-24
@@ -91,11 +98,11 @@ def test_map_and_scen_parsing():
     assert scen.start_rc.shape == (320, 2)
     # first query: "0 maps/dao/den312d.map 65 81 10 11 13 12 3.41421": x = column, y = row
     assert scen.start_rc[0].tolist() == [11, 10] and scen.goal_rc[0].tolist() == [12, 13]
-    assert scen.optimal_text[0] == "3.41421" and scen.tolerance[0] == pytest.approx(5e-6, rel=1e-3)
+    assert scen.optimal_text[0] == "3.41421" and scen.tolerance[0] == pytest.approx(5e-6 + 1e-5 * 3.41421)
     assert not occ[11, 10] and not occ[12, 13]
     occ5, scen5 = load("random512-10-0")
     assert occ5.shape == (512, 512) and len(scen5.bucket) == 1780
-    assert scen5.tolerance[0] == pytest.approx(5e-9 + 3e-10 * 2.41421356)
+    assert scen5.tolerance[0] == pytest.approx(5e-9 + 1e-5 * 2.41421356)
     # '@' and 'T' are blocked, '.' is free: count them in the raw text
     text = open(os.path.join(DATA, "arena.map")).read().splitlines()[4:]
     arena = read_map(os.path.join(DATA, "arena.map"))
@@ -127,6 +134,31 @@ def test_write_map_round_trip(tmp_path):
     p = tmp_path / "r.map"
     write_map(p, occ)
     assert np.array_equal(read_map(p), occ)
+
+
+def test_float32_printed_optimum_counts_as_optimal(tmp_path, capsys):
+    """A DAO scenario prints 78.8822 for 11 straight + 48 diagonal moves (the exact length is
+    78.88225099, the file's value a float32 sum): the optimal path is not a mismatch."""
+    from jaxplan import cli
+
+    write_map(tmp_path / "open.map", np.zeros((49, 60), bool))
+    line = "0\topen.map\t60\t49\t0\t0\t59\t48\t{}\n"  # (x, y) = (0, 0) -> (59, 48)
+    (tmp_path / "f32.scen").write_text("version 1\n" + line.format("78.8822"))
+    scen = read_scen(tmp_path / "f32.scen")
+    exact = 11 + 48 * np.sqrt(2.0)
+    assert abs(exact - scen.optimal[0]) > movingai.printed_tolerance("78.8822")  # the old check failed
+    assert abs(exact - scen.optimal[0]) <= scen.tolerance[0]
+    argv = ["scen", str(tmp_path / "open.map"), str(tmp_path / "f32.scen"), "--quiet"]
+    assert cli.main(argv + ["--out", str(tmp_path / "o.csv")]) == 0
+    assert "mismatches=0" in capsys.readouterr().out
+    row = (tmp_path / "o.csv").read_text().splitlines()[1].split(",")
+    assert float(row[5]) == pytest.approx(exact, abs=1e-8)  # the returned path: 11 + 48 sqrt 2
+    # a length one straight move away is still a mismatch (and so is 0.3 % off)
+    for wrong in ("79.8822", "79.1188", "78.6459"):
+        (tmp_path / "w.scen").write_text("version 1\n" + line.format(wrong))
+        argv = ["scen", str(tmp_path / "open.map"), str(tmp_path / "w.scen"), "--quiet"]
+        assert cli.main(argv + ["--out", str(tmp_path / "w.csv")]) == 1, wrong
+        assert "mismatches=1" in capsys.readouterr().out
 
 
 def test_printed_tolerance():

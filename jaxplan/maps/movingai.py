@@ -8,9 +8,11 @@
   the column, ``y`` the row: a start is ``(row, col) = (start_y, start_x)``.
 
 Optimal lengths are printed with ``%g`` (old files: ``1``, ``3.41421``) or 8 decimals (new
-ones): compare with :func:`printed_tolerance`, half a unit of the last printed digit, plus a
-tiny relative slack for the files' rounded ``sqrt 2`` (:data:`SQRT2_SLACK`,
-:attr:`ScenQueries.tolerance`).
+ones), and were computed in float32 by the benchmark's generator: one DAO file prints
+``78.8822`` for ``11 + 48 sqrt 2 = 78.88225099``, more than half a unit of the last printed
+digit below it. Compare with :attr:`ScenQueries.tolerance`: half a unit of the last printed
+digit (:func:`printed_tolerance`) plus :data:`RELATIVE_SLACK` (``1e-5``) times the length,
+which covers a float32 sum over the path (about ``n * 2**-24`` relative for ``n`` moves).
 
 Malformed input raises ``ValueError`` naming the file and the (1-based) line.
 """
@@ -23,12 +25,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-#: Relative slack on top of the printed precision. The 8-decimal ``random512-10-0`` lengths
-#: match ``n_straight + n_diagonal * 1.414213562`` (sqrt 2 rounded to 9 decimals) to within
-#: half the last digit, not the exact ``sqrt(2)``: they sit up to 2e-8 below the exact float64
-#: length of an optimal path. That rounding is below ``3.8e-10`` per diagonal move, i.e. below
-#: ``2.7e-10`` times the length.
-SQRT2_SLACK = 3e-10
+#: Relative slack on top of the printed precision: the printed optima are float32 sums over
+#: the path (the rounding of each addition is at most ``2**-24`` of the running sum, so a
+#: float32 sum of ``n`` moves is within about ``n * 6e-8`` relative; ``1e-5`` covers ~160
+#: moves at the worst case and far more in practice, since the roundings mostly cancel), and
+#: some files use ``sqrt 2`` rounded to 9 decimals (``3.8e-10`` per diagonal move). The
+#: price: two paths whose lengths differ by less than ``1e-5`` relative are not told apart.
+RELATIVE_SLACK = 1e-5
 PASSABLE = frozenset(".G")
 BLOCKED = frozenset("@OTSW")
 
@@ -60,9 +63,9 @@ class ScenQueries(NamedTuple):
     @property
     def tolerance(self) -> np.ndarray:
         """``(Q,)`` float64: half the last printed digit of each optimal length, plus
-        :data:`SQRT2_SLACK` times the length (see there)."""
+        :data:`RELATIVE_SLACK` times the length (float32 optima; see there)."""
         printed = np.array([printed_tolerance(t) for t in self.optimal_text], np.float64)
-        return printed + SQRT2_SLACK * self.optimal
+        return printed + RELATIVE_SLACK * self.optimal
 
 
 def data_dir() -> str:
@@ -255,7 +258,7 @@ __all__ = [
     "data_dir",
     "BLOCKED",
     "PASSABLE",
-    "SQRT2_SLACK",
+    "RELATIVE_SLACK",
     "ScenQueries",
     "check_scen_map",
     "path_cost64",
