@@ -747,7 +747,7 @@ def main(argv=None) -> int:
                 delta=args.delta,
                 light_warmup=big,
             )
-            from jaxplan.maps.movingai import path_cost64
+            from jaxplan.search.common import path_cost64
 
             res = rec["result"]
             c64 = path_cost64(res.path, res.path_len)

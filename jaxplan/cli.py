@@ -118,14 +118,14 @@ def plan_queries(
     """Plan many ``(row, col)`` queries on one map in padded chunks of ``batch``.
 
     Returns the NumPy fields ``found, status, cost, path_len, expanded, generated`` (Q,) and
-    ``length`` (Q,) float64 (the exact path length, :func:`~jaxplan.maps.movingai.path_cost64`).
+    ``length`` (Q,) float64 (the exact path length, :func:`~jaxplan.search.common.path_cost64`).
     ``progress(k)`` is called after each chunk with the number of queries done in it.
     """
     import jax
     import jax.numpy as jnp
 
     import jaxplan
-    from jaxplan.maps import movingai
+    from jaxplan.search.common import path_cost64
 
     occ = jnp.asarray(occ, bool)
     starts = np.asarray(starts, np.int32)
@@ -148,7 +148,7 @@ def plan_queries(
         res = jax.tree.map(lambda x, m=m: np.asarray(x)[:m], res)
         for k in fields:
             out[k].append(getattr(res, k))
-        out["length"].append(movingai.path_cost64(res.path, res.path_len))
+        out["length"].append(path_cost64(res.path, res.path_len))
         if progress is not None:
             progress(hi - lo)
     empty = {"length": np.float64, "cost": np.float32, "found": bool}

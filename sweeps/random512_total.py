@@ -27,7 +27,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxplan import bench
-from jaxplan.maps.movingai import path_cost64
+from jaxplan.search.common import path_cost64
 
 
 def main(argv=None) -> int:

@@ -12,6 +12,10 @@ again from the documented semantics (``jaxplan.search.astar`` module docstring),
   smaller; closed nodes are never reopened; goal test on pop.
 * :func:`dijkstra_ref`: optimal costs on the same move graph, in float64, with
   ``scipy.sparse.csgraph.dijkstra``.
+* :func:`path_length_f32`: the documented ``cost`` of a returned path, ``n_straight +
+  n_diag * float32(sqrt 2)`` summed exactly in float64 and rounded once to float32;
+  :func:`f32_sum_tolerance` bounds how far a float32 running sum (the search's ``g``) may be
+  from it.
 * :func:`legal_moves`: the move graph itself (cells, neighbours, costs) per diagonal rule.
 """
 
@@ -35,10 +39,28 @@ HEURISTICS = ("euclidean", "manhattan", "chebyshev", "octile")
 
 class RefResult(NamedTuple):
     found: bool
-    cost: float  # float32 value as a Python float, inf if not found
+    cost: float  # float32 g of the goal (running sum) as a Python float, inf if not found
     path: list  # [(row, col), ...] start -> goal, [] if not found
     expanded: int  # nodes moved to the closed list (start and goal included)
     generated: int  # distinct nodes ever put on the open list (start included)
+    length: float  # path_length_f32(path): the path's length rounded once, inf if not found
+
+
+def path_length_f32(path) -> float:
+    """``float32(n_straight + n_diag * float32(sqrt 2))`` of a ``[(row, col), ...]`` path,
+    the sum exact in float64 (a 24-bit constant times a count below 2**28, plus a count), so
+    one rounding; ``inf`` for an empty path."""
+    if len(path) == 0:
+        return math.inf
+    n_diag = sum(1 for a, b in zip(path[:-1], path[1:]) if a[0] != b[0] and a[1] != b[1])
+    n_straight = len(path) - 1 - n_diag
+    return float(F32(n_straight + n_diag * float(SQRT2_F32)))
+
+
+def f32_sum_tolerance(n_moves: int, cost: float) -> float:
+    """Bound on ``|float32 running sum of n_moves move costs - path_length_f32|``: each
+    addition rounds by at most ``2**-24`` of the running sum, the single rounding once more."""
+    return (n_moves + 1) * 2.0**-24 * max(abs(cost), 1.0)
 
 
 def _free(occ: np.ndarray, r: int, c: int) -> bool:
@@ -136,12 +158,12 @@ def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corne
             hn = hmap[nr, nc]
             heapq.heappush(heap, (key_of(g_new, hn), hn, nf))
     if not found:
-        return RefResult(False, math.inf, [], expanded, len(seen))
+        return RefResult(False, math.inf, [], expanded, len(seen), math.inf)
     path = [g_flat]
     while path[-1] != s_flat:
         path.append(parent[path[-1]])
     path = [divmod(f, wid) for f in reversed(path)]
-    return RefResult(True, float(g[g_flat]), path, expanded, len(seen))
+    return RefResult(True, float(g[g_flat]), path, expanded, len(seen), path_length_f32(path))
 
 
 def move_graph(occ, diagonal: str = "no_corner_cutting") -> scipy.sparse.csr_matrix:

@@ -3,7 +3,8 @@
 The main test runs every random map with every ``w`` and every heuristic, batched with
 ``jit(vmap)`` once per (shape, heuristic), and demands exact agreement with
 ``tests/reference.py``: same ``found``, same path cells, same ``expanded`` / ``generated``,
-bit-equal float32 cost, on 510 maps of 6 shapes (8 x 8 to 64 x 64), densities 0..0.45 (many
+bit-equal float32 cost (the path's length rounded once, :func:`reference.path_length_f32`;
+within the float32 rounding of a running sum of the reference's ``g``), on 510 maps of 6 shapes (8 x 8 to 64 x 64), densities 0..0.45 (many
 goals are unreachable: NO_PATH), one map per shape with ``start == goal``.
 """
 
@@ -17,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference import DIAGONAL_RULES, HEURISTICS, astar_ref, dijkstra_ref
+from reference import DIAGONAL_RULES, HEURISTICS, astar_ref, dijkstra_ref, f32_sum_tolerance
 
 import jaxplan
 from jaxplan import Status
@@ -87,7 +88,9 @@ def assert_same(out, i, j, ref, what):
     assert int(out.generated[i, j]) == ref.generated, what
     if ref.found:
         assert int(out.status[i, j]) == Status.OK, what
-        assert np.float32(out.cost[i, j]) == np.float32(ref.cost), what
+        assert np.float32(out.cost[i, j]) == np.float32(ref.length), what
+        tol = f32_sum_tolerance(len(ref.path) - 1, ref.cost)
+        assert abs(float(out.cost[i, j]) - ref.cost) <= tol, what
         n = int(out.path_len[i, j])
         assert out.path[i, j, :n].tolist() == [list(c) for c in ref.path], what
         assert (out.path[i, j, n:] == -1).all(), what

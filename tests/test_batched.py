@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference import astar_ref, dijkstra_ref
+from reference import astar_ref, dijkstra_ref, f32_sum_tolerance
 
 from jaxplan.maps import random_problems
 from jaxplan.search import batched
@@ -33,7 +33,8 @@ def test_exact_mode_matches_heapq_reference(heuristic, diagonal):
         ref = astar_ref(occ[i], s[i], g[i], float(w[i]), heuristic, diagonal)
         assert bool(res.found[i]) == ref.found
         if ref.found:
-            assert np.float32(res.cost[i]) == np.float32(ref.cost)
+            assert np.float32(res.cost[i]) == np.float32(ref.length)
+            assert abs(float(res.cost[i]) - ref.cost) <= f32_sum_tolerance(len(ref.path) - 1, ref.cost)
             assert int(res.expanded[i]) == ref.expanded and int(res.generated[i]) == ref.generated
             path = [tuple(p) for p in res.path[i][: res.path_len[i]].tolist()]
             assert path == ref.path

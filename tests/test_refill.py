@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference import astar_ref
+from reference import astar_ref, f32_sum_tolerance
 
 from jaxplan.maps import random_problems
 from jaxplan.search.astar import search_batched
@@ -42,7 +42,8 @@ def _assert_heapq(occ, s, g, w, res, heuristic="euclidean", diagonal="no_corner_
         assert bool(res.found[i]) == ref.found
         assert int(res.expanded[i]) == ref.expanded and int(res.generated[i]) == ref.generated
         if ref.found:
-            assert np.float32(res.cost[i]) == np.float32(ref.cost)
+            assert np.float32(res.cost[i]) == np.float32(ref.length)
+            assert abs(float(res.cost[i]) - ref.cost) <= f32_sum_tolerance(len(ref.path) - 1, ref.cost)
             assert [tuple(p) for p in np.asarray(res.path[i][: res.path_len[i]]).tolist()] == ref.path
 
 

@@ -11,6 +11,7 @@ import pytest
 from reference import dijkstra_ref
 
 from jaxplan.maps import random_problems
+from jaxplan.search.common import path_cost64
 from jaxplan.search.wavefront import band_astar, bellman_ford, eps_bound
 from jaxplan.status import Status
 
@@ -118,7 +119,7 @@ def test_movingai_optimal_lengths():
     rb = jax.jit(jax.vmap(lambda a, b: band_astar(occ, a, b, 0.5, 2.0, heuristic="octile")))(s, g)
     rf = jax.jit(jax.vmap(lambda a, b: bellman_ford(occ, a, b)))(s, g)
     for r in (rb, rf):
-        c64 = movingai.path_cost64(np.asarray(r.path), np.asarray(r.path_len))
+        c64 = path_cost64(np.asarray(r.path), np.asarray(r.path_len))
         np.testing.assert_array_less(np.abs(c64 - sc.optimal[idx]), sc.tolerance[idx] + 1e-9)
 
 

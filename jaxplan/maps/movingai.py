@@ -219,27 +219,6 @@ def printed_tolerance(text: str, min_significant: int = 5) -> float:
     return min(tol, 0.5 * 10.0 ** (lead - (min_significant - 1)))
 
 
-def path_cost64(path, path_len) -> np.ndarray:
-    """Exact float64 length of grid paths: straight moves count 1, diagonal moves sqrt(2).
-
-    ``path`` is ``(..., P, 2)`` ``(row, col)`` padded with -1 and ``path_len`` ``(...)`` the
-    number of valid cells; returns ``(...)`` float64 (``inf`` where ``path_len == 0``). This
-    is what to compare with a ``.scen`` optimal length: a float32 ``g`` accumulated over
-    hundreds of moves carries a rounding error far above 8 printed decimals.
-
-    >>> path_cost64(np.array([[0, 0], [1, 1], [1, 2], [-1, -1]]), 3).round(6).item()
-    2.414214
-    """
-    path = np.asarray(path, np.int64)
-    n = np.asarray(path_len, np.int64)
-    steps = np.abs(np.diff(path, axis=-2))  # (..., P-1, 2)
-    valid = np.arange(path.shape[-2] - 1) < (n[..., None] - 1)
-    diag = (steps[..., 0] > 0) & (steps[..., 1] > 0) & valid
-    straight = ((steps[..., 0] > 0) ^ (steps[..., 1] > 0)) & valid
-    cost = straight.sum(-1) + math.sqrt(2.0) * diag.sum(-1)
-    return np.where(n > 0, cost, np.inf)
-
-
 def check_scen_map(scen: ScenQueries, occ: np.ndarray, path="scenario") -> None:
     """Raise ``ValueError`` if the queries do not fit the map (size, blocked start/goal)."""
     h, w = occ.shape
@@ -261,7 +240,6 @@ __all__ = [
     "RELATIVE_SLACK",
     "ScenQueries",
     "check_scen_map",
-    "path_cost64",
     "printed_tolerance",
     "read_map",
     "read_scen",

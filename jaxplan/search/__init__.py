@@ -1,6 +1,6 @@
 """Search engines: exact weighted A* (:mod:`.astar`), Band A* and Bellman-Ford
-(:mod:`.wavefront`), lane-refill exact A* (:mod:`.refill`), and the batch driver
-(:mod:`.batched`)."""
+(:mod:`.wavefront`), lane-refill exact A* (:mod:`.refill`), the batch driver
+(:mod:`.batched`), and what they share (:mod:`.common`: the reported cost of a path)."""
 
 from jaxplan.search.astar import (
     AStarResult,
@@ -11,6 +11,7 @@ from jaxplan.search.astar import (
     search_core,
 )
 from jaxplan.search.batched import BatchResult, plan_batch
+from jaxplan.search.common import path_cost, path_cost64
 from jaxplan.search.refill import RefillResult, search_refill
 from jaxplan.search.wavefront import BandResult, BFResult, band_astar, bellman_ford
 
@@ -25,6 +26,8 @@ __all__ = [
     "bellman_ford",
     "default_max_path",
     "extract_path",
+    "path_cost",
+    "path_cost64",
     "plan_batch",
     "search_batched",
     "search_core",

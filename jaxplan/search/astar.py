@@ -19,6 +19,12 @@ Semantics pinned down here and reproduced by the plain-Python reference in the t
 * A neighbour is (re)opened when its new ``g`` is strictly smaller; closed nodes are final.
 * ``expanded`` counts nodes moved to the closed list, start and goal included; ``generated``
   counts distinct nodes ever put on the open list, the start included.
+* ``cost`` is the length of the returned path from its move counts,
+  ``n_straight + n_diag * float32(sqrt 2)`` rounded to float32 once
+  (:func:`jaxplan.search.common.path_cost`), not the float32 ``g`` the search accumulated
+  move by move (1777.9921 against 1777.9971 for 1440 straight and 239 diagonal moves); the
+  keys stay float32 sums. ``inf`` when there is no path; with ``PATH_OVERFLOW`` (the buffer
+  holds only the path's last ``max_path`` cells) it is the accumulated ``g`` of the goal.
 
 JAX adaptation. The binary heap is replaced by a dense key array plus a per-row minimum
 (``row_key, row_h, row_col``, one entry per map row). Selecting the next node is a min over
@@ -80,6 +86,7 @@ from jax.custom_batching import custom_vmap
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
+from jaxplan.search.common import path_cost
 from jaxplan.status import Status
 
 _INF = jnp.float32(jnp.inf)
@@ -93,7 +100,9 @@ class AStarResult(NamedTuple):
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, ""]  # (), float32: path cost (sum of move costs), inf if not found
+    cost: Float[
+        Array, ""
+    ]  # (), float32: n_straight + n_diag * sqrt 2 of `path`, one rounding; inf if not found
     path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) from start to goal, -1 padded
     path_len: Int[Array, ""]  # (), int32: number of valid rows of `path` (0 if not found)
     expanded: Int[Array, ""]  # (), int32: nodes moved to the closed list (start, goal included)
@@ -370,7 +379,7 @@ def _search_batched_impl(occ, start, goal, w, *, heuristic, diagonal, max_expans
     return AStarResult(
         found=found,
         status=status,
-        cost=jnp.where(found, s.g[base + g_flat], _INF),
+        cost=jnp.where(found, jnp.where(overflow, s.g[base + g_flat], path_cost(path, path_len)), _INF),
         path=path,
         path_len=path_len,
         expanded=s.expanded,

@@ -55,7 +55,7 @@ class BatchResult(NamedTuple):
 
     found: np.ndarray  # (Q,), bool
     status: np.ndarray  # (Q,), int32 jaxplan.Status codes
-    cost: np.ndarray  # (Q,), float32, inf if not found
+    cost: np.ndarray  # (Q,), float32: the path's length from its move counts (one rounding), inf if not found
     path: np.ndarray  # (Q, max_path, 2), int32, -1 padded
     path_len: np.ndarray  # (Q,), int32
     expanded: np.ndarray  # (Q,), int32 (0 for screened queries; -1 in mode "bf")

@@ -7,7 +7,8 @@ the queue inside the same ``lax.while_loop``, so the loop runs for about
 ``total steps / lanes`` iterations plus one tail.
 
 Per query the results are bit-identical to :func:`~jaxplan.search.astar.search_core`
-(status, cost, path, path_len, expanded, generated, steps): the expansion step is the same
+(status, cost, path, path_len, expanded, generated, steps; ``cost`` from the path's move
+counts, :func:`jaxplan.search.common.path_cost`): the expansion step is the same
 code (same keys, same ``(key, h, flat index)`` tie-break, same strict-improvement rule, no
 reopening); only the bookkeeping around it differs. A lane is in one of four phases:
 
@@ -41,6 +42,7 @@ from jax import lax
 
 from jaxplan import grid
 from jaxplan.search.astar import AStarResult, _expand_step, default_max_path
+from jaxplan.search.common import path_cost
 from jaxplan.status import Status
 
 _INF = jnp.float32(jnp.inf)
@@ -52,7 +54,7 @@ class RefillResult(NamedTuple):
 
     found: jax.Array  # (Q,) bool
     status: jax.Array  # (Q,) int32 jaxplan.Status
-    cost: jax.Array  # (Q,) float32, inf if not found
+    cost: jax.Array  # (Q,) float32: n_straight + n_diag * sqrt 2 of `path` (one rounding), inf if not found
     path: jax.Array  # (Q, max_path, 2) int32, -1 padded
     path_len: jax.Array  # (Q,) int32
     expanded: jax.Array  # (Q,) int32
@@ -324,10 +326,12 @@ def _refill_impl(
     path = jnp.where(flat[..., None] >= 0, grid.from_flat(jnp.maximum(flat, 0), wd), -1).astype(jnp.int32)
     status = s.out[:q, 0]
     found = (status == Status.OK) | (status == Status.PATH_OVERFLOW)
+    g_goal = lax.bitcast_convert_type(s.out[:q, 1], jnp.float32)  # inf unless found
     return RefillResult(
         found=found,
         status=status,
-        cost=lax.bitcast_convert_type(s.out[:q, 1], jnp.float32),
+        # as search_core: the path's own length, the accumulated g where the path overflowed
+        cost=jnp.where(status == Status.OK, path_cost(path, plen), g_goal),
         path=path,
         path_len=plen,
         expanded=s.out[:q, 3],

@@ -17,7 +17,8 @@ is empty). Guarantee, for an admissible heuristic (``euclidean``, ``octile``,
 termination ``g(goal) <= C*`` when ``w >= 0.5`` (optimal, for every ``delta``) and
 ``g(goal) <= eps C*`` with ``eps = (1 - w) / w`` below it (``w = 0`` stops as soon as the goal
 is generated: no bound). Counts: ``steps`` loop iterations, ``expanded`` node expansions
-summed over steps (reexpansions counted again), ``generated`` distinct nodes ever opened.
+summed over steps (reexpansions counted again), ``generated`` distinct nodes ever opened;
+``cost`` is the returned path's length from its move counts (:mod:`jaxplan.search.common`).
 
 **Bellman-Ford** (:func:`bellman_ford`). A synchronous min-plus relaxation of the cost-to-go
 field ``d`` from the goal (moves are symmetric, so ``d`` is also the cost from each cell *to*
@@ -26,7 +27,9 @@ the octile distance to the start, admissible), and the loop stops when every cel
 changed in the last sweep has ``d + h_start >= d(start)``: values propagated from a change
 only grow, so ``d(start)`` is then final and exact (the optimum, up to float32 rounding of
 the sums). With ``bounded=False`` it runs until nothing changes and returns the full exact
-cost-to-go field. The path is read by descending the field from the start. Batching:
+cost-to-go field. The path is read by descending the field from the start; ``cost`` is that
+path's length from its move counts (one float32 rounding, :mod:`jaxplan.search.common`, as
+for Band A*), while ``field`` keeps the float32 sums of the sweeps. Batching:
 ``bellman_ford`` is a ``custom_vmap`` function whose batching rule runs all maps in one
 sweep loop with the scalar condition "any map still has live cells" (a ``vmap``-ped
 ``while_loop`` would select between the old and new field of every map at every sweep); a
@@ -50,6 +53,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.search.astar import batched_pair, default_max_path, extract_path
+from jaxplan.search.common import path_cost
 from jaxplan.status import Status
 
 _INF = jnp.float32(jnp.inf)
@@ -60,7 +64,9 @@ class BandResult(NamedTuple):
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, ""]  # (), float32: path cost, inf if not found
+    cost: Float[
+        Array, ""
+    ]  # (), float32: n_straight + n_diag * sqrt 2 of `path` (one rounding), inf if not found
     path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) start -> goal, -1 padded
     path_len: Int[Array, ""]  # (), int32: valid rows of `path` (0 if not found)
     expanded: Int[Array, ""]  # (), int32: expansions summed over steps (re-expansions too)
@@ -74,7 +80,9 @@ class BFResult(NamedTuple):
 
     found: Bool[Array, ""]  # (), bool: the goal is reachable from the start
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, ""]  # (), float32: optimal cost start -> goal, inf if unreachable
+    cost: Float[
+        Array, ""
+    ]  # (), float32: n_straight + n_diag * sqrt 2 of `path` (one rounding), inf if unreachable
     path: Int[Array, "P 2"]  # (max_path, 2), int32: an optimal path start -> goal, -1 padded
     path_len: Int[Array, ""]  # (), int32: valid rows of `path`
     steps: Int[Array, ""]  # (), int32: relaxation sweeps
@@ -203,7 +211,8 @@ def band_astar(
         status=status,
         # parents of nodes reopened after the goal was reached may have improved since: the
         # path read back is then cheaper than g(goal); report the returned path's own cost
-        cost=jnp.where(found, path_cost(path, path_len), _INF),
+        # (g(goal) only when the buffer overflowed and holds part of the path)
+        cost=jnp.where(found, jnp.where(overflow, g[goal[0], goal[1]], path_cost(path, path_len)), _INF),
         path=path,
         path_len=path_len,
         expanded=exp,
@@ -272,7 +281,8 @@ def _bf_batched_impl(occ, start, goal, *, diagonal: str, bounded: bool, cap: int
     return BFResult(
         found=found,
         status=status,
-        cost=jnp.where(found, cost, _INF),
+        # the descended path's own length (field[start], a float32 sum, if it overflowed)
+        cost=jnp.where(found, jnp.where(overflow, cost, path_cost(path, path_len)), _INF),
         path=path,
         path_len=path_len,
         steps=it,
@@ -355,14 +365,6 @@ def descend(field, legal, start, goal, found, max_path: int):
     return buf, n_cells.astype(jnp.int32), overflow
 
 
-def path_cost(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> Float[Array, ""]:
-    """float32 sum of the move costs along a ``-1``-padded path (0 for one cell)."""
-    d = jnp.abs(jnp.diff(path, axis=0)).sum(-1)  # 1 straight, 2 diagonal
-    step = jnp.where(d == 2, grid.SQRT2, jnp.float32(1.0))
-    live = jnp.arange(path.shape[0] - 1) < path_len - 1
-    return jnp.sum(jnp.where(live, step, 0.0))
-
-
 def eps_bound(w) -> np.ndarray:
     """Suboptimality factor of weighted A* at weight ``w``: 1 for ``w >= 0.5``, else
     ``(1 - w) / w`` (inf at 0)."""
@@ -371,4 +373,4 @@ def eps_bound(w) -> np.ndarray:
         return np.where(w >= 0.5, 1.0, (1.0 - w) / w)
 
 
-__all__ = ["BFResult", "BandResult", "band_astar", "bellman_ford", "descend", "eps_bound", "path_cost"]
+__all__ = ["BFResult", "BandResult", "band_astar", "bellman_ford", "descend", "eps_bound"]
