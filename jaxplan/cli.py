@@ -49,7 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_parser(name, help=f"{what} (options: jaxplan {name} --help)", add_help=False)
 
     p = sub.add_parser("plan", help="plan one query on a map file")
-    p.add_argument("map", help="MovingAI .map or NumPy .npy occupancy (True = obstacle)")
+    p.add_argument(
+        "map",
+        help="MovingAI .map, or NumPy .npy occupancy: bool with True = obstacle, or integers 0/1 with"
+        " 1 = obstacle (images, floats and mostly-1 files are refused with a hint how to convert)",
+    )
     p.add_argument("--start", type=int, nargs=2, required=True, metavar=("R", "C"))
     p.add_argument("--goal", type=int, nargs=2, required=True, metavar=("R", "C"))
     _add_search_options(p, "euclidean")
@@ -65,12 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_map(path: str) -> np.ndarray:
-    from jaxplan import grid
-    from jaxplan.maps import movingai
+    from jaxplan.maps.files import load_map
 
-    if path.endswith(".npy"):
-        return grid.as_occupancy(np.load(path), "map")
-    return movingai.read_map(path)
+    return load_map(path)
 
 
 def _cmd_plan(args) -> int:

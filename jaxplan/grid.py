@@ -426,26 +426,67 @@ def component_labels(
 # --------------------------------------------------------------------------------------
 
 
+#: The obstacle convention of every map input (arrays and ``.npy`` files).
+OCCUPANCY_CONVENTION = "bool with True = obstacle, or integers 0/1 with 1 = obstacle"
+
+
 def as_occupancy(occ, name: str = "occ") -> np.ndarray:
-    """Validate and convert a map to a NumPy ``bool[H, W]`` (raises ``ValueError``)."""
+    """Validate and convert a map to a NumPy ``bool[H, W]``, ``True`` = obstacle.
+
+    Accepted: ``bool`` arrays (``True`` = obstacle) and integer arrays holding only 0 and 1
+    (1 = obstacle). Refused with a ``ValueError`` that says how to convert, because each has
+    two plausible readings and the wrong one inverts the map:
+
+    * float arrays, even of 0.0 / 1.0 (a normalised image has 1.0 = white = free);
+    * integer arrays with other values (a grayscale image, 0..255: ``img < 128`` if dark
+      cells are obstacles);
+    * arrays that are not 2-D (an RGB image: reduce it to one channel first).
+
+    An integer 0/1 array is always read with 1 = obstacle; an image stored as 0/1 with
+    1 = white = free must be inverted first (``arr == 0``). The ``.npy`` loader
+    (:func:`jaxplan.maps.files.read_npy`) also refuses a 0/1 file whose cells are mostly 1.
+
+    >>> as_occupancy(np.array([[0, 1], [0, 0]], np.uint8)).tolist()
+    [[False, True], [False, False]]
+    >>> as_occupancy(np.array([[0, 255], [0, 0]], np.uint8))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: occ holds values [0, 255], not only 0/1: a grayscale image? ...
+    """
     try:
         arr = np.asarray(occ)
     except Exception as e:  # pragma: no cover - exotic inputs
         raise ValueError(f"{name} must be a 2-D boolean-convertible array, got {type(occ).__name__}") from e
+    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
+        raise ValueError(
+            f"{name} has shape {arr.shape}: an RGB(A) image? Reduce it to a 2-D map ({OCCUPANCY_CONVENTION}),"
+            f" e.g. occ = img[..., :3].mean(-1) < 128 if dark = obstacle"
+        )
     if arr.ndim != 2:
         raise ValueError(f"{name} must be 2-D (H, W), got shape {arr.shape}")
     if arr.shape[0] < 1 or arr.shape[1] < 1:
         raise ValueError(f"{name} must be non-empty, got shape {arr.shape}")
     if arr.dtype == bool:
         return arr
-    if arr.dtype.kind in "iuf":
-        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} contains NaN or inf")
+    if arr.dtype.kind == "f":
+        raise ValueError(
+            f"{name} is a float array ({arr.dtype}), which has no single obstacle reading (1.0 is"
+            f" white = free in a normalised image): pass {OCCUPANCY_CONVENTION}, e.g."
+            f" occ = arr > 0.5 if 1.0 = obstacle, occ = arr < 0.5 if 1.0 = free"
+        )
+    if arr.dtype.kind in "iu":
         vals = np.unique(arr)
-        if not np.all(np.isin(vals, [0, 1])):
-            raise ValueError(f"{name} must contain only 0/1 or booleans, found values {vals[:5].tolist()}")
-        return arr.astype(bool)
-    raise ValueError(f"{name} must be boolean-convertible, got dtype {arr.dtype}")
+        if np.all(np.isin(vals, [0, 1])):
+            return arr.astype(bool)
+        shown = vals[:5].tolist() + (["..."] if vals.size > 5 else [])
+        hint = (
+            "a grayscale image? Convert it, e.g. occ = img < 128 if dark = obstacle"
+            " (np.save(path, img < 128) for a map file); labels? occ = arr != 0 if nonzero = obstacle"
+        )
+        raise ValueError(
+            f"{name} holds values {shown}, not only 0/1: {hint}. Maps are {OCCUPANCY_CONVENTION}"
+        )
+    raise ValueError(f"{name} must be {OCCUPANCY_CONVENTION}, got dtype {arr.dtype}")
 
 
 def check_cell(occ: np.ndarray, cell, name: str) -> np.ndarray:
@@ -488,6 +529,7 @@ __all__ = [
     "MOVE_COST",
     "OFFSETS",
     "SQRT2",
+    "OCCUPANCY_CONVENTION",
     "as_occupancy",
     "cell_of",
     "check_cell",

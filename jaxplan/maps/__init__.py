@@ -1,5 +1,6 @@
 """Maps: keyed random generators, the built-in paper scenario, and file IO."""
 
+from jaxplan.maps.files import load_map, read_npy
 from jaxplan.maps.generators import random_free_cells, random_map, random_problem, random_problems
 from jaxplan.maps.movingai import ScenQueries, printed_tolerance, read_map, read_scen, write_map
 from jaxplan.maps.scenario import Scenario, ascii_map, paper_scenario
@@ -8,6 +9,7 @@ __all__ = [
     "ScenQueries",
     "Scenario",
     "ascii_map",
+    "load_map",
     "paper_scenario",
     "printed_tolerance",
     "random_free_cells",
@@ -15,6 +17,7 @@ __all__ = [
     "random_problem",
     "random_problems",
     "read_map",
+    "read_npy",
     "read_scen",
     "write_map",
 ]
