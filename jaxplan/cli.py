@@ -9,7 +9,10 @@
   :attr:`jaxplan.maps.movingai.ScenQueries.tolerance`). The ``cost`` column is that
   float64 path length. Exit code 1 if there are mismatches.
 * ``jaxplan plan MAP --start R C --goal R C`` plans one query (``.map`` or ``.npy`` map,
-  ``(row, col)`` cells) and prints a one-line result.
+  ``(row, col)`` cells) and prints a one-line result; ``--print-path`` adds the path as
+  ``row,col`` lines, ``--save-path FILE`` writes it as CSV (``row,col`` header) or JSON (by
+  the extension). Exit codes (:data:`PLAN_EXIT_CODES`): 0 path found, 1 no path exists,
+  2 invalid input or usage, 3 search incomplete (expansion cap or path buffer exceeded).
 * ``demo``, ``sweep``, ``bench`` and ``figures`` forward the rest of the command line to
   ``jaxplan.<name>.main(argv)``.
 """
@@ -19,6 +22,8 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib
+import json
+import os
 import sys
 import time
 
@@ -30,6 +35,14 @@ FORWARDED = {
     "bench": "benchmarks",
     "figures": "the paper's figures",
 }
+#: ``jaxplan plan`` exit status by outcome (also in ``jaxplan plan --help``).
+PLAN_EXIT_CODES = {
+    0: "a path was found (status OK)",
+    1: "no path exists (status NO_PATH)",
+    2: "invalid input or usage (unreadable map, start / goal off the map or on an obstacle, bad option)",
+    3: "the search stopped without a complete path (OUT_OF_STEPS, or PATH_OVERFLOW: raise --max-path)",
+}
+PATH_FORMATS = (".csv", ".json")
 CSV_COLUMNS = ("start_x", "start_y", "goal_x", "goal_y", "found", "cost", "optimal", "expanded", "generated")
 
 
@@ -48,17 +61,43 @@ def build_parser() -> argparse.ArgumentParser:
     for name, what in FORWARDED.items():
         sub.add_parser(name, help=f"{what} (options: jaxplan {name} --help)", add_help=False)
 
-    p = sub.add_parser("plan", help="plan one query on a map file")
+    p = sub.add_parser(
+        "plan",
+        help="plan one query on a map file",
+        description="Plan one query on a map file and print a one-line result.",
+        epilog="exit status:\n" + "\n".join(f"  {k}  {v}" for k, v in PLAN_EXIT_CODES.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument(
         "map",
         help="MovingAI .map, or NumPy .npy occupancy: bool with True = obstacle, or integers 0/1 with"
         " 1 = obstacle (images, floats and mostly-1 files are refused with a hint how to convert)",
     )
-    p.add_argument("--start", type=int, nargs=2, required=True, metavar=("R", "C"))
-    p.add_argument("--goal", type=int, nargs=2, required=True, metavar=("R", "C"))
+    p.add_argument(
+        "--start", type=int, nargs=2, required=True, metavar=("R", "C"), help="start cell (row, col)"
+    )
+    p.add_argument(
+        "--goal", type=int, nargs=2, required=True, metavar=("R", "C"), help="goal cell (row, col)"
+    )
+    p.add_argument(
+        "--save-path",
+        metavar="FILE",
+        help="write the path to FILE: .csv (header row,col, one cell per line) or .json ({status, cost,"
+        " start, goal, path: [[row, col], ...]}); written whenever the search ran, with an empty path"
+        " unless a complete one was found",
+    )
+    p.add_argument(
+        "--print-path", action="store_true", help="print the path as row,col lines after the result"
+    )
     _add_search_options(p, "euclidean")
 
-    p = sub.add_parser("scen", help="plan every query of a MovingAI .scen file")
+    p = sub.add_parser(
+        "scen",
+        help="plan every query of a MovingAI .scen file",
+        description="Plan every query of a MovingAI .scen file and compare with the printed optima.",
+        epilog="exit status:\n  0  every query optimal\n  1  mismatches\n  2  invalid input or usage",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("map", help="MovingAI .map file")
     p.add_argument("scen", help="MovingAI .scen file for that map")
     p.add_argument("--out", required=True, help="output CSV, one row per query")
@@ -74,9 +113,44 @@ def _load_map(path: str) -> np.ndarray:
     return load_map(path)
 
 
+def _check_save_path(path: str) -> None:
+    """Refuse an unknown format or a missing folder before any work."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in PATH_FORMATS:
+        raise ValueError(f"--save-path {path!r}: the extension must be one of {', '.join(PATH_FORMATS)}")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"--save-path {path!r}: folder {folder} does not exist")
+
+
+def write_path(path: str, cells, *, status: str, cost: float, start, goal) -> None:
+    """Write ``cells`` (``(n, 2)`` ``(row, col)``) as CSV (``row,col`` header) or JSON (an
+    object with ``status``, ``cost`` (null without a path), ``start``, ``goal``, ``path``)."""
+    cells = [[int(r), int(c)] for r, c in np.asarray(cells).reshape(-1, 2)]
+    if path.lower().endswith(".json"):
+        doc = {
+            "status": status,
+            "cost": cost if np.isfinite(cost) else None,
+            "start": [int(v) for v in start],
+            "goal": [int(v) for v in goal],
+            "path": cells,
+        }
+        with open(path, "w") as f:
+            json.dump(doc, f)
+            f.write("\n")
+        return
+    with open(path, "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(["row", "col"])
+        wr.writerows(cells)
+
+
 def _cmd_plan(args) -> int:
     import jaxplan
+    from jaxplan.status import Status
 
+    if args.save_path is not None:
+        _check_save_path(args.save_path)
     occ = _load_map(args.map)
     t0 = time.perf_counter()
     res = jaxplan.astar(
@@ -90,12 +164,29 @@ def _cmd_plan(args) -> int:
     )
     res.cost.block_until_ready()
     dt = time.perf_counter() - t0
+    status = int(res.status)
+    name = jaxplan.status_name(status)
     print(
-        f"status={jaxplan.status_name(res.status)} found={bool(res.found)} cost={float(res.cost):.6f} "
+        f"status={name} found={bool(res.found)} cost={float(res.cost):.6f} "
         f"path_len={int(res.path_len)} expanded={int(res.expanded)} generated={int(res.generated)} "
         f"time={dt:.3f}s"
     )
-    return 0
+    # only a complete path is shown or written (PATH_OVERFLOW holds a part of it)
+    cells = np.asarray(res.path)[: int(res.path_len)] if status == Status.OK else np.zeros((0, 2), int)
+    cost = float(res.cost) if status == Status.OK else float("inf")
+    if args.print_path and status == Status.OK:
+        print("row,col")
+        for r, c in cells.tolist():
+            print(f"{r},{c}")
+    if args.save_path is not None:
+        write_path(args.save_path, cells, status=name, cost=cost, start=args.start, goal=args.goal)
+    if status == Status.OK:
+        return 0
+    if status == Status.NO_PATH:
+        print(f"jaxplan plan: no path from {tuple(args.start)} to {tuple(args.goal)}", file=sys.stderr)
+        return 1
+    print(f"jaxplan plan: search incomplete ({name}); see --max-path", file=sys.stderr)
+    return 3
 
 
 def default_batch(shape: tuple[int, int]) -> int:

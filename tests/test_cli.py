@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import sys
 import types
@@ -63,6 +64,73 @@ def test_plan_prints_one_line(tmp_path, capsys):
     assert "status=OK" in out[0] and "cost=6.828427" in out[0] and "path_len=7" in out[0]
     rc = cli.main(["plan", str(tmp_path / "m.npy"), "--start", "2", "2", "--goal", "2", "4"])
     assert rc == 2 and "start" in capsys.readouterr().err
+
+
+def test_plan_exit_codes_and_path_output(tmp_path, capsys):
+    occ = np.zeros((5, 5), bool)
+    occ[1:4, 2] = True
+    m, walled = str(tmp_path / "m.npy"), str(tmp_path / "walled.npy")
+    np.save(m, occ)
+    occ[0, 1] = occ[0, 3] = occ[1, 1] = occ[1, 3] = True  # (0, 2) is walled in: unreachable
+    np.save(walled, occ)
+    csv_out, json_out = tmp_path / "p.csv", tmp_path / "p.json"
+    # found: exit 0, the path printed and saved in both formats
+    argv = ["plan", m, "--start", "2", "0", "--goal", "2", "4", "--print-path"]
+    assert cli.main(argv + ["--save-path", str(csv_out)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert "status=OK" in lines[0] and lines[1] == "row,col" and lines[2] == "2,0" and lines[-1] == "2,4"
+    cells = [[int(v) for v in ln.split(",")] for ln in lines[2:]]
+    assert len(cells) == 7 and all(
+        max(abs(a - c), abs(b - d)) == 1 for (a, b), (c, d) in zip(cells, cells[1:])
+    )
+    with open(csv_out, newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["row", "col"] and [[int(v) for v in r] for r in rows[1:]] == cells
+    assert cli.main(argv[:-1] + ["--save-path", str(json_out)]) == 0
+    doc = json.loads(json_out.read_text())
+    assert doc["status"] == "OK" and doc["path"] == cells and doc["start"] == [2, 0] and doc["goal"] == [2, 4]
+    assert doc["cost"] == pytest.approx(4 + 2 * np.sqrt(2), rel=1e-6)
+    capsys.readouterr()
+    # no path: exit 1, an empty path written (so no stale file is left), nothing printed
+    argv = ["plan", walled, "--start", "2", "0", "--goal", "0", "2", "--print-path"]
+    assert cli.main(argv + ["--save-path", str(csv_out)]) == 1
+    out = capsys.readouterr()
+    assert "status=NO_PATH" in out.out and len(out.out.strip().splitlines()) == 1 and "no path" in out.err
+    assert csv_out.read_text().splitlines() == ["row,col"]
+    assert cli.main(argv + ["--save-path", str(json_out)]) == 1
+    doc = json.loads(json_out.read_text())
+    assert doc["status"] == "NO_PATH" and doc["path"] == [] and doc["cost"] is None
+    # a path longer than --max-path: exit 3, no partial path
+    argv = [
+        "plan",
+        m,
+        "--start",
+        "2",
+        "0",
+        "--goal",
+        "2",
+        "4",
+        "--max-path",
+        "3",
+        "--save-path",
+        str(json_out),
+    ]
+    assert cli.main(argv) == 3
+    assert json.loads(json_out.read_text())["path"] == [] and "PATH_OVERFLOW" in capsys.readouterr().out
+    # a bad --save-path is refused before the search: exit 2, nothing written
+    for bad in (tmp_path / "p.txt", tmp_path / "missing" / "p.csv"):
+        assert cli.main(["plan", m, "--start", "2", "0", "--goal", "2", "4", "--save-path", str(bad)]) == 2
+        out = capsys.readouterr()
+        assert "--save-path" in out.err and out.out == "" and not bad.exists()
+
+
+def test_plan_help_documents_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["plan", "--help"])
+    text = capsys.readouterr().out
+    assert "exit status" in text and "--save-path" in text and "--print-path" in text
+    for code in cli.PLAN_EXIT_CODES:
+        assert f"  {code}  " in text
 
 
 @pytest.mark.parametrize("name", sorted(cli.FORWARDED))
