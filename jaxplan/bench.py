@@ -578,11 +578,9 @@ def render_markdown(records) -> str:
 def plot_records(records, path: str) -> str:
     """Per-map time of every planner on every problem set, at each set's largest batch
     (log scale, one group of bars per set); jaxplan modes in blue shades, peers in grey /
-    orange. Writes ``path`` (PNG) and returns it."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    orange. Writes ``path`` (PNG) and returns it. Draws on a bare ``Figure`` (no pyplot), so
+    the caller's backend (a notebook's inline one) is neither used nor changed."""
+    from matplotlib.figure import Figure
 
     sets = list(dict.fromkeys(r["set"] for r in records))
     who = list(dict.fromkeys(r.get("mode") or r.get("peer") for r in records))
@@ -604,7 +602,8 @@ def plot_records(records, path: str) -> str:
             best[k] = r
     order = ["exact", "refill", "bf", "band"]
     who = [w for w in order if w in who] + [w for w in who if w not in order]
-    fig, ax = plt.subplots(figsize=(max(8.0, 1.5 * len(sets) + 3.0), 4.2))
+    fig = Figure(figsize=(max(8.0, 1.5 * len(sets) + 3.0), 4.2))
+    ax = fig.subplots()
     width = 0.8 / max(1, len(who))
     for j, name in enumerate(who):
         xs, ys = [], []
@@ -627,7 +626,6 @@ def plot_records(records, path: str) -> str:
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path
 
 

@@ -1,6 +1,7 @@
 """``jaxplan demo``: the paper's experiments on the built-in 20 x 20 scenario.
 
-Writes to ``--out`` (default ``figures/``), PNG and PDF:
+Writes to ``--out`` (PNG and PDF; without it ``./figures``, refused inside the repository
+checkout so the committed figures change only when asked: :func:`jaxplan.figures.output_dir`):
 
 * ``fig11_preprocessing``: A* with and without closing the concave obstacle, expanded nodes
   drawn (paper Fig. 11, Table 1);
@@ -239,11 +240,17 @@ def run(out_dir: str = "figures", quick: bool = False) -> list[str]:
 
 
 def main(argv=None) -> int:
+    from jaxplan.figures import OUT_HELP, output_dir
+
     ap = argparse.ArgumentParser(prog="jaxplan demo", description=__doc__.split("\n")[0])
-    ap.add_argument("--out", default="figures", help="output folder (default: figures)")
+    ap.add_argument("--out", default=None, help=OUT_HELP)
     ap.add_argument("--quick", action="store_true", help="fewer repeats and shorter rollouts")
     args = ap.parse_args(argv)
-    files = run(args.out, quick=args.quick)
+    try:
+        out = output_dir(args.out, ap.prog)
+    except ValueError as e:
+        ap.error(str(e))
+    files = run(out, quick=args.quick)
     for f in files:
         print(f)
     return 0

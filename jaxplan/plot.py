@@ -3,19 +3,19 @@
 Every helper draws on a given ``Axes`` in the map's own frame: the x axis is the column,
 the y axis the row (row 0 on top, as the array is stored), cell centres at integers. Tick
 labels can show the paper's 1-based Cartesian coordinates (``paper_ticks=True``).
+
+Importing this module leaves matplotlib's backend alone: a notebook keeps its inline backend
+(figures show), and a script or CLI without a display gets matplotlib's automatic headless
+fallback (Agg); code that needs a particular backend selects it in its own ``main``.
 """
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
 
-matplotlib.use("Agg", force=False)
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-
-from jaxplan import grid  # noqa: E402
+from jaxplan import grid
 
 #: Colours (shared by all figures so they read the same way).
 COLORS = {

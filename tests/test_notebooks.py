@@ -1,4 +1,5 @@
-"""Notebooks run top to bottom in their small mode (outputs are not committed)."""
+"""Notebooks run top to bottom in their small mode (outputs are not committed) and show
+their figures (the kernel's inline backend is left in place by ``jaxplan.plot``)."""
 
 import pathlib
 
@@ -21,5 +22,9 @@ def test_notebook_runs_and_is_stripped(path):
         nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
     )
     client.execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    errors = [o for o in outputs if o.output_type == "error"]
     assert not errors
+    draws = any("plot." in c.source or "plt." in c.source for c in nb.cells if c.cell_type == "code")
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert images or not draws, f"{path.name}: draws figures but shows none (was the backend switched?)"

@@ -1,0 +1,51 @@
+"""Importing jaxplan has no side effects: the matplotlib backend stays what the caller chose
+(a notebook's inline backend), and drawing to a file does not switch it either."""
+
+from __future__ import annotations
+
+import pathlib
+import subprocess
+import sys
+
+CODE = """
+import matplotlib
+matplotlib.use("svg")
+import jaxplan, jaxplan.plot, jaxplan.bench, jaxplan.demo, jaxplan.figures, jaxplan.cli
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+from jaxplan import bench
+rec = dict(set="12x12", mode="exact", batch=6, per_map_ms=0.5)
+bench.plot_records([rec, dict(rec, mode=None, peer="pathfinding", per_map_ms=2.0)], {png!r})
+assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+print("backend kept")
+"""
+
+
+def test_import_and_plot_keep_the_backend(tmp_path):
+    png = tmp_path / "b.png"
+    out = subprocess.run(
+        [sys.executable, "-c", CODE.format(png=str(png))], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert out.returncode == 0, out.stderr
+    assert "backend kept" in out.stdout and png.stat().st_size > 5_000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.png"]  # nothing else written
+
+
+def test_figures_need_out_inside_the_checkout(tmp_path, monkeypatch, capsys):
+    """``jaxplan figures`` / ``jaxplan demo`` never write into the checkout's figures/ unasked."""
+    import pytest
+
+    from jaxplan import demo, figures
+
+    root = figures.checkout_root()
+    assert root == pathlib.Path(__file__).resolve().parent.parent
+    for sub in (root, root / "notebooks"):
+        with pytest.raises(ValueError, match="--out"):
+            figures.output_dir(None, "jaxplan figures", cwd=sub)
+        monkeypatch.chdir(sub)
+        for main in (figures.main, demo.main):
+            with pytest.raises(SystemExit) as e:
+                main(["--quick"])
+            assert e.value.code == 2
+            assert "--out figures" in capsys.readouterr().err
+    assert figures.output_dir(None, "x", cwd=tmp_path) == "figures"  # elsewhere: ./figures
+    assert figures.output_dir("figures", "x", cwd=root) == "figures"  # asked explicitly
