@@ -4,6 +4,9 @@ optimal lengths (w = 0.5, octile heuristic, no corner cutting: the benchmark's r
 from __future__ import annotations
 
 import os
+import pathlib
+import re
+import subprocess
 
 import numpy as np
 import pytest
@@ -13,7 +16,17 @@ from jaxplan.cli import plan_queries
 from jaxplan.maps import movingai, read_map, read_scen, write_map
 from jaxplan.maps.movingai import data_dir
 
-DATA = data_dir()  # the sample ships beside the repository; a missing one fails loudly
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+DATA = str(ROOT / "tests" / "data" / "movingai")  # the sample ships inside the repository
+SAMPLE = [f"{m}.map{ext}" for m in ("arena", "den312d", "random512-10-0") for ext in ("", ".scen")]
+
+
+def git_files(*paths) -> list[str]:
+    """Files under ``paths`` that git tracks (the contents of a fresh clone)."""
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    cmd = ["git", "ls-files", "--", *paths]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
 
 
 def load(name):
@@ -29,11 +42,53 @@ def check_queries(occ, scen, idx, **kw):
     err = np.abs(out["length"] - scen.optimal[idx])
     bad = np.nonzero(err > scen.tolerance[idx])[0]
     assert bad.size == 0, [(int(idx[i]), float(out["length"][i]), scen.optimal_text[idx[i]]) for i in bad[:5]]
+    # the sample's lengths are tighter than the tolerance allows for (which covers float32
+    # optima): within half the last printed digit plus 3e-10 relative (their sqrt 2 has 9
+    # decimals), so the paths are optimal to the printed precision
+    strict = (
+        np.array([movingai.printed_tolerance(scen.optimal_text[i]) for i in idx]) + 3e-10 * scen.optimal[idx]
+    )
+    assert (err <= strict).all(), np.nonzero(err > strict)[0][:5]
     # the float32 g agrees with the exact length of the returned path, within the float32
     # rounding of each addition and of sqrt 2 (each at most 2**-24 of the running sum)
     bound = 2.0 * out["path_len"] * np.maximum(out["length"], 1.0) * 2.0**-24
     assert (np.abs(out["cost"] - out["length"]) <= bound).all()
     return out
+
+
+def test_sample_ships_in_the_repository(monkeypatch):
+    """A fresh clone finds the sample: ``data_dir()`` defaults to the tracked in-repo copy."""
+    monkeypatch.delenv("JAXPLAN_MOVINGAI", raising=False)
+    assert pathlib.Path(data_dir()).resolve() == pathlib.Path(DATA)
+    tracked = git_files("tests/data/movingai")
+    assert sorted(tracked) == sorted(f"tests/data/movingai/{f}" for f in SAMPLE + ["README.md"])
+    readme = (ROOT / "tests" / "data" / "movingai" / "README.md").read_text()
+    for words in ("Sturtevant", "Benchmarks for Grid-Based Pathfinding", "4(2)", "2012", "ODC-By"):
+        assert words in readme
+
+
+def test_data_dir_override(monkeypatch, tmp_path):
+    monkeypatch.setenv("JAXPLAN_MOVINGAI", str(tmp_path))
+    assert data_dir() == str(tmp_path)
+    monkeypatch.setenv("JAXPLAN_MOVINGAI", str(tmp_path / "missing"))
+    with pytest.raises(FileNotFoundError, match="JAXPLAN_MOVINGAI"):
+        data_dir()
+
+
+def test_nothing_refers_to_a_folder_outside_the_repository():
+    """Code, tests, scripts and build files use only what the clone contains. (The pattern is
+    assembled from pieces so that this file does not match it.)"""
+    word = "sha" + "red"
+    # a path through the folder ("<word>/data", "../<word>"), os.path.join(..., "<word>",
+    # "data") or pathlib's / "<word>"; the word alone (a test parameter name) is fine
+    pattern = re.compile(rf"{word}[/\\]|[\"']{word}[\"']\s*,\s*[\"']data|/\s*[\"']{word}[\"']")
+    listed = git_files(
+        "jaxplan", "tests", "sweeps", "figures", "notebooks", "Makefile", "pyproject.toml", "README.md", ".ci"
+    )
+    texts = [f for f in listed if not f.endswith((".png", ".pdf", ".map", ".scen"))]
+    assert len(texts) > 40
+    hits = [f for f in texts if pattern.search((ROOT / f).read_text(encoding="utf-8"))]
+    assert hits == []
 
 
 def test_map_and_scen_parsing():
@@ -43,11 +98,11 @@ def test_map_and_scen_parsing():
     assert scen.start_rc.shape == (320, 2)
     # first query: "0 maps/dao/den312d.map 65 81 10 11 13 12 3.41421": x = column, y = row
     assert scen.start_rc[0].tolist() == [11, 10] and scen.goal_rc[0].tolist() == [12, 13]
-    assert scen.optimal_text[0] == "3.41421" and scen.tolerance[0] == pytest.approx(5e-6, rel=1e-3)
+    assert scen.optimal_text[0] == "3.41421" and scen.tolerance[0] == pytest.approx(5e-6 + 1e-5 * 3.41421)
     assert not occ[11, 10] and not occ[12, 13]
     occ5, scen5 = load("random512-10-0")
     assert occ5.shape == (512, 512) and len(scen5.bucket) == 1780
-    assert scen5.tolerance[0] == pytest.approx(5e-9 + 3e-10 * 2.41421356)
+    assert scen5.tolerance[0] == pytest.approx(5e-9 + 1e-5 * 2.41421356)
     # '@' and 'T' are blocked, '.' is free: count them in the raw text
     text = open(os.path.join(DATA, "arena.map")).read().splitlines()[4:]
     arena = read_map(os.path.join(DATA, "arena.map"))
@@ -79,6 +134,31 @@ def test_write_map_round_trip(tmp_path):
     p = tmp_path / "r.map"
     write_map(p, occ)
     assert np.array_equal(read_map(p), occ)
+
+
+def test_float32_printed_optimum_counts_as_optimal(tmp_path, capsys):
+    """A DAO scenario prints 78.8822 for 11 straight + 48 diagonal moves (the exact length is
+    78.88225099, the file's value a float32 sum): the optimal path is not a mismatch."""
+    from jaxplan import cli
+
+    write_map(tmp_path / "open.map", np.zeros((49, 60), bool))
+    line = "0\topen.map\t60\t49\t0\t0\t59\t48\t{}\n"  # (x, y) = (0, 0) -> (59, 48)
+    (tmp_path / "f32.scen").write_text("version 1\n" + line.format("78.8822"))
+    scen = read_scen(tmp_path / "f32.scen")
+    exact = 11 + 48 * np.sqrt(2.0)
+    assert abs(exact - scen.optimal[0]) > movingai.printed_tolerance("78.8822")  # the old check failed
+    assert abs(exact - scen.optimal[0]) <= scen.tolerance[0]
+    argv = ["scen", str(tmp_path / "open.map"), str(tmp_path / "f32.scen"), "--quiet"]
+    assert cli.main(argv + ["--out", str(tmp_path / "o.csv")]) == 0
+    assert "mismatches=0" in capsys.readouterr().out
+    row = (tmp_path / "o.csv").read_text().splitlines()[1].split(",")
+    assert float(row[5]) == pytest.approx(exact, abs=1e-8)  # the returned path: 11 + 48 sqrt 2
+    # a length one straight move away is still a mismatch (and so is 0.3 % off)
+    for wrong in ("79.8822", "79.1188", "78.6459"):
+        (tmp_path / "w.scen").write_text("version 1\n" + line.format(wrong))
+        argv = ["scen", str(tmp_path / "open.map"), str(tmp_path / "w.scen"), "--quiet"]
+        assert cli.main(argv + ["--out", str(tmp_path / "w.csv")]) == 1, wrong
+        assert "mismatches=1" in capsys.readouterr().out
 
 
 def test_printed_tolerance():

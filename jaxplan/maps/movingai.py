@@ -8,9 +8,11 @@
   the column, ``y`` the row: a start is ``(row, col) = (start_y, start_x)``.
 
 Optimal lengths are printed with ``%g`` (old files: ``1``, ``3.41421``) or 8 decimals (new
-ones): compare with :func:`printed_tolerance`, half a unit of the last printed digit, plus a
-tiny relative slack for the files' rounded ``sqrt 2`` (:data:`SQRT2_SLACK`,
-:attr:`ScenQueries.tolerance`).
+ones), and were computed in float32 by the benchmark's generator: one DAO file prints
+``78.8822`` for ``11 + 48 sqrt 2 = 78.88225099``, more than half a unit of the last printed
+digit below it. Compare with :attr:`ScenQueries.tolerance`: half a unit of the last printed
+digit (:func:`printed_tolerance`) plus :data:`RELATIVE_SLACK` (``1e-5``) times the length,
+which covers a float32 sum over the path (about ``n * 2**-24`` relative for ``n`` moves).
 
 Malformed input raises ``ValueError`` naming the file and the (1-based) line.
 """
@@ -23,12 +25,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-#: Relative slack on top of the printed precision. The 8-decimal ``random512-10-0`` lengths
-#: match ``n_straight + n_diagonal * 1.414213562`` (sqrt 2 rounded to 9 decimals) to within
-#: half the last digit, not the exact ``sqrt(2)``: they sit up to 2e-8 below the exact float64
-#: length of an optimal path. That rounding is below ``3.8e-10`` per diagonal move, i.e. below
-#: ``2.7e-10`` times the length.
-SQRT2_SLACK = 3e-10
+#: Relative slack on top of the printed precision: the printed optima are float32 sums over
+#: the path (the rounding of each addition is at most ``2**-24`` of the running sum, so a
+#: float32 sum of ``n`` moves is within about ``n * 6e-8`` relative; ``1e-5`` covers ~160
+#: moves at the worst case and far more in practice, since the roundings mostly cancel), and
+#: some files use ``sqrt 2`` rounded to 9 decimals (``3.8e-10`` per diagonal move). The
+#: price: two paths whose lengths differ by less than ``1e-5`` relative are not told apart.
+RELATIVE_SLACK = 1e-5
 PASSABLE = frozenset(".G")
 BLOCKED = frozenset("@OTSW")
 
@@ -60,24 +63,32 @@ class ScenQueries(NamedTuple):
     @property
     def tolerance(self) -> np.ndarray:
         """``(Q,)`` float64: half the last printed digit of each optimal length, plus
-        :data:`SQRT2_SLACK` times the length (see there)."""
+        :data:`RELATIVE_SLACK` times the length (float32 optima; see there)."""
         printed = np.array([printed_tolerance(t) for t in self.optimal_text], np.float64)
-        return printed + SQRT2_SLACK * self.optimal
+        return printed + RELATIVE_SLACK * self.optimal
 
 
 def data_dir() -> str:
-    """Folder of the MovingAI sample: ``$JAXPLAN_MOVINGAI``, else ``shared/data/movingai``
-    beside the repository checkout (``<repo>/../shared/data/movingai``).
+    """Folder of the MovingAI sample: ``$JAXPLAN_MOVINGAI`` if set, else the copy in the
+    repository checkout, ``tests/data/movingai`` (three maps with their ``.scen`` files and
+    the attribution, ``README.md`` there).
 
-    Raises ``FileNotFoundError`` naming the places looked at when neither exists.
+    Raises ``FileNotFoundError`` when ``$JAXPLAN_MOVINGAI`` names no folder, or when it is
+    unset and the package does not sit in a checkout (an installed wheel ships no sample).
     """
     env = os.environ.get("JAXPLAN_MOVINGAI")
+    if env:
+        if not os.path.isdir(env):
+            raise FileNotFoundError(f"$JAXPLAN_MOVINGAI={env!r} is not a folder")
+        return env
     repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    beside = os.path.join(os.path.dirname(repo), "shared", "data", "movingai")
-    for cand in ([env] if env else []) + [beside]:
-        if os.path.isdir(cand):
-            return cand
-    raise FileNotFoundError(f"MovingAI sample not found (looked at $JAXPLAN_MOVINGAI={env!r} and {beside})")
+    sample = os.path.join(repo, "tests", "data", "movingai")
+    if not os.path.isdir(sample):
+        raise FileNotFoundError(
+            f"MovingAI sample not found at {sample} (not a repository checkout?): "
+            "set $JAXPLAN_MOVINGAI to a folder of .map / .scen files"
+        )
+    return sample
 
 
 def _err(path, line_no: int, msg: str) -> ValueError:
@@ -208,27 +219,6 @@ def printed_tolerance(text: str, min_significant: int = 5) -> float:
     return min(tol, 0.5 * 10.0 ** (lead - (min_significant - 1)))
 
 
-def path_cost64(path, path_len) -> np.ndarray:
-    """Exact float64 length of grid paths: straight moves count 1, diagonal moves sqrt(2).
-
-    ``path`` is ``(..., P, 2)`` ``(row, col)`` padded with -1 and ``path_len`` ``(...)`` the
-    number of valid cells; returns ``(...)`` float64 (``inf`` where ``path_len == 0``). This
-    is what to compare with a ``.scen`` optimal length: a float32 ``g`` accumulated over
-    hundreds of moves carries a rounding error far above 8 printed decimals.
-
-    >>> path_cost64(np.array([[0, 0], [1, 1], [1, 2], [-1, -1]]), 3).round(6).item()
-    2.414214
-    """
-    path = np.asarray(path, np.int64)
-    n = np.asarray(path_len, np.int64)
-    steps = np.abs(np.diff(path, axis=-2))  # (..., P-1, 2)
-    valid = np.arange(path.shape[-2] - 1) < (n[..., None] - 1)
-    diag = (steps[..., 0] > 0) & (steps[..., 1] > 0) & valid
-    straight = ((steps[..., 0] > 0) ^ (steps[..., 1] > 0)) & valid
-    cost = straight.sum(-1) + math.sqrt(2.0) * diag.sum(-1)
-    return np.where(n > 0, cost, np.inf)
-
-
 def check_scen_map(scen: ScenQueries, occ: np.ndarray, path="scenario") -> None:
     """Raise ``ValueError`` if the queries do not fit the map (size, blocked start/goal)."""
     h, w = occ.shape
@@ -247,10 +237,9 @@ __all__ = [
     "data_dir",
     "BLOCKED",
     "PASSABLE",
-    "SQRT2_SLACK",
+    "RELATIVE_SLACK",
     "ScenQueries",
     "check_scen_map",
-    "path_cost64",
     "printed_tolerance",
     "read_map",
     "read_scen",
