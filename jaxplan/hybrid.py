@@ -418,6 +418,8 @@ def apf_plan(
         acfg, radius = config.apf, config.robot_radius
     else:
         acfg, radius = config, 0.0
+    if not isinstance(occ, jax.core.Tracer):
+        occ = grid.as_occupancy(occ)  # refuses ambiguous maps (e.g. an image) at the door
     occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
     return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)
 

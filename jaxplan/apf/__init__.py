@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan import grid
 from jaxplan.apf import engine, params, potentials
 from jaxplan.apf.engine import force_at, rollout_one
 from jaxplan.apf.params import (
@@ -64,9 +65,7 @@ def check_inputs(occ, start, goal, params, moving_ends, moving_speed, config) ->
     check_params(params, config)
     if _is_traced(occ, start, goal):
         return
-    occ_np = np.asarray(occ)
-    if occ_np.ndim != 2:
-        raise ValueError(f"occ must be a 2-D boolean map, got shape {occ_np.shape}")
+    occ_np = grid.as_occupancy(occ)
     for name, p in (("start", start), ("goal", goal)):
         v = check_point(p, occ_np.shape, name)
         cell = np.floor(v + 0.5).astype(int)

@@ -607,7 +607,8 @@ def _make_runner(shape, n_maps_cells, t_cap, n_problems, config: APFConfig, use_
         out_f = jnp.zeros((n + 1, len(_OUT_F)), jnp.float32)
         out_i = jnp.zeros((n + 1, len(_OUT_I)), jnp.int32)
         rec = jnp.zeros((n * rows + 1, 2) if record != "none" else (1, 2), jnp.float32)
-        ring = jnp.zeros((win * lanes,), jnp.float32)
+        ring_r = jnp.zeros((win * lanes,), jnp.float32)
+        ring_c = jnp.zeros((win * lanes,), jnp.float32)
 
         def write_out(lane, out_f, out_i):
             f, i = _out_rows(lane)
@@ -633,7 +634,7 @@ def _make_runner(shape, n_maps_cells, t_cap, n_problems, config: APFConfig, use_
             lane, ring_r, ring_c, rec = lax.fori_loop(0, every, inner, (lane, ring_r, ring_c, rec))
             return lane, ring_r, ring_c, rec, (out_f, out_i), nxt, it + every
 
-        init = (lane0, ring, ring, rec, (out_f, out_i), jnp.int32(0), jnp.int32(0))
+        init = (lane0, ring_r, ring_c, rec, (out_f, out_i), jnp.int32(0), jnp.int32(0))
         lane, _, _, rec, outs, _, it = lax.while_loop(cond, body, init)
         out_f, out_i = write_out(lane, *outs)
         return out_f[:n], out_i[:n], rec, it, lanes
