@@ -90,7 +90,9 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving):
     p = hybrid.default_params()
 
     def make(lanes):
-        cfg = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=600, record="every_k", lanes=lanes), max_pocket=4)
+        cfg = hybrid.HybridConfig(
+            apf=apf.APFConfig(max_steps=600, record="every_k", lanes=lanes), max_pocket=4
+        )
         if planner == "apf":
             return lambda o, s, g, e, v: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)
         return lambda o, s, g, e, v: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout
@@ -120,7 +122,9 @@ def test_nested_vmap_maps_x_params_equals_single_runs():
         for j in range(3):
             r = one(occ[i], st[i], gl[i], k_rep[j])
             for f in r._fields:
-                np.testing.assert_array_equal(np.asarray(getattr(r, f)), np.asarray(getattr(grid_out, f))[i, j])
+                np.testing.assert_array_equal(
+                    np.asarray(getattr(r, f)), np.asarray(getattr(grid_out, f))[i, j]
+                )
 
 
 def test_record_modes_agree_and_online_metrics_match_the_trajectory():
@@ -129,15 +133,16 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory():
     out = {}
     for rec in ("full", "every_k", "none"):
         cfg = apf.APFConfig(max_steps=500, record=rec, record_every=7)
-        out[rec] = jax.jit(jax.vmap(lambda o, s, g, e, v: apf.rollout(o, s, g, p, e, v, config=cfg)))(
-            occ, st, gl, me, ms
-        )
+        run = jax.vmap(lambda o, s, g, e, v, cfg=cfg: apf.rollout(o, s, g, p, e, v, config=cfg))
+        out[rec] = jax.jit(run)(occ, st, gl, me, ms)
     full, every, none = out["full"], out["every_k"], out["none"]
     for f in full._fields:
         if f not in ("traj", "n_points"):
             np.testing.assert_array_equal(np.asarray(getattr(full, f)), np.asarray(getattr(none, f)))
             np.testing.assert_array_equal(np.asarray(getattr(full, f)), np.asarray(getattr(every, f)))
-    assert full.traj.shape == (24, 501, 2) and every.traj.shape == (24, 73, 2) and none.traj.shape == (24, 1, 2)
+    assert (
+        full.traj.shape == (24, 501, 2) and every.traj.shape == (24, 73, 2) and none.traj.shape == (24, 1, 2)
+    )
     np.testing.assert_array_equal(np.asarray(none.traj[:, 0]), np.asarray(full.final))
     for i in range(24):
         n = int(full.steps[i])
@@ -154,7 +159,7 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory():
         assert abs(int(full.n_turns[i]) - int(m.n_turns)) <= max(2, 0.02 * int(m.n_turns))
         np.testing.assert_allclose(float(full.max_curvature[i]), float(m.max_curvature), rtol=1e-3, atol=1e-3)
         np.testing.assert_allclose(float(full.min_clear_static[i]), float(m.min_clearance), atol=1e-5)
-        pos = jax.vmap(lambda t: apf.moving_positions(me[i], ms[i], t))(jnp.arange(n + 1) * 0.05)
+        pos = jax.vmap(apf.moving_positions, (None, None, 0))(me[i], ms[i], jnp.arange(n + 1) * 0.05)
         gap = np.maximum(np.abs(tr[: n + 1, None] - np.asarray(pos)) - 0.5, 0.0)
         clr_m = np.sqrt((gap**2).sum(-1)).min()
         np.testing.assert_allclose(float(full.min_clear_moving[i]), clr_m, atol=1e-4)
@@ -277,7 +282,9 @@ def test_bad_points_and_hybrid_params():
     for field, value in (("w", 2.0), ("spacing", 0.0), ("clearance", -1.0), ("clearance", 5.0)):
         with pytest.raises(ValueError, match=field):
             hybrid.hybrid_plan(sc.occ, sc.start, sc.goal, p._replace(**{field: jnp.float32(value)}))
-    r = jax.jit(lambda q: hybrid.hybrid_plan(sc.occ, sc.start, sc.goal, q))(p._replace(spacing=jnp.float32(0.0)))
+    r = jax.jit(lambda q: hybrid.hybrid_plan(sc.occ, sc.start, sc.goal, q))(
+        p._replace(spacing=jnp.float32(0.0))
+    )
     assert int(r.status) == Status.INVALID_INPUT
 
 

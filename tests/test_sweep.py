@@ -78,3 +78,93 @@ def test_sweep_cli_and_csv(tmp_path, capsys):
     write_csv(res, str(tmp_path / "again.csv"))
     assert (tmp_path / "again.csv").read_text() == (out / "results.csv").read_text()
     assert "5 maps x 2 combinations" in capsys.readouterr().out
+
+
+HSPEC = SweepSpec(
+    "hybrid",
+    n_maps=5,
+    size=12,
+    density=0.15,
+    seed=2,
+    params={"w": [0.5, 1.0], "k_rep": [5.0, 20.0], "rho0": [1.0, 2.5]},
+    chunk=8,
+    static={"max_steps": 400, "max_pocket": 4},
+)
+
+
+def test_hybrid_sweep_shared_stage_equals_direct_calls(tmp_path):
+    """Each row of a sweep (search once per w, every APF setting on it) equals hybrid_plan
+    + run_metrics on that map and setting alone, bit for bit."""
+    res = run_sweep(HSPEC, str(tmp_path), progress=False)
+    assert res["complete"] and res["status"].shape == (5, 8)
+    assert res["combos"][:2] == [
+        {"w": 0.5, "k_rep": 5.0, "rho0": 1.0},
+        {"w": 0.5, "k_rep": 5.0, "rho0": 2.5},
+    ]
+    occ, start, goal = problems_for(HSPEC, np.arange(5))
+    acfg = jaxplan.apf.APFConfig(max_steps=400, rho0_max=2.5, record="none")
+    cfg = jaxplan.HybridConfig(apf=acfg, max_pocket=4)
+
+    @jax.jit
+    def one(o, s, g, w, k_rep, rho0):
+        p = jaxplan.hybrid.default_params()
+        p = p._replace(w=w, apf=p.apf._replace(k_rep=k_rep, rho0=rho0))
+        return jaxplan.run_metrics(o, jaxplan.hybrid_plan(o, s, g, p, config=cfg), clear_cap=2.5)
+
+    for i in range(5):
+        for j, c in enumerate(res["combos"]):
+            m = one(occ[i], start[i], goal[i], c["w"], c["k_rep"], c["rho0"])
+            for k, v in m.items():
+                assert np.array_equal(np.asarray(v), res[k][i, j]), (i, c, k)
+    assert len(set(res["status"].ravel().tolist())) >= 2
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--kind", "astar", "--param", "W=0:1:3"], "unknown parameter 'W'"),
+        (["--kind", "astar", "--param", "w=2"], "w must be in"),
+        (["--kind", "hybrid", "--param", "krep=5"], "unknown parameter 'krep'"),
+        (["--kind", "hybrid", "--param", "k_rep=-5"], "k_rep"),
+        (["--kind", "apf", "--param", "w=0.5"], "unknown parameter 'w'"),
+        (["--maps", "0"], "--maps"),
+        (["--kind", "hybrid", "--static", '{"max_step": 10}'], "unknown static option 'max_step'"),
+        (["--kind", "hybrid", "--static", '{"repulsion": "all"}'], "repulsion"),
+        (["--kind", "hybrid", "--static", "[1]"], "JSON object"),
+        (["--param", "w=0.5", "--param", "w=1"], "twice"),
+        (["--kind", "hybrid", "--param", "rho0=2,3", "--static", '{"rho0_max": 2.5}'], "rho0"),
+    ],
+)
+def test_sweep_cli_refuses_a_bad_spec_before_writing(tmp_path, capsys, argv, match):
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--size", "10", "--out", str(out), "--no-progress"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err, err
+    assert not out.exists()  # nothing written: the corrected command starts clean
+
+
+def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run"
+    argv = ["--kind", "apf", "--maps", "16", "--size", "10", "--chunk", "8", "--param", "rho0=1,3.5"]
+    argv += ["--static", '{"rho0_max": 4, "max_steps": 200}', "--out", str(out), "--no-progress"]
+    from jaxplan.sweep import runner
+
+    real = runner._write_atomic
+    calls = []
+
+    def interrupt_second(path, arrays):
+        calls.append(path)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        real(path, arrays)
+
+    monkeypatch.setattr(runner, "_write_atomic", interrupt_second)
+    assert main(argv) == 130
+    assert "rerun the same command to resume" in capsys.readouterr().out
+    monkeypatch.setattr(runner, "_write_atomic", real)
+    assert main(argv) == 0  # resumes: one chunk was kept
+    res = load_results(str(out))
+    assert res["complete"] and res["status"].shape == (16, 2)
+    assert "16 maps x 2 combinations" in capsys.readouterr().out
