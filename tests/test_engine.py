@@ -98,8 +98,8 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving):
         return lambda o, s, g, e, v: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout
 
     batched = jax.jit(jax.vmap(make(1024)))(occ, st, gl, me, ms)  # one lane per problem
-    refilled = jax.jit(jax.vmap(make(8)))(occ, st, gl, me, ms)  # 8 lanes, refilled 5 times each
-    _assert_rollouts_equal(refilled, batched)
+    for lanes in (8, 13, 32):  # refilled lanes (8: the fewest the engine runs)
+        _assert_rollouts_equal(jax.jit(jax.vmap(make(lanes)))(occ, st, gl, me, ms), batched)
     single = jax.jit(make(1024))
     for i in range(0, n, 5):
         _assert_rollouts_equal(single(occ[i], st[i], gl[i], me[i], ms[i]), batched, i)

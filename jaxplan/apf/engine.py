@@ -75,11 +75,15 @@ from jaxplan.apf.params import (
     record_rows,
 )
 from jaxplan.apf.potentials import triangle_wave
+from jaxplan.grid import rounded
 from jaxplan.status import Status
 
 _BIG = jnp.float32(3.0e38)
-#: the fewest lanes the engine runs (see _make_runner)
-MIN_LANES = 8
+#: the fewest lanes the engine runs
+MIN_LANES = 1
+#: with config.lanes = None the engine runs about N / PROBLEMS_PER_LANE lanes, at most MAX_LANES
+PROBLEMS_PER_LANE = 16
+MAX_LANES = 4096
 _NP = len(APFParams._fields)
 
 
@@ -177,59 +181,75 @@ class _Here(NamedTuple):
     clr_m: Array  # (L,) min distance to a moving square (inf if none)
 
 
+def _mul(a, b):
+    """``a * b`` rounded to float32 on its own: never fused with a following add into a
+    multiply-add. XLA fuses differently for different lane counts, and a contracted
+    ``a * b + c`` would give a problem other bits alone than in a batch."""
+    return rounded(a * b)
+
+
 def _gap(x):
     """Signed gap from coordinate difference ``x`` to a unit interval centred at 0."""
     return x - jnp.clip(x, -0.5, 0.5)
 
 
-def _sum0(x):
-    """Sum over axis 0 in a fixed order (row by row): XLA's reductions pick their order from
-    the shape, so a problem would not get the same bits alone and in a batch."""
-    acc = x[0]
-    for i in range(1, x.shape[0]):
-        acc = acc + x[i]
-    return acc
+def _fold_rows(x):
+    """Row-by-row (fixed order) sums of channels 0-2 and min of channel 3 of ``x (S, 4, L)``.
 
-
-def _accumulate(on, g_r, g_c, d2, rho0, inv_rho, eps2, mode: str):
-    """Sum (or nearest) of the repulsive-force pieces of obstacle squares, over axis 0.
-
-    ``on, g_r, g_c, d2``: ``(S, L)``: whether the square counts, the signed gaps and the
-    squared (unclamped) distance. Returns ``(A_r, A_c, B)``, each ``(L,)``, with the
-    repulsive force ``k_rep * (s * A - 0.5 * B * grad s)`` (``s`` the eq. 21 factor, 1 for
-    eq. 17): ``A = sum (1/d - 1/rho0) / d^3 * gap`` over unclamped squares within ``rho0``
-    and ``B = sum (1/d - 1/rho0)^2`` over squares within ``rho0`` (``d`` clamped at eps).
+    XLA's reductions pick their order from the shape, so a problem would not get the same
+    bits alone and in a batch; and one stacked array folded in one pass lets XLA fuse every
+    per-cell term into that pass instead of writing each ``(S, L)`` intermediate to memory.
     """
-    if mode == "nearest":
-        # the potential of the nearest square only; like jax.grad of a min, tied squares
-        # share the gradient equally
-        m = jnp.maximum(d2, eps2)
-        m_min = jnp.min(jnp.where(on, m, _BIG), axis=0)
-        tie = on & (m == m_min[None])
-        cnt = jnp.sum(tie.astype(jnp.float32), axis=0)
-        live = tie & (d2 > eps2)
-        s_r = _sum0(jnp.where(live, g_r, 0.0))
-        s_c = _sum0(jnp.where(live, g_c, 0.0))
-        any_on = cnt > 0
-        d = jnp.sqrt(jnp.where(any_on, m_min, 1.0))
-        r = 1.0 / d
-        inv = r - inv_rho
-        within = any_on & (d <= rho0)
-        c = jnp.where(within, inv * r * r * r / jnp.where(any_on, cnt, 1.0), 0.0)
-        return c * s_r, c * s_c, jnp.where(within, inv * inv, 0.0)
+    acc = x[0, :3]
+    low = x[0, 3]
+    for i in range(1, x.shape[0]):
+        acc = acc + x[i, :3]
+        low = jnp.minimum(low, x[i, 3])
+    return acc[0], acc[1], acc[2], low
+
+
+def _cell_terms(on, g_r, g_c, d2, rho0, inv_rho, eps2):
+    """Per-square pieces of the repulsive force (sum mode), ``(S, 3, L)``: ``inv / d^3 * gap``
+    (row, column) over unclamped squares within ``rho0`` and ``inv^2`` over squares within
+    ``rho0``, ``inv = 1/d - 1/rho0``, ``d`` clamped at eps. The repulsive force is
+    ``k_rep * (s * A - 0.5 * B * grad s)`` with ``A``, ``B`` their sums and ``s`` the eq. 21
+    factor (1 for eq. 17)."""
     d = jnp.sqrt(jnp.maximum(d2, eps2))
     r = 1.0 / d
     inv = r - inv_rho
     within = on & (d <= rho0)
     c = jnp.where(within & (d2 > eps2), inv * r * r * r, 0.0)
-    return _sum0(c * g_r), _sum0(c * g_c), _sum0(jnp.where(within, inv * inv, 0.0))
+    return jnp.stack([c * g_r, c * g_c, jnp.where(within, inv * inv, 0.0)], axis=1)
 
 
-def _window_offsets(cells):
-    """Static per-cell tables of the window: row / column offsets, word index, bit shift."""
-    off = np.asarray(cells, np.float32)
-    b = np.arange(len(cells))
-    return off[:, :1], off[:, 1:], b // 32, (b % 32).astype(np.uint32)[:, None]
+def _nearest(on, g_r, g_c, d2, rho0, inv_rho, eps2):
+    """``(A_r, A_c, B)`` of the nearest square only; like ``jax.grad`` of a min, tied squares
+    share the gradient equally."""
+    m = jnp.maximum(d2, eps2)
+    m_min = jnp.min(jnp.where(on, m, _BIG), axis=0)
+    tie = on & (m == m_min[None])
+    cnt = jnp.sum(tie.astype(jnp.float32), axis=0)
+    live = tie & (d2 > eps2)
+    s_r, s_c, _, _ = _fold_rows(
+        jnp.stack([jnp.where(live, g_r, 0.0), jnp.where(live, g_c, 0.0), jnp.zeros_like(g_r), d2], axis=1)
+    )
+    any_on = cnt > 0
+    d = jnp.sqrt(jnp.where(any_on, m_min, 1.0))
+    r = 1.0 / d
+    inv = r - inv_rho
+    within = any_on & (d <= rho0)
+    c = jnp.where(within, inv * r * r * r / jnp.where(any_on, cnt, 1.0), 0.0)
+    return c * s_r, c * s_c, jnp.where(within, inv * inv, 0.0)
+
+
+def _window_flags(words, cells):
+    """``(S, L)`` obstacle flags of the window cells from the lanes' packed words ``(n, L)``
+    (static shifts per word; no gather)."""
+    parts = []
+    for w in range(words.shape[0]):
+        shift = (np.arange(32 * w, min(32 * (w + 1), len(cells))) % 32).astype(np.uint32)[:, None]
+        parts.append(((words[w][None] >> shift) & jnp.uint32(1)) == jnp.uint32(1))
+    return jnp.concatenate(parts, axis=0)
 
 
 def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams, traj_pt, final, cfg):
@@ -240,14 +260,17 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
     ``traj_pt``: ``(r, c)`` of the current trajectory point or None (plain APF); ``final``:
     whether the sub-goal is the last point.
     """
-    off_r, off_c, word_ix, shift = _window_offsets(window_cells(cfg.rho0_max))
+    cells = window_cells(cfg.rho0_max)
+    off = np.asarray(cells, np.float32)
     eps2 = par.eps * par.eps
     inv_rho = 1.0 / par.rho0
-    on = ((words[word_ix] >> shift) & jnp.uint32(1)) == jnp.uint32(1)  # (S, L)
-    g_r = _gap((q_r - cell_r.astype(jnp.float32))[None] - off_r)
-    g_c = _gap((q_c - cell_c.astype(jnp.float32))[None] - off_c)
-    d2 = g_r * g_r + g_c * g_c
-    clr_s = jnp.minimum(jnp.sqrt(jnp.min(jnp.where(on, d2, _BIG), axis=0)), jnp.float32(cfg.rho0_max))
+    rep = (par.rho0, inv_rho, eps2)
+    on = _window_flags(words, cells)  # (S, L)
+    g_r = _gap((q_r - cell_r.astype(jnp.float32))[None] - off[:, :1])
+    g_c = _gap((q_c - cell_c.astype(jnp.float32))[None] - off[:, 1:])
+    # squares rounded before the add (no fused multiply-add): XLA fuses differently for
+    # different lane counts, and a contracted sum would change the bits
+    d2 = _mul(g_r, g_r) + _mul(g_c, g_c)
     hit = ~inside | on[0]
     clr_m = jnp.full_like(q_r, jnp.inf)
     if mov:
@@ -258,25 +281,32 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         x_c = q_c[None] - pos[..., 1]
         m_r = _gap(x_r)
         m_c = _gap(x_c)
-        m2 = m_r * m_r + m_c * m_c
+        m2 = _mul(m_r, m_r) + _mul(m_c, m_c)
         clr_m = jnp.min(jnp.sqrt(m2), axis=0)
         hit = hit | jnp.any((jnp.abs(x_r) <= 0.5) & (jnp.abs(x_c) <= 0.5), axis=0)
         m_on = jnp.ones(m2.shape, bool)
-        if cfg.repulsion == "sum":
-            cat = (jnp.concatenate(p, axis=0) for p in ((on, m_on), (g_r, m_r), (g_c, m_c), (d2, m2)))
-            a_r, a_c, b = _accumulate(*cat, par.rho0, inv_rho, eps2, "sum")
-        else:
-            a_r, a_c, b = _accumulate(on, g_r, g_c, d2, par.rho0, inv_rho, eps2, "nearest")
-            n_r, n_c, n_b = _accumulate(m_on, m_r, m_c, m2, par.rho0, inv_rho, eps2, "nearest")
-            a_r, a_c, b = a_r + n_r, a_c + n_c, b + n_b
+    static_min = jnp.where(on, d2, _BIG)[:, None]
+    if cfg.repulsion == "sum":
+        rows = jnp.concatenate([_cell_terms(on, g_r, g_c, d2, *rep), static_min], axis=1)  # (S, 4, L)
+        if mov:
+            big = jnp.full((m2.shape[0], 1) + m2.shape[1:], _BIG)
+            rows = jnp.concatenate(
+                [rows, jnp.concatenate([_cell_terms(m_on, m_r, m_c, m2, *rep), big], 1)], 0
+            )
+        a_r, a_c, b, m_static = _fold_rows(rows)
     else:
-        a_r, a_c, b = _accumulate(on, g_r, g_c, d2, par.rho0, inv_rho, eps2, cfg.repulsion)
+        a_r, a_c, b = _nearest(on, g_r, g_c, d2, *rep)
+        m_static = jnp.min(static_min[:, 0], axis=0)
+        if mov:
+            n_r, n_c, n_b = _nearest(m_on, m_r, m_c, m2, *rep)
+            a_r, a_c, b = a_r + n_r, a_c + n_c, b + n_b
+    clr_s = jnp.minimum(jnp.sqrt(m_static), jnp.float32(cfg.rho0_max))
 
     def dist_and_grad(tr, tc):
         """Clamped distance to a point and its gradient (0 where clamped)."""
         v_r = q_r - tr
         v_c = q_c - tc
-        n2 = v_r * v_r + v_c * v_c
+        n2 = _mul(v_r, v_r) + _mul(v_c, v_c)
         d = jnp.sqrt(jnp.maximum(n2, eps2))
         live = n2 > eps2
         return d, jnp.where(live, v_r / d, 0.0), jnp.where(live, v_c / d, 0.0), n2
@@ -289,8 +319,8 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
             d_rep, gq_r, gq_c = d_goal, gd_r, gd_c
         s = jnp.sqrt(d_rep)
         half_b = 0.5 * b * (0.5 / s)  # 0.5 * B * d(sqrt d_rep)/d(d_rep)
-        f_r = par.k_rep * (s * a_r - half_b * gq_r)
-        f_c = par.k_rep * (s * a_c - half_b * gq_c)
+        f_r = par.k_rep * (_mul(s, a_r) - _mul(half_b, gq_r))
+        f_c = par.k_rep * (_mul(s, a_c) - _mul(half_b, gq_c))
     else:
         f_r = par.k_rep * a_r
         f_c = par.k_rep * a_c
@@ -301,16 +331,16 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         v_c = traj_pt[1] - q_c
         if cfg.traj_gain == "goal_scaled":
             gain = par.k_att_tra * d_goal
-            extra = 0.5 * par.k_att_tra * (v_r * v_r + v_c * v_c)
-            f_r = f_r + gain * v_r - extra * gd_r
-            f_c = f_c + gain * v_c - extra * gd_c
+            extra = 0.5 * par.k_att_tra * (_mul(v_r, v_r) + _mul(v_c, v_c))
+            f_r = f_r + _mul(gain, v_r) - _mul(extra, gd_r)
+            f_c = f_c + _mul(gain, v_c) - _mul(extra, gd_c)
         else:
-            f_r = f_r + par.k_att_tra * v_r
-            f_c = f_c + par.k_att_tra * v_c
+            f_r = f_r + _mul(par.k_att_tra, v_r)
+            f_c = f_c + _mul(par.k_att_tra, v_c)
         if cfg.goal_attraction == "final":
             goal_gain = jnp.where(final, par.k_att, 0.0)
-    f_r = f_r + goal_gain * (goal[0] - q_r)
-    f_c = f_c + goal_gain * (goal[1] - q_c)
+    f_r = f_r + _mul(goal_gain, goal[0] - q_r)
+    f_c = f_c + _mul(goal_gain, goal[1] - q_c)
     return _Here(f_r, f_c, hit, clr_s, clr_m)
 
 
@@ -319,48 +349,41 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
 # --------------------------------------------------------------------------------------
 
 
+#: rows of the lanes' float state, int state, and problem data (packed: one array each, so a
+#: step updates each with one fused kernel instead of one per field)
+_F = (
+    "q_r",
+    "q_c",
+    "t",
+    "clr_s",
+    "clr_m",
+    "length",
+    "turn",
+    "max_curv",
+    "prev_r",
+    "prev_c",
+    "head_r",
+    "head_c",
+)
+_I = ("prob", "done", "status", "steps", "sub", "n_turns", "has_head")
+_PI = ("cell_base", "traj_base", "n_traj")
+F = {k: j for j, k in enumerate(_F)}
+I = {k: j for j, k in enumerate(_I)}  # noqa: E741
+
+
+def _pf_names(n_moving: int) -> tuple[str, ...]:
+    """Rows of the problem floats: goal, the APFParams fields, each moving obstacle."""
+    mov = tuple(f"m{m}_{x}" for m in range(n_moving) for x in ("ar", "ac", "br", "bc", "speed"))
+    return ("goal_r", "goal_c", *APFParams._fields, *mov)
+
+
 class _Lane(NamedTuple):
-    """Per-lane state (every field (L,), or a tuple of (L,) arrays)."""
+    """Per-lane state, packed by kind (lane axis last)."""
 
-    prob: Array  # int32: problem index, N when the lane holds none
-    done: Array  # bool: the problem has ended (its results wait for the next refill)
-    status: Array  # int32
-    steps: Array  # int32: steps taken
-    q_r: Array  # float32 position
-    q_c: Array
-    t: Array  # float32 clock
-    sub: Array  # int32 sub-goal index
-    clr_s: Array  # float32 running minima
-    clr_m: Array
-    length: Array  # float32 online metrics
-    turn: Array
-    max_curv: Array
-    n_turns: Array  # int32
-    prev_r: Array  # float32: previous position (curvature)
-    prev_c: Array
-    head_r: Array  # float32: last non-degenerate step (turning angle)
-    head_c: Array
-    has_head: Array  # bool
-    # the lane's problem (loaded at refill)
-    goal_r: Array
-    goal_c: Array
-    par: APFParams  # fields (L,)
-    cell_base: Array  # int32: map_id * H * W
-    traj_base: Array  # int32: traj_id * T
-    n_traj: Array  # int32
-    mov: tuple  # per moving obstacle (a_r, a_c, b_r, b_c, speed), each (L,)
-
-
-_OUT_F = ("final_r", "final_c", "length", "turn", "max_curv", "clr_s", "clr_m")
-_OUT_I = ("status", "steps", "n_turns", "sub")
-
-
-def _out_rows(lane: _Lane):
-    f = jnp.stack(
-        [lane.q_r, lane.q_c, lane.length, lane.turn, lane.max_curv, lane.clr_s, lane.clr_m], axis=-1
-    )
-    i = jnp.stack([lane.status, lane.steps, lane.n_turns, lane.sub], axis=-1)
-    return f, i
+    f: Array  # (len(_F), L) float32: position, clock, running minima, online metrics
+    i: Array  # (len(_I), L) int32: problem index (N: none), done, status, steps, sub-goal, ...
+    pf: Array  # (n_pf, L) float32: the lane's problem: goal, parameters, moving obstacles
+    pi: Array  # (3, L) int32: map cell base, trajectory base, trajectory point count
 
 
 def _menger(a_r, a_c, b_r, b_c, c_r, c_c):
@@ -368,107 +391,85 @@ def _menger(a_r, a_c, b_r, b_c, c_r, c_c):
     ab_r, ab_c = b_r - a_r, b_c - a_c
     bc_r, bc_c = c_r - b_r, c_c - b_c
     ca_r, ca_c = a_r - c_r, a_c - c_c
-    cross = jnp.abs(ab_r * bc_c - ab_c * bc_r)
-    den = jnp.sqrt(ab_r * ab_r + ab_c * ab_c) * jnp.sqrt(bc_r * bc_r + bc_c * bc_c)
-    den = den * jnp.sqrt(ca_r * ca_r + ca_c * ca_c)
+    cross = jnp.abs(rounded(ab_r * bc_c) - rounded(ab_c * bc_r))
+    den = jnp.sqrt(rounded(ab_r * ab_r) + rounded(ab_c * ab_c)) * jnp.sqrt(
+        rounded(bc_r * bc_r) + rounded(bc_c * bc_c)
+    )
+    den = den * jnp.sqrt(rounded(ca_r * ca_r) + rounded(ca_c * ca_c))
     return jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
 
 
-def _make_runner(shape, n_maps_cells, t_cap, n_problems, config: APFConfig, use_traj: bool, n_moving: int):
-    """The batch loop for fixed shapes; returns ``run(bits, traj_flat, problems, valid)``."""
+def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_moving: int):
+    """The batch loop for fixed shapes; returns ``run(bits, traj_flat, start, pf, pi, valid)``."""
     h, w = shape
     cap = int(config.max_steps)
     win = int(config.stall_window)
     n = n_problems
-    # at least MIN_LANES lanes (idle ones when the batch is smaller): XLA compiles very short
-    # lane axes differently (1 and 2 lanes were seen to round differently), and a problem
-    # alone must get the same bits as in a batch
-    lanes = max(MIN_LANES, min(int(config.lanes), n))
+    # by default about PROBLEMS_PER_LANE problems per lane (at most MAX_LANES), so refill has
+    # work to hand out and the tail (lanes idle while the last problems finish) is short
+    auto = min(MAX_LANES, -(-n // PROBLEMS_PER_LANE) // 8 * 8)
+    lanes = max(MIN_LANES, min(int(config.lanes), n) if config.lanes is not None else auto)
     every = int(config.refill_every)
     rows = record_rows(config)
     record = config.record
     rec_k = 1 if record == "full" else int(config.record_every)
     lane_ix = jnp.arange(lanes, dtype=jnp.int32)
+    pf_names = _pf_names(n_moving)
+    P = {k: j for j, k in enumerate(pf_names)}
+    n_par = len(APFParams._fields)
 
-    def load(lane: _Lane, take, idx, pb: Problems, valid):
+    def load(lane: _Lane, take, idx, start, pf, pi, valid):
         """Lanes where ``take`` start problem ``idx`` (others keep their state)."""
         ix = jnp.clip(idx, 0, n - 1)
-
-        def pick(new, old):
-            return jnp.where(take, new, old)
-
-        st_r = pb.start[ix, 0]
-        st_c = pb.start[ix, 1]
+        st = start[ix].T  # (2, L)
         ok = valid[ix]
         z = jnp.zeros((lanes,), jnp.float32)
+        inf = jnp.full((lanes,), jnp.inf, jnp.float32)
+        fresh_f = jnp.stack([st[0], st[1], z, inf, inf, z, z, z, st[0], st[1], z, z])
         zi = jnp.zeros((lanes,), jnp.int32)
+        status = jnp.where(ok, Status.OUT_OF_STEPS, Status.INVALID_INPUT).astype(jnp.int32)
+        fresh_i = jnp.stack([idx, (~ok).astype(jnp.int32), status, zi, zi, zi, zi])
+        idle = jnp.where(lane.i[I["done"]] == 1, n, lane.i[I["prob"]])
+        keep_i = lane.i.at[I["prob"]].set(idle)
         return _Lane(
-            prob=jnp.where(take, idx, jnp.where(lane.done, n, lane.prob)),
-            done=jnp.where(take, ~ok, lane.done),
-            status=pick(
-                jnp.where(ok, Status.OUT_OF_STEPS, Status.INVALID_INPUT).astype(jnp.int32), lane.status
-            ),
-            steps=pick(zi, lane.steps),
-            q_r=pick(st_r, lane.q_r),
-            q_c=pick(st_c, lane.q_c),
-            t=pick(z, lane.t),
-            sub=pick(zi, lane.sub),
-            clr_s=pick(z + jnp.inf, lane.clr_s),
-            clr_m=pick(z + jnp.inf, lane.clr_m),
-            length=pick(z, lane.length),
-            turn=pick(z, lane.turn),
-            max_curv=pick(z, lane.max_curv),
-            n_turns=pick(zi, lane.n_turns),
-            prev_r=pick(st_r, lane.prev_r),
-            prev_c=pick(st_c, lane.prev_c),
-            head_r=pick(z, lane.head_r),
-            head_c=pick(z, lane.head_c),
-            has_head=pick(jnp.zeros((lanes,), bool), lane.has_head),
-            goal_r=pick(pb.goal[ix, 0], lane.goal_r),
-            goal_c=pick(pb.goal[ix, 1], lane.goal_c),
-            par=APFParams(*(pick(v[ix], o) for v, o in zip(pb.params, lane.par))),
-            cell_base=pick(pb.map_id[ix] * (h * w), lane.cell_base),
-            traj_base=pick(pb.traj_id[ix] * t_cap, lane.traj_base),
-            n_traj=pick(pb.n_traj[ix], lane.n_traj),
-            mov=tuple(
-                (
-                    pick(pb.moving_ends[ix, m, 0, 0], o[0]),
-                    pick(pb.moving_ends[ix, m, 0, 1], o[1]),
-                    pick(pb.moving_ends[ix, m, 1, 0], o[2]),
-                    pick(pb.moving_ends[ix, m, 1, 1], o[3]),
-                    pick(pb.moving_speed[ix, m], o[4]),
-                )
-                for m, o in enumerate(lane.mov)
-            ),
+            f=jnp.where(take[None], fresh_f, lane.f),
+            i=jnp.where(take[None], fresh_i, keep_i),
+            pf=jnp.where(take[None], pf[ix].T, lane.pf),
+            pi=jnp.where(take[None], pi[ix].T, lane.pi),
         )
 
     def step(carry, bits, traj_flat):
         """One step of every lane: check the current position, then move (unless ended)."""
-        lane, ring_r, ring_c, rec = carry
-        par = lane.par
-        act = ~lane.done
-        cell_r = jnp.floor(lane.q_r + 0.5).astype(jnp.int32)
-        cell_c = jnp.floor(lane.q_c + 0.5).astype(jnp.int32)
+        lane, ring, rec = carry
+        f = {k: lane.f[j] for k, j in F.items()}
+        iv = {k: lane.i[j] for k, j in I.items()}
+        pv = {k: lane.pf[j] for k, j in P.items()}
+        par = APFParams(*(lane.pf[2 + j] for j in range(n_par)))
+        cell_base, traj_base, n_traj = lane.pi[0], lane.pi[1], lane.pi[2]
+        q_r, q_c = f["q_r"], f["q_c"]
+        act = iv["done"] == 0
+        cell_r = jnp.floor(q_r + 0.5).astype(jnp.int32)
+        cell_c = jnp.floor(q_c + 0.5).astype(jnp.int32)
         inside = (cell_r >= 0) & (cell_r < h) & (cell_c >= 0) & (cell_c < w)
         cl_r = jnp.clip(cell_r, 0, h - 1)
         cl_c = jnp.clip(cell_c, 0, w - 1)
-        got = bits[lane.cell_base + cl_r * w + cl_c]  # (L, nw): one gather per lane-step
+        got = bits[cell_base + cl_r * w + cl_c]  # (L, nw): one gather per lane-step
         words = got.T
 
         traj_pt = None
         final = None
-        sub = lane.sub
+        sub = iv["sub"]
         if use_traj:
-            last = jnp.maximum(lane.n_traj - 1, 0)
+            last = jnp.maximum(n_traj - 1, 0)
 
             def point(j):
-                p = traj_flat[lane.traj_base + j]
+                p = traj_flat[traj_base + j]
                 return p[:, 0], p[:, 1]
 
             def near(pt, j):
-                d_r = pt[0] - lane.q_r
-                d_c = pt[1] - lane.q_c
-                return act & (j < last) & (jnp.sqrt(d_r * d_r + d_c * d_c) < par.rho0_tra)
+                d_r = pt[0] - q_r
+                d_c = pt[1] - q_c
+                return act & (j < last) & (jnp.sqrt(rounded(d_r * d_r) + rounded(d_c * d_c)) < par.rho0_tra)
 
             def adv_cond(c):
                 return jnp.any(c[2])
@@ -482,38 +483,39 @@ def _make_runner(shape, n_maps_cells, t_cap, n_problems, config: APFConfig, use_
 
             pt0 = point(sub)
             sub, traj_pt, _ = lax.while_loop(adv_cond, adv_body, (sub, pt0, near(pt0, sub)))
-            final = sub >= lane.n_traj - 1
+            final = sub >= n_traj - 1
 
+        mov = [tuple(pv[f"m{m}_{x}"] for x in ("ar", "ac", "br", "bc", "speed")) for m in range(n_moving)]
         hr = _here(
-            lane.q_r,
-            lane.q_c,
-            lane.t,
+            q_r,
+            q_c,
+            f["t"],
             words,
             cl_r,
             cl_c,
             inside,
-            (lane.goal_r, lane.goal_c),
-            lane.mov,
+            (pv["goal_r"], pv["goal_c"]),
+            mov,
             par,
             traj_pt,
             final,
             config,
         )
-        e_r = lane.q_r - lane.goal_r
-        e_c = lane.q_c - lane.goal_c
-        reached = jnp.sqrt(e_r * e_r + e_c * e_c) <= par.goal_tol
-        slot = (lane.steps % win) * lanes + lane_ix
-        back_r = ring_r[slot]
-        back_c = ring_c[slot]
-        b_r = lane.q_r - back_r
-        b_c = lane.q_c - back_c
-        disp = jnp.sqrt(b_r * b_r + b_c * b_c)
-        stalled = (lane.steps >= win) & (disp < par.stall_ratio * jnp.float32(win) * par.step_apf)
+        e_r = q_r - pv["goal_r"]
+        e_c = q_c - pv["goal_c"]
+        reached = jnp.sqrt(rounded(e_r * e_r) + rounded(e_c * e_c)) <= par.goal_tol
+        steps = iv["steps"]
+        # each lane's ring is contiguous (lane-major): consecutive steps touch the same cache line
+        slot = lane_ix * win + steps % win
+        back = ring[slot]  # (L, 2): q_(n - win)
+        b_r = q_r - back[:, 0]
+        b_c = q_c - back[:, 1]
+        disp = jnp.sqrt(rounded(b_r * b_r) + rounded(b_c * b_c))
+        stalled = (steps >= win) & (disp < par.stall_ratio * jnp.float32(win) * par.step_apf)
         # the write depends on the read (adds 0), so XLA orders the gather first and updates
         # the ring in place instead of copying it every step
-        ring_r = ring_r.at[slot].set(lane.q_r + 0.0 * back_r)
-        ring_c = ring_c.at[slot].set(lane.q_c + 0.0 * back_c)
-        end = act & (hr.hit | reached | stalled | (lane.steps >= cap))
+        ring = ring.at[slot].set(jnp.stack([q_r, q_c], axis=-1) + 0.0 * back)
+        end = act & (hr.hit | reached | stalled | (steps >= cap))
         code = jnp.where(
             hr.hit,
             Status.COLLISION,
@@ -521,121 +523,103 @@ def _make_runner(shape, n_maps_cells, t_cap, n_problems, config: APFConfig, use_
         ).astype(jnp.int32)
 
         if record != "none":
-            on_row = (lane.steps % rec_k) == 0
-            row = lane.steps // rec_k + jnp.where(on_row, 0, 1)
+            on_row = (steps % rec_k) == 0
+            row = steps // rec_k + jnp.where(on_row, 0, 1)
             put = act & (on_row | end)
-            dst = jnp.where(put, lane.prob * rows + row, n * rows)
-            rec = rec.at[dst].set(jnp.stack([lane.q_r, lane.q_c], axis=-1), mode="drop")
+            dst = jnp.where(put, iv["prob"] * rows + row, n * rows)
+            rec = rec.at[dst].set(jnp.stack([q_r, q_c], axis=-1), mode="drop")
 
         # move
         go = act & ~end
-        fn = jnp.sqrt(hr.force_r * hr.force_r + hr.force_c * hr.force_c)
+        fr, fc = hr.force_r, hr.force_c
+        fn = jnp.sqrt(rounded(fr * fr) + rounded(fc * fc))
         pos = fn > 1e-12
         safe = jnp.where(pos, fn, 1.0)
-        n_r = jnp.where(pos, hr.force_r / safe, 0.0)
-        n_c = jnp.where(pos, hr.force_c / safe, 0.0)
-        q1_r = lane.q_r + par.step_apf * n_r
-        q1_c = lane.q_c + par.step_apf * n_c
-        v_r = q1_r - lane.q_r
-        v_c = q1_c - lane.q_c
-        seg = jnp.sqrt(v_r * v_r + v_c * v_c)
+        q1_r = q_r + _mul(par.step_apf, jnp.where(pos, fr / safe, 0.0))
+        q1_c = q_c + _mul(par.step_apf, jnp.where(pos, fc / safe, 0.0))
+        v_r = q1_r - q_r
+        v_c = q1_c - q_c
+        seg = jnp.sqrt(rounded(v_r * v_r) + rounded(v_c * v_c))
         moved = seg > 1e-6
+        h_r, h_c = f["head_r"], f["head_c"]
         dth = jnp.arctan2(
-            jnp.abs(lane.head_r * v_c - lane.head_c * v_r), lane.head_r * v_r + lane.head_c * v_c
+            jnp.abs(rounded(h_r * v_c) - rounded(h_c * v_r)), rounded(h_r * v_r) + rounded(h_c * v_c)
         )
-        dth = jnp.where(moved & lane.has_head, dth, 0.0)
-        curv = jnp.where(
-            lane.steps >= 1, _menger(lane.prev_r, lane.prev_c, lane.q_r, lane.q_c, q1_r, q1_c), 0.0
-        )
+        has_head = iv["has_head"] == 1
+        dth = jnp.where(moved & has_head, dth, 0.0)
+        curv = jnp.where(steps >= 1, _menger(f["prev_r"], f["prev_c"], q_r, q_c, q1_r, q1_c), 0.0)
+        turn_now = go & moved
 
         def adv(new, old):
             return jnp.where(go, new, old)
 
-        lane = lane._replace(
-            done=lane.done | end,
-            status=jnp.where(end, code, lane.status),
-            steps=adv(lane.steps + 1, lane.steps),
-            q_r=adv(q1_r, lane.q_r),
-            q_c=adv(q1_c, lane.q_c),
-            t=adv(lane.t + par.step_apf / par.robot_speed, lane.t),
-            sub=jnp.where(act, sub, lane.sub),
-            clr_s=jnp.where(act, jnp.minimum(lane.clr_s, hr.clr_s), lane.clr_s),
-            clr_m=jnp.where(act, jnp.minimum(lane.clr_m, hr.clr_m), lane.clr_m),
-            length=adv(lane.length + seg, lane.length),
-            turn=adv(lane.turn + dth, lane.turn),
-            n_turns=adv(lane.n_turns + (dth > config.turn_tol).astype(jnp.int32), lane.n_turns),
-            max_curv=adv(jnp.maximum(lane.max_curv, curv), lane.max_curv),
-            prev_r=adv(lane.q_r, lane.prev_r),
-            prev_c=adv(lane.q_c, lane.prev_c),
-            head_r=jnp.where(go & moved, v_r, lane.head_r),
-            head_c=jnp.where(go & moved, v_c, lane.head_c),
-            has_head=lane.has_head | (go & moved),
+        new_f = jnp.stack(
+            [
+                adv(q1_r, q_r),
+                adv(q1_c, q_c),
+                adv(f["t"] + par.step_apf / par.robot_speed, f["t"]),
+                jnp.where(act, jnp.minimum(f["clr_s"], hr.clr_s), f["clr_s"]),
+                jnp.where(act, jnp.minimum(f["clr_m"], hr.clr_m), f["clr_m"]),
+                adv(f["length"] + seg, f["length"]),
+                adv(f["turn"] + dth, f["turn"]),
+                adv(jnp.maximum(f["max_curv"], curv), f["max_curv"]),
+                adv(q_r, f["prev_r"]),
+                adv(q_c, f["prev_c"]),
+                jnp.where(turn_now, v_r, h_r),
+                jnp.where(turn_now, v_c, h_c),
+            ]
         )
-        return lane, ring_r, ring_c, rec
+        new_i = jnp.stack(
+            [
+                iv["prob"],
+                (~act | end).astype(jnp.int32),
+                jnp.where(end, code, iv["status"]),
+                adv(steps + 1, steps),
+                jnp.where(act, sub, iv["sub"]),
+                adv(iv["n_turns"] + (dth > config.turn_tol).astype(jnp.int32), iv["n_turns"]),
+                (has_head | turn_now).astype(jnp.int32),
+            ]
+        )
+        return lane._replace(f=new_f, i=new_i), ring, rec
 
-    def run(bits, traj_flat, pb: Problems, valid):
-        z = jnp.zeros((lanes,), jnp.float32)
-        zi = jnp.zeros((lanes,), jnp.int32)
+    def run(bits, traj_flat, start, pf, pi, valid):
         lane0 = _Lane(
-            prob=jnp.full((lanes,), n, jnp.int32),
-            done=jnp.ones((lanes,), bool),
-            status=zi,
-            steps=zi,
-            q_r=z,
-            q_c=z,
-            t=z,
-            sub=zi,
-            clr_s=z,
-            clr_m=z,
-            length=z,
-            turn=z,
-            max_curv=z,
-            n_turns=zi,
-            prev_r=z,
-            prev_c=z,
-            head_r=z,
-            head_c=z,
-            has_head=jnp.zeros((lanes,), bool),
-            goal_r=z,
-            goal_c=z,
-            par=APFParams(*([z + 1.0] * _NP)),
-            cell_base=zi,
-            traj_base=zi,
-            n_traj=zi,
-            mov=tuple((z, z, z, z, z) for _ in range(n_moving)),
+            f=jnp.zeros((len(_F), lanes), jnp.float32),
+            i=jnp.zeros((len(_I), lanes), jnp.int32).at[I["prob"]].set(n).at[I["done"]].set(1),
+            pf=jnp.ones((len(pf_names), lanes), jnp.float32),
+            pi=jnp.zeros((len(_PI), lanes), jnp.int32),
         )
-        out_f = jnp.zeros((n + 1, len(_OUT_F)), jnp.float32)
-        out_i = jnp.zeros((n + 1, len(_OUT_I)), jnp.int32)
+        out_f = jnp.zeros((n + 1, len(_F)), jnp.float32)
+        out_i = jnp.zeros((n + 1, len(_I)), jnp.int32)
         rec = jnp.zeros((n * rows + 1, 2) if record != "none" else (1, 2), jnp.float32)
-        ring_r = jnp.zeros((win * lanes,), jnp.float32)
-        ring_c = jnp.zeros((win * lanes,), jnp.float32)
+        ring = jnp.zeros((lanes * win, 2), jnp.float32)
 
         def write_out(lane, out_f, out_i):
-            f, i = _out_rows(lane)
-            dst = jnp.where(lane.done, lane.prob, n)
-            return out_f.at[dst].set(f), out_i.at[dst].set(i)
+            dst = jnp.where(lane.i[I["done"]] == 1, lane.i[I["prob"]], n)
+            return out_f.at[dst].set(lane.f.T), out_i.at[dst].set(lane.i.T)
 
         def cond(c):
-            lane, nxt = c[0], c[5]
-            return jnp.any(~lane.done) | (nxt < n)
+            lane, nxt = c[0], c[4]
+            return jnp.any(lane.i[I["done"]] == 0) | (nxt < n)
 
         def body(c):
-            lane, ring_r, ring_c, rec, outs, nxt, it = c
+            lane, ring, rec, outs, nxt, it = c
             out_f, out_i = write_out(lane, *outs)
-            rank = jnp.cumsum(lane.done.astype(jnp.int32)) - 1
+            done = lane.i[I["done"]] == 1
+            rank = jnp.cumsum(done.astype(jnp.int32)) - 1
             idx = nxt + rank
-            take = lane.done & (idx < n)
-            lane = load(lane, take, idx, pb, valid)
+            take = done & (idx < n)
+            lane = load(lane, take, idx, start, pf, pi, valid)
             nxt = nxt + jnp.sum(take.astype(jnp.int32))
 
             def inner(_, cc):
                 return step(cc, bits, traj_flat)
 
-            lane, ring_r, ring_c, rec = lax.fori_loop(0, every, inner, (lane, ring_r, ring_c, rec))
-            return lane, ring_r, ring_c, rec, (out_f, out_i), nxt, it + every
+            lane, ring, rec = lax.fori_loop(0, every, inner, (lane, ring, rec))
+            return lane, ring, rec, (out_f, out_i), nxt, it + every
 
-        init = (lane0, ring_r, ring_c, rec, (out_f, out_i), jnp.int32(0), jnp.int32(0))
-        lane, _, _, rec, outs, _, it = lax.while_loop(cond, body, init)
+        init = (lane0, ring, rec, (out_f, out_i), jnp.int32(0), jnp.int32(0))
+        lane, _, rec, outs, _, it = lax.while_loop(cond, body, init)
         out_f, out_i = write_out(lane, *outs)
         return out_f[:n], out_i[:n], rec, it, lanes
 
@@ -703,12 +687,24 @@ def run_batch(
         n_traj=jnp.asarray(problems.n_traj, jnp.int32),
     )
     valid = _problems_valid(pb, occ_table, config)
-    run = _make_runner((h, w), nm * h * w, t_cap, n, config, use_traj, pb.moving_ends.shape[1])
-    out_f, out_i, rec, it, lanes = run(bits, traj_flat, pb, valid)
-    f = dict(zip(_OUT_F, out_f.T))
-    i = dict(zip(_OUT_I, out_i.T))
+    m = pb.moving_ends.shape[1]
+    pf = jnp.concatenate(
+        [
+            pb.goal,
+            jnp.stack([jnp.broadcast_to(v, (n,)) for v in pb.params], axis=1),
+            jnp.concatenate([pb.moving_ends.reshape(n, m, 4), pb.moving_speed[..., None]], axis=2).reshape(
+                n, 5 * m
+            ),
+        ],
+        axis=1,
+    )
+    pi = jnp.stack([pb.map_id * (h * w), pb.traj_id * t_cap, pb.n_traj], axis=1)
+    run = _make_runner((h, w), t_cap, n, config, use_traj, m)
+    out_f, out_i, rec, it, lanes = run(bits, traj_flat, pb.start, pf, pi, valid)
+    f = {k: out_f[:, j] for k, j in F.items()}
+    i = {k: out_i[:, j] for k, j in I.items()}
     steps = i["steps"]
-    final = jnp.stack([f["final_r"], f["final_c"]], axis=-1)
+    final = jnp.stack([f["q_r"], f["q_c"]], axis=-1)
     rows = record_rows(config)
     if config.record == "none":
         traj = final[:, None, :]

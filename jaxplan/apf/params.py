@@ -61,7 +61,7 @@ class APFConfig(NamedTuple):
     record: str = "full"  # trajectory kept: "full" (every step), "every_k" or "none" (final point)
     record_every: int = 10  # the k of record="every_k"
     turn_tol: float = 1e-3  # heading changes above this (radians) count as turns
-    lanes: int = 1024  # engine: problems advanced side by side (at most the batch size)
+    lanes: int | None = None  # engine: problems side by side (None: about N / 16, 8 to 1024)
     refill_every: int = 8  # engine: steps between two refills of finished lanes
 
 
@@ -159,6 +159,8 @@ def check_config(config: APFConfig) -> None:
             raise ValueError(f"APFConfig.{name} must be one of {allowed}, got {getattr(config, name)!r}")
     for name in ("max_steps", "stall_window", "record_every", "lanes", "refill_every"):
         v = getattr(config, name)
+        if v is None and name == "lanes":
+            continue
         if int(v) != v or v < (0 if name == "max_steps" else 1):
             raise ValueError(
                 f"APFConfig.{name} must be an integer >= {0 if name == 'max_steps' else 1}, got {v!r}"

@@ -41,6 +41,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.apf.params import DEFAULT_CONFIG, APFConfig, APFParams, as_f32, window_half
+from jaxplan.grid import rounded
 
 
 def clamped_norm(v: Float[Array, "... 2"], eps) -> Float[Array, "..."]:
@@ -106,12 +107,13 @@ def triangle_wave(a, b, speed, t):
     ``a, b``: ``(..., 2)`` endpoints; ``speed`` and ``t``: broadcastable to ``a[..., 0]``.
     A zero-length segment stays at ``a``.
     """
-    length = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
+    d = b - a
+    length = jnp.sqrt(rounded(d[..., 0] * d[..., 0]) + rounded(d[..., 1] * d[..., 1]))
     safe = jnp.where(length > 0, length, 1.0)
     s = jnp.mod(speed * t, 2.0 * safe)
     tri = jnp.where(s <= safe, s, 2.0 * safe - s)
     frac = jnp.where(length > 0, tri / safe, 0.0)
-    return a + frac[..., None] * (b - a)
+    return a + rounded(frac[..., None] * (b - a))  # no fused multiply-add (see engine._mul)
 
 
 def moving_positions(

@@ -16,10 +16,10 @@ at most the chunks in flight. Nothing accumulates in memory across chunks (a swe
 maps has the peak memory of one of 1,000); :func:`load_results` reads a folder back and
 :func:`write_csv` streams it to CSV chunk by chunk.
 
-Memory. The number of maps per chunk comes from a memory budget (``memory_gib``, default 2):
-the compiled chunk's own estimate (XLA's ``memory_analysis``: arguments, outputs and
-temporaries) must fit in half the budget, the other half being left to the process (JAX,
-NumPy, the compiler). Several local devices (e.g. ``--xla_force_host_platform_device_count``
+Memory. A chunk holds at most ``MAX_RUNS_PER_CHUNK`` runs, fewer if the memory budget
+(``memory_gib``, default 2) asks: the compiled chunk's own estimate (XLA's
+``memory_analysis``: arguments, outputs and temporaries) must fit in half the budget, the
+other half being left to the process (JAX, NumPy, the compiler). Several local devices (e.g. ``--xla_force_host_platform_device_count``
 on a multi-core CPU) each take whole chunks, dispatched side by side. Several processes split
 the chunks (see :mod:`jaxplan.sweep.distributed`).
 """
@@ -42,6 +42,8 @@ from jaxplan.sweep.kinds import check_spec, get_kind
 
 #: maps per chunk are a multiple of this (and at most the sweep's map count)
 CHUNK_QUANTUM = 8
+#: runs (maps x combinations) per chunk unless the memory budget asks for fewer
+MAX_RUNS_PER_CHUNK = 2**16
 
 
 class SweepSpec(NamedTuple):
@@ -146,22 +148,31 @@ def compiled_bytes(compiled) -> int:
 def plan_chunk(spec: SweepSpec) -> tuple[int, object]:
     """Maps per chunk and the compiled chunk function.
 
-    A given ``spec.chunk`` is used as is. Otherwise a probe chunk of ``CHUNK_QUANTUM`` maps is
-    compiled, its memory estimate scaled to half of ``memory_gib`` (rounded down to a multiple
-    of ``CHUNK_QUANTUM``, at most the sweep's map count), and the final size compiled.
+    A given ``spec.chunk`` is used as is. Otherwise the chunk holds at most
+    ``MAX_RUNS_PER_CHUNK`` runs (a few seconds of work: a progress bar that moves, little
+    lost to an interruption, and still enough problems per engine lane for refill); if
+    XLA's memory estimate of that compiled chunk exceeds half of ``memory_gib``, the chunk is
+    scaled down to fit and compiled again. Sizes are multiples of ``CHUNK_QUANTUM``.
     """
     if spec.chunk is not None:
         c = min(spec.chunk, spec.n_maps)
         return c, _compile(spec, c)
-    probe = min(CHUNK_QUANTUM, spec.n_maps)
-    compiled = _compile(spec, probe)
-    per_map = max(compiled_bytes(compiled) / probe, 1.0)
+    n_combo = len(spec.combos())
+    c = _quantize(MAX_RUNS_PER_CHUNK // n_combo, spec.n_maps)
+    compiled = _compile(spec, c)
     budget = 0.5 * spec.memory_gib * 2**30
-    c = int(budget // per_map) // CHUNK_QUANTUM * CHUNK_QUANTUM
-    c = max(min(c, spec.n_maps), probe)
-    if c == probe:
+    used = compiled_bytes(compiled)
+    if used <= budget:
         return c, compiled
-    return c, _compile(spec, c)
+    c2 = _quantize(int(c * budget / used), spec.n_maps)
+    if c2 >= c:
+        return c, compiled
+    return c2, _compile(spec, c2)
+
+
+def _quantize(c: int, n_maps: int) -> int:
+    """``c`` rounded down to a multiple of CHUNK_QUANTUM, within [CHUNK_QUANTUM, n_maps]."""
+    return max(min(c // CHUNK_QUANTUM * CHUNK_QUANTUM, n_maps), min(CHUNK_QUANTUM, n_maps))
 
 
 def _write_atomic(path: str, arrays: dict) -> None:
@@ -386,6 +397,7 @@ def write_csv(source, path: str) -> int:
 
 __all__ = [
     "CHUNK_QUANTUM",
+    "MAX_RUNS_PER_CHUNK",
     "SweepSpec",
     "check",
     "chunk_fn",
