@@ -1,6 +1,6 @@
 """Sweep the APF gains (k_rep x rho0) for the hybrid and for APF alone on random maps.
 
-    python sweeps/apf_sweep.py --out runs/apf_sweep            # 1024 maps of 20 x 20
+    python sweeps/apf_sweep.py --out runs/apf_sweep            # 4096 maps of 20 x 20
     python sweeps/apf_sweep.py --quick --out /tmp/apf_quick    # 32 maps, for CI
 
 Resumable (rerun the same command). Writes, per planner, results.csv and a success-rate
@@ -34,7 +34,7 @@ def success_grid(res, solvable, k_rep, rho0) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="runs/apf_sweep")
-    ap.add_argument("--maps", type=int, default=1024)
+    ap.add_argument("--maps", type=int, default=4096)
     ap.add_argument("--size", type=int, default=20)
     ap.add_argument("--density", type=float, default=0.15)
     ap.add_argument("--seed", type=int, default=0)
@@ -57,7 +57,6 @@ def main(argv=None) -> int:
             args.density,
             args.seed,
             {"k_rep": k_rep, "rho0": rho0},
-            chunk=min(256, args.maps),
             static={"max_steps": args.max_steps},
         )
         out = os.path.join(args.out, kind)

@@ -81,3 +81,18 @@ def test_profile_step_has_no_buffer_copy(monkeypatch, capsys):
     row = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| 48 x 48")][0]
     copies = int(row.split("|")[4])
     assert copies <= 4, row  # 4 initialisation copies outside the loop; 6 with the per-step copy
+
+
+@pytest.mark.slow
+def test_sweep_bench_quick(tmp_path):
+    """The sweep benchmark's small mode runs every part and reports what BENCHMARKS.md quotes."""
+    import json
+
+    mod = runpy.run_path(str(ROOT / "sweeps" / "sweep_bench.py"))
+    out = tmp_path / "bench.json"
+    assert mod["main"](["--quick", "--repeats", "2", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["apf"]["speedup_vs_loop"] > 1.0 and 0.0 < res["apf"]["useful_fraction"] <= 1.0
+    assert res["hybrid"]["prestage_ms_per_problem"] > 0.0
+    s = res["sweep"][0]
+    assert s["runs"] == 16 * 4 and s["chunks_done"] == s["n_chunks"] and s["maxrss_mib"] > 0

@@ -122,6 +122,9 @@ def main(argv=None) -> int:
         ap.error(str(e))
     n_combos = len(spec.combos())
     msg = f"{spec.n_maps} maps x {n_combos} combinations"
+    if summary["runs"]:
+        rate = summary["runs"] / max(summary["run_s"], 1e-9)
+        msg += f": {summary['runs']} runs in {summary['run_s']:.1f} s ({rate:.0f} runs/s) after {summary['compile_s']:.1f} s of compilation"
     if summary["chunks_done"] < summary["n_chunks"]:
         msg += f" ({summary['chunks_done']} of {summary['n_chunks']} chunks done; rerun to finish)"
     if not args.no_csv:

@@ -232,8 +232,9 @@ def run_sweep(
       out_dir: output folder (created; reused to resume).
       progress: a progress bar with runs (maps x combinations) per second.
       max_chunks: stop after that many new chunks (tests of interruption).
-      load: return :func:`load_results` of the folder (else a small summary dict: keep it
-        False for sweeps too large to hold in memory).
+      load: return :func:`load_results` of the folder (else a small summary dict: chunk
+        size, chunk counts, runs done now, compile and run seconds; keep it False for sweeps
+        too large to hold in memory).
       process_index, process_count: this process's share of the chunks (default: from
         ``jax.distributed``, i.e. 0 of 1 in a single process).
       devices: devices that take chunks side by side (default ``jax.local_devices()``).
@@ -247,6 +248,7 @@ def run_sweep(
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
     old = _open_folder(spec, out_dir)
+    t_compile = time.perf_counter()
     if old is not None:
         chunk, compiled = old["chunk_maps"], None
     else:
@@ -261,6 +263,8 @@ def run_sweep(
         _write_atomic_json(os.path.join(out_dir, "manifest.json"), _manifest(spec, chunk))
     if todo and compiled is None:
         compiled = _compile(spec, chunk)
+    compile_s = time.perf_counter() - t_compile
+    t_run = time.perf_counter()
     outer, inner = _param_arrays(spec)
     n_combo = len(spec.combos())
     devs = list(jax.local_devices() if devices is None else devices)
@@ -311,10 +315,19 @@ def run_sweep(
         print(f"\ninterrupted: finished chunks are kept in {out_dir}; rerun the same command to resume")
         raise
     bar.close()
+    run_s = time.perf_counter() - t_run
     if load:
         return load_results(out_dir)
     present = sum(os.path.exists(chunk_path(out_dir, i)) for i in range(n_chunks))
-    return {"out_dir": out_dir, "chunk_maps": chunk, "n_chunks": n_chunks, "chunks_done": present}
+    return {
+        "out_dir": out_dir,
+        "chunk_maps": chunk,
+        "n_chunks": n_chunks,
+        "chunks_done": present,
+        "runs": total_runs - done_runs,
+        "compile_s": compile_s,
+        "run_s": run_s,
+    }
 
 
 def _write_atomic_json(path: str, obj) -> None:
