@@ -82,7 +82,8 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
     )
     run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
     (_, stats), t_engine, _ = _median_time(run, occ, pb, repeats=repeats)
-    slots = int(stats.iterations) * stats.lanes
+    lanes = int(stats.lanes)
+    slots = int(stats.iterations) * lanes
     single = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))
     jax.block_until_ready(single(occ[0], st[0], gl[0]))
     loop_times = []
@@ -101,7 +102,7 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
         "mean_steps": float(steps.mean()),
         "max_steps": int(steps.max()),
         "us_per_useful_step": t_batch / float(np.sum(steps + 1)) * 1e6,
-        "engine_lanes": stats.lanes,
+        "engine_lanes": lanes,
         "engine_us_per_lane_slot": t_engine / slots * 1e6,
         "useful_fraction": int(stats.useful) / slots,
         "loop_maps": n_loop,
