@@ -41,15 +41,22 @@ with ``goal_attraction="always"`` or ``traj_gain="constant"`` the robot ignores 
 trajectory and stalls like plain APF on the paper scenario; the defaults reach the goal
 there, forward and backward, with and without the moving obstacles (``tests/test_hybrid.py``).
 
-Forces are ``-jax.grad`` of the sum, and the robot steps ``step_apf`` along the resultant's
-unit vector, as in plain APF (:func:`apf_plan` is the same rollout without trajectory points).
+The force is ``-grad`` of the sum of these potentials (in closed form, held against
+``jax.grad`` of :mod:`jaxplan.apf.potentials` by the tests), and the robot steps
+``step_apf`` along the resultant's unit vector, as in plain APF (:func:`apf_plan` is the same
+rollout without trajectory points).
 
 JAX adaptation: every stage has static capacities (path ``P``, dense curve
-``2 + (P - 2) * samples``, trajectory ``T``, rollout ``max_steps + 1``) and a count, so the
-whole pipeline is one traced function; ``jax.jit(jax.vmap(hybrid_plan, ...))`` batches maps,
-starts, goals and :class:`HybridParams` without recompiling. A failed search (or a
-trajectory overflow) starts the rollout at the goal, so that lane ends at step 0 and the
-batch does not wait for it; ``status`` then reports the search failure.
+``2 + (P - 2) * samples``, trajectory ``T``) and a count, so the whole pipeline is one traced
+function; ``jax.jit(jax.vmap(hybrid_plan, ...))`` batches maps, starts, goals and
+:class:`HybridParams` without recompiling, and the batch's rollouts run in the APF batch
+engine (:mod:`jaxplan.apf.engine`: lane refill, online metrics, the trajectory recorded only
+if ``config.apf.record`` asks). The pipeline is split in two pure functions so that sweeps
+share work: :func:`prepare` (stages 1-5, which depend on ``w`` and the smoothing parameters
+only) and :func:`follow` (stage 6, the rollout for given APF gains); ``vmap`` of ``follow``
+over APF gains with one ``prepare`` result stores that trajectory once. A failed search (or
+a trajectory overflow) starts the rollout at the goal, so that lane ends at step 0;
+``status`` then reports the search failure.
 """
 
 from __future__ import annotations

@@ -34,10 +34,14 @@ JAX adaptation. Everything is a fixed-capacity buffer with a count: pruned nodes
 A* path capacity ``P`` (``-1`` padded like :class:`jaxplan.AStarResult`), the dense curve has
 ``2 + (P - 2) * samples`` points (the tail repeats the last point, so it has zero length and
 needs no mask), the trajectory has a static capacity ``T`` and an overflow flag. The
-shortcut pass is one ``lax.fori_loop`` over ``P`` nodes, each iteration one vectorised slab
-test against all ``H * W`` cells (O(P * H * W) per path, no data-dependent shapes);
-clearance is an exact min over all obstacle squares. All functions are written for one
-path; ``jax.vmap`` them over maps, paths and parameters.
+shortcut pass and the turn checks of the smoothing are ``lax.while_loop`` s over the
+``n_nodes`` valid nodes, not over the capacity (under ``vmap`` the batch runs until its
+longest path is done); a shortcut test is one vectorised slab test against all ``H * W``
+cells. Clearance is exact over the whole map by default; with a static cap (``clear_cap``,
+as the fusion planner uses) it is read from the ``(2m+1)^2`` cells around each point,
+independent of the map size. Sums over a path run in a sequential scan and products that
+feed them are rounded on their own, so a path gets the same bits alone and in a batch. All
+functions are written for one path; ``jax.vmap`` them over maps, paths and parameters.
 
 Geometry convention (from :mod:`jaxplan.grid`): points are ``(row, col)`` floats, cell
 ``(r, c)`` is the unit square centred on ``(r, c)``; :func:`square_distance` is the one
