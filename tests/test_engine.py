@@ -153,7 +153,10 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory():
         rows = list(range(0, n + 1, 7)) + ([n] if n % 7 else [])
         assert int(every.n_points[i]) == len(rows)
         np.testing.assert_array_equal(np.asarray(every.traj[i, : len(rows)]), tr[rows])
-        m = jpath.path_metrics(occ[i], full.traj[i], full.n_points[i], 1e-3, clear_cap=2.0)
+        # border="wall" (default): the cells outside the map are obstacles, so the reference
+        # clearance is taken on the map framed by 3 obstacle cells (more than rho0_max = 2)
+        framed = jnp.pad(occ[i], 3, constant_values=True)
+        m = jpath.path_metrics(framed, full.traj[i] + 3.0, full.n_points[i], 1e-3, clear_cap=2.0)
         np.testing.assert_allclose(float(full.length[i]), float(m.length), rtol=1e-4, atol=1e-4)
         np.testing.assert_allclose(float(full.turn_angle[i]), float(m.total_turn), rtol=1e-3, atol=1e-3)
         assert abs(int(full.n_turns[i]) - int(m.n_turns)) <= max(2, 0.02 * int(m.n_turns))
@@ -313,3 +316,21 @@ def test_run_metrics_of_a_hybrid_batch():
     assert m["status"].tolist() == res.status.tolist()
     np.testing.assert_array_equal(np.asarray(m["length"]), np.asarray(res.rollout.length))
     assert set(m) >= {"search_cost", "traj_length", "turn_angle", "min_clear_moving"}
+
+
+def test_the_border_repels_as_a_wall_unless_open():
+    """With strong, wide repulsion the open border lets the robot be pushed off the map
+    (a collision); the default wall border keeps every robot on the map."""
+    occ, st, gl = random_problems(jax.random.key(0), 512, (20, 20), 0.15)
+    p = hybrid.default_params(k_rep=40.0, rho0=3.0)
+    off = {}
+    for border in ("open", "wall"):
+        cfg = hybrid.HybridConfig(
+            apf=apf.APFConfig(max_steps=1200, rho0_max=3.0, record="none", border=border)
+        )
+        ro = jax.jit(jax.vmap(lambda o, s, g, cfg=cfg: hybrid.apf_plan(o, s, g, p, config=cfg)))(occ, st, gl)
+        cell = np.floor(np.asarray(ro.final) + 0.5)
+        outside = ((cell < 0) | (cell >= 20)).any(axis=1)
+        assert np.all(np.asarray(ro.status)[outside] == Status.COLLISION)
+        off[border] = int(outside.sum())
+    assert off["open"] >= 3 and off["wall"] == 0

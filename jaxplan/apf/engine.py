@@ -142,12 +142,12 @@ def n_words(n_cells: int) -> int:
     return -(-n_cells // 32)
 
 
-def pack_windows(occ: Bool[Array, "H W"], cells) -> Int[Array, "HW n"]:
+def pack_windows(occ: Bool[Array, "H W"], cells, outside: bool = False) -> Int[Array, "HW n"]:
     """Obstacle flags of the window ``cells`` around every map cell, packed in uint32 words.
 
     Bit ``b % 32`` of word ``b // 32`` of map cell ``(r, c)`` is ``occ[r + dr, c + dc]`` for
-    ``(dr, dc) = cells[b]`` (False outside the map). Rows are flat cell indices
-    ``r * W + c`` (:func:`jaxplan.grid.to_flat` order).
+    ``(dr, dc) = cells[b]`` (``outside`` beyond the map: True makes the border a wall). Rows
+    are flat cell indices ``r * W + c`` (:func:`jaxplan.grid.to_flat` order).
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((3, 3), bool).at[0, 1].set(True)
@@ -158,7 +158,7 @@ def pack_windows(occ: Bool[Array, "H W"], cells) -> Int[Array, "HW n"]:
     occ = jnp.asarray(occ, bool)
     h, w = occ.shape
     k = max(max(abs(dr), abs(dc)) for dr, dc in cells)
-    pad = jnp.pad(occ, k, constant_values=False)
+    pad = jnp.pad(occ, k, constant_values=outside)
     words = [jnp.zeros((h, w), jnp.uint32) for _ in range(n_words(len(cells)))]
     for b, (dr, dc) in enumerate(cells):
         bit = pad[k + dr : k + dr + h, k + dc : k + dc + w].astype(jnp.uint32) << jnp.uint32(b % 32)
@@ -672,7 +672,8 @@ def run_batch(
     nm, h, w = occ_table.shape
     n = problems.start.shape[0]
     cells = window_cells(config.rho0_max)
-    bits = jax.vmap(lambda o: pack_windows(o, cells))(occ_table).reshape(nm * h * w, -1)
+    wall = config.border == "wall"
+    bits = jax.vmap(lambda o: pack_windows(o, cells, wall))(occ_table).reshape(nm * h * w, -1)
     traj_table = jnp.asarray(traj_table, jnp.float32)
     t_cap = traj_table.shape[1]
     traj_flat = traj_table.reshape(-1, 2)
@@ -746,7 +747,7 @@ def force_at(occ, q, goal, params, moving_ends, moving_speed, t, traj_pt, final,
     cell = jnp.floor(q + 0.5).astype(jnp.int32)
     inside = (cell[0] >= 0) & (cell[0] < h) & (cell[1] >= 0) & (cell[1] < w)
     cl = jnp.clip(cell, 0, jnp.array([h - 1, w - 1]))
-    got = pack_windows(occ, window_cells(config.rho0_max))[cl[0] * w + cl[1]]
+    got = pack_windows(occ, window_cells(config.rho0_max), config.border == "wall")[cl[0] * w + cl[1]]
     me = jnp.asarray(moving_ends, jnp.float32)
     ms = jnp.asarray(moving_speed, jnp.float32)
     mov = [

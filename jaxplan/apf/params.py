@@ -24,6 +24,7 @@ GOAL_ATTRACTION = ("always", "final")
 TRAJ_GAINS = ("goal_scaled", "constant")
 REP_GOALS = ("goal", "subgoal")
 RECORD_MODES = ("full", "every_k", "none")
+BORDERS = ("wall", "open")
 
 
 class APFParams(NamedTuple):
@@ -53,6 +54,7 @@ class APFConfig(NamedTuple):
     rho0_max: float = 2.0  # largest rho0 the repulsion window must cover (window half k = ceil + 1)
     repulsion: str = "sum"  # "sum" over window cells within rho0, or "nearest" only
     improved: bool = True  # eq. (21) improved repulsion (False: classic eq. 17)
+    border: str = "wall"  # "wall": cells outside the map repel like obstacles; "open": they do not
     stall_window: int = 160  # steps over which net displacement is measured (8 cells at step 0.05)
     goal_attraction: str = "final"  # fusion only: goal attracts only at the "final" sub-goal, or "always"
     traj_gain: str = "goal_scaled"  # fusion only: k_att_tra * d(q, q_g) (eq. 25) or "constant"
@@ -84,7 +86,8 @@ class Rollout(NamedTuple):
     turn_angle: Float[Array, ""]  # (), float32: sum of heading changes between steps (radians)
     n_turns: Int[Array, ""]  # (), int32: heading changes above config.turn_tol
     max_curvature: Float[Array, ""]  # (), float32: max three-point (Menger) curvature of the path
-    min_clear_static: Float[Array, ""]  # (), float32: min distance to a static square (capped at k)
+    min_clear_static: Float[Array, ""]  # (), float32: min distance to a static square (capped at rho0_max;
+    #   with border="wall" the cells outside the map count)
     min_clear_moving: Float[Array, ""]  # (), float32: min distance to a moving square (inf if M = 0)
     subgoal: Int[Array, ""]  # (), int32: final trajectory-point index (fusion; 0 for plain APF)
 
@@ -153,6 +156,7 @@ def check_config(config: APFConfig) -> None:
         "traj_gain": TRAJ_GAINS,
         "rep_goal": REP_GOALS,
         "record": RECORD_MODES,
+        "border": BORDERS,
     }
     for name, allowed in choices.items():
         if getattr(config, name) not in allowed:
@@ -218,6 +222,7 @@ def check_point(value, shape: tuple[int, int], name: str) -> np.ndarray:
 
 
 __all__ = [
+    "BORDERS",
     "APFConfig",
     "APFParams",
     "DEFAULT_CONFIG",

@@ -13,6 +13,10 @@ i.e. clamped at ``eps``, so the potentials and their gradients are finite everyw
 goal, on an obstacle boundary and inside an obstacle (where the clamped distance has zero
 gradient, hence no force).
 
+The map border (static ``config.border``): ``"wall"`` (default) makes every cell outside
+the map an obstacle cell, so the border repels like a wall of obstacles; ``"open"`` leaves
+the outside free (the robot is only stopped, with a collision, once it leaves the map).
+
 Repulsion (static ``config.repulsion``): ``"sum"`` (default) adds the potential of every
 obstacle cell of a static ``(2k+1) x (2k+1)`` window around the robot's cell,
 ``k = ceil(config.rho0_max) + 1``, with ``rho0`` itself traced (cells beyond ``rho0``
@@ -158,7 +162,7 @@ def make_env(
         traj = jnp.zeros((1, 2), jnp.float32)
         n_traj = jnp.int32(0)
     return Env(
-        occ_pad=jnp.pad(occ, window_half(config), constant_values=False),
+        occ_pad=jnp.pad(occ, window_half(config), constant_values=config.border == "wall"),
         goal=jnp.asarray(goal, jnp.float32),
         moving_ends=jnp.asarray(moving_ends, jnp.float32),
         moving_speed=jnp.asarray(moving_speed, jnp.float32),
