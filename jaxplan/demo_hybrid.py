@@ -160,13 +160,16 @@ def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
     _draw_rollout(axes[0], h_static.rollout, plot.COLORS["traj"], "hybrid")
     plot.draw_endpoints(axes[0], s, g)
     axes[0].set_title(
-        f"(a) hybrid: {int(h_static.expanded)} expanded, length {float(m['hyb']['length']):.2f}", fontsize=8
+        f"(a) hybrid: {status_name(h_static.status)}\n{int(h_static.expanded)} expanded, "
+        f"length {float(m['hyb']['length']):.2f}",
+        fontsize=8,
     )
     plot.draw_map(axes[1], occ)
     _draw_rollout(axes[1], f_ro, "#f77f00", "plain A* + classic APF")
     plot.draw_endpoints(axes[1], s, g)
     axes[1].set_title(
-        f"(b) plain A* + classic APF: {int(f_res.expanded)} expanded, length {float(m_follow['length']):.2f}",
+        f"(b) plain A* + classic APF: {status_name(f_ro.status)}\n{int(f_res.expanded)} expanded, "
+        f"length {float(m_follow['length']):.2f}",
         fontsize=8,
     )
     files += plot.save(fig, out_dir, "fig16_comparison")
@@ -188,6 +191,10 @@ def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
         "Table 3 parameters; lengths are of the executed robot trajectory (steps of step_apf);",
         "turning angle in radians; planning time is the median wall time of the whole compiled",
         f"planner (search + smoothing + rollout), this machine (first call with compile: {t_first:.1f} s).",
+        "The map border repels like a wall of obstacles (`APFConfig.border`, default `wall`); the",
+        "goal (19, 19) lies next to it, which is the goal-near-obstacle case of the paper: the",
+        "classic repulsion (eq. 17) of the plain A* + APF can stall there, the improved one (eq. 21)",
+        'does not (with `border="open"` the plain A* + APF reaches the goal too).',
         "",
         "| planner | status | expanded | steps | length | turns | turning angle | max curvature | min clearance | time (ms) |",
         "|---|---|---|---|---|---|---|---|---|---|",
