@@ -25,23 +25,27 @@ JAX adaptation. Everything runs on an explicit *lane* axis (the minor axis of ev
 code with ``L = 1``. The single-run functions are ``jax.custom_batching.custom_vmap``
 functions whose batching rule calls :func:`run_batch`, so ``jax.jit(jax.vmap(rollout))``
 (and nested ``vmap`` over maps x parameters, whose axes fold into one problem axis) runs
-this engine instead of a ``vmap`` of a ``while_loop``; a problem replayed alone reproduces
-its row of a batch bit for bit (tests), because each lane's arithmetic is element-wise over
-lanes and every sum over window cells is written out in a fixed order (no reduction whose
-order could depend on the batch shape).
+this engine instead of a ``vmap`` of a ``while_loop``. A problem replayed alone reproduces
+its row of a batch bit for bit, for any lane count (tests): each lane's arithmetic is
+element-wise over lanes, every sum over window cells runs in a fixed order (no XLA reduction,
+whose order depends on the shape), and every product that feeds an add is rounded on its own
+(:func:`jaxplan.grid.rounded`), because XLA fuses differently for different lane counts and a
+multiply-add contracted in one fusion and not in another changes the last bit.
 
 Per lane-step the work is independent of the map size:
 
-* the obstacle flags of the ``(2k+1)^2`` window around every cell are packed into
-  ``ceil((2k+1)^2 / 32)`` 32-bit words once per map, so a step reads its window with one
-  gather (not a ``dynamic_slice`` of the map);
-* the force is the closed form of ``-grad U`` (eq. 16, 18, 23, 24 and the fusion term),
-  separable over the window: the per-axis gaps of the ``2k+1`` rows and columns are computed
-  once, then each cell costs a few multiply-adds, a square root and a division (about 1,000
-  floating-point operations for the 7 x 7 window); the tests hold it against
-  ``jax.grad`` of the potentials;
+* the obstacle flags of the window cells that can lie within ``rho0_max`` of the robot's
+  cell (:func:`window_cells`: 37 of the 7 x 7 window for ``rho0_max = 2``) are packed into
+  32-bit words once per map, so a step reads its window with one gather (not a
+  ``dynamic_slice`` of the map); cells outside the map count as obstacles with
+  ``config.border = "wall"`` (default);
+* the force is the closed form of ``-grad U`` (eq. 16, 18, 23, 24 and the fusion term): per
+  window cell a few multiply-adds, a square root and a division (about 1,000 floating-point
+  operations per step), all cells folded into three sums in one pass; the tests hold it
+  against ``jax.grad`` of the potentials;
 * the stall test reads ``q_(n - stall_window)`` from a per-lane ring buffer of
-  ``stall_window`` positions (written in place, one slot per step);
+  ``stall_window`` positions (written in place, one slot per step; a regression test checks
+  the compiled loop copies no buffer);
 * the metrics (length, turning angle and turns, max curvature, static and moving clearance)
   are updated at every step, so the trajectory itself is stored only when asked
   (``config.record``: ``"full"``, ``"every_k"`` or ``"none"``).
@@ -84,7 +88,6 @@ MIN_LANES = 1
 #: with config.lanes = None the engine runs about N / PROBLEMS_PER_LANE lanes, at most MAX_LANES
 PROBLEMS_PER_LANE = 16
 MAX_LANES = 4096
-_NP = len(APFParams._fields)
 
 
 class Problems(NamedTuple):
@@ -868,4 +871,16 @@ def rollout_one(occ, traj, start, goal, params, moving_ends, moving_speed, n_tra
     return _single_fn(config, use_traj)(occ, traj, start, goal, params, moving_ends, moving_speed, n_traj)
 
 
-__all__ = ["BatchStats", "Problems", "force_at", "n_words", "pack_windows", "rollout_one", "run_batch"]
+__all__ = [
+    "MAX_LANES",
+    "MIN_LANES",
+    "PROBLEMS_PER_LANE",
+    "BatchStats",
+    "Problems",
+    "force_at",
+    "n_words",
+    "pack_windows",
+    "rollout_one",
+    "run_batch",
+    "window_cells",
+]
