@@ -1,18 +1,45 @@
-"""Parameter sweeps: spec, chunked resumable runner, storage, CLI (``jaxplan sweep``)."""
+"""Parameter sweeps: spec, chunked resumable runner, storage, CLI (``jaxplan sweep``).
+
+The names below are loaded on first use (PEP 562), so that :func:`main` can join a process
+group (:mod:`jaxplan.sweep.distributed`) before the planners are imported: some of their
+modules hold JAX constants, which start the XLA backend.
+"""
 
 from __future__ import annotations
 
-from jaxplan.sweep.kinds import KINDS, Kind, check_spec, get_kind
-from jaxplan.sweep.runner import (
-    SweepSpec,
-    check,
-    chunk_fn,
-    load_results,
-    problems_for,
-    read_manifest,
-    run_sweep,
-    write_csv,
-)
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from jaxplan.sweep.kinds import KINDS, Kind, check_spec, get_kind
+    from jaxplan.sweep.runner import (
+        SweepSpec,
+        check,
+        chunk_fn,
+        load_results,
+        problems_for,
+        read_manifest,
+        run_sweep,
+        write_csv,
+    )
+
+#: exported name -> the module that defines it
+_LAZY = {
+    **dict.fromkeys(("KINDS", "Kind", "check_spec", "get_kind"), "jaxplan.sweep.kinds"),
+    **dict.fromkeys(
+        (
+            "SweepSpec",
+            "check",
+            "chunk_fn",
+            "load_results",
+            "problems_for",
+            "read_manifest",
+            "run_sweep",
+            "write_csv",
+        ),
+        "jaxplan.sweep.runner",
+    ),
+}
 
 __all__ = [
     "KINDS",
@@ -31,8 +58,27 @@ __all__ = [
 ]
 
 
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'jaxplan.sweep' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
 def main(argv=None) -> int:
-    """``jaxplan sweep`` (see :mod:`jaxplan.sweep.command`)."""
+    """``jaxplan sweep`` (see :mod:`jaxplan.sweep.command`).
+
+    Joins the process group first (``--coordinator``, ``--num-processes``, ``--process-id``
+    or their environment variables), before anything starts JAX's backend.
+    """
+    from jaxplan.sweep import distributed
+
+    distributed.join_from_argv(argv)
     from jaxplan.sweep.command import main as _main
 
     return _main(argv)
