@@ -261,13 +261,14 @@ def run_sweep(
     os.makedirs(out_dir, exist_ok=True)
     if old is None and pi == 0:
         _write_atomic_json(os.path.join(out_dir, "manifest.json"), _manifest(spec, chunk))
-    if todo and compiled is None:
+    devs = list(jax.local_devices() if devices is None else devices)
+    if todo and compiled is None and len(devs) == 1:
         compiled = _compile(spec, chunk)
     compile_s = time.perf_counter() - t_compile
     t_run = time.perf_counter()
+    per_device = chunk_fn(spec) if len(devs) > 1 else None  # one jit: compiles once per device
     outer, inner = _param_arrays(spec)
     n_combo = len(spec.combos())
-    devs = list(jax.local_devices() if devices is None else devices)
     done_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine if i not in todo) * n_combo
     total_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine) * n_combo
     bar = tqdm(
@@ -286,8 +287,8 @@ def run_sweep(
         idx = np.arange(lo, lo + chunk) % spec.n_maps  # every chunk has the compiled shape
         occ, start, goal = problems_for(spec, idx)
         args = (occ, start, goal, outer, inner)
-        if len(devs) > 1:  # jit compiles once per device; the one-device path reuses `compiled`
-            out = chunk_fn(spec)(*jax.device_put(args, dev))
+        if per_device is not None:  # the one-device path reuses `compiled`
+            out = per_device(*jax.device_put(args, dev))
         else:
             out = compiled(*args)
         return ci, lo, hi, time.perf_counter(), start, goal, out
