@@ -1,5 +1,7 @@
 """``jaxplan sweep``: parse the command line into a :class:`SweepSpec`, validate it whole,
-then run it (resumable: rerun the same command after an interruption)."""
+then run it (resumable: rerun the same command after an interruption). As one of N
+processes (``--num-processes``, see :mod:`jaxplan.sweep.distributed`) it runs its share of
+the chunks; process 0 then waits for the others' and writes ``results.csv``."""
 
 from __future__ import annotations
 
@@ -10,8 +12,9 @@ import sys
 
 import numpy as np
 
+from jaxplan.sweep import distributed
 from jaxplan.sweep.kinds import KINDS
-from jaxplan.sweep.runner import SweepSpec, check, run_sweep, write_csv
+from jaxplan.sweep.runner import SweepSpec, check, my_chunks, run_sweep, write_csv
 
 
 class _Parser(argparse.ArgumentParser):
@@ -64,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="output folder (reused to resume)")
     ap.add_argument("--no-csv", action="store_true", help="keep the chunk files only (no results.csv)")
     ap.add_argument("--no-progress", action="store_true")
+    distributed.add_options(ap)
     return ap
 
 
@@ -115,11 +119,39 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     spec = spec_from_args(ap, args)
     try:
-        summary = run_sweep(spec, args.out, progress=not args.no_progress, load=False)
+        group = distributed.resolve(args)
+        distributed.join(group)  # a no-op when jaxplan.sweep.main joined before importing us
+    except ValueError as e:
+        ap.error(str(e))
+    pid, n_proc = group.process_id, group.num_processes
+    try:
+        summary = run_sweep(
+            spec,
+            args.out,
+            progress=not args.no_progress,
+            load=False,
+            process_index=pid,
+            process_count=n_proc,
+            wait=group.wait,
+        )
     except KeyboardInterrupt:
         return 130
+    except TimeoutError as e:  # process 0's manifest did not come
+        print(f"jaxplan sweep: {e}", file=sys.stderr)
+        return 1
     except ValueError as e:  # e.g. the folder holds another sweep
         ap.error(str(e))
+    n_chunks = summary["n_chunks"]
+    if pid != 0:  # process 0 merges
+        mine = my_chunks(n_chunks, pid, n_proc)
+        print(f"process {pid} of {n_proc}: its {len(mine)} of {n_chunks} chunks are in {args.out}")
+        return 0
+    if n_proc > 1:
+        missing = distributed.wait_for_chunks(args.out, n_chunks, group.wait, quiet=args.no_progress)
+        if missing:
+            print(distributed.missing_report(args.out, missing, n_chunks, group), file=sys.stderr)
+            return 1
+        summary["chunks_done"] = n_chunks
     n_combos = len(spec.combos())
     msg = f"{spec.n_maps} maps x {n_combos} combinations"
     if summary["runs"]:

@@ -224,6 +224,7 @@ def run_sweep(
     process_index: int | None = None,
     process_count: int | None = None,
     devices=None,
+    wait: float = 300.0,
 ):
     """Run (or resume) a sweep into ``out_dir``.
 
@@ -238,6 +239,8 @@ def run_sweep(
       process_index, process_count: this process's share of the chunks (default: from
         ``jax.distributed``, i.e. 0 of 1 in a single process).
       devices: devices that take chunks side by side (default ``jax.local_devices()``).
+      wait: seconds a process other than 0 waits for process 0's manifest, whose chunk size
+        it then uses (only process 0 plans one); ``TimeoutError`` after that.
 
     On ``KeyboardInterrupt`` the finished chunks stay on disk, a one-line resume hint is
     printed and ``KeyboardInterrupt`` propagates.
@@ -248,6 +251,8 @@ def run_sweep(
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
     old = _open_folder(spec, out_dir)
+    if old is None and pi != 0:
+        old = _await_manifest(spec, out_dir, wait)
     t_compile = time.perf_counter()
     if old is not None:
         chunk, compiled = old["chunk_maps"], None
@@ -329,6 +334,19 @@ def run_sweep(
         "compile_s": compile_s,
         "run_s": run_s,
     }
+
+
+def _await_manifest(spec: SweepSpec, out_dir: str, wait: float) -> dict:
+    """The manifest of ``out_dir`` once process 0 has written it (at most ``wait`` seconds)."""
+    deadline = time.monotonic() + wait
+    while (old := _open_folder(spec, out_dir)) is None:
+        if time.monotonic() > deadline:
+            raise TimeoutError(
+                f"no manifest.json in {out_dir} after {wait:g} s: process 0 plans the sweep and writes "
+                "it first; is process 0 running, with the same --out?"
+            )
+        time.sleep(0.2)
+    return old
 
 
 def _write_atomic_json(path: str, obj) -> None:
