@@ -144,7 +144,7 @@ def main(argv=None) -> int:
     n_chunks = summary["n_chunks"]
     if pid != 0:  # process 0 merges
         mine = my_chunks(n_chunks, pid, n_proc)
-        print(f"process {pid} of {n_proc}: its {len(mine)} of {n_chunks} chunks are in {args.out}")
+        print(f"process {pid} of {n_proc}: its {len(mine)} of the {n_chunks} chunks are in {args.out}")
         return 0
     if n_proc > 1:
         missing = distributed.wait_for_chunks(args.out, n_chunks, group.wait, quiet=args.no_progress)
