@@ -267,3 +267,15 @@ def test_importing_starts_no_jax_backend(tmp_path):
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=TIMEOUT)
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr
+
+
+def test_resume_with_another_number_of_processes(tmp_path, reference):
+    """Half of a 2-process sweep (process 1 never ran), then 3 processes: each computes only
+    the missing chunks of its share; the finished ones are not touched."""
+    run_sweep(SPEC, str(tmp_path), progress=False, process_index=0, process_count=2, load=False)
+    kept = {f: os.stat(tmp_path / f).st_mtime_ns for f in os.listdir(tmp_path) if f.startswith("chunk_")}
+    assert len(kept) == N_CHUNKS // 2
+    for pid in (1, 2, 0):
+        run_sweep(SPEC, str(tmp_path), progress=False, process_index=pid, process_count=3, load=False)
+    assert {f: os.stat(tmp_path / f).st_mtime_ns for f in kept} == kept
+    _assert_same_rows(load_results(str(tmp_path)), reference)

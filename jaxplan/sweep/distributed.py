@@ -29,10 +29,10 @@ host or many, run the whole sweep. The design:
   ``jax.process_count()`` are right, and every process sees its local devices), then calls
   :func:`jax.distributed.shutdown`, which doubles as a start barrier. It thus checks that N
   processes with distinct ids in ``[0, N)`` exist before any work starts. It is shut down
-  right away because its health checking ends every process when one dies (JAX 0.10.2
-  aborts the survivors once a heartbeat is missed, and kills the others when process 0,
-  which hosts the service, exits first): a sweep keeps its finished chunks and resumes
-  instead. Without ``--coordinator`` the N processes coordinate through the folder alone
+  right away because its health checking ends every process when one dies (in JAX 0.10.2
+  the survivors abort once the dead one misses its heartbeats, so process 0 could not
+  report; and no process outlives process 0, which hosts the service): a sweep keeps its
+  finished chunks and resumes instead. Without ``--coordinator`` the N processes coordinate through the folder alone
   (for a SLURM array, whose tasks share no coordinator and need not run together).
 * **How the merge waits.** After its own chunks, process 0 waits for the others' chunks,
   giving up once ``--wait`` seconds pass without a new chunk appearing (so a slower host
