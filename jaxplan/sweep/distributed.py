@@ -28,12 +28,14 @@ host or many, run the whole sweep. The design:
   backend while all N processes are connected (so ``jax.process_index()`` and
   ``jax.process_count()`` are right, and every process sees its local devices), then calls
   :func:`jax.distributed.shutdown`, which doubles as a start barrier. It thus checks that N
-  processes with distinct ids in ``[0, N)`` exist before any work starts. It is shut down
-  right away because its health checking ends every process when one dies (in JAX 0.10.2
-  the survivors abort once the dead one misses its heartbeats, so process 0 could not
-  report; and no process outlives process 0, which hosts the service): a sweep keeps its
-  finished chunks and resumes instead. Without ``--coordinator`` the N processes coordinate through the folder alone
-  (for a SLURM array, whose tasks share no coordinator and need not run together).
+  processes with distinct ids in ``[0, N)`` exist before any work starts (if they do not all
+  connect within ``--wait`` seconds, JAX ends them: an abort, not an exception). It is shut
+  down right away because its health checking ends every process when one dies (in JAX
+  0.10.2 the survivors abort once the dead one misses its heartbeats, so process 0 could
+  not report; and no process outlives process 0, which hosts the service): a sweep keeps
+  its finished chunks and resumes instead. Without ``--coordinator`` the N processes
+  coordinate through the folder alone (for a SLURM array, whose tasks share no coordinator
+  and need not run together).
 * **How the merge waits.** After its own chunks, process 0 waits for the others' chunks,
   giving up once ``--wait`` seconds pass without a new chunk appearing (so a slower host
   that keeps producing is waited for, a dead one is not waited for forever). Then it writes
@@ -171,22 +173,24 @@ def join(group: ProcessGroup) -> None:
     if group.coordinator is None or _JOINED == group:
         return
     import jax
-    from jax._src import xla_bridge
 
-    if _JOINED is not None or xla_bridge.backends_are_initialized():
-        raise ValueError(
-            "--coordinator: jax.distributed must start before JAX does; run `jaxplan sweep` "
-            "in a fresh process"
-        )
-    jax.distributed.initialize(
-        coordinator_address=group.coordinator,
-        num_processes=group.num_processes,
-        process_id=group.process_id,
-        initialization_timeout=max(1, math.ceil(group.wait)),
-        # every process uses all the devices it sees (JAX would give each SLURM / Open MPI
-        # task one GPU); restrict them with CUDA_VISIBLE_DEVICES or JAX_LOCAL_DEVICE_IDS
-        cluster_detection_method="deactivate",
+    fresh = (
+        "--coordinator: jax.distributed must start before JAX does; run `jaxplan sweep` in a fresh process"
     )
+    if _JOINED is not None:
+        raise ValueError(fresh)
+    try:
+        jax.distributed.initialize(
+            coordinator_address=group.coordinator,
+            num_processes=group.num_processes,
+            process_id=group.process_id,
+            initialization_timeout=max(1, math.ceil(group.wait)),
+            # every process uses all the devices it sees (JAX would give each SLURM / Open
+            # MPI task one GPU); restrict them with CUDA_VISIBLE_DEVICES or JAX_LOCAL_DEVICE_IDS
+            cluster_detection_method="deactivate",
+        )
+    except RuntimeError as e:  # JAX's backend exists already (checked before connecting)
+        raise ValueError(fresh) from e
     jax.local_devices()  # the backend, while all processes are connected
     jax.distributed.shutdown()  # waits for all: a start barrier; then independent
     _JOINED = group
