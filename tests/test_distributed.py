@@ -115,7 +115,7 @@ def test_two_processes_give_the_rows_of_one(tmp_path, reference):
         _stop(procs)
     (out0, err0), (out1, err1) = _output(tmp_path, 0), _output(tmp_path, 1)
     assert codes == [0, 0], (err0[-2000:], err1[-2000:])
-    assert f"48 maps x 2 combinations -> {out / 'results.csv'} (96 rows)" in out0
+    assert out0.startswith("48 maps x 2 combinations") and f"-> {out / 'results.csv'} (96 rows)" in out0
     assert "process 1 of 2: its 6 of the 12 chunks" in out1
     _assert_same_rows(load_results(str(out)), reference)
     runner.write_csv(reference, str(tmp_path / "one.csv"))
