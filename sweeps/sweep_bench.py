@@ -11,9 +11,9 @@ Parts (each on seeded random maps of density 0.15, the paper's Table 3 parameter
   lane counters (cost per lane-step, useful fraction of the lane-steps);
 * ``hybrid``: ``jax.jit(jax.vmap(hybrid_plan))`` over 1024 maps, its pre-rollout stage
   (``hybrid.prepare``) alone, and a loop of the single jitted ``hybrid_plan``;
-* ``sweep``: ``run_sweep`` of 4 w x 4 k_att x 4 k_rep x 4 rho0 on 1000 maps of 20 x 20 and on
-  100 maps of 64 x 64, and of a 16-combination sweep on 1,000 and 10,000 maps; each in a
-  fresh process whose peak RSS is read back (``resource.getrusage``).
+* ``sweep``: ``run_sweep`` of 4 w x 4 k_att x 4 k_rep x 4 rho0 on 1,000 maps of 20 x 20, on
+  100 maps of 64 x 64 and on 10,000 maps of 20 x 20; each in a fresh process whose peak RSS
+  is read back (``resource.getrusage``).
 
 Timings are medians over ``--repeats`` calls after a warm-up call (compilation excluded and
 reported apart); every call blocks until its results are ready.
@@ -60,13 +60,32 @@ def _compile_time(jitted, *args) -> float:
     return time.perf_counter() - t0
 
 
+def _interleaved(batched, single, args, n_loop: int, rounds: int):
+    """Median seconds of one batched call and of a Python loop of single calls over the first
+    ``n_loop`` problems, measured in alternation (this machine's speed drifts by tens of
+    percent between minutes; alternating keeps the ratio honest). Returns the last outputs."""
+    jax.block_until_ready(batched(*args))
+    jax.block_until_ready(single(*(a[0] for a in args)))
+    t_b, t_l = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(batched(*args))
+        t_b.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        res = [single(*(a[i] for a in args)) for i in range(n_loop)]
+        jax.block_until_ready(res)
+        t_l.append((time.perf_counter() - t0) / n_loop)
+    return out, res, float(np.median(t_b)), float(np.median(t_l)), [round(t, 4) for t in t_b]
+
+
 def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
     occ, st, gl = random_problems(jax.random.key(0), n_maps, (20, 20), DENSITY)
     p = hybrid.default_params()
     cfg = apf.APFConfig(record="none")
     batched = jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg)))
+    single = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))
     compile_s = _compile_time(batched, occ, st, gl)
-    out, t_batch, times = _median_time(batched, occ, st, gl, repeats=repeats)
+    out, res, t_batch, t_loop, times = _interleaved(batched, single, (occ, st, gl), n_loop, repeats)
     steps = np.asarray(out.steps)
     # the engine's own counters for the same call
     params = jax.tree.map(lambda x: jnp.broadcast_to(x, (n_maps,)), p.apf)
@@ -83,16 +102,7 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
     run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
     (_, stats), t_engine, _ = _median_time(run, occ, pb, repeats=repeats)
     lanes = int(stats.lanes)
-    slots = int(stats.iterations) * lanes
-    single = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))
-    jax.block_until_ready(single(occ[0], st[0], gl[0]))
-    loop_times = []
-    for _ in range(max(1, repeats // 2)):
-        t0 = time.perf_counter()
-        res = [single(occ[i], st[i], gl[i]) for i in range(n_loop)]
-        jax.block_until_ready(res)
-        loop_times.append((time.perf_counter() - t0) / n_loop)
-    t_loop = float(np.median(loop_times))
+    slots = int(stats.slots)
     loop_steps = np.asarray([int(r.steps) for r in res])
     return {
         "maps": n_maps,
@@ -119,15 +129,10 @@ def bench_hybrid(n_maps: int, n_loop: int, repeats: int) -> dict:
     cfg = hybrid.HybridConfig(apf=apf.APFConfig(record="none"))
     full = jax.jit(jax.vmap(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg)))
     pre = jax.jit(jax.vmap(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg)))
-    compile_s = _compile_time(full, occ, st, gl)
-    out, t_full, _ = _median_time(full, occ, st, gl, repeats=repeats)
-    _, t_pre, _ = _median_time(pre, occ, st, gl, repeats=repeats)
     single = jax.jit(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg))
-    jax.block_until_ready(single(occ[0], st[0], gl[0]))
-    t0 = time.perf_counter()
-    res = [single(occ[i], st[i], gl[i]) for i in range(n_loop)]
-    jax.block_until_ready(res)
-    t_loop = (time.perf_counter() - t0) / n_loop
+    compile_s = _compile_time(full, occ, st, gl)
+    out, _, t_full, t_loop, _ = _interleaved(full, single, (occ, st, gl), n_loop, max(1, repeats // 2))
+    _, t_pre, _ = _median_time(pre, occ, st, gl, repeats=repeats)
     return {
         "maps": n_maps,
         "compile_s": round(compile_s, 2),
@@ -247,8 +252,7 @@ def main(argv=None) -> int:
         sweeps = [(16, 12, {"w": [0.5, 1.0], "k_rep": [5.0, 20.0]})]
     else:
         sizes = dict(apf=(4096, 256), hybrid=(1024, 64))
-        small = {"w": [0.5, 1.0], "k_rep": [5.0, 10.0, 20.0, 40.0], "rho0": [1.0, 2.0]}
-        sweeps = [(1000, 20, FULL_GRID), (100, 64, FULL_GRID), (1000, 20, small), (10000, 20, small)]
+        sweeps = [(1000, 20, FULL_GRID), (100, 64, FULL_GRID), (10000, 20, FULL_GRID)]
     if "apf" in parts:
         res["apf"] = bench_apf(*sizes["apf"], repeats=args.repeats)
     if "hybrid" in parts:

@@ -238,7 +238,7 @@ def test_refill_keeps_lanes_busy():
     )
     cfg = apf.APFConfig(max_steps=800, record="none", lanes=16)
     ro, stats = engine.run_batch(occ, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False)
-    slots = int(stats.iterations) * stats.lanes
+    slots = int(stats.slots)
     assert stats.lanes == 16
     assert int(stats.useful) == int(np.sum(np.asarray(ro.steps) + 1))
     assert int(stats.useful) / slots > 0.8  # a fixed batch of 256 would be near mean / max steps

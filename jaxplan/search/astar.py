@@ -89,7 +89,7 @@ from jaxplan import grid
 from jaxplan.search.common import path_cost
 from jaxplan.status import Status
 
-_INF = jnp.float32(jnp.inf)
+_INF = np.float32(np.inf)
 
 #: Number of times the A* core has been traced (a test checks sweeps do not retrace).
 TRACE_COUNT = 0

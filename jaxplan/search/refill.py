@@ -38,6 +38,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from jaxplan import grid
@@ -45,7 +46,7 @@ from jaxplan.search.astar import AStarResult, _expand_step, default_max_path
 from jaxplan.search.common import path_cost
 from jaxplan.status import Status
 
-_INF = jnp.float32(jnp.inf)
+_INF = np.float32(np.inf)
 SEARCH, TRACE, FREE, IDLE = 0, 1, 2, 3
 
 

@@ -56,7 +56,7 @@ from jaxplan.search.astar import batched_pair, default_max_path, extract_path
 from jaxplan.search.common import path_cost
 from jaxplan.status import Status
 
-_INF = jnp.float32(jnp.inf)
+_INF = np.float32(np.inf)
 
 
 class BandResult(NamedTuple):
