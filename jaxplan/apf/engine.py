@@ -91,7 +91,7 @@ MIN_LANES = 1
 #: the tail runs on a quarter of the lanes, then a quarter of that, down to this many
 COMPACT_MIN_LANES = 16
 #: with config.lanes = None the engine runs about N / PROBLEMS_PER_LANE lanes, at most MAX_LANES
-PROBLEMS_PER_LANE = 16
+PROBLEMS_PER_LANE = 4
 MAX_LANES = 4096
 
 

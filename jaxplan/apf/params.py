@@ -63,7 +63,7 @@ class APFConfig(NamedTuple):
     record: str = "full"  # trajectory kept: "full" (every step), "every_k" or "none" (final point)
     record_every: int = 10  # the k of record="every_k"
     turn_tol: float = 1e-3  # heading changes above this (radians) count as turns
-    lanes: int | None = None  # engine: problems side by side (None: about N / 16, 8 to 1024)
+    lanes: int | None = None  # engine: problems side by side (None: about N / 4, at most 4096)
     refill_every: int = 8  # engine: steps between two refills of finished lanes
 
 
