@@ -14,7 +14,7 @@
   the extension). Exit codes (:data:`PLAN_EXIT_CODES`): 0 path found, 1 no path exists,
   2 invalid input or usage, 3 search incomplete (expansion cap or path buffer exceeded).
 * ``demo``, ``sweep``, ``bench`` and ``figures`` forward the rest of the command line to
-  ``jaxplan.<name>.main(argv)``.
+  the ``main(argv)`` of the module in :data:`FORWARDED_MODULES`.
 """
 
 from __future__ import annotations
@@ -29,6 +29,14 @@ import time
 
 import numpy as np
 
+#: modules that run the forwarded commands (the experiments live beside the library, in
+#: jaxplan_experiments, which the library itself never imports)
+FORWARDED_MODULES = {
+    "demo": "jaxplan_experiments.demo",
+    "sweep": "jaxplan.sweep",
+    "bench": "jaxplan_experiments.bench",
+    "figures": "jaxplan_experiments.figures",
+}
 FORWARDED = {
     "demo": "the paper's scenario end to end",
     "sweep": "parameter sweeps",
@@ -307,7 +315,7 @@ def main(argv=None) -> int:
     """Entry point of the ``jaxplan`` console script; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in FORWARDED:
-        mod = importlib.import_module(f"jaxplan.{argv[0]}")
+        mod = importlib.import_module(FORWARDED_MODULES[argv[0]])
         rc = mod.main(argv[1:])
         return 0 if rc is None else int(rc)
     args = build_parser().parse_args(argv)

@@ -26,8 +26,8 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxplan import bench
 from jaxplan.search.common import path_cost64
+from jaxplan_experiments import bench
 
 
 def main(argv=None) -> int:

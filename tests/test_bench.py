@@ -2,7 +2,7 @@
 
 import json
 
-from jaxplan import bench
+from jaxplan_experiments import bench
 
 
 def test_bench_tiny_run_render_and_plot(tmp_path, capsys):

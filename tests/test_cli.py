@@ -136,9 +136,10 @@ def test_plan_help_documents_exit_codes(capsys):
 @pytest.mark.parametrize("name", sorted(cli.FORWARDED))
 def test_forwarding_subcommands(monkeypatch, name):
     seen = {}
-    fake = types.ModuleType(f"jaxplan.{name}")
+    module = cli.FORWARDED_MODULES[name]
+    fake = types.ModuleType(module)
     fake.main = lambda argv: seen.setdefault("argv", argv) and 0
-    monkeypatch.setitem(sys.modules, f"jaxplan.{name}", fake)
+    monkeypatch.setitem(sys.modules, module, fake)
     assert cli.main([name, "--fast", "x", "--help"]) == 0
     assert seen["argv"] == ["--fast", "x", "--help"]
 

@@ -10,9 +10,9 @@ import sys
 CODE = """
 import matplotlib
 matplotlib.use("svg")
-import jaxplan, jaxplan.plot, jaxplan.bench, jaxplan.demo, jaxplan.figures, jaxplan.cli
+import jaxplan, jaxplan.plot, jaxplan.cli, jaxplan_experiments.bench, jaxplan_experiments.demo, jaxplan_experiments.figures
 assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
-from jaxplan import bench
+from jaxplan_experiments import bench
 rec = dict(set="12x12", mode="exact", batch=6, per_map_ms=0.5)
 bench.plot_records([rec, dict(rec, mode=None, peer="pathfinding", per_map_ms=2.0)], {png!r})
 assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
@@ -34,7 +34,7 @@ def test_figures_need_out_inside_the_checkout(tmp_path, monkeypatch, capsys):
     """``jaxplan figures`` / ``jaxplan demo`` never write into the checkout's figures/ unasked."""
     import pytest
 
-    from jaxplan import demo, figures
+    from jaxplan_experiments import demo, figures
 
     root = figures.checkout_root()
     assert root == pathlib.Path(__file__).resolve().parent.parent
@@ -49,3 +49,17 @@ def test_figures_need_out_inside_the_checkout(tmp_path, monkeypatch, capsys):
             assert "--out figures" in capsys.readouterr().err
     assert figures.output_dir(None, "x", cwd=tmp_path) == "figures"  # elsewhere: ./figures
     assert figures.output_dir("figures", "x", cwd=root) == "figures"  # asked explicitly
+
+
+def test_the_library_imports_no_experiment_module():
+    """jaxplan (the library) never imports jaxplan_experiments or the scripts (one-way flow)."""
+    root = pathlib.Path(__file__).resolve().parent.parent / "jaxplan"
+    offenders = [
+        str(p.relative_to(root.parent))
+        for p in root.rglob("*.py")
+        if "import jaxplan_experiments" in p.read_text() or "from jaxplan_experiments" in p.read_text()
+    ]
+    assert offenders == []
+    code = "import sys, jaxplan, jaxplan.cli, jaxplan.sweep, jaxplan.plot; print(any(m.startswith('jaxplan_experiments') for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr

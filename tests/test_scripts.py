@@ -10,7 +10,7 @@ ROOT = pathlib.Path(__file__).parent.parent
 
 
 def test_demo_writes_figures_and_tables(tmp_path):
-    from jaxplan import demo
+    from jaxplan_experiments import demo
 
     demo.main(["--out", str(tmp_path), "--quick"])
     names = ["fig11_preprocessing", "fig12_diagonal", "fig13_weights", "fig14_apf_vs_astar", "fig15_hybrid"]

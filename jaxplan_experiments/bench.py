@@ -40,13 +40,14 @@ import json
 import math
 import os
 import platform
-import statistics
 import sys
 import time
 import tracemalloc
 from importlib import metadata
 
 import numpy as np
+
+from jaxplan_experiments.common import median_time
 
 MOVINGAI = ("arena", "den312d", "random512-10-0")
 PEERS = ("pyastar2d", "pathfinding", "networkx", "python-motion-planning", "scikit-image")
@@ -288,16 +289,6 @@ def movingai_set(name: str):
 # --------------------------------------------------------------------------------------
 
 
-def _median_time(fn, repeats: int, warmup=None):
-    (warmup or fn)()  # warm-up (compiles on first use)
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), ts
-
-
 def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="octile", light_warmup=False):
     """Time :func:`plan_batch` on one problem set; compile measured apart."""
     import jax
@@ -369,7 +360,7 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
         )
 
     # refill: the queue length is part of the compiled shape, so the warm-up is a full call
-    med, ts = _median_time(call, repeats, warm if light_warmup and not refill else None)
+    med, ts = median_time(call, repeats, warm if light_warmup and not refill else None)
     res = _last["res"]
     return {
         "mode": mode,
@@ -404,7 +395,7 @@ def run_peer(name, occ, starts, goals, *, repeats, shared_prep=False):
             out.append(query(ctx, starts[i], goals[i]))
         return out
 
-    med, ts = _median_time(call, repeats)
+    med, ts = median_time(call, repeats)
     paths = call()
     tracemalloc.start()
     ctx = ctx_shared if shared else prep(occ[0])

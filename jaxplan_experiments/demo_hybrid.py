@@ -14,24 +14,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import apf, hybrid, metrics, plot
-from jaxplan.demo import LEGEND, PAPER_TABLE4
 from jaxplan.maps import paper_scenario
 from jaxplan.maps.cases import goal_near_obstacle, u_trap
 from jaxplan.search.astar import search_core
 from jaxplan.status import status_name
+from jaxplan_experiments.common import LEGEND, PAPER_TABLE4, timed
 
 #: Where unused moving obstacles are parked (far off the map) so that the static and the
 #: dynamic runs share one compiled function.
 _PARK = np.array([[[-1e4, -1e4], [-1e4, -1e4]]] * 2, np.float32)
 
 
-def _median_time(fn, *args, repeats: int = 3) -> float:
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+def _median(fn, *args, repeats: int = 3) -> float:
+    return timed(fn, *args, repeats=repeats)[1]
 
 
 @functools.cache
@@ -97,18 +92,18 @@ def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
     h_static = hyb(occ, s, g, params, park, speed)
     jax.block_until_ready(h_static)
     t_first = time.perf_counter() - t0
-    t_hyb = _median_time(hyb, occ, s, g, params, park, speed)
+    t_hyb = _median(hyb, occ, s, g, params, park, speed)
     h_dyn = hyb(occ, s, g, params, ends, speed)
     h_static_b = hyb(occ, g, s, params, park, speed)
     h_dyn_b = hyb(occ, g, s, params, ends, speed)
     ap = _apf_fn(acfg)
     a_fwd = ap(occ, s, g, params.apf, park, speed)
     a_bwd = ap(occ, g, s, params.apf, park, speed)
-    t_apf = _median_time(ap, occ, s, g, params.apf, park, speed)
+    t_apf = _median(ap, occ, s, g, params.apf, park, speed)
     classic = acfg._replace(improved=False)
     follow = _follow_fn(classic)
     f_res, f_ro = follow(occ, s, g, params.apf, park, speed)
-    t_follow = _median_time(follow, occ, s, g, params.apf, park, speed)
+    t_follow = _median(follow, occ, s, g, params.apf, park, speed)
     astar_b = search_core(occ, g, s, jnp.float32(0.5))
     astar_f = search_core(occ, s, g, jnp.float32(0.5))
 

@@ -32,27 +32,8 @@ from jaxplan import grid, plot
 from jaxplan.maps import paper_scenario
 from jaxplan.search.astar import search_core
 from jaxplan.status import status_name
-
-PAPER_TABLE1 = [("no", 95, 0.1921), ("yes", 84, 0.1563)]
-PAPER_TABLE2 = [(0.0, 80, 22, 0.2425), (0.5, 84, 22, 0.2705), (0.75, 207, 19, 0.9437), (1.0, 351, 19, 2.5598)]
-PAPER_TABLE4 = [("Algorithm in this paper", 33.8398, 27.9249), ("Ref. [34] algorithm", 107.0641, 28.6325)]
-
-
-def timed(fn, *args, repeats: int = 7):
-    """``(result, median seconds, first-call seconds)`` of a jitted ``fn`` on ``args``.
-
-    The first call includes compilation (or hits the jit cache); the median is over
-    ``repeats`` later calls, each wrapped in ``block_until_ready``.
-    """
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    t_first = time.perf_counter() - t0
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return out, float(np.median(ts)), t_first
+from jaxplan_experiments import demo_hybrid
+from jaxplan_experiments.common import LEGEND, OUT_HELP, PAPER_TABLE1, PAPER_TABLE2, output_dir, timed
 
 
 @functools.cache
@@ -66,9 +47,6 @@ def _astar_fn(heuristic="euclidean", diagonal="no_corner_cutting", batched_w=Fal
 
 
 _close = jax.jit(grid.close_concave)
-
-
-LEGEND = dict(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3, frameon=False)
 
 
 def _astar_panel(ax, occ, res, start, goal, title, virtual=None):
@@ -225,12 +203,7 @@ def run(out_dir: str = "figures", quick: bool = False) -> list[str]:
     files += experiment_diagonal(out_dir, lines)
     f, _ = experiment_weights(out_dir, lines)
     files += f
-    try:
-        from jaxplan import demo_hybrid
-    except ImportError:
-        demo_hybrid = None
-    if demo_hybrid is not None:
-        files += demo_hybrid.run(out_dir, lines, quick=quick)
+    files += demo_hybrid.run(out_dir, lines, quick=quick)
     lines += [f"Total demo wall time: {time.perf_counter() - t0:.1f} s.", ""]
     path = os.path.join(out_dir, "tables.md")
     with open(path, "w") as fh:
@@ -240,8 +213,6 @@ def run(out_dir: str = "figures", quick: bool = False) -> list[str]:
 
 
 def main(argv=None) -> int:
-    from jaxplan.figures import OUT_HELP, output_dir
-
     ap = argparse.ArgumentParser(prog="jaxplan demo", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None, help=OUT_HELP)
     ap.add_argument("--quick", action="store_true", help="fewer repeats and shorter rollouts")

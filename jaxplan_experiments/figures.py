@@ -2,7 +2,7 @@
 
 Runs the demo (the paper's experiments on the built-in scenario), the w sweep over 4096
 random maps and the APF gain sweep over 1024 (``--quick``: small versions). Thin: all the
-work is in :mod:`jaxplan.demo`, ``sweeps/w_sweep.py`` and ``sweeps/apf_sweep.py``; sweep
+work is in :mod:`jaxplan_experiments.demo`, ``sweeps/w_sweep.py`` and ``sweeps/apf_sweep.py``; sweep
 results stay under ``--runs`` (resumable).
 
 Where the figures go (:func:`output_dir`): ``--out DIR``; without it, ``./figures`` of the
@@ -21,34 +21,7 @@ import runpy
 import shutil
 import sys
 
-#: Help text of the ``--out`` option of ``jaxplan figures`` and ``jaxplan demo``.
-OUT_HELP = (
-    "output folder; default ./figures of the current directory, but required inside the repository"
-    " checkout (whose figures/ holds the committed figures: pass --out figures to rewrite them)"
-)
-
-
-def checkout_root() -> pathlib.Path | None:
-    """The repository checkout this package is imported from, or ``None`` (an installed copy)."""
-    root = pathlib.Path(__file__).resolve().parent.parent
-    return root if (root / "pyproject.toml").is_file() and (root / "figures").is_dir() else None
-
-
-def output_dir(out: str | None, prog: str, cwd=None) -> str:
-    """``out`` if given; else ``figures`` in the current directory when that is not inside
-    the checkout. Raises ``ValueError`` inside the checkout (nothing is written there unless
-    asked)."""
-    if out is not None:
-        return out
-    here = pathlib.Path.cwd() if cwd is None else pathlib.Path(cwd)
-    here = here.resolve()
-    root = checkout_root()
-    if root is not None and (here == root or root in here.parents):
-        raise ValueError(
-            f"{prog}: inside the repository checkout ({root}) give --out: --out figures rewrites the"
-            " committed figures, another folder keeps them"
-        )
-    return "figures"
+from jaxplan_experiments.common import OUT_HELP, checkout_root, output_dir
 
 
 def main(argv=None) -> int:
@@ -61,10 +34,11 @@ def main(argv=None) -> int:
         args.out = output_dir(args.out, ap.prog)
     except ValueError as e:
         ap.error(str(e))
-    from jaxplan import demo
+    from jaxplan_experiments import demo
 
     demo.run(args.out, quick=args.quick)
-    sweeps = pathlib.Path(__file__).resolve().parent.parent / "sweeps"
+    root = checkout_root()
+    sweeps = (root or pathlib.Path(__file__).resolve().parent.parent) / "sweeps"
     for name in ("w_sweep", "apf_sweep"):
         script = sweeps / f"{name}.py"
         if not script.exists():  # an installed package without the repository's scripts
