@@ -367,10 +367,10 @@ def hybrid_plan(
 
     Example:
       >>> import jax, jax.numpy as jnp
-      >>> occ = jnp.zeros((8, 8), bool).at[2:6, 4].set(True)
+      >>> occ = jnp.zeros((12, 12), bool).at[3:9, 6].set(True)
       >>> cfg = HybridConfig(apf=apf.APFConfig(max_steps=400), close_concave=False)
       >>> plan = jax.jit(lambda o, s, g, p: hybrid_plan(o, s, g, p, config=cfg))
-      >>> res = plan(occ, jnp.array([4, 1]), jnp.array([4, 7]), default_params(step_apf=0.1))
+      >>> res = plan(occ, jnp.array([6, 3]), jnp.array([6, 9]), default_params(step_apf=0.1))
       >>> int(res.status), int(res.search_status)
       (0, 0)
     """
@@ -414,8 +414,8 @@ def apf_plan(
     :func:`jaxplan.apf.rollout`; ``jax.jit(jax.vmap(apf_plan))`` runs the batch engine.
 
     >>> import jax.numpy as jnp
-    >>> occ = jnp.zeros((6, 6), bool)
-    >>> r = apf_plan(occ, jnp.array([0, 0]), jnp.array([5, 5]), default_params(),
+    >>> occ = jnp.zeros((10, 10), bool)
+    >>> r = apf_plan(occ, jnp.array([2, 2]), jnp.array([7, 7]), default_params(),
     ...              config=apf.APFConfig(max_steps=300))
     >>> int(r.status)
     0

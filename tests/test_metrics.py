@@ -62,9 +62,8 @@ def test_trajectory_symmetry_constructed():
 
 def test_run_metrics_on_rollout():
     occ = jnp.zeros((8, 8), bool).at[0, 7].set(True)
-    r = apf.rollout(
-        occ, jnp.array([0, 0]), jnp.array([0, 5]), apf.default_params(), config=apf.APFConfig(max_steps=200)
-    )
+    cfg = apf.APFConfig(max_steps=200, border="open")  # along the top row: no wall there
+    r = apf.rollout(occ, jnp.array([0, 0]), jnp.array([0, 5]), apf.default_params(), config=cfg)
     m = metrics.run_metrics(occ, r)
     assert int(m["status"]) == 0 and int(m["steps"]) == int(r.steps)
     np.testing.assert_allclose(float(m["length"]), float(r.length), rtol=1e-4)

@@ -114,15 +114,15 @@ def rollout(
 
     Example:
       >>> import jax, jax.numpy as jnp
-      >>> occ = jnp.zeros((6, 6), bool)
-      >>> r = rollout(occ, jnp.array([0, 0]), jnp.array([0, 5]), default_params(),
+      >>> occ = jnp.zeros((9, 9), bool)  # the border repels within rho0: keep 2.5 cells off it
+      >>> r = rollout(occ, jnp.array([4, 2]), jnp.array([4, 6]), default_params(),
       ...             config=APFConfig(max_steps=200))
       >>> int(r.status), int(r.steps)
-      (0, 98)
-      >>> many = jax.vmap(lambda k: rollout(occ, jnp.array([0, 0]), jnp.array([0, 5]),
+      (0, 78)
+      >>> many = jax.vmap(lambda k: rollout(occ, jnp.array([4, 2]), jnp.array([4, 6]),
       ...                                   default_params(k_att=k), config=APFConfig(max_steps=200)))
       >>> many(jnp.array([10.0, 20.0])).steps.tolist()
-      [98, 98]
+      [78, 78]
     """
     check_inputs(occ, start, goal, params, moving_ends, moving_speed, config)
     me, ms = no_moving(moving_ends, moving_speed)
@@ -163,8 +163,8 @@ def apf_force(
     Equal (to float rounding) to :func:`potential_force`, ``-jax.grad`` of the potentials.
 
     >>> import jax.numpy as jnp
-    >>> occ = jnp.zeros((5, 5), bool)
-    >>> apf_force(occ, jnp.array([0.0, 0.0]), jnp.array([0.0, 1.0]), default_params())[1].item()
+    >>> occ = jnp.zeros((9, 9), bool)
+    >>> apf_force(occ, jnp.array([4.0, 4.0]), jnp.array([4.0, 5.0]), default_params())[1].item()
     20.0
     """
     me, ms = no_moving(moving_ends, moving_speed)

@@ -237,8 +237,8 @@ def potential_force(
 
     >>> import jax.numpy as jnp
     >>> from jaxplan.apf.params import default_params
-    >>> occ = jnp.zeros((5, 5), bool)
-    >>> potential_force(occ, jnp.array([0.0, 0.0]), jnp.array([0.0, 1.0]), default_params())[1].item()
+    >>> occ = jnp.zeros((9, 9), bool)
+    >>> potential_force(occ, jnp.array([4.0, 4.0]), jnp.array([4.0, 5.0]), default_params())[1].item()
     20.0
     """
     occ = jnp.asarray(occ, bool)
