@@ -133,6 +133,10 @@ def test_hybrid_sweep_shared_stage_equals_direct_calls(tmp_path):
         (["--kind", "hybrid", "--static", "[1]"], "JSON object"),
         (["--param", "w=0.5", "--param", "w=1"], "twice"),
         (["--kind", "hybrid", "--param", "rho0=2,3", "--static", '{"rho0_max": 2.5}'], "rho0"),
+        (["--generator", "foo"], "--generator must be one of"),
+        (["--generator", "traps", "--generator-params", '{"nn": 1}'], "unknown option 'nn'"),
+        (["--generator", "rooms", "--generator-params", '{"room": 3, "door": 2}'], "door"),
+        (["--generator", "clutter", "--generator-params", '{"n": 2}'], "--generator clutter"),
     ],
 )
 def test_sweep_cli_refuses_a_bad_spec_before_writing(tmp_path, capsys, argv, match):
@@ -168,3 +172,32 @@ def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypa
     res = load_results(str(out))
     assert res["complete"] and res["status"].shape == (16, 2)
     assert "16 maps x 2 combinations" in capsys.readouterr().out
+
+
+def test_structured_generator_sweep_rows_are_the_generated_problems(tmp_path):
+    """A sweep over trap maps runs exactly the problems jaxplan.maps.structured.problem makes."""
+    from jaxplan.maps import structured
+
+    spec = SweepSpec(
+        "astar",
+        n_maps=6,
+        size=14,
+        density=0.0,
+        seed=5,
+        params={"w": [0.5]},
+        chunk=8,
+        generator="traps",
+        generator_params={"n": 3, "min_sep": 6.0},
+    )
+    res = run_sweep(spec, str(tmp_path), progress=False)
+    root = jax.random.key(5)
+    search = jax.jit(lambda o, s, g: jaxplan.astar(o, s, g, w=0.5))
+    close = jax.jit(jaxplan.grid.close_concave)
+    for i in range(6):
+        pb = structured.problem(jax.random.fold_in(root, i), (14, 14), "traps", {"n": 3}, min_sep=6.0)
+        np.testing.assert_array_equal(res["start"][i], np.asarray(pb.start))
+        np.testing.assert_array_equal(res["goal"][i], np.asarray(pb.goal))
+        assert bool(res["placed"][i]) == bool(pb.ok)
+        r = search(close(pb.occ, pb.start, pb.goal), pb.start, pb.goal)
+        assert int(r.status) == res["status"][i, 0] == 0  # placed in one component: always found
+        assert int(r.expanded) == res["expanded"][i, 0]

@@ -1,16 +1,21 @@
-"""Maps: keyed random generators, the built-in paper scenario, and file IO."""
+"""Maps: keyed random generators (uniform clutter, and structured maps in
+:mod:`jaxplan.maps.structured`), the built-in paper scenario, and file IO."""
 
 from jaxplan.maps.files import load_map, read_npy
 from jaxplan.maps.generators import random_free_cells, random_map, random_problem, random_problems
 from jaxplan.maps.movingai import ScenQueries, printed_tolerance, read_map, read_scen, write_map
 from jaxplan.maps.scenario import Scenario, ascii_map, paper_scenario
+from jaxplan.maps.structured import GENERATORS, Problem, problem
 
 __all__ = [
+    "GENERATORS",
+    "Problem",
     "ScenQueries",
     "Scenario",
     "ascii_map",
     "load_map",
     "paper_scenario",
+    "problem",
     "printed_tolerance",
     "random_free_cells",
     "random_map",

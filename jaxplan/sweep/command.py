@@ -54,6 +54,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--size", type=int, default=32, help="maps are SIZE x SIZE")
     ap.add_argument("--density", type=float, default=0.25, help="obstacle probability per cell")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--generator",
+        default="clutter",
+        help="map generator: clutter (uniform, --density) or traps, rectangles, rooms, maze, mixture",
+    )
+    ap.add_argument(
+        "--generator-params",
+        default="{}",
+        help='JSON keyword arguments of the generator, e.g. {"n": 4, "min_size": 5, "min_sep": 8}',
+    )
     ap.add_argument("--chunk", type=int, default=None, help="maps per compiled call (default: from --memory)")
     ap.add_argument("--memory", type=float, default=2.0, help="memory budget in GiB (default 2)")
     ap.add_argument(
@@ -85,15 +95,29 @@ def spec_from_args(ap: argparse.ArgumentParser, args) -> SweepSpec:
         ap.error(f"--static is not valid JSON: {e}")
     if not isinstance(static, dict):
         ap.error(f"--static must be a JSON object, got {args.static!r}")
+    try:
+        gen_params = json.loads(args.generator_params)
+    except json.JSONDecodeError as e:
+        ap.error(f"--generator-params is not valid JSON: {e}")
     spec = SweepSpec(
-        args.kind, args.maps, args.size, args.density, args.seed, params, args.chunk, static, args.memory
+        args.kind,
+        args.maps,
+        args.size,
+        args.density,
+        args.seed,
+        params,
+        args.chunk,
+        static,
+        args.memory,
+        args.generator,
+        gen_params,
     )
     try:
         check(spec)
     except ValueError as e:
         text = str(e)
         for field, option in _OPTIONS.items():
-            if text.startswith(field + " "):
+            if text.startswith(field + " ") or text.startswith(field + ":"):
                 text = option + text[len(field) :]
         if "parameter" in text and not text.startswith("--"):
             text = "--param: " + text
@@ -105,6 +129,8 @@ def spec_from_args(ap: argparse.ArgumentParser, args) -> SweepSpec:
 
 #: spec fields -> the options that set them (for error messages)
 _OPTIONS = {
+    "generator_params": "--generator-params",
+    "generator": "--generator",
     "n_maps": "--maps",
     "size": "--size",
     "density": "--density",

@@ -1,8 +1,9 @@
 """Parameter sweeps over thousands of random maps: chunked, resumable, bounded memory.
 
-A sweep is the cartesian product of a set of random problems (``n_maps`` maps of one size
-and density, each with a free start and goal, drawn from ``jax.random.fold_in(key(seed), i)``
-so any map can be regenerated alone) and a grid of parameter values. Each chunk of maps runs
+A sweep is the cartesian product of a set of random problems (``n_maps`` maps of one size,
+drawn from ``jax.random.fold_in(key(seed), i)`` so any map can be regenerated alone: uniform
+clutter of a density with a free start and goal by default, or a structured generator of
+:mod:`jaxplan.maps.structured` with its start and goal in one free component) and a grid of parameter values. Each chunk of maps runs
 as one compiled call: ``vmap`` over the maps, ``vmap`` over the combinations of the kind's
 outer parameters (the shared stage, e.g. the fusion's search and smoothing for each ``w``),
 and inside it every combination of the inner ones (the APF rollouts, which ``vmap`` hands to
@@ -27,6 +28,7 @@ the chunks (see :mod:`jaxplan.sweep.distributed`).
 from __future__ import annotations
 
 import csv
+import inspect
 import itertools
 import json
 import os
@@ -37,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan.maps import structured
 from jaxplan.maps.generators import random_problem
 from jaxplan.sweep.kinds import check_spec, get_kind
 
@@ -58,6 +61,8 @@ class SweepSpec(NamedTuple):
     chunk: int | None = None  # maps per compiled call; None: from memory_gib
     static: dict = {}  # static options of the kind (heuristic, max_steps, rho0_max, ...)
     memory_gib: float = 2.0  # memory budget of the run (sets the chunk when chunk is None)
+    generator: str = "clutter"  # map generator: "clutter" or a key of jaxplan.maps.structured.GENERATORS
+    generator_params: dict = {}  # its keyword arguments (and "min_sep" for the start / goal placement)
 
     def split(self) -> tuple[list[str], list[str]]:
         """Swept names of the kind's outer (shared) and inner stages, each sorted."""
@@ -94,14 +99,57 @@ def check(spec: SweepSpec) -> None:
     if not isinstance(spec.params, dict) or not isinstance(spec.static, dict):
         raise ValueError("params and static must be dicts")
     check_spec(spec.kind, spec.params, spec.static)
+    check_generator(spec)
+
+
+def check_generator(spec: SweepSpec) -> None:
+    """Validate ``generator`` and ``generator_params`` (names, then one traced map)."""
+    if spec.generator not in structured.GENERATORS:
+        raise ValueError(f"generator must be one of {sorted(structured.GENERATORS)}, got {spec.generator!r}")
+    if not isinstance(spec.generator_params, dict):
+        raise ValueError(f"generator_params must be a dict, got {spec.generator_params!r}")
+    if spec.generator == "clutter" and spec.generator_params:
+        raise ValueError("generator clutter takes its density from --density, no generator_params")
+    names = set(inspect.signature(structured.GENERATORS[spec.generator]).parameters) - {"key", "shape"}
+    if spec.generator == "mixture":
+        base = spec.generator_params.get("base", "traps")
+        if base in structured.GENERATORS:
+            names |= set(inspect.signature(structured.GENERATORS[base]).parameters) - {"key", "shape"}
+    for name in spec.generator_params:
+        if name not in names | {"min_sep"}:
+            raise ValueError(
+                f"generator_params: unknown option {name!r} for generator {spec.generator}; "
+                f"choose from {', '.join(sorted(names | {'min_sep'}))}"
+            )
+    if spec.generator != "clutter":
+        try:
+            jax.eval_shape(lambda k: _generated(spec, k), jax.random.key(0))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"generator_params: {spec.generator_params} fails: {e}") from e
+
+
+def _generated(spec: SweepSpec, key):
+    p = dict(spec.generator_params)
+    min_sep = float(p.pop("min_sep", 5.0))
+    return structured.problem(key, (spec.size, spec.size), spec.generator, p, min_sep=min_sep)
 
 
 def problems_for(spec: SweepSpec, indices: np.ndarray):
     """The random problems with the given map indices: ``occ (n, S, S)``, ``start``, ``goal``."""
+    return _problems(spec, indices)[:3]
+
+
+def _problems(spec: SweepSpec, indices: np.ndarray):
+    """``(occ, start, goal, ok)`` of the given map indices (``ok``: start and goal placed as
+    asked; always True for clutter, whose goal may be unreachable: the search says so)."""
     root = jax.random.key(spec.seed)
     keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.asarray(indices, jnp.uint32))
     shape = (spec.size, spec.size)
-    return jax.vmap(lambda k: random_problem(k, shape, spec.density))(keys)
+    if spec.generator == "clutter":
+        occ, start, goal = jax.vmap(lambda k: random_problem(k, shape, spec.density))(keys)
+        return occ, start, goal, jnp.ones((len(indices),), bool)
+    pb = jax.vmap(lambda k: _generated(spec, k))(keys)
+    return pb.occ, pb.start, pb.goal, pb.ok
 
 
 def _param_arrays(spec: SweepSpec) -> tuple[dict, dict]:
@@ -204,7 +252,7 @@ def _open_folder(spec: SweepSpec, out_dir: str):
         return None
     with open(path) as fh:
         old = json.load(fh)
-    if old["spec"] != spec.to_json():
+    if SweepSpec(**old["spec"]).to_json() != spec.to_json():  # fields added later take defaults
         raise ValueError(f"{out_dir} holds a different sweep ({old['spec']}); use another --out")
     return old
 
@@ -290,20 +338,21 @@ def run_sweep(
         lo = ci * chunk
         hi = min(lo + chunk, spec.n_maps)
         idx = np.arange(lo, lo + chunk) % spec.n_maps  # every chunk has the compiled shape
-        occ, start, goal = problems_for(spec, idx)
+        occ, start, goal, ok = _problems(spec, idx)
         args = (occ, start, goal, outer, inner)
         if per_device is not None:  # the one-device path reuses `compiled`
             out = per_device(*jax.device_put(args, dev))
         else:
             out = compiled(*args)
-        return ci, lo, hi, time.perf_counter(), start, goal, out
+        return ci, lo, hi, time.perf_counter(), start, goal, ok, out
 
     def finish(item):
-        ci, lo, hi, t0, start, goal, out = item
+        ci, lo, hi, t0, start, goal, ok, out = item
         arrays = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
         arrays["map_index"] = np.arange(lo, hi)
         arrays["start"] = np.asarray(start)[: hi - lo]
         arrays["goal"] = np.asarray(goal)[: hi - lo]
+        arrays["placed"] = np.asarray(ok)[: hi - lo]
         arrays["wall_s"] = np.float64(time.perf_counter() - t0)
         _write_atomic(chunk_path(out_dir, ci), arrays)
         bar.update((hi - lo) * n_combo)
