@@ -76,6 +76,33 @@ def rc_to_paper(row, col, height: int):
     return col + 1, height - row
 
 
+def world_to_rc(x, y, origin, resolution: float, height: int):
+    """World ``(x, y)`` in metres (a ROS map's frame) to continuous ``(row, col)``.
+
+    ``origin`` is the world ``(x, y)`` of the lower-left corner of the lower-left cell (the
+    ROS ``map_server`` convention; yaw 0), ``resolution`` the cell side in metres. Cell
+    centres map to integers: ``row = height - 1 - ((y - oy) / res - 0.5)``,
+    ``col = (x - ox) / res - 0.5``. Round (:func:`cell_of`) for the cell.
+
+    >>> world_to_rc(0.25, 0.25, (0.0, 0.0), 0.5, 10)
+    (9.0, 0.0)
+    """
+    col = (x - origin[0]) / resolution - 0.5
+    row = height - 1 - ((y - origin[1]) / resolution - 0.5)
+    return row, col
+
+
+def rc_to_world(row, col, origin, resolution: float, height: int):
+    """``(row, col)`` to world ``(x, y)`` in metres; inverse of :func:`world_to_rc`.
+
+    >>> rc_to_world(9, 0, (0.0, 0.0), 0.5, 10)
+    (0.25, 0.25)
+    """
+    x = origin[0] + (col + 0.5) * resolution
+    y = origin[1] + (height - 1 - row + 0.5) * resolution
+    return x, y
+
+
 def to_flat(rc, width: int):
     """``(..., 2)`` ``(row, col)`` cells to flat indices ``row * width + col``."""
     rc = jnp.asarray(rc)

@@ -2,6 +2,16 @@
 
 * ``.map`` (MovingAI, :func:`jaxplan.maps.movingai.read_map`): the characters decide, ``.``
   and ``G`` free, ``@ O T S W`` obstacles.
+* ``.png`` / ``.pgm`` (:func:`read_image`): a picture, dark = obstacle by default (as in ROS
+  maps): a cell is an obstacle when its gray level (0 black .. 1 white) is below
+  ``threshold`` (0.5); ``invert=True`` makes light cells obstacles. Colour images are
+  converted to gray (ITU-R 601 luma) first; alpha is ignored.
+* ``.yaml`` (:func:`read_ros`): a ROS ``map_server`` map, the YAML file naming its image
+  (``image``, ``resolution``, ``origin``, ``negate``, ``occupied_thresh``, ``free_thresh``,
+  ``mode`` ``trinary`` / ``scale`` / ``raw``); see :func:`read_ros` for the cell rule.
+  Unknown cells are obstacles unless ``unknown_free=True``. :class:`RosMap` keeps the
+  resolution and origin, so world coordinates in metres convert with
+  :func:`jaxplan.grid.world_to_rc`.
 * ``.npy`` (:func:`read_npy`): a 2-D array, ``bool`` with ``True`` = obstacle, or integers
   0/1 with 1 = obstacle (:data:`jaxplan.grid.OCCUPANCY_CONVENTION`). Anything whose reading
   is a guess is refused with a message that says how to convert it: float arrays, images
@@ -10,12 +20,18 @@
   To write a map from a grayscale image where dark cells are obstacles:
   ``np.save(path, img < 128)``.
 
-:func:`load_map` picks the loader by the file's extension.
+:func:`load_map` picks the loader by the file's extension. Writers
+(:func:`write_image`, :func:`write_ros`, ``np.save`` of a bool array,
+:func:`jaxplan.maps.movingai.write_map`) round-trip with the readers. Malformed, truncated or
+oversized files (more than :data:`MAX_CELLS` cells declared) raise ``ValueError`` naming the
+file; nothing is unpickled.
 """
 
 from __future__ import annotations
 
+import math
 import os
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,7 +39,179 @@ from jaxplan import grid
 from jaxplan.maps import movingai
 
 #: Extensions :func:`load_map` reads.
-MAP_FORMATS = (".map", ".npy")
+MAP_FORMATS = (".map", ".npy", ".png", ".pgm", ".yaml", ".yml")
+#: The largest map a reader accepts (cells), against files that declare absurd sizes.
+MAX_CELLS = 1 << 26
+ROS_MODES = ("trinary", "scale", "raw")
+
+
+class RosMap(NamedTuple):
+    """A ROS ``map_server`` map read by :func:`read_ros`."""
+
+    occ: np.ndarray  # (H, W), bool: True = obstacle (unknown cells too, unless unknown_free)
+    unknown: np.ndarray  # (H, W), bool: cells that were neither free nor occupied
+    resolution: float  # metres per cell
+    origin: tuple  # (x, y, yaw) of the lower-left cell's corner, metres / radians
+    image: str  # path of the image file
+
+
+def _gray(path) -> np.ndarray:
+    """Gray levels in [0, 1] of a PNG / PGM, ``(H, W)`` float64 (``ValueError`` naming it)."""
+    from PIL import Image
+
+    name = os.fspath(path)
+    Image.MAX_IMAGE_PIXELS = MAX_CELLS
+    try:
+        with Image.open(name) as im:
+            if im.width * im.height > MAX_CELLS:
+                raise ValueError(f"{name}: {im.width} x {im.height} is more than {MAX_CELLS} cells")
+            im.load()
+            if im.mode in ("I;16", "I;16B", "I;16L", "I", "F"):
+                arr = np.asarray(im, np.float64)
+                top = 65535.0 if im.mode.startswith("I;16") else max(float(arr.max()), 1.0)
+                return arr / top
+            return np.asarray(im.convert("L"), np.float64) / 255.0
+    except FileNotFoundError:
+        raise ValueError(f"{name}: no such file") from None
+    except Image.DecompressionBombError as e:
+        raise ValueError(f"{name}: image too large ({e})") from None
+    except (OSError, SyntaxError) as e:  # PIL's errors for truncated / unreadable files
+        raise ValueError(f"{name}: not a readable image ({e})") from None
+
+
+def read_image(path, threshold: float = 0.5, invert: bool = False) -> np.ndarray:
+    """``bool[H, W]`` (True = obstacle) from a PNG or PGM: dark cells (gray < ``threshold``)
+    are obstacles, light ones with ``invert=True``. Row 0 is the image's top row.
+
+    >>> import tempfile, os
+    >>> p = os.path.join(tempfile.mkdtemp(), "m.png")
+    >>> write_image(p, np.array([[True, False], [False, False]]))
+    >>> read_image(p).tolist()
+    [[True, False], [False, False]]
+    """
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold must be in (0, 1), got {threshold!r}")
+    gray = _gray(path)
+    return (gray > 1.0 - threshold) if invert else (gray < threshold)
+
+
+def write_image(path, occ) -> None:
+    """Write ``occ`` as an 8-bit gray PNG or PGM (by extension): obstacles black, free white."""
+    from PIL import Image
+
+    occ = grid.as_occupancy(occ)
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext not in (".png", ".pgm"):
+        raise ValueError(f"{os.fspath(path)}: write_image writes .png or .pgm, not {ext!r}")
+    Image.fromarray(np.where(occ, 0, 255).astype(np.uint8), mode="L").save(path)
+
+
+def _ros_fields(path) -> dict:
+    import yaml
+
+    name = os.fspath(path)
+    try:
+        with open(name) as fh:
+            doc = yaml.safe_load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"{name}: no such file") from None
+    except yaml.YAMLError as e:
+        raise ValueError(f"{name}: not valid YAML ({e})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{name}: a ROS map YAML is a mapping of keys (image, resolution, origin, ...)")
+    missing = [k for k in ("image", "resolution", "origin") if k not in doc]
+    if missing:
+        raise ValueError(f"{name}: missing key(s) {', '.join(missing)}")
+    known = {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode"}
+    unknown = sorted(set(doc) - known)
+    if unknown:
+        raise ValueError(f"{name}: unknown key(s) {', '.join(map(str, unknown))}")
+    f = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196, "mode": "trinary", **doc}
+
+    def num(key, lo=None, hi=None):
+        v = f[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{name}: {key} must be a number, got {v!r}")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise ValueError(f"{name}: {key} = {v} is outside [{lo}, {hi}]")
+        return float(v)
+
+    res = num("resolution", 0.0)
+    if res <= 0:
+        raise ValueError(f"{name}: resolution must be > 0, got {res}")
+    occ_t, free_t = num("occupied_thresh", 0.0, 1.0), num("free_thresh", 0.0, 1.0)
+    if free_t > occ_t:
+        raise ValueError(f"{name}: free_thresh {free_t} is above occupied_thresh {occ_t}")
+    origin = f["origin"]
+    if not (
+        isinstance(origin, list) and len(origin) == 3 and all(isinstance(v, (int, float)) for v in origin)
+    ):
+        raise ValueError(f"{name}: origin must be [x, y, yaw], got {origin!r}")
+    if origin[2] != 0:
+        raise ValueError(f"{name}: origin yaw {origin[2]} is not supported (rotated maps); only 0")
+    if f["negate"] not in (0, 1, True, False):
+        raise ValueError(f"{name}: negate must be 0 or 1, got {f['negate']!r}")
+    if f["mode"] not in ROS_MODES:
+        raise ValueError(f"{name}: mode must be one of {ROS_MODES}, got {f['mode']!r}")
+    image = str(f["image"])
+    if not os.path.isabs(image):
+        image = os.path.join(os.path.dirname(os.path.abspath(name)), image)
+    return dict(
+        image=image,
+        resolution=res,
+        origin=tuple(float(v) for v in origin),
+        negate=int(f["negate"]),
+        occupied_thresh=occ_t,
+        free_thresh=free_t,
+        mode=f["mode"],
+    )
+
+
+def read_ros(path, unknown_free: bool = False) -> RosMap:
+    """A ROS ``map_server`` map: the YAML at ``path`` and the image it names.
+
+    As ``map_server`` does: a pixel's occupancy probability is ``p = (255 - v) / 255`` for
+    an 8-bit gray value ``v`` (``p = v / 255`` when ``negate: 1``); in ``trinary`` and
+    ``scale`` mode the cell is occupied when ``p > occupied_thresh``, free when
+    ``p < free_thresh`` and unknown in between (a boolean map holds no probability, so
+    ``scale`` reads like ``trinary`` here); in ``raw`` mode the value itself is the
+    occupancy in percent: occupied when ``v >= 100 * occupied_thresh`` (up to 100), unknown
+    above 100. Unknown cells are obstacles, or free with ``unknown_free=True``.
+
+    >>> import tempfile, os
+    >>> d = tempfile.mkdtemp()
+    >>> write_ros(os.path.join(d, "m.yaml"), np.array([[True, False, False]]), 0.05, (1.0, 2.0))
+    >>> m = read_ros(os.path.join(d, "m.yaml"))
+    >>> m.occ.tolist(), m.resolution, m.origin
+    ([[True, False, False]], 0.05, (1.0, 2.0, 0.0))
+    """
+    f = _ros_fields(path)
+    if f["mode"] == "raw":
+        v = np.rint(_gray(f["image"]) * 255.0)
+        occupied = (v >= 100.0 * f["occupied_thresh"]) & (v <= 100.0)
+        unknown = v > 100.0
+    else:
+        gray = _gray(f["image"])
+        p = gray if f["negate"] else 1.0 - gray
+        occupied = p > f["occupied_thresh"]
+        unknown = ~occupied & ~(p < f["free_thresh"])
+    occ = occupied | (unknown & (not unknown_free))
+    return RosMap(occ, unknown, f["resolution"], f["origin"], f["image"])
+
+
+def write_ros(path, occ, resolution: float, origin=(0.0, 0.0)) -> None:
+    """Write ``occ`` as a ROS map: ``path`` (YAML) and a PGM beside it (same stem), trinary,
+    obstacles black (occupancy 1), free white."""
+    occ = grid.as_occupancy(occ)
+    base = os.path.splitext(os.fspath(path))[0]
+    image = base + ".pgm"
+    write_image(image, occ)
+    ox, oy = (float(v) for v in origin[:2])
+    with open(path, "w") as fh:
+        fh.write(
+            f"image: {os.path.basename(image)}\nresolution: {float(resolution)!r}\norigin: [{ox!r}, {oy!r}, 0.0]\n"
+            "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n"
+        )
 
 
 def read_npy(path) -> np.ndarray:
@@ -54,15 +242,31 @@ def read_npy(path) -> np.ndarray:
     return occ
 
 
-def load_map(path) -> np.ndarray:
-    """``bool[H, W]`` occupancy (``True`` = obstacle) from a ``.map`` or ``.npy`` file, by
-    extension (``ValueError`` for another one)."""
+def load_map(path, *, threshold: float = 0.5, invert: bool = False, unknown_free: bool = False) -> np.ndarray:
+    """``bool[H, W]`` occupancy (``True`` = obstacle) from a ``.map``, ``.npy``, ``.png``,
+    ``.pgm`` or ROS ``.yaml`` file, by extension (``ValueError`` for another one); the
+    keywords go to the image and ROS readers."""
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if ext == ".npy":
         return read_npy(path)
     if ext == ".map":
         return movingai.read_map(path)
+    if ext in (".png", ".pgm"):
+        return read_image(path, threshold, invert)
+    if ext in (".yaml", ".yml"):
+        return read_ros(path, unknown_free).occ
     raise ValueError(f"{os.fspath(path)}: unknown map format {ext!r}; supported: {', '.join(MAP_FORMATS)}")
 
 
-__all__ = ["MAP_FORMATS", "load_map", "read_npy"]
+__all__ = [
+    "MAP_FORMATS",
+    "MAX_CELLS",
+    "ROS_MODES",
+    "RosMap",
+    "load_map",
+    "read_image",
+    "read_npy",
+    "read_ros",
+    "write_image",
+    "write_ros",
+]
