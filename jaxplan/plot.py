@@ -186,3 +186,96 @@ __all__ = [
     "save",
     "sweep_heatmap",
 ]
+
+
+def animate_rollout(
+    path,
+    occ,
+    traj,
+    n_points,
+    *,
+    start=None,
+    goal=None,
+    traj_points=None,
+    n_traj=None,
+    moving_ends=None,
+    moving_speed=None,
+    dt: float = 0.05,
+    record_every: int = 1,
+    frames: int = 120,
+    fps: int = 20,
+    title: str = "",
+    virtual=None,
+    rho0_tra: float = 1.0,
+) -> list[str]:
+    """Write an animation of a rollout: the robot's track, the moving obstacles and the
+    current sub-goal.
+
+    ``traj``/``n_points``: the recorded positions (``Rollout.traj`` with ``record="full"`` or
+    ``"every_k"``; ``record_every`` is that k, so frame times are right); ``traj_points``:
+    the fusion's trajectory points (dashed). The current sub-goal is replayed with the
+    engine's rule (advance while the point is within ``rho0_tra`` of the robot), exact for a
+    full record and at the recorded positions only for ``every_k``. ``moving_*`` and ``dt``
+    (= ``step_apf / robot_speed``): the moving obstacles' motion. Writes ``path`` as a GIF
+    (Pillow) and, when ``ffmpeg`` is on the PATH, an MP4 beside it; returns the files written.
+    """
+    import os
+    import shutil
+
+    from matplotlib import animation
+
+    from jaxplan.apf.potentials import moving_positions
+
+    tr = _np(traj)[: int(n_points)]
+    subgoal = np.zeros(len(tr), int)
+    if traj_points is not None:
+        tp_all = _np(traj_points)[: int(n_traj if n_traj is not None else len(traj_points))]
+        j = 0
+        for i, q in enumerate(tr):
+            while j < len(tp_all) - 1 and np.linalg.norm(tp_all[j] - q) < rho0_tra:
+                j += 1
+            subgoal[i] = j
+    sel = np.unique(np.linspace(0, len(tr) - 1, min(frames, len(tr))).round().astype(int))
+    fig, (ax,) = new_figure(1, size=4.2)
+    draw_map(ax, occ, virtual=virtual)
+    tp = None
+    if traj_points is not None:
+        tp = _np(traj_points)[: int(n_traj if n_traj is not None else len(traj_points))]
+        ax.plot(tp[:, 1], tp[:, 0], "--", color="#7b2cbf", lw=1.0, label="trajectory points", zorder=3)
+    if start is not None and goal is not None:
+        draw_endpoints(ax, start, goal)
+    (line,) = ax.plot([], [], color=COLORS["traj"], lw=1.6, label="robot", zorder=5)
+    (robot,) = ax.plot([], [], "o", color=COLORS["traj"], ms=5, zorder=6)
+    (sub,) = ax.plot([], [], "x", color="#7b2cbf", ms=8, mew=2, label="current sub-goal", zorder=6)
+    discs = []
+    if moving_ends is not None and len(_np(moving_ends)):
+        for _ in range(len(_np(moving_ends))):
+            c = plt.Circle((0, 0), 0.45, color=COLORS["moving"], zorder=5)
+            ax.add_patch(c)
+            discs.append(c)
+    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3, frameon=False)
+    text = ax.set_title(title, fontsize=8)
+
+    def frame(k):
+        i = sel[k]
+        line.set_data(tr[: i + 1, 1], tr[: i + 1, 0])
+        robot.set_data([tr[i, 1]], [tr[i, 0]])
+        if tp is not None:
+            sub.set_data([tp[subgoal[i], 1]], [tp[subgoal[i], 0]])
+        if discs:
+            pos = np.asarray(moving_positions(moving_ends, moving_speed, i * record_every * dt))
+            for c, p in zip(discs, pos):
+                c.center = (p[1], p[0])
+        text.set_text(f"{title}  t = {i * record_every * dt:.2f}".strip())
+        return [line, robot, sub, *discs]
+
+    anim = animation.FuncAnimation(fig, frame, frames=len(sel), interval=1000 / fps, blit=False)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    written = [os.fspath(path)]
+    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=100)
+    if shutil.which("ffmpeg"):
+        mp4 = os.path.splitext(os.fspath(path))[0] + ".mp4"
+        anim.save(mp4, writer=animation.FFMpegWriter(fps=fps), dpi=100)
+        written.append(mp4)
+    plt.close(fig)
+    return written

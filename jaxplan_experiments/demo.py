@@ -216,12 +216,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="jaxplan demo", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None, help=OUT_HELP)
     ap.add_argument("--quick", action="store_true", help="fewer repeats and shorter rollouts")
+    ap.add_argument(
+        "--animate",
+        action="store_true",
+        help="only the animation of the hybrid with moving obstacles (hybrid_moving.gif, .mp4 with ffmpeg)",
+    )
     args = ap.parse_args(argv)
     try:
         out = output_dir(args.out, ap.prog)
     except ValueError as e:
         ap.error(str(e))
-    files = run(out, quick=args.quick)
+    files = (
+        demo_hybrid.animate(out, frames=40 if args.quick else 120)
+        if args.animate
+        else run(out, quick=args.quick)
+    )
     for f in files:
         print(f)
     return 0

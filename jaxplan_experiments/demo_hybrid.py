@@ -329,3 +329,37 @@ def _failure_cases(out_dir, lines, acfg) -> list[str]:
         "",
     ]
     return files
+
+
+def animate(out_dir: str, frames: int = 120) -> list[str]:
+    """GIF (and MP4 with ffmpeg) of the hybrid on the built-in scenario with the two moving
+    obstacles: the robot's track, the obstacles, the trajectory points and the sub-goal."""
+    sc = paper_scenario()
+    params = hybrid.default_params()
+    cfg = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=2000, record="full"))
+    res = _hybrid_fn(cfg)(
+        jnp.asarray(sc.occ),
+        jnp.asarray(sc.start),
+        jnp.asarray(sc.goal),
+        params,
+        jnp.asarray(sc.moving_ends),
+        jnp.asarray(sc.moving_speed),
+    )
+    ro = res.rollout
+    return plot.animate_rollout(
+        f"{out_dir}/hybrid_moving.gif",
+        sc.occ,
+        ro.traj,
+        ro.n_points,
+        start=sc.start,
+        goal=sc.goal,
+        traj_points=res.traj_points,
+        n_traj=res.n_traj,
+        moving_ends=sc.moving_ends,
+        moving_speed=sc.moving_speed,
+        dt=float(params.apf.step_apf / params.apf.robot_speed),
+        frames=frames,
+        title=f"hybrid with moving obstacles: {status_name(res.status)}",
+        virtual=res.search_occ,
+        rho0_tra=float(params.apf.rho0_tra),
+    )

@@ -93,3 +93,40 @@ def test_rooms_have_walls_and_doors():
         assert 0 < (~row).sum() < 16  # a wall row with door gaps
     with pytest.raises(ValueError, match="door"):
         st.rooms(jax.random.key(0), (16, 16), room=3, door=2)
+
+
+def test_animation_of_a_rollout_writes_a_gif(tmp_path):
+    from PIL import Image
+
+    from jaxplan import apf, plot
+
+    occ = np.zeros((10, 10), bool)
+    occ[4, 3:7] = True
+    ends = np.array([[[7.0, 2.0], [7.0, 7.0]]], np.float32)
+    cfg = apf.APFConfig(max_steps=200, record="every_k", record_every=4)
+    ro = apf.rollout(
+        occ,
+        np.array([2.0, 2.0]),
+        np.array([7.0, 7.0]),
+        apf.default_params(),
+        ends,
+        np.array([0.5]),
+        config=cfg,
+    )
+    files = plot.animate_rollout(
+        tmp_path / "a.gif",
+        occ,
+        ro.traj,
+        ro.n_points,
+        start=(2, 2),
+        goal=(7, 7),
+        moving_ends=ends,
+        moving_speed=np.array([0.5]),
+        record_every=4,
+        frames=12,
+        traj_points=np.array([[2.0, 2.0], [2.0, 7.0], [7.0, 7.0]]),
+        n_traj=3,
+    )
+    assert files[0].endswith("a.gif")
+    with Image.open(files[0]) as im:
+        assert im.n_frames == min(12, int(ro.n_points)) and im.size[0] > 200
