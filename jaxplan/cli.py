@@ -8,11 +8,13 @@
   its last printed digit plus ``1e-5`` of the length (the files print float32 sums:
   :attr:`jaxplan.maps.movingai.ScenQueries.tolerance`). The ``cost`` column is that
   float64 path length. Exit code 1 if there are mismatches.
-* ``jaxplan plan MAP --start R C --goal R C`` plans one query (``.map`` or ``.npy`` map,
-  ``(row, col)`` cells) and prints a one-line result; ``--print-path`` adds the path as
-  ``row,col`` lines, ``--save-path FILE`` writes it as CSV (``row,col`` header) or JSON (by
-  the extension). Exit codes (:data:`PLAN_EXIT_CODES`): 0 path found, 1 no path exists,
-  2 invalid input or usage, 3 search incomplete (expansion cap or path buffer exceeded).
+* ``jaxplan plan MAP --start A B --goal A B [--planner astar|apf|hybrid]`` plans one query
+  on a map file of any supported format (:func:`jaxplan.maps.files.load_map`; ``(row, col)``
+  cells, or metres with ``--world`` for ROS maps) with :func:`jaxplan.planner.plan_one` and
+  prints a one-line result with the metrics; ``--print-path`` adds the path as ``row,col``
+  lines, ``--save-path FILE`` writes it as CSV or JSON (by the extension), ``--out FIG``
+  draws it. Exit codes (:data:`PLAN_EXIT_CODES`): 0 goal reached, 1 no path exists,
+  2 invalid input or usage, 3 search incomplete, 4 the robot did not reach the goal.
 * ``demo``, ``sweep``, ``bench`` and ``figures`` forward the rest of the command line to
   the ``main(argv)`` of the module in :data:`FORWARDED_MODULES`.
 """
@@ -49,6 +51,7 @@ PLAN_EXIT_CODES = {
     1: "no path exists (status NO_PATH)",
     2: "invalid input or usage (unreadable map, start / goal off the map or on an obstacle, bad option)",
     3: "the search stopped without a complete path (OUT_OF_STEPS, or PATH_OVERFLOW: raise --max-path)",
+    4: "apf / hybrid: the robot did not reach the goal (COLLISION, STALLED or OUT_OF_STEPS)",
 }
 PATH_FORMATS = (".csv", ".json")
 CSV_COLUMNS = ("start_x", "start_y", "goal_x", "goal_y", "found", "cost", "optimal", "expanded", "generated")
@@ -78,21 +81,46 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "map",
-        help="MovingAI .map, or NumPy .npy occupancy: bool with True = obstacle, or integers 0/1 with"
-        " 1 = obstacle (images, floats and mostly-1 files are refused with a hint how to convert)",
+        help="map file, by extension: MovingAI .map; NumPy .npy (bool, True = obstacle, or integers 0/1,"
+        " 1 = obstacle); .png / .pgm image (dark = obstacle); ROS map_server .yaml (with its image)",
     )
     p.add_argument(
-        "--start", type=int, nargs=2, required=True, metavar=("R", "C"), help="start cell (row, col)"
+        "--start",
+        type=float,
+        nargs=2,
+        required=True,
+        metavar=("A", "B"),
+        help="start: ROW COL cells (or X Y metres with --world)",
     )
     p.add_argument(
-        "--goal", type=int, nargs=2, required=True, metavar=("R", "C"), help="goal cell (row, col)"
+        "--goal",
+        type=float,
+        nargs=2,
+        required=True,
+        metavar=("A", "B"),
+        help="goal: ROW COL cells (or X Y metres with --world)",
     )
+    p.add_argument("--planner", default="astar", choices=("astar", "apf", "hybrid"), help="default astar")
+    p.add_argument("--world", action="store_true", help="--start / --goal in metres (ROS .yaml maps)")
+    p.add_argument("--robot-radius", type=float, default=0.0, help="inflate obstacles by this radius (cells)")
+    p.add_argument(
+        "--moving",
+        metavar="FILE",
+        help='moving obstacles (apf, hybrid): JSON {"ends": [[[r0, c0], [r1, c1]], ...], "speed": [v, ...]}',
+    )
+    p.add_argument("--max-steps", type=int, default=2000, help="rollout cap (apf, hybrid)")
+    p.add_argument("--threshold", type=float, default=0.5, help="images: gray level below it is an obstacle")
+    p.add_argument("--invert", action="store_true", help="images: light cells are obstacles")
+    p.add_argument(
+        "--unknown-free", action="store_true", help="ROS maps: unknown cells are free (default obstacle)"
+    )
+    p.add_argument("--out", metavar="FIG", help="draw the result to FIG (.png or .pdf)")
     p.add_argument(
         "--save-path",
         metavar="FILE",
-        help="write the path to FILE: .csv (header row,col, one cell per line) or .json ({status, cost,"
-        " start, goal, path: [[row, col], ...]}); written whenever the search ran, with an empty path"
-        " unless a complete one was found",
+        help="write the path (astar) or the executed trajectory (apf, hybrid) to FILE: .csv (header"
+        " row,col[,x,y]) or .json ({status, cost, start, goal, path}); written whenever the planner ran,"
+        " with an empty path unless the goal was reached",
     )
     p.add_argument(
         "--print-path", action="store_true", help="print the path as row,col lines after the result"
@@ -131,17 +159,33 @@ def _check_save_path(path: str) -> None:
         raise ValueError(f"--save-path {path!r}: folder {folder} does not exist")
 
 
-def write_path(path: str, cells, *, status: str, cost: float, start, goal) -> None:
-    """Write ``cells`` (``(n, 2)`` ``(row, col)``) as CSV (``row,col`` header) or JSON (an
-    object with ``status``, ``cost`` (null without a path), ``start``, ``goal``, ``path``)."""
-    cells = [[int(r), int(c)] for r, c in np.asarray(cells).reshape(-1, 2)]
+def write_path(path: str, cells, *, status: str, cost: float, start, goal, world=None) -> None:
+    """Write ``cells`` (``(n, 2)`` ``(row, col)``: int cells, or float positions of a
+    trajectory) as CSV (``row,col`` header, ``,x,y`` added when ``world = (origin,
+    resolution, height)`` is given) or JSON (``status``, ``cost`` (null without a path),
+    ``start``, ``goal``, ``path``)."""
+    from jaxplan import grid
+
+    pts = np.asarray(cells).reshape(-1, 2)
+    as_int = pts.dtype.kind in "iu"
+
+    def cell(v):
+        return int(v) if as_int else round(float(v), 6)
+
+    rows = [[cell(r), cell(c)] for r, c in pts]
+    if world is not None:
+        origin, res, h = world
+        rows = [
+            row + [round(float(v), 6) for v in grid.rc_to_world(row[0], row[1], origin, res, h)]
+            for row in rows
+        ]
     if path.lower().endswith(".json"):
         doc = {
             "status": status,
             "cost": cost if np.isfinite(cost) else None,
-            "start": [int(v) for v in start],
-            "goal": [int(v) for v in goal],
-            "path": cells,
+            "start": [float(v) for v in start],
+            "goal": [float(v) for v in goal],
+            "path": rows,
         }
         with open(path, "w") as f:
             json.dump(doc, f)
@@ -149,52 +193,89 @@ def write_path(path: str, cells, *, status: str, cost: float, start, goal) -> No
         return
     with open(path, "w", newline="") as f:
         wr = csv.writer(f)
-        wr.writerow(["row", "col"])
-        wr.writerows(cells)
+        wr.writerow(["row", "col"] + (["x", "y"] if world is not None else []))
+        wr.writerows(rows)
 
 
 def _cmd_plan(args) -> int:
-    import jaxplan
-    from jaxplan.status import Status
+    from jaxplan import grid
+    from jaxplan.maps import files
+    from jaxplan.planner import draw_report, plan_one, read_moving
+    from jaxplan.status import Status, status_name
 
     if args.save_path is not None:
         _check_save_path(args.save_path)
-    occ = _load_map(args.map)
+    if args.out is not None and os.path.splitext(args.out)[1].lower() not in (".png", ".pdf"):
+        raise ValueError(f"--out {args.out!r}: the figure must be .png or .pdf")
+    ext = os.path.splitext(args.map)[1].lower()
+    world = None
+    if ext in (".yaml", ".yml"):
+        ros = files.read_ros(args.map, unknown_free=args.unknown_free)
+        occ = ros.occ
+        world = (ros.origin, ros.resolution, occ.shape[0])
+    else:
+        if args.world:
+            raise ValueError("--world needs a ROS .yaml map (it carries the resolution and the origin)")
+        occ = files.load_map(args.map, threshold=args.threshold, invert=args.invert)
+    start, goal = np.asarray(args.start, np.float64), np.asarray(args.goal, np.float64)
+    if args.world:
+        start = np.asarray(grid.world_to_rc(start[0], start[1], *world))
+        goal = np.asarray(grid.world_to_rc(goal[0], goal[1], *world))
+    if args.planner != "apf":  # the grid planners take cells
+        start, goal = np.floor(start + 0.5).astype(np.int32), np.floor(goal + 0.5).astype(np.int32)
+    me = ms = None
+    if args.moving is not None:
+        if args.planner == "astar":
+            raise ValueError("--moving needs --planner apf or hybrid")
+        me, ms = read_moving(args.moving)
     t0 = time.perf_counter()
-    res = jaxplan.astar(
+    rep = plan_one(
         occ,
-        tuple(args.start),
-        tuple(args.goal),
+        start,
+        goal,
+        planner=args.planner,
         w=args.w,
         heuristic=args.heuristic,
         diagonal=args.diagonal,
+        robot_radius=args.robot_radius,
+        moving_ends=me,
+        moving_speed=ms,
+        max_steps=args.max_steps,
         max_path=args.max_path,
     )
-    res.cost.block_until_ready()
     dt = time.perf_counter() - t0
-    status = int(res.status)
-    name = jaxplan.status_name(status)
-    print(
-        f"status={name} found={bool(res.found)} cost={float(res.cost):.6f} "
-        f"path_len={int(res.path_len)} expanded={int(res.expanded)} generated={int(res.generated)} "
-        f"time={dt:.3f}s"
-    )
-    # only a complete path is shown or written (PATH_OVERFLOW holds a part of it)
-    cells = np.asarray(res.path)[: int(res.path_len)] if status == Status.OK else np.zeros((0, 2), int)
-    cost = float(res.cost) if status == Status.OK else float("inf")
-    if args.print_path and status == Status.OK:
+    name = status_name(rep.status)
+    shown = " ".join(f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}" for k, v in rep.metrics.items())
+    print(f"status={name} planner={args.planner} cost={rep.cost:.6f} {shown} time={dt:.3f}s")
+    ok = rep.status == Status.OK
+    cells = rep.points if ok else np.zeros((0, 2), np.int32)
+    if args.print_path and ok:
         print("row,col")
         for r, c in cells.tolist():
             print(f"{r},{c}")
     if args.save_path is not None:
-        write_path(args.save_path, cells, status=name, cost=cost, start=args.start, goal=args.goal)
-    if status == Status.OK:
+        cost = rep.cost if ok else float("inf")
+        write_path(
+            args.save_path,
+            cells,
+            status=name,
+            cost=cost,
+            start=args.start,
+            goal=args.goal,
+            world=world if args.world else None,
+        )
+    if args.out is not None:
+        draw_report(rep, args.out, start=start, goal=goal, moving_ends=me)
+    if ok:
         return 0
-    if status == Status.NO_PATH:
+    if rep.status == Status.NO_PATH:
         print(f"jaxplan plan: no path from {tuple(args.start)} to {tuple(args.goal)}", file=sys.stderr)
         return 1
-    print(f"jaxplan plan: search incomplete ({name}); see --max-path", file=sys.stderr)
-    return 3
+    if args.planner == "astar" or rep.status in (Status.PATH_OVERFLOW, Status.INVALID_INPUT):
+        print(f"jaxplan plan: search incomplete ({name}); see --max-path", file=sys.stderr)
+        return 3
+    print(f"jaxplan plan: the robot did not reach the goal ({name})", file=sys.stderr)
+    return 4
 
 
 def default_batch(shape: tuple[int, int]) -> int:

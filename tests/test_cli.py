@@ -150,3 +150,45 @@ def test_help_lists_all_subcommands(capsys):
     text = capsys.readouterr().out
     for name in ("demo", "plan", "scen", "sweep", "bench", "figures"):
         assert name in text
+
+
+def test_plan_every_format_every_planner(tmp_path, capsys):
+    """jaxplan plan reads .map/.npy/.png/.pgm/ROS .yaml, runs astar/apf/hybrid, converts metres
+    with --world, saves and draws; exit 4 when the robot does not reach the goal."""
+    from jaxplan.maps import files, movingai
+
+    occ = np.zeros((14, 14), bool)
+    occ[4:10, 7] = True
+    paths = {".npy": tmp_path / "m.npy", ".map": tmp_path / "m.map", ".png": tmp_path / "m.png"}
+    np.save(paths[".npy"], occ)
+    movingai.write_map(paths[".map"], occ)
+    files.write_image(paths[".png"], occ)
+    files.write_ros(tmp_path / "m.yaml", occ, 0.1, (1.0, 2.0))
+    for path in paths.values():
+        assert cli.main(["plan", str(path), "--start", "7", "3", "--goal", "7", "11"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("status=OK planner=astar") == 3
+    # hybrid from metres on the ROS map: cell (7, 3) is x = 1 + 3.5 * 0.1, y = 2 + (13 - 7 + 0.5) * 0.1
+    csv_path = tmp_path / "t.csv"
+    argv = ["plan", str(tmp_path / "m.yaml"), "--world", "--start", "1.35", "2.65", "--goal", "2.15", "2.65"]
+    argv += ["--planner", "hybrid", "--save-path", str(csv_path), "--out", str(tmp_path / "f.png")]
+    assert cli.main(argv) == 0
+    line = capsys.readouterr().out
+    assert "status=OK planner=hybrid" in line and "steps=" in line and "min_clear_static=" in line
+    rows = csv_path.read_text().splitlines()
+    assert rows[0] == "row,col,x,y" and len(rows) > 50
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+    # moving obstacles through a file; an APF that stalls in a U trap exits 4
+    u = np.zeros((16, 16), bool)
+    u[4:11, 5] = u[4:11, 10] = u[10, 5:11] = True
+    np.save(tmp_path / "u.npy", u)
+    mv = tmp_path / "mv.json"
+    mv.write_text('{"ends": [[[1, 1], [1, 6]]], "speed": [0.5]}')
+    argv = ["plan", str(tmp_path / "u.npy"), "--start", "2", "7.5", "--goal", "13", "7.5", "--planner", "apf"]
+    assert cli.main([*argv, "--moving", str(mv)]) == 4
+    assert "did not reach the goal" in capsys.readouterr().err
+    assert cli.main(["plan", str(paths[".npy"]), "--world", "--start", "1", "1", "--goal", "2", "2"]) == 2
+    assert "--world needs a ROS" in capsys.readouterr().err
+    mv.write_text('{"ends": [1, 2]}')
+    assert cli.main([*argv, "--moving", str(mv)]) == 2
+    assert "mv.json" in capsys.readouterr().err

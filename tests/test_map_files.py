@@ -71,7 +71,7 @@ def test_read_npy_conventions(tmp_path):
     write_map(tmp_path / "m.map", occ)
     assert np.array_equal(load_map(tmp_path / "m.map"), occ)
     with pytest.raises(ValueError, match="unknown map format"):
-        load_map(tmp_path / "m.png")
+        load_map(tmp_path / "m.bmp")
 
 
 def test_plan_refuses_an_image_stored_as_01(tmp_path, capsys):
