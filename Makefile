@@ -3,8 +3,10 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the native A* kernel (jaxplan/native): optional, without a C++ compiler backend="auto" uses JAX
+NATIVE := jaxplan/native/libjaxplan_astar.so
 
-.PHONY: install demo test test-all lint format bench figures clean
+.PHONY: install native demo test test-all lint format bench figures clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -12,16 +14,21 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-install: $(STAMP)
+$(NATIVE): jaxplan/native/astar.cc jaxplan/native/build.py $(STAMP)
+	$(BIN)/python -m jaxplan.native.build --force
 
-demo: $(STAMP)
+native: $(NATIVE)
+
+install: $(STAMP) $(NATIVE)
+
+demo: $(STAMP) $(NATIVE)
 	$(BIN)/jaxplan demo --out figures
 
-test: $(STAMP)
+test: $(STAMP) $(NATIVE)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2
 
-test-all: $(STAMP)
+test-all: $(STAMP) $(NATIVE)
 	$(BIN)/python -m pytest -q -n 2 -m "slow or not slow"
 
 lint: $(STAMP)
@@ -32,12 +39,12 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-bench: $(STAMP)
+bench: $(STAMP) $(NATIVE)
 	$(BIN)/pip install --quiet -e ".[bench]"
 	$(BIN)/python sweeps/bench.py
 
-figures: $(STAMP)
+figures: $(STAMP) $(NATIVE)
 	$(BIN)/python figures/make_figures.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache $(NATIVE)

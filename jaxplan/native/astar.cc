@@ -1,0 +1,675 @@
+// Exact weighted A* on 8-connected grids as an XLA FFI handler (CPU), batched over lanes.
+//
+// The semantics are those of the JAX search (jaxplan/search/astar.py), bit for bit:
+//   * float32 throughout; g accumulates moves of cost 1 and float32(sqrt 2); the priority is
+//     fl(fl(w * g) + fl((1 - w) * h)) (built with -ffp-contract=off, so never an FMA);
+//   * the open node with the smallest (priority, h, flat index) is expanded first;
+//   * a neighbour is (re)opened only when its new g is strictly smaller; closed nodes are final;
+//   * expanded counts nodes moved to the closed list (start and goal included), generated the
+//     distinct nodes ever opened (start included), steps the loop iterations (one per
+//     expansion, plus the one that finds the open list empty), capped at max_steps;
+//   * cost is n_straight + n_diag * float32(sqrt 2) of the returned path rounded once (exact
+//     in int64, one int64 -> float32 conversion), or the goal's float32 g on PATH_OVERFLOW.
+//
+// Here the open list is a binary heap of (priority, h, flat) entries with lazy deletion: an
+// improved node is pushed again and closed nodes are skipped on pop. Priorities never grow
+// when g shrinks (rounding is monotone), so a node's newest entry is its smallest and the
+// pop order is the JAX search's exact lexicographic minimum. Per-cell scratch (g, parent, a
+// visit stamp) belongs to each worker thread and is reused across its lanes: a stamp that is
+// not the current lane's reads as "unseen", so nothing is cleared between lanes.
+//
+// Batching: every input has the same number R of leading batch axes (the unbatched call
+// R = 0); each axis is either the output's size or 1 (broadcast), which is what
+// jax.ffi.ffi_call(..., vmap_method="expand_dims") produces under nested vmap. Lanes are
+// spread over std::threads by an atomic counter. Inputs are checked (ranks, shapes, dtypes:
+// an ffi::Error, never a crash) and every lane bounds-checks its start and goal (status
+// INVALID_INPUT, as in the JAX search).
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <new>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <vector>
+
+#ifdef __linux__
+#include <sched.h>
+#endif
+
+#include "xla/ffi/api/ffi.h"
+
+namespace ffi = xla::ffi;
+
+namespace {
+
+// jaxplan.Status codes
+constexpr int32_t kOk = 0;
+constexpr int32_t kNoPath = 1;
+constexpr int32_t kInvalidInput = 2;
+constexpr int32_t kOutOfSteps = 3;
+constexpr int32_t kPathOverflow = 4;
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+// float32(sqrt 2) == 11863283 / 2**23 exactly
+constexpr int64_t kSqrt2Numerator = 11863283;
+
+enum class Heuristic { kEuclidean, kManhattan, kChebyshev, kOctile };
+enum class Diagonal { kNoCornerCutting, kNoSqueeze, kAllow };
+
+// grid.OFFSETS: N, E, S, W, NE, SE, SW, NW
+constexpr int kDr[8] = {-1, 0, 1, 0, -1, 1, 1, -1};
+constexpr int kDc[8] = {0, 1, 0, -1, 1, 1, -1, -1};
+// for each diagonal k (4..7): the straight moves whose cells it passes (row part, col part)
+constexpr int kSideRow[8] = {0, 0, 0, 0, 0, 2, 2, 0};
+constexpr int kSideCol[8] = {0, 0, 0, 0, 1, 1, 3, 3};
+
+// kLegal[rule][free]: the legal moves (bit k = OFFSETS[k]) of a free cell whose 8 neighbours'
+// free bits are `free`, under each diagonal rule (grid.move_mask as a table).
+struct LegalTable {
+  uint8_t t[3][256];
+  constexpr LegalTable() : t{} {
+    for (int rule = 0; rule < 3; ++rule) {
+      for (int f = 0; f < 256; ++f) {
+        int out = f & 0x0f;
+        for (int k = 4; k < 8; ++k) {
+          if (!(f >> k & 1)) continue;
+          const bool a = f >> kSideRow[k] & 1, b = f >> kSideCol[k] & 1;
+          const bool ok = rule == 0 ? (a && b) : rule == 1 ? (a || b) : true;
+          if (ok) out |= 1 << k;
+        }
+        t[rule][f] = static_cast<uint8_t>(out);
+      }
+    }
+  }
+};
+constexpr LegalTable kLegal;
+
+// An open-list entry, as one 128-bit integer: (priority bits, h bits, padded cell index) from
+// the high word down. The priority and h are non-negative floats (w in [0, 1], g, h >= 0,
+// never -0.0), so their bit patterns order like their values, and one unsigned comparison
+// orders entries by (priority, h, index). The padded index (row + 1) * (W + 2) + col + 1 is
+// ordered like the flat index row * W + col (both are row-major), so this is the JAX search's
+// (priority, h, flat index) tie-break.
+using Entry = unsigned __int128;
+
+inline uint32_t Bits(float x) {
+  uint32_t u;
+  std::memcpy(&u, &x, sizeof(u));
+  return u;
+}
+
+inline Entry MakeEntry(float key, float h, int32_t idx) {
+  const uint64_t hi = uint64_t{Bits(key)} << 32 | Bits(h);
+  return static_cast<Entry>(hi) << 64 | static_cast<uint32_t>(idx);
+}
+
+inline int32_t EntryIndex(Entry e) { return static_cast<int32_t>(static_cast<uint64_t>(e)); }
+
+// 4-ary min-heap of entries (a cell's duplicate entries are equal, all others distinct).
+// Four children per node halve the depth of a binary heap; the smallest of the four is found
+// with two independent comparisons and one more, without branches.
+struct Heap {
+  std::vector<Entry> v;
+
+  bool empty() const { return v.empty(); }
+  void clear() { v.clear(); }
+
+  void push(Entry e) {
+    size_t i = v.size();
+    v.push_back(e);
+    Entry* a = v.data();
+    while (i > 0) {
+      const size_t p = (i - 1) >> 2;
+      if (a[p] <= e) break;
+      a[i] = a[p];
+      i = p;
+    }
+    a[i] = e;
+  }
+
+  // removes and returns the smallest entry (non-empty heap): the hole at the root walks down
+  // along the smallest children to a leaf, then the last entry fills it and sifts up (usually
+  // a step or two: it came from the bottom)
+  Entry pop() {
+    Entry* a = v.data();
+    const Entry top = a[0];
+    const Entry last = v.back();
+    v.pop_back();
+    const size_t n = v.size();
+    if (n == 0) return top;
+    size_t i = 0;
+    for (;;) {
+      const size_t c = 4 * i + 1;
+      size_t m;
+      if (c + 3 < n) {
+        const size_t m01 = c + (a[c + 1] < a[c]);
+        const size_t m23 = c + 2 + (a[c + 3] < a[c + 2]);
+        m = a[m23] < a[m01] ? m23 : m01;
+      } else if (c < n) {
+        m = c;
+        for (size_t j = c + 1; j < n; ++j) m = a[j] < a[m] ? j : m;
+      } else {
+        break;
+      }
+      a[i] = a[m];
+      i = m;
+    }
+    while (i > 0) {
+      const size_t p = (i - 1) >> 2;
+      if (a[p] <= last) break;
+      a[i] = a[p];
+      i = p;
+    }
+    a[i] = last;
+    return top;
+  }
+};
+
+struct Config {
+  int64_t h = 0, w = 0;
+  Heuristic heuristic = Heuristic::kEuclidean;
+  Diagonal diagonal = Diagonal::kNoCornerCutting;
+  int64_t max_steps = 0;
+  int64_t max_path = 0;
+  bool masks = false;
+  float octile_k = 0.0f;  // fl32(fl32(sqrt 2) - 1)
+  float sqrt2 = 0.0f;
+};
+
+// One lane's inputs and outputs (pointers into the batch buffers).
+struct Lane {
+  const uint8_t* occ;
+  const int32_t* start;
+  const int32_t* goal;
+  float w;
+  bool* found;
+  int32_t* status;
+  float* cost;
+  int32_t* path;  // (max_path, 2)
+  int32_t* path_len;
+  int32_t* expanded;
+  int32_t* generated;
+  int32_t* steps;
+  uint8_t* node;  // (H, W): 0 unseen, 1 open, 2 closed; null without masks
+};
+
+// Search state of one cell (one cache line holds all three).
+struct Cell {
+  float g;
+  uint32_t stamp;  // 2 * lane_id + 1: seen (open), 2 * lane_id + 2: closed, else unseen
+  int32_t parent;  // padded index of the parent
+};
+
+// Per-thread scratch, reused across lanes. Cells are indexed on the map padded with a ring of
+// obstacles, (H + 2) x (W + 2), so neighbour look-ups need no bounds checks.
+struct Scratch {
+  std::vector<uint8_t> free;  // padded: 1 = free cell of the current map
+  std::vector<Cell> cell;
+  Heap heap;
+  std::vector<int32_t> rev;
+  uint32_t lane_id = 0;
+  const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
+
+  void Prepare(const Config& cfg, const uint8_t* occ) {
+    const int64_t pw = cfg.w + 2, pn = (cfg.h + 2) * pw;
+    if (static_cast<int64_t>(cell.size()) != pn) {
+      free.assign(pn, 0);
+      cell.assign(pn, Cell{kInf, 0u, -1});
+      lane_id = 0;
+      map = nullptr;
+    }
+    if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
+    if (lane_id >= (std::numeric_limits<uint32_t>::max() >> 1) - 2) {  // stamps wrap: clear once
+      for (Cell& c : cell) c.stamp = 0u;
+      lane_id = 0;
+    }
+    ++lane_id;
+    heap.clear();
+    if (occ != map) {
+      for (int64_t r = 0; r < cfg.h; ++r) {
+        const uint8_t* row = occ + r * cfg.w;
+        uint8_t* out = free.data() + (r + 1) * pw + 1;
+        for (int64_t c = 0; c < cfg.w; ++c) out[c] = row[c] == 0;
+      }
+      map = occ;
+    }
+  }
+};
+
+inline float HeuristicValue(Heuristic kind, float octile_k, int32_t r, int32_t c, int32_t gr, int32_t gc) {
+  // |differences| are exact small integers in float32 (maps are far below 2**24 cells a side)
+  const float dr = static_cast<float>(std::abs(r - gr));
+  const float dc = static_cast<float>(std::abs(c - gc));
+  switch (kind) {
+    case Heuristic::kEuclidean: {
+      const float s = dr * dr + dc * dc;  // exact (integers below 2**24)
+      return std::sqrt(s);
+    }
+    case Heuristic::kManhattan:
+      return dr + dc;
+    case Heuristic::kChebyshev:
+      return std::max(dr, dc);
+    case Heuristic::kOctile: {
+      const float lo = std::min(dr, dc);
+      const float k_lo = octile_k * lo;  // rounded to float32 (no contraction)
+      return std::max(dr, dc) + k_lo;
+    }
+  }
+  return 0.0f;
+}
+
+inline float Priority(float w, float one_minus_w, float g, float h) {
+  const float a = w * g;
+  const float b = one_minus_w * h;
+  return a + b;
+}
+
+// float32 of n_straight + n_diag * float32(sqrt 2), rounded once (jaxplan.search.common.count_cost)
+inline float CountCost(int64_t n_straight, int64_t n_diag) {
+  const int64_t m = n_straight * (int64_t{1} << 23) + n_diag * kSqrt2Numerator;
+  return static_cast<float>(m) * 0x1p-23f;
+}
+
+template <Heuristic kHeur>
+void Search(const Config& cfg, const Lane& ln, Scratch& s) {
+  const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
+  const int64_t PW = W + 2;
+  const int64_t sr = ln.start[0], sc = ln.start[1], gr = ln.goal[0], gc = ln.goal[1];
+  const float w = ln.w;
+  s.Prepare(cfg, ln.occ);
+  const uint32_t kOpen = 2 * s.lane_id + 1, kClosed = 2 * s.lane_id + 2;
+  const uint8_t* fr = s.free.data();
+  Cell* cell = s.cell.data();
+  Heap& heap = s.heap;
+  const float one_minus_w = 1.0f - w;
+  const float octile_k = cfg.octile_k;
+  const int32_t pw32 = static_cast<int32_t>(PW);
+  const int32_t gr32 = static_cast<int32_t>(gr), gc32 = static_cast<int32_t>(gc);
+  const int32_t s_pad = static_cast<int32_t>((sr + 1) * PW + sc + 1);
+  const int32_t g_pad = static_cast<int32_t>((gr + 1) * PW + gc + 1);
+  const float move_cost[8] = {1.0f, 1.0f, 1.0f, 1.0f, cfg.sqrt2, cfg.sqrt2, cfg.sqrt2, cfg.sqrt2};
+  const int32_t d_pad[8] = {static_cast<int32_t>(-PW), 1, static_cast<int32_t>(PW), -1,
+                            static_cast<int32_t>(-PW + 1), static_cast<int32_t>(PW + 1),
+                            static_cast<int32_t>(PW - 1), static_cast<int32_t>(-PW - 1)};
+  const uint8_t* legal_of = kLegal.t[static_cast<int>(cfg.diagonal)];
+
+  cell[s_pad] = Cell{0.0f, kOpen, -1};
+  {
+    const float h0 = HeuristicValue(kHeur, octile_k, static_cast<int32_t>(sr), static_cast<int32_t>(sc), gr32, gc32);
+    heap.push(MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad));
+  }
+  int64_t expanded = 0, generated = 1, steps = 0;
+  bool found = false, empty = false;
+  const int64_t cap = cfg.max_steps;
+  while (steps < cap) {
+    ++steps;
+    int32_t cur = -1;
+    while (!heap.empty()) {
+      const int32_t idx = EntryIndex(heap.pop());
+      if (cell[idx].stamp != kClosed) {
+        cur = idx;
+        break;
+      }
+    }
+    if (cur < 0) {
+      empty = true;
+      break;
+    }
+    cell[cur].stamp = kClosed;
+    ++expanded;
+    if (cur == g_pad) {
+      found = true;
+      break;
+    }
+    unsigned f8 = 0;
+    for (int k = 0; k < 8; ++k) f8 |= static_cast<unsigned>(fr[cur + d_pad[k]]) << k;
+    unsigned legal = legal_of[f8];
+    if (legal == 0) continue;
+    const int32_t r = cur / pw32 - 1, c = cur % pw32 - 1;
+    const float g_cur = cell[cur].g;
+    // the legal neighbours are updated without data-dependent branches (selects); the
+    // improved ones are collected and pushed after the loop
+    Entry pending[8];
+    int n_pending = 0;
+    while (legal) {
+      const int k = __builtin_ctz(legal);
+      legal &= legal - 1;
+      const int32_t nb = cur + d_pad[k];
+      Cell& nc = cell[nb];
+      const uint32_t st = nc.stamp;
+      const float g_new = g_cur + move_cost[k];
+      const bool unseen = st < kOpen;  // stamps of earlier lanes are smaller
+      const bool better = unseen || (st == kOpen && g_new < nc.g);
+      generated += unseen;
+      nc.stamp = unseen ? kOpen : st;
+      nc.g = better ? g_new : nc.g;
+      nc.parent = better ? cur : nc.parent;
+      const float hn = HeuristicValue(kHeur, octile_k, r + kDr[k], c + kDc[k], gr32, gc32);
+      pending[n_pending] = MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, nb);
+      n_pending += better;
+    }
+    for (int i = 0; i < n_pending; ++i) heap.push(pending[i]);
+  }
+
+  *ln.expanded = static_cast<int32_t>(expanded);
+  *ln.generated = static_cast<int32_t>(generated);
+  *ln.steps = static_cast<int32_t>(steps);
+  *ln.found = found;
+  if (ln.node != nullptr) {
+    for (int64_t r = 0; r < H; ++r) {
+      const Cell* row = cell + (r + 1) * PW + 1;
+      uint8_t* out = ln.node + r * W;
+      for (int64_t c = 0; c < W; ++c) out[c] = row[c].stamp == kOpen ? 1 : row[c].stamp == kClosed ? 2 : 0;
+    }
+  }
+  if (!found) {
+    *ln.status = empty ? kNoPath : kOutOfSteps;
+    return;
+  }
+  // read the path back from the goal, at most max_path cells (the ones nearest the goal)
+  int32_t* rev = s.rev.data();
+  int64_t n_cells = 0;
+  int64_t node = g_pad;
+  const int64_t PN = (H + 2) * PW;
+  while (node >= 0 && n_cells < P) {
+    rev[n_cells++] = static_cast<int32_t>(node);
+    if (node == s_pad) {
+      node = -1;
+    } else {
+      const int32_t p = cell[node].parent;
+      node = (p >= 0 && p < PN) ? p : -1;  // defensive: a broken chain ends the path
+    }
+  }
+  const bool overflow = node >= 0;
+  int64_t n_straight = 0, n_diag = 0;
+  for (int64_t j = 0; j < n_cells; ++j) {
+    const int32_t f = rev[n_cells - 1 - j];
+    ln.path[2 * j] = static_cast<int32_t>(f / PW - 1);
+    ln.path[2 * j + 1] = static_cast<int32_t>(f % PW - 1);
+    if (j > 0) {
+      const bool dr = ln.path[2 * j] != ln.path[2 * j - 2];
+      const bool dc = ln.path[2 * j + 1] != ln.path[2 * j - 1];
+      if (dr && dc) ++n_diag;
+      else if (dr || dc) ++n_straight;
+    }
+  }
+  *ln.path_len = static_cast<int32_t>(n_cells);
+  *ln.status = overflow ? kPathOverflow : kOk;
+  *ln.cost = overflow ? cell[g_pad].g : CountCost(n_straight, n_diag);
+  (void)N;
+}
+
+void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
+  const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
+  // defaults: an invalid / unsolved lane
+  *ln.found = false;
+  *ln.cost = kInf;
+  *ln.path_len = 0;
+  *ln.expanded = 0;
+  *ln.generated = 0;
+  *ln.steps = 0;
+  std::fill(ln.path, ln.path + 2 * P, -1);
+  const int64_t sr = ln.start[0], sc = ln.start[1], gr = ln.goal[0], gc = ln.goal[1];
+  const auto inside = [&](int64_t r, int64_t c) { return r >= 0 && r < H && c >= 0 && c < W; };
+  const float w = ln.w;
+  const bool valid = inside(sr, sc) && inside(gr, gc) && ln.occ[sr * W + sc] == 0 &&
+                     ln.occ[gr * W + gc] == 0 && w >= 0.0f && w <= 1.0f;  // false for NaN
+  if (!valid) {
+    *ln.status = kInvalidInput;
+    if (ln.node != nullptr) std::memset(ln.node, 0, static_cast<size_t>(N));
+    return;
+  }
+  switch (cfg.heuristic) {
+    case Heuristic::kEuclidean:
+      return Search<Heuristic::kEuclidean>(cfg, ln, s);
+    case Heuristic::kManhattan:
+      return Search<Heuristic::kManhattan>(cfg, ln, s);
+    case Heuristic::kChebyshev:
+      return Search<Heuristic::kChebyshev>(cfg, ln, s);
+    case Heuristic::kOctile:
+      return Search<Heuristic::kOctile>(cfg, ln, s);
+  }
+}
+
+// Offsets of one input's lanes under broadcasting of its R leading axes.
+struct Broadcast {
+  std::vector<int64_t> stride;  // per leading axis, 0 where the input's axis is 1
+  int64_t elems = 1;            // elements per lane (the trailing axes)
+};
+
+ffi::Error MakeBroadcast(std::string_view name, ffi::AnyBuffer::Dimensions dims, size_t rank,
+                         const std::vector<int64_t>& batch, const std::vector<int64_t>& trailing,
+                         Broadcast* out) {
+  const size_t r = batch.size();
+  if (dims.size() != rank) {
+    return ffi::Error::InvalidArgument("jaxplan native astar: " + std::string(name) + " has rank " +
+                                       std::to_string(dims.size()) + ", expected " +
+                                       std::to_string(rank));
+  }
+  for (size_t i = 0; i < trailing.size(); ++i) {
+    if (dims[r + i] != trailing[i]) {
+      return ffi::Error::InvalidArgument("jaxplan native astar: " + std::string(name) +
+                                         " has a wrong trailing shape");
+    }
+  }
+  out->elems = 1;
+  for (int64_t t : trailing) out->elems *= t;
+  out->stride.assign(r, 0);
+  int64_t st = out->elems;
+  for (size_t i = r; i-- > 0;) {
+    if (dims[i] == batch[i]) {
+      out->stride[i] = dims[i] == 1 ? 0 : st;
+    } else if (dims[i] == 1) {
+      out->stride[i] = 0;
+    } else {
+      return ffi::Error::InvalidArgument("jaxplan native astar: " + std::string(name) +
+                                         " does not broadcast to the batch shape");
+    }
+    st *= dims[i];
+  }
+  return ffi::Error::Success();
+}
+
+inline int64_t Offset(const Broadcast& b, const std::vector<int64_t>& batch, int64_t lane) {
+  int64_t off = 0;
+  for (size_t i = batch.size(); i-- > 0;) {
+    const int64_t k = lane % batch[i];
+    lane /= batch[i];
+    off += k * b.stride[i];
+  }
+  return off;
+}
+
+int NumThreads(int64_t lanes, int64_t cells) {
+  int n = static_cast<int>(std::thread::hardware_concurrency());
+#ifdef __linux__
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof(set), &set) == 0) n = CPU_COUNT(&set);  // the cores we may use
+#endif
+  if (const char* env = std::getenv("JAXPLAN_NATIVE_THREADS")) {
+    const int v = std::atoi(env);
+    if (v > 0) n = v;
+  }
+  n = std::max(1, n);
+  // below ~64k cells of work a thread start costs more than it saves
+  if (lanes * cells < (int64_t{1} << 16)) n = 1;
+  return static_cast<int>(std::min<int64_t>(n, lanes));
+}
+
+ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
+                     ffi::Buffer<ffi::F32> w, std::string_view heuristic, std::string_view diagonal,
+                     int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
+                     ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
+                     ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
+                     ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
+                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::U8> node) {
+  Config cfg;
+  if (heuristic == "euclidean") cfg.heuristic = Heuristic::kEuclidean;
+  else if (heuristic == "manhattan") cfg.heuristic = Heuristic::kManhattan;
+  else if (heuristic == "chebyshev") cfg.heuristic = Heuristic::kChebyshev;
+  else if (heuristic == "octile") cfg.heuristic = Heuristic::kOctile;
+  else return ffi::Error::InvalidArgument("jaxplan native astar: unknown heuristic " + std::string(heuristic));
+  if (diagonal == "no_corner_cutting") cfg.diagonal = Diagonal::kNoCornerCutting;
+  else if (diagonal == "no_squeeze") cfg.diagonal = Diagonal::kNoSqueeze;
+  else if (diagonal == "allow") cfg.diagonal = Diagonal::kAllow;
+  else return ffi::Error::InvalidArgument("jaxplan native astar: unknown diagonal rule " + std::string(diagonal));
+  if (occ.element_type() != ffi::DataType::PRED && occ.element_type() != ffi::DataType::U8) {
+    return ffi::Error::InvalidArgument("jaxplan native astar: occ must be bool or uint8");
+  }
+  if (max_path < 1) return ffi::Error::InvalidArgument("jaxplan native astar: max_path must be >= 1");
+
+  // the batch shape is that of the scalar outputs; every input has the same leading rank
+  const auto bdims = found->dimensions();
+  const std::vector<int64_t> batch(bdims.begin(), bdims.end());
+  const size_t r = batch.size();
+  const auto odims = occ.dimensions();
+  if (odims.size() != r + 2) return ffi::Error::InvalidArgument("jaxplan native astar: occ rank mismatch");
+  cfg.h = odims[r];
+  cfg.w = odims[r + 1];
+  const int64_t n_cells = cfg.h * cfg.w;
+  if (cfg.h < 1 || cfg.w < 1) return ffi::Error::InvalidArgument("jaxplan native astar: empty map");
+  if (n_cells >= (int64_t{1} << 31) - 1 || cfg.h >= (int64_t{1} << 24) || cfg.w >= (int64_t{1} << 24)) {
+    return ffi::Error::InvalidArgument("jaxplan native astar: map too large for int32 flat indices");
+  }
+  if (max_path - 1 > (int64_t{1} << 22)) {
+    return ffi::Error::InvalidArgument("jaxplan native astar: max_path above 2**22 + 1 is not supported");
+  }
+  cfg.max_steps = max_steps < 0 ? n_cells : max_steps;
+  cfg.max_path = max_path;
+  cfg.sqrt2 = static_cast<float>(std::sqrt(2.0));
+  cfg.octile_k = cfg.sqrt2 - 1.0f;
+
+  Broadcast b_occ, b_start, b_goal, b_w, b_vec, b_path, b_node;
+  const std::vector<int64_t> none, two{2}, map{cfg.h, cfg.w}, pth{max_path, 2};
+  ffi::Error e = MakeBroadcast("occ", odims, r + 2, batch, map, &b_occ);
+  if (e.failure()) return e;
+  e = MakeBroadcast("start", start.dimensions(), r + 1, batch, two, &b_start);
+  if (e.failure()) return e;
+  e = MakeBroadcast("goal", goal.dimensions(), r + 1, batch, two, &b_goal);
+  if (e.failure()) return e;
+  e = MakeBroadcast("w", w.dimensions(), r, batch, none, &b_w);
+  if (e.failure()) return e;
+  // outputs must have exactly the batch shape (no broadcasting)
+  int64_t lanes = 1;
+  for (int64_t d : batch) lanes *= d;
+  const auto exact = [&](std::string_view name, ffi::AnyBuffer::Dimensions dims, const std::vector<int64_t>& tr) {
+    if (dims.size() != r + tr.size()) return false;
+    for (size_t i = 0; i < r; ++i)
+      if (dims[i] != batch[i]) return false;
+    for (size_t i = 0; i < tr.size(); ++i)
+      if (dims[r + i] != tr[i]) return false;
+    (void)name;
+    return true;
+  };
+  if (!exact("status", status->dimensions(), none) || !exact("cost", cost->dimensions(), none) ||
+      !exact("path", path->dimensions(), pth) || !exact("path_len", path_len->dimensions(), none) ||
+      !exact("expanded", expanded->dimensions(), none) || !exact("generated", generated->dimensions(), none) ||
+      !exact("steps", steps->dimensions(), none)) {
+    return ffi::Error::InvalidArgument("jaxplan native astar: output shapes do not match the batch");
+  }
+  // the node-state output is (batch..., H, W) with masks, or empty without
+  const size_t node_count = node->element_count();
+  if (node_count == static_cast<size_t>(lanes * n_cells) && exact("node", node->dimensions(), map)) {
+    cfg.masks = true;
+  } else if (node_count == 0) {
+    cfg.masks = false;
+  } else {
+    return ffi::Error::InvalidArgument("jaxplan native astar: node output must be (batch..., H, W) or empty");
+  }
+  if (lanes == 0) return ffi::Error::Success();
+
+  const uint8_t* occ_data = static_cast<const uint8_t*>(occ.untyped_data());  // bool is one byte
+  const int32_t* start_data = start.typed_data();
+  const int32_t* goal_data = goal.typed_data();
+  const float* w_data = w.typed_data();
+  const auto lane_at = [&](int64_t i) {
+    Lane ln;
+    ln.occ = occ_data + Offset(b_occ, batch, i);
+    ln.start = start_data + Offset(b_start, batch, i);
+    ln.goal = goal_data + Offset(b_goal, batch, i);
+    ln.w = w_data[Offset(b_w, batch, i)];
+    ln.found = found->typed_data() + i;
+    ln.status = status->typed_data() + i;
+    ln.cost = cost->typed_data() + i;
+    ln.path = path->typed_data() + i * 2 * max_path;
+    ln.path_len = path_len->typed_data() + i;
+    ln.expanded = expanded->typed_data() + i;
+    ln.generated = generated->typed_data() + i;
+    ln.steps = steps->typed_data() + i;
+    ln.node = cfg.masks ? node->typed_data() + i * n_cells : nullptr;
+    return ln;
+  };
+
+  std::atomic<int64_t> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex err_mu;
+  std::string err_msg;
+  // lanes are claimed in small blocks; the blocks shrink with the map (fewer, longer lanes)
+  const int64_t grain = std::max<int64_t>(1, std::min<int64_t>(64, 4096 / n_cells));
+  const auto worker = [&]() {
+    try {
+      Scratch scratch;
+      for (;;) {
+        if (failed.load(std::memory_order_relaxed)) return;
+        const int64_t lo = next.fetch_add(grain, std::memory_order_relaxed);
+        if (lo >= lanes) return;
+        const int64_t hi = std::min(lanes, lo + grain);
+        for (int64_t i = lo; i < hi; ++i) SolveLane(cfg, lane_at(i), scratch);
+      }
+    } catch (const std::bad_alloc&) {
+      std::lock_guard<std::mutex> lock(err_mu);
+      failed = true;
+      err_msg = "jaxplan native astar: out of memory for the per-thread scratch";
+    } catch (const std::exception& ex) {
+      std::lock_guard<std::mutex> lock(err_mu);
+      failed = true;
+      err_msg = std::string("jaxplan native astar: ") + ex.what();
+    }
+  };
+  const int n_threads = NumThreads(lanes, n_cells);
+  if (n_threads <= 1) {
+    worker();
+  } else {
+    std::vector<std::thread> pool;
+    try {
+      pool.reserve(n_threads - 1);
+      for (int t = 0; t + 1 < n_threads; ++t) pool.emplace_back(worker);
+    } catch (const std::exception&) {
+      // could not start (all) threads: the calling thread does the remaining work
+    }
+    worker();
+    for (auto& th : pool) th.join();
+  }
+  if (failed) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err_msg);
+  return ffi::Error::Success();
+}
+
+}  // namespace
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStar, AStarImpl,
+                              ffi::Ffi::Bind()
+                                  .Arg<ffi::AnyBuffer>()               // occ (..., H, W) bool / uint8
+                                  .Arg<ffi::Buffer<ffi::S32>>()        // start (..., 2)
+                                  .Arg<ffi::Buffer<ffi::S32>>()        // goal (..., 2)
+                                  .Arg<ffi::Buffer<ffi::F32>>()        // w (...)
+                                  .Attr<std::string_view>("heuristic")
+                                  .Attr<std::string_view>("diagonal")
+                                  .Attr<int64_t>("max_steps")          // < 0: H * W
+                                  .Attr<int64_t>("max_path")
+                                  .Ret<ffi::Buffer<ffi::PRED>>()       // found (...)
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // status
+                                  .Ret<ffi::Buffer<ffi::F32>>()        // cost
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // path (..., P, 2)
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // path_len
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // expanded
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // generated
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // steps
+                                  .Ret<ffi::Buffer<ffi::U8>>());       // node (..., H, W) or empty

@@ -1,0 +1,219 @@
+"""Exact weighted A* on CPU through the native kernel, inside ``jit`` and ``vmap`` (jax.ffi).
+
+The kernel (``jaxplan/native/astar.cc``, loaded by :mod:`jaxplan.native`) runs the same
+search as :func:`jaxplan.search.astar.search_core`, bit for bit: float32 priorities
+``fl(fl(w * g) + fl((1 - w) * h))``, the ``(priority, h, flat index)`` tie-break, no
+reopening, the three diagonal rules, the four heuristics, the same status codes, and the
+same result fields (``found, status, cost, path, path_len, expanded, generated, steps`` and
+the ``closed`` / ``opened`` masks). Where the JAX search replaces the heap by a dense
+priority array and per-row minima (about 0.4 us of gathers and scatters per expansion), the
+kernel pops a binary heap (tens of nanoseconds).
+
+JAX adaptation. :func:`search_core` is one :func:`jax.ffi.ffi_call` with
+``vmap_method="expand_dims"``: under ``vmap`` (nested too) every argument gets a leading
+axis, of size 1 where it is not mapped, and the kernel broadcasts those axes itself, so a
+weight sweep on one shared map passes the map once instead of once per lane. The batch is
+one custom call; the kernel spreads its lanes over the CPU cores (``std::thread``, one
+scratch buffer per thread), so there is no Python per query and no lock-step: a lane that
+finishes early frees its core for the next lane, and nothing is masked or padded.
+
+Backends (:func:`resolve_backend`): ``"auto"`` (the default everywhere) is the kernel when
+JAX's default backend is the CPU and the library is built, else the JAX search (with a
+one-line warning when the library is missing on a CPU); ``"native"`` insists (an error if
+it cannot run); ``"jax"`` is the portable search (GPU, TPU, no compiler). The choice is
+logged once per process on the ``jaxplan`` logger.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import grid
+from jaxplan import native as _native
+from jaxplan.search.astar import AStarResult, default_max_path
+
+#: The values of every ``backend=`` option.
+BACKENDS: tuple[str, ...] = ("auto", "native", "jax")
+
+_log = logging.getLogger("jaxplan")
+_said: set[tuple[str, str]] = set()  # (requested, chosen) pairs already logged / warned
+
+
+def resolve_backend(backend: str = "auto", platform: str | None = None) -> str:
+    """``"native"`` or ``"jax"``: the search that ``backend`` selects on ``platform``
+    (default: JAX's default backend).
+
+    >>> resolve_backend("jax")
+    'jax'
+    """
+    grid.check_choice(backend, BACKENDS, "backend")
+    if backend == "jax":
+        return "jax"
+    platform = jax.default_backend() if platform is None else platform
+    if platform != "cpu":
+        if backend == "native":
+            raise ValueError(f"backend='native' runs on the CPU only (the default backend is {platform!r})")
+        return _chosen(backend, "jax", f"the default backend is {platform}")
+    ok, info = _native.availability()
+    if ok:
+        return _chosen(backend, "native", info)
+    if backend == "native":
+        raise _native.NativeUnavailableError(f"the native A* kernel is not available: {info}")
+    if ("auto", "jax-fallback") not in _said:
+        _said.add(("auto", "jax-fallback"))
+        warnings.warn(
+            f"jaxplan: native A* kernel unavailable ({info}); backend='auto' uses the JAX search",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return "jax"
+
+
+def _chosen(requested: str, chosen: str, why: str) -> str:
+    if (requested, chosen) not in _said:
+        _said.add((requested, chosen))
+        _log.info("jaxplan A*: backend=%r -> %s (%s)", requested, chosen, why)
+    return chosen
+
+
+@functools.cache
+def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: bool):
+    """The ``ffi_call`` for a batch shape (``()`` for one map); results in AStarResult order
+    (``found`` .. ``steps``) plus the node states (0 unseen, 1 open, 2 closed)."""
+    b = tuple(batch)
+    s = jax.ShapeDtypeStruct
+    out = (
+        s(b, jnp.bool_),  # found
+        s(b, jnp.int32),  # status
+        s(b, jnp.float32),  # cost
+        s(b + (max_path, 2), jnp.int32),  # path
+        s(b, jnp.int32),  # path_len
+        s(b, jnp.int32),  # expanded
+        s(b, jnp.int32),  # generated
+        s(b, jnp.int32),  # steps
+        s(b + (shape if masks else (0, 0)), jnp.uint8),  # node states
+    )
+    return jax.ffi.ffi_call(_native.TARGET, out, vmap_method="expand_dims")
+
+
+def _statics(shape, heuristic, diagonal, max_expansions, max_path):
+    grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
+    grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
+    pcap = default_max_path(shape) if max_path is None else int(max_path)
+    if pcap < 1:
+        raise ValueError(f"max_path must be >= 1, got {max_path!r}")
+    cap = -1 if max_expansions is None else max(0, int(max_expansions))
+    return pcap, dict(
+        heuristic=heuristic, diagonal=diagonal, max_steps=np.int64(cap), max_path=np.int64(pcap)
+    )
+
+
+def _check_shapes(occ, start, goal, w, lead: int):
+    """Shapes the kernel accepts (``lead`` batch axes), as a ``ValueError`` before the call."""
+    if occ.ndim != lead + 2 or 0 in occ.shape[lead:]:
+        raise ValueError(f"occ must be {'(B, ' if lead else '('}H, W) with H, W >= 1, got shape {occ.shape}")
+    for name, a in (("start", start), ("goal", goal)):
+        if a.shape[-1:] != (2,) or a.ndim != lead + 1:
+            raise ValueError(f"{name} must be a (row, col) pair per map, got shape {a.shape}")
+    if w.ndim != lead:
+        raise ValueError(f"w must be {'one weight per map' if lead else 'a scalar'}, got shape {w.shape}")
+    if occ.shape[-2] * occ.shape[-1] >= 2**31 - 1:
+        raise ValueError(f"maps of more than 2**31 - 2 cells are not supported, got {occ.shape[-2:]}")
+
+
+def search_core(
+    occ,
+    start,
+    goal,
+    w,
+    *,
+    heuristic: str = "euclidean",
+    diagonal: str = "no_corner_cutting",
+    max_expansions: int | None = None,
+    max_path: int | None = None,
+) -> AStarResult:
+    """:func:`jaxplan.search.astar.search_core` on the native kernel (one map; ``vmap`` it).
+
+    Same arguments, same :class:`~jaxplan.search.astar.AStarResult`, bit for bit. Invalid
+    cells and weights give ``INVALID_INPUT`` per lane; wrong shapes a ``ValueError``.
+    """
+    _native.ensure_loaded()
+    occ = jnp.asarray(occ, bool)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    w = jnp.asarray(w, jnp.float32)
+    _check_shapes(occ, start, goal, w, 0)
+    shape = tuple(occ.shape)
+    pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
+    found, status, cost, path, path_len, expanded, generated, steps, node = _call((), shape, pcap, True)(
+        occ, start, goal, w, **attrs
+    )
+    return AStarResult(
+        found=found,
+        status=status,
+        cost=cost,
+        path=path,
+        path_len=path_len,
+        expanded=expanded,
+        generated=generated,
+        steps=steps,
+        closed=node == 2,
+        opened=node != 0,
+    )
+
+
+def search_batched(
+    occ,
+    start,
+    goal,
+    w,
+    *,
+    heuristic: str = "euclidean",
+    diagonal: str = "no_corner_cutting",
+    max_expansions: int | None = None,
+    max_path: int | None = None,
+    masks: bool = True,
+) -> AStarResult:
+    """:func:`search_core` on an explicit leading batch axis ``B``; ``occ`` is ``(B, H, W)``
+    or one shared ``(H, W)`` map (passed once, not copied per lane), ``w`` a scalar or
+    ``(B,)``. ``masks=False`` skips the ``(B, H, W)`` closed / opened masks (returned as
+    ``(B, 0, 0)``: no per-lane map-sized output)."""
+    _native.ensure_loaded()
+    occ = jnp.asarray(occ, bool)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    if start.ndim != 2:
+        raise ValueError(f"start must be (B, 2), got shape {start.shape}")
+    b = start.shape[0]
+    w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (b,))
+    if occ.ndim == 2:
+        occ = occ[None]  # broadcast by the kernel
+    _check_shapes(occ, start, goal, w, 1)
+    if occ.shape[0] not in (1, b) or goal.shape[0] != b:
+        raise ValueError(f"occ, start, goal and w must share the batch size, got {occ.shape}, {goal.shape}")
+    shape = tuple(occ.shape[-2:])
+    pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
+    found, status, cost, path, path_len, expanded, generated, steps, node = _call((b,), shape, pcap, masks)(
+        occ, start, goal, w, **attrs
+    )
+    return AStarResult(
+        found=found,
+        status=status,
+        cost=cost,
+        path=path,
+        path_len=path_len,
+        expanded=expanded,
+        generated=generated,
+        steps=steps,
+        closed=node == 2,
+        opened=node != 0,
+    )
+
+
+__all__ = ["BACKENDS", "resolve_backend", "search_batched", "search_core"]
