@@ -161,6 +161,37 @@ def run_metrics(
     return dict(status=result.status, **rollout_metrics(result))
 
 
+def wilson_interval(successes, n, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a success rate (``z = 1.96``: 95 %); ``(nan, nan)`` if n = 0.
+
+    >>> [round(v, 3) for v in wilson_interval(45, 50)]
+    [0.786, 0.957]
+    """
+    import math
+
+    k, n = float(successes), float(n)
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = k / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def mean_interval(x, z: float = 1.96) -> tuple[float, float, float]:
+    """``(mean, low, high)``: the mean and its normal-approximation interval (95 % by default)."""
+    import numpy as np
+
+    x = np.asarray(x, np.float64).ravel()
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    m = float(x.mean())
+    half = z * float(x.std(ddof=1)) / np.sqrt(x.size) if x.size > 1 else 0.0
+    return m, m - half, m + half
+
+
 def batch_run_metrics(occ: Bool[Array, "B H W"], result) -> dict:
     """:func:`run_metrics` over a leading batch axis (maps and results batched together)."""
     return jax.vmap(run_metrics)(occ, result)
@@ -168,6 +199,8 @@ def batch_run_metrics(occ: Bool[Array, "B H W"], result) -> dict:
 
 __all__ = [
     "batch_run_metrics",
+    "mean_interval",
+    "wilson_interval",
     "plan_metrics",
     "rollout_metrics",
     "discrete_frechet",

@@ -1,9 +1,11 @@
 """``jaxplan figures``: regenerate every figure of the docs.
 
 Runs the demo (the paper's experiments on the built-in scenario), the w sweep over 4096
-random maps and the APF gain sweep over 1024 (``--quick``: small versions). Thin: all the
-work is in :mod:`jaxplan_experiments.demo`, ``sweeps/w_sweep.py`` and ``sweeps/apf_sweep.py``; sweep
-results stay under ``--runs`` (resumable).
+random maps, the APF gain sweep and the paper's claims at scale on 10,000 maps per claim
+(``--quick``: small versions; ``--skip-claims`` leaves the claims out, they take the longest).
+Thin: all the work is in :mod:`jaxplan_experiments.demo`, ``sweeps/w_sweep.py``,
+``sweeps/apf_sweep.py`` and ``sweeps/claims.py``; sweep results stay under ``--runs``
+(resumable).
 
 Where the figures go (:func:`output_dir`): ``--out DIR``; without it, ``./figures`` of the
 current directory, except inside the repository checkout, where the command refuses to run:
@@ -29,6 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help=OUT_HELP)
     ap.add_argument("--quick", action="store_true", help="small sweep (64 maps) instead of 4096")
     ap.add_argument("--runs", default="runs", help="where sweep results are kept (resumable)")
+    ap.add_argument("--skip-claims", action="store_true", help="do not run sweeps/claims.py")
     args = ap.parse_args(argv)
     try:
         args.out = output_dir(args.out, ap.prog)
@@ -39,7 +42,8 @@ def main(argv=None) -> int:
     demo.run(args.out, quick=args.quick)
     root = checkout_root()
     sweeps = (root or pathlib.Path(__file__).resolve().parent.parent) / "sweeps"
-    for name in ("w_sweep", "apf_sweep"):
+    scripts = ("w_sweep", "apf_sweep") + (() if args.skip_claims else ("claims",))
+    for name in scripts:
         script = sweeps / f"{name}.py"
         if not script.exists():  # an installed package without the repository's scripts
             continue
@@ -53,13 +57,11 @@ def main(argv=None) -> int:
                 raise
         finally:
             sys.argv = old
-        for ext in ("png", "pdf"):
-            src = os.path.join(sweep_out, f"{name}.{ext}")
-            if os.path.exists(src):
-                shutil.copy(src, os.path.join(args.out, f"{name}.{ext}"))
-        summary = os.path.join(sweep_out, "summary.md")
-        if os.path.exists(summary):
-            shutil.copy(summary, os.path.join(args.out, f"{name}_summary.md"))
+        for src in sorted(pathlib.Path(sweep_out).glob(f"{name}*.p[nd][gf]")):
+            shutil.copy(src, os.path.join(args.out, src.name))
+        for summary, dest in (("summary.md", f"{name}_summary.md"), ("findings.md", f"{name}_findings.md")):
+            if os.path.exists(os.path.join(sweep_out, summary)):
+                shutil.copy(os.path.join(sweep_out, summary), os.path.join(args.out, dest))
     print(f"figures written to {args.out}/")
     return 0
 

@@ -1,6 +1,8 @@
-"""Notebooks run top to bottom in their small mode (outputs are not committed) and show
-their figures (the kernel's inline backend is left in place by ``jaxplan.plot``)."""
+"""Notebooks run top to bottom in their small mode (``JAXPLAN_NOTEBOOK_SMALL=1``; outputs
+are not committed) and show their figures (the kernel's inline backend is left in place by
+``jaxplan.plot``)."""
 
+import os
 import pathlib
 
 import nbformat
@@ -10,8 +12,11 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs_and_is_stripped(path):
+def test_notebook_runs_and_is_stripped(path, monkeypatch):
+    monkeypatch.setenv("JAXPLAN_NOTEBOOK_SMALL", "1")  # the kernel inherits the environment
+    assert os.environ["JAXPLAN_NOTEBOOK_SMALL"] == "1"
     nb = nbformat.read(path, as_version=4)
     for cell in nb.cells:
         if cell.cell_type == "code":

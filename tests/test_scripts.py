@@ -96,3 +96,22 @@ def test_sweep_bench_quick(tmp_path):
     assert res["hybrid"]["prestage_ms_per_problem"] > 0.0
     s = res["sweep"][0]
     assert s["runs"] == 16 * 4 and s["chunks_done"] == s["n_chunks"] and s["maxrss_mib"] > 0
+
+
+@pytest.mark.slow
+def test_claims_small(tmp_path):
+    """The claims-at-scale script on 24 maps per claim: every figure and table, and the
+    invariants each claim rests on (closing never changes a cost; w = 0.5 is optimal;
+    forward and backward A* costs agree)."""
+    mod = runpy.run_path(str(ROOT / "sweeps" / "claims.py"))
+    assert mod["main"](["--maps", "24", "--out", str(tmp_path)]) == 0
+    for name in ("preprocessing", "weights", "repulsion", "planners", "symmetry"):
+        assert (tmp_path / f"claims_{name}.png").stat().st_size > 10_000
+        assert (tmp_path / f"claims_{name}.pdf").exists()
+    text = (tmp_path / "findings.md").read_text()
+    for row in ("| traps | ", "| clutter | "):
+        line = next(ln for ln in text.splitlines() if ln.startswith(row))
+        assert line.rstrip().endswith("| True |"), line  # cost and status unchanged by closing
+    assert "| 0.5 | " in text and "1.0000 (max 1.000)" in text
+    assert "| equal cost both ways | 1.000 " in text
+    assert "Total time:" in text

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan.sweep import SweepSpec, load_results, main, problems_for, run_sweep, write_csv
+from jaxplan.sweep import SweepSpec, load_frame, load_results, main, problems_for, run_sweep, write_csv
 
 SPEC = SweepSpec("astar", n_maps=10, size=12, density=0.2, seed=3, params={"w": [0.0, 0.5, 1.0]}, chunk=4)
 
@@ -70,7 +70,20 @@ def test_sweep_cli_and_csv(tmp_path, capsys):
         ]
     )
     rows = (out / "results.csv").read_text().strip().splitlines()
-    assert rows[0].split(",")[:2] == ["map_index", "w"]
+    header = rows[0].split(",")
+    assert header[:8] == [
+        "kind",
+        "generator",
+        "generator_params",
+        "size",
+        "density",
+        "seed",
+        "jax",
+        "jaxplan",
+    ]
+    assert header[8:10] == ["map_index", "w"]
+    first = rows[1].split(",")
+    assert first[0] == "astar" and first[1] == "clutter" and first[5] == "0" and first[6] == jax.__version__
     assert len(rows) == 1 + 5 * 2
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["spec"]["seed"] == 0 and manifest["jax"] == jax.__version__
@@ -78,6 +91,10 @@ def test_sweep_cli_and_csv(tmp_path, capsys):
     write_csv(res, str(tmp_path / "again.csv"))
     assert (tmp_path / "again.csv").read_text() == (out / "results.csv").read_text()
     assert "5 maps x 2 combinations" in capsys.readouterr().out
+    df = load_frame(str(out))  # the same rows as the CSV, as a DataFrame
+    assert len(df) == 5 * 2 and list(df.columns) == header
+    assert df["w"].tolist() == [0.5, 1.0] * 5 and (df["jaxplan"] == jaxplan.__version__).all()
+    assert np.allclose(df["cost"], [float(r.split(",")[header.index("cost")]) for r in rows[1:]])
 
 
 HSPEC = SweepSpec(

@@ -240,8 +240,36 @@ def _manifest(spec: SweepSpec, chunk: int) -> dict:
         "n_chunks": -(-spec.n_maps // chunk),
         "combos": spec.combos(),
         "jax": jax.__version__,
+        "jaxplan": _jaxplan_version(),
         "backend": jax.default_backend(),
         "devices": [str(d) for d in jax.local_devices()],
+    }
+
+
+def _jaxplan_version() -> str:
+    from jaxplan import __version__
+
+    return __version__
+
+
+#: columns every CSV row carries before its parameters: where the row's map came from and
+#: what computed it (``map_index`` i is the map of ``fold_in(key(seed), i)`` of the generator)
+PROVENANCE = ("kind", "generator", "generator_params", "size", "density", "seed", "jax", "jaxplan")
+
+
+def provenance(manifest: dict) -> dict:
+    """The :data:`PROVENANCE` values of a sweep folder's manifest (JSON for the generator's
+    parameters; ``"unknown"`` for versions a manifest written before they were recorded lacks)."""
+    spec = manifest["spec"]
+    return {
+        "kind": spec["kind"],
+        "generator": spec.get("generator", "clutter"),
+        "generator_params": json.dumps(spec.get("generator_params", {}), sort_keys=True),
+        "size": spec["size"],
+        "density": spec["density"],
+        "seed": spec["seed"],
+        "jax": manifest.get("jax", "unknown"),
+        "jaxplan": manifest.get("jaxplan", "unknown"),
     }
 
 
@@ -293,7 +321,7 @@ def run_sweep(
     On ``KeyboardInterrupt`` the finished chunks stay on disk, a one-line resume hint is
     printed and ``KeyboardInterrupt`` propagates.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # text bar (tqdm.auto wants ipywidgets in notebooks)
 
     check(spec)
     pi = jax.process_index() if process_index is None else process_index
@@ -423,7 +451,7 @@ def load_results(out_dir: str) -> dict:
     """All finished chunks of a sweep folder, concatenated along the map axis.
 
     Returns a dict: every metric as ``(n_done_maps, n_combos)``, ``map_index (n,)``,
-    ``combos`` (list of parameter dicts), ``spec``, ``complete`` (all chunks present) and
+    ``combos`` (list of parameter dicts), ``spec``, ``manifest``, ``complete`` (all chunks present) and
     ``missing`` (indices of absent chunks).
     """
     manifest = read_manifest(out_dir)
@@ -433,7 +461,13 @@ def load_results(out_dir: str) -> dict:
     present = {int(f[6:11]) for f in files}
     missing = [i for i in range(n_chunks) if i not in present]
     parts = [dict(np.load(os.path.join(out_dir, f))) for f in files]
-    out: dict = {"combos": manifest["combos"], "spec": spec, "complete": not missing, "missing": missing}
+    out: dict = {
+        "combos": manifest["combos"],
+        "spec": spec,
+        "manifest": manifest,
+        "complete": not missing,
+        "missing": missing,
+    }
     if parts:
         for k in parts[0]:
             if k == "wall_s":
@@ -447,14 +481,19 @@ def write_csv(source, path: str) -> int:
     """Long-format CSV, one row per (map, parameter combination); returns the row count.
 
     ``source`` is a sweep folder (streamed chunk by chunk, memory bounded) or a dict from
-    :func:`load_results`.
+    :func:`load_results`. Each row holds
+    the :data:`PROVENANCE` columns (kind, generator and its parameters, size, density, seed,
+    jax and jaxplan versions), ``map_index``, the combination's parameters and the metrics, so
+    a row read alone says how to regenerate its map and rerun it.
     """
     if isinstance(source, (str, os.PathLike)):
-        combos = read_manifest(str(source))["combos"]
+        manifest = read_manifest(str(source))
         parts = (dict(np.load(os.path.join(source, f))) for f in _chunk_files(str(source)))
     else:
-        combos = source["combos"]
+        manifest = source["manifest"]
         parts = iter([source])
+    combos = manifest["combos"]
+    const = list(provenance(manifest).values())
     names = list(combos[0]) if combos else []
     rows = 0
     with open(path, "w", newline="") as fh:
@@ -468,12 +507,36 @@ def write_csv(source, path: str) -> int:
             ]
             if header is None:
                 header = metrics
-                wr.writerow(["map_index", *names, *metrics])
+                wr.writerow([*PROVENANCE, "map_index", *names, *metrics])
             for i, mi in enumerate(part.get("map_index", [])):
                 for j, c in enumerate(combos):
-                    wr.writerow([int(mi), *[c[n] for n in names], *[part[m][i, j].item() for m in header]])
+                    wr.writerow(
+                        [*const, int(mi), *[c[n] for n in names], *[part[m][i, j].item() for m in header]]
+                    )
                     rows += 1
     return rows
+
+
+def load_frame(out_dir: str):
+    """A sweep folder as a pandas DataFrame, one row per (map, combination), the same
+    columns as :func:`write_csv` (pandas is the optional ``analysis`` extra:
+    ``pip install -e ".[analysis]"``)."""
+    try:
+        import pandas as pd
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError('load_frame needs pandas: pip install -e ".[analysis]"') from e
+    manifest = read_manifest(str(out_dir))
+    res = load_results(str(out_dir))
+    combos = manifest["combos"]
+    n = len(res.get("map_index", []))
+    cols: dict = {k: np.repeat(v, n * len(combos)) for k, v in provenance(manifest).items()}
+    cols["map_index"] = np.repeat(np.asarray(res.get("map_index", []), np.int64), len(combos))
+    for name in combos[0] if combos else []:
+        cols[name] = np.tile(np.array([c[name] for c in combos]), n)
+    for k, v in res.items():
+        if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == len(combos):
+            cols[k] = v.reshape(-1)
+    return pd.DataFrame(cols)
 
 
 __all__ = [
@@ -483,7 +546,10 @@ __all__ = [
     "check",
     "chunk_fn",
     "compiled_bytes",
+    "PROVENANCE",
+    "load_frame",
     "load_results",
+    "provenance",
     "my_chunks",
     "plan_chunk",
     "problems_for",
