@@ -364,6 +364,7 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     res = _last["res"]
     return {
         "mode": mode,
+        **({"delta": float(delta)} if mode == "band" else {}),
         "batch": q,
         "chunk": b,
         "compile_s": t_compile,
@@ -522,10 +523,17 @@ _LABEL = {
     "exact": "jaxplan exact",
     "refill": "jaxplan exact + lane refill",
     "bf": "jaxplan Bellman-Ford",
-    "band": "jaxplan band (delta=2)",
+    "band": "jaxplan band",
     "pyastar2d": "pyastar2d (cuts corners, diag cost 1)",
     "scikit-image": "scikit-image MCP_Geometric (cuts corners)",
 }
+
+
+def label(record) -> str:
+    """A record's name in tables and legends (Band A* with its band width)."""
+    who = record.get("mode") or record.get("peer")
+    text = _LABEL.get(who, who)
+    return f"{text} (delta={record['delta']:g})" if "delta" in record else text
 
 
 def render_markdown(records) -> str:
@@ -538,7 +546,6 @@ def render_markdown(records) -> str:
     for name in dict.fromkeys(r["set"] for r in records):
         lines += [f"### {name}", "", head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for r in (r for r in records if r["set"] == name):
-            who = r.get("mode") or r.get("peer")
             jx = "mode" in r
             valid = r.get("valid", "")
             got, of = (r.get("sampled") or "0/0").split("/")
@@ -548,7 +555,7 @@ def render_markdown(records) -> str:
                 "| "
                 + " | ".join(
                     [
-                        _LABEL.get(who, who),
+                        label(r),
                         str(r["batch"]),
                         str(r.get("chunk", "-")) if jx else "-",
                         f"{r['per_map_ms']:.4f}",
@@ -603,7 +610,8 @@ def plot_records(records, path: str) -> str:
             if r is not None:
                 xs.append(i + (j - (len(who) - 1) / 2) * width)
                 ys.append(r["per_map_ms"])
-        ax.bar(xs, ys, width, label=_LABEL.get(name, name), color=colors.get(name, None))
+        some = next(r for r in records if (r.get("mode") or r.get("peer")) == name)
+        ax.bar(xs, ys, width, label=label(some), color=colors.get(name, None))
     ax.set_yscale("log")
     ax.set_xticks(range(len(sets)))
     labels = []

@@ -1,7 +1,8 @@
 """``jaxplan demo``: the paper's experiments on the built-in 20 x 20 scenario.
 
 Writes to ``--out`` (PNG and PDF; without it ``./figures``, refused inside the repository
-checkout so the committed figures change only when asked: :func:`jaxplan.figures.output_dir`):
+checkout so the committed figures change only when asked:
+:func:`jaxplan_experiments.common.output_dir`):
 
 * ``fig11_preprocessing``: A* with and without closing the concave obstacle, expanded nodes
   drawn (paper Fig. 11, Table 1);
@@ -10,7 +11,8 @@ checkout so the committed figures change only when asked: :func:`jaxplan.figures
 * ``fig13_weights``: ``w = 0, 0.5, 0.75, 1`` (Fig. 13, Table 2);
 * ``fig14_apf_vs_astar``, ``fig15_hybrid``, ``fig16_comparison``: APF alone vs A*, the hybrid on
   the static map and with the two moving obstacles, and the hybrid vs plain A* + APF
-  (Figs. 14-16, Table 4), when :mod:`jaxplan.hybrid` is available;
+  (Figs. 14-16, Table 4), drawn by :mod:`jaxplan_experiments.demo_hybrid`;
+* ``fig_apf_failures``: the two APF failure cases and their fixes;
 * ``tables.md``: the analogues of Tables 1, 2 and 4 beside the paper's own numbers.
 
 Times are medians of repeated calls of the already-compiled function on this machine
