@@ -295,6 +295,7 @@ def plan_queries(
     max_path=None,
     batch=None,
     progress=None,
+    backend="auto",
 ):
     """Plan many ``(row, col)`` queries on one map in padded chunks of ``batch``.
 
@@ -316,7 +317,9 @@ def plan_queries(
     w32 = jnp.float32(w)
 
     def one(o, s, g, ww):
-        return jaxplan.astar(o, s, g, w=ww, heuristic=heuristic, diagonal=diagonal, max_path=max_path)
+        return jaxplan.astar(
+            o, s, g, w=ww, heuristic=heuristic, diagonal=diagonal, max_path=max_path, backend=backend
+        )
 
     f = jax.jit(jax.vmap(one, in_axes=(None, 0, 0, None)))
     fields = ("found", "status", "cost", "path_len", "expanded", "generated")

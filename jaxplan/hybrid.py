@@ -98,6 +98,7 @@ class HybridConfig(NamedTuple):
     samples: int = 16  # points per turn curve (clearance sampling density)
     max_traj: int | None = None  # trajectory capacity T (default 2 * P + 2: spacing >= 0.5)
     clear_cap: float = 2.0  # smoothing checks clearance within this distance (path.smooth_path)
+    backend: str = "auto"  # A* search: "auto" (native CPU kernel when built), "native" or "jax"
 
 
 DEFAULT_CONFIG = HybridConfig()
@@ -244,6 +245,7 @@ def prepare(
         heuristic=config.heuristic,
         diagonal=config.diagonal,
         max_path=cap_path,
+        backend=config.backend,
     )
     pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance)
     sm = jpath.smooth_path(

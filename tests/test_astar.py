@@ -1,4 +1,5 @@
-"""jaxplan.astar against the independent heapq reference and scipy's Dijkstra.
+"""jaxplan.astar against the independent heapq reference and scipy's Dijkstra, on both search
+backends (``jax`` and the native kernel, ``tests/backends.py``; the reference runs once).
 
 The main test runs every random map with every ``w`` and every heuristic, batched with
 ``jit(vmap)`` once per (shape, heuristic), and demands exact agreement with
@@ -18,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from backends import BACKENDS
 from reference import DIAGONAL_RULES, HEURISTICS, astar_ref, dijkstra_ref, f32_sum_tolerance
 
 import jaxplan
@@ -38,7 +40,9 @@ INFLATION = {"euclidean": 1.0, "chebyshev": 1.0, "octile": 1.0, "manhattan": mat
 
 
 @functools.cache
-def batched(heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None):
+def batched(
+    heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None, backend="jax"
+):
     """``jit(vmap(astar))`` over (occ, start, goal, w), cached per static configuration."""
 
     def one(o, s, g, w):
@@ -51,6 +55,7 @@ def batched(heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, 
             diagonal=diagonal,
             max_path=max_path,
             max_expansions=max_expansions,
+            backend=backend,
         )
 
     return jax.jit(jax.vmap(one))
@@ -68,7 +73,18 @@ def problems(shape, n, seed=0):
     return occ, start, goal
 
 
-def run_cross(shape, heuristic, diagonal="no_corner_cutting", n=None, seed=0):
+@functools.cache
+def reference_cross(shape, heuristic, diagonal="no_corner_cutting", n=None, seed=0):
+    """``(refs, opt)``: the heapq reference of every map x every w (``refs[i][j]``) and the
+    Dijkstra optimum of every map, computed once per process for both backends."""
+    n = MAPS[shape] if n is None else n
+    occ, start, goal = problems(shape, n, seed)
+    refs = [[astar_ref(occ[i], start[i], goal[i], w, heuristic, diagonal) for w in WS] for i in range(n)]
+    opt = [dijkstra_ref(occ[i], start[i], diagonal)[tuple(goal[i])] for i in range(n)]
+    return refs, opt
+
+
+def run_cross(shape, heuristic, diagonal="no_corner_cutting", n=None, seed=0, backend="jax"):
     """Every map x every w in one batched call; returns inputs and NumPy results (n, 5)."""
     n = MAPS[shape] if n is None else n
     occ, start, goal = problems(shape, n, seed)
@@ -76,7 +92,7 @@ def run_cross(shape, heuristic, diagonal="no_corner_cutting", n=None, seed=0):
     k = len(WS)
     rep = lambda a: np.repeat(a, k, axis=0)  # noqa: E731
     ws = np.tile(np.array(WS, np.float32), n)
-    out = batched(heuristic, diagonal, max_path=h * w)(rep(occ), rep(start), rep(goal), ws)
+    out = batched(heuristic, diagonal, max_path=h * w, backend=backend)(rep(occ), rep(start), rep(goal), ws)
     out = jax.tree.map(lambda x: np.asarray(x).reshape((n, k) + x.shape[1:]), out)
     return occ, start, goal, out
 
@@ -99,17 +115,18 @@ def assert_same(out, i, j, ref, what):
         assert math.isinf(float(out.cost[i, j])) and int(out.path_len[i, j]) == 0, what
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("heuristic", HEURISTICS)
 @pytest.mark.parametrize("shape", SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
-def test_exact_agreement_with_heapq_reference(shape, heuristic):
-    occ, start, goal, out = run_cross(shape, heuristic)
+def test_exact_agreement_with_heapq_reference(shape, heuristic, backend):
+    occ, start, goal, out = run_cross(shape, heuristic, backend=backend)
+    refs, opts = reference_cross(shape, heuristic)
     n_no_path = 0
     for i in range(len(occ)):
-        dist = dijkstra_ref(occ[i], start[i])
-        opt = dist[tuple(goal[i])]
+        opt = opts[i]
         for j, w in enumerate(WS):
-            what = f"map {i} of {shape}, w={w}, {heuristic}"
-            ref = astar_ref(occ[i], start[i], goal[i], w, heuristic)
+            what = f"map {i} of {shape}, w={w}, {heuristic}, {backend}"
+            ref = refs[i][j]
             assert_same(out, i, j, ref, what)
             # completeness; optimality (w >= 0.5, admissible h) and the weighted-A* bound
             assert ref.found == np.isfinite(opt), what
@@ -127,32 +144,37 @@ def test_exact_agreement_with_heapq_reference(shape, heuristic):
         assert n_no_path > 0, "the sample must contain unreachable goals"
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("diagonal", DIAGONAL_RULES)
-def test_diagonal_rules_against_reference(diagonal):
+def test_diagonal_rules_against_reference(diagonal, backend):
     shape = (20, 28)
     n = 40
     for heuristic in ("octile", "euclidean"):
-        occ, start, goal, out = run_cross(shape, heuristic, diagonal, n=n, seed=1)
+        occ, start, goal, out = run_cross(shape, heuristic, diagonal, n=n, seed=1, backend=backend)
+        refs, opts = reference_cross(shape, heuristic, diagonal, n=n, seed=1)
         for i in range(n):
-            opt = dijkstra_ref(occ[i], start[i], diagonal)[tuple(goal[i])]
+            opt = opts[i]
             for j, w in enumerate(WS):
-                ref = astar_ref(occ[i], start[i], goal[i], w, heuristic, diagonal)
-                assert_same(out, i, j, ref, f"map {i}, w={w}, {heuristic}, {diagonal}")
+                ref = refs[i][j]
+                assert_same(out, i, j, ref, f"map {i}, w={w}, {heuristic}, {diagonal}, {backend}")
                 if w >= 0.5 and ref.found:  # both heuristics here are admissible
                     assert float(out.cost[i, j]) == pytest.approx(opt, rel=1e-5)
 
 
-def test_diagonal_rules_differ_on_the_corner_case():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_diagonal_rules_differ_on_the_corner_case(backend):
     # two diagonal obstacles: the move (0,0)->(1,1) squeezes between them
     occ = np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]], bool)
-    costs = {d: float(jaxplan.astar(occ, (0, 0), (1, 1), diagonal=d).cost) for d in ("allow", "no_squeeze")}
+    costs = {
+        d: float(jaxplan.astar(occ, (0, 0), (1, 1), diagonal=d, backend=backend).cost)
+        for d in ("allow", "no_squeeze")
+    }
     assert costs["allow"] == pytest.approx(math.sqrt(2))
     assert math.isinf(costs["no_squeeze"])
     occ2 = np.array([[0, 1, 0], [0, 0, 0], [0, 0, 0]], bool)  # one side blocked
-    assert float(jaxplan.astar(occ2, (0, 0), (1, 1), diagonal="no_squeeze").cost) == pytest.approx(
-        math.sqrt(2)
-    )
-    assert float(jaxplan.astar(occ2, (0, 0), (1, 1)).cost) == pytest.approx(2.0)
+    cost = jaxplan.astar(occ2, (0, 0), (1, 1), diagonal="no_squeeze", backend=backend).cost
+    assert float(cost) == pytest.approx(math.sqrt(2))
+    assert float(jaxplan.astar(occ2, (0, 0), (1, 1), backend=backend).cost) == pytest.approx(2.0)
 
 
 def test_sweep_does_not_retrace():
@@ -176,7 +198,8 @@ def test_sweep_does_not_retrace():
     assert astar_module.TRACE_COUNT == count
 
 
-def test_invalid_inputs_inside_vmap():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_invalid_inputs_inside_vmap(backend):
     occ = np.zeros((6, 7), bool)
     occ[2, 3] = True
     cases = [  # (start, goal, w)
@@ -191,7 +214,7 @@ def test_invalid_inputs_inside_vmap():
         ((0, 0), (5, 6), -0.1),
     ]
     b = len(cases)
-    out = batched("euclidean")(
+    out = batched("euclidean", backend=backend)(
         np.broadcast_to(occ, (b,) + occ.shape),
         np.array([c[0] for c in cases], np.int32),
         np.array([c[1] for c in cases], np.int32),
@@ -226,39 +249,42 @@ def test_invalid_inputs_inside_vmap():
         (dict(diagonal="sometimes"), "diagonal"),
     ],
 )
-def test_python_boundary_validation(kwargs, match):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_python_boundary_validation(kwargs, match, backend):
     occ = np.zeros((4, 4), bool)
     occ[1, 1] = True
     args = dict(occ=occ, start=(0, 0), goal=(3, 3))
     args.update(kwargs)
     occ_, start, goal = args.pop("occ"), args.pop("start"), args.pop("goal")
     with pytest.raises(ValueError, match=rf"\b{match}\b"):
-        jaxplan.astar(occ_, start, goal, **args)
+        jaxplan.astar(occ_, start, goal, backend=backend, **args)
 
 
-def test_max_expansions_gives_out_of_steps():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_max_expansions_gives_out_of_steps(backend):
     occ = np.zeros((10, 10), bool)
-    res = jaxplan.astar(occ, (0, 0), (9, 9), w=1.0, max_expansions=5)
+    res = jaxplan.astar(occ, (0, 0), (9, 9), w=1.0, max_expansions=5, backend=backend)
     assert int(res.status) == Status.OUT_OF_STEPS
     assert not bool(res.found) and math.isinf(float(res.cost))
     assert int(res.expanded) == 5
     # the same cap inside vmap, next to a lane that finishes in time
-    out = batched("euclidean", max_expansions=5)(
+    out = batched("euclidean", max_expansions=5, backend=backend)(
         np.stack([occ, occ]), np.array([[0, 0], [0, 0]]), np.array([[9, 9], [0, 1]]), np.array([1.0, 0.5])
     )
     assert np.asarray(out.status).tolist() == [Status.OUT_OF_STEPS, Status.OK]
     assert float(out.cost[1]) == 1.0
 
 
-def test_tiny_max_path_gives_path_overflow_with_correct_cost():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_tiny_max_path_gives_path_overflow_with_correct_cost(backend):
     occ = np.zeros((12, 12), bool)
     occ[3:9, 6] = True
     ref = astar_ref(occ, (5, 0), (5, 11), 0.5, "euclidean")
     assert len(ref.path) > 3
-    res = jaxplan.astar(occ, (5, 0), (5, 11), max_path=3)
+    res = jaxplan.astar(occ, (5, 0), (5, 11), max_path=3, backend=backend)
     assert int(res.status) == Status.PATH_OVERFLOW
     assert bool(res.found)
     assert np.float32(res.cost) == np.float32(ref.cost)
     assert int(res.expanded) == ref.expanded
-    full = jaxplan.astar(occ, (5, 0), (5, 11), max_path=len(ref.path))
+    full = jaxplan.astar(occ, (5, 0), (5, 11), max_path=len(ref.path), backend=backend)
     assert int(full.status) == Status.OK and int(full.path_len) == len(ref.path)

@@ -66,13 +66,14 @@ def test_nested_vmap_equals_loop():
 
 def test_grouping_and_chunking_do_not_change_results():
     occ, s, g = _problems(2, n=37)
-    a = plan_batch(occ, s, g, chunk=8, group=True)
-    b = plan_batch(occ, s, g, chunk=37, group=False, screen_unreachable=False)
+    a = plan_batch(occ, s, g, chunk=8, group=True, backend="jax")
+    b = plan_batch(occ, s, g, chunk=37, group=False, screen_unreachable=False, backend="jax")
     for name in ("found", "status", "cost", "path", "path_len"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     for name in ("expanded", "generated"):  # screened queries do no search at all
         np.testing.assert_array_equal(getattr(a, name)[a.found], getattr(b, name)[b.found])
     assert a.n_chunks == -(-(37 - a.n_screened) // 8) and 0.0 < a.useful_fraction <= 1.0
+    assert a.backend == b.backend == "jax"
 
 
 def test_screening_is_sound():
@@ -83,7 +84,7 @@ def test_screening_is_sound():
     np.testing.assert_array_equal(reach_labels, truth & valid)
     assert np.all(reach_local >= reach_labels)  # local screening never drops a reachable query
     assert (~reach_labels).sum() > 0  # this seed has unreachable goals to screen
-    res = plan_batch(occ, s, g, chunk=16)
+    res = plan_batch(occ, s, g, chunk=16, backend="jax")
     assert np.all(res.status[~truth] == Status.NO_PATH)
     assert np.all(res.steps[~reach_local] == 0)  # screened: no search
 
@@ -95,7 +96,7 @@ def test_shared_map_invalid_and_modes():
     s = np.array([[1, 0], [0, 0], [1, 1], [9, 9]])
     g = np.array([[7, 3], [7, 3], [1, 6], [0, 1]])
     for mode in batched.MODES:
-        r = plan_batch(occ, s, g, mode=mode, chunk=4)
+        r = plan_batch(occ, s, g, mode=mode, chunk=4, backend="jax")
         assert [int(x) for x in r.status] == [
             Status.OK,
             Status.INVALID_INPUT,

@@ -10,6 +10,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from backends import BACKENDS
 
 from jaxplan import Status
 from jaxplan.cli import plan_queries
@@ -109,23 +110,26 @@ def test_map_and_scen_parsing():
     assert arena.sum() == sum(row.count("T") + row.count("@") for row in text)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", ["arena", "den312d"])
-def test_all_queries_match_optimal(name):
+def test_all_queries_match_optimal(name, backend):
     occ, scen = load(name)
-    check_queries(occ, scen, np.arange(len(scen.bucket)))
+    check_queries(occ, scen, np.arange(len(scen.bucket)), backend=backend)
 
 
-def test_random512_sample_matches_optimal():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_random512_sample_matches_optimal(backend):
     occ, scen = load("random512-10-0")
     idx = np.arange(0, len(scen.bucket), 7)  # 255 queries over all buckets, short and long
     assert scen.bucket[idx].max() == scen.bucket.max()
-    check_queries(occ, scen, idx, max_path=2048, batch=64)
+    check_queries(occ, scen, idx, max_path=2048, batch=64, backend=backend)
 
 
-@pytest.mark.slow
-def test_random512_all_queries_match_optimal():
+# native: all 1780 queries in seconds, in the default suite; the JAX search behind the slow marker
+@pytest.mark.parametrize("backend", [pytest.param("jax", marks=pytest.mark.slow), BACKENDS[1]])
+def test_random512_all_queries_match_optimal(backend):
     occ, scen = load("random512-10-0")
-    check_queries(occ, scen, np.arange(len(scen.bucket)), max_path=2048, batch=64)
+    check_queries(occ, scen, np.arange(len(scen.bucket)), max_path=2048, batch=64, backend=backend)
 
 
 def test_write_map_round_trip(tmp_path):

@@ -93,8 +93,8 @@ def test_plan_batch_refill_equals_chunked(shared):
     occ, s, g = _problems(3, 120, (12, 12))
     if shared:
         occ = occ[0]
-    a = plan_batch(occ, s, g, w=0.5, chunk=32)
-    b = plan_batch(occ, s, g, w=0.5, chunk=32, refill=True)
+    a = plan_batch(occ, s, g, w=0.5, chunk=32, backend="jax")
+    b = plan_batch(occ, s, g, w=0.5, chunk=32, refill=True, backend="jax")
     for name in FIELDS:
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert b.n_chunks == 1 and 0 < b.useful_fraction <= 1

@@ -44,11 +44,11 @@ def library_path() -> Path:
 @functools.cache
 def _load(path: str) -> str | None:
     """Load and register ``path``; ``None`` on success, else the reason (cached per path)."""
-    if _REGISTERED:
-        # one target per process: a second library would shadow the first in compiled code
-        return None if _REGISTERED[0] == path else f"another library ({_REGISTERED[0]}) is already registered"
     if not os.path.exists(path):
         return f"{path} not found; build it with `python -m jaxplan.native.build`"
+    if _REGISTERED:
+        # one target per process: the library registered first keeps serving it
+        return None
     try:
         lib = ctypes.cdll.LoadLibrary(path)
         fn = getattr(lib, SYMBOL)

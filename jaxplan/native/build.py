@@ -71,7 +71,10 @@ def build(output: Path | None = None, *, force: bool = False, verbose: bool = Fa
     if verbose:
         print(" ".join(cmd), flush=True)
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as e:  # the compiler named by CXX does not exist / cannot run
+            raise RuntimeError(f"cannot run {cxx}: {e}") from e
         if proc.returncode != 0:
             tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
             raise RuntimeError(f"{Path(cxx).name} failed (exit {proc.returncode}): " + " | ".join(tail))

@@ -481,13 +481,21 @@ def search_core(
     diagonal: str = "no_corner_cutting",
     max_expansions: int | None = None,
     max_path: int | None = None,
+    backend: str = "auto",
 ) -> AStarResult:
     """Weighted A* on one map; no Python-side validation (use :func:`astar` for that).
 
     Invalid inputs (start / goal outside the map or on an obstacle, ``w`` outside [0, 1] or
     NaN) give ``status = INVALID_INPUT`` and no search, so this is safe inside ``vmap``.
     Under ``vmap`` (nested too) it runs :func:`search_batched` on the flattened batch.
+    ``backend``: ``"auto"`` (the native CPU kernel when built and JAX runs on the CPU),
+    ``"native"`` or ``"jax"`` (:mod:`jaxplan.search.native`; same results, bit for bit).
     """
+    if _use_native(backend):
+        from jaxplan.search import native
+
+        kw = dict(heuristic=heuristic, diagonal=diagonal, max_expansions=max_expansions, max_path=max_path)
+        return native.search_core(occ, start, goal, w, **kw)
     occ = jnp.asarray(occ, bool)
     f, _ = _fns(
         heuristic,
@@ -508,8 +516,14 @@ def search_batched(
     diagonal: str = "no_corner_cutting",
     max_expansions: int | None = None,
     max_path: int | None = None,
+    backend: str = "auto",
 ) -> AStarResult:
     """:func:`search_core` on an explicit leading batch axis (every field gets it)."""
+    if _use_native(backend):
+        from jaxplan.search import native
+
+        kw = dict(heuristic=heuristic, diagonal=diagonal, max_expansions=max_expansions, max_path=max_path)
+        return native.search_batched(occ, start, goal, w, **kw)
     _, f = _fns(
         heuristic,
         diagonal,
@@ -557,7 +571,18 @@ def extract_path(parent, s_flat, g_flat, found, width: int, max_path: int):
     return path.astype(jnp.int32), n_cells.astype(jnp.int32), overflow
 
 
-_search_jit = jax.jit(search_core, static_argnames=("heuristic", "diagonal", "max_expansions", "max_path"))
+_search_jit = jax.jit(
+    search_core, static_argnames=("heuristic", "diagonal", "max_expansions", "max_path", "backend")
+)
+
+
+def _use_native(backend: str) -> bool:
+    """Whether ``backend`` selects the native kernel here (:func:`jaxplan.search.native.resolve_backend`)."""
+    if backend == "jax":
+        return False
+    from jaxplan.search import native
+
+    return native.resolve_backend(backend) == "native"
 
 
 def _is_traced(*xs) -> bool:
@@ -574,6 +599,7 @@ def astar(
     diagonal: str = "no_corner_cutting",
     max_expansions: int | None = None,
     max_path: int | None = None,
+    backend: str = "auto",
 ) -> AStarResult:
     """Weighted A* with ``f = w * g + (1 - w) * h`` (paper eq. 8) on one map.
 
@@ -587,6 +613,9 @@ def astar(
       diagonal: ``"no_corner_cutting"`` (default), ``"no_squeeze"`` or ``"allow"`` (static).
       max_expansions: static cap on expansions (default H * W, never hit).
       max_path: static path buffer length (default :func:`default_max_path`).
+      backend: ``"auto"`` (default: the native C++ kernel when it is built and JAX runs on
+        the CPU, else the JAX search), ``"native"`` or ``"jax"`` (static). Both give the same
+        results, bit for bit (:mod:`jaxplan.search.native`).
 
     Called with concrete arrays, the inputs are validated first (``ValueError`` naming the
     argument) and a cached jitted search runs. Called on tracers (inside ``jit`` / ``vmap``),
@@ -606,7 +635,10 @@ def astar(
     """
     grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
     grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
-    kw = dict(heuristic=heuristic, diagonal=diagonal, max_expansions=max_expansions, max_path=max_path)
+    grid.check_choice(backend, ("auto", "native", "jax"), "backend")
+    kw = dict(
+        heuristic=heuristic, diagonal=diagonal, max_expansions=max_expansions, max_path=max_path, backend=backend
+    )
     if _is_traced(occ, start, goal, w):
         return search_core(occ, start, goal, w, **kw)
     occ_np = grid.as_occupancy(occ)

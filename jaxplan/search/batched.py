@@ -64,6 +64,7 @@ class BatchResult(NamedTuple):
     useful_fraction: float  # useful lane-steps / all lane-step slots of the searched chunks
     n_chunks: int  # compiled-search calls
     n_screened: int  # queries answered without a search (NO_PATH or INVALID_INPUT)
+    backend: str = "jax"  # the search that ran: "native" (C++ kernel) or "jax"
 
 
 #: Cells per chunk the dense modes aim at (``chunk * H * W``): 2**20 float32 cells = 4 MiB per
@@ -269,6 +270,7 @@ def plan_batch(
     refill: bool = False,
     devices=None,
     progress: bool = False,
+    backend: str = "auto",
 ) -> BatchResult:
     """Plan ``Q`` queries: screen, group by difficulty, search in fixed-size chunks.
 
@@ -292,11 +294,17 @@ def plan_batch(
         ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to get N CPU devices.
       progress: a progress bar (stderr) over the searched queries, advanced as each chunk
         (with ``refill``: each device's queue) comes back.
+      backend: ``"auto"`` (default: the native C++ kernel for mode ``"exact"`` when it is
+        built and the devices are CPUs, else JAX), ``"native"`` or ``"jax"``; reported in
+        ``BatchResult.backend``. The native search runs every query in a few kernel calls
+        (:func:`jaxplan.search.native.plan_queries`): no screening, grouping, chunking or
+        refill (its lanes do not run in lock-step), so unreachable queries report the counts
+        of their search instead of 0; status, cost and path are the same, bit for bit.
 
     Example:
       >>> import numpy as np
       >>> occ = np.zeros((6, 6), bool); occ[:, 3] = True  # a wall: right half unreachable
-      >>> res = plan_batch(occ, [[0, 0], [0, 0]], [[5, 2], [0, 5]], chunk=2)
+      >>> res = plan_batch(occ, [[0, 0], [0, 0]], [[5, 2], [0, 5]], chunk=2, backend="jax")
       >>> [int(s) for s in res.status], res.n_screened
       ([0, 1], 1)
     """
@@ -314,6 +322,16 @@ def plan_batch(
     h, wd = occ.shape[-2:]
     pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
     wq = np.broadcast_to(np.asarray(w, np.float32), (q,)).copy()
+    devs = list(jax.local_devices() if devices is None else devices)
+    from jaxplan.search import native
+
+    if native.plan_backend(backend, mode, devs) == "native":
+        kw = dict(heuristic=heuristic, diagonal=diagonal, max_steps=max_steps, max_path=pcap)
+        fields, n_calls = native.plan_queries(
+            occ, starts, goals, wq, **kw, chunk=chunk, progress=progress, device=devs[0]
+        )
+        n_invalid = int((fields["status"] == Status.INVALID_INPUT).sum())
+        return BatchResult(**fields, useful_fraction=1.0, n_chunks=n_calls, n_screened=n_invalid, backend="native")
 
     if screen_unreachable:
         valid, reach = screen(occ, starts, goals, diagonal, method=screen_method)
@@ -341,7 +359,6 @@ def plan_batch(
     b = max(1, min(chunk, len(todo))) if len(todo) else 0
     useful = slots = 0
     n_chunks = 0
-    devs = list(jax.local_devices() if devices is None else devices)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(todo), disable=not progress, desc=f"plan_batch {mode}", unit="query")

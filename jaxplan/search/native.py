@@ -216,4 +216,88 @@ def search_batched(
     )
 
 
-__all__ = ["BACKENDS", "resolve_backend", "search_batched", "search_core"]
+def plan_backend(backend: str, mode: str, devices) -> str:
+    """The search :func:`jaxplan.search.batched.plan_batch` runs: ``"native"`` only for mode
+    ``"exact"`` on CPU devices (``backend="native"`` otherwise raises ``ValueError``)."""
+    grid.check_choice(backend, BACKENDS, "backend")
+    if backend == "jax":
+        return "jax"
+    if mode != "exact":
+        if backend == "native":
+            raise ValueError(f"backend='native' needs mode 'exact', got {mode!r}")
+        return "jax"
+    platforms = sorted({d.platform for d in devices})
+    return resolve_backend(backend, "cpu" if platforms == ["cpu"] else platforms[-1])
+
+
+#: Bytes of per-query buffers (path output, per-query maps) one native call of plan_batch holds.
+PLAN_CALL_BYTES = 1 << 26
+
+
+@functools.cache
+def _plan_fn(heuristic, diagonal, max_steps, max_path):
+    def run(o, s, g, w):
+        r = search_batched(
+            o, s, g, w, heuristic=heuristic, diagonal=diagonal, max_expansions=max_steps, max_path=max_path, masks=False
+        )
+        return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
+
+    return jax.jit(run)
+
+
+def plan_queries(
+    occ, starts, goals, w, *, heuristic, diagonal, max_steps, max_path, chunk=None, progress=False, device=None
+):
+    """All queries of :func:`~jaxplan.search.batched.plan_batch` on the kernel, in input order.
+
+    ``occ`` is a NumPy ``(H, W)`` (shared: passed once per call) or ``(Q, H, W)``; ``w`` is
+    ``(Q,)``. No screening and no grouping: the kernel's lanes are independent (no lock-step,
+    so no stragglers to avoid), every query is searched, and an unreachable goal reports the
+    counts of the search that proved it (the JAX driver reports 0 for a screened query);
+    invalid queries get ``INVALID_INPUT`` from the kernel. Queries go in calls of ``chunk``
+    (default: :data:`PLAN_CALL_BYTES` of per-query buffers), the last one padded so that one
+    compilation serves all. Returns ``(fields, n_calls)``, ``fields`` a dict of NumPy arrays.
+    """
+    from tqdm.auto import tqdm
+
+    occ = np.asarray(occ, bool)
+    q = len(starts)
+    shared = occ.ndim == 2
+    h, wd = occ.shape[-2:]
+    per_query = 8 * max_path + (0 if shared else h * wd)
+    b = int(chunk) if chunk is not None else max(1, PLAN_CALL_BYTES // per_query)
+    b = max(1, min(b, q))
+    fn = _plan_fn(heuristic, diagonal, max_steps, max_path)
+    names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
+    out = {}
+    n_calls = 0
+    o_dev = jax.device_put(occ, device) if shared else None
+    bar = tqdm(total=q, disable=not progress, desc="plan_batch exact (native)", unit="query")
+    for lo in range(0, q, b):
+        idx = np.arange(lo, min(q, lo + b))
+        pad = np.concatenate([idx, np.full(b - len(idx), idx[-1])])
+        o = o_dev if shared else occ[pad]
+        args = jax.device_put((o, starts[pad], goals[pad], w[pad]), device)
+        res = [np.asarray(x)[: len(idx)] for x in fn(*args)]
+        for name, val in zip(names, res):
+            if name not in out:
+                out[name] = np.empty((q,) + val.shape[1:], val.dtype)
+            out[name][idx] = val
+        n_calls += 1
+        bar.update(len(idx))
+    bar.close()
+    if q == 0:
+        out = dict(
+            found=np.zeros(0, bool),
+            status=np.zeros(0, np.int32),
+            cost=np.zeros(0, np.float32),
+            path=np.zeros((0, max_path, 2), np.int32),
+            path_len=np.zeros(0, np.int32),
+            expanded=np.zeros(0, np.int32),
+            generated=np.zeros(0, np.int32),
+            steps=np.zeros(0, np.int32),
+        )
+    return out, n_calls
+
+
+__all__ = ["BACKENDS", "plan_backend", "plan_queries", "resolve_backend", "search_batched", "search_core"]

@@ -52,18 +52,19 @@ class Kind(NamedTuple):
 # astar
 # --------------------------------------------------------------------------------------
 
-_ASTAR_STATIC = ("heuristic", "diagonal", "preprocess")
+_ASTAR_STATIC = ("heuristic", "diagonal", "preprocess", "backend")
 
 
 def _astar_build(static: dict, params: dict):
     heuristic = static.get("heuristic", "euclidean")
     diagonal = static.get("diagonal", "no_corner_cutting")
     preprocess = bool(static.get("preprocess", True))
+    backend = static.get("backend", "auto")
 
     def fn(occ, start, goal, outer, inner):
         w = outer.get("w", jnp.float32(0.5))
         occ_s = grid.close_concave(occ, start, goal) if preprocess else occ
-        res = search_core(occ_s, start, goal, w, heuristic=heuristic, diagonal=diagonal)
+        res = search_core(occ_s, start, goal, w, heuristic=heuristic, diagonal=diagonal, backend=backend)
         out = dict(
             status=res.status,
             found=res.found,
@@ -83,6 +84,8 @@ def _astar_check(params: dict, static: dict) -> None:
         grid.check_choice(static["heuristic"], grid.HEURISTICS, "heuristic")
     if "diagonal" in static:
         grid.check_choice(static["diagonal"], grid.DIAGONAL_RULES, "diagonal")
+    if "backend" in static:
+        grid.check_choice(static["backend"], ("auto", "native", "jax"), "backend")
     if "preprocess" in static and not isinstance(static["preprocess"], bool):
         raise ValueError(f"static option preprocess must be true or false, got {static['preprocess']!r}")
     for v in params.get("w", []):

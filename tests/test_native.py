@@ -1,0 +1,321 @@
+"""The native A* kernel (``jaxplan/native``, :mod:`jaxplan.search.native`) against the JAX search.
+
+The heapq-reference agreement tests of ``test_astar.py`` and the MovingAI checks of
+``test_movingai.py`` run on both backends (parametrized); here: the two backends agree field
+by field, bit for bit (status, cost bits, path, expanded, generated, steps, closed / opened)
+on random maps x weights x heuristics x diagonal rules; ``vmap`` in every arrangement (nested,
+shared map, under ``jit``); bad input gives the JAX path's errors and status codes and never
+crashes the process (the kernel checks shapes itself too); ``plan_batch``, the hybrid planner
+and the sweeps select the backend; ``backend="auto"`` falls back to JAX with one warning when
+the library is missing, and the build script never fails the set-up.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import subprocess
+import sys
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from backends import needs_native
+from reference import astar_ref
+
+import jaxplan
+from jaxplan import Status
+from jaxplan.maps import random_problems
+from jaxplan.search import native as search_native
+
+native_lib = importlib.import_module("jaxplan.native")
+build_mod = importlib.import_module("jaxplan.native.build")
+
+WS = np.array([0.0, 0.25, 0.5, 0.75, 1.0], np.float32)
+FIELDS = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps", "closed", "opened")
+
+
+@functools.cache
+def problems(shape, n, seed):
+    key = jax.random.key(seed)
+    occ, s, g = (np.asarray(a) for a in random_problems(key, n, shape, jnp.linspace(0.0, 0.45, n)))
+    g = g.copy()
+    g[0] = s[0]  # one start == goal
+    return occ, s, g
+
+
+@functools.cache
+def vmapped(backend, heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None):
+    def one(o, s, g, w):
+        return jaxplan.astar(
+            o,
+            s,
+            g,
+            w=w,
+            heuristic=heuristic,
+            diagonal=diagonal,
+            max_path=max_path,
+            max_expansions=max_expansions,
+            backend=backend,
+        )
+
+    return jax.jit(jax.vmap(one))
+
+
+def assert_fields_equal(a, b, what=""):
+    for name in FIELDS:
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        if x.dtype == np.float32:  # the bits, inf included
+            x, y = x.view(np.int32), y.view(np.int32)
+        np.testing.assert_array_equal(x, y, err_msg=f"{name} {what}")
+
+
+# one JAX compile per pair: test_astar.py runs every heuristic and rule on both backends against
+# the reference, test_native_matches_reference_every_rule all 12 pairs on the kernel
+PAIRS = [("manhattan", "no_squeeze"), ("octile", "allow")]
+
+
+@needs_native
+@pytest.mark.parametrize("heuristic, diagonal", PAIRS)
+def test_backends_agree_field_by_field(heuristic, diagonal):
+    occ, s, g = problems((24, 40), 40, seed=3)
+    k = len(WS)
+    rep = lambda a: np.repeat(a, k, axis=0)  # noqa: E731
+    ws = np.tile(WS, len(occ))
+    args = (rep(occ), rep(s), rep(g), ws)
+    a = vmapped("jax", heuristic, diagonal)(*args)
+    b = vmapped("native", heuristic, diagonal)(*args)
+    assert_fields_equal(a, b, f"{heuristic} {diagonal}")
+    status = np.asarray(b.status)
+    assert (status == Status.OK).sum() > 0
+    assert diagonal == "allow" or (status == Status.NO_PATH).sum() > 0  # "allow" connects these maps
+
+
+@needs_native
+@pytest.mark.parametrize("heuristic", ["euclidean", "manhattan", "chebyshev", "octile"])
+@pytest.mark.parametrize("diagonal", ["no_corner_cutting", "no_squeeze", "allow"])
+def test_native_matches_reference_every_rule(heuristic, diagonal):
+    """Every (heuristic, diagonal) pair against the heapq reference (no JAX compile needed)."""
+    occ, s, g = problems((13, 17), 12, seed=5)
+    ws = np.tile(WS, len(occ))
+    rep = lambda a: np.repeat(a, len(WS), axis=0)  # noqa: E731
+    out = vmapped("native", heuristic, diagonal, max_path=13 * 17)(rep(occ), rep(s), rep(g), ws)
+    for i in range(len(ws)):
+        m = i // len(WS)
+        ref = astar_ref(occ[m], s[m], g[m], ws[i], heuristic, diagonal)
+        what = f"lane {i} {heuristic} {diagonal}"
+        assert bool(out.found[i]) == ref.found, what
+        assert int(out.expanded[i]) == ref.expanded and int(out.generated[i]) == ref.generated, what
+        if ref.found:
+            assert np.float32(out.cost[i]) == np.float32(ref.length), what
+            n = int(out.path_len[i])
+            assert out.path[i, :n].tolist() == [list(c) for c in ref.path], what
+            assert int(out.closed[i].sum()) == ref.expanded, what
+        assert int(out.opened[i].sum()) == ref.generated, what
+
+
+@needs_native
+def test_caps_overflow_and_invalid_lanes_agree():
+    occ, s, g = problems((16, 16), 24, seed=7)
+    ws = np.linspace(-0.5, 1.5, 24).astype(np.float32)  # some w outside [0, 1]
+    ws[3] = np.nan
+    s = s.copy()
+    s[5] = (-1, 3)  # off the map
+    s[6] = (16, 0)
+    g = g.copy()
+    g[7] = (2, 10**6)
+    occ = occ.copy()
+    occ[8, s[8][0], s[8][1]] = True  # start on an obstacle
+    kw = dict(max_expansions=40, max_path=9)  # some lanes run out of steps, some overflow the path
+    a = vmapped("jax", "octile", **kw)(occ, s, g, ws)
+    b = vmapped("native", "octile", **kw)(occ, s, g, ws)
+    assert_fields_equal(a, b, str(kw))
+    st = np.asarray(b.status).tolist()
+    assert [st[i] for i in (3, 5, 6, 7, 8)] == [Status.INVALID_INPUT] * 5
+    assert {Status.OK, Status.OUT_OF_STEPS, Status.PATH_OVERFLOW} <= set(st), st
+
+
+@needs_native
+def test_vmap_arrangements():
+    """Nested vmap (maps x weights), a shared map (in_axes None), jit of a single call."""
+    occ, s, g = problems((12, 20), 6, seed=11)
+    one = functools.partial(jaxplan.astar, heuristic="octile", backend="native")
+    ref = np.array([[float(one(occ[i], s[i], g[i], w=w).cost) for w in WS] for i in range(len(occ))])
+    nested = jax.jit(
+        jax.vmap(jax.vmap(lambda o, a, b, w: one(o, a, b, w=w), (None, None, None, 0)), (0, 0, 0, None))
+    )(occ, s, g, WS)
+    assert nested.cost.shape == (6, 5) and nested.closed.shape == (6, 5, 12, 20)
+    np.testing.assert_array_equal(np.asarray(nested.cost), ref)
+    # the other nesting order, and one map shared by every lane
+    swapped = jax.vmap(
+        jax.vmap(lambda o, a, b, w: one(o, a, b, w=w), (0, 0, 0, None)), (None, None, None, 0)
+    )(occ, s, g, WS)
+    np.testing.assert_array_equal(np.asarray(swapped.cost), ref.T)
+    shared = jax.vmap(lambda a, b: one(occ[0], a, b, w=0.5), (0, 0))(s, g)
+    direct = [one(occ[0], s[i], g[i]) for i in range(len(s))]
+    assert [int(x) for x in shared.status] == [int(d.status) for d in direct]
+    assert [int(x) for x in shared.expanded] == [int(d.expanded) for d in direct]
+    single = jax.jit(lambda o, a, b: search_native.search_core(o, a, b, 0.5))(occ[1], s[1], g[1])
+    assert int(single.expanded) == int(one(occ[1], s[1], g[1]).expanded)
+
+
+@needs_native
+def test_bad_input_raises_like_the_jax_path_and_never_crashes():
+    occ = np.zeros((6, 6), bool)
+    for backend in ("jax", "native"):
+        for kwargs, match in [
+            (dict(occ=np.zeros((3, 3, 3), bool)), "occ"),
+            (dict(occ=np.full((4, 4), 0.5)), "occ"),
+            (dict(start=(6, 0)), "start"),
+            (dict(goal=(0, -1)), "goal"),
+            (dict(w=2.0), "w"),
+            (dict(backend="cuda"), "backend"),
+        ]:
+            args = dict(occ=occ, start=(0, 0), goal=(5, 5), backend=backend) | kwargs
+            with pytest.raises(ValueError, match=match):
+                jaxplan.astar(args.pop("occ"), args.pop("start"), args.pop("goal"), **args)
+    # wrong shapes reaching the traced entry point: a ValueError before the kernel is called
+    for o, a, b, w in [
+        (jnp.zeros((2, 6, 6), bool), jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5),
+        (jnp.zeros((6, 6), bool), jnp.zeros(3, jnp.int32), jnp.zeros(2, jnp.int32), 0.5),
+        (jnp.zeros((6, 6), bool), jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), jnp.zeros(3)),
+        (jnp.zeros((6, 0), bool), jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5),
+    ]:
+        with pytest.raises(ValueError):
+            jax.jit(search_native.search_core)(o, a, b, w)
+    # shapes that bypass the wrapper: the kernel refuses them with an error, the process lives
+    call = search_native._call((2,), (6, 6), 10, True)
+    attrs = dict(heuristic="octile", diagonal="allow", max_steps=np.int64(-1), max_path=np.int64(10))
+    bad = [
+        (
+            jnp.zeros((3, 6, 6), bool),
+            jnp.zeros((2, 2), jnp.int32),
+            jnp.zeros((2, 2), jnp.int32),
+            jnp.zeros(2),
+        ),
+        (
+            jnp.zeros((2, 6, 5), bool),
+            jnp.zeros((2, 2), jnp.int32),
+            jnp.zeros((2, 2), jnp.int32),
+            jnp.zeros(2),
+        ),
+        (
+            jnp.zeros((2, 6, 6), bool),
+            jnp.zeros((2, 3), jnp.int32),
+            jnp.zeros((2, 2), jnp.int32),
+            jnp.zeros(2),
+        ),
+    ]
+    for args in bad:
+        with pytest.raises(Exception, match="jaxplan native astar"):
+            jax.block_until_ready(call(*args, **attrs))
+    good = (
+        jnp.zeros((2, 6, 6), bool),
+        jnp.zeros((2, 2), jnp.int32),
+        jnp.zeros((2, 2), jnp.int32),
+        jnp.zeros(2),
+    )
+    with pytest.raises(Exception, match="unknown heuristic"):
+        jax.block_until_ready(call(*good, **{**attrs, "heuristic": "l3"}))
+    assert int(call(*good, **attrs)[1][0]) == Status.OK  # and the kernel still works
+    # far out-of-map cells inside vmap: INVALID_INPUT (the kernel bounds-checks every lane)
+    huge = np.array([[2**31 - 1, 0], [-(2**31), 5], [0, 0]], np.int32)
+    out = vmapped("native")(np.zeros((3, 6, 6), bool), huge, huge[::-1], np.full(3, 0.5, np.float32))
+    assert [int(x) for x in out.status] == [Status.INVALID_INPUT] * 3
+
+
+@needs_native
+def test_plan_batch_backends():
+    from jaxplan.search import plan_batch
+
+    occ, s, g = problems((20, 20), 64, seed=13)
+    b = plan_batch(occ, s, g, heuristic="octile", backend="native")
+    c = plan_batch(occ, s, g, heuristic="octile", chunk=10)  # auto: several padded calls
+    assert (b.backend, c.backend, b.n_chunks, c.n_chunks) == ("native", "native", 1, 7)
+    one = vmapped("native", "octile", max_path=160)(occ, s, g, np.full(64, 0.5, np.float32))
+    for name in ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps"):
+        np.testing.assert_array_equal(getattr(b, name), np.asarray(getattr(one, name)), err_msg=name)
+        np.testing.assert_array_equal(getattr(b, name), getattr(c, name), err_msg=name)
+    assert (b.status == Status.NO_PATH).any() and b.useful_fraction == 1.0
+    # a shared map, invalid queries, w per query
+    goals = np.array([g[0], g[1], (20, 0), g[3], g[4]])
+    shared = plan_batch(occ[0], s[:5], goals, w=[0.5, 1.0, 0.5, 2.0, 0.0], heuristic="octile")
+    assert shared.backend == "native" and shared.n_screened == 2
+    assert [int(x) for x in shared.status[[2, 3]]] == [Status.INVALID_INPUT] * 2
+    assert int(shared.expanded[0]) == int(jaxplan.astar(occ[0], s[0], g[0], heuristic="octile").expanded)
+    with pytest.raises(ValueError, match="exact"):
+        plan_batch(occ, s, g, mode="bf", backend="native")
+    assert search_native.plan_backend("auto", "band", jax.local_devices()) == "jax"
+
+
+@needs_native
+def test_hybrid_and_sweep_select_the_backend():
+    """HybridConfig.backend picks the search (tests/test_hybrid.py runs the planner on "auto")."""
+    from jaxplan.hybrid import HybridConfig, HybridParams, prepare
+    from jaxplan.sweep import kinds
+
+    occ, s, g = problems((14, 14), 4, seed=17)
+    for backend, calls in (("native", True), ("jax", False)):
+        cfg = HybridConfig(backend=backend)
+        jaxpr = str(
+            jax.make_jaxpr(lambda o, a, b, c=cfg: prepare(o, a, b, HybridParams(), config=c))(
+                occ[0], s[0], g[0]
+            )
+        )
+        assert (native_lib.TARGET in jaxpr) == calls, backend
+    assert "backend" in kinds.KINDS["astar"].static and "backend" in kinds.KINDS["hybrid"].static
+    with pytest.raises(ValueError, match="backend"):
+        kinds.KINDS["astar"].check({"w": [0.5]}, {"backend": "gpu"})
+    fn = kinds.KINDS["astar"].build({"backend": "native", "preprocess": False}, {"w": [0.5]})
+    out = jax.jit(fn)(occ[0], s[0], g[0], {"w": jnp.float32(0.5)}, {})
+    assert int(out["expanded"][0]) == astar_ref(occ[0], s[0], g[0], 0.5, "euclidean").expanded
+
+
+def test_resolve_backend_and_fallback(monkeypatch, tmp_path):
+    """A missing library: "auto" warns once and runs the JAX search; "native" raises."""
+    assert search_native.resolve_backend("jax") == "jax"
+    assert search_native.resolve_backend("auto", platform="gpu") == "jax"
+    with pytest.raises(ValueError, match="CPU"):
+        search_native.resolve_backend("native", platform="gpu")
+    with pytest.raises(ValueError, match="backend"):
+        search_native.resolve_backend("fast")
+    monkeypatch.setenv(native_lib.LIB_ENV, str(tmp_path / "missing.so"))
+    monkeypatch.setattr(search_native, "_said", set())
+    ok, why = native_lib.availability()
+    assert not ok and "missing.so" in why
+    with pytest.warns(RuntimeWarning, match="backend='auto' uses the JAX search") as rec:
+        assert search_native.resolve_backend("auto") == "jax"
+    assert len(rec) == 1 and "\n" not in str(rec[0].message)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said once per process
+        occ = np.zeros((5, 5), bool)
+        res = jaxplan.astar(occ, (0, 0), (4, 4), heuristic="octile", max_path=9)
+        assert int(res.status) == Status.OK and int(res.path_len) == 5
+    with pytest.raises(native_lib.NativeUnavailableError, match="missing.so"):
+        jaxplan.astar(occ, (0, 0), (4, 4), backend="native")
+    with pytest.raises(native_lib.NativeUnavailableError):
+        search_native.search_core(occ, jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5)
+
+
+def test_build_never_fails_the_setup(monkeypatch, tmp_path):
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
+    out = tmp_path / "lib.so"
+    with pytest.raises(RuntimeError):
+        build_mod.build(out, force=True)
+    assert build_mod.main(["--output", str(out), "--force"]) == 0  # one line on stderr, exit 0
+    assert build_mod.main(["--output", str(out), "--force", "--strict"]) == 1
+    assert not out.exists()
+
+
+def test_import_has_no_side_effects():
+    """Importing loads no library and registers nothing (that happens on first use)."""
+    code = (
+        "import jaxplan, jaxplan.native as n, jaxplan.search.native, jaxplan.search.astar;"
+        "print(n._load.cache_info().currsize, len(n._REGISTERED))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out == ["0", "0"]
