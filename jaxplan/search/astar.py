@@ -637,7 +637,11 @@ def astar(
     grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
     grid.check_choice(backend, ("auto", "native", "jax"), "backend")
     kw = dict(
-        heuristic=heuristic, diagonal=diagonal, max_expansions=max_expansions, max_path=max_path, backend=backend
+        heuristic=heuristic,
+        diagonal=diagonal,
+        max_expansions=max_expansions,
+        max_path=max_path,
+        backend=backend,
     )
     if _is_traced(occ, start, goal, w):
         return search_core(occ, start, goal, w, **kw)

@@ -331,7 +331,9 @@ def plan_batch(
             occ, starts, goals, wq, **kw, chunk=chunk, progress=progress, device=devs[0]
         )
         n_invalid = int((fields["status"] == Status.INVALID_INPUT).sum())
-        return BatchResult(**fields, useful_fraction=1.0, n_chunks=n_calls, n_screened=n_invalid, backend="native")
+        return BatchResult(
+            **fields, useful_fraction=1.0, n_chunks=n_calls, n_screened=n_invalid, backend="native"
+        )
 
     if screen_unreachable:
         valid, reach = screen(occ, starts, goals, diagonal, method=screen_method)

@@ -238,7 +238,15 @@ PLAN_CALL_BYTES = 1 << 26
 def _plan_fn(heuristic, diagonal, max_steps, max_path):
     def run(o, s, g, w):
         r = search_batched(
-            o, s, g, w, heuristic=heuristic, diagonal=diagonal, max_expansions=max_steps, max_path=max_path, masks=False
+            o,
+            s,
+            g,
+            w,
+            heuristic=heuristic,
+            diagonal=diagonal,
+            max_expansions=max_steps,
+            max_path=max_path,
+            masks=False,
         )
         return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
 
@@ -246,7 +254,18 @@ def _plan_fn(heuristic, diagonal, max_steps, max_path):
 
 
 def plan_queries(
-    occ, starts, goals, w, *, heuristic, diagonal, max_steps, max_path, chunk=None, progress=False, device=None
+    occ,
+    starts,
+    goals,
+    w,
+    *,
+    heuristic,
+    diagonal,
+    max_steps,
+    max_path,
+    chunk=None,
+    progress=False,
+    device=None,
 ):
     """All queries of :func:`~jaxplan.search.batched.plan_batch` on the kernel, in input order.
 
