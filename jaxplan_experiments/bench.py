@@ -4,6 +4,9 @@
 the same seeded maps (random maps at 25 % density, one map per query, and the MovingAI
 sample maps, one map per file with all its queries):
 
+* jaxplan ``native``: the same exact A* on the C++ kernel (:mod:`jaxplan.search.native`,
+  ``plan_batch(..., backend="native")``: every query in one or a few kernel calls, lanes on
+  all cores); the JAX modes below run with ``backend="jax"``;
 * jaxplan ``exact`` (:func:`jaxplan.search.astar.search_batched`, octile heuristic, w=0.5),
   ``band`` (Band A*, ``delta = --delta``) and ``bf`` (goal-bounded Bellman-Ford), each
   through :func:`jaxplan.search.batched.plan_batch` (screening, difficulty grouping,
@@ -303,8 +306,21 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     b = min(chunk, q)
     pcap = default_max_path(occ.shape[-2:])
     refill = mode == "refill"  # exact A* with lane refill (plan_batch(..., refill=True))
-    pmode = "exact" if refill else mode
-    if refill:  # compile the exact queue shape plan_batch will use (screening decides it)
+    native = mode == "native"  # exact A* on the native kernel (plan_batch(..., backend="native"))
+    pmode = "exact" if (refill or native) else mode
+    backend = "native" if native else "jax"
+    if native:  # compile the call shape plan_batch will use
+        from jaxplan.search import native as search_native
+
+        b = search_native.plan_chunk(q, occ.shape[-2:], pcap, shared)
+        fn = search_native._plan_fn(heuristic, "no_corner_cutting", None, pcap)
+        args = (
+            jnp.asarray(occ if shared else occ[:b]),
+            jnp.asarray(starts[:b]),
+            jnp.asarray(goals[:b]),
+            jnp.full((b,), 0.5, jnp.float32),
+        )
+    elif refill:  # compile the exact queue shape plan_batch will use (screening decides it)
         valid, reach = batched.screen(occ, starts, goals)
         todo = np.flatnonzero(valid & reach)
         parts, b, npad = batched.refill_split(todo, max(1, min(b, len(todo))), jax.local_device_count())
@@ -350,13 +366,30 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
 
     def call():
         _last["res"] = batched.plan_batch(
-            occ, starts, goals, w=0.5, mode=pmode, delta=delta, heuristic=heuristic, chunk=b, refill=refill
+            occ,
+            starts,
+            goals,
+            w=0.5,
+            mode=pmode,
+            delta=delta,
+            heuristic=heuristic,
+            chunk=b,
+            refill=refill,
+            backend=backend,
         )
         return _last["res"]
 
     def warm():  # the same chunk shape, so the same compiled function
         return batched.plan_batch(
-            occ, starts[:b], goals[:b], w=0.5, mode=mode, delta=delta, heuristic=heuristic, chunk=b
+            occ,
+            starts[:b],
+            goals[:b],
+            w=0.5,
+            mode=pmode,
+            delta=delta,
+            heuristic=heuristic,
+            chunk=b,
+            backend=backend,
         )
 
     # refill: the queue length is part of the compiled shape, so the warm-up is a full call
@@ -497,8 +530,8 @@ def build_parser():
     p.add_argument(
         "--modes",
         nargs="*",
-        default=["exact", "refill", "band", "bf"],
-        help="exact, band, bf, refill (exact + lane refill)",
+        default=["native", "exact", "refill", "band", "bf"],
+        help="native (exact A* on the C++ kernel, backend='native'), exact, band, bf, refill (exact + lane refill)",
     )
     p.add_argument("--peers", nargs="*", default=list(PEERS))
     p.add_argument("--movingai", nargs="*", default=None, help="MovingAI maps (default: all three)")
@@ -520,6 +553,7 @@ def build_parser():
 
 
 _LABEL = {
+    "native": "jaxplan exact, native kernel",
     "exact": "jaxplan exact",
     "refill": "jaxplan exact + lane refill",
     "bf": "jaxplan Bellman-Ford",
@@ -583,6 +617,7 @@ def plot_records(records, path: str) -> str:
     sets = list(dict.fromkeys(r["set"] for r in records))
     who = list(dict.fromkeys(r.get("mode") or r.get("peer") for r in records))
     colors = {
+        "native": "#1e3a8a",
         "exact": "#1d4ed8",
         "refill": "#60a5fa",
         "bf": "#0f766e",
@@ -598,7 +633,7 @@ def plot_records(records, path: str) -> str:
         k = (r["set"], r.get("mode") or r.get("peer"))
         if k not in best or r["batch"] > best[k]["batch"]:
             best[k] = r
-    order = ["exact", "refill", "bf", "band"]
+    order = ["native", "exact", "refill", "bf", "band"]
     who = [w for w in order if w in who] + [w for w in who if w not in order]
     fig = Figure(figsize=(max(8.0, 1.5 * len(sets) + 3.0), 4.2))
     ax = fig.subplots()
@@ -634,7 +669,7 @@ def _chunk(arg, mode, shape) -> int:
         return int(arg)
     from jaxplan.search.batched import default_chunk
 
-    return default_chunk("exact" if mode == "refill" else mode, tuple(shape))
+    return default_chunk("exact" if mode in ("refill", "native") else mode, tuple(shape))
 
 
 def _peer_n(name, size, quick):
@@ -730,7 +765,7 @@ def main(argv=None) -> int:
             # O(H * W) per sweep, so they run on a spread sample of 64 queries
             idx = (
                 np.arange(q)
-                if (not big or mode in ("exact", "refill"))
+                if (not big or mode in ("exact", "refill", "native"))
                 else np.linspace(0, q - 1, 64).round().astype(int)
             )
             chunk = min(len(idx), _chunk(args.chunk, mode, occ.shape[-2:]))

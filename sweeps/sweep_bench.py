@@ -10,7 +10,8 @@ Parts (each on seeded random maps of density 0.15, the paper's Table 3 parameter
   Python loop of the single jitted ``apf_plan`` (on the first 256 maps), and the engine's
   lane counters (cost per lane-step, useful fraction of the lane-steps);
 * ``hybrid``: ``jax.jit(jax.vmap(hybrid_plan))`` over 1024 maps, its pre-rollout stage
-  (``hybrid.prepare``) alone, and a loop of the single jitted ``hybrid_plan``;
+  (``hybrid.prepare``) alone (also once per A* backend, ``jax`` and ``native``), and a loop
+  of the single jitted ``hybrid_plan``;
 * ``sweep``: ``run_sweep`` of 4 w x 4 k_att x 4 k_rep x 4 rho0 on 1,000 maps of 20 x 20, on
   100 maps of 64 x 64 and on 10,000 maps of 20 x 20; each in a fresh process whose peak RSS
   is read back (``resource.getrusage``).
@@ -133,11 +134,24 @@ def bench_hybrid(n_maps: int, n_loop: int, repeats: int) -> dict:
     compile_s = _compile_time(full, occ, st, gl)
     out, _, t_full, t_loop, _ = _interleaved(full, single, (occ, st, gl), n_loop, max(1, repeats // 2))
     _, t_pre, _ = _median_time(pre, occ, st, gl, repeats=repeats)
+    # the pre-rollout stage on each A* backend (same maps, same run; BENCHMARKS.md)
+    from jaxplan.search.native import resolve_backend
+
+    pre_by = {}
+    for backend in ("jax", "native"):
+        try:
+            resolve_backend(backend)
+        except (RuntimeError, ValueError):
+            continue
+        c = cfg._replace(backend=backend)
+        fn = jax.jit(jax.vmap(lambda o, s, g, c=c: hybrid.prepare(o, s, g, p, config=c)))
+        pre_by[backend] = _median_time(fn, occ, st, gl, repeats=repeats)[1] / n_maps * 1e3
     return {
         "maps": n_maps,
         "compile_s": round(compile_s, 2),
         "batched_ms_per_run": t_full / n_maps * 1e3,
         "prestage_ms_per_problem": t_pre / n_maps * 1e3,
+        "prestage_ms_per_problem_by_backend": pre_by,
         "loop_maps": n_loop,
         "loop_ms_per_run": t_loop * 1e3,
         "speedup_vs_loop": t_loop / (t_full / n_maps),
@@ -228,6 +242,10 @@ def render(res: dict) -> str:
             f"hybrid, {h['maps']} maps 20x20: jit(vmap(hybrid_plan)) {h['batched_ms_per_run']:.3f} ms/run "
             f"(pre-rollout stage {h['prestage_ms_per_problem']:.3f} ms/problem); loop of single "
             f"{h['loop_ms_per_run']:.2f} ms/run ({h['speedup_vs_loop']:.1f}x); compile {h['compile_s']} s",
+            "pre-rollout stage by A* backend: "
+            + ", ".join(
+                f"{k} {v:.4f} ms/problem" for k, v in h.get("prestage_ms_per_problem_by_backend", {}).items()
+            ),
         ]
     for s in res.get("sweep", []):
         out.append(

@@ -499,8 +499,8 @@ int NumThreads(int64_t lanes, int64_t cells) {
     if (v > 0) n = v;
   }
   n = std::max(1, n);
-  // below ~64k cells of work a thread start costs more than it saves
-  if (lanes * cells < (int64_t{1} << 16)) n = 1;
+  // below ~16k cells of work (40 lanes of 20 x 20) a thread start costs more than it saves
+  if (lanes < 2 || lanes * cells < (int64_t{1} << 14)) n = 1;
   return static_cast<int>(std::min<int64_t>(n, lanes));
 }
 

@@ -234,6 +234,13 @@ def plan_backend(backend: str, mode: str, devices) -> str:
 PLAN_CALL_BYTES = 1 << 26
 
 
+def plan_chunk(q: int, shape, max_path: int, shared: bool) -> int:
+    """Queries per kernel call of :func:`plan_queries`: :data:`PLAN_CALL_BYTES` of per-query
+    buffers (the path output, and the map when each query has its own), at most ``q``."""
+    per_query = 8 * int(max_path) + (0 if shared else int(shape[0]) * int(shape[1]))
+    return max(1, min(int(q), PLAN_CALL_BYTES // per_query))
+
+
 @functools.cache
 def _plan_fn(heuristic, diagonal, max_steps, max_path):
     def run(o, s, g, w):
@@ -283,9 +290,7 @@ def plan_queries(
     q = len(starts)
     shared = occ.ndim == 2
     h, wd = occ.shape[-2:]
-    per_query = 8 * max_path + (0 if shared else h * wd)
-    b = int(chunk) if chunk is not None else max(1, PLAN_CALL_BYTES // per_query)
-    b = max(1, min(b, q))
+    b = max(1, min(int(chunk), q)) if chunk is not None else plan_chunk(q, (h, wd), max_path, shared)
     fn = _plan_fn(heuristic, diagonal, max_steps, max_path)
     names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
     out = {}
