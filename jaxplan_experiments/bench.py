@@ -740,9 +740,13 @@ def main(argv=None) -> int:
                     k = min(b, nref)
                     n_ok, n = validate_jaxplan(res._replace(cost=res.cost[:k]), ref[:k])
                     rec["valid"] = f"{n_ok}/{n} vs scipy"
-                else:
-                    n_ok, n = validate_jaxplan(res, bf_cost if bf_cost is not None else ref[: min(b, nref)])
-                    rec["valid"] = f"{n_ok}/{n} vs " + ("bf" if bf_cost is not None else "scipy")
+                elif bf_cost is not None:
+                    n_ok, n = validate_jaxplan(res, bf_cost)
+                    rec["valid"] = f"{n_ok}/{n} vs bf"
+                else:  # no bf run: the first queries against scipy
+                    k = min(b, nref)
+                    n_ok, n = validate_jaxplan(res._replace(cost=res.cost[:k]), ref[:k])
+                    rec["valid"] = f"{n_ok}/{n} vs scipy"
                 emit(rec)
         for peer in args.peers:
             n = min(_peer_n(peer, size, quick), max(bs))

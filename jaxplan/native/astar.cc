@@ -21,12 +21,16 @@
 // Batching: every input has the same number R of leading batch axes (the unbatched call
 // R = 0); each axis is either the output's size or 1 (broadcast), which is what
 // jax.ffi.ffi_call(..., vmap_method="expand_dims") produces under nested vmap. Lanes are
-// spread over std::threads by an atomic counter. Inputs are checked (ranks, shapes, dtypes:
+// spread over a small pool of std::threads by an atomic counter. Inputs are checked (ranks, shapes, dtypes:
 // an ffi::Error, never a crash) and every lane bounds-checks its start and goal (status
 // INVALID_INPUT, as in the JAX search).
 
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <memory>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -439,6 +443,111 @@ void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   }
 }
 
+// One kernel call's lanes, shared by the calling thread and the pool's helpers. `run` refers
+// to the caller's stack; it is only called for a claimed lane, and the caller returns only
+// when every lane is done, so a helper that wakes up late claims nothing and touches only
+// this (reference-counted) object.
+struct Job {
+  std::atomic<int64_t> next{0};
+  std::atomic<int64_t> done{0};
+  int64_t lanes = 0, grain = 1;
+  uint64_t id = 0;
+  std::function<void(int64_t, Scratch&)> run;
+  std::mutex mu;
+  std::condition_variable cv;
+  std::atomic<bool> failed{false};
+  std::string err_msg;
+
+  void Work() {
+    // per-thread scratch, kept across calls (its buffers are reused when the map size repeats)
+    thread_local Scratch scratch;
+    thread_local uint64_t last_job = 0;
+    if (last_job != id) {
+      scratch.map = nullptr;  // a new call may reuse the address of an earlier call's map
+      last_job = id;
+    }
+    for (;;) {
+      const int64_t lo = next.fetch_add(grain, std::memory_order_relaxed);
+      if (lo >= lanes) return;
+      const int64_t hi = std::min(lanes, lo + grain);
+      if (!failed.load(std::memory_order_relaxed)) {
+        try {
+          for (int64_t i = lo; i < hi; ++i) run(i, scratch);
+        } catch (const std::bad_alloc&) {
+          Fail("jaxplan native astar: out of memory for the per-thread scratch");
+        } catch (const std::exception& ex) {
+          Fail(std::string("jaxplan native astar: ") + ex.what());
+        }
+      }
+      if (done.fetch_add(hi - lo, std::memory_order_acq_rel) + (hi - lo) == lanes) {
+        std::lock_guard<std::mutex> lock(mu);
+        cv.notify_all();
+      }
+    }
+  }
+
+  void Fail(std::string msg) {
+    std::lock_guard<std::mutex> lock(mu);
+    if (!failed) err_msg = std::move(msg);
+    failed = true;
+  }
+
+  void Wait() {
+    std::unique_lock<std::mutex> lock(mu);
+    cv.wait(lock, [&] { return done.load(std::memory_order_acquire) == lanes; });
+  }
+};
+
+uint64_t NextJobId() {
+  static std::atomic<uint64_t> counter{0};
+  return ++counter;
+}
+
+// A process-wide pool of helper threads (started on first use, never torn down: they sleep on
+// a condition variable between calls). Concurrent kernel calls share it.
+class Pool {
+ public:
+  static Pool& Get() {
+    static Pool* pool = new Pool();  // leaked on purpose: no thread joins at process exit
+    return *pool;
+  }
+
+  void Submit(const std::shared_ptr<Job>& job, int helpers) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      try {
+        while (static_cast<int>(threads_) < helpers) {
+          std::thread([this] { Loop(); }).detach();
+          ++threads_;
+        }
+      } catch (const std::exception&) {
+        // no more threads: the calling thread (and the helpers that exist) do the work
+      }
+      for (int i = 0; i < helpers; ++i) queue_.push_back(job);
+    }
+    cv_.notify_all();
+  }
+
+ private:
+  void Loop() {
+    for (;;) {
+      std::shared_ptr<Job> job;
+      {
+        std::unique_lock<std::mutex> lock(mu_);
+        cv_.wait(lock, [&] { return !queue_.empty(); });
+        job = std::move(queue_.front());
+        queue_.pop_front();
+      }
+      job->Work();
+    }
+  }
+
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::deque<std::shared_ptr<Job>> queue_;
+  size_t threads_ = 0;
+};
+
 // Offsets of one input's lanes under broadcasting of its R leading axes.
 struct Broadcast {
   std::vector<int64_t> stride;  // per leading axis, 0 where the input's axis is 1
@@ -608,47 +717,18 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
     return ln;
   };
 
-  std::atomic<int64_t> next{0};
-  std::atomic<bool> failed{false};
-  std::mutex err_mu;
-  std::string err_msg;
   // lanes are claimed in small blocks; the blocks shrink with the map (fewer, longer lanes)
   const int64_t grain = std::max<int64_t>(1, std::min<int64_t>(64, 4096 / n_cells));
-  const auto worker = [&]() {
-    try {
-      Scratch scratch;
-      for (;;) {
-        if (failed.load(std::memory_order_relaxed)) return;
-        const int64_t lo = next.fetch_add(grain, std::memory_order_relaxed);
-        if (lo >= lanes) return;
-        const int64_t hi = std::min(lanes, lo + grain);
-        for (int64_t i = lo; i < hi; ++i) SolveLane(cfg, lane_at(i), scratch);
-      }
-    } catch (const std::bad_alloc&) {
-      std::lock_guard<std::mutex> lock(err_mu);
-      failed = true;
-      err_msg = "jaxplan native astar: out of memory for the per-thread scratch";
-    } catch (const std::exception& ex) {
-      std::lock_guard<std::mutex> lock(err_mu);
-      failed = true;
-      err_msg = std::string("jaxplan native astar: ") + ex.what();
-    }
-  };
+  auto job = std::make_shared<Job>();
+  job->lanes = lanes;
+  job->grain = grain;
+  job->id = NextJobId();
+  job->run = [&](int64_t i, Scratch& scratch) { SolveLane(cfg, lane_at(i), scratch); };
   const int n_threads = NumThreads(lanes, n_cells);
-  if (n_threads <= 1) {
-    worker();
-  } else {
-    std::vector<std::thread> pool;
-    try {
-      pool.reserve(n_threads - 1);
-      for (int t = 0; t + 1 < n_threads; ++t) pool.emplace_back(worker);
-    } catch (const std::exception&) {
-      // could not start (all) threads: the calling thread does the remaining work
-    }
-    worker();
-    for (auto& th : pool) th.join();
-  }
-  if (failed) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err_msg);
+  if (n_threads > 1) Pool::Get().Submit(job, n_threads - 1);
+  job->Work();  // the calling thread works too
+  job->Wait();  // until every lane is done (not until the helpers wake up)
+  if (job->failed) return ffi::Error(ffi::ErrorCode::kResourceExhausted, job->err_msg);
   return ffi::Error::Success();
 }
 
