@@ -205,12 +205,14 @@ struct Lane {
   uint8_t* node;  // (H, W): 0 unseen, 1 open, 2 closed; null without masks
 };
 
-// Search state of one cell (one cache line holds all three).
+// Search state of one cell, 8 bytes: g and a tag = stamp << 3 | the move k (OFFSETS[k]) that
+// reached the cell, so its parent is cell - d_pad[k]. Stamps: 2 * lane_id + 1 seen (open),
+// 2 * lane_id + 2 closed, anything smaller unseen (an earlier lane's).
 struct Cell {
   float g;
-  uint32_t stamp;  // 2 * lane_id + 1: seen (open), 2 * lane_id + 2: closed, else unseen
-  int32_t parent;  // padded index of the parent
+  uint32_t tag;
 };
+constexpr uint32_t kMaxStamp = (uint32_t{1} << 29) - 1;
 
 // Per-thread scratch, reused across lanes. Cells are indexed on the map padded with a ring of
 // obstacles, (H + 2) x (W + 2), so neighbour look-ups need no bounds checks.
@@ -226,13 +228,13 @@ struct Scratch {
     const int64_t pw = cfg.w + 2, pn = (cfg.h + 2) * pw;
     if (static_cast<int64_t>(cell.size()) != pn) {
       free.assign(pn, 0);
-      cell.assign(pn, Cell{kInf, 0u, -1});
+      cell.assign(pn, Cell{kInf, 0u});
       lane_id = 0;
       map = nullptr;
     }
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
-    if (lane_id >= (std::numeric_limits<uint32_t>::max() >> 1) - 2) {  // stamps wrap: clear once
-      for (Cell& c : cell) c.stamp = 0u;
+    if (2 * lane_id + 2 >= kMaxStamp) {  // stamps would overflow their 29 bits: clear once
+      for (Cell& c : cell) c.tag = 0u;
       lane_id = 0;
     }
     ++lane_id;
@@ -305,7 +307,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
                             static_cast<int32_t>(PW - 1), static_cast<int32_t>(-PW - 1)};
   const uint8_t* legal_of = kLegal.t[static_cast<int>(cfg.diagonal)];
 
-  cell[s_pad] = Cell{0.0f, kOpen, -1};
+  cell[s_pad] = Cell{0.0f, kOpen << 3};
   {
     const float h0 = HeuristicValue(kHeur, octile_k, static_cast<int32_t>(sr), static_cast<int32_t>(sc), gr32, gc32);
     heap.push(MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad));
@@ -318,7 +320,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     int32_t cur = -1;
     while (!heap.empty()) {
       const int32_t idx = EntryIndex(heap.pop());
-      if (cell[idx].stamp != kClosed) {
+      if ((cell[idx].tag >> 3) != kClosed) {
         cur = idx;
         break;
       }
@@ -327,7 +329,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       empty = true;
       break;
     }
-    cell[cur].stamp = kClosed;
+    cell[cur].tag = kClosed << 3 | (cell[cur].tag & 7u);
     ++expanded;
     if (cur == g_pad) {
       found = true;
@@ -348,14 +350,14 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       legal &= legal - 1;
       const int32_t nb = cur + d_pad[k];
       Cell& nc = cell[nb];
-      const uint32_t st = nc.stamp;
+      const uint32_t tag = nc.tag;
+      const uint32_t st = tag >> 3;
       const float g_new = g_cur + move_cost[k];
       const bool unseen = st < kOpen;  // stamps of earlier lanes are smaller
       const bool better = unseen || (st == kOpen && g_new < nc.g);
       generated += unseen;
-      nc.stamp = unseen ? kOpen : st;
+      nc.tag = better ? (kOpen << 3 | static_cast<uint32_t>(k)) : tag;
       nc.g = better ? g_new : nc.g;
-      nc.parent = better ? cur : nc.parent;
       const float hn = HeuristicValue(kHeur, octile_k, r + kDr[k], c + kDc[k], gr32, gc32);
       pending[n_pending] = MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, nb);
       n_pending += better;
@@ -371,7 +373,10 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     for (int64_t r = 0; r < H; ++r) {
       const Cell* row = cell + (r + 1) * PW + 1;
       uint8_t* out = ln.node + r * W;
-      for (int64_t c = 0; c < W; ++c) out[c] = row[c].stamp == kOpen ? 1 : row[c].stamp == kClosed ? 2 : 0;
+      for (int64_t c = 0; c < W; ++c) {
+        const uint32_t st = row[c].tag >> 3;
+        out[c] = st == kOpen ? 1 : st == kClosed ? 2 : 0;
+      }
     }
   }
   if (!found) {
@@ -388,8 +393,10 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     if (node == s_pad) {
       node = -1;
     } else {
-      const int32_t p = cell[node].parent;
-      node = (p >= 0 && p < PN) ? p : -1;  // defensive: a broken chain ends the path
+      const uint32_t tag = cell[node].tag;
+      const int64_t p = node - d_pad[tag & 7u];
+      // defensive: a chain leaving this lane's seen cells ends the path (cannot happen)
+      node = (p >= 0 && p < PN && (tag >> 3) >= kOpen) ? p : -1;
     }
   }
   const bool overflow = node >= 0;
