@@ -42,7 +42,7 @@ def median_time(fn, repeats):
 
 
 def one(o, s, g, w, max_path):
-    return jaxplan.astar(o, s, g, w=w, heuristic="octile", max_path=max_path)
+    return jaxplan.astar(o, s, g, w=w, heuristic="octile", max_path=max_path, backend="jax")
 
 
 def time_map(name, batch, n_queries, n_single, repeats, max_path):
