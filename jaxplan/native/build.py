@@ -50,6 +50,8 @@ def build(output: Path | None = None, *, force: bool = False, verbose: bool = Fa
     library is newer than the source (unless ``force``). Raises ``RuntimeError`` with the
     reason when it cannot build."""
     output = default_output() if output is None else Path(output)
+    if not SOURCE.exists():
+        raise RuntimeError(f"the kernel source {SOURCE} is missing")
     if not force and output.exists() and output.stat().st_mtime >= SOURCE.stat().st_mtime:
         return output
     cxx = find_compiler()
