@@ -36,12 +36,14 @@ FORWARDED_MODULES = {
     "sweep": "jaxplan.sweep",
     "bench": "jaxplan_experiments.bench",
     "figures": "jaxplan_experiments.figures",
+    "tune": "jaxplan.tune",
 }
 FORWARDED = {
     "demo": "the paper's scenario end to end",
     "sweep": "parameter sweeps",
     "bench": "benchmarks",
     "figures": "the paper's figures",
+    "tune": "gradient tuning of the gains",
 }
 #: ``jaxplan plan`` exit status by outcome (also in ``jaxplan plan --help``).
 PLAN_EXIT_CODES = {

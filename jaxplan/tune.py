@@ -1,0 +1,1272 @@
+"""Gradient-based tuning of the APF and fusion gains with optax (``jaxplan tune``).
+
+What it does. A grid sweep of five gains at four values costs ``4^5 = 1024`` rollouts per
+map; here the gains (``k_att``, ``k_rep``, ``rho0``, ``k_att_tra``, ``rho0_tra``, optionally
+``step_apf``) are tuned by gradient descent on a *differentiable surrogate* of the rollout's
+outcome, averaged over minibatches of random maps, and the best iterate is picked by the
+*real* planner's success rate on held-out validation maps.
+
+The surrogate (:func:`surrogate_rollout`, one map; ``vmap`` over maps). The real rollout
+(:mod:`jaxplan.apf.engine`) is a ``while_loop`` with data-dependent termination, an integer
+sub-goal index and closed-form forces; none of that has a useful derivative. The surrogate
+runs the same dynamics (eq. 15, 21, 25 as read in :mod:`jaxplan.hybrid`) for a fixed
+horizon in a ``lax.scan``:
+
+* **differentiated**: the force ``F = -jax.grad(total_potential)`` of
+  :mod:`jaxplan.apf.potentials` (the potentials written once, with their ``eps`` clamps, so
+  every distance is ``>= eps`` and nothing divides by zero), the position after every step
+  and every loss term below, with respect to the tuned gains (reverse mode through the whole
+  scan, the force's own ``jax.grad`` included: second derivatives of the potential);
+* **relaxed** (three temperatures, :class:`SurrogateConfig`):
+
+  - the unit step ``q += step_apf * F / |F|`` becomes ``q += step_apf * F / sqrt(|F|^2 +
+    delta^2)`` (``delta = 1`` force unit): a unit step wherever ``|F| >> delta`` (almost
+    everywhere: the Table 3 forces are tens to thousands), a gradient step of rate
+    ``step_apf / delta`` near an equilibrium, where the real robot jitters;
+  - the sub-goal switch ("the current trajectory point is the first one not yet passed
+    that lies at least ``rho0_tra`` away") becomes a soft, order-free memory: point ``j``
+    counts as passed with weight ``pi_j = max over past steps of sigmoid((rho0_tra -
+    d(q, q_j)) / tau_sub)`` (``tau_sub = 0.1`` cell), and the attracting point is the
+    expectation ``sum_j p_j q_j`` under ``p_j = (1 - pi_j) * prod_{i<j} pi_i`` (the first
+    unpassed point), the last point taking the remaining mass ``prod_{i<last} pi_i``. That
+    mass also gates the goal attraction of ``goal_attraction="final"`` (``k_att`` times it,
+    instead of ``k_att`` once the index is the last). Unlike the real rule, a point the
+    robot came near *before* its turn counts as passed (order-free), and the memory is a
+    running max (continuous, differentiable almost everywhere). ``rho0_tra`` is tunable only
+    through this relaxation: with the index held as an integer its gradient would be 0;
+  - reaching the goal freezes the robot softly: the step is scaled by ``1 - r``, ``r = max
+    over past steps of sigmoid((goal_tol - d(q, q_g)) / tau_goal)`` (``tau_goal = 0.025``
+    cell), like the real run's stop within ``goal_tol``;
+* **held fixed** (not differentiated): the map, the start and the goal; the trajectory
+  points, computed once per map by :func:`jaxplan.hybrid.prepare` with the Table 3 search
+  and smoothing parameters (``w``, ``clearance``, ``corner_trim``, ``spacing``); the
+  repulsion window (the robot's cell, under ``stop_gradient``, as in the potentials); every
+  gain that is not tuned (``goal_tol``, ``eps``, ``step_apf`` unless asked); the horizon.
+  Nothing stops the surrogate early: no collision or stall status, no step cap other than
+  the horizon.
+
+Loss per map (each distance divided by ``L0 = max(d(start, goal), 1)``; weights in
+:class:`SurrogateConfig`): the final distance to the goal, the time-averaged distance to the
+goal (progress: a stall early in the run costs the rest of the horizon), the excess length
+``length - (d(q_0, q_g) - d(q_T, q_g))`` (detours and jitter), the turning
+``mean(0.5 * |u_n - u_(n-1)|^2)`` of the smoothed unit steps ``u`` (``1 - cos`` of the
+heading change for unit vectors), and a clearance penalty ``mean(relu(margin -
+clearance)^2) / margin^2`` (the clearance to the nearest obstacle square, border wall
+included, from the same ``eps``-clamped distances), the last two counted until the goal is
+reached. The gradient is finite everywhere, including rollouts that collide (inside an
+obstacle the clamped distances are constant, the force and its derivatives finite) or
+stall (the smoothed norm never divides by less than ``delta``); the tests check it, and
+check it against central finite differences of this same surrogate.
+
+Parametrisation (:class:`Space`). Positive gains are optimised as logarithms; ``rho0`` as
+``rho0 = rho0_min + (rho0_max - rho0_min) * sigmoid(u)``, so it stays in ``(rho0_min,
+APFConfig.rho0_max)``, inside the repulsion window (``rho0 = rho0_max`` itself, Table 3's
+2.0, is not reachable: the start moves to 98 % of the range, 1.965).
+
+The loop (:func:`tune`): Adam (optax) with a warm-up + cosine learning-rate schedule and
+global-norm gradient clipping, minibatches drawn from the training maps, every
+``eval_every`` steps the real planner (``jax.jit(jax.vmap(follow))`` on the stored plans, i.e.
+exactly :func:`jaxplan.hybrid.hybrid_plan`'s rollout) on the validation maps; the best
+validation iterate (success rate, then shorter mean length) is kept and the loop stops after
+``patience`` evaluations without improvement. Every rollout is counted: one surrogate
+rollout per map of a minibatch, one real rollout per validation map and evaluation.
+
+JAX adaptation: one compiled training step (fixed minibatch size, trajectory points trimmed
+to the longest of the training set), one compiled evaluation (problems in fixed-size chunks,
+the last padded), one compiled preparation (same): a run compiles three functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from typing import NamedTuple
+
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan import apf, hybrid
+from jaxplan.apf.params import APFConfig, APFParams
+from jaxplan.status import Status
+
+#: gains the surrogate can tune (all are APFParams fields)
+TUNABLE = ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra", "step_apf")
+#: what is tuned by default, per planner (APF alone has no trajectory points)
+DEFAULT_TUNED = {
+    "hybrid": ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra"),
+    "apf": ("k_att", "k_rep", "rho0"),
+}
+PLANNERS = tuple(DEFAULT_TUNED)
+#: map generators by name: ``f(key, n, shape, density) -> (occ, start, goal)``
+GENERATORS = ("uniform",)
+#: HybridParams fields of the search and smoothing stage (held at Table 3's values)
+PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
+#: problems per compiled call of the preparation and of the real evaluation
+CHUNK = 128
+
+
+# --------------------------------------------------------------------------------------
+# Configuration
+# --------------------------------------------------------------------------------------
+
+
+class SurrogateConfig(NamedTuple):
+    """Static settings of the surrogate (hashable): horizon, temperatures, loss weights."""
+
+    horizon: int = 400  # scan steps (400 x step 0.05 = 20 cells of travel)
+    delta: float = 0.1  # smoothed norm sqrt(|F|^2 + (delta * K)^2), K: geometric mean of the force gains
+    tau_sub: float = 0.1  # temperature of the soft sub-goal switch (cells)
+    tau_goal: float = 0.025  # temperature of the soft stop at the goal (cells)
+    margin: float = 0.25  # clearance below which the penalty starts (cells)
+    w_final: float = 1.0  # weight of the final distance to the goal
+    w_mean: float = 1.0  # weight of the time-averaged distance to the goal
+    w_excess: float = 0.2  # weight of the excess length
+    w_turn: float = 0.5  # weight of the turning term
+    w_clear: float = 1.0  # weight of the clearance penalty
+
+
+DEFAULT_SURROGATE = SurrogateConfig()
+
+
+class Space(NamedTuple):
+    """Which gains are tuned and how they map to unconstrained numbers (static)."""
+
+    names: tuple[str, ...] = DEFAULT_TUNED["hybrid"]  # tuned APFParams fields
+    rho0_min: float = 0.25  # lower end of rho0 (the upper one is APFConfig.rho0_max)
+    rho0_max: float = 2.0  # = APFConfig.rho0_max of the runs
+
+
+#: fraction of the rho0 range where a start at the upper bound (Table 3's rho0 = rho0_max) begins
+RHO0_START_FRACTION = 0.98
+
+
+class TuneSettings(NamedTuple):
+    """Everything a tuning run depends on (plain Python values, saved in ``params.json``)."""
+
+    planner: str = "hybrid"  # "hybrid" or "apf"
+    generator: str = "uniform"  # map generator (GENERATORS)
+    size: int = 20  # maps are size x size
+    density: float = 0.15  # obstacle probability per cell
+    seed: int = 0  # root seed: train, validation and test maps and the minibatches derive from it
+    n_train: int = 256  # training maps drawn (the unsolvable ones are dropped)
+    n_val: int = 128  # validation maps drawn (real planner, early stopping)
+    batch: int = 16  # maps per gradient step
+    steps: int = 150  # gradient steps at most
+    lr: float = 0.1  # peak learning rate (in log-gain units)
+    warmup: int = 10  # linear warm-up steps
+    end_lr: float = 0.05  # final learning rate as a fraction of lr (cosine decay)
+    clip: float = 1.0  # global gradient-norm clip
+    eval_every: int = 10  # gradient steps between two validation evaluations
+    patience: int = 5  # evaluations without improvement before stopping
+    tuned: tuple[str, ...] = ()  # tuned gains (empty: DEFAULT_TUNED[planner])
+    rho0_min: float = 0.25  # Space.rho0_min
+    max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default)
+    surrogate: SurrogateConfig = DEFAULT_SURROGATE
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]
+
+    def to_json(self) -> dict:
+        d = self._asdict()
+        d["tuned"] = list(self.names())
+        d["surrogate"] = self.surrogate._asdict()
+        return d
+
+
+DEFAULT_SETTINGS = TuneSettings()
+
+
+def check_settings(s: TuneSettings) -> None:
+    """Raise ``ValueError`` naming the first unusable setting."""
+
+    def integer(name, lo):
+        v = getattr(s, name)
+        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+
+    def number(name, lo, hi=math.inf, lo_ok=False):
+        v = getattr(s, name)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (v >= lo if lo_ok else v > lo) and v <= hi
+        if not ok:
+            rng = f"{'>=' if lo_ok else '>'} {lo:g}" + (f" and <= {hi:g}" if hi < math.inf else "")
+            raise ValueError(f"{name} must be a finite number {rng}, got {v!r}")
+
+    if s.planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {s.planner!r}")
+    if s.generator not in GENERATORS:
+        raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {s.generator!r}")
+    integer("size", 4)
+    number("density", 0.0, 0.6, lo_ok=True)
+    integer("seed", 0)
+    integer("n_train", 1)
+    integer("n_val", 1)
+    integer("batch", 1)
+    integer("steps", 0)
+    number("lr", 0.0)
+    integer("warmup", 0)
+    number("end_lr", 0.0, 1.0, lo_ok=True)
+    number("clip", 0.0)
+    integer("eval_every", 1)
+    integer("patience", 1)
+    number("rho0_min", 0.0, 2.0)
+    integer("max_steps", 1)
+    names = s.names()
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"tuned must name distinct gains of {', '.join(TUNABLE)}, got {list(names)}")
+    for n in names:
+        if n not in TUNABLE:
+            raise ValueError(f"tuned gain {n!r} is not one of {', '.join(TUNABLE)}")
+        if s.planner == "apf" and n in ("k_att_tra", "rho0_tra"):
+            raise ValueError(f"{n} has no effect on the apf planner (no trajectory points)")
+    if s.batch > s.n_train:
+        raise ValueError(f"batch ({s.batch}) must not exceed the training maps ({s.n_train})")
+    sc = s.surrogate
+    if not (isinstance(sc.horizon, int) and sc.horizon >= 1):
+        raise ValueError(f"horizon must be an integer >= 1, got {sc.horizon!r}")
+    for name in ("delta", "tau_sub", "tau_goal", "margin"):
+        v = getattr(sc, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"surrogate {name} must be a finite number > 0, got {v!r}")
+    for name in ("w_final", "w_mean", "w_excess", "w_turn", "w_clear"):
+        v = getattr(sc, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"surrogate weight {name} must be a finite number >= 0, got {v!r}")
+
+
+def hybrid_config(settings: TuneSettings) -> hybrid.HybridConfig:
+    """The planner configuration of the real rollouts (the sweep runner's: no recorded
+    trajectory, ``max_steps`` cap, default window ``rho0_max = 2``)."""
+    return hybrid.HybridConfig(apf=APFConfig(max_steps=settings.max_steps, record="none"))
+
+
+def space_of(settings: TuneSettings, config: APFConfig) -> Space:
+    return Space(settings.names(), float(settings.rho0_min), float(config.rho0_max))
+
+
+# --------------------------------------------------------------------------------------
+# Parametrisation
+# --------------------------------------------------------------------------------------
+
+
+def to_raw(params: APFParams, space: Space) -> dict:
+    """Unconstrained values of the tuned gains (log, or the rho0 logit); the inverse of
+    :func:`from_raw`. A ``rho0`` at or beyond the range's ends starts at 98 % / 2 % of it.
+
+    >>> raw = to_raw(apf.default_params(), Space(("k_rep", "rho0")))
+    >>> round(float(from_raw(raw, apf.default_params(), Space(("k_rep", "rho0"))).rho0), 3)
+    1.965
+    """
+    import jax.numpy as jnp
+
+    raw = {}
+    for n in space.names:
+        v = float(np.asarray(getattr(params, n)))
+        if n == "rho0":
+            f = (v - space.rho0_min) / (space.rho0_max - space.rho0_min)
+            f = min(max(f, 1.0 - RHO0_START_FRACTION), RHO0_START_FRACTION)
+            raw[n] = jnp.float32(math.log(f / (1.0 - f)))
+        else:
+            if not v > 0:
+                raise ValueError(f"{n} must be > 0 to be tuned in log space, got {v!r}")
+            raw[n] = jnp.float32(math.log(v))
+    return raw
+
+
+def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
+    """``base`` with the tuned gains replaced by their values from ``raw`` (traceable)."""
+    import jax
+    import jax.numpy as jnp
+
+    vals = {}
+    for n in space.names:
+        if n == "rho0":
+            vals[n] = space.rho0_min + (space.rho0_max - space.rho0_min) * jax.nn.sigmoid(raw[n])
+        else:
+            vals[n] = jnp.exp(raw[n])
+    return apf.params.as_f32(base)._replace(**vals)
+
+
+# --------------------------------------------------------------------------------------
+# The surrogate
+# --------------------------------------------------------------------------------------
+
+
+class SurrogateRollout(NamedTuple):
+    """One surrogate rollout (add a leading axis under ``vmap``)."""
+
+    loss: Float[Array, ""]  # (), float32: weighted sum of the terms below
+    final_dist: Float[Array, ""]  # (), float32: d(q_T, goal) / L0
+    mean_dist: Float[Array, ""]  # (), float32: mean over steps of d(q_n, goal) / L0
+    excess_length: Float[Array, ""]  # (), float32: (length - progress) / L0
+    turn: Float[Array, ""]  # (), float32: mean 0.5 |u_n - u_(n-1)|^2 before the goal
+    clearance: Float[Array, ""]  # (), float32: mean relu(margin - clearance)^2 / margin^2
+    reached: Float[Array, ""]  # (), float32: soft "goal reached" in [0, 1]
+    path: Float[Array, "S 2"]  # (horizon + 1, 2), float32: positions q_0 .. q_T
+
+
+def smooth_unit(f: Float[Array, "2"], delta) -> Float[Array, "2"]:
+    """``f / sqrt(|f|^2 + delta^2)``, scaled so that huge forces do not overflow.
+
+    >>> import jax.numpy as jnp
+    >>> [round(float(x), 4) for x in smooth_unit(jnp.array([3.0, 4.0]), 1e-6)]
+    [0.6, 0.8]
+    """
+    import jax.numpy as jnp
+
+    m = jnp.maximum(jnp.max(jnp.abs(f)), delta)
+    g = f / m
+    return g / jnp.sqrt(jnp.sum(g * g) + (delta / m) ** 2)
+
+
+def _clearance(q, occ_pad, k: int, shape, eps, cap: float):
+    """Distance from ``q`` to the nearest obstacle square of the window (the border wall of
+    ``occ_pad`` included), ``eps``-clamped, at most ``cap``."""
+    import jax.numpy as jnp
+    from jax import lax
+
+    from jaxplan import grid
+    from jaxplan.apf.potentials import obstacle_distance
+
+    h, w = shape
+    c0 = jnp.clip(grid.cell_of(lax.stop_gradient(q)), 0, jnp.array([h - 1, w - 1]))
+    sub = lax.dynamic_slice(occ_pad, (c0[0], c0[1]), (2 * k + 1, 2 * k + 1)).reshape(-1)
+    off = jnp.arange(-k, k + 1)
+    rr, cc = jnp.meshgrid(c0[0] + off, c0[1] + off, indexing="ij")
+    centres = jnp.stack([rr, cc], axis=-1).reshape(-1, 2).astype(jnp.float32)
+    d = obstacle_distance(q, centres, eps)
+    return jnp.min(jnp.where(sub, d, jnp.float32(cap)))
+
+
+def surrogate_rollout(
+    occ: Bool[Array, "H W"],
+    start: Float[Array, "2"],
+    goal: Float[Array, "2"],
+    params: APFParams,
+    traj: Float[Array, "T 2"] | None = None,
+    n_traj: Int[Array, ""] | None = None,
+    *,
+    config: APFConfig = apf.DEFAULT_CONFIG,
+    surrogate: SurrogateConfig = DEFAULT_SURROGATE,
+) -> SurrogateRollout:
+    """Fixed-horizon differentiable rollout of the APF (``traj=None``) or the fusion.
+
+    Args:
+      occ: ``bool[H, W]`` obstacles. start, goal: ``(row, col)``.
+      params: :class:`APFParams` (traced; differentiate with respect to any field).
+      traj, n_traj: trajectory points (fixed, e.g. ``HybridPlan.traj_points``) and count.
+      config: :class:`APFConfig` (static: window, border, repulsion, the eq. 25 options).
+      surrogate: :class:`SurrogateConfig` (static: horizon, temperatures, weights).
+
+    Returns:
+      :class:`SurrogateRollout` (see the module docstring for what it relaxes).
+
+    Example:
+      >>> import jax, jax.numpy as jnp
+      >>> occ = jnp.zeros((9, 9), bool)
+      >>> f = lambda k: surrogate_rollout(occ, jnp.array([4.0, 2.0]), jnp.array([4.0, 6.0]),
+      ...     apf.default_params(k_att=k), surrogate=SurrogateConfig(horizon=100)).loss
+      >>> bool(jnp.isfinite(jax.grad(f)(20.0)))
+      True
+    """
+    import jax
+    import jax.numpy as jnp
+    from jax import lax
+
+    from jaxplan.apf import potentials as pot
+    from jaxplan.apf.params import window_half
+
+    sc = surrogate
+    occ = jnp.asarray(occ, bool)
+    shape = occ.shape
+    use_traj = traj is not None
+    par = apf.params.as_f32(params)
+    q0 = jnp.asarray(start, jnp.float32)
+    g = jnp.asarray(goal, jnp.float32)
+    if use_traj:
+        traj = jnp.asarray(traj, jnp.float32)
+        n_traj = jnp.asarray(traj.shape[0] if n_traj is None else n_traj, jnp.int32)
+    env = pot.make_env(occ, g, traj=traj, n_traj=n_traj, config=config)
+    k = window_half(config)
+    # the smoothing scale follows the gains: F is linear in (k_att, k_rep[, k_att_tra]), so
+    # the real unit step depends on their ratios only, and so does the surrogate
+    gains = (par.k_att, par.k_rep, par.k_att_tra) if use_traj else (par.k_att, par.k_rep)
+    delta = sc.delta * jnp.exp(jnp.mean(jnp.log(jnp.maximum(jnp.stack(gains), 1e-6))))
+    d_start = pot.goal_distance(q0, g, par.eps)
+    l0 = jnp.maximum(d_start, 1.0)
+    final_gated = use_traj and config.goal_attraction == "final"
+    if use_traj:
+        j = jnp.arange(traj.shape[0])
+        inner = j < n_traj - 1  # the last point is never passed
+        last = traj[jnp.clip(n_traj - 1, 0, traj.shape[0] - 1)]
+
+    def force(q, target, p_last):
+        if use_traj:
+            e = env._replace(traj=target[None], n_traj=jnp.int32(1))  # index 0 is "the last"
+            p = par._replace(k_att=par.k_att * p_last) if final_gated else par
+        else:
+            e, p = env, par
+        return -jax.grad(pot.total_potential)(q, jnp.float32(0), jnp.int32(0), e, p, config, shape, use_traj)
+
+    def step(carry, i):
+        q, passed, reached, u_prev, acc = carry
+        if use_traj:
+            d_pts = pot.clamped_norm(q[None] - traj, par.eps)
+            near = jax.nn.sigmoid((par.rho0_tra - d_pts) / sc.tau_sub)
+            passed = jnp.maximum(passed, jnp.where(inner, near, 1.0))
+            incl = jnp.cumprod(passed)
+            excl = jnp.concatenate([jnp.ones((1,), jnp.float32), incl[:-1]])
+            weight = jnp.where(inner, (1.0 - passed) * excl, 0.0)
+            p_last = incl[-1]
+            target = weight @ traj + p_last * last
+        else:
+            target, p_last = g, jnp.float32(1.0)
+        d_goal = pot.goal_distance(q, g, par.eps)
+        reached = jnp.maximum(reached, jax.nn.sigmoid((par.goal_tol - d_goal) / sc.tau_goal))
+        live = 1.0 - reached
+        u = smooth_unit(force(q, target, p_last), delta)
+        move = live * par.step_apf * u
+        clear = _clearance(q, env.occ_pad, k, shape, par.eps, sc.margin)
+        gap = jnp.maximum(sc.margin - clear, 0.0) / sc.margin
+        terms = jnp.stack(
+            [
+                pot.clamped_norm(move, 1e-6 * par.step_apf),  # step length
+                jnp.where(i > 0, live * 0.5 * jnp.sum((u - u_prev) ** 2), 0.0),  # turning
+                live * gap * gap,  # clearance
+            ]
+        )
+        q1 = q + move
+        d1 = pot.goal_distance(q1, g, par.eps)
+        acc = acc + jnp.concatenate([d1[None], terms])
+        return (q1, passed, reached, u, acc), q1
+
+    n_pts = traj.shape[0] if use_traj else 1
+    u0 = jnp.zeros((2,), jnp.float32)
+    carry = (q0, jnp.zeros((n_pts,), jnp.float32), jnp.float32(0.0), u0, jnp.zeros((4,), jnp.float32))
+    (q_t, _, reached, _, acc), qs = lax.scan(step, carry, jnp.arange(sc.horizon))
+    n = jnp.float32(sc.horizon)
+    d_final = pot.goal_distance(q_t, g, par.eps)
+    final = d_final / l0
+    mean = acc[0] / n / l0
+    excess = (acc[1] - (d_start - d_final)) / l0
+    turn = acc[2] / n
+    clear = acc[3] / n
+    done = lax.stop_gradient(reached)  # length and turning count for runs that arrive
+    loss = (
+        sc.w_final * final
+        + sc.w_mean * mean
+        + done * (sc.w_excess * excess + sc.w_turn * turn)
+        + sc.w_clear * clear
+    )
+    path = jnp.concatenate([q0[None], qs], axis=0)
+    return SurrogateRollout(loss, final, mean, excess, turn, clear, reached, path)
+
+
+def surrogate_batch(
+    params: APFParams,
+    occ: Bool[Array, "N H W"],
+    start: Float[Array, "N 2"],
+    goal: Float[Array, "N 2"],
+    traj: Float[Array, "N T 2"] | None = None,
+    n_traj: Int[Array, "N"] | None = None,
+    *,
+    config: APFConfig = apf.DEFAULT_CONFIG,
+    surrogate: SurrogateConfig = DEFAULT_SURROGATE,
+) -> SurrogateRollout:
+    """:func:`surrogate_rollout` of N problems with one set of gains (fields ``(N,)``);
+    ``traj=None``: plain APF."""
+    import jax
+
+    kw = dict(config=config, surrogate=surrogate)
+    if traj is None:
+        return jax.vmap(lambda o, s, g: surrogate_rollout(o, s, g, params, **kw))(occ, start, goal)
+    return jax.vmap(lambda o, s, g, t, n: surrogate_rollout(o, s, g, params, t, n, **kw))(
+        occ, start, goal, traj, n_traj
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Problems: random maps with their (fixed) trajectory points
+# --------------------------------------------------------------------------------------
+
+
+class Problems(NamedTuple):
+    """Solvable random problems and their search / smoothing stage (leading axis N)."""
+
+    occ: Bool[Array, "N H W"]  # (N, H, W), bool: obstacles
+    start: Int[Array, "N 2"]  # (N, 2), int32: (row, col)
+    goal: Int[Array, "N 2"]  # (N, 2), int32
+    plan: hybrid.HybridPlan  # every field with a leading N: A*, pruning, smoothing, trajectory
+    traj: Float[Array, "N T 2"]  # (N, T, 2), float32: trajectory points trimmed to the longest
+    index: Int[Array, "N"]  # (N,), int32: index of the problem among those drawn
+
+
+def _take(problems: Problems, idx) -> Problems:
+    import jax
+
+    return jax.tree.map(lambda x: x[idx], problems)
+
+
+def _chunks(n: int):
+    """``(lo, hi, idx)`` per chunk of CHUNK problems; ``idx`` pads the last with its last row."""
+    for lo in range(0, n, CHUNK):
+        hi = min(lo + CHUNK, n)
+        yield lo, hi, np.minimum(np.arange(lo, lo + CHUNK), hi - 1)
+
+
+_JIT_CACHE: dict = {}
+
+
+def _cached(name, config, build):
+    """One jitted function per (name, static config): a run compiles each once."""
+    key = (name, config)
+    if key not in _JIT_CACHE:
+        _JIT_CACHE[key] = build()
+    return _JIT_CACHE[key]
+
+
+def _draw(key, n: int, size: int, density: float, generator: str):
+    """Problem ``i`` from ``fold_in(key, i)`` (any one can be regenerated alone)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxplan.maps.generators import random_problem
+
+    if generator != "uniform":
+        raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {generator!r}")
+    fn = _cached(
+        "draw",
+        (size, float(density)),
+        lambda: jax.jit(
+            jax.vmap(lambda i, k: random_problem(jax.random.fold_in(k, i), (size, size), density), (0, None))
+        ),
+    )
+    return fn(jnp.arange(n, dtype=jnp.uint32), key)
+
+
+def make_problems(
+    key, n: int, *, size: int = 20, density: float = 0.15, generator: str = "uniform", config=None
+) -> Problems:
+    """Draw ``n`` random problems, run :func:`jaxplan.hybrid.prepare` (Table 3 search and
+    smoothing) on each, and keep those whose search found a path and whose start is not the
+    goal (the others cannot be reached by any gain; success rates are over the kept ones).
+
+    >>> import jax
+    >>> pb = make_problems(jax.random.key(0), 8, size=12, density=0.1)
+    >>> pb.occ.shape[1:], bool((pb.plan.search_status == 0).all())
+    ((12, 12), True)
+    """
+    import jax
+    import jax.numpy as jnp
+
+    config = hybrid.HybridConfig() if config is None else config
+    occ, start, goal = _draw(key, n, size, density, generator)
+    base = hybrid.default_params()
+    prep = _cached(
+        "prepare",
+        (config, size),
+        lambda: jax.jit(
+            jax.vmap(lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), (0, 0, 0, None))
+        ),
+    )
+    parts = []
+    for lo, hi, idx in _chunks(n):
+        out = prep(occ[idx], start[idx], goal[idx], base)
+        parts.append(jax.tree.map(lambda x, m=hi - lo: x[:m], out))
+    plan = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
+    keep = (plan.search_status == Status.OK) & ~plan.traj_overflow & (plan.n_traj >= 2)
+    keep = np.nonzero(np.asarray(keep & jnp.any(start != goal, axis=-1)))[0]
+    if keep.size == 0:
+        raise ValueError(f"none of the {n} problems drawn is solvable (size {size}, density {density})")
+    n_pts = int(np.asarray(plan.n_traj)[keep].max())
+    t_cap = min(-(-n_pts // 8) * 8, plan.traj_points.shape[1])
+    plan = jax.tree.map(lambda x: x[keep], plan)
+    return Problems(
+        occ=occ[keep],
+        start=start[keep],
+        goal=goal[keep],
+        plan=plan,
+        traj=plan.traj_points[:, :t_cap],
+        index=jnp.asarray(keep, jnp.int32),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# The real planner: evaluation with the non-smooth metrics
+# --------------------------------------------------------------------------------------
+
+#: metrics of :func:`evaluate`, each ``(N,)``
+EVAL_FIELDS = ("status", "steps", "length", "turn_angle", "n_turns", "min_clear_static", "traj_length")
+
+
+def evaluate(
+    problems: Problems, params: APFParams, *, planner: str = "hybrid", config=None
+) -> dict[str, np.ndarray]:
+    """The real planner on every problem: ``jax.jit(jax.vmap(follow))`` on the stored plans
+    (the rollout of :func:`jaxplan.hybrid.hybrid_plan`, bit for bit) or ``apf_plan``.
+
+    Returns NumPy arrays ``(N,)``: ``status`` (:class:`jaxplan.Status`), ``steps``,
+    ``length``, ``turn_angle`` (radians), ``n_turns``, ``min_clear_static`` and the plan's
+    ``traj_length``. Problems run in chunks of ``CHUNK`` (one compilation for any N).
+    """
+    import jax
+
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+    config = hybrid.HybridConfig(apf=APFConfig(record="none")) if config is None else config
+    apf.params.check_params(params, config.apf)
+
+    def build():
+        def one(o, s, g, pl, p):
+            if planner == "hybrid":
+                ro = hybrid.follow(o, s, g, pl, p, config=config)
+                status = hybrid.plan_status(pl, ro.status)
+            else:
+                ro = hybrid.apf_plan(o, s, g, p, config=config)
+                status = ro.status
+            return dict(
+                status=status,
+                steps=ro.steps,
+                length=ro.length,
+                turn_angle=ro.turn_angle,
+                n_turns=ro.n_turns,
+                min_clear_static=ro.min_clear_static,
+                traj_length=pl.traj_length,
+            )
+
+        return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))
+
+    fn = _cached(f"eval-{planner}", config, build)
+    p = apf.params.as_f32(params)
+    n = problems.occ.shape[0]
+    parts = []
+    for lo, hi, idx in _chunks(n):
+        pb = _take(problems, idx)
+        out = fn(pb.occ, pb.start, pb.goal, pb.plan, p)
+        parts.append({k: np.asarray(v)[: hi - lo] for k, v in out.items()})
+    return {k: np.concatenate([q[k] for q in parts]) for k in EVAL_FIELDS}
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``k / n`` (95 % for the default ``z``).
+
+    >>> [round(x, 3) for x in wilson_interval(50, 100)]
+    [0.404, 0.596]
+    >>> [round(x, 3) for x in wilson_interval(10, 10)]
+    [0.722, 1.0]
+    """
+    if n <= 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def summarize(ev: dict, among=None) -> dict:
+    """Success rate (with its Wilson 95 % interval), outcome counts and the mean length,
+    turning angle, turns and clearance of the successful runs (``among``: a boolean mask of
+    the problems to average over, e.g. those every compared method solved)."""
+    st = np.asarray(ev["status"])
+    ok = st == Status.OK
+    n, k = int(st.size), int(ok.sum())
+    lo, hi = wilson_interval(k, n)
+    sel = ok if among is None else ok & np.asarray(among)
+
+    def mean(name):
+        v = np.asarray(ev[name], np.float64)[sel]
+        return float(v.mean()) if v.size else float("nan")
+
+    ratio = np.asarray(ev["length"], np.float64)[sel] / np.maximum(np.asarray(ev["traj_length"])[sel], 1e-9)
+    return dict(
+        n=n,
+        success=k,
+        rate=k / n if n else float("nan"),
+        ci95=[lo, hi],
+        collisions=int((st == Status.COLLISION).sum()),
+        stalled=int((st == Status.STALLED).sum()),
+        out_of_steps=int((st == Status.OUT_OF_STEPS).sum()),
+        averaged_over=int(sel.sum()),
+        length=mean("length"),
+        length_ratio=float(ratio.mean()) if ratio.size else float("nan"),
+        turn_angle=mean("turn_angle"),
+        n_turns=mean("n_turns"),
+        min_clear_static=mean("min_clear_static"),
+        steps=mean("steps"),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# The optax loop
+# --------------------------------------------------------------------------------------
+
+
+class TuneResult(NamedTuple):
+    """What :func:`tune` returns."""
+
+    params: APFParams  # best validation iterate, every field a float32 scalar
+    initial: APFParams  # the start (Table 3 unless given)
+    best_step: int  # gradient steps taken before the best iterate
+    steps_run: int  # gradient steps taken
+    stopped_early: bool  # patience ran out before settings.steps
+    history: dict  # "loss" (per step), "grad_norm", "lr"; per evaluation "eval_step",
+    #   "val_rate", "val_length" and the gains
+    rollouts: dict  # "surrogate" (minibatch rollouts), "validation" (real), "total"
+    skipped: int  # steps whose gradient was not finite (update skipped; expected 0)
+    wall_s: float  # seconds, compilation included
+    n_train: int  # training problems (solvable ones)
+    n_val: int  # validation problems (solvable ones)
+
+
+def make_optimizer(settings: TuneSettings):
+    """Adam under a warm-up + cosine schedule, after global-norm clipping; returns
+    ``(optimizer, schedule)``."""
+    import optax
+
+    total = max(settings.steps, settings.warmup + 1)
+    schedule = optax.warmup_cosine_decay_schedule(
+        init_value=settings.lr * 0.1,
+        peak_value=settings.lr,
+        warmup_steps=settings.warmup,
+        decay_steps=total,
+        end_value=settings.lr * settings.end_lr,
+    )
+    opt = optax.chain(optax.clip_by_global_norm(settings.clip), optax.adam(schedule))
+    return opt, schedule
+
+
+def _better(rate, length, best) -> bool:
+    """Higher validation success, or the same and a mean length shorter by 0.1 %."""
+    if best is None:
+        return True
+    b_rate, b_len = best
+    if rate > b_rate + 1e-12:
+        return True
+    return abs(rate - b_rate) <= 1e-12 and np.isfinite(length) and length < b_len * (1 - 1e-3)
+
+
+def tune(
+    key,
+    train: Problems,
+    val: Problems,
+    settings: TuneSettings = DEFAULT_SETTINGS,
+    *,
+    base: APFParams | None = None,
+    progress: bool = True,
+) -> TuneResult:
+    """Tune the gains of ``settings.names()`` on ``train``, early-stopped on ``val``.
+
+    Args:
+      key: PRNG key of the minibatches (step ``i`` draws from ``fold_in(key, i)``).
+      train, val: :func:`make_problems` results (disjoint draws).
+      settings: :class:`TuneSettings` (validated first).
+      base: starting gains (default: Table 3, :func:`jaxplan.apf.default_params`).
+      progress: a tqdm bar with the loss and the validation success.
+
+    Returns:
+      :class:`TuneResult`; ``params`` is the iterate with the best validation success.
+    """
+    import jax
+    import jax.numpy as jnp
+    import optax
+    from tqdm.auto import tqdm
+
+    check_settings(settings)
+    t0 = time.perf_counter()
+    config = hybrid_config(settings)
+    acfg = config.apf
+    space = space_of(settings, acfg)
+    base = apf.default_params() if base is None else apf.params.as_f32(base)
+    raw = to_raw(base, space)
+    initial = from_raw(raw, base, space)
+    opt, schedule = make_optimizer(settings)
+    opt_state = opt.init(raw)
+    n_train = int(train.occ.shape[0])
+    if settings.batch > n_train:
+        raise ValueError(f"batch ({settings.batch}) exceeds the {n_train} solvable training problems")
+    data = (train.occ, train.start, train.goal, train.traj, train.plan.n_traj)
+    use_traj = settings.planner == "hybrid"
+
+    def loss_fn(raw, occ, start, goal, traj, n_traj):
+        p = from_raw(raw, base, space)
+        out = surrogate_batch(
+            p,
+            occ,
+            start,
+            goal,
+            traj if use_traj else None,
+            n_traj if use_traj else None,
+            config=acfg,
+            surrogate=settings.surrogate,
+        )
+        return jnp.mean(out.loss)
+
+    @jax.jit
+    def train_step(raw, opt_state, k, occ, start, goal, traj, n_traj):
+        idx = jax.random.choice(k, occ.shape[0], (settings.batch,), replace=False)
+        batch = (occ[idx], start[idx], goal[idx], traj[idx], n_traj[idx])
+        loss, grads = jax.value_and_grad(loss_fn)(raw, *batch)
+        norm = optax.global_norm(grads)
+        finite = jnp.isfinite(norm) & jnp.isfinite(loss)
+        updates, new_state = opt.update(grads, opt_state, raw)
+        new_raw = optax.apply_updates(raw, updates)
+        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
+        return keep(new_raw, raw), keep(new_state, opt_state), loss, norm, finite
+
+    hist: dict = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [], "val_rate": [], "val_length": []}
+    for n in space.names:
+        hist[n] = []
+    best, best_raw, best_step, since, skipped, evals = None, raw, 0, 0, 0, 0
+    stopped = False
+    bar = tqdm(total=settings.steps, disable=not progress, desc=f"tune {settings.planner}", unit="step")
+
+    def validate(raw, step):
+        nonlocal best, best_raw, best_step, since, evals
+        p = from_raw(raw, base, space)
+        ev = evaluate(val, p, planner=settings.planner, config=config)
+        s = summarize(ev)
+        evals += 1
+        hist["eval_step"].append(step)
+        hist["val_rate"].append(s["rate"])
+        hist["val_length"].append(s["length"])
+        for n in space.names:
+            hist[n].append(float(getattr(p, n)))
+        if _better(s["rate"], s["length"], best):
+            best, best_raw, best_step, since = (s["rate"], s["length"]), raw, step, 0
+        else:
+            since += 1
+        bar.set_postfix(val=f"{s['rate']:.3f}", best=f"{best[0]:.3f}@{best_step}")
+
+    step = 0
+    validate(raw, 0)
+    while step < settings.steps:
+        raw, opt_state, loss, norm, finite = train_step(raw, opt_state, jax.random.fold_in(key, step), *data)
+        hist["loss"].append(float(loss))
+        hist["grad_norm"].append(float(norm))
+        hist["lr"].append(float(schedule(step)))
+        skipped += int(not bool(finite))
+        step += 1
+        bar.update(1)
+        bar.set_postfix(loss=f"{float(loss):.4f}", best=f"{best[0]:.3f}@{best_step}")
+        if step % settings.eval_every == 0 or step == settings.steps:
+            validate(raw, step)
+            if since >= settings.patience:
+                stopped = step < settings.steps
+                break
+    bar.close()
+    n_val = int(val.occ.shape[0])
+    rollouts = {"surrogate": step * settings.batch, "validation": evals * n_val}
+    rollouts["total"] = rollouts["surrogate"] + rollouts["validation"]
+    final = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), from_raw(best_raw, base, space))
+    return TuneResult(
+        params=final,
+        initial=initial,
+        best_step=best_step,
+        steps_run=step,
+        stopped_early=stopped,
+        history=hist,
+        rollouts=rollouts,
+        skipped=skipped,
+        wall_s=time.perf_counter() - t0,
+        n_train=n_train,
+        n_val=n_val,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Saving, the learning curve, a whole run
+# --------------------------------------------------------------------------------------
+
+
+def versions() -> dict:
+    """Versions of the packages a result depends on."""
+    from importlib import metadata
+
+    import jax
+    import optax
+
+    import jaxplan
+
+    return {
+        "jaxplan": jaxplan.__version__,
+        "jax": jax.__version__,
+        "jaxlib": metadata.version("jaxlib"),
+        "optax": optax.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "backend": jax.default_backend(),
+    }
+
+
+def params_doc(result: TuneResult, settings: TuneSettings, extra: dict | None = None) -> dict:
+    """The content of ``params.json``: the tuned values keyed by the ``APFParams`` field
+    names (every field: the tuned ones and those held fixed), the fixed ``HybridParams``
+    search and smoothing values, the configuration, the run's numbers and the versions."""
+    p = result.params
+    opt_name = "adam"
+    doc = {
+        "planner": settings.planner,
+        "params": {n: float(getattr(p, n)) for n in APFParams._fields},
+        "tuned": list(settings.names()),
+        "initial": {n: float(getattr(result.initial, n)) for n in settings.names()},
+        "hybrid": {n: float(getattr(hybrid.default_params(), n)) for n in PLAN_FIELDS},
+        "config": {
+            **settings.to_json(),
+            "optimizer": {
+                "name": opt_name,
+                "schedule": "warmup_cosine_decay",
+                "lr": settings.lr,
+                "warmup": settings.warmup,
+                "end_lr": settings.lr * settings.end_lr,
+                "clip_global_norm": settings.clip,
+            },
+            "apf_config": {k: v for k, v in hybrid_config(settings).apf._asdict().items()},
+            "rho0_range": [settings.rho0_min, hybrid_config(settings).apf.rho0_max],
+            "map_seeds": {
+                "train": f"fold_in(fold_in(key({settings.seed}), 0), i)",
+                "val": f"fold_in(fold_in(key({settings.seed}), 1), i)",
+                "test": f"fold_in(fold_in(key({settings.seed}), 2), i)",
+                "minibatches": f"fold_in(fold_in(key({settings.seed}), 3), step)",
+            },
+        },
+        "result": {
+            "best_step": result.best_step,
+            "steps_run": result.steps_run,
+            "stopped_early": result.stopped_early,
+            "val_rate": result.history["val_rate"][result.history["eval_step"].index(result.best_step)],
+            "n_train": result.n_train,
+            "n_val": result.n_val,
+            "rollouts": result.rollouts,
+            "skipped_steps": result.skipped,
+            "wall_s": result.wall_s,
+        },
+        "versions": versions(),
+    }
+    if extra:
+        doc.update(extra)
+    return doc
+
+
+def save_params(path: str, doc: dict) -> None:
+    """Write ``doc`` (from :func:`params_doc`) as JSON (atomic rename)."""
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(doc, fh, indent=1, default=_json_default)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def _json_default(x):
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if hasattr(x, "_asdict"):
+        return x._asdict()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def load_params(path: str) -> tuple[hybrid.HybridParams, dict]:
+    """Read ``params.json``: the :class:`jaxplan.hybrid.HybridParams` it describes (its
+    ``apf`` field holds the tuned gains) and the whole document."""
+    with open(path) as fh:
+        doc = json.load(fh)
+    values = doc["params"]
+    unknown = sorted(set(values) - set(APFParams._fields))
+    if unknown:
+        raise ValueError(f"{path}: unknown APFParams fields {unknown}")
+    p = hybrid.default_params()
+    top = {k: v for k, v in doc.get("hybrid", {}).items() if k in hybrid.HybridParams._fields}
+    import jax.numpy as jnp
+
+    return p._replace(apf=apf.default_params(**values), **{k: jnp.float32(v) for k, v in top.items()}), doc
+
+
+def plot_curve(ax, history: dict, best_step: int | None = None):
+    """Draw the learning curve on ``ax``: surrogate training loss per step (and its running
+    mean) on the left axis, validation success rate of the real planner on the right."""
+    loss = np.asarray(history["loss"], np.float64)
+    steps = np.arange(1, loss.size + 1)
+    ax.plot(steps, loss, color="#9ca3af", lw=0.8, label="train loss (minibatch)")
+    if loss.size:
+        w = max(1, min(10, loss.size // 5))
+        smooth = np.convolve(loss, np.ones(w) / w, mode="valid")
+        ax.plot(steps[w - 1 :], smooth, color="#1d4ed8", lw=1.6, label=f"train loss ({w}-step mean)")
+    ax.set_xlabel("gradient step")
+    ax.set_ylabel("surrogate loss")
+    ax2 = ax.twinx()
+    ax2.plot(
+        history["eval_step"], history["val_rate"], "o-", color="#d62828", ms=3.5, label="validation success"
+    )
+    if best_step is not None:
+        ax2.axvline(best_step, color="#d62828", ls=":", lw=1.0, label=f"best (step {best_step})")
+    ax2.set_ylabel("validation success rate (real planner)")
+    ax2.set_ylim(0.0, 1.02)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="center right")
+    return ax2
+
+
+def save_curve(out_dir: str, history: dict, best_step: int | None = None, name: str = "learning_curve"):
+    """The learning curve as ``name.png`` and ``name.pdf`` under ``out_dir``."""
+    from jaxplan import plot
+
+    fig, (ax,) = plot.new_figure(1, size=4.2)
+    fig.set_size_inches(6.4, 4.0)
+    plot_curve(ax, history, best_step)
+    ax.set_title("gain tuning: surrogate loss and real validation success", fontsize=9)
+    return plot.save(fig, out_dir, name)
+
+
+def problem_sets(settings: TuneSettings, n_test: int = 0):
+    """Train, validation (and test, if ``n_test``) problems of a run and the minibatch key:
+    the sets come from ``fold_in(key(seed), 0 / 1 / 2)``, so they are disjoint draws."""
+    import jax
+
+    root = jax.random.key(settings.seed)
+    kw = dict(size=settings.size, density=settings.density, generator=settings.generator)
+    kw["config"] = hybrid_config(settings)
+    train = make_problems(jax.random.fold_in(root, 0), settings.n_train, **kw)
+    val = make_problems(jax.random.fold_in(root, 1), settings.n_val, **kw)
+    test = make_problems(jax.random.fold_in(root, 2), n_test, **kw) if n_test else None
+    return train, val, test, jax.random.fold_in(root, 3)
+
+
+def fmt_rate(s: dict) -> str:
+    lo, hi = s["ci95"]
+    return f"{s['rate']:.3f} [{lo:.3f}, {hi:.3f}] ({s['success']}/{s['n']})"
+
+
+def run(settings: TuneSettings, out_dir: str, *, n_test: int = 512, progress: bool = True) -> dict:
+    """A whole tuning run: problems, :func:`tune`, the learning curve, and (``n_test > 0``)
+    the tuned gains against Table 3's on held-out test maps with the real planner; writes
+    ``params.json``, ``learning_curve.png/.pdf`` and ``summary.md`` under ``out_dir``."""
+    check_settings(settings)
+    if n_test < 0:
+        raise ValueError(f"n_test must be >= 0, got {n_test}")
+    os.makedirs(out_dir, exist_ok=True)
+    t0 = time.perf_counter()
+    train, val, test, key = problem_sets(settings, n_test)
+    prep_s = time.perf_counter() - t0
+    result = tune(key, train, val, settings, progress=progress)
+    figs = save_curve(out_dir, result.history, result.best_step)
+    extra = {"timing": {"problems_s": prep_s, "tune_s": result.wall_s}}
+    lines = [
+        f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} maps, "
+        f"density {settings.density}",
+        "",
+        f"- training problems {result.n_train}, validation {result.n_val}; {result.steps_run} gradient "
+        f"steps (best at {result.best_step}{', stopped early' if result.stopped_early else ''}), "
+        f"{result.wall_s:.1f} s",
+        f"- rollouts spent: {result.rollouts['surrogate']} surrogate + {result.rollouts['validation']} "
+        f"real (validation) = {result.rollouts['total']}",
+        "- tuned: " + ", ".join(f"{n} {float(getattr(result.params, n)):.4g}" for n in settings.names()),
+    ]
+    if test is not None:
+        config = hybrid_config(settings)
+        t1 = time.perf_counter()
+        rows = {}
+        for name, p in (("tuned", result.params), ("table3", apf.default_params())):
+            rows[name] = evaluate(test, p, planner=settings.planner, config=config)
+        both = np.ones(test.occ.shape[0], bool)
+        for ev in rows.values():
+            both &= ev["status"] == Status.OK
+        summ = {k: summarize(v) for k, v in rows.items()}
+        common = {k: summarize(v, among=both) for k, v in rows.items()}
+        extra["test"] = {"n_drawn": n_test, "summary": summ, "on_common_successes": common}
+        extra["timing"]["test_s"] = time.perf_counter() - t1
+        lines += [
+            "",
+            f"Held-out test maps: {test.occ.shape[0]} solvable of {n_test} drawn (real planner, "
+            f"max_steps {settings.max_steps}); success rate with its Wilson 95 % interval; length, "
+            f"turning angle and clearance averaged over the {int(both.sum())} problems both solved.",
+            "",
+            "| gains | success [95 % CI] | collisions | stalled | length | turning (rad) | min clearance |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for k in rows:
+            s, c = summ[k], common[k]
+            lines.append(
+                f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {c['length']:.2f} | "
+                f"{c['turn_angle']:.2f} | {c['min_clear_static']:.2f} |"
+            )
+    doc = params_doc(result, settings, extra)
+    path = os.path.join(out_dir, "params.json")
+    save_params(path, doc)
+    with open(os.path.join(out_dir, "summary.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return {"result": result, "doc": doc, "files": [path, *figs, os.path.join(out_dir, "summary.md")]}
+
+
+# --------------------------------------------------------------------------------------
+# Command line: jaxplan tune
+# --------------------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports one line and exits 2 (no usage dump)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = DEFAULT_SETTINGS
+    ap = _Parser(
+        prog="jaxplan tune",
+        description="Tune the APF / fusion gains by gradient descent on a differentiable surrogate "
+        "(optax), early-stopped on the real planner's success on validation maps.",
+    )
+    ap.add_argument(
+        "--out", required=True, help="output folder: params.json, learning_curve.png/.pdf, summary.md"
+    )
+    ap.add_argument("--planner", default=d.planner, help="hybrid (default) or apf")
+    ap.add_argument("--generator", default=d.generator, help="map generator: uniform (default)")
+    ap.add_argument("--size", type=int, default=d.size, help="maps are SIZE x SIZE (default 20)")
+    ap.add_argument("--density", type=float, default=d.density, help="obstacle probability (default 0.15)")
+    ap.add_argument("--maps", type=int, default=d.n_train, help="training maps drawn (default 256)")
+    ap.add_argument("--val-maps", type=int, default=d.n_val, help="validation maps drawn (default 128)")
+    ap.add_argument("--test-maps", type=int, default=512, help="held-out test maps drawn (0: no test)")
+    ap.add_argument("--steps", type=int, default=d.steps, help="gradient steps at most (default 150)")
+    ap.add_argument("--batch", type=int, default=d.batch, help="maps per gradient step (default 16)")
+    ap.add_argument("--lr", type=float, default=d.lr, help="peak Adam learning rate (default 0.1)")
+    ap.add_argument("--warmup", type=int, default=d.warmup, help="warm-up steps (default 10)")
+    ap.add_argument("--clip", type=float, default=d.clip, help="global gradient-norm clip (default 1)")
+    ap.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between validations")
+    ap.add_argument("--patience", type=int, default=d.patience, help="validations without improvement")
+    ap.add_argument("--horizon", type=int, default=d.surrogate.horizon, help="surrogate steps (default 400)")
+    ap.add_argument("--max-steps", type=int, default=d.max_steps, help="real rollout cap (default 1500)")
+    ap.add_argument("--tune", default=None, help="comma-separated gains to tune (default: the planner's)")
+    ap.add_argument("--seed", type=int, default=d.seed, help="root seed (default 0)")
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+#: settings fields -> the options that set them (for error messages)
+_OPTIONS = {
+    "planner": "--planner",
+    "generator": "--generator",
+    "size": "--size",
+    "density": "--density",
+    "n_train": "--maps",
+    "n_val": "--val-maps",
+    "steps": "--steps",
+    "batch": "--batch",
+    "lr": "--lr",
+    "warmup": "--warmup",
+    "clip": "--clip",
+    "eval_every": "--eval-every",
+    "patience": "--patience",
+    "horizon": "--horizon",
+    "max_steps": "--max-steps",
+    "tuned": "--tune",
+    "tuned gain": "--tune: gain",
+    "seed": "--seed",
+}
+
+
+def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
+    tuned = () if args.tune is None else tuple(t.strip() for t in args.tune.split(",") if t.strip())
+    if args.tune is not None and not tuned:
+        ap.error("--tune needs at least one gain")
+    s = TuneSettings(
+        planner=args.planner,
+        generator=args.generator,
+        size=args.size,
+        density=args.density,
+        seed=args.seed,
+        n_train=args.maps,
+        n_val=args.val_maps,
+        batch=args.batch,
+        steps=args.steps,
+        lr=args.lr,
+        warmup=args.warmup,
+        clip=args.clip,
+        eval_every=args.eval_every,
+        patience=args.patience,
+        tuned=tuned,
+        max_steps=args.max_steps,
+        surrogate=DEFAULT_SURROGATE._replace(horizon=args.horizon),
+    )
+    try:
+        check_settings(s)
+    except ValueError as e:
+        text = str(e)
+        for field in sorted(_OPTIONS, key=len, reverse=True):
+            if text.startswith(field + " "):
+                text = _OPTIONS[field] + text[len(field) :]
+                break
+        ap.error(text)
+    if args.test_maps < 0:
+        ap.error(f"--test-maps must be an integer >= 0, got {args.test_maps}")
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        ap.error(f"--out {args.out!r} exists and is not a folder")
+    return s
+
+
+def main(argv=None) -> int:
+    """``jaxplan tune``: returns the exit status (0 done, 2 bad option)."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    settings = settings_from_args(ap, args)
+    try:
+        out = run(settings, args.out, n_test=args.test_maps, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        return 130
+    except ValueError as e:
+        ap.error(str(e))
+    doc = out["doc"]
+    tuned = ", ".join(f"{n}={doc['params'][n]:.4g}" for n in doc["tuned"])
+    r = doc["result"]
+    print(
+        f"tuned {tuned} (step {r['best_step']} of {r['steps_run']}, validation success "
+        f"{r['val_rate']:.3f}, {r['rollouts']['total']} rollouts, {r['wall_s']:.1f} s)"
+    )
+    if "test" in doc:
+        for k, s in doc["test"]["summary"].items():
+            print(f"test {k}: success {fmt_rate(s)}")
+    print("wrote " + ", ".join(out["files"]), file=sys.stdout)
+    return 0
+
+
+__all__ = [
+    "DEFAULT_TUNED",
+    "GENERATORS",
+    "PLANNERS",
+    "TUNABLE",
+    "Problems",
+    "Space",
+    "SurrogateConfig",
+    "SurrogateRollout",
+    "TuneResult",
+    "TuneSettings",
+    "check_settings",
+    "evaluate",
+    "from_raw",
+    "load_params",
+    "main",
+    "make_optimizer",
+    "make_problems",
+    "params_doc",
+    "plot_curve",
+    "problem_sets",
+    "run",
+    "save_curve",
+    "save_params",
+    "smooth_unit",
+    "summarize",
+    "surrogate_batch",
+    "surrogate_rollout",
+    "to_raw",
+    "tune",
+    "wilson_interval",
+]
