@@ -102,8 +102,30 @@ DEFAULT_TUNED = {
     "apf": ("k_att", "k_rep", "rho0"),
 }
 PLANNERS = tuple(DEFAULT_TUNED)
-#: map generators by name: ``f(key, n, shape, density) -> (occ, start, goal)``
-GENERATORS = ("uniform",)
+#: map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
+#: :data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)
+GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "mixture")
+#: map ``i`` of a split is map ``offset + i`` of the sweep runner's draw ``fold_in(key(seed), .)``;
+#: train maps start at 0, so a sweep of ``n`` maps with the same seed runs the first ``n`` of them
+SPLIT_OFFSETS = {"train": 0, "val": 1_000_000, "test": 2_000_000}
+#: the default grid of the baseline sweep, per planner: 4 values per tuned gain (4^5 = 1024
+#: cells for the fusion, 4^3 = 64 for APF), factor-2 steps around Table 3 (k_rep toward the
+#: smaller values that the project's earlier sweep, figures/apf_sweep_summary.md, found best;
+#: rho0 within the window rho0_max = 2)
+GRID = {
+    "hybrid": {
+        "k_att": [10.0, 20.0, 40.0, 80.0],
+        "k_rep": [2.5, 5.0, 10.0, 20.0],
+        "rho0": [0.5, 1.0, 1.5, 2.0],
+        "k_att_tra": [1.5, 3.0, 6.0, 12.0],
+        "rho0_tra": [0.5, 1.0, 1.5, 2.0],
+    },
+    "apf": {
+        "k_att": [10.0, 20.0, 40.0, 80.0],
+        "k_rep": [2.5, 5.0, 10.0, 20.0],
+        "rho0": [0.5, 1.0, 1.5, 2.0],
+    },
+}
 #: HybridParams fields of the search and smoothing stage (held at Table 3's values)
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
 #: problems per compiled call of the preparation and of the real evaluation
@@ -128,6 +150,8 @@ class SurrogateConfig(NamedTuple):
     w_excess: float = 0.2  # weight of the excess length
     w_turn: float = 0.5  # weight of the turning term
     w_clear: float = 1.0  # weight of the clearance penalty
+    dtype: str = "float32"  # arithmetic of the rollout ("float64" under jax.enable_x64: the tests'
+    #   finite differences)
 
 
 DEFAULT_SURROGATE = SurrogateConfig()
@@ -149,7 +173,8 @@ class TuneSettings(NamedTuple):
     """Everything a tuning run depends on (plain Python values, saved in ``params.json``)."""
 
     planner: str = "hybrid"  # "hybrid" or "apf"
-    generator: str = "uniform"  # map generator (GENERATORS)
+    generator: str = "clutter"  # map generator (GENERATORS)
+    generator_params: dict = {}  # its keyword arguments (as the sweep's --generator-params)
     size: int = 20  # maps are size x size
     density: float = 0.15  # obstacle probability per cell
     seed: int = 0  # root seed: train, validation and test maps and the minibatches derive from it
@@ -175,6 +200,7 @@ class TuneSettings(NamedTuple):
         d = self._asdict()
         d["tuned"] = list(self.names())
         d["surrogate"] = self.surrogate._asdict()
+        d["generator_params"] = dict(self.generator_params)
         return d
 
 
@@ -203,6 +229,9 @@ def check_settings(s: TuneSettings) -> None:
         raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {s.generator!r}")
     integer("size", 4)
     number("density", 0.0, 0.6, lo_ok=True)
+    from jaxplan.sweep.runner import check_generator
+
+    check_generator(sweep_spec(s, 1))  # names and values of generator_params, as the sweep does
     integer("seed", 0)
     integer("n_train", 1)
     integer("n_val", 1)
@@ -229,6 +258,8 @@ def check_settings(s: TuneSettings) -> None:
     sc = s.surrogate
     if not (isinstance(sc.horizon, int) and sc.horizon >= 1):
         raise ValueError(f"horizon must be an integer >= 1, got {sc.horizon!r}")
+    if sc.dtype not in ("float32", "float64"):
+        raise ValueError(f"surrogate dtype must be float32 or float64, got {sc.dtype!r}")
     for name in ("delta", "tau_sub", "tau_goal", "margin"):
         v = getattr(sc, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -385,11 +416,12 @@ def surrogate_rollout(
     occ = jnp.asarray(occ, bool)
     shape = occ.shape
     use_traj = traj is not None
-    par = apf.params.as_f32(params)
-    q0 = jnp.asarray(start, jnp.float32)
-    g = jnp.asarray(goal, jnp.float32)
+    dt = jnp.dtype(sc.dtype)
+    par = APFParams(*(jnp.asarray(v, dt) for v in params))
+    q0 = jnp.asarray(start, dt)
+    g = jnp.asarray(goal, dt)
     if use_traj:
-        traj = jnp.asarray(traj, jnp.float32)
+        traj = jnp.asarray(traj, dt)
         n_traj = jnp.asarray(traj.shape[0] if n_traj is None else n_traj, jnp.int32)
     env = pot.make_env(occ, g, traj=traj, n_traj=n_traj, config=config)
     k = window_half(config)
@@ -411,7 +443,9 @@ def surrogate_rollout(
             p = par._replace(k_att=par.k_att * p_last) if final_gated else par
         else:
             e, p = env, par
-        return -jax.grad(pot.total_potential)(q, jnp.float32(0), jnp.int32(0), e, p, config, shape, use_traj)
+        return -jax.grad(pot.total_potential)(
+            q, jnp.zeros((), dt), jnp.int32(0), e, p, config, shape, use_traj
+        )
 
     def step(carry, i):
         q, passed, reached, u_prev, acc = carry
@@ -420,12 +454,12 @@ def surrogate_rollout(
             near = jax.nn.sigmoid((par.rho0_tra - d_pts) / sc.tau_sub)
             passed = jnp.maximum(passed, jnp.where(inner, near, 1.0))
             incl = jnp.cumprod(passed)
-            excl = jnp.concatenate([jnp.ones((1,), jnp.float32), incl[:-1]])
+            excl = jnp.concatenate([jnp.ones((1,), dt), incl[:-1]])
             weight = jnp.where(inner, (1.0 - passed) * excl, 0.0)
             p_last = incl[-1]
             target = weight @ traj + p_last * last
         else:
-            target, p_last = g, jnp.float32(1.0)
+            target, p_last = g, jnp.ones((), dt)
         d_goal = pot.goal_distance(q, g, par.eps)
         reached = jnp.maximum(reached, jax.nn.sigmoid((par.goal_tol - d_goal) / sc.tau_goal))
         live = 1.0 - reached
@@ -446,10 +480,10 @@ def surrogate_rollout(
         return (q1, passed, reached, u, acc), q1
 
     n_pts = traj.shape[0] if use_traj else 1
-    u0 = jnp.zeros((2,), jnp.float32)
-    carry = (q0, jnp.zeros((n_pts,), jnp.float32), jnp.float32(0.0), u0, jnp.zeros((4,), jnp.float32))
+    u0 = jnp.zeros((2,), dt)
+    carry = (q0, jnp.zeros((n_pts,), dt), jnp.zeros((), dt), u0, jnp.zeros((4,), dt))
     (q_t, _, reached, _, acc), qs = lax.scan(step, carry, jnp.arange(sc.horizon))
-    n = jnp.float32(sc.horizon)
+    n = jnp.asarray(sc.horizon, dt)
     d_final = pot.goal_distance(q_t, g, par.eps)
     final = d_final / l0
     mean = acc[0] / n / l0
@@ -503,7 +537,7 @@ class Problems(NamedTuple):
     goal: Int[Array, "N 2"]  # (N, 2), int32
     plan: hybrid.HybridPlan  # every field with a leading N: A*, pruning, smoothing, trajectory
     traj: Float[Array, "N T 2"]  # (N, T, 2), float32: trajectory points trimmed to the longest
-    index: Int[Array, "N"]  # (N,), int32: index of the problem among those drawn
+    index: Int[Array, "N"]  # (N,), int32: map index in the sweep runner's draw (SPLIT_OFFSETS)
 
 
 def _take(problems: Problems, idx) -> Problems:
@@ -513,10 +547,13 @@ def _take(problems: Problems, idx) -> Problems:
 
 
 def _chunks(n: int):
-    """``(lo, hi, idx)`` per chunk of CHUNK problems; ``idx`` pads the last with its last row."""
-    for lo in range(0, n, CHUNK):
-        hi = min(lo + CHUNK, n)
-        yield lo, hi, np.minimum(np.arange(lo, lo + CHUNK), hi - 1)
+    """``(lo, hi, idx)`` per chunk of ``c`` problems (``CHUNK``, or the power of two >= ``n``
+    if fewer: one compilation for every ``n >= CHUNK``); ``idx`` pads the last chunk with its
+    last row."""
+    c = min(CHUNK, max(8, 1 << max(n - 1, 0).bit_length()))
+    for lo in range(0, n, c):
+        hi = min(lo + c, n)
+        yield lo, hi, np.minimum(np.arange(lo, lo + c), hi - 1)
 
 
 _JIT_CACHE: dict = {}
@@ -530,42 +567,48 @@ def _cached(name, config, build):
     return _JIT_CACHE[key]
 
 
-def _draw(key, n: int, size: int, density: float, generator: str):
-    """Problem ``i`` from ``fold_in(key, i)`` (any one can be regenerated alone)."""
-    import jax
-    import jax.numpy as jnp
+def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
+    """The :class:`jaxplan.sweep.SweepSpec` whose maps are the run's (same seed, generator,
+    size and density; the fusion / APF kind of the planner, its rollout cap): with ``params``
+    the grid of the baseline sweep, whose ``n_maps`` maps are the first training maps."""
+    from jaxplan.sweep.runner import SweepSpec
 
-    from jaxplan.maps.generators import random_problem
-
-    if generator != "uniform":
-        raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {generator!r}")
-    fn = _cached(
-        "draw",
-        (size, float(density)),
-        lambda: jax.jit(
-            jax.vmap(lambda i, k: random_problem(jax.random.fold_in(k, i), (size, size), density), (0, None))
-        ),
+    return SweepSpec(
+        kind=settings.planner,
+        n_maps=int(n_maps),
+        size=settings.size,
+        density=float(settings.density),
+        seed=settings.seed,
+        params=params if params is not None else {"k_att": [20.0]},
+        static={"max_steps": settings.max_steps},
+        generator=settings.generator,
+        generator_params=settings.generator_params,
     )
-    return fn(jnp.arange(n, dtype=jnp.uint32), key)
 
 
-def make_problems(
-    key, n: int, *, size: int = 20, density: float = 0.15, generator: str = "uniform", config=None
-) -> Problems:
-    """Draw ``n`` random problems, run :func:`jaxplan.hybrid.prepare` (Table 3 search and
-    smoothing) on each, and keep those whose search found a path and whose start is not the
-    goal (the others cannot be reached by any gain; success rates are over the kept ones).
+def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) -> Problems:
+    """Draw the ``n`` maps of ``split`` ("train", "val" or "test": maps ``SPLIT_OFFSETS[split]
+    + i`` of the sweep runner's draw, :func:`jaxplan.sweep.problems_for`), run
+    :func:`jaxplan.hybrid.prepare` (Table 3 search and smoothing) on each, and keep those
+    whose search found a path and whose start is not the goal (the others cannot be reached
+    by any gain; success rates are over the kept ones).
 
-    >>> import jax
-    >>> pb = make_problems(jax.random.key(0), 8, size=12, density=0.1)
-    >>> pb.occ.shape[1:], bool((pb.plan.search_status == 0).all())
-    ((12, 12), True)
+    >>> s = TuneSettings(size=12, density=0.1)
+    >>> pb = make_problems(s, "val", 8)
+    >>> pb.occ.shape[1:], bool((pb.plan.search_status == 0).all()), int(pb.index[0]) >= 10**6
+    ((12, 12), True, True)
     """
     import jax
     import jax.numpy as jnp
 
-    config = hybrid.HybridConfig() if config is None else config
-    occ, start, goal = _draw(key, n, size, density, generator)
+    from jaxplan.sweep.runner import problems_for
+
+    if split not in SPLIT_OFFSETS:
+        raise ValueError(f"split must be one of {', '.join(SPLIT_OFFSETS)}, got {split!r}")
+    size, density = settings.size, settings.density
+    drawn = SPLIT_OFFSETS[split] + np.arange(n)
+    config = hybrid_config(settings) if config is None else config
+    occ, start, goal = problems_for(sweep_spec(settings, n), drawn)
     base = hybrid.default_params()
     prep = _cached(
         "prepare",
@@ -582,7 +625,10 @@ def make_problems(
     keep = (plan.search_status == Status.OK) & ~plan.traj_overflow & (plan.n_traj >= 2)
     keep = np.nonzero(np.asarray(keep & jnp.any(start != goal, axis=-1)))[0]
     if keep.size == 0:
-        raise ValueError(f"none of the {n} problems drawn is solvable (size {size}, density {density})")
+        raise ValueError(
+            f"none of the {n} {split} problems drawn is solvable ({settings.generator}, size {size}, "
+            f"density {density})"
+        )
     n_pts = int(np.asarray(plan.n_traj)[keep].max())
     t_cap = min(-(-n_pts // 8) * 8, plan.traj_points.shape[1])
     plan = jax.tree.map(lambda x: x[keep], plan)
@@ -592,7 +638,7 @@ def make_problems(
         goal=goal[keep],
         plan=plan,
         traj=plan.traj_points[:, :t_cap],
-        index=jnp.asarray(keep, jnp.int32),
+        index=jnp.asarray(drawn[keep], jnp.int32),
     )
 
 
@@ -722,6 +768,7 @@ class TuneResult(NamedTuple):
     wall_s: float  # seconds, compilation included
     n_train: int  # training problems (solvable ones)
     n_val: int  # validation problems (solvable ones)
+    interrupted: bool  # stopped by Ctrl-C (KeyboardInterrupt): the best iterate validated so far
 
 
 def make_optimizer(settings: TuneSettings):
@@ -843,22 +890,32 @@ def tune(
             since += 1
         bar.set_postfix(val=f"{s['rate']:.3f}", best=f"{best[0]:.3f}@{best_step}")
 
-    step = 0
-    validate(raw, 0)
-    while step < settings.steps:
-        raw, opt_state, loss, norm, finite = train_step(raw, opt_state, jax.random.fold_in(key, step), *data)
-        hist["loss"].append(float(loss))
-        hist["grad_norm"].append(float(norm))
-        hist["lr"].append(float(schedule(step)))
-        skipped += int(not bool(finite))
-        step += 1
-        bar.update(1)
-        bar.set_postfix(loss=f"{float(loss):.4f}", best=f"{best[0]:.3f}@{best_step}")
-        if step % settings.eval_every == 0 or step == settings.steps:
-            validate(raw, step)
-            if since >= settings.patience:
-                stopped = step < settings.steps
-                break
+    step, interrupted = 0, False
+    try:
+        validate(raw, 0)
+        while step < settings.steps:
+            k = jax.random.fold_in(key, step)
+            new_raw, new_state, loss, norm, finite = train_step(raw, opt_state, k, *data)
+            raw, opt_state = new_raw, new_state  # both or neither (an interrupt in between)
+            hist["loss"].append(float(loss))
+            hist["grad_norm"].append(float(norm))
+            hist["lr"].append(float(schedule(step)))
+            skipped += int(not bool(finite))
+            step += 1
+            bar.update(1)
+            bar.set_postfix(loss=f"{float(loss):.4f}", best=f"{best[0]:.3f}@{best_step}", refresh=False)
+            if step % settings.eval_every == 0 or step == settings.steps:
+                validate(raw, step)
+                if since >= settings.patience:
+                    stopped = step < settings.steps
+                    break
+    except KeyboardInterrupt:
+        if best is None:  # nothing validated yet: nothing usable to return
+            bar.close()
+            raise
+        interrupted = True
+        hist["loss"] = hist["loss"][:step]  # a step interrupted after its loss was kept
+        hist["grad_norm"], hist["lr"] = hist["grad_norm"][:step], hist["lr"][:step]
     bar.close()
     n_val = int(val.occ.shape[0])
     rollouts = {"surrogate": step * settings.batch, "validation": evals * n_val}
@@ -876,6 +933,7 @@ def tune(
         wall_s=time.perf_counter() - t0,
         n_train=n_train,
         n_val=n_val,
+        interrupted=interrupted,
     )
 
 
@@ -929,11 +987,10 @@ def params_doc(result: TuneResult, settings: TuneSettings, extra: dict | None = 
             "apf_config": {k: v for k, v in hybrid_config(settings).apf._asdict().items()},
             "rho0_range": [settings.rho0_min, hybrid_config(settings).apf.rho0_max],
             "map_seeds": {
-                "train": f"fold_in(fold_in(key({settings.seed}), 0), i)",
-                "val": f"fold_in(fold_in(key({settings.seed}), 1), i)",
-                "test": f"fold_in(fold_in(key({settings.seed}), 2), i)",
-                "minibatches": f"fold_in(fold_in(key({settings.seed}), 3), step)",
-            },
+                split: f"maps {off} + i of the sweep runner's draw, fold_in(key({settings.seed}), {off} + i)"
+                for split, off in SPLIT_OFFSETS.items()
+            }
+            | {"minibatches": f"fold_in(fold_in(key({settings.seed}), 2**31), step)"},
         },
         "result": {
             "best_step": result.best_step,
@@ -1028,17 +1085,19 @@ def save_curve(out_dir: str, history: dict, best_step: int | None = None, name: 
 
 
 def problem_sets(settings: TuneSettings, n_test: int = 0):
-    """Train, validation (and test, if ``n_test``) problems of a run and the minibatch key:
-    the sets come from ``fold_in(key(seed), 0 / 1 / 2)``, so they are disjoint draws."""
+    """Train, validation (and test, if ``n_test``) problems of a run and the minibatch key.
+
+    The three splits are disjoint ranges of the sweep runner's map draw (``SPLIT_OFFSETS``:
+    train maps ``0 ..``, validation ``10^6 ..``, test ``2 * 10^6 ..``, map ``i`` from
+    ``fold_in(key(seed), i)``); the minibatches come from ``fold_in(key(seed), 2^31)``.
+    """
     import jax
 
-    root = jax.random.key(settings.seed)
-    kw = dict(size=settings.size, density=settings.density, generator=settings.generator)
-    kw["config"] = hybrid_config(settings)
-    train = make_problems(jax.random.fold_in(root, 0), settings.n_train, **kw)
-    val = make_problems(jax.random.fold_in(root, 1), settings.n_val, **kw)
-    test = make_problems(jax.random.fold_in(root, 2), n_test, **kw) if n_test else None
-    return train, val, test, jax.random.fold_in(root, 3)
+    config = hybrid_config(settings)
+    train = make_problems(settings, "train", settings.n_train, config=config)
+    val = make_problems(settings, "val", settings.n_val, config=config)
+    test = make_problems(settings, "test", n_test, config=config) if n_test else None
+    return train, val, test, jax.random.fold_in(jax.random.key(settings.seed), 2**31)
 
 
 def fmt_rate(s: dict) -> str:
@@ -1046,65 +1105,221 @@ def fmt_rate(s: dict) -> str:
     return f"{s['rate']:.3f} [{lo:.3f}, {hi:.3f}] ({s['success']}/{s['n']})"
 
 
-def run(settings: TuneSettings, out_dir: str, *, n_test: int = 512, progress: bool = True) -> dict:
-    """A whole tuning run: problems, :func:`tune`, the learning curve, and (``n_test > 0``)
-    the tuned gains against Table 3's on held-out test maps with the real planner; writes
-    ``params.json``, ``learning_curve.png/.pdf`` and ``summary.md`` under ``out_dir``."""
-    check_settings(settings)
-    if n_test < 0:
-        raise ValueError(f"n_test must be >= 0, got {n_test}")
-    os.makedirs(out_dir, exist_ok=True)
+def grid_baseline(
+    settings: TuneSettings,
+    train: Problems,
+    out_dir: str,
+    *,
+    grid: dict | None = None,
+    n_maps: int = 128,
+    progress: bool = True,
+) -> dict:
+    """The best cell of a grid sweep of the tuned gains on the first ``n_maps`` training maps.
+
+    Runs :func:`jaxplan.sweep.run_sweep` (the project's sweep runner: same maps, planner,
+    rollout cap and configuration as the tuning run; resumable in ``out_dir``) over ``grid``
+    (default :data:`GRID` of the planner) and picks the cell with the most successes on the
+    solvable maps among them (ties: the shorter mean length of its successes).
+
+    Returns a dict: ``params`` (the best cell as :class:`APFParams`), ``cell`` (its values),
+    ``rate`` (its in-sample success rate), ``n_maps`` (solvable grid maps), ``combos``,
+    ``rollouts`` (solvable maps x combinations), ``runs`` (all the sweep ran, unsolvable
+    maps included: those end at step 0), ``wall_s`` (compilation included).
+    """
+    from jaxplan.sweep.runner import run_sweep
+
+    grid = GRID[settings.planner] if grid is None else grid
+    spec = sweep_spec(settings, n_maps, {k: [float(v) for v in vs] for k, vs in grid.items()})
     t0 = time.perf_counter()
-    train, val, test, key = problem_sets(settings, n_test)
-    prep_s = time.perf_counter() - t0
-    result = tune(key, train, val, settings, progress=progress)
-    figs = save_curve(out_dir, result.history, result.best_step)
-    extra = {"timing": {"problems_s": prep_s, "tune_s": result.wall_s}}
+    res = run_sweep(spec, out_dir, progress=progress)
+    wall = time.perf_counter() - t0
+    if not res["complete"]:
+        raise RuntimeError(f"grid sweep in {out_dir} is incomplete (missing chunks {res['missing']})")
+    combos = res["combos"]
+    solvable = np.isin(res["map_index"], np.asarray(train.index))
+    ok = (res["status"] == Status.OK)[solvable]  # (maps, combos)
+    length = np.where(ok, res["length"][solvable], 0.0).sum(0) / np.maximum(ok.sum(0), 1)
+    order = sorted(range(len(combos)), key=lambda c: (-int(ok[:, c].sum()), float(length[c])))
+    best = order[0]
+    cell = {k: float(v) for k, v in combos[best].items()}
+    n_ok = int(solvable.sum())
+    return dict(
+        params=apf.default_params(**cell),
+        cell=cell,
+        rate=float(ok[:, best].mean()) if n_ok else float("nan"),
+        n_maps=n_ok,
+        combos=len(combos),
+        grid=grid,
+        rollouts=n_ok * len(combos),
+        runs=int(res["status"].size),
+        wall_s=wall,
+    )
+
+
+def compare(test: Problems, methods: dict, settings: TuneSettings) -> dict:
+    """The real planner on the held-out ``test`` problems with each method's gains
+    (``methods``: name -> :class:`APFParams`): :func:`summarize` per method, over all the
+    problems and (``common``) the means over the problems every method solved."""
+    config = hybrid_config(settings)
+    evs = {k: evaluate(test, p, planner=settings.planner, config=config) for k, p in methods.items()}
+    both = np.ones(test.occ.shape[0], bool)
+    for ev in evs.values():
+        both &= ev["status"] == Status.OK
+    return {
+        "summary": {k: summarize(v) for k, v in evs.items()},
+        "common": {k: summarize(v, among=both) for k, v in evs.items()},
+        "n_common": int(both.sum()),
+        "status": {k: v["status"] for k, v in evs.items()},
+    }
+
+
+def _summary_lines(settings, result, doc) -> list[str]:
+    """``summary.md`` of a run (what :func:`run` knows so far)."""
+    gen = settings.generator + (
+        f" {json.dumps(settings.generator_params)}" if settings.generator_params else ""
+    )
+    dens = f", density {settings.density}" if settings.generator in ("clutter", "mixture") else ""
+    r = doc["result"]
     lines = [
-        f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} maps, "
-        f"density {settings.density}",
+        f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} {gen} maps{dens}",
         "",
         f"- training problems {result.n_train}, validation {result.n_val}; {result.steps_run} gradient "
-        f"steps (best at {result.best_step}{', stopped early' if result.stopped_early else ''}), "
-        f"{result.wall_s:.1f} s",
+        f"steps of {settings.batch} maps (best at {result.best_step}"
+        f"{', stopped early' if result.stopped_early else ''}"
+        f"{', interrupted' if result.interrupted else ''}), {result.wall_s:.1f} s",
         f"- rollouts spent: {result.rollouts['surrogate']} surrogate + {result.rollouts['validation']} "
         f"real (validation) = {result.rollouts['total']}",
         "- tuned: " + ", ".join(f"{n} {float(getattr(result.params, n)):.4g}" for n in settings.names()),
+        f"- validation success of the tuned gains: {r['val_rate']:.3f}",
     ]
-    if test is not None:
-        config = hybrid_config(settings)
-        t1 = time.perf_counter()
-        rows = {}
-        for name, p in (("tuned", result.params), ("table3", apf.default_params())):
-            rows[name] = evaluate(test, p, planner=settings.planner, config=config)
-        both = np.ones(test.occ.shape[0], bool)
-        for ev in rows.values():
-            both &= ev["status"] == Status.OK
-        summ = {k: summarize(v) for k, v in rows.items()}
-        common = {k: summarize(v, among=both) for k, v in rows.items()}
-        extra["test"] = {"n_drawn": n_test, "summary": summ, "on_common_successes": common}
-        extra["timing"]["test_s"] = time.perf_counter() - t1
+    if "grid" in doc:
+        g = doc["grid"]
+        lines += [
+            f"- grid sweep: {g['combos']} cells x {g['n_maps']} solvable training maps = {g['rollouts']} "
+            f"rollouts ({g['wall_s']:.1f} s); best cell "
+            + ", ".join(f"{k} {v:g}" for k, v in g["cell"].items())
+            + f" (in-sample success {g['rate']:.3f})",
+        ]
+    if "test" in doc:
+        t = doc["test"]
         lines += [
             "",
-            f"Held-out test maps: {test.occ.shape[0]} solvable of {n_test} drawn (real planner, "
-            f"max_steps {settings.max_steps}); success rate with its Wilson 95 % interval; length, "
-            f"turning angle and clearance averaged over the {int(both.sum())} problems both solved.",
+            f"Held-out test maps (never used in training, validation or the grid): {t['n']} solvable of "
+            f"{t['n_drawn']} drawn; real planner, max_steps {settings.max_steps}. Success rate with its "
+            f"Wilson 95 % interval; length, length / trajectory length, turning angle and clearance "
+            f"averaged over the {t['n_common']} problems every method solved.",
             "",
-            "| gains | success [95 % CI] | collisions | stalled | length | turning (rad) | min clearance |",
-            "|---|---|---|---|---|---|---|",
+            "| gains | success [95 % CI] | collisions | stalled | out of steps | length | length / traj "
+            "| turning (rad) | min clearance | rollouts spent |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for k in rows:
-            s, c = summ[k], common[k]
+        for k, s in t["summary"].items():
+            c = t["common"][k]
             lines.append(
-                f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {c['length']:.2f} | "
-                f"{c['turn_angle']:.2f} | {c['min_clear_static']:.2f} |"
+                f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {s['out_of_steps']} | "
+                f"{c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
+                f"{c['min_clear_static']:.2f} | {t['rollouts'][k]} |"
             )
+    if "interrupted" in doc:
+        lines += ["", f"Interrupted (Ctrl-C) during {doc['interrupted']}: the results above are partial."]
+    return lines
+
+
+def _write_outputs(out_dir, settings, result, extra) -> tuple[dict, list[str]]:
     doc = params_doc(result, settings, extra)
     path = os.path.join(out_dir, "params.json")
     save_params(path, doc)
-    with open(os.path.join(out_dir, "summary.md"), "w") as fh:
-        fh.write("\n".join(lines) + "\n")
-    return {"result": result, "doc": doc, "files": [path, *figs, os.path.join(out_dir, "summary.md")]}
+    summary = os.path.join(out_dir, "summary.md")
+    with open(summary + ".tmp", "w") as fh:
+        fh.write("\n".join(_summary_lines(settings, result, doc)) + "\n")
+    os.replace(summary + ".tmp", summary)
+    return doc, [path, summary]
+
+
+def run(
+    settings: TuneSettings,
+    out_dir: str,
+    *,
+    n_test: int = 512,
+    grid_maps: int = 128,
+    grid: dict | None = None,
+    progress: bool = True,
+) -> dict:
+    """A whole tuning run, writing under ``out_dir`` as it goes.
+
+    1. the train / validation / test problems (:func:`problem_sets`);
+    2. :func:`tune`, then ``params.json``, ``summary.md`` and ``learning_curve.png/.pdf``;
+    3. (``grid_maps > 0``) the grid baseline (:func:`grid_baseline`, sweep folder
+       ``out_dir/grid_sweep``);
+    4. (``n_test > 0``) :func:`compare` on the held-out test maps: tuned, Table 3 and the
+       best grid cell; ``params.json`` and ``summary.md`` are rewritten after 3 and 4.
+
+    Ctrl-C (``KeyboardInterrupt``) during 2 keeps the best iterate validated so far and
+    writes the files (marked ``"interrupted"``); during 3 or 4 the files of 2 stay. In both
+    cases ``KeyboardInterrupt`` then propagates, with ``.partial`` set to the returned dict.
+
+    Returns ``{"result": TuneResult, "doc": params.json content, "files": [...]}``.
+    """
+    check_settings(settings)
+    for name, v in (("n_test", n_test), ("grid_maps", grid_maps)):
+        if not isinstance(v, int) or v < 0:
+            raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+    if grid is not None:
+        from jaxplan.sweep.kinds import check_spec
+
+        check_spec(settings.planner, grid, {"max_steps": settings.max_steps})
+    os.makedirs(out_dir, exist_ok=True)
+    t0 = time.perf_counter()
+    train, val, test, key = problem_sets(settings, n_test)
+    extra: dict = {"timing": {"problems_s": time.perf_counter() - t0}}
+    result = tune(key, train, val, settings, progress=progress)
+    extra["timing"]["tune_s"] = result.wall_s
+    figs = save_curve(out_dir, result.history, result.best_step)
+    if result.interrupted:
+        extra["interrupted"] = "tuning"
+    doc, files = _write_outputs(out_dir, settings, result, extra)
+    out = {"result": result, "doc": doc, "files": [*files, *figs]}
+    if result.interrupted:
+        err = KeyboardInterrupt()
+        err.partial = out
+        raise err
+    try:
+        methods = {"tuned": result.params, "table3": apf.default_params()}
+        rollouts = {"tuned": result.rollouts["total"], "table3": 0}
+        if grid_maps:
+            g = grid_baseline(
+                settings,
+                train,
+                os.path.join(out_dir, "grid_sweep"),
+                grid=grid,
+                n_maps=grid_maps,
+                progress=progress,
+            )
+            extra["grid"] = {k: v for k, v in g.items() if k != "params"}
+            extra["timing"]["grid_s"] = g["wall_s"]
+            methods["grid_best"] = g["params"]
+            rollouts["grid_best"] = g["rollouts"]
+            doc, files = _write_outputs(out_dir, settings, result, extra)
+        if test is not None:
+            t1 = time.perf_counter()
+            cmp = compare(test, methods, settings)
+            extra["test"] = {
+                "n_drawn": n_test,
+                "n": int(test.occ.shape[0]),
+                "n_common": cmp["n_common"],
+                "summary": cmp["summary"],
+                "common": cmp["common"],
+                "rollouts": rollouts,
+                "gains": {k: {n: float(getattr(p, n)) for n in settings.names()} for k, p in methods.items()},
+            }
+            extra["timing"]["test_s"] = time.perf_counter() - t1
+            doc, files = _write_outputs(out_dir, settings, result, extra)
+    except KeyboardInterrupt as err:
+        extra["interrupted"] = "the evaluation (grid sweep or test maps)"
+        doc, files = _write_outputs(out_dir, settings, result, extra)
+        err.partial = {"result": result, "doc": doc, "files": [*files, *figs]}
+        raise
+    return {"result": result, "doc": doc, "files": [*files, *figs]}
 
 
 # --------------------------------------------------------------------------------------
@@ -1130,12 +1345,28 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", required=True, help="output folder: params.json, learning_curve.png/.pdf, summary.md"
     )
     ap.add_argument("--planner", default=d.planner, help="hybrid (default) or apf")
-    ap.add_argument("--generator", default=d.generator, help="map generator: uniform (default)")
+    ap.add_argument(
+        "--generator",
+        default=d.generator,
+        help="map generator (the sweep's): clutter (uniform at --density, default) or traps (concave "
+        "U / C / L traps), rectangles, rooms, maze, mixture",
+    )
+    ap.add_argument(
+        "--generator-params",
+        default=None,
+        help='JSON keyword arguments of the generator, e.g. {"n": 4, "min_sep": 8}',
+    )
     ap.add_argument("--size", type=int, default=d.size, help="maps are SIZE x SIZE (default 20)")
     ap.add_argument("--density", type=float, default=d.density, help="obstacle probability (default 0.15)")
     ap.add_argument("--maps", type=int, default=d.n_train, help="training maps drawn (default 256)")
     ap.add_argument("--val-maps", type=int, default=d.n_val, help="validation maps drawn (default 128)")
     ap.add_argument("--test-maps", type=int, default=512, help="held-out test maps drawn (0: no test)")
+    ap.add_argument(
+        "--grid-maps",
+        type=int,
+        default=128,
+        help="training maps of the grid-sweep baseline (4 values per tuned gain; 0: no grid)",
+    )
     ap.add_argument("--steps", type=int, default=d.steps, help="gradient steps at most (default 150)")
     ap.add_argument("--batch", type=int, default=d.batch, help="maps per gradient step (default 16)")
     ap.add_argument("--lr", type=float, default=d.lr, help="peak Adam learning rate (default 0.1)")
@@ -1146,6 +1377,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--horizon", type=int, default=d.surrogate.horizon, help="surrogate steps (default 400)")
     ap.add_argument("--max-steps", type=int, default=d.max_steps, help="real rollout cap (default 1500)")
     ap.add_argument("--tune", default=None, help="comma-separated gains to tune (default: the planner's)")
+    ap.add_argument(
+        "--grid-param",
+        action="append",
+        default=None,
+        metavar="NAME=V1,V2,...",
+        help="values of one gain in the grid baseline (repeatable; replaces the default grid, "
+        "4 values per tuned gain)",
+    )
     ap.add_argument("--seed", type=int, default=d.seed, help="root seed (default 0)")
     ap.add_argument("--no-progress", action="store_true")
     return ap
@@ -1154,6 +1393,7 @@ def build_parser() -> argparse.ArgumentParser:
 #: settings fields -> the options that set them (for error messages)
 _OPTIONS = {
     "planner": "--planner",
+    "generator_params": "--generator-params",
     "generator": "--generator",
     "size": "--size",
     "density": "--density",
@@ -1178,9 +1418,16 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
     tuned = () if args.tune is None else tuple(t.strip() for t in args.tune.split(",") if t.strip())
     if args.tune is not None and not tuned:
         ap.error("--tune needs at least one gain")
+    gen_params = {}
+    if args.generator_params is not None:
+        try:
+            gen_params = json.loads(args.generator_params)
+        except json.JSONDecodeError as e:
+            ap.error(f"--generator-params is not valid JSON: {e}")
     s = TuneSettings(
         planner=args.planner,
         generator=args.generator,
+        generator_params=gen_params,
         size=args.size,
         density=args.density,
         seed=args.seed,
@@ -1208,19 +1455,39 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
         ap.error(text)
     if args.test_maps < 0:
         ap.error(f"--test-maps must be an integer >= 0, got {args.test_maps}")
+    if args.grid_maps < 0:
+        ap.error(f"--grid-maps must be an integer >= 0, got {args.grid_maps}")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         ap.error(f"--out {args.out!r} exists and is not a folder")
     return s
 
 
 def main(argv=None) -> int:
-    """``jaxplan tune``: returns the exit status (0 done, 2 bad option)."""
+    """``jaxplan tune``: returns the exit status (0 done, 2 bad option, 130 interrupted)."""
     ap = build_parser()
     args = ap.parse_args(argv)
     settings = settings_from_args(ap, args)
+    grid = grid_from_args(ap, args, settings)
     try:
-        out = run(settings, args.out, n_test=args.test_maps, progress=not args.no_progress)
-    except KeyboardInterrupt:
+        out = run(
+            settings,
+            args.out,
+            n_test=args.test_maps,
+            grid_maps=args.grid_maps,
+            grid=grid,
+            progress=not args.no_progress,
+        )
+    except KeyboardInterrupt as e:
+        part = getattr(e, "partial", None)
+        if part is None:
+            print("\ninterrupted before the first validation: nothing written", file=sys.stderr)
+        else:
+            r = part["doc"]["result"]
+            print(
+                f"\ninterrupted: wrote the best gains validated so far (step {r['best_step']}, validation "
+                f"success {r['val_rate']:.3f}) to " + ", ".join(part["files"]),
+                file=sys.stderr,
+            )
         return 130
     except ValueError as e:
         ap.error(str(e))
@@ -1231,10 +1498,16 @@ def main(argv=None) -> int:
         f"tuned {tuned} (step {r['best_step']} of {r['steps_run']}, validation success "
         f"{r['val_rate']:.3f}, {r['rollouts']['total']} rollouts, {r['wall_s']:.1f} s)"
     )
+    if "grid" in doc:
+        g = doc["grid"]
+        print(
+            f"grid: best of {g['combos']} cells on {g['n_maps']} maps, {g['rollouts']} rollouts, {g['wall_s']:.1f} s"
+        )
     if "test" in doc:
-        for k, s in doc["test"]["summary"].items():
-            print(f"test {k}: success {fmt_rate(s)}")
-    print("wrote " + ", ".join(out["files"]), file=sys.stdout)
+        t = doc["test"]
+        for k, s in t["summary"].items():
+            print(f"test {k}: success {fmt_rate(s)}, {t['rollouts'][k]} rollouts")
+    print("wrote " + ", ".join(out["files"]))
     return 0
 
 
@@ -1249,8 +1522,12 @@ __all__ = [
     "SurrogateRollout",
     "TuneResult",
     "TuneSettings",
+    "GRID",
+    "SPLIT_OFFSETS",
     "check_settings",
+    "compare",
     "evaluate",
+    "grid_baseline",
     "from_raw",
     "load_params",
     "main",
@@ -1266,6 +1543,7 @@ __all__ = [
     "summarize",
     "surrogate_batch",
     "surrogate_rollout",
+    "sweep_spec",
     "to_raw",
     "tune",
     "wilson_interval",
