@@ -859,7 +859,7 @@ def tune(
         idx = jax.random.choice(k, occ.shape[0], (settings.batch,), replace=False)
         batch = (occ[idx], start[idx], goal[idx], traj[idx], n_traj[idx])
         loss, grads = jax.value_and_grad(loss_fn)(raw, *batch)
-        norm = optax.global_norm(grads)
+        norm = optax.tree.norm(grads)
         finite = jnp.isfinite(norm) & jnp.isfinite(loss)
         updates, new_state = opt.update(grads, opt_state, raw)
         new_raw = optax.apply_updates(raw, updates)
@@ -1165,12 +1165,17 @@ def compare(test: Problems, methods: dict, settings: TuneSettings) -> dict:
     both = np.ones(test.occ.shape[0], bool)
     for ev in evs.values():
         both &= ev["status"] == Status.OK
-    return {
+    out = {
         "summary": {k: summarize(v) for k, v in evs.items()},
         "common": {k: summarize(v, among=both) for k, v in evs.items()},
         "n_common": int(both.sum()),
         "status": {k: v["status"] for k, v in evs.items()},
     }
+    if "tuned" in evs and "grid_best" in evs:  # the two tuned methods, head to head
+        pair = (evs["tuned"]["status"] == Status.OK) & (evs["grid_best"]["status"] == Status.OK)
+        out["pair"] = {k: summarize(evs[k], among=pair) for k in ("tuned", "grid_best")}
+        out["n_pair"] = int(pair.sum())
+    return out
 
 
 def _summary_lines(settings, result, doc) -> list[str]:
@@ -1220,6 +1225,19 @@ def _summary_lines(settings, result, doc) -> list[str]:
                 f"{c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
                 f"{c['min_clear_static']:.2f} | {t['rollouts'][k]} |"
             )
+        if "pair" in t:
+            lines += [
+                "",
+                f"Tuned against the best grid cell on the {t['n_pair']} problems both solved:",
+                "",
+                "| gains | length | length / traj | turning (rad) | turns | min clearance | steps |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for k, c in t["pair"].items():
+                lines.append(
+                    f"| {k} | {c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
+                    f"{c['n_turns']:.1f} | {c['min_clear_static']:.2f} | {c['steps']:.0f} |"
+                )
     if "interrupted" in doc:
         lines += ["", f"Interrupted (Ctrl-C) during {doc['interrupted']}: the results above are partial."]
     return lines
@@ -1309,6 +1327,7 @@ def run(
                 "n_common": cmp["n_common"],
                 "summary": cmp["summary"],
                 "common": cmp["common"],
+                **({"pair": cmp["pair"], "n_pair": cmp["n_pair"]} if "pair" in cmp else {}),
                 "rollouts": rollouts,
                 "gains": {k: {n: float(getattr(p, n)) for n in settings.names()} for k, p in methods.items()},
             }
@@ -1460,6 +1479,29 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         ap.error(f"--out {args.out!r} exists and is not a folder")
     return s
+
+
+def grid_from_args(ap: argparse.ArgumentParser, args, settings: TuneSettings) -> dict | None:
+    """The grid of ``--grid-param NAME=V1,V2`` options (None: the default :data:`GRID`)."""
+    if not args.grid_param:
+        return None
+    grid = {}
+    for item in args.grid_param:
+        name, sep, values = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            ap.error(f"--grid-param {item!r}: expected NAME=V1,V2,...")
+        try:
+            grid[name] = [float(v) for v in values.split(",") if v.strip()]
+        except ValueError:
+            ap.error(f"--grid-param {item!r}: values must be numbers")
+    from jaxplan.sweep.kinds import check_spec
+
+    try:
+        check_spec(settings.planner, grid, {"max_steps": settings.max_steps})
+    except ValueError as e:
+        ap.error(f"--grid-param: {e}")
+    return grid
 
 
 def main(argv=None) -> int:
