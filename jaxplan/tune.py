@@ -20,9 +20,12 @@ horizon in a ``lax.scan``:
 * **relaxed** (three temperatures, :class:`SurrogateConfig`):
 
   - the unit step ``q += step_apf * F / |F|`` becomes ``q += step_apf * F / sqrt(|F|^2 +
-    delta^2)`` (``delta = 1`` force unit): a unit step wherever ``|F| >> delta`` (almost
-    everywhere: the Table 3 forces are tens to thousands), a gradient step of rate
-    ``step_apf / delta`` near an equilibrium, where the real robot jitters;
+    delta^2)`` with ``delta = SurrogateConfig.delta * K`` (``delta = 0.1``, ``K`` the
+    geometric mean of the force gains ``k_att, k_rep[, k_att_tra]``; ``F`` is linear in
+    them, so like the real unit step the relaxed one depends on their ratios only): a unit
+    step wherever ``|F| >> delta`` (almost everywhere: the Table 3 forces are tens to
+    thousands, ``delta`` about 1), a gradient step of rate ``step_apf / delta`` near an
+    equilibrium, where the real robot jitters;
   - the sub-goal switch ("the current trajectory point is the first one not yet passed
     that lies at least ``rho0_tra`` away") becomes a soft, order-free memory: point ``j``
     counts as passed with weight ``pi_j = max over past steps of sigmoid((rho0_tra -
@@ -41,9 +44,11 @@ horizon in a ``lax.scan``:
   points, computed once per map by :func:`jaxplan.hybrid.prepare` with the Table 3 search
   and smoothing parameters (``w``, ``clearance``, ``corner_trim``, ``spacing``); the
   repulsion window (the robot's cell, under ``stop_gradient``, as in the potentials); every
-  gain that is not tuned (``goal_tol``, ``eps``, ``step_apf`` unless asked); the horizon.
-  Nothing stops the surrogate early: no collision or stall status, no step cap other than
-  the horizon.
+  gain that is not tuned (``goal_tol``, ``eps``, ``stall_ratio``, ``robot_speed``,
+  ``step_apf`` unless asked); the horizon; the arrival gate of the length and turning terms
+  below (the soft ``r`` at the end of the run, under ``stop_gradient``: arriving is never
+  penalised for the length it adds). Nothing stops the surrogate early: no collision or
+  stall status, no step cap other than the horizon.
 
 Loss per map (each distance divided by ``L0 = max(d(start, goal), 1)``; weights in
 :class:`SurrogateConfig`): the final distance to the goal, the time-averaged distance to the
@@ -53,10 +58,20 @@ goal (progress: a stall early in the run costs the rest of the horizon), the exc
 heading change for unit vectors), and a clearance penalty ``mean(relu(margin -
 clearance)^2) / margin^2`` (the clearance to the nearest obstacle square, border wall
 included, from the same ``eps``-clamped distances), the last two counted until the goal is
-reached. The gradient is finite everywhere, including rollouts that collide (inside an
-obstacle the clamped distances are constant, the force and its derivatives finite) or
-stall (the smoothed norm never divides by less than ``delta``); the tests check it, and
-check it against central finite differences of this same surrogate.
+reached (weighted by ``1 - r``). In full::
+
+    loss = w_final * final + w_mean * mean + r_T * (w_excess * excess + w_turn * turn)
+           + w_clear * clearance            (r_T: the arrival gate, held fixed)
+
+The gradient is finite everywhere, including rollouts that collide (inside an obstacle
+the clamped distances are constant, the force and its derivatives finite) or stall (the
+smoothed norm never divides by less than ``delta``); ``tests/test_tune.py`` checks it, and
+checks the derivative of every term against central finite differences of this same
+surrogate run in float64 (``SurrogateConfig.dtype``; relative error below ``1e-2`` where the
+differences at two step sizes agree, i.e. no kink of a ``min`` / ``max`` / ``clip`` lies
+within the step; in practice the errors there are ``1e-6`` or less). The surrogate is
+piecewise smooth, not smooth: the square distances' ``clip``, the running maxima and the
+clearance ``min`` have kinks, where the gradient is one of the one-sided ones.
 
 Parametrisation (:class:`Space`). Positive gains are optimised as logarithms; ``rho0`` as
 ``rho0 = rho0_min + (rho0_max - rho0_min) * sigmoid(u)``, so it stays in ``(rho0_min,
@@ -71,9 +86,15 @@ validation iterate (success rate, then shorter mean length) is kept and the loop
 ``patience`` evaluations without improvement. Every rollout is counted: one surrogate
 rollout per map of a minibatch, one real rollout per validation map and evaluation.
 
+Maps. Train, validation and test maps are disjoint index ranges (:data:`SPLIT_OFFSETS`) of
+the sweep runner's draw (:func:`jaxplan.sweep.problems_for`: map ``i`` from
+``fold_in(key(seed), i)``, any of its generators), so the grid baseline
+(:func:`grid_baseline`, :func:`jaxplan.sweep.run_sweep` over the first training maps) and
+the tuner see the same maps, and the test maps are never seen by either.
+
 JAX adaptation: one compiled training step (fixed minibatch size, trajectory points trimmed
 to the longest of the training set), one compiled evaluation (problems in fixed-size chunks,
-the last padded), one compiled preparation (same): a run compiles three functions.
+the last padded), one compiled preparation (same), and the grid sweep's compiled chunk.
 """
 
 from __future__ import annotations
@@ -1002,7 +1023,9 @@ def params_doc(result: TuneResult, settings: TuneSettings, extra: dict | None = 
             "rollouts": result.rollouts,
             "skipped_steps": result.skipped,
             "wall_s": result.wall_s,
+            "interrupted": result.interrupted,
         },
+        "history": result.history,  # the learning curve's data
         "versions": versions(),
     }
     if extra:

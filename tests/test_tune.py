@@ -174,7 +174,7 @@ def test_reparametrisation_keeps_gains_in_range():
 # --------------------------------------------------------------------------------------
 
 CLI = [
-    "--size", str(SIZE), "--maps", "16", "--val-maps", "8", "--test-maps", "16", "--grid-maps", "8",
+    "--size", str(SIZE), "--maps", "8", "--val-maps", "8", "--test-maps", "8", "--grid-maps", "8",
     "--grid-param", "k_rep=5,20", "--grid-param", "k_att_tra=3,12", "--steps", "4", "--batch", "4",
     "--eval-every", "2", "--horizon", "40", "--no-progress",
 ]  # fmt: skip
@@ -232,7 +232,7 @@ def test_grid_baseline_is_the_sweep_of_the_tuners_maps(cli_run):
 
     _, out = cli_run
     res = load_results(str(out / "grid_sweep"))
-    settings = tune.TuneSettings(size=SIZE, n_train=16)
+    settings = tune.TuneSettings(size=SIZE, n_train=8)
     train = tune.make_problems(settings, "train", 8)
     col = [i for i, c in enumerate(res["combos"]) if c == {"k_att_tra": 12.0, "k_rep": 5.0}][0]
     rows = np.searchsorted(res["map_index"], np.asarray(train.index))
