@@ -1,10 +1,11 @@
 """Gradient-based tuning of the APF and fusion gains with optax (``jaxplan tune``).
 
 What it does. A grid sweep of five gains at four values costs ``4^5 = 1024`` rollouts per
-map; here the gains (``k_att``, ``k_rep``, ``rho0``, ``k_att_tra``, ``rho0_tra``, optionally
-``step_apf``) are tuned by gradient descent on a *differentiable surrogate* of the rollout's
-outcome, averaged over minibatches of random maps, and the best iterate is picked by the
-*real* planner's success rate on held-out validation maps.
+map; here the gains (by default ``k_att``, ``k_rep``, ``rho0``, ``k_att_tra`` for the fusion,
+the first three for APF alone; ``rho0_tra`` and ``step_apf`` on request, see
+:data:`DEFAULT_TUNED`) are tuned by gradient descent on a *differentiable surrogate* of the
+rollout's outcome, averaged over minibatches of random maps, and the best iterate is picked
+by the *real* planner's success rate on held-out validation maps.
 
 The surrogate (:func:`surrogate_rollout`, one map; ``vmap`` over maps). The real rollout
 (:mod:`jaxplan.apf.engine`) is a ``while_loop`` with data-dependent termination, an integer
@@ -36,7 +37,8 @@ horizon in a ``lax.scan``:
     instead of ``k_att`` once the index is the last). Unlike the real rule, a point the
     robot came near *before* its turn counts as passed (order-free), and the memory is a
     running max (continuous, differentiable almost everywhere). ``rho0_tra`` is tunable only
-    through this relaxation: with the index held as an integer its gradient would be 0;
+    through this relaxation: with the index held as an integer its gradient would be 0 (and
+    the relaxation misleads it, so it is held fixed by default);
   - reaching the goal freezes the robot softly: the step is scaled by ``1 - r``, ``r = max
     over past steps of sigmoid((goal_tol - d(q, q_g)) / tau_goal)`` (``tau_goal = 0.025``
     cell), like the real run's stop within ``goal_tol``;
@@ -117,9 +119,13 @@ from jaxplan.status import Status
 
 #: gains the surrogate can tune (all are APFParams fields)
 TUNABLE = ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra", "step_apf")
-#: what is tuned by default, per planner (APF alone has no trajectory points)
+#: what is tuned by default, per planner (APF alone has no trajectory points). ``rho0_tra``
+#: is held at Table 3's 1.0 unless asked (``--tune``): its gradient exists only through the
+#: order-free soft sub-goal switch, which rewards a longer look-ahead than the real index rule
+#: tolerates; tuning it sent it to 1.6-2.9 and the held-out success to 0.52 (25 % density)
+#: and 0.95 (traps), against 1.00 and 1.00 with it held (BENCHMARKS.md, "Gain tuning")
 DEFAULT_TUNED = {
-    "hybrid": ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra"),
+    "hybrid": ("k_att", "k_rep", "rho0", "k_att_tra"),
     "apf": ("k_att", "k_rep", "rho0"),
 }
 PLANNERS = tuple(DEFAULT_TUNED)

@@ -19,6 +19,7 @@ from jaxplan.status import Status
 
 SIZE = 10
 SETTINGS = tune.TuneSettings(size=SIZE, density=0.15)
+FIVE = ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra")  # every gain the issue names
 TERMS = ("final_dist", "mean_dist", "excess_length", "turn", "clearance")
 POINTS = {
     "table3": {},
@@ -52,7 +53,7 @@ def test_gradient_matches_central_differences(problems):
     (no kink of a min / max / clip within h); there the relative error must be < 1e-2, and
     most pairs must be smooth. The loss gradient must be the weighted sum of the term
     gradients, the length and turning terms gated by the (held fixed) soft arrival."""
-    space = tune.Space(tune.DEFAULT_TUNED["hybrid"])
+    space = tune.Space(FIVE)
     maps = np.arange(4)
     rng = np.random.default_rng(0)
     with jax.enable_x64(True):
@@ -139,7 +140,7 @@ def test_gradient_finite_at_collisions_stalls_and_extremes(problems):
     ev = tune.evaluate(problems, t3, config=tune.hybrid_config(SETTINGS))
     stalled = np.nonzero(ev["status"] == Status.STALLED)[0]
     assert stalled.size >= 2
-    hspace = tune.Space(tune.DEFAULT_TUNED["hybrid"])
+    hspace = tune.Space(FIVE)
     pb = tune._take(problems, jnp.asarray(stalled))
 
     def hloss(raw, base):
