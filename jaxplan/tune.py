@@ -620,10 +620,10 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
     whose search found a path and whose start is not the goal (the others cannot be reached
     by any gain; success rates are over the kept ones).
 
-    >>> s = TuneSettings(size=12, density=0.1)
+    >>> s = TuneSettings(size=10, density=0.15)
     >>> pb = make_problems(s, "val", 8)
     >>> pb.occ.shape[1:], bool((pb.plan.search_status == 0).all()), int(pb.index[0]) >= 10**6
-    ((12, 12), True, True)
+    ((10, 10), True, True)
     """
     import jax
     import jax.numpy as jnp
