@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
+
 from jaxplan_experiments import bench
 
 
+@pytest.mark.slow
 def test_bench_tiny_run_render_and_plot(tmp_path, capsys):
     out, png = tmp_path / "r.json", tmp_path / "b.png"
     argv = ["--sizes", "12", "--batches", "6", "--modes", "exact", "refill", "bf", "--peers", "--movingai"]

@@ -152,6 +152,7 @@ def test_help_lists_all_subcommands(capsys):
         assert name in text
 
 
+@pytest.mark.slow
 def test_plan_every_format_every_planner(tmp_path, capsys):
     """jaxplan plan reads .map/.npy/.png/.pgm/ROS .yaml, runs astar/apf/hybrid, converts metres
     with --world, saves and draws; exit 4 when the robot does not reach the goal."""

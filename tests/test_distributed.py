@@ -104,6 +104,7 @@ def _assert_same_rows(res, ref) -> None:
         np.testing.assert_array_equal(res[k], ref[k], err_msg=k)
 
 
+@pytest.mark.slow
 def test_two_processes_give_the_rows_of_one(tmp_path, reference):
     out = tmp_path / "two"
     argv = [*ARGS, "--out", str(out)]
@@ -122,6 +123,7 @@ def test_two_processes_give_the_rows_of_one(tmp_path, reference):
     assert (out / "results.csv").read_text() == (tmp_path / "one.csv").read_text()
 
 
+@pytest.mark.slow
 def test_killed_process_is_reported_and_a_rerun_completes_the_sweep(tmp_path, reference, capsys):
     out = tmp_path / "run"
     argv = [*ARGS, "--out", str(out)]
@@ -155,6 +157,7 @@ def test_killed_process_is_reported_and_a_rerun_completes_the_sweep(tmp_path, re
     _assert_same_rows(load_results(str(out)), reference)
 
 
+@pytest.mark.slow
 def test_other_processes_use_process_0s_chunk_size(tmp_path, monkeypatch):
     """Process 0 decides the chunk size (here 8 where a fresh plan says 24); process 1 reads it
     from the manifest and never plans one of its own."""
@@ -176,6 +179,7 @@ def test_other_processes_use_process_0s_chunk_size(tmp_path, monkeypatch):
         assert len(np.load(tmp_path / f"chunk_{i:05d}.npz")["map_index"]) == 8
 
 
+@pytest.mark.slow
 def test_other_process_gives_up_without_process_0(tmp_path, capsys):
     out = tmp_path / "run"
     t0 = time.monotonic()
@@ -269,6 +273,7 @@ def test_importing_starts_no_jax_backend(tmp_path):
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr
 
 
+@pytest.mark.slow
 def test_resume_with_another_number_of_processes(tmp_path, reference):
     """Half of a 2-process sweep (process 1 never ran), then 3 processes: each computes only
     the missing chunks of its share; the finished ones are not touched."""

@@ -127,6 +127,7 @@ def test_nested_vmap_maps_x_params_equals_single_runs():
                 )
 
 
+@pytest.mark.slow
 def test_record_modes_agree_and_online_metrics_match_the_trajectory():
     occ, st, gl, me, ms = _problems(24, moving=True)
     p = apf.default_params()

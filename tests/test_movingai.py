@@ -118,6 +118,7 @@ def test_all_queries_match_optimal(name, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow
 def test_random512_sample_matches_optimal(backend):
     occ, scen = load("random512-10-0")
     idx = np.arange(0, len(scen.bucket), 7)  # 255 queries over all buckets, short and long

@@ -89,6 +89,7 @@ def check(res, what):
     return differ
 
 
+@pytest.mark.slow
 def test_every_mode_reports_the_path_length(problems):
     occ, s, g = problems
     w = np.full(len(s), 0.5, np.float32)

@@ -9,6 +9,7 @@ import pytest
 ROOT = pathlib.Path(__file__).parent.parent
 
 
+@pytest.mark.slow
 def test_demo_writes_figures_and_tables(tmp_path):
     from jaxplan_experiments import demo
 
@@ -25,6 +26,7 @@ def test_demo_writes_figures_and_tables(tmp_path):
     assert "| hybrid (this library) | OK |" in tables  # the fusion reaches the goal on the scenario
 
 
+@pytest.mark.slow
 def test_w_sweep_quick(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["w_sweep.py", "--quick", "--out", str(tmp_path)])
     with pytest.raises(SystemExit) as e:
@@ -35,6 +37,7 @@ def test_w_sweep_quick(tmp_path, monkeypatch):
     assert (tmp_path / "w_sweep.png").exists()
 
 
+@pytest.mark.slow
 def test_apf_sweep_quick(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["apf_sweep.py", "--quick", "--out", str(tmp_path)])
     with pytest.raises(SystemExit) as e:
@@ -45,6 +48,7 @@ def test_apf_sweep_quick(tmp_path, monkeypatch):
     assert (tmp_path / "apf_sweep.png").exists() and (tmp_path / "hybrid" / "results.csv").exists()
 
 
+@pytest.mark.slow
 def test_random512_total_small(tmp_path, monkeypatch, capsys):
     """The all-queries comparison script on a 4-query spread sample, no peers."""
     import json

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from jaxplan.sweep import SweepSpec, run_sweep
 
@@ -19,6 +20,7 @@ run_sweep(spec, sys.argv[1], progress=False)
 """
 
 
+@pytest.mark.slow
 def test_two_device_sweep_matches_one_device(tmp_path):
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path / "two")], check=True, env=env, timeout=300)
@@ -48,6 +50,7 @@ np.savez(sys.argv[1], **out)
 """
 
 
+@pytest.mark.slow
 def test_plan_batch_on_two_devices_matches_one(tmp_path):
     """plan_batch spreads chunks (and refill queues) over two CPU devices, same results."""
     import jax

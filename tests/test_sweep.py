@@ -191,6 +191,7 @@ def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypa
     assert "16 maps x 2 combinations" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_structured_generator_sweep_rows_are_the_generated_problems(tmp_path):
     """A sweep over trap maps runs exactly the problems jaxplan.maps.structured.problem makes."""
     from jaxplan.maps import structured
