@@ -82,8 +82,15 @@ def _assert_rollouts_equal(a, b, i=None):
         assert np.array_equal(x, y, equal_nan=True), (f, i, x, y)
 
 
-@pytest.mark.parametrize("planner", ["apf", "hybrid"])
-@pytest.mark.parametrize("moving", [False, True])
+@pytest.mark.parametrize(
+    "planner, moving",
+    [
+        ("apf", False),
+        ("apf", True),
+        pytest.param("hybrid", False, marks=pytest.mark.slow),  # the same engine as (hybrid, True)
+        ("hybrid", True),
+    ],
+)
 def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving):
     n = 40
     occ, st, gl, me, ms = _problems(n, moving=moving)
