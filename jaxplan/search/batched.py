@@ -29,7 +29,9 @@ The queue is padded to a multiple of ``chunk`` with invalid dummy queries (one s
 that screening does not change the compiled shape at every call.
 The search itself is :func:`jaxplan.search.astar.search_batched` (``mode="exact"``),
 :func:`jaxplan.search.wavefront.band_astar` (``"band"``) or
-:func:`jaxplan.search.wavefront.bellman_ford` (``"bf"``).
+:func:`jaxplan.search.wavefront.bellman_ford` (``"bf"``), jitted per chunk shape by
+:func:`chunk_search`; every mode reports the
+:class:`~jaxplan.search.common.SearchResult` fields.
 """
 
 from __future__ import annotations
@@ -42,8 +44,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import grid
-from jaxplan.search.astar import default_max_path, search_batched
-from jaxplan.search.refill import _refill_fn
+from jaxplan.search.astar import search_batched
+from jaxplan.search.common import (
+    SearchConfig,
+    SearchResult,
+    search_config,
+    search_fields,
+    valid_queries,
+    weight_ok,
+)
+from jaxplan.search.refill import jitted_refill
 from jaxplan.search.wavefront import band_astar, bellman_ford
 from jaxplan.status import Status
 
@@ -51,16 +61,18 @@ MODES = ("exact", "band", "bf")
 
 
 class BatchResult(NamedTuple):
-    """Results of :func:`plan_batch`, NumPy arrays in the input order (Q queries)."""
+    """Results of :func:`plan_batch`, NumPy arrays in the input order (Q queries): the
+    :class:`~jaxplan.search.common.SearchResult` fields of the mode's search, then the
+    driver's counters. Screened queries have 0 ``expanded``, ``generated`` and ``steps``."""
 
-    found: np.ndarray  # (Q,), bool
-    status: np.ndarray  # (Q,), int32 jaxplan.Status codes
-    cost: np.ndarray  # (Q,), float32: the path's length from its move counts (one rounding), inf if not found
-    path: np.ndarray  # (Q, max_path, 2), int32, -1 padded
-    path_len: np.ndarray  # (Q,), int32
-    expanded: np.ndarray  # (Q,), int32 (0 for screened queries; -1 in mode "bf")
-    generated: np.ndarray  # (Q,), int32 (0 for screened queries; -1 in mode "bf")
-    steps: np.ndarray  # (Q,), int32 loop iterations (0 for screened queries)
+    found: np.ndarray  # (Q,), bool: a path to the goal was found
+    status: np.ndarray  # (Q,), int32: jaxplan.Status codes
+    cost: np.ndarray  # (Q,), float32: path_cost of `path` (one rounding); inf if not found
+    path: np.ndarray  # (Q, max_path, 2), int32: (row, col) start -> goal, -1 padded
+    path_len: np.ndarray  # (Q,), int32: valid rows of `path` (0 if not found)
+    expanded: np.ndarray  # (Q,), int32: as the mode's search counts them (bf: live cells)
+    generated: np.ndarray  # (Q,), int32: as the mode's search counts them (bf: cells reached)
+    steps: np.ndarray  # (Q,), int32: loop iterations (expansions / steps / sweeps)
     useful_fraction: float  # useful lane-steps / all lane-step slots of the searched chunks
     n_chunks: int  # compiled-search calls
     n_screened: int  # queries answered without a search (NO_PATH or INVALID_INPUT)
@@ -93,50 +105,33 @@ def _labels_fn(diagonal: str):
 
 
 @functools.cache
-def _search_fn(mode: str, shared: bool, heuristic: str, diagonal: str, cap, max_path: int):
-    """Jitted search over a chunk; ``occ`` is ``(H, W)`` if ``shared`` else ``(B, H, W)``."""
+def chunk_search(mode: str, shared: bool, config: SearchConfig):
+    """The jitted search of one chunk, ``f(occ, starts, goals, w, delta) -> SearchResult``
+    (``B`` queries; ``occ`` is ``(H, W)`` if ``shared`` else ``(B, H, W)``; ``delta`` is used
+    by ``"band"`` only, ``w`` by all but ``"bf"``), for callers that compile it ahead."""
     if mode == "exact":
 
         def one(o, s, g, w, d):
-            b = s.shape[0]
-            o = jnp.broadcast_to(o, (b,) + o.shape[-2:])
-            r = search_batched(
-                o, s, g, w, heuristic=heuristic, diagonal=diagonal, max_expansions=cap, max_path=max_path
-            )
-            return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
+            o = jnp.broadcast_to(o, (s.shape[0],) + o.shape[-2:])
+            return search_fields(search_batched(o, s, g, w, config=config))
 
     elif mode == "band":
 
         def one(o, s, g, w, d):
             f = jax.vmap(
-                lambda o1, s1, g1, w1: band_astar(
-                    o1,
-                    s1,
-                    g1,
-                    w1,
-                    d,
-                    heuristic=heuristic,
-                    diagonal=diagonal,
-                    max_steps=cap,
-                    max_path=max_path,
-                ),
+                lambda o1, s1, g1, w1: band_astar(o1, s1, g1, w1, d, config=config),
                 in_axes=(None if shared else 0, 0, 0, 0),
             )
-            r = f(o, s, g, w)
-            return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
+            return search_fields(f(o, s, g, w))
 
     elif mode == "bf":
 
         def one(o, s, g, w, d):
             f = jax.vmap(
-                lambda o1, s1, g1: bellman_ford(
-                    o1, s1, g1, diagonal=diagonal, max_iters=cap, max_path=max_path
-                ),
+                lambda o1, s1, g1: bellman_ford(o1, s1, g1, config=config),
                 in_axes=(None if shared else 0, 0, 0),
             )
-            r = f(o, s, g)
-            neg = jnp.full_like(r.steps, -1)
-            return r.found, r.status, r.cost, r.path, r.path_len, neg, neg, r.steps
+            return search_fields(f(o, s, g))
 
     else:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -153,7 +148,7 @@ def refill_split(todo, lanes: int, n_dev: int):
     return parts, lanes, npad
 
 
-def refill_call(occ, starts, goals, wq, todo, lanes, heuristic, diagonal, cap, pcap, npad=None):
+def refill_call(occ, starts, goals, wq, todo, lanes, config: SearchConfig, npad=None):
     """``(fn, args, n_padded)`` of the lane-refill search of queries ``todo`` (in that queue
     order), padded with invalid dummies (``w = -1``) to ``npad`` (default: the next multiple
     of ``lanes``)."""
@@ -163,7 +158,7 @@ def refill_call(occ, starts, goals, wq, todo, lanes, heuristic, diagonal, cap, p
     wv = wq[idx].copy()
     wv[len(todo) :] = -1.0
     o = jnp.asarray(occ) if occ.ndim == 2 else jnp.asarray(occ[idx])
-    fn = _refill_fn(int(lanes), heuristic, diagonal, cap, pcap, 8, 4)
+    fn = jitted_refill(lanes, config)
     return fn, (o, jnp.asarray(starts[idx]), jnp.asarray(goals[idx]), jnp.asarray(wv)), npad
 
 
@@ -227,18 +222,9 @@ def screen(
     occ = np.asarray(occ, bool)
     shared = occ.ndim == 2
     q = len(starts)
-    h, w = occ.shape[-2:]
-    s = np.asarray(starts, np.int64)
-    g = np.asarray(goals, np.int64)
-
-    def inside(c):
-        return (c[:, 0] >= 0) & (c[:, 0] < h) & (c[:, 1] >= 0) & (c[:, 1] < w)
-
-    ok = inside(s) & inside(g)
-    sc, gc = np.clip(s, 0, [h - 1, w - 1]), np.clip(g, 0, [h - 1, w - 1])
+    ok, sc, gc = (np.asarray(a) for a in valid_queries(occ, np.asarray(starts), np.asarray(goals)))
     lane = np.zeros(q, np.int64) if shared else np.arange(q)
     maps = occ[None] if shared else occ
-    ok &= ~maps[lane, sc[:, 0], sc[:, 1]] & ~maps[lane, gc[:, 0], gc[:, 1]]
     if method == "labels":
         labels = np.asarray(_labels_fn(diagonal)(jnp.asarray(maps)))
         reach = ok & (labels[lane, sc[:, 0], sc[:, 1]] == labels[lane, gc[:, 0], gc[:, 1]])
@@ -254,21 +240,19 @@ def plan_batch(
     occ,
     starts,
     goals,
-    *,
     w=0.5,
+    *,
     mode: str = "exact",
     delta: float = 1.0,
-    heuristic: str = "euclidean",
-    diagonal: str = "no_corner_cutting",
     chunk: int | None = None,
     group: bool = True,
     screen_unreachable: bool = True,
     screen_method: str = "local",
-    max_steps: int | None = None,
-    max_path: int | None = None,
     refill: bool = False,
     devices=None,
     progress: bool = False,
+    config: SearchConfig | None = None,
+    **options,
 ) -> BatchResult:
     """Plan ``Q`` queries: screen, group by difficulty, search in fixed-size chunks.
 
@@ -280,7 +264,6 @@ def plan_batch(
         default :func:`default_chunk`).
       group: sort by difficulty before chunking. screen_unreachable: screen unreachable goals
         first; screen_method: ``"local"`` (capped flood, default) or ``"labels"`` (see :func:`screen`).
-      max_steps: static loop cap (expansions / steps / sweeps). max_path: path buffer.
       refill: mode ``"exact"`` only: lane refill with ``chunk`` lanes instead of chunks
         (same per-query results, bit for bit; see the module docstring). Measured faster for
         many queries (B >= 1024 random 20 x 20 / 64 x 64 maps: 2.5x / 1.5x; den312d 1.2x;
@@ -292,6 +275,10 @@ def plan_batch(
         ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to get N CPU devices.
       progress: a progress bar (stderr) over the searched queries, advanced as each chunk
         (with ``refill``: each device's queue) comes back.
+      config, **options: the static search options
+        (:class:`~jaxplan.search.common.SearchConfig`, or its fields as keywords:
+        ``heuristic``, ``diagonal``, ``max_steps``, the loop cap of the mode (expansions /
+        steps / sweeps), ``max_path``, the path buffer).
 
     Example:
       >>> import numpy as np
@@ -304,29 +291,29 @@ def plan_batch(
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if refill and mode != "exact":
         raise ValueError(f"refill=True needs mode 'exact', got {mode!r}")
-    grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
-    grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
+    config = search_config(config, **options)
     occ = np.asarray(occ, bool)
     starts = np.asarray(starts, np.int32).reshape(-1, 2)
     goals = np.asarray(goals, np.int32).reshape(-1, 2)
     q = len(starts)
     shared = occ.ndim == 2
     h, wd = occ.shape[-2:]
-    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
+    pcap = config.path_capacity((h, wd))
+    config = config._replace(max_path=pcap)  # one compiled chunk whether it was given or not
     wq = np.broadcast_to(np.asarray(w, np.float32), (q,)).copy()
 
     if screen_unreachable:
-        valid, reach = screen(occ, starts, goals, diagonal, method=screen_method)
+        valid, reach = screen(occ, starts, goals, config.diagonal, method=screen_method)
     else:
         valid = np.ones(q, bool)
         reach = np.ones(q, bool)
-    valid &= (wq >= 0) & (wq <= 1)
+    valid &= weight_ok(wq)
     todo = np.flatnonzero(valid & reach)
     if group:
         d = difficulty(starts[todo], goals[todo])
         todo = todo[np.argsort(-d if refill else d, kind="stable")]
 
-    out = dict(
+    out = SearchResult(
         found=np.zeros(q, bool),
         status=np.where(valid, Status.NO_PATH, Status.INVALID_INPUT).astype(np.int32),
         cost=np.full(q, np.inf, np.float32),
@@ -336,7 +323,6 @@ def plan_batch(
         generated=np.zeros(q, np.int32),
         steps=np.zeros(q, np.int32),
     )
-    names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
     chunk = default_chunk(mode, (h, wd)) if chunk is None else int(chunk)
     b = max(1, min(chunk, len(todo))) if len(todo) else 0
     useful = slots = 0
@@ -345,40 +331,34 @@ def plan_batch(
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(todo), disable=not progress, desc=f"plan_batch {mode}", unit="query")
+
+    def store(idx, res: SearchResult, n_slots: int):
+        """Write the first ``len(idx)`` rows of a chunk's (or queue's) results to ``idx``."""
+        nonlocal useful, slots, n_chunks
+        for mine, theirs in zip(out, res):
+            mine[idx] = np.asarray(theirs)[: len(idx)]
+        useful += int(out.steps[idx].sum())
+        slots += n_slots
+        n_chunks += 1
+        bar.update(len(idx))
+
     if b and refill:
         # one queue per device (interleaved, so each stays hardest-first), same padded length
         parts, lanes, npad = refill_split(todo, b, len(devs))
         runs = []
         for dev, part in zip(devs, parts):  # dispatch all first: the devices run concurrently
-            fn, args, _ = refill_call(
-                occ, starts, goals, wq, part, lanes, heuristic, diagonal, max_steps, pcap, npad=npad
-            )
+            fn, args, _ = refill_call(occ, starts, goals, wq, part, lanes, config, npad=npad)
             runs.append((part, fn(*jax.device_put(args, dev))))
         for part, res in runs:
-            it = int(res.iterations)
-            vals = [np.asarray(getattr(res, name))[: len(part)] for name in names]
-            for name, val in zip(names, vals):
-                out[name][part] = val
-            useful += int(vals[-1].sum())
-            slots += it * lanes
-            n_chunks += 1
-            bar.update(len(part))
+            store(part, search_fields(res), int(res.iterations) * lanes)
     elif b:
-        fn = _search_fn(mode, shared, heuristic, diagonal, max_steps, pcap)
+        fn = chunk_search(mode, shared, config)
         occ_dev = [jax.device_put(occ, d) for d in devs] if shared else None
         pending = []
 
         def collect():
-            nonlocal useful, slots, n_chunks
             for idx, res in pending:
-                res = [np.asarray(x) for x in res]
-                for name, val in zip(names, res):
-                    out[name][idx] = val[: len(idx)]
-                st = res[-1]
-                useful += int(st[: len(idx)].sum())
-                slots += int(st.max()) * b
-                n_chunks += 1
-                bar.update(len(idx))
+                store(idx, res, int(np.asarray(res.steps).max()) * b)
             pending.clear()
 
         for ci, lo in enumerate(range(0, len(todo), b)):
@@ -393,11 +373,22 @@ def plan_batch(
         collect()
     bar.close()
     return BatchResult(
-        **out,
+        *out,
         useful_fraction=(useful / slots) if slots else 1.0,
         n_chunks=n_chunks,
         n_screened=int(q - (valid & reach).sum()),
     )
 
 
-__all__ = ["MODES", "BatchResult", "default_chunk", "difficulty", "plan_batch", "screen"]
+__all__ = [
+    "MODES",
+    "BatchResult",
+    "chunk_search",
+    "default_chunk",
+    "difficulty",
+    "enclosed",
+    "plan_batch",
+    "refill_call",
+    "refill_split",
+    "screen",
+]

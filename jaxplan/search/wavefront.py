@@ -6,12 +6,12 @@ step touches every cell with a handful of shifted array operations (O(8 H W) vec
 no gathers or scatters, nothing data-dependent), and the number of *steps* is what drops.
 
 **Band A*** (:func:`band_astar`). Keys are the paper's eq. (8), ``f = w g + (1 - w) h``.
-Each step expands *every* open node (the goal excepted) whose key is within ``delta`` of
-the smallest open key, relaxing all their moves at once (a min-plus stencil over the 8
+Each step expands *every* open node (the goal excepted) whose priority is within ``delta``
+of the smallest open priority, relaxing all their moves at once (a min-plus stencil over the 8
 moves); a node whose ``g`` strictly improves is (re)opened, closed ones included, so this
 is weighted A* with reopening. ``delta = 0`` expands exact ties together. The search stops
-when the goal's key ``w g(goal)`` is no larger than every other open key (or the open list
-is empty). Guarantee, for an admissible heuristic (``euclidean``, ``octile``,
+when the goal's priority ``w g(goal)`` is no larger than every other open priority (or the
+open list is empty). Guarantee, for an admissible heuristic (``euclidean``, ``octile``,
 ``chebyshev``; ``manhattan`` is *not* admissible with sqrt(2) diagonals): some open node
 ``n`` on an optimal path always has its optimal ``g``, and ``f(n) <= max(w, 1 - w) C*``, so at
 termination ``g(goal) <= C*`` when ``w >= 0.5`` (optimal, for every ``delta``) and
@@ -29,15 +29,16 @@ only grow, so ``d(start)`` is then final and exact (the optimum, up to float32 r
 the sums). With ``bounded=False`` it runs until nothing changes and returns the full exact
 cost-to-go field. The path is read by descending the field from the start; ``cost`` is that
 path's length from its move counts (one float32 rounding, :mod:`jaxplan.search.common`, as
-for Band A*), while ``field`` keeps the float32 sums of the sweeps. Batching:
+for Band A*), while ``field`` keeps the float32 sums of the sweeps. Counts: ``steps``
+sweeps, ``expanded`` cells whose value was propagated to their neighbours (the live cells),
+summed over sweeps (a cell counts again each time its value improved), ``generated`` cells
+with a finite cost-to-go (reached from the goal). Batching:
 ``bellman_ford`` is a ``custom_vmap`` function whose batching rule runs all maps in one
 sweep loop with the scalar condition "any map still has live cells" (a ``vmap``-ped
 ``while_loop`` would select between the old and new field of every map at every sweep); a
 converged map's sweep is an exact no-op, and ``steps`` counts each map's own sweeps. Straight
 moves carry no legality mask (legal iff both cells are free; obstacle cells are kept at inf
-instead), diagonal moves keep theirs (corner rule). Measured on the 2-core CPU, 64 random
-256 x 256 maps through ``plan_batch``: 42.7 -> 29.0 ms/map at chunk 16 (36.9 -> 31.7 at
-chunk 4), bit-identical fields, costs, paths and steps.
+instead), diagonal moves keep theirs (corner rule); what that bought is in BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -52,21 +53,25 @@ from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
-from jaxplan.search.astar import batched_pair, default_max_path, extract_path
-from jaxplan.search.common import path_cost
-from jaxplan.status import Status
-
-_INF = np.float32(np.inf)
+from jaxplan.search.common import (
+    INF,
+    SearchConfig,
+    batched_pair,
+    extract_path,
+    reported_cost,
+    search_config,
+    search_status,
+    valid_queries,
+)
 
 
 class BandResult(NamedTuple):
-    """Result of :func:`band_astar` (add a leading batch axis under ``vmap``)."""
+    """Result of :func:`band_astar`: the :class:`~jaxplan.search.common.SearchResult` fields,
+    then the final ``g`` (add a leading batch axis under ``vmap``)."""
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[
-        Array, ""
-    ]  # (), float32: n_straight + n_diag * sqrt 2 of `path` (one rounding), inf if not found
+    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding); inf if not found
     path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) start -> goal, -1 padded
     path_len: Int[Array, ""]  # (), int32: valid rows of `path` (0 if not found)
     expanded: Int[Array, ""]  # (), int32: expansions summed over steps (re-expansions too)
@@ -76,15 +81,16 @@ class BandResult(NamedTuple):
 
 
 class BFResult(NamedTuple):
-    """Result of :func:`bellman_ford` (add a leading batch axis under ``vmap``)."""
+    """Result of :func:`bellman_ford`: the :class:`~jaxplan.search.common.SearchResult`
+    fields, then the cost-to-go ``field`` (add a leading batch axis under ``vmap``)."""
 
     found: Bool[Array, ""]  # (), bool: the goal is reachable from the start
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[
-        Array, ""
-    ]  # (), float32: n_straight + n_diag * sqrt 2 of `path` (one rounding), inf if unreachable
+    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding); inf if unreachable
     path: Int[Array, "P 2"]  # (max_path, 2), int32: an optimal path start -> goal, -1 padded
-    path_len: Int[Array, ""]  # (), int32: valid rows of `path`
+    path_len: Int[Array, ""]  # (), int32: valid rows of `path` (0 if not found)
+    expanded: Int[Array, ""]  # (), int32: live cells propagated, summed over sweeps (0 if invalid)
+    generated: Int[Array, ""]  # (), int32: cells with a finite cost-to-go (0 if invalid)
     steps: Int[Array, ""]  # (), int32: relaxation sweeps
     field: Float[Array, "H W"]  # (H, W), float32: cost-to-go to the goal (exact everywhere if
     #   bounded=False; if bounded, exact where field + octile(start) <= cost, else an upper bound)
@@ -95,23 +101,6 @@ def _pad_inf(a):
     return jnp.pad(a, 1, constant_values=jnp.inf)
 
 
-def _legal_f32(occ, diagonal):
-    """Move legality as ``(8, H, W)`` bool (move k from cell (r, c) is legal)."""
-    return grid.move_mask(occ, diagonal)
-
-
-def _validate(occ, start, goal, w):
-    h, wd = occ.shape
-
-    def cell_ok(c):
-        cc = jnp.clip(c, 0, jnp.array([h - 1, wd - 1]))
-        return grid.in_bounds(c, (h, wd)) & ~occ[cc[0], cc[1]]
-
-    valid = cell_ok(start) & cell_ok(goal) & (w >= 0.0) & (w <= 1.0)
-    hi = jnp.array([h - 1, wd - 1])
-    return valid, jnp.clip(start, 0, hi), jnp.clip(goal, 0, hi)
-
-
 def band_astar(
     occ: Bool[Array, "H W"],
     start: Int[Array, "2"],
@@ -119,19 +108,17 @@ def band_astar(
     w: Float[Array, ""] | float = 0.5,
     delta: Float[Array, ""] | float = 0.0,
     *,
-    heuristic: str = "euclidean",
-    diagonal: str = "no_corner_cutting",
-    max_steps: int | None = None,
-    max_path: int | None = None,
+    config: SearchConfig | None = None,
+    **options,
 ) -> BandResult:
     """Band A* on one map (see the module docstring); ``w`` and ``delta`` may be traced.
 
     Args:
       occ: ``bool[H, W]``, True = obstacle. start, goal: ``(row, col)``.
-      w: weight of eq. (8) in [0, 1]. delta: band width (>= 0) above the minimum open key.
-      heuristic, diagonal: as :func:`jaxplan.astar` (static).
-      max_steps: static cap on steps (default ``4 * H * W``; ``OUT_OF_STEPS`` if hit).
-      max_path: static path buffer length (default :func:`default_max_path`).
+      w: weight of eq. (8) in [0, 1]. delta: band width (>= 0) above the least open priority.
+      config, **options: static options (:class:`~jaxplan.search.common.SearchConfig`, or its
+        fields as keywords); ``max_steps`` caps the steps (default ``4 * H * W``;
+        ``OUT_OF_STEPS`` if hit).
 
     Example:
       >>> import jax.numpy as jnp
@@ -140,31 +127,30 @@ def band_astar(
       >>> int(res.status), round(float(res.cost), 4), int(res.path_len)
       (0, 6.8284, 7)
     """
+    config = search_config(config, **options)
     occ = jnp.asarray(occ, bool)
     h, wd = occ.shape
     n = h * wd
-    cap = 4 * n if max_steps is None else int(max_steps)
-    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
-    start = jnp.asarray(start, jnp.int32)
-    goal = jnp.asarray(goal, jnp.int32)
+    cap = config.step_cap(4 * n)
+    pcap = config.path_capacity((h, wd))
     w = jnp.asarray(w, jnp.float32)
     delta = jnp.maximum(jnp.asarray(delta, jnp.float32), 0.0)
-    valid, start, goal = _validate(occ, start, goal, w)
-    hmap = grid.heuristic_map(goal, (h, wd), heuristic)
-    legal = _legal_f32(occ, diagonal)
+    valid, start, goal = valid_queries(occ, start, goal, w)
+    hmap = grid.heuristic_map(goal, (h, wd), config.heuristic)
+    legal = grid.move_mask(occ, config.diagonal)
     flat = jnp.arange(n, dtype=jnp.int32).reshape(h, wd)
     is_goal = flat == grid.to_flat(goal, wd)
     s_flat = grid.to_flat(start, wd)
     g_flat = grid.to_flat(goal, wd)
-    # incoming moves: cand_k[t] comes from source t - OFFSETS[k] through move k
+    # incoming moves: cand[t] comes from source t - OFFSETS[k] through move k
     src_ok = [grid.shift(legal[k], -dr, -dc, fill=False) for k, (dr, dc) in enumerate(grid.OFFSETS.tolist())]
-    src_idx = [flat - (dr * wd + dc) for dr, dc in grid.OFFSETS.tolist()]
+    src_idx = [flat - grid.to_flat(jnp.array([dr, dc]), wd) for dr, dc in grid.OFFSETS.tolist()]
 
-    g0 = jnp.full((h, wd), _INF).at[start[0], start[1]].set(0.0)
+    g0 = jnp.full((h, wd), INF).at[start[0], start[1]].set(0.0)
     open0 = (flat == s_flat) & valid
 
-    def keys(g, opn):
-        return jnp.where(opn, grid.weighted_key(w, g, hmap), _INF)
+    def priorities(g, opn):
+        return jnp.where(opn, grid.weighted_key(w, g, hmap), INF)
 
     def cond(c):
         g, opn, parent, steps, exp, done = c
@@ -172,18 +158,18 @@ def band_astar(
 
     def body(c):
         g, opn, parent, steps, exp, done = c
-        k = keys(g, opn)
-        k_other = jnp.where(is_goal, _INF, k)
-        kmin = jnp.min(k_other)
-        goal_key = k[goal[0], goal[1]]  # inf unless the goal is open
-        stop = (goal_key <= kmin) | (kmin == _INF)
-        band = (k_other <= kmin + delta) & ~stop
-        gb = _pad_inf(jnp.where(band, g, _INF))  # one pad per step, then 8 slices
-        best = jnp.full((h, wd), _INF)
+        p = priorities(g, opn)
+        p_other = jnp.where(is_goal, INF, p)
+        pmin = jnp.min(p_other)
+        goal_p = p[goal[0], goal[1]]  # inf unless the goal is open
+        stop = (goal_p <= pmin) | (pmin == INF)
+        band = (p_other <= pmin + delta) & ~stop
+        gb = _pad_inf(jnp.where(band, g, INF))  # one pad per step, then 8 slices
+        best = jnp.full((h, wd), INF)
         bpar = parent
         for kk, (dr, dc) in enumerate(grid.OFFSETS.tolist()):
             cand = gb[1 - dr : 1 - dr + h, 1 - dc : 1 - dc + wd] + grid.MOVE_COST[kk]
-            cand = jnp.where(src_ok[kk], cand, _INF)
+            cand = jnp.where(src_ok[kk], cand, INF)
             take = cand < best
             best = jnp.where(take, cand, best)
             bpar = jnp.where(take, src_idx[kk], bpar)
@@ -195,34 +181,25 @@ def band_astar(
 
     init = (g0, open0, jnp.full((h, wd), -1, jnp.int32), jnp.int32(0), jnp.int32(0), ~valid)
     g, opn, parent, steps, exp, done = lax.while_loop(cond, body, init)
-    found = done & valid & (g[goal[0], goal[1]] < _INF)
+    found = done & valid & (g[goal[0], goal[1]] < INF)
     path, path_len, overflow = extract_path(parent.reshape(-1), s_flat, g_flat, found, wd, pcap)
-    status = jnp.where(
-        ~valid,
-        Status.INVALID_INPUT,
-        jnp.where(
-            found,
-            jnp.where(overflow, Status.PATH_OVERFLOW, Status.OK),
-            jnp.where(done, Status.NO_PATH, Status.OUT_OF_STEPS),
-        ),
-    ).astype(jnp.int32)
     return BandResult(
         found=found,
-        status=status,
+        status=search_status(valid, found, overflow, done),
         # parents of nodes reopened after the goal was reached may have improved since: the
         # path read back is then cheaper than g(goal); report the returned path's own cost
         # (g(goal) only when the buffer overflowed and holds part of the path)
-        cost=jnp.where(found, jnp.where(overflow, g[goal[0], goal[1]], path_cost(path, path_len)), _INF),
+        cost=reported_cost(found, overflow, g[goal[0], goal[1]], path, path_len),
         path=path,
         path_len=path_len,
         expanded=exp,
-        generated=jnp.where(valid, jnp.sum(g < _INF, dtype=jnp.int32), 0),
+        generated=jnp.where(valid, jnp.sum(g < INF, dtype=jnp.int32), 0),
         steps=steps,
         g=g,
     )
 
 
-def _bf_batched_impl(occ, start, goal, *, diagonal: str, bounded: bool, cap: int, pcap: int) -> BFResult:
+def _bf_batched_impl(occ, start, goal, *, config: SearchConfig, bounded: bool) -> BFResult:
     """:func:`bellman_ford` on an explicit batch ``occ (B, H, W)``, ``start, goal (B, 2)``.
 
     The sweep loop runs while *any* map has live cells (a scalar condition, so no per-map
@@ -230,13 +207,15 @@ def _bf_batched_impl(occ, start, goal, *, diagonal: str, bounded: bool, cap: int
     converged map's sweep is an exact no-op (no live cell, so nothing is relaxed).
     """
     b, h, wd = occ.shape
+    cap = config.step_cap(h * wd)
+    pcap = config.path_capacity((h, wd))
     lane = jnp.arange(b)
-    legal = jax.vmap(lambda o: _legal_f32(o, diagonal))(occ)  # (B, 8, H, W)
+    legal = jax.vmap(lambda o: grid.move_mask(o, config.diagonal))(occ)  # (B, 8, H, W)
     free = ~occ
-    valid, start, goal = jax.vmap(lambda o, s1, g1: _validate(o, s1, g1, jnp.float32(0.5)))(occ, start, goal)
+    valid, start, goal = valid_queries(occ, start, goal)
     h_start = jax.vmap(lambda s1: grid.heuristic_map(s1, (h, wd), "octile"))(start)
-    d0 = jnp.full((b, h, wd), _INF).at[lane, goal[:, 0], goal[:, 1]].set(0.0)
-    d0 = jnp.where(valid[:, None, None], d0, _INF)
+    d0 = jnp.full((b, h, wd), INF).at[lane, goal[:, 0], goal[:, 1]].set(0.0)
+    d0 = jnp.where(valid[:, None, None], d0, INF)
 
     def live_of(d, changed):
         """Cells whose value changed in the last sweep and can still improve d(start)."""
@@ -246,56 +225,53 @@ def _bf_batched_impl(occ, start, goal, *, diagonal: str, bounded: bool, cap: int
         return changed
 
     def cond(c):
-        d, live, it = c
+        d, live, it, exp = c
         # it counts each map's sweeps; every iteration has a live map, so max(it) = iterations
         return jnp.any(live) & (jnp.max(it) < cap)
 
     def body(c):
-        d, live, it = c
+        d, live, it, exp = c
         # one pad, then 8 slices (1.65x vs 8 shifts). Straight moves need no legality mask:
         # a straight move is legal iff both cells are free, obstacles keep d = inf (masked
         # below) and the pad is inf; diagonals keep their mask (corner rule).
-        src = jnp.pad(jnp.where(live, d, _INF), ((0, 0), (1, 1), (1, 1)), constant_values=jnp.inf)
+        src = jnp.pad(jnp.where(live, d, INF), ((0, 0), (1, 1), (1, 1)), constant_values=jnp.inf)
         best = d
         for kk, (dr, dc) in enumerate(grid.OFFSETS.tolist()):
             cand = src[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + wd] + grid.MOVE_COST[kk]
             if dr != 0 and dc != 0:
-                cand = jnp.where(legal[:, kk], cand, _INF)
+                cand = jnp.where(legal[:, kk], cand, INF)
             best = jnp.minimum(best, cand)
-        best = jnp.where(free, best, _INF)
-        active = jnp.any(live, axis=(1, 2))
-        return best, live_of(best, best < d), it + active.astype(jnp.int32)
+        best = jnp.where(free, best, INF)
+        n_live = jnp.sum(live, axis=(1, 2), dtype=jnp.int32)
+        return best, live_of(best, best < d), it + (n_live > 0).astype(jnp.int32), exp + n_live
 
-    init = (d0, live_of(d0, d0 < _INF), jnp.zeros((b,), jnp.int32))
-    d, _, it = lax.while_loop(cond, body, init)
-    cost = d[lane, start[:, 0], start[:, 1]]
-    found = valid & (cost < _INF)
+    zeros = jnp.zeros((b,), jnp.int32)
+    d, _, it, exp = lax.while_loop(cond, body, (d0, live_of(d0, d0 < INF), zeros, zeros))
+    d_start = d[lane, start[:, 0], start[:, 1]]
+    found = valid & (d_start < INF)
     path, path_len, overflow = jax.vmap(lambda f, lg, s1, g1, fd: descend(f, lg, s1, g1, fd, pcap))(
         d, legal, start, goal, found
     )
-    status = jnp.where(
-        ~valid,
-        Status.INVALID_INPUT,
-        jnp.where(found, jnp.where(overflow, Status.PATH_OVERFLOW, Status.OK), Status.NO_PATH),
-    ).astype(jnp.int32)
     return BFResult(
         found=found,
-        status=status,
+        # no OUT_OF_STEPS: a capped field still descends to the goal where d(start) is finite
+        status=search_status(valid, found, overflow, True),
         # the descended path's own length (field[start], a float32 sum, if it overflowed)
-        cost=jnp.where(found, jnp.where(overflow, cost, path_cost(path, path_len)), _INF),
+        cost=reported_cost(found, overflow, d_start, path, path_len),
         path=path,
         path_len=path_len,
+        expanded=exp,
+        generated=jnp.sum(d < INF, axis=(1, 2), dtype=jnp.int32),
         steps=it,
         field=d,
     )
 
 
 @functools.cache
-def _bf_fn(diagonal: str, bounded: bool, cap: int, pcap: int):
+def _bf_fn(config: SearchConfig, bounded: bool):
     """One-map Bellman-Ford whose ``vmap`` (nested too) runs one batched sweep loop over every
-    map (:func:`jaxplan.search.astar.batched_pair`)."""
-    impl = functools.partial(_bf_batched_impl, diagonal=diagonal, bounded=bounded, cap=cap, pcap=pcap)
-    return batched_pair(impl)[0]
+    map (:func:`jaxplan.search.common.batched_pair`)."""
+    return batched_pair(functools.partial(_bf_batched_impl, config=config, bounded=bounded))[0]
 
 
 def bellman_ford(
@@ -303,18 +279,19 @@ def bellman_ford(
     start: Int[Array, "2"],
     goal: Int[Array, "2"],
     *,
-    diagonal: str = "no_corner_cutting",
     bounded: bool = True,
-    max_iters: int | None = None,
-    max_path: int | None = None,
+    config: SearchConfig | None = None,
+    **options,
 ) -> BFResult:
     """Exact optimal cost and cost-to-go field by min-plus sweeps (see the module docstring).
 
     Args:
       occ: ``bool[H, W]``, True = obstacle. start, goal: ``(row, col)``.
-      diagonal: move rule (static). bounded: stop once ``d(start)`` is final (static).
-      max_iters: static cap on sweeps (default ``H * W``, never hit: each sweep fixes at
-        least one more edge of every shortest path). max_path: path buffer length.
+      bounded: stop once ``d(start)`` is final (static).
+      config, **options: static options (:class:`~jaxplan.search.common.SearchConfig`, or its
+        fields as keywords): ``diagonal``, ``max_path``, and ``max_steps``, the cap on sweeps
+        (default ``H * W``, never hit: each sweep fixes at least one more edge of every
+        shortest path); ``heuristic`` is not used (the bound is octile).
 
     Under ``vmap`` (nested too) the sweeps of all maps run in one loop on a batch axis
     (``custom_vmap``), with per-map ``steps``.
@@ -326,19 +303,17 @@ def bellman_ford(
       >>> round(float(res.cost), 4), int(res.path_len), round(float(res.field[0, 0]), 4)
       (6.8284, 7, 5.4142)
     """
-    occ = jnp.asarray(occ, bool)
-    h, wd = occ.shape
-    cap = h * wd if max_iters is None else int(max_iters)
-    pcap = default_max_path((h, wd)) if max_path is None else int(max_path)
-    return _bf_fn(diagonal, bool(bounded), cap, pcap)(
-        occ, jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32)
+    # the heuristic does not change the result: one compilation whatever it says
+    config = search_config(config, **options)._replace(heuristic="octile")
+    return _bf_fn(config, bool(bounded))(
+        jnp.asarray(occ, bool), jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32)
     )
 
 
 def descend(field, legal, start, goal, found, max_path: int):
     """Path from ``start`` to ``goal`` down a cost-to-go ``field``: each step takes the legal
     move minimising ``cost + field[next]`` (ties: first in :data:`jaxplan.grid.OFFSETS`).
-    Returns ``(path, path_len, overflow)`` like :func:`jaxplan.search.astar.extract_path`."""
+    Returns ``(path, path_len, overflow)`` like :func:`jaxplan.search.common.extract_path`."""
     h, wd = field.shape
     offs = jnp.asarray(grid.OFFSETS)
     mc = jnp.asarray(grid.MOVE_COST)
@@ -353,7 +328,7 @@ def descend(field, legal, start, goal, found, max_path: int):
         buf = buf.at[i].set(cell)
         at_goal = jnp.all(cell == goal)
         nb = jnp.clip(cell[None] + offs, 0, hi)
-        val = jnp.where(legal[:, cell[0], cell[1]], mc + field[nb[:, 0], nb[:, 1]], _INF)
+        val = jnp.where(legal[:, cell[0], cell[1]], mc + field[nb[:, 0], nb[:, 1]], INF)
         nxt = nb[jnp.argmin(val)]
         return nxt, i + 1, buf, at_goal
 
