@@ -145,8 +145,8 @@ def rounded(x: Array) -> Array:
     return lax.bitcast_convert_type(bits, jnp.float32)
 
 
-def weighted_key(w, g, h):
-    """The paper's eq. (8) key ``f = w * g + (1 - w) * h`` in float32, each product rounded."""
+def weighted_priority(w, g, h):
+    """The paper's eq. (8) priority ``f = w * g + (1 - w) * h`` in float32, each product rounded."""
     w = jnp.asarray(w, jnp.float32)
     return rounded(w * g) + rounded((jnp.float32(1.0) - w) * h)
 
@@ -577,5 +577,5 @@ __all__ = [
     "rounded",
     "shift",
     "to_flat",
-    "weighted_key",
+    "weighted_priority",
 ]

@@ -11,7 +11,6 @@ goals are unreachable: NO_PATH), one map per shape with ``start == goal``.
 from __future__ import annotations
 
 import functools
-import importlib
 import math
 
 import jax
@@ -23,8 +22,6 @@ from reference import DIAGONAL_RULES, HEURISTICS, astar_ref, dijkstra_ref, f32_s
 import jaxplan
 from jaxplan import Status
 from jaxplan.maps import random_problems
-
-astar_module = importlib.import_module("jaxplan.search.astar")
 
 WS = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: (H, W) -> number of maps: one compile per shape and heuristic, 510 maps in all (fewer of
@@ -155,25 +152,33 @@ def test_diagonal_rules_differ_on_the_corner_case():
     assert float(jaxplan.astar(occ2, (0, 0), (1, 1)).cost) == pytest.approx(2.0)
 
 
+#: jaxpr traces seen by JAX's own monitoring (one event per traced jit), for the retrace test
+_TRACES: list[str] = []
+_TRACE_EVENT = "/jax/core/compile/jaxpr_trace_duration"
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, _secs, **_: _TRACES.append(event) if event == _TRACE_EVENT else None
+)
+
+
 def test_sweep_does_not_retrace():
     shape = (12, 12)
     f = batched("octile", max_path=144)
     occ, start, goal = problems(shape, n=6, seed=2)
     f(occ, start, goal, np.full(6, 0.5, np.float32)).cost.block_until_ready()
-    count = astar_module.TRACE_COUNT
     occ2, start2, goal2 = problems(shape, n=6, seed=3)
     assert not np.array_equal(occ, occ2)
+    count, cached = len(_TRACES), f._cache_size()
     out = f(occ2, start2, goal2, np.linspace(0, 1, 6, dtype=np.float32))
     out.cost.block_until_ready()
-    assert astar_module.TRACE_COUNT == count
+    assert len(_TRACES) == count and f._cache_size() == cached
     for i, w in enumerate(np.linspace(0, 1, 6, dtype=np.float32)):
         assert int(out.expanded[i]) == astar_ref(occ2[i], start2[i], goal2[i], w, "octile").expanded
     # the unbatched entry point is cached as well
     o = np.zeros((9, 9), bool)
     jaxplan.astar(o, (0, 0), (8, 8), w=0.3).cost.block_until_ready()
-    count = astar_module.TRACE_COUNT
+    count = len(_TRACES)
     jaxplan.astar(o.copy(), (1, 0), (8, 7), w=0.9).cost.block_until_ready()
-    assert astar_module.TRACE_COUNT == count
+    assert len(_TRACES) == count
 
 
 def test_invalid_inputs_inside_vmap():

@@ -13,7 +13,7 @@ admissible here: costs are then bounded by ``max(1, eps) * sqrt(2)`` times the o
 Semantics pinned down here and reproduced by the plain-Python reference in the tests:
 
 * All arithmetic is float32. ``g`` accumulates moves of cost 1 and ``float32(sqrt 2)``; the
-  priority is ``fl(fl(w * g) + fl((1 - w) * h))`` (see :func:`jaxplan.grid.weighted_key`,
+  priority is ``fl(fl(w * g) + fl((1 - w) * h))`` (see :func:`jaxplan.grid.weighted_priority`,
   which stops XLA from fusing it into an FMA so the bits match a NumPy reference).
 * Tie-break: the open node with the smallest ``(priority, h, flat index)`` is expanded first.
 * A neighbour is (re)opened when its new ``g`` is strictly smaller; closed nodes are final.
@@ -54,7 +54,7 @@ gather per expansion instead of 24 occupancy look-ups), and the tie-break reduct
 plain ``min`` over an iota (XLA:CPU vectorises them; the (value, index) reduction of
 ``argmax`` it does not). The step (:func:`expand_step`) is the one the lane-refill engine
 (:mod:`jaxplan.search.refill`) runs too. What each of these choices bought is in
-BENCHMARKS.md ("History of the exact core").
+BENCHMARKS.md ("The exact core before / after").
 
 In-place updates. XLA keeps the scatters into the loop-carried ``g`` / ``priority`` /
 ``parent`` buffers in place only if every read of the old buffer is ordered before the
@@ -224,7 +224,7 @@ def expand_step(
     # the new priorities read g back from the *updated* buffer (equal to g_new where it
     # matters): computed from g_new, they would read g0 outside the g scatter's operands,
     # and XLA then copies the whole g buffer (twice) every iteration to keep it in place
-    new_prio = grid.weighted_key(lanes.w[:, None], g[nbr_glob], h_nbr)
+    new_prio = grid.weighted_priority(lanes.w[:, None], g[nbr_glob], h_nbr)
     prio_at = jnp.concatenate([jnp.where(popped, cur_glob, oob)[:, None], tgt], axis=1).reshape(-1)
     prio_val = jnp.concatenate([jnp.full((n_lanes, 1), INF), new_prio], axis=1).reshape(-1)
     priority = prio0.at[prio_at].set(prio_val, mode="drop")
@@ -302,7 +302,8 @@ def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarR
     moves = pack_moves(occ, config.diagonal)
     s_glob = base + s_flat
 
-    prio0 = jnp.full((b * n,), INF).at[s_glob].set(grid.weighted_key(w, jnp.float32(0.0), h_flat[s_glob]))
+    prio_start = grid.weighted_priority(w, jnp.float32(0.0), h_flat[s_glob])
+    prio0 = jnp.full((b * n,), INF).at[s_glob].set(prio_start)
     rp, rh, rc = _row_best(prio0.reshape(b, ht, wd), hmap)
     state = _State(
         arrays=SearchArrays(
@@ -416,7 +417,6 @@ def astar(
     w=0.5,
     *,
     config: SearchConfig | None = None,
-    max_expansions: int | None = None,
     **options,
 ) -> AStarResult:
     """Weighted A* with ``f = w * g + (1 - w) * h`` (paper eq. 8) on one map.
@@ -432,8 +432,8 @@ def astar(
         ``"octile"``), ``diagonal`` (``"no_corner_cutting"``, default, ``"no_squeeze"``,
         ``"allow"``), ``max_steps`` (cap on expansions, default H * W, never hit),
         ``max_path`` (path buffer length, default
-        :func:`~jaxplan.search.common.default_max_path`).
-      max_expansions: the former name of ``max_steps`` (kept for existing callers).
+        :func:`~jaxplan.search.common.default_max_path`); ``max_expansions`` is accepted as
+        the former name of ``max_steps``.
 
     Called with concrete arrays, the inputs are validated first (``ValueError`` naming the
     argument) and a cached jitted search runs. Called on tracers (inside ``jit`` / ``vmap``),
@@ -451,10 +451,6 @@ def astar(
       >>> out.expanded.shape
       (2,)
     """
-    if max_expansions is not None:
-        if options.get("max_steps") not in (None, max_expansions):
-            raise ValueError("give max_steps or its former name max_expansions, not both")
-        options["max_steps"] = max_expansions
     cfg = search_config(config, **options)
     if _is_traced(occ, start, goal, w):
         return search_core(occ, start, goal, w, config=cfg)

@@ -307,7 +307,7 @@ def plan_batch(
     else:
         valid = np.ones(q, bool)
         reach = np.ones(q, bool)
-    valid &= weight_ok(wq)
+    valid = valid & weight_ok(wq)
     todo = np.flatnonzero(valid & reach)
     if group:
         d = difficulty(starts[todo], goals[todo])

@@ -97,7 +97,8 @@ def default_max_path(shape: tuple[int, int]) -> int:
 def search_config(config: SearchConfig | None = None, **options) -> SearchConfig:
     """``config`` (default ``SearchConfig()``) with the fields named in ``options`` replaced,
     checked and normalised (caps as ``int``): the one place that reads a search's static
-    options. An option given as ``None`` leaves the field as it is.
+    options. An option given as ``None`` leaves the field as it is; ``max_expansions`` is
+    accepted as the former name of ``max_steps``.
 
     Raises ``TypeError`` for an unknown option and ``ValueError`` for a bad value.
 
@@ -107,6 +108,12 @@ def search_config(config: SearchConfig | None = None, **options) -> SearchConfig
     cfg = SearchConfig() if config is None else config
     if not isinstance(cfg, SearchConfig):
         raise TypeError(f"config must be a SearchConfig, got {type(cfg).__name__}")
+    if "max_expansions" in options:  # the former name of max_steps, kept for existing callers
+        former = options.pop("max_expansions")
+        if former is not None:
+            if options.get("max_steps") not in (None, former):
+                raise ValueError("give max_steps or its former name max_expansions, not both")
+            options["max_steps"] = former
     unknown = sorted(set(options) - set(SearchConfig._fields))
     if unknown:
         raise TypeError(f"unknown search option(s) {unknown}; the options are {list(SearchConfig._fields)}")

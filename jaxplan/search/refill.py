@@ -9,7 +9,7 @@ the queue inside the same ``lax.while_loop``, so the loop runs for about
 Per query the results are bit-identical to :func:`~jaxplan.search.astar.search_core`
 (status, cost, path, path_len, expanded, generated, steps; ``cost`` from the path's move
 counts, :func:`jaxplan.search.common.path_cost`): the expansion step is the same
-code (same keys, same ``(key, h, flat index)`` tie-break, same strict-improvement rule, no
+code (same priorities, same ``(priority, h, flat index)`` tie-break, same strict-improvement rule, no
 reopening); only the bookkeeping around it differs. A lane is in one of four phases:
 
 * ``SEARCH``: one expansion per loop step, exactly as in ``search_core``
@@ -139,11 +139,12 @@ def _refill_impl(occ, starts, goals, w, *, lanes, config: SearchConfig, resets, 
 
     def fresh_rows(start_flat, prio0, h0):  # row minima of a fresh lane: only the start row is open
         rows = jnp.arange(ht, dtype=jnp.int32)[None]
-        srow = (start_flat // wd)[:, None]
+        start_rc = grid.from_flat(start_flat, wd)
+        at_start = rows == start_rc[:, :1]
         return (
-            jnp.where(rows == srow, prio0[:, None], INF),
-            jnp.where(rows == srow, h0[:, None], INF),
-            jnp.where(rows == srow, (start_flat % wd)[:, None], wd).astype(jnp.int32),
+            jnp.where(at_start, prio0[:, None], INF),
+            jnp.where(at_start, h0[:, None], INF),
+            jnp.where(at_start, start_rc[:, 1:], wd).astype(jnp.int32),
         )
 
     # the first L queries go to the L lanes before the loop (vectorised); the loop refills
@@ -151,7 +152,7 @@ def _refill_impl(occ, starts, goals, w, *, lanes, config: SearchConfig, resets, 
     hm0 = heuristic_maps(gc[:L])
     sf0 = s_q[:L]
     h_s0 = jnp.take_along_axis(hm0, sf0[:, None], axis=1)[:, 0]
-    p00 = grid.weighted_key(w[:L], jnp.float32(0.0), h_s0)
+    p00 = grid.weighted_priority(w[:L], jnp.float32(0.0), h_s0)
     rp0, rh0, rc0 = fresh_rows(sf0, p00, h_s0)
     state = _RefillState(
         arrays=SearchArrays(
@@ -261,7 +262,7 @@ def _refill_impl(occ, starts, goals, w, *, lanes, config: SearchConfig, resets, 
             hm = lax.dynamic_update_slice(hm, hmaps[j], off)
         sf = s_q[qn_c]
         h_s = jnp.take_along_axis(hmaps, sf[:, None], axis=1)[:, 0]
-        p0 = grid.weighted_key(w[qn_c], jnp.float32(0.0), h_s)
+        p0 = grid.weighted_priority(w[qn_c], jnp.float32(0.0), h_s)
         sg = jnp.where(use, sel * n + sf, oob)
         rp, rh, rc = fresh_rows(sf, p0, h_s)
         li = jnp.where(use, sel, L)

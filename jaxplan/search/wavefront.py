@@ -150,7 +150,7 @@ def band_astar(
     open0 = (flat == s_flat) & valid
 
     def priorities(g, opn):
-        return jnp.where(opn, grid.weighted_key(w, g, hmap), INF)
+        return jnp.where(opn, grid.weighted_priority(w, g, hmap), INF)
 
     def cond(c):
         g, opn, parent, steps, exp, done = c
