@@ -1,6 +1,9 @@
 """The grid model: coordinates, moves, heuristics and the paper's map preprocessing.
 
-This is the only module that does coordinate arithmetic. Conventions (used everywhere):
+This module defines the coordinate conventions and writes their conversions (flat indices,
+the paper's Cartesian cells, world metres); the search, path, APF and map modules compute
+on ``(row, col)`` arrays in these conventions and convert through the functions here.
+Conventions (used everywhere):
 
 * A map is an occupancy array ``occ[row, col]`` of ``bool``, ``True`` = obstacle; row 0 is the
   top row (as in an image or a MovingAI file).
@@ -145,6 +148,33 @@ def rounded(x: Array) -> Array:
     return lax.bitcast_convert_type(bits, jnp.float32)
 
 
+def square_gap(
+    q: Float[Array, "... 2"], centres: Float[Array, "... 2"] | float = 0.0
+) -> Float[Array, "... 2"]:
+    """Signed per-axis gap from points ``q`` to the closed unit squares centred on
+    ``centres`` (cell ``(r, c)`` is the square centred on ``(r, c)``); 0 inside or on a
+    square. ``|square_gap|`` is the vector from the square's nearest point to ``q``. With
+    ``centres = 0``, ``q`` is the offset from the centre (any shape).
+
+    >>> square_gap(jnp.array([2.0, 0.2]), jnp.array([0.0, 0.0])).tolist()
+    [1.5, 0.0]
+    """
+    x = jnp.asarray(q, jnp.float32) - centres
+    return x - jnp.clip(x, -0.5, 0.5)
+
+
+def square_distance(p: Float[Array, "... 2"], centres: Float[Array, "... 2"]) -> Float[Array, "..."]:
+    """Euclidean distance from ``p`` to the closed unit squares centred on ``centres`` (the
+    norm of :func:`square_gap`): zero inside or on a square, not clamped (the APF clamps it,
+    :func:`jaxplan.apf.obstacle_distance`).
+
+    >>> float(square_distance(jnp.array([2.0, 0.0]), jnp.array([0.0, 0.0])))
+    1.5
+    """
+    d = square_gap(p, centres)
+    return jnp.sqrt(jnp.sum(d * d, axis=-1))
+
+
 def weighted_priority(w, g, h):
     """The paper's eq. (8) priority ``f = w * g + (1 - w) * h`` in float32, each product rounded."""
     w = jnp.asarray(w, jnp.float32)
@@ -241,7 +271,8 @@ def neighbour_moves(
 
     Returns ``(nbr, valid)``: ``Int[Array, "8 2"]`` cells (clipped into the map where the
     move is invalid) and ``Bool[Array, "8"]``. Costs are :data:`MOVE_COST`. One gather per
-    neighbour: O(1) per call, used inside search loops.
+    neighbour: O(1) per call. A reference for one cell (the search loops read the legal moves
+    of every cell packed into a byte instead, :func:`jaxplan.search.common.pack_moves`).
     """
     h, w = occ.shape
     cell = jnp.asarray(cell, jnp.int32)
@@ -576,6 +607,8 @@ __all__ = [
     "rc_to_paper",
     "rounded",
     "shift",
+    "square_distance",
+    "square_gap",
     "to_flat",
     "weighted_priority",
 ]

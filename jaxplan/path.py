@@ -44,8 +44,8 @@ feed them are rounded on their own, so a path gets the same bits alone and in a 
 functions are written for one path; ``jax.vmap`` them over maps, paths and parameters.
 
 Geometry convention (from :mod:`jaxplan.grid`): points are ``(row, col)`` floats, cell
-``(r, c)`` is the unit square centred on ``(r, c)``; :func:`square_distance` is the one
-place here that uses it.
+``(r, c)`` is the unit square centred on ``(r, c)``; distances to obstacle squares are
+:func:`jaxplan.grid.square_distance` (also importable from here).
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ from jax import lax
 from jax.scipy.special import gammaln, xlogy
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplan.grid import rounded
+from jaxplan.grid import rounded, square_distance
 
 _BIG = 1e9
 
@@ -117,16 +117,6 @@ def fill_tail(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Array, "N
 def _cell_centres(shape: tuple[int, int]) -> Float[Array, "H W 2"]:
     rows, cols = jnp.meshgrid(jnp.arange(shape[0]), jnp.arange(shape[1]), indexing="ij")
     return jnp.stack([rows, cols], axis=-1).astype(jnp.float32)
-
-
-def square_distance(p: Float[Array, "2"], centres: Float[Array, "... 2"]) -> Float[Array, "..."]:
-    """Euclidean distance from point ``p`` to the closed unit squares centred on ``centres``.
-
-    Zero inside or on a square. Not clamped (see :mod:`jaxplan.apf` for the clamped,
-    differentiable version).
-    """
-    d = jnp.maximum(jnp.abs(jnp.asarray(p, jnp.float32) - centres) - 0.5, 0.0)
-    return jnp.sqrt(jnp.sum(d * d, axis=-1))
 
 
 def point_clearance(

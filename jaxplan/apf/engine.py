@@ -82,7 +82,7 @@ from jaxplan.apf.params import (
     record_rows,
 )
 from jaxplan.apf.potentials import triangle_wave
-from jaxplan.grid import rounded
+from jaxplan.grid import rounded, square_gap
 from jaxplan.status import Status
 
 _BIG = np.float32(3.0e38)
@@ -196,11 +196,6 @@ def _mul(a, b):
     return rounded(a * b)
 
 
-def _gap(x):
-    """Signed gap from coordinate difference ``x`` to a unit interval centred at 0."""
-    return x - jnp.clip(x, -0.5, 0.5)
-
-
 def _fold_rows(x):
     """Row-by-row (fixed order) sums of channels 0-2 and min of channel 3 of ``x (S, 4, L)``.
 
@@ -274,8 +269,8 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
     inv_rho = 1.0 / par.rho0
     rep = (par.rho0, inv_rho, eps2)
     on = _window_flags(words, cells)  # (S, L)
-    g_r = _gap((q_r - cell_r.astype(jnp.float32))[None] - off[:, :1])
-    g_c = _gap((q_c - cell_c.astype(jnp.float32))[None] - off[:, 1:])
+    g_r = square_gap((q_r - cell_r.astype(jnp.float32))[None] - off[:, :1])
+    g_c = square_gap((q_c - cell_c.astype(jnp.float32))[None] - off[:, 1:])
     # squares rounded before the add (no fused multiply-add): XLA fuses differently for
     # different lane counts, and a contracted sum would change the bits
     d2 = _mul(g_r, g_r) + _mul(g_c, g_c)
@@ -287,8 +282,8 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         pos = triangle_wave(a, b, jnp.stack([o[4] for o in mov]), t[None])
         x_r = q_r[None] - pos[..., 0]
         x_c = q_c[None] - pos[..., 1]
-        m_r = _gap(x_r)
-        m_c = _gap(x_c)
+        m_r = square_gap(x_r)
+        m_c = square_gap(x_c)
         m2 = _mul(m_r, m_r) + _mul(m_c, m_c)
         clr_m = jnp.min(jnp.sqrt(m2), axis=0)
         hit = hit | jnp.any((jnp.abs(x_r) <= 0.5) & (jnp.abs(x_c) <= 0.5), axis=0)

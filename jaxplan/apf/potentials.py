@@ -45,7 +45,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.apf.params import DEFAULT_CONFIG, APFConfig, APFParams, as_f32, window_half
-from jaxplan.grid import rounded
+from jaxplan.grid import rounded, square_gap
 
 
 def clamped_norm(v: Float[Array, "... 2"], eps) -> Float[Array, "..."]:
@@ -56,15 +56,6 @@ def clamped_norm(v: Float[Array, "... 2"], eps) -> Float[Array, "..."]:
 def goal_distance(q: Float[Array, "2"], goal: Float[Array, "2"], eps) -> Float[Array, ""]:
     """``d(q, q_g)`` clamped at ``eps``."""
     return clamped_norm(q - goal, eps)
-
-
-def square_gap(q: Float[Array, "... 2"], centres: Float[Array, "... 2"]) -> Float[Array, "... 2"]:
-    """Signed per-axis gap from ``q`` to the closed unit squares at ``centres`` (0 inside).
-
-    ``|square_gap|`` is the vector from the nearest point of the square to ``q``.
-    """
-    x = q - centres
-    return x - jnp.clip(x, -0.5, 0.5)
 
 
 def obstacle_distance(q: Float[Array, "2"], centres: Float[Array, "... 2"], eps) -> Float[Array, "..."]:
