@@ -1,8 +1,9 @@
 """Command line: ``jaxplan demo | plan | scen | sweep | bench | figures``.
 
 * ``jaxplan scen MAP.map SCEN.scen --out OUT.csv`` plans every query of a MovingAI scenario
-  on its map, batched (``jit(vmap)`` over chunks of starts / goals, the last chunk padded so
-  one compilation serves all), writes one CSV row per query and prints a summary. A query
+  on its map with :func:`jaxplan.search.plan_batch` (unreachable goals screened, exact A*
+  in fixed-size chunks, or with lane refill when there are more queries than lanes),
+  writes one CSV row per query, in file order, and prints a summary. A query
   is a *mismatch* when it was not solved (status other than OK) or when the exact float64
   length of the returned path differs from the printed optimal length by more than half
   its last printed digit plus ``1e-5`` of the length (the files print float32 sums:
@@ -63,7 +64,12 @@ def _add_search_options(p: argparse.ArgumentParser, heuristic: str) -> None:
     p.add_argument("--w", type=float, default=0.5, help="weight of eq. (8), in [0, 1] (default 0.5: A*)")
     p.add_argument("--heuristic", default=heuristic, choices=grid.HEURISTICS)
     p.add_argument("--diagonal", default="no_corner_cutting", choices=grid.DIAGONAL_RULES)
-    p.add_argument("--max-path", type=int, default=None, help="path buffer length (default 4 * (H + W))")
+    p.add_argument(
+        "--max-path",
+        type=int,
+        default=None,
+        help="path buffer length (default min(H * W, 4 * (H + W)), jaxplan.search.default_max_path)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -137,7 +143,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("map", help="MovingAI .map file")
     p.add_argument("scen", help="MovingAI .scen file for that map")
     p.add_argument("--out", required=True, help="output CSV, one row per query")
-    p.add_argument("--batch", type=int, default=None, help="queries per vmapped call (default: by map size)")
+    p.add_argument(
+        "--batch",
+        type=int,
+        default=None,
+        help="queries per compiled call, or lanes with refill (default 256, jaxplan.search.batched.default_chunk)",
+    )
+    p.add_argument(
+        "--refill",
+        default="auto",
+        choices=("auto", "on", "off"),
+        help="lane refill (plan_batch(refill=True)); auto: on when there are more queries than --batch",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_search_options(p, "octile")
     return parser
@@ -278,112 +295,56 @@ def _cmd_plan(args) -> int:
     return 4
 
 
-def default_batch(shape: tuple[int, int]) -> int:
-    """Queries per call: about 2**24 map cells per batch (the search keeps ~4 words per cell
-    and lane), at least 1."""
-    return max(1, (1 << 24) // (shape[0] * shape[1]))
-
-
-def plan_queries(
-    occ,
-    starts,
-    goals,
-    *,
-    w=0.5,
-    heuristic="octile",
-    diagonal="no_corner_cutting",
-    max_path=None,
-    batch=None,
-    progress=None,
-):
-    """Plan many ``(row, col)`` queries on one map in padded chunks of ``batch``.
-
-    Returns the NumPy fields ``found, status, cost, path_len, expanded, generated`` (Q,) and
-    ``length`` (Q,) float64 (the exact path length, :func:`~jaxplan.search.common.path_cost64`).
-    ``progress(k)`` is called after each chunk with the number of queries done in it.
-    """
-    import jax
-    import jax.numpy as jnp
-
-    import jaxplan
-    from jaxplan.search.common import path_cost64
-
-    occ = jnp.asarray(occ, bool)
-    starts = np.asarray(starts, np.int32)
-    goals = np.asarray(goals, np.int32)
-    q = len(starts)
-    b = min(q, batch or default_batch(occ.shape)) if q else 1
-    w32 = jnp.float32(w)
-
-    def one(o, s, g, ww):
-        return jaxplan.astar(o, s, g, w=ww, heuristic=heuristic, diagonal=diagonal, max_path=max_path)
-
-    f = jax.jit(jax.vmap(one, in_axes=(None, 0, 0, None)))
-    fields = ("found", "status", "cost", "path_len", "expanded", "generated")
-    out = {k: [] for k in fields + ("length",)}
-    for lo in range(0, q, b):
-        hi = min(q, lo + b)
-        idx = np.minimum(np.arange(lo, lo + b), hi - 1)  # pad with the last query
-        res = f(occ, jnp.asarray(starts[idx]), jnp.asarray(goals[idx]), w32)
-        m = hi - lo
-        res = jax.tree.map(lambda x, m=m: np.asarray(x)[:m], res)
-        for k in fields:
-            out[k].append(getattr(res, k))
-        out["length"].append(path_cost64(res.path, res.path_len))
-        if progress is not None:
-            progress(hi - lo)
-    empty = {"length": np.float64, "cost": np.float32, "found": bool}
-    return {k: np.concatenate(v) if v else np.zeros(0, empty.get(k, np.int32)) for k, v in out.items()}
-
-
 def _cmd_scen(args) -> int:
-    from tqdm import tqdm
-
     from jaxplan import grid, status_counts
     from jaxplan.maps import movingai
+    from jaxplan.search import path_cost64, plan_batch, search_config
+    from jaxplan.search.batched import default_chunk
 
     grid.check_unit_interval(args.w, "w")
     occ = movingai.read_map(args.map)
     scen = movingai.read_scen(args.scen)
     movingai.check_scen_map(scen, occ, args.scen)
     q = len(scen.bucket)
+    config = search_config(heuristic=args.heuristic, diagonal=args.diagonal, max_path=args.max_path)
+    chunk = args.batch or default_chunk("exact", occ.shape)
+    refill = {"auto": q > chunk, "on": True, "off": False}[args.refill]
     t0 = time.perf_counter()
-    with tqdm(total=q, file=sys.stderr, disable=args.quiet, unit="query", desc="scen") as bar:
-        out = plan_queries(
-            occ,
-            scen.start_rc,
-            scen.goal_rc,
-            w=args.w,
-            heuristic=args.heuristic,
-            diagonal=args.diagonal,
-            max_path=args.max_path,
-            batch=args.batch,
-            progress=bar.update,
-        )
+    res = plan_batch(
+        occ,
+        scen.start_rc,
+        scen.goal_rc,
+        w=args.w,
+        chunk=chunk,
+        refill=refill,
+        progress=not args.quiet,
+        config=config,
+    )
+    length = path_cost64(res.path, res.path_len)  # float64: compared with the printed optima
     wall = time.perf_counter() - t0
-    ok = out["status"] == 0
-    mismatch = ~ok | (np.abs(out["length"] - scen.optimal) > scen.tolerance)
+    ok = res.status == 0
+    mismatch = ~ok | (np.abs(length - scen.optimal) > scen.tolerance)
     with open(args.out, "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(CSV_COLUMNS)
         for i in range(q):
-            cost = f"{out['length'][i]:.8f}" if ok[i] else "inf"
+            cost = f"{length[i]:.8f}" if ok[i] else "inf"
             wr.writerow(
                 [
                     scen.start_x[i],
                     scen.start_y[i],
                     scen.goal_x[i],
                     scen.goal_y[i],
-                    int(out["found"][i]),
+                    int(res.found[i]),
                     cost,
                     scen.optimal_text[i],
-                    int(out["expanded"][i]),
-                    int(out["generated"][i]),
+                    int(res.expanded[i]),
+                    int(res.generated[i]),
                 ]
             )
     n_bad = int(mismatch.sum())
     print(
-        f"queries={q} mismatches={n_bad} status={status_counts(out['status']) if q else {}} "
+        f"queries={q} mismatches={n_bad} status={status_counts(res.status) if q else {}} "
         f"wall={wall:.3f}s per_query={wall / max(q, 1) * 1e3:.3f}ms (compile included) out={args.out}"
     )
     if n_bad:

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from jaxplan import Status
-from jaxplan.cli import plan_queries
 from jaxplan.maps import movingai, read_map, read_scen, write_map
 from jaxplan.maps.movingai import data_dir
+from jaxplan.search import path_cost64, plan_batch
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 DATA = str(ROOT / "tests" / "data" / "movingai")  # the sample ships inside the repository
@@ -34,6 +34,14 @@ def load(name):
     scen = read_scen(os.path.join(DATA, f"{name}.map.scen"))
     movingai.check_scen_map(scen, occ, name)
     return occ, scen
+
+
+def plan_queries(occ, starts, goals, *, batch=None, **kw):
+    """What ``jaxplan scen`` computes: :func:`plan_batch` fields and the float64 ``length``."""
+    res = plan_batch(occ, starts, goals, chunk=batch, **kw)
+    out = {k: getattr(res, k) for k in ("found", "status", "cost", "path_len", "expanded", "generated")}
+    out["length"] = path_cost64(res.path, res.path_len)
+    return out
 
 
 def check_queries(occ, scen, idx, **kw):
