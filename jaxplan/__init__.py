@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from jaxplan.apf import APFConfig, APFParams, Rollout
     from jaxplan.hybrid import HybridConfig, HybridParams, HybridResult, apf_plan, hybrid_plan
     from jaxplan.metrics import discrete_frechet, run_metrics
-    from jaxplan.search import AStarResult, astar
+    from jaxplan.search import AStarResult, SearchConfig, astar
 
 _SUBMODULES = ("apf", "grid", "hybrid", "maps", "metrics", "path", "search")
 #: exported name -> the module that defines it
@@ -34,7 +34,7 @@ _LAZY = {
         ("HybridConfig", "HybridParams", "HybridResult", "apf_plan", "hybrid_plan"), "jaxplan.hybrid"
     ),
     **dict.fromkeys(("discrete_frechet", "run_metrics"), "jaxplan.metrics"),
-    **dict.fromkeys(("AStarResult", "astar"), "jaxplan.search"),
+    **dict.fromkeys(("AStarResult", "SearchConfig", "astar"), "jaxplan.search"),
 }
 
 __version__ = "0.1.0"
@@ -47,6 +47,7 @@ __all__ = [
     "HybridParams",
     "HybridResult",
     "Rollout",
+    "SearchConfig",
     "Status",
     "apf",
     "apf_plan",

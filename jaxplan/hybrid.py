@@ -70,7 +70,8 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import apf, grid
 from jaxplan import path as jpath
-from jaxplan.search.astar import default_max_path, search_core
+from jaxplan.search.astar import search_core
+from jaxplan.search.common import SearchConfig, search_config
 from jaxplan.status import Status
 
 
@@ -84,20 +85,39 @@ class HybridParams(NamedTuple):
     apf: apf.APFParams = apf.APFParams()  # APF gains, radii, step (Table 3 defaults)
 
 
+#: the search options' defaults, taken from the one search config (not declared again here)
+_SEARCH_DEFAULTS = SearchConfig()
+
+
 class HybridConfig(NamedTuple):
-    """Static configuration of the fusion planner (hashable)."""
+    """Static configuration of the fusion planner (hashable).
+
+    ``heuristic``, ``diagonal`` and ``max_path`` are the A* options of
+    :class:`~jaxplan.search.common.SearchConfig` (same defaults); :attr:`search` is that
+    config, which :func:`prepare` passes to the search.
+    """
 
     apf: apf.APFConfig = apf.APFConfig()  # rollout cap, window, repulsion mode, improved
     robot_radius: float = 0.0  # grid.inflate radius (cells); < 1 leaves the map unchanged
     close_concave: bool = True  # fill concave pockets of the search map
     max_pocket: int = 8  # grid.close_concave max_pocket
-    heuristic: str = "euclidean"  # A* heuristic
-    diagonal: str = "no_corner_cutting"  # A* diagonal rule
-    max_path: int | None = None  # A* path capacity P (default 4 * (H + W))
+    heuristic: str = _SEARCH_DEFAULTS.heuristic  # SearchConfig.heuristic
+    diagonal: str = _SEARCH_DEFAULTS.diagonal  # SearchConfig.diagonal
+    max_path: int | None = _SEARCH_DEFAULTS.max_path  # SearchConfig.max_path: A* path capacity P
+    #   (None: jaxplan.search.default_max_path, min(H * W, 4 * (H + W)))
     smoothing: str = "segmented"  # "segmented", "global" or "none"
     samples: int = 16  # points per turn curve (clearance sampling density)
     max_traj: int | None = None  # trajectory capacity T (default 2 * P + 2: spacing >= 0.5)
     clear_cap: float = 2.0  # smoothing checks clearance within this distance (path.smooth_path)
+
+    @property
+    def search(self) -> SearchConfig:
+        """The A* options as a checked :class:`~jaxplan.search.common.SearchConfig`.
+
+        >>> HybridConfig(heuristic="octile").search.heuristic
+        'octile'
+        """
+        return search_config(heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path)
 
 
 DEFAULT_CONFIG = HybridConfig()
@@ -228,7 +248,8 @@ def prepare(
     occ = jnp.asarray(occ, bool)
     start = jnp.asarray(start, jnp.int32)
     goal = jnp.asarray(goal, jnp.int32)
-    cap_path = default_max_path(occ.shape) if config.max_path is None else int(config.max_path)
+    scfg = config.search
+    cap_path = scfg.path_capacity(occ.shape)
     cap_traj = 2 * cap_path + 2 if config.max_traj is None else int(config.max_traj)
     occ_inf = grid.inflate(occ, config.robot_radius)
     search_occ = (
@@ -236,15 +257,7 @@ def prepare(
         if config.close_concave
         else occ_inf
     )
-    res = search_core(
-        search_occ,
-        start,
-        goal,
-        params.w,
-        heuristic=config.heuristic,
-        diagonal=config.diagonal,
-        max_path=cap_path,
-    )
+    res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
     pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance)
     sm = jpath.smooth_path(
         search_occ,
@@ -327,6 +340,7 @@ def follow(
 def _check(occ, start, goal, params, moving_ends, moving_speed, config):
     """Validate concrete inputs of hybrid_plan (``ValueError`` naming the argument)."""
     apf.params.check_config(config.apf)
+    _ = config.search  # checks the search options (ValueError naming the bad one)
     check_params(params, config)
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((occ, start, goal))):
         return

@@ -26,6 +26,7 @@ import numpy as np
 
 from jaxplan import apf, grid, hybrid, metrics
 from jaxplan.search.astar import search_core
+from jaxplan.search.common import search_config
 
 APF_FIELDS = tuple(apf.APFParams._fields)
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
@@ -55,15 +56,19 @@ class Kind(NamedTuple):
 _ASTAR_STATIC = ("heuristic", "diagonal", "preprocess")
 
 
+def _search_options(static: dict):
+    """The sweep's :class:`~jaxplan.search.common.SearchConfig` (ValueError on a bad option)."""
+    return search_config(heuristic=static.get("heuristic"), diagonal=static.get("diagonal"))
+
+
 def _astar_build(static: dict, params: dict):
-    heuristic = static.get("heuristic", "euclidean")
-    diagonal = static.get("diagonal", "no_corner_cutting")
+    config = _search_options(static)
     preprocess = bool(static.get("preprocess", True))
 
     def fn(occ, start, goal, outer, inner):
         w = outer.get("w", jnp.float32(0.5))
         occ_s = grid.close_concave(occ, start, goal) if preprocess else occ
-        res = search_core(occ_s, start, goal, w, heuristic=heuristic, diagonal=diagonal)
+        res = search_core(occ_s, start, goal, w=w, config=config)
         out = dict(
             status=res.status,
             found=res.found,
@@ -79,10 +84,7 @@ def _astar_build(static: dict, params: dict):
 
 
 def _astar_check(params: dict, static: dict) -> None:
-    if "heuristic" in static:
-        grid.check_choice(static["heuristic"], grid.HEURISTICS, "heuristic")
-    if "diagonal" in static:
-        grid.check_choice(static["diagonal"], grid.DIAGONAL_RULES, "diagonal")
+    _search_options(static)
     if "preprocess" in static and not isinstance(static["preprocess"], bool):
         raise ValueError(f"static option preprocess must be true or false, got {static['preprocess']!r}")
     for v in params.get("w", []):
@@ -155,9 +157,7 @@ def _planner_check(kind: str):
         except TypeError as e:
             raise ValueError(f"bad static options {static}: {e}") from e
         apf.params.check_config(acfg)
-        for name in ("heuristic", "diagonal"):
-            choices = grid.HEURISTICS if name == "heuristic" else grid.DIAGONAL_RULES
-            grid.check_choice(getattr(cfg, name), choices, name)
+        _ = cfg.search  # the search options, checked (ValueError naming the bad one)
         if cfg.smoothing not in ("segmented", "global", "none"):
             raise ValueError(
                 f"static option smoothing must be segmented, global or none, got {cfg.smoothing!r}"
