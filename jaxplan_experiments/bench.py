@@ -294,14 +294,13 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     import jax
     import jax.numpy as jnp
 
-    from jaxplan.search import batched
-    from jaxplan.search.astar import default_max_path
+    from jaxplan.search import batched, default_max_path, search_config
 
     occ = np.asarray(occ, bool)
     q = len(starts)
     shared = occ.ndim == 2
     b = min(chunk, q)
-    pcap = default_max_path(occ.shape[-2:])
+    config = search_config(heuristic=heuristic, max_path=default_max_path(occ.shape[-2:]))
     refill = mode == "refill"  # exact A* with lane refill (plan_batch(..., refill=True))
     pmode = "exact" if refill else mode
     if refill:  # compile the exact queue shape plan_batch will use (screening decides it)
@@ -315,14 +314,11 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
             np.full(q, 0.5, np.float32),
             parts[0],
             b,
-            heuristic,
-            "no_corner_cutting",
-            None,
-            pcap,
+            config,
             npad=npad,
         )
     else:
-        fn = batched._search_fn(mode, shared, heuristic, "no_corner_cutting", None, pcap)
+        fn = batched.chunk_search(mode, shared, config)
         o = jnp.asarray(occ if shared else occ[:b])
         args = (
             o,

@@ -48,7 +48,7 @@ def main(argv=None) -> int:
         goal = jnp.array([[n - 1, n - 1]], jnp.int32)
         w = jnp.array([args.w], jnp.float32)
         cap = min(n * n, args.cap)
-        fn = jax.jit(functools.partial(search_batched, heuristic="octile", max_expansions=cap))
+        fn = jax.jit(functools.partial(search_batched, heuristic="octile", max_steps=cap))
         compiled = fn.lower(occ, start, goal, w).compile()
         copies = len(re.findall(rf"= f32\[{n * n}\]\{{0\}} copy\(", compiled.as_text()))
         jax.block_until_ready(compiled(occ, start, goal, w))
@@ -68,7 +68,7 @@ def _lanes(args) -> int:
     from jaxplan.maps import random_problems
 
     def timed(occ, start, goal, w, cap):
-        fn = jax.jit(functools.partial(search_batched, heuristic="octile", max_expansions=cap))
+        fn = jax.jit(functools.partial(search_batched, heuristic="octile", max_steps=cap))
         compiled = fn.lower(occ, start, goal, w).compile()
         jax.block_until_ready(compiled(occ, start, goal, w))
         times = []
