@@ -63,3 +63,49 @@ def test_the_library_imports_no_experiment_module():
     code = "import sys, jaxplan, jaxplan.cli, jaxplan.sweep, jaxplan.plot; print(any(m.startswith('jaxplan_experiments') for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
+
+
+#: NamedTuple's own underscore API and jitted functions' cache counter are public
+_PUBLIC_UNDERSCORE = {"_replace", "_fields", "_asdict", "_make", "_field_defaults", "_cache_size"}
+
+
+def test_no_module_uses_a_private_name_of_another():
+    """The library, the experiments and the sweep scripts import public names only: no
+    ``from m import _x`` and no ``m._x`` on an imported jaxplan module (issue 10)."""
+    import ast
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    found = []
+    for folder in ("jaxplan", "jaxplan_experiments", "sweeps"):
+        for p in sorted((root / folder).rglob("*.py")):
+            tree = ast.parse(p.read_text(encoding="utf-8"))
+            modules = set()
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                    for a in node.names:
+                        if a.name.startswith("_") and not a.name.startswith("__"):
+                            found.append(
+                                f"{p.relative_to(root)}:{node.lineno}: from {node.module} import {a.name}"
+                            )
+                        if (node.module or "").startswith("jaxplan"):
+                            modules.add(a.asname or a.name)
+                elif isinstance(node, ast.Import):
+                    modules.update(
+                        (a.asname or a.name).split(".")[0] for a in node.names if a.name.startswith("jaxplan")
+                    )
+            for node in ast.walk(tree):
+                if (
+                    isinstance(node, ast.Attribute)
+                    and node.attr.startswith("_")
+                    and not node.attr.startswith("__")
+                ):
+                    base = node.value
+                    while isinstance(base, ast.Attribute):
+                        base = base.value
+                    if (
+                        isinstance(base, ast.Name)
+                        and base.id in modules
+                        and node.attr not in _PUBLIC_UNDERSCORE
+                    ):
+                        found.append(f"{p.relative_to(root)}:{node.lineno}: {ast.unparse(node)}")
+    assert found == []
