@@ -106,10 +106,13 @@ def rc_to_world(row, col, origin, resolution: float, height: int):
     return x, y
 
 
-def to_flat(rc, width: int):
-    """``(..., 2)`` ``(row, col)`` cells to flat indices ``row * width + col``."""
+def to_flat(rc, width: int, offset=None):
+    """``(..., 2)`` ``(row, col)`` cells to flat indices ``row * width + col``, or
+    ``offset + row * width + col`` (summed in that order: for the gathers of the A* step,
+    XLA:CPU compiled ``offset + (row * width + col)`` into a 1.4x slower loop)."""
     rc = jnp.asarray(rc)
-    return rc[..., 0] * width + rc[..., 1]
+    row = rc[..., 0] * width
+    return (row if offset is None else offset + row) + rc[..., 1]
 
 
 def from_flat(idx, width: int):

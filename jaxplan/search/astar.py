@@ -204,7 +204,7 @@ def expand_step(
 
     nbr = jnp.clip(cur[:, None, :] + offs[None], 0, hi)  # (L, 8, 2)
     ok = unpack_moves(moves, lanes.move_base + cur_flat)  # (L, 8)
-    nbr_glob = base[:, None] + grid.to_flat(nbr, wd)  # (L, 8)
+    nbr_glob = grid.to_flat(nbr, wd, offset=base[:, None])  # (L, 8); see to_flat on the order
     g_cur = g0[cur_glob]
     g_new = g_cur[:, None] + move_cost[None]
     expand = popped & ~is_goal
