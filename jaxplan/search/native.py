@@ -36,10 +36,8 @@ import numpy as np
 
 from jaxplan import grid
 from jaxplan import native as _native
-from jaxplan.search.astar import AStarResult, default_max_path
-
-#: The values of every ``backend=`` option.
-BACKENDS: tuple[str, ...] = ("auto", "native", "jax")
+from jaxplan.search.astar import AStarResult
+from jaxplan.search.common import BACKENDS, default_max_path
 
 _log = logging.getLogger("jaxplan")
 _said: set[tuple[str, str]] = set()  # (requested, chosen) pairs already logged / warned
