@@ -312,7 +312,7 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
         from jaxplan.search import native as search_native
 
         b = search_native.plan_chunk(q, occ.shape[-2:], pcap, shared)
-        fn = search_native._plan_fn(heuristic, "no_corner_cutting", None, pcap)
+        fn = search_native.plan_fn(heuristic, "no_corner_cutting", None, pcap)
         args = (
             jnp.asarray(occ if shared else occ[:b]),
             jnp.asarray(starts[:b]),

@@ -25,7 +25,7 @@ import time
 import jax
 import numpy as np
 
-from jaxplan_experiments.bench import _peer_pyastar2d, environment, movingai_set, random_set
+from jaxplan_experiments.bench import PEER_FACTORY, environment, movingai_set, random_set
 
 
 def _cpu() -> float:
@@ -42,7 +42,7 @@ def _timed(fn):
 def compare(name, occ, s, g, rounds: int) -> dict:
     from jaxplan.search import plan_batch
 
-    prep, query = _peer_pyastar2d()
+    prep, query = PEER_FACTORY["pyastar2d"]()
     shared = occ.ndim == 2
     ctx = prep(occ) if shared else None
 

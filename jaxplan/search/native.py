@@ -240,7 +240,10 @@ def plan_chunk(q: int, shape, max_path: int, shared: bool) -> int:
 
 
 @functools.cache
-def _plan_fn(heuristic, diagonal, max_steps, max_path):
+def plan_fn(heuristic, diagonal, max_steps, max_path):
+    """The jitted batched call :func:`plan_queries` makes (cached per static options):
+    ``fn(occ, starts, goals, w)`` returns the result fields as a tuple."""
+
     def run(o, s, g, w):
         r = search_batched(
             o,
@@ -289,7 +292,7 @@ def plan_queries(
     shared = occ.ndim == 2
     h, wd = occ.shape[-2:]
     b = max(1, min(int(chunk), q)) if chunk is not None else plan_chunk(q, (h, wd), max_path, shared)
-    fn = _plan_fn(heuristic, diagonal, max_steps, max_path)
+    fn = plan_fn(heuristic, diagonal, max_steps, max_path)
     names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
     out = {}
     n_calls = 0
@@ -322,4 +325,12 @@ def plan_queries(
     return out, n_calls
 
 
-__all__ = ["BACKENDS", "plan_backend", "plan_queries", "resolve_backend", "search_batched", "search_core"]
+__all__ = [
+    "BACKENDS",
+    "plan_backend",
+    "plan_fn",
+    "plan_queries",
+    "resolve_backend",
+    "search_batched",
+    "search_core",
+]
