@@ -162,7 +162,10 @@ def square_gap(
     >>> square_gap(jnp.array([2.0, 0.2]), jnp.array([0.0, 0.0])).tolist()
     [1.5, 0.0]
     """
-    x = jnp.asarray(q, jnp.float32) - centres
+    q = jnp.asarray(q)
+    if not jnp.issubdtype(q.dtype, jnp.floating):  # integer cells: float32; float64 stays float64
+        q = q.astype(jnp.float32)
+    x = q - centres
     return x - jnp.clip(x, -0.5, 0.5)
 
 

@@ -3,8 +3,12 @@
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import pytest
 
+import jaxplan
 from jaxplan.native import availability
 
 NATIVE_OK, NATIVE_WHY = availability()
@@ -12,3 +16,25 @@ NATIVE_OK, NATIVE_WHY = availability()
 needs_native = pytest.mark.skipif(not NATIVE_OK, reason=f"native A* kernel not built: {NATIVE_WHY}")
 #: ``@pytest.mark.parametrize("backend", BACKENDS)``
 BACKENDS = ("jax", pytest.param("native", marks=needs_native))
+
+
+@functools.cache
+def batched_astar(
+    heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None, backend="jax"
+):
+    """``jit(vmap(jaxplan.astar))`` over (occ, start, goal, w), cached per static configuration."""
+
+    def one(o, s, g, w):
+        return jaxplan.astar(
+            o,
+            s,
+            g,
+            w=w,
+            heuristic=heuristic,
+            diagonal=diagonal,
+            max_path=max_path,
+            max_expansions=max_expansions,
+            backend=backend,
+        )
+
+    return jax.jit(jax.vmap(one))

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import BACKENDS
+from backends import batched_astar as batched
 from reference import DIAGONAL_RULES, HEURISTICS, astar_ref, dijkstra_ref, f32_sum_tolerance
 
 import jaxplan
@@ -34,28 +35,6 @@ SHAPES = tuple(MAPS)
 #: 8-connected grid; Manhattan is not (it overestimates a diagonal step by up to sqrt 2), so
 #: with it weighted A* is bounded by max(1, eps * sqrt 2) with eps = (1 - w) / w.
 INFLATION = {"euclidean": 1.0, "chebyshev": 1.0, "octile": 1.0, "manhattan": math.sqrt(2.0)}
-
-
-@functools.cache
-def batched(
-    heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None, backend="jax"
-):
-    """``jit(vmap(astar))`` over (occ, start, goal, w), cached per static configuration."""
-
-    def one(o, s, g, w):
-        return jaxplan.astar(
-            o,
-            s,
-            g,
-            w=w,
-            heuristic=heuristic,
-            diagonal=diagonal,
-            max_path=max_path,
-            max_expansions=max_expansions,
-            backend=backend,
-        )
-
-    return jax.jit(jax.vmap(one))
 
 
 @functools.cache

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from backends import needs_native
+from backends import batched_astar, needs_native
 from reference import astar_ref
 
 import jaxplan
@@ -46,22 +46,8 @@ def problems(shape, n, seed):
     return occ, s, g
 
 
-@functools.cache
 def vmapped(backend, heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None):
-    def one(o, s, g, w):
-        return jaxplan.astar(
-            o,
-            s,
-            g,
-            w=w,
-            heuristic=heuristic,
-            diagonal=diagonal,
-            max_path=max_path,
-            max_expansions=max_expansions,
-            backend=backend,
-        )
-
-    return jax.jit(jax.vmap(one))
+    return batched_astar(heuristic, diagonal, max_path, max_expansions, backend)
 
 
 def assert_fields_equal(a, b, what=""):

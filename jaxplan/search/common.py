@@ -108,7 +108,7 @@ def search_config(config: SearchConfig | None = None, **options) -> SearchConfig
     Raises ``TypeError`` for an unknown option and ``ValueError`` for a bad value.
 
     >>> search_config(SearchConfig(max_path=64), heuristic="octile", max_steps=10.0)
-    SearchConfig(heuristic='octile', diagonal='no_corner_cutting', max_steps=10, max_path=64)
+    SearchConfig(heuristic='octile', diagonal='no_corner_cutting', max_steps=10, max_path=64, backend='auto')
     """
     cfg = SearchConfig() if config is None else config
     if not isinstance(cfg, SearchConfig):

@@ -125,6 +125,12 @@ def _check_shapes(occ, start, goal, w, lead: int):
         raise ValueError(f"maps of more than 2**31 - 2 cells are not supported, got {occ.shape[-2:]}")
 
 
+def _result(outputs) -> AStarResult:
+    """The kernel's outputs as an :class:`AStarResult` (node state 2 = closed, != 0 = opened)."""
+    *fields, node = outputs
+    return AStarResult(*fields, closed=node == 2, opened=node != 0)
+
+
 def search_core(
     occ,
     start,
@@ -149,21 +155,7 @@ def search_core(
     _check_shapes(occ, start, goal, w, 0)
     shape = tuple(occ.shape)
     pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
-    found, status, cost, path, path_len, expanded, generated, steps, node = _call((), shape, pcap, True)(
-        occ, start, goal, w, **attrs
-    )
-    return AStarResult(
-        found=found,
-        status=status,
-        cost=cost,
-        path=path,
-        path_len=path_len,
-        expanded=expanded,
-        generated=generated,
-        steps=steps,
-        closed=node == 2,
-        opened=node != 0,
-    )
+    return _result(_call((), shape, pcap, True)(occ, start, goal, w, **attrs))
 
 
 def search_batched(
@@ -197,21 +189,7 @@ def search_batched(
         raise ValueError(f"occ, start, goal and w must share the batch size, got {occ.shape}, {goal.shape}")
     shape = tuple(occ.shape[-2:])
     pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
-    found, status, cost, path, path_len, expanded, generated, steps, node = _call((b,), shape, pcap, masks)(
-        occ, start, goal, w, **attrs
-    )
-    return AStarResult(
-        found=found,
-        status=status,
-        cost=cost,
-        path=path,
-        path_len=path_len,
-        expanded=expanded,
-        generated=generated,
-        steps=steps,
-        closed=node == 2,
-        opened=node != 0,
-    )
+    return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, **attrs))
 
 
 def plan_backend(backend: str, mode: str, devices) -> str:
