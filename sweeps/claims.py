@@ -113,26 +113,31 @@ def claim_preprocessing(n: int, lines: list, out: str) -> list[str]:
         closed = jax.jit(jax.vmap(grid.close_concave))(occ, s, g)
         one = jax.jit(lambda o, a, b: jaxplan.astar(o, a, b, w=W_ASTAR).expanded)
         batch = jax.jit(jax.vmap(lambda o, a, b: jaxplan.astar(o, a, b, w=W_ASTAR).expanded))
-        times = {("one", "raw"): [], ("one", "closed"): [], ("batch", "raw"): [], ("batch", "closed"): []}
-        n_one = min(n, 64)
+        n_one = min(n, 256)
         for m in (occ, closed):
             jax.block_until_ready(batch(m, s, g))
             jax.block_until_ready(one(m[0], s[0], g[0]))
-        for _ in range(5):
-            for label, m in (("raw", occ), ("closed", closed)):
-                t0 = time.perf_counter()
-                for i in range(n_one):
+        per_query = np.zeros((5, 2, n_one))  # repeat, (raw, closed), query
+        batch_t = np.zeros((5, 2))
+        for r in range(5):
+            for i in range(n_one):  # raw and closed back to back per query: drift cancels
+                for k, m in enumerate((occ, closed)):
+                    t0 = time.perf_counter()
                     jax.block_until_ready(one(m[i], s[i], g[i]))
-                times["one", label].append((time.perf_counter() - t0) / n_one)
+                    per_query[r, k, i] = time.perf_counter() - t0
+            for k, m in enumerate((occ, closed)):
                 t0 = time.perf_counter()
                 jax.block_until_ready(batch(m, s, g))
-                times["batch", label].append(time.perf_counter() - t0)
-        t_one = 1.0 - np.median(times["one", "closed"]) / np.median(times["one", "raw"])
-        t_red = 1.0 - np.median(times["batch", "closed"]) / np.median(times["batch", "raw"])
+                batch_t[r, k] = time.perf_counter() - t0
+        med = np.median(per_query, axis=0)  # (2, n_one): each query's median time
+        t_one = metrics.mean_interval(1.0 - med[1] / med[0])  # per-map reduction, mean [CI]
+        t_red = 1.0 - np.median(batch_t[:, 1]) / np.median(batch_t[:, 0])
+        t_med = float(np.median(1.0 - med[1] / med[0]))
         stats[name] = (red, t_red)
         rows.append(
             f"| {name} | {int(found.sum())} / {n} | {_fmt(*metrics.mean_interval(red))} | "
-            f"{np.median(red):.3f} | {t_one:.3f} | {t_red:.3f} | {same_cost and same_status} |"
+            f"{np.median(red):.3f} | {_fmt(*t_one)} (median {t_med:.3f}) | {t_red:.3f} | "
+            f"{same_cost and same_status} |"
         )
     fig, axes = plot.new_figure(2, size=3.4)
     fig.set_layout_engine("constrained")
@@ -148,14 +153,15 @@ def claim_preprocessing(n: int, lines: list, out: str) -> list[str]:
         "## 1. Concave closing on / off (paper Table 1: 95 -> 84 expanded, 11.6 %; time -18.6 %)",
         "",
         f"{n} maps per family, 20 x 20, w = 0.5. Reduction = 1 - closed / raw expanded nodes, "
-        "mean with 95 % interval. Time reduction = 1 - closed / raw search time (compiled, the two "
-        f"interleaved, median of 5): one query at a time over the first {min(n, 64)} maps (the paper's "
-        f"setting; a 20 x 20 query is short, so call overhead weighs), and one vmapped batch of the first "
-        f"{min(n, CHUNK)} maps (a batch ends with its slowest lane: it follows the worst map, not the mean). "
+        "mean with 95 % interval. Time reduction = 1 - closed / raw search time of the compiled "
+        f"search: per map, one query at a time over the first {min(n, 256)} maps (the paper's setting; "
+        "raw and closed back to back, each map's median of 5; mean over maps with 95 % interval; a "
+        "20 x 20 query is short, so call overhead weighs), and for one vmapped batch of the first "
+        f"{min(n, CHUNK)} maps, median of 5 (a batch ends with its slowest lane: it follows the worst map, not the mean). "
         "The closing itself is not timed (it is part of preprocessing in both the paper and here). "
         "The machine may be shared: these times are indicative only.",
         "",
-        "| family | solved | expanded reduction, mean [95 % CI] | median | time reduction, one query | time reduction, batch | cost and status unchanged |",
+        "| family | solved | expanded reduction, mean [95 % CI] | median | time reduction per query, mean [95 % CI] | time reduction, batch | cost and status unchanged |",
         "|---|---|---|---|---|---|---|",
         *rows,
         "",
