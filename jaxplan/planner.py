@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxplan import apf, grid, hybrid, metrics
+from jaxplan.maps.files import read_document
 from jaxplan.search.astar import astar
 from jaxplan.status import Status, status_name
 
@@ -41,14 +42,7 @@ class PlanReport(NamedTuple):
 def read_moving(path) -> tuple[np.ndarray, np.ndarray]:
     """Moving obstacles from JSON: ``{"ends": [[[r0, c0], [r1, c1]], ...], "speed": [v, ...]}``
     (``(row, col)`` cells, speeds in cells per time unit). ``ValueError`` naming the file."""
-    name = os.fspath(path)
-    try:
-        with open(name) as fh:
-            doc = json.load(fh)
-    except FileNotFoundError:
-        raise ValueError(f"{name}: no such file") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{name}: not valid JSON ({e})") from None
+    name, doc = read_document(path, json.load, json.JSONDecodeError, "JSON")
     if not isinstance(doc, dict) or set(doc) != {"ends", "speed"}:
         raise ValueError(f'{name}: expected an object with exactly the keys "ends" and "speed"')
     try:

@@ -72,6 +72,19 @@ def _rate(ok) -> tuple[float, float, float]:
     return float(ok.mean()) if ok.size else float("nan"), lo, hi
 
 
+def _histogram(ax, x, color, xlabel, bins=40, band=False):
+    """A histogram over maps with its mean (black line; ``band``: its 95 % interval shaded);
+    returns ``(mean, low, high)``."""
+    ax.hist(x, bins=bins, color=color)
+    m, lo, hi = metrics.mean_interval(x)
+    ax.axvline(m, color="k", lw=1)
+    if band:
+        ax.axvspan(lo, hi, color="k", alpha=0.2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("maps")
+    return m, lo, hi
+
+
 def _fmt(m, lo, hi, d=3):
     return f"{m:.{d}f} [{lo:.{d}f}, {hi:.{d}f}]"
 
@@ -145,12 +158,7 @@ def claim_preprocessing(n: int, lines: list, out: str) -> list[str]:
     fig, axes = plot.new_figure(2, size=3.4)
     fig.set_layout_engine("constrained")
     for ax, (name, (red, _)) in zip(axes, stats.items()):
-        ax.hist(red * 100, bins=30, color="#1d4ed8")
-        m, lo, hi = metrics.mean_interval(red * 100)
-        ax.axvline(m, color="k", lw=1)
-        ax.axvspan(lo, hi, color="k", alpha=0.2)
-        ax.set_xlabel("expanded nodes saved (%)")
-        ax.set_ylabel("maps")
+        m, lo, hi = _histogram(ax, red * 100, "#1d4ed8", "expanded nodes saved (%)", bins=30, band=True)
         ax.set_title(f"concave closing, {name}: mean {m:.1f} % [{lo:.1f}, {hi:.1f}]", fontsize=8)
     lines += [
         "## 1. Concave closing on / off (paper Table 1: 95 -> 84 expanded, 11.6 %; time -18.6 %)",
@@ -427,11 +435,9 @@ def claim_symmetry(n: int, lines: list, out: str) -> list[str]:
     both = (sf == Status.OK) & (sb == Status.OK)
     fr = _chunked(jax.jit(jax.vmap(metrics.trajectory_symmetry)), tf[both], nf[both], tb[both], nbk[both])
     fig, (ax,) = plot.new_figure(1, size=3.8)
-    ax.hist(fr, bins=40, color="#d62828")
-    m, lo, hi = metrics.mean_interval(fr)
-    ax.axvline(m, color="k", lw=1)
-    ax.set_xlabel("discrete Frechet distance, forward vs reversed backward (cells)")
-    ax.set_ylabel("maps")
+    m, lo, hi = _histogram(
+        ax, fr, "#d62828", "discrete Frechet distance, forward vs reversed backward (cells)"
+    )
     ax.set_title(f"hybrid, both directions reached: mean {m:.2f} [{lo:.2f}, {hi:.2f}]", fontsize=8)
     lines += [
         "## 5. Symmetry (paper: the trajectory is symmetric, the same path both ways)",

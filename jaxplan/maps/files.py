@@ -106,17 +106,23 @@ def write_image(path, occ) -> None:
     Image.fromarray(np.where(occ, 0, 255).astype(np.uint8), mode="L").save(path)
 
 
-def _ros_fields(path) -> dict:
-    import yaml
-
+def read_document(path, parse, error: type[Exception], kind: str):
+    """``(name, parse(file))`` of a text file; a missing file or one ``parse`` rejects (raising
+    ``error``) is a ``ValueError`` naming the file: ``"<name>: not valid <kind> (...)"``."""
     name = os.fspath(path)
     try:
         with open(name) as fh:
-            doc = yaml.safe_load(fh)
+            return name, parse(fh)
     except FileNotFoundError:
         raise ValueError(f"{name}: no such file") from None
-    except yaml.YAMLError as e:
-        raise ValueError(f"{name}: not valid YAML ({e})") from None
+    except error as e:
+        raise ValueError(f"{name}: not valid {kind} ({e})") from None
+
+
+def _ros_fields(path) -> dict:
+    import yaml
+
+    name, doc = read_document(path, yaml.safe_load, yaml.YAMLError, "YAML")
     if not isinstance(doc, dict):
         raise ValueError(f"{name}: a ROS map YAML is a mapping of keys (image, resolution, origin, ...)")
     missing = [k for k in ("image", "resolution", "origin") if k not in doc]

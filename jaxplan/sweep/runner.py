@@ -477,6 +477,13 @@ def load_results(out_dir: str) -> dict:
     return out
 
 
+def _metric_names(part: dict, n_combos: int) -> list[str]:
+    """The metrics of a chunk (or of :func:`load_results`): its ``(maps, combinations)`` arrays."""
+    return [
+        k for k, v in part.items() if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == n_combos
+    ]
+
+
 def write_csv(source, path: str) -> int:
     """Long-format CSV, one row per (map, parameter combination); returns the row count.
 
@@ -500,11 +507,7 @@ def write_csv(source, path: str) -> int:
         wr = csv.writer(fh)
         header = None
         for part in parts:
-            metrics = [
-                k
-                for k, v in part.items()
-                if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == len(combos)
-            ]
+            metrics = _metric_names(part, len(combos))
             if header is None:
                 header = metrics
                 wr.writerow([*PROVENANCE, "map_index", *names, *metrics])
@@ -525,17 +528,15 @@ def load_frame(out_dir: str):
         import pandas as pd
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise ImportError('load_frame needs pandas: pip install -e ".[analysis]"') from e
-    manifest = read_manifest(str(out_dir))
     res = load_results(str(out_dir))
-    combos = manifest["combos"]
+    manifest, combos = res["manifest"], res["combos"]
     n = len(res.get("map_index", []))
     cols: dict = {k: np.repeat(v, n * len(combos)) for k, v in provenance(manifest).items()}
     cols["map_index"] = np.repeat(np.asarray(res.get("map_index", []), np.int64), len(combos))
     for name in combos[0] if combos else []:
         cols[name] = np.tile(np.array([c[name] for c in combos]), n)
-    for k, v in res.items():
-        if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == len(combos):
-            cols[k] = v.reshape(-1)
+    for k in _metric_names(res, len(combos)):
+        cols[k] = res[k].reshape(-1)
     return pd.DataFrame(cols)
 
 
