@@ -240,13 +240,14 @@ struct Scratch {
     ++lane_id;
     heap.clear();
     if (occ != map) {
-      for (int64_t r = 0; r < cfg.h; ++r) {
-        const uint8_t* row = occ + r * cfg.w;
-        uint8_t* out = free.data() + (r + 1) * pw + 1;
-        for (int64_t c = 0; c < cfg.w; ++c) out[c] = row[c] == 0;
-      }
+      for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
     }
+  }
+
+  // one padded row of free flags from a map row (restrict: the compiler may vectorise it)
+  static void FreeRow(const uint8_t* __restrict row, uint8_t* __restrict out, int64_t n) {
+    for (int64_t c = 0; c < n; ++c) out[c] = row[c] == 0;
   }
 };
 

@@ -276,18 +276,26 @@ def plan_queries(
     n_calls = 0
     o_dev = jax.device_put(occ, device) if shared else None
     bar = tqdm(total=q, disable=not progress, desc="plan_batch exact (native)", unit="query")
+
+    def part(a, lo, hi):
+        """Queries lo..hi of ``a`` (a view), a last short call padded with its last query."""
+        a = a[lo:hi]
+        return a if len(a) == b else np.concatenate([a, np.repeat(a[-1:], b - len(a), axis=0)])
+
     for lo in range(0, q, b):
-        idx = np.arange(lo, min(q, lo + b))
-        pad = np.concatenate([idx, np.full(b - len(idx), idx[-1])])
-        o = o_dev if shared else occ[pad]
-        args = jax.device_put((o, starts[pad], goals[pad], w[pad]), device)
-        res = [np.asarray(x)[: len(idx)] for x in fn(*args)]
-        for name, val in zip(names, res):
-            if name not in out:
-                out[name] = np.empty((q,) + val.shape[1:], val.dtype)
-            out[name][idx] = val
+        hi = min(q, lo + b)
+        o = o_dev if shared else part(occ, lo, hi)
+        args = jax.device_put((o, *(part(a, lo, hi) for a in (starts, goals, w))), device)
+        res = [np.asarray(x)[: hi - lo] for x in fn(*args)]
+        if b >= q:  # one call: a writable copy of its outputs (as the JAX driver returns)
+            out = {name: np.array(val) for name, val in zip(names, res)}
+        else:
+            for name, val in zip(names, res):
+                if name not in out:
+                    out[name] = np.empty((q,) + val.shape[1:], val.dtype)
+                out[name][lo:hi] = val
         n_calls += 1
-        bar.update(len(idx))
+        bar.update(hi - lo)
     bar.close()
     if q == 0:
         out = dict(
