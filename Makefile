@@ -3,8 +3,8 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# the native A* kernel (jaxplan/native): optional, without a C++ compiler backend="auto" uses JAX
-NATIVE := jaxplan/native/libjaxplan_astar.so
+# the native kernels (jaxplan/native: A*, APF rollouts): optional, without a C++ compiler backend="auto" uses JAX
+NATIVE := jaxplan/native/libjaxplan_native.so
 
 .PHONY: install native demo test test-all lint format bench figures clean
 
@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-$(NATIVE): jaxplan/native/astar.cc jaxplan/native/build.py $(STAMP)
+$(NATIVE): jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/pool.h jaxplan/native/build.py $(STAMP)
 	$(BIN)/python -m jaxplan.native.build --force
 
 native: $(NATIVE)

@@ -13,7 +13,7 @@ from jaxplan.native import availability
 
 NATIVE_OK, NATIVE_WHY = availability()
 #: skip mark for tests of the native kernel
-needs_native = pytest.mark.skipif(not NATIVE_OK, reason=f"native A* kernel not built: {NATIVE_WHY}")
+needs_native = pytest.mark.skipif(not NATIVE_OK, reason=f"native kernels not built: {NATIVE_WHY}")
 #: ``@pytest.mark.parametrize("backend", BACKENDS)``
 BACKENDS = ("jax", pytest.param("native", marks=needs_native))
 

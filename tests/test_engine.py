@@ -1,12 +1,16 @@
 """The APF rollout engine: closed-form forces vs jax.grad, a problem alone vs in a batch (bit
-for bit), record modes, online metrics, the stall rule, in-place buffers, validation."""
+for bit, on both backends), record modes, online metrics, the stall rule, in-place buffers
+(JAX engine), validation."""
 
+import contextlib
+import os
 import re
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from backends import BACKENDS
 
 from jaxplan import apf, hybrid, metrics
 from jaxplan import path as jpath
@@ -74,6 +78,20 @@ def _problems(n, size=16, seed=1, moving=True):
     return occ, st, gl, me, ms
 
 
+@contextlib.contextmanager
+def _threads(n: int):
+    """Native kernel calls inside run on ``n`` threads (JAXPLAN_NATIVE_THREADS, read per call)."""
+    old = os.environ.get("JAXPLAN_NATIVE_THREADS")
+    os.environ["JAXPLAN_NATIVE_THREADS"] = str(n)
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["JAXPLAN_NATIVE_THREADS"]
+        else:
+            os.environ["JAXPLAN_NATIVE_THREADS"] = old
+
+
 def _assert_rollouts_equal(a, b, i=None):
     for f in a._fields:
         x = np.asarray(getattr(a, f))
@@ -91,22 +109,26 @@ def _assert_rollouts_equal(a, b, i=None):
         ("hybrid", True),
     ],
 )
-def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend):
     n = 40
     occ, st, gl, me, ms = _problems(n, moving=moving)
     p = hybrid.default_params()
 
     def make(lanes):
         cfg = hybrid.HybridConfig(
-            apf=apf.APFConfig(max_steps=600, record="every_k", lanes=lanes), max_pocket=4
+            apf=apf.APFConfig(max_steps=600, record="every_k", lanes=lanes, backend=backend), max_pocket=4
         )
         if planner == "apf":
             return lambda o, s, g, e, v: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)
         return lambda o, s, g, e, v: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout
 
     batched = jax.jit(jax.vmap(make(1024)))(occ, st, gl, me, ms)  # one lane per problem
-    for lanes in (8, 13, 32):  # refilled lanes (8: the fewest the engine runs)
+    for lanes in (8, 13, 32) if backend == "jax" else ():  # refilled lanes (8: the fewest the engine runs)
         _assert_rollouts_equal(jax.jit(jax.vmap(make(lanes)))(occ, st, gl, me, ms), batched)
+    if backend == "native":  # the batch split over 1 or 2 threads
+        with _threads(1):
+            _assert_rollouts_equal(jax.jit(jax.vmap(make(None)))(occ, st, gl, me, ms), batched)
     single = jax.jit(make(1024))
     for i in range(0, n, 5):
         _assert_rollouts_equal(single(occ[i], st[i], gl[i], me[i], ms[i]), batched, i)
@@ -114,9 +136,10 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving):
     assert Status.OK in statuses and len(statuses) >= 2  # the batch mixes outcomes
 
 
-def test_nested_vmap_maps_x_params_equals_single_runs():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_nested_vmap_maps_x_params_equals_single_runs(backend):
     occ, st, gl, _, _ = _problems(6, moving=False)
-    cfg = apf.APFConfig(max_steps=500, record="none")
+    cfg = apf.APFConfig(max_steps=500, record="none", backend=backend)
     k_rep = jnp.array([5.0, 20.0, 40.0])
 
     def run(o, s, g, k):
@@ -135,12 +158,13 @@ def test_nested_vmap_maps_x_params_equals_single_runs():
 
 
 @pytest.mark.slow
-def test_record_modes_agree_and_online_metrics_match_the_trajectory():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_record_modes_agree_and_online_metrics_match_the_trajectory(backend):
     occ, st, gl, me, ms = _problems(24, moving=True)
     p = apf.default_params()
     out = {}
     for rec in ("full", "every_k", "none"):
-        cfg = apf.APFConfig(max_steps=500, record=rec, record_every=7)
+        cfg = apf.APFConfig(max_steps=500, record=rec, record_every=7, backend=backend)
         run = jax.vmap(lambda o, s, g, e, v, cfg=cfg: apf.rollout(o, s, g, p, e, v, config=cfg))
         out[rec] = jax.jit(run)(occ, st, gl, me, ms)
     full, every, none = out["full"], out["every_k"], out["none"]
@@ -176,10 +200,11 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory():
         np.testing.assert_allclose(float(full.min_clear_moving[i]), clr_m, atol=1e-4)
 
 
-def test_stall_rule_is_the_displacement_over_the_window():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_stall_rule_is_the_displacement_over_the_window(backend):
     occ, st, gl, _, _ = _problems(48, moving=False)
     win = 40
-    cfg = apf.APFConfig(max_steps=400, stall_window=win)
+    cfg = apf.APFConfig(max_steps=400, stall_window=win, backend=backend)
     p = apf.default_params()
     r = jax.jit(jax.vmap(lambda o, s, g: apf.rollout(o, s, g, p, config=cfg)))(occ, st, gl)
     thr = 0.1 * win * 0.05
@@ -219,7 +244,7 @@ def _loop_copies(hlo: str, min_elems: int) -> list[str]:
 @pytest.mark.parametrize("use_traj", [False, True])
 def test_loop_updates_its_buffers_in_place(use_traj):
     occ, st, gl, _, _ = _problems(64, moving=False)
-    cfg = apf.APFConfig(max_steps=300, record="full", lanes=32, stall_window=100)
+    cfg = apf.APFConfig(max_steps=300, record="full", lanes=32, stall_window=100, backend="jax")
     p = apf.default_params()
     traj = jnp.broadcast_to(jnp.linspace(0.0, 10.0, 20)[:, None], (64, 20, 2)) if use_traj else None
 
@@ -244,7 +269,7 @@ def test_refill_keeps_lanes_busy():
         jnp.zeros((256, 0, 2, 2)),
         jnp.zeros((256, 0)),
     )
-    cfg = apf.APFConfig(max_steps=800, record="none", lanes=16)
+    cfg = apf.APFConfig(max_steps=800, record="none", lanes=16, backend="jax")
     ro, stats = engine.run_batch(occ, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False)
     slots = int(stats.slots)
     assert stats.lanes == 16

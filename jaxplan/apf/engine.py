@@ -73,6 +73,7 @@ from jax import lax
 from jax.custom_batching import custom_vmap
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan.apf import native as apf_native
 from jaxplan.apf.params import (
     APFConfig,
     APFParams,
@@ -112,7 +113,8 @@ class BatchStats(NamedTuple):
     """Loop counters of one :func:`run_batch` call."""
 
     slots: Int[Array, ""]  # (), int32: lane-steps run (every lane of every step, idle ones too)
-    lanes: int  # L at the start (the tail runs on fewer, see COMPACT_MIN_LANES)
+    lanes: int  # L at the start (the tail runs on fewer, see COMPACT_MIN_LANES); 1 on the native
+    #   backend, where every problem runs alone (slots = useful)
     useful: Int[Array, ""]  # (), int32: lane-steps that checked a position of a problem
 
 
@@ -727,8 +729,15 @@ def run_batch(
         axis=1,
     )
     pi = jnp.stack([pb.map_id * (h * w), pb.traj_id * t_cap, pb.n_traj], axis=1)
-    run = _make_runner((h, w), t_cap, n, config, use_traj, m)
-    out_f, out_i, rec, slots, lanes = run(bits, traj_flat, pb.start, pf, pi, valid)
+    if apf_native.backend_of(config) == "native":
+        out_f, out_i, rec = apf_native.run(
+            bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
+            n_moving=m, rows=record_rows(config), n_f=len(_F), n_i=len(_I),
+        )  # fmt: skip
+        slots, lanes = jnp.sum(out_i[:, I["steps"]] + 1), 1  # each problem alone: no idle lane-step
+    else:
+        run = _make_runner((h, w), t_cap, n, config, use_traj, m)
+        out_f, out_i, rec, slots, lanes = run(bits, traj_flat, pb.start, pf, pi, valid)
     f = {k: out_f[:, j] for k, j in F.items()}
     i = {k: out_i[:, j] for k, j in I.items()}
     steps = i["steps"]

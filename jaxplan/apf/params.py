@@ -46,8 +46,14 @@ class APFParams(NamedTuple):
 class APFConfig(NamedTuple):
     """Static APF configuration (hashable; changing it recompiles).
 
-    The last four fields only tune the batch engine (how many problems run side by side and
-    how often finished lanes take new ones); results do not depend on them.
+    ``lanes`` and ``refill_every`` only tune the JAX batch engine (how many problems run side
+    by side and how often finished lanes take new ones); results do not depend on them.
+    ``backend`` picks the implementation of the rollouts: ``"native"`` (the C++ kernel of
+    :mod:`jaxplan.apf.native`: each problem runs alone on a CPU thread), ``"jax"`` (the XLA
+    engine of :mod:`jaxplan.apf.engine`, any device) or ``"auto"`` (native on a CPU when the
+    kernel is built, else JAX). Both run the same model in the same float32 operation order
+    and each is bit-for-bit deterministic, batched or alone; they are not each other's bits
+    (XLA fuses some multiply-adds and has its own arctan2), see :mod:`jaxplan.apf.native`.
     """
 
     max_steps: int = 2000  # rollout cap
@@ -65,6 +71,7 @@ class APFConfig(NamedTuple):
     turn_tol: float = 1e-3  # heading changes above this (radians) count as turns
     lanes: int | None = None  # engine: problems side by side (None: about N / 4, at most 4096)
     refill_every: int = 8  # engine: steps between two refills of finished lanes
+    backend: str = "auto"  # "auto" (native C++ kernel on CPU when built), "native" or "jax"
 
 
 DEFAULT_CONFIG = APFConfig()
@@ -157,6 +164,7 @@ def check_config(config: APFConfig) -> None:
         "rep_goal": REP_GOALS,
         "record": RECORD_MODES,
         "border": BORDERS,
+        "backend": ("auto", "native", "jax"),
     }
     for name, allowed in choices.items():
         if getattr(config, name) not in allowed:

@@ -26,28 +26,16 @@
 // INVALID_INPUT, as in the JAX search).
 
 #include <algorithm>
-#include <atomic>
-#include <condition_variable>
-#include <deque>
-#include <functional>
-#include <memory>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
-#include <exception>
 #include <limits>
-#include <mutex>
-#include <new>
 #include <string>
 #include <string_view>
-#include <thread>
 #include <vector>
 
-#ifdef __linux__
-#include <sched.h>
-#endif
-
+#include "pool.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
@@ -451,111 +439,6 @@ void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   }
 }
 
-// One kernel call's lanes, shared by the calling thread and the pool's helpers. `run` refers
-// to the caller's stack; it is only called for a claimed lane, and the caller returns only
-// when every lane is done, so a helper that wakes up late claims nothing and touches only
-// this (reference-counted) object.
-struct Job {
-  std::atomic<int64_t> next{0};
-  std::atomic<int64_t> done{0};
-  int64_t lanes = 0, grain = 1;
-  uint64_t id = 0;
-  std::function<void(int64_t, Scratch&)> run;
-  std::mutex mu;
-  std::condition_variable cv;
-  std::atomic<bool> failed{false};
-  std::string err_msg;
-
-  void Work() {
-    // per-thread scratch, kept across calls (its buffers are reused when the map size repeats)
-    thread_local Scratch scratch;
-    thread_local uint64_t last_job = 0;
-    if (last_job != id) {
-      scratch.map = nullptr;  // a new call may reuse the address of an earlier call's map
-      last_job = id;
-    }
-    for (;;) {
-      const int64_t lo = next.fetch_add(grain, std::memory_order_relaxed);
-      if (lo >= lanes) return;
-      const int64_t hi = std::min(lanes, lo + grain);
-      if (!failed.load(std::memory_order_relaxed)) {
-        try {
-          for (int64_t i = lo; i < hi; ++i) run(i, scratch);
-        } catch (const std::bad_alloc&) {
-          Fail("jaxplan native astar: out of memory for the per-thread scratch");
-        } catch (const std::exception& ex) {
-          Fail(std::string("jaxplan native astar: ") + ex.what());
-        }
-      }
-      if (done.fetch_add(hi - lo, std::memory_order_acq_rel) + (hi - lo) == lanes) {
-        std::lock_guard<std::mutex> lock(mu);
-        cv.notify_all();
-      }
-    }
-  }
-
-  void Fail(std::string msg) {
-    std::lock_guard<std::mutex> lock(mu);
-    if (!failed) err_msg = std::move(msg);
-    failed = true;
-  }
-
-  void Wait() {
-    std::unique_lock<std::mutex> lock(mu);
-    cv.wait(lock, [&] { return done.load(std::memory_order_acquire) == lanes; });
-  }
-};
-
-uint64_t NextJobId() {
-  static std::atomic<uint64_t> counter{0};
-  return ++counter;
-}
-
-// A process-wide pool of helper threads (started on first use, never torn down: they sleep on
-// a condition variable between calls). Concurrent kernel calls share it.
-class Pool {
- public:
-  static Pool& Get() {
-    static Pool* pool = new Pool();  // leaked on purpose: no thread joins at process exit
-    return *pool;
-  }
-
-  void Submit(const std::shared_ptr<Job>& job, int helpers) {
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      try {
-        while (static_cast<int>(threads_) < helpers) {
-          std::thread([this] { Loop(); }).detach();
-          ++threads_;
-        }
-      } catch (const std::exception&) {
-        // no more threads: the calling thread (and the helpers that exist) do the work
-      }
-      for (int i = 0; i < helpers; ++i) queue_.push_back(job);
-    }
-    cv_.notify_all();
-  }
-
- private:
-  void Loop() {
-    for (;;) {
-      std::shared_ptr<Job> job;
-      {
-        std::unique_lock<std::mutex> lock(mu_);
-        cv_.wait(lock, [&] { return !queue_.empty(); });
-        job = std::move(queue_.front());
-        queue_.pop_front();
-      }
-      job->Work();
-    }
-  }
-
-  std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<std::shared_ptr<Job>> queue_;
-  size_t threads_ = 0;
-};
-
 // Offsets of one input's lanes under broadcasting of its R leading axes.
 struct Broadcast {
   std::vector<int64_t> stride;  // per leading axis, 0 where the input's axis is 1
@@ -603,22 +486,6 @@ inline int64_t Offset(const Broadcast& b, const std::vector<int64_t>& batch, int
     off += k * b.stride[i];
   }
   return off;
-}
-
-int NumThreads(int64_t lanes, int64_t cells) {
-  int n = static_cast<int>(std::thread::hardware_concurrency());
-#ifdef __linux__
-  cpu_set_t set;
-  if (sched_getaffinity(0, sizeof(set), &set) == 0) n = CPU_COUNT(&set);  // the cores we may use
-#endif
-  if (const char* env = std::getenv("JAXPLAN_NATIVE_THREADS")) {
-    const int v = std::atoi(env);
-    if (v > 0) n = v;
-  }
-  n = std::max(1, n);
-  // below ~16k cells of work (40 lanes of 20 x 20) a thread start costs more than it saves
-  if (lanes < 2 || lanes * cells < (int64_t{1} << 14)) n = 1;
-  return static_cast<int>(std::min<int64_t>(n, lanes));
 }
 
 ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
@@ -727,16 +594,19 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
 
   // lanes are claimed in small blocks; the blocks shrink with the map (fewer, longer lanes)
   const int64_t grain = std::max<int64_t>(1, std::min<int64_t>(64, 4096 / n_cells));
-  auto job = std::make_shared<Job>();
-  job->lanes = lanes;
-  job->grain = grain;
-  job->id = NextJobId();
-  job->run = [&](int64_t i, Scratch& scratch) { SolveLane(cfg, lane_at(i), scratch); };
-  const int n_threads = NumThreads(lanes, n_cells);
-  if (n_threads > 1) Pool::Get().Submit(job, n_threads - 1);
-  job->Work();  // the calling thread works too
-  job->Wait();  // until every lane is done (not until the helpers wake up)
-  if (job->failed) return ffi::Error(ffi::ErrorCode::kResourceExhausted, job->err_msg);
+  const uint64_t call = jaxplan_native::NextJobId();
+  const std::string err = jaxplan_native::RunLanes(
+      "astar", lanes, grain, jaxplan_native::NumThreads(lanes, lanes * n_cells), [&, call](int64_t i) {
+        // per-thread scratch, kept across calls (its buffers are reused when the map size repeats)
+        thread_local Scratch scratch;
+        thread_local uint64_t last_call = 0;
+        if (last_call != call) {
+          scratch.map = nullptr;  // a new call may reuse the address of an earlier call's map
+          last_call = call;
+        }
+        SolveLane(cfg, lane_at(i), scratch);
+      });
+  if (!err.empty()) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err);
   return ffi::Error::Success();
 }
 

@@ -1,4 +1,5 @@
-"""Compile the native A* kernel (``astar.cc``) into a shared library beside this file.
+"""Compile the native kernels (``astar.cc``: exact A*; ``apf.cc``: APF / hybrid rollouts; both
+on the lane pool of ``pool.h``) into one shared library beside this file.
 
 ``python -m jaxplan.native.build`` (run by ``make install`` / ``make test`` / ``make demo``
 after ``pip install``) calls the C++ compiler (``$CXX``, else ``c++`` / ``g++`` / ``clang++``)
@@ -7,8 +8,8 @@ set-up: without a compiler it prints one line and exits 0, and ``backend="auto"`
 the JAX search (see :mod:`jaxplan.native`). ``--strict`` makes a failed build exit 1.
 
 Flags: ``-O2 -std=c++17 -fPIC -shared -pthread``, and ``-ffp-contract=off`` so the compiler
-never fuses ``w * g + (1 - w) * h`` into an FMA (the priorities must round like the JAX
-search's, bit for bit); no ``-ffast-math``, no ``-march=native`` (the library may be copied
+never fuses ``w * g + (1 - w) * h`` into an FMA (the A* priorities must round like the JAX
+search's, bit for bit; every APF product is rounded on its own too); no ``-ffast-math``, no ``-march=native`` (the library may be copied
 to another machine of the same architecture).
 """
 
@@ -23,9 +24,11 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SOURCE = HERE / "astar.cc"
+#: The kernel sources compiled into the library, and the header they share.
+SOURCES = (HERE / "astar.cc", HERE / "apf.cc")
+HEADERS = (HERE / "pool.h",)
 #: The library's file name (not a Python extension module: loaded with ctypes).
-LIB_NAME = "libjaxplan_astar.so"
+LIB_NAME = "libjaxplan_native.so"
 FLAGS = ("-O2", "-std=c++17", "-fPIC", "-shared", "-pthread", "-ffp-contract=off")
 
 
@@ -46,13 +49,15 @@ def find_compiler() -> str | None:
 
 
 def build(output: Path | None = None, *, force: bool = False, verbose: bool = False) -> Path:
-    """Compile ``astar.cc`` to ``output`` (default :func:`default_output`); skipped when the
-    library is newer than the source (unless ``force``). Raises ``RuntimeError`` with the
-    reason when it cannot build."""
+    """Compile :data:`SOURCES` to ``output`` (default :func:`default_output`); skipped when the
+    library is newer than every source and header (unless ``force``). Raises ``RuntimeError``
+    with the reason when it cannot build."""
     output = default_output() if output is None else Path(output)
-    if not SOURCE.exists():
-        raise RuntimeError(f"the kernel source {SOURCE} is missing")
-    if not force and output.exists() and output.stat().st_mtime >= SOURCE.stat().st_mtime:
+    for src in SOURCES + HEADERS:
+        if not src.exists():
+            raise RuntimeError(f"the kernel source {src} is missing")
+    newest = max(src.stat().st_mtime for src in SOURCES + HEADERS)
+    if not force and output.exists() and output.stat().st_mtime >= newest:
         return output
     cxx = find_compiler()
     if cxx is None:
@@ -69,7 +74,7 @@ def build(output: Path | None = None, *, force: bool = False, verbose: bool = Fa
     # compile to a temporary file and rename: a reader never sees a half-written library
     fd, tmp = tempfile.mkstemp(suffix=".so", dir=output.parent)
     os.close(fd)
-    cmd = [cxx, *FLAGS, f"-I{include}", str(SOURCE), "-o", tmp]
+    cmd = [cxx, *FLAGS, f"-I{include}", *(str(src) for src in SOURCES), "-o", tmp]
     if verbose:
         print(" ".join(cmd), flush=True)
     try:
@@ -97,9 +102,9 @@ def main(argv=None) -> int:
     try:
         out = build(args.output, force=args.force, verbose=args.verbose)
     except RuntimeError as e:
-        print(f"jaxplan: native A* not built ({e}); backend='auto' will use the JAX search", file=sys.stderr)
+        print(f"jaxplan: native kernels not built ({e}); backend='auto' will use JAX", file=sys.stderr)
         return 1 if args.strict else 0
-    print(f"jaxplan: native A* kernel {out}")
+    print(f"jaxplan: native kernels (A*, APF rollouts) {out}")
     return 0
 
 

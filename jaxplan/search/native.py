@@ -40,12 +40,13 @@ from jaxplan.search.astar import AStarResult
 from jaxplan.search.common import BACKENDS, default_max_path
 
 _log = logging.getLogger("jaxplan")
-_said: set[tuple[str, str]] = set()  # (requested, chosen) pairs already logged / warned
+_said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned
 
 
-def resolve_backend(backend: str = "auto", platform: str | None = None) -> str:
-    """``"native"`` or ``"jax"``: the search that ``backend`` selects on ``platform``
-    (default: JAX's default backend).
+def resolve_backend(backend: str = "auto", platform: str | None = None, kernel: str = "A*") -> str:
+    """``"native"`` or ``"jax"``: the implementation that ``backend`` selects on ``platform``
+    (default: JAX's default backend), for the native ``kernel`` (``"A*"`` or ``"APF"``, the
+    name in messages; both live in one library).
 
     >>> resolve_backend("jax")
     'jax'
@@ -57,26 +58,27 @@ def resolve_backend(backend: str = "auto", platform: str | None = None) -> str:
     if platform != "cpu":
         if backend == "native":
             raise ValueError(f"backend='native' runs on the CPU only (the default backend is {platform!r})")
-        return _chosen(backend, "jax", f"the default backend is {platform}")
+        return _chosen(kernel, backend, "jax", f"the default backend is {platform}")
     ok, info = _native.availability()
     if ok:
-        return _chosen(backend, "native", info)
+        return _chosen(kernel, backend, "native", info)
     if backend == "native":
-        raise _native.NativeUnavailableError(f"the native A* kernel is not available: {info}")
-    if ("auto", "jax-fallback") not in _said:
-        _said.add(("auto", "jax-fallback"))
+        raise _native.NativeUnavailableError(f"the native {kernel} kernel is not available: {info}")
+    if (kernel, "auto", "jax-fallback") not in _said:
+        _said.add((kernel, "auto", "jax-fallback"))
+        what = "search" if kernel == "A*" else "engine"
         warnings.warn(
-            f"jaxplan: native A* kernel unavailable ({info}); backend='auto' uses the JAX search",
+            f"jaxplan: native {kernel} kernel unavailable ({info}); backend='auto' uses the JAX {what}",
             RuntimeWarning,
             stacklevel=3,
         )
     return "jax"
 
 
-def _chosen(requested: str, chosen: str, why: str) -> str:
-    if (requested, chosen) not in _said:
-        _said.add((requested, chosen))
-        _log.info("jaxplan A*: backend=%r -> %s (%s)", requested, chosen, why)
+def _chosen(kernel: str, requested: str, chosen: str, why: str) -> str:
+    if (kernel, requested, chosen) not in _said:
+        _said.add((kernel, requested, chosen))
+        _log.info("jaxplan %s: backend=%r -> %s (%s)", kernel, requested, chosen, why)
     return chosen
 
 

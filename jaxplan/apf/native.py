@@ -1,0 +1,99 @@
+"""APF / hybrid rollouts on CPU through the native kernel, inside ``jit`` and ``vmap`` (jax.ffi).
+
+The kernel (``jaxplan/native/apf.cc``, loaded by :mod:`jaxplan.native`) runs the model of
+:mod:`jaxplan.apf.engine` (same force, checks, sub-goal rule, metrics and recorded rows, the
+same float32 operations in the same order), one problem per CPU thread from start to end,
+so nothing runs in lock-step: no refill, no compaction, no idle lane. It is called by
+:func:`jaxplan.apf.engine.run_batch` with the engine's own packed inputs, so every public
+entry point (``jax.jit(jax.vmap(apf_plan))``, ``hybrid_plan``, the sweeps) reaches it through
+``APFConfig.backend`` (``"auto"``: native on CPU when built).
+
+Determinism. A problem's arithmetic does not depend on the batch, so a problem run alone
+reproduces its row of any batch bit for bit (tested). Against the JAX engine the results
+are close, not equal: XLA contracts some products into multiply-adds and evaluates arctan2
+its own way, so positions differ in the last bits and a rollout that ends on a threshold
+(stall window, goal tolerance) can end a step apart or, rarely, with another status; the
+tests bound how often on random maps.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import native as _native
+from jaxplan.apf.params import APFConfig
+from jaxplan.search.native import resolve_backend
+
+_RECORD = {"none": 0, "every_k": 1, "full": 2}
+
+
+def backend_of(config: APFConfig) -> str:
+    """``"native"`` or ``"jax"``: what ``config.backend`` selects here (see
+    :func:`jaxplan.search.native.resolve_backend`)."""
+    return resolve_backend(config.backend, kernel="APF")
+
+
+@functools.cache
+def _call(n: int, n_f: int, n_i: int, rec_rows: int):
+    s = jax.ShapeDtypeStruct
+    out = (s((n, n_f), jnp.float32), s((n, n_i), jnp.int32), s((rec_rows, 2), jnp.float32))
+    return jax.ffi.ffi_call(_native.APF_TARGET, out)
+
+
+def run(
+    bits,
+    cells,
+    traj_flat,
+    start,
+    pf,
+    pi,
+    valid,
+    *,
+    shape,
+    config: APFConfig,
+    use_traj: bool,
+    n_moving: int,
+    rows: int,
+    n_f: int,
+    n_i: int,
+):
+    """The kernel on the engine's packed problem arrays (see :func:`jaxplan.apf.engine.run_batch`):
+    returns ``(out_f (N, n_f), out_i (N, n_i), rec)``, the engine's lane rows per problem and
+    the recorded positions (``(N * rows + 1, 2)``, or ``(1, 2)`` with ``record="none"``)."""
+    _native.ensure_loaded()
+    n = int(start.shape[0])
+    rec_rows = n * rows + 1 if config.record != "none" else 1
+    attrs = dict(
+        h=np.int64(shape[0]),
+        w=np.int64(shape[1]),
+        max_steps=np.int64(config.max_steps),
+        stall_window=np.int64(config.stall_window),
+        record=np.int64(_RECORD[config.record]),
+        record_every=np.int64(config.record_every),
+        repulsion=np.int64(config.repulsion == "nearest"),
+        improved=np.int64(bool(config.improved)),
+        goal_final=np.int64(config.goal_attraction == "final"),
+        goal_scaled=np.int64(config.traj_gain == "goal_scaled"),
+        rep_subgoal=np.int64(config.rep_goal == "subgoal"),
+        use_traj=np.int64(bool(use_traj)),
+        n_moving=np.int64(n_moving),
+        turn_tol=np.float32(config.turn_tol),
+        rho0_max=np.float32(config.rho0_max),
+    )
+    return _call(n, n_f, n_i, rec_rows)(
+        jnp.asarray(bits, jnp.uint32),
+        jnp.asarray(np.asarray(cells, np.int32)),
+        jnp.asarray(traj_flat, jnp.float32),
+        jnp.asarray(start, jnp.float32),
+        jnp.asarray(pf, jnp.float32),
+        jnp.asarray(pi, jnp.int32),
+        jnp.asarray(valid, bool),
+        **attrs,
+    )
+
+
+__all__ = ["backend_of", "run"]

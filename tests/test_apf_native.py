@@ -1,0 +1,146 @@
+"""The native APF / hybrid rollout kernel (jaxplan/native/apf.cc) against the JAX engine.
+
+Both run the same model in the same float32 operation order, but XLA fuses some products
+into multiply-adds and has its own arctan2, so the two are close rather than equal: these
+tests bound how often a rollout ends differently and how far apart the ends are. That each
+backend reproduces a batch row alone, bit for bit, is tested in test_engine.py for both.
+"""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from backends import needs_native
+from test_engine import FUSION_VARIANTS, _problems
+
+import jaxplan.native
+from jaxplan import apf, hybrid
+from jaxplan.apf import engine
+from jaxplan.apf import native as apf_native
+from jaxplan.search import native as search_native
+from jaxplan.status import Status
+
+pytestmark = needs_native
+
+
+def _both(planner, n=48, moving=True, **variant):
+    occ, st, gl, me, ms = _problems(n, moving=moving)
+    p = hybrid.default_params()
+    out = {}
+    for backend in ("jax", "native"):
+        cfg = hybrid.HybridConfig(
+            apf=apf.APFConfig(max_steps=800, record="none", backend=backend, **variant), max_pocket=4
+        )
+        if planner == "apf":
+            fn = lambda o, s, g, e, v, cfg=cfg: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)  # noqa: E731
+        else:
+            fn = lambda o, s, g, e, v, cfg=cfg: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout  # noqa: E731
+        out[backend] = jax.tree.map(np.asarray, jax.jit(jax.vmap(fn))(occ, st, gl, me, ms))
+    return out["jax"], out["native"]
+
+
+def _assert_close(a, b, min_same=0.95):
+    same = (a.status == b.status) & (a.steps == b.steps)
+    assert same.mean() >= min_same, (a.status, b.status)
+    assert len(set(a.status.tolist())) >= 2  # the batch mixes outcomes
+    # where the runs end alike, they end at nearly the same place with nearly the same metrics
+    assert np.abs(a.final - b.final)[same].max() <= 0.1
+    np.testing.assert_allclose(b.length[same], a.length[same], rtol=1e-2)
+    np.testing.assert_allclose(b.min_clear_static[same], a.min_clear_static[same], atol=1e-2)
+    np.testing.assert_allclose(b.turn_angle[same], a.turn_angle[same], rtol=5e-2, atol=1e-2)
+    assert np.abs(b.n_turns[same] - a.n_turns[same]).max() <= 3
+    np.testing.assert_array_equal(b.subgoal[same] >= 0, True)
+
+
+@pytest.mark.parametrize("planner", ["apf", "hybrid"])
+def test_native_rollouts_agree_with_the_jax_engine(planner):
+    a, b = _both(planner)
+    _assert_close(a, b)
+    # most runs are the same to the last bit; the rest differ by float32 rounding
+    assert (a.final == b.final).all(axis=1).mean() >= 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", FUSION_VARIANTS[1:] + [dict(border="open")])
+def test_native_rollouts_agree_for_every_variant(variant):
+    a, b = _both("hybrid", n=32, **variant)
+    _assert_close(a, b, min_same=0.9)
+
+
+def test_invalid_problems_match_bit_for_bit():
+    occ, st, gl, me, ms = _problems(8, moving=True)
+    p = jax.tree.map(lambda x: jnp.broadcast_to(x, (8,)), apf.default_params())
+    p = p._replace(k_rep=p.k_rep.at[1].set(jnp.nan), rho0=p.rho0.at[2].set(5.0))
+    st = st.astype(jnp.float32).at[3].set(jnp.array([-3.0, 2.0]))
+    out = {}
+    for backend in ("jax", "native"):
+        cfg = apf.APFConfig(max_steps=300, record="every_k", record_every=5, backend=backend)
+        fn = jax.vmap(lambda o, s, g, q, e, v, cfg=cfg: apf.rollout(o, s, g, q, e, v, config=cfg))
+        out[backend] = jax.jit(fn)(occ, st, gl.astype(jnp.float32), p, me, ms)
+    bad = np.array([1, 2, 3])
+    assert np.all(np.asarray(out["native"].status)[bad] == Status.INVALID_INPUT)
+    for f in out["jax"]._fields:
+        np.testing.assert_array_equal(
+            np.asarray(getattr(out["native"], f))[bad], np.asarray(getattr(out["jax"], f))[bad]
+        )
+
+
+def test_batch_stats_count_only_useful_steps():
+    occ, st, gl, _, _ = _problems(32, moving=False)
+    p = jax.tree.map(lambda x: jnp.broadcast_to(x, (32,)), apf.default_params())
+    pb = engine.Problems(
+        jnp.arange(32),
+        jnp.zeros(32, jnp.int32),
+        jnp.zeros(32, jnp.int32),
+        st.astype(jnp.float32),
+        gl.astype(jnp.float32),
+        p,
+        jnp.zeros((32, 0, 2, 2)),
+        jnp.zeros((32, 0)),
+    )
+    cfg = apf.APFConfig(max_steps=500, record="none", backend="native")
+    ro, stats = engine.run_batch(occ, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False)
+    assert stats.lanes == 1 and int(stats.slots) == int(stats.useful) == int(np.sum(np.asarray(ro.steps) + 1))
+
+
+def test_kernel_refuses_bad_shapes_without_crashing():
+    cfg = apf.APFConfig(max_steps=10, record="none")
+    n = 2
+    args = dict(shape=(4, 4), config=cfg, use_traj=False, n_moving=0, rows=1, n_f=12, n_i=7)
+    bits = jnp.zeros((16, 2), jnp.uint32)
+    cells = np.asarray(engine.window_cells(2.0), np.int32)
+    good = (bits, cells, jnp.zeros((1, 2)), jnp.ones((n, 2)), jnp.ones((n, 12)), jnp.zeros((n, 3), jnp.int32))
+    out = apf_native.run(*good, jnp.ones(n, bool), **args)
+    assert np.asarray(out[1])[:, 1].tolist() == [1] * n  # every problem ran to an end
+    assert set(np.asarray(out[1])[:, 2].tolist()) <= {Status.OK, Status.OUT_OF_STEPS, Status.STALLED}
+    with pytest.raises(Exception, match="jaxplan native apf: pf must be"):
+        jax.block_until_ready(
+            apf_native.run(*good[:4], jnp.ones((n, 11)), good[5], jnp.ones(n, bool), **args)
+        )
+    with pytest.raises(Exception, match="jaxplan native apf: bits must be"):
+        jax.block_until_ready(
+            apf_native.run(jnp.zeros((16, 1), jnp.uint32), *good[1:], jnp.ones(n, bool), **args)
+        )
+
+
+def test_without_the_library_auto_uses_the_jax_engine(monkeypatch):
+    occ, st, gl, _, _ = _problems(6, moving=False)
+    p = apf.default_params()
+
+    def run(backend):
+        cfg = apf.APFConfig(max_steps=300, record="none", backend=backend)
+        return jax.jit(jax.vmap(lambda o, s, g: apf.rollout(o, s, g, p, config=cfg)))(occ, st, gl)
+
+    want = run("jax")
+    monkeypatch.setattr(jaxplan.native, "availability", lambda: (False, "not built (test)"))
+    monkeypatch.setattr(search_native, "_said", set())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        got = run("auto")
+    assert any("native APF kernel unavailable" in str(w.message) for w in caught)
+    for f in want._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(got, f)), np.asarray(getattr(want, f)))
+    with pytest.raises(jaxplan.native.NativeUnavailableError, match="APF"):
+        run("native")
