@@ -79,10 +79,10 @@ def _interleaved(batched, single, args, n_loop: int, rounds: int):
     return out, res, float(np.median(t_b)), float(np.median(t_l)), [round(t, 4) for t in t_b]
 
 
-def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
+def bench_apf(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") -> dict:
     occ, st, gl = random_problems(jax.random.key(0), n_maps, (20, 20), DENSITY)
     p = hybrid.default_params()
-    cfg = apf.APFConfig(record="none")
+    cfg = apf.APFConfig(record="none", backend=backend)
     batched = jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg)))
     single = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))
     compile_s = _compile_time(batched, occ, st, gl)
@@ -106,6 +106,7 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
     slots = int(stats.slots)
     loop_steps = np.asarray([int(r.steps) for r in res])
     return {
+        "backend": backend,
         "maps": n_maps,
         "compile_s": round(compile_s, 2),
         "batched_ms_per_run": t_batch / n_maps * 1e3,
@@ -124,10 +125,10 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int) -> dict:
     }
 
 
-def bench_hybrid(n_maps: int, n_loop: int, repeats: int) -> dict:
+def bench_hybrid(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") -> dict:
     occ, st, gl = random_problems(jax.random.key(1), n_maps, (20, 20), DENSITY)
     p = hybrid.default_params()
-    cfg = hybrid.HybridConfig(apf=apf.APFConfig(record="none"))
+    cfg = hybrid.HybridConfig(apf=apf.APFConfig(record="none", backend=backend), backend=backend)
     full = jax.jit(jax.vmap(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg)))
     pre = jax.jit(jax.vmap(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg)))
     single = jax.jit(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg))
@@ -138,15 +139,16 @@ def bench_hybrid(n_maps: int, n_loop: int, repeats: int) -> dict:
     from jaxplan.search.native import resolve_backend
 
     pre_by = {}
-    for backend in ("jax", "native"):
+    for search in ("jax", "native"):
         try:
-            resolve_backend(backend)
+            resolve_backend(search)
         except (RuntimeError, ValueError):
             continue
-        c = cfg._replace(backend=backend)
+        c = cfg._replace(backend=search)
         fn = jax.jit(jax.vmap(lambda o, s, g, c=c: hybrid.prepare(o, s, g, p, config=c)))
-        pre_by[backend] = _median_time(fn, occ, st, gl, repeats=repeats)[1] / n_maps * 1e3
+        pre_by[search] = _median_time(fn, occ, st, gl, repeats=repeats)[1] / n_maps * 1e3
     return {
+        "backend": backend,
         "maps": n_maps,
         "compile_s": round(compile_s, 2),
         "batched_ms_per_run": t_full / n_maps * 1e3,
@@ -171,9 +173,17 @@ print("RESULT " + json.dumps(s))
 """
 
 
-def bench_sweep(maps: int, size: int, params: dict, memory: float = 2.0) -> dict:
+def bench_sweep(maps: int, size: int, params: dict, memory: float = 2.0, backend: str = "auto") -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        arg = dict(maps=maps, size=size, density=DENSITY, params=params, memory=memory, out=tmp)
+        arg = dict(
+            maps=maps,
+            size=size,
+            density=DENSITY,
+            params=params,
+            memory=memory,
+            out=tmp,
+            static={"backend": backend},
+        )
         t0 = time.perf_counter()
         proc = subprocess.run(
             [sys.executable, "-c", _CHILD, json.dumps(arg)], capture_output=True, text=True, check=True
@@ -188,6 +198,7 @@ def bench_sweep(maps: int, size: int, params: dict, memory: float = 2.0) -> dict
         combos=n_combo,
         process_wall_s=round(wall, 1),
         runs_per_s=s["runs"] / s["run_s"],
+        backend=backend,
     )
     return s
 
@@ -215,31 +226,35 @@ def machine() -> dict:
     }
 
 
+def lanes_text(a: dict) -> str:
+    """How the batch ran: the JAX engine's lane count, or the native kernel's threads."""
+    return "one problem per thread" if a["backend"] == "native" else f"{a['engine_lanes']} lanes"
+
+
 def render(res: dict) -> str:
     out = []
     m = res["machine"]
     out.append(
         f"machine: {m['cpu']}, {m['cores']} cores, jax {m['jax']} ({m['backend']}), load {m['load_average']}"
     )
-    if "apf" in res:
-        a = res["apf"]
+    for a in res.get("apf", []):
         out += [
             "",
-            f"APF alone, {a['maps']} maps 20x20 (mean {a['mean_steps']:.0f} steps, max {a['max_steps']}):",
+            f"APF alone, backend={a['backend']}, {a['maps']} maps 20x20 (mean {a['mean_steps']:.0f} steps, "
+            f"max {a['max_steps']}):",
             "| | ms per run | us per lane-step |",
             "|---|---:|---:|",
-            f"| jit(vmap(apf_plan)), {a['engine_lanes']} lanes | {a['batched_ms_per_run']:.4f} | "
+            f"| jit(vmap(apf_plan)), {lanes_text(a)} | {a['batched_ms_per_run']:.4f} | "
             f"{a['engine_us_per_lane_slot']:.3f} per slot, {a['us_per_useful_step']:.3f} per useful step |",
             f"| loop of single jitted apf_plan ({a['loop_maps']} maps) | {a['loop_ms_per_run']:.3f} | "
             f"{a['loop_us_per_step']:.2f} |",
             f"speed-up {a['speedup_vs_loop']:.1f}x; useful fraction of lane-steps {a['useful_fraction']:.2f}; "
             f"compile {a['compile_s']} s",
         ]
-    if "hybrid" in res:
-        h = res["hybrid"]
+    for h in res.get("hybrid", []):
         out += [
             "",
-            f"hybrid, {h['maps']} maps 20x20: jit(vmap(hybrid_plan)) {h['batched_ms_per_run']:.3f} ms/run "
+            f"hybrid, backend={h['backend']}, {h['maps']} maps 20x20: jit(vmap(hybrid_plan)) {h['batched_ms_per_run']:.3f} ms/run "
             f"(pre-rollout stage {h['prestage_ms_per_problem']:.3f} ms/problem); loop of single "
             f"{h['loop_ms_per_run']:.2f} ms/run ({h['speedup_vs_loop']:.1f}x); compile {h['compile_s']} s",
             "pre-rollout stage by A* backend: "
@@ -249,7 +264,7 @@ def render(res: dict) -> str:
         ]
     for s in res.get("sweep", []):
         out.append(
-            f"sweep {s['maps']} maps {s['size']}x{s['size']} x {s['combos']} combos: {s['runs']} runs in "
+            f"sweep (backend={s.get('backend', 'auto')}) {s['maps']} maps {s['size']}x{s['size']} x {s['combos']} combos: {s['runs']} runs in "
             f"{s['run_s']:.1f} s after {s['compile_s']:.1f} s compile = {s['runs_per_s']:.0f} runs/s; chunk "
             f"{s['chunk_maps']} maps; peak RSS {s['maxrss_mib']:.0f} MiB"
         )
@@ -262,6 +277,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="apf,hybrid,sweep", help="comma list of apf, hybrid, sweep")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test)")
+    ap.add_argument(
+        "--backends", default="native,jax", help="comma list of rollout backends to time (auto, native, jax)"
+    )
     args = ap.parse_args(argv)
     parts = set(args.only.split(","))
     res: dict = {"machine": machine(), "command": " ".join(sys.argv)}
@@ -271,12 +289,13 @@ def main(argv=None) -> int:
     else:
         sizes = dict(apf=(4096, 256), hybrid=(1024, 64))
         sweeps = [(1000, 20, FULL_GRID), (100, 64, FULL_GRID), (10000, 20, FULL_GRID)]
+    backends = args.backends.split(",")
     if "apf" in parts:
-        res["apf"] = bench_apf(*sizes["apf"], repeats=args.repeats)
+        res["apf"] = [bench_apf(*sizes["apf"], repeats=args.repeats, backend=b) for b in backends]
     if "hybrid" in parts:
-        res["hybrid"] = bench_hybrid(*sizes["hybrid"], repeats=args.repeats)
+        res["hybrid"] = [bench_hybrid(*sizes["hybrid"], repeats=args.repeats, backend=b) for b in backends]
     if "sweep" in parts:
-        res["sweep"] = [bench_sweep(m, s, p) for m, s, p in sweeps]
+        res["sweep"] = [bench_sweep(m, s, p, backend=b) for b in backends for m, s, p in sweeps]
     res["machine"]["load_average_end"] = os.getloadavg()
     res["maxrss_mib_this_process"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(render(res))

@@ -87,6 +87,7 @@ def test_invalid_problems_match_bit_for_bit():
         )
 
 
+@pytest.mark.slow
 def test_batch_stats_count_only_useful_steps():
     occ, st, gl, _, _ = _problems(32, moving=False)
     p = jax.tree.map(lambda x: jnp.broadcast_to(x, (32,)), apf.default_params())

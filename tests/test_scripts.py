@@ -96,10 +96,12 @@ def test_sweep_bench_quick(tmp_path):
     out = tmp_path / "bench.json"
     assert mod["main"](["--quick", "--repeats", "2", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
-    assert res["apf"]["speedup_vs_loop"] > 1.0 and 0.0 < res["apf"]["useful_fraction"] <= 1.0
-    assert res["hybrid"]["prestage_ms_per_problem"] > 0.0
-    s = res["sweep"][0]
-    assert s["runs"] == 16 * 4 and s["chunks_done"] == s["n_chunks"] and s["maxrss_mib"] > 0
+    assert [a["backend"] for a in res["apf"]] == ["native", "jax"]
+    for a in res["apf"]:
+        assert a["speedup_vs_loop"] > 1.0 and 0.0 < a["useful_fraction"] <= 1.0
+    assert all(h["prestage_ms_per_problem"] > 0.0 for h in res["hybrid"])
+    for s in res["sweep"]:
+        assert s["runs"] == 16 * 4 and s["chunks_done"] == s["n_chunks"] and s["maxrss_mib"] > 0
 
 
 @pytest.mark.slow
