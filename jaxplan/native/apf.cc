@@ -294,36 +294,63 @@ struct Outputs {
   float* rec;
 };
 
-void RunProblem(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, std::vector<float>& ring) {
-  float* fo = out.f + n * kNF;
-  int32_t* io = out.i + n * kNI;
+// One problem in flight: its lane rows (engine._F, engine._I), its data and its stall ring.
+struct Run {
+  int64_t n = -1;  // problem index, -1: slot free
+  float f[kNF];
+  int32_t iv[kNI];
+  Problem pb;
+  int32_t cell_base = 0, traj_base = 0, n_traj = 0;
+  float stall_dist = 0.0f, dt = 0.0f;
+  float* ring = nullptr;  // 2 * stall_window floats
+};
+
+void Finish(const Outputs& out, Run& run) {
+  std::memcpy(out.f + run.n * kNF, run.f, sizeof(run.f));
+  std::memcpy(out.i + run.n * kNI, run.iv, sizeof(run.iv));
+  run.n = -1;
+}
+
+// Loads problem n into `run` (its ring kept); an invalid problem is finished at once.
+void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, Run& run) {
+  run.n = n;
   const float st_r = in.start[2 * n], st_c = in.start[2 * n + 1];
-  float f[kNF] = {st_r, st_c, 0.0f, kInf, kInf, 0.0f, 0.0f, 0.0f, st_r, st_c, 0.0f, 0.0f};
-  int32_t iv[kNI] = {static_cast<int32_t>(n), 0, kOutOfSteps, 0, 0, 0, 0};
-  const int64_t rows = cfg.rows;
-  if (cfg.record) std::fill(out.rec + 2 * n * rows, out.rec + 2 * (n + 1) * rows, 0.0f);
+  const float f0[kNF] = {st_r, st_c, 0.0f, kInf, kInf, 0.0f, 0.0f, 0.0f, st_r, st_c, 0.0f, 0.0f};
+  const int32_t i0[kNI] = {static_cast<int32_t>(n), 0, kOutOfSteps, 0, 0, 0, 0};
+  std::memcpy(run.f, f0, sizeof(f0));
+  std::memcpy(run.iv, i0, sizeof(i0));
+  if (cfg.record) std::fill(out.rec + 2 * n * cfg.rows, out.rec + 2 * (n + 1) * cfg.rows, 0.0f);
   if (!in.valid[n]) {
-    iv[kDone] = 1;
-    iv[kStatus] = kInvalidInput;
-    std::memcpy(fo, f, sizeof(f));
-    std::memcpy(io, iv, sizeof(iv));
+    run.iv[kDone] = 1;
+    run.iv[kStatus] = kInvalidInput;
+    Finish(out, run);
     return;
   }
-  Problem pb;
+  Problem& pb = run.pb;
   const float* row = in.pf + n * cfg.n_pf;
   pb.goal_r = row[0];
   pb.goal_c = row[1];
   for (int k = 0; k < kNP; ++k) pb.p[k] = row[2 + k];
   for (int64_t m = 0; m < cfg.n_moving; ++m)
     for (int k = 0; k < 5; ++k) pb.mov[m][k] = row[2 + kNP + 5 * m + k];
+  run.cell_base = in.pi[3 * n];
+  run.traj_base = in.pi[3 * n + 1];
+  run.n_traj = in.pi[3 * n + 2];
+  run.stall_dist = pb.p[kStallRatio] * static_cast<float>(cfg.stall_window) * pb.p[kStepApf];
+  run.dt = pb.p[kStepApf] / pb.p[kRobotSpeed];
+}
+
+// One step of a started problem (engine._make_runner.step for one lane); finishes it at its end.
+inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& run) {
+  float* f = run.f;
+  int32_t* iv = run.iv;
+  const Problem& pb = run.pb;
   const float* p = pb.p;
-  const int32_t cell_base = in.pi[3 * n], traj_base = in.pi[3 * n + 1], n_traj = in.pi[3 * n + 2];
-  const int64_t win = cfg.stall_window, cap = cfg.max_steps;
+  const int64_t n = run.n;
+  const int64_t win = cfg.stall_window, cap = cfg.max_steps, rows = cfg.rows;
   const int64_t rec_k = cfg.record == 2 ? 1 : cfg.record_every;
-  if (static_cast<int64_t>(ring.size()) < 2 * win) ring.resize(2 * win);
   const int32_t h = static_cast<int32_t>(cfg.h), w = static_cast<int32_t>(cfg.w);
-  const float stall_dist = p[kStallRatio] * static_cast<float>(win) * p[kStepApf];
-  const float dt = p[kStepApf] / p[kRobotSpeed];
+  const int32_t n_traj = run.n_traj, traj_base = run.traj_base;
   const int32_t last = std::max(n_traj - 1, 0);
   const auto point = [&](int32_t j, float* r, float* c) {
     // a gather clamps its index into the table, as XLA's does
@@ -331,13 +358,13 @@ void RunProblem(const Config& cfg, const Inputs& in, const Outputs& out, int64_t
     *r = in.traj[2 * k];
     *c = in.traj[2 * k + 1];
   };
-  for (;;) {
+  {
     const float q_r = f[kQr], q_c = f[kQc];
     const int32_t cell_r = static_cast<int32_t>(std::floor(q_r + 0.5f));
     const int32_t cell_c = static_cast<int32_t>(std::floor(q_c + 0.5f));
     const bool inside = cell_r >= 0 && cell_r < h && cell_c >= 0 && cell_c < w;
     const int32_t cl_r = std::min(std::max(cell_r, 0), h - 1), cl_c = std::min(std::max(cell_c, 0), w - 1);
-    int64_t bit_row = int64_t{cell_base} + int64_t{cl_r} * w + cl_c;
+    int64_t bit_row = int64_t{run.cell_base} + int64_t{cl_r} * w + cl_c;
     bit_row = std::min(std::max<int64_t>(bit_row, 0), in.n_bits_rows - 1);
     const uint32_t* words = in.bits + bit_row * cfg.n_words;
 
@@ -359,9 +386,9 @@ void RunProblem(const Config& cfg, const Inputs& in, const Outputs& out, int64_t
                           tp_c, final);
     const bool reached = Norm(q_r - pb.goal_r, q_c - pb.goal_c) <= p[kGoalTol];
     const int64_t steps = iv[kSteps];
-    float* back = ring.data() + 2 * (steps % win);
+    float* back = run.ring + 2 * (steps % win);
     const float disp = Norm(q_r - back[0], q_c - back[1]);
-    const bool stalled = steps >= win && disp < stall_dist;
+    const bool stalled = steps >= win && disp < run.stall_dist;
     back[0] = q_r;
     back[1] = q_c;
     const bool end = hr.hit || reached || stalled || steps >= cap;
@@ -380,7 +407,8 @@ void RunProblem(const Config& cfg, const Inputs& in, const Outputs& out, int64_t
     if (end) {
       iv[kDone] = 1;
       iv[kStatus] = hr.hit ? kCollision : reached ? kOk : stalled ? kStalled : kOutOfSteps;
-      break;
+      Finish(out, run);
+      return;
     }
     // move
     const float fn = Norm(hr.f_r, hr.f_c);
@@ -402,7 +430,7 @@ void RunProblem(const Config& cfg, const Inputs& in, const Outputs& out, int64_t
     const float curv = steps >= 1 ? Menger(f[kPrevR], f[kPrevC], q_r, q_c, q1_r, q1_c) : 0.0f;
     f[kQr] = q1_r;
     f[kQc] = q1_c;
-    f[kT] = f[kT] + dt;
+    f[kT] = f[kT] + run.dt;
     f[kLength] = f[kLength] + seg;
     f[kTurn] = f[kTurn] + dth;
     f[kMaxCurv] = std::max(f[kMaxCurv], curv);
@@ -416,8 +444,19 @@ void RunProblem(const Config& cfg, const Inputs& in, const Outputs& out, int64_t
     iv[kNTurns] += dth > cfg.turn_tol ? 1 : 0;
     iv[kHasHead] = (has_head || moved) ? 1 : 0;
   }
-  std::memcpy(fo, f, sizeof(f));
-  std::memcpy(io, iv, sizeof(iv));
+}
+
+// Problems lo..hi-1 on this thread, one after the other. (Alternating the steps of 4 problems
+// on a thread, so that their floating-point chains could overlap, measured no faster.)
+void RunBlock(const Config& cfg, const Inputs& in, const Outputs& out, int64_t lo, int64_t hi,
+              std::vector<float>& ring) {
+  if (static_cast<int64_t>(ring.size()) < 2 * cfg.stall_window) ring.resize(2 * cfg.stall_window);
+  Run run;
+  run.ring = ring.data();
+  for (int64_t k = lo; k < hi; ++k) {
+    Start(cfg, in, out, k, run);
+    while (run.n >= 0) Step(cfg, in, out, run);
+  }
 }
 
 bool Shape(ffi::AnyBuffer::Dimensions d, std::initializer_list<int64_t> want) {
@@ -494,10 +533,13 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   Inputs in{bits.typed_data(), c,         traj.typed_data(), td[0],   start.typed_data(),
             pf.typed_data(),   pi.typed_data(), valid.typed_data(), bd[0]};
   Outputs out{out_f->typed_data(), out_i->typed_data(), rec->typed_data()};
-  const int threads = jaxplan_native::NumThreads(n, n * 1024);  // a rollout: hundreds of steps
-  const std::string err = jaxplan_native::RunLanes("apf", n, 16, threads, [&](int64_t k) {
+  // blocks of kBlock problems are the pool's lanes (a rollout: hundreds of steps)
+  constexpr int64_t kBlock = 16;
+  const int64_t blocks = (n + kBlock - 1) / kBlock;
+  const int threads = jaxplan_native::NumThreads(blocks, n * 1024);
+  const std::string err = jaxplan_native::RunLanes("apf", blocks, 1, threads, [&](int64_t b) {
     thread_local std::vector<float> ring;
-    RunProblem(cfg, in, out, k, ring);
+    RunBlock(cfg, in, out, b * kBlock, std::min(n, (b + 1) * kBlock), ring);
   });
   if (!err.empty()) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err);
   return ffi::Error::Success();
