@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import jaxplan
+from jaxplan.search.native import resolve_backend
 from jaxplan.sweep import SweepSpec, load_frame, load_results, main, problems_for, run_sweep, write_csv
 
 SPEC = SweepSpec("astar", n_maps=10, size=12, density=0.2, seed=3, params={"w": [0.0, 0.5, 1.0]}, chunk=4)
@@ -71,7 +72,7 @@ def test_sweep_cli_and_csv(tmp_path, capsys):
     )
     rows = (out / "results.csv").read_text().strip().splitlines()
     header = rows[0].split(",")
-    assert header[:8] == [
+    assert header[:9] == [
         "kind",
         "generator",
         "generator_params",
@@ -80,10 +81,12 @@ def test_sweep_cli_and_csv(tmp_path, capsys):
         "seed",
         "jax",
         "jaxplan",
+        "kernels",
     ]
-    assert header[8:10] == ["map_index", "w"]
+    assert header[9:11] == ["map_index", "w"]
     first = rows[1].split(",")
     assert first[0] == "astar" and first[1] == "clutter" and first[5] == "0" and first[6] == jax.__version__
+    assert first[8] == f"search={resolve_backend()}"  # which A* ran (native or jax)
     assert len(rows) == 1 + 5 * 2
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["spec"]["seed"] == 0 and manifest["jax"] == jax.__version__

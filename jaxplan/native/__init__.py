@@ -55,7 +55,9 @@ def _load(path: str) -> str | None:
         return None
     try:
         lib = ctypes.cdll.LoadLibrary(path)
-        fns = {target: getattr(lib, symbol) for target, symbol in ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL))}
+        fns = {
+            target: getattr(lib, symbol) for target, symbol in ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL))
+        }
     except (OSError, AttributeError) as e:
         return f"cannot load {path} (rebuild it with `python -m jaxplan.native.build --force`): {e}"
     import jax

@@ -243,7 +243,21 @@ def _manifest(spec: SweepSpec, chunk: int) -> dict:
         "jaxplan": _jaxplan_version(),
         "backend": jax.default_backend(),
         "devices": [str(d) for d in jax.local_devices()],
+        "kernels": _kernels(spec),
     }
+
+
+def _kernels(spec: SweepSpec) -> dict:
+    """Which implementation ran each stage (``"native"`` or ``"jax"``): the static ``backend``
+    option (default ``"auto"``) as resolved on this machine. The two rollout backends agree
+    closely but not bit for bit (README "Rollout backends"), so a row says which one it is."""
+    from jaxplan.search.native import resolve_backend
+
+    want = (spec.static or {}).get("backend", "auto")
+    out = {"search": resolve_backend(want)}
+    if spec.kind != "astar":
+        out["rollouts"] = resolve_backend(want, kernel="APF")
+    return out
 
 
 def _jaxplan_version() -> str:
@@ -254,7 +268,7 @@ def _jaxplan_version() -> str:
 
 #: columns every CSV row carries before its parameters: where the row's map came from and
 #: what computed it (``map_index`` i is the map of ``fold_in(key(seed), i)`` of the generator)
-PROVENANCE = ("kind", "generator", "generator_params", "size", "density", "seed", "jax", "jaxplan")
+PROVENANCE = ("kind", "generator", "generator_params", "size", "density", "seed", "jax", "jaxplan", "kernels")
 
 
 def provenance(manifest: dict) -> dict:
@@ -270,6 +284,9 @@ def provenance(manifest: dict) -> dict:
         "seed": spec["seed"],
         "jax": manifest.get("jax", "unknown"),
         "jaxplan": manifest.get("jaxplan", "unknown"),
+        "kernels": ";".join(f"{k}={v}" for k, v in sorted(manifest["kernels"].items()))
+        if "kernels" in manifest
+        else "unknown",
     }
 
 
@@ -490,7 +507,7 @@ def write_csv(source, path: str) -> int:
     ``source`` is a sweep folder (streamed chunk by chunk, memory bounded) or a dict from
     :func:`load_results`. Each row holds
     the :data:`PROVENANCE` columns (kind, generator and its parameters, size, density, seed,
-    jax and jaxplan versions), ``map_index``, the combination's parameters and the metrics, so
+    jax and jaxplan versions, the kernels that ran: native or jax), ``map_index``, the combination's parameters and the metrics, so
     a row read alone says how to regenerate its map and rerun it.
     """
     if isinstance(source, (str, os.PathLike)):
