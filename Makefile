@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-$(NATIVE): jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/pool.h jaxplan/native/build.py $(STAMP)
+$(NATIVE): jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/pool.h jaxplan/native/status.h jaxplan/native/build.py $(STAMP)
 	$(BIN)/python -m jaxplan.native.build --force
 
 native: $(NATIVE)

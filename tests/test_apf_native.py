@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import needs_native
-from test_engine import FUSION_VARIANTS, _problems
+from test_engine import FUSION_VARIANTS, _problems, engine_problems
 
 import jaxplan.native
 from jaxplan import apf, hybrid
@@ -90,17 +90,7 @@ def test_invalid_problems_match_bit_for_bit():
 @pytest.mark.slow
 def test_batch_stats_count_only_useful_steps():
     occ, st, gl, _, _ = _problems(32, moving=False)
-    p = jax.tree.map(lambda x: jnp.broadcast_to(x, (32,)), apf.default_params())
-    pb = engine.Problems(
-        jnp.arange(32),
-        jnp.zeros(32, jnp.int32),
-        jnp.zeros(32, jnp.int32),
-        st.astype(jnp.float32),
-        gl.astype(jnp.float32),
-        p,
-        jnp.zeros((32, 0, 2, 2)),
-        jnp.zeros((32, 0)),
-    )
+    pb = engine_problems(st, gl)
     cfg = apf.APFConfig(max_steps=500, record="none", backend="native")
     ro, stats = engine.run_batch(occ, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False)
     assert stats.lanes == 1 and int(stats.slots) == int(stats.useful) == int(np.sum(np.asarray(ro.steps) + 1))

@@ -256,19 +256,20 @@ def test_loop_updates_its_buffers_in_place(use_traj):
     assert _loop_copies(hlo, 32 * 100) == []
 
 
+def engine_problems(st, gl):
+    """:class:`engine.Problems` of plain APF runs with Table 3 gains, problem ``i`` on map ``i``."""
+    n = len(st)
+    p = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), apf.default_params())
+    zeros = jnp.zeros(n, jnp.int32)
+    return engine.Problems(
+        jnp.arange(n), zeros, zeros, st.astype(jnp.float32), gl.astype(jnp.float32), p,
+        jnp.zeros((n, 0, 2, 2)), jnp.zeros((n, 0)),
+    )  # fmt: skip
+
+
 def test_refill_keeps_lanes_busy():
     occ, st, gl, _, _ = _problems(256, moving=False)
-    p = jax.tree.map(lambda x: jnp.broadcast_to(x, (256,)), apf.default_params())
-    pb = engine.Problems(
-        jnp.arange(256),
-        jnp.zeros(256, jnp.int32),
-        jnp.zeros(256, jnp.int32),
-        st.astype(jnp.float32),
-        gl.astype(jnp.float32),
-        p,
-        jnp.zeros((256, 0, 2, 2)),
-        jnp.zeros((256, 0)),
-    )
+    pb = engine_problems(st, gl)
     cfg = apf.APFConfig(max_steps=800, record="none", lanes=16, backend="jax")
     ro, stats = engine.run_batch(occ, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False)
     slots = int(stats.slots)

@@ -32,6 +32,12 @@ whose order depends on the shape), and every product that feeds an add is rounde
 (:func:`jaxplan.grid.rounded`), because XLA fuses differently for different lane counts and a
 multiply-add contracted in one fusion and not in another changes the last bit.
 
+Backends. :func:`run_batch` packs the problems (window words, problem rows) the same way for
+both backends of ``config.backend`` and then runs either the XLA loop below (``"jax"``) or
+the native C++ kernel on the packed arrays (``"native"``, :mod:`jaxplan.apf.native`: each
+problem alone on a CPU thread, the same model and operation order; ``"auto"`` picks it on a
+CPU when built). Everything about lanes, refill and compaction below is the JAX loop's.
+
 Per lane-step the work is independent of the map size:
 
 * the obstacle flags of the window cells that can lie within ``rho0_max`` of the robot's

@@ -32,18 +32,18 @@
 #include <vector>
 
 #include "pool.h"
+#include "status.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
 
 namespace {
 
-// jaxplan.Status codes
-constexpr int32_t kOk = 0;
-constexpr int32_t kInvalidInput = 2;
-constexpr int32_t kOutOfSteps = 3;
-constexpr int32_t kCollision = 5;
-constexpr int32_t kStalled = 6;
+using jaxplan_native::kOk;
+using jaxplan_native::kInvalidInput;
+using jaxplan_native::kOutOfSteps;
+using jaxplan_native::kCollision;
+using jaxplan_native::kStalled;
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr float kBig = 3.0e38f;

@@ -36,18 +36,18 @@
 #include <vector>
 
 #include "pool.h"
+#include "status.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
 
 namespace {
 
-// jaxplan.Status codes
-constexpr int32_t kOk = 0;
-constexpr int32_t kNoPath = 1;
-constexpr int32_t kInvalidInput = 2;
-constexpr int32_t kOutOfSteps = 3;
-constexpr int32_t kPathOverflow = 4;
+using jaxplan_native::kOk;
+using jaxplan_native::kNoPath;
+using jaxplan_native::kInvalidInput;
+using jaxplan_native::kOutOfSteps;
+using jaxplan_native::kPathOverflow;
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 // float32(sqrt 2) == 11863283 / 2**23 exactly

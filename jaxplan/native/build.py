@@ -26,7 +26,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 #: The kernel sources compiled into the library, and the header they share.
 SOURCES = (HERE / "astar.cc", HERE / "apf.cc")
-HEADERS = (HERE / "pool.h",)
+HEADERS = (HERE / "pool.h", HERE / "status.h")
 #: The library's file name (not a Python extension module: loaded with ctypes).
 LIB_NAME = "libjaxplan_native.so"
 FLAGS = ("-O2", "-std=c++17", "-fPIC", "-shared", "-pthread", "-ffp-contract=off")
