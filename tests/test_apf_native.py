@@ -135,3 +135,24 @@ def test_without_the_library_auto_uses_the_jax_engine(monkeypatch):
         np.testing.assert_array_equal(np.asarray(getattr(got, f)), np.asarray(getattr(want, f)))
     with pytest.raises(jaxplan.native.NativeUnavailableError, match="APF"):
         run("native")
+
+
+def test_problems_beyond_the_kernel_limits_run_on_the_jax_engine():
+    occ = jnp.zeros((10, 10), bool)
+    m = apf_native.MAX_MOVING + 1
+    me = jnp.full((m, 2, 2), -50.0)  # far off the map: no effect on the rollout
+    ms = jnp.ones(m)
+    p = apf.default_params()
+
+    def run(backend):
+        cfg = apf.APFConfig(max_steps=200, record="none", backend=backend)
+        return jax.jit(
+            lambda: apf.rollout(occ, jnp.array([1, 1]), jnp.array([8, 8]), p, me, ms, config=cfg)
+        )()
+
+    got, want = run("auto"), run("jax")
+    assert int(got.status) == Status.OK
+    for f in want._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(got, f)), np.asarray(getattr(want, f)))
+    with pytest.raises(ValueError, match="at most 64"):
+        run("native")

@@ -735,7 +735,7 @@ def run_batch(
         axis=1,
     )
     pi = jnp.stack([pb.map_id * (h * w), pb.traj_id * t_cap, pb.n_traj], axis=1)
-    if apf_native.backend_of(config) == "native":
+    if apf_native.backend_of(config, n_moving=m, n_cells=len(cells)) == "native":
         out_f, out_i, rec = apf_native.run(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
             n_moving=m, rows=record_rows(config), n_f=len(_F), n_i=len(_I),

@@ -29,12 +29,23 @@ from jaxplan.apf.params import APFConfig
 from jaxplan.search.native import resolve_backend
 
 _RECORD = {"none": 0, "every_k": 1, "full": 2}
+#: the kernel's limits (fixed-size per-step buffers): moving obstacles, repulsion window cells
+MAX_MOVING = 64
+MAX_WINDOW_CELLS = 256
 
 
-def backend_of(config: APFConfig) -> str:
+def backend_of(config: APFConfig, n_moving: int = 0, n_cells: int = 0) -> str:
     """``"native"`` or ``"jax"``: what ``config.backend`` selects here (see
-    :func:`jaxplan.search.native.resolve_backend`)."""
-    return resolve_backend(config.backend, kernel="APF")
+    :func:`jaxplan.search.native.resolve_backend`). Problems beyond the kernel's limits
+    (:data:`MAX_MOVING` moving obstacles, :data:`MAX_WINDOW_CELLS` window cells, i.e.
+    ``rho0_max`` up to 7.5) run on the JAX engine under ``"auto"``; ``"native"`` raises."""
+    chosen = resolve_backend(config.backend, kernel="APF")
+    if chosen == "native" and (n_moving > MAX_MOVING or n_cells > MAX_WINDOW_CELLS):
+        why = f"{n_moving} moving obstacles (at most {MAX_MOVING}), {n_cells} window cells (at most {MAX_WINDOW_CELLS})"
+        if config.backend == "native":
+            raise ValueError(f"backend='native': the APF kernel cannot run {why}; use backend='jax'")
+        return "jax"
+    return chosen
 
 
 @functools.cache

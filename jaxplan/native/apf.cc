@@ -28,7 +28,7 @@
 #include <cstring>
 #include <limits>
 #include <string>
-#include <string_view>
+#include <initializer_list>
 #include <vector>
 
 #include "pool.h"
@@ -48,6 +48,7 @@ using jaxplan_native::kStalled;
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr float kBig = 3.0e38f;
 constexpr int kMaxMoving = 64;
+constexpr int kMaxCells = 256;  // window cells (engine.window_cells: rho0_max up to 8)
 
 // rows of out_f / out_i (engine._F, engine._I)
 enum F { kQr, kQc, kT, kClrS, kClrM, kLength, kTurn, kMaxCurv, kPrevR, kPrevC, kHeadR, kHeadC, kNF };
@@ -172,8 +173,8 @@ Here Force(const Config& cfg, const int32_t* cells, const uint32_t* words, float
   const float base_r = q_r - static_cast<float>(cl_r), base_c = q_c - static_cast<float>(cl_c);
   // the obstacle squares of the window (in window order), then the moving ones: a free cell
   // adds exactly zero to every sum of the JAX engine and BIG to its minimum, so it is skipped
-  bool on[128 + kMaxMoving];
-  float g_r[128 + kMaxMoving], g_c[128 + kMaxMoving], d2[128 + kMaxMoving];
+  bool on[kMaxCells + kMaxMoving];
+  float g_r[kMaxCells + kMaxMoving], g_c[kMaxCells + kMaxMoving], d2[kMaxCells + kMaxMoving];
   int k = 0;
   float m_static = kBig;
   for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
@@ -502,7 +503,7 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   if (!Shape(sd, {-1, 2})) return bad("start must be (N, 2)");
   const int64_t n = sd[0];
   const auto cd = cells.dimensions();
-  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > 128) return bad("cells must be (S, 2) with 1 <= S <= 128");
+  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxCells) return bad("cells must be (S, 2) with 1 <= S <= 256");
   cfg.n_cells = cd[0];
   const auto bd = bits.dimensions();
   if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg.n_cells + 31) / 32) return bad("bits must be (M, ceil(S / 32))");
