@@ -5,6 +5,7 @@ import runpy
 import sys
 
 import pytest
+from backends import needs_native
 
 ROOT = pathlib.Path(__file__).parent.parent
 
@@ -85,6 +86,20 @@ def test_profile_step_has_no_buffer_copy(monkeypatch, capsys):
     row = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("| 48 x 48")][0]
     copies = int(row.split("|")[4])
     assert copies <= 4, row  # 4 initialisation copies outside the loop; 6 with the per-step copy
+
+
+@pytest.mark.slow
+@needs_native
+def test_backend_agreement_small(tmp_path):
+    """The native-vs-JAX agreement script runs and writes one row per planner and variant."""
+    import json
+
+    mod = runpy.run_path(str(ROOT / "sweeps" / "backend_agreement.py"))
+    out = tmp_path / "agree.json"
+    assert mod["main"](["--maps", "8", "--size", "12", "--max-steps", "150", "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert len(rows) == 2 * len(mod["VARIANTS"])
+    assert all(0.0 <= r["status_and_steps_equal"] <= 1.0 for r in rows)
 
 
 @pytest.mark.slow
