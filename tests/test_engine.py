@@ -2,8 +2,6 @@
 for bit, on both backends), record modes, online metrics, the stall rule, in-place buffers
 (JAX engine), validation."""
 
-import contextlib
-import os
 import re
 
 import jax
@@ -78,20 +76,6 @@ def _problems(n, size=16, seed=1, moving=True):
     return occ, st, gl, me, ms
 
 
-@contextlib.contextmanager
-def _threads(n: int):
-    """Native kernel calls inside run on ``n`` threads (JAXPLAN_NATIVE_THREADS, read per call)."""
-    old = os.environ.get("JAXPLAN_NATIVE_THREADS")
-    os.environ["JAXPLAN_NATIVE_THREADS"] = str(n)
-    try:
-        yield
-    finally:
-        if old is None:
-            del os.environ["JAXPLAN_NATIVE_THREADS"]
-        else:
-            os.environ["JAXPLAN_NATIVE_THREADS"] = old
-
-
 def _assert_rollouts_equal(a, b, i=None):
     for f in a._fields:
         x = np.asarray(getattr(a, f))
@@ -110,7 +94,7 @@ def _assert_rollouts_equal(a, b, i=None):
     ],
 )
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend):
+def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend, monkeypatch):
     n = 40
     occ, st, gl, me, ms = _problems(n, moving=moving)
     p = hybrid.default_params()
@@ -126,8 +110,9 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend):
     batched = jax.jit(jax.vmap(make(1024)))(occ, st, gl, me, ms)  # one lane per problem
     for lanes in (8, 13, 32) if backend == "jax" else ():  # refilled lanes (8: the fewest the engine runs)
         _assert_rollouts_equal(jax.jit(jax.vmap(make(lanes)))(occ, st, gl, me, ms), batched)
-    if backend == "native":  # the batch split over 1 or 2 threads
-        with _threads(1):
+    if backend == "native":  # the batch split over 1 or 2 threads (the kernel reads this per call)
+        with monkeypatch.context() as m:
+            m.setenv("JAXPLAN_NATIVE_THREADS", "1")
             _assert_rollouts_equal(jax.jit(jax.vmap(make(None)))(occ, st, gl, me, ms), batched)
     single = jax.jit(make(1024))
     for i in range(0, n, 5):

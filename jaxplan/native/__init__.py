@@ -1,8 +1,9 @@
 """The native (C++) kernels: where their library lives, and loading it into XLA.
 
 ``astar.cc`` (exact A*) and ``apf.cc`` (APF / hybrid rollouts) beside this file are XLA FFI
-handlers (``XLA_FFI_DEFINE_HANDLER_SYMBOL``) on one lane pool (``pool.h``), compiled by :mod:`jaxplan.native.build` (``python -m jaxplan.native.build``; the Makefile's
-set-up runs it after ``pip install``) into ``libjaxplan_native.so`` in this folder, or found
+handlers (``XLA_FFI_DEFINE_HANDLER_SYMBOL``) on one lane pool (``pool.h``), compiled by
+:mod:`jaxplan.native.build` (``python -m jaxplan.native.build``; the Makefile's set-up runs
+it after ``pip install``) into ``libjaxplan_native.so`` in this folder, or found
 wherever ``$JAXPLAN_NATIVE_LIB`` points. :func:`availability` loads it with ``ctypes`` and
 registers its handlers as the CPU custom-call targets :data:`TARGET` and :data:`APF_TARGET`
 on first use; importing this module does neither (no side effects on import). The

@@ -9,8 +9,8 @@ the JAX search (see :mod:`jaxplan.native`). ``--strict`` makes a failed build ex
 
 Flags: ``-O2 -std=c++17 -fPIC -shared -pthread``, and ``-ffp-contract=off`` so the compiler
 never fuses ``w * g + (1 - w) * h`` into an FMA (the A* priorities must round like the JAX
-search's, bit for bit; every APF product is rounded on its own too); no ``-ffast-math``, no ``-march=native`` (the library may be copied
-to another machine of the same architecture).
+search's, bit for bit; every APF product is rounded on its own too); no ``-ffast-math``, no
+``-march=native`` (the library may be copied to another machine of the same architecture).
 """
 
 from __future__ import annotations

@@ -288,14 +288,11 @@ def plan_queries(
         hi = min(q, lo + b)
         o = o_dev if shared else part(occ, lo, hi)
         args = jax.device_put((o, *(part(a, lo, hi) for a in (starts, goals, w))), device)
-        res = [np.asarray(x)[: hi - lo] for x in fn(*args)]
-        if b >= q:  # one call: a writable copy of its outputs (as the JAX driver returns)
-            out = {name: np.array(val) for name, val in zip(names, res)}
-        else:
-            for name, val in zip(names, res):
-                if name not in out:
-                    out[name] = np.empty((q,) + val.shape[1:], val.dtype)
-                out[name][lo:hi] = val
+        for name, val in zip(names, fn(*args)):
+            val = np.asarray(val)
+            if name not in out:
+                out[name] = np.empty((q,) + val.shape[1:], val.dtype)
+            out[name][lo:hi] = val[: hi - lo]  # one copy into writable arrays
         n_calls += 1
         bar.update(hi - lo)
     bar.close()
