@@ -1,35 +1,56 @@
 # jaxplan: two-command quickstart. `make demo` and `make test` both create .venv on a bare machine.
+#
+# The project's own set-up installs the exact versions of requirements/dev.txt (a lock file with
+# hashes, made by `make lock` from pyproject.toml's ranges), then jaxplan itself in editable mode:
+# the build backend (scikit-build-core, CMakeLists.txt) compiles the native kernels into
+# build/editable. Users install the package with pip instead (README, "Install").
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# the native kernels (jaxplan/native: A*, APF rollouts): optional, without a C++ compiler backend="auto" uses JAX
-NATIVE := jaxplan/native/libjaxplan_native.so
+LOCK := requirements/dev.txt
+LOWEST_LOCK := requirements/lowest.txt
+LOWEST_VENV := .venv-lowest
+NATIVE_SOURCES := CMakeLists.txt $(wildcard jaxplan/native/*.cc jaxplan/native/*.h)
+# the editable install: no build isolation (the build tools are in the lock), one build folder
+EDITABLE := --no-deps --no-build-isolation -Cbuild-dir=build/editable -e .
 
-.PHONY: install native demo test test-all lint format bench figures clean
+.PHONY: install demo test test-all test-lowest test-wheel lint format bench figures lock clean
 
-$(STAMP): pyproject.toml
-	$(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e ".[test]"
+$(STAMP): pyproject.toml $(LOCK) $(NATIVE_SOURCES)
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/pip install --quiet $(EDITABLE)
 	touch $(STAMP)
 
-$(NATIVE): jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/pool.h jaxplan/native/status.h jaxplan/native/build.py $(STAMP)
-	$(BIN)/python -m jaxplan.native.build --force
+install: $(STAMP)
 
-native: $(NATIVE)
-
-install: $(STAMP) $(NATIVE)
-
-demo: $(STAMP) $(NATIVE)
+demo: $(STAMP)
 	$(BIN)/jaxplan demo --out figures
 
-test: $(STAMP) $(NATIVE)
+# the default suite, then the package as users get it (a wheel in fresh venvs: tests/package)
+test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python tests/package/check_wheel.py
 
-test-all: $(STAMP) $(NATIVE)
+test-wheel: $(STAMP)
+	$(BIN)/python tests/package/check_wheel.py
+
+# every test, also the slow ones, and the default suite once more at the lowest supported versions
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 -m "slow or not slow"
+	$(MAKE) test-lowest
+
+# the default suite in a venv holding the lower bounds of pyproject.toml (requirements/lowest.txt)
+test-lowest: $(LOWEST_VENV)/.installed
+	$(LOWEST_VENV)/bin/python -m pytest -q -n 2 -p no:cacheprovider
+
+$(LOWEST_VENV)/.installed: pyproject.toml $(LOWEST_LOCK) $(NATIVE_SOURCES)
+	test -x $(LOWEST_VENV)/bin/python || $(PY) -m venv $(LOWEST_VENV)
+	$(LOWEST_VENV)/bin/pip install --quiet --require-hashes --no-deps -r $(LOWEST_LOCK)
+	$(LOWEST_VENV)/bin/pip install --quiet --no-deps --no-build-isolation -Cbuild-dir=build/lowest -e .
+	touch $@
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -39,12 +60,23 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-bench: $(STAMP) $(NATIVE)
-	$(BIN)/pip install --quiet -e ".[bench]"
+# the peers of the benchmarks: requirements/bench.txt is requirements/dev.txt plus the bench extra
+bench: $(STAMP)
+	$(BIN)/pip install --quiet --require-hashes --no-deps -r requirements/bench.txt
 	$(BIN)/python sweeps/bench.py
 
-figures: $(STAMP) $(NATIVE)
+figures: $(STAMP)
 	$(BIN)/python figures/make_figures.py
 
+# regenerate the lock files from pyproject.toml's ranges (needs the registry; uv in a tool venv)
+lock:
+	test -x build/uv/bin/uv || ($(PY) -m venv build/uv && build/uv/bin/pip install --quiet uv)
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint \
+		--python-version 3.11 --generate-hashes --quiet -o $(LOCK)
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test \
+		--resolution lowest-direct --python-version 3.11 --generate-hashes --quiet -o $(LOWEST_LOCK)
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint --extra bench \
+		--python-version 3.11 --generate-hashes --quiet -o requirements/bench.txt
+
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache $(NATIVE)
+	rm -rf $(VENV) $(LOWEST_VENV) build dist .pytest_cache .ruff_cache jaxplan/native/*.so

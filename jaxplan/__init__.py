@@ -37,6 +37,7 @@ _LAZY = {
     **dict.fromkeys(("AStarResult", "SearchConfig", "astar"), "jaxplan.search"),
 }
 
+#: The package version: the one place it is written (pyproject.toml reads it from here).
 __version__ = "0.1.0"
 
 __all__ = [

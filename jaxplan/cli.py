@@ -32,8 +32,11 @@ import time
 
 import numpy as np
 
-#: modules that run the forwarded commands (the experiments live beside the library, in
-#: jaxplan_experiments, which the library itself never imports)
+from jaxplan._optional import MissingExtraError
+
+#: modules that run the forwarded commands (the experiments live beside the library, in the
+#: repository's jaxplan_experiments, which the library itself never imports and the wheel does
+#: not hold: see :data:`REPOSITORY_COMMANDS`)
 FORWARDED_MODULES = {
     "demo": "jaxplan_experiments.demo",
     "sweep": "jaxplan.sweep",
@@ -48,6 +51,9 @@ FORWARDED = {
     "figures": "the paper's figures",
     "tune": "gradient tuning of the gains",
 }
+#: Commands that run the repository's experiments: available in a checkout of jaxplan, and
+#: refused with one line (exit status 2) by an installed wheel, which holds only the library.
+REPOSITORY_COMMANDS = ("demo", "bench", "figures")
 #: ``jaxplan plan`` exit status by outcome (also in ``jaxplan plan --help``).
 PLAN_EXIT_CODES = {
     0: "a path was found (status OK)",
@@ -226,6 +232,10 @@ def _cmd_plan(args) -> int:
         _check_save_path(args.save_path)
     if args.out is not None and os.path.splitext(args.out)[1].lower() not in (".png", ".pdf"):
         raise ValueError(f"--out {args.out!r}: the figure must be .png or .pdf")
+    if args.out is not None:  # before any work: the figure needs the plot extra
+        from jaxplan._optional import require
+
+        require("matplotlib", "figures (--out)")
     ext = os.path.splitext(args.map)[1].lower()
     world = None
     if ext in (".yaml", ".yml"):
@@ -355,11 +365,40 @@ def _cmd_scen(args) -> int:
     return 1 if n_bad else 0
 
 
+def _forwarded_module(command: str):
+    """The module that runs ``command``, or ``None`` for a repository command outside a checkout.
+
+    The experiments are importable when the checkout is on the path (``python -m`` from its
+    root, or ``PYTHONPATH``); an editable install finds them beside the package's source
+    folder, whose parent holds ``pyproject.toml``."""
+    name = FORWARDED_MODULES[command]
+    if command not in REPOSITORY_COMMANDS:
+        return importlib.import_module(name)
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        if e.name != name.split(".")[0]:
+            raise
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    here = os.path.join(root, name.split(".")[0], "__init__.py")
+    if not (os.path.exists(here) and os.path.exists(os.path.join(root, "pyproject.toml"))):
+        return None
+    sys.path.insert(0, root)
+    return importlib.import_module(name)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``jaxplan`` console script; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in FORWARDED:
-        mod = importlib.import_module(FORWARDED_MODULES[argv[0]])
+        mod = _forwarded_module(argv[0])
+        if mod is None:
+            print(
+                f"jaxplan {argv[0]} ({FORWARDED[argv[0]]}) needs a checkout of the jaxplan repository "
+                f"(there: make {argv[0]}); this install holds only the library",
+                file=sys.stderr,
+            )
+            return 2
         rc = mod.main(argv[1:])
         return 0 if rc is None else int(rc)
     args = build_parser().parse_args(argv)
@@ -367,7 +406,7 @@ def main(argv=None) -> int:
         if args.command == "plan":
             return _cmd_plan(args)
         return _cmd_scen(args)
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, MissingExtraError) as e:
         print(f"jaxplan {args.command}: error: {e}", file=sys.stderr)
         return 2
 

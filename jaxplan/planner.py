@@ -140,11 +140,12 @@ def draw_report(
 ) -> list[str]:
     """A figure of the report: the map, the path or trajectory, the fusion's trajectory
     points, the moving obstacles' segments; PNG (and PDF when ``path`` ends in .pdf)."""
-    import matplotlib.figure
-
     from jaxplan import plot
+    from jaxplan._optional import require
 
-    fig = matplotlib.figure.Figure(figsize=(5, 5))
+    matplotlib_figure = require("matplotlib.figure", "figures")
+
+    fig = matplotlib_figure.Figure(figsize=(5, 5))
     ax = fig.add_subplot()
     plot.draw_map(ax, report.occ, paper_ticks=False)
     if len(report.plan_points):

@@ -11,11 +11,13 @@ fallback (Agg); code that needs a particular backend selects it in its own ``mai
 
 from __future__ import annotations
 
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.colors import ListedColormap
 
 from jaxplan import grid
+from jaxplan._optional import require
+
+plt = require("matplotlib.pyplot", "jaxplan.plot and the figures")
+ListedColormap = require("matplotlib.colors", "jaxplan.plot and the figures").ListedColormap
 
 #: Colours (shared by all figures so they read the same way).
 COLORS = {

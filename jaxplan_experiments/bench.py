@@ -282,8 +282,8 @@ def random_set(size: int, n: int, seed: int, density: float = 0.25):
 def movingai_set(name: str):
     from jaxplan.maps import movingai
 
-    occ = movingai.read_map(os.path.join(movingai.data_dir(), f"{name}.map"))
-    sc = movingai.read_scen(os.path.join(movingai.data_dir(), f"{name}.map.scen"))
+    occ = movingai.read_map(movingai.find(f"{name}.map"))
+    sc = movingai.read_scen(movingai.find(f"{name}.map.scen"))
     return occ, sc
 
 

@@ -27,9 +27,7 @@ import numpy as np
 
 import jaxplan
 from jaxplan.maps import read_map, read_scen
-from jaxplan.maps.movingai import data_dir as movingai_data_dir
-
-DATA = movingai_data_dir()
+from jaxplan.maps.movingai import find
 
 
 def median_time(fn, repeats):
@@ -46,8 +44,8 @@ def one(o, s, g, w, max_path):
 
 
 def time_map(name, batch, n_queries, n_single, repeats, max_path):
-    occ = jnp.asarray(read_map(os.path.join(DATA, f"{name}.map")))
-    scen = read_scen(os.path.join(DATA, f"{name}.map.scen"))
+    occ = jnp.asarray(read_map(find(f"{name}.map")))
+    scen = read_scen(find(f"{name}.map.scen"))
     q_all = len(scen.bucket)
     idx = np.linspace(0, q_all - 1, min(n_queries or q_all, q_all)).round().astype(int)
     starts, goals = jnp.asarray(scen.start_rc[idx]), jnp.asarray(scen.goal_rc[idx])

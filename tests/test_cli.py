@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import sys
 import types
 
@@ -12,8 +11,9 @@ import numpy as np
 import pytest
 
 from jaxplan import cli
+from jaxplan.maps import movingai
 
-DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "movingai")  # in the repository
+DATA = movingai.sample_dir()  # arena.map ships inside the package
 
 
 def test_scen_on_arena(tmp_path, capsys):

@@ -3,7 +3,6 @@ optimal lengths (w = 0.5, octile heuristic, no corner cutting: the benchmark's r
 
 from __future__ import annotations
 
-import os
 import pathlib
 import re
 import subprocess
@@ -18,8 +17,9 @@ from jaxplan.maps.movingai import data_dir
 from jaxplan.search import path_cost64, plan_batch
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-DATA = str(ROOT / "tests" / "data" / "movingai")  # the sample ships inside the repository
-SAMPLE = [f"{m}.map{ext}" for m in ("arena", "den312d", "random512-10-0") for ext in ("", ".scen")]
+DATA = str(ROOT / "tests" / "data" / "movingai")  # the larger maps ship inside the repository
+SAMPLE = [f"{m}.map{ext}" for m in ("den312d", "random512-10-0") for ext in ("", ".scen")]
+SHIPPED = ["arena.map", "arena.map.scen"]  # inside the package: movingai.sample_dir()
 
 
 def git_files(*paths) -> list[str]:
@@ -31,8 +31,8 @@ def git_files(*paths) -> list[str]:
 
 
 def load(name):
-    occ = read_map(os.path.join(DATA, f"{name}.map"))
-    scen = read_scen(os.path.join(DATA, f"{name}.map.scen"))
+    occ = read_map(movingai.find(f"{name}.map"))
+    scen = read_scen(movingai.find(f"{name}.map.scen"))
     movingai.check_scen_map(scen, occ, name)
     return occ, scen
 
@@ -71,9 +71,12 @@ def test_sample_ships_in_the_repository(monkeypatch):
     assert pathlib.Path(data_dir()).resolve() == pathlib.Path(DATA)
     tracked = git_files("tests/data/movingai")
     assert sorted(tracked) == sorted(f"tests/data/movingai/{f}" for f in SAMPLE + ["README.md"])
-    readme = (ROOT / "tests" / "data" / "movingai" / "README.md").read_text()
-    for words in ("Sturtevant", "Benchmarks for Grid-Based Pathfinding", "4(2)", "2012", "ODC-By"):
-        assert words in readme
+    shipped = git_files("jaxplan/maps/samples")
+    assert sorted(shipped) == sorted(f"jaxplan/maps/samples/{f}" for f in SHIPPED + ["README.md"])
+    for folder in (ROOT / "tests" / "data" / "movingai", pathlib.Path(movingai.sample_dir())):
+        readme = (folder / "README.md").read_text()
+        for words in ("Sturtevant", "Benchmarks for Grid-Based Pathfinding", "4(2)", "2012", "ODC-By"):
+            assert words in readme
 
 
 def test_data_dir_override(monkeypatch, tmp_path):
@@ -113,8 +116,8 @@ def test_map_and_scen_parsing():
     assert occ5.shape == (512, 512) and len(scen5.bucket) == 1780
     assert scen5.tolerance[0] == pytest.approx(5e-9 + 1e-5 * 2.41421356)
     # '@' and 'T' are blocked, '.' is free: count them in the raw text
-    text = open(os.path.join(DATA, "arena.map")).read().splitlines()[4:]
-    arena = read_map(os.path.join(DATA, "arena.map"))
+    text = open(movingai.sample_path("arena")).read().splitlines()[4:]
+    arena = read_map(movingai.sample_path("arena"))
     assert arena.sum() == sum(row.count("T") + row.count("@") for row in text)
 
 

@@ -7,7 +7,7 @@ on random maps x weights x heuristics x diagonal rules; ``vmap`` in every arrang
 shared map, under ``jit``); bad input gives the JAX path's errors and status codes and never
 crashes the process (the kernel checks shapes itself too); ``plan_batch``, the hybrid planner
 and the sweeps select the backend; ``backend="auto"`` falls back to JAX with one warning when
-the library is missing, and the build script never fails the set-up.
+the library is missing (tests/test_packaging.py: the build itself).
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ from jaxplan.maps import random_problems
 from jaxplan.search import native as search_native
 
 native_lib = importlib.import_module("jaxplan.native")
-build_mod = importlib.import_module("jaxplan.native.build")
 
 WS = np.array([0.0, 0.25, 0.5, 0.75, 1.0], np.float32)
 FIELDS = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps", "closed", "opened")
@@ -283,16 +282,6 @@ def test_resolve_backend_and_fallback(monkeypatch, tmp_path):
         jaxplan.astar(occ, (0, 0), (4, 4), backend="native")
     with pytest.raises(native_lib.NativeUnavailableError):
         search_native.search_core(occ, jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5)
-
-
-def test_build_never_fails_the_setup(monkeypatch, tmp_path):
-    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
-    out = tmp_path / "lib.so"
-    with pytest.raises(RuntimeError):
-        build_mod.build(out, force=True)
-    assert build_mod.main(["--output", str(out), "--force"]) == 0  # one line on stderr, exit 0
-    assert build_mod.main(["--output", str(out), "--force", "--strict"]) == 1
-    assert not out.exists()
 
 
 def test_import_has_no_side_effects():

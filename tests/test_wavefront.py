@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
-import os
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from reference import dijkstra_ref
 
-from jaxplan.maps import random_problems
+from jaxplan.maps import movingai, random_problems
 from jaxplan.search.common import path_cost64
 from jaxplan.search.wavefront import band_astar, bellman_ford, eps_bound
 from jaxplan.status import Status
 
-DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "movingai")  # in the repository
+DATA = movingai.sample_dir()  # arena.map ships inside the package
 
 
 def _problems(seed, n=24, shape=(16, 16), density=0.3):

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxplan import grid
+from jaxplan._optional import require
 from jaxplan.maps import movingai
 
 #: Extensions :func:`load_map` reads.
@@ -57,7 +58,7 @@ class RosMap(NamedTuple):
 
 def _gray(path) -> np.ndarray:
     """Gray levels in [0, 1] of a PNG / PGM, ``(H, W)`` float64 (``ValueError`` naming it)."""
-    from PIL import Image
+    Image = require("PIL.Image", "image maps")
 
     name = os.fspath(path)
     Image.MAX_IMAGE_PIXELS = MAX_CELLS
@@ -97,7 +98,7 @@ def read_image(path, threshold: float = 0.5, invert: bool = False) -> np.ndarray
 
 def write_image(path, occ) -> None:
     """Write ``occ`` as an 8-bit gray PNG or PGM (by extension): obstacles black, free white."""
-    from PIL import Image
+    Image = require("PIL.Image", "image maps")
 
     occ = grid.as_occupancy(occ)
     ext = os.path.splitext(os.fspath(path))[1].lower()
@@ -120,7 +121,7 @@ def read_document(path, parse, error: type[Exception], kind: str):
 
 
 def _ros_fields(path) -> dict:
-    import yaml
+    yaml = require("yaml", "ROS map files")
 
     name, doc = read_document(path, yaml.safe_load, yaml.YAMLError, "YAML")
     if not isinstance(doc, dict):
@@ -251,7 +252,14 @@ def read_npy(path) -> np.ndarray:
 def load_map(path, *, threshold: float = 0.5, invert: bool = False, unknown_free: bool = False) -> np.ndarray:
     """``bool[H, W]`` occupancy (``True`` = obstacle) from a ``.map``, ``.npy``, ``.png``,
     ``.pgm`` or ROS ``.yaml`` file, by extension (``ValueError`` for another one); the
-    keywords go to the image and ROS readers."""
+    keywords go to the image and ROS readers. ``"sample:arena"`` names the MovingAI map
+    shipped with jaxplan (:func:`jaxplan.maps.movingai.sample_path`).
+
+    >>> load_map("sample:arena").shape
+    (49, 49)
+    """
+    if isinstance(path, str) and path.startswith(movingai.SAMPLE_PREFIX):
+        path = movingai.sample_path(path)
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if ext == ".npy":
         return read_npy(path)

@@ -68,10 +68,53 @@ class ScenQueries(NamedTuple):
         return printed + RELATIVE_SLACK * self.optimal
 
 
+#: The prefix that names a map shipped with jaxplan (``sample:arena``): :func:`sample_path`.
+SAMPLE_PREFIX = "sample:"
+
+
+def sample_dir() -> str:
+    """Folder of the MovingAI sample shipped inside the package: ``arena.map`` (49 x 49) and
+    ``arena.map.scen`` (160 queries), with their attribution (``README.md`` there)."""
+    return os.path.join(os.path.dirname(os.path.abspath(__file__)), "samples")
+
+
+def sample_path(name: str) -> str:
+    """The file of a shipped sample: ``"arena"``, ``"arena.map"``, ``"arena.map.scen"``, with or
+    without the ``sample:`` prefix (``ValueError`` listing the samples for another name).
+
+    >>> os.path.basename(sample_path("sample:arena"))
+    'arena.map'
+    """
+    name = name[len(SAMPLE_PREFIX) :] if name.startswith(SAMPLE_PREFIX) else name
+    if not os.path.splitext(name)[1]:
+        name += ".map"
+    path = os.path.join(sample_dir(), name)
+    if os.path.basename(name) != name or not os.path.isfile(path):
+        shipped = sorted(f for f in os.listdir(sample_dir()) if f.endswith((".map", ".scen")))
+        raise ValueError(f"no shipped sample {name!r}; the samples are {', '.join(shipped)}")
+    return path
+
+
+def find(filename: str) -> str:
+    """Path of a MovingAI sample file by name (``"den312d.map"``): in :func:`data_dir` (the
+    repository's maps, or ``$JAXPLAN_MOVINGAI``) if it is there, else in :func:`sample_dir`."""
+    try:
+        folder = data_dir()
+    except FileNotFoundError:
+        folder = None
+    if folder is not None and os.path.exists(os.path.join(folder, filename)):
+        return os.path.join(folder, filename)
+    shipped = os.path.join(sample_dir(), filename)
+    if os.path.exists(shipped):
+        return shipped
+    raise FileNotFoundError(f"MovingAI file {filename!r} is neither in {folder or 'a checkout'} nor shipped")
+
+
 def data_dir() -> str:
-    """Folder of the MovingAI sample: ``$JAXPLAN_MOVINGAI`` if set, else the copy in the
-    repository checkout, ``tests/data/movingai`` (three maps with their ``.scen`` files and
-    the attribution, ``README.md`` there).
+    """Folder of the repository's MovingAI maps: ``$JAXPLAN_MOVINGAI`` if set, else the copy in
+    the repository checkout, ``tests/data/movingai`` (two maps with their ``.scen`` files and
+    the attribution, ``README.md`` there; the third, ``arena``, ships in the package:
+    :func:`sample_dir`).
 
     Raises ``FileNotFoundError`` when ``$JAXPLAN_MOVINGAI`` names no folder, or when it is
     unset and the package does not sit in a checkout (an installed wheel ships no sample).
@@ -238,10 +281,14 @@ __all__ = [
     "BLOCKED",
     "PASSABLE",
     "RELATIVE_SLACK",
+    "SAMPLE_PREFIX",
     "ScenQueries",
     "check_scen_map",
+    "find",
     "printed_tolerance",
     "read_map",
     "read_scen",
+    "sample_dir",
+    "sample_path",
     "write_map",
 ]

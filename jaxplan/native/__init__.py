@@ -1,14 +1,18 @@
 """The native (C++) kernels: where their library lives, and loading it into XLA.
 
-``astar.cc`` (exact A*) and ``apf.cc`` (APF / hybrid rollouts) beside this file are XLA FFI
-handlers (``XLA_FFI_DEFINE_HANDLER_SYMBOL``) on one lane pool (``pool.h``), compiled by
-:mod:`jaxplan.native.build` (``python -m jaxplan.native.build``; the Makefile's set-up runs
-it after ``pip install``) into ``libjaxplan_native.so`` in this folder, or found
-wherever ``$JAXPLAN_NATIVE_LIB`` points. :func:`availability` loads it with ``ctypes`` and
-registers its handlers as the CPU custom-call targets :data:`TARGET` and :data:`APF_TARGET`
-on first use; importing this module does neither (no side effects on import). The
-JAX-facing wrappers, which call them with :func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``,
-are :mod:`jaxplan.search.native` and :mod:`jaxplan.apf.native`.
+``astar.cc`` (exact A*) and ``apf.cc`` (APF / hybrid rollouts) are XLA FFI handlers
+(``XLA_FFI_DEFINE_HANDLER_SYMBOL``) on one lane pool (``pool.h``). The build backend
+(scikit-build-core running ``CMakeLists.txt``, so ``pip install jaxplan``, ``pip install .``
+and ``python -m build`` alike) compiles them into ``libjaxplan_native.so`` inside this package;
+nothing is compiled or written at run time. ``$JAXPLAN_NATIVE_LIB`` names another copy to load
+instead. :func:`availability` loads the library with ``ctypes`` and registers its handlers as
+the CPU custom-call targets :data:`TARGET` and :data:`APF_TARGET` on first use; importing this
+module does neither (no side effects on import). The JAX-facing wrappers, which call them with
+:func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native` and
+:mod:`jaxplan.apf.native`.
+
+An install built with ``JAXPLAN_PURE_JAX=1`` has no library on purpose (:func:`pure_install`):
+``backend="auto"`` then runs the JAX search and engine without a warning.
 """
 
 from __future__ import annotations
@@ -36,21 +40,56 @@ class NativeUnavailableError(RuntimeError):
     """``backend="native"`` was asked for, but the kernel library cannot be used."""
 
 
+#: File names the build gives the library (CMakeLists.txt: a MODULE library named like this).
+LIB_NAMES = ("libjaxplan_native.so", "libjaxplan_native.dylib", "jaxplan_native.dll")
+#: How a deliberate pure-JAX install is built (see :func:`pure_install`).
+PURE_ENV = "JAXPLAN_PURE_JAX"
+
+
 def library_path() -> Path:
-    """The library to load: ``$JAXPLAN_NATIVE_LIB`` if set, else the one the build writes."""
+    """The library to load: ``$JAXPLAN_NATIVE_LIB`` if set, else the one the build installed in
+    this package (looked up on the package's ``__path__``, which an editable install extends
+    with its build tree), else where a wheel would hold it."""
     env = os.environ.get(LIB_ENV)
     if env:
         return Path(env)
-    from jaxplan.native.build import default_output
+    for folder in [*__path__, str(_HERE)]:
+        for name in LIB_NAMES:
+            candidate = Path(folder, name)
+            if candidate.exists():
+                return candidate
+    return _HERE / LIB_NAMES[0]
 
-    return default_output()
+
+@functools.cache
+def pure_install() -> bool:
+    """True if this jaxplan was installed without the native kernels on purpose
+    (``JAXPLAN_PURE_JAX=1 pip install ...``: a pure-Python wheel, ``Root-Is-Purelib: true``).
+
+    A checkout used without installing it, or an install whose library went missing, is not
+    one: there ``backend="auto"`` warns that the kernels are missing.
+    """
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("jaxplan")
+        wheel = dist.read_text("WHEEL") or ""
+        installed = Path(str(dist.locate_file("jaxplan/native/__init__.py"))).resolve()
+    except Exception:  # no installed distribution, or an unreadable one
+        return False
+    return "root-is-purelib: true" in wheel.lower() and installed == (_HERE / "__init__.py")
 
 
 @functools.cache
 def _load(path: str) -> str | None:
     """Load and register ``path``; ``None`` on success, else the reason (cached per path)."""
     if not os.path.exists(path):
-        return f"{path} not found; build it with `python -m jaxplan.native.build`"
+        if pure_install():
+            return f"this is a pure-JAX install (built with {PURE_ENV}=1): it has no native kernels"
+        return (
+            f"{path} not found: reinstall jaxplan from a wheel, or from source with a C++ compiler "
+            "(`pip install --force-reinstall jaxplan`; in a checkout `make install`)"
+        )
     if _REGISTERED:
         # one target per process: the library registered first keeps serving it
         return None
@@ -60,7 +99,7 @@ def _load(path: str) -> str | None:
             target: getattr(lib, symbol) for target, symbol in ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL))
         }
     except (OSError, AttributeError) as e:
-        return f"cannot load {path} (rebuild it with `python -m jaxplan.native.build --force`): {e}"
+        return f"cannot load {path} (reinstall jaxplan to rebuild it): {e}"
     import jax
 
     try:
@@ -94,8 +133,11 @@ __all__ = [
     "LIB_ENV",
     "SYMBOL",
     "TARGET",
+    "LIB_NAMES",
+    "PURE_ENV",
     "NativeUnavailableError",
     "availability",
     "ensure_loaded",
     "library_path",
+    "pure_install",
 ]

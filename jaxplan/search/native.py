@@ -64,6 +64,8 @@ def resolve_backend(backend: str = "auto", platform: str | None = None, kernel: 
         return _chosen(kernel, backend, "native", info)
     if backend == "native":
         raise _native.NativeUnavailableError(f"the native {kernel} kernel is not available: {info}")
+    if _native.pure_install():  # no kernels on purpose: nothing to warn about
+        return _chosen(kernel, backend, "jax", info)
     if (kernel, "auto", "jax-fallback") not in _said:
         _said.add((kernel, "auto", "jax-fallback"))
         what = "search" if kernel == "A*" else "engine"

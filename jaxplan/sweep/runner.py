@@ -540,11 +540,10 @@ def write_csv(source, path: str) -> int:
 def load_frame(out_dir: str):
     """A sweep folder as a pandas DataFrame, one row per (map, combination), the same
     columns as :func:`write_csv` (pandas is the optional ``analysis`` extra:
-    ``pip install -e ".[analysis]"``)."""
-    try:
-        import pandas as pd
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError('load_frame needs pandas: pip install -e ".[analysis]"') from e
+    ``pip install "jaxplan[analysis]"``)."""
+    from jaxplan._optional import require
+
+    pd = require("pandas", "sweep tables as DataFrames")
     res = load_results(str(out_dir))
     manifest, combos = res["manifest"], res["combos"]
     n = len(res.get("map_index", []))
