@@ -31,7 +31,7 @@ demo: $(STAMP)
 # the default suite, then the package as users get it (a wheel in fresh venvs: tests/package)
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal
 	$(BIN)/python tests/package/check_wheel.py
 
 test-wheel: $(STAMP)
@@ -39,12 +39,12 @@ test-wheel: $(STAMP)
 
 # every test, also the slow ones, and the default suite once more at the lowest supported versions
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 -m "slow or not slow"
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "slow or not slow"
 	$(MAKE) test-lowest
 
 # the default suite in a venv holding the lower bounds of pyproject.toml (requirements/lowest.txt)
 test-lowest: $(LOWEST_VENV)/.installed
-	$(LOWEST_VENV)/bin/python -m pytest -q -n 2 -p no:cacheprovider
+	$(LOWEST_VENV)/bin/python -m pytest -q -n 2 --dist worksteal -p no:cacheprovider
 
 $(LOWEST_VENV)/.installed: pyproject.toml $(LOWEST_LOCK) $(NATIVE_SOURCES)
 	test -x $(LOWEST_VENV)/bin/python || $(PY) -m venv $(LOWEST_VENV)

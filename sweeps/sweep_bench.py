@@ -173,7 +173,11 @@ print("RESULT " + json.dumps(s))
 """
 
 
-def bench_sweep(maps: int, size: int, params: dict, memory: float = 2.0, backend: str = "auto") -> dict:
+def bench_sweep(
+    maps: int, size: int, params: dict, memory: float = 2.0, backend: str = "auto", python: str | None = None
+) -> dict:
+    """``run_sweep`` of the hybrid over ``params`` in a fresh process of ``python`` (default this
+    interpreter; sweeps/wheel_bench.py passes an installed wheel's), its summary and peak RSS."""
     with tempfile.TemporaryDirectory() as tmp:
         arg = dict(
             maps=maps,
@@ -186,7 +190,11 @@ def bench_sweep(maps: int, size: int, params: dict, memory: float = 2.0, backend
         )
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [sys.executable, "-c", _CHILD, json.dumps(arg)], capture_output=True, text=True, check=True
+            [python or sys.executable, "-c", _CHILD, json.dumps(arg)],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=tmp,  # not the checkout: the child imports the jaxplan its interpreter has installed
         )
         wall = time.perf_counter() - t0
     line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT "))

@@ -25,13 +25,16 @@ from jaxplan.status import Status
 pytestmark = needs_native
 
 
-def _both(planner, n=48, moving=True, **variant):
+def _both(planner, n=40, moving=True, **variant):
+    """Both backends on the same batch. The default problems and configuration are those of
+    test_engine.py's alone-vs-batch test, so the compiled programs are shared (cache hits)."""
     occ, st, gl, me, ms = _problems(n, moving=moving)
     p = hybrid.default_params()
     out = {}
     for backend in ("jax", "native"):
         cfg = hybrid.HybridConfig(
-            apf=apf.APFConfig(max_steps=800, record="none", backend=backend, **variant), max_pocket=4
+            apf=apf.APFConfig(max_steps=600, record="every_k", lanes=1024, backend=backend, **variant),
+            max_pocket=4,
         )
         if planner == "apf":
             fn = lambda o, s, g, e, v, cfg=cfg: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)  # noqa: E731

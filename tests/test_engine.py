@@ -87,7 +87,7 @@ def _assert_rollouts_equal(a, b, i=None):
 @pytest.mark.parametrize(
     "planner, moving",
     [
-        ("apf", False),
+        pytest.param("apf", False, marks=pytest.mark.slow),  # the same engine as (apf, True)
         ("apf", True),
         pytest.param("hybrid", False, marks=pytest.mark.slow),  # the same engine as (hybrid, True)
         ("hybrid", True),
@@ -107,13 +107,16 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend, mon
             return lambda o, s, g, e, v: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)
         return lambda o, s, g, e, v: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout
 
-    batched = jax.jit(jax.vmap(make(1024)))(occ, st, gl, me, ms)  # one lane per problem
-    for lanes in (8, 13, 32) if backend == "jax" else ():  # refilled lanes (8: the fewest the engine runs)
+    batch = jax.jit(jax.vmap(make(1024)))
+    batched = batch(occ, st, gl, me, ms)  # one lane per problem
+    # refilled lanes (13 for 40 problems: several waves, the last one partial); the hybrid's
+    # rollouts run the same engine
+    for lanes in (13,) if backend == "jax" and planner == "apf" else ():
         _assert_rollouts_equal(jax.jit(jax.vmap(make(lanes)))(occ, st, gl, me, ms), batched)
     if backend == "native":  # the batch split over 1 or 2 threads (the kernel reads this per call)
         with monkeypatch.context() as m:
             m.setenv("JAXPLAN_NATIVE_THREADS", "1")
-            _assert_rollouts_equal(jax.jit(jax.vmap(make(None)))(occ, st, gl, me, ms), batched)
+            _assert_rollouts_equal(batch(occ, st, gl, me, ms), batched)
     single = jax.jit(make(1024))
     for i in range(0, n, 5):
         _assert_rollouts_equal(single(occ[i], st[i], gl[i], me[i], ms[i]), batched, i)
@@ -226,7 +229,7 @@ def _loop_copies(hlo: str, min_elems: int) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("use_traj", [False, True])
+@pytest.mark.parametrize("use_traj", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_loop_updates_its_buffers_in_place(use_traj):
     occ, st, gl, _, _ = _problems(64, moving=False)
     cfg = apf.APFConfig(max_steps=300, record="full", lanes=32, stall_window=100, backend="jax")

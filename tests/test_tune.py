@@ -72,9 +72,12 @@ def test_gradient_matches_central_differences(problems):
 
         @jax.jit
         def derivs(x, i):
-            jac = jax.jacrev(lambda y: f(as_dict(y), i)[0])(x)  # (5 terms, 5 gains)
-            g_loss = jax.grad(lambda y: f(as_dict(y), i)[1])(x)
-            return jac, g_loss, f(as_dict(x), i)[2]
+            def terms_and_loss(y):
+                t, loss, _ = f(as_dict(y), i)
+                return jnp.concatenate([t, loss[None]])
+
+            both = jax.jacrev(terms_and_loss)(x)  # (5 terms + the loss, 5 gains): one reverse pass
+            return both[:-1], both[-1], f(as_dict(x), i)[2]
 
         @jax.jit
         def terms(x, i):

@@ -233,6 +233,9 @@ def check(out: Path) -> list[str]:
     python = out / "venv-newest" / "bin" / "python"
     run([python, "-m", "pip", "install", "--quiet", "--force-reinstall", "--no-deps", pure_wheel])
     bad += smoke(python, out / "elsewhere", "pure-JAX wheel", True)
+    run(
+        [python, "-m", "pip", "install", "--quiet", "--force-reinstall", "--no-deps", wheel]
+    )  # left for --keep
     print(f"check_wheel: {len(bad)} problem(s), {time.perf_counter() - t0:.0f} s in all", flush=True)
     return bad
 
