@@ -37,9 +37,12 @@ test: $(STAMP)
 test-wheel: $(STAMP)
 	$(BIN)/python tests/package/check_wheel.py
 
-# every test, also the slow ones, and the default suite once more at the lowest supported versions
+# every test, also the slow ones; the wheel also beside the newest jax on a newer Python (if one is
+# installed); and the default suite once more at the lowest supported versions
 test-all: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "slow or not slow"
+	$(BIN)/python tests/package/check_wheel.py --latest auto
 	$(MAKE) test-lowest
 
 # the default suite in a venv holding the lower bounds of pyproject.toml (requirements/lowest.txt)

@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", type=int, default=1000)
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
-    pythons = {"editable": args.editable_python, "wheel": args.wheel_python}
+    pythons = {"editable": os.path.abspath(args.editable_python), "wheel": os.path.abspath(args.wheel_python)}
     res = {
         "machine": machine(),
         "command": " ".join(sys.argv),

@@ -78,6 +78,10 @@ def _gray(path) -> np.ndarray:
         raise ValueError(f"{name}: image too large ({e})") from None
     except (OSError, SyntaxError) as e:  # PIL's errors for truncated / unreadable files
         raise ValueError(f"{name}: not a readable image ({e})") from None
+    except ValueError as e:  # older Pillow: a truncated file is "buffer is not large enough"
+        if str(e).startswith(f"{name}:"):
+            raise
+        raise ValueError(f"{name}: not a readable image ({e})") from None
 
 
 def read_image(path, threshold: float = 0.5, invert: bool = False) -> np.ndarray:

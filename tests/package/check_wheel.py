@@ -15,6 +15,8 @@ another folder.
    scenario returns OK through the native A* and the native rollouts, ``jaxplan plan`` plans
    on the shipped sample map, ``jaxplan demo`` says in one line that it needs a checkout, and
    no file of the installed package changed.
+   With ``--latest PYTHON`` (``make test-all``: ``--latest auto``), the same in a venv of a
+   newer Python holding the newest jax, jaxlib and numpy of the registry.
 3. A pure-JAX wheel (``JAXPLAN_PURE_JAX=1``) is ``py3-none-any``, holds no library, and runs
    the same smoke test on the JAX engine with no warning.
 
@@ -28,6 +30,7 @@ import argparse
 import hashlib
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -99,6 +102,7 @@ def build(out: Path, pure: bool) -> Path:
     if pure:
         env["JAXPLAN_PURE_JAX"] = "1"
     dist = out / ("dist-pure" if pure else "dist")
+    shutil.rmtree(dist, ignore_errors=True)
     run([sys.executable, "-m", "build", "--outdir", dist, ROOT], env=env)
     wheels = list(dist.glob("jaxplan-*.whl"))
     assert len(wheels) == 1, wheels
@@ -126,11 +130,29 @@ def wheel_problems(wheel: Path, pure: bool) -> list[str]:
     return bad
 
 
-def make_venv(folder: Path, versions: dict[str, str]) -> Path:
-    run([sys.executable, "-m", "venv", folder])
+def make_venv(folder: Path, versions: dict[str, str], base: str = sys.executable) -> Path:
+    """A fresh venv of ``base`` holding ``versions`` (``"latest"``: the newest the registry has)."""
+    shutil.rmtree(folder, ignore_errors=True)
+    run([base, "-m", "venv", folder])
     python = folder / "bin" / "python"
-    run([python, "-m", "pip", "install", "--quiet", *(f"{k}=={v}" for k, v in versions.items())])
+    reqs = [k if v == "latest" else f"{k}=={v}" for k, v in versions.items()]
+    run([python, "-m", "pip", "install", "--quiet", *reqs])
     return python
+
+
+def newest_python() -> str | None:
+    """An interpreter newer than this one (python3.13, python3.12 on the PATH or under pyenv),
+    for the newest jax releases, which need it; None if there is none."""
+    here = sys.version_info[:2]
+    for minor in (14, 13, 12):
+        if (3, minor) <= here:
+            break
+        found = sorted(Path.home().glob(f".pyenv/versions/3.{minor}.*/bin/python"))
+        for exe in [shutil.which(f"python3.{minor}"), *map(str, found)]:
+            ok = exe and subprocess.run([exe, "-c", "import venv"], capture_output=True).returncode == 0
+            if ok:  # (a pyenv shim of a version that is not selected fails here)
+                return exe
+    return None
 
 
 def smoke(python: Path, where: Path, label: str, pure: bool) -> list[str]:
@@ -194,7 +216,7 @@ def smoke(python: Path, where: Path, label: str, pure: bool) -> list[str]:
     return bad
 
 
-def check(out: Path) -> list[str]:
+def check(out: Path, latest: str | None = None) -> list[str]:
     t0 = time.perf_counter()
     print(f"check_wheel: building the sdist and the wheel of {ROOT} ...", flush=True)
     wheel = build(out, pure=False)
@@ -205,10 +227,19 @@ def check(out: Path) -> list[str]:
         "lowest": pins(ROOT / "requirements" / "lowest.txt"),
         "newest": pins(ROOT / "requirements" / "dev.txt"),
     }
+    bases = dict.fromkeys(sets, sys.executable)
+    if latest:  # the newest jax / jaxlib / numpy the registry has, on a newer Python
+        sets["latest"] = dict.fromkeys(USER_PACKAGES, "latest")
+        bases["latest"] = latest
     for label, versions in sets.items():
         t1 = time.perf_counter()
-        python = make_venv(out / f"venv-{label}", versions)
+        python = make_venv(out / f"venv-{label}", versions, bases[label])
         before = freeze(python)
+        if "latest" in versions.values():
+            versions = {k: before.get(k, "?") for k in versions}
+            versions["python"] = run(
+                [python, "-c", "import platform; print(platform.python_version())"]
+            ).stdout.strip()
         run([python, "-m", "pip", "install", "--quiet", wheel])
         after = freeze(python)
         changed = {k: (v, after.get(k)) for k, v in before.items() if after.get(k) != v}
@@ -243,14 +274,23 @@ def check(out: Path) -> list[str]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--keep", metavar="DIR", help="build and install under DIR and leave it there")
+    p.add_argument(
+        "--latest",
+        metavar="PYTHON",
+        help="also a venv of PYTHON with the newest jax, jaxlib and numpy of the registry "
+        "('auto': python3.12 or newer from the PATH or pyenv; make test-all)",
+    )
     args = p.parse_args(argv)
+    latest = newest_python() if args.latest == "auto" else args.latest
+    if args.latest == "auto" and latest is None:
+        print("check_wheel: no Python newer than this one found; --latest skipped", flush=True)
     if args.keep:
         out = Path(args.keep).resolve()
         out.mkdir(parents=True, exist_ok=True)
-        bad = check(out)
+        bad = check(out, latest)
     else:
         with tempfile.TemporaryDirectory(prefix="jaxplan-wheel-") as tmp:
-            bad = check(Path(tmp))
+            bad = check(Path(tmp), latest)
     for line in bad:
         print(f"check_wheel: FAIL {line}", file=sys.stderr)
     if not bad:
