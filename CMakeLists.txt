@@ -11,9 +11,11 @@ project(jaxplan LANGUAGES NONE)
 include(CheckLanguage)
 check_language(CXX)
 if(NOT CMAKE_CXX_COMPILER)
-  message(FATAL_ERROR
+  # NOTICE prints the line as it is (an error message would be wrapped over several lines)
+  message(NOTICE
     "jaxplan: no C++ compiler found for the native kernels (install g++ or clang++, or set CXX); "
     "to install without them on purpose (the JAX engine on every backend), set JAXPLAN_PURE_JAX=1")
+  message(FATAL_ERROR "jaxplan: no C++ compiler (see the line above)")
 endif()
 enable_language(CXX)
 # the optimisation flags are the target's own (below), whatever the build type

@@ -308,10 +308,15 @@ def main(argv=None) -> int:
     res["maxrss_mib_this_process"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(render(res))
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as fh:
-            json.dump(res, fh, indent=1)
+        save_json(args.out, res)
     return 0
+
+
+def save_json(path: str, res: dict) -> None:
+    """Write a benchmark's results to ``path`` (its folder made if needed)."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as fh:
+        json.dump(res, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -15,14 +15,13 @@ interpreter has installed; the kernels each one loaded are printed.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import subprocess
 import sys
 
 import numpy as np
-from sweep_bench import FULL_GRID, bench_sweep, machine
+from sweep_bench import FULL_GRID, bench_sweep, machine, save_json
 
 WHICH = "import jaxplan, jaxplan.native as n; print(jaxplan.__file__); print(n.availability()[1])"
 
@@ -65,9 +64,7 @@ def main(argv=None) -> int:
         f"wheel / editable {res['ratio_wheel_over_editable']:.3f}"
     )
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as fh:
-            json.dump(res, fh, indent=1)
+        save_json(args.out, res)
     return 0
 
 

@@ -127,8 +127,11 @@ def test_two_processes_give_the_rows_of_one(tmp_path, reference):
 def test_killed_process_is_reported_and_a_rerun_completes_the_sweep(tmp_path, reference, capsys):
     out = tmp_path / "run"
     argv = [*ARGS, "--out", str(out)]
-    port = _free_port()  # process 0 gives up 4 s after the last new chunk
-    procs = [_launch(tmp_path, [*argv, "--wait", "4"], 0, port), _launch(tmp_path, argv, 1, port, code=SLOW)]
+    # process 0 gives up 15 s after the last new chunk: long enough that process 1 (compiling
+    # on a loaded machine) has written its first chunk before then, so the report below lists
+    # the chunks missing after the kill
+    port = _free_port()
+    procs = [_launch(tmp_path, [*argv, "--wait", "15"], 0, port), _launch(tmp_path, argv, 1, port, code=SLOW)]
     try:
         deadline = time.monotonic() + TIMEOUT
         while not (out.is_dir() and any(f"chunk_{i:05d}.npz" in os.listdir(out) for i in (1, 3, 5))):
@@ -136,7 +139,7 @@ def test_killed_process_is_reported_and_a_rerun_completes_the_sweep(tmp_path, re
             time.sleep(0.05)
         procs[1].send_signal(signal.SIGKILL)  # mid-run: one chunk (or two) of its six written
         assert procs[1].wait(timeout=TIMEOUT) == -signal.SIGKILL
-        code0 = procs[0].wait(timeout=TIMEOUT)  # finishes its own, waits 4 s, gives up
+        code0 = procs[0].wait(timeout=TIMEOUT)  # finishes its own, waits 15 s, gives up
     finally:
         _stop(procs)
     out0, err0 = _output(tmp_path, 0)

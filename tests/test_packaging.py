@@ -112,9 +112,9 @@ def test_the_build_without_a_compiler_says_so_in_one_line(tmp_path):
         [_cmake(), "-S", str(ROOT), "-B", str(tmp_path / "b")], capture_output=True, text=True, env=env
     )
     assert out.returncode != 0
-    text = " ".join((out.stdout + out.stderr).split())
-    assert "jaxplan: no C++ compiler found for the native kernels" in text, text[-800:]
-    assert "JAXPLAN_PURE_JAX=1" in text
+    lines = (out.stdout + out.stderr).splitlines()
+    said = [ln for ln in lines if "jaxplan: no C++ compiler found for the native kernels" in ln]
+    assert len(said) == 1 and "JAXPLAN_PURE_JAX=1" in said[0], lines[-12:]
     assert not list((tmp_path / "b").glob("*.so"))
 
 
