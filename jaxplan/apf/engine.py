@@ -204,6 +204,44 @@ def _mul(a, b):
     return rounded(a * b)
 
 
+def _sqrt(x):
+    """``sqrt(x)`` rounded on its own: XLA would otherwise turn ``a / sqrt(b)`` into
+    ``a * rsqrt(b)``, which rounds twice."""
+    return rounded(jnp.sqrt(x))
+
+
+#: atan(u) = u + u * z * (c0 + z * (c1 + z * (c2 + z * c3))), z = u^2, for |u| <= tan(pi / 8):
+#: coefficients fitted to arctan (relative error 4e-8 in exact arithmetic, under half a float32
+#: ulp); the native kernel evaluates the same polynomial (layout.ATAN_COEFFS) op for op
+ATAN_COEFFS = (-0.333327054977417, 0.19969891011714935, -0.13803236186504364, 0.07835227996110916)
+_TAN_PI_8 = np.float32(0.41421356237309503)
+
+
+def turn_atan2(y, x):
+    """``arctan2(y, x)`` for ``y >= 0`` (the turning angle between two steps), in float32
+    operations that the native kernel repeats one for one, so both give the same bits: the
+    ratio of the smaller to the larger of ``|x|, y``, one reduction by ``pi / 4`` above
+    ``tan(pi / 8)``, a degree-7 odd polynomial, then the octant. Within 2 float32 ulps of
+    ``arctan2`` (tests); 0 at ``(0, 0)``.
+
+    >>> float(turn_atan2(jnp.float32(1.0), jnp.float32(1.0))) == float(np.float32(np.pi / 4))
+    True
+    """
+    ax = jnp.abs(x)
+    hi = jnp.maximum(ax, y)
+    lo = jnp.minimum(ax, y)
+    a = lo / jnp.where(hi > 0, hi, 1.0)
+    big = a > _TAN_PI_8
+    u = jnp.where(big, (a - 1.0) / (a + 1.0), a)
+    z = _mul(u, u)
+    c0, c1, c2, c3 = (np.float32(c) for c in ATAN_COEFFS)
+    poly = _mul(_mul(_mul(c3, z) + c2, z) + c1, z) + c0
+    r = u + _mul(_mul(u, z), poly)
+    r = jnp.where(big, r + np.float32(np.pi / 4), r)
+    r = jnp.where(y > ax, np.float32(np.pi / 2) - r, r)
+    return jnp.where(x < 0, np.float32(np.pi) - r, r)
+
+
 def _fold_rows(x):
     """Row-by-row (fixed order) sums of channels 0-2 and min of channel 3 of ``x (S, 4, L)``.
 
@@ -225,12 +263,12 @@ def _cell_terms(on, g_r, g_c, d2, rho0, inv_rho, eps2):
     ``rho0``, ``inv = 1/d - 1/rho0``, ``d`` clamped at eps. The repulsive force is
     ``k_rep * (s * A - 0.5 * B * grad s)`` with ``A``, ``B`` their sums and ``s`` the eq. 21
     factor (1 for eq. 17)."""
-    d = jnp.sqrt(jnp.maximum(d2, eps2))
+    d = _sqrt(jnp.maximum(d2, eps2))
     r = 1.0 / d
     inv = r - inv_rho
     within = on & (d <= rho0)
     c = jnp.where(within & (d2 > eps2), inv * r * r * r, 0.0)
-    return jnp.stack([c * g_r, c * g_c, jnp.where(within, inv * inv, 0.0)], axis=1)
+    return jnp.stack([_mul(c, g_r), _mul(c, g_c), jnp.where(within, _mul(inv, inv), 0.0)], axis=1)
 
 
 def _nearest(on, g_r, g_c, d2, rho0, inv_rho, eps2):
@@ -245,12 +283,12 @@ def _nearest(on, g_r, g_c, d2, rho0, inv_rho, eps2):
         jnp.stack([jnp.where(live, g_r, 0.0), jnp.where(live, g_c, 0.0), jnp.zeros_like(g_r), d2], axis=1)
     )
     any_on = cnt > 0
-    d = jnp.sqrt(jnp.where(any_on, m_min, 1.0))
+    d = _sqrt(jnp.where(any_on, m_min, 1.0))
     r = 1.0 / d
     inv = r - inv_rho
     within = any_on & (d <= rho0)
     c = jnp.where(within, inv * r * r * r / jnp.where(any_on, cnt, 1.0), 0.0)
-    return c * s_r, c * s_c, jnp.where(within, inv * inv, 0.0)
+    return _mul(c, s_r), _mul(c, s_c), jnp.where(within, _mul(inv, inv), 0.0)
 
 
 def _window_flags(words, cells):
@@ -318,7 +356,7 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         v_r = q_r - tr
         v_c = q_c - tc
         n2 = _mul(v_r, v_r) + _mul(v_c, v_c)
-        d = jnp.sqrt(jnp.maximum(n2, eps2))
+        d = _sqrt(jnp.maximum(n2, eps2))
         live = n2 > eps2
         return d, jnp.where(live, v_r / d, 0.0), jnp.where(live, v_c / d, 0.0), n2
 
@@ -328,13 +366,13 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
             d_rep, gq_r, gq_c, _ = dist_and_grad(traj_pt[0], traj_pt[1])
         else:
             d_rep, gq_r, gq_c = d_goal, gd_r, gd_c
-        s = jnp.sqrt(d_rep)
+        s = _sqrt(d_rep)
         half_b = 0.5 * b * (0.5 / s)  # 0.5 * B * d(sqrt d_rep)/d(d_rep)
-        f_r = par.k_rep * (_mul(s, a_r) - _mul(half_b, gq_r))
-        f_c = par.k_rep * (_mul(s, a_c) - _mul(half_b, gq_c))
+        f_r = _mul(par.k_rep, _mul(s, a_r) - _mul(half_b, gq_r))
+        f_c = _mul(par.k_rep, _mul(s, a_c) - _mul(half_b, gq_c))
     else:
-        f_r = par.k_rep * a_r
-        f_c = par.k_rep * a_c
+        f_r = _mul(par.k_rep, a_r)
+        f_c = _mul(par.k_rep, a_c)
 
     goal_gain = par.k_att
     if traj_pt is not None:
@@ -403,10 +441,10 @@ def _menger(a_r, a_c, b_r, b_c, c_r, c_c):
     bc_r, bc_c = c_r - b_r, c_c - b_c
     ca_r, ca_c = a_r - c_r, a_c - c_c
     cross = jnp.abs(rounded(ab_r * bc_c) - rounded(ab_c * bc_r))
-    den = jnp.sqrt(rounded(ab_r * ab_r) + rounded(ab_c * ab_c)) * jnp.sqrt(
+    den = _sqrt(rounded(ab_r * ab_r) + rounded(ab_c * ab_c)) * _sqrt(
         rounded(bc_r * bc_r) + rounded(bc_c * bc_c)
     )
-    den = den * jnp.sqrt(rounded(ca_r * ca_r) + rounded(ca_c * ca_c))
+    den = den * _sqrt(rounded(ca_r * ca_r) + rounded(ca_c * ca_c))
     return jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
 
 
@@ -543,7 +581,7 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         # move
         go = act & ~end
         fr, fc = hr.force_r, hr.force_c
-        fn = jnp.sqrt(rounded(fr * fr) + rounded(fc * fc))
+        fn = _sqrt(rounded(fr * fr) + rounded(fc * fc))
         pos = fn > 1e-12
         safe = jnp.where(pos, fn, 1.0)
         q1_r = q_r + _mul(par.step_apf, jnp.where(pos, fr / safe, 0.0))
@@ -553,7 +591,7 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         seg = jnp.sqrt(rounded(v_r * v_r) + rounded(v_c * v_c))
         moved = seg > 1e-6
         h_r, h_c = f["head_r"], f["head_c"]
-        dth = jnp.arctan2(
+        dth = turn_atan2(
             jnp.abs(rounded(h_r * v_c) - rounded(h_c * v_r)), rounded(h_r * v_r) + rounded(h_c * v_c)
         )
         has_head = iv["has_head"] == 1

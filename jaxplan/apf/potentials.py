@@ -103,7 +103,8 @@ def triangle_wave(a, b, speed, t):
     A zero-length segment stays at ``a``.
     """
     d = b - a
-    length = jnp.sqrt(rounded(d[..., 0] * d[..., 0]) + rounded(d[..., 1] * d[..., 1]))
+    # rounded: a division by a square root would otherwise become a multiply by rsqrt
+    length = rounded(jnp.sqrt(rounded(d[..., 0] * d[..., 0]) + rounded(d[..., 1] * d[..., 1])))
     safe = jnp.where(length > 0, length, 1.0)
     s = jnp.mod(speed * t, 2.0 * safe)
     tri = jnp.where(s <= safe, s, 2.0 * safe - s)

@@ -149,6 +149,30 @@ inline float Norm(float x, float y) {
   return std::sqrt(a + b);
 }
 
+// engine.turn_atan2: arctan2(y, x) for y >= 0, the same float32 operations in the same order
+constexpr float kAtan[4] = {-0.333327054977417f, 0.19969891011714935f, -0.13803236186504364f,
+                            0.07835227996110916f};
+constexpr float kTanPi8 = 0.41421356237309503f;
+constexpr float kPi = 3.14159265358979323846f, kPi2 = 1.57079632679489661923f, kPi4 = 0.78539816339744830962f;
+
+inline float TurnAtan2(float y, float x) {
+  const float ax = std::fabs(x);
+  const float hi = std::max(ax, y), lo = std::min(ax, y);
+  const float a = lo / (hi > 0.0f ? hi : 1.0f);
+  const bool big = a > kTanPi8;
+  const float u = big ? (a - 1.0f) / (a + 1.0f) : a;
+  const float z = u * u;
+  float poly = kAtan[3] * z + kAtan[2];  // -ffp-contract=off: each product rounded on its own
+  poly = poly * z + kAtan[1];
+  poly = poly * z + kAtan[0];
+  const float uz = u * z;
+  float r = u + uz * poly;
+  if (big) r = r + kPi4;
+  if (y > ax) r = kPi2 - r;
+  if (x < 0.0f) r = kPi - r;
+  return r;
+}
+
 // potentials.triangle_wave: the moving obstacle's centre at time t
 inline void TriangleWave(const float* m, float t, float* p_r, float* p_c) {
   const float d_r = m[2] - m[0], d_c = m[3] - m[1];
@@ -426,7 +450,7 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
     float dth = 0.0f;
     if (moved && has_head) {
       const float x = h_r * v_c, y = h_c * v_r, u = h_r * v_r, z = h_c * v_c;
-      dth = std::atan2(std::fabs(x - y), u + z);
+      dth = TurnAtan2(std::fabs(x - y), u + z);
     }
     const float curv = steps >= 1 ? Menger(f[kPrevR], f[kPrevC], q_r, q_c, q1_r, q1_c) : 0.0f;
     f[kQr] = q1_r;
