@@ -36,8 +36,22 @@ if(NOT _jaxlib_found EQUAL 0 OR NOT EXISTS "${XLA_FFI_INCLUDE_DIR}/xla/ffi/api/f
 endif()
 message(STATUS "jaxplan: XLA FFI headers from ${XLA_FFI_INCLUDE_DIR}")
 
+# The layout the kernels share with the Python side (status codes, lane rows, parameter order,
+# limits), generated from the one definition in jaxplan/native/layout.py (standard library only)
+set(JAXPLAN_GENERATED "${CMAKE_CURRENT_BINARY_DIR}/generated")
+add_custom_command(
+  OUTPUT "${JAXPLAN_GENERATED}/jaxplan_layout.h"
+  COMMAND "${CMAKE_COMMAND}" -E make_directory "${JAXPLAN_GENERATED}"
+  COMMAND "${Python_EXECUTABLE}" "${CMAKE_CURRENT_SOURCE_DIR}/jaxplan/native/layout.py"
+          "${JAXPLAN_GENERATED}/jaxplan_layout.h"
+  DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/jaxplan/native/layout.py"
+  COMMENT "jaxplan: the kernels' layout header from jaxplan/native/layout.py"
+  VERBATIM)
+
 find_package(Threads REQUIRED)
-add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc)
+add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc
+            "${JAXPLAN_GENERATED}/jaxplan_layout.h")
+target_include_directories(jaxplan_native PRIVATE "${JAXPLAN_GENERATED}")
 set_target_properties(jaxplan_native PROPERTIES PREFIX "lib" SUFFIX ".so" OUTPUT_NAME jaxplan_native)
 target_compile_features(jaxplan_native PRIVATE cxx_std_17)
 set_target_properties(jaxplan_native PROPERTIES CXX_EXTENSIONS OFF)

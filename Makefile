@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed
 LOCK := requirements/dev.txt
 LOWEST_LOCK := requirements/lowest.txt
 LOWEST_VENV := .venv-lowest
-NATIVE_SOURCES := CMakeLists.txt $(wildcard jaxplan/native/*.cc jaxplan/native/*.h)
+NATIVE_SOURCES := CMakeLists.txt jaxplan/native/layout.py $(wildcard jaxplan/native/*.cc jaxplan/native/*.h)
 # the editable install: no build isolation (the build tools are in the lock), one build folder
 EDITABLE := --no-deps --no-build-isolation -Cbuild-dir=build/editable -e .
 

@@ -1,6 +1,7 @@
 """jaxplan: batched grid path planning in JAX (weighted A*, APF, and their fusion).
 
-Modules: :mod:`jaxplan.grid` (coordinates, moves, preprocessing), :mod:`jaxplan.search`
+Modules: :mod:`jaxplan.grid` (coordinates, moves, preprocessing), :mod:`jaxplan.backend` (JAX or
+the native CPU kernels), :mod:`jaxplan.search`
 (weighted A*, wavefront, Bellman-Ford), :mod:`jaxplan.path` (pruning, Bezier, resampling),
 :mod:`jaxplan.apf` (potential fields and rollouts), :mod:`jaxplan.hybrid` (the fusion
 planner), :mod:`jaxplan.metrics` (symmetry, Frechet, per-run metrics), :mod:`jaxplan.maps`
@@ -20,13 +21,13 @@ from typing import TYPE_CHECKING
 from jaxplan.status import Status, status_counts, status_name
 
 if TYPE_CHECKING:
-    from jaxplan import apf, grid, hybrid, maps, metrics, path, search
+    from jaxplan import apf, backend, grid, hybrid, maps, metrics, path, search
     from jaxplan.apf import APFConfig, APFParams, Rollout
     from jaxplan.hybrid import HybridConfig, HybridParams, HybridResult, apf_plan, hybrid_plan
     from jaxplan.metrics import discrete_frechet, run_metrics
     from jaxplan.search import AStarResult, SearchConfig, astar
 
-_SUBMODULES = ("apf", "grid", "hybrid", "maps", "metrics", "path", "search")
+_SUBMODULES = ("apf", "backend", "grid", "hybrid", "maps", "metrics", "path", "search")
 #: exported name -> the module that defines it
 _LAZY = {
     **dict.fromkeys(("APFConfig", "APFParams", "Rollout"), "jaxplan.apf"),
@@ -53,6 +54,7 @@ __all__ = [
     "apf",
     "apf_plan",
     "astar",
+    "backend",
     "discrete_frechet",
     "grid",
     "hybrid",

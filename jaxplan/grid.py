@@ -41,6 +41,8 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan.native import layout
+
 DiagonalRule = Literal["no_corner_cutting", "no_squeeze", "allow"]
 Heuristic = Literal["euclidean", "manhattan", "chebyshev", "octile"]
 DIAGONAL_RULES: tuple[str, ...] = ("no_corner_cutting", "no_squeeze", "allow")
@@ -48,8 +50,9 @@ HEURISTICS: tuple[str, ...] = ("euclidean", "manhattan", "chebyshev", "octile")
 
 SQRT2 = np.float32(math.sqrt(2.0))
 #: The 8 moves as ``(d_row, d_col)``: the 4 straight moves first (N, E, S, W), then the
-#: diagonals (NE, SE, SW, NW).
-OFFSETS = np.array([(-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1)], dtype=np.int32)
+#: diagonals (NE, SE, SW, NW) (:data:`jaxplan.native.layout.MOVES`, which the native A*
+#: kernel's header is generated from).
+OFFSETS = np.array(layout.MOVES, dtype=np.int32)
 #: Cost of each move in :data:`OFFSETS`, float32.
 MOVE_COST = np.array([1, 1, 1, 1, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float32)
 

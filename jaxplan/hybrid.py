@@ -94,7 +94,9 @@ class HybridConfig(NamedTuple):
 
     ``heuristic``, ``diagonal``, ``max_path`` and ``backend`` are the A* options of
     :class:`~jaxplan.search.common.SearchConfig` (same defaults); :attr:`search` is that
-    config, which :func:`prepare` passes to the search.
+    config, which :func:`prepare` passes to the search. ``backend`` is the fusion's for both
+    stages (:mod:`jaxplan.backend`): the search's, and the rollouts' unless ``apf.backend``
+    names another one (:attr:`rollouts` is the APF config the rollouts run with).
     """
 
     apf: apf.APFConfig = apf.APFConfig()  # rollout cap, window, repulsion mode, improved
@@ -109,8 +111,8 @@ class HybridConfig(NamedTuple):
     samples: int = 16  # points per turn curve (clearance sampling density)
     max_traj: int | None = None  # trajectory capacity T (default 2 * P + 2: spacing >= 0.5)
     clear_cap: float = 2.0  # smoothing checks clearance within this distance (path.smooth_path)
-    backend: str = _SEARCH_DEFAULTS.backend  # SearchConfig.backend: "auto" (native CPU kernel when
-    #   built), "native" or "jax"
+    backend: str = _SEARCH_DEFAULTS.backend  # "auto" (the native CPU kernels when installed),
+    #   "native" or "jax": the search's, and the rollouts' unless apf.backend is not "auto"
 
     @property
     def search(self) -> SearchConfig:
@@ -122,6 +124,18 @@ class HybridConfig(NamedTuple):
         return search_config(
             heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path, backend=self.backend
         )
+
+    @property
+    def rollouts(self) -> apf.APFConfig:
+        """The APF config the rollouts run with: :attr:`apf`, with this config's ``backend``
+        where ``apf.backend`` is ``"auto"``.
+
+        >>> HybridConfig(backend="jax").rollouts.backend
+        'jax'
+        >>> HybridConfig(backend="jax", apf=apf.APFConfig(backend="native")).rollouts.backend
+        'native'
+        """
+        return self.apf._replace(backend=self.backend) if self.apf.backend == "auto" else self.apf
 
 
 DEFAULT_CONFIG = HybridConfig()
@@ -336,7 +350,7 @@ def follow(
         moving_ends,
         moving_speed,
         jnp.where(ok, plan.n_traj, 1),
-        config=config.apf,
+        config=config.rollouts,
         use_traj=True,
     )
 
@@ -440,7 +454,7 @@ def apf_plan(
     """
     p = params.apf if isinstance(params, HybridParams) else params
     if isinstance(config, HybridConfig):
-        acfg, radius = config.apf, config.robot_radius
+        acfg, radius = config.rollouts, config.robot_radius
     else:
         acfg, radius = config, 0.0
     if not isinstance(occ, jax.core.Tracer):

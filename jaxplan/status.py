@@ -11,17 +11,14 @@ import enum
 
 import numpy as np
 
+from jaxplan.native import layout
 
-class Status(enum.IntEnum):
-    """Outcome of a search or a rollout (stored as ``int32``)."""
-
-    OK = 0  # goal reached (search: path found; rollout: robot within tolerance of the goal)
-    NO_PATH = 1  # search: the goal is not reachable from the start
-    INVALID_INPUT = 2  # start or goal outside the map / on an obstacle, w outside [0, 1] or NaN
-    OUT_OF_STEPS = 3  # a static loop cap (expansions, rollout steps) was hit first
-    PATH_OVERFLOW = 4  # search found the goal but the path does not fit the path buffer
-    COLLISION = 5  # rollout: the robot entered an obstacle cell (static or moving)
-    STALLED = 6  # rollout: no progress / oscillation (a local minimum of the potential)
+#: Outcome of a search or a rollout (stored as ``int32``). The codes are defined once, in
+#: :data:`jaxplan.native.layout.STATUS`, which the native kernels' header is generated from.
+Status = enum.IntEnum("Status", [(name, code) for name, code, _ in layout.STATUS], module=__name__)
+Status.__doc__ = "Outcome of a search or a rollout (stored as ``int32``):\n\n" + "\n".join(
+    f"* ``{name} = {code}``: {what}" for name, code, what in layout.STATUS
+)
 
 
 def status_name(code) -> str:

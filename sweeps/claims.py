@@ -38,8 +38,8 @@ import numpy as np
 import jaxplan
 from jaxplan import apf, grid, hybrid, metrics, plot
 from jaxplan import path as jpath
+from jaxplan.backend import resolve as resolve_backend
 from jaxplan.maps import structured
-from jaxplan.search.native import resolve_backend
 from jaxplan.status import Status
 
 SIZE = (20, 20)

@@ -136,12 +136,12 @@ def bench_hybrid(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") 
     out, _, t_full, t_loop, _ = _interleaved(full, single, (occ, st, gl), n_loop, max(1, repeats // 2))
     _, t_pre, _ = _median_time(pre, occ, st, gl, repeats=repeats)
     # the pre-rollout stage on each A* backend (same maps, same run; BENCHMARKS.md)
-    from jaxplan.search.native import resolve_backend
+    from jaxplan import backend as backends
 
     pre_by = {}
     for search in ("jax", "native"):
         try:
-            resolve_backend(search)
+            backends.resolve(search)
         except (RuntimeError, ValueError):
             continue
         c = cfg._replace(backend=search)

@@ -19,7 +19,6 @@ import jaxplan.native
 from jaxplan import apf, hybrid
 from jaxplan.apf import engine
 from jaxplan.apf import native as apf_native
-from jaxplan.search import native as search_native
 from jaxplan.status import Status
 
 pytestmark = needs_native
@@ -129,7 +128,7 @@ def test_without_the_library_auto_uses_the_jax_engine(monkeypatch):
 
     want = run("jax")
     monkeypatch.setattr(jaxplan.native, "availability", lambda: (False, "not built (test)"))
-    monkeypatch.setattr(search_native, "_said", set())
+    monkeypatch.setattr(jaxplan.backend, "_said", set())
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         got = run("auto")

@@ -27,6 +27,7 @@ from reference import astar_ref
 
 import jaxplan
 from jaxplan import Status
+from jaxplan import backend as backends
 from jaxplan.maps import random_problems
 from jaxplan.search import native as search_native
 
@@ -260,18 +261,18 @@ def test_hybrid_and_sweep_select_the_backend():
 
 def test_resolve_backend_and_fallback(monkeypatch, tmp_path):
     """A missing library: "auto" warns once and runs the JAX search; "native" raises."""
-    assert search_native.resolve_backend("jax") == "jax"
-    assert search_native.resolve_backend("auto", platform="gpu") == "jax"
+    assert backends.resolve("jax") == "jax"
+    assert backends.resolve("auto", platform="gpu") == "jax"
     with pytest.raises(ValueError, match="CPU"):
-        search_native.resolve_backend("native", platform="gpu")
+        backends.resolve("native", platform="gpu")
     with pytest.raises(ValueError, match="backend"):
-        search_native.resolve_backend("fast")
+        backends.resolve("fast")
     monkeypatch.setenv(native_lib.LIB_ENV, str(tmp_path / "missing.so"))
-    monkeypatch.setattr(search_native, "_said", set())
+    monkeypatch.setattr(backends, "_said", set())
     ok, why = native_lib.availability()
     assert not ok and "missing.so" in why
     with pytest.warns(RuntimeWarning, match="backend='auto' uses the JAX search") as rec:
-        assert search_native.resolve_backend("auto") == "jax"
+        assert backends.resolve("auto") == "jax"
     assert len(rec) == 1 and "\n" not in str(rec[0].message)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # said once per process

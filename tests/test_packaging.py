@@ -24,10 +24,9 @@ import pytest
 from packaging.requirements import Requirement
 
 import jaxplan
-from jaxplan import _optional, cli
+from jaxplan import _optional, backend, cli
 from jaxplan import native as native_lib
 from jaxplan.maps import files, movingai
-from jaxplan.search import native as search_native
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
@@ -123,7 +122,7 @@ def test_a_pure_install_runs_jax_without_a_warning(monkeypatch, tmp_path):
     the JAX engine quietly under auto, and names itself under native; a library that went
     missing from a platform install still warns."""
     monkeypatch.setenv(native_lib.LIB_ENV, str(tmp_path / "missing.so"))
-    monkeypatch.setattr(search_native, "_said", set())
+    monkeypatch.setattr(backend, "_said", set())
     native_lib._load.cache_clear()
     here = pathlib.Path(native_lib.__file__).resolve()
 
@@ -142,12 +141,12 @@ def test_a_pure_install_runs_jax_without_a_warning(monkeypatch, tmp_path):
             if purelib:
                 with warnings.catch_warnings():
                     warnings.simplefilter("error")
-                    assert search_native.resolve_backend("auto", kernel="APF") == "jax"
+                    assert backend.resolve("auto", kernel="APF") == "jax"
                 with pytest.raises(native_lib.NativeUnavailableError, match="pure-JAX install"):
-                    search_native.resolve_backend("native")
+                    backend.resolve("native")
             else:
                 with pytest.warns(RuntimeWarning, match="reinstall"):
-                    assert search_native.resolve_backend("auto") == "jax"
+                    assert backend.resolve("auto") == "jax"
     finally:
         native_lib.pure_install.cache_clear()
         native_lib._load.cache_clear()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxplan
-from jaxplan.search.native import resolve_backend
+from jaxplan.backend import resolve as resolve_backend
 from jaxplan.sweep import SweepSpec, load_frame, load_results, main, problems_for, run_sweep, write_csv
 
 SPEC = SweepSpec("astar", n_maps=10, size=12, density=0.2, seed=3, params={"w": [0.0, 0.5, 1.0]}, chunk=4)

@@ -90,6 +90,7 @@ from jaxplan.apf.params import (
 )
 from jaxplan.apf.potentials import triangle_wave
 from jaxplan.grid import rounded, square_gap
+from jaxplan.native import layout
 from jaxplan.status import Status
 
 _BIG = np.float32(3.0e38)
@@ -210,19 +211,15 @@ def _sqrt(x):
     return rounded(jnp.sqrt(x))
 
 
-#: atan(u) = u + u * z * (c0 + z * (c1 + z * (c2 + z * c3))), z = u^2, for |u| <= tan(pi / 8):
-#: coefficients fitted to arctan (relative error 4e-8 in exact arithmetic, under half a float32
-#: ulp); the native kernel evaluates the same polynomial (layout.ATAN_COEFFS) op for op
-ATAN_COEFFS = (-0.333327054977417, 0.19969891011714935, -0.13803236186504364, 0.07835227996110916)
-_TAN_PI_8 = np.float32(0.41421356237309503)
+_TAN_PI_8 = np.float32(layout.TAN_PI_8)
 
 
 def turn_atan2(y, x):
     """``arctan2(y, x)`` for ``y >= 0`` (the turning angle between two steps), in float32
     operations that the native kernel repeats one for one, so both give the same bits: the
     ratio of the smaller to the larger of ``|x|, y``, one reduction by ``pi / 4`` above
-    ``tan(pi / 8)``, a degree-7 odd polynomial, then the octant. Within 2 float32 ulps of
-    ``arctan2`` (tests); 0 at ``(0, 0)``.
+    ``tan(pi / 8)``, a degree-7 odd polynomial (:data:`jaxplan.native.layout.ATAN_COEFFS`),
+    then the octant. Within 3 float32 ulps of ``arctan2`` (tests); 0 at ``(0, 0)``.
 
     >>> float(turn_atan2(jnp.float32(1.0), jnp.float32(1.0))) == float(np.float32(np.pi / 4))
     True
@@ -234,12 +231,12 @@ def turn_atan2(y, x):
     big = a > _TAN_PI_8
     u = jnp.where(big, (a - 1.0) / (a + 1.0), a)
     z = _mul(u, u)
-    c0, c1, c2, c3 = (np.float32(c) for c in ATAN_COEFFS)
+    c0, c1, c2, c3 = (np.float32(c) for c in layout.ATAN_COEFFS)
     poly = _mul(_mul(_mul(c3, z) + c2, z) + c1, z) + c0
     r = u + _mul(_mul(u, z), poly)
-    r = jnp.where(big, r + np.float32(np.pi / 4), r)
-    r = jnp.where(y > ax, np.float32(np.pi / 2) - r, r)
-    return jnp.where(x < 0, np.float32(np.pi) - r, r)
+    r = jnp.where(big, r + np.float32(layout.PI / 4), r)
+    r = jnp.where(y > ax, np.float32(layout.PI / 2) - r, r)
+    return jnp.where(x < 0, np.float32(layout.PI) - r, r)
 
 
 def _fold_rows(x):
@@ -399,31 +396,19 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
 
 
 #: rows of the lanes' float state, int state, and problem data (packed: one array each, so a
-#: step updates each with one fused kernel instead of one per field)
-_F = (
-    "q_r",
-    "q_c",
-    "t",
-    "clr_s",
-    "clr_m",
-    "length",
-    "turn",
-    "max_curv",
-    "prev_r",
-    "prev_c",
-    "head_r",
-    "head_c",
-)
-_I = ("prob", "done", "status", "steps", "sub", "n_turns", "has_head")
-_PI = ("cell_base", "traj_base", "n_traj")
+#: step updates each with one fused kernel instead of one per field); the native kernel reads
+#: and writes the same rows (both sides take them from jaxplan.native.layout)
+_F = layout.LANE_FLOATS
+_I = layout.LANE_INTS
+_PI = layout.PROBLEM_INTS
 F = {k: j for j, k in enumerate(_F)}
 I = {k: j for j, k in enumerate(_I)}  # noqa: E741
 
 
 def _pf_names(n_moving: int) -> tuple[str, ...]:
     """Rows of the problem floats: goal, the APFParams fields, each moving obstacle."""
-    mov = tuple(f"m{m}_{x}" for m in range(n_moving) for x in ("ar", "ac", "br", "bc", "speed"))
-    return ("goal_r", "goal_c", *APFParams._fields, *mov)
+    mov = tuple(f"m{m}_{x}" for m in range(n_moving) for x in layout.MOVING_FLOATS)
+    return (*layout.GOAL_FLOATS, *layout.PARAMS, *mov)
 
 
 class _Lane(NamedTuple):
@@ -464,7 +449,6 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
     rec_k = 1 if record == "full" else int(config.record_every)
     pf_names = _pf_names(n_moving)
     P = {k: j for j, k in enumerate(pf_names)}
-    n_par = len(APFParams._fields)
 
     def load(lane: _Lane, take, idx, start, pf, pi, valid):
         """Lanes where ``take`` start problem ``idx`` (others keep their state)."""
@@ -474,10 +458,12 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         size = lane.f.shape[1]
         z = jnp.zeros((size,), jnp.float32)
         inf = jnp.full((size,), jnp.inf, jnp.float32)
-        fresh_f = jnp.stack([st[0], st[1], z, inf, inf, z, z, z, st[0], st[1], z, z])
+        start_f = dict(q_r=st[0], q_c=st[1], clr_s=inf, clr_m=inf, prev_r=st[0], prev_c=st[1])
+        fresh_f = jnp.stack([start_f.get(k, z) for k in _F])  # every other row starts at 0
         zi = jnp.zeros((size,), jnp.int32)
         status = jnp.where(ok, Status.OUT_OF_STEPS, Status.INVALID_INPUT).astype(jnp.int32)
-        fresh_i = jnp.stack([idx, (~ok).astype(jnp.int32), status, zi, zi, zi, zi])
+        start_i = dict(prob=idx, done=(~ok).astype(jnp.int32), status=status)
+        fresh_i = jnp.stack([start_i.get(k, zi) for k in _I])
         idle = jnp.where(lane.i[I["done"]] == 1, n, lane.i[I["prob"]])
         keep_i = lane.i.at[I["prob"]].set(idle)
         return _Lane(
@@ -493,8 +479,9 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         f = {k: lane.f[j] for k, j in F.items()}
         iv = {k: lane.i[j] for k, j in I.items()}
         pv = {k: lane.pf[j] for k, j in P.items()}
-        par = APFParams(*(lane.pf[2 + j] for j in range(n_par)))
-        cell_base, traj_base, n_traj = lane.pi[0], lane.pi[1], lane.pi[2]
+        par = APFParams(*(lane.pf[P[k]] for k in APFParams._fields))
+        pi_row = {k: lane.pi[j] for j, k in enumerate(_PI)}
+        cell_base, traj_base, n_traj = pi_row["cell_base"], pi_row["traj_base"], pi_row["n_traj"]
         q_r, q_c = f["q_r"], f["q_c"]
         act = iv["done"] == 0
         cell_r = jnp.floor(q_r + 0.5).astype(jnp.int32)
@@ -602,33 +589,31 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         def adv(new, old):
             return jnp.where(go, new, old)
 
-        new_f = jnp.stack(
-            [
-                adv(q1_r, q_r),
-                adv(q1_c, q_c),
-                adv(f["t"] + par.step_apf / par.robot_speed, f["t"]),
-                jnp.where(act, jnp.minimum(f["clr_s"], hr.clr_s), f["clr_s"]),
-                jnp.where(act, jnp.minimum(f["clr_m"], hr.clr_m), f["clr_m"]),
-                adv(f["length"] + seg, f["length"]),
-                adv(f["turn"] + dth, f["turn"]),
-                adv(jnp.maximum(f["max_curv"], curv), f["max_curv"]),
-                adv(q_r, f["prev_r"]),
-                adv(q_c, f["prev_c"]),
-                jnp.where(turn_now, v_r, h_r),
-                jnp.where(turn_now, v_c, h_c),
-            ]
-        )
-        new_i = jnp.stack(
-            [
-                iv["prob"],
-                (~act | end).astype(jnp.int32),
-                jnp.where(end, code, iv["status"]),
-                adv(steps + 1, steps),
-                jnp.where(act, sub, iv["sub"]),
-                adv(iv["n_turns"] + (dth > config.turn_tol).astype(jnp.int32), iv["n_turns"]),
-                (has_head | turn_now).astype(jnp.int32),
-            ]
-        )
+        new_f = {
+            "q_r": adv(q1_r, q_r),
+            "q_c": adv(q1_c, q_c),
+            "t": adv(f["t"] + par.step_apf / par.robot_speed, f["t"]),
+            "clr_s": jnp.where(act, jnp.minimum(f["clr_s"], hr.clr_s), f["clr_s"]),
+            "clr_m": jnp.where(act, jnp.minimum(f["clr_m"], hr.clr_m), f["clr_m"]),
+            "length": adv(f["length"] + seg, f["length"]),
+            "turn": adv(f["turn"] + dth, f["turn"]),
+            "max_curv": adv(jnp.maximum(f["max_curv"], curv), f["max_curv"]),
+            "prev_r": adv(q_r, f["prev_r"]),
+            "prev_c": adv(q_c, f["prev_c"]),
+            "head_r": jnp.where(turn_now, v_r, h_r),
+            "head_c": jnp.where(turn_now, v_c, h_c),
+        }
+        new_i = {
+            "prob": iv["prob"],
+            "done": (~act | end).astype(jnp.int32),
+            "status": jnp.where(end, code, iv["status"]),
+            "steps": adv(steps + 1, steps),
+            "sub": jnp.where(act, sub, iv["sub"]),
+            "n_turns": adv(iv["n_turns"] + (dth > config.turn_tol).astype(jnp.int32), iv["n_turns"]),
+            "has_head": (has_head | turn_now).astype(jnp.int32),
+        }
+        new_f = jnp.stack([new_f[k] for k in _F])
+        new_i = jnp.stack([new_i[k] for k in _I])
         return lane._replace(f=new_f, i=new_i), ring, rec
 
     # once the queue is empty the last problems finish on fewer lanes (compaction): the tail
@@ -762,17 +747,20 @@ def run_batch(
     )
     valid = _problems_valid(pb, occ_table, config)
     m = pb.moving_ends.shape[1]
+    # the packed rows, in the order of jaxplan.native.layout (which the kernel reads them in)
+    goal = dict(goal_r=pb.goal[:, 0], goal_c=pb.goal[:, 1])
+    me, ms = pb.moving_ends, pb.moving_speed
+    per_moving = dict(ar=me[:, :, 0, 0], ac=me[:, :, 0, 1], br=me[:, :, 1, 0], bc=me[:, :, 1, 1], speed=ms)
     pf = jnp.concatenate(
         [
-            pb.goal,
-            jnp.stack([jnp.broadcast_to(v, (n,)) for v in pb.params], axis=1),
-            jnp.concatenate([pb.moving_ends.reshape(n, m, 4), pb.moving_speed[..., None]], axis=2).reshape(
-                n, 5 * m
-            ),
+            jnp.stack([goal[k] for k in layout.GOAL_FLOATS], axis=1),
+            jnp.stack([jnp.broadcast_to(getattr(pb.params, k), (n,)) for k in layout.PARAMS], axis=1),
+            jnp.stack([per_moving[k] for k in layout.MOVING_FLOATS], axis=2).reshape(n, len(per_moving) * m),
         ],
         axis=1,
     )
-    pi = jnp.stack([pb.map_id * (h * w), pb.traj_id * t_cap, pb.n_traj], axis=1)
+    packed_i = dict(cell_base=pb.map_id * (h * w), traj_base=pb.traj_id * t_cap, n_traj=pb.n_traj)
+    pi = jnp.stack([packed_i[k] for k in _PI], axis=1)
     if apf_native.backend_of(config, n_moving=m, n_cells=len(cells)) == "native":
         out_f, out_i, rec = apf_native.run(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,

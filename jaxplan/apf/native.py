@@ -24,22 +24,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan import backend as _backend
 from jaxplan import native as _native
 from jaxplan.apf.params import APFConfig
-from jaxplan.search.native import resolve_backend
+from jaxplan.native import layout
 
-_RECORD = {"none": 0, "every_k": 1, "full": 2}
 #: the kernel's limits (fixed-size per-step buffers): moving obstacles, repulsion window cells
-MAX_MOVING = 64
-MAX_WINDOW_CELLS = 256
+MAX_MOVING = layout.MAX_MOVING
+MAX_WINDOW_CELLS = layout.MAX_WINDOW_CELLS
 
 
 def backend_of(config: APFConfig, n_moving: int = 0, n_cells: int = 0) -> str:
     """``"native"`` or ``"jax"``: what ``config.backend`` selects here (see
-    :func:`jaxplan.search.native.resolve_backend`). Problems beyond the kernel's limits
+    :func:`jaxplan.backend.resolve`). Problems beyond the kernel's limits
     (:data:`MAX_MOVING` moving obstacles, :data:`MAX_WINDOW_CELLS` window cells, i.e.
     ``rho0_max`` up to 7.5) run on the JAX engine under ``"auto"``; ``"native"`` raises."""
-    chosen = resolve_backend(config.backend, kernel="APF")
+    chosen = _backend.resolve(config.backend, kernel="APF")
     if chosen == "native" and (n_moving > MAX_MOVING or n_cells > MAX_WINDOW_CELLS):
         why = f"{n_moving} moving obstacles (at most {MAX_MOVING}), {n_cells} window cells (at most {MAX_WINDOW_CELLS})"
         if config.backend == "native":
@@ -83,9 +83,9 @@ def run(
         w=np.int64(shape[1]),
         max_steps=np.int64(config.max_steps),
         stall_window=np.int64(config.stall_window),
-        record=np.int64(_RECORD[config.record]),
+        record=np.int64(layout.RECORD_CODES[config.record]),
         record_every=np.int64(config.record_every),
-        repulsion=np.int64(config.repulsion == "nearest"),
+        repulsion=np.int64(layout.REPULSION_CODES[config.repulsion]),
         improved=np.int64(bool(config.improved)),
         goal_final=np.int64(config.goal_attraction == "final"),
         goal_scaled=np.int64(config.traj_gain == "goal_scaled"),

@@ -19,6 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan.native import layout
+
 REPULSION_MODES = ("sum", "nearest")
 GOAL_ATTRACTION = ("always", "final")
 TRAJ_GAINS = ("goal_scaled", "constant")
@@ -75,6 +77,10 @@ class APFConfig(NamedTuple):
 
 
 DEFAULT_CONFIG = APFConfig()
+
+# the field order is the kernels' (jaxplan.native.layout.PARAMS, their header is generated from it)
+if APFParams._fields != layout.PARAMS:  # pragma: no cover - a contract broken by an edit
+    raise RuntimeError(f"APFParams fields {APFParams._fields} differ from jaxplan.native.layout.PARAMS")
 
 
 class Rollout(NamedTuple):

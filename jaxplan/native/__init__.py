@@ -11,6 +11,9 @@ module does neither (no side effects on import). The JAX-facing wrappers, which 
 :func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native` and
 :mod:`jaxplan.apf.native`.
 
+The two sides share one layout (:mod:`jaxplan.native.layout`: the header the kernels include
+is generated from it), and a library built from another layout is refused at load.
+
 An install built with ``JAXPLAN_PURE_JAX=1`` has no library on purpose (:func:`pure_install`):
 ``backend="auto"`` then runs the JAX search and engine without a warning.
 """
@@ -21,6 +24,8 @@ import ctypes
 import functools
 import os
 from pathlib import Path
+
+from jaxplan.native import layout
 
 #: Environment variable naming the library to load instead of the built-in one.
 LIB_ENV = "JAXPLAN_NATIVE_LIB"
@@ -98,8 +103,14 @@ def _load(path: str) -> str | None:
         fns = {
             target: getattr(lib, symbol) for target, symbol in ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL))
         }
+        built = library_layout(lib)
     except (OSError, AttributeError) as e:
         return f"cannot load {path} (reinstall jaxplan to rebuild it): {e}"
+    if built != layout.fingerprint():
+        return (
+            f"{path} was built from another layout ({built}, this jaxplan has {layout.fingerprint()}): "
+            "reinstall jaxplan to rebuild it (in a checkout: make install)"
+        )
     import jax
 
     try:
@@ -109,6 +120,15 @@ def _load(path: str) -> str | None:
         return f"cannot register {path} with XLA: {e}"
     _REGISTERED.append(path)
     return None
+
+
+def library_layout(lib: ctypes.CDLL) -> str:
+    """The layout digest a loaded kernel library was built with (``JaxplanLayoutFingerprint``;
+    :func:`jaxplan.native.layout.fingerprint` is this package's)."""
+    fn = lib.JaxplanLayoutFingerprint
+    fn.restype = ctypes.c_char_p
+    fn.argtypes = []
+    return fn().decode()
 
 
 def availability() -> tuple[bool, str]:
@@ -138,6 +158,7 @@ __all__ = [
     "NativeUnavailableError",
     "availability",
     "ensure_loaded",
+    "library_layout",
     "library_path",
     "pure_install",
 ]

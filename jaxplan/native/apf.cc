@@ -31,30 +31,26 @@
 #include <initializer_list>
 #include <vector>
 
+#include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
 #include "pool.h"
-#include "status.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
 
-namespace {
+// The layout (lane rows, parameter order, status codes, limits, the arctan2 constants) comes
+// from the generated header; nothing here spells an index or a code itself.
+using namespace jaxplan_native;  // NOLINT: the generated layout
 
-using jaxplan_native::kOk;
-using jaxplan_native::kInvalidInput;
-using jaxplan_native::kOutOfSteps;
-using jaxplan_native::kCollision;
-using jaxplan_native::kStalled;
+// The library's layout digest: jaxplan.native checks it against layout.fingerprint() at load.
+extern "C" __attribute__((visibility("default"))) const char* JaxplanLayoutFingerprint() {
+  return kLayoutFingerprint;
+}
+
+namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr float kBig = 3.0e38f;
-constexpr int kMaxMoving = 64;
-constexpr int kMaxCells = 256;  // window cells (engine.window_cells: rho0_max up to 8)
-
-// rows of out_f / out_i (engine._F, engine._I)
-enum F { kQr, kQc, kT, kClrS, kClrM, kLength, kTurn, kMaxCurv, kPrevR, kPrevC, kHeadR, kHeadC, kNF };
-enum I { kProb, kDone, kStatus, kSteps, kSub, kNTurns, kHasHead, kNI };
-// columns of pf after the goal (APFParams field order)
-enum P { kKAtt, kKRep, kRho0, kKAttTra, kRho0Tra, kStepApf, kGoalTol, kStallRatio, kRobotSpeed, kEps, kNP };
+constexpr int kNF = kNumLaneFloats, kNI = kNumLaneInts, kNP = kNumParams;
 
 struct Config {
   int64_t h = 0, w = 0, n_words = 0, n_cells = 0, n_pf = 0, n_moving = 0;
@@ -67,7 +63,7 @@ struct Config {
 struct Problem {
   float goal_r, goal_c;
   float p[kNP];
-  float mov[kMaxMoving][5];
+  float mov[kMaxMoving][kNumMovingFloats];
 };
 
 // force and checks at a position (engine._here)
@@ -150,10 +146,6 @@ inline float Norm(float x, float y) {
 }
 
 // engine.turn_atan2: arctan2(y, x) for y >= 0, the same float32 operations in the same order
-constexpr float kAtan[4] = {-0.333327054977417f, 0.19969891011714935f, -0.13803236186504364f,
-                            0.07835227996110916f};
-constexpr float kTanPi8 = 0.41421356237309503f;
-constexpr float kPi = 3.14159265358979323846f, kPi2 = 1.57079632679489661923f, kPi4 = 0.78539816339744830962f;
 
 inline float TurnAtan2(float y, float x) {
   const float ax = std::fabs(x);
@@ -175,15 +167,15 @@ inline float TurnAtan2(float y, float x) {
 
 // potentials.triangle_wave: the moving obstacle's centre at time t
 inline void TriangleWave(const float* m, float t, float* p_r, float* p_c) {
-  const float d_r = m[2] - m[0], d_c = m[3] - m[1];
+  const float d_r = m[kMovBr] - m[kMovAr], d_c = m[kMovBc] - m[kMovAc];
   const float length = Norm(d_r, d_c);
   const float safe = length > 0.0f ? length : 1.0f;
-  const float s = std::fmod(m[4] * t, 2.0f * safe);  // both >= 0: jnp.mod
+  const float s = std::fmod(m[kMovSpeed] * t, 2.0f * safe);  // both >= 0: jnp.mod
   const float tri = s <= safe ? s : 2.0f * safe - s;
   const float frac = length > 0.0f ? tri / safe : 0.0f;
   const float o_r = frac * d_r, o_c = frac * d_c;
-  *p_r = m[0] + o_r;
-  *p_c = m[1] + o_c;
+  *p_r = m[kMovAr] + o_r;
+  *p_c = m[kMovAc] + o_c;
 }
 
 Here Force(const Config& cfg, const int32_t* cells, const uint32_t* words, float q_r, float q_c, float t,
@@ -197,8 +189,8 @@ Here Force(const Config& cfg, const int32_t* cells, const uint32_t* words, float
   const float base_r = q_r - static_cast<float>(cl_r), base_c = q_c - static_cast<float>(cl_c);
   // the obstacle squares of the window (in window order), then the moving ones: a free cell
   // adds exactly zero to every sum of the JAX engine and BIG to its minimum, so it is skipped
-  bool on[kMaxCells + kMaxMoving];
-  float g_r[kMaxCells + kMaxMoving], g_c[kMaxCells + kMaxMoving], d2[kMaxCells + kMaxMoving];
+  bool on[kMaxWindowCells + kMaxMoving];
+  float g_r[kMaxWindowCells + kMaxMoving], g_c[kMaxWindowCells + kMaxMoving], d2[kMaxWindowCells + kMaxMoving];
   int k = 0;
   float m_static = kBig;
   for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
@@ -340,11 +332,14 @@ void Finish(const Outputs& out, Run& run) {
 void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, Run& run) {
   run.n = n;
   const float st_r = in.start[2 * n], st_c = in.start[2 * n + 1];
-  const float f0[kNF] = {st_r, st_c, 0.0f, kInf, kInf, 0.0f, 0.0f, 0.0f, st_r, st_c, 0.0f, 0.0f};
-  const int32_t i0[kNI] = {static_cast<int32_t>(n), 0, kOutOfSteps, 0, 0, 0, 0};
-  std::memcpy(run.f, f0, sizeof(f0));
-  std::memcpy(run.iv, i0, sizeof(i0));
-  if (cfg.record) std::fill(out.rec + 2 * n * cfg.rows, out.rec + 2 * (n + 1) * cfg.rows, 0.0f);
+  std::fill(run.f, run.f + kNF, 0.0f);  // rows not named here start at 0, as in engine.load
+  std::fill(run.iv, run.iv + kNI, 0);
+  run.f[kQR] = run.f[kPrevR] = st_r;
+  run.f[kQC] = run.f[kPrevC] = st_c;
+  run.f[kClrS] = run.f[kClrM] = kInf;
+  run.iv[kProb] = static_cast<int32_t>(n);
+  run.iv[kStatus] = kOutOfSteps;
+  if (cfg.record != kRecordNone) std::fill(out.rec + 2 * n * cfg.rows, out.rec + 2 * (n + 1) * cfg.rows, 0.0f);
   if (!in.valid[n]) {
     run.iv[kDone] = 1;
     run.iv[kStatus] = kInvalidInput;
@@ -353,14 +348,15 @@ void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, R
   }
   Problem& pb = run.pb;
   const float* row = in.pf + n * cfg.n_pf;
-  pb.goal_r = row[0];
-  pb.goal_c = row[1];
-  for (int k = 0; k < kNP; ++k) pb.p[k] = row[2 + k];
+  pb.goal_r = row[kGoalR];
+  pb.goal_c = row[kGoalC];
+  for (int k = 0; k < kNP; ++k) pb.p[k] = row[kFirstParam + k];
   for (int64_t m = 0; m < cfg.n_moving; ++m)
-    for (int k = 0; k < 5; ++k) pb.mov[m][k] = row[2 + kNP + 5 * m + k];
-  run.cell_base = in.pi[3 * n];
-  run.traj_base = in.pi[3 * n + 1];
-  run.n_traj = in.pi[3 * n + 2];
+    for (int k = 0; k < kNumMovingFloats; ++k) pb.mov[m][k] = row[kFirstMoving + kNumMovingFloats * m + k];
+  const int32_t* pi = in.pi + kNumProblemInts * n;
+  run.cell_base = pi[kCellBase];
+  run.traj_base = pi[kTrajBase];
+  run.n_traj = pi[kNTraj];
   run.stall_dist = pb.p[kStallRatio] * static_cast<float>(cfg.stall_window) * pb.p[kStepApf];
   run.dt = pb.p[kStepApf] / pb.p[kRobotSpeed];
 }
@@ -373,7 +369,7 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
   const float* p = pb.p;
   const int64_t n = run.n;
   const int64_t win = cfg.stall_window, cap = cfg.max_steps, rows = cfg.rows;
-  const int64_t rec_k = cfg.record == 2 ? 1 : cfg.record_every;
+  const int64_t rec_k = cfg.record == kRecordFull ? 1 : cfg.record_every;
   const int32_t h = static_cast<int32_t>(cfg.h), w = static_cast<int32_t>(cfg.w);
   const int32_t n_traj = run.n_traj, traj_base = run.traj_base;
   const int32_t last = std::max(n_traj - 1, 0);
@@ -384,7 +380,7 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
     *c = in.traj[2 * k + 1];
   };
   {
-    const float q_r = f[kQr], q_c = f[kQc];
+    const float q_r = f[kQR], q_c = f[kQC];
     const int32_t cell_r = static_cast<int32_t>(std::floor(q_r + 0.5f));
     const int32_t cell_c = static_cast<int32_t>(std::floor(q_c + 0.5f));
     const bool inside = cell_r >= 0 && cell_r < h && cell_c >= 0 && cell_c < w;
@@ -417,7 +413,7 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
     back[0] = q_r;
     back[1] = q_c;
     const bool end = hr.hit || reached || stalled || steps >= cap;
-    if (cfg.record) {
+    if (cfg.record != kRecordNone) {
       const bool on_row = steps % rec_k == 0;
       if (on_row || end) {
         const int64_t r = steps / rec_k + (on_row ? 0 : 1);
@@ -453,8 +449,8 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
       dth = TurnAtan2(std::fabs(x - y), u + z);
     }
     const float curv = steps >= 1 ? Menger(f[kPrevR], f[kPrevC], q_r, q_c, q1_r, q1_c) : 0.0f;
-    f[kQr] = q1_r;
-    f[kQc] = q1_c;
+    f[kQR] = q1_r;
+    f[kQC] = q1_c;
     f[kT] = f[kT] + run.dt;
     f[kLength] = f[kLength] + seg;
     f[kTurn] = f[kTurn] + dth;
@@ -511,7 +507,7 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   cfg.stall_window = stall_window;
   cfg.record = record;
   cfg.record_every = record_every;
-  cfg.nearest = repulsion == 1;
+  cfg.nearest = repulsion == kRepulsionNearest;
   cfg.improved = improved != 0;
   cfg.goal_final = goal_final != 0;
   cfg.goal_scaled = goal_scaled != 0;
@@ -521,13 +517,15 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   cfg.turn_tol = turn_tol;
   cfg.rho0_max = rho0_max;
   if (h < 1 || w < 1) return bad("empty map");
-  if (max_steps < 0 || stall_window < 1 || record < 0 || record > 2 || record_every < 1) return bad("bad config");
-  if (n_moving < 0 || n_moving > kMaxMoving) return bad("at most 64 moving obstacles");
+  if (max_steps < 0 || stall_window < 1 || record_every < 1) return bad("bad config");
+  if (record != kRecordNone && record != kRecordEveryK && record != kRecordFull) return bad("bad record code");
+  if (n_moving < 0 || n_moving > kMaxMoving) return bad("at most " + std::to_string(kMaxMoving) + " moving obstacles");
   const auto sd = start.dimensions();
   if (!Shape(sd, {-1, 2})) return bad("start must be (N, 2)");
   const int64_t n = sd[0];
   const auto cd = cells.dimensions();
-  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxCells) return bad("cells must be (S, 2) with 1 <= S <= 256");
+  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxWindowCells)
+    return bad("cells must be (S, 2) with 1 <= S <= " + std::to_string(kMaxWindowCells));
   cfg.n_cells = cd[0];
   const auto bd = bits.dimensions();
   if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg.n_cells + 31) / 32) return bad("bits must be (M, ceil(S / 32))");
@@ -535,13 +533,14 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   const auto td = traj.dimensions();
   if (!Shape(td, {-1, 2}) || td[0] < 1) return bad("traj must be (T, 2) with T >= 1");
   const auto pd = pf.dimensions();
-  if (!Shape(pd, {n, 2 + kNP + 5 * n_moving})) return bad("pf must be (N, 2 + 10 + 5 * n_moving)");
+  if (!Shape(pd, {n, kFirstMoving + kNumMovingFloats * n_moving}))
+    return bad("pf must be (N, goal + parameters + 5 per moving obstacle)");
   cfg.n_pf = pd[1];
-  if (!Shape(pi.dimensions(), {n, 3})) return bad("pi must be (N, 3)");
+  if (!Shape(pi.dimensions(), {n, kNumProblemInts})) return bad("pi must be (N, 3)");
   if (!Shape(valid.dimensions(), {n})) return bad("valid must be (N,)");
   if (!Shape(out_f->dimensions(), {n, kNF}) || !Shape(out_i->dimensions(), {n, kNI})) return bad("output shapes");
-  if (record) {
-    cfg.rows = record == 2 ? max_steps + 1 : (max_steps + record_every - 1) / record_every + 1;
+  if (record != kRecordNone) {
+    cfg.rows = record == kRecordFull ? max_steps + 1 : (max_steps + record_every - 1) / record_every + 1;
     if (!Shape(rec->dimensions(), {n * cfg.rows + 1, 2})) return bad("rec must be (N * rows + 1, 2)");
     rec->typed_data()[2 * n * cfg.rows] = 0.0f;
     rec->typed_data()[2 * n * cfg.rows + 1] = 0.0f;
@@ -553,7 +552,8 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   if (n == 0) return ffi::Error::Success();
   const int32_t* c = cells.typed_data();
   for (int64_t s = 0; s < cfg.n_cells; ++s) {
-    if (std::abs(c[2 * s]) > 64 || std::abs(c[2 * s + 1]) > 64) return bad("window offsets beyond 64 cells");
+    if (std::abs(c[2 * s]) > kMaxWindowOffset || std::abs(c[2 * s + 1]) > kMaxWindowOffset)
+      return bad("window offsets beyond " + std::to_string(kMaxWindowOffset) + " cells");
   }
   Inputs in{bits.typed_data(), c,         traj.typed_data(), td[0],   start.typed_data(),
             pf.typed_data(),   pi.typed_data(), valid.typed_data(), bd[0]};

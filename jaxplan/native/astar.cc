@@ -35,33 +35,33 @@
 #include <string_view>
 #include <vector>
 
+#include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
 #include "pool.h"
-#include "status.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
 
 namespace {
 
-using jaxplan_native::kOk;
-using jaxplan_native::kNoPath;
+// the status codes, the move order and float32(sqrt 2) come from the generated layout
+using jaxplan_native::kDc;
+using jaxplan_native::kDr;
 using jaxplan_native::kInvalidInput;
+using jaxplan_native::kNoPath;
+using jaxplan_native::kOk;
 using jaxplan_native::kOutOfSteps;
 using jaxplan_native::kPathOverflow;
+using jaxplan_native::kSideCol;
+using jaxplan_native::kSideRow;
+using jaxplan_native::kSqrt2Numerator;
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
-// float32(sqrt 2) == 11863283 / 2**23 exactly
-constexpr int64_t kSqrt2Numerator = 11863283;
 
 enum class Heuristic { kEuclidean, kManhattan, kChebyshev, kOctile };
 enum class Diagonal { kNoCornerCutting, kNoSqueeze, kAllow };
 
-// grid.OFFSETS: N, E, S, W, NE, SE, SW, NW
-constexpr int kDr[8] = {-1, 0, 1, 0, -1, 1, 1, -1};
-constexpr int kDc[8] = {0, 1, 0, -1, 1, 1, -1, -1};
-// for each diagonal k (4..7): the straight moves whose cells it passes (row part, col part)
-constexpr int kSideRow[8] = {0, 0, 0, 0, 0, 2, 2, 0};
-constexpr int kSideCol[8] = {0, 0, 0, 0, 1, 1, 3, 3};
+// kDr / kDc: grid.OFFSETS (N, E, S, W, NE, SE, SW, NW); kSideRow / kSideCol: for each
+// diagonal k (4..7), the straight moves whose cells it passes (row part, col part)
 
 // kLegal[rule][free]: the legal moves (bit k = OFFSETS[k]) of a free cell whose 8 neighbours'
 // free bits are `free`, under each diagonal rule (grid.move_mask as a table).

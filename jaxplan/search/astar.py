@@ -77,9 +77,12 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan import backend as _backend
 from jaxplan import grid
+from jaxplan.search import native
 from jaxplan.search.common import (
     INF,
+    AStarResult,
     SearchConfig,
     batched_pair,
     pack_moves,
@@ -90,22 +93,6 @@ from jaxplan.search.common import (
     unpack_moves,
     valid_queries,
 )
-
-
-class AStarResult(NamedTuple):
-    """Result of exact A*: the :class:`~jaxplan.search.common.SearchResult` fields, then the
-    closed and open lists (add a leading batch axis under ``vmap``)."""
-
-    found: Bool[Array, ""]  # (), bool: a path to the goal was found
-    status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding); inf if not found
-    path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) from start to goal, -1 padded
-    path_len: Int[Array, ""]  # (), int32: number of valid rows of `path` (0 if not found)
-    expanded: Int[Array, ""]  # (), int32: nodes moved to the closed list (start, goal included)
-    generated: Int[Array, ""]  # (), int32: distinct nodes ever put on the open list
-    steps: Int[Array, ""]  # (), int32: loop iterations this lane did useful work
-    closed: Bool[Array, "H W"]  # (H, W), bool: the closed list (expanded nodes), for figures
-    opened: Bool[Array, "H W"]  # (H, W), bool: every node ever generated
 
 
 class SearchArrays(NamedTuple):
@@ -379,8 +366,6 @@ def search_core(
     """
     cfg = search_config(config, **options)
     if use_native(cfg.backend):
-        from jaxplan.search import native
-
         return native.search_core(occ, start, goal, w, **native_options(cfg))
     single, _ = _searches(cfg)
     return single(
@@ -404,8 +389,6 @@ def search_batched(
     a scalar or ``(B,)``."""
     cfg = search_config(config, **options)
     if use_native(cfg.backend):
-        from jaxplan.search import native
-
         return native.search_batched(occ, start, goal, w, **native_options(cfg))
     _, batched = _searches(cfg)
     occ = jnp.asarray(occ, bool)
@@ -417,12 +400,8 @@ _search_jit = jax.jit(search_core, static_argnames=("config",))
 
 
 def use_native(backend: str) -> bool:
-    """Whether ``backend`` selects the native kernel here (:func:`jaxplan.search.native.resolve_backend`)."""
-    if backend == "jax":
-        return False
-    from jaxplan.search import native
-
-    return native.resolve_backend(backend) == "native"
+    """Whether ``backend`` selects the native kernel here (:func:`jaxplan.backend.resolve`)."""
+    return _backend.resolve(backend, "A*") == "native"
 
 
 def native_options(cfg: SearchConfig) -> dict:

@@ -49,14 +49,28 @@ from jax.custom_batching import custom_vmap
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
+from jaxplan.backend import BACKENDS
 from jaxplan.status import Status
-
-#: the exact A*'s implementations (:mod:`jaxplan.search.native`): ``"auto"`` picks the native
-#: C++ kernel when it is built and JAX runs on the CPU, else the JAX search
-BACKENDS = ("auto", "native", "jax")
 
 #: float32 infinity: the g / priority of cells a search has not reached.
 INF = np.float32(np.inf)
+
+
+class AStarResult(NamedTuple):
+    """Result of exact A*: the :class:`~jaxplan.search.common.SearchResult` fields, then the
+    closed and open lists (add a leading batch axis under ``vmap``)."""
+
+    found: Bool[Array, ""]  # (), bool: a path to the goal was found
+    status: Int[Array, ""]  # (), int32: a jaxplan.Status code
+    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding); inf if not found
+    path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) from start to goal, -1 padded
+    path_len: Int[Array, ""]  # (), int32: number of valid rows of `path` (0 if not found)
+    expanded: Int[Array, ""]  # (), int32: nodes moved to the closed list (start, goal included)
+    generated: Int[Array, ""]  # (), int32: distinct nodes ever put on the open list
+    steps: Int[Array, ""]  # (), int32: loop iterations this lane did useful work
+    closed: Bool[Array, "H W"]  # (H, W), bool: the closed list (expanded nodes), for figures
+    opened: Bool[Array, "H W"]  # (H, W), bool: every node ever generated
+
 
 # --------------------------------------------------------------------------------------
 # Static configuration

@@ -17,71 +17,23 @@ one custom call; the kernel spreads its lanes over the CPU cores (``std::thread`
 scratch buffer per thread), so there is no Python per query and no lock-step: a lane that
 finishes early frees its core for the next lane, and nothing is masked or padded.
 
-Backends (:func:`resolve_backend`): ``"auto"`` (the default everywhere) is the kernel when
-JAX's default backend is the CPU and the library is built, else the JAX search (with a
-one-line warning when the library is missing on a CPU); ``"native"`` insists (an error if
-it cannot run); ``"jax"`` is the portable search (GPU, TPU, no compiler). The choice is
-logged once per process on the ``jaxplan`` logger.
+Backends: :func:`jaxplan.backend.resolve` decides for this kernel and the rollout kernel
+alike (``"auto"``, the default everywhere, is the kernel on a CPU with the library
+installed, else the JAX search; ``"native"`` insists; ``"jax"`` is the portable search).
 """
 
 from __future__ import annotations
 
 import functools
-import logging
-import warnings
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxplan import backend as _backend
 from jaxplan import grid
 from jaxplan import native as _native
-from jaxplan.search.astar import AStarResult
-from jaxplan.search.common import BACKENDS, default_max_path
-
-_log = logging.getLogger("jaxplan")
-_said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned
-
-
-def resolve_backend(backend: str = "auto", platform: str | None = None, kernel: str = "A*") -> str:
-    """``"native"`` or ``"jax"``: the implementation that ``backend`` selects on ``platform``
-    (default: JAX's default backend), for the native ``kernel`` (``"A*"`` or ``"APF"``, the
-    name in messages; both live in one library).
-
-    >>> resolve_backend("jax")
-    'jax'
-    """
-    grid.check_choice(backend, BACKENDS, "backend")
-    if backend == "jax":
-        return "jax"
-    platform = jax.default_backend() if platform is None else platform
-    if platform != "cpu":
-        if backend == "native":
-            raise ValueError(f"backend='native' runs on the CPU only (the default backend is {platform!r})")
-        return _chosen(kernel, backend, "jax", f"the default backend is {platform}")
-    ok, info = _native.availability()
-    if ok:
-        return _chosen(kernel, backend, "native", info)
-    if backend == "native":
-        raise _native.NativeUnavailableError(f"the native {kernel} kernel is not available: {info}")
-    if _native.pure_install():  # no kernels on purpose: nothing to warn about
-        return _chosen(kernel, backend, "jax", info)
-    if (kernel, "auto", "jax-fallback") not in _said:
-        _said.add((kernel, "auto", "jax-fallback"))
-        what = "search" if kernel == "A*" else "engine"
-        warnings.warn(
-            f"jaxplan: native {kernel} kernel unavailable ({info}); backend='auto' uses the JAX {what}",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-    return "jax"
-
-
-def _chosen(kernel: str, requested: str, chosen: str, why: str) -> str:
-    if (kernel, requested, chosen) not in _said:
-        _said.add((kernel, requested, chosen))
-        _log.info("jaxplan %s: backend=%r -> %s (%s)", kernel, requested, chosen, why)
-    return chosen
+from jaxplan.search.common import BACKENDS, AStarResult, default_max_path
 
 
 @functools.cache
@@ -207,7 +159,7 @@ def plan_backend(backend: str, mode: str, devices) -> str:
             raise ValueError(f"backend='native' needs mode 'exact', got {mode!r}")
         return "jax"
     platforms = sorted({d.platform for d in devices})
-    return resolve_backend(backend, "cpu" if platforms == ["cpu"] else platforms[-1])
+    return _backend.resolve(backend, "A*", "cpu" if platforms == ["cpu"] else platforms[-1])
 
 
 #: Bytes of per-query buffers (path output, per-query maps) one native call of plan_batch holds.
@@ -317,7 +269,6 @@ __all__ = [
     "plan_backend",
     "plan_fn",
     "plan_queries",
-    "resolve_backend",
     "search_batched",
     "search_core",
 ]

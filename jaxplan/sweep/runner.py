@@ -249,14 +249,14 @@ def _manifest(spec: SweepSpec, chunk: int) -> dict:
 
 def _kernels(spec: SweepSpec) -> dict:
     """Which implementation ran each stage (``"native"`` or ``"jax"``): the static ``backend``
-    option (default ``"auto"``) as resolved on this machine. The two rollout backends agree
-    closely but not bit for bit (README "Rollout backends"), so a row says which one it is."""
-    from jaxplan.search.native import resolve_backend
+    option (default ``"auto"``) as resolved on this machine (:func:`jaxplan.backend.resolve`;
+    both give the same rows bit for bit, a row still says which one computed it)."""
+    from jaxplan import backend
 
     want = (spec.static or {}).get("backend", "auto")
-    out = {"search": resolve_backend(want)}
+    out = {"search": backend.resolve(want, "A*")}
     if spec.kind != "astar":
-        out["rollouts"] = resolve_backend(want, kernel="APF")
+        out["rollouts"] = backend.resolve(want, "APF")
     return out
 
 

@@ -48,11 +48,11 @@ warnings.simplefilter("error")  # any warning fails the smoke test
 import jax, jaxplan
 from jaxplan import native
 from jaxplan.maps import paper_scenario
-from jaxplan.search.native import resolve_backend
+from jaxplan.backend import resolve
 
 expect = sys.argv[1]
 out = {"jaxplan": jaxplan.__file__, "version": jaxplan.__version__, "jax": jax.__version__}
-out["backends"] = [resolve_backend("auto", kernel=k) for k in ("A*", "APF")]
+out["backends"] = [resolve("auto", kernel=k) for k in ("A*", "APF")]
 out["pure"] = native.pure_install()
 sc = paper_scenario()
 fn = jax.jit(lambda o, s, g: jaxplan.hybrid_plan(o, s, g, jaxplan.hybrid.default_params()))

@@ -1,0 +1,111 @@
+"""Which implementation runs: one decision, in one place, for both native kernels.
+
+jaxplan has two implementations of its two hot loops, the exact A* search and the APF /
+hybrid rollouts: the JAX one (any device: CPU, GPU, TPU) and a native C++ kernel (CPU only,
+:mod:`jaxplan.native`). Both run one model and give the same results bit for bit (tested).
+Every config names the choice the same way, a ``backend`` field with the values of
+:data:`BACKENDS`:
+
+* ``"auto"`` (the default everywhere): the native kernel when JAX's default backend is the
+  CPU and the kernel library is installed, else JAX. On a CPU without the library it warns
+  once per kernel and process, except in a deliberate pure-JAX install
+  (:func:`jaxplan.native.pure_install`);
+* ``"native"``: the kernel or an error saying why it cannot run;
+* ``"jax"``: the JAX implementation.
+
+:class:`jaxplan.SearchConfig` and :class:`jaxplan.APFConfig` each have one;
+:class:`jaxplan.HybridConfig`'s ``backend`` is the fusion's, for both stages (its ``apf``
+config may still pick another one for the rollouts). :func:`resolve` makes the decision,
+logs it once on the ``jaxplan`` logger, and :func:`resolved` says what was chosen so far in
+this process; sweeps record it in their manifest.
+
+>>> resolve("jax", kernel="APF")
+'jax'
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+
+from jaxplan import native as _native
+
+#: The values of every config's ``backend`` field.
+BACKENDS = ("auto", "native", "jax")
+#: The kernels a backend is resolved for (the names in messages and in :func:`resolved`).
+KERNELS = ("A*", "APF")
+
+_log = logging.getLogger("jaxplan")
+_said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned
+_chosen: dict[str, str] = {}  # kernel -> what its last resolution chose
+
+
+def check(backend: str) -> str:
+    """``backend`` if it is one of :data:`BACKENDS`, else ``ValueError``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    return backend
+
+
+def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = None) -> str:
+    """``"native"`` or ``"jax"``: the implementation of ``kernel`` (``"A*"`` or ``"APF"``) that
+    ``backend`` selects on ``platform`` (default: JAX's default backend).
+
+    Raises ``ValueError`` for an unknown backend or ``backend="native"`` off the CPU, and
+    :class:`jaxplan.native.NativeUnavailableError` for ``backend="native"`` without the library.
+    """
+    check(backend)
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+    if backend == "jax":
+        return _note(kernel, backend, "jax", "asked for")
+    if platform is None:
+        import jax
+
+        platform = jax.default_backend()
+    if platform != "cpu":
+        if backend == "native":
+            raise ValueError(f"backend='native' runs on the CPU only (the default backend is {platform!r})")
+        return _note(kernel, backend, "jax", f"the default backend is {platform}")
+    ok, info = _native.availability()
+    if ok:
+        return _note(kernel, backend, "native", info)
+    if backend == "native":
+        raise _native.NativeUnavailableError(f"the native {kernel} kernel is not available: {info}")
+    if _native.pure_install():  # no kernels on purpose: nothing to warn about
+        return _note(kernel, backend, "jax", info)
+    if (kernel, "auto", "jax-fallback") not in _said:
+        _said.add((kernel, "auto", "jax-fallback"))
+        what = "search" if kernel == "A*" else "engine"
+        warnings.warn(
+            f"jaxplan: native {kernel} kernel unavailable ({info}); backend='auto' uses the JAX {what}",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return _note(kernel, backend, "jax", info)
+
+
+def _note(kernel: str, requested: str, chosen: str, why: str) -> str:
+    _chosen[kernel] = chosen
+    if (kernel, requested, chosen) not in _said:
+        _said.add((kernel, requested, chosen))
+        _log.info("jaxplan %s: backend=%r -> %s (%s)", kernel, requested, chosen, why)
+    return chosen
+
+
+def describe(backend: str = "auto", platform: str | None = None) -> dict[str, str]:
+    """What ``backend`` selects for each kernel here: ``{"search": ..., "rollouts": ...}``.
+
+    >>> describe("jax")
+    {'search': 'jax', 'rollouts': 'jax'}
+    """
+    return {"search": resolve(backend, "A*", platform), "rollouts": resolve(backend, "APF", platform)}
+
+
+def resolved() -> dict[str, str]:
+    """The implementation each kernel's latest resolution in this process chose (``{}``
+    before any), e.g. ``{"A*": "native", "APF": "native"}``."""
+    return dict(_chosen)
+
+
+__all__ = ["BACKENDS", "KERNELS", "check", "describe", "resolve", "resolved"]
