@@ -1,9 +1,9 @@
 """The native APF / hybrid rollout kernel (jaxplan/native/apf.cc) against the JAX engine.
 
-Both run the same model in the same float32 operation order, but XLA fuses some products
-into multiply-adds and has its own arctan2, so the two are close rather than equal: these
-tests bound how often a rollout ends differently and how far apart the ends are. That each
-backend reproduces a batch row alone, bit for bit, is tested in test_engine.py for both.
+Both run the same model in the same float32 operations, so every field of every run is the
+same to the last bit: here on the fusion pipeline (at random gains for every variant in the
+slow suite); test_apf_reference.py holds both against the NumPy reference at random gains,
+and test_engine.py each backend's single runs against its batch rows.
 """
 
 import warnings
@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import needs_native
+from test_apf_reference import random_gains
 from test_engine import FUSION_VARIANTS, _problems, engine_problems
 
 import jaxplan.native
@@ -24,51 +25,50 @@ from jaxplan.status import Status
 pytestmark = needs_native
 
 
-def _both(planner, n=40, moving=True, **variant):
-    """Both backends on the same batch. The default problems and configuration are those of
-    test_engine.py's alone-vs-batch test, so the compiled programs are shared (cache hits)."""
+def _both(planner, n=40, moving=True, gains=None, **variant):
+    """Both backends on the same batch (``gains``: batched APFParams, default Table 3). The
+    default problems and configuration are those of test_engine.py's alone-vs-batch test, so
+    the compiled programs are shared (cache hits)."""
     occ, st, gl, me, ms = _problems(n, moving=moving)
-    p = hybrid.default_params()
+    base = hybrid.default_params()
     out = {}
     for backend in ("jax", "native"):
         cfg = hybrid.HybridConfig(
             apf=apf.APFConfig(max_steps=600, record="every_k", lanes=1024, backend=backend, **variant),
             max_pocket=4,
         )
-        if planner == "apf":
-            fn = lambda o, s, g, e, v, cfg=cfg: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)  # noqa: E731
-        else:
-            fn = lambda o, s, g, e, v, cfg=cfg: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout  # noqa: E731
-        out[backend] = jax.tree.map(np.asarray, jax.jit(jax.vmap(fn))(occ, st, gl, me, ms))
+
+        def fn(o, s, g, e, v, *q, cfg=cfg):
+            p = base if not q else base._replace(apf=q[0])
+            if planner == "apf":
+                return hybrid.apf_plan(o, s, g, p, e, v, config=cfg)
+            return hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout
+
+        args = (occ, st, gl, me, ms) + (() if gains is None else (gains,))
+        out[backend] = jax.tree.map(np.asarray, jax.jit(jax.vmap(fn))(*args))
     return out["jax"], out["native"]
 
 
-def _assert_close(a, b, min_same=0.95):
-    same = (a.status == b.status) & (a.steps == b.steps)
-    assert same.mean() >= min_same, (a.status, b.status)
+def _assert_bits_equal(a, b):
+    """Every field of every run the same to the last bit (the backends run one model in the
+    same float32 operations, see jaxplan.apf.engine)."""
+    for f in a._fields:
+        x, y = np.asarray(getattr(a, f)), np.asarray(getattr(b, f))
+        if x.dtype == np.float32:
+            x, y = x.view(np.int32), y.view(np.int32)
+        np.testing.assert_array_equal(x, y, err_msg=f)
     assert len(set(a.status.tolist())) >= 2  # the batch mixes outcomes
-    # where the runs end alike, they end at nearly the same place with nearly the same metrics
-    assert np.abs(a.final - b.final)[same].max() <= 0.1
-    np.testing.assert_allclose(b.length[same], a.length[same], rtol=1e-2)
-    np.testing.assert_allclose(b.min_clear_static[same], a.min_clear_static[same], atol=1e-2)
-    np.testing.assert_allclose(b.turn_angle[same], a.turn_angle[same], rtol=5e-2, atol=1e-2)
-    assert np.abs(b.n_turns[same] - a.n_turns[same]).max() <= 3
-    np.testing.assert_array_equal(b.subgoal[same] >= 0, True)
 
 
 @pytest.mark.parametrize("planner", ["apf", "hybrid"])
-def test_native_rollouts_agree_with_the_jax_engine(planner):
-    a, b = _both(planner)
-    _assert_close(a, b)
-    # most runs are the same to the last bit; the rest differ by float32 rounding
-    assert (a.final == b.final).all(axis=1).mean() >= 0.5
+def test_native_rollouts_are_the_jax_engine_bit_for_bit(planner):
+    _assert_bits_equal(*_both(planner))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("variant", FUSION_VARIANTS[1:] + [dict(border="open")])
-def test_native_rollouts_agree_for_every_variant(variant):
-    a, b = _both("hybrid", n=32, **variant)
-    _assert_close(a, b, min_same=0.9)
+@pytest.mark.parametrize("variant", FUSION_VARIANTS + [dict(border="open")])
+def test_native_rollouts_are_the_jax_engine_for_every_variant_at_random_gains(variant):
+    _assert_bits_equal(*_both("hybrid", n=32, gains=random_gains(np.random.default_rng(3), 32), **variant))
 
 
 def test_invalid_problems_match_bit_for_bit():

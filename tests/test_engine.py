@@ -26,14 +26,17 @@ FUSION_VARIANTS = [
 ]
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("use_traj", [False, True])
 @pytest.mark.parametrize("variant", FUSION_VARIANTS)
-def test_closed_form_force_matches_grad_of_potential(use_traj, variant):
+def test_closed_form_force_matches_grad_of_potential(use_traj, variant, backend):
+    """The force each backend steps along (the JAX closed form, the native kernel's) against
+    ``jax.grad`` of the potentials, at random points, gains, moving obstacles and times."""
     rng = np.random.default_rng(7)
     for trial in range(12):
         occ = rng.random((12, 12)) < 0.25
         rho0_max = float(rng.choice([2.0, 3.0]))
-        cfg = apf.APFConfig(rho0_max=rho0_max, **variant)
+        cfg = apf.APFConfig(rho0_max=rho0_max, backend=backend, **variant)
         p = apf.default_params(
             k_att=float(rng.uniform(1, 30)),
             k_rep=float(rng.uniform(1, 40)),

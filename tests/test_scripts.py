@@ -91,15 +91,17 @@ def test_profile_step_has_no_buffer_copy(monkeypatch, capsys):
 @pytest.mark.slow
 @needs_native
 def test_backend_agreement_small(tmp_path):
-    """The native-vs-JAX agreement script runs and writes one row per planner and variant."""
+    """The native-vs-JAX agreement script runs its settings and finds every field bit-equal."""
     import json
 
     mod = runpy.run_path(str(ROOT / "sweeps" / "backend_agreement.py"))
     out = tmp_path / "agree.json"
-    assert mod["main"](["--maps", "8", "--size", "12", "--max-steps", "150", "--out", str(out)]) == 0
-    rows = json.loads(out.read_text())["rows"]
-    assert len(rows) == 2 * len(mod["VARIANTS"])
-    assert all(0.0 <= r["status_and_steps_equal"] <= 1.0 for r in rows)
+    assert (
+        mod["main"](["--maps", "10", "--size", "12", "--max-steps", "150", "--quick", "--out", str(out)]) == 0
+    )
+    res = json.loads(out.read_text())
+    assert len(res["rows"]) == 6 and res["bit_equal"] == res["problems"] == 2 * (10 + 2 + 10)
+    assert all(r["every_field_bit_equal"] == 1.0 for r in res["rows"])
 
 
 @pytest.mark.slow

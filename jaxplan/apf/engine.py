@@ -32,11 +32,17 @@ whose order depends on the shape), and every product that feeds an add is rounde
 (:func:`jaxplan.grid.rounded`), because XLA fuses differently for different lane counts and a
 multiply-add contracted in one fusion and not in another changes the last bit.
 
-Backends. :func:`run_batch` packs the problems (window words, problem rows) the same way for
-both backends of ``config.backend`` and then runs either the XLA loop below (``"jax"``) or
-the native C++ kernel on the packed arrays (``"native"``, :mod:`jaxplan.apf.native`: each
-problem alone on a CPU thread, the same model and operation order; ``"auto"`` picks it on a
-CPU when built). Everything about lanes, refill and compaction below is the JAX loop's.
+Backends. :func:`run_batch` packs the problems (window words, problem rows, in the order of
+:mod:`jaxplan.native.layout`) the same way for both backends of ``config.backend`` and then
+runs either the XLA loop below (``"jax"``) or the native C++ kernel on the packed arrays
+(``"native"``, :mod:`jaxplan.apf.native`: each problem alone on a CPU thread; ``"auto"``
+picks it on a CPU when installed, :mod:`jaxplan.backend`). Both give the same bits: the
+rounding that makes a problem's bits independent of the lane count (every product that
+feeds an add, and every square root a division reads, rounded on its own: XLA would
+otherwise contract multiply-adds and turn ``a / sqrt(b)`` into ``a * rsqrt(b)``) is also
+plain IEEE float32 arithmetic, which the kernel does operation for operation, and the
+turning angle uses one arctan2 of basic operations (:func:`turn_atan2`), not XLA's or the C
+library's. Everything about lanes, refill and compaction below is the JAX loop's.
 
 Per lane-step the work is independent of the map size:
 
@@ -703,6 +709,25 @@ def _problems_valid(pb: Problems, occ_table, config: APFConfig) -> Bool[Array, "
     return ok
 
 
+def _pack(pb: Problems, cells_per_map: int, t_cap: int):
+    """A batch's packed rows ``(pf (N, n_pf) float32, pi (N, 3) int32)``, in the order of
+    :mod:`jaxplan.native.layout` (the native kernel reads them in that order)."""
+    n, m = pb.start.shape[0], pb.moving_ends.shape[1]
+    goal = dict(goal_r=pb.goal[:, 0], goal_c=pb.goal[:, 1])
+    me, ms = pb.moving_ends, pb.moving_speed
+    per_moving = dict(ar=me[:, :, 0, 0], ac=me[:, :, 0, 1], br=me[:, :, 1, 0], bc=me[:, :, 1, 1], speed=ms)
+    pf = jnp.concatenate(
+        [
+            jnp.stack([goal[k] for k in layout.GOAL_FLOATS], axis=1),
+            jnp.stack([jnp.broadcast_to(getattr(pb.params, k), (n,)) for k in layout.PARAMS], axis=1),
+            jnp.stack([per_moving[k] for k in layout.MOVING_FLOATS], axis=2).reshape(n, len(per_moving) * m),
+        ],
+        axis=1,
+    )
+    packed_i = dict(cell_base=pb.map_id * cells_per_map, traj_base=pb.traj_id * t_cap, n_traj=pb.n_traj)
+    return pf, jnp.stack([packed_i[k] for k in _PI], axis=1)
+
+
 def run_batch(
     occ_table: Bool[Array, "NM H W"],
     traj_table: Float[Array, "NT T 2"],
@@ -747,20 +772,7 @@ def run_batch(
     )
     valid = _problems_valid(pb, occ_table, config)
     m = pb.moving_ends.shape[1]
-    # the packed rows, in the order of jaxplan.native.layout (which the kernel reads them in)
-    goal = dict(goal_r=pb.goal[:, 0], goal_c=pb.goal[:, 1])
-    me, ms = pb.moving_ends, pb.moving_speed
-    per_moving = dict(ar=me[:, :, 0, 0], ac=me[:, :, 0, 1], br=me[:, :, 1, 0], bc=me[:, :, 1, 1], speed=ms)
-    pf = jnp.concatenate(
-        [
-            jnp.stack([goal[k] for k in layout.GOAL_FLOATS], axis=1),
-            jnp.stack([jnp.broadcast_to(getattr(pb.params, k), (n,)) for k in layout.PARAMS], axis=1),
-            jnp.stack([per_moving[k] for k in layout.MOVING_FLOATS], axis=2).reshape(n, len(per_moving) * m),
-        ],
-        axis=1,
-    )
-    packed_i = dict(cell_base=pb.map_id * (h * w), traj_base=pb.traj_id * t_cap, n_traj=pb.n_traj)
-    pi = jnp.stack([packed_i[k] for k in _PI], axis=1)
+    pf, pi = _pack(pb, h * w, t_cap)
     if apf_native.backend_of(config, n_moving=m, n_cells=len(cells)) == "native":
         out_f, out_i, rec = apf_native.run(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
@@ -807,35 +819,51 @@ def force_at(occ, q, goal, params, moving_ends, moving_speed, t, traj_pt, final,
     """The engine's force at one position ``q`` (what :func:`run_batch` steps along), ``(2,)``.
 
     ``traj_pt``: the current trajectory point (fusion) or None; ``final``: whether it is the
-    last one. Used by :func:`jaxplan.apf.apf_force` and held against ``jax.grad`` in tests.
+    last one. Evaluated by the backend ``config.backend`` selects (:mod:`jaxplan.backend`):
+    the JAX closed form below, or the native kernel's (the same bits). Used by
+    :func:`jaxplan.apf.apf_force`, and held against ``jax.grad`` of the potentials in tests.
     """
     occ = jnp.asarray(occ, bool)
     h, w = occ.shape
     q = jnp.asarray(q, jnp.float32)
+    cells = window_cells(config.rho0_max)
+    words = pack_windows(occ, cells, config.border == "wall")
+    me = jnp.asarray(moving_ends, jnp.float32)
+    ms = jnp.asarray(moving_speed, jnp.float32)
+    par = as_f32(params)
+    goal = jnp.asarray(goal, jnp.float32)
+    t = jnp.asarray(t, jnp.float32)
+    if apf_native.backend_of(config, n_moving=me.shape[0], n_cells=len(cells)) == "native":
+        one = jnp.zeros((1,), jnp.int32)
+        pb = Problems(one, one, one, q[None], goal[None], APFParams(*(v[None] for v in par)), me[None], ms[None])
+        pf, pi = _pack(pb, h * w, 1)
+        tp = jnp.zeros((2,), jnp.float32) if traj_pt is None else jnp.asarray(traj_pt, jnp.float32)
+        fin = jnp.zeros((), bool) if final is None else jnp.asarray(final, bool)
+        out = apf_native.force(
+            words, cells, q[None], t[None], pf, pi, tp[None], fin[None], shape=(h, w), config=config,
+            use_traj=traj_pt is not None, n_moving=me.shape[0],
+        )  # fmt: skip
+        return out[0, :2]
     cell = jnp.floor(q + 0.5).astype(jnp.int32)
     inside = (cell[0] >= 0) & (cell[0] < h) & (cell[1] >= 0) & (cell[1] < w)
     cl = jnp.clip(cell, 0, jnp.array([h - 1, w - 1]))
-    got = pack_windows(occ, window_cells(config.rho0_max), config.border == "wall")[cl[0] * w + cl[1]]
-    me = jnp.asarray(moving_ends, jnp.float32)
-    ms = jnp.asarray(moving_speed, jnp.float32)
+    got = words[cl[0] * w + cl[1]]
     mov = [
         tuple(x[None] for x in (me[m, 0, 0], me[m, 0, 1], me[m, 1, 0], me[m, 1, 1], ms[m]))
         for m in range(me.shape[0])
     ]
-    par = APFParams(*(v[None] for v in as_f32(params)))
-    goal = jnp.asarray(goal, jnp.float32)
     tp = None if traj_pt is None else tuple(jnp.asarray(traj_pt, jnp.float32)[i][None] for i in range(2))
     hr = _here(
         q[0][None],
         q[1][None],
-        jnp.asarray(t, jnp.float32)[None],
+        t[None],
         got[:, None],
         cl[0][None],
         cl[1][None],
         inside[None],
         (goal[0][None], goal[1][None]),
         mov,
-        par,
+        APFParams(*(v[None] for v in par)),
         tp,
         None if final is None else jnp.asarray(final)[None],
         config,

@@ -8,12 +8,14 @@ so nothing runs in lock-step: no refill, no compaction, no idle lane. It is call
 entry point (``jax.jit(jax.vmap(apf_plan))``, ``hybrid_plan``, the sweeps) reaches it through
 ``APFConfig.backend`` (``"auto"``: native on CPU when built).
 
-Determinism. A problem's arithmetic does not depend on the batch, so a problem run alone
-reproduces its row of any batch bit for bit (tested). Against the JAX engine the results
-are close, not equal: XLA contracts some products into multiply-adds and evaluates arctan2
-its own way, so positions differ in the last bits and a rollout that ends on a threshold
-(stall window, goal tolerance) can end a step apart or, rarely, with another status; the
-tests bound how often on random maps.
+The same bits. A problem's arithmetic does not depend on the batch, so a problem run alone
+reproduces its row of any batch bit for bit; and the kernel computes every operation of a
+step in the JAX engine's float32 order with the same rounding (each product and square root
+rounded on its own, the same turning-angle arctan2, :func:`jaxplan.apf.engine.turn_atan2`),
+so both backends give the same rollouts to the last bit: status, steps, every metric, the
+final position and the recorded trajectory (tested against each other and against a NumPy
+reference at random gains, for every variant). The layout they share (row order, codes,
+limits) is :mod:`jaxplan.native.layout`.
 """
 
 from __future__ import annotations
@@ -79,21 +81,12 @@ def run(
     n = int(start.shape[0])
     rec_rows = n * rows + 1 if config.record != "none" else 1
     attrs = dict(
-        h=np.int64(shape[0]),
-        w=np.int64(shape[1]),
+        _option_attrs(config, use_traj, n_moving, shape),
         max_steps=np.int64(config.max_steps),
         stall_window=np.int64(config.stall_window),
         record=np.int64(layout.RECORD_CODES[config.record]),
         record_every=np.int64(config.record_every),
-        repulsion=np.int64(layout.REPULSION_CODES[config.repulsion]),
-        improved=np.int64(bool(config.improved)),
-        goal_final=np.int64(config.goal_attraction == "final"),
-        goal_scaled=np.int64(config.traj_gain == "goal_scaled"),
-        rep_subgoal=np.int64(config.rep_goal == "subgoal"),
-        use_traj=np.int64(bool(use_traj)),
-        n_moving=np.int64(n_moving),
         turn_tol=np.float32(config.turn_tol),
-        rho0_max=np.float32(config.rho0_max),
     )
     return _call(n, n_f, n_i, rec_rows)(
         jnp.asarray(bits, jnp.uint32),
@@ -107,4 +100,43 @@ def run(
     )
 
 
-__all__ = ["backend_of", "run"]
+def _option_attrs(config: APFConfig, use_traj: bool, n_moving: int, shape) -> dict:
+    """The model's static options as the kernels' integer attributes (layout codes)."""
+    return dict(
+        h=np.int64(shape[0]),
+        w=np.int64(shape[1]),
+        repulsion=np.int64(layout.REPULSION_CODES[config.repulsion]),
+        improved=np.int64(bool(config.improved)),
+        goal_final=np.int64(config.goal_attraction == "final"),
+        goal_scaled=np.int64(config.traj_gain == "goal_scaled"),
+        rep_subgoal=np.int64(config.rep_goal == "subgoal"),
+        use_traj=np.int64(bool(use_traj)),
+        n_moving=np.int64(n_moving),
+        rho0_max=np.float32(config.rho0_max),
+    )
+
+
+@functools.cache
+def _force_call(n: int):
+    return jax.ffi.ffi_call(_native.FORCE_TARGET, jax.ShapeDtypeStruct((n, 5), jnp.float32))
+
+
+def force(words, cells, q, t, pf, pi, traj_pt, final, *, shape, config: APFConfig, use_traj: bool, n_moving: int):
+    """The kernel's force and checks at ``N`` points (for :func:`jaxplan.apf.engine.force_at`):
+    ``(N, 5)`` float32 rows ``(f_r, f_c, clr_s, clr_m, hit)``; ``words`` are one map's packed
+    windows, ``pf`` / ``pi`` the points' packed problem rows."""
+    _native.ensure_loaded()
+    return _force_call(int(q.shape[0]))(
+        jnp.asarray(words, jnp.uint32),
+        jnp.asarray(np.asarray(cells, np.int32)),
+        jnp.asarray(q, jnp.float32),
+        jnp.asarray(t, jnp.float32),
+        jnp.asarray(pf, jnp.float32),
+        jnp.asarray(pi, jnp.int32),
+        jnp.asarray(traj_pt, jnp.float32),
+        jnp.asarray(final, bool),
+        **_option_attrs(config, use_traj, n_moving, shape),
+    )
+
+
+__all__ = ["backend_of", "force", "run"]

@@ -53,9 +53,9 @@ class APFConfig(NamedTuple):
     ``backend`` picks the implementation of the rollouts: ``"native"`` (the C++ kernel of
     :mod:`jaxplan.apf.native`: each problem runs alone on a CPU thread), ``"jax"`` (the XLA
     engine of :mod:`jaxplan.apf.engine`, any device) or ``"auto"`` (native on a CPU when the
-    kernel is built, else JAX). Both run the same model in the same float32 operation order
-    and each is bit-for-bit deterministic, batched or alone; they are not each other's bits
-    (XLA fuses some multiply-adds and has its own arctan2), see :mod:`jaxplan.apf.native`.
+    kernel is built, else JAX; :mod:`jaxplan.backend`). Both run the same model in the same
+    float32 operations and give the same results bit for bit, batched or alone (see
+    :mod:`jaxplan.apf.native`).
     """
 
     max_steps: int = 2000  # rollout cap

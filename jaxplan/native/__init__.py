@@ -36,6 +36,10 @@ SYMBOL = "JaxplanAStar"
 #: Name of the APF rollout custom-call target, and the symbol ``apf.cc`` exports.
 APF_TARGET = "jaxplan_apf"
 APF_SYMBOL = "JaxplanApf"
+#: The rollout kernel's force at given points (tests hold it against jax.grad), and its symbol.
+FORCE_TARGET = "jaxplan_apf_force"
+FORCE_SYMBOL = "JaxplanApfForce"
+_HANDLERS = ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL), (FORCE_TARGET, FORCE_SYMBOL))
 
 _HERE = Path(__file__).resolve().parent
 _REGISTERED: list[str] = []  # the library registered as TARGET (at most one per process)
@@ -100,9 +104,7 @@ def _load(path: str) -> str | None:
         return None
     try:
         lib = ctypes.cdll.LoadLibrary(path)
-        fns = {
-            target: getattr(lib, symbol) for target, symbol in ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL))
-        }
+        fns = {target: getattr(lib, symbol) for target, symbol in _HANDLERS}
         built = library_layout(lib)
     except (OSError, AttributeError) as e:
         return f"cannot load {path} (reinstall jaxplan to rebuild it): {e}"
@@ -150,6 +152,8 @@ def ensure_loaded() -> str:
 __all__ = [
     "APF_SYMBOL",
     "APF_TARGET",
+    "FORCE_SYMBOL",
+    "FORCE_TARGET",
     "LIB_ENV",
     "SYMBOL",
     "TARGET",

@@ -1,16 +1,15 @@
 // APF / hybrid rollouts as an XLA FFI handler (CPU), batched over problems.
 //
 // The model is that of the JAX engine (jaxplan/apf/engine.py), step for step and in the same
-// float32 operation order: the closed-form force over the packed window cells, the moving
+// float32 operations: the closed-form force over the packed window cells, the moving
 // squares, the sub-goal advance of the fusion, the goal / collision / stall / cap checks, the
 // online metrics and the recorded rows. The JAX engine runs lanes in lock-step (refill,
 // compaction); here every problem runs alone on one thread from start to end, so nothing is
-// masked and no lane idles. Results are deterministic and do not depend on the batch: a
-// problem run alone gives its row of a batch bit for bit. They are not the JAX engine's bits:
-// XLA contracts some products into multiply-adds (where the engine does not force a
-// rounding) and has its own arctan2, so a trajectory can drift by float32 rounding and, over
-// hundreds of steps near a stall or goal boundary, end a step earlier or later (the tests
-// bound how often).
+// masked and no lane idles. Results do not depend on the batch, and they are the JAX
+// engine's bits: compiled with -ffp-contract=off, every product and square root is rounded
+// on its own as the engine forces XLA to, and the turning angle uses the same arctan2
+// polynomial (engine.turn_atan2). The layout (rows, parameter order, codes, limits) is
+// generated from jaxplan/native/layout.py.
 //
 // Inputs (leading axis N problems; the tables are shared):
 //   bits  (M, n_words) uint32: packed window flags of every map cell of every map
@@ -328,6 +327,15 @@ void Finish(const Outputs& out, Run& run) {
   run.n = -1;
 }
 
+// A problem's goal, parameters and moving obstacles from its packed row of pf.
+void LoadProblem(const Config& cfg, const float* row, Problem* pb) {
+  pb->goal_r = row[kGoalR];
+  pb->goal_c = row[kGoalC];
+  for (int k = 0; k < kNP; ++k) pb->p[k] = row[kFirstParam + k];
+  for (int64_t m = 0; m < cfg.n_moving; ++m)
+    for (int k = 0; k < kNumMovingFloats; ++k) pb->mov[m][k] = row[kFirstMoving + kNumMovingFloats * m + k];
+}
+
 // Loads problem n into `run` (its ring kept); an invalid problem is finished at once.
 void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, Run& run) {
   run.n = n;
@@ -347,12 +355,7 @@ void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, R
     return;
   }
   Problem& pb = run.pb;
-  const float* row = in.pf + n * cfg.n_pf;
-  pb.goal_r = row[kGoalR];
-  pb.goal_c = row[kGoalC];
-  for (int k = 0; k < kNP; ++k) pb.p[k] = row[kFirstParam + k];
-  for (int64_t m = 0; m < cfg.n_moving; ++m)
-    for (int k = 0; k < kNumMovingFloats; ++k) pb.mov[m][k] = row[kFirstMoving + kNumMovingFloats * m + k];
+  LoadProblem(cfg, in.pf + n * cfg.n_pf, &pb);
   const int32_t* pi = in.pi + kNumProblemInts * n;
   run.cell_base = pi[kCellBase];
   run.traj_base = pi[kTrajBase];
@@ -570,7 +573,97 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   return ffi::Error::Success();
 }
 
+// The force and the checks at N points (engine.force_at, one point per row): out (N, 5) is
+// (f_r, f_c, clr_s, clr_m, hit). For the tests, which hold this force against jax.grad of
+// the potentials and against the JAX engine's, bit for bit.
+ffi::Error ForceImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi::Buffer<ffi::F32> q,
+                     ffi::Buffer<ffi::F32> t, ffi::Buffer<ffi::F32> pf, ffi::Buffer<ffi::S32> pi,
+                     ffi::Buffer<ffi::F32> traj_pt, ffi::Buffer<ffi::PRED> final, int64_t h, int64_t w,
+                     int64_t repulsion, int64_t improved, int64_t goal_final, int64_t goal_scaled,
+                     int64_t rep_subgoal, int64_t use_traj, int64_t n_moving, float rho0_max,
+                     ffi::ResultBuffer<ffi::F32> out) {
+  const auto bad = [](const std::string& what) {
+    return ffi::Error::InvalidArgument("jaxplan native apf force: " + what);
+  };
+  Config cfg;
+  cfg.h = h;
+  cfg.w = w;
+  cfg.nearest = repulsion == kRepulsionNearest;
+  cfg.improved = improved != 0;
+  cfg.goal_final = goal_final != 0;
+  cfg.goal_scaled = goal_scaled != 0;
+  cfg.rep_subgoal = rep_subgoal != 0;
+  cfg.use_traj = use_traj != 0;
+  cfg.n_moving = n_moving;
+  cfg.rho0_max = rho0_max;
+  if (h < 1 || w < 1) return bad("empty map");
+  if (n_moving < 0 || n_moving > kMaxMoving) return bad("too many moving obstacles");
+  const auto qd = q.dimensions();
+  if (!Shape(qd, {-1, 2})) return bad("q must be (N, 2)");
+  const int64_t n = qd[0];
+  const auto cd = cells.dimensions();
+  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxWindowCells) return bad("cells must be (S, 2)");
+  cfg.n_cells = cd[0];
+  const auto bd = bits.dimensions();
+  if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg.n_cells + 31) / 32) return bad("bits must be (M, ceil(S / 32))");
+  cfg.n_words = bd[1];
+  if (!Shape(pf.dimensions(), {n, kFirstMoving + kNumMovingFloats * n_moving})) return bad("pf shape");
+  cfg.n_pf = pf.dimensions()[1];
+  if (!Shape(t.dimensions(), {n}) || !Shape(final.dimensions(), {n})) return bad("t and final must be (N,)");
+  if (!Shape(pi.dimensions(), {n, kNumProblemInts}) || !Shape(traj_pt.dimensions(), {n, 2})) return bad("pi / traj_pt shape");
+  if (!Shape(out->dimensions(), {n, 5})) return bad("out must be (N, 5)");
+  const int32_t* c = cells.typed_data();
+  for (int64_t s = 0; s < cfg.n_cells; ++s) {
+    if (std::abs(c[2 * s]) > kMaxWindowOffset || std::abs(c[2 * s + 1]) > kMaxWindowOffset)
+      return bad("window offsets too large");
+  }
+  const int32_t hh = static_cast<int32_t>(h), ww = static_cast<int32_t>(w);
+  for (int64_t i = 0; i < n; ++i) {
+    Problem pb;
+    LoadProblem(cfg, pf.typed_data() + i * cfg.n_pf, &pb);
+    const float q_r = q.typed_data()[2 * i], q_c = q.typed_data()[2 * i + 1];
+    const int32_t cell_r = static_cast<int32_t>(std::floor(q_r + 0.5f));
+    const int32_t cell_c = static_cast<int32_t>(std::floor(q_c + 0.5f));
+    const bool inside = cell_r >= 0 && cell_r < hh && cell_c >= 0 && cell_c < ww;
+    const int32_t cl_r = std::min(std::max(cell_r, 0), hh - 1), cl_c = std::min(std::max(cell_c, 0), ww - 1);
+    int64_t row = int64_t{pi.typed_data()[kNumProblemInts * i + kCellBase]} + int64_t{cl_r} * w + cl_c;
+    row = std::min(std::max<int64_t>(row, 0), bd[0] - 1);
+    const Here hr = Force(cfg, c, bits.typed_data() + row * cfg.n_words, q_r, q_c, t.typed_data()[i], cl_r, cl_c,
+                          inside, pb, cfg.use_traj, traj_pt.typed_data()[2 * i], traj_pt.typed_data()[2 * i + 1],
+                          final.typed_data()[i]);
+    float* o = out->typed_data() + 5 * i;
+    o[0] = hr.f_r;
+    o[1] = hr.f_c;
+    o[2] = hr.clr_s;
+    o[3] = hr.clr_m;
+    o[4] = hr.hit ? 1.0f : 0.0f;
+  }
+  return ffi::Error::Success();
+}
+
 }  // namespace
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanApfForce, ForceImpl,
+                              ffi::Ffi::Bind()
+                                  .Arg<ffi::Buffer<ffi::U32>>()   // bits (M, n_words)
+                                  .Arg<ffi::Buffer<ffi::S32>>()   // cells (S, 2)
+                                  .Arg<ffi::Buffer<ffi::F32>>()   // q (N, 2)
+                                  .Arg<ffi::Buffer<ffi::F32>>()   // t (N,)
+                                  .Arg<ffi::Buffer<ffi::F32>>()   // pf (N, n_pf)
+                                  .Arg<ffi::Buffer<ffi::S32>>()   // pi (N, 3)
+                                  .Arg<ffi::Buffer<ffi::F32>>()   // traj_pt (N, 2)
+                                  .Arg<ffi::Buffer<ffi::PRED>>()  // final (N,)
+                                  .Attr<int64_t>("h")
+                                  .Attr<int64_t>("w")
+                                  .Attr<int64_t>("repulsion")
+                                  .Attr<int64_t>("improved")
+                                  .Attr<int64_t>("goal_final")
+                                  .Attr<int64_t>("goal_scaled")
+                                  .Attr<int64_t>("rep_subgoal")
+                                  .Attr<int64_t>("use_traj")
+                                  .Attr<int64_t>("n_moving")
+                                  .Attr<float>("rho0_max")
+                                  .Ret<ffi::Buffer<ffi::F32>>());  // (N, 5)
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanApf, ApfImpl,
                               ffi::Ffi::Bind()
