@@ -1,4 +1,4 @@
-"""Command line: ``jaxplan demo | plan | scen | sweep | bench | figures``.
+"""Command line: ``jaxplan demo | plan | scen | sweep | replay | tune | bench | figures``.
 
 * ``jaxplan scen MAP.map SCEN.scen --out OUT.csv`` plans every query of a MovingAI scenario
   on its map with :func:`jaxplan.search.plan_batch` (unreachable goals screened, exact A*
@@ -16,8 +16,13 @@
   lines, ``--save-path FILE`` writes it as CSV or JSON (by the extension), ``--out FIG``
   draws it. Exit codes (:data:`PLAN_EXIT_CODES`): 0 goal reached, 1 no path exists,
   2 invalid input or usage, 3 search incomplete, 4 the robot did not reach the goal.
-* ``demo``, ``sweep``, ``bench`` and ``figures`` forward the rest of the command line to
-  the ``main(argv)`` of the module in :data:`FORWARDED_MODULES`.
+* ``jaxplan replay RUN_DIR ROW [--backend B] [--out FIG.png | FIG.pdf | ANIM.gif]`` rebuilds
+  row ``ROW`` of a sweep (``results.csv`` order, from 0) from the folder's manifest, reruns it
+  alone (on the sweep's backend, or ``B``), checks that it reproduces the row's stored
+  metrics bit for bit, prints one line, and draws or animates the run
+  (:mod:`jaxplan.sweep.replay`). Exit codes: 0 reproduced, 1 not reproduced, 2 invalid input.
+* ``demo``, ``sweep``, ``bench``, ``figures`` and ``tune`` forward the rest of the command
+  line to the ``main(argv)`` of the module in :data:`FORWARDED_MODULES`.
 """
 
 from __future__ import annotations
@@ -165,6 +170,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_search_options(p, "octile")
+
+    p = sub.add_parser(
+        "replay",
+        help="rerun one row of a sweep alone, check it, draw it",
+        description="Rebuild one sweep row's problem from the manifest, rerun it alone, check that it "
+        "reproduces the row bit for bit, and draw (.png / .pdf) or animate (.gif) the run.",
+        epilog="exit status:\n  0  the row is reproduced\n  1  it is not (the differing metrics are named)\n"
+        "  2  invalid input or usage",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("run_dir", help="the sweep's output folder (its manifest.json and chunks)")
+    p.add_argument("row", type=int, help="the row, from 0, in results.csv order")
+    p.add_argument("--backend", choices=("auto", "native", "jax"), default=None, help="default: the sweep's")
+    p.add_argument("--out", metavar="FIG", help="draw the run to FIG (.png, .pdf) or animate it (.gif)")
+    p.add_argument("--frames", type=int, default=120, help="frames of a .gif (default 120)")
     return parser
 
 
@@ -365,6 +385,30 @@ def _cmd_scen(args) -> int:
     return 1 if n_bad else 0
 
 
+def _cmd_replay(args) -> int:
+    import jaxplan.sweep.replay as rp
+
+    ext = os.path.splitext(args.out)[1].lower() if args.out else None
+    if ext not in (None, ".png", ".pdf", ".gif"):
+        raise ValueError(f"--out {args.out!r}: a figure (.png, .pdf) or an animation (.gif)")
+    if args.out is not None:
+        from jaxplan._optional import require
+
+        require("matplotlib", "replay figures (--out)")
+    if not os.path.exists(os.path.join(args.run_dir, "manifest.json")):
+        raise ValueError(f"{args.run_dir}: no manifest.json (not a sweep folder)")
+    result = rp.replay(args.run_dir, args.row, backend=args.backend, trajectory=args.out is not None)
+    print(rp.summary(result))
+    for name in result.mismatched:
+        print(f"  {name}: stored {result.stored[name]!r}, rerun {result.rerun.get(name)!r}", file=sys.stderr)
+    if args.out is not None:
+        files = (
+            rp.animate(result, args.out, frames=args.frames) if ext == ".gif" else rp.draw(result, args.out)
+        )
+        print("wrote " + " ".join(files))
+    return 0 if result.reproduced else 1
+
+
 def _forwarded_module(command: str):
     """The module that runs ``command``, or ``None`` for a repository command outside a checkout.
 
@@ -405,6 +449,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "plan":
             return _cmd_plan(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
         return _cmd_scen(args)
     except (ValueError, OSError, MissingExtraError) as e:
         print(f"jaxplan {args.command}: error: {e}", file=sys.stderr)

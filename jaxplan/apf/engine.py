@@ -835,7 +835,9 @@ def force_at(occ, q, goal, params, moving_ends, moving_speed, t, traj_pt, final,
     t = jnp.asarray(t, jnp.float32)
     if apf_native.backend_of(config, n_moving=me.shape[0], n_cells=len(cells)) == "native":
         one = jnp.zeros((1,), jnp.int32)
-        pb = Problems(one, one, one, q[None], goal[None], APFParams(*(v[None] for v in par)), me[None], ms[None])
+        pb = Problems(
+            one, one, one, q[None], goal[None], APFParams(*(v[None] for v in par)), me[None], ms[None]
+        )
         pf, pi = _pack(pb, h * w, 1)
         tp = jnp.zeros((2,), jnp.float32) if traj_pt is None else jnp.asarray(traj_pt, jnp.float32)
         fin = jnp.zeros((), bool) if final is None else jnp.asarray(final, bool)

@@ -121,7 +121,9 @@ def _force_call(n: int):
     return jax.ffi.ffi_call(_native.FORCE_TARGET, jax.ShapeDtypeStruct((n, 5), jnp.float32))
 
 
-def force(words, cells, q, t, pf, pi, traj_pt, final, *, shape, config: APFConfig, use_traj: bool, n_moving: int):
+def force(
+    words, cells, q, t, pf, pi, traj_pt, final, *, shape, config: APFConfig, use_traj: bool, n_moving: int
+):
     """The kernel's force and checks at ``N`` points (for :func:`jaxplan.apf.engine.force_at`):
     ``(N, 5)`` float32 rows ``(f_r, f_c, clr_s, clr_m, hit)``; ``words`` are one map's packed
     windows, ``pf`` / ``pi`` the points' packed problem rows."""

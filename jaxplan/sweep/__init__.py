@@ -1,4 +1,5 @@
-"""Parameter sweeps: spec, chunked resumable runner, storage, CLI (``jaxplan sweep``).
+"""Parameter sweeps: spec, chunked resumable runner, storage, CLI (``jaxplan sweep``), and the
+replay of one row (:mod:`jaxplan.sweep.replay`, ``jaxplan replay``).
 
 The names below are loaded on first use (PEP 562), so that :func:`main` can join a process
 group (:mod:`jaxplan.sweep.distributed`) before the planners are imported: some of their

@@ -56,7 +56,7 @@ class Kind(NamedTuple):
 _ASTAR_STATIC = ("heuristic", "diagonal", "preprocess", "backend")
 
 
-def _search_options(static: dict):
+def search_options(static: dict):
     """The sweep's :class:`~jaxplan.search.common.SearchConfig` (ValueError on a bad option)."""
     return search_config(
         heuristic=static.get("heuristic"), diagonal=static.get("diagonal"), backend=static.get("backend")
@@ -64,7 +64,7 @@ def _search_options(static: dict):
 
 
 def _astar_build(static: dict, params: dict):
-    config = _search_options(static)
+    config = search_options(static)
     preprocess = bool(static.get("preprocess", True))
 
     def fn(occ, start, goal, outer, inner):
@@ -86,7 +86,7 @@ def _astar_build(static: dict, params: dict):
 
 
 def _astar_check(params: dict, static: dict) -> None:
-    _search_options(static)
+    search_options(static)
     if "preprocess" in static and not isinstance(static["preprocess"], bool):
         raise ValueError(f"static option preprocess must be true or false, got {static['preprocess']!r}")
     for v in params.get("w", []):
@@ -99,7 +99,7 @@ def _astar_check(params: dict, static: dict) -> None:
 # --------------------------------------------------------------------------------------
 
 
-def _configs(static: dict, params: dict) -> tuple[apf.APFConfig, hybrid.HybridConfig]:
+def planner_configs(static: dict, params: dict) -> tuple[apf.APFConfig, hybrid.HybridConfig]:
     """The APF and hybrid configs of a sweep: static options, rollout cap 1500, no recorded
     trajectory, and a repulsion window wide enough for the largest swept rho0."""
     a = {k: v for k, v in static.items() if k in APF_STATIC}
@@ -117,7 +117,7 @@ def _apf_values(inner: dict) -> apf.APFParams:
 
 
 def _hybrid_build(static: dict, params: dict):
-    acfg, cfg = _configs(static, params)
+    acfg, cfg = planner_configs(static, params)
 
     def fn(occ, start, goal, outer, inner):
         base = hybrid.default_params()
@@ -137,7 +137,7 @@ def _hybrid_build(static: dict, params: dict):
 
 
 def _apf_build(static: dict, params: dict):
-    acfg, cfg = _configs(static, params)
+    acfg, cfg = planner_configs(static, params)
 
     def fn(occ, start, goal, outer, inner):
         def one(values):
@@ -155,7 +155,7 @@ def _planner_check(kind: str):
             if name in static and not isinstance(static[name], bool):
                 raise ValueError(f"static option {name} must be true or false, got {static[name]!r}")
         try:
-            acfg, cfg = _configs(static, params)
+            acfg, cfg = planner_configs(static, params)
         except TypeError as e:
             raise ValueError(f"bad static options {static}: {e}") from e
         apf.params.check_config(acfg)
@@ -245,4 +245,13 @@ def check_spec(kind_name: str, params: dict, static: dict) -> Kind:
     return kind
 
 
-__all__ = ["APF_FIELDS", "KINDS", "PLAN_FIELDS", "Kind", "check_spec", "get_kind"]
+__all__ = [
+    "APF_FIELDS",
+    "KINDS",
+    "PLAN_FIELDS",
+    "Kind",
+    "check_spec",
+    "get_kind",
+    "planner_configs",
+    "search_options",
+]

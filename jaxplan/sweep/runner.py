@@ -494,10 +494,17 @@ def load_results(out_dir: str) -> dict:
     return out
 
 
-def _metric_names(part: dict, n_combos: int) -> list[str]:
+#: per-map arrays of a chunk that are not metrics (``start`` / ``goal`` are ``(maps, 2)``,
+#: which a sweep of two combinations would otherwise take for a metric)
+PER_MAP = ("map_index", "start", "goal", "placed", "wall_s")
+
+
+def metric_names(part: dict, n_combos: int) -> list[str]:
     """The metrics of a chunk (or of :func:`load_results`): its ``(maps, combinations)`` arrays."""
     return [
-        k for k, v in part.items() if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == n_combos
+        k
+        for k, v in part.items()
+        if k not in PER_MAP and isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == n_combos
     ]
 
 
@@ -524,7 +531,7 @@ def write_csv(source, path: str) -> int:
         wr = csv.writer(fh)
         header = None
         for part in parts:
-            metrics = _metric_names(part, len(combos))
+            metrics = metric_names(part, len(combos))
             if header is None:
                 header = metrics
                 wr.writerow([*PROVENANCE, "map_index", *names, *metrics])
@@ -551,7 +558,7 @@ def load_frame(out_dir: str):
     cols["map_index"] = np.repeat(np.asarray(res.get("map_index", []), np.int64), len(combos))
     for name in combos[0] if combos else []:
         cols[name] = np.tile(np.array([c[name] for c in combos]), n)
-    for k in _metric_names(res, len(combos)):
+    for k in metric_names(res, len(combos)):
         cols[k] = res[k].reshape(-1)
     return pd.DataFrame(cols)
 
@@ -566,6 +573,7 @@ __all__ = [
     "PROVENANCE",
     "load_frame",
     "load_results",
+    "metric_names",
     "provenance",
     "my_chunks",
     "plan_chunk",

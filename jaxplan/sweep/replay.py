@@ -1,0 +1,245 @@
+"""Replay one row of a sweep: rebuild its problem, rerun it alone, check it, and draw it.
+
+A sweep row is a (map, parameter combination) pair. Its map is regenerated from the
+manifest (generator, its parameters, size, density, the root seed and the row's
+``map_index``), its parameters are its combination on top of the kind's defaults, and its
+static options are the sweep's. :func:`replay` reruns that one problem through the same
+compiled chunk function the sweep ran (a chunk of one map and one combination), on the
+sweep's backend or another one, and compares every metric of the row with the stored one,
+bit for bit: both rollout backends and both searches give the same bits, and a problem alone
+gives its row of a batch, so a row replays exactly on any CPU and on the JAX engine of any
+device. It then runs the planner once more with the whole trajectory recorded, for
+:func:`draw` (a PNG / PDF figure) or :func:`animate` (a GIF).
+
+Rows are numbered from 0 in the order of ``results.csv`` (and of :func:`load_results`): the
+maps of the finished chunks in chunk order, each map's combinations in :meth:`SweepSpec.combos`
+order. ``jaxplan replay RUN_DIR ROW [--backend B] [--out FIG.png | ANIM.gif]`` is the command.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import apf, hybrid
+from jaxplan.status import status_name
+from jaxplan.sweep.kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
+from jaxplan.sweep.runner import SweepSpec, chunk_fn, load_results, metric_names, problems_for
+
+
+class Replay(NamedTuple):
+    """One sweep row, rerun alone (NumPy values)."""
+
+    row: int  # the row's number (results.csv order, from 0)
+    map_index: int  # its map: fold_in(key(seed), map_index) of the sweep's generator
+    combo: dict  # its swept parameters
+    backend: str  # the backend the replay ran on ("auto", "native" or "jax")
+    occ: np.ndarray  # (S, S) bool: the regenerated map
+    start: np.ndarray  # (2,) int32
+    goal: np.ndarray  # (2,) int32
+    stored: dict  # metric -> the sweep's value
+    rerun: dict  # metric -> the replay's value
+    mismatched: tuple  # metrics whose bits differ (empty: the row is reproduced)
+    traj: np.ndarray  # (n, 2) float32: the executed trajectory (apf / hybrid; empty for astar)
+    plan_points: np.ndarray  # (m, 2) float32: the fusion's trajectory points (hybrid; else empty)
+    path: np.ndarray  # (k, 2) int32: the A* path (astar, hybrid; else empty)
+
+    @property
+    def reproduced(self) -> bool:
+        return not self.mismatched
+
+
+def _bits(x) -> np.ndarray:
+    a = np.asarray(x)
+    return a.view(np.int32) if a.dtype == np.float32 else a
+
+
+def locate(res: dict, row: int) -> tuple[int, int, int]:
+    """``(map position, combination index, map_index)`` of ``row`` in :func:`load_results`."""
+    n_maps = len(res.get("map_index", []))
+    n_combo = len(res["combos"])
+    total = n_maps * n_combo
+    if not (isinstance(row, (int, np.integer)) and 0 <= row < total):
+        raise ValueError(
+            f"row must be in [0, {total}) for this sweep ({n_maps} maps x {n_combo} combinations)"
+        )
+    i, j = divmod(int(row), n_combo)
+    return i, j, int(res["map_index"][i])
+
+
+def _spec_on(spec: SweepSpec, backend: str | None) -> SweepSpec:
+    if backend is None:
+        return spec
+    return spec._replace(static={**spec.static, "backend": backend})
+
+
+@functools.cache
+def _row_fn(spec_json: str):
+    """The sweep's chunk function for one map and one combination (compiled once per spec)."""
+    return chunk_fn(SweepSpec(**json.loads(spec_json)))
+
+
+def rerun_row(spec: SweepSpec, map_index: int, combo: dict) -> dict:
+    """Every metric of one (map, combination) through the sweep's chunk function, alone."""
+    occ, start, goal = problems_for(spec, np.array([map_index]))
+    outer_names, inner_names = spec.split()
+    outer = {n: jnp.asarray([combo[n]], jnp.float32) for n in outer_names}
+    inner = {n: jnp.asarray([combo[n]], jnp.float32) for n in inner_names}
+    out = _row_fn(json.dumps(spec.to_json(), sort_keys=True))(occ, start, goal, outer, inner)
+    return {k: np.asarray(v)[0, 0] for k, v in out.items()}
+
+
+def replay_rows(out_dir: str, rows, *, backend: str | None = None) -> np.ndarray:
+    """Whether each of ``rows`` is reproduced bit for bit when rerun alone (the sweep folder
+    is read once; no trajectories): ``(len(rows),)`` bool."""
+    res = load_results(str(out_dir))
+    spec = _spec_on(res["spec"], backend)
+    metrics = metric_names(res, len(res["combos"]))
+    ok = []
+    for row in rows:
+        i, j, mi = locate(res, int(row))
+        rerun = rerun_row(spec, mi, dict(res["combos"][j]))
+        ok.append(all(np.array_equal(_bits(res[m][i, j]), _bits(rerun[m])) for m in metrics))
+    return np.asarray(ok, bool)
+
+
+def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
+    """The row's run once more, recording its whole trajectory (for the figures)."""
+    empty_f, empty_i = np.zeros((0, 2), np.float32), np.zeros((0, 2), np.int32)
+    if spec.kind == "astar":  # the path the sweep's search found (on the closed map, by default)
+        from jaxplan import grid
+        from jaxplan.search import search_core
+
+        occ_s = grid.close_concave(occ, start, goal) if spec.static.get("preprocess", True) else occ
+        res = search_core(occ_s, start, goal, w=combo.get("w", 0.5), config=search_options(spec.static))
+        return empty_f, empty_f, np.asarray(res.path)[: int(res.path_len)]
+    _, cfg = planner_configs(dict(spec.static), spec.params)
+    cfg = cfg._replace(apf=cfg.apf._replace(record="full"))
+    p = hybrid.default_params()
+    p = p._replace(
+        apf=p.apf._replace(**{k: np.float32(v) for k, v in combo.items() if k in APF_FIELDS}),
+        **{k: np.float32(v) for k, v in combo.items() if k in PLAN_FIELDS},
+    )
+    if spec.kind == "apf":
+        ro = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))(occ, start, goal)
+        return np.asarray(ro.traj)[: int(ro.n_points)], empty_f, empty_i
+    r = jax.jit(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg))(occ, start, goal)
+    return (
+        np.asarray(r.rollout.traj)[: int(r.rollout.n_points)],
+        np.asarray(r.traj_points)[: int(r.n_traj)],
+        np.asarray(r.search_path)[: int(r.search_path_len)],
+    )
+
+
+def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bool = True) -> Replay:
+    """Rerun row ``row`` of the sweep in ``out_dir`` alone and compare it with its stored
+    metrics (bit for bit); ``backend`` reruns it on another backend (``"native"``,
+    ``"jax"``; default: the sweep's). ``trajectory=False`` skips the recorded run.
+
+    Raises ``ValueError`` for a row outside the sweep and ``FileNotFoundError`` for a folder
+    without a manifest.
+    """
+    res = load_results(str(out_dir))
+    i, j, mi = locate(res, row)
+    spec = _spec_on(res["spec"], backend)
+    combo = dict(res["combos"][j])
+    metrics = metric_names(res, len(res["combos"]))
+    stored = {m: np.asarray(res[m][i, j]) for m in metrics}
+    rerun = rerun_row(spec, mi, combo)
+    bad = tuple(m for m in metrics if m not in rerun or not np.array_equal(_bits(stored[m]), _bits(rerun[m])))
+    occ, start, goal = (np.asarray(a[0]) for a in problems_for(spec, np.array([mi])))
+    empty_f = np.zeros((0, 2), np.float32)
+    traj, points, path = (
+        _trajectory(spec, occ, start, goal, combo) if trajectory else (empty_f, empty_f, empty_f)
+    )
+    return Replay(
+        row=int(row),
+        map_index=mi,
+        combo=combo,
+        backend=spec.static.get("backend", "auto"),
+        occ=occ,
+        start=start,
+        goal=goal,
+        stored={k: v.item() for k, v in stored.items()},
+        rerun={k: np.asarray(v).item() for k, v in rerun.items()},
+        mismatched=bad,
+        traj=traj,
+        plan_points=points,
+        path=path,
+    )
+
+
+def summary(rp: Replay) -> str:
+    """One line: the row, its parameters, its status and whether it was reproduced."""
+    params = " ".join(f"{k}={v:g}" for k, v in rp.combo.items())
+    status = rp.rerun.get("status")
+    state = (
+        "reproduced bit for bit" if rp.reproduced else f"NOT reproduced: {', '.join(rp.mismatched)} differ"
+    )
+    name = status_name(status) if status is not None else "?"
+    return f"row {rp.row}: map {rp.map_index}, {params}: status={name} steps={rp.rerun.get('steps', '-')} ({state}, backend {rp.backend})"
+
+
+def _title(rp: Replay) -> str:
+    params = ", ".join(f"{k}={v:g}" for k, v in rp.combo.items())
+    status = rp.rerun.get("status")
+    outcome = f"status {status_name(status)}" if status is not None else ""
+    if "steps" in rp.rerun:
+        outcome += f", {rp.rerun['steps']} steps"
+    return f"row {rp.row} (map {rp.map_index}): {params}\n{outcome} ({rp.backend} backend)"
+
+
+def draw(rp: Replay, path: str) -> list[str]:
+    """A figure of the replayed row: the map, the A* path, the trajectory points and the
+    executed trajectory (PNG, or PDF by the extension)."""
+    from jaxplan import plot
+    from jaxplan._optional import require
+
+    figure = require("matplotlib.figure", "replay figures")
+    fig = figure.Figure(figsize=(5, 5.4))
+    ax = fig.add_subplot()
+    plot.draw_map(ax, rp.occ, paper_ticks=False)
+    if len(rp.path):
+        plot.draw_path(ax, rp.path, color=plot.COLORS["path"], label="A* path", lw=1.0)
+    if len(rp.plan_points):
+        plot.draw_path(ax, rp.plan_points, color="#7b2cbf", label="trajectory points", lw=1.0, ls="--")
+    if len(rp.traj):
+        plot.draw_path(ax, rp.traj, color=plot.COLORS["traj"], label="robot")
+    plot.draw_endpoints(ax, rp.start, rp.goal)
+    ax.set_title(_title(rp), fontsize=8)
+    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.05), ncol=3, frameon=False)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
+    return [os.fspath(path)]
+
+
+def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None = None) -> list[str]:
+    """A GIF of the replayed rollout (:func:`jaxplan.plot.animate_rollout`)."""
+    from jaxplan import plot
+
+    if not len(rp.traj):
+        raise ValueError("an A* row has no rollout to animate: use a .png or .pdf figure")
+    step = rp.combo.get("step_apf", float(apf.APFParams().step_apf) if step_apf is None else step_apf)
+    rho0_tra = rp.combo.get("rho0_tra", float(apf.APFParams().rho0_tra))
+    return plot.animate_rollout(
+        path,
+        rp.occ,
+        rp.traj,
+        len(rp.traj),
+        start=rp.start,
+        goal=rp.goal,
+        traj_points=rp.plan_points if len(rp.plan_points) else None,
+        dt=step,
+        frames=frames,
+        title=_title(rp).replace("\n", " "),
+        rho0_tra=rho0_tra,
+    )
+
+
+__all__ = ["Replay", "animate", "draw", "locate", "replay", "replay_rows", "rerun_row", "summary"]
