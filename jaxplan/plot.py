@@ -209,6 +209,7 @@ def animate_rollout(
     title: str = "",
     virtual=None,
     rho0_tra: float = 1.0,
+    paper_ticks: bool = True,
 ) -> list[str]:
     """Write an animation of a rollout: the robot's track, the moving obstacles and the
     current sub-goal.
@@ -218,7 +219,8 @@ def animate_rollout(
     the fusion's trajectory points (dashed). The current sub-goal is replayed with the
     engine's rule (advance while the point is within ``rho0_tra`` of the robot), exact for a
     full record and at the recorded positions only for ``every_k``. ``moving_*`` and ``dt``
-    (= ``step_apf / robot_speed``): the moving obstacles' motion. Writes ``path`` as a GIF
+    (= ``step_apf / robot_speed``): the moving obstacles' motion; ``paper_ticks``: the
+    paper's 1-based tick labels (else ``(row, col)`` cells). Writes ``path`` as a GIF
     (Pillow) and, when ``ffmpeg`` is on the PATH, an MP4 beside it; returns the files written.
     """
     import os
@@ -239,7 +241,7 @@ def animate_rollout(
             subgoal[i] = j
     sel = np.unique(np.linspace(0, len(tr) - 1, min(frames, len(tr))).round().astype(int))
     fig, (ax,) = new_figure(1, size=4.2)
-    draw_map(ax, occ, virtual=virtual)
+    draw_map(ax, occ, virtual=virtual, paper_ticks=paper_ticks)
     tp = None
     if traj_points is not None:
         tp = _np(traj_points)[: int(n_traj if n_traj is not None else len(traj_points))]

@@ -822,6 +822,10 @@ def force_at(occ, q, goal, params, moving_ends, moving_speed, t, traj_pt, final,
     last one. Evaluated by the backend ``config.backend`` selects (:mod:`jaxplan.backend`):
     the JAX closed form below, or the native kernel's (the same bits). Used by
     :func:`jaxplan.apf.apf_force`, and held against ``jax.grad`` of the potentials in tests.
+
+    Under ``jit``, pass the inputs as arguments: XLA rewrites a division by a compile-time
+    constant (an array closed over) into a multiplication by its reciprocal, which can move
+    the last bit of the JAX result. (The rollouts are immune: their divisors are loop state.)
     """
     occ = jnp.asarray(occ, bool)
     h, w = occ.shape

@@ -239,6 +239,7 @@ def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None 
         frames=frames,
         title=_title(rp).replace("\n", " "),
         rho0_tra=rho0_tra,
+        paper_ticks=False,
     )
 
 
