@@ -448,6 +448,7 @@ def path_cost64(path, path_len) -> np.ndarray:
 
 
 __all__ = [
+    "BACKENDS",
     "INF",
     "MAX_MOVES",
     "MOVE_BITS",

@@ -1,0 +1,205 @@
+"""The public API of jaxplan and the reference pages that document it.
+
+The public names: every module of the package whose path has no part starting with ``_``,
+and in each the names of its ``__all__`` (or, where it has none, the functions and classes
+it defines). A name is documented where it is defined; a re-export (``jaxplan.astar``) links
+there. ``tests/test_docs.py`` checks the pages against this list and every name's
+docstring; ``python docs/_ext/api_pages.py`` rewrites the pages after the API changed.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import pathlib
+import pkgutil
+import sys
+from types import ModuleType
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+API = ROOT / "docs" / "api"
+
+#: reference page -> (title, intro, modules documented on it, in order)
+PAGES: dict[str, tuple[str, str, list[str]]] = {
+    "jaxplan": (
+        "jaxplan",
+        "The top-level package: the names most programs need, re-exported from the modules "
+        "that define them, and the status codes every result carries.",
+        ["jaxplan", "jaxplan.status"],
+    ),
+    "grid": ("jaxplan.grid", "Coordinates, moves, heuristics and map preprocessing.", ["jaxplan.grid"]),
+    "search": (
+        "jaxplan.search",
+        "Weighted A* (exact, lane refill, native), Band A*, Bellman-Ford and the batch driver.",
+        [
+            "jaxplan.search",
+            "jaxplan.search.astar",
+            "jaxplan.search.common",
+            "jaxplan.search.batched",
+            "jaxplan.search.refill",
+            "jaxplan.search.wavefront",
+            "jaxplan.search.native",
+        ],
+    ),
+    "path": ("jaxplan.path", "Pruning, Bezier smoothing, resampling and path metrics.", ["jaxplan.path"]),
+    "apf": (
+        "jaxplan.apf",
+        "Artificial potential fields: gains and configuration, the potentials, the rollout and "
+        "its two backends.",
+        ["jaxplan.apf", "jaxplan.apf.params", "jaxplan.apf.potentials", "jaxplan.apf.engine", "jaxplan.apf.native"],
+    ),
+    "hybrid": ("jaxplan.hybrid", "The A* + APF fusion planner (eq. 25) and APF alone.", ["jaxplan.hybrid"]),
+    "metrics": ("jaxplan.metrics", "Symmetry, Frechet distance, per-run metrics, intervals.", ["jaxplan.metrics"]),
+    "maps": (
+        "jaxplan.maps",
+        "Map generators, the paper's scenario, APF failure cases and map files.",
+        [
+            "jaxplan.maps",
+            "jaxplan.maps.generators",
+            "jaxplan.maps.structured",
+            "jaxplan.maps.scenario",
+            "jaxplan.maps.cases",
+            "jaxplan.maps.files",
+            "jaxplan.maps.movingai",
+        ],
+    ),
+    "planner": ("jaxplan.planner", "One query on a map of your own, with any planner.", ["jaxplan.planner"]),
+    "sweep": (
+        "jaxplan.sweep",
+        "Chunked, resumable parameter sweeps on one or several processes.",
+        [
+            "jaxplan.sweep",
+            "jaxplan.sweep.runner",
+            "jaxplan.sweep.kinds",
+            "jaxplan.sweep.distributed",
+            "jaxplan.sweep.command",
+        ],
+    ),
+    "tune": ("jaxplan.tune", "Gradient tuning of the gains with optax, and its grid baseline.", ["jaxplan.tune"]),
+    "plot": ("jaxplan.plot", "Drawing helpers (the `plot` extra: matplotlib).", ["jaxplan.plot"]),
+    "native": ("jaxplan.native", "The native kernels' library: where it is, whether it loads.", ["jaxplan.native"]),
+    "cli": ("jaxplan.cli", "The `jaxplan` command.", ["jaxplan.cli"]),
+}
+
+
+def public_modules() -> list[str]:
+    """Every public module of the package, sorted."""
+    import jaxplan
+
+    names = ["jaxplan"]
+    for info in pkgutil.walk_packages(jaxplan.__path__, "jaxplan."):
+        if not any(part.startswith("_") for part in info.name.split(".")):
+            names.append(info.name)
+    return sorted(n for n in names if _is_python(n))
+
+
+def _is_python(name: str) -> bool:
+    spec = importlib.util.find_spec(name)
+    return spec is not None and spec.origin is not None and spec.origin.endswith(".py")
+
+
+def exported(module: ModuleType) -> list[str]:
+    """The public names of a module: ``__all__``, or the functions and classes it defines."""
+    names = getattr(module, "__all__", None)
+    if names is not None:
+        return [n for n in names if not inspect.ismodule(getattr(module, n))]
+    return [
+        n
+        for n, v in vars(module).items()
+        if not n.startswith("_")
+        and (inspect.isfunction(v) or inspect.isclass(v))
+        and v.__module__ == module.__name__
+    ]
+
+
+def _assigned(module: ModuleType) -> set[str]:
+    """Names bound at the top level of a module's source by an assignment or a definition."""
+    tree = ast.parse(inspect.getsource(module))
+    names = set()
+    for node in tree.body:
+        if isinstance(node, ast.Assign):
+            for target in node.targets:
+                elts = target.elts if isinstance(target, ast.Tuple) else [target]
+                names |= {t.id for t in elts if isinstance(t, ast.Name)}
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.add(node.target.id)
+        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+    return names
+
+
+def home(module: ModuleType, name: str) -> str:
+    """The module that defines ``module.name`` (where the reference documents it)."""
+    value = getattr(module, name)
+    defined = getattr(value, "__module__", None) if (inspect.isfunction(value) or inspect.isclass(value)) else None
+    if defined is not None and defined.startswith("jaxplan"):
+        return defined
+    if name in _assigned(module):
+        return module.__name__
+    for other in public_modules():  # a re-exported constant: the module that assigns it
+        mod = importlib.import_module(other)
+        if other != module.__name__ and getattr(mod, name, None) is value and name in _assigned(mod):
+            return other
+    raise LookupError(f"{module.__name__}.{name}: cannot tell where it is defined")
+
+
+def own_names(module_name: str) -> list[str]:
+    """The public names a module defines itself (its reference section renders these)."""
+    module = importlib.import_module(module_name)
+    return [n for n in exported(module) if home(module, n) == module_name]
+
+
+def directive(module_name: str) -> str:
+    names = own_names(module_name)
+    members = "\n".join(f"        - {n}" for n in names) if names else None
+    opts = "      members:\n" + members if members else "      members: false"
+    return f"::: {module_name}\n    options:\n{opts}\n"
+
+
+def render(page: str) -> str:
+    title, intro, modules = PAGES[page]
+    parts = [f"# `{title}`\n", f"{intro}\n"]
+    if page == "jaxplan":
+        parts.append(_reexports_table())
+    for name in modules:
+        parts.append(directive(name))
+        if name != "jaxplan":
+            parts.append(_reexports_line(name))
+    return "\n".join(p for p in parts if p)
+
+
+def _reexports_line(module_name: str) -> str:
+    """A package's re-exports, linked to where they are documented."""
+    module = importlib.import_module(module_name)
+    links = [
+        f"[`{n}`][{home(module, n)}.{n}]" for n in exported(module) if home(module, n) != module_name
+    ]
+    if not links:
+        return ""
+    return f"Also importable from `{module_name}`: " + ", ".join(links) + ".\n"
+
+
+def _reexports_table() -> str:
+    import jaxplan
+
+    rows = ["| name | defined in |", "|---|---|"]
+    for n in jaxplan.__all__:
+        value = getattr(jaxplan, n)
+        if inspect.ismodule(value):
+            continue
+        where = home(jaxplan, n)
+        rows.append(f"| [`jaxplan.{n}`][{where}.{n}] | `{where}` |")
+    mods = ", ".join(f"[`jaxplan.{m}`][jaxplan.{m}]" for m in sorted(jaxplan._SUBMODULES))
+    return "\n".join(rows) + f"\n\nSubmodules (loaded on first use): {mods}.\n"
+
+
+def main() -> int:
+    sys.path.insert(0, str(ROOT))
+    for page in PAGES:
+        (API / f"{page}.md").write_text(render(page))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

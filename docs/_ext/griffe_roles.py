@@ -1,0 +1,112 @@
+"""A griffe extension for the API reference (``extensions:`` in mkdocs.yml).
+
+* The docstrings use Sphinx-style roles (``:func:`jaxplan.astar```), which Markdown would
+  print as they are. Each role becomes a link to the object's entry when the reference
+  renders that object (a public member of a module it documents), and plain code otherwise.
+* The fields of the NamedTuple results and configs are documented by the comment on their
+  line (``cost: Float[Array, ""]  # (), float32: ...``, house style): that comment, with
+  its indented continuation lines, becomes the field's docstring.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import re
+from typing import Any
+
+import griffe
+
+ROLE = re.compile(r":(?:py:)?(?:func|class|mod|meth|attr|data|obj|exc|const):`~?([^`<>]+?)`")
+
+
+class SphinxRoles(griffe.Extension):
+    """Rewrite ``:role:`target``` in every docstring of the loaded package."""
+
+    def on_package(self, *, pkg: griffe.Module, **kwargs: Any) -> None:
+        self._rewrite(pkg, pkg)
+
+    def _rewrite(self, obj: griffe.Object, pkg: griffe.Module) -> None:
+        if obj.is_attribute and obj.docstring is None and obj.parent is not None and obj.parent.is_class:
+            comment = _field_comment(obj)
+            if comment:
+                obj.docstring = griffe.Docstring(comment, parent=obj)
+        if obj.docstring is not None:
+            obj.docstring.value = ROLE.sub(lambda m: self._link(m.group(1), obj, pkg), obj.docstring.value)
+        for member in obj.members.values():
+            if not member.is_alias:
+                self._rewrite(member, pkg)
+
+    def _link(self, target: str, obj: griffe.Object, pkg: griffe.Module) -> str:
+        target = target.strip().rstrip("()")
+        scopes = [obj] + list(_parents(obj))
+        for scope in scopes:
+            path = target if target.startswith(pkg.name + ".") or target == pkg.name else f"{scope.path}.{target}"
+            found = _find(pkg, path)
+            if found is not None:
+                if _rendered(found):
+                    return f"[`{target}`][{found.path}]"
+                break
+        return f"`{target}`"
+
+
+def _parents(obj: griffe.Object):
+    while obj.parent is not None:
+        obj = obj.parent
+        yield obj
+
+
+def _find(pkg: griffe.Module, path: str):
+    if path == pkg.name:
+        return pkg
+    if not path.startswith(pkg.name + "."):
+        return None
+    try:
+        found = pkg[path[len(pkg.name) + 1 :]]
+    except (KeyError, griffe.AliasResolutionError, griffe.CyclicAliasError):
+        return None
+    try:
+        return found.final_target if found.is_alias else found
+    except (griffe.AliasResolutionError, griffe.CyclicAliasError):
+        return None
+
+
+def _rendered(obj: griffe.Object) -> bool:
+    """Whether the reference renders ``obj``: every part of its path public, and it public
+    in its module (``__all__`` where the module has one)."""
+    if any(part.startswith("_") for part in obj.path.split(".")):
+        return False
+    if obj.is_module:
+        return True
+    parent = obj.parent
+    while parent is not None and not parent.is_module:
+        obj, parent = parent, parent.parent
+    exports = parent.exports if parent is not None else None
+    if exports is None:  # a module without __all__: its functions and classes (api_pages.exported)
+        return obj.is_function or obj.is_class
+    return obj.name in {str(e) for e in exports}
+
+
+_SOURCES: dict[str, list[str]] = {}
+FIELD_COMMENT = re.compile(r"\s#\s(.*)$")
+CONTINUATION = re.compile(r"^\s*#\s{2,}(\S.*)$")
+
+
+def _field_comment(attr: griffe.Object) -> str:
+    """The comment on a class field's line and its indented continuation lines."""
+    path = str(attr.filepath)
+    if path not in _SOURCES:
+        _SOURCES[path] = pathlib.Path(path).read_text().splitlines()
+    lines = _SOURCES[path]
+    end = attr.endlineno or attr.lineno
+    if end is None:
+        return ""
+    found = FIELD_COMMENT.search(lines[end - 1])
+    if found is None:
+        return ""
+    parts = [found.group(1).strip()]
+    for line in lines[end:]:
+        more = CONTINUATION.match(line)
+        if more is None:
+            break
+        parts.append(more.group(1).strip())
+    return " ".join(parts)

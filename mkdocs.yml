@@ -1,0 +1,137 @@
+# The jaxplan site: `make docs` builds it strictly (a warning is an error) into build/site;
+# `make docs-serve` serves it. The tutorials are the notebooks of notebooks/, executed at build
+# time in their small mode (docs/_ext/hooks.py); the API reference is generated from the
+# docstrings (mkdocstrings), one section per public module (docs/_ext/api_pages.py).
+site_name: jaxplan
+site_description: "Batched grid path planning in JAX: weighted A*, artificial potential fields and their fusion"
+site_dir: build/site
+docs_dir: docs
+strict: true
+
+exclude_docs: |
+  _ext/
+  figures/*.md
+  figures/*.py
+  figures/*.pdf
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.indexes
+    - navigation.top
+    - navigation.footer
+    - content.code.copy
+    - search.suggest
+    - toc.follow
+  palette:
+    - scheme: default
+      primary: indigo
+      accent: indigo
+
+hooks:
+  - docs/_ext/hooks.py
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      include: ["tutorials/*.ipynb"]
+      execute: true
+      allow_errors: false
+      kernel_name: python3
+      include_source: true
+      cache: false
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            extensions:
+              - docs/_ext/griffe_roles.py:SphinxRoles
+            heading_level: 2
+            show_root_heading: true
+            show_root_full_path: true
+            show_source: false
+            show_signature_annotations: true
+            separate_signature: true
+            signature_crossrefs: false
+            show_symbol_type_heading: true
+            show_symbol_type_toc: true
+            members_order: source
+            group_by_category: false
+            show_if_no_docstring: true
+            show_submodules: false
+            merge_init_into_class: false
+            docstring_section_style: table
+            show_bases: false
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - footnotes
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.highlight:
+      anchor_linenums: true
+  - pymdownx.inlinehilite
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Tutorials:
+      - tutorials/index.md
+      - Quickstart: tutorials/quickstart.ipynb
+      - The paper step by step: tutorials/paper_step_by_step.ipynb
+      - Your own map: tutorials/own_map.ipynb
+      - Sweep analysis: tutorials/sweep_analysis.ipynb
+      - Tuning the gains: tutorials/tuning.ipynb
+  - How-to guides:
+      - how-to/index.md
+      - Plan on your own map: how-to/own-map.md
+      - Run, resume and analyse a sweep: how-to/sweeps.md
+      - Sweeps on several processes and SLURM: how-to/distributed.md
+      - Tune the gains and use them: how-to/tuning.md
+      - Choose a backend: how-to/backends.md
+      - Run on a GPU: how-to/gpu.md
+  - Concepts:
+      - concepts/index.md
+      - Conventions: concepts/conventions.md
+      - Status codes: concepts/status.md
+      - Exactness: concepts/exactness.md
+      - "Eq. 25: the fusion": concepts/fusion.md
+      - The JAX adaptation: concepts/jax-adaptation.md
+  - API reference:
+      - api/index.md
+      - jaxplan: api/jaxplan.md
+      - jaxplan.grid: api/grid.md
+      - jaxplan.search: api/search.md
+      - jaxplan.path: api/path.md
+      - jaxplan.apf: api/apf.md
+      - jaxplan.hybrid: api/hybrid.md
+      - jaxplan.metrics: api/metrics.md
+      - jaxplan.maps: api/maps.md
+      - jaxplan.planner: api/planner.md
+      - jaxplan.sweep: api/sweep.md
+      - jaxplan.tune: api/tune.md
+      - jaxplan.plot: api/plot.md
+      - jaxplan.native: api/native.md
+      - jaxplan.cli: api/cli.md
+  - Benchmarks:
+      - benchmarks/index.md
+  - Findings: findings.md
+  - Changelog: changelog.md
