@@ -42,7 +42,7 @@ plugins:
   - search
   - mkdocs-jupyter:
       include: ["tutorials/*.ipynb"]
-      execute: true
+      execute: !ENV [JAXPLAN_DOCS_EXECUTE, true]
       allow_errors: false
       kernel_name: python3
       include_source: true

@@ -66,7 +66,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
 from jaxplan import path as jpath
@@ -357,31 +357,40 @@ def _check(occ, start, goal, params, moving_ends, moving_speed, config):
 
 
 def hybrid_plan(
-    occ: Bool[Array, "H W"],
-    start: Int[Array, "2"],
-    goal: Int[Array, "2"],
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"] | tuple[int, int],
+    goal: Int[ArrayLike, "2"] | tuple[int, int],
     params: HybridParams,
-    moving_ends: Float[Array, "M 2 2"] | None = None,
-    moving_speed: Float[Array, "M"] | None = None,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: HybridConfig = DEFAULT_CONFIG,
 ) -> HybridResult:
     """A* + pruning + Bezier + trajectory points + APF rollout (the paper's fusion) on one map.
 
     Args:
-      occ: ``bool[H, W]`` static obstacles, ``[row, col]``, True = obstacle.
-      start, goal: ``(row, col)`` int cells.
+      occ: the static obstacles, ``(H, W)`` bool (``True`` = obstacle) or 0/1 integers,
+        indexed ``[row, col]``.
+      start: the start cell, ``(2,)`` int ``(row, col)``.
+      goal: the goal cell, ``(2,)`` int ``(row, col)``.
       params: :class:`HybridParams` (traced; e.g. :func:`default_params`).
-      moving_ends, moving_speed: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` and
-        ``(M,)`` speeds in cells per time unit (``None``: none). To batch problems with
-        different numbers of moving obstacles, park the unused ones far off the map.
+      moving_ends: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` of the moving
+        obstacles (``None``: none). To batch problems with different numbers of moving
+        obstacles, park the unused ones far off the map.
+      moving_speed: ``(M,)`` their speeds in cells per time unit.
       config: :class:`HybridConfig` (static).
 
     Returns:
-      :class:`HybridResult`. Concrete inputs are validated first (``ValueError`` naming the
-      argument); inside ``jit`` / ``vmap`` a bad problem gets ``Status.INVALID_INPUT``.
+      A :class:`HybridResult`: the overall ``status`` and the search's, the A* path
+      ``(max_path, 2)``, the key nodes, the trajectory points ``(T, 2)`` with their count,
+      the map searched (``search_occ``, ``(H, W)``) and the APF :class:`~jaxplan.apf.Rollout`.
+      Concrete inputs are validated first (``ValueError`` naming the argument); inside
+      ``jit`` / ``vmap`` a bad problem gets ``Status.INVALID_INPUT``.
       ``jax.jit(jax.vmap(hybrid_plan))`` batches maps, starts, goals and parameters; the
       rollouts of the batch run in the APF batch engine (:mod:`jaxplan.apf.engine`).
+
+    Raises:
+      ValueError: concrete inputs out of range, naming the argument.
 
     Example:
       >>> import jax, jax.numpy as jnp
@@ -416,12 +425,12 @@ def hybrid_plan(
 
 
 def apf_plan(
-    occ: Bool[Array, "H W"],
-    start: Int[Array, "2"],
-    goal: Int[Array, "2"],
+    occ: Shaped[ArrayLike, "H W"],
+    start: Real[ArrayLike, "2"] | tuple[float, float],
+    goal: Real[ArrayLike, "2"] | tuple[float, float],
     params: HybridParams | apf.APFParams,
-    moving_ends: Float[Array, "M 2 2"] | None = None,
-    moving_speed: Float[Array, "M"] | None = None,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: HybridConfig | apf.APFConfig = DEFAULT_CONFIG,
 ) -> apf.Rollout:
@@ -430,6 +439,21 @@ def apf_plan(
     Accepts the same ``params`` / ``config`` as :func:`hybrid_plan` (or the bare APF ones),
     so one parameter pytree drives both planners in a comparison. Validated like
     :func:`jaxplan.apf.rollout`; ``jax.jit(jax.vmap(apf_plan))`` runs the batch engine.
+
+    Args:
+      occ: the static obstacles, ``(H, W)`` bool or 0/1 integers.
+      start: ``(2,)`` ``(row, col)`` start point.
+      goal: ``(2,)`` ``(row, col)`` goal point.
+      params: :class:`HybridParams` (its ``apf`` gains are used) or bare APF gains.
+      moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
+      moving_speed: ``(M,)`` their speeds, or ``None``.
+      config: :class:`HybridConfig` (its ``apf`` part and ``robot_radius``) or an APF config.
+
+    Returns:
+      The :class:`~jaxplan.apf.Rollout` of the run.
+
+    Raises:
+      ValueError: concrete inputs out of range, naming the argument.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((10, 10), bool)

@@ -42,7 +42,16 @@ def reverse_padded(points: Array, n: Int[Array, ""]) -> Array:
 def discrete_frechet(
     p: Float[Array, "N 2"], n: Int[Array, ""], q: Float[Array, "M 2"], m: Int[Array, ""]
 ) -> Float[Array, ""]:
-    """Discrete Frechet distance between ``p[:n]`` and ``q[:m]`` (``inf`` if a count is 0).
+    """Discrete Frechet distance between two padded point sequences.
+
+    Args:
+        p: first sequence, ``(N, 2)`` float, of which the first ``n`` rows count.
+        n: number of valid rows of ``p``, ``()`` int.
+        q: second sequence, ``(M, 2)`` float, of which the first ``m`` rows count.
+        m: number of valid rows of ``q``, ``()`` int.
+
+    Returns:
+        The distance between ``p[:n]`` and ``q[:m]``, ``()`` float32; ``inf`` if a count is 0.
 
     >>> import jax.numpy as jnp
     >>> p = jnp.array([[0.0, 0.0], [0.0, 1.0], [0.0, 2.0]])
@@ -146,13 +155,25 @@ def rollout_metrics(ro: apf.Rollout) -> dict:
 
 
 def run_metrics(
-    occ: Bool[Array, "H W"], result: HybridResult | apf.Rollout, turn_tol: float = 1e-3, clear_cap=None
-) -> dict:
-    """Per-run metrics as a dict of scalar arrays (``vmap`` gives a dict of batches).
+    occ: Bool[Array, "H W"],
+    result: HybridResult | apf.Rollout,
+    turn_tol: float = 1e-3,
+    clear_cap: float | None = None,
+) -> dict[str, Array]:
+    """Per-run metrics of one planner run (``vmap`` gives a dict of batches).
 
-    ``status``, then for a :class:`jaxplan.hybrid.HybridResult` :func:`plan_metrics`, and for
-    the executed rollout (also for a bare :class:`jaxplan.apf.Rollout`)
-    :func:`rollout_metrics`.
+    Args:
+        occ: the map the run was planned on, ``(H, W)`` bool.
+        result: a :class:`jaxplan.hybrid.HybridResult` or a bare :class:`jaxplan.apf.Rollout`.
+        turn_tol: heading changes above this (radians) count as turns of the trajectory
+            points (:func:`plan_metrics`).
+        clear_cap: cap of the trajectory points' clearance (:func:`plan_metrics`); ``None``
+            for no cap.
+
+    Returns:
+        ``{name: ()}`` arrays: ``status``, then for a hybrid result the search counts and the
+        geometry of its trajectory points (:func:`plan_metrics`), and for the executed
+        rollout :func:`rollout_metrics` (length, turns, turning angle, curvature, clearances).
     """
     occ = jnp.asarray(occ, bool)
     if isinstance(result, HybridResult):

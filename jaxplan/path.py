@@ -57,7 +57,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 from jax.scipy.special import gammaln, xlogy
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan.grid import rounded, square_distance
 
@@ -273,7 +273,10 @@ def shortcut(
 
 
 def prune_path(
-    occ: Bool[Array, "H W"], path: Int[Array, "P 2"], path_len: Int[Array, ""], clearance=0.0
+    occ: Bool[Array, "H W"],
+    path: Int[Array, "P 2"],
+    path_len: Int[Array, ""],
+    clearance: Float[ArrayLike, ""] | float = 0.0,
 ) -> PrunedPath:
     """Redundant-node removal: :func:`remove_collinear`, then :func:`shortcut`.
 
@@ -390,8 +393,8 @@ def smooth_path(
     occ: Bool[Array, "H W"],
     nodes: Int[Array, "P 2"],
     n_nodes: Int[Array, ""],
-    clearance=0.0,
-    trim=2.0,
+    clearance: Float[ArrayLike, ""] | float = 0.0,
+    trim: Float[ArrayLike, ""] | float = 2.0,
     *,
     mode: str = "segmented",
     samples: int = 16,
@@ -401,7 +404,8 @@ def smooth_path(
 
     Args:
       occ: ``bool[H, W]`` map whose obstacle squares the curve must keep clear of.
-      nodes, n_nodes: key nodes (e.g. :func:`prune_path`), ``-1`` padded.
+      nodes: ``(P, 2)`` key nodes (e.g. :func:`prune_path`), ``-1`` padded.
+      n_nodes: ``()`` the number of valid nodes.
       clearance: required distance from every obstacle square (traced).
       trim: turn curves start and end ``min(trim, half the segment)`` from the node (traced).
       mode: ``"segmented"`` (default), ``"global"`` (one n-order curve, eq. 13; falls back to

@@ -10,6 +10,7 @@ from __future__ import annotations
 import enum
 
 import numpy as np
+from jaxtyping import ArrayLike
 
 
 class Status(enum.IntEnum):
@@ -24,12 +25,33 @@ class Status(enum.IntEnum):
     STALLED = 6  # rollout: no progress / oscillation (a local minimum of the potential)
 
 
-def status_name(code) -> str:
-    """Readable name of a status code (works on ints and 0-d arrays)."""
+def status_name(code: ArrayLike) -> str:
+    """Readable name of a status code.
+
+    Args:
+        code: one status code: an int or a 0-d array (a result's ``status`` field).
+
+    Returns:
+        The :class:`Status` member's name, e.g. ``"OK"``.
+
+    >>> status_name(6)
+    'STALLED'
+    """
     return Status(int(np.asarray(code))).name
 
 
-def status_counts(codes) -> dict[str, int]:
-    """Histogram of a batch of status codes, keyed by name (only codes that occur)."""
+def status_counts(codes: ArrayLike) -> dict[str, int]:
+    """Histogram of a batch of status codes, keyed by name.
+
+    Args:
+        codes: status codes of any shape (a batched result's ``status``, e.g. ``(B,)`` or
+            ``(B, K)``).
+
+    Returns:
+        ``{name: count}`` for the codes that occur, in code order.
+
+    >>> status_counts([0, 0, 6, 1])
+    {'OK': 2, 'NO_PATH': 1, 'STALLED': 1}
+    """
     codes = np.asarray(codes).ravel()
     return {Status(int(c)).name: int((codes == c).sum()) for c in np.unique(codes)}

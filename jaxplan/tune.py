@@ -415,9 +415,12 @@ def surrogate_rollout(
     """Fixed-horizon differentiable rollout of the APF (``traj=None``) or the fusion.
 
     Args:
-      occ: ``bool[H, W]`` obstacles. start, goal: ``(row, col)``.
+      occ: ``(H, W)`` bool obstacles.
+      start: ``(2,)`` ``(row, col)``.
+      goal: ``(2,)`` ``(row, col)``.
       params: :class:`APFParams` (traced; differentiate with respect to any field).
-      traj, n_traj: trajectory points (fixed, e.g. ``HybridPlan.traj_points``) and count.
+      traj: ``(T, 2)`` trajectory points (fixed, e.g. ``HybridPlan.traj_points``), or ``None``.
+      n_traj: ``()`` their count.
       config: :class:`APFConfig` (static: window, border, repulsion, the eq. 25 options).
       surrogate: :class:`SurrogateConfig` (static: horizon, temperatures, weights).
 
@@ -809,7 +812,7 @@ def _better(rate, length, best) -> bool:
 
 
 def tune(
-    key,
+    key: Array,
     train: Problems,
     val: Problems,
     settings: TuneSettings = DEFAULT_SETTINGS,
@@ -821,7 +824,8 @@ def tune(
 
     Args:
       key: PRNG key of the minibatches (step ``i`` draws from ``fold_in(key, i)``).
-      train, val: :func:`make_problems` results (disjoint draws).
+      train: the training problems (:func:`make_problems`).
+      val: the validation problems, a disjoint draw.
       settings: :class:`TuneSettings` (validated first).
       base: starting gains (default: Table 3, :func:`jaxplan.apf.default_params`).
       progress: a tqdm bar with the loss and the validation success.

@@ -47,10 +47,20 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         "jaxplan.apf",
         "Artificial potential fields: gains and configuration, the potentials, the rollout and "
         "its two backends.",
-        ["jaxplan.apf", "jaxplan.apf.params", "jaxplan.apf.potentials", "jaxplan.apf.engine", "jaxplan.apf.native"],
+        [
+            "jaxplan.apf",
+            "jaxplan.apf.params",
+            "jaxplan.apf.potentials",
+            "jaxplan.apf.engine",
+            "jaxplan.apf.native",
+        ],
     ),
     "hybrid": ("jaxplan.hybrid", "The A* + APF fusion planner (eq. 25) and APF alone.", ["jaxplan.hybrid"]),
-    "metrics": ("jaxplan.metrics", "Symmetry, Frechet distance, per-run metrics, intervals.", ["jaxplan.metrics"]),
+    "metrics": (
+        "jaxplan.metrics",
+        "Symmetry, Frechet distance, per-run metrics, intervals.",
+        ["jaxplan.metrics"],
+    ),
     "maps": (
         "jaxplan.maps",
         "Map generators, the paper's scenario, APF failure cases and map files.",
@@ -76,9 +86,17 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
             "jaxplan.sweep.command",
         ],
     ),
-    "tune": ("jaxplan.tune", "Gradient tuning of the gains with optax, and its grid baseline.", ["jaxplan.tune"]),
+    "tune": (
+        "jaxplan.tune",
+        "Gradient tuning of the gains with optax, and its grid baseline.",
+        ["jaxplan.tune"],
+    ),
     "plot": ("jaxplan.plot", "Drawing helpers (the `plot` extra: matplotlib).", ["jaxplan.plot"]),
-    "native": ("jaxplan.native", "The native kernels' library: where it is, whether it loads.", ["jaxplan.native"]),
+    "native": (
+        "jaxplan.native",
+        "The native kernels' library: where it is, whether it loads.",
+        ["jaxplan.native"],
+    ),
     "cli": ("jaxplan.cli", "The `jaxplan` command.", ["jaxplan.cli"]),
 }
 
@@ -132,7 +150,9 @@ def _assigned(module: ModuleType) -> set[str]:
 def home(module: ModuleType, name: str) -> str:
     """The module that defines ``module.name`` (where the reference documents it)."""
     value = getattr(module, name)
-    defined = getattr(value, "__module__", None) if (inspect.isfunction(value) or inspect.isclass(value)) else None
+    defined = (
+        getattr(value, "__module__", None) if (inspect.isfunction(value) or inspect.isclass(value)) else None
+    )
     if defined is not None and defined.startswith("jaxplan"):
         return defined
     if name in _assigned(module):
@@ -172,9 +192,7 @@ def render(page: str) -> str:
 def _reexports_line(module_name: str) -> str:
     """A package's re-exports, linked to where they are documented."""
     module = importlib.import_module(module_name)
-    links = [
-        f"[`{n}`][{home(module, n)}.{n}]" for n in exported(module) if home(module, n) != module_name
-    ]
+    links = [f"[`{n}`][{home(module, n)}.{n}]" for n in exported(module) if home(module, n) != module_name]
     if not links:
         return ""
     return f"Also importable from `{module_name}`: " + ", ".join(links) + ".\n"

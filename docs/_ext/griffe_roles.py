@@ -31,7 +31,8 @@ class SphinxRoles(griffe.Extension):
             if comment:
                 obj.docstring = griffe.Docstring(comment, parent=obj)
         if obj.docstring is not None:
-            obj.docstring.value = ROLE.sub(lambda m: self._link(m.group(1), obj, pkg), obj.docstring.value)
+            text = _fence_doctests(obj.docstring.value)
+            obj.docstring.value = ROLE.sub(lambda m: self._link(m.group(1), obj, pkg), text)
         for member in obj.members.values():
             if not member.is_alias:
                 self._rewrite(member, pkg)
@@ -40,7 +41,11 @@ class SphinxRoles(griffe.Extension):
         target = target.strip().rstrip("()")
         scopes = [obj] + list(_parents(obj))
         for scope in scopes:
-            path = target if target.startswith(pkg.name + ".") or target == pkg.name else f"{scope.path}.{target}"
+            path = (
+                target
+                if target.startswith(pkg.name + ".") or target == pkg.name
+                else f"{scope.path}.{target}"
+            )
             found = _find(pkg, path)
             if found is not None:
                 if _rendered(found):
@@ -84,6 +89,27 @@ def _rendered(obj: griffe.Object) -> bool:
     if exports is None:  # a module without __all__: its functions and classes (api_pages.exported)
         return obj.is_function or obj.is_class
     return obj.name in {str(e) for e in exports}
+
+
+def _fence_doctests(text: str) -> str:
+    """Put each doctest block (``>>>`` lines and their output, up to a blank line) that is
+    not already in a code block into a ``pycon`` fence, so Markdown shows it as code."""
+    out, lines, i, fenced = [], text.splitlines(), 0, False
+    while i < len(lines):
+        line = lines[i]
+        if line.strip().startswith("```"):
+            fenced = not fenced
+        if not fenced and line.lstrip().startswith(">>>"):
+            indent = line[: len(line) - len(line.lstrip())]
+            out.append(indent + "```pycon")
+            while i < len(lines) and lines[i].strip():
+                out.append(lines[i])
+                i += 1
+            out.append(indent + "```")
+            continue
+        out.append(line)
+        i += 1
+    return "\n".join(out)
 
 
 _SOURCES: dict[str, list[str]] = {}

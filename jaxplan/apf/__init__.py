@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import grid
 from jaxplan.apf import engine, params, potentials
@@ -52,15 +52,47 @@ def _is_traced(*trees) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
 
 
-def no_moving(moving_ends=None, moving_speed=None):
-    """``(M, 2, 2)`` ends and ``(M,)`` speeds as float32, ``M = 0`` for ``None``."""
+def no_moving(
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None, moving_speed: Real[ArrayLike, "M"] | None = None
+) -> tuple[Float[Array, "M 2 2"], Float[Array, "M"]]:
+    """Moving obstacles as the rollout takes them, none for ``None``.
+
+    Args:
+        moving_ends: ``(M, 2, 2)`` segment endpoints ``(row, col)`` of each obstacle, or
+            ``None``.
+        moving_speed: ``(M,)`` speeds in cells per unit time, or ``None``.
+
+    Returns:
+        ``(ends, speeds)``: ``(M, 2, 2)`` and ``(M,)`` float32, ``M = 0`` for ``None``.
+    """
     if moving_ends is None:
         return jnp.zeros((0, 2, 2), jnp.float32), jnp.zeros((0,), jnp.float32)
     return jnp.asarray(moving_ends, jnp.float32), jnp.asarray(moving_speed, jnp.float32)
 
 
-def check_inputs(occ, start, goal, params, moving_ends, moving_speed, config) -> None:
-    """Validate concrete rollout inputs (``ValueError`` naming the argument); tracers skipped."""
+def check_inputs(
+    occ: Shaped[ArrayLike, "H W"],
+    start: Real[ArrayLike, "2"],
+    goal: Real[ArrayLike, "2"],
+    params: APFParams,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None,
+    moving_speed: Real[ArrayLike, "M"] | None,
+    config: APFConfig,
+) -> None:
+    """Validate concrete rollout inputs; traced ones are left to the rollout's status.
+
+    Args:
+        occ: the map, ``(H, W)``.
+        start: ``(2,)`` ``(row, col)`` point.
+        goal: ``(2,)`` ``(row, col)`` point.
+        params: the gains.
+        moving_ends: ``(M, 2, 2)`` segment endpoints, or ``None``.
+        moving_speed: ``(M,)`` speeds, or ``None``.
+        config: the static configuration.
+
+    Raises:
+        ValueError: naming the argument that is out of range, on an obstacle or misshapen.
+    """
     check_config(config)
     check_params(params, config)
     if _is_traced(occ, start, goal):
@@ -82,35 +114,44 @@ def check_inputs(occ, start, goal, params, moving_ends, moving_speed, config) ->
 
 
 def rollout(
-    occ: Bool[Array, "H W"],
-    start: Float[Array, "2"],
-    goal: Float[Array, "2"],
+    occ: Shaped[ArrayLike, "H W"],
+    start: Real[ArrayLike, "2"] | tuple[float, float],
+    goal: Real[ArrayLike, "2"] | tuple[float, float],
     params: APFParams,
-    moving_ends: Float[Array, "M 2 2"] | None = None,
-    moving_speed: Float[Array, "M"] | None = None,
-    traj: Float[Array, "T 2"] | None = None,
-    n_traj: Int[Array, ""] | None = None,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
+    traj: Real[ArrayLike, "T 2"] | None = None,
+    n_traj: Int[ArrayLike, ""] | None = None,
     *,
     config: APFConfig = DEFAULT_CONFIG,
 ) -> Rollout:
     """Fixed-step APF rollout from ``start`` to ``goal`` (plain APF, or the fusion with ``traj``).
 
     Args:
-      occ: ``bool[H, W]`` static obstacles (the real map, not the search map).
-      start, goal: ``(row, col)`` points (int cells or floats), in the map and not on an
+      occ: the static obstacles, ``(H, W)`` bool or 0/1 integers (the real map, not the
+        search map).
+      start: ``(2,)`` ``(row, col)`` point (int cell or floats), in the map and not on an
         obstacle.
-      params: :class:`APFParams` (traced).
-      moving_ends, moving_speed: ``(M, 2, 2)`` segment endpoints and ``(M,)`` speeds, or
-        ``None`` for no moving obstacles.
-      traj, n_traj: trajectory points and their count for the fusion (eq. 25, see
-        :mod:`jaxplan.hybrid`): the current point attracts with ``k_att_tra`` and advances
-        once the robot is within ``rho0_tra``. ``None``: plain APF.
+      goal: ``(2,)`` ``(row, col)`` point, the same way.
+      params: :class:`APFParams` (traced: a sweep over gains never recompiles).
+      moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``
+        for none.
+      moving_speed: ``(M,)`` their speeds in cells per unit time, or ``None``.
+      traj: ``(T, 2)`` trajectory points for the fusion (eq. 25, see :mod:`jaxplan.hybrid`):
+        the current point attracts with ``k_att_tra`` and advances once the robot is
+        within ``rho0_tra``. ``None``: plain APF.
+      n_traj: ``()`` int, the valid rows of ``traj`` (default: all).
       config: :class:`APFConfig` (static).
 
     Returns:
-      :class:`Rollout`. Concrete inputs are validated first (``ValueError``); inside
-      ``jit`` / ``vmap`` a bad problem ends at step 0 with ``Status.INVALID_INPUT``.
-      ``jax.vmap`` of this function runs the batch engine with lane refill.
+      A :class:`Rollout`: the recorded trajectory ``(R, 2)`` (``R`` from ``config.record``)
+      and ``()`` status, steps, final point ``(2,)`` and the run's metrics. Concrete inputs
+      are validated first (``ValueError``); inside ``jit`` / ``vmap`` a bad problem ends at
+      step 0 with ``Status.INVALID_INPUT``. ``jax.vmap`` of this function runs the batch
+      engine with lane refill.
+
+    Raises:
+      ValueError: concrete inputs out of range, naming the argument.
 
     Example:
       >>> import jax, jax.numpy as jnp
@@ -154,13 +195,26 @@ def apf_force(
     params: APFParams,
     moving_ends: Float[Array, "M 2 2"] | None = None,
     moving_speed: Float[Array, "M"] | None = None,
-    t=0.0,
+    t: Float[ArrayLike, ""] | float = 0.0,
     *,
     config: APFConfig = DEFAULT_CONFIG,
 ) -> Float[Array, "2"]:
-    """The plain APF resultant force at ``q`` as the rollout computes it, ``(2,)`` float32.
+    """The plain APF resultant force at ``q`` as the rollout computes it.
 
     Equal (to float rounding) to :func:`potential_force`, ``-jax.grad`` of the potentials.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        q: the robot's position, ``(2,)`` float ``(row, col)``.
+        goal: the goal, ``(2,)`` float.
+        params: the gains.
+        moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
+        moving_speed: ``(M,)`` their speeds, or ``None``.
+        t: the time, ``()``, at which the moving obstacles are placed.
+        config: the static configuration.
+
+    Returns:
+        The resultant force, ``(2,)`` float32.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((9, 9), bool)

@@ -99,8 +99,15 @@ class Rollout(NamedTuple):
     subgoal: Int[Array, ""]  # (), int32: final trajectory-point index (fusion; 0 for plain APF)
 
 
-def default_params(**overrides) -> APFParams:
-    """Table 3 parameters as float32 arrays (override any field by keyword).
+def default_params(**overrides: float | Array) -> APFParams:
+    """The paper's Table 3 gains as float32 arrays.
+
+    Args:
+        **overrides: :class:`APFParams` fields to set instead (``k_rep=5.0``); an array
+            value gives a batched ``APFParams`` for ``vmap``.
+
+    Returns:
+        The :class:`APFParams`, every field a float32 array.
 
     >>> p = default_params(k_rep=5.0)
     >>> float(p.k_att), float(p.k_rep)
@@ -115,7 +122,14 @@ def as_f32(params: APFParams) -> APFParams:
 
 
 def window_half(config: APFConfig) -> int:
-    """Half width ``k = ceil(rho0_max) + 1`` of the static repulsion window."""
+    """Half width of the static repulsion window.
+
+    Args:
+        config: the configuration whose ``rho0_max`` the window must cover.
+
+    Returns:
+        ``k = ceil(rho0_max) + 1``: the window is ``(2k + 1) x (2k + 1)`` cells.
+    """
     return int(math.ceil(config.rho0_max)) + 1
 
 
@@ -182,10 +196,16 @@ def check_config(config: APFConfig) -> None:
 
 
 def check_params(params: APFParams, config: APFConfig = DEFAULT_CONFIG) -> None:
-    """Raise ``ValueError`` naming the first field of ``params`` outside its range.
+    """Check the gains; concrete values only (arrays element-wise, so a batched
+    ``APFParams`` is checked whole); tracers are skipped (the engine gives such lanes
+    ``INVALID_INPUT``).
 
-    Concrete values only (arrays are checked element-wise, so a batched ``APFParams`` is
-    checked whole); tracers are skipped (the engine gives such lanes ``INVALID_INPUT``).
+    Args:
+        params: the gains.
+        config: the configuration (``rho0`` must be at most ``config.rho0_max``).
+
+    Raises:
+        ValueError: naming the first field of ``params`` outside its range.
 
     >>> check_params(APFParams(k_rep=-1.0))
     Traceback (most recent call last):

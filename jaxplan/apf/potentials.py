@@ -41,49 +41,134 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.apf.params import DEFAULT_CONFIG, APFConfig, APFParams, as_f32, window_half
 from jaxplan.grid import rounded, square_gap
 
 
-def clamped_norm(v: Float[Array, "... 2"], eps) -> Float[Array, "..."]:
-    """``sqrt(max(|v|^2, eps^2))``: finite with a finite gradient everywhere."""
+def clamped_norm(v: Float[Array, "... 2"], eps: Float[ArrayLike, ""] | float) -> Float[Array, "..."]:
+    """``sqrt(max(|v|^2, eps^2))``: finite with a finite gradient everywhere.
+
+    Args:
+        v: ``(..., 2)`` vectors.
+        eps: the clamp, ``()``.
+
+    Returns:
+        ``(...)`` the clamped norms.
+    """
     return jnp.sqrt(jnp.maximum(jnp.sum(v * v, axis=-1), jnp.asarray(eps, jnp.float32) ** 2))
 
 
-def goal_distance(q: Float[Array, "2"], goal: Float[Array, "2"], eps) -> Float[Array, ""]:
-    """``d(q, q_g)`` clamped at ``eps``."""
+def goal_distance(
+    q: Float[Array, "2"], goal: Float[Array, "2"], eps: Float[ArrayLike, ""] | float
+) -> Float[Array, ""]:
+    """``d(q, q_g)`` clamped at ``eps``.
+
+    Args:
+        q: the robot's position, ``(2,)``.
+        goal: the goal, ``(2,)``.
+        eps: the clamp, ``()``.
+
+    Returns:
+        ``()`` the distance.
+    """
     return clamped_norm(q - goal, eps)
 
 
-def obstacle_distance(q: Float[Array, "2"], centres: Float[Array, "... 2"], eps) -> Float[Array, "..."]:
-    """``d(q, q_r)``: distance to the closed unit squares centred on ``centres``, clamped at ``eps``."""
+def obstacle_distance(
+    q: Float[Array, "2"], centres: Float[Array, "... 2"], eps: Float[ArrayLike, ""] | float
+) -> Float[Array, "..."]:
+    """``d(q, q_r)``: distance to obstacle cells, each the closed unit square on its centre.
+
+    Args:
+        q: the robot's position, ``(2,)``.
+        centres: ``(..., 2)`` obstacle cell centres.
+        eps: the clamp, ``()``.
+
+    Returns:
+        ``(...)`` the distances, clamped at ``eps``.
+    """
     return clamped_norm(square_gap(q, centres), eps)
 
 
-def attractive_potential(q: Float[Array, "2"], target: Float[Array, "2"], k_att) -> Float[Array, ""]:
-    """Eq. (15): ``0.5 * k_att * d(q, q_g)^2``."""
+def attractive_potential(
+    q: Float[Array, "2"], target: Float[Array, "2"], k_att: Float[ArrayLike, ""] | float
+) -> Float[Array, ""]:
+    """Eq. (15): ``0.5 * k_att * d(q, q_g)^2``.
+
+    Args:
+        q: the robot's position, ``(2,)``.
+        target: the attracting point (the goal or a trajectory point), ``(2,)``.
+        k_att: the gain, ``()``.
+
+    Returns:
+        ``()`` the potential.
+    """
     diff = q - target
     return 0.5 * k_att * jnp.sum(diff * diff)
 
 
-def classic_repulsive(d: Float[Array, "..."], k_rep, rho0) -> Float[Array, "..."]:
-    """Eq. (17) as a function of the (clamped) obstacle distance ``d``; 0 beyond ``rho0``."""
+def classic_repulsive(
+    d: Float[Array, "..."], k_rep: Float[ArrayLike, ""] | float, rho0: Float[ArrayLike, ""] | float
+) -> Float[Array, "..."]:
+    """Eq. (17) as a function of the (clamped) obstacle distance ``d``; 0 beyond ``rho0``.
+
+    Args:
+        d: ``(...)`` obstacle distances.
+        k_rep: the gain, ``()``.
+        rho0: the influence radius, ``()``.
+
+    Returns:
+        ``(...)`` the potentials.
+    """
     inv = 1.0 / d - 1.0 / rho0
     return jnp.where(d <= rho0, 0.5 * k_rep * inv * inv, 0.0)
 
 
-def improved_repulsive(d: Float[Array, "..."], d_goal: Float[Array, ""], k_rep, rho0) -> Float[Array, "..."]:
-    """Eq. (21): the classic potential times ``sqrt(d(q, q_g))`` (``d_goal`` clamped)."""
+def improved_repulsive(
+    d: Float[Array, "..."],
+    d_goal: Float[Array, ""],
+    k_rep: Float[ArrayLike, ""] | float,
+    rho0: Float[ArrayLike, ""] | float,
+) -> Float[Array, "..."]:
+    """Eq. (21): the classic potential times ``sqrt(d(q, q_g))``.
+
+    Args:
+        d: ``(...)`` obstacle distances.
+        d_goal: the (clamped) distance to the goal, ``()``.
+        k_rep: the gain, ``()``.
+        rho0: the influence radius, ``()``.
+
+    Returns:
+        ``(...)`` the potentials.
+    """
     return classic_repulsive(d, k_rep, rho0) * jnp.sqrt(d_goal)
 
 
 def repulsive_from_distances(
-    d: Float[Array, "N"], active: Bool[Array, "N"], d_goal, params: APFParams, *, improved: bool, mode: str
+    d: Float[Array, "N"],
+    active: Bool[Array, "N"],
+    d_goal: Float[Array, ""],
+    params: APFParams,
+    *,
+    improved: bool,
+    mode: str,
 ) -> Float[Array, ""]:
-    """Total repulsive potential from obstacle distances ``d`` (only ``active`` entries)."""
+    """Total repulsive potential from obstacle distances.
+
+    Args:
+        d: ``(N,)`` obstacle distances.
+        active: ``(N,)`` bool, which entries count.
+        d_goal: the (clamped) distance to the goal, ``()`` (for the improved potential).
+        params: the gains (``k_rep``, ``rho0``).
+        improved: eq. (21) if true, else eq. (17) (static).
+        mode: ``"sum"`` over the active entries or ``"nearest"`` only (static).
+
+    Returns:
+        ``()`` the potential.
+    """
     if mode == "nearest":
         dmin = jnp.min(jnp.where(active, d, jnp.inf))
         any_active = jnp.any(active)
@@ -115,6 +200,14 @@ def moving_positions(
     moving_ends: Float[Array, "M 2 2"], moving_speed: Float[Array, "M"], t: Float[Array, ""]
 ) -> Float[Array, "M 2"]:
     """Positions at time ``t`` of obstacles going back and forth along their segments.
+
+    Args:
+        moving_ends: ``(M, 2, 2)`` segment endpoints ``(row, col)``.
+        moving_speed: ``(M,)`` speeds, cells per time unit.
+        t: the time, ``()``.
+
+    Returns:
+        ``(M, 2)`` positions.
 
     Obstacle ``m`` starts at ``moving_ends[m, 0]`` at ``t = 0`` and moves at
     ``moving_speed[m]`` cells per time unit to ``moving_ends[m, 1]`` and back (a triangle
@@ -184,7 +277,21 @@ def total_potential(
     shape: tuple[int, int],
     use_traj: bool,
 ) -> Float[Array, ""]:
-    """Attraction (goal, and the current trajectory point when ``use_traj``) + repulsion."""
+    """Attraction (goal, and the current trajectory point when ``use_traj``) + repulsion.
+
+    Args:
+        q: the robot's position, ``(2,)``.
+        t: the time, ``()`` (places the moving obstacles).
+        subgoal: index of the current trajectory point, ``()``.
+        env: the problem (:func:`make_env`).
+        params: the gains.
+        config: the static configuration.
+        shape: the map's ``(H, W)``.
+        use_traj: the fusion (trajectory points attract) or plain APF (static).
+
+    Returns:
+        ``()`` the total potential at ``q``.
+    """
     k = window_half(config)
     d_goal = goal_distance(q, env.goal, params.eps)
     d_rep = d_goal
@@ -217,14 +324,30 @@ def potential_force(
     params: APFParams,
     moving_ends: Float[Array, "M 2 2"] | None = None,
     moving_speed: Float[Array, "M"] | None = None,
-    t=0.0,
+    t: Float[ArrayLike, ""] | float = 0.0,
     traj: Float[Array, "T 2"] | None = None,
-    n_traj=None,
-    subgoal=0,
+    n_traj: Int[ArrayLike, ""] | int | None = None,
+    subgoal: Int[ArrayLike, ""] | int = 0,
     *,
     config: APFConfig = DEFAULT_CONFIG,
 ) -> Float[Array, "2"]:
-    """``-jax.grad`` of :func:`total_potential` at ``q``: the force by definition, ``(2,)``.
+    """``-jax.grad`` of :func:`total_potential` at ``q``: the force by definition.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        q: the robot's position, ``(2,)``.
+        goal: the goal, ``(2,)``.
+        params: the gains.
+        moving_ends: ``(M, 2, 2)`` segment endpoints of moving obstacles, or ``None``.
+        moving_speed: ``(M,)`` their speeds, or ``None``.
+        t: the time, ``()``.
+        traj: ``(T, 2)`` trajectory points (the fusion), or ``None`` (plain APF).
+        n_traj: valid rows of ``traj``, ``()``.
+        subgoal: index of the current trajectory point, ``()``.
+        config: the static configuration.
+
+    Returns:
+        The force, ``(2,)`` float32.
 
     >>> import jax.numpy as jnp
     >>> from jaxplan.apf.params import default_params

@@ -34,10 +34,14 @@ import os
 from typing import NamedTuple
 
 import numpy as np
+from jaxtyping import ArrayLike
 
 from jaxplan import grid
 from jaxplan._optional import require
 from jaxplan.maps import movingai
+
+#: a file name: a string or an ``os.PathLike``
+PathLike = str | os.PathLike
 
 #: Extensions :func:`load_map` reads.
 MAP_FORMATS = (".map", ".npy", ".png", ".pgm", ".yaml", ".yml")
@@ -84,9 +88,20 @@ def _gray(path) -> np.ndarray:
         raise ValueError(f"{name}: not a readable image ({e})") from None
 
 
-def read_image(path, threshold: float = 0.5, invert: bool = False) -> np.ndarray:
-    """``bool[H, W]`` (True = obstacle) from a PNG or PGM: dark cells (gray < ``threshold``)
-    are obstacles, light ones with ``invert=True``. Row 0 is the image's top row.
+def read_image(path: PathLike, threshold: float = 0.5, invert: bool = False) -> np.ndarray:
+    """A map from a PNG or PGM image (the ``io`` extra: Pillow).
+
+    Args:
+        path: the image file; colour images are read as gray.
+        threshold: gray level in ``(0, 1)`` below which a pixel is an obstacle.
+        invert: light pixels (gray above ``1 - threshold``) are the obstacles instead.
+
+    Returns:
+        The map, ``(H, W)`` bool NumPy array, ``True`` = obstacle; row 0 is the image's top
+        row.
+
+    Raises:
+        ValueError: a missing or unreadable file, or ``threshold`` outside ``(0, 1)``.
 
     >>> import tempfile, os
     >>> p = os.path.join(tempfile.mkdtemp(), "m.png")
@@ -100,8 +115,13 @@ def read_image(path, threshold: float = 0.5, invert: bool = False) -> np.ndarray
     return (gray > 1.0 - threshold) if invert else (gray < threshold)
 
 
-def write_image(path, occ) -> None:
-    """Write ``occ`` as an 8-bit gray PNG or PGM (by extension): obstacles black, free white."""
+def write_image(path: PathLike, occ: ArrayLike) -> None:
+    """Write a map as an 8-bit gray PNG or PGM (by extension): obstacles black, free white.
+
+    Args:
+        path: a ``.png`` or ``.pgm`` file.
+        occ: the map, ``(H, W)`` bool or 0/1 integers (1 = obstacle).
+    """
     Image = require("PIL.Image", "image maps")
 
     occ = grid.as_occupancy(occ)
@@ -178,8 +198,20 @@ def _ros_fields(path) -> dict:
     )
 
 
-def read_ros(path, unknown_free: bool = False) -> RosMap:
+def read_ros(path: PathLike, unknown_free: bool = False) -> RosMap:
     """A ROS ``map_server`` map: the YAML at ``path`` and the image it names.
+
+    Args:
+        path: the map's YAML file (``image``, ``resolution``, ``origin``, ``negate``,
+            ``occupied_thresh``, ``free_thresh``, optional ``mode``).
+        unknown_free: read unknown cells as free (by default they are obstacles).
+
+    Returns:
+        A :class:`RosMap`: ``occ`` and ``unknown`` ``(H, W)`` bool, the resolution in metres
+        per cell, the origin ``(x, y, yaw)`` and the image's path.
+
+    Raises:
+        ValueError: a missing or malformed file, naming it.
 
     As ``map_server`` does: a pixel's occupancy probability is ``p = (255 - v) / 255`` for
     an 8-bit gray value ``v`` (``p = v / 255`` when ``negate: 1``); in ``trinary`` and
@@ -210,9 +242,19 @@ def read_ros(path, unknown_free: bool = False) -> RosMap:
     return RosMap(occ, unknown, f["resolution"], f["origin"], f["image"])
 
 
-def write_ros(path, occ, resolution: float, origin=(0.0, 0.0)) -> None:
-    """Write ``occ`` as a ROS map: ``path`` (YAML) and a PGM beside it (same stem), trinary,
-    obstacles black (occupancy 1), free white."""
+def write_ros(
+    path: PathLike, occ: ArrayLike, resolution: float, origin: tuple[float, ...] = (0.0, 0.0)
+) -> None:
+    """Write a map as a ROS ``map_server`` map: the YAML and a PGM beside it (same stem),
+    trinary, obstacles black (occupancy 1), free white.
+
+    Args:
+        path: the YAML file to write.
+        occ: the map, ``(H, W)`` bool or 0/1 integers (1 = obstacle).
+        resolution: metres per cell.
+        origin: the world position ``(x, y)`` (or ``(x, y, yaw)``, yaw written as 0) of the
+            lower-left corner of the map.
+    """
     occ = grid.as_occupancy(occ)
     base = os.path.splitext(os.fspath(path))[0]
     image = base + ".pgm"
@@ -225,9 +267,18 @@ def write_ros(path, occ, resolution: float, origin=(0.0, 0.0)) -> None:
         )
 
 
-def read_npy(path) -> np.ndarray:
-    """Read a NumPy ``.npy`` map as ``bool[H, W]`` (``True`` = obstacle); see the module
-    docstring for what is accepted. Raises ``ValueError`` naming the file.
+def read_npy(path: PathLike) -> np.ndarray:
+    """Read a NumPy ``.npy`` map; the module docstring says what is accepted.
+
+    Args:
+        path: the ``.npy`` file: bool (``True`` = obstacle) or 0/1 integers (1 = obstacle).
+
+    Returns:
+        The map, ``(H, W)`` bool NumPy array, ``True`` = obstacle.
+
+    Raises:
+        ValueError: naming the file: not a plain array, not a map, or an integer map that is
+            mostly 1 (likely an image where 1 means free).
 
     >>> import tempfile, os
     >>> p = os.path.join(tempfile.mkdtemp(), "m.npy")
@@ -253,11 +304,24 @@ def read_npy(path) -> np.ndarray:
     return occ
 
 
-def load_map(path, *, threshold: float = 0.5, invert: bool = False, unknown_free: bool = False) -> np.ndarray:
-    """``bool[H, W]`` occupancy (``True`` = obstacle) from a ``.map``, ``.npy``, ``.png``,
-    ``.pgm`` or ROS ``.yaml`` file, by extension (``ValueError`` for another one); the
-    keywords go to the image and ROS readers. ``"sample:arena"`` names the MovingAI map
-    shipped with jaxplan (:func:`jaxplan.maps.movingai.sample_path`).
+def load_map(
+    path: PathLike, *, threshold: float = 0.5, invert: bool = False, unknown_free: bool = False
+) -> np.ndarray:
+    """A map from a file of any supported format, chosen by its extension.
+
+    Args:
+        path: a ``.map`` (MovingAI), ``.npy``, ``.png``, ``.pgm`` or ROS ``.yaml`` file, or
+            ``"sample:arena"``, the MovingAI map shipped with jaxplan
+            (:func:`jaxplan.maps.movingai.sample_path`).
+        threshold: for images, see :func:`read_image`.
+        invert: for images, see :func:`read_image`.
+        unknown_free: for ROS maps, see :func:`read_ros`.
+
+    Returns:
+        The map, ``(H, W)`` bool NumPy array, ``True`` = obstacle.
+
+    Raises:
+        ValueError: an unknown extension, or what the format's reader raises.
 
     >>> load_map("sample:arena").shape
     (49, 49)

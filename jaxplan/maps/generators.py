@@ -10,7 +10,13 @@ from jaxtyping import Array, Bool, Float, Int
 def random_map(key: Array, shape: tuple[int, int], density: Float[Array, ""] | float) -> Bool[Array, "H W"]:
     """Uniform random obstacles: each cell is an obstacle with probability ``density``.
 
-    ``shape`` is static, ``density`` may be traced (vmap over it).
+    Args:
+        key: a JAX PRNG key.
+        shape: ``(H, W)``, static.
+        density: probability of an obstacle per cell, ``()``; may be traced (vmap over it).
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle.
 
     >>> import jax
     >>> occ = random_map(jax.random.key(0), (8, 8), 0.25)
@@ -21,10 +27,17 @@ def random_map(key: Array, shape: tuple[int, int], density: Float[Array, ""] | f
 
 
 def random_free_cells(key: Array, occ: Bool[Array, "H W"], n: int) -> Int[Array, "n 2"]:
-    """``n`` distinct free cells drawn uniformly (Gumbel top-k over free cells), ``(row, col)``.
+    """``n`` distinct free cells drawn uniformly (top-k of random scores over free cells).
 
-    If the map has fewer than ``n`` free cells, obstacle cells fill the remainder (callers
-    check ``occ`` at the returned cells or use status codes).
+    Args:
+        key: a JAX PRNG key.
+        occ: the map, ``(H, W)`` bool, ``True`` = obstacle.
+        n: how many cells, static.
+
+    Returns:
+        ``(n, 2)`` int32 ``(row, col)`` cells. If the map has fewer than ``n`` free cells,
+        obstacle cells fill the remainder (callers check ``occ`` at the returned cells or
+        read the planners' status codes).
     """
     h, w = occ.shape
     scores = jax.random.uniform(key, (h * w,)) - 2.0 * occ.reshape(-1)
@@ -32,10 +45,19 @@ def random_free_cells(key: Array, occ: Bool[Array, "H W"], n: int) -> Int[Array,
     return jnp.stack([idx // w, idx % w], axis=-1).astype(jnp.int32)
 
 
-def random_problem(key: Array, shape: tuple[int, int], density):
+def random_problem(
+    key: Array, shape: tuple[int, int], density: Float[Array, ""] | float
+) -> tuple[Bool[Array, "H W"], Int[Array, "2"], Int[Array, "2"]]:
     """A random map with a free start and a free goal (distinct when possible).
 
-    Returns ``(occ, start, goal)``; the goal may be unreachable (search reports NO_PATH).
+    Args:
+        key: a JAX PRNG key.
+        shape: ``(H, W)``, static.
+        density: obstacle probability per cell, ``()``; may be traced.
+
+    Returns:
+        ``(occ, start, goal)``: the map ``(H, W)`` bool and two ``(2,)`` int32 cells. The goal
+        may be unreachable (a search reports ``NO_PATH``).
     """
     k_map, k_cells = jax.random.split(key)
     occ = random_map(k_map, shape, density)
@@ -43,8 +65,25 @@ def random_problem(key: Array, shape: tuple[int, int], density):
     return occ, cells[0], cells[1]
 
 
-def random_problems(key: Array, n: int, shape: tuple[int, int], density):
-    """``n`` random problems, batched: ``occ (n, H, W)``, ``start (n, 2)``, ``goal (n, 2)``."""
+def random_problems(
+    key: Array, n: int, shape: tuple[int, int], density: Float[Array, ""] | float
+) -> tuple[Bool[Array, "n H W"], Int[Array, "n 2"], Int[Array, "n 2"]]:
+    """``n`` random problems, batched (one key per problem, split from ``key``).
+
+    Args:
+        key: a JAX PRNG key.
+        n: number of problems, static.
+        shape: ``(H, W)`` of every map, static.
+        density: obstacle probability per cell, ``()`` (the same for every map).
+
+    Returns:
+        ``(occ, start, goal)``: ``(n, H, W)`` bool maps and ``(n, 2)`` int32 starts and goals.
+
+    >>> import jax
+    >>> occ, start, goal = random_problems(jax.random.key(0), 4, (16, 16), 0.2)
+    >>> occ.shape, start.shape, goal.shape
+    ((4, 16, 16), (4, 2), (4, 2))
+    """
     keys = jax.random.split(key, n)
     dens = jnp.broadcast_to(jnp.asarray(density, jnp.float32), (n,))
     return jax.vmap(lambda k, d: random_problem(k, shape, d))(keys, dens)

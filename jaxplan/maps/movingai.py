@@ -24,6 +24,7 @@ import os
 from typing import NamedTuple
 
 import numpy as np
+from jaxtyping import ArrayLike
 
 #: Relative slack on top of the printed precision: the printed optima are float32 sums over
 #: the path (the rounding of each addition is at most ``2**-24`` of the running sum, so a
@@ -153,8 +154,17 @@ def _header_int(path, lines, i: int, name: str) -> int:
     return v
 
 
-def read_map(path) -> np.ndarray:
-    """Read a MovingAI ``.map`` file as ``bool[H, W]`` occupancy (True = blocked).
+def read_map(path: str | os.PathLike) -> np.ndarray:
+    """Read a MovingAI ``.map`` file.
+
+    Args:
+        path: the ``.map`` file (``type octile``, ``height``, ``width``, ``map``, the rows).
+
+    Returns:
+        The occupancy, ``(H, W)`` bool NumPy array, ``True`` = blocked (``@ O T W``).
+
+    Raises:
+        ValueError: a malformed file, naming the file and line.
 
     >>> import tempfile, os
     >>> p = os.path.join(tempfile.mkdtemp(), "t.map")
@@ -188,8 +198,13 @@ def read_map(path) -> np.ndarray:
     return occ
 
 
-def write_map(path, occ) -> None:
-    """Write ``bool[H, W]`` occupancy as a MovingAI ``.map`` (``@`` blocked, ``.`` free)."""
+def write_map(path: str | os.PathLike, occ: ArrayLike) -> None:
+    """Write a map as a MovingAI ``.map`` file (``@`` blocked, ``.`` free).
+
+    Args:
+        path: the file to write.
+        occ: the map, ``(H, W)``, truthy = blocked.
+    """
     occ = np.asarray(occ, bool)
     if occ.ndim != 2:
         raise ValueError(f"occ must be 2-D (H, W), got shape {occ.shape}")
@@ -199,8 +214,19 @@ def write_map(path, occ) -> None:
         f.write(f"type octile\nheight {h}\nwidth {w}\nmap\n{body}\n")
 
 
-def read_scen(path) -> ScenQueries:
-    """Read a MovingAI ``.scen`` file (``version 1``, 9 tab-separated fields per query)."""
+def read_scen(path: str | os.PathLike) -> ScenQueries:
+    """Read a MovingAI ``.scen`` file (``version 1``, 9 tab-separated fields per query).
+
+    Args:
+        path: the ``.scen`` file.
+
+    Returns:
+        The queries as :class:`ScenQueries`, one ``(Q,)`` array per field; ``x`` is the column
+        and ``y`` the row, as in the file.
+
+    Raises:
+        ValueError: a malformed line, naming the file and line.
+    """
     with open(path, encoding="ascii", errors="replace") as f:
         lines = f.read().splitlines()
     if not lines or lines[0].split() not in (["version", "1"], ["version", "1.0"]):
@@ -243,6 +269,13 @@ def read_scen(path) -> ScenQueries:
 
 def printed_tolerance(text: str, min_significant: int = 5) -> float:
     """Half a unit of the last printed digit of a decimal number.
+
+    Args:
+        text: the number as printed (a ``.scen`` file's optimal length).
+        min_significant: significant digits a printed number is taken to carry at least.
+
+    Returns:
+        The tolerance of a comparison with the printed value.
 
     Old ``.scen`` files print with ``%g`` (trailing zeros stripped: ``1`` means ``1.00000``),
     so the printed number is taken to carry at least ``min_significant`` significant digits:

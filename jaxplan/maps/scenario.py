@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from jaxtyping import ArrayLike
 
 from jaxplan import grid
 
@@ -73,7 +74,16 @@ def _cells_rc(cells_xy):
 
 
 def paper_scenario(fig12: bool = False) -> Scenario:
-    """The built-in 20 x 20 scenario; ``fig12=True`` deletes obstacle ``(15, 11)`` (Fig. 12).
+    """The paper's built-in 20 x 20 scenario (its Fig. 11-16 and Table 3).
+
+    Args:
+        fig12: delete the obstacle at paper cell ``(15, 11)``, the map of the paper's
+            Fig. 12 (the diagonal rule).
+
+    Returns:
+        A :class:`Scenario` of NumPy arrays: ``occ`` ``(20, 20)`` bool, ``start`` and ``goal``
+        ``(2,)`` int32 ``(row, col)``, the two moving obstacles' segment ends ``(2, 2, 2)`` and
+        speeds ``(2,)``, and Table 3's parameters.
 
     >>> sc = paper_scenario()
     >>> sc.occ.shape, sc.start.tolist(), sc.goal.tolist()
@@ -97,9 +107,21 @@ def paper_scenario(fig12: bool = False) -> Scenario:
     return Scenario(occ, start, goal, ends, np.array(MOVING_SPEED, np.float32), dict(TABLE3))
 
 
-def ascii_map(occ, marks: dict | None = None) -> str:
-    """Text drawing of a map (row 0 on top): ``#`` obstacle, ``.`` free, plus ``marks``
-    ``{(row, col): char}``."""
+def ascii_map(occ: ArrayLike, marks: dict[tuple[int, int], str] | None = None) -> str:
+    """Text drawing of a map, row 0 on top.
+
+    Args:
+        occ: the map, ``(H, W)``, truthy = obstacle.
+        marks: characters to draw over cells, ``{(row, col): char}``.
+
+    Returns:
+        ``H`` lines of ``W`` characters: ``#`` obstacle, ``.`` free, or the cell's mark.
+
+    >>> print(ascii_map([[0, 1], [0, 0]], {(1, 0): "S"}))
+    .#
+    S.
+    """
+    occ = np.asarray(occ)
     marks = marks or {}
     lines = []
     for r in range(occ.shape[0]):

@@ -295,8 +295,24 @@ def problem(
     n_moving: int = 0,
     diagonal: str = "no_corner_cutting",
 ) -> Problem:
-    """One generated problem: a map from ``GENERATORS[generator](key, shape, **params)``, a
-    start and goal (:func:`place`) and ``n_moving`` moving obstacles (:func:`moving`).
+    """One generated problem: a map, a start and a goal, and moving obstacles.
+
+    Keyed and jittable; ``jax.vmap`` over split keys gives a batch.
+
+    Args:
+        key: a JAX PRNG key (split into the map's, the placement's and the moving
+            obstacles' keys).
+        shape: ``(H, W)``, static.
+        generator: a name of :data:`GENERATORS` (``traps``, ``rooms``, ``maze``, ...).
+        params: the generator's keyword arguments, ``GENERATORS[generator](key, shape, **params)``.
+        min_sep: least start-goal distance in cells (:func:`place`).
+        n_moving: number of moving obstacles (:func:`moving`), static.
+        diagonal: the diagonal rule under which start and goal must be connected.
+
+    Returns:
+        A :class:`Problem`: ``occ`` ``(H, W)`` bool, ``start`` and ``goal`` ``(2,)`` int32,
+        ``ok`` ``()`` bool (a connected placement was found), the moving obstacles' segment
+        ends ``(n_moving, 2, 2)`` and speeds ``(n_moving,)``.
 
     >>> import jax
     >>> batch = jax.vmap(lambda k: problem(k, (16, 16), "rooms", {"room": 5}))(jax.random.split(jax.random.key(0), 4))

@@ -75,7 +75,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Shaped
 
 from jaxplan import grid
 from jaxplan.search.common import (
@@ -367,15 +367,26 @@ def search_core(
     w: Float[Array, ""] | float = 0.5,
     *,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> AStarResult:
     """Weighted A* on one map; no validation of the arrays (use :func:`astar` for that).
 
-    ``config`` holds the static options (:class:`~jaxplan.search.common.SearchConfig`; its
-    fields may also be given as keywords, ``heuristic=...``, which replace the config's).
     Invalid inputs (start / goal outside the map or on an obstacle, ``w`` outside [0, 1] or
     NaN) give ``status = INVALID_INPUT`` and no search, so this is safe inside ``vmap``.
     Under ``vmap`` (nested too) it runs :func:`search_batched` on the flattened batch.
+
+    Args:
+        occ: the map, ``(H, W)`` bool, ``True`` = obstacle.
+        start: ``(2,)`` int ``(row, col)`` cell.
+        goal: ``(2,)`` int ``(row, col)`` cell.
+        w: the weight of eq. (8), ``()`` float in [0, 1].
+        config: the static options (:class:`~jaxplan.search.common.SearchConfig`).
+        **options: :class:`~jaxplan.search.common.SearchConfig` fields as keywords
+            (``heuristic=...``), replacing the config's.
+
+    Returns:
+        An :class:`AStarResult` of one search (``path`` ``(max_path, 2)``, ``closed`` and
+        ``opened`` ``(H, W)``, the rest ``()``).
     """
     cfg = search_config(config, **options)
     if use_native(cfg.backend):
@@ -398,10 +409,21 @@ def search_batched(
     w: Float[Array, "B"] | float = 0.5,
     *,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> AStarResult:
-    """:func:`search_core` on an explicit leading batch axis (every field gets it); ``w`` is
-    a scalar or ``(B,)``."""
+    """:func:`search_core` on an explicit leading batch axis.
+
+    Args:
+        occ: ``(B, H, W)`` bool maps, ``True`` = obstacle.
+        start: ``(B, 2)`` int ``(row, col)`` cells.
+        goal: ``(B, 2)`` int ``(row, col)`` cells.
+        w: the weight, ``()`` or ``(B,)`` float in [0, 1].
+        config: the static options (:class:`~jaxplan.search.common.SearchConfig`).
+        **options: its fields as keywords, replacing the config's.
+
+    Returns:
+        An :class:`AStarResult` whose every field has the leading ``B`` axis.
+    """
     cfg = search_config(config, **options)
     if use_native(cfg.backend):
         from jaxplan.search import native
@@ -437,21 +459,23 @@ def _is_traced(*xs) -> bool:
 
 
 def astar(
-    occ,
-    start,
-    goal,
-    w=0.5,
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"] | tuple[int, int],
+    goal: Int[ArrayLike, "2"] | tuple[int, int],
+    w: Float[ArrayLike, ""] | float = 0.5,
     *,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> AStarResult:
     """Weighted A* with ``f = w * g + (1 - w) * h`` (paper eq. 8) on one map.
 
     Args:
-      occ: ``bool[H, W]`` occupancy, True = obstacle, indexed ``[row, col]``.
-      start, goal: ``(row, col)`` int cells.
-      w: weight in [0, 1]; 0.5 is A*, 1 Dijkstra, 0 greedy best-first. A traced array under
-        ``vmap``, so sweeping it never recompiles.
+      occ: the map, ``(H, W)``, bool (``True`` = obstacle) or 0/1 integers (1 = obstacle),
+        indexed ``[row, col]``.
+      start: the start cell, ``(2,)`` int ``(row, col)``.
+      goal: the goal cell, ``(2,)`` int ``(row, col)``.
+      w: weight in [0, 1], ``()``; 0.5 is A*, 1 Dijkstra, 0 greedy best-first. A traced
+        array under ``vmap``, so sweeping it never recompiles.
       config: static options, :class:`~jaxplan.search.common.SearchConfig`.
       **options: its fields as keywords, replacing the config's: ``heuristic``
         (``"euclidean"``, the paper's default, ``"manhattan"``, ``"chebyshev"``,
@@ -463,6 +487,16 @@ def astar(
         ``"native"`` or ``"jax"``; both give the same results, bit for bit,
         :mod:`jaxplan.search.native`); ``max_expansions`` is accepted as the former name of
         ``max_steps``.
+
+    Returns:
+      An :class:`AStarResult`: ``status``, ``found``, ``cost`` (the path's length), the path
+      ``(max_path, 2)`` int32 with its length ``path_len``, the counts ``expanded`` and
+      ``generated``, and the ``closed`` / ``opened`` lists ``(H, W)`` bool. Under ``vmap``
+      every field gets the batch axes in front.
+
+    Raises:
+      ValueError: concrete inputs that are not a map, a cell outside the map or on an
+        obstacle, ``w`` outside [0, 1], naming the argument.
 
     Called with concrete arrays, the inputs are validated first (``ValueError`` naming the
     argument) and a cached jitted search runs. Called on tracers (inside ``jit`` / ``vmap``),

@@ -37,11 +37,13 @@ The search itself is :func:`jaxplan.search.astar.search_batched` (``mode="exact"
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Float, Int, Shaped
 
 from jaxplan import grid
 from jaxplan.search.astar import search_batched
@@ -238,10 +240,10 @@ def screen(
 
 
 def plan_batch(
-    occ,
-    starts,
-    goals,
-    w=0.5,
+    occ: Shaped[ArrayLike, "H W"] | Shaped[ArrayLike, "Q H W"],
+    starts: Int[ArrayLike, "Q 2"],
+    goals: Int[ArrayLike, "Q 2"],
+    w: Float[ArrayLike, ""] | Float[ArrayLike, "Q"] | float = 0.5,
     *,
     mode: str = "exact",
     delta: float = 1.0,
@@ -250,34 +252,38 @@ def plan_batch(
     screen_unreachable: bool = True,
     screen_method: str = "local",
     refill: bool = False,
-    devices=None,
+    devices: Sequence[jax.Device] | None = None,
     progress: bool = False,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> BatchResult:
     """Plan ``Q`` queries: screen, group by difficulty, search in fixed-size chunks.
 
     Args:
-      occ: ``bool[H, W]`` (one map shared by all queries) or ``bool[Q, H, W]``.
-      starts, goals: ``int[Q, 2]`` ``(row, col)``.
-      w: scalar or ``(Q,)`` weights (ignored by ``"bf"``). delta: band width (``"band"``).
-      mode: ``"exact"``, ``"band"`` or ``"bf"``. chunk: queries per compiled call (static;
-        default :func:`default_chunk`).
-      group: sort by difficulty before chunking. screen_unreachable: screen unreachable goals
-        first; screen_method: ``"local"`` (capped flood, default) or ``"labels"`` (see :func:`screen`).
+      occ: the map, ``(H, W)`` (one map shared by all queries) or ``(Q, H, W)``, bool
+        (``True`` = obstacle) or 0/1 integers.
+      starts: ``(Q, 2)`` int ``(row, col)`` start cells.
+      goals: ``(Q, 2)`` int ``(row, col)`` goal cells.
+      w: the weight, ``()`` or ``(Q,)`` (ignored by ``"bf"``).
+      mode: ``"exact"`` (weighted A*), ``"band"`` (Band A*) or ``"bf"`` (Bellman-Ford).
+      delta: band width of ``"band"``.
+      chunk: queries per compiled call (static; default :func:`default_chunk`).
+      group: sort by difficulty before chunking.
+      screen_unreachable: screen unreachable goals first.
+      screen_method: ``"local"`` (capped flood, default) or ``"labels"`` (see :func:`screen`).
       refill: mode ``"exact"`` only: lane refill with ``chunk`` lanes instead of chunks
         (same per-query results, bit for bit; see the module docstring). Measured faster for
-        many queries (B >= 1024 random 20 x 20 / 64 x 64 maps: 2.5x / 1.5x; den312d 1.2x;
-        all of random512 1.3-1.5x), slower for few queries or few lanes (arena's 160 queries
-        0.6x, 64 maps of 256 x 256 0.75x): BENCHMARKS.md.
+        many queries (1024 or more random 20 x 20 or 64 x 64 maps, all queries of a large
+        MovingAI map) and slower for a few hundred queries or a few large maps (the
+        benchmark pages of the documentation).
       devices: devices to spread the work over (default ``jax.local_devices()``): chunks go
         round-robin, one in flight per device; with ``refill`` each device gets its own
         queue. Per-query results do not depend on it. On a multi-core CPU, start Python with
         ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to get N CPU devices.
       progress: a progress bar (stderr) over the searched queries, advanced as each chunk
         (with ``refill``: each device's queue) comes back.
-      config, **options: the static search options
-        (:class:`~jaxplan.search.common.SearchConfig`, or its fields as keywords:
+      config: the static search options (:class:`~jaxplan.search.common.SearchConfig`).
+      **options: its fields as keywords, replacing the config's:
         ``heuristic``, ``diagonal``, ``max_steps``, the loop cap of the mode (expansions /
         steps / sweeps), ``max_path``, the path buffer, ``backend``: ``"auto"`` (default:
         the native C++ kernel for mode ``"exact"`` when it is built and the devices are
@@ -286,6 +292,14 @@ def plan_batch(
         (:func:`jaxplan.search.native.plan_queries`): no screening, grouping, chunking or
         refill (its lanes do not run in lock-step), so unreachable queries report the counts
         of their search instead of 0; status, cost and path are the same, bit for bit).
+
+    Returns:
+      A :class:`BatchResult` of NumPy arrays in the input order: ``status``, ``cost``,
+      ``expanded``, ``generated`` ``(Q,)``, ``path`` ``(Q, max_path, 2)`` with ``path_len``
+      ``(Q,)``, and the run's bookkeeping (screened queries, chunks, useful fraction, backend).
+
+    Raises:
+      ValueError: a bad mode, option or input, naming it.
 
     Example:
       >>> import numpy as np

@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jax.custom_batching import custom_vmap
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.status import Status
@@ -92,6 +92,12 @@ class SearchConfig(NamedTuple):
 def default_max_path(shape: tuple[int, int]) -> int:
     """Default path capacity: ``min(H * W, 4 * (H + W))`` cells.
 
+    Args:
+        shape: the map's ``(H, W)``.
+
+    Returns:
+        The number of cells a path buffer holds.
+
     >>> default_max_path((5, 5)), default_max_path((64, 64))
     (25, 512)
     """
@@ -99,13 +105,21 @@ def default_max_path(shape: tuple[int, int]) -> int:
     return int(min(h * w, 4 * (h + w)))
 
 
-def search_config(config: SearchConfig | None = None, **options) -> SearchConfig:
-    """``config`` (default ``SearchConfig()``) with the fields named in ``options`` replaced,
-    checked and normalised (caps as ``int``): the one place that reads a search's static
-    options. An option given as ``None`` leaves the field as it is; ``max_expansions`` is
-    accepted as the former name of ``max_steps``.
+def search_config(config: SearchConfig | None = None, **options: object) -> SearchConfig:
+    """A search's static options, checked: the one place that reads them.
 
-    Raises ``TypeError`` for an unknown option and ``ValueError`` for a bad value.
+    Args:
+        config: the base configuration (default ``SearchConfig()``).
+        **options: fields to replace (``heuristic``, ``diagonal``, ``max_steps``,
+            ``max_path``, ``backend``); ``None`` leaves a field as it is; ``max_expansions``
+            is accepted as the former name of ``max_steps``.
+
+    Returns:
+        The checked :class:`SearchConfig`, caps as ``int``.
+
+    Raises:
+        TypeError: an unknown option.
+        ValueError: a bad value.
 
     >>> search_config(SearchConfig(max_path=64), heuristic="octile", max_steps=10.0)
     SearchConfig(heuristic='octile', diagonal='no_corner_cutting', max_steps=10, max_path=64, backend='auto')
@@ -303,9 +317,28 @@ def read_paths(parent, cell_base, start, goal, found, width: int, max_path: int)
     return path, n_cells.astype(jnp.int32), node >= 0
 
 
-def extract_path(parent, start, goal, found, width: int, max_path: int):
-    """:func:`read_paths` for one map: ``parent`` ``(H * W,)``, ``start``, ``goal`` flat
-    indices, ``found`` a bool. Returns ``(path (max_path, 2), path_len, overflow)``."""
+def extract_path(
+    parent: Int[ArrayLike, "N"],
+    start: Int[ArrayLike, ""],
+    goal: Int[ArrayLike, ""],
+    found: Bool[ArrayLike, ""],
+    width: int,
+    max_path: int,
+) -> tuple[Int[Array, "P 2"], Int[Array, ""], Bool[Array, ""]]:
+    """The path of one search, read back from its parent pointers (:func:`read_paths`).
+
+    Args:
+        parent: ``(H * W,)`` int flat index of each cell's parent, -1 if none.
+        start: flat index of the start, ``()``.
+        goal: flat index of the goal, ``()``.
+        found: whether the goal was reached, ``()`` bool.
+        width: the map's ``W``.
+        max_path: the path buffer's length ``P``.
+
+    Returns:
+        ``(path, path_len, overflow)``: ``(P, 2)`` int32 ``(row, col)`` cells from start to
+        goal, -1 padded; ``()`` the number of cells; ``()`` bool, the path did not fit.
+    """
     out = read_paths(
         jnp.asarray(parent, jnp.int32),
         jnp.zeros((1,), jnp.int32),
@@ -421,8 +454,15 @@ def count_cost(n_straight: Int[Array, "..."], n_diag: Int[Array, "..."]) -> Floa
 
 
 def path_cost(path: Int[Array, "... P 2"], path_len: Int[Array, "..."]) -> Float[Array, "..."]:
-    """float32 length of ``-1``-padded paths from their move counts (:func:`count_cost`):
-    0 for a single cell, ``inf`` where ``path_len == 0`` (no path).
+    """float32 length of ``-1``-padded paths from their move counts (:func:`count_cost`).
+
+    Args:
+        path: ``(..., P, 2)`` int ``(row, col)`` cells, padded with -1.
+        path_len: ``(...)`` int, the valid cells of each path.
+
+    Returns:
+        ``(...)`` float32 lengths, rounded once: 0 for a single cell, ``inf`` where
+        ``path_len == 0`` (no path).
 
     >>> float(path_cost(jnp.array([[0, 0], [1, 1], [1, 2], [-1, -1]]), 3))
     2.4142136573791504
@@ -433,12 +473,18 @@ def path_cost(path: Int[Array, "... P 2"], path_len: Int[Array, "..."]) -> Float
     return jnp.where(jnp.asarray(path_len) > 0, count_cost(n_s, n_d), jnp.float32(jnp.inf))
 
 
-def path_cost64(path, path_len) -> np.ndarray:
-    """Exact float64 length of grid paths (straight moves 1, diagonal moves ``sqrt(2)``),
-    as NumPy ``(...)``: ``inf`` where ``path_len == 0``.
+def path_cost64(path: Int[ArrayLike, "... P 2"], path_len: Int[ArrayLike, "..."]) -> np.ndarray:
+    """Exact float64 length of grid paths (straight moves 1, diagonal moves ``sqrt(2)``).
 
-    ``path`` is ``(..., P, 2)`` ``(row, col)`` padded with -1. This is what to compare with a
-    ``.scen`` optimal length printed to 8 decimals (float32 carries about 7 digits).
+    This is what to compare with a ``.scen`` optimal length printed to 8 decimals (float32
+    carries about 7 digits).
+
+    Args:
+        path: ``(..., P, 2)`` int ``(row, col)`` cells, padded with -1.
+        path_len: ``(...)`` int, the valid cells of each path.
+
+    Returns:
+        ``(...)`` float64 NumPy lengths, ``inf`` where ``path_len == 0``.
 
     >>> path_cost64(np.array([[0, 0], [1, 1], [1, 2], [-1, -1]]), 3).round(6).item()
     2.414214

@@ -41,7 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.search.astar import LaneQuery, SearchArrays, expand_step
@@ -333,26 +333,32 @@ def _jitted_refill(lanes: int, config: SearchConfig, resets: int, trace_unroll: 
 
 
 def search_refill(
-    occ,
-    starts,
-    goals,
-    w=0.5,
+    occ: Bool[ArrayLike, "H W"] | Bool[ArrayLike, "Q H W"],
+    starts: Int[ArrayLike, "Q 2"],
+    goals: Int[ArrayLike, "Q 2"],
+    w: Float[ArrayLike, ""] | Float[ArrayLike, "Q"] | float = 0.5,
     *,
     lanes: int = 256,
     resets: int = DEFAULT_RESETS,
     trace_unroll: int = DEFAULT_TRACE_UNROLL,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> RefillResult:
     """Exact weighted A* on ``Q`` queries with ``lanes`` lanes refilled from a queue.
 
     Args:
-      occ: ``bool[H, W]`` (one map shared by every query) or ``bool[Q, H, W]``.
-      starts, goals: ``int[Q, 2]``; w: scalar or ``(Q,)``.
-      lanes: lanes searched in parallel (static). resets: most lanes refilled per loop step
-        (static; more free lanes wait a step). trace_unroll: parent pointers followed per
-        step while reading a path back (static).
-      config, **options: the static search options, as :func:`jaxplan.search.astar.search_core`.
+      occ: ``(H, W)`` bool (one map shared by every query) or ``(Q, H, W)``.
+      starts: ``(Q, 2)`` int ``(row, col)`` cells.
+      goals: ``(Q, 2)`` int ``(row, col)`` cells.
+      w: the weight, ``()`` or ``(Q,)``.
+      lanes: lanes searched in parallel (static).
+      resets: most lanes refilled per loop step (static; more free lanes wait a step).
+      trace_unroll: parent pointers followed per step while reading a path back (static).
+      config: the static search options, as :func:`jaxplan.search.astar.search_core`.
+      **options: its fields as keywords, replacing the config's.
+
+    Returns:
+      A :class:`RefillResult` with a leading ``Q`` axis on every per-query field.
 
     Every per-query field equals ``search_core``'s for that query (bit for bit). Queries are
     taken in the given order: put the hard ones first to shorten the tail.

@@ -109,16 +109,22 @@ def band_astar(
     delta: Float[Array, ""] | float = 0.0,
     *,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> BandResult:
     """Band A* on one map (see the module docstring); ``w`` and ``delta`` may be traced.
 
     Args:
-      occ: ``bool[H, W]``, True = obstacle. start, goal: ``(row, col)``.
-      w: weight of eq. (8) in [0, 1]. delta: band width (>= 0) above the least open priority.
-      config, **options: static options (:class:`~jaxplan.search.common.SearchConfig`, or its
-        fields as keywords); ``max_steps`` caps the steps (default ``4 * H * W``;
-        ``OUT_OF_STEPS`` if hit).
+      occ: ``(H, W)`` bool, ``True`` = obstacle.
+      start: ``(2,)`` int ``(row, col)``.
+      goal: ``(2,)`` int ``(row, col)``.
+      w: weight of eq. (8) in [0, 1], ``()``.
+      delta: band width (>= 0) above the least open priority, ``()``.
+      config: static options (:class:`~jaxplan.search.common.SearchConfig`).
+      **options: its fields as keywords; ``max_steps`` caps the steps (default
+        ``4 * H * W``; ``OUT_OF_STEPS`` if hit).
+
+    Returns:
+      A :class:`BandResult` of one search (``path`` ``(max_path, 2)``, the rest ``()``).
 
     Example:
       >>> import jax.numpy as jnp
@@ -281,17 +287,23 @@ def bellman_ford(
     *,
     bounded: bool = True,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> BFResult:
     """Exact optimal cost and cost-to-go field by min-plus sweeps (see the module docstring).
 
     Args:
-      occ: ``bool[H, W]``, True = obstacle. start, goal: ``(row, col)``.
+      occ: ``(H, W)`` bool, ``True`` = obstacle.
+      start: ``(2,)`` int ``(row, col)``.
+      goal: ``(2,)`` int ``(row, col)``.
       bounded: stop once ``d(start)`` is final (static).
-      config, **options: static options (:class:`~jaxplan.search.common.SearchConfig`, or its
-        fields as keywords): ``diagonal``, ``max_path``, and ``max_steps``, the cap on sweeps
-        (default ``H * W``, never hit: each sweep fixes at least one more edge of every
-        shortest path); ``heuristic`` is not used (the bound is octile).
+      config: static options (:class:`~jaxplan.search.common.SearchConfig`).
+      **options: its fields as keywords: ``diagonal``, ``max_path``, and ``max_steps``, the
+        cap on sweeps (default ``H * W``, never hit: each sweep fixes at least one more edge
+        of every shortest path); ``heuristic`` is not used (the bound is octile).
+
+    Returns:
+      A :class:`BFResult`: the path ``(max_path, 2)`` and its cost, the cost-to-go field
+      ``(H, W)``, the status and counts ``()``.
 
     Under ``vmap`` (nested too) the sweeps of all maps run in one loop on a batch axis
     (``custom_vmap``), with per-map ``steps``.

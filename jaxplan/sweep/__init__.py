@@ -73,11 +73,17 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """``jaxplan sweep`` (see :mod:`jaxplan.sweep.command`).
 
     Joins the process group first (``--coordinator``, ``--num-processes``, ``--process-id``
     or their environment variables), before anything starts JAX's backend.
+
+    Args:
+        argv: the command's arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0 done, 1 chunks missing (process 0), 2 a bad option.
     """
     from jaxplan.sweep import distributed
 

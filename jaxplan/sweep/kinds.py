@@ -211,13 +211,36 @@ KINDS = {
 
 
 def get_kind(name: str) -> Kind:
+    """The sweep kind of a name.
+
+    Args:
+        name: ``"astar"``, ``"hybrid"`` or ``"apf"`` (:data:`KINDS`).
+
+    Returns:
+        The :class:`Kind`.
+
+    Raises:
+        ValueError: an unknown name.
+    """
     if name not in KINDS:
         raise ValueError(f"kind must be one of {sorted(KINDS)}, got {name!r}")
     return KINDS[name]
 
 
 def check_spec(kind_name: str, params: dict, static: dict) -> Kind:
-    """Validate the swept parameters and static options of a sweep (``ValueError``)."""
+    """Validate the swept parameters and static options of a sweep.
+
+    Args:
+        kind_name: the sweep kind (:data:`KINDS`).
+        params: ``{name: [values]}`` of the swept parameters.
+        static: ``{option: value}`` of the static options.
+
+    Returns:
+        The :class:`Kind`.
+
+    Raises:
+        ValueError: the first bad name or value, named.
+    """
     kind = get_kind(kind_name)
     allowed = kind.outer + kind.inner
     if not params:

@@ -33,15 +33,20 @@ import itertools
 import json
 import os
 import time
-from typing import NamedTuple
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Bool, Int
 
 from jaxplan.maps import structured
 from jaxplan.maps.generators import random_problem
 from jaxplan.sweep.kinds import check_spec, get_kind
+
+if TYPE_CHECKING:
+    import pandas
 
 #: maps per chunk are a multiple of this (and at most the sweep's map count)
 CHUNK_QUANTUM = 8
@@ -83,7 +88,14 @@ class SweepSpec(NamedTuple):
 
 
 def check(spec: SweepSpec) -> None:
-    """Validate a whole spec (kind, counts, parameter names and values, static options)."""
+    """Validate a whole spec before anything runs or is written.
+
+    Args:
+        spec: the sweep: kind, counts, parameter names and values, static options, generator.
+
+    Raises:
+        ValueError: the first bad field, named.
+    """
     if not isinstance(spec.n_maps, int) or spec.n_maps < 1:
         raise ValueError(f"n_maps must be an integer >= 1, got {spec.n_maps!r}")
     if not isinstance(spec.size, int) or spec.size < 2:
@@ -134,8 +146,20 @@ def _generated(spec: SweepSpec, key):
     return structured.problem(key, (spec.size, spec.size), spec.generator, p, min_sep=min_sep)
 
 
-def problems_for(spec: SweepSpec, indices: np.ndarray):
-    """The random problems with the given map indices: ``occ (n, S, S)``, ``start``, ``goal``."""
+def problems_for(
+    spec: SweepSpec, indices: np.ndarray
+) -> tuple[Bool[Array, "n S S"], Int[Array, "n 2"], Int[Array, "n 2"]]:
+    """The sweep's problems with the given map indices (a row of ``results.csv`` names its
+    ``map_index``: this rebuilds its map).
+
+    Args:
+        spec: the sweep.
+        indices: ``(n,)`` map indices.
+
+    Returns:
+        ``(occ, start, goal)``: ``(n, S, S)`` bool maps (``S = spec.size``) and ``(n, 2)``
+        int32 cells.
+    """
     return _problems(spec, indices)[:3]
 
 
@@ -162,8 +186,17 @@ def _param_arrays(spec: SweepSpec) -> tuple[dict, dict]:
     return oa, ia
 
 
-def chunk_fn(spec: SweepSpec):
-    """``f(occ[c], start[c], goal[c], outer, inner) -> {metric: (c, C)}`` for one chunk."""
+def chunk_fn(spec: SweepSpec) -> Callable[..., dict[str, Array]]:
+    """The jitted function that runs one chunk of a sweep.
+
+    Args:
+        spec: the sweep.
+
+    Returns:
+        ``f(occ, start, goal, outer, inner) -> {metric: (c, C)}`` for ``c`` maps ``(c, S, S)``
+        and the ``C`` parameter combinations (``outer`` and ``inner``: ``{name: (C_out,)}``
+        and ``{name: (C_in,)}``, ``C = C_out * C_in``).
+    """
     kind = get_kind(spec.kind)
     fn = kind.build(dict(spec.static), spec.params)
 
@@ -316,9 +349,9 @@ def run_sweep(
     load: bool = True,
     process_index: int | None = None,
     process_count: int | None = None,
-    devices=None,
+    devices: Sequence[jax.Device] | None = None,
     wait: float = 300.0,
-):
+) -> dict:
     """Run (or resume) a sweep into ``out_dir``.
 
     Args:
@@ -329,14 +362,20 @@ def run_sweep(
       load: return :func:`load_results` of the folder (else a small summary dict: chunk
         size, chunk counts, runs done now, compile and run seconds; keep it False for sweeps
         too large to hold in memory).
-      process_index, process_count: this process's share of the chunks (default: from
-        ``jax.distributed``, i.e. 0 of 1 in a single process).
+      process_index: this process's share of the chunks, ``i % process_count ==
+        process_index`` (default: from ``jax.distributed``, i.e. 0 of 1 in a single process).
+      process_count: the number of processes sharing the folder.
       devices: devices that take chunks side by side (default ``jax.local_devices()``).
       wait: seconds a process other than 0 waits for process 0's manifest, whose chunk size
         it then uses (only process 0 plans one); ``TimeoutError`` after that.
 
-    On ``KeyboardInterrupt`` the finished chunks stay on disk, a one-line resume hint is
-    printed and ``KeyboardInterrupt`` propagates.
+    Returns:
+      :func:`load_results` of the folder, or with ``load=False`` a summary dict.
+
+    Raises:
+      ValueError: a bad spec, or a folder that holds a different sweep.
+      KeyboardInterrupt: after Ctrl-C; the finished chunks stay on disk and a one-line
+        resume hint is printed.
     """
     from tqdm import tqdm  # text bar (tqdm.auto wants ipywidgets in notebooks)
 
@@ -457,6 +496,18 @@ def _chunk_files(out_dir: str) -> list[str]:
 
 
 def read_manifest(out_dir: str) -> dict:
+    """The ``manifest.json`` of a sweep folder.
+
+    Args:
+        out_dir: the sweep folder.
+
+    Returns:
+        The manifest: the spec, the parameter combinations, the chunk size and count, the
+        versions and kernels.
+
+    Raises:
+        FileNotFoundError: the folder holds no manifest (not a sweep folder).
+    """
     path = os.path.join(out_dir, "manifest.json")
     if not os.path.exists(path):
         raise FileNotFoundError(f"{out_dir} has no manifest.json: not a sweep folder")
@@ -467,9 +518,14 @@ def read_manifest(out_dir: str) -> dict:
 def load_results(out_dir: str) -> dict:
     """All finished chunks of a sweep folder, concatenated along the map axis.
 
-    Returns a dict: every metric as ``(n_done_maps, n_combos)``, ``map_index (n,)``,
-    ``combos`` (list of parameter dicts), ``spec``, ``manifest``, ``complete`` (all chunks present) and
-    ``missing`` (indices of absent chunks).
+    Args:
+        out_dir: the sweep folder.
+
+    Returns:
+        A dict: every metric as ``(n, C)`` for the ``n`` maps done and ``C`` combinations,
+        ``map_index`` ``(n,)``, ``combos`` (the list of parameter dicts), ``spec``,
+        ``manifest``, ``complete`` (all chunks present) and ``missing`` (indices of absent
+        chunks).
     """
     manifest = read_manifest(out_dir)
     spec = SweepSpec(**manifest["spec"])
@@ -501,14 +557,21 @@ def _metric_names(part: dict, n_combos: int) -> list[str]:
     ]
 
 
-def write_csv(source, path: str) -> int:
-    """Long-format CSV, one row per (map, parameter combination); returns the row count.
+def write_csv(source: str | os.PathLike | dict, path: str) -> int:
+    """Long-format CSV, one row per (map, parameter combination).
 
-    ``source`` is a sweep folder (streamed chunk by chunk, memory bounded) or a dict from
-    :func:`load_results`. Each row holds
-    the :data:`PROVENANCE` columns (kind, generator and its parameters, size, density, seed,
-    jax and jaxplan versions, the kernels that ran: native or jax), ``map_index``, the combination's parameters and the metrics, so
-    a row read alone says how to regenerate its map and rerun it.
+    Each row holds the :data:`PROVENANCE` columns (kind, generator and its parameters, size,
+    density, seed, jax and jaxplan versions, the kernels that ran: native or jax),
+    ``map_index``, the combination's parameters and the metrics, so a row read alone says
+    how to regenerate its map and rerun it.
+
+    Args:
+        source: a sweep folder (streamed chunk by chunk, memory bounded) or a dict from
+            :func:`load_results`.
+        path: the CSV file to write.
+
+    Returns:
+        The number of rows written.
     """
     if isinstance(source, (str, os.PathLike)):
         manifest = read_manifest(str(source))
@@ -537,10 +600,16 @@ def write_csv(source, path: str) -> int:
     return rows
 
 
-def load_frame(out_dir: str):
-    """A sweep folder as a pandas DataFrame, one row per (map, combination), the same
-    columns as :func:`write_csv` (pandas is the optional ``analysis`` extra:
-    ``pip install "jaxplan[analysis]"``)."""
+def load_frame(out_dir: str) -> pandas.DataFrame:
+    """A sweep folder as a pandas DataFrame (the ``analysis`` extra:
+    ``pip install "jaxplan[analysis]"``).
+
+    Args:
+        out_dir: the sweep folder.
+
+    Returns:
+        One row per (map, combination), the columns of :func:`write_csv`.
+    """
     from jaxplan._optional import require
 
     pd = require("pandas", "sweep tables as DataFrames")
