@@ -81,6 +81,8 @@ def _add_search_options(p: argparse.ArgumentParser, heuristic: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of the ``jaxplan`` command: ``plan`` and ``scen`` here, the other
+    commands forwarded to their own parsers."""
     parser = argparse.ArgumentParser(prog="jaxplan", description="Batched grid path planning in JAX.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, what in FORWARDED.items():
@@ -387,8 +389,16 @@ def _forwarded_module(command: str):
     return importlib.import_module(name)
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``jaxplan`` console script; returns the exit code."""
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``jaxplan`` console script.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit code (``jaxplan plan``: 0 path found, 1 none exists, 2 invalid input, 3 the
+        search stopped short).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in FORWARDED:
         mod = _forwarded_module(argv[0])

@@ -44,14 +44,18 @@ from jaxtyping import Array, Bool, Float, Int
 DiagonalRule = Literal["no_corner_cutting", "no_squeeze", "allow"]
 Heuristic = Literal["euclidean", "manhattan", "chebyshev", "octile"]
 DIAGONAL_RULES: tuple[str, ...] = ("no_corner_cutting", "no_squeeze", "allow")
+"""The diagonal rules (:func:`move_mask`): ``no_corner_cutting`` (default, MovingAI's rule),
+``no_squeeze``, ``allow``."""
 HEURISTICS: tuple[str, ...] = ("euclidean", "manhattan", "chebyshev", "octile")
+"""The A* heuristics (:func:`heuristic_value`); ``euclidean`` is the paper's."""
 
 SQRT2 = np.float32(math.sqrt(2.0))
-#: The 8 moves as ``(d_row, d_col)``: the 4 straight moves first (N, E, S, W), then the
-#: diagonals (NE, SE, SW, NW).
+"""``float32(sqrt 2)``, the cost of a diagonal move."""
 OFFSETS = np.array([(-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1)], dtype=np.int32)
-#: Cost of each move in :data:`OFFSETS`, float32.
+"""The 8 moves as ``(d_row, d_col)``: the 4 straight moves first (N, E, S, W), then the
+diagonals (NE, SE, SW, NW)."""
 MOVE_COST = np.array([1, 1, 1, 1, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float32)
+"""Cost of each move in :data:`OFFSETS`, float32."""
 
 
 # --------------------------------------------------------------------------------------
@@ -490,8 +494,8 @@ def component_labels(
 # --------------------------------------------------------------------------------------
 
 
-#: The obstacle convention of every map input (arrays and ``.npy`` files).
 OCCUPANCY_CONVENTION = "bool with True = obstacle, or integers 0/1 with 1 = obstacle"
+"""The obstacle convention of every map input (arrays and ``.npy`` files)."""
 
 
 def as_occupancy(occ, name: str = "occ") -> np.ndarray:
@@ -571,6 +575,19 @@ def check_cell(occ: np.ndarray, cell, name: str) -> np.ndarray:
 
 
 def check_choice(value: str, choices: tuple[str, ...], name: str) -> str:
+    """Check a static string option.
+
+    Args:
+        value: the option's value.
+        choices: the allowed values.
+        name: the option's name, for the message.
+
+    Returns:
+        ``value``.
+
+    Raises:
+        ValueError: ``value`` is not one of ``choices``, naming the option.
+    """
     if value not in choices:
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
     return value

@@ -426,8 +426,8 @@ def hybrid_plan(
 
 def apf_plan(
     occ: Shaped[ArrayLike, "H W"],
-    start: Real[ArrayLike, "2"] | tuple[float, float],
-    goal: Real[ArrayLike, "2"] | tuple[float, float],
+    start: Real[ArrayLike, "2"] | tuple[float | int, float | int],
+    goal: Real[ArrayLike, "2"] | tuple[float | int, float | int],
     params: HybridParams | apf.APFParams,
     moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
     moving_speed: Real[ArrayLike, "M"] | None = None,

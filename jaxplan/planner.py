@@ -25,6 +25,7 @@ from jaxplan.search.astar import astar
 from jaxplan.status import Status, status_name
 
 PLANNERS = ("astar", "apf", "hybrid")
+"""The planners :func:`plan_one` runs."""
 
 
 class PlanReport(NamedTuple):

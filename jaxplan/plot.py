@@ -19,7 +19,6 @@ from jaxplan._optional import require
 plt = require("matplotlib.pyplot", "jaxplan.plot and the figures")
 ListedColormap = require("matplotlib.colors", "jaxplan.plot and the figures").ListedColormap
 
-#: Colours (shared by all figures so they read the same way).
 COLORS = {
     "obstacle": "#222222",
     "virtual": "#8ecae6",  # virtual obstacles added by preprocessing (paper: light blue)
@@ -31,6 +30,7 @@ COLORS = {
     "start": "#2a9d8f",
     "goal": "#e76f51",
 }
+"""Colours (shared by all figures so they read the same way)."""
 
 
 def _np(a):
@@ -92,6 +92,7 @@ def draw_path(ax, path, n=None, *, color=None, label="path", lw=1.8, marker=None
 
 
 def draw_endpoints(ax, start, goal, *, size: float = 60):
+    """Mark the start (a dot) and the goal (a star) of a ``(row, col)`` problem on ``ax``."""
     s, g = _np(start), _np(goal)
     ax.scatter([s[1]], [s[0]], s=size, marker="o", color=COLORS["start"], zorder=6, label="start")
     ax.scatter([g[1]], [g[0]], s=size * 1.4, marker="*", color=COLORS["goal"], zorder=6, label="goal")

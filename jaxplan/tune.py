@@ -117,28 +117,26 @@ from jaxplan import apf, hybrid, metrics
 from jaxplan.apf.params import APFConfig, APFParams
 from jaxplan.status import Status
 
-#: gains the surrogate can tune (all are APFParams fields)
 TUNABLE = ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra", "step_apf")
-#: what is tuned by default, per planner (APF alone has no trajectory points). ``rho0_tra``
-#: is held at Table 3's 1.0 unless asked (``--tune``): its gradient exists only through the
-#: order-free soft sub-goal switch, which rewards a longer look-ahead than the real index rule
-#: tolerates; tuning it sent it to 1.6-2.9 and the held-out success to 0.52 (25 % density)
-#: and 0.95 (traps), against 1.00 and 1.00 with it held (BENCHMARKS.md, "Gain tuning")
+"""Gains the surrogate can tune (all are APFParams fields)."""
 DEFAULT_TUNED = {
     "hybrid": ("k_att", "k_rep", "rho0", "k_att_tra"),
     "apf": ("k_att", "k_rep", "rho0"),
 }
+"""What is tuned by default, per planner (APF alone has no trajectory points). ``rho0_tra`` is
+held at Table 3's 1.0 unless asked (``--tune``): its gradient exists only through the
+order-free soft sub-goal switch, which rewards a longer look-ahead than the real index rule
+tolerates; tuning it sent it to 1.6-2.9 and the held-out success to 0.52 (25 % density) and
+0.95 (traps), against 1.00 and 1.00 with it held (the gain tuning benchmark page)."""
 PLANNERS = tuple(DEFAULT_TUNED)
-#: map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
-#: :data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)
+"""The planners ``jaxplan tune`` tunes."""
 GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "mixture")
-#: map ``i`` of a split is map ``offset + i`` of the sweep runner's draw ``fold_in(key(seed), .)``;
-#: train maps start at 0, so a sweep of ``n`` maps with the same seed runs the first ``n`` of them
+"""Map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
+:data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)."""
 SPLIT_OFFSETS = {"train": 0, "val": 1_000_000, "test": 2_000_000}
-#: the default grid of the baseline sweep, per planner: 4 values per tuned gain (4^5 = 1024
-#: cells for the fusion, 4^3 = 64 for APF), factor-2 steps around Table 3 (k_rep toward the
-#: smaller values that the project's earlier sweep, figures/apf_sweep_summary.md, found best;
-#: rho0 within the window rho0_max = 2)
+"""Map ``i`` of a split is map ``offset + i`` of the sweep runner's draw
+``fold_in(key(seed), .)``; train maps start at 0, so a sweep of ``n`` maps with the same seed
+runs the first ``n`` of them."""
 GRID = {
     "hybrid": {
         "k_att": [10.0, 20.0, 40.0, 80.0],
@@ -153,6 +151,10 @@ GRID = {
         "rho0": [0.5, 1.0, 1.5, 2.0],
     },
 }
+"""The default grid of the baseline sweep, per planner: 4 values per tuned gain (4^5 = 1024
+cells for the fusion, 4^3 = 64 for APF), factor-2 steps around Table 3 (k_rep toward the
+smaller values that the project's earlier sweep, figures/apf_sweep_summary.md, found best;
+rho0 within the window rho0_max = 2)."""
 #: HybridParams fields of the search and smoothing stage (held at Table 3's values)
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
 #: problems per compiled call of the preparation and of the real evaluation

@@ -117,6 +117,11 @@ def _is_python(name: str) -> bool:
     return spec is not None and spec.origin is not None and spec.origin.endswith(".py")
 
 
+def is_code(value: object) -> bool:
+    """A function (also a wrapped one, e.g. ``functools.cache``) or a class."""
+    return inspect.isfunction(inspect.unwrap(value)) or inspect.isclass(value)
+
+
 def exported(module: ModuleType) -> list[str]:
     """The public names of a module: ``__all__``, or the functions and classes it defines."""
     names = getattr(module, "__all__", None)
@@ -125,9 +130,7 @@ def exported(module: ModuleType) -> list[str]:
     return [
         n
         for n, v in vars(module).items()
-        if not n.startswith("_")
-        and (inspect.isfunction(v) or inspect.isclass(v))
-        and v.__module__ == module.__name__
+        if not n.startswith("_") and is_code(v) and v.__module__ == module.__name__
     ]
 
 
@@ -147,12 +150,30 @@ def _assigned(module: ModuleType) -> set[str]:
     return names
 
 
+def attribute_docstring(module: ModuleType, name: str) -> str:
+    """The docstring of a module-level constant: the string literal right after the
+    assignment that binds ``name`` (what the reference shows under it)."""
+    tree = ast.parse(inspect.getsource(module))
+    for node, after in zip(tree.body, tree.body[1:] + [None]):
+        bound = set()
+        if isinstance(node, ast.Assign):
+            for target in node.targets:
+                elts = target.elts if isinstance(target, ast.Tuple) else [target]
+                bound |= {t.id for t in elts if isinstance(t, ast.Name)}
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            bound.add(node.target.id)
+        if name in bound:
+            if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+                if isinstance(after.value.value, str):
+                    return after.value.value
+            return ""
+    return ""
+
+
 def home(module: ModuleType, name: str) -> str:
     """The module that defines ``module.name`` (where the reference documents it)."""
     value = getattr(module, name)
-    defined = (
-        getattr(value, "__module__", None) if (inspect.isfunction(value) or inspect.isclass(value)) else None
-    )
+    defined = getattr(value, "__module__", None) if is_code(value) else None
     if defined is not None and defined.startswith("jaxplan"):
         return defined
     if name in _assigned(module):

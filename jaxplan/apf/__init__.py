@@ -115,8 +115,8 @@ def check_inputs(
 
 def rollout(
     occ: Shaped[ArrayLike, "H W"],
-    start: Real[ArrayLike, "2"] | tuple[float, float],
-    goal: Real[ArrayLike, "2"] | tuple[float, float],
+    start: Real[ArrayLike, "2"] | tuple[float | int, float | int],
+    goal: Real[ArrayLike, "2"] | tuple[float | int, float | int],
     params: APFParams,
     moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
     moving_speed: Real[ArrayLike, "M"] | None = None,

@@ -20,11 +20,18 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 REPULSION_MODES = ("sum", "nearest")
+"""The values of ``APFConfig.repulsion``: the sum over the window's cells within ``rho0``, or
+the nearest cell only."""
 GOAL_ATTRACTION = ("always", "final")
+"""The values of ``APFConfig.goal_attraction`` (fusion): the goal attracts ``"always"`` or only
+at the ``"final"`` sub-goal."""
 TRAJ_GAINS = ("goal_scaled", "constant")
 REP_GOALS = ("goal", "subgoal")
 RECORD_MODES = ("full", "every_k", "none")
+"""The values of ``APFConfig.record``: every step, every k-th step, or the final point only."""
 BORDERS = ("wall", "open")
+"""The values of ``APFConfig.border``: cells outside the map repel like obstacles (``"wall"``)
+or not (``"open"``)."""
 
 
 class APFParams(NamedTuple):
@@ -75,6 +82,7 @@ class APFConfig(NamedTuple):
 
 
 DEFAULT_CONFIG = APFConfig()
+"""``APFConfig()``: the defaults of every rollout."""
 
 
 class Rollout(NamedTuple):

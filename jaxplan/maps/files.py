@@ -43,11 +43,12 @@ from jaxplan.maps import movingai
 #: a file name: a string or an ``os.PathLike``
 PathLike = str | os.PathLike
 
-#: Extensions :func:`load_map` reads.
 MAP_FORMATS = (".map", ".npy", ".png", ".pgm", ".yaml", ".yml")
-#: The largest map a reader accepts (cells), against files that declare absurd sizes.
+"""Extensions :func:`load_map` reads."""
 MAX_CELLS = 1 << 26
+"""The largest map a reader accepts (cells), against files that declare absurd sizes."""
 ROS_MODES = ("trinary", "scale", "raw")
+"""The ``mode`` values of a ROS map YAML that :func:`read_ros` reads."""
 
 
 class RosMap(NamedTuple):

@@ -26,15 +26,17 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import ArrayLike
 
-#: Relative slack on top of the printed precision: the printed optima are float32 sums over
-#: the path (the rounding of each addition is at most ``2**-24`` of the running sum, so a
-#: float32 sum of ``n`` moves is within about ``n * 6e-8`` relative; ``1e-5`` covers ~160
-#: moves at the worst case and far more in practice, since the roundings mostly cancel), and
-#: some files use ``sqrt 2`` rounded to 9 decimals (``3.8e-10`` per diagonal move). The
-#: price: two paths whose lengths differ by less than ``1e-5`` relative are not told apart.
 RELATIVE_SLACK = 1e-5
+"""Relative slack on top of the printed precision: the printed optima are float32 sums over the
+path (the rounding of each addition is at most ``2**-24`` of the running sum, so a float32
+sum of ``n`` moves is within about ``n * 6e-8`` relative; ``1e-5`` covers ~160 moves at the
+worst case and far more in practice, since the roundings mostly cancel), and some files use
+``sqrt 2`` rounded to 9 decimals (``3.8e-10`` per diagonal move). The price: two paths whose
+lengths differ by less than ``1e-5`` relative are not told apart."""
 PASSABLE = frozenset(".G")
+"""MovingAI terrain characters read as free."""
 BLOCKED = frozenset("@OTSW")
+"""MovingAI terrain characters read as obstacles."""
 
 
 class ScenQueries(NamedTuple):
@@ -69,8 +71,8 @@ class ScenQueries(NamedTuple):
         return printed + RELATIVE_SLACK * self.optimal
 
 
-#: The prefix that names a map shipped with jaxplan (``sample:arena``): :func:`sample_path`.
 SAMPLE_PREFIX = "sample:"
+"""The prefix that names a map shipped with jaxplan (``sample:arena``): :func:`sample_path`."""
 
 
 def sample_dir() -> str:

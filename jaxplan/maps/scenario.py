@@ -24,7 +24,6 @@ from jaxplan import grid
 
 SIZE = 20
 
-#: Table 3 of the paper.
 TABLE3 = {
     "w": 0.5,
     "k_att": 20.0,
@@ -34,6 +33,7 @@ TABLE3 = {
     "rho0_tra": 1.0,
     "step_apf": 0.05,
 }
+"""Table 3 of the paper."""
 
 # Static obstacles, paper (x, y) cells.
 _C_SHAPE = (
@@ -50,12 +50,14 @@ _OTHER = (
     + [(x, 18) for x in range(13, 16)]  # near the goal
     + [(9, 17), (9, 18)]
 )
-#: Paper (x, y) of the start and the goal.
 START_XY = (2, 2)
+"""Paper ``(x, y)`` of the start."""
 GOAL_XY = (19, 19)
-#: Moving obstacles: segment endpoints in paper (x, y) and speed in cells per time unit.
+"""Paper ``(x, y)`` of the goal."""
 MOVING_XY = (((6, 3), (6, 5)), ((13, 14), (17, 14)))
+"""The two moving obstacles' segment endpoints, paper ``(x, y)``."""
 MOVING_SPEED = (0.5, 0.8)
+"""The two moving obstacles' speeds, cells per time unit."""
 
 
 class Scenario(NamedTuple):

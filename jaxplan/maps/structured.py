@@ -41,6 +41,7 @@ from jaxplan import grid
 from jaxplan.maps.generators import random_map
 
 SHAPES = ("U", "C", "L")
+"""The trap shapes of :func:`traps`: U, C (U turned sideways) and L."""
 
 
 class Problem(NamedTuple):
@@ -208,6 +209,8 @@ def clutter(key: Array, shape: tuple[int, int], density=0.15) -> Bool[Array, "H 
 
 
 GENERATORS = {"clutter": clutter, "traps": traps, "rectangles": rectangles, "rooms": rooms, "maze": maze}
+"""Map generators by name, each ``f(key, shape, **params) -> (H, W) bool``; sweeps and
+:func:`problem` take these names."""
 
 
 def mixture(

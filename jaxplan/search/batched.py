@@ -60,6 +60,7 @@ from jaxplan.search.wavefront import band_astar, bellman_ford
 from jaxplan.status import Status
 
 MODES = ("exact", "band", "bf")
+"""The search modes of :func:`plan_batch`: weighted A*, Band A*, Bellman-Ford."""
 
 
 class BatchResult(NamedTuple):

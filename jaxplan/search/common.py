@@ -51,12 +51,12 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from jaxplan import grid
 from jaxplan.status import Status
 
-#: the exact A*'s implementations (:mod:`jaxplan.search.native`): ``"auto"`` picks the native
-#: C++ kernel when it is built and JAX runs on the CPU, else the JAX search
 BACKENDS = ("auto", "native", "jax")
+"""The exact A*'s implementations (:mod:`jaxplan.search.native`): ``"auto"`` picks the native
+C++ kernel when it is built and JAX runs on the CPU, else the JAX search."""
 
-#: float32 infinity: the g / priority of cells a search has not reached.
 INF = np.float32(np.inf)
+"""Float32 infinity: the g / priority of cells a search has not reached."""
 
 # --------------------------------------------------------------------------------------
 # Static configuration
@@ -247,8 +247,8 @@ def valid_queries(maps, start, goal, w=None):
     return valid, start, goal
 
 
-#: bit ``k`` of a packed move byte says whether move ``grid.OFFSETS[k]`` is legal
 MOVE_BITS = (1 << np.arange(8)).astype(np.int32)
+"""Bit ``k`` of a packed move byte says whether move ``grid.OFFSETS[k]`` is legal."""
 
 
 def pack_moves(maps: Bool[Array, "M H W"], diagonal: str) -> Int[Array, "MN"]:
@@ -405,10 +405,10 @@ def batched_pair(impl):
 # Path cost
 # --------------------------------------------------------------------------------------
 
-#: ``float32(sqrt 2) == SQRT2_NUMERATOR / 2**23`` exactly (24 significant bits).
 SQRT2_NUMERATOR = 11863283
-#: Most moves of one kind that :func:`count_cost` rounds exactly (its int32 limbs' range).
+"""``float32(sqrt 2) == SQRT2_NUMERATOR / 2**23`` exactly (24 significant bits)."""
 MAX_MOVES = 1 << 22
+"""Most moves of one kind that :func:`count_cost` rounds exactly (its int32 limbs' range)."""
 
 _LO12 = (1 << 12) - 1
 

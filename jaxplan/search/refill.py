@@ -59,8 +59,10 @@ from jaxplan.search.common import (
 from jaxplan.status import Status
 
 SEARCH, TRACE, FREE, IDLE = 0, 1, 2, 3
-#: Defaults of :func:`search_refill`'s ``resets`` and ``trace_unroll`` (also :func:`jitted_refill`'s).
-DEFAULT_RESETS, DEFAULT_TRACE_UNROLL = 8, 4
+DEFAULT_RESETS = 8
+"""Default of :func:`search_refill`'s (and :func:`jitted_refill`'s) ``resets``."""
+DEFAULT_TRACE_UNROLL = 4
+"""Default of :func:`search_refill`'s (and :func:`jitted_refill`'s) ``trace_unroll``."""
 #: Columns of the per-lane query registers ``lane_query`` (one ``(L, 4)`` int32 array, so a
 #: refill writes them in one scatter): valid (0 / 1), flat goal, flat start, map offset.
 _VALID, _GOAL, _START, _MAP = range(4)

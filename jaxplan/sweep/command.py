@@ -45,6 +45,7 @@ def parse_param(text: str) -> tuple[str, list[float]]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``jaxplan sweep`` (``jaxplan sweep --help`` prints its options)."""
     ap = _Parser(
         prog="jaxplan sweep",
         description="Sweep parameters over many random maps (chunked, resumable: rerun to resume).",
@@ -81,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def spec_from_args(ap: argparse.ArgumentParser, args) -> SweepSpec:
+def spec_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> SweepSpec:
+    """The :class:`~jaxplan.sweep.runner.SweepSpec` of parsed options, checked whole (a bad
+    one is ``ap.error``: one line, exit status 2)."""
     names = [n for n, _ in args.param]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -140,7 +143,9 @@ _OPTIONS = {
 }
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
+    """``jaxplan sweep`` after the process group is joined (:func:`jaxplan.sweep.main`);
+    returns the exit status."""
     ap = build_parser()
     args = ap.parse_args(argv)
     spec = spec_from_args(ap, args)

@@ -61,14 +61,14 @@ import time
 from collections.abc import Mapping
 from typing import NamedTuple
 
-#: option -> environment variables read (in order) when the option is not given
 ENV = {
     "--coordinator": ("JAXPLAN_COORDINATOR",),
     "--num-processes": ("JAXPLAN_NUM_PROCESSES", "SLURM_NTASKS", "OMPI_COMM_WORLD_SIZE", "PMI_SIZE"),
     "--process-id": ("JAXPLAN_PROCESS_ID", "SLURM_PROCID", "OMPI_COMM_WORLD_RANK", "PMI_RANK"),
 }
-#: seconds to wait for the other processes (to connect, for the manifest, between new chunks)
+"""Option -> environment variables read (in order) when the option is not given."""
 DEFAULT_WAIT = 300.0
+"""Seconds to wait for the other processes (to connect, for the manifest, between new chunks)."""
 #: seconds between two looks at the folder
 POLL_S = 0.25
 

@@ -29,7 +29,9 @@ from jaxplan.search.astar import search_core
 from jaxplan.search.common import search_config
 
 APF_FIELDS = tuple(apf.APFParams._fields)
+"""The rollout parameters a sweep can vary: every :class:`jaxplan.apf.APFParams` field."""
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
+"""The parameters of the search and smoothing stage a hybrid sweep can vary."""
 #: APFConfig options a sweep may set (``record`` is always "none": metrics are online)
 APF_STATIC = tuple(f for f in apf.APFConfig._fields if f != "record" and f != "record_every")
 HYBRID_STATIC = tuple(f for f in hybrid.HybridConfig._fields if f != "apf")
@@ -208,6 +210,7 @@ KINDS = {
         _planner_check("apf"),
     ),
 }
+"""The sweep kinds by name: ``astar``, ``hybrid`` and ``apf``."""
 
 
 def get_kind(name: str) -> Kind:

@@ -48,10 +48,10 @@ from jaxplan.sweep.kinds import check_spec, get_kind
 if TYPE_CHECKING:
     import pandas
 
-#: maps per chunk are a multiple of this (and at most the sweep's map count)
 CHUNK_QUANTUM = 8
-#: runs (maps x combinations) per chunk unless the memory budget asks for fewer
+"""Maps per chunk are a multiple of this (and at most the sweep's map count)."""
 MAX_RUNS_PER_CHUNK = 2**16
+"""Runs (maps x combinations) per chunk unless the memory budget asks for fewer."""
 
 
 class SweepSpec(NamedTuple):
@@ -299,9 +299,9 @@ def _jaxplan_version() -> str:
     return __version__
 
 
-#: columns every CSV row carries before its parameters: where the row's map came from and
-#: what computed it (``map_index`` i is the map of ``fold_in(key(seed), i)`` of the generator)
 PROVENANCE = ("kind", "generator", "generator_params", "size", "density", "seed", "jax", "jaxplan", "kernels")
+"""Columns every CSV row carries before its parameters: where the row's map came from and what
+computed it (``map_index`` i is the map of ``fold_in(key(seed), i)`` of the generator)."""
 
 
 def provenance(manifest: dict) -> dict:
