@@ -15,7 +15,7 @@ NATIVE_SOURCES := CMakeLists.txt $(wildcard jaxplan/native/*.cc jaxplan/native/*
 # the editable install: no build isolation (the build tools are in the lock), one build folder
 EDITABLE := --no-deps --no-build-isolation -Cbuild-dir=build/editable -e .
 
-.PHONY: install demo test test-all test-lowest test-wheel lint format bench figures lock clean
+.PHONY: install demo test test-all test-lowest test-wheel docs docs-serve lint format bench figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK) $(NATIVE_SOURCES)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -28,11 +28,21 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/jaxplan demo --out figures
 
-# the default suite, then the package as users get it (a wheel in fresh venvs: tests/package)
+# the default suite, the documentation site (built strictly, its tutorials executed), then the
+# package as users get it (a wheel in fresh venvs: tests/package)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 --dist worksteal
+	$(MAKE) docs
 	$(BIN)/python tests/package/check_wheel.py
+
+# the site into build/site, strictly (a warning is an error: a broken link or reference, an
+# undocumented parameter); the notebooks run in their small mode (docs/_ext/hooks.py)
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
+docs-serve: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 test-wheel: $(STAMP)
 	$(BIN)/python tests/package/check_wheel.py
@@ -74,12 +84,12 @@ figures: $(STAMP)
 # regenerate the lock files from pyproject.toml's ranges (needs the registry; uv in a tool venv)
 lock:
 	test -x build/uv/bin/uv || ($(PY) -m venv build/uv && build/uv/bin/pip install --quiet uv)
-	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint \
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint --extra docs \
 		--python-version 3.11 --generate-hashes --quiet -o $(LOCK)
 	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test \
 		--resolution lowest-direct --python-version 3.11 --generate-hashes --quiet -o $(LOWEST_LOCK)
-	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint --extra bench \
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint --extra docs --extra bench \
 		--python-version 3.11 --generate-hashes --quiet -o requirements/bench.txt
 
 clean:
-	rm -rf $(VENV) $(LOWEST_VENV) build dist .pytest_cache .ruff_cache jaxplan/native/*.so
+	rm -rf $(VENV) $(LOWEST_VENV) build dist .pytest_cache .ruff_cache .cache jaxplan/native/*.so
