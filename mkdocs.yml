@@ -133,5 +133,11 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-17: the wheel": benchmarks/2026-12-17-wheel.md
+      - "2026-12-16: native rollouts": benchmarks/2026-12-16-native-rollouts.md
+      - "2026-12-15: tuning, claims, tests": benchmarks/2026-12-15-tuning-claims.md
+      - "2026-12-15: native A*": benchmarks/2026-12-15-native-astar.md
+      - "2026-12-15: rollout engine": benchmarks/2026-12-15-rollouts.md
+      - "2026-12-14: search vs peers": benchmarks/2026-12-14-search.md
   - Findings: findings.md
   - Changelog: changelog.md

@@ -54,7 +54,7 @@ gather per expansion instead of 24 occupancy look-ups), and the tie-break reduct
 plain ``min`` over an iota (XLA:CPU vectorises them; the (value, index) reduction of
 ``argmax`` it does not). The step (:func:`expand_step`) is the one the lane-refill engine
 (:mod:`jaxplan.search.refill`) runs too. What each of these choices bought is in
-BENCHMARKS.md ("The exact core before / after").
+the search benchmarks of 2026-12-14 in the documentation ("The exact core, piece by piece").
 
 In-place updates. XLA keeps the scatters into the loop-carried ``g`` / ``priority`` /
 ``parent`` buffers in place only if every read of the old buffer is ordered before the

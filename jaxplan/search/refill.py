@@ -2,7 +2,7 @@
 
 :func:`jaxplan.search.astar.search_batched` runs a fixed batch until its slowest lane ends,
 so a chunk costs ``lanes x max steps`` slots while only ``sum of steps`` do work (18 % at
-20 x 20, see BENCHMARKS.md). Here a lane that finishes its query loads the next one from
+20 x 20, see the search benchmarks in the documentation). Here a lane that finishes its query loads the next one from
 the queue inside the same ``lax.while_loop``, so the loop runs for about
 ``total steps / lanes`` iterations plus one tail.
 

@@ -38,7 +38,8 @@ sweep loop with the scalar condition "any map still has live cells" (a ``vmap``-
 ``while_loop`` would select between the old and new field of every map at every sweep); a
 converged map's sweep is an exact no-op, and ``steps`` counts each map's own sweeps. Straight
 moves carry no legality mask (legal iff both cells are free; obstacle cells are kept at inf
-instead), diagonal moves keep theirs (corner rule); what that bought is in BENCHMARKS.md.
+instead), diagonal moves keep theirs (corner rule); what that bought is on the search benchmark page
+of 2026-12-14 in the documentation.
 """
 
 from __future__ import annotations

@@ -87,7 +87,7 @@ def add_options(ap: argparse.ArgumentParser) -> None:
     """The process-group options of ``jaxplan sweep`` (validated by :func:`resolve`)."""
     g = ap.add_argument_group(
         "several processes",
-        "Run the sweep as N processes sharing the --out folder (see the README). Unset options are "
+        "Run the sweep as N processes sharing the --out folder (see the documentation, 'Sweeps on several processes'). Unset options are "
         "read from " + "; ".join(f"{o}: {', '.join(v)}" for o, v in ENV.items()) + ".",
     )
     g.add_argument("--coordinator", metavar="HOST:PORT", help="process 0's address for jax.distributed")

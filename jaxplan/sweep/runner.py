@@ -283,7 +283,7 @@ def _manifest(spec: SweepSpec, chunk: int) -> dict:
 def _kernels(spec: SweepSpec) -> dict:
     """Which implementation ran each stage (``"native"`` or ``"jax"``): the static ``backend``
     option (default ``"auto"``) as resolved on this machine. The two rollout backends agree
-    closely but not bit for bit (README "Rollout backends"), so a row says which one it is."""
+    closely but not bit for bit (the documentation's "Choose a backend"), so a row says which one it is."""
     from jaxplan.search.native import resolve_backend
 
     want = (spec.static or {}).get("backend", "auto")
