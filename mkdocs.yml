@@ -23,6 +23,7 @@ validation:
 theme:
   name: material
   features:
+    - navigation.tabs
     - navigation.sections
     - navigation.indexes
     - navigation.top
@@ -30,6 +31,7 @@ theme:
     - content.code.copy
     - search.suggest
     - toc.follow
+    - toc.integrate
   palette:
     - scheme: default
       primary: indigo
@@ -46,6 +48,7 @@ plugins:
       allow_errors: false
       kernel_name: python3
       include_source: true
+      ignore_h1_titles: true
       cache: false
   - mkdocstrings:
       default_handler: python
@@ -72,6 +75,7 @@ plugins:
             merge_init_into_class: false
             docstring_section_style: table
             show_bases: false
+            show_labels: false
 
 markdown_extensions:
   - admonition

@@ -191,10 +191,13 @@ def own_names(module_name: str) -> list[str]:
     return [n for n in exported(module) if home(module, n) == module_name]
 
 
-def directive(module_name: str) -> str:
+def directive(module_name: str, heading: bool = True) -> str:
+    """The ``::: module`` block that renders a module's own public names."""
     names = own_names(module_name)
     members = "\n".join(f"        - {n}" for n in names) if names else None
     opts = "      members:\n" + members if members else "      members: false"
+    if not heading:  # the page's title names the module already
+        opts += "\n      show_root_heading: false"
     return f"::: {module_name}\n    options:\n{opts}\n"
 
 
@@ -204,7 +207,7 @@ def render(page: str) -> str:
     if page == "jaxplan":
         parts.append(_reexports_table())
     for name in modules:
-        parts.append(directive(name))
+        parts.append(directive(name, heading=len(modules) > 1))
         if name != "jaxplan":
             parts.append(_reexports_line(name))
     return "\n".join(p for p in parts if p)

@@ -5,7 +5,9 @@
   renders that object (a public member of a module it documents), and plain code otherwise.
 * The fields of the NamedTuple results and configs are documented by the comment on their
   line (``cost: Float[Array, ""]  # (), float32: ...``, house style): that comment, with
-  its indented continuation lines, becomes the field's docstring.
+  its indented continuation lines, becomes the field's description, and a NamedTuple's
+  fields are shown as one "Attributes" table of its class (name, type, default,
+  description) instead of one entry each.
 """
 
 from __future__ import annotations
@@ -23,13 +25,29 @@ class SphinxRoles(griffe.Extension):
     """Rewrite ``:role:`target``` in every docstring of the loaded package."""
 
     def on_package(self, *, pkg: griffe.Module, **kwargs: Any) -> None:
+        self._comments(pkg)
+        self._tables(pkg)
         self._rewrite(pkg, pkg)
 
-    def _rewrite(self, obj: griffe.Object, pkg: griffe.Module) -> None:
+    def _comments(self, obj: griffe.Object) -> None:
         if obj.is_attribute and obj.docstring is None and obj.parent is not None and obj.parent.is_class:
             comment = _field_comment(obj)
             if comment:
                 obj.docstring = griffe.Docstring(comment, parent=obj)
+        for member in obj.members.values():
+            if not member.is_alias:
+                self._comments(member)
+
+    def _tables(self, obj: griffe.Object) -> None:
+        for member in list(obj.members.values()):
+            if member.is_alias:
+                continue
+            if member.is_class and any(str(b).split(".")[-1] == "NamedTuple" for b in member.bases):
+                _fields_as_table(member)
+            if member.is_module or member.is_class:
+                self._tables(member)
+
+    def _rewrite(self, obj: griffe.Object, pkg: griffe.Module) -> None:
         if obj.docstring is not None:
             text = _fence_doctests(obj.docstring.value)
             obj.docstring.value = ROLE.sub(lambda m: self._link(m.group(1), obj, pkg), text)
@@ -89,6 +107,28 @@ def _rendered(obj: griffe.Object) -> bool:
     if exports is None:  # a module without __all__: its functions and classes (api_pages.exported)
         return obj.is_function or obj.is_class
     return obj.name in {str(e) for e in exports}
+
+
+def _fields_as_table(cls: griffe.Object) -> None:
+    """Move a NamedTuple's fields into an ``Attributes:`` section of its docstring."""
+    fields = [
+        m for m in cls.members.values() if not m.is_alias and m.is_attribute and "property" not in m.labels
+    ]
+    if not fields:
+        return
+    fields.sort(key=lambda m: m.lineno or 0)
+    lines = ["", "Attributes:"]
+    for f in fields:
+        text = f.docstring.value if f.docstring is not None else ""
+        if f.value is not None:
+            default = f"default ``{f.value}``"
+            text = f"{text} ({default})" if text else default.capitalize()
+        annotation = f" ({f.annotation})" if f.annotation is not None else ""
+        lines.append(f"    {f.name}{annotation}: {' '.join(text.split())}")
+    doc = cls.docstring.value if cls.docstring is not None else ""
+    cls.docstring = griffe.Docstring(doc.rstrip() + "\n" + "\n".join(lines), parent=cls)
+    for f in fields:
+        cls.del_member(f.name)
 
 
 def _fence_doctests(text: str) -> str:
