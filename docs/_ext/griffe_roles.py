@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import importlib
 import pathlib
 import re
 from typing import Any
@@ -117,18 +118,33 @@ def _fields_as_table(cls: griffe.Object) -> None:
     if not fields:
         return
     fields.sort(key=lambda m: m.lineno or 0)
+    defaults = _runtime_defaults(cls)
     lines = ["", "Attributes:"]
     for f in fields:
         text = f.docstring.value if f.docstring is not None else ""
         if f.value is not None:
-            default = f"default ``{f.value}``"
+            value = str(f.value)
+            if re.search(r"(^|[^\w.])_\w", value) and f.name in defaults:  # a private name: its value
+                value = repr(defaults[f.name])
+            default = f"default ``{value}``"
             text = f"{text} ({default})" if text else default.capitalize()
         annotation = f" ({f.annotation})" if f.annotation is not None else ""
         lines.append(f"    {f.name}{annotation}: {' '.join(text.split())}")
-    doc = cls.docstring.value if cls.docstring is not None else ""
-    cls.docstring = griffe.Docstring(doc.rstrip() + "\n" + "\n".join(lines), parent=cls)
+    if cls.docstring is None:
+        cls.docstring = griffe.Docstring("", parent=cls, parser="google")
+    cls.docstring.value = cls.docstring.value.rstrip() + "\n" + "\n".join(lines)
     for f in fields:
         cls.del_member(f.name)
+
+
+def _runtime_defaults(cls: griffe.Object) -> dict:
+    """The NamedTuple's defaults as Python values (a default written as a private name, e.g.
+    ``_DEFAULTS.heuristic``, then shows as its value)."""
+    try:
+        runtime = getattr(importlib.import_module(cls.module.path), cls.name)
+        return dict(runtime._field_defaults)
+    except Exception:  # not importable here: the source text is shown
+        return {}
 
 
 def _fence_doctests(text: str) -> str:
