@@ -39,7 +39,7 @@ from typing import Literal
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real
 
 DiagonalRule = Literal["no_corner_cutting", "no_squeeze", "allow"]
 Heuristic = Literal["euclidean", "manhattan", "chebyshev", "octile"]
@@ -63,10 +63,18 @@ MOVE_COST = np.array([1, 1, 1, 1, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float32)
 # --------------------------------------------------------------------------------------
 
 
-def paper_to_rc(x, y, height: int):
+def paper_to_rc(x: Real[ArrayLike, "..."] | float, y: Real[ArrayLike, "..."] | float, height: int) -> tuple:
     """Paper Cartesian ``(x, y)`` (1-based, origin lower-left) to ``(row, col)``.
 
     Works on Python numbers, NumPy and JAX arrays, integer or float (continuous points).
+
+    Args:
+        x: the paper's column coordinate, 1-based from the left.
+        y: the paper's row coordinate, 1-based from the bottom.
+        height: the map's ``H``.
+
+    Returns:
+        ``(row, col)``, of the type of ``x`` and ``y``.
 
     >>> paper_to_rc(6, 3, 20)
     (17, 5)
@@ -74,8 +82,18 @@ def paper_to_rc(x, y, height: int):
     return height - y, x - 1
 
 
-def rc_to_paper(row, col, height: int):
+def rc_to_paper(
+    row: Real[ArrayLike, "..."] | float, col: Real[ArrayLike, "..."] | float, height: int
+) -> tuple:
     """``(row, col)`` to the paper's Cartesian ``(x, y)``; inverse of :func:`paper_to_rc`.
+
+    Args:
+        row: row, 0 on top.
+        col: column, 0 on the left.
+        height: the map's ``H``.
+
+    Returns:
+        ``(x, y)``, of the type of ``row`` and ``col``.
 
     >>> rc_to_paper(17, 5, 20)
     (6, 3)
@@ -110,29 +128,63 @@ def rc_to_world(row, col, origin, resolution: float, height: int):
     return x, y
 
 
-def to_flat(rc, width: int, offset=None):
+def to_flat(
+    rc: Int[ArrayLike, "... 2"], width: int, offset: Int[ArrayLike, "..."] | None = None
+) -> Int[Array, "..."]:
     """``(..., 2)`` ``(row, col)`` cells to flat indices ``row * width + col``, or
     ``offset + row * width + col`` (summed in that order: for the gathers of the A* step,
-    XLA:CPU compiled ``offset + (row * width + col)`` into a 1.4x slower loop)."""
+    XLA:CPU compiled ``offset + (row * width + col)`` into a 1.4x slower loop).
+
+    Args:
+        rc: ``(..., 2)`` int cells.
+        width: the map's ``W``.
+        offset: ``(...)`` int offsets (a lane's first cell in a flat batch), or ``None``.
+
+    Returns:
+        ``(...)`` int32 flat indices.
+    """
     rc = jnp.asarray(rc)
     row = rc[..., 0] * width
     return (row if offset is None else offset + row) + rc[..., 1]
 
 
-def from_flat(idx, width: int):
-    """Flat indices to ``(..., 2)`` ``(row, col)`` int32 cells."""
+def from_flat(idx: Int[ArrayLike, "..."], width: int) -> Int[Array, "... 2"]:
+    """Flat indices to ``(..., 2)`` ``(row, col)`` int32 cells.
+
+    Args:
+        idx: ``(...)`` int flat indices.
+        width: the map's ``W``.
+
+    Returns:
+        ``(..., 2)`` int32 cells.
+    """
     idx = jnp.asarray(idx)
     return jnp.stack([idx // width, idx % width], axis=-1).astype(jnp.int32)
 
 
-def in_bounds(rc, shape) -> Bool[Array, "..."]:
-    """Whether ``(..., 2)`` cells lie inside a map of ``shape = (H, W)``."""
+def in_bounds(rc: Int[ArrayLike, "... 2"], shape: tuple[int, int]) -> Bool[Array, "..."]:
+    """Whether ``(..., 2)`` cells lie inside a map of ``shape = (H, W)``.
+
+    Args:
+        rc: ``(..., 2)`` int cells.
+        shape: the map's ``(H, W)``.
+
+    Returns:
+        ``(...)`` bool.
+    """
     rc = jnp.asarray(rc)
     return (rc[..., 0] >= 0) & (rc[..., 0] < shape[0]) & (rc[..., 1] >= 0) & (rc[..., 1] < shape[1])
 
 
 def cell_of(p: Float[Array, "... 2"]) -> Int[Array, "... 2"]:
-    """The cell ``(row, col)`` that contains the continuous point ``p`` (round half up)."""
+    """The cell ``(row, col)`` that contains the continuous point ``p`` (round half up).
+
+    Args:
+        p: ``(..., 2)`` float points.
+
+    Returns:
+        ``(..., 2)`` int32 cells.
+    """
     return jnp.floor(jnp.asarray(p) + 0.5).astype(jnp.int32)
 
 
@@ -149,6 +201,12 @@ def rounded(x: Array) -> Array:
     the product through an integer bit-or with an opaque zero (``x != x`` is ``False`` for
     every non-NaN ``x``) stops the contraction at no measurable cost, so search keys equal
     the reference's ``fl(fl(w * g) + fl((1 - w) * h))`` exactly.
+
+    Args:
+        x: a float32 array (a product that feeds an add).
+
+    Returns:
+        ``x``, the same shape and value.
     """
     x = jnp.asarray(x, jnp.float32)
     bits = lax.bitcast_convert_type(x, jnp.int32) | (x != x).astype(jnp.int32)
@@ -162,6 +220,13 @@ def square_gap(
     ``centres`` (cell ``(r, c)`` is the square centred on ``(r, c)``); 0 inside or on a
     square. ``|square_gap|`` is the vector from the square's nearest point to ``q``. With
     ``centres = 0``, ``q`` is the offset from the centre (any shape).
+
+    Args:
+        q: ``(..., 2)`` points.
+        centres: ``(..., 2)`` square centres (broadcast against ``q``), or 0.
+
+    Returns:
+        ``(..., 2)`` float32 gaps.
 
     >>> square_gap(jnp.array([2.0, 0.2]), jnp.array([0.0, 0.0])).tolist()
     [1.5, 0.0]
@@ -178,6 +243,13 @@ def square_distance(p: Float[Array, "... 2"], centres: Float[Array, "... 2"]) ->
     norm of :func:`square_gap`): zero inside or on a square, not clamped (the APF clamps it,
     :func:`jaxplan.apf.obstacle_distance`).
 
+    Args:
+        p: ``(..., 2)`` points.
+        centres: ``(..., 2)`` square centres (broadcast against ``p``).
+
+    Returns:
+        ``(...)`` float32 distances.
+
     >>> float(square_distance(jnp.array([2.0, 0.0]), jnp.array([0.0, 0.0])))
     1.5
     """
@@ -185,8 +257,19 @@ def square_distance(p: Float[Array, "... 2"], centres: Float[Array, "... 2"]) ->
     return jnp.sqrt(jnp.sum(d * d, axis=-1))
 
 
-def weighted_priority(w, g, h):
-    """The paper's eq. (8) priority ``f = w * g + (1 - w) * h`` in float32, each product rounded."""
+def weighted_priority(
+    w: Float[ArrayLike, "*S"], g: Float[Array, "*S"], h: Float[Array, "*S"]
+) -> Float[Array, "*S"]:
+    """The paper's eq. (8) priority ``f = w * g + (1 - w) * h`` in float32, each product rounded.
+
+    Args:
+        w: the weight, ``()`` or broadcastable.
+        g: cost from the start, float32 array.
+        h: heuristic to the goal, float32 array of ``g``'s shape.
+
+    Returns:
+        ``f`` of ``g``'s shape, float32.
+    """
     w = jnp.asarray(w, jnp.float32)
     return rounded(w * g) + rounded((jnp.float32(1.0) - w) * h)
 
@@ -196,10 +279,20 @@ def weighted_priority(w, g, h):
 # --------------------------------------------------------------------------------------
 
 
-def heuristic_value(d_row, d_col, kind: str = "euclidean"):
+def heuristic_value(
+    d_row: Float[Array, "*S"], d_col: Float[Array, "*S"], kind: str = "euclidean"
+) -> Float[Array, "*S"]:
     """Heuristic from absolute row / column differences (float32 arrays), eq. (10)-(12).
 
     ``octile`` is ``max + (sqrt(2) - 1) * min``, the exact 8-connected free-space distance.
+
+    Args:
+        d_row: absolute row differences, float32 array.
+        d_col: absolute column differences, the same shape.
+        kind: ``euclidean``, ``manhattan``, ``chebyshev`` or ``octile`` (static).
+
+    Returns:
+        The heuristic, float32, of the differences' shape.
     """
     dr = jnp.abs(jnp.asarray(d_row, jnp.float32))
     dc = jnp.abs(jnp.asarray(d_col, jnp.float32))
@@ -214,7 +307,9 @@ def heuristic_value(d_row, d_col, kind: str = "euclidean"):
     raise ValueError(f"heuristic must be one of {HEURISTICS}, got {kind!r}")
 
 
-def heuristic_map(goal: Int[Array, "2"], shape: tuple[int, int], kind: str = "euclidean"):
+def heuristic_map(
+    goal: Int[Array, "2"], shape: tuple[int, int], kind: str = "euclidean"
+) -> Float[Array, "H W"]:
     """``h[row, col]``: heuristic from every cell to ``goal``, ``Float[Array, "H W"]``.
 
     Bit-exact under ``jit``: the octile term ``fl32(fl32(sqrt(2) - 1) * min)`` is read from a
@@ -222,6 +317,14 @@ def heuristic_map(goal: Int[Array, "2"], shape: tuple[int, int], kind: str = "eu
     LLVM proves the product is never NaN, folds the ``x != x`` of :func:`rounded` away and
     contracts ``max + k * min`` into an FMA (1 ulp off the documented value on ~1/8 of the
     cells; found by the heapq reference test). A gathered value cannot be contracted.
+
+    Args:
+        goal: ``(2,)`` int goal cell.
+        shape: the map's ``(H, W)``, static.
+        kind: the heuristic (static).
+
+    Returns:
+        ``(H, W)`` float32.
     """
     goal = jnp.asarray(goal, jnp.int32)
     rows = jnp.arange(shape[0], dtype=jnp.int32)[:, None]
@@ -241,8 +344,18 @@ def heuristic_map(goal: Int[Array, "2"], shape: tuple[int, int], kind: str = "eu
 # --------------------------------------------------------------------------------------
 
 
-def shift(a: Array, d_row: int, d_col: int, fill=False) -> Array:
-    """``b[r, c] = a[r + d_row, c + d_col]``, ``fill`` outside the map (static offsets)."""
+def shift(a: Array, d_row: int, d_col: int, fill: bool | float = False) -> Array:
+    """``b[r, c] = a[r + d_row, c + d_col]``, ``fill`` outside the map (static offsets).
+
+    Args:
+        a: ``(H, W)`` array.
+        d_row: row offset, static.
+        d_col: column offset, static.
+        fill: the value outside the map.
+
+    Returns:
+        ``(H, W)`` shifted array.
+    """
     h, w = a.shape[-2:]
     p = max(abs(d_row), abs(d_col))
     if p == 0:
@@ -263,7 +376,15 @@ def _diagonal_ok(side1, side2, diagonal: str):
 
 
 def move_mask(occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutting") -> Bool[Array, "8 H W"]:
-    """``valid[k, r, c]``: the move ``OFFSETS[k]`` from free cell ``(r, c)`` is legal."""
+    """``valid[k, r, c]``: the move ``OFFSETS[k]`` from free cell ``(r, c)`` is legal.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        diagonal: the diagonal rule (:data:`DIAGONAL_RULES`, static).
+
+    Returns:
+        ``(8, H, W)`` bool.
+    """
     free = ~jnp.asarray(occ, bool)
     out = []
     for dr, dc in OFFSETS.tolist():
@@ -276,13 +397,21 @@ def move_mask(occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutti
 
 def neighbour_moves(
     occ: Bool[Array, "H W"], cell: Int[Array, "2"], diagonal: DiagonalRule = "no_corner_cutting"
-):
+) -> tuple[Int[Array, "8 2"], Bool[Array, "8"]]:
     """The 8 neighbours of one cell and whether each move is legal.
 
-    Returns ``(nbr, valid)``: ``Int[Array, "8 2"]`` cells (clipped into the map where the
-    move is invalid) and ``Bool[Array, "8"]``. Costs are :data:`MOVE_COST`. One gather per
-    neighbour: O(1) per call. A reference for one cell (the search loops read the legal moves
-    of every cell packed into a byte instead, :func:`jaxplan.search.common.pack_moves`).
+    Costs are :data:`MOVE_COST`. One gather per neighbour: O(1) per call. A reference for one
+    cell (the search loops read the legal moves of every cell packed into a byte instead,
+    :func:`jaxplan.search.common.pack_moves`).
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        cell: ``(2,)`` int cell.
+        diagonal: the diagonal rule (static).
+
+    Returns:
+        ``(nbr, valid)``: ``(8, 2)`` int32 cells (clipped into the map where the move is
+        invalid) and ``(8,)`` bool.
     """
     h, w = occ.shape
     cell = jnp.asarray(cell, jnp.int32)
@@ -308,7 +437,14 @@ def neighbour_moves(
 
 
 def disc_offsets(radius: float) -> list[tuple[int, int]]:
-    """Cell offsets within Euclidean distance ``radius`` of the origin (static)."""
+    """Cell offsets within Euclidean distance ``radius`` of the origin (static).
+
+    Args:
+        radius: the radius in cells.
+
+    Returns:
+        ``(d_row, d_col)`` offsets, the origin included.
+    """
     r = int(math.floor(radius))
     return [
         (i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius * radius + 1e-9
@@ -319,6 +455,13 @@ def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
     """Grow obstacles by the robot radius (in cells, static): a cell becomes an obstacle if
     the centre of an obstacle cell lies within ``radius`` of its centre. ``radius < 1`` is
     the identity. The map border is not treated as an obstacle.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        radius: the robot's radius in cells, static.
+
+    Returns:
+        ``(H, W)`` bool, the inflated map.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
@@ -406,6 +549,16 @@ def close_concave(
     Per sweep: 4 orientations x a few row scans (prefix sums, running max / min); no heap,
     no labelling, no data-dependent shapes. ``max_pocket`` may be traced.
 
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        start: ``(2,)`` int start cell (never filled).
+        goal: ``(2,)`` int goal cell (never filled).
+        max_pocket: widest run that is filled, in cells.
+        max_sweeps: cap on the sweeps (static; default ``H + W``).
+
+    Returns:
+        ``(H, W)`` bool: the map with its pockets filled.
+
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((7, 7), bool)
     >>> occ = occ.at[1:6, 1].set(True).at[1:6, 5].set(True).at[5, 1:6].set(True)  # a U
@@ -459,6 +612,14 @@ def component_labels(
     Min-label propagation with pointer jumping (``label = label[label]``) until stable;
     a few dozen whole-array sweeps on typical maps, capped by ``max_iters`` (default H*W).
     Two cells are mutually reachable iff their labels are equal (all moves are symmetric).
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        diagonal: the diagonal rule (static).
+        max_iters: cap on the propagation sweeps (static; default ``H * W``).
+
+    Returns:
+        ``(H, W)`` int32 labels.
     """
     occ = jnp.asarray(occ, bool)
     h, w = occ.shape
@@ -498,7 +659,7 @@ OCCUPANCY_CONVENTION = "bool with True = obstacle, or integers 0/1 with 1 = obst
 """The obstacle convention of every map input (arrays and ``.npy`` files)."""
 
 
-def as_occupancy(occ, name: str = "occ") -> np.ndarray:
+def as_occupancy(occ: ArrayLike, name: str = "occ") -> np.ndarray:
     """Validate and convert a map to a NumPy ``bool[H, W]``, ``True`` = obstacle.
 
     Accepted: ``bool`` arrays (``True`` = obstacle) and integer arrays holding only 0 and 1
@@ -513,6 +674,17 @@ def as_occupancy(occ, name: str = "occ") -> np.ndarray:
     An integer 0/1 array is always read with 1 = obstacle; an image stored as 0/1 with
     1 = white = free must be inverted first (``arr == 0``). The ``.npy`` loader
     (:func:`jaxplan.maps.files.read_npy`) also refuses a 0/1 file whose cells are mostly 1.
+
+    Args:
+        occ: the map: bool, or integers 0/1, ``(H, W)``.
+        name: the argument's name, for the messages.
+
+    Returns:
+        ``(H, W)`` bool NumPy array.
+
+    Raises:
+        ValueError: an array that has two readings (float, an image, not 2-D), saying how
+            to convert it.
 
     >>> as_occupancy(np.array([[0, 1], [0, 0]], np.uint8)).tolist()
     [[False, True], [False, False]]
@@ -557,8 +729,20 @@ def as_occupancy(occ, name: str = "occ") -> np.ndarray:
     raise ValueError(f"{name} must be {OCCUPANCY_CONVENTION}, got dtype {arr.dtype}")
 
 
-def check_cell(occ: np.ndarray, cell, name: str) -> np.ndarray:
-    """Validate one ``(row, col)`` cell against a NumPy map (raises ``ValueError``)."""
+def check_cell(occ: np.ndarray, cell: Int[ArrayLike, "2"] | tuple[int, int], name: str) -> np.ndarray:
+    """Validate one ``(row, col)`` cell against a NumPy map (raises ``ValueError``).
+
+    Args:
+        occ: the map, ``(H, W)`` bool NumPy array.
+        cell: ``(row, col)``: a pair of integers (or an integer array of shape ``(2,)``).
+        name: the argument's name, for the message.
+
+    Returns:
+        ``(2,)`` int32 NumPy cell.
+
+    Raises:
+        ValueError: not two integers, outside the map, or on an obstacle.
+    """
     c = np.asarray(cell)
     if c.shape != (2,) or c.dtype.kind not in "iu":
         if c.shape == (2,) and c.dtype.kind == "f" and np.all(np.mod(c, 1) == 0):
@@ -593,8 +777,19 @@ def check_choice(value: str, choices: tuple[str, ...], name: str) -> str:
     return value
 
 
-def check_unit_interval(value, name: str) -> float:
-    """A float in [0, 1] (not NaN), for ``w`` at the API boundary."""
+def check_unit_interval(value: Float[ArrayLike, ""] | float, name: str) -> float:
+    """A float in [0, 1] (not NaN), for ``w`` at the API boundary.
+
+    Args:
+        value: the number.
+        name: the argument's name, for the message.
+
+    Returns:
+        ``value`` as a float.
+
+    Raises:
+        ValueError: NaN, or outside [0, 1].
+    """
     try:
         v = float(value)
     except (TypeError, ValueError) as e:

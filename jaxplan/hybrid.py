@@ -173,8 +173,15 @@ class HybridResult(NamedTuple):
     rollout: apf.Rollout  # the APF rollout along the trajectory points
 
 
-def default_params(**apf_overrides) -> HybridParams:
+def default_params(**apf_overrides: float | Array) -> HybridParams:
     """Table 3 parameters (``w = 0.5`` and the APF gains) as float32 arrays.
+
+    Args:
+        **apf_overrides: :class:`jaxplan.apf.APFParams` fields to set instead
+            (``step_apf=0.1``); change the search fields with ``._replace(w=...)``.
+
+    Returns:
+        The :class:`HybridParams`, every field a float32 array.
 
     >>> p = default_params(step_apf=0.1)
     >>> float(p.w), round(float(p.apf.step_apf), 6)
@@ -205,6 +212,14 @@ def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) ->
     """Raise ``ValueError`` naming the first field of ``params`` (or ``params.apf``) out of range.
 
     Concrete values only; tracers are skipped (their lanes get ``Status.INVALID_INPUT``).
+
+    Args:
+        params: the parameters.
+        config: the configuration (``clearance`` must stay below ``config.clear_cap``,
+            ``rho0`` at most ``config.apf.rho0_max``).
+
+    Raises:
+        ValueError: naming the first field out of range.
 
     >>> check_params(default_params()._replace(w=1.5))
     Traceback (most recent call last):
@@ -248,6 +263,17 @@ def prepare(
 
     Reads ``params.w``, ``clearance``, ``corner_trim`` and ``spacing`` (not ``params.apf``).
     Traced inputs; use :func:`hybrid_plan` for validated concrete ones.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        start: ``(2,)`` int ``(row, col)``.
+        goal: ``(2,)`` int ``(row, col)``.
+        params: the parameters (its search and smoothing fields).
+        config: the static configuration.
+
+    Returns:
+        The :class:`HybridPlan`: search status and path ``(max_path, 2)``, key nodes,
+        trajectory points ``(T, 2)`` and their count, the searched map ``(H, W)``.
     """
     occ = jnp.asarray(occ, bool)
     start = jnp.asarray(start, jnp.int32)
@@ -298,7 +324,15 @@ def prepare(
 
 
 def plan_status(plan: HybridPlan, rollout_status: Int[Array, ""]) -> Int[Array, ""]:
-    """The fusion's status: the search status if it failed, PATH_OVERFLOW, else the rollout's."""
+    """The fusion's status: the search status if it failed, PATH_OVERFLOW, else the rollout's.
+
+    Args:
+        plan: the stage before the rollout (:func:`prepare`).
+        rollout_status: the rollout's status, ``()`` (or any shape, under ``vmap``).
+
+    Returns:
+        The status code, ``()`` int32.
+    """
     return jnp.where(
         plan.search_status != Status.OK,
         plan.search_status,
@@ -322,6 +356,19 @@ def follow(
     A failed search (or an overflowing trajectory) starts the rollout at the goal, so the
     lane ends at step 0; :func:`plan_status` then reports the failure. ``vmap`` over the
     APF parameters with ``plan`` unbatched runs every setting on one stored trajectory.
+
+    Args:
+        occ: the map, ``(H, W)`` bool (the real one: it is inflated here, not closed).
+        start: ``(2,)`` int ``(row, col)``.
+        goal: ``(2,)`` int ``(row, col)``.
+        plan: :func:`prepare`'s result for this problem.
+        params: the APF gains.
+        moving_ends: ``(M, 2, 2)`` segment endpoints of moving obstacles, or ``None``.
+        moving_speed: ``(M,)`` their speeds, or ``None``.
+        config: the static configuration.
+
+    Returns:
+        The :class:`~jaxplan.apf.Rollout`.
     """
     moving_ends, moving_speed = _moving(moving_ends, moving_speed)
     occ_inf = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)

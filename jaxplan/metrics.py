@@ -24,15 +24,23 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import apf
 from jaxplan import path as jpath
-from jaxplan.hybrid import HybridResult
+from jaxplan.hybrid import HybridPlan, HybridResult
 
 
 def reverse_padded(points: Array, n: Int[Array, ""]) -> Array:
-    """Reverse the first ``n`` rows of a padded buffer; the tail repeats the new last row."""
+    """Reverse the first ``n`` rows of a padded buffer.
+
+    Args:
+        points: ``(N, ...)`` rows, of which the first ``n`` are valid.
+        n: ``()`` the number of valid rows.
+
+    Returns:
+        ``(N, ...)``: rows ``n - 1, ..., 0``, then the tail repeats the new last row.
+    """
     points = jnp.asarray(points)
     i = jnp.arange(points.shape[0])
     idx = jnp.clip(n - 1 - i, 0, points.shape[0] - 1)
@@ -92,6 +100,15 @@ def path_symmetric(
 ) -> Bool[Array, ""]:
     """Whether the backward grid path, reversed, equals the forward one cell by cell.
 
+    Args:
+        path_fwd: ``(P, 2)`` int cells of the forward path, -1 padded.
+        len_fwd: ``()`` its length.
+        path_bwd: ``(Q, 2)`` int cells of the backward path (goal to start).
+        len_bwd: ``()`` its length.
+
+    Returns:
+        ``()`` bool: both found and the same cells.
+
     >>> import jax.numpy as jnp
     >>> f = jnp.array([[0, 0], [1, 1], [2, 1]])
     >>> bool(path_symmetric(f, jnp.int32(3), f[::-1], jnp.int32(3)))
@@ -108,18 +125,39 @@ def path_symmetric(
 def trajectory_symmetry(
     traj_fwd: Float[Array, "N 2"], n_fwd: Int[Array, ""], traj_bwd: Float[Array, "M 2"], n_bwd: Int[Array, ""]
 ) -> Float[Array, ""]:
-    """Discrete Frechet distance between a forward trajectory and the reversed backward one."""
+    """Discrete Frechet distance between a forward trajectory and the reversed backward one.
+
+    Args:
+        traj_fwd: ``(N, 2)`` float points of the forward run.
+        n_fwd: ``()`` its valid points.
+        traj_bwd: ``(M, 2)`` float points of the backward run (goal to start).
+        n_bwd: ``()`` its valid points.
+
+    Returns:
+        ``()`` float32 distance in cells (``inf`` if a run is empty).
+    """
     return discrete_frechet(traj_fwd, n_fwd, reverse_padded(traj_bwd, n_bwd), n_bwd)
 
 
 def plan_metrics(
-    occ: Bool[Array, "H W"], plan, turn_tol: float = 1e-3, clear_cap: float | None = None
-) -> dict:
-    """Metrics of the stage before the rollout (a :class:`jaxplan.hybrid.HybridPlan` or
-    :class:`jaxplan.hybrid.HybridResult`): ``search_status``, ``search_cost`` (A* path
-    length), ``expanded``, ``generated``, ``grid_nodes``, ``key_nodes``, ``traj_nodes`` and the
-    geometry of the trajectory points (``traj_length``, ``traj_turns``, ``traj_turn_angle``,
-    ``traj_max_curvature``, ``traj_min_clearance``; clearance capped at ``clear_cap`` if given).
+    occ: Bool[Array, "H W"],
+    plan: HybridPlan | HybridResult,
+    turn_tol: float = 1e-3,
+    clear_cap: float | None = None,
+) -> dict[str, Array]:
+    """Metrics of the stage before the rollout.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        plan: a :class:`jaxplan.hybrid.HybridPlan` or :class:`jaxplan.hybrid.HybridResult`.
+        turn_tol: heading changes above this (radians) count as turns.
+        clear_cap: cap of the clearance of the trajectory points; ``None`` for none.
+
+    Returns:
+        ``{name: ()}``: ``search_status``, ``search_cost`` (A* path length), ``expanded``,
+        ``generated``, ``grid_nodes``, ``key_nodes``, ``traj_nodes`` and the geometry of the
+        trajectory points (``traj_length``, ``traj_turns``, ``traj_turn_angle``,
+        ``traj_max_curvature``, ``traj_min_clearance``).
     """
     m_tr = jpath.path_metrics(occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap)
     return dict(
@@ -138,10 +176,17 @@ def plan_metrics(
     )
 
 
-def rollout_metrics(ro: apf.Rollout) -> dict:
-    """Metrics of an executed rollout, all computed while it ran (so any ``record`` mode):
-    ``rollout_status``, ``steps``, ``length``, ``turns``, ``turn_angle``, ``max_curvature``,
-    ``min_clear_static`` (capped at ``APFConfig.rho0_max``), ``min_clear_moving``."""
+def rollout_metrics(ro: apf.Rollout) -> dict[str, Array]:
+    """Metrics of an executed rollout, all computed while it ran (so any ``record`` mode).
+
+    Args:
+        ro: the rollout.
+
+    Returns:
+        ``{name: ()}``: ``rollout_status``, ``steps``, ``length``, ``turns``, ``turn_angle``,
+        ``max_curvature``, ``min_clear_static`` (capped at ``APFConfig.rho0_max``),
+        ``min_clear_moving``.
+    """
     return dict(
         rollout_status=ro.status,
         steps=ro.steps,
@@ -182,8 +227,16 @@ def run_metrics(
     return dict(status=result.status, **rollout_metrics(result))
 
 
-def wilson_interval(successes, n, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a success rate (``z = 1.96``: 95 %); ``(nan, nan)`` if n = 0.
+def wilson_interval(successes: int | float, n: int | float, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a success rate.
+
+    Args:
+        successes: the number of successes.
+        n: the number of trials.
+        z: the normal quantile (1.96: 95 %).
+
+    Returns:
+        ``(low, high)``; ``(nan, nan)`` if ``n = 0``.
 
     >>> [round(v, 3) for v in wilson_interval(45, 50)]
     [0.786, 0.957]
@@ -200,8 +253,16 @@ def wilson_interval(successes, n, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, mid - half), min(1.0, mid + half)
 
 
-def mean_interval(x, z: float = 1.96) -> tuple[float, float, float]:
-    """``(mean, low, high)``: the mean and its normal-approximation interval (95 % by default)."""
+def mean_interval(x: ArrayLike, z: float = 1.96) -> tuple[float, float, float]:
+    """The mean and its normal-approximation interval.
+
+    Args:
+        x: values of any shape; non-finite ones are dropped.
+        z: the normal quantile (1.96: 95 %).
+
+    Returns:
+        ``(mean, low, high)``; NaNs if no value is finite.
+    """
     import numpy as np
 
     x = np.asarray(x, np.float64).ravel()
@@ -213,8 +274,16 @@ def mean_interval(x, z: float = 1.96) -> tuple[float, float, float]:
     return m, m - half, m + half
 
 
-def batch_run_metrics(occ: Bool[Array, "B H W"], result) -> dict:
-    """:func:`run_metrics` over a leading batch axis (maps and results batched together)."""
+def batch_run_metrics(occ: Bool[Array, "B H W"], result: HybridResult | apf.Rollout) -> dict[str, Array]:
+    """:func:`run_metrics` over a leading batch axis (maps and results batched together).
+
+    Args:
+        occ: ``(B, H, W)`` bool maps.
+        result: a batched :class:`jaxplan.hybrid.HybridResult` or :class:`jaxplan.apf.Rollout`.
+
+    Returns:
+        ``{name: (B,)}``.
+    """
     return jax.vmap(run_metrics)(occ, result)
 
 

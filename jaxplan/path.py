@@ -108,7 +108,15 @@ class PathMetrics(NamedTuple):
 
 
 def fill_tail(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Array, "N 2"]:
-    """Replace rows ``>= n`` by row ``n - 1`` (so padded tails have zero length)."""
+    """Replace rows ``>= n`` by row ``n - 1`` (so padded tails have zero length).
+
+    Args:
+        points: ``(N, 2)`` points, of which the first ``n`` count.
+        n: ``()`` the number of valid rows.
+
+    Returns:
+        ``(N, 2)`` float32, the tail repeating row ``n - 1``.
+    """
     points = jnp.asarray(points, jnp.float32)
     idx = jnp.minimum(jnp.arange(points.shape[0]), jnp.maximum(n - 1, 0))
     return points[idx]
@@ -128,6 +136,14 @@ def point_clearance(
     ``cap``: ``min(distance, cap)``, also exact, from the ``(2m+1)^2`` cells around ``p``'s
     cell (``m = ceil(cap)``: every square outside is at least ``m`` away), independent of
     the map size.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        p: the point, ``(2,)`` float ``(row, col)``.
+        cap: ``None`` (exact over the map) or a static bound of the distance.
+
+    Returns:
+        ``()`` float32 distance in cells.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
@@ -164,7 +180,10 @@ def _clearances(occ, pts, cap):
 
 
 def segment_free(
-    occ: Bool[Array, "H W"], a: Float[Array, "2"], b: Float[Array, "2"], clearance=0.0
+    occ: Bool[Array, "H W"],
+    a: Float[Array, "2"],
+    b: Float[Array, "2"],
+    clearance: Float[ArrayLike, ""] | float = 0.0,
 ) -> Bool[Array, ""]:
     """Whether segment ``a -> b`` stays clear of every obstacle square grown by ``clearance``.
 
@@ -172,6 +191,15 @@ def segment_free(
     ``[c - 0.5 - clearance, c + 0.5 + clearance]`` of every obstacle cell: touching counts
     as blocked (no corner cutting), and the box contains the rounded clearance region, so the
     test is conservative. O(H * W).
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        a: ``(2,)`` start of the segment.
+        b: ``(2,)`` end of the segment.
+        clearance: ``()`` distance the segment must keep from every obstacle square.
+
+    Returns:
+        ``()`` bool.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((3, 3), bool).at[0, 1].set(True)
@@ -218,6 +246,13 @@ def _compact(points: Int[Array, "P 2"], keep: Bool[Array, "P"]):
 def remove_collinear(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> PrunedPath:
     """Drop interior nodes where the grid path goes straight on (same move in and out).
 
+    Args:
+        path: ``(P, 2)`` int grid path, -1 padded.
+        path_len: ``()`` its number of cells.
+
+    Returns:
+        A :class:`PrunedPath` of capacity ``P``.
+
     >>> import jax.numpy as jnp
     >>> path = jnp.array([[0, 0], [0, 1], [0, 2], [1, 3], [-1, -1]])
     >>> r = remove_collinear(path, jnp.int32(4))
@@ -238,13 +273,25 @@ def remove_collinear(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> Prune
 
 
 def shortcut(
-    occ: Bool[Array, "H W"], nodes: Int[Array, "P 2"], n_nodes: Int[Array, ""], clearance=0.0
+    occ: Bool[Array, "H W"],
+    nodes: Int[Array, "P 2"],
+    n_nodes: Int[Array, ""],
+    clearance: Float[ArrayLike, ""] | float = 0.0,
 ) -> PrunedPath:
     """Greedy line-of-sight shortcutting: drop node ``i`` when the last kept node sees ``i + 1``.
 
     Endpoints are always kept; one pass over the ``n_nodes`` valid nodes (a
     ``lax.while_loop``, each iteration one :func:`segment_free` test; under ``vmap`` the
     batch runs until its longest path is done, not for the whole capacity ``P``).
+
+    Args:
+        occ: the map used for line of sight, ``(H, W)`` bool.
+        nodes: ``(P, 2)`` int nodes, -1 padded.
+        n_nodes: ``()`` the number of valid nodes.
+        clearance: ``()`` distance a shortcut keeps from every obstacle square.
+
+    Returns:
+        A :class:`PrunedPath` of capacity ``P``.
     """
     nodes = jnp.asarray(nodes, jnp.int32)
     n = jnp.asarray(n_nodes, jnp.int32)
@@ -308,7 +355,16 @@ def prune_path(
 
 
 def bernstein(order: Int[Array, ""], t: Float[Array, "T"], k: int) -> Float[Array, "T K"]:
-    """Bernstein weights ``C(n, i) (1 - t)^(n - i) t^i`` for ``i < k`` (0 for ``i > n``)."""
+    """Bernstein weights ``C(n, i) (1 - t)^(n - i) t^i`` for ``i < k`` (0 for ``i > n``).
+
+    Args:
+        order: ``()`` the curve's order ``n``.
+        t: ``(T,)`` curve parameters in [0, 1].
+        k: number of weights, static (the control-point capacity).
+
+    Returns:
+        ``(T, k)`` float32 weights.
+    """
     nf = jnp.asarray(order, jnp.float32)
     i = jnp.arange(k, dtype=jnp.float32)
     t = jnp.asarray(t, jnp.float32)[:, None]
@@ -324,6 +380,14 @@ def bezier(ctrl: Float[Array, "K 2"], n_ctrl: Int[Array, ""], t: Float[Array, "T
 
     ``n = n_ctrl - 1``; rows ``>= n_ctrl`` of ``ctrl`` are ignored (may be traced).
 
+    Args:
+        ctrl: ``(K, 2)`` control points.
+        n_ctrl: ``()`` the number of valid control points.
+        t: ``(T,)`` curve parameters in [0, 1].
+
+    Returns:
+        ``(T, 2)`` float32 curve points.
+
     >>> import jax.numpy as jnp
     >>> ctrl = jnp.array([[0.0, 0.0], [0.0, 2.0], [2.0, 2.0], [9.0, 9.0]])
     >>> bezier(ctrl, jnp.int32(3), jnp.array([0.0, 0.5, 1.0])).round(4).tolist()
@@ -334,8 +398,20 @@ def bezier(ctrl: Float[Array, "K 2"], n_ctrl: Int[Array, ""], t: Float[Array, "T
     return w @ ctrl
 
 
-def quadratic_bezier(p0, p1, p2, t: Float[Array, "T"]) -> Float[Array, "T 2"]:
-    """Eq. (14): ``(1-t)^2 P0 + 2 t (1-t) P1 + t^2 P2``."""
+def quadratic_bezier(
+    p0: Float[Array, "2"], p1: Float[Array, "2"], p2: Float[Array, "2"], t: Float[Array, "T"]
+) -> Float[Array, "T 2"]:
+    """Eq. (14): ``(1-t)^2 P0 + 2 t (1-t) P1 + t^2 P2`` (``vmap`` it over curves).
+
+    Args:
+        p0: ``(2,)`` first control point.
+        p1: ``(2,)`` middle control point.
+        p2: ``(2,)`` last control point.
+        t: ``(T,)`` curve parameters in [0, 1].
+
+    Returns:
+        ``(T, 2)`` float32 curve points.
+    """
     t = jnp.asarray(t, jnp.float32)[:, None]
     return (1 - t) ** 2 * p0 + 2 * t * (1 - t) * p1 + t**2 * p2
 
@@ -465,7 +541,15 @@ def smooth_path(
 
 
 def menger_curvature(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Array, "N"]:
-    """Discrete curvature ``4 * area / (|ab| |bc| |ca|)`` at each interior point (0 elsewhere)."""
+    """Discrete curvature ``4 * area / (|ab| |bc| |ca|)`` at each interior point (0 elsewhere).
+
+    Args:
+        points: ``(N, 2)`` polyline, of which the first ``n`` points count.
+        n: ``()`` the number of valid points.
+
+    Returns:
+        ``(N,)`` float32 curvature (1 / radius).
+    """
     pts = fill_tail(points, n)
     a = jnp.roll(pts, 1, axis=0)
     c = jnp.roll(pts, -1, axis=0)
@@ -482,11 +566,26 @@ def menger_curvature(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Ar
     return jnp.where((i > 0) & (i < n - 1), k, 0.0)
 
 
-def resample(points: Float[Array, "Q 2"], n_points: Int[Array, ""], spacing, capacity: int) -> Trajectory:
+def resample(
+    points: Float[Array, "Q 2"],
+    n_points: Int[Array, ""],
+    spacing: Float[ArrayLike, ""] | float,
+    capacity: int,
+) -> Trajectory:
     """Resample a polyline at arc-length ``spacing`` into ``capacity`` points (static).
 
     Points sit at arc lengths ``0, spacing, 2 * spacing, ...`` plus the exact end point
     (when the remainder exceeds ``1e-3 * spacing``).
+
+    Args:
+        points: ``(Q, 2)`` polyline, of which the first ``n_points`` count.
+        n_points: ``()`` the number of valid points.
+        spacing: ``()`` arc length between two trajectory points.
+        capacity: the number of rows of the result, static.
+
+    Returns:
+        A :class:`Trajectory`: ``(capacity, 2)`` points, their count, length, curvature and
+        whether they overflowed ``capacity``.
 
     >>> import jax.numpy as jnp
     >>> tr = resample(jnp.array([[0.0, 0.0], [0.0, 2.5]]), jnp.int32(2), 1.0, 8)
@@ -528,6 +627,16 @@ def path_metrics(
     clearance is ``min(clearance, clear_cap)`` from a window per point (see
     :func:`point_clearance`); ``None``: exact over the whole map.
 
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        points: ``(N, 2)`` grid path or trajectory.
+        n: ``()`` the number of valid rows.
+        turn_tol: heading changes above this (radians) count as turns.
+        clear_cap: static bound of the clearance, or ``None``.
+
+    Returns:
+        The :class:`PathMetrics` (``()`` fields).
+
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((4, 4), bool).at[3, 0].set(True)
     >>> m = path_metrics(occ, jnp.array([[0, 0], [0, 2], [2, 2]]), jnp.int32(3))
@@ -566,7 +675,15 @@ def path_metrics(
 
 
 def default_traj_capacity(shape: tuple[int, int], spacing: float) -> int:
-    """A trajectory capacity large enough for a path of ``4 * (H + W)`` cells."""
+    """A trajectory capacity large enough for a path of ``4 * (H + W)`` cells.
+
+    Args:
+        shape: the map's ``(H, W)``.
+        spacing: arc length between trajectory points.
+
+    Returns:
+        The number of trajectory points to allocate.
+    """
     return int(math.ceil(4 * (shape[0] + shape[1]) / spacing)) + 2
 
 

@@ -1,7 +1,8 @@
 """The documentation covers the public API: every exported name is on a reference page of
 the site (``docs/api/``) and has a docstring of its own; the functions exported by
 ``jaxplan`` and its subpackages document their arguments and results (Google style) and
-annotate every argument. ``make docs`` builds the site strictly (a broken reference fails)."""
+annotate every argument (and so do the modules ``jaxplan`` exports: grid, path, metrics,
+hybrid). ``make docs`` builds the site strictly (a broken reference fails)."""
 
 from __future__ import annotations
 
@@ -18,8 +19,19 @@ _spec = importlib.util.spec_from_file_location("api_pages", ROOT / "docs" / "_ex
 api_pages = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(api_pages)
 
-#: the packages whose exported functions carry Args / Returns and full annotations
-PACKAGES = ("jaxplan", "jaxplan.apf", "jaxplan.maps", "jaxplan.search", "jaxplan.sweep")
+#: the packages, and the modules ``jaxplan`` exports, whose exported functions carry Args /
+#: Returns and full annotations
+PACKAGES = (
+    "jaxplan",
+    "jaxplan.apf",
+    "jaxplan.maps",
+    "jaxplan.search",
+    "jaxplan.sweep",
+    "jaxplan.grid",
+    "jaxplan.path",
+    "jaxplan.metrics",
+    "jaxplan.hybrid",
+)
 #: names defined in files another line of work owns, documented when that work lands:
 #: they are on the reference pages but may lack a docstring for now
 PENDING = {
