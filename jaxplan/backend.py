@@ -30,10 +30,11 @@ import warnings
 
 from jaxplan import native as _native
 
-#: The values of every config's ``backend`` field.
 BACKENDS = ("auto", "native", "jax")
-#: The kernels a backend is resolved for (the names in messages and in :func:`resolved`).
+"""The values of every config's ``backend`` field: ``"auto"`` picks the native kernel when
+JAX runs on the CPU and the library is built, else the JAX code."""
 KERNELS = ("A*", "APF")
+"""The kernels a backend is resolved for (the names in messages and in :func:`resolved`)."""
 
 _log = logging.getLogger("jaxplan")
 _said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned

@@ -66,7 +66,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
 from jaxplan import path as jpath
@@ -187,8 +187,15 @@ class HybridResult(NamedTuple):
     rollout: apf.Rollout  # the APF rollout along the trajectory points
 
 
-def default_params(**apf_overrides) -> HybridParams:
+def default_params(**apf_overrides: float | Array) -> HybridParams:
     """Table 3 parameters (``w = 0.5`` and the APF gains) as float32 arrays.
+
+    Args:
+        **apf_overrides: :class:`jaxplan.apf.APFParams` fields to set instead
+            (``step_apf=0.1``); change the search fields with ``._replace(w=...)``.
+
+    Returns:
+        The :class:`HybridParams`, every field a float32 array.
 
     >>> p = default_params(step_apf=0.1)
     >>> float(p.w), round(float(p.apf.step_apf), 6)
@@ -219,6 +226,14 @@ def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) ->
     """Raise ``ValueError`` naming the first field of ``params`` (or ``params.apf``) out of range.
 
     Concrete values only; tracers are skipped (their lanes get ``Status.INVALID_INPUT``).
+
+    Args:
+        params: the parameters.
+        config: the configuration (``clearance`` must stay below ``config.clear_cap``,
+            ``rho0`` at most ``config.apf.rho0_max``).
+
+    Raises:
+        ValueError: naming the first field out of range.
 
     >>> check_params(default_params()._replace(w=1.5))
     Traceback (most recent call last):
@@ -262,6 +277,17 @@ def prepare(
 
     Reads ``params.w``, ``clearance``, ``corner_trim`` and ``spacing`` (not ``params.apf``).
     Traced inputs; use :func:`hybrid_plan` for validated concrete ones.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        start: ``(2,)`` int ``(row, col)``.
+        goal: ``(2,)`` int ``(row, col)``.
+        params: the parameters (its search and smoothing fields).
+        config: the static configuration.
+
+    Returns:
+        The :class:`HybridPlan`: search status and path ``(max_path, 2)``, key nodes,
+        trajectory points ``(T, 2)`` and their count, the searched map ``(H, W)``.
     """
     occ = jnp.asarray(occ, bool)
     start = jnp.asarray(start, jnp.int32)
@@ -312,7 +338,15 @@ def prepare(
 
 
 def plan_status(plan: HybridPlan, rollout_status: Int[Array, ""]) -> Int[Array, ""]:
-    """The fusion's status: the search status if it failed, PATH_OVERFLOW, else the rollout's."""
+    """The fusion's status: the search status if it failed, PATH_OVERFLOW, else the rollout's.
+
+    Args:
+        plan: the stage before the rollout (:func:`prepare`).
+        rollout_status: the rollout's status, ``()`` (or any shape, under ``vmap``).
+
+    Returns:
+        The status code, ``()`` int32.
+    """
     return jnp.where(
         plan.search_status != Status.OK,
         plan.search_status,
@@ -336,6 +370,19 @@ def follow(
     A failed search (or an overflowing trajectory) starts the rollout at the goal, so the
     lane ends at step 0; :func:`plan_status` then reports the failure. ``vmap`` over the
     APF parameters with ``plan`` unbatched runs every setting on one stored trajectory.
+
+    Args:
+        occ: the map, ``(H, W)`` bool (the real one: it is inflated here, not closed).
+        start: ``(2,)`` int ``(row, col)``.
+        goal: ``(2,)`` int ``(row, col)``.
+        plan: :func:`prepare`'s result for this problem.
+        params: the APF gains.
+        moving_ends: ``(M, 2, 2)`` segment endpoints of moving obstacles, or ``None``.
+        moving_speed: ``(M,)`` their speeds, or ``None``.
+        config: the static configuration.
+
+    Returns:
+        The :class:`~jaxplan.apf.Rollout`.
     """
     moving_ends, moving_speed = _moving(moving_ends, moving_speed)
     occ_inf = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
@@ -371,31 +418,40 @@ def _check(occ, start, goal, params, moving_ends, moving_speed, config):
 
 
 def hybrid_plan(
-    occ: Bool[Array, "H W"],
-    start: Int[Array, "2"],
-    goal: Int[Array, "2"],
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"] | tuple[int, int],
+    goal: Int[ArrayLike, "2"] | tuple[int, int],
     params: HybridParams,
-    moving_ends: Float[Array, "M 2 2"] | None = None,
-    moving_speed: Float[Array, "M"] | None = None,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: HybridConfig = DEFAULT_CONFIG,
 ) -> HybridResult:
     """A* + pruning + Bezier + trajectory points + APF rollout (the paper's fusion) on one map.
 
     Args:
-      occ: ``bool[H, W]`` static obstacles, ``[row, col]``, True = obstacle.
-      start, goal: ``(row, col)`` int cells.
+      occ: the static obstacles, ``(H, W)`` bool (``True`` = obstacle) or 0/1 integers,
+        indexed ``[row, col]``.
+      start: the start cell, ``(2,)`` int ``(row, col)``.
+      goal: the goal cell, ``(2,)`` int ``(row, col)``.
       params: :class:`HybridParams` (traced; e.g. :func:`default_params`).
-      moving_ends, moving_speed: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` and
-        ``(M,)`` speeds in cells per time unit (``None``: none). To batch problems with
-        different numbers of moving obstacles, park the unused ones far off the map.
+      moving_ends: ``(M, 2, 2)`` back-and-forth segments ``(row, col)`` of the moving
+        obstacles (``None``: none). To batch problems with different numbers of moving
+        obstacles, park the unused ones far off the map.
+      moving_speed: ``(M,)`` their speeds in cells per time unit.
       config: :class:`HybridConfig` (static).
 
     Returns:
-      :class:`HybridResult`. Concrete inputs are validated first (``ValueError`` naming the
-      argument); inside ``jit`` / ``vmap`` a bad problem gets ``Status.INVALID_INPUT``.
+      A :class:`HybridResult`: the overall ``status`` and the search's, the A* path
+      ``(max_path, 2)``, the key nodes, the trajectory points ``(T, 2)`` with their count,
+      the map searched (``search_occ``, ``(H, W)``) and the APF :class:`~jaxplan.apf.Rollout`.
+      Concrete inputs are validated first (``ValueError`` naming the argument); inside
+      ``jit`` / ``vmap`` a bad problem gets ``Status.INVALID_INPUT``.
       ``jax.jit(jax.vmap(hybrid_plan))`` batches maps, starts, goals and parameters; the
       rollouts of the batch run in the APF batch engine (:mod:`jaxplan.apf.engine`).
+
+    Raises:
+      ValueError: concrete inputs out of range, naming the argument.
 
     Example:
       >>> import jax, jax.numpy as jnp
@@ -430,12 +486,12 @@ def hybrid_plan(
 
 
 def apf_plan(
-    occ: Bool[Array, "H W"],
-    start: Int[Array, "2"],
-    goal: Int[Array, "2"],
+    occ: Shaped[ArrayLike, "H W"],
+    start: Real[ArrayLike, "2"] | tuple[float | int, float | int],
+    goal: Real[ArrayLike, "2"] | tuple[float | int, float | int],
     params: HybridParams | apf.APFParams,
-    moving_ends: Float[Array, "M 2 2"] | None = None,
-    moving_speed: Float[Array, "M"] | None = None,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: HybridConfig | apf.APFConfig = DEFAULT_CONFIG,
 ) -> apf.Rollout:
@@ -444,6 +500,21 @@ def apf_plan(
     Accepts the same ``params`` / ``config`` as :func:`hybrid_plan` (or the bare APF ones),
     so one parameter pytree drives both planners in a comparison. Validated like
     :func:`jaxplan.apf.rollout`; ``jax.jit(jax.vmap(apf_plan))`` runs the batch engine.
+
+    Args:
+      occ: the static obstacles, ``(H, W)`` bool or 0/1 integers.
+      start: ``(2,)`` ``(row, col)`` start point.
+      goal: ``(2,)`` ``(row, col)`` goal point.
+      params: :class:`HybridParams` (its ``apf`` gains are used) or bare APF gains.
+      moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
+      moving_speed: ``(M,)`` their speeds, or ``None``.
+      config: :class:`HybridConfig` (its ``apf`` part and ``robot_radius``) or an APF config.
+
+    Returns:
+      The :class:`~jaxplan.apf.Rollout` of the run.
+
+    Raises:
+      ValueError: concrete inputs out of range, naming the argument.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((10, 10), bool)

@@ -100,13 +100,14 @@ from jaxplan.native import layout
 from jaxplan.status import Status
 
 _BIG = np.float32(3.0e38)
-#: the fewest lanes the engine runs
 MIN_LANES = 1
-#: the tail runs on a quarter of the lanes, then a quarter of that, down to this many
+"""The fewest lanes the engine runs."""
 COMPACT_MIN_LANES = 16
-#: with config.lanes = None the engine runs about N / PROBLEMS_PER_LANE lanes, at most MAX_LANES
+"""The tail of a batch runs on a quarter of the lanes, then a quarter of that, down to this many."""
 PROBLEMS_PER_LANE = 4
+"""With ``APFConfig.lanes = None`` the engine runs about ``N / PROBLEMS_PER_LANE`` lanes."""
 MAX_LANES = 4096
+"""The most lanes ``APFConfig.lanes = None`` chooses."""
 
 
 class Problems(NamedTuple):

@@ -22,11 +22,18 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplan.native import layout
 
 REPULSION_MODES = ("sum", "nearest")
+"""The values of ``APFConfig.repulsion``: the sum over the window's cells within ``rho0``, or
+the nearest cell only."""
 GOAL_ATTRACTION = ("always", "final")
+"""The values of ``APFConfig.goal_attraction`` (fusion): the goal attracts ``"always"`` or only
+at the ``"final"`` sub-goal."""
 TRAJ_GAINS = ("goal_scaled", "constant")
 REP_GOALS = ("goal", "subgoal")
 RECORD_MODES = ("full", "every_k", "none")
+"""The values of ``APFConfig.record``: every step, every k-th step, or the final point only."""
 BORDERS = ("wall", "open")
+"""The values of ``APFConfig.border``: cells outside the map repel like obstacles (``"wall"``)
+or not (``"open"``)."""
 
 
 class APFParams(NamedTuple):
@@ -77,6 +84,7 @@ class APFConfig(NamedTuple):
 
 
 DEFAULT_CONFIG = APFConfig()
+"""``APFConfig()``: the defaults of every rollout."""
 
 # the field order is the kernels' (jaxplan.native.layout.PARAMS, their header is generated from it)
 if APFParams._fields != layout.PARAMS:  # pragma: no cover - a contract broken by an edit
@@ -105,8 +113,15 @@ class Rollout(NamedTuple):
     subgoal: Int[Array, ""]  # (), int32: final trajectory-point index (fusion; 0 for plain APF)
 
 
-def default_params(**overrides) -> APFParams:
-    """Table 3 parameters as float32 arrays (override any field by keyword).
+def default_params(**overrides: float | Array) -> APFParams:
+    """The paper's Table 3 gains as float32 arrays.
+
+    Args:
+        **overrides: :class:`APFParams` fields to set instead (``k_rep=5.0``); an array
+            value gives a batched ``APFParams`` for ``vmap``.
+
+    Returns:
+        The :class:`APFParams`, every field a float32 array.
 
     >>> p = default_params(k_rep=5.0)
     >>> float(p.k_att), float(p.k_rep)
@@ -121,7 +136,14 @@ def as_f32(params: APFParams) -> APFParams:
 
 
 def window_half(config: APFConfig) -> int:
-    """Half width ``k = ceil(rho0_max) + 1`` of the static repulsion window."""
+    """Half width of the static repulsion window.
+
+    Args:
+        config: the configuration whose ``rho0_max`` the window must cover.
+
+    Returns:
+        ``k = ceil(rho0_max) + 1``: the window is ``(2k + 1) x (2k + 1)`` cells.
+    """
     return int(math.ceil(config.rho0_max)) + 1
 
 
@@ -188,10 +210,16 @@ def check_config(config: APFConfig) -> None:
 
 
 def check_params(params: APFParams, config: APFConfig = DEFAULT_CONFIG) -> None:
-    """Raise ``ValueError`` naming the first field of ``params`` outside its range.
+    """Check the gains; concrete values only (arrays element-wise, so a batched
+    ``APFParams`` is checked whole); tracers are skipped (the engine gives such lanes
+    ``INVALID_INPUT``).
 
-    Concrete values only (arrays are checked element-wise, so a batched ``APFParams`` is
-    checked whole); tracers are skipped (the engine gives such lanes ``INVALID_INPUT``).
+    Args:
+        params: the gains.
+        config: the configuration (``rho0`` must be at most ``config.rho0_max``).
+
+    Raises:
+        ValueError: naming the first field of ``params`` outside its range.
 
     >>> check_params(APFParams(k_rep=-1.0))
     Traceback (most recent call last):

@@ -27,18 +27,21 @@ from pathlib import Path
 
 from jaxplan.native import layout
 
-#: Environment variable naming the library to load instead of the built-in one.
 LIB_ENV = "JAXPLAN_NATIVE_LIB"
-#: Name of the A* custom-call target (platform "cpu").
+"""Environment variable naming the library to load instead of the built-in one."""
 TARGET = "jaxplan_astar"
-#: The handler symbol exported by ``astar.cc``.
+"""Name of the A* custom-call target (platform ``"cpu"``)."""
 SYMBOL = "JaxplanAStar"
-#: Name of the APF rollout custom-call target, and the symbol ``apf.cc`` exports.
+"""The A* handler symbol the library exports (``astar.cc``)."""
 APF_TARGET = "jaxplan_apf"
+"""Name of the APF / fusion rollout custom-call target."""
 APF_SYMBOL = "JaxplanApf"
-#: The rollout kernel's force at given points (tests hold it against jax.grad), and its symbol.
+"""The rollout handler symbol the library exports (``apf.cc``)."""
 FORCE_TARGET = "jaxplan_apf_force"
+"""Name of the custom-call target of the rollout kernel's force at given points
+(:func:`jaxplan.apf.engine.force_at` with ``backend="native"``)."""
 FORCE_SYMBOL = "JaxplanApfForce"
+"""The force handler symbol the library exports (``apf.cc``)."""
 _HANDLERS = ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL), (FORCE_TARGET, FORCE_SYMBOL))
 
 _HERE = Path(__file__).resolve().parent
@@ -49,10 +52,10 @@ class NativeUnavailableError(RuntimeError):
     """``backend="native"`` was asked for, but the kernel library cannot be used."""
 
 
-#: File names the build gives the library (CMakeLists.txt: a MODULE library named like this).
 LIB_NAMES = ("libjaxplan_native.so", "libjaxplan_native.dylib", "jaxplan_native.dll")
-#: How a deliberate pure-JAX install is built (see :func:`pure_install`).
+"""File names the build gives the library (Linux, macOS, Windows)."""
 PURE_ENV = "JAXPLAN_PURE_JAX"
+"""Environment variable that builds a deliberate pure-JAX install (see :func:`pure_install`)."""
 
 
 def library_path() -> Path:

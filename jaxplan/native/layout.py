@@ -24,7 +24,28 @@ import math
 import struct
 import sys
 
-#: ``(name, code, meaning)`` of every status a planner reports (:class:`jaxplan.Status`).
+__all__ = [
+    "STATUS",
+    "MOVES",
+    "PARAMS",
+    "LANE_FLOATS",
+    "LANE_INTS",
+    "PROBLEM_INTS",
+    "GOAL_FLOATS",
+    "MOVING_FLOATS",
+    "RECORD_CODES",
+    "REPULSION_CODES",
+    "MAX_MOVING",
+    "MAX_WINDOW_CELLS",
+    "MAX_WINDOW_OFFSET",
+    "ATAN_COEFFS",
+    "TAN_PI_8",
+    "PI",
+    "f32",
+    "fingerprint",
+    "header",
+]
+
 STATUS = (
     ("OK", 0, "goal reached (search: path found; rollout: robot within tolerance of the goal)"),
     ("NO_PATH", 1, "search: the goal is not reachable from the start"),
@@ -34,12 +55,12 @@ STATUS = (
     ("COLLISION", 5, "rollout: the robot entered an obstacle cell (static or moving)"),
     ("STALLED", 6, "rollout: no progress / oscillation (a local minimum of the potential)"),
 )
+"""``(name, code, meaning)`` of every status a planner reports (:class:`jaxplan.Status`)."""
 
-#: The 8 grid moves ``(d_row, d_col)`` (:data:`jaxplan.grid.OFFSETS`): the straight moves first
-#: (N, E, S, W), then the diagonals (NE, SE, SW, NW).
 MOVES = ((-1, 0), (0, 1), (1, 0), (0, -1), (-1, 1), (1, 1), (1, -1), (-1, -1))
+"""The 8 grid moves ``(d_row, d_col)`` (:data:`jaxplan.grid.OFFSETS`): the straight moves first
+(N, E, S, W), then the diagonals (NE, SE, SW, NW)."""
 
-#: :class:`jaxplan.apf.APFParams` field order: a problem's parameters in this order.
 PARAMS = (
     "k_att",
     "k_rep",
@@ -52,7 +73,7 @@ PARAMS = (
     "robot_speed",
     "eps",
 )
-#: Rows of a rollout lane's float state (and of the kernel's ``out_f``).
+""":class:`jaxplan.apf.APFParams` field order: a problem's parameters in this order."""
 LANE_FLOATS = (
     "q_r",
     "q_c",
@@ -67,30 +88,38 @@ LANE_FLOATS = (
     "head_r",
     "head_c",
 )
-#: Rows of a rollout lane's int state (and of the kernel's ``out_i``).
+"""Rows of a rollout lane's float state (and of the kernel's ``out_f``)."""
 LANE_INTS = ("prob", "done", "status", "steps", "sub", "n_turns", "has_head")
-#: A problem's packed ints: its map's first cell row, its trajectory's first point, its points.
+"""Rows of a rollout lane's int state (and of the kernel's ``out_i``)."""
 PROBLEM_INTS = ("cell_base", "traj_base", "n_traj")
-#: A problem's packed floats: the goal, then :data:`PARAMS`, then these per moving obstacle.
+"""A problem's packed ints: its map's first cell row, its trajectory's first point, its points."""
 GOAL_FLOATS = ("goal_r", "goal_c")
+"""A problem's packed floats begin with its goal ``(row, col)``, then :data:`PARAMS`, then
+:data:`MOVING_FLOATS` per moving obstacle."""
 MOVING_FLOATS = ("ar", "ac", "br", "bc", "speed")
+"""A moving obstacle's packed floats: its segment's ends ``a``, ``b`` as ``(row, col)`` and its
+speed in cells per unit time."""
 
-#: Codes of the static options the rollout kernel receives as integer attributes.
 RECORD_CODES = {"none": 0, "every_k": 1, "full": 2}
+"""Integer attribute codes of ``APFConfig.record`` for the rollout kernel."""
 REPULSION_CODES = {"sum": 0, "nearest": 1}
+"""Integer attribute codes of ``APFConfig.repulsion`` for the rollout kernel."""
 
-#: The rollout kernel's fixed per-step buffers: moving obstacles, repulsion window cells (at
-#: most 256: ``rho0_max`` up to 7.5), and the largest window offset it accepts.
 MAX_MOVING = 64
+"""The most moving obstacles a rollout problem may have (the kernel's per-step buffer)."""
 MAX_WINDOW_CELLS = 256
+"""The most cells of a repulsion window (``rho0_max`` up to 7.5)."""
 MAX_WINDOW_OFFSET = 64
+"""The largest repulsion window offset (cells from the robot's cell) the kernel accepts."""
 
-#: The turning angle's arctan2 (:func:`jaxplan.apf.engine.turn_atan2`): ``atan(u) = u + u * z *
-#: (c0 + z * (c1 + z * (c2 + z * c3)))`` with ``z = u^2`` for ``|u| <= tan(pi / 8)``, fitted to
-#: arctan (relative error 4e-8 in exact arithmetic); float32 values.
 ATAN_COEFFS = (-0.333327054977417, 0.19969891011714935, -0.13803236186504364, 0.07835227996110916)
+"""The turning angle's arctan2 (:func:`jaxplan.apf.engine.turn_atan2`): ``atan(u) = u + u * z *
+(c0 + z * (c1 + z * (c2 + z * c3)))`` with ``z = u^2`` for ``|u| <= tan(pi / 8)``, fitted to
+arctan (relative error 4e-8 in exact arithmetic); float32 values."""
 TAN_PI_8 = 0.41421356237309503
+"""``tan(pi / 8)``: the turning angle's arctan2 reduces its argument below it."""
 PI = math.pi
+"""``pi``, rounded to float32 where the kernels use it."""
 
 
 def f32(x: float) -> float:

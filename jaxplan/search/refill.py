@@ -2,7 +2,7 @@
 
 :func:`jaxplan.search.astar.search_batched` runs a fixed batch until its slowest lane ends,
 so a chunk costs ``lanes x max steps`` slots while only ``sum of steps`` do work (18 % at
-20 x 20, see BENCHMARKS.md). Here a lane that finishes its query loads the next one from
+20 x 20, see the search benchmarks in the documentation). Here a lane that finishes its query loads the next one from
 the queue inside the same ``lax.while_loop``, so the loop runs for about
 ``total steps / lanes`` iterations plus one tail.
 
@@ -41,7 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.search.astar import LaneQuery, SearchArrays, expand_step
@@ -59,8 +59,10 @@ from jaxplan.search.common import (
 from jaxplan.status import Status
 
 SEARCH, TRACE, FREE, IDLE = 0, 1, 2, 3
-#: Defaults of :func:`search_refill`'s ``resets`` and ``trace_unroll`` (also :func:`jitted_refill`'s).
-DEFAULT_RESETS, DEFAULT_TRACE_UNROLL = 8, 4
+DEFAULT_RESETS = 8
+"""Default of :func:`search_refill`'s (and :func:`jitted_refill`'s) ``resets``."""
+DEFAULT_TRACE_UNROLL = 4
+"""Default of :func:`search_refill`'s (and :func:`jitted_refill`'s) ``trace_unroll``."""
 #: Columns of the per-lane query registers ``lane_query`` (one ``(L, 4)`` int32 array, so a
 #: refill writes them in one scatter): valid (0 / 1), flat goal, flat start, map offset.
 _VALID, _GOAL, _START, _MAP = range(4)
@@ -333,26 +335,32 @@ def _jitted_refill(lanes: int, config: SearchConfig, resets: int, trace_unroll: 
 
 
 def search_refill(
-    occ,
-    starts,
-    goals,
-    w=0.5,
+    occ: Bool[ArrayLike, "H W"] | Bool[ArrayLike, "Q H W"],
+    starts: Int[ArrayLike, "Q 2"],
+    goals: Int[ArrayLike, "Q 2"],
+    w: Float[ArrayLike, ""] | Float[ArrayLike, "Q"] | float = 0.5,
     *,
     lanes: int = 256,
     resets: int = DEFAULT_RESETS,
     trace_unroll: int = DEFAULT_TRACE_UNROLL,
     config: SearchConfig | None = None,
-    **options,
+    **options: object,
 ) -> RefillResult:
     """Exact weighted A* on ``Q`` queries with ``lanes`` lanes refilled from a queue.
 
     Args:
-      occ: ``bool[H, W]`` (one map shared by every query) or ``bool[Q, H, W]``.
-      starts, goals: ``int[Q, 2]``; w: scalar or ``(Q,)``.
-      lanes: lanes searched in parallel (static). resets: most lanes refilled per loop step
-        (static; more free lanes wait a step). trace_unroll: parent pointers followed per
-        step while reading a path back (static).
-      config, **options: the static search options, as :func:`jaxplan.search.astar.search_core`.
+      occ: ``(H, W)`` bool (one map shared by every query) or ``(Q, H, W)``.
+      starts: ``(Q, 2)`` int ``(row, col)`` cells.
+      goals: ``(Q, 2)`` int ``(row, col)`` cells.
+      w: the weight, ``()`` or ``(Q,)``.
+      lanes: lanes searched in parallel (static).
+      resets: most lanes refilled per loop step (static; more free lanes wait a step).
+      trace_unroll: parent pointers followed per step while reading a path back (static).
+      config: the static search options, as :func:`jaxplan.search.astar.search_core`.
+      **options: its fields as keywords, replacing the config's.
+
+    Returns:
+      A :class:`RefillResult` with a leading ``Q`` axis on every per-query field.
 
     Every per-query field equals ``search_core``'s for that query (bit for bit). Queries are
     taken in the given order: put the hard ones first to shorten the tail.

@@ -29,7 +29,9 @@ from jaxplan.search.astar import search_core
 from jaxplan.search.common import search_config
 
 APF_FIELDS = tuple(apf.APFParams._fields)
+"""The rollout parameters a sweep can vary: every :class:`jaxplan.apf.APFParams` field."""
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
+"""The parameters of the search and smoothing stage a hybrid sweep can vary."""
 #: APFConfig options a sweep may set (``record`` is always "none": metrics are online)
 APF_STATIC = tuple(f for f in apf.APFConfig._fields if f != "record" and f != "record_every")
 HYBRID_STATIC = tuple(f for f in hybrid.HybridConfig._fields if f != "apf")
@@ -208,16 +210,40 @@ KINDS = {
         _planner_check("apf"),
     ),
 }
+"""The sweep kinds by name: ``astar``, ``hybrid`` and ``apf``."""
 
 
 def get_kind(name: str) -> Kind:
+    """The sweep kind of a name.
+
+    Args:
+        name: ``"astar"``, ``"hybrid"`` or ``"apf"`` (:data:`KINDS`).
+
+    Returns:
+        The :class:`Kind`.
+
+    Raises:
+        ValueError: an unknown name.
+    """
     if name not in KINDS:
         raise ValueError(f"kind must be one of {sorted(KINDS)}, got {name!r}")
     return KINDS[name]
 
 
 def check_spec(kind_name: str, params: dict, static: dict) -> Kind:
-    """Validate the swept parameters and static options of a sweep (``ValueError``)."""
+    """Validate the swept parameters and static options of a sweep.
+
+    Args:
+        kind_name: the sweep kind (:data:`KINDS`).
+        params: ``{name: [values]}`` of the swept parameters.
+        static: ``{option: value}`` of the static options.
+
+    Returns:
+        The :class:`Kind`.
+
+    Raises:
+        ValueError: the first bad name or value, named.
+    """
     kind = get_kind(kind_name)
     allowed = kind.outer + kind.inner
     if not params:

@@ -39,7 +39,7 @@ class Replay(NamedTuple):
     row: int  # the row's number (results.csv order, from 0)
     map_index: int  # its map: fold_in(key(seed), map_index) of the sweep's generator
     combo: dict  # its swept parameters
-    backend: str  # the backend the replay ran on ("auto", "native" or "jax")
+    backend: str  # what the replay ran on: "native" or "jax" ("search=..., rollouts=..." if they differ)
     occ: np.ndarray  # (S, S) bool: the regenerated map
     start: np.ndarray  # (2,) int32
     goal: np.ndarray  # (2,) int32
@@ -162,7 +162,7 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
         row=int(row),
         map_index=mi,
         combo=combo,
-        backend=spec.static.get("backend", "auto"),
+        backend=_ran_on(spec),
         occ=occ,
         start=start,
         goal=goal,
@@ -173,6 +173,15 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
         plan_points=points,
         path=path,
     )
+
+
+def _ran_on(spec: SweepSpec) -> str:
+    from jaxplan import backend
+
+    chosen = backend.describe(spec.static.get("backend", "auto"))
+    kernels = {"search": chosen["search"]} if spec.kind == "astar" else chosen
+    names = set(kernels.values())
+    return names.pop() if len(names) == 1 else ", ".join(f"{k}={v}" for k, v in kernels.items())
 
 
 def summary(rp: Replay) -> str:
