@@ -138,6 +138,7 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-17: backends bit for bit": benchmarks/2026-12-17-backends.md
       - "2026-12-17: the wheel": benchmarks/2026-12-17-wheel.md
       - "2026-12-16: native rollouts": benchmarks/2026-12-16-native-rollouts.md
       - "2026-12-15: tuning, claims, tests": benchmarks/2026-12-15-tuning-claims.md

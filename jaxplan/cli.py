@@ -89,6 +89,12 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of the ``jaxplan`` command: ``plan`` and ``scen`` here, the other
     commands forwarded to their own parsers."""
     parser = argparse.ArgumentParser(prog="jaxplan", description="Batched grid path planning in JAX.")
+    parser.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="compile everything afresh: no persistent compilation cache (default: a cache in"
+        f" ~/.cache/jaxplan/jax, or ${CACHE_ENV}; set it to 'off' to disable)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, what in FORWARDED.items():
         sub.add_parser(name, help=f"{what} (options: jaxplan {name} --help)", add_help=False)
@@ -296,7 +302,9 @@ def _cmd_plan(args) -> int:
     )
     dt = time.perf_counter() - t0
     name = status_name(rep.status)
-    shown = " ".join(f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}" for k, v in rep.metrics.items())
+    shown = " ".join(
+        f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}" for k, v in rep.metrics.items() if k != "status"
+    )
     print(f"status={name} planner={args.planner} cost={rep.cost:.6f} {shown} time={dt:.3f}s")
     ok = rep.status == Status.OK
     cells = rep.points if ok else np.zeros((0, 2), np.int32)
@@ -377,10 +385,8 @@ def _cmd_scen(args) -> int:
                 ]
             )
     n_bad = int(mismatch.sum())
-    print(
-        f"queries={q} mismatches={n_bad} status={status_counts(res.status) if q else {}} "
-        f"wall={wall:.3f}s per_query={wall / max(q, 1) * 1e3:.3f}ms (compile included) out={args.out}"
-    )
+    timing = f"wall={wall:.3f}s per_query={wall / q * 1e3:.3f}ms (compile included)" if q else "no queries"
+    print(f"queries={q} mismatches={n_bad} status={status_counts(res.status) if q else {}} {timing} out={args.out}")
     if n_bad:
         first = np.nonzero(mismatch)[0][:5].tolist()
         print(f"first mismatching queries (0-based): {first}", file=sys.stderr)
@@ -433,6 +439,42 @@ def _forwarded_module(command: str):
     return importlib.import_module(name)
 
 
+CACHE_ENV = "JAXPLAN_CACHE_DIR"
+"""Environment variable naming the command's compilation cache folder (``off`` turns it off)."""
+
+
+def cache_dir() -> str | None:
+    """The folder of the ``jaxplan`` command's persistent compilation cache.
+
+    ``$JAXPLAN_CACHE_DIR`` if set (``off`` or empty: no cache), else ``jaxplan/jax`` under
+    ``$XDG_CACHE_HOME`` (default ``~/.cache``). JAX keys its entries by the program, the
+    compile options and the jax / jaxlib versions, so one folder serves every version.
+
+    Returns:
+        The folder, or None when the cache is off.
+    """
+    value = os.environ.get(CACHE_ENV)
+    if value is not None:
+        return None if value.strip().lower() in ("", "off", "0", "none") else value
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "jaxplan", "jax")
+
+
+def _use_cache(enabled: bool) -> None:
+    """Turn on JAX's persistent compilation cache for this command (unless the environment
+    already chose a folder with ``JAX_COMPILATION_CACHE_DIR``)."""
+    if not enabled or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    folder = cache_dir()
+    if folder is None:
+        return
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``jaxplan`` console script.
 
@@ -444,6 +486,10 @@ def main(argv: list[str] | None = None) -> int:
         search stopped short).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
+    cache = "--no-cache" not in argv[:1]
+    if not cache:
+        argv = argv[1:]
+    _use_cache(cache and argv[:1] != ["--help"] and argv[:1] != ["-h"])
     if argv and argv[0] in FORWARDED:
         mod = _forwarded_module(argv[0])
         if mod is None:

@@ -54,7 +54,7 @@ def draw_map(ax, occ, *, virtual=None, paper_ticks: bool = True, grid_lines: boo
         ax.tick_params(which="minor", length=0)
     if paper_ticks and max(h, w) <= 64:
         step = 1 if max(h, w) <= 20 else 5
-        cols = np.arange(0, w, step)
+        cols = np.arange(0, w, step if w <= 12 or step > 1 else 2)  # labels that do not touch
         rows = np.arange(h - 1, -1, -step)
         ax.set_xticks(cols, [str(grid.rc_to_paper(0, c, h)[0]) for c in cols], fontsize=6)
         ax.set_yticks(rows, [str(grid.rc_to_paper(r, 0, h)[1]) for r in rows], fontsize=6)
@@ -115,7 +115,9 @@ def new_figure(n: int = 1, *, size: float = 3.6, ncols: int | None = None):
     """A row (or grid) of ``n`` square axes."""
     ncols = n if ncols is None else ncols
     nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(size * ncols, size * nrows + 0.3), squeeze=False)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(size * ncols, size * nrows + 0.3), squeeze=False, layout="constrained"
+    )
     axes = axes.ravel()
     for ax in axes[n:]:
         ax.axis("off")
@@ -131,7 +133,7 @@ def save(fig, out_dir, name: str, *, pdf: bool = True) -> list[str]:
     fig.savefig(paths[0], dpi=150, bbox_inches="tight")
     if pdf:
         paths.append(os.path.join(out_dir, f"{name}.pdf"))
-        fig.savefig(paths[1], bbox_inches="tight")
+        fig.savefig(paths[1], bbox_inches="tight", metadata={"CreationDate": None})  # the same bytes each run
     plt.close(fig)
     return paths
 

@@ -838,7 +838,8 @@ def tune(
     import jax
     import jax.numpy as jnp
     import optax
-    from tqdm.auto import tqdm
+
+    from jaxplan._progress import bar as tqdm
 
     check_settings(settings)
     t0 = time.perf_counter()

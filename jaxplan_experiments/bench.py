@@ -716,7 +716,7 @@ def main(argv=None) -> int:
         )
 
     for size in sizes:
-        # 256 x 256 and up: time, not memory, bounds the batch in this session (see BENCHMARKS.md)
+        # 256 x 256 and up: time, not memory, bounds the batch in this session (see docs/benchmarks)
         bs = [b for b in batches if not (size >= 256 and b > (256 if not quick else 16))]
         occ, s, g = random_set(size, max(bs), args.seed)
         name = f"{size}x{size}"

@@ -1,4 +1,4 @@
-"""The native rollout kernel against the JAX engine: the same bits? (BENCHMARKS.md)
+"""The native rollout kernel against the JAX engine: the same bits? (docs/benchmarks/2026-12-17-backends.md)
 
     python sweeps/backend_agreement.py --maps 10000 --out runs/backend_agreement.json
     python sweeps/backend_agreement.py --maps 64 --quick              # a smoke test

@@ -1,5 +1,5 @@
 """Native A* kernel vs pyastar2d, interleaved in one process, and the hybrid pre-rollout stage
-on each A* backend (BENCHMARKS.md, "Native kernel").
+on each A* backend (docs/benchmarks).
 
     python sweeps/native_bench.py --out runs/native_bench.json
 
@@ -11,7 +11,7 @@ harness; on random512 once, as the harness does) on the same queries, and the ra
 median over rounds of the per-round ratios. Process CPU time (all threads) is reported too.
 Problem sets: the harness's seeded random maps (20 x 20: 4096, 64 x 64: 1024, 256 x 256: 64
 maps at 25 %) and all 1780 random512-10-0 queries; octile, w = 0.5, no corner cutting
-(pyastar2d cuts corners and charges 1 per diagonal: an easier problem, see BENCHMARKS.md).
+(pyastar2d cuts corners and charges 1 per diagonal: an easier problem, see docs/benchmarks).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""How many sweep rows replay alone bit for bit, on each backend (BENCHMARKS.md).
+"""How many sweep rows replay alone bit for bit, on each backend (docs/benchmarks/2026-12-17-backends.md).
 
     python sweeps/replay_check.py --out runs/replay_check.json            # 1,000 rows
     python sweeps/replay_check.py --maps 16 --rows 50                     # a smoke test

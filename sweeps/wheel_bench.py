@@ -1,4 +1,4 @@
-"""The installed wheel against the editable install, on the sweep benchmark (BENCHMARKS.md).
+"""The installed wheel against the editable install, on the sweep benchmark (docs/benchmarks/2026-12-17-wheel.md).
 
     python tests/package/check_wheel.py --keep build/wheel-check       # builds the wheel, venvs
     .venv/bin/python sweeps/wheel_bench.py --wheel-python build/wheel-check/venv-newest/bin/python

@@ -187,9 +187,37 @@ def test_plan_every_format_every_planner(tmp_path, capsys):
     mv.write_text('{"ends": [[[1, 1], [1, 6]]], "speed": [0.5]}')
     argv = ["plan", str(tmp_path / "u.npy"), "--start", "2", "7.5", "--goal", "13", "7.5", "--planner", "apf"]
     assert cli.main([*argv, "--moving", str(mv)]) == 4
-    assert "did not reach the goal" in capsys.readouterr().err
+    out = capsys.readouterr()
+    assert "did not reach the goal" in out.err and out.out.count("status=") == 1  # the status once
     assert cli.main(["plan", str(paths[".npy"]), "--world", "--start", "1", "1", "--goal", "2", "2"]) == 2
     assert "--world needs a ROS" in capsys.readouterr().err
     mv.write_text('{"ends": [1, 2]}')
     assert cli.main([*argv, "--moving", str(mv)]) == 2
     assert "mv.json" in capsys.readouterr().err
+
+
+def test_the_command_cache_folder(monkeypatch, tmp_path):
+    """The jaxplan command's compilation cache: $JAXPLAN_CACHE_DIR, 'off', or under the XDG cache."""
+    monkeypatch.setenv("JAXPLAN_CACHE_DIR", str(tmp_path / "c"))
+    assert cli.cache_dir() == str(tmp_path / "c")
+    for off in ("off", "", "0"):
+        monkeypatch.setenv("JAXPLAN_CACHE_DIR", off)
+        assert cli.cache_dir() is None
+    monkeypatch.delenv("JAXPLAN_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert cli.cache_dir() == str(tmp_path / "x" / "jaxplan" / "jax")
+
+
+def test_scen_without_queries_prints_no_timing(tmp_path, capsys):
+    from jaxplan.maps import movingai
+
+    movingai.write_map(tmp_path / "e.map", np.zeros((8, 8), bool))
+    (tmp_path / "e.scen").write_text("version 1\n")
+    assert (
+        cli.main(
+            ["scen", str(tmp_path / "e.map"), str(tmp_path / "e.scen"), "--out", str(tmp_path / "o.csv")]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "queries=0" in out and "no queries" in out and "per_query" not in out

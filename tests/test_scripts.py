@@ -106,7 +106,7 @@ def test_backend_agreement_small(tmp_path):
 
 @pytest.mark.slow
 def test_sweep_bench_quick(tmp_path):
-    """The sweep benchmark's small mode runs every part and reports what BENCHMARKS.md quotes."""
+    """The sweep benchmark's small mode runs every part and reports what the benchmark pages quote."""
     import json
 
     mod = runpy.run_path(str(ROOT / "sweeps" / "sweep_bench.py"))

@@ -98,6 +98,12 @@ def test_sweep_cli_and_csv(tmp_path, capsys):
     assert len(df) == 5 * 2 and list(df.columns) == header
     assert df["w"].tolist() == [0.5, 1.0] * 5 and (df["jaxplan"] == jaxplan.__version__).all()
     assert np.allclose(df["cost"], [float(r.split(",")[header.index("cost")]) for r in rows[1:]])
+    i = header.index("status")  # each status code column is followed by its name
+    assert header[i + 1] == "status_name"
+    assert [r.split(",")[i + 1] for r in rows[1:]] == [
+        jaxplan.status_name(int(r.split(",")[i])) for r in rows[1:]
+    ]
+    assert df["status_name"].tolist() == [jaxplan.status_name(v) for v in df["status"]]
 
 
 HSPEC = SweepSpec(

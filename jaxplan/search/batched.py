@@ -364,7 +364,7 @@ def plan_batch(
     b = max(1, min(chunk, len(todo))) if len(todo) else 0
     useful = slots = 0
     n_chunks = 0
-    from tqdm import tqdm  # text bar (tqdm.auto wants ipywidgets in notebooks)
+    from jaxplan._progress import bar as tqdm
 
     bar = tqdm(total=len(todo), disable=not progress, desc=f"plan_batch {mode}", unit="query")
 

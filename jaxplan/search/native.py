@@ -219,7 +219,7 @@ def plan_queries(
     (default: :data:`PLAN_CALL_BYTES` of per-query buffers), the last one padded so that one
     compilation serves all. Returns ``(fields, n_calls)``, ``fields`` a dict of NumPy arrays.
     """
-    from tqdm.auto import tqdm
+    from jaxplan._progress import bar as tqdm
 
     occ = np.asarray(occ, bool)
     q = len(starts)

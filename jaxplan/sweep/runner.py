@@ -43,6 +43,7 @@ from jaxtyping import Array, Bool, Int
 
 from jaxplan.maps import structured
 from jaxplan.maps.generators import random_problem
+from jaxplan.status import Status, status_name
 from jaxplan.sweep.kinds import check_spec, get_kind
 
 if TYPE_CHECKING:
@@ -377,7 +378,7 @@ def run_sweep(
       KeyboardInterrupt: after Ctrl-C; the finished chunks stay on disk and a one-line
         resume hint is printed.
     """
-    from tqdm import tqdm  # text bar (tqdm.auto wants ipywidgets in notebooks)
+    from jaxplan._progress import bar as tqdm
 
     check(spec)
     pi = jax.process_index() if process_index is None else process_index
@@ -597,14 +598,29 @@ def write_csv(source: str | os.PathLike | dict, path: str) -> int:
             metrics = metric_names(part, len(combos))
             if header is None:
                 header = metrics
-                wr.writerow([*PROVENANCE, "map_index", *names, *metrics])
+                wr.writerow([*PROVENANCE, "map_index", *names, *_with_status_names(metrics)])
             for i, mi in enumerate(part.get("map_index", [])):
                 for j, c in enumerate(combos):
-                    wr.writerow(
-                        [*const, int(mi), *[c[n] for n in names], *[part[m][i, j].item() for m in header]]
-                    )
+                    values = []
+                    for m in header:
+                        v = part[m][i, j].item()
+                        values += [v, status_name(v)] if _is_status(m) else [v]
+                    wr.writerow([*const, int(mi), *[c[n] for n in names], *values])
                     rows += 1
     return rows
+
+
+def _is_status(metric: str) -> bool:
+    """``status``, ``rollout_status``, ``search_status``: codes that get a name column."""
+    return metric == "status" or metric.endswith("_status")
+
+
+def _with_status_names(metrics: list[str]) -> list[str]:
+    """The metric columns with ``<status>_name`` after each status code column."""
+    out = []
+    for m in metrics:
+        out += [m, f"{m}_name"] if _is_status(m) else [m]
+    return out
 
 
 def load_frame(out_dir: str) -> pandas.DataFrame:
@@ -627,8 +643,11 @@ def load_frame(out_dir: str) -> pandas.DataFrame:
     cols["map_index"] = np.repeat(np.asarray(res.get("map_index", []), np.int64), len(combos))
     for name in combos[0] if combos else []:
         cols[name] = np.tile(np.array([c[name] for c in combos]), n)
+    names = [s.name for s in Status]
     for k in metric_names(res, len(combos)):
         cols[k] = res[k].reshape(-1)
+        if _is_status(k):  # the code's name, as a categorical of every status
+            cols[f"{k}_name"] = pd.Categorical([status_name(v) for v in cols[k]], categories=names)
     return pd.DataFrame(cols)
 
 

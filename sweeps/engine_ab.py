@@ -1,0 +1,71 @@
+"""The JAX rollout engine timed in one process (docs/benchmarks/2026-12-17-backends.md): run it
+once per install to compare two versions of jaxplan on the same machine, alternating them.
+
+    python sweeps/engine_ab.py > engine.json
+
+Prints one JSON line: the fastest and the median of 15 calls of ``jit(vmap(apf_plan))`` on
+4096 random 20 x 20 maps (ms per rollout) and of the engine alone (``run_batch``, us per
+lane-step), and of 9 calls of ``jit(vmap(hybrid_plan))`` and its pre-rollout stage on 1024
+maps (ms per problem); JAX backend, Table 3 gains, ``record="none"``.
+"""
+
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxplan import apf, hybrid
+from jaxplan.apf import engine
+from jaxplan.maps import random_problems
+
+
+def mins(fn, *a, reps):
+    jax.block_until_ready(fn(*a))
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*a))
+        ts.append(time.perf_counter() - t)
+    return min(ts), float(np.median(ts))
+
+
+n = 4096
+occ, st, gl = random_problems(jax.random.key(0), n, (20, 20), 0.15)
+p = hybrid.default_params()
+cfg = apf.APFConfig(record="none", backend="jax")
+batched = jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg)))
+out = batched(occ, st, gl)
+steps = np.asarray(out.steps)
+t_apf = mins(batched, occ, st, gl, reps=15)
+params = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), p.apf)
+pb = engine.Problems(
+    jnp.arange(n, dtype=jnp.int32),
+    jnp.zeros(n, jnp.int32),
+    jnp.zeros(n, jnp.int32),
+    st.astype(jnp.float32),
+    gl.astype(jnp.float32),
+    params,
+    jnp.zeros((n, 0, 2, 2)),
+    jnp.zeros((n, 0)),
+)
+run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
+_, stats = run(occ, pb)
+t_eng = mins(run, occ, pb, reps=15)
+m = 1024
+occ2, st2, gl2 = random_problems(jax.random.key(1), m, (20, 20), 0.15)
+hcfg = hybrid.HybridConfig(apf=apf.APFConfig(record="none", backend="jax"), backend="jax")
+full = jax.jit(jax.vmap(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=hcfg)))
+pre = jax.jit(jax.vmap(lambda o, s, g: hybrid.prepare(o, s, g, p, config=hcfg)))
+t_full = mins(full, occ2, st2, gl2, reps=9)
+t_pre = mins(pre, occ2, st2, gl2, reps=9)
+res = dict(
+    apf_ms_per_run=[t * 1e3 / n for t in t_apf],
+    engine_us_per_slot=[t / int(stats.slots) * 1e6 for t in t_eng],
+    slots=int(stats.slots),
+    mean_steps=float(steps.mean()),
+    hybrid_ms_per_run=[t * 1e3 / m for t in t_full],
+    hybrid_pre_ms=[t * 1e3 / m for t in t_pre],
+)
+print(json.dumps(res))
