@@ -303,7 +303,9 @@ def _cmd_plan(args) -> int:
     dt = time.perf_counter() - t0
     name = status_name(rep.status)
     shown = " ".join(
-        f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}" for k, v in rep.metrics.items() if k != "status"
+        f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}"
+        for k, v in rep.metrics.items()
+        if k != "status"
     )
     print(f"status={name} planner={args.planner} cost={rep.cost:.6f} {shown} time={dt:.3f}s")
     ok = rep.status == Status.OK
@@ -386,7 +388,9 @@ def _cmd_scen(args) -> int:
             )
     n_bad = int(mismatch.sum())
     timing = f"wall={wall:.3f}s per_query={wall / q * 1e3:.3f}ms (compile included)" if q else "no queries"
-    print(f"queries={q} mismatches={n_bad} status={status_counts(res.status) if q else {}} {timing} out={args.out}")
+    print(
+        f"queries={q} mismatches={n_bad} status={status_counts(res.status) if q else {}} {timing} out={args.out}"
+    )
     if n_bad:
         first = np.nonzero(mismatch)[0][:5].tolist()
         print(f"first mismatching queries (0-based): {first}", file=sys.stderr)
