@@ -83,7 +83,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jax.custom_batching import custom_vmap
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan.apf import native as apf_native
 from jaxplan.apf.params import (
@@ -221,12 +221,19 @@ def _sqrt(x):
 _TAN_PI_8 = np.float32(layout.TAN_PI_8)
 
 
-def turn_atan2(y, x):
+def turn_atan2(y: Float[ArrayLike, "..."], x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     """``arctan2(y, x)`` for ``y >= 0`` (the turning angle between two steps), in float32
     operations that the native kernel repeats one for one, so both give the same bits: the
     ratio of the smaller to the larger of ``|x|, y``, one reduction by ``pi / 4`` above
     ``tan(pi / 8)``, a degree-7 odd polynomial (:data:`jaxplan.native.layout.ATAN_COEFFS`),
     then the octant. Within 3 float32 ulps of ``arctan2`` (tests); 0 at ``(0, 0)``.
+
+    Args:
+        y: float32, ``>= 0``.
+        x: float32, the same shape.
+
+    Returns:
+        The angle in ``[0, pi]``, float32.
 
     >>> float(turn_atan2(jnp.float32(1.0), jnp.float32(1.0))) == float(np.float32(np.pi / 4))
     True
@@ -982,5 +989,6 @@ __all__ = [
     "pack_windows",
     "rollout_one",
     "run_batch",
+    "turn_atan2",
     "window_cells",
 ]
