@@ -10,6 +10,8 @@ maps (ms per problem); JAX backend, Table 3 gains, ``record="none"``.
 """
 
 import json
+import os
+import sys
 import time
 
 import jax
@@ -19,6 +21,9 @@ import numpy as np
 from jaxplan import apf, hybrid
 from jaxplan.apf import engine
 from jaxplan.maps import random_problems
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # run from anywhere, by path
+from sweep_bench import engine_problems  # noqa: E402
 
 
 def mins(fn, *a, reps):
@@ -39,17 +44,7 @@ batched = jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cf
 out = batched(occ, st, gl)
 steps = np.asarray(out.steps)
 t_apf = mins(batched, occ, st, gl, reps=15)
-params = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), p.apf)
-pb = engine.Problems(
-    jnp.arange(n, dtype=jnp.int32),
-    jnp.zeros(n, jnp.int32),
-    jnp.zeros(n, jnp.int32),
-    st.astype(jnp.float32),
-    gl.astype(jnp.float32),
-    params,
-    jnp.zeros((n, 0, 2, 2)),
-    jnp.zeros((n, 0)),
-)
+pb = engine_problems(st, gl, p.apf)
 run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
 _, stats = run(occ, pb)
 t_eng = mins(run, occ, pb, reps=15)

@@ -79,6 +79,22 @@ def _interleaved(batched, single, args, n_loop: int, rounds: int):
     return out, res, float(np.median(t_b)), float(np.median(t_l)), [round(t, 4) for t in t_b]
 
 
+def engine_problems(st, gl, apf_params) -> engine.Problems:
+    """One static problem per map (map ``i``, no trajectory, no moving obstacles), every one
+    with the same gains: the engine's own input for ``apf_plan``'s batch."""
+    n = st.shape[0]
+    return engine.Problems(
+        jnp.arange(n, dtype=jnp.int32),
+        jnp.zeros(n, jnp.int32),
+        jnp.zeros(n, jnp.int32),
+        st.astype(jnp.float32),
+        gl.astype(jnp.float32),
+        jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), apf_params),
+        jnp.zeros((n, 0, 2, 2)),
+        jnp.zeros((n, 0)),
+    )
+
+
 def bench_apf(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") -> dict:
     occ, st, gl = random_problems(jax.random.key(0), n_maps, (20, 20), DENSITY)
     p = hybrid.default_params()
@@ -89,17 +105,7 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") -> 
     out, res, t_batch, t_loop, times = _interleaved(batched, single, (occ, st, gl), n_loop, repeats)
     steps = np.asarray(out.steps)
     # the engine's own counters for the same call
-    params = jax.tree.map(lambda x: jnp.broadcast_to(x, (n_maps,)), p.apf)
-    pb = engine.Problems(
-        jnp.arange(n_maps, dtype=jnp.int32),
-        jnp.zeros(n_maps, jnp.int32),
-        jnp.zeros(n_maps, jnp.int32),
-        st.astype(jnp.float32),
-        gl.astype(jnp.float32),
-        params,
-        jnp.zeros((n_maps, 0, 2, 2)),
-        jnp.zeros((n_maps, 0)),
-    )
+    pb = engine_problems(st, gl, p.apf)
     run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
     (_, stats), t_engine, _ = _median_time(run, occ, pb, repeats=repeats)
     lanes = int(stats.lanes)

@@ -41,3 +41,7 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.nodeid in slow:
             item.add_marker(pytest.mark.slow)
+    if not config.args or list(config.args) == list(config.getini("testpaths")):  # the whole suite
+        stale = sorted(slow - {item.nodeid for item in items})
+        if stale:  # a renamed or re-parametrised test would silently run in the default suite
+            raise pytest.UsageError(f"tests/slow_tests.txt names tests that do not exist: {stale}")

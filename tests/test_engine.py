@@ -33,6 +33,9 @@ def test_closed_form_force_matches_grad_of_potential(use_traj, variant, backend)
     """The force each backend steps along (the JAX closed form, the native kernel's) against
     ``jax.grad`` of the potentials, at random points, gains, moving obstacles and times."""
     rng = np.random.default_rng(7)
+    # compiled once per configuration (the points, gains and maps are arguments)
+    want_fn = jax.jit(potentials.potential_force, static_argnums=(8,), static_argnames="config")
+    got_fn = jax.jit(engine.force_at, static_argnames="config")
     for trial in range(12):
         occ = rng.random((12, 12)) < 0.25
         rho0_max = float(rng.choice([2.0, 3.0]))
@@ -50,8 +53,8 @@ def test_closed_form_force_matches_grad_of_potential(use_traj, variant, backend)
         t = float(rng.uniform(0, 20))
         traj = rng.uniform(0, 11, (6, 2)).astype(np.float32) if use_traj else None
         sub = int(rng.integers(0, 6)) if use_traj else 0
-        want = potentials.potential_force(occ, q, goal, p, me, ms, t, traj, 6, sub, config=cfg)
-        got = engine.force_at(
+        want = want_fn(occ, q, goal, p, me, ms, t, traj, 6, sub, config=cfg)
+        got = got_fn(
             occ,
             q,
             goal,

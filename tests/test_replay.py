@@ -37,6 +37,8 @@ def test_rows_replay_bit_for_bit_on_either_backend(sweeps, backend):
     n_rows = len(res["map_index"]) * len(res["combos"])
     rows = np.random.default_rng(0).choice(n_rows, size=12, replace=False)
     assert rp.replay_rows(sweeps["hybrid"], rows, backend=backend).all()
+    if backend != "native":  # the rows on the other backend; the figures' runs below once
+        return
     one = rp.replay(sweeps["hybrid"], int(rows[0]), backend=backend)
     assert one.reproduced and one.mismatched == () and set(one.stored) == set(one.rerun)
     assert one.combo == res["combos"][int(rows[0]) % len(res["combos"])]

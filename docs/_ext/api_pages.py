@@ -142,18 +142,26 @@ def exported(module: ModuleType) -> list[str]:
     ]
 
 
+def _bound(node: ast.stmt) -> set[str]:
+    """The names a top-level assignment binds (none for other statements)."""
+    if isinstance(node, ast.Assign):
+        names = set()
+        for target in node.targets:
+            elts = target.elts if isinstance(target, ast.Tuple) else [target]
+            names |= {t.id for t in elts if isinstance(t, ast.Name)}
+        return names
+    if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+        return {node.target.id}
+    return set()
+
+
 def _assigned(module: ModuleType) -> set[str]:
     """Names bound at the top level of a module's source by an assignment or a definition."""
     tree = ast.parse(inspect.getsource(module))
     names = set()
     for node in tree.body:
-        if isinstance(node, ast.Assign):
-            for target in node.targets:
-                elts = target.elts if isinstance(target, ast.Tuple) else [target]
-                names |= {t.id for t in elts if isinstance(t, ast.Name)}
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            names.add(node.target.id)
-        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+        names |= _bound(node)
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
             names.add(node.name)
     return names
 
@@ -163,14 +171,7 @@ def attribute_docstring(module: ModuleType, name: str) -> str:
     assignment that binds ``name`` (what the reference shows under it)."""
     tree = ast.parse(inspect.getsource(module))
     for node, after in zip(tree.body, tree.body[1:] + [None]):
-        bound = set()
-        if isinstance(node, ast.Assign):
-            for target in node.targets:
-                elts = target.elts if isinstance(target, ast.Tuple) else [target]
-                bound |= {t.id for t in elts if isinstance(t, ast.Name)}
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            bound.add(node.target.id)
-        if name in bound:
+        if name in _bound(node):
             if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
                 if isinstance(after.value.value, str):
                     return after.value.value

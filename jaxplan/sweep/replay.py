@@ -109,6 +109,11 @@ def replay_rows(out_dir: str, rows, *, backend: str | None = None) -> np.ndarray
     return np.asarray(ok, bool)
 
 
+# compiled once per configuration (the parameters are arguments: every row of a sweep reuses it)
+_apf_plan = jax.jit(hybrid.apf_plan, static_argnames="config")
+_hybrid_plan = jax.jit(hybrid.hybrid_plan, static_argnames="config")
+
+
 def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
     """The row's run once more, recording its whole trajectory (for the figures)."""
     empty_f, empty_i = np.zeros((0, 2), np.float32), np.zeros((0, 2), np.int32)
@@ -127,9 +132,9 @@ def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
         **{k: np.float32(v) for k, v in combo.items() if k in PLAN_FIELDS},
     )
     if spec.kind == "apf":
-        ro = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))(occ, start, goal)
+        ro = _apf_plan(occ, start, goal, p, config=cfg)
         return np.asarray(ro.traj)[: int(ro.n_points)], empty_f, empty_i
-    r = jax.jit(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg))(occ, start, goal)
+    r = _hybrid_plan(occ, start, goal, p, config=cfg)
     return (
         np.asarray(r.rollout.traj)[: int(r.rollout.n_points)],
         np.asarray(r.traj_points)[: int(r.n_traj)],
