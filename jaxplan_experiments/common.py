@@ -37,6 +37,16 @@ def median_time(call, repeats: int, warmup=None) -> tuple[float, list[float]]:
     return statistics.median(ts), ts
 
 
+SHOW_TIMES = [False]
+"""Whether the demo's tables carry this machine's timings (``jaxplan demo --times``); off, the
+committed ``figures/tables.md`` is the same on every run."""
+
+
+def clock(seconds: float, scale: float = 1e3, digits: int = 3) -> str:
+    """``seconds * scale`` with ``digits`` decimals, or ``-`` when the timings are left out."""
+    return f"{seconds * scale:.{digits}f}" if SHOW_TIMES[0] else "-"
+
+
 def timed(fn, *args, repeats: int = 7):
     """``(result, median seconds, first-call seconds)`` of a jitted ``fn`` on ``args``.
 

@@ -18,7 +18,7 @@ from jaxplan.maps import paper_scenario
 from jaxplan.maps.cases import goal_near_obstacle, u_trap
 from jaxplan.search.astar import search_core
 from jaxplan.status import status_name
-from jaxplan_experiments.common import LEGEND, PAPER_TABLE4, timed
+from jaxplan_experiments.common import LEGEND, PAPER_TABLE4, clock, timed
 
 #: Where unused moving obstacles are parked (far off the map) so that the static and the
 #: dynamic runs share one compiled function.
@@ -177,7 +177,7 @@ def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
         return (
             f"| {name} | {status_name(mm['status'])} | {expanded} | {int(mm['steps'])} | {float(mm['length']):.4f} "
             f"| {int(mm['turns'])} | {float(mm['turn_angle']):.3f} | {float(mm['max_curvature']):.3f} "
-            f"| {float(mm['min_clear_static']):.3f} | {t * 1e3:.1f} |"
+            f"| {float(mm['min_clear_static']):.3f} | {clock(t, 1e3, 1)} |"
         )
 
     lines += [
@@ -185,7 +185,7 @@ def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
         "",
         "Table 3 parameters; lengths are of the executed robot trajectory (steps of step_apf);",
         "turning angle in radians; planning time is the median wall time of the whole compiled",
-        f"planner (search + smoothing + rollout), this machine (first call with compile: {t_first:.1f} s).",
+        f"planner (search + smoothing + rollout), this machine (first call with compile: {clock(t_first, 1, 1)} s).",
         "The map border repels like a wall of obstacles (`APFConfig.border`, default `wall`); the",
         "goal (19, 19) lies next to it, which is the goal-near-obstacle case of the paper: the",
         "classic repulsion (eq. 17) of the plain A* + APF can stall there, the improved one (eq. 21)",

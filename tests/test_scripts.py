@@ -25,6 +25,7 @@ def test_demo_writes_figures_and_tables(tmp_path):
     assert "Same cost: True" in tables
     assert "Table 4" in tables and "Symmetry" in tables
     assert "| hybrid (this library) | OK |" in tables  # the fusion reaches the goal on the scenario
+    assert "Total demo wall time: - s." in tables  # no timings unless --times: the same file every run
 
 
 @pytest.mark.slow
