@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import sys
 import types
 
@@ -188,7 +189,9 @@ def test_plan_every_format_every_planner(tmp_path, capsys):
     argv = ["plan", str(tmp_path / "u.npy"), "--start", "2", "7.5", "--goal", "13", "7.5", "--planner", "apf"]
     assert cli.main([*argv, "--moving", str(mv)]) == 4
     out = capsys.readouterr()
-    assert "did not reach the goal" in out.err and out.out.count("status=") == 1  # the status once
+    assert (
+        "did not reach the goal" in out.err and len(re.findall(r"\bstatus=", out.out)) == 1
+    )  # the status once
     assert cli.main(["plan", str(paths[".npy"]), "--world", "--start", "1", "1", "--goal", "2", "2"]) == 2
     assert "--world needs a ROS" in capsys.readouterr().err
     mv.write_text('{"ends": [1, 2]}')
