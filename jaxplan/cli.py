@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from jaxplan._optional import MissingExtraError
+from jaxplan.backend import BACKENDS
 
 #: modules that run the forwarded commands (the experiments live beside the library, in the
 #: repository's jaxplan_experiments, which the library itself never imports and the wheel does
@@ -190,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("run_dir", help="the sweep's output folder (its manifest.json and chunks)")
     p.add_argument("row", type=int, help="the row, from 0, in results.csv order")
-    p.add_argument("--backend", choices=("auto", "native", "jax"), default=None, help="default: the sweep's")
+    p.add_argument("--backend", choices=BACKENDS, default=None, help="default: the sweep's")
     p.add_argument("--out", metavar="FIG", help="draw the run to FIG (.png, .pdf) or animate it (.gif)")
     p.add_argument("--frames", type=int, default=120, help="frames of a .gif (default 120)")
     return parser

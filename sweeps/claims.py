@@ -38,6 +38,7 @@ import numpy as np
 import jaxplan
 from jaxplan import apf, grid, hybrid, metrics, plot
 from jaxplan import path as jpath
+from jaxplan.backend import BACKENDS
 from jaxplan.backend import resolve as resolve_backend
 from jaxplan.maps import structured
 from jaxplan.status import Status
@@ -473,7 +474,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", type=int, default=10_000, help="maps per claim")
     ap.add_argument("--quick", action="store_true", help="128 maps per claim")
     ap.add_argument("--only", default=",".join(CLAIMS), help="comma list of " + ", ".join(CLAIMS))
-    ap.add_argument("--backend", default="auto", choices=("auto", "native", "jax"), help="A* backend")
+    ap.add_argument("--backend", default="auto", choices=BACKENDS, help="A* backend")
     args = ap.parse_args(argv)
     n = 128 if args.quick else args.maps
     OPTIONS["backend"] = args.backend

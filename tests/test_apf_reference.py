@@ -14,20 +14,13 @@ import pytest
 from apf_reference import rollout as reference_rollout
 from apf_reference import turn_atan2 as reference_atan2
 from backends import BACKENDS
+from test_engine import FUSION_VARIANTS
 
 from jaxplan import apf
 from jaxplan.apf import engine
 from jaxplan.maps import random_problems
 
-VARIANTS = [
-    dict(),
-    dict(traj_gain="constant"),
-    dict(goal_attraction="always"),
-    dict(rep_goal="subgoal"),
-    dict(improved=False),
-    dict(repulsion="nearest"),
-    dict(border="open"),
-]
+VARIANTS = FUSION_VARIANTS + [dict(border="open")]
 N, SIZE, T = 10, 14, 12
 
 

@@ -19,9 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan.backend import BACKENDS
 from jaxplan.native import layout
 
-REPULSION_MODES = ("sum", "nearest")
+REPULSION_MODES = tuple(layout.REPULSION_CODES)  # ("sum", "nearest")
 """The values of ``APFConfig.repulsion``: the sum over the window's cells within ``rho0``, or
 the nearest cell only."""
 GOAL_ATTRACTION = ("always", "final")
@@ -192,7 +193,7 @@ def check_config(config: APFConfig) -> None:
         "rep_goal": REP_GOALS,
         "record": RECORD_MODES,
         "border": BORDERS,
-        "backend": ("auto", "native", "jax"),
+        "backend": BACKENDS,
     }
     for name, allowed in choices.items():
         if getattr(config, name) not in allowed:

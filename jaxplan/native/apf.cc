@@ -327,6 +327,21 @@ void Finish(const Outputs& out, Run& run) {
   run.n = -1;
 }
 
+// The window words of the cell holding (q_r, q_c) (clamped into the map, as the engine's
+// gather clamps), and whether the point lies inside the map.
+inline const uint32_t* WordsAt(const Config& cfg, const uint32_t* bits, int64_t n_bits_rows, int32_t cell_base,
+                               float q_r, float q_c, int32_t* cl_r, int32_t* cl_c, bool* inside) {
+  const int32_t h = static_cast<int32_t>(cfg.h), w = static_cast<int32_t>(cfg.w);
+  const int32_t cell_r = static_cast<int32_t>(std::floor(q_r + 0.5f));
+  const int32_t cell_c = static_cast<int32_t>(std::floor(q_c + 0.5f));
+  *inside = cell_r >= 0 && cell_r < h && cell_c >= 0 && cell_c < w;
+  *cl_r = std::min(std::max(cell_r, 0), h - 1);
+  *cl_c = std::min(std::max(cell_c, 0), w - 1);
+  int64_t row = int64_t{cell_base} + int64_t{*cl_r} * w + *cl_c;
+  row = std::min(std::max<int64_t>(row, 0), n_bits_rows - 1);
+  return bits + row * cfg.n_words;
+}
+
 // A problem's goal, parameters and moving obstacles from its packed row of pf.
 void LoadProblem(const Config& cfg, const float* row, Problem* pb) {
   pb->goal_r = row[kGoalR];
@@ -373,7 +388,6 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
   const int64_t n = run.n;
   const int64_t win = cfg.stall_window, cap = cfg.max_steps, rows = cfg.rows;
   const int64_t rec_k = cfg.record == kRecordFull ? 1 : cfg.record_every;
-  const int32_t h = static_cast<int32_t>(cfg.h), w = static_cast<int32_t>(cfg.w);
   const int32_t n_traj = run.n_traj, traj_base = run.traj_base;
   const int32_t last = std::max(n_traj - 1, 0);
   const auto point = [&](int32_t j, float* r, float* c) {
@@ -384,13 +398,9 @@ inline void Step(const Config& cfg, const Inputs& in, const Outputs& out, Run& r
   };
   {
     const float q_r = f[kQR], q_c = f[kQC];
-    const int32_t cell_r = static_cast<int32_t>(std::floor(q_r + 0.5f));
-    const int32_t cell_c = static_cast<int32_t>(std::floor(q_c + 0.5f));
-    const bool inside = cell_r >= 0 && cell_r < h && cell_c >= 0 && cell_c < w;
-    const int32_t cl_r = std::min(std::max(cell_r, 0), h - 1), cl_c = std::min(std::max(cell_c, 0), w - 1);
-    int64_t bit_row = int64_t{run.cell_base} + int64_t{cl_r} * w + cl_c;
-    bit_row = std::min(std::max<int64_t>(bit_row, 0), in.n_bits_rows - 1);
-    const uint32_t* words = in.bits + bit_row * cfg.n_words;
+    int32_t cl_r, cl_c;
+    bool inside;
+    const uint32_t* words = WordsAt(cfg, in.bits, in.n_bits_rows, run.cell_base, q_r, q_c, &cl_r, &cl_c, &inside);
 
     int32_t sub = iv[kSub];
     float tp_r = 0.0f, tp_c = 0.0f;
@@ -493,6 +503,42 @@ bool Shape(ffi::AnyBuffer::Dimensions d, std::initializer_list<int64_t> want) {
   return true;
 }
 
+// The model's options, which both handlers receive as the same attributes.
+void SetModel(Config* cfg, int64_t h, int64_t w, int64_t repulsion, int64_t improved, int64_t goal_final,
+              int64_t goal_scaled, int64_t rep_subgoal, int64_t use_traj, int64_t n_moving, float rho0_max) {
+  cfg->h = h;
+  cfg->w = w;
+  cfg->nearest = repulsion == kRepulsionNearest;
+  cfg->improved = improved != 0;
+  cfg->goal_final = goal_final != 0;
+  cfg->goal_scaled = goal_scaled != 0;
+  cfg->rep_subgoal = rep_subgoal != 0;
+  cfg->use_traj = use_traj != 0;
+  cfg->n_moving = n_moving;
+  cfg->rho0_max = rho0_max;
+}
+
+// The checks both handlers make of the map, the moving obstacles and the window tables (and
+// the window sizes they set): what is wrong, or an empty string.
+std::string CheckTables(Config* cfg, const ffi::Buffer<ffi::U32>& bits, const ffi::Buffer<ffi::S32>& cells) {
+  if (cfg->h < 1 || cfg->w < 1) return "empty map";
+  if (cfg->n_moving < 0 || cfg->n_moving > kMaxMoving)
+    return "at most " + std::to_string(kMaxMoving) + " moving obstacles";
+  const auto cd = cells.dimensions();
+  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxWindowCells)
+    return "cells must be (S, 2) with 1 <= S <= " + std::to_string(kMaxWindowCells);
+  cfg->n_cells = cd[0];
+  const auto bd = bits.dimensions();
+  if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg->n_cells + 31) / 32) return "bits must be (M, ceil(S / 32))";
+  cfg->n_words = bd[1];
+  const int32_t* c = cells.typed_data();
+  for (int64_t s = 0; s < cfg->n_cells; ++s) {
+    if (std::abs(c[2 * s]) > kMaxWindowOffset || std::abs(c[2 * s + 1]) > kMaxWindowOffset)
+      return "window offsets beyond " + std::to_string(kMaxWindowOffset) + " cells";
+  }
+  return "";
+}
+
 ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi::Buffer<ffi::F32> traj,
                    ffi::Buffer<ffi::F32> start, ffi::Buffer<ffi::F32> pf, ffi::Buffer<ffi::S32> pi,
                    ffi::Buffer<ffi::PRED> valid, int64_t h, int64_t w, int64_t max_steps, int64_t stall_window,
@@ -504,35 +550,19 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
     return ffi::Error::InvalidArgument("jaxplan native apf: " + what);
   };
   Config cfg;
-  cfg.h = h;
-  cfg.w = w;
+  SetModel(&cfg, h, w, repulsion, improved, goal_final, goal_scaled, rep_subgoal, use_traj, n_moving, rho0_max);
   cfg.max_steps = max_steps;
   cfg.stall_window = stall_window;
   cfg.record = record;
   cfg.record_every = record_every;
-  cfg.nearest = repulsion == kRepulsionNearest;
-  cfg.improved = improved != 0;
-  cfg.goal_final = goal_final != 0;
-  cfg.goal_scaled = goal_scaled != 0;
-  cfg.rep_subgoal = rep_subgoal != 0;
-  cfg.use_traj = use_traj != 0;
-  cfg.n_moving = n_moving;
   cfg.turn_tol = turn_tol;
-  cfg.rho0_max = rho0_max;
-  if (h < 1 || w < 1) return bad("empty map");
+  if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
   if (max_steps < 0 || stall_window < 1 || record_every < 1) return bad("bad config");
   if (record != kRecordNone && record != kRecordEveryK && record != kRecordFull) return bad("bad record code");
-  if (n_moving < 0 || n_moving > kMaxMoving) return bad("at most " + std::to_string(kMaxMoving) + " moving obstacles");
   const auto sd = start.dimensions();
   if (!Shape(sd, {-1, 2})) return bad("start must be (N, 2)");
   const int64_t n = sd[0];
-  const auto cd = cells.dimensions();
-  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxWindowCells)
-    return bad("cells must be (S, 2) with 1 <= S <= " + std::to_string(kMaxWindowCells));
-  cfg.n_cells = cd[0];
   const auto bd = bits.dimensions();
-  if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg.n_cells + 31) / 32) return bad("bits must be (M, ceil(S / 32))");
-  cfg.n_words = bd[1];
   const auto td = traj.dimensions();
   if (!Shape(td, {-1, 2}) || td[0] < 1) return bad("traj must be (T, 2) with T >= 1");
   const auto pd = pf.dimensions();
@@ -554,10 +584,6 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   }
   if (n == 0) return ffi::Error::Success();
   const int32_t* c = cells.typed_data();
-  for (int64_t s = 0; s < cfg.n_cells; ++s) {
-    if (std::abs(c[2 * s]) > kMaxWindowOffset || std::abs(c[2 * s + 1]) > kMaxWindowOffset)
-      return bad("window offsets beyond " + std::to_string(kMaxWindowOffset) + " cells");
-  }
   Inputs in{bits.typed_data(), c,         traj.typed_data(), td[0],   start.typed_data(),
             pf.typed_data(),   pi.typed_data(), valid.typed_data(), bd[0]};
   Outputs out{out_f->typed_data(), out_i->typed_data(), rec->typed_data()};
@@ -586,50 +612,27 @@ ffi::Error ForceImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ff
     return ffi::Error::InvalidArgument("jaxplan native apf force: " + what);
   };
   Config cfg;
-  cfg.h = h;
-  cfg.w = w;
-  cfg.nearest = repulsion == kRepulsionNearest;
-  cfg.improved = improved != 0;
-  cfg.goal_final = goal_final != 0;
-  cfg.goal_scaled = goal_scaled != 0;
-  cfg.rep_subgoal = rep_subgoal != 0;
-  cfg.use_traj = use_traj != 0;
-  cfg.n_moving = n_moving;
-  cfg.rho0_max = rho0_max;
-  if (h < 1 || w < 1) return bad("empty map");
-  if (n_moving < 0 || n_moving > kMaxMoving) return bad("too many moving obstacles");
+  SetModel(&cfg, h, w, repulsion, improved, goal_final, goal_scaled, rep_subgoal, use_traj, n_moving, rho0_max);
+  if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
   const auto qd = q.dimensions();
   if (!Shape(qd, {-1, 2})) return bad("q must be (N, 2)");
   const int64_t n = qd[0];
-  const auto cd = cells.dimensions();
-  if (!Shape(cd, {-1, 2}) || cd[0] < 1 || cd[0] > kMaxWindowCells) return bad("cells must be (S, 2)");
-  cfg.n_cells = cd[0];
   const auto bd = bits.dimensions();
-  if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg.n_cells + 31) / 32) return bad("bits must be (M, ceil(S / 32))");
-  cfg.n_words = bd[1];
   if (!Shape(pf.dimensions(), {n, kFirstMoving + kNumMovingFloats * n_moving})) return bad("pf shape");
   cfg.n_pf = pf.dimensions()[1];
   if (!Shape(t.dimensions(), {n}) || !Shape(final.dimensions(), {n})) return bad("t and final must be (N,)");
   if (!Shape(pi.dimensions(), {n, kNumProblemInts}) || !Shape(traj_pt.dimensions(), {n, 2})) return bad("pi / traj_pt shape");
   if (!Shape(out->dimensions(), {n, 5})) return bad("out must be (N, 5)");
-  const int32_t* c = cells.typed_data();
-  for (int64_t s = 0; s < cfg.n_cells; ++s) {
-    if (std::abs(c[2 * s]) > kMaxWindowOffset || std::abs(c[2 * s + 1]) > kMaxWindowOffset)
-      return bad("window offsets too large");
-  }
-  const int32_t hh = static_cast<int32_t>(h), ww = static_cast<int32_t>(w);
   for (int64_t i = 0; i < n; ++i) {
     Problem pb;
     LoadProblem(cfg, pf.typed_data() + i * cfg.n_pf, &pb);
     const float q_r = q.typed_data()[2 * i], q_c = q.typed_data()[2 * i + 1];
-    const int32_t cell_r = static_cast<int32_t>(std::floor(q_r + 0.5f));
-    const int32_t cell_c = static_cast<int32_t>(std::floor(q_c + 0.5f));
-    const bool inside = cell_r >= 0 && cell_r < hh && cell_c >= 0 && cell_c < ww;
-    const int32_t cl_r = std::min(std::max(cell_r, 0), hh - 1), cl_c = std::min(std::max(cell_c, 0), ww - 1);
-    int64_t row = int64_t{pi.typed_data()[kNumProblemInts * i + kCellBase]} + int64_t{cl_r} * w + cl_c;
-    row = std::min(std::max<int64_t>(row, 0), bd[0] - 1);
-    const Here hr = Force(cfg, c, bits.typed_data() + row * cfg.n_words, q_r, q_c, t.typed_data()[i], cl_r, cl_c,
-                          inside, pb, cfg.use_traj, traj_pt.typed_data()[2 * i], traj_pt.typed_data()[2 * i + 1],
+    int32_t cl_r, cl_c;
+    bool inside;
+    const uint32_t* words = WordsAt(cfg, bits.typed_data(), bd[0], pi.typed_data()[kNumProblemInts * i + kCellBase],
+                                    q_r, q_c, &cl_r, &cl_c, &inside);
+    const Here hr = Force(cfg, cells.typed_data(), words, q_r, q_c, t.typed_data()[i], cl_r, cl_c, inside, pb,
+                          cfg.use_traj, traj_pt.typed_data()[2 * i], traj_pt.typed_data()[2 * i + 1],
                           final.typed_data()[i]);
     float* o = out->typed_data() + 5 * i;
     o[0] = hr.f_r;

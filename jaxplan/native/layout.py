@@ -38,6 +38,7 @@ __all__ = [
     "MAX_MOVING",
     "MAX_WINDOW_CELLS",
     "MAX_WINDOW_OFFSET",
+    "SQRT2_NUMERATOR",
     "ATAN_COEFFS",
     "TAN_PI_8",
     "PI",
@@ -127,6 +128,12 @@ def f32(x: float) -> float:
     return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
+SQRT2_NUMERATOR = round(f32(math.sqrt(2.0)) * 2**23)
+"""``float32(sqrt 2) == SQRT2_NUMERATOR / 2**23`` exactly (24 significant bits): the diagonal
+move cost both searches count in integers."""
+assert SQRT2_NUMERATOR / 2**23 == f32(math.sqrt(2.0))
+
+
 def _tables() -> dict:
     return {
         "STATUS": [(n, c) for n, c, _ in STATUS],
@@ -140,6 +147,7 @@ def _tables() -> dict:
         "RECORD_CODES": sorted(RECORD_CODES.items()),
         "REPULSION_CODES": sorted(REPULSION_CODES.items()),
         "LIMITS": (MAX_MOVING, MAX_WINDOW_CELLS, MAX_WINDOW_OFFSET),
+        "SQRT2_NUMERATOR": SQRT2_NUMERATOR,
         "ATAN": [f32(c).hex() for c in (*ATAN_COEFFS, TAN_PI_8, PI, PI / 2, PI / 4)],
     }
 
@@ -178,8 +186,6 @@ def header() -> str:
     straight = {m: k for k, m in enumerate(MOVES) if 0 in m}
     side_r = ", ".join(str(straight[(m[0], 0)]) if 0 not in m else "0" for m in MOVES)
     side_c = ", ".join(str(straight[(0, m[1])]) if 0 not in m else "0" for m in MOVES)
-    sqrt2_num = round(f32(math.sqrt(2.0)) * 2**23)
-    assert sqrt2_num / 2**23 == f32(math.sqrt(2.0))
     lines = [
         "// Generated from jaxplan/native/layout.py by the build: do not edit (edit the tables there).",
         "#ifndef JAXPLAN_NATIVE_LAYOUT_H_",
@@ -199,8 +205,8 @@ def header() -> str:
         f"constexpr int kDc[{len(MOVES)}] = {{{dc}}};",
         f"constexpr int kSideRow[{len(MOVES)}] = {{{side_r}}};",
         f"constexpr int kSideCol[{len(MOVES)}] = {{{side_c}}};",
-        f"// float32(sqrt 2) == {sqrt2_num} / 2**23 exactly",
-        f"constexpr int64_t kSqrt2Numerator = {sqrt2_num};",
+        f"// float32(sqrt 2) == {SQRT2_NUMERATOR} / 2**23 exactly",
+        f"constexpr int64_t kSqrt2Numerator = {SQRT2_NUMERATOR};",
         "",
         "// rollout lanes: float rows, int rows; a problem's packed ints; its parameters (APFParams)",
         _enum("LaneFloat", LANE_FLOATS, "kNumLaneFloats"),

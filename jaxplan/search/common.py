@@ -50,6 +50,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.backend import BACKENDS
+from jaxplan.native import layout
 from jaxplan.status import Status
 
 INF = np.float32(np.inf)
@@ -419,8 +420,9 @@ def batched_pair(impl):
 # Path cost
 # --------------------------------------------------------------------------------------
 
-SQRT2_NUMERATOR = 11863283
-"""``float32(sqrt 2) == SQRT2_NUMERATOR / 2**23`` exactly (24 significant bits)."""
+SQRT2_NUMERATOR = layout.SQRT2_NUMERATOR
+"""``float32(sqrt 2) == SQRT2_NUMERATOR / 2**23`` exactly (24 significant bits;
+:data:`jaxplan.native.layout.SQRT2_NUMERATOR`, which the native A* kernel is built with)."""
 MAX_MOVES = 1 << 22
 """Most moves of one kind that :func:`count_cost` rounds exactly (its int32 limbs' range)."""
 

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import apf, hybrid
+from jaxplan import hybrid
 from jaxplan.status import status_name
 from jaxplan.sweep.kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
 from jaxplan.sweep.runner import SweepSpec, chunk_fn, load_results, metric_names, problems_for
@@ -85,14 +85,26 @@ def _row_fn(spec_json: str):
     return chunk_fn(SweepSpec(**json.loads(spec_json)))
 
 
-def rerun_row(spec: SweepSpec, map_index: int, combo: dict) -> dict:
-    """Every metric of one (map, combination) through the sweep's chunk function, alone."""
-    occ, start, goal = problems_for(spec, np.array([map_index]))
+def _rerun(spec: SweepSpec, problem, combo: dict) -> dict:
+    """Every metric of one problem ``(occ, start, goal)`` (a leading axis of 1) and one
+    combination through the sweep's chunk function."""
     outer_names, inner_names = spec.split()
     outer = {n: jnp.asarray([combo[n]], jnp.float32) for n in outer_names}
     inner = {n: jnp.asarray([combo[n]], jnp.float32) for n in inner_names}
-    out = _row_fn(json.dumps(spec.to_json(), sort_keys=True))(occ, start, goal, outer, inner)
+    out = _row_fn(json.dumps(spec.to_json(), sort_keys=True))(*problem, outer, inner)
     return {k: np.asarray(v)[0, 0] for k, v in out.items()}
+
+
+def rerun_row(spec: SweepSpec, map_index: int, combo: dict) -> dict:
+    """Every metric of one (map, combination) through the sweep's chunk function, alone."""
+    return _rerun(spec, problems_for(spec, np.array([map_index])), combo)
+
+
+def _mismatched(res: dict, i: int, j: int, rerun: dict, metrics) -> tuple:
+    """The metrics whose rerun bits differ from the stored row ``(i, j)`` of ``res``."""
+    return tuple(
+        m for m in metrics if m not in rerun or not np.array_equal(_bits(res[m][i, j]), _bits(rerun[m]))
+    )
 
 
 def replay_rows(out_dir: str, rows, *, backend: str | None = None) -> np.ndarray:
@@ -104,8 +116,7 @@ def replay_rows(out_dir: str, rows, *, backend: str | None = None) -> np.ndarray
     ok = []
     for row in rows:
         i, j, mi = locate(res, int(row))
-        rerun = rerun_row(spec, mi, dict(res["combos"][j]))
-        ok.append(all(np.array_equal(_bits(res[m][i, j]), _bits(rerun[m])) for m in metrics))
+        ok.append(not _mismatched(res, i, j, rerun_row(spec, mi, dict(res["combos"][j])), metrics))
     return np.asarray(ok, bool)
 
 
@@ -155,10 +166,10 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
     spec = _spec_on(res["spec"], backend)
     combo = dict(res["combos"][j])
     metrics = metric_names(res, len(res["combos"]))
-    stored = {m: np.asarray(res[m][i, j]) for m in metrics}
-    rerun = rerun_row(spec, mi, combo)
-    bad = tuple(m for m in metrics if m not in rerun or not np.array_equal(_bits(stored[m]), _bits(rerun[m])))
-    occ, start, goal = (np.asarray(a[0]) for a in problems_for(spec, np.array([mi])))
+    problem = problems_for(spec, np.array([mi]))  # generated once: rerun and figure
+    rerun = _rerun(spec, problem, combo)
+    bad = _mismatched(res, i, j, rerun, metrics)
+    occ, start, goal = (np.asarray(a[0]) for a in problem)
     empty_f = np.zeros((0, 2), np.float32)
     traj, points, path = (
         _trajectory(spec, occ, start, goal, combo) if trajectory else (empty_f, empty_f, empty_f)
@@ -171,7 +182,7 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
         occ=occ,
         start=start,
         goal=goal,
-        stored={k: v.item() for k, v in stored.items()},
+        stored={m: np.asarray(res[m][i, j]).item() for m in metrics},
         rerun={k: np.asarray(v).item() for k, v in rerun.items()},
         mismatched=bad,
         traj=traj,
@@ -239,8 +250,9 @@ def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None 
 
     if not len(rp.traj):
         raise ValueError("an A* row has no rollout to animate: use a .png or .pdf figure")
-    step = rp.combo.get("step_apf", float(apf.APFParams().step_apf) if step_apf is None else step_apf)
-    rho0_tra = rp.combo.get("rho0_tra", float(apf.APFParams().rho0_tra))
+    defaults = hybrid.default_params().apf  # what the replayed run started from (_trajectory)
+    step = rp.combo.get("step_apf", float(defaults.step_apf) if step_apf is None else step_apf)
+    rho0_tra = rp.combo.get("rho0_tra", float(defaults.rho0_tra))
     return plot.animate_rollout(
         path,
         rp.occ,

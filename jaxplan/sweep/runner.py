@@ -43,7 +43,7 @@ from jaxtyping import Array, Bool, Int
 
 from jaxplan.maps import structured
 from jaxplan.maps.generators import random_problem
-from jaxplan.status import Status, status_name
+from jaxplan.status import Status
 from jaxplan.sweep.kinds import check_spec, get_kind
 
 if TYPE_CHECKING:
@@ -604,10 +604,13 @@ def write_csv(source: str | os.PathLike | dict, path: str) -> int:
                     values = []
                     for m in header:
                         v = part[m][i, j].item()
-                        values += [v, status_name(v)] if _is_status(m) else [v]
+                        values += [v, _STATUS_NAMES[v]] if _is_status(m) else [v]
                     wr.writerow([*const, int(mi), *[c[n] for n in names], *values])
                     rows += 1
     return rows
+
+
+_STATUS_NAMES = tuple(s.name for s in sorted(Status))  # by code: the codes are 0, 1, ...
 
 
 def _is_status(metric: str) -> bool:
@@ -643,11 +646,10 @@ def load_frame(out_dir: str) -> pandas.DataFrame:
     cols["map_index"] = np.repeat(np.asarray(res.get("map_index", []), np.int64), len(combos))
     for name in combos[0] if combos else []:
         cols[name] = np.tile(np.array([c[name] for c in combos]), n)
-    names = [s.name for s in Status]
     for k in metric_names(res, len(combos)):
         cols[k] = res[k].reshape(-1)
         if _is_status(k):  # the code's name, as a categorical of every status
-            cols[f"{k}_name"] = pd.Categorical([status_name(v) for v in cols[k]], categories=names)
+            cols[f"{k}_name"] = pd.Categorical.from_codes(cols[k], categories=_STATUS_NAMES)
     return pd.DataFrame(cols)
 
 
