@@ -39,6 +39,7 @@ import numpy as np
 
 from jaxplan._optional import MissingExtraError
 from jaxplan.backend import BACKENDS
+from jaxplan.memory import MemoryBudgetError, parse_size
 
 #: modules that run the forwarded commands (the experiments live beside the library, in the
 #: repository's jaxplan_experiments, which the library itself never imports and the wheel does
@@ -67,7 +68,10 @@ PLAN_EXIT_CODES = {
     2: "invalid input or usage (unreadable map, start / goal off the map or on an obstacle, bad option)",
     3: "the search stopped without a complete path (OUT_OF_STEPS, or PATH_OVERFLOW: raise --max-path)",
     4: "apf / hybrid: the robot did not reach the goal (COLLISION, STALLED or OUT_OF_STEPS)",
+    5: "out of memory: the run's estimate is above --memory, or an allocation failed (the size is named)",
 }
+#: The exit status of every command on :class:`jaxplan.memory.MemoryBudgetError`.
+MEMORY_EXIT = 5
 PATH_FORMATS = (".csv", ".json")
 CSV_COLUMNS = ("start_x", "start_y", "goal_x", "goal_y", "found", "cost", "optimal", "expanded", "generated")
 
@@ -136,7 +140,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help='moving obstacles (apf, hybrid): JSON {"ends": [[[r0, c0], [r1, c1]], ...], "speed": [v, ...]}',
     )
-    p.add_argument("--max-steps", type=int, default=2000, help="rollout cap (apf, hybrid)")
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="rollout cap (apf, hybrid; default: from the length to travel, jaxplan.planner.step_cap)",
+    )
+    p.add_argument(
+        "--memory",
+        metavar="SIZE",
+        default=None,
+        help="memory budget, e.g. 2G: a run estimated above it stops before any work with exit status 5"
+        " (default: the memory the system has available)",
+    )
     p.add_argument("--threshold", type=float, default=0.5, help="images: gray level below it is an obstacle")
     p.add_argument("--invert", action="store_true", help="images: light cells are obstacles")
     p.add_argument(
@@ -257,6 +273,7 @@ def _cmd_plan(args) -> int:
     from jaxplan.planner import draw_report, plan_one, read_moving
     from jaxplan.status import Status, status_name
 
+    memory = None if args.memory is None else parse_size(args.memory)
     if args.save_path is not None:
         _check_save_path(args.save_path)
     if args.out is not None and os.path.splitext(args.out)[1].lower() not in (".png", ".pdf"):
@@ -300,6 +317,7 @@ def _cmd_plan(args) -> int:
         moving_speed=ms,
         max_steps=args.max_steps,
         max_path=args.max_path,
+        memory=memory,
     )
     dt = time.perf_counter() - t0
     name = status_name(rep.status)
@@ -504,7 +522,11 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
-        rc = mod.main(argv[1:])
+        try:
+            rc = mod.main(argv[1:])
+        except MemoryBudgetError as e:
+            print(f"jaxplan {argv[0]}: {e}", file=sys.stderr)
+            return MEMORY_EXIT
         return 0 if rc is None else int(rc)
     args = build_parser().parse_args(argv)
     try:
@@ -513,6 +535,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "replay":
             return _cmd_replay(args)
         return _cmd_scen(args)
+    except MemoryBudgetError as e:
+        print(f"jaxplan {args.command}: {e}", file=sys.stderr)
+        return MEMORY_EXIT
     except (ValueError, OSError, MissingExtraError) as e:
         print(f"jaxplan {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -484,12 +484,38 @@ def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
 # --------------------------------------------------------------------------------------
 
 
-def _peel_rows(occ: Array, protected: Array, max_pocket) -> Array:
+_BAND = 256  # close_concave peels maps taller than this in bands of rows (memory ~ band x W)
+
+
+def _peel(occ: Array, protected: Array, max_pocket) -> Array:
+    """:func:`_peel_rows` of the whole map, in bands of ``_BAND`` rows on taller maps (each
+    band with the row above and below it; a row's result depends only on its neighbours)."""
+    h, w = occ.shape
+    if h <= _BAND:
+        return _peel_rows(occ, protected, max_pocket)
+    nb = -(-h // _BAND)
+    rows = ((1, nb * _BAND - h + 1), (0, 0))  # one row outside the map above, the rest below
+    occ_p = jnp.pad(occ, rows, constant_values=True)
+    prot_p = jnp.pad(protected, rows)
+    inside_p = jnp.pad(jnp.ones((h,), bool), rows[0])
+
+    def band(i):
+        r0 = i * _BAND
+        o = lax.dynamic_slice_in_dim(occ_p, r0, _BAND + 2, 0)
+        p = lax.dynamic_slice_in_dim(prot_p, r0, _BAND + 2, 0)
+        ins = lax.dynamic_slice_in_dim(inside_p, r0, _BAND + 2, 0)
+        return _peel_rows(o, p, max_pocket, ins)[1:-1]
+
+    return lax.map(band, jnp.arange(nb)).reshape(nb * _BAND, w)[:h]
+
+
+def _peel_rows(occ: Array, protected: Array, max_pocket, inside: Array | None = None) -> Array:
     """One peeling step for pockets closed *below*: the cells of every qualifying horizontal
     run (see :func:`close_concave`), as a bool mask. Other orientations are handled by the
     caller by flipping / transposing the map. Row prefix sums and running max / min of
     obstacle columns give every cell its run's ends, so the cost is a few whole-array
-    scans, independent of ``max_pocket``."""
+    scans, independent of ``max_pocket``. ``inside``: ``(H,)`` which rows are in the map
+    (default all; rows outside are obstacles and never a closed side)."""
     h, w = occ.shape
     free = ~occ
     cols = jnp.broadcast_to(jnp.arange(w, dtype=jnp.int32), (h, w))
@@ -508,7 +534,8 @@ def _peel_rows(occ: Array, protected: Array, max_pocket) -> Array:
         return upto_hi - before_lo
 
     below_free = shift(free, 1, 0, False).astype(jnp.int32)  # the closed side: real obstacles,
-    below_inside = shift(jnp.ones_like(occ), 1, 0, False).astype(jnp.int32)  # not the border
+    inside = jnp.ones_like(occ) if inside is None else jnp.broadcast_to(inside[:, None], (h, w))
+    below_inside = shift(inside, 1, 0, False).astype(jnp.int32)  # not the border
     above = shift(free, -1, 0, False)
     rising = (above & ~shift(above, 0, -1, False)).astype(jnp.int32)
     first_above = jnp.take_along_axis(above, lo, axis=1).astype(jnp.int32)
@@ -586,7 +613,7 @@ def close_concave(
 
     def sweep(o):
         for fwd, back in views:
-            o = o | back(_peel_rows(fwd(o), fwd(protected), max_pocket))
+            o = o | back(_peel(fwd(o), fwd(protected), max_pocket))
         return o
 
     def cond(state):

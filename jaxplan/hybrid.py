@@ -302,7 +302,7 @@ def prepare(
         else occ_inf
     )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
-    pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance)
+    pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance, config.clear_cap)
     sm = jpath.smooth_path(
         search_occ,
         pr.nodes,
@@ -402,8 +402,29 @@ def follow(
     )
 
 
-def _check(occ, start, goal, params, moving_ends, moving_speed, config):
-    """Validate concrete inputs of hybrid_plan (``ValueError`` naming the argument)."""
+def check_problem(
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"],
+    goal: Int[ArrayLike, "2"],
+    params: HybridParams,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
+    config: HybridConfig = DEFAULT_CONFIG,
+) -> None:
+    """Validate the concrete inputs of :func:`hybrid_plan` (nothing is checked for traced ones).
+
+    Args:
+        occ: the map.
+        start: the start cell.
+        goal: the goal cell.
+        params: the parameters.
+        moving_ends: the moving obstacles' segments, or ``None``.
+        moving_speed: their speeds, or ``None``.
+        config: the static configuration.
+
+    Raises:
+        ValueError: an input out of range, naming the argument.
+    """
     apf.params.check_config(config.apf)
     _ = config.search  # checks the search options (ValueError naming the bad one)
     check_params(params, config)
@@ -462,9 +483,22 @@ def hybrid_plan(
       >>> int(res.status), int(res.search_status)
       (0, 0)
     """
-    _check(occ, start, goal, params, moving_ends, moving_speed, config)
+    check_problem(occ, start, goal, params, moving_ends, moving_speed, config)
     pl = prepare(occ, start, goal, params, config=config)
     ro = follow(occ, start, goal, pl, params.apf, moving_ends, moving_speed, config=config)
+    return combine(pl, ro)
+
+
+def combine(pl: HybridPlan, ro: apf.Rollout) -> HybridResult:
+    """The :class:`HybridResult` of a plan (:func:`prepare`) and its rollout (:func:`follow`).
+
+    Args:
+        pl: the stage before the rollout.
+        ro: the rollout along it.
+
+    Returns:
+        The fusion's result, its ``status`` from :func:`plan_status`.
+    """
     return HybridResult(
         status=plan_status(pl, ro.status),
         search_status=pl.search_status,
@@ -541,6 +575,8 @@ __all__ = [
     "HybridResult",
     "apf_plan",
     "check_params",
+    "check_problem",
+    "combine",
     "default_params",
     "follow",
     "hybrid_plan",

@@ -36,10 +36,14 @@ A* path capacity ``P`` (``-1`` padded like :class:`jaxplan.AStarResult`), the de
 needs no mask), the trajectory has a static capacity ``T`` and an overflow flag. The
 shortcut pass and the turn checks of the smoothing are ``lax.while_loop`` s over the
 ``n_nodes`` valid nodes, not over the capacity (under ``vmap`` the batch runs until its
-longest path is done); a shortcut test is one vectorised slab test against all ``H * W``
-cells. Clearance is exact over the whole map by default; with a static cap (``clear_cap``,
-as the fusion planner uses) it is read from the ``(2m+1)^2`` cells around each point,
-independent of the map size. Sums over a path run in a sequential scan and products that
+longest path is done). On maps of up to ``64 * 64`` cells a shortcut test is one
+vectorised slab test against all ``H * W`` cells and an exact clearance a min over every
+cell; on larger maps the shortcut test (given the static bound ``clear_cap`` of the
+clearance, as the fusion planner gives it) visits only windows along the segment, and the
+exact clearance searches ``16 x 16`` blocks in rings around the points until no unvisited
+block can be nearer: the same answers, in memory independent of the map's size. With a
+static cap (``clear_cap``, as the fusion planner's smoothing uses) a clearance is read
+from the ``(2m+1)^2`` cells around each point. Sums over a path run in a sequential scan and products that
 feed them are rounded on their own, so a path gets the same bits alone and in a batch. All
 functions are written for one path; ``jax.vmap`` them over maps, paths and parameters.
 
@@ -132,15 +136,18 @@ def point_clearance(
 ) -> Float[Array, ""]:
     """Distance from ``p`` to the nearest static obstacle square.
 
-    ``cap=None``: exact, a min over all ``H * W`` cells (``inf`` on an empty map). A static
-    ``cap``: ``min(distance, cap)``, also exact, from the ``(2m+1)^2`` cells around ``p``'s
-    cell (``m = ceil(cap)``: every square outside is at least ``m`` away), independent of
-    the map size.
+    ``cap=None``: exact (``inf`` on an empty map). On a map of at most ``64 * 64`` cells it is
+    a min over every cell; on a larger one a search over ``16 x 16`` blocks of the map in
+    rings around ``p``, which stops once no unvisited block can be nearer than the best
+    square found (the same value: a min over the same squares, in memory independent of the
+    map's size). A static ``cap``: ``min(distance, cap)``, also exact, from the
+    ``(2m+1)^2`` cells around ``p``'s cell (``m = ceil(cap)``: every square outside is at
+    least ``m`` away).
 
     Args:
         occ: the map, ``(H, W)`` bool.
         p: the point, ``(2,)`` float ``(row, col)``.
-        cap: ``None`` (exact over the map) or a static bound of the distance.
+        cap: ``None`` (exact) or a static bound of the distance.
 
     Returns:
         ``()`` float32 distance in cells.
@@ -150,12 +157,11 @@ def point_clearance(
     >>> float(point_clearance(occ, jnp.array([2.0, 0.0]))), float(point_clearance(occ, jnp.array([0.0, 0.0]), 1.0))
     (1.5, 1.0)
     """
-    occ = jnp.asarray(occ, bool)
-    if cap is None:
-        d = square_distance(p, _cell_centres(occ.shape))
-        return jnp.min(jnp.where(occ, d, jnp.inf))
-    m = max(int(math.ceil(cap)), 1)
-    return _capped_clearance(jnp.pad(occ, m, constant_values=False), p, m, cap)
+    return _clearances(jnp.asarray(occ, bool), jnp.asarray(p, jnp.float32)[None], cap)[0]
+
+
+_FULL_CELLS = 64 * 64  # maps up to this size: clearance as a min over every cell
+_BLOCK = 16  # larger maps: the ring search over blocks of this side
 
 
 def _capped_clearance(occ_pad, p, m: int, cap: float):
@@ -170,13 +176,85 @@ def _capped_clearance(occ_pad, p, m: int, cap: float):
     return jnp.minimum(jnp.min(jnp.where(sub, d, jnp.inf)), jnp.float32(cap))
 
 
+def _ring_offset(k):
+    """Block offset ``(d_row, d_col)`` of step ``k`` of a square spiral: ``k = 0`` is the
+    centre, then ring ``R = 1, 2, ...`` (the ``8 R`` blocks at Chebyshev distance ``R``)."""
+    r = (jnp.floor(jnp.sqrt(k.astype(jnp.float32))).astype(jnp.int32) + 1) // 2
+    r = r + ((2 * r + 1) ** 2 <= k) - ((2 * r - 1) ** 2 > k)  # exact whatever sqrt rounds to
+    j = k - (2 * r - 1) ** 2
+    side, t = j // jnp.maximum(2 * r, 1), j % jnp.maximum(2 * r, 1)
+    d_r = jnp.select([side == 0, side == 1, side == 2], [-r, -r + t, r], r - t)
+    d_c = jnp.select([side == 0, side == 1, side == 2], [-r + t, r, r - t], -r)
+    zero = k == 0
+    return r, jnp.where(zero, 0, d_r), jnp.where(zero, 0, d_c)
+
+
+def _searched_clearance(occ_pad, n_blocks, pts):
+    """Exact ``min`` clearance over the rows of ``pts`` by the ring search over blocks (see
+    :func:`point_clearance`): every point visits the blocks of its own spiral, and the
+    search stops once no unvisited block of any point can beat the best square found.
+    ``occ_pad``: the map padded to whole blocks, ``n_blocks``: ``(rows, cols)`` of blocks."""
+    b = _BLOCK
+    nbr, nbc = n_blocks
+    top = jnp.array([nbr - 1, nbc - 1])
+    b0 = jnp.clip(jnp.floor(pts + 0.5).astype(jnp.int32) // b, 0, top)  # (N, 2)
+    off = jnp.arange(b, dtype=jnp.float32)
+    last_ring = max(nbr, nbc)
+
+    def bound(r):  # nearest outside of the blocks of rings < r, over the points (<= 0: none)
+        lo = (b0 - r + 1) * b - 0.5
+        hi = (b0 + r) * b - 0.5
+        return jnp.min(jnp.minimum(pts - lo, hi - pts))
+
+    def cond(c):
+        k, best = c
+        r = _ring_offset(k)[0]
+        return (r <= last_ring) & ~(best <= bound(r))
+
+    def one(p, c0, d_r, d_c):
+        blk = c0 + jnp.stack([d_r, d_c])
+        inside = jnp.all((blk >= 0) & (blk <= top))
+        blk = jnp.clip(blk, 0, top)
+        sub = lax.dynamic_slice(occ_pad, (blk[0] * b, blk[1] * b), (b, b))
+        rows = (blk[0] * b).astype(jnp.float32) + off
+        cols = (blk[1] * b).astype(jnp.float32) + off
+        centres = jnp.stack(jnp.meshgrid(rows, cols, indexing="ij"), axis=-1)
+        return jnp.min(jnp.where(sub & inside, square_distance(p, centres), jnp.inf))
+
+    def body(c):
+        k, best = c
+        _, d_r, d_c = _ring_offset(k)
+        d = jax.vmap(one, in_axes=(0, 0, None, None))(pts, b0, d_r, d_c)
+        return k + 1, jnp.minimum(best, jnp.min(d))
+
+    return lax.while_loop(cond, body, (jnp.int32(0), jnp.float32(jnp.inf)))[1]
+
+
+def _min_clearance(occ, pts, cap):
+    """``min`` over the rows of ``pts`` of :func:`point_clearance` (the same value)."""
+    occ = jnp.asarray(occ, bool)
+    pts = jnp.asarray(pts, jnp.float32)
+    h, w = occ.shape
+    if cap is not None or h * w <= _FULL_CELLS:
+        return jnp.min(_clearances(occ, pts, cap))
+    nbr, nbc = -(-h // _BLOCK), -(-w // _BLOCK)
+    pad = jnp.pad(occ, ((0, nbr * _BLOCK - h), (0, nbc * _BLOCK - w)))
+    return _searched_clearance(pad, (nbr, nbc), pts)
+
+
 def _clearances(occ, pts, cap):
     """:func:`point_clearance` of every row of ``pts`` (the map padded once)."""
-    if cap is None:
-        return jax.vmap(lambda q: point_clearance(occ, q))(pts)
-    m = max(int(math.ceil(cap)), 1)
-    pad = jnp.pad(jnp.asarray(occ, bool), m, constant_values=False)
-    return jax.vmap(lambda q: _capped_clearance(pad, q, m, cap))(pts)
+    occ = jnp.asarray(occ, bool)
+    pts = jnp.asarray(pts, jnp.float32)
+    if cap is not None:
+        m = max(int(math.ceil(cap)), 1)
+        pad = jnp.pad(occ, m, constant_values=False)
+        return jax.vmap(lambda q: _capped_clearance(pad, q, m, cap))(pts)
+    h, w = occ.shape
+    if h * w <= _FULL_CELLS:
+        centres = _cell_centres(occ.shape)
+        return jax.vmap(lambda q: jnp.min(jnp.where(occ, square_distance(q, centres), jnp.inf)))(pts)
+    return jax.vmap(lambda q: _min_clearance(occ, q[None], None))(pts)
 
 
 def segment_free(
@@ -184,19 +262,25 @@ def segment_free(
     a: Float[Array, "2"],
     b: Float[Array, "2"],
     clearance: Float[ArrayLike, ""] | float = 0.0,
+    clear_cap: float | None = None,
 ) -> Bool[Array, ""]:
     """Whether segment ``a -> b`` stays clear of every obstacle square grown by ``clearance``.
 
     Exact slab (Liang-Barsky) test of the segment against the closed box
     ``[c - 0.5 - clearance, c + 0.5 + clearance]`` of every obstacle cell: touching counts
     as blocked (no corner cutting), and the box contains the rounded clearance region, so the
-    test is conservative. O(H * W).
+    test is conservative. Without ``clear_cap`` (or on a map of at most ``64 * 64`` cells)
+    every cell is tested at once, O(H * W); with a static ``clear_cap > clearance`` only the
+    cells near the segment, a window around points one cell apart along it (a loop that
+    stops at the first hit): the same answer in memory and time that grow with the
+    segment, not with the map.
 
     Args:
         occ: the map, ``(H, W)`` bool.
         a: ``(2,)`` start of the segment.
         b: ``(2,)`` end of the segment.
         clearance: ``()`` distance the segment must keep from every obstacle square.
+        clear_cap: static bound above ``clearance``, or ``None``.
 
     Returns:
         ``()`` bool.
@@ -211,8 +295,36 @@ def segment_free(
     occ = jnp.asarray(occ, bool)
     a = jnp.asarray(a, jnp.float32)
     b = jnp.asarray(b, jnp.float32)
-    c = _cell_centres(occ.shape)
     half = 0.5 + jnp.asarray(clearance, jnp.float32)
+    h, w = occ.shape
+    if clear_cap is None or h * w <= _FULL_CELLS:
+        return ~jnp.any(_box_hits(_cell_centres(occ.shape), a, b, half) & occ)
+    # a box the segment touches has its centre within half (per axis) of a point x of the
+    # segment, x within 0.5 of the nearest sample and the sample within 0.5 of its cell:
+    # the window of half-side m > half + 1 around each sample's cell holds every such box
+    m = int(math.floor(float(clear_cap) + 1.5)) + 1
+    pad = jnp.pad(occ, m)  # cell (r, c) at pad[r + m, c + m]; no obstacle outside the map
+    n = jnp.maximum(jnp.ceil(jnp.max(jnp.abs(b - a))).astype(jnp.int32), 1)
+    off = jnp.arange(-m, m + 1)
+    top = jnp.array([h - 1 + m, w - 1 + m])
+
+    def hits(j):
+        q = a + (b - a) * (j.astype(jnp.float32) / n.astype(jnp.float32))
+        c = jnp.clip(jnp.floor(q + 0.5).astype(jnp.int32), -m, top)
+        sub = lax.dynamic_slice(pad, (c[0], c[1]), (2 * m + 1, 2 * m + 1))
+        centres = jnp.stack(jnp.meshgrid(c[0] + off, c[1] + off, indexing="ij"), axis=-1)
+        return jnp.any(_box_hits(centres.astype(jnp.float32), a, b, half) & sub)
+
+    def cond(c):
+        j, hit = c
+        return (j <= n) & ~hit
+
+    _, hit = lax.while_loop(cond, lambda c: (c[0] + 1, hits(c[0])), (jnp.int32(0), jnp.bool_(False)))
+    return ~hit
+
+
+def _box_hits(c, a, b, half):
+    """Whether segment ``a -> b`` meets the closed box ``[c - half, c + half]`` of each centre."""
     lo = c - half
     hi = c + half
     d = b - a
@@ -225,8 +337,7 @@ def segment_free(
     inside_ax = jnp.where(small, (a >= lo) & (a <= hi), True)
     tmin = jnp.maximum(jnp.max(tmin_ax, axis=-1), 0.0)
     tmax = jnp.minimum(jnp.min(tmax_ax, axis=-1), 1.0)
-    hit = jnp.all(inside_ax, axis=-1) & (tmin <= tmax)
-    return ~jnp.any(hit & occ)
+    return jnp.all(inside_ax, axis=-1) & (tmin <= tmax)
 
 
 # --------------------------------------------------------------------------------------
@@ -277,6 +388,7 @@ def shortcut(
     nodes: Int[Array, "P 2"],
     n_nodes: Int[Array, ""],
     clearance: Float[ArrayLike, ""] | float = 0.0,
+    clear_cap: float | None = None,
 ) -> PrunedPath:
     """Greedy line-of-sight shortcutting: drop node ``i`` when the last kept node sees ``i + 1``.
 
@@ -289,6 +401,7 @@ def shortcut(
         nodes: ``(P, 2)`` int nodes, -1 padded.
         n_nodes: ``()`` the number of valid nodes.
         clearance: ``()`` distance a shortcut keeps from every obstacle square.
+        clear_cap: static bound above ``clearance`` (:func:`segment_free`), or ``None``.
 
     Returns:
         A :class:`PrunedPath` of capacity ``P``.
@@ -301,7 +414,7 @@ def shortcut(
     def body(i, carry):
         keep, last = carry
         interior = (i > 0) & (i < n - 1)
-        sees = segment_free(occ, pts[last], pts[jnp.minimum(i + 1, p - 1)], clearance)
+        sees = segment_free(occ, pts[last], pts[jnp.minimum(i + 1, p - 1)], clearance, clear_cap)
         drop = interior & sees
         keep = keep.at[i].set((i < n) & ~drop)
         last = jnp.where(interior & ~drop, i, last)
@@ -324,6 +437,7 @@ def prune_path(
     path: Int[Array, "P 2"],
     path_len: Int[Array, ""],
     clearance: Float[ArrayLike, ""] | float = 0.0,
+    clear_cap: float | None = None,
 ) -> PrunedPath:
     """Redundant-node removal: :func:`remove_collinear`, then :func:`shortcut`.
 
@@ -333,6 +447,8 @@ def prune_path(
       path_len: number of valid rows.
       clearance: shortcuts keep at least this distance from every obstacle square (may be
         traced). Edges of the original path are kept whatever their clearance.
+      clear_cap: static bound above ``clearance``: line of sight is then tested near each
+        segment only (:func:`segment_free`), or ``None``.
 
     Returns:
       :class:`PrunedPath` with the same capacity ``P``.
@@ -346,7 +462,7 @@ def prune_path(
       [[0, 0], [0, 2], [3, 3]]
     """
     r = remove_collinear(path, path_len)
-    return shortcut(occ, r.nodes, r.n_nodes, clearance)
+    return shortcut(occ, r.nodes, r.n_nodes, clearance, clear_cap)
 
 
 # --------------------------------------------------------------------------------------
@@ -662,7 +778,6 @@ def path_metrics(
 
     z = jnp.float32(0.0)
     (_, _, length, total_turn), turns = lax.scan(scan_fn, (jnp.bool_(False), z, z, z), (ang, moving, seg))
-    clr = _clearances(occ, pts, clear_cap)
     curv = menger_curvature(pts, n)
     return PathMetrics(
         length=length,
@@ -670,7 +785,7 @@ def path_metrics(
         n_turns=jnp.sum(turns > turn_tol).astype(jnp.int32),
         total_turn=total_turn,
         max_curvature=jnp.max(curv),
-        min_clearance=jnp.min(clr),
+        min_clearance=_min_clearance(occ, pts, clear_cap),
     )
 
 

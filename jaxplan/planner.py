@@ -12,16 +12,20 @@ result. Coordinates are ``(row, col)``; ROS maps convert from metres with
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from jaxplan import apf, grid, hybrid, metrics
 from jaxplan.maps.files import read_document
+from jaxplan.memory import check_budget, named_oom, plan_bytes
 from jaxplan.search.astar import astar
+from jaxplan.search.common import default_max_path
 from jaxplan.status import Status, status_name
 
 PLANNERS = ("astar", "apf", "hybrid")
@@ -60,6 +64,71 @@ def read_moving(path) -> tuple[np.ndarray, np.ndarray]:
     return ends.astype(np.float32), speed.astype(np.float32)
 
 
+def step_cap(length: float, step: float) -> int:
+    """The rollout cap for a path of ``length`` cells walked in steps of ``step`` cells.
+
+    Three times the steps the path itself needs, plus 1,000, rounded up to a power of two
+    (maps of one shape then share a handful of compiled programs), at least 2,048.
+
+    Args:
+        length: the length to travel (the fusion's trajectory points; the straight line
+            from start to goal for APF alone).
+        step: the APF step length (``APFParams.step_apf``).
+
+    Returns:
+        The number of steps.
+
+    >>> step_cap(100.0, 0.05), step_cap(1400.0, 0.05)
+    (8192, 131072)
+    """
+    need = 3.0 * float(length) / float(step) + 1000.0
+    return max(2048, 1 << max(0, math.ceil(math.log2(need))))
+
+
+@functools.cache
+def _compiled(kind: str, config):
+    """One jitted program per planner stage and static configuration (kept for the process)."""
+    if kind == "inflate":
+        return jax.jit(lambda o: grid.inflate(o, config))
+    if kind == "prepare":
+        return jax.jit(lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config))
+    if kind == "follow":
+
+        def follow(o, used, s, g, pl, p, me, ms):
+            ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
+            res = hybrid.combine(pl, ro)
+            return res, metrics.run_metrics(used, res)
+
+        return _keep_order(follow)
+    if kind == "apf":
+
+        def run(used, s, g, p, me, ms):
+            ro = apf.rollout(used, s, g, p, me, ms, config=config)
+            return ro, metrics.run_metrics(used, ro)
+
+        return _keep_order(run)
+    raise AssertionError(kind)
+
+
+def _keep_order(f):
+    """``jax.jit(f)`` for an ``f`` returning ``(result, metrics dict)``, the dict in ``f``'s
+    key order (a jitted function returns dicts sorted by key)."""
+    names: list[str] = []
+
+    def flat(*args):
+        res, m = f(*args)
+        names[:] = list(m)
+        return res, tuple(m.values())
+
+    jf = jax.jit(flat)
+
+    def call(*args):
+        res, values = jf(*args)
+        return res, dict(zip(names, values, strict=True))
+
+    return call
+
+
 def plan_one(
     occ,
     start,
@@ -72,10 +141,43 @@ def plan_one(
     robot_radius: float = 0.0,
     moving_ends=None,
     moving_speed=None,
-    max_steps: int = 2000,
+    max_steps: int | None = None,
     max_path: int | None = None,
+    memory: int | None = None,
 ) -> PlanReport:
-    """Plan one query (see the module docstring); ``ValueError`` on bad input.
+    """Plan one query (see the module docstring).
+
+    Every stage runs as one compiled program per map shape and setting (the persistent
+    compilation cache of ``jaxplan plan`` keeps them between runs). The buffers come from the
+    problem: the path buffer holds ``max_path`` cells (default
+    :func:`jaxplan.search.default_max_path`; when the path does not fit and ``max_path`` was
+    not given, the search runs once more with a buffer of ``H * W`` cells), the rollout cap
+    is ``max_steps`` (default :func:`step_cap` of the trajectory points' length, or of the
+    straight line for ``"apf"``).
+
+    Args:
+        occ: the map, ``(H, W)`` bool (``True`` = obstacle) or 0/1 integers.
+        start: the start cell (astar, hybrid) or point (apf), ``(row, col)``.
+        goal: the goal, the same way.
+        planner: ``"astar"``, ``"apf"`` or ``"hybrid"``.
+        w: the weight of eq. (8) (astar, hybrid).
+        heuristic: the A* heuristic.
+        diagonal: the diagonal rule.
+        robot_radius: obstacles grow by this radius (cells) for every planner.
+        moving_ends: ``(M, 2, 2)`` moving obstacles' segments (apf, hybrid), or ``None``.
+        moving_speed: ``(M,)`` their speeds, or ``None``.
+        max_steps: the rollout cap, or ``None`` for :func:`step_cap`.
+        max_path: the path buffer, or ``None`` (see above).
+        memory: the memory budget in bytes, or ``None`` for what the system has available
+            (:func:`jaxplan.memory.available_bytes`).
+
+    Returns:
+        The :class:`PlanReport`.
+
+    Raises:
+        ValueError: bad input, naming it.
+        jaxplan.memory.MemoryBudgetError: the run's estimate (:func:`jaxplan.memory.plan_bytes`)
+            is above ``memory``, checked before any work, or an allocation failed.
 
     >>> occ = np.zeros((14, 14), bool); occ[4:10, 7] = True
     >>> r = plan_one(occ, (7, 3), (7, 11), planner="hybrid")
@@ -86,49 +188,78 @@ def plan_one(
         raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
     if not (math.isfinite(robot_radius) and robot_radius >= 0):
         raise ValueError(f"robot_radius must be >= 0, got {robot_radius!r}")
+    if max_steps is not None and int(max_steps) < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
     occ = grid.as_occupancy(occ)
-    used = np.asarray(grid.inflate(occ, robot_radius))
-    if planner == "astar":
-        if moving_ends is not None:
-            raise ValueError("moving obstacles need the apf or hybrid planner")
-        s = grid.check_cell(used, np.asarray(start), "start")
-        g = grid.check_cell(used, np.asarray(goal), "goal")
-        res = astar(used, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=max_path)
-        n = int(res.path_len)
-        ok = int(res.status) == Status.OK
-        m = {
-            "path_len": n,
-            "expanded": int(res.expanded),
-            "generated": int(res.generated),
-            "length": float(res.cost) if ok else float("inf"),
-        }
-        pts = np.asarray(res.path)[:n] if ok else np.zeros((0, 2), np.int32)
-        return PlanReport(planner, int(res.status), m["length"], pts, np.zeros((0, 2)), m, used)
-    acfg = apf.APFConfig(max_steps=int(max_steps), record="full")
-    cfg = hybrid.HybridConfig(
-        apf=acfg, robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal
-    )
-    params = hybrid.default_params()._replace(w=np.float32(w))
-    if planner == "apf":
-        ro = hybrid.apf_plan(
-            occ,
-            np.asarray(start, np.float32),
-            np.asarray(goal, np.float32),
-            params,
-            moving_ends,
-            moving_speed,
-            config=cfg,
+    h, w_ = occ.shape
+    cap_path = default_max_path(occ.shape) if max_path is None else int(max_path)
+    what = f"{planner} plan on a {h} x {w_} map"
+    hint = "plan on a smaller or coarser map, or raise the budget (--memory / memory=)"
+    estimate = plan_bytes(occ.shape, planner, max_path=cap_path, max_steps=max_steps or 0)
+    check_budget(what, estimate, memory, hint)
+    with named_oom(what, hint):
+        used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
+        if planner == "astar":
+            return _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max_path)
+        params = hybrid.default_params()._replace(w=np.float32(w))
+        cfg = hybrid.HybridConfig(
+            apf=apf.APFConfig(max_steps=2048, record="full"),
+            robot_radius=float(robot_radius),
+            heuristic=heuristic,
+            diagonal=diagonal,
+            max_path=cap_path,
         )
-        m = {k: _py(v) for k, v in metrics.run_metrics(used, ro).items()}
-        pts = np.asarray(ro.traj)[: int(ro.n_points)]
-        return PlanReport(planner, int(ro.status), m["length"], pts, np.zeros((0, 2)), m, used)
-    res = hybrid.hybrid_plan(
-        occ, np.asarray(start), np.asarray(goal), params, moving_ends, moving_speed, config=cfg
-    )
-    m = {k: _py(v) for k, v in metrics.run_metrics(used, res).items()}
-    pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
-    plan_pts = np.asarray(res.traj_points)[: int(res.n_traj)]
-    return PlanReport(planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used)
+        step = float(params.apf.step_apf)
+        if planner == "apf":
+            s, g = np.asarray(start, np.float32), np.asarray(goal, np.float32)
+            apf.check_inputs(used, s, g, params.apf, moving_ends, moving_speed, cfg.apf)
+            me, ms = apf.no_moving(moving_ends, moving_speed)
+            steps = max_steps or step_cap(float(np.hypot(*(g - s))), step)
+            check_budget(
+                what, plan_bytes(occ.shape, planner, max_path=cap_path, max_steps=steps), memory, hint
+            )
+            acfg = cfg.apf._replace(max_steps=int(steps))
+            ro, m = _compiled("apf", acfg)(used, s, g, params.apf, me, ms)
+            m = {k: _py(v) for k, v in m.items()}
+            pts = np.asarray(ro.traj)[: int(ro.n_points)]
+            return PlanReport(planner, int(ro.status), m["length"], pts, np.zeros((0, 2)), m, used)
+        s, g = np.asarray(start), np.asarray(goal)
+        hybrid.check_problem(occ, s, g, params, moving_ends, moving_speed, cfg)
+        me, ms = apf.no_moving(moving_ends, moving_speed)
+        pl = _compiled("prepare", cfg)(occ, s, g, params)
+        if int(pl.search_status) == Status.PATH_OVERFLOW and max_path is None and cap_path < h * w_:
+            cap_path = h * w_  # the path did not fit the default buffer: once more, with room for any
+            check_budget(what, plan_bytes(occ.shape, planner, max_path=cap_path), memory, hint)
+            cfg = cfg._replace(max_path=cap_path)
+            pl = _compiled("prepare", cfg)(occ, s, g, params)
+        steps = max_steps or step_cap(float(pl.traj_length), step)
+        check_budget(what, plan_bytes(occ.shape, planner, max_path=cap_path, max_steps=steps), memory, hint)
+        cfg = cfg._replace(apf=cfg.apf._replace(max_steps=int(steps)))
+        res, m = _compiled("follow", cfg)(occ, used, s, g, pl, params.apf, me, ms)
+        m = {k: _py(v) for k, v in m.items()}
+        pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
+        plan_pts = np.asarray(res.traj_points)[: int(res.n_traj)]
+        return PlanReport(planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used)
+
+
+def _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max_path) -> PlanReport:
+    if moving_ends is not None:
+        raise ValueError("moving obstacles need the apf or hybrid planner")
+    s = grid.check_cell(used, np.asarray(start), "start")
+    g = grid.check_cell(used, np.asarray(goal), "goal")
+    res = astar(used, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=max_path)
+    if int(res.status) == Status.PATH_OVERFLOW and max_path is None and res.path.shape[0] < used.size:
+        res = astar(used, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=used.size)
+    n = int(res.path_len)
+    ok = int(res.status) == Status.OK
+    m = {
+        "path_len": n,
+        "expanded": int(res.expanded),
+        "generated": int(res.generated),
+        "length": float(res.cost) if ok else float("inf"),
+    }
+    pts = np.asarray(res.path)[:n] if ok else np.zeros((0, 2), np.int32)
+    return PlanReport("astar", int(res.status), m["length"], pts, np.zeros((0, 2)), m, used)
 
 
 def _py(v):
@@ -165,4 +296,4 @@ def draw_report(
     return [os.fspath(path)]
 
 
-__all__ = ["PLANNERS", "PlanReport", "draw_report", "plan_one", "read_moving"]
+__all__ = ["PLANNERS", "PlanReport", "draw_report", "plan_one", "read_moving", "step_cap"]

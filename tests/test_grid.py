@@ -249,3 +249,19 @@ def test_offsets_and_costs_are_the_documented_moves():
     assert {tuple(o) for o in grid.OFFSETS.tolist()} == set(MOVES)
     for (dr, dc), cost in zip(grid.OFFSETS.tolist(), grid.MOVE_COST.tolist()):
         assert cost == (1.0 if dr == 0 or dc == 0 else float(np.float32(np.sqrt(2))))
+
+
+def test_close_concave_in_bands_of_rows_is_the_same(monkeypatch):
+    # maps taller than grid._BAND rows are peeled band by band: the same result, bit for bit,
+    # including pockets that straddle a band's edge (bands of 5 rows here)
+    key = jax.random.key(11)
+    n = 8
+    occ, start, goal = (
+        np.array(a) for a in jaxplan.maps.random_problems(key, n, (37, 23), jnp.linspace(0.05, 0.3, n))
+    )
+    occ[:, 3:12, 3:9] = True  # a U pocket open upward, across the edges of two bands
+    occ[:, 3:11, 4:8] = False
+    whole = np.asarray(jax.jit(jax.vmap(grid.close_concave))(occ, start, goal))
+    monkeypatch.setattr(grid, "_BAND", 5)
+    banded = np.asarray(jax.jit(jax.vmap(grid.close_concave))(occ, start, goal))
+    assert np.array_equal(banded, whole) and whole.sum() > occ.sum()

@@ -3,6 +3,7 @@ from math import comb
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxplan import astar
 from jaxplan import path as jpath
@@ -139,3 +140,55 @@ def test_global_bezier_checked_and_metrics():
     assert float(m.length) == 14.0 and int(m.n_turns) == 1
     np.testing.assert_allclose(float(m.total_turn), np.pi / 2, rtol=1e-5)
     np.testing.assert_allclose(float(m.min_clearance), np.hypot(1.5, 1.5), rtol=1e-5)  # at the points
+
+
+def _brute_clearance(occ, pts):
+    """Distance to the nearest obstacle square by a loop over every obstacle cell (NumPy)."""
+    rows, cols = np.nonzero(occ)
+    out = []
+    for p in np.asarray(pts, np.float64):
+        gr = np.abs(p[0] - rows) - 0.5
+        gc = np.abs(p[1] - cols) - 0.5
+        d = np.sqrt(np.maximum(gr, 0) ** 2 + np.maximum(gc, 0) ** 2)
+        out.append(d.min() if d.size else np.inf)
+    return np.array(out)
+
+
+def test_exact_clearance_on_large_maps_searches_blocks_with_the_same_result():
+    # above 64 x 64 cells the exact clearance searches blocks in rings around the point; it
+    # must find the nearest square wherever it is (far away, off the point's block, none)
+    rng = np.random.default_rng(7)
+    shape = (70, 97)  # one shape: one compilation
+    f = jax.jit(lambda o, p: jax.vmap(lambda q: jpath.point_clearance(o, q))(p))
+    metrics_of = jax.jit(lambda o, p: jpath.path_metrics(o, p, jnp.int32(p.shape[0])).min_clearance)
+    far = np.zeros(shape, bool)
+    far[69, 0] = True  # one square in the far corner from the point (0, 96)
+    for occ in (rng.random(shape) < 0.01, rng.random(shape) < 0.0004, np.zeros(shape, bool), far):
+        pts = rng.uniform(-2.0, np.array(shape) + 1.0, size=(200, 2)).astype(np.float32)
+        pts[0] = (0.0, 96.0)
+        got = np.asarray(f(occ, pts))
+        ref = _brute_clearance(occ, pts)
+        np.testing.assert_allclose(got, ref, rtol=2e-6, atol=1e-5)
+        assert np.array_equal(np.isinf(got), np.isinf(ref))
+        # a path's minimum: one search for all points, stopped at the nearest square
+        m = metrics_of(occ, pts)
+        assert m == pytest.approx(ref.min(), rel=2e-6) if np.isfinite(ref.min()) else np.isinf(m)
+    assert got[0] == pytest.approx(np.hypot(68.5, 95.5), rel=1e-6)
+
+
+def test_line_of_sight_near_the_segment_matches_the_whole_map_test():
+    # above 64 x 64 cells, with a static clear_cap, segment_free tests windows along the
+    # segment only: the same answers as the test against every cell, on random segments
+    rng = np.random.default_rng(3)
+    occ = rng.random((80, 90)) < 0.02
+    a = rng.uniform(0, [79, 89], size=(300, 2)).astype(np.float32)
+    b = a + rng.normal(0, 12, size=(300, 2)).astype(np.float32)
+    b = np.clip(b, 0, [79, 89]).astype(np.float32)
+    b[:20] = a[:20]  # zero-length segments
+    b[20:40, 0] = a[20:40, 0]  # axis-aligned ones
+    clr = rng.uniform(0, 1.9, size=300).astype(np.float32)
+    clr[:100] = 0.0
+    near = jax.jit(jax.vmap(lambda p, q, c: jpath.segment_free(occ, p, q, c, clear_cap=2.0)))
+    every = jax.jit(jax.vmap(lambda p, q, c: jpath.segment_free(occ, p, q, c)))
+    got, ref = np.asarray(near(a, b, clr)), np.asarray(every(a, b, clr))
+    assert np.array_equal(got, ref) and 0.2 < ref.mean() < 0.8

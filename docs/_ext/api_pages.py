@@ -74,7 +74,11 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
             "jaxplan.maps.movingai",
         ],
     ),
-    "planner": ("jaxplan.planner", "One query on a map of your own, with any planner.", ["jaxplan.planner"]),
+    "planner": (
+        "jaxplan.planner",
+        "One query on a map of your own, with any planner, and the memory a run may take.",
+        ["jaxplan.planner", "jaxplan.memory"],
+    ),
     "sweep": (
         "jaxplan.sweep",
         "Chunked, resumable parameter sweeps on one or several processes.",

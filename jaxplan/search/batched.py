@@ -46,6 +46,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Float, Int, Shaped
 
 from jaxplan import grid
+from jaxplan.memory import oom_named
 from jaxplan.search.astar import search_batched
 from jaxplan.search.common import (
     SearchConfig,
@@ -240,6 +241,7 @@ def screen(
     return ok, reach
 
 
+@oom_named("plan_batch", "pass a smaller chunk= (queries per compiled call) or fewer queries per call")
 def plan_batch(
     occ: Shaped[ArrayLike, "H W"] | Shaped[ArrayLike, "Q H W"],
     starts: Int[ArrayLike, "Q 2"],
@@ -301,6 +303,8 @@ def plan_batch(
 
     Raises:
       ValueError: a bad mode, option or input, naming it.
+      jaxplan.memory.MemoryBudgetError: an allocation failed (the message names the size
+        and ``chunk``).
 
     Example:
       >>> import numpy as np

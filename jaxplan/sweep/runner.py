@@ -43,6 +43,7 @@ from jaxtyping import Array, Bool, Int
 
 from jaxplan.maps import structured
 from jaxplan.maps.generators import random_problem
+from jaxplan.memory import named_oom
 from jaxplan.status import Status
 from jaxplan.sweep.kinds import check_spec, get_kind
 
@@ -375,6 +376,8 @@ def run_sweep(
 
     Raises:
       ValueError: a bad spec, or a folder that holds a different sweep.
+      jaxplan.memory.MemoryBudgetError: an allocation failed (the message names the chunk
+        and how to make it smaller); the finished chunks stay on disk.
       KeyboardInterrupt: after Ctrl-C; the finished chunks stay on disk and a one-line
         resume hint is printed.
     """
@@ -390,7 +393,10 @@ def run_sweep(
     if old is not None:
         chunk, compiled = old["chunk_maps"], None
     else:
-        chunk, compiled = plan_chunk(spec)
+        with named_oom(
+            f"compiling a sweep chunk on {spec.size} x {spec.size} maps", "set a smaller chunk (--chunk)"
+        ):
+            chunk, compiled = plan_chunk(spec)
     n_chunks = -(-spec.n_maps // chunk)
     mine = my_chunks(n_chunks, pi, pc)
     todo = [i for i in mine if not os.path.exists(chunk_path(out_dir, i))]
@@ -443,13 +449,16 @@ def run_sweep(
         bar.update((hi - lo) * n_combo)
 
     in_flight = []
+    what = f"a sweep chunk of {chunk} maps x {n_combo} combinations on {spec.size} x {spec.size}"
+    hint = "lower --chunk (SweepSpec.chunk) or --memory (memory_gib), which sets it; finished chunks are kept"
     try:
-        for k, ci in enumerate(todo):
-            in_flight.append(launch(ci, devs[k % len(devs)]))
-            if len(in_flight) >= len(devs):
+        with named_oom(what, hint):
+            for k, ci in enumerate(todo):
+                in_flight.append(launch(ci, devs[k % len(devs)]))
+                if len(in_flight) >= len(devs):
+                    finish(in_flight.pop(0))
+            while in_flight:
                 finish(in_flight.pop(0))
-        while in_flight:
-            finish(in_flight.pop(0))
     except KeyboardInterrupt:
         bar.close()
         print(f"\ninterrupted: finished chunks are kept in {out_dir}; rerun the same command to resume")

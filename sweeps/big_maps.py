@@ -1,0 +1,130 @@
+"""Peak memory and time of `jaxplan plan` on floor plans from 256 to 4096 cells a side.
+
+Each map is a ROS map_server map (5 cm cells): rooms an eighth of the side wide behind
+one-cell walls, one door per wall segment (jaxplan.maps.structured.rooms), the border walled.
+The query runs from (n/16, n/16) to (n - n/16 - 1, n - n/16 - 1), across the whole plan.
+Every planner runs twice per map in a fresh process: first with an empty compilation cache,
+then again with the cache the first run wrote. The peak RSS of each process comes from
+os.wait4 (this process imports neither jax nor jaxplan, so a child's peak is its own: the
+maps are written by a child process too).
+
+    python sweeps/big_maps.py --out runs/big_maps.json [--sizes 256 512 ...] [--planners ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def write_floor_plan(n: int, path: str) -> None:
+    """The floor plan of side ``n`` as a ROS map at ``path`` (run in a child process)."""
+    import jax
+    import numpy as np
+
+    from jaxplan.maps import files, structured
+
+    occ = np.array(structured.rooms(jax.random.key(3), (n, n), room=max(n // 8, 16), door=max(n // 40, 6)))
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    files.write_ros(path, occ, resolution=0.05, origin=(0.0, 0.0, 0.0))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024, 2048, 4096])
+    ap.add_argument("--planners", nargs="+", default=["astar", "apf", "hybrid"])
+    ap.add_argument("--out", default="runs/big_maps.json")
+    ap.add_argument("--maps", default=None, help="folder for the maps (default: a temporary one)")
+    args = ap.parse_args(argv)
+    exe = os.path.join(os.path.dirname(sys.executable), "jaxplan")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        maps = args.maps or tmp
+        for n in args.sizes:
+            path = os.path.join(maps, f"plan{n}.yaml")
+            if not os.path.exists(path):
+                code = f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
+                code += f"import big_maps; big_maps.write_floor_plan({n}, {path!r})"
+                subprocess.run([sys.executable, "-c", code], check=True)
+            s, g = n // 16, n - n // 16 - 1
+            for planner in args.planners:
+                cache = os.path.join(tmp, f"cache-{n}-{planner}")
+                env = dict(os.environ, JAXPLAN_CACHE_DIR=cache)
+                cmd = [
+                    exe,
+                    "plan",
+                    path,
+                    "--start",
+                    str(s),
+                    str(s),
+                    "--goal",
+                    str(g),
+                    str(g),
+                    "--planner",
+                    planner,
+                ]
+                for run in ("cold", "warm"):
+                    r = _measured(cmd, env)
+                    r.update(size=n, planner=planner, run=run)
+                    rows.append(r)
+                    print(
+                        f"{n:5d} {planner:6s} {run}: rc={r['rc']} peak_rss={r['peak_rss_mib']:.0f} MiB "
+                        f"wall={r['wall_s']:.1f}s plan={r['plan_s']}s  {r['status']}",
+                        flush=True,
+                    )
+    doc = {
+        "machine": {
+            "cpu": platform.processor() or platform.machine(),
+            "cores": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+        "versions": json.loads(
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-c",
+                    "import json, jax, numpy; print(json.dumps({'jax': jax.__version__, 'numpy': numpy.__version__}))",
+                ],
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout
+        ),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "rows": rows,
+    }
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(doc, f, indent=1)
+    return 0
+
+
+def _measured(cmd: list[str], env: dict) -> dict:
+    with tempfile.TemporaryFile() as fo, tempfile.TemporaryFile() as fe:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=fo, stderr=fe, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        fo.seek(0)
+        fe.seek(0)
+        out, err = fo.read().decode(), fe.read().decode()
+    line = out.strip().splitlines()[0] if out.strip() else ""
+    fields = dict(kv.split("=", 1) for kv in line.split() if "=" in kv)
+    return {
+        "rc": os.waitstatus_to_exitcode(status),
+        "peak_rss_mib": usage.ru_maxrss / 1024,
+        "wall_s": round(wall, 2),
+        "plan_s": fields.get("time", "").rstrip("s"),
+        "status": fields.get("status", err.strip().splitlines()[-1] if err.strip() else ""),
+        "steps": fields.get("steps"),
+    }
+
+
+if __name__ == "__main__":
+    sys.exit(main())
