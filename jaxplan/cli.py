@@ -354,7 +354,10 @@ def _cmd_plan(args) -> int:
     if args.planner == "astar" or rep.status in (Status.PATH_OVERFLOW, Status.INVALID_INPUT):
         print(f"jaxplan plan: search incomplete ({name}); see --max-path", file=sys.stderr)
         return 3
-    print(f"jaxplan plan: the robot did not reach the goal ({name})", file=sys.stderr)
+    why = (
+        f"{name} after {rep.max_steps} steps; see --max-steps" if rep.status == Status.OUT_OF_STEPS else name
+    )
+    print(f"jaxplan plan: the robot did not reach the goal ({why})", file=sys.stderr)
     return 4
 
 

@@ -42,6 +42,7 @@ class PlanReport(NamedTuple):
     plan_points: np.ndarray  # (m, 2): the fusion's trajectory points (hybrid; else empty)
     metrics: dict  # name -> float / int (run_metrics for apf / hybrid, search counts for astar)
     occ: np.ndarray  # (H, W) bool: the map the planner used (inflated by the robot radius)
+    max_steps: int = 0  # the rollout cap the run had (apf, hybrid; 0 for astar)
 
 
 def read_moving(path) -> tuple[np.ndarray, np.ndarray]:
@@ -222,7 +223,9 @@ def plan_one(
             ro, m = _compiled("apf", acfg)(used, s, g, params.apf, me, ms)
             m = {k: _py(v) for k, v in m.items()}
             pts = np.asarray(ro.traj)[: int(ro.n_points)]
-            return PlanReport(planner, int(ro.status), m["length"], pts, np.zeros((0, 2)), m, used)
+            return PlanReport(
+                planner, int(ro.status), m["length"], pts, np.zeros((0, 2)), m, used, int(steps)
+            )
         s, g = np.asarray(start), np.asarray(goal)
         hybrid.check_problem(occ, s, g, params, moving_ends, moving_speed, cfg)
         me, ms = apf.no_moving(moving_ends, moving_speed)
@@ -239,7 +242,9 @@ def plan_one(
         m = {k: _py(v) for k, v in m.items()}
         pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
         plan_pts = np.asarray(res.traj_points)[: int(res.n_traj)]
-        return PlanReport(planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used)
+        return PlanReport(
+            planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used, int(steps)
+        )
 
 
 def _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max_path) -> PlanReport:

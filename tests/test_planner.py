@@ -18,10 +18,10 @@ def test_the_rollout_cap_comes_from_the_path():
     occ[0, :] = occ[-1, :] = True
     r = plan_one(occ, (3, 5), (3, 195), planner="hybrid")
     assert r.status == Status.OK and r.metrics["steps"] > 3000
-    assert r.metrics["steps"] < step_cap(r.metrics["traj_length"], 0.05)
+    assert r.max_steps == step_cap(r.metrics["traj_length"], 0.05) > r.metrics["steps"]
     # an explicit cap is kept, and the run reports that it ran out
     r = plan_one(occ, (3, 5), (3, 195), planner="hybrid", max_steps=2000)
-    assert r.status == Status.OUT_OF_STEPS and r.metrics["steps"] == 2000
+    assert r.status == Status.OUT_OF_STEPS and r.metrics["steps"] == r.max_steps == 2000
 
 
 def test_a_path_longer_than_the_default_buffer_is_searched_again():
