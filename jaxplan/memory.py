@@ -103,12 +103,13 @@ def available_bytes() -> int:
         return 8 * 2**30
 
 
-# Bytes per map cell and fixed costs of one jaxplan plan run, measured as peak RSS on a
-# CPU (the dated benchmark page "Large maps" of the documentation): the compiled programs
-# and the libraries are the base, each planner's per-cell buffers the slope. The estimate
-# is an upper bound on the measurements from 256 to 4096 cells a side.
-_BASE = 520 * 2**20
-_PER_CELL = {"astar": 60, "apf": 70, "hybrid": 100}
+# Bytes per map cell and fixed costs of one jaxplan plan run, from the peak RSS of the
+# command on a CPU (the dated benchmark page "Large maps" of the documentation, 256 to 4096
+# cells a side, first runs, which compile): the libraries and the compiler are the base
+# (190-450 MiB measured), each planner's buffers the slope (hybrid 36, astar 16, apf 13 bytes
+# per cell measured). The estimate stays above every measurement.
+_BASE = 600 * 2**20
+_PER_CELL = {"astar": 20, "apf": 20, "hybrid": 44}
 _PER_STEP = 48  # the recorded rollout and its metrics, per rollout step
 _PER_PATH = 64  # the path and trajectory buffers, per path cell
 

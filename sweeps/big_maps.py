@@ -9,6 +9,7 @@ os.wait4 (this process imports neither jax nor jaxplan, so a child's peak is its
 maps are written by a child process too).
 
     python sweeps/big_maps.py --out runs/big_maps.json [--sizes 256 512 ...] [--planners ...]
+    python sweeps/big_maps.py --plot runs/big_maps.json docs/figures/big_maps.png
 """
 
 from __future__ import annotations
@@ -41,7 +42,11 @@ def main(argv=None) -> int:
     ap.add_argument("--planners", nargs="+", default=["astar", "apf", "hybrid"])
     ap.add_argument("--out", default="runs/big_maps.json")
     ap.add_argument("--maps", default=None, help="folder for the maps (default: a temporary one)")
+    ap.add_argument("--plot", nargs=2, metavar=("JSON", "PNG"), help="draw the peak memory of a results file")
     args = ap.parse_args(argv)
+    if args.plot:
+        plot(*args.plot)
+        return 0
     exe = os.path.join(os.path.dirname(sys.executable), "jaxplan")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,6 +108,41 @@ def main(argv=None) -> int:
     with open(args.out, "w") as f:
         json.dump(doc, f, indent=1)
     return 0
+
+
+def plot(results: str, out: str) -> None:
+    """Peak RSS against the map's side, one line per planner (the run with the cache warm
+    and the first, compiling, run), the 2 GiB mark dotted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(results) as f:
+        rows = json.load(f)["rows"]
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), layout="constrained")
+    colors = {"astar": "#1f77b4", "apf": "#2ca02c", "hybrid": "#d62728"}
+    for planner, color in colors.items():
+        for run, style in (("warm", "-o"), ("cold", ":s")):
+            pts = sorted(
+                (r["size"], r["peak_rss_mib"]) for r in rows if r["planner"] == planner and r["run"] == run
+            )
+            if pts:
+                x, y = zip(*pts)
+                label = f"{planner}" + (" (first run, compiling)" if run == "cold" else "")
+                ax.plot(
+                    x, y, style, color=color, label=label, ms=4, lw=1.2, alpha=1.0 if run == "warm" else 0.6
+                )
+    ax.axhline(2048, color="0.4", ls="--", lw=0.8)
+    ax.text(256, 2048 * 1.05, "2 GiB", fontsize=7, color="0.3")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("map side (cells); floor plan, query across it")
+    ax.set_ylabel("peak RSS of jaxplan plan (MiB)")
+    sizes = sorted({r["size"] for r in rows})
+    ax.set_xticks(sizes, [str(s) for s in sizes])
+    ax.set_ylim(0, max(2300, 1.1 * max(r["peak_rss_mib"] for r in rows)))
+    ax.legend(fontsize=7, frameon=False, ncol=2)
+    fig.savefig(out, dpi=150)
 
 
 def _measured(cmd: list[str], env: dict) -> dict:
