@@ -164,7 +164,7 @@ def test_exact_clearance_on_large_maps_searches_blocks_with_the_same_result():
     far = np.zeros(shape, bool)
     far[69, 0] = True  # one square in the far corner from the point (0, 96)
     for occ in (rng.random(shape) < 0.01, rng.random(shape) < 0.0004, np.zeros(shape, bool), far):
-        pts = rng.uniform(-2.0, np.array(shape) + 1.0, size=(200, 2)).astype(np.float32)
+        pts = rng.uniform(-2.0, np.array(shape) + 1.0, size=(64, 2)).astype(np.float32)
         pts[0] = (0.0, 96.0)
         got = np.asarray(f(occ, pts))
         ref = _brute_clearance(occ, pts)

@@ -19,7 +19,11 @@ def test_the_rollout_cap_comes_from_the_path():
     r = plan_one(occ, (3, 5), (3, 195), planner="hybrid")
     assert r.status == Status.OK and r.metrics["steps"] > 3000
     assert r.max_steps == step_cap(r.metrics["traj_length"], 0.05) > r.metrics["steps"]
-    # an explicit cap is kept, and the run reports that it ran out
+
+
+def test_an_explicit_rollout_cap_is_kept():
+    occ = np.zeros((7, 200), bool)
+    occ[0, :] = occ[-1, :] = True
     r = plan_one(occ, (3, 5), (3, 195), planner="hybrid", max_steps=2000)
     assert r.status == Status.OUT_OF_STEPS and r.metrics["steps"] == r.max_steps == 2000
 
