@@ -1,5 +1,6 @@
 """The demo, the figure script and the sweep scripts run in their small modes."""
 
+import json
 import pathlib
 import runpy
 import sys
@@ -139,3 +140,28 @@ def test_claims_small(tmp_path):
     assert "| 0.5 | " in text and "1.0000 (max 1.000)" in text
     assert "| equal cost both ways | 1.000 " in text
     assert "Total time:" in text
+
+
+def test_big_maps_small(tmp_path):
+    # the large-map benchmark on a 64-cell floor plan: both runs, their peak memory, the plot
+    out = tmp_path / "big.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "big_maps.py"))
+    assert (
+        mod["main"](["--sizes", "64", "--planners", "astar", "--out", str(out), "--maps", str(tmp_path)]) == 0
+    )
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["run"], r["rc"], r["status"]) for r in rows] == [("cold", 0, "OK"), ("warm", 0, "OK")]
+    assert all(50 < r["peak_rss_mib"] < 2048 for r in rows)
+    assert (
+        mod["main"](["--plot", str(out), str(tmp_path / "big.png")]) == 0
+        and (tmp_path / "big.png").stat().st_size > 0
+    )
+
+
+def test_engine_scale_small(tmp_path, capsys):
+    out = tmp_path / "scale.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "engine_scale.py"))
+    assert mod["main"](["--sizes", "64", "--reps", "1", "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["problems"] == 64 and 0 < row["useful_fraction"] <= 1 and row["us_per_lane_step"] > 0
+    assert "rollouts/s" in capsys.readouterr().out
