@@ -144,7 +144,7 @@ def test_gradient_finite_at_collisions_stalls_and_extremes(problems):
     stalled = np.nonzero(ev["status"] == Status.STALLED)[0]
     assert stalled.size >= 2
     hspace = tune.Space(FIVE)
-    pb = tune._take(problems, jnp.asarray(stalled))
+    pb = tune.problems._take(problems, jnp.asarray(stalled))
 
     def hloss(raw, base):
         p = tune.from_raw(raw, base, hspace)
@@ -254,7 +254,7 @@ def test_ctrl_c_leaves_a_usable_partial_result(tmp_path, monkeypatch):
     def interrupt(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(tune, "surrogate_batch", interrupt)
+    monkeypatch.setattr(tune.methods, "surrogate_batch", interrupt)
     rc = tune.main(["--out", str(tmp_path), *CLI])
     assert rc == 130
     doc = json.loads((tmp_path / "params.json").read_text())

@@ -90,7 +90,18 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
     "tune": (
         "jaxplan.tune",
         "Gradient tuning of the gains with optax, and its grid baseline.",
-        ["jaxplan.tune"],
+        [
+            "jaxplan.tune",
+            "jaxplan.tune.surrogate",
+            "jaxplan.tune.settings",
+            "jaxplan.tune.problems",
+            "jaxplan.tune.evaluation",
+            "jaxplan.tune.methods",
+            "jaxplan.tune.io",
+            "jaxplan.tune.report",
+            "jaxplan.tune.pipeline",
+            "jaxplan.tune.cli",
+        ],
     ),
     "plot": ("jaxplan.plot", "Drawing helpers (the `plot` extra: matplotlib).", ["jaxplan.plot"]),
     "backend": (

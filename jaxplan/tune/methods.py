@@ -1,0 +1,281 @@
+"""Tuning methods: the optax loop on the surrogate (:func:`tune`) and the grid baseline
+through the sweep runner (:func:`grid_baseline`).
+
+The loop (:func:`tune`): Adam (optax) with a warm-up + cosine learning-rate schedule and
+global-norm gradient clipping, minibatches drawn from the training maps, every
+``eval_every`` steps the real planner (``jax.jit(jax.vmap(follow))`` on the stored plans, i.e.
+exactly :func:`jaxplan.hybrid.hybrid_plan`'s rollout) on the validation maps; the best
+validation iterate (success rate, then shorter mean length) is kept and the loop stops after
+``patience`` evaluations without improvement. Every rollout is counted: one surrogate
+rollout per map of a minibatch, one real rollout per validation map and evaluation.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import numpy as np
+from jaxtyping import Array
+
+from jaxplan import apf
+from jaxplan.apf.params import APFParams
+from jaxplan.status import Status
+from jaxplan.tune.evaluation import evaluate, summarize
+from jaxplan.tune.problems import Problems, sweep_spec
+from jaxplan.tune.settings import (
+    DEFAULT_SETTINGS,
+    GRID,
+    TuneSettings,
+    check_settings,
+    from_raw,
+    hybrid_config,
+    space_of,
+    to_raw,
+)
+from jaxplan.tune.surrogate import surrogate_batch
+
+
+class TuneResult(NamedTuple):
+    """What :func:`tune` returns."""
+
+    params: APFParams  # best validation iterate, every field a float32 scalar
+    initial: APFParams  # the start (Table 3 unless given)
+    best_step: int  # gradient steps taken before the best iterate
+    steps_run: int  # gradient steps taken
+    stopped_early: bool  # patience ran out before settings.steps
+    history: dict  # "loss" (per step), "grad_norm", "lr"; per evaluation "eval_step",
+    #   "val_rate", "val_length" and the gains
+    rollouts: dict  # "surrogate" (minibatch rollouts), "validation" (real), "total"
+    skipped: int  # steps whose gradient was not finite (update skipped; expected 0)
+    wall_s: float  # seconds, compilation included
+    n_train: int  # training problems (solvable ones)
+    n_val: int  # validation problems (solvable ones)
+    interrupted: bool  # stopped by Ctrl-C (KeyboardInterrupt): the best iterate validated so far
+
+
+def make_optimizer(settings: TuneSettings):
+    """Adam under a warm-up + cosine schedule, after global-norm clipping; returns
+    ``(optimizer, schedule)``."""
+    import optax
+
+    total = max(settings.steps, settings.warmup + 1)
+    schedule = optax.warmup_cosine_decay_schedule(
+        init_value=settings.lr * 0.1,
+        peak_value=settings.lr,
+        warmup_steps=settings.warmup,
+        decay_steps=total,
+        end_value=settings.lr * settings.end_lr,
+    )
+    opt = optax.chain(optax.clip_by_global_norm(settings.clip), optax.adam(schedule))
+    return opt, schedule
+
+
+def _better(rate, length, best) -> bool:
+    """Higher validation success, or the same and a mean length shorter by 0.1 %."""
+    if best is None:
+        return True
+    b_rate, b_len = best
+    if rate > b_rate + 1e-12:
+        return True
+    return abs(rate - b_rate) <= 1e-12 and np.isfinite(length) and length < b_len * (1 - 1e-3)
+
+
+def tune(
+    key: Array,
+    train: Problems,
+    val: Problems,
+    settings: TuneSettings = DEFAULT_SETTINGS,
+    *,
+    base: APFParams | None = None,
+    progress: bool = True,
+) -> TuneResult:
+    """Tune the gains of ``settings.names()`` on ``train``, early-stopped on ``val``.
+
+    Args:
+      key: PRNG key of the minibatches (step ``i`` draws from ``fold_in(key, i)``).
+      train: the training problems (:func:`make_problems`).
+      val: the validation problems, a disjoint draw.
+      settings: :class:`TuneSettings` (validated first).
+      base: starting gains (default: Table 3, :func:`jaxplan.apf.default_params`).
+      progress: a tqdm bar with the loss and the validation success.
+
+    Returns:
+      :class:`TuneResult`; ``params`` is the iterate with the best validation success.
+    """
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from jaxplan._progress import bar as tqdm
+
+    check_settings(settings)
+    t0 = time.perf_counter()
+    config = hybrid_config(settings)
+    acfg = config.apf
+    space = space_of(settings, acfg)
+    base = apf.default_params() if base is None else apf.params.as_f32(base)
+    raw = to_raw(base, space)
+    initial = from_raw(raw, base, space)
+    opt, schedule = make_optimizer(settings)
+    opt_state = opt.init(raw)
+    n_train = int(train.occ.shape[0])
+    if settings.batch > n_train:
+        raise ValueError(f"batch ({settings.batch}) exceeds the {n_train} solvable training problems")
+    data = (train.occ, train.start, train.goal, train.traj, train.plan.n_traj)
+    use_traj = settings.planner == "hybrid"
+
+    def loss_fn(raw, occ, start, goal, traj, n_traj):
+        p = from_raw(raw, base, space)
+        out = surrogate_batch(
+            p,
+            occ,
+            start,
+            goal,
+            traj if use_traj else None,
+            n_traj if use_traj else None,
+            config=acfg,
+            surrogate=settings.surrogate,
+        )
+        return jnp.mean(out.loss)
+
+    @jax.jit
+    def train_step(raw, opt_state, k, occ, start, goal, traj, n_traj):
+        idx = jax.random.choice(k, occ.shape[0], (settings.batch,), replace=False)
+        batch = (occ[idx], start[idx], goal[idx], traj[idx], n_traj[idx])
+        loss, grads = jax.value_and_grad(loss_fn)(raw, *batch)
+        norm = optax.tree.norm(grads)
+        finite = jnp.isfinite(norm) & jnp.isfinite(loss)
+        updates, new_state = opt.update(grads, opt_state, raw)
+        new_raw = optax.apply_updates(raw, updates)
+        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
+        return keep(new_raw, raw), keep(new_state, opt_state), loss, norm, finite
+
+    hist: dict = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [], "val_rate": [], "val_length": []}
+    for n in space.names:
+        hist[n] = []
+    best, best_raw, best_step, since, skipped, evals = None, raw, 0, 0, 0, 0
+    stopped = False
+    bar = tqdm(total=settings.steps, disable=not progress, desc=f"tune {settings.planner}", unit="step")
+
+    def validate(raw, step):
+        nonlocal best, best_raw, best_step, since, evals
+        p = from_raw(raw, base, space)
+        ev = evaluate(val, p, planner=settings.planner, config=config)
+        s = summarize(ev)
+        evals += 1
+        hist["eval_step"].append(step)
+        hist["val_rate"].append(s["rate"])
+        hist["val_length"].append(s["length"])
+        for n in space.names:
+            hist[n].append(float(getattr(p, n)))
+        if _better(s["rate"], s["length"], best):
+            best, best_raw, best_step, since = (s["rate"], s["length"]), raw, step, 0
+        else:
+            since += 1
+        bar.set_postfix(val=f"{s['rate']:.3f}", best=f"{best[0]:.3f}@{best_step}")
+
+    step, interrupted = 0, False
+    try:
+        validate(raw, 0)
+        while step < settings.steps:
+            k = jax.random.fold_in(key, step)
+            new_raw, new_state, loss, norm, finite = train_step(raw, opt_state, k, *data)
+            raw, opt_state = new_raw, new_state  # both or neither (an interrupt in between)
+            hist["loss"].append(float(loss))
+            hist["grad_norm"].append(float(norm))
+            hist["lr"].append(float(schedule(step)))
+            skipped += int(not bool(finite))
+            step += 1
+            bar.update(1)
+            bar.set_postfix(loss=f"{float(loss):.4f}", best=f"{best[0]:.3f}@{best_step}", refresh=False)
+            if step % settings.eval_every == 0 or step == settings.steps:
+                validate(raw, step)
+                if since >= settings.patience:
+                    stopped = step < settings.steps
+                    break
+    except KeyboardInterrupt:
+        if best is None:  # nothing validated yet: nothing usable to return
+            bar.close()
+            raise
+        interrupted = True
+        hist["loss"] = hist["loss"][:step]  # a step interrupted after its loss was kept
+        hist["grad_norm"], hist["lr"] = hist["grad_norm"][:step], hist["lr"][:step]
+    bar.close()
+    n_val = int(val.occ.shape[0])
+    rollouts = {"surrogate": step * settings.batch, "validation": evals * n_val}
+    rollouts["total"] = rollouts["surrogate"] + rollouts["validation"]
+    final = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), from_raw(best_raw, base, space))
+    return TuneResult(
+        params=final,
+        initial=initial,
+        best_step=best_step,
+        steps_run=step,
+        stopped_early=stopped,
+        history=hist,
+        rollouts=rollouts,
+        skipped=skipped,
+        wall_s=time.perf_counter() - t0,
+        n_train=n_train,
+        n_val=n_val,
+        interrupted=interrupted,
+    )
+
+
+def grid_baseline(
+    settings: TuneSettings,
+    train: Problems,
+    out_dir: str,
+    *,
+    grid: dict | None = None,
+    n_maps: int = 128,
+    progress: bool = True,
+) -> dict:
+    """The best cell of a grid sweep of the tuned gains on the first ``n_maps`` training maps.
+
+    Runs :func:`jaxplan.sweep.run_sweep` (the project's sweep runner: same maps, planner,
+    rollout cap and configuration as the tuning run; resumable in ``out_dir``) over ``grid``
+    (default :data:`GRID` of the planner) and picks the cell with the most successes on the
+    solvable maps among them (ties: the shorter mean length of its successes).
+
+    Returns a dict: ``params`` (the best cell as :class:`APFParams`), ``cell`` (its values),
+    ``rate`` (its in-sample success rate), ``n_maps`` (solvable grid maps), ``combos``,
+    ``rollouts`` (solvable maps x combinations), ``runs`` (all the sweep ran, unsolvable
+    maps included: those end at step 0), ``wall_s`` (compilation included).
+    """
+    from jaxplan.sweep.runner import run_sweep
+
+    grid = GRID[settings.planner] if grid is None else grid
+    spec = sweep_spec(settings, n_maps, {k: [float(v) for v in vs] for k, vs in grid.items()})
+    t0 = time.perf_counter()
+    res = run_sweep(spec, out_dir, progress=progress)
+    wall = time.perf_counter() - t0
+    if not res["complete"]:
+        raise RuntimeError(f"grid sweep in {out_dir} is incomplete (missing chunks {res['missing']})")
+    combos = res["combos"]
+    solvable = np.isin(res["map_index"], np.asarray(train.index))
+    ok = (res["status"] == Status.OK)[solvable]  # (maps, combos)
+    length = np.where(ok, res["length"][solvable], 0.0).sum(0) / np.maximum(ok.sum(0), 1)
+    order = sorted(range(len(combos)), key=lambda c: (-int(ok[:, c].sum()), float(length[c])))
+    best = order[0]
+    cell = {k: float(v) for k, v in combos[best].items()}
+    n_ok = int(solvable.sum())
+    return dict(
+        params=apf.default_params(**cell),
+        cell=cell,
+        rate=float(ok[:, best].mean()) if n_ok else float("nan"),
+        n_maps=n_ok,
+        combos=len(combos),
+        grid=grid,
+        rollouts=n_ok * len(combos),
+        runs=int(res["status"].size),
+        wall_s=wall,
+    )
+
+
+__all__ = [
+    "TuneResult",
+    "grid_baseline",
+    "make_optimizer",
+    "tune",
+]

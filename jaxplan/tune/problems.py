@@ -1,0 +1,157 @@
+"""Problem sets: random maps of the sweep runner's draw with their (fixed) search and
+smoothing stage.
+
+Maps. Train, validation and test maps are disjoint index ranges (:data:`SPLIT_OFFSETS`) of
+the sweep runner's draw (:func:`jaxplan.sweep.problems_for`: map ``i`` from
+``fold_in(key(seed), i)``, any of its generators), so the grid baseline
+(:func:`grid_baseline`, :func:`jaxplan.sweep.run_sweep` over the first training maps) and
+the tuner see the same maps, and the test maps are never seen by either.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan import hybrid
+from jaxplan.status import Status
+from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, hybrid_config
+
+
+class Problems(NamedTuple):
+    """Solvable random problems and their search / smoothing stage (leading axis N)."""
+
+    occ: Bool[Array, "N H W"]  # (N, H, W), bool: obstacles
+    start: Int[Array, "N 2"]  # (N, 2), int32: (row, col)
+    goal: Int[Array, "N 2"]  # (N, 2), int32
+    plan: hybrid.HybridPlan  # every field with a leading N: A*, pruning, smoothing, trajectory
+    traj: Float[Array, "N T 2"]  # (N, T, 2), float32: trajectory points trimmed to the longest
+    index: Int[Array, "N"]  # (N,), int32: map index in the sweep runner's draw (SPLIT_OFFSETS)
+
+
+def _take(problems: Problems, idx) -> Problems:
+    import jax
+
+    return jax.tree.map(lambda x: x[idx], problems)
+
+
+def _chunks(n: int):
+    """``(lo, hi, idx)`` per chunk of ``c`` problems (``CHUNK``, or the power of two >= ``n``
+    if fewer: one compilation for every ``n >= CHUNK``); ``idx`` pads the last chunk with its
+    last row."""
+    c = min(CHUNK, max(8, 1 << max(n - 1, 0).bit_length()))
+    for lo in range(0, n, c):
+        hi = min(lo + c, n)
+        yield lo, hi, np.minimum(np.arange(lo, lo + c), hi - 1)
+
+
+_JIT_CACHE: dict = {}
+
+
+def _cached(name, config, build):
+    """One jitted function per (name, static config): a run compiles each once."""
+    key = (name, config)
+    if key not in _JIT_CACHE:
+        _JIT_CACHE[key] = build()
+    return _JIT_CACHE[key]
+
+
+def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
+    """The :class:`jaxplan.sweep.SweepSpec` whose maps are the run's (same seed, generator,
+    size and density; the fusion / APF kind of the planner, its rollout cap): with ``params``
+    the grid of the baseline sweep, whose ``n_maps`` maps are the first training maps."""
+    from jaxplan.sweep.runner import SweepSpec
+
+    return SweepSpec(
+        kind=settings.planner,
+        n_maps=int(n_maps),
+        size=settings.size,
+        density=float(settings.density),
+        seed=settings.seed,
+        params=params if params is not None else {"k_att": [20.0]},
+        static={"max_steps": settings.max_steps},
+        generator=settings.generator,
+        generator_params=settings.generator_params,
+    )
+
+
+def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) -> Problems:
+    """Draw the ``n`` maps of ``split`` ("train", "val" or "test": maps ``SPLIT_OFFSETS[split]
+    + i`` of the sweep runner's draw, :func:`jaxplan.sweep.problems_for`), run
+    :func:`jaxplan.hybrid.prepare` (Table 3 search and smoothing) on each, and keep those
+    whose search found a path and whose start is not the goal (the others cannot be reached
+    by any gain; success rates are over the kept ones).
+
+    >>> s = TuneSettings(size=10, density=0.15)
+    >>> pb = make_problems(s, "val", 8)
+    >>> pb.occ.shape[1:], bool((pb.plan.search_status == 0).all()), int(pb.index[0]) >= 10**6
+    ((10, 10), True, True)
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxplan.sweep.runner import problems_for
+
+    if split not in SPLIT_OFFSETS:
+        raise ValueError(f"split must be one of {', '.join(SPLIT_OFFSETS)}, got {split!r}")
+    size, density = settings.size, settings.density
+    drawn = SPLIT_OFFSETS[split] + np.arange(n)
+    config = hybrid_config(settings) if config is None else config
+    occ, start, goal = problems_for(sweep_spec(settings, n), drawn)
+    base = hybrid.default_params()
+    prep = _cached(
+        "prepare",
+        (config, size),
+        lambda: jax.jit(
+            jax.vmap(lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), (0, 0, 0, None))
+        ),
+    )
+    parts = []
+    for lo, hi, idx in _chunks(n):
+        out = prep(occ[idx], start[idx], goal[idx], base)
+        parts.append(jax.tree.map(lambda x, m=hi - lo: x[:m], out))
+    plan = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
+    keep = (plan.search_status == Status.OK) & ~plan.traj_overflow & (plan.n_traj >= 2)
+    keep = np.nonzero(np.asarray(keep & jnp.any(start != goal, axis=-1)))[0]
+    if keep.size == 0:
+        raise ValueError(
+            f"none of the {n} {split} problems drawn is solvable ({settings.generator}, size {size}, "
+            f"density {density})"
+        )
+    n_pts = int(np.asarray(plan.n_traj)[keep].max())
+    t_cap = min(-(-n_pts // 8) * 8, plan.traj_points.shape[1])
+    plan = jax.tree.map(lambda x: x[keep], plan)
+    return Problems(
+        occ=occ[keep],
+        start=start[keep],
+        goal=goal[keep],
+        plan=plan,
+        traj=plan.traj_points[:, :t_cap],
+        index=jnp.asarray(drawn[keep], jnp.int32),
+    )
+
+
+def problem_sets(settings: TuneSettings, n_test: int = 0):
+    """Train, validation (and test, if ``n_test``) problems of a run and the minibatch key.
+
+    The three splits are disjoint ranges of the sweep runner's map draw (``SPLIT_OFFSETS``:
+    train maps ``0 ..``, validation ``10^6 ..``, test ``2 * 10^6 ..``, map ``i`` from
+    ``fold_in(key(seed), i)``); the minibatches come from ``fold_in(key(seed), 2^31)``.
+    """
+    import jax
+
+    config = hybrid_config(settings)
+    train = make_problems(settings, "train", settings.n_train, config=config)
+    val = make_problems(settings, "val", settings.n_val, config=config)
+    test = make_problems(settings, "test", n_test, config=config) if n_test else None
+    return train, val, test, jax.random.fold_in(jax.random.key(settings.seed), 2**31)
+
+
+__all__ = [
+    "Problems",
+    "make_problems",
+    "problem_sets",
+    "sweep_spec",
+]

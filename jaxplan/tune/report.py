@@ -1,0 +1,134 @@
+"""What a tuning run shows: the learning curve and ``summary.md``."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from jaxplan.tune.io import params_doc, save_params
+
+
+def plot_curve(ax, history: dict, best_step: int | None = None):
+    """Draw the learning curve on ``ax``: surrogate training loss per step (and its running
+    mean) on the left axis, validation success rate of the real planner on the right."""
+    loss = np.asarray(history["loss"], np.float64)
+    steps = np.arange(1, loss.size + 1)
+    ax.plot(steps, loss, color="#9ca3af", lw=0.8, label="train loss (minibatch)")
+    if loss.size:
+        w = max(1, min(10, loss.size // 5))
+        smooth = np.convolve(loss, np.ones(w) / w, mode="valid")
+        ax.plot(steps[w - 1 :], smooth, color="#1d4ed8", lw=1.6, label=f"train loss ({w}-step mean)")
+    ax.set_xlabel("gradient step")
+    ax.set_ylabel("surrogate loss")
+    ax2 = ax.twinx()
+    ax2.plot(
+        history["eval_step"], history["val_rate"], "o-", color="#d62828", ms=3.5, label="validation success"
+    )
+    if best_step is not None:
+        ax2.axvline(best_step, color="#d62828", ls=":", lw=1.0, label=f"best (step {best_step})")
+    ax2.set_ylabel("validation success rate (real planner)")
+    ax2.set_ylim(0.0, 1.02)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="center right")
+    return ax2
+
+
+def save_curve(out_dir: str, history: dict, best_step: int | None = None, name: str = "learning_curve"):
+    """The learning curve as ``name.png`` and ``name.pdf`` under ``out_dir``."""
+    from jaxplan import plot
+
+    fig, (ax,) = plot.new_figure(1, size=4.2)
+    fig.set_size_inches(6.4, 4.0)
+    plot_curve(ax, history, best_step)
+    ax.set_title("gain tuning: surrogate loss and real validation success", fontsize=9)
+    return plot.save(fig, out_dir, name)
+
+
+def fmt_rate(s: dict) -> str:
+    lo, hi = s["ci95"]
+    return f"{s['rate']:.3f} [{lo:.3f}, {hi:.3f}] ({s['success']}/{s['n']})"
+
+
+def _summary_lines(settings, result, doc) -> list[str]:
+    """``summary.md`` of a run (what :func:`run` knows so far)."""
+    gen = settings.generator + (
+        f" {json.dumps(settings.generator_params)}" if settings.generator_params else ""
+    )
+    dens = f", density {settings.density}" if settings.generator in ("clutter", "mixture") else ""
+    r = doc["result"]
+    lines = [
+        f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} {gen} maps{dens}",
+        "",
+        f"- training problems {result.n_train}, validation {result.n_val}; {result.steps_run} gradient "
+        f"steps of {settings.batch} maps (best at {result.best_step}"
+        f"{', stopped early' if result.stopped_early else ''}"
+        f"{', interrupted' if result.interrupted else ''}), {result.wall_s:.1f} s",
+        f"- rollouts spent: {result.rollouts['surrogate']} surrogate + {result.rollouts['validation']} "
+        f"real (validation) = {result.rollouts['total']}",
+        "- tuned: " + ", ".join(f"{n} {float(getattr(result.params, n)):.4g}" for n in settings.names()),
+        f"- validation success of the tuned gains: {r['val_rate']:.3f}",
+    ]
+    if "grid" in doc:
+        g = doc["grid"]
+        lines += [
+            f"- grid sweep: {g['combos']} cells x {g['n_maps']} solvable training maps = {g['rollouts']} "
+            f"rollouts ({g['wall_s']:.1f} s); best cell "
+            + ", ".join(f"{k} {v:g}" for k, v in g["cell"].items())
+            + f" (in-sample success {g['rate']:.3f})",
+        ]
+    if "test" in doc:
+        t = doc["test"]
+        lines += [
+            "",
+            f"Held-out test maps (never used in training, validation or the grid): {t['n']} solvable of "
+            f"{t['n_drawn']} drawn; real planner, max_steps {settings.max_steps}. Success rate with its "
+            f"Wilson 95 % interval; length, length / trajectory length, turning angle and clearance "
+            f"averaged over the {t['n_common']} problems every method solved.",
+            "",
+            "| gains | success [95 % CI] | collisions | stalled | out of steps | length | length / traj "
+            "| turning (rad) | min clearance | rollouts spent |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for k, s in t["summary"].items():
+            c = t["common"][k]
+            lines.append(
+                f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {s['out_of_steps']} | "
+                f"{c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
+                f"{c['min_clear_static']:.2f} | {t['rollouts'][k]} |"
+            )
+        if "pair" in t:
+            lines += [
+                "",
+                f"Tuned against the best grid cell on the {t['n_pair']} problems both solved:",
+                "",
+                "| gains | length | length / traj | turning (rad) | turns | min clearance | steps |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            for k, c in t["pair"].items():
+                lines.append(
+                    f"| {k} | {c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
+                    f"{c['n_turns']:.1f} | {c['min_clear_static']:.2f} | {c['steps']:.0f} |"
+                )
+    if "interrupted" in doc:
+        lines += ["", f"Interrupted (Ctrl-C) during {doc['interrupted']}: the results above are partial."]
+    return lines
+
+
+def _write_outputs(out_dir, settings, result, extra) -> tuple[dict, list[str]]:
+    doc = params_doc(result, settings, extra)
+    path = os.path.join(out_dir, "params.json")
+    save_params(path, doc)
+    summary = os.path.join(out_dir, "summary.md")
+    with open(summary + ".tmp", "w") as fh:
+        fh.write("\n".join(_summary_lines(settings, result, doc)) + "\n")
+    os.replace(summary + ".tmp", summary)
+    return doc, [path, summary]
+
+
+__all__ = [
+    "plot_curve",
+    "save_curve",
+]

@@ -1,0 +1,240 @@
+"""What a tuning run depends on: the tunable gains, the default grid, the map splits, the
+settings (:class:`TuneSettings`, validated by :func:`check_settings`) and the
+parametrisation of the tuned gains.
+
+Parametrisation (:class:`Space`). Positive gains are optimised as logarithms; ``rho0`` as
+``rho0 = rho0_min + (rho0_max - rho0_min) * sigmoid(u)``, so it stays in ``(rho0_min,
+APFConfig.rho0_max)``, inside the repulsion window (``rho0 = rho0_max`` itself, Table 3's
+2.0, is not reachable: the start moves to 98 % of the range, 1.965).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxplan import apf, hybrid
+from jaxplan.apf.params import APFConfig, APFParams
+from jaxplan.tune.surrogate import DEFAULT_SURROGATE, SurrogateConfig
+
+TUNABLE = ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra", "step_apf")
+"""Gains the surrogate can tune (all are APFParams fields)."""
+DEFAULT_TUNED = {
+    "hybrid": ("k_att", "k_rep", "rho0", "k_att_tra"),
+    "apf": ("k_att", "k_rep", "rho0"),
+}
+"""What is tuned by default, per planner (APF alone has no trajectory points). ``rho0_tra`` is
+held at Table 3's 1.0 unless asked (``--tune``): its gradient exists only through the
+order-free soft sub-goal switch, which rewards a longer look-ahead than the real index rule
+tolerates; tuning it sent it to 1.6-2.9 and the held-out success to 0.52 (25 % density) and
+0.95 (traps), against 1.00 and 1.00 with it held (the gain tuning benchmark page)."""
+PLANNERS = tuple(DEFAULT_TUNED)
+"""The planners ``jaxplan tune`` tunes."""
+GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "mixture")
+"""Map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
+:data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)."""
+SPLIT_OFFSETS = {"train": 0, "val": 1_000_000, "test": 2_000_000}
+"""Map ``i`` of a split is map ``offset + i`` of the sweep runner's draw
+``fold_in(key(seed), .)``; train maps start at 0, so a sweep of ``n`` maps with the same seed
+runs the first ``n`` of them."""
+GRID = {
+    "hybrid": {
+        "k_att": [10.0, 20.0, 40.0, 80.0],
+        "k_rep": [2.5, 5.0, 10.0, 20.0],
+        "rho0": [0.5, 1.0, 1.5, 2.0],
+        "k_att_tra": [1.5, 3.0, 6.0, 12.0],
+        "rho0_tra": [0.5, 1.0, 1.5, 2.0],
+    },
+    "apf": {
+        "k_att": [10.0, 20.0, 40.0, 80.0],
+        "k_rep": [2.5, 5.0, 10.0, 20.0],
+        "rho0": [0.5, 1.0, 1.5, 2.0],
+    },
+}
+"""The default grid of the baseline sweep, per planner: 4 values per tuned gain (4^5 = 1024
+cells for the fusion, 4^3 = 64 for APF), factor-2 steps around Table 3 (k_rep toward the
+smaller values that the project's earlier sweep, figures/apf_sweep_summary.md, found best;
+rho0 within the window rho0_max = 2)."""
+#: HybridParams fields of the search and smoothing stage (held at Table 3's values)
+PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
+#: problems per compiled call of the preparation and of the real evaluation
+CHUNK = 128
+
+
+class Space(NamedTuple):
+    """Which gains are tuned and how they map to unconstrained numbers (static)."""
+
+    names: tuple[str, ...] = DEFAULT_TUNED["hybrid"]  # tuned APFParams fields
+    rho0_min: float = 0.25  # lower end of rho0 (the upper one is APFConfig.rho0_max)
+    rho0_max: float = 2.0  # = APFConfig.rho0_max of the runs
+
+
+#: fraction of the rho0 range where a start at the upper bound (Table 3's rho0 = rho0_max) begins
+RHO0_START_FRACTION = 0.98
+
+
+class TuneSettings(NamedTuple):
+    """Everything a tuning run depends on (plain Python values, saved in ``params.json``)."""
+
+    planner: str = "hybrid"  # "hybrid" or "apf"
+    generator: str = "clutter"  # map generator (GENERATORS)
+    generator_params: dict = {}  # its keyword arguments (as the sweep's --generator-params)
+    size: int = 20  # maps are size x size
+    density: float = 0.15  # obstacle probability per cell
+    seed: int = 0  # root seed: train, validation and test maps and the minibatches derive from it
+    n_train: int = 256  # training maps drawn (the unsolvable ones are dropped)
+    n_val: int = 128  # validation maps drawn (real planner, early stopping)
+    batch: int = 16  # maps per gradient step
+    steps: int = 150  # gradient steps at most
+    lr: float = 0.1  # peak learning rate (in log-gain units)
+    warmup: int = 10  # linear warm-up steps
+    end_lr: float = 0.05  # final learning rate as a fraction of lr (cosine decay)
+    clip: float = 1.0  # global gradient-norm clip
+    eval_every: int = 10  # gradient steps between two validation evaluations
+    patience: int = 5  # evaluations without improvement before stopping
+    tuned: tuple[str, ...] = ()  # tuned gains (empty: DEFAULT_TUNED[planner])
+    rho0_min: float = 0.25  # Space.rho0_min
+    max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default)
+    surrogate: SurrogateConfig = DEFAULT_SURROGATE
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]
+
+    def to_json(self) -> dict:
+        d = self._asdict()
+        d["tuned"] = list(self.names())
+        d["surrogate"] = self.surrogate._asdict()
+        d["generator_params"] = dict(self.generator_params)
+        return d
+
+
+DEFAULT_SETTINGS = TuneSettings()
+
+
+def check_settings(s: TuneSettings) -> None:
+    """Raise ``ValueError`` naming the first unusable setting."""
+
+    def integer(name, lo):
+        v = getattr(s, name)
+        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+
+    def number(name, lo, hi=math.inf, lo_ok=False):
+        v = getattr(s, name)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (v >= lo if lo_ok else v > lo) and v <= hi
+        if not ok:
+            rng = f"{'>=' if lo_ok else '>'} {lo:g}" + (f" and <= {hi:g}" if hi < math.inf else "")
+            raise ValueError(f"{name} must be a finite number {rng}, got {v!r}")
+
+    if s.planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {s.planner!r}")
+    if s.generator not in GENERATORS:
+        raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {s.generator!r}")
+    integer("size", 4)
+    number("density", 0.0, 0.6, lo_ok=True)
+    from jaxplan.sweep.runner import check_generator
+    from jaxplan.tune.problems import sweep_spec
+
+    check_generator(sweep_spec(s, 1))  # names and values of generator_params, as the sweep does
+    integer("seed", 0)
+    integer("n_train", 1)
+    integer("n_val", 1)
+    integer("batch", 1)
+    integer("steps", 0)
+    number("lr", 0.0)
+    integer("warmup", 0)
+    number("end_lr", 0.0, 1.0, lo_ok=True)
+    number("clip", 0.0)
+    integer("eval_every", 1)
+    integer("patience", 1)
+    number("rho0_min", 0.0, 2.0)
+    integer("max_steps", 1)
+    names = s.names()
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"tuned must name distinct gains of {', '.join(TUNABLE)}, got {list(names)}")
+    for n in names:
+        if n not in TUNABLE:
+            raise ValueError(f"tuned gain {n!r} is not one of {', '.join(TUNABLE)}")
+        if s.planner == "apf" and n in ("k_att_tra", "rho0_tra"):
+            raise ValueError(f"{n} has no effect on the apf planner (no trajectory points)")
+    if s.batch > s.n_train:
+        raise ValueError(f"batch ({s.batch}) must not exceed the training maps ({s.n_train})")
+    sc = s.surrogate
+    if not (isinstance(sc.horizon, int) and sc.horizon >= 1):
+        raise ValueError(f"horizon must be an integer >= 1, got {sc.horizon!r}")
+    if sc.dtype not in ("float32", "float64"):
+        raise ValueError(f"surrogate dtype must be float32 or float64, got {sc.dtype!r}")
+    for name in ("delta", "tau_sub", "tau_goal", "margin"):
+        v = getattr(sc, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"surrogate {name} must be a finite number > 0, got {v!r}")
+    for name in ("w_final", "w_mean", "w_excess", "w_turn", "w_clear"):
+        v = getattr(sc, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"surrogate weight {name} must be a finite number >= 0, got {v!r}")
+
+
+def hybrid_config(settings: TuneSettings) -> hybrid.HybridConfig:
+    """The planner configuration of the real rollouts (the sweep runner's: no recorded
+    trajectory, ``max_steps`` cap, default window ``rho0_max = 2``)."""
+    return hybrid.HybridConfig(apf=APFConfig(max_steps=settings.max_steps, record="none"))
+
+
+def space_of(settings: TuneSettings, config: APFConfig) -> Space:
+    return Space(settings.names(), float(settings.rho0_min), float(config.rho0_max))
+
+
+def to_raw(params: APFParams, space: Space) -> dict:
+    """Unconstrained values of the tuned gains (log, or the rho0 logit); the inverse of
+    :func:`from_raw`. A ``rho0`` at or beyond the range's ends starts at 98 % / 2 % of it.
+
+    >>> raw = to_raw(apf.default_params(), Space(("k_rep", "rho0")))
+    >>> round(float(from_raw(raw, apf.default_params(), Space(("k_rep", "rho0"))).rho0), 3)
+    1.965
+    """
+    import jax.numpy as jnp
+
+    raw = {}
+    for n in space.names:
+        v = float(np.asarray(getattr(params, n)))
+        if n == "rho0":
+            f = (v - space.rho0_min) / (space.rho0_max - space.rho0_min)
+            f = min(max(f, 1.0 - RHO0_START_FRACTION), RHO0_START_FRACTION)
+            raw[n] = jnp.float32(math.log(f / (1.0 - f)))
+        else:
+            if not v > 0:
+                raise ValueError(f"{n} must be > 0 to be tuned in log space, got {v!r}")
+            raw[n] = jnp.float32(math.log(v))
+    return raw
+
+
+def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
+    """``base`` with the tuned gains replaced by their values from ``raw`` (traceable)."""
+    import jax
+    import jax.numpy as jnp
+
+    vals = {}
+    for n in space.names:
+        if n == "rho0":
+            vals[n] = space.rho0_min + (space.rho0_max - space.rho0_min) * jax.nn.sigmoid(raw[n])
+        else:
+            vals[n] = jnp.exp(raw[n])
+    return apf.params.as_f32(base)._replace(**vals)
+
+
+__all__ = [
+    "DEFAULT_TUNED",
+    "GENERATORS",
+    "PLANNERS",
+    "TUNABLE",
+    "GRID",
+    "SPLIT_OFFSETS",
+    "Space",
+    "TuneSettings",
+    "check_settings",
+    "to_raw",
+    "from_raw",
+]
