@@ -132,6 +132,7 @@ nav:
       - jaxplan.planner: api/planner.md
       - jaxplan.sweep: api/sweep.md
       - jaxplan.tune: api/tune.md
+      - jaxplan.presets: api/presets.md
       - jaxplan.plot: api/plot.md
       - jaxplan.backend: api/backend.md
       - jaxplan.native: api/native.md

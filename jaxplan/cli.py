@@ -37,6 +37,7 @@ import time
 
 import numpy as np
 
+from jaxplan import presets
 from jaxplan._optional import MissingExtraError
 from jaxplan.backend import BACKENDS
 
@@ -154,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--print-path", action="store_true", help="print the path as row,col lines after the result"
     )
     _add_search_options(p, "euclidean")
+    presets.add_options(p)  # --params, --set (apf, hybrid)
 
     p = sub.add_parser(
         "scen",
@@ -292,6 +294,7 @@ def _cmd_plan(args) -> int:
         start,
         goal,
         planner=args.planner,
+        params=presets.from_args(args, w=args.w),
         w=args.w,
         heuristic=args.heuristic,
         diagonal=args.diagonal,

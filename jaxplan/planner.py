@@ -74,8 +74,12 @@ def plan_one(
     moving_speed=None,
     max_steps: int = 2000,
     max_path: int | None = None,
+    params: hybrid.HybridParams | None = None,
 ) -> PlanReport:
     """Plan one query (see the module docstring); ``ValueError`` on bad input.
+
+    ``params`` (apf, hybrid; default Table 3, e.g. :func:`jaxplan.presets.load`) gives the
+    gains and the search / smoothing values; ``w`` replaces its ``w``.
 
     >>> occ = np.zeros((14, 14), bool); occ[4:10, 7] = True
     >>> r = plan_one(occ, (7, 3), (7, 11), planner="hybrid")
@@ -89,6 +93,8 @@ def plan_one(
     occ = grid.as_occupancy(occ)
     used = np.asarray(grid.inflate(occ, robot_radius))
     if planner == "astar":
+        if params is not None:
+            raise ValueError("params (gains) apply to the apf and hybrid planners")
         if moving_ends is not None:
             raise ValueError("moving obstacles need the apf or hybrid planner")
         s = grid.check_cell(used, np.asarray(start), "start")
@@ -108,7 +114,8 @@ def plan_one(
     cfg = hybrid.HybridConfig(
         apf=acfg, robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal
     )
-    params = hybrid.default_params()._replace(w=np.float32(w))
+    params = (hybrid.default_params() if params is None else params)._replace(w=np.float32(w))
+    hybrid.check_params(params, cfg)
     if planner == "apf":
         ro = hybrid.apf_plan(
             occ,

@@ -293,3 +293,84 @@ def test_jaxplan_cli_forwards_tune(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         cli.main(["tune", "--out", str(tmp_path), "--size", "2"])
     assert e.value.code == 2 and "--size must be" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------------------
+# Gradient-free methods at a budget of real rollouts, families
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def split_sets():
+    s = tune.TuneSettings(size=SIZE, n_train=16, n_val=8, eval_every=1, patience=2)
+    return s, tune.make_problems(s, "train", 16), tune.make_problems(s, "val", 8)
+
+
+def test_random_search_spends_its_budget_and_keeps_its_best(split_sets):
+    s, train, val = split_sets
+    r = tune.random_search(
+        jax.random.key(1), train, val, s, budget=8 * 6 + 8, maps_per_eval=8, progress=False
+    )
+    assert r.rollouts == {"search": 6 * 8, "validation": 8, "total": 56} and r.steps_run == 6
+    sub = tune.problems._take(train, np.arange(8))
+
+    def rate(p):
+        return float((tune.evaluate(sub, p, config=tune.hybrid_config(s))["status"] == Status.OK).mean())
+
+    assert 1.0 - r.history["loss"][r.best_step] == max(1.0 - v for v in r.history["loss"])
+    assert rate(r.params) == 1.0 - r.history["loss"][r.best_step] >= rate(apf.default_params())
+    for n in s.names():  # inside the box
+        lo, hi = tune.BOX[n]
+        assert lo * 0.999 <= float(getattr(r.params, n)) <= hi * 1.001, n
+    with pytest.raises(ValueError, match="buys no candidate"):
+        tune.random_search(jax.random.key(1), train, val, s, budget=10, maps_per_eval=8, progress=False)
+
+
+def test_evolution_strategy_stays_within_its_budget(split_sets):
+    s, train, val = split_sets
+    budget = 2 * (4 * 8) + 3 * 8 + 5  # two generations of 4 x 8 maps, three validations, a rest
+    r = tune.evolution_strategy(
+        jax.random.key(2), train, val, s, budget=budget, population=4, maps_per_eval=8, progress=False
+    )
+    assert r.rollouts["total"] <= budget and r.steps_run == 2
+    assert r.rollouts == {"search": 64, "validation": 24, "total": 88}
+    assert r.history["eval_step"] == [0, 1, 2]
+    best = r.history["val_rate"][r.history["eval_step"].index(r.best_step)]
+    assert best == max(r.history["val_rate"])  # the best validated mean is returned
+    with pytest.raises(ValueError, match="even"):
+        tune.evolution_strategy(jax.random.key(2), train, val, s, budget=budget, population=3, progress=False)
+
+
+def test_default_budget_is_the_surrogates_most():
+    s = tune.TuneSettings(steps=7, batch=4, eval_every=3)  # validations at steps 0, 3, 6 and 7
+    assert tune.default_budget(s, 10) == 7 * 4 + 4 * 10
+
+
+def test_families_share_the_maps_of_a_split():
+    s = tune.TuneSettings(size=SIZE, generator="clutter+traps")
+    tune.check_settings(s)
+    pb = tune.make_problems(s, "val", 6)
+    one = tune.make_problems(s._replace(generator="traps"), "val", 3)
+    n = int(pb.occ.shape[0]) - int(one.occ.shape[0])
+    assert np.array_equal(np.asarray(pb.occ[n:]), np.asarray(one.occ))  # the traps part is the traps draw
+    with pytest.raises(ValueError, match="twice"):
+        tune.check_settings(s._replace(generator="traps+traps"))
+    with pytest.raises(ValueError, match="generator must be one of"):
+        tune.check_settings(s._replace(generator="traps+nope"))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--method", "nope"], "invalid choice"),
+        (["--budget", "0"], "--budget must be"),
+        (["--method", "grid", "--grid-maps", "0"], "needs --grid-maps"),
+        (["--generator", "clutter+traps"], "add --grid-maps 0"),
+    ],
+)
+def test_method_errors_are_one_line(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as e:
+        tune.main(["--out", str(tmp_path / "o"), *args])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1, err

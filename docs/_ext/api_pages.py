@@ -97,11 +97,17 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
             "jaxplan.tune.problems",
             "jaxplan.tune.evaluation",
             "jaxplan.tune.methods",
+            "jaxplan.tune.search",
             "jaxplan.tune.io",
             "jaxplan.tune.report",
             "jaxplan.tune.pipeline",
             "jaxplan.tune.cli",
         ],
+    ),
+    "presets": (
+        "jaxplan.presets",
+        "Named gain sets (Table 3, tuned) with their provenance, and the --params / --set options.",
+        ["jaxplan.presets"],
     ),
     "plot": ("jaxplan.plot", "Drawing helpers (the `plot` extra: matplotlib).", ["jaxplan.plot"]),
     "backend": (

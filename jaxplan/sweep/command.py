@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 
+from jaxplan import presets
 from jaxplan.sweep import distributed
 from jaxplan.sweep.kinds import KINDS
 from jaxplan.sweep.runner import SweepSpec, check, my_chunks, run_sweep, write_csv
@@ -78,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="output folder (reused to resume)")
     ap.add_argument("--no-csv", action="store_true", help="keep the chunk files only (no results.csv)")
     ap.add_argument("--no-progress", action="store_true")
+    presets.add_options(ap)  # --params, --set: one-value axes (a --param of the same name wins)
     distributed.add_options(ap)
     return ap
 
@@ -89,7 +91,14 @@ def spec_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Swe
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         ap.error(f"--param {dup[0]} is given twice")
-    params = dict(args.param)
+    kind = KINDS[args.kind]
+    if args.params is not None and not kind.inner:
+        ap.error(f"--params: the {args.kind} sweep has no gains (only {', '.join(kind.outer)}); use --set")
+    try:
+        fixed = presets.sweep_values(args, tuple(kind.outer) + tuple(kind.inner))
+    except ValueError as e:
+        ap.error(str(e))
+    params = {**fixed, **dict(args.param)}
     if not params:  # a one-combination sweep of the kind's first parameter at its default
         params = {"k_rep": [20.0]} if args.kind == "apf" else {"w": [0.5]}
     try:

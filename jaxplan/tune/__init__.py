@@ -18,9 +18,11 @@ One job per module:
 * :mod:`jaxplan.tune.evaluation`: the real planner on a problem set, its summary and the
   comparison of gain sets;
 * :mod:`jaxplan.tune.methods`: the optax loop and the grid baseline;
+* :mod:`jaxplan.tune.search`: random search and an evolution strategy on the real planner;
 * :mod:`jaxplan.tune.io`: ``params.json`` (gains, settings, versions), written and read;
 * :mod:`jaxplan.tune.report`: the learning curve and ``summary.md``;
-* :mod:`jaxplan.tune.pipeline`: a whole run, writing its files as it goes;
+* :mod:`jaxplan.tune.pipeline`: a whole run with one of the methods (``--method``), writing
+  its files as it goes;
 * :mod:`jaxplan.tune.cli`: the ``jaxplan tune`` command.
 
 JAX adaptation: one compiled training step (fixed minibatch size, trajectory points trimmed
@@ -33,14 +35,15 @@ from __future__ import annotations
 from jaxplan.tune.cli import main
 from jaxplan.tune.evaluation import EVAL_FIELDS as EVAL_FIELDS
 from jaxplan.tune.evaluation import compare, evaluate, summarize
-from jaxplan.tune.io import load_params, params_doc, save_params
+from jaxplan.tune.io import load_params, params_doc, preset_doc, save_params
 from jaxplan.tune.io import versions as versions
 from jaxplan.tune.methods import TuneResult, grid_baseline, make_optimizer, tune
-from jaxplan.tune.pipeline import run
+from jaxplan.tune.pipeline import METHODS, default_budget, run
 from jaxplan.tune.problems import CHUNK as CHUNK
-from jaxplan.tune.problems import Problems, make_problems, problem_sets, sweep_spec
+from jaxplan.tune.problems import Problems, concat_problems, make_problems, problem_sets, sweep_spec
 from jaxplan.tune.report import fmt_rate as fmt_rate
 from jaxplan.tune.report import plot_curve, save_curve
+from jaxplan.tune.search import BOX, evolution_strategy, random_search
 from jaxplan.tune.settings import (
     DEFAULT_SETTINGS as DEFAULT_SETTINGS,
 )
@@ -54,6 +57,7 @@ from jaxplan.tune.settings import (
     Space,
     TuneSettings,
     check_settings,
+    families,
     from_raw,
     to_raw,
 )
@@ -105,4 +109,12 @@ __all__ = [
     "sweep_spec",
     "to_raw",
     "tune",
+    "BOX",
+    "METHODS",
+    "concat_problems",
+    "default_budget",
+    "evolution_strategy",
+    "families",
+    "preset_doc",
+    "random_search",
 ]

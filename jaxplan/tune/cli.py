@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 
-from jaxplan.tune.pipeline import run
+from jaxplan.tune.pipeline import METHODS, run
 from jaxplan.tune.report import fmt_rate
-from jaxplan.tune.settings import DEFAULT_SETTINGS, TuneSettings, check_settings
+from jaxplan.tune.settings import DEFAULT_SETTINGS, TuneSettings, check_settings, families
 from jaxplan.tune.surrogate import DEFAULT_SURROGATE
 
 
@@ -35,7 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--generator",
         default=d.generator,
         help="map generator (the sweep's): clutter (uniform at --density, default) or traps (concave "
-        "U / C / L traps), rectangles, rooms, maze, mixture",
+        "U / C / L traps), rectangles, rooms, maze, mixture; several joined by + (e.g. clutter+traps+rooms) "
+        "share the maps of each split equally",
     )
     ap.add_argument(
         "--generator-params",
@@ -70,6 +72,21 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=V1,V2,...",
         help="values of one gain in the grid baseline (repeatable; replaces the default grid, "
         "4 values per tuned gain)",
+    )
+    ap.add_argument(
+        "--method",
+        default="surrogate",
+        choices=METHODS,
+        help="surrogate (optax on the differentiable surrogate, default), grid (the best cell of the grid "
+        "sweep), random (random search), es (an evolution strategy on the real planner), surrogate+es "
+        "(the surrogate, then the evolution strategy from its result)",
+    )
+    ap.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        help="rollouts of random, es and surrogate+es in all, validation included (default: the most "
+        "the surrogate may spend, --steps x --batch + its validations)",
     )
     ap.add_argument("--seed", type=int, default=d.seed, help="root seed (default 0)")
     ap.add_argument("--no-progress", action="store_true")
@@ -143,6 +160,12 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
         ap.error(f"--test-maps must be an integer >= 0, got {args.test_maps}")
     if args.grid_maps < 0:
         ap.error(f"--grid-maps must be an integer >= 0, got {args.grid_maps}")
+    if args.budget is not None and args.budget < 1:
+        ap.error(f"--budget must be an integer >= 1, got {args.budget}")
+    if args.method == "grid" and not args.grid_maps:
+        ap.error("--method grid needs --grid-maps > 0")
+    if args.grid_maps and len(families(s)) > 1:
+        ap.error(f"--generator {s.generator}: the grid baseline sweeps one generator; add --grid-maps 0")
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         ap.error(f"--out {args.out!r} exists and is not a folder")
     return s
@@ -185,6 +208,9 @@ def main(argv=None) -> int:
             grid_maps=args.grid_maps,
             grid=grid,
             progress=not args.no_progress,
+            method=args.method,
+            budget=args.budget,
+            command=shlex.join(["jaxplan", "tune", *(sys.argv[2:] if argv is None else argv)]),
         )
     except KeyboardInterrupt as e:
         part = getattr(e, "partial", None)
@@ -204,7 +230,7 @@ def main(argv=None) -> int:
     tuned = ", ".join(f"{n}={doc['params'][n]:.4g}" for n in doc["tuned"])
     r = doc["result"]
     print(
-        f"tuned {tuned} (step {r['best_step']} of {r['steps_run']}, validation success "
+        f"tuned {tuned} ({args.method}: step {r['best_step']} of {r['steps_run']}, validation success "
         f"{r['val_rate']:.3f}, {r['rollouts']['total']} rollouts, {r['wall_s']:.1f} s)"
     )
     if "grid" in doc:

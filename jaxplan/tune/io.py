@@ -4,13 +4,14 @@ the versions) and reads back.
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 import platform
 
 import numpy as np
 
-from jaxplan import apf, hybrid
+from jaxplan import hybrid
 from jaxplan.apf.params import APFParams
 from jaxplan.tune.methods import TuneResult
 from jaxplan.tune.settings import PLAN_FIELDS, SPLIT_OFFSETS, TuneSettings, hybrid_config
@@ -80,6 +81,7 @@ def params_doc(result: TuneResult, settings: TuneSettings, extra: dict | None = 
         },
         "history": result.history,  # the learning curve's data
         "versions": versions(),
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
     if extra:
         doc.update(extra)
@@ -109,21 +111,41 @@ def _json_default(x):
 
 def load_params(path: str) -> tuple[hybrid.HybridParams, dict]:
     """Read ``params.json``: the :class:`jaxplan.hybrid.HybridParams` it describes (its
-    ``apf`` field holds the tuned gains) and the whole document."""
-    with open(path) as fh:
-        doc = json.load(fh)
-    values = doc["params"]
-    unknown = sorted(set(values) - set(APFParams._fields))
-    if unknown:
-        raise ValueError(f"{path}: unknown APFParams fields {unknown}")
-    p = hybrid.default_params()
-    top = {k: v for k, v in doc.get("hybrid", {}).items() if k in hybrid.HybridParams._fields}
-    import jax.numpy as jnp
+    ``apf`` field holds the tuned gains) and the whole document (the reader of
+    :func:`jaxplan.presets.load`, which also takes the shipped presets' names)."""
+    from jaxplan import presets
 
-    return p._replace(apf=apf.default_params(**values), **{k: jnp.float32(v) for k, v in top.items()}), doc
+    return presets.load(path), presets.describe(path)
+
+
+def preset_doc(doc: dict, name: str, description: str) -> dict:
+    """A gain preset (``jaxplan/presets/NAME.json``) from a ``params.json`` document: its
+    gains, settings, numbers, versions, date and command, without the learning curve.
+
+    Args:
+      doc: the content of ``params.json`` (:func:`params_doc`).
+      name: the preset's name.
+      description: one sentence on what the gains were tuned on.
+
+    Returns:
+      The preset's document (:func:`jaxplan.presets.describe` reads it back).
+    """
+    keep = ("planner", "params", "tuned", "initial", "hybrid")
+    out = {"name": name, "description": description, **{k: doc[k] for k in keep if k in doc}}
+    out["provenance"] = {
+        "command": doc.get("command"),
+        "date": doc.get("date"),
+        "seed": doc["config"]["seed"],
+        "map_seeds": doc["config"]["map_seeds"],
+        "config": {k: v for k, v in doc["config"].items() if k != "map_seeds"},
+        "result": doc.get("result"),
+        "versions": doc.get("versions"),
+    }
+    return out
 
 
 __all__ = [
+    "preset_doc",
     "load_params",
     "params_doc",
     "save_params",

@@ -28,6 +28,7 @@ from jaxplan.tune.settings import (
     GRID,
     TuneSettings,
     check_settings,
+    families,
     from_raw,
     hybrid_config,
     space_of,
@@ -245,6 +246,8 @@ def grid_baseline(
     """
     from jaxplan.sweep.runner import run_sweep
 
+    if len(families(settings)) > 1:
+        raise ValueError(f"the grid baseline sweeps one generator, got {settings.generator!r} (grid_maps=0)")
     grid = GRID[settings.planner] if grid is None else grid
     spec = sweep_spec(settings, n_maps, {k: [float(v) for v in vs] for k, vs in grid.items()})
     t0 = time.perf_counter()

@@ -8,11 +8,95 @@ import os
 import time
 
 from jaxplan import apf
-from jaxplan.tune.evaluation import compare
-from jaxplan.tune.methods import grid_baseline, tune
-from jaxplan.tune.problems import problem_sets
+from jaxplan.tune.evaluation import compare, evaluate, summarize
+from jaxplan.tune.methods import TuneResult, grid_baseline, tune
+from jaxplan.tune.problems import Problems, problem_sets
 from jaxplan.tune.report import _write_outputs, save_curve
-from jaxplan.tune.settings import check_settings
+from jaxplan.tune.search import evolution_strategy, random_search
+from jaxplan.tune.settings import TuneSettings, check_settings, hybrid_config
+
+METHODS = ("surrogate", "grid", "random", "es", "surrogate+es")
+"""The tuning methods of :func:`run` (``jaxplan tune --method``)."""
+
+
+def default_budget(settings: TuneSettings, n_val: int) -> int:
+    """The rollouts the surrogate may spend at most (``steps`` minibatches of ``batch`` maps and
+    a validation every ``eval_every`` steps, the first included): the default budget of the
+    gradient-free methods, so that they compete at the surrogate's cost.
+
+    >>> default_budget(TuneSettings(), 128)
+    4448
+    """
+    evals = settings.steps // settings.eval_every + 1 + (settings.steps % settings.eval_every > 0)
+    return settings.steps * settings.batch + evals * n_val
+
+
+def run_method(
+    method: str,
+    key,
+    train: Problems,
+    val: Problems,
+    settings: TuneSettings,
+    *,
+    budget: int,
+    progress: bool = True,
+) -> TuneResult:
+    """Tune with ``method`` ("surrogate", "random", "es" or "surrogate+es"; the grid needs the
+    sweep folder, see :func:`run`) on ``train``, validated on ``val``; the gradient-free methods
+    (and the evolution strategy after the surrogate) stop before ``budget`` rollouts in all."""
+    import jax
+
+    if method == "surrogate":
+        return tune(key, train, val, settings, progress=progress)
+    if method == "random":
+        return random_search(key, train, val, settings, budget=budget, progress=progress)
+    if method == "es":
+        return evolution_strategy(key, train, val, settings, budget=budget, progress=progress)
+    if method != "surrogate+es":
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    first = tune(key, train, val, settings, progress=progress)
+    left = budget - first.rollouts["total"]
+    if left < 2 * int(val.occ.shape[0]):  # nothing left to refine with
+        return first
+    second = evolution_strategy(
+        jax.random.fold_in(key, 1), train, val, settings, budget=left, base=first.params, progress=progress
+    )
+    rollouts = {
+        "surrogate": first.rollouts["surrogate"],
+        "search": second.rollouts["search"],
+        "validation": first.rollouts["validation"] + second.rollouts["validation"],
+    }
+    rollouts["total"] = sum(rollouts.values())
+    hist = dict(second.history, surrogate=first.history)
+    return second._replace(
+        initial=first.initial, history=hist, rollouts=rollouts, wall_s=first.wall_s + second.wall_s
+    )
+
+
+def grid_result(g: dict, val: Problems, settings: TuneSettings) -> TuneResult:
+    """The grid baseline's best cell (:func:`grid_baseline`) as a tuning result: validated
+    once on ``val`` (its rollouts: the sweep's and the validation's)."""
+    t0 = time.perf_counter()
+    s = summarize(evaluate(val, g["params"], planner=settings.planner, config=hybrid_config(settings)))
+    names = settings.names()
+    hist = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [0], "val_rate": [s["rate"]]}
+    hist |= {"val_length": [s["length"]]} | {n: [float(getattr(g["params"], n))] for n in names}
+    n_val = int(val.occ.shape[0])
+    rollouts = {"search": g["rollouts"], "validation": n_val, "total": g["rollouts"] + n_val}
+    return TuneResult(
+        params=g["params"],
+        initial=apf.default_params(),
+        best_step=0,
+        steps_run=g["combos"],
+        stopped_early=False,
+        history=hist,
+        rollouts=rollouts,
+        skipped=0,
+        wall_s=g["wall_s"] + time.perf_counter() - t0,
+        n_train=int(g["n_maps"]),
+        n_val=n_val,
+        interrupted=False,
+    )
 
 
 def run(
@@ -23,6 +107,9 @@ def run(
     grid_maps: int = 128,
     grid: dict | None = None,
     progress: bool = True,
+    command: str | None = None,
+    method: str = "surrogate",
+    budget: int | None = None,
 ) -> dict:
     """A whole tuning run, writing under ``out_dir`` as it goes.
 
@@ -37,9 +124,17 @@ def run(
     writes the files (marked ``"interrupted"``); during 3 or 4 the files of 2 stay. In both
     cases ``KeyboardInterrupt`` then propagates, with ``.partial`` set to the returned dict.
 
+    ``command`` (the command line, if any) is kept in ``params.json`` with the date.
+
     Returns ``{"result": TuneResult, "doc": params.json content, "files": [...]}``.
     """
     check_settings(settings)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "grid" and not grid_maps:
+        raise ValueError("method grid needs grid_maps > 0 (the maps of its sweep)")
+    if budget is not None and (not isinstance(budget, int) or budget < 1):
+        raise ValueError(f"budget must be an integer >= 1, got {budget!r}")
     for name, v in (("n_test", n_test), ("grid_maps", grid_maps)):
         if not isinstance(v, int) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
@@ -51,7 +146,26 @@ def run(
     t0 = time.perf_counter()
     train, val, test, key = problem_sets(settings, n_test)
     extra: dict = {"timing": {"problems_s": time.perf_counter() - t0}}
-    result = tune(key, train, val, settings, progress=progress)
+    if command is not None:
+        extra["command"] = command
+    budget = default_budget(settings, int(val.occ.shape[0])) if budget is None else budget
+    extra["method"] = {
+        "name": method,
+        "budget": budget if method in ("random", "es", "surrogate+es") else None,
+    }
+    g = None
+    if method == "grid":
+        g = grid_baseline(
+            settings,
+            train,
+            os.path.join(out_dir, "grid_sweep"),
+            grid=grid,
+            n_maps=grid_maps,
+            progress=progress,
+        )
+        result = grid_result(g, val, settings)
+    else:
+        result = run_method(method, key, train, val, settings, budget=budget, progress=progress)
     extra["timing"]["tune_s"] = result.wall_s
     figs = save_curve(out_dir, result.history, result.best_step)
     if result.interrupted:
@@ -66,14 +180,15 @@ def run(
         methods = {"tuned": result.params, "table3": apf.default_params()}
         rollouts = {"tuned": result.rollouts["total"], "table3": 0}
         if grid_maps:
-            g = grid_baseline(
-                settings,
-                train,
-                os.path.join(out_dir, "grid_sweep"),
-                grid=grid,
-                n_maps=grid_maps,
-                progress=progress,
-            )
+            if g is None:
+                g = grid_baseline(
+                    settings,
+                    train,
+                    os.path.join(out_dir, "grid_sweep"),
+                    grid=grid,
+                    n_maps=grid_maps,
+                    progress=progress,
+                )
             extra["grid"] = {k: v for k, v in g.items() if k != "params"}
             extra["timing"]["grid_s"] = g["wall_s"]
             methods["grid_best"] = g["params"]
@@ -103,5 +218,9 @@ def run(
 
 
 __all__ = [
+    "METHODS",
+    "default_budget",
+    "grid_result",
+    "run_method",
     "run",
 ]

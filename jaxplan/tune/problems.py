@@ -17,7 +17,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import hybrid
 from jaxplan.status import Status
-from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, hybrid_config
+from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, families, hybrid_config
 
 
 class Problems(NamedTuple):
@@ -77,12 +77,32 @@ def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
     )
 
 
+def concat_problems(parts: list[Problems]) -> Problems:
+    """Several problem sets of one map size as one (trajectory points trimmed to the longest
+    of all; ``index`` keeps each set's own map indices)."""
+    import jax
+    import jax.numpy as jnp
+
+    plan = jax.tree.map(lambda *xs: jnp.concatenate(xs), *[p.plan for p in parts])
+    t_cap = max(p.traj.shape[1] for p in parts)
+    return Problems(
+        occ=jnp.concatenate([p.occ for p in parts]),
+        start=jnp.concatenate([p.start for p in parts]),
+        goal=jnp.concatenate([p.goal for p in parts]),
+        plan=plan,
+        traj=plan.traj_points[:, :t_cap],
+        index=jnp.concatenate([p.index for p in parts]),
+    )
+
+
 def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) -> Problems:
     """Draw the ``n`` maps of ``split`` ("train", "val" or "test": maps ``SPLIT_OFFSETS[split]
     + i`` of the sweep runner's draw, :func:`jaxplan.sweep.problems_for`), run
     :func:`jaxplan.hybrid.prepare` (Table 3 search and smoothing) on each, and keep those
     whose search found a path and whose start is not the goal (the others cannot be reached
-    by any gain; success rates are over the kept ones).
+    by any gain; success rates are over the kept ones). With several families
+    (``generator="clutter+traps"``) ``n // k`` maps are drawn from each (the first ``n % k``
+    families one more) and the sets concatenated (:func:`concat_problems`).
 
     >>> s = TuneSettings(size=10, density=0.15)
     >>> pb = make_problems(s, "val", 8)
@@ -96,6 +116,16 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
 
     if split not in SPLIT_OFFSETS:
         raise ValueError(f"split must be one of {', '.join(SPLIT_OFFSETS)}, got {split!r}")
+    fams = families(settings)
+    if len(fams) > 1:  # n // k maps of each family (the first n % k families one more)
+        parts = [
+            make_problems(
+                settings._replace(generator=g), split, n // len(fams) + (j < n % len(fams)), config=config
+            )
+            for j, g in enumerate(fams)
+            if n // len(fams) + (j < n % len(fams)) > 0
+        ]
+        return concat_problems(parts)
     size, density = settings.size, settings.density
     drawn = SPLIT_OFFSETS[split] + np.arange(n)
     config = hybrid_config(settings) if config is None else config
@@ -151,6 +181,7 @@ def problem_sets(settings: TuneSettings, n_test: int = 0):
 
 __all__ = [
     "Problems",
+    "concat_problems",
     "make_problems",
     "problem_sets",
     "sweep_spec",

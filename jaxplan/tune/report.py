@@ -8,6 +8,7 @@ import os
 import numpy as np
 
 from jaxplan.tune.io import params_doc, save_params
+from jaxplan.tune.settings import families
 
 
 def plot_curve(ax, history: dict, best_step: int | None = None):
@@ -52,22 +53,36 @@ def fmt_rate(s: dict) -> str:
     return f"{s['rate']:.3f} [{lo:.3f}, {hi:.3f}] ({s['success']}/{s['n']})"
 
 
+#: what one step of each method is (summary.md)
+STEPS = {
+    "surrogate": "gradient steps",
+    "grid": "grid cells",
+    "random": "random candidates",
+    "es": "generations",
+    "surrogate+es": "generations after the surrogate",
+}
+#: the kinds of rollouts a run counts (TuneResult.rollouts keys)
+SPENT = {"surrogate": "surrogate", "search": "real (search)", "validation": "real (validation)"}
+
+
 def _summary_lines(settings, result, doc) -> list[str]:
     """``summary.md`` of a run (what :func:`run` knows so far)."""
     gen = settings.generator + (
         f" {json.dumps(settings.generator_params)}" if settings.generator_params else ""
     )
-    dens = f", density {settings.density}" if settings.generator in ("clutter", "mixture") else ""
+    dens = f", density {settings.density}" if {"clutter", "mixture"} & set(families(settings)) else ""
     r = doc["result"]
+    method = doc.get("method", {}).get("name", "surrogate")
     lines = [
         f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} {gen} maps{dens}",
         "",
-        f"- training problems {result.n_train}, validation {result.n_val}; {result.steps_run} gradient "
-        f"steps of {settings.batch} maps (best at {result.best_step}"
+        f"- method {method}: training problems {result.n_train}, validation {result.n_val}; "
+        f"{result.steps_run} {STEPS[method]} (best at {result.best_step}"
         f"{', stopped early' if result.stopped_early else ''}"
         f"{', interrupted' if result.interrupted else ''}), {result.wall_s:.1f} s",
-        f"- rollouts spent: {result.rollouts['surrogate']} surrogate + {result.rollouts['validation']} "
-        f"real (validation) = {result.rollouts['total']}",
+        "- rollouts spent: "
+        + " + ".join(f"{v} {SPENT[k]}" for k, v in result.rollouts.items() if k != "total")
+        + f" = {result.rollouts['total']}",
         "- tuned: " + ", ".join(f"{n} {float(getattr(result.params, n)):.4g}" for n in settings.names()),
         f"- validation success of the tuned gains: {r['val_rate']:.3f}",
     ]

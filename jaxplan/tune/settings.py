@@ -79,7 +79,7 @@ class TuneSettings(NamedTuple):
     """Everything a tuning run depends on (plain Python values, saved in ``params.json``)."""
 
     planner: str = "hybrid"  # "hybrid" or "apf"
-    generator: str = "clutter"  # map generator (GENERATORS)
+    generator: str = "clutter"  # map generator (GENERATORS), or several joined by "+" (families)
     generator_params: dict = {}  # its keyword arguments (as the sweep's --generator-params)
     size: int = 20  # maps are size x size
     density: float = 0.15  # obstacle probability per cell
@@ -131,14 +131,21 @@ def check_settings(s: TuneSettings) -> None:
 
     if s.planner not in PLANNERS:
         raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {s.planner!r}")
-    if s.generator not in GENERATORS:
-        raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {s.generator!r}")
+    fams = families(s)
+    for g in fams:
+        if g not in GENERATORS:
+            raise ValueError(f"generator must be one of {', '.join(GENERATORS)}, got {g!r}")
+    if len(set(fams)) != len(fams):
+        raise ValueError(f"generator names a family twice: {s.generator!r}")
+    if len(fams) > 1 and s.generator_params:
+        raise ValueError(f"generator_params need a single generator, got {s.generator!r}")
     integer("size", 4)
     number("density", 0.0, 0.6, lo_ok=True)
     from jaxplan.sweep.runner import check_generator
     from jaxplan.tune.problems import sweep_spec
 
-    check_generator(sweep_spec(s, 1))  # names and values of generator_params, as the sweep does
+    for g in fams:  # names and values of generator_params, as the sweep does
+        check_generator(sweep_spec(s._replace(generator=g), 1))
     integer("seed", 0)
     integer("n_train", 1)
     integer("n_val", 1)
@@ -175,6 +182,17 @@ def check_settings(s: TuneSettings) -> None:
         v = getattr(sc, name)
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
             raise ValueError(f"surrogate weight {name} must be a finite number >= 0, got {v!r}")
+
+
+def families(settings: TuneSettings) -> tuple[str, ...]:
+    """The map families of a run: ``settings.generator`` split at ``+`` ("clutter+traps+rooms":
+    each split draws about the same number of maps from each, see
+    :func:`jaxplan.tune.problems.make_problems`).
+
+    >>> families(TuneSettings(generator="clutter+rooms"))
+    ('clutter', 'rooms')
+    """
+    return tuple(g.strip() for g in str(settings.generator).split("+"))
 
 
 def hybrid_config(settings: TuneSettings) -> hybrid.HybridConfig:
@@ -235,6 +253,7 @@ __all__ = [
     "Space",
     "TuneSettings",
     "check_settings",
+    "families",
     "to_raw",
     "from_raw",
 ]
