@@ -139,3 +139,24 @@ def test_claims_small(tmp_path):
     assert "| 0.5 | " in text and "1.0000 (max 1.000)" in text
     assert "| equal cost both ways | 1.000 " in text
     assert "Total time:" in text
+
+
+@pytest.mark.slow
+def test_tune_methods_quick(tmp_path, monkeypatch):
+    """Every tuning method on one small family; each stays within its budget of rollouts."""
+    import json
+
+    monkeypatch.setattr(
+        sys, "argv", ["tune_methods.py", "--quick", "--out", str(tmp_path), "--families", "traps"]
+    )
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / "tune_methods.py"), run_name="__main__")
+    assert e.value.code == 0
+    (res,) = json.loads((tmp_path / "results.json").read_text())
+    assert set(res["methods"]) == {"table3", "surrogate", "grid", "random", "es", "surrogate+es"}
+    for name, m in res["methods"].items():
+        if name not in ("table3", "grid"):
+            assert 0 < m["rollouts"] <= res["budget"], name
+        lo, hi = m["summary"]["ci95"]
+        assert lo <= m["summary"]["rate"] <= hi
+    assert "| surrogate+es |" in (tmp_path / "summary.md").read_text()
