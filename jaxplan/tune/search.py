@@ -14,8 +14,11 @@ counts its surrogate and validation rollouts the same way) and the grid at equal
 * :func:`evolution_strategy`: an antithetic evolution strategy (the estimator of Salimans et
   al., 2017) in the same unconstrained space: each generation draws ``population / 2``
   directions ``e_i`` and runs ``mean +- sigma * e_i`` on one minibatch of training maps; the
-  centred ranks of their fitness (success rate, ties broken by a shorter mean length) give a
-  search-gradient estimate that optax's Adam follows (ascent). The mean is validated every
+  centred ranks of their fitness (success rate, ties broken by a shorter mean length; equal
+  fitness, equal rank) give a search-gradient estimate that optax's Adam follows (ascent).
+  Where no candidate of a generation reaches a goal, the ranks carry no information and the
+  mean stays put: started from gains that stall everywhere (Table 3 on mazes), it does not
+  move. The mean is validated every
   ``eval_every`` generations; the best validated mean is kept, with the same patience rule as
   the surrogate's loop. It can start from any gains (``base``): "surrogate+es" starts it from
   the surrogate's result.
@@ -74,6 +77,23 @@ def _raw_box(space, name: str) -> tuple[float, float]:
         a, b = min(max(f(lo), 0.02), 0.98), min(max(f(hi), 0.02), 0.98)
         return math.log(a / (1 - a)), math.log(b / (1 - b))
     return math.log(lo), math.log(hi)
+
+
+def centred_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks of ``x`` scaled to ``[-0.5, 0.5]``, ties sharing their mean rank (so equal
+    fitness gives an equal weight, and a generation where every candidate ties gives a zero
+    search gradient).
+
+    >>> [round(float(v), 4) for v in centred_ranks(np.array([3.0, 1.0, 3.0, 2.0]))]
+    [0.3333, -0.5, 0.3333, -0.1667]
+    """
+    order = np.argsort(x, kind="stable")
+    ranks = np.empty(x.size)
+    ranks[order] = np.arange(x.size, dtype=np.float64)
+    for v in np.unique(x):
+        tie = x == v
+        ranks[tie] = ranks[tie].mean()
+    return ranks / max(x.size - 1, 1) - 0.5
 
 
 def _history(names) -> dict:
@@ -251,8 +271,7 @@ def evolution_strategy(
             scores.append(_score(rate, length))
             rates.append(rate)
         spent += per_gen
-        ranks = np.argsort(np.argsort(scores, kind="stable"), kind="stable").astype(np.float64)
-        shaped = ranks / (population - 1) - 0.5  # centred ranks in [-0.5, 0.5]
+        shaped = centred_ranks(np.asarray(scores)) if len(set(scores)) > 1 else np.zeros(population)
         grad = -(shaped @ eps) / (population * sigma)  # ascent on the fitness: optax minimises
         grads = {n: jnp.float32(g) for n, g in zip(space.names, grad)}
         updates, state = opt.update(grads, state, raw)
@@ -288,4 +307,4 @@ def evolution_strategy(
     )
 
 
-__all__ = ["BOX", "evolution_strategy", "random_search"]
+__all__ = ["BOX", "centred_ranks", "evolution_strategy", "random_search"]
