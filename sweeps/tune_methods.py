@@ -3,6 +3,7 @@ runner), random search, the evolution strategy, the optax surrogate and the surr
 followed by the evolution strategy, each tested on the same held-out maps.
 
     python sweeps/tune_methods.py --out runs/tune_methods --families maze,clutter@0.35
+    python sweeps/tune_methods.py --methods "" --gains general --out runs/presets  # presets only
     python sweeps/tune_methods.py --quick --out /tmp/q      # a small mode (tests)
 
 A family is a generator of :data:`jaxplan.tune.GENERATORS`, with ``@DENSITY`` for clutter.
@@ -22,7 +23,7 @@ import time
 
 import jax
 
-from jaxplan import apf, tune
+from jaxplan import apf, presets, tune
 from jaxplan.status import Status
 from jaxplan.tune.pipeline import run_method
 
@@ -42,12 +43,18 @@ def family_settings(family: str, size: int, quick: bool) -> tune.TuneSettings:
 def run_family(family: str, args, out_dir: str) -> dict:
     s = family_settings(family, args.size, args.quick)
     t0 = time.perf_counter()
-    train, val, test, key = tune.problem_sets(s, args.test_maps)
-    n_val = int(val.occ.shape[0])
-    budget = args.budget or tune.default_budget(s, n_val)
+    methods = [m for m in args.methods.split(",") if m]
+    if methods:
+        train, val, test, key = tune.problem_sets(s, args.test_maps)
+        budget = args.budget or tune.default_budget(s, int(val.occ.shape[0]))
+    else:  # gain sets only: the test maps alone
+        test, budget = tune.make_problems(s, "test", args.test_maps), 0
     rows = {"table3": {"params": apf.default_params(), "rollouts": 0, "wall_s": 0.0}}
+    for name in [g for g in args.gains.split(",") if g]:
+        label = os.path.basename(os.path.dirname(name)) if os.path.isfile(name) else name
+        rows[label] = {"params": presets.load(name).apf, "rollouts": 0, "wall_s": 0.0}
     grid = {"k_rep": [5.0, 20.0]} if args.quick else None
-    for m in METHODS:
+    for m in methods:
         if m == "grid":
             g = tune.grid_baseline(
                 s,
@@ -87,7 +94,8 @@ def table(results: list[dict]) -> list[str]:
     lines = []
     for res in results:
         lines += [
-            f"## {res['family']}: {res['n_test']} solvable test maps, budget {res['budget']} rollouts",
+            f"## {res['family']}: {res['n_test']} solvable test maps"
+            + (f", budget {res['budget']} rollouts" if res["budget"] else ""),
             "",
             "| method | success [95 % CI] | stalled | collisions | length* | min clearance* | rollouts | wall (s) |",
             "|---|---|---|---|---|---|---|---|",
@@ -110,6 +118,10 @@ def main(argv=None) -> int:
     ap.add_argument("--test-maps", type=int, default=256)
     ap.add_argument("--grid-maps", type=int, default=128)
     ap.add_argument("--budget", type=int, default=None)
+    ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated (empty: none)")
+    ap.add_argument(
+        "--gains", default="", help="more gain sets to test, comma-separated: presets or params.json files"
+    )
     ap.add_argument("--quick", action="store_true", help="tiny maps and runs (the tests' mode)")
     args = ap.parse_args(argv)
     if args.quick:

@@ -65,6 +65,11 @@ STEPS = {
 SPENT = {"surrogate": "surrogate", "search": "real (search)", "validation": "real (validation)"}
 
 
+def num(x: float, digits: int = 2) -> str:
+    """``x`` with ``digits`` decimals, or "-" for a mean over no problem (NaN)."""
+    return "-" if x != x else f"{x:.{digits}f}"
+
+
 def _summary_lines(settings, result, doc) -> list[str]:
     """``summary.md`` of a run (what :func:`run` knows so far)."""
     gen = settings.generator + (
@@ -101,7 +106,11 @@ def _summary_lines(settings, result, doc) -> list[str]:
             f"Held-out test maps (never used in training, validation or the grid): {t['n']} solvable of "
             f"{t['n_drawn']} drawn; real planner, max_steps {settings.max_steps}. Success rate with its "
             f"Wilson 95 % interval; length, length / trajectory length, turning angle and clearance "
-            f"averaged over the {t['n_common']} problems every method solved.",
+            + (
+                f"averaged over the {t['n_common']} problems every method solved."
+                if t["n_common"]
+                else "not compared: no problem was solved by every method (-)."
+            ),
             "",
             "| gains | success [95 % CI] | collisions | stalled | out of steps | length | length / traj "
             "| turning (rad) | min clearance | rollouts spent |",
@@ -111,8 +120,8 @@ def _summary_lines(settings, result, doc) -> list[str]:
             c = t["common"][k]
             lines.append(
                 f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {s['out_of_steps']} | "
-                f"{c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
-                f"{c['min_clear_static']:.2f} | {t['rollouts'][k]} |"
+                f"{num(c['length'])} | {num(c['length_ratio'], 3)} | {num(c['turn_angle'])} | "
+                f"{num(c['min_clear_static'])} | {t['rollouts'][k]} |"
             )
         if "pair" in t:
             lines += [
@@ -124,8 +133,8 @@ def _summary_lines(settings, result, doc) -> list[str]:
             ]
             for k, c in t["pair"].items():
                 lines.append(
-                    f"| {k} | {c['length']:.2f} | {c['length_ratio']:.3f} | {c['turn_angle']:.2f} | "
-                    f"{c['n_turns']:.1f} | {c['min_clear_static']:.2f} | {c['steps']:.0f} |"
+                    f"| {k} | {num(c['length'])} | {num(c['length_ratio'], 3)} | {num(c['turn_angle'])} | "
+                    f"{num(c['n_turns'], 1)} | {num(c['min_clear_static'])} | {num(c['steps'], 0)} |"
                 )
     if "interrupted" in doc:
         lines += ["", f"Interrupted (Ctrl-C) during {doc['interrupted']}: the results above are partial."]
