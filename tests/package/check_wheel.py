@@ -122,7 +122,13 @@ def wheel_problems(wheel: Path, pure: bool) -> list[str]:
     tag = wheel.name.rsplit("-", 3)[-3:]
     if pure != (tag[-1] == "any.whl") or tag[0] != "py3" or tag[1] != "none":
         bad.append(f"{wheel.name}: tag {'-'.join(tag)}")
-    for need in ("jaxplan/py.typed", "jaxplan/maps/samples/arena.map", "jaxplan/maps/samples/README.md"):
+    for need in (
+        "jaxplan/py.typed",
+        "jaxplan/maps/samples/arena.map",
+        "jaxplan/maps/samples/README.md",
+        "jaxplan/presets/table3.json",
+        "jaxplan/presets/general.json",
+    ):
         if need not in names:
             bad.append(f"{wheel.name}: {need} missing")
     if any(n.endswith((".cc", ".h")) for n in names):
