@@ -144,7 +144,7 @@ def test_gradient_finite_at_collisions_stalls_and_extremes(problems):
     stalled = np.nonzero(ev["status"] == Status.STALLED)[0]
     assert stalled.size >= 2
     hspace = tune.Space(FIVE)
-    pb = tune.problems._take(problems, jnp.asarray(stalled))
+    pb = tune.problems.take(problems, jnp.asarray(stalled))
 
     def hloss(raw, base):
         p = tune.from_raw(raw, base, hspace)
@@ -312,7 +312,7 @@ def test_random_search_spends_its_budget_and_keeps_its_best(split_sets):
         jax.random.key(1), train, val, s, budget=8 * 6 + 8, maps_per_eval=8, progress=False
     )
     assert r.rollouts == {"search": 6 * 8, "validation": 8, "total": 56} and r.steps_run == 6
-    sub = tune.problems._take(train, np.arange(8))
+    sub = tune.problems.take(train, np.arange(8))
 
     def rate(p):
         return float((tune.evaluate(sub, p, config=tune.hybrid_config(s))["status"] == Status.OK).mean())

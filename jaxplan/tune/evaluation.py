@@ -9,7 +9,7 @@ import numpy as np
 from jaxplan import apf, hybrid, metrics
 from jaxplan.apf.params import APFConfig, APFParams
 from jaxplan.status import Status
-from jaxplan.tune.problems import Problems, _cached, _chunks, _take
+from jaxplan.tune.problems import Problems, cached, chunks, take
 from jaxplan.tune.settings import PLANNERS, TuneSettings, hybrid_config
 
 #: metrics of :func:`evaluate`, each ``(N,)``
@@ -53,12 +53,12 @@ def evaluate(
 
         return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))
 
-    fn = _cached(f"eval-{planner}", config, build)
+    fn = cached(f"eval-{planner}", config, build)
     p = apf.params.as_f32(params)
     n = problems.occ.shape[0]
     parts = []
-    for lo, hi, idx in _chunks(n):
-        pb = _take(problems, idx)
+    for lo, hi, idx in chunks(n):
+        pb = take(problems, idx)
         out = fn(pb.occ, pb.start, pb.goal, pb.plan, p)
         parts.append({k: np.asarray(v)[: hi - lo] for k, v in out.items()})
     return {k: np.concatenate([q[k] for q in parts]) for k in EVAL_FIELDS}

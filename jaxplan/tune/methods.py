@@ -72,7 +72,7 @@ def make_optimizer(settings: TuneSettings):
     return opt, schedule
 
 
-def _better(rate, length, best) -> bool:
+def better(rate, length, best) -> bool:
     """Higher validation success, or the same and a mean length shorter by 0.1 %."""
     if best is None:
         return True
@@ -170,7 +170,7 @@ def tune(
         hist["val_length"].append(s["length"])
         for n in space.names:
             hist[n].append(float(getattr(p, n)))
-        if _better(s["rate"], s["length"], best):
+        if better(s["rate"], s["length"], best):
             best, best_raw, best_step, since = (s["rate"], s["length"]), raw, step, 0
         else:
             since += 1

@@ -11,7 +11,7 @@ from jaxplan import apf
 from jaxplan.tune.evaluation import compare, evaluate, summarize
 from jaxplan.tune.methods import TuneResult, grid_baseline, tune
 from jaxplan.tune.problems import Problems, problem_sets
-from jaxplan.tune.report import _write_outputs, save_curve
+from jaxplan.tune.report import save_curve, write_outputs
 from jaxplan.tune.search import evolution_strategy, random_search
 from jaxplan.tune.settings import TuneSettings, check_settings, hybrid_config
 
@@ -170,7 +170,7 @@ def run(
     figs = save_curve(out_dir, result.history, result.best_step)
     if result.interrupted:
         extra["interrupted"] = "tuning"
-    doc, files = _write_outputs(out_dir, settings, result, extra)
+    doc, files = write_outputs(out_dir, settings, result, extra)
     out = {"result": result, "doc": doc, "files": [*files, *figs]}
     if result.interrupted:
         err = KeyboardInterrupt()
@@ -193,7 +193,7 @@ def run(
             extra["timing"]["grid_s"] = g["wall_s"]
             methods["grid_best"] = g["params"]
             rollouts["grid_best"] = g["rollouts"]
-            doc, files = _write_outputs(out_dir, settings, result, extra)
+            doc, files = write_outputs(out_dir, settings, result, extra)
         if test is not None:
             t1 = time.perf_counter()
             cmp = compare(test, methods, settings)
@@ -208,10 +208,10 @@ def run(
                 "gains": {k: {n: float(getattr(p, n)) for n in settings.names()} for k, p in methods.items()},
             }
             extra["timing"]["test_s"] = time.perf_counter() - t1
-            doc, files = _write_outputs(out_dir, settings, result, extra)
+            doc, files = write_outputs(out_dir, settings, result, extra)
     except KeyboardInterrupt as err:
         extra["interrupted"] = "the evaluation (grid sweep or test maps)"
-        doc, files = _write_outputs(out_dir, settings, result, extra)
+        doc, files = write_outputs(out_dir, settings, result, extra)
         err.partial = {"result": result, "doc": doc, "files": [*files, *figs]}
         raise
     return {"result": result, "doc": doc, "files": [*files, *figs]}

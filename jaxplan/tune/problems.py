@@ -31,13 +31,13 @@ class Problems(NamedTuple):
     index: Int[Array, "N"]  # (N,), int32: map index in the sweep runner's draw (SPLIT_OFFSETS)
 
 
-def _take(problems: Problems, idx) -> Problems:
+def take(problems: Problems, idx) -> Problems:
     import jax
 
     return jax.tree.map(lambda x: x[idx], problems)
 
 
-def _chunks(n: int):
+def chunks(n: int):
     """``(lo, hi, idx)`` per chunk of ``c`` problems (``CHUNK``, or the power of two >= ``n``
     if fewer: one compilation for every ``n >= CHUNK``); ``idx`` pads the last chunk with its
     last row."""
@@ -50,7 +50,7 @@ def _chunks(n: int):
 _JIT_CACHE: dict = {}
 
 
-def _cached(name, config, build):
+def cached(name, config, build):
     """One jitted function per (name, static config): a run compiles each once."""
     key = (name, config)
     if key not in _JIT_CACHE:
@@ -131,7 +131,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
     config = hybrid_config(settings) if config is None else config
     occ, start, goal = problems_for(sweep_spec(settings, n), drawn)
     base = hybrid.default_params()
-    prep = _cached(
+    prep = cached(
         "prepare",
         (config, size),
         lambda: jax.jit(
@@ -139,7 +139,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
         ),
     )
     parts = []
-    for lo, hi, idx in _chunks(n):
+    for lo, hi, idx in chunks(n):
         out = prep(occ[idx], start[idx], goal[idx], base)
         parts.append(jax.tree.map(lambda x, m=hi - lo: x[:m], out))
     plan = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)

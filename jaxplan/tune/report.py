@@ -141,7 +141,7 @@ def _summary_lines(settings, result, doc) -> list[str]:
     return lines
 
 
-def _write_outputs(out_dir, settings, result, extra) -> tuple[dict, list[str]]:
+def write_outputs(out_dir, settings, result, extra) -> tuple[dict, list[str]]:
     doc = params_doc(result, settings, extra)
     path = os.path.join(out_dir, "params.json")
     save_params(path, doc)

@@ -40,8 +40,8 @@ from jaxplan import apf
 from jaxplan.apf.params import APFParams
 from jaxplan.status import Status
 from jaxplan.tune.evaluation import evaluate, summarize
-from jaxplan.tune.methods import TuneResult, _better
-from jaxplan.tune.problems import Problems, _take
+from jaxplan.tune.methods import TuneResult, better
+from jaxplan.tune.problems import Problems, take
 from jaxplan.tune.settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
 
 BOX = {
@@ -142,7 +142,7 @@ def random_search(
     count = (int(budget) - n_val) // n_eval
     if count < 1:
         raise ValueError(f"budget {budget} buys no candidate ({n_eval} maps each + {n_val} to validate)")
-    sub = _take(train, np.arange(n_eval))
+    sub = take(train, np.arange(n_eval))
     lo, hi = zip(*(_raw_box(space, n) for n in space.names))
     u = np.asarray(jax.random.uniform(key, (count, len(space.names))))
     cands = [to_raw(base, space)] + [
@@ -250,7 +250,7 @@ def evolution_strategy(
         hist["val_length"].append(s["length"])
         for n in space.names:
             hist[n].append(float(getattr(p, n)))
-        if _better(s["rate"], s["length"], best):
+        if better(s["rate"], s["length"], best):
             best, best_raw, best_gen, since = (s["rate"], s["length"]), raw, g, 0
         else:
             since += 1
@@ -263,7 +263,7 @@ def evolution_strategy(
         k_dir, k_maps = jax.random.split(jax.random.fold_in(key, gen))
         eps = np.asarray(jax.random.normal(k_dir, (population // 2, len(space.names))))
         eps = np.concatenate([eps, -eps])
-        sub = _take(train, np.asarray(jax.random.choice(k_maps, n_train, (n_eval,), replace=False)))
+        sub = take(train, np.asarray(jax.random.choice(k_maps, n_train, (n_eval,), replace=False)))
         scores, rates = [], []
         for e in eps:
             cand = {n: raw[n] + np.float32(sigma * x) for n, x in zip(space.names, e)}
