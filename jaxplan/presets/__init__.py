@@ -26,6 +26,10 @@ import json
 import math
 import os
 import pathlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from jaxplan.hybrid import HybridParams
 
 HERE = pathlib.Path(__file__).resolve().parent
 NAMES = ("table3", "general")
@@ -105,7 +109,7 @@ def values(name_or_path: str) -> dict[str, float]:
     return out
 
 
-def load(name_or_path: str = "table3", **overrides: float):
+def load(name_or_path: str = "table3", **overrides: float) -> HybridParams:
     """The parameters of a preset or a ``params.json``, with ``overrides`` on top, checked.
 
     Args:
@@ -115,7 +119,7 @@ def load(name_or_path: str = "table3", **overrides: float):
 
     Returns:
       A :class:`jaxplan.hybrid.HybridParams`, every field a float32 scalar; its ``apf``
-      field is the :class:`jaxplan.apf.APFParams` of the APF planner.
+        field is the :class:`jaxplan.apf.APFParams` of the APF planner.
 
     Raises:
       ValueError: an unknown preset, file or name, or a value out of its range (one line).
@@ -207,7 +211,7 @@ def _with_option(e: ValueError, args) -> ValueError:
     return ValueError(text if text.startswith("--") else f"--params {args.params}: {text}")
 
 
-def from_args(args: argparse.Namespace, **base: float):
+def from_args(args: argparse.Namespace, **base: float) -> HybridParams | None:
     """The parameters that ``--params`` and ``--set`` ask for (:func:`load`), or ``None``
     when neither was given (the caller's defaults stay).
 

@@ -126,7 +126,7 @@ def random_search(
 
     Returns:
       :class:`~jaxplan.tune.methods.TuneResult`: ``best_step`` is the best candidate's index,
-      ``steps_run`` the candidates run, ``history["loss"]`` ``1 -`` each one's training success.
+        ``steps_run`` the candidates run, ``history["loss"]`` ``1 -`` each one's training success.
     """
     import jax
 
@@ -214,7 +214,7 @@ def evolution_strategy(
 
     Returns:
       :class:`~jaxplan.tune.methods.TuneResult`: ``best_step`` is the generation of the best
-      validated mean, ``history["loss"]`` ``1 -`` each generation's mean training success.
+        validated mean, ``history["loss"]`` ``1 -`` each generation's mean training success.
     """
     import jax
     import jax.numpy as jnp
