@@ -132,12 +132,14 @@ nav:
       - jaxplan.planner: api/planner.md
       - jaxplan.sweep: api/sweep.md
       - jaxplan.tune: api/tune.md
+      - jaxplan.presets: api/presets.md
       - jaxplan.plot: api/plot.md
       - jaxplan.backend: api/backend.md
       - jaxplan.native: api/native.md
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-17: tuning methods, presets": benchmarks/2026-12-17-tuning-methods.md
       - "2026-12-17: backends bit for bit": benchmarks/2026-12-17-backends.md
       - "2026-12-17: the wheel": benchmarks/2026-12-17-wheel.md
       - "2026-12-16: native rollouts": benchmarks/2026-12-16-native-rollouts.md

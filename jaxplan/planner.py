@@ -145,6 +145,7 @@ def plan_one(
     max_steps: int | None = None,
     max_path: int | None = None,
     memory: int | None = None,
+    params: hybrid.HybridParams | None = None,
 ) -> PlanReport:
     """Plan one query (see the module docstring).
 
@@ -171,6 +172,8 @@ def plan_one(
         max_path: the path buffer, or ``None`` (see above).
         memory: the memory budget in bytes, or ``None`` for what the system has available
             (:func:`jaxplan.memory.available_bytes`).
+        params: the gains and the search / smoothing values (apf, hybrid; default Table 3,
+            e.g. :func:`jaxplan.presets.load`); ``w`` replaces its ``w``.
 
     Returns:
         The :class:`PlanReport`.
@@ -201,8 +204,10 @@ def plan_one(
     with named_oom(what, hint):
         used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
         if planner == "astar":
+            if params is not None:
+                raise ValueError("params (gains) apply to the apf and hybrid planners")
             return _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max_path)
-        params = hybrid.default_params()._replace(w=np.float32(w))
+        params = (hybrid.default_params() if params is None else params)._replace(w=np.float32(w))
         cfg = hybrid.HybridConfig(
             apf=apf.APFConfig(max_steps=2048, record="full"),
             robot_radius=float(robot_radius),
