@@ -82,6 +82,15 @@ def better(rate, length, best) -> bool:
     return abs(rate - b_rate) <= 1e-12 and np.isfinite(length) and length < b_len * (1 - 1e-3)
 
 
+def record_validation(hist: dict, space, step: int, params: APFParams, summary: dict) -> None:
+    """Append one validation to the history: its step, success rate, mean length and gains."""
+    hist["eval_step"].append(step)
+    hist["val_rate"].append(summary["rate"])
+    hist["val_length"].append(summary["length"])
+    for n in space.names:
+        hist[n].append(float(getattr(params, n)))
+
+
 def tune(
     key: Array,
     train: Problems,
@@ -165,11 +174,7 @@ def tune(
         ev = evaluate(val, p, planner=settings.planner, config=config)
         s = summarize(ev)
         evals += 1
-        hist["eval_step"].append(step)
-        hist["val_rate"].append(s["rate"])
-        hist["val_length"].append(s["length"])
-        for n in space.names:
-            hist[n].append(float(getattr(p, n)))
+        record_validation(hist, space, step, p, s)
         if better(s["rate"], s["length"], best):
             best, best_raw, best_step, since = (s["rate"], s["length"]), raw, step, 0
         else:

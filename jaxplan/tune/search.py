@@ -40,7 +40,7 @@ from jaxplan import apf
 from jaxplan.apf.params import APFParams
 from jaxplan.status import Status
 from jaxplan.tune.evaluation import evaluate, summarize
-from jaxplan.tune.methods import TuneResult, better
+from jaxplan.tune.methods import TuneResult, better, record_validation
 from jaxplan.tune.problems import Problems, take
 from jaxplan.tune.settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
 
@@ -245,11 +245,7 @@ def evolution_strategy(
         p = from_raw(raw, base, space)
         s = summarize(evaluate(val, p, planner=settings.planner, config=config))
         spent += n_val
-        hist["eval_step"].append(g)
-        hist["val_rate"].append(s["rate"])
-        hist["val_length"].append(s["length"])
-        for n in space.names:
-            hist[n].append(float(getattr(p, n)))
+        record_validation(hist, space, g, p, s)
         if better(s["rate"], s["length"], best):
             best, best_raw, best_gen, since = (s["rate"], s["length"]), raw, g, 0
         else:
