@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import jax
 import numpy as np
+from numpy.typing import ArrayLike
 
 from jaxplan import apf, grid, hybrid, metrics
 from jaxplan.maps.files import read_document
@@ -131,17 +132,17 @@ def _keep_order(f):
 
 
 def plan_one(
-    occ,
-    start,
-    goal,
+    occ: ArrayLike,
+    start: ArrayLike | tuple[float, float],
+    goal: ArrayLike | tuple[float, float],
     *,
     planner: str = "astar",
     w: float = 0.5,
     heuristic: str = "euclidean",
     diagonal: str = "no_corner_cutting",
     robot_radius: float = 0.0,
-    moving_ends=None,
-    moving_speed=None,
+    moving_ends: ArrayLike | None = None,
+    moving_speed: ArrayLike | None = None,
     max_steps: int | None = None,
     max_path: int | None = None,
     memory: int | None = None,
