@@ -139,6 +139,7 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-17: the rollout engine at scale": benchmarks/2026-12-17-engine-scale.md
       - "2026-12-17: large maps, memory": benchmarks/2026-12-17-big-maps.md
       - "2026-12-17: tuning methods, presets": benchmarks/2026-12-17-tuning-methods.md
       - "2026-12-17: backends bit for bit": benchmarks/2026-12-17-backends.md
