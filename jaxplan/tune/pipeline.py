@@ -153,16 +153,14 @@ def run(
         "name": method,
         "budget": budget if method in ("random", "es", "surrogate+es") else None,
     }
+
+    def run_grid():
+        folder = os.path.join(out_dir, "grid_sweep")
+        return grid_baseline(settings, train, folder, grid=grid, n_maps=grid_maps, progress=progress)
+
     g = None
     if method == "grid":
-        g = grid_baseline(
-            settings,
-            train,
-            os.path.join(out_dir, "grid_sweep"),
-            grid=grid,
-            n_maps=grid_maps,
-            progress=progress,
-        )
+        g = run_grid()
         result = grid_result(g, val, settings)
     else:
         result = run_method(method, key, train, val, settings, budget=budget, progress=progress)
@@ -181,14 +179,7 @@ def run(
         rollouts = {"tuned": result.rollouts["total"], "table3": 0}
         if grid_maps:
             if g is None:
-                g = grid_baseline(
-                    settings,
-                    train,
-                    os.path.join(out_dir, "grid_sweep"),
-                    grid=grid,
-                    n_maps=grid_maps,
-                    progress=progress,
-                )
+                g = run_grid()
             extra["grid"] = {k: v for k, v in g.items() if k != "params"}
             extra["timing"]["grid_s"] = g["wall_s"]
             methods["grid_best"] = g["params"]
