@@ -230,6 +230,13 @@ def _searched_clearance(occ_pad, n_blocks, pts):
     return lax.while_loop(cond, body, (jnp.int32(0), jnp.float32(jnp.inf)))[1]
 
 
+def _in_blocks(occ):
+    """The map padded to whole ``_BLOCK`` blocks, and its ``(rows, cols)`` of blocks."""
+    h, w = occ.shape
+    nbr, nbc = -(-h // _BLOCK), -(-w // _BLOCK)
+    return jnp.pad(occ, ((0, nbr * _BLOCK - h), (0, nbc * _BLOCK - w))), (nbr, nbc)
+
+
 def _min_clearance(occ, pts, cap):
     """``min`` over the rows of ``pts`` of :func:`point_clearance` (the same value)."""
     occ = jnp.asarray(occ, bool)
@@ -237,9 +244,7 @@ def _min_clearance(occ, pts, cap):
     h, w = occ.shape
     if cap is not None or h * w <= _FULL_CELLS:
         return jnp.min(_clearances(occ, pts, cap))
-    nbr, nbc = -(-h // _BLOCK), -(-w // _BLOCK)
-    pad = jnp.pad(occ, ((0, nbr * _BLOCK - h), (0, nbc * _BLOCK - w)))
-    return _searched_clearance(pad, (nbr, nbc), pts)
+    return _searched_clearance(*_in_blocks(occ), pts)
 
 
 def _clearances(occ, pts, cap):
@@ -254,7 +259,8 @@ def _clearances(occ, pts, cap):
     if h * w <= _FULL_CELLS:
         centres = _cell_centres(occ.shape)
         return jax.vmap(lambda q: jnp.min(jnp.where(occ, square_distance(q, centres), jnp.inf)))(pts)
-    return jax.vmap(lambda q: _min_clearance(occ, q[None], None))(pts)
+    pad, n_blocks = _in_blocks(occ)
+    return jax.vmap(lambda q: _searched_clearance(pad, n_blocks, q[None]))(pts)
 
 
 def segment_free(

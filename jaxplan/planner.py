@@ -200,8 +200,11 @@ def plan_one(
     cap_path = default_max_path(occ.shape) if max_path is None else int(max_path)
     what = f"{planner} plan on a {h} x {w_} map"
     hint = "plan on a smaller or coarser map, or raise the budget (--memory / memory=)"
-    estimate = plan_bytes(occ.shape, planner, max_path=cap_path, max_steps=max_steps or 0)
-    check_budget(what, estimate, memory, hint)
+
+    def within_budget(path_cells: int, steps: int) -> None:
+        check_budget(what, plan_bytes(occ.shape, planner, max_path=path_cells, max_steps=steps), memory, hint)
+
+    within_budget(cap_path, max_steps or 0)
     with named_oom(what, hint):
         used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
         if planner == "astar":
@@ -222,9 +225,7 @@ def plan_one(
             apf.check_inputs(used, s, g, params.apf, moving_ends, moving_speed, cfg.apf)
             me, ms = apf.no_moving(moving_ends, moving_speed)
             steps = max_steps or step_cap(float(np.hypot(*(g - s))), step)
-            check_budget(
-                what, plan_bytes(occ.shape, planner, max_path=cap_path, max_steps=steps), memory, hint
-            )
+            within_budget(cap_path, steps)
             acfg = cfg.apf._replace(max_steps=int(steps))
             ro, m = _compiled("apf", acfg)(used, s, g, params.apf, me, ms)
             m = {k: _py(v) for k, v in m.items()}
@@ -238,11 +239,11 @@ def plan_one(
         pl = _compiled("prepare", cfg)(occ, s, g, params)
         if int(pl.search_status) == Status.PATH_OVERFLOW and max_path is None and cap_path < h * w_:
             cap_path = h * w_  # the path did not fit the default buffer: once more, with room for any
-            check_budget(what, plan_bytes(occ.shape, planner, max_path=cap_path), memory, hint)
+            within_budget(cap_path, 0)
             cfg = cfg._replace(max_path=cap_path)
             pl = _compiled("prepare", cfg)(occ, s, g, params)
         steps = max_steps or step_cap(float(pl.traj_length), step)
-        check_budget(what, plan_bytes(occ.shape, planner, max_path=cap_path, max_steps=steps), memory, hint)
+        within_budget(cap_path, steps)
         cfg = cfg._replace(apf=cfg.apf._replace(max_steps=int(steps)))
         res, m = _compiled("follow", cfg)(occ, used, s, g, pl, params.apf, me, ms)
         m = {k: _py(v) for k, v in m.items()}

@@ -22,9 +22,7 @@ Prints one line per size and writes the JSON with the device, the versions and e
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -38,7 +36,7 @@ from jaxplan.apf import engine
 from jaxplan.maps import random_problems
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # run from anywhere, by path
-from sweep_bench import engine_problems  # noqa: E402
+from sweep_bench import engine_problems, machine, save_json  # noqa: E402
 
 
 def timed(fn, *args, reps: int) -> tuple[float, list[float]]:
@@ -106,18 +104,12 @@ def main(argv=None) -> int:
     if args.out:
         doc = {
             "device": {"platform": dev.platform, "kind": dev.device_kind, "count": jax.device_count()},
-            "host": {
-                "machine": platform.machine(),
-                "cores": os.cpu_count(),
-                "python": platform.python_version(),
-            },
+            "host": machine(),
             "versions": {"jax": jax.__version__, "jaxlib": jax.lib.__version__, "numpy": np.__version__},
             "date": time.strftime("%Y-%m-%d %H:%M"),
             "rows": rows,
         }
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(doc, f, indent=1)
+        save_json(args.out, doc)
     return 0
 
 

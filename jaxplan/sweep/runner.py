@@ -390,12 +390,16 @@ def run_sweep(
     if old is None and pi != 0:
         old = _await_manifest(spec, out_dir, wait)
     t_compile = time.perf_counter()
+
+    def compiling():
+        return named_oom(
+            f"compiling a sweep chunk on {spec.size} x {spec.size} maps", "set a smaller chunk (--chunk)"
+        )
+
     if old is not None:
         chunk, compiled = old["chunk_maps"], None
     else:
-        with named_oom(
-            f"compiling a sweep chunk on {spec.size} x {spec.size} maps", "set a smaller chunk (--chunk)"
-        ):
+        with compiling():
             chunk, compiled = plan_chunk(spec)
     n_chunks = -(-spec.n_maps // chunk)
     mine = my_chunks(n_chunks, pi, pc)
@@ -407,7 +411,8 @@ def run_sweep(
         _write_atomic_json(os.path.join(out_dir, "manifest.json"), _manifest(spec, chunk))
     devs = list(jax.local_devices() if devices is None else devices)
     if todo and compiled is None and len(devs) == 1:
-        compiled = _compile(spec, chunk)
+        with compiling():
+            compiled = _compile(spec, chunk)
     compile_s = time.perf_counter() - t_compile
     t_run = time.perf_counter()
     per_device = chunk_fn(spec) if len(devs) > 1 else None  # one jit: compiles once per device

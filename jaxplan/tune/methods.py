@@ -82,12 +82,18 @@ def better(rate, length, best) -> bool:
     return abs(rate - b_rate) <= 1e-12 and np.isfinite(length) and length < b_len * (1 - 1e-3)
 
 
-def record_validation(hist: dict, space, step: int, params: APFParams, summary: dict) -> None:
+def new_history(names) -> dict:
+    """An empty learning history: the optimiser's columns, the validations', one per gain."""
+    h = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [], "val_rate": [], "val_length": []}
+    return h | {n: [] for n in names}
+
+
+def record_validation(hist: dict, names, step: int, params: APFParams, summary: dict) -> None:
     """Append one validation to the history: its step, success rate, mean length and gains."""
     hist["eval_step"].append(step)
     hist["val_rate"].append(summary["rate"])
     hist["val_length"].append(summary["length"])
-    for n in space.names:
+    for n in names:
         hist[n].append(float(getattr(params, n)))
 
 
@@ -161,9 +167,7 @@ def tune(
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
         return keep(new_raw, raw), keep(new_state, opt_state), loss, norm, finite
 
-    hist: dict = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [], "val_rate": [], "val_length": []}
-    for n in space.names:
-        hist[n] = []
+    hist = new_history(space.names)
     best, best_raw, best_step, since, skipped, evals = None, raw, 0, 0, 0, 0
     stopped = False
     bar = tqdm(total=settings.steps, disable=not progress, desc=f"tune {settings.planner}", unit="step")
@@ -174,7 +178,7 @@ def tune(
         ev = evaluate(val, p, planner=settings.planner, config=config)
         s = summarize(ev)
         evals += 1
-        record_validation(hist, space, step, p, s)
+        record_validation(hist, space.names, step, p, s)
         if better(s["rate"], s["length"], best):
             best, best_raw, best_step, since = (s["rate"], s["length"]), raw, step, 0
         else:

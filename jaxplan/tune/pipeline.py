@@ -9,7 +9,7 @@ import time
 
 from jaxplan import apf
 from jaxplan.tune.evaluation import compare, evaluate, summarize
-from jaxplan.tune.methods import TuneResult, grid_baseline, tune
+from jaxplan.tune.methods import TuneResult, grid_baseline, new_history, record_validation, tune
 from jaxplan.tune.problems import Problems, problem_sets
 from jaxplan.tune.report import save_curve, write_outputs
 from jaxplan.tune.search import evolution_strategy, random_search
@@ -79,8 +79,8 @@ def grid_result(g: dict, val: Problems, settings: TuneSettings) -> TuneResult:
     t0 = time.perf_counter()
     s = summarize(evaluate(val, g["params"], planner=settings.planner, config=hybrid_config(settings)))
     names = settings.names()
-    hist = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [0], "val_rate": [s["rate"]]}
-    hist |= {"val_length": [s["length"]]} | {n: [float(getattr(g["params"], n))] for n in names}
+    hist = new_history(names)
+    record_validation(hist, names, 0, g["params"], s)
     n_val = int(val.occ.shape[0])
     rollouts = {"search": g["rollouts"], "validation": n_val, "total": g["rollouts"] + n_val}
     return TuneResult(

@@ -40,7 +40,7 @@ from jaxplan import apf
 from jaxplan.apf.params import APFParams
 from jaxplan.status import Status
 from jaxplan.tune.evaluation import evaluate, summarize
-from jaxplan.tune.methods import TuneResult, better, record_validation
+from jaxplan.tune.methods import TuneResult, better, new_history, record_validation
 from jaxplan.tune.problems import Problems, take
 from jaxplan.tune.settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
 
@@ -96,11 +96,6 @@ def centred_ranks(x: np.ndarray) -> np.ndarray:
     return ranks / max(x.size - 1, 1) - 0.5
 
 
-def _history(names) -> dict:
-    h = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [], "val_rate": [], "val_length": []}
-    return h | {n: [] for n in names}
-
-
 def random_search(
     key: Array,
     train: Problems,
@@ -148,7 +143,7 @@ def random_search(
     cands = [to_raw(base, space)] + [
         {n: np.float32(a + (b - a) * x) for n, a, b, x in zip(space.names, lo, hi, row)} for row in u[1:]
     ]
-    hist = _history(space.names)
+    hist = new_history(space.names)
     best, best_i = None, 0
     bar = tqdm(total=len(cands), disable=not progress, desc="random search", unit="cand")
     for i, raw in enumerate(cands):
@@ -235,7 +230,7 @@ def evolution_strategy(
     raw = {n: jnp.float32(v) for n, v in to_raw(base, space).items()}
     opt = optax.adam(lr)
     state = opt.init(raw)
-    hist = _history(space.names)
+    hist = new_history(space.names)
     spent, gen, since = 0, 0, 0
     best, best_raw, best_gen = None, raw, 0
     stopped = False
@@ -245,7 +240,7 @@ def evolution_strategy(
         p = from_raw(raw, base, space)
         s = summarize(evaluate(val, p, planner=settings.planner, config=config))
         spent += n_val
-        record_validation(hist, space, g, p, s)
+        record_validation(hist, space.names, g, p, s)
         if better(s["rate"], s["length"], best):
             best, best_raw, best_gen, since = (s["rate"], s["length"]), raw, g, 0
         else:
