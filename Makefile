@@ -84,11 +84,11 @@ figures: $(STAMP)
 # regenerate the lock files from pyproject.toml's ranges (needs the registry; uv in a tool venv)
 lock:
 	test -x build/uv/bin/uv || ($(PY) -m venv build/uv && build/uv/bin/pip install --quiet uv)
-	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint --extra docs \
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in -c requirements/constraints.txt --extra test --extra lint --extra docs \
 		--python-version 3.11 --generate-hashes --quiet -o $(LOCK)
-	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test \
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in -c requirements/constraints.txt --extra test \
 		--resolution lowest-direct --python-version 3.11 --generate-hashes --quiet -o $(LOWEST_LOCK)
-	build/uv/bin/uv pip compile pyproject.toml requirements/build.in --extra test --extra lint --extra docs --extra bench \
+	build/uv/bin/uv pip compile pyproject.toml requirements/build.in -c requirements/constraints.txt --extra test --extra lint --extra docs --extra bench \
 		--python-version 3.11 --generate-hashes --quiet -o requirements/bench.txt
 
 clean:

@@ -491,11 +491,19 @@ def cache_dir() -> str | None:
 
 def _use_cache(enabled: bool) -> None:
     """Turn on JAX's persistent compilation cache for this command (unless the environment
-    already chose a folder with ``JAX_COMPILATION_CACHE_DIR``)."""
-    if not enabled or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    already chose a folder with ``JAX_COMPILATION_CACHE_DIR``) and keep ``jaxplan plan``'s
+    compiled stages in its ``executables`` subfolder
+    (:func:`jaxplan.planner.set_executable_cache`)."""
+    if not enabled:
         return
-    folder = cache_dir()
+    chosen = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    folder = chosen or cache_dir()
     if folder is None:
+        return
+    from jaxplan import planner
+
+    planner.set_executable_cache(os.path.join(folder, "executables"))
+    if chosen:
         return
     import jax
 

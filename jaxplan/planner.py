@@ -87,13 +87,192 @@ def step_cap(length: float, step: float) -> int:
     return max(2048, 1 << max(0, math.ceil(math.log2(need))))
 
 
+_STORE: list = [None]  # the folder of compiled stages on disk (set_executable_cache), or None
+
+
+def set_executable_cache(folder: str | None) -> None:
+    """Keep :func:`plan_one`'s compiled stages in ``folder`` (None: in this process only).
+
+    JAX's persistent compilation cache skips compiling but still traces and lowers every
+    stage (about 1 s each on a 2-core CPU). With this store, a later process that plans on a
+    map of the same shape with the same configuration loads the compiled stage itself. An
+    entry is keyed by the stage, its configuration, its argument shapes, the jax / jaxlib
+    versions, the device, ``XLA_FLAGS``, the native kernels' availability and a digest of
+    jaxplan's own source files, so a changed library or environment compiles afresh; an
+    unreadable entry is compiled again and replaced. ``jaxplan plan`` uses ``executables``
+    under its cache folder (:func:`jaxplan.cli.cache_dir`).
+
+    Args:
+        folder: the folder (created when first written), or None to keep nothing on disk.
+    """
+    _STORE[0] = None if folder is None else os.fspath(folder)
+
+
 @functools.cache
-def _compiled(kind: str, config):
-    """One jitted program per planner stage and static configuration (kept for the process)."""
+def _environment_key() -> str:
+    """What besides the stage decides its compiled program (computed once per process)."""
+    import hashlib
+
+    import jaxlib
+
+    from jaxplan import native
+
+    digest = hashlib.sha256()
+    root = os.path.dirname(os.path.abspath(__file__))
+    for here, dirs, files in sorted(os.walk(root)):
+        dirs.sort()
+        for name in sorted(files):
+            path = os.path.join(here, name)
+            if name.endswith(".py"):
+                with open(path, "rb") as fh:
+                    digest.update(name.encode() + fh.read())
+            elif name.endswith((".so", ".dylib", ".pyd")):
+                st = os.stat(path)
+                digest.update(f"{name}:{st.st_size}:{st.st_mtime_ns}".encode())
+    dev = jax.devices()[0]
+    parts = (
+        jax.__version__,
+        jaxlib.__version__,
+        dev.platform,
+        dev.device_kind,
+        os.environ.get("XLA_FLAGS", ""),
+        repr(native.availability()),
+        bool(jax.config.jax_enable_x64),
+        digest.hexdigest(),
+    )
+    return repr(parts)
+
+
+class _Stage:
+    """One planner stage, jitted, compiled once per argument shapes; with
+    :func:`set_executable_cache`, its compiled programs are also kept on disk.
+
+    ``fn`` returns ``(result, metrics dict)`` when ``named`` (the dict comes back in ``fn``'s
+    key order: a jitted function returns dicts sorted by key), else any pytree."""
+
+    def __init__(self, key: str, fn, named: bool):
+        self.key, self.named = key, named
+        self.names: dict = {}  # signature -> metric names, in fn's order
+        self.programs: dict = {}  # signature -> compiled program
+        self.loaded = 0  # how many programs came from the store (not traced here)
+        if named:
+            self.current: list[str] = []
+
+            def flat(*args):
+                res, m = fn(*args)
+                self.current[:] = list(m)
+                return res, tuple(m.values())
+
+            self.jitted = jax.jit(flat)
+        else:
+            self.jitted = jax.jit(fn)
+
+    def _file(self, sig) -> str | None:
+        if _STORE[0] is None:
+            return None
+        import hashlib
+
+        name = hashlib.sha256(repr((self.key, sig, _environment_key())).encode()).hexdigest()
+        return os.path.join(_STORE[0], name[:40] + ".bin")
+
+    def _load(self, path: str | None):
+        if path is None or not os.path.exists(path):
+            return None
+        import pickle
+
+        from jax.experimental import serialize_executable
+
+        try:
+            with open(path, "rb") as fh:
+                payload, in_tree, out_tree, names = pickle.load(fh)
+            return serialize_executable.deserialize_and_load(payload, in_tree, out_tree), names
+        except Exception:  # noqa: BLE001 (a stale or partial entry: compiled again, replaced)
+            return None
+
+    def _save(self, path: str | None, program, names) -> None:
+        if path is None:
+            return
+        import pickle
+        import tempfile
+
+        from jax.experimental import serialize_executable
+
+        try:
+            blob = pickle.dumps((*serialize_executable.serialize(program), names))
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(blob)
+            os.replace(tmp, path)  # whole or absent: a reader never sees part of an entry
+        except Exception:  # noqa: BLE001 (a read-only or full disk: the run goes on uncached)
+            return
+
+    def _compile(self, args, path: str | None):
+        """Compile for ``args``; with a store, past JAX's persistent compilation cache (an
+        executable read from that cache does not serialize whole) and into the store."""
+        lowered = self.jitted.lower(*args)
+        names = list(self.current) if self.named else None
+        if path is None:
+            return lowered.compile(), names
+        from jax.experimental.compilation_cache import compilation_cache
+
+        enabled = jax.config.jax_enable_compilation_cache
+        compilation_cache.reset_cache()  # it decides once whether it is used: ask again
+        jax.config.update("jax_enable_compilation_cache", False)
+        try:
+            program = lowered.compile()
+        finally:
+            jax.config.update("jax_enable_compilation_cache", enabled)
+            compilation_cache.reset_cache()
+        self._save(path, program, names)
+        return program, names
+
+    def _program(self, args):
+        leaves, tree = jax.tree.flatten(args)
+        sig = (str(tree), tuple((np.shape(x), str(getattr(x, "dtype", type(x).__name__))) for x in leaves))
+        stored = False
+        if sig not in self.programs:
+            path = self._file(sig)
+            loaded = self._load(path)
+            stored = loaded is not None
+            if loaded is None:
+                loaded = self._compile(args, path)
+            else:
+                self.loaded += 1
+            self.programs[sig], self.names[sig] = loaded
+        return sig, stored
+
+    def __call__(self, *args):
+        sig, stored = self._program(args)
+        out = self.programs[sig](*args)
+        if stored:  # a stored program's first run: any failure compiles it again
+            try:
+                jax.block_until_ready(out)
+            except jax.errors.JaxRuntimeError:
+                self.loaded -= 1
+                self.programs[sig], self.names[sig] = self._compile(args, self._file(sig))
+                out = self.programs[sig](*args)
+        if not self.named:
+            return out
+        res, values = out
+        return res, dict(zip(self.names[sig], values, strict=True))
+
+
+@functools.cache
+def _compiled(kind: str, config) -> _Stage:
+    """One compiled program per planner stage, static configuration and argument shapes."""
+    key = repr((kind, config))
     if kind == "inflate":
-        return jax.jit(lambda o: grid.inflate(o, config))
+        return _Stage(key, lambda o: grid.inflate(o, config), named=False)
+    if kind == "astar":
+        heuristic, diagonal, cap = config
+        return _Stage(
+            key,
+            lambda o, s, g, w: astar(o, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=cap),
+            named=False,
+        )
     if kind == "prepare":
-        return jax.jit(lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config))
+        return _Stage(key, lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), named=False)
     if kind == "follow":
 
         def follow(o, used, s, g, pl, p, me, ms):
@@ -101,34 +280,15 @@ def _compiled(kind: str, config):
             res = hybrid.combine(pl, ro)
             return res, metrics.run_metrics(used, res)
 
-        return _keep_order(follow)
+        return _Stage(key, follow, named=True)
     if kind == "apf":
 
         def run(used, s, g, p, me, ms):
             ro = apf.rollout(used, s, g, p, me, ms, config=config)
             return ro, metrics.run_metrics(used, ro)
 
-        return _keep_order(run)
+        return _Stage(key, run, named=True)
     raise AssertionError(kind)
-
-
-def _keep_order(f):
-    """``jax.jit(f)`` for an ``f`` returning ``(result, metrics dict)``, the dict in ``f``'s
-    key order (a jitted function returns dicts sorted by key)."""
-    names: list[str] = []
-
-    def flat(*args):
-        res, m = f(*args)
-        names[:] = list(m)
-        return res, tuple(m.values())
-
-    jf = jax.jit(flat)
-
-    def call(*args):
-        res, values = jf(*args)
-        return res, dict(zip(names, values, strict=True))
-
-    return call
 
 
 def plan_one(
@@ -259,9 +419,11 @@ def _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max
         raise ValueError("moving obstacles need the apf or hybrid planner")
     s = grid.check_cell(used, np.asarray(start), "start")
     g = grid.check_cell(used, np.asarray(goal), "goal")
-    res = astar(used, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=max_path)
-    if int(res.status) == Status.PATH_OVERFLOW and max_path is None and res.path.shape[0] < used.size:
-        res = astar(used, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=used.size)
+    cap = default_max_path(used.shape) if max_path is None else int(max_path)
+    search = _compiled("astar", (heuristic, diagonal, cap))
+    res = search(used, s, g, np.float32(w))
+    if int(res.status) == Status.PATH_OVERFLOW and max_path is None and cap < used.size:
+        res = _compiled("astar", (heuristic, diagonal, used.size))(used, s, g, np.float32(w))
     n = int(res.path_len)
     ok = int(res.status) == Status.OK
     m = {

@@ -21,6 +21,7 @@ again from the documented semantics (``jaxplan.search.astar`` module docstring),
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from typing import NamedTuple
@@ -91,6 +92,13 @@ def legal_moves(occ: np.ndarray, r: int, c: int, diagonal: str = "no_corner_cutt
     return out
 
 
+@functools.lru_cache(maxsize=4)
+def _move_table(occ_bytes: bytes, shape: tuple, diagonal: str) -> dict:
+    """The legal moves of a map's cells, filled by :func:`astar_ref` as it expands them and
+    kept for the next searches on the same map (every ``w`` and heuristic of a test)."""
+    return {}
+
+
 def heuristic_grid(goal, shape, kind: str) -> np.ndarray:
     """float32 ``h[row, col]`` to ``goal`` (vectorised NumPy, one rounding per operation)."""
     h, w = shape
@@ -125,6 +133,7 @@ def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corne
         return F32(F32(w * g) + F32(one_minus_w * h))
 
     s_flat, g_flat = sr * wid + sc, gr * wid + gc
+    table = _move_table(occ.tobytes(), occ.shape, diagonal)  # filled as cells are expanded
     g = {s_flat: zero}
     parent = {}
     closed = set()
@@ -144,7 +153,10 @@ def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corne
             break
         r, c = divmod(cur, wid)
         g_cur = g[cur]
-        for nr, nc, diag in legal_moves(occ, r, c, diagonal):
+        moves = table.get(cur)
+        if moves is None:
+            moves = table[cur] = legal_moves(occ, r, c, diagonal)
+        for nr, nc, diag in moves:
             nf = nr * wid + nc
             if nf in closed:
                 continue

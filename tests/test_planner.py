@@ -1,11 +1,13 @@
 """jaxplan.planner.plan_one on problems larger than its defaults, and named memory errors."""
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxplan import cli
+from jaxplan import cli, planner
 from jaxplan.memory import MemoryBudgetError, format_size, named_oom, parse_size, plan_bytes
 from jaxplan.planner import plan_one, step_cap
 from jaxplan.status import Status
@@ -39,6 +41,42 @@ def test_a_path_longer_than_the_default_buffer_is_searched_again():
     assert r.status == Status.OK and len(r.points) > 164
     r = plan_one(occ, (0, 0), (20, 19), max_path=164)  # given: kept, and reported
     assert r.status == Status.PATH_OVERFLOW
+
+
+def test_compiled_stages_are_kept_on_disk_and_a_bad_entry_is_replaced(tmp_path, monkeypatch):
+    """A later process (here: the in-process stages dropped) loads each compiled stage from
+    the store instead of tracing it, with the same result; an unreadable entry is compiled
+    again and rewritten."""
+    monkeypatch.setattr(planner, "_STORE", [None])
+    planner.set_executable_cache(tmp_path / "x")
+    loads, load = [], planner._Stage._load
+    monkeypatch.setattr(
+        planner._Stage, "_load", lambda self, path: loads.append(load(self, path)) or loads[-1]
+    )
+    occ = np.zeros((12, 12), bool)
+    occ[3:9, 6] = True
+
+    def run():
+        planner._compiled.cache_clear()
+        loads.clear()
+        r = plan_one(occ, (6, 2), (6, 10), planner="apf")
+        return r, sum(x is not None for x in loads), len(loads)
+
+    try:
+        first, loaded, n = run()
+        files = sorted(os.listdir(tmp_path / "x"))
+        assert loaded == 0 and len(files) == n == 2  # inflate, the rollout
+        again, loaded, _ = run()
+        assert loaded == 2 and again.status == first.status
+        assert again.max_steps == first.max_steps > 0
+        assert np.array_equal(again.points, first.points) and again.metrics == first.metrics
+        for name in files:
+            (tmp_path / "x" / name).write_bytes(b"not an executable")
+        third, loaded, _ = run()
+        assert loaded == 0 and np.array_equal(third.points, first.points)
+        assert all((tmp_path / "x" / f).stat().st_size > 1000 for f in files)  # rewritten
+    finally:
+        planner._compiled.cache_clear()
 
 
 def test_sizes_parse_and_print():
