@@ -470,4 +470,12 @@ def draw_report(
     return [os.fspath(path)]
 
 
-__all__ = ["PLANNERS", "PlanReport", "draw_report", "plan_one", "read_moving", "set_executable_cache", "step_cap"]
+__all__ = [
+    "PLANNERS",
+    "PlanReport",
+    "draw_report",
+    "plan_one",
+    "read_moving",
+    "set_executable_cache",
+    "step_cap",
+]

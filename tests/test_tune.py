@@ -77,19 +77,19 @@ def test_gradient_matches_central_differences(problems):
                 return jnp.concatenate([t, loss[None]])
 
             both = jax.jacrev(terms_and_loss)(x)  # (5 terms + the loss, 5 gains): one reverse pass
-            return both[:-1], both[-1], f(as_dict(x), i)[2]
+            t, _, reached = f(as_dict(x), i)
+            return both[:-1], both[-1], reached, t
 
-        @jax.jit
-        def terms(x, i):
-            return f(as_dict(x), i)[0]
-
-        jac, g_loss, reached = jax.vmap(derivs)(jnp.asarray(raws), jnp.asarray(idx))
+        # one compiled program (batch of 12) for the derivatives and the shifted evaluations
+        run = jax.jit(jax.vmap(derivs))
+        jac, g_loss, reached, _ = run(jnp.asarray(raws), jnp.asarray(idx))
         ad = np.einsum("ctg,cg->ct", np.asarray(jac), dirs)
         fd = {}
         for h in (1e-5, 1e-6):
-            xs = np.concatenate([raws + h * dirs, raws - h * dirs])
-            ts = np.asarray(jax.vmap(terms)(jnp.asarray(xs), jnp.asarray(np.concatenate([idx, idx]))))
-            fd[h] = (ts[: len(idx)] - ts[len(idx) :]) / (2 * h)
+            plus, minus = (
+                np.asarray(run(jnp.asarray(raws + d * h * dirs), jnp.asarray(idx))[3]) for d in (1, -1)
+            )
+            fd[h] = (plus - minus) / (2 * h)
         assert np.all(np.isfinite(ad)) and np.all(np.isfinite(np.asarray(g_loss)))
         smooth = np.abs(fd[1e-5] - fd[1e-6]) <= 1e-4 * np.maximum(np.abs(fd[1e-6]), 1e-6)
         rel = np.abs(ad - fd[1e-6]) / np.maximum(np.abs(fd[1e-6]), 1e-6)

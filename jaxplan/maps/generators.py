@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
@@ -84,8 +86,14 @@ def random_problems(
     >>> occ.shape, start.shape, goal.shape
     ((4, 16, 16), (4, 2), (4, 2))
     """
+    return _random_problems(key, int(n), (int(shape[0]), int(shape[1])), jnp.asarray(density, jnp.float32))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _random_problems(key, n, shape, density):
+    """One compiled program per ``(n, shape)`` (op by op, each operation would compile)."""
     keys = jax.random.split(key, n)
-    dens = jnp.broadcast_to(jnp.asarray(density, jnp.float32), (n,))
+    dens = jnp.broadcast_to(density, (n,))
     return jax.vmap(lambda k, d: random_problem(k, shape, d))(keys, dens)
 
 

@@ -28,6 +28,7 @@ the chunks (see :mod:`jaxplan.sweep.distributed`).
 from __future__ import annotations
 
 import csv
+import functools
 import inspect
 import itertools
 import json
@@ -168,14 +169,42 @@ def problems_for(
 def _problems(spec: SweepSpec, indices: np.ndarray):
     """``(occ, start, goal, ok)`` of the given map indices (``ok``: start and goal placed as
     asked; always True for clutter, whose goal may be unreachable: the search says so)."""
-    root = jax.random.key(spec.seed)
-    keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.asarray(indices, jnp.uint32))
-    shape = (spec.size, spec.size)
-    if spec.generator == "clutter":
-        occ, start, goal = jax.vmap(lambda k: random_problem(k, shape, spec.density))(keys)
-        return occ, start, goal, jnp.ones((len(indices),), bool)
-    pb = jax.vmap(lambda k: _generated(spec, k))(keys)
-    return pb.occ, pb.start, pb.goal, pb.ok
+    draw = _drawer(
+        spec.seed,
+        spec.size,
+        float(spec.density),
+        spec.generator,
+        json.dumps(spec.generator_params, sort_keys=True),
+    )
+    return draw(jnp.asarray(indices, jnp.uint32))
+
+
+@functools.cache
+def _drawer(seed: int, size: int, density: float, generator: str, generator_params: str):
+    """The jitted draw of a sweep's maps by index (one program per map count, instead of
+    one per operation: a replayed row or a chunk compiles it once)."""
+    spec = SweepSpec(
+        "astar",
+        1,
+        size,
+        density,
+        seed,
+        {},
+        generator=generator,
+        generator_params=json.loads(generator_params),
+    )
+    shape = (size, size)
+
+    def draw(indices):
+        root = jax.random.key(seed)
+        keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(indices)
+        if generator == "clutter":
+            occ, start, goal = jax.vmap(lambda k: random_problem(k, shape, density))(keys)
+            return occ, start, goal, jnp.ones(indices.shape, bool)
+        pb = jax.vmap(lambda k: _generated(spec, k))(keys)
+        return pb.occ, pb.start, pb.goal, pb.ok
+
+    return jax.jit(draw)
 
 
 def _param_arrays(spec: SweepSpec) -> tuple[dict, dict]:
