@@ -158,6 +158,16 @@ def test_big_maps_small(tmp_path):
     )
 
 
+def test_startup_small(tmp_path):
+    # the start-up benchmark with one later run of A*: the later run finds its compiled stage
+    out = tmp_path / "startup.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "startup.py"))
+    assert mod["main"](["--runs", "1", "--planners", "astar", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert [(r["run"], r["rc"], r["status"]) for r in doc["rows"]] == [("first", 0, "OK"), ("later", 0, "OK")]
+    assert doc["summary"]["astar"]["later_wall_median_s"] > 0 and len(doc["imports"]["import jax"]) == 1
+
+
 def test_engine_scale_small(tmp_path, capsys):
     out = tmp_path / "scale.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "engine_scale.py"))
