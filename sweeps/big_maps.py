@@ -75,7 +75,7 @@ def main(argv=None) -> int:
                     planner,
                 ]
                 for run in ("cold", "warm"):
-                    r = _measured(cmd, env)
+                    r = measured(cmd, env)
                     r.update(size=n, planner=planner, run=run)
                     rows.append(r)
                     print(
@@ -145,7 +145,7 @@ def plot(results: str, out: str) -> None:
     fig.savefig(out, dpi=150)
 
 
-def _measured(cmd: list[str], env: dict) -> dict:
+def measured(cmd: list[str], env: dict) -> dict:
     with tempfile.TemporaryFile() as fo, tempfile.TemporaryFile() as fe:
         t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=fo, stderr=fe, env=env)

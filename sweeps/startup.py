@@ -20,7 +20,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from big_maps import _measured  # noqa: E402
+from big_maps import measured  # noqa: E402
 from sweep_bench import machine, save_json  # noqa: E402
 
 QUERY = ["sample:arena", "--start", "3", "3", "--goal", "40", "40"]
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
             env.pop("JAX_COMPILATION_CACHE_DIR", None)
             cmd = [exe, "plan", *QUERY, "--planner", planner]
             for i in range(args.runs + 1):
-                r = _measured(cmd, env)
+                r = measured(cmd, env)
                 r.update(planner=planner, run="first" if i == 0 else "later")
                 rows.append(r)
                 print(
