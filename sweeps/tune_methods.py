@@ -5,8 +5,14 @@ followed by the evolution strategy, each tested on the same held-out maps.
     python sweeps/tune_methods.py --out runs/tune_methods --families maze,clutter@0.35
     python sweeps/tune_methods.py --methods "" --gains general --out runs/presets  # presets only
     python sweeps/tune_methods.py --quick --out /tmp/q      # a small mode (tests)
+    python sweeps/tune_methods.py --out runs/families --families passages-64,maze-64 \
+        --train-maps 128 --val-maps 64 --test-maps 128 --generalise random --plot figures/g.png
 
-A family is a generator of :data:`jaxplan.tune.GENERATORS`, with ``@DENSITY`` for clutter.
+A family is a name of :data:`jaxplan.tune.FAMILIES` (64 x 64 generator settings) or a generator
+of :data:`jaxplan.tune.GENERATORS`, with ``@DENSITY`` for clutter (at ``--size``).
+``--generalise METHOD`` tests the gains METHOD found on each family on the test maps of every
+family (a generalisation matrix in ``results.json`` and ``summary.md``); ``--plot PNG`` draws
+it as a heatmap (``--plot`` alone, with ``--from-results``, redraws it from ``results.json``).
 Every method but the grid gets the same budget of rollouts (``--budget``, default
 :func:`jaxplan.tune.default_budget`: the most the surrogate may spend); the grid spends its
 cells x maps. Writes ``summary.md`` (success with its Wilson 95 % interval, mean length and
@@ -30,18 +36,25 @@ from jaxplan.tune.pipeline import run_method
 METHODS = ("surrogate", "grid", "random", "es", "surrogate+es")
 
 
-def family_settings(family: str, size: int, quick: bool) -> tune.TuneSettings:
-    gen, _, dens = family.partition("@")
-    kw = dict(generator=gen, size=size, density=float(dens) if dens else 0.2)
-    if quick:
+def family_settings(family: str, args) -> tune.TuneSettings:
+    kw = {}
+    if args.train_maps:
+        kw["n_train"] = args.train_maps
+    if args.val_maps:
+        kw["n_val"] = args.val_maps
+    if args.quick:
         kw |= dict(
             n_train=16, n_val=8, steps=4, batch=4, eval_every=2, surrogate=tune.SurrogateConfig(horizon=40)
         )
-    return tune.TuneSettings(**kw)
+    if family in tune.FAMILIES:
+        kw = {"size": 16} | kw if args.quick else kw
+        return tune.family_settings(family, **kw)
+    gen, _, dens = family.partition("@")
+    return tune.TuneSettings(generator=gen, size=args.size, density=float(dens) if dens else 0.2, **kw)
 
 
 def run_family(family: str, args, out_dir: str) -> dict:
-    s = family_settings(family, args.size, args.quick)
+    s = family_settings(family, args)
     t0 = time.perf_counter()
     methods = [m for m in args.methods.split(",") if m]
     if methods:
@@ -68,8 +81,12 @@ def run_family(family: str, args, out_dir: str) -> dict:
             continue
         r = run_method(m, key, train, val, s, budget=budget, progress=False)
         rows[m] = {"params": r.params, "rollouts": r.rollouts["total"], "wall_s": r.wall_s}
+    params_of[family] = {k: v["params"] for k, v in rows.items()}
+    tests_of[family] = (test, s)
     cmp = tune.compare(test, {k: v["params"] for k, v in rows.items()}, s)
     out = {"family": family, "n_test": int(test.occ.shape[0]), "n_common": cmp["n_common"], "budget": budget}
+    out["settings"] = {k: v for k, v in s.to_json().items() if k != "surrogate"}
+    out["n_train"], out["n_val"] = (int(train.occ.shape[0]), int(val.occ.shape[0])) if methods else (0, 0)
     out["methods"] = {
         k: {
             "summary": cmp["summary"][k],
@@ -83,6 +100,86 @@ def run_family(family: str, args, out_dir: str) -> dict:
     }
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+params_of: dict = {}  # family -> method -> APFParams (this run's)
+tests_of: dict = {}  # family -> (test problems, settings)
+
+
+def generalise(method: str, fams: list[str]) -> dict:
+    """The gains ``method`` found on each family, on the test maps of every family: ``rate[i][j]``
+    (tuned on ``fams[i]``, tested on ``fams[j]``), its Wilson interval and ``n``."""
+    rate, ci, n = [], [], []
+    for f in fams:
+        p = params_of[f][method]
+        row_r, row_c, row_n = [], [], []
+        for g in fams:
+            test, s = tests_of[g]
+            ev = tune.evaluate(test, p, planner=s.planner, config=tune.hybrid_config(s))
+            sm = tune.summarize(ev)
+            row_r.append(sm["rate"])
+            row_c.append(sm["ci95"])
+            row_n.append(sm["n"])
+        rate.append(row_r)
+        ci.append(row_c)
+        n.append(row_n)
+    return {"method": method, "families": fams, "rate": rate, "ci95": ci, "n": n}
+
+
+def plot_generalisation(gen: dict, path: str) -> None:
+    """A heatmap of :func:`generalise`'s matrix, every cell labelled with its success."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fams, r = gen["families"], np.asarray(gen["rate"], float)
+    k = len(fams)
+    fig, ax = plt.subplots(figsize=(1.3 * k + 3.2, 1.0 * k + 2.0), dpi=150)
+    im = ax.imshow(r, vmin=0.0, vmax=1.0, cmap="viridis")
+    for i in range(k):
+        for j in range(k):
+            lo, hi = gen["ci95"][i][j]
+            ax.text(
+                j,
+                i,
+                f"{r[i, j]:.2f}\n[{lo:.2f}, {hi:.2f}]",
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="black" if r[i, j] > 0.6 else "white",
+                fontweight="bold" if i == j else "normal",
+            )
+    ax.set_xticks(range(k), fams, rotation=30, ha="right")
+    ax.set_yticks(range(k), fams)
+    ax.set_xlabel("tested on (held-out test maps)")
+    ax.set_ylabel(f"tuned on ({gen['method']})")
+    ax.set_title(
+        "Success of gains tuned on one family, tested on each\n(95 % Wilson interval; diagonal bold)"
+    )
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="success rate")
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def gen_table(gen: dict) -> list[str]:
+    fams = gen["families"]
+    lines = [
+        f"## Generalisation: gains of {gen['method']} tuned on each family (rows), tested on each (columns)",
+        "",
+        "| tuned on \\ tested on | " + " | ".join(fams) + " |",
+        "|---" * (len(fams) + 1) + "|",
+    ]
+    for i, f in enumerate(fams):
+        cells = [
+            f"{gen['rate'][i][j]:.3f} [{gen['ci95'][i][j][0]:.3f}, {gen['ci95'][i][j][1]:.3f}]"
+            for j in range(len(fams))
+        ]
+        lines.append(f"| {f} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def num(x: float) -> str:
@@ -122,28 +219,50 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--gains", default="", help="more gain sets to test, comma-separated: presets or params.json files"
     )
+    ap.add_argument("--train-maps", type=int, default=0, help="training maps drawn (0: the settings' 256)")
+    ap.add_argument("--val-maps", type=int, default=0, help="validation maps drawn (0: the settings' 128)")
+    ap.add_argument("--generalise", default="", help="a method whose gains are tested on every family")
+    ap.add_argument("--plot", default="", help="PNG of the generalisation heatmap")
+    ap.add_argument(
+        "--from-results", action="store_true", help="only redraw --plot from OUT/results.json's matrix"
+    )
     ap.add_argument("--quick", action="store_true", help="tiny maps and runs (the tests' mode)")
     args = ap.parse_args(argv)
+    if args.from_results:
+        with open(os.path.join(args.out, "generalisation.json")) as fh:
+            plot_generalisation(json.load(fh), args.plot)
+        return 0
     if args.quick:
         args.size, args.test_maps, args.grid_maps = 10, 8, 4
     os.makedirs(args.out, exist_ok=True)
-    results = []
-    for fam in args.families.split(","):
-        results.append(run_family(fam.strip(), args, args.out))
+    results, gen = [], None
+    fams = [f.strip() for f in args.families.split(",")]
+    if args.generalise and args.generalise not in [m for m in args.methods.split(",") if m]:
+        ap.error(f"--generalise {args.generalise} is not among --methods")
+    for fam in fams:
+        results.append(run_family(fam, args, args.out))
         head = [
             "# Tuning methods at equal budget",
             "",
-            f"jax {jax.__version__} on {jax.default_backend()}; size {args.size}, seed 0 (train / validation / "
+            f"jax {jax.__version__} on {jax.default_backend()}; size {args.size} (the FAMILIES: 64), seed 0 (train / validation / "
             "test splits of jaxplan.tune.SPLIT_OFFSETS). Success with its Wilson 95 % interval on the held-out "
             "test maps; the grid spends its cells x training maps, every other method at most the budget "
             "(validation included). Wall times include compilation and the machine's load.",
             "",
         ]
+        if fam == fams[-1] and args.generalise:
+            t0 = time.perf_counter()
+            gen = generalise(args.generalise, fams)
+            gen["wall_s"] = time.perf_counter() - t0
+            with open(os.path.join(args.out, "generalisation.json"), "w") as fh:
+                json.dump(gen, fh, indent=1)
+            if args.plot:
+                plot_generalisation(gen, args.plot)
         with open(os.path.join(args.out, "summary.md"), "w") as fh:
-            fh.write("\n".join(head + table(results)) + "\n")
+            fh.write("\n".join(head + table(results) + (gen_table(gen) if gen else [])) + "\n")
         with open(os.path.join(args.out, "results.json"), "w") as fh:
             json.dump(results, fh, indent=1, default=float)
-    print("\n".join(table(results)))
+    print("\n".join(table(results) + (gen_table(gen) if gen else [])))
     return 0
 
 

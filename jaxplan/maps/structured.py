@@ -15,6 +15,9 @@ generator and integer arithmetic are used).
   construction: every maze cell opens to its north or its east neighbour at random, which
   needs no sequential carving and vectorises; its corridors are biased toward the north-east
   corner, a known property of the construction);
+* :func:`passages`: ``n`` walls across the map (all vertical or all horizontal), each with
+  one narrow gap of ``gap`` cells at a random place: every path between two bays threads
+  the gaps;
 * :func:`clutter`: uniform random obstacles (:func:`jaxplan.maps.generators.random_map`);
 * :func:`mixture`: one of the above, plus clutter of a given density.
 
@@ -24,7 +27,8 @@ indices with the shape's (traced) corner, size and orientation, so a map is a ha
 shapes.
 
 :func:`place` puts the start and the goal in the same free component (the largest one) at
-least ``min_sep`` apart (Euclidean, in cells) and says whether it could; :func:`moving`
+least ``min_sep`` apart (Euclidean, in cells), optionally with the goal next to an obstacle
+(``goal_at_wall``), and says whether it could; :func:`moving`
 draws moving obstacles on random periodic segments that never start within ``clear`` cells
 of the robot; :func:`problem` does all three for one key.
 """
@@ -203,12 +207,49 @@ def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     return ~(cell | open_n | open_e)
 
 
+def passages(
+    key: Array, shape: tuple[int, int], n: int = 3, gap: int = 1, vertical: bool | None = None
+) -> Bool[Array, "H W"]:
+    """``n`` one-cell walls across the whole map with one gap of ``gap`` cells each.
+
+    The walls sit on the columns (``vertical``; rows otherwise) ``round((i + 1) * W / (n +
+    1))``, ``i = 0 .. n - 1``; each gap starts at a uniform offset in ``[1, L - gap - 1]``
+    (``L`` the wall's length), so it never touches the border. ``vertical=None`` draws the
+    orientation from the key.
+
+    >>> import jax
+    >>> occ = passages(jax.random.key(0), (12, 12), n=2, gap=1, vertical=True)
+    >>> [int(occ[:, c].sum()) for c in (4, 8)], int(occ.sum())
+    ([11, 11], 22)
+    """
+    h, w = shape
+    k_o, k_g = jax.random.split(key)
+    vert = jax.random.bernoulli(k_o) if vertical is None else jnp.bool_(vertical)
+    rows, cols = _grid_index(shape)
+    length = jnp.where(vert, h, w)
+    across = jnp.where(vert, w, h)
+    pos = jnp.round((jnp.arange(n) + 1) * across / (n + 1)).astype(jnp.int32)  # (n,)
+    off = jax.random.randint(k_g, (n,), 1, jnp.maximum(length - gap, 2))
+    line = jnp.where(vert, cols, rows)[None]  # (1, H, W) coordinate across the walls
+    along = jnp.where(vert, rows, cols)[None]  # coordinate along a wall
+    on = line == pos[:, None, None]
+    in_gap = (along >= off[:, None, None]) & (along < (off + gap)[:, None, None])
+    return jnp.any(on & ~in_gap, axis=0)
+
+
 def clutter(key: Array, shape: tuple[int, int], density=0.15) -> Bool[Array, "H W"]:
     """Uniform random obstacles (each cell with probability ``density``)."""
     return random_map(key, shape, density)
 
 
-GENERATORS = {"clutter": clutter, "traps": traps, "rectangles": rectangles, "rooms": rooms, "maze": maze}
+GENERATORS = {
+    "clutter": clutter,
+    "traps": traps,
+    "rectangles": rectangles,
+    "rooms": rooms,
+    "maze": maze,
+    "passages": passages,
+}
 """Map generators by name, each ``f(key, shape, **params) -> (H, W) bool``; sweeps and
 :func:`problem` take these names."""
 
@@ -227,14 +268,20 @@ GENERATORS["mixture"] = mixture
 
 
 def place(
-    key: Array, occ: Bool[Array, "H W"], min_sep: float = 5.0, diagonal: str = "no_corner_cutting"
+    key: Array,
+    occ: Bool[Array, "H W"],
+    min_sep: float = 5.0,
+    diagonal: str = "no_corner_cutting",
+    goal_at_wall: bool = False,
 ) -> tuple[Int[Array, "2"], Int[Array, "2"], Bool[Array, ""]]:
     """Start and goal in the largest free component, at least ``min_sep`` apart.
 
     The start is uniform over the cells of the largest component (ties: the lowest label),
-    the goal uniform over its cells at least ``min_sep`` from the start; if there are none,
-    the goal is the farthest cell of the component and ``ok`` is False (also False on a map
-    without free cells). Returns ``(start, goal, ok)``.
+    the goal uniform over its cells at least ``min_sep`` from the start (``goal_at_wall``:
+    and with an obstacle among its 4 neighbours inside the map, the case where the
+    obstacle's repulsion competes with the goal's attraction); if there are none, the goal
+    is the farthest cell of the component and ``ok`` is False (also False on a map without
+    free cells). Returns ``(start, goal, ok)``.
     """
     occ = jnp.asarray(occ, bool)
     h, w = occ.shape
@@ -249,6 +296,10 @@ def place(
     rows, cols = jnp.divmod(jnp.arange(n), w)
     dist = jnp.sqrt(((rows - s_rc[0]) ** 2 + (cols - s_rc[1]) ** 2).astype(jnp.float32))
     far = member & (dist >= min_sep)
+    if goal_at_wall:
+        pad = jnp.pad(occ, 1, constant_values=False)
+        touch = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
+        far = far & touch.reshape(-1)
     g_pick = jnp.argmax(jnp.where(far, jax.random.uniform(k_g, (n,)), -1.0))
     g_far = jnp.argmax(jnp.where(member, dist, -1.0))
     ok = jnp.any(far)
@@ -297,6 +348,7 @@ def problem(
     min_sep: float = 5.0,
     n_moving: int = 0,
     diagonal: str = "no_corner_cutting",
+    goal_at_wall: bool = False,
 ) -> Problem:
     """One generated problem: a map, a start and a goal, and moving obstacles.
 
@@ -311,6 +363,7 @@ def problem(
         min_sep: least start-goal distance in cells (:func:`place`).
         n_moving: number of moving obstacles (:func:`moving`), static.
         diagonal: the diagonal rule under which start and goal must be connected.
+        goal_at_wall: put the goal on a free cell next to an obstacle (:func:`place`).
 
     Returns:
         A :class:`Problem`: ``occ`` ``(H, W)`` bool, ``start`` and ``goal`` ``(2,)`` int32,
@@ -326,7 +379,7 @@ def problem(
         raise ValueError(f"generator must be one of {sorted(GENERATORS)}, got {generator!r}")
     k_map, k_place, k_move = jax.random.split(key, 3)
     occ = GENERATORS[generator](k_map, shape, **(params or {}))
-    start, goal, ok = place(k_place, occ, min_sep, diagonal)
+    start, goal, ok = place(k_place, occ, min_sep, diagonal, goal_at_wall)
     ends, speed = moving(k_move, occ, start, n_moving)
     return Problem(occ, start, goal, ok, ends, speed)
 
@@ -339,6 +392,7 @@ __all__ = [
     "maze",
     "mixture",
     "moving",
+    "passages",
     "place",
     "problem",
     "rectangles",

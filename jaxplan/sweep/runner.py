@@ -69,7 +69,7 @@ class SweepSpec(NamedTuple):
     static: dict = {}  # static options of the kind (heuristic, max_steps, rho0_max, ...)
     memory_gib: float = 2.0  # memory budget of the run (sets the chunk when chunk is None)
     generator: str = "clutter"  # map generator: "clutter" or a key of jaxplan.maps.structured.GENERATORS
-    generator_params: dict = {}  # its keyword arguments (and "min_sep" for the start / goal placement)
+    generator_params: dict = {}  # its keyword arguments (and PLACEMENT's for the start / goal placement)
 
     def split(self) -> tuple[list[str], list[str]]:
         """Swept names of the kind's outer (shared) and inner stages, each sorted."""
@@ -116,6 +116,11 @@ def check(spec: SweepSpec) -> None:
     check_generator(spec)
 
 
+PLACEMENT = ("min_sep", "goal_at_wall")
+"""``generator_params`` of the start / goal placement (:func:`jaxplan.maps.structured.place`),
+valid with every structured generator."""
+
+
 def check_generator(spec: SweepSpec) -> None:
     """Validate ``generator`` and ``generator_params`` (names, then one traced map)."""
     if spec.generator not in structured.GENERATORS:
@@ -130,10 +135,10 @@ def check_generator(spec: SweepSpec) -> None:
         if base in structured.GENERATORS:
             names |= set(inspect.signature(structured.GENERATORS[base]).parameters) - {"key", "shape"}
     for name in spec.generator_params:
-        if name not in names | {"min_sep"}:
+        if name not in names | set(PLACEMENT):
             raise ValueError(
                 f"generator_params: unknown option {name!r} for generator {spec.generator}; "
-                f"choose from {', '.join(sorted(names | {'min_sep'}))}"
+                f"choose from {', '.join(sorted(names | set(PLACEMENT)))}"
             )
     if spec.generator != "clutter":
         try:
@@ -145,7 +150,10 @@ def check_generator(spec: SweepSpec) -> None:
 def _generated(spec: SweepSpec, key):
     p = dict(spec.generator_params)
     min_sep = float(p.pop("min_sep", 5.0))
-    return structured.problem(key, (spec.size, spec.size), spec.generator, p, min_sep=min_sep)
+    at_wall = bool(p.pop("goal_at_wall", False))
+    return structured.problem(
+        key, (spec.size, spec.size), spec.generator, p, min_sep=min_sep, goal_at_wall=at_wall
+    )
 
 
 def problems_for(

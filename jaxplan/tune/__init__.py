@@ -49,6 +49,7 @@ from jaxplan.tune.settings import (
 )
 from jaxplan.tune.settings import (
     DEFAULT_TUNED,
+    FAMILIES,
     GENERATORS,
     GRID,
     PLANNERS,
@@ -58,6 +59,7 @@ from jaxplan.tune.settings import (
     TuneSettings,
     check_settings,
     families,
+    family_settings,
     from_raw,
     to_raw,
 )
@@ -76,6 +78,8 @@ from jaxplan.tune.surrogate import (
 
 __all__ = [
     "DEFAULT_TUNED",
+    "FAMILIES",
+    "family_settings",
     "GENERATORS",
     "PLANNERS",
     "TUNABLE",

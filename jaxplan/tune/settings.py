@@ -32,7 +32,7 @@ tolerates; tuning it sent it to 1.6-2.9 and the held-out success to 0.52 (25 % d
 0.95 (traps), against 1.00 and 1.00 with it held (the gain tuning benchmark page)."""
 PLANNERS = tuple(DEFAULT_TUNED)
 """The planners ``jaxplan tune`` tunes."""
-GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "mixture")
+GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "passages", "mixture")
 """Map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
 :data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)."""
 SPLIT_OFFSETS = {"train": 0, "val": 1_000_000, "test": 2_000_000}
@@ -57,6 +57,59 @@ GRID = {
 cells for the fusion, 4^3 = 64 for APF), factor-2 steps around Table 3 (k_rep toward the
 smaller values that the project's earlier sweep, figures/apf_sweep_summary.md, found best;
 rho0 within the window rho0_max = 2)."""
+FAMILIES = {
+    "clutter25-64": dict(generator="clutter", density=0.25),
+    "clutter35-64": dict(generator="clutter", density=0.35),
+    "traps-clutter-64": dict(
+        generator="mixture",
+        generator_params={
+            "base": "traps",
+            "n": 8,
+            "min_size": 6,
+            "max_size": 14,
+            "density": 0.08,
+            "min_sep": 20,
+        },
+    ),
+    "rooms-64": dict(generator="rooms", generator_params={"room": 8, "door": 1, "min_sep": 20}),
+    "maze-64": dict(generator="maze", generator_params={"min_sep": 20}),
+    "passages-64": dict(generator="passages", generator_params={"n": 3, "gap": 1, "min_sep": 20}),
+    "goal-wall-64": dict(
+        generator="rectangles",
+        generator_params={"n": 24, "min_side": 2, "max_side": 8, "min_sep": 20, "goal_at_wall": True},
+    ),
+}
+"""Map families of the tuning benchmarks (:func:`family_settings`): each a generator setting
+on 64 x 64 maps with the sweep runner's rollout cap (``max_steps`` 1500, i.e. 75 cells of
+travel at ``step_apf`` 0.05), and the splits of :data:`SPLIT_OFFSETS` as its train,
+validation and test seeds. ``min_sep`` 20: start and goal at least 20 cells apart.
+
+* ``clutter25-64``, ``clutter35-64``: uniform clutter at 25 % and 35 %;
+* ``traps-clutter-64``: 8 concave traps (U, C, L) of side 6-14 and 8 % clutter;
+* ``rooms-64``: rooms of side 8 behind one-cell walls, one one-cell door per wall segment;
+* ``maze-64``: the binary-tree maze, one-cell corridors;
+* ``passages-64``: 3 walls across the map, each with a one-cell gap
+  (:func:`jaxplan.maps.structured.passages`);
+* ``goal-wall-64``: 24 rectangles of side 2-8, the goal on a free cell next to an obstacle.
+"""
+SIZE_FAMILIES = 64
+#: maps of the FAMILIES are SIZE_FAMILIES x SIZE_FAMILIES
+
+
+def family_settings(name: str, **overrides) -> "TuneSettings":
+    """The :class:`TuneSettings` of a family of :data:`FAMILIES` (``overrides``: any other field).
+
+    >>> s = family_settings("passages-64", n_train=64)
+    >>> s.generator, s.size, s.n_train, s.generator_params["gap"]
+    ('passages', 64, 64, 1)
+    """
+    if name not in FAMILIES:
+        raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {name!r}")
+    f = dict(FAMILIES[name])
+    f["generator_params"] = dict(f.get("generator_params", {}))
+    return TuneSettings(**({"size": SIZE_FAMILIES} | f | overrides))
+
+
 #: HybridParams fields of the search and smoothing stage (held at Table 3's values)
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
 #: problems per compiled call of the preparation and of the real evaluation
@@ -245,6 +298,8 @@ def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
 
 __all__ = [
     "DEFAULT_TUNED",
+    "FAMILIES",
+    "family_settings",
     "GENERATORS",
     "PLANNERS",
     "TUNABLE",

@@ -1,0 +1,101 @@
+"""The tuning families (generators, placement, settings), the gradient check and the
+generalisation matrix of sweeps/tune_methods.py."""
+
+import json
+import pathlib
+import runpy
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from jaxplan import tune
+from jaxplan.maps import structured
+from jaxplan.tune.gradcheck import gradient_check, smoothed_differences
+
+ROOT = pathlib.Path(__file__).parent.parent
+
+
+def test_passages_walls_have_one_gap_each_off_the_border():
+    keys = jax.random.split(jax.random.key(3), 6)
+    occ = np.asarray(jax.vmap(lambda k: structured.passages(k, (17, 23), n=3, gap=2))(keys))
+    for m in occ:
+        vert = m[:, 23 // 4].sum() > 0 and m[0].sum() <= 3
+        walls = m.T if vert else m  # one wall per row of this view
+        lines = [i for i in range(walls.shape[0]) if walls[i].sum() > 0]
+        assert len(lines) == 3
+        for i in lines:
+            free = np.nonzero(~walls[i])[0]
+            assert free.size == 2 and free[1] == free[0] + 1  # one gap of 2 cells
+            assert 0 < free[0] and free[1] < walls.shape[1] - 1  # never at the border
+
+
+def test_goal_at_wall_puts_the_goal_next_to_an_obstacle():
+    keys = jax.random.split(jax.random.key(0), 8)
+    pb = jax.vmap(lambda k: structured.problem(k, (20, 20), "rectangles", {"n": 8}, goal_at_wall=True))(keys)
+    for occ, g, ok in zip(np.asarray(pb.occ), np.asarray(pb.goal), np.asarray(pb.ok)):
+        assert ok and not occ[g[0], g[1]]
+        nb = [(g[0] + dr, g[1] + dc) for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+        assert any(0 <= r < 20 and 0 <= c < 20 and occ[r, c] for r, c in nb)
+
+
+def test_every_family_is_a_valid_setting():
+    for name in tune.FAMILIES:
+        s = tune.family_settings(name)
+        tune.check_settings(s)
+        assert s.size == 64 and s.max_steps == 1500
+    with pytest.raises(ValueError, match="family must be one of"):
+        tune.family_settings("nope")
+
+
+def test_smoothed_central_differences_of_a_quadratic_are_its_mean_gradient():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(3, 3))
+    a = a @ a.T
+    b = rng.normal(size=3)
+    f = lambda p: {"q": np.einsum("qi,ij,qj->q", p, a, p) + p @ b}  # noqa: E731
+    u0, eps = rng.normal(size=3), 0.3 * rng.normal(size=(5, 3))
+    r = smoothed_differences(f, u0, eps, 0.25, -b)
+    want = np.mean([2 * a @ (u0 + e) + b for e in eps], axis=0)  # exact for a quadratic
+    np.testing.assert_allclose(r["q"]["fd"], want, rtol=1e-9, atol=1e-9)
+    assert r["q"]["value"] == pytest.approx(np.mean(f(u0 + eps)["q"]))
+    cos = float(-b @ want / np.linalg.norm(b) / np.linalg.norm(want))
+    assert r["q"]["cosine"] == pytest.approx(cos)
+    step = u0 - 0.25 * want / np.linalg.norm(want)
+    assert r["q"]["descent_fd"] == pytest.approx(np.mean(f(step + eps)["q"]))
+
+
+@pytest.mark.slow
+def test_gradient_check_unsmoothed_value_is_the_evaluated_failure_rate():
+    from jaxplan import apf
+
+    s = tune.TuneSettings(size=10, max_steps=300, surrogate=tune.SurrogateConfig(horizon=30))
+    pb = tune.make_problems(s, "val", 6)
+    r = gradient_check(jax.random.key(0), pb, s, sigma=0.0, n_smooth=1)
+    assert r["n_smooth"] == 1 and r["n"] == pb.occ.shape[0]
+    ev = tune.evaluate(pb, apf.default_params(), config=tune.hybrid_config(s))  # an independent path
+    assert r["failure"]["value"] == pytest.approx(1.0 - tune.summarize(ev)["rate"])
+    assert np.isfinite(r["surrogate"]["grad"]).all() and np.isfinite(r["distance"]["fd"]).all()
+    for o in ("failure", "distance"):
+        c = r[o]["cosine"]
+        assert np.isnan(c) or -1.0 <= c <= 1.0
+
+
+@pytest.mark.slow
+def test_tune_methods_generalisation_matrix_and_plot(tmp_path, monkeypatch):
+    """Two families in the small mode: the matrix's diagonal is each family's own test result."""
+    png = tmp_path / "g.png"
+    argv = ["tune_methods.py", "--quick", "--out", str(tmp_path), "--families", "passages-64,goal-wall-64"]
+    argv += ["--methods", "random", "--generalise", "random", "--plot", str(png)]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / "tune_methods.py"), run_name="__main__")
+    assert e.value.code == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    gen = json.loads((tmp_path / "generalisation.json").read_text())
+    assert gen["families"] == ["passages-64", "goal-wall-64"]
+    for i, r in enumerate(res):
+        assert gen["rate"][i][i] == pytest.approx(r["methods"]["random"]["summary"]["rate"])
+        assert gen["n"][i][i] == r["n_test"]
+    assert png.stat().st_size > 10_000
