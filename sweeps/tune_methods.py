@@ -68,6 +68,10 @@ def run_family(family: str, args, out_dir: str) -> dict:
         rows[label] = {"params": presets.load(name).apf, "rollouts": 0, "wall_s": 0.0}
     grid = {"k_rep": [5.0, 20.0]} if args.quick else None
     for m in methods:
+        if m == "grid" and s.moving:  # the sweep runner has no moving obstacles
+            g = tune.grid_rollouts(s, train, grid=grid, n_maps=args.grid_maps)
+            rows[m] = {"params": g["params"], "rollouts": g["rollouts"], "wall_s": g["wall_s"]}
+            continue
         if m == "grid":
             g = tune.grid_baseline(
                 s,

@@ -17,20 +17,24 @@ from jaxplan.tune.gradcheck import gradient_check, smoothed_differences
 ROOT = pathlib.Path(__file__).parent.parent
 
 
+@pytest.mark.slow
 def test_passages_walls_have_one_gap_each_off_the_border():
-    keys = jax.random.split(jax.random.key(3), 6)
-    occ = np.asarray(jax.vmap(lambda k: structured.passages(k, (17, 23), n=3, gap=2))(keys))
-    for m in occ:
-        vert = m[:, 23 // 4].sum() > 0 and m[0].sum() <= 3
-        walls = m.T if vert else m  # one wall per row of this view
-        lines = [i for i in range(walls.shape[0]) if walls[i].sum() > 0]
-        assert len(lines) == 3
-        for i in lines:
-            free = np.nonzero(~walls[i])[0]
-            assert free.size == 2 and free[1] == free[0] + 1  # one gap of 2 cells
-            assert 0 < free[0] and free[1] < walls.shape[1] - 1  # never at the border
+    keys = jax.random.split(jax.random.key(3), 4)
+    for vertical in (True, False):
+        occ = np.asarray(
+            jax.vmap(lambda k, v=vertical: structured.passages(k, (17, 23), n=3, gap=2, vertical=v))(keys)
+        )
+        for m in occ:
+            walls = m.T if vertical else m  # one wall per row of this view
+            lines = [i for i in range(walls.shape[0]) if walls[i].any()]
+            assert len(lines) == 3
+            for i in lines:
+                free = np.nonzero(~walls[i])[0]
+                assert free.size == 2 and free[1] == free[0] + 1  # one gap of 2 cells
+                assert 0 < free[0] and free[1] < walls.shape[1] - 1  # never at the border
 
 
+@pytest.mark.slow
 def test_goal_at_wall_puts_the_goal_next_to_an_obstacle():
     keys = jax.random.split(jax.random.key(0), 8)
     pb = jax.vmap(lambda k: structured.problem(k, (20, 20), "rectangles", {"n": 8}, goal_at_wall=True))(keys)
@@ -99,3 +103,23 @@ def test_tune_methods_generalisation_matrix_and_plot(tmp_path, monkeypatch):
         assert gen["rate"][i][i] == pytest.approx(r["methods"]["random"]["summary"]["rate"])
         assert gen["n"][i][i] == r["n_test"]
     assert png.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_moving_obstacles_of_a_map_do_not_depend_on_the_others_drawn():
+    from jaxplan.tune.problems import moving_obstacles
+
+    s = tune.family_settings("moving-64", size=16, density=0.1)
+    occ = np.zeros((3, 16, 16), bool)
+    start = np.array([[2, 2], [8, 8], [13, 3]], np.int32)
+    ends, speed = moving_obstacles(s, np.array([5, 9, 11]), occ, start)
+    one, sp1 = moving_obstacles(s, np.array([9]), occ[1:2], start[1:2])
+    np.testing.assert_array_equal(np.asarray(ends)[1:2], np.asarray(one))
+    np.testing.assert_array_equal(np.asarray(speed)[1:2], np.asarray(sp1))
+    assert ends.shape == (3, 24, 2, 2) and bool(((speed >= 1.0) & (speed <= 2.0)).all())
+    d = np.linalg.norm(np.asarray(ends)[:, :, 0] - start[:, None].astype(np.float32), axis=-1)
+    assert (d >= 4.0).all()  # no obstacle starts within `clear` of the robot
+    none = moving_obstacles(tune.TuneSettings(), np.array([1, 2]), occ[:2], start[:2])
+    assert none[0].shape == (2, 0, 2, 2) and none[1].shape == (2, 0)
+    with pytest.raises(ValueError, match="moving: unknown option"):
+        tune.check_settings(s._replace(moving={"m": 3}))

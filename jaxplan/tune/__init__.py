@@ -37,7 +37,7 @@ from jaxplan.tune.evaluation import EVAL_FIELDS as EVAL_FIELDS
 from jaxplan.tune.evaluation import compare, evaluate, summarize
 from jaxplan.tune.io import load_params, params_doc, preset_doc, save_params
 from jaxplan.tune.io import versions as versions
-from jaxplan.tune.methods import TuneResult, grid_baseline, make_optimizer, tune
+from jaxplan.tune.methods import TuneResult, grid_baseline, grid_rollouts, make_optimizer, tune
 from jaxplan.tune.pipeline import METHODS, default_budget, run
 from jaxplan.tune.problems import CHUNK as CHUNK
 from jaxplan.tune.problems import Problems, concat_problems, make_problems, problem_sets, sweep_spec
@@ -95,6 +95,7 @@ __all__ = [
     "compare",
     "evaluate",
     "grid_baseline",
+    "grid_rollouts",
     "from_raw",
     "load_params",
     "main",

@@ -22,6 +22,9 @@ def evaluate(
     """The real planner on every problem: ``jax.jit(jax.vmap(follow))`` on the stored plans
     (the rollout of :func:`jaxplan.hybrid.hybrid_plan`, bit for bit) or ``apf_plan``.
 
+    Moving obstacles of the problems (``Problems.moving_ends``) move in the real rollout; a
+    collision with one ends it with ``COLLISION`` (a failure).
+
     Returns NumPy arrays ``(N,)``: ``status`` (:class:`jaxplan.Status`), ``steps``,
     ``length``, ``turn_angle`` (radians), ``n_turns``, ``min_clear_static`` and the plan's
     ``traj_length``. Problems run in chunks of ``CHUNK`` (one compilation for any N).
@@ -34,12 +37,12 @@ def evaluate(
     apf.params.check_params(params, config.apf)
 
     def build():
-        def one(o, s, g, pl, p):
+        def one(o, s, g, pl, me, ms, p):
             if planner == "hybrid":
-                ro = hybrid.follow(o, s, g, pl, p, config=config)
+                ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
                 status = hybrid.plan_status(pl, ro.status)
             else:
-                ro = hybrid.apf_plan(o, s, g, p, config=config)
+                ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
                 status = ro.status
             return dict(
                 status=status,
@@ -51,7 +54,7 @@ def evaluate(
                 traj_length=pl.traj_length,
             )
 
-        return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))
+        return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None)))
 
     fn = cached(f"eval-{planner}", config, build)
     p = apf.params.as_f32(params)
@@ -59,7 +62,7 @@ def evaluate(
     parts = []
     for lo, hi, idx in chunks(n):
         pb = take(problems, idx)
-        out = fn(pb.occ, pb.start, pb.goal, pb.plan, p)
+        out = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, p)
         parts.append({k: np.asarray(v)[: hi - lo] for k, v in out.items()})
     return {k: np.concatenate([q[k] for q in parts]) for k in EVAL_FIELDS}
 

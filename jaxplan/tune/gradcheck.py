@@ -56,21 +56,22 @@ def real_objectives(problems: Problems, params: APFParams, settings: TuneSetting
     config = hybrid_config(settings)
     planner = settings.planner
 
-    def one(o, s, g, pl, p):
+    def one(o, s, g, pl, me, ms, p):
         if planner == "hybrid":
-            ro = hybrid.follow(o, s, g, pl, p, config=config)
+            ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
             status = hybrid.plan_status(pl, ro.status)
         else:
-            ro = hybrid.apf_plan(o, s, g, p, config=config)
+            ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
             status = ro.status
         gf = g.astype(jnp.float32)
         l0 = jnp.maximum(jnp.linalg.norm(s.astype(jnp.float32) - gf), 1.0)
         d = jnp.linalg.norm(ro.final - gf) / l0
         return (status != Status.OK).astype(jnp.float32), jnp.where(status == Status.OK, 0.0, d)
 
-    over_params = jax.vmap(one, in_axes=(None, None, None, None, 0))
-    fn = jax.jit(jax.vmap(over_params, in_axes=(0, 0, 0, 0, None)))
-    fail, dist = fn(problems.occ, problems.start, problems.goal, problems.plan, params)
+    over_params = jax.vmap(one, in_axes=(None, None, None, None, None, None, 0))
+    fn = jax.jit(jax.vmap(over_params, in_axes=(0, 0, 0, 0, 0, 0, None)))
+    pb = problems
+    fail, dist = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, params)
     return {"failure": np.asarray(fail).T, "distance": np.asarray(dist).T}
 
 

@@ -257,6 +257,8 @@ def grid_baseline(
 
     if len(families(settings)) > 1:
         raise ValueError(f"the grid baseline sweeps one generator, got {settings.generator!r} (grid_maps=0)")
+    if settings.moving:
+        raise ValueError("the sweep runner has no moving obstacles: use grid_rollouts for a moving family")
     grid = GRID[settings.planner] if grid is None else grid
     spec = sweep_spec(settings, n_maps, {k: [float(v) for v in vs] for k, vs in grid.items()})
     t0 = time.perf_counter()
@@ -285,9 +287,72 @@ def grid_baseline(
     )
 
 
+def grid_rollouts(
+    settings: TuneSettings,
+    train: Problems,
+    *,
+    grid: dict | None = None,
+    n_maps: int = 128,
+    cells_per_call: int = 64,
+) -> dict:
+    """The best cell of a grid of the tuned gains on the first ``n_maps`` training problems,
+    run by the tuner's own real rollouts (moving obstacles included) instead of the sweep
+    runner: ``jax.jit(jax.vmap(jax.vmap(follow)))`` over problems x ``cells_per_call`` cells.
+    Same pick as :func:`grid_baseline` (most successes, ties: the shorter mean length) and
+    the same returned dict (``runs`` = ``rollouts``)."""
+    import itertools
+
+    import jax
+
+    from jaxplan import hybrid
+    from jaxplan.tune.problems import take
+
+    grid = GRID[settings.planner] if grid is None else grid
+    names = list(grid)
+    combos = [dict(zip(names, map(float, c))) for c in itertools.product(*(grid[n] for n in names))]
+    pb = take(train, np.arange(min(n_maps, int(train.occ.shape[0]))))
+    config = hybrid_config(settings)
+    planner = settings.planner
+
+    def one(o, s, g, pl, me, ms, p):
+        if planner == "hybrid":
+            ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
+            return hybrid.plan_status(pl, ro.status), ro.length
+        ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
+        return ro.status, ro.length
+
+    fn = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None,) * 6 + (0,)), in_axes=(0,) * 6 + (None,)))
+    t0 = time.perf_counter()
+    ok_all, len_all = [], []
+    for lo in range(0, len(combos), cells_per_call):
+        part = combos[lo : lo + cells_per_call]
+        part = part + [part[-1]] * (cells_per_call - len(part))  # one compilation
+        p = apf.default_params(**{n: np.asarray([c[n] for c in part], np.float32) for n in names})
+        st, ln = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, p)
+        m = min(cells_per_call, len(combos) - lo)
+        ok_all.append(np.asarray(st)[:, :m] == Status.OK)
+        len_all.append(np.asarray(ln)[:, :m])
+    ok, ln = np.concatenate(ok_all, 1), np.concatenate(len_all, 1)  # (maps, combos)
+    length = np.where(ok, ln, 0.0).sum(0) / np.maximum(ok.sum(0), 1)
+    best = sorted(range(len(combos)), key=lambda c: (-int(ok[:, c].sum()), float(length[c])))[0]
+    n_ok = int(pb.occ.shape[0])
+    return dict(
+        params=apf.default_params(**combos[best]),
+        cell=combos[best],
+        rate=float(ok[:, best].mean()),
+        n_maps=n_ok,
+        combos=len(combos),
+        grid=grid,
+        rollouts=n_ok * len(combos),
+        runs=n_ok * len(combos),
+        wall_s=time.perf_counter() - t0,
+    )
+
+
 __all__ = [
     "TuneResult",
     "grid_baseline",
+    "grid_rollouts",
     "make_optimizer",
     "tune",
 ]

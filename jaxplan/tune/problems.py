@@ -29,6 +29,8 @@ class Problems(NamedTuple):
     plan: hybrid.HybridPlan  # every field with a leading N: A*, pruning, smoothing, trajectory
     traj: Float[Array, "N T 2"]  # (N, T, 2), float32: trajectory points trimmed to the longest
     index: Int[Array, "N"]  # (N,), int32: map index in the sweep runner's draw (SPLIT_OFFSETS)
+    moving_ends: Float[Array, "N M 2 2"]  # (N, M, 2, 2), float32: moving obstacles' segments (M = 0: none)
+    moving_speed: Float[Array, "N M"]  # (N, M), float32: their speeds (cells per time unit)
 
 
 def take(problems: Problems, idx) -> Problems:
@@ -92,6 +94,8 @@ def concat_problems(parts: list[Problems]) -> Problems:
         plan=plan,
         traj=plan.traj_points[:, :t_cap],
         index=jnp.concatenate([p.index for p in parts]),
+        moving_ends=jnp.concatenate([p.moving_ends for p in parts]),
+        moving_speed=jnp.concatenate([p.moving_speed for p in parts]),
     )
 
 
@@ -153,6 +157,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
     n_pts = int(np.asarray(plan.n_traj)[keep].max())
     t_cap = min(-(-n_pts // 8) * 8, plan.traj_points.shape[1])
     plan = jax.tree.map(lambda x: x[keep], plan)
+    ends, speed = moving_obstacles(settings, drawn[keep], occ[keep], start[keep])
     return Problems(
         occ=occ[keep],
         start=start[keep],
@@ -160,7 +165,36 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
         plan=plan,
         traj=plan.traj_points[:, :t_cap],
         index=jnp.asarray(drawn[keep], jnp.int32),
+        moving_ends=ends,
+        moving_speed=speed,
     )
+
+
+#: fold_in tag of the moving obstacles' key of a map (``fold_in(fold_in(key(seed), i), MOVING_TAG)``)
+MOVING_TAG = 0x6D6F76
+
+
+def moving_obstacles(settings: TuneSettings, indices, occ, start):
+    """The moving obstacles of maps ``indices`` (``settings.moving``: the keyword arguments of
+    :func:`jaxplan.maps.structured.moving`; empty: none, ``(n, 0, 2, 2)`` and ``(n, 0)``).
+    Map ``i``'s come from ``fold_in(fold_in(key(seed), i), MOVING_TAG)``, so they are the
+    same for a map whatever else is drawn."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxplan.maps.structured import moving
+
+    n = len(indices)
+    if not settings.moving:
+        return jnp.zeros((n, 0, 2, 2), jnp.float32), jnp.zeros((n, 0), jnp.float32)
+    kw = dict(settings.moving)
+    if "speed" in kw:
+        kw["speed"] = tuple(float(v) for v in kw["speed"])
+    root = jax.random.key(settings.seed)
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(root, i), MOVING_TAG))(
+        jnp.asarray(indices, jnp.uint32)
+    )
+    return jax.vmap(lambda k, o, s: moving(k, o, s, **kw))(keys, occ, start)
 
 
 def problem_sets(settings: TuneSettings, n_test: int = 0):
@@ -183,6 +217,7 @@ __all__ = [
     "Problems",
     "concat_problems",
     "make_problems",
+    "moving_obstacles",
     "problem_sets",
     "sweep_spec",
 ]

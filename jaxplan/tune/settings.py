@@ -78,6 +78,11 @@ FAMILIES = {
         generator="rectangles",
         generator_params={"n": 24, "min_side": 2, "max_side": 8, "min_sep": 20, "goal_at_wall": True},
     ),
+    "moving-64": dict(
+        generator="clutter",
+        density=0.1,
+        moving={"n": 24, "min_len": 6, "max_len": 16, "speed": (1.0, 2.0), "clear": 4.0},
+    ),
 }
 """Map families of the tuning benchmarks (:func:`family_settings`): each a generator setting
 on 64 x 64 maps with the sweep runner's rollout cap (``max_steps`` 1500, i.e. 75 cells of
@@ -90,7 +95,12 @@ validation and test seeds. ``min_sep`` 20: start and goal at least 20 cells apar
 * ``maze-64``: the binary-tree maze, one-cell corridors;
 * ``passages-64``: 3 walls across the map, each with a one-cell gap
   (:func:`jaxplan.maps.structured.passages`);
-* ``goal-wall-64``: 24 rectangles of side 2-8, the goal on a free cell next to an obstacle.
+* ``goal-wall-64``: 24 rectangles of side 2-8, the goal on a free cell next to an obstacle;
+* ``moving-64``: 10 % clutter and 24 moving obstacles going back and forth on segments of 6-16
+  cells at 1-2 cells per time unit (the robot moves at 1: they are faster), none within 4
+  cells of the start (:func:`jaxplan.maps.structured.moving`); touching one is a collision, a failure.
+  The sweep runner has no moving obstacles, so its grid runs on the tuner's own rollouts
+  (:func:`jaxplan.tune.methods.grid_rollouts`).
 """
 SIZE_FAMILIES = 64
 #: maps of the FAMILIES are SIZE_FAMILIES x SIZE_FAMILIES
@@ -107,6 +117,7 @@ def family_settings(name: str, **overrides) -> "TuneSettings":
         raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {name!r}")
     f = dict(FAMILIES[name])
     f["generator_params"] = dict(f.get("generator_params", {}))
+    f["moving"] = dict(f.get("moving", {}))
     return TuneSettings(**({"size": SIZE_FAMILIES} | f | overrides))
 
 
@@ -151,6 +162,8 @@ class TuneSettings(NamedTuple):
     rho0_min: float = 0.25  # Space.rho0_min
     max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default)
     surrogate: SurrogateConfig = DEFAULT_SURROGATE
+    moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.structured.moving's keyword
+    #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate does not see them.
 
     def names(self) -> tuple[str, ...]:
         return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]
@@ -160,6 +173,7 @@ class TuneSettings(NamedTuple):
         d["tuned"] = list(self.names())
         d["surrogate"] = self.surrogate._asdict()
         d["generator_params"] = dict(self.generator_params)
+        d["moving"] = dict(self.moving)
         return d
 
 
@@ -212,6 +226,17 @@ def check_settings(s: TuneSettings) -> None:
     integer("patience", 1)
     number("rho0_min", 0.0, 2.0)
     integer("max_steps", 1)
+    if not isinstance(s.moving, dict):
+        raise ValueError(f"moving must be a dict, got {s.moving!r}")
+    if s.moving:
+        import inspect
+
+        from jaxplan.maps.structured import moving
+
+        allowed = set(inspect.signature(moving).parameters) - {"key", "occ", "start"}
+        for name in s.moving:
+            if name not in allowed:
+                raise ValueError(f"moving: unknown option {name!r}; choose from {', '.join(sorted(allowed))}")
     names = s.names()
     if not names or len(set(names)) != len(names):
         raise ValueError(f"tuned must name distinct gains of {', '.join(TUNABLE)}, got {list(names)}")
