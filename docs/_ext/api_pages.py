@@ -102,6 +102,7 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
             "jaxplan.tune.evaluation",
             "jaxplan.tune.methods",
             "jaxplan.tune.search",
+            "jaxplan.tune.gradcheck",
             "jaxplan.tune.io",
             "jaxplan.tune.report",
             "jaxplan.tune.pipeline",

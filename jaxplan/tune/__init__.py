@@ -19,6 +19,8 @@ One job per module:
   comparison of gain sets;
 * :mod:`jaxplan.tune.methods`: the optax loop and the grid baseline;
 * :mod:`jaxplan.tune.search`: random search and an evolution strategy on the real planner;
+* :mod:`jaxplan.tune.gradcheck`: the surrogate's gradient against central differences of the
+  smoothed real objective;
 * :mod:`jaxplan.tune.io`: ``params.json`` (gains, settings, versions), written and read;
 * :mod:`jaxplan.tune.report`: the learning curve and ``summary.md``;
 * :mod:`jaxplan.tune.pipeline`: a whole run with one of the methods (``--method``), writing
