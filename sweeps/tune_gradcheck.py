@@ -6,7 +6,8 @@
     python sweeps/tune_gradcheck.py --quick --out /tmp/g      # a small mode
 
 A family is a name of :data:`jaxplan.tune.FAMILIES`, or a generator with ``@DENSITY`` (32 x 32);
-a gain set a preset name or a ``params.json``. The problems are the family's first
+a gain set a preset name, a ``params.json`` or ``NAME:k=v/k=v...`` (Table 3 with those
+gains set, e.g. ``corner:k_att=80/k_rep=2.5/rho0=0.5/k_att_tra=12``). The problems are the family's first
 validation maps. Writes ``summary.md`` and ``results.json``.
 """
 
@@ -31,6 +32,15 @@ def settings_of(family: str, quick: bool) -> tune.TuneSettings:
     return tune.TuneSettings(
         generator=gen, size=12 if quick else 32, density=float(dens) if dens else 0.2, **kw
     )
+
+
+def gains_of(spec: str):
+    """A gain set: a preset, a params.json, or ``NAME:k=v/k=v`` over Table 3."""
+    if ":" not in spec:
+        return presets.load(spec).apf
+    _, kv = spec.split(":", 1)
+    over = {k: float(v) for k, v in (x.split("=") for x in kv.split("/"))}
+    return presets.load("table3", **over).apf
 
 
 def rows(res: dict) -> list[str]:
@@ -75,7 +85,7 @@ def main(argv=None) -> int:
                 sigma=args.sigma,
                 n_smooth=args.n_smooth,
             )
-            r |= {"family": fam, "gains": g, "wall_s": time.perf_counter() - t0}
+            r |= {"family": fam, "gains": g.split(":")[0], "wall_s": time.perf_counter() - t0}
             results.append(r)
             print(*rows(r), sep="\n", flush=True)
     names = results[0]["names"]

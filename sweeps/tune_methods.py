@@ -42,6 +42,8 @@ def family_settings(family: str, args) -> tune.TuneSettings:
         kw["n_train"] = args.train_maps
     if args.val_maps:
         kw["n_val"] = args.val_maps
+    if args.horizon:
+        kw["surrogate"] = tune.SurrogateConfig(horizon=args.horizon)
     if args.quick:
         kw |= dict(
             n_train=16, n_val=8, steps=4, batch=4, eval_every=2, surrogate=tune.SurrogateConfig(horizon=40)
@@ -225,6 +227,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--train-maps", type=int, default=0, help="training maps drawn (0: the settings' 256)")
     ap.add_argument("--val-maps", type=int, default=0, help="validation maps drawn (0: the settings' 128)")
+    ap.add_argument("--horizon", type=int, default=0, help="surrogate steps (0: the settings' 400)")
     ap.add_argument("--generalise", default="", help="a method whose gains are tested on every family")
     ap.add_argument("--plot", default="", help="PNG of the generalisation heatmap")
     ap.add_argument(

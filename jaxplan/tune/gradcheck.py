@@ -33,6 +33,8 @@ gain sets fold into one batch of the rollout engine); the surrogate gradient is 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from jaxtyping import Array
 
@@ -110,7 +112,9 @@ def _cosine(a: np.ndarray, b: np.ndarray) -> float:
     return float(a @ b / (na * nb)) if na > 0 and nb > 0 else float("nan")
 
 
-def smoothed_differences(objective, u0: np.ndarray, eps: np.ndarray, h: float, direction: np.ndarray) -> dict:
+def smoothed_differences(
+    objective: Callable[[np.ndarray], dict], u0: np.ndarray, eps: np.ndarray, h: float, direction: np.ndarray
+) -> dict:
     """Central differences of ``J_sigma(u) = mean_s J(u + eps_s)`` at ``u0`` and the descent test.
 
     Args:
