@@ -80,7 +80,7 @@ def main(argv=None) -> int:
                 jax.random.key(0),
                 pb,
                 s,
-                presets.load(g).apf,
+                gains_of(g),
                 h=args.h,
                 sigma=args.sigma,
                 n_smooth=args.n_smooth,

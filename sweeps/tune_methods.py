@@ -28,6 +28,7 @@ import os
 import time
 
 import jax
+import numpy as np
 
 from jaxplan import apf, presets, tune
 from jaxplan.status import Status
@@ -92,6 +93,10 @@ def run_family(family: str, args, out_dir: str) -> dict:
     cmp = tune.compare(test, {k: v["params"] for k, v in rows.items()}, s)
     out = {"family": family, "n_test": int(test.occ.shape[0]), "n_common": cmp["n_common"], "budget": budget}
     out["settings"] = {k: v for k, v in s.to_json().items() if k != "surrogate"}
+    # the step cap's ceiling: test maps whose trajectory points fit in max_steps steps of step_apf
+    reach = float(s.max_steps) * float(apf.default_params().step_apf)
+    out["cap_cells"] = reach
+    out["within_cap"] = int((np.asarray(test.plan.traj_length) <= reach).sum())
     out["n_train"], out["n_val"] = (int(train.occ.shape[0]), int(val.occ.shape[0])) if methods else (0, 0)
     out["methods"] = {
         k: {
@@ -198,7 +203,12 @@ def table(results: list[dict]) -> list[str]:
     for res in results:
         lines += [
             f"## {res['family']}: {res['n_test']} solvable test maps"
-            + (f", budget {res['budget']} rollouts" if res["budget"] else ""),
+            + (f", budget {res['budget']} rollouts" if res["budget"] else "")
+            + (
+                f"; {res['within_cap']} with a trajectory within the step cap ({res['cap_cells']:g} cells)"
+                if "within_cap" in res
+                else ""
+            ),
             "",
             "| method | success [95 % CI] | stalled | collisions | length* | min clearance* | rollouts | wall (s) |",
             "|---|---|---|---|---|---|---|---|",

@@ -123,3 +123,16 @@ def test_moving_obstacles_of_a_map_do_not_depend_on_the_others_drawn():
     assert none[0].shape == (2, 0, 2, 2) and none[1].shape == (2, 0)
     with pytest.raises(ValueError, match="moving: unknown option"):
         tune.check_settings(s._replace(moving={"m": 3}))
+
+
+@pytest.mark.slow
+def test_grid_on_the_tuners_rollouts_picks_the_sweep_runners_cell(tmp_path):
+    """Without moving obstacles, grid_rollouts and the sweep runner's grid run the same rollouts."""
+    s = tune.TuneSettings(size=12, density=0.2, n_train=12, max_steps=400)
+    train = tune.make_problems(s, "train", 12)
+    grid = {"k_rep": [2.5, 20.0], "k_att_tra": [3.0, 12.0], "rho0": [0.5, 2.0]}
+    a = tune.grid_baseline(s, train, str(tmp_path / "g"), grid=grid, n_maps=12, progress=False)
+    b = tune.grid_rollouts(s, train, grid=grid, n_maps=12, cells_per_call=3)
+    assert a["cell"] == b["cell"] and a["rate"] == b["rate"] and a["rollouts"] == b["rollouts"]
+    with pytest.raises(ValueError, match="no moving obstacles"):
+        tune.grid_baseline(s._replace(moving={"n": 2}), train, str(tmp_path / "h"), grid=grid, n_maps=12)

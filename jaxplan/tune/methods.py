@@ -328,6 +328,7 @@ def grid_rollouts(
         part = combos[lo : lo + cells_per_call]
         part = part + [part[-1]] * (cells_per_call - len(part))  # one compilation
         p = apf.default_params(**{n: np.asarray([c[n] for c in part], np.float32) for n in names})
+        p = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (cells_per_call,)), p)  # every field (C,)
         st, ln = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, p)
         m = min(cells_per_call, len(combos) - lo)
         ok_all.append(np.asarray(st)[:, :m] == Status.OK)
