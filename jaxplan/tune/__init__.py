@@ -19,6 +19,8 @@ One job per module:
   comparison of gain sets;
 * :mod:`jaxplan.tune.methods`: the optax loop and the grid baseline;
 * :mod:`jaxplan.tune.search`: random search and an evolution strategy on the real planner;
+* :mod:`jaxplan.tune.gradcheck`: the surrogate's gradient against central differences of the
+  smoothed real objective;
 * :mod:`jaxplan.tune.io`: ``params.json`` (gains, settings, versions), written and read;
 * :mod:`jaxplan.tune.report`: the learning curve and ``summary.md``;
 * :mod:`jaxplan.tune.pipeline`: a whole run with one of the methods (``--method``), writing
@@ -37,7 +39,7 @@ from jaxplan.tune.evaluation import EVAL_FIELDS as EVAL_FIELDS
 from jaxplan.tune.evaluation import compare, evaluate, summarize
 from jaxplan.tune.io import load_params, params_doc, preset_doc, save_params
 from jaxplan.tune.io import versions as versions
-from jaxplan.tune.methods import TuneResult, grid_baseline, make_optimizer, tune
+from jaxplan.tune.methods import TuneResult, grid_baseline, grid_rollouts, make_optimizer, tune
 from jaxplan.tune.pipeline import METHODS, default_budget, run
 from jaxplan.tune.problems import CHUNK as CHUNK
 from jaxplan.tune.problems import Problems, concat_problems, make_problems, problem_sets, sweep_spec
@@ -49,6 +51,7 @@ from jaxplan.tune.settings import (
 )
 from jaxplan.tune.settings import (
     DEFAULT_TUNED,
+    FAMILIES,
     GENERATORS,
     GRID,
     PLANNERS,
@@ -58,6 +61,7 @@ from jaxplan.tune.settings import (
     TuneSettings,
     check_settings,
     families,
+    family_settings,
     from_raw,
     to_raw,
 )
@@ -76,6 +80,8 @@ from jaxplan.tune.surrogate import (
 
 __all__ = [
     "DEFAULT_TUNED",
+    "FAMILIES",
+    "family_settings",
     "GENERATORS",
     "PLANNERS",
     "TUNABLE",
@@ -91,6 +97,7 @@ __all__ = [
     "compare",
     "evaluate",
     "grid_baseline",
+    "grid_rollouts",
     "from_raw",
     "load_params",
     "main",

@@ -32,7 +32,7 @@ tolerates; tuning it sent it to 1.6-2.9 and the held-out success to 0.52 (25 % d
 0.95 (traps), against 1.00 and 1.00 with it held (the gain tuning benchmark page)."""
 PLANNERS = tuple(DEFAULT_TUNED)
 """The planners ``jaxplan tune`` tunes."""
-GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "mixture")
+GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "passages", "mixture")
 """Map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
 :data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)."""
 SPLIT_OFFSETS = {"train": 0, "val": 1_000_000, "test": 2_000_000}
@@ -57,6 +57,70 @@ GRID = {
 cells for the fusion, 4^3 = 64 for APF), factor-2 steps around Table 3 (k_rep toward the
 smaller values that the project's earlier sweep, figures/apf_sweep_summary.md, found best;
 rho0 within the window rho0_max = 2)."""
+FAMILIES = {
+    "clutter25-64": dict(generator="clutter", density=0.25),
+    "clutter35-64": dict(generator="clutter", density=0.35),
+    "traps-clutter-64": dict(
+        generator="mixture",
+        generator_params={
+            "base": "traps",
+            "n": 8,
+            "min_size": 6,
+            "max_size": 14,
+            "density": 0.08,
+            "min_sep": 20,
+        },
+    ),
+    "rooms-64": dict(generator="rooms", generator_params={"room": 8, "door": 1, "min_sep": 20}),
+    "maze-64": dict(generator="maze", generator_params={"min_sep": 20}),
+    "passages-64": dict(generator="passages", generator_params={"n": 3, "gap": 1, "min_sep": 20}),
+    "goal-wall-64": dict(
+        generator="rectangles",
+        generator_params={"n": 24, "min_side": 2, "max_side": 8, "min_sep": 20, "goal_at_wall": True},
+    ),
+    "moving-64": dict(
+        generator="clutter",
+        density=0.1,
+        moving={"n": 24, "min_len": 6, "max_len": 16, "speed": (1.0, 2.0), "clear": 4.0},
+    ),
+}
+"""Map families of the tuning benchmarks (:func:`family_settings`): each a generator setting
+on 64 x 64 maps with the sweep runner's rollout cap (``max_steps`` 1500, i.e. 75 cells of
+travel at ``step_apf`` 0.05), and the splits of :data:`SPLIT_OFFSETS` as its train,
+validation and test seeds. ``min_sep`` 20: start and goal at least 20 cells apart.
+
+* ``clutter25-64``, ``clutter35-64``: uniform clutter at 25 % and 35 %;
+* ``traps-clutter-64``: 8 concave traps (U, C, L) of side 6-14 and 8 % clutter;
+* ``rooms-64``: rooms of side 8 behind one-cell walls, one one-cell door per wall segment;
+* ``maze-64``: the binary-tree maze, one-cell corridors;
+* ``passages-64``: 3 walls across the map, each with a one-cell gap
+  (:func:`jaxplan.maps.structured.passages`);
+* ``goal-wall-64``: 24 rectangles of side 2-8, the goal on a free cell next to an obstacle;
+* ``moving-64``: 10 % clutter and 24 moving obstacles going back and forth on segments of 6-16
+  cells at 1-2 cells per time unit (the robot moves at 1: they are faster), none within 4
+  cells of the start (:func:`jaxplan.maps.structured.moving`); touching one is a collision, a failure.
+  The sweep runner has no moving obstacles, so its grid runs on the tuner's own rollouts
+  (:func:`jaxplan.tune.methods.grid_rollouts`).
+"""
+SIZE_FAMILIES = 64
+#: maps of the FAMILIES are SIZE_FAMILIES x SIZE_FAMILIES
+
+
+def family_settings(name: str, **overrides) -> "TuneSettings":
+    """The :class:`TuneSettings` of a family of :data:`FAMILIES` (``overrides``: any other field).
+
+    >>> s = family_settings("passages-64", n_train=64)
+    >>> s.generator, s.size, s.n_train, s.generator_params["gap"]
+    ('passages', 64, 64, 1)
+    """
+    if name not in FAMILIES:
+        raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {name!r}")
+    f = dict(FAMILIES[name])
+    f["generator_params"] = dict(f.get("generator_params", {}))
+    f["moving"] = dict(f.get("moving", {}))
+    return TuneSettings(**({"size": SIZE_FAMILIES} | f | overrides))
+
+
 #: HybridParams fields of the search and smoothing stage (held at Table 3's values)
 PLAN_FIELDS = ("w", "clearance", "corner_trim", "spacing")
 #: problems per compiled call of the preparation and of the real evaluation
@@ -98,6 +162,8 @@ class TuneSettings(NamedTuple):
     rho0_min: float = 0.25  # Space.rho0_min
     max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default)
     surrogate: SurrogateConfig = DEFAULT_SURROGATE
+    moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.structured.moving's keyword
+    #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate does not see them.
 
     def names(self) -> tuple[str, ...]:
         return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]
@@ -107,6 +173,7 @@ class TuneSettings(NamedTuple):
         d["tuned"] = list(self.names())
         d["surrogate"] = self.surrogate._asdict()
         d["generator_params"] = dict(self.generator_params)
+        d["moving"] = dict(self.moving)
         return d
 
 
@@ -159,6 +226,17 @@ def check_settings(s: TuneSettings) -> None:
     integer("patience", 1)
     number("rho0_min", 0.0, 2.0)
     integer("max_steps", 1)
+    if not isinstance(s.moving, dict):
+        raise ValueError(f"moving must be a dict, got {s.moving!r}")
+    if s.moving:
+        import inspect
+
+        from jaxplan.maps.structured import moving
+
+        allowed = set(inspect.signature(moving).parameters) - {"key", "occ", "start"}
+        for name in s.moving:
+            if name not in allowed:
+                raise ValueError(f"moving: unknown option {name!r}; choose from {', '.join(sorted(allowed))}")
     names = s.names()
     if not names or len(set(names)) != len(names):
         raise ValueError(f"tuned must name distinct gains of {', '.join(TUNABLE)}, got {list(names)}")
@@ -245,6 +323,8 @@ def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
 
 __all__ = [
     "DEFAULT_TUNED",
+    "FAMILIES",
+    "family_settings",
     "GENERATORS",
     "PLANNERS",
     "TUNABLE",
