@@ -25,7 +25,9 @@ def random_map(key: Array, shape: tuple[int, int], density: Float[Array, ""] | f
     >>> occ.shape, occ.dtype
     ((8, 8), dtype('bool'))
     """
-    return jax.random.uniform(key, shape) < density
+    # drawn as a vector (the same bits, in row-major order): XLA's CPU compiler takes several
+    # times longer on some 2-D and 3-D shapes of random bits than on a vector
+    return jax.random.uniform(key, (shape[0] * shape[1],)).reshape(shape) < density
 
 
 def random_free_cells(key: Array, occ: Bool[Array, "H W"], n: int) -> Int[Array, "n 2"]:

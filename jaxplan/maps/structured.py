@@ -59,6 +59,16 @@ class Problem(NamedTuple):
     moving_speed: Float[Array, "M"]  # (M,), float32: cells per time unit
 
 
+def _flat(draw, key, shape, *args):
+    """``draw(key, shape, *args)`` drawn as a vector and reshaped: the same bits (counters run
+    in row-major order), and XLA's CPU compiler takes several times longer on some
+    multi-dimensional shapes of the random bits (e.g. 2 x 16 x 16) than on a vector."""
+    n = 1
+    for d in shape:
+        n *= d
+    return draw(key, (n,), *args).reshape(shape)
+
+
 def _grid_index(shape):
     h, w = shape
     return jnp.arange(h, dtype=jnp.int32)[:, None], jnp.arange(w, dtype=jnp.int32)[None, :]
@@ -158,8 +168,10 @@ def rooms(key: Array, shape: tuple[int, int], room: int = 5, door: int = 1) -> B
     n_c = w // room + 1
     k_h, k_v = jax.random.split(key)
     span = room - 1 - door + 1  # door start offsets 1 .. room - door within a segment
-    off_h = jax.random.randint(k_h, (n_r, n_c), 0, span) + 1  # horizontal walls: per (wall row, segment)
-    off_v = jax.random.randint(k_v, (n_r, n_c), 0, span) + 1
+    off_h = (
+        _flat(jax.random.randint, k_h, (n_r, n_c), 0, span) + 1
+    )  # horizontal walls: per (wall row, segment)
+    off_v = _flat(jax.random.randint, k_v, (n_r, n_c), 0, span) + 1
     on_h = (rows % room == 0) & (rows > 0)
     on_v = (cols % room == 0) & (cols > 0)
     seg_c = cols // room
@@ -188,7 +200,7 @@ def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     """
     h, w = shape
     mr, mc = (h - 1) // 2, (w - 1) // 2
-    north = jax.random.bernoulli(key, 0.5, (mr, mc))
+    north = _flat(lambda k, sh: jax.random.bernoulli(k, 0.5, sh), key, (mr, mc))
     i = jnp.arange(mr)[:, None]
     j = jnp.arange(mc)[None, :]
     north = jnp.where(i == 0, False, jnp.where(j == mc - 1, True, north))
@@ -329,7 +341,7 @@ def moving(
     rows, cols = jnp.divmod(jnp.arange(h * w), w)
     d = jnp.sqrt(((rows - start[0]) ** 2 + (cols - start[1]) ** 2).astype(jnp.float32))
     eligible = ~occ.reshape(-1) & (d >= clear)
-    scores = jnp.where(eligible[None], jax.random.uniform(k_cell, (n, h * w)), -1.0)
+    scores = jnp.where(eligible[None], _flat(jax.random.uniform, k_cell, (n, h * w)), -1.0)
     idx = jnp.argmax(scores, axis=1)
     a = jnp.stack([idx // w, idx % w], axis=1).astype(jnp.float32)
     dirs = jnp.array([[-1, 0], [0, 1], [1, 0], [0, -1]], jnp.float32)[jax.random.randint(k_dir, (n,), 0, 4)]
