@@ -28,11 +28,12 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/jaxplan demo --out figures
 
-# the default suite, the documentation site (built strictly, its tutorials executed), then the
+# the default suite (each test file on one worker: its module fixtures and compiled programs
+# are made once), the documentation site (built strictly, its tutorials executed), then the
 # package as users get it (a wheel in fresh venvs: tests/package)
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n 2 --dist worksteal
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 	$(MAKE) docs
 	$(BIN)/python tests/package/check_wheel.py
 
@@ -51,13 +52,13 @@ test-wheel: $(STAMP)
 # installed); and the default suite once more at the lowest supported versions
 test-all: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n 2 --dist worksteal -m "slow or not slow"
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "slow or not slow"
 	$(BIN)/python tests/package/check_wheel.py --latest auto
 	$(MAKE) test-lowest
 
 # the default suite in a venv holding the lower bounds of pyproject.toml (requirements/lowest.txt)
 test-lowest: $(LOWEST_VENV)/.installed
-	$(LOWEST_VENV)/bin/python -m pytest -q -n 2 --dist worksteal -p no:cacheprovider
+	$(LOWEST_VENV)/bin/python -m pytest -q -n 2 --dist loadfile -p no:cacheprovider
 
 $(LOWEST_VENV)/.installed: pyproject.toml $(LOWEST_LOCK) $(NATIVE_SOURCES)
 	test -x $(LOWEST_VENV)/bin/python || $(PY) -m venv $(LOWEST_VENV)
