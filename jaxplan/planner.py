@@ -97,10 +97,10 @@ def set_executable_cache(folder: str | None) -> None:
     stage (about 1 s each on a 2-core CPU). With this store, a later process that plans on a
     map of the same shape with the same configuration loads the compiled stage itself. An
     entry is keyed by the stage, its configuration, its argument shapes, the jax / jaxlib
-    versions, the device, ``XLA_FLAGS``, the native kernels' availability and a digest of
-    jaxplan's own source files, so a changed library or environment compiles afresh; an
-    unreadable entry is compiled again and replaced. ``jaxplan plan`` uses ``executables``
-    under its cache folder (:func:`jaxplan.cli.cache_dir`).
+    versions, the device, ``XLA_FLAGS``, the native kernels' availability and the sizes and
+    modification times of jaxplan's own files, so a changed library or environment compiles
+    afresh; an unreadable entry is compiled again and replaced. ``jaxplan plan`` uses
+    ``executables`` under its cache folder (:func:`jaxplan.cli.cache_dir`).
 
     Args:
         folder: the folder (created when first written), or None to keep nothing on disk.
@@ -123,12 +123,9 @@ def _environment_key() -> str:
         dirs.sort()
         for name in sorted(files):
             path = os.path.join(here, name)
-            if name.endswith(".py"):
-                with open(path, "rb") as fh:
-                    digest.update(name.encode() + fh.read())
-            elif name.endswith((".so", ".dylib", ".pyd")):
+            if name.endswith((".py", ".so", ".dylib", ".pyd")):  # a changed file changes its stat
                 st = os.stat(path)
-                digest.update(f"{name}:{st.st_size}:{st.st_mtime_ns}".encode())
+                digest.update(f"{os.path.relpath(path, root)}:{st.st_size}:{st.st_mtime_ns}".encode())
     dev = jax.devices()[0]
     parts = (
         jax.__version__,
@@ -275,10 +272,11 @@ def _compiled(kind: str, config) -> _Stage:
         return _Stage(key, lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), named=False)
     if kind == "follow":
 
-        def follow(o, used, s, g, pl, p, me, ms):
+        def follow(o, s, g, pl, p, me, ms):  # the inflated map too: one program less to load
+            used = grid.inflate(o, config.robot_radius)
             ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
             res = hybrid.combine(pl, ro)
-            return res, metrics.run_metrics(used, res)
+            return (res, used), metrics.run_metrics(used, res)
 
         return _Stage(key, follow, named=True)
     if kind == "apf":
@@ -366,7 +364,8 @@ def plan_one(
 
     within_budget(cap_path, max_steps or 0)
     with named_oom(what, hint):
-        used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
+        if planner != "hybrid":
+            used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
         if planner == "astar":
             if params is not None:
                 raise ValueError("params (gains) apply to the apf and hybrid planners")
@@ -405,7 +404,8 @@ def plan_one(
         steps = max_steps or step_cap(float(pl.traj_length), step)
         within_budget(cap_path, steps)
         cfg = cfg._replace(apf=cfg.apf._replace(max_steps=int(steps)))
-        res, m = _compiled("follow", cfg)(occ, used, s, g, pl, params.apf, me, ms)
+        (res, used), m = _compiled("follow", cfg)(occ, s, g, pl, params.apf, me, ms)
+        used = np.asarray(used)
         m = {k: _py(v) for k, v in m.items()}
         pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
         plan_pts = np.asarray(res.traj_points)[: int(res.n_traj)]
