@@ -16,6 +16,16 @@ from jaxplan.tune.settings import PLANNERS, TuneSettings, hybrid_config
 EVAL_FIELDS = ("status", "steps", "length", "turn_angle", "n_turns", "min_clear_static", "traj_length")
 
 
+def real_rollout(o, s, g, pl, me, ms, p, *, planner: str, config: hybrid.HybridConfig):
+    """One problem through the real planner: ``(rollout, status)`` (the fusion follows the
+    prepared trajectory points ``pl``; APF alone ignores them)."""
+    if planner == "hybrid":
+        ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
+        return ro, hybrid.plan_status(pl, ro.status)
+    ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
+    return ro, ro.status
+
+
 def evaluate(
     problems: Problems, params: APFParams, *, planner: str = "hybrid", config=None
 ) -> dict[str, np.ndarray]:
@@ -38,12 +48,7 @@ def evaluate(
 
     def build():
         def one(o, s, g, pl, me, ms, p):
-            if planner == "hybrid":
-                ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
-                status = hybrid.plan_status(pl, ro.status)
-            else:
-                ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
-                status = ro.status
+            ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config)
             return dict(
                 status=status,
                 steps=ro.steps,

@@ -38,9 +38,10 @@ from collections.abc import Callable
 import numpy as np
 from jaxtyping import Array
 
-from jaxplan import apf, hybrid
+from jaxplan import apf
 from jaxplan.apf.params import APFParams
 from jaxplan.status import Status
+from jaxplan.tune.evaluation import real_rollout
 from jaxplan.tune.problems import Problems
 from jaxplan.tune.settings import TuneSettings, from_raw, hybrid_config, space_of, to_raw
 from jaxplan.tune.surrogate import surrogate_batch
@@ -59,12 +60,7 @@ def real_objectives(problems: Problems, params: APFParams, settings: TuneSetting
     planner = settings.planner
 
     def one(o, s, g, pl, me, ms, p):
-        if planner == "hybrid":
-            ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
-            status = hybrid.plan_status(pl, ro.status)
-        else:
-            ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
-            status = ro.status
+        ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config)
         gf = g.astype(jnp.float32)
         l0 = jnp.maximum(jnp.linalg.norm(s.astype(jnp.float32) - gf), 1.0)
         d = jnp.linalg.norm(ro.final - gf) / l0
