@@ -149,9 +149,7 @@ class _Stage:
 
     def __init__(self, key: str, fn, named: bool):
         self.key, self.named = key, named
-        self.names: dict = {}  # signature -> metric names, in fn's order
-        self.programs: dict = {}  # signature -> compiled program
-        self.loaded = 0  # how many programs came from the store (not traced here)
+        self.programs: dict = {}  # signature -> (compiled program, metric names in fn's order)
         if named:
             self.current: list[str] = []
 
@@ -232,27 +230,22 @@ class _Stage:
             path = self._file(sig)
             loaded = self._load(path)
             stored = loaded is not None
-            if loaded is None:
-                loaded = self._compile(args, path)
-            else:
-                self.loaded += 1
-            self.programs[sig], self.names[sig] = loaded
+            self.programs[sig] = self._compile(args, path) if loaded is None else loaded
         return sig, stored
 
     def __call__(self, *args):
         sig, stored = self._program(args)
-        out = self.programs[sig](*args)
+        out = self.programs[sig][0](*args)
         if stored:  # a stored program's first run: any failure compiles it again
             try:
                 jax.block_until_ready(out)
             except jax.errors.JaxRuntimeError:
-                self.loaded -= 1
-                self.programs[sig], self.names[sig] = self._compile(args, self._file(sig))
-                out = self.programs[sig](*args)
+                self.programs[sig] = self._compile(args, self._file(sig))
+                out = self.programs[sig][0](*args)
         if not self.named:
             return out
         res, values = out
-        return res, dict(zip(self.names[sig], values, strict=True))
+        return res, dict(zip(self.programs[sig][1], values, strict=True))
 
 
 @functools.cache
@@ -369,7 +362,9 @@ def plan_one(
         if planner == "astar":
             if params is not None:
                 raise ValueError("params (gains) apply to the apf and hybrid planners")
-            return _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max_path)
+            return _plan_astar(
+                used, start, goal, w, heuristic, diagonal, moving_ends, cap_path, max_path is None
+            )
         params = (hybrid.default_params() if params is None else params)._replace(w=np.float32(w))
         cfg = hybrid.HybridConfig(
             apf=apf.APFConfig(max_steps=2048, record="full"),
@@ -414,15 +409,15 @@ def plan_one(
         )
 
 
-def _plan_astar(occ, used, start, goal, w, heuristic, diagonal, moving_ends, max_path) -> PlanReport:
+def _plan_astar(used, start, goal, w, heuristic, diagonal, moving_ends, cap, grow) -> PlanReport:
+    """A* on the inflated map ``used`` with a path buffer of ``cap`` cells (``grow``: once
+    more with ``H * W`` if the path does not fit)."""
     if moving_ends is not None:
         raise ValueError("moving obstacles need the apf or hybrid planner")
     s = grid.check_cell(used, np.asarray(start), "start")
     g = grid.check_cell(used, np.asarray(goal), "goal")
-    cap = default_max_path(used.shape) if max_path is None else int(max_path)
-    search = _compiled("astar", (heuristic, diagonal, cap))
-    res = search(used, s, g, np.float32(w))
-    if int(res.status) == Status.PATH_OVERFLOW and max_path is None and cap < used.size:
+    res = _compiled("astar", (heuristic, diagonal, cap))(used, s, g, np.float32(w))
+    if int(res.status) == Status.PATH_OVERFLOW and grow and cap < used.size:
         res = _compiled("astar", (heuristic, diagonal, used.size))(used, s, g, np.float32(w))
     n = int(res.path_len)
     ok = int(res.status) == Status.OK

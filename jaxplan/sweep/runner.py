@@ -143,18 +143,19 @@ def check_generator(spec: SweepSpec) -> None:
             )
     if spec.generator != "clutter":
         try:
-            jax.eval_shape(lambda k: _generated(spec, k), jax.random.key(0))
+            jax.eval_shape(
+                lambda k: _generated(spec.size, spec.generator, spec.generator_params, k), jax.random.key(0)
+            )
         except (TypeError, ValueError) as e:
             raise ValueError(f"generator_params: {spec.generator_params} fails: {e}") from e
 
 
-def _generated(spec: SweepSpec, key):
-    p = dict(spec.generator_params)
-    min_sep = float(p.pop("min_sep", 5.0))
-    at_wall = bool(p.pop("goal_at_wall", False))
-    return structured.problem(
-        key, (spec.size, spec.size), spec.generator, p, min_sep=min_sep, goal_at_wall=at_wall
-    )
+def _generated(size: int, generator: str, generator_params: dict, key):
+    """One structured problem; the PLACEMENT options go to the placement, the rest to the
+    generator."""
+    p = dict(generator_params)
+    placement = {name: p.pop(name) for name in PLACEMENT if name in p}
+    return structured.problem(key, (size, size), generator, p, **placement)
 
 
 def problems_for(
@@ -191,16 +192,7 @@ def _problems(spec: SweepSpec, indices: np.ndarray):
 def _drawer(seed: int, size: int, density: float, generator: str, generator_params: str):
     """The jitted draw of a sweep's maps by index (one program per map count, instead of
     one per operation: a replayed row or a chunk compiles it once)."""
-    spec = SweepSpec(
-        "astar",
-        1,
-        size,
-        density,
-        seed,
-        {},
-        generator=generator,
-        generator_params=json.loads(generator_params),
-    )
+    params = json.loads(generator_params)
     shape = (size, size)
 
     def draw(indices):
@@ -209,7 +201,7 @@ def _drawer(seed: int, size: int, density: float, generator: str, generator_para
         if generator == "clutter":
             occ, start, goal = jax.vmap(lambda k: random_problem(k, shape, density))(keys)
             return occ, start, goal, jnp.ones(indices.shape, bool)
-        pb = jax.vmap(lambda k: _generated(spec, k))(keys)
+        pb = jax.vmap(lambda k: _generated(size, generator, params, k))(keys)
         return pb.occ, pb.start, pb.goal, pb.ok
 
     return jax.jit(draw)

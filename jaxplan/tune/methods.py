@@ -21,7 +21,7 @@ from jaxtyping import Array
 from jaxplan import apf
 from jaxplan.apf.params import APFParams
 from jaxplan.status import Status
-from jaxplan.tune.evaluation import evaluate, summarize
+from jaxplan.tune.evaluation import evaluate, real_rollout, summarize
 from jaxplan.tune.problems import Problems, sweep_spec
 from jaxplan.tune.settings import (
     DEFAULT_SETTINGS,
@@ -304,7 +304,6 @@ def grid_rollouts(
 
     import jax
 
-    from jaxplan import hybrid
     from jaxplan.tune.problems import take
 
     grid = GRID[settings.planner] if grid is None else grid
@@ -315,11 +314,8 @@ def grid_rollouts(
     planner = settings.planner
 
     def one(o, s, g, pl, me, ms, p):
-        if planner == "hybrid":
-            ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
-            return hybrid.plan_status(pl, ro.status), ro.length
-        ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
-        return ro.status, ro.length
+        ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config)
+        return status, ro.length
 
     fn = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None,) * 6 + (0,)), in_axes=(0,) * 6 + (None,)))
     t0 = time.perf_counter()
