@@ -616,15 +616,16 @@ def close_concave(
             o = o | back(_peel(fwd(o), fwd(protected), max_pocket))
         return o
 
+    # the first sweep runs inside the loop too (i == 0): one copy of the sweep in the program
     def cond(state):
         o, prev, i = state
-        return jnp.any(o != prev) & (i < cap)
+        return (i == 0) | (jnp.any(o != prev) & (i < cap))
 
     def body(state):
         o, _, i = state
         return sweep(o), o, i + 1
 
-    out, _, _ = lax.while_loop(cond, body, (sweep(occ), occ, jnp.int32(1)))
+    out, _, _ = lax.while_loop(cond, body, (occ, occ, jnp.int32(0)))
     return out
 
 
@@ -668,15 +669,15 @@ def component_labels(
         flat = jnp.where(flat < n, jnp.minimum(flat, jumped), flat)
         return flat.reshape(h, w)
 
-    def cond(s):
+    def cond(s):  # the first step runs inside the loop too (i == 0): one copy in the program
         lab, prev, i = s
-        return jnp.any(lab != prev) & (i < cap)
+        return (i == 0) | (jnp.any(lab != prev) & (i < cap))
 
     def body(s):
         lab, _, i = s
         return step(lab), lab, i + 1
 
-    lab, _, _ = lax.while_loop(cond, body, (step(init), init, jnp.int32(1)))
+    lab, _, _ = lax.while_loop(cond, body, (init, init, jnp.int32(0)))
     return jnp.where(occ, -1, lab)
 
 

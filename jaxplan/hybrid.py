@@ -484,9 +484,21 @@ def hybrid_plan(
       (0, 0)
     """
     check_problem(occ, start, goal, params, moving_ends, moving_speed, config)
+    args = (occ, start, goal, params, moving_ends, moving_speed)
+    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
+        # concrete inputs run one compiled program (op by op, each operation would compile)
+        args = jax.tree.map(jnp.asarray, args)
+        return _hybrid_jit(*args, config=config)
+    return _hybrid(*args, config=config)
+
+
+def _hybrid(occ, start, goal, params, moving_ends, moving_speed, *, config):
     pl = prepare(occ, start, goal, params, config=config)
     ro = follow(occ, start, goal, pl, params.apf, moving_ends, moving_speed, config=config)
     return combine(pl, ro)
+
+
+_hybrid_jit = jax.jit(_hybrid, static_argnames="config")
 
 
 def combine(pl: HybridPlan, ro: apf.Rollout) -> HybridResult:

@@ -14,11 +14,11 @@ import pytest
 from apf_reference import rollout as reference_rollout
 from apf_reference import turn_atan2 as reference_atan2
 from backends import BACKENDS
+from draws import random_problems
 from test_engine import FUSION_VARIANTS
 
 from jaxplan import apf
 from jaxplan.apf import engine
-from jaxplan.maps import random_problems
 
 VARIANTS = FUSION_VARIANTS + [dict(border="open")]
 N, SIZE, T = 10, 14, 12
@@ -45,7 +45,7 @@ def problems(seed: int, n_moving: int):
     """Random maps, gains, moving obstacles and trajectory points (a jittered line from the
     start to the goal: the fusion's attraction needs no feasible path)."""
     rng = np.random.default_rng(seed)
-    occ, st, gl = (np.asarray(a) for a in random_problems(jax.random.key(seed), N, (SIZE, SIZE), 0.15))
+    occ, st, gl = random_problems(seed, N, (SIZE, SIZE), 0.15)
     me = rng.uniform(0, SIZE - 1, (N, n_moving, 2, 2)).astype(np.float32)
     ms = rng.uniform(0.1, 1.0, (N, n_moving)).astype(np.float32)
     line = np.linspace(0, 1, T)[None, :, None]

@@ -15,16 +15,15 @@ import functools
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import BACKENDS
 from backends import batched_astar as batched
+from draws import random_problems
 from reference import DIAGONAL_RULES, HEURISTICS, astar_ref, dijkstra_ref, f32_sum_tolerance
 
 import jaxplan
 from jaxplan import Status
-from jaxplan.maps import random_problems
 
 WS = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: (H, W) -> number of maps: one compile per shape and heuristic, 510 maps in all (fewer of
@@ -41,9 +40,8 @@ INFLATION = {"euclidean": 1.0, "chebyshev": 1.0, "octile": 1.0, "manhattan": mat
 def problems(shape, n, seed=0):
     """``n`` random problems of one shape, densities spread over [0, 0.45]; map 0 has
     ``start == goal``. NumPy arrays."""
-    key = jax.random.key(1000 * seed + 7 * shape[0] + shape[1])
-    dens = jnp.linspace(0.0, 0.45, n)
-    occ, start, goal = (np.asarray(a) for a in random_problems(key, n, shape, dens))
+    seed = 1000 * seed + 7 * shape[0] + shape[1]
+    occ, start, goal = random_problems(seed, n, shape, np.linspace(0.0, 0.45, n))
     goal = goal.copy()
     goal[0] = start[0]
     return occ, start, goal

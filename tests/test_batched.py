@@ -9,9 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from draws import random_problems
 from reference import astar_ref, dijkstra_ref, f32_sum_tolerance
 
-from jaxplan.maps import random_problems
 from jaxplan.search import batched
 from jaxplan.search.batched import plan_batch, screen
 from jaxplan.status import Status
@@ -20,8 +20,7 @@ astar_mod = importlib.import_module("jaxplan.search.astar")
 
 
 def _problems(seed, n=40, shape=(14, 14), density=0.3):
-    occ, s, g = random_problems(jax.random.key(seed), n, shape, density)
-    return np.asarray(occ), np.asarray(s), np.asarray(g)
+    return random_problems(seed, n, shape, density)
 
 
 @pytest.mark.parametrize("heuristic,diagonal", [("euclidean", "no_corner_cutting"), ("octile", "no_squeeze")])

@@ -9,11 +9,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import BACKENDS
+from draws import random_problems
 
 from jaxplan import apf, hybrid, metrics
 from jaxplan import path as jpath
 from jaxplan.apf import engine, potentials
-from jaxplan.maps import paper_scenario, random_problems
+from jaxplan.maps import paper_scenario
 from jaxplan.status import Status
 
 FUSION_VARIANTS = [
@@ -72,13 +73,13 @@ def test_closed_form_force_matches_grad_of_potential(use_traj, variant, backend)
 
 
 def _problems(n, size=16, seed=1, moving=True):
-    occ, st, gl = random_problems(jax.random.key(seed), n, (size, size), 0.15)
+    occ, st, gl = random_problems(seed, n, (size, size), 0.15)
     sc = paper_scenario()
-    jitter = jax.random.uniform(jax.random.key(seed + 1), (n, 2, 2, 2), minval=-4, maxval=4)
-    me = jnp.asarray(sc.moving_ends) * (size / 20) + jitter
+    jitter = np.random.default_rng(seed + 1).uniform(-4, 4, (n, 2, 2, 2))
+    me = (np.asarray(sc.moving_ends) * (size / 20) + jitter).astype(np.float32)
     if not moving:
-        me = jnp.full((n, 2, 2, 2), -1000.0)
-    ms = jnp.broadcast_to(jnp.asarray(sc.moving_speed), (n, 2))
+        me = np.full((n, 2, 2, 2), -1000.0, np.float32)
+    ms = np.broadcast_to(np.asarray(sc.moving_speed, np.float32), (n, 2))
     return occ, st, gl, me, ms
 
 
@@ -349,7 +350,7 @@ def test_run_metrics_of_a_hybrid_batch():
 def test_the_border_repels_as_a_wall_unless_open():
     """With strong, wide repulsion the open border lets the robot be pushed off the map
     (a collision); the default wall border keeps every robot on the map."""
-    occ, st, gl = random_problems(jax.random.key(0), 512, (20, 20), 0.15)
+    occ, st, gl = random_problems(0, 512, (20, 20), 0.15)
     p = hybrid.default_params(k_rep=40.0, rho0=3.0)
     off = {}
     for border in ("open", "wall"):

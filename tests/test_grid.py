@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.ndimage
+from draws import random_problems
 from reference import DIAGONAL_RULES, MOVES, bfs_labels, dijkstra_ref, legal_moves, move_graph
 
 import jaxplan
@@ -224,9 +225,7 @@ CLOSE_SHAPES = ((10, 10), (14, 27), (22, 22), (31, 17), (40, 40))
 @pytest.mark.parametrize("shape", CLOSE_SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
 def test_close_concave_random_property(shape):
     n = 44  # 5 shapes x 44 = 220 maps
-    key = jax.random.key(shape[0] * 100 + shape[1])
-    dens = jnp.linspace(0.1, 0.4, n)
-    occ, start, goal = (np.asarray(a) for a in jaxplan.maps.random_problems(key, n, shape, dens))
+    occ, start, goal = random_problems(shape[0] * 100 + shape[1], n, shape, np.linspace(0.1, 0.4, n))
     closed = np.asarray(batched_close(shape)(occ, start, goal))
     n_filled = 0
     for i in range(n):

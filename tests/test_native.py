@@ -23,12 +23,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import batched_astar, needs_native
+from draws import random_problems
 from reference import astar_ref
 
 import jaxplan
 from jaxplan import Status
 from jaxplan import backend as backends
-from jaxplan.maps import random_problems
 from jaxplan.search import native as search_native
 
 native_lib = importlib.import_module("jaxplan.native")
@@ -39,8 +39,7 @@ FIELDS = ("found", "status", "cost", "path", "path_len", "expanded", "generated"
 
 @functools.cache
 def problems(shape, n, seed):
-    key = jax.random.key(seed)
-    occ, s, g = (np.asarray(a) for a in random_problems(key, n, shape, jnp.linspace(0.0, 0.45, n)))
+    occ, s, g = random_problems(seed, n, shape, np.linspace(0.0, 0.45, n))
     g = g.copy()
     g[0] = s[0]  # one start == goal
     return occ, s, g
@@ -143,7 +142,9 @@ def test_vmap_arrangements():
     direct = [one(occ[0], s[i], g[i]) for i in range(len(s))]
     assert [int(x) for x in shared.status] == [int(d.status) for d in direct]
     assert [int(x) for x in shared.expanded] == [int(d.expanded) for d in direct]
-    single = jax.jit(lambda o, a, b: search_native.search_core(o, a, b, 0.5))(occ[1], s[1], g[1])
+    single = jax.jit(lambda o, a, b: search_native.search_core(o, a, b, 0.5, heuristic="octile"))(
+        occ[1], s[1], g[1]
+    )
     assert int(single.expanded) == int(one(occ[1], s[1], g[1]).expanded)
 
 

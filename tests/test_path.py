@@ -4,10 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from draws import random_problems
 
 from jaxplan import astar
 from jaxplan import path as jpath
-from jaxplan.maps import random_problems
 
 
 def _de_casteljau(ctrl, t):
@@ -51,8 +51,7 @@ def _seg_clear_ref(occ, a, b, clearance, n=400):
 
 
 def test_prune_keeps_endpoints_free_and_shorter():
-    key = jax.random.key(3)
-    occ, s, g = random_problems(key, 12, (12, 12), 0.25)
+    occ, s, g = random_problems(3, 12, (12, 12), 0.25)
     res = jax.vmap(lambda o, a, b: astar(o, a, b))(occ, s, g)
 
     @jax.jit

@@ -10,10 +10,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from draws import random_problems
 
 import jaxplan
 from jaxplan import Status, grid
-from jaxplan.maps import random_problems
 from jaxplan.search import band_astar, bellman_ford, plan_batch, search_refill
 from jaxplan.search.common import MAX_MOVES, SQRT2_NUMERATOR, count_cost, path_cost, path_cost64
 
@@ -68,8 +68,7 @@ def test_path_cost_edges():
 
 @pytest.fixture(scope="module")
 def problems():
-    occ, s, g = random_problems(jax.random.key(3), 24, (40, 56), 0.2)
-    return np.asarray(occ), np.asarray(s), np.asarray(g)
+    return random_problems(3, 24, (40, 56), 0.2)
 
 
 def check(res, what):

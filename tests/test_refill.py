@@ -5,13 +5,12 @@ and on one shared map, with caps, path overflow and invalid queries; and the
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from draws import random_problems
 from reference import astar_ref, f32_sum_tolerance
 
-from jaxplan.maps import random_problems
 from jaxplan.search.astar import search_batched
 from jaxplan.search.batched import plan_batch
 from jaxplan.search.refill import search_refill
@@ -22,8 +21,7 @@ WS = np.array([0.0, 0.25, 0.5, 0.75, 1.0], np.float32)
 
 
 def _problems(seed, n, shape, density=0.3):
-    occ, s, g = random_problems(jax.random.key(seed), n, shape, density)
-    return np.asarray(occ), np.asarray(s), np.asarray(g)
+    return random_problems(seed, n, shape, density)
 
 
 def _assert_same(occ, s, g, w, res, **kw):

@@ -6,9 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from draws import random_problems
 from reference import dijkstra_ref
 
-from jaxplan.maps import movingai, random_problems
+from jaxplan.maps import movingai
 from jaxplan.search.common import path_cost64
 from jaxplan.search.wavefront import band_astar, bellman_ford, eps_bound
 from jaxplan.status import Status
@@ -17,8 +18,7 @@ DATA = movingai.sample_dir()  # arena.map ships inside the package
 
 
 def _problems(seed, n=24, shape=(16, 16), density=0.3):
-    occ, s, g = random_problems(jax.random.key(seed), n, shape, density)
-    return np.asarray(occ), np.asarray(s), np.asarray(g)
+    return random_problems(seed, n, shape, density)
 
 
 def _opt(occ, s, g, diagonal="no_corner_cutting"):

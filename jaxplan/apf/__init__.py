@@ -174,7 +174,7 @@ def rollout(
     else:
         traj = jnp.zeros((1, 2), jnp.float32)
         n_traj = jnp.int32(0)
-    return rollout_one(
+    args = (
         jnp.asarray(occ, bool),
         traj,
         jnp.asarray(start, jnp.float32),
@@ -183,9 +183,13 @@ def rollout(
         me,
         ms,
         n_traj,
-        config=config,
-        use_traj=use_traj,
     )
+    # concrete inputs run one compiled program (op by op, each operation would compile its own)
+    run = rollout_one if _is_traced(args) else _rollout_jit
+    return run(*args, config=config, use_traj=use_traj)
+
+
+_rollout_jit = jax.jit(rollout_one, static_argnames=("config", "use_traj"))
 
 
 def apf_force(
