@@ -33,9 +33,11 @@ distance between the cells it keeps).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Literal
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
@@ -378,6 +380,7 @@ def _diagonal_ok(side1, side2, diagonal: str):
     raise ValueError(f"diagonal must be one of {DIAGONAL_RULES}, got {diagonal!r}")
 
 
+@functools.partial(jax.jit, static_argnames=("diagonal",))
 def move_mask(occ: Bool[Array, "H W"], diagonal: DiagonalRule = "no_corner_cutting") -> Bool[Array, "8 H W"]:
     """``valid[k, r, c]``: the move ``OFFSETS[k]`` from free cell ``(r, c)`` is legal.
 
@@ -454,6 +457,7 @@ def disc_offsets(radius: float) -> list[tuple[int, int]]:
     ]
 
 
+@functools.partial(jax.jit, static_argnames=("radius",))
 def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
     """Grow obstacles by the robot radius (in cells, static): a cell becomes an obstacle if
     the centre of an obstacle cell lies within ``radius`` of its centre. ``radius < 1`` is

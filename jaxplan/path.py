@@ -54,6 +54,7 @@ Geometry convention (from :mod:`jaxplan.grid`): points are ``(row, col)`` floats
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -131,6 +132,7 @@ def _cell_centres(shape: tuple[int, int]) -> Float[Array, "H W 2"]:
     return jnp.stack([rows, cols], axis=-1).astype(jnp.float32)
 
 
+@functools.partial(jax.jit, static_argnames=("cap",))
 def point_clearance(
     occ: Bool[Array, "H W"], p: Float[Array, "2"], cap: float | None = None
 ) -> Float[Array, ""]:
@@ -263,6 +265,7 @@ def _clearances(occ, pts, cap):
     return jax.vmap(lambda q: _searched_clearance(pad, n_blocks, q[None]))(pts)
 
 
+@functools.partial(jax.jit, static_argnames=("clear_cap",))
 def segment_free(
     occ: Bool[Array, "H W"],
     a: Float[Array, "2"],
@@ -360,6 +363,7 @@ def _compact(points: Int[Array, "P 2"], keep: Bool[Array, "P"]):
     return out, jnp.sum(keep).astype(jnp.int32)
 
 
+@jax.jit
 def remove_collinear(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> PrunedPath:
     """Drop interior nodes where the grid path goes straight on (same move in and out).
 
@@ -438,6 +442,7 @@ def shortcut(
     return PrunedPath(out, cnt)
 
 
+@functools.partial(jax.jit, static_argnames=("clear_cap",))
 def prune_path(
     occ: Bool[Array, "H W"],
     path: Int[Array, "P 2"],
@@ -497,6 +502,7 @@ def bernstein(order: Int[Array, ""], t: Float[Array, "T"], k: int) -> Float[Arra
     return jnp.where(valid, jnp.exp(logw), 0.0)
 
 
+@jax.jit
 def bezier(ctrl: Float[Array, "K 2"], n_ctrl: Int[Array, ""], t: Float[Array, "T"]) -> Float[Array, "T 2"]:
     """The n-order Bezier curve of eq. (13), ``B(t) = sum_i C(n, i) (1-t)^(n-i) t^i P_i``.
 

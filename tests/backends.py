@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 
 import jax
+import numpy as np
 import pytest
 
 import jaxplan
@@ -22,7 +23,8 @@ BACKENDS = ("jax", pytest.param("native", marks=needs_native))
 def batched_astar(
     heuristic="euclidean", diagonal="no_corner_cutting", max_path=None, max_expansions=None, backend="jax"
 ):
-    """``jit(vmap(jaxplan.astar))`` over (occ, start, goal, w), cached per static configuration."""
+    """``jit(vmap(jaxplan.astar))`` over (occ, start, goal, w), cached per static configuration,
+    returning NumPy arrays."""
 
     def one(o, s, g, w):
         return jaxplan.astar(
@@ -37,4 +39,7 @@ def batched_astar(
             backend=backend,
         )
 
-    return jax.jit(jax.vmap(one))
+    run = jax.jit(jax.vmap(one))
+    # NumPy results: the tests index them per lane, which on JAX arrays would compile a
+    # slicing program per distinct index shape
+    return lambda *args: jax.tree.map(np.asarray, run(*args))

@@ -73,14 +73,15 @@ def test_native_rollouts_are_the_jax_engine_for_every_variant_at_random_gains(va
 
 def test_invalid_problems_match_bit_for_bit():
     occ, st, gl, me, ms = _problems(8, moving=True)
-    p = jax.tree.map(lambda x: jnp.broadcast_to(x, (8,)), apf.default_params())
-    p = p._replace(k_rep=p.k_rep.at[1].set(jnp.nan), rho0=p.rho0.at[2].set(5.0))
-    st = st.astype(jnp.float32).at[3].set(jnp.array([-3.0, 2.0]))
+    p = jax.tree.map(lambda x: np.full((8,), x, np.float32), apf.default_params())
+    p.k_rep[1], p.rho0[2] = np.nan, 5.0
+    st = st.astype(np.float32)
+    st[3] = (-3.0, 2.0)
     out = {}
     for backend in ("jax", "native"):
         cfg = apf.APFConfig(max_steps=300, record="every_k", record_every=5, backend=backend)
         fn = jax.vmap(lambda o, s, g, q, e, v, cfg=cfg: apf.rollout(o, s, g, q, e, v, config=cfg))
-        out[backend] = jax.jit(fn)(occ, st, gl.astype(jnp.float32), p, me, ms)
+        out[backend] = jax.jit(fn)(occ, st, gl.astype(np.float32), p, me, ms)
     bad = np.array([1, 2, 3])
     assert np.all(np.asarray(out["native"].status)[bad] == Status.INVALID_INPUT)
     for f in out["jax"]._fields:

@@ -12,6 +12,8 @@ the batch engine (see :mod:`jaxplan.apf.engine`).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -192,6 +194,7 @@ def rollout(
 _rollout_jit = jax.jit(rollout_one, static_argnames=("config", "use_traj"))
 
 
+@functools.partial(jax.jit, static_argnames=("config",))
 def apf_force(
     occ: Bool[Array, "H W"],
     q: Float[Array, "2"],

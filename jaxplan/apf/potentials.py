@@ -36,6 +36,7 @@ and the tests hold the two together.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -197,6 +198,7 @@ def triangle_wave(a, b, speed, t):
     return a + rounded(frac[..., None] * (b - a))  # no fused multiply-add (see engine._mul)
 
 
+@jax.jit
 def moving_positions(
     moving_ends: Float[Array, "M 2 2"], moving_speed: Float[Array, "M"], t: Float[Array, ""]
 ) -> Float[Array, "M 2"]:
@@ -318,6 +320,7 @@ def total_potential(
     return u + attractive_potential(q, env.goal, goal_gain)
 
 
+@functools.partial(jax.jit, static_argnames=("config",))
 def potential_force(
     occ: Bool[Array, "H W"],
     q: Float[Array, "2"],

@@ -35,6 +35,7 @@ of the robot; :func:`problem` does all three for one key.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -82,6 +83,7 @@ def _rotate(u, v, size, orient):
     return ur, vr
 
 
+@functools.partial(jax.jit, static_argnames=("shape",))
 def trap_mask(shape, top, size, orient, kind) -> Bool[Array, "H W"]:
     """One trap: a U (kind 0), C (1) or L (2) in the ``size`` box at ``top`` (row, col).
 

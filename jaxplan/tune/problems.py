@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
@@ -34,8 +35,12 @@ class Problems(NamedTuple):
 
 
 def take(problems: Problems, idx) -> Problems:
-    import jax
+    """The problems ``idx`` (an index array) of a set, in one compiled program per shape."""
+    return _take(problems, np.asarray(idx))
 
+
+@jax.jit
+def _take(problems: Problems, idx) -> Problems:
     return jax.tree.map(lambda x: x[idx], problems)
 
 
