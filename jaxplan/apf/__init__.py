@@ -162,8 +162,8 @@ def rollout(
       ...             config=APFConfig(max_steps=200))
       >>> int(r.status), int(r.steps)
       (0, 78)
-      >>> many = jax.vmap(lambda k: rollout(occ, jnp.array([4, 2]), jnp.array([4, 6]),
-      ...                                   default_params(k_att=k), config=APFConfig(max_steps=200)))
+      >>> many = jax.jit(jax.vmap(lambda k: rollout(occ, jnp.array([4, 2]), jnp.array([4, 6]),
+      ...                default_params(k_att=k), config=APFConfig(max_steps=200))))
       >>> many(jnp.array([10.0, 20.0])).steps.tolist()
       [78, 78]
     """
