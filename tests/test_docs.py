@@ -100,7 +100,7 @@ def _package_functions():
     for package in PACKAGES:
         module = importlib.import_module(package)
         for name in api_pages.exported(module):
-            value = getattr(module, name)
+            value = inspect.unwrap(getattr(module, name))  # a jitted function: its Python function
             if inspect.isfunction(value):
                 seen[f"{api_pages.home(module, name)}.{name}"] = value
     return sorted(seen.items())
