@@ -302,8 +302,9 @@ def test_jaxplan_cli_forwards_tune(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def split_sets():
-    s = tune.TuneSettings(size=SIZE, n_train=16, n_val=8, eval_every=1, patience=2)
-    return s, tune.make_problems(s, "train", 16), tune.make_problems(s, "val", 8)
+    # 8 maps per set: the sets compile with the module's other problem sets (one size, one count)
+    s = tune.TuneSettings(size=SIZE, n_train=8, n_val=8, batch=8, eval_every=1, patience=2)
+    return s, tune.make_problems(s, "train", 8), tune.make_problems(s, "val", 8)
 
 
 def test_random_search_spends_its_budget_and_keeps_its_best(split_sets):
