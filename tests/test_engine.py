@@ -114,17 +114,17 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend, mon
             return lambda o, s, g, e, v: hybrid.apf_plan(o, s, g, p, e, v, config=cfg)
         return lambda o, s, g, e, v: hybrid.hybrid_plan(o, s, g, p, e, v, config=cfg).rollout
 
-    batch = jax.jit(jax.vmap(make(1024)))
-    batched = batch(occ, st, gl, me, ms)  # one lane per problem
-    # refilled lanes (13 for 40 problems: several waves, the last one partial); the hybrid's
-    # rollouts run the same engine
-    for lanes in (13,) if backend == "jax" and planner == "apf" else ():
-        _assert_rollouts_equal(jax.jit(jax.vmap(make(lanes)))(occ, st, gl, me, ms), batched)
+    # the JAX engine on refilled lanes (13 for 40 problems: several waves, the last one
+    # partial); test_apf_native holds its batches against the native kernel, which runs each
+    # problem on its own. The hybrid's rollouts run the same engine.
+    lanes = 13 if backend == "jax" else 1024
+    batch = jax.jit(jax.vmap(make(lanes)))
+    batched = batch(occ, st, gl, me, ms)
     if backend == "native":  # the batch split over 1 or 2 threads (the kernel reads this per call)
         with monkeypatch.context() as m:
             m.setenv("JAXPLAN_NATIVE_THREADS", "1")
             _assert_rollouts_equal(batch(occ, st, gl, me, ms), batched)
-    single = jax.jit(make(1024))
+    single = jax.jit(make(lanes))
     for i in range(0, n, 5):
         _assert_rollouts_equal(single(occ[i], st[i], gl[i], me[i], ms[i]), batched, i)
     statuses = set(np.asarray(batched.status).tolist())
