@@ -40,6 +40,11 @@ def batched_astar(
         )
 
     run = jax.jit(jax.vmap(one))
+
     # NumPy results: the tests index them per lane, which on JAX arrays would compile a
     # slicing program per distinct index shape
-    return lambda *args: jax.tree.map(np.asarray, run(*args))
+    def numpy_run(*args):
+        return jax.tree.map(np.asarray, run(*args))
+
+    numpy_run.jitted = run  # the compiled function itself (its cache, its lowering)
+    return numpy_run

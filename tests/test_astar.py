@@ -163,13 +163,12 @@ def test_sweep_does_not_retrace():
     shape = (12, 12)
     f = batched("octile", max_path=144)
     occ, start, goal = problems(shape, n=6, seed=2)
-    f(occ, start, goal, np.full(6, 0.5, np.float32)).cost.block_until_ready()
+    f(occ, start, goal, np.full(6, 0.5, np.float32))
     occ2, start2, goal2 = problems(shape, n=6, seed=3)
     assert not np.array_equal(occ, occ2)
-    count, cached = len(_TRACES), f._cache_size()
+    count, cached = len(_TRACES), f.jitted._cache_size()
     out = f(occ2, start2, goal2, np.linspace(0, 1, 6, dtype=np.float32))
-    out.cost.block_until_ready()
-    assert len(_TRACES) == count and f._cache_size() == cached
+    assert len(_TRACES) == count and f.jitted._cache_size() == cached
     for i, w in enumerate(np.linspace(0, 1, 6, dtype=np.float32)):
         assert int(out.expanded[i]) == astar_ref(occ2[i], start2[i], goal2[i], w, "octile").expanded
     # the unbatched entry point is cached as well
