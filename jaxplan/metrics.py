@@ -95,6 +95,7 @@ def discrete_frechet(
     return jnp.where((n > 0) & (m > 0), ans, inf)
 
 
+@jax.jit
 def path_symmetric(
     path_fwd: Int[Array, "P 2"], len_fwd: Int[Array, ""], path_bwd: Int[Array, "Q 2"], len_bwd: Int[Array, ""]
 ) -> Bool[Array, ""]:
@@ -122,6 +123,7 @@ def path_symmetric(
     return (len_fwd == len_bwd) & (len_fwd > 0) & same
 
 
+@jax.jit
 def trajectory_symmetry(
     traj_fwd: Float[Array, "N 2"], n_fwd: Int[Array, ""], traj_bwd: Float[Array, "M 2"], n_bwd: Int[Array, ""]
 ) -> Float[Array, ""]:

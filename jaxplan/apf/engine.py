@@ -221,6 +221,7 @@ def _sqrt(x):
 _TAN_PI_8 = np.float32(layout.TAN_PI_8)
 
 
+@jax.jit
 def turn_atan2(y: Float[ArrayLike, "..."], x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     """``arctan2(y, x)`` for ``y >= 0`` (the turning angle between two steps), in float32
     operations that the native kernel repeats one for one, so both give the same bits: the

@@ -228,6 +228,7 @@ def weight_ok(w):
     return (w >= 0.0) & (w <= 1.0)
 
 
+@jax.jit
 def valid_queries(maps, start, goal, w=None):
     """``(valid, start, goal)``: which queries can be searched, and their cells clipped
     into the map (an invalid query's gathers stay in range; its lane does no search).
@@ -429,6 +430,7 @@ MAX_MOVES = 1 << 22
 _LO12 = (1 << 12) - 1
 
 
+@jax.jit
 def move_counts(
     path: Int[Array, "... P 2"], path_len: Int[Array, "..."]
 ) -> tuple[Int[Array, "..."], Int[Array, "..."]]:
@@ -448,6 +450,7 @@ def move_counts(
     return jnp.sum(straight, axis=-1, dtype=jnp.int32), jnp.sum(diag, axis=-1, dtype=jnp.int32)
 
 
+@jax.jit
 def count_cost(n_straight: Int[Array, "..."], n_diag: Int[Array, "..."]) -> Float[Array, "..."]:
     """float32 ``n_straight + n_diag * float32(sqrt 2)``, rounded once (see the module
     docstring); counts up to :data:`MAX_MOVES`.
@@ -469,6 +472,7 @@ def count_cost(n_straight: Int[Array, "..."], n_diag: Int[Array, "..."]) -> Floa
     return total * jnp.float32(2.0**-23)
 
 
+@jax.jit
 def path_cost(path: Int[Array, "... P 2"], path_len: Int[Array, "..."]) -> Float[Array, "..."]:
     """float32 length of ``-1``-padded paths from their move counts (:func:`count_cost`).
 
