@@ -153,6 +153,7 @@ def rectangles(
     return jnp.any(inside, axis=0)
 
 
+@functools.partial(jax.jit, static_argnames=("shape", "room", "door"))
 def rooms(key: Array, shape: tuple[int, int], room: int = 5, door: int = 1) -> Bool[Array, "H W"]:
     """Square rooms of inner side ``room - 1`` behind one-cell walls on every ``room``-th row
     and column (the map border is open), one door of ``door`` cells per wall segment.
@@ -188,6 +189,7 @@ def rooms(key: Array, shape: tuple[int, int], room: int = 5, door: int = 1) -> B
     return wall_h | wall_v | corners
 
 
+@functools.partial(jax.jit, static_argnames=("shape",))
 def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     """A perfect maze with one-cell corridors (binary-tree construction, see the module).
 
@@ -221,6 +223,7 @@ def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     return ~(cell | open_n | open_e)
 
 
+@functools.partial(jax.jit, static_argnames=("shape", "n", "gap", "vertical"))
 def passages(
     key: Array, shape: tuple[int, int], n: int = 3, gap: int = 1, vertical: bool | None = None
 ) -> Bool[Array, "H W"]:
