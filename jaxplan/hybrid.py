@@ -487,7 +487,16 @@ def hybrid_plan(
     args = (occ, start, goal, params, moving_ends, moving_speed)
     if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
         # concrete inputs run one compiled program (op by op, each operation would compile)
-        args = jax.tree.map(jnp.asarray, args)
+        # fixed dtypes (a Python float and a float32 array are one input type), so new values
+        # reuse the program
+        f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        args = (
+            jnp.asarray(occ, bool),
+            jnp.asarray(start, jnp.int32),
+            jnp.asarray(goal, jnp.int32),
+            jax.tree.map(f32, params),
+            *jax.tree.map(f32, (moving_ends, moving_speed)),
+        )
         return _hybrid_jit(*args, config=config)
     return _hybrid(*args, config=config)
 

@@ -202,3 +202,25 @@ def test_goal_near_obstacle_case():
         d_c = float(jnp.linalg.norm(rc.traj[rc.steps] - g))
         d_i = float(jnp.linalg.norm(ri.traj[ri.steps] - g))
         assert d_i < d_c  # the improved field always ends closer to the goal
+
+
+def test_a_concrete_call_runs_one_compiled_program():
+    # outside jit the rollout and the fusion run one compiled program per configuration and
+    # shape (the same as under jit), not one per operation; new values reuse it
+    from jaxplan import hybrid
+
+    occ = np.zeros((9, 9), bool)
+    cfg = apf.APFConfig(max_steps=200)
+    first = apf.rollout(occ, np.array([4, 2]), np.array([4, 6]), apf.default_params(), config=cfg)
+    jitted = jax.jit(lambda o, s, g: apf.rollout(o, s, g, apf.default_params(), config=cfg))
+    same = jitted(occ, np.array([4.0, 2.0]), np.array([4.0, 6.0]))
+    for f in first._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(first, f)), np.asarray(getattr(same, f)), err_msg=f)
+    size = apf._rollout_jit._cache_size()
+    apf.rollout(occ, np.array([3, 2]), np.array([5, 6]), apf.default_params(k_rep=9.0), config=cfg)
+    assert apf._rollout_jit._cache_size() == size
+    hcfg = hybrid.HybridConfig(apf=cfg, close_concave=False)
+    res = hybrid.hybrid_plan(occ, (4, 2), (4, 6), hybrid.default_params(), config=hcfg)
+    size = hybrid._hybrid_jit._cache_size()
+    again = hybrid.hybrid_plan(occ, (3, 2), (5, 6), hybrid.default_params()._replace(w=0.7), config=hcfg)
+    assert hybrid._hybrid_jit._cache_size() == size and int(res.status) == int(again.status) == Status.OK

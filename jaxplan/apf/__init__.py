@@ -186,9 +186,12 @@ def rollout(
         ms,
         n_traj,
     )
-    # concrete inputs run one compiled program (op by op, each operation would compile its own)
-    run = rollout_one if _is_traced(args) else _rollout_jit
-    return run(*args, config=config, use_traj=use_traj)
+    if _is_traced(args):
+        return rollout_one(*args, config=config, use_traj=use_traj)
+    # concrete inputs run one compiled program (op by op, each operation would compile its
+    # own), with float32 gains (a Python float and a float32 array are one input type)
+    args = args[:4] + (jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), params),) + args[5:]
+    return _rollout_jit(*args, config=config, use_traj=use_traj)
 
 
 _rollout_jit = jax.jit(rollout_one, static_argnames=("config", "use_traj"))
