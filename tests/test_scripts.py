@@ -168,6 +168,17 @@ def test_startup_small(tmp_path):
     assert doc["summary"]["astar"]["later_wall_median_s"] > 0 and len(doc["imports"]["import jax"]) == 1
 
 
+def test_eager_calls_small(tmp_path):
+    # one fresh process: a concrete rollout compiles a handful of programs (one per operation
+    # would be about 80), a second one with other gains none
+    out = tmp_path / "eager.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "eager_calls.py"))
+    assert mod["main"](["--runs", "1", "--out", str(out)]) == 0
+    s = json.loads(out.read_text())["summary"]["this"]
+    assert s["first_rollout_compiles"] <= 15 and s["second_rollout_compiles"] == 0
+    assert s["first_hybrid_compiles"] <= 15 and s["first_hybrid_s"] > 0
+
+
 def test_engine_scale_small(tmp_path, capsys):
     out = tmp_path / "scale.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "engine_scale.py"))
