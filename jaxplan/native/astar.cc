@@ -107,17 +107,31 @@ inline int32_t EntryIndex(Entry e) { return static_cast<int32_t>(static_cast<uin
 
 // 4-ary min-heap of entries (a cell's duplicate entries are equal, all others distinct).
 // Four children per node halve the depth of a binary heap; the smallest of the four is found
-// with two independent comparisons and one more, without branches.
+// with two independent comparisons and one more, without branches. Entry i lives at slot
+// i + 3 of a 64-byte aligned buffer, so the four children 4i + 1 .. 4i + 4 of an entry fill
+// exactly one cache line (unshifted they straddle two, and a pop reads a line per level).
 struct Heap {
-  std::vector<Entry> v;
+  std::vector<Entry> buf;  // capacity + 4 slots of slack for the alignment
+  Entry* a = nullptr;      // entry 0
+  size_t n = 0, cap = 0;
 
-  bool empty() const { return v.empty(); }
-  void clear() { v.clear(); }
+  bool empty() const { return n == 0; }
+  void clear() { n = 0; }
+
+  void Grow() {
+    const size_t new_cap = std::max<size_t>(256, 2 * cap);
+    std::vector<Entry> nb(new_cap + 8);
+    const uintptr_t base = (reinterpret_cast<uintptr_t>(nb.data()) + 63) & ~uintptr_t{63};
+    Entry* na = reinterpret_cast<Entry*>(base) + 3;
+    if (n > 0) std::memcpy(static_cast<void*>(na), a, n * sizeof(Entry));
+    buf.swap(nb);
+    a = na;
+    cap = new_cap;
+  }
 
   void push(Entry e) {
-    size_t i = v.size();
-    v.push_back(e);
-    Entry* a = v.data();
+    if (n == cap) Grow();
+    size_t i = n++;
     while (i > 0) {
       const size_t p = (i - 1) >> 2;
       if (a[p] <= e) break;
@@ -127,30 +141,50 @@ struct Heap {
     a[i] = e;
   }
 
+  // the index of the smallest child of i (c = 4i + 1 < n)
+  size_t MinChild(size_t c) const {
+    if (c + 3 < n) {
+      const size_t m01 = c + (a[c + 1] < a[c]);
+      const size_t m23 = c + 2 + (a[c + 3] < a[c + 2]);
+      return a[m23] < a[m01] ? m23 : m01;
+    }
+    size_t m = c;
+    for (size_t j = c + 1; j < n; ++j) m = a[j] < a[m] ? j : m;
+    return m;
+  }
+
+  // the smallest of the heap and e, which replaces it (heapq.heappushpop): e itself when it is
+  // below the top (no heap work at all: the common case of a search that walks on along its
+  // best successor), else the top, with e sifted down from the root (e's priority is near the
+  // top's, so it stops early; one sift instead of a push and a pop)
+  Entry pushpop(Entry e) {
+    if (n == 0 || e < a[0]) return e;
+    const Entry top = a[0];
+    size_t i = 0;
+    for (;;) {
+      const size_t c = 4 * i + 1;
+      if (c >= n) break;
+      const size_t m = MinChild(c);
+      if (!(a[m] < e)) break;
+      a[i] = a[m];
+      i = m;
+    }
+    a[i] = e;
+    return top;
+  }
+
   // removes and returns the smallest entry (non-empty heap): the hole at the root walks down
   // along the smallest children to a leaf, then the last entry fills it and sifts up (usually
   // a step or two: it came from the bottom)
   Entry pop() {
-    Entry* a = v.data();
     const Entry top = a[0];
-    const Entry last = v.back();
-    v.pop_back();
-    const size_t n = v.size();
+    const Entry last = a[--n];
     if (n == 0) return top;
     size_t i = 0;
     for (;;) {
       const size_t c = 4 * i + 1;
-      size_t m;
-      if (c + 3 < n) {
-        const size_t m01 = c + (a[c + 1] < a[c]);
-        const size_t m23 = c + 2 + (a[c + 3] < a[c + 2]);
-        m = a[m23] < a[m01] ? m23 : m01;
-      } else if (c < n) {
-        m = c;
-        for (size_t j = c + 1; j < n; ++j) m = a[j] < a[m] ? j : m;
-      } else {
-        break;
-      }
+      if (c >= n) break;
+      const size_t m = MinChild(c);
       a[i] = a[m];
       i = m;
     }
@@ -273,6 +307,44 @@ inline float CountCost(int64_t n_straight, int64_t n_diag) {
   return static_cast<float>(m) * 0x1p-23f;
 }
 
+// HeuristicValue from the absolute row and column differences as floats (exact integers)
+template <Heuristic kHeur>
+inline float HeuristicOfDiff(float dr, float dc, float octile_k) {
+  if constexpr (kHeur == Heuristic::kEuclidean) {
+    return std::sqrt(dr * dr + dc * dc);
+  } else if constexpr (kHeur == Heuristic::kManhattan) {
+    return dr + dc;
+  } else if constexpr (kHeur == Heuristic::kChebyshev) {
+    return std::max(dr, dc);
+  } else {
+    const float k_lo = octile_k * std::min(dr, dc);  // rounded to float32 (no contraction)
+    return std::max(dr, dc) + k_lo;
+  }
+}
+
+// mask ? a : b for a mask of all ones or all zeros, on the bits (no branch)
+inline float Select(uint32_t mask, float a, float b) {
+  const uint32_t u = (Bits(a) & mask) | (Bits(b) & ~mask);
+  float f;
+  std::memcpy(&f, &u, sizeof(f));
+  return f;
+}
+
+// n / d for 0 <= n < 2**31 and 1 <= d < 2**31 by one multiplication (Granlund-Montgomery:
+// m = ceil(2**(32 + l) / d) with l = ceil(log2 d) is exact for every n below 2**32; n * m
+// stays below 2**64). A hardware division costs tens of cycles on every expansion.
+struct RowDivider {
+  uint64_t m;
+  int shift;
+  explicit RowDivider(int32_t d) {
+    int l = 0;
+    while ((int64_t{1} << l) < d) ++l;
+    shift = 32 + l;
+    m = ((uint64_t{1} << shift) + static_cast<uint64_t>(d) - 1) / static_cast<uint64_t>(d);
+  }
+  int32_t Row(int32_t n) const { return static_cast<int32_t>((static_cast<uint64_t>(n) * m) >> shift); }
+};
+
 template <Heuristic kHeur>
 void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
@@ -297,18 +369,32 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   const uint8_t* legal_of = kLegal.t[static_cast<int>(cfg.diagonal)];
 
   cell[s_pad] = Cell{0.0f, kOpen << 3};
+  // `held`: an entry that is not in the heap and is no larger than any entry in it (the start,
+  // then the successor Heap::pushpop kept), taken before the heap is popped
+  Entry held;
+  bool have_held = true;
   {
     const float h0 = HeuristicValue(kHeur, octile_k, static_cast<int32_t>(sr), static_cast<int32_t>(sc), gr32, gc32);
-    heap.push(MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad));
+    held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
+  const RowDivider div(pw32);
   int64_t expanded = 0, generated = 1, steps = 0;
   bool found = false, empty = false;
   const int64_t cap = cfg.max_steps;
   while (steps < cap) {
     ++steps;
     int32_t cur = -1;
-    while (!heap.empty()) {
-      const int32_t idx = EntryIndex(heap.pop());
+    for (;;) {  // the smallest entry whose cell is not closed (stale duplicates are skipped)
+      Entry e;
+      if (have_held) {
+        e = held;
+        have_held = false;
+      } else if (!heap.empty()) {
+        e = heap.pop();
+      } else {
+        break;
+      }
+      const int32_t idx = EntryIndex(e);
       if ((cell[idx].tag >> 3) != kClosed) {
         cur = idx;
         break;
@@ -325,33 +411,55 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       break;
     }
     unsigned f8 = 0;
+#pragma GCC unroll 8
     for (int k = 0; k < 8; ++k) f8 |= static_cast<unsigned>(fr[cur + d_pad[k]]) << k;
-    unsigned legal = legal_of[f8];
+    const unsigned legal = legal_of[f8];
     if (legal == 0) continue;
-    const int32_t r = cur / pw32 - 1, c = cur % pw32 - 1;
+    const int32_t pr = div.Row(cur);
+    const int32_t r = pr - 1, c = cur - pr * pw32 - 1;
     const float g_cur = cell[cur].g;
-    // the legal neighbours are updated without data-dependent branches (selects); the
-    // improved ones are collected and pushed after the loop
-    Entry pending[8];
-    int n_pending = 0;
-    while (legal) {
-      const int k = __builtin_ctz(legal);
-      legal &= legal - 1;
-      const int32_t nb = cur + d_pad[k];
-      Cell& nc = cell[nb];
+    // |row - goal row| of rows r - 1, r, r + 1, and the same for the columns (exact integers)
+    const float adr[3] = {static_cast<float>(std::abs(r - 1 - gr32)), static_cast<float>(std::abs(r - gr32)),
+                          static_cast<float>(std::abs(r + 1 - gr32))};
+    const float adc[3] = {static_cast<float>(std::abs(c - 1 - gc32)), static_cast<float>(std::abs(c - gc32)),
+                          static_cast<float>(std::abs(c + 1 - gc32))};
+    // all eight moves, unrolled and without data-dependent branches (a mispredicted branch
+    // costs about as much as the rest of a move's update): an illegal move or one that does
+    // not improve its neighbour writes the cell's own state back. Only the improved ones (two
+    // of eight, typically) then get a heuristic and an entry.
+    unsigned improved = 0;
+#pragma GCC unroll 8
+    for (int k = 0; k < 8; ++k) {
+      Cell& nc = cell[cur + d_pad[k]];
       const uint32_t tag = nc.tag;
       const uint32_t st = tag >> 3;
+      const float g_old = nc.g;
       const float g_new = g_cur + move_cost[k];
       const bool unseen = st < kOpen;  // stamps of earlier lanes are smaller
-      const bool better = unseen || (st == kOpen && g_new < nc.g);
-      generated += unseen;
-      nc.tag = better ? (kOpen << 3 | static_cast<uint32_t>(k)) : tag;
-      nc.g = better ? g_new : nc.g;
-      const float hn = HeuristicValue(kHeur, octile_k, r + kDr[k], c + kDc[k], gr32, gc32);
-      pending[n_pending] = MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, nb);
-      n_pending += better;
+      const bool better = ((legal >> k) & 1u) & (unseen | ((st == kOpen) & (g_new < g_old)));
+      generated += ((legal >> k) & 1u) & unseen;
+      const uint32_t mask = 0u - static_cast<uint32_t>(better);
+      nc.tag = (tag & ~mask) | ((kOpen << 3 | static_cast<uint32_t>(k)) & mask);
+      nc.g = Select(mask, g_new, g_old);
+      improved |= static_cast<unsigned>(better) << k;
     }
-    for (int i = 0; i < n_pending; ++i) heap.push(pending[i]);
+    if (improved == 0) continue;
+    Entry pending[8];
+    int n_pending = 0;
+    do {
+      const int k = __builtin_ctz(improved);
+      improved &= improved - 1;
+      const float hn = HeuristicOfDiff<kHeur>(adr[1 + kDr[k]], adc[1 + kDc[k]], octile_k);
+      pending[n_pending++] = MakeEntry(Priority(w, one_minus_w, g_cur + move_cost[k], hn), hn, cur + d_pad[k]);
+    } while (improved);
+    // the smallest new entry goes through pushpop (usually straight back as the next cell)
+    int best = 0;
+    for (int i = 1; i < n_pending; ++i) best = pending[i] < pending[best] ? i : best;
+    for (int i = 0; i < n_pending; ++i) {
+      if (i != best) heap.push(pending[i]);
+    }
+    held = heap.pushpop(pending[best]);
+    have_held = true;
   }
 
   *ln.expanded = static_cast<int32_t>(expanded);
