@@ -1,0 +1,171 @@
+"""The native exact A* per expansion against pyastar2d, interleaved rounds (docs/benchmarks).
+
+    python sweeps/astar_expansion_bench.py --out runs/astar_expansion.json
+
+Issue 23's A* targets, each timed in interleaved rounds (every round runs every contender on
+the same queries, so load drift hits all of them; ratios are medians of per-round ratios):
+
+* corner-to-corner queries, (0, 0) -> (H - 1, W - 1), on the harness's seeded random maps at
+  25 % (4096 of 20 x 20, 1024 of 64 x 64; the two corners cleared), through
+  ``jax.jit(jax.vmap(jaxplan.astar))`` (the user's call: the masks and the path included), the
+  kernel alone (``search_batched(..., masks=False)``: no map-sized outputs), and pyastar2d in a
+  Python loop (its weight array built per query, as in the harness);
+* all 1780 random512-10-0 queries through ``plan_batch(..., backend="native")`` against
+  pyastar2d, per wall and per CPU second (process CPU time of all threads).
+
+Octile, w = 0.5, no corner cutting (pyastar2d cuts corners and charges 1 per diagonal: an
+easier problem). Expansions per query and CPU ns per expansion come from the kernel's counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import time
+
+import jax
+import numpy as np
+
+from jaxplan_experiments.bench import PEER_FACTORY, environment, movingai_set, random_set
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def corner_set(size: int, n: int):
+    """``n`` seeded random ``size`` x ``size`` maps at 25 % with the corners cleared, and the
+    corner-to-corner queries."""
+    occ, _, _ = random_set(size, n, 0)
+    occ = occ.copy()
+    occ[:, 0, 0] = occ[:, -1, -1] = False
+    s = np.zeros((n, 2), np.int32)
+    g = np.full((n, 2), size - 1, np.int32)
+    return occ, s, g
+
+
+def contenders(occ, s, g, peer: bool = True) -> dict:
+    """Name -> a call returning the per-query expansion counts (or None), for one query set."""
+    import jaxplan
+    from jaxplan.search import native, plan_batch
+
+    opts = dict(heuristic="octile", diagonal="no_corner_cutting")
+    w = np.full(len(s), 0.5, np.float32)
+    fns = {}
+    if occ.ndim == 3:
+        user = jax.jit(jax.vmap(lambda o, a, b, x: jaxplan.astar(o, a, b, x, backend="native", **opts)))
+        kern = jax.jit(lambda o, a, b, x: native.search_batched(o, a, b, x, masks=False, **opts))
+        args = jax.device_put((occ, s, g, w))
+
+        def run(fn):
+            r = jax.block_until_ready(fn(*args))
+            return np.asarray(r.expanded)
+
+        fns["vmap(astar)"] = lambda: run(user)
+        fns["kernel"] = lambda: run(kern)
+    else:
+        fns["plan_batch"] = lambda: plan_batch(occ, s, g, w=0.5, backend="native", **opts).expanded
+    if peer:
+        prep, query = PEER_FACTORY["pyastar2d"]()
+        ctx = prep(occ) if occ.ndim == 2 else None
+
+        def pyastar():
+            for i in range(len(s)):
+                query(ctx if ctx is not None else prep(occ[i]), s[i], g[i])
+
+        fns["pyastar2d"] = pyastar
+    return fns
+
+
+def compare(name, occ, s, g, rounds: int, peer: bool = True) -> dict:
+    fns = contenders(occ, s, g, peer)
+    expanded = None
+    for f in fns.values():  # warm-up: compile, caches
+        e = f()
+        expanded = e if e is not None else expanded
+    wall = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, f in fns.items():
+            c0, t0 = _cpu(), time.perf_counter()
+            f()
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(_cpu() - c0)
+    q = len(s)
+    n_exp = float(np.sum(expanded))
+    out = {
+        "set": name,
+        "queries": q,
+        "expanded_mean": n_exp / q,
+        "ms": {},
+        "cpu_ms": {},
+        "ns_per_expansion": {},
+    }
+    for k in fns:
+        out["ms"][k] = float(np.median(wall[k])) / q * 1e3
+        out["cpu_ms"][k] = float(np.median(cpu[k])) / q * 1e3
+        if k != "pyastar2d":
+            out["ns_per_expansion"][k] = float(np.median(cpu[k])) / n_exp * 1e9
+    if peer:
+        pw, pc = np.array(wall["pyastar2d"]), np.array(cpu["pyastar2d"])
+        out["vs_pyastar2d_wall"] = {
+            k: float(np.median(pw / np.array(wall[k]))) for k in fns if k != "pyastar2d"
+        }
+        out["vs_pyastar2d_cpu"] = {
+            k: float(np.median(pc / np.array(cpu[k]))) for k in fns if k != "pyastar2d"
+        }
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--only", default="corner20,corner64,movingai")
+    ap.add_argument("--small", action="store_true", help="tiny sets, one round (a smoke test)")
+    ap.add_argument("--no-peer", action="store_true", help="skip pyastar2d (kernel timing only)")
+    args = ap.parse_args(argv)
+    parts = set(args.only.split(","))
+    env = environment()
+    res = {"env": env, "load_start": os.getloadavg(), "compare": []}
+    print(f"# {env['cpu']} x {env['cores']}, jax {env['jax']}, load {res['load_start']}", flush=True)
+    sets = []
+    n20, n64 = (64, 16) if args.small else (4096, 1024)
+    if "corner20" in parts:
+        sets.append((f"corner 20x20 B={n20}", *corner_set(20, n20)))
+    if "corner64" in parts:
+        sets.append((f"corner 64x64 B={n64}", *corner_set(64, n64)))
+    if "movingai" in parts:
+        occ, sc = movingai_set("random512-10-0")
+        k = 16 if args.small else len(sc.start_rc)
+        sets.append((f"random512-10-0 {k}", occ, sc.start_rc[:k], sc.goal_rc[:k]))
+    rounds = 1 if args.small else args.rounds
+    for name, occ, s, g in sets:
+        r = compare(name, occ, s, g, rounds if len(s) < 1780 else max(3, rounds // 2), peer=not args.no_peer)
+        res["compare"].append(r)
+        ms = ", ".join(f"{k} {v:.4f} (cpu {r['cpu_ms'][k]:.4f})" for k, v in r["ms"].items())
+        ns = ", ".join(f"{k} {v:.0f}" for k, v in r["ns_per_expansion"].items())
+        ratio = ""
+        if "vs_pyastar2d_wall" in r:
+            ratio = "; vs pyastar2d wall " + ", ".join(
+                f"{k} {v:.2f}x" for k, v in r["vs_pyastar2d_wall"].items()
+            )
+            ratio += ", cpu " + ", ".join(f"{k} {v:.2f}x" for k, v in r["vs_pyastar2d_cpu"].items())
+        print(
+            f"{name}: ms/query {ms}; expanded {r['expanded_mean']:.0f}, cpu ns/expansion {ns}{ratio}",
+            flush=True,
+        )
+    res["load_end"] = os.getloadavg()
+    print(f"# load at the end {res['load_end']}")
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump(res, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
