@@ -67,7 +67,7 @@ enum class Diagonal { kNoCornerCutting, kNoSqueeze, kAllow };
 // free bits are `free`, under each diagonal rule (grid.move_mask as a table).
 struct LegalTable {
   uint8_t t[3][256];
-  constexpr LegalTable() : t{} {
+  constexpr LegalTable() : t{}, t9{} {
     for (int rule = 0; rule < 3; ++rule) {
       for (int f = 0; f < 256; ++f) {
         int out = f & 0x0f;
@@ -79,10 +79,30 @@ struct LegalTable {
         }
         t[rule][f] = static_cast<uint8_t>(out);
       }
+      // the same, indexed by the 3 x 3 block around the cell: bit 3 * (dr + 1) + (dc + 1)
+      for (int m = 0; m < 512; ++m) {
+        int f = 0;
+        for (int k = 0; k < 8; ++k) f |= (m >> (3 * (kDr[k] + 1) + kDc[k] + 1) & 1) << k;
+        t9[rule][m] = t[rule][f];
+      }
     }
   }
+  uint8_t t9[3][512];
 };
 constexpr LegalTable kLegal;
+
+// The free flags (bytes 0 / 1) at p[0], p[1], p[2] as bits 0, 1, 2: one unaligned load and a
+// multiplication that moves the three low bits of the bytes next to each other (the partial
+// products land on distinct bits, so nothing carries into bits 16..18).
+inline unsigned ThreeFree(const uint8_t* p) {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+  uint32_t v;
+  std::memcpy(&v, p, sizeof(v));
+  return ((v & 0x010101u) * 0x010204u) >> 16 & 7u;
+#else
+  return static_cast<unsigned>(p[0]) | static_cast<unsigned>(p[1]) << 1 | static_cast<unsigned>(p[2]) << 2;
+#endif
+}
 
 // An open-list entry, as one 128-bit integer: (priority bits, h bits, padded cell index) from
 // the high word down. The priority and h are non-negative floats (w in [0, 1], g, h >= 0,
@@ -249,7 +269,7 @@ struct Scratch {
   void Prepare(const Config& cfg, const uint8_t* occ) {
     const int64_t pw = cfg.w + 2, pn = (cfg.h + 2) * pw;
     if (static_cast<int64_t>(cell.size()) != pn) {
-      free.assign(pn, 0);
+      free.assign(pn + 4, 0);  // ThreeFree reads a byte past the last padded cell
       cell.assign(pn, Cell{kInf, 0u});
       lane_id = 0;
       map = nullptr;
@@ -267,9 +287,20 @@ struct Scratch {
     }
   }
 
-  // one padded row of free flags from a map row (restrict: the compiler may vectorise it)
+  // one padded row of free flags from a map row, eight bytes at a time (at -O2 the byte loop
+  // is not vectorised, and on 20 x 20 maps, one per lane, it cost a few % of the search):
+  // per byte, bit 7 of (b & 0x7f) + 0x7f, or b, is set exactly when b != 0
   static void FreeRow(const uint8_t* __restrict row, uint8_t* __restrict out, int64_t n) {
-    for (int64_t c = 0; c < n; ++c) out[c] = row[c] == 0;
+    constexpr uint64_t kLow7 = 0x7f7f7f7f7f7f7f7fULL, kOnes = 0x0101010101010101ULL;
+    int64_t c = 0;
+    for (; c + 8 <= n; c += 8) {
+      uint64_t v;
+      std::memcpy(&v, row + c, sizeof(v));
+      const uint64_t nonzero = (((v & kLow7) + kLow7) | v) >> 7 & kOnes;
+      const uint64_t f = nonzero ^ kOnes;
+      std::memcpy(out + c, &f, sizeof(f));
+    }
+    for (; c < n; ++c) out[c] = row[c] == 0;
   }
 };
 
@@ -366,7 +397,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   const int32_t d_pad[8] = {static_cast<int32_t>(-PW), 1, static_cast<int32_t>(PW), -1,
                             static_cast<int32_t>(-PW + 1), static_cast<int32_t>(PW + 1),
                             static_cast<int32_t>(PW - 1), static_cast<int32_t>(-PW - 1)};
-  const uint8_t* legal_of = kLegal.t[static_cast<int>(cfg.diagonal)];
+  const uint8_t* legal9 = kLegal.t9[static_cast<int>(cfg.diagonal)];
 
   cell[s_pad] = Cell{0.0f, kOpen << 3};
   // `held`: an entry that is not in the heap and is no larger than any entry in it (the start,
@@ -410,19 +441,13 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       found = true;
       break;
     }
-    unsigned f8 = 0;
-#pragma GCC unroll 8
-    for (int k = 0; k < 8; ++k) f8 |= static_cast<unsigned>(fr[cur + d_pad[k]]) << k;
-    const unsigned legal = legal_of[f8];
+    const unsigned block = ThreeFree(fr + cur - pw32 - 1) | ThreeFree(fr + cur - 1) << 3 |
+                           ThreeFree(fr + cur + pw32 - 1) << 6;
+    const unsigned legal = legal9[block];
     if (legal == 0) continue;
     const int32_t pr = div.Row(cur);
-    const int32_t r = pr - 1, c = cur - pr * pw32 - 1;
+    const int32_t dr = pr - 1 - gr32, dc = cur - pr * pw32 - 1 - gc32;  // cell - goal
     const float g_cur = cell[cur].g;
-    // |row - goal row| of rows r - 1, r, r + 1, and the same for the columns (exact integers)
-    const float adr[3] = {static_cast<float>(std::abs(r - 1 - gr32)), static_cast<float>(std::abs(r - gr32)),
-                          static_cast<float>(std::abs(r + 1 - gr32))};
-    const float adc[3] = {static_cast<float>(std::abs(c - 1 - gc32)), static_cast<float>(std::abs(c - gc32)),
-                          static_cast<float>(std::abs(c + 1 - gc32))};
     // all eight moves, unrolled and without data-dependent branches (a mispredicted branch
     // costs about as much as the rest of a move's update): an illegal move or one that does
     // not improve its neighbour writes the cell's own state back. Only the improved ones (two
@@ -439,7 +464,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       const bool better = ((legal >> k) & 1u) & (unseen | ((st == kOpen) & (g_new < g_old)));
       generated += ((legal >> k) & 1u) & unseen;
       const uint32_t mask = 0u - static_cast<uint32_t>(better);
-      nc.tag = (tag & ~mask) | ((kOpen << 3 | static_cast<uint32_t>(k)) & mask);
+      nc.tag = better ? (kOpen << 3 | static_cast<uint32_t>(k)) : tag;
       nc.g = Select(mask, g_new, g_old);
       improved |= static_cast<unsigned>(better) << k;
     }
@@ -449,7 +474,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     do {
       const int k = __builtin_ctz(improved);
       improved &= improved - 1;
-      const float hn = HeuristicOfDiff<kHeur>(adr[1 + kDr[k]], adc[1 + kDc[k]], octile_k);
+      // |differences| are exact small integers in float32
+      const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + kDr[k])),
+                                              static_cast<float>(std::abs(dc + kDc[k])), octile_k);
       pending[n_pending++] = MakeEntry(Priority(w, one_minus_w, g_cur + move_cost[k], hn), hn, cur + d_pad[k]);
     } while (improved);
     // the smallest new entry goes through pushpop (usually straight back as the next cell)
