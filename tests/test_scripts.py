@@ -196,3 +196,15 @@ def test_tune_methods_quick(tmp_path, monkeypatch):
         lo, hi = m["summary"]["ci95"]
         assert lo <= m["summary"]["rate"] <= hi
     assert "| surrogate+es |" in (tmp_path / "summary.md").read_text()
+
+
+@needs_native
+def test_astar_expansion_bench_small(tmp_path):
+    out = tmp_path / "astar.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "astar_expansion_bench.py"))
+    assert mod["main"](["--small", "--no-peer", "--only", "corner20", "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["compare"]
+    assert row["queries"] == 64 and row["expanded_mean"] > 19  # a corner-to-corner path has >= 20 cells
+    assert set(row["ms"]) == {"vmap(astar)", "kernel"} and all(
+        v > 0 for v in row["ns_per_expansion"].values()
+    )
