@@ -15,6 +15,8 @@ the same queries, so load drift hits all of them; ratios are medians of per-roun
 
 Octile, w = 0.5, no corner cutting (pyastar2d cuts corners and charges 1 per diagonal: an
 easier problem). Expansions per query and CPU ns per expansion come from the kernel's counts.
+``--dump DIR`` writes the query sets for ``sweeps/astar_kernel_timing.cc`` (the kernel on one
+thread without Python, two versions interleaved) instead of timing.
 """
 
 from __future__ import annotations
@@ -45,6 +47,18 @@ def corner_set(size: int, n: int):
     s = np.zeros((n, 2), np.int32)
     g = np.full((n, 2), size - 1, np.int32)
     return occ, s, g
+
+
+def dump(path: str, occ, s, g) -> None:
+    """One query set as the binary ``astar_kernel_timing.cc`` reads: int64 (maps, H, W,
+    queries), the uint8 maps (one when shared), int32 starts and goals."""
+    occ = np.asarray(occ, np.uint8)
+    occ = occ[None] if occ.ndim == 2 else occ
+    with open(path, "wb") as f:
+        f.write(np.array([occ.shape[0], occ.shape[1], occ.shape[2], len(s)], np.int64).tobytes())
+        f.write(occ.tobytes())
+        f.write(np.asarray(s, np.int32).tobytes())
+        f.write(np.asarray(g, np.int32).tobytes())
 
 
 def contenders(occ, s, g, peer: bool = True) -> dict:
@@ -127,6 +141,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default="corner20,corner64,movingai")
     ap.add_argument("--small", action="store_true", help="tiny sets, one round (a smoke test)")
     ap.add_argument("--no-peer", action="store_true", help="skip pyastar2d (kernel timing only)")
+    ap.add_argument("--dump", default=None, help="write the query sets to DIR/<set>.bin and exit")
     args = ap.parse_args(argv)
     parts = set(args.only.split(","))
     env = environment()
@@ -142,6 +157,20 @@ def main(argv=None) -> int:
         occ, sc = movingai_set("random512-10-0")
         k = 16 if args.small else len(sc.start_rc)
         sets.append((f"random512-10-0 {k}", occ, sc.start_rc[:k], sc.goal_rc[:k]))
+    if args.dump:
+        os.makedirs(args.dump, exist_ok=True)
+        for name, occ, s, g in sets:
+            key = {"corner": "corner", "random512-10-0": "random512"}[name.split()[0]]
+            dump(
+                os.path.join(
+                    args.dump, key + (name.split()[1].split("x")[0] if key == "corner" else "") + ".bin"
+                ),
+                occ,
+                s,
+                g,
+            )
+        print(f"# wrote {len(sets)} query sets to {args.dump}")
+        return 0
     rounds = 1 if args.small else args.rounds
     for name, occ, s, g in sets:
         r = compare(name, occ, s, g, rounds if len(s) < 1780 else max(3, rounds // 2), peer=not args.no_peer)
