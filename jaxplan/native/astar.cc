@@ -11,10 +11,13 @@
 //   * cost is n_straight + n_diag * float32(sqrt 2) of the returned path rounded once (exact
 //     in int64, one int64 -> float32 conversion), or the goal's float32 g on PATH_OVERFLOW.
 //
-// Here the open list is a binary heap of (priority, h, flat) entries with lazy deletion: an
+// Here the open list is a 4-ary heap of (priority, h, flat) entries with lazy deletion: an
 // improved node is pushed again and closed nodes are skipped on pop. Priorities never grow
 // when g shrinks (rounding is monotone), so a node's newest entry is its smallest and the
-// pop order is the JAX search's exact lexicographic minimum. Per-cell scratch (g, parent, a
+// pop order is the JAX search's exact lexicographic minimum. The best new entry of an
+// expansion goes through Heap::pushpop and usually comes straight back as the next node (on
+// grids most expansions stay on one priority plateau), so the heap sees about one push and
+// under one pop per expansion (docs/benchmarks/2026-12-17-astar-expansion.md). Per-cell scratch (g, parent, a
 // visit stamp) belongs to each worker thread and is reused across its lanes: a stamp that is
 // not the current lane's reads as "unseen", so nothing is cleared between lanes.
 //
