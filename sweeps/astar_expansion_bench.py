@@ -2,7 +2,7 @@
 
     python sweeps/astar_expansion_bench.py --out runs/astar_expansion.json
 
-Issue 23's A* targets, each timed in interleaved rounds (every round runs every contender on
+The A* speed comparisons, each timed in interleaved rounds (every round runs every contender on
 the same queries, so load drift hits all of them; ratios are medians of per-round ratios):
 
 * corner-to-corner queries, (0, 0) -> (H - 1, W - 1), on the harness's seeded random maps at
