@@ -489,6 +489,16 @@ def _fmt_bytes(b):
     return f"{b:.1f} TiB"
 
 
+def finish(res: dict, out: str | None) -> None:
+    """Record the load at the end of a benchmark, print it, and write ``res`` to ``out`` (JSON)."""
+    res["load_end"] = os.getloadavg()
+    print(f"# load at the end {res['load_end']}")
+    if out:
+        os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+        with open(out, "w") as f:
+            json.dump(res, f, indent=1)
+
+
 def environment() -> dict:
     import jax
 

@@ -22,7 +22,6 @@ thread without Python, two versions interleaved) instead of timing.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import resource
 import time
@@ -30,7 +29,7 @@ import time
 import jax
 import numpy as np
 
-from jaxplan_experiments.bench import PEER_FACTORY, environment, movingai_set, random_set
+from jaxplan_experiments.bench import PEER_FACTORY, environment, finish, movingai_set, random_set
 
 
 def _cpu() -> float:
@@ -187,12 +186,7 @@ def main(argv=None) -> int:
             f"{name}: ms/query {ms}; expanded {r['expanded_mean']:.0f}, cpu ns/expansion {ns}{ratio}",
             flush=True,
         )
-    res["load_end"] = os.getloadavg()
-    print(f"# load at the end {res['load_end']}")
-    if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(res, f, indent=1)
+    finish(res, args.out)
     return 0
 
 

@@ -17,10 +17,9 @@ import os
 import statistics
 import subprocess
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sweep_bench import machine, save_json  # noqa: E402
+from sweep_bench import save_run  # noqa: E402
 
 # the child: the three calls, timed, with JAX's compile log counted
 CHILD = r"""
@@ -95,16 +94,7 @@ def main(argv=None) -> int:
         summary[name] = {k: statistics.median(r[k] for r in mine) for k in FIELDS + COUNTS}
         summary[name]["jaxplan"] = mine[0]["jaxplan"]
         print(name, summary[name])
-    doc = {
-        "machine": machine(),
-        "load_before": load_before,
-        "load_after": os.getloadavg(),
-        "date": time.strftime("%Y-%m-%d %H:%M"),
-        "sources": sources,
-        "rows": rows,
-        "summary": summary,
-    }
-    save_json(args.out, doc)
+    save_run(args.out, load_before, sources=sources, rows=rows, summary=summary)
     return 0
 
 

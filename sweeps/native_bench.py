@@ -17,15 +17,13 @@ maps at 25 %) and all 1780 random512-10-0 queries; octile, w = 0.5, no corner cu
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import resource
 import time
 
 import jax
 import numpy as np
 
-from jaxplan_experiments.bench import PEER_FACTORY, environment, movingai_set, random_set
+from jaxplan_experiments.bench import PEER_FACTORY, environment, finish, movingai_set, random_set
 
 
 def _cpu() -> float:
@@ -127,12 +125,7 @@ def main(argv=None) -> int:
         print(
             f"hybrid pre-rollout stage, {h['maps']} maps 20x20: {h['ms_per_problem']} ms/problem, {h['speedup']:.1f}x"
         )
-    res["load_end"] = os.getloadavg()
-    print(f"# load at the end {res['load_end']}")
-    if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(res, f, indent=1)
+    finish(res, args.out)
     return 0
 
 

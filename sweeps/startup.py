@@ -21,7 +21,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from big_maps import measured  # noqa: E402
-from sweep_bench import machine, save_json  # noqa: E402
+from sweep_bench import save_run  # noqa: E402
 
 QUERY = ["sample:arena", "--start", "3", "3", "--goal", "40", "40"]
 
@@ -79,17 +79,8 @@ def main(argv=None) -> int:
     import ml_dtypes
     import numpy
 
-    doc = {
-        "machine": machine(),
-        "versions": {"numpy": numpy.__version__, "ml_dtypes": ml_dtypes.__version__},
-        "load_before": load_before,
-        "load_after": os.getloadavg(),
-        "date": time.strftime("%Y-%m-%d %H:%M"),
-        "rows": rows,
-        "imports": imports,
-        "summary": summary,
-    }
-    save_json(args.out, doc)
+    versions = {"numpy": numpy.__version__, "ml_dtypes": ml_dtypes.__version__}
+    save_run(args.out, load_before, versions=versions, rows=rows, imports=imports, summary=summary)
     return 0
 
 

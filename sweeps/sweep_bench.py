@@ -318,6 +318,14 @@ def main(argv=None) -> int:
     return 0
 
 
+def save_run(path: str, load_before, **fields) -> None:
+    """Write a fresh-process benchmark's results to ``path``: the machine, the load before and
+    after, the date, then ``fields``."""
+    doc = {"machine": machine(), "load_before": load_before, "load_after": os.getloadavg()}
+    doc["date"] = time.strftime("%Y-%m-%d %H:%M")
+    save_json(path, {**doc, **fields})
+
+
 def save_json(path: str, res: dict) -> None:
     """Write a benchmark's results to ``path`` (its folder made if needed)."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
