@@ -140,6 +140,7 @@ nav:
   - Benchmarks:
       - benchmarks/index.md
       - "2026-12-17: the A* expansion": benchmarks/2026-12-17-astar-expansion.md
+      - "2026-12-17: the pre-rollout stage": benchmarks/2026-12-17-prestage.md
       - "2026-12-17: the rollout engine at scale": benchmarks/2026-12-17-engine-scale.md
       - "2026-12-17: large maps, memory": benchmarks/2026-12-17-big-maps.md
       - "2026-12-17: start-up, test suite": benchmarks/2026-12-17-start-up.md

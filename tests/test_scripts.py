@@ -179,6 +179,14 @@ def test_eager_calls_small(tmp_path):
     assert s["first_hybrid_compiles"] <= 15 and s["first_hybrid_s"] > 0
 
 
+def test_prestage_profile_small(tmp_path):
+    out = tmp_path / "prestage.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "prestage_profile.py"))
+    assert mod["main"](["--maps", "8", "--rounds", "1", "--out", str(out)]) == 0
+    ms = json.loads(out.read_text())["ms_per_problem"]
+    assert len(ms) == 6 and all(v > 0 for v in ms.values())
+
+
 def test_engine_scale_small(tmp_path, capsys):
     out = tmp_path / "scale.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "engine_scale.py"))

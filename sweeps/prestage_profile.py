@@ -1,0 +1,104 @@
+"""The fusion's pre-rollout stage per part: `jit(vmap(...))` of each part of `hybrid.prepare`
+on the previous part's outputs, and of the whole stage, on the same maps (docs/benchmarks).
+
+    python sweeps/prestage_profile.py --out runs/prestage_profile.json [--maps 1024] [--rounds 7]
+
+Maps: random 20 x 20 at 15 % (`jaxplan.maps.random_problems(key(1), ...)`, the sweep
+benchmark's), the default `HybridConfig` (A* on the native kernel where it is built). Each
+part's inputs are computed once beforehand, so a part's time is its own; the parts run in
+interleaved rounds (every round times every part), medians over rounds, in ms per problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sweep_bench import save_run  # noqa: E402
+
+
+def parts(n_maps: int):
+    """``{name: (fn, args)}``: the stage's parts, each jitted and vmapped, with its inputs."""
+    from jaxplan import grid, hybrid
+    from jaxplan import path as jpath
+    from jaxplan.maps import random_problems
+    from jaxplan.search import search_core
+
+    occ, st, gl = random_problems(jax.random.key(1), n_maps, (20, 20), 0.15)
+    p = hybrid.default_params()
+    cfg = hybrid.HybridConfig()
+    scfg = cfg.search
+    cap = scfg.path_capacity(occ.shape[1:])
+    scfg = scfg._replace(max_path=cap)
+    cap_traj = 2 * cap + 2
+
+    def jv(f):
+        return jax.jit(jax.vmap(f))
+
+    close = jv(
+        lambda o, s, g: grid.close_concave(grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket)
+    )
+    closed = close(occ, st, gl)
+    search = jv(lambda o, s, g: search_core(o, s, g, w=p.w, config=scfg))
+    res = search(closed, st, gl)
+    prune = jv(lambda o, path, n: jpath.prune_path(o, path, n, p.clearance, cfg.clear_cap))
+    pr = prune(closed, res.path, res.path_len)
+    smooth = jv(
+        lambda o, nodes, n: jpath.smooth_path(
+            o,
+            nodes,
+            n,
+            p.clearance,
+            p.corner_trim,
+            mode=cfg.smoothing,
+            samples=cfg.samples,
+            clear_cap=cfg.clear_cap,
+        )
+    )
+    sm = smooth(closed, pr.nodes, pr.n_nodes)
+    resample = jv(lambda pts, n: jpath.resample(pts, n, p.spacing, cap_traj))
+    whole = jv(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg))
+    return {
+        "inflate + close_concave": (close, (occ, st, gl)),
+        "A* (search_core)": (search, (closed, st, gl)),
+        "prune_path": (prune, (closed, res.path, res.path_len)),
+        "smooth_path": (smooth, (closed, pr.nodes, pr.n_nodes)),
+        "resample": (resample, (sm.points, sm.n_points)),
+        "whole prepare": (whole, (occ, st, gl)),
+    }, scfg.backend
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", type=int, default=1024)
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--out", default="runs/prestage_profile.json")
+    args = ap.parse_args(argv)
+    load_before = os.getloadavg()
+    fns, backend = parts(args.maps)
+    for fn, a in fns.values():  # compiled before timing
+        jax.block_until_ready(fn(*a))
+    times = {name: [] for name in fns}
+    for _ in range(args.rounds):
+        for name, (fn, a) in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*a))
+            times[name].append(time.perf_counter() - t0)
+    ms = {name: float(np.median(t)) / args.maps * 1e3 for name, t in times.items()}
+    total = ms["whole prepare"]
+    for name, v in ms.items():
+        print(f"{name:25s} {v:.4f} ms/problem ({v / total:.0%} of the whole stage)")
+    save_run(
+        args.out, load_before, maps=args.maps, rounds=args.rounds, search_backend=backend, ms_per_problem=ms
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
