@@ -690,6 +690,26 @@ def component_labels(
 # --------------------------------------------------------------------------------------
 
 
+def is_traced(*trees: object) -> bool:
+    """Whether any leaf of ``trees`` is a JAX tracer (inside ``jit`` / ``vmap`` / ``grad``):
+    the entry points validate concrete inputs and run them as one compiled program, and
+    leave traced ones to the caller's transformation.
+
+    Args:
+        trees: the inputs (arrays, Python values or pytrees of them), any number.
+
+    Returns:
+        True if one of them is traced.
+
+    >>> import jax
+    >>> seen = []
+    >>> _ = jax.jit(lambda x: seen.append(is_traced(x)) or x)(1.0)
+    >>> is_traced(1.0, (np.zeros(2), None)), seen
+    (False, [True])
+    """
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
+
+
 OCCUPANCY_CONVENTION = "bool with True = obstacle, or integers 0/1 with 1 = obstacle"
 """The obstacle convention of every map input (arrays and ``.npy`` files)."""
 
@@ -854,6 +874,7 @@ __all__ = [
     "heuristic_value",
     "in_bounds",
     "inflate",
+    "is_traced",
     "move_mask",
     "neighbour_moves",
     "paper_to_rc",

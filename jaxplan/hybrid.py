@@ -428,7 +428,7 @@ def check_problem(
     apf.params.check_config(config.apf)
     _ = config.search  # checks the search options (ValueError naming the bad one)
     check_params(params, config)
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((occ, start, goal))):
+    if grid.is_traced(occ, start, goal):
         return
     occ_np = grid.as_occupancy(occ)
     grid.check_cell(occ_np, start, "start")
@@ -484,21 +484,19 @@ def hybrid_plan(
       (0, 0)
     """
     check_problem(occ, start, goal, params, moving_ends, moving_speed, config)
-    args = (occ, start, goal, params, moving_ends, moving_speed)
-    if not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(args)):
-        # concrete inputs run one compiled program (op by op, each operation would compile)
-        # fixed dtypes (a Python float and a float32 array are one input type), so new values
-        # reuse the program
-        f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-        args = (
-            jnp.asarray(occ, bool),
-            jnp.asarray(start, jnp.int32),
-            jnp.asarray(goal, jnp.int32),
-            jax.tree.map(f32, params),
-            *jax.tree.map(f32, (moving_ends, moving_speed)),
-        )
-        return _hybrid_jit(*args, config=config)
-    return _hybrid(*args, config=config)
+    if grid.is_traced(occ, start, goal, params, moving_ends, moving_speed):
+        return _hybrid(occ, start, goal, params, moving_ends, moving_speed, config=config)
+    # concrete inputs run one compiled program (op by op, each operation would compile its
+    # own), with fixed dtypes (a Python float and a float32 array are one input type)
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return _hybrid_jit(
+        jnp.asarray(occ, bool),
+        jnp.asarray(start, jnp.int32),
+        jnp.asarray(goal, jnp.int32),
+        jax.tree.map(f32, params),
+        *jax.tree.map(f32, (moving_ends, moving_speed)),
+        config=config,
+    )
 
 
 def _hybrid(occ, start, goal, params, moving_ends, moving_speed, *, config):
@@ -583,7 +581,7 @@ def apf_plan(
         acfg, radius = config.rollouts, config.robot_radius
     else:
         acfg, radius = config, 0.0
-    if not isinstance(occ, jax.core.Tracer):
+    if not grid.is_traced(occ):
         occ = grid.as_occupancy(occ)  # refuses ambiguous maps (e.g. an image) at the door
     occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
     return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)

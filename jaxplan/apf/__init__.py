@@ -30,6 +30,7 @@ from jaxplan.apf.params import (
     APFConfig,
     APFParams,
     Rollout,
+    as_f32,
     check_config,
     check_params,
     check_point,
@@ -48,10 +49,6 @@ from jaxplan.apf.potentials import (
     repulsive_from_distances,
     total_potential,
 )
-
-
-def _is_traced(*trees) -> bool:
-    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
 
 
 def no_moving(
@@ -97,7 +94,7 @@ def check_inputs(
     """
     check_config(config)
     check_params(params, config)
-    if _is_traced(occ, start, goal):
+    if grid.is_traced(occ, start, goal):
         return
     occ_np = grid.as_occupancy(occ)
     for name, p in (("start", start), ("goal", goal)):
@@ -105,7 +102,7 @@ def check_inputs(
         cell = np.floor(v + 0.5).astype(int)
         if occ_np[cell[0], cell[1]]:
             raise ValueError(f"{name}={tuple(v.tolist())} is on an obstacle")
-    if moving_ends is not None and not _is_traced(moving_ends, moving_speed):
+    if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
         me, ms = np.asarray(moving_ends, np.float64), np.asarray(moving_speed, np.float64)
         if me.ndim != 3 or me.shape[1:] != (2, 2) or ms.shape != me.shape[:1]:
             raise ValueError(
@@ -181,17 +178,14 @@ def rollout(
         traj,
         jnp.asarray(start, jnp.float32),
         jnp.asarray(goal, jnp.float32),
-        params,
+        as_f32(params),  # float32 gains: a Python float and a float32 array are one input type
         me,
         ms,
         n_traj,
     )
-    if _is_traced(args):
-        return rollout_one(*args, config=config, use_traj=use_traj)
-    # concrete inputs run one compiled program (op by op, each operation would compile its
-    # own), with float32 gains (a Python float and a float32 array are one input type)
-    args = args[:4] + (jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), params),) + args[5:]
-    return _rollout_jit(*args, config=config, use_traj=use_traj)
+    # concrete inputs run one compiled program (op by op, each operation would compile its own)
+    run = rollout_one if grid.is_traced(args) else _rollout_jit
+    return run(*args, config=config, use_traj=use_traj)
 
 
 _rollout_jit = jax.jit(rollout_one, static_argnames=("config", "use_traj"))

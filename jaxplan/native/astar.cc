@@ -307,28 +307,6 @@ struct Scratch {
   }
 };
 
-inline float HeuristicValue(Heuristic kind, float octile_k, int32_t r, int32_t c, int32_t gr, int32_t gc) {
-  // |differences| are exact small integers in float32 (maps are far below 2**24 cells a side)
-  const float dr = static_cast<float>(std::abs(r - gr));
-  const float dc = static_cast<float>(std::abs(c - gc));
-  switch (kind) {
-    case Heuristic::kEuclidean: {
-      const float s = dr * dr + dc * dc;  // exact (integers below 2**24)
-      return std::sqrt(s);
-    }
-    case Heuristic::kManhattan:
-      return dr + dc;
-    case Heuristic::kChebyshev:
-      return std::max(dr, dc);
-    case Heuristic::kOctile: {
-      const float lo = std::min(dr, dc);
-      const float k_lo = octile_k * lo;  // rounded to float32 (no contraction)
-      return std::max(dr, dc) + k_lo;
-    }
-  }
-  return 0.0f;
-}
-
 inline float Priority(float w, float one_minus_w, float g, float h) {
   const float a = w * g;
   const float b = one_minus_w * h;
@@ -341,7 +319,7 @@ inline float CountCost(int64_t n_straight, int64_t n_diag) {
   return static_cast<float>(m) * 0x1p-23f;
 }
 
-// HeuristicValue from the absolute row and column differences as floats (exact integers)
+// grid.heuristic_value from the absolute row and column differences as floats (exact integers)
 template <Heuristic kHeur>
 inline float HeuristicOfDiff(float dr, float dc, float octile_k) {
   if constexpr (kHeur == Heuristic::kEuclidean) {
@@ -408,7 +386,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   Entry held;
   bool have_held = true;
   {
-    const float h0 = HeuristicValue(kHeur, octile_k, static_cast<int32_t>(sr), static_cast<int32_t>(sc), gr32, gc32);
+    // |differences| are exact small integers in float32 (maps are far below 2**24 cells a side)
+    const float h0 = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(static_cast<int32_t>(sr) - gr32)),
+                                            static_cast<float>(std::abs(static_cast<int32_t>(sc) - gc32)), octile_k);
     held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
   const RowDivider div(pw32);

@@ -433,10 +433,6 @@ def native_options(cfg: SearchConfig) -> dict:
     )
 
 
-def _is_traced(*xs) -> bool:
-    return any(isinstance(x, jax.core.Tracer) for x in xs)
-
-
 def astar(
     occ: Shaped[ArrayLike, "H W"],
     start: Int[ArrayLike, "2"] | tuple[int, int],
@@ -494,7 +490,7 @@ def astar(
       (2,)
     """
     cfg = search_config(config, **options)
-    if _is_traced(occ, start, goal, w):
+    if grid.is_traced(occ, start, goal, w):
         return search_core(occ, start, goal, w, config=cfg)
     occ_np = grid.as_occupancy(occ)
     s = grid.check_cell(occ_np, start, "start")
