@@ -74,6 +74,7 @@ def main(argv=None) -> int:
     for fam in [f.strip() for f in args.families.split(",")]:
         s = settings_of(fam, args.quick)
         pb = tune.make_problems(s, "val", args.maps)
+        s = tune.resolve_max_steps(s, pb)  # the FAMILIES derive their rollout cap from the maps
         for g in [g.strip() for g in args.gains.split(",")]:
             t0 = time.perf_counter()
             r = gradient_check(

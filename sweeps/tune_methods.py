@@ -45,6 +45,8 @@ def family_settings(family: str, args) -> tune.TuneSettings:
         kw["n_val"] = args.val_maps
     if args.horizon:
         kw["surrogate"] = tune.SurrogateConfig(horizon=args.horizon)
+    if args.max_steps is not None:
+        kw["max_steps"] = args.max_steps
     if args.quick:
         kw |= dict(
             n_train=16, n_val=8, steps=4, batch=4, eval_every=2, surrogate=tune.SurrogateConfig(horizon=40)
@@ -62,9 +64,11 @@ def run_family(family: str, args, out_dir: str) -> dict:
     methods = [m for m in args.methods.split(",") if m]
     if methods:
         train, val, test, key = tune.problem_sets(s, args.test_maps)
+        s = tune.resolve_max_steps(s, train, val, test)
         budget = args.budget or tune.default_budget(s, int(val.occ.shape[0]))
     else:  # gain sets only: the test maps alone
         test, budget = tune.make_problems(s, "test", args.test_maps), 0
+        s = tune.resolve_max_steps(s, test)
     rows = {"table3": {"params": apf.default_params(), "rollouts": 0, "wall_s": 0.0}}
     for name in [g for g in args.gains.split(",") if g]:
         label = os.path.basename(os.path.dirname(name)) if os.path.isfile(name) else name
@@ -238,6 +242,12 @@ def main(argv=None) -> int:
     ap.add_argument("--train-maps", type=int, default=0, help="training maps drawn (0: the settings' 256)")
     ap.add_argument("--val-maps", type=int, default=0, help="validation maps drawn (0: the settings' 128)")
     ap.add_argument("--horizon", type=int, default=0, help="surrogate steps (0: the settings' 400)")
+    ap.add_argument(
+        "--max-steps",
+        type=lambda v: 0 if v == "auto" else int(v),
+        default=None,
+        help="rollout cap: N, or auto (derived from the maps; the FAMILIES' default; others: 1500)",
+    )
     ap.add_argument("--generalise", default="", help="a method whose gains are tested on every family")
     ap.add_argument("--plot", default="", help="PNG of the generalisation heatmap")
     ap.add_argument(

@@ -276,6 +276,8 @@ def test_ctrl_c_leaves_a_usable_partial_result(tmp_path, monkeypatch):
         (["--steps", "-1"], "--steps must be"),
         (["--grid-param", "k_rep"], "expected NAME=V1,V2"),
         (["--grid-param", "k_zzz=1,2"], "unknown parameter"),
+        (["--max-steps", "0"], "must be >= 1 or 'auto'"),
+        (["--max-steps", "many"], "expected an integer or 'auto'"),
     ],
 )
 def test_cli_errors_are_one_line_exit_2(tmp_path, capsys, args, message):

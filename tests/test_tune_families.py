@@ -48,9 +48,23 @@ def test_every_family_is_a_valid_setting():
     for name in tune.FAMILIES:
         s = tune.family_settings(name)
         tune.check_settings(s)
-        assert s.size == 64 and s.max_steps == 1500
+        assert s.size == 64 and s.max_steps == 0  # derived from the run's maps
     with pytest.raises(ValueError, match="family must be one of"):
         tune.family_settings("nope")
+
+
+def test_a_derived_rollout_cap_is_the_plans_cap_of_the_longest_trajectory():
+    from jaxplan.planner import step_cap
+
+    s = tune.family_settings("passages-64", size=24, n_train=6, n_val=4)
+    with pytest.raises(ValueError, match="resolved by tune.resolve_max_steps"):
+        tune.hybrid_config(s)  # never a rollout with the placeholder
+    train, val, test, _ = tune.problem_sets(s, 4)
+    r = tune.resolve_max_steps(s, train, val, test)
+    longest = max(float(np.asarray(p.plan.traj_length).max()) for p in (train, val, test))
+    assert r.max_steps == step_cap(longest, 0.05) and r._replace(max_steps=0) == s
+    assert tune.hybrid_config(r).apf.max_steps == r.max_steps
+    assert tune.resolve_max_steps(s._replace(max_steps=700), train).max_steps == 700  # a set cap stays
 
 
 def test_smoothed_central_differences_of_a_quadratic_are_its_mean_gradient():

@@ -42,7 +42,14 @@ from jaxplan.tune.io import versions as versions
 from jaxplan.tune.methods import TuneResult, grid_baseline, grid_rollouts, make_optimizer, tune
 from jaxplan.tune.pipeline import METHODS, default_budget, run
 from jaxplan.tune.problems import CHUNK as CHUNK
-from jaxplan.tune.problems import Problems, concat_problems, make_problems, problem_sets, sweep_spec
+from jaxplan.tune.problems import (
+    Problems,
+    concat_problems,
+    make_problems,
+    problem_sets,
+    resolve_max_steps,
+    sweep_spec,
+)
 from jaxplan.tune.report import fmt_rate as fmt_rate
 from jaxplan.tune.report import plot_curve, save_curve
 from jaxplan.tune.search import BOX, evolution_strategy, random_search
@@ -106,6 +113,7 @@ __all__ = [
     "params_doc",
     "plot_curve",
     "problem_sets",
+    "resolve_max_steps",
     "run",
     "save_curve",
     "save_params",

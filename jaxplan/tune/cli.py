@@ -63,7 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between validations")
     ap.add_argument("--patience", type=int, default=d.patience, help="validations without improvement")
     ap.add_argument("--horizon", type=int, default=d.surrogate.horizon, help="surrogate steps (default 400)")
-    ap.add_argument("--max-steps", type=int, default=d.max_steps, help="real rollout cap (default 1500)")
+    ap.add_argument(
+        "--max-steps",
+        type=_max_steps,
+        default=d.max_steps,
+        help="real rollout cap, or 'auto': planner.step_cap of the run's longest trajectory (default 1500)",
+    )
     ap.add_argument("--tune", default=None, help="comma-separated gains to tune (default: the planner's)")
     ap.add_argument(
         "--grid-param",
@@ -115,6 +120,19 @@ _OPTIONS = {
     "tuned gain": "--tune: gain",
     "seed": "--seed",
 }
+
+
+def _max_steps(text: str) -> int:
+    """``--max-steps``: a positive integer, or ``auto`` (0: derived from the run's maps)."""
+    if text.strip().lower() == "auto":
+        return 0
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or 'auto', got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 or 'auto', got {v}")
+    return v
 
 
 def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
@@ -188,7 +206,7 @@ def grid_from_args(ap: argparse.ArgumentParser, args, settings: TuneSettings) ->
     from jaxplan.sweep.kinds import check_spec
 
     try:
-        check_spec(settings.planner, grid, {"max_steps": settings.max_steps})
+        check_spec(settings.planner, grid, {"max_steps": settings.max_steps or 1})
     except ValueError as e:
         ap.error(f"--grid-param: {e}")
     return grid

@@ -10,7 +10,7 @@ import time
 from jaxplan import apf
 from jaxplan.tune.evaluation import compare, evaluate, summarize
 from jaxplan.tune.methods import TuneResult, grid_baseline, new_history, record_validation, tune
-from jaxplan.tune.problems import Problems, problem_sets
+from jaxplan.tune.problems import Problems, problem_sets, resolve_max_steps
 from jaxplan.tune.report import save_curve, write_outputs
 from jaxplan.tune.search import evolution_strategy, random_search
 from jaxplan.tune.settings import TuneSettings, check_settings, hybrid_config
@@ -141,11 +141,15 @@ def run(
     if grid is not None:
         from jaxplan.sweep.kinds import check_spec
 
-        check_spec(settings.planner, grid, {"max_steps": settings.max_steps})
+        check_spec(settings.planner, grid, {"max_steps": settings.max_steps or 1})
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()
     train, val, test, key = problem_sets(settings, n_test)
+    derived = settings.max_steps == 0
+    settings = resolve_max_steps(settings, train, val, test)  # a derived cap: one for the run
     extra: dict = {"timing": {"problems_s": time.perf_counter() - t0}}
+    if derived:
+        extra["max_steps"] = {"derived": True, "cap": settings.max_steps}
     if command is not None:
         extra["command"] = command
     budget = default_budget(settings, int(val.occ.shape[0])) if budget is None else budget

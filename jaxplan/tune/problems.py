@@ -18,7 +18,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import hybrid
 from jaxplan.status import Status
-from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, families, hybrid_config
+from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, families, prepare_config
 
 
 class Problems(NamedTuple):
@@ -137,7 +137,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
         return concat_problems(parts)
     size, density = settings.size, settings.density
     drawn = SPLIT_OFFSETS[split] + np.arange(n)
-    config = hybrid_config(settings) if config is None else config
+    config = prepare_config(settings) if config is None else config
     occ, start, goal = problems_for(sweep_spec(settings, n), drawn)
     base = hybrid.default_params()
     prep = cached(
@@ -211,11 +211,32 @@ def problem_sets(settings: TuneSettings, n_test: int = 0):
     """
     import jax
 
-    config = hybrid_config(settings)
+    config = prepare_config(settings)
     train = make_problems(settings, "train", settings.n_train, config=config)
     val = make_problems(settings, "val", settings.n_val, config=config)
     test = make_problems(settings, "test", n_test, config=config) if n_test else None
     return train, val, test, jax.random.fold_in(jax.random.key(settings.seed), 2**31)
+
+
+def resolve_max_steps(settings: TuneSettings, *sets: Problems | None) -> TuneSettings:
+    """``settings`` with a derived rollout cap (``max_steps`` 0) made concrete: the cap
+    :func:`jaxplan.planner.step_cap` gives the longest trajectory of ``sets`` (the run's train,
+    validation and test problems) at Table 3's ``step_apf``, as ``jaxplan plan`` derives one
+    per problem; one cap for the whole run, so that every method (and the grid's sweep) runs
+    the same planner. A set cap (``max_steps`` > 0) is kept.
+
+    >>> s = TuneSettings(size=10, max_steps=0)
+    >>> pb = make_problems(s, "val", 8)
+    >>> resolve_max_steps(s, pb, None).max_steps
+    2048
+    """
+    if settings.max_steps:
+        return settings
+    from jaxplan import apf
+    from jaxplan.planner import step_cap
+
+    longest = max(float(np.asarray(p.plan.traj_length).max()) for p in sets if p is not None)
+    return settings._replace(max_steps=step_cap(longest, float(apf.default_params().step_apf)))
 
 
 __all__ = [
@@ -224,5 +245,6 @@ __all__ = [
     "make_problems",
     "moving_obstacles",
     "problem_sets",
+    "resolve_max_steps",
     "sweep_spec",
 ]

@@ -85,9 +85,12 @@ FAMILIES = {
     ),
 }
 """Map families of the tuning benchmarks (:func:`family_settings`): each a generator setting
-on 64 x 64 maps with the sweep runner's rollout cap (``max_steps`` 1500, i.e. 75 cells of
-travel at ``step_apf`` 0.05), and the splits of :data:`SPLIT_OFFSETS` as its train,
-validation and test seeds. ``min_sep`` 20: start and goal at least 20 cells apart.
+on 64 x 64 maps with a rollout cap derived from the run's maps (``max_steps`` 0:
+:func:`jaxplan.tune.resolve_max_steps`, the cap ``jaxplan plan`` would give the longest
+trajectory; ``max_steps=1500``, the sweep runner's cap, i.e. 75 cells of travel at
+``step_apf`` 0.05, binds on the longer paths of the families), and the splits of
+:data:`SPLIT_OFFSETS` as its train, validation and test seeds. ``min_sep`` 20: start and goal
+at least 20 cells apart.
 
 * ``clutter25-64``, ``clutter35-64``: uniform clutter at 25 % and 35 %;
 * ``traps-clutter-64``: 8 concave traps (U, C, L) of side 6-14 and 8 % clutter;
@@ -110,15 +113,15 @@ def family_settings(name: str, **overrides) -> "TuneSettings":
     """The :class:`TuneSettings` of a family of :data:`FAMILIES` (``overrides``: any other field).
 
     >>> s = family_settings("passages-64", n_train=64)
-    >>> s.generator, s.size, s.n_train, s.generator_params["gap"]
-    ('passages', 64, 64, 1)
+    >>> s.generator, s.size, s.n_train, s.generator_params["gap"], s.max_steps
+    ('passages', 64, 64, 1, 0)
     """
     if name not in FAMILIES:
         raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {name!r}")
     f = dict(FAMILIES[name])
     f["generator_params"] = dict(f.get("generator_params", {}))
     f["moving"] = dict(f.get("moving", {}))
-    return TuneSettings(**({"size": SIZE_FAMILIES} | f | overrides))
+    return TuneSettings(**({"size": SIZE_FAMILIES, "max_steps": 0} | f | overrides))
 
 
 #: HybridParams fields of the search and smoothing stage (held at Table 3's values)
@@ -160,7 +163,8 @@ class TuneSettings(NamedTuple):
     patience: int = 5  # evaluations without improvement before stopping
     tuned: tuple[str, ...] = ()  # tuned gains (empty: DEFAULT_TUNED[planner])
     rho0_min: float = 0.25  # Space.rho0_min
-    max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default)
+    max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default); 0: derived
+    #   from the run's maps (jaxplan.tune.resolve_max_steps: planner.step_cap of the longest path)
     surrogate: SurrogateConfig = DEFAULT_SURROGATE
     moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.structured.moving's keyword
     #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate does not see them.
@@ -225,7 +229,7 @@ def check_settings(s: TuneSettings) -> None:
     integer("eval_every", 1)
     integer("patience", 1)
     number("rho0_min", 0.0, 2.0)
-    integer("max_steps", 1)
+    integer("max_steps", 0)
     if not isinstance(s.moving, dict):
         raise ValueError(f"moving must be a dict, got {s.moving!r}")
     if s.moving:
@@ -275,8 +279,18 @@ def families(settings: TuneSettings) -> tuple[str, ...]:
 
 def hybrid_config(settings: TuneSettings) -> hybrid.HybridConfig:
     """The planner configuration of the real rollouts (the sweep runner's: no recorded
-    trajectory, ``max_steps`` cap, default window ``rho0_max = 2``)."""
+    trajectory, ``max_steps`` cap, default window ``rho0_max = 2``). A derived cap
+    (``max_steps`` 0) must be resolved first (:func:`jaxplan.tune.resolve_max_steps`)."""
+    if settings.max_steps == 0:
+        raise ValueError("max_steps 0 (derived from the maps) is resolved by tune.resolve_max_steps first")
     return hybrid.HybridConfig(apf=APFConfig(max_steps=settings.max_steps, record="none"))
+
+
+def prepare_config(settings: TuneSettings) -> hybrid.HybridConfig:
+    """The configuration of the search and smoothing stage (:func:`jaxplan.hybrid.prepare`):
+    :func:`hybrid_config`'s, which the rollout cap does not change (a derived cap need not be
+    resolved yet)."""
+    return hybrid_config(settings._replace(max_steps=settings.max_steps or 1))
 
 
 def space_of(settings: TuneSettings, config: APFConfig) -> Space:
@@ -336,4 +350,5 @@ __all__ = [
     "families",
     "to_raw",
     "from_raw",
+    "prepare_config",
 ]
