@@ -377,3 +377,40 @@ def test_method_errors_are_one_line(tmp_path, capsys, args, message):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1, err
+
+
+def test_the_surrogate_sees_moving_obstacles_in_time():
+    """A moving obstacle far from the robot changes nothing; one that crosses its straight
+    line pushes the surrogate's path away from where the obstacle is at each step's time
+    (``step_apf / robot_speed`` per step), and the gradient stays finite."""
+    from jaxplan.apf.potentials import moving_positions
+
+    occ = jnp.zeros((15, 15), bool)
+    s, g = jnp.array([7.0, 2.0]), jnp.array([7.0, 12.0])
+    p = apf.default_params(k_rep=5.0, rho0=1.5)
+    sc = tune.SurrogateConfig(horizon=220)
+    plain = tune.surrogate_rollout(occ, s, g, p, surrogate=sc)
+    far = tune.surrogate_rollout(
+        occ,
+        s,
+        g,
+        p,
+        moving_ends=jnp.array([[[0.0, 0.0], [0.0, 4.0]]]),
+        moving_speed=jnp.array([1.0]),
+        surrogate=sc,
+    )
+    np.testing.assert_array_equal(np.asarray(far.path), np.asarray(plain.path))
+    ends, speed = jnp.array([[[1.0, 7.0], [13.0, 7.0]]]), jnp.array([1.2])
+    seen = tune.surrogate_rollout(occ, s, g, p, moving_ends=ends, moving_speed=speed, surrogate=sc)
+    t = jnp.arange(sc.horizon + 1) * p.step_apf / p.robot_speed
+    obst = jax.vmap(lambda tt: moving_positions(ends, speed, tt)[0])(t)
+    gap = lambda path: float(jnp.min(jnp.linalg.norm(path - obst, axis=-1)))  # noqa: E731
+    assert gap(seen.path) > gap(plain.path) + 0.2, (gap(seen.path), gap(plain.path))
+    assert float(seen.clearance) > 0.0 or gap(seen.path) > 0.75
+
+    def loss(k):
+        return tune.surrogate_rollout(
+            occ, s, g, p._replace(k_rep=k), moving_ends=ends, moving_speed=speed, surrogate=sc
+        ).loss
+
+    assert np.isfinite(float(jax.grad(loss)(5.0)))

@@ -138,10 +138,18 @@ def tune(
     n_train = int(train.occ.shape[0])
     if settings.batch > n_train:
         raise ValueError(f"batch ({settings.batch}) exceeds the {n_train} solvable training problems")
-    data = (train.occ, train.start, train.goal, train.traj, train.plan.n_traj)
+    data = (
+        train.occ,
+        train.start,
+        train.goal,
+        train.traj,
+        train.plan.n_traj,
+        train.moving_ends,
+        train.moving_speed,
+    )
     use_traj = settings.planner == "hybrid"
 
-    def loss_fn(raw, occ, start, goal, traj, n_traj):
+    def loss_fn(raw, occ, start, goal, traj, n_traj, moving_ends, moving_speed):
         p = from_raw(raw, base, space)
         out = surrogate_batch(
             p,
@@ -150,15 +158,17 @@ def tune(
             goal,
             traj if use_traj else None,
             n_traj if use_traj else None,
+            moving_ends=moving_ends,
+            moving_speed=moving_speed,
             config=acfg,
             surrogate=settings.surrogate,
         )
         return jnp.mean(out.loss)
 
     @jax.jit
-    def train_step(raw, opt_state, k, occ, start, goal, traj, n_traj):
-        idx = jax.random.choice(k, occ.shape[0], (settings.batch,), replace=False)
-        batch = (occ[idx], start[idx], goal[idx], traj[idx], n_traj[idx])
+    def train_step(raw, opt_state, k, *data):
+        idx = jax.random.choice(k, data[0].shape[0], (settings.batch,), replace=False)
+        batch = tuple(x[idx] for x in data)
         loss, grads = jax.value_and_grad(loss_fn)(raw, *batch)
         norm = optax.tree.norm(grads)
         finite = jnp.isfinite(norm) & jnp.isfinite(loss)

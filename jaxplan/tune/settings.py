@@ -83,6 +83,26 @@ FAMILIES = {
         density=0.1,
         moving={"n": 24, "min_len": 6, "max_len": 16, "speed": (1.0, 2.0), "clear": 4.0},
     ),
+    "moving-slow-64": dict(
+        generator="clutter",
+        density=0.1,
+        moving={"n": 48, "min_len": 6, "max_len": 16, "speed": (0.25, 0.75), "clear": 4.0},
+    ),
+    "moving-clutter25-64": dict(
+        generator="clutter",
+        density=0.25,
+        moving={"n": 16, "min_len": 6, "max_len": 16, "speed": (0.5, 1.5), "clear": 4.0},
+    ),
+    "moving-rooms-64": dict(
+        generator="rooms",
+        generator_params={"room": 8, "door": 2, "min_sep": 20},
+        moving={"n": 16, "min_len": 4, "max_len": 10, "speed": (0.5, 1.5), "clear": 4.0},
+    ),
+    "moving-passages-64": dict(
+        generator="passages",
+        generator_params={"n": 3, "gap": 2, "min_sep": 20},
+        moving={"n": 12, "min_len": 4, "max_len": 10, "speed": (0.5, 1.5), "clear": 4.0},
+    ),
 }
 """Map families of the tuning benchmarks (:func:`family_settings`): each a generator setting
 on 64 x 64 maps with a rollout cap derived from the run's maps (``max_steps`` 0:
@@ -103,7 +123,13 @@ at least 20 cells apart.
   cells at 1-2 cells per time unit (the robot moves at 1: they are faster), none within 4
   cells of the start (:func:`jaxplan.maps.structured.moving`); touching one is a collision, a failure.
   The sweep runner has no moving obstacles, so its grid runs on the tuner's own rollouts
-  (:func:`jaxplan.tune.methods.grid_rollouts`).
+  (:func:`jaxplan.tune.methods.grid_rollouts`);
+* ``moving-slow-64``: 10 % clutter and 48 moving obstacles slower than the robot (0.25-0.75
+  cells per time unit), so that a planner that reacts in time avoids them;
+* ``moving-clutter25-64``: 25 % clutter and 16 moving obstacles at 0.5-1.5;
+* ``moving-rooms-64``: rooms of side 8 with two-cell doors and 16 moving obstacles at 0.5-1.5
+  on segments of 4-10 cells;
+* ``moving-passages-64``: 3 walls with a two-cell gap each and 12 moving obstacles at 0.5-1.5.
 """
 SIZE_FAMILIES = 64
 #: maps of the FAMILIES are SIZE_FAMILIES x SIZE_FAMILIES
@@ -167,7 +193,7 @@ class TuneSettings(NamedTuple):
     #   from the run's maps (jaxplan.tune.resolve_max_steps: planner.step_cap of the longest path)
     surrogate: SurrogateConfig = DEFAULT_SURROGATE
     moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.structured.moving's keyword
-    #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate does not see them.
+    #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate sees them too.
 
     def names(self) -> tuple[str, ...]:
         return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]

@@ -35,7 +35,8 @@ horizon in a ``lax.scan``:
   - reaching the goal freezes the robot softly: the step is scaled by ``1 - r``, ``r = max
     over past steps of sigmoid((goal_tol - d(q, q_g)) / tau_goal)`` (``tau_goal = 0.025``
     cell), like the real run's stop within ``goal_tol``;
-* **held fixed** (not differentiated): the map, the start and the goal; the trajectory
+* **held fixed** (not differentiated): the map, the start and the goal, the moving
+  obstacles' segments and speeds (they move with time as in the real run); the trajectory
   points, computed once per map by :func:`jaxplan.hybrid.prepare` with the Table 3 search
   and smoothing parameters (``w``, ``clearance``, ``corner_trim``, ``spacing``); the
   repulsion window (the robot's cell, under ``stop_gradient``, as in the potentials); every
@@ -153,6 +154,8 @@ def surrogate_rollout(
     traj: Float[Array, "T 2"] | None = None,
     n_traj: Int[Array, ""] | None = None,
     *,
+    moving_ends: Float[Array, "M 2 2"] | None = None,
+    moving_speed: Float[Array, "M"] | None = None,
     config: APFConfig = apf.DEFAULT_CONFIG,
     surrogate: SurrogateConfig = DEFAULT_SURROGATE,
 ) -> SurrogateRollout:
@@ -165,6 +168,10 @@ def surrogate_rollout(
       params: :class:`APFParams` (traced; differentiate with respect to any field).
       traj: ``(T, 2)`` trajectory points (fixed, e.g. ``HybridPlan.traj_points``), or ``None``.
       n_traj: ``()`` their count.
+      moving_ends: ``(M, 2, 2)`` moving obstacles' segments (fixed), or ``None``: none. They
+        move as in the real rollout (time ``step_apf / robot_speed`` per step), repel
+        through the same potential and count in the clearance penalty.
+      moving_speed: ``(M,)`` their speeds (cells per time unit).
       config: :class:`APFConfig` (static: window, border, repulsion, the eq. 25 options).
       surrogate: :class:`SurrogateConfig` (static: horizon, temperatures, weights).
 
@@ -197,7 +204,9 @@ def surrogate_rollout(
     if use_traj:
         traj = jnp.asarray(traj, dt)
         n_traj = jnp.asarray(traj.shape[0] if n_traj is None else n_traj, jnp.int32)
-    env = pot.make_env(occ, g, traj=traj, n_traj=n_traj, config=config)
+    env = pot.make_env(occ, g, moving_ends, moving_speed, traj=traj, n_traj=n_traj, config=config)
+    n_moving = env.moving_ends.shape[0]
+    dt_step = par.step_apf / par.robot_speed  # the real rollout's time per step
     k = window_half(config)
     # the smoothing scale follows the gains: F is linear in (k_att, k_rep[, k_att_tra]), so
     # the real unit step depends on their ratios only, and so does the surrogate
@@ -211,15 +220,13 @@ def surrogate_rollout(
         inner = j < n_traj - 1  # the last point is never passed
         last = traj[jnp.clip(n_traj - 1, 0, traj.shape[0] - 1)]
 
-    def force(q, target, p_last):
+    def force(q, t, target, p_last):
         if use_traj:
             e = env._replace(traj=target[None], n_traj=jnp.int32(1))  # index 0 is "the last"
             p = par._replace(k_att=par.k_att * p_last) if final_gated else par
         else:
             e, p = env, par
-        return -jax.grad(pot.total_potential)(
-            q, jnp.zeros((), dt), jnp.int32(0), e, p, config, shape, use_traj
-        )
+        return -jax.grad(pot.total_potential)(q, t, jnp.int32(0), e, p, config, shape, use_traj)
 
     def step(carry, i):
         q, passed, reached, u_prev, acc = carry
@@ -237,9 +244,13 @@ def surrogate_rollout(
         d_goal = pot.goal_distance(q, g, par.eps)
         reached = jnp.maximum(reached, jax.nn.sigmoid((par.goal_tol - d_goal) / sc.tau_goal))
         live = 1.0 - reached
-        u = smooth_unit(force(q, target, p_last), delta)
+        t = i.astype(dt) * dt_step
+        u = smooth_unit(force(q, t, target, p_last), delta)
         move = live * par.step_apf * u
         clear = _clearance(q, env.occ_pad, k, shape, par.eps, sc.margin)
+        if n_moving:
+            pos = pot.moving_positions(env.moving_ends, env.moving_speed, t)
+            clear = jnp.minimum(clear, jnp.min(pot.obstacle_distance(q, pos, par.eps)))
         gap = jnp.maximum(sc.margin - clear, 0.0) / sc.margin
         terms = jnp.stack(
             [
@@ -283,19 +294,29 @@ def surrogate_batch(
     traj: Float[Array, "N T 2"] | None = None,
     n_traj: Int[Array, "N"] | None = None,
     *,
+    moving_ends: Float[Array, "N M 2 2"] | None = None,
+    moving_speed: Float[Array, "N M"] | None = None,
     config: APFConfig = apf.DEFAULT_CONFIG,
     surrogate: SurrogateConfig = DEFAULT_SURROGATE,
 ) -> SurrogateRollout:
     """:func:`surrogate_rollout` of N problems with one set of gains (fields ``(N,)``);
-    ``traj=None``: plain APF."""
+    ``traj=None``: plain APF; ``moving_ends=None``: no moving obstacles."""
     import jax
+    import jax.numpy as jnp
 
     kw = dict(config=config, surrogate=surrogate)
+    n = occ.shape[0]
+    if moving_ends is None:
+        moving_ends, moving_speed = jnp.zeros((n, 0, 2, 2), jnp.float32), jnp.zeros((n, 0), jnp.float32)
     if traj is None:
-        return jax.vmap(lambda o, s, g: surrogate_rollout(o, s, g, params, **kw))(occ, start, goal)
-    return jax.vmap(lambda o, s, g, t, n: surrogate_rollout(o, s, g, params, t, n, **kw))(
-        occ, start, goal, traj, n_traj
-    )
+        return jax.vmap(
+            lambda o, s, g, me, ms: surrogate_rollout(o, s, g, params, moving_ends=me, moving_speed=ms, **kw)
+        )(occ, start, goal, moving_ends, moving_speed)
+    return jax.vmap(
+        lambda o, s, g, t, c, me, ms: surrogate_rollout(
+            o, s, g, params, t, c, moving_ends=me, moving_speed=ms, **kw
+        )
+    )(occ, start, goal, traj, n_traj, moving_ends, moving_speed)
 
 
 __all__ = [
