@@ -24,8 +24,10 @@ from jaxplan import presets, tune
 from jaxplan.tune.gradcheck import OBJECTIVES, gradient_check
 
 
-def settings_of(family: str, quick: bool) -> tune.TuneSettings:
+def settings_of(family: str, quick: bool, max_steps: int | None = None) -> tune.TuneSettings:
     kw = dict(surrogate=tune.SurrogateConfig(horizon=40), max_steps=300) if quick else {}
+    if max_steps is not None:
+        kw["max_steps"] = max_steps
     if family in tune.FAMILIES:
         return tune.family_settings(family, **({"size": 12} if quick else {}), **kw)
     gen, _, dens = family.partition("@")
@@ -61,6 +63,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--families", default="clutter35-64,passages-64")
     ap.add_argument("--gains", default="table3,general")
+    ap.add_argument(
+        "--max-steps",
+        type=lambda v: 0 if v == "auto" else int(v),
+        default=None,
+        help="rollout cap: N, or auto (derived from the maps; the FAMILIES' default; others: 1500)",
+    )
     ap.add_argument("--maps", type=int, default=32, help="validation maps drawn per family")
     ap.add_argument("--n-smooth", type=int, default=16)
     ap.add_argument("--h", type=float, default=0.2)
@@ -72,7 +80,7 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     results = []
     for fam in [f.strip() for f in args.families.split(",")]:
-        s = settings_of(fam, args.quick)
+        s = settings_of(fam, args.quick, args.max_steps)
         pb = tune.make_problems(s, "val", args.maps)
         s = tune.resolve_max_steps(s, pb)  # the FAMILIES derive their rollout cap from the maps
         for g in [g.strip() for g in args.gains.split(",")]:

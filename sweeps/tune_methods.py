@@ -43,8 +43,9 @@ def family_settings(family: str, args) -> tune.TuneSettings:
         kw["n_train"] = args.train_maps
     if args.val_maps:
         kw["n_val"] = args.val_maps
-    if args.horizon:
-        kw["surrogate"] = tune.SurrogateConfig(horizon=args.horizon)
+    if args.horizon or args.surrogate_moving:
+        horizon = {"horizon": args.horizon} if args.horizon else {}
+        kw["surrogate"] = tune.DEFAULT_SURROGATE._replace(**horizon, moving=args.surrogate_moving)
     if args.max_steps is not None:
         kw["max_steps"] = args.max_steps
     if args.quick:
@@ -242,6 +243,11 @@ def main(argv=None) -> int:
     ap.add_argument("--train-maps", type=int, default=0, help="training maps drawn (0: the settings' 256)")
     ap.add_argument("--val-maps", type=int, default=0, help="validation maps drawn (0: the settings' 128)")
     ap.add_argument("--horizon", type=int, default=0, help="surrogate steps (0: the settings' 400)")
+    ap.add_argument(
+        "--surrogate-moving",
+        action="store_true",
+        help="the surrogate sees the moving obstacles (SurrogateConfig.moving)",
+    )
     ap.add_argument(
         "--max-steps",
         type=lambda v: 0 if v == "auto" else int(v),

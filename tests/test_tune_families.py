@@ -150,3 +150,23 @@ def test_grid_on_the_tuners_rollouts_picks_the_sweep_runners_cell(tmp_path):
     assert a["cell"] == b["cell"] and a["rate"] == b["rate"] and a["rollouts"] == b["rollouts"]
     with pytest.raises(ValueError, match="no moving obstacles"):
         tune.grid_baseline(s._replace(moving={"n": 2}), train, str(tmp_path / "h"), grid=grid, n_maps=12)
+
+
+def test_the_training_loss_sees_moving_obstacles_only_when_asked():
+    from jaxplan import apf
+    from jaxplan.tune.gradcheck import surrogate_gradient
+
+    s = tune.family_settings("moving-64", size=16, n_train=4, max_steps=400)
+    s = s._replace(moving={"n": 12, "min_len": 4, "max_len": 8, "speed": (0.5, 1.0), "clear": 2.0})
+    pb = tune.make_problems(s, "val", 4)
+    sc = tune.SurrogateConfig(horizon=60)
+    plain = tune.TuneSettings(size=16, n_train=4, max_steps=400, surrogate=sc)
+    blind = surrogate_gradient(pb, s._replace(surrogate=sc), apf.default_params())
+    same = surrogate_gradient(
+        pb._replace(moving_ends=pb.moving_ends[:, :0], moving_speed=pb.moving_speed[:, :0]),
+        plain,
+        apf.default_params(),
+    )
+    seen = surrogate_gradient(pb, s._replace(surrogate=sc._replace(moving=True)), apf.default_params())
+    assert blind[0] == same[0] and np.array_equal(blind[1], same[1])  # off: as if there were none
+    assert seen[0] != blind[0] and np.all(np.isfinite(seen[1]))

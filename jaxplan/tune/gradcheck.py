@@ -94,8 +94,8 @@ def surrogate_gradient(
             problems.goal,
             problems.traj if use_traj else None,
             problems.plan.n_traj if use_traj else None,
-            moving_ends=problems.moving_ends,
-            moving_speed=problems.moving_speed,
+            moving_ends=problems.moving_ends if settings.surrogate.moving else None,
+            moving_speed=problems.moving_speed if settings.surrogate.moving else None,
             config=acfg,
             surrogate=settings.surrogate,
         )

@@ -158,8 +158,8 @@ def tune(
             goal,
             traj if use_traj else None,
             n_traj if use_traj else None,
-            moving_ends=moving_ends,
-            moving_speed=moving_speed,
+            moving_ends=moving_ends if settings.surrogate.moving else None,
+            moving_speed=moving_speed if settings.surrogate.moving else None,
             config=acfg,
             surrogate=settings.surrogate,
         )

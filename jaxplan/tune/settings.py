@@ -193,7 +193,8 @@ class TuneSettings(NamedTuple):
     #   from the run's maps (jaxplan.tune.resolve_max_steps: planner.step_cap of the longest path)
     surrogate: SurrogateConfig = DEFAULT_SURROGATE
     moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.structured.moving's keyword
-    #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate sees them too.
+    #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate sees them with
+    #   surrogate.moving (off by default).
 
     def names(self) -> tuple[str, ...]:
         return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]
@@ -314,9 +315,9 @@ def hybrid_config(settings: TuneSettings) -> hybrid.HybridConfig:
 
 def prepare_config(settings: TuneSettings) -> hybrid.HybridConfig:
     """The configuration of the search and smoothing stage (:func:`jaxplan.hybrid.prepare`):
-    :func:`hybrid_config`'s, which the rollout cap does not change (a derived cap need not be
-    resolved yet)."""
-    return hybrid_config(settings._replace(max_steps=settings.max_steps or 1))
+    :func:`hybrid_config`'s with the default rollout cap, which that stage does not use (so a
+    derived cap need not be resolved yet, and every cap shares one compiled stage)."""
+    return hybrid_config(settings._replace(max_steps=TuneSettings().max_steps))
 
 
 def space_of(settings: TuneSettings, config: APFConfig) -> Space:

@@ -36,7 +36,8 @@ horizon in a ``lax.scan``:
     over past steps of sigmoid((goal_tol - d(q, q_g)) / tau_goal)`` (``tau_goal = 0.025``
     cell), like the real run's stop within ``goal_tol``;
 * **held fixed** (not differentiated): the map, the start and the goal, the moving
-  obstacles' segments and speeds (they move with time as in the real run); the trajectory
+  obstacles' segments and speeds if given (they move with time as in the real run;
+  :func:`jaxplan.tune.tune` gives them only with ``SurrogateConfig.moving``); the trajectory
   points, computed once per map by :func:`jaxplan.hybrid.prepare` with the Table 3 search
   and smoothing parameters (``w``, ``clearance``, ``corner_trim``, ``spacing``); the
   repulsion window (the robot's cell, under ``stop_gradient``, as in the potentials); every
@@ -95,6 +96,9 @@ class SurrogateConfig(NamedTuple):
     w_clear: float = 1.0  # weight of the clearance penalty
     dtype: str = "float32"  # arithmetic of the rollout ("float64" under jax.enable_x64: the tests'
     #   finite differences)
+    moving: bool = False  # whether the training loss sees the problems' moving obstacles (repulsion
+    #   and clearance at each step's time). Off by default: on four 64 x 64 moving-obstacle
+    #   families it led to gains that stall in the real planner (the tuning benchmark page)
 
 
 DEFAULT_SURROGATE = SurrogateConfig()
