@@ -49,7 +49,7 @@ add_custom_command(
   VERBATIM)
 
 find_package(Threads REQUIRED)
-add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc
+add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/close.cc
             "${JAXPLAN_GENERATED}/jaxplan_layout.h")
 target_include_directories(jaxplan_native PRIVATE "${JAXPLAN_GENERATED}")
 set_target_properties(jaxplan_native PROPERTIES PREFIX "lib" SUFFIX ".so" OUTPUT_NAME jaxplan_native)

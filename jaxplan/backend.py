@@ -33,8 +33,11 @@ from jaxplan import native as _native
 BACKENDS = ("auto", "native", "jax")
 """The values of every config's ``backend`` field: ``"auto"`` picks the native kernel when
 JAX runs on the CPU and the library is built, else the JAX code."""
-KERNELS = ("A*", "APF")
-"""The kernels a backend is resolved for (the names in messages and in :func:`resolved`)."""
+KERNELS = ("A*", "APF", "closing")
+"""The kernels a backend is resolved for (the names in messages and in :func:`resolved`):
+the exact A* search, the APF / hybrid rollouts, and the concave closing of the fusion's
+search map (:mod:`jaxplan.native.closing`, which follows ``HybridConfig.backend`` as the
+search does)."""
 
 _log = logging.getLogger("jaxplan")
 _said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned
@@ -49,7 +52,7 @@ def check(backend: str) -> str:
 
 
 def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = None) -> str:
-    """``"native"`` or ``"jax"``: the implementation of ``kernel`` (``"A*"`` or ``"APF"``) that
+    """``"native"`` or ``"jax"``: the implementation of ``kernel`` (one of :data:`KERNELS`) that
     ``backend`` selects on ``platform`` (default: JAX's default backend).
 
     Raises ``ValueError`` for an unknown backend or ``backend="native"`` off the CPU, and
@@ -77,7 +80,7 @@ def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = No
         return _note(kernel, backend, "jax", info)
     if (kernel, "auto", "jax-fallback") not in _said:
         _said.add((kernel, "auto", "jax-fallback"))
-        what = "search" if kernel == "A*" else "engine"
+        what = {"A*": "search", "APF": "engine"}.get(kernel, kernel)
         warnings.warn(
             f"jaxplan: native {kernel} kernel unavailable ({info}); backend='auto' uses the JAX {what}",
             RuntimeWarning,

@@ -3,7 +3,8 @@
 Pipeline of :func:`hybrid_plan`, one problem, every stage a pure function:
 
 1. map preprocessing: :func:`jaxplan.grid.inflate` by the robot radius, then
-   :func:`jaxplan.grid.close_concave` (search map only);
+   :func:`jaxplan.grid.close_concave` (search map only; the same mask from the native kernel,
+   :mod:`jaxplan.native.closing`, where ``config.backend`` resolves to it);
 2. weighted A* (eq. 8, 10) on the search map (:func:`jaxplan.search.astar.search_core`);
 3. redundant-node removal (:func:`jaxplan.path.prune_path`, line of sight on the search map);
 4. Bezier smoothing (:func:`jaxplan.path.smooth_path`, segmented eq. 14 by default, eq. 13
@@ -70,6 +71,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
 from jaxplan import path as jpath
+from jaxplan.native import closing as native_closing
 from jaxplan.search.astar import search_core
 from jaxplan.search.common import SearchConfig, search_config
 from jaxplan.status import Status
@@ -296,11 +298,12 @@ def prepare(
     cap_path = scfg.path_capacity(occ.shape)
     cap_traj = 2 * cap_path + 2 if config.max_traj is None else int(config.max_traj)
     occ_inf = grid.inflate(occ, config.robot_radius)
-    search_occ = (
-        grid.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
-        if config.close_concave
-        else occ_inf
-    )
+    if not config.close_concave:
+        search_occ = occ_inf
+    elif native_closing.use_native(config.backend):  # the same mask, from the native kernel
+        search_occ = native_closing.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
+    else:
+        search_occ = grid.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
     pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance, config.clear_cap)
     sm = jpath.smooth_path(

@@ -1,15 +1,17 @@
 """The native (C++) kernels: where their library lives, and loading it into XLA.
 
-``astar.cc`` (exact A*) and ``apf.cc`` (APF / hybrid rollouts) are XLA FFI handlers
+``astar.cc`` (exact A*), ``apf.cc`` (APF / hybrid rollouts) and ``close.cc`` (the concave
+closing of :func:`jaxplan.grid.close_concave`) are XLA FFI handlers
 (``XLA_FFI_DEFINE_HANDLER_SYMBOL``) on one lane pool (``pool.h``). The build backend
 (scikit-build-core running ``CMakeLists.txt``, so ``pip install jaxplan``, ``pip install .``
 and ``python -m build`` alike) compiles them into ``libjaxplan_native.so`` inside this package;
 nothing is compiled or written at run time. ``$JAXPLAN_NATIVE_LIB`` names another copy to load
 instead. :func:`availability` loads the library with ``ctypes`` and registers its handlers as
-the CPU custom-call targets :data:`TARGET` and :data:`APF_TARGET` on first use; importing this
-module does neither (no side effects on import). The JAX-facing wrappers, which call them with
-:func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native` and
-:mod:`jaxplan.apf.native`.
+the CPU custom-call targets :data:`TARGET`, :data:`APF_TARGET`, :data:`FORCE_TARGET` and
+:data:`CLOSE_TARGET` on first use; importing this module does neither (no side effects on
+import). The JAX-facing wrappers, which call them with
+:func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native`,
+:mod:`jaxplan.apf.native` and :mod:`jaxplan.native.closing`.
 
 The two sides share one layout (:mod:`jaxplan.native.layout`: the header the kernels include
 is generated from it), and a library built from another layout is refused at load.
@@ -42,7 +44,16 @@ FORCE_TARGET = "jaxplan_apf_force"
 (:func:`jaxplan.apf.engine.force_at` with ``backend="native"``)."""
 FORCE_SYMBOL = "JaxplanApfForce"
 """The force handler symbol the library exports (``apf.cc``)."""
-_HANDLERS = ((TARGET, SYMBOL), (APF_TARGET, APF_SYMBOL), (FORCE_TARGET, FORCE_SYMBOL))
+CLOSE_TARGET = "jaxplan_close"
+"""Name of the custom-call target of the concave closing (:mod:`jaxplan.native.closing`)."""
+CLOSE_SYMBOL = "JaxplanClose"
+"""The closing handler symbol the library exports (``close.cc``)."""
+_HANDLERS = (
+    (TARGET, SYMBOL),
+    (APF_TARGET, APF_SYMBOL),
+    (FORCE_TARGET, FORCE_SYMBOL),
+    (CLOSE_TARGET, CLOSE_SYMBOL),
+)
 
 _HERE = Path(__file__).resolve().parent
 _REGISTERED: list[str] = []  # the library registered as TARGET (at most one per process)
@@ -155,6 +166,8 @@ def ensure_loaded() -> str:
 __all__ = [
     "APF_SYMBOL",
     "APF_TARGET",
+    "CLOSE_SYMBOL",
+    "CLOSE_TARGET",
     "FORCE_SYMBOL",
     "FORCE_TARGET",
     "LIB_ENV",
