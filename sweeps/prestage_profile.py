@@ -4,9 +4,10 @@ on the previous part's outputs, and of the whole stage, on the same maps (docs/b
     python sweeps/prestage_profile.py --out runs/prestage_profile.json [--maps 1024] [--rounds 7]
 
 Maps: random 20 x 20 at 15 % (`jaxplan.maps.random_problems(key(1), ...)`, the sweep
-benchmark's), the default `HybridConfig` (A* on the native kernel where it is built). Each
-part's inputs are computed once beforehand, so a part's time is its own; the parts run in
-interleaved rounds (every round times every part), medians over rounds, in ms per problem.
+benchmark's), the default `HybridConfig` (A* and the concave closing on the native kernels
+where they are built; the JAX closing is timed too, as its own row). Each part's inputs are
+computed once beforehand, so a part's time is its own; the parts run in interleaved rounds
+(every round times every part), medians over rounds, in ms per problem.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def parts(n_maps: int):
     from jaxplan import grid, hybrid
     from jaxplan import path as jpath
     from jaxplan.maps import random_problems
+    from jaxplan.native import closing as native_closing
     from jaxplan.search import search_core
 
     occ, st, gl = random_problems(jax.random.key(1), n_maps, (20, 20), 0.15)
@@ -45,6 +47,14 @@ def parts(n_maps: int):
         lambda o, s, g: grid.close_concave(grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket)
     )
     closed = close(occ, st, gl)
+    fns = {"inflate + close_concave": (close, (occ, st, gl))}
+    if native_closing.use_native(cfg.backend):
+        close_native = jv(
+            lambda o, s, g: native_closing.close_concave(
+                grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket
+            )
+        )
+        fns["inflate + close_concave (native)"] = (close_native, (occ, st, gl))
     search = jv(lambda o, s, g: search_core(o, s, g, w=p.w, config=scfg))
     res = search(closed, st, gl)
     prune = jv(lambda o, path, n: jpath.prune_path(o, path, n, p.clearance, cfg.clear_cap))
@@ -65,7 +75,7 @@ def parts(n_maps: int):
     resample = jv(lambda pts, n: jpath.resample(pts, n, p.spacing, cap_traj))
     whole = jv(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg))
     return {
-        "inflate + close_concave": (close, (occ, st, gl)),
+        **fns,
         "A* (search_core)": (search, (closed, st, gl)),
         "prune_path": (prune, (closed, res.path, res.path_len)),
         "smooth_path": (smooth, (closed, pr.nodes, pr.n_nodes)),
@@ -93,7 +103,7 @@ def main(argv=None) -> int:
     ms = {name: float(np.median(t)) / args.maps * 1e3 for name, t in times.items()}
     total = ms["whole prepare"]
     for name, v in ms.items():
-        print(f"{name:25s} {v:.4f} ms/problem ({v / total:.0%} of the whole stage)")
+        print(f"{name:34s} {v:.4f} ms/problem ({v / total:.0%} of the whole stage)")
     save_run(
         args.out, load_before, maps=args.maps, rounds=args.rounds, search_backend=backend, ms_per_problem=ms
     )
