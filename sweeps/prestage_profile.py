@@ -74,6 +74,17 @@ def parts(n_maps: int):
     sm = smooth(closed, pr.nodes, pr.n_nodes)
     resample = jv(lambda pts, n: jpath.resample(pts, n, p.spacing, cap_traj))
     whole = jv(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg))
+    whole_jax_closing = {}
+    if native_closing.use_native(cfg.backend):
+        # the stage with the JAX closing instead (the rest unchanged): prepare on the map the
+        # JAX closing made, told not to inflate or close again
+        rest = cfg._replace(close_concave=False, robot_radius=0.0)
+
+        def jax_closing(o, s, g):
+            c = grid.close_concave(grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket)
+            return hybrid.prepare(c, s, g, p, config=rest)
+
+        whole_jax_closing["whole prepare, JAX closing"] = (jv(jax_closing), (occ, st, gl))
     return {
         **fns,
         "A* (search_core)": (search, (closed, st, gl)),
@@ -81,6 +92,7 @@ def parts(n_maps: int):
         "smooth_path": (smooth, (closed, pr.nodes, pr.n_nodes)),
         "resample": (resample, (sm.points, sm.n_points)),
         "whole prepare": (whole, (occ, st, gl)),
+        **whole_jax_closing,
     }, scfg.backend
 
 
