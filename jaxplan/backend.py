@@ -1,8 +1,9 @@
-"""Which implementation runs: one decision, in one place, for both native kernels.
+"""Which implementation runs: one decision, in one place, for every native kernel.
 
-jaxplan has two implementations of its two hot loops, the exact A* search and the APF /
-hybrid rollouts: the JAX one (any device: CPU, GPU, TPU) and a native C++ kernel (CPU only,
-:mod:`jaxplan.native`). Both run one model and give the same results bit for bit (tested).
+jaxplan has two implementations of its hot loops, the exact A* search, the APF / hybrid
+rollouts and the fusion's concave closing: the JAX one (any device: CPU, GPU, TPU) and a
+native C++ kernel (CPU only, :mod:`jaxplan.native`). Both run one model and give the same
+results bit for bit (tested).
 Every config names the choice the same way, a ``backend`` field with the values of
 :data:`BACKENDS`:
 
@@ -14,10 +15,11 @@ Every config names the choice the same way, a ``backend`` field with the values 
 * ``"jax"``: the JAX implementation.
 
 :class:`jaxplan.SearchConfig` and :class:`jaxplan.APFConfig` each have one;
-:class:`jaxplan.HybridConfig`'s ``backend`` is the fusion's, for both stages (its ``apf``
-config may still pick another one for the rollouts). :func:`resolve` makes the decision,
-logs it once on the ``jaxplan`` logger, and :func:`resolved` says what was chosen so far in
-this process; sweeps record it in their manifest.
+:class:`jaxplan.HybridConfig`'s ``backend`` is the fusion's, for both stages (the concave
+closing and the search of its pre-rollout stage, and the rollouts, whose ``apf`` config may
+still pick another one). :func:`resolve` makes the decision, logs it once on the ``jaxplan``
+logger, and :func:`resolved` says what was chosen so far in this process; sweeps record it
+in their manifest.
 
 >>> resolve("jax", kernel="APF")
 'jax'

@@ -123,9 +123,9 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
     ),
     "native": (
         "jaxplan.native",
-        "The native kernels' library (where it is, whether it loads) and the layout contract "
-        "that the kernels' header is generated from.",
-        ["jaxplan.native", "jaxplan.native.layout"],
+        "The native kernels' library (where it is, whether it loads), the layout contract "
+        "that the kernels' header is generated from, and the native concave closing.",
+        ["jaxplan.native", "jaxplan.native.layout", "jaxplan.native.closing"],
     ),
     "cli": ("jaxplan.cli", "The `jaxplan` command.", ["jaxplan.cli"]),
 }

@@ -31,8 +31,9 @@ from jaxtyping import Array, ArrayLike, Bool, Int, Real
 from jaxplan import backend as _backend
 from jaxplan import native as _native
 
-#: the largest ``max_pocket`` the kernel is given (wider runs than any map has: the same mask)
 POCKET_CLIP = 2**30
+"""The largest ``max_pocket`` the kernel is given (wider than any run of a map: the same mask
+as any larger width)."""
 
 
 @functools.cache
