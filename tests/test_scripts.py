@@ -6,7 +6,7 @@ import runpy
 import sys
 
 import pytest
-from backends import needs_native
+from backends import NATIVE_OK, needs_native
 
 ROOT = pathlib.Path(__file__).parent.parent
 
@@ -184,7 +184,8 @@ def test_prestage_profile_small(tmp_path):
     mod = runpy.run_path(str(ROOT / "sweeps" / "prestage_profile.py"))
     assert mod["main"](["--maps", "8", "--rounds", "1", "--out", str(out)]) == 0
     ms = json.loads(out.read_text())["ms_per_problem"]
-    assert len(ms) == 6 and all(v > 0 for v in ms.values())
+    # 6 parts, plus the native closing and the stage with the JAX closing where it is built
+    assert len(ms) == (8 if NATIVE_OK else 6) and all(v > 0 for v in ms.values())
 
 
 def test_engine_scale_small(tmp_path, capsys):
