@@ -1,8 +1,9 @@
-"""Which implementation runs: one decision, in one place, for both native kernels.
+"""Which implementation runs: one decision, in one place, for every native kernel.
 
-jaxplan has two implementations of its two hot loops, the exact A* search and the APF /
-hybrid rollouts: the JAX one (any device: CPU, GPU, TPU) and a native C++ kernel (CPU only,
-:mod:`jaxplan.native`). Both run one model and give the same results bit for bit (tested).
+jaxplan has two implementations of its hot loops, the exact A* search, the APF / hybrid
+rollouts and the fusion's concave closing: the JAX one (any device: CPU, GPU, TPU) and a
+native C++ kernel (CPU only, :mod:`jaxplan.native`). Both run one model and give the same
+results bit for bit (tested).
 Every config names the choice the same way, a ``backend`` field with the values of
 :data:`BACKENDS`:
 
@@ -14,10 +15,11 @@ Every config names the choice the same way, a ``backend`` field with the values 
 * ``"jax"``: the JAX implementation.
 
 :class:`jaxplan.SearchConfig` and :class:`jaxplan.APFConfig` each have one;
-:class:`jaxplan.HybridConfig`'s ``backend`` is the fusion's, for both stages (its ``apf``
-config may still pick another one for the rollouts). :func:`resolve` makes the decision,
-logs it once on the ``jaxplan`` logger, and :func:`resolved` says what was chosen so far in
-this process; sweeps record it in their manifest.
+:class:`jaxplan.HybridConfig`'s ``backend`` is the fusion's, for both stages (the concave
+closing and the search of its pre-rollout stage, and the rollouts, whose ``apf`` config may
+still pick another one). :func:`resolve` makes the decision, logs it once on the ``jaxplan``
+logger, and :func:`resolved` says what was chosen so far in this process; sweeps record it
+in their manifest.
 
 >>> resolve("jax", kernel="APF")
 'jax'
@@ -33,8 +35,11 @@ from jaxplan import native as _native
 BACKENDS = ("auto", "native", "jax")
 """The values of every config's ``backend`` field: ``"auto"`` picks the native kernel when
 JAX runs on the CPU and the library is built, else the JAX code."""
-KERNELS = ("A*", "APF")
-"""The kernels a backend is resolved for (the names in messages and in :func:`resolved`)."""
+KERNELS = ("A*", "APF", "closing")
+"""The kernels a backend is resolved for (the names in messages and in :func:`resolved`):
+the exact A* search, the APF / hybrid rollouts, and the concave closing of the fusion's
+search map (:mod:`jaxplan.native.closing`, which follows ``HybridConfig.backend`` as the
+search does)."""
 
 _log = logging.getLogger("jaxplan")
 _said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned
@@ -49,7 +54,7 @@ def check(backend: str) -> str:
 
 
 def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = None) -> str:
-    """``"native"`` or ``"jax"``: the implementation of ``kernel`` (``"A*"`` or ``"APF"``) that
+    """``"native"`` or ``"jax"``: the implementation of ``kernel`` (one of :data:`KERNELS`) that
     ``backend`` selects on ``platform`` (default: JAX's default backend).
 
     Raises ``ValueError`` for an unknown backend or ``backend="native"`` off the CPU, and
@@ -77,7 +82,7 @@ def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = No
         return _note(kernel, backend, "jax", info)
     if (kernel, "auto", "jax-fallback") not in _said:
         _said.add((kernel, "auto", "jax-fallback"))
-        what = "search" if kernel == "A*" else "engine"
+        what = {"A*": "search", "APF": "engine"}.get(kernel, kernel)
         warnings.warn(
             f"jaxplan: native {kernel} kernel unavailable ({info}); backend='auto' uses the JAX {what}",
             RuntimeWarning,
