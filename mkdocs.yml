@@ -144,6 +144,7 @@ nav:
       - "2026-12-17: the rollout engine at scale": benchmarks/2026-12-17-engine-scale.md
       - "2026-12-17: large maps, memory": benchmarks/2026-12-17-big-maps.md
       - "2026-12-17: start-up, test suite": benchmarks/2026-12-17-start-up.md
+      - "2026-12-17: tuning families, derived cap": benchmarks/2026-12-17-tuning-uncapped.md
       - "2026-12-17: tuning families, generalisation": benchmarks/2026-12-17-tuning-families.md
       - "2026-12-17: tuning methods, presets": benchmarks/2026-12-17-tuning-methods.md
       - "2026-12-17: backends bit for bit": benchmarks/2026-12-17-backends.md
