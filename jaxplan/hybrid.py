@@ -300,10 +300,10 @@ def prepare(
     occ_inf = grid.inflate(occ, config.robot_radius)
     if not config.close_concave:
         search_occ = occ_inf
-    elif native_closing.use_native(config.backend):  # the same mask, from the native kernel
-        search_occ = native_closing.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
-    else:
-        search_occ = grid.close_concave(occ_inf, start, goal, max_pocket=config.max_pocket)
+    else:  # the same mask from the native kernel or the JAX closing
+        search_occ = native_closing.closed_map(
+            occ_inf, start, goal, max_pocket=config.max_pocket, backend=config.backend
+        )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
     pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance, config.clear_cap)
     sm = jpath.smooth_path(

@@ -120,4 +120,32 @@ def use_native(backend: str) -> bool:
     return _backend.resolve(backend, "closing") == "native"
 
 
-__all__ = ["POCKET_CLIP", "close_concave", "pocket_limit", "use_native"]
+def closed_map(
+    occ: Bool[Array, "H W"],
+    start: Int[ArrayLike, "2"],
+    goal: Int[ArrayLike, "2"],
+    *,
+    max_pocket: Real[ArrayLike, ""] | int = 8,
+    backend: str = "auto",
+) -> Bool[Array, "H W"]:
+    """The concave closing that ``backend`` selects (:func:`use_native`): this module's kernel
+    or :func:`jaxplan.grid.close_concave`, the same mask either way.
+
+    Args:
+        occ: ``(H, W)`` bool map.
+        start: ``(2,)`` start cell (never filled).
+        goal: ``(2,)`` goal cell (never filled).
+        max_pocket: widest run that is filled, in cells (may be traced).
+        backend: ``"auto"``, ``"native"`` or ``"jax"``.
+
+    Returns:
+        ``(H, W)`` bool: the map with its pockets filled.
+    """
+    from jaxplan import grid
+
+    if use_native(backend):
+        return close_concave(occ, start, goal, max_pocket=max_pocket)
+    return grid.close_concave(occ, start, goal, max_pocket=max_pocket)
+
+
+__all__ = ["POCKET_CLIP", "close_concave", "closed_map", "pocket_limit", "use_native"]

@@ -24,7 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import apf, grid, hybrid, metrics
+from jaxplan import apf, hybrid, metrics
+from jaxplan.native.closing import closed_map
 from jaxplan.search.astar import search_core
 from jaxplan.search.common import search_config
 
@@ -71,7 +72,7 @@ def _astar_build(static: dict, params: dict):
 
     def fn(occ, start, goal, outer, inner):
         w = outer.get("w", jnp.float32(0.5))
-        occ_s = grid.close_concave(occ, start, goal) if preprocess else occ
+        occ_s = closed_map(occ, start, goal, backend=config.backend) if preprocess else occ
         res = search_core(occ_s, start, goal, w=w, config=config)
         out = dict(
             status=res.status,

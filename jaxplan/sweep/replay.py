@@ -129,11 +129,13 @@ def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
     """The row's run once more, recording its whole trajectory (for the figures)."""
     empty_f, empty_i = np.zeros((0, 2), np.float32), np.zeros((0, 2), np.int32)
     if spec.kind == "astar":  # the path the sweep's search found (on the closed map, by default)
-        from jaxplan import grid
+        from jaxplan.native.closing import closed_map
         from jaxplan.search import search_core
 
-        occ_s = grid.close_concave(occ, start, goal) if spec.static.get("preprocess", True) else occ
-        res = search_core(occ_s, start, goal, w=combo.get("w", 0.5), config=search_options(spec.static))
+        config = search_options(spec.static)
+        pre = spec.static.get("preprocess", True)
+        occ_s = closed_map(occ, start, goal, backend=config.backend) if pre else occ
+        res = search_core(occ_s, start, goal, w=combo.get("w", 0.5), config=config)
         return empty_f, empty_f, np.asarray(res.path)[: int(res.path_len)]
     _, cfg = planner_configs(dict(spec.static), spec.params)
     cfg = cfg._replace(apf=cfg.apf._replace(record="full"))
