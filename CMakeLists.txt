@@ -49,7 +49,7 @@ add_custom_command(
   VERBATIM)
 
 find_package(Threads REQUIRED)
-add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc
+add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/apf_avx2.cc
             "${JAXPLAN_GENERATED}/jaxplan_layout.h")
 target_include_directories(jaxplan_native PRIVATE "${JAXPLAN_GENERATED}")
 set_target_properties(jaxplan_native PROPERTIES PREFIX "lib" SUFFIX ".so" OUTPUT_NAME jaxplan_native)
@@ -64,5 +64,10 @@ if(MSVC)
   target_compile_options(jaxplan_native PRIVATE /O2 /fp:precise)
 else()
   target_compile_options(jaxplan_native PRIVATE -O2 -ffp-contract=off)
+  # the rollouts' 8-lane form alone may use AVX2 (chosen at run time, never FMA); elsewhere
+  # that file compiles to a stub
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64|i[3-6]86)$")
+    set_source_files_properties(jaxplan/native/apf_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2")
+  endif()
 endif()
 install(TARGETS jaxplan_native LIBRARY DESTINATION jaxplan/native)

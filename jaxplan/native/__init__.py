@@ -152,6 +152,30 @@ def ensure_loaded() -> str:
     return info
 
 
+SIMD_ENV = "JAXPLAN_NATIVE_SIMD"
+"""Environment variable: ``0`` makes the rollout kernel step one problem at a time even where
+the CPU has AVX2 (read at the kernel's first call; :func:`rollout_lanes` changes it later)."""
+
+
+def rollout_lanes(simd: bool | None = None) -> int:
+    """Problems the native rollout kernel steps at once: 8 where the CPU has AVX2 (chosen at
+    run time; the wheel assumes no more than its baseline), else 1. Both forms give the same
+    bits; forcing the scalar one is for comparisons and benchmarks.
+
+    Args:
+        simd: ``False`` forces the scalar kernel for the next calls of this process, ``True``
+            allows the 8-lane one again, ``None`` (default) only asks.
+
+    Returns:
+        8 or 1, what the next rollout call uses.
+    """
+    lib = ctypes.cdll.LoadLibrary(ensure_loaded())
+    fn = lib.JaxplanApfSimd
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_int]
+    return int(fn(-1 if simd is None else int(bool(simd))))
+
+
 __all__ = [
     "APF_SYMBOL",
     "APF_TARGET",
@@ -162,10 +186,12 @@ __all__ = [
     "TARGET",
     "LIB_NAMES",
     "PURE_ENV",
+    "SIMD_ENV",
     "NativeUnavailableError",
     "availability",
     "ensure_loaded",
     "library_layout",
     "library_path",
     "pure_install",
+    "rollout_lanes",
 ]

@@ -1,0 +1,468 @@
+// The APF / hybrid step model shared by the scalar rollout kernel (apf.cc) and its 8-lane
+// AVX2 form (apf_avx2.cc): the data of a call, the per-problem state, and the step's float32
+// arithmetic written once as templates over the lane type V (float, one problem; or an 8-lane
+// vector, eight problems at once) and its mask type (bool; or an 8-lane int32 mask).
+//
+// Every operation is IEEE-exact per lane (+, -, *, /, sqrt, min, max, abs, select), in the
+// same order for both lane types, so a problem's bits do not depend on which form steps it.
+// min / max keep std::min / std::max's operand order (what they return for NaN or signed
+// zeros), and a masked update keeps the old value where the mask is off (never adds +0.0).
+//
+// This header is compiled into two translation units with different instruction sets: every
+// function here has internal linkage (an unnamed namespace) and nothing uses the standard
+// library's inline templates, so no out-of-line copy built for AVX2 can be shared with the
+// baseline code by the linker.
+
+#ifndef JAXPLAN_NATIVE_APF_MODEL_H_
+#define JAXPLAN_NATIVE_APF_MODEL_H_
+
+#include <cstdint>
+#include <cstring>
+
+#include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
+
+namespace jaxplan_apf {
+
+// The model's options and sizes of one kernel call.
+struct Config {
+  int64_t h = 0, w = 0, n_words = 0, n_cells = 0, n_pf = 0, n_moving = 0;
+  int64_t max_steps = 0, stall_window = 1, record = 0, record_every = 1, rows = 1;
+  bool nearest = false, improved = true, goal_final = true, goal_scaled = true, rep_subgoal = false;
+  bool use_traj = false;
+  float turn_tol = 1e-3f, rho0_max = 2.0f;
+};
+
+struct Inputs {
+  const uint32_t* bits;
+  const int32_t* cells;
+  const float* traj;
+  int64_t n_traj_rows;
+  const float* start;
+  const float* pf;
+  const int32_t* pi;
+  const bool* valid;
+  int64_t n_bits_rows;
+};
+
+struct Outputs {
+  float* f;
+  int32_t* i;
+  float* rec;
+};
+
+// The 8-lane form (apf_avx2.cc): runs problems from the shared counter `*next` (claimed one
+// at a time, atomically) until there are none below `n`, eight at a time, refilling a lane
+// as soon as its problem ends. `ring` holds 8 * 2 * stall_window floats. Returns false if
+// this build has no AVX2 form (then nothing was run).
+bool RunLanes8(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next, float* ring);
+
+}  // namespace jaxplan_apf
+
+namespace {
+
+using namespace jaxplan_native;  // NOLINT: the generated layout
+using jaxplan_apf::Config;
+using jaxplan_apf::Inputs;
+using jaxplan_apf::Outputs;
+
+constexpr float kInf = __builtin_inff();
+constexpr float kBig = 3.0e38f;
+constexpr int kNF = kNumLaneFloats, kNI = kNumLaneInts, kNP = kNumParams;
+
+// ---- lane operations: one problem (float, bool) ----
+
+inline float Min(float a, float b) { return b < a ? b : a; }  // std::min
+inline float Max(float a, float b) { return a < b ? b : a; }  // std::max
+inline float Sqrt(float x) { return __builtin_sqrtf(x); }
+inline float Abs(float x) { return __builtin_fabsf(x); }
+inline float Sel(bool m, float a, float b) { return m ? a : b; }
+inline bool And(bool a, bool b) { return a && b; }
+inline bool Or(bool a, bool b) { return a || b; }
+inline bool Not(bool a) { return !a; }
+
+template <class V>
+struct Lane;  // V's mask type and constants
+
+template <>
+struct Lane<float> {
+  using Mask = bool;
+  static float K(float c) { return c; }
+};
+
+#ifdef JAXPLAN_APF_LANES8
+// ---- eight problems (GCC / Clang vector extensions; compiled with AVX2 only) ----
+typedef float F8 __attribute__((vector_size(32)));
+typedef int32_t I8 __attribute__((vector_size(32)));
+
+inline F8 Min(F8 a, F8 b) { return b < a ? b : a; }
+inline F8 Max(F8 a, F8 b) { return a < b ? b : a; }
+inline F8 Sqrt(F8 x) { return __builtin_ia32_sqrtps256(x); }
+inline F8 Abs(F8 x) { return reinterpret_cast<F8>(reinterpret_cast<I8>(x) & 0x7fffffff); }
+inline F8 Sel(I8 m, F8 a, F8 b) { return m ? a : b; }
+inline I8 And(I8 a, I8 b) { return a & b; }
+inline I8 Or(I8 a, I8 b) { return a | b; }
+inline I8 Not(I8 a) { return ~a; }
+
+template <>
+struct Lane<F8> {
+  using Mask = I8;
+  static F8 K(float c) { return F8{c, c, c, c, c, c, c, c}; }
+};
+#endif
+
+template <class V>
+using MaskOf = typename Lane<V>::Mask;
+
+template <class V>
+inline V K(float c) {
+  return Lane<V>::K(c);
+}
+
+// ---- the step's arithmetic, for either lane type ----
+
+template <class V>
+inline V SquareGap(V x) {
+  return x - Min(Max(x, K<V>(-0.5f)), K<V>(0.5f));
+}
+
+template <class V>
+inline V Norm(V x, V y) {
+  const V a = x * x, b = y * y;
+  return Sqrt(a + b);
+}
+
+// running fixed-order sums, as engine._fold_rows: the first row (mask on) starts the sums;
+// where the mask is off the sums are kept as they are
+template <class V>
+struct Fold {
+  V a_r = K<V>(0.0f), a_c = K<V>(0.0f), b = K<V>(0.0f);
+  MaskOf<V> started = MaskOf<V>{};
+  void Add(MaskOf<V> on, V x, V y, V z) {
+    a_r = Sel(on, Sel(started, a_r + x, x), a_r);
+    a_c = Sel(on, Sel(started, a_c + y, y), a_c);
+    b = Sel(on, Sel(started, b + z, z), b);
+    started = Or(started, on);
+  }
+};
+
+// engine._cell_terms for one square (mask on: the square exists)
+template <class V>
+inline void CellTerms(MaskOf<V> on, V g_r, V g_c, V d2, V rho0, V inv_rho, V eps2, Fold<V>* acc) {
+  const V d = Sqrt(Max(d2, eps2));
+  const V r = K<V>(1.0f) / d;
+  const V inv = r - inv_rho;
+  const MaskOf<V> within = And(on, d <= rho0);
+  const V c = Sel(And(within, d2 > eps2), inv * r * r * r, K<V>(0.0f));
+  acc->Add(on, c * g_r, c * g_c, Sel(within, inv * inv, K<V>(0.0f)));
+}
+
+// engine._nearest over n squares (masks on, gaps g, squared distances d2)
+template <class V>
+inline void Nearest(int n, const MaskOf<V>* on, const V* g_r, const V* g_c, const V* d2, V rho0, V inv_rho, V eps2,
+                    V* o_r, V* o_c, V* o_b) {
+  V m_min = K<V>(kBig);
+  for (int i = 0; i < n; ++i) m_min = Sel(on[i], Min(m_min, Max(d2[i], eps2)), m_min);
+  V cnt = K<V>(0.0f);
+  Fold<V> s;
+  for (int i = 0; i < n; ++i) {
+    const MaskOf<V> tie = And(on[i], Max(d2[i], eps2) == m_min);
+    cnt = Sel(on[i], cnt + Sel(tie, K<V>(1.0f), K<V>(0.0f)), cnt);
+    const MaskOf<V> live = And(tie, d2[i] > eps2);
+    s.Add(on[i], Sel(live, g_r[i], K<V>(0.0f)), Sel(live, g_c[i], K<V>(0.0f)), K<V>(0.0f));
+  }
+  const MaskOf<V> any_on = cnt > K<V>(0.0f);
+  const V d = Sqrt(Sel(any_on, m_min, K<V>(1.0f)));
+  const V r = K<V>(1.0f) / d;
+  const V inv = r - inv_rho;
+  const MaskOf<V> within = And(any_on, d <= rho0);
+  const V c = Sel(within, inv * r * r * r / Sel(any_on, cnt, K<V>(1.0f)), K<V>(0.0f));
+  *o_r = c * s.a_r;
+  *o_c = c * s.a_c;
+  *o_b = Sel(within, inv * inv, K<V>(0.0f));
+}
+
+template <class V>
+struct DistGrad {
+  V d, g_r, g_c;
+};
+
+template <class V>
+inline DistGrad<V> DistAndGrad(V q_r, V q_c, V t_r, V t_c, V eps2) {
+  const V v_r = q_r - t_r, v_c = q_c - t_c;
+  const V a = v_r * v_r, b = v_c * v_c;
+  const V n2 = a + b;
+  const V d = Sqrt(Max(n2, eps2));
+  const MaskOf<V> live = n2 > eps2;
+  return {d, Sel(live, v_r / d, K<V>(0.0f)), Sel(live, v_c / d, K<V>(0.0f))};
+}
+
+// The problem's gains, one value per lane.
+template <class V>
+struct Gains {
+  V goal_r, goal_c, p[kNP];
+};
+
+// engine._here after the repulsion sums (a_r, a_c, b): the repulsive, trajectory and goal
+// terms of the force at q (tp: the sub-goal, where has_traj; final: it is the last point)
+template <class V>
+inline void ForceTail(const Config& cfg, const Gains<V>& g, V q_r, V q_c, V a_r, V a_c, V b, bool has_traj, V tp_r,
+                      V tp_c, MaskOf<V> final, V* o_r, V* o_c) {
+  const V* p = g.p;
+  const V eps2 = p[kEps] * p[kEps];
+  const DistGrad<V> dg = DistAndGrad(q_r, q_c, g.goal_r, g.goal_c, eps2);
+  V f_r, f_c;
+  if (cfg.improved) {
+    const DistGrad<V> dr = (has_traj && cfg.rep_subgoal) ? DistAndGrad(q_r, q_c, tp_r, tp_c, eps2) : dg;
+    const V s = Sqrt(dr.d);
+    const V half_b = K<V>(0.5f) * b * (K<V>(0.5f) / s);
+    const V x1 = s * a_r, y1 = half_b * dr.g_r;
+    const V x2 = s * a_c, y2 = half_b * dr.g_c;
+    f_r = p[kKRep] * (x1 - y1);
+    f_c = p[kKRep] * (x2 - y2);
+  } else {
+    f_r = p[kKRep] * a_r;
+    f_c = p[kKRep] * a_c;
+  }
+  V goal_gain = p[kKAtt];
+  if (has_traj) {
+    const V v_r = tp_r - q_r, v_c = tp_c - q_c;
+    if (cfg.goal_scaled) {
+      const V gain = p[kKAttTra] * dg.d;
+      const V sq_r = v_r * v_r, sq_c = v_c * v_c;
+      const V extra = K<V>(0.5f) * p[kKAttTra] * (sq_r + sq_c);
+      const V u_r = gain * v_r, w_r = extra * dg.g_r;
+      const V u_c = gain * v_c, w_c = extra * dg.g_c;
+      f_r = f_r + u_r - w_r;
+      f_c = f_c + u_c - w_c;
+    } else {
+      const V u_r = p[kKAttTra] * v_r, u_c = p[kKAttTra] * v_c;
+      f_r = f_r + u_r;
+      f_c = f_c + u_c;
+    }
+    if (cfg.goal_final) goal_gain = Sel(final, p[kKAtt], K<V>(0.0f));
+  }
+  const V u_r = goal_gain * (g.goal_r - q_r), u_c = goal_gain * (g.goal_c - q_c);
+  *o_r = f_r + u_r;
+  *o_c = f_c + u_c;
+}
+
+// engine.turn_atan2: arctan2(y, x) for y >= 0, the same float32 operations in the same order
+template <class V>
+inline V TurnAtan2(V y, V x) {
+  const V ax = Abs(x);
+  const V hi = Max(ax, y), lo = Min(ax, y);
+  const V a = lo / Sel(hi > K<V>(0.0f), hi, K<V>(1.0f));
+  const MaskOf<V> big = a > K<V>(kTanPi8);
+  const V u = Sel(big, (a - K<V>(1.0f)) / (a + K<V>(1.0f)), a);
+  const V z = u * u;
+  V poly = K<V>(kAtan[3]) * z + K<V>(kAtan[2]);  // -ffp-contract=off: each product rounded on its own
+  poly = poly * z + K<V>(kAtan[1]);
+  poly = poly * z + K<V>(kAtan[0]);
+  const V uz = u * z;
+  V r = u + uz * poly;
+  r = Sel(big, r + K<V>(kPi4), r);
+  r = Sel(y > ax, K<V>(kPi2) - r, r);
+  r = Sel(x < K<V>(0.0f), K<V>(kPi) - r, r);
+  return r;
+}
+
+// engine._menger: three-point curvature 4 * area / (|ab| |bc| |ca|)
+template <class V>
+inline V Menger(V a_r, V a_c, V b_r, V b_c, V c_r, V c_c) {
+  const V ab_r = b_r - a_r, ab_c = b_c - a_c;
+  const V bc_r = c_r - b_r, bc_c = c_c - b_c;
+  const V ca_r = a_r - c_r, ca_c = a_c - c_c;
+  const V x = ab_r * bc_c, y = ab_c * bc_r;
+  const V cross = Abs(x - y);
+  V den = Norm(ab_r, ab_c) * Norm(bc_r, bc_c);
+  den = den * Norm(ca_r, ca_c);
+  return Sel(den > K<V>(1e-12f), K<V>(2.0f) * cross / den, K<V>(0.0f));
+}
+
+// The move of a step that did not end (the second half of engine._make_runner.step): the new
+// position, the step's length, turning angle and curvature, and whether it moved.
+template <class V>
+struct Move {
+  V q1_r, q1_c, v_r, v_c, seg, dth, curv;
+  MaskOf<V> moved;
+};
+
+template <class V>
+inline Move<V> MoveStep(V step_apf, V f_r, V f_c, V q_r, V q_c, V prev_r, V prev_c, V h_r, V h_c, MaskOf<V> has_head,
+                        MaskOf<V> past_first) {
+  Move<V> m;
+  const V fn = Norm(f_r, f_c);
+  const MaskOf<V> pos = fn > K<V>(1e-12f);
+  const V safe = Sel(pos, fn, K<V>(1.0f));
+  const V s_r = step_apf * Sel(pos, f_r / safe, K<V>(0.0f));
+  const V s_c = step_apf * Sel(pos, f_c / safe, K<V>(0.0f));
+  m.q1_r = q_r + s_r;
+  m.q1_c = q_c + s_c;
+  m.v_r = m.q1_r - q_r;
+  m.v_c = m.q1_c - q_c;
+  m.seg = Norm(m.v_r, m.v_c);
+  m.moved = m.seg > K<V>(1e-6f);
+  const V x = h_r * m.v_c, y = h_c * m.v_r, u = h_r * m.v_r, z = h_c * m.v_c;
+  m.dth = Sel(And(m.moved, has_head), TurnAtan2(Abs(x - y), u + z), K<V>(0.0f));
+  m.curv = Sel(past_first, Menger(prev_r, prev_c, q_r, q_c, m.q1_r, m.q1_c), K<V>(0.0f));
+  return m;
+}
+
+// ---- per problem (scalar in both forms) ----
+
+struct Problem {
+  float goal_r, goal_c;
+  float p[kNP];
+  float mov[kMaxMoving][kNumMovingFloats];
+};
+
+// potentials.triangle_wave: the moving obstacle's centre at time t
+inline void TriangleWave(const float* m, float t, float* p_r, float* p_c) {
+  const float d_r = m[kMovBr] - m[kMovAr], d_c = m[kMovBc] - m[kMovAc];
+  const float length = Norm(d_r, d_c);
+  const float safe = length > 0.0f ? length : 1.0f;
+  const float s = __builtin_fmodf(m[kMovSpeed] * t, 2.0f * safe);  // both >= 0: jnp.mod
+  const float tri = s <= safe ? s : 2.0f * safe - s;
+  const float frac = length > 0.0f ? tri / safe : 0.0f;
+  const float o_r = frac * d_r, o_c = frac * d_c;
+  *p_r = m[kMovAr] + o_r;
+  *p_c = m[kMovAc] + o_c;
+}
+
+// One problem in flight: its lane rows (engine._F, engine._I), its data and its stall ring.
+struct Run {
+  int64_t n = -1;  // problem index, -1: slot free
+  float f[kNF];
+  int32_t iv[kNI];
+  Problem pb;
+  int32_t cell_base = 0, traj_base = 0, n_traj = 0;
+  float stall_dist = 0.0f, dt = 0.0f;
+  float* ring = nullptr;  // 2 * stall_window floats
+};
+
+inline void Finish(const Outputs& out, Run& run) {
+  std::memcpy(out.f + run.n * kNF, run.f, sizeof(run.f));
+  std::memcpy(out.i + run.n * kNI, run.iv, sizeof(run.iv));
+  run.n = -1;
+}
+
+inline int32_t ClampI(int32_t x, int32_t lo, int32_t hi) { return x < lo ? lo : (hi < x ? hi : x); }
+inline int64_t ClampL(int64_t x, int64_t lo, int64_t hi) { return x < lo ? lo : (hi < x ? hi : x); }
+
+// The window words of the cell holding (q_r, q_c) (clamped into the map, as the engine's
+// gather clamps), and whether the point lies inside the map.
+inline const uint32_t* WordsAt(const Config& cfg, const uint32_t* bits, int64_t n_bits_rows, int32_t cell_base,
+                               float q_r, float q_c, int32_t* cl_r, int32_t* cl_c, bool* inside) {
+  const int32_t h = static_cast<int32_t>(cfg.h), w = static_cast<int32_t>(cfg.w);
+  const int32_t cell_r = static_cast<int32_t>(__builtin_floorf(q_r + 0.5f));
+  const int32_t cell_c = static_cast<int32_t>(__builtin_floorf(q_c + 0.5f));
+  *inside = cell_r >= 0 && cell_r < h && cell_c >= 0 && cell_c < w;
+  *cl_r = ClampI(cell_r, 0, h - 1);
+  *cl_c = ClampI(cell_c, 0, w - 1);
+  int64_t row = int64_t{cell_base} + int64_t{*cl_r} * w + *cl_c;
+  row = ClampL(row, 0, n_bits_rows - 1);
+  return bits + row * cfg.n_words;
+}
+
+// A problem's goal, parameters and moving obstacles from its packed row of pf.
+inline void LoadProblem(const Config& cfg, const float* row, Problem* pb) {
+  pb->goal_r = row[kGoalR];
+  pb->goal_c = row[kGoalC];
+  for (int k = 0; k < kNP; ++k) pb->p[k] = row[kFirstParam + k];
+  for (int64_t m = 0; m < cfg.n_moving; ++m)
+    for (int k = 0; k < kNumMovingFloats; ++k) pb->mov[m][k] = row[kFirstMoving + kNumMovingFloats * m + k];
+}
+
+// Loads problem n into `run` (its ring kept); an invalid problem is finished at once.
+inline void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, Run& run) {
+  run.n = n;
+  const float st_r = in.start[2 * n], st_c = in.start[2 * n + 1];
+  for (int k = 0; k < kNF; ++k) run.f[k] = 0.0f;  // rows not named here start at 0, as in engine.load
+  for (int k = 0; k < kNI; ++k) run.iv[k] = 0;
+  run.f[kQR] = run.f[kPrevR] = st_r;
+  run.f[kQC] = run.f[kPrevC] = st_c;
+  run.f[kClrS] = run.f[kClrM] = kInf;
+  run.iv[kProb] = static_cast<int32_t>(n);
+  run.iv[kStatus] = kOutOfSteps;
+  if (cfg.record != kRecordNone)
+    for (int64_t k = 2 * n * cfg.rows; k < 2 * (n + 1) * cfg.rows; ++k) out.rec[k] = 0.0f;
+  if (!in.valid[n]) {
+    run.iv[kDone] = 1;
+    run.iv[kStatus] = kInvalidInput;
+    Finish(out, run);
+    return;
+  }
+  Problem& pb = run.pb;
+  LoadProblem(cfg, in.pf + n * cfg.n_pf, &pb);
+  const int32_t* pi = in.pi + kNumProblemInts * n;
+  run.cell_base = pi[kCellBase];
+  run.traj_base = pi[kTrajBase];
+  run.n_traj = pi[kNTraj];
+  run.stall_dist = pb.p[kStallRatio] * static_cast<float>(cfg.stall_window) * pb.p[kStepApf];
+  run.dt = pb.p[kStepApf] / pb.p[kRobotSpeed];
+}
+
+// The sub-goal of the fusion at q (engine: advance past the points within rho0_tra, never
+// past the last): updates *sub, sets the point and whether it is the last one.
+inline void SubGoal(const Inputs& in, const Run& run, float q_r, float q_c, int32_t* sub, float* tp_r, float* tp_c,
+                    bool* final) {
+  const int32_t n_traj = run.n_traj, traj_base = run.traj_base;
+  const int32_t last = n_traj - 1 > 0 ? n_traj - 1 : 0;
+  const float rho0_tra = run.pb.p[kRho0Tra];
+  const auto point = [&](int32_t j, float* r, float* c) {
+    // a gather clamps its index into the table, as XLA's does
+    const int64_t k = ClampL(int64_t{traj_base} + j, 0, in.n_traj_rows - 1);
+    *r = in.traj[2 * k];
+    *c = in.traj[2 * k + 1];
+  };
+  int32_t s = *sub;
+  point(s, tp_r, tp_c);
+  while (s < last && Norm(*tp_r - q_r, *tp_c - q_c) < rho0_tra) {
+    ++s;
+    point(s, tp_r, tp_c);
+  }
+  *sub = s;
+  *final = s >= n_traj - 1;
+}
+
+// The checks of a step at q after the force (the first half of engine._make_runner.step):
+// goal, stall ring, cap; records the row; updates the clearances and the sub-goal. Returns
+// whether the problem ends here (then its status is set, and it is finished).
+inline bool EndChecks(const Config& cfg, const Outputs& out, Run& run, float q_r, float q_c, bool hit, float clr_s,
+                      float clr_m, int32_t sub) {
+  float* f = run.f;
+  int32_t* iv = run.iv;
+  const Problem& pb = run.pb;
+  const int64_t win = cfg.stall_window, cap = cfg.max_steps;
+  const bool reached = Norm(q_r - pb.goal_r, q_c - pb.goal_c) <= pb.p[kGoalTol];
+  const int64_t steps = iv[kSteps];
+  float* back = run.ring + 2 * (steps % win);
+  const float disp = Norm(q_r - back[0], q_c - back[1]);
+  const bool stalled = steps >= win && disp < run.stall_dist;
+  back[0] = q_r;
+  back[1] = q_c;
+  const bool end = hit || reached || stalled || steps >= cap;
+  if (cfg.record != kRecordNone) {
+    const int64_t rec_k = cfg.record == kRecordFull ? 1 : cfg.record_every;
+    const bool on_row = steps % rec_k == 0;
+    if (on_row || end) {
+      const int64_t r = steps / rec_k + (on_row ? 0 : 1);
+      float* dst = out.rec + 2 * (run.n * cfg.rows + r);
+      dst[0] = q_r;
+      dst[1] = q_c;
+    }
+  }
+  f[kClrS] = Min(f[kClrS], clr_s);
+  f[kClrM] = Min(f[kClrM], clr_m);
+  iv[kSub] = sub;
+  if (end) {
+    iv[kDone] = 1;
+    iv[kStatus] = hit ? kCollision : reached ? kOk : stalled ? kStalled : kOutOfSteps;
+    Finish(out, run);
+  }
+  return end;
+}
+
+}  // namespace
+
+#endif  // JAXPLAN_NATIVE_APF_MODEL_H_
