@@ -41,23 +41,29 @@ struct Lanes {
   F8 q_r, q_c, base_r, base_c, tp_r, tp_c;
   I8 final, hit0, count, sub;
   F8 cell_r[kMaxWindowCells], cell_c[kMaxWindowCells];  // j-th obstacle cell of each lane
+  float off_r[kMaxWindowCells], off_c[kMaxWindowCells];  // the window offsets as floats
+  const uint32_t* words[kL];                             // each lane's window words
   F8 mov_r[kMaxMoving], mov_c[kMaxMoving];               // moving obstacles' centres
   // the Nearest repulsion's per-square terms
   I8 on[kMaxWindowCells + kMaxMoving];
   F8 g_r[kMaxWindowCells + kMaxMoving], g_c[kMaxWindowCells + kMaxMoving], d2[kMaxWindowCells + kMaxMoving];
 };
 
-// Per lane: the map cell, the sub-goal, the listed obstacle cells and the moving centres.
+// Per lane: the map cell, the sub-goal and the moving centres, and the window words (their
+// loads, often cache misses, are issued for all lanes before any is used).
 inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
   Run& run = L.run[l];
   if (run.n < 0) {
     L.count[l] = 0;
+    L.words[l] = nullptr;
     return;
   }
   const float q_r = run.f[kQR], q_c = run.f[kQC];
   int32_t cl_r, cl_c;
   bool inside;
   const uint32_t* words = WordsAt(cfg, in.bits, in.n_bits_rows, run.cell_base, q_r, q_c, &cl_r, &cl_c, &inside);
+  __builtin_prefetch(words);
+  L.words[l] = words;
   int32_t sub = run.iv[kSub];
   float tp_r = 0.0f, tp_c = 0.0f;
   bool final = false;
@@ -69,26 +75,34 @@ inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
   L.tp_r[l] = tp_r;
   L.tp_c[l] = tp_c;
   L.final[l] = final ? -1 : 0;
-  L.hit0[l] = (!inside || (words[0] & 1u)) ? -1 : 0;  // cell 0 of the window is the robot's own
+  L.hit0[l] = inside ? 0 : -1;
   L.sub[l] = sub;
-  int k = 0;
-  for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
-    uint32_t bits = words[wd];
-    while (bits) {
-      const int s = static_cast<int>(32 * wd) + __builtin_ctz(bits);
-      bits &= bits - 1;
-      L.cell_r[k][l] = static_cast<float>(in.cells[2 * s]);
-      L.cell_c[k][l] = static_cast<float>(in.cells[2 * s + 1]);
-      ++k;
-    }
-  }
-  L.count[l] = k;
   for (int64_t m = 0; m < cfg.n_moving; ++m) {
     float pr, pc;
     TriangleWave(run.pb.mov[m], run.f[kT], &pr, &pc);
     L.mov_r[m][l] = pr;
     L.mov_c[m][l] = pc;
   }
+}
+
+// Per lane: the list of the window's obstacle cells, in window order.
+inline void ListCells(const Config& cfg, Lanes& L, int l) {
+  const uint32_t* words = L.words[l];
+  if (!words) return;
+  if (words[0] & 1u) L.hit0[l] = -1;  // cell 0 of the window is the robot's own
+  int k = 0;
+  for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
+    uint32_t bits = words[wd];
+    const int base = static_cast<int>(32 * wd);
+    while (bits) {
+      const int s = base + __builtin_ctz(bits);
+      bits &= bits - 1;
+      L.cell_r[k][l] = L.off_r[s];
+      L.cell_c[k][l] = L.off_c[s];
+      ++k;
+    }
+  }
+  L.count[l] = k;
 }
 
 // The force and checks of the eight lanes at their positions (Force of apf.cc, in lanes).
@@ -180,7 +194,13 @@ inline bool Fill(const Config& cfg, const Inputs& in, const Outputs& out, int64_
 
 bool jaxplan_apf::RunLanes8(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next,
                             float* ring) {
-  static thread_local Lanes L;  // ~20 kB: kept off the stack
+  if (n <= 0) return true;
+  Lanes* lanes = new Lanes;  // ~70 kB: off the stack
+  Lanes& L = *lanes;
+  for (int64_t s = 0; s < cfg.n_cells; ++s) {
+    L.off_r[s] = static_cast<float>(in.cells[2 * s]);
+    L.off_c[s] = static_cast<float>(in.cells[2 * s + 1]);
+  }
   for (int l = 0; l < kL; ++l) {
     L.run[l].n = -1;
     L.run[l].ring = ring ? ring + 2 * cfg.stall_window * l : nullptr;
@@ -197,8 +217,9 @@ bool jaxplan_apf::RunLanes8(const Config& cfg, const Inputs& in, const Outputs& 
       if (L.run[l].n < 0 && more) more = Fill(cfg, in, out, n, next, L, l);
       live += L.run[l].n >= 0 ? 1 : 0;
     }
-    if (live == 0) return true;
+    if (live == 0) break;
     for (int l = 0; l < kL; ++l) Gather(cfg, in, L, l);
+    for (int l = 0; l < kL; ++l) ListCells(cfg, L, l);
     F8 f_r, f_c, clr_s, clr_m;
     I8 hit;
     Force8(cfg, L, &f_r, &f_c, &clr_s, &clr_m, &hit);
@@ -243,6 +264,8 @@ bool jaxplan_apf::RunLanes8(const Config& cfg, const Inputs& in, const Outputs& 
       iv[kHasHead] = (iv[kHasHead] == 1 || mv.moved[l]) ? 1 : 0;
     }
   }
+  delete lanes;
+  return true;
 }
 
 #endif  // JAXPLAN_APF_LANES8

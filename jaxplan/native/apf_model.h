@@ -338,6 +338,7 @@ struct Run {
   int32_t cell_base = 0, traj_base = 0, n_traj = 0;
   float stall_dist = 0.0f, dt = 0.0f;
   float* ring = nullptr;  // 2 * stall_window floats
+  int64_t ring_at = 0;    // steps % stall_window, kept without a division
 };
 
 inline void Finish(const Outputs& out, Run& run) {
@@ -384,6 +385,7 @@ inline void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64
   run.f[kClrS] = run.f[kClrM] = kInf;
   run.iv[kProb] = static_cast<int32_t>(n);
   run.iv[kStatus] = kOutOfSteps;
+  run.ring_at = 0;
   if (cfg.record != kRecordNone)
     for (int64_t k = 2 * n * cfg.rows; k < 2 * (n + 1) * cfg.rows; ++k) out.rec[k] = 0.0f;
   if (!in.valid[n]) {
@@ -436,11 +438,12 @@ inline bool EndChecks(const Config& cfg, const Outputs& out, Run& run, float q_r
   const int64_t win = cfg.stall_window, cap = cfg.max_steps;
   const bool reached = Norm(q_r - pb.goal_r, q_c - pb.goal_c) <= pb.p[kGoalTol];
   const int64_t steps = iv[kSteps];
-  float* back = run.ring + 2 * (steps % win);
+  float* back = run.ring + 2 * run.ring_at;
   const float disp = Norm(q_r - back[0], q_c - back[1]);
   const bool stalled = steps >= win && disp < run.stall_dist;
   back[0] = q_r;
   back[1] = q_c;
+  run.ring_at = run.ring_at + 1 == win ? 0 : run.ring_at + 1;
   const bool end = hit || reached || stalled || steps >= cap;
   if (cfg.record != kRecordNone) {
     const int64_t rec_k = cfg.record == kRecordFull ? 1 : cfg.record_every;

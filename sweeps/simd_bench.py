@@ -1,0 +1,187 @@
+"""The native rollout kernel's scalar and 8-lane (AVX2) forms, interleaved in one process.
+
+    python sweeps/simd_bench.py --out runs/simd_bench.json           # ~3 min
+    python sweeps/simd_bench.py --quick                              # a smoke test
+
+Each round times, on one and on two threads (``$JAXPLAN_NATIVE_THREADS``, read by the kernel
+at every call), the scalar kernel and then the 8-lane one (:func:`jaxplan.native.rollout_lanes`)
+on the same batch: APF alone on 4096 random 20 x 20 maps (15 %, Table 3 gains,
+``record="none"``: ``jax.jit(jax.vmap(apf_plan))``), and the fusion's rollout stage on 1024
+maps (``jax.jit(jax.vmap(hybrid.follow))`` on trajectories prepared once). The rates are per
+problem-step (the sum of ``steps + 1``); the ratios are medians of per-round ratios, so load
+drift on a shared machine hits both forms alike. The same calls capped at one step estimate
+the XLA work around the kernel (map inflation, window packing), reported apart. Then the
+hybrid sweep of sweeps/sweep_bench.py (1,000 maps x 256 combinations, each in a fresh
+process; ``JAXPLAN_NATIVE_SIMD=0`` for the scalar form), alternating the two forms. The load
+(``os.getloadavg()``) is printed with every part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import runpy
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxplan import apf, hybrid
+from jaxplan import native as jn
+from jaxplan.maps import random_problems
+from jaxplan_experiments.bench import environment, finish
+
+FORMS = {"scalar": False, "simd": True}
+
+
+def _load() -> str:
+    return "load " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _time(fn, args) -> float:
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0
+
+
+def _case(name: str, make, args, rounds: int) -> dict:
+    """``make(max_steps)`` -> jitted batch function of ``args``; both forms, 1 and 2 threads."""
+    full, capped = make(None), make(1)
+    outs = {}
+    for form, simd in FORMS.items():
+        jn.rollout_lanes(simd)
+        outs[form] = jax.tree.map(np.asarray, full(*args))
+        jax.block_until_ready(capped(*args))
+    a, b = outs["scalar"], outs["simd"]
+    same = all(
+        np.array_equal(np.asarray(getattr(a, f)).view(np.int32), np.asarray(getattr(b, f)).view(np.int32))
+        if np.asarray(getattr(a, f)).dtype == np.float32
+        else np.array_equal(getattr(a, f), getattr(b, f))
+        for f in a._fields
+    )
+    steps = int(np.sum(a.steps.astype(np.int64) + 1))
+    res = {"case": name, "problems": int(a.steps.shape[0]), "problem_steps": steps, "bit_equal": bool(same)}
+    res["mean_steps"] = float(a.steps.mean())
+    res["status_counts"] = np.bincount(a.status, minlength=7).tolist()
+    old = os.environ.get("JAXPLAN_NATIVE_THREADS")
+    for threads in (1, 2):
+        os.environ["JAXPLAN_NATIVE_THREADS"] = str(threads)
+        t = {form: [] for form in FORMS}
+        around = []
+        for _ in range(rounds):
+            for form, simd in FORMS.items():
+                jn.rollout_lanes(simd)
+                t[form].append(_time(full, args))
+            around.append(_time(capped, args))
+        med = {form: float(np.median(v)) for form, v in t.items()}
+        ar = float(np.median(around))
+        ratio = float(np.median(np.array(t["scalar"]) / np.array(t["simd"])))
+        kern = {form: max(med[form] - ar, 1e-9) for form in FORMS}
+        res[f"threads_{threads}"] = {
+            "batch_s": med,
+            "around_s": ar,
+            "us_per_problem_step": {form: med[form] / steps * 1e6 for form in FORMS},
+            "kernel_us_per_problem_step": {form: kern[form] / steps * 1e6 for form in FORMS},
+            "ratio_batch": ratio,
+            "ratio_kernel": kern["scalar"] / kern["simd"],
+            "load": os.getloadavg(),
+        }
+        r = res[f"threads_{threads}"]
+        print(
+            f"{name}, {threads} thread(s): us per problem-step scalar "
+            f"{r['us_per_problem_step']['scalar']:.4f}, simd {r['us_per_problem_step']['simd']:.4f} "
+            f"(batch ratio {ratio:.2f}x); kernel alone (minus {ar * 1e3:.1f} ms around) "
+            f"{r['kernel_us_per_problem_step']['scalar']:.4f} / {r['kernel_us_per_problem_step']['simd']:.4f} "
+            f"= {r['ratio_kernel']:.2f}x; {_load()}",
+            flush=True,
+        )
+    if old is None:
+        os.environ.pop("JAXPLAN_NATIVE_THREADS", None)
+    else:
+        os.environ["JAXPLAN_NATIVE_THREADS"] = old
+    jn.rollout_lanes(True)
+    return res
+
+
+def apf_case(n: int, rounds: int) -> dict:
+    occ, st, gl = random_problems(jax.random.key(0), n, (20, 20), 0.15)  # sweep_bench's APF maps
+    p = hybrid.default_params()
+
+    def make(cap):
+        cfg = apf.APFConfig(record="none", backend="native", **({} if cap is None else {"max_steps": cap}))
+        return jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg)))
+
+    return _case(f"APF alone, {n} maps 20x20", make, (occ, st, gl), rounds)
+
+
+def fusion_case(n: int, rounds: int) -> dict:
+    occ, st, gl = random_problems(jax.random.key(1), n, (20, 20), 0.15)  # sweep_bench's hybrid maps
+    p = hybrid.default_params()
+    base = hybrid.HybridConfig(apf=apf.APFConfig(record="none", backend="native"))
+    plan = jax.jit(jax.vmap(lambda o, s, g: hybrid.prepare(o, s, g, p, config=base)))(occ, st, gl)
+
+    def make(cap):
+        a = apf.APFConfig(record="none", backend="native", **({} if cap is None else {"max_steps": cap}))
+        cfg = base._replace(apf=a)
+        return jax.jit(jax.vmap(lambda o, s, g, pl: hybrid.follow(o, s, g, pl, p.apf, config=cfg)))
+
+    return _case(f"fusion rollouts, {n} maps 20x20", make, (occ, st, gl, plan), rounds)
+
+
+def sweep_case(maps: int, rounds: int, quick: bool) -> dict:
+    sb = runpy.run_path(str(Path(__file__).with_name("sweep_bench.py")))
+    grid = {"w": [0.5, 1.0], "k_rep": [5.0, 20.0]} if quick else sb["FULL_GRID"]
+    out = {form: [] for form in FORMS}
+    old = os.environ.get(jn.SIMD_ENV)
+    for _ in range(rounds):
+        for form in FORMS:
+            os.environ[jn.SIMD_ENV] = "1" if FORMS[form] else "0"
+            s = sb["bench_sweep"](maps, 20, grid, backend="native")
+            out[form].append(s)
+            print(
+                f"sweep {maps} maps x {s['combos']} combos, {form}: {s['runs']} runs in {s['run_s']:.2f} s "
+                f"after {s['compile_s']:.1f} s compile; {_load()}",
+                flush=True,
+            )
+    if old is None:
+        os.environ.pop(jn.SIMD_ENV, None)
+    else:
+        os.environ[jn.SIMD_ENV] = old
+    run_s = {form: [s["run_s"] for s in v] for form, v in out.items()}
+    return {
+        "maps": maps,
+        "combos": out["simd"][0]["combos"],
+        "run_s": run_s,
+        "median_run_s": {form: float(np.median(v)) for form, v in run_s.items()},
+        "load": os.getloadavg(),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--sweep-rounds", type=int, default=2)
+    ap.add_argument("--only", default="apf,fusion,sweep")
+    ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test)")
+    args = ap.parse_args(argv)
+    parts = set(args.only.split(","))
+    env = environment()
+    lanes = jn.rollout_lanes()
+    res = {"env": env, "lanes": lanes, "command": "python sweeps/simd_bench.py " + " ".join(argv or [])}
+    print(f"# {env['cpu']} x {env['cores']}, jax {env['jax']}, rollout lanes {lanes}; {_load()}", flush=True)
+    n_apf, n_fus, n_sweep = (256, 128, 16) if args.quick else (4096, 1024, 1000)
+    rounds = 2 if args.quick else args.rounds
+    if "apf" in parts:
+        res["apf"] = apf_case(n_apf, rounds)
+    if "fusion" in parts:
+        res["fusion"] = fusion_case(n_fus, rounds)
+    if "sweep" in parts:
+        res["sweep"] = sweep_case(n_sweep, 1 if args.quick else args.sweep_rounds, args.quick)
+    finish(res, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
