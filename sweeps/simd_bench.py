@@ -39,9 +39,12 @@ def _load() -> str:
     return "load " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def _time(fn, args) -> float:
-    t0 = time.perf_counter()
+def _time(fn, args, cpu: list | None = None) -> float:
+    """Wall seconds of one call (its process CPU seconds appended to ``cpu``)."""
+    c0, t0 = time.process_time(), time.perf_counter()
     jax.block_until_ready(fn(*args))
+    if cpu is not None:
+        cpu.append(time.process_time() - c0)
     return time.perf_counter() - t0
 
 
@@ -68,11 +71,12 @@ def _case(name: str, make, args, rounds: int) -> dict:
     for threads in (1, 2):
         os.environ["JAXPLAN_NATIVE_THREADS"] = str(threads)
         t = {form: [] for form in FORMS}
+        cpu = {form: [] for form in FORMS}
         around = []
         for _ in range(rounds):
             for form, simd in FORMS.items():
                 jn.rollout_lanes(simd)
-                t[form].append(_time(full, args))
+                t[form].append(_time(full, args, cpu[form]))
             around.append(_time(capped, args))
         med = {form: float(np.median(v)) for form, v in t.items()}
         ar = float(np.median(around))
@@ -85,6 +89,8 @@ def _case(name: str, make, args, rounds: int) -> dict:
             "kernel_us_per_problem_step": {form: kern[form] / steps * 1e6 for form in FORMS},
             "ratio_batch": ratio,
             "ratio_kernel": kern["scalar"] / kern["simd"],
+            "cpu_s": {form: float(np.median(v)) for form, v in cpu.items()},
+            "ratio_cpu": float(np.median(np.array(cpu["scalar"]) / np.array(cpu["simd"]))),
             "load": os.getloadavg(),
         }
         r = res[f"threads_{threads}"]
@@ -93,7 +99,7 @@ def _case(name: str, make, args, rounds: int) -> dict:
             f"{r['us_per_problem_step']['scalar']:.4f}, simd {r['us_per_problem_step']['simd']:.4f} "
             f"(batch ratio {ratio:.2f}x); kernel alone (minus {ar * 1e3:.1f} ms around) "
             f"{r['kernel_us_per_problem_step']['scalar']:.4f} / {r['kernel_us_per_problem_step']['simd']:.4f} "
-            f"= {r['ratio_kernel']:.2f}x; {_load()}",
+            f"= {r['ratio_kernel']:.2f}x; process CPU time ratio {r['ratio_cpu']:.2f}x; {_load()}",
             flush=True,
         )
     if old is None:

@@ -43,6 +43,8 @@ struct Lanes {
   F8 cell_r[kMaxWindowCells], cell_c[kMaxWindowCells];  // j-th obstacle cell of each lane
   float off_r[kMaxWindowCells], off_c[kMaxWindowCells];  // the window offsets as floats
   const uint32_t* words[kL];                             // each lane's window words
+  const uint32_t* listed[kL];                            // the words its list was made from
+  bool own[kL];                                          // its own cell is an obstacle
   F8 mov_r[kMaxMoving], mov_c[kMaxMoving];               // moving obstacles' centres
   // the Nearest repulsion's per-square terms
   I8 on[kMaxWindowCells + kMaxMoving];
@@ -55,14 +57,14 @@ inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
   Run& run = L.run[l];
   if (run.n < 0) {
     L.count[l] = 0;
-    L.words[l] = nullptr;
+    L.words[l] = L.listed[l] = nullptr;
     return;
   }
   const float q_r = run.f[kQR], q_c = run.f[kQC];
   int32_t cl_r, cl_c;
   bool inside;
   const uint32_t* words = WordsAt(cfg, in.bits, in.n_bits_rows, run.cell_base, q_r, q_c, &cl_r, &cl_c, &inside);
-  __builtin_prefetch(words);
+  if (words != L.listed[l]) __builtin_prefetch(words);
   L.words[l] = words;
   int32_t sub = run.iv[kSub];
   float tp_r = 0.0f, tp_c = 0.0f;
@@ -85,11 +87,18 @@ inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
   }
 }
 
-// Per lane: the list of the window's obstacle cells, in window order.
+// Per lane: the list of the window's obstacle cells, in window order. The robot stays in a
+// cell for several steps: the list is made again only when its cell (its words) changes.
 inline void ListCells(const Config& cfg, Lanes& L, int l) {
   const uint32_t* words = L.words[l];
   if (!words) return;
-  if (words[0] & 1u) L.hit0[l] = -1;  // cell 0 of the window is the robot's own
+  if (words == L.listed[l]) {
+    if (L.own[l]) L.hit0[l] = -1;
+    return;
+  }
+  L.listed[l] = words;
+  L.own[l] = words[0] & 1u;  // cell 0 of the window is the robot's own
+  if (L.own[l]) L.hit0[l] = -1;
   int k = 0;
   for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
     uint32_t bits = words[wd];
@@ -179,6 +188,7 @@ inline void Force8(const Config& cfg, Lanes& L, F8* f_r, F8* f_c, F8* clr_s, F8*
 inline bool Fill(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next, Lanes& L,
                  int l) {
   Run& run = L.run[l];
+  L.listed[l] = nullptr;  // a new problem: a new list
   while (run.n < 0) {
     const int64_t k = __atomic_fetch_add(next, 1, __ATOMIC_RELAXED);
     if (k >= n) return false;
@@ -202,6 +212,8 @@ bool jaxplan_apf::RunLanes8(const Config& cfg, const Inputs& in, const Outputs& 
     L.off_c[s] = static_cast<float>(in.cells[2 * s + 1]);
   }
   for (int l = 0; l < kL; ++l) {
+    L.listed[l] = L.words[l] = nullptr;
+    L.count[l] = 0;
     L.run[l].n = -1;
     L.run[l].ring = ring ? ring + 2 * cfg.stall_window * l : nullptr;
   }
