@@ -135,6 +135,27 @@ def fusion_case(n: int, rounds: int) -> dict:
     return _case(f"fusion rollouts, {n} maps 20x20", make, (occ, st, gl, plan), rounds)
 
 
+def _capped_sweep(sb: dict, maps: int, grid: dict) -> float:
+    """run_s of sweeps/sweep_bench.py's sweep child with ``max_steps=1`` (a fresh process)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        arg = dict(maps=maps, size=20, density=sb["DENSITY"], params=grid, memory=2.0, out=tmp)
+        arg["static"] = {"backend": "native", "max_steps": 1}
+        proc = subprocess.run(
+            [sys.executable, "-c", sb["_CHILD"], json.dumps(arg)],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=tmp,
+        )
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT "))
+    return float(json.loads(line[7:])["run_s"])
+
+
 def sweep_case(maps: int, rounds: int, quick: bool) -> dict:
     sb = runpy.run_path(str(Path(__file__).with_name("sweep_bench.py")))
     grid = {"w": [0.5, 1.0], "k_rep": [5.0, 20.0]} if quick else sb["FULL_GRID"]
@@ -154,8 +175,18 @@ def sweep_case(maps: int, rounds: int, quick: bool) -> dict:
         os.environ.pop(jn.SIMD_ENV, None)
     else:
         os.environ[jn.SIMD_ENV] = old
+    # the same sweep with rollouts capped at one step: the work around the rollouts (maps,
+    # searches, trajectories, packing, metrics, writing the results)
+    os.environ[jn.SIMD_ENV] = "1"
+    capped = _capped_sweep(sb, maps, grid)
+    print(f"the same sweep, rollouts capped at 1 step: {capped:.2f} s; {_load()}", flush=True)
+    if old is None:
+        os.environ.pop(jn.SIMD_ENV, None)
+    else:
+        os.environ[jn.SIMD_ENV] = old
     run_s = {form: [s["run_s"] for s in v] for form, v in out.items()}
     return {
+        "capped_run_s": capped,
         "maps": maps,
         "combos": out["simd"][0]["combos"],
         "run_s": run_s,

@@ -3,13 +3,20 @@
 // The model is that of the JAX engine (jaxplan/apf/engine.py), step for step and in the same
 // float32 operations: the closed-form force over the packed window cells, the moving
 // squares, the sub-goal advance of the fusion, the goal / collision / stall / cap checks, the
-// online metrics and the recorded rows. The JAX engine runs lanes in lock-step (refill,
-// compaction); here every problem runs alone on one thread from start to end, so nothing is
-// masked and no lane idles. Results do not depend on the batch, and they are the JAX
+// online metrics and the recorded rows. Its arithmetic is written once, in apf_model.h, as
+// templates over the lane type. Results do not depend on the batch, and they are the JAX
 // engine's bits: compiled with -ffp-contract=off, every product and square root is rounded
 // on its own as the engine forces XLA to, and the turning angle uses the same arctan2
 // polynomial (engine.turn_atan2). The layout (rows, parameter order, codes, limits) is
 // generated from jaxplan/native/layout.py.
+//
+// Two forms, the same bits. Where the CPU has AVX2 (checked at run time: the library's
+// baseline flags assume none) each thread steps eight problems at once in vector lanes
+// (apf_avx2.cc), refilling a lane from the call's queue as soon as its problem ends; masked
+// folds keep every lane's sums in its own order, so each lane gives the scalar bits.
+// Elsewhere, or with $JAXPLAN_NATIVE_SIMD=0 (or JaxplanApfSimd(0)), each problem runs alone
+// on a thread from start to end (blocks of 16 problems over the pool): the scalar form, which
+// is also the force at given points (JaxplanApfForce).
 //
 // Inputs (leading axis N problems; the tables are shared):
 //   bits  (M, n_words) uint32: packed window flags of every map cell of every map
