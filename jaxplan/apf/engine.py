@@ -35,7 +35,7 @@ multiply-add contracted in one fusion and not in another changes the last bit.
 Backends. :func:`run_batch` packs the problems (window words, problem rows, in the order of
 :mod:`jaxplan.native.layout`) the same way for both backends of ``config.backend`` and then
 runs either the XLA loop below (``"jax"``) or the native C++ kernel on the packed arrays
-(``"native"``, :mod:`jaxplan.apf.native`: each problem alone on a CPU thread; ``"auto"``
+(``"native"``, :mod:`jaxplan.apf.native`: problems independent on the CPU threads; ``"auto"``
 picks it on a CPU when installed, :mod:`jaxplan.backend`). Both give the same bits: the
 rounding that makes a problem's bits independent of the lane count (every product that
 feeds an add, and every square root a division reads, rounded on its own: XLA would
@@ -787,7 +787,7 @@ def run_batch(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
             n_moving=m, rows=record_rows(config), n_f=len(_F), n_i=len(_I),
         )  # fmt: skip
-        slots, lanes = jnp.sum(out_i[:, I["steps"]] + 1), 1  # each problem alone: no idle lane-step
+        slots, lanes = jnp.sum(out_i[:, I["steps"]] + 1), 1  # counted per problem: its useful steps
     else:
         run = _make_runner((h, w), t_cap, n, config, use_traj, m)
         out_f, out_i, rec, slots, lanes = run(bits, traj_flat, pb.start, pf, pi, valid)

@@ -2,8 +2,11 @@
 
 The kernel (``jaxplan/native/apf.cc``, loaded by :mod:`jaxplan.native`) runs the model of
 :mod:`jaxplan.apf.engine` (same force, checks, sub-goal rule, metrics and recorded rows, the
-same float32 operations in the same order), one problem per CPU thread from start to end,
-so nothing runs in lock-step: no refill, no compaction, no idle lane. It is called by
+same float32 operations in the same order), problems independent of each other on the CPU
+threads: where the CPU has AVX2 (checked at run time) each thread steps eight problems at
+once in vector lanes and refills a lane as soon as its problem ends, else each problem runs
+alone on a thread from start to end; both forms give the same bits
+(:func:`jaxplan.native.rollout_lanes`, ``$JAXPLAN_NATIVE_SIMD``). It is called by
 :func:`jaxplan.apf.engine.run_batch` with the engine's own packed inputs, so every public
 entry point (``jax.jit(jax.vmap(apf_plan))``, ``hybrid_plan``, the sweeps) reaches it through
 ``APFConfig.backend`` (``"auto"``: native on CPU when built).
