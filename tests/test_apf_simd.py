@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from backends import needs_native
 from test_apf_reference import random_gains
+from test_engine import FUSION_VARIANTS
 
 import jaxplan.native as jn
 from jaxplan import apf
@@ -34,13 +35,13 @@ def lanes8():
     jn.rollout_lanes(True)
 
 
-def _batch(n, n_moving, use_traj, seed):
+def _batch(n, n_moving, use_traj, seed, size=16):
     """``n`` problems on 16 x 16 maps with random gains, trajectories of 1-12 points, some
     invalid problems and some that end at once; their lengths differ widely (refills)."""
     rng = np.random.default_rng(seed)
-    occ = rng.random((n, 16, 16)) < rng.uniform(0.1, 0.3, (n, 1, 1))
-    st = rng.integers(1, 15, (n, 2))
-    gl = rng.integers(1, 15, (n, 2))
+    occ = rng.random((n, size, size)) < rng.uniform(0.1, 0.3, (n, 1, 1))
+    st = rng.integers(1, size - 1, (n, 2))
+    gl = rng.integers(1, size - 1, (n, 2))
     occ[np.arange(n), st[:, 0], st[:, 1]] = False
     occ[np.arange(n), gl[:, 0], gl[:, 1]] = False
     gl[::5] = st[::5]  # already there: these end at step 0
@@ -50,7 +51,7 @@ def _batch(n, n_moving, use_traj, seed):
         p.rho0[2] = 5.0  # beyond rho0_max: invalid
     t = np.linspace(0.0, 1.0, 12)[None, :, None]
     traj = st[:, None, :] + t * (gl - st)[:, None, :] + rng.normal(0, 0.7, (n, 12, 2))
-    me = rng.uniform(0, 15, (n, n_moving, 2, 2)).astype(np.float32)
+    me = rng.uniform(0, size - 1, (n, n_moving, 2, 2)).astype(np.float32)
     ms = rng.uniform(0.2, 2.0, (n, n_moving)).astype(np.float32)
     pb = engine.Problems(
         jnp.arange(n), jnp.arange(n), jnp.asarray(rng.integers(1, 13, n) if use_traj else np.zeros(n), jnp.int32),
@@ -72,8 +73,8 @@ CASES = [
 ]
 
 
-def _run_both(n, n_moving, use_traj, record, options, seed=0, max_steps=160):
-    occ, traj, pb = _batch(n, n_moving, use_traj, seed)
+def _run_both(n, n_moving, use_traj, record, options, seed=0, max_steps=160, size=16):
+    occ, traj, pb = _batch(n, n_moving, use_traj, seed, size)
     cfg = apf.APFConfig(max_steps=max_steps, record=record, record_every=3, backend="native", **options)
     fn = jax.jit(lambda o, t, p: engine.run_batch(o, t, p, config=cfg, use_traj=use_traj)[0])
     out = {}
@@ -96,6 +97,20 @@ def test_eight_lanes_are_the_scalar_kernel_bit_for_bit(lanes8, case):
     scalar, simd = _run_both(*case)
     _assert_bits_equal(scalar, simd)
     assert scalar.traj.shape[0] == case[0]
+
+
+def _variant_id(v: dict) -> str:
+    return "-".join(f"{k}={x}" for k, x in v.items()) or "default"
+
+
+@pytest.mark.parametrize("variant", FUSION_VARIANTS + [dict(border="open")], ids=_variant_id)
+def test_every_fusion_variant_on_a_wide_window(lanes8, variant):
+    """The heavier check (slow suite): 257 fusion problems on 24 x 24 maps with three moving
+    obstacles, a window of rho0_max = 3 (two words of flags), every row recorded."""
+    scalar, simd = _run_both(
+        257, 3, True, "full", dict(variant, rho0_max=3.0), seed=9, max_steps=600, size=24
+    )
+    _assert_bits_equal(scalar, simd)
 
 
 def test_every_outcome_and_widely_different_lengths(lanes8):
