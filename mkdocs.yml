@@ -139,6 +139,7 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-17: rollouts in AVX2 lanes": benchmarks/2026-12-17-simd-rollouts.md
       - "2026-12-17: the A* expansion": benchmarks/2026-12-17-astar-expansion.md
       - "2026-12-17: the pre-rollout stage": benchmarks/2026-12-17-prestage.md
       - "2026-12-17: the rollout engine at scale": benchmarks/2026-12-17-engine-scale.md
