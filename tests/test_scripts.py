@@ -196,6 +196,17 @@ def test_engine_scale_small(tmp_path, capsys):
     assert "rollouts/s" in capsys.readouterr().out
 
 
+@needs_native
+def test_simd_bench_small(tmp_path, capsys):
+    out = tmp_path / "simd.json"
+    mod = runpy.run_path(str(ROOT / "sweeps" / "simd_bench.py"))
+    assert mod["main"](["--only", "apf", "--quick", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())["apf"]
+    assert r["bit_equal"] and r["problems"] == 256
+    assert all(r[f"threads_{t}"]["us_per_problem_step"]["simd"] > 0 for t in (1, 2))
+    assert "us per problem-step" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_tune_methods_quick(tmp_path, monkeypatch):
     """Every tuning method on one small family; each stays within its budget of rollouts."""
