@@ -7,8 +7,8 @@
 //
 // A step of the eight lanes has three parts. Per lane, in scalar code: the map cell and its
 // window words, the sub-goal advance (a per-lane trip count), the list of the window's
-// obstacle cells (each lane's own count, in window order) and the moving obstacles' centres
-// (fmod). Then in vectors: the force over the listed cells, lane j-th cell by j-th cell up to
+// obstacle cells (each lane's own count, in window order; made again only when the lane's
+// cell changes) and the moving obstacles' centres (fmod). Then in vectors: the force over the listed cells, lane j-th cell by j-th cell up to
 // the largest count, masked beyond a lane's own count (a masked fold keeps its sums, so each
 // lane's sums start at its first cell, as the scalar kernel's), the moving squares, the
 // trajectory and goal terms, and the move (norm, turning angle, curvature). Per lane again:
