@@ -10,7 +10,9 @@ on the same batch: APF alone on 4096 random 20 x 20 maps (15 %, Table 3 gains,
 maps (``jax.jit(jax.vmap(hybrid.follow))`` on trajectories prepared once). The rates are per
 problem-step (the sum of ``steps + 1``); the ratios are medians of per-round ratios, so load
 drift on a shared machine hits both forms alike. The same calls capped at one step estimate
-the XLA work around the kernel (map inflation, window packing), reported apart. Then the
+the XLA work around the kernel (map inflation, window packing), reported apart. XLA's float32
+matrix product (2048 x 2048) gives the machine's rate the rollouts are compared with (at
+1,000 flops per problem-step, the 7 x 7 window's force). Then the
 hybrid sweep of sweeps/sweep_bench.py (1,000 maps x 256 combinations, each in a fresh
 process; ``JAXPLAN_NATIVE_SIMD=0`` for the scalar form), alternating the two forms. The load
 (``os.getloadavg()``) is printed with every part.
@@ -195,12 +197,42 @@ def sweep_case(maps: int, rounds: int, quick: bool) -> dict:
     }
 
 
+def matmul_case(n: int, rounds: int) -> dict:
+    """XLA's float32 matrix product on this CPU (``n x n`` by ``n x n``, all threads XLA uses):
+    GFLOP/s, the rate the rollouts are compared with at 1,000 flops per lane-step."""
+    import jax.numpy as jnp
+
+    a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
+    b = jax.random.normal(jax.random.key(1), (n, n), jnp.float32)
+    mm = jax.jit(jnp.matmul)
+    jax.block_until_ready(mm(a, b))
+    t = float(np.median([_time(mm, (a, b)) for _ in range(rounds)]))
+    res = {"n": n, "s": t, "gflops": 2.0 * n**3 / t / 1e9, "load": os.getloadavg()}
+    print(f"matmul {n} x {n} float32: {res['gflops']:.1f} GFLOP/s; {_load()}", flush=True)
+    return res
+
+
+def against_matmul(res: dict) -> None:
+    """The rollouts' rate at 1,000 flops per problem-step as a fraction of the matmul rate."""
+    g = res["matmul"]["gflops"]
+    for case in ("apf", "fusion"):
+        if case in res:
+            r = res[case]["threads_2"]["us_per_problem_step"]
+            frac = {form: 1e3 / (us * 1e-6) / 1e9 / g for form, us in r.items()}
+            res[case]["fraction_of_matmul"] = frac
+            print(
+                f"{case}, 2 threads, at 1,000 flops per problem-step: scalar {frac['scalar']:.3f}, "
+                f"simd {frac['simd']:.3f} of the matmul rate",
+                flush=True,
+            )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--sweep-rounds", type=int, default=2)
-    ap.add_argument("--only", default="apf,fusion,sweep")
+    ap.add_argument("--only", default="matmul,apf,fusion,sweep")
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test)")
     args = ap.parse_args(argv)
     parts = set(args.only.split(","))
@@ -210,10 +242,14 @@ def main(argv=None) -> int:
     print(f"# {env['cpu']} x {env['cores']}, jax {env['jax']}, rollout lanes {lanes}; {_load()}", flush=True)
     n_apf, n_fus, n_sweep = (256, 128, 16) if args.quick else (4096, 1024, 1000)
     rounds = 2 if args.quick else args.rounds
+    if "matmul" in parts:
+        res["matmul"] = matmul_case(256 if args.quick else 2048, rounds)
     if "apf" in parts:
         res["apf"] = apf_case(n_apf, rounds)
     if "fusion" in parts:
         res["fusion"] = fusion_case(n_fus, rounds)
+    if "matmul" in res:
+        against_matmul(res)
     if "sweep" in parts:
         res["sweep"] = sweep_case(n_sweep, 1 if args.quick else args.sweep_rounds, args.quick)
     finish(res, args.out)
