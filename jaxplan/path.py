@@ -549,9 +549,17 @@ def quadratic_bezier(
 # --------------------------------------------------------------------------------------
 
 
+def _gaps(pts: Float[Array, "N 2"]) -> Float[Array, "M"]:
+    """Lengths of a polyline's segments, ``sqrt(dr^2 + dc^2)`` with each square rounded on its
+    own: the bits of ``sqrt(sum(diff ** 2, axis=-1))`` (whose reduce over the pair XLA's CPU
+    backend runs several times slower than the two products and an add)."""
+    d = jnp.diff(pts, axis=0)
+    return jnp.sqrt(rounded(d[:, 0] * d[:, 0]) + rounded(d[:, 1] * d[:, 1]))
+
+
 def _curve_clear(occ, pts, clearance, cap):
     """All points of a sampled curve have clearance > clearance + half the largest gap."""
-    gaps = jnp.sqrt(jnp.sum(jnp.diff(pts, axis=0) ** 2, axis=-1))
+    gaps = _gaps(pts)
     margin = 0.5 * jnp.max(gaps, initial=0.0)
     return jnp.all(_clearances(occ, pts, cap) > clearance + margin)
 
@@ -722,7 +730,7 @@ def resample(
     """
     pts = fill_tail(points, n_points)
     spacing = jnp.asarray(spacing, jnp.float32)
-    seg = jnp.sqrt(jnp.sum(jnp.diff(pts, axis=0) ** 2, axis=-1))
+    seg = _gaps(pts)
     s = jnp.concatenate([jnp.zeros((1,)), jnp.cumsum(seg)])
     total = s[-1]
     n_full = jnp.floor(total / spacing + 1e-6).astype(jnp.int32)
