@@ -191,3 +191,15 @@ def test_line_of_sight_near_the_segment_matches_the_whole_map_test():
     every = jax.jit(jax.vmap(lambda p, q, c: jpath.segment_free(occ, p, q, c)))
     got, ref = np.asarray(near(a, b, clr)), np.asarray(every(a, b, clr))
     assert np.array_equal(got, ref) and 0.2 < ref.mean() < 0.8
+
+
+def test_segment_lengths_have_the_bits_of_the_summed_squares():
+    from jaxplan.path import _gaps
+
+    rng = np.random.default_rng(0)
+    pts = jnp.asarray(
+        (rng.normal(size=(64, 300, 2)) * rng.choice([1e-3, 1.0, 50.0], (64, 1, 1))).astype(np.float32)
+    )
+    ref = jax.jit(jax.vmap(lambda q: jnp.sqrt(jnp.sum(jnp.diff(q, axis=0) ** 2, axis=-1))))(pts)
+    got = jax.jit(jax.vmap(_gaps))(pts)
+    np.testing.assert_array_equal(np.asarray(got).view(np.int32), np.asarray(ref).view(np.int32))
