@@ -39,6 +39,7 @@
 #include <vector>
 
 #include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
+#include "broadcast.h"
 #include "pool.h"
 #include "xla/ffi/api/ffi.h"
 
@@ -557,54 +558,8 @@ void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   }
 }
 
-// Offsets of one input's lanes under broadcasting of its R leading axes.
-struct Broadcast {
-  std::vector<int64_t> stride;  // per leading axis, 0 where the input's axis is 1
-  int64_t elems = 1;            // elements per lane (the trailing axes)
-};
-
-ffi::Error MakeBroadcast(std::string_view name, ffi::AnyBuffer::Dimensions dims, size_t rank,
-                         const std::vector<int64_t>& batch, const std::vector<int64_t>& trailing,
-                         Broadcast* out) {
-  const size_t r = batch.size();
-  if (dims.size() != rank) {
-    return ffi::Error::InvalidArgument("jaxplan native astar: " + std::string(name) + " has rank " +
-                                       std::to_string(dims.size()) + ", expected " +
-                                       std::to_string(rank));
-  }
-  for (size_t i = 0; i < trailing.size(); ++i) {
-    if (dims[r + i] != trailing[i]) {
-      return ffi::Error::InvalidArgument("jaxplan native astar: " + std::string(name) +
-                                         " has a wrong trailing shape");
-    }
-  }
-  out->elems = 1;
-  for (int64_t t : trailing) out->elems *= t;
-  out->stride.assign(r, 0);
-  int64_t st = out->elems;
-  for (size_t i = r; i-- > 0;) {
-    if (dims[i] == batch[i]) {
-      out->stride[i] = dims[i] == 1 ? 0 : st;
-    } else if (dims[i] == 1) {
-      out->stride[i] = 0;
-    } else {
-      return ffi::Error::InvalidArgument("jaxplan native astar: " + std::string(name) +
-                                         " does not broadcast to the batch shape");
-    }
-    st *= dims[i];
-  }
-  return ffi::Error::Success();
-}
-
-inline int64_t Offset(const Broadcast& b, const std::vector<int64_t>& batch, int64_t lane) {
-  int64_t off = 0;
-  for (size_t i = batch.size(); i-- > 0;) {
-    const int64_t k = lane % batch[i];
-    lane /= batch[i];
-    off += k * b.stride[i];
-  }
-  return off;
-}
+using jaxplan_native::Broadcast;
+using jaxplan_native::Offset;
 
 ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
                      ffi::Buffer<ffi::F32> w, std::string_view heuristic, std::string_view diagonal,
@@ -651,13 +606,13 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
 
   Broadcast b_occ, b_start, b_goal, b_w, b_vec, b_path, b_node;
   const std::vector<int64_t> none, two{2}, map{cfg.h, cfg.w}, pth{max_path, 2};
-  ffi::Error e = MakeBroadcast("occ", odims, r + 2, batch, map, &b_occ);
+  ffi::Error e = jaxplan_native::MakeBroadcast("astar", "occ", odims, r + 2, batch, map, &b_occ);
   if (e.failure()) return e;
-  e = MakeBroadcast("start", start.dimensions(), r + 1, batch, two, &b_start);
+  e = jaxplan_native::MakeBroadcast("astar", "start", start.dimensions(), r + 1, batch, two, &b_start);
   if (e.failure()) return e;
-  e = MakeBroadcast("goal", goal.dimensions(), r + 1, batch, two, &b_goal);
+  e = jaxplan_native::MakeBroadcast("astar", "goal", goal.dimensions(), r + 1, batch, two, &b_goal);
   if (e.failure()) return e;
-  e = MakeBroadcast("w", w.dimensions(), r, batch, none, &b_w);
+  e = jaxplan_native::MakeBroadcast("astar", "w", w.dimensions(), r, batch, none, &b_w);
   if (e.failure()) return e;
   // outputs must have exactly the batch shape (no broadcasting)
   int64_t lanes = 1;

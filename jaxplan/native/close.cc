@@ -29,6 +29,7 @@
 #include <string_view>
 #include <vector>
 
+#include "broadcast.h"
 #include "pool.h"
 #include "xla/ffi/api/ffi.h"
 
@@ -128,41 +129,8 @@ int64_t CloseMap(uint8_t* o, int64_t h, int64_t w, int32_t max_pocket, int64_t c
   return sweeps;
 }
 
-// Offsets of one input's lanes under broadcasting of its R leading axes.
-struct Broadcast {
-  std::vector<int64_t> stride;  // per leading axis, 0 where the input's axis is 1
-};
-
-ffi::Error MakeBroadcast(std::string_view name, ffi::AnyBuffer::Dimensions dims, size_t trailing_rank,
-                         const std::vector<int64_t>& batch, int64_t elems, Broadcast* out) {
-  const size_t r = batch.size();
-  if (dims.size() != r + trailing_rank) {
-    return ffi::Error::InvalidArgument("jaxplan native close: " + std::string(name) + " has rank " +
-                                       std::to_string(dims.size()) + ", expected " +
-                                       std::to_string(r + trailing_rank));
-  }
-  out->stride.assign(r, 0);
-  int64_t st = elems;
-  for (size_t i = r; i-- > 0;) {
-    if (dims[i] == batch[i] && dims[i] != 1) {
-      out->stride[i] = st;
-    } else if (dims[i] != 1) {
-      return ffi::Error::InvalidArgument("jaxplan native close: " + std::string(name) +
-                                         " does not broadcast to the batch shape");
-    }
-    st *= dims[i];
-  }
-  return ffi::Error::Success();
-}
-
-inline int64_t Offset(const Broadcast& b, const std::vector<int64_t>& batch, int64_t lane) {
-  int64_t off = 0;
-  for (size_t i = batch.size(); i-- > 0;) {
-    off += (lane % batch[i]) * b.stride[i];
-    lane /= batch[i];
-  }
-  return off;
-}
+using jaxplan_native::Broadcast;
+using jaxplan_native::Offset;
 
 ffi::Error CloseImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
                      ffi::Buffer<ffi::S32> max_pocket, int64_t max_sweeps, ffi::ResultBuffer<ffi::PRED> out) {
@@ -183,13 +151,14 @@ ffi::Error CloseImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
     return ffi::Error::InvalidArgument("jaxplan native close: start and goal must be (..., 2)");
   }
   Broadcast b_occ, b_start, b_goal, b_pocket;
-  ffi::Error e = MakeBroadcast("occ", idims, 2, batch, cells, &b_occ);
+  const std::vector<int64_t> none, two{2}, map{h, w};
+  ffi::Error e = jaxplan_native::MakeBroadcast("close", "occ", idims, r + 2, batch, map, &b_occ);
   if (e.failure()) return e;
-  e = MakeBroadcast("start", sdims, 1, batch, 2, &b_start);
+  e = jaxplan_native::MakeBroadcast("close", "start", sdims, r + 1, batch, two, &b_start);
   if (e.failure()) return e;
-  e = MakeBroadcast("goal", gdims, 1, batch, 2, &b_goal);
+  e = jaxplan_native::MakeBroadcast("close", "goal", gdims, r + 1, batch, two, &b_goal);
   if (e.failure()) return e;
-  e = MakeBroadcast("max_pocket", max_pocket.dimensions(), 0, batch, 1, &b_pocket);
+  e = jaxplan_native::MakeBroadcast("close", "max_pocket", max_pocket.dimensions(), r, batch, none, &b_pocket);
   if (e.failure()) return e;
   int64_t lanes = 1;
   for (int64_t d : batch) lanes *= d;

@@ -29,6 +29,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Int, Real
 
 from jaxplan import backend as _backend
+from jaxplan import grid
 from jaxplan import native as _native
 
 POCKET_CLIP = 2**30
@@ -141,8 +142,6 @@ def closed_map(
     Returns:
         ``(H, W)`` bool: the map with its pockets filled.
     """
-    from jaxplan import grid
-
     if use_native(backend):
         return close_concave(occ, start, goal, max_pocket=max_pocket)
     return grid.close_concave(occ, start, goal, max_pocket=max_pocket)
