@@ -21,6 +21,7 @@ import time
 import jax
 
 from jaxplan import presets, tune
+from jaxplan.tune.cli import max_steps_arg
 from jaxplan.tune.gradcheck import OBJECTIVES, gradient_check
 
 
@@ -65,7 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--gains", default="table3,general")
     ap.add_argument(
         "--max-steps",
-        type=lambda v: 0 if v == "auto" else int(v),
+        type=max_steps_arg,
         default=None,
         help="rollout cap: N, or auto (derived from the maps; the FAMILIES' default; others: 1500)",
     )

@@ -32,6 +32,7 @@ import numpy as np
 
 from jaxplan import apf, presets, tune
 from jaxplan.status import Status
+from jaxplan.tune.cli import max_steps_arg
 from jaxplan.tune.pipeline import run_method
 
 METHODS = ("surrogate", "grid", "random", "es", "surrogate+es")
@@ -250,7 +251,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--max-steps",
-        type=lambda v: 0 if v == "auto" else int(v),
+        type=max_steps_arg,
         default=None,
         help="rollout cap: N, or auto (derived from the maps; the FAMILIES' default; others: 1500)",
     )

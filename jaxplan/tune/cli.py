@@ -65,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--horizon", type=int, default=d.surrogate.horizon, help="surrogate steps (default 400)")
     ap.add_argument(
         "--max-steps",
-        type=_max_steps,
+        type=max_steps_arg,
         default=d.max_steps,
         help="real rollout cap, or 'auto': planner.step_cap of the run's longest trajectory (default 1500)",
     )
@@ -122,8 +122,19 @@ _OPTIONS = {
 }
 
 
-def _max_steps(text: str) -> int:
-    """``--max-steps``: a positive integer, or ``auto`` (0: derived from the run's maps)."""
+def max_steps_arg(text: str) -> int:
+    """The value of a ``--max-steps`` option: a positive integer, or ``auto`` (0: the cap is
+    derived from the run's maps, :func:`jaxplan.tune.resolve_max_steps`).
+
+    Args:
+        text: the option's text.
+
+    Returns:
+        The cap, or 0 for ``auto``.
+
+    >>> max_steps_arg("auto"), max_steps_arg("1500")
+    (0, 1500)
+    """
     if text.strip().lower() == "auto":
         return 0
     try:
@@ -266,4 +277,5 @@ def main(argv=None) -> int:
 
 __all__ = [
     "main",
+    "max_steps_arg",
 ]
