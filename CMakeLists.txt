@@ -50,7 +50,7 @@ add_custom_command(
 
 find_package(Threads REQUIRED)
 add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/apf_avx2.cc
-            jaxplan/native/close.cc
+            jaxplan/native/close.cc jaxplan/native/trajectory.cc
             "${JAXPLAN_GENERATED}/jaxplan_layout.h")
 target_include_directories(jaxplan_native PRIVATE "${JAXPLAN_GENERATED}")
 set_target_properties(jaxplan_native PROPERTIES PREFIX "lib" SUFFIX ".so" OUTPUT_NAME jaxplan_native)

@@ -1,7 +1,7 @@
 """Which implementation runs: one decision, in one place, for every native kernel.
 
 jaxplan has two implementations of its hot loops, the exact A* search, the APF / hybrid
-rollouts and the fusion's concave closing: the JAX one (any device: CPU, GPU, TPU) and a
+rollouts and the fusion's concave closing and path stage: the JAX one (any device: CPU, GPU, TPU) and a
 native C++ kernel (CPU only, :mod:`jaxplan.native`). Both run one model and give the same
 results bit for bit (tested).
 Every config names the choice the same way, a ``backend`` field with the values of
@@ -16,7 +16,7 @@ Every config names the choice the same way, a ``backend`` field with the values 
 
 :class:`jaxplan.SearchConfig` and :class:`jaxplan.APFConfig` each have one;
 :class:`jaxplan.HybridConfig`'s ``backend`` is the fusion's, for both stages (the concave
-closing and the search of its pre-rollout stage, and the rollouts, whose ``apf`` config may
+closing, the search and the path stage of its pre-rollout stage, and the rollouts, whose ``apf`` config may
 still pick another one). :func:`resolve` makes the decision, logs it once on the ``jaxplan``
 logger, and :func:`resolved` says what was chosen so far in this process; sweeps record it
 in their manifest.
@@ -35,11 +35,12 @@ from jaxplan import native as _native
 BACKENDS = ("auto", "native", "jax")
 """The values of every config's ``backend`` field: ``"auto"`` picks the native kernel when
 JAX runs on the CPU and the library is built, else the JAX code."""
-KERNELS = ("A*", "APF", "closing")
+KERNELS = ("A*", "APF", "closing", "trajectory")
 """The kernels a backend is resolved for (the names in messages and in :func:`resolved`):
-the exact A* search, the APF / hybrid rollouts, and the concave closing of the fusion's
-search map (:mod:`jaxplan.native.closing`, which follows ``HybridConfig.backend`` as the
-search does)."""
+the exact A* search, the APF / hybrid rollouts, the concave closing of the fusion's search
+map (:mod:`jaxplan.native.closing`) and the fusion's pruning, smoothing and trajectory points
+(:mod:`jaxplan.native.trajectory`); the last two follow ``HybridConfig.backend`` as the
+search does."""
 
 _log = logging.getLogger("jaxplan")
 _said: set[tuple[str, str, str]] = set()  # (kernel, requested, chosen) already logged / warned

@@ -72,6 +72,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 from jaxplan import apf, grid
 from jaxplan import path as jpath
 from jaxplan.native import closing as native_closing
+from jaxplan.native import trajectory as native_trajectory
 from jaxplan.search.astar import search_core
 from jaxplan.search.common import SearchConfig, search_config
 from jaxplan.status import Status
@@ -305,18 +306,34 @@ def prepare(
             occ_inf, start, goal, max_pocket=config.max_pocket, backend=config.backend
         )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
-    pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance, config.clear_cap)
-    sm = jpath.smooth_path(
-        search_occ,
-        pr.nodes,
-        pr.n_nodes,
-        params.clearance,
-        params.corner_trim,
-        mode=config.smoothing,
-        samples=config.samples,
-        clear_cap=config.clear_cap,
-    )
-    tr = jpath.resample(sm.points, sm.n_points, params.spacing, cap_traj)
+    if native_trajectory.use_native(config.backend, config.smoothing):  # the same bits
+        stage = native_trajectory.trajectory(
+            search_occ,
+            res.path,
+            res.path_len,
+            params.clearance,
+            params.corner_trim,
+            params.spacing,
+            capacity=cap_traj,
+            samples=config.samples,
+            clear_cap=config.clear_cap,
+            mode=config.smoothing,
+        )
+        pr, n_sharp, tr = stage.pruned, stage.n_sharp, stage.trajectory
+    else:
+        pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance, config.clear_cap)
+        sm = jpath.smooth_path(
+            search_occ,
+            pr.nodes,
+            pr.n_nodes,
+            params.clearance,
+            params.corner_trim,
+            mode=config.smoothing,
+            samples=config.samples,
+            clear_cap=config.clear_cap,
+        )
+        n_sharp = sm.n_fallback
+        tr = jpath.resample(sm.points, sm.n_points, params.spacing, cap_traj)
     valid = jnp.bool_(True)
     for name in _RULES:
         valid = valid & _ok(name, jnp.asarray(getattr(params, name), jnp.float32))
@@ -335,7 +352,7 @@ def prepare(
         traj_length=tr.length,
         traj_curvature=tr.curvature,
         traj_overflow=tr.overflow,
-        n_sharp=sm.n_fallback,
+        n_sharp=n_sharp,
         search_occ=search_occ,
     )
 

@@ -47,6 +47,14 @@ from the ``(2m+1)^2`` cells around each point. Sums over a path run in a sequent
 feed them are rounded on their own, so a path gets the same bits alone and in a batch. All
 functions are written for one path; ``jax.vmap`` them over maps, paths and parameters.
 
+One model for every backend. Every product that feeds an add is rounded on its own
+(:func:`jaxplan.grid.rounded`), a division by a value that a batch may share is written as a
+product with its reciprocal (what XLA makes of it), the arc lengths of :func:`resample` are
+:func:`prefix_sums` (a fixed order of additions, not whatever ``jnp.cumsum`` lowers to) and
+its lookup is :func:`search_right` (a fixed binary search). So the stage has the same bits on
+every device, and :mod:`jaxplan.native.trajectory` computes them on the CPU from pruning to
+the trajectory, at a cost that grows with each path rather than with the capacities.
+
 Geometry convention (from :mod:`jaxplan.grid`): points are ``(row, col)`` floats, cell
 ``(r, c)`` is the unit square centred on ``(r, c)``; distances to obstacle squares are
 :func:`jaxplan.grid.square_distance` (also importable from here).
@@ -338,9 +346,11 @@ def _box_hits(c, a, b, half):
     hi = c + half
     d = b - a
     small = jnp.abs(d) < 1e-12
-    d_safe = jnp.where(small, 1.0, d)
-    t1 = (lo - a) / d_safe
-    t2 = (hi - a) / d_safe
+    # times the reciprocal, as XLA rewrites a division by a broadcast value (which d is, for a
+    # grid of centres): written out, the same bits wherever it runs, the native kernel included
+    inv = 1.0 / jnp.where(small, 1.0, d)
+    t1 = (lo - a) * inv
+    t2 = (hi - a) * inv
     tmin_ax = jnp.where(small, -jnp.inf, jnp.minimum(t1, t2))
     tmax_ax = jnp.where(small, jnp.inf, jnp.maximum(t1, t2))
     inside_ax = jnp.where(small, (a >= lo) & (a <= hi), True)
@@ -541,7 +551,10 @@ def quadratic_bezier(
         ``(T, 2)`` float32 curve points.
     """
     t = jnp.asarray(t, jnp.float32)[:, None]
-    return (1 - t) ** 2 * p0 + 2 * t * (1 - t) * p1 + t**2 * p2
+    u = 1 - t
+    # each term rounded on its own (no fused multiply-add), so the bits do not depend on how
+    # XLA fuses the batch this runs in (and the native path kernel computes the same ones)
+    return rounded(u * u * p0) + rounded(2 * t * u * p1) + rounded(t * t * p2)
 
 
 # --------------------------------------------------------------------------------------
@@ -549,12 +562,84 @@ def quadratic_bezier(
 # --------------------------------------------------------------------------------------
 
 
-def _gaps(pts: Float[Array, "N 2"]) -> Float[Array, "M"]:
-    """Lengths of a polyline's segments, ``sqrt(dr^2 + dc^2)`` with each square rounded on its
-    own: the bits of ``sqrt(sum(diff ** 2, axis=-1))`` (whose reduce over the pair XLA's CPU
-    backend runs several times slower than the two products and an add)."""
-    d = jnp.diff(pts, axis=0)
+def _norms(d: Float[Array, "N 2"]) -> Float[Array, "N"]:
+    """``sqrt(dr^2 + dc^2)`` per row, each square rounded on its own: the bits of
+    ``sqrt(sum(d ** 2, axis=-1))`` (whose reduce over the pair XLA's CPU backend runs several
+    times slower than the two products and an add)."""
     return jnp.sqrt(rounded(d[:, 0] * d[:, 0]) + rounded(d[:, 1] * d[:, 1]))
+
+
+def _gaps(pts: Float[Array, "N 2"]) -> Float[Array, "M"]:
+    """Lengths of a polyline's segments (:func:`_norms` of its differences)."""
+    return _norms(jnp.diff(pts, axis=0))
+
+
+PREFIX_BLOCK = 16
+"""Block length of :func:`prefix_sums`' summation order."""
+
+
+def prefix_sums(x: Float[Array, "*B N"]) -> Float[Array, "*B N"]:
+    """Inclusive prefix sums along the last axis, in one fixed order of float32 additions.
+
+    The order: blocks of :data:`PREFIX_BLOCK` elements are summed left to right on their own;
+    the blocks' totals get the same prefix sums (recursively, until at most one block is
+    left); each element's sum is the sum of the blocks before its own plus its running sum in
+    its block (``0 + s`` in the first block). It is written out as array operations, so every
+    device and the native path kernel add in this order, whatever ``jnp.cumsum`` lowers to
+    (about half its time on XLA's CPU backend).
+
+    Args:
+        x: ``(..., N)`` float32 values.
+
+    Returns:
+        ``(..., N)`` float32 prefix sums.
+
+    >>> import jax.numpy as jnp
+    >>> prefix_sums(jnp.arange(20.0))[-3:].tolist()
+    [153.0, 171.0, 190.0]
+    """
+    x = jnp.asarray(x, jnp.float32)
+    n = x.shape[-1]
+    k = PREFIX_BLOCK
+    if n <= k:
+        out = [x[..., 0]]
+        for i in range(1, n):
+            out.append(out[-1] + x[..., i])
+        return jnp.stack(out, axis=-1)
+    nb = -(-n // k)
+    pad = [(0, 0)] * (x.ndim - 1) + [(0, nb * k - n)]
+    run = prefix_sums(jnp.pad(x, pad).reshape(*x.shape[:-1], nb, k))  # within each block
+    before = prefix_sums(run[..., -1])
+    before = jnp.concatenate([jnp.zeros_like(before[..., :1]), before[..., :-1]], axis=-1)
+    return (before[..., None] + run).reshape(*x.shape[:-1], nb * k)[..., :n]
+
+
+def search_right(s: Float[Array, "Q"], q: Float[Array, "T"]) -> Int[Array, "T"]:
+    """``numpy.searchsorted(s, q, side="right")`` by one fixed binary search (for a sorted
+    ``s`` the same index; for an ``s`` not quite sorted, as prefix sums of non-negative
+    values can be by an ulp at a block edge, the same on every device and in the native path
+    kernel): ``lo, hi = 0, Q``; ``ceil(log2(Q + 1))`` times ``mid = (lo + hi) // 2`` and
+    ``hi = mid`` where ``q < s[mid]`` (``s[min(mid, Q - 1)]``), else ``lo = mid``; ``hi``.
+
+    Args:
+        s: ``(Q,)`` float32, non-decreasing.
+        q: ``(T,)`` float32 queries.
+
+    Returns:
+        ``(T,)`` int32 insertion indices in ``[0, Q]``.
+
+    >>> import jax.numpy as jnp
+    >>> search_right(jnp.array([0.0, 1.0, 1.0, 2.0]), jnp.array([-1.0, 1.0, 5.0])).tolist()
+    [0, 3, 4]
+    """
+    n = s.shape[0]
+    lo = jnp.zeros(q.shape, jnp.int32)
+    hi = jnp.full(q.shape, n, jnp.int32)
+    for _ in range(max(1, math.ceil(math.log2(n + 1)))):
+        mid = (lo + hi) // 2
+        left = q < s[jnp.minimum(mid, n - 1)]
+        lo, hi = jnp.where(left, lo, mid), jnp.where(left, mid, hi)
+    return hi
 
 
 def _curve_clear(occ, pts, clearance, cap):
@@ -569,20 +654,20 @@ def _segmented(occ, key, n, clearance, trim, samples, cap):
     i = jnp.arange(p)
     prev = key[jnp.clip(i - 1, 0, p - 1)]
     nxt = key[jnp.clip(i + 1, 0, p - 1)]
-    l_in = jnp.linalg.norm(key - prev, axis=-1)
-    l_out = jnp.linalg.norm(nxt - key, axis=-1)
+    l_in = _norms(key - prev)
+    l_out = _norms(nxt - key)
     a_in = jnp.minimum(trim, 0.5 * l_in) / jnp.maximum(l_in, 1e-9)
     a_out = jnp.minimum(trim, 0.5 * l_out) / jnp.maximum(l_out, 1e-9)
-    pa = key + a_in[:, None] * (prev - key)
-    pc = key + a_out[:, None] * (nxt - key)
+    pa = key + rounded(a_in[:, None] * (prev - key))
+    pc = key + rounded(a_out[:, None] * (nxt - key))
     t = jnp.linspace(0.0, 1.0, samples)
     curve = jax.vmap(lambda a, b, c: quadratic_bezier(a, b, c, t))(pa, key, pc)  # (P, S, 2)
     # the straight fallback A -> node -> C, sampled with the same number of points
     s2 = 2.0 * t[:, None]
     poly = jnp.where(
         (t < 0.5)[None, :, None],
-        pa[:, None] + s2[None] * (key - pa)[:, None],
-        key[:, None] + (s2[None] - 1.0) * (pc - key)[:, None],
+        pa[:, None] + rounded(s2[None] * (key - pa)[:, None]),
+        key[:, None] + rounded((s2[None] - 1.0) * (pc - key)[:, None]),
     )
     interior = (i > 0) & (i < n - 1)
 
@@ -731,20 +816,24 @@ def resample(
     pts = fill_tail(points, n_points)
     spacing = jnp.asarray(spacing, jnp.float32)
     seg = _gaps(pts)
-    s = jnp.concatenate([jnp.zeros((1,)), jnp.cumsum(seg)])
-    total = s[-1]
-    n_full = jnp.floor(total / spacing + 1e-6).astype(jnp.int32)
-    extra = (total - n_full * spacing) > 1e-3 * spacing
+    # arc lengths in prefix_sums' order; from the last valid point on, its arc length
+    last = jnp.maximum(jnp.asarray(n_points, jnp.int32) - 1, 0)
+    s = jnp.concatenate([jnp.zeros((1,)), prefix_sums(seg)])
+    s = jnp.where(jnp.arange(s.shape[0]) <= last, s, s[last])
+    total = s[last]
+    # times the reciprocal: what XLA makes of the division where spacing is shared by a batch
+    n_full = jnp.floor(total * (1.0 / spacing) + 1e-6).astype(jnp.int32)
+    extra = (total - rounded(n_full * spacing)) > 1e-3 * spacing
     need = n_full + 1 + extra.astype(jnp.int32)
     m = jnp.minimum(need, capacity)
     j = jnp.arange(capacity)
     sj = jnp.where(j == need - 1, total, j * spacing)
     sj = jnp.minimum(sj, total)
     sj = jnp.where(j < m, sj, sj[jnp.maximum(m - 1, 0)])
-    idx = jnp.clip(jnp.searchsorted(s, sj, side="right") - 1, 0, pts.shape[0] - 2)
+    idx = jnp.clip(search_right(s, sj) - 1, 0, pts.shape[0] - 2)
     seg_len = seg[idx]
     frac = jnp.where(seg_len > 0, (sj - s[idx]) / jnp.where(seg_len > 0, seg_len, 1.0), 0.0)
-    out = pts[idx] + jnp.clip(frac, 0.0, 1.0)[:, None] * (pts[idx + 1] - pts[idx])
+    out = pts[idx] + rounded(jnp.clip(frac, 0.0, 1.0)[:, None] * (pts[idx + 1] - pts[idx]))
     out = fill_tail(out, m)
     return Trajectory(out, m.astype(jnp.int32), total, menger_curvature(out, m), need > capacity)
 

@@ -4,8 +4,9 @@ on the previous part's outputs, and of the whole stage, on the same maps (docs/b
     python sweeps/prestage_profile.py --out runs/prestage_profile.json [--maps 1024] [--rounds 7]
 
 Maps: random 20 x 20 at 15 % (`jaxplan.maps.random_problems(key(1), ...)`, the sweep
-benchmark's), the default `HybridConfig` (A* and the concave closing on the native kernels
-where they are built; the JAX closing is timed too, as its own row). Each part's inputs are
+benchmark's), the default `HybridConfig` (A*, the concave closing and the path stage on the
+native kernels where they are built; the JAX closing and the jaxplan.path functions are timed
+too, as their own rows and in a whole stage each). Each part's inputs are
 computed once beforehand, so a part's time is its own; the parts run in interleaved rounds
 (every round times every part), medians over rounds, in ms per problem.
 """
@@ -30,6 +31,7 @@ def parts(n_maps: int):
     from jaxplan import path as jpath
     from jaxplan.maps import random_problems
     from jaxplan.native import closing as native_closing
+    from jaxplan.native import trajectory as native_trajectory
     from jaxplan.search import search_core
 
     occ, st, gl = random_problems(jax.random.key(1), n_maps, (20, 20), 0.15)
@@ -73,6 +75,41 @@ def parts(n_maps: int):
     )
     sm = smooth(closed, pr.nodes, pr.n_nodes)
     resample = jv(lambda pts, n: jpath.resample(pts, n, p.spacing, cap_traj))
+    native_stage = {}
+    if native_trajectory.use_native(cfg.backend, cfg.smoothing):
+        stage = jv(
+            lambda o, path, n: native_trajectory.trajectory(
+                o,
+                path,
+                n,
+                p.clearance,
+                p.corner_trim,
+                p.spacing,
+                capacity=cap_traj,
+                samples=cfg.samples,
+                clear_cap=cfg.clear_cap,
+                mode=cfg.smoothing,
+            )
+        )
+        native_stage["prune + smooth + resample (native)"] = (stage, (closed, res.path, res.path_len))
+
+        def jax_stage(o, s, g):  # prepare's stages with the jaxplan.path functions after the search
+            c = native_closing.closed_map(grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket)
+            r = search_core(c, s, g, w=p.w, config=scfg)
+            pr = jpath.prune_path(c, r.path, r.path_len, p.clearance, cfg.clear_cap)
+            sm = jpath.smooth_path(
+                c,
+                pr.nodes,
+                pr.n_nodes,
+                p.clearance,
+                p.corner_trim,
+                mode=cfg.smoothing,
+                samples=cfg.samples,
+                clear_cap=cfg.clear_cap,
+            )
+            return jpath.resample(sm.points, sm.n_points, p.spacing, cap_traj)
+
+        native_stage["whole stage, JAX path stage"] = (jv(jax_stage), (occ, st, gl))
     whole = jv(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg))
     whole_jax_closing = {}
     if native_closing.use_native(cfg.backend):
@@ -91,6 +128,7 @@ def parts(n_maps: int):
         "prune_path": (prune, (closed, res.path, res.path_len)),
         "smooth_path": (smooth, (closed, pr.nodes, pr.n_nodes)),
         "resample": (resample, (sm.points, sm.n_points)),
+        **native_stage,
         "whole prepare": (whole, (occ, st, gl)),
         **whole_jax_closing,
     }, scfg.backend

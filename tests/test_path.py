@@ -203,3 +203,42 @@ def test_segment_lengths_have_the_bits_of_the_summed_squares():
     ref = jax.jit(jax.vmap(lambda q: jnp.sqrt(jnp.sum(jnp.diff(q, axis=0) ** 2, axis=-1))))(pts)
     got = jax.jit(jax.vmap(_gaps))(pts)
     np.testing.assert_array_equal(np.asarray(got).view(np.int32), np.asarray(ref).view(np.int32))
+
+
+def _prefix_reference(x):
+    """The documented order of jaxplan.path.prefix_sums in NumPy float32, element by element."""
+    x = [np.float32(v) for v in x]
+    k = jpath.PREFIX_BLOCK
+    if len(x) <= k:
+        out = [x[0]]
+        for v in x[1:]:
+            out.append(np.float32(out[-1] + v))
+        return out
+    blocks = [x[i : i + k] for i in range(0, len(x), k)]
+    runs = [_prefix_reference(b + [np.float32(0)] * (k - len(b))) for b in blocks]
+    before = _prefix_reference([r[-1] for r in runs])
+    out = []
+    for q, r in enumerate(runs):
+        base = np.float32(0) if q == 0 else before[q - 1]
+        out.extend(np.float32(base + v) for v in r)
+    return out[: len(x)]
+
+
+def test_prefix_sums_add_in_the_documented_order():
+    rng = np.random.default_rng(0)
+    for n in (1, 5, 16, 17, 300, 2529):
+        x = (rng.random(n) * rng.choice([1e-3, 1.0, 7.0], n)).astype(np.float32)
+        got = np.asarray(jpath.prefix_sums(x))
+        want = np.array(_prefix_reference(x), np.float32)
+        np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32), err_msg=f"n={n}")
+        np.testing.assert_allclose(got, np.cumsum(x.astype(np.float64)), rtol=1e-5)
+
+
+def test_search_right_is_searchsorted_on_sorted_arrays():
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 7, 64, 1000):
+        s = np.sort(rng.integers(0, 20, n)).astype(np.float32)  # repeated values too
+        q = rng.integers(-2, 23, 50).astype(np.float32)
+        np.testing.assert_array_equal(
+            np.asarray(jpath.search_right(s, q)), np.searchsorted(s, q, side="right")
+        )

@@ -124,8 +124,9 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
     "native": (
         "jaxplan.native",
         "The native kernels' library (where it is, whether it loads), the layout contract "
-        "that the kernels' header is generated from, and the native concave closing.",
-        ["jaxplan.native", "jaxplan.native.layout", "jaxplan.native.closing"],
+        "that the kernels' header is generated from, the native concave closing and the native "
+        "path stage (pruning, smoothing, trajectory points).",
+        ["jaxplan.native", "jaxplan.native.layout", "jaxplan.native.closing", "jaxplan.native.trajectory"],
     ),
     "cli": ("jaxplan.cli", "The `jaxplan` command.", ["jaxplan.cli"]),
 }

@@ -1,17 +1,18 @@
 """The native (C++) kernels: where their library lives, and loading it into XLA.
 
-``astar.cc`` (exact A*), ``apf.cc`` (APF / hybrid rollouts) and ``close.cc`` (the concave
-closing of :func:`jaxplan.grid.close_concave`) are XLA FFI handlers
+``astar.cc`` (exact A*), ``apf.cc`` (APF / hybrid rollouts), ``close.cc`` (the concave
+closing of :func:`jaxplan.grid.close_concave`) and ``trajectory.cc`` (the fusion's pruning,
+smoothing and trajectory points, :mod:`jaxplan.path`) are XLA FFI handlers
 (``XLA_FFI_DEFINE_HANDLER_SYMBOL``) on one lane pool (``pool.h``). The build backend
 (scikit-build-core running ``CMakeLists.txt``, so ``pip install jaxplan``, ``pip install .``
 and ``python -m build`` alike) compiles them into ``libjaxplan_native.so`` inside this package;
 nothing is compiled or written at run time. ``$JAXPLAN_NATIVE_LIB`` names another copy to load
 instead. :func:`availability` loads the library with ``ctypes`` and registers its handlers as
-the CPU custom-call targets :data:`TARGET`, :data:`APF_TARGET`, :data:`FORCE_TARGET` and
-:data:`CLOSE_TARGET` on first use; importing this module does neither (no side effects on
+the CPU custom-call targets :data:`TARGET`, :data:`APF_TARGET`, :data:`FORCE_TARGET`,
+:data:`CLOSE_TARGET` and :data:`TRAJECTORY_TARGET` on first use; importing this module does neither (no side effects on
 import). The JAX-facing wrappers, which call them with
 :func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native`,
-:mod:`jaxplan.apf.native` and :mod:`jaxplan.native.closing`.
+:mod:`jaxplan.apf.native`, :mod:`jaxplan.native.closing` and :mod:`jaxplan.native.trajectory`.
 
 The two sides share one layout (:mod:`jaxplan.native.layout`: the header the kernels include
 is generated from it), and a library built from another layout is refused at load.
@@ -48,11 +49,17 @@ CLOSE_TARGET = "jaxplan_close"
 """Name of the custom-call target of the concave closing (:mod:`jaxplan.native.closing`)."""
 CLOSE_SYMBOL = "JaxplanClose"
 """The closing handler symbol the library exports (``close.cc``)."""
+TRAJECTORY_TARGET = "jaxplan_trajectory"
+"""Name of the custom-call target of the path stage after the search
+(:mod:`jaxplan.native.trajectory`)."""
+TRAJECTORY_SYMBOL = "JaxplanTrajectory"
+"""The path-stage handler symbol the library exports (``trajectory.cc``)."""
 _HANDLERS = (
     (TARGET, SYMBOL),
     (APF_TARGET, APF_SYMBOL),
     (FORCE_TARGET, FORCE_SYMBOL),
     (CLOSE_TARGET, CLOSE_SYMBOL),
+    (TRAJECTORY_TARGET, TRAJECTORY_SYMBOL),
 )
 
 _HERE = Path(__file__).resolve().parent
@@ -192,6 +199,8 @@ __all__ = [
     "APF_TARGET",
     "CLOSE_SYMBOL",
     "CLOSE_TARGET",
+    "TRAJECTORY_SYMBOL",
+    "TRAJECTORY_TARGET",
     "FORCE_SYMBOL",
     "FORCE_TARGET",
     "LIB_ENV",

@@ -1,0 +1,152 @@
+"""The fusion's path stage after the search on CPU through the native kernel (jax.ffi).
+
+The kernel (``jaxplan/native/trajectory.cc``, loaded by :mod:`jaxplan.native`) computes, from
+the search map and the A* grid path, what :func:`jaxplan.path.prune_path`,
+:func:`jaxplan.path.smooth_path` (modes ``"segmented"`` and ``"none"``) and
+:func:`jaxplan.path.resample` compute one after the other, bit for bit: the same key nodes,
+the same turns kept sharp, the same trajectory points, length, curvature and overflow flag.
+The JAX functions pay for their buffers' capacities under ``vmap`` (the dense curve has
+``2 + (P - 2) * samples`` rows for a path capacity ``P``, and the batch's loops run until its
+longest path is done); the kernel's work per lane grows with its own path, and the lanes of a
+batch are spread over the CPU cores.
+
+For parameters that :func:`jaxplan.hybrid.prepare` accepts (``clearance < clear_cap``, a
+positive finite ``spacing``); others give an ``INVALID_INPUT`` plan whichever stage computes
+it, and their buffers may differ.
+
+JAX adaptation. :func:`trajectory` is one :func:`jax.ffi.ffi_call` with
+``vmap_method="expand_dims"`` (the kernel broadcasts the unmapped arguments itself, as the
+closing's does); ``clearance``, ``trim`` and ``spacing`` may be traced and mapped, the
+capacities, ``samples``, ``clear_cap`` and ``mode`` are static.
+:func:`jaxplan.hybrid.prepare` runs it where ``HybridConfig.backend`` resolves to the native
+kernels (:func:`jaxplan.backend.resolve` with kernel ``"trajectory"``).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from jaxplan import backend as _backend
+from jaxplan import native as _native
+from jaxplan import path as jpath
+
+MODES = ("segmented", "none")
+"""The smoothing modes of :func:`jaxplan.path.smooth_path` the kernel computes (``"global"``
+stays with the JAX code)."""
+
+
+class PathStage(NamedTuple):
+    """What the stage hands to the fusion's rollouts (add leading axes under ``vmap``)."""
+
+    pruned: jpath.PrunedPath  # key nodes (P, 2), -1 padded, and their count
+    n_sharp: Int[Array, ""]  # (), int32: turns whose curve failed the clearance check
+    trajectory: jpath.Trajectory  # points (T, 2), count, length, curvature (T,), overflow
+
+
+@functools.cache
+def _call(p: int, capacity: int):
+    s = jax.ShapeDtypeStruct
+    out = (
+        s((p, 2), jnp.int32),  # key nodes
+        s((), jnp.int32),  # n_nodes
+        s((capacity, 2), jnp.float32),  # trajectory points
+        s((), jnp.int32),  # n_points
+        s((), jnp.float32),  # length
+        s((capacity,), jnp.float32),  # curvature
+        s((), jnp.bool_),  # overflow
+        s((), jnp.int32),  # turns kept sharp
+    )
+    return jax.ffi.ffi_call(_native.TRAJECTORY_TARGET, out, vmap_method="expand_dims")
+
+
+def trajectory(
+    occ: Bool[Array, "H W"],
+    path: Int[Array, "P 2"],
+    path_len: Int[ArrayLike, ""],
+    clearance: Float[ArrayLike, ""] | float,
+    trim: Float[ArrayLike, ""] | float,
+    spacing: Float[ArrayLike, ""] | float,
+    *,
+    capacity: int,
+    samples: int = 16,
+    clear_cap: float | None = None,
+    mode: str = "segmented",
+) -> PathStage:
+    """Pruning, smoothing and trajectory points of one grid path on the native kernel.
+
+    The results of ``prune_path(occ, path, path_len, clearance, clear_cap)``, then
+    ``smooth_path(occ, nodes, n_nodes, clearance, trim, mode=mode, samples=samples,
+    clear_cap=clear_cap)`` and ``resample(points, n_points, spacing, capacity)``, bit for bit
+    (``vmap`` it). Needs the kernel library
+    (:class:`jaxplan.native.NativeUnavailableError` otherwise) and runs on the CPU.
+
+    Args:
+        occ: the search map, ``(H, W)`` bool.
+        path: ``(P, 2)`` int grid path, ``-1`` padded (``AStarResult.path``).
+        path_len: ``()`` its number of cells.
+        clearance: distance shortcuts and curves keep from obstacle squares (may be traced).
+        trim: the turn curves' trim (:func:`jaxplan.path.smooth_path`, may be traced).
+        spacing: arc length between trajectory points (may be traced).
+        capacity: trajectory rows, static.
+        samples: points per turn curve, static.
+        clear_cap: static bound of the clearance checks, or ``None`` (exact).
+        mode: ``"segmented"`` or ``"none"``, static.
+
+    Returns:
+        A :class:`PathStage`.
+
+    Raises:
+        ValueError: a shape, ``mode``, ``samples`` or ``capacity`` the stage cannot take.
+    """
+    _native.ensure_loaded()
+    if mode not in MODES:
+        raise ValueError(f"the native path stage computes modes {MODES}, got {mode!r}")
+    if samples < 1 or capacity < 1:
+        raise ValueError(f"samples and capacity must be >= 1, got {samples} and {capacity}")
+    occ = jnp.asarray(occ, bool)
+    path = jnp.asarray(path, jnp.int32)
+    if occ.ndim != 2 or 0 in occ.shape:
+        raise ValueError(f"occ must be (H, W) with H, W >= 1, got shape {occ.shape}")
+    if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 1:
+        raise ValueError(f"path must be (P, 2) with P >= 1, got shape {path.shape}")
+    f32 = functools.partial(jnp.asarray, dtype=jnp.float32)
+    t = jnp.linspace(0.0, 1.0, samples)  # smooth_path's curve parameters
+    out = _call(path.shape[0], int(capacity))(
+        occ,
+        path,
+        jnp.asarray(path_len, jnp.int32),
+        f32(clearance),
+        f32(trim),
+        f32(spacing),
+        t,
+        mode=np.int64(MODES.index(mode)),
+        clear_cap=np.float32(-1.0 if clear_cap is None else clear_cap),
+    )
+    nodes, n_nodes, pts, n_pts, length, curv, overflow, n_sharp = out
+    return PathStage(
+        jpath.PrunedPath(nodes, n_nodes), n_sharp, jpath.Trajectory(pts, n_pts, length, curv, overflow)
+    )
+
+
+def use_native(backend: str, mode: str = "segmented") -> bool:
+    """Whether ``backend`` selects this kernel for smoothing ``mode`` here
+    (:func:`jaxplan.backend.resolve` with kernel ``"trajectory"``; ``"global"`` smoothing
+    always runs the JAX code).
+
+    Args:
+        backend: ``"auto"``, ``"native"`` or ``"jax"``.
+        mode: the smoothing mode.
+
+    Returns:
+        True for the native kernel, False for the :mod:`jaxplan.path` functions.
+    """
+    return mode in MODES and _backend.resolve(backend, "trajectory") == "native"
+
+
+__all__ = ["MODES", "PathStage", "trajectory", "use_native"]
