@@ -122,6 +122,96 @@ def test_caps_overflow_and_invalid_lanes_agree():
     assert {Status.OK, Status.OUT_OF_STEPS, Status.PATH_OVERFLOW} <= set(st), st
 
 
+def mixed_lanes(shape, n, offset):
+    """``n`` lanes cycling through easy, hard, unreachable, start == goal, invalid, random and
+    corridor ones (from kind ``offset`` on): per-lane maps, starts, goals and weights."""
+    h, w = shape
+    occ, s, g = problems(shape, 8, seed=13)
+    occ, s, g = occ.copy(), s.copy(), g.copy()
+    occ[:, :, w // 2] = True  # a wall with one gap at the bottom: the hard lanes go round it
+    occ[:, h - 1, w // 2] = False
+    kinds = []
+    for k in range(8):
+        o, a, b = occ[k].copy(), s[k].copy(), g[k].copy()
+        kind = k % 7
+        if kind == 0:  # easy: the goal two cells from the start, on an open patch
+            a, b = np.array([2, 2]), np.array([3, 4])
+            o[1:5, 1:6] = False
+        elif kind == 1:  # hard: corner to corner, round the wall
+            a, b = np.array([0, 0]), np.array([0, w - 1])
+            o[0, 0] = o[0, w - 1] = False
+        elif kind == 2:  # unreachable: the goal walled in
+            b = np.array([h // 2, w // 4])
+            o[b[0] - 1 : b[0] + 2, b[1] - 1 : b[1] + 2] = True
+            o[b[0], b[1]] = False
+            a = np.array([0, w - 1])
+            o[0, w - 1] = False
+        elif kind == 3:  # start == goal
+            b = a
+        elif kind == 4:  # invalid: the start on an obstacle
+            o[a[0], a[1]] = True
+        elif kind == 6:  # a corridor: few expansions, a path of 20 cells (over a cap of 12)
+            a, b = np.array([2, 1]), np.array([2, 20])
+            o[1:4, 0:22] = True
+            o[2, 1:21] = False
+        kinds.append((o, a, b))
+    pick = [kinds[(offset + i) % len(kinds)] for i in range(n)]
+    ws = np.array([WS[(offset + i) % len(WS)] for i in range(n)], np.float32)
+    return (
+        np.stack([p[0] for p in pick]),
+        np.stack([p[1] for p in pick]).astype(np.int32),
+        np.stack([p[2] for p in pick]).astype(np.int32),
+        ws,
+    )
+
+
+@functools.cache
+def shared_map_astar(backend, caps):
+    """``jit(vmap(astar))`` over (start, goal, w) on one map (in_axes None: the kernel gets
+    the map once for every lane), NumPy results."""
+    one = functools.partial(jaxplan.astar, heuristic="octile", backend=backend, **dict(caps))
+    run = jax.jit(jax.vmap(lambda o, a, b, w: one(o, a, b, w=w), (None, 0, 0, 0)))
+    return lambda *args: jax.tree.map(np.asarray, run(*args))
+
+
+@needs_native
+@pytest.mark.parametrize("caps", [(), (("max_expansions", 150), ("max_path", 12))])
+def test_lanes_of_a_batch_do_not_interfere(caps):
+    """Batches of 1, 3 and 7 lanes (easy, hard, unreachable, start == goal, invalid, capped,
+    overflowing, mixed; per-lane maps and one shared map): every lane equals itself searched
+    alone (a batch of one) and the JAX search, field by field. The kernel reuses each thread's
+    scratch across lanes (stamps instead of clearing, the free map of a shared map built once),
+    so a lane that leaked into the next one would show here."""
+    shape = (48, 56)  # 7 lanes are enough work for two threads
+    native, jax_search = (vmapped(b, "octile", **dict(caps)) for b in ("native", "jax"))
+    native_shared, jax_shared = (shared_map_astar(b, caps) for b in ("native", "jax"))
+    batches = [mixed_lanes(shape, n, offset) for n, offset in ((1, 1), (3, 0), (7, 2), (7, 5))]
+    one_map = batches[-1][0][1]  # a map with the hard lanes' wall
+    per_lane, shared = [], []
+    for occ, s, g, ws in batches:
+        n = len(s)
+        a, b = native(occ, s, g, ws), native_shared(one_map, s, g, ws)
+        for i in range(n):
+            sl = slice(i, i + 1)
+            for batch, alone, what in (
+                (a, native(occ[sl], s[sl], g[sl], ws[sl]), "per-lane maps"),
+                (b, native_shared(one_map, s[sl], g[sl], ws[sl]), "shared map"),
+            ):
+                lane = jax.tree.map(lambda x: x[sl], batch)
+                assert_fields_equal(lane, alone, f"lane {i} of {n}, {what}, {caps}")
+        per_lane.append(a)
+        shared.append(b)
+    # every lane of every batch against the JAX search (one batch: one compile)
+    cat = lambda parts: jax.tree.map(lambda *x: np.concatenate(x), *parts)  # noqa: E731
+    occ, s, g, ws = (np.concatenate(x) for x in zip(*batches))
+    assert_fields_equal(cat(per_lane), jax_search(occ, s, g, ws), f"per-lane maps, jax {caps}")
+    assert_fields_equal(cat(shared), jax_shared(one_map, s, g, ws), f"shared map, jax {caps}")
+    statuses = set(np.asarray(cat(per_lane).status).tolist()) | set(np.asarray(cat(shared).status).tolist())
+    want = {Status.OK, Status.NO_PATH, Status.INVALID_INPUT}
+    want |= {Status.OUT_OF_STEPS, Status.PATH_OVERFLOW} if caps else set()
+    assert want <= statuses, statuses
+
+
 @needs_native
 def test_vmap_arrangements():
     """Nested vmap (maps x weights), a shared map (in_axes None), jit of a single call."""
