@@ -11,11 +11,7 @@
 //   build/astar_timing runs/astar/corner64.bin 5     # best of 5 passes over all queries
 //
 // (ASTAR_SRC is found relative to this file; `git show main:jaxplan/native/astar.cc >
-// build/astar_main.cc` and "../build/astar_main.cc" build the other version.) With
-// -DASTAR_SLOTS=N the lanes go through SolveLanes<N> (N searches interleaved on the thread, as
-// the kernel runs them); without, one SolveLane call per lane (kernels before SolveLanes).
-// Every lane writes its own outputs, as in the kernel call, and the checksum is taken in lane
-// order after each pass.
+// build/astar_main.cc` and "../build/astar_main.cc" build the other version.)
 //
 // Octile, w = 0.5, no corner cutting, max_path and max_steps as plan_batch sets them.
 
@@ -24,7 +20,6 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
-#include <memory>
 
 int main(int argc, char** argv) {
   if (argc < 2) {
@@ -54,53 +49,26 @@ int main(int argc, char** argv) {
   cfg.max_path = std::min<int64_t>(h * w, 4 * (h + w));
   cfg.sqrt2 = static_cast<float>(std::sqrt(2.0));
   cfg.octile_k = cfg.sqrt2 - 1.0f;
-  const int64_t pl = cfg.max_path;
-  std::unique_ptr<bool[]> found(new bool[q]);
-  std::vector<int32_t> status(q), path_len(q), expanded(q), generated(q), steps(q), path(2 * pl * q);
-  std::vector<float> cost(q);
-  const auto lane_at = [&](int64_t i) {
-    return Lane{occ.data() + (m == 1 ? 0 : i * h * w),
-                &s[2 * i],
-                &g[2 * i],
-                0.5f,
-                &found[i],
-                &status[i],
-                &cost[i],
-                &path[2 * pl * i],
-                &path_len[i],
-                &expanded[i],
-                &generated[i],
-                &steps[i],
-                nullptr};
-  };
-#ifdef ASTAR_SLOTS
-  Scratch scratch[ASTAR_SLOTS];
-#else
   Scratch scratch;
-#endif
+  std::vector<int32_t> path(2 * cfg.max_path);
+  bool found;
+  int32_t status, path_len, expanded, generated, steps;
+  float cost;
   double best = 1e30;
   uint64_t check = 0, n_expanded = 0;
   for (int pass = 0; pass < passes; ++pass) {
-    const auto t0 = std::chrono::steady_clock::now();
-#ifdef ASTAR_SLOTS
-    int64_t next_lane = 0;
-    const auto next = [&](Lane* ln) {
-      if (next_lane == q) return false;
-      *ln = lane_at(next_lane++);
-      return true;
-    };
-    SolveLanes<ASTAR_SLOTS>(cfg, next, scratch);
-#else
-    for (int64_t i = 0; i < q; ++i) SolveLane(cfg, lane_at(i), scratch);
-#endif
-    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     check = 0;
     n_expanded = 0;
+    const auto t0 = std::chrono::steady_clock::now();
     for (int64_t i = 0; i < q; ++i) {
-      check = check * 1000003 + Bits(cost[i]) + 7 * expanded[i] + 13 * generated[i] + 17 * path_len[i] + status[i];
-      for (int j = 0; j < 2 * path_len[i]; ++j) check = check * 31 + path[2 * pl * i + j];
-      n_expanded += expanded[i];
+      const Lane ln{occ.data() + (m == 1 ? 0 : i * h * w), &s[2 * i], &g[2 * i], 0.5f, &found, &status, &cost,
+                    path.data(), &path_len, &expanded, &generated, &steps, nullptr};
+      SolveLane(cfg, ln, scratch);
+      check = check * 1000003 + Bits(cost) + 7 * expanded + 13 * generated + 17 * path_len + status;
+      for (int j = 0; j < 2 * path_len; ++j) check = check * 31 + path[j];
+      n_expanded += expanded;
     }
+    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
   std::printf("%s: %.4f ms/query, %.1f expansions/query, %.1f ns/expansion, checksum %016llx\n", argv[1],
               best / q * 1e3, static_cast<double>(n_expanded) / q, best / n_expanded * 1e9,

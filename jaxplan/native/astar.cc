@@ -29,7 +29,6 @@
 // INVALID_INPUT, as in the JAX search).
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -359,118 +358,101 @@ struct RowDivider {
   int32_t Row(int32_t n) const { return static_cast<int32_t>((static_cast<uint64_t>(n) * m) >> shift); }
 };
 
-// One lane's search as a resumable state: Begin sets it up, each Step runs one iteration of
-// the search loop (one expansion, or the one that finds the open list empty), and Finish
-// writes the lane's outputs once Step has returned false. Lanes in different Scratch are
-// independent, so a thread can step several of them in turn (SolveLanes).
 template <Heuristic kHeur>
-class LaneSearch {
- public:
-  void Begin(const Config& cfg, const Lane& ln, Scratch& s) {
-    cfg_ = &cfg;
-    ln_ = ln;
-    s_ = &s;
-    const int64_t PW = cfg.w + 2;
-    const int32_t sr = ln.start[0], sc = ln.start[1];
-    s.Prepare(cfg, ln.occ);
-    open_ = 2 * s.lane_id + 1;
-    closed_ = 2 * s.lane_id + 2;
-    fr_ = s.free.data();
-    cell_ = s.cell.data();
-    heap_ = &s.heap;
-    w_ = ln.w;
-    one_minus_w_ = 1.0f - ln.w;
-    octile_k_ = cfg.octile_k;
-    pw_ = static_cast<int32_t>(PW);
-    gr_ = ln.goal[0];
-    gc_ = ln.goal[1];
-    s_pad_ = static_cast<int32_t>((sr + 1) * PW + sc + 1);
-    g_pad_ = static_cast<int32_t>((gr_ + 1) * PW + gc_ + 1);
-    for (int k = 0; k < 8; ++k) {
-      move_cost_[k] = k < 4 ? 1.0f : cfg.sqrt2;
-      d_pad_[k] = static_cast<int32_t>(kDr[k] * PW + kDc[k]);
-    }
-    legal9_ = kLegal.t9[static_cast<int>(cfg.diagonal)];
-    div_ = RowDivider(pw_);
-    cap_ = cfg.max_steps;
-    expanded_ = 0;
-    generated_ = 1;
-    steps_ = 0;
-    found_ = false;
-    empty_ = false;
-    cell_[s_pad_] = Cell{0.0f, open_ << 3};
-    // |differences| are exact small integers in float32 (maps are far below 2**24 cells a side)
-    const float h0 = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(sr - gr_)),
-                                            static_cast<float>(std::abs(sc - gc_)), octile_k_);
-    held_ = MakeEntry(Priority(w_, one_minus_w_, 0.0f, h0), h0, s_pad_);
-    have_held_ = true;
-  }
+void Search(const Config& cfg, const Lane& ln, Scratch& s) {
+  const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
+  const int64_t PW = W + 2;
+  const int64_t sr = ln.start[0], sc = ln.start[1], gr = ln.goal[0], gc = ln.goal[1];
+  const float w = ln.w;
+  s.Prepare(cfg, ln.occ);
+  const uint32_t kOpen = 2 * s.lane_id + 1, kClosed = 2 * s.lane_id + 2;
+  const uint8_t* fr = s.free.data();
+  Cell* cell = s.cell.data();
+  Heap& heap = s.heap;
+  const float one_minus_w = 1.0f - w;
+  const float octile_k = cfg.octile_k;
+  const int32_t pw32 = static_cast<int32_t>(PW);
+  const int32_t gr32 = static_cast<int32_t>(gr), gc32 = static_cast<int32_t>(gc);
+  const int32_t s_pad = static_cast<int32_t>((sr + 1) * PW + sc + 1);
+  const int32_t g_pad = static_cast<int32_t>((gr + 1) * PW + gc + 1);
+  const float move_cost[8] = {1.0f, 1.0f, 1.0f, 1.0f, cfg.sqrt2, cfg.sqrt2, cfg.sqrt2, cfg.sqrt2};
+  const int32_t d_pad[8] = {static_cast<int32_t>(-PW), 1, static_cast<int32_t>(PW), -1,
+                            static_cast<int32_t>(-PW + 1), static_cast<int32_t>(PW + 1),
+                            static_cast<int32_t>(PW - 1), static_cast<int32_t>(-PW - 1)};
+  const uint8_t* legal9 = kLegal.t9[static_cast<int>(cfg.diagonal)];
 
-  // one iteration of the search loop; false once the search has ended (goal closed, open list
-  // empty, or max_steps iterations)
-  __attribute__((always_inline)) bool Step() {
-    if (steps_ >= cap_) return false;
-    ++steps_;
-    Cell* cell = cell_;
+  cell[s_pad] = Cell{0.0f, kOpen << 3};
+  // `held`: an entry that is not in the heap and is no larger than any entry in it (the start,
+  // then the successor Heap::pushpop kept), taken before the heap is popped
+  Entry held;
+  bool have_held = true;
+  {
+    // |differences| are exact small integers in float32 (maps are far below 2**24 cells a side)
+    const float h0 = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(static_cast<int32_t>(sr) - gr32)),
+                                            static_cast<float>(std::abs(static_cast<int32_t>(sc) - gc32)), octile_k);
+    held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
+  }
+  const RowDivider div(pw32);
+  int64_t expanded = 0, generated = 1, steps = 0;
+  bool found = false, empty = false;
+  const int64_t cap = cfg.max_steps;
+  while (steps < cap) {
+    ++steps;
     int32_t cur = -1;
     for (;;) {  // the smallest entry whose cell is not closed (stale duplicates are skipped)
       Entry e;
-      if (have_held_) {
-        e = held_;
-        have_held_ = false;
-      } else if (!heap_->empty()) {
-        e = heap_->pop();
+      if (have_held) {
+        e = held;
+        have_held = false;
+      } else if (!heap.empty()) {
+        e = heap.pop();
       } else {
         break;
       }
       const int32_t idx = EntryIndex(e);
-      if ((cell[idx].tag >> 3) != closed_) {
+      if ((cell[idx].tag >> 3) != kClosed) {
         cur = idx;
         break;
       }
     }
     if (cur < 0) {
-      empty_ = true;
-      return false;
+      empty = true;
+      break;
     }
-    cell[cur].tag = closed_ << 3 | (cell[cur].tag & 7u);
-    ++expanded_;
-    if (cur == g_pad_) {
-      found_ = true;
-      return false;
+    cell[cur].tag = kClosed << 3 | (cell[cur].tag & 7u);
+    ++expanded;
+    if (cur == g_pad) {
+      found = true;
+      break;
     }
-    const int32_t pw = pw_;
-    const unsigned block = ThreeFree(fr_ + cur - pw - 1) | ThreeFree(fr_ + cur - 1) << 3 |
-                           ThreeFree(fr_ + cur + pw - 1) << 6;
-    const unsigned legal = legal9_[block];
-    if (legal == 0) return true;
-    const int32_t pr = div_.Row(cur);
-    const int32_t dr = pr - 1 - gr_, dc = cur - pr * pw - 1 - gc_;  // cell - goal
+    const unsigned block = ThreeFree(fr + cur - pw32 - 1) | ThreeFree(fr + cur - 1) << 3 |
+                           ThreeFree(fr + cur + pw32 - 1) << 6;
+    const unsigned legal = legal9[block];
+    if (legal == 0) continue;
+    const int32_t pr = div.Row(cur);
+    const int32_t dr = pr - 1 - gr32, dc = cur - pr * pw32 - 1 - gc32;  // cell - goal
     const float g_cur = cell[cur].g;
-    const uint32_t open = open_;
     // all eight moves, unrolled and without data-dependent branches (a mispredicted branch
     // costs about as much as the rest of a move's update): an illegal move or one that does
     // not improve its neighbour writes the cell's own state back. Only the improved ones (two
     // of eight, typically) then get a heuristic and an entry.
     unsigned improved = 0;
-    int64_t generated = 0;
 #pragma GCC unroll 8
     for (int k = 0; k < 8; ++k) {
-      Cell& nc = cell[cur + d_pad_[k]];
+      Cell& nc = cell[cur + d_pad[k]];
       const uint32_t tag = nc.tag;
       const uint32_t st = tag >> 3;
       const float g_old = nc.g;
-      const float g_new = g_cur + move_cost_[k];
-      const bool unseen = st < open;  // stamps of earlier lanes are smaller
-      const bool better = ((legal >> k) & 1u) & (unseen | ((st == open) & (g_new < g_old)));
+      const float g_new = g_cur + move_cost[k];
+      const bool unseen = st < kOpen;  // stamps of earlier lanes are smaller
+      const bool better = ((legal >> k) & 1u) & (unseen | ((st == kOpen) & (g_new < g_old)));
       generated += ((legal >> k) & 1u) & unseen;
       const uint32_t mask = 0u - static_cast<uint32_t>(better);
-      nc.tag = better ? (open << 3 | static_cast<uint32_t>(k)) : tag;
+      nc.tag = better ? (kOpen << 3 | static_cast<uint32_t>(k)) : tag;
       nc.g = Select(mask, g_new, g_old);
       improved |= static_cast<unsigned>(better) << k;
     }
-    generated_ += generated;
-    if (improved == 0) return true;
+    if (improved == 0) continue;
     Entry pending[8];
     int n_pending = 0;
     do {
@@ -478,105 +460,75 @@ class LaneSearch {
       improved &= improved - 1;
       // |differences| are exact small integers in float32
       const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + kDr[k])),
-                                              static_cast<float>(std::abs(dc + kDc[k])), octile_k_);
-      pending[n_pending++] = MakeEntry(Priority(w_, one_minus_w_, g_cur + move_cost_[k], hn), hn, cur + d_pad_[k]);
+                                              static_cast<float>(std::abs(dc + kDc[k])), octile_k);
+      pending[n_pending++] = MakeEntry(Priority(w, one_minus_w, g_cur + move_cost[k], hn), hn, cur + d_pad[k]);
     } while (improved);
     // the smallest new entry goes through pushpop (usually straight back as the next cell)
     int best = 0;
     for (int i = 1; i < n_pending; ++i) best = pending[i] < pending[best] ? i : best;
     for (int i = 0; i < n_pending; ++i) {
-      if (i != best) heap_->push(pending[i]);
+      if (i != best) heap.push(pending[i]);
     }
-    held_ = heap_->pushpop(pending[best]);
-    have_held_ = true;
-    return true;
+    held = heap.pushpop(pending[best]);
+    have_held = true;
   }
 
-  // the lane's outputs, after Step returned false
-  void Finish() const {
-    const Config& cfg = *cfg_;
-    const Lane& ln = ln_;
-    const int64_t H = cfg.h, W = cfg.w, P = cfg.max_path, PW = W + 2;
-    const Cell* cell = cell_;
-    *ln.expanded = static_cast<int32_t>(expanded_);
-    *ln.generated = static_cast<int32_t>(generated_);
-    *ln.steps = static_cast<int32_t>(steps_);
-    *ln.found = found_;
-    if (ln.node != nullptr) {
-      for (int64_t r = 0; r < H; ++r) {
-        const Cell* row = cell + (r + 1) * PW + 1;
-        uint8_t* out = ln.node + r * W;
-        for (int64_t c = 0; c < W; ++c) {
-          const uint32_t st = row[c].tag >> 3;
-          out[c] = st == open_ ? 1 : st == closed_ ? 2 : 0;
-        }
+  *ln.expanded = static_cast<int32_t>(expanded);
+  *ln.generated = static_cast<int32_t>(generated);
+  *ln.steps = static_cast<int32_t>(steps);
+  *ln.found = found;
+  if (ln.node != nullptr) {
+    for (int64_t r = 0; r < H; ++r) {
+      const Cell* row = cell + (r + 1) * PW + 1;
+      uint8_t* out = ln.node + r * W;
+      for (int64_t c = 0; c < W; ++c) {
+        const uint32_t st = row[c].tag >> 3;
+        out[c] = st == kOpen ? 1 : st == kClosed ? 2 : 0;
       }
     }
-    if (!found_) {
-      *ln.status = empty_ ? kNoPath : kOutOfSteps;
-      return;
-    }
-    // read the path back from the goal, at most max_path cells (the ones nearest the goal)
-    int32_t* rev = s_->rev.data();
-    int64_t n_cells = 0;
-    int64_t node = g_pad_;
-    const int64_t PN = (H + 2) * PW;
-    while (node >= 0 && n_cells < P) {
-      rev[n_cells++] = static_cast<int32_t>(node);
-      if (node == s_pad_) {
-        node = -1;
-      } else {
-        const uint32_t tag = cell[node].tag;
-        const int64_t p = node - d_pad_[tag & 7u];
-        // defensive: a chain leaving this lane's seen cells ends the path (cannot happen)
-        node = (p >= 0 && p < PN && (tag >> 3) >= open_) ? p : -1;
-      }
-    }
-    const bool overflow = node >= 0;
-    int64_t n_straight = 0, n_diag = 0;
-    for (int64_t j = 0; j < n_cells; ++j) {
-      const int32_t f = rev[n_cells - 1 - j];
-      ln.path[2 * j] = static_cast<int32_t>(f / PW - 1);
-      ln.path[2 * j + 1] = static_cast<int32_t>(f % PW - 1);
-      if (j > 0) {
-        const bool dr = ln.path[2 * j] != ln.path[2 * j - 2];
-        const bool dc = ln.path[2 * j + 1] != ln.path[2 * j - 1];
-        if (dr && dc) ++n_diag;
-        else if (dr || dc) ++n_straight;
-      }
-    }
-    *ln.path_len = static_cast<int32_t>(n_cells);
-    *ln.status = overflow ? kPathOverflow : kOk;
-    *ln.cost = overflow ? cell[g_pad_].g : CountCost(n_straight, n_diag);
   }
+  if (!found) {
+    *ln.status = empty ? kNoPath : kOutOfSteps;
+    return;
+  }
+  // read the path back from the goal, at most max_path cells (the ones nearest the goal)
+  int32_t* rev = s.rev.data();
+  int64_t n_cells = 0;
+  int64_t node = g_pad;
+  const int64_t PN = (H + 2) * PW;
+  while (node >= 0 && n_cells < P) {
+    rev[n_cells++] = static_cast<int32_t>(node);
+    if (node == s_pad) {
+      node = -1;
+    } else {
+      const uint32_t tag = cell[node].tag;
+      const int64_t p = node - d_pad[tag & 7u];
+      // defensive: a chain leaving this lane's seen cells ends the path (cannot happen)
+      node = (p >= 0 && p < PN && (tag >> 3) >= kOpen) ? p : -1;
+    }
+  }
+  const bool overflow = node >= 0;
+  int64_t n_straight = 0, n_diag = 0;
+  for (int64_t j = 0; j < n_cells; ++j) {
+    const int32_t f = rev[n_cells - 1 - j];
+    ln.path[2 * j] = static_cast<int32_t>(f / PW - 1);
+    ln.path[2 * j + 1] = static_cast<int32_t>(f % PW - 1);
+    if (j > 0) {
+      const bool dr = ln.path[2 * j] != ln.path[2 * j - 2];
+      const bool dc = ln.path[2 * j + 1] != ln.path[2 * j - 1];
+      if (dr && dc) ++n_diag;
+      else if (dr || dc) ++n_straight;
+    }
+  }
+  *ln.path_len = static_cast<int32_t>(n_cells);
+  *ln.status = overflow ? kPathOverflow : kOk;
+  *ln.cost = overflow ? cell[g_pad].g : CountCost(n_straight, n_diag);
+  (void)N;
+}
 
- private:
-  const Config* cfg_ = nullptr;
-  Lane ln_{};
-  Scratch* s_ = nullptr;
-  // the loop's state
-  Entry held_ = 0;  // not in the heap and no larger than any entry in it (the start, then the
-                    // successor Heap::pushpop kept), taken before the heap is popped
-  bool have_held_ = false;
-  bool found_ = false, empty_ = false;
-  int64_t expanded_ = 0, generated_ = 0, steps_ = 0, cap_ = 0;
-  // constants of the lane
-  uint32_t open_ = 0, closed_ = 0;  // this lane's stamps
-  const uint8_t* fr_ = nullptr;
-  Cell* cell_ = nullptr;
-  Heap* heap_ = nullptr;
-  float w_ = 0.0f, one_minus_w_ = 0.0f, octile_k_ = 0.0f;
-  int32_t pw_ = 0, gr_ = 0, gc_ = 0, s_pad_ = 0, g_pad_ = 0;
-  float move_cost_[8] = {};
-  int32_t d_pad_[8] = {};  // OFFSETS[k] on the padded map
-  const uint8_t* legal9_ = nullptr;
-  RowDivider div_{1};
-};
-
-// Writes an unsolved lane's defaults; false for a lane whose inputs are out of range (status
-// INVALID_INPUT, all its outputs written), which needs no search.
-bool StartLane(const Config& cfg, const Lane& ln) {
+void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
+  // defaults: an invalid / unsolved lane
   *ln.found = false;
   *ln.cost = kInf;
   *ln.path_len = 0;
@@ -589,69 +541,20 @@ bool StartLane(const Config& cfg, const Lane& ln) {
   const float w = ln.w;
   const bool valid = inside(sr, sc) && inside(gr, gc) && ln.occ[sr * W + sc] == 0 &&
                      ln.occ[gr * W + gc] == 0 && w >= 0.0f && w <= 1.0f;  // false for NaN
-  if (valid) return true;
-  *ln.status = kInvalidInput;
-  if (ln.node != nullptr) std::memset(ln.node, 0, static_cast<size_t>(N));
-  return false;
-}
-
-// A thread searches kSlots lanes at a time, interleaved, each in its own Scratch: the
-// expansions within a lane are serial (the next cell is the minimum over entries just
-// computed, so each expansion waits on the previous one's loads and comparisons), while those
-// of independent lanes can overlap in the core's out-of-order window.
-constexpr int kSlots = 2;
-
-// Runs the lanes that `next(&lane)` hands out (until it returns false) on `slots` searches
-// stepped in turn, slot k in scratch[k]: a slot whose search ends writes its lane's outputs
-// and takes the next lane. Each lane's result depends only on its own inputs, whatever the
-// slot count and the order lanes are handed out in.
-template <int kSlotCount, Heuristic kHeur, class NextLane>
-void SolveLanesAs(const Config& cfg, NextLane& next, Scratch* scratch) {
-  LaneSearch<kHeur> slot[kSlotCount];
-  const auto fill = [&](int k) {  // the next lane that needs a search into slot k
-    Lane ln;
-    while (next(&ln)) {
-      if (StartLane(cfg, ln)) {
-        slot[k].Begin(cfg, ln, scratch[k]);
-        return true;
-      }
-    }
-    return false;
-  };
-  bool live[kSlotCount];
-  int n_live = 0;
-  for (int k = 0; k < kSlotCount; ++k) n_live += live[k] = fill(k);
-  while (n_live == kSlotCount) {  // every slot busy: one step of each in turn
-    bool more[kSlotCount];
-#pragma GCC unroll 4
-    for (int k = 0; k < kSlotCount; ++k) more[k] = slot[k].Step();
-    for (int k = 0; k < kSlotCount; ++k) {
-      if (!more[k]) {
-        slot[k].Finish();
-        live[k] = fill(k);
-        n_live -= !live[k];
-      }
-    }
+  if (!valid) {
+    *ln.status = kInvalidInput;
+    if (ln.node != nullptr) std::memset(ln.node, 0, static_cast<size_t>(N));
+    return;
   }
-  for (int k = 0; k < kSlotCount; ++k) {  // no lanes left: the searches still running finish
-    if (!live[k]) continue;
-    while (slot[k].Step()) {
-    }
-    slot[k].Finish();
-  }
-}
-
-template <int kSlotCount, class NextLane>
-void SolveLanes(const Config& cfg, NextLane& next, Scratch* scratch) {
   switch (cfg.heuristic) {
     case Heuristic::kEuclidean:
-      return SolveLanesAs<kSlotCount, Heuristic::kEuclidean>(cfg, next, scratch);
+      return Search<Heuristic::kEuclidean>(cfg, ln, s);
     case Heuristic::kManhattan:
-      return SolveLanesAs<kSlotCount, Heuristic::kManhattan>(cfg, next, scratch);
+      return Search<Heuristic::kManhattan>(cfg, ln, s);
     case Heuristic::kChebyshev:
-      return SolveLanesAs<kSlotCount, Heuristic::kChebyshev>(cfg, next, scratch);
+      return Search<Heuristic::kChebyshev>(cfg, ln, s);
     case Heuristic::kOctile:
-      return SolveLanesAs<kSlotCount, Heuristic::kOctile>(cfg, next, scratch);
+      return Search<Heuristic::kOctile>(cfg, ln, s);
   }
 }
 
@@ -762,33 +665,20 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
     return ln;
   };
 
-  // each thread runs kSlots interleaved searches, refilled from one shared count of lanes
-  // claimed in small blocks; the blocks shrink with the map (fewer, longer lanes)
+  // lanes are claimed in small blocks; the blocks shrink with the map (fewer, longer lanes)
   const int64_t grain = std::max<int64_t>(1, std::min<int64_t>(64, 4096 / n_cells));
-  const int threads = jaxplan_native::NumThreads(lanes, lanes * n_cells);
-  std::atomic<int64_t> next_block{0};
   const uint64_t call = jaxplan_native::NextJobId();
-  const std::string err = jaxplan_native::RunLanes("astar", threads, 1, threads, [&, call](int64_t) {
-    // per-thread scratch, kept across calls (its buffers are reused when the map size repeats)
-    thread_local Scratch scratch[kSlots];
-    thread_local uint64_t last_call = 0;
-    if (last_call != call) {
-      for (Scratch& s : scratch) s.map = nullptr;  // a new call may reuse an earlier call's map address
-      last_call = call;
-    }
-    int64_t i = 0, end = 0;  // the lanes left in this thread's block
-    const auto next = [&](Lane* ln) {
-      if (i == end) {
-        const int64_t lo = next_block.fetch_add(grain, std::memory_order_relaxed);
-        if (lo >= lanes) return false;
-        i = lo;
-        end = std::min(lanes, lo + grain);
-      }
-      *ln = lane_at(i++);
-      return true;
-    };
-    SolveLanes<kSlots>(cfg, next, scratch);
-  });
+  const std::string err = jaxplan_native::RunLanes(
+      "astar", lanes, grain, jaxplan_native::NumThreads(lanes, lanes * n_cells), [&, call](int64_t i) {
+        // per-thread scratch, kept across calls (its buffers are reused when the map size repeats)
+        thread_local Scratch scratch;
+        thread_local uint64_t last_call = 0;
+        if (last_call != call) {
+          scratch.map = nullptr;  // a new call may reuse the address of an earlier call's map
+          last_call = call;
+        }
+        SolveLane(cfg, lane_at(i), scratch);
+      });
   if (!err.empty()) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err);
   return ffi::Error::Success();
 }
