@@ -197,7 +197,7 @@ def test_lanes_of_a_batch_do_not_interfere(caps):
                 (a, native(occ[sl], s[sl], g[sl], ws[sl]), "per-lane maps"),
                 (b, native_shared(one_map, s[sl], g[sl], ws[sl]), "shared map"),
             ):
-                lane = jax.tree.map(lambda x: x[sl], batch)
+                lane = jax.tree.map(lambda x, sl=sl: x[sl], batch)
                 assert_fields_equal(lane, alone, f"lane {i} of {n}, {what}, {caps}")
         per_lane.append(a)
         shared.append(b)

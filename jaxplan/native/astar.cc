@@ -453,23 +453,29 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       improved |= static_cast<unsigned>(better) << k;
     }
     if (improved == 0) continue;
-    Entry pending[8];
-    int n_pending = 0;
-    do {
+    // the new entries: the smallest goes through pushpop (usually straight back as the next
+    // cell), the others are pushed. The minimum is kept while the entries are made (the larger
+    // of each comparison goes to `rest`): one loop instead of three (make, find the minimum,
+    // push the others), so fewer loop exits to mispredict (docs/benchmarks/2026-12-17-astar-lanes.md)
+    const auto next_entry = [&]() {
       const int k = __builtin_ctz(improved);
       improved &= improved - 1;
       // |differences| are exact small integers in float32
       const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + kDr[k])),
                                               static_cast<float>(std::abs(dc + kDc[k])), octile_k);
-      pending[n_pending++] = MakeEntry(Priority(w, one_minus_w, g_cur + move_cost[k], hn), hn, cur + d_pad[k]);
-    } while (improved);
-    // the smallest new entry goes through pushpop (usually straight back as the next cell)
-    int best = 0;
-    for (int i = 1; i < n_pending; ++i) best = pending[i] < pending[best] ? i : best;
-    for (int i = 0; i < n_pending; ++i) {
-      if (i != best) heap.push(pending[i]);
+      return MakeEntry(Priority(w, one_minus_w, g_cur + move_cost[k], hn), hn, cur + d_pad[k]);
+    };
+    Entry best = next_entry();
+    Entry rest[7];
+    int n_rest = 0;
+    while (improved) {
+      const Entry e = next_entry();
+      const bool lower = e < best;
+      rest[n_rest++] = lower ? best : e;
+      best = lower ? e : best;
     }
-    held = heap.pushpop(pending[best]);
+    for (int i = 0; i < n_rest; ++i) heap.push(rest[i]);
+    held = heap.pushpop(best);
     have_held = true;
   }
 
