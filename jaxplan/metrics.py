@@ -29,6 +29,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from jaxplan import apf
 from jaxplan import path as jpath
 from jaxplan.hybrid import HybridPlan, HybridResult
+from jaxplan.native import trajectory as native_trajectory
 
 
 def reverse_padded(points: Array, n: Int[Array, ""]) -> Array:
@@ -146,6 +147,7 @@ def plan_metrics(
     plan: HybridPlan | HybridResult,
     turn_tol: float = 1e-3,
     clear_cap: float | None = None,
+    backend: str = "auto",
 ) -> dict[str, Array]:
     """Metrics of the stage before the rollout.
 
@@ -154,6 +156,9 @@ def plan_metrics(
         plan: a :class:`jaxplan.hybrid.HybridPlan` or :class:`jaxplan.hybrid.HybridResult`.
         turn_tol: heading changes above this (radians) count as turns.
         clear_cap: cap of the clearance of the trajectory points; ``None`` for none.
+        backend: where the trajectory's clearance is computed (:data:`jaxplan.backend.BACKENDS`,
+            kernel ``"trajectory"``): the native kernel
+            (:func:`jaxplan.native.trajectory.min_clearance`) or the JAX code, the same value.
 
     Returns:
         ``{name: ()}``: ``search_status``, ``search_cost`` (A* path length), ``expanded``,
@@ -162,6 +167,9 @@ def plan_metrics(
         ``traj_max_curvature``, ``traj_min_clearance``).
     """
     m_tr = jpath.path_metrics(occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap)
+    if native_trajectory.use_native(backend):  # the same value; XLA drops the JAX one
+        clear = native_trajectory.min_clearance(occ, plan.traj_points, plan.n_traj, clear_cap)
+        m_tr = m_tr._replace(min_clearance=clear)
     return dict(
         search_status=plan.search_status,
         search_cost=plan.search_cost,
@@ -206,6 +214,7 @@ def run_metrics(
     result: HybridResult | apf.Rollout,
     turn_tol: float = 1e-3,
     clear_cap: float | None = None,
+    backend: str = "auto",
 ) -> dict[str, Array]:
     """Per-run metrics of one planner run (``vmap`` gives a dict of batches).
 
@@ -216,6 +225,7 @@ def run_metrics(
             points (:func:`plan_metrics`).
         clear_cap: cap of the trajectory points' clearance (:func:`plan_metrics`); ``None``
             for no cap.
+        backend: where that clearance is computed (:func:`plan_metrics`).
 
     Returns:
         ``{name: ()}`` arrays: ``status``, then for a hybrid result the search counts and the
@@ -224,7 +234,7 @@ def run_metrics(
     """
     occ = jnp.asarray(occ, bool)
     if isinstance(result, HybridResult):
-        out = dict(status=result.status, **plan_metrics(occ, result, turn_tol, clear_cap))
+        out = dict(status=result.status, **plan_metrics(occ, result, turn_tol, clear_cap, backend))
         return dict(out, **rollout_metrics(result.rollout))
     return dict(status=result.status, **rollout_metrics(result))
 

@@ -151,8 +151,8 @@ def point_clearance(
     rings around ``p``, which stops once no unvisited block can be nearer than the best
     square found (the same value: a min over the same squares, in memory independent of the
     map's size). A static ``cap``: ``min(distance, cap)``, also exact, from the
-    ``(2m+1)^2`` cells around ``p``'s cell (``m = ceil(cap)``: every square outside is at
-    least ``m`` away).
+    ``(2m+1)^2`` cells around ``p``'s cell, or the nearest map cell for a point outside the
+    map (``m = ceil(cap)``: every square outside is at least ``m`` away).
 
     Args:
         occ: the map, ``(H, W)`` bool.
@@ -178,7 +178,9 @@ def _capped_clearance(occ_pad, p, m: int, cap: float):
     """``min(clearance, cap)`` of ``p`` from the map padded by ``m >= cap`` (see point_clearance)."""
     p = jnp.asarray(p, jnp.float32)
     hp, wp = occ_pad.shape
-    c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), -m, jnp.array([hp - m - 1, wp - m - 1]))
+    # the map cell nearest p's cell (p's own inside the map): every square within m of p lies
+    # in the window around it; its padded start c is never out of range (no clamping)
+    c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), 0, jnp.array([hp - 2 * m - 1, wp - 2 * m - 1]))
     sub = lax.dynamic_slice(occ_pad, (c[0], c[1]), (2 * m + 1, 2 * m + 1))
     off = jnp.arange(-m, m + 1, dtype=jnp.float32)
     centres = jnp.stack(jnp.meshgrid(off, off, indexing="ij"), axis=-1) + c.astype(jnp.float32)

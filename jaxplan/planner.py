@@ -269,7 +269,7 @@ def _compiled(kind: str, config) -> _Stage:
             used = grid.inflate(o, config.robot_radius)
             ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
             res = hybrid.combine(pl, ro)
-            return (res, used), metrics.run_metrics(used, res)
+            return (res, used), metrics.run_metrics(used, res, backend=config.backend)
 
         return _Stage(key, follow, named=True)
     if kind == "apf":

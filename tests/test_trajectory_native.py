@@ -238,3 +238,22 @@ def test_wrong_inputs_raise():
         trajectory.trajectory(occ, path[:, 0], 2, 0.0, 1.0, 0.5, capacity=8)
     with pytest.raises(ValueError, match="capacity"):
         trajectory.trajectory(occ, path, 2, 0.0, 1.0, 0.5, capacity=0)
+
+
+def test_min_clearance_equals_the_path_metrics():
+    occ, path, plen = searched(9, 64, (20, 20), 0.3)
+    cap = 2 * path.shape[1] + 2
+    stage = stages(cap)[1]
+    _, _, _, pts, n, *_ = stage(occ, path, plen, *params(4, 64))
+    occ_empty = np.zeros_like(occ)
+    for o, clear_cap in ((occ, 3.0), (occ, 1.5), (occ, None), (occ_empty, None), (occ_empty, 2.0)):
+
+        def both(o_, p_, n_, clear_cap=clear_cap):
+            return (
+                jpath.path_metrics(o_, p_, n_, clear_cap=clear_cap).min_clearance,
+                trajectory.min_clearance(o_, p_, n_, clear_cap),
+            )
+
+        a, b = jax.jit(jax.vmap(both))(o, pts, np.asarray(n) * (np.arange(64) % 7 != 0))  # n = 0 too
+        np.testing.assert_array_equal(bits(a), bits(b), err_msg=str(clear_cap))
+        assert np.isfinite(a).any() == (o is occ or clear_cap is not None)

@@ -9,7 +9,7 @@ and ``python -m build`` alike) compiles them into ``libjaxplan_native.so`` insid
 nothing is compiled or written at run time. ``$JAXPLAN_NATIVE_LIB`` names another copy to load
 instead. :func:`availability` loads the library with ``ctypes`` and registers its handlers as
 the CPU custom-call targets :data:`TARGET`, :data:`APF_TARGET`, :data:`FORCE_TARGET`,
-:data:`CLOSE_TARGET` and :data:`TRAJECTORY_TARGET` on first use; importing this module does neither (no side effects on
+:data:`CLOSE_TARGET`, :data:`TRAJECTORY_TARGET` and :data:`CLEARANCE_TARGET` on first use; importing this module does neither (no side effects on
 import). The JAX-facing wrappers, which call them with
 :func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native`,
 :mod:`jaxplan.apf.native`, :mod:`jaxplan.native.closing` and :mod:`jaxplan.native.trajectory`.
@@ -54,12 +54,18 @@ TRAJECTORY_TARGET = "jaxplan_trajectory"
 (:mod:`jaxplan.native.trajectory`)."""
 TRAJECTORY_SYMBOL = "JaxplanTrajectory"
 """The path-stage handler symbol the library exports (``trajectory.cc``)."""
+CLEARANCE_TARGET = "jaxplan_min_clearance"
+"""Name of the custom-call target of a point set's least clearance
+(:func:`jaxplan.native.trajectory.min_clearance`)."""
+CLEARANCE_SYMBOL = "JaxplanMinClearance"
+"""The least-clearance handler symbol the library exports (``trajectory.cc``)."""
 _HANDLERS = (
     (TARGET, SYMBOL),
     (APF_TARGET, APF_SYMBOL),
     (FORCE_TARGET, FORCE_SYMBOL),
     (CLOSE_TARGET, CLOSE_SYMBOL),
     (TRAJECTORY_TARGET, TRAJECTORY_SYMBOL),
+    (CLEARANCE_TARGET, CLEARANCE_SYMBOL),
 )
 
 _HERE = Path(__file__).resolve().parent
@@ -199,6 +205,8 @@ __all__ = [
     "APF_TARGET",
     "CLOSE_SYMBOL",
     "CLOSE_TARGET",
+    "CLEARANCE_SYMBOL",
+    "CLEARANCE_TARGET",
     "TRAJECTORY_SYMBOL",
     "TRAJECTORY_TARGET",
     "FORCE_SYMBOL",

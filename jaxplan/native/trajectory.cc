@@ -10,7 +10,8 @@
 //     along the segment, on maps over 64 x 64 cells with clear_cap > clearance: the same
 //     answer); the kernel runs the same slab test on the cells whose grown box can reach the
 //     segment (a superset, with a margin of one cell) and stops at the first hit;
-//   * clearance with a cap: the same (2m+1)^2 window around the point's cell as the JAX code;
+//   * clearance with a cap: the same (2m+1)^2 window around the point's cell as the JAX code
+//     (around the nearest map cell, for a point outside the map);
 //   * arc lengths: jaxplan.path.prefix_sums' order on the valid points only (the padded tail
 //     adds zeros), and jaxplan.path.search_right's binary search, the padded tail read as the
 //     last valid arc length, as the JAX code clamps it.
@@ -19,6 +20,9 @@
 //
 // Batching: as close.cc (broadcast.h); every input has the batch's R leading axes. Lanes are
 // spread over the lane pool (pool.h).
+//
+// A second handler gives jaxplan.path's least clearance of a point set (the trajectory's, in the
+// plan metrics): a min over the same squares' distances as the JAX code, so the same value.
 
 #include <algorithm>
 #include <cmath>
@@ -124,18 +128,14 @@ bool SegmentFree(const Map& m, Pt a, Pt b, float half) {
 }
 
 // jaxplan.path._capped_clearance: min(distance to the nearest obstacle square, cap) from the
-// window of half-side wm around p's cell, as the JAX code slices it.
+// window of half-side wm around the map cell nearest p's cell.
 float CappedClearance(const Map& m, Pt p, int64_t wm, float cap) {
-  const int64_t cr = std::clamp<int64_t>(static_cast<int64_t>(std::floor(p.r + 0.5f)), -wm, m.h + wm - 1);
-  const int64_t cc = std::clamp<int64_t>(static_cast<int64_t>(std::floor(p.c + 0.5f)), -wm, m.w + wm - 1);
-  // lax.dynamic_slice clamps the window's start into the padded map
-  const int64_t sr = std::clamp<int64_t>(cr, 0, m.h - 1) - wm, sc = std::clamp<int64_t>(cc, 0, m.w - 1) - wm;
+  const int64_t cr = std::clamp<int64_t>(static_cast<int64_t>(std::floor(p.r + 0.5f)), 0, m.h - 1);
+  const int64_t cc = std::clamp<int64_t>(static_cast<int64_t>(std::floor(p.c + 0.5f)), 0, m.w - 1);
   float best = kInf;
-  for (int64_t i = 0; i <= 2 * wm; ++i) {
-    for (int64_t j = 0; j <= 2 * wm; ++j) {
-      if (!m.Obstacle(sr + i, sc + j)) continue;
-      const float d = SquareDistance(p, static_cast<float>(cr + i - wm), static_cast<float>(cc + j - wm));
-      best = Min(best, d);
+  for (int64_t r = cr - wm; r <= cr + wm; ++r) {
+    for (int64_t c = cc - wm; c <= cc + wm; ++c) {
+      if (m.Obstacle(r, c)) best = Min(best, SquareDistance(p, static_cast<float>(r), static_cast<float>(c)));
     }
   }
   return Min(best, cap);
@@ -466,7 +466,62 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
   return ffi::Error::Success();
 }
 
+// jaxplan.path._min_clearance: the least clearance over the first n points (the rows past n
+// repeat row n - 1, and row 0 counts when n < 1), capped at clear_cap (< 0: exact).
+ffi::Error MinClearanceImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::F32> points, ffi::Buffer<ffi::S32> n_points,
+                            float clear_cap, ffi::ResultBuffer<ffi::F32> out) {
+  const char* kName = "jaxplan native min_clearance: ";
+  if (occ.element_type() != ffi::DataType::PRED && occ.element_type() != ffi::DataType::U8) {
+    return ffi::Error::InvalidArgument(std::string(kName) + "occ must be bool or uint8");
+  }
+  const auto odims = out->dimensions();
+  const size_t r = odims.size();
+  const std::vector<int64_t> batch(odims.begin(), odims.end());
+  const auto idims = occ.dimensions(), pdims = points.dimensions();
+  if (idims.size() != r + 2 || pdims.size() != r + 2 || pdims[r + 1] != 2 || pdims[r] < 1) {
+    return ffi::Error::InvalidArgument(std::string(kName) + "occ must be (..., H, W) and points (..., N, 2)");
+  }
+  const int64_t h = idims[r], w = idims[r + 1], np_ = pdims[r];
+  Broadcast b_occ, b_pts, b_n;
+  const std::vector<int64_t> none, map{h, w}, pair{np_, 2};
+  const char* k = "min_clearance";
+  ffi::Error e = jaxplan_native::MakeBroadcast(k, "occ", idims, r + 2, batch, map, &b_occ);
+  if (e.failure()) return e;
+  e = jaxplan_native::MakeBroadcast(k, "points", pdims, r + 2, batch, pair, &b_pts);
+  if (e.failure()) return e;
+  e = jaxplan_native::MakeBroadcast(k, "n", n_points.dimensions(), r, batch, none, &b_n);
+  if (e.failure()) return e;
+  int64_t lanes = 1;
+  for (int64_t d : batch) lanes *= d;
+  if (lanes == 0) return ffi::Error::Success();
+  if (h < 1 || w < 1) return ffi::Error::InvalidArgument(std::string(kName) + "empty map");
+  Settings st{};
+  st.clear_cap = clear_cap;
+  st.window = clear_cap >= 0.0f ? std::max<int64_t>(static_cast<int64_t>(std::ceil(clear_cap)), 1) : 0;
+  const uint8_t* occ_data = static_cast<const uint8_t*>(occ.untyped_data());
+  float* res = out->typed_data();
+  const std::string err = jaxplan_native::RunLanes(
+      "min_clearance", lanes, 16, jaxplan_native::NumThreads(lanes, lanes * np_), [&](int64_t i) {
+        const Map m{occ_data + Offset(b_occ, batch, i), h, w};
+        const float* p = points.typed_data() + Offset(b_pts, batch, i);
+        const int64_t n = std::clamp<int64_t>(n_points.typed_data()[Offset(b_n, batch, i)], 1, np_);
+        float best = kInf;
+        for (int64_t j = 0; j < n; ++j) best = Min(best, Clearance(m, st, Pt{p[2 * j], p[2 * j + 1]}));
+        res[i] = best;
+      });
+  if (!err.empty()) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err);
+  return ffi::Error::Success();
+}
+
 }  // namespace
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanMinClearance, MinClearanceImpl,
+                              ffi::Ffi::Bind()
+                                  .Arg<ffi::AnyBuffer>()         // map (..., H, W) bool / uint8
+                                  .Arg<ffi::Buffer<ffi::F32>>()  // points (..., N, 2)
+                                  .Arg<ffi::Buffer<ffi::S32>>()  // valid points (...)
+                                  .Attr<float>("clear_cap")      // < 0: exact
+                                  .Ret<ffi::Buffer<ffi::F32>>());  // the least clearance (...)
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanTrajectory, TrajectoryImpl,
                               ffi::Ffi::Bind()

@@ -10,6 +10,10 @@ The JAX functions pay for their buffers' capacities under ``vmap`` (the dense cu
 longest path is done); the kernel's work per lane grows with its own path, and the lanes of a
 batch are spread over the CPU cores.
 
+:func:`min_clearance` gives the least clearance of a trajectory's points
+(:func:`jaxplan.path.path_metrics`' ``min_clearance``, which :func:`jaxplan.metrics.plan_metrics`
+takes from it on the native backend), the same value.
+
 For parameters that :func:`jaxplan.hybrid.prepare` accepts (``clearance < clear_cap``, a
 positive finite ``spacing``); others give an ``INVALID_INPUT`` plan whichever stage computes
 it, and their buffers may differ.
@@ -134,6 +138,45 @@ def trajectory(
     )
 
 
+@functools.cache
+def _clearance_call():
+    return jax.ffi.ffi_call(
+        _native.CLEARANCE_TARGET, jax.ShapeDtypeStruct((), jnp.float32), vmap_method="expand_dims"
+    )
+
+
+def min_clearance(
+    occ: Bool[Array, "H W"],
+    points: Float[Array, "N 2"],
+    n: Int[ArrayLike, ""],
+    clear_cap: float | None = None,
+) -> Float[Array, ""]:
+    """The least clearance of the first ``n`` points on the native kernel: the
+    ``min_clearance`` of :func:`jaxplan.path.path_metrics` (``vmap`` it), bit for bit.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        points: ``(N, 2)`` points (a trajectory; rows past ``n`` repeat row ``n - 1``).
+        n: ``()`` the number of valid rows (row 0 counts when ``n < 1``).
+        clear_cap: static bound of the clearance, or ``None`` (exact).
+
+    Returns:
+        ``()`` float32 distance in cells (``inf`` on an empty map without a cap).
+
+    Raises:
+        ValueError: ``occ`` is not ``(H, W)`` or ``points`` not ``(N, 2)``.
+    """
+    _native.ensure_loaded()
+    occ = jnp.asarray(occ, bool)
+    points = jnp.asarray(points, jnp.float32)
+    if occ.ndim != 2 or 0 in occ.shape:
+        raise ValueError(f"occ must be (H, W) with H, W >= 1, got shape {occ.shape}")
+    if points.ndim != 2 or points.shape[1] != 2 or points.shape[0] < 1:
+        raise ValueError(f"points must be (N, 2) with N >= 1, got shape {points.shape}")
+    cap = np.float32(-1.0 if clear_cap is None else clear_cap)
+    return _clearance_call()(occ, points, jnp.asarray(n, jnp.int32), clear_cap=cap)
+
+
 def use_native(backend: str, mode: str = "segmented") -> bool:
     """Whether ``backend`` selects this kernel for smoothing ``mode`` here
     (:func:`jaxplan.backend.resolve` with kernel ``"trajectory"``; ``"global"`` smoothing
@@ -149,4 +192,4 @@ def use_native(backend: str, mode: str = "segmented") -> bool:
     return mode in MODES and _backend.resolve(backend, "trajectory") == "native"
 
 
-__all__ = ["MODES", "PathStage", "trajectory", "use_native"]
+__all__ = ["MODES", "PathStage", "min_clearance", "trajectory", "use_native"]

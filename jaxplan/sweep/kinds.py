@@ -126,7 +126,7 @@ def _hybrid_build(static: dict, params: dict):
         base = hybrid.default_params()
         p = base._replace(**{k: v for k, v in outer.items() if k in PLAN_FIELDS})
         plan = hybrid.prepare(occ, start, goal, p, config=cfg)
-        pm = metrics.plan_metrics(occ, plan, clear_cap=acfg.rho0_max)
+        pm = metrics.plan_metrics(occ, plan, clear_cap=acfg.rho0_max, backend=cfg.backend)
         n_in = next(iter(inner.values())).shape[0] if inner else 1
 
         def one(values):
