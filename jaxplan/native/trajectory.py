@@ -53,6 +53,17 @@ class PathStage(NamedTuple):
     trajectory: jpath.Trajectory  # points (T, 2), count, length, curvature (T,), overflow
 
 
+def _checked(occ, rows, dtype, name: str, dim: str):
+    """``occ`` as a bool ``(H, W)`` map and ``rows`` as ``(dim, 2)`` of ``dtype``, or ValueError."""
+    occ = jnp.asarray(occ, bool)
+    rows = jnp.asarray(rows, dtype)
+    if occ.ndim != 2 or 0 in occ.shape:
+        raise ValueError(f"occ must be (H, W) with H, W >= 1, got shape {occ.shape}")
+    if rows.ndim != 2 or rows.shape[1] != 2 or rows.shape[0] < 1:
+        raise ValueError(f"{name} must be ({dim}, 2) with {dim} >= 1, got shape {rows.shape}")
+    return occ, rows
+
+
 @functools.cache
 def _call(p: int, capacity: int):
     s = jax.ShapeDtypeStruct
@@ -113,12 +124,7 @@ def trajectory(
         raise ValueError(f"the native path stage computes modes {MODES}, got {mode!r}")
     if samples < 1 or capacity < 1:
         raise ValueError(f"samples and capacity must be >= 1, got {samples} and {capacity}")
-    occ = jnp.asarray(occ, bool)
-    path = jnp.asarray(path, jnp.int32)
-    if occ.ndim != 2 or 0 in occ.shape:
-        raise ValueError(f"occ must be (H, W) with H, W >= 1, got shape {occ.shape}")
-    if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 1:
-        raise ValueError(f"path must be (P, 2) with P >= 1, got shape {path.shape}")
+    occ, path = _checked(occ, path, jnp.int32, "path", "P")
     f32 = functools.partial(jnp.asarray, dtype=jnp.float32)
     t = jnp.linspace(0.0, 1.0, samples)  # smooth_path's curve parameters
     out = _call(path.shape[0], int(capacity))(
@@ -167,12 +173,7 @@ def min_clearance(
         ValueError: ``occ`` is not ``(H, W)`` or ``points`` not ``(N, 2)``.
     """
     _native.ensure_loaded()
-    occ = jnp.asarray(occ, bool)
-    points = jnp.asarray(points, jnp.float32)
-    if occ.ndim != 2 or 0 in occ.shape:
-        raise ValueError(f"occ must be (H, W) with H, W >= 1, got shape {occ.shape}")
-    if points.ndim != 2 or points.shape[1] != 2 or points.shape[0] < 1:
-        raise ValueError(f"points must be (N, 2) with N >= 1, got shape {points.shape}")
+    occ, points = _checked(occ, points, jnp.float32, "points", "N")
     cap = np.float32(-1.0 if clear_cap is None else clear_cap)
     return _clearance_call()(occ, points, jnp.asarray(n, jnp.int32), clear_cap=cap)
 
