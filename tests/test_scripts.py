@@ -184,8 +184,9 @@ def test_prestage_profile_small(tmp_path):
     mod = runpy.run_path(str(ROOT / "sweeps" / "prestage_profile.py"))
     assert mod["main"](["--maps", "8", "--rounds", "1", "--out", str(out)]) == 0
     ms = json.loads(out.read_text())["ms_per_problem"]
-    # 6 parts, plus the native closing and the stage with the JAX closing where it is built
-    assert len(ms) == (8 if NATIVE_OK else 6) and all(v > 0 for v in ms.values())
+    # 6 parts; where the kernels are built, also the native closing, the native path stage and
+    # the stage with the JAX closing and with the JAX path functions
+    assert len(ms) == (10 if NATIVE_OK else 6) and all(v > 0 for v in ms.values())
 
 
 def test_engine_scale_small(tmp_path, capsys):

@@ -442,6 +442,10 @@ def run_sweep(
     if todo and compiled is None and len(devs) == 1:
         with compiling():
             compiled = _compile(spec, chunk)
+    if todo:  # the maps' program compiles here too (with the first chunk's maps), not in run_s
+        jax.block_until_ready(
+            _problems(spec, np.arange(todo[0] * chunk, (todo[0] + 1) * chunk) % spec.n_maps)
+        )
     compile_s = time.perf_counter() - t_compile
     t_run = time.perf_counter()
     per_device = chunk_fn(spec) if len(devs) > 1 else None  # one jit: compiles once per device
