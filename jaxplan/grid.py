@@ -259,7 +259,9 @@ def square_distance(p: Float[Array, "... 2"], centres: Float[Array, "... 2"]) ->
     1.5
     """
     d = square_gap(p, centres)
-    return jnp.sqrt(jnp.sum(d * d, axis=-1))
+    # each square rounded on its own: XLA versions differ in whether a reduce over the pair
+    # fuses a multiply-add (the native path kernel computes these bits too)
+    return jnp.sqrt(rounded(d[..., 0] * d[..., 0]) + rounded(d[..., 1] * d[..., 1]))
 
 
 def weighted_priority(

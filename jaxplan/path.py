@@ -565,9 +565,9 @@ def quadratic_bezier(
 
 
 def _norms(d: Float[Array, "N 2"]) -> Float[Array, "N"]:
-    """``sqrt(dr^2 + dc^2)`` per row, each square rounded on its own: the bits of
-    ``sqrt(sum(d ** 2, axis=-1))`` (whose reduce over the pair XLA's CPU backend runs several
-    times slower than the two products and an add)."""
+    """``sqrt(dr^2 + dc^2)`` per row, each square rounded on its own (a reduce over the pair
+    runs several times slower on XLA's CPU backend, and some XLA versions fuse a
+    multiply-add into it)."""
     return jnp.sqrt(rounded(d[:, 0] * d[:, 0]) + rounded(d[:, 1] * d[:, 1]))
 
 

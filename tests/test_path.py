@@ -193,16 +193,19 @@ def test_line_of_sight_near_the_segment_matches_the_whole_map_test():
     assert np.array_equal(got, ref) and 0.2 < ref.mean() < 0.8
 
 
-def test_segment_lengths_have_the_bits_of_the_summed_squares():
+def test_segment_lengths_and_square_distances_round_each_square():
     from jaxplan.path import _gaps
 
     rng = np.random.default_rng(0)
-    pts = jnp.asarray(
-        (rng.normal(size=(64, 300, 2)) * rng.choice([1e-3, 1.0, 50.0], (64, 1, 1))).astype(np.float32)
-    )
-    ref = jax.jit(jax.vmap(lambda q: jnp.sqrt(jnp.sum(jnp.diff(q, axis=0) ** 2, axis=-1))))(pts)
-    got = jax.jit(jax.vmap(_gaps))(pts)
-    np.testing.assert_array_equal(np.asarray(got).view(np.int32), np.asarray(ref).view(np.int32))
+    pts = (rng.normal(size=(64, 300, 2)) * rng.choice([1e-3, 1.0, 50.0], (64, 1, 1))).astype(np.float32)
+    d = np.diff(pts, axis=1)
+    ref = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])  # NumPy float32: every op rounded
+    got = jax.jit(jax.vmap(_gaps))(jnp.asarray(pts))
+    np.testing.assert_array_equal(np.asarray(got).view(np.int32), ref.view(np.int32))
+    g = d - np.clip(d, -0.5, 0.5)  # square_distance from the unit square at the origin
+    ref = np.sqrt(g[..., 0] * g[..., 0] + g[..., 1] * g[..., 1])
+    got = jax.jit(lambda q: jpath.square_distance(q, jnp.zeros(2)))(jnp.asarray(d))
+    np.testing.assert_array_equal(np.asarray(got).view(np.int32), ref.view(np.int32))
 
 
 def _prefix_reference(x):
