@@ -70,7 +70,6 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
-from jaxplan import path as jpath
 from jaxplan.native import closing as native_closing
 from jaxplan.native import trajectory as native_trajectory
 from jaxplan.search.astar import search_core
@@ -306,34 +305,20 @@ def prepare(
             occ_inf, start, goal, max_pocket=config.max_pocket, backend=config.backend
         )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
-    if native_trajectory.use_native(config.backend, config.smoothing):  # the same bits
-        stage = native_trajectory.trajectory(
-            search_occ,
-            res.path,
-            res.path_len,
-            params.clearance,
-            params.corner_trim,
-            params.spacing,
-            capacity=cap_traj,
-            samples=config.samples,
-            clear_cap=config.clear_cap,
-            mode=config.smoothing,
-        )
-        pr, n_sharp, tr = stage.pruned, stage.n_sharp, stage.trajectory
-    else:
-        pr = jpath.prune_path(search_occ, res.path, res.path_len, params.clearance, config.clear_cap)
-        sm = jpath.smooth_path(
-            search_occ,
-            pr.nodes,
-            pr.n_nodes,
-            params.clearance,
-            params.corner_trim,
-            mode=config.smoothing,
-            samples=config.samples,
-            clear_cap=config.clear_cap,
-        )
-        n_sharp = sm.n_fallback
-        tr = jpath.resample(sm.points, sm.n_points, params.spacing, cap_traj)
+    stage = native_trajectory.path_stage(  # the kernel or the jaxplan.path functions, the same bits
+        search_occ,
+        res.path,
+        res.path_len,
+        params.clearance,
+        params.corner_trim,
+        params.spacing,
+        capacity=cap_traj,
+        samples=config.samples,
+        clear_cap=config.clear_cap,
+        mode=config.smoothing,
+        backend=config.backend,
+    )
+    pr, n_sharp, tr = stage.pruned, stage.n_sharp, stage.trajectory
     valid = jnp.bool_(True)
     for name in _RULES:
         valid = valid & _ok(name, jnp.asarray(getattr(params, name), jnp.float32))

@@ -166,8 +166,11 @@ def plan_metrics(
         trajectory points (``traj_length``, ``traj_turns``, ``traj_turn_angle``,
         ``traj_max_curvature``, ``traj_min_clearance``).
     """
-    m_tr = jpath.path_metrics(occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap)
-    if native_trajectory.use_native(backend):  # the same value; XLA drops the JAX one
+    native = native_trajectory.use_native(backend)
+    m_tr = jpath.path_metrics(
+        occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap, with_clearance=not native
+    )
+    if native:  # the same value, from the kernel
         clear = native_trajectory.min_clearance(occ, plan.traj_points, plan.n_traj, clear_cap)
         m_tr = m_tr._replace(min_clearance=clear)
     return dict(

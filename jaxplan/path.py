@@ -846,6 +846,8 @@ def path_metrics(
     n: Int[Array, ""],
     turn_tol: float = 1e-3,
     clear_cap: float | None = None,
+    *,
+    with_clearance: bool = True,
 ) -> PathMetrics:
     """Length, nodes, turns, total turning angle, max curvature, min static clearance.
 
@@ -860,6 +862,9 @@ def path_metrics(
         n: ``()`` the number of valid rows.
         turn_tol: heading changes above this (radians) count as turns.
         clear_cap: static bound of the clearance, or ``None``.
+        with_clearance: static; ``False`` skips the clearance (``min_clearance`` is then NaN),
+            for a caller that computes it elsewhere (:func:`jaxplan.metrics.plan_metrics` on
+            the native backend).
 
     Returns:
         The :class:`PathMetrics` (``()`` fields).
@@ -896,7 +901,7 @@ def path_metrics(
         n_turns=jnp.sum(turns > turn_tol).astype(jnp.int32),
         total_turn=total_turn,
         max_curvature=jnp.max(curv),
-        min_clearance=_min_clearance(occ, pts, clear_cap),
+        min_clearance=_min_clearance(occ, pts, clear_cap) if with_clearance else jnp.float32(jnp.nan),
     )
 
 

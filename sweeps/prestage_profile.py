@@ -77,8 +77,9 @@ def parts(n_maps: int):
     resample = jv(lambda pts, n: jpath.resample(pts, n, p.spacing, cap_traj))
     native_stage = {}
     if native_trajectory.use_native(cfg.backend, cfg.smoothing):
-        stage = jv(
-            lambda o, path, n: native_trajectory.trajectory(
+
+        def path_stage(o, path, n, backend):  # prepare's stage after the search, on a backend
+            return native_trajectory.path_stage(
                 o,
                 path,
                 n,
@@ -89,25 +90,16 @@ def parts(n_maps: int):
                 samples=cfg.samples,
                 clear_cap=cfg.clear_cap,
                 mode=cfg.smoothing,
+                backend=backend,
             )
-        )
+
+        stage = jv(lambda o, path, n: path_stage(o, path, n, "native"))
         native_stage["prune + smooth + resample (native)"] = (stage, (closed, res.path, res.path_len))
 
         def jax_stage(o, s, g):  # prepare's stages with the jaxplan.path functions after the search
             c = native_closing.closed_map(grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket)
             r = search_core(c, s, g, w=p.w, config=scfg)
-            pr = jpath.prune_path(c, r.path, r.path_len, p.clearance, cfg.clear_cap)
-            sm = jpath.smooth_path(
-                c,
-                pr.nodes,
-                pr.n_nodes,
-                p.clearance,
-                p.corner_trim,
-                mode=cfg.smoothing,
-                samples=cfg.samples,
-                clear_cap=cfg.clear_cap,
-            )
-            return jpath.resample(sm.points, sm.n_points, p.spacing, cap_traj)
+            return path_stage(c, r.path, r.path_len, "jax")
 
         native_stage["whole stage, JAX path stage"] = (jv(jax_stage), (occ, st, gl))
     whole = jv(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg))

@@ -36,27 +36,14 @@ def stages(capacity, samples=16, clear_cap=2.0, mode="segmented", shared=False):
     clearance, trim, spacing), each returning the :data:`FIELDS`; ``shared``: the three
     parameters are not mapped."""
 
-    def jax_stage(o, path, n, clearance, trim, spacing):
-        pr = jpath.prune_path(o, path, n, clearance, clear_cap)
-        sm = jpath.smooth_path(
-            o, pr.nodes, pr.n_nodes, clearance, trim, mode=mode, samples=samples, clear_cap=clear_cap
-        )
-        tr = jpath.resample(sm.points, sm.n_points, spacing, capacity)
-        return pr.nodes, pr.n_nodes, sm.n_fallback, *tr
+    kw = dict(capacity=capacity, samples=samples, clear_cap=clear_cap, mode=mode)
+
+    def jax_stage(o, path, n, clearance, trim, spacing):  # prune_path, smooth_path, resample
+        r = trajectory.path_stage(o, path, n, clearance, trim, spacing, backend="jax", **kw)
+        return r.pruned.nodes, r.pruned.n_nodes, r.n_sharp, *r.trajectory
 
     def native_stage(o, path, n, clearance, trim, spacing):
-        r = trajectory.trajectory(
-            o,
-            path,
-            n,
-            clearance,
-            trim,
-            spacing,
-            capacity=capacity,
-            samples=samples,
-            clear_cap=clear_cap,
-            mode=mode,
-        )
+        r = trajectory.trajectory(o, path, n, clearance, trim, spacing, **kw)
         return r.pruned.nodes, r.pruned.n_nodes, r.n_sharp, *r.trajectory
 
     axes = (0, 0, 0) + ((None,) * 3 if shared else (0,) * 3)

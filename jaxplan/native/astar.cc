@@ -621,8 +621,7 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   e = jaxplan_native::MakeBroadcast("astar", "w", w.dimensions(), r, batch, none, &b_w);
   if (e.failure()) return e;
   // outputs must have exactly the batch shape (no broadcasting)
-  int64_t lanes = 1;
-  for (int64_t d : batch) lanes *= d;
+  const int64_t lanes = jaxplan_native::Lanes(batch);
   const auto exact = [&](std::string_view name, ffi::AnyBuffer::Dimensions dims, const std::vector<int64_t>& tr) {
     if (dims.size() != r + tr.size()) return false;
     for (size_t i = 0; i < r; ++i)

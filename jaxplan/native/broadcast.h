@@ -52,6 +52,13 @@ inline xla::ffi::Error MakeBroadcast(std::string_view kernel, std::string_view n
   return xla::ffi::Error::Success();
 }
 
+// The number of lanes of a batch shape (1 for the unbatched call).
+inline int64_t Lanes(const std::vector<int64_t>& batch) {
+  int64_t lanes = 1;
+  for (int64_t d : batch) lanes *= d;
+  return lanes;
+}
+
 // The element offset of lane `lane` (row-major over the batch shape) in an input.
 inline int64_t Offset(const Broadcast& b, const std::vector<int64_t>& batch, int64_t lane) {
   int64_t off = 0;

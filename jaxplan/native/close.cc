@@ -160,8 +160,7 @@ ffi::Error CloseImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   if (e.failure()) return e;
   e = jaxplan_native::MakeBroadcast("close", "max_pocket", max_pocket.dimensions(), r, batch, none, &b_pocket);
   if (e.failure()) return e;
-  int64_t lanes = 1;
-  for (int64_t d : batch) lanes *= d;
+  const int64_t lanes = jaxplan_native::Lanes(batch);
   if (lanes == 0 || cells == 0) return ffi::Error::Success();
   const int64_t cap = max_sweeps < 0 ? h + w : max_sweeps;
 

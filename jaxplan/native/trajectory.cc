@@ -153,8 +153,8 @@ float ExactClearance(const Map& m, Pt p) {
     if (static_cast<float>(ring - 1) > best) break;
     for (int64_t r = cr - ring; r <= cr + ring; ++r) {
       const bool edge = r == cr - ring || r == cr + ring;
-      const int64_t step = edge ? 1 : 2 * ring;
-      for (int64_t c = cc - ring; c <= cc + ring; c += std::max<int64_t>(step, 1)) {
+      const int64_t step = edge ? 1 : 2 * ring;  // ring 0 is one edge row
+      for (int64_t c = cc - ring; c <= cc + ring; c += step) {
         if (m.Obstacle(r, c)) best = Min(best, SquareDistance(p, static_cast<float>(r), static_cast<float>(c)));
       }
     }
@@ -162,16 +162,21 @@ float ExactClearance(const Map& m, Pt p) {
   return best;
 }
 
+// How a clearance is computed: capped at `cap` from the window of half-side max(ceil(cap), 1)
+// (jaxplan.path._clearances), or exact (cap < 0).
+struct ClearRule {
+  float cap;
+  int64_t window;
+  explicit ClearRule(float c)
+      : cap(c), window(c >= 0.0f ? std::max<int64_t>(static_cast<int64_t>(std::ceil(c)), 1) : 0) {}
+  float operator()(const Map& m, Pt p) const { return cap >= 0.0f ? CappedClearance(m, p, window, cap) : ExactClearance(m, p); }
+};
+
 struct Settings {
   int64_t p, q, t, samples;  // node capacity, dense points, trajectory capacity, samples per turn
   bool none;                 // smoothing mode "none" (else "segmented")
-  float clear_cap;           // < 0: no cap
-  int64_t window;            // the capped clearance's window half-side
+  ClearRule clear;           // the smoothing's clearance checks
 };
-
-float Clearance(const Map& m, const Settings& st, Pt p) {
-  return st.clear_cap >= 0.0f ? CappedClearance(m, p, st.window, st.clear_cap) : ExactClearance(m, p);
-}
 
 // Inclusive prefix sums of x[0 .. len) in jaxplan.path.prefix_sums' order, written to out[i]
 // for i < k, where x[i] = 0 for i >= k (only x[0 .. k) is read).
@@ -202,8 +207,8 @@ void PrefixSums(const float* x, int64_t len, int64_t k, float* out, int depth, s
 }
 
 struct Scratch {
-  std::vector<Pt> nodes, dense, out;
-  std::vector<uint8_t> keep;
+  std::vector<int32_t> cells;  // the grid path after remove_collinear, (row, col) pairs
+  std::vector<Pt> curve, dense, out;
   std::vector<float> seg, s;
   std::vector<std::vector<float>> tmp;
 };
@@ -224,10 +229,8 @@ int64_t Prune(const Map& m, const Settings& st, const int32_t* path, int64_t n, 
               int32_t* nodes_out) {
   const int64_t p = st.p;
   n = std::clamp<int64_t>(n, 0, p);
-  std::vector<Pt>& nd = s.nodes;
-  nd.clear();
-  std::vector<int32_t> cells;  // kept after remove_collinear, as (row, col) pairs
-  cells.reserve(2 * n);
+  std::vector<int32_t>& cells = s.cells;
+  cells.clear();
   for (int64_t i = 0; i < n; ++i) {
     bool keep = true;
     if (i > 0 && i < n - 1) {
@@ -280,8 +283,8 @@ int64_t Smooth(const Map& m, const Settings& st, const int32_t* nodes, int64_t n
   }
   const int64_t S = st.samples;
   dense.push_back(key(0));
-  std::vector<Pt> curve(S), poly(S);
-  std::vector<float> gaps(S > 1 ? S - 1 : 0);
+  std::vector<Pt>& curve = s.curve;
+  curve.resize(S);
   for (int64_t j = 1; j + 1 < n; ++j) {
     const Pt k = key(j), pv = key(j - 1), nx = key(j + 1);
     const float l_in = Norm(k.r - pv.r, k.c - pv.c), l_out = Norm(nx.r - k.r, nx.c - k.c);
@@ -301,7 +304,7 @@ int64_t Smooth(const Map& m, const Settings& st, const int32_t* nodes, int64_t n
     }
     const float need = clearance + 0.5f * gmax;
     bool ok = true;
-    for (int64_t i = 0; i < S && ok; ++i) ok = Clearance(m, st, curve[i]) > need;
+    for (int64_t i = 0; i < S && ok; ++i) ok = st.clear(m, curve[i]) > need;
     if (ok) {
       dense.insert(dense.end(), curve.begin(), curve.end());
     } else {
@@ -409,14 +412,8 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
   if (idims.size() != r + 2 || tdims.size() != r + 2 || samples_t.dimensions().size() != r + 1) {
     return ffi::Error::InvalidArgument(std::string(kName) + "inputs and outputs differ in rank");
   }
-  Settings st;
-  st.p = ndims[r];
-  st.t = tdims[r];
-  st.samples = samples_t.dimensions()[r];
-  st.q = 2 + std::max<int64_t>(st.p - 2, 0) * st.samples;
-  st.none = mode == 1;
-  st.clear_cap = clear_cap;
-  st.window = clear_cap >= 0.0f ? std::max<int64_t>(static_cast<int64_t>(std::ceil(clear_cap)), 1) : 0;
+  const int64_t p = ndims[r], samples = samples_t.dimensions()[r];
+  const Settings st{p, 2 + std::max<int64_t>(p - 2, 0) * samples, tdims[r], samples, mode == 1, ClearRule(clear_cap)};
   if (mode != 0 && mode != 1) return ffi::Error::InvalidArgument(std::string(kName) + "mode must be 0 or 1");
   if (st.t < 1 || st.samples < 1 || st.p < 1) {
     return ffi::Error::InvalidArgument(std::string(kName) + "empty node, sample or trajectory buffers");
@@ -439,8 +436,7 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
   if (e.failure()) return e;
   e = jaxplan_native::MakeBroadcast(k, "samples", samples_t.dimensions(), r + 1, batch, ts, &b_t);
   if (e.failure()) return e;
-  int64_t lanes = 1;
-  for (int64_t d : batch) lanes *= d;
+  const int64_t lanes = jaxplan_native::Lanes(batch);
   if (lanes == 0) return ffi::Error::Success();
   if (h < 1 || w < 1) return ffi::Error::InvalidArgument(std::string(kName) + "empty map");
 
@@ -491,13 +487,10 @@ ffi::Error MinClearanceImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::F32> points, ff
   if (e.failure()) return e;
   e = jaxplan_native::MakeBroadcast(k, "n", n_points.dimensions(), r, batch, none, &b_n);
   if (e.failure()) return e;
-  int64_t lanes = 1;
-  for (int64_t d : batch) lanes *= d;
+  const int64_t lanes = jaxplan_native::Lanes(batch);
   if (lanes == 0) return ffi::Error::Success();
   if (h < 1 || w < 1) return ffi::Error::InvalidArgument(std::string(kName) + "empty map");
-  Settings st{};
-  st.clear_cap = clear_cap;
-  st.window = clear_cap >= 0.0f ? std::max<int64_t>(static_cast<int64_t>(std::ceil(clear_cap)), 1) : 0;
+  const ClearRule clear(clear_cap);
   const uint8_t* occ_data = static_cast<const uint8_t*>(occ.untyped_data());
   float* res = out->typed_data();
   const std::string err = jaxplan_native::RunLanes(
@@ -506,7 +499,7 @@ ffi::Error MinClearanceImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::F32> points, ff
         const float* p = points.typed_data() + Offset(b_pts, batch, i);
         const int64_t n = std::clamp<int64_t>(n_points.typed_data()[Offset(b_n, batch, i)], 1, np_);
         float best = kInf;
-        for (int64_t j = 0; j < n; ++j) best = Min(best, Clearance(m, st, Pt{p[2 * j], p[2 * j + 1]}));
+        for (int64_t j = 0; j < n; ++j) best = Min(best, clear(m, Pt{p[2 * j], p[2 * j + 1]}));
         res[i] = best;
       });
   if (!err.empty()) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err);

@@ -22,8 +22,9 @@ JAX adaptation. :func:`trajectory` is one :func:`jax.ffi.ffi_call` with
 ``vmap_method="expand_dims"`` (the kernel broadcasts the unmapped arguments itself, as the
 closing's does); ``clearance``, ``trim`` and ``spacing`` may be traced and mapped, the
 capacities, ``samples``, ``clear_cap`` and ``mode`` are static.
-:func:`jaxplan.hybrid.prepare` runs it where ``HybridConfig.backend`` resolves to the native
-kernels (:func:`jaxplan.backend.resolve` with kernel ``"trajectory"``).
+:func:`path_stage` picks the kernel or the JAX functions for a backend;
+:func:`jaxplan.hybrid.prepare` calls it with ``HybridConfig.backend`` (the kernel where that
+resolves to the native kernels: :func:`jaxplan.backend.resolve` with kernel ``"trajectory"``).
 """
 
 from __future__ import annotations
@@ -178,6 +179,48 @@ def min_clearance(
     return _clearance_call()(occ, points, jnp.asarray(n, jnp.int32), clear_cap=cap)
 
 
+def path_stage(
+    occ: Bool[Array, "H W"],
+    path: Int[Array, "P 2"],
+    path_len: Int[ArrayLike, ""],
+    clearance: Float[ArrayLike, ""] | float,
+    trim: Float[ArrayLike, ""] | float,
+    spacing: Float[ArrayLike, ""] | float,
+    *,
+    capacity: int,
+    samples: int = 16,
+    clear_cap: float | None = None,
+    mode: str = "segmented",
+    backend: str = "auto",
+) -> PathStage:
+    """The path stage that ``backend`` selects (:func:`use_native`): :func:`trajectory` or
+    :func:`jaxplan.path.prune_path`, :func:`jaxplan.path.smooth_path` and
+    :func:`jaxplan.path.resample`, the same bits either way.
+
+    Args:
+        occ: the search map, ``(H, W)`` bool.
+        path: ``(P, 2)`` int grid path, ``-1`` padded.
+        path_len: ``()`` its number of cells.
+        clearance: distance shortcuts and curves keep from obstacle squares (may be traced).
+        trim: the turn curves' trim (may be traced).
+        spacing: arc length between trajectory points (may be traced).
+        capacity: trajectory rows, static.
+        samples: points per turn curve, static.
+        clear_cap: static bound of the clearance checks, or ``None`` (exact).
+        mode: ``"segmented"``, ``"global"`` (the JAX code whatever ``backend``) or ``"none"``.
+        backend: ``"auto"``, ``"native"`` or ``"jax"``.
+
+    Returns:
+        A :class:`PathStage`.
+    """
+    kw = dict(samples=samples, clear_cap=clear_cap, mode=mode)
+    if use_native(backend, mode):
+        return trajectory(occ, path, path_len, clearance, trim, spacing, capacity=capacity, **kw)
+    pr = jpath.prune_path(occ, path, path_len, clearance, clear_cap)
+    sm = jpath.smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw)
+    return PathStage(pr, sm.n_fallback, jpath.resample(sm.points, sm.n_points, spacing, capacity))
+
+
 def use_native(backend: str, mode: str = "segmented") -> bool:
     """Whether ``backend`` selects this kernel for smoothing ``mode`` here
     (:func:`jaxplan.backend.resolve` with kernel ``"trajectory"``; ``"global"`` smoothing
@@ -193,4 +236,4 @@ def use_native(backend: str, mode: str = "segmented") -> bool:
     return mode in MODES and _backend.resolve(backend, "trajectory") == "native"
 
 
-__all__ = ["MODES", "PathStage", "min_clearance", "trajectory", "use_native"]
+__all__ = ["MODES", "PathStage", "min_clearance", "path_stage", "trajectory", "use_native"]

@@ -442,10 +442,12 @@ def run_sweep(
     if todo and compiled is None and len(devs) == 1:
         with compiling():
             compiled = _compile(spec, chunk)
-    if todo:  # the maps' program compiles here too (with the first chunk's maps), not in run_s
-        jax.block_until_ready(
-            _problems(spec, np.arange(todo[0] * chunk, (todo[0] + 1) * chunk) % spec.n_maps)
-        )
+
+    def chunk_maps(ci):  # every chunk has the compiled shape
+        return _problems(spec, np.arange(ci * chunk, (ci + 1) * chunk) % spec.n_maps)
+
+    # the maps' program compiles here (drawing the first chunk's maps), not in run_s
+    drawn = {todo[0]: jax.block_until_ready(chunk_maps(todo[0]))} if todo else {}
     compile_s = time.perf_counter() - t_compile
     t_run = time.perf_counter()
     per_device = chunk_fn(spec) if len(devs) > 1 else None  # one jit: compiles once per device
@@ -466,8 +468,7 @@ def run_sweep(
     def launch(ci, dev):
         lo = ci * chunk
         hi = min(lo + chunk, spec.n_maps)
-        idx = np.arange(lo, lo + chunk) % spec.n_maps  # every chunk has the compiled shape
-        occ, start, goal, ok = _problems(spec, idx)
+        occ, start, goal, ok = drawn.pop(ci) if ci in drawn else chunk_maps(ci)
         args = (occ, start, goal, outer, inner)
         if per_device is not None:  # the one-device path reuses `compiled`
             out = per_device(*jax.device_put(args, dev))
