@@ -17,9 +17,11 @@
 // pop order is the JAX search's exact lexicographic minimum. The best new entry of an
 // expansion goes through Heap::pushpop and usually comes straight back as the next node (on
 // grids most expansions stay on one priority plateau), so the heap sees about one push and
-// under one pop per expansion (docs/benchmarks/2026-12-17-astar-expansion.md). Per-cell scratch (g, parent, a
-// visit stamp) belongs to each worker thread and is reused across its lanes: a stamp that is
-// not the current lane's reads as "unseen", so nothing is cleared between lanes.
+// under one pop per expansion (docs/benchmarks/2026-12-17-astar-expansion.md). An expansion
+// compares the new g with its twelve-cell neighbourhood at once (three rows of four, SSE on
+// x86-64) and writes only the cells it improves. Per-cell scratch (g, +inf unseen and -inf
+// closed, and the move that reached the cell) belongs to each worker thread and is reused
+// across its lanes: a lane resets the cells it opened, so nothing is cleared map-wide.
 //
 // Batching: every input has the same number R of leading batch axes (the unbatched call
 // R = 0); each axis is either the output's size or 1 (broadcast), which is what
@@ -37,6 +39,10 @@
 #include <string>
 #include <string_view>
 #include <vector>
+
+#if defined(__SSE2__) && !defined(JAXPLAN_ASTAR_SCALAR)
+#include <emmintrin.h>
+#endif
 
 #include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
 #include "broadcast.h"
@@ -94,6 +100,28 @@ struct LegalTable {
   uint8_t t9[3][512];
 };
 constexpr LegalTable kLegal;
+
+// The neighbourhood in "spatial" order: position p = 4 * (dr + 1) + (dc + 1) for the cell at
+// (dr, dc) from the expanded one (dr, dc in -1..1; positions 3, 5, 7 and 11 are not
+// neighbours), so that each of the three rows is four consecutive cells of the padded map.
+// kMoveAt[p]: the move k with (kDr[k], kDc[k]) = (dr, dc), or -1.
+struct SpatialTable {
+  int8_t move_at[12];
+  uint16_t legal[3][512];  // kLegal.t9 with bit p for move kMoveAt[p]
+  constexpr SpatialTable() : move_at{}, legal{} {
+    for (int p = 0; p < 12; ++p) move_at[p] = -1;
+    for (int k = 0; k < 8; ++k) move_at[4 * (kDr[k] + 1) + kDc[k] + 1] = static_cast<int8_t>(k);
+    for (int rule = 0; rule < 3; ++rule) {
+      for (int m = 0; m < 512; ++m) {
+        int out = 0;
+        for (int p = 0; p < 12; ++p)
+          if (move_at[p] >= 0 && (kLegal.t9[rule][m] >> move_at[p] & 1)) out |= 1 << p;
+        legal[rule][m] = static_cast<uint16_t>(out);
+      }
+    }
+  }
+};
+constexpr SpatialTable kSpatial;
 
 // The free flags (bytes 0 / 1) at p[0], p[1], p[2] as bits 0, 1, 2: one unaligned load and a
 // multiplication that moves the three low bits of the bytes next to each other (the partial
@@ -251,44 +279,45 @@ struct Lane {
   uint8_t* node;  // (H, W): 0 unseen, 1 open, 2 closed; null without masks
 };
 
-// Search state of one cell, 8 bytes: g and a tag = stamp << 3 | the move k (OFFSETS[k]) that
-// reached the cell, so its parent is cell - d_pad[k]. Stamps: 2 * lane_id + 1 seen (open),
-// 2 * lane_id + 2 closed, anything smaller unseen (an earlier lane's).
-struct Cell {
-  float g;
-  uint32_t tag;
-};
-constexpr uint32_t kMaxStamp = (uint32_t{1} << 29) - 1;
+// Search state of a cell: its g, +inf while unseen and -inf once closed (so "the new g is
+// strictly smaller" is the whole test of a legal move: an unseen cell always improves, a closed
+// one never), and the move k (OFFSETS[k]) that last improved it, so its parent is cell - d_pad[k].
+// A lane leaves only the cells it opened (its `touched` list) to reset, so nothing is cleared
+// over the whole map between lanes.
+constexpr float kClosedG = -std::numeric_limits<float>::infinity();
 
 // Per-thread scratch, reused across lanes. Cells are indexed on the map padded with a ring of
 // obstacles, (H + 2) x (W + 2), so neighbour look-ups need no bounds checks.
 struct Scratch {
   std::vector<uint8_t> free;  // padded: 1 = free cell of the current map
-  std::vector<Cell> cell;
+  std::vector<float> g;       // padded, and one more: a row of four reads one cell past the last
+  std::vector<uint8_t> move;  // padded
+  std::vector<int32_t> touched;  // the cells the current lane opened
   Heap heap;
   std::vector<int32_t> rev;
-  uint32_t lane_id = 0;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
 
   void Prepare(const Config& cfg, const uint8_t* occ) {
     const int64_t pw = cfg.w + 2, pn = (cfg.h + 2) * pw;
-    if (static_cast<int64_t>(cell.size()) != pn) {
+    if (static_cast<int64_t>(move.size()) != pn) {
       free.assign(pn + 4, 0);  // ThreeFree reads a byte past the last padded cell
-      cell.assign(pn, Cell{kInf, 0u});
-      lane_id = 0;
+      g.assign(pn + 1, kInf);
+      move.assign(pn, 0);
+      touched.resize(cfg.h * cfg.w);
       map = nullptr;
     }
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
-    if (2 * lane_id + 2 >= kMaxStamp) {  // stamps would overflow their 29 bits: clear once
-      for (Cell& c : cell) c.tag = 0u;
-      lane_id = 0;
-    }
-    ++lane_id;
     heap.clear();
     if (occ != map) {
       for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
     }
+  }
+
+  // every cell unseen again: only the ones a lane opened changed
+  void Reset(int64_t n_touched) {
+    float* gp = g.data();
+    for (int64_t i = 0; i < n_touched; ++i) gp[touched[i]] = kInf;
   }
 
   // one padded row of free flags from a map row, eight bytes at a time (at -O2 the byte loop
@@ -358,30 +387,73 @@ struct RowDivider {
   int32_t Row(int32_t n) const { return static_cast<int32_t>((static_cast<uint64_t>(n) * m) >> shift); }
 };
 
+// Which of the twelve cells of the three rows of four around `cur` (spatial order, see
+// SpatialTable) a move from `cur` would improve: bit p of *lower is set where
+// g_cur + (1 or float32 sqrt 2) < g of that cell, bit p of *unseen where the cell is unseen.
+// The four cells of a row are compared at once where the CPU has SSE (every x86-64); the
+// float32 additions and comparisons are the same IEEE operations either way. Bits of
+// positions that are not moves are garbage: the legal mask clears them. (-DJAXPLAN_ASTAR_SCALAR
+// builds the scalar form on x86-64 too, to check that both search alike.)
+inline void LowerMasks(const float* g, int32_t cur, int32_t pw, float g_cur, float sqrt2, unsigned* lower,
+                       unsigned* unseen) {
+#if defined(__SSE2__) && !defined(JAXPLAN_ASTAR_SCALAR)
+  const __m128 base = _mm_set1_ps(g_cur);
+  const __m128 edge = _mm_add_ps(base, _mm_setr_ps(sqrt2, 1.0f, sqrt2, 0.0f));  // rows above and below
+  const __m128 mid = _mm_add_ps(base, _mm_setr_ps(1.0f, 0.0f, 1.0f, 0.0f));
+  const __m128 inf = _mm_set1_ps(kInf);
+  const __m128 up = _mm_loadu_ps(g + cur - pw - 1);
+  const __m128 row = _mm_loadu_ps(g + cur - 1);
+  const __m128 down = _mm_loadu_ps(g + cur + pw - 1);
+  *lower = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(edge, up)) |
+                                 _mm_movemask_ps(_mm_cmplt_ps(mid, row)) << 4 |
+                                 _mm_movemask_ps(_mm_cmplt_ps(edge, down)) << 8);
+  *unseen = static_cast<unsigned>(_mm_movemask_ps(_mm_cmpeq_ps(up, inf)) |
+                                  _mm_movemask_ps(_mm_cmpeq_ps(row, inf)) << 4 |
+                                  _mm_movemask_ps(_mm_cmpeq_ps(down, inf)) << 8);
+#else
+  unsigned lo = 0, un = 0;
+  for (int r = 0; r < 3; ++r) {
+    const float* q = g + cur + (r - 1) * pw - 1;
+    for (int c = 0; c < 4; ++c) {
+      const bool diag = r != 1 && c != 1;
+      const float g_new = g_cur + (diag ? sqrt2 : 1.0f);
+      lo |= static_cast<unsigned>(g_new < q[c]) << (4 * r + c);
+      un |= static_cast<unsigned>(q[c] == kInf) << (4 * r + c);
+    }
+  }
+  *lower = lo;
+  *unseen = un;
+#endif
+}
+
 template <Heuristic kHeur>
 void Search(const Config& cfg, const Lane& ln, Scratch& s) {
-  const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
+  const int64_t H = cfg.h, W = cfg.w, P = cfg.max_path;
   const int64_t PW = W + 2;
   const int64_t sr = ln.start[0], sc = ln.start[1], gr = ln.goal[0], gc = ln.goal[1];
   const float w = ln.w;
   s.Prepare(cfg, ln.occ);
-  const uint32_t kOpen = 2 * s.lane_id + 1, kClosed = 2 * s.lane_id + 2;
   const uint8_t* fr = s.free.data();
-  Cell* cell = s.cell.data();
+  float* g = s.g.data();
+  uint8_t* mv = s.move.data();
+  int32_t* touched = s.touched.data();
   Heap& heap = s.heap;
   const float one_minus_w = 1.0f - w;
   const float octile_k = cfg.octile_k;
+  const float sqrt2 = cfg.sqrt2;
   const int32_t pw32 = static_cast<int32_t>(PW);
   const int32_t gr32 = static_cast<int32_t>(gr), gc32 = static_cast<int32_t>(gc);
   const int32_t s_pad = static_cast<int32_t>((sr + 1) * PW + sc + 1);
   const int32_t g_pad = static_cast<int32_t>((gr + 1) * PW + gc + 1);
-  const float move_cost[8] = {1.0f, 1.0f, 1.0f, 1.0f, cfg.sqrt2, cfg.sqrt2, cfg.sqrt2, cfg.sqrt2};
+  const float move_cost[8] = {1.0f, 1.0f, 1.0f, 1.0f, sqrt2, sqrt2, sqrt2, sqrt2};
   const int32_t d_pad[8] = {static_cast<int32_t>(-PW), 1, static_cast<int32_t>(PW), -1,
                             static_cast<int32_t>(-PW + 1), static_cast<int32_t>(PW + 1),
                             static_cast<int32_t>(PW - 1), static_cast<int32_t>(-PW - 1)};
-  const uint8_t* legal9 = kLegal.t9[static_cast<int>(cfg.diagonal)];
+  const uint16_t* legal9 = kSpatial.legal[static_cast<int>(cfg.diagonal)];
 
-  cell[s_pad] = Cell{0.0f, kOpen << 3};
+  g[s_pad] = 0.0f;
+  touched[0] = s_pad;
+  int64_t n_touched = 1;
   // `held`: an entry that is not in the heap and is no larger than any entry in it (the start,
   // then the successor Heap::pushpop kept), taken before the heap is popped
   Entry held;
@@ -393,12 +465,14 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
   const RowDivider div(pw32);
-  int64_t expanded = 0, generated = 1, steps = 0;
+  int64_t expanded = 0, steps = 0;
   bool found = false, empty = false;
+  float g_goal = kInf;
   const int64_t cap = cfg.max_steps;
   while (steps < cap) {
     ++steps;
     int32_t cur = -1;
+    float g_cur = 0.0f;
     for (;;) {  // the smallest entry whose cell is not closed (stale duplicates are skipped)
       Entry e;
       if (have_held) {
@@ -410,7 +484,8 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
         break;
       }
       const int32_t idx = EntryIndex(e);
-      if ((cell[idx].tag >> 3) != kClosed) {
+      g_cur = g[idx];
+      if (g_cur != kClosedG) {
         cur = idx;
         break;
       }
@@ -419,60 +494,50 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       empty = true;
       break;
     }
-    cell[cur].tag = kClosed << 3 | (cell[cur].tag & 7u);
+    g[cur] = kClosedG;
     ++expanded;
     if (cur == g_pad) {
       found = true;
+      g_goal = g_cur;
       break;
     }
     const unsigned block = ThreeFree(fr + cur - pw32 - 1) | ThreeFree(fr + cur - 1) << 3 |
                            ThreeFree(fr + cur + pw32 - 1) << 6;
-    const unsigned legal = legal9[block];
-    if (legal == 0) continue;
+    // the legal moves that improve their cell (an unseen cell always does, a closed one never;
+    // typically two of eight): only these are written and get an entry
+    unsigned lower, unseen;
+    LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
+    unsigned improved = legal9[block] & lower;
+    if (improved == 0) continue;
     const int32_t pr = div.Row(cur);
     const int32_t dr = pr - 1 - gr32, dc = cur - pr * pw32 - 1 - gc32;  // cell - goal
-    const float g_cur = cell[cur].g;
-    // all eight moves, unrolled and without data-dependent branches (a mispredicted branch
-    // costs about as much as the rest of a move's update): an illegal move or one that does
-    // not improve its neighbour writes the cell's own state back. Only the improved ones (two
-    // of eight, typically) then get a heuristic and an entry.
-    unsigned improved = 0;
-#pragma GCC unroll 8
-    for (int k = 0; k < 8; ++k) {
-      Cell& nc = cell[cur + d_pad[k]];
-      const uint32_t tag = nc.tag;
-      const uint32_t st = tag >> 3;
-      const float g_old = nc.g;
-      const float g_new = g_cur + move_cost[k];
-      const bool unseen = st < kOpen;  // stamps of earlier lanes are smaller
-      const bool better = ((legal >> k) & 1u) & (unseen | ((st == kOpen) & (g_new < g_old)));
-      generated += ((legal >> k) & 1u) & unseen;
-      const uint32_t mask = 0u - static_cast<uint32_t>(better);
-      nc.tag = better ? (kOpen << 3 | static_cast<uint32_t>(k)) : tag;
-      nc.g = Select(mask, g_new, g_old);
-      improved |= static_cast<unsigned>(better) << k;
-    }
-    if (improved == 0) continue;
     // the new entries: the smallest goes through pushpop (usually straight back as the next
     // cell), the others are pushed. The minimum is kept while the entries are made (the larger
     // of each comparison goes to `rest`): one loop instead of three (make, find the minimum,
     // push the others), so fewer loop exits to mispredict (docs/benchmarks/2026-12-17-astar-lanes.md)
     const auto next_entry = [&]() {
-      const int k = __builtin_ctz(improved);
+      const int p = __builtin_ctz(improved);
       improved &= improved - 1;
+      const int k = kSpatial.move_at[p];
+      const int32_t idx = cur + d_pad[k];
+      const float g_new = g_cur + move_cost[k];
+      g[idx] = g_new;
+      mv[idx] = static_cast<uint8_t>(k);
+      touched[n_touched] = idx;
+      n_touched += (unseen >> p) & 1u;
       // |differences| are exact small integers in float32
       const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + kDr[k])),
                                               static_cast<float>(std::abs(dc + kDc[k])), octile_k);
-      return MakeEntry(Priority(w, one_minus_w, g_cur + move_cost[k], hn), hn, cur + d_pad[k]);
+      return MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, idx);
     };
     Entry best = next_entry();
     Entry rest[7];
     int n_rest = 0;
     while (improved) {
       const Entry e = next_entry();
-      const bool lower = e < best;
-      rest[n_rest++] = lower ? best : e;
-      best = lower ? e : best;
+      const bool lower_entry = e < best;
+      rest[n_rest++] = lower_entry ? best : e;
+      best = lower_entry ? e : best;
     }
     for (int i = 0; i < n_rest; ++i) heap.push(rest[i]);
     held = heap.pushpop(best);
@@ -480,21 +545,19 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   }
 
   *ln.expanded = static_cast<int32_t>(expanded);
-  *ln.generated = static_cast<int32_t>(generated);
+  *ln.generated = static_cast<int32_t>(n_touched);
   *ln.steps = static_cast<int32_t>(steps);
   *ln.found = found;
   if (ln.node != nullptr) {
     for (int64_t r = 0; r < H; ++r) {
-      const Cell* row = cell + (r + 1) * PW + 1;
+      const float* row = g + (r + 1) * PW + 1;
       uint8_t* out = ln.node + r * W;
-      for (int64_t c = 0; c < W; ++c) {
-        const uint32_t st = row[c].tag >> 3;
-        out[c] = st == kOpen ? 1 : st == kClosed ? 2 : 0;
-      }
+      for (int64_t c = 0; c < W; ++c) out[c] = row[c] == kInf ? 0 : row[c] == kClosedG ? 2 : 1;
     }
   }
   if (!found) {
     *ln.status = empty ? kNoPath : kOutOfSteps;
+    s.Reset(n_touched);
     return;
   }
   // read the path back from the goal, at most max_path cells (the ones nearest the goal)
@@ -507,10 +570,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     if (node == s_pad) {
       node = -1;
     } else {
-      const uint32_t tag = cell[node].tag;
-      const int64_t p = node - d_pad[tag & 7u];
+      const int64_t p = node - d_pad[mv[node]];
       // defensive: a chain leaving this lane's seen cells ends the path (cannot happen)
-      node = (p >= 0 && p < PN && (tag >> 3) >= kOpen) ? p : -1;
+      node = (p >= 0 && p < PN && g[p] != kInf) ? p : -1;
     }
   }
   const bool overflow = node >= 0;
@@ -528,8 +590,8 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   }
   *ln.path_len = static_cast<int32_t>(n_cells);
   *ln.status = overflow ? kPathOverflow : kOk;
-  *ln.cost = overflow ? cell[g_pad].g : CountCost(n_straight, n_diag);
-  (void)N;
+  *ln.cost = overflow ? g_goal : CountCost(n_straight, n_diag);
+  s.Reset(n_touched);
 }
 
 void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
