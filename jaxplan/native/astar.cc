@@ -276,7 +276,8 @@ struct Lane {
   int32_t* expanded;
   int32_t* generated;
   int32_t* steps;
-  uint8_t* node;  // (H, W): 0 unseen, 1 open, 2 closed; null without masks
+  bool* closed;  // (H, W) closed / opened masks; null without masks
+  bool* opened;
 };
 
 // Search state of a cell: its g, +inf while unseen and -inf once closed (so "the new g is
@@ -303,7 +304,7 @@ struct Scratch {
       free.assign(pn + 4, 0);  // ThreeFree reads a byte past the last padded cell
       g.assign(pn + 1, kInf);
       move.assign(pn, 0);
-      touched.resize(cfg.h * cfg.w);
+      touched.resize(cfg.h * cfg.w + 1);  // a lane writes one past its last opened cell
       map = nullptr;
     }
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
@@ -548,11 +549,15 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   *ln.generated = static_cast<int32_t>(n_touched);
   *ln.steps = static_cast<int32_t>(steps);
   *ln.found = found;
-  if (ln.node != nullptr) {
-    for (int64_t r = 0; r < H; ++r) {
-      const float* row = g + (r + 1) * PW + 1;
-      uint8_t* out = ln.node + r * W;
-      for (int64_t c = 0; c < W; ++c) out[c] = row[c] == kInf ? 0 : row[c] == kClosedG ? 2 : 1;
+  if (ln.closed != nullptr) {  // the masks are false but at the cells this lane opened
+    std::memset(ln.closed, 0, static_cast<size_t>(H * W));
+    std::memset(ln.opened, 0, static_cast<size_t>(H * W));
+    for (int64_t i = 0; i < n_touched; ++i) {
+      const int32_t t = touched[i];
+      const int32_t r = div.Row(t);
+      const int64_t f = (r - 1) * W + (t - r * pw32 - 1);
+      ln.opened[f] = true;
+      ln.closed[f] = g[t] == kClosedG;
     }
   }
   if (!found) {
@@ -611,7 +616,10 @@ void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
                      ln.occ[gr * W + gc] == 0 && w >= 0.0f && w <= 1.0f;  // false for NaN
   if (!valid) {
     *ln.status = kInvalidInput;
-    if (ln.node != nullptr) std::memset(ln.node, 0, static_cast<size_t>(N));
+    if (ln.closed != nullptr) {
+      std::memset(ln.closed, 0, static_cast<size_t>(N));
+      std::memset(ln.opened, 0, static_cast<size_t>(N));
+    }
     return;
   }
   switch (cfg.heuristic) {
@@ -635,7 +643,8 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
                      ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
                      ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
                      ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
-                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::U8> node) {
+                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
+                     ffi::ResultBuffer<ffi::PRED> opened) {
   Config cfg;
   if (heuristic == "euclidean") cfg.heuristic = Heuristic::kEuclidean;
   else if (heuristic == "manhattan") cfg.heuristic = Heuristic::kManhattan;
@@ -672,7 +681,7 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   cfg.sqrt2 = static_cast<float>(std::sqrt(2.0));
   cfg.octile_k = cfg.sqrt2 - 1.0f;
 
-  Broadcast b_occ, b_start, b_goal, b_w, b_vec, b_path, b_node;
+  Broadcast b_occ, b_start, b_goal, b_w;
   const std::vector<int64_t> none, two{2}, map{cfg.h, cfg.w}, pth{max_path, 2};
   ffi::Error e = jaxplan_native::MakeBroadcast("astar", "occ", odims, r + 2, batch, map, &b_occ);
   if (e.failure()) return e;
@@ -699,14 +708,15 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
       !exact("steps", steps->dimensions(), none)) {
     return ffi::Error::InvalidArgument("jaxplan native astar: output shapes do not match the batch");
   }
-  // the node-state output is (batch..., H, W) with masks, or empty without
-  const size_t node_count = node->element_count();
-  if (node_count == static_cast<size_t>(lanes * n_cells) && exact("node", node->dimensions(), map)) {
+  // the closed / opened masks are (batch..., H, W) each, or both empty without masks
+  const size_t mask_count = closed->element_count();
+  if (mask_count == static_cast<size_t>(lanes * n_cells) && exact("closed", closed->dimensions(), map) &&
+      exact("opened", opened->dimensions(), map)) {
     cfg.masks = true;
-  } else if (node_count == 0) {
+  } else if (mask_count == 0 && opened->element_count() == 0) {
     cfg.masks = false;
   } else {
-    return ffi::Error::InvalidArgument("jaxplan native astar: node output must be (batch..., H, W) or empty");
+    return ffi::Error::InvalidArgument("jaxplan native astar: the masks must be (batch..., H, W) or empty");
   }
   if (lanes == 0) return ffi::Error::Success();
 
@@ -728,7 +738,8 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
     ln.expanded = expanded->typed_data() + i;
     ln.generated = generated->typed_data() + i;
     ln.steps = steps->typed_data() + i;
-    ln.node = cfg.masks ? node->typed_data() + i * n_cells : nullptr;
+    ln.closed = cfg.masks ? closed->typed_data() + i * n_cells : nullptr;
+    ln.opened = cfg.masks ? opened->typed_data() + i * n_cells : nullptr;
     return ln;
   };
 
@@ -770,4 +781,5 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStar, AStarImpl,
                                   .Ret<ffi::Buffer<ffi::S32>>()        // expanded
                                   .Ret<ffi::Buffer<ffi::S32>>()        // generated
                                   .Ret<ffi::Buffer<ffi::S32>>()        // steps
-                                  .Ret<ffi::Buffer<ffi::U8>>());       // node (..., H, W) or empty
+                                  .Ret<ffi::Buffer<ffi::PRED>>()       // closed (..., H, W) or empty
+                                  .Ret<ffi::Buffer<ffi::PRED>>());     // opened (..., H, W) or empty

@@ -39,7 +39,7 @@ from jaxplan.search.common import BACKENDS, AStarResult, default_max_path
 @functools.cache
 def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: bool):
     """The ``ffi_call`` for a batch shape (``()`` for one map); results in AStarResult order
-    (``found`` .. ``steps``) plus the node states (0 unseen, 1 open, 2 closed)."""
+    (``found`` .. ``closed``, ``opened``), the masks ``(0, 0)`` per lane without ``masks``."""
     b = tuple(batch)
     s = jax.ShapeDtypeStruct
     out = (
@@ -51,7 +51,8 @@ def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: 
         s(b, jnp.int32),  # expanded
         s(b, jnp.int32),  # generated
         s(b, jnp.int32),  # steps
-        s(b + (shape if masks else (0, 0)), jnp.uint8),  # node states
+        s(b + (shape if masks else (0, 0)), jnp.bool_),  # closed
+        s(b + (shape if masks else (0, 0)), jnp.bool_),  # opened
     )
     return jax.ffi.ffi_call(_native.TARGET, out, vmap_method="expand_dims")
 
@@ -82,9 +83,8 @@ def _check_shapes(occ, start, goal, w, lead: int):
 
 
 def _result(outputs) -> AStarResult:
-    """The kernel's outputs as an :class:`AStarResult` (node state 2 = closed, != 0 = opened)."""
-    *fields, node = outputs
-    return AStarResult(*fields, closed=node == 2, opened=node != 0)
+    """The kernel's outputs as an :class:`AStarResult`."""
+    return AStarResult(*outputs)
 
 
 def search_core(
