@@ -335,13 +335,13 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
     // 8 problems at a time per thread, each thread refilling its lanes from one shared count
     int64_t next = 0;
     err = jaxplan_native::RunLanes("apf", threads, 1, threads, [&](int64_t) {
-      thread_local std::vector<float> ring;
+      std::vector<float>& ring = jaxplan_native::ThreadScratch<std::vector<float>, struct Lanes8Ring>();
       if (static_cast<int64_t>(ring.size()) < 16 * cfg.stall_window) ring.resize(16 * cfg.stall_window);
       jaxplan_apf::RunLanes8(cfg, in, out, n, &next, ring.data());
     });
   } else {
     err = jaxplan_native::RunLanes("apf", blocks, 1, threads, [&](int64_t b) {
-      thread_local std::vector<float> ring;
+      std::vector<float>& ring = jaxplan_native::ThreadScratch<std::vector<float>, struct BlockRing>();
       RunBlock(cfg, in, out, b * kBlock, std::min(n, (b + 1) * kBlock), ring);
     });
   }

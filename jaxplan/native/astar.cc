@@ -749,7 +749,7 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   const std::string err = jaxplan_native::RunLanes(
       "astar", lanes, grain, jaxplan_native::NumThreads(lanes, lanes * n_cells), [&, call](int64_t i) {
         // per-thread scratch, kept across calls (its buffers are reused when the map size repeats)
-        thread_local Scratch scratch;
+        Scratch& scratch = jaxplan_native::ThreadScratch<Scratch>();
         thread_local uint64_t last_call = 0;
         if (last_call != call) {
           scratch.map = nullptr;  // a new call may reuse the address of an earlier call's map

@@ -172,7 +172,7 @@ ffi::Error CloseImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   const int64_t grain = std::max<int64_t>(1, std::min<int64_t>(64, 4096 / cells));
   const std::string err = jaxplan_native::RunLanes(
       "close", lanes, grain, jaxplan_native::NumThreads(lanes, lanes * cells), [&](int64_t i) {
-        thread_local std::vector<Fill> fills;  // kept across maps and calls
+        std::vector<Fill>& fills = jaxplan_native::ThreadScratch<std::vector<Fill>>();  // kept across maps and calls
         const uint8_t* src = occ_data + Offset(b_occ, batch, i);
         uint8_t* o = out_data + i * cells;
         for (int64_t c = 0; c < cells; ++c) o[c] = src[c] != 0;

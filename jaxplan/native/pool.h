@@ -4,8 +4,8 @@
 // A call makes a Job (its lane count, a block size and `run(lane)`), submits it to the pool
 // for `helpers` threads and works on it itself; lanes are claimed in blocks by an atomic
 // counter, so a lane that finishes early frees its thread for the next block. The caller
-// returns only when every lane is done. Per-thread scratch belongs to each kernel (a
-// thread_local in its `run`).
+// returns only when every lane is done. Per-thread scratch belongs to each kernel (through
+// ThreadScratch in its `run`).
 
 #ifndef JAXPLAN_NATIVE_POOL_H_
 #define JAXPLAN_NATIVE_POOL_H_
@@ -162,6 +162,18 @@ inline std::string RunLanes(const std::string& name, int64_t lanes, int64_t grai
   job->Work();  // the calling thread works too
   job->Wait();  // until every lane is done (not until the helpers wake up)
   return job->failed ? job->err_msg : std::string();
+}
+
+// The calling thread's own T (one per Tag), made on first use and kept for the thread's life.
+// It lives on the heap behind one thread_local pointer, read once per call: a T declared
+// thread_local itself, in code built as a shared library, is addressed through
+// __tls_get_addr, and once the search is inlined into a lane's `run` the compiler repeats
+// that call at the scratch's uses inside the loop (in the A* kernel, 17 % of a search).
+template <class T, class Tag = T>
+T& ThreadScratch() {
+  thread_local std::unique_ptr<T> p;
+  if (!p) p = std::make_unique<T>();
+  return *p;
 }
 
 }  // namespace jaxplan_native

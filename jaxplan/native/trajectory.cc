@@ -447,7 +447,7 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
   const int64_t work = lanes * (4 * st.p + st.t);
   const std::string err = jaxplan_native::RunLanes(
       "trajectory", lanes, 16, jaxplan_native::NumThreads(lanes, work), [&](int64_t i) {
-        thread_local Scratch s;
+        Scratch& s = jaxplan_native::ThreadScratch<Scratch>();
         const Map m{occ_data + Offset(b_occ, batch, i), h, w};
         const float clr = clearance.typed_data()[Offset(b_clear, batch, i)];
         int32_t* nodes_out = res.nodes + i * 2 * st.p;
