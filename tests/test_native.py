@@ -122,6 +122,24 @@ def test_caps_overflow_and_invalid_lanes_agree():
     assert {Status.OK, Status.OUT_OF_STEPS, Status.PATH_OVERFLOW} <= set(st), st
 
 
+@needs_native
+def test_masks_of_short_and_long_searches():
+    """The kernel writes a lane's masks two ways (it marks the cells of a search that opened
+    under an eighth of the map, and reads a larger one off the whole map, 16 cells at a time
+    plus a tail): both agree with the JAX search."""
+    occ, s, g = problems((13, 37), 6, seed=11)
+    occ, s, g = occ.copy(), s.copy(), g.copy()
+    occ[0, :3, :5] = False  # lane 0: two cells apart on an open patch
+    s[0], g[0] = (1, 1), (1, 3)
+    occ[1] = False  # lane 1: corner to corner on an empty map
+    s[1], g[1] = (0, 0), (12, 36)
+    a = vmapped("jax", "octile")(occ, s, g, np.full(6, 0.5, np.float32))
+    b = vmapped("native", "octile")(occ, s, g, np.full(6, 0.5, np.float32))
+    assert_fields_equal(a, b)
+    opened = np.asarray(b.opened).sum(axis=(1, 2))
+    assert 8 * opened[0] < 13 * 37 <= 8 * opened[1], opened
+
+
 def mixed_lanes(shape, n, offset):
     """``n`` lanes cycling through easy, hard, unreachable, start == goal, invalid, random and
     corridor ones (from kind ``offset`` on): per-lane maps, starts, goals and weights."""

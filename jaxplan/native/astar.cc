@@ -427,6 +427,56 @@ inline void LowerMasks(const float* g, int32_t cur, int32_t pw, float g_cur, flo
 #endif
 }
 
+// The closed (g = -inf) and opened (g != +inf) masks of a lane. A search that opened more than
+// an eighth of the map is read off g row by row (sixteen cells at a time on x86-64); a smaller
+// one clears the masks and marks the cells it opened.
+inline void WriteMasks(const float* g, int64_t H, int64_t W, const int32_t* touched, int64_t n_touched,
+                       const RowDivider& div, bool* closed, bool* opened) {
+  const int64_t PW = W + 2;
+  if (8 * n_touched < H * W) {
+    std::memset(closed, 0, static_cast<size_t>(H * W));
+    std::memset(opened, 0, static_cast<size_t>(H * W));
+    for (int64_t i = 0; i < n_touched; ++i) {
+      const int32_t t = touched[i];
+      const int32_t r = div.Row(t);
+      const int64_t f = (r - 1) * W + (t - r * PW - 1);
+      opened[f] = true;
+      closed[f] = g[t] == kClosedG;
+    }
+    return;
+  }
+  for (int64_t r = 0; r < H; ++r) {
+    const float* row = g + (r + 1) * PW + 1;
+    bool* c_out = closed + r * W;
+    bool* o_out = opened + r * W;
+    int64_t c = 0;
+#if defined(__SSE2__) && !defined(JAXPLAN_ASTAR_SCALAR)
+    const __m128 neg_inf = _mm_set1_ps(kClosedG), inf = _mm_set1_ps(kInf);
+    const __m128i one = _mm_set1_epi8(1);
+    for (; c + 16 <= W; c += 16) {
+      __m128 v[4];
+      for (int q = 0; q < 4; ++q) v[q] = _mm_loadu_ps(row + c + 4 * q);
+      // all-ones / zero lanes, packed to bytes (signed saturation keeps -1 and 0), then 1 / 0
+      const auto pack = [&](__m128 m0, __m128 m1, __m128 m2, __m128 m3) {
+        const __m128i lo = _mm_packs_epi32(_mm_castps_si128(m0), _mm_castps_si128(m1));
+        const __m128i hi = _mm_packs_epi32(_mm_castps_si128(m2), _mm_castps_si128(m3));
+        return _mm_and_si128(_mm_packs_epi16(lo, hi), one);
+      };
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(c_out + c),
+                       pack(_mm_cmpeq_ps(v[0], neg_inf), _mm_cmpeq_ps(v[1], neg_inf), _mm_cmpeq_ps(v[2], neg_inf),
+                            _mm_cmpeq_ps(v[3], neg_inf)));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(o_out + c),
+                       pack(_mm_cmpneq_ps(v[0], inf), _mm_cmpneq_ps(v[1], inf), _mm_cmpneq_ps(v[2], inf),
+                            _mm_cmpneq_ps(v[3], inf)));
+    }
+#endif
+    for (; c < W; ++c) {
+      c_out[c] = row[c] == kClosedG;
+      o_out[c] = row[c] != kInf;
+    }
+  }
+}
+
 template <Heuristic kHeur>
 void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   const int64_t H = cfg.h, W = cfg.w, P = cfg.max_path;
@@ -549,17 +599,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   *ln.generated = static_cast<int32_t>(n_touched);
   *ln.steps = static_cast<int32_t>(steps);
   *ln.found = found;
-  if (ln.closed != nullptr) {  // the masks are false but at the cells this lane opened
-    std::memset(ln.closed, 0, static_cast<size_t>(H * W));
-    std::memset(ln.opened, 0, static_cast<size_t>(H * W));
-    for (int64_t i = 0; i < n_touched; ++i) {
-      const int32_t t = touched[i];
-      const int32_t r = div.Row(t);
-      const int64_t f = (r - 1) * W + (t - r * pw32 - 1);
-      ln.opened[f] = true;
-      ln.closed[f] = g[t] == kClosedG;
-    }
-  }
+  if (ln.closed != nullptr) WriteMasks(g, H, W, touched, n_touched, div, ln.closed, ln.opened);
   if (!found) {
     *ln.status = empty ? kNoPath : kOutOfSteps;
     s.Reset(n_touched);
