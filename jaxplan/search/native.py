@@ -7,7 +7,7 @@ reopening, the three diagonal rules, the four heuristics, the same status codes,
 same result fields (``found, status, cost, path, path_len, expanded, generated, steps`` and
 the ``closed`` / ``opened`` masks). Where the JAX search replaces the heap by a dense
 priority array and per-row minima (about 0.4 us of gathers and scatters per expansion), the
-kernel pops a 4-ary heap (65-95 ns per expansion on one thread, docs/benchmarks/2026-12-17-astar-lanes.md).
+kernel pops a 4-ary heap (55-85 ns per expansion on one thread, docs/benchmarks/2026-12-17-astar-scratch.md).
 
 JAX adaptation. :func:`search_core` is one :func:`jax.ffi.ffi_call` with
 ``vmap_method="expand_dims"``: under ``vmap`` (nested too) every argument gets a leading
