@@ -303,7 +303,8 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     q = len(starts)
     shared = occ.ndim == 2
     b = min(chunk, q)
-    config = search_config(heuristic=heuristic, max_path=default_max_path(occ.shape[-2:]))
+    pcap = default_max_path(occ.shape[-2:])
+    config = search_config(heuristic=heuristic, max_path=pcap)
     refill = mode == "refill"  # exact A* with lane refill (plan_batch(..., refill=True))
     native = mode == "native"  # exact A* on the native kernel (plan_batch(..., backend="native"))
     pmode = "exact" if (refill or native) else mode
