@@ -505,6 +505,13 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   g[s_pad] = 0.0f;
   touched[0] = s_pad;
   int64_t n_touched = 1;
+  // the cells this lane opened are unseen again however the search ends (an exception from
+  // the heap's growth included: the thread's scratch serves its later lanes and calls)
+  const struct ResetOnExit {
+    Scratch& s;
+    const int64_t& n;
+    ~ResetOnExit() { s.Reset(n); }
+  } reset_on_exit{s, n_touched};
   // `held`: an entry that is not in the heap and is no larger than any entry in it (the start,
   // then the successor Heap::pushpop kept), taken before the heap is popped
   Entry held;
@@ -602,7 +609,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   if (ln.closed != nullptr) WriteMasks(g, H, W, touched, n_touched, div, ln.closed, ln.opened);
   if (!found) {
     *ln.status = empty ? kNoPath : kOutOfSteps;
-    s.Reset(n_touched);
     return;
   }
   // read the path back from the goal, at most max_path cells (the ones nearest the goal)
@@ -636,7 +642,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   *ln.path_len = static_cast<int32_t>(n_cells);
   *ln.status = overflow ? kPathOverflow : kOk;
   *ln.cost = overflow ? g_goal : CountCost(n_straight, n_diag);
-  s.Reset(n_touched);
 }
 
 void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
