@@ -140,6 +140,7 @@ nav:
   - Benchmarks:
       - benchmarks/index.md
       - "2026-12-17: rollouts in AVX2 lanes": benchmarks/2026-12-17-simd-rollouts.md
+      - "2026-12-17: every planner, the harness": benchmarks/2026-12-17-harness.md
       - "2026-12-17: the A* neighbourhood, masks, scratch": benchmarks/2026-12-17-astar-scratch.md
       - "2026-12-17: two A* lanes per thread": benchmarks/2026-12-17-astar-lanes.md
       - "2026-12-17: the A* expansion": benchmarks/2026-12-17-astar-expansion.md
