@@ -3,8 +3,8 @@
 import json
 
 import pytest
-
 from backends import NATIVE_OK
+
 from jaxplan_experiments import bench
 
 
