@@ -7,13 +7,17 @@ on random maps x weights x heuristics x diagonal rules; ``vmap`` in every arrang
 shared map, under ``jit``); bad input gives the JAX path's errors and status codes and never
 crashes the process (the kernel checks shapes itself too); ``plan_batch``, the hybrid planner
 and the sweeps select the backend; ``backend="auto"`` falls back to JAX with one warning when
-the library is missing (tests/test_packaging.py: the build itself).
+the library is missing (tests/test_packaging.py: the build itself); the kernel's scalar
+neighbourhood test (non-x86 CPUs) searches like its SSE form.
 """
 
 from __future__ import annotations
 
 import functools
 import importlib
+import pathlib
+import runpy
+import shutil
 import subprocess
 import sys
 import warnings
@@ -404,3 +408,35 @@ def test_import_has_no_side_effects():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout.split()
     assert out == ["0", "0"]
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
+def test_the_scalar_and_sse_neighbourhood_tests_search_alike(tmp_path):
+    """The kernel compares an expansion's neighbourhood with SSE on x86-64 and in a scalar loop
+    on other CPUs (or with ``-DJAXPLAN_ASTAR_SCALAR``). Both forms built into the one-thread
+    timing program (``sweeps/astar_kernel_timing.cc``) print the same checksum of every lane's
+    cost bits, counts and path on the same queries."""
+    root = pathlib.Path(__file__).resolve().parent.parent
+    gen = tmp_path / "generated"
+    gen.mkdir()
+    layout_py = root / "jaxplan" / "native" / "layout.py"
+    subprocess.run([sys.executable, str(layout_py), str(gen / "jaxplan_layout.h")], check=True)
+    bench = runpy.run_path(str(root / "sweeps" / "astar_expansion_bench.py"))
+    sets = []
+    for size, n in ((20, 64), (37, 16)):
+        path = tmp_path / f"corner{size}.bin"
+        bench["dump"](str(path), *bench["corner_set"](size, n))
+        sets.append(path)
+    inc = ["-I" + jax.ffi.include_dir(), f"-I{gen}", f"-I{root / 'jaxplan' / 'native'}"]
+    sums = {}
+    for form, flags in (("sse", []), ("scalar", ["-DJAXPLAN_ASTAR_SCALAR"])):
+        exe = tmp_path / f"timing_{form}"
+        cmd = ["g++", "-std=c++17", "-O2", "-ffp-contract=off", "-w", *inc, *flags]
+        cmd += ['-DASTAR_SRC="../jaxplan/native/astar.cc"', str(root / "sweeps" / "astar_kernel_timing.cc")]
+        subprocess.run([*cmd, "-o", str(exe)], check=True)
+        outs = [
+            subprocess.run([str(exe), str(p), "1"], check=True, capture_output=True, text=True).stdout
+            for p in sets
+        ]
+        sums[form] = [o.split("checksum ")[1].strip() for o in outs]
+    assert sums["sse"] == sums["scalar"], sums
