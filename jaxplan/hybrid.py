@@ -127,6 +127,15 @@ class HybridConfig(NamedTuple):
             heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path, backend=self.backend
         )
 
+    def traj_capacity(self, shape: tuple[int, int]) -> int:
+        """``max_traj``, or ``2 * P + 2`` for the search's path capacity ``P`` on the map
+        ``shape`` if unset.
+
+        >>> HybridConfig(max_path=10).traj_capacity((20, 20))
+        22
+        """
+        return 2 * self.search.path_capacity(shape) + 2 if self.max_traj is None else int(self.max_traj)
+
     @property
     def rollouts(self) -> apf.APFConfig:
         """The APF config the rollouts run with: :attr:`apf`, with this config's ``backend``
@@ -267,6 +276,46 @@ def _moving(moving_ends, moving_speed):
     return apf.no_moving(moving_ends, moving_speed)
 
 
+def trajectory_stage(
+    search_occ: Bool[Array, "H W"],
+    path: Int[Array, "P 2"],
+    path_len: Int[ArrayLike, ""],
+    params: HybridParams,
+    config: HybridConfig = DEFAULT_CONFIG,
+    *,
+    backend: str | None = None,
+) -> native_trajectory.PathStage:
+    """The part of :func:`prepare` after the search: pruning, smoothing and trajectory points
+    of one grid path (:func:`jaxplan.native.trajectory.path_stage` with the config's options;
+    the native kernel or the :mod:`jaxplan.path` functions, the same bits).
+
+    Args:
+        search_occ: the map the path was searched on, ``(H, W)`` bool.
+        path: ``(P, 2)`` int grid path, ``-1`` padded.
+        path_len: ``()`` its number of cells.
+        params: the parameters (``clearance``, ``corner_trim`` and ``spacing`` are read).
+        config: the static configuration.
+        backend: the stage's backend, or ``None`` for ``config.backend``.
+
+    Returns:
+        A :class:`jaxplan.native.trajectory.PathStage` with
+        :meth:`HybridConfig.traj_capacity` trajectory rows.
+    """
+    return native_trajectory.path_stage(
+        search_occ,
+        path,
+        path_len,
+        params.clearance,
+        params.corner_trim,
+        params.spacing,
+        capacity=config.traj_capacity(search_occ.shape),
+        samples=config.samples,
+        clear_cap=config.clear_cap,
+        mode=config.smoothing,
+        backend=config.backend if backend is None else backend,
+    )
+
+
 def prepare(
     occ: Bool[Array, "H W"],
     start: Int[Array, "2"],
@@ -296,7 +345,6 @@ def prepare(
     goal = jnp.asarray(goal, jnp.int32)
     scfg = config.search
     cap_path = scfg.path_capacity(occ.shape)
-    cap_traj = 2 * cap_path + 2 if config.max_traj is None else int(config.max_traj)
     occ_inf = grid.inflate(occ, config.robot_radius)
     if not config.close_concave:
         search_occ = occ_inf
@@ -305,20 +353,7 @@ def prepare(
             occ_inf, start, goal, max_pocket=config.max_pocket, backend=config.backend
         )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
-    stage = native_trajectory.path_stage(  # the kernel or the jaxplan.path functions, the same bits
-        search_occ,
-        res.path,
-        res.path_len,
-        params.clearance,
-        params.corner_trim,
-        params.spacing,
-        capacity=cap_traj,
-        samples=config.samples,
-        clear_cap=config.clear_cap,
-        mode=config.smoothing,
-        backend=config.backend,
-    )
-    pr, n_sharp, tr = stage.pruned, stage.n_sharp, stage.trajectory
+    pr, n_sharp, tr = trajectory_stage(search_occ, res.path, res.path_len, params, config)
     valid = jnp.bool_(True)
     for name in _RULES:
         valid = valid & _ok(name, jnp.asarray(getattr(params, name), jnp.float32))
@@ -606,4 +641,5 @@ __all__ = [
     "hybrid_plan",
     "plan_status",
     "prepare",
+    "trajectory_stage",
 ]

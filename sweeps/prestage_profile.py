@@ -40,7 +40,7 @@ def parts(n_maps: int):
     scfg = cfg.search
     cap = scfg.path_capacity(occ.shape[1:])
     scfg = scfg._replace(max_path=cap)
-    cap_traj = 2 * cap + 2
+    cap_traj = cfg.traj_capacity(occ.shape[1:])
 
     def jv(f):
         return jax.jit(jax.vmap(f))
@@ -79,19 +79,7 @@ def parts(n_maps: int):
     if native_trajectory.use_native(cfg.backend, cfg.smoothing):
 
         def path_stage(o, path, n, backend):  # prepare's stage after the search, on a backend
-            return native_trajectory.path_stage(
-                o,
-                path,
-                n,
-                p.clearance,
-                p.corner_trim,
-                p.spacing,
-                capacity=cap_traj,
-                samples=cfg.samples,
-                clear_cap=cfg.clear_cap,
-                mode=cfg.smoothing,
-                backend=backend,
-            )
+            return hybrid.trajectory_stage(o, path, n, p, cfg, backend=backend)
 
         stage = jv(lambda o, path, n: path_stage(o, path, n, "native"))
         native_stage["prune + smooth + resample (native)"] = (stage, (closed, res.path, res.path_len))

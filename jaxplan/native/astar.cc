@@ -523,7 +523,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
   const RowDivider div(pw32);
-  int64_t expanded = 0, steps = 0;
+  int64_t steps = 0;
   bool found = false, empty = false;
   float g_goal = kInf;
   const int64_t cap = cfg.max_steps;
@@ -553,7 +553,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       break;
     }
     g[cur] = kClosedG;
-    ++expanded;
     if (cur == g_pad) {
       found = true;
       g_goal = g_cur;
@@ -602,7 +601,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     have_held = true;
   }
 
-  *ln.expanded = static_cast<int32_t>(expanded);
+  *ln.expanded = static_cast<int32_t>(empty ? steps - 1 : steps);  // every other step expanded a node
   *ln.generated = static_cast<int32_t>(n_touched);
   *ln.steps = static_cast<int32_t>(steps);
   *ln.found = found;
