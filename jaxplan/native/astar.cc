@@ -11,10 +11,11 @@
 //   * cost is n_straight + n_diag * float32(sqrt 2) of the returned path rounded once (exact
 //     in int64, one int64 -> float32 conversion), or the goal's float32 g on PATH_OVERFLOW.
 //
-// Here the open list is a 4-ary heap of (priority, h, flat) entries with lazy deletion: an
-// improved node is pushed again and closed nodes are skipped on pop. Priorities never grow
-// when g shrinks (rounding is monotone), so a node's newest entry is its smallest and the
-// pop order is the JAX search's exact lexicographic minimum. The best new entry of an
+// Here the open list is a 4-ary heap of (priority, h, flat) entries, one per open node: the
+// heap keeps each node's position, so an improved node's entry is lowered in place
+// (priorities never grow when g shrinks, rounding being monotone) and every pop is a node to
+// expand. All entries are distinct, so the pop order is the JAX search's exact lexicographic
+// minimum whatever the heap's layout. The best new entry of an
 // expansion goes through Heap::pushpop and usually comes straight back as the next node (on
 // grids most expansions stay on one priority plateau), so the heap sees about one push and
 // under one pop per expansion (docs/benchmarks/2026-12-17-astar-expansion.md). An expansion
@@ -157,7 +158,8 @@ inline Entry MakeEntry(float key, float h, int32_t idx) {
 
 inline int32_t EntryIndex(Entry e) { return static_cast<int32_t>(static_cast<uint64_t>(e)); }
 
-// 4-ary min-heap of entries (a cell's duplicate entries are equal, all others distinct).
+// 4-ary min-heap of entries, at most one per cell; pos[cell] is the slot of the cell's entry
+// (kept up to date by every move, valid while the cell is in the heap).
 // Four children per node halve the depth of a binary heap; the smallest of the four is found
 // with two independent comparisons and one more, without branches. Entry i lives at slot
 // i + 3 of a 64-byte aligned buffer, so the four children 4i + 1 .. 4i + 4 of an entry fill
@@ -181,17 +183,32 @@ struct Heap {
     cap = new_cap;
   }
 
-  void push(Entry e) {
-    if (n == cap) Grow();
-    size_t i = n++;
+  int32_t* pos = nullptr;  // per padded cell, the lane's scratch
+
+  void Put(size_t i, Entry e) {
+    a[i] = e;
+    pos[EntryIndex(e)] = static_cast<int32_t>(i);
+  }
+
+  // e moves up from slot i (a hole) to where it belongs
+  void SiftUp(size_t i, Entry e) {
     while (i > 0) {
       const size_t p = (i - 1) >> 2;
       if (a[p] <= e) break;
-      a[i] = a[p];
+      Put(i, a[p]);
       i = p;
     }
-    a[i] = e;
+    Put(i, e);
   }
+
+  void push(Entry e) {
+    if (n == cap) Grow();
+    SiftUp(n++, e);
+  }
+
+  // e, no larger than the entry of its cell in the heap, replaces it (its priority fell; h and
+  // the index are the cell's)
+  void decrease(Entry e) { SiftUp(static_cast<size_t>(pos[EntryIndex(e)]), e); }
 
   // the index of the smallest child of i (c = 4i + 1 < n)
   size_t MinChild(size_t c) const {
@@ -218,10 +235,10 @@ struct Heap {
       if (c >= n) break;
       const size_t m = MinChild(c);
       if (!(a[m] < e)) break;
-      a[i] = a[m];
+      Put(i, a[m]);
       i = m;
     }
-    a[i] = e;
+    Put(i, e);
     return top;
   }
 
@@ -237,16 +254,10 @@ struct Heap {
       const size_t c = 4 * i + 1;
       if (c >= n) break;
       const size_t m = MinChild(c);
-      a[i] = a[m];
+      Put(i, a[m]);
       i = m;
     }
-    while (i > 0) {
-      const size_t p = (i - 1) >> 2;
-      if (a[p] <= last) break;
-      a[i] = a[p];
-      i = p;
-    }
-    a[i] = last;
+    SiftUp(i, last);
     return top;
   }
 };
@@ -294,6 +305,7 @@ struct Scratch {
   std::vector<float> g;       // padded, and one more: a row of four reads one cell past the last
   std::vector<uint8_t> move;  // padded
   std::vector<int32_t> touched;  // the cells the current lane opened
+  std::vector<int32_t> pos;      // padded: the heap slot of an open cell's entry
   Heap heap;
   std::vector<int32_t> rev;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
@@ -304,11 +316,13 @@ struct Scratch {
       free.assign(pn + 4, 0);  // ThreeFree reads a byte past the last padded cell
       g.assign(pn + 1, kInf);
       move.assign(pn, 0);
-      touched.resize(cfg.h * cfg.w + 1);  // a lane writes one past its last opened cell
+      pos.assign(pn, 0);
+      touched.resize(cfg.h * cfg.w);
       map = nullptr;
     }
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
     heap.clear();
+    heap.pos = pos.data();
     if (occ != map) {
       for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
@@ -530,30 +544,19 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   while (steps < cap) {
     ++steps;
     int32_t cur = -1;
-    float g_cur = 0.0f;
-    for (;;) {  // the smallest entry whose cell is not closed (stale duplicates are skipped)
-      Entry e;
-      if (have_held) {
-        e = held;
-        have_held = false;
-      } else if (!heap.empty()) {
-        e = heap.pop();
-      } else {
-        break;
-      }
-      const int32_t idx = EntryIndex(e);
-      g_cur = g[idx];
-      if (g_cur != kClosedG) {
-        cur = idx;
-        break;
-      }
+    if (have_held) {  // the smallest open node: every entry is one (no stale duplicates)
+      cur = EntryIndex(held);
+      have_held = false;
+    } else if (!heap.empty()) {
+      cur = EntryIndex(heap.pop());
     }
     if (cur < 0) {
       empty = true;
       break;
     }
-    g[cur] = kClosedG;
+    const float g_cur = g[cur];
     if (cur == g_pad) {
+      g[cur] = kClosedG;
       found = true;
       g_goal = g_cur;
       break;
@@ -564,33 +567,47 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     // typically two of eight): only these are written and get an entry
     unsigned lower, unseen;
     LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
+    // closed only now: the middle row's 16-byte load covers g[cur], and a load wider than a
+    // store still in flight cannot take its value from it; it waits for the store to reach
+    // the cache (this order is 8-10 % faster: docs/benchmarks/2026-12-18-astar-store.md)
+    g[cur] = kClosedG;
     unsigned improved = legal9[block] & lower;
     if (improved == 0) continue;
     const int32_t pr = div.Row(cur);
     const int32_t dr = pr - 1 - gr32, dc = cur - pr * pw32 - 1 - gc32;  // cell - goal
-    // the new entries: the smallest goes through pushpop (usually straight back as the next
-    // cell), the others are pushed. The minimum is kept while the entries are made (the larger
-    // of each comparison goes to `rest`): one loop instead of three (make, find the minimum,
-    // push the others), so fewer loop exits to mispredict (docs/benchmarks/2026-12-17-astar-lanes.md)
-    const auto next_entry = [&]() {
-      const int p = __builtin_ctz(improved);
-      improved &= improved - 1;
+    // a cell reached by the move at spatial position p: its g and move written, its entry made
+    const auto improve = [&](int p) {
       const int k = kSpatial.move_at[p];
       const int32_t idx = cur + d_pad[k];
       const float g_new = g_cur + move_cost[k];
       g[idx] = g_new;
       mv[idx] = static_cast<uint8_t>(k);
-      touched[n_touched] = idx;
-      n_touched += (unseen >> p) & 1u;
       // |differences| are exact small integers in float32
       const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + kDr[k])),
                                               static_cast<float>(std::abs(dc + kDc[k])), octile_k);
       return MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, idx);
     };
+    // open cells reached more cheaply: their entries are lowered where they are in the heap
+    for (unsigned again = improved & ~unseen; again != 0; again &= again - 1) {
+      heap.decrease(improve(__builtin_ctz(again)));
+    }
+    // the new cells' entries: the smallest goes through pushpop (usually straight back as the
+    // next cell), the others are pushed. The minimum is kept while the entries are made (the
+    // larger of each comparison goes to `rest`): one loop instead of three (make, find the
+    // minimum, push the others), so fewer loop exits to mispredict
+    // (docs/benchmarks/2026-12-17-astar-lanes.md)
+    unsigned fresh = improved & unseen;
+    if (fresh == 0) continue;
+    const auto next_entry = [&]() {
+      const Entry e = improve(__builtin_ctz(fresh));
+      fresh &= fresh - 1;
+      touched[n_touched++] = EntryIndex(e);
+      return e;
+    };
     Entry best = next_entry();
     Entry rest[7];
     int n_rest = 0;
-    while (improved) {
+    while (fresh) {
       const Entry e = next_entry();
       const bool lower_entry = e < best;
       rest[n_rest++] = lower_entry ? best : e;
