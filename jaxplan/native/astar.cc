@@ -144,6 +144,8 @@ inline unsigned ThreeFree(const uint8_t* p) {
 // ordered like the flat index row * W + col (both are row-major), so this is the JAX search's
 // (priority, h, flat index) tie-break.
 using Entry = unsigned __int128;
+// above every entry (a priority's sign bit is 0): the heap's filler past its last entry
+constexpr Entry kMaxEntry = ~Entry{0};
 
 inline uint32_t Bits(float x) {
   uint32_t u;
@@ -164,17 +166,24 @@ inline int32_t EntryIndex(Entry e) { return static_cast<int32_t>(static_cast<uin
 // with two independent comparisons and one more, without branches. Entry i lives at slot
 // i + 3 of a 64-byte aligned buffer, so the four children 4i + 1 .. 4i + 4 of an entry fill
 // exactly one cache line (unshifted they straddle two, and a pop reads a line per level).
+// Every slot past the last entry holds kMaxEntry, so a node's four child slots can always be
+// compared, full group or not (no branch on the group's size), and an empty heap's top is
+// above any entry.
 struct Heap {
-  std::vector<Entry> buf;  // capacity + 4 slots of slack for the alignment
+  std::vector<Entry> buf;  // capacity, 4 filler slots past it and slack for the alignment
   Entry* a = nullptr;      // entry 0
   size_t n = 0, cap = 0;
 
   bool empty() const { return n == 0; }
-  void clear() { n = 0; }
+  void clear() {
+    if (a == nullptr) Grow();
+    std::fill(a, a + n, kMaxEntry);
+    n = 0;
+  }
 
   void Grow() {
     const size_t new_cap = std::max<size_t>(256, 2 * cap);
-    std::vector<Entry> nb(new_cap + 8);
+    std::vector<Entry> nb(new_cap + 16, kMaxEntry);  // entry 0 at most 6 slots in
     const uintptr_t base = (reinterpret_cast<uintptr_t>(nb.data()) + 63) & ~uintptr_t{63};
     Entry* na = reinterpret_cast<Entry*>(base) + 3;
     if (n > 0) std::memcpy(static_cast<void*>(na), a, n * sizeof(Entry));
@@ -210,16 +219,11 @@ struct Heap {
   // the index are the cell's)
   void decrease(Entry e) { SiftUp(static_cast<size_t>(pos[EntryIndex(e)]), e); }
 
-  // the index of the smallest child of i (c = 4i + 1 < n)
+  // the index of the smallest child of i (c = 4i + 1 < n; slots past n hold kMaxEntry)
   size_t MinChild(size_t c) const {
-    if (c + 3 < n) {
-      const size_t m01 = c + (a[c + 1] < a[c]);
-      const size_t m23 = c + 2 + (a[c + 3] < a[c + 2]);
-      return a[m23] < a[m01] ? m23 : m01;
-    }
-    size_t m = c;
-    for (size_t j = c + 1; j < n; ++j) m = a[j] < a[m] ? j : m;
-    return m;
+    const size_t m01 = c + (a[c + 1] < a[c]);
+    const size_t m23 = c + 2 + (a[c + 3] < a[c + 2]);
+    return a[m23] < a[m01] ? m23 : m01;
   }
 
   // the smallest of the heap and e, which replaces it (heapq.heappushpop): e itself when it is
@@ -227,7 +231,7 @@ struct Heap {
   // best successor), else the top, with e sifted down from the root (e's priority is near the
   // top's, so it stops early; one sift instead of a push and a pop)
   Entry pushpop(Entry e) {
-    if (n == 0 || e < a[0]) return e;
+    if (e < a[0]) return e;  // an empty heap's a[0] is kMaxEntry
     const Entry top = a[0];
     size_t i = 0;
     for (;;) {
@@ -244,10 +248,12 @@ struct Heap {
 
   // removes and returns the smallest entry (non-empty heap): the hole at the root walks down
   // along the smallest children to a leaf, then the last entry fills it and sifts up (usually
-  // a step or two: it came from the bottom)
-  Entry pop() {
+  // a step or two: it came from the bottom). Inlined into the search: 4-6 % faster on 64 x 64
+  // maps than a call (docs/benchmarks/2026-12-18-astar-store.md)
+  __attribute__((always_inline)) Entry pop() {
     const Entry top = a[0];
     const Entry last = a[--n];
+    a[n] = kMaxEntry;
     if (n == 0) return top;
     size_t i = 0;
     for (;;) {
@@ -660,7 +666,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   *ln.cost = overflow ? g_goal : CountCost(n_straight, n_diag);
 }
 
-void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
+__attribute__((noinline)) void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
   // defaults: an invalid / unsolved lane
   *ln.found = false;
