@@ -248,8 +248,8 @@ struct Heap {
 
   // removes and returns the smallest entry (non-empty heap): the hole at the root walks down
   // along the smallest children to a leaf, then the last entry fills it and sifts up (usually
-  // a step or two: it came from the bottom). Inlined into the search: 4-6 % faster on 64 x 64
-  // maps than a call (docs/benchmarks/2026-12-18-astar-store.md)
+  // a step or two: it came from the bottom). Inlined into the search, with the filler slots
+  // 2-3 % faster than a call (docs/benchmarks/2026-12-18-astar-open-list.md)
   __attribute__((always_inline)) Entry pop() {
     const Entry top = a[0];
     const Entry last = a[--n];
@@ -299,9 +299,14 @@ struct Lane {
 
 // Search state of a cell: its g, +inf while unseen and -inf once closed (so "the new g is
 // strictly smaller" is the whole test of a legal move: an unseen cell always improves, a closed
-// one never), and the move k (OFFSETS[k]) that last improved it, so its parent is cell - d_pad[k].
+// one never), and the spatial position p (SpatialTable) of the move that last improved it, so
+// its parent is cell - d_sp[p].
 // A lane leaves only the cells it opened (its `touched` list) to reset, so nothing is cleared
 // over the whole map between lanes.
+// A cell's move as its own byte type: a store through uint8_t* may alias any object (the
+// heap's pointers and size included), which made the compiler reload them after every move
+// written; a store of an enum may not.
+enum class Move : uint8_t {};
 constexpr float kClosedG = -std::numeric_limits<float>::infinity();
 
 // Per-thread scratch, reused across lanes. Cells are indexed on the map padded with a ring of
@@ -309,7 +314,7 @@ constexpr float kClosedG = -std::numeric_limits<float>::infinity();
 struct Scratch {
   std::vector<uint8_t> free;  // padded: 1 = free cell of the current map
   std::vector<float> g;       // padded, and one more: a row of four reads one cell past the last
-  std::vector<uint8_t> move;  // padded
+  std::vector<Move> move;  // padded
   std::vector<int32_t> touched;  // the cells the current lane opened
   std::vector<int32_t> pos;      // padded: the heap slot of an open cell's entry
   Heap heap;
@@ -321,7 +326,7 @@ struct Scratch {
     if (static_cast<int64_t>(move.size()) != pn) {
       free.assign(pn + 4, 0);  // ThreeFree reads a byte past the last padded cell
       g.assign(pn + 1, kInf);
-      move.assign(pn, 0);
+      move.assign(pn, Move{});
       pos.assign(pn, 0);
       touched.resize(cfg.h * cfg.w);
       map = nullptr;
@@ -506,7 +511,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   s.Prepare(cfg, ln.occ);
   const uint8_t* fr = s.free.data();
   float* g = s.g.data();
-  uint8_t* mv = s.move.data();
+  Move* mv = s.move.data();
   int32_t* touched = s.touched.data();
   Heap& heap = s.heap;
   const float one_minus_w = 1.0f - w;
@@ -516,10 +521,14 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   const int32_t gr32 = static_cast<int32_t>(gr), gc32 = static_cast<int32_t>(gc);
   const int32_t s_pad = static_cast<int32_t>((sr + 1) * PW + sc + 1);
   const int32_t g_pad = static_cast<int32_t>((gr + 1) * PW + gc + 1);
-  const float move_cost[8] = {1.0f, 1.0f, 1.0f, 1.0f, sqrt2, sqrt2, sqrt2, sqrt2};
-  const int32_t d_pad[8] = {static_cast<int32_t>(-PW), 1, static_cast<int32_t>(PW), -1,
-                            static_cast<int32_t>(-PW + 1), static_cast<int32_t>(PW + 1),
-                            static_cast<int32_t>(PW - 1), static_cast<int32_t>(-PW - 1)};
+  // per spatial position p (SpatialTable): the padded index step and the move's cost
+  int32_t d_sp[12];
+  float cost_sp[12];
+  for (int p = 0; p < 12; ++p) {
+    const int r = (p >> 2) - 1, c = (p & 3) - 1;
+    d_sp[p] = static_cast<int32_t>(r * PW + c);
+    cost_sp[p] = (r != 0 && c != 0) ? sqrt2 : 1.0f;
+  }
   const uint16_t* legal9 = kSpatial.legal[static_cast<int>(cfg.diagonal)];
 
   g[s_pad] = 0.0f;
@@ -575,22 +584,22 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
     // closed only now: the middle row's 16-byte load covers g[cur], and a load wider than a
     // store still in flight cannot take its value from it; it waits for the store to reach
-    // the cache (this order is 8-10 % faster: docs/benchmarks/2026-12-18-astar-store.md)
+    // the cache (this order is 8-10 % faster: docs/benchmarks/2026-12-18-astar-open-list.md)
     g[cur] = kClosedG;
     unsigned improved = legal9[block] & lower;
     if (improved == 0) continue;
     const int32_t pr = div.Row(cur);
-    const int32_t dr = pr - 1 - gr32, dc = cur - pr * pw32 - 1 - gc32;  // cell - goal
+    // cell - goal, less one: a neighbour at spatial position p is (dr + p / 4, dc + p % 4) away
+    const int32_t dr = pr - 2 - gr32, dc = cur - pr * pw32 - 2 - gc32;
     // a cell reached by the move at spatial position p: its g and move written, its entry made
     const auto improve = [&](int p) {
-      const int k = kSpatial.move_at[p];
-      const int32_t idx = cur + d_pad[k];
-      const float g_new = g_cur + move_cost[k];
+      const int32_t idx = cur + d_sp[p];
+      const float g_new = g_cur + cost_sp[p];
       g[idx] = g_new;
-      mv[idx] = static_cast<uint8_t>(k);
+      mv[idx] = static_cast<Move>(p);
       // |differences| are exact small integers in float32
-      const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + kDr[k])),
-                                              static_cast<float>(std::abs(dc + kDc[k])), octile_k);
+      const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + (p >> 2))),
+                                              static_cast<float>(std::abs(dc + (p & 3))), octile_k);
       return MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, idx);
     };
     // open cells reached more cheaply: their entries are lowered where they are in the heap
@@ -643,7 +652,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     if (node == s_pad) {
       node = -1;
     } else {
-      const int64_t p = node - d_pad[mv[node]];
+      const int64_t p = node - d_sp[static_cast<int>(mv[node])];
       // defensive: a chain leaving this lane's seen cells ends the path (cannot happen)
       node = (p >= 0 && p < PN && g[p] != kInf) ? p : -1;
     }
@@ -666,6 +675,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   *ln.cost = overflow ? g_goal : CountCost(n_straight, n_diag);
 }
 
+// Kept a function of its own: inlined into the thread pool's lambda (with the lane's set-up
+// and the scratch look-up) the search ran about 5 % slower in the batched call
+// (docs/benchmarks/2026-12-18-astar-open-list.md).
 __attribute__((noinline)) void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
   // defaults: an invalid / unsolved lane
