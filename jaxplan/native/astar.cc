@@ -15,10 +15,11 @@
 // heap keeps each node's position, so an improved node's entry is lowered in place
 // (priorities never grow when g shrinks, rounding being monotone) and every pop is a node to
 // expand. All entries are distinct, so the pop order is the JAX search's exact lexicographic
-// minimum whatever the heap's layout. The best new entry of an
-// expansion goes through Heap::pushpop and usually comes straight back as the next node (on
-// grids most expansions stay on one priority plateau), so the heap sees about one push and
-// under one pop per expansion (docs/benchmarks/2026-12-17-astar-expansion.md). An expansion
+// minimum whatever the heap's layout. The best new entry of an expansion goes through
+// Heap::pushpop (straight back as the next node when it is below the heap's top), the others
+// are pushed: on corner-to-corner 64 x 64 queries the heap sees 0.58 pushpops (0.40 of them
+// sifting), 0.48 pushes, 0.42 pops and 0.33 lowered entries per expansion
+// (docs/benchmarks/2026-12-18-astar-open-list.md). An expansion
 // compares the new g with its twelve-cell neighbourhood at once (three rows of four, SSE on
 // x86-64) and writes only the cells it improves. Per-cell scratch (g, +inf unseen and -inf
 // closed, and the move that reached the cell) belongs to each worker thread and is reused
@@ -227,9 +228,8 @@ struct Heap {
   }
 
   // the smallest of the heap and e, which replaces it (heapq.heappushpop): e itself when it is
-  // below the top (no heap work at all: the common case of a search that walks on along its
-  // best successor), else the top, with e sifted down from the root (e's priority is near the
-  // top's, so it stops early; one sift instead of a push and a pop)
+  // below the top (no heap work at all: a search walking on along its best successor), else
+  // the top, with e sifted down from the root (one sift instead of a push and a pop)
   Entry pushpop(Entry e) {
     if (e < a[0]) return e;  // an empty heap's a[0] is kMaxEntry
     const Entry top = a[0];
