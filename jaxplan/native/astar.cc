@@ -248,8 +248,9 @@ struct Heap {
 
   // removes and returns the smallest entry (non-empty heap): the hole at the root walks down
   // along the smallest children to a leaf, then the last entry fills it and sifts up (usually
-  // a step or two: it came from the bottom). Inlined into the search, with the filler slots
-  // 2-3 % faster than a call (docs/benchmarks/2026-12-18-astar-open-list.md)
+  // a step or two: it came from the bottom). Inlined into the search (with the filler slots,
+  // 2-7 % faster than a call on 64 x 64 and random512 maps:
+  // docs/benchmarks/2026-12-18-astar-open-list.md)
   __attribute__((always_inline)) Entry pop() {
     const Entry top = a[0];
     const Entry last = a[--n];
@@ -303,11 +304,12 @@ struct Lane {
 // its parent is cell - d_sp[p].
 // A lane leaves only the cells it opened (its `touched` list) to reset, so nothing is cleared
 // over the whole map between lanes.
+constexpr float kClosedG = -std::numeric_limits<float>::infinity();
+
 // A cell's move as its own byte type: a store through uint8_t* may alias any object (the
 // heap's pointers and size included), which made the compiler reload them after every move
 // written; a store of an enum may not.
 enum class Move : uint8_t {};
-constexpr float kClosedG = -std::numeric_limits<float>::infinity();
 
 // Per-thread scratch, reused across lanes. Cells are indexed on the map padded with a ring of
 // obstacles, (H + 2) x (W + 2), so neighbour look-ups need no bounds checks.
@@ -584,7 +586,8 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
     // closed only now: the middle row's 16-byte load covers g[cur], and a load wider than a
     // store still in flight cannot take its value from it; it waits for the store to reach
-    // the cache (this order is 8-10 % faster: docs/benchmarks/2026-12-18-astar-open-list.md)
+    // the cache (7-10 % faster on 20 x 20 and 64 x 64 maps in this order:
+    // docs/benchmarks/2026-12-18-astar-open-list.md)
     g[cur] = kClosedG;
     unsigned improved = legal9[block] & lower;
     if (improved == 0) continue;
@@ -676,7 +679,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
 }
 
 // Kept a function of its own: inlined into the thread pool's lambda (with the lane's set-up
-// and the scratch look-up) the search ran about 5 % slower in the batched call
+// and the scratch look-up) the search ran about 7 % slower in the batched call
 // (docs/benchmarks/2026-12-18-astar-open-list.md).
 __attribute__((noinline)) void SolveLane(const Config& cfg, const Lane& ln, Scratch& s) {
   const int64_t H = cfg.h, W = cfg.w, N = H * W, P = cfg.max_path;
