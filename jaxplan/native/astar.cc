@@ -106,13 +106,12 @@ constexpr LegalTable kLegal;
 // The neighbourhood in "spatial" order: position p = 4 * (dr + 1) + (dc + 1) for the cell at
 // (dr, dc) from the expanded one (dr, dc in -1..1; positions 3, 5, 7 and 11 are not
 // neighbours), so that each of the three rows is four consecutive cells of the padded map.
-// kMoveAt[p]: the move k with (kDr[k], kDc[k]) = (dr, dc), or -1.
 struct SpatialTable {
-  int8_t move_at[12];
-  uint16_t legal[3][512];  // kLegal.t9 with bit p for move kMoveAt[p]
-  constexpr SpatialTable() : move_at{}, legal{} {
+  uint16_t legal[3][512];  // kLegal.t9 with bit p for the move to spatial position p
+  constexpr SpatialTable() : legal{} {
+    int move_at[12] = {};  // the move k with (kDr[k], kDc[k]) = (dr, dc), or -1
     for (int p = 0; p < 12; ++p) move_at[p] = -1;
-    for (int k = 0; k < 8; ++k) move_at[4 * (kDr[k] + 1) + kDc[k] + 1] = static_cast<int8_t>(k);
+    for (int k = 0; k < 8; ++k) move_at[4 * (kDr[k] + 1) + kDc[k] + 1] = k;
     for (int rule = 0; rule < 3; ++rule) {
       for (int m = 0; m < 512; ++m) {
         int out = 0;
@@ -392,14 +391,6 @@ inline float HeuristicOfDiff(float dr, float dc, float octile_k) {
   }
 }
 
-// mask ? a : b for a mask of all ones or all zeros, on the bits (no branch)
-inline float Select(uint32_t mask, float a, float b) {
-  const uint32_t u = (Bits(a) & mask) | (Bits(b) & ~mask);
-  float f;
-  std::memcpy(&f, &u, sizeof(f));
-  return f;
-}
-
 // n / d for 0 <= n < 2**31 and 1 <= d < 2**31 by one multiplication (Granlund-Montgomery:
 // m = ceil(2**(32 + l) / d) with l = ceil(log2 d) is exact for every n below 2**32; n * m
 // stays below 2**64). A hardware division costs tens of cycles on every expansion.
@@ -609,8 +600,8 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     for (unsigned again = improved & ~unseen; again != 0; again &= again - 1) {
       heap.decrease(improve(__builtin_ctz(again)));
     }
-    // the new cells' entries: the smallest goes through pushpop (usually straight back as the
-    // next cell), the others are pushed. The minimum is kept while the entries are made (the
+    // the new cells' entries: the smallest goes through pushpop (straight back as the next
+    // cell when it is below the heap's top), the others are pushed. The minimum is kept while the entries are made (the
     // larger of each comparison goes to `rest`): one loop instead of three (make, find the
     // minimum, push the others), so fewer loop exits to mispredict
     // (docs/benchmarks/2026-12-17-astar-lanes.md)
