@@ -4,9 +4,9 @@ Each map is a ROS map_server map (5 cm cells): rooms an eighth of the side wide 
 one-cell walls, one door per wall segment (jaxplan.maps.structured.rooms), the border walled.
 The query runs from (n/16, n/16) to (n - n/16 - 1, n - n/16 - 1), across the whole plan.
 Every planner runs twice per map in a fresh process: first with an empty compilation cache,
-then again with the cache the first run wrote. The peak RSS of each process comes from
-os.wait4 (this process imports neither jax nor jaxplan, so a child's peak is its own: the
-maps are written by a child process too).
+then again with the cache the first run wrote. The peak RSS of each process is its own
+(:func:`measured`: read through a small intermediary process, so it holds wherever this
+script runs, a large pytest worker included).
 
     python sweeps/big_maps.py --out runs/big_maps.json [--sizes 256 512 ...] [--planners ...]
     python sweeps/big_maps.py --plot runs/big_maps.json docs/figures/big_maps.png
@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
 import tempfile
@@ -145,21 +146,57 @@ def plot(results: str, out: str) -> None:
     fig.savefig(out, dpi=150)
 
 
+#: The intermediary of :func:`measured`: forks, execs the command in the child, waits for it
+#: and writes its wait status, peak RSS (KiB) and wall time to the file ``argv[1]``. It runs
+#: as ``python -I -S`` (about 5 MiB), and the child it forks starts from that small process.
+_MEASURE = r"""
+import os, sys, time
+t0 = time.perf_counter()
+pid = os.fork()
+if pid == 0:
+    try:
+        os.execvp(sys.argv[2], sys.argv[2:])
+    finally:
+        os._exit(127)
+_, status, usage = os.wait4(pid, 0)
+with open(sys.argv[1], "w") as f:
+    f.write(f"{status} {usage.ru_maxrss} {time.perf_counter() - t0}")
+"""
+
+
 def measured(cmd: list[str], env: dict) -> dict:
-    with tempfile.TemporaryFile() as fo, tempfile.TemporaryFile() as fe:
-        t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=fo, stderr=fe, env=env)
-        _, status, usage = os.wait4(proc.pid, 0)
-        wall = time.perf_counter() - t0
+    """Run ``cmd`` once; its exit status (negative: the signal that ended it), its own peak
+    RSS, its wall time, and the status line's fields.
+
+    The peak is not the ``ru_maxrss`` of a child of this process: on Linux a process keeps,
+    across ``exec``, the high-water mark of the memory it was started from, so a child spawned
+    from a large process (a pytest worker of 4 GiB) reports at least that (``python -c pass``
+    spawned from a process holding 500 MiB: 525 MiB). The command runs under the small
+    intermediary :data:`_MEASURE` instead, whose child starts from about 5 MiB: its peak is
+    the larger of that and its own.
+    """
+    with tempfile.TemporaryFile() as fo, tempfile.TemporaryFile() as fe, tempfile.TemporaryDirectory() as tmp:
+        report = os.path.join(tmp, "usage")
+        subprocess.run(
+            [sys.executable, "-I", "-S", "-c", _MEASURE, report, *cmd],
+            stdout=fo,
+            stderr=fe,
+            env=env,
+            check=True,
+        )
+        with open(report) as f:
+            status, maxrss_kib, wall = f.read().split()
         fo.seek(0)
         fe.seek(0)
         out, err = fo.read().decode(), fe.read().decode()
+    rc = os.waitstatus_to_exitcode(int(status))
     line = out.strip().splitlines()[0] if out.strip() else ""
     fields = dict(kv.split("=", 1) for kv in line.split() if "=" in kv)
     return {
-        "rc": os.waitstatus_to_exitcode(status),
-        "peak_rss_mib": usage.ru_maxrss / 1024,
-        "wall_s": round(wall, 2),
+        "rc": rc,
+        "signal": signal.Signals(-rc).name if rc < 0 else None,
+        "peak_rss_mib": int(maxrss_kib) / 1024,
+        "wall_s": round(float(wall), 2),
         "plan_s": fields.get("time", "").rstrip("s"),
         "status": fields.get("status", err.strip().splitlines()[-1] if err.strip() else ""),
         "steps": fields.get("steps"),

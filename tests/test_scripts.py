@@ -1,6 +1,7 @@
 """The demo, the figure script and the sweep scripts run in their small modes."""
 
 import json
+import os
 import pathlib
 import runpy
 import sys
@@ -156,6 +157,26 @@ def test_big_maps_small(tmp_path):
         mod["main"](["--plot", str(out), str(tmp_path / "big.png")]) == 0
         and (tmp_path / "big.png").stat().st_size > 0
     )
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="ru_maxrss in KiB and its carry-over across exec: Linux")
+def test_big_maps_peak_rss_is_the_childs_own():
+    # Linux keeps a process's memory high-water mark across exec: os.wait4 on a child of a
+    # large process (a pytest worker) reads the parent's peak, not the child's
+    import numpy as np
+
+    measured = runpy.run_path(str(ROOT / "sweeps" / "big_maps.py"))["measured"]
+    held = np.ones(500 << 20, np.uint8)  # 500 MiB touched in this process
+    small = measured([sys.executable, "-c", "pass"], dict(os.environ))
+    big = measured([sys.executable, "-c", "b = b'x' * (300 << 20)"], dict(os.environ))
+    assert held[-1] == 1
+    assert (small["rc"], small["signal"], big["rc"]) == (0, None, 0)
+    assert small["peak_rss_mib"] < 100, small
+    assert 300 < big["peak_rss_mib"] < 400, big  # the child's own 300 MiB, not this process's 500+
+    died = measured(
+        [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)"], dict(os.environ)
+    )
+    assert (died["rc"], died["signal"]) == (-11, "SIGSEGV")
 
 
 def test_startup_small(tmp_path):
