@@ -815,6 +815,37 @@ def check_cell(occ: np.ndarray, cell: Int[ArrayLike, "2"] | tuple[int, int], nam
     return np.array([r, k], dtype=np.int32)
 
 
+def batch_size(shared: str = "", **sizes: int | None) -> int:
+    """The one batch size of a batched call's arguments, each given by its leading size.
+
+    Args:
+        shared: what the caller broadcasts (e.g. ``"occ may be one (H, W) map"``), for the
+            message.
+        **sizes: ``name=`` the argument's batch size, or ``None`` for an argument given once
+            for the whole batch (a shared map, a scalar weight), which does not count.
+
+    Returns:
+        The common size (1 when every argument is shared).
+
+    Raises:
+        ValueError: the sizes differ, naming every argument with its size.
+
+    >>> batch_size(occ=8, starts=8, goals=8, w=None)
+    8
+    >>> batch_size(occ=8, starts=5, goals=8)
+    Traceback (most recent call last):
+    ...
+    ValueError: batch sizes differ: occ 8, starts 5, goals 8; each needs one row per query
+    """
+    given = {k: int(v) for k, v in sizes.items() if v is not None}
+    if len(set(given.values())) > 1:
+        listed = ", ".join(f"{k} {v}" for k, v in given.items())
+        raise ValueError(
+            f"batch sizes differ: {listed}; each needs one row per query" + (f" ({shared})" if shared else "")
+        )
+    return next(iter(given.values()), 1)
+
+
 def check_choice(value: str, choices: tuple[str, ...], name: str) -> str:
     """Check a static string option.
 
@@ -864,6 +895,7 @@ __all__ = [
     "SQRT2",
     "OCCUPANCY_CONVENTION",
     "as_occupancy",
+    "batch_size",
     "cell_of",
     "check_cell",
     "check_choice",

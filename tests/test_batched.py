@@ -126,3 +126,36 @@ def test_progress_bar(capsys):
     err = capsys.readouterr().err
     assert "plan_batch exact" in err and "5/5" in err
     np.testing.assert_array_equal(res.cost, quiet.cost)
+
+
+@pytest.mark.parametrize("backend", ["jax", "native"])
+def test_mismatched_batch_sizes_are_refused_by_name(backend):
+    """8 maps with 5 starts (or 5 weights, or a batch of one map) is no batch: every batched
+    entry point refuses it before any work, naming each argument and its size."""
+    from jaxplan.search.astar import search_batched
+    from jaxplan.search.refill import search_refill
+
+    occ, s, g = _problems(2, n=8, shape=(10, 10))
+    bad = [
+        ((occ, s[:5], g), {}, r"occ 8, starts 5, goals 8"),
+        ((occ, s, g[:7]), {}, r"occ 8, starts 8, goals 7"),
+        ((occ, s, g), {"w": np.full(5, 0.5, np.float32)}, r"occ 8, starts 8, goals 8, w 5"),
+        ((occ[:1], s, g), {}, r"occ 1, starts 8, goals 8"),
+        ((occ[0], s[:5], g), {}, r"starts 5, goals 8"),
+    ]
+    for args, kw, match in bad:
+        with pytest.raises(ValueError, match="batch sizes differ: " + match):
+            plan_batch(*args, backend=backend, **kw)
+        with pytest.raises(ValueError, match="batch sizes differ: " + match.replace("s ", " ")):
+            search_batched(*args, kw.get("w", 0.5), backend=backend)
+        if backend == "jax":
+            with pytest.raises(ValueError, match="batch sizes differ: " + match):
+                search_refill(*args, **kw)
+    with pytest.raises(ValueError, match=r"starts must be \(Q, 2\)"):
+        plan_batch(occ, s.reshape(-1), g, backend=backend)
+    # what is shared by design still broadcasts: one map, one weight, one query as a pair
+    shared = plan_batch(occ[0], s[:3], g[:3], w=0.5, backend=backend)
+    assert shared.status.shape == (3,)
+    assert plan_batch(occ[0], s[0], g[0], backend=backend).status.shape == (1,)
+    one = search_batched(occ[0], s[:3], g[:3], 0.5, backend=backend)
+    np.testing.assert_array_equal(np.asarray(one.cost), shared.cost)

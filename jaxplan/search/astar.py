@@ -86,6 +86,7 @@ from jaxplan.search.common import (
     SearchConfig,
     batched_pair,
     pack_moves,
+    query_batch,
     read_paths,
     reported_cost,
     search_config,
@@ -388,7 +389,7 @@ def search_core(
 
 
 def search_batched(
-    occ: Bool[Array, "B H W"],
+    occ: Bool[Array, "B H W"] | Bool[Array, "H W"],
     start: Int[Array, "B 2"],
     goal: Int[Array, "B 2"],
     w: Float[Array, "B"] | float = 0.5,
@@ -399,7 +400,7 @@ def search_batched(
     """:func:`search_core` on an explicit leading batch axis.
 
     Args:
-        occ: ``(B, H, W)`` bool maps, ``True`` = obstacle.
+        occ: ``(B, H, W)`` bool maps, ``True`` = obstacle, or one ``(H, W)`` map for all.
         start: ``(B, 2)`` int ``(row, col)`` cells.
         goal: ``(B, 2)`` int ``(row, col)`` cells.
         w: the weight, ``()`` or ``(B,)`` float in [0, 1].
@@ -408,14 +409,21 @@ def search_batched(
 
     Returns:
         An :class:`AStarResult` whose every field has the leading ``B`` axis.
+
+    Raises:
+        ValueError: batch sizes that differ, naming the arguments and their sizes
+            (:func:`~jaxplan.search.common.query_batch`).
     """
     cfg = search_config(config, **options)
+    b = query_batch(occ, start, goal, w)
     if use_native(cfg.backend):
         return native.search_batched(occ, start, goal, w, **native_options(cfg))
     _, batched = _searches(cfg)
     occ = jnp.asarray(occ, bool)
-    w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (occ.shape[0],))
-    return batched(occ, jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32), w)
+    occ = jnp.broadcast_to(occ, (b,) + occ.shape[-2:])
+    w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (b,))
+    start = jnp.asarray(start, jnp.int32).reshape(b, 2)
+    return batched(occ, start, jnp.asarray(goal, jnp.int32).reshape(b, 2), w)
 
 
 _search_jit = jax.jit(search_core, static_argnames=("config",))

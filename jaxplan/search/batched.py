@@ -51,6 +51,7 @@ from jaxplan.search.astar import search_batched
 from jaxplan.search.common import (
     SearchConfig,
     SearchResult,
+    query_batch,
     search_config,
     search_fields,
     valid_queries,
@@ -302,7 +303,9 @@ def plan_batch(
       ``(Q,)``, and the run's bookkeeping (screened queries, chunks, useful fraction, backend).
 
     Raises:
-      ValueError: a bad mode, option or input, naming it.
+      ValueError: a bad mode, option or input, naming it; batch sizes that differ (``occ``,
+        ``starts``, ``goals``, ``w``: :func:`~jaxplan.search.common.query_batch`), naming
+        each with its size.
       jaxplan.memory.MemoryBudgetError: an allocation failed (the message names the size
         and ``chunk``).
 
@@ -319,14 +322,15 @@ def plan_batch(
         raise ValueError(f"refill=True needs mode 'exact', got {mode!r}")
     config = search_config(config, **options)
     occ = np.asarray(occ, bool)
-    starts = np.asarray(starts, np.int32).reshape(-1, 2)
-    goals = np.asarray(goals, np.int32).reshape(-1, 2)
-    q = len(starts)
+    starts, goals, w = np.asarray(starts), np.asarray(goals), np.asarray(w, np.float32)
+    q = query_batch(occ, starts, goals, w, names=("occ", "starts", "goals", "w"))
+    starts = starts.astype(np.int32).reshape(q, 2)
+    goals = goals.astype(np.int32).reshape(q, 2)
     shared = occ.ndim == 2
     h, wd = occ.shape[-2:]
     pcap = config.path_capacity((h, wd))
     config = config._replace(max_path=pcap)  # one compiled chunk whether it was given or not
-    wq = np.broadcast_to(np.asarray(w, np.float32), (q,)).copy()
+    wq = np.broadcast_to(w, (q,)).copy()
     devs = list(jax.local_devices() if devices is None else devices)
     from jaxplan.search import native
 

@@ -5,7 +5,8 @@
 * :class:`SearchResult`, the per-query fields every search reports (each engine's result
   type starts with exactly these fields, then adds its own diagnostics).
 * :func:`valid_queries`: which queries of a batch can be searched (start and goal on free
-  cells of the map, ``0 <= w <= 1``), with their cells clipped so gathers stay in range.
+  cells of the map, ``0 <= w <= 1``), with their cells clipped so gathers stay in range;
+  :func:`query_batch`: the batch size of a batched search's arguments, refused when they differ.
 * :func:`pack_moves` / :func:`unpack_moves`: the legal moves of every cell in one byte.
 * :func:`trace_step`, :func:`read_paths`, :func:`unreverse`, :func:`extract_path`: reading a
   path back from a parent array into a fixed ``-1``-padded buffer.
@@ -46,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jax.custom_batching import custom_vmap
-from jaxtyping import Array, ArrayLike, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Shaped
 
 from jaxplan import grid
 from jaxplan.backend import BACKENDS
@@ -261,6 +262,62 @@ def valid_queries(maps, start, goal, w=None):
     if w is not None:
         valid = valid & weight_ok(jnp.asarray(w, jnp.float32))
     return valid, start, goal
+
+
+def query_batch(
+    occ: Shaped[ArrayLike, "..."],
+    start: Int[ArrayLike, "..."],
+    goal: Int[ArrayLike, "..."],
+    w: Float[ArrayLike, "..."] | float | None,
+    names: tuple[str, str, str, str] = ("occ", "start", "goal", "w"),
+) -> int:
+    """The number of queries ``Q`` of a batched search's arguments, checked before any work.
+
+    ``occ`` is one ``(H, W)`` map shared by every query or ``(Q, H, W)``; ``start`` and
+    ``goal`` are ``(Q, 2)`` (or ``(2,)``: one query); ``w`` is one weight ``()`` shared by
+    every query or ``(Q,)``, or ``None`` for a search without one. Only shapes are read, so
+    traced arrays are checked too.
+
+    Args:
+        occ: the map(s).
+        start: the start cells.
+        goal: the goal cells.
+        w: the weight(s), or ``None``.
+        names: the four arguments' names in the caller, for the messages.
+
+    Returns:
+        ``Q``.
+
+    Raises:
+        ValueError: an argument of the wrong rank, or batch sizes that differ
+            (:func:`jaxplan.grid.batch_size`), naming the arguments and their sizes.
+
+    >>> query_batch(np.zeros((8, 4, 4), bool), np.zeros((8, 2), int), np.zeros((8, 2), int), 0.5)
+    8
+    >>> query_batch(np.zeros((8, 4, 4), bool), np.zeros((5, 2), int), np.zeros((8, 2), int), 0.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: batch sizes differ: occ 8, start 5, goal 8; each needs one row per query (occ may be one (H, W) map and w one scalar for all queries)
+    """
+    n_occ, n_start, n_goal, n_w = names
+    o = np.shape(occ)
+    if len(o) not in (2, 3):
+        raise ValueError(f"{n_occ} must be (H, W) (one map for all queries) or (Q, H, W), got shape {o}")
+    sizes = {n_occ: o[0] if len(o) == 3 else None}
+    for name, cells in ((n_start, start), (n_goal, goal)):
+        c = np.shape(cells)
+        if len(c) not in (1, 2) or c[-1:] != (2,):
+            raise ValueError(f"{name} must be (Q, 2) (row, col) cells, got shape {c}")
+        sizes[name] = c[0] if len(c) == 2 else 1
+    if w is not None:
+        ws = np.shape(w)
+        if len(ws) > 1:
+            raise ValueError(f"{n_w} must be one weight () or one per query (Q,), got shape {ws}")
+        sizes[n_w] = ws[0] if ws else None
+    shared = f"{n_occ} may be one (H, W) map" + (
+        f" and {n_w} one scalar for all queries" if w is not None else ""
+    )
+    return grid.batch_size(shared, **sizes)
 
 
 MOVE_BITS = (1 << np.arange(8)).astype(np.int32)
@@ -532,6 +589,7 @@ __all__ = [
     "pack_moves",
     "path_cost",
     "path_cost64",
+    "query_batch",
     "read_paths",
     "reported_cost",
     "search_config",

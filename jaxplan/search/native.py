@@ -33,7 +33,7 @@ import numpy as np
 from jaxplan import backend as _backend
 from jaxplan import grid
 from jaxplan import native as _native
-from jaxplan.search.common import BACKENDS, AStarResult, default_max_path
+from jaxplan.search.common import BACKENDS, AStarResult, default_max_path, query_batch
 
 
 @functools.cache
@@ -132,17 +132,13 @@ def search_batched(
     ``(B, 0, 0)``: no per-lane map-sized output)."""
     _native.ensure_loaded()
     occ = jnp.asarray(occ, bool)
-    start = jnp.asarray(start, jnp.int32)
-    goal = jnp.asarray(goal, jnp.int32)
-    if start.ndim != 2:
-        raise ValueError(f"start must be (B, 2), got shape {start.shape}")
-    b = start.shape[0]
+    b = query_batch(occ, start, goal, w)
+    start = jnp.asarray(start, jnp.int32).reshape(b, 2)
+    goal = jnp.asarray(goal, jnp.int32).reshape(b, 2)
     w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (b,))
     if occ.ndim == 2:
         occ = occ[None]  # broadcast by the kernel
     _check_shapes(occ, start, goal, w, 1)
-    if occ.shape[0] not in (1, b) or goal.shape[0] != b:
-        raise ValueError(f"occ, start, goal and w must share the batch size, got {occ.shape}, {goal.shape}")
     shape = tuple(occ.shape[-2:])
     pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
     return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, **attrs))

@@ -49,6 +49,7 @@ from jaxplan.search.common import (
     INF,
     SearchConfig,
     pack_moves,
+    query_batch,
     reported_cost,
     search_config,
     search_status,
@@ -365,10 +366,10 @@ def search_refill(
     Every per-query field equals ``search_core``'s for that query (bit for bit). Queries are
     taken in the given order: put the hard ones first to shorten the tail.
     """
+    q = query_batch(occ, starts, goals, w, names=("occ", "starts", "goals", "w"))
     occ = jnp.asarray(occ, bool)
-    starts = jnp.asarray(starts, jnp.int32).reshape(-1, 2)
-    goals = jnp.asarray(goals, jnp.int32).reshape(-1, 2)
-    q = starts.shape[0]
+    starts = jnp.asarray(starts, jnp.int32).reshape(q, 2)
+    goals = jnp.asarray(goals, jnp.int32).reshape(q, 2)
     w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (q,))
     lanes = max(1, min(int(lanes), q))
     f = jitted_refill(lanes, search_config(config, **options), resets, trace_unroll)
