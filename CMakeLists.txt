@@ -71,4 +71,17 @@ else()
     set_source_files_properties(jaxplan/native/apf_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2")
   endif()
 endif()
+# JAXPLAN_SANITIZE=ON (make test-sanitize): AddressSanitizer and UndefinedBehaviorSanitizer, every
+# report fatal, frame pointers kept for the reports' stacks. The library is loaded into a Python
+# that is not built with them, so the ASan runtime must be preloaded (LD_PRELOAD; the Makefile
+# asks the compiler where it is) and the library named by $JAXPLAN_NATIVE_LIB.
+option(JAXPLAN_SANITIZE "build the kernels with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(JAXPLAN_SANITIZE)
+  if(MSVC)
+    message(FATAL_ERROR "jaxplan: JAXPLAN_SANITIZE needs gcc or clang")
+  endif()
+  set(_jaxplan_san -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
+  target_compile_options(jaxplan_native PRIVATE ${_jaxplan_san})
+  target_link_options(jaxplan_native PRIVATE -fsanitize=address,undefined)
+endif()
 install(TARGETS jaxplan_native LIBRARY DESTINATION jaxplan/native)

@@ -179,18 +179,25 @@ struct Settings {
 };
 
 // Inclusive prefix sums of x[0 .. len) in jaxplan.path.prefix_sums' order, written to out[i]
-// for i < k, where x[i] = 0 for i >= k (only x[0 .. k) is read).
-void PrefixSums(const float* x, int64_t len, int64_t k, float* out, int depth, std::vector<std::vector<float>>& tmp) {
+// for i < k, where x[i] = 0 for i >= k (only x[0 .. k) is read). Level `depth` of the recursion
+// keeps its block totals and their prefix sums in tmp[2 * depth] and tmp[2 * depth + 1]; the
+// outer vector is sized for every level before the first one is used (growing it inside the
+// recursion would move the rows that a caller's frame still points into).
+void PrefixSums(const float* x, int64_t len, int64_t k, float* out, size_t depth, std::vector<std::vector<float>>& tmp) {
   if (k <= 0) return;
   if (len <= kPrefixBlock) {
     out[0] = x[0];
     for (int64_t i = 1; i < k; ++i) out[i] = out[i - 1] + x[i];
     return;
   }
+  if (depth == 0) {
+    size_t levels = 0;
+    for (int64_t l = len; l > kPrefixBlock; l = (l + kPrefixBlock - 1) / kPrefixBlock) ++levels;
+    if (tmp.size() < 2 * levels) tmp.resize(2 * levels);
+  }
   const int64_t nb = (len + kPrefixBlock - 1) / kPrefixBlock, kb = (k + kPrefixBlock - 1) / kPrefixBlock;
-  if (tmp.size() < static_cast<size_t>(2 * depth + 2)) tmp.resize(2 * depth + 2);
-  std::vector<float>& tot = tmp[2 * depth];
-  std::vector<float>& before = tmp[2 * depth + 1];
+  std::vector<float>& tot = tmp.at(2 * depth);
+  std::vector<float>& before = tmp.at(2 * depth + 1);
   tot.resize(kb);
   before.resize(kb);
   for (int64_t b = 0; b < kb; ++b) {  // running sums within each block (the zeros past k add nothing)
