@@ -477,7 +477,11 @@ def cache_dir() -> str | None:
 
     ``$JAXPLAN_CACHE_DIR`` if set (``off`` or empty: no cache), else ``jaxplan/jax`` under
     ``$XDG_CACHE_HOME`` (default ``~/.cache``). JAX keys its entries by the program, the
-    compile options and the jax / jaxlib versions, so one folder serves every version.
+    compile options and the jax / jaxlib versions, so one folder serves every version; not
+    by the CPU, so the command keeps one subfolder per kind of host CPU
+    (``cpu-<arch>-<hash of the CPU model and feature flags>``) and a program compiled on
+    another CPU is never loaded. The folders it creates are private (mode 0700), and a
+    folder that another user owns or that others can write is not used (one warning).
 
     Returns:
         The folder, or None when the cache is off.
@@ -493,16 +497,36 @@ def _use_cache(enabled: bool) -> None:
     """Turn on JAX's persistent compilation cache for this command (unless the environment
     already chose a folder with ``JAX_COMPILATION_CACHE_DIR``) and keep ``jaxplan plan``'s
     compiled stages in its ``executables`` subfolder
-    (:func:`jaxplan.planner.set_executable_cache`)."""
+    (:func:`jaxplan.planner.set_executable_cache`), both in this host's CPU subfolder.
+
+    Nothing is turned on where every load would log false warnings (jaxlib before 0.10.2 on
+    a CPU with AVX-512, jaxlib 0.9.1 and 0.9.2 on any CPU), and JAX's cache is not pointed at
+    a folder that another user owns or that others can write (one warning)."""
     if not enabled:
         return
+    from jaxplan._cache import host_folder, make_private, noisy_here, unsafe_message, unsafe_reason, warn_once
+
     chosen = os.environ.get("JAX_COMPILATION_CACHE_DIR")
-    folder = chosen or cache_dir()
-    if folder is None:
+    root = chosen or cache_dir()
+    if root is None or noisy_here():
         return
     from jaxplan import planner
 
-    planner.set_executable_cache(os.path.join(folder, "executables"))
+    folder = host_folder(root)
+    if not chosen:
+        try:
+            make_private(folder)
+        except OSError:  # a read-only or missing place: compile afresh
+            return
+        reason = unsafe_reason(folder, root)
+        if reason is not None:
+            warn_once(
+                folder,
+                unsafe_message(folder, reason, "compiled programs are"),
+                planner.UnsafeCacheWarning,
+            )
+            return
+    planner.set_executable_cache(os.path.join(folder, "executables"), root=root)
     if chosen:
         return
     import jax

@@ -87,25 +87,74 @@ def step_cap(length: float, step: float) -> int:
     return max(2048, 1 << max(0, math.ceil(math.log2(need))))
 
 
-_STORE: list = [None]  # the folder of compiled stages on disk (set_executable_cache), or None
+_STORE: list = [None]  # (folder, root) of the compiled stages on disk (set_executable_cache), or None
 
 
-def set_executable_cache(folder: str | None) -> None:
+class UnsafeCacheWarning(UserWarning):
+    """A compilation cache that jaxplan leaves unused: a folder or file that another user
+    owns or that others can write (see :func:`set_executable_cache`), or a jaxlib whose
+    loads would log false errors. The run compiles as if it had no cache."""
+
+
+def set_executable_cache(folder: str | None, root: str | None = None) -> None:
     """Keep :func:`plan_one`'s compiled stages in ``folder`` (None: in this process only).
 
     JAX's persistent compilation cache skips compiling but still traces and lowers every
     stage (about 1 s each on a 2-core CPU). With this store, a later process that plans on a
     map of the same shape with the same configuration loads the compiled stage itself. An
     entry is keyed by the stage, its configuration, its argument shapes, the jax / jaxlib
-    versions, the device, ``XLA_FLAGS``, the native kernels' availability and the sizes and
-    modification times of jaxplan's own files, so a changed library or environment compiles
-    afresh; an unreadable entry is compiled again and replaced. ``jaxplan plan`` uses
-    ``executables`` under its cache folder (:func:`jaxplan.cli.cache_dir`).
+    versions, the device, the host CPU (its model and feature flags), ``XLA_FLAGS``, the
+    native kernels' availability and the sizes and modification times of jaxplan's own
+    files, so a changed library, environment or CPU compiles afresh; an unreadable entry is
+    compiled again and replaced. ``jaxplan plan`` uses ``<cache>/<cpu tag>/executables``
+    (:func:`jaxplan.cli.cache_dir`).
+
+    An entry is native code read with :mod:`pickle`, so the store is used only while it is
+    yours alone: the folders it creates are private (mode 0700), and nothing is loaded from a
+    folder (``folder`` and each folder above it up to ``root``) or a file that another user
+    owns or that group or others can write. Such a folder gets one
+    :class:`UnsafeCacheWarning` and the stages are compiled as if there were no store. Where
+    every load would log false warnings (jaxlib before 0.10.2 on a CPU with AVX-512, jaxlib
+    0.9.1 and 0.9.2 on any CPU) the store stays off (one warning).
 
     Args:
         folder: the folder (created when first written), or None to keep nothing on disk.
+        root: the top of the cache (default ``folder``): the folders between it and
+            ``folder`` are checked too.
     """
-    _STORE[0] = None if folder is None else os.fspath(folder)
+    _STORE[0] = None if folder is None else (os.fspath(folder), os.fspath(folder if root is None else root))
+
+
+def _warn_unsafe(folder: str, reason: str) -> None:
+    """One warning per folder: nothing is loaded from it (see :func:`set_executable_cache`)."""
+    from jaxplan._cache import unsafe_message, warn_once
+
+    warn_once(folder, unsafe_message(folder, reason), UnsafeCacheWarning)
+
+
+def _store_folder() -> str | None:
+    """The store's folder if it may be used now (warned once where it may not), else None."""
+    if _STORE[0] is None:
+        return None
+    from jaxplan._cache import jaxlib_version, noisy_here, unsafe_reason, warn_once
+
+    folder, root = _STORE[0]
+    if noisy_here():
+        warn_once(
+            folder,
+            f"jaxplan: the executable cache {folder} is off: on this CPU, jaxlib {jaxlib_version()} logs "
+            "false warnings for every program it loads ('cpu_aot_loader.cc ... SIGILL' or "
+            "'pjrt_executable.cc ... Assume version compatibility'); upgrade jax and jaxlib to "
+            "0.10.2 or later to use it.",
+            UnsafeCacheWarning,
+        )
+        return None
+    if os.path.lexists(folder):
+        reason = unsafe_reason(folder, root)
+        if reason is not None:
+            _warn_unsafe(folder, reason)
+            return None
+    return folder
 
 
 @functools.cache
@@ -126,8 +175,11 @@ def _environment_key() -> str:
             if name.endswith((".py", ".so", ".dylib", ".pyd")):  # a changed file changes its stat
                 st = os.stat(path)
                 digest.update(f"{os.path.relpath(path, root)}:{st.st_size}:{st.st_mtime_ns}".encode())
+    from jaxplan._cache import host_tag
+
     dev = jax.devices()[0]
     parts = (
+        host_tag(),
         jax.__version__,
         jaxlib.__version__,
         dev.platform,
@@ -163,12 +215,13 @@ class _Stage:
             self.jitted = jax.jit(fn)
 
     def _file(self, sig) -> str | None:
-        if _STORE[0] is None:
+        folder = _store_folder()
+        if folder is None:
             return None
         import hashlib
 
         name = hashlib.sha256(repr((self.key, sig, _environment_key())).encode()).hexdigest()
-        return os.path.join(_STORE[0], name[:40] + ".bin")
+        return os.path.join(folder, name[:40] + ".bin")
 
     def _load(self, path: str | None):
         if path is None or not os.path.exists(path):
@@ -177,8 +230,17 @@ class _Stage:
 
         from jax.experimental import serialize_executable
 
+        from jaxplan._cache import open_private
+
         try:
-            with open(path, "rb") as fh:
+            fh = open_private(path)  # checked before a byte is unpickled
+        except ValueError as e:
+            _warn_unsafe(os.path.dirname(path), str(e))
+            return None
+        except OSError:
+            return None
+        try:
+            with fh:
                 payload, in_tree, out_tree, names = pickle.load(fh)
             return serialize_executable.deserialize_and_load(payload, in_tree, out_tree), names
         except Exception:  # noqa: BLE001 (a stale or partial entry: compiled again, replaced)
@@ -192,10 +254,17 @@ class _Stage:
 
         from jax.experimental import serialize_executable
 
+        from jaxplan._cache import make_private, unsafe_reason
+
+        folder = os.path.dirname(path)
         try:
             blob = pickle.dumps((*serialize_executable.serialize(program), names))
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+            make_private(folder)
+            reason = unsafe_reason(folder, _STORE[0][1] if _STORE[0] else None)
+            if reason is not None:  # an existing folder above it that others can write
+                _warn_unsafe(folder, reason)
+                return
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")  # mode 0600
             with os.fdopen(fd, "wb") as fh:
                 fh.write(blob)
             os.replace(tmp, path)  # whole or absent: a reader never sees part of an entry
@@ -468,6 +537,7 @@ def draw_report(
 __all__ = [
     "PLANNERS",
     "PlanReport",
+    "UnsafeCacheWarning",
     "draw_report",
     "plan_one",
     "read_moving",

@@ -47,6 +47,9 @@ def test_compiled_stages_are_kept_on_disk_and_a_bad_entry_is_replaced(tmp_path, 
     """A later process (here: the in-process stages dropped) loads each compiled stage from
     the store instead of tracing it, with the same result; an unreadable entry is compiled
     again and rewritten."""
+    from jaxplan import _cache
+
+    monkeypatch.setattr(_cache, "noisy_here", lambda: False)  # where the store is off (test_cache.py)
     monkeypatch.setattr(planner, "_STORE", [None])
     planner.set_executable_cache(tmp_path / "x")
     loads, load = [], planner._Stage._load
