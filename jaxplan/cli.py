@@ -215,10 +215,77 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load_map(path: str) -> np.ndarray:
-    from jaxplan.maps.files import load_map
+def input_path(name: str, kind: str = "map") -> str:
+    """The file a command's map or scenario argument names: ``sample:NAME`` is a file shipped
+    with jaxplan (:func:`jaxplan.maps.movingai.sample_path`; ``sample:arena`` is
+    ``arena.map`` for a map, ``arena.map.scen`` for a scenario), anything else the path as
+    given. Every command reads its file arguments through it.
 
-    return load_map(path)
+    Args:
+        name: the argument.
+        kind: ``"map"`` or ``"scen"``.
+
+    Returns:
+        The path to open.
+
+    Raises:
+        ValueError: a ``sample:`` name that jaxplan does not ship (the message lists the samples).
+
+    >>> os.path.basename(input_path("sample:arena", "scen"))
+    'arena.map.scen'
+    """
+    from jaxplan.maps import movingai
+
+    if not name.startswith(movingai.SAMPLE_PREFIX):
+        return name
+    base = name[len(movingai.SAMPLE_PREFIX) :]
+    if kind == "scen" and not base.endswith(".scen"):
+        base = (base if base.endswith(".map") else base + ".map") + ".scen"
+    return movingai.sample_path(base)
+
+
+#: The names the API's checks give in their messages -> the options of the commands that set
+#: them, so that an error names what the user typed (``--w must be in [0, 1], got 2.0``).
+API_OPTIONS = {
+    "HybridParams.w": "--w",
+    "w": "--w",
+    "max_path": "--max-path",
+    "max_steps": "--max-steps",
+    "robot_radius": "--robot-radius",
+    "threshold": "--threshold",
+    "start": "--start",
+    "goal": "--goal",
+    "frames": "--frames",
+}
+
+
+def named_option(e: ValueError) -> ValueError:
+    """``e`` with the API name its message starts with (:data:`API_OPTIONS`) replaced by the
+    option's; other messages unchanged.
+
+    >>> str(named_option(ValueError("max_path must be an integer >= 1, got 0")))
+    '--max-path must be an integer >= 1, got 0'
+    """
+    text = str(e)
+    for name, option in API_OPTIONS.items():
+        if text.startswith(name + " "):
+            return ValueError(option + text[len(name) :])
+        if text.startswith(name + "="):  # start=(2, 2) is on an obstacle
+            return ValueError(f"{option} {text[len(name) + 1 :]}")
+    return e
+
+
+def _check_plan_numbers(args) -> None:
+    """The numeric options of ``jaxplan plan`` / ``scen`` that no later check covers before any
+    work, through the API's own checks: ``--w`` (:func:`jaxplan.grid.check_unit_interval`,
+    which ``astar`` applies) and ``--max-path`` (:func:`jaxplan.search.search_config`).
+    ``--robot-radius``, ``--max-steps``, ``--set`` and the cells are checked by
+    :func:`jaxplan.planner.plan_one` and :mod:`jaxplan.presets` before they plan."""
+    from jaxplan import grid
+    from jaxplan.search import search_config
+
+    grid.check_unit_interval(args.w, "--w")
+    search_config(max_path=args.max_path)
 
 
 def _check_save_path(path: str) -> None:
@@ -276,6 +343,7 @@ def _cmd_plan(args) -> int:
     from jaxplan.status import Status, status_name
 
     memory = None if args.memory is None else parse_size(args.memory)
+    _check_plan_numbers(args)
     if args.save_path is not None:
         _check_save_path(args.save_path)
     if args.out is not None and os.path.splitext(args.out)[1].lower() not in (".png", ".pdf"):
@@ -284,22 +352,26 @@ def _cmd_plan(args) -> int:
         from jaxplan._optional import require
 
         require("matplotlib", "figures (--out)")
-    ext = os.path.splitext(args.map)[1].lower()
+    map_path = input_path(args.map)
+    ext = os.path.splitext(map_path)[1].lower()
     world = None
     if ext in (".yaml", ".yml"):
-        ros = files.read_ros(args.map, unknown_free=args.unknown_free)
+        ros = files.read_ros(map_path, unknown_free=args.unknown_free)
         occ = ros.occ
         world = (ros.origin, ros.resolution, occ.shape[0])
     else:
         if args.world:
             raise ValueError("--world needs a ROS .yaml map (it carries the resolution and the origin)")
-        occ = files.load_map(args.map, threshold=args.threshold, invert=args.invert)
+        occ = files.load_map(map_path, threshold=args.threshold, invert=args.invert)
     start, goal = np.asarray(args.start, np.float64), np.asarray(args.goal, np.float64)
-    if args.world:
+    if args.world:  # metres: the cell that holds the point (the grid planners take cells)
         start = np.asarray(grid.world_to_rc(start[0], start[1], *world))
         goal = np.asarray(grid.world_to_rc(goal[0], goal[1], *world))
-    if args.planner != "apf":  # the grid planners take cells
-        start, goal = np.floor(start + 0.5).astype(np.int32), np.floor(goal + 0.5).astype(np.int32)
+        if args.planner != "apf":
+            start, goal = np.floor(start + 0.5).astype(np.int32), np.floor(goal + 0.5).astype(np.int32)
+    elif args.planner != "apf":  # cells, refused unless whole numbers (as astar / hybrid_plan do)
+        start = grid.check_cell(occ, tuple(args.start), "start")
+        goal = grid.check_cell(occ, tuple(args.goal), "goal")
     me = ms = None
     if args.moving is not None:
         if args.planner == "astar":
@@ -354,7 +426,10 @@ def _cmd_plan(args) -> int:
     if rep.status == Status.NO_PATH:
         print(f"jaxplan plan: no path from {tuple(args.start)} to {tuple(args.goal)}", file=sys.stderr)
         return 1
-    if args.planner == "astar" or rep.status in (Status.PATH_OVERFLOW, Status.INVALID_INPUT):
+    if rep.status == Status.INVALID_INPUT:  # the checks above refuse what the planner would
+        print(f"jaxplan plan: error: the planner refused the input ({name})", file=sys.stderr)
+        return 2
+    if args.planner == "astar" or rep.status == Status.PATH_OVERFLOW:
         print(f"jaxplan plan: search incomplete ({name}); see --max-path", file=sys.stderr)
         return 3
     why = (
@@ -365,15 +440,18 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_scen(args) -> int:
-    from jaxplan import grid, status_counts
+    from jaxplan import status_counts
     from jaxplan.maps import movingai
     from jaxplan.search import path_cost64, plan_batch, search_config
     from jaxplan.search.batched import default_chunk
 
-    grid.check_unit_interval(args.w, "w")
-    occ = movingai.read_map(args.map)
-    scen = movingai.read_scen(args.scen)
-    movingai.check_scen_map(scen, occ, args.scen)
+    _check_plan_numbers(args)
+    if args.batch is not None and args.batch < 1:
+        raise ValueError(f"--batch must be an integer >= 1, got {args.batch}")
+    occ = movingai.read_map(input_path(args.map))
+    scen_path = input_path(args.scen, "scen")
+    scen = movingai.read_scen(scen_path)
+    movingai.check_scen_map(scen, occ, scen_path)
     q = len(scen.bucket)
     config = search_config(heuristic=args.heuristic, diagonal=args.diagonal, max_path=args.max_path)
     chunk = args.batch or default_chunk("exact", occ.shape)
@@ -576,7 +654,10 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryBudgetError as e:
         print(f"jaxplan {args.command}: {e}", file=sys.stderr)
         return MEMORY_EXIT
-    except (ValueError, OSError, MissingExtraError) as e:
+    except ValueError as e:
+        print(f"jaxplan {args.command}: error: {named_option(e)}", file=sys.stderr)
+        return 2
+    except (OSError, MissingExtraError) as e:
         print(f"jaxplan {args.command}: error: {e}", file=sys.stderr)
         return 2
 

@@ -224,3 +224,92 @@ def test_scen_without_queries_prints_no_timing(tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert "queries=0" in out and "no queries" in out and "per_query" not in out
+
+
+@pytest.fixture
+def small_map(tmp_path):
+    occ = np.zeros((5, 5), bool)
+    occ[1:4, 2] = True
+    np.save(tmp_path / "m.npy", occ)
+    return str(tmp_path / "m.npy")
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [
+        (["--w", "2"], "--w must be in [0, 1], got 2.0"),
+        (["--w", "nan"], "--w must be in [0, 1], got nan"),
+        (["--w", "-0.5", "--planner", "hybrid"], "--w must be in [0, 1]"),
+        (["--w", "1.5", "--planner", "apf"], "--w must be in [0, 1]"),
+        (["--max-path", "0"], "--max-path must be an integer >= 1"),
+        (["--robot-radius", "nan"], "--robot-radius must be >= 0"),
+        (["--robot-radius", "-1", "--planner", "hybrid"], "--robot-radius must be >= 0"),
+        (["--max-steps", "0", "--planner", "apf"], "--max-steps must be >= 1"),
+        (["--planner", "hybrid", "--set", "k_rep=-1"], "--set k_rep: APFParams.k_rep must be"),
+        (["--planner", "hybrid", "--w", "0.7", "--set", "rho0=0"], "--set rho0: APFParams.rho0 must be"),
+    ],
+)
+def test_plan_refuses_a_number_out_of_range_naming_the_option(small_map, capsys, extra, named):
+    """Invalid input is exit 2 before any work, named as the user typed it (not exit 3
+    "search incomplete (INVALID_INPUT)", not "--params None" when --params was not given)."""
+    rc = cli.main(["plan", small_map, "--start", "2", "0", "--goal", "2", "4", *extra])
+    out = capsys.readouterr()
+    assert rc == 2 and named in out.err and out.out == "", out.err
+    assert "None" not in out.err and "INVALID_INPUT" not in out.err
+
+
+@pytest.mark.parametrize("planner", ["astar", "hybrid"])
+def test_plan_refuses_fractional_cells(small_map, capsys, planner):
+    """The grid planners take cells: ``--start 1.5 2`` is refused like ``astar((1.5, 2), ...)``,
+    not rounded; ``--start 2.0 0`` is the cell (2, 0)."""
+    for flag, cell in (("--start", ["1.5", "0"]), ("--goal", ["2", "3.9"])):
+        cells = {"--start": ["2", "0"], "--goal": ["2", "4"], flag: cell}
+        argv = [
+            "plan",
+            small_map,
+            "--planner",
+            planner,
+            "--start",
+            *cells["--start"],
+            "--goal",
+            *cells["--goal"],
+        ]
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"{flag} must be an integer (row, col) pair" in err, err
+    assert cli.main(["plan", small_map, "--start", "2.0", "0", "--goal", "2", "4"]) == 0
+    assert cli.main(["plan", small_map, "--start", "2", "2", "--goal", "2", "4"]) == 2
+    assert "--start (2, 2) is on an obstacle" in capsys.readouterr().err
+
+
+def test_sweep_names_the_set_option(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", "--kind", "hybrid", "--set", "k_rep=-1", "--out", "never-written"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "--set k_rep: APFParams.k_rep" in err and "None" not in err, err
+
+
+def test_every_command_takes_the_sample_names(tmp_path, capsys):
+    """``sample:arena`` names the shipped map in ``plan`` and ``scen`` alike (and its
+    scenario as ``scen``'s second argument), through one resolver."""
+    out = tmp_path / "arena.csv"
+    argv = ["scen", "sample:arena", "sample:arena", "--out", str(out), "--batch", "64", "--quiet"]
+    assert cli.main(argv) == 0, capsys.readouterr().err
+    assert "queries=160 mismatches=0" in capsys.readouterr().out
+    assert cli.main([*argv[:2], "sample:arena.map.scen", *argv[3:]]) == 0
+    assert cli.input_path("sample:arena") == cli.input_path("sample:arena.map") == f"{DATA}/arena.map"
+    assert cli.input_path("sample:arena", "scen") == cli.input_path("sample:arena.map", "scen")
+    assert cli.input_path("maps/x.map") == "maps/x.map"
+    assert cli.main(["scen", "sample:nothing", "sample:arena", "--out", str(out)]) == 2
+    assert "no shipped sample 'nothing.map'; the samples are arena.map" in capsys.readouterr().err
+
+
+def test_scen_refuses_bad_numbers(capsys):
+    base = ["scen", "sample:arena", "sample:arena", "--out", "never-written.csv", "--quiet"]
+    for extra, named in (
+        (["--w", "nan"], "--w must be in [0, 1]"),
+        (["--batch", "0"], "--batch must be an integer >= 1"),
+        (["--max-path", "-1"], "--max-path must be an integer >= 1"),
+    ):
+        assert cli.main([*base, *extra]) == 2
+        assert named in capsys.readouterr().err

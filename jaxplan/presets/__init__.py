@@ -206,9 +206,22 @@ def add_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _with_option(e: ValueError, args) -> ValueError:
+def _with_option(
+    e: ValueError, args, sets: dict[str, float], base: dict[str, float] | None = None
+) -> ValueError:
+    """``e`` prefixed with the option that gave the value at fault: ``--set NAME=VALUE``, the
+    command's own option (``--w``) or ``--params``; the library's defaults never are."""
     text = str(e)
-    return ValueError(text if text.startswith("--") else f"--params {args.params}: {text}")
+    if text.startswith("--"):
+        return e
+    field = text.split(" ", 1)[0].rsplit(".", 1)[-1]  # "APFParams.k_rep must be ..." -> k_rep
+    if field in sets:
+        return ValueError(f"--set {field}: {text}")
+    if base and field in base:
+        return ValueError(f"--{field.replace('_', '-')}: {text}")
+    if args.params is not None:
+        return ValueError(f"--params {args.params}: {text}")
+    return e
 
 
 def from_args(args: argparse.Namespace, **base: float) -> HybridParams | None:
@@ -234,7 +247,7 @@ def from_args(args: argparse.Namespace, **base: float) -> HybridParams | None:
     try:
         return load(args.params or "table3", **{**base, **sets})
     except ValueError as e:
-        raise _with_option(e, args) from None
+        raise _with_option(e, args, sets, base) from None
 
 
 def sweep_values(args: argparse.Namespace, sweepable: tuple[str, ...]) -> dict[str, list[float]]:
@@ -265,7 +278,7 @@ def sweep_values(args: argparse.Namespace, sweepable: tuple[str, ...]) -> dict[s
         load(args.params or "table3", **sets)  # the whole set is checked
         vals = values(args.params) if args.params is not None else {}
     except ValueError as e:
-        raise _with_option(e, args) from None
+        raise _with_option(e, args, sets) from None
     defaults = values("table3")
     out = {k: [v] for k, v in vals.items() if k in sweepable and v != defaults[k]}
     out.update({k: [v] for k, v in sets.items()})
