@@ -224,11 +224,34 @@ def missing_chunks(out_dir: str, n_chunks: int) -> list[int]:
     return [i for i in range(n_chunks) if os.path.basename(chunk_path(out_dir, i)) not in present]
 
 
+def settled_chunks(out_dir: str) -> set[int]:
+    """Chunks that will not come: recorded as failed, or left by a process that crashed
+    (a ``running_XXXXX.json`` marker whose process died with a crash log), with every other
+    chunk of that process's share."""
+    from jaxplan.sweep._records import failed_records, running_markers
+
+    out = set(failed_records(out_dir))
+    for ci, rec in running_markers(out_dir).items():
+        if rec["state"] == "crashed":
+            out.add(ci)
+            proc = rec.get("process", {})
+            if (
+                isinstance(proc.get("index"), int)
+                and isinstance(proc.get("count"), int)
+                and proc["count"] > 0
+            ):
+                out.update(
+                    i for i in range(rec.get("n_chunks", ci + 1)) if i % proc["count"] == proc["index"]
+                )
+    return out
+
+
 def wait_for_chunks(
     out_dir: str, n_chunks: int, wait: float, poll: float = POLL_S, quiet: bool = False
 ) -> list[int]:
     """Wait until every chunk is in ``out_dir`` or ``wait`` seconds pass without a new one;
-    returns the chunks still missing (empty: complete). Says so on stderr if it waits."""
+    returns the chunks still missing (empty: complete). Says so on stderr if it waits. It
+    stops early once every missing chunk is one that will not come (:func:`settled_chunks`)."""
     missing = missing_chunks(out_dir, n_chunks)
     if missing and not quiet:
         print(
@@ -238,7 +261,7 @@ def wait_for_chunks(
         )
     last = time.monotonic()
     while missing:
-        if time.monotonic() - last >= wait:
+        if time.monotonic() - last >= wait or set(missing) <= settled_chunks(out_dir):
             break
         time.sleep(poll)
         now = missing_chunks(out_dir, n_chunks)
@@ -263,12 +286,44 @@ def missing_report(out_dir: str, missing: list[int], n_chunks: int, group: Proce
             lines.append(f"  process {p} of {group.num_processes}: chunk {shown}")
     if group.source != "options":
         lines.append(f"(the process ids and count came from {group.source})")
+    lines += _failure_lines(out_dir, missing)
     lines.append(
         "The finished chunks are kept. To finish the sweep, rerun the same command: with the same "
         "processes (after restarting the ones that died), or as one process (--num-processes 1, "
         "no --coordinator); only the missing chunks are computed."
     )
     return "\n".join(lines)
+
+
+def _failure_lines(out_dir: str, missing: list[int]) -> list[str]:
+    """What the folder says of the missing chunks that failed or whose process died."""
+    from jaxplan.sweep._records import FAILED, describe, failed_records, first_line, running_markers
+
+    failed, running = failed_records(out_dir), running_markers(out_dir)
+    out = []
+    for ci in missing:
+        if ci in failed:
+            rec = failed[ci]
+            out.append(f"  {describe(rec)} failed: {rec.get('error')} ({FAILED.format(ci)})")
+        elif ci in running and running[ci]["state"] != "running":
+            rec = running[ci]
+            proc = rec.get("process", {})
+            how = (
+                f"died ({first_line(rec['crash'])}; its crash log is {rec.get('crash_log')})"
+                if rec["state"] == "crashed"
+                else "stopped (killed, out of memory or the host lost: no crash log)"
+            )
+            out.append(
+                f"  {describe(rec)}: process {proc.get('index')} (pid {proc.get('pid')} on "
+                f"{proc.get('host')}) {how} while running it"
+            )
+    if out:
+        out.insert(0, "Of those:")
+        out.append(
+            "A rerun records a crashed chunk in failed_XXXXX.json and skips it, as it skips failed "
+            "ones, until that file is deleted (see 'When a chunk fails' in the sweeps guide)."
+        )
+    return out
 
 
 __all__ = [
@@ -281,5 +336,6 @@ __all__ = [
     "missing_chunks",
     "missing_report",
     "resolve",
+    "settled_chunks",
     "wait_for_chunks",
 ]

@@ -33,7 +33,9 @@ import inspect
 import itertools
 import json
 import os
+import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -46,6 +48,21 @@ from jaxplan.maps import structured
 from jaxplan.maps.generators import random_problem
 from jaxplan.memory import named_oom
 from jaxplan.status import Status
+from jaxplan.sweep._records import (
+    FAILED,
+    chunk_record,
+    crash_log,
+    describe,
+    failed_path,
+    failed_records,
+    read_json,
+    record_failure,
+    recover,
+    remove,
+    running_path,
+    this_process,
+    write_json,
+)
 from jaxplan.sweep.kinds import check_spec, get_kind
 
 if TYPE_CHECKING:
@@ -382,8 +399,18 @@ def run_sweep(
     process_count: int | None = None,
     devices: Sequence[jax.Device] | None = None,
     wait: float = 300.0,
+    retry_failed: bool = False,
 ) -> dict:
     """Run (or resume) a sweep into ``out_dir``.
+
+    A chunk that fails (an exception from its computation, or the process dying of a signal
+    such as SIGSEGV while it runs) is recorded in ``failed_XXXXX.json`` (the chunk, its map
+    indices, the process, the error or the crash log; see :func:`failed_chunks`). The other
+    chunks go on; a run in which a chunk failed ends with :class:`ChunkFailedError`, and later
+    runs skip the recorded chunks (with a note on stderr) until the record is deleted or
+    ``retry_failed`` is given. A crash is recognised by the next run (or by process 0 of a
+    sweep on several processes) from the ``running_XXXXX.json`` marker the dead process left
+    and its crash log (``crash_<host>_<pid>_<start>.log``, :mod:`faulthandler`'s traceback).
 
     Args:
       spec: the sweep (validated whole before anything is written).
@@ -399,6 +426,8 @@ def run_sweep(
       devices: devices that take chunks side by side (default ``jax.local_devices()``).
       wait: seconds a process other than 0 waits for process 0's manifest, whose chunk size
         it then uses (only process 0 plans one); ``TimeoutError`` after that.
+      retry_failed: run the chunks recorded as failed again (their records go once they
+        succeed) instead of skipping them.
 
     Returns:
       :func:`load_results` of the folder, or with ``load=False`` a summary dict.
@@ -409,6 +438,8 @@ def run_sweep(
         and how to make it smaller); the finished chunks stay on disk.
       KeyboardInterrupt: after Ctrl-C; the finished chunks stay on disk and a one-line
         resume hint is printed.
+      ChunkFailedError: a chunk failed in this run (after all the others ran); the message
+        names each, its maps and its record.
     """
     from jaxplan._progress import bar as tqdm
 
@@ -432,7 +463,15 @@ def run_sweep(
             chunk, compiled = plan_chunk(spec)
     n_chunks = -(-spec.n_maps // chunk)
     mine = my_chunks(n_chunks, pi, pc)
-    todo = [i for i in mine if not os.path.exists(chunk_path(out_dir, i))]
+    done = {i for i in mine if os.path.exists(chunk_path(out_dir, i))}
+    busy, notes = recover(out_dir, set(mine), done)
+    for line in notes:
+        print(f"jaxplan sweep: {line}", file=sys.stderr)
+    earlier = {ci: r for ci, r in failed_records(out_dir).items() if ci in mine and ci not in done}
+    skipped = [] if retry_failed else sorted(earlier)
+    if skipped:
+        print(_skip_note(out_dir, [earlier[ci] for ci in skipped]), file=sys.stderr)
+    todo = [i for i in mine if i not in done and i not in busy and i not in skipped]
     if max_chunks is not None:
         todo = todo[:max_chunks]
     os.makedirs(out_dir, exist_ok=True)
@@ -453,8 +492,9 @@ def run_sweep(
     per_device = chunk_fn(spec) if len(devs) > 1 else None  # one jit: compiles once per device
     outer, inner = _param_arrays(spec)
     n_combo = len(spec.combos())
-    done_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine if i not in todo) * n_combo
-    total_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine) * n_combo
+    done_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in done) * n_combo
+    left = set(skipped) | busy  # not this run's: failed before, or another process's now
+    total_runs = sum(min(chunk, spec.n_maps - i * chunk) for i in mine if i not in left) * n_combo
     bar = tqdm(
         total=total_runs,
         initial=done_runs,
@@ -465,33 +505,75 @@ def run_sweep(
         smoothing=0.1,
     )
 
+    proc = dict(this_process(), index=pi, count=pc)
+    failures: list[dict] = []
+    marked: set[int] = set()  # chunks whose running marker is on disk
+
+    def failed(ci, error: BaseException):
+        """Record chunk ``ci``'s failure (unless it is one of memory: named_oom's) and go on."""
+        if isinstance(error, MemoryError) or "RESOURCE_EXHAUSTED" in str(error):
+            raise error
+        rec = _chunk_record(ci)
+        path = record_failure(
+            out_dir, rec, f"{type(error).__name__}: {error}", "".join(traceback.format_exception(error))
+        )
+        remove(running_path(out_dir, ci))
+        marked.discard(ci)
+        failures.append(read_json(path) or rec)
+        bar.write(
+            f"jaxplan sweep: {describe(rec)} failed ({type(error).__name__}): recorded in {path}",
+            file=sys.stderr,
+        )
+
+    def _chunk_record(ci):
+        lo = ci * chunk
+        return chunk_record(
+            ci, lo, min(lo + chunk, spec.n_maps), (lo, lo + chunk), spec.n_maps, n_chunks, proc
+        )
+
     def launch(ci, dev):
         lo = ci * chunk
         hi = min(lo + chunk, spec.n_maps)
-        occ, start, goal, ok = drawn.pop(ci) if ci in drawn else chunk_maps(ci)
-        args = (occ, start, goal, outer, inner)
-        if per_device is not None:  # the one-device path reuses `compiled`
-            out = per_device(*jax.device_put(args, dev))
-        else:
-            out = compiled(*args)
+        write_json(running_path(out_dir, ci), _chunk_record(ci))
+        marked.add(ci)
+        try:
+            occ, start, goal, ok = drawn.pop(ci) if ci in drawn else chunk_maps(ci)
+            args = (occ, start, goal, outer, inner)
+            if per_device is not None:  # the one-device path reuses `compiled`
+                out = per_device(*jax.device_put(args, dev))
+            else:
+                out = compiled(*args)
+        except Exception as e:  # noqa: BLE001 (the chunk's failure is recorded, the sweep goes on)
+            failed(ci, e)
+            return None
         return ci, lo, hi, time.perf_counter(), start, goal, ok, out
 
     def finish(item):
+        if item is None:
+            return
         ci, lo, hi, t0, start, goal, ok, out = item
-        arrays = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
+        try:
+            arrays = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
+        except Exception as e:  # noqa: BLE001 (an error of the computation surfaces here)
+            failed(ci, e)
+            return
         arrays["map_index"] = np.arange(lo, hi)
         arrays["start"] = np.asarray(start)[: hi - lo]
         arrays["goal"] = np.asarray(goal)[: hi - lo]
         arrays["placed"] = np.asarray(ok)[: hi - lo]
         arrays["wall_s"] = np.float64(time.perf_counter() - t0)
         _write_atomic(chunk_path(out_dir, ci), arrays)
+        remove(running_path(out_dir, ci))
+        marked.discard(ci)
+        if ci in earlier:  # retried: it worked this time
+            remove(failed_path(out_dir, ci))
         bar.update((hi - lo) * n_combo)
 
     in_flight = []
     what = f"a sweep chunk of {chunk} maps x {n_combo} combinations on {spec.size} x {spec.size}"
     hint = "lower --chunk (SweepSpec.chunk) or --memory (memory_gib), which sets it; finished chunks are kept"
     try:
-        with named_oom(what, hint):
+        with named_oom(what, hint), crash_log(out_dir, proc):
             for k, ci in enumerate(todo):
                 in_flight.append(launch(ci, devs[k % len(devs)]))
                 if len(in_flight) >= len(devs):
@@ -502,7 +584,12 @@ def run_sweep(
         bar.close()
         print(f"\ninterrupted: finished chunks are kept in {out_dir}; rerun the same command to resume")
         raise
+    finally:  # stopped by an exception, not by a crash: the chunks in flight simply run again
+        for ci in marked:
+            remove(running_path(out_dir, ci))
     bar.close()
+    if failures:
+        raise ChunkFailedError(out_dir, failures)
     run_s = time.perf_counter() - t_run
     if load:
         return load_results(out_dir)
@@ -515,7 +602,61 @@ def run_sweep(
         "runs": total_runs - done_runs,
         "compile_s": compile_s,
         "run_s": run_s,
+        "failed": sorted(failed_records(out_dir)),
     }
+
+
+class ChunkFailedError(RuntimeError):
+    """Chunks of a sweep failed in this run; each is recorded in ``failed_XXXXX.json``.
+
+    ``records``: the records (:func:`failed_chunks`); the message names each chunk, its maps,
+    the error and how to skip, retry or rebuild them."""
+
+    def __init__(self, out_dir: str, records: list[dict]):
+        self.out_dir, self.records = out_dir, records
+        lines = [f"{len(records)} sweep chunk{'s' * (len(records) > 1)} failed in {out_dir}:"]
+        for rec in records[:12]:
+            lines.append(f"  {describe(rec)}: {rec['error']} ({FAILED.format(rec['chunk'])})")
+        if len(records) > 12:
+            lines.append(f"  ... ({len(records) - 12} more)")
+        lines.append(_HOW)
+        super().__init__("\n".join(lines))
+
+
+_HOW = (
+    "The other chunks ran and are kept. A rerun of the same command skips the failed chunks (their "
+    "maps are then absent from the results); delete a failed_XXXXX.json (or pass "
+    "run_sweep(..., retry_failed=True)) to run that chunk again. Rebuild a chunk's maps with "
+    "jaxplan.sweep.problems_for(spec, range(lo, hi)), 'maps' in its record."
+)
+
+
+def _skip_note(out_dir: str, records: list[dict]) -> str:
+    shown = ", ".join(describe(r) for r in records[:12]) + (
+        f", ... ({len(records) - 12} more)" if len(records) > 12 else ""
+    )
+    return (
+        f"jaxplan sweep: skipping {len(records)} chunk{'s' * (len(records) > 1)} that failed before: {shown}; "
+        f"the records are {os.path.join(out_dir, 'failed_XXXXX.json')}: delete one to run its chunk again"
+    )
+
+
+def failed_chunks(out_dir: str) -> list[dict]:
+    """The failure records of a sweep folder, by chunk (``failed_XXXXX.json``).
+
+    Each holds ``chunk``, ``maps`` (``[lo, hi)``: the map indices it computes, for
+    :func:`problems_for`), ``lanes`` (``[a, b)``: the compiled call's lanes, indices modulo
+    ``n_maps``), ``process`` (host, pid), ``error`` (one line: the exception, or ``the
+    process died: Fatal Python error: Segmentation fault``), ``detail`` (the traceback or the
+    crash log), ``started`` and ``failed`` (UTC times).
+
+    Args:
+        out_dir: the sweep folder.
+
+    Returns:
+        The records, by chunk index.
+    """
+    return [rec for _, rec in sorted(failed_records(out_dir).items())]
 
 
 def _await_manifest(spec: SweepSpec, out_dir: str, wait: float) -> dict:
@@ -573,8 +714,8 @@ def load_results(out_dir: str) -> dict:
     Returns:
         A dict: every metric as ``(n, C)`` for the ``n`` maps done and ``C`` combinations,
         ``map_index`` ``(n,)``, ``combos`` (the list of parameter dicts), ``spec``,
-        ``manifest``, ``complete`` (all chunks present) and ``missing`` (indices of absent
-        chunks).
+        ``manifest``, ``complete`` (all chunks present), ``missing`` (indices of absent
+        chunks) and ``failed`` (those of them recorded as failed, :func:`failed_chunks`).
     """
     manifest = read_manifest(out_dir)
     spec = SweepSpec(**manifest["spec"])
@@ -589,6 +730,7 @@ def load_results(out_dir: str) -> dict:
         "manifest": manifest,
         "complete": not missing,
         "missing": missing,
+        "failed": sorted(failed_records(out_dir)),
     }
     if parts:
         for k in parts[0]:
@@ -704,10 +846,12 @@ def load_frame(out_dir: str) -> pandas.DataFrame:
 __all__ = [
     "CHUNK_QUANTUM",
     "MAX_RUNS_PER_CHUNK",
+    "ChunkFailedError",
     "SweepSpec",
     "check",
     "chunk_fn",
     "compiled_bytes",
+    "failed_chunks",
     "PROVENANCE",
     "load_frame",
     "load_results",
