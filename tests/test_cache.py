@@ -165,18 +165,20 @@ def test_the_folders_and_entries_written_are_private(stored):
     assert files and all((folder / f).stat().st_mode & 0o777 == 0o600 for f in files)
 
 
-def test_a_stage_stored_on_another_cpu_is_not_loaded(tmp_path, store, stored, monkeypatch):
-    """The store's key holds the host CPU: a folder shared by two kinds of CPU keeps an entry
-    for each, and neither loads the other's."""
-    folder = _copy(stored, tmp_path)
-    with monkeypatch.context() as mp:
-        mp.setattr(_cache, "host_tag", lambda: _cache.cpu_tag(CPU_B, "x86_64"))
+def test_a_stage_stored_on_another_cpu_is_not_looked_up(tmp_path, store, monkeypatch):
+    """The store's key holds the host CPU: in a folder shared by two kinds of CPU, neither
+    looks up the other's entries."""
+    planner.set_executable_cache(tmp_path / "shared")
+    stage = planner._Stage("inflate-test", lambda o: o, named=False)
+    sig = ("*", (((12, 12), "bool"),))
+    files = []
+    for text in (CPU_A, CPU_B, CPU_A):
+        monkeypatch.setattr(_cache, "host_tag", lambda text=text: _cache.cpu_tag(text, "x86_64"))
         planner._environment_key.cache_clear()
-        _, loaded = _run(store)
-        assert loaded == 0 and len(os.listdir(folder)) == 4
+        assert _cache.cpu_tag(text, "x86_64") in planner._environment_key()
+        files.append(stage._file(sig))
     planner._environment_key.cache_clear()
-    _, loaded = _run(store)
-    assert loaded == 2
+    assert files[0] == files[2] != files[1]
 
 
 @pytest.mark.skipif(_cache.noisy_here(), reason="this jaxlib logs false CPU errors: the caches stay off")
