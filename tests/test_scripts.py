@@ -162,19 +162,20 @@ def test_big_maps_small(tmp_path):
 @pytest.mark.skipif(sys.platform != "linux", reason="ru_maxrss in KiB and its carry-over across exec: Linux")
 def test_big_maps_peak_rss_is_the_childs_own():
     # Linux keeps a process's memory high-water mark across exec: os.wait4 on a child of a
-    # large process (a pytest worker) reads the parent's peak, not the child's
+    # large process (a pytest worker) reads the parent's peak, not the child's (issue 34)
     import numpy as np
 
     measured = runpy.run_path(str(ROOT / "sweeps" / "big_maps.py"))["measured"]
-    held = np.ones(500 << 20, np.uint8)  # 500 MiB touched in this process
-    small = measured([sys.executable, "-c", "pass"], dict(os.environ))
-    big = measured([sys.executable, "-c", "b = b'x' * (300 << 20)"], dict(os.environ))
+    held = np.ones(256 << 20, np.uint8)  # 256 MiB touched in this process
+    env = dict(os.environ)
+    small = measured([sys.executable, "-S", "-c", "pass"], env)
+    big = measured([sys.executable, "-S", "-c", "b = b'x' * (100 << 20)"], env)
     assert held[-1] == 1
     assert (small["rc"], small["signal"], big["rc"]) == (0, None, 0)
-    assert small["peak_rss_mib"] < 100, small
-    assert 300 < big["peak_rss_mib"] < 400, big  # the child's own 300 MiB, not this process's 500+
+    assert small["peak_rss_mib"] < 50, small  # a bare Python: about 9 MiB (os.wait4 here: 283)
+    assert 100 < big["peak_rss_mib"] < 150, big  # its own 100 MiB, not this process's 256+
     died = measured(
-        [sys.executable, "-c", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)"], dict(os.environ)
+        [sys.executable, "-S", "-c", "import os, signal; os.kill(os.getpid(), signal.SIGSEGV)"], env
     )
     assert (died["rc"], died["signal"]) == (-11, "SIGSEGV")
 
