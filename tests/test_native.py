@@ -440,3 +440,25 @@ def test_the_scalar_and_sse_neighbourhood_tests_search_alike(tmp_path):
         ]
         sums[form] = [o.split("checksum ")[1].strip() for o in outs]
     assert sums["sse"] == sums["scalar"], sums
+
+
+def test_a_search_after_one_on_another_shape_with_as_many_cells():
+    # 6 x 1 and 1 x 6 maps pad to the same number of cells; the per-thread scratch is laid out
+    # for one shape, and reusing it for the other (its padding ring free) gave wrong counts, or
+    # a write past the scratch with several lanes
+    tall = np.array([[1], [0], [1], [0], [1], [0]], bool)
+    flat = np.zeros((1, 6), bool)
+    jaxplan.astar(tall, (3, 0), (3, 0), w=0.75, heuristic="octile", max_path=12, backend="native")
+    got = {
+        b: jaxplan.astar(flat, (0, 0), (0, 3), w=0.5, heuristic="octile", max_path=12, backend=b)
+        for b in ("native", "jax")
+    }
+    for field in ("status", "cost", "path", "path_len", "expanded", "generated"):
+        assert np.array_equal(np.asarray(getattr(got["native"], field)), np.asarray(getattr(got["jax"], field)))
+    # eight lanes of each shape, one batch after the other
+    maps = [np.broadcast_to(m, (8, *m.shape)) for m in (tall, flat)]
+    w = np.full(8, 0.5, np.float32)
+    for occ, s, g in ((maps[0], (1, 0), (5, 0)), (maps[1], (0, 0), (0, 5)), (maps[0], (1, 0), (3, 0))):
+        s, g = np.tile(np.int32(s), (8, 1)), np.tile(np.int32(g), (8, 1))
+        nat, jx = (batched_astar(max_path=12, backend=b)(occ, s, g, w) for b in ("native", "jax"))
+        assert np.array_equal(nat.generated, jx.generated) and np.array_equal(nat.path, jx.path)

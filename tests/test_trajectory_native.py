@@ -132,6 +132,18 @@ def test_edge_paths_equal_the_jax_stage():
     assert out["n_nodes"].tolist()[:4] == [0, 1, 2, 2]
 
 
+def test_path_buffers_whose_arc_lengths_sum_over_several_levels():
+    # a path capacity of 400 gives a dense buffer of 2 + 398 * 16 rows: the arc lengths' prefix
+    # sums recurse over three levels of blocks (each level's scratch row is sized before the
+    # recursion; growing them inside it had the caller read freed memory, make test-sanitize)
+    n = 32
+    occ, path, plen = searched(5, n, (20, 20), 0.25)
+    long = np.full((n, 400, 2), -1, np.int32)
+    long[:, : path.shape[1]] = path
+    out = assert_same((occ, long, plen, *params(4, n)), 2 * path.shape[1] + 2)
+    assert (out["n_points"] > 2).any()
+
+
 def test_shared_parameters_and_nested_vmap():
     occ, path, plen = searched(5, 24, (16, 16), 0.2)
     cap = 2 * path.shape[1] + 2

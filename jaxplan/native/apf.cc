@@ -128,7 +128,7 @@ Here Force(const Config& cfg, const int32_t* cells, const uint32_t* words, float
   int k = 0;
   float m_static = kBig;
   for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
-    uint32_t bits = words[wd];
+    uint32_t bits = WindowWord(cfg, words, wd);
     while (bits) {
       const int s = static_cast<int>(32 * wd) + __builtin_ctz(bits);
       bits &= bits - 1;
@@ -270,6 +270,7 @@ std::string CheckTables(Config* cfg, const ffi::Buffer<ffi::U32>& bits, const ff
   const auto bd = bits.dimensions();
   if (bd.size() != 2 || bd[0] < 1 || bd[1] != (cfg->n_cells + 31) / 32) return "bits must be (M, ceil(S / 32))";
   cfg->n_words = bd[1];
+  cfg->last_word_mask = cfg->n_cells % 32 == 0 ? ~0u : (1u << (cfg->n_cells % 32)) - 1u;
   const int32_t* c = cells.typed_data();
   for (int64_t s = 0; s < cfg->n_cells; ++s) {
     if (std::abs(c[2 * s]) > kMaxWindowOffset || std::abs(c[2 * s + 1]) > kMaxWindowOffset)
@@ -296,7 +297,12 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   cfg.record_every = record_every;
   cfg.turn_tol = turn_tol;
   if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
-  if (max_steps < 0 || stall_window < 1 || record_every < 1) return bad("bad config");
+  // the step cap, stall window and recording period size buffers and rows: bounded far above
+  // any rollout, so no size computed from them overflows
+  constexpr int64_t kMaxCount = int64_t{1} << 40;
+  if (max_steps < 0 || stall_window < 1 || record_every < 1 || max_steps > kMaxCount || stall_window > kMaxCount ||
+      record_every > kMaxCount)
+    return bad("bad config (max_steps, stall_window, record_every)");
   if (record != kRecordNone && record != kRecordEveryK && record != kRecordFull) return bad("bad record code");
   const auto sd = start.dimensions();
   if (!Shape(sd, {-1, 2})) return bad("start must be (N, 2)");

@@ -101,7 +101,7 @@ inline void ListCells(const Config& cfg, Lanes& L, int l) {
   if (L.own[l]) L.hit0[l] = -1;
   int k = 0;
   for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
-    uint32_t bits = words[wd];
+    uint32_t bits = WindowWord(cfg, words, wd);
     const int base = static_cast<int>(32 * wd);
     while (bits) {
       const int s = base + __builtin_ctz(bits);

@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <cstring>
 
+#include "convert.h"
 #include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
 
 namespace jaxplan_apf {
@@ -30,7 +31,14 @@ struct Config {
   bool nearest = false, improved = true, goal_final = true, goal_scaled = true, rep_subgoal = false;
   bool use_traj = false;
   float turn_tol = 1e-3f, rho0_max = 2.0f;
+  uint32_t last_word_mask = ~0u;  // the bits of the last window word that name cells (< n_cells)
 };
+
+// Word wd of a cell's window flags, without the bits past the window's last cell (the engine
+// unpacks only the window's cells, so such bits in the table are ignored, never an index).
+inline uint32_t WindowWord(const Config& cfg, const uint32_t* words, int64_t wd) {
+  return wd + 1 == cfg.n_words ? words[wd] & cfg.last_word_mask : words[wd];
+}
 
 struct Inputs {
   const uint32_t* bits;
@@ -355,8 +363,8 @@ inline int64_t ClampL(int64_t x, int64_t lo, int64_t hi) { return x < lo ? lo : 
 inline const uint32_t* WordsAt(const Config& cfg, const uint32_t* bits, int64_t n_bits_rows, int32_t cell_base,
                                float q_r, float q_c, int32_t* cl_r, int32_t* cl_c, bool* inside) {
   const int32_t h = static_cast<int32_t>(cfg.h), w = static_cast<int32_t>(cfg.w);
-  const int32_t cell_r = static_cast<int32_t>(__builtin_floorf(q_r + 0.5f));
-  const int32_t cell_c = static_cast<int32_t>(__builtin_floorf(q_c + 0.5f));
+  const int32_t cell_r = ToInt32(__builtin_floorf(q_r + 0.5f));  // the engine's astype(int32)
+  const int32_t cell_c = ToInt32(__builtin_floorf(q_c + 0.5f));
   *inside = cell_r >= 0 && cell_r < h && cell_c >= 0 && cell_c < w;
   *cl_r = ClampI(cell_r, 0, h - 1);
   *cl_c = ClampI(cell_c, 0, w - 1);

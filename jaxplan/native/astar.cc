@@ -321,10 +321,15 @@ struct Scratch {
   Heap heap;
   std::vector<int32_t> rev;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
+  int64_t h = -1, w = -1;        // the map shape the buffers are laid out for
 
   void Prepare(const Config& cfg, const uint8_t* occ) {
     const int64_t pw = cfg.w + 2, pn = (cfg.h + 2) * pw;
-    if (static_cast<int64_t>(move.size()) != pn) {
+    // laid out anew for every other shape, also one with as many padded cells (6 x 1 after
+    // 1 x 6): `free` keeps its padding ring only for the shape it was built for
+    if (cfg.h != h || cfg.w != w) {
+      h = cfg.h;
+      w = cfg.w;
       free.assign(pn + 4, 0);  // ThreeFree reads a byte past the last padded cell
       g.assign(pn + 1, kInf);
       move.assign(pn, Move{});
@@ -743,7 +748,8 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   cfg.w = odims[r + 1];
   const int64_t n_cells = cfg.h * cfg.w;
   if (cfg.h < 1 || cfg.w < 1) return ffi::Error::InvalidArgument("jaxplan native astar: empty map");
-  if (n_cells >= (int64_t{1} << 31) - 1 || cfg.h >= (int64_t{1} << 24) || cfg.w >= (int64_t{1} << 24)) {
+  // the search indexes the map padded by one ring of cells with int32
+  if ((cfg.h + 2) * (cfg.w + 2) >= (int64_t{1} << 31) - 1 || cfg.h >= (int64_t{1} << 24) || cfg.w >= (int64_t{1} << 24)) {
     return ffi::Error::InvalidArgument("jaxplan native astar: map too large for int32 flat indices");
   }
   if (max_path - 1 > (int64_t{1} << 22)) {

@@ -32,10 +32,12 @@
 #include <vector>
 
 #include "broadcast.h"
+#include "convert.h"
 #include "pool.h"
 #include "xla/ffi/api/ffi.h"
 
 namespace ffi = xla::ffi;
+using jaxplan_native::ToInt32;
 
 namespace {
 
@@ -51,14 +53,6 @@ inline float Norm(float dr, float dc) {
   const float a = dr * dr;
   const float b = dc * dc;
   return std::sqrt(a + b);
-}
-
-// XLA's float -> int32 conversion: NaN -> 0, saturated at the int32 range.
-inline int32_t ToInt32(float x) {
-  if (!(x == x)) return 0;
-  if (x >= 2147483648.0f) return std::numeric_limits<int32_t>::max();
-  if (x <= -2147483648.0f) return std::numeric_limits<int32_t>::min();
-  return static_cast<int32_t>(x);
 }
 
 // jnp.minimum / jnp.maximum on non-NaN floats.
@@ -130,8 +124,8 @@ bool SegmentFree(const Map& m, Pt a, Pt b, float half) {
 // jaxplan.path._capped_clearance: min(distance to the nearest obstacle square, cap) from the
 // window of half-side wm around the map cell nearest p's cell.
 float CappedClearance(const Map& m, Pt p, int64_t wm, float cap) {
-  const int64_t cr = std::clamp<int64_t>(static_cast<int64_t>(std::floor(p.r + 0.5f)), 0, m.h - 1);
-  const int64_t cc = std::clamp<int64_t>(static_cast<int64_t>(std::floor(p.c + 0.5f)), 0, m.w - 1);
+  const int64_t cr = std::clamp<int64_t>(ToInt32(std::floor(p.r + 0.5f)), 0, m.h - 1);
+  const int64_t cc = std::clamp<int64_t>(ToInt32(std::floor(p.c + 0.5f)), 0, m.w - 1);
   float best = kInf;
   for (int64_t r = cr - wm; r <= cr + wm; ++r) {
     for (int64_t c = cc - wm; c <= cc + wm; ++c) {
@@ -141,21 +135,45 @@ float CappedClearance(const Map& m, Pt p, int64_t wm, float cap) {
   return Min(best, cap);
 }
 
-// jaxplan.path.point_clearance without a cap: the nearest obstacle square, over rings of cells
-// around p's cell until no further ring can be nearer (inf on an empty map).
+// jaxplan.path.point_clearance without a cap: the nearest obstacle square (inf on an empty map).
+// Over the rings of cells around p's cell that hold map cells, until no further ring can be
+// nearer; for a point that is not finite, or so far out that its cell is not within half a cell
+// of it, a min over every cell (NaN-propagating, as jnp.min: a NaN point gives NaN).
 float ExactClearance(const Map& m, Pt p) {
+  constexpr float kFar = 4194304.0f;  // 2^22: float32 still resolves half a cell out to here
+  if (!(std::fabs(p.r) < kFar && std::fabs(p.c) < kFar)) {
+    float best = kInf;
+    for (int64_t r = 0; r < m.h; ++r) {
+      for (int64_t c = 0; c < m.w; ++c) {
+        if (!m.Obstacle(r, c)) continue;
+        const float d = SquareDistance(p, static_cast<float>(r), static_cast<float>(c));
+        best = d == d ? Min(best, d) : d;
+        if (best != best) return best;
+      }
+    }
+    return best;
+  }
   const int64_t cr = static_cast<int64_t>(std::floor(p.r + 0.5f));
   const int64_t cc = static_cast<int64_t>(std::floor(p.c + 0.5f));
+  // the first ring that reaches the map (the Chebyshev distance to it) and the last one
+  const int64_t near = std::max({int64_t{0}, -cr, cr - (m.h - 1), -cc, cc - (m.w - 1)});
   const int64_t far = std::max({std::abs(cr), std::abs(cr - m.h + 1), std::abs(cc), std::abs(cc - m.w + 1)}) + 1;
   float best = kInf;
-  for (int64_t ring = 0; ring <= far; ++ring) {
+  for (int64_t ring = near; ring <= far; ++ring) {
     // a square in ring R is at least R - 1 from p (p lies within 0.5 of its cell's centre)
     if (static_cast<float>(ring - 1) > best) break;
-    for (int64_t r = cr - ring; r <= cr + ring; ++r) {
+    const int64_t r_lo = std::max<int64_t>(cr - ring, 0), r_hi = std::min<int64_t>(cr + ring, m.h - 1);
+    for (int64_t r = r_lo; r <= r_hi; ++r) {
       const bool edge = r == cr - ring || r == cr + ring;
-      const int64_t step = edge ? 1 : 2 * ring;  // ring 0 is one edge row
-      for (int64_t c = cc - ring; c <= cc + ring; c += step) {
-        if (m.Obstacle(r, c)) best = Min(best, SquareDistance(p, static_cast<float>(r), static_cast<float>(c)));
+      if (edge) {  // the whole row of the ring within the map
+        const int64_t c_lo = std::max<int64_t>(cc - ring, 0), c_hi = std::min<int64_t>(cc + ring, m.w - 1);
+        for (int64_t c = c_lo; c <= c_hi; ++c) {
+          if (m.Obstacle(r, c)) best = Min(best, SquareDistance(p, static_cast<float>(r), static_cast<float>(c)));
+        }
+      } else {  // its two side cells
+        for (const int64_t c : {cc - ring, cc + ring}) {
+          if (m.Obstacle(r, c)) best = Min(best, SquareDistance(p, static_cast<float>(r), static_cast<float>(c)));
+        }
       }
     }
   }
