@@ -15,7 +15,7 @@ NATIVE_SOURCES := CMakeLists.txt jaxplan/native/layout.py $(wildcard jaxplan/nat
 # the editable install: no build isolation (the build tools are in the lock), one build folder
 EDITABLE := --no-deps --no-build-isolation -Cbuild-dir=build/editable -e .
 
-.PHONY: install demo test test-all test-lowest test-wheel docs docs-serve lint format bench figures lock clean
+.PHONY: install demo test test-all test-lowest test-sanitize test-wheel docs docs-serve lint format bench figures lock clean
 
 $(STAMP): pyproject.toml $(LOCK) $(NATIVE_SOURCES)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -49,12 +49,35 @@ test-wheel: $(STAMP)
 	$(BIN)/python tests/package/check_wheel.py
 
 # every test, also the slow ones; the wheel also beside the newest jax on a newer Python (if one is
-# installed); and the default suite once more at the lowest supported versions
+# installed); the native tests and the fuzz suite under the sanitizers; and the default suite once
+# more at the lowest supported versions
 test-all: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "slow or not slow"
 	$(BIN)/python tests/package/check_wheel.py --latest auto
+	$(MAKE) test-sanitize
 	$(MAKE) test-lowest
+
+# the native kernels built with AddressSanitizer and UndefinedBehaviorSanitizer (CMake option
+# JAXPLAN_SANITIZE) into build/sanitize, then the native tests and the fuzz suite against them:
+# the library is named by JAXPLAN_NATIVE_LIB and the ASan runtime preloaded (Python is not built
+# with it), with libstdc++ (ASan wraps its throw, which jaxlib uses); any report ends the process, so it fails the run. Leak checks are off (the
+# interpreter never frees its own memory at exit).
+SAN_BUILD := build/sanitize
+SAN_LIB := $(SAN_BUILD)/libjaxplan_native.so
+SAN_TESTS := tests/test_native.py tests/test_closing_native.py tests/test_trajectory_native.py \
+	tests/test_apf_native.py tests/test_apf_simd.py $(wildcard tests/test_fuzz*.py)
+SAN_ENV := LD_PRELOAD="$$($(CXX) -print-file-name=libasan.so) $$($(CXX) -print-file-name=libstdc++.so)" JAXPLAN_NATIVE_LIB=$(abspath $(SAN_LIB)) \
+	ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:detect_stack_use_after_return=0 \
+	UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+
+$(SAN_LIB): $(STAMP) $(NATIVE_SOURCES)
+	$(BIN)/cmake -S . -B $(SAN_BUILD) -G Ninja -DCMAKE_MAKE_PROGRAM=$(abspath $(BIN)/ninja) \
+		-DJAXPLAN_SANITIZE=ON -DPython_EXECUTABLE=$(abspath $(BIN)/python) > $(SAN_BUILD).log
+	$(BIN)/cmake --build $(SAN_BUILD) >> $(SAN_BUILD).log
+
+test-sanitize: $(SAN_LIB)
+	$(SAN_ENV) $(BIN)/python -m pytest -q -n 2 --dist loadfile -m "slow or not slow" -p no:cacheprovider $(SAN_TESTS)
 
 # the default suite in a venv holding the lower bounds of pyproject.toml (requirements/lowest.txt)
 test-lowest: $(LOWEST_VENV)/.installed
