@@ -510,6 +510,10 @@ def _cmd_replay(args) -> int:
         from jaxplan._optional import require
 
         require("matplotlib", "replay figures (--out)")
+    if ext == ".gif":
+        from jaxplan.plot import check_frames
+
+        check_frames(args.frames)
     if not os.path.exists(os.path.join(args.run_dir, "manifest.json")):
         raise ValueError(f"{args.run_dir}: no manifest.json (not a sweep folder)")
     result = rp.replay(args.run_dir, args.row, backend=args.backend, trajectory=args.out is not None)

@@ -193,6 +193,87 @@ __all__ = [
 ]
 
 
+def _wrap_to(text_artist, renderer, max_width: float) -> None:
+    """Break ``text_artist``'s text at spaces into lines no wider than ``max_width`` pixels
+    (a word wider than that stays whole on its line)."""
+    lines = []
+    for paragraph in text_artist.get_text().split("\n"):
+        line = ""
+        for word in paragraph.split(" "):
+            trial = f"{line} {word}" if line else word
+            text_artist.set_text(trial)
+            if line and text_artist.get_window_extent(renderer).width > max_width:
+                lines.append(line.rstrip())
+                line = word
+            else:
+                line = trial
+        lines.append(line.rstrip())
+    text_artist.set_text("\n".join(lines))
+
+
+def check_frames(frames: int) -> int:
+    """The number of frames of an animation, checked.
+
+    Args:
+        frames: the number asked for (fewer are drawn when the rollout has fewer positions).
+
+    Returns:
+        ``frames`` as an ``int``.
+
+    Raises:
+        ValueError: not an integer >= 1.
+
+    >>> check_frames(0)
+    Traceback (most recent call last):
+    ...
+    ValueError: frames must be an integer >= 1, got 0
+    """
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise ValueError(f"frames must be an integer >= 1, got {frames!r}")
+    return int(frames)
+
+
+def _packed(canvas) -> np.ndarray:
+    """A copy of an Agg canvas's pixels, ``(H, W)`` uint32, one RGBA pixel each (R in the low byte)."""
+    return np.asarray(canvas.buffer_rgba()).view("<u4")[..., 0].copy()
+
+
+def _one_palette(still: np.ndarray, frames: list[np.ndarray]) -> tuple[list[np.ndarray], list[int]]:
+    """Index the frames of an animation (:func:`_packed` pixels) on one palette of at most
+    256 colours (GIF's), each pixel on its nearest entry; ``still`` is the background they
+    were drawn on, so only the pixels that differ from it are looked up per frame. The
+    palette is Pillow's median cut of a few frames, with the figure's own colours (white, the
+    grid, :data:`COLORS`) put in exactly (Pillow's own mapping onto a palette is approximate:
+    white came out 252, 252, 252)."""
+    from PIL import Image
+
+    def rgb(keys):  # (...,) packed -> (..., 3) int64
+        return np.stack([keys & 255, (keys >> 8) & 255, (keys >> 16) & 255], axis=-1).astype(np.int64)
+
+    sample = np.concatenate(frames[:: max(1, len(frames) // 8)] + frames[-1:])
+    cut = Image.fromarray(rgb(sample).astype(np.uint8)).quantize(
+        256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+    )
+    entries = np.asarray(cut.getpalette()[:768], np.int64).reshape(-1, 3)
+    for c in ["#ffffff", "#cccccc", *COLORS.values()]:
+        exact = np.array([int(c[k : k + 2], 16) for k in (1, 3, 5)])
+        entries[np.argmin(((entries - exact) ** 2).sum(axis=1))] = exact
+
+    def nearest(keys):  # (n,) packed -> (n,) uint8 palette indices, each colour looked up once
+        colours, where = np.unique(keys, return_inverse=True)
+        best = np.argmin(((rgb(colours)[:, None, :] - entries[None]) ** 2).sum(axis=2), axis=1)
+        return best.astype(np.uint8)[where.ravel()]
+
+    base = nearest(still.ravel()).reshape(still.shape)
+    out = []
+    for f in frames:
+        k = base.copy()
+        changed = f != still
+        k[changed] = nearest(f[changed])
+        out.append(k)
+    return out, entries.astype(np.uint8).ravel().tolist()
+
+
 def animate_rollout(
     path,
     occ,
@@ -223,16 +304,24 @@ def animate_rollout(
     engine's rule (advance while the point is within ``rho0_tra`` of the robot), exact for a
     full record and at the recorded positions only for ``every_k``. ``moving_*`` and ``dt``
     (= ``step_apf / robot_speed``): the moving obstacles' motion; ``paper_ticks``: the
-    paper's 1-based tick labels (else ``(row, col)`` cells). Writes ``path`` as a GIF
-    (Pillow) and, when ``ffmpeg`` is on the PATH, an MP4 beside it; returns the files written.
+    paper's 1-based tick labels (else ``(row, col)`` cells); ``title`` (with the time stamp
+    after it) is broken into lines that fit the figure. Writes ``path`` as a GIF (Pillow)
+    and, when ``ffmpeg`` is on the PATH, an MP4 beside it; returns the files written.
+
+    The map, the grid, the ticks and the legend are drawn and laid out once; each frame
+    redraws only the moving parts on a copy of that background (blitting), so a frame costs
+    a few milliseconds however many cells and ticks the map has.
     """
     import os
     import shutil
+    import subprocess
 
-    from matplotlib import animation
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
 
     from jaxplan.apf.potentials import moving_positions
 
+    check_frames(frames)
     tr = _np(traj)[: int(n_points)]
     subgoal = np.zeros(len(tr), int)
     if traj_points is not None:
@@ -242,8 +331,10 @@ def animate_rollout(
             while j < len(tp_all) - 1 and np.linalg.norm(tp_all[j] - q) < rho0_tra:
                 j += 1
             subgoal[i] = j
-    sel = np.unique(np.linspace(0, len(tr) - 1, min(frames, len(tr))).round().astype(int))
+    sel = np.unique(np.linspace(0, len(tr) - 1, min(int(frames), len(tr))).round().astype(int))
     fig, (ax,) = new_figure(1, size=4.2)
+    fig.set_dpi(100)
+    canvas = FigureCanvasAgg(fig)  # blitting needs Agg's buffer, whatever pyplot's backend is
     draw_map(ax, occ, virtual=virtual, paper_ticks=paper_ticks)
     tp = None
     if traj_points is not None:
@@ -261,10 +352,33 @@ def animate_rollout(
             ax.add_patch(c)
             discs.append(c)
     ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=3, frameon=False)
-    text = ax.set_title(title, fontsize=8)
 
-    def frame(k):
-        i = sel[k]
+    def stamp(i):
+        return f"t = {i * record_every * dt:.2f}"
+
+    # The title, broken into lines that fit where the layout puts it, with a last line held
+    # for the time stamp; the layout is computed once and frozen (a relayout per frame was
+    # most of the time), and only the stamp is drawn per frame, not the whole title.
+    text = ax.set_title(title, fontsize=8)
+    _wrap_to(text, canvas.get_renderer(), 0.9 * fig.bbox.width)  # centred over the axes, which the
+    # tick labels push right of the figure's centre by less than 5 % of its width
+    text.set_text(f"{text.get_text()}\n{stamp(sel[-1])}" if title else stamp(sel[-1]))
+    moving = [line, robot, sub, *discs]
+    for a in moving:
+        a.set_animated(True)
+    fig.get_layout_engine().execute(fig)  # the layout, without drawing, then kept
+    fig.set_layout_engine("none")
+    held = text.get_window_extent(canvas.get_renderer())  # its last line: the stamp's place
+    x, y = (held.x0 + held.x1) / 2 / fig.bbox.width, held.y0 / fig.bbox.height
+    clock = fig.text(x, y, "", fontsize=8, ha="center", va="bottom", animated=True)
+    text.set_text(text.get_text().rsplit("\n", 1)[0] + "\n" if title else "")
+    canvas.draw()  # the background: everything but the moving parts and the stamp
+    background = canvas.copy_from_bbox(fig.bbox)
+    moving.append(clock)
+    size = canvas.get_width_height()
+    still = _packed(canvas)  # the background's pixels
+    images = []
+    for i in sel:
         line.set_data(tr[: i + 1, 1], tr[: i + 1, 0])
         robot.set_data([tr[i, 1]], [tr[i, 0]])
         if tp is not None:
@@ -273,16 +387,24 @@ def animate_rollout(
             pos = np.asarray(moving_positions(moving_ends, moving_speed, i * record_every * dt))
             for c, p in zip(discs, pos):
                 c.center = (p[1], p[0])
-        text.set_text(f"{title}  t = {i * record_every * dt:.2f}".strip())
-        return [line, robot, sub, *discs]
-
-    anim = animation.FuncAnimation(fig, frame, frames=len(sel), interval=1000 / fps, blit=False)
+        clock.set_text(stamp(i))
+        canvas.restore_region(background)
+        for a in moving:
+            fig.draw_artist(a)
+        images.append(_packed(canvas))
+    plt.close(fig)
+    indexed, palette = _one_palette(still, images)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     written = [os.fspath(path)]
-    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=100)
+    gif = [Image.fromarray(k, "P") for k in indexed]
+    for im in gif:
+        im.putpalette(palette)
+    gif[0].save(path, save_all=True, append_images=gif[1:], duration=int(1000 / fps), loop=0)
     if shutil.which("ffmpeg"):
         mp4 = os.path.splitext(os.fspath(path))[0] + ".mp4"
-        anim.save(mp4, writer=animation.FFMpegWriter(fps=fps), dpi=100)
+        cmd = ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba"]
+        cmd += ["-s", f"{size[0]}x{size[1]}", "-r", str(fps), "-i", "-"]
+        cmd += ["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2:color=white", "-pix_fmt", "yuv420p", mp4]
+        subprocess.run(cmd, input=b"".join(im.tobytes() for im in images), check=True)
         written.append(mp4)
-    plt.close(fig)
     return written

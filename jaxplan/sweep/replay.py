@@ -265,7 +265,7 @@ def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None 
         traj_points=rp.plan_points if len(rp.plan_points) else None,
         dt=step,
         frames=frames,
-        title=_title(rp).replace("\n", " "),
+        title=_title(rp),
         rho0_tra=rho0_tra,
         paper_ticks=False,
     )
