@@ -1,15 +1,23 @@
-"""Peak memory and time of `jaxplan plan` on floor plans from 256 to 4096 cells a side.
+"""Peak memory, time and outcome of `jaxplan plan` on floor plans from 256 to 4096 cells a side.
 
-Each map is a ROS map_server map (5 cm cells): rooms an eighth of the side wide behind
-one-cell walls, one door per wall segment (jaxplan.maps.structured.rooms), the border walled.
-The query runs from (n/16, n/16) to (n - n/16 - 1, n - n/16 - 1), across the whole plan.
+Each map is a ROS map_server map (5 cm cells), its border walled, in one of two layouts
+(:func:`floor_plan`): ``rooms``, rooms an eighth of the side wide behind one-cell walls with one
+door per wall segment (jaxplan.maps.structured.rooms), queried diagonally from (n/16, n/16) to
+(n - n/16 - 1, n - n/16 - 1); ``walls``, three one-cell walls across the map, each with one
+door (jaxplan.maps.structured.passages), queried from (n/2, n/16) to (n/2, n - n/16). Random
+clutter of a given fraction of the cells may be added (the start and goal cells kept free).
 Every planner runs twice per map in a fresh process: first with an empty compilation cache,
-then again with the cache the first run wrote. The peak RSS of each process is its own
+then again with the cache the first run wrote. Each run records its exit status and the
+signal that ended it, if any, its status line, its wall time, its own peak RSS
 (:func:`measured`: read through a small intermediary process, so it holds wherever this
-script runs, a large pytest worker included).
+script runs, a large pytest worker included) and how many compiled stages it stored. The exit status is 1 when a run ended by a
+signal or went above 2 GiB, else 0.
 
     python sweeps/big_maps.py --out runs/big_maps.json [--sizes 256 512 ...] [--planners ...]
+    python sweeps/big_maps.py --sizes 512 1024 2048 4096 --layouts rooms walls --clutter 0 3 10 \\
+        --out runs/floor_plans.json
     python sweeps/big_maps.py --plot runs/big_maps.json docs/figures/big_maps.png
+    python sweeps/big_maps.py --table runs/floor_plans.json
 """
 
 from __future__ import annotations
@@ -24,66 +32,131 @@ import sys
 import tempfile
 import time
 
+LAYOUTS = ("rooms", "walls")
+"""The floor plans of :func:`floor_plan`."""
+LIMIT_MIB = 2048
+"""The peak RSS a run may reach (2 GiB)."""
 
-def write_floor_plan(n: int, path: str) -> None:
-    """The floor plan of side ``n`` as a ROS map at ``path`` (run in a child process)."""
+
+def query(n: int, layout: str = "rooms") -> tuple[tuple[int, int], tuple[int, int]]:
+    """The start and goal cells ``(row, col)`` of the plan of side ``n``: across the whole plan."""
+    if layout == "rooms":
+        return (n // 16, n // 16), (n - n // 16 - 1, n - n // 16 - 1)
+    if layout == "walls":
+        return (n // 2, n // 16), (n // 2, n - n // 16)
+    raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+
+
+def floor_plan(n: int, layout: str = "rooms", clutter: float = 0.0, seed: int = 3):
+    """The floor plan of side ``n``, ``(n, n)`` bool NumPy (True = obstacle).
+
+    ``rooms``: :func:`jaxplan.maps.structured.rooms` with rooms of side ``max(n // 8, 16)`` and
+    doors of ``max(n // 40, 6)`` cells; ``walls``: three vertical one-cell walls at a quarter,
+    half and three quarters of the side (:func:`jaxplan.maps.structured.passages`), each with
+    a door of ``max(n // 40, 6)`` cells. Then, with ``clutter > 0``, every cell becomes an
+    obstacle with that probability (:func:`jaxplan.maps.random_map`); the border is walled and
+    the cells of :func:`query` are kept free. The same ``seed`` gives the same walls and doors
+    at every clutter fraction.
+    """
     import jax
     import numpy as np
 
-    from jaxplan.maps import files, structured
+    from jaxplan.maps import random_map, structured
 
-    occ = np.array(structured.rooms(jax.random.key(3), (n, n), room=max(n // 8, 16), door=max(n // 40, 6)))
+    k_walls, k_clutter = jax.random.split(jax.random.key(seed))
+    door = max(n // 40, 6)
+    if layout == "rooms":
+        occ = structured.rooms(k_walls, (n, n), room=max(n // 8, 16), door=door)
+    elif layout == "walls":
+        occ = structured.passages(k_walls, (n, n), n=3, gap=door, vertical=True)
+    else:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    occ = np.array(occ)
+    if clutter > 0:
+        occ |= np.asarray(random_map(k_clutter, (n, n), clutter))
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
-    files.write_ros(path, occ, resolution=0.05, origin=(0.0, 0.0, 0.0))
+    for r, c in query(n, layout):
+        occ[r, c] = False
+    return occ
+
+
+def write_floor_plan(n: int, path: str, layout: str = "rooms", clutter: float = 0.0) -> None:
+    """:func:`floor_plan` as a ROS map at ``path`` (5 cm cells; run in a child process)."""
+    from jaxplan.maps import files
+
+    files.write_ros(path, floor_plan(n, layout, clutter), resolution=0.05, origin=(0.0, 0.0, 0.0))
+
+
+def plan_command(path: str, n: int, layout: str, planner: str, *extra: str) -> list[str]:
+    """The ``jaxplan plan`` command line of the :func:`query` on the map at ``path``."""
+    (sr, sc), (gr, gc) = query(n, layout)
+    exe = os.path.join(os.path.dirname(sys.executable), "jaxplan")
+    return [
+        exe,
+        "plan",
+        path,
+        "--start",
+        str(sr),
+        str(sc),
+        "--goal",
+        str(gr),
+        str(gc),
+        "--planner",
+        planner,
+        *extra,
+    ]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024, 2048, 4096])
     ap.add_argument("--planners", nargs="+", default=["astar", "apf", "hybrid"])
+    ap.add_argument("--layouts", nargs="+", default=["rooms"], choices=LAYOUTS)
+    ap.add_argument(
+        "--clutter", type=float, nargs="+", default=[0.0], help="percent of the cells (default 0)"
+    )
+    ap.add_argument("--runs", nargs="+", default=["cold", "warm"], choices=("cold", "warm"))
     ap.add_argument("--out", default="runs/big_maps.json")
     ap.add_argument("--maps", default=None, help="folder for the maps (default: a temporary one)")
     ap.add_argument("--plot", nargs=2, metavar=("JSON", "PNG"), help="draw the peak memory of a results file")
+    ap.add_argument("--table", metavar="JSON", help="print a results file as a Markdown table")
     args = ap.parse_args(argv)
     if args.plot:
         plot(*args.plot)
         return 0
-    exe = os.path.join(os.path.dirname(sys.executable), "jaxplan")
+    if args.table:
+        print(table(args.table))
+        return 0
     rows = []
+    here = os.path.dirname(os.path.abspath(__file__))
     with tempfile.TemporaryDirectory() as tmp:
         maps = args.maps or tmp
         for n in args.sizes:
-            path = os.path.join(maps, f"plan{n}.yaml")
-            if not os.path.exists(path):
-                code = f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
-                code += f"import big_maps; big_maps.write_floor_plan({n}, {path!r})"
-                subprocess.run([sys.executable, "-c", code], check=True)
-            s, g = n // 16, n - n // 16 - 1
-            for planner in args.planners:
-                cache = os.path.join(tmp, f"cache-{n}-{planner}")
-                env = dict(os.environ, JAXPLAN_CACHE_DIR=cache)
-                cmd = [
-                    exe,
-                    "plan",
-                    path,
-                    "--start",
-                    str(s),
-                    str(s),
-                    "--goal",
-                    str(g),
-                    str(g),
-                    "--planner",
-                    planner,
-                ]
-                for run in ("cold", "warm"):
-                    r = measured(cmd, env)
-                    r.update(size=n, planner=planner, run=run)
-                    rows.append(r)
-                    print(
-                        f"{n:5d} {planner:6s} {run}: rc={r['rc']} peak_rss={r['peak_rss_mib']:.0f} MiB "
-                        f"wall={r['wall_s']:.1f}s plan={r['plan_s']}s  {r['status']}",
-                        flush=True,
-                    )
+            for layout in args.layouts:
+                for pct in args.clutter:
+                    name = f"plan{n}" if (layout, pct) == ("rooms", 0) else f"{layout}{n}-clutter{pct:g}"
+                    path = os.path.join(maps, name + ".yaml")
+                    if not os.path.exists(path):
+                        code = f"import sys; sys.path.insert(0, {here!r}); import big_maps; "
+                        code += f"big_maps.write_floor_plan({n}, {path!r}, {layout!r}, {pct / 100!r})"
+                        subprocess.run([sys.executable, "-c", code], check=True)
+                    for planner in args.planners:
+                        cache = os.path.join(tmp, f"cache-{name}-{planner}")
+                        env = dict(os.environ, JAXPLAN_CACHE_DIR=cache)
+                        env.pop("JAX_COMPILATION_CACHE_DIR", None)  # a test run's shared cache: not cold
+                        for run in args.runs:
+                            before = stored(cache)
+                            r = measured(plan_command(path, n, layout, planner), env)
+                            r.update(size=n, layout=layout, clutter_pct=pct, planner=planner, run=run)
+                            r["stages_compiled"] = len(stored(cache) - before)
+                            rows.append(r)
+                            print(
+                                f"{n:5d} {layout:5s} {pct:4g}% {planner:6s} {run}: rc={r['rc']}"
+                                f" peak_rss={r['peak_rss_mib']:.0f} MiB wall={r['wall_s']:.1f}s"
+                                f" plan={r['plan_s']}s compiled={r['stages_compiled']}"
+                                f"  {r['signal'] or r['status']}",
+                                flush=True,
+                            )
     doc = {
         "machine": {
             "cpu": platform.processor() or platform.machine(),
@@ -103,17 +176,64 @@ def main(argv=None) -> int:
             ).stdout
         ),
         "date": time.strftime("%Y-%m-%d %H:%M"),
+        "command": "python sweeps/big_maps.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "rows": rows,
     }
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(doc, f, indent=1)
-    return 0
+    bad = [r for r in rows if r["signal"] or r["peak_rss_mib"] > LIMIT_MIB]
+    for r in bad:
+        ended = r["signal"] or f"exit {r['rc']}"
+        print(
+            f"FAILED: {r['size']} {r['layout']} {r['clutter_pct']:g}% {r['planner']} {r['run']}:"
+            f" {ended}, {r['peak_rss_mib']:.0f} MiB",
+            file=sys.stderr,
+        )
+    return 1 if bad else 0
+
+
+def stored(cache: str) -> set[str]:
+    """The compiled stages ``jaxplan plan`` keeps in its cache folder: a run that adds some
+    compiled them (a warm run adds none unless jaxplan's files changed in between, which
+    changes every stage's key)."""
+    folder = os.path.join(cache, "executables")
+    return set(os.listdir(folder)) if os.path.isdir(folder) else set()
+
+
+def table(results: str) -> str:
+    """The rows of a results file as a Markdown table: per map and planner, each run's exit
+    status (or signal), status and peak RSS, and the wall times."""
+    with open(results) as f:
+        rows = json.load(f)["rows"]
+    groups: dict = {}
+    for r in rows:
+        key = (r["size"], r.get("layout", "rooms"), r.get("clutter_pct", 0.0), r["planner"])
+        groups.setdefault(key, {})[r["run"]] = r
+    out = [
+        "| side | layout | clutter | planner | exit | status | peak RSS, first / warm (MiB) |"
+        " wall, first / warm (s) | stages compiled, first / warm |",
+        "|---:|---|---:|---|---|---|---:|---:|---:|",
+    ]
+    for (n, layout, pct, planner), runs in groups.items():
+        seq = [runs[k] for k in ("cold", "warm") if k in runs]
+        exits = sorted({r["signal"] or str(r["rc"]) for r in seq})
+        status = sorted({r["status"] if not r["signal"] else "-" for r in seq})
+        out.append(
+            f"| {n} | {layout} | {pct:g} % | {planner} | {', '.join(exits)} | {', '.join(status)} | "
+            + " / ".join(f"{r['peak_rss_mib']:,.0f}" for r in seq)
+            + " | "
+            + " / ".join(f"{r['wall_s']:.1f}" for r in seq)
+            + " | "
+            + " / ".join(str(r.get("stages_compiled", "")) for r in seq)
+            + " |"
+        )
+    return "\n".join(out)
 
 
 def plot(results: str, out: str) -> None:
     """Peak RSS against the map's side, one line per planner (the run with the cache warm
-    and the first, compiling, run), the 2 GiB mark dotted."""
+    and the first, compiling, run; the largest over the maps of a side), the 2 GiB mark dotted."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,9 +245,11 @@ def plot(results: str, out: str) -> None:
     colors = {"astar": "#1f77b4", "apf": "#2ca02c", "hybrid": "#d62728"}
     for planner, color in colors.items():
         for run, style in (("warm", "-o"), ("cold", ":s")):
-            pts = sorted(
-                (r["size"], r["peak_rss_mib"]) for r in rows if r["planner"] == planner and r["run"] == run
-            )
+            peak: dict[int, float] = {}  # the largest over the maps of a size
+            for r in rows:
+                if r["planner"] == planner and r["run"] == run:
+                    peak[r["size"]] = max(peak.get(r["size"], 0.0), r["peak_rss_mib"])
+            pts = sorted(peak.items())
             if pts:
                 x, y = zip(*pts)
                 label = f"{planner}" + (" (first run, compiling)" if run == "cold" else "")
@@ -166,7 +288,7 @@ with open(sys.argv[1], "w") as f:
 
 def measured(cmd: list[str], env: dict) -> dict:
     """Run ``cmd`` once; its exit status (negative: the signal that ended it), its own peak
-    RSS, its wall time, and the status line's fields.
+    RSS, its wall time, its first line of output and that status line's fields.
 
     The peak is not the ``ru_maxrss`` of a child of this process: on Linux a process keeps,
     across ``exec``, the high-water mark of the memory it was started from, so a child spawned
@@ -200,6 +322,7 @@ def measured(cmd: list[str], env: dict) -> dict:
         "plan_s": fields.get("time", "").rstrip("s"),
         "status": fields.get("status", err.strip().splitlines()[-1] if err.strip() else ""),
         "steps": fields.get("steps"),
+        "line": line,
     }
 
 
