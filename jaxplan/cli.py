@@ -159,7 +159,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--unknown-free", action="store_true", help="ROS maps: unknown cells are free (default obstacle)"
     )
-    p.add_argument("--out", metavar="FIG", help="draw the result to FIG (.png or .pdf)")
+    p.add_argument(
+        "--out",
+        metavar="FIG",
+        help="draw the result to FIG (.png or .pdf); about 10 bytes per map cell more at the peak",
+    )
     p.add_argument(
         "--save-path",
         metavar="FILE",

@@ -41,12 +41,24 @@ def draw_map(ax, occ, *, virtual=None, paper_ticks: bool = True, grid_lines: boo
     """Obstacles in dark grey, optional virtual obstacles (``virtual & ~occ``) in light blue."""
     occ = _np(occ).astype(bool)
     h, w = occ.shape
-    img = np.zeros((h, w), dtype=int)
+    img = np.zeros((h, w), dtype=np.uint8)
     if virtual is not None:
         img[_np(virtual).astype(bool) & ~occ] = 1
     img[occ] = 2
     cmap = ListedColormap(["white", COLORS["virtual"], COLORS["obstacle"]])
-    ax.imshow(img, cmap=cmap, vmin=0, vmax=2, extent=(-0.5, w - 0.5, h - 0.5, -0.5), interpolation="nearest")
+    # one byte per cell, and resampled to the figure's pixels before it is coloured: colouring
+    # the whole map first ("rgba", matplotlib's choice when it shrinks an image 3x or more)
+    # held it as float RGBA, 640 MB more at the peak for a 3000 x 3000 map; nearest sampling
+    # picks the same cells either way
+    ax.imshow(
+        img,
+        cmap=cmap,
+        vmin=0,
+        vmax=2,
+        extent=(-0.5, w - 0.5, h - 0.5, -0.5),
+        interpolation="nearest",
+        interpolation_stage="data",
+    )
     if grid_lines and max(h, w) <= 64:
         ax.set_xticks(np.arange(-0.5, w, 1), minor=True)
         ax.set_yticks(np.arange(-0.5, h, 1), minor=True)
