@@ -176,6 +176,7 @@ def main(argv=None) -> int:
             ).stdout
         ),
         "date": time.strftime("%Y-%m-%d %H:%M"),
+        "checkout": checkout(),
         "command": "python sweeps/big_maps.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "rows": rows,
     }
@@ -193,12 +194,34 @@ def main(argv=None) -> int:
     return 1 if bad else 0
 
 
+def checkout() -> dict | None:
+    """The commit of the checkout that ran, and its files changed since (None outside git)."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the repository's root
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, check=True
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--short", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return {"commit": head.stdout.strip(), "changed": dirty.stdout.split("\n")[:-1]}
+
+
 def stored(cache: str) -> set[str]:
-    """The compiled stages ``jaxplan plan`` keeps in its cache folder: a run that adds some
-    compiled them (a warm run adds none unless jaxplan's files changed in between, which
-    changes every stage's key)."""
-    folder = os.path.join(cache, "executables")
-    return set(os.listdir(folder)) if os.path.isdir(folder) else set()
+    """The compiled stages ``jaxplan plan`` keeps under its cache folder (``.bin`` files in an
+    ``executables`` folder at any depth): a run that adds some compiled them (a warm run adds
+    none unless jaxplan's files changed in between, which changes every stage's key)."""
+    found = set()
+    for here, _, names in os.walk(cache):
+        if os.path.basename(here) == "executables":
+            found.update(os.path.join(here, name) for name in names if name.endswith(".bin"))
+    return found
 
 
 def table(results: str) -> str:
