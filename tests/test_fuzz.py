@@ -1,0 +1,131 @@
+"""The native kernels against their pure-JAX twins on drawn inputs (tests/fuzz).
+
+Every example is one batch of lanes for one kernel, drawn by hypothesis (tests/fuzz/draw.py)
+and run by a child process (tests/fuzz/pool.py) on both backends; every output field must
+have the same bits, NaN-aware, or the same documented status where the docs let the buffers
+differ. A crash, a hang or an exit of the child fails the test with the case saved under
+``build/fuzz-crashes`` and the one-line command that replays it.
+
+* the fast slice (default suite): every kernel, derandomized, NumPy maps of 1 x 1 to
+  13 x 17 cells, one static configuration per kernel (its programs compile once);
+* the long run (``slow``, ``make test-all``): every generator of ``jaxplan.maps``, drawn
+  static options, maps up to 4096 x 4096 cells (one lane each, rarely);
+* the night's run: ``sweeps/fuzz_night.py --calls N --seed S --out DIR``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from backends import needs_native
+from fuzz import draw, kernels, pool
+from fuzz.case import Case
+from hypothesis import HealthCheck, Phase, given, settings
+
+pytestmark = needs_native
+
+FAST = settings(
+    max_examples=6,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=list(HealthCheck),
+    # no shrinking: a failing batch is saved as drawn (a crash is cut down to its lanes by
+    # fuzz.pool), and every shrinking step would run in the child, a crash in a fresh one
+    phases=(Phase.explicit, Phase.generate),
+)
+#: examples per kernel in the fast slice (the rollouts and the planner cost most per example)
+FAST_EXAMPLES = {"astar": 10, "closing": 10, "path_stage": 8, "clearance": 8, "apf": 4, "hybrid": 3}
+SLOW_EXAMPLES = {"astar": 120, "closing": 120, "path_stage": 100, "clearance": 100, "apf": 40, "hybrid": 30}
+
+
+@pytest.fixture(scope="module")
+def child():
+    ch = pool.Child(timeout=float(os.environ.get("JAXPLAN_FUZZ_TIMEOUT", 600)))
+    yield ch
+    ch.close()
+
+
+def check(child, case: Case) -> dict:
+    rep = pool.save_failure(case, child.run(case))
+    text = pool.failure_text(rep)
+    assert not text, text
+    return rep
+
+
+def _kernel_test(kernel: str, layer: str, examples: int):
+    @settings(FAST, max_examples=examples, derandomize=layer == "fast")
+    @given(case=draw.STRATEGIES[kernel](layer))
+    def test(child, case):
+        check(child, case)
+
+    return test
+
+
+for _k in kernels.KERNELS:
+    globals()[f"test_fast_{_k}"] = _kernel_test(_k, "fast", FAST_EXAMPLES[_k])
+    globals()[f"test_long_{_k}"] = _kernel_test(_k, "slow", SLOW_EXAMPLES[_k])  # slow: tests/slow_tests.txt
+
+
+def test_a_crash_is_caught_saved_and_replayable(tmp_path):
+    """The child dying by a signal fails the case, saves it with its replay command, and the
+    next case runs in a fresh child."""
+    ch = pool.Child(crash_dir=str(tmp_path), timeout=600)
+    try:
+        c = Case("clearance", dict(clear_cap=2.0, points=2), dict(
+            occ=np.zeros((1, 3, 3), bool), points=np.ones((1, 2, 2), np.float32), n=np.array([2], np.int32)))  # fmt: skip
+        rep = ch.run(c, op="crash")
+        assert rep["crash"] == "SIGSEGV" and os.path.exists(rep["path"]), rep
+        assert "child.py" in rep["replay"] and rep["path"].endswith(".npz")
+        assert "the child died (SIGSEGV)" in pool.failure_text(rep)
+        again = ch.run(c)
+        assert again["diffs"] == [] and again["lanes"] == 1 and ch.starts == 3  # fresh children
+    finally:
+        ch.close()
+
+
+def test_a_difference_is_seen(child):
+    """The comparison can fail: one bit of one native output flipped is reported."""
+    c = Case("clearance", dict(clear_cap=2.0, points=2), dict(
+        occ=np.eye(3, dtype=bool)[None], points=np.ones((1, 2, 2), np.float32), n=np.array([2], np.int32)))  # fmt: skip
+    rep = child.run(c, op="perturb")
+    assert [d["field"] for d in rep["diffs"]] == ["min_clearance"]
+    assert kernels.same(np.float32([np.nan, 1.0]), np.float32([-np.nan, 1.0])).all()  # NaN-aware
+    assert not kernels.same(np.float32([0.0]), np.float32([-0.0])).any()  # bits
+
+
+def test_astar_after_a_search_on_the_transposed_shape(child):
+    """Fuzz finding 1 (fixed in 5ab6367): the kernel's scratch kept from a 6 x 1 map made the
+    next search, on a 1 x 6 map, count a cell more (and write past the scratch with 8 lanes)."""
+    cfg = dict(draw.ASTAR_FAST)
+    first = Case("astar", cfg, dict(
+        occ=np.array([[1], [0], [1], [0], [1], [0]], bool)[None], start=np.array([[3, 0]], np.int32),
+        goal=np.array([[3, 0]], np.int32), w=np.array([0.75], np.float32)))  # fmt: skip
+    second = Case("astar", cfg, dict(
+        occ=np.zeros((1, 1, 6), bool), start=np.array([[0, 0]], np.int32), goal=np.array([[0, 3]], np.int32),
+        w=np.array([0.5], np.float32)))  # fmt: skip
+    check(child, first)  # 6 x 1 and 1 x 6: no other case of the slice has these shapes
+    check(child, second)
+
+
+@pytest.mark.xfail(strict=True, reason="fuzz finding 2 (build/fuzz-findings.md): a finite k_att that "
+                   "overflows float32 makes the position NaN: min_clear_static NaN (JAX) vs a number (native)")  # fmt: skip
+def test_fuzz_finding_2_overflowing_gain(child):
+    check(child, draw.apf_problems([((7, 6), (12, 11), dict(k_att=3.4e38))], np.zeros((13, 17), bool)))
+
+
+@pytest.mark.xfail(strict=True, reason="fuzz finding 3 (build/fuzz-findings.md): the JAX engine gives a "
+                   "lane another result next to a lane whose position is NaN")  # fmt: skip
+def test_fuzz_finding_3_jax_lanes_interfere(child):
+    lanes = [((7, 6), (12, 11), dict(k_att=3.4e38)), ((7, 6), (12, 11), dict(stall_ratio=3.4e38))]
+    check(child, draw.apf_problems(lanes, np.zeros((13, 17), bool)))
+
+
+@pytest.mark.xfail(strict=True, reason="fuzz finding 4 (build/fuzz-findings.md): a moving obstacle at speed "
+                   "3.4e38: min_clear_moving NaN on the JAX engine, a number on the kernel")  # fmt: skip
+def test_fuzz_finding_4_overflowing_speed(child):
+    ends = np.array([[[4.45, 7.14], [4.48, 9.02]], [[-1e6, -1e6], [-1e6, -1e6]]], np.float32)
+    moving = (ends, np.array([3.4e38, 0.0], np.float32))
+    check(child, draw.apf_problems([((6, 3), (6, 12), {})], np.zeros((13, 17), bool), moving))
