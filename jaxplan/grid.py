@@ -444,45 +444,203 @@ def neighbour_moves(
 # --------------------------------------------------------------------------------------
 
 
+def _in_disc(d_row: int, d_col: int, radius: float) -> bool:
+    """The disc rule, written once: offset ``(d_row, d_col)`` is within ``radius`` (with
+    ``|d_row|, |d_col| <= floor(radius)``, which callers enforce)."""
+    return d_row * d_row + d_col * d_col <= radius * radius + 1e-9
+
+
+def _disc_radius(radius: float) -> int | None:
+    """``floor(radius)`` (the disc's bounding box), ``None`` for an infinite radius; a NaN
+    is a ``ValueError``."""
+    if math.isnan(radius):
+        raise ValueError(f"radius must be a number, got {radius!r}")
+    return None if math.isinf(radius) else math.floor(radius)
+
+
 def disc_offsets(radius: float) -> list[tuple[int, int]]:
     """Cell offsets within Euclidean distance ``radius`` of the origin (static).
 
+    The disc of :func:`inflate`: ``(d_row, d_col)`` with ``|d_row|, |d_col| <= floor(radius)``
+    and ``d_row**2 + d_col**2 <= radius**2 + 1e-9``.
+
     Args:
-        radius: the radius in cells.
+        radius: the radius in cells (finite).
 
     Returns:
-        ``(d_row, d_col)`` offsets, the origin included.
+        ``(d_row, d_col)`` offsets, the origin included (empty for ``radius < 0``).
+
+    >>> len(disc_offsets(1.0)), len(disc_offsets(1.5)), len(disc_offsets(2.0))
+    (5, 9, 13)
     """
-    r = int(math.floor(radius))
-    return [
-        (i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius * radius + 1e-9
-    ]
+    r = _disc_radius(radius)
+    if r is None:
+        raise ValueError("disc_offsets needs a finite radius")
+    return [(i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if _in_disc(i, j, radius)]
 
 
-@functools.partial(jax.jit, static_argnames=("radius",))
+def disc_profile(radius: float, n: int, cap: int) -> np.ndarray:
+    """The disc of :func:`disc_offsets` as half-widths: ``out[k]`` is the largest ``j`` (at
+    most ``cap``) with ``(k, j)`` in the disc (the disc is symmetric: ``(j, k)`` too), ``-1``
+    if none, for ``k = 0 .. n - 1``; ``out[n]`` is ``-1`` (the entry of "no obstacle").
+
+    Args:
+        radius: the radius in cells (``inf``: every offset).
+        n: the number of offsets ``k`` (a map's side: larger ones reach no cell).
+        cap: the largest half-width wanted (the other side minus one: it reaches every
+            cell).
+
+    Returns:
+        ``(n + 1,)`` int32.
+
+    >>> disc_profile(2.3, 4, 8).tolist()
+    [2, 2, 1, -1, -1]
+    """
+    r = _disc_radius(radius)
+    out = np.full(n + 1, -1, np.int32)
+    if r is not None and r < 0:
+        return out
+    top = cap if r is None else min(r, cap)
+    for k in range(n if r is None else min(r + 1, n)):
+        if r is None:
+            out[k] = top
+            continue
+        # a first guess from the integer square root, then the rule itself decides (it is
+        # monotone in j), so the table holds exactly the cells of disc_offsets
+        bound = radius * radius + 1e-9 - k * k
+        j = min(top, math.isqrt(max(0, math.floor(bound)))) if math.isfinite(bound) else top
+        while j < top and _in_disc(k, j + 1, radius):
+            j += 1
+        while j >= 0 and not _in_disc(k, j, radius):
+            j -= 1
+        out[k] = j
+    return out
+
+
 def inflate(occ: Bool[Array, "H W"], radius: float) -> Bool[Array, "H W"]:
     """Grow obstacles by the robot radius (in cells, static): a cell becomes an obstacle if
-    the centre of an obstacle cell lies within ``radius`` of its centre. ``radius < 1`` is
-    the identity. The map border is not treated as an obstacle.
+    the centre of an obstacle cell lies within ``radius`` of its centre (the offsets of
+    :func:`disc_offsets`). ``radius < 1`` is the identity. The map border is not treated as
+    an obstacle.
+
+    JAX adaptation: no loop over the disc's offsets (``O(radius**2)`` shifted copies of the
+    map); a separable distance transform, the same cost for any radius. Down each column, a
+    running max and a running min (one loop over the rows, both directions at once) give
+    the row distance ``k`` from every cell to the nearest obstacle of its column (only the
+    nearest matters: it reaches the farthest along the row). The disc covers a row interval
+    of half-width :func:`disc_profile` ``[k]`` around that cell (a table built in Python
+    from the disc rule, so the cells are exactly the disc's). A cell is covered if one of
+    these intervals in its row contains it: one centred to its left reaches it (a running
+    max of ``col + half`` along the row) or one centred to its right does (a running min of
+    ``col - half``): a second loop, over the columns, both directions at once, on the
+    transposed distances. ``O(H W)`` work in two loops of ``H`` and ``W`` steps whatever the
+    radius. The table is an argument of the compiled program, so concrete calls compile
+    once per map shape for every radius; under an outer ``jit`` it is a constant of that
+    program.
 
     Args:
         occ: the map, ``(H, W)`` bool.
-        radius: the robot's radius in cells, static.
+        radius: the robot's radius in cells, a Python number (static under ``jit``; any
+            size: ``inf`` covers every cell of a map with an obstacle; NaN is a
+            ``ValueError``).
 
     Returns:
         ``(H, W)`` bool, the inflated map.
 
     >>> import jax.numpy as jnp
     >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
-    >>> int(inflate(occ, 1.0).sum())
-    5
+    >>> int(inflate(occ, 1.0).sum()), int(inflate(occ, 2.0).sum())
+    (5, 13)
     """
     occ = jnp.asarray(occ, bool)
-    out = occ
-    for dr, dc in disc_offsets(radius):
-        if (dr, dc) != (0, 0):
-            out = out | shift(occ, dr, dc)
+    r = _disc_radius(radius)
+    if r is not None and r < 1:
+        return occ
+    h, w = occ.shape
+    return _inflate_by_profile(occ, jnp.asarray(disc_profile(radius, h, w - 1)))
+
+
+def inflate_checked(
+    occ: ArrayLike, radius: float, name: str = "robot_radius", inflated: ArrayLike | None = None
+) -> np.ndarray:
+    """:func:`inflate` of a concrete map for a planner, refusing a radius that leaves no
+    free cell (a search there could only report ``NO_PATH`` or a start "on an obstacle").
+
+    Args:
+        occ: the map, ``(H, W)`` bool (concrete).
+        radius: the robot's radius in cells.
+        name: the radius's name in the caller, for the message.
+        inflated: ``inflate(occ, radius)`` when the caller has it already (from a compiled
+            program of its own): then it is only checked.
+
+    Returns:
+        ``(H, W)`` bool NumPy array, the inflated map.
+
+    Raises:
+        ValueError: the inflated map has no free cell while ``occ`` had one, naming
+            ``name`` and the map's size.
+
+    >>> int(inflate_checked(np.zeros((3, 3), bool), 5.0).sum())
+    0
+    >>> inflate_checked(np.eye(3, dtype=bool), 1.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: robot_radius=1.5 leaves no free cell on the 3 x 3 map: every cell is within 1.5 cells of an obstacle
+    """
+    occ = np.asarray(occ, bool)
+    out = np.asarray(inflate(occ, radius) if inflated is None else inflated, bool)
+    if out.all() and not occ.all():
+        h, w = occ.shape
+        raise ValueError(
+            f"{name}={radius!r} leaves no free cell on the {h} x {w} map: every cell is within"
+            f" {radius!r} cells of an obstacle"
+        )
     return out
+
+
+def _running_both_ways(fwd: Array, bwd: Array, start_f: Array, start_b: Array, step):
+    """One loop over the leading axis of ``fwd`` and ``bwd`` (``n`` rows), forward through
+    one and backward through the other: at ``i`` (and ``j = n - 1 - i``),
+    ``step(i, j, carry_f, carry_b, fwd[i], bwd[j])`` returns the new carries and the rows to
+    write at ``i`` (forward output) and ``j`` (backward output). Returns the two outputs."""
+    n = fwd.shape[0]
+    _, _, row_f, row_b = jax.eval_shape(step, 0, 0, start_f, start_b, fwd[0], bwd[0])
+
+    def body(i, c):
+        cf, cb, out_f, out_b = c
+        j = n - 1 - i
+        cf, cb, rf, rb = step(i, j, cf, cb, fwd[i], bwd[j])
+        return cf, cb, out_f.at[i].set(rf), out_b.at[j].set(rb)
+
+    out = (jnp.zeros((n,) + row_f.shape, row_f.dtype), jnp.zeros((n,) + row_b.shape, row_b.dtype))
+    return lax.fori_loop(0, n, body, (start_f, start_b, *out))[2:]
+
+
+@jax.jit
+def _inflate_by_profile(occ: Bool[Array, "H W"], half: Int[Array, "H1"]) -> Bool[Array, "H W"]:
+    """:func:`inflate` with the disc given as :func:`disc_profile` (``(H + 1,)``: indexed by
+    the row distance to an obstacle, ``H`` for none; half-widths at most ``W - 1``)."""
+    h, w = occ.shape
+    rows = jnp.arange(h, dtype=jnp.int32)[:, None]
+
+    def nearest(i, j, above, below, row_i, row_j):  # the nearest obstacle row above / below
+        above, below = jnp.maximum(above, row_i), jnp.minimum(below, row_j)
+        return above, below, above, below
+
+    none_above, none_below = jnp.full((w,), -(h + 1), jnp.int32), jnp.full((w,), 2 * h + 1, jnp.int32)
+    above, below = _running_both_ways(
+        jnp.where(occ, rows, -(h + 1)), jnp.where(occ, rows, 2 * h + 1), none_above, none_below, nearest
+    )
+    k_t = jnp.minimum(jnp.minimum(rows - above, below - rows), h).T  # (W, H)
+
+    def reach(i, j, left, right, k_i, k_j):  # the farthest interval ends from the left / right
+        left = jnp.maximum(left, i + half[k_i])
+        right = jnp.minimum(right, j - half[k_j])
+        return left, right, left >= i, right <= j
+
+    none_left, none_right = jnp.full((h,), -(w + 1), jnp.int32), jnp.full((h,), 2 * w + 1, jnp.int32)
+    from_left, from_right = _running_both_ways(k_t, k_t, none_left, none_right, reach)
+    return (from_left | from_right).T
 
 
 # --------------------------------------------------------------------------------------
@@ -902,12 +1060,14 @@ __all__ = [
     "check_unit_interval",
     "close_concave",
     "component_labels",
+    "disc_profile",
     "disc_offsets",
     "from_flat",
     "heuristic_map",
     "heuristic_value",
     "in_bounds",
     "inflate",
+    "inflate_checked",
     "is_traced",
     "move_mask",
     "neighbour_moves",

@@ -463,7 +463,8 @@ def check_problem(
         config: the static configuration.
 
     Raises:
-        ValueError: an input out of range, naming the argument.
+        ValueError: an input out of range, naming the argument, or a ``robot_radius`` that
+            leaves no free cell (:func:`jaxplan.grid.inflate_checked`).
     """
     apf.params.check_config(config.apf)
     _ = config.search  # checks the search options (ValueError naming the bad one)
@@ -473,6 +474,8 @@ def check_problem(
     occ_np = grid.as_occupancy(occ)
     grid.check_cell(occ_np, start, "start")
     grid.check_cell(occ_np, goal, "goal")
+    if config.robot_radius >= 1:
+        grid.inflate_checked(occ_np, config.robot_radius, "robot_radius")
     apf.check_inputs(
         occ_np, np.asarray(start), np.asarray(goal), params.apf, moving_ends, moving_speed, config.apf
     )
@@ -621,9 +624,10 @@ def apf_plan(
         acfg, radius = config.rollouts, config.robot_radius
     else:
         acfg, radius = config, 0.0
-    if not grid.is_traced(occ):
-        occ = grid.as_occupancy(occ)  # refuses ambiguous maps (e.g. an image) at the door
-    occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
+    if grid.is_traced(occ):
+        occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
+    else:  # refuses ambiguous maps (e.g. an image) and a radius leaving no free cell at the door
+        occ_inf = grid.inflate_checked(grid.as_occupancy(occ), radius, "robot_radius")
     return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)
 
 

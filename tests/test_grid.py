@@ -4,6 +4,8 @@ each against a brute-force NumPy / scipy / BFS reference."""
 from __future__ import annotations
 
 import functools
+import logging
+import math
 
 import jax
 import jax.numpy as jnp
@@ -119,6 +121,118 @@ def test_inflate_matches_brute_force(radius):
         h, w = rng.integers(5, 20, size=2)
         occ = rng.random((h, w)) < 0.1
         assert np.array_equal(np.asarray(grid.inflate(occ, radius)), inflate_brute(occ, radius))
+
+
+def inflate_by_offsets(occ, radius):
+    """The disc inflation as jaxplan wrote it first: one shifted copy of the map per offset of
+    the disc (``O(radius**2)`` copies), the disc rule written out here on its own."""
+    r = math.floor(radius)
+    out = np.asarray(occ, bool).copy()
+    h, w = out.shape
+    for i in range(-min(r, h - 1), min(r, h - 1) + 1):  # offsets past the map reach no cell
+        for j in range(-min(r, w - 1), min(r, w - 1) + 1):
+            if (i, j) != (0, 0) and i * i + j * j <= radius * radius + 1e-9:
+                src = occ[max(0, -i) : h - max(0, i), max(0, -j) : w - max(0, j)]
+                out[max(0, i) : h - max(0, -i), max(0, j) : w - max(0, -j)] |= src
+    return out
+
+
+# radii at and around every rounding of the disc rule: integers, just below and above them
+# (inside the 1e-9 tolerance or outside it), sums of two squares, float32 values, and radii
+# larger than any of the maps (one of them infinite)
+_RADII = [
+    0.0,
+    0.5,
+    1.0,
+    1.5,
+    2.3,
+    10.0,
+    3 - 1e-12,
+    3 - 1e-6,
+    5 - 1e-11,
+    5 + 1e-12,
+    math.sqrt(2),
+    math.sqrt(8),
+]
+_RADII += [math.sqrt(13) - 1e-12, np.float32(2.3), np.float32(math.sqrt(5)), 7, -1.0, 40.0, 1000.0, math.inf]
+_SHAPES = [(1, 1), (1, 30), (30, 1), (7, 13), (23, 17), (37, 39)]
+
+
+@pytest.mark.parametrize("radius", _RADII, ids=repr)
+def test_inflate_equals_the_disc_of_offsets_on_random_maps(radius):
+    """The distance-transform inflation and the offset-by-offset one give the same cells on
+    random maps of many shapes and densities (free, single obstacles, cluttered)."""
+    rng = np.random.default_rng(_RADII.index(radius))
+    for shape in _SHAPES:  # the same shapes for every radius: one compiled program per shape
+        for density in rng.choice([0.0, 0.002, 0.02, 0.1, 0.3, 0.6], size=3, replace=False):
+            occ = rng.random(shape) < density
+            got = np.asarray(grid.inflate(occ, radius))
+            want = np.full(shape, occ.any()) if math.isinf(radius) else inflate_by_offsets(occ, radius)
+            assert np.array_equal(got, want), (shape, density)
+
+
+@pytest.mark.parametrize("radius", [r for r in _RADII if r < 50], ids=repr)
+def test_disc_profile_holds_the_cells_of_disc_offsets(radius):
+    half = grid.disc_profile(radius, 60, 59)
+    cells = {(k, j) for k in range(-59, 60) for j in range(-59, 60) if abs(j) <= half[abs(k)]}
+    assert cells == set(grid.disc_offsets(radius))
+    assert half[-1] == -1
+    assert np.array_equal(grid.disc_profile(radius, 60, 3), np.minimum(half, 3))  # capped
+
+
+def test_inflate_compiles_once_per_shape_for_every_radius(caplog):
+    """The disc is data of one compiled program (a table), not its shape: a new radius on a
+    map of the same shape compiles nothing, and a radius of 12 costs the program of 2."""
+    occ = np.zeros((11, 13), bool)
+    occ[3, 4] = True
+    want = {r: inflate_by_offsets(occ, r) for r in (2.5, 7.5, 12.5)}
+    assert np.array_equal(np.asarray(grid.inflate(occ, 2.5)), want[2.5])
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="jax"), jax.log_compiles():
+        later = {r: np.asarray(grid.inflate(occ, r)) for r in (7.5, 12.5)}
+    assert [m for m in caplog.messages if "Compiling" in m] == []
+    assert all(np.array_equal(later[r], want[r]) for r in later)
+
+
+def test_inflate_of_a_huge_radius_and_under_vmap():
+    occ = np.zeros((6, 50), bool)
+    occ[5, 49] = True
+    assert bool(np.asarray(grid.inflate(occ, math.inf)).all())
+    assert int(np.asarray(grid.inflate(occ, 49.0)).sum()) == int(inflate_by_offsets(occ, 49.0).sum())
+    assert bool(np.asarray(grid.inflate(occ, 1e300)).all())
+    with pytest.raises(ValueError, match="radius"):
+        grid.inflate(occ, math.nan)
+    maps = np.random.default_rng(0).random((5, 12, 9)) < 0.05
+    got = jax.jit(jax.vmap(lambda o: grid.inflate(o, 3.5)))(maps)
+    assert all(np.array_equal(np.asarray(got[i]), inflate_by_offsets(maps[i], 3.5)) for i in range(5))
+
+
+@pytest.mark.parametrize("radius", [15.0, 1000.0])
+def test_a_radius_that_leaves_no_free_cell_is_refused_by_the_planners(radius):
+    """One obstacle in the middle of a 20 x 20 map and a robot of radius 15 or 1000: no cell is
+    left to stand on, which the doors say in one line before any search (not ``NO_PATH``,
+    not ``INVALID_INPUT``, not a start "on an obstacle" that is free on the user's map)."""
+    from jaxplan import apf, hybrid
+    from jaxplan.planner import plan_one
+
+    occ = np.zeros((20, 20), bool)
+    occ[10, 10] = True
+    msg = f"robot_radius={radius!r} leaves no free cell on the 20 x 20 map"
+    with pytest.raises(ValueError, match=msg):
+        grid.inflate_checked(occ, radius)
+    cfg = hybrid.HybridConfig(robot_radius=radius, apf=apf.APFConfig(max_steps=64))
+    p = hybrid.default_params()
+    with pytest.raises(ValueError, match=msg):
+        hybrid.hybrid_plan(occ, np.array([1, 1]), np.array([18, 18]), p, config=cfg)
+    with pytest.raises(ValueError, match=msg):
+        hybrid.apf_plan(occ, np.array([1.0, 1.0]), np.array([18.0, 18.0]), p, config=cfg)
+    with pytest.raises(ValueError, match=msg):
+        plan_one(occ, (1, 1), (18, 18), planner="hybrid", robot_radius=radius)
+    # a radius that leaves free cells, and a map that was full to begin with, pass as they are
+    assert np.array_equal(grid.inflate_checked(occ, 9.5), inflate_by_offsets(occ, 9.5))
+    assert grid.inflate_checked(np.ones((3, 3), bool), radius).all()
+    with pytest.raises(ValueError, match="robot_radius=2.0 leaves no free cell on the 3 x 3 map"):
+        grid.inflate_checked(np.eye(3, dtype=bool), 2.0, inflated=np.ones((3, 3), bool))
 
 
 # ---------------------------------------------------------------------------------------
