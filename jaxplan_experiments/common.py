@@ -51,11 +51,14 @@ def timed(fn, *args, repeats: int = 7):
     """``(result, median seconds, first-call seconds)`` of a jitted ``fn`` on ``args``.
 
     The first call includes compilation (or hits the jit cache); the median is over
-    ``repeats`` later calls, each wrapped in ``block_until_ready``.
+    ``repeats`` later calls, each wrapped in ``block_until_ready``, made only when the
+    timings are shown (:data:`SHOW_TIMES`; else the median is NaN).
     """
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn(*args))
     t_first = time.perf_counter() - t0
+    if not SHOW_TIMES[0]:
+        return out, float("nan"), t_first
     med, _ = median_time(lambda: jax.block_until_ready(fn(*args)), repeats, warmup=lambda: None)
     return out, med, t_first
 

@@ -68,21 +68,28 @@ def experiment_preprocessing(out_dir, lines):
     fn = _astar_fn()
     raw, t_raw, c_raw = timed(fn, occ, s, g, w)
     pre, t_prep, _ = timed(fn, closed_map, s, g, w)
-    fig, axes = plot.new_figure(2)
-    _astar_panel(
-        axes[0], occ, raw, s, g, f"(a) raw map: {int(raw.expanded)} expanded, {int(raw.generated)} generated"
-    )
-    _astar_panel(
-        axes[1],
-        occ,
-        pre,
-        s,
-        g,
-        f"(b) preprocessed: {int(pre.expanded)} expanded, {int(pre.generated)} generated",
-        virtual=closed_map,
-    )
-    axes[0].legend(**LEGEND)
-    files = plot.save(fig, out_dir, "fig11_preprocessing")
+    files = []
+    if out_dir is not None:
+        fig, axes = plot.new_figure(2)
+        _astar_panel(
+            axes[0],
+            occ,
+            raw,
+            s,
+            g,
+            f"(a) raw map: {int(raw.expanded)} expanded, {int(raw.generated)} generated",
+        )
+        _astar_panel(
+            axes[1],
+            occ,
+            pre,
+            s,
+            g,
+            f"(b) preprocessed: {int(pre.expanded)} expanded, {int(pre.generated)} generated",
+            virtual=closed_map,
+        )
+        axes[0].legend(**LEGEND)
+        files = plot.save(fig, out_dir, "fig11_preprocessing")
     lines += [
         "## Table 1: map preprocessing (Fig. 11)",
         "",
@@ -116,16 +123,18 @@ def experiment_diagonal(out_dir, lines):
     w = jnp.float32(sc.params["w"])
     cut, _, _ = timed(_astar_fn(diagonal="allow"), occ, s, g, w, repeats=1)
     safe, _, _ = timed(_astar_fn(diagonal="no_corner_cutting"), occ, s, g, w, repeats=1)
-    fig, axes = plot.new_figure(2)
-    _astar_panel(axes[0], occ, cut, s, g, f"(a) diagonal='allow': cost {float(cut.cost):.3f}")
-    _astar_panel(axes[1], occ, safe, s, g, f"(b) 'no_corner_cutting': cost {float(safe.cost):.3f}")
     a = grid.paper_to_rc(14, 10, 20)
     b = grid.paper_to_rc(15, 11, 20)
-    for ax in axes:
-        ax.annotate(
-            "", xy=(b[1], b[0]), xytext=(a[1], a[0]), arrowprops=dict(arrowstyle="->", color="red", lw=1)
-        )
-    files = plot.save(fig, out_dir, "fig12_diagonal")
+    files = []
+    if out_dir is not None:
+        fig, axes = plot.new_figure(2)
+        _astar_panel(axes[0], occ, cut, s, g, f"(a) diagonal='allow': cost {float(cut.cost):.3f}")
+        _astar_panel(axes[1], occ, safe, s, g, f"(b) 'no_corner_cutting': cost {float(safe.cost):.3f}")
+        for ax in axes:
+            ax.annotate(
+                "", xy=(b[1], b[0]), xytext=(a[1], a[0]), arrowprops=dict(arrowstyle="->", color="red", lw=1)
+            )
+        files = plot.save(fig, out_dir, "fig12_diagonal")
     p = np.asarray(cut.path[: int(cut.path_len)]).tolist()
     squeezes = any(
         p[i] == list(a) and p[i + 1] == list(b) or p[i] == list(b) and p[i + 1] == list(a)
@@ -154,19 +163,21 @@ def experiment_weights(out_dir, lines):
         res, t, _ = timed(fn, closed_map, s, g, jnp.float32(wv))
         results.append((wv, res, t))
     _, t_batch, c_batch = timed(_astar_fn(batched_w=True), closed_map, s, g, jnp.asarray(ws, jnp.float32))
-    fig, axes = plot.new_figure(4, size=3.2)
-    for ax, (wv, res, _) in zip(axes, results):
-        _astar_panel(
-            ax,
-            occ,
-            res,
-            s,
-            g,
-            f"w = {wv}: {int(res.expanded)} expanded, cost {float(res.cost):.2f}",
-            virtual=closed_map,
-        )
-    axes[0].legend(**LEGEND)
-    files = plot.save(fig, out_dir, "fig13_weights")
+    files = []
+    if out_dir is not None:
+        fig, axes = plot.new_figure(4, size=3.2)
+        for ax, (wv, res, _) in zip(axes, results):
+            _astar_panel(
+                ax,
+                occ,
+                res,
+                s,
+                g,
+                f"w = {wv}: {int(res.expanded)} expanded, cost {float(res.cost):.2f}",
+                virtual=closed_map,
+            )
+        axes[0].legend(**LEGEND)
+        files = plot.save(fig, out_dir, "fig13_weights")
     lines += [
         "## Table 2: weight coefficient w (Fig. 13), preprocessed map, Euclidean heuristic",
         "",
@@ -188,10 +199,18 @@ def experiment_weights(out_dir, lines):
     return files, results
 
 
-def run(out_dir: str = "figures", quick: bool = False) -> list[str]:
-    """Run every experiment; returns the files written."""
+def tables(out_dir: str | None = None, quick: bool = False) -> tuple[str, list[str]]:
+    """Run every experiment: the text of ``tables.md`` and, with ``out_dir``, the figures
+    written there (``None``: no figures, only the numbers, as the committed tables' test does).
+
+    Args:
+        out_dir: the folder of the figures, or ``None``.
+        quick: shorter rollouts (1,500 steps at most instead of 2,000).
+
+    Returns:
+        ``(text, figure files)``.
+    """
     t0 = time.perf_counter()
-    os.makedirs(out_dir, exist_ok=True)
     lines = [
         "# jaxplan demo: the paper's experiments on the built-in scenario",
         "",
@@ -209,9 +228,17 @@ def run(out_dir: str = "figures", quick: bool = False) -> list[str]:
     files += f
     files += demo_hybrid.run(out_dir, lines, quick=quick)
     lines += [f"Total demo wall time: {clock(time.perf_counter() - t0, 1, 1)} s.", ""]
+    return "\n".join(lines), files
+
+
+def run(out_dir: str = "figures", quick: bool = False) -> list[str]:
+    """Run every experiment, write the figures and ``tables.md`` into ``out_dir``; returns
+    the files written."""
+    os.makedirs(out_dir, exist_ok=True)
+    text, files = tables(out_dir, quick=quick)
     path = os.path.join(out_dir, "tables.md")
     with open(path, "w") as fh:
-        fh.write("\n".join(lines))
+        fh.write(text)
     files.append(path)
     return files
 

@@ -54,6 +54,12 @@ def _follow_fn(cfg: apf.APFConfig):
 
 
 _LEGEND = dict(LEGEND, ncol=2)
+_search = jax.jit(search_core)
+
+
+def _rollout_metrics(status, ro: apf.Rollout) -> dict:
+    """The run's status and :func:`jaxplan.metrics.rollout_metrics` of its rollout."""
+    return dict(status=status, **metrics.rollout_metrics(ro))
 
 
 def _draw_rollout(ax, ro, color, label, lw=1.4, **kw):
@@ -75,42 +81,9 @@ def _times_panel(ax, occ, ro, ends, speed, dt, n_stamps=5):
         ax.annotate(f"t{i}", (traj[k, 1], traj[k, 0]), fontsize=6, xytext=(3, 3), textcoords="offset points")
 
 
-def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
-    sc = paper_scenario()
-    occ, s, g = jnp.asarray(sc.occ), jnp.asarray(sc.start), jnp.asarray(sc.goal)
-    ends, speed = jnp.asarray(sc.moving_ends), jnp.asarray(sc.moving_speed)
-    park = jnp.asarray(_PARK)
-    params = hybrid.default_params()
-    acfg = apf.APFConfig(max_steps=1500 if quick else 2000)
-    cfg = hybrid.HybridConfig(apf=acfg)
-    dt = float(params.apf.step_apf / params.apf.robot_speed)
-    hyb = _hybrid_fn(cfg)
+def _figures(out_dir, occ, s, g, ends, speed, dt, h_static, h_dyn, a_fwd, f_res, f_ro, m, m_follow):
+    """Figs. 14-16 from the runs of :func:`run`."""
     files: list[str] = []
-
-    # ---- runs: hybrid static / dynamic, forward / backward; APF alone; plain A* + APF
-    t0 = time.perf_counter()
-    h_static = hyb(occ, s, g, params, park, speed)
-    jax.block_until_ready(h_static)
-    t_first = time.perf_counter() - t0
-    t_hyb = _median(hyb, occ, s, g, params, park, speed)
-    h_dyn = hyb(occ, s, g, params, ends, speed)
-    h_static_b = hyb(occ, g, s, params, park, speed)
-    h_dyn_b = hyb(occ, g, s, params, ends, speed)
-    ap = _apf_fn(acfg)
-    a_fwd = ap(occ, s, g, params.apf, park, speed)
-    a_bwd = ap(occ, g, s, params.apf, park, speed)
-    t_apf = _median(ap, occ, s, g, params.apf, park, speed)
-    classic = acfg._replace(improved=False)
-    follow = _follow_fn(classic)
-    f_res, f_ro = follow(occ, s, g, params.apf, park, speed)
-    t_follow = _median(follow, occ, s, g, params.apf, park, speed)
-    astar_b = search_core(occ, g, s, jnp.float32(0.5))
-    astar_f = search_core(occ, s, g, jnp.float32(0.5))
-
-    m = {name: metrics.run_metrics(occ, r) for name, r in [("hyb", h_static), ("dyn", h_dyn)]}
-    m_apf = metrics.run_metrics(occ, a_fwd)
-    m_follow = metrics.run_metrics(occ, f_ro)
-
     # ---- Fig. 14: APF alone vs A*
     fig, axes = plot.new_figure(2)
     plot.draw_map(axes[0], occ)
@@ -168,6 +141,54 @@ def run(out_dir: str, lines: list[str], quick: bool = False) -> list[str]:
         fontsize=8,
     )
     files += plot.save(fig, out_dir, "fig16_comparison")
+
+    return files
+
+
+def run(out_dir: str | None, lines: list[str], quick: bool = False) -> list[str]:
+    """Run the APF and fusion experiments, append their tables to ``lines`` and, with
+    ``out_dir``, draw Figs. 14-16 and the APF failures there; returns the figure files."""
+    sc = paper_scenario()
+    occ, s, g = jnp.asarray(sc.occ), jnp.asarray(sc.start), jnp.asarray(sc.goal)
+    ends, speed = jnp.asarray(sc.moving_ends), jnp.asarray(sc.moving_speed)
+    park = jnp.asarray(_PARK)
+    params = hybrid.default_params()
+    acfg = apf.APFConfig(max_steps=1500 if quick else 2000)
+    cfg = hybrid.HybridConfig(apf=acfg)
+    dt = float(params.apf.step_apf / params.apf.robot_speed)
+    hyb = _hybrid_fn(cfg)
+    files: list[str] = []
+
+    # ---- runs: hybrid static / dynamic, forward / backward; APF alone; plain A* + APF
+    t0 = time.perf_counter()
+    h_static = hyb(occ, s, g, params, park, speed)
+    jax.block_until_ready(h_static)
+    t_first = time.perf_counter() - t0
+    t_hyb = _median(hyb, occ, s, g, params, park, speed)
+    h_dyn = hyb(occ, s, g, params, ends, speed)
+    h_static_b = hyb(occ, g, s, params, park, speed)
+    h_dyn_b = hyb(occ, g, s, params, ends, speed)
+    ap = _apf_fn(acfg)
+    a_fwd = ap(occ, s, g, params.apf, park, speed)
+    a_bwd = ap(occ, g, s, params.apf, park, speed)
+    t_apf = _median(ap, occ, s, g, params.apf, park, speed)
+    classic = acfg._replace(improved=False)
+    follow = _follow_fn(classic)
+    f_res, f_ro = follow(occ, s, g, params.apf, park, speed)
+    t_follow = _median(follow, occ, s, g, params.apf, park, speed)
+    astar_b = _search(occ, g, s, jnp.float32(0.5))
+    astar_f = _search(occ, s, g, jnp.float32(0.5))
+
+    # the executed runs' metrics (the tables show the rollouts', which the rollout computes as
+    # it runs: metrics.rollout_metrics; run_metrics would add the trajectory points' geometry)
+    m = {name: _rollout_metrics(r.status, r.rollout) for name, r in [("hyb", h_static), ("dyn", h_dyn)]}
+    m_apf = _rollout_metrics(a_fwd.status, a_fwd)
+    m_follow = _rollout_metrics(f_ro.status, f_ro)
+
+    if out_dir is not None:
+        files += _figures(
+            out_dir, occ, s, g, ends, speed, dt, h_static, h_dyn, a_fwd, f_res, f_ro, m, m_follow
+        )
 
     # ---- APF failures and their fixes (built-in cases)
     files += _failure_cases(out_dir, lines, acfg)
@@ -275,43 +296,7 @@ def _failure_cases(out_dir, lines, acfg) -> list[str]:
         last = np.asarray(ro.traj)[int(ro.n_points) - 1]
         return float(np.linalg.norm(last - np.asarray(goal, np.float32)))
 
-    fig, axes = plot.new_figure(2)
-    plot.draw_map(axes[0], near.occ)
-    _draw_rollout(
-        axes[0],
-        c_ro,
-        "#f77f00",
-        lw=3.0,
-        label=f"classic: {status_name(c_ro.status)}, {gap(c_ro, near.goal):.2f} from goal",
-    )
-    _draw_rollout(
-        axes[0],
-        i_ro,
-        plot.COLORS["traj"],
-        f"improved: {status_name(i_ro.status)}, {gap(i_ro, near.goal):.2f} from goal",
-        lw=1.0,
-        ls="--",
-    )
-    plot.draw_endpoints(axes[0], near.start, near.goal)
-    axes[0].set_title("(a) goal next to an obstacle (k_rep = 5)", fontsize=8)
-    zoom = axes[0].inset_axes([0.52, 0.52, 0.45, 0.45])  # where the two end points differ
-    plot.draw_map(zoom, near.occ, paper_ticks=False, grid_lines=False)
-    _draw_rollout(zoom, c_ro, "#f77f00", None, lw=3.0)
-    _draw_rollout(zoom, i_ro, plot.COLORS["traj"], None, lw=1.0, ls="--")
-    plot.draw_endpoints(zoom, near.start, near.goal, size=30)
-    gr, gc = (float(v) for v in near.goal)
-    zoom.set_xlim(gc - 0.7, gc + 0.7)
-    zoom.set_ylim(gr + 0.7, gr - 0.7)
-    zoom.set_xticks([])
-    zoom.set_yticks([])
-    axes[0].legend(**_LEGEND)
-    plot.draw_map(axes[1], trap.occ, virtual=h_trap.search_occ)
-    _draw_rollout(axes[1], a_trap, "#f77f00", f"APF alone: {status_name(a_trap.status)}")
-    _draw_rollout(axes[1], h_trap.rollout, plot.COLORS["traj"], f"hybrid: {status_name(h_trap.status)}")
-    plot.draw_endpoints(axes[1], trap.start, trap.goal)
-    axes[1].set_title("(b) U-shaped trap", fontsize=8)
-    axes[1].legend(**_LEGEND)
-    files = plot.save(fig, out_dir, "fig_apf_failures")
+    files = [] if out_dir is None else _failure_figure(out_dir, near, trap, c_ro, i_ro, a_trap, h_trap, gap)
     lines += [
         "## The two APF failures and their fixes (built-in cases, `jaxplan.maps.cases`)",
         "",
@@ -363,3 +348,44 @@ def animate(out_dir: str, frames: int = 120) -> list[str]:
         virtual=res.search_occ,
         rho0_tra=float(params.apf.rho0_tra),
     )
+
+
+def _failure_figure(out_dir, near, trap, c_ro, i_ro, a_trap, h_trap, gap) -> list[str]:
+    """The APF failures' figure from the runs of :func:`_failure_cases`."""
+    fig, axes = plot.new_figure(2)
+    plot.draw_map(axes[0], near.occ)
+    _draw_rollout(
+        axes[0],
+        c_ro,
+        "#f77f00",
+        lw=3.0,
+        label=f"classic: {status_name(c_ro.status)}, {gap(c_ro, near.goal):.2f} from goal",
+    )
+    _draw_rollout(
+        axes[0],
+        i_ro,
+        plot.COLORS["traj"],
+        f"improved: {status_name(i_ro.status)}, {gap(i_ro, near.goal):.2f} from goal",
+        lw=1.0,
+        ls="--",
+    )
+    plot.draw_endpoints(axes[0], near.start, near.goal)
+    axes[0].set_title("(a) goal next to an obstacle (k_rep = 5)", fontsize=8)
+    zoom = axes[0].inset_axes([0.52, 0.52, 0.45, 0.45])  # where the two end points differ
+    plot.draw_map(zoom, near.occ, paper_ticks=False, grid_lines=False)
+    _draw_rollout(zoom, c_ro, "#f77f00", None, lw=3.0)
+    _draw_rollout(zoom, i_ro, plot.COLORS["traj"], None, lw=1.0, ls="--")
+    plot.draw_endpoints(zoom, near.start, near.goal, size=30)
+    gr, gc = (float(v) for v in near.goal)
+    zoom.set_xlim(gc - 0.7, gc + 0.7)
+    zoom.set_ylim(gr + 0.7, gr - 0.7)
+    zoom.set_xticks([])
+    zoom.set_yticks([])
+    axes[0].legend(**_LEGEND)
+    plot.draw_map(axes[1], trap.occ, virtual=h_trap.search_occ)
+    _draw_rollout(axes[1], a_trap, "#f77f00", f"APF alone: {status_name(a_trap.status)}")
+    _draw_rollout(axes[1], h_trap.rollout, plot.COLORS["traj"], f"hybrid: {status_name(h_trap.status)}")
+    plot.draw_endpoints(axes[1], trap.start, trap.goal)
+    axes[1].set_title("(b) U-shaped trap", fontsize=8)
+    axes[1].legend(**_LEGEND)
+    return plot.save(fig, out_dir, "fig_apf_failures")
