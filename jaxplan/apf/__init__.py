@@ -32,6 +32,7 @@ from jaxplan.apf.params import (
     Rollout,
     as_f32,
     check_config,
+    check_moving,
     check_params,
     check_point,
     default_params,
@@ -103,13 +104,7 @@ def check_inputs(
         if occ_np[cell[0], cell[1]]:
             raise ValueError(f"{name}={tuple(v.tolist())} is on an obstacle")
     if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
-        me, ms = np.asarray(moving_ends, np.float64), np.asarray(moving_speed, np.float64)
-        if me.ndim != 3 or me.shape[1:] != (2, 2) or ms.shape != me.shape[:1]:
-            raise ValueError(
-                f"moving_ends must be (M, 2, 2) and moving_speed (M,), got {me.shape}, {ms.shape}"
-            )
-        if not (np.all(np.isfinite(me)) and np.all(np.isfinite(ms)) and np.all(ms >= 0)):
-            raise ValueError("moving_ends and moving_speed must be finite, speeds >= 0")
+        check_moving(moving_ends, moving_speed)
 
 
 def rollout(

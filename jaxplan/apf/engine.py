@@ -91,6 +91,7 @@ from jaxplan.apf.params import (
     APFParams,
     Rollout,
     as_f32,
+    moving_valid,
     params_valid,
     record_rows,
 )
@@ -564,8 +565,12 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         disp = jnp.sqrt(rounded(b_r * b_r) + rounded(b_c * b_c))
         stalled = (steps >= win) & (disp < par.stall_ratio * jnp.float32(win) * par.step_apf)
         # the write depends on the read (adds 0), so XLA orders the gather first and updates
-        # the ring in place instead of copying it every step
-        ring = ring.at[slot].set(jnp.stack([q_r, q_c], axis=-1) + 0.0 * back)
+        # the ring in place instead of copying it every step; 0 where the old slot is not
+        # finite (0 * inf is NaN): a lane's previous problem (an INVALID_INPUT start at inf)
+        # must not reach the next one through its ring
+        ring = ring.at[slot].set(
+            jnp.stack([q_r, q_c], axis=-1) + jnp.where(jnp.isfinite(back), 0.0 * back, 0.0)
+        )
         end = act & (hr.hit | reached | stalled | (steps >= cap))
         code = jnp.where(
             hr.hit,
@@ -713,8 +718,8 @@ def _problems_valid(pb: Problems, occ_table, config: APFConfig) -> Bool[Array, "
     ok = params_valid(pb.params, config) & point_ok(pb.start) & point_ok(pb.goal)
     ok = ok & free(pb.start, occ_table, pb.map_id) & free(pb.goal, occ_table, pb.map_id)
     if pb.moving_ends.shape[1]:
-        ok = ok & jnp.all(jnp.isfinite(pb.moving_ends), axis=(1, 2, 3))
-        ok = ok & jnp.all(jnp.isfinite(pb.moving_speed) & (pb.moving_speed >= 0), axis=1)
+        ends_ok, speed_ok = moving_valid(pb.moving_ends, pb.moving_speed)
+        ok = ok & ends_ok & speed_ok
     return ok
 
 

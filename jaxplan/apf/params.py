@@ -162,27 +162,59 @@ def record_rows(config: APFConfig) -> int:
 # Validation: one set of rules, checked on concrete values (raise) and traced ones (status)
 # --------------------------------------------------------------------------------------
 
-#: field -> (lower bound, whether the bound itself is allowed); rho0 is also capped by rho0_max
-_RULES = {
-    "k_att": (0.0, True),
-    "k_rep": (0.0, True),
-    "rho0": (0.0, False),
-    "k_att_tra": (0.0, True),
-    "rho0_tra": (0.0, True),
-    "step_apf": (0.0, False),
-    "goal_tol": (0.0, True),
-    "stall_ratio": (0.0, True),
-    "robot_speed": (0.0, False),
-    "eps": (0.0, False),
+GAIN_MAX = 1e6
+"""The largest gain, distance, length, ratio or speed (every :class:`APFParams` field but
+``rho0``, capped by ``APFConfig.rho0_max``; the moving obstacles' speeds too)."""
+DIVISOR_MIN = 1e-6
+"""The smallest value of the fields the model divides by, or by whose square root it divides
+(``rho0``, ``step_apf``'s clock ``step_apf / robot_speed``, ``robot_speed``, ``eps``)."""
+MOVING_COORD_MAX = 1e9
+"""The largest ``|coordinate|`` of a moving obstacle's segment end (maps reach 2^24 cells a
+side; 1e9 keeps every squared distance to it below float32's largest value)."""
+
+#: field -> (lowest, highest) legal value, both allowed (None: rho0's APFConfig.rho0_max).
+#: Inside these ranges every intermediate of the model is a finite float32 on maps up to
+#: 2^24 cells a side (docs/concepts/status.md, "The ranges"), so both backends compute one
+#: finite result; the finite gains that overflowed (3.4e38) are refused here.
+RANGES = {
+    "k_att": (0.0, GAIN_MAX),
+    "k_rep": (0.0, GAIN_MAX),
+    "rho0": (DIVISOR_MIN, None),
+    "k_att_tra": (0.0, GAIN_MAX),
+    "rho0_tra": (0.0, GAIN_MAX),
+    "step_apf": (DIVISOR_MIN, GAIN_MAX),
+    "goal_tol": (0.0, GAIN_MAX),
+    "stall_ratio": (0.0, GAIN_MAX),
+    "robot_speed": (DIVISOR_MIN, GAIN_MAX),
+    "eps": (DIVISOR_MIN, GAIN_MAX),
 }
+_RULES = RANGES  # the one rule table of check_params and params_valid
+
+
+def _num(x: float) -> str:
+    """``1e6``, ``1e-6``, ``0``, ``2``: a bound as the docs write it."""
+    return f"{x:g}".replace("e+0", "e").replace("e-0", "e-")
+
+
+def _bounds(name: str, config: APFConfig) -> tuple[np.float32, np.float32]:
+    """The float32 ends of ``name``'s range (the values both backends compare with)."""
+    lo, hi = _RULES[name]
+    return np.float32(lo), np.float32(config.rho0_max if hi is None else hi)
 
 
 def _rule_text(name: str, config: APFConfig) -> str:
-    lo, inclusive = _RULES[name]
-    text = f"a finite number {'>=' if inclusive else '>'} {lo:g}"
-    if name == "rho0":
-        text += f" and <= rho0_max = {config.rho0_max:g} (raise APFConfig.rho0_max to sweep larger radii)"
-    return text
+    lo, hi = _RULES[name]
+    if hi is None:
+        return (
+            f"a finite number in [{_num(lo)}, rho0_max = {_num(config.rho0_max)}]"
+            " (raise APFConfig.rho0_max to sweep larger radii)"
+        )
+    return f"a finite number in [{_num(lo)}, {_num(hi)}]"
+
+
+def _in_range(v, lo, hi):
+    """True where ``v`` (float32) is in ``[lo, hi]`` (NaN is not)."""
+    return (v >= lo) & (v <= hi)
 
 
 def check_config(config: APFConfig) -> None:
@@ -226,16 +258,14 @@ def check_params(params: APFParams, config: APFConfig = DEFAULT_CONFIG) -> None:
     >>> check_params(APFParams(k_rep=-1.0))
     Traceback (most recent call last):
     ...
-    ValueError: APFParams.k_rep must be a finite number >= 0 (got -1.0)
+    ValueError: APFParams.k_rep must be a finite number in [0, 1e6] (got -1.0)
     """
     for name, value in zip(APFParams._fields, params):
         if isinstance(value, jax.core.Tracer):
             continue
         v = np.asarray(value, np.float64)
-        lo, inclusive = _RULES[name]
-        ok = np.isfinite(v) & ((v >= lo) if inclusive else (v > lo))
-        if name == "rho0":
-            ok &= v <= np.float32(config.rho0_max)
+        with np.errstate(over="ignore"):  # above float32's range: inf, refused
+            ok = _in_range(v.astype(np.float32), *_bounds(name, config))
         if not np.all(ok):
             bad = v[~ok].ravel()[0] if v.ndim else float(v)
             raise ValueError(f"APFParams.{name} must be {_rule_text(name, config)} (got {float(bad)!r})")
@@ -245,13 +275,39 @@ def params_valid(params: APFParams, config: APFConfig) -> Bool[Array, "..."]:
     """The rules of :func:`check_params` on (traced) arrays: True where every field is legal."""
     ok = jnp.bool_(True)
     for name, value in zip(APFParams._fields, params):
-        v = jnp.asarray(value, jnp.float32)
-        lo, inclusive = _RULES[name]
-        good = jnp.isfinite(v) & ((v >= lo) if inclusive else (v > lo))
-        if name == "rho0":
-            good = good & (v <= jnp.float32(config.rho0_max))
-        ok = ok & good
+        ok = ok & _in_range(jnp.asarray(value, jnp.float32), *_bounds(name, config))
     return ok
+
+
+def moving_valid(moving_ends, moving_speed, xp=jnp):
+    """Per problem, whether every moving obstacle is in range: segment ends ``(..., M, 2, 2)``
+    within ``[-MOVING_COORD_MAX, MOVING_COORD_MAX]``, speeds ``(..., M)`` in ``[0, GAIN_MAX]``
+    (float32 values, NaN and inf out). ``xp``: ``numpy`` (concrete, :func:`check_moving`) or
+    ``jax.numpy`` (the engine's ``INVALID_INPUT`` lanes, both backends): one rule for both."""
+    c = xp.float32(MOVING_COORD_MAX)
+    ends_ok = xp.all(_in_range(moving_ends, -c, c), axis=(-3, -2, -1))
+    speed_ok = xp.all(_in_range(moving_speed, xp.float32(0.0), xp.float32(GAIN_MAX)), axis=-1)
+    return ends_ok, speed_ok
+
+
+def check_moving(moving_ends, moving_speed) -> None:
+    """Raise ``ValueError`` unless the (concrete) moving obstacles are in range
+    (:func:`moving_valid`); shapes ``(M, 2, 2)`` and ``(M,)``."""
+    me, ms = np.asarray(moving_ends, np.float64), np.asarray(moving_speed, np.float64)
+    if me.ndim != 3 or me.shape[1:] != (2, 2) or ms.shape != me.shape[:1]:
+        raise ValueError(f"moving_ends must be (M, 2, 2) and moving_speed (M,), got {me.shape}, {ms.shape}")
+    with np.errstate(over="ignore"):
+        ends_ok, speed_ok = moving_valid(me.astype(np.float32), ms.astype(np.float32))
+    if not ends_ok:
+        bad = me[~_in_range(me.astype(np.float32), -MOVING_COORD_MAX, MOVING_COORD_MAX)].ravel()[0]
+        raise ValueError(
+            f"moving_ends must be in [{_num(-MOVING_COORD_MAX)}, {_num(MOVING_COORD_MAX)}] (got {float(bad)!r})"
+        )
+    if not speed_ok:
+        bad = ms[~_in_range(ms.astype(np.float32), 0.0, GAIN_MAX)].ravel()[0]
+        raise ValueError(
+            f"moving_speed must be in [0, {_num(GAIN_MAX)}] cells per time unit (got {float(bad)!r})"
+        )
 
 
 def check_point(value, shape: tuple[int, int], name: str) -> np.ndarray:
@@ -270,15 +326,21 @@ __all__ = [
     "APFConfig",
     "APFParams",
     "DEFAULT_CONFIG",
+    "DIVISOR_MIN",
+    "GAIN_MAX",
     "GOAL_ATTRACTION",
+    "MOVING_COORD_MAX",
     "RECORD_MODES",
+    "RANGES",
     "REPULSION_MODES",
     "Rollout",
     "as_f32",
     "check_config",
+    "check_moving",
     "check_params",
     "check_point",
     "default_params",
+    "moving_valid",
     "params_valid",
     "record_rows",
     "window_half",
