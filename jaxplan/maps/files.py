@@ -24,7 +24,8 @@
 (:func:`write_image`, :func:`write_ros`, ``np.save`` of a bool array,
 :func:`jaxplan.maps.movingai.write_map`) round-trip with the readers. Malformed, truncated or
 oversized files (more than :data:`MAX_CELLS` cells declared) raise ``ValueError`` naming the
-file; nothing is unpickled.
+file; nothing is unpickled. Every reader checks the size its file declares (and the memory
+the reading needs against a budget, ``memory=``) before it reads a cell.
 """
 
 from __future__ import annotations
@@ -38,15 +39,26 @@ from jaxtyping import ArrayLike
 
 from jaxplan import grid
 from jaxplan._optional import require
-from jaxplan.maps import movingai
+from jaxplan.maps import _size, movingai
 
 #: a file name: a string or an ``os.PathLike``
 PathLike = str | os.PathLike
 
 MAP_FORMATS = (".map", ".npy", ".png", ".pgm", ".yaml", ".yml")
 """Extensions :func:`load_map` reads."""
-MAX_CELLS = 1 << 26
-"""The largest map a reader accepts (cells), against files that declare absurd sizes."""
+MAX_CELLS = _size.MAX_CELLS
+"""The largest map a reader accepts (cells), against files that declare absurd sizes: every
+reader checks the shape its file declares against it (and the memory reading it needs
+against the budget) before reading the cells."""
+NPY_BYTES_PER_CELL = 2
+"""Bytes per cell :func:`read_npy` holds beside two copies of the stored data (the array
+read, and the sorted copy that checks an integer map's values): the bool map and slack."""
+IMAGE_BYTES_PER_CELL = 24
+"""Peak bytes per pixel of reading an image (the decoded image, its gray copy, the float64
+gray levels and their scaled copy, the bool map)."""
+ROS_BYTES_PER_CELL = 40
+"""Peak bytes per pixel of :func:`read_ros` (an image's, plus the occupancy probabilities and
+the occupied / unknown masks)."""
 ROS_MODES = ("trinary", "scale", "raw")
 """The ``mode`` values of a ROS map YAML that :func:`read_ros` reads."""
 
@@ -61,16 +73,16 @@ class RosMap(NamedTuple):
     image: str  # path of the image file
 
 
-def _gray(path) -> np.ndarray:
-    """Gray levels in [0, 1] of a PNG / PGM, ``(H, W)`` float64 (``ValueError`` naming it)."""
+def _gray(path, bytes_per_cell: float = IMAGE_BYTES_PER_CELL, memory: int | None = None) -> np.ndarray:
+    """Gray levels in [0, 1] of a PNG / PGM, ``(H, W)`` float64 (``ValueError`` naming it),
+    its size checked from the header first (:func:`jaxplan.maps._size.check_size`)."""
     Image = require("PIL.Image", "image maps")
 
     name = os.fspath(path)
     Image.MAX_IMAGE_PIXELS = MAX_CELLS
     try:
-        with Image.open(name) as im:
-            if im.width * im.height > MAX_CELLS:
-                raise ValueError(f"{name}: {im.width} x {im.height} is more than {MAX_CELLS} cells")
+        with Image.open(name) as im, _size.reading(name):
+            _size.check_size(name, (im.height, im.width), bytes_per_cell, memory)
             im.load()
             if im.mode in ("I;16", "I;16B", "I;16L", "I", "F"):
                 arr = np.asarray(im, np.float64)
@@ -89,20 +101,26 @@ def _gray(path) -> np.ndarray:
         raise ValueError(f"{name}: not a readable image ({e})") from None
 
 
-def read_image(path: PathLike, threshold: float = 0.5, invert: bool = False) -> np.ndarray:
+def read_image(
+    path: PathLike, threshold: float = 0.5, invert: bool = False, *, memory: int | None = None
+) -> np.ndarray:
     """A map from a PNG or PGM image (the ``io`` extra: Pillow).
 
     Args:
         path: the image file; colour images are read as gray.
         threshold: gray level in ``(0, 1)`` below which a pixel is an obstacle.
         invert: light pixels (gray above ``1 - threshold``) are the obstacles instead.
+        memory: the memory budget of the reading in bytes (:data:`IMAGE_BYTES_PER_CELL` per
+            pixel), or ``None`` for what the system reports available.
 
     Returns:
         The map, ``(H, W)`` bool NumPy array, ``True`` = obstacle; row 0 is the image's top
         row.
 
     Raises:
-        ValueError: a missing or unreadable file, or ``threshold`` outside ``(0, 1)``.
+        ValueError: a missing or unreadable file, more than :data:`MAX_CELLS` pixels, or
+            ``threshold`` outside ``(0, 1)``.
+        jaxplan.memory.MemoryBudgetError: the reading does not fit in ``memory``.
 
     >>> import tempfile, os
     >>> p = os.path.join(tempfile.mkdtemp(), "m.png")
@@ -112,8 +130,9 @@ def read_image(path: PathLike, threshold: float = 0.5, invert: bool = False) -> 
     """
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"threshold must be in (0, 1), got {threshold!r}")
-    gray = _gray(path)
-    return (gray > 1.0 - threshold) if invert else (gray < threshold)
+    with _size.reading(os.fspath(path)):
+        gray = _gray(path, IMAGE_BYTES_PER_CELL, memory)
+        return (gray > 1.0 - threshold) if invert else (gray < threshold)
 
 
 def write_image(path: PathLike, occ: ArrayLike) -> None:
@@ -199,20 +218,24 @@ def _ros_fields(path) -> dict:
     )
 
 
-def read_ros(path: PathLike, unknown_free: bool = False) -> RosMap:
+def read_ros(path: PathLike, unknown_free: bool = False, *, memory: int | None = None) -> RosMap:
     """A ROS ``map_server`` map: the YAML at ``path`` and the image it names.
 
     Args:
         path: the map's YAML file (``image``, ``resolution``, ``origin``, ``negate``,
             ``occupied_thresh``, ``free_thresh``, optional ``mode``).
         unknown_free: read unknown cells as free (by default they are obstacles).
+        memory: the memory budget of the reading in bytes (:data:`ROS_BYTES_PER_CELL` per
+            pixel), or ``None`` for what the system reports available.
 
     Returns:
         A :class:`RosMap`: ``occ`` and ``unknown`` ``(H, W)`` bool, the resolution in metres
         per cell, the origin ``(x, y, yaw)`` and the image's path.
 
     Raises:
-        ValueError: a missing or malformed file, naming it.
+        ValueError: a missing or malformed file, or an image of more than
+            :data:`MAX_CELLS` pixels, naming it.
+        jaxplan.memory.MemoryBudgetError: the reading does not fit in ``memory``.
 
     As ``map_server`` does: a pixel's occupancy probability is ``p = (255 - v) / 255`` for
     an 8-bit gray value ``v`` (``p = v / 255`` when ``negate: 1``); in ``trinary`` and
@@ -230,16 +253,17 @@ def read_ros(path: PathLike, unknown_free: bool = False) -> RosMap:
     ([[True, False, False]], 0.05, (1.0, 2.0, 0.0))
     """
     f = _ros_fields(path)
-    if f["mode"] == "raw":
-        v = np.rint(_gray(f["image"]) * 255.0)
-        occupied = (v >= 100.0 * f["occupied_thresh"]) & (v <= 100.0)
-        unknown = v > 100.0
-    else:
-        gray = _gray(f["image"])
-        p = gray if f["negate"] else 1.0 - gray
-        occupied = p > f["occupied_thresh"]
-        unknown = ~occupied & ~(p < f["free_thresh"])
-    occ = occupied | (unknown & (not unknown_free))
+    with _size.reading(f["image"]):
+        gray = _gray(f["image"], ROS_BYTES_PER_CELL, memory)
+        if f["mode"] == "raw":
+            v = np.rint(gray * 255.0)
+            occupied = (v >= 100.0 * f["occupied_thresh"]) & (v <= 100.0)
+            unknown = v > 100.0
+        else:
+            p = gray if f["negate"] else 1.0 - gray
+            occupied = p > f["occupied_thresh"]
+            unknown = ~occupied & ~(p < f["free_thresh"])
+        occ = occupied | (unknown & (not unknown_free))
     return RosMap(occ, unknown, f["resolution"], f["origin"], f["image"])
 
 
@@ -268,18 +292,48 @@ def write_ros(
         )
 
 
-def read_npy(path: PathLike) -> np.ndarray:
+def _npy_header(name: str, fh) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """``(shape, fortran_order, dtype)`` from an open ``.npy`` file's header, the file left at
+    its data; an empty, truncated or foreign file is a ``ValueError`` naming it."""
+    head = fh.read(6)
+    if not head:
+        raise ValueError(f"{name}: an empty file, not a NumPy .npy map")
+    if head.startswith(b"PK"):
+        raise ValueError(f"{name}: an .npz archive; save one 2-D map with np.save")
+    fh.seek(0)
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(fh)
+        if version == (1, 0):
+            return fmt.read_array_header_1_0(fh)
+        if version == (2, 0):
+            return fmt.read_array_header_2_0(fh)
+        raise ValueError(f".npy format version {version[0]}.{version[1]} (structured field names?)")
+    except ValueError as e:
+        raise ValueError(f"{name}: not a plain NumPy .npy array file ({e})") from None
+
+
+def read_npy(path: PathLike, *, memory: int | None = None) -> np.ndarray:
     """Read a NumPy ``.npy`` map; the module docstring says what is accepted.
+
+    The header is read first: the shape and dtype it declares are checked (2-D, at most
+    :data:`MAX_CELLS` cells, data of that size present in the file, the reading within
+    ``memory``) before any cell is read.
 
     Args:
         path: the ``.npy`` file: bool (``True`` = obstacle) or 0/1 integers (1 = obstacle).
+        memory: the memory budget of the reading in bytes (twice the stored data, plus
+            :data:`NPY_BYTES_PER_CELL` per cell), or ``None`` for what the system reports
+            available.
 
     Returns:
         The map, ``(H, W)`` bool NumPy array, ``True`` = obstacle.
 
     Raises:
-        ValueError: naming the file: not a plain array, not a map, or an integer map that is
-            mostly 1 (likely an image where 1 means free).
+        ValueError: naming the file: empty, truncated or not a plain array, not 2-D, more
+            than :data:`MAX_CELLS` cells, not a map, or an integer map that is mostly 1
+            (likely an image where 1 means free).
+        jaxplan.memory.MemoryBudgetError: the reading does not fit in ``memory``.
 
     >>> import tempfile, os
     >>> p = os.path.join(tempfile.mkdtemp(), "m.npy")
@@ -289,15 +343,37 @@ def read_npy(path: PathLike) -> np.ndarray:
     """
     name = os.fspath(path)
     try:
-        arr = np.load(path, allow_pickle=False)
-    except ValueError as e:  # object arrays, a pickle, not an .npy file
-        raise ValueError(f"{name}: not a plain NumPy array file ({e})") from None
-    if isinstance(arr, np.lib.npyio.NpzFile):  # pragma: no cover - np.load of an .npz
-        raise ValueError(f"{name}: an .npz archive; save one 2-D map with np.save")
-    occ = grid.as_occupancy(arr, name)
-    if arr.dtype != bool and occ.mean() > 0.5:
+        fh = open(name, "rb")
+    except FileNotFoundError:
+        raise ValueError(f"{name}: no such file") from None
+    with fh:
+        shape, fortran, dtype = _npy_header(name, fh)
+        if dtype.hasobject:
+            raise ValueError(f"{name}: an array of Python objects ({dtype}), not a map; nothing is unpickled")
+        if len(shape) == 3 and shape[-1] in (3, 4):
+            raise ValueError(
+                f"{name}: shape {shape}: an RGB(A) image? Reduce it to a 2-D map"
+                f" ({grid.OCCUPANCY_CONVENTION}), e.g. np.save(path, img[..., :3].mean(-1) < 128)"
+                " if dark = obstacle"
+            )
+        if len(shape) != 2:
+            raise ValueError(f"{name}: a map is a 2-D array (H, W), this one has shape {shape}")
+        _size.check_size(name, shape, 2 * dtype.itemsize + NPY_BYTES_PER_CELL, memory)
+        need = shape[0] * shape[1] * dtype.itemsize
+        have = os.fstat(fh.fileno()).st_size - fh.tell()
+        if have < need:
+            raise ValueError(
+                f"{name}: truncated: its header declares {shape[0]} x {shape[1]} {dtype}"
+                f" ({need} bytes of data), the file holds {have}"
+            )
+        with _size.reading(name):
+            arr = np.fromfile(fh, dtype=dtype, count=shape[0] * shape[1])
+            arr = arr.reshape(shape, order="F" if fortran else "C")
+            occ = grid.as_occupancy(arr, name)
+            share = float(occ.mean()) if occ.size else 0.0
+    if arr.dtype != bool and share > 0.5:
         raise ValueError(
-            f"{name}: {occ.mean():.0%} of the cells are 1, which this loader reads as obstacles"
+            f"{name}: {share:.0%} of the cells are 1, which this loader reads as obstacles"
             f" ({grid.OCCUPANCY_CONVENTION}). If 1 means free here (an image, white = 1), save"
             " np.save(path, arr == 0); if the map really is mostly obstacles, save it as bool:"
             " np.save(path, arr.astype(bool))"
@@ -306,9 +382,18 @@ def read_npy(path: PathLike) -> np.ndarray:
 
 
 def load_map(
-    path: PathLike, *, threshold: float = 0.5, invert: bool = False, unknown_free: bool = False
+    path: PathLike,
+    *,
+    threshold: float = 0.5,
+    invert: bool = False,
+    unknown_free: bool = False,
+    memory: int | None = None,
 ) -> np.ndarray:
     """A map from a file of any supported format, chosen by its extension.
+
+    Every reader checks the size its file declares before reading the cells: more than
+    :data:`MAX_CELLS` cells is a ``ValueError``, a reading above ``memory`` a
+    :class:`~jaxplan.memory.MemoryBudgetError`.
 
     Args:
         path: a ``.map`` (MovingAI), ``.npy``, ``.png``, ``.pgm`` or ROS ``.yaml`` file, or
@@ -317,12 +402,15 @@ def load_map(
         threshold: for images, see :func:`read_image`.
         invert: for images, see :func:`read_image`.
         unknown_free: for ROS maps, see :func:`read_ros`.
+        memory: the memory budget of the reading in bytes, or ``None`` for what the
+            system reports available.
 
     Returns:
         The map, ``(H, W)`` bool NumPy array, ``True`` = obstacle.
 
     Raises:
         ValueError: an unknown extension, or what the format's reader raises.
+        jaxplan.memory.MemoryBudgetError: the reading does not fit in ``memory``.
 
     >>> load_map("sample:arena").shape
     (49, 49)
@@ -331,19 +419,22 @@ def load_map(
         path = movingai.sample_path(path)
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if ext == ".npy":
-        return read_npy(path)
+        return read_npy(path, memory=memory)
     if ext == ".map":
-        return movingai.read_map(path)
+        return movingai.read_map(path, memory=memory)
     if ext in (".png", ".pgm"):
-        return read_image(path, threshold, invert)
+        return read_image(path, threshold, invert, memory=memory)
     if ext in (".yaml", ".yml"):
-        return read_ros(path, unknown_free).occ
+        return read_ros(path, unknown_free, memory=memory).occ
     raise ValueError(f"{os.fspath(path)}: unknown map format {ext!r}; supported: {', '.join(MAP_FORMATS)}")
 
 
 __all__ = [
+    "IMAGE_BYTES_PER_CELL",
     "MAP_FORMATS",
     "MAX_CELLS",
+    "NPY_BYTES_PER_CELL",
+    "ROS_BYTES_PER_CELL",
     "ROS_MODES",
     "RosMap",
     "load_map",

@@ -26,6 +26,8 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import ArrayLike
 
+from jaxplan.maps import _size
+
 RELATIVE_SLACK = 1e-5
 """Relative slack on top of the printed precision: the printed optima are float32 sums over the
 path (the rounding of each addition is at most ``2**-24`` of the running sum, so a float32
@@ -156,17 +158,29 @@ def _header_int(path, lines, i: int, name: str) -> int:
     return v
 
 
-def read_map(path: str | os.PathLike) -> np.ndarray:
+MAP_BYTES_PER_CELL = 4
+"""Peak bytes per cell of :func:`read_map` (the text, its rows as strings, the bool map)."""
+
+
+def read_map(path: str | os.PathLike, *, memory: int | None = None) -> np.ndarray:
     """Read a MovingAI ``.map`` file.
+
+    The header is read first: the declared ``height`` x ``width`` is checked against
+    :data:`jaxplan.maps.files.MAX_CELLS` and the reading's memory against ``memory``
+    before the rows are read.
 
     Args:
         path: the ``.map`` file (``type octile``, ``height``, ``width``, ``map``, the rows).
+        memory: the memory budget of the reading in bytes (:data:`MAP_BYTES_PER_CELL` per
+            cell), or ``None`` for what the system reports available.
 
     Returns:
         The occupancy, ``(H, W)`` bool NumPy array, ``True`` = blocked (``@ O T W``).
 
     Raises:
-        ValueError: a malformed file, naming the file and line.
+        ValueError: a malformed file, naming the file and line, or one that declares more
+            than :data:`~jaxplan.maps.files.MAX_CELLS` cells.
+        jaxplan.memory.MemoryBudgetError: the reading does not fit in ``memory``.
 
     >>> import tempfile, os
     >>> p = os.path.join(tempfile.mkdtemp(), "t.map")
@@ -175,14 +189,16 @@ def read_map(path: str | os.PathLike) -> np.ndarray:
     [[0, 1, 0], [0, 0, 1]]
     """
     with open(path, encoding="ascii", errors="replace") as f:
-        lines = f.read().splitlines()
-    if not lines or lines[0].split() != ["type", "octile"]:
-        raise _err(path, 1, f"expected 'type octile', got {lines[0] if lines else ''!r}")
-    h = _header_int(path, lines, 1, "height")
-    w = _header_int(path, lines, 2, "width")
-    if len(lines) < 4 or lines[3].strip() != "map":
-        raise _err(path, 4, f"expected 'map', got {lines[3] if len(lines) > 3 else 'end of file'!r}")
-    rows = lines[4:]
+        lines = [line.rstrip("\r\n") for line in (f.readline() for _ in range(4)) if line]
+        if not lines or lines[0].split() != ["type", "octile"]:
+            raise _err(path, 1, f"expected 'type octile', got {lines[0] if lines else ''!r}")
+        h = _header_int(path, lines, 1, "height")
+        w = _header_int(path, lines, 2, "width")
+        if len(lines) < 4 or lines[3].strip() != "map":
+            raise _err(path, 4, f"expected 'map', got {lines[3] if len(lines) > 3 else 'end of file'!r}")
+        _size.check_size(os.fspath(path), (h, w), MAP_BYTES_PER_CELL, memory)
+        with _size.reading(os.fspath(path)):
+            rows = f.read().splitlines()
     while rows and not rows[-1].strip() and len(rows) > h:
         rows.pop()  # trailing blank lines
     if len(rows) != h:
@@ -314,6 +330,7 @@ def check_scen_map(scen: ScenQueries, occ: np.ndarray, path="scenario") -> None:
 __all__ = [
     "data_dir",
     "BLOCKED",
+    "MAP_BYTES_PER_CELL",
     "PASSABLE",
     "RELATIVE_SLACK",
     "SAMPLE_PREFIX",
