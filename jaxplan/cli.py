@@ -16,6 +16,11 @@
   lines, ``--save-path FILE`` writes it as CSV or JSON (by the extension), ``--out FIG``
   draws it. Exit codes (:data:`PLAN_EXIT_CODES`): 0 goal reached, 1 no path exists,
   2 invalid input or usage, 3 search incomplete, 4 the robot did not reach the goal.
+  Invalid input is refused before any planning by the API's own checks, the message naming
+  the option (``--w must be in [0, 1], got 2.0``); ``astar`` and ``hybrid`` take integer cells
+  (``--start 1.5 2`` is refused, not rounded), ``apf`` any point of the map.
+* A map or scenario argument ``sample:NAME`` is a file shipped with jaxplan in every command
+  (:func:`input_path`: ``jaxplan scen sample:arena sample:arena --out arena.csv``).
 * ``jaxplan replay RUN_DIR ROW [--backend B] [--out FIG.png | FIG.pdf | ANIM.gif]`` rebuilds
   row ``ROW`` of a sweep (``results.csv`` order, from 0) from the folder's manifest, reruns it
   alone (on the sweep's backend, or ``B``), checks that it reproduces the row's stored
@@ -264,8 +269,14 @@ API_OPTIONS = {
 
 
 def named_option(e: ValueError) -> ValueError:
-    """``e`` with the API name its message starts with (:data:`API_OPTIONS`) replaced by the
+    """``e`` with the API name its message starts with (``API_OPTIONS``) replaced by the
     option's; other messages unchanged.
+
+    Args:
+        e: an error of the API's checks.
+
+    Returns:
+        The error to print.
 
     >>> str(named_option(ValueError("max_path must be an integer >= 1, got 0")))
     '--max-path must be an integer >= 1, got 0'
