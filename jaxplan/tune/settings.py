@@ -359,6 +359,10 @@ def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
             vals[n] = space.rho0_min + (space.rho0_max - space.rho0_min) * jax.nn.sigmoid(raw[n])
         else:
             vals[n] = jnp.exp(raw[n])
+        # kept inside the parameter's range (jaxplan.apf.params.RANGES): a log-space step
+        # past 1e6 would make the real planner's lanes INVALID_INPUT
+        lo, hi = apf.params.RANGES[n]
+        vals[n] = jnp.clip(vals[n], lo, space.rho0_max if hi is None else hi)
     return apf.params.as_f32(base)._replace(**vals)
 
 
