@@ -38,19 +38,29 @@ or not (``"open"``)."""
 
 
 class APFParams(NamedTuple):
-    """Traced APF parameters (each a scalar; ``vmap`` over any of them). Table 3 defaults."""
+    """Traced APF parameters (each a scalar; ``vmap`` over any of them). Table 3 defaults.
 
-    k_att: Float[Array, ""] | float = 20.0  # (), float32: goal attraction gain (eq. 15), >= 0
-    k_rep: Float[Array, ""] | float = 20.0  # (), float32: repulsion gain (eq. 17, 21), >= 0
-    rho0: Float[Array, ""] | float = 2.0  # (), float32: repulsion radius, in (0, config.rho0_max]
-    k_att_tra: Float[Array, ""] | float = 3.0  # (), float32: trajectory-point attraction (eq. 25), >= 0
-    rho0_tra: Float[Array, ""] | float = 1.0  # (), float32: sub-goal advance radius (eq. 25), >= 0
-    step_apf: Float[Array, ""] | float = 0.05  # (), float32: fixed step length (cells), > 0
-    goal_tol: Float[Array, ""] | float = 0.1  # (), float32: reached when within this of the goal, >= 0
+    Each field has a closed finite range (:data:`RANGES`: gains and lengths at most 1e6, the
+    fields the model divides by at least 1e-6), inside which the model's float32 arithmetic
+    stays finite on maps up to 2^24 cells a side, but for the squared norm of an extreme force,
+    whose inf gives an exact zero step (docs/concepts/status.md, "The ranges of the rollouts'
+    inputs"); outside it a rollout is refused (``ValueError``) or,
+    traced, ends at step 0 with ``INVALID_INPUT``, on both backends.
+    """
+
+    k_att: Float[Array, ""] | float = 20.0  # (), float32: goal attraction gain (eq. 15), in [0, 1e6]
+    k_rep: Float[Array, ""] | float = 20.0  # (), float32: repulsion gain (eq. 17, 21), in [0, 1e6]
+    rho0: Float[Array, ""] | float = 2.0  # (), float32: repulsion radius, in [1e-6, config.rho0_max]
+    k_att_tra: Float[Array, ""] | float = (
+        3.0  # (), float32: trajectory-point attraction (eq. 25), in [0, 1e6]
+    )
+    rho0_tra: Float[Array, ""] | float = 1.0  # (), float32: sub-goal advance radius (eq. 25), in [0, 1e6]
+    step_apf: Float[Array, ""] | float = 0.05  # (), float32: fixed step length (cells), in [1e-6, 1e6]
+    goal_tol: Float[Array, ""] | float = 0.1  # (), float32: reached when within this of the goal, in [0, 1e6]
     stall_ratio: Float[Array, ""] | float = 0.1  # (), float32: stall if displacement over the
-    #   window < stall_ratio * stall_window * step_apf, >= 0
-    robot_speed: Float[Array, ""] | float = 1.0  # (), float32: cells per time unit (sets dt), > 0
-    eps: Float[Array, ""] | float = 1e-3  # (), float32: clamp of d(q, q_r) and d(q, q_g), > 0
+    #   window < stall_ratio * stall_window * step_apf, in [0, 1e6]
+    robot_speed: Float[Array, ""] | float = 1.0  # (), float32: cells per time unit (sets dt), in [1e-6, 1e6]
+    eps: Float[Array, ""] | float = 1e-3  # (), float32: clamp of d(q, q_r) and d(q, q_g), in [1e-6, 1e6]
 
 
 class APFConfig(NamedTuple):
