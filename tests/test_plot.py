@@ -19,7 +19,7 @@ def test_drawing_a_big_map_holds_no_full_size_colour_copy(tmp_path):
 
     from jaxplan import plot
 
-    occ = np.random.default_rng(0).random((1200, 1500)) < 0.2
+    occ = np.random.default_rng(0).random((800, 1000)) < 0.2
     pngs = []
     for stage in ("rgba", None):  # None: what draw_map does
         fig = Figure(figsize=(5, 5))

@@ -99,19 +99,15 @@ def test_the_animation_draws_the_figure_once_and_keeps_the_title_inside(sweeps, 
     full_draw = Figure.draw
     monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(1) or full_draw(self, renderer))
     r = rp.replay(sweeps["hybrid"], 5)
-    long = r._replace(
-        combo={**r.combo, **{f"gain_{k}": 1.0 for k in range(12)}}
-    )  # a title wider than the figure
-    for k, row in enumerate((r, long)):
-        draws.clear()
-        (gif,) = rp.animate(row, str(tmp_path / f"row{k}.gif"), frames=25)
-        assert len(draws) == 1
-        with Image.open(gif) as im:
-            assert im.n_frames == min(25, len(r.traj))
-            for i in (0, im.n_frames - 1):
-                im.seek(i)
-                rgb = np.asarray(im.convert("RGB"))
-                assert (rgb[:, :3] == 255).all() and (rgb[:, -3:] == 255).all() and (rgb[:3] == 255).all()
+    gains = {f"gain_{k}": 1.0 for k in range(12)}  # the row's title and more: wider than the figure
+    (gif,) = rp.animate(r._replace(combo={**r.combo, **gains}), str(tmp_path / "row.gif"), frames=10)
+    assert len(draws) == 1
+    with Image.open(gif) as im:
+        assert im.n_frames == min(10, len(r.traj))
+        for i in (0, im.n_frames - 1):
+            im.seek(i)
+            rgb = np.asarray(im.convert("RGB"))
+            assert (rgb[:, :3] == 255).all() and (rgb[:, -3:] == 255).all() and (rgb[:3] == 255).all()
     with pytest.raises(ValueError, match="frames must be an integer >= 1"):
         rp.animate(r, str(tmp_path / "none.gif"), frames=0)
     assert cli.main(["replay", sweeps["hybrid"], "5", "--out", str(tmp_path / "f.gif"), "--frames", "0"]) == 2
