@@ -77,9 +77,10 @@ def test_a_crash_is_caught_saved_and_replayable(tmp_path):
         c = Case("clearance", dict(clear_cap=2.0, points=2), dict(
             occ=np.zeros((1, 3, 3), bool), points=np.ones((1, 2, 2), np.float32), n=np.array([2], np.int32)))  # fmt: skip
         rep = ch.run(c, op="crash")
-        assert rep["crash"] == "SIGSEGV" and os.path.exists(rep["path"]), rep
+        # under a sanitizer build (make test-sanitize) its runtime reports the SEGV and exits 1
+        assert rep["crash"] in ("SIGSEGV", "exit status 1") and os.path.exists(rep["path"]), rep
         assert "child.py" in rep["replay"] and rep["path"].endswith(".npz")
-        assert "the child died (SIGSEGV)" in pool.failure_text(rep)
+        assert f"the child died ({rep['crash']})" in pool.failure_text(rep)
         again = ch.run(c)
         assert again["diffs"] == [] and again["lanes"] == 1 and ch.starts == 3  # fresh children
     finally:
@@ -110,21 +111,15 @@ def test_astar_after_a_search_on_the_transposed_shape(child):
     check(child, second)
 
 
-@pytest.mark.xfail(strict=True, reason="fuzz finding 2 (build/fuzz-findings.md): a finite k_att that "
-                   "overflows float32 makes the position NaN: min_clear_static NaN (JAX) vs a number (native)")  # fmt: skip
 def test_fuzz_finding_2_overflowing_gain(child):
     check(child, draw.apf_problems([((7, 6), (12, 11), dict(k_att=3.4e38))], np.zeros((13, 17), bool)))
 
 
-@pytest.mark.xfail(strict=True, reason="fuzz finding 3 (build/fuzz-findings.md): the JAX engine gives a "
-                   "lane another result next to a lane whose position is NaN")  # fmt: skip
 def test_fuzz_finding_3_jax_lanes_interfere(child):
     lanes = [((7, 6), (12, 11), dict(k_att=3.4e38)), ((7, 6), (12, 11), dict(stall_ratio=3.4e38))]
     check(child, draw.apf_problems(lanes, np.zeros((13, 17), bool)))
 
 
-@pytest.mark.xfail(strict=True, reason="fuzz finding 4 (build/fuzz-findings.md): a moving obstacle at speed "
-                   "3.4e38: min_clear_moving NaN on the JAX engine, a number on the kernel")  # fmt: skip
 def test_fuzz_finding_4_overflowing_speed(child):
     ends = np.array([[[4.45, 7.14], [4.48, 9.02]], [[-1e6, -1e6], [-1e6, -1e6]]], np.float32)
     moving = (ends, np.array([3.4e38, 0.0], np.float32))

@@ -29,6 +29,10 @@ from fuzz.case import Case
 I32 = np.iinfo(np.int32)
 
 
+PALETTE_SEED = [0]
+"""The seed of the layers' palettes of static options (``sweeps/fuzz_night.py --seed`` sets it)."""
+
+
 class Layer(NamedTuple):
     shapes: tuple  # the map shapes of the batches of `lanes` lanes (per kernel: `kernel_shapes`)
     big: tuple  # shapes drawn with one lane, rarely
@@ -38,6 +42,8 @@ class Layer(NamedTuple):
     configs: str  # "fast": one static configuration per kernel; "full": drawn
     kernel_shapes: dict = {}  # kernel -> its shapes, where fewer (compiling costs most)
     overflow: bool = True  # draw finite values whose products overflow float32 (1e30, 3.4e38)
+    palette: int = 0  # > 0: the static options come from this many per kernel (programs reused)
+    kernel_lanes: dict = {}  # kernel -> its lanes per case, where not `lanes`
 
 
 LAYERS = {
@@ -60,8 +66,30 @@ LAYERS = {
         8,
         maps.ALL_KINDS,
         "full",
+        {},
+        True,
+        8,
     ),
 }
+LAYERS["night"] = LAYERS["slow"]._replace(
+    lanes=32,
+    palette=12,
+    big_odds=0.02,
+    kernel_lanes={"astar": 96, "closing": 96, "clearance": 96, "path_stage": 64},
+)
+"""The night's run: the long run's draws, 32-96 lanes a case, 12 static options per kernel (drawn
+from the run's seed), so most cases reuse a compiled program."""
+
+
+def options(draw, layer: Layer, name: str, fn, *args):
+    """A kernel's static options: ``fn(pick, *args)``, ``pick(seq)`` choosing one value; drawn
+    freely, or one of the layer's palette (the same ``palette`` option sets for a seed)."""
+    if layer.palette:
+        i = draw(st.integers(0, layer.palette - 1))
+        rng = np.random.default_rng([PALETTE_SEED[0], sum(map(ord, name)), i, *map(int, args)])
+        return fn(lambda seq: seq[int(rng.integers(len(seq)))], *args)
+    return fn(lambda seq: draw(st.sampled_from(seq)), *args)
+
 
 # ---------------------------------------------------------------------------------------
 # values
@@ -89,7 +117,7 @@ def choice_or_range(values, lo, hi):
 # cells
 # ---------------------------------------------------------------------------------------
 
-START_KINDS = ("free", "free", "free", "any", "border", "corner", "obstacle", "outside", "extreme")
+START_KINDS = ("free",) * 6 + ("any", "border", "corner", "obstacle", "outside", "extreme")
 GOAL_KINDS = START_KINDS + ("equal", "adjacent", "at_cap", "over_cap", "far_over_cap", "opposite")
 
 
@@ -168,9 +196,10 @@ def _int32_cells(x):
 
 
 def _shape(draw, layer: Layer, kernel: str):
-    if layer.big and draw(st.floats(0, 1)) < layer.big_odds:
+    if layer.big and draw(st.floats(0, 1)) > 1.0 - layer.big_odds:  # (hypothesis starts at 0)
         return draw(st.sampled_from(layer.big)), 1
-    return draw(st.sampled_from(layer.kernel_shapes.get(kernel, layer.shapes))), layer.lanes
+    shape = draw(st.sampled_from(layer.kernel_shapes.get(kernel, layer.shapes)))
+    return shape, layer.kernel_lanes.get(kernel, layer.lanes)
 
 
 def _stack_lanes(lanes):
@@ -192,21 +221,22 @@ ASTAR_FAST = dict(
 DIAGONALS = ("no_corner_cutting", "no_squeeze", "allow")
 
 
+def astar_options(pick, big):
+    return dict(
+        heuristic=pick(HEURISTICS),
+        diagonal=pick(DIAGONALS),
+        max_path=pick((None, 1, 12, 40) if not big else (256,)),
+        max_expansions=pick((None, None, 1, 7, 200) if not big else (20000,)),
+        shared=pick((False, True)),
+    )
+
+
 @st.composite
 def astar_case(draw, layer_name="fast"):
     layer = LAYERS[layer_name]
     shape, n = _shape(draw, layer, "astar")
-    if layer.configs == "fast":
-        cfg = dict(ASTAR_FAST)
-    else:
-        big = shape[0] * shape[1] > 10**5
-        cfg = dict(
-            heuristic=draw(st.sampled_from(HEURISTICS)),
-            diagonal=draw(st.sampled_from(DIAGONALS)),
-            max_path=draw(st.sampled_from((None, 1, 12, 40) if not big else (256,))),
-            max_expansions=draw(st.sampled_from((None, None, 1, 7, 200) if not big else (20000,))),
-            shared=draw(st.booleans()),
-        )
+    big = shape[0] * shape[1] > 10**5
+    cfg = dict(ASTAR_FAST) if layer.configs == "fast" else options(draw, layer, "astar", astar_options, big)
     from jaxplan.search.common import default_max_path
 
     cap = cfg["max_path"] or default_max_path(shape)
@@ -229,6 +259,10 @@ POCKETS = (-5, -1, 0, 1, 2, 3, 8, 8, 100, I32.max)
 POCKET_FLOATS = (np.nan, 2.5, -0.5, 0.999, np.inf, -np.inf, 1e12, 8.0)
 
 
+def closing_options(pick, big):
+    return dict(max_sweeps=pick((None, None, 0, 1, 3) if not big else (2, 4)), pocket=pick(("int", "float")))
+
+
 @st.composite
 def closing_case(draw, layer_name="fast"):
     layer = LAYERS[layer_name]
@@ -237,10 +271,7 @@ def closing_case(draw, layer_name="fast"):
     if layer.configs == "fast":
         cfg = dict(max_sweeps=None, pocket="int")
     else:
-        cfg = dict(
-            max_sweeps=draw(st.sampled_from((None, None, 0, 1, 3) if not big else (2, 4))),
-            pocket=draw(st.sampled_from(("int", "float"))),
-        )
+        cfg = options(draw, layer, "closing", closing_options, big)
     lanes = [draw(grid_lane(layer, shape)) for _ in range(n)]
     occ, s, g, note = _stack_lanes(lanes)
     if cfg["pocket"] == "int":
@@ -355,6 +386,18 @@ def path_lane(draw, layer: Layer, shape, p):
     return occ, path, n, f"{kind}/{pk}"
 
 
+def path_stage_options(pick, big):
+    p = pick((2, 24, 64) if not big else (512,))
+    return dict(
+        p=p,
+        capacity=pick((1, 2, 2 * p - 1, 2 * p + 2, 8 * p)),
+        samples=pick((1, 2, 16)),
+        clear_cap=pick((2.0, 2.0, 1.0, 3.5, None) if not big else (2.0,)),
+        mode=pick(("segmented", "segmented", "none")),
+        shared=pick((False, True)),
+    )
+
+
 @st.composite
 def path_stage_case(draw, layer_name="fast"):
     layer = LAYERS[layer_name]
@@ -363,15 +406,7 @@ def path_stage_case(draw, layer_name="fast"):
     if layer.configs == "fast":
         cfg = dict(p=24, capacity=47, samples=16, clear_cap=2.0, mode="segmented", shared=False)
     else:
-        p = draw(st.sampled_from((2, 24, 64) if not big else (512,)))
-        cfg = dict(
-            p=p,
-            capacity=draw(st.sampled_from((1, 2, 2 * p - 1, 2 * p + 2, 8 * p))),
-            samples=draw(st.sampled_from((1, 2, 16))),
-            clear_cap=draw(st.sampled_from((2.0, 2.0, 1.0, 3.5, None) if not big else (2.0,))),
-            mode=draw(st.sampled_from(("segmented", "segmented", "none"))),
-            shared=draw(st.booleans()),
-        )
+        cfg = options(draw, layer, "path_stage", path_stage_options, big)
     lanes = [draw(path_lane(layer, shape, cfg["p"])) for _ in range(n)]
     occ = np.stack([x[0] for x in lanes])
     path = np.stack([x[1] for x in lanes])
@@ -406,7 +441,10 @@ def clearance_case(draw, layer_name="fast"):
     layer = LAYERS[layer_name]
     shape, n = _shape(draw, layer, "clearance")
     cfg = dict(
-        clear_cap=draw(st.sampled_from((2.0, 1.5, 3.0, None))) if layer.configs == "full" else 2.0, points=16
+        clear_cap=options(draw, layer, "clearance", lambda pick: pick((2.0, 1.5, 3.0, None)))
+        if layer.configs == "full"
+        else 2.0,
+        points=16,
     )
     h, w = shape
     occs, pts, ns, notes = [], [], [], []
@@ -553,27 +591,31 @@ APF_FAST = dict(max_steps=60, record="every_k", record_every=7, rho0_max=2.0, st
 """The fast slice's rollout configuration."""
 
 
+def apf_options(pick, fusion: bool):
+    cfg = dict(
+        max_steps=pick((0, 1, 60, 300)),
+        record=pick(RECORDS),
+        record_every=pick((1, 7, 1000)),
+        rho0_max=pick((2.0, 2.0, 0.5, 3.0)),
+        stall_window=pick((1, 20, 160)),
+        repulsion=pick(("sum", "sum", "nearest")),
+        improved=pick((False, True)),
+        border=pick(("wall", "wall", "open")),
+    )
+    if fusion:
+        cfg.update(
+            goal_attraction=pick(("final", "final", "always")),
+            traj_gain=pick(("goal_scaled", "goal_scaled", "constant")),
+            rep_goal=pick(("goal", "goal", "subgoal")),
+        )
+    return cfg
+
+
 @st.composite
 def apf_config(draw, layer: Layer, fusion: bool):
     if layer.configs == "fast":
         return dict(APF_FAST)
-    cfg = dict(
-        max_steps=draw(st.sampled_from((0, 1, 60, 300))),
-        record=draw(st.sampled_from(RECORDS)),
-        record_every=draw(st.sampled_from((1, 7, 1000))),
-        rho0_max=draw(st.sampled_from((2.0, 2.0, 0.5, 3.0))),
-        stall_window=draw(st.sampled_from((1, 20, 160))),
-        repulsion=draw(st.sampled_from(("sum", "sum", "nearest"))),
-        improved=draw(st.booleans()),
-        border=draw(st.sampled_from(("wall", "wall", "open"))),
-    )
-    if fusion:
-        cfg.update(
-            goal_attraction=draw(st.sampled_from(("final", "final", "always"))),
-            traj_gain=draw(st.sampled_from(("goal_scaled", "goal_scaled", "constant"))),
-            rep_goal=draw(st.sampled_from(("goal", "goal", "subgoal"))),
-        )
-    return cfg
+    return options(draw, layer, "apf_config", apf_options, fusion)
 
 
 @st.composite
@@ -584,7 +626,7 @@ def apf_case(draw, layer_name="fast"):
     shape, n = _shape(draw, layer, "apf")
     use_traj = False if layer.configs == "fast" else draw(st.booleans())  # fast: the fusion in `hybrid`
     acfg = draw(apf_config(layer, use_traj))
-    m = 2 if layer.configs == "fast" else draw(st.sampled_from((0, 1, 3)))
+    m = 2 if layer.configs == "fast" else options(draw, layer, "n_moving", lambda pick: pick((0, 1, 3)))
     t_cap = 12
     cfg = dict(apf=acfg, use_traj=use_traj, n_moving=m, t_cap=t_cap)
     nm = 2 if n > 1 else 1
@@ -644,6 +686,22 @@ def apf_case(draw, layer_name="fast"):
 # ---------------------------------------------------------------------------------------
 
 
+def hybrid_options(pick, big):
+    return dict(
+        max_path=pick((None, 2, 24, 64) if not big else (None, 4096)),
+        max_traj=pick((None, None, 1, 47)),
+        samples=pick((16, 16, 1, 3)),
+        clear_cap=pick((2.0, 2.0, 1.0, 3.5)),
+        smoothing=pick(("segmented", "segmented", "none", "global") if not big else ("segmented",)),
+        heuristic=pick(HEURISTICS),
+        diagonal=pick(DIAGONALS),
+        max_pocket=pick((8, 0, 2, 100)),
+        close_concave=pick((False, True)),
+        robot_radius=pick((0.0, 0.0, 1.0, 1.5)),
+        n_moving=pick((0, 2, 3)),
+    )
+
+
 @st.composite
 def hybrid_case(draw, layer_name="fast"):
     layer = LAYERS[layer_name]
@@ -655,22 +713,7 @@ def hybrid_case(draw, layer_name="fast"):
                    heuristic="euclidean", diagonal="no_corner_cutting", max_pocket=8, close_concave=True,
                    robot_radius=0.0, n_moving=2)  # fmt: skip
     else:
-        cfg = dict(
-            apf=acfg,
-            max_path=draw(st.sampled_from((None, 2, 24, 64) if not big else (None, 4096))),
-            max_traj=draw(st.sampled_from((None, None, 1, 47))),
-            samples=draw(st.sampled_from((16, 16, 1, 3))),
-            clear_cap=draw(st.sampled_from((2.0, 2.0, 1.0, 3.5))),
-            smoothing=draw(
-                st.sampled_from(("segmented", "segmented", "none", "global") if not big else ("segmented",))
-            ),
-            heuristic=draw(st.sampled_from(HEURISTICS)),
-            diagonal=draw(st.sampled_from(DIAGONALS)),
-            max_pocket=draw(st.sampled_from((8, 0, 2, 100))),
-            close_concave=draw(st.booleans()),
-            robot_radius=draw(st.sampled_from((0.0, 0.0, 1.0, 1.5))),
-            n_moving=draw(st.sampled_from((0, 2, 3))),
-        )
+        cfg = dict(apf=acfg, **options(draw, layer, "hybrid", hybrid_options, big))
     from jaxplan.search.common import default_max_path
 
     cap = cfg["max_path"] or default_max_path(shape)
