@@ -160,3 +160,24 @@ def test_the_report_of_missing_chunks_names_failed_and_stopped_ones(tmp_path):
     assert "  chunk 5 (maps 20-23) failed: JaxRuntimeError: INTERNAL: boom (failed_00005.json)" in text
     assert f"  chunk 3 (maps 12-15): process 1 (pid {gone['pid']} on {host}) stopped" in text
     assert distributed.settled_chunks(out) == {5}  # a stopped process's chunks may still come
+
+
+def test_the_sweep_command_reports_a_failed_chunk_and_retries_it_on_request(tmp_path, monkeypatch, capsys):
+    from jaxplan.sweep import command
+
+    out = str(tmp_path / "run")
+    argv = ["--kind", "astar", "--maps", "10", "--size", "12", "--density", "0.2", "--seed", "3"]
+    argv += ["--param", "w=0.0,0.5", "--chunk", "4", "--out", out, "--no-progress"]
+    _failing_compile(monkeypatch, 2, jax.errors.JaxRuntimeError("INTERNAL: a native kernel failed"))
+    assert command.main(argv) == 1  # no traceback: the error's text, exit 1
+    err = capsys.readouterr().err
+    assert (
+        "jaxplan sweep: 1 sweep chunk failed in" in err and "--retry-failed" in err and "Traceback" not in err
+    )
+    monkeypatch.undo()
+    assert command.main(argv) == 0  # the rerun skips it, and says so instead of "rerun to finish"
+    line = capsys.readouterr().out
+    assert "recorded as failed and skipped: failed_00001.json" in line and "rerun to finish" not in line
+    assert command.main([*argv, "--retry-failed"]) == 0
+    line = capsys.readouterr().out
+    assert "failed" not in line and failed_chunks(out) == []

@@ -15,7 +15,7 @@ import numpy as np
 from jaxplan import presets
 from jaxplan.sweep import distributed
 from jaxplan.sweep.kinds import KINDS
-from jaxplan.sweep.runner import SweepSpec, check, my_chunks, run_sweep, write_csv
+from jaxplan.sweep.runner import ChunkFailedError, SweepSpec, check, my_chunks, run_sweep, write_csv
 
 
 class _Parser(argparse.ArgumentParser):
@@ -79,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="output folder (reused to resume)")
     ap.add_argument("--no-csv", action="store_true", help="keep the chunk files only (no results.csv)")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run the chunks recorded as failed (failed_XXXXX.json) again; without it a rerun skips them",
+    )
     presets.add_options(ap)  # --params, --set: one-value axes (a --param of the same name wins)
     distributed.add_options(ap)
     return ap
@@ -173,9 +178,13 @@ def main(argv: list[str] | None = None) -> int:
             process_index=pid,
             process_count=n_proc,
             wait=group.wait,
+            retry_failed=args.retry_failed,
         )
     except KeyboardInterrupt:
         return 130
+    except ChunkFailedError as e:  # the other chunks ran and are kept; the message says what to do
+        print(f"jaxplan sweep: {e}", file=sys.stderr)
+        return 1
     except TimeoutError as e:  # process 0's manifest did not come
         print(f"jaxplan sweep: {e}", file=sys.stderr)
         return 1
@@ -197,7 +206,13 @@ def main(argv: list[str] | None = None) -> int:
     if summary["runs"]:
         rate = summary["runs"] / max(summary["run_s"], 1e-9)
         msg += f": {summary['runs']} runs in {summary['run_s']:.1f} s ({rate:.0f} runs/s) after {summary['compile_s']:.1f} s of compilation"
-    if summary["chunks_done"] < summary["n_chunks"]:
+    failed = summary.get("failed", [])
+    if failed:
+        msg += (
+            f" ({len(failed)} chunk{'s' * (len(failed) > 1)} recorded as failed and skipped: "
+            f"{', '.join(f'failed_{c:05d}.json' for c in failed[:6])}{' ...' * (len(failed) > 6)}; --retry-failed runs them again)"
+        )
+    elif summary["chunks_done"] < summary["n_chunks"]:
         msg += f" ({summary['chunks_done']} of {summary['n_chunks']} chunks done; rerun to finish)"
     if not args.no_csv:
         csv_path = os.path.join(args.out, "results.csv")

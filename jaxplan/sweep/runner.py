@@ -626,7 +626,7 @@ class ChunkFailedError(RuntimeError):
 _HOW = (
     "The other chunks ran and are kept. A rerun of the same command skips the failed chunks (their "
     "maps are then absent from the results); delete a failed_XXXXX.json (or pass "
-    "run_sweep(..., retry_failed=True)) to run that chunk again. Rebuild a chunk's maps with "
+    "run_sweep(..., retry_failed=True), jaxplan sweep --retry-failed) to run that chunk again. Rebuild a chunk's maps with "
     "jaxplan.sweep.problems_for(spec, range(lo, hi)), 'maps' in its record."
 )
 
