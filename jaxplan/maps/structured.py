@@ -21,6 +21,10 @@ generator and integer arithmetic are used).
 * :func:`clutter`: uniform random obstacles (:func:`jaxplan.maps.generators.random_map`);
 * :func:`mixture`: one of the above, plus clutter of a given density.
 
+Shapes, counts and sizes are static and checked by the shared checks of
+:mod:`jaxplan.maps.generators` (``check_shape``, ``check_count``, ``check_density``), also
+under ``jit``: a ``ValueError`` naming the argument, never an error from inside JAX.
+
 JAX adaptation: each shape is rasterised by comparisons of the whole grid's row / column
 indices with the shape's (traced) corner, size and orientation, so a map is a handful of
 ``(n, H, W)`` element-wise ops and an ``any`` over the shapes; no loops, no data-dependent
@@ -43,7 +47,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
-from jaxplan.maps.generators import random_map
+from jaxplan.maps.generators import check_count, check_shape, random_map
 
 SHAPES = ("U", "C", "L")
 """The trap shapes of :func:`traps`: U, C (U turned sideways) and L."""
@@ -119,7 +123,12 @@ def traps(
     >>> traps(jax.random.key(0), (20, 20)).shape
     (20, 20)
     """
-    h, w = shape
+    h, w = check_shape(shape)
+    n = check_count(n, "n")
+    min_size = check_count(min_size, "min_size", 1)
+    max_size = check_count(max_size, "max_size", min_size)
+    if not kinds or any(k not in SHAPES for k in kinds):
+        raise ValueError(f"kinds must be some of {SHAPES}, got {kinds!r}")
     allowed = jnp.array([SHAPES.index(k) for k in kinds], jnp.int32)
     k_size, k_r, k_c, k_o, k_kind = jax.random.split(key, 5)
     size = jax.random.randint(k_size, (n,), min_size, max_size + 1)
@@ -137,7 +146,10 @@ def rectangles(
     key: Array, shape: tuple[int, int], n: int = 6, min_side: int = 2, max_side: int = 6
 ) -> Bool[Array, "H W"]:
     """``n`` filled rectangles with sides in ``[min_side, max_side]`` at random places."""
-    h, w = shape
+    h, w = check_shape(shape)
+    n = check_count(n, "n")
+    min_side = check_count(min_side, "min_side", 1)
+    max_side = check_count(max_side, "max_side", min_side)
     k_h, k_w, k_r, k_c = jax.random.split(key, 4)
     rh = jax.random.randint(k_h, (n,), min_side, max_side + 1)
     rw = jax.random.randint(k_w, (n,), min_side, max_side + 1)
@@ -163,9 +175,11 @@ def rooms(key: Array, shape: tuple[int, int], room: int = 5, door: int = 1) -> B
     >>> bool(occ[5, 0:5].sum() == 4) and bool(occ[0:5, 5].sum() == 4)  # a wall with its door
     True
     """
+    room = check_count(room, "room", 3)
+    door = check_count(door, "door", 1)
     if door >= room - 1:
         raise ValueError(f"door ({door}) must be narrower than a room's inner side ({room - 1})")
-    h, w = shape
+    h, w = check_shape(shape)
     rows, cols = _grid_index(shape)
     n_r = h // room + 1
     n_c = w // room + 1
@@ -202,7 +216,7 @@ def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     >>> int((~occ).sum())  # 16 maze cells + 15 openings
     31
     """
-    h, w = shape
+    h, w = check_shape(shape, min_side=3)  # one maze cell at least
     mr, mc = (h - 1) // 2, (w - 1) // 2
     north = _flat(lambda k, sh: jax.random.bernoulli(k, 0.5, sh), key, (mr, mc))
     i = jnp.arange(mr)[:, None]
@@ -239,7 +253,9 @@ def passages(
     >>> [int(occ[:, c].sum()) for c in (4, 8)], int(occ.sum())
     ([11, 11], 22)
     """
-    h, w = shape
+    h, w = check_shape(shape)
+    n = check_count(n, "n")
+    gap = check_count(gap, "gap", 1)
     k_o, k_g = jax.random.split(key)
     vert = jax.random.bernoulli(k_o) if vertical is None else jnp.bool_(vertical)
     rows, cols = _grid_index(shape)
@@ -340,6 +356,11 @@ def moving(
     uniform in ``speed`` (cells per time unit). Segment ends are clipped to the map; the
     segments may cross static obstacles (the obstacles are independent of the map).
     """
+    n = check_count(n, "n")
+    min_len = check_count(min_len, "min_len")
+    max_len = check_count(max_len, "max_len", min_len)
+    if not grid.is_traced(speed) and not 0.0 <= float(speed[0]) <= float(speed[1]):
+        raise ValueError(f"speed must be a range (low, high) with 0 <= low <= high, got {speed!r}")
     occ = jnp.asarray(occ, bool)
     h, w = occ.shape
     k_cell, k_dir, k_len, k_speed = jax.random.split(key, 4)
@@ -394,6 +415,8 @@ def problem(
     """
     if generator not in GENERATORS:
         raise ValueError(f"generator must be one of {sorted(GENERATORS)}, got {generator!r}")
+    shape = check_shape(shape, min_cells=2, need="a start and a distinct goal")
+    n_moving = check_count(n_moving, "n_moving")
     k_map, k_place, k_move = jax.random.split(key, 3)
     occ = GENERATORS[generator](k_map, shape, **(params or {}))
     start, goal, ok = place(k_place, occ, min_sep, diagonal, goal_at_wall)
