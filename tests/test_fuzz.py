@@ -111,16 +111,28 @@ def test_astar_after_a_search_on_the_transposed_shape(child):
     check(child, second)
 
 
+def _refused_alike(rep):
+    assert set(rep["status"]) == {"INVALID_INPUT"}, rep["status"]
+
+
 def test_fuzz_finding_2_overflowing_gain(child):
-    check(child, draw.apf_problems([((7, 6), (12, 11), dict(k_att=3.4e38))], np.zeros((13, 17), bool)))
+    """Fuzz finding 2: ``k_att = 3.4e38`` overflowed the force to a NaN position, which the
+    backends ended differently; since 990a9af the gains have finite ranges: refused alike."""
+    _refused_alike(
+        check(child, draw.apf_problems([((7, 6), (12, 11), dict(k_att=3.4e38))], np.zeros((13, 17), bool)))
+    )
 
 
 def test_fuzz_finding_3_jax_lanes_interfere(child):
+    """Fuzz finding 3: next to a NaN lane the JAX engine gave a lane another result than alone
+    (the overflowing values are refused since 990a9af)."""
     lanes = [((7, 6), (12, 11), dict(k_att=3.4e38)), ((7, 6), (12, 11), dict(stall_ratio=3.4e38))]
-    check(child, draw.apf_problems(lanes, np.zeros((13, 17), bool)))
+    _refused_alike(check(child, draw.apf_problems(lanes, np.zeros((13, 17), bool))))
 
 
 def test_fuzz_finding_4_overflowing_speed(child):
+    """Fuzz finding 4: a moving obstacle at speed 3.4e38 gave ``min_clear_moving`` NaN on the JAX
+    engine and a number on the kernel (refused alike since 990a9af)."""
     ends = np.array([[[4.45, 7.14], [4.48, 9.02]], [[-1e6, -1e6], [-1e6, -1e6]]], np.float32)
     moving = (ends, np.array([3.4e38, 0.0], np.float32))
-    check(child, draw.apf_problems([((6, 3), (6, 12), {})], np.zeros((13, 17), bool), moving))
+    _refused_alike(check(child, draw.apf_problems([((6, 3), (6, 12), {})], np.zeros((13, 17), bool), moving)))

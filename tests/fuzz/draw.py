@@ -96,7 +96,8 @@ def options(draw, layer: Layer, name: str, fn, *args):
 # ---------------------------------------------------------------------------------------
 
 W_VALUES = (0.0, 0.5, 1.0, 0.25, 0.75, -0.0, 1e-8, 0.99999994, np.nan, -0.1, 1.1, np.inf)
-GAIN_EXTREMES = (0.0, 1e-30, 1e-45, 1e30, 3.4e38, np.inf, -1.0, np.nan)
+GAIN_EXTREMES = (0.0, 1e-6, 1e6, 1e-30, 1e-45, 1e30, 3.4e38, np.inf, -1.0, np.nan)
+"""At the bounds of ``jaxplan.apf.params.RANGES`` (1e-6, 1e6), past them, and non-finite."""
 
 
 def f32(x) -> np.float32:
@@ -574,11 +575,19 @@ def moving_obstacles(rng, draw, m, start, goal, shape, overflow=True):
         elif k == 2:
             ends[j] = np.array([[-1e6, -1e6], [-1e6, -1e6 + 1]])  # far off the map
         elif k == 3:
-            speed[j] = draw(st.sampled_from((1e6, 1e30, 3.4e38) if overflow else (1e6,)))
+            speed[j] = draw(
+                st.sampled_from(
+                    (1e6, np.nextafter(np.float32(1e6), np.float32(2e6)), 1e30, 3.4e38)
+                    if overflow
+                    else (1e6,)
+                )
+            )
         elif k == 4:
             speed[j] = 0.0
         elif k == 5:
-            ends[j] = np.array([[-1e30, 0], [1e30, 0]])
+            ends[j] = (
+                np.array([[-1e9, 0], [1e9, 0]]) if rng.integers(2) else np.array([[-1e30, 0], [1e30, 0]])
+            )
         elif k == 6:
             speed[j] = draw(st.sampled_from((np.inf, -1.0, np.nan)))  # invalid
         elif k == 7:
