@@ -371,13 +371,13 @@ def _cmd_plan(args) -> int:
     ext = os.path.splitext(map_path)[1].lower()
     world = None
     if ext in (".yaml", ".yml"):
-        ros = files.read_ros(map_path, unknown_free=args.unknown_free)
+        ros = files.read_ros(map_path, unknown_free=args.unknown_free, memory=memory)
         occ = ros.occ
         world = (ros.origin, ros.resolution, occ.shape[0])
     else:
         if args.world:
             raise ValueError("--world needs a ROS .yaml map (it carries the resolution and the origin)")
-        occ = files.load_map(map_path, threshold=args.threshold, invert=args.invert)
+        occ = files.load_map(map_path, threshold=args.threshold, invert=args.invert, memory=memory)
     start, goal = np.asarray(args.start, np.float64), np.asarray(args.goal, np.float64)
     if args.world:  # metres: the cell that holds the point (the grid planners take cells)
         start = np.asarray(grid.world_to_rc(start[0], start[1], *world))

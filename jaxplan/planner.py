@@ -428,6 +428,7 @@ def plan_one(
     with named_oom(what, hint):
         if planner != "hybrid":
             used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
+            grid.inflate_checked(occ, robot_radius, "robot_radius", inflated=used)
         if planner == "astar":
             if params is not None:
                 raise ValueError("params (gains) apply to the apf and hybrid planners")

@@ -313,3 +313,21 @@ def test_scen_refuses_bad_numbers(capsys):
     ):
         assert cli.main([*base, *extra]) == 2
         assert named in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("planner", ["astar", "apf", "hybrid"])
+def test_plan_refuses_a_robot_radius_that_fills_the_map(small_map, capsys, planner):
+    """A radius that leaves no free cell is one line naming it, for every planner (not a start
+    "on an obstacle", not a search that can only fail)."""
+    argv = ["plan", small_map, "--start", "2", "0", "--goal", "2", "4", "--planner", planner]
+    rc = cli.main([*argv, "--robot-radius", "6"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--robot-radius 6.0 leaves no free cell" in err and "on an obstacle" not in err, err
+
+
+def test_plan_memory_budget_applies_to_reading_the_map(tmp_path, capsys):
+    path = tmp_path / "big.npy"
+    np.save(path, np.zeros((1000, 1000), bool))  # about 3 MB to read
+    rc = cli.main(["plan", str(path), "--start", "0", "0", "--goal", "5", "5", "--memory", "1M"])
+    err = capsys.readouterr().err
+    assert rc == 5 and "big.npy" in err, err
