@@ -168,7 +168,7 @@ def test_the_folders_and_entries_written_are_private(stored):
 def test_a_stage_stored_on_another_cpu_is_not_looked_up(tmp_path, store, monkeypatch):
     """The store's key holds the host CPU: in a folder shared by two kinds of CPU, neither
     looks up the other's entries."""
-    planner.set_executable_cache(tmp_path / "shared")
+    planner.set_executable_cache(tmp_path / "common")
     stage = planner._Stage("inflate-test", lambda o: o, named=False)
     sig = ("*", (((12, 12), "bool"),))
     files = []
@@ -266,7 +266,7 @@ def test_the_command_keeps_one_private_folder_per_kind_of_cpu(tmp_path, monkeypa
 
 
 def test_the_command_uses_no_cache_folder_that_others_can_write(tmp_path, monkeypatch, command_cache):
-    root = tmp_path / "shared"
+    root = tmp_path / "common"
     root.mkdir()
     os.chmod(root, 0o777)  # a lab's shared folder, or one under /tmp
     monkeypatch.setenv(cli.CACHE_ENV, str(root))
