@@ -497,31 +497,24 @@ APF_RANGES = {
 
 @st.composite
 def apf_params(draw, rho0_max, overflow=True):
-    """One lane's gains: mostly the defaults, some fields from a range, some extreme."""
+    """One lane's gains: mostly the defaults, some fields from a range, and on about a third of
+    the lanes one field extreme (at a bound of its range, past it, or not finite: most of
+    those lanes are refused, so more than one extreme a lane would leave few rollouts to compare)."""
     extremes = (
         GAIN_EXTREMES
         if overflow
         else tuple(v for v in GAIN_EXTREMES if not (np.isfinite(v) and abs(v) >= 1e30))
     )
+    extreme = draw(st.sampled_from(APF_FIELDS + (None,) * 2 * len(APF_FIELDS)))
     out = {}
     for name, default in zip(APF_FIELDS, APF_DEFAULTS):
-        how = draw(st.integers(0, 9))
-        if how < 6:
-            v = default
-        elif how < 9:
-            v = draw(floats(*APF_RANGES[name]))
+        if name == extreme:
+            bounds = (rho0_max, np.nextafter(np.float32(rho0_max), np.float32(9))) if name == "rho0" else ()
+            out[name] = draw(st.sampled_from(extremes + bounds))
+        elif draw(st.integers(0, 2)) == 0:
+            out[name] = draw(floats(*APF_RANGES[name]))
         else:
-            v = draw(
-                st.sampled_from(
-                    extremes
-                    + (
-                        (rho0_max, np.nextafter(np.float32(rho0_max), np.float32(9)))
-                        if name == "rho0"
-                        else ()
-                    )
-                )
-            )
-        out[name] = v
+            out[name] = default
     return out
 
 
@@ -544,6 +537,10 @@ def point(rng, occ, kind, other=None):
 
 
 POINT_KINDS = (
+    "free",
+    "free",
+    "free",
+    "free",
     "free",
     "free",
     "free",

@@ -318,9 +318,8 @@ def run(case, perturb: bool = False) -> dict:
             full_traj=int((o["n_points"] == case.config["capacity"]).sum()),
             all_key_nodes=int((o["n_nodes"] == case.config["p"]).sum()),
         )
-    if case.kernel in ("astar", "hybrid"):
-        cells = case.arrays.get("occ", case.arrays.get("table_occ"))
-        flags = dict(cells=int(np.prod(cells.shape[-2:])))
+    occ = case.arrays.get("occ", case.arrays.get("table_occ"))
+    flags["shape"] = list(occ.shape[-2:])
     return dict(
         kernel=case.kernel,
         lanes=int(n),
