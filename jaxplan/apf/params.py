@@ -182,10 +182,6 @@ MOVING_COORD_MAX = 1e9
 """The largest ``|coordinate|`` of a moving obstacle's segment end (maps reach 2^24 cells a
 side; 1e9 keeps every squared distance to it below float32's largest value)."""
 
-#: field -> (lowest, highest) legal value, both allowed (None: rho0's APFConfig.rho0_max).
-#: Inside these ranges every intermediate of the model is a finite float32 on maps up to
-#: 2^24 cells a side (docs/concepts/status.md, "The ranges"), so both backends compute one
-#: finite result; the finite gains that overflowed (3.4e38) are refused here.
 RANGES = {
     "k_att": (0.0, GAIN_MAX),
     "k_rep": (0.0, GAIN_MAX),
@@ -198,6 +194,10 @@ RANGES = {
     "robot_speed": (DIVISOR_MIN, GAIN_MAX),
     "eps": (DIVISOR_MIN, GAIN_MAX),
 }
+"""Field -> ``(lowest, highest)`` legal value, both allowed (``None``: ``APFConfig.rho0_max``).
+Inside these ranges the model's float32 arithmetic stays finite on maps up to 2^24 cells a
+side (the concepts page on status codes, "The ranges"), so both backends compute one result;
+:func:`check_params` refuses a value outside, and :func:`params_valid` marks its lane."""
 _RULES = RANGES  # the one rule table of check_params and params_valid
 
 
