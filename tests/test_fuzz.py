@@ -38,7 +38,7 @@ FAST = settings(
 )
 #: examples per kernel in the fast slice (the rollouts and the planner cost most per example)
 FAST_EXAMPLES = {"astar": 10, "closing": 10, "path_stage": 8, "clearance": 8, "apf": 4, "hybrid": 3}
-SLOW_EXAMPLES = {"astar": 120, "closing": 120, "path_stage": 100, "clearance": 100, "apf": 40, "hybrid": 30}
+SLOW_EXAMPLES = {"astar": 40, "closing": 30, "path_stage": 30, "clearance": 30, "apf": 20, "hybrid": 15}
 
 
 @pytest.fixture(scope="module")

@@ -68,7 +68,7 @@ LAYERS = {
         "full",
         {},
         True,
-        8,
+        8,  # a palette of 8 option sets per kernel: the long run compiles each program once
     ),
 }
 LAYERS["night"] = LAYERS["slow"]._replace(
