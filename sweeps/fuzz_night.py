@@ -86,7 +86,9 @@ def main(argv=None) -> int:
     import jax
     from fuzz import draw, kernels, pool
     from hypothesis import HealthCheck, Phase, given, seed, settings
+    from hypothesis.configuration import set_hypothesis_home_dir
 
+    set_hypothesis_home_dir(os.path.join(pool.ROOT, "build", "hypothesis"))
     kinds = tuple(args.kernels or kernels.KERNELS)
     unknown = set(kinds) - set(kernels.KERNELS)
     if unknown:

@@ -23,8 +23,11 @@ from backends import needs_native
 from fuzz import draw, kernels, pool
 from fuzz.case import Case
 from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis.configuration import set_hypothesis_home_dir
 
 pytestmark = needs_native
+# hypothesis keeps a cache of constants beside its (unused: database=None) example database
+set_hypothesis_home_dir(os.path.join(pool.ROOT, "build", "hypothesis"))
 
 FAST = settings(
     max_examples=6,
