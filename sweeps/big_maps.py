@@ -128,6 +128,7 @@ def main(argv=None) -> int:
         print(table(args.table))
         return 0
     rows = []
+    started = checkout()
     here = os.path.dirname(os.path.abspath(__file__))
     with tempfile.TemporaryDirectory() as tmp:
         maps = args.maps or tmp
@@ -176,7 +177,7 @@ def main(argv=None) -> int:
             ).stdout
         ),
         "date": time.strftime("%Y-%m-%d %H:%M"),
-        "checkout": checkout(),
+        "checkout": {"start": started, "end": checkout()},  # others may commit while it runs
         "command": "python sweeps/big_maps.py " + " ".join(sys.argv[1:] if argv is None else argv),
         "rows": rows,
     }
