@@ -177,14 +177,20 @@ def cell(rng, occ, kind, other=None, cap=None):
     return np.array([rng.integers(h), rng.integers(w)])
 
 
+START_VALID = ("free",) * 4 + ("border", "corner")
+GOAL_VALID = ("free", "free", "equal", "adjacent", "at_cap", "over_cap", "far_over_cap", "opposite")
+"""The kinds that give cells of the map (free unless the map is dense there)."""
+
+
 @st.composite
-def grid_lane(draw, layer: Layer, shape, cap=None):
-    """One search problem: ``(occ, start, goal, note)``."""
+def grid_lane(draw, layer: Layer, shape, cap=None, valid=False):
+    """One search problem: ``(occ, start, goal, note)``; ``valid``: start and goal of the
+    kinds that lie on the map."""
     kind = draw(st.sampled_from(layer.kinds))
     seed = draw(st.integers(0, 2**31 - 1))
     density = draw(st.sampled_from((0.0, 0.05, 0.15, 0.3, 0.5, 0.9)))
-    sk = draw(st.sampled_from(START_KINDS))
-    gk = draw(st.sampled_from(GOAL_KINDS))
+    sk = draw(st.sampled_from(START_VALID if valid else START_KINDS))
+    gk = draw(st.sampled_from(GOAL_VALID if valid else GOAL_KINDS))
     rng = np.random.default_rng(seed)
     occ = maps.draw_map(kind, shape, seed, density).copy()
     s = cell(rng, occ, sk)
@@ -496,7 +502,7 @@ APF_RANGES = {
 
 
 @st.composite
-def apf_params(draw, rho0_max, overflow=True):
+def apf_params(draw, rho0_max, overflow=True, extreme_ok=True):
     """One lane's gains: mostly the defaults, some fields from a range, and on about a third of
     the lanes one field extreme (at a bound of its range, past it, or not finite: most of
     those lanes are refused, so more than one extreme a lane would leave few rollouts to compare)."""
@@ -505,7 +511,7 @@ def apf_params(draw, rho0_max, overflow=True):
         if overflow
         else tuple(v for v in GAIN_EXTREMES if not (np.isfinite(v) and abs(v) >= 1e30))
     )
-    extreme = draw(st.sampled_from(APF_FIELDS + (None,) * 2 * len(APF_FIELDS)))
+    extreme = draw(st.sampled_from(APF_FIELDS + (None,) * 2 * len(APF_FIELDS))) if extreme_ok else None
     out = {}
     for name, default in zip(APF_FIELDS, APF_DEFAULTS):
         if name == extreme:
@@ -555,16 +561,23 @@ POINT_KINDS = (
     "huge",
 )
 GOAL_POINT_KINDS = POINT_KINDS + ("equal", "near", "opposite")
+POINT_VALID = ("free", "free", "free", "half")
+GOAL_POINT_VALID = ("free", "free", "free", "half", "equal", "near", "opposite")
+BAD_ROLLOUT = (None,) * 5 + ("start", "goal", "gains", "moving")
+"""Which input of a rollout lane is drawn out of its range (None: all in range): one at most,
+so about half the lanes run (a lane with any input out of range is refused at step 0)."""
+BAD_HYBRID = (None,) * 5 + ("cells", "hparams", "gains", "moving")
 
 
-def moving_obstacles(rng, draw, m, start, goal, shape, overflow=True):
+def moving_obstacles(rng, draw, m, start, goal, shape, overflow=True, valid=False):
     """``(m, 2, 2)`` segment ends and ``(m,)`` speeds, with extremes (``overflow``: speeds
-    whose product with the time overflows float32 too)."""
+    whose product with the time overflows float32 too; ``valid``: only values in range)."""
     h, w = shape
     ends = rng.uniform(-1, max(h, w), (m, 2, 2))
     speed = rng.uniform(0.2, 2.0, m)
+    overflow = overflow and not valid
     for j in range(m):
-        k = draw(st.integers(0, 11))
+        k = draw(st.sampled_from((0, 1, 2, 3, 4, 5, 8, 9) if valid else tuple(range(12))))
         if k == 0:
             ends[j, 0] = start  # on the start
         elif k == 1:
@@ -583,7 +596,9 @@ def moving_obstacles(rng, draw, m, start, goal, shape, overflow=True):
             speed[j] = 0.0
         elif k == 5:
             ends[j] = (
-                np.array([[-1e9, 0], [1e9, 0]]) if rng.integers(2) else np.array([[-1e30, 0], [1e30, 0]])
+                np.array([[-1e9, 0], [1e9, 0]])
+                if valid or rng.integers(2)
+                else np.array([[-1e30, 0], [1e30, 0]])
             )
         elif k == 6:
             speed[j] = draw(st.sampled_from((np.inf, -1.0, np.nan)))  # invalid
@@ -651,7 +666,9 @@ def apf_case(draw, layer_name="fast"):
     for i in range(n):
         rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
         mid = int(rng.integers(nm))
-        sk, gk = draw(st.sampled_from(POINT_KINDS)), draw(st.sampled_from(GOAL_POINT_KINDS))
+        bad = draw(st.sampled_from(BAD_ROLLOUT))  # at most one input out of range a lane
+        sk = draw(st.sampled_from(POINT_KINDS if bad == "start" else POINT_VALID))
+        gk = draw(st.sampled_from(GOAL_POINT_KINDS if bad == "goal" else GOAL_POINT_VALID))
         s = point(rng, table[mid], sk)
         g = point(rng, table[mid], gk, s)
         t = np.linspace(0, 1, t_cap)[:, None]
@@ -666,10 +683,10 @@ def apf_case(draw, layer_name="fast"):
         rows["n_traj"].append(draw(st.sampled_from((0, 1, 2, t_cap, t_cap))) if use_traj else 0)
         rows["start"].append(s)
         rows["goal"].append(g)
-        e, v = moving_obstacles(rng, draw, m, s, g, shape, layer.overflow)
+        e, v = moving_obstacles(rng, draw, m, s, g, shape, layer.overflow, bad != "moving")
         rows["ends"].append(e)
         rows["speed"].append(v)
-        for k, v in draw(apf_params(acfg["rho0_max"], layer.overflow)).items():
+        for k, v in draw(apf_params(acfg["rho0_max"], layer.overflow, bad == "gains")).items():
             params[k].append(v)
         notes.append(f"{sk}->{gk}")
     arrays = dict(
@@ -723,22 +740,37 @@ def hybrid_case(draw, layer_name="fast"):
     from jaxplan.search.common import default_max_path
 
     cap = cfg["max_path"] or default_max_path(shape)
-    lanes = [draw(grid_lane(layer, shape, cap)) for _ in range(n)]
+    bads = [draw(st.sampled_from(BAD_HYBRID)) for _ in range(n)]
+    lanes = [draw(grid_lane(layer, shape, cap, valid=b != "cells")) for b in bads]
     occ, s, g, note = _stack_lanes(lanes)
-    hp = dict(
-        w=[draw(choice_or_range(W_VALUES, 0.0, 1.0)) for _ in range(n)],
-        clearance=[draw(st.sampled_from(CLEARANCES + (0.5, 0.5, 0.5))) for _ in range(n)],
-        corner_trim=[draw(choice_or_range(TRIMS + (2.0, 2.0), 0.0, 5.0)) for _ in range(n)],
-        spacing=[draw(st.sampled_from(SPACINGS + (0.5, 0.5, 0.25))) for _ in range(n)],
-    )
+    below = float(np.nextafter(np.float32(cfg["clear_cap"]), np.float32(0)))
+    ok_clear = tuple(c for c in (0.0, 0.25, 0.5, 0.5, 1.0, below) if c < cfg["clear_cap"])
+    hp = {k: [] for k in ("w", "clearance", "corner_trim", "spacing")}
+    for b in bads:
+        out = b == "hparams"
+        hp["w"].append(draw(choice_or_range(W_VALUES if out else W_VALUES[:8], 0.0, 1.0)))
+        hp["clearance"].append(draw(st.sampled_from(CLEARANCES + (0.5, 0.5) if out else ok_clear)))
+        hp["corner_trim"].append(
+            draw(choice_or_range(TRIMS + (2.0, 2.0) if out else TRIMS[:6] + (2.0,), 0.0, 5.0))
+        )
+        hp["spacing"].append(
+            draw(st.sampled_from(SPACINGS + (0.5, 0.25) if out else SPACINGS[:7] + (0.5, 0.25)))
+        )
     params = {k: [] for k in APF_FIELDS}
     ends, speeds = [], []
     for i in range(n):
-        for k, v in draw(apf_params(acfg["rho0_max"], layer.overflow)).items():
+        for k, v in draw(apf_params(acfg["rho0_max"], layer.overflow, bads[i] == "gains")).items():
             params[k].append(v)
         rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
         e, v = moving_obstacles(
-            rng, draw, cfg["n_moving"], s[i].astype(float), g[i].astype(float), shape, layer.overflow
+            rng,
+            draw,
+            cfg["n_moving"],
+            s[i].astype(float),
+            g[i].astype(float),
+            shape,
+            layer.overflow,
+            bads[i] != "moving",
         )
         ends.append(e)
         speeds.append(v)
