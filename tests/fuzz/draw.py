@@ -203,7 +203,8 @@ def _int32_cells(x):
 
 
 def _shape(draw, layer: Layer, kernel: str):
-    if layer.big and draw(st.floats(0, 1)) > 1.0 - layer.big_odds:  # (hypothesis starts at 0)
+    # the odds from a NumPy draw: hypothesis favours the ends of a range (0 and 1 alike)
+    if layer.big and np.random.default_rng(draw(st.integers(0, 2**32 - 1))).random() < layer.big_odds:
         return draw(st.sampled_from(layer.big)), 1
     shape = draw(st.sampled_from(layer.kernel_shapes.get(kernel, layer.shapes)))
     return shape, layer.kernel_lanes.get(kernel, layer.lanes)
