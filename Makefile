@@ -76,8 +76,13 @@ $(SAN_LIB): $(STAMP) $(NATIVE_SOURCES)
 		-DJAXPLAN_SANITIZE=ON -DPython_EXECUTABLE=$(abspath $(BIN)/python) > $(SAN_BUILD).log
 	$(BIN)/cmake --build $(SAN_BUILD) >> $(SAN_BUILD).log
 
+# every native test, slow ones too, and the fuzz suite's fast slice; SAN_FUZZ=long adds its long
+# run (test_long_*: over an hour on two cores under the sanitizers)
+SAN_FUZZ ?= fast
+SAN_SELECT := $(if $(filter long,$(SAN_FUZZ)),,-k "not test_long_")
+
 test-sanitize: $(SAN_LIB)
-	$(SAN_ENV) $(BIN)/python -m pytest -q -n 2 --dist loadfile -m "slow or not slow" -p no:cacheprovider $(SAN_TESTS)
+	$(SAN_ENV) $(BIN)/python -m pytest -q -n 2 --dist loadfile -m "slow or not slow" $(SAN_SELECT) -p no:cacheprovider $(SAN_TESTS)
 
 # the default suite in a venv holding the lower bounds of pyproject.toml (requirements/lowest.txt)
 test-lowest: $(LOWEST_VENV)/.installed
