@@ -139,3 +139,36 @@ def test_fuzz_finding_4_overflowing_speed(child):
     ends = np.array([[[4.45, 7.14], [4.48, 9.02]], [[-1e6, -1e6], [-1e6, -1e6]]], np.float32)
     moving = (ends, np.array([3.4e38, 0.0], np.float32))
     _refused_alike(check(child, draw.apf_problems([((6, 3), (6, 12), {})], np.zeros((13, 17), bool), moving)))
+
+
+def test_the_night_script_runs_and_resumes(tmp_path):
+    """sweeps/fuzz_night.py: counts per kernel, one JSON line per case, and a second call with
+    the same folder goes on from the next round."""
+    import json
+    import subprocess
+    import sys
+
+    script = os.path.join(pool.ROOT, "sweeps", "fuzz_night.py")
+    out = tmp_path / "night"
+    cmd = [
+        sys.executable,
+        script,
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--kernels",
+        "clearance",
+        "--per-round",
+        "2",
+    ]
+    first = subprocess.run([*cmd, "--calls", "1"], capture_output=True, text=True, timeout=900)
+    assert first.returncode == 0, first.stdout[-2000:] + first.stderr[-2000:]
+    rows = [json.loads(ln) for ln in open(out / "results.jsonl")]
+    assert rows and {r["kernel"] for r in rows} == {"clearance"} and rows[-1]["round"] == 0
+    assert '"failures": 0' in first.stdout
+    again = subprocess.run(
+        [*cmd, "--calls", str(sum(r["lanes"] for r in rows) + 1)], capture_output=True, text=True, timeout=900
+    )
+    assert again.returncode == 0 and "from round 1" in again.stdout, again.stdout[-2000:]
+    assert [json.loads(ln)["round"] for ln in open(out / "results.jsonl")][-1] == 1
