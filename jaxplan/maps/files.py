@@ -39,14 +39,16 @@ from jaxtyping import ArrayLike
 
 from jaxplan import grid
 from jaxplan._optional import require
-from jaxplan.maps import _size, movingai
+from jaxplan.maps import movingai
+from jaxplan.maps._size import MAX_CELLS as _MAX_CELLS
+from jaxplan.maps._size import check_size, reading
 
 #: a file name: a string or an ``os.PathLike``
 PathLike = str | os.PathLike
 
 MAP_FORMATS = (".map", ".npy", ".png", ".pgm", ".yaml", ".yml")
 """Extensions :func:`load_map` reads."""
-MAX_CELLS = _size.MAX_CELLS
+MAX_CELLS = _MAX_CELLS
 """The largest map a reader accepts (cells), against files that declare absurd sizes: every
 reader checks the shape its file declares against it (and the memory reading it needs
 against the budget) before reading the cells."""
@@ -75,14 +77,14 @@ class RosMap(NamedTuple):
 
 def _gray(path, bytes_per_cell: float = IMAGE_BYTES_PER_CELL, memory: int | None = None) -> np.ndarray:
     """Gray levels in [0, 1] of a PNG / PGM, ``(H, W)`` float64 (``ValueError`` naming it),
-    its size checked from the header first (:func:`jaxplan.maps._size.check_size`)."""
+    its size checked from the header first (against :data:`MAX_CELLS` and the memory budget)."""
     Image = require("PIL.Image", "image maps")
 
     name = os.fspath(path)
     Image.MAX_IMAGE_PIXELS = MAX_CELLS
     try:
-        with Image.open(name) as im, _size.reading(name):
-            _size.check_size(name, (im.height, im.width), bytes_per_cell, memory)
+        with Image.open(name) as im, reading(name):
+            check_size(name, (im.height, im.width), bytes_per_cell, memory)
             im.load()
             if im.mode in ("I;16", "I;16B", "I;16L", "I", "F"):
                 arr = np.asarray(im, np.float64)
@@ -130,7 +132,7 @@ def read_image(
     """
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"threshold must be in (0, 1), got {threshold!r}")
-    with _size.reading(os.fspath(path)):
+    with reading(os.fspath(path)):
         gray = _gray(path, IMAGE_BYTES_PER_CELL, memory)
         return (gray > 1.0 - threshold) if invert else (gray < threshold)
 
@@ -253,7 +255,7 @@ def read_ros(path: PathLike, unknown_free: bool = False, *, memory: int | None =
     ([[True, False, False]], 0.05, (1.0, 2.0, 0.0))
     """
     f = _ros_fields(path)
-    with _size.reading(f["image"]):
+    with reading(f["image"]):
         gray = _gray(f["image"], ROS_BYTES_PER_CELL, memory)
         if f["mode"] == "raw":
             v = np.rint(gray * 255.0)
@@ -358,7 +360,7 @@ def read_npy(path: PathLike, *, memory: int | None = None) -> np.ndarray:
             )
         if len(shape) != 2:
             raise ValueError(f"{name}: a map is a 2-D array (H, W), this one has shape {shape}")
-        _size.check_size(name, shape, 2 * dtype.itemsize + NPY_BYTES_PER_CELL, memory)
+        check_size(name, shape, 2 * dtype.itemsize + NPY_BYTES_PER_CELL, memory)
         need = shape[0] * shape[1] * dtype.itemsize
         have = os.fstat(fh.fileno()).st_size - fh.tell()
         if have < need:
@@ -366,7 +368,7 @@ def read_npy(path: PathLike, *, memory: int | None = None) -> np.ndarray:
                 f"{name}: truncated: its header declares {shape[0]} x {shape[1]} {dtype}"
                 f" ({need} bytes of data), the file holds {have}"
             )
-        with _size.reading(name):
+        with reading(name):
             arr = np.fromfile(fh, dtype=dtype, count=shape[0] * shape[1])
             arr = arr.reshape(shape, order="F" if fortran else "C")
             occ = grid.as_occupancy(arr, name)

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import ArrayLike
 
-from jaxplan.maps import _size
+from jaxplan.maps._size import check_size, reading
 
 RELATIVE_SLACK = 1e-5
 """Relative slack on top of the printed precision: the printed optima are float32 sums over the
@@ -196,8 +196,8 @@ def read_map(path: str | os.PathLike, *, memory: int | None = None) -> np.ndarra
         w = _header_int(path, lines, 2, "width")
         if len(lines) < 4 or lines[3].strip() != "map":
             raise _err(path, 4, f"expected 'map', got {lines[3] if len(lines) > 3 else 'end of file'!r}")
-        _size.check_size(os.fspath(path), (h, w), MAP_BYTES_PER_CELL, memory)
-        with _size.reading(os.fspath(path)):
+        check_size(os.fspath(path), (h, w), MAP_BYTES_PER_CELL, memory)
+        with reading(os.fspath(path)):
             rows = f.read().splitlines()
     while rows and not rows[-1].strip() and len(rows) > h:
         rows.pop()  # trailing blank lines
