@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 from fuzz import maps
 from fuzz.case import Case
+from jaxplan.apf import APFParams
 
 I32 = np.iinfo(np.int32)
 
@@ -475,18 +476,7 @@ def clearance_case(draw, layer_name="fast"):
 # rollouts
 # ---------------------------------------------------------------------------------------
 
-APF_FIELDS = (
-    "k_att",
-    "k_rep",
-    "rho0",
-    "k_att_tra",
-    "rho0_tra",
-    "step_apf",
-    "goal_tol",
-    "stall_ratio",
-    "robot_speed",
-    "eps",
-)
+APF_FIELDS = APFParams._fields
 APF_DEFAULTS = (20.0, 20.0, 2.0, 3.0, 1.0, 0.05, 0.1, 0.1, 1.0, 1e-3)
 APF_RANGES = {
     "k_att": (0.0, 60.0),
