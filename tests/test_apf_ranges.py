@@ -1,6 +1,7 @@
 """The APF inputs' finite ranges (APFParams fields, moving obstacles' speeds and coordinates):
-refused at the door, INVALID_INPUT inside jit on both backends; fuzz findings 2-4 (issue 34)
-refused or equal; a rollout alone reproduces its row of a batch that holds an invalid lane."""
+refused at the door, INVALID_INPUT inside jit on both backends; the fuzz suite's findings (an
+overflowing gain or speed, a NaN neighbour lane) refused or equal; a rollout alone reproduces
+its row of a batch that holds an invalid lane."""
 
 import jax
 import jax.numpy as jnp

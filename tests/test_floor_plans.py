@@ -188,7 +188,7 @@ CASES = [
     # in make test, the rest is in tests/slow_tests.txt) ...
     *(case(512, "walls", 10, p, False) for p in PLANNERS),
     # ... and compared with the JAX code: on 128 maps, on every 512 map with the fusion and the
-    # 10 % ones with astar and apf, on 1024; on the 2048 map of issue 34's crash (three walls
+    # 10 % ones with astar and apf, on 1024; on the 2048 map of the reported crash (three walls
     # with doors, 3 % clutter, the query (1024, 128) -> (1024, 1920)) apf only: the JAX search
     # takes about 5 minutes there (2.4 million expansions; astar and hybrid agreed with it once,
     # 2026-12-25 page)

@@ -454,7 +454,9 @@ def test_a_search_after_one_on_another_shape_with_as_many_cells():
         for b in ("native", "jax")
     }
     for field in ("status", "cost", "path", "path_len", "expanded", "generated"):
-        assert np.array_equal(np.asarray(getattr(got["native"], field)), np.asarray(getattr(got["jax"], field)))
+        assert np.array_equal(
+            np.asarray(getattr(got["native"], field)), np.asarray(getattr(got["jax"], field))
+        )
     # eight lanes of each shape, one batch after the other
     maps = [np.broadcast_to(m, (8, *m.shape)) for m in (tall, flat)]
     w = np.full(8, 0.5, np.float32)

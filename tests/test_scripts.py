@@ -162,7 +162,7 @@ def test_big_maps_small(tmp_path):
 @pytest.mark.skipif(sys.platform != "linux", reason="ru_maxrss in KiB and its carry-over across exec: Linux")
 def test_big_maps_peak_rss_is_the_childs_own():
     # Linux keeps a process's memory high-water mark across exec: os.wait4 on a child of a
-    # large process (a pytest worker) reads the parent's peak, not the child's (issue 34)
+    # large process (a pytest worker) reads the parent's peak, not the child's
     import numpy as np
 
     measured = runpy.run_path(str(ROOT / "sweeps" / "big_maps.py"))["measured"]
