@@ -753,7 +753,7 @@ def close_concave(
     Returns:
         ``(H, W)`` bool: the map with its pockets filled.
 
-    >>> import jax.numpy as jnp
+    >>> import jax.numpy as jnp  # doctest: +SLOW
     >>> occ = jnp.zeros((7, 7), bool)
     >>> occ = occ.at[1:6, 1].set(True).at[1:6, 5].set(True).at[5, 1:6].set(True)  # a U
     >>> closed = close_concave(occ, jnp.array([0, 3]), jnp.array([6, 3]))

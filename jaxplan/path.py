@@ -721,7 +721,7 @@ def smooth_path(
       :class:`SmoothPath` with ``Q = 2 + (P - 2) * samples`` points.
 
     Example:
-      >>> import jax.numpy as jnp
+      >>> import jax.numpy as jnp  # doctest: +SLOW
       >>> occ = jnp.zeros((5, 5), bool)
       >>> nodes = jnp.array([[0, 0], [0, 4], [4, 4]])
       >>> sp = smooth_path(occ, nodes, jnp.int32(3), samples=5)
@@ -810,7 +810,7 @@ def resample(
         A :class:`Trajectory`: ``(capacity, 2)`` points, their count, length, curvature and
         whether they overflowed ``capacity``.
 
-    >>> import jax.numpy as jnp
+    >>> import jax.numpy as jnp  # doctest: +SLOW
     >>> tr = resample(jnp.array([[0.0, 0.0], [0.0, 2.5]]), jnp.int32(2), 1.0, 8)
     >>> int(tr.n_points), tr.points[: int(tr.n_points), 1].tolist()
     (4, [0.0, 1.0, 2.0, 2.5])
@@ -869,7 +869,7 @@ def path_metrics(
     Returns:
         The :class:`PathMetrics` (``()`` fields).
 
-    >>> import jax.numpy as jnp
+    >>> import jax.numpy as jnp  # doctest: +SLOW
     >>> occ = jnp.zeros((4, 4), bool).at[3, 0].set(True)
     >>> m = path_metrics(occ, jnp.array([[0, 0], [0, 2], [2, 2]]), jnp.int32(3))
     >>> float(m.length), int(m.n_turns), round(float(m.total_turn), 4), round(float(m.min_clearance), 4)

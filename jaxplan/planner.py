@@ -404,7 +404,7 @@ def plan_one(
         jaxplan.memory.MemoryBudgetError: the run's estimate (:func:`jaxplan.memory.plan_bytes`)
             is above ``memory``, checked before any work, or an allocation failed.
 
-    >>> occ = np.zeros((14, 14), bool); occ[4:10, 7] = True
+    >>> occ = np.zeros((14, 14), bool); occ[4:10, 7] = True  # doctest: +SLOW
     >>> r = plan_one(occ, (7, 3), (7, 11), planner="hybrid")
     >>> status_name(r.status), r.metrics["steps"] > 0
     ('OK', True)

@@ -1,13 +1,12 @@
 """Shared test setup: make ``tests/reference.py`` importable as ``reference`` whatever the
-pytest import mode (the test folder is not a package), share compiled programs between the
-workers (a persistent compilation cache), and put the tests listed in
-``tests/slow_tests.txt`` (measured long) behind the ``slow`` marker."""
+pytest import mode (the test folder is not a package), and share compiled programs between
+the workers (a persistent compilation cache). The ``slow`` marks are written beside each test
+(the root ``conftest.py`` says how)."""
 
 import os
 import sys
 
 import jax
-import pytest
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 if _HERE not in sys.path:
@@ -28,20 +27,3 @@ if os.environ.get("JAXPLAN_TEST_CACHE", "1") != "0":
     for _name, _value in _CACHE.items():
         jax.config.update(_name, _value)
         os.environ.setdefault(_name.upper(), str(_value))
-
-
-def _slow_ids() -> frozenset:
-    with open(os.path.join(_HERE, "slow_tests.txt")) as fh:
-        return frozenset(ln.strip() for ln in fh if ln.strip() and not ln.startswith("#"))
-
-
-@pytest.hookimpl(tryfirst=True)  # before the -m selection of pytest's mark plugin
-def pytest_collection_modifyitems(config, items):
-    slow = _slow_ids()
-    for item in items:
-        if item.nodeid in slow:
-            item.add_marker(pytest.mark.slow)
-    if not config.args or list(config.args) == list(config.getini("testpaths")):  # the whole suite
-        stale = sorted(slow - {item.nodeid for item in items})
-        if stale:  # a renamed or re-parametrised test would silently run in the default suite
-            raise pytest.UsageError(f"tests/slow_tests.txt names tests that do not exist: {stale}")

@@ -105,6 +105,7 @@ def test_rollout_matches_numpy_reference():
 
 
 @pytest.mark.parametrize("improved", [False, True])
+@pytest.mark.slow
 def test_no_nan_at_goal_boundary_inside(improved):
     occ = jnp.zeros((6, 6), bool).at[2, 3].set(True)
     cfg = apf.APFConfig(improved=improved)
@@ -185,6 +186,7 @@ def test_status_codes_and_no_retrace():
     assert int(r3.status) == Status.INVALID_INPUT and int(r3.steps) == 0
 
 
+@pytest.mark.slow
 def test_goal_near_obstacle_case():
     c = cases.goal_near_obstacle()
     cfg_cl = apf.APFConfig(max_steps=1000, improved=False)

@@ -61,6 +61,7 @@ def _assert_bits_equal(a, b):
 
 
 @pytest.mark.parametrize("planner", ["apf", "hybrid"])
+@pytest.mark.slow
 def test_native_rollouts_are_the_jax_engine_bit_for_bit(planner):
     _assert_bits_equal(*_both(planner))
 
@@ -140,6 +141,7 @@ def test_without_the_library_auto_uses_the_jax_engine(monkeypatch):
         run("native")
 
 
+@pytest.mark.slow
 def test_problems_beyond_the_kernel_limits_run_on_the_jax_engine():
     occ = jnp.zeros((10, 10), bool)
     m = apf_native.MAX_MOVING + 1

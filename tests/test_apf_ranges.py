@@ -98,6 +98,7 @@ def test_a_moving_obstacle_outside_its_range_is_refused(kind, value):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_a_moving_obstacle_outside_its_range_is_invalid_input_inside_jit(backend):
     cfg = apf.APFConfig(max_steps=60, record="none", backend=backend)
     ok = _moving("speed", 1e6)  # the range's end: fine (fuzz finding 4 at 1e6: equal backends)
@@ -146,6 +147,7 @@ FINDING_3 = apf.APFConfig(max_steps=60, record="every_k", record_every=7, stall_
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_fuzz_findings_2_and_3_inputs_are_invalid_on_both_backends(backend):
     """Finding 2 (k_att = 3.4e38) and finding 3's pair (a NaN lane beside a lane whose stall
     threshold overflows): both lanes now INVALID_INPUT at step 0."""
@@ -211,6 +213,7 @@ def _finding_3_lanes(stall_ratio):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_fuzz_finding_3_steps_21_is_refused_or_equal(backend):
     """apf_steps_21.npz: its lane 6 (stall_ratio = 3.4e38) is refused now; with a stall ratio
     inside the range (1e6: the threshold as large as allowed) it gets its single-run result
@@ -225,6 +228,7 @@ def test_fuzz_finding_3_steps_21_is_refused_or_equal(backend):
 
 
 @pytest.mark.parametrize("lanes", [1, 2])
+@pytest.mark.slow_ids("2")
 def test_a_lane_after_an_invalid_problem_gets_its_single_run_result(lanes):
     """The JAX engine's stall ring: a problem whose start is not finite (INVALID_INPUT) left
     its start in the ring of its lane, and the next problem of that lane read it through the
@@ -243,6 +247,7 @@ def test_a_lane_after_an_invalid_problem_gets_its_single_run_result(lanes):
         _assert_same(batch, alone, rows_a=slice(row, row + 1))
 
 
+@pytest.mark.slow
 def test_fuzz_finding_4_speed_is_invalid_on_both_backends_and_equal_at_its_end():
     p = apf.default_params()
     ends = np.array([[[4.45, 7.14], [4.48, 9.02]]], np.float32)

@@ -86,6 +86,7 @@ def check(config: apf.APFConfig, backend: str, use_traj: bool, n_moving: int, se
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("use_traj, n_moving", [(False, 0), (True, 2)])
+@pytest.mark.slow_ids("True-2-jax")
 def test_both_backends_are_the_reference_bit_for_bit(backend, use_traj, n_moving):
     check(apf.APFConfig(max_steps=300, record="every_k", record_every=7), backend, use_traj, n_moving)
 

@@ -104,6 +104,7 @@ def _variant_id(v: dict) -> str:
 
 
 @pytest.mark.parametrize("variant", FUSION_VARIANTS + [dict(border="open")], ids=_variant_id)
+@pytest.mark.slow
 def test_every_fusion_variant_on_a_wide_window(lanes8, variant):
     """The heavier check (slow suite): 257 fusion problems on 24 x 24 maps with three moving
     obstacles, a window of rho0_max = 3 (two words of flags), every row recorded."""

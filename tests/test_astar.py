@@ -92,6 +92,24 @@ def assert_same(out, i, j, ref, what):
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("heuristic", HEURISTICS)
 @pytest.mark.parametrize("shape", SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.slow_unless(
+    "8x8-euclidean-native",
+    "8x8-manhattan-native",
+    "8x8-chebyshev-native",
+    "8x8-octile-native",
+    "16x16-euclidean-native",
+    "16x16-manhattan-jax",
+    "16x16-manhattan-native",
+    "16x16-chebyshev-native",
+    "16x16-octile-native",
+    "24x40-euclidean-native",
+    "24x40-octile-native",
+    "32x32-euclidean-native",
+    "32x32-octile-native",
+    "48x20-manhattan-native",
+    "48x20-chebyshev-native",
+    "64x64-octile-native",
+)
 def test_exact_agreement_with_heapq_reference(shape, heuristic, backend):
     occ, start, goal, out = run_cross(shape, heuristic, backend=backend)
     refs, opts = reference_cross(shape, heuristic)
@@ -120,6 +138,7 @@ def test_exact_agreement_with_heapq_reference(shape, heuristic, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("diagonal", DIAGONAL_RULES)
+@pytest.mark.slow_ids("allow-jax", "no_corner_cutting-jax", "no_squeeze-jax")
 def test_diagonal_rules_against_reference(diagonal, backend):
     shape = (20, 28)
     n = 40
@@ -136,6 +155,7 @@ def test_diagonal_rules_against_reference(diagonal, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_diagonal_rules_differ_on_the_corner_case(backend):
     # two diagonal obstacles: the move (0,0)->(1,1) squeezes between them
     occ = np.array([[0, 1, 0], [1, 0, 0], [0, 0, 0]], bool)
@@ -159,6 +179,7 @@ jax.monitoring.register_event_duration_secs_listener(
 )
 
 
+@pytest.mark.slow
 def test_sweep_does_not_retrace():
     shape = (12, 12)
     f = batched("octile", max_path=144)
@@ -180,6 +201,7 @@ def test_sweep_does_not_retrace():
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_invalid_inputs_inside_vmap(backend):
     occ = np.zeros((6, 7), bool)
     occ[2, 3] = True
@@ -242,6 +264,7 @@ def test_python_boundary_validation(kwargs, match, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_max_expansions_gives_out_of_steps(backend):
     occ = np.zeros((10, 10), bool)
     res = jaxplan.astar(occ, (0, 0), (9, 9), w=1.0, max_expansions=5, backend=backend)
@@ -257,6 +280,7 @@ def test_max_expansions_gives_out_of_steps(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_tiny_max_path_gives_path_overflow_with_correct_cost(backend):
     occ = np.zeros((12, 12), bool)
     occ[3:9, 6] = True

@@ -63,6 +63,7 @@ def test_nested_vmap_equals_loop():
                 )
 
 
+@pytest.mark.slow
 def test_grouping_and_chunking_do_not_change_results():
     occ, s, g = _problems(2, n=37)
     a = plan_batch(occ, s, g, chunk=8, group=True, backend="jax")
@@ -75,6 +76,7 @@ def test_grouping_and_chunking_do_not_change_results():
     assert a.backend == b.backend == "jax"
 
 
+@pytest.mark.slow
 def test_screening_is_sound():
     occ, s, g = _problems(3, n=48, shape=(16, 16), density=0.4)
     valid, reach_local = screen(occ, s, g, method="local", sweeps=4)
@@ -88,6 +90,7 @@ def test_screening_is_sound():
     assert np.all(res.steps[~reach_local] == 0)  # screened: no search
 
 
+@pytest.mark.slow
 def test_shared_map_invalid_and_modes():
     occ = np.zeros((8, 8), bool)
     occ[:, 4] = True
@@ -153,7 +156,15 @@ def test_mismatched_batch_sizes_are_refused_by_name(backend):
                 search_refill(*args, **kw)
     with pytest.raises(ValueError, match=r"starts must be \(Q, 2\)"):
         plan_batch(occ, s.reshape(-1), g, backend=backend)
-    # what is shared by design still broadcasts: one map, one weight, one query as a pair
+
+
+@pytest.mark.parametrize("backend", ["jax", "native"])
+@pytest.mark.slow_ids("jax")
+def test_what_is_shared_by_design_still_broadcasts(backend):
+    """One map, one weight, one query as a pair: each broadcasts against the batch."""
+    from jaxplan.search.astar import search_batched
+
+    occ, s, g = _problems(2, n=8, shape=(10, 10))
     shared = plan_batch(occ[0], s[:3], g[:3], w=0.5, backend=backend)
     assert shared.status.shape == (3,)
     assert plan_batch(occ[0], s[0], g[0], backend=backend).status.shape == (1,)

@@ -53,6 +53,7 @@ SHAPES = ((20, 20), (14, 27), (31, 9), (1, 12), (12, 1), (2, 2))
 
 
 @pytest.mark.parametrize("shape", SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.slow_ids("14x27", "31x9", "1x12", "12x1")
 def test_random_maps_equal_the_jax_closing(shape):
     occ, start, goal = random_problems(shape[0] * 31 + shape[1], N, shape, np.linspace(0.05, 0.5, N))
     closed = assert_same(occ, start, goal)
@@ -60,6 +61,7 @@ def test_random_maps_equal_the_jax_closing(shape):
         assert (closed.sum() - occ.sum()) > 0
 
 
+@pytest.mark.slow
 def test_structured_maps_equal_the_jax_closing():
     shape = (20, 20)
     keys = jax.random.split(jax.random.key(5), N // 3)
@@ -112,6 +114,7 @@ def test_start_and_goal_are_protected():
 
 
 @pytest.mark.parametrize("shape", ((grid._BAND + 44, 6), (5, grid._BAND + 9)), ids=("tall", "wide"))
+@pytest.mark.slow_ids("tall")
 def test_maps_taller_and_wider_than_a_band(shape):
     # the JAX closing peels maps of more than grid._BAND rows (or columns, for the transposed
     # passes) in bands; the kernel has no bands: the same mask
@@ -135,6 +138,7 @@ def test_one_map_and_nested_vmap():
     assert len({o.tobytes() for o in ref}) > 1  # the starts and goals change the mask
 
 
+@pytest.mark.slow
 def test_traced_and_float_max_pocket():
     occ, start, goal = random_problems(13, N, (20, 20), 0.3)
     ref = assert_same(occ, start, goal, max_pocket=3)
@@ -175,6 +179,7 @@ def test_prepare_runs_the_closing_its_backend_selects(monkeypatch):
     assert "closing" in backend.KERNELS
 
 
+@pytest.mark.slow
 def test_prepare_is_the_same_with_the_native_or_the_jax_closing():
     occ, start, goal = random_problems(14, 64, (20, 20), 0.25)
     params = hybrid.default_params()

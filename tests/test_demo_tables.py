@@ -9,6 +9,8 @@ import difflib
 import pathlib
 import re
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TIME_COLUMN = re.compile(r"^(search )?time \(ms\)$")  # this machine's medians (paper: time (s) stays)
 TIMING = re.compile(r"(?:\d+(?:\.\d*)?|nan|-) (ms|s)\b")  # a clock() reading in the prose
@@ -45,6 +47,7 @@ def test_numbers_only_leaves_out_the_timings():
     assert numbers_only(untimed.replace("26.9706", "26.9707")) != numbers_only(untimed)
 
 
+@pytest.mark.slow
 def test_the_committed_tables_are_what_the_demo_computes():
     from jaxplan_experiments import demo
 

@@ -30,6 +30,7 @@ FUSION_VARIANTS = [
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("use_traj", [False, True])
 @pytest.mark.parametrize("variant", FUSION_VARIANTS)
+@pytest.mark.slow_unless("variant1-False-jax", "variant1-False-native", "variant1-True-native")
 def test_closed_form_force_matches_grad_of_potential(use_traj, variant, backend):
     """The force each backend steps along (the JAX closed form, the native kernel's) against
     ``jax.grad`` of the potentials, at random points, gains, moving obstacles and times."""
@@ -94,13 +95,14 @@ def _assert_rollouts_equal(a, b, i=None):
 @pytest.mark.parametrize(
     "planner, moving",
     [
-        pytest.param("apf", False, marks=pytest.mark.slow),  # the same engine as (apf, True)
+        ("apf", False),
         ("apf", True),
-        pytest.param("hybrid", False, marks=pytest.mark.slow),  # the same engine as (hybrid, True)
+        ("hybrid", False),
         ("hybrid", True),
     ],
 )
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_unless("native-apf-True")  # the others run the same engines
 def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend, monkeypatch):
     n = 40
     occ, st, gl, me, ms = _problems(n, moving=moving)
@@ -132,6 +134,7 @@ def test_a_problem_alone_equals_its_row_of_a_batch(planner, moving, backend, mon
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow
 def test_nested_vmap_maps_x_params_equals_single_runs(backend):
     occ, st, gl, _, _ = _problems(6, moving=False)
     cfg = apf.APFConfig(max_steps=500, record="none", backend=backend)
@@ -196,6 +199,7 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow
 def test_stall_rule_is_the_displacement_over_the_window(backend):
     occ, st, gl, _, _ = _problems(48, moving=False)
     win = 40
@@ -236,7 +240,8 @@ def _loop_copies(hlo: str, min_elems: int) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("use_traj", [False, pytest.param(True, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("use_traj", [False, True])
 def test_loop_updates_its_buffers_in_place(use_traj):
     occ, st, gl, _, _ = _problems(64, moving=False)
     cfg = apf.APFConfig(max_steps=300, record="full", lanes=32, stall_window=100, backend="jax")
@@ -262,6 +267,7 @@ def engine_problems(st, gl):
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_refill_keeps_lanes_busy():
     occ, st, gl, _, _ = _problems(256, moving=False)
     pb = engine_problems(st, gl)
@@ -285,6 +291,7 @@ def test_refill_keeps_lanes_busy():
         ("eps", 0.0, "eps"),
     ],
 )
+@pytest.mark.slow
 def test_bad_parameters_are_refused_or_flagged(field, value, match):
     sc = paper_scenario()
     p = hybrid.default_params()
@@ -302,6 +309,7 @@ def test_bad_parameters_are_refused_or_flagged(field, value, match):
     assert r.status.tolist()[0] == Status.OK
 
 
+@pytest.mark.slow
 def test_bad_points_and_hybrid_params():
     sc = paper_scenario()
     p = hybrid.default_params()
@@ -320,6 +328,7 @@ def test_bad_points_and_hybrid_params():
     assert int(r.status) == Status.INVALID_INPUT
 
 
+@pytest.mark.slow
 def test_raising_rho0_max_covers_larger_radii():
     """rho0 = 3.5 runs with rho0_max = 4 and its force equals the field's gradient."""
     rng = np.random.default_rng(3)
@@ -335,6 +344,7 @@ def test_raising_rho0_max_covers_larger_radii():
     assert len(engine.window_cells(4.0)) > len(engine.window_cells(2.0))
 
 
+@pytest.mark.slow
 def test_run_metrics_of_a_hybrid_batch():
     occ, st, gl, _, _ = _problems(8, moving=False)
     cfg = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=500, record="none"), max_pocket=4)
@@ -347,6 +357,7 @@ def test_run_metrics_of_a_hybrid_batch():
     assert set(m) >= {"search_cost", "traj_length", "turn_angle", "min_clear_moving"}
 
 
+@pytest.mark.slow
 def test_the_border_repels_as_a_wall_unless_open():
     """With strong, wide repulsion the open border lets the robot be pushed off the map
     (a collision); the default wall border keeps every robot on the map."""

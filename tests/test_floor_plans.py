@@ -176,16 +176,23 @@ def check_against_jax(tmp_path, r, doc, occ, n, layout, planner):
 
 
 def case(n, layout, pct, planner, compare):
+    fast = (n, layout, pct, planner, compare) == (512, "walls", 10, "hybrid", False)
     return pytest.param(
-        n, layout, pct, planner, compare, id=f"{n}-{layout}-{pct}-{planner}-{'jax' if compare else 'cli'}"
+        n,
+        layout,
+        pct,
+        planner,
+        compare,
+        id=f"{n}-{layout}-{pct}-{planner}-{'jax' if compare else 'cli'}",
+        marks=() if fast else pytest.mark.slow,
     )
 
 
 PLANNERS = ("astar", "apf", "hybrid")
 CASES = [
     # every planner through the command on the 512 map with three walls and 10 % clutter (the
-    # fusion's pre-fix path stage died there by SIGSEGV in 4 runs of 4; the fusion's case stays
-    # in make test, the rest is in tests/slow_tests.txt) ...
+    # fusion's pre-fix path stage died there by SIGSEGV in 4 runs of 4; the fusion's case is in
+    # make test, every other case is slow) ...
     *(case(512, "walls", 10, p, False) for p in PLANNERS),
     # ... and compared with the JAX code: on 128 maps, on every 512 map with the fusion and the
     # 10 % ones with astar and apf, on 1024; on the 2048 map of the reported crash (three walls

@@ -40,7 +40,7 @@ FAST = settings(
     phases=(Phase.explicit, Phase.generate),
 )
 #: examples per kernel in the fast slice (the rollouts and the planner cost most per example)
-FAST_EXAMPLES = {"astar": 10, "closing": 10, "path_stage": 8, "clearance": 8, "apf": 4, "hybrid": 3}
+FAST_EXAMPLES = {"astar": 5, "closing": 5, "path_stage": 4, "clearance": 4, "apf": 2, "hybrid": 2}
 SLOW_EXAMPLES = {"astar": 40, "closing": 30, "path_stage": 30, "clearance": 30, "apf": 20, "hybrid": 15}
 
 
@@ -64,12 +64,12 @@ def _kernel_test(kernel: str, layer: str, examples: int):
     def test(child, case):
         check(child, case)
 
-    return test
+    return pytest.mark.slow(test) if layer == "slow" else test
 
 
 for _k in kernels.KERNELS:
     globals()[f"test_fast_{_k}"] = _kernel_test(_k, "fast", FAST_EXAMPLES[_k])
-    globals()[f"test_long_{_k}"] = _kernel_test(_k, "slow", SLOW_EXAMPLES[_k])  # slow: tests/slow_tests.txt
+    globals()[f"test_long_{_k}"] = _kernel_test(_k, "slow", SLOW_EXAMPLES[_k])
 
 
 def test_a_crash_is_caught_saved_and_replayable(tmp_path):
@@ -100,8 +100,9 @@ def test_a_difference_is_seen(child):
     assert not kernels.same(np.float32([0.0]), np.float32([-0.0])).any()  # bits
 
 
+@pytest.mark.slow
 def test_astar_after_a_search_on_the_transposed_shape(child):
-    """Fuzz finding 1 (fixed in 5ab6367): the kernel's scratch kept from a 6 x 1 map made the
+    """Fuzz finding 1: the kernel's scratch, once kept from a 6 x 1 map made the
     next search, on a 1 x 6 map, count a cell more (and write past the scratch with 8 lanes)."""
     cfg = dict(draw.ASTAR_FAST)
     first = Case("astar", cfg, dict(
@@ -120,7 +121,7 @@ def _refused_alike(rep):
 
 def test_fuzz_finding_2_overflowing_gain(child):
     """Fuzz finding 2: ``k_att = 3.4e38`` overflowed the force to a NaN position, which the
-    backends ended differently; since 990a9af the gains have finite ranges: refused alike."""
+    backends ended differently; the gains have finite ranges: refused alike."""
     _refused_alike(
         check(child, draw.apf_problems([((7, 6), (12, 11), dict(k_att=3.4e38))], np.zeros((13, 17), bool)))
     )
@@ -128,19 +129,20 @@ def test_fuzz_finding_2_overflowing_gain(child):
 
 def test_fuzz_finding_3_jax_lanes_interfere(child):
     """Fuzz finding 3: next to a NaN lane the JAX engine gave a lane another result than alone
-    (the overflowing values are refused since 990a9af)."""
+    (the overflowing values are refused)."""
     lanes = [((7, 6), (12, 11), dict(k_att=3.4e38)), ((7, 6), (12, 11), dict(stall_ratio=3.4e38))]
     _refused_alike(check(child, draw.apf_problems(lanes, np.zeros((13, 17), bool))))
 
 
 def test_fuzz_finding_4_overflowing_speed(child):
     """Fuzz finding 4: a moving obstacle at speed 3.4e38 gave ``min_clear_moving`` NaN on the JAX
-    engine and a number on the kernel (refused alike since 990a9af)."""
+    engine and a number on the kernel; the speed range refuses it on both."""
     ends = np.array([[[4.45, 7.14], [4.48, 9.02]], [[-1e6, -1e6], [-1e6, -1e6]]], np.float32)
     moving = (ends, np.array([3.4e38, 0.0], np.float32))
     _refused_alike(check(child, draw.apf_problems([((6, 3), (6, 12), {})], np.zeros((13, 17), bool), moving)))
 
 
+@pytest.mark.slow
 def test_the_night_script_runs_and_resumes(tmp_path):
     """sweeps/fuzz_night.py: counts per kernel, one JSON line per case, and a second call with
     the same folder goes on from the next round."""

@@ -79,6 +79,7 @@ def test_move_mask_fig12_corner_case():
 
 
 @pytest.mark.parametrize("diagonal", DIAGONAL_RULES)
+@pytest.mark.slow_ids("no_corner_cutting", "no_squeeze")
 def test_move_mask_and_neighbour_moves_match_reference(diagonal):
     rng = np.random.default_rng(1)
     nb = jax.jit(jax.vmap(lambda o, c: grid.neighbour_moves(o, c, diagonal), in_axes=(None, 0)))
@@ -117,8 +118,7 @@ def inflate_brute(occ, radius):
 @pytest.mark.parametrize("radius", [0.0, 0.5, 1.0, 1.5, 2.0, 2.3, 3.0])
 def test_inflate_matches_brute_force(radius):
     rng = np.random.default_rng(int(radius * 10))
-    for _ in range(4):
-        h, w = rng.integers(5, 20, size=2)
+    for h, w in ((5, 19), (12, 7), (19, 19), (8, 16)):  # the same shapes for every radius (one program each)
         occ = rng.random((h, w)) < 0.1
         assert np.array_equal(np.asarray(grid.inflate(occ, radius)), inflate_brute(occ, radius))
 
@@ -337,6 +337,7 @@ CLOSE_SHAPES = ((10, 10), (14, 27), (22, 22), (31, 17), (40, 40))
 
 
 @pytest.mark.parametrize("shape", CLOSE_SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.slow
 def test_close_concave_random_property(shape):
     n = 44  # 5 shapes x 44 = 220 maps
     occ, start, goal = random_problems(shape[0] * 100 + shape[1], n, shape, np.linspace(0.1, 0.4, n))

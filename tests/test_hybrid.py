@@ -39,6 +39,7 @@ def batch():
     return sc, u, (occ, st, gl, me, ms), res
 
 
+@pytest.mark.slow
 def test_paper_scenario_reaches_goal_static_and_moving(batch):
     sc, _, _, res = batch
     # forward s -> g and backward g -> s, each without (parked) and with the two moving obstacles
@@ -53,6 +54,7 @@ def test_paper_scenario_reaches_goal_static_and_moving(batch):
     assert int(res.n_traj[0]) < int(res.search_path_len[0]) * 3
 
 
+@pytest.mark.slow
 def test_u_trap_hybrid_passes_where_apf_stalls(batch):
     _, u, _, res = batch
     assert int(res.status[4]) == Status.OK
@@ -74,6 +76,7 @@ def test_apf_alone_on_paper_scenario_stalls():
     assert int(ro.status) == Status.STALLED
 
 
+@pytest.mark.slow
 def test_symmetry_on_paper_scenario(batch):
     _, _, _, res = batch
     # the paper's criterion: the same cost both ways, and trajectories close in Frechet distance

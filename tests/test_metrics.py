@@ -3,6 +3,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jaxplan import apf, metrics
 
@@ -60,6 +61,7 @@ def test_trajectory_symmetry_constructed():
     np.testing.assert_allclose(float(metrics.trajectory_symmetry(t, 11, shifted, 11)), 0.3, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_run_metrics_on_rollout():
     occ = jnp.zeros((8, 8), bool).at[0, 7].set(True)
     cfg = apf.APFConfig(max_steps=200, border="open")  # along the top row: no wall there

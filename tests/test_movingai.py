@@ -123,6 +123,7 @@ def test_map_and_scen_parsing():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", ["arena", "den312d"])
+@pytest.mark.slow_ids("den312d-jax", "arena-jax")
 def test_all_queries_match_optimal(name, backend):
     occ, scen = load(name)
     check_queries(occ, scen, np.arange(len(scen.bucket)), backend=backend)
@@ -139,6 +140,7 @@ def test_random512_sample_matches_optimal(backend):
 
 # native: all 1780 queries in seconds, in the default suite; the JAX search behind the slow marker
 @pytest.mark.parametrize("backend", [pytest.param("jax", marks=pytest.mark.slow), BACKENDS[1]])
+@pytest.mark.slow_ids("native")
 def test_random512_all_queries_match_optimal(backend):
     occ, scen = load("random512-10-0")
     check_queries(occ, scen, np.arange(len(scen.bucket)), max_path=2048, batch=64, backend=backend)

@@ -68,6 +68,7 @@ PAIRS = [("manhattan", "no_squeeze"), ("octile", "allow")]
 
 @needs_native
 @pytest.mark.parametrize("heuristic, diagonal", PAIRS)
+@pytest.mark.slow
 def test_backends_agree_field_by_field(heuristic, diagonal):
     occ, s, g = problems((24, 40), 40, seed=3)
     k = len(WS)
@@ -85,6 +86,7 @@ def test_backends_agree_field_by_field(heuristic, diagonal):
 @needs_native
 @pytest.mark.parametrize("heuristic", ["euclidean", "manhattan", "chebyshev", "octile"])
 @pytest.mark.parametrize("diagonal", ["no_corner_cutting", "no_squeeze", "allow"])
+@pytest.mark.slow_ids("no_corner_cutting-euclidean")
 def test_native_matches_reference_every_rule(heuristic, diagonal):
     """Every (heuristic, diagonal) pair against the heapq reference (no JAX compile needed)."""
     occ, s, g = problems((13, 17), 12, seed=5)
@@ -106,6 +108,7 @@ def test_native_matches_reference_every_rule(heuristic, diagonal):
 
 
 @needs_native
+@pytest.mark.slow
 def test_caps_overflow_and_invalid_lanes_agree():
     occ, s, g = problems((16, 16), 24, seed=7)
     ws = np.linspace(-0.5, 1.5, 24).astype(np.float32)  # some w outside [0, 1]
@@ -198,6 +201,7 @@ def shared_map_astar(backend, caps):
 
 @needs_native
 @pytest.mark.parametrize("caps", [(), (("max_expansions", 150), ("max_path", 12))])
+@pytest.mark.slow
 def test_lanes_of_a_batch_do_not_interfere(caps):
     """Batches of 1, 3 and 7 lanes (easy, hard, unreachable, start == goal, invalid, capped,
     overflowing, mixed; per-lane maps and one shared map): every lane equals itself searched
@@ -411,6 +415,7 @@ def test_import_has_no_side_effects():
 
 
 @pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
+@pytest.mark.slow
 def test_the_scalar_and_sse_neighbourhood_tests_search_alike(tmp_path):
     """The kernel compares an expansion's neighbourhood with SSE on x86-64 and in a scalar loop
     on other CPUs (or with ``-DJAXPLAN_ASTAR_SCALAR``). Both forms built into the one-thread
@@ -445,22 +450,26 @@ def test_the_scalar_and_sse_neighbourhood_tests_search_alike(tmp_path):
 def test_a_search_after_one_on_another_shape_with_as_many_cells():
     # 6 x 1 and 1 x 6 maps pad to the same number of cells; the per-thread scratch is laid out
     # for one shape, and reusing it for the other (its padding ring free) gave wrong counts, or
-    # a write past the scratch with several lanes
+    # a write past the scratch with several lanes. Checked against the heapq reference.
     tall = np.array([[1], [0], [1], [0], [1], [0]], bool)
     flat = np.zeros((1, 6), bool)
-    jaxplan.astar(tall, (3, 0), (3, 0), w=0.75, heuristic="octile", max_path=12, backend="native")
-    got = {
-        b: jaxplan.astar(flat, (0, 0), (0, 3), w=0.5, heuristic="octile", max_path=12, backend=b)
-        for b in ("native", "jax")
-    }
-    for field in ("status", "cost", "path", "path_len", "expanded", "generated"):
-        assert np.array_equal(
-            np.asarray(getattr(got["native"], field)), np.asarray(getattr(got["jax"], field))
-        )
+
+    def agrees(out, occ, s, g, w, heuristic, lane=None):
+        pick = (lambda a: np.asarray(a)) if lane is None else (lambda a: np.asarray(a)[lane])
+        ref = astar_ref(occ, s, g, w, heuristic)
+        assert bool(pick(out.status) == Status.OK) == ref.found
+        assert int(pick(out.expanded)) == ref.expanded and int(pick(out.generated)) == ref.generated
+        if ref.found:
+            assert pick(out.path)[: int(pick(out.path_len))].tolist() == [list(c) for c in ref.path]
+
+    out = jaxplan.astar(tall, (3, 0), (3, 0), w=0.75, heuristic="octile", max_path=12, backend="native")
+    agrees(out, tall, (3, 0), (3, 0), 0.75, "octile")
+    out = jaxplan.astar(flat, (0, 0), (0, 3), w=0.5, heuristic="octile", max_path=12, backend="native")
+    agrees(out, flat, (0, 0), (0, 3), 0.5, "octile")
     # eight lanes of each shape, one batch after the other
-    maps = [np.broadcast_to(m, (8, *m.shape)) for m in (tall, flat)]
     w = np.full(8, 0.5, np.float32)
-    for occ, s, g in ((maps[0], (1, 0), (5, 0)), (maps[1], (0, 0), (0, 5)), (maps[0], (1, 0), (3, 0))):
-        s, g = np.tile(np.int32(s), (8, 1)), np.tile(np.int32(g), (8, 1))
-        nat, jx = (batched_astar(max_path=12, backend=b)(occ, s, g, w) for b in ("native", "jax"))
-        assert np.array_equal(nat.generated, jx.generated) and np.array_equal(nat.path, jx.path)
+    for occ, s, g in ((tall, (1, 0), (5, 0)), (flat, (0, 0), (0, 5)), (tall, (1, 0), (3, 0))):
+        ss, gg = np.tile(np.int32(s), (8, 1)), np.tile(np.int32(g), (8, 1))
+        nat = batched_astar(max_path=12, backend="native")(np.broadcast_to(occ, (8, *occ.shape)), ss, gg, w)
+        for lane in range(8):
+            agrees(nat, occ, s, g, 0.5, "euclidean", lane)

@@ -50,6 +50,7 @@ def _seg_clear_ref(occ, a, b, clearance, n=400):
     return True
 
 
+@pytest.mark.slow
 def test_prune_keeps_endpoints_free_and_shorter():
     occ, s, g = random_problems(3, 12, (12, 12), 0.25)
     res = jax.vmap(lambda o, a, b: astar(o, a, b))(occ, s, g)
@@ -93,6 +94,7 @@ def test_segment_free_blocks_corner_cutting():
     assert not bool(jpath.segment_free(occ, jnp.array([0.0, 0.0]), jnp.array([0.0, 3.0]), 0.6))
 
 
+@pytest.mark.slow
 def test_smooth_and_resample_keep_clearance_and_spacing():
     occ = np.zeros((12, 12), bool)
     occ[4:8, 4:8] = True
@@ -119,6 +121,7 @@ def test_smooth_and_resample_keep_clearance_and_spacing():
     assert bool(over.overflow) and int(over.n_points) == 8
 
 
+@pytest.mark.slow
 def test_global_bezier_checked_and_metrics():
     occ = np.zeros((12, 12), bool)
     occ[4:8, 4:8] = True

@@ -23,6 +23,7 @@ def test_the_rollout_cap_comes_from_the_path():
     assert r.max_steps == step_cap(r.metrics["traj_length"], 0.05) > r.metrics["steps"]
 
 
+@pytest.mark.slow
 def test_an_explicit_rollout_cap_is_kept():
     occ = np.zeros((7, 200), bool)
     occ[0, :] = occ[-1, :] = True

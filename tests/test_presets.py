@@ -160,6 +160,7 @@ def test_sweep_bad_params_are_one_line(capsys, tmp_path, extra, message):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_tuned_on_rooms_reaches_the_goal_where_table3_stalls(tmp_path, room, capsys):
     """``jaxplan tune --out DIR --generator rooms --size 32`` (the default settings), then
     ``jaxplan plan room.png --planner hybrid --params DIR/params.json``."""

@@ -45,6 +45,7 @@ def _assert_heapq(occ, s, g, w, res, heuristic="euclidean", diagonal="no_corner_
             assert [tuple(p) for p in np.asarray(res.path[i][: res.path_len[i]]).tolist()] == ref.path
 
 
+@pytest.mark.slow
 def test_per_query_maps_match_core_and_heapq():
     occ, s, g = _problems(0, 200, (14, 17))
     w = np.random.default_rng(0).choice(WS, len(s))
@@ -57,6 +58,7 @@ def test_per_query_maps_match_core_and_heapq():
     assert int(res.iterations) * 16 >= int(res.steps.sum())
 
 
+@pytest.mark.slow
 def test_shared_map_with_invalid_queries():
     occ, s, g = _problems(1, 120, (16, 24), density=0.25)
     occ = occ[0]
@@ -74,6 +76,7 @@ def test_shared_map_with_invalid_queries():
     _assert_heapq(occ, s[ok], g[ok], w[ok], res._replace(**{f: getattr(res, f)[ok] for f in FIELDS}))
 
 
+@pytest.mark.slow
 def test_caps_and_path_overflow():
     occ, s, g = _problems(2, 100, (12, 12), density=0.2)
     w = np.random.default_rng(2).choice(WS, len(s))
@@ -87,6 +90,7 @@ def test_caps_and_path_overflow():
 
 
 @pytest.mark.parametrize("shared", [False, True])
+@pytest.mark.slow
 def test_plan_batch_refill_equals_chunked(shared):
     occ, s, g = _problems(3, 120, (12, 12))
     if shared:

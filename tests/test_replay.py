@@ -32,6 +32,7 @@ def sweeps(tmp_path_factory):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.slow_ids("jax")
 def test_rows_replay_bit_for_bit_on_either_backend(sweeps, backend):
     res = load_results(sweeps["hybrid"])
     n_rows = len(res["map_index"]) * len(res["combos"])

@@ -143,6 +143,7 @@ def test_claims_small(tmp_path):
     assert "Total time:" in text
 
 
+@pytest.mark.slow
 def test_big_maps_small(tmp_path):
     # the large-map benchmark on a 64-cell floor plan: both runs, their peak memory, the plot
     out = tmp_path / "big.json"
@@ -180,6 +181,7 @@ def test_big_maps_peak_rss_is_the_childs_own():
     assert (died["rc"], died["signal"]) == (-11, "SIGSEGV")
 
 
+@pytest.mark.slow
 def test_startup_small(tmp_path):
     # the start-up benchmark with one later run of A*: the later run finds its compiled stage
     out = tmp_path / "startup.json"
@@ -190,6 +192,7 @@ def test_startup_small(tmp_path):
     assert doc["summary"]["astar"]["later_wall_median_s"] > 0 and len(doc["imports"]["import jax"]) == 1
 
 
+@pytest.mark.slow
 def test_eager_calls_small(tmp_path):
     # one fresh process: a concrete rollout compiles a handful of programs (one per operation
     # would be about 80), a second one with other gains none
@@ -201,6 +204,7 @@ def test_eager_calls_small(tmp_path):
     assert s["first_hybrid_compiles"] <= 15 and s["first_hybrid_s"] > 0
 
 
+@pytest.mark.slow
 def test_prestage_profile_small(tmp_path):
     out = tmp_path / "prestage.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "prestage_profile.py"))
@@ -211,6 +215,7 @@ def test_prestage_profile_small(tmp_path):
     assert len(ms) == (10 if NATIVE_OK else 6) and all(v > 0 for v in ms.values())
 
 
+@pytest.mark.slow
 def test_engine_scale_small(tmp_path, capsys):
     out = tmp_path / "scale.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "engine_scale.py"))
@@ -221,6 +226,7 @@ def test_engine_scale_small(tmp_path, capsys):
 
 
 @needs_native
+@pytest.mark.slow
 def test_simd_bench_small(tmp_path, capsys):
     out = tmp_path / "simd.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "simd_bench.py"))
@@ -231,6 +237,7 @@ def test_simd_bench_small(tmp_path, capsys):
     assert "us per problem-step" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_tune_methods_quick(tmp_path, monkeypatch):
     """Every tuning method on one small family; each stays within its budget of rollouts."""

@@ -44,6 +44,7 @@ def _reachable(occ: np.ndarray, a, b) -> bool:
         ("mixture", {"base": "traps", "n": 3}),
     ],
 )
+@pytest.mark.slow
 def test_problems_are_deterministic_connected_and_separated(kind, params):
     make = jax.jit(jax.vmap(lambda k: st.problem(k, (24, 24), kind, params, min_sep=6.0, n_moving=2)))
     keys = jax.random.split(jax.random.key(11), 24)
@@ -63,6 +64,7 @@ def test_problems_are_deterministic_connected_and_separated(kind, params):
         assert np.all((ends >= 0) & (ends <= 23))
 
 
+@pytest.mark.slow
 def test_trap_shapes_and_their_pockets_close():
     occ0 = np.zeros((12, 12), bool)
     for orient in range(4):
@@ -86,6 +88,7 @@ def test_maze_is_a_tree_of_corridors():
     assert all(_reachable(occ, free[0], f) for f in free[::17])
 
 
+@pytest.mark.slow
 def test_rooms_have_walls_and_doors():
     occ = np.asarray(st.rooms(jax.random.key(2), (16, 16), room=5, door=2))
     for r in (5, 10, 15):
@@ -95,6 +98,7 @@ def test_rooms_have_walls_and_doors():
         st.rooms(jax.random.key(0), (16, 16), room=3, door=2)
 
 
+@pytest.mark.slow
 def test_animation_of_a_rollout_writes_a_gif(tmp_path):
     from PIL import Image
 

@@ -13,6 +13,7 @@ from jaxplan.sweep import SweepSpec, load_frame, load_results, main, problems_fo
 SPEC = SweepSpec("astar", n_maps=10, size=12, density=0.2, seed=3, params={"w": [0.0, 0.5, 1.0]}, chunk=4)
 
 
+@pytest.mark.slow
 def test_sweep_matches_direct_calls_and_resumes(tmp_path):
     # interrupted run: only the first chunk
     part = run_sweep(SPEC, str(tmp_path / "a"), progress=False, max_chunks=1)
@@ -39,6 +40,7 @@ def test_sweep_matches_direct_calls_and_resumes(tmp_path):
     np.testing.assert_allclose(full["cost"][found, 1], full["cost"][found, 2], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_sweep_rejects_a_different_spec_in_the_same_folder(tmp_path):
     run_sweep(SPEC, str(tmp_path), progress=False, max_chunks=1)
     other = SPEC._replace(seed=4)
@@ -118,6 +120,7 @@ HSPEC = SweepSpec(
 )
 
 
+@pytest.mark.slow
 def test_hybrid_sweep_shared_stage_equals_direct_calls(tmp_path):
     """Each row of a sweep (search once per w, every APF setting on it) equals hybrid_plan
     + run_metrics on that map and setting alone, bit for bit."""
@@ -175,6 +178,7 @@ def test_sweep_cli_refuses_a_bad_spec_before_writing(tmp_path, capsys, argv, mat
     assert not out.exists()  # nothing written: the corrected command starts clean
 
 
+@pytest.mark.slow
 def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     argv = ["--kind", "apf", "--maps", "16", "--size", "10", "--chunk", "8", "--param", "rho0=1,3.5"]

@@ -89,6 +89,7 @@ def params(seed, n, clearance=(0.0, 0.25, 0.5, 1.0), trim=(0.7, 2.0, 3.5), spaci
 
 
 @pytest.mark.parametrize("shape", ((20, 20), (14, 27)), ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.slow
 def test_random_paths_equal_the_jax_stage(shape):
     n = 128
     occ, path, plen = searched(shape[0] * 37 + shape[1], n, shape, 0.25)
@@ -144,6 +145,7 @@ def test_path_buffers_whose_arc_lengths_sum_over_several_levels():
     assert (out["n_points"] > 2).any()
 
 
+@pytest.mark.slow
 def test_shared_parameters_and_nested_vmap():
     occ, path, plen = searched(5, 24, (16, 16), 0.2)
     cap = 2 * path.shape[1] + 2
@@ -173,6 +175,7 @@ def test_shared_parameters_and_nested_vmap():
         np.testing.assert_array_equal(bits(a), bits(b), err_msg=name)
 
 
+@pytest.mark.slow
 def test_one_path_unbatched():
     occ, path, plen = searched(6, 4, (12, 12), 0.2)
     cap = 2 * path.shape[1] + 2
@@ -190,6 +193,7 @@ def test_one_path_unbatched():
         np.testing.assert_array_equal(bits(a), bits(b), err_msg=name)
 
 
+@pytest.mark.slow
 def test_mode_none_and_the_exact_clearance():
     occ, path, plen = searched(7, 64, (20, 20), 0.3)
     cap = 2 * path.shape[1] + 2
@@ -199,6 +203,7 @@ def test_mode_none_and_the_exact_clearance():
     assert (out["n_sharp"] > 0).any()
 
 
+@pytest.mark.slow
 def test_maps_where_line_of_sight_runs_in_windows():
     # over 64 x 64 cells the JAX test visits windows along each segment; the kernel, every
     # cell near it: the same answers

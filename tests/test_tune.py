@@ -46,6 +46,7 @@ def _terms_and_loss(pb, space, base, sc):
     return f
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences(problems):
     """Reverse-mode derivatives of every loss term against central differences of the same
     surrogate, in float64, at 3 gain settings x 4 maps along random directions of the 5 tuned
@@ -104,6 +105,7 @@ def test_gradient_matches_central_differences(problems):
         np.testing.assert_allclose(np.asarray(g_loss), composed, rtol=1e-8, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_gradient_finite_at_collisions_stalls_and_extremes(problems):
     """The float32 training gradient (APF and fusion surrogates) is finite where the real
     planner collides (repulsion switched almost off, a wall across the way), stalls (a U trap;
@@ -191,6 +193,7 @@ def cli_run(tmp_path_factory):
     return rc, out
 
 
+@pytest.mark.slow
 def test_cli_smoke_run_writes_everything(cli_run):
     rc, out = cli_run
     assert rc == 0
@@ -214,6 +217,7 @@ def test_cli_smoke_run_writes_everything(cli_run):
     assert "grid_best" in text and "Wilson" in text
 
 
+@pytest.mark.slow
 def test_params_json_round_trip(cli_run):
     _, out = cli_run
     doc = json.loads((out / "params.json").read_text())
@@ -229,6 +233,7 @@ def test_params_json_round_trip(cli_run):
         tune.load_params(str(bad))
 
 
+@pytest.mark.slow
 def test_grid_baseline_is_the_sweep_of_the_tuners_maps(cli_run):
     """The grid sweep (jaxplan.sweep) ran the first training maps of the tuning run with the
     same planner: its statuses for a cell equal tune.evaluate's on those maps."""
@@ -349,6 +354,7 @@ def test_default_budget_is_the_surrogates_most():
     assert tune.default_budget(s, 10) == 7 * 4 + 4 * 10
 
 
+@pytest.mark.slow
 def test_families_share_the_maps_of_a_split():
     s = tune.TuneSettings(size=SIZE, generator="clutter+traps")
     tune.check_settings(s)
@@ -379,6 +385,7 @@ def test_method_errors_are_one_line(tmp_path, capsys, args, message):
     assert message in err and len(err.splitlines()) == 1, err
 
 
+@pytest.mark.slow
 def test_the_surrogate_sees_moving_obstacles_in_time():
     """A moving obstacle far from the robot changes nothing; one that crosses its straight
     line pushes the surrogate's path away from where the obstacle is at each step's time

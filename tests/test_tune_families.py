@@ -18,6 +18,7 @@ ROOT = pathlib.Path(__file__).parent.parent
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_passages_walls_have_one_gap_each_off_the_border():
     keys = jax.random.split(jax.random.key(3), 4)
     for vertical in (True, False):
@@ -34,6 +35,7 @@ def test_passages_walls_have_one_gap_each_off_the_border():
                 assert 0 < free[0] and free[1] < walls.shape[1] - 1  # never at the border
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_goal_at_wall_puts_the_goal_next_to_an_obstacle():
     keys = jax.random.split(jax.random.key(0), 8)
@@ -53,6 +55,7 @@ def test_every_family_is_a_valid_setting():
         tune.family_settings("nope")
 
 
+@pytest.mark.slow
 def test_a_derived_rollout_cap_is_the_plans_cap_of_the_longest_trajectory():
     from jaxplan.planner import step_cap
 
@@ -85,6 +88,7 @@ def test_smoothed_central_differences_of_a_quadratic_are_its_mean_gradient():
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_gradient_check_unsmoothed_value_is_the_evaluated_failure_rate():
     from jaxplan import apf
 
@@ -100,6 +104,7 @@ def test_gradient_check_unsmoothed_value_is_the_evaluated_failure_rate():
         assert np.isnan(c) or -1.0 <= c <= 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_tune_methods_generalisation_matrix_and_plot(tmp_path, monkeypatch):
     """Two families in the small mode: the matrix's diagonal is each family's own test result."""
@@ -119,6 +124,7 @@ def test_tune_methods_generalisation_matrix_and_plot(tmp_path, monkeypatch):
     assert png.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_moving_obstacles_of_a_map_do_not_depend_on_the_others_drawn():
     from jaxplan.tune.problems import moving_obstacles
@@ -140,6 +146,7 @@ def test_moving_obstacles_of_a_map_do_not_depend_on_the_others_drawn():
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_grid_on_the_tuners_rollouts_picks_the_sweep_runners_cell(tmp_path):
     """Without moving obstacles, grid_rollouts and the sweep runner's grid run the same rollouts."""
     s = tune.TuneSettings(size=12, density=0.2, n_train=12, max_steps=400)
@@ -152,6 +159,7 @@ def test_grid_on_the_tuners_rollouts_picks_the_sweep_runners_cell(tmp_path):
         tune.grid_baseline(s._replace(moving={"n": 2}), train, str(tmp_path / "h"), grid=grid, n_maps=12)
 
 
+@pytest.mark.slow
 def test_the_training_loss_sees_moving_obstacles_only_when_asked():
     from jaxplan import apf
     from jaxplan.tune.gradcheck import surrogate_gradient

@@ -40,6 +40,7 @@ def _path_ok(occ, path, n, s, g):
 
 
 @pytest.mark.parametrize("heuristic", ["euclidean", "octile"])
+@pytest.mark.slow
 def test_band_astar_optimal_for_w_at_least_half(heuristic):
     occ, s, g = _problems(1)
     n = len(s)
@@ -59,6 +60,7 @@ def test_band_astar_optimal_for_w_at_least_half(heuristic):
         assert int(r.steps[i]) <= int(r.expanded[i]) + 1
 
 
+@pytest.mark.slow
 def test_band_astar_eps_bound_below_half():
     occ, s, g = _problems(2, n=32, shape=(20, 20), density=0.25)
     n = len(s)
@@ -72,6 +74,7 @@ def test_band_astar_eps_bound_below_half():
         assert opt * (1 - 1e-6) <= c <= float(eps_bound(float(w[i]))) * opt * (1 + 1e-5)
 
 
+@pytest.mark.slow
 def test_delta_zero_takes_more_steps_than_wide_band():
     occ, s, g = _problems(3, n=8, shape=(24, 24), density=0.2)
     f = jax.jit(jax.vmap(lambda o, a, b, d: band_astar(o, a, b, 0.5, d), in_axes=(0, 0, 0, None)))
@@ -81,6 +84,7 @@ def test_delta_zero_takes_more_steps_than_wide_band():
 
 
 @pytest.mark.parametrize("diagonal", ["no_corner_cutting", "allow"])
+@pytest.mark.slow_ids("no_corner_cutting")
 def test_bellman_ford_cost_and_field(diagonal):
     occ, s, g = _problems(4)
     fb = jax.jit(jax.vmap(lambda o, a, b: bellman_ford(o, a, b, diagonal=diagonal)))
@@ -99,6 +103,7 @@ def test_bellman_ford_cost_and_field(diagonal):
         assert int(rb.steps[i]) <= int(ru.steps[i])
 
 
+@pytest.mark.slow
 def test_invalid_input():
     occ = jnp.zeros((6, 6), bool).at[2, 2].set(True)
     r = band_astar(occ, jnp.array([2, 2]), jnp.array([0, 0]))
@@ -107,6 +112,7 @@ def test_invalid_input():
     assert int(r.status) == Status.INVALID_INPUT
 
 
+@pytest.mark.slow
 def test_movingai_optimal_lengths():
     from jaxplan.maps import movingai
 
@@ -121,6 +127,7 @@ def test_movingai_optimal_lengths():
         np.testing.assert_array_less(np.abs(c64 - sc.optimal[idx]), sc.tolerance[idx] + 1e-9)
 
 
+@pytest.mark.slow
 def test_bellman_ford_batching_rule():
     """vmap, nested vmap and one map give the same fields (the custom_vmap batching rule
     runs every map in one sweep loop; a converged map's extra sweeps must be no-ops)."""

@@ -196,7 +196,7 @@ def random_problems(
         ValueError: ``n < 0``, a shape of fewer than 2 cells (a start and a distinct goal),
             or a density outside [0, 1], naming the argument.
 
-    >>> import jax
+    >>> import jax  # doctest: +SLOW
     >>> occ, start, goal = random_problems(jax.random.key(0), 4, (16, 16), 0.2)
     >>> occ.shape, start.shape, goal.shape
     ((4, 16, 16), (4, 2), (4, 2))

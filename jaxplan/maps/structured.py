@@ -119,7 +119,7 @@ def traps(
 ) -> Bool[Array, "H W"]:
     """``n`` random concave traps (U, C, L; ``kinds`` picks among them; see :func:`trap_mask`).
 
-    >>> import jax
+    >>> import jax  # doctest: +SLOW
     >>> traps(jax.random.key(0), (20, 20)).shape
     (20, 20)
     """
@@ -170,7 +170,7 @@ def rooms(key: Array, shape: tuple[int, int], room: int = 5, door: int = 1) -> B
     """Square rooms of inner side ``room - 1`` behind one-cell walls on every ``room``-th row
     and column (the map border is open), one door of ``door`` cells per wall segment.
 
-    >>> import jax
+    >>> import jax  # doctest: +SLOW
     >>> occ = rooms(jax.random.key(1), (11, 11), room=5)
     >>> bool(occ[5, 0:5].sum() == 4) and bool(occ[0:5, 5].sum() == 4)  # a wall with its door
     True
@@ -211,7 +211,7 @@ def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     the wall to its north or its east neighbour (the top row always east, the east column
     always north). Every free cell is reachable from every other.
 
-    >>> import jax
+    >>> import jax  # doctest: +SLOW
     >>> occ = maze(jax.random.key(0), (9, 9))
     >>> int((~occ).sum())  # 16 maze cells + 15 openings
     31
@@ -248,7 +248,7 @@ def passages(
     (``L`` the wall's length), so it never touches the border. ``vertical=None`` draws the
     orientation from the key.
 
-    >>> import jax
+    >>> import jax  # doctest: +SLOW
     >>> occ = passages(jax.random.key(0), (12, 12), n=2, gap=1, vertical=True)
     >>> [int(occ[:, c].sum()) for c in (4, 8)], int(occ.sum())
     ([11, 11], 22)
@@ -408,7 +408,7 @@ def problem(
         ``ok`` ``()`` bool (a connected placement was found), the moving obstacles' segment
         ends ``(n_moving, 2, 2)`` and speeds ``(n_moving,)``.
 
-    >>> import jax
+    >>> import jax  # doctest: +SLOW
     >>> batch = jax.vmap(lambda k: problem(k, (16, 16), "rooms", {"room": 5}))(jax.random.split(jax.random.key(0), 4))
     >>> batch.occ.shape, batch.ok.tolist()
     ((4, 16, 16), [True, True, True, True])

@@ -310,7 +310,7 @@ def plan_batch(
         and ``chunk``).
 
     Example:
-      >>> import numpy as np
+      >>> import numpy as np  # doctest: +SLOW
       >>> occ = np.zeros((6, 6), bool); occ[:, 3] = True  # a wall: right half unreachable
       >>> res = plan_batch(occ, [[0, 0], [0, 0]], [[5, 2], [0, 5]], chunk=2, backend="jax")
       >>> [int(s) for s in res.status], res.n_screened

@@ -128,7 +128,7 @@ def band_astar(
       A :class:`BandResult` of one search (``path`` ``(max_path, 2)``, the rest ``()``).
 
     Example:
-      >>> import jax.numpy as jnp
+      >>> import jax.numpy as jnp  # doctest: +SLOW
       >>> occ = jnp.zeros((5, 5), bool).at[1:4, 2].set(True)
       >>> res = band_astar(occ, jnp.array([2, 0]), jnp.array([2, 4]), 0.5, 1.0)
       >>> int(res.status), round(float(res.cost), 4), int(res.path_len)
@@ -310,7 +310,7 @@ def bellman_ford(
     (``custom_vmap``), with per-map ``steps``.
 
     Example:
-      >>> import jax.numpy as jnp
+      >>> import jax.numpy as jnp  # doctest: +SLOW
       >>> occ = jnp.zeros((5, 5), bool).at[1:4, 2].set(True)
       >>> res = bellman_ford(occ, jnp.array([2, 0]), jnp.array([2, 4]), bounded=False)
       >>> round(float(res.cost), 4), int(res.path_len), round(float(res.field[0, 0]), 4)

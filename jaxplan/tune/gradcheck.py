@@ -195,7 +195,7 @@ def gradient_check(
       the settings ``h``, ``sigma``, ``n_smooth`` and ``n`` (problems).
 
     Example:
-      >>> import jax
+      >>> import jax  # doctest: +SLOW
       >>> from jaxplan import tune
       >>> s = tune.TuneSettings(size=10, max_steps=300, surrogate=tune.SurrogateConfig(horizon=30))
       >>> pb = tune.make_problems(s, "val", 4)

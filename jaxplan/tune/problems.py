@@ -113,7 +113,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
     (``generator="clutter+traps"``) ``n // k`` maps are drawn from each (the first ``n % k``
     families one more) and the sets concatenated (:func:`concat_problems`).
 
-    >>> s = TuneSettings(size=10, density=0.15)
+    >>> s = TuneSettings(size=10, density=0.15)  # doctest: +SLOW
     >>> pb = make_problems(s, "val", 8)
     >>> pb.occ.shape[1:], bool((pb.plan.search_status == 0).all()), int(pb.index[0]) >= 10**6
     ((10, 10), True, True)

@@ -183,7 +183,7 @@ def surrogate_rollout(
       :class:`SurrogateRollout` (see the module docstring for what it relaxes).
 
     Example:
-      >>> import jax, jax.numpy as jnp
+      >>> import jax, jax.numpy as jnp  # doctest: +SLOW
       >>> occ = jnp.zeros((9, 9), bool)
       >>> f = lambda k: surrogate_rollout(occ, jnp.array([4.0, 2.0]), jnp.array([4.0, 6.0]),
       ...     apf.default_params(k_att=k), surrogate=SurrogateConfig(horizon=100)).loss
