@@ -92,22 +92,9 @@ def assert_same(out, i, j, ref, what):
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("heuristic", HEURISTICS)
 @pytest.mark.parametrize("shape", SHAPES, ids=lambda s: f"{s[0]}x{s[1]}")
-@pytest.mark.slow_unless(
-    "8x8-euclidean-native",
-    "8x8-manhattan-native",
-    "8x8-chebyshev-native",
-    "8x8-octile-native",
-    "16x16-euclidean-native",
+@pytest.mark.slow_unless(  # every heuristic at two sizes, the JAX search once, one big map
+    *(f"{n}-{h}-native" for n in ("8x8", "16x16") for h in HEURISTICS),
     "16x16-manhattan-jax",
-    "16x16-manhattan-native",
-    "16x16-chebyshev-native",
-    "16x16-octile-native",
-    "24x40-euclidean-native",
-    "24x40-octile-native",
-    "32x32-euclidean-native",
-    "32x32-octile-native",
-    "48x20-manhattan-native",
-    "48x20-chebyshev-native",
     "64x64-octile-native",
 )
 def test_exact_agreement_with_heapq_reference(shape, heuristic, backend):

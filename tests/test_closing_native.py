@@ -103,9 +103,12 @@ def test_start_and_goal_are_protected():
     occ[10, 8:14] = occ[14, 8:14] = occ[10:15, 13] = True  # C: pocket rows 11..13, cols 8..12
     inside = np.array([[6, 4], [12, 10]], np.int32)
     outside = np.array([[0, 0], [15, 15]], np.int32)
-    occ2 = np.stack([occ, occ])
-    st = np.stack([inside[0], outside[0]])
-    gl = np.stack([inside[1], outside[1]])
+    big = np.zeros((20, 20), bool)  # in the comparisons' shape and batch (their program)
+    big[:16, :16] = occ
+    big[16:, :] = big[:, 16:] = True  # the margin: no pocket
+    occ2 = np.broadcast_to(big, (N, 20, 20))
+    st = np.tile(np.stack([inside[0], outside[0]]), (N // 2, 1))
+    gl = np.tile(np.stack([inside[1], outside[1]]), (N // 2, 1))
     closed = assert_same(occ2, st, gl)
     assert closed[1, 3:8, 3:7].all() and closed[1, 11:14, 8:13].all()
     # peeled up to the row / column of the protected cell, which is left free

@@ -6,8 +6,9 @@ have the same bits, NaN-aware, or the same documented status where the docs let 
 differ. A crash, a hang or an exit of the child fails the test with the case saved under
 ``build/fuzz-crashes`` and the one-line command that replays it.
 
-* the fast slice (default suite): every kernel, derandomized, NumPy maps of 1 x 1 to
-  13 x 17 cells, one static configuration per kernel (its programs compile once);
+* the fast slice (default suite): every kernel, derandomized, NumPy maps of 1 x 1, 1 x 6,
+  7 x 1 and 13 x 17 cells (the rollouts, the planner and the path stage on 13 x 17 only), one
+  static configuration per kernel (its programs compile once per shape);
 * the long run (``slow``, ``make test-all``): every generator of ``jaxplan.maps``, drawn
   static options, maps up to 4096 x 4096 cells (one lane each, rarely);
 * the night's run: ``sweeps/fuzz_night.py --calls N --seed S --out DIR``.

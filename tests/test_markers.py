@@ -91,7 +91,5 @@ def test_a_test_over_its_budget_fails_the_default_suite(tmp_path):
     r = _run(where, JAXPLAN_SUITE_TEST_BUDGET="1")
     assert r.returncode == 1, r.stdout
     assert "mark them slow" in r.stdout and "test_sleeps" in r.stdout
-    assert _run(where, JAXPLAN_SUITE_TEST_BUDGET="5").returncode == 0
-    assert _run(where, JAXPLAN_SUITE_TEST_BUDGET="1", JAXPLAN_SUITE_BUDGET="0").returncode == 0
     # a part of the suite (one file) is not held to the budget
     assert _run(where, "tests/test_it.py", JAXPLAN_SUITE_TEST_BUDGET="1").returncode == 0

@@ -55,7 +55,7 @@ LAYERS = {
         8,
         maps.NUMPY_KINDS + maps.FIXED_KINDS,
         "fast",
-        {"path_stage": ((1, 6), (13, 17)), "apf": ((13, 17),), "hybrid": ((13, 17),)},
+        {"astar": ((1, 6), (13, 17)), "path_stage": ((13, 17),), "apf": ((13, 17),), "hybrid": ((13, 17),)},
         # the fast slice leaves out the finite gains that overflow (fuzz findings 2, 3; the
         # long run draws them, tests/test_fuzz.py holds the findings' cases)
         False,
