@@ -121,12 +121,14 @@ def test_kernel_refuses_bad_shapes_without_crashing():
 
 
 def test_without_the_library_auto_uses_the_jax_engine(monkeypatch):
-    occ, st, gl, _, _ = _problems(6, moving=False)
-    p = apf.default_params()
+    occ, st, gl, me, ms = _problems(8, moving=True)  # the shapes and config of the test above
+    p = jax.tree.map(lambda x: np.full((8,), x, np.float32), apf.default_params())
+    st, gl = st.astype(np.float32), gl.astype(np.float32)
 
     def run(backend):
-        cfg = apf.APFConfig(max_steps=300, record="none", backend=backend)
-        return jax.jit(jax.vmap(lambda o, s, g: apf.rollout(o, s, g, p, config=cfg)))(occ, st, gl)
+        cfg = apf.APFConfig(max_steps=300, record="every_k", record_every=5, backend=backend)
+        fn = jax.vmap(lambda o, s, g, q, e, v: apf.rollout(o, s, g, q, e, v, config=cfg))
+        return jax.jit(fn)(occ, st, gl, p, me, ms)
 
     want = run("jax")
     monkeypatch.setattr(jaxplan.native, "availability", lambda: (False, "not built (test)"))

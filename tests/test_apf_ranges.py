@@ -227,8 +227,8 @@ def test_fuzz_finding_3_steps_21_is_refused_or_equal(backend):
     _assert_same(_run(lanes, cfg), alone, rows_a=slice(6, 7))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lanes", [1, 2])
-@pytest.mark.slow_ids("2")
 def test_a_lane_after_an_invalid_problem_gets_its_single_run_result(lanes):
     """The JAX engine's stall ring: a problem whose start is not finite (INVALID_INPUT) left
     its start in the ring of its lane, and the next problem of that lane read it through the

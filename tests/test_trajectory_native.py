@@ -102,34 +102,47 @@ def test_random_paths_equal_the_jax_stage(shape):
 
 
 def test_edge_paths_equal_the_jax_stage():
-    occ = np.zeros((6, 9), bool)
+    occ = np.ones((20, 20), bool)  # a 6 x 9 room in the corner of the 20 x 20 maps below
+    occ[:6, :9] = False
     occ[2, 3:6] = True
     p = 12
-    pad = np.full((p, 2), -1, np.int32)
 
-    def padded(cells):
-        out = pad.copy()
+    def padded(cells, rows):
+        out = np.full((rows, 2), -1, np.int32)
         out[: len(cells)] = np.asarray(cells, np.int32).reshape(-1, 2)
         return out, len(cells)
 
     cases = [
-        padded([]),  # no path
-        padded([(1, 1)]),  # start == goal
-        padded([(1, 1), (1, 2)]),  # one move
-        padded([(0, c) for c in range(9)]),  # a straight line
-        padded(
-            [(1, 2), (1, 3), (1, 4), (1, 5), (1, 6), (2, 7), (3, 7), (3, 6), (3, 5), (3, 4), (3, 3), (4, 2)]
-        ),  # full
-        padded([(0, 0), (1, 1), (0, 2), (1, 3), (0, 4), (1, 5)]),  # zigzag
+        [],  # no path
+        [(1, 1)],  # start == goal
+        [(1, 1), (1, 2)],  # one move
+        [(0, c) for c in range(9)],  # a straight line
+        [
+            (1, 2),
+            (1, 3),
+            (1, 4),
+            (1, 5),
+            (1, 6),
+            (2, 7),
+            (3, 7),
+            (3, 6),
+            (3, 5),
+            (3, 4),
+            (3, 3),
+            (4, 2),
+        ],  # full
+        [(0, 0), (1, 1), (0, 2), (1, 3), (0, 4), (1, 5)],  # zigzag
     ]
-    paths = np.stack([c[0] for c in cases])
-    lens = np.array([c[1] for c in cases], np.int32)
-    k = len(cases)
-    occs = np.broadcast_to(occ, (k, *occ.shape))
-    for cap in (3, 2 * p + 2):  # a trajectory buffer too small overflows alike
-        clr, trim, spacing = (np.full(k, v, np.float32) for v in (0.0, 2.0, 0.5))
-        out = assert_same((occs, paths, lens, clr, trim, spacing), cap)
-        assert out["overflow"].any() == (cap < 2 * p + 2)
+    # a trajectory buffer too small (3) overflows alike; the large one is the program of the
+    # test below (its batch, path buffer and capacity)
+    rows = searched(5, 32, (20, 20), 0.25)[1].shape[1]
+    for cap, n, width in ((3, len(cases), p), (2 * rows + 2, 32, 400)):
+        padded_cases = [padded(c, width) for c in (cases * n)[:n]]
+        paths = np.stack([c[0] for c in padded_cases])
+        lens = np.array([c[1] for c in padded_cases], np.int32)
+        clr, trim, spacing = (np.full(n, v, np.float32) for v in (0.0, 2.0, 0.5))
+        out = assert_same((np.broadcast_to(occ, (n, 20, 20)), paths, lens, clr, trim, spacing), cap)
+        assert out["overflow"].any() == (cap == 3)
     assert out["n_nodes"].tolist()[:4] == [0, 1, 2, 2]
 
 
