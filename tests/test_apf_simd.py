@@ -93,6 +93,7 @@ def _assert_bits_equal(a, b):
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: f"n{c[0]}-m{c[1]}-{'fusion' if c[2] else 'apf'}-{c[3]}")
+@pytest.mark.slow_ids("n33-m0-apf-none", "n1-m0-fusion-full", "n9-m1-fusion-every_k", "n33-m2-fusion-full")
 def test_eight_lanes_are_the_scalar_kernel_bit_for_bit(lanes8, case):
     scalar, simd = _run_both(*case)
     _assert_bits_equal(scalar, simd)
