@@ -17,6 +17,8 @@ import time
 
 import pytest
 
+pytest_plugins = ("pytester",)  # tests/test_markers.py runs a suite with this file
+
 SLOW = doctest.register_optionflag("SLOW")
 
 

@@ -1,12 +1,11 @@
 """The slow markers written beside the tests (the root conftest.py) and the default suite's
-time check, on a throw-away suite run by pytest in a child process."""
+time check, on a throw-away suite (pytest's pytester, in this process)."""
 
 from __future__ import annotations
 
 import pathlib
-import shutil
-import subprocess
-import sys
+
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -49,47 +48,47 @@ def test_sleeps():
 '''
 
 
-def _suite(tmp_path, sleep=0.0, extra=""):
-    shutil.copy(ROOT / "conftest.py", tmp_path / "conftest.py")
-    (tmp_path / "pytest.ini").write_text(INI)
-    (tmp_path / "tests").mkdir()
-    (tmp_path / "tests" / "test_it.py").write_text(TESTS.replace("SLEEP", repr(sleep)) + extra)
-    return tmp_path
+@pytest.fixture
+def suite(pytester, monkeypatch):
+    """A throw-away suite with the project's root conftest.py, run in this process."""
+    pytester.makeconftest((ROOT / "conftest.py").read_text())
+    pytester.makefile(".ini", pytest=INI)
+    monkeypatch.setenv("JAXPLAN_SUITE_BUDGET", "1")
+
+    def make(sleep=0.0, extra=""):
+        pytester.mkdir("tests")
+        (pytester.path / "tests" / "test_it.py").write_text(TESTS.replace("SLEEP", repr(sleep)) + extra)
+        return lambda *args: pytester.runpytest_inprocess("--doctest-modules", *args)
+
+    return make
 
 
-def _run(where, *args, **env):
-    import os
-
-    full = {**os.environ, "JAXPLAN_SUITE_BUDGET": "1", **env}
-    return subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "--doctest-modules", *args],
-        cwd=where, capture_output=True, text=True, env=full, timeout=120,
-    )  # fmt: skip
+def _ids(result):
+    return {ln.strip() for ln in result.outlines if "::" in ln}
 
 
-def test_the_markers_select_the_cases_they_name(tmp_path):
-    where = _suite(tmp_path)
-    fast = _run(where, "--collect-only")
-    ids = {ln.strip() for ln in fast.stdout.splitlines() if "::" in ln}
-    assert ids == {"tests/test_it.py::test_ids[1]", "tests/test_it.py::test_ids[3]",
-                   "tests/test_it.py::test_unless[1]", "tests/test_it.py::test_sleeps"}, fast.stdout  # fmt: skip
-    slow = _run(where, "--collect-only", "-m", "slow")
-    ids = {ln.strip() for ln in slow.stdout.splitlines() if "::" in ln}
-    assert ids == {"tests/test_it.py::test_ids[2]", "tests/test_it.py::test_unless[2]",
-                   "tests/test_it.py::test_unless[3]", "tests/test_it.py::test_whole",
-                   "tests/test_it.py::test_it.add"}, slow.stdout  # fmt: skip
+def test_the_markers_select_the_cases_they_name(suite):
+    run = suite()
+    assert _ids(run("--collect-only", "-q")) == {
+        "tests/test_it.py::test_ids[1]", "tests/test_it.py::test_ids[3]",
+        "tests/test_it.py::test_unless[1]", "tests/test_it.py::test_sleeps"}  # fmt: skip
+    assert _ids(run("--collect-only", "-q", "-m", "slow")) == {
+        "tests/test_it.py::test_ids[2]", "tests/test_it.py::test_unless[2]",
+        "tests/test_it.py::test_unless[3]", "tests/test_it.py::test_whole",
+        "tests/test_it.py::test_it.add"}  # fmt: skip
 
 
-def test_an_id_that_names_no_case_is_an_error(tmp_path):
+def test_an_id_that_names_no_case_is_an_error(suite):
     extra = '\n@pytest.mark.parametrize("n", [1])\n@pytest.mark.slow_ids("renamed")\ndef test_gone(n):\n    pass\n'
-    r = _run(_suite(tmp_path, extra=extra))
-    assert r.returncode != 0 and "names no case ['renamed']" in r.stdout + r.stderr
+    r = suite(extra=extra)()
+    assert r.ret != 0 and "names no case ['renamed']" in "\n".join(r.outlines + r.errlines)
 
 
-def test_a_test_over_its_budget_fails_the_default_suite(tmp_path):
-    where = _suite(tmp_path, sleep=1.5)
-    r = _run(where, JAXPLAN_SUITE_TEST_BUDGET="1")
-    assert r.returncode == 1, r.stdout
-    assert "mark them slow" in r.stdout and "test_sleeps" in r.stdout
-    # a part of the suite (one file) is not held to the budget
-    assert _run(where, "tests/test_it.py", JAXPLAN_SUITE_TEST_BUDGET="1").returncode == 0
+def test_a_test_over_its_budget_fails_the_default_suite(suite, monkeypatch):
+    run = suite(sleep=0.3)
+    monkeypatch.setenv("JAXPLAN_SUITE_TEST_BUDGET", "0.1")
+    r = run()
+    assert r.ret == 1 and "mark them slow" in r.stdout.str() and "test_sleeps" in r.stdout.str()
+    assert run("tests/test_it.py").ret == 0  # a part of the suite is not held to the budget
+    monkeypatch.setenv("JAXPLAN_SUITE_BUDGET", "0")
+    assert run().ret == 0
