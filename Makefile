@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml $(LOCK) $(NATIVE_SOURCES)
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/jaxplan demo --out figures
+	$(BIN)/python -m jaxplan demo --out figures
 
 # the default suite (each test file on one worker: its module fixtures and compiled programs
 # are made once), the documentation site (built strictly, its tutorials executed), then the
@@ -105,10 +105,10 @@ format: $(STAMP)
 # the peers of the benchmarks: requirements/bench.txt is requirements/dev.txt plus the bench extra
 bench: $(STAMP)
 	$(BIN)/pip install --quiet --require-hashes --no-deps -r requirements/bench.txt
-	$(BIN)/python sweeps/bench.py
+	$(BIN)/python -m jaxplan_experiments.bench
 
 figures: $(STAMP)
-	$(BIN)/python figures/make_figures.py
+	$(BIN)/python -m jaxplan_experiments.figures --out figures
 
 # regenerate the lock files from pyproject.toml's ranges (needs the registry; uv in a tool venv)
 lock:

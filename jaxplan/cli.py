@@ -28,6 +28,8 @@
   (:mod:`jaxplan.sweep.replay`). Exit codes: 0 reproduced, 1 not reproduced, 2 invalid input.
 * ``demo``, ``sweep``, ``bench``, ``figures`` and ``tune`` forward the rest of the command
   line to the ``main(argv)`` of the module in :data:`FORWARDED_MODULES`.
+
+``python -m jaxplan`` runs the same command line as the ``jaxplan`` script.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import csv
 import importlib
 import json
 import os
+import shlex
 import sys
 import time
 
@@ -64,8 +67,9 @@ FORWARDED = {
     "figures": "the paper's figures",
     "tune": "gradient tuning of the gains",
 }
-#: Commands that run the repository's experiments: available in a checkout of jaxplan, and
-#: refused with one line (exit status 2) by an installed wheel, which holds only the library.
+#: Commands that run the repository's experiments: available where ``jaxplan_experiments`` is
+#: importable (from a checkout's root, or an editable install), refused elsewhere (an installed
+#: wheel holds only the library) with one line that names the command to run instead (exit 2).
 REPOSITORY_COMMANDS = ("demo", "bench", "figures")
 #: ``jaxplan plan`` exit status by outcome (also in ``jaxplan plan --help``).
 PLAN_EXIT_CODES = {
@@ -544,11 +548,13 @@ def _cmd_replay(args) -> int:
 
 
 def _forwarded_module(command: str):
-    """The module that runs ``command``, or ``None`` for a repository command outside a checkout.
+    """The module that runs ``command``, or ``None`` for a repository command whose package
+    (``jaxplan_experiments``) is not importable.
 
-    The experiments are importable when the checkout is on the path (``python -m`` from its
-    root, or ``PYTHONPATH``); an editable install finds them beside the package's source
-    folder, whose parent holds ``pyproject.toml``."""
+    The experiments are importable where the checkout's root is on the path: ``python -m``
+    from the root (``python -m jaxplan demo``, ``python -m jaxplan_experiments.demo``, ``make
+    demo``), ``PYTHONPATH``, or an editable install (which puts the root on the path). The
+    command never adds the checkout to ``sys.path`` itself."""
     name = FORWARDED_MODULES[command]
     if command not in REPOSITORY_COMMANDS:
         return importlib.import_module(name)
@@ -557,12 +563,7 @@ def _forwarded_module(command: str):
     except ModuleNotFoundError as e:
         if e.name != name.split(".")[0]:
             raise
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    here = os.path.join(root, name.split(".")[0], "__init__.py")
-    if not (os.path.exists(here) and os.path.exists(os.path.join(root, "pyproject.toml"))):
-        return None
-    sys.path.insert(0, root)
-    return importlib.import_module(name)
+    return None
 
 
 CACHE_ENV = "JAXPLAN_CACHE_DIR"
@@ -634,7 +635,7 @@ def _use_cache(enabled: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``jaxplan`` console script.
+    """Entry point of the ``jaxplan`` console script and of ``python -m jaxplan``.
 
     Args:
         argv: the arguments (default ``sys.argv[1:]``).
@@ -651,9 +652,11 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] in FORWARDED:
         mod = _forwarded_module(argv[0])
         if mod is None:
+            instead = " ".join(["python -m", FORWARDED_MODULES[argv[0]], *map(shlex.quote, argv[1:])])
             print(
-                f"jaxplan {argv[0]} ({FORWARDED[argv[0]]}) needs a checkout of the jaxplan repository "
-                f"(there: make {argv[0]}); this install holds only the library",
+                f"jaxplan {argv[0]} ({FORWARDED[argv[0]]}) runs the experiments of a checkout of the"
+                f" jaxplan repository (jaxplan_experiments), which are not importable here; from the"
+                f" checkout's root run: make {argv[0]}, or {instead}",
                 file=sys.stderr,
             )
             return 2

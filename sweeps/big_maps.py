@@ -130,6 +130,11 @@ def main(argv=None) -> int:
     rows = []
     started = checkout()
     here = os.path.dirname(os.path.abspath(__file__))
+    # the floor plans are written in a child that imports this script as a module: this folder
+    # first on its PYTHONPATH (the working folder stays, for a relative --maps)
+    importable = dict(
+        os.environ, PYTHONPATH=os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))
+    )
     with tempfile.TemporaryDirectory() as tmp:
         maps = args.maps or tmp
         for n in args.sizes:
@@ -138,9 +143,8 @@ def main(argv=None) -> int:
                     name = f"plan{n}" if (layout, pct) == ("rooms", 0) else f"{layout}{n}-clutter{pct:g}"
                     path = os.path.join(maps, name + ".yaml")
                     if not os.path.exists(path):
-                        code = f"import sys; sys.path.insert(0, {here!r}); import big_maps; "
-                        code += f"big_maps.write_floor_plan({n}, {path!r}, {layout!r}, {pct / 100!r})"
-                        subprocess.run([sys.executable, "-c", code], check=True)
+                        code = f"import big_maps; big_maps.write_floor_plan({n}, {path!r}, {layout!r}, {pct / 100!r})"
+                        subprocess.run([sys.executable, "-c", code], check=True, env=importable)
                     for planner in args.planners:
                         cache = os.path.join(tmp, f"cache-{name}-{planner}")
                         env = dict(os.environ, JAXPLAN_CACHE_DIR=cache)

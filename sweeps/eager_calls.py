@@ -18,16 +18,13 @@ import statistics
 import subprocess
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sweep_bench import save_run  # noqa: E402
+from sweep_bench import save_run
 
 # the child: the three calls, timed, with JAX's compile log counted
 CHILD = r"""
 import io, json, logging, sys, time
-src = sys.argv[1]
-if src:  # another source tree instead of the installed package
+if sys.argv[1]:  # another source tree, the working folder (first on the path of python -c)
     sys.meta_path = [m for m in sys.meta_path if "ScikitBuild" not in type(m).__name__]
-    sys.path.insert(0, src)
 import jax
 import numpy as np
 
@@ -65,8 +62,14 @@ def run_once(src: str) -> dict:
     env = dict(os.environ)
     for name in ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"):
         env.pop(name, None)
+    # another tree runs from its own root: python -c puts the working folder first on the path
     out = subprocess.run(
-        [sys.executable, "-c", CHILD, src], check=True, capture_output=True, text=True, env=env
+        [sys.executable, "-c", CHILD, src],
+        check=True,
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=src or None,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 

@@ -10,20 +10,16 @@ maps (ms per problem); JAX backend, Table 3 gains, ``record="none"``.
 """
 
 import json
-import os
-import sys
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from sweep_bench import engine_problems
 
 from jaxplan import apf, hybrid
 from jaxplan.apf import engine
 from jaxplan.maps import random_problems
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # run from anywhere, by path
-from sweep_bench import engine_problems  # noqa: E402
 
 
 def mins(fn, *a, reps):

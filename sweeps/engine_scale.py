@@ -22,7 +22,6 @@ Prints one line per size and writes the JSON with the device, the versions and e
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
@@ -30,13 +29,11 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from sweep_bench import engine_problems, machine, save_json
 
 from jaxplan import apf, hybrid
 from jaxplan.apf import engine
 from jaxplan.maps import random_problems
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # run from anywhere, by path
-from sweep_bench import engine_problems, machine, save_json  # noqa: E402
 
 
 def timed(fn, *args, reps: int) -> tuple[float, list[float]]:

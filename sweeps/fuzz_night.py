@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import importlib.util
 import json
 import os
 import platform
@@ -29,8 +30,21 @@ import sys
 import time
 import warnings
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tests"))  # tests/fuzz and its helpers
+#: the fuzz suite's package (tests/ is not a package and not on the path)
+FUZZ = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests", "fuzz")
+
+
+def import_fuzz():
+    """Import ``tests/fuzz`` as ``fuzz`` from its folder (no ``sys.path`` entry): its modules
+    then import one another as ``fuzz.*``, and its child process finds its own helpers."""
+    if "fuzz" not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            "fuzz", os.path.join(FUZZ, "__init__.py"), submodule_search_locations=[FUZZ]
+        )
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["fuzz"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["fuzz"]
 
 
 def machine() -> str:
@@ -84,6 +98,8 @@ def main(argv=None) -> int:
 
     warnings.simplefilter("ignore")
     import jax
+
+    import_fuzz()
     from fuzz import draw, kernels, pool
     from hypothesis import HealthCheck, Phase, given, seed, settings
     from hypothesis.configuration import set_hypothesis_home_dir

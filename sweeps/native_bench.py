@@ -3,7 +3,7 @@ on each A* backend (docs/benchmarks).
 
     python sweeps/native_bench.py --out runs/native_bench.json
 
-The harness (``sweeps/bench.py --modes native``) times each planner in its own block of
+The harness (``jaxplan bench --modes native``) times each planner in its own block of
 repeats; on a shared machine whose load drifts, that moves the ratio by 2x between runs. Here
 each round times jaxplan native (``plan_batch(..., backend="native")``, the same call as the
 harness) and then pyastar2d (a Python loop, its weight array built per query as in the

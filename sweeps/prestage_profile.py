@@ -20,9 +20,7 @@ import time
 
 import jax
 import numpy as np
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sweep_bench import save_run  # noqa: E402
+from sweep_bench import save_run
 
 
 def parts(n_maps: int):

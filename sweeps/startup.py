@@ -19,9 +19,8 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from big_maps import measured  # noqa: E402
-from sweep_bench import save_run  # noqa: E402
+from big_maps import measured
+from sweep_bench import save_run
 
 QUERY = ["sample:arena", "--start", "3", "3", "--goal", "40", "40"]
 

@@ -182,9 +182,10 @@ def test_big_maps_peak_rss_is_the_childs_own():
 
 
 @pytest.mark.slow
-def test_startup_small(tmp_path):
+def test_startup_small(tmp_path, monkeypatch):
     # the start-up benchmark with one later run of A*: the later run finds its compiled stage
     out = tmp_path / "startup.json"
+    monkeypatch.syspath_prepend(str(ROOT / "sweeps"))  # as `python sweeps/X.py`: its folder first
     mod = runpy.run_path(str(ROOT / "sweeps" / "startup.py"))
     assert mod["main"](["--runs", "1", "--planners", "astar", "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
@@ -193,10 +194,11 @@ def test_startup_small(tmp_path):
 
 
 @pytest.mark.slow
-def test_eager_calls_small(tmp_path):
+def test_eager_calls_small(tmp_path, monkeypatch):
     # one fresh process: a concrete rollout compiles a handful of programs (one per operation
     # would be about 80), a second one with other gains none
     out = tmp_path / "eager.json"
+    monkeypatch.syspath_prepend(str(ROOT / "sweeps"))  # as `python sweeps/X.py`: its folder first
     mod = runpy.run_path(str(ROOT / "sweeps" / "eager_calls.py"))
     assert mod["main"](["--runs", "1", "--out", str(out)]) == 0
     s = json.loads(out.read_text())["summary"]["this"]
@@ -205,8 +207,9 @@ def test_eager_calls_small(tmp_path):
 
 
 @pytest.mark.slow
-def test_prestage_profile_small(tmp_path):
+def test_prestage_profile_small(tmp_path, monkeypatch):
     out = tmp_path / "prestage.json"
+    monkeypatch.syspath_prepend(str(ROOT / "sweeps"))  # as `python sweeps/X.py`: its folder first
     mod = runpy.run_path(str(ROOT / "sweeps" / "prestage_profile.py"))
     assert mod["main"](["--maps", "8", "--rounds", "1", "--out", str(out)]) == 0
     ms = json.loads(out.read_text())["ms_per_problem"]
@@ -216,8 +219,9 @@ def test_prestage_profile_small(tmp_path):
 
 
 @pytest.mark.slow
-def test_engine_scale_small(tmp_path, capsys):
+def test_engine_scale_small(tmp_path, capsys, monkeypatch):
     out = tmp_path / "scale.json"
+    monkeypatch.syspath_prepend(str(ROOT / "sweeps"))  # as `python sweeps/X.py`: its folder first
     mod = runpy.run_path(str(ROOT / "sweeps" / "engine_scale.py"))
     assert mod["main"](["--sizes", "64", "--reps", "1", "--out", str(out)]) == 0
     (row,) = json.loads(out.read_text())["rows"]
