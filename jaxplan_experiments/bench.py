@@ -1,6 +1,6 @@
 """Benchmark: jaxplan's exact and wavefront searches against C++ / Python grid planners.
 
-``jaxplan bench [--quick] [--out results.json]`` (or ``python sweeps/bench.py``) runs, on
+``jaxplan bench [--quick] [--out results.json]`` (or ``python -m jaxplan_experiments.bench`` from the checkout) runs, on
 the same seeded maps (random maps at 25 % density, one map per query, and the MovingAI
 sample maps, one map per file with all its queries):
 
