@@ -43,6 +43,7 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real
 
+from jaxplan._checks import is_traced as _is_traced
 from jaxplan.native import layout
 
 DiagonalRule = Literal["no_corner_cutting", "no_squeeze", "allow"]
@@ -867,7 +868,7 @@ def is_traced(*trees: object) -> bool:
     >>> is_traced(1.0, (np.zeros(2), None)), seen
     (False, [True])
     """
-    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
+    return _is_traced(*trees)  # the one test, in jaxplan._checks (the layers below grid use it too)
 
 
 OCCUPANCY_CONVENTION = "bool with True = obstacle, or integers 0/1 with 1 = obstacle"

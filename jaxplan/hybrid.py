@@ -70,6 +70,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
+from jaxplan._checks import is_traced
 from jaxplan.native import closing as native_closing
 from jaxplan.native import trajectory as native_trajectory
 from jaxplan.search.astar import search_core
@@ -253,7 +254,7 @@ def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) ->
     """
     for name in _RULES:
         value = getattr(params, name)
-        if isinstance(value, jax.core.Tracer):
+        if is_traced(value):
             continue
         v = np.asarray(value, np.float32)
         ok = _ok(name, v, np)
@@ -262,9 +263,7 @@ def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) ->
             rule = "in [0, 1]" if name == "w" else f"{'>=' if inclusive else '>'} {lo:g}"
             bad = v[~ok].ravel()[0] if v.ndim else v
             raise ValueError(f"HybridParams.{name} must be a finite number {rule} (got {float(bad)!r})")
-    if not isinstance(params.clearance, jax.core.Tracer) and np.any(
-        np.asarray(params.clearance) >= config.clear_cap
-    ):
+    if not is_traced(params.clearance) and np.any(np.asarray(params.clearance) >= config.clear_cap):
         raise ValueError(
             f"HybridParams.clearance must stay below HybridConfig.clear_cap = {config.clear_cap:g} "
             f"(got {float(np.max(np.asarray(params.clearance)))!r}); raise clear_cap"

@@ -14,11 +14,11 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from jaxplan._checks import is_traced
 from jaxplan.backend import BACKENDS
 from jaxplan.native import layout
 
@@ -271,7 +271,7 @@ def check_params(params: APFParams, config: APFConfig = DEFAULT_CONFIG) -> None:
     ValueError: APFParams.k_rep must be a finite number in [0, 1e6] (got -1.0)
     """
     for name, value in zip(APFParams._fields, params):
-        if isinstance(value, jax.core.Tracer):
+        if is_traced(value):
             continue
         v = np.asarray(value, np.float64)
         with np.errstate(over="ignore"):  # above float32's range: inf, refused

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from jaxplan._checks import is_traced
+
 
 def check_shape(
     shape: tuple[int, int], name: str = "shape", *, min_side: int = 1, min_cells: int = 1, need: str = ""
@@ -95,7 +97,7 @@ def check_density(density: Float[ArrayLike, "..."] | float, name: str = "density
     ...
     ValueError: density must be in [0, 1] (an obstacle probability per cell), got 1.5
     """
-    if isinstance(density, jax.core.Tracer):
+    if is_traced(density):
         return
     d = np.asarray(density, np.float64)
     if not np.all((d >= 0.0) & (d <= 1.0)):  # False for NaN too
