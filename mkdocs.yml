@@ -119,6 +119,7 @@ nav:
       - Exactness: concepts/exactness.md
       - "Eq. 25: the fusion": concepts/fusion.md
       - The JAX adaptation: concepts/jax-adaptation.md
+      - Architecture: concepts/architecture.md
   - API reference:
       - api/index.md
       - jaxplan: api/jaxplan.md
