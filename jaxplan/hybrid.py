@@ -70,7 +70,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
-from jaxplan._checks import is_traced
+from jaxplan._checks import Range, check_ranges, float32_ends, holds, is_traced, ranges_valid
 from jaxplan.native import closing as native_closing
 from jaxplan.native import trajectory as native_trajectory
 from jaxplan.search.astar import search_core
@@ -223,15 +223,24 @@ def default_params(**apf_overrides: float | Array) -> HybridParams:
     )
 
 
-#: field -> (lower bound, whether the bound is allowed); w is also at most 1
-_RULES = {"w": (0.0, True), "clearance": (0.0, True), "corner_trim": (0.0, True), "spacing": (0.0, False)}
+RANGES = {
+    "w": Range(0.0, 1.0),
+    "clearance": Range(0.0),
+    "corner_trim": Range(0.0),
+    "spacing": Range(0.0, low_open=True),
+}
+"""The search and smoothing fields of :class:`HybridParams` -> their ranges (finite numbers;
+``clearance`` also below ``HybridConfig.clear_cap``); ``params.apf`` has
+:data:`jaxplan.apf.params.RANGES`. :func:`check_params` (concrete values) and :func:`prepare`
+(the lanes' ``INVALID_INPUT``) read this one table."""
 
 
 def _ok(name, v, xp=jnp):
-    """The rule of field ``name`` on ``v`` (``xp``: jnp for traced values, np for concrete)."""
-    lo, inclusive = _RULES[name]
-    good = xp.isfinite(v) & ((v >= lo) if inclusive else (v > lo))
-    return good & (v <= 1.0) if name == "w" else good
+    """True where ``v`` (float32) is in ``RANGES[name]``, as :func:`prepare` tests it (the fuzz
+    suite's reference for the lanes' validity, tests/fuzz/kernels.py; ``xp`` is no longer
+    needed: the array's own kind is used)."""
+    low, high = float32_ends(RANGES[name])
+    return holds(v, low, high, RANGES[name].low_open, finite=True)
 
 
 def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) -> None:
@@ -252,17 +261,7 @@ def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) ->
     ...
     ValueError: HybridParams.w must be a finite number in [0, 1] (got 1.5)
     """
-    for name in _RULES:
-        value = getattr(params, name)
-        if is_traced(value):
-            continue
-        v = np.asarray(value, np.float32)
-        ok = _ok(name, v, np)
-        if not np.all(ok):
-            lo, inclusive = _RULES[name]
-            rule = "in [0, 1]" if name == "w" else f"{'>=' if inclusive else '>'} {lo:g}"
-            bad = v[~ok].ravel()[0] if v.ndim else v
-            raise ValueError(f"HybridParams.{name} must be a finite number {rule} (got {float(bad)!r})")
+    check_ranges("HybridParams", RANGES, params)
     if not is_traced(params.clearance) and np.any(np.asarray(params.clearance) >= config.clear_cap):
         raise ValueError(
             f"HybridParams.clearance must stay below HybridConfig.clear_cap = {config.clear_cap:g} "
@@ -353,9 +352,7 @@ def prepare(
         )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
     pr, n_sharp, tr = trajectory_stage(search_occ, res.path, res.path_len, params, config)
-    valid = jnp.bool_(True)
-    for name in _RULES:
-        valid = valid & _ok(name, jnp.asarray(getattr(params, name), jnp.float32))
+    valid = ranges_valid(RANGES, params, finite=True)
     valid = valid & (jnp.asarray(params.clearance, jnp.float32) < config.clear_cap)
     return HybridPlan(
         search_status=jnp.where(valid, res.status, Status.INVALID_INPUT).astype(jnp.int32),

@@ -2,11 +2,11 @@
 
 :class:`APFParams` holds everything a sweep may vary (one scalar per field; ``vmap`` over any
 of them). :class:`APFConfig` fixes shapes, loop caps and the variant of the planner; it is
-hashable and changing it recompiles. :func:`check_params` is the one place that says which
-values are legal: the public entry points call it on concrete inputs (``ValueError`` naming
-the parameter), and the rollout engine evaluates :func:`params_valid`, the same rules on
-traced values, so a bad lane inside ``jit`` / ``vmap`` ends at step 0 with
-``Status.INVALID_INPUT``.
+hashable and changing it recompiles. :data:`RANGES` is the one place that says which
+values are legal: the public entry points check concrete inputs against it
+(:func:`check_params`: ``ValueError`` naming the parameter), and the rollout engine
+evaluates :func:`params_valid`, the same rules on traced values, so a bad lane inside
+``jit`` / ``vmap`` ends at step 0 with ``Status.INVALID_INPUT``.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplan._checks import is_traced
+from jaxplan._checks import Bound, Range, check_ranges, holds, number_text, ranges_valid
 from jaxplan.backend import BACKENDS
 from jaxplan.native import layout
 
@@ -183,48 +183,29 @@ MOVING_COORD_MAX = 1e9
 side; 1e9 keeps every squared distance to it below float32's largest value)."""
 
 RANGES = {
-    "k_att": (0.0, GAIN_MAX),
-    "k_rep": (0.0, GAIN_MAX),
-    "rho0": (DIVISOR_MIN, None),
-    "k_att_tra": (0.0, GAIN_MAX),
-    "rho0_tra": (0.0, GAIN_MAX),
-    "step_apf": (DIVISOR_MIN, GAIN_MAX),
-    "goal_tol": (0.0, GAIN_MAX),
-    "stall_ratio": (0.0, GAIN_MAX),
-    "robot_speed": (DIVISOR_MIN, GAIN_MAX),
-    "eps": (DIVISOR_MIN, GAIN_MAX),
+    "k_att": Range(0.0, GAIN_MAX),
+    "k_rep": Range(0.0, GAIN_MAX),
+    "rho0": Range(DIVISOR_MIN, None),
+    "k_att_tra": Range(0.0, GAIN_MAX),
+    "rho0_tra": Range(0.0, GAIN_MAX),
+    "step_apf": Range(DIVISOR_MIN, GAIN_MAX),
+    "goal_tol": Range(0.0, GAIN_MAX),
+    "stall_ratio": Range(0.0, GAIN_MAX),
+    "robot_speed": Range(DIVISOR_MIN, GAIN_MAX),
+    "eps": Range(DIVISOR_MIN, GAIN_MAX),
 }
-"""Field -> ``(lowest, highest)`` legal value, both allowed (``None``: ``APFConfig.rho0_max``).
+"""Field -> ``Range(lowest, highest)`` legal value, both allowed (``None``: ``APFConfig.rho0_max``).
 Inside these ranges the model's float32 arithmetic stays finite on maps up to 2^24 cells a
 side (the concepts page on status codes, "The ranges"), so both backends compute one result;
-:func:`check_params` refuses a value outside, and :func:`params_valid` marks its lane."""
-_RULES = RANGES  # the one rule table of check_params and params_valid
+:func:`check_params` refuses a value outside, and :func:`params_valid` marks its lane: both
+read this one table."""
+if tuple(RANGES) != APFParams._fields:  # pragma: no cover - a contract broken by an edit
+    raise RuntimeError("apf.params.RANGES must list the APFParams fields in their order")
 
 
-def _num(x: float) -> str:
-    """``1e6``, ``1e-6``, ``0``, ``2``: a bound as the docs write it."""
-    return f"{x:g}".replace("e+0", "e").replace("e-0", "e-")
-
-
-def _bounds(name: str, config: APFConfig) -> tuple[np.float32, np.float32]:
-    """The float32 ends of ``name``'s range (the values both backends compare with)."""
-    lo, hi = _RULES[name]
-    return np.float32(lo), np.float32(config.rho0_max if hi is None else hi)
-
-
-def _rule_text(name: str, config: APFConfig) -> str:
-    lo, hi = _RULES[name]
-    if hi is None:
-        return (
-            f"a finite number in [{_num(lo)}, rho0_max = {_num(config.rho0_max)}]"
-            " (raise APFConfig.rho0_max to sweep larger radii)"
-        )
-    return f"a finite number in [{_num(lo)}, {_num(hi)}]"
-
-
-def _in_range(v, lo, hi):
-    """True where ``v`` (float32) is in ``[lo, hi]`` (NaN is not)."""
-    return (v >= lo) & (v <= hi)
+def _bounds(config: APFConfig) -> dict[str, Bound]:
+    """The bound of ``rho0`` that ``config`` sets."""
+    return {"rho0": Bound(config.rho0_max, "rho0_max", " (raise APFConfig.rho0_max to sweep larger radii)")}
 
 
 def check_config(config: APFConfig) -> None:
@@ -270,23 +251,12 @@ def check_params(params: APFParams, config: APFConfig = DEFAULT_CONFIG) -> None:
     ...
     ValueError: APFParams.k_rep must be a finite number in [0, 1e6] (got -1.0)
     """
-    for name, value in zip(APFParams._fields, params):
-        if is_traced(value):
-            continue
-        v = np.asarray(value, np.float64)
-        with np.errstate(over="ignore"):  # above float32's range: inf, refused
-            ok = _in_range(v.astype(np.float32), *_bounds(name, config))
-        if not np.all(ok):
-            bad = v[~ok].ravel()[0] if v.ndim else float(v)
-            raise ValueError(f"APFParams.{name} must be {_rule_text(name, config)} (got {float(bad)!r})")
+    check_ranges("APFParams", RANGES, params, _bounds(config))
 
 
 def params_valid(params: APFParams, config: APFConfig) -> Bool[Array, "..."]:
     """The rules of :func:`check_params` on (traced) arrays: True where every field is legal."""
-    ok = jnp.bool_(True)
-    for name, value in zip(APFParams._fields, params):
-        ok = ok & _in_range(jnp.asarray(value, jnp.float32), *_bounds(name, config))
-    return ok
+    return ranges_valid(RANGES, params, _bounds(config))
 
 
 def moving_valid(moving_ends, moving_speed, xp=jnp):
@@ -295,8 +265,8 @@ def moving_valid(moving_ends, moving_speed, xp=jnp):
     (float32 values, NaN and inf out). ``xp``: ``numpy`` (concrete, :func:`check_moving`) or
     ``jax.numpy`` (the engine's ``INVALID_INPUT`` lanes, both backends): one rule for both."""
     c = xp.float32(MOVING_COORD_MAX)
-    ends_ok = xp.all(_in_range(moving_ends, -c, c), axis=(-3, -2, -1))
-    speed_ok = xp.all(_in_range(moving_speed, xp.float32(0.0), xp.float32(GAIN_MAX)), axis=-1)
+    ends_ok = xp.all(holds(moving_ends, -c, c), axis=(-3, -2, -1))
+    speed_ok = xp.all(holds(moving_speed, xp.float32(0.0), xp.float32(GAIN_MAX)), axis=-1)
     return ends_ok, speed_ok
 
 
@@ -309,14 +279,14 @@ def check_moving(moving_ends, moving_speed) -> None:
     with np.errstate(over="ignore"):
         ends_ok, speed_ok = moving_valid(me.astype(np.float32), ms.astype(np.float32))
     if not ends_ok:
-        bad = me[~_in_range(me.astype(np.float32), -MOVING_COORD_MAX, MOVING_COORD_MAX)].ravel()[0]
+        bad = me[~holds(me.astype(np.float32), -MOVING_COORD_MAX, MOVING_COORD_MAX)].ravel()[0]
         raise ValueError(
-            f"moving_ends must be in [{_num(-MOVING_COORD_MAX)}, {_num(MOVING_COORD_MAX)}] (got {float(bad)!r})"
+            f"moving_ends must be in [{number_text(-MOVING_COORD_MAX)}, {number_text(MOVING_COORD_MAX)}] (got {float(bad)!r})"
         )
     if not speed_ok:
-        bad = ms[~_in_range(ms.astype(np.float32), 0.0, GAIN_MAX)].ravel()[0]
+        bad = ms[~holds(ms.astype(np.float32), 0.0, GAIN_MAX)].ravel()[0]
         raise ValueError(
-            f"moving_speed must be in [0, {_num(GAIN_MAX)}] cells per time unit (got {float(bad)!r})"
+            f"moving_speed must be in [0, {number_text(GAIN_MAX)}] cells per time unit (got {float(bad)!r})"
         )
 
 

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxplan import apf, hybrid
+from jaxplan._checks import Range, check_number
 from jaxplan.apf.params import APFConfig, APFParams
 from jaxplan.tune.surrogate import DEFAULT_SURROGATE, SurrogateConfig
 
@@ -210,22 +211,34 @@ class TuneSettings(NamedTuple):
 
 DEFAULT_SETTINGS = TuneSettings()
 
+#: the numeric settings -> their ranges (check_settings, in this order)
+SETTINGS_RANGES = {
+    "size": Range(4, integer=True),
+    "density": Range(0.0, 0.6),
+    "seed": Range(0, integer=True),
+    "n_train": Range(1, integer=True),
+    "n_val": Range(1, integer=True),
+    "batch": Range(1, integer=True),
+    "steps": Range(0, integer=True),
+    "lr": Range(0.0, low_open=True),
+    "warmup": Range(0, integer=True),
+    "end_lr": Range(0.0, 1.0),
+    "clip": Range(0.0, low_open=True),
+    "eval_every": Range(1, integer=True),
+    "patience": Range(1, integer=True),
+    "rho0_min": Range(0.0, 2.0, low_open=True),
+    "max_steps": Range(0, integer=True),
+}
+#: the numeric fields of the surrogate's SurrogateConfig -> their ranges (check_settings)
+SURROGATE_RANGES = {
+    "horizon": Range(1, integer=True),
+    **dict.fromkeys(("delta", "tau_sub", "tau_goal", "margin"), Range(0.0, low_open=True)),
+    **dict.fromkeys(("w_final", "w_mean", "w_excess", "w_turn", "w_clear"), Range(0.0)),
+}
+
 
 def check_settings(s: TuneSettings) -> None:
     """Raise ``ValueError`` naming the first unusable setting."""
-
-    def integer(name, lo):
-        v = getattr(s, name)
-        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-
-    def number(name, lo, hi=math.inf, lo_ok=False):
-        v = getattr(s, name)
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-        ok = ok and (v >= lo if lo_ok else v > lo) and v <= hi
-        if not ok:
-            rng = f"{'>=' if lo_ok else '>'} {lo:g}" + (f" and <= {hi:g}" if hi < math.inf else "")
-            raise ValueError(f"{name} must be a finite number {rng}, got {v!r}")
 
     if s.planner not in PLANNERS:
         raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {s.planner!r}")
@@ -237,26 +250,13 @@ def check_settings(s: TuneSettings) -> None:
         raise ValueError(f"generator names a family twice: {s.generator!r}")
     if len(fams) > 1 and s.generator_params:
         raise ValueError(f"generator_params need a single generator, got {s.generator!r}")
-    integer("size", 4)
-    number("density", 0.0, 0.6, lo_ok=True)
+    for name, r in SETTINGS_RANGES.items():
+        check_number(name, getattr(s, name), r)
     from jaxplan.sweep.runner import check_generator
     from jaxplan.tune.problems import sweep_spec
 
     for g in fams:  # names and values of generator_params, as the sweep does
         check_generator(sweep_spec(s._replace(generator=g), 1))
-    integer("seed", 0)
-    integer("n_train", 1)
-    integer("n_val", 1)
-    integer("batch", 1)
-    integer("steps", 0)
-    number("lr", 0.0)
-    integer("warmup", 0)
-    number("end_lr", 0.0, 1.0, lo_ok=True)
-    number("clip", 0.0)
-    integer("eval_every", 1)
-    integer("patience", 1)
-    number("rho0_min", 0.0, 2.0)
-    integer("max_steps", 0)
     if not isinstance(s.moving, dict):
         raise ValueError(f"moving must be a dict, got {s.moving!r}")
     if s.moving:
@@ -279,18 +279,13 @@ def check_settings(s: TuneSettings) -> None:
     if s.batch > s.n_train:
         raise ValueError(f"batch ({s.batch}) must not exceed the training maps ({s.n_train})")
     sc = s.surrogate
-    if not (isinstance(sc.horizon, int) and sc.horizon >= 1):
-        raise ValueError(f"horizon must be an integer >= 1, got {sc.horizon!r}")
+    check_number("horizon", sc.horizon, SURROGATE_RANGES["horizon"])
     if sc.dtype not in ("float32", "float64"):
         raise ValueError(f"surrogate dtype must be float32 or float64, got {sc.dtype!r}")
-    for name in ("delta", "tau_sub", "tau_goal", "margin"):
-        v = getattr(sc, name)
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"surrogate {name} must be a finite number > 0, got {v!r}")
-    for name in ("w_final", "w_mean", "w_excess", "w_turn", "w_clear"):
-        v = getattr(sc, name)
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise ValueError(f"surrogate weight {name} must be a finite number >= 0, got {v!r}")
+    for name, r in SURROGATE_RANGES.items():
+        if name != "horizon":
+            what = "surrogate weight" if name.startswith("w_") else "surrogate"
+            check_number(f"{what} {name}", getattr(sc, name), r)
 
 
 def families(settings: TuneSettings) -> tuple[str, ...]:
@@ -361,8 +356,8 @@ def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
             vals[n] = jnp.exp(raw[n])
         # kept inside the parameter's range (jaxplan.apf.params.RANGES): a log-space step
         # past 1e6 would make the real planner's lanes INVALID_INPUT
-        lo, hi = apf.params.RANGES[n]
-        vals[n] = jnp.clip(vals[n], lo, space.rho0_max if hi is None else hi)
+        r = apf.params.RANGES[n]
+        vals[n] = jnp.clip(vals[n], r.low, space.rho0_max if r.high is None else r.high)
     return apf.params.as_f32(base)._replace(**vals)
 
 
