@@ -13,16 +13,10 @@ import sys
 import numpy as np
 
 from jaxplan import presets
+from jaxplan._argparse import OneLineParser
 from jaxplan.sweep import distributed
 from jaxplan.sweep.kinds import KINDS
 from jaxplan.sweep.runner import ChunkFailedError, SweepSpec, check, my_chunks, run_sweep, write_csv
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports one line and exits 2 (no usage dump)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def parse_param(text: str) -> tuple[str, list[float]]:
@@ -47,7 +41,7 @@ def parse_param(text: str) -> tuple[str, list[float]]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``jaxplan sweep`` (``jaxplan sweep --help`` prints its options)."""
-    ap = _Parser(
+    ap = OneLineParser(
         prog="jaxplan sweep",
         description="Sweep parameters over many random maps (chunked, resumable: rerun to resume).",
     )

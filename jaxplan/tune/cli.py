@@ -8,22 +8,16 @@ import os
 import shlex
 import sys
 
+from jaxplan._argparse import OneLineParser
 from jaxplan.tune.pipeline import METHODS, run
 from jaxplan.tune.report import fmt_rate
 from jaxplan.tune.settings import DEFAULT_SETTINGS, TuneSettings, check_settings, families
 from jaxplan.tune.surrogate import DEFAULT_SURROGATE
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports one line and exits 2 (no usage dump)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     d = DEFAULT_SETTINGS
-    ap = _Parser(
+    ap = OneLineParser(
         prog="jaxplan tune",
         description="Tune the APF / fusion gains by gradient descent on a differentiable surrogate "
         "(optax), early-stopped on the real planner's success on validation maps.",
