@@ -19,6 +19,7 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplan import hybrid
 from jaxplan.status import Status
 from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, families, prepare_config
+from jaxplan.tune.settings import sweep_spec as settings_sweep_spec
 
 
 class Problems(NamedTuple):
@@ -69,19 +70,7 @@ def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
     """The :class:`jaxplan.sweep.SweepSpec` whose maps are the run's (same seed, generator,
     size and density; the fusion / APF kind of the planner, its rollout cap): with ``params``
     the grid of the baseline sweep, whose ``n_maps`` maps are the first training maps."""
-    from jaxplan.sweep.runner import SweepSpec
-
-    return SweepSpec(
-        kind=settings.planner,
-        n_maps=int(n_maps),
-        size=settings.size,
-        density=float(settings.density),
-        seed=settings.seed,
-        params=params if params is not None else {"k_att": [20.0]},
-        static={"max_steps": settings.max_steps},
-        generator=settings.generator,
-        generator_params=settings.generator_params,
-    )
+    return settings_sweep_spec(settings, n_maps, params)  # defined with the settings it reads
 
 
 def concat_problems(parts: list[Problems]) -> Problems:

@@ -253,7 +253,6 @@ def check_settings(s: TuneSettings) -> None:
     for name, r in SETTINGS_RANGES.items():
         check_number(name, getattr(s, name), r)
     from jaxplan.sweep.runner import check_generator
-    from jaxplan.tune.problems import sweep_spec
 
     for g in fams:  # names and values of generator_params, as the sweep does
         check_generator(sweep_spec(s._replace(generator=g), 1))
@@ -286,6 +285,25 @@ def check_settings(s: TuneSettings) -> None:
         if name != "horizon":
             what = "surrogate weight" if name.startswith("w_") else "surrogate"
             check_number(f"{what} {name}", getattr(sc, name), r)
+
+
+def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
+    """The :class:`jaxplan.sweep.SweepSpec` of a run's maps (documented as
+    :func:`jaxplan.tune.problems.sweep_spec`; here, below the problems, so that
+    :func:`check_settings` checks the generator's options as the sweep does)."""
+    from jaxplan.sweep.runner import SweepSpec
+
+    return SweepSpec(
+        kind=settings.planner,
+        n_maps=int(n_maps),
+        size=settings.size,
+        density=float(settings.density),
+        seed=settings.seed,
+        params=params if params is not None else {"k_att": [20.0]},
+        static={"max_steps": settings.max_steps},
+        generator=settings.generator,
+        generator_params=settings.generator_params,
+    )
 
 
 def families(settings: TuneSettings) -> tuple[str, ...]:
