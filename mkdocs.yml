@@ -140,6 +140,7 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-25: the default test suite's time": benchmarks/2026-12-25-test-suite.md
       - "2026-12-25: the kernels fuzzed": benchmarks/2026-12-25-fuzz.md
       - "2026-12-25: floor plans, every planner": benchmarks/2026-12-25-floor-plans.md
       - "2026-12-18: the A* open list": benchmarks/2026-12-18-astar-open-list.md
