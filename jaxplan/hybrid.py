@@ -70,7 +70,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
-from jaxplan._checks import Range, check_ranges, float32_ends, holds, is_traced, ranges_valid
+from jaxplan._checks import Range, check_ranges, is_traced, ranges_valid
 from jaxplan.native import closing as native_closing
 from jaxplan.native import trajectory as native_trajectory
 from jaxplan.search.astar import search_core
@@ -233,14 +233,6 @@ RANGES = {
 ``clearance`` also below ``HybridConfig.clear_cap``); ``params.apf`` has
 :data:`jaxplan.apf.params.RANGES`. :func:`check_params` (concrete values) and :func:`prepare`
 (the lanes' ``INVALID_INPUT``) read this one table."""
-
-
-def _ok(name, v, xp=jnp):
-    """True where ``v`` (float32) is in ``RANGES[name]``, as :func:`prepare` tests it (the fuzz
-    suite's reference for the lanes' validity, tests/fuzz/kernels.py; ``xp`` is no longer
-    needed: the array's own kind is used)."""
-    low, high = float32_ends(RANGES[name])
-    return holds(v, low, high, RANGES[name].low_open, finite=True)
 
 
 def check_params(params: HybridParams, config: HybridConfig = DEFAULT_CONFIG) -> None:

@@ -227,7 +227,7 @@ def hybrid_config(c: dict, backend: str):
 
 def run_hybrid(case):
     from jaxplan import hybrid
-    from jaxplan.hybrid import _ok
+    from jaxplan._checks import float32_ends, holds
 
     c, a = case.config, case.arrays
     hp = hybrid.HybridParams(
@@ -237,7 +237,8 @@ def run_hybrid(case):
     out = {b: _fields(_np(_hybrid_fn(hybrid_config(c, b))(*args))) for b in ("jax", "native")}
     valid = np.ones(len(a["start"]), bool)
     for name in ("w", "clearance", "corner_trim", "spacing"):
-        valid &= np.asarray(_ok(name, a[f"hp_{name}"], np))
+        r = hybrid.RANGES[name]  # the fusion's range table, as prepare reads it
+        valid &= np.asarray(holds(a[f"hp_{name}"], *float32_ends(r), r.low_open, finite=True))
     valid &= a["hp_clearance"] < np.float32(c["clear_cap"])
     return out, valid, HYBRID_LOOSE, out["jax"]["status"]
 
