@@ -164,26 +164,6 @@ def test_python_m_jaxplan_runs_the_command_line(tmp_path):
     assert out.stdout.startswith("usage: jaxplan ") and "plan" in out.stdout and "scen" in out.stdout
 
 
-def test_repository_commands_leave_sys_path_alone(monkeypatch, capsys):
-    """Without jaxplan_experiments on the path, demo / bench / figures name what to run from the
-    checkout (make, or python -m with the same options) and never add the checkout to sys.path."""
-    real_import = cli.importlib.import_module
-
-    def no_experiments(name, *a):
-        if name.startswith("jaxplan_experiments"):
-            raise ModuleNotFoundError(f"No module named {name!r}", name="jaxplan_experiments")
-        return real_import(name, *a)
-
-    monkeypatch.setattr(cli.importlib, "import_module", no_experiments)
-    before = list(sys.path)
-    for command in cli.REPOSITORY_COMMANDS:
-        assert cli.main([command, "--quick", "--out", "my figures"]) == 2
-        (line,) = capsys.readouterr().err.strip().splitlines()
-        assert f"make {command}" in line, line
-        assert line.endswith(f"python -m jaxplan_experiments.{command} --quick --out 'my figures'"), line
-    assert sys.path == before
-
-
 @pytest.mark.slow
 def test_plan_every_format_every_planner(tmp_path, capsys):
     """jaxplan plan reads .map/.npy/.png/.pgm/ROS .yaml, runs astar/apf/hybrid, converts metres

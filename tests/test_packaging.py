@@ -183,7 +183,9 @@ def test_the_shipped_sample_plans():
 
 
 def test_repository_commands_outside_a_checkout(monkeypatch, capsys):
-    """A wheel holds no experiments: demo / bench / figures say so in one line, exit 2."""
+    """A wheel holds no experiments: demo / bench / figures say so in one line, exit 2, name
+    what to run from a checkout (make, or python -m with the same options) and never add a
+    folder to sys.path."""
     real_import = cli.importlib.import_module
 
     def no_experiments(name, *a):
@@ -193,7 +195,13 @@ def test_repository_commands_outside_a_checkout(monkeypatch, capsys):
 
     monkeypatch.setattr(cli.importlib, "import_module", no_experiments)
     monkeypatch.setattr(cli, "__file__", "/nonexistent/site-packages/jaxplan/cli.py")
+    before = list(sys.path)
     for command in cli.REPOSITORY_COMMANDS:
         assert cli.main([command, "--help"]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and "checkout of the jaxplan repository" in err, err
+        assert cli.main([command, "--quick", "--out", "my figures"]) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()
+        assert f"make {command}" in line, line
+        assert line.endswith(f"python -m jaxplan_experiments.{command} --quick --out 'my figures'"), line
+    assert sys.path == before
