@@ -367,7 +367,7 @@ def test_hybrid_and_sweep_select_the_backend():
                 occ[0], s[0], g[0]
             )
         )
-        assert (native_lib.TARGET in jaxpr) == calls, backend
+        assert (native_lib.target("astar") in jaxpr) == calls, backend
     assert "backend" in kinds.KINDS["astar"].static and "backend" in kinds.KINDS["hybrid"].static
     with pytest.raises(ValueError, match="backend"):
         kinds.KINDS["astar"].check({"w": [0.5]}, {"backend": "gpu"})

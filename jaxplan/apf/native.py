@@ -57,7 +57,7 @@ def backend_of(config: APFConfig, n_moving: int = 0, n_cells: int = 0) -> str:
 def _call(n: int, n_f: int, n_i: int, rec_rows: int):
     s = jax.ShapeDtypeStruct
     out = (s((n, n_f), jnp.float32), s((n, n_i), jnp.int32), s((rec_rows, 2), jnp.float32))
-    return jax.ffi.ffi_call(_native.APF_TARGET, out)
+    return jax.ffi.ffi_call(_native.target("apf"), out)
 
 
 def run(
@@ -121,7 +121,7 @@ def _option_attrs(config: APFConfig, use_traj: bool, n_moving: int, shape) -> di
 
 @functools.cache
 def _force_call(n: int):
-    return jax.ffi.ffi_call(_native.FORCE_TARGET, jax.ShapeDtypeStruct((n, 5), jnp.float32))
+    return jax.ffi.ffi_call(_native.target("apf_force"), jax.ShapeDtypeStruct((n, 5), jnp.float32))
 
 
 def force(

@@ -7,9 +7,9 @@ smoothing and trajectory points, :mod:`jaxplan.path`) are XLA FFI handlers
 (scikit-build-core running ``CMakeLists.txt``, so ``pip install jaxplan``, ``pip install .``
 and ``python -m build`` alike) compiles them into ``libjaxplan_native.so`` inside this package;
 nothing is compiled or written at run time. ``$JAXPLAN_NATIVE_LIB`` names another copy to load
-instead. :func:`availability` loads the library with ``ctypes`` and registers its handlers as
-the CPU custom-call targets :data:`TARGET`, :data:`APF_TARGET`, :data:`FORCE_TARGET`,
-:data:`CLOSE_TARGET`, :data:`TRAJECTORY_TARGET` and :data:`CLEARANCE_TARGET` on first use; importing this module does neither (no side effects on
+instead. :func:`availability` loads the library with ``ctypes`` and registers every handler of
+:data:`jaxplan.native.layout.HANDLERS` as the CPU custom-call target :func:`target` names, on
+first use; importing this module does neither (no side effects on
 import). The JAX-facing wrappers, which call them with
 :func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native`,
 :mod:`jaxplan.apf.native`, :mod:`jaxplan.native.closing` and :mod:`jaxplan.native.trajectory`.
@@ -32,44 +32,27 @@ from jaxplan.native import layout
 
 LIB_ENV = "JAXPLAN_NATIVE_LIB"
 """Environment variable naming the library to load instead of the built-in one."""
-TARGET = "jaxplan_astar"
-"""Name of the A* custom-call target (platform ``"cpu"``)."""
-SYMBOL = "JaxplanAStar"
-"""The A* handler symbol the library exports (``astar.cc``)."""
-APF_TARGET = "jaxplan_apf"
-"""Name of the APF / fusion rollout custom-call target."""
-APF_SYMBOL = "JaxplanApf"
-"""The rollout handler symbol the library exports (``apf.cc``)."""
-FORCE_TARGET = "jaxplan_apf_force"
-"""Name of the custom-call target of the rollout kernel's force at given points
-(:func:`jaxplan.apf.engine.force_at` with ``backend="native"``)."""
-FORCE_SYMBOL = "JaxplanApfForce"
-"""The force handler symbol the library exports (``apf.cc``)."""
-CLOSE_TARGET = "jaxplan_close"
-"""Name of the custom-call target of the concave closing (:mod:`jaxplan.native.closing`)."""
-CLOSE_SYMBOL = "JaxplanClose"
-"""The closing handler symbol the library exports (``close.cc``)."""
-TRAJECTORY_TARGET = "jaxplan_trajectory"
-"""Name of the custom-call target of the path stage after the search
-(:mod:`jaxplan.native.trajectory`)."""
-TRAJECTORY_SYMBOL = "JaxplanTrajectory"
-"""The path-stage handler symbol the library exports (``trajectory.cc``)."""
-CLEARANCE_TARGET = "jaxplan_min_clearance"
-"""Name of the custom-call target of a point set's least clearance
-(:func:`jaxplan.native.trajectory.min_clearance`)."""
-CLEARANCE_SYMBOL = "JaxplanMinClearance"
-"""The least-clearance handler symbol the library exports (``trajectory.cc``)."""
-_HANDLERS = (
-    (TARGET, SYMBOL),
-    (APF_TARGET, APF_SYMBOL),
-    (FORCE_TARGET, FORCE_SYMBOL),
-    (CLOSE_TARGET, CLOSE_SYMBOL),
-    (TRAJECTORY_TARGET, TRAJECTORY_SYMBOL),
-    (CLEARANCE_TARGET, CLEARANCE_SYMBOL),
-)
+TARGET_PREFIX = "jaxplan_"
+"""The custom-call targets are ``TARGET_PREFIX + kernel`` for every kernel of
+:data:`jaxplan.native.layout.HANDLERS` (platform ``"cpu"``)."""
+_HANDLERS = tuple((TARGET_PREFIX + kernel, symbol) for kernel, symbol, _ in layout.HANDLERS)
+
+
+def target(kernel: str) -> str:
+    """The custom-call target of ``kernel`` (a name of :data:`jaxplan.native.layout.HANDLERS`:
+    ``"astar"``, ``"apf"``, ``"apf_force"``, ``"close"``, ``"trajectory"``, ``"min_clearance"``),
+    registered by :func:`availability`.
+
+    >>> target("astar")
+    'jaxplan_astar'
+    """
+    if kernel not in {k for k, _, _ in layout.HANDLERS}:
+        raise ValueError(f"no native kernel {kernel!r}: the library has {[k for k, _, _ in layout.HANDLERS]}")
+    return TARGET_PREFIX + kernel
+
 
 _HERE = Path(__file__).resolve().parent
-_REGISTERED: list[str] = []  # the library registered as TARGET (at most one per process)
+_REGISTERED: list[str] = []  # the library whose handlers are registered (at most one per process)
 
 
 class NativeUnavailableError(RuntimeError):
@@ -201,19 +184,7 @@ def rollout_lanes(simd: bool | None = None) -> int:
 
 
 __all__ = [
-    "APF_SYMBOL",
-    "APF_TARGET",
-    "CLOSE_SYMBOL",
-    "CLOSE_TARGET",
-    "CLEARANCE_SYMBOL",
-    "CLEARANCE_TARGET",
-    "TRAJECTORY_SYMBOL",
-    "TRAJECTORY_TARGET",
-    "FORCE_SYMBOL",
-    "FORCE_TARGET",
     "LIB_ENV",
-    "SYMBOL",
-    "TARGET",
     "LIB_NAMES",
     "PURE_ENV",
     "SIMD_ENV",
@@ -224,4 +195,6 @@ __all__ = [
     "library_path",
     "pure_install",
     "rollout_lanes",
+    "target",
+    "TARGET_PREFIX",
 ]

@@ -41,7 +41,7 @@ as any larger width)."""
 def _call(shape: tuple[int, ...]):
     """The ``ffi_call`` whose output is the closed map of shape ``(H, W)``."""
     return jax.ffi.ffi_call(
-        _native.CLOSE_TARGET, jax.ShapeDtypeStruct(shape, jnp.bool_), vmap_method="expand_dims"
+        _native.target("close"), jax.ShapeDtypeStruct(shape, jnp.bool_), vmap_method="expand_dims"
     )
 
 

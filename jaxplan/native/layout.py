@@ -1,6 +1,7 @@
 """The contract between the Python side and the native kernels, written once.
 
-Everything the two sides must agree on lives in the tables below: the status codes, the move
+Everything the two sides must agree on lives in the tables below: the handlers the library
+exports, the status codes, the move
 order of the grid, the order of the APF parameters, of the rollout lanes' float and int rows
 and of a problem's packed floats, the codes of the static options passed as attributes, the
 kernels' fixed buffer limits, and the constants of the shared turning-angle polynomial. The
@@ -25,6 +26,7 @@ import struct
 import sys
 
 __all__ = [
+    "HANDLERS",
     "STATUS",
     "MOVES",
     "PARAMS",
@@ -46,6 +48,22 @@ __all__ = [
     "fingerprint",
     "header",
 ]
+
+HANDLERS = (
+    ("astar", "JaxplanAStar", "the exact A* search (astar.cc)"),
+    ("apf", "JaxplanApf", "the APF / fusion rollouts (apf.cc, apf_avx2.cc)"),
+    ("apf_force", "JaxplanApfForce", "the rollouts' force at given points (apf.cc)"),
+    ("close", "JaxplanClose", "the concave closing of the fusion's search map (close.cc)"),
+    (
+        "trajectory",
+        "JaxplanTrajectory",
+        "the fusion's pruning, smoothing and trajectory points (trajectory.cc)",
+    ),
+    ("min_clearance", "JaxplanMinClearance", "a point set's least clearance (trajectory.cc)"),
+)
+"""``(kernel, symbol, what)`` of every XLA FFI handler the library exports: the loader
+(:mod:`jaxplan.native`) registers each ``symbol`` as the CPU custom-call target
+``"jaxplan_" + kernel`` (:func:`jaxplan.native.target`), and the wrappers call it by that name."""
 
 STATUS = (
     ("OK", 0, "goal reached (search: path found; rollout: robot within tolerance of the goal)"),
@@ -136,6 +154,7 @@ assert SQRT2_NUMERATOR / 2**23 == f32(math.sqrt(2.0))
 
 def _tables() -> dict:
     return {
+        "HANDLERS": [(k, sym) for k, sym, _ in HANDLERS],
         "STATUS": [(n, c) for n, c, _ in STATUS],
         "MOVES": MOVES,
         "PARAMS": PARAMS,

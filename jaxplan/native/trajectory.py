@@ -78,7 +78,7 @@ def _call(p: int, capacity: int):
         s((), jnp.bool_),  # overflow
         s((), jnp.int32),  # turns kept sharp
     )
-    return jax.ffi.ffi_call(_native.TRAJECTORY_TARGET, out, vmap_method="expand_dims")
+    return jax.ffi.ffi_call(_native.target("trajectory"), out, vmap_method="expand_dims")
 
 
 def trajectory(
@@ -148,7 +148,7 @@ def trajectory(
 @functools.cache
 def _clearance_call():
     return jax.ffi.ffi_call(
-        _native.CLEARANCE_TARGET, jax.ShapeDtypeStruct((), jnp.float32), vmap_method="expand_dims"
+        _native.target("min_clearance"), jax.ShapeDtypeStruct((), jnp.float32), vmap_method="expand_dims"
     )
 
 

@@ -54,7 +54,7 @@ def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: 
         s(b + (shape if masks else (0, 0)), jnp.bool_),  # closed
         s(b + (shape if masks else (0, 0)), jnp.bool_),  # opened
     )
-    return jax.ffi.ffi_call(_native.TARGET, out, vmap_method="expand_dims")
+    return jax.ffi.ffi_call(_native.target("astar"), out, vmap_method="expand_dims")
 
 
 def _statics(shape, heuristic, diagonal, max_expansions, max_path):

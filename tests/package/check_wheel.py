@@ -57,7 +57,7 @@ out["pure"] = native.pure_install()
 sc = paper_scenario()
 fn = jax.jit(lambda o, s, g: jaxplan.hybrid_plan(o, s, g, jaxplan.hybrid.default_params()))
 text = fn.lower(sc.occ, sc.start, sc.goal).as_text()
-out["targets"] = [t for t in (native.TARGET, native.APF_TARGET) if t in text]
+out["targets"] = [t for t in (native.target("astar"), native.target("apf")) if t in text]
 res = fn(sc.occ, sc.start, sc.goal)
 out["status"] = jaxplan.status_name(res.status)
 try:
