@@ -7,10 +7,10 @@
   is a *mismatch* when it was not solved (status other than OK) or when the exact float64
   length of the returned path differs from the printed optimal length by more than half
   its last printed digit plus ``1e-5`` of the length (the files print float32 sums:
-  :attr:`jaxplan.maps.movingai.ScenQueries.tolerance`). The ``cost`` column is that
+  :attr:`jaxplan.maps.ScenQueries.tolerance`). The ``cost`` column is that
   float64 path length. Exit code 1 if there are mismatches.
 * ``jaxplan plan MAP --start A B --goal A B [--planner astar|apf|hybrid]`` plans one query
-  on a map file of any supported format (:func:`jaxplan.maps.files.load_map`; ``(row, col)``
+  on a map file of any supported format (:func:`jaxplan.maps.load_map`; ``(row, col)``
   cells, or metres with ``--world`` for ROS maps) with :func:`jaxplan.planner.plan_one` and
   prints a one-line result with the metrics; ``--print-path`` adds the path as ``row,col``
   lines, ``--save-path FILE`` writes it as CSV or JSON (by the extension), ``--out FIG``
@@ -25,7 +25,7 @@
   row ``ROW`` of a sweep (``results.csv`` order, from 0) from the folder's manifest, reruns it
   alone (on the sweep's backend, or ``B``), checks that it reproduces the row's stored
   metrics bit for bit, prints one line, and draws or animates the run
-  (:mod:`jaxplan.sweep.replay`). Exit codes: 0 reproduced, 1 not reproduced, 2 invalid input.
+  (:mod:`jaxplan.sweep`). Exit codes: 0 reproduced, 1 not reproduced, 2 invalid input.
 * ``demo``, ``sweep``, ``bench``, ``figures`` and ``tune`` forward the rest of the command
   line to the ``main(argv)`` of the module in :data:`FORWARDED_MODULES`.
 
@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--batch",
         type=int,
         default=None,
-        help="queries per compiled call, or lanes with refill (default 256, jaxplan.search.batched.default_chunk)",
+        help="queries per compiled call, or lanes with refill (default 256, jaxplan.search.default_chunk)",
     )
     p.add_argument(
         "--refill",
@@ -230,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def input_path(name: str, kind: str = "map") -> str:
     """The file a command's map or scenario argument names: ``sample:NAME`` is a file shipped
-    with jaxplan (:func:`jaxplan.maps.movingai.sample_path`; ``sample:arena`` is
+    with jaxplan (:func:`jaxplan.maps.sample_path`; ``sample:arena`` is
     ``arena.map`` for a map, ``arena.map.scen`` for a scenario), anything else the path as
     given. Every command reads its file arguments through it.
 
@@ -247,7 +247,7 @@ def input_path(name: str, kind: str = "map") -> str:
     >>> os.path.basename(input_path("sample:arena", "scen"))
     'arena.map.scen'
     """
-    from jaxplan.maps import movingai
+    from jaxplan import maps as movingai
 
     if not name.startswith(movingai.SAMPLE_PREFIX):
         return name
@@ -357,7 +357,7 @@ def write_path(path: str, cells, *, status: str, cost: float, start, goal, world
 
 def _cmd_plan(args) -> int:
     from jaxplan import grid
-    from jaxplan.maps import files
+    from jaxplan import maps as files
     from jaxplan.planner import draw_report, plan_one, read_moving
     from jaxplan.status import Status, status_name
 
@@ -459,10 +459,9 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_scen(args) -> int:
+    from jaxplan import maps as movingai
     from jaxplan import status_counts
-    from jaxplan.maps import movingai
-    from jaxplan.search import path_cost64, plan_batch, search_config
-    from jaxplan.search.batched import default_chunk
+    from jaxplan.search import default_chunk, path_cost64, plan_batch, search_config
 
     _check_plan_numbers(args)
     if args.batch is not None and args.batch < 1:
@@ -520,7 +519,7 @@ def _cmd_scen(args) -> int:
 
 
 def _cmd_replay(args) -> int:
-    import jaxplan.sweep.replay as rp
+    from jaxplan import sweep as rp
 
     ext = os.path.splitext(args.out)[1].lower() if args.out else None
     if ext not in (None, ".png", ".pdf", ".gif"):

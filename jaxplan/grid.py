@@ -411,7 +411,7 @@ def neighbour_moves(
 
     Costs are :data:`MOVE_COST`. One gather per neighbour: O(1) per call. A reference for one
     cell (the search loops read the legal moves of every cell packed into a byte instead,
-    :func:`jaxplan.search.common.pack_moves`).
+    :func:`jaxplan.search._common.pack_moves`).
 
     Args:
         occ: the map, ``(H, W)`` bool.
@@ -889,7 +889,7 @@ def as_occupancy(occ: ArrayLike, name: str = "occ") -> np.ndarray:
 
     An integer 0/1 array is always read with 1 = obstacle; an image stored as 0/1 with
     1 = white = free must be inverted first (``arr == 0``). The ``.npy`` loader
-    (:func:`jaxplan.maps.files.read_npy`) also refuses a 0/1 file whose cells are mostly 1.
+    (:func:`jaxplan.maps.read_npy`) also refuses a 0/1 file whose cells are mostly 1.
 
     Args:
         occ: the map: bool, or integers 0/1, ``(H, W)``.

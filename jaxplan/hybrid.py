@@ -5,7 +5,7 @@ Pipeline of :func:`hybrid_plan`, one problem, every stage a pure function:
 1. map preprocessing: :func:`jaxplan.grid.inflate` by the robot radius, then
    :func:`jaxplan.grid.close_concave` (search map only; the same mask from the native kernel,
    :mod:`jaxplan.native.closing`, where ``config.backend`` resolves to it);
-2. weighted A* (eq. 8, 10) on the search map (:func:`jaxplan.search.astar.search_core`);
+2. weighted A* (eq. 8, 10) on the search map (:func:`jaxplan.search.search_core`);
 3. redundant-node removal (:func:`jaxplan.path.prune_path`, line of sight on the search map);
 4. Bezier smoothing (:func:`jaxplan.path.smooth_path`, segmented eq. 14 by default, eq. 13
    on request) checked against the search map;
@@ -43,7 +43,7 @@ trajectory and stalls like plain APF on the paper scenario; the defaults reach t
 there, forward and backward, with and without the moving obstacles (``tests/test_hybrid.py``).
 
 The force is ``-grad`` of the sum of these potentials (in closed form, held against
-``jax.grad`` of :mod:`jaxplan.apf.potentials` by the tests), and the robot steps
+``jax.grad`` of :mod:`jaxplan.apf` by the tests), and the robot steps
 ``step_apf`` along the resultant's unit vector, as in plain APF (:func:`apf_plan` is the same
 rollout without trajectory points).
 
@@ -51,7 +51,7 @@ JAX adaptation: every stage has static capacities (path ``P``, dense curve
 ``2 + (P - 2) * samples``, trajectory ``T``) and a count, so the whole pipeline is one traced
 function; ``jax.jit(jax.vmap(hybrid_plan, ...))`` batches maps, starts, goals and
 :class:`HybridParams` without recompiling, and the batch's rollouts run in the APF batch
-engine (:mod:`jaxplan.apf.engine`: lane refill, online metrics, the trajectory recorded only
+engine (:mod:`jaxplan.apf`: lane refill, online metrics, the trajectory recorded only
 if ``config.apf.record`` asks). The pipeline is split in two pure functions so that sweeps
 share work: :func:`prepare` (stages 1-5, which depend on ``w`` and the smoothing parameters
 only) and :func:`follow` (stage 6, the rollout for given APF gains); ``vmap`` of ``follow``
@@ -73,8 +73,7 @@ from jaxplan import apf, grid
 from jaxplan._checks import Range, check_ranges, is_traced, ranges_valid
 from jaxplan.native import closing as native_closing
 from jaxplan.native import trajectory as native_trajectory
-from jaxplan.search.astar import search_core
-from jaxplan.search.common import SearchConfig, search_config
+from jaxplan.search import SearchConfig, search_config, search_core
 from jaxplan.status import Status
 
 
@@ -96,7 +95,7 @@ class HybridConfig(NamedTuple):
     """Static configuration of the fusion planner (hashable).
 
     ``heuristic``, ``diagonal``, ``max_path`` and ``backend`` are the A* options of
-    :class:`~jaxplan.search.common.SearchConfig` (same defaults); :attr:`search` is that
+    :class:`~jaxplan.search.SearchConfig` (same defaults); :attr:`search` is that
     config, which :func:`prepare` passes to the search. ``backend`` is the fusion's for both
     stages (:mod:`jaxplan.backend`): the search's, and the rollouts' unless ``apf.backend``
     names another one (:attr:`rollouts` is the APF config the rollouts run with).
@@ -119,7 +118,7 @@ class HybridConfig(NamedTuple):
 
     @property
     def search(self) -> SearchConfig:
-        """The A* options as a checked :class:`~jaxplan.search.common.SearchConfig`.
+        """The A* options as a checked :class:`~jaxplan.search.SearchConfig`.
 
         >>> HybridConfig(heuristic="octile").search.heuristic
         'octile'
@@ -231,7 +230,7 @@ RANGES = {
 }
 """The search and smoothing fields of :class:`HybridParams` -> their ranges (finite numbers;
 ``clearance`` also below ``HybridConfig.clear_cap``); ``params.apf`` has
-:data:`jaxplan.apf.params.RANGES`. :func:`check_params` (concrete values) and :func:`prepare`
+:data:`jaxplan.apf.RANGES`. :func:`check_params` (concrete values) and :func:`prepare`
 (the lanes' ``INVALID_INPUT``) read this one table."""
 
 
@@ -454,7 +453,7 @@ def check_problem(
         ValueError: an input out of range, naming the argument, or a ``robot_radius`` that
             leaves no free cell (:func:`jaxplan.grid.inflate_checked`).
     """
-    apf.params.check_config(config.apf)
+    apf.check_config(config.apf)
     _ = config.search  # checks the search options (ValueError naming the bad one)
     check_params(params, config)
     if grid.is_traced(occ, start, goal):
@@ -500,7 +499,7 @@ def hybrid_plan(
       Concrete inputs are validated first (``ValueError`` naming the argument); inside
       ``jit`` / ``vmap`` a bad problem gets ``Status.INVALID_INPUT``.
       ``jax.jit(jax.vmap(hybrid_plan))`` batches maps, starts, goals and parameters; the
-      rollouts of the batch run in the APF batch engine (:mod:`jaxplan.apf.engine`).
+      rollouts of the batch run in the APF batch engine (:mod:`jaxplan.apf`).
 
     Raises:
       ValueError: concrete inputs out of range, naming the argument.

@@ -23,10 +23,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from jaxplan import apf, grid, hybrid, metrics
-from jaxplan.maps.files import read_document
+from jaxplan.maps import read_document
 from jaxplan.memory import check_budget, named_oom, plan_bytes
-from jaxplan.search.astar import astar
-from jaxplan.search.common import default_max_path
+from jaxplan.search import astar, default_max_path
 from jaxplan.status import Status, status_name
 
 PLANNERS = ("astar", "apf", "hybrid")

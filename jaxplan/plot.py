@@ -331,7 +331,7 @@ def animate_rollout(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
 
-    from jaxplan.apf.potentials import moving_positions
+    from jaxplan.apf import moving_positions
 
     check_frames(frames)
     tr = _np(traj)[: int(n_points)]

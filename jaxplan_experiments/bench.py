@@ -4,14 +4,14 @@
 the same seeded maps (random maps at 25 % density, one map per query, and the MovingAI
 sample maps, one map per file with all its queries):
 
-* jaxplan ``native``: the same exact A* on the C++ kernel (:mod:`jaxplan.search.native`,
+* jaxplan ``native``: the same exact A* on the C++ kernel (:mod:`jaxplan.search`,
   ``plan_batch(..., backend="native")``: every query in one or a few kernel calls, lanes on
   all cores); the JAX modes below run with ``backend="jax"``;
-* jaxplan ``exact`` (:func:`jaxplan.search.astar.search_batched`, octile heuristic, w=0.5),
+* jaxplan ``exact`` (:func:`jaxplan.search.search_batched`, octile heuristic, w=0.5),
   ``band`` (Band A*, ``delta = --delta``) and ``bf`` (goal-bounded Bellman-Ford), each
-  through :func:`jaxplan.search.batched.plan_batch` (screening, difficulty grouping,
+  through :func:`jaxplan.search.plan_batch` (screening, difficulty grouping,
   fixed-size chunks), at several batch sizes, and ``refill``: exact A* with lane refill
-  (``plan_batch(..., refill=True)``, :mod:`jaxplan.search.refill`, 256 or ``--chunk`` lanes;
+  (``plan_batch(..., refill=True)``, :mod:`jaxplan.search`, 256 or ``--chunk`` lanes;
   its compile time is that of the whole padded queue, whose length is part of the shape);
   ``--modes`` picks a subset;
 * the peers of the ``bench`` extra, each per query in a Python loop: pyastar2d (C++),
@@ -280,7 +280,7 @@ def random_set(size: int, n: int, seed: int, density: float = 0.25):
 
 
 def movingai_set(name: str):
-    from jaxplan.maps import movingai
+    from jaxplan import maps as movingai
 
     occ = movingai.read_map(movingai.find(f"{name}.map"))
     sc = movingai.read_scen(movingai.find(f"{name}.map.scen"))
@@ -297,7 +297,8 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     import jax
     import jax.numpy as jnp
 
-    from jaxplan.search import batched, default_max_path, search_config
+    from jaxplan.search import _batched as batched
+    from jaxplan.search import default_max_path, search_config
 
     occ = np.asarray(occ, bool)
     q = len(starts)
@@ -310,7 +311,7 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     pmode = "exact" if (refill or native) else mode
     backend = "native" if native else "jax"
     if native:  # compile the call shape plan_batch will use
-        from jaxplan.search import native as search_native
+        from jaxplan.search import _native as search_native
 
         b = search_native.plan_chunk(q, occ.shape[-2:], pcap, shared)
         fn = search_native.plan_fn(heuristic, "no_corner_cutting", None, pcap)
@@ -674,7 +675,7 @@ def _chunk(arg, mode, shape) -> int:
     """``--chunk`` if given, else ``plan_batch``'s ``default_chunk`` (refill: its lane count)."""
     if arg is not None:
         return int(arg)
-    from jaxplan.search.batched import default_chunk
+    from jaxplan.search._batched import default_chunk
 
     return default_chunk("exact" if mode in ("refill", "native") else mode, tuple(shape))
 
@@ -790,7 +791,7 @@ def main(argv=None) -> int:
                 delta=args.delta,
                 light_warmup=big,
             )
-            from jaxplan.search.common import path_cost64
+            from jaxplan.search import path_cost64
 
             res = rec["result"]
             c64 = path_cost64(res.path, res.path_len)

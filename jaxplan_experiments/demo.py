@@ -32,7 +32,7 @@ import numpy as np
 
 from jaxplan import grid, plot
 from jaxplan.maps import paper_scenario
-from jaxplan.search.astar import search_core
+from jaxplan.search import search_core
 from jaxplan.status import status_name
 from jaxplan_experiments import common, demo_hybrid
 from jaxplan_experiments.common import LEGEND, OUT_HELP, PAPER_TABLE1, PAPER_TABLE2, clock, output_dir, timed

@@ -14,9 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import apf, hybrid, metrics, plot
-from jaxplan.maps import paper_scenario
-from jaxplan.maps.cases import goal_near_obstacle, u_trap
-from jaxplan.search.astar import search_core
+from jaxplan.maps import goal_near_obstacle, paper_scenario, u_trap
+from jaxplan.search import search_core
 from jaxplan.status import status_name
 from jaxplan_experiments.common import LEGEND, PAPER_TABLE4, clock, timed
 
@@ -298,7 +297,7 @@ def _failure_cases(out_dir, lines, acfg) -> list[str]:
 
     files = [] if out_dir is None else _failure_figure(out_dir, near, trap, c_ro, i_ro, a_trap, h_trap, gap)
     lines += [
-        "## The two APF failures and their fixes (built-in cases, `jaxplan.maps.cases`)",
+        "## The two APF failures and their fixes (built-in cases, `jaxplan.maps`)",
         "",
         "| case | planner | status | steps | final distance to goal |",
         "|---|---|---|---|---|",

@@ -63,7 +63,8 @@ def dump(path: str, occ, s, g) -> None:
 def contenders(occ, s, g, peer: bool = True) -> dict:
     """Name -> a call returning the per-query expansion counts (or None), for one query set."""
     import jaxplan
-    from jaxplan.search import native, plan_batch
+    from jaxplan.search import _native as native
+    from jaxplan.search import plan_batch
 
     opts = dict(heuristic="octile", diagonal="no_corner_cutting")
     w = np.full(len(s), 0.5, np.float32)

@@ -6,7 +6,7 @@
 Both backends run the same problems: seeded random 20 x 20 maps (density 0.15) at random
 gains (``k_att``, ``k_rep``, ``rho0``, ``k_att_tra``, ``rho0_tra``, ``step_apf`` drawn per
 problem, so ``k_att != k_rep``), without moving obstacles and with two each
-(``jaxplan.maps.structured.moving``), cap 800 steps. Settings: the hybrid (``hybrid_plan``:
+(``jaxplan.maps.moving``), cap 800 steps. Settings: the hybrid (``hybrid_plan``:
 A*, smoothing, the fusion's rollout) for every fusion variant of ``APFConfig`` and
 ``border="open"``, with ``record="none"`` on ``--maps`` problems and ``record="full"`` on a
 fifth of them; APF alone (``apf_plan``) for the variants that apply to it. Per setting it
@@ -26,8 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import apf, hybrid
-from jaxplan.maps import random_problems
-from jaxplan.maps.structured import moving
+from jaxplan.maps import moving, random_problems
 
 FUSION_VARIANTS = [
     {},

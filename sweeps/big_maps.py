@@ -2,9 +2,9 @@
 
 Each map is a ROS map_server map (5 cm cells), its border walled, in one of two layouts
 (:func:`floor_plan`): ``rooms``, rooms an eighth of the side wide behind one-cell walls with one
-door per wall segment (jaxplan.maps.structured.rooms), queried diagonally from (n/16, n/16) to
+door per wall segment (jaxplan.maps.rooms), queried diagonally from (n/16, n/16) to
 (n - n/16 - 1, n - n/16 - 1); ``walls``, three one-cell walls across the map, each with one
-door (jaxplan.maps.structured.passages), queried from (n/2, n/16) to (n/2, n - n/16). Random
+door (jaxplan.maps.passages), queried from (n/2, n/16) to (n/2, n - n/16). Random
 clutter of a given fraction of the cells may be added (the start and goal cells kept free).
 Every planner runs twice per map in a fresh process: first with an empty compilation cache,
 then again with the cache the first run wrote. Each run records its exit status and the
@@ -50,9 +50,9 @@ def query(n: int, layout: str = "rooms") -> tuple[tuple[int, int], tuple[int, in
 def floor_plan(n: int, layout: str = "rooms", clutter: float = 0.0, seed: int = 3):
     """The floor plan of side ``n``, ``(n, n)`` bool NumPy (True = obstacle).
 
-    ``rooms``: :func:`jaxplan.maps.structured.rooms` with rooms of side ``max(n // 8, 16)`` and
+    ``rooms``: :func:`jaxplan.maps.rooms` with rooms of side ``max(n // 8, 16)`` and
     doors of ``max(n // 40, 6)`` cells; ``walls``: three vertical one-cell walls at a quarter,
-    half and three quarters of the side (:func:`jaxplan.maps.structured.passages`), each with
+    half and three quarters of the side (:func:`jaxplan.maps.passages`), each with
     a door of ``max(n // 40, 6)`` cells. Then, with ``clutter > 0``, every cell becomes an
     obstacle with that probability (:func:`jaxplan.maps.random_map`); the border is walled and
     the cells of :func:`query` are kept free. The same ``seed`` gives the same walls and doors
@@ -61,7 +61,8 @@ def floor_plan(n: int, layout: str = "rooms", clutter: float = 0.0, seed: int = 
     import jax
     import numpy as np
 
-    from jaxplan.maps import random_map, structured
+    from jaxplan import maps as structured
+    from jaxplan.maps import random_map
 
     k_walls, k_clutter = jax.random.split(jax.random.key(seed))
     door = max(n // 40, 6)
@@ -82,7 +83,7 @@ def floor_plan(n: int, layout: str = "rooms", clutter: float = 0.0, seed: int = 
 
 def write_floor_plan(n: int, path: str, layout: str = "rooms", clutter: float = 0.0) -> None:
     """:func:`floor_plan` as a ROS map at ``path`` (5 cm cells; run in a child process)."""
-    from jaxplan.maps import files
+    from jaxplan import maps as files
 
     files.write_ros(path, floor_plan(n, layout, clutter), resolution=0.05, origin=(0.0, 0.0, 0.0))
 

@@ -37,10 +37,10 @@ import numpy as np
 
 import jaxplan
 from jaxplan import apf, grid, hybrid, metrics, plot
+from jaxplan import maps as structured
 from jaxplan import path as jpath
 from jaxplan.backend import BACKENDS
 from jaxplan.backend import resolve as resolve_backend
-from jaxplan.maps import structured
 from jaxplan.status import Status
 
 SIZE = (20, 20)

@@ -18,7 +18,7 @@ import numpy as np
 from sweep_bench import engine_problems
 
 from jaxplan import apf, hybrid
-from jaxplan.apf import engine
+from jaxplan.apf import _engine as engine
 from jaxplan.maps import random_problems
 
 

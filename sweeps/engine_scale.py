@@ -12,7 +12,7 @@ JAX engine (``backend="jax"``: the path GPUs run). Two timings, each the median 
 warm calls after one compiling call:
 
 * ``jit(vmap(apf_plan))``: rollouts per second (validation, window packing, the engine);
-* the engine alone (``jaxplan.apf.engine.run_batch``): lane-steps per second, where a
+* the engine alone (``jaxplan.apf._engine.run_batch``): lane-steps per second, where a
   lane-step is one slot of the engine's lanes for one step (``BatchStats.slots``: a finished
   lane idles until the next refill), and the fraction of slots that did useful work.
 
@@ -32,7 +32,7 @@ import numpy as np
 from sweep_bench import engine_problems, machine, save_json
 
 from jaxplan import apf, hybrid
-from jaxplan.apf import engine
+from jaxplan.apf import _engine as engine
 from jaxplan.maps import random_problems
 
 

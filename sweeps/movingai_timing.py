@@ -26,8 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxplan
-from jaxplan.maps import read_map, read_scen
-from jaxplan.maps.movingai import find
+from jaxplan.maps import find, read_map, read_scen
 
 
 def median_time(fn, repeats):

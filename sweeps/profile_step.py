@@ -27,7 +27,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from jaxplan.search.astar import search_batched
+from jaxplan.search import search_batched
 
 
 def main(argv=None) -> int:

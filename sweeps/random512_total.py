@@ -26,7 +26,7 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxplan.search.common import path_cost64
+from jaxplan.search import path_cost64
 from jaxplan_experiments import bench
 
 

@@ -5,7 +5,7 @@
 
 Runs a hybrid sweep over four parameters (w, k_att, k_rep, rho0; 4 values each, 256
 combinations) on ``--maps`` random 20 x 20 maps on the default backend, then reruns
-``--rows`` rows drawn at random (seeded) alone with :func:`jaxplan.sweep.replay.replay_rows`,
+``--rows`` rows drawn at random (seeded) alone with :func:`jaxplan.sweep.replay_rows`,
 once on the native backend and once on the JAX engine, and reports the fraction of rows
 whose every stored metric each rerun reproduces to the last bit.
 """
@@ -21,8 +21,7 @@ import time
 import numpy as np
 
 from jaxplan import backend as backends
-from jaxplan.sweep import SweepSpec, run_sweep
-from jaxplan.sweep.replay import replay_rows
+from jaxplan.sweep import SweepSpec, replay_rows, run_sweep
 
 GRID = {"w": [0.5, 0.6, 0.8, 1.0], "k_att": [10.0, 20.0, 30.0, 40.0], "k_rep": [5.0, 10.0, 20.0, 40.0]}
 GRID["rho0"] = [1.0, 1.5, 2.0, 3.0]

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import apf, hybrid
-from jaxplan.apf import engine
+from jaxplan.apf import _engine as engine
 from jaxplan.maps import random_problems
 
 DENSITY = 0.15

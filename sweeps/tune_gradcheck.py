@@ -1,5 +1,5 @@
 """The surrogate's gradient against central differences of the smoothed real objective
-(:func:`jaxplan.tune.gradcheck.gradient_check`) on a few families and gain sets.
+(:func:`jaxplan.tune.gradient_check`) on a few families and gain sets.
 
     python sweeps/tune_gradcheck.py --out runs/gradcheck --families clutter35-64,passages-64 \\
         --gains table3,general --maps 32
@@ -21,8 +21,7 @@ import time
 import jax
 
 from jaxplan import presets, tune
-from jaxplan.tune.cli import max_steps_arg
-from jaxplan.tune.gradcheck import OBJECTIVES, gradient_check
+from jaxplan.tune import OBJECTIVES, gradient_check, max_steps_arg
 
 
 def settings_of(family: str, quick: bool, max_steps: int | None = None) -> tune.TuneSettings:

@@ -32,8 +32,7 @@ import numpy as np
 
 from jaxplan import apf, presets, tune
 from jaxplan.status import Status
-from jaxplan.tune.cli import max_steps_arg
-from jaxplan.tune.pipeline import run_method
+from jaxplan.tune import max_steps_arg, run_method
 
 METHODS = ("surrogate", "grid", "random", "es", "surrogate+es")
 

@@ -1,6 +1,6 @@
 """An independent NumPy reference of the APF / fusion rollout model, in float32.
 
-Written from the model's definition (the engine docstring of ``jaxplan.apf.engine``: the
+Written from the model's definition (the engine docstring of ``jaxplan.apf``: the
 closed-form force of ``-grad U``, the checks, the sub-goal rule, the online metrics), one
 problem at a time in plain NumPy: every operation is a float32 NumPy operation, rounded on
 its own (NumPy never fuses a multiply-add), and every sum over window cells runs in window
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxplan.apf.engine import window_cells
+from jaxplan.apf._engine import window_cells
 from jaxplan.native import layout
 
 f32 = np.float32

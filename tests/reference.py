@@ -2,8 +2,8 @@
 scipy Dijkstra.
 
 Nothing here imports jaxplan: the move rules, heuristics and key arithmetic are written out
-again from the documented semantics (``jaxplan.search.astar`` module docstring), so a bug in
-``jaxplan.grid`` or ``jaxplan.search.astar`` shows up as a disagreement.
+again from the documented semantics (``jaxplan.search`` module docstring), so a bug in
+``jaxplan.grid`` or ``jaxplan.search`` shows up as a disagreement.
 
 * :func:`astar_ref`: weighted A* with ``key = fl32(fl32(w * g) + fl32((1 - w) * h))``, every
   arithmetic step on ``np.float32`` scalars (NumPy never fuses a multiply and an add), heap

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxplan import apf
-from jaxplan.maps import cases
+from jaxplan.maps import _cases as cases
 from jaxplan.status import Status
 
 EPS = 1e-3

@@ -18,8 +18,8 @@ from test_engine import FUSION_VARIANTS, _problems, engine_problems
 
 import jaxplan.native
 from jaxplan import apf, hybrid
-from jaxplan.apf import engine
-from jaxplan.apf import native as apf_native
+from jaxplan.apf import _engine as engine
+from jaxplan.apf import _native as apf_native
 from jaxplan.status import Status
 
 pytestmark = needs_native
@@ -51,7 +51,7 @@ def _both(planner, n=40, moving=True, gains=None, **variant):
 
 def _assert_bits_equal(a, b):
     """Every field of every run the same to the last bit (the backends run one model in the
-    same float32 operations, see jaxplan.apf.engine)."""
+    same float32 operations, see jaxplan.apf)."""
     for f in a._fields:
         x, y = np.asarray(getattr(a, f)), np.asarray(getattr(b, f))
         if x.dtype == np.float32:

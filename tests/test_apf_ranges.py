@@ -10,7 +10,8 @@ import pytest
 from backends import BACKENDS
 
 from jaxplan import apf
-from jaxplan.apf import engine, params
+from jaxplan.apf import _engine as engine
+from jaxplan.apf import _params as params
 from jaxplan.status import Status
 
 FREE = np.zeros((13, 17), bool)

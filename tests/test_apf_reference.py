@@ -18,7 +18,7 @@ from draws import random_problems
 from test_engine import FUSION_VARIANTS
 
 from jaxplan import apf
-from jaxplan.apf import engine
+from jaxplan.apf import _engine as engine
 
 VARIANTS = FUSION_VARIANTS + [dict(border="open")]
 N, SIZE, T = 10, 14, 12

@@ -21,7 +21,7 @@ from test_engine import FUSION_VARIANTS
 
 import jaxplan.native as jn
 from jaxplan import apf
-from jaxplan.apf import engine
+from jaxplan.apf import _engine as engine
 from jaxplan.status import Status
 
 pytestmark = needs_native

@@ -12,11 +12,11 @@ import pytest
 from draws import random_problems
 from reference import astar_ref, dijkstra_ref, f32_sum_tolerance
 
-from jaxplan.search import batched
-from jaxplan.search.batched import plan_batch, screen
+from jaxplan.search import _batched as batched
+from jaxplan.search._batched import plan_batch, screen
 from jaxplan.status import Status
 
-astar_mod = importlib.import_module("jaxplan.search.astar")
+astar_mod = importlib.import_module("jaxplan.search._astar")
 
 
 def _problems(seed, n=40, shape=(14, 14), density=0.3):
@@ -112,7 +112,7 @@ def test_shared_map_invalid_and_modes():
 
 
 def test_default_chunk():
-    from jaxplan.search.batched import DENSE_CHUNK_CELLS, default_chunk
+    from jaxplan.search._batched import DENSE_CHUNK_CELLS, default_chunk
 
     assert default_chunk("exact", (512, 512)) == 256
     assert default_chunk("bf", (256, 256)) == DENSE_CHUNK_CELLS // 65536 == 16
@@ -135,8 +135,8 @@ def test_progress_bar(capsys):
 def test_mismatched_batch_sizes_are_refused_by_name(backend):
     """8 maps with 5 starts (or 5 weights, or a batch of one map) is no batch: every batched
     entry point refuses it before any work, naming each argument and its size."""
-    from jaxplan.search.astar import search_batched
-    from jaxplan.search.refill import search_refill
+    from jaxplan.search._astar import search_batched
+    from jaxplan.search._refill import search_refill
 
     occ, s, g = _problems(2, n=8, shape=(10, 10))
     bad = [
@@ -162,7 +162,7 @@ def test_mismatched_batch_sizes_are_refused_by_name(backend):
 @pytest.mark.slow_ids("jax")
 def test_what_is_shared_by_design_still_broadcasts(backend):
     """One map, one weight, one query as a pair: each broadcasts against the batch."""
-    from jaxplan.search.astar import search_batched
+    from jaxplan.search._astar import search_batched
 
     occ, s, g = _problems(2, n=8, shape=(10, 10))
     shared = plan_batch(occ[0], s[:3], g[:3], w=0.5, backend=backend)

@@ -11,8 +11,8 @@ import pytest
 
 from jaxplan import apf, hybrid
 from jaxplan._checks import Bound, Range, check_number, check_ranges, range_text, ranges_valid
-from jaxplan.tune import settings
-from jaxplan.tune.surrogate import SurrogateConfig
+from jaxplan.tune import _settings as settings
+from jaxplan.tune._surrogate import SurrogateConfig
 
 F32 = np.float32
 #: the ends of the tables' ranges, one float32 step either side of them, and the non-finite
@@ -39,7 +39,7 @@ def _door(owner, table, values, bounds):
 @pytest.mark.parametrize(
     "owner, params, table, bounds, finite",
     [
-        ("APFParams", apf.APFParams(), apf.params.RANGES, {"rho0": Bound(2.0, "rho0_max")}, False),
+        ("APFParams", apf.APFParams(), apf.RANGES, {"rho0": Bound(2.0, "rho0_max")}, False),
         ("HybridParams", hybrid.HybridParams(apf=None), hybrid.RANGES, None, True),
     ],
     ids=["apf", "hybrid"],
@@ -62,15 +62,15 @@ def test_a_batch_is_checked_whole_and_a_traced_field_is_left_to_the_mask():
     with pytest.raises(
         ValueError, match=r"APFParams\.k_rep must be a finite number in \[0, 1e6\] \(got 2000000\.0\)"
     ):
-        apf.params.check_params(p)
+        apf.check_params(p)
     seen = []
-    jax.jit(lambda q: seen.append(apf.params.check_params(q)) or q.k_rep)(apf.default_params(k_rep=-1.0))
+    jax.jit(lambda q: seen.append(apf.check_params(q)) or q.k_rep)(apf.default_params(k_rep=-1.0))
     assert seen == [None]
 
 
 def test_the_messages_name_the_rule():
-    assert range_text(apf.params.RANGES["k_att"]) == "a finite number in [0, 1e6]"
-    assert range_text(apf.params.RANGES["rho0"], Bound(2.5, "rho0_max", " (raise it)")) == (
+    assert range_text(apf.RANGES["k_att"]) == "a finite number in [0, 1e6]"
+    assert range_text(apf.RANGES["rho0"], Bound(2.5, "rho0_max", " (raise it)")) == (
         "a finite number in [1e-6, rho0_max = 2.5] (raise it)"
     )
     assert [range_text(r) for r in hybrid.RANGES.values()] == [
@@ -80,13 +80,13 @@ def test_the_messages_name_the_rule():
         "a finite number > 0",
     ]
     with pytest.raises(ValueError, match=r"rho0 must be a finite number in \[1e-6, rho0_max = 2\] \(raise"):
-        apf.params.check_params(apf.default_params(rho0=2.5))
+        apf.check_params(apf.default_params(rho0=2.5))
     with pytest.raises(ValueError, match=r"HybridParams\.spacing must be a finite number > 0 \(got 0\.0\)"):
         hybrid.check_params(hybrid.default_params()._replace(spacing=0.0))
 
 
 def test_each_table_lists_fields_of_its_set_in_their_order():
-    assert tuple(apf.params.RANGES) == apf.APFParams._fields
+    assert tuple(apf.RANGES) == apf.APFParams._fields
     for table, fields in (
         (hybrid.RANGES, hybrid.HybridParams._fields),
         (settings.SETTINGS_RANGES, settings.TuneSettings._fields),

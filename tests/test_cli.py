@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from jaxplan import cli
-from jaxplan.maps import movingai
+from jaxplan.maps import _movingai as movingai
 
 DATA = movingai.sample_dir()  # arena.map ships inside the package
 
@@ -168,7 +168,8 @@ def test_python_m_jaxplan_runs_the_command_line(tmp_path):
 def test_plan_every_format_every_planner(tmp_path, capsys):
     """jaxplan plan reads .map/.npy/.png/.pgm/ROS .yaml, runs astar/apf/hybrid, converts metres
     with --world, saves and draws; exit 4 when the robot does not reach the goal."""
-    from jaxplan.maps import files, movingai
+    from jaxplan.maps import _files as files
+    from jaxplan.maps import _movingai as movingai
 
     occ = np.zeros((14, 14), bool)
     occ[4:10, 7] = True
@@ -223,7 +224,7 @@ def test_the_command_cache_folder(monkeypatch, tmp_path):
 
 
 def test_scen_without_queries_prints_no_timing(tmp_path, capsys):
-    from jaxplan.maps import movingai
+    from jaxplan.maps import _movingai as movingai
 
     movingai.write_map(tmp_path / "e.map", np.zeros((8, 8), bool))
     (tmp_path / "e.scen").write_text("version 1\n")

@@ -18,7 +18,7 @@ from backends import needs_native
 from draws import random_problems
 
 from jaxplan import backend, grid, hybrid
-from jaxplan.maps import structured
+from jaxplan.maps import _structured as structured
 from jaxplan.native import closing
 
 pytestmark = needs_native

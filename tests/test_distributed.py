@@ -16,7 +16,9 @@ import time
 import numpy as np
 import pytest
 
-from jaxplan.sweep import SweepSpec, distributed, load_results, main, run_sweep, runner
+from jaxplan.sweep import SweepSpec, load_results, main, run_sweep
+from jaxplan.sweep import _distributed as distributed
+from jaxplan.sweep import _runner as runner
 
 ARGS = ["--kind", "astar", "--maps", "48", "--size", "10", "--chunk", "4", "--param", "w=0.5,1"]
 ARGS += ["--no-progress"]
@@ -31,9 +33,9 @@ TIMEOUT = 180
 # It joins the group before JAX starts, as `jaxplan sweep` does, then patches the writer.
 SLOW = """
 import sys, time
-from jaxplan.sweep import distributed
+from jaxplan.sweep import _distributed as distributed
 distributed.join_from_argv(sys.argv[1:])
-from jaxplan.sweep import command, runner
+from jaxplan.sweep import _command as command, _runner as runner
 real = runner._write_atomic
 def slow(path, arrays):
     real(path, arrays)
@@ -266,7 +268,7 @@ def test_importing_starts_no_jax_backend(tmp_path):
     """jax.distributed.initialize must come before JAX's backend: `import jaxplan`, the CLI and
     the sweep package must not start it (some planner modules hold JAX constants)."""
     code = (
-        "import jaxplan, jaxplan.cli, jaxplan.sweep, jaxplan.sweep.distributed\n"
+        "import jaxplan, jaxplan.cli, jaxplan.sweep, jaxplan.sweep._distributed\n"
         "from jax._src import xla_bridge\n"
         "assert not xla_bridge.backends_are_initialized()\n"
         "assert jaxplan.astar.__name__ == 'astar' and jaxplan.sweep.SweepSpec._fields[0] == 'kind'\n"

@@ -13,7 +13,8 @@ from draws import random_problems
 
 from jaxplan import apf, hybrid, metrics
 from jaxplan import path as jpath
-from jaxplan.apf import engine, potentials
+from jaxplan.apf import _engine as engine
+from jaxplan.apf import _potentials as potentials
 from jaxplan.maps import paper_scenario
 from jaxplan.status import Status
 

@@ -24,7 +24,7 @@ from backends import NATIVE_OK
 import jaxplan
 from jaxplan import apf, hybrid, metrics
 from jaxplan.cli import PLAN_EXIT_CODES, write_path
-from jaxplan.maps import files
+from jaxplan.maps import _files as files
 from jaxplan.planner import step_cap
 from jaxplan.search import default_max_path
 

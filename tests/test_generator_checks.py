@@ -1,5 +1,5 @@
 """The generators of jaxplan.maps refuse what they cannot draw, before any JAX work and with
-the argument named (one set of checks in jaxplan.maps.generators): a map too small for what
+the argument named (one set of checks in jaxplan.maps): a map too small for what
 it must hold, sizes and counts below their least value, a density outside [0, 1]."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxplan.maps import generators as gen
-from jaxplan.maps import structured
+from jaxplan.maps import _generators as gen
+from jaxplan.maps import _structured as structured
 
 KEY = jax.random.key(0)
 

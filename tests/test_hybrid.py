@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from jaxplan import apf, hybrid, metrics
-from jaxplan.maps import cases, paper_scenario
+from jaxplan.maps import _cases as cases
+from jaxplan.maps import paper_scenario
 from jaxplan.status import Status
 
 CFG = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=1500), max_pocket=4)

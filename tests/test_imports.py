@@ -68,44 +68,87 @@ def test_the_library_imports_no_experiment_module():
 #: NamedTuple's own underscore API and jitted functions' cache counter are public
 _PUBLIC_UNDERSCORE = {"_replace", "_fields", "_asdict", "_make", "_field_defaults", "_cache_size"}
 
+#: the private modules that timing scripts measure on purpose (the engine or kernel alone,
+#: below the public functions), and why
+TIMED_INTERNALS = {
+    "jaxplan.apf._engine": "the rollout engine alone (run_batch, lane statistics)",
+    "jaxplan.search._native": "the native A* kernel alone, without the batch driver",
+    "jaxplan.search._batched": "the batch driver's stages (screen, refill split) one by one",
+}
 
-def test_no_module_uses_a_private_name_of_another():
-    """The library, the experiments and the sweep scripts import public names only: no
-    ``from m import _x`` and no ``m._x`` on an imported jaxplan module (issue 10)."""
+
+def _face(dotted: str) -> str | None:
+    """The public package over a private name (``jaxplan.search`` for ``jaxplan.search._astar``),
+    ``None`` for a public one."""
+    parts = dotted.split(".")
+    for i, part in enumerate(parts):
+        if part.startswith("_") and not part.startswith("__"):
+            return ".".join(parts[:i])
+    return None
+
+
+def _private_uses(path: pathlib.Path, root: pathlib.Path) -> list[tuple[int, str]]:
+    """``(line, dotted name)`` of every private jaxplan name a file reaches: ``from m import _x``,
+    ``import m._x`` and ``alias._x`` on an imported jaxplan module."""
     import ast
 
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    uses, modules = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("jaxplan"):
+            for a in node.names:
+                full = f"{node.module}.{a.name}"
+                uses.append((node.lineno, full))
+                modules[a.asname or a.name] = full
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("jaxplan"):
+                    uses.append((node.lineno, a.name))
+                    modules[a.asname or a.name.split(".")[0]] = a.asname and a.name or a.name.split(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            base, chain = node.value, [node.attr]
+            while isinstance(base, ast.Attribute):
+                chain.append(base.attr)
+                base = base.value
+            if isinstance(base, ast.Name) and base.id in modules and node.attr not in _PUBLIC_UNDERSCORE:
+                uses.append((node.lineno, ".".join([modules[base.id], *reversed(chain)])))
+    return [(line, name) for line, name in uses if _face(name) is not None]
+
+
+def test_private_names_stay_inside_their_package():
+    """A private module or name (``jaxplan.search._common``, ``jaxplan.grid._moves.x``) is used
+    only inside the package whose face it sits under: other packages, the experiments and the
+    sweep scripts go through the public faces (``jaxplan.search``), the scripts that time an
+    engine alone excepted (:data:`TIMED_INTERNALS`). Tests may look inside."""
     root = pathlib.Path(__file__).resolve().parent.parent
     found = []
     for folder in ("jaxplan", "jaxplan_experiments", "sweeps"):
         for p in sorted((root / folder).rglob("*.py")):
-            tree = ast.parse(p.read_text(encoding="utf-8"))
-            modules = set()
-            for node in ast.walk(tree):
-                if isinstance(node, ast.ImportFrom) and node.module != "__future__":
-                    for a in node.names:
-                        if a.name.startswith("_") and not a.name.startswith("__"):
-                            found.append(
-                                f"{p.relative_to(root)}:{node.lineno}: from {node.module} import {a.name}"
-                            )
-                        if (node.module or "").startswith("jaxplan"):
-                            modules.add(a.asname or a.name)
-                elif isinstance(node, ast.Import):
-                    modules.update(
-                        (a.asname or a.name).split(".")[0] for a in node.names if a.name.startswith("jaxplan")
-                    )
-            for node in ast.walk(tree):
-                if (
-                    isinstance(node, ast.Attribute)
-                    and node.attr.startswith("_")
-                    and not node.attr.startswith("__")
-                ):
-                    base = node.value
-                    while isinstance(base, ast.Attribute):
-                        base = base.value
-                    if (
-                        isinstance(base, ast.Name)
-                        and base.id in modules
-                        and node.attr not in _PUBLIC_UNDERSCORE
-                    ):
-                        found.append(f"{p.relative_to(root)}:{node.lineno}: {ast.unparse(node)}")
+            rel = p.relative_to(root)
+            package = ".".join(rel.parent.parts) if folder == "jaxplan" else None
+            for line, name in _private_uses(p, root):
+                face = _face(name)
+                inside = package is not None and (package == face or package.startswith(face + "."))
+                timed = package is None and any(
+                    name == m or name.startswith(m + ".") for m in TIMED_INTERNALS
+                )
+                if not (inside or timed):
+                    found.append(f"{rel}:{line}: {name}")
     assert found == []
+
+
+def test_the_private_name_check_sees_a_leak(tmp_path):
+    """The check above can fail: a module of one package reaching into another's private module,
+    or a name behind an underscore, is found; a package's own private module is not."""
+    src = tmp_path / "jaxplan" / "hybrid.py"
+    src.parent.mkdir()
+    src.write_text(
+        "from jaxplan.search import _common as common\n"
+        "from jaxplan import grid\n"
+        "from jaxplan import _checks\n"
+        "x = grid._moves.OFFSETS\n"
+    )
+    names = [n for _, n in _private_uses(src, tmp_path)]
+    assert names == ["jaxplan.search._common", "jaxplan._checks", "jaxplan.grid._moves"]
+    assert [n for n in names if _face(n) != "jaxplan"] == ["jaxplan.search._common", "jaxplan.grid._moves"]

@@ -154,6 +154,6 @@ def test_no_import_circle():
 
 
 def test_the_checks_see_an_upward_import_and_a_circle():
-    assert layer("search.astar") == 3 and layer("native.trajectory") == 4 and layer("native") == 0
-    assert "grid" in imports("search.astar") and "status" in imports("cli")
+    assert layer("search._astar") == 3 and layer("native.trajectory") == 4 and layer("native") == 0
+    assert "grid" in imports("search._astar") and "status" in imports("cli")
     assert layer("hybrid") > layer("apf") > layer("path")

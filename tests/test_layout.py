@@ -14,8 +14,9 @@ from backends import needs_native
 
 import jaxplan.native
 from jaxplan import Status, grid
-from jaxplan.apf import APFParams, engine
-from jaxplan.apf import native as apf_native
+from jaxplan.apf import APFParams
+from jaxplan.apf import _engine as engine
+from jaxplan.apf import _native as apf_native
 from jaxplan.native import layout
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

@@ -97,7 +97,7 @@ def test_npy_size_is_checked_from_the_header_before_any_cell_is_read(tmp_path, m
     """A 60000 x 60000 or a 15000 x 15000 .npy is refused from its header (more cells than any
     reader takes), an empty or truncated one is a one-line ValueError naming the file, and the
     command line reports each as invalid input (exit 2), not as a traceback."""
-    from jaxplan.maps import files
+    from jaxplan.maps import _files as files
 
     read = []
     real_fromfile = np.fromfile
@@ -137,7 +137,7 @@ def test_every_reader_keeps_to_the_memory_budget(tmp_path, monkeypatch):
     """The budget holds for every format before the cells are read, and a MemoryError while
     reading (an address-space limit below what the system reports free) is the same one-line
     MemoryBudgetError naming the file."""
-    from jaxplan.maps import files
+    from jaxplan.maps import _files as files
     from jaxplan.memory import MemoryBudgetError
 
     occ = image(1) == 0

@@ -6,7 +6,7 @@ import pytest
 from PIL import Image
 
 from jaxplan import grid
-from jaxplan.maps import files
+from jaxplan.maps import _files as files
 
 RNG = np.random.default_rng(0)
 OCC = RNG.random((13, 17)) < 0.3

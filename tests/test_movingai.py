@@ -12,8 +12,9 @@ import pytest
 from backends import BACKENDS
 
 from jaxplan import Status
-from jaxplan.maps import movingai, read_map, read_scen, write_map
-from jaxplan.maps.movingai import data_dir
+from jaxplan.maps import _movingai as movingai
+from jaxplan.maps import read_map, read_scen, write_map
+from jaxplan.maps._movingai import data_dir
 from jaxplan.search import path_cost64, plan_batch
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

@@ -1,4 +1,4 @@
-"""The native A* kernel (``jaxplan/native``, :mod:`jaxplan.search.native`) against the JAX search.
+"""The native A* kernel (``jaxplan/native``, :mod:`jaxplan.search`) against the JAX search.
 
 The heapq-reference agreement tests of ``test_astar.py`` and the MovingAI checks of
 ``test_movingai.py`` run on both backends (parametrized); here: the two backends agree field
@@ -33,7 +33,7 @@ from reference import astar_ref
 import jaxplan
 from jaxplan import Status
 from jaxplan import backend as backends
-from jaxplan.search import native as search_native
+from jaxplan.search import _native as search_native
 
 native_lib = importlib.import_module("jaxplan.native")
 
@@ -357,7 +357,7 @@ def test_plan_batch_backends():
 def test_hybrid_and_sweep_select_the_backend():
     """HybridConfig.backend picks the search (tests/test_hybrid.py runs the planner on "auto")."""
     from jaxplan.hybrid import HybridConfig, HybridParams, prepare
-    from jaxplan.sweep import kinds
+    from jaxplan.sweep import _kinds as kinds
 
     occ, s, g = problems((14, 14), 4, seed=17)
     for backend, calls in (("native", True), ("jax", False)):
@@ -405,7 +405,7 @@ def test_resolve_backend_and_fallback(monkeypatch, tmp_path):
 def test_import_has_no_side_effects():
     """Importing loads no library and registers nothing (that happens on first use)."""
     code = (
-        "import jaxplan, jaxplan.native as n, jaxplan.search.native, jaxplan.search.astar;"
+        "import jaxplan, jaxplan.native as n, jaxplan.search._native, jaxplan.search._astar;"
         "print(n._load.cache_info().currsize, len(n._REGISTERED))"
     )
     out = subprocess.run(

@@ -26,7 +26,8 @@ from packaging.requirements import Requirement
 import jaxplan
 from jaxplan import _optional, backend, cli
 from jaxplan import native as native_lib
-from jaxplan.maps import files, movingai
+from jaxplan.maps import _files as files
+from jaxplan.maps import _movingai as movingai
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())

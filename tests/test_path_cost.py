@@ -15,7 +15,7 @@ from draws import random_problems
 import jaxplan
 from jaxplan import Status, grid
 from jaxplan.search import band_astar, bellman_ford, plan_batch, search_refill
-from jaxplan.search.common import MAX_MOVES, SQRT2_NUMERATOR, count_cost, path_cost, path_cost64
+from jaxplan.search._common import MAX_MOVES, SQRT2_NUMERATOR, count_cost, path_cost, path_cost64
 
 S64 = float(np.float32(math.sqrt(2.0)))  # the diagonal move cost, as float64
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jaxplan import apf, cli, hybrid, presets
-from jaxplan.maps import files
+from jaxplan.maps import _files as files
 from jaxplan.planner import plan_one
 
 
@@ -124,7 +124,7 @@ def test_plan_with_the_general_preset_where_table3_stalls(room, capsys):
 
 
 def test_sweep_starts_from_a_preset():
-    from jaxplan.sweep import command
+    from jaxplan.sweep import _command as command
 
     ap = command.build_parser()
     base = ["--kind", "hybrid", "--maps", "2", "--size", "8", "--out", "unused"]
@@ -151,7 +151,7 @@ def test_sweep_starts_from_a_preset():
     ],
 )
 def test_sweep_bad_params_are_one_line(capsys, tmp_path, extra, message):
-    from jaxplan.sweep import command
+    from jaxplan.sweep import _command as command
 
     with pytest.raises(SystemExit) as e:
         command.main(["--maps", "2", "--size", "8", "--out", str(tmp_path / "o"), *extra])

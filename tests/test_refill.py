@@ -1,4 +1,4 @@
-"""Lane refill (:mod:`jaxplan.search.refill`): every per-query field bit-identical to the
+"""Lane refill (:mod:`jaxplan.search`): every per-query field bit-identical to the
 chunked batched core (:func:`search_batched`) and / or to the heapq reference, on per-query maps
 and on one shared map, with caps, path overflow and invalid queries; and the
 ``plan_batch(..., refill=True)`` driver equal to the chunked one."""
@@ -11,9 +11,9 @@ import pytest
 from draws import random_problems
 from reference import astar_ref, f32_sum_tolerance
 
-from jaxplan.search.astar import search_batched
-from jaxplan.search.batched import plan_batch
-from jaxplan.search.refill import search_refill
+from jaxplan.search._astar import search_batched
+from jaxplan.search._batched import plan_batch
+from jaxplan.search._refill import search_refill
 from jaxplan.status import Status
 
 FIELDS = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")

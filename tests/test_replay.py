@@ -12,7 +12,7 @@ from backends import BACKENDS
 
 from jaxplan import cli
 from jaxplan.sweep import SweepSpec, load_results, run_sweep
-from jaxplan.sweep import replay as rp
+from jaxplan.sweep import _replay as rp
 
 
 @pytest.fixture(scope="module")

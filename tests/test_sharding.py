@@ -37,7 +37,7 @@ PLAN_SCRIPT = """
 import sys, jax, numpy as np
 assert jax.local_device_count() == 2, jax.devices()
 from jaxplan.maps import random_problems
-from jaxplan.search.batched import plan_batch
+from jaxplan.search._batched import plan_batch
 occ, s, g = (np.asarray(x) for x in random_problems(jax.random.key(5), 40, (12, 12), 0.3))
 out = {}
 for name, kw in {"exact": dict(mode="exact", chunk=8), "refill": dict(mode="exact", chunk=8, refill=True),
@@ -56,7 +56,7 @@ def test_plan_batch_on_two_devices_matches_one(tmp_path):
     import jax
 
     from jaxplan.maps import random_problems
-    from jaxplan.search.batched import plan_batch
+    from jaxplan.search._batched import plan_batch
 
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     out = tmp_path / "two.npz"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxplan import grid
-from jaxplan.maps import structured as st
+from jaxplan.maps import _structured as st
 
 
 def _reachable(occ: np.ndarray, a, b) -> bool:

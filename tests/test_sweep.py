@@ -183,7 +183,7 @@ def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypa
     out = tmp_path / "run"
     argv = ["--kind", "apf", "--maps", "16", "--size", "10", "--chunk", "8", "--param", "rho0=1,3.5"]
     argv += ["--static", '{"rho0_max": 4, "max_steps": 200}', "--out", str(out), "--no-progress"]
-    from jaxplan.sweep import runner
+    from jaxplan.sweep import _runner as runner
 
     real = runner._write_atomic
     calls = []
@@ -206,8 +206,8 @@ def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypa
 
 @pytest.mark.slow
 def test_structured_generator_sweep_rows_are_the_generated_problems(tmp_path):
-    """A sweep over trap maps runs exactly the problems jaxplan.maps.structured.problem makes."""
-    from jaxplan.maps import structured
+    """A sweep over trap maps runs exactly the problems jaxplan.maps.problem makes."""
+    from jaxplan.maps import _structured as structured
 
     spec = SweepSpec(
         "astar",

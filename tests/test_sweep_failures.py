@@ -14,8 +14,10 @@ import jax
 import numpy as np
 import pytest
 
-from jaxplan.sweep import _records, distributed, runner
-from jaxplan.sweep.runner import ChunkFailedError, SweepSpec, failed_chunks, run_sweep
+from jaxplan.sweep import _distributed as distributed
+from jaxplan.sweep import _records
+from jaxplan.sweep import _runner as runner
+from jaxplan.sweep._runner import ChunkFailedError, SweepSpec, failed_chunks, run_sweep
 
 SPEC = SweepSpec("astar", n_maps=10, size=12, density=0.2, seed=3, params={"w": [0.0, 0.5]}, chunk=4)
 TIMEOUT = 300
@@ -90,7 +92,7 @@ def test_a_chunk_that_raises_is_recorded_the_others_run_and_reruns_skip_it(tmp_p
 CRASHING = textwrap.dedent(
     """
     import os, signal, sys
-    from jaxplan.sweep import runner
+    from jaxplan.sweep import _runner as runner
     real = runner._compile
 
     def compile_(spec, chunk):
@@ -163,7 +165,7 @@ def test_the_report_of_missing_chunks_names_failed_and_stopped_ones(tmp_path):
 
 
 def test_the_sweep_command_reports_a_failed_chunk_and_retries_it_on_request(tmp_path, monkeypatch, capsys):
-    from jaxplan.sweep import command
+    from jaxplan.sweep import _command as command
 
     out = str(tmp_path / "run")
     argv = ["--kind", "astar", "--maps", "10", "--size", "12", "--density", "0.2", "--seed", "3"]

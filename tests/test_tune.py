@@ -146,7 +146,7 @@ def test_gradient_finite_at_collisions_stalls_and_extremes(problems):
     stalled = np.nonzero(ev["status"] == Status.STALLED)[0]
     assert stalled.size >= 2
     hspace = tune.Space(FIVE)
-    pb = tune.problems.take(problems, jnp.asarray(stalled))
+    pb = tune._problems.take(problems, jnp.asarray(stalled))
 
     def hloss(raw, base):
         p = tune.from_raw(raw, base, hspace)
@@ -170,7 +170,7 @@ def test_reparametrisation_keeps_gains_in_range():
         p = tune.from_raw({n: jnp.float32(big) for n in space.names}, base, space)
         assert space.rho0_min <= float(p.rho0) <= space.rho0_max
         assert all(float(getattr(p, n)) >= 0 for n in space.names)
-    apf.params.check_params(tune.from_raw(tune.to_raw(apf.default_params(), space), base, space))
+    apf.check_params(tune.from_raw(tune.to_raw(apf.default_params(), space), base, space))
     with pytest.raises(ValueError, match="k_rep must be > 0"):
         tune.to_raw(apf.default_params(k_rep=0.0), space)
 
@@ -320,7 +320,7 @@ def test_random_search_spends_its_budget_and_keeps_its_best(split_sets):
         jax.random.key(1), train, val, s, budget=8 * 6 + 8, maps_per_eval=8, progress=False
     )
     assert r.rollouts == {"search": 6 * 8, "validation": 8, "total": 56} and r.steps_run == 6
-    sub = tune.problems.take(train, np.arange(8))
+    sub = tune._problems.take(train, np.arange(8))
 
     def rate(p):
         return float((tune.evaluate(sub, p, config=tune.hybrid_config(s))["status"] == Status.OK).mean())
@@ -390,7 +390,7 @@ def test_the_surrogate_sees_moving_obstacles_in_time():
     """A moving obstacle far from the robot changes nothing; one that crosses its straight
     line pushes the surrogate's path away from where the obstacle is at each step's time
     (``step_apf / robot_speed`` per step), and the gradient stays finite."""
-    from jaxplan.apf.potentials import moving_positions
+    from jaxplan.apf._potentials import moving_positions
 
     occ = jnp.zeros((15, 15), bool)
     s, g = jnp.array([7.0, 2.0]), jnp.array([7.0, 12.0])

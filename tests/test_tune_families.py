@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from jaxplan import tune
-from jaxplan.maps import structured
-from jaxplan.tune.gradcheck import gradient_check, smoothed_differences
+from jaxplan.maps import _structured as structured
+from jaxplan.tune._gradcheck import gradient_check, smoothed_differences
 
 ROOT = pathlib.Path(__file__).parent.parent
 
@@ -127,7 +127,7 @@ def test_tune_methods_generalisation_matrix_and_plot(tmp_path, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.slow
 def test_moving_obstacles_of_a_map_do_not_depend_on_the_others_drawn():
-    from jaxplan.tune.problems import moving_obstacles
+    from jaxplan.tune._problems import moving_obstacles
 
     s = tune.family_settings("moving-64", size=16, density=0.1)
     occ = np.zeros((3, 16, 16), bool)
@@ -162,7 +162,7 @@ def test_grid_on_the_tuners_rollouts_picks_the_sweep_runners_cell(tmp_path):
 @pytest.mark.slow
 def test_the_training_loss_sees_moving_obstacles_only_when_asked():
     from jaxplan import apf
-    from jaxplan.tune.gradcheck import surrogate_gradient
+    from jaxplan.tune._gradcheck import surrogate_gradient
 
     s = tune.family_settings("moving-64", size=16, n_train=4, max_steps=400)
     s = s._replace(moving={"n": 12, "min_len": 4, "max_len": 8, "speed": (0.5, 1.0), "clear": 2.0})

@@ -9,9 +9,9 @@ import pytest
 from draws import random_problems
 from reference import dijkstra_ref
 
-from jaxplan.maps import movingai
-from jaxplan.search.common import path_cost64
-from jaxplan.search.wavefront import band_astar, bellman_ford, eps_bound
+from jaxplan.maps import _movingai as movingai
+from jaxplan.search._common import path_cost64
+from jaxplan.search._wavefront import band_astar, bellman_ford, eps_bound
 from jaxplan.status import Status
 
 DATA = movingai.sample_dir()  # arena.map ships inside the package
@@ -114,7 +114,7 @@ def test_invalid_input():
 
 @pytest.mark.slow
 def test_movingai_optimal_lengths():
-    from jaxplan.maps import movingai
+    from jaxplan.maps import _movingai as movingai
 
     occ = movingai.read_map(f"{DATA}/arena.map")
     sc = movingai.read_scen(f"{DATA}/arena.map.scen")

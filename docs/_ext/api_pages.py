@@ -1,9 +1,11 @@
 """The public API of jaxplan and the reference pages that document it.
 
-The public names: every module of the package whose path has no part starting with ``_``,
+The public names: every module of the package whose path has no part starting with ``_``
+(a package's face, such as ``jaxplan.search``, or a public module, such as ``jaxplan.hybrid``),
 and in each the names of its ``__all__`` (or, where it has none, the functions and classes
-it defines). A name is documented where it is defined; a re-export (``jaxplan.astar``) links
-there. ``tests/test_docs.py`` checks the pages against this list and every name's
+it defines). A name is documented once, at its home: the module that defines it, or, where
+that module is private (``jaxplan/search/_astar.py``), the public face above it, which must
+export it; a re-export elsewhere (``jaxplan.astar``) links there. ``tests/test_docs.py`` checks the pages against this list and every name's
 docstring; ``python docs/_ext/api_pages.py`` rewrites the pages after the API changed.
 """
 
@@ -34,12 +36,6 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         "Weighted A* (exact, lane refill, native), Band A*, Bellman-Ford and the batch driver.",
         [
             "jaxplan.search",
-            "jaxplan.search.astar",
-            "jaxplan.search.common",
-            "jaxplan.search.batched",
-            "jaxplan.search.refill",
-            "jaxplan.search.wavefront",
-            "jaxplan.search.native",
         ],
     ),
     "path": ("jaxplan.path", "Pruning, Bezier smoothing, resampling and path metrics.", ["jaxplan.path"]),
@@ -49,10 +45,6 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         "its two backends.",
         [
             "jaxplan.apf",
-            "jaxplan.apf.params",
-            "jaxplan.apf.potentials",
-            "jaxplan.apf.engine",
-            "jaxplan.apf.native",
         ],
     ),
     "hybrid": ("jaxplan.hybrid", "The A* + APF fusion planner (eq. 25) and APF alone.", ["jaxplan.hybrid"]),
@@ -66,12 +58,6 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         "Map generators, the paper's scenario, APF failure cases and map files.",
         [
             "jaxplan.maps",
-            "jaxplan.maps.generators",
-            "jaxplan.maps.structured",
-            "jaxplan.maps.scenario",
-            "jaxplan.maps.cases",
-            "jaxplan.maps.files",
-            "jaxplan.maps.movingai",
         ],
     ),
     "planner": (
@@ -84,11 +70,6 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         "Chunked, resumable parameter sweeps on one or several processes.",
         [
             "jaxplan.sweep",
-            "jaxplan.sweep.runner",
-            "jaxplan.sweep.kinds",
-            "jaxplan.sweep.distributed",
-            "jaxplan.sweep.replay",
-            "jaxplan.sweep.command",
         ],
     ),
     "tune": (
@@ -96,17 +77,6 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         "Gradient tuning of the gains with optax, and its grid baseline.",
         [
             "jaxplan.tune",
-            "jaxplan.tune.surrogate",
-            "jaxplan.tune.settings",
-            "jaxplan.tune.problems",
-            "jaxplan.tune.evaluation",
-            "jaxplan.tune.methods",
-            "jaxplan.tune.search",
-            "jaxplan.tune.gradcheck",
-            "jaxplan.tune.io",
-            "jaxplan.tune.report",
-            "jaxplan.tune.pipeline",
-            "jaxplan.tune.cli",
         ],
     ),
     "presets": (
@@ -132,15 +102,31 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
 }
 
 
-def public_modules() -> list[str]:
-    """Every public module of the package, sorted."""
+def all_modules() -> list[str]:
+    """Every Python module of the package, private ones too, sorted."""
     import jaxplan
 
-    names = ["jaxplan"]
-    for info in pkgutil.walk_packages(jaxplan.__path__, "jaxplan."):
-        if not any(part.startswith("_") for part in info.name.split(".")):
-            names.append(info.name)
+    names = ["jaxplan"] + [info.name for info in pkgutil.walk_packages(jaxplan.__path__, "jaxplan.")]
     return sorted(n for n in names if _is_python(n))
+
+
+def is_private(module_name: str) -> bool:
+    """A module with a part of its path starting with ``_`` (``jaxplan.search._astar``)."""
+    return any(part.startswith("_") for part in module_name.split("."))
+
+
+def public_modules() -> list[str]:
+    """Every public module of the package, sorted."""
+    return [n for n in all_modules() if not is_private(n)]
+
+
+def face_of(module_name: str) -> str:
+    """The public module over ``module_name``: itself, or its path up to its first private part."""
+    parts = module_name.split(".")
+    for i, part in enumerate(parts):
+        if part.startswith("_"):
+            return ".".join(parts[:i])
+    return module_name
 
 
 def _is_python(name: str) -> bool:
@@ -191,7 +177,9 @@ def _assigned(module: ModuleType) -> set[str]:
 
 def attribute_docstring(module: ModuleType, name: str) -> str:
     """The docstring of a module-level constant: the string literal right after the
-    assignment that binds ``name`` (what the reference shows under it)."""
+    assignment that binds ``name`` (what the reference shows under it), in the module that
+    assigns it (a face re-exports constants of its private modules)."""
+    module = importlib.import_module(defined_in(module, name))
     tree = ast.parse(inspect.getsource(module))
     for node, after in zip(tree.body, tree.body[1:] + [None]):
         if name in _bound(node):
@@ -202,19 +190,31 @@ def attribute_docstring(module: ModuleType, name: str) -> str:
     return ""
 
 
-def home(module: ModuleType, name: str) -> str:
-    """The module that defines ``module.name`` (where the reference documents it)."""
+def defined_in(module: ModuleType, name: str) -> str:
+    """The module, private or public, that defines or assigns ``module.name``."""
     value = getattr(module, name)
     defined = getattr(value, "__module__", None) if is_code(value) else None
     if defined is not None and defined.startswith("jaxplan"):
         return defined
     if name in _assigned(module):
         return module.__name__
-    for other in public_modules():  # a re-exported constant: the module that assigns it
+    for other in all_modules():  # a re-exported constant: the module that assigns it
         mod = importlib.import_module(other)
         if other != module.__name__ and getattr(mod, name, None) is value and name in _assigned(mod):
             return other
     raise LookupError(f"{module.__name__}.{name}: cannot tell where it is defined")
+
+
+def home(module: ModuleType, name: str) -> str:
+    """The public module whose reference section documents ``module.name``: where it is
+    defined, or the face over the private module that defines it (which must export it)."""
+    where = face_of(defined_in(module, name))
+    face = importlib.import_module(where)
+    if name not in exported(face):
+        raise LookupError(
+            f"{module.__name__}.{name} is defined in {defined_in(module, name)}, but its face {where} does not export it"
+        )
+    return where
 
 
 def own_names(module_name: str) -> list[str]:

@@ -1,13 +1,10 @@
 """Artificial potential fields (paper eq. 15-24), moving obstacles and the rollout.
 
-* :mod:`jaxplan.apf.params`: :class:`APFParams` (traced), :class:`APFConfig` (static),
-  :class:`Rollout` and the validation rules;
-* :mod:`jaxplan.apf.potentials`: the potentials, written once, and ``-jax.grad`` of them;
-* :mod:`jaxplan.apf.engine`: the rollout engine (one step function for one run and for
-  batches, closed-form forces, online metrics, lane refill, ``custom_vmap`` wiring).
-
-:func:`rollout` is the public entry point for one run; ``jax.jit(jax.vmap(rollout))`` runs
-the batch engine (see :mod:`jaxplan.apf.engine`).
+The public face of the package: :class:`APFParams` (traced), :class:`APFConfig` (static),
+:class:`Rollout` and the validation rules; the potentials, written once, and ``-jax.grad`` of
+them; and :func:`rollout`, the entry point for one run. ``jax.jit(jax.vmap(rollout))`` runs
+the batch engine (one step function for one run and for batches, closed-form forces, online
+metrics, lane refill), on the native kernel or in JAX (:mod:`jaxplan.backend`).
 """
 
 from __future__ import annotations
@@ -20,11 +17,11 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import grid
-from jaxplan.apf import engine, params, potentials
-from jaxplan.apf.engine import force_at, rollout_one
-from jaxplan.apf.params import (
+from jaxplan.apf._engine import force_at, rollout_one
+from jaxplan.apf._params import (
     DEFAULT_CONFIG,
     GOAL_ATTRACTION,
+    RANGES,
     RECORD_MODES,
     REPULSION_MODES,
     APFConfig,
@@ -38,12 +35,14 @@ from jaxplan.apf.params import (
     default_params,
     window_half,
 )
-from jaxplan.apf.potentials import (
+from jaxplan.apf._potentials import (
+    Env,
     attractive_potential,
     clamped_norm,
     classic_repulsive,
     goal_distance,
     improved_repulsive,
+    make_env,
     moving_positions,
     obstacle_distance,
     potential_force,
@@ -227,28 +226,30 @@ def apf_force(
 __all__ = [
     "DEFAULT_CONFIG",
     "GOAL_ATTRACTION",
+    "RANGES",
     "RECORD_MODES",
     "REPULSION_MODES",
+    "apf_force",
     "APFConfig",
     "APFParams",
-    "Rollout",
-    "apf_force",
+    "as_f32",
     "attractive_potential",
+    "check_config",
     "check_inputs",
     "check_params",
     "clamped_norm",
     "classic_repulsive",
     "default_params",
-    "engine",
+    "Env",
     "goal_distance",
     "improved_repulsive",
+    "make_env",
     "moving_positions",
     "no_moving",
     "obstacle_distance",
-    "params",
     "potential_force",
-    "potentials",
     "repulsive_from_distances",
+    "Rollout",
     "rollout",
     "total_potential",
     "window_half",

@@ -1,32 +1,103 @@
-"""Maps: keyed random generators (uniform clutter, and structured maps in
-:mod:`jaxplan.maps.structured`), the built-in paper scenario, and file IO."""
+"""Maps: keyed random generators (uniform clutter and the structured shapes of
+:data:`GENERATORS`), the paper's scenario and the APF failure cases, map files (images,
+``.npy``, ROS map documents) and the MovingAI benchmark format.
 
-from jaxplan.maps.files import RosMap, load_map, read_image, read_npy, read_ros, write_image, write_ros
-from jaxplan.maps.generators import random_free_cells, random_map, random_problem, random_problems
-from jaxplan.maps.movingai import ScenQueries, printed_tolerance, read_map, read_scen, write_map
-from jaxplan.maps.scenario import Scenario, ascii_map, paper_scenario
-from jaxplan.maps.structured import GENERATORS, Problem, problem
+The public face of the package; its modules (``_structured``, ``_files``, ...) are private."""
+
+from jaxplan.maps._cases import Case, goal_near_obstacle, u_trap
+from jaxplan.maps._files import (
+    MAP_FORMATS,
+    ROS_MODES,
+    RosMap,
+    load_map,
+    read_document,
+    read_image,
+    read_npy,
+    read_ros,
+    write_image,
+    write_ros,
+)
+from jaxplan.maps._generators import random_free_cells, random_map, random_problem, random_problems
+from jaxplan.maps._movingai import (
+    SAMPLE_PREFIX,
+    ScenQueries,
+    check_scen_map,
+    find,
+    printed_tolerance,
+    read_map,
+    read_scen,
+    sample_path,
+    write_map,
+)
+from jaxplan.maps._scenario import (
+    GOAL_XY,
+    MOVING_SPEED,
+    MOVING_XY,
+    START_XY,
+    TABLE3,
+    Scenario,
+    ascii_map,
+    paper_scenario,
+)
+from jaxplan.maps._structured import (
+    GENERATORS,
+    SHAPES,
+    Problem,
+    clutter,
+    maze,
+    mixture,
+    moving,
+    passages,
+    problem,
+    rectangles,
+    rooms,
+    traps,
+)
 
 __all__ = [
     "GENERATORS",
-    "Problem",
-    "RosMap",
-    "ScenQueries",
-    "Scenario",
+    "GOAL_XY",
+    "MAP_FORMATS",
+    "MOVING_SPEED",
+    "MOVING_XY",
+    "ROS_MODES",
+    "SAMPLE_PREFIX",
+    "SHAPES",
+    "START_XY",
+    "TABLE3",
     "ascii_map",
+    "Case",
+    "check_scen_map",
+    "clutter",
+    "find",
+    "goal_near_obstacle",
     "load_map",
+    "maze",
+    "mixture",
+    "moving",
     "paper_scenario",
-    "problem",
+    "passages",
     "printed_tolerance",
+    "Problem",
+    "problem",
     "random_free_cells",
     "random_map",
     "random_problem",
     "random_problems",
+    "read_document",
     "read_image",
     "read_map",
     "read_npy",
     "read_ros",
     "read_scen",
+    "rectangles",
+    "rooms",
+    "RosMap",
+    "sample_path",
+    "Scenario",
+    "ScenQueries",
+    "traps",
+    "u_trap",
     "write_image",
     "write_map",
     "write_ros",

@@ -11,8 +11,8 @@ instead. :func:`availability` loads the library with ``ctypes`` and registers ev
 :data:`jaxplan.native.layout.HANDLERS` as the CPU custom-call target :func:`target` names, on
 first use; importing this module does neither (no side effects on
 import). The JAX-facing wrappers, which call them with
-:func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search.native`,
-:mod:`jaxplan.apf.native`, :mod:`jaxplan.native.closing` and :mod:`jaxplan.native.trajectory`.
+:func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search`,
+:mod:`jaxplan.apf`, :mod:`jaxplan.native.closing` and :mod:`jaxplan.native.trajectory`.
 
 The two sides share one layout (:mod:`jaxplan.native.layout`: the header the kernels include
 is generated from it), and a library built from another layout is refused at load.

@@ -6,7 +6,7 @@ order of the grid, the order of the APF parameters, of the rollout lanes' float 
 and of a problem's packed floats, the codes of the static options passed as attributes, the
 kernels' fixed buffer limits, and the constants of the shared turning-angle polynomial. The
 Python side imports them (:mod:`jaxplan.status`, :mod:`jaxplan.grid`,
-:mod:`jaxplan.apf.params`, :mod:`jaxplan.apf.engine`, :mod:`jaxplan.apf.native`); the build
+:mod:`jaxplan.apf`, :mod:`jaxplan.apf`, :mod:`jaxplan.apf`); the build
 runs this file as a script to write the C++ header ``jaxplan_layout.h`` that the kernels
 include (``CMakeLists.txt``), so the C++ never spells an index, a code or a limit itself.
 
@@ -132,7 +132,7 @@ MAX_WINDOW_OFFSET = 64
 """The largest repulsion window offset (cells from the robot's cell) the kernel accepts."""
 
 ATAN_COEFFS = (-0.333327054977417, 0.19969891011714935, -0.13803236186504364, 0.07835227996110916)
-"""The turning angle's arctan2 (:func:`jaxplan.apf.engine.turn_atan2`): ``atan(u) = u + u * z *
+"""The turning angle's arctan2 (:func:`jaxplan.apf._engine.turn_atan2`): ``atan(u) = u + u * z *
 (c0 + z * (c1 + z * (c2 + z * c3)))`` with ``z = u^2`` for ``|u| <= tan(pi / 8)``, fitted to
 arctan (relative error 4e-8 in exact arithmetic); float32 values."""
 TAN_PI_8 = 0.41421356237309503

@@ -45,7 +45,7 @@ def settable() -> tuple[str, ...]:
     >>> settable()[:5]
     ('w', 'clearance', 'corner_trim', 'spacing', 'k_att')
     """
-    from jaxplan.apf.params import APFParams
+    from jaxplan.apf import APFParams
 
     return PLAN_FIELDS + tuple(APFParams._fields)
 

@@ -1,8 +1,8 @@
 """Parameter sweeps: spec, chunked resumable runner, storage, CLI (``jaxplan sweep``), and the
-replay of one row (:mod:`jaxplan.sweep.replay`, ``jaxplan replay``).
+replay of one row (:mod:`jaxplan.sweep`, ``jaxplan replay``).
 
 The names below are loaded on first use (PEP 562), so that :func:`main` can join a process
-group (:mod:`jaxplan.sweep.distributed`) before the planners are imported: some of their
+group (:mod:`jaxplan.sweep`) before the planners are imported: some of their
 modules hold JAX constants, which start the XLA backend.
 """
 
@@ -12,14 +12,19 @@ import importlib
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from jaxplan.sweep.kinds import KINDS, Kind, check_spec, get_kind
-    from jaxplan.sweep.runner import (
+    from jaxplan.sweep._distributed import ProcessGroup, join, missing_chunks, wait_for_chunks
+    from jaxplan.sweep._kinds import KINDS, Kind, check_spec, get_kind
+    from jaxplan.sweep._replay import Replay, animate, draw, replay, replay_rows, rerun_row, summary
+    from jaxplan.sweep._runner import (
+        ChunkFailedError,
         SweepSpec,
         check,
         chunk_fn,
+        failed_chunks,
         load_frame,
         load_results,
         problems_for,
+        provenance,
         read_manifest,
         run_sweep,
         write_csv,
@@ -27,7 +32,7 @@ if TYPE_CHECKING:
 
 #: exported name -> the module that defines it
 _LAZY = {
-    **dict.fromkeys(("KINDS", "Kind", "check_spec", "get_kind"), "jaxplan.sweep.kinds"),
+    **dict.fromkeys(("KINDS", "Kind", "check_spec", "get_kind"), "jaxplan.sweep._kinds"),
     **dict.fromkeys(
         (
             "SweepSpec",
@@ -39,25 +44,51 @@ _LAZY = {
             "read_manifest",
             "run_sweep",
             "write_csv",
+            "ChunkFailedError",
+            "check_generator",
+            "failed_chunks",
+            "provenance",
         ),
-        "jaxplan.sweep.runner",
+        "jaxplan.sweep._runner",
+    ),
+    **dict.fromkeys(
+        ("ProcessGroup", "join", "missing_chunks", "wait_for_chunks"), "jaxplan.sweep._distributed"
+    ),
+    **dict.fromkeys(
+        ("Replay", "animate", "draw", "replay", "replay_rows", "rerun_row", "summary"),
+        "jaxplan.sweep._replay",
     ),
 }
 
 __all__ = [
     "KINDS",
-    "Kind",
-    "SweepSpec",
+    "animate",
     "check",
+    "check_generator",
     "check_spec",
     "chunk_fn",
+    "ChunkFailedError",
+    "draw",
+    "failed_chunks",
     "get_kind",
+    "join",
+    "Kind",
     "load_frame",
     "load_results",
     "main",
+    "missing_chunks",
     "problems_for",
+    "ProcessGroup",
+    "provenance",
     "read_manifest",
+    "replay",
+    "Replay",
+    "replay_rows",
+    "rerun_row",
     "run_sweep",
+    "summary",
+    "SweepSpec",
+    "wait_for_chunks",
     "write_csv",
 ]
 
@@ -75,7 +106,7 @@ def __dir__() -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``jaxplan sweep`` (see :mod:`jaxplan.sweep.command`).
+    """``jaxplan sweep`` (see :mod:`jaxplan.sweep`).
 
     Joins the process group first (``--coordinator``, ``--num-processes``, ``--process-id``
     or their environment variables), before anything starts JAX's backend.
@@ -86,9 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
         The exit status: 0 done, 1 chunks missing (process 0), 2 a bad option.
     """
-    from jaxplan.sweep import distributed
+    from jaxplan.sweep import _distributed as distributed
 
     distributed.join_from_argv(argv)
-    from jaxplan.sweep.command import main as _main
+    from jaxplan.sweep._command import main as _main
 
     return _main(argv)

@@ -9,23 +9,23 @@ by the *real* planner's success rate on held-out validation maps.
 
 One job per module:
 
-* :mod:`jaxplan.tune.surrogate`: the differentiable, fixed-horizon surrogate of the rollout
+* :mod:`jaxplan.tune`: the differentiable, fixed-horizon surrogate of the rollout
   (what it differentiates, relaxes and holds fixed; the loss);
-* :mod:`jaxplan.tune.settings`: the settings of a run, the default grid, the map splits and
+* :mod:`jaxplan.tune`: the settings of a run, the default grid, the map splits and
   the parametrisation of the tuned gains;
-* :mod:`jaxplan.tune.problems`: train, validation and test problems (maps of the sweep
+* :mod:`jaxplan.tune`: train, validation and test problems (maps of the sweep
   runner's draw with their fixed search and smoothing stage);
-* :mod:`jaxplan.tune.evaluation`: the real planner on a problem set, its summary and the
+* :mod:`jaxplan.tune`: the real planner on a problem set, its summary and the
   comparison of gain sets;
-* :mod:`jaxplan.tune.methods`: the optax loop and the grid baseline;
-* :mod:`jaxplan.tune.search`: random search and an evolution strategy on the real planner;
-* :mod:`jaxplan.tune.gradcheck`: the surrogate's gradient against central differences of the
+* :mod:`jaxplan.tune`: the optax loop and the grid baseline;
+* :mod:`jaxplan.tune`: random search and an evolution strategy on the real planner;
+* :mod:`jaxplan.tune`: the surrogate's gradient against central differences of the
   smoothed real objective;
-* :mod:`jaxplan.tune.io`: ``params.json`` (gains, settings, versions), written and read;
-* :mod:`jaxplan.tune.report`: the learning curve and ``summary.md``;
-* :mod:`jaxplan.tune.pipeline`: a whole run with one of the methods (``--method``), writing
+* :mod:`jaxplan.tune`: ``params.json`` (gains, settings, versions), written and read;
+* :mod:`jaxplan.tune`: the learning curve and ``summary.md``;
+* :mod:`jaxplan.tune`: a whole run with one of the methods (``--method``), writing
   its files as it goes;
-* :mod:`jaxplan.tune.cli`: the ``jaxplan tune`` command.
+* :mod:`jaxplan.tune`: the ``jaxplan tune`` command.
 
 JAX adaptation: one compiled training step (fixed minibatch size, trajectory points trimmed
 to the longest of the training set), one compiled evaluation (problems in fixed-size chunks,
@@ -34,15 +34,16 @@ the last padded), one compiled preparation (same), and the grid sweep's compiled
 
 from __future__ import annotations
 
-from jaxplan.tune.cli import main
-from jaxplan.tune.evaluation import EVAL_FIELDS as EVAL_FIELDS
-from jaxplan.tune.evaluation import compare, evaluate, summarize
-from jaxplan.tune.io import load_params, params_doc, preset_doc, save_params
-from jaxplan.tune.io import versions as versions
-from jaxplan.tune.methods import TuneResult, grid_baseline, grid_rollouts, make_optimizer, tune
-from jaxplan.tune.pipeline import METHODS, default_budget, run
-from jaxplan.tune.problems import CHUNK as CHUNK
-from jaxplan.tune.problems import (
+from jaxplan.tune._cli import main, max_steps_arg
+from jaxplan.tune._evaluation import EVAL_FIELDS as EVAL_FIELDS
+from jaxplan.tune._evaluation import compare, evaluate, summarize
+from jaxplan.tune._gradcheck import OBJECTIVES, gradient_check
+from jaxplan.tune._io import load_params, params_doc, preset_doc, save_params
+from jaxplan.tune._io import versions as versions
+from jaxplan.tune._methods import TuneResult, grid_baseline, grid_rollouts, make_optimizer, tune
+from jaxplan.tune._pipeline import METHODS, default_budget, run, run_method
+from jaxplan.tune._problems import CHUNK as CHUNK
+from jaxplan.tune._problems import (
     Problems,
     concat_problems,
     make_problems,
@@ -50,13 +51,13 @@ from jaxplan.tune.problems import (
     resolve_max_steps,
     sweep_spec,
 )
-from jaxplan.tune.report import fmt_rate as fmt_rate
-from jaxplan.tune.report import plot_curve, save_curve
-from jaxplan.tune.search import BOX, evolution_strategy, random_search
-from jaxplan.tune.settings import (
+from jaxplan.tune._report import fmt_rate as fmt_rate
+from jaxplan.tune._report import plot_curve, save_curve
+from jaxplan.tune._search import BOX, evolution_strategy, random_search
+from jaxplan.tune._settings import (
     DEFAULT_SETTINGS as DEFAULT_SETTINGS,
 )
-from jaxplan.tune.settings import (
+from jaxplan.tune._settings import (
     DEFAULT_TUNED,
     FAMILIES,
     GENERATORS,
@@ -72,12 +73,12 @@ from jaxplan.tune.settings import (
     from_raw,
     to_raw,
 )
-from jaxplan.tune.settings import PLAN_FIELDS as PLAN_FIELDS
-from jaxplan.tune.settings import RHO0_START_FRACTION as RHO0_START_FRACTION
-from jaxplan.tune.settings import hybrid_config as hybrid_config
-from jaxplan.tune.settings import space_of as space_of
-from jaxplan.tune.surrogate import DEFAULT_SURROGATE as DEFAULT_SURROGATE
-from jaxplan.tune.surrogate import (
+from jaxplan.tune._settings import PLAN_FIELDS as PLAN_FIELDS
+from jaxplan.tune._settings import RHO0_START_FRACTION as RHO0_START_FRACTION
+from jaxplan.tune._settings import hybrid_config as hybrid_config
+from jaxplan.tune._settings import space_of as space_of
+from jaxplan.tune._surrogate import DEFAULT_SURROGATE as DEFAULT_SURROGATE
+from jaxplan.tune._surrogate import (
     SurrogateConfig,
     SurrogateRollout,
     smooth_unit,
@@ -86,50 +87,54 @@ from jaxplan.tune.surrogate import (
 )
 
 __all__ = [
+    "BOX",
     "DEFAULT_TUNED",
     "FAMILIES",
-    "family_settings",
     "GENERATORS",
-    "PLANNERS",
-    "TUNABLE",
-    "Problems",
-    "Space",
-    "SurrogateConfig",
-    "SurrogateRollout",
-    "TuneResult",
-    "TuneSettings",
     "GRID",
+    "METHODS",
+    "OBJECTIVES",
+    "PLANNERS",
     "SPLIT_OFFSETS",
+    "TUNABLE",
     "check_settings",
     "compare",
+    "concat_problems",
+    "default_budget",
     "evaluate",
+    "evolution_strategy",
+    "families",
+    "family_settings",
+    "from_raw",
+    "gradient_check",
     "grid_baseline",
     "grid_rollouts",
-    "from_raw",
     "load_params",
     "main",
     "make_optimizer",
     "make_problems",
+    "max_steps_arg",
     "params_doc",
     "plot_curve",
+    "preset_doc",
     "problem_sets",
+    "Problems",
+    "random_search",
     "resolve_max_steps",
     "run",
+    "run_method",
     "save_curve",
     "save_params",
     "smooth_unit",
+    "Space",
     "summarize",
     "surrogate_batch",
     "surrogate_rollout",
+    "SurrogateConfig",
+    "SurrogateRollout",
     "sweep_spec",
     "to_raw",
     "tune",
-    "BOX",
-    "METHODS",
-    "concat_problems",
-    "default_budget",
-    "evolution_strategy",
-    "families",
-    "preset_doc",
-    "random_search",
+    "TuneResult",
+    "TuneSettings",
 ]

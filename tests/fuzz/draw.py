@@ -98,7 +98,7 @@ def options(draw, layer: Layer, name: str, fn, *args):
 
 W_VALUES = (0.0, 0.5, 1.0, 0.25, 0.75, -0.0, 1e-8, 0.99999994, np.nan, -0.1, 1.1, np.inf)
 GAIN_EXTREMES = (0.0, 1e-6, 1e6, 1e-30, 1e-45, 1e30, 3.4e38, np.inf, -1.0, np.nan)
-"""At the bounds of ``jaxplan.apf.params.RANGES`` (1e-6, 1e6), past them, and non-finite."""
+"""At the bounds of ``jaxplan.apf.RANGES`` (1e-6, 1e6), past them, and non-finite."""
 
 
 def f32(x) -> np.float32:
@@ -246,7 +246,7 @@ def astar_case(draw, layer_name="fast"):
     shape, n = _shape(draw, layer, "astar")
     big = shape[0] * shape[1] > 10**5
     cfg = dict(ASTAR_FAST) if layer.configs == "fast" else options(draw, layer, "astar", astar_options, big)
-    from jaxplan.search.common import default_max_path
+    from jaxplan.search._common import default_max_path
 
     cap = cfg["max_path"] or default_max_path(shape)
     lanes = [draw(grid_lane(layer, shape, cap)) for _ in range(n)]
@@ -728,7 +728,7 @@ def hybrid_case(draw, layer_name="fast"):
                    robot_radius=0.0, n_moving=2)  # fmt: skip
     else:
         cfg = dict(apf=acfg, **options(draw, layer, "hybrid", hybrid_options, big))
-    from jaxplan.search.common import default_max_path
+    from jaxplan.search._common import default_max_path
 
     cap = cfg["max_path"] or default_max_path(shape)
     bads = [draw(st.sampled_from(BAD_HYBRID)) for _ in range(n)]

@@ -155,7 +155,7 @@ def _apf_config(c: dict, backend: str):
 
 @functools.cache
 def _engine_fn(apf_cfg, use_traj):
-    from jaxplan.apf import engine
+    from jaxplan.apf import _engine as engine
 
     return jax.jit(lambda o, t, pb: engine.run_batch(o, t, pb, config=apf_cfg, use_traj=use_traj)[0])
 
@@ -168,7 +168,7 @@ def _apf_params(a):
 
 def run_apf(case):
     import jaxplan.native as jn
-    from jaxplan.apf import engine
+    from jaxplan.apf import _engine as engine
 
     c, a = case.config, case.arrays
     pb = engine.Problems(

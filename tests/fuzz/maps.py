@@ -96,7 +96,8 @@ def numpy_map(kind: str, shape, seed: int, density: float = 0.2) -> np.ndarray:
 
 @functools.cache
 def _fixed(kind: str) -> np.ndarray:
-    from jaxplan.maps import cases, load_map, paper_scenario
+    from jaxplan.maps import _cases as cases
+    from jaxplan.maps import load_map, paper_scenario
 
     if kind == "paper":
         return np.asarray(paper_scenario().occ, bool)
@@ -122,7 +123,7 @@ def _generate(kind: str, shape, n: int, seed: int) -> np.ndarray:
     import jax
 
     from jaxplan.maps import random_map
-    from jaxplan.maps.structured import GENERATORS
+    from jaxplan.maps._structured import GENERATORS
 
     if kind == "random_map":
         gen = lambda k: random_map(k, shape, 0.25)  # noqa: E731

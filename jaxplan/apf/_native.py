@@ -1,20 +1,20 @@
 """APF / hybrid rollouts on CPU through the native kernel, inside ``jit`` and ``vmap`` (jax.ffi).
 
 The kernel (``jaxplan/native/apf.cc``, loaded by :mod:`jaxplan.native`) runs the model of
-:mod:`jaxplan.apf.engine` (same force, checks, sub-goal rule, metrics and recorded rows, the
+:mod:`jaxplan.apf` (same force, checks, sub-goal rule, metrics and recorded rows, the
 same float32 operations in the same order), problems independent of each other on the CPU
 threads: where the CPU has AVX2 (checked at run time) each thread steps eight problems at
 once in vector lanes and refills a lane as soon as its problem ends, else each problem runs
 alone on a thread from start to end; both forms give the same bits
 (:func:`jaxplan.native.rollout_lanes`, ``$JAXPLAN_NATIVE_SIMD``). It is called by
-:func:`jaxplan.apf.engine.run_batch` with the engine's own packed inputs, so every public
+:func:`jaxplan.apf._engine.run_batch` with the engine's own packed inputs, so every public
 entry point (``jax.jit(jax.vmap(apf_plan))``, ``hybrid_plan``, the sweeps) reaches it through
 ``APFConfig.backend`` (``"auto"``: native on CPU when built).
 
 The same bits. A problem's arithmetic does not depend on the batch, so a problem run alone
 reproduces its row of any batch bit for bit; and the kernel computes every operation of a
 step in the JAX engine's float32 order with the same rounding (each product and square root
-rounded on its own, the same turning-angle arctan2, :func:`jaxplan.apf.engine.turn_atan2`),
+rounded on its own, the same turning-angle arctan2, :func:`jaxplan.apf._engine.turn_atan2`),
 so both backends give the same rollouts to the last bit: status, steps, every metric, the
 final position and the recorded trajectory (tested against each other and against a NumPy
 reference at random gains, for every variant). The layout they share (row order, codes,
@@ -31,7 +31,7 @@ import numpy as np
 
 from jaxplan import backend as _backend
 from jaxplan import native as _native
-from jaxplan.apf.params import APFConfig
+from jaxplan.apf._params import APFConfig
 from jaxplan.native import layout
 
 #: the kernel's limits (fixed-size per-step buffers): moving obstacles, repulsion window cells
@@ -77,7 +77,7 @@ def run(
     n_f: int,
     n_i: int,
 ):
-    """The kernel on the engine's packed problem arrays (see :func:`jaxplan.apf.engine.run_batch`):
+    """The kernel on the engine's packed problem arrays (see :func:`jaxplan.apf._engine.run_batch`):
     returns ``(out_f (N, n_f), out_i (N, n_i), rec)``, the engine's lane rows per problem and
     the recorded positions (``(N * rows + 1, 2)``, or ``(1, 2)`` with ``record="none"``)."""
     _native.ensure_loaded()
@@ -127,7 +127,7 @@ def _force_call(n: int):
 def force(
     words, cells, q, t, pf, pi, traj_pt, final, *, shape, config: APFConfig, use_traj: bool, n_moving: int
 ):
-    """The kernel's force and checks at ``N`` points (for :func:`jaxplan.apf.engine.force_at`):
+    """The kernel's force and checks at ``N`` points (for :func:`jaxplan.apf._engine.force_at`):
     ``(N, 5)`` float32 rows ``(f_r, f_c, clr_s, clr_m, hit)``; ``words`` are one map's packed
     windows, ``pf`` / ``pi`` the points' packed problem rows."""
     _native.ensure_loaded()

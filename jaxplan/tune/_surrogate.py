@@ -1,13 +1,13 @@
 """The differentiable surrogate of the rollout that :func:`jaxplan.tune.tune` descends.
 
 The surrogate (:func:`surrogate_rollout`, one map; ``vmap`` over maps). The real rollout
-(:mod:`jaxplan.apf.engine`) is a ``while_loop`` with data-dependent termination, an integer
+(:mod:`jaxplan.apf`) is a ``while_loop`` with data-dependent termination, an integer
 sub-goal index and closed-form forces; none of that has a useful derivative. The surrogate
 runs the same dynamics (eq. 15, 21, 25 as read in :mod:`jaxplan.hybrid`) for a fixed
 horizon in a ``lax.scan``:
 
 * **differentiated**: the force ``F = -jax.grad(total_potential)`` of
-  :mod:`jaxplan.apf.potentials` (the potentials written once, with their ``eps`` clamps, so
+  :mod:`jaxplan.apf` (the potentials written once, with their ``eps`` clamps, so
   every distance is ``>= eps`` and nothing divides by zero), the position after every step
   and every loss term below, with respect to the tuned gains (reverse mode through the whole
   scan, the force's own ``jax.grad`` included: second derivatives of the potential);
@@ -78,7 +78,7 @@ from typing import NamedTuple
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import apf
-from jaxplan.apf.params import APFConfig, APFParams
+from jaxplan.apf import APFConfig, APFParams
 
 
 class SurrogateConfig(NamedTuple):
@@ -138,7 +138,7 @@ def _clearance(q, occ_pad, k: int, shape, eps, cap: float):
     from jax import lax
 
     from jaxplan import grid
-    from jaxplan.apf.potentials import obstacle_distance
+    from jaxplan.apf import obstacle_distance
 
     h, w = shape
     c0 = jnp.clip(grid.cell_of(lax.stop_gradient(q)), 0, jnp.array([h - 1, w - 1]))
@@ -194,8 +194,8 @@ def surrogate_rollout(
     import jax.numpy as jnp
     from jax import lax
 
-    from jaxplan.apf import potentials as pot
-    from jaxplan.apf.params import window_half
+    from jaxplan import apf as pot
+    from jaxplan.apf import window_half
 
     sc = surrogate
     occ = jnp.asarray(occ, bool)

@@ -3,11 +3,11 @@
 A sweep is the cartesian product of a set of random problems (``n_maps`` maps of one size,
 drawn from ``jax.random.fold_in(key(seed), i)`` so any map can be regenerated alone: uniform
 clutter of a density with a free start and goal by default, or a structured generator of
-:mod:`jaxplan.maps.structured` with its start and goal in one free component) and a grid of parameter values. Each chunk of maps runs
+:mod:`jaxplan.maps` with its start and goal in one free component) and a grid of parameter values. Each chunk of maps runs
 as one compiled call: ``vmap`` over the maps, ``vmap`` over the combinations of the kind's
 outer parameters (the shared stage, e.g. the fusion's search and smoothing for each ``w``),
 and inside it every combination of the inner ones (the APF rollouts, which ``vmap`` hands to
-the batch engine of :mod:`jaxplan.apf.engine` as one queue of problems). Changing the values
+the batch engine of :mod:`jaxplan.apf` as one queue of problems). Changing the values
 never recompiles.
 
 Storage. Results are written chunk by chunk as ``chunk_XXXXX.npz`` (atomic rename) under the
@@ -22,7 +22,7 @@ Memory. A chunk holds at most ``MAX_RUNS_PER_CHUNK`` runs, fewer if the memory b
 ``memory_analysis``: arguments, outputs and temporaries) must fit in half the budget, the
 other half being left to the process (JAX, NumPy, the compiler). Several local devices (e.g. ``--xla_force_host_platform_device_count``
 on a multi-core CPU) each take whole chunks, dispatched side by side. Several processes split
-the chunks (see :mod:`jaxplan.sweep.distributed`).
+the chunks (see :mod:`jaxplan.sweep`).
 """
 
 from __future__ import annotations
@@ -44,10 +44,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Int
 
-from jaxplan.maps import structured
-from jaxplan.maps.generators import random_problem
+from jaxplan import maps as structured
+from jaxplan.maps import random_problem
 from jaxplan.memory import named_oom
 from jaxplan.status import Status
+from jaxplan.sweep._kinds import check_spec, get_kind
 from jaxplan.sweep._records import (
     FAILED,
     chunk_record,
@@ -63,7 +64,6 @@ from jaxplan.sweep._records import (
     this_process,
     write_json,
 )
-from jaxplan.sweep.kinds import check_spec, get_kind
 
 if TYPE_CHECKING:
     import pandas
@@ -77,7 +77,7 @@ MAX_RUNS_PER_CHUNK = 2**16
 class SweepSpec(NamedTuple):
     """What a sweep runs (all plain Python values, saved in the manifest)."""
 
-    kind: str  # a key of jaxplan.sweep.kinds.KINDS ("astar", "hybrid", "apf")
+    kind: str  # a key of jaxplan.sweep.KINDS ("astar", "hybrid", "apf")
     n_maps: int  # number of random problems
     size: int  # maps are size x size
     density: float  # obstacle probability per cell
@@ -86,7 +86,7 @@ class SweepSpec(NamedTuple):
     chunk: int | None = None  # maps per compiled call; None: from memory_gib
     static: dict = {}  # static options of the kind (heuristic, max_steps, rho0_max, ...)
     memory_gib: float = 2.0  # memory budget of the run (sets the chunk when chunk is None)
-    generator: str = "clutter"  # map generator: "clutter" or a key of jaxplan.maps.structured.GENERATORS
+    generator: str = "clutter"  # map generator: "clutter" or a key of jaxplan.maps.GENERATORS
     generator_params: dict = {}  # its keyword arguments (and PLACEMENT's for the start / goal placement)
 
     def split(self) -> tuple[list[str], list[str]]:
@@ -135,7 +135,7 @@ def check(spec: SweepSpec) -> None:
 
 
 PLACEMENT = ("min_sep", "goal_at_wall")
-"""``generator_params`` of the start / goal placement (:func:`jaxplan.maps.structured.place`),
+"""``generator_params`` of the start / goal placement (``place`` of :func:`jaxplan.maps.problem`),
 valid with every structured generator."""
 
 

@@ -29,8 +29,8 @@ import numpy as np
 
 from jaxplan import hybrid
 from jaxplan.status import status_name
-from jaxplan.sweep.kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
-from jaxplan.sweep.runner import SweepSpec, chunk_fn, load_results, metric_names, problems_for
+from jaxplan.sweep._kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
+from jaxplan.sweep._runner import SweepSpec, chunk_fn, load_results, metric_names, problems_for
 
 
 class Replay(NamedTuple):

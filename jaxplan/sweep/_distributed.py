@@ -8,15 +8,15 @@ host or many, run the whole sweep. The design:
   shared filesystem across hosts: NFS, Lustre, GPFS). The folder is the only channel that
   carries results: process ``I`` writes the chunks ``i % N == I`` (each ``chunk_XXXXX.npz``
   by an atomic rename, so a chunk is either absent or complete), sharded over *its own*
-  devices (``jax.local_devices()``, see :func:`jaxplan.sweep.runner.run_sweep`); no array
+  devices (``jax.local_devices()``, see :func:`jaxplan.sweep.run_sweep`); no array
   crosses a process boundary and no collective runs.
 * **Who writes the manifest, and how the chunk size is agreed.** Process 0 alone plans the
-  chunk size (:func:`jaxplan.sweep.runner.plan_chunk`) and writes ``manifest.json``; every
+  chunk size (:func:`jaxplan.sweep._runner.plan_chunk`) and writes ``manifest.json``; every
   other process waits for that file (at most ``--wait`` seconds) and takes its
   ``chunk_maps``; if the folder already has a manifest (a resumed sweep), everyone uses it,
   process 0 included. The manifest is the agreement rather than jax.distributed's key-value
   store or :func:`jax.experimental.multihost_utils.broadcast_one_to_all` because (1) the
-  manifest must exist anyway, for the merge, for :func:`~jaxplan.sweep.runner.load_results`
+  manifest must exist anyway, for the merge, for :func:`~jaxplan.sweep.load_results`
   and for resuming, and one source of truth cannot disagree with itself; (2) a resumed
   sweep, a process that starts late or a rerun with another N reads the same value without
   process 0 running; (3) the broadcast is a cross-process computation (on CPU it needs the
@@ -218,7 +218,7 @@ def join_from_argv(argv) -> None:
 
 def missing_chunks(out_dir: str, n_chunks: int) -> list[int]:
     """Indices of the chunks not (yet) in ``out_dir`` (one directory listing)."""
-    from jaxplan.sweep.runner import chunk_path
+    from jaxplan.sweep._runner import chunk_path
 
     present = set(os.listdir(out_dir)) if os.path.isdir(out_dir) else set()
     return [i for i in range(n_chunks) if os.path.basename(chunk_path(out_dir, i)) not in present]

@@ -1,7 +1,7 @@
 """The APF rollout engine: one step function for a single run and for batches of any size.
 
 What a rollout is. The robot starts at ``start`` and moves a fixed step ``step_apf`` along
-the unit vector of the resultant force ``F = -grad U`` (:mod:`jaxplan.apf.potentials`); the
+the unit vector of the resultant force ``F = -grad U`` (:mod:`jaxplan.apf`); the
 clock advances ``dt = step_apf / robot_speed`` per step (robot speed 1 cell per time unit by
 default; moving obstacles' speeds are in the same unit). Each visited position ``q_n`` is
 checked before the robot moves on, and the run ends with a status (:class:`jaxplan.Status`):
@@ -13,7 +13,7 @@ checked before the robot moves on, and the run ends with a status (:class:`jaxpl
   ``stall_ratio * stall_window * step_apf`` (oscillation or a local minimum; a zero force
   gives a zero step and stalls too);
 * ``OUT_OF_STEPS``: ``n = max_steps`` and none of the above;
-* ``INVALID_INPUT``: a parameter outside its range (:func:`jaxplan.apf.params.check_params`)
+* ``INVALID_INPUT``: a parameter outside its range (:func:`jaxplan.apf.check_params`)
   or a start / goal that is not a finite point of the map (step 0, nothing else computed).
 
 With trajectory points (the fusion, eq. 25 as read in :mod:`jaxplan.hybrid`) the current
@@ -35,7 +35,7 @@ multiply-add contracted in one fusion and not in another changes the last bit.
 Backends. :func:`run_batch` packs the problems (window words, problem rows, in the order of
 :mod:`jaxplan.native.layout`) the same way for both backends of ``config.backend`` and then
 runs either the XLA loop below (``"jax"``) or the native C++ kernel on the packed arrays
-(``"native"``, :mod:`jaxplan.apf.native`: problems independent on the CPU threads; ``"auto"``
+(``"native"``, :mod:`jaxplan.apf`: problems independent on the CPU threads; ``"auto"``
 picks it on a CPU when installed, :mod:`jaxplan.backend`). Both give the same bits: the
 rounding that makes a problem's bits independent of the lane count (every product that
 feeds an add, and every square root a division reads, rounded on its own: XLA would
@@ -85,8 +85,8 @@ from jax import lax
 from jax.custom_batching import custom_vmap
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxplan.apf import native as apf_native
-from jaxplan.apf.params import (
+from jaxplan.apf import _native as apf_native
+from jaxplan.apf._params import (
     APFConfig,
     APFParams,
     Rollout,
@@ -95,7 +95,7 @@ from jaxplan.apf.params import (
     params_valid,
     record_rows,
 )
-from jaxplan.apf.potentials import triangle_wave
+from jaxplan.apf._potentials import triangle_wave
 from jaxplan.grid import rounded, square_gap
 from jaxplan.native import layout
 from jaxplan.status import Status
@@ -759,7 +759,7 @@ def run_batch(
         ``problems.traj_id[i]`` and its first ``problems.n_traj[i]`` points. Ignored (may
         be ``(1, 1, 2)``) when ``use_traj`` is False.
       problems: :class:`Problems` with a leading axis ``N``.
-      config: :class:`~jaxplan.apf.params.APFConfig` (static).
+      config: :class:`~jaxplan.apf.APFConfig` (static).
       use_traj: the fusion (sub-goal attraction) or plain APF (static).
 
     Returns:

@@ -7,10 +7,10 @@ from __future__ import annotations
 import numpy as np
 
 from jaxplan import apf, hybrid, metrics
-from jaxplan.apf.params import APFConfig, APFParams
+from jaxplan.apf import APFConfig, APFParams
 from jaxplan.status import Status
-from jaxplan.tune.problems import Problems, cached, chunks, take
-from jaxplan.tune.settings import PLANNERS, TuneSettings, hybrid_config
+from jaxplan.tune._problems import Problems, cached, chunks, take
+from jaxplan.tune._settings import PLANNERS, TuneSettings, hybrid_config
 
 #: metrics of :func:`evaluate`, each ``(N,)``
 EVAL_FIELDS = ("status", "steps", "length", "turn_angle", "n_turns", "min_clear_static", "traj_length")
@@ -44,7 +44,7 @@ def evaluate(
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
     config = hybrid.HybridConfig(apf=APFConfig(record="none")) if config is None else config
-    apf.params.check_params(params, config.apf)
+    apf.check_params(params, config.apf)
 
     def build():
         def one(o, s, g, pl, me, ms, p):
@@ -62,7 +62,7 @@ def evaluate(
         return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None)))
 
     fn = cached(f"eval-{planner}", config, build)
-    p = apf.params.as_f32(params)
+    p = apf.as_f32(params)
     n = problems.occ.shape[0]
     parts = []
     for lo, hi, idx in chunks(n):

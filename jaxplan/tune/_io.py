@@ -12,9 +12,9 @@ import platform
 import numpy as np
 
 from jaxplan import hybrid
-from jaxplan.apf.params import APFParams
-from jaxplan.tune.methods import TuneResult
-from jaxplan.tune.settings import PLAN_FIELDS, SPLIT_OFFSETS, TuneSettings, hybrid_config
+from jaxplan.apf import APFParams
+from jaxplan.tune._methods import TuneResult
+from jaxplan.tune._settings import PLAN_FIELDS, SPLIT_OFFSETS, TuneSettings, hybrid_config
 
 
 def versions() -> dict:

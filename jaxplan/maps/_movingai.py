@@ -166,7 +166,7 @@ def read_map(path: str | os.PathLike, *, memory: int | None = None) -> np.ndarra
     """Read a MovingAI ``.map`` file.
 
     The header is read first: the declared ``height`` x ``width`` is checked against
-    :data:`jaxplan.maps.files.MAX_CELLS` and the reading's memory against ``memory``
+    :data:`jaxplan.maps._files.MAX_CELLS` and the reading's memory against ``memory``
     before the rows are read.
 
     Args:
@@ -179,7 +179,7 @@ def read_map(path: str | os.PathLike, *, memory: int | None = None) -> np.ndarra
 
     Raises:
         ValueError: a malformed file, naming the file and line, or one that declares more
-            than :data:`~jaxplan.maps.files.MAX_CELLS` cells.
+            than :data:`~jaxplan.maps._files.MAX_CELLS` cells.
         jaxplan.memory.MemoryBudgetError: the reading does not fit in ``memory``.
 
     >>> import tempfile, os

@@ -22,7 +22,7 @@ Semantics pinned down here and reproduced by the plain-Python reference in the t
   loop iterations (one per expansion, plus the one that finds the open list empty).
 * ``cost`` is the length of the returned path from its move counts,
   ``n_straight + n_diag * float32(sqrt 2)`` rounded to float32 once
-  (:func:`jaxplan.search.common.path_cost`), not the float32 ``g`` the search accumulated
+  (:func:`jaxplan.search.path_cost`), not the float32 ``g`` the search accumulated
   move by move (1777.9921 against 1777.9971 for 1440 straight and 239 diagonal moves); the
   priorities stay float32 sums. ``inf`` when there is no path; with ``PATH_OVERFLOW`` (the
   buffer holds only the path's last ``max_path`` cells) it is the accumulated ``g`` of the goal.
@@ -36,11 +36,11 @@ expansion thus costs O(H + W) vector work instead of the O(H * W) of a whole-gri
 with no data-dependent shapes. The loop is a ``lax.while_loop`` capped statically at
 ``max_steps`` (default ``H * W``, which can never be hit, since each node is expanded at
 most once). The path is read back from the parent array into a fixed buffer of ``max_path``
-cells padded with ``-1`` (:func:`jaxplan.search.common.read_paths`).
+cells padded with ``-1`` (:func:`jaxplan.search._common.read_paths`).
 
 Batching. The search is written on an explicit batch axis (:func:`search_batched`), and
 :func:`search_core` (one map) is a ``jax.custom_batching.custom_vmap`` function whose
-batching rule calls it (:func:`jaxplan.search.common.batched_pair`): a plain ``vmap`` of a
+batching rule calls it (:func:`jaxplan.search._common.batched_pair`): a plain ``vmap`` of a
 ``while_loop`` with a per-lane condition makes XLA ``select`` between the old and new value
 of *every* state array of every lane at every step (O(B * H * W) per step, plus copies).
 Here the loop condition is the scalar ``any(active)``, finished lanes do O(1) masked no-op
@@ -49,11 +49,11 @@ one batch axis. Per-cell state is flat over ``B * H * W`` (one 1-D gather / scat
 array per step): ``g``, ``parent`` and ``priority`` only; "seen" is ``g < inf`` and
 "closed" is ``g < inf and priority == inf``, so no mask arrays are scattered, and the
 popped node's priority reset shares the neighbours' scatter. The legal moves of every cell
-are packed into one ``uint8`` before the loop (:func:`jaxplan.search.common.pack_moves`: one
+are packed into one ``uint8`` before the loop (:func:`jaxplan.search._common.pack_moves`: one
 gather per expansion instead of 24 occupancy look-ups), and the tie-break reductions are
 plain ``min`` over an iota (XLA:CPU vectorises them; the (value, index) reduction of
 ``argmax`` it does not). The step (:func:`expand_step`) is the one the lane-refill engine
-(:mod:`jaxplan.search.refill`) runs too. What each of these choices bought is in
+(:mod:`jaxplan.search`) runs too. What each of these choices bought is in
 the search benchmarks of 2026-12-14 in the documentation ("The exact core, piece by piece").
 
 In-place updates. XLA keeps the scatters into the loop-carried ``g`` / ``priority`` /
@@ -79,8 +79,8 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int, Shaped
 
 from jaxplan import backend as _backend
 from jaxplan import grid
-from jaxplan.search import native
-from jaxplan.search.common import (
+from jaxplan.search import _native as native
+from jaxplan.search._common import (
     INF,
     AStarResult,
     SearchConfig,
@@ -160,9 +160,9 @@ def expand_step(
     arrays: SearchArrays, lanes: LaneQuery, moves: Int[Array, "MN"], h: Float[Array, "LN"], shape
 ) -> Expansion:
     """One exact A* expansion for every active lane (the step of :func:`search_batched` and
-    of :func:`jaxplan.search.refill.search_refill`).
+    of :func:`jaxplan.search.search_refill`).
 
-    ``moves`` holds the packed legal moves (:func:`jaxplan.search.common.pack_moves`) of the
+    ``moves`` holds the packed legal moves (:func:`jaxplan.search._common.pack_moves`) of the
     lanes' maps, ``h`` the heuristic of each lane's goal, flat like ``arrays.g``; ``shape``
     is the static map shape ``(H, W)``. Inactive lanes do masked no-op updates (scatters to
     a dropped index).
@@ -344,7 +344,7 @@ def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarR
 @functools.cache
 def _searches(config: SearchConfig):
     """``(single, batched)`` searches: ``batched(occ[B,H,W], start[B,2], goal[B,2], w[B])``
-    and its one-map version (see :func:`jaxplan.search.common.batched_pair`)."""
+    and its one-map version (see :func:`jaxplan.search._common.batched_pair`)."""
     return batched_pair(functools.partial(_search_batched_impl, config=config))
 
 
@@ -368,8 +368,8 @@ def search_core(
         start: ``(2,)`` int ``(row, col)`` cell.
         goal: ``(2,)`` int ``(row, col)`` cell.
         w: the weight of eq. (8), ``()`` float in [0, 1].
-        config: the static options (:class:`~jaxplan.search.common.SearchConfig`).
-        **options: :class:`~jaxplan.search.common.SearchConfig` fields as keywords
+        config: the static options (:class:`~jaxplan.search.SearchConfig`).
+        **options: :class:`~jaxplan.search.SearchConfig` fields as keywords
             (``heuristic=...``), replacing the config's.
 
     Returns:
@@ -404,7 +404,7 @@ def search_batched(
         start: ``(B, 2)`` int ``(row, col)`` cells.
         goal: ``(B, 2)`` int ``(row, col)`` cells.
         w: the weight, ``()`` or ``(B,)`` float in [0, 1].
-        config: the static options (:class:`~jaxplan.search.common.SearchConfig`).
+        config: the static options (:class:`~jaxplan.search.SearchConfig`).
         **options: its fields as keywords, replacing the config's.
 
     Returns:
@@ -412,7 +412,7 @@ def search_batched(
 
     Raises:
         ValueError: batch sizes that differ, naming the arguments and their sizes
-            (:func:`~jaxplan.search.common.query_batch`).
+            (:func:`~jaxplan.search._common.query_batch`).
     """
     cfg = search_config(config, **options)
     b = query_batch(occ, start, goal, w)
@@ -435,7 +435,7 @@ def use_native(backend: str) -> bool:
 
 
 def native_options(cfg: SearchConfig) -> dict:
-    """The static options of :mod:`jaxplan.search.native`'s searches, from a config."""
+    """The static options of :mod:`jaxplan.search`'s searches, from a config."""
     return dict(
         heuristic=cfg.heuristic, diagonal=cfg.diagonal, max_expansions=cfg.max_steps, max_path=cfg.max_path
     )
@@ -459,16 +459,16 @@ def astar(
       goal: the goal cell, ``(2,)`` int ``(row, col)``.
       w: weight in [0, 1], ``()``; 0.5 is A*, 1 Dijkstra, 0 greedy best-first. A traced
         array under ``vmap``, so sweeping it never recompiles.
-      config: static options, :class:`~jaxplan.search.common.SearchConfig`.
+      config: static options, :class:`~jaxplan.search.SearchConfig`.
       **options: its fields as keywords, replacing the config's: ``heuristic``
         (``"euclidean"``, the paper's default, ``"manhattan"``, ``"chebyshev"``,
         ``"octile"``), ``diagonal`` (``"no_corner_cutting"``, default, ``"no_squeeze"``,
         ``"allow"``), ``max_steps`` (cap on expansions, default H * W, never hit),
         ``max_path`` (path buffer length, default
-        :func:`~jaxplan.search.common.default_max_path`), ``backend`` (``"auto"``, default:
+        :func:`~jaxplan.search.default_max_path`), ``backend`` (``"auto"``, default:
         the native C++ kernel when it is built and JAX runs on the CPU, else the JAX search;
         ``"native"`` or ``"jax"``; both give the same results, bit for bit,
-        :mod:`jaxplan.search.native`); ``max_expansions`` is accepted as the former name of
+        :mod:`jaxplan.search`); ``max_expansions`` is accepted as the former name of
         ``max_steps``.
 
     Returns:

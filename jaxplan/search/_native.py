@@ -1,7 +1,7 @@
 """Exact weighted A* on CPU through the native kernel, inside ``jit`` and ``vmap`` (jax.ffi).
 
 The kernel (``jaxplan/native/astar.cc``, loaded by :mod:`jaxplan.native`) runs the same
-search as :func:`jaxplan.search.astar.search_core`, bit for bit: float32 priorities
+search as :func:`jaxplan.search.search_core`, bit for bit: float32 priorities
 ``fl(fl(w * g) + fl((1 - w) * h))``, the ``(priority, h, flat index)`` tie-break, no
 reopening, the three diagonal rules, the four heuristics, the same status codes, and the
 same result fields (``found, status, cost, path, path_len, expanded, generated, steps`` and
@@ -33,7 +33,7 @@ import numpy as np
 from jaxplan import backend as _backend
 from jaxplan import grid
 from jaxplan import native as _native
-from jaxplan.search.common import BACKENDS, AStarResult, default_max_path, query_batch
+from jaxplan.search._common import BACKENDS, AStarResult, default_max_path, query_batch
 
 
 @functools.cache
@@ -98,9 +98,9 @@ def search_core(
     max_expansions: int | None = None,
     max_path: int | None = None,
 ) -> AStarResult:
-    """:func:`jaxplan.search.astar.search_core` on the native kernel (one map; ``vmap`` it).
+    """:func:`jaxplan.search.search_core` on the native kernel (one map; ``vmap`` it).
 
-    Same arguments, same :class:`~jaxplan.search.astar.AStarResult`, bit for bit. Invalid
+    Same arguments, same :class:`~jaxplan.search.AStarResult`, bit for bit. Invalid
     cells and weights give ``INVALID_INPUT`` per lane; wrong shapes a ``ValueError``.
     """
     _native.ensure_loaded()
@@ -145,7 +145,7 @@ def search_batched(
 
 
 def plan_backend(backend: str, mode: str, devices) -> str:
-    """The search :func:`jaxplan.search.batched.plan_batch` runs: ``"native"`` only for mode
+    """The search :func:`jaxplan.search.plan_batch` runs: ``"native"`` only for mode
     ``"exact"`` on CPU devices (``backend="native"`` otherwise raises ``ValueError``)."""
     grid.check_choice(backend, BACKENDS, "backend")
     if backend == "jax":
@@ -205,7 +205,7 @@ def plan_queries(
     progress=False,
     device=None,
 ):
-    """All queries of :func:`~jaxplan.search.batched.plan_batch` on the kernel, in input order.
+    """All queries of :func:`~jaxplan.search.plan_batch` on the kernel, in input order.
 
     ``occ`` is a NumPy ``(H, W)`` (shared: passed once per call) or ``(Q, H, W)``; ``w`` is
     ``(Q,)``. No screening and no grouping: the kernel's lanes are independent (no lock-step,

@@ -21,17 +21,17 @@ work before searching:
 ``BatchResult.useful_fraction`` is the fraction of loop-step slots (lane x step of every
 chunk, padding lanes included) in which a lane did useful work.
 With ``refill=True`` (mode ``"exact"`` only) steps 2-3 are replaced by **lane refill**
-(:func:`jaxplan.search.refill.search_refill`): all searched queries go into one queue,
+(:func:`jaxplan.search.search_refill`): all searched queries go into one queue,
 hardest first (descending octile distance, so the long ones do not form the tail), and
 ``chunk`` lanes take the next query as soon as theirs ends; ``useful_fraction`` is then
 sum of steps / (loop iterations x lanes) and ``n_chunks`` is the number of devices used.
 The queue is padded to a multiple of ``chunk`` with invalid dummy queries (one step each) so
 that screening does not change the compiled shape at every call.
-The search itself is :func:`jaxplan.search.astar.search_batched` (``mode="exact"``),
-:func:`jaxplan.search.wavefront.band_astar` (``"band"``) or
-:func:`jaxplan.search.wavefront.bellman_ford` (``"bf"``), jitted per chunk shape by
+The search itself is :func:`jaxplan.search.search_batched` (``mode="exact"``),
+:func:`jaxplan.search.band_astar` (``"band"``) or
+:func:`jaxplan.search.bellman_ford` (``"bf"``), jitted per chunk shape by
 :func:`chunk_search`; every mode reports the
-:class:`~jaxplan.search.common.SearchResult` fields.
+:class:`~jaxplan.search.SearchResult` fields.
 """
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ from jaxtyping import ArrayLike, Float, Int, Shaped
 
 from jaxplan import grid
 from jaxplan.memory import oom_named
-from jaxplan.search.astar import search_batched
-from jaxplan.search.common import (
+from jaxplan.search._astar import search_batched
+from jaxplan.search._common import (
     SearchConfig,
     SearchResult,
     query_batch,
@@ -57,8 +57,8 @@ from jaxplan.search.common import (
     valid_queries,
     weight_ok,
 )
-from jaxplan.search.refill import jitted_refill
-from jaxplan.search.wavefront import band_astar, bellman_ford
+from jaxplan.search._refill import jitted_refill
+from jaxplan.search._wavefront import band_astar, bellman_ford
 from jaxplan.status import Status
 
 MODES = ("exact", "band", "bf")
@@ -67,7 +67,7 @@ MODES = ("exact", "band", "bf")
 
 class BatchResult(NamedTuple):
     """Results of :func:`plan_batch`, NumPy arrays in the input order (Q queries): the
-    :class:`~jaxplan.search.common.SearchResult` fields of the mode's search, then the
+    :class:`~jaxplan.search.SearchResult` fields of the mode's search, then the
     driver's counters. Screened queries have 0 ``expanded``, ``generated`` and ``steps``."""
 
     found: np.ndarray  # (Q,), bool: a path to the goal was found
@@ -286,14 +286,14 @@ def plan_batch(
         ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to get N CPU devices.
       progress: a progress bar (stderr) over the searched queries, advanced as each chunk
         (with ``refill``: each device's queue) comes back.
-      config: the static search options (:class:`~jaxplan.search.common.SearchConfig`).
+      config: the static search options (:class:`~jaxplan.search.SearchConfig`).
       **options: its fields as keywords, replacing the config's:
         ``heuristic``, ``diagonal``, ``max_steps``, the loop cap of the mode (expansions /
         steps / sweeps), ``max_path``, the path buffer, ``backend``: ``"auto"`` (default:
         the native C++ kernel for mode ``"exact"`` when it is built and the devices are
         CPUs, else JAX), ``"native"`` or ``"jax"``; reported in ``BatchResult.backend``. The
         native search runs every query in a few kernel calls
-        (:func:`jaxplan.search.native.plan_queries`): no screening, grouping, chunking or
+        (:func:`jaxplan.search._native.plan_queries`): no screening, grouping, chunking or
         refill (its lanes do not run in lock-step), so unreachable queries report the counts
         of their search instead of 0; status, cost and path are the same, bit for bit).
 
@@ -304,7 +304,7 @@ def plan_batch(
 
     Raises:
       ValueError: a bad mode, option or input, naming it; batch sizes that differ (``occ``,
-        ``starts``, ``goals``, ``w``: :func:`~jaxplan.search.common.query_batch`), naming
+        ``starts``, ``goals``, ``w``: :func:`~jaxplan.search._common.query_batch`), naming
         each with its size.
       jaxplan.memory.MemoryBudgetError: an allocation failed (the message names the size
         and ``chunk``).
@@ -332,7 +332,7 @@ def plan_batch(
     config = config._replace(max_path=pcap)  # one compiled chunk whether it was given or not
     wq = np.broadcast_to(w, (q,)).copy()
     devs = list(jax.local_devices() if devices is None else devices)
-    from jaxplan.search import native
+    from jaxplan.search import _native as native
 
     if native.plan_backend(config.backend, mode, devs) == "native":
         kw = dict(

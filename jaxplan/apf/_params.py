@@ -69,12 +69,12 @@ class APFConfig(NamedTuple):
     ``lanes`` and ``refill_every`` only tune the JAX batch engine (how many problems run side
     by side and how often finished lanes take new ones); results do not depend on them.
     ``backend`` picks the implementation of the rollouts: ``"native"`` (the C++ kernel of
-    :mod:`jaxplan.apf.native`: problems run independently on the CPU threads, eight at a
+    :mod:`jaxplan.apf`: problems run independently on the CPU threads, eight at a
     time in vector lanes where the CPU has AVX2), ``"jax"`` (the XLA
-    engine of :mod:`jaxplan.apf.engine`, any device) or ``"auto"`` (native on a CPU when the
+    engine of :mod:`jaxplan.apf`, any device) or ``"auto"`` (native on a CPU when the
     kernel is built, else JAX; :mod:`jaxplan.backend`). Both run the same model in the same
     float32 operations and give the same results bit for bit, batched or alone (see
-    :mod:`jaxplan.apf.native`).
+    :mod:`jaxplan.apf`).
     """
 
     max_steps: int = 2000  # rollout cap
@@ -200,7 +200,7 @@ side (the concepts page on status codes, "The ranges"), so both backends compute
 :func:`check_params` refuses a value outside, and :func:`params_valid` marks its lane: both
 read this one table."""
 if tuple(RANGES) != APFParams._fields:  # pragma: no cover - a contract broken by an edit
-    raise RuntimeError("apf.params.RANGES must list the APFParams fields in their order")
+    raise RuntimeError("apf.RANGES must list the APFParams fields in their order")
 
 
 def _bounds(config: APFConfig) -> dict[str, Bound]:

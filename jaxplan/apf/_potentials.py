@@ -30,7 +30,7 @@ over obstacles, it is smooth where the nearest cell changes (the nearest mode's 
 there), and it is what makes the Table 3 parameters work on the paper scenario.
 
 :func:`total_potential` is the definition; :func:`potential_force` is ``-jax.grad`` of it.
-The rollout engine (:mod:`jaxplan.apf.engine`) evaluates the same gradient in closed form,
+The rollout engine (:mod:`jaxplan.apf`) evaluates the same gradient in closed form,
 and the tests hold the two together.
 """
 
@@ -45,7 +45,7 @@ from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
-from jaxplan.apf.params import DEFAULT_CONFIG, APFConfig, APFParams, as_f32, window_half
+from jaxplan.apf._params import DEFAULT_CONFIG, APFConfig, APFParams, as_f32, window_half
 from jaxplan.grid import rounded, square_gap
 
 
@@ -354,7 +354,7 @@ def potential_force(
         The force, ``(2,)`` float32.
 
     >>> import jax.numpy as jnp
-    >>> from jaxplan.apf.params import default_params
+    >>> from jaxplan.apf import default_params
     >>> occ = jnp.zeros((9, 9), bool)
     >>> potential_force(occ, jnp.array([4.0, 4.0]), jnp.array([4.0, 5.0]), default_params())[1].item()
     20.0

@@ -26,8 +26,7 @@ import numpy as np
 
 from jaxplan import apf, hybrid, metrics
 from jaxplan.native.closing import closed_map
-from jaxplan.search.astar import search_core
-from jaxplan.search.common import search_config
+from jaxplan.search import search_config, search_core
 
 APF_FIELDS = tuple(apf.APFParams._fields)
 """The rollout parameters a sweep can vary: every :class:`jaxplan.apf.APFParams` field."""
@@ -60,7 +59,7 @@ _ASTAR_STATIC = ("heuristic", "diagonal", "preprocess", "backend")
 
 
 def search_options(static: dict):
-    """The sweep's :class:`~jaxplan.search.common.SearchConfig` (ValueError on a bad option)."""
+    """The sweep's :class:`~jaxplan.search.SearchConfig` (ValueError on a bad option)."""
     return search_config(
         heuristic=static.get("heuristic"), diagonal=static.get("diagonal"), backend=static.get("backend")
     )
@@ -161,7 +160,7 @@ def _planner_check(kind: str):
             acfg, cfg = planner_configs(static, params)
         except TypeError as e:
             raise ValueError(f"bad static options {static}: {e}") from e
-        apf.params.check_config(acfg)
+        apf.check_config(acfg)
         _ = cfg.search  # the search options, checked (ValueError naming the bad one)
         if cfg.smoothing not in ("segmented", "global", "none"):
             raise ValueError(

@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxplan.maps.scenario import TABLE3
+from jaxplan.maps._scenario import TABLE3
 
 SIZE = 20
 

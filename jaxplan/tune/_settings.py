@@ -17,8 +17,8 @@ import numpy as np
 
 from jaxplan import apf, hybrid
 from jaxplan._checks import Range, check_number
-from jaxplan.apf.params import APFConfig, APFParams
-from jaxplan.tune.surrogate import DEFAULT_SURROGATE, SurrogateConfig
+from jaxplan.apf import APFConfig, APFParams
+from jaxplan.tune._surrogate import DEFAULT_SURROGATE, SurrogateConfig
 
 TUNABLE = ("k_att", "k_rep", "rho0", "k_att_tra", "rho0_tra", "step_apf")
 """Gains the surrogate can tune (all are APFParams fields)."""
@@ -35,7 +35,7 @@ PLANNERS = tuple(DEFAULT_TUNED)
 """The planners ``jaxplan tune`` tunes."""
 GENERATORS = ("clutter", "traps", "rectangles", "rooms", "maze", "passages", "mixture")
 """Map generators (the sweep runner's: "clutter" is uniform at ``density``, the others are
-:data:`jaxplan.maps.structured.GENERATORS`, e.g. "traps" for concave traps)."""
+:data:`jaxplan.maps.GENERATORS`, e.g. "traps" for concave traps)."""
 SPLIT_OFFSETS = {"train": 0, "val": 1_000_000, "test": 2_000_000}
 """Map ``i`` of a split is map ``offset + i`` of the sweep runner's draw
 ``fold_in(key(seed), .)``; train maps start at 0, so a sweep of ``n`` maps with the same seed
@@ -118,13 +118,13 @@ at least 20 cells apart.
 * ``rooms-64``: rooms of side 8 behind one-cell walls, one one-cell door per wall segment;
 * ``maze-64``: the binary-tree maze, one-cell corridors;
 * ``passages-64``: 3 walls across the map, each with a one-cell gap
-  (:func:`jaxplan.maps.structured.passages`);
+  (:func:`jaxplan.maps.passages`);
 * ``goal-wall-64``: 24 rectangles of side 2-8, the goal on a free cell next to an obstacle;
 * ``moving-64``: 10 % clutter and 24 moving obstacles going back and forth on segments of 6-16
   cells at 1-2 cells per time unit (the robot moves at 1: they are faster), none within 4
-  cells of the start (:func:`jaxplan.maps.structured.moving`); touching one is a collision, a failure.
+  cells of the start (:func:`jaxplan.maps.moving`); touching one is a collision, a failure.
   The sweep runner has no moving obstacles, so its grid runs on the tuner's own rollouts
-  (:func:`jaxplan.tune.methods.grid_rollouts`);
+  (:func:`jaxplan.tune.grid_rollouts`);
 * ``moving-slow-64``: 10 % clutter and 48 moving obstacles slower than the robot (0.25-0.75
   cells per time unit), so that a planner that reacts in time avoids them;
 * ``moving-clutter25-64``: 25 % clutter and 16 moving obstacles at 0.5-1.5;
@@ -193,7 +193,7 @@ class TuneSettings(NamedTuple):
     max_steps: int = 1500  # step cap of the real rollouts (the sweep runner's default); 0: derived
     #   from the run's maps (jaxplan.tune.resolve_max_steps: planner.step_cap of the longest path)
     surrogate: SurrogateConfig = DEFAULT_SURROGATE
-    moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.structured.moving's keyword
+    moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.moving's keyword
     #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate sees them with
     #   surrogate.moving (off by default).
 
@@ -252,7 +252,7 @@ def check_settings(s: TuneSettings) -> None:
         raise ValueError(f"generator_params need a single generator, got {s.generator!r}")
     for name, r in SETTINGS_RANGES.items():
         check_number(name, getattr(s, name), r)
-    from jaxplan.sweep.runner import check_generator
+    from jaxplan.sweep import check_generator
 
     for g in fams:  # names and values of generator_params, as the sweep does
         check_generator(sweep_spec(s._replace(generator=g), 1))
@@ -261,7 +261,7 @@ def check_settings(s: TuneSettings) -> None:
     if s.moving:
         import inspect
 
-        from jaxplan.maps.structured import moving
+        from jaxplan.maps import moving
 
         allowed = set(inspect.signature(moving).parameters) - {"key", "occ", "start"}
         for name in s.moving:
@@ -289,9 +289,9 @@ def check_settings(s: TuneSettings) -> None:
 
 def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
     """The :class:`jaxplan.sweep.SweepSpec` of a run's maps (documented as
-    :func:`jaxplan.tune.problems.sweep_spec`; here, below the problems, so that
+    :func:`jaxplan.tune.sweep_spec`; here, below the problems, so that
     :func:`check_settings` checks the generator's options as the sweep does)."""
-    from jaxplan.sweep.runner import SweepSpec
+    from jaxplan.sweep import SweepSpec
 
     return SweepSpec(
         kind=settings.planner,
@@ -309,7 +309,7 @@ def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
 def families(settings: TuneSettings) -> tuple[str, ...]:
     """The map families of a run: ``settings.generator`` split at ``+`` ("clutter+traps+rooms":
     each split draws about the same number of maps from each, see
-    :func:`jaxplan.tune.problems.make_problems`).
+    :func:`jaxplan.tune.make_problems`).
 
     >>> families(TuneSettings(generator="clutter+rooms"))
     ('clutter', 'rooms')
@@ -372,11 +372,11 @@ def from_raw(raw: dict, base: APFParams, space: Space) -> APFParams:
             vals[n] = space.rho0_min + (space.rho0_max - space.rho0_min) * jax.nn.sigmoid(raw[n])
         else:
             vals[n] = jnp.exp(raw[n])
-        # kept inside the parameter's range (jaxplan.apf.params.RANGES): a log-space step
+        # kept inside the parameter's range (jaxplan.apf.RANGES): a log-space step
         # past 1e6 would make the real planner's lanes INVALID_INPUT
-        r = apf.params.RANGES[n]
+        r = apf.RANGES[n]
         vals[n] = jnp.clip(vals[n], r.low, space.rho0_max if r.high is None else r.high)
-    return apf.params.as_f32(base)._replace(**vals)
+    return apf.as_f32(base)._replace(**vals)
 
 
 __all__ = [

@@ -1,6 +1,6 @@
 """Map files: one loader per format, each with an explicit obstacle convention.
 
-* ``.map`` (MovingAI, :func:`jaxplan.maps.movingai.read_map`): the characters decide, ``.``
+* ``.map`` (MovingAI, :func:`jaxplan.maps.read_map`): the characters decide, ``.``
   and ``G`` free, ``@ O T S W`` obstacles.
 * ``.png`` / ``.pgm`` (:func:`read_image`): a picture, dark = obstacle by default (as in ROS
   maps): a cell is an obstacle when its gray level (0 black .. 1 white) is below
@@ -22,7 +22,7 @@
 
 :func:`load_map` picks the loader by the file's extension. Writers
 (:func:`write_image`, :func:`write_ros`, ``np.save`` of a bool array,
-:func:`jaxplan.maps.movingai.write_map`) round-trip with the readers. Malformed, truncated or
+:func:`jaxplan.maps.write_map`) round-trip with the readers. Malformed, truncated or
 oversized files (more than :data:`MAX_CELLS` cells declared) raise ``ValueError`` naming the
 file; nothing is unpickled. Every reader checks the size its file declares (and the memory
 the reading needs against a budget, ``memory=``) before it reads a cell.
@@ -39,7 +39,7 @@ from jaxtyping import ArrayLike
 
 from jaxplan import grid
 from jaxplan._optional import require
-from jaxplan.maps import movingai
+from jaxplan.maps import _movingai as movingai
 from jaxplan.maps._size import MAX_CELLS as _MAX_CELLS
 from jaxplan.maps._size import check_size, reading
 
@@ -400,7 +400,7 @@ def load_map(
     Args:
         path: a ``.map`` (MovingAI), ``.npy``, ``.png``, ``.pgm`` or ROS ``.yaml`` file, or
             ``"sample:arena"``, the MovingAI map shipped with jaxplan
-            (:func:`jaxplan.maps.movingai.sample_path`).
+            (:func:`jaxplan.maps.sample_path`).
         threshold: for images, see :func:`read_image`.
         invert: for images, see :func:`read_image`.
         unknown_free: for ROS maps, see :func:`read_ros`.

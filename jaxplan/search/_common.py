@@ -15,10 +15,10 @@
   written on a batch axis the batching rule of its own one-map version.
 * :func:`path_cost`, the reported cost of a path from its move counts (below).
 
-Path cost. Every engine that returns a path (:func:`jaxplan.search.astar.search_core` and
-:func:`~jaxplan.search.astar.astar`, :func:`jaxplan.search.refill.search_refill`,
-:func:`jaxplan.search.wavefront.band_astar`, :func:`jaxplan.search.wavefront.bellman_ford`,
-and through them :func:`jaxplan.search.batched.plan_batch`) reports as ``cost`` the length of
+Path cost. Every engine that returns a path (:func:`jaxplan.search.search_core` and
+:func:`~jaxplan.search.astar`, :func:`jaxplan.search.search_refill`,
+:func:`jaxplan.search.band_astar`, :func:`jaxplan.search.bellman_ford`,
+and through them :func:`jaxplan.search.plan_batch`) reports as ``cost`` the length of
 that path from its move counts, :func:`path_cost`: ``n_straight + n_diag * float32(sqrt 2)``
 rounded to float32 *once*. The float32 ``g`` a search accumulates move by move rounds at
 every addition (1777.9921 for a path of 1440 straight and 239 diagonal moves, whose length
@@ -59,7 +59,7 @@ INF = np.float32(np.inf)
 
 
 class AStarResult(NamedTuple):
-    """Result of exact A*: the :class:`~jaxplan.search.common.SearchResult` fields, then the
+    """Result of exact A*: the :class:`~jaxplan.search.SearchResult` fields, then the
     closed and open lists (add a leading batch axis under ``vmap``)."""
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
@@ -174,9 +174,9 @@ def search_config(config: SearchConfig | None = None, **options: object) -> Sear
 class SearchResult(NamedTuple):
     """The per-query fields of every search (add leading batch axes under ``vmap``).
 
-    :class:`~jaxplan.search.astar.AStarResult`, :class:`~jaxplan.search.refill.RefillResult`,
-    :class:`~jaxplan.search.wavefront.BandResult` and
-    :class:`~jaxplan.search.wavefront.BFResult` start with these fields, in this order and
+    :class:`~jaxplan.search.AStarResult`, :class:`~jaxplan.search.RefillResult`,
+    :class:`~jaxplan.search.BandResult` and
+    :class:`~jaxplan.search.BFResult` start with these fields, in this order and
     with this meaning (each engine's docstring says what it counts as an expansion), then add
     their diagnostics; :func:`search_fields` takes these fields out of any of them.
     """

@@ -1,6 +1,6 @@
 """``jaxplan sweep``: parse the command line into a :class:`SweepSpec`, validate it whole,
 then run it (resumable: rerun the same command after an interruption). As one of N
-processes (``--num-processes``, see :mod:`jaxplan.sweep.distributed`) it runs its share of
+processes (``--num-processes``, see :mod:`jaxplan.sweep`) it runs its share of
 the chunks; process 0 then waits for the others' and writes ``results.csv``."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ import numpy as np
 
 from jaxplan import presets
 from jaxplan._argparse import OneLineParser
-from jaxplan.sweep import distributed
-from jaxplan.sweep.kinds import KINDS
-from jaxplan.sweep.runner import ChunkFailedError, SweepSpec, check, my_chunks, run_sweep, write_csv
+from jaxplan.sweep import _distributed as distributed
+from jaxplan.sweep._kinds import KINDS
+from jaxplan.sweep._runner import ChunkFailedError, SweepSpec, check, my_chunks, run_sweep, write_csv
 
 
 def parse_param(text: str) -> tuple[str, list[float]]:
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def spec_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> SweepSpec:
-    """The :class:`~jaxplan.sweep.runner.SweepSpec` of parsed options, checked whole (a bad
+    """The :class:`~jaxplan.sweep.SweepSpec` of parsed options, checked whole (a bad
     one is ``ap.error``: one line, exit status 2)."""
     names = [n for n, _ in args.param]
     dup = sorted({n for n in names if names.count(n) > 1})

@@ -1,13 +1,13 @@
 """Gradient-free tuning on the real planner's success: random search and an evolution strategy.
 
-Both spend *rollouts of the real planner* (:func:`jaxplan.tune.evaluation.evaluate`: the
+Both spend *rollouts of the real planner* (:func:`jaxplan.tune.evaluate`: the
 batched engine, exactly :func:`jaxplan.hybrid.hybrid_plan`'s rollout) on training maps, and
 both stop before a budget given in those rollouts, validation included, so that they can be
-compared with the surrogate (:func:`jaxplan.tune.methods.tune`, whose ``rollouts["total"]``
+compared with the surrogate (:func:`jaxplan.tune.tune`, whose ``rollouts["total"]``
 counts its surrogate and validation rollouts the same way) and the grid at equal cost.
 
 * :func:`random_search`: candidate 0 is the start (Table 3 unless given), the others are
-  drawn uniformly in the unconstrained space of :class:`~jaxplan.tune.settings.Space` inside
+  drawn uniformly in the unconstrained space of :class:`~jaxplan.tune.Space` inside
   :data:`BOX` (log-uniform for the positive gains, uniform in the ``rho0`` logit); every
   candidate runs on the same ``maps_per_eval`` training maps; the best (success, then the
   shorter mean length) is validated once.
@@ -37,12 +37,12 @@ import numpy as np
 from jaxtyping import Array
 
 from jaxplan import apf
-from jaxplan.apf.params import APFParams
+from jaxplan.apf import APFParams
 from jaxplan.status import Status
-from jaxplan.tune.evaluation import evaluate, summarize
-from jaxplan.tune.methods import TuneResult, better, new_history, record_validation
-from jaxplan.tune.problems import Problems, take
-from jaxplan.tune.settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
+from jaxplan.tune._evaluation import evaluate, summarize
+from jaxplan.tune._methods import TuneResult, better, new_history, record_validation
+from jaxplan.tune._problems import Problems, take
+from jaxplan.tune._settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
 
 BOX = {
     "k_att": (5.0, 160.0),
@@ -53,7 +53,7 @@ BOX = {
     "step_apf": (0.025, 0.1),
 }
 """The box random search draws from (per tunable gain: a factor 2 beyond the default grid's
-ends, :data:`jaxplan.tune.settings.GRID`; ``rho0`` the whole range of the parametrisation)."""
+ends, :data:`jaxplan.tune.GRID`; ``rho0`` the whole range of the parametrisation)."""
 
 
 def _fitness(problems: Problems, p: APFParams, settings: TuneSettings, config) -> tuple[float, float]:
@@ -120,7 +120,7 @@ def random_search(
       progress: a tqdm bar.
 
     Returns:
-      :class:`~jaxplan.tune.methods.TuneResult`: ``best_step`` is the best candidate's index,
+      :class:`~jaxplan.tune.TuneResult`: ``best_step`` is the best candidate's index,
         ``steps_run`` the candidates run, ``history["loss"]`` ``1 -`` each one's training success.
     """
     import jax
@@ -131,7 +131,7 @@ def random_search(
     t0 = time.perf_counter()
     config = hybrid_config(settings)
     space = space_of(settings, config.apf)
-    base = apf.default_params() if base is None else apf.params.as_f32(base)
+    base = apf.default_params() if base is None else apf.as_f32(base)
     n_eval = min(int(maps_per_eval), int(train.occ.shape[0]))
     n_val = int(val.occ.shape[0])
     count = (int(budget) - n_val) // n_eval
@@ -208,7 +208,7 @@ def evolution_strategy(
       progress: a tqdm bar.
 
     Returns:
-      :class:`~jaxplan.tune.methods.TuneResult`: ``best_step`` is the generation of the best
+      :class:`~jaxplan.tune.TuneResult`: ``best_step`` is the generation of the best
         validated mean, ``history["loss"]`` ``1 -`` each generation's mean training success.
     """
     import jax
@@ -223,7 +223,7 @@ def evolution_strategy(
     t0 = time.perf_counter()
     config = hybrid_config(settings)
     space = space_of(settings, config.apf)
-    base = apf.default_params() if base is None else apf.params.as_f32(base)
+    base = apf.default_params() if base is None else apf.as_f32(base)
     n_train, n_val = int(train.occ.shape[0]), int(val.occ.shape[0])
     n_eval = min(int(maps_per_eval), n_train)
     per_gen = population * n_eval

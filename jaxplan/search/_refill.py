@@ -1,23 +1,23 @@
 """Exact weighted A* with **lane refill**: ``L`` lanes work through a queue of ``Q`` queries.
 
-:func:`jaxplan.search.astar.search_batched` runs a fixed batch until its slowest lane ends,
+:func:`jaxplan.search.search_batched` runs a fixed batch until its slowest lane ends,
 so a chunk costs ``lanes x max steps`` slots while only ``sum of steps`` do work (18 % at
 20 x 20, see the search benchmarks in the documentation). Here a lane that finishes its query loads the next one from
 the queue inside the same ``lax.while_loop``, so the loop runs for about
 ``total steps / lanes`` iterations plus one tail.
 
-Per query the results are bit-identical to :func:`~jaxplan.search.astar.search_core`
+Per query the results are bit-identical to :func:`~jaxplan.search.search_core`
 (status, cost, path, path_len, expanded, generated, steps; ``cost`` from the path's move
-counts, :func:`jaxplan.search.common.path_cost`): the expansion step is the same
+counts, :func:`jaxplan.search.path_cost`): the expansion step is the same
 code (same priorities, same ``(priority, h, flat index)`` tie-break, same strict-improvement rule, no
 reopening); only the bookkeeping around it differs. A lane is in one of four phases:
 
 * ``SEARCH``: one expansion per loop step, exactly as in ``search_core``
-  (:func:`jaxplan.search.astar.expand_step`; ``steps`` counts these iterations). It ends on
+  (:func:`jaxplan.search._astar.expand_step`; ``steps`` counts these iterations). It ends on
   the goal pop (-> ``TRACE``), an empty open list, the ``max_steps`` cap or an invalid query
   (-> ``FREE``, result written).
 * ``TRACE``: the path is read back from the lane's parent array, ``trace_unroll`` parent
-  pointers per loop step (:func:`jaxplan.search.common.trace_step`), into a
+  pointers per loop step (:func:`jaxplan.search._common.trace_step`), into a
   ``(Q, max_path)`` output buffer (goal -> start; reversed once after the loop). Then the
   result is written (-> ``FREE``).
 * ``FREE``: waiting for a reset. At most ``resets`` lanes are reset per loop step (the
@@ -44,8 +44,8 @@ from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
-from jaxplan.search.astar import LaneQuery, SearchArrays, expand_step
-from jaxplan.search.common import (
+from jaxplan.search._astar import LaneQuery, SearchArrays, expand_step
+from jaxplan.search._common import (
     INF,
     SearchConfig,
     pack_moves,
@@ -75,7 +75,7 @@ _STATUS, _G_GOAL, _PATH_LEN, _EXPANDED, _GENERATED, _STEPS = range(6)
 
 class RefillResult(NamedTuple):
     """Per-query results of :func:`search_refill`: the
-    :class:`~jaxplan.search.common.SearchResult` fields (leading axis Q), then the loop count."""
+    :class:`~jaxplan.search.SearchResult` fields (leading axis Q), then the loop count."""
 
     found: Bool[Array, "Q"]  # (Q,), bool: a path to the goal was found
     status: Int[Array, "Q"]  # (Q,), int32: a jaxplan.Status code
@@ -357,7 +357,7 @@ def search_refill(
       lanes: lanes searched in parallel (static).
       resets: most lanes refilled per loop step (static; more free lanes wait a step).
       trace_unroll: parent pointers followed per step while reading a path back (static).
-      config: the static search options, as :func:`jaxplan.search.astar.search_core`.
+      config: the static search options, as :func:`jaxplan.search.search_core`.
       **options: its fields as keywords, replacing the config's.
 
     Returns:

@@ -9,10 +9,10 @@ import shlex
 import sys
 
 from jaxplan._argparse import OneLineParser
-from jaxplan.tune.pipeline import METHODS, run
-from jaxplan.tune.report import fmt_rate
-from jaxplan.tune.settings import DEFAULT_SETTINGS, TuneSettings, check_settings, families
-from jaxplan.tune.surrogate import DEFAULT_SURROGATE
+from jaxplan.tune._pipeline import METHODS, run
+from jaxplan.tune._report import fmt_rate
+from jaxplan.tune._settings import DEFAULT_SETTINGS, TuneSettings, check_settings, families
+from jaxplan.tune._surrogate import DEFAULT_SURROGATE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,7 +208,7 @@ def grid_from_args(ap: argparse.ArgumentParser, args, settings: TuneSettings) ->
             grid[name] = [float(v) for v in values.split(",") if v.strip()]
         except ValueError:
             ap.error(f"--grid-param {item!r}: values must be numbers")
-    from jaxplan.sweep.kinds import check_spec
+    from jaxplan.sweep import check_spec
 
     try:
         check_spec(settings.planner, grid, {"max_steps": settings.max_steps or 1})

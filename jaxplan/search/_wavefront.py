@@ -1,7 +1,7 @@
 """Wavefront search: Band A* (many expansions per step) and a goal-bounded Bellman-Ford.
 
 Both are written for one map as whole-grid stencils (``jit(vmap(...))`` at the caller). They
-trade the exact expansion order of :mod:`jaxplan.search.astar` for parallelism: one loop
+trade the exact expansion order of :mod:`jaxplan.search` for parallelism: one loop
 step touches every cell with a handful of shifted array operations (O(8 H W) vector work,
 no gathers or scatters, nothing data-dependent), and the number of *steps* is what drops.
 
@@ -18,7 +18,7 @@ termination ``g(goal) <= C*`` when ``w >= 0.5`` (optimal, for every ``delta``) a
 ``g(goal) <= eps C*`` with ``eps = (1 - w) / w`` below it (``w = 0`` stops as soon as the goal
 is generated: no bound). Counts: ``steps`` loop iterations, ``expanded`` node expansions
 summed over steps (reexpansions counted again), ``generated`` distinct nodes ever opened;
-``cost`` is the returned path's length from its move counts (:mod:`jaxplan.search.common`).
+``cost`` is the returned path's length from its move counts (:mod:`jaxplan.search`).
 
 **Bellman-Ford** (:func:`bellman_ford`). A synchronous min-plus relaxation of the cost-to-go
 field ``d`` from the goal (moves are symmetric, so ``d`` is also the cost from each cell *to*
@@ -28,7 +28,7 @@ changed in the last sweep has ``d + h_start >= d(start)``: values propagated fro
 only grow, so ``d(start)`` is then final and exact (the optimum, up to float32 rounding of
 the sums). With ``bounded=False`` it runs until nothing changes and returns the full exact
 cost-to-go field. The path is read by descending the field from the start; ``cost`` is that
-path's length from its move counts (one float32 rounding, :mod:`jaxplan.search.common`, as
+path's length from its move counts (one float32 rounding, :mod:`jaxplan.search`, as
 for Band A*), while ``field`` keeps the float32 sums of the sweeps. Counts: ``steps``
 sweeps, ``expanded`` cells whose value was propagated to their neighbours (the live cells),
 summed over sweeps (a cell counts again each time its value improved), ``generated`` cells
@@ -54,7 +54,7 @@ from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
-from jaxplan.search.common import (
+from jaxplan.search._common import (
     INF,
     SearchConfig,
     batched_pair,
@@ -67,7 +67,7 @@ from jaxplan.search.common import (
 
 
 class BandResult(NamedTuple):
-    """Result of :func:`band_astar`: the :class:`~jaxplan.search.common.SearchResult` fields,
+    """Result of :func:`band_astar`: the :class:`~jaxplan.search.SearchResult` fields,
     then the final ``g`` (add a leading batch axis under ``vmap``)."""
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
@@ -82,7 +82,7 @@ class BandResult(NamedTuple):
 
 
 class BFResult(NamedTuple):
-    """Result of :func:`bellman_ford`: the :class:`~jaxplan.search.common.SearchResult`
+    """Result of :func:`bellman_ford`: the :class:`~jaxplan.search.SearchResult`
     fields, then the cost-to-go ``field`` (add a leading batch axis under ``vmap``)."""
 
     found: Bool[Array, ""]  # (), bool: the goal is reachable from the start
@@ -120,7 +120,7 @@ def band_astar(
       goal: ``(2,)`` int ``(row, col)``.
       w: weight of eq. (8) in [0, 1], ``()``.
       delta: band width (>= 0) above the least open priority, ``()``.
-      config: static options (:class:`~jaxplan.search.common.SearchConfig`).
+      config: static options (:class:`~jaxplan.search.SearchConfig`).
       **options: its fields as keywords; ``max_steps`` caps the steps (default
         ``4 * H * W``; ``OUT_OF_STEPS`` if hit).
 
@@ -277,7 +277,7 @@ def _bf_batched_impl(occ, start, goal, *, config: SearchConfig, bounded: bool) -
 @functools.cache
 def _bf_fn(config: SearchConfig, bounded: bool):
     """One-map Bellman-Ford whose ``vmap`` (nested too) runs one batched sweep loop over every
-    map (:func:`jaxplan.search.common.batched_pair`)."""
+    map (:func:`jaxplan.search._common.batched_pair`)."""
     return batched_pair(functools.partial(_bf_batched_impl, config=config, bounded=bounded))[0]
 
 
@@ -297,7 +297,7 @@ def bellman_ford(
       start: ``(2,)`` int ``(row, col)``.
       goal: ``(2,)`` int ``(row, col)``.
       bounded: stop once ``d(start)`` is final (static).
-      config: static options (:class:`~jaxplan.search.common.SearchConfig`).
+      config: static options (:class:`~jaxplan.search.SearchConfig`).
       **options: its fields as keywords: ``diagonal``, ``max_path``, and ``max_steps``, the
         cap on sweeps (default ``H * W``, never hit: each sweep fixes at least one more edge
         of every shortest path); ``heuristic`` is not used (the bound is octile).
@@ -326,7 +326,7 @@ def bellman_ford(
 def descend(field, legal, start, goal, found, max_path: int):
     """Path from ``start`` to ``goal`` down a cost-to-go ``field``: each step takes the legal
     move minimising ``cost + field[next]`` (ties: first in :data:`jaxplan.grid.OFFSETS`).
-    Returns ``(path, path_len, overflow)`` like :func:`jaxplan.search.common.extract_path`."""
+    Returns ``(path, path_len, overflow)`` like :func:`jaxplan.search.extract_path`."""
     h, wd = field.shape
     offs = jnp.asarray(grid.OFFSETS)
     mc = jnp.asarray(grid.MOVE_COST)

@@ -7,8 +7,8 @@ import os
 
 import numpy as np
 
-from jaxplan.tune.io import params_doc, save_params
-from jaxplan.tune.settings import families
+from jaxplan.tune._io import params_doc, save_params
+from jaxplan.tune._settings import families
 
 
 def plot_curve(ax, history: dict, best_step: int | None = None):

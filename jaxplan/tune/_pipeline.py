@@ -8,12 +8,12 @@ import os
 import time
 
 from jaxplan import apf
-from jaxplan.tune.evaluation import compare, evaluate, summarize
-from jaxplan.tune.methods import TuneResult, grid_baseline, new_history, record_validation, tune
-from jaxplan.tune.problems import Problems, problem_sets, resolve_max_steps
-from jaxplan.tune.report import save_curve, write_outputs
-from jaxplan.tune.search import evolution_strategy, random_search
-from jaxplan.tune.settings import TuneSettings, check_settings, hybrid_config
+from jaxplan.tune._evaluation import compare, evaluate, summarize
+from jaxplan.tune._methods import TuneResult, grid_baseline, new_history, record_validation, tune
+from jaxplan.tune._problems import Problems, problem_sets, resolve_max_steps
+from jaxplan.tune._report import save_curve, write_outputs
+from jaxplan.tune._search import evolution_strategy, random_search
+from jaxplan.tune._settings import TuneSettings, check_settings, hybrid_config
 
 METHODS = ("surrogate", "grid", "random", "es", "surrogate+es")
 """The tuning methods of :func:`run` (``jaxplan tune --method``)."""
@@ -139,7 +139,7 @@ def run(
         if not isinstance(v, int) or v < 0:
             raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
     if grid is not None:
-        from jaxplan.sweep.kinds import check_spec
+        from jaxplan.sweep import check_spec
 
         check_spec(settings.planner, grid, {"max_steps": settings.max_steps or 1})
     os.makedirs(out_dir, exist_ok=True)

@@ -18,8 +18,8 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import hybrid
 from jaxplan.status import Status
-from jaxplan.tune.settings import CHUNK, SPLIT_OFFSETS, TuneSettings, families, prepare_config
-from jaxplan.tune.settings import sweep_spec as settings_sweep_spec
+from jaxplan.tune._settings import CHUNK, SPLIT_OFFSETS, TuneSettings, families, prepare_config
+from jaxplan.tune._settings import sweep_spec as settings_sweep_spec
 
 
 class Problems(NamedTuple):
@@ -110,7 +110,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
     import jax
     import jax.numpy as jnp
 
-    from jaxplan.sweep.runner import problems_for
+    from jaxplan.sweep import problems_for
 
     if split not in SPLIT_OFFSETS:
         raise ValueError(f"split must be one of {', '.join(SPLIT_OFFSETS)}, got {split!r}")
@@ -170,13 +170,13 @@ MOVING_TAG = 0x6D6F76
 
 def moving_obstacles(settings: TuneSettings, indices, occ, start):
     """The moving obstacles of maps ``indices`` (``settings.moving``: the keyword arguments of
-    :func:`jaxplan.maps.structured.moving`; empty: none, ``(n, 0, 2, 2)`` and ``(n, 0)``).
+    :func:`jaxplan.maps.moving`; empty: none, ``(n, 0, 2, 2)`` and ``(n, 0)``).
     Map ``i``'s come from ``fold_in(fold_in(key(seed), i), MOVING_TAG)``, so they are the
     same for a map whatever else is drawn."""
     import jax
     import jax.numpy as jnp
 
-    from jaxplan.maps.structured import moving
+    from jaxplan.maps import moving
 
     n = len(indices)
     if not settings.moving:

@@ -18,11 +18,11 @@ generator and integer arithmetic are used).
 * :func:`passages`: ``n`` walls across the map (all vertical or all horizontal), each with
   one narrow gap of ``gap`` cells at a random place: every path between two bays threads
   the gaps;
-* :func:`clutter`: uniform random obstacles (:func:`jaxplan.maps.generators.random_map`);
+* :func:`clutter`: uniform random obstacles (:func:`jaxplan.maps.random_map`);
 * :func:`mixture`: one of the above, plus clutter of a given density.
 
 Shapes, counts and sizes are static and checked by the shared checks of
-:mod:`jaxplan.maps.generators` (``check_shape``, ``check_count``, ``check_density``), also
+:mod:`jaxplan.maps` (``check_shape``, ``check_count``, ``check_density``), also
 under ``jit``: a ``ValueError`` naming the argument, never an error from inside JAX.
 
 JAX adaptation: each shape is rasterised by comparisons of the whole grid's row / column
@@ -47,7 +47,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import grid
-from jaxplan.maps.generators import check_count, check_shape, random_map
+from jaxplan.maps._generators import check_count, check_shape, random_map
 
 SHAPES = ("U", "C", "L")
 """The trap shapes of :func:`traps`: U, C (U turned sideways) and L."""

@@ -19,11 +19,11 @@ import numpy as np
 from jaxtyping import Array
 
 from jaxplan import apf
-from jaxplan.apf.params import APFParams
+from jaxplan.apf import APFParams
 from jaxplan.status import Status
-from jaxplan.tune.evaluation import evaluate, real_rollout, summarize
-from jaxplan.tune.problems import Problems, sweep_spec
-from jaxplan.tune.settings import (
+from jaxplan.tune._evaluation import evaluate, real_rollout, summarize
+from jaxplan.tune._problems import Problems, sweep_spec
+from jaxplan.tune._settings import (
     DEFAULT_SETTINGS,
     GRID,
     TuneSettings,
@@ -34,7 +34,7 @@ from jaxplan.tune.settings import (
     space_of,
     to_raw,
 )
-from jaxplan.tune.surrogate import surrogate_batch
+from jaxplan.tune._surrogate import surrogate_batch
 
 
 class TuneResult(NamedTuple):
@@ -130,7 +130,7 @@ def tune(
     config = hybrid_config(settings)
     acfg = config.apf
     space = space_of(settings, acfg)
-    base = apf.default_params() if base is None else apf.params.as_f32(base)
+    base = apf.default_params() if base is None else apf.as_f32(base)
     raw = to_raw(base, space)
     initial = from_raw(raw, base, space)
     opt, schedule = make_optimizer(settings)
@@ -263,7 +263,7 @@ def grid_baseline(
     ``rollouts`` (solvable maps x combinations), ``runs`` (all the sweep ran, unsolvable
     maps included: those end at step 0), ``wall_s`` (compilation included).
     """
-    from jaxplan.sweep.runner import run_sweep
+    from jaxplan.sweep import run_sweep
 
     if len(families(settings)) > 1:
         raise ValueError(f"the grid baseline sweeps one generator, got {settings.generator!r} (grid_maps=0)")
@@ -314,7 +314,7 @@ def grid_rollouts(
 
     import jax
 
-    from jaxplan.tune.problems import take
+    from jaxplan.tune._problems import take
 
     grid = GRID[settings.planner] if grid is None else grid
     names = list(grid)

@@ -1,8 +1,8 @@
 """The surrogate's gradient against central differences of the smoothed *real* objective.
 
 What is compared (:func:`gradient_check`). The tuner descends the surrogate loss
-(:mod:`jaxplan.tune.surrogate`) in the unconstrained coordinates ``u`` of the tuned gains
-(:class:`jaxplan.tune.settings.Space`: logarithms, the ``rho0`` logit). The quantity it
+(:mod:`jaxplan.tune`) in the unconstrained coordinates ``u`` of the tuned gains
+(:class:`jaxplan.tune.Space`: logarithms, the ``rho0`` logit). The quantity it
 should improve is the real planner's outcome, which is piecewise constant in the gains
 (a success, a stall, a collision). Its gradient is zero almost everywhere, so it is smoothed
 first: for a real objective ``J`` (per problem, averaged over the problem set)
@@ -28,7 +28,7 @@ JAX adaptation: every displaced point (``2k + 1`` points for ``k`` tuned gains, 
 descent points) times every smoothing draw is one :class:`APFParams` batch; the real rollouts
 of all of them on all problems are one ``jax.jit(jax.vmap(jax.vmap(follow)))`` call (maps x
 gain sets fold into one batch of the rollout engine); the surrogate gradient is one
-``jax.grad`` of the training loss (:func:`jaxplan.tune.surrogate.surrogate_batch`).
+``jax.grad`` of the training loss (:func:`jaxplan.tune.surrogate_batch`).
 """
 
 from __future__ import annotations
@@ -39,12 +39,12 @@ import numpy as np
 from jaxtyping import Array
 
 from jaxplan import apf
-from jaxplan.apf.params import APFParams
+from jaxplan.apf import APFParams
 from jaxplan.status import Status
-from jaxplan.tune.evaluation import real_rollout
-from jaxplan.tune.problems import Problems
-from jaxplan.tune.settings import TuneSettings, from_raw, hybrid_config, space_of, to_raw
-from jaxplan.tune.surrogate import surrogate_batch
+from jaxplan.tune._evaluation import real_rollout
+from jaxplan.tune._problems import Problems
+from jaxplan.tune._settings import TuneSettings, from_raw, hybrid_config, space_of, to_raw
+from jaxplan.tune._surrogate import surrogate_batch
 
 OBJECTIVES = ("failure", "distance")
 """The real objectives of :func:`gradient_check` (see the module docstring)."""
@@ -208,7 +208,7 @@ def gradient_check(
 
     if not (h > 0 and sigma >= 0 and isinstance(n_smooth, int) and n_smooth >= 1):
         raise ValueError(f"need h > 0, sigma >= 0 and an integer n_smooth >= 1, got {h}, {sigma}, {n_smooth}")
-    base = apf.default_params() if base is None else apf.params.as_f32(base)
+    base = apf.default_params() if base is None else apf.as_f32(base)
     acfg = hybrid_config(settings).apf
     space = space_of(settings, acfg)
     names = list(space.names)
