@@ -28,13 +28,21 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import ArrayLike, Float, Int
 
 
 def is_traced(*trees: object) -> bool:
     """Whether any leaf of ``trees`` is a JAX tracer (inside ``jit`` / ``vmap`` / ``grad``).
 
-    The one test behind :func:`jaxplan.grid.is_traced` and every door that checks concrete
-    inputs only.
+    The entry points validate concrete inputs and run them as one compiled program, and leave
+    traced ones to the caller's transformation; every door that checks concrete inputs only
+    asks this.
+
+    Args:
+        trees: the inputs (arrays, Python values or pytrees of them), any number.
+
+    Returns:
+        True if one of them is traced.
 
     >>> seen = []
     >>> _ = jax.jit(lambda x: seen.append(is_traced(x)) or x)(1.0)
@@ -218,3 +226,182 @@ __all__ = [
     "range_text",
     "ranges_valid",
 ]
+
+
+# --------------------------------------------------------------------------------------
+# Inputs at the Python boundary (before jit): maps, cells, batch sizes, choices
+# --------------------------------------------------------------------------------------
+
+OCCUPANCY_CONVENTION = "bool with True = obstacle, or integers 0/1 with 1 = obstacle"
+"""The obstacle convention of every map input (arrays and ``.npy`` files)."""
+
+
+def as_occupancy(occ: ArrayLike, name: str = "occ") -> np.ndarray:
+    """Validate and convert a map to a NumPy ``bool[H, W]``, ``True`` = obstacle.
+
+    Accepted: ``bool`` arrays (``True`` = obstacle) and integer arrays holding only 0 and 1
+    (1 = obstacle). Refused with a ``ValueError`` that says how to convert, because each has
+    two plausible readings and the wrong one inverts the map:
+
+    * float arrays, even of 0.0 / 1.0 (a normalised image has 1.0 = white = free);
+    * integer arrays with other values (a grayscale image, 0..255: ``img < 128`` if dark
+      cells are obstacles);
+    * arrays that are not 2-D (an RGB image: reduce it to one channel first).
+
+    An integer 0/1 array is always read with 1 = obstacle; an image stored as 0/1 with
+    1 = white = free must be inverted first (``arr == 0``). The ``.npy`` loader
+    (:func:`jaxplan.maps.read_npy`) also refuses a 0/1 file whose cells are mostly 1.
+
+    Args:
+        occ: the map: bool, or integers 0/1, ``(H, W)``.
+        name: the argument's name, for the messages.
+
+    Returns:
+        ``(H, W)`` bool NumPy array.
+
+    Raises:
+        ValueError: an array that has two readings (float, an image, not 2-D), saying how
+            to convert it.
+
+    >>> as_occupancy(np.array([[0, 1], [0, 0]], np.uint8)).tolist()
+    [[False, True], [False, False]]
+    >>> as_occupancy(np.array([[0, 255], [0, 0]], np.uint8))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: occ holds values [0, 255], not only 0/1: a grayscale image? ...
+    """
+    try:
+        arr = np.asarray(occ)
+    except Exception as e:  # pragma: no cover - exotic inputs
+        raise ValueError(f"{name} must be a 2-D boolean-convertible array, got {type(occ).__name__}") from e
+    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
+        raise ValueError(
+            f"{name} has shape {arr.shape}: an RGB(A) image? Reduce it to a 2-D map ({OCCUPANCY_CONVENTION}),"
+            f" e.g. occ = img[..., :3].mean(-1) < 128 if dark = obstacle"
+        )
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be 2-D (H, W), got shape {arr.shape}")
+    if arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ValueError(f"{name} must be non-empty, got shape {arr.shape}")
+    if arr.dtype == bool:
+        return arr
+    if arr.dtype.kind == "f":
+        raise ValueError(
+            f"{name} is a float array ({arr.dtype}), which has no single obstacle reading (1.0 is"
+            f" white = free in a normalised image): pass {OCCUPANCY_CONVENTION}, e.g."
+            f" occ = arr > 0.5 if 1.0 = obstacle, occ = arr < 0.5 if 1.0 = free"
+        )
+    if arr.dtype.kind in "iu":
+        vals = np.unique(arr)
+        if np.all(np.isin(vals, [0, 1])):
+            return arr.astype(bool)
+        shown = vals[:5].tolist() + (["..."] if vals.size > 5 else [])
+        hint = (
+            "a grayscale image? Convert it, e.g. occ = img < 128 if dark = obstacle"
+            " (np.save(path, img < 128) for a map file); labels? occ = arr != 0 if nonzero = obstacle"
+        )
+        raise ValueError(
+            f"{name} holds values {shown}, not only 0/1: {hint}. Maps are {OCCUPANCY_CONVENTION}"
+        )
+    raise ValueError(f"{name} must be {OCCUPANCY_CONVENTION}, got dtype {arr.dtype}")
+
+
+def check_cell(occ: np.ndarray, cell: Int[ArrayLike, "2"] | tuple[int, int], name: str) -> np.ndarray:
+    """Validate one ``(row, col)`` cell against a NumPy map (raises ``ValueError``).
+
+    Args:
+        occ: the map, ``(H, W)`` bool NumPy array.
+        cell: ``(row, col)``: a pair of integers (or an integer array of shape ``(2,)``).
+        name: the argument's name, for the message.
+
+    Returns:
+        ``(2,)`` int32 NumPy cell.
+
+    Raises:
+        ValueError: not two integers, outside the map, or on an obstacle.
+    """
+    c = np.asarray(cell)
+    if c.shape != (2,) or c.dtype.kind not in "iu":
+        if c.shape == (2,) and c.dtype.kind == "f" and np.all(np.mod(c, 1) == 0):
+            c = c.astype(np.int64)
+        else:
+            raise ValueError(f"{name} must be an integer (row, col) pair, got {cell!r}")
+    r, k = int(c[0]), int(c[1])
+    h, w = occ.shape
+    if not (0 <= r < h and 0 <= k < w):
+        raise ValueError(f"{name}={(r, k)} is outside the map of shape {(h, w)}")
+    if occ[r, k]:
+        raise ValueError(f"{name}={(r, k)} is on an obstacle")
+    return np.array([r, k], dtype=np.int32)
+
+
+def batch_size(shared: str = "", **sizes: int | None) -> int:
+    """The one batch size of a batched call's arguments, each given by its leading size.
+
+    Args:
+        shared: what the caller broadcasts (e.g. ``"occ may be one (H, W) map"``), for the
+            message.
+        **sizes: ``name=`` the argument's batch size, or ``None`` for an argument given once
+            for the whole batch (a shared map, a scalar weight), which does not count.
+
+    Returns:
+        The common size (1 when every argument is shared).
+
+    Raises:
+        ValueError: the sizes differ, naming every argument with its size.
+
+    >>> batch_size(occ=8, starts=8, goals=8, w=None)
+    8
+    >>> batch_size(occ=8, starts=5, goals=8)
+    Traceback (most recent call last):
+    ...
+    ValueError: batch sizes differ: occ 8, starts 5, goals 8; each needs one row per query
+    """
+    given = {k: int(v) for k, v in sizes.items() if v is not None}
+    if len(set(given.values())) > 1:
+        listed = ", ".join(f"{k} {v}" for k, v in given.items())
+        raise ValueError(
+            f"batch sizes differ: {listed}; each needs one row per query" + (f" ({shared})" if shared else "")
+        )
+    return next(iter(given.values()), 1)
+
+
+def check_choice(value: str, choices: tuple[str, ...], name: str) -> str:
+    """Check a static string option.
+
+    Args:
+        value: the option's value.
+        choices: the allowed values.
+        name: the option's name, for the message.
+
+    Returns:
+        ``value``.
+
+    Raises:
+        ValueError: ``value`` is not one of ``choices``, naming the option.
+    """
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+    return value
+
+
+def check_unit_interval(value: Float[ArrayLike, ""] | float, name: str) -> float:
+    """A float in [0, 1] (not NaN), for ``w`` at the API boundary.
+
+    Args:
+        value: the number.
+        name: the argument's name, for the message.
+
+    Returns:
+        ``value`` as a float.
+
+    Raises:
+        ValueError: NaN, or outside [0, 1].
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}") from e
+    if not (0.0 <= v <= 1.0):  # False for NaN too
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    return v

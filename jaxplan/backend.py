@@ -38,8 +38,8 @@ JAX runs on the CPU and the library is built, else the JAX code."""
 KERNELS = ("A*", "APF", "closing", "trajectory")
 """The kernels a backend is resolved for (the names in messages and in :func:`resolved`):
 the exact A* search, the APF / hybrid rollouts, the concave closing of the fusion's search
-map (:mod:`jaxplan.native.closing`) and the fusion's pruning, smoothing and trajectory points
-(:mod:`jaxplan.native.trajectory`); the last two follow ``HybridConfig.backend`` as the
+map (:func:`jaxplan.grid.closed_map`) and the fusion's pruning, smoothing and trajectory points
+(:func:`jaxplan.path.path_stage`); the last two follow ``HybridConfig.backend`` as the
 search does."""
 
 _log = logging.getLogger("jaxplan")

@@ -4,7 +4,7 @@ Pipeline of :func:`hybrid_plan`, one problem, every stage a pure function:
 
 1. map preprocessing: :func:`jaxplan.grid.inflate` by the robot radius, then
    :func:`jaxplan.grid.close_concave` (search map only; the same mask from the native kernel,
-   :mod:`jaxplan.native.closing`, where ``config.backend`` resolves to it);
+   :func:`jaxplan.grid.closed_map`, where ``config.backend`` resolves to it);
 2. weighted A* (eq. 8, 10) on the search map (:func:`jaxplan.search.search_core`);
 3. redundant-node removal (:func:`jaxplan.path.prune_path`, line of sight on the search map);
 4. Bezier smoothing (:func:`jaxplan.path.smooth_path`, segmented eq. 14 by default, eq. 13
@@ -70,9 +70,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
+from jaxplan import path as jpath
 from jaxplan._checks import Range, check_ranges, is_traced, ranges_valid
-from jaxplan.native import closing as native_closing
-from jaxplan.native import trajectory as native_trajectory
 from jaxplan.search import SearchConfig, search_config, search_core
 from jaxplan.status import Status
 
@@ -273,9 +272,9 @@ def trajectory_stage(
     config: HybridConfig = DEFAULT_CONFIG,
     *,
     backend: str | None = None,
-) -> native_trajectory.PathStage:
+) -> jpath.PathStage:
     """The part of :func:`prepare` after the search: pruning, smoothing and trajectory points
-    of one grid path (:func:`jaxplan.native.trajectory.path_stage` with the config's options;
+    of one grid path (:func:`jaxplan.path.path_stage` with the config's options;
     the native kernel or the :mod:`jaxplan.path` functions, the same bits).
 
     Args:
@@ -287,10 +286,10 @@ def trajectory_stage(
         backend: the stage's backend, or ``None`` for ``config.backend``.
 
     Returns:
-        A :class:`jaxplan.native.trajectory.PathStage` with
+        A :class:`jaxplan.path.PathStage` with
         :meth:`HybridConfig.traj_capacity` trajectory rows.
     """
-    return native_trajectory.path_stage(
+    return jpath.path_stage(
         search_occ,
         path,
         path_len,
@@ -338,7 +337,7 @@ def prepare(
     if not config.close_concave:
         search_occ = occ_inf
     else:  # the same mask from the native kernel or the JAX closing
-        search_occ = native_closing.closed_map(
+        search_occ = grid.closed_map(
             occ_inf, start, goal, max_pocket=config.max_pocket, backend=config.backend
         )
     res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))

@@ -21,6 +21,8 @@ diagonals: O((N + M) * N) work, O(N) memory, no recursion. Cells beyond the coun
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -29,7 +31,82 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from jaxplan import apf
 from jaxplan import path as jpath
 from jaxplan.hybrid import HybridPlan, HybridResult
-from jaxplan.native import trajectory as native_trajectory
+
+
+class PathMetrics(NamedTuple):
+    """Geometric metrics of one polyline (add a leading axis under ``vmap``)."""
+
+    length: Float[Array, ""]  # (), float32: sum of segment lengths
+    n_nodes: Int[Array, ""]  # (), int32: number of points
+    n_turns: Int[Array, ""]  # (), int32: interior points where the heading changes > turn_tol
+    total_turn: Float[Array, ""]  # (), float32: sum of absolute heading changes (radians)
+    max_curvature: Float[Array, ""]  # (), float32: max Menger curvature over interior points
+    min_clearance: Float[Array, ""]  # (), float32: min distance point -> obstacle square (inf if none)
+
+
+def path_metrics(
+    occ: Bool[Array, "H W"],
+    points: Float[Array, "N 2"],
+    n: Int[Array, ""],
+    turn_tol: float = 1e-3,
+    clear_cap: float | None = None,
+    *,
+    with_clearance: bool = True,
+) -> PathMetrics:
+    """Length, nodes, turns, total turning angle, max curvature, min static clearance.
+
+    ``points`` may be a grid path (int, ``-1`` padded) or a trajectory; only the first ``n``
+    rows count. Consecutive duplicate points are ignored for headings. ``clear_cap``: the
+    clearance is ``min(clearance, clear_cap)`` from a window per point (see
+    :func:`jaxplan.path.point_clearance`); ``None``: exact over the whole map.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        points: ``(N, 2)`` grid path or trajectory.
+        n: ``()`` the number of valid rows.
+        turn_tol: heading changes above this (radians) count as turns.
+        clear_cap: static bound of the clearance, or ``None``.
+        with_clearance: static; ``False`` skips the clearance (``min_clearance`` is then NaN),
+            for a caller that computes it elsewhere (:func:`plan_metrics` on
+            the native backend).
+
+    Returns:
+        The :class:`PathMetrics` (``()`` fields).
+
+    >>> import jax.numpy as jnp  # doctest: +SLOW
+    >>> occ = jnp.zeros((4, 4), bool).at[3, 0].set(True)
+    >>> m = path_metrics(occ, jnp.array([[0, 0], [0, 2], [2, 2]]), jnp.int32(3))
+    >>> float(m.length), int(m.n_turns), round(float(m.total_turn), 4), round(float(m.min_clearance), 4)
+    (4.0, 1, 1.5708, 1.5811)
+    """
+    occ = jnp.asarray(occ, bool)
+    n = jnp.asarray(n, jnp.int32)
+    pts = jpath.fill_tail(points, n)
+    d = jnp.diff(pts, axis=0)
+    seg = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    moving = seg > 1e-6
+    ang = jnp.arctan2(d[:, 1], d[:, 0])
+
+    # heading change between consecutive non-degenerate segments; the sums run in this
+    # sequential scan (a fixed order: the same bits alone and in a batch)
+    def scan_fn(prev, x):
+        a, mv, sg = x
+        has_prev, prev_a, length, total = prev
+        dth = jnp.abs(jnp.arctan2(jnp.sin(a - prev_a), jnp.cos(a - prev_a)))
+        turn = jnp.where(mv & has_prev, dth, 0.0)
+        return (has_prev | mv, jnp.where(mv, a, prev_a), length + sg, total + turn), turn
+
+    z = jnp.float32(0.0)
+    (_, _, length, total_turn), turns = lax.scan(scan_fn, (jnp.bool_(False), z, z, z), (ang, moving, seg))
+    curv = jpath.menger_curvature(pts, n)
+    return PathMetrics(
+        length=length,
+        n_nodes=n,
+        n_turns=jnp.sum(turns > turn_tol).astype(jnp.int32),
+        total_turn=total_turn,
+        max_curvature=jnp.max(curv),
+        min_clearance=jpath.min_clearance(occ, pts, clear_cap) if with_clearance else jnp.float32(jnp.nan),
+    )
 
 
 def reverse_padded(points: Array, n: Int[Array, ""]) -> Array:
@@ -158,7 +235,7 @@ def plan_metrics(
         clear_cap: cap of the clearance of the trajectory points; ``None`` for none.
         backend: where the trajectory's clearance is computed (:data:`jaxplan.backend.BACKENDS`,
             kernel ``"trajectory"``): the native kernel
-            (:func:`jaxplan.native.trajectory.min_clearance`) or the JAX code, the same value.
+            or the JAX code (:func:`jaxplan.path.trajectory_clearance`), the same value.
 
     Returns:
         ``{name: ()}``: ``search_status``, ``search_cost`` (A* path length), ``expanded``,
@@ -166,13 +243,9 @@ def plan_metrics(
         trajectory points (``traj_length``, ``traj_turns``, ``traj_turn_angle``,
         ``traj_max_curvature``, ``traj_min_clearance``).
     """
-    native = native_trajectory.use_native(backend)
-    m_tr = jpath.path_metrics(
-        occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap, with_clearance=not native
-    )
-    if native:  # the same value, from the kernel
-        clear = native_trajectory.min_clearance(occ, plan.traj_points, plan.n_traj, clear_cap)
-        m_tr = m_tr._replace(min_clearance=clear)
+    m_tr = path_metrics(occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap, with_clearance=False)
+    clear = jpath.trajectory_clearance(occ, plan.traj_points, plan.n_traj, clear_cap, backend=backend)
+    m_tr = m_tr._replace(min_clearance=clear)
     return dict(
         search_status=plan.search_status,
         search_cost=plan.search_cost,
@@ -303,7 +376,9 @@ def batch_run_metrics(occ: Bool[Array, "B H W"], result: HybridResult | apf.Roll
 
 
 __all__ = [
+    "PathMetrics",
     "batch_run_metrics",
+    "path_metrics",
     "mean_interval",
     "wilson_interval",
     "plan_metrics",

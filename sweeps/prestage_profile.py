@@ -27,9 +27,9 @@ def parts(n_maps: int):
     """``{name: (fn, args)}``: the stage's parts, each jitted and vmapped, with its inputs."""
     from jaxplan import grid, hybrid
     from jaxplan import path as jpath
+    from jaxplan.grid import _native as native_closing
     from jaxplan.maps import random_problems
-    from jaxplan.native import closing as native_closing
-    from jaxplan.native import trajectory as native_trajectory
+    from jaxplan.path import _native as native_trajectory
     from jaxplan.search import search_core
 
     occ, st, gl = random_problems(jax.random.key(1), n_maps, (20, 20), 0.15)

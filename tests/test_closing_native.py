@@ -1,4 +1,4 @@
-"""The native concave closing (jaxplan.native.closing) against the JAX one, bit for bit.
+"""The native concave closing (jaxplan/grid/_native.py) against the JAX one, bit for bit.
 
 Every test compares the two masks on the same inputs: random maps of many shapes and
 densities (tests/draws.py), structured maps (traps, rooms, mazes), capped sweeps, protected
@@ -18,8 +18,8 @@ from backends import needs_native
 from draws import random_problems
 
 from jaxplan import backend, grid, hybrid
+from jaxplan.grid import _native as closing
 from jaxplan.maps import _structured as structured
-from jaxplan.native import closing
 
 pytestmark = needs_native
 
@@ -116,10 +116,12 @@ def test_start_and_goal_are_protected():
     assert closed[0, 11:14, 11:13].all() and not closed[0, 11:14, 8:11].any()
 
 
-@pytest.mark.parametrize("shape", ((grid._BAND + 44, 6), (5, grid._BAND + 9)), ids=("tall", "wide"))
+@pytest.mark.parametrize(
+    "shape", ((grid._preprocess._BAND + 44, 6), (5, grid._preprocess._BAND + 9)), ids=("tall", "wide")
+)
 @pytest.mark.slow_ids("tall")
 def test_maps_taller_and_wider_than_a_band(shape):
-    # the JAX closing peels maps of more than grid._BAND rows (or columns, for the transposed
+    # the JAX closing peels maps of more than grid._preprocess._BAND rows (or columns, for the transposed
     # passes) in bands; the kernel has no bands: the same mask
     occ, start, goal = random_problems(shape[0] + shape[1], 4, shape, 0.3)
     closed = assert_same(occ, start, goal)

@@ -187,7 +187,7 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory(backend):
         # border="wall" (default): the cells outside the map are obstacles, so the reference
         # clearance is taken on the map framed by 3 obstacle cells (more than rho0_max = 2)
         framed = jnp.pad(occ[i], 3, constant_values=True)
-        m = jpath.path_metrics(framed, full.traj[i] + 3.0, full.n_points[i], 1e-3, clear_cap=2.0)
+        m = metrics.path_metrics(framed, full.traj[i] + 3.0, full.n_points[i], 1e-3, clear_cap=2.0)
         np.testing.assert_allclose(float(full.length[i]), float(m.length), rtol=1e-4, atol=1e-4)
         np.testing.assert_allclose(float(full.turn_angle[i]), float(m.total_turn), rtol=1e-3, atol=1e-3)
         assert abs(int(full.n_turns[i]) - int(m.n_turns)) <= max(2, 0.02 * int(m.n_turns))

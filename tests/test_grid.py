@@ -366,7 +366,7 @@ def test_offsets_and_costs_are_the_documented_moves():
 
 
 def test_close_concave_in_bands_of_rows_is_the_same(monkeypatch):
-    # maps taller than grid._BAND rows are peeled band by band: the same runs as the whole
+    # maps taller than grid._preprocess._BAND rows are peeled band by band: the same runs as the whole
     # map at once, bit for bit, pockets across a band's edge included (bands of 5 rows here)
     rng = np.random.default_rng(11)
     occ = rng.random((37, 23)) < 0.3
@@ -374,7 +374,7 @@ def test_close_concave_in_bands_of_rows_is_the_same(monkeypatch):
     occ[3:11, 4:8] = False
     protected = np.zeros_like(occ)
     protected[20, 10] = True
-    whole = np.asarray(jax.jit(grid._peel_rows, static_argnums=2)(occ, protected, 8))
-    monkeypatch.setattr(grid, "_BAND", 5)
-    banded = np.asarray(jax.jit(grid._peel, static_argnums=2)(occ, protected, 8))
+    whole = np.asarray(jax.jit(grid._preprocess._peel_rows, static_argnums=2)(occ, protected, 8))
+    monkeypatch.setattr(grid._preprocess, "_BAND", 5)
+    banded = np.asarray(jax.jit(grid._preprocess._peel, static_argnums=2)(occ, protected, 8))
     assert np.array_equal(banded, whole) and whole[10, 4:8].all() and whole.sum() > 4

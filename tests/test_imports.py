@@ -74,6 +74,8 @@ TIMED_INTERNALS = {
     "jaxplan.apf._engine": "the rollout engine alone (run_batch, lane statistics)",
     "jaxplan.search._native": "the native A* kernel alone, without the batch driver",
     "jaxplan.search._batched": "the batch driver's stages (screen, refill split) one by one",
+    "jaxplan.grid._native": "the native concave closing alone, beside the JAX one",
+    "jaxplan.path._native": "the native path stage alone, beside the JAX functions",
 }
 
 

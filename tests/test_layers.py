@@ -16,6 +16,7 @@ LAYERS = {
         (
             "status",
             "_checks",
+            "_f32",
             "_argparse",
             "native.layout",
             "native",
@@ -27,10 +28,10 @@ LAYERS = {
         ),
         0,
     ),  # fmt: skip
-    **dict.fromkeys(("grid", "native.closing"), 1),
+    "grid": 1,
     "maps": 2,
     "search": 3,
-    **dict.fromkeys(("path", "native.trajectory"), 4),
+    "path": 4,
     "apf": 5,
     "plot": 6,
     **dict.fromkeys(("hybrid", "metrics", "planner"), 7),
@@ -154,6 +155,6 @@ def test_no_import_circle():
 
 
 def test_the_checks_see_an_upward_import_and_a_circle():
-    assert layer("search._astar") == 3 and layer("native.trajectory") == 4 and layer("native") == 0
+    assert layer("search._astar") == 3 and layer("path._native") == 4 and layer("native") == 0
     assert "grid" in imports("search._astar") and "status" in imports("cli")
     assert layer("hybrid") > layer("apf") > layer("path")

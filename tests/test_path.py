@@ -7,6 +7,7 @@ import pytest
 from draws import random_problems
 
 from jaxplan import astar
+from jaxplan import metrics
 from jaxplan import path as jpath
 
 
@@ -59,8 +60,8 @@ def test_prune_keeps_endpoints_free_and_shorter():
     @jax.vmap
     def run(o, path, n, clr):
         pr = jpath.prune_path(o, path, n, clr)
-        grid_len = jpath.path_metrics(o, path, n).length
-        pr_len = jpath.path_metrics(o, pr.nodes, pr.n_nodes).length
+        grid_len = metrics.path_metrics(o, path, n).length
+        pr_len = metrics.path_metrics(o, pr.nodes, pr.n_nodes).length
         return pr, grid_len, pr_len
 
     clr = jnp.where(jnp.arange(12) % 2 == 0, 0.0, 0.3)
@@ -138,7 +139,7 @@ def test_global_bezier_checked_and_metrics():
     pts = np.asarray(g.points[: int(g.n_points)])
     want = np.array([_de_casteljau(np.asarray(nodes[:3], float), t) for t in np.linspace(0, 1, len(pts))])
     np.testing.assert_allclose(pts, want, atol=1e-3)
-    m = jpath.path_metrics(occ, nodes, jnp.int32(3))
+    m = metrics.path_metrics(occ, nodes, jnp.int32(3))
     assert float(m.length) == 14.0 and int(m.n_turns) == 1
     np.testing.assert_allclose(float(m.total_turn), np.pi / 2, rtol=1e-5)
     np.testing.assert_allclose(float(m.min_clearance), np.hypot(1.5, 1.5), rtol=1e-5)  # at the points
@@ -162,7 +163,7 @@ def test_exact_clearance_on_large_maps_searches_blocks_with_the_same_result():
     rng = np.random.default_rng(7)
     shape = (70, 97)  # one shape: one compilation
     f = jax.jit(lambda o, p: jax.vmap(lambda q: jpath.point_clearance(o, q))(p))
-    metrics_of = jax.jit(lambda o, p: jpath.path_metrics(o, p, jnp.int32(p.shape[0])).min_clearance)
+    metrics_of = jax.jit(lambda o, p: metrics.path_metrics(o, p, jnp.int32(p.shape[0])).min_clearance)
     far = np.zeros(shape, bool)
     far[69, 0] = True  # one square in the far corner from the point (0, 96)
     for occ in (rng.random(shape) < 0.01, rng.random(shape) < 0.0004, np.zeros(shape, bool), far):
@@ -197,7 +198,7 @@ def test_line_of_sight_near_the_segment_matches_the_whole_map_test():
 
 
 def test_segment_lengths_and_square_distances_round_each_square():
-    from jaxplan.path import _gaps
+    from jaxplan.path._smooth import _gaps
 
     rng = np.random.default_rng(0)
     pts = (rng.normal(size=(64, 300, 2)) * rng.choice([1e-3, 1.0, 50.0], (64, 1, 1))).astype(np.float32)

@@ -1,4 +1,4 @@
-"""The native path stage (jaxplan.native.trajectory) against the jaxplan.path functions, bit for bit.
+"""The native path stage (jaxplan/path/_native.py) against the jaxplan.path functions, bit for bit.
 
 Every test runs ``prune_path``, ``smooth_path`` and ``resample`` (the JAX code) and the kernel
 on the same A* paths and compares every output as bits: random maps of several shapes and
@@ -20,9 +20,10 @@ import pytest
 from backends import needs_native
 from draws import random_problems
 
-from jaxplan import backend, hybrid
+from jaxplan import backend, hybrid, metrics
 from jaxplan import path as jpath
-from jaxplan.native import closing, trajectory
+from jaxplan.grid import _native as closing
+from jaxplan.path import _native as trajectory
 from jaxplan.search import SearchConfig, search_core
 
 pytestmark = needs_native
@@ -267,7 +268,7 @@ def test_min_clearance_equals_the_path_metrics():
 
         def both(o_, p_, n_, clear_cap=clear_cap):
             return (
-                jpath.path_metrics(o_, p_, n_, clear_cap=clear_cap).min_clearance,
+                metrics.path_metrics(o_, p_, n_, clear_cap=clear_cap).min_clearance,
                 trajectory.min_clearance(o_, p_, n_, clear_cap),
             )
 

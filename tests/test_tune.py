@@ -259,7 +259,7 @@ def test_ctrl_c_leaves_a_usable_partial_result(tmp_path, monkeypatch):
     def interrupt(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(tune.methods, "surrogate_batch", interrupt)
+    monkeypatch.setattr(tune._methods, "surrogate_batch", interrupt)
     rc = tune.main(["--out", str(tmp_path), *CLI])
     assert rc == 130
     doc = json.loads((tmp_path / "params.json").read_text())

@@ -93,10 +93,9 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
     ),
     "native": (
         "jaxplan.native",
-        "The native kernels' library (where it is, whether it loads), the layout contract "
-        "that the kernels' header is generated from, the native concave closing and the native "
-        "path stage (pruning, smoothing, trajectory points).",
-        ["jaxplan.native", "jaxplan.native.layout", "jaxplan.native.closing", "jaxplan.native.trajectory"],
+        "The native kernels' library (where it is, whether it loads) and the layout contract "
+        "that the kernels' header is generated from.",
+        ["jaxplan.native", "jaxplan.native.layout"],
     ),
     "cli": ("jaxplan.cli", "The `jaxplan` command.", ["jaxplan.cli"]),
 }
@@ -207,14 +206,21 @@ def defined_in(module: ModuleType, name: str) -> str:
 
 def home(module: ModuleType, name: str) -> str:
     """The public module whose reference section documents ``module.name``: where it is
-    defined, or the face over the private module that defines it (which must export it)."""
-    where = face_of(defined_in(module, name))
-    face = importlib.import_module(where)
-    if name not in exported(face):
-        raise LookupError(
-            f"{module.__name__}.{name} is defined in {defined_in(module, name)}, but its face {where} does not export it"
-        )
-    return where
+    defined, or the face over the private module that defines it (which must export it); a
+    name of the top level's private modules (``jaxplan/_checks.py``) that the top level does
+    not export is documented at the one public module that does (``jaxplan.grid``)."""
+    defined = defined_in(module, name)
+    where = face_of(defined)
+    if name in exported(importlib.import_module(where)):
+        return where
+    value = getattr(module, name)
+    others = [m for m in public_modules() if name in exported(importlib.import_module(m))]
+    others = [m for m in others if getattr(importlib.import_module(m), name) is value]
+    if where == "jaxplan" and others:
+        return min(others, key=lambda m: (m.count("."), m))
+    raise LookupError(
+        f"{module.__name__}.{name} is defined in {defined}, but its face {where} does not export it"
+    )
 
 
 def own_names(module_name: str) -> list[str]:

@@ -143,7 +143,16 @@ def default_params(**overrides: float | Array) -> APFParams:
 
 
 def as_f32(params: APFParams) -> APFParams:
-    """Every field as a float32 array."""
+    """Every field as a float32 array.
+
+    Args:
+        params: the gains, each field a Python number or an array (any shape: a batched
+            ``APFParams`` stays batched).
+
+    Returns:
+        The same :class:`APFParams` with every field converted by
+        ``jnp.asarray(v, jnp.float32)``.
+    """
     return APFParams(*(jnp.asarray(v, jnp.float32) for v in params))
 
 
@@ -209,7 +218,18 @@ def _bounds(config: APFConfig) -> dict[str, Bound]:
 
 
 def check_config(config: APFConfig) -> None:
-    """Raise ``ValueError`` for an unusable static configuration."""
+    """Raise ``ValueError`` for an unusable static configuration.
+
+    Args:
+        config: the static configuration to check.
+
+    Raises:
+        ValueError: a string option (``repulsion``, ``goal_attraction``, ``traj_gain``,
+            ``rep_goal``, ``record``, ``border``, ``backend``) outside its allowed values;
+            ``max_steps`` not an integer >= 0; ``stall_window``, ``record_every``,
+            ``lanes`` (unless ``None``) or ``refill_every`` not an integer >= 1; or
+            ``rho0_max`` not a finite number > 0.
+    """
     choices = {
         "repulsion": REPULSION_MODES,
         "goal_attraction": GOAL_ATTRACTION,

@@ -42,7 +42,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, ArrayLike, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import grid
 from jaxplan.apf._params import DEFAULT_CONFIG, APFConfig, APFParams, as_f32, window_half
@@ -238,9 +238,34 @@ class Env(NamedTuple):
 
 
 def make_env(
-    occ, goal, moving_ends=None, moving_speed=None, traj=None, n_traj=None, config=DEFAULT_CONFIG
+    occ: Shaped[ArrayLike, "H W"],
+    goal: Real[ArrayLike, "2"],
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
+    traj: Real[ArrayLike, "T 2"] | None = None,
+    n_traj: Int[ArrayLike, ""] | int | None = None,
+    config: APFConfig = DEFAULT_CONFIG,
 ) -> Env:
-    """An :class:`Env` from plain arrays (``None``: no moving obstacles / no trajectory)."""
+    """An :class:`Env` from plain arrays (``None``: no moving obstacles / no trajectory).
+
+    Args:
+        occ: the static obstacles, ``(H, W)`` bool or 0/1 integers.
+        goal: the goal, ``(2,)`` ``(row, col)``.
+        moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``
+            for none (then ``moving_speed`` is ignored and ``M = 0``).
+        moving_speed: ``(M,)`` their speeds in cells per time unit (needed with
+            ``moving_ends``).
+        traj: ``(T, 2)`` trajectory points (the fusion), or ``None`` for plain APF (one
+            dummy row, ``n_traj = 0``; ``n_traj`` is then ignored).
+        n_traj: valid rows of ``traj``, ``()`` (needed with ``traj``).
+        config: the static configuration: ``rho0_max`` sets the padding
+            ``k = ceil(rho0_max) + 1`` (:func:`jaxplan.apf.window_half`) and ``border``
+            whether the padding is obstacle (``"wall"``) or free (``"open"``).
+
+    Returns:
+        The :class:`Env`: the map padded by ``k`` cells on every side, the goal, moving
+        obstacles and trajectory points as float32 and ``n_traj`` as int32.
+    """
     occ = jnp.asarray(occ, bool)
     if moving_ends is None:
         moving_ends = jnp.zeros((0, 2, 2), jnp.float32)

@@ -57,6 +57,11 @@ def goal_near_obstacle() -> Case:
     ``sqrt(d_goal)`` factor does not cancel the ``1 / d^3`` growth of the repulsion fast
     enough), so neither variant reaches it; ``tests/test_apf.py`` records both facts.
 
+    Returns:
+        A fresh :class:`Case` named ``"goal_near_obstacle"``: a 20 x 20 map with the one
+        obstacle cell ``(10, 11)``, start ``(3, 3)``, goal ``(10, 10)``, no moving obstacles,
+        the Table 3 parameters with ``k_rep = 5.0`` and the expected outcome.
+
     >>> c = goal_near_obstacle()
     >>> bool(c.occ[10, 11]), bool(c.occ[c.goal[0], c.goal[1]]), c.params["k_rep"]
     (True, False, 5.0)
@@ -76,6 +81,12 @@ def goal_near_obstacle() -> Case:
 
 def u_trap() -> Case:
     """A U opening upward toward the start (interior rows 6-11, cols 8-11), goal below it.
+
+    Returns:
+        A fresh :class:`Case` named ``"u_trap"``: a 20 x 20 map with the U (arms on columns 7
+        and 12, rows 6-12, bottom on row 12), start ``(2, 9)`` above its opening, goal
+        ``(17, 10)`` below it, no moving obstacles, the Table 3 parameters and the expected
+        outcome.
 
     >>> c = u_trap()
     >>> int(c.occ.sum())

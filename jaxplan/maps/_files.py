@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TextIO
 
 import numpy as np
 from jaxtyping import ArrayLike
@@ -42,6 +42,9 @@ from jaxplan._optional import require
 from jaxplan.maps import _movingai as movingai
 from jaxplan.maps._size import MAX_CELLS as _MAX_CELLS
 from jaxplan.maps._size import check_size, reading
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 #: a file name: a string or an ``os.PathLike``
 PathLike = str | os.PathLike
@@ -153,9 +156,28 @@ def write_image(path: PathLike, occ: ArrayLike) -> None:
     Image.fromarray(np.where(occ, 0, 255).astype(np.uint8), mode="L").save(path)
 
 
-def read_document(path, parse, error: type[Exception], kind: str):
+def read_document(
+    path: PathLike, parse: Callable[[TextIO], Any], error: type[Exception], kind: str
+) -> tuple[str, Any]:
     """``(name, parse(file))`` of a text file; a missing file or one ``parse`` rejects (raising
-    ``error``) is a ``ValueError`` naming the file: ``"<name>: not valid <kind> (...)"``."""
+    ``error``) is a ``ValueError`` naming the file: ``"<name>: not valid <kind> (...)"``.
+
+    Args:
+        path: the file to read.
+        parse: the parser, called once on the file opened as text (e.g. ``json.load``,
+            ``yaml.safe_load``).
+        error: the exception type by which ``parse`` rejects its input (e.g.
+            ``json.JSONDecodeError``); other exceptions pass through unchanged.
+        kind: what the file should be, for the message (``"JSON"``, ``"YAML"``).
+
+    Returns:
+        ``(name, document)``: the file name (``os.fspath(path)``) and what ``parse``
+        returned.
+
+    Raises:
+        ValueError: the file does not exist (``"<name>: no such file"``) or ``parse`` raised
+            ``error`` (``"<name>: not valid <kind> (<error>)"``).
+    """
     name = os.fspath(path)
     try:
         with open(name) as fh:

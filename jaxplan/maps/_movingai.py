@@ -87,6 +87,18 @@ def sample_path(name: str) -> str:
     """The file of a shipped sample: ``"arena"``, ``"arena.map"``, ``"arena.map.scen"``, with or
     without the ``sample:`` prefix (``ValueError`` listing the samples for another name).
 
+    Args:
+        name: the sample's file name inside the package's sample folder, with or without the
+            ``sample:`` prefix (:data:`jaxplan.maps.SAMPLE_PREFIX`); a name without an
+            extension gets ``.map``.
+
+    Returns:
+        The absolute path of the shipped file.
+
+    Raises:
+        ValueError: no such file ships with the package (or the name has a folder part);
+            the message lists the shipped ``.map`` and ``.scen`` files.
+
     >>> os.path.basename(sample_path("sample:arena"))
     'arena.map'
     """
@@ -102,7 +114,20 @@ def sample_path(name: str) -> str:
 
 def find(filename: str) -> str:
     """Path of a MovingAI sample file by name (``"den312d.map"``): in :func:`data_dir` (the
-    repository's maps, or ``$JAXPLAN_MOVINGAI``) if it is there, else in :func:`sample_dir`."""
+    repository's maps, or ``$JAXPLAN_MOVINGAI``) if it is there, else in :func:`sample_dir`.
+
+    Args:
+        filename: the file's name (or a path relative to those folders), e.g.
+            ``"den312d.map"`` or ``"arena.map.scen"``.
+
+    Returns:
+        The path of the file: the data folder's copy when it exists there, else the one
+        shipped in the package.
+
+    Raises:
+        FileNotFoundError: the file is in neither folder (a missing or unset data folder
+            only skips the first).
+    """
     try:
         folder = data_dir()
     except FileNotFoundError:
@@ -313,8 +338,19 @@ def printed_tolerance(text: str, min_significant: int = 5) -> float:
     return min(tol, 0.5 * 10.0 ** (lead - (min_significant - 1)))
 
 
-def check_scen_map(scen: ScenQueries, occ: np.ndarray, path="scenario") -> None:
-    """Raise ``ValueError`` if the queries do not fit the map (size, blocked start/goal)."""
+def check_scen_map(scen: ScenQueries, occ: np.ndarray, path: str | os.PathLike = "scenario") -> None:
+    """Raise ``ValueError`` if the queries do not fit the map (size, blocked start/goal).
+
+    Args:
+        scen: the queries (:func:`jaxplan.maps.read_scen`).
+        occ: the map, ``(H, W)`` bool NumPy array, ``True`` = blocked
+            (:func:`jaxplan.maps.read_map`).
+        path: the name of the scenario in the messages (its file, usually).
+
+    Raises:
+        ValueError: naming the first query whose declared ``width`` x ``height`` is not the
+            map's, or else the first whose start or goal is a blocked cell.
+    """
     h, w = occ.shape
     bad = np.nonzero((scen.width != w) | (scen.height != h))[0]
     if bad.size:

@@ -40,14 +40,17 @@ of the robot; :func:`problem` does all three for one key.
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import grid
 from jaxplan.maps._generators import check_count, check_shape, random_map
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 SHAPES = ("U", "C", "L")
 """The trap shapes of :func:`traps`: U, C (U turned sideways) and L."""
@@ -115,9 +118,34 @@ def trap_mask(shape, top, size, orient, kind) -> Bool[Array, "H W"]:
 
 
 def traps(
-    key: Array, shape: tuple[int, int], n: int = 3, min_size: int = 4, max_size: int = 8, kinds=SHAPES
+    key: Array,
+    shape: tuple[int, int],
+    n: int = 3,
+    min_size: int = 4,
+    max_size: int = 8,
+    kinds: Sequence[str] = SHAPES,
 ) -> Bool[Array, "H W"]:
     """``n`` random concave traps (U, C, L; ``kinds`` picks among them; see :func:`trap_mask`).
+
+    Each trap draws its box side uniformly in ``[min_size, max_size]``, its top-left corner
+    uniformly where the box fits (row or column 0 on a side where it does not), one of the 4 orientations
+    and one of ``kinds``; traps may overlap.
+
+    Args:
+        key: a JAX PRNG key.
+        shape: ``(H, W)``, static.
+        n: number of traps, static, at least 0.
+        min_size: least side of a trap's box in cells, static, at least 1.
+        max_size: largest side of a trap's box, static, at least ``min_size``.
+        kinds: the shapes to draw from, uniformly: a non-empty selection of
+            :data:`jaxplan.maps.SHAPES` (``"U"``, ``"C"``, ``"L"``).
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle (the union of the traps).
+
+    Raises:
+        ValueError: a shape that is not two integers >= 1, a count or size out of range
+            (naming it), or ``kinds`` empty or with a name not in ``SHAPES``.
 
     >>> import jax  # doctest: +SLOW
     >>> traps(jax.random.key(0), (20, 20)).shape
@@ -145,7 +173,26 @@ def traps(
 def rectangles(
     key: Array, shape: tuple[int, int], n: int = 6, min_side: int = 2, max_side: int = 6
 ) -> Bool[Array, "H W"]:
-    """``n`` filled rectangles with sides in ``[min_side, max_side]`` at random places."""
+    """``n`` filled rectangles with sides in ``[min_side, max_side]`` at random places.
+
+    Each rectangle draws its height and width independently and uniformly in
+    ``[min_side, max_side]`` and its top-left corner uniformly where it fits (row or column
+    0 on a side where it does not); rectangles may overlap.
+
+    Args:
+        key: a JAX PRNG key.
+        shape: ``(H, W)``, static.
+        n: number of rectangles, static, at least 0.
+        min_side: least side in cells, static, at least 1.
+        max_side: largest side in cells, static, at least ``min_side``.
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle (the union of the rectangles).
+
+    Raises:
+        ValueError: a shape that is not two integers >= 1, or a count or side out of range
+            (naming it).
+    """
     h, w = check_shape(shape)
     n = check_count(n, "n")
     min_side = check_count(min_side, "min_side", 1)
@@ -169,6 +216,21 @@ def rectangles(
 def rooms(key: Array, shape: tuple[int, int], room: int = 5, door: int = 1) -> Bool[Array, "H W"]:
     """Square rooms of inner side ``room - 1`` behind one-cell walls on every ``room``-th row
     and column (the map border is open), one door of ``door`` cells per wall segment.
+
+    Args:
+        key: a JAX PRNG key (draws the door positions).
+        shape: ``(H, W)``, static.
+        room: the period of the walls in cells, static, at least 3: walls on rows and
+            columns ``room, 2 * room, ...``.
+        door: the width of every door in cells, static, at least 1 and less than
+            ``room - 1``.
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle (the walls).
+
+    Raises:
+        ValueError: ``room`` < 3, ``door`` < 1 or ``door >= room - 1``, or a shape that is not
+            two integers >= 1.
 
     >>> import jax  # doctest: +SLOW
     >>> occ = rooms(jax.random.key(1), (11, 11), room=5)
@@ -211,6 +273,17 @@ def maze(key: Array, shape: tuple[int, int]) -> Bool[Array, "H W"]:
     the wall to its north or its east neighbour (the top row always east, the east column
     always north). Every free cell is reachable from every other.
 
+    Args:
+        key: a JAX PRNG key (draws the north / east choice of every maze cell).
+        shape: ``(H, W)``, static, at least 3 x 3. The border is wall (on an even side
+            its last two rows or columns).
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle (wall).
+
+    Raises:
+        ValueError: a shape that is not two integers >= 3.
+
     >>> import jax  # doctest: +SLOW
     >>> occ = maze(jax.random.key(0), (9, 9))
     >>> int((~occ).sum())  # 16 maze cells + 15 openings
@@ -248,6 +321,21 @@ def passages(
     (``L`` the wall's length), so it never touches the border. ``vertical=None`` draws the
     orientation from the key.
 
+    Args:
+        key: a JAX PRNG key (draws the gap offsets, and the orientation when ``vertical``
+            is ``None``).
+        shape: ``(H, W)``, static.
+        n: number of walls, static, at least 0.
+        gap: width of each wall's gap in cells, static, at least 1.
+        vertical: ``True`` for walls on columns, ``False`` for walls on rows, ``None`` to
+            draw the orientation from ``key``; static.
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle (the walls).
+
+    Raises:
+        ValueError: a shape that is not two integers >= 1, ``n`` < 0 or ``gap`` < 1.
+
     >>> import jax  # doctest: +SLOW
     >>> occ = passages(jax.random.key(0), (12, 12), n=2, gap=1, vertical=True)
     >>> [int(occ[:, c].sum()) for c in (4, 8)], int(occ.sum())
@@ -270,8 +358,25 @@ def passages(
     return jnp.any(on & ~in_gap, axis=0)
 
 
-def clutter(key: Array, shape: tuple[int, int], density=0.15) -> Bool[Array, "H W"]:
-    """Uniform random obstacles (each cell with probability ``density``)."""
+def clutter(
+    key: Array, shape: tuple[int, int], density: Float[ArrayLike, ""] | float = 0.15
+) -> Bool[Array, "H W"]:
+    """Uniform random obstacles (each cell with probability ``density``).
+
+    The same map as :func:`jaxplan.maps.random_map` with the same arguments.
+
+    Args:
+        key: a JAX PRNG key.
+        shape: ``(H, W)``, static.
+        density: probability of an obstacle per cell, ``()``, in [0, 1]; may be traced.
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle.
+
+    Raises:
+        ValueError: a shape that is not two integers >= 1, or a concrete density outside
+            [0, 1].
+    """
     return random_map(key, shape, density)
 
 
@@ -288,9 +393,32 @@ GENERATORS = {
 
 
 def mixture(
-    key: Array, shape: tuple[int, int], base: str = "traps", density=0.05, **base_kw
+    key: Array,
+    shape: tuple[int, int],
+    base: str = "traps",
+    density: Float[ArrayLike, ""] | float = 0.05,
+    **base_kw: int | bool | Sequence[str] | None,
 ) -> Bool[Array, "H W"]:
-    """The ``base`` generator's map plus clutter of ``density``."""
+    """The ``base`` generator's map plus clutter of ``density``.
+
+    Args:
+        key: a JAX PRNG key (split into the base map's key and the clutter's).
+        shape: ``(H, W)``, static.
+        base: the name of the base generator in :data:`jaxplan.maps.GENERATORS`, any but
+            ``"clutter"``.
+        density: probability of an extra obstacle per cell, ``()``, in [0, 1]; may be
+            traced.
+        **base_kw: keyword arguments of the base generator
+            (``GENERATORS[base](key, shape, **base_kw)``), e.g. ``n=4`` for ``"traps"``.
+
+    Returns:
+        The map, ``(H, W)`` bool, ``True`` = obstacle: the union of the base map and the
+        clutter.
+
+    Raises:
+        ValueError: ``base`` not a generator name or ``"clutter"``, a concrete density
+            outside [0, 1], or what the base generator refuses.
+    """
     if base not in GENERATORS or base == "clutter":
         raise ValueError(f"mixture base must be one of {sorted(set(GENERATORS) - {'clutter'})}, got {base!r}")
     k_base, k_clutter = jax.random.split(key)
@@ -348,13 +476,36 @@ def moving(
     n: int = 2,
     min_len: int = 2,
     max_len: int = 5,
-    speed=(0.2, 0.8),
+    speed: tuple[float, float] | Float[ArrayLike, "2"] = (0.2, 0.8),
     clear: float = 2.0,
 ) -> tuple[Float[Array, "M 2 2"], Float[Array, "M"]]:
     """``n`` moving obstacles on random straight segments (row or column direction) that
     start on free cells at least ``clear`` cells from ``start``, go back and forth at a speed
     uniform in ``speed`` (cells per time unit). Segment ends are clipped to the map; the
     segments may cross static obstacles (the obstacles are independent of the map).
+
+    Each obstacle's first end is a free cell drawn uniformly among those at least ``clear``
+    (Euclidean) from ``start`` (cell ``(0, 0)`` when there are none); its direction is one of
+    the 4 axis directions and its length uniform in ``[min_len, max_len]`` cells.
+
+    Args:
+        key: a JAX PRNG key.
+        occ: the map, ``(H, W)`` bool, ``True`` = obstacle.
+        start: the robot's start cell, ``(2,)`` ``(row, col)``.
+        n: number of moving obstacles ``M``, static, at least 0.
+        min_len: least segment length in cells, static, at least 0.
+        max_len: largest segment length in cells, static, at least ``min_len``.
+        speed: ``(low, high)`` range of the speeds, ``0 <= low <= high`` (checked when
+            concrete).
+        clear: least distance in cells from ``start`` to a segment's first end.
+
+    Returns:
+        ``(ends, speeds)``: segment ends ``(M, 2, 2)`` float32 ``(row, col)``, the first end
+        the obstacle's position at ``t = 0``, and speeds ``(M,)`` float32.
+
+    Raises:
+        ValueError: a count or length out of range (naming it), or a concrete ``speed`` that
+            is not a range ``0 <= low <= high``.
     """
     n = check_count(n, "n")
     min_len = check_count(min_len, "min_len")

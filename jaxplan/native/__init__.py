@@ -12,7 +12,7 @@ instead. :func:`availability` loads the library with ``ctypes`` and registers ev
 first use; importing this module does neither (no side effects on
 import). The JAX-facing wrappers, which call them with
 :func:`jax.ffi.ffi_call` inside ``jit`` / ``vmap``, are :mod:`jaxplan.search`,
-:mod:`jaxplan.apf`, :mod:`jaxplan.native.closing` and :mod:`jaxplan.native.trajectory`.
+:mod:`jaxplan.apf`, :func:`jaxplan.grid.closed_map` and :func:`jaxplan.path.path_stage`.
 
 The two sides share one layout (:mod:`jaxplan.native.layout`: the header the kernels include
 is generated from it), and a library built from another layout is refused at load.

@@ -98,6 +98,15 @@ def default_chunk(mode: str, shape: tuple[int, int]) -> int:
     2-core CPU, Bellman-Ford, 64 random 256 x 256 maps: chunk 64 46-58 ms/map, 16 29 ms/map
     (useful slots 0.51 -> 0.80: smaller chunks also straggle less); at 64 x 64 (B = 1024)
     chunks of 16-256 are within 10 %.
+
+    Args:
+        mode: the search mode of :func:`jaxplan.search.plan_batch`: ``"exact"``, or a
+            whole-grid mode (``"bf"``, ``"band"``; any other name is treated as one).
+        shape: the map's ``(H, W)`` (unused for ``"exact"``).
+
+    Returns:
+        The number of queries per chunk: 256 for ``"exact"``, else
+        ``2**20 // (H * W)`` clipped to ``[1, 1024]``.
     """
     if mode == "exact":
         return 256

@@ -168,6 +168,15 @@ def join(group: ProcessGroup) -> None:
     processes), creates the backend while all are connected, then shuts jax.distributed
     down again (see the module docstring). Raises ``ValueError`` if JAX's backend already
     exists in this process (jax.distributed must come first). Joining twice is a no-op.
+
+    Args:
+        group: the process group (from the options and the environment); nothing is done
+            when its ``coordinator`` is ``None`` (one process, or a group that coordinates
+            through the folder alone) or when this process already joined it.
+
+    Raises:
+        ValueError: JAX's backend already started in this process, or this process already
+            joined another group.
     """
     global _JOINED
     if group.coordinator is None or _JOINED == group:
@@ -217,7 +226,15 @@ def join_from_argv(argv) -> None:
 
 
 def missing_chunks(out_dir: str, n_chunks: int) -> list[int]:
-    """Indices of the chunks not (yet) in ``out_dir`` (one directory listing)."""
+    """Indices of the chunks not (yet) in ``out_dir`` (one directory listing).
+
+    Args:
+        out_dir: the sweep folder (a folder that does not exist has every chunk missing).
+        n_chunks: the sweep's number of chunks.
+
+    Returns:
+        The indices in ``[0, n_chunks)`` without a ``chunk_XXXXX.npz`` file, ascending.
+    """
     from jaxplan.sweep._runner import chunk_path
 
     present = set(os.listdir(out_dir)) if os.path.isdir(out_dir) else set()
@@ -251,7 +268,19 @@ def wait_for_chunks(
 ) -> list[int]:
     """Wait until every chunk is in ``out_dir`` or ``wait`` seconds pass without a new one;
     returns the chunks still missing (empty: complete). Says so on stderr if it waits. It
-    stops early once every missing chunk is one that will not come (:func:`settled_chunks`)."""
+    stops early once every missing chunk is one that will not come (:func:`settled_chunks`).
+
+    Args:
+        out_dir: the sweep folder.
+        n_chunks: the sweep's number of chunks.
+        wait: seconds without a new chunk after which it gives up (the clock restarts with
+            every chunk that appears).
+        poll: seconds between two looks at the folder.
+        quiet: do not print the waiting message on stderr.
+
+    Returns:
+        The indices of the chunks still missing, ascending (empty: the folder is complete).
+    """
     missing = missing_chunks(out_dir, n_chunks)
     if missing and not quiet:
         print(

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxplan import apf, hybrid, metrics
-from jaxplan.native.closing import closed_map
+from jaxplan.grid import closed_map
 from jaxplan.search import search_config, search_core
 
 APF_FIELDS = tuple(apf.APFParams._fields)

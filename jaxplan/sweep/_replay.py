@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 import json
 import os
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -31,6 +31,9 @@ from jaxplan import hybrid
 from jaxplan.status import status_name
 from jaxplan.sweep._kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
 from jaxplan.sweep._runner import SweepSpec, chunk_fn, load_results, metric_names, problems_for
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
 
 
 class Replay(NamedTuple):
@@ -96,7 +99,21 @@ def _rerun(spec: SweepSpec, problem, combo: dict) -> dict:
 
 
 def rerun_row(spec: SweepSpec, map_index: int, combo: dict) -> dict:
-    """Every metric of one (map, combination) through the sweep's chunk function, alone."""
+    """Every metric of one (map, combination) through the sweep's chunk function, alone.
+
+    The map is regenerated from ``spec`` (:func:`jaxplan.sweep.problems_for`) and run as a
+    chunk of one map and one combination, compiled once per spec.
+
+    Args:
+        spec: the sweep (its kind, generator, static options and backend).
+        map_index: the map's index in the sweep (a row's ``map_index``).
+        combo: the combination, a value for every swept parameter of ``spec`` (missing ones
+            raise ``KeyError``).
+
+    Returns:
+        Metric name -> its value for this (map, combination), a NumPy scalar, as the sweep
+        stores it.
+    """
     return _rerun(spec, problems_for(spec, np.array([map_index])), combo)
 
 
@@ -107,9 +124,24 @@ def _mismatched(res: dict, i: int, j: int, rerun: dict, metrics) -> tuple:
     )
 
 
-def replay_rows(out_dir: str, rows, *, backend: str | None = None) -> np.ndarray:
+def replay_rows(out_dir: str, rows: Iterable[int], *, backend: str | None = None) -> np.ndarray:
     """Whether each of ``rows`` is reproduced bit for bit when rerun alone (the sweep folder
-    is read once; no trajectories): ``(len(rows),)`` bool."""
+    is read once; no trajectories): ``(len(rows),)`` bool.
+
+    Args:
+        out_dir: the sweep folder.
+        rows: the row numbers (``results.csv`` order, from 0), integers.
+        backend: rerun on this backend (``"native"``, ``"jax"``, ``"auto"``); ``None``: the
+            sweep's.
+
+    Returns:
+        ``(len(rows),)`` bool NumPy array: True where every stored metric of the row has the
+        rerun's bits.
+
+    Raises:
+        ValueError: a row outside the sweep's finished rows.
+        FileNotFoundError: ``out_dir`` holds no manifest (not a sweep folder).
+    """
     res = load_results(str(out_dir))
     spec = _spec_on(res["spec"], backend)
     metrics = metric_names(res, len(res["combos"]))
@@ -129,7 +161,7 @@ def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
     """The row's run once more, recording its whole trajectory (for the figures)."""
     empty_f, empty_i = np.zeros((0, 2), np.float32), np.zeros((0, 2), np.int32)
     if spec.kind == "astar":  # the path the sweep's search found (on the closed map, by default)
-        from jaxplan.native.closing import closed_map
+        from jaxplan.grid import closed_map
         from jaxplan.search import search_core
 
         config = search_options(spec.static)
@@ -162,6 +194,25 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
 
     Raises ``ValueError`` for a row outside the sweep and ``FileNotFoundError`` for a folder
     without a manifest.
+
+    Args:
+        out_dir: the sweep folder.
+        row: the row's number (``results.csv`` order, from 0).
+        backend: rerun on this backend (``"native"``, ``"jax"``, ``"auto"``); ``None``: the
+            sweep's.
+        trajectory: also run the planner once more with the whole trajectory recorded (for
+            :func:`jaxplan.sweep.draw` and :func:`jaxplan.sweep.animate`); ``False`` leaves
+            ``traj``, ``plan_points`` and ``path`` empty.
+
+    Returns:
+        The :class:`Replay`: the row's map, start, goal and combination, the stored and the
+        rerun metrics, the metrics whose bits differ (``mismatched``, empty when the row is
+        reproduced), the backend it ran on, and the recorded trajectory, trajectory points
+        and A* path.
+
+    Raises:
+        ValueError: ``row`` outside the sweep's finished rows.
+        FileNotFoundError: ``out_dir`` holds no manifest (not a sweep folder).
     """
     res = load_results(str(out_dir))
     i, j, mi = locate(res, row)
@@ -203,7 +254,16 @@ def _ran_on(spec: SweepSpec) -> str:
 
 
 def summary(rp: Replay) -> str:
-    """One line: the row, its parameters, its status and whether it was reproduced."""
+    """One line: the row, its parameters, its status and whether it was reproduced.
+
+    Args:
+        rp: the replay (:func:`jaxplan.sweep.replay`).
+
+    Returns:
+        ``"row R: map M, k=v ...: status=NAME steps=N (reproduced bit for bit, backend B)"``,
+        or ``NOT reproduced: <metrics> differ`` in the parentheses; ``?`` / ``-`` stand for a
+        status / step count the row does not have.
+    """
     params = " ".join(f"{k}={v:g}" for k, v in rp.combo.items())
     status = rp.rerun.get("status")
     state = (
@@ -224,7 +284,19 @@ def _title(rp: Replay) -> str:
 
 def draw(rp: Replay, path: str) -> list[str]:
     """A figure of the replayed row: the map, the A* path, the trajectory points and the
-    executed trajectory (PNG, or PDF by the extension)."""
+    executed trajectory (PNG, or PDF by the extension).
+
+    Args:
+        rp: the replay (:func:`jaxplan.sweep.replay`); one replayed with
+            ``trajectory=False`` shows only the map, the start and the goal.
+        path: the figure file to write (``.png`` or ``.pdf``); missing folders are created.
+
+    Returns:
+        The files written: ``[path]``.
+
+    Raises:
+        ModuleNotFoundError: matplotlib is not installed (the message names the extra).
+    """
     from jaxplan import plot
     from jaxplan._optional import require
 
@@ -247,7 +319,26 @@ def draw(rp: Replay, path: str) -> list[str]:
 
 
 def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None = None) -> list[str]:
-    """A GIF of the replayed rollout (:func:`jaxplan.plot.animate_rollout`)."""
+    """A GIF of the replayed rollout (:func:`jaxplan.plot.animate_rollout`).
+
+    Args:
+        rp: the replay of an ``apf`` or ``hybrid`` row (:func:`jaxplan.sweep.replay` with its
+            trajectory recorded).
+        path: the GIF file to write (an MP4 beside it too when ``ffmpeg`` is on the PATH).
+        frames: the number of frames.
+        step_apf: the step length, the time of one step in the animation's time stamps
+            (the animation's ``dt``), used when the row does not sweep ``step_apf``;
+            ``None``: that of :func:`jaxplan.hybrid.default_params`.
+
+    Returns:
+        The files written.
+
+    Raises:
+        ValueError: the replay has no trajectory (an ``astar`` row, or one replayed with
+            ``trajectory=False``).
+        ModuleNotFoundError: matplotlib or Pillow is not installed (the message names the
+            extra).
+    """
     from jaxplan import plot
 
     if not len(rp.traj):

@@ -140,7 +140,20 @@ valid with every structured generator."""
 
 
 def check_generator(spec: SweepSpec) -> None:
-    """Validate ``generator`` and ``generator_params`` (names, then one traced map)."""
+    """Validate ``generator`` and ``generator_params`` (names, then one traced map).
+
+    Args:
+        spec: the sweep; its ``generator``, ``generator_params`` and ``size`` are checked (a
+            traced map of ``size`` x ``size`` is built with ``jax.eval_shape``, so no map is
+            computed).
+
+    Raises:
+        ValueError: ``generator`` not in :data:`jaxplan.maps.GENERATORS`,
+            ``generator_params`` not a dict, any ``generator_params`` for ``clutter``, an
+            option the generator (for ``mixture``: also its base) and the placement
+            (``min_sep``, ``goal_at_wall``) do not take, or options with which the
+            generator fails (its message included).
+    """
     if spec.generator not in structured.GENERATORS:
         raise ValueError(f"generator must be one of {sorted(structured.GENERATORS)}, got {spec.generator!r}")
     if not isinstance(spec.generator_params, dict):
@@ -354,7 +367,21 @@ computed it (``map_index`` i is the map of ``fold_in(key(seed), i)`` of the gene
 
 def provenance(manifest: dict) -> dict:
     """The :data:`PROVENANCE` values of a sweep folder's manifest (JSON for the generator's
-    parameters; ``"unknown"`` for versions a manifest written before they were recorded lacks)."""
+    parameters; ``"unknown"`` for versions a manifest written before they were recorded lacks).
+
+    Args:
+        manifest: the manifest (:func:`jaxplan.sweep.read_manifest`): its ``spec`` and,
+            where recorded, ``jax``, ``jaxplan`` and ``kernels``.
+
+    Returns:
+        Column -> value for ``kind``, ``generator`` (``"clutter"`` when absent),
+        ``generator_params`` (sorted-key JSON), ``size``, ``density``, ``seed``, ``jax``,
+        ``jaxplan`` and ``kernels`` (``"kernel=impl;..."`` sorted by kernel), in that order.
+
+    Raises:
+        KeyError: the manifest has no ``spec``, or its spec lacks ``kind``, ``size``,
+            ``density`` or ``seed``.
+    """
     spec = manifest["spec"]
     return {
         "kind": spec["kind"],

@@ -123,10 +123,10 @@ def run_path_stage(case):
 
 @functools.cache
 def _clearance_fns(clear_cap):
-    from jaxplan import path as jpath
-    from jaxplan.native import trajectory
+    from jaxplan import metrics
+    from jaxplan.path import _native as trajectory
 
-    jx = jax.jit(jax.vmap(lambda o, p, n: jpath.path_metrics(o, p, n, clear_cap=clear_cap).min_clearance))
+    jx = jax.jit(jax.vmap(lambda o, p, n: metrics.path_metrics(o, p, n, clear_cap=clear_cap).min_clearance))
     nat = jax.jit(jax.vmap(lambda o, p, n: trajectory.min_clearance(o, p, n, clear_cap)))
     return jx, nat
 

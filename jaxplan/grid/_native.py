@@ -29,8 +29,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Int, Real
 
 from jaxplan import backend as _backend
-from jaxplan import grid
 from jaxplan import native as _native
+from jaxplan.grid._preprocess import close_concave as _jax_close_concave
 
 POCKET_CLIP = 2**30
 """The largest ``max_pocket`` the kernel is given (wider than any run of a map: the same mask
@@ -144,7 +144,7 @@ def closed_map(
     """
     if use_native(backend):
         return close_concave(occ, start, goal, max_pocket=max_pocket)
-    return grid.close_concave(occ, start, goal, max_pocket=max_pocket)
+    return _jax_close_concave(occ, start, goal, max_pocket=max_pocket)
 
 
 __all__ = ["POCKET_CLIP", "close_concave", "closed_map", "pocket_limit", "use_native"]

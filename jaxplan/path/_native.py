@@ -11,7 +11,7 @@ longest path is done); the kernel's work per lane grows with its own path, and t
 batch are spread over the CPU cores.
 
 :func:`min_clearance` gives the least clearance of a trajectory's points
-(:func:`jaxplan.path.path_metrics`' ``min_clearance``, which :func:`jaxplan.metrics.plan_metrics`
+(:func:`jaxplan.metrics.path_metrics`' ``min_clearance``, which :func:`jaxplan.metrics.plan_metrics`
 takes from it on the native backend), the same value.
 
 For parameters that :func:`jaxplan.hybrid.prepare` accepts (``clearance < clear_cap``, a
@@ -39,7 +39,10 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan import backend as _backend
 from jaxplan import native as _native
-from jaxplan import path as jpath
+from jaxplan.path._clearance import fill_tail
+from jaxplan.path._clearance import min_clearance as _jax_min_clearance
+from jaxplan.path._prune import PrunedPath, prune_path
+from jaxplan.path._smooth import Trajectory, resample, smooth_path
 
 MODES = ("segmented", "none")
 """The smoothing modes of :func:`jaxplan.path.smooth_path` the kernel computes (``"global"``
@@ -140,9 +143,7 @@ def trajectory(
         clear_cap=np.float32(-1.0 if clear_cap is None else clear_cap),
     )
     nodes, n_nodes, pts, n_pts, length, curv, overflow, n_sharp = out
-    return PathStage(
-        jpath.PrunedPath(nodes, n_nodes), n_sharp, jpath.Trajectory(pts, n_pts, length, curv, overflow)
-    )
+    return PathStage(PrunedPath(nodes, n_nodes), n_sharp, Trajectory(pts, n_pts, length, curv, overflow))
 
 
 @functools.cache
@@ -159,7 +160,7 @@ def min_clearance(
     clear_cap: float | None = None,
 ) -> Float[Array, ""]:
     """The least clearance of the first ``n`` points on the native kernel: the
-    ``min_clearance`` of :func:`jaxplan.path.path_metrics` (``vmap`` it), bit for bit.
+    ``min_clearance`` of :func:`jaxplan.metrics.path_metrics` (``vmap`` it), bit for bit.
 
     Args:
         occ: the map, ``(H, W)`` bool.
@@ -216,9 +217,9 @@ def path_stage(
     kw = dict(samples=samples, clear_cap=clear_cap, mode=mode)
     if use_native(backend, mode):
         return trajectory(occ, path, path_len, clearance, trim, spacing, capacity=capacity, **kw)
-    pr = jpath.prune_path(occ, path, path_len, clearance, clear_cap)
-    sm = jpath.smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw)
-    return PathStage(pr, sm.n_fallback, jpath.resample(sm.points, sm.n_points, spacing, capacity))
+    pr = prune_path(occ, path, path_len, clearance, clear_cap)
+    sm = smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw)
+    return PathStage(pr, sm.n_fallback, resample(sm.points, sm.n_points, spacing, capacity))
 
 
 def use_native(backend: str, mode: str = "segmented") -> bool:
@@ -236,4 +237,40 @@ def use_native(backend: str, mode: str = "segmented") -> bool:
     return mode in MODES and _backend.resolve(backend, "trajectory") == "native"
 
 
-__all__ = ["MODES", "PathStage", "min_clearance", "path_stage", "trajectory", "use_native"]
+def trajectory_clearance(
+    occ: Bool[Array, "H W"],
+    points: Float[Array, "N 2"],
+    n: Int[ArrayLike, ""],
+    clear_cap: float | None = None,
+    *,
+    backend: str = "auto",
+) -> Float[Array, ""]:
+    """The least clearance of the first ``n`` points (the ``min_clearance`` of
+    :func:`jaxplan.metrics.path_metrics`) on the implementation that ``backend`` selects for
+    the path stage (kernel ``"trajectory"``): the native kernel or
+    :func:`jaxplan.path.min_clearance`, the same value either way (``vmap`` it).
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        points: ``(N, 2)`` points (a trajectory; rows past ``n`` count as row ``n - 1``).
+        n: ``()`` the number of valid rows.
+        clear_cap: static bound of the clearance, or ``None`` (exact).
+        backend: ``"auto"``, ``"native"`` or ``"jax"`` (:data:`jaxplan.backend.BACKENDS`).
+
+    Returns:
+        ``()`` float32 distance in cells.
+    """
+    if use_native(backend):
+        return min_clearance(occ, points, n, clear_cap)
+    return _jax_min_clearance(occ, fill_tail(points, jnp.asarray(n, jnp.int32)), clear_cap)
+
+
+__all__ = [
+    "MODES",
+    "PathStage",
+    "min_clearance",
+    "path_stage",
+    "trajectory",
+    "trajectory_clearance",
+    "use_native",
+]
