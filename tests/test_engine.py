@@ -12,7 +12,6 @@ from backends import BACKENDS
 from draws import random_problems
 
 from jaxplan import apf, hybrid, metrics
-from jaxplan import path as jpath
 from jaxplan.apf import _engine as engine
 from jaxplan.apf import _potentials as potentials
 from jaxplan.maps import paper_scenario

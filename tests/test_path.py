@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from draws import random_problems
 
-from jaxplan import astar
-from jaxplan import metrics
+from jaxplan import astar, metrics
 from jaxplan import path as jpath
 
 
