@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import warnings
+from typing import NamedTuple
 
 from jaxplan import native as _native
 
@@ -92,6 +93,50 @@ def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = No
     return _note(kernel, backend, "jax", info)
 
 
+class Support(NamedTuple):
+    """Whether a kernel can run one call, as its wrapper's ``supports`` says (static: from the
+    call's configuration and shapes, never from array values)."""
+
+    ok: bool = True
+    why: str = ""  # what the kernel cannot take, when not ok ("9 moving obstacles (at most 8)")
+
+
+SUPPORTED = Support()
+"""A call every kernel runs (the default of :func:`pick`)."""
+
+
+def pick(backend: str, kernel: str, support: Support = SUPPORTED, platform: str | None = None) -> str:
+    """``"native"`` or ``"jax"``: the implementation one call runs, the one decision every
+    public function makes. :func:`resolve` picks for ``backend`` and ``kernel``; where it
+    picks the kernel but the kernel's wrapper says it cannot take this call (``support``,
+    from the wrapper's ``supports``), ``"auto"`` falls back to JAX and ``"native"`` raises.
+
+    Args:
+        backend: ``"auto"``, ``"native"`` or ``"jax"`` (:data:`BACKENDS`).
+        kernel: one of :data:`KERNELS`.
+        support: what the kernel's ``supports`` says of this call.
+        platform: the JAX platform the call runs on (default: JAX's default backend).
+
+    Returns:
+        ``"native"`` or ``"jax"``.
+
+    Raises:
+        ValueError: an unknown backend, ``backend="native"`` off the CPU, or ``"native"`` for a
+            call the kernel cannot take.
+
+    >>> pick("auto", "A*", Support(False, "mode 'band' (it runs mode 'exact')"))
+    'jax'
+    """
+    chosen = resolve(backend, kernel, platform)
+    if chosen == "native" and not support.ok:
+        if backend == "native":
+            raise ValueError(
+                f"backend='native': the {kernel} kernel cannot run {support.why}; use backend='jax'"
+            )
+        return _note(kernel, backend, "jax", f"the kernel cannot run {support.why}")
+    return chosen
+
+
 def _note(kernel: str, requested: str, chosen: str, why: str) -> str:
     _chosen[kernel] = chosen
     if (kernel, requested, chosen) not in _said:
@@ -115,4 +160,4 @@ def resolved() -> dict[str, str]:
     return dict(_chosen)
 
 
-__all__ = ["BACKENDS", "KERNELS", "check", "describe", "resolve", "resolved"]
+__all__ = ["BACKENDS", "KERNELS", "SUPPORTED", "Support", "check", "describe", "pick", "resolve", "resolved"]

@@ -25,7 +25,7 @@ from sweep_bench import save_run
 
 def parts(n_maps: int):
     """``{name: (fn, args)}``: the stage's parts, each jitted and vmapped, with its inputs."""
-    from jaxplan import grid, hybrid
+    from jaxplan import backend, grid, hybrid
     from jaxplan import path as jpath
     from jaxplan.grid import _native as native_closing
     from jaxplan.maps import random_problems
@@ -48,7 +48,7 @@ def parts(n_maps: int):
     )
     closed = close(occ, st, gl)
     fns = {"inflate + close_concave": (close, (occ, st, gl))}
-    if native_closing.use_native(cfg.backend):
+    if backend.pick(cfg.backend, "closing") == "native":
         close_native = jv(
             lambda o, s, g: native_closing.close_concave(
                 grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket
@@ -74,7 +74,7 @@ def parts(n_maps: int):
     sm = smooth(closed, pr.nodes, pr.n_nodes)
     resample = jv(lambda pts, n: jpath.resample(pts, n, p.spacing, cap_traj))
     native_stage = {}
-    if native_trajectory.use_native(cfg.backend, cfg.smoothing):
+    if cfg.smoothing in native_trajectory.MODES and backend.pick(cfg.backend, "trajectory") == "native":
 
         def path_stage(o, path, n, backend):  # prepare's stage after the search, on a backend
             return hybrid.trajectory_stage(o, path, n, p, cfg, backend=backend)
@@ -90,7 +90,7 @@ def parts(n_maps: int):
         native_stage["whole stage, JAX path stage"] = (jv(jax_stage), (occ, st, gl))
     whole = jv(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg))
     whole_jax_closing = {}
-    if native_closing.use_native(cfg.backend):
+    if backend.pick(cfg.backend, "closing") == "native":
         # the stage with the JAX closing instead (the rest unchanged): prepare on the map the
         # JAX closing made, told not to inflate or close again
         rest = cfg._replace(close_concave=False, robot_radius=0.0)

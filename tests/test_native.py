@@ -350,7 +350,8 @@ def test_plan_batch_backends():
     assert int(shared.expanded[0]) == int(jaxplan.astar(occ[0], s[0], g[0], heuristic="octile").expanded)
     with pytest.raises(ValueError, match="exact"):
         plan_batch(occ, s, g, mode="bf", backend="native")
-    assert search_native.plan_backend("auto", "band", jax.local_devices()) == "jax"
+    assert backends.pick("auto", "A*", search_native.supports("band")) == "jax"
+    assert backends.pick("auto", "A*", search_native.supports("exact")) == "native"
 
 
 @needs_native

@@ -85,6 +85,7 @@ from jax import lax
 from jax.custom_batching import custom_vmap
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from jaxplan import backend as _backend
 from jaxplan.apf import _native as apf_native
 from jaxplan.apf._params import (
     APFConfig,
@@ -787,7 +788,7 @@ def run_batch(
     valid = _problems_valid(pb, occ_table, config)
     m = pb.moving_ends.shape[1]
     pf, pi = _pack(pb, h * w, t_cap)
-    if apf_native.backend_of(config, n_moving=m, n_cells=len(cells)) == "native":
+    if _backend.pick(config.backend, "APF", apf_native.supports(config, m, len(cells))) == "native":
         out_f, out_i, rec = apf_native.run(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
             n_moving=m, rows=record_rows(config), n_f=len(_F), n_i=len(_I),
@@ -851,7 +852,7 @@ def force_at(occ, q, goal, params, moving_ends, moving_speed, t, traj_pt, final,
     par = as_f32(params)
     goal = jnp.asarray(goal, jnp.float32)
     t = jnp.asarray(t, jnp.float32)
-    if apf_native.backend_of(config, n_moving=me.shape[0], n_cells=len(cells)) == "native":
+    if _backend.pick(config.backend, "APF", apf_native.supports(config, me.shape[0], len(cells))) == "native":
         one = jnp.zeros((1,), jnp.int32)
         pb = Problems(
             one, one, one, q[None], goal[None], APFParams(*(v[None] for v in par)), me[None], ms[None]

@@ -39,18 +39,14 @@ MAX_MOVING = layout.MAX_MOVING
 MAX_WINDOW_CELLS = layout.MAX_WINDOW_CELLS
 
 
-def backend_of(config: APFConfig, n_moving: int = 0, n_cells: int = 0) -> str:
-    """``"native"`` or ``"jax"``: what ``config.backend`` selects here (see
-    :func:`jaxplan.backend.resolve`). Problems beyond the kernel's limits
-    (:data:`MAX_MOVING` moving obstacles, :data:`MAX_WINDOW_CELLS` window cells, i.e.
-    ``rho0_max`` up to 7.5) run on the JAX engine under ``"auto"``; ``"native"`` raises."""
-    chosen = _backend.resolve(config.backend, kernel="APF")
-    if chosen == "native" and (n_moving > MAX_MOVING or n_cells > MAX_WINDOW_CELLS):
+def supports(config: APFConfig, n_moving: int = 0, n_cells: int = 0) -> _backend.Support:
+    """Whether the kernel runs rollouts with ``n_moving`` moving obstacles and a repulsion
+    window of ``n_cells`` cells (the kernel's fixed buffers: :data:`MAX_MOVING`,
+    :data:`MAX_WINDOW_CELLS`, i.e. ``rho0_max`` up to 7.5); ``config`` takes no other limit."""
+    if n_moving > MAX_MOVING or n_cells > MAX_WINDOW_CELLS:
         why = f"{n_moving} moving obstacles (at most {MAX_MOVING}), {n_cells} window cells (at most {MAX_WINDOW_CELLS})"
-        if config.backend == "native":
-            raise ValueError(f"backend='native': the APF kernel cannot run {why}; use backend='jax'")
-        return "jax"
-    return chosen
+        return _backend.Support(False, why)
+    return _backend.SUPPORTED
 
 
 @functools.cache
@@ -144,4 +140,4 @@ def force(
     )
 
 
-__all__ = ["backend_of", "force", "run"]
+__all__ = ["force", "run", "supports"]

@@ -107,20 +107,6 @@ def close_concave(
     return _call(tuple(occ.shape))(occ, start, goal, pocket_limit(max_pocket), max_sweeps=np.int64(cap))
 
 
-def use_native(backend: str) -> bool:
-    """Whether ``backend`` selects the native closing here (:func:`jaxplan.backend.resolve`
-    with kernel ``"closing"``: the kernel on a CPU with the library installed, for
-    ``"auto"``).
-
-    Args:
-        backend: ``"auto"``, ``"native"`` or ``"jax"``.
-
-    Returns:
-        True for the native kernel, False for :func:`jaxplan.grid.close_concave`.
-    """
-    return _backend.resolve(backend, "closing") == "native"
-
-
 def closed_map(
     occ: Bool[Array, "H W"],
     start: Int[ArrayLike, "2"],
@@ -129,7 +115,8 @@ def closed_map(
     max_pocket: Real[ArrayLike, ""] | int = 8,
     backend: str = "auto",
 ) -> Bool[Array, "H W"]:
-    """The concave closing that ``backend`` selects (:func:`use_native`): this module's kernel
+    """The concave closing that ``backend`` selects (:func:`jaxplan.backend.pick`, kernel
+    ``"closing"``): this module's kernel
     or :func:`jaxplan.grid.close_concave`, the same mask either way.
 
     Args:
@@ -142,9 +129,9 @@ def closed_map(
     Returns:
         ``(H, W)`` bool: the map with its pockets filled.
     """
-    if use_native(backend):
+    if _backend.pick(backend, "closing") == "native":
         return close_concave(occ, start, goal, max_pocket=max_pocket)
     return _jax_close_concave(occ, start, goal, max_pocket=max_pocket)
 
 
-__all__ = ["POCKET_CLIP", "close_concave", "closed_map", "pocket_limit", "use_native"]
+__all__ = ["POCKET_CLIP", "close_concave", "closed_map", "pocket_limit"]

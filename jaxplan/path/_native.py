@@ -194,7 +194,7 @@ def path_stage(
     mode: str = "segmented",
     backend: str = "auto",
 ) -> PathStage:
-    """The path stage that ``backend`` selects (:func:`use_native`): :func:`trajectory` or
+    """The path stage that ``backend`` selects (:func:`jaxplan.backend.pick`): :func:`trajectory` or
     :func:`jaxplan.path.prune_path`, :func:`jaxplan.path.smooth_path` and
     :func:`jaxplan.path.resample`, the same bits either way.
 
@@ -215,26 +215,18 @@ def path_stage(
         A :class:`PathStage`.
     """
     kw = dict(samples=samples, clear_cap=clear_cap, mode=mode)
-    if use_native(backend, mode):
+    if _native_runs(backend, mode):
         return trajectory(occ, path, path_len, clearance, trim, spacing, capacity=capacity, **kw)
     pr = prune_path(occ, path, path_len, clearance, clear_cap)
     sm = smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw)
     return PathStage(pr, sm.n_fallback, resample(sm.points, sm.n_points, spacing, capacity))
 
 
-def use_native(backend: str, mode: str = "segmented") -> bool:
-    """Whether ``backend`` selects this kernel for smoothing ``mode`` here
-    (:func:`jaxplan.backend.resolve` with kernel ``"trajectory"``; ``"global"`` smoothing
-    always runs the JAX code).
-
-    Args:
-        backend: ``"auto"``, ``"native"`` or ``"jax"``.
-        mode: the smoothing mode.
-
-    Returns:
-        True for the native kernel, False for the :mod:`jaxplan.path` functions.
-    """
-    return mode in MODES and _backend.resolve(backend, "trajectory") == "native"
+def _native_runs(backend: str, mode: str = "segmented") -> bool:
+    """Whether the kernel runs a path stage with smoothing ``mode`` (:func:`jaxplan.backend.pick`,
+    kernel ``"trajectory"``); ``"global"`` smoothing, which the kernel does not compute, runs
+    the JAX code whatever ``backend`` (as documented on :func:`path_stage`)."""
+    return mode in MODES and _backend.pick(backend, "trajectory") == "native"
 
 
 def trajectory_clearance(
@@ -260,7 +252,7 @@ def trajectory_clearance(
     Returns:
         ``()`` float32 distance in cells.
     """
-    if use_native(backend):
+    if _native_runs(backend):
         return min_clearance(occ, points, n, clear_cap)
     return _jax_min_clearance(occ, fill_tail(points, jnp.asarray(n, jnp.int32)), clear_cap)
 
@@ -272,5 +264,4 @@ __all__ = [
     "path_stage",
     "trajectory",
     "trajectory_clearance",
-    "use_native",
 ]

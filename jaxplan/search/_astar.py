@@ -377,7 +377,7 @@ def search_core(
         ``opened`` ``(H, W)``, the rest ``()``).
     """
     cfg = search_config(config, **options)
-    if use_native(cfg.backend):
+    if _backend.pick(cfg.backend, "A*") == "native":
         return native.search_core(occ, start, goal, w, **native_options(cfg))
     single, _ = _searches(cfg)
     return single(
@@ -416,7 +416,7 @@ def search_batched(
     """
     cfg = search_config(config, **options)
     b = query_batch(occ, start, goal, w)
-    if use_native(cfg.backend):
+    if _backend.pick(cfg.backend, "A*") == "native":
         return native.search_batched(occ, start, goal, w, **native_options(cfg))
     _, batched = _searches(cfg)
     occ = jnp.asarray(occ, bool)
@@ -427,11 +427,6 @@ def search_batched(
 
 
 _search_jit = jax.jit(search_core, static_argnames=("config",))
-
-
-def use_native(backend: str) -> bool:
-    """Whether ``backend`` selects the native kernel here (:func:`jaxplan.backend.resolve`)."""
-    return _backend.resolve(backend, "A*") == "native"
 
 
 def native_options(cfg: SearchConfig) -> dict:

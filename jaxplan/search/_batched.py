@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float, Int, Shaped
 
+from jaxplan import backend as _backend
 from jaxplan import grid
 from jaxplan.memory import oom_named
 from jaxplan.search._astar import search_batched
@@ -343,7 +344,9 @@ def plan_batch(
     devs = list(jax.local_devices() if devices is None else devices)
     from jaxplan.search import _native as native
 
-    if native.plan_backend(config.backend, mode, devs) == "native":
+    platforms = sorted({d.platform for d in devs})
+    platform = "cpu" if platforms == ["cpu"] else platforms[-1]
+    if _backend.pick(config.backend, "A*", native.supports(mode), platform) == "native":
         kw = dict(
             heuristic=config.heuristic, diagonal=config.diagonal, max_steps=config.max_steps, max_path=pcap
         )

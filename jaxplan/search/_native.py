@@ -144,18 +144,13 @@ def search_batched(
     return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, **attrs))
 
 
-def plan_backend(backend: str, mode: str, devices) -> str:
-    """The search :func:`jaxplan.search.plan_batch` runs: ``"native"`` only for mode
-    ``"exact"`` on CPU devices (``backend="native"`` otherwise raises ``ValueError``)."""
-    grid.check_choice(backend, BACKENDS, "backend")
-    if backend == "jax":
-        return "jax"
-    if mode != "exact":
-        if backend == "native":
-            raise ValueError(f"backend='native' needs mode 'exact', got {mode!r}")
-        return "jax"
-    platforms = sorted({d.platform for d in devices})
-    return _backend.resolve(backend, "A*", "cpu" if platforms == ["cpu"] else platforms[-1])
+def supports(mode: str) -> _backend.Support:
+    """Whether the kernel runs :func:`jaxplan.search.plan_batch`'s ``mode``: ``"exact"`` only."""
+    return (
+        _backend.SUPPORTED
+        if mode == "exact"
+        else _backend.Support(False, f"mode {mode!r} (it runs mode 'exact')")
+    )
 
 
 #: Bytes of per-query buffers (path output, per-query maps) one native call of plan_batch holds.
@@ -262,7 +257,7 @@ def plan_queries(
 
 __all__ = [
     "BACKENDS",
-    "plan_backend",
+    "supports",
     "plan_fn",
     "plan_queries",
     "search_batched",
