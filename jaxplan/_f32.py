@@ -1,12 +1,21 @@
-"""Exact float32 arithmetic shared by every stage: products rounded where XLA would fuse them,
-the gap and distance to a unit square (the native kernels include the C++ twin,
-``jaxplan/native/f32.h``)."""
+"""The float32 formulas shared by every stage, written once: a product rounded on its own
+(:func:`rounded`, :func:`mul`), a norm with each square rounded (:func:`norm`), the gap and the
+distance to a unit square (:func:`square_gap`, :func:`square_distance`), the turning angle
+(:func:`turn_atan2`) and the three-point curvature (:func:`menger`).
+
+The native kernels include their C++ twin, ``jaxplan/native/f32.h``: the same operations in the
+same order (compiled with ``-ffp-contract=off``), so both sides give the same bits. A formula
+that both sides compute goes here and there, nowhere else."""
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
+
+from jaxplan.native import layout
 
 # --------------------------------------------------------------------------------------
 # Exact float32 arithmetic helpers
@@ -77,3 +86,107 @@ def square_distance(p: Float[Array, "... 2"], centres: Float[Array, "... 2"]) ->
     # each square rounded on its own: XLA versions differ in whether a reduce over the pair
     # fuses a multiply-add (the native path kernel computes these bits too)
     return jnp.sqrt(rounded(d[..., 0] * d[..., 0]) + rounded(d[..., 1] * d[..., 1]))
+
+
+def mul(a: Float[ArrayLike, "..."], b: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``a * b`` rounded to float32 on its own (:func:`rounded`): never fused with a following
+    add into a multiply-add, which XLA does differently for different batch sizes.
+
+    Args:
+        a: float32, any shape.
+        b: float32, broadcast against ``a``.
+
+    Returns:
+        The product, float32.
+    """
+    return rounded(a * b)
+
+
+def sqrt(x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``sqrt(x)`` rounded on its own: XLA would otherwise turn ``a / sqrt(b)`` into
+    ``a * rsqrt(b)``, which rounds twice.
+
+    Args:
+        x: float32, any shape.
+
+    Returns:
+        The square root, float32.
+    """
+    return rounded(jnp.sqrt(x))
+
+
+def norm(x: Float[ArrayLike, "..."], y: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``sqrt(x^2 + y^2)`` with each square rounded on its own (``Norm`` in the C++ header).
+
+    Args:
+        x: float32, any shape.
+        y: float32, the same shape.
+
+    Returns:
+        The norm, float32.
+    """
+    return sqrt(mul(x, x) + mul(y, y))
+
+
+_TAN_PI_8 = np.float32(layout.TAN_PI_8)
+
+
+@jax.jit
+def turn_atan2(y: Float[ArrayLike, "..."], x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+    """``arctan2(y, x)`` for ``y >= 0`` (the turning angle between two steps), in float32
+    operations that the native kernel repeats one for one, so both give the same bits: the
+    ratio of the smaller to the larger of ``|x|, y``, one reduction by ``pi / 4`` above
+    ``tan(pi / 8)``, a degree-7 odd polynomial (:data:`jaxplan.native.layout.ATAN_COEFFS`),
+    then the octant. Within 3 float32 ulps of ``arctan2`` (tests); 0 at ``(0, 0)``.
+
+    Args:
+        y: float32, ``>= 0``.
+        x: float32, the same shape.
+
+    Returns:
+        The angle in ``[0, pi]``, float32.
+
+    >>> float(turn_atan2(jnp.float32(1.0), jnp.float32(1.0))) == float(np.float32(np.pi / 4))
+    True
+    """
+    ax = jnp.abs(x)
+    hi = jnp.maximum(ax, y)
+    lo = jnp.minimum(ax, y)
+    a = lo / jnp.where(hi > 0, hi, 1.0)
+    big = a > _TAN_PI_8
+    u = jnp.where(big, (a - 1.0) / (a + 1.0), a)
+    z = mul(u, u)
+    c0, c1, c2, c3 = (np.float32(c) for c in layout.ATAN_COEFFS)
+    poly = mul(mul(mul(c3, z) + c2, z) + c1, z) + c0
+    r = u + mul(mul(u, z), poly)
+    r = jnp.where(big, r + np.float32(layout.PI / 4), r)
+    r = jnp.where(y > ax, np.float32(layout.PI / 2) - r, r)
+    return jnp.where(x < 0, np.float32(layout.PI) - r, r)
+
+
+def menger(a_r: Array, a_c: Array, b_r: Array, b_c: Array, c_r: Array, c_c: Array) -> Array:
+    """The three-point (Menger) curvature ``4 * area / (|ab| |bc| |ca|)`` at ``b`` of the
+    triangle ``a, b, c`` (``1 / radius`` of the circle through them), 0 for a degenerate
+    triple: the rollouts' curvature metric and :func:`jaxplan.path.menger_curvature`.
+
+    Args:
+        a_r: row of ``a``, float32, any shape.
+        a_c: column of ``a``.
+        b_r: row of ``b``.
+        b_c: column of ``b``.
+        c_r: row of ``c``.
+        c_c: column of ``c``.
+
+    Returns:
+        The curvature, float32, of the inputs' shape.
+
+    >>> round(float(menger(*(jnp.float32(v) for v in (0.0, 0.0, 1.0, 1.0, 0.0, 2.0)))), 6)
+    1.0
+    """
+    ab_r, ab_c = b_r - a_r, b_c - a_c
+    bc_r, bc_c = c_r - b_r, c_c - b_c
+    ca_r, ca_c = a_r - c_r, a_c - c_c
+    cross = jnp.abs(mul(ab_r, bc_c) - mul(ab_c, bc_r))
+    den = norm(ab_r, ab_c) * norm(bc_r, bc_c)
+    den = den * norm(ca_r, ca_c)
+    return jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)

@@ -17,8 +17,7 @@ from backends import BACKENDS
 from draws import random_problems
 from test_engine import FUSION_VARIANTS
 
-from jaxplan import apf
-from jaxplan.apf import _engine as engine
+from jaxplan import _f32, apf
 
 VARIANTS = FUSION_VARIANTS + [dict(border="open")]
 N, SIZE, T = 10, 14, 12
@@ -108,7 +107,7 @@ def test_turn_atan2_is_arctan2_within_3_ulps_and_the_reference():
     y = (np.abs(rng.normal(size=40000)) * scale).astype(np.float32)
     x = (rng.normal(size=40000) * rng.permutation(scale)).astype(np.float32)
     x[:4], y[:4] = [0, -1, 0, 1], [0, 0, 1, 1]
-    got = np.asarray(jax.jit(engine.turn_atan2)(jnp.asarray(y), jnp.asarray(x)))
+    got = np.asarray(jax.jit(_f32.turn_atan2)(jnp.asarray(y), jnp.asarray(x)))
     want = np.arctan2(y.astype(np.float64), x.astype(np.float64))
     assert np.all(np.abs(got - want) <= 3 * np.spacing(want.astype(np.float32)))
     assert got[0] == 0.0 and got[1] == np.float32(np.pi) and got[2] == np.float32(np.pi / 2)

@@ -83,9 +83,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 from jax.custom_batching import custom_vmap
-from jaxtyping import Array, ArrayLike, Bool, Float, Int
+from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import backend as _backend
+from jaxplan._f32 import menger, mul, square_gap, turn_atan2
+from jaxplan._f32 import sqrt as f32_sqrt
 from jaxplan.apf import _native as apf_native
 from jaxplan.apf._params import (
     APFConfig,
@@ -97,7 +99,6 @@ from jaxplan.apf._params import (
     record_rows,
 )
 from jaxplan.apf._potentials import triangle_wave
-from jaxplan.grid import rounded, square_gap
 from jaxplan.native import layout
 from jaxplan.status import Status
 
@@ -207,55 +208,6 @@ class _Here(NamedTuple):
     clr_m: Array  # (L,) min distance to a moving square (inf if none)
 
 
-def _mul(a, b):
-    """``a * b`` rounded to float32 on its own: never fused with a following add into a
-    multiply-add. XLA fuses differently for different lane counts, and a contracted
-    ``a * b + c`` would give a problem other bits alone than in a batch."""
-    return rounded(a * b)
-
-
-def _sqrt(x):
-    """``sqrt(x)`` rounded on its own: XLA would otherwise turn ``a / sqrt(b)`` into
-    ``a * rsqrt(b)``, which rounds twice."""
-    return rounded(jnp.sqrt(x))
-
-
-_TAN_PI_8 = np.float32(layout.TAN_PI_8)
-
-
-@jax.jit
-def turn_atan2(y: Float[ArrayLike, "..."], x: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
-    """``arctan2(y, x)`` for ``y >= 0`` (the turning angle between two steps), in float32
-    operations that the native kernel repeats one for one, so both give the same bits: the
-    ratio of the smaller to the larger of ``|x|, y``, one reduction by ``pi / 4`` above
-    ``tan(pi / 8)``, a degree-7 odd polynomial (:data:`jaxplan.native.layout.ATAN_COEFFS`),
-    then the octant. Within 3 float32 ulps of ``arctan2`` (tests); 0 at ``(0, 0)``.
-
-    Args:
-        y: float32, ``>= 0``.
-        x: float32, the same shape.
-
-    Returns:
-        The angle in ``[0, pi]``, float32.
-
-    >>> float(turn_atan2(jnp.float32(1.0), jnp.float32(1.0))) == float(np.float32(np.pi / 4))
-    True
-    """
-    ax = jnp.abs(x)
-    hi = jnp.maximum(ax, y)
-    lo = jnp.minimum(ax, y)
-    a = lo / jnp.where(hi > 0, hi, 1.0)
-    big = a > _TAN_PI_8
-    u = jnp.where(big, (a - 1.0) / (a + 1.0), a)
-    z = _mul(u, u)
-    c0, c1, c2, c3 = (np.float32(c) for c in layout.ATAN_COEFFS)
-    poly = _mul(_mul(_mul(c3, z) + c2, z) + c1, z) + c0
-    r = u + _mul(_mul(u, z), poly)
-    r = jnp.where(big, r + np.float32(layout.PI / 4), r)
-    r = jnp.where(y > ax, np.float32(layout.PI / 2) - r, r)
-    return jnp.where(x < 0, np.float32(layout.PI) - r, r)
-
-
 def _fold_rows(x):
     """Row-by-row (fixed order) sums of channels 0-2 and min of channel 3 of ``x (S, 4, L)``.
 
@@ -277,12 +229,12 @@ def _cell_terms(on, g_r, g_c, d2, rho0, inv_rho, eps2):
     ``rho0``, ``inv = 1/d - 1/rho0``, ``d`` clamped at eps. The repulsive force is
     ``k_rep * (s * A - 0.5 * B * grad s)`` with ``A``, ``B`` their sums and ``s`` the eq. 21
     factor (1 for eq. 17)."""
-    d = _sqrt(jnp.maximum(d2, eps2))
+    d = f32_sqrt(jnp.maximum(d2, eps2))
     r = 1.0 / d
     inv = r - inv_rho
     within = on & (d <= rho0)
     c = jnp.where(within & (d2 > eps2), inv * r * r * r, 0.0)
-    return jnp.stack([_mul(c, g_r), _mul(c, g_c), jnp.where(within, _mul(inv, inv), 0.0)], axis=1)
+    return jnp.stack([mul(c, g_r), mul(c, g_c), jnp.where(within, mul(inv, inv), 0.0)], axis=1)
 
 
 def _nearest(on, g_r, g_c, d2, rho0, inv_rho, eps2):
@@ -297,12 +249,12 @@ def _nearest(on, g_r, g_c, d2, rho0, inv_rho, eps2):
         jnp.stack([jnp.where(live, g_r, 0.0), jnp.where(live, g_c, 0.0), jnp.zeros_like(g_r), d2], axis=1)
     )
     any_on = cnt > 0
-    d = _sqrt(jnp.where(any_on, m_min, 1.0))
+    d = f32_sqrt(jnp.where(any_on, m_min, 1.0))
     r = 1.0 / d
     inv = r - inv_rho
     within = any_on & (d <= rho0)
     c = jnp.where(within, inv * r * r * r / jnp.where(any_on, cnt, 1.0), 0.0)
-    return _mul(c, s_r), _mul(c, s_c), jnp.where(within, _mul(inv, inv), 0.0)
+    return mul(c, s_r), mul(c, s_c), jnp.where(within, mul(inv, inv), 0.0)
 
 
 def _window_flags(words, cells):
@@ -333,7 +285,7 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
     g_c = square_gap((q_c - cell_c.astype(jnp.float32))[None] - off[:, 1:])
     # squares rounded before the add (no fused multiply-add): XLA fuses differently for
     # different lane counts, and a contracted sum would change the bits
-    d2 = _mul(g_r, g_r) + _mul(g_c, g_c)
+    d2 = mul(g_r, g_r) + mul(g_c, g_c)
     hit = ~inside | on[0]
     clr_m = jnp.full_like(q_r, jnp.inf)
     if mov:
@@ -344,7 +296,7 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         x_c = q_c[None] - pos[..., 1]
         m_r = square_gap(x_r)
         m_c = square_gap(x_c)
-        m2 = _mul(m_r, m_r) + _mul(m_c, m_c)
+        m2 = mul(m_r, m_r) + mul(m_c, m_c)
         clr_m = jnp.min(jnp.sqrt(m2), axis=0)
         hit = hit | jnp.any((jnp.abs(x_r) <= 0.5) & (jnp.abs(x_c) <= 0.5), axis=0)
         m_on = jnp.ones(m2.shape, bool)
@@ -369,8 +321,8 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         """Clamped distance to a point and its gradient (0 where clamped)."""
         v_r = q_r - tr
         v_c = q_c - tc
-        n2 = _mul(v_r, v_r) + _mul(v_c, v_c)
-        d = _sqrt(jnp.maximum(n2, eps2))
+        n2 = mul(v_r, v_r) + mul(v_c, v_c)
+        d = f32_sqrt(jnp.maximum(n2, eps2))
         live = n2 > eps2
         return d, jnp.where(live, v_r / d, 0.0), jnp.where(live, v_c / d, 0.0), n2
 
@@ -380,13 +332,13 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
             d_rep, gq_r, gq_c, _ = dist_and_grad(traj_pt[0], traj_pt[1])
         else:
             d_rep, gq_r, gq_c = d_goal, gd_r, gd_c
-        s = _sqrt(d_rep)
+        s = f32_sqrt(d_rep)
         half_b = 0.5 * b * (0.5 / s)  # 0.5 * B * d(sqrt d_rep)/d(d_rep)
-        f_r = _mul(par.k_rep, _mul(s, a_r) - _mul(half_b, gq_r))
-        f_c = _mul(par.k_rep, _mul(s, a_c) - _mul(half_b, gq_c))
+        f_r = mul(par.k_rep, mul(s, a_r) - mul(half_b, gq_r))
+        f_c = mul(par.k_rep, mul(s, a_c) - mul(half_b, gq_c))
     else:
-        f_r = _mul(par.k_rep, a_r)
-        f_c = _mul(par.k_rep, a_c)
+        f_r = mul(par.k_rep, a_r)
+        f_c = mul(par.k_rep, a_c)
 
     goal_gain = par.k_att
     if traj_pt is not None:
@@ -394,16 +346,16 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
         v_c = traj_pt[1] - q_c
         if cfg.traj_gain == "goal_scaled":
             gain = par.k_att_tra * d_goal
-            extra = 0.5 * par.k_att_tra * (_mul(v_r, v_r) + _mul(v_c, v_c))
-            f_r = f_r + _mul(gain, v_r) - _mul(extra, gd_r)
-            f_c = f_c + _mul(gain, v_c) - _mul(extra, gd_c)
+            extra = 0.5 * par.k_att_tra * (mul(v_r, v_r) + mul(v_c, v_c))
+            f_r = f_r + mul(gain, v_r) - mul(extra, gd_r)
+            f_c = f_c + mul(gain, v_c) - mul(extra, gd_c)
         else:
-            f_r = f_r + _mul(par.k_att_tra, v_r)
-            f_c = f_c + _mul(par.k_att_tra, v_c)
+            f_r = f_r + mul(par.k_att_tra, v_r)
+            f_c = f_c + mul(par.k_att_tra, v_c)
         if cfg.goal_attraction == "final":
             goal_gain = jnp.where(final, par.k_att, 0.0)
-    f_r = f_r + _mul(goal_gain, goal[0] - q_r)
-    f_c = f_c + _mul(goal_gain, goal[1] - q_c)
+    f_r = f_r + mul(goal_gain, goal[0] - q_r)
+    f_c = f_c + mul(goal_gain, goal[1] - q_c)
     return _Here(f_r, f_c, hit, clr_s, clr_m)
 
 
@@ -435,19 +387,6 @@ class _Lane(NamedTuple):
     i: Array  # (len(_I), L) int32: problem index (N: none), done, status, steps, sub-goal, ...
     pf: Array  # (n_pf, L) float32: the lane's problem: goal, parameters, moving obstacles
     pi: Array  # (3, L) int32: map cell base, trajectory base, trajectory point count
-
-
-def _menger(a_r, a_c, b_r, b_c, c_r, c_c):
-    """Three-point curvature ``4 * area / (|ab| |bc| |ca|)`` (0 for degenerate triples)."""
-    ab_r, ab_c = b_r - a_r, b_c - a_c
-    bc_r, bc_c = c_r - b_r, c_c - b_c
-    ca_r, ca_c = a_r - c_r, a_c - c_c
-    cross = jnp.abs(rounded(ab_r * bc_c) - rounded(ab_c * bc_r))
-    den = _sqrt(rounded(ab_r * ab_r) + rounded(ab_c * ab_c)) * _sqrt(
-        rounded(bc_r * bc_r) + rounded(bc_c * bc_c)
-    )
-    den = den * _sqrt(rounded(ca_r * ca_r) + rounded(ca_c * ca_c))
-    return jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
 
 
 def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_moving: int):
@@ -522,7 +461,7 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
             def near(pt, j):
                 d_r = pt[0] - q_r
                 d_c = pt[1] - q_c
-                return act & (j < last) & (jnp.sqrt(rounded(d_r * d_r) + rounded(d_c * d_c)) < par.rho0_tra)
+                return act & (j < last) & (jnp.sqrt(mul(d_r, d_r) + mul(d_c, d_c)) < par.rho0_tra)
 
             def adv_cond(c):
                 return jnp.any(c[2])
@@ -556,14 +495,14 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         )
         e_r = q_r - pv["goal_r"]
         e_c = q_c - pv["goal_c"]
-        reached = jnp.sqrt(rounded(e_r * e_r) + rounded(e_c * e_c)) <= par.goal_tol
+        reached = jnp.sqrt(mul(e_r, e_r) + mul(e_c, e_c)) <= par.goal_tol
         steps = iv["steps"]
         # each lane's ring is contiguous (lane-major): consecutive steps touch the same cache line
         slot = jnp.arange(q_r.shape[0], dtype=jnp.int32) * win + steps % win
         back = ring[slot]  # (L, 2): q_(n - win)
         b_r = q_r - back[:, 0]
         b_c = q_c - back[:, 1]
-        disp = jnp.sqrt(rounded(b_r * b_r) + rounded(b_c * b_c))
+        disp = jnp.sqrt(mul(b_r, b_r) + mul(b_c, b_c))
         stalled = (steps >= win) & (disp < par.stall_ratio * jnp.float32(win) * par.step_apf)
         # the write depends on the read (adds 0), so XLA orders the gather first and updates
         # the ring in place instead of copying it every step; 0 where the old slot is not
@@ -589,22 +528,20 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         # move
         go = act & ~end
         fr, fc = hr.force_r, hr.force_c
-        fn = _sqrt(rounded(fr * fr) + rounded(fc * fc))
+        fn = f32_sqrt(mul(fr, fr) + mul(fc, fc))
         pos = fn > 1e-12
         safe = jnp.where(pos, fn, 1.0)
-        q1_r = q_r + _mul(par.step_apf, jnp.where(pos, fr / safe, 0.0))
-        q1_c = q_c + _mul(par.step_apf, jnp.where(pos, fc / safe, 0.0))
+        q1_r = q_r + mul(par.step_apf, jnp.where(pos, fr / safe, 0.0))
+        q1_c = q_c + mul(par.step_apf, jnp.where(pos, fc / safe, 0.0))
         v_r = q1_r - q_r
         v_c = q1_c - q_c
-        seg = jnp.sqrt(rounded(v_r * v_r) + rounded(v_c * v_c))
+        seg = jnp.sqrt(mul(v_r, v_r) + mul(v_c, v_c))
         moved = seg > 1e-6
         h_r, h_c = f["head_r"], f["head_c"]
-        dth = turn_atan2(
-            jnp.abs(rounded(h_r * v_c) - rounded(h_c * v_r)), rounded(h_r * v_r) + rounded(h_c * v_c)
-        )
+        dth = turn_atan2(jnp.abs(mul(h_r, v_c) - mul(h_c, v_r)), mul(h_r, v_r) + mul(h_c, v_c))
         has_head = iv["has_head"] == 1
         dth = jnp.where(moved & has_head, dth, 0.0)
-        curv = jnp.where(steps >= 1, _menger(f["prev_r"], f["prev_c"], q_r, q_c, q1_r, q1_c), 0.0)
+        curv = jnp.where(steps >= 1, menger(f["prev_r"], f["prev_c"], q_r, q_c, q1_r, q1_c), 0.0)
         turn_now = go & moved
 
         def adv(new, old):
@@ -996,6 +933,5 @@ __all__ = [
     "pack_windows",
     "rollout_one",
     "run_batch",
-    "turn_atan2",
     "window_cells",
 ]

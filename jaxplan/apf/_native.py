@@ -14,7 +14,7 @@ entry point (``jax.jit(jax.vmap(apf_plan))``, ``hybrid_plan``, the sweeps) reach
 The same bits. A problem's arithmetic does not depend on the batch, so a problem run alone
 reproduces its row of any batch bit for bit; and the kernel computes every operation of a
 step in the JAX engine's float32 order with the same rounding (each product and square root
-rounded on its own, the same turning-angle arctan2, :func:`jaxplan.apf._engine.turn_atan2`),
+rounded on its own, the same turning-angle arctan2, ``turn_atan2`` of ``jaxplan/_f32.py``),
 so both backends give the same rollouts to the last bit: status, steps, every metric, the
 final position and the recorded trajectory (tested against each other and against a NumPy
 reference at random gains, for every variant). The layout they share (row order, codes,

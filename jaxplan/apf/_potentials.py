@@ -195,7 +195,7 @@ def triangle_wave(a, b, speed, t):
     s = jnp.mod(speed * t, 2.0 * safe)
     tri = jnp.where(s <= safe, s, 2.0 * safe - s)
     frac = jnp.where(length > 0, tri / safe, 0.0)
-    return a + rounded(frac[..., None] * (b - a))  # no fused multiply-add (see engine._mul)
+    return a + rounded(frac[..., None] * (b - a))  # no fused multiply-add (jaxplan._f32.mul)
 
 
 @jax.jit

@@ -7,7 +7,7 @@
 // templates over the lane type. Results do not depend on the batch, and they are the JAX
 // engine's bits: compiled with -ffp-contract=off, every product and square root is rounded
 // on its own as the engine forces XLA to, and the turning angle uses the same arctan2
-// polynomial (engine.turn_atan2). The layout (rows, parameter order, codes, limits) is
+// polynomial (jaxplan._f32.turn_atan2, f32.h). The layout (rows, parameter order, codes, limits) is
 // generated from jaxplan/native/layout.py.
 //
 // Two forms, the same bits. Where the CPU has AVX2 (checked at run time: the library's

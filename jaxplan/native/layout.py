@@ -132,7 +132,7 @@ MAX_WINDOW_OFFSET = 64
 """The largest repulsion window offset (cells from the robot's cell) the kernel accepts."""
 
 ATAN_COEFFS = (-0.333327054977417, 0.19969891011714935, -0.13803236186504364, 0.07835227996110916)
-"""The turning angle's arctan2 (:func:`jaxplan.apf._engine.turn_atan2`): ``atan(u) = u + u * z *
+"""The turning angle's arctan2 (``turn_atan2`` of ``jaxplan/_f32.py``): ``atan(u) = u + u * z *
 (c0 + z * (c1 + z * (c2 + z * c3)))`` with ``z = u^2`` for ``|u| <= tan(pi / 8)``, fitted to
 arctan (relative error 4e-8 in exact arithmetic); float32 values."""
 TAN_PI_8 = 0.41421356237309503
@@ -247,7 +247,7 @@ def header() -> str:
         f"constexpr int kMaxWindowCells = {MAX_WINDOW_CELLS};",
         f"constexpr int kMaxWindowOffset = {MAX_WINDOW_OFFSET};",
         "",
-        "// the turning angle's arctan2 polynomial (engine.turn_atan2)",
+        "// the turning angle's arctan2 polynomial (jaxplan._f32.turn_atan2)",
         f"constexpr float kAtan[{len(ATAN_COEFFS)}] = {{{', '.join(_float(c) for c in ATAN_COEFFS)}}};",
         f"constexpr float kTanPi8 = {_float(TAN_PI_8)};",
         f"constexpr float kPi = {_float(PI)}, kPi2 = {_float(PI / 2)}, kPi4 = {_float(PI / 4)};",

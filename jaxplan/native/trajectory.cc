@@ -33,6 +33,7 @@
 
 #include "broadcast.h"
 #include "convert.h"
+#include "f32.h"  // Norm, SquareGap, Menger: the float32 formulas of jaxplan/_f32.py
 #include "pool.h"
 #include "xla/ffi/api/ffi.h"
 
@@ -48,16 +49,6 @@ struct Pt {
   float r, c;
 };
 
-// sqrt(dr^2 + dc^2), each square rounded (jaxplan.path._norms).
-inline float Norm(float dr, float dc) {
-  const float a = dr * dr;
-  const float b = dc * dc;
-  return std::sqrt(a + b);
-}
-
-// jnp.minimum / jnp.maximum on non-NaN floats.
-inline float Min(float a, float b) { return b < a ? b : a; }
-inline float Max(float a, float b) { return b > a ? b : a; }
 
 struct Map {
   const uint8_t* occ;
@@ -66,12 +57,7 @@ struct Map {
 };
 
 // jaxplan.grid.square_distance from p to the unit square centred on (cr, cc).
-inline float SquareDistance(Pt p, float cr, float cc) {
-  const float xr = p.r - cr, xc = p.c - cc;
-  const float gr = xr - std::min(std::max(xr, -0.5f), 0.5f);
-  const float gc = xc - std::min(std::max(xc, -0.5f), 0.5f);
-  return std::sqrt(gr * gr + gc * gc);
-}
+inline float SquareDistance(Pt p, float cr, float cc) { return Norm(SquareGap(p.r - cr), SquareGap(p.c - cc)); }
 
 // jaxplan.path._box_hits for one centre: whether segment a -> b meets [c - half, c + half].
 inline bool BoxHit(float cr, float cc, Pt a, Pt b, float half) {
@@ -346,15 +332,11 @@ int64_t Smooth(const Map& m, const Settings& st, const int32_t* nodes, int64_t n
 }
 
 // jaxplan.path.menger_curvature of out[0 .. m) into curv[0 .. t) (0 at the ends and the tail).
-void Menger(const std::vector<Pt>& out, int64_t m, int64_t t, float* curv) {
+void Curvature(const std::vector<Pt>& out, int64_t m, int64_t t, float* curv) {
   for (int64_t i = 0; i < t; ++i) curv[i] = 0.0f;
   for (int64_t i = 1; i + 1 < m; ++i) {
     const Pt a = out[i - 1], b = out[i], c = out[i + 1];
-    const float abr = b.r - a.r, abc = b.c - a.c, bcr = c.r - b.r, bcc = c.c - b.c, car = a.r - c.r, cac = a.c - c.c;
-    const float x = abr * bcc, y = abc * bcr;
-    const float cross = std::fabs(x - y);
-    const float den = Norm(abr, abc) * Norm(bcr, bcc) * Norm(car, cac);
-    curv[i] = den > 1e-12f ? 2.0f * cross / den : 0.0f;
+    curv[i] = Menger(a.r, a.c, b.r, b.c, c.r, c.c);
   }
 }
 
@@ -406,7 +388,7 @@ void Resample(const Settings& st, int64_t n_dense, float spacing, Scratch& s, co
     traj[2 * j] = v.r;
     traj[2 * j + 1] = v.c;
   }
-  Menger(out, m, t, res.curvature + lane * t);
+  Curvature(out, m, t, res.curvature + lane * t);
   res.n_traj[lane] = static_cast<int32_t>(m);
   res.length[lane] = total;
   res.overflow[lane] = need > t;

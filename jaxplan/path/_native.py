@@ -52,9 +52,9 @@ stays with the JAX code)."""
 class PathStage(NamedTuple):
     """What the stage hands to the fusion's rollouts (add leading axes under ``vmap``)."""
 
-    pruned: jpath.PrunedPath  # key nodes (P, 2), -1 padded, and their count
+    pruned: PrunedPath  # key nodes (P, 2), -1 padded, and their count
     n_sharp: Int[Array, ""]  # (), int32: turns whose curve failed the clearance check
-    trajectory: jpath.Trajectory  # points (T, 2), count, length, curvature (T,), overflow
+    trajectory: Trajectory  # points (T, 2), count, length, curvature (T,), overflow
 
 
 def _checked(occ, rows, dtype, name: str, dim: str):

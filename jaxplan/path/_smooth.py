@@ -12,7 +12,7 @@ from jax import lax
 from jax.scipy.special import gammaln, xlogy
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxplan.grid import rounded
+from jaxplan._f32 import menger, norm, rounded
 from jaxplan.path._clearance import _clearances, fill_tail
 
 
@@ -113,10 +113,9 @@ def quadratic_bezier(
 
 
 def _norms(d: Float[Array, "N 2"]) -> Float[Array, "N"]:
-    """``sqrt(dr^2 + dc^2)`` per row, each square rounded on its own (a reduce over the pair
-    runs several times slower on XLA's CPU backend, and some XLA versions fuse a
-    multiply-add into it)."""
-    return jnp.sqrt(rounded(d[:, 0] * d[:, 0]) + rounded(d[:, 1] * d[:, 1]))
+    """:func:`jaxplan._f32.norm` per row (a reduce over the pair runs several times slower on
+    XLA's CPU backend, and some XLA versions fuse a multiply-add into it)."""
+    return norm(d[:, 0], d[:, 1])
 
 
 def _gaps(pts: Float[Array, "N 2"]) -> Float[Array, "M"]:
@@ -324,15 +323,7 @@ def menger_curvature(points: Float[Array, "N 2"], n: Int[Array, ""]) -> Float[Ar
     pts = fill_tail(points, n)
     a = jnp.roll(pts, 1, axis=0)
     c = jnp.roll(pts, -1, axis=0)
-    ab = pts - a
-    bc = c - pts
-    ca = a - c
-    # products rounded one by one (no fused multiply-add), so the bits do not depend on how
-    # XLA fuses the batch this runs in
-    cross = jnp.abs(rounded(ab[:, 0] * bc[:, 1]) - rounded(ab[:, 1] * bc[:, 0]))
-    la, lb, lc = (jnp.sqrt(rounded(v[:, 0] * v[:, 0]) + rounded(v[:, 1] * v[:, 1])) for v in (ab, bc, ca))
-    den = la * lb * lc
-    k = jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
+    k = menger(a[:, 0], a[:, 1], pts[:, 0], pts[:, 1], c[:, 0], c[:, 1])
     i = jnp.arange(pts.shape[0])
     return jnp.where((i > 0) & (i < n - 1), k, 0.0)
 

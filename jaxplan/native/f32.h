@@ -1,0 +1,125 @@
+// The float32 arithmetic that the kernels share with the Python side, written once:
+// jaxplan/_f32.py holds the JAX form of every formula here, with the same operations in the
+// same order, so both sides give the same bits (the build passes -ffp-contract=off: a * b + c
+// is never fused into one rounding).
+//
+// The formulas are templates over a lane type V: float (one value, with bool masks) or, in a
+// translation unit that defines JAXPLAN_APF_LANES8 (apf_avx2.cc), an 8-lane vector of floats
+// with int32 masks. Every operation is IEEE-exact per lane (+, -, *, /, sqrt, min, max, abs,
+// select); min / max keep std::min / std::max's operand order (what they return for NaN or
+// signed zeros). Everything has internal linkage (an unnamed namespace) and nothing uses the
+// standard library's inline templates, so no out-of-line copy built for AVX2 can be shared
+// with the baseline code by the linker.
+
+#ifndef JAXPLAN_NATIVE_F32_H_
+#define JAXPLAN_NATIVE_F32_H_
+
+#include <cstdint>
+
+#include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
+
+namespace {
+
+using namespace jaxplan_native;  // NOLINT: the generated layout's constants
+
+// ---- lane operations: one problem (float, bool) ----
+
+inline float Min(float a, float b) { return b < a ? b : a; }  // std::min
+inline float Max(float a, float b) { return a < b ? b : a; }  // std::max
+inline float Sqrt(float x) { return __builtin_sqrtf(x); }
+inline float Abs(float x) { return __builtin_fabsf(x); }
+inline float Sel(bool m, float a, float b) { return m ? a : b; }
+inline bool And(bool a, bool b) { return a && b; }
+inline bool Or(bool a, bool b) { return a || b; }
+inline bool Not(bool a) { return !a; }
+
+template <class V>
+struct Lane;  // V's mask type and constants
+
+template <>
+struct Lane<float> {
+  using Mask = bool;
+  static float K(float c) { return c; }
+};
+
+#ifdef JAXPLAN_APF_LANES8
+// ---- eight problems (GCC / Clang vector extensions; compiled with AVX2 only) ----
+typedef float F8 __attribute__((vector_size(32)));
+typedef int32_t I8 __attribute__((vector_size(32)));
+
+inline F8 Min(F8 a, F8 b) { return b < a ? b : a; }
+inline F8 Max(F8 a, F8 b) { return a < b ? b : a; }
+inline F8 Sqrt(F8 x) { return __builtin_ia32_sqrtps256(x); }
+inline F8 Abs(F8 x) { return reinterpret_cast<F8>(reinterpret_cast<I8>(x) & 0x7fffffff); }
+inline F8 Sel(I8 m, F8 a, F8 b) { return m ? a : b; }
+inline I8 And(I8 a, I8 b) { return a & b; }
+inline I8 Or(I8 a, I8 b) { return a | b; }
+inline I8 Not(I8 a) { return ~a; }
+
+template <>
+struct Lane<F8> {
+  using Mask = I8;
+  static F8 K(float c) { return F8{c, c, c, c, c, c, c, c}; }
+};
+#endif
+
+template <class V>
+using MaskOf = typename Lane<V>::Mask;
+
+template <class V>
+inline V K(float c) {
+  return Lane<V>::K(c);
+}
+
+// ---- the shared formulas, for either lane type ----
+
+// jaxplan._f32.square_gap of one axis: the gap from x to [-0.5, 0.5]
+template <class V>
+inline V SquareGap(V x) {
+  return x - Min(Max(x, K<V>(-0.5f)), K<V>(0.5f));
+}
+
+// sqrt(x^2 + y^2), each square rounded on its own (jaxplan._f32.norm)
+template <class V>
+inline V Norm(V x, V y) {
+  const V a = x * x, b = y * y;
+  return Sqrt(a + b);
+}
+
+// jaxplan._f32.turn_atan2: arctan2(y, x) for y >= 0, the same float32 operations in the same order
+template <class V>
+inline V TurnAtan2(V y, V x) {
+  const V ax = Abs(x);
+  const V hi = Max(ax, y), lo = Min(ax, y);
+  const V a = lo / Sel(hi > K<V>(0.0f), hi, K<V>(1.0f));
+  const MaskOf<V> big = a > K<V>(kTanPi8);
+  const V u = Sel(big, (a - K<V>(1.0f)) / (a + K<V>(1.0f)), a);
+  const V z = u * u;
+  V poly = K<V>(kAtan[3]) * z + K<V>(kAtan[2]);  // -ffp-contract=off: each product rounded on its own
+  poly = poly * z + K<V>(kAtan[1]);
+  poly = poly * z + K<V>(kAtan[0]);
+  const V uz = u * z;
+  V r = u + uz * poly;
+  r = Sel(big, r + K<V>(kPi4), r);
+  r = Sel(y > ax, K<V>(kPi2) - r, r);
+  r = Sel(x < K<V>(0.0f), K<V>(kPi) - r, r);
+  return r;
+}
+
+// jaxplan._f32.menger: three-point curvature 4 * area / (|ab| |bc| |ca|), 0 for a degenerate
+// triple (the rollouts' metric and jaxplan.path.menger_curvature)
+template <class V>
+inline V Menger(V a_r, V a_c, V b_r, V b_c, V c_r, V c_c) {
+  const V ab_r = b_r - a_r, ab_c = b_c - a_c;
+  const V bc_r = c_r - b_r, bc_c = c_c - b_c;
+  const V ca_r = a_r - c_r, ca_c = a_c - c_c;
+  const V x = ab_r * bc_c, y = ab_c * bc_r;
+  const V cross = Abs(x - y);
+  V den = Norm(ab_r, ab_c) * Norm(bc_r, bc_c);
+  den = den * Norm(ca_r, ca_c);
+  return Sel(den > K<V>(1e-12f), K<V>(2.0f) * cross / den, K<V>(0.0f));
+}
+
+}  // namespace
+
+#endif  // JAXPLAN_NATIVE_F32_H_
