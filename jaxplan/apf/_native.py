@@ -79,14 +79,6 @@ def run(
     _native.ensure_loaded()
     n = int(start.shape[0])
     rec_rows = n * rows + 1 if config.record != "none" else 1
-    attrs = dict(
-        _option_attrs(config, use_traj, n_moving, shape),
-        max_steps=np.int64(config.max_steps),
-        stall_window=np.int64(config.stall_window),
-        record=np.int64(layout.RECORD_CODES[config.record]),
-        record_every=np.int64(config.record_every),
-        turn_tol=np.float32(config.turn_tol),
-    )
     return _call(n, n_f, n_i, rec_rows)(
         jnp.asarray(bits, jnp.uint32),
         jnp.asarray(np.asarray(cells, np.int32)),
@@ -95,15 +87,21 @@ def run(
         jnp.asarray(pf, jnp.float32),
         jnp.asarray(pi, jnp.int32),
         jnp.asarray(valid, bool),
-        **attrs,
+        **_option_attrs(config, use_traj, n_moving, shape),
     )
 
 
 def _option_attrs(config: APFConfig, use_traj: bool, n_moving: int, shape) -> dict:
-    """The model's static options as the kernels' integer attributes (layout codes)."""
+    """The model's static options as the kernels' attributes (layout codes): the same
+    dictionary for both handlers, decoded by name into one struct (``Options`` in apf.cc)."""
     return dict(
         h=np.int64(shape[0]),
         w=np.int64(shape[1]),
+        max_steps=np.int64(config.max_steps),
+        stall_window=np.int64(config.stall_window),
+        record=np.int64(layout.RECORD_CODES[config.record]),
+        record_every=np.int64(config.record_every),
+        turn_tol=np.float32(config.turn_tol),
         repulsion=np.int64(layout.REPULSION_CODES[config.repulsion]),
         improved=np.int64(bool(config.improved)),
         goal_final=np.int64(config.goal_attraction == "final"),

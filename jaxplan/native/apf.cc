@@ -50,6 +50,29 @@ namespace ffi = xla::ffi;
 // from the generated header; nothing here spells an index or a code itself.
 using namespace jaxplan_native;  // NOLINT: the generated layout
 
+// The model's static options: the attributes of both handlers (one dictionary, decoded by
+// name; jaxplan/apf/_native.py's _option_attrs writes it). Codes are the layout's.
+namespace jaxplan_apf {
+struct Options {
+  int64_t h, w;
+  int64_t max_steps, stall_window, record, record_every;  // record: 0 none, 1 every_k, 2 full
+  int64_t repulsion;                                      // 0 sum, 1 nearest
+  int64_t improved, goal_final, goal_scaled, rep_subgoal, use_traj, n_moving;
+  float turn_tol, rho0_max;
+};
+}  // namespace jaxplan_apf
+
+XLA_FFI_REGISTER_STRUCT_ATTR_DECODING(jaxplan_apf::Options, ffi::StructMember<int64_t>("h"),
+                                      ffi::StructMember<int64_t>("w"), ffi::StructMember<int64_t>("max_steps"),
+                                      ffi::StructMember<int64_t>("stall_window"), ffi::StructMember<int64_t>("record"),
+                                      ffi::StructMember<int64_t>("record_every"),
+                                      ffi::StructMember<int64_t>("repulsion"), ffi::StructMember<int64_t>("improved"),
+                                      ffi::StructMember<int64_t>("goal_final"),
+                                      ffi::StructMember<int64_t>("goal_scaled"),
+                                      ffi::StructMember<int64_t>("rep_subgoal"),
+                                      ffi::StructMember<int64_t>("use_traj"), ffi::StructMember<int64_t>("n_moving"),
+                                      ffi::StructMember<float>("turn_tol"), ffi::StructMember<float>("rho0_max"));
+
 // The library's layout digest: jaxplan.native checks it against layout.fingerprint() at load.
 extern "C" __attribute__((visibility("default"))) const char* JaxplanLayoutFingerprint() {
   return kLayoutFingerprint;
@@ -243,18 +266,22 @@ bool Shape(ffi::AnyBuffer::Dimensions d, std::initializer_list<int64_t> want) {
 }
 
 // The model's options, which both handlers receive as the same attributes.
-void SetModel(Config* cfg, int64_t h, int64_t w, int64_t repulsion, int64_t improved, int64_t goal_final,
-              int64_t goal_scaled, int64_t rep_subgoal, int64_t use_traj, int64_t n_moving, float rho0_max) {
-  cfg->h = h;
-  cfg->w = w;
-  cfg->nearest = repulsion == kRepulsionNearest;
-  cfg->improved = improved != 0;
-  cfg->goal_final = goal_final != 0;
-  cfg->goal_scaled = goal_scaled != 0;
-  cfg->rep_subgoal = rep_subgoal != 0;
-  cfg->use_traj = use_traj != 0;
-  cfg->n_moving = n_moving;
-  cfg->rho0_max = rho0_max;
+void SetModel(Config* cfg, const jaxplan_apf::Options& o) {
+  cfg->h = o.h;
+  cfg->w = o.w;
+  cfg->max_steps = o.max_steps;
+  cfg->stall_window = o.stall_window;
+  cfg->record = o.record;
+  cfg->record_every = o.record_every;
+  cfg->nearest = o.repulsion == kRepulsionNearest;
+  cfg->improved = o.improved != 0;
+  cfg->goal_final = o.goal_final != 0;
+  cfg->goal_scaled = o.goal_scaled != 0;
+  cfg->rep_subgoal = o.rep_subgoal != 0;
+  cfg->use_traj = o.use_traj != 0;
+  cfg->n_moving = o.n_moving;
+  cfg->turn_tol = o.turn_tol;
+  cfg->rho0_max = o.rho0_max;
 }
 
 // The checks both handlers make of the map, the moving obstacles and the window tables (and
@@ -281,21 +308,15 @@ std::string CheckTables(Config* cfg, const ffi::Buffer<ffi::U32>& bits, const ff
 
 ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi::Buffer<ffi::F32> traj,
                    ffi::Buffer<ffi::F32> start, ffi::Buffer<ffi::F32> pf, ffi::Buffer<ffi::S32> pi,
-                   ffi::Buffer<ffi::PRED> valid, int64_t h, int64_t w, int64_t max_steps, int64_t stall_window,
-                   int64_t record, int64_t record_every, int64_t repulsion, int64_t improved, int64_t goal_final,
-                   int64_t goal_scaled, int64_t rep_subgoal, int64_t use_traj, int64_t n_moving, float turn_tol,
-                   float rho0_max, ffi::ResultBuffer<ffi::F32> out_f, ffi::ResultBuffer<ffi::S32> out_i,
-                   ffi::ResultBuffer<ffi::F32> rec) {
+                   ffi::Buffer<ffi::PRED> valid, jaxplan_apf::Options o, ffi::ResultBuffer<ffi::F32> out_f,
+                   ffi::ResultBuffer<ffi::S32> out_i, ffi::ResultBuffer<ffi::F32> rec) {
   const auto bad = [](const std::string& what) {
     return ffi::Error::InvalidArgument("jaxplan native apf: " + what);
   };
   Config cfg;
-  SetModel(&cfg, h, w, repulsion, improved, goal_final, goal_scaled, rep_subgoal, use_traj, n_moving, rho0_max);
-  cfg.max_steps = max_steps;
-  cfg.stall_window = stall_window;
-  cfg.record = record;
-  cfg.record_every = record_every;
-  cfg.turn_tol = turn_tol;
+  SetModel(&cfg, o);
+  const int64_t max_steps = o.max_steps, stall_window = o.stall_window, record = o.record;
+  const int64_t record_every = o.record_every, n_moving = o.n_moving;
   if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
   // the step cap, stall window and recording period size buffers and rows: bounded far above
   // any rollout, so no size computed from them overflows
@@ -360,15 +381,14 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
 // the potentials and against the JAX engine's, bit for bit.
 ffi::Error ForceImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi::Buffer<ffi::F32> q,
                      ffi::Buffer<ffi::F32> t, ffi::Buffer<ffi::F32> pf, ffi::Buffer<ffi::S32> pi,
-                     ffi::Buffer<ffi::F32> traj_pt, ffi::Buffer<ffi::PRED> final, int64_t h, int64_t w,
-                     int64_t repulsion, int64_t improved, int64_t goal_final, int64_t goal_scaled,
-                     int64_t rep_subgoal, int64_t use_traj, int64_t n_moving, float rho0_max,
+                     ffi::Buffer<ffi::F32> traj_pt, ffi::Buffer<ffi::PRED> final, jaxplan_apf::Options o,
                      ffi::ResultBuffer<ffi::F32> out) {
   const auto bad = [](const std::string& what) {
     return ffi::Error::InvalidArgument("jaxplan native apf force: " + what);
   };
   Config cfg;
-  SetModel(&cfg, h, w, repulsion, improved, goal_final, goal_scaled, rep_subgoal, use_traj, n_moving, rho0_max);
+  SetModel(&cfg, o);
+  const int64_t n_moving = o.n_moving;
   if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
   const auto qd = q.dimensions();
   if (!Shape(qd, {-1, 2})) return bad("q must be (N, 2)");
@@ -412,16 +432,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanApfForce, ForceImpl,
                                   .Arg<ffi::Buffer<ffi::S32>>()   // pi (N, 3)
                                   .Arg<ffi::Buffer<ffi::F32>>()   // traj_pt (N, 2)
                                   .Arg<ffi::Buffer<ffi::PRED>>()  // final (N,)
-                                  .Attr<int64_t>("h")
-                                  .Attr<int64_t>("w")
-                                  .Attr<int64_t>("repulsion")
-                                  .Attr<int64_t>("improved")
-                                  .Attr<int64_t>("goal_final")
-                                  .Attr<int64_t>("goal_scaled")
-                                  .Attr<int64_t>("rep_subgoal")
-                                  .Attr<int64_t>("use_traj")
-                                  .Attr<int64_t>("n_moving")
-                                  .Attr<float>("rho0_max")
+                                  .Attrs<jaxplan_apf::Options>()
                                   .Ret<ffi::Buffer<ffi::F32>>());  // (N, 5)
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanApf, ApfImpl,
@@ -433,21 +444,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanApf, ApfImpl,
                                   .Arg<ffi::Buffer<ffi::F32>>()   // pf (N, n_pf)
                                   .Arg<ffi::Buffer<ffi::S32>>()   // pi (N, 3)
                                   .Arg<ffi::Buffer<ffi::PRED>>()  // valid (N,)
-                                  .Attr<int64_t>("h")
-                                  .Attr<int64_t>("w")
-                                  .Attr<int64_t>("max_steps")
-                                  .Attr<int64_t>("stall_window")
-                                  .Attr<int64_t>("record")  // 0 none, 1 every_k, 2 full
-                                  .Attr<int64_t>("record_every")
-                                  .Attr<int64_t>("repulsion")  // 0 sum, 1 nearest
-                                  .Attr<int64_t>("improved")
-                                  .Attr<int64_t>("goal_final")
-                                  .Attr<int64_t>("goal_scaled")
-                                  .Attr<int64_t>("rep_subgoal")
-                                  .Attr<int64_t>("use_traj")
-                                  .Attr<int64_t>("n_moving")
-                                  .Attr<float>("turn_tol")
-                                  .Attr<float>("rho0_max")
+                                  .Attrs<jaxplan_apf::Options>()
                                   .Ret<ffi::Buffer<ffi::F32>>()   // out_f (N, 12)
                                   .Ret<ffi::Buffer<ffi::S32>>()   // out_i (N, 7)
                                   .Ret<ffi::Buffer<ffi::F32>>());  // rec
