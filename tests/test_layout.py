@@ -27,9 +27,9 @@ def test_the_python_side_reads_the_layout():
     assert [tuple(m) for m in grid.OFFSETS.tolist()] == list(layout.MOVES)
     assert APFParams._fields == layout.PARAMS
     assert (
-        engine._F == layout.LANE_FLOATS
-        and engine._I == layout.LANE_INTS
-        and engine._PI == layout.PROBLEM_INTS
+        engine.LANE_FLOATS == layout.LANE_FLOATS
+        and engine.LANE_INTS == layout.LANE_INTS
+        and engine.PROBLEM_INTS == layout.PROBLEM_INTS
     )
     names = engine._pf_names(2)
     assert names[: len(layout.GOAL_FLOATS)] == layout.GOAL_FLOATS

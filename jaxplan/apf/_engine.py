@@ -367,11 +367,11 @@ def _here(q_r, q_c, t, words, cell_r, cell_c, inside, goal, mov, par: APFParams,
 #: rows of the lanes' float state, int state, and problem data (packed: one array each, so a
 #: step updates each with one fused kernel instead of one per field); the native kernel reads
 #: and writes the same rows (both sides take them from jaxplan.native.layout)
-_F = layout.LANE_FLOATS
-_I = layout.LANE_INTS
-_PI = layout.PROBLEM_INTS
-F = {k: j for j, k in enumerate(_F)}
-I = {k: j for j, k in enumerate(_I)}  # noqa: E741
+LANE_FLOATS = layout.LANE_FLOATS
+LANE_INTS = layout.LANE_INTS
+PROBLEM_INTS = layout.PROBLEM_INTS
+FLOAT_ROW = {k: j for j, k in enumerate(LANE_FLOATS)}  # lane float name -> its row
+INT_ROW = {k: j for j, k in enumerate(LANE_INTS)}  # lane int name -> its row
 
 
 def _pf_names(n_moving: int) -> tuple[str, ...]:
@@ -383,10 +383,154 @@ def _pf_names(n_moving: int) -> tuple[str, ...]:
 class _Lane(NamedTuple):
     """Per-lane state, packed by kind (lane axis last)."""
 
-    f: Array  # (len(_F), L) float32: position, clock, running minima, online metrics
-    i: Array  # (len(_I), L) int32: problem index (N: none), done, status, steps, sub-goal, ...
+    f: Array  # (len(LANE_FLOATS), L) float32: position, clock, running minima, online metrics
+    i: Array  # (len(LANE_INTS), L) int32: problem index (N: none), done, status, steps, sub-goal, ...
     pf: Array  # (n_pf, L) float32: the lane's problem: goal, parameters, moving obstacles
     pi: Array  # (3, L) int32: map cell base, trajectory base, trajectory point count
+
+
+def _advance_subgoal(traj_flat, traj_base, n_traj, sub, q_r, q_c, act, rho0_tra):
+    """The fusion's sub-goal of each lane (paper eq. 25): from its current trajectory point,
+    advance past every point nearer than ``rho0_tra`` (never past the last). Returns the new
+    index, the point ``(row, col)`` and whether it is the last one."""
+    last = jnp.maximum(n_traj - 1, 0)
+
+    def point(j):
+        p = traj_flat[traj_base + j]
+        return p[:, 0], p[:, 1]
+
+    def near(pt, j):
+        d_r = pt[0] - q_r
+        d_c = pt[1] - q_c
+        return act & (j < last) & (jnp.sqrt(mul(d_r, d_r) + mul(d_c, d_c)) < rho0_tra)
+
+    def adv_cond(c):
+        return jnp.any(c[2])
+
+    def adv_body(c):
+        j, pt, nr = c
+        j = j + nr.astype(jnp.int32)
+        new = point(j)
+        pt = (jnp.where(nr, new[0], pt[0]), jnp.where(nr, new[1], pt[1]))
+        return j, pt, nr & near(pt, j)
+
+    pt0 = point(sub)
+    sub, traj_pt, _ = lax.while_loop(adv_cond, adv_body, (sub, pt0, near(pt0, sub)))
+    return sub, traj_pt, sub >= n_traj - 1
+
+
+def _stall(ring, q_r, q_c, steps, win: int, par: APFParams):
+    """The stall check: a lane that moved less than ``stall_ratio * win * step_apf`` in its
+    last ``win`` steps is stalled. Reads the position ``win`` steps back from the lanes' ring
+    and writes the current one in its place; returns ``(stalled, ring)``."""
+    # each lane's ring is contiguous (lane-major): consecutive steps touch the same cache line
+    slot = jnp.arange(q_r.shape[0], dtype=jnp.int32) * win + steps % win
+    back = ring[slot]  # (L, 2): q_(n - win)
+    b_r = q_r - back[:, 0]
+    b_c = q_c - back[:, 1]
+    disp = jnp.sqrt(mul(b_r, b_r) + mul(b_c, b_c))
+    stalled = (steps >= win) & (disp < par.stall_ratio * jnp.float32(win) * par.step_apf)
+    # the write depends on the read (adds 0), so XLA orders the gather first and updates
+    # the ring in place instead of copying it every step; 0 where the old slot is not
+    # finite (0 * inf is NaN): a lane's previous problem (an INVALID_INPUT start at inf)
+    # must not reach the next one through its ring
+    ring = ring.at[slot].set(jnp.stack([q_r, q_c], axis=-1) + jnp.where(jnp.isfinite(back), 0.0 * back, 0.0))
+    return stalled, ring
+
+
+def _end_status(hit, reached, stalled):
+    """The status of a lane that ends this step: collision before goal before stall before
+    the step cap."""
+    return jnp.where(
+        hit,
+        Status.COLLISION,
+        jnp.where(reached, Status.OK, jnp.where(stalled, Status.STALLED, Status.OUT_OF_STEPS)),
+    ).astype(jnp.int32)
+
+
+def _record(rec, q_r, q_c, iv, act, end, rows: int, rec_k: int, n: int):
+    """Write the lanes' positions into their problems' recorded rows (every ``rec_k``-th step
+    and the last one; lanes with nothing to write go to the spare row ``n * rows``)."""
+    steps = iv["steps"]
+    on_row = (steps % rec_k) == 0
+    row = steps // rec_k + jnp.where(on_row, 0, 1)
+    put = act & (on_row | end)
+    dst = jnp.where(put, iv["prob"] * rows + row, n * rows)
+    return rec.at[dst].set(jnp.stack([q_r, q_c], axis=-1), mode="drop")
+
+
+class _Move(NamedTuple):
+    """A step's move (the native model's ``Move``): the new position, the step's length,
+    turning angle and curvature, and whether it moved."""
+
+    q1_r: Array
+    q1_c: Array
+    seg: Array
+    dth: Array
+    curv: Array
+    moved: Array
+
+
+def _move(hr, q_r, q_c, f, steps, par: APFParams) -> _Move:
+    """One ``step_apf`` along the unit force (none where the force vanishes), with the online
+    metrics of the step: its length, the turn from the last heading, the Menger curvature."""
+    fr, fc = hr.force_r, hr.force_c
+    fn = f32_sqrt(mul(fr, fr) + mul(fc, fc))
+    pos = fn > 1e-12
+    safe = jnp.where(pos, fn, 1.0)
+    q1_r = q_r + mul(par.step_apf, jnp.where(pos, fr / safe, 0.0))
+    q1_c = q_c + mul(par.step_apf, jnp.where(pos, fc / safe, 0.0))
+    v_r = q1_r - q_r
+    v_c = q1_c - q_c
+    seg = jnp.sqrt(mul(v_r, v_r) + mul(v_c, v_c))
+    moved = seg > 1e-6
+    h_r, h_c = f["head_r"], f["head_c"]
+    dth = turn_atan2(jnp.abs(mul(h_r, v_c) - mul(h_c, v_r)), mul(h_r, v_r) + mul(h_c, v_c))
+    curv = jnp.where(steps >= 1, menger(f["prev_r"], f["prev_c"], q_r, q_c, q1_r, q1_c), 0.0)
+    return _Move(q1_r, q1_c, seg, dth, curv, moved)
+
+
+def _lane_update(f, iv, act, end, code, sub, mv: _Move, hr, par: APFParams, config: APFConfig):
+    """The lanes' next state rows: lanes that go on move and add the step to their metrics,
+    lanes that end keep their position and take ``code``; every active lane folds its
+    clearances."""
+    go = act & ~end
+    q_r, q_c = f["q_r"], f["q_c"]
+    h_r, h_c = f["head_r"], f["head_c"]
+    has_head = iv["has_head"] == 1
+    dth = jnp.where(mv.moved & has_head, mv.dth, 0.0)
+    turn_now = go & mv.moved
+    v_r = mv.q1_r - q_r
+    v_c = mv.q1_c - q_c
+
+    def adv(new, old):
+        return jnp.where(go, new, old)
+
+    steps = iv["steps"]
+    new_f = {
+        "q_r": adv(mv.q1_r, q_r),
+        "q_c": adv(mv.q1_c, q_c),
+        "t": adv(f["t"] + par.step_apf / par.robot_speed, f["t"]),
+        "clr_s": jnp.where(act, jnp.minimum(f["clr_s"], hr.clr_s), f["clr_s"]),
+        "clr_m": jnp.where(act, jnp.minimum(f["clr_m"], hr.clr_m), f["clr_m"]),
+        "length": adv(f["length"] + mv.seg, f["length"]),
+        "turn": adv(f["turn"] + dth, f["turn"]),
+        "max_curv": adv(jnp.maximum(f["max_curv"], mv.curv), f["max_curv"]),
+        "prev_r": adv(q_r, f["prev_r"]),
+        "prev_c": adv(q_c, f["prev_c"]),
+        "head_r": jnp.where(turn_now, v_r, h_r),
+        "head_c": jnp.where(turn_now, v_c, h_c),
+    }
+    new_i = {
+        "prob": iv["prob"],
+        "done": (~act | end).astype(jnp.int32),
+        "status": jnp.where(end, code, iv["status"]),
+        "steps": adv(steps + 1, steps),
+        "sub": jnp.where(act, sub, iv["sub"]),
+        "n_turns": adv(iv["n_turns"] + (dth > config.turn_tol).astype(jnp.int32), iv["n_turns"]),
+        "has_head": (has_head | turn_now).astype(jnp.int32),
+    }
+    return new_f, new_i
 
 
 def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_moving: int):
@@ -404,7 +548,7 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
     record = config.record
     rec_k = 1 if record == "full" else int(config.record_every)
     pf_names = _pf_names(n_moving)
-    P = {k: j for j, k in enumerate(pf_names)}
+    pf_row = {k: j for j, k in enumerate(pf_names)}  # problem float name -> its row
 
     def load(lane: _Lane, take, idx, start, pf, pi, valid):
         """Lanes where ``take`` start problem ``idx`` (others keep their state)."""
@@ -415,13 +559,13 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         z = jnp.zeros((size,), jnp.float32)
         inf = jnp.full((size,), jnp.inf, jnp.float32)
         start_f = dict(q_r=st[0], q_c=st[1], clr_s=inf, clr_m=inf, prev_r=st[0], prev_c=st[1])
-        fresh_f = jnp.stack([start_f.get(k, z) for k in _F])  # every other row starts at 0
+        fresh_f = jnp.stack([start_f.get(k, z) for k in LANE_FLOATS])  # every other row starts at 0
         zi = jnp.zeros((size,), jnp.int32)
         status = jnp.where(ok, Status.OUT_OF_STEPS, Status.INVALID_INPUT).astype(jnp.int32)
         start_i = dict(prob=idx, done=(~ok).astype(jnp.int32), status=status)
-        fresh_i = jnp.stack([start_i.get(k, zi) for k in _I])
-        idle = jnp.where(lane.i[I["done"]] == 1, n, lane.i[I["prob"]])
-        keep_i = lane.i.at[I["prob"]].set(idle)
+        fresh_i = jnp.stack([start_i.get(k, zi) for k in LANE_INTS])
+        idle = jnp.where(lane.i[INT_ROW["done"]] == 1, n, lane.i[INT_ROW["prob"]])
+        keep_i = lane.i.at[INT_ROW["prob"]].set(idle)
         return _Lane(
             f=jnp.where(take[None], fresh_f, lane.f),
             i=jnp.where(take[None], fresh_i, keep_i),
@@ -432,12 +576,11 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
     def step(carry, bits, traj_flat):
         """One step of every lane: check the current position, then move (unless ended)."""
         lane, ring, rec = carry
-        f = {k: lane.f[j] for k, j in F.items()}
-        iv = {k: lane.i[j] for k, j in I.items()}
-        pv = {k: lane.pf[j] for k, j in P.items()}
-        par = APFParams(*(lane.pf[P[k]] for k in APFParams._fields))
-        pi_row = {k: lane.pi[j] for j, k in enumerate(_PI)}
-        cell_base, traj_base, n_traj = pi_row["cell_base"], pi_row["traj_base"], pi_row["n_traj"]
+        f = {k: lane.f[j] for k, j in FLOAT_ROW.items()}
+        iv = {k: lane.i[j] for k, j in INT_ROW.items()}
+        pv = {k: lane.pf[j] for k, j in pf_row.items()}
+        par = APFParams(*(lane.pf[pf_row[k]] for k in APFParams._fields))
+        pi_row = {k: lane.pi[j] for j, k in enumerate(PROBLEM_INTS)}
         q_r, q_c = f["q_r"], f["q_c"]
         act = iv["done"] == 0
         cell_r = jnp.floor(q_r + 0.5).astype(jnp.int32)
@@ -445,133 +588,28 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
         inside = (cell_r >= 0) & (cell_r < h) & (cell_c >= 0) & (cell_c < w)
         cl_r = jnp.clip(cell_r, 0, h - 1)
         cl_c = jnp.clip(cell_c, 0, w - 1)
-        got = bits[cell_base + cl_r * w + cl_c]  # (L, nw): one gather per lane-step
-        words = got.T
+        words = bits[pi_row["cell_base"] + cl_r * w + cl_c].T  # (nw, L): one gather per lane-step
 
-        traj_pt = None
-        final = None
-        sub = iv["sub"]
+        sub, traj_pt, final = iv["sub"], None, None
         if use_traj:
-            last = jnp.maximum(n_traj - 1, 0)
-
-            def point(j):
-                p = traj_flat[traj_base + j]
-                return p[:, 0], p[:, 1]
-
-            def near(pt, j):
-                d_r = pt[0] - q_r
-                d_c = pt[1] - q_c
-                return act & (j < last) & (jnp.sqrt(mul(d_r, d_r) + mul(d_c, d_c)) < par.rho0_tra)
-
-            def adv_cond(c):
-                return jnp.any(c[2])
-
-            def adv_body(c):
-                j, pt, nr = c
-                j = j + nr.astype(jnp.int32)
-                new = point(j)
-                pt = (jnp.where(nr, new[0], pt[0]), jnp.where(nr, new[1], pt[1]))
-                return j, pt, nr & near(pt, j)
-
-            pt0 = point(sub)
-            sub, traj_pt, _ = lax.while_loop(adv_cond, adv_body, (sub, pt0, near(pt0, sub)))
-            final = sub >= n_traj - 1
-
+            sub, traj_pt, final = _advance_subgoal(
+                traj_flat, pi_row["traj_base"], pi_row["n_traj"], sub, q_r, q_c, act, par.rho0_tra
+            )
         mov = [tuple(pv[f"m{m}_{x}"] for x in ("ar", "ac", "br", "bc", "speed")) for m in range(n_moving)]
-        hr = _here(
-            q_r,
-            q_c,
-            f["t"],
-            words,
-            cl_r,
-            cl_c,
-            inside,
-            (pv["goal_r"], pv["goal_c"]),
-            mov,
-            par,
-            traj_pt,
-            final,
-            config,
-        )
-        e_r = q_r - pv["goal_r"]
-        e_c = q_c - pv["goal_c"]
+        goal = (pv["goal_r"], pv["goal_c"])
+        hr = _here(q_r, q_c, f["t"], words, cl_r, cl_c, inside, goal, mov, par, traj_pt, final, config)
+        e_r = q_r - goal[0]
+        e_c = q_c - goal[1]
         reached = jnp.sqrt(mul(e_r, e_r) + mul(e_c, e_c)) <= par.goal_tol
-        steps = iv["steps"]
-        # each lane's ring is contiguous (lane-major): consecutive steps touch the same cache line
-        slot = jnp.arange(q_r.shape[0], dtype=jnp.int32) * win + steps % win
-        back = ring[slot]  # (L, 2): q_(n - win)
-        b_r = q_r - back[:, 0]
-        b_c = q_c - back[:, 1]
-        disp = jnp.sqrt(mul(b_r, b_r) + mul(b_c, b_c))
-        stalled = (steps >= win) & (disp < par.stall_ratio * jnp.float32(win) * par.step_apf)
-        # the write depends on the read (adds 0), so XLA orders the gather first and updates
-        # the ring in place instead of copying it every step; 0 where the old slot is not
-        # finite (0 * inf is NaN): a lane's previous problem (an INVALID_INPUT start at inf)
-        # must not reach the next one through its ring
-        ring = ring.at[slot].set(
-            jnp.stack([q_r, q_c], axis=-1) + jnp.where(jnp.isfinite(back), 0.0 * back, 0.0)
-        )
-        end = act & (hr.hit | reached | stalled | (steps >= cap))
-        code = jnp.where(
-            hr.hit,
-            Status.COLLISION,
-            jnp.where(reached, Status.OK, jnp.where(stalled, Status.STALLED, Status.OUT_OF_STEPS)),
-        ).astype(jnp.int32)
-
+        stalled, ring = _stall(ring, q_r, q_c, iv["steps"], win, par)
+        end = act & (hr.hit | reached | stalled | (iv["steps"] >= cap))
+        code = _end_status(hr.hit, reached, stalled)
         if record != "none":
-            on_row = (steps % rec_k) == 0
-            row = steps // rec_k + jnp.where(on_row, 0, 1)
-            put = act & (on_row | end)
-            dst = jnp.where(put, iv["prob"] * rows + row, n * rows)
-            rec = rec.at[dst].set(jnp.stack([q_r, q_c], axis=-1), mode="drop")
-
-        # move
-        go = act & ~end
-        fr, fc = hr.force_r, hr.force_c
-        fn = f32_sqrt(mul(fr, fr) + mul(fc, fc))
-        pos = fn > 1e-12
-        safe = jnp.where(pos, fn, 1.0)
-        q1_r = q_r + mul(par.step_apf, jnp.where(pos, fr / safe, 0.0))
-        q1_c = q_c + mul(par.step_apf, jnp.where(pos, fc / safe, 0.0))
-        v_r = q1_r - q_r
-        v_c = q1_c - q_c
-        seg = jnp.sqrt(mul(v_r, v_r) + mul(v_c, v_c))
-        moved = seg > 1e-6
-        h_r, h_c = f["head_r"], f["head_c"]
-        dth = turn_atan2(jnp.abs(mul(h_r, v_c) - mul(h_c, v_r)), mul(h_r, v_r) + mul(h_c, v_c))
-        has_head = iv["has_head"] == 1
-        dth = jnp.where(moved & has_head, dth, 0.0)
-        curv = jnp.where(steps >= 1, menger(f["prev_r"], f["prev_c"], q_r, q_c, q1_r, q1_c), 0.0)
-        turn_now = go & moved
-
-        def adv(new, old):
-            return jnp.where(go, new, old)
-
-        new_f = {
-            "q_r": adv(q1_r, q_r),
-            "q_c": adv(q1_c, q_c),
-            "t": adv(f["t"] + par.step_apf / par.robot_speed, f["t"]),
-            "clr_s": jnp.where(act, jnp.minimum(f["clr_s"], hr.clr_s), f["clr_s"]),
-            "clr_m": jnp.where(act, jnp.minimum(f["clr_m"], hr.clr_m), f["clr_m"]),
-            "length": adv(f["length"] + seg, f["length"]),
-            "turn": adv(f["turn"] + dth, f["turn"]),
-            "max_curv": adv(jnp.maximum(f["max_curv"], curv), f["max_curv"]),
-            "prev_r": adv(q_r, f["prev_r"]),
-            "prev_c": adv(q_c, f["prev_c"]),
-            "head_r": jnp.where(turn_now, v_r, h_r),
-            "head_c": jnp.where(turn_now, v_c, h_c),
-        }
-        new_i = {
-            "prob": iv["prob"],
-            "done": (~act | end).astype(jnp.int32),
-            "status": jnp.where(end, code, iv["status"]),
-            "steps": adv(steps + 1, steps),
-            "sub": jnp.where(act, sub, iv["sub"]),
-            "n_turns": adv(iv["n_turns"] + (dth > config.turn_tol).astype(jnp.int32), iv["n_turns"]),
-            "has_head": (has_head | turn_now).astype(jnp.int32),
-        }
-        new_f = jnp.stack([new_f[k] for k in _F])
-        new_i = jnp.stack([new_i[k] for k in _I])
+            rec = _record(rec, q_r, q_c, iv, act, end, rows, rec_k, n)
+        mv = _move(hr, q_r, q_c, f, iv["steps"], par)
+        new_f, new_i = _lane_update(f, iv, act, end, code, sub, mv, hr, par, config)
+        new_f = jnp.stack([new_f[k] for k in LANE_FLOATS])
+        new_i = jnp.stack([new_i[k] for k in LANE_INTS])
         return lane._replace(f=new_f, i=new_i), ring, rec
 
     # once the queue is empty the last problems finish on fewer lanes (compaction): the tail
@@ -582,27 +620,31 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
 
     def run(bits, traj_flat, start, pf, pi, valid):
         lane0 = _Lane(
-            f=jnp.zeros((len(_F), lanes), jnp.float32),
-            i=jnp.zeros((len(_I), lanes), jnp.int32).at[I["prob"]].set(n).at[I["done"]].set(1),
+            f=jnp.zeros((len(LANE_FLOATS), lanes), jnp.float32),
+            i=jnp.zeros((len(LANE_INTS), lanes), jnp.int32)
+            .at[INT_ROW["prob"]]
+            .set(n)
+            .at[INT_ROW["done"]]
+            .set(1),
             pf=jnp.ones((len(pf_names), lanes), jnp.float32),
-            pi=jnp.zeros((len(_PI), lanes), jnp.int32),
+            pi=jnp.zeros((len(PROBLEM_INTS), lanes), jnp.int32),
         )
-        out_f = jnp.zeros((n + 1, len(_F)), jnp.float32)
-        out_i = jnp.zeros((n + 1, len(_I)), jnp.int32)
+        out_f = jnp.zeros((n + 1, len(LANE_FLOATS)), jnp.float32)
+        out_i = jnp.zeros((n + 1, len(LANE_INTS)), jnp.int32)
         rec = jnp.zeros((n * rows + 1, 2) if record != "none" else (1, 2), jnp.float32)
         ring = jnp.zeros((lanes * win, 2), jnp.float32)
 
         def write_out(lane, out_f, out_i):
-            dst = jnp.where(lane.i[I["done"]] == 1, lane.i[I["prob"]], n)
+            dst = jnp.where(lane.i[INT_ROW["done"]] == 1, lane.i[INT_ROW["prob"]], n)
             return out_f.at[dst].set(lane.f.T), out_i.at[dst].set(lane.i.T)
 
         def n_active(lane):
-            return jnp.sum((lane.i[I["done"]] == 0).astype(jnp.int32))
+            return jnp.sum((lane.i[INT_ROW["done"]] == 0).astype(jnp.int32))
 
         def body(c):
             lane, ring, rec, outs, nxt, slots = c
             out_f, out_i = write_out(lane, *outs)
-            done = lane.i[I["done"]] == 1
+            done = lane.i[INT_ROW["done"]] == 1
             rank = jnp.cumsum(done.astype(jnp.int32)) - 1
             idx = nxt + rank
             take = done & (idx < n)
@@ -619,12 +661,12 @@ def _make_runner(shape, t_cap, n_problems, config: APFConfig, use_traj: bool, n_
             """The (at most ``size``) active lanes move to a state of ``size`` lanes."""
             lane, ring, rec, outs, nxt, slots = c
             outs = write_out(lane, *outs)
-            active = lane.i[I["done"]] == 0
+            active = lane.i[INT_ROW["done"]] == 0
             order = jnp.argsort(~active, stable=True)[:size]  # active lanes first
             small = _Lane(lane.f[:, order], lane.i[:, order], lane.pf[:, order], lane.pi[:, order])
             # lanes that were done are idle now (results written above)
             small = small._replace(
-                i=small.i.at[I["prob"]].set(jnp.where(active[order], small.i[I["prob"]], n))
+                i=small.i.at[INT_ROW["prob"]].set(jnp.where(active[order], small.i[INT_ROW["prob"]], n))
             )
             ring = ring.reshape(-1, win, 2)[order].reshape(-1, 2)
             return small, ring, rec, outs, nxt, slots
@@ -677,7 +719,7 @@ def _pack(pb: Problems, cells_per_map: int, t_cap: int):
         axis=1,
     )
     packed_i = dict(cell_base=pb.map_id * cells_per_map, traj_base=pb.traj_id * t_cap, n_traj=pb.n_traj)
-    return pf, jnp.stack([packed_i[k] for k in _PI], axis=1)
+    return pf, jnp.stack([packed_i[k] for k in PROBLEM_INTS], axis=1)
 
 
 def run_batch(
@@ -728,14 +770,14 @@ def run_batch(
     if _backend.pick(config.backend, "APF", apf_native.supports(config, m, len(cells))) == "native":
         out_f, out_i, rec = apf_native.run(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
-            n_moving=m, rows=record_rows(config), n_f=len(_F), n_i=len(_I),
+            n_moving=m, rows=record_rows(config), n_f=len(LANE_FLOATS), n_i=len(LANE_INTS),
         )  # fmt: skip
-        slots, lanes = jnp.sum(out_i[:, I["steps"]] + 1), 1  # counted per problem: its useful steps
+        slots, lanes = jnp.sum(out_i[:, INT_ROW["steps"]] + 1), 1  # counted per problem: its useful steps
     else:
         run = _make_runner((h, w), t_cap, n, config, use_traj, m)
         out_f, out_i, rec, slots, lanes = run(bits, traj_flat, pb.start, pf, pi, valid)
-    f = {k: out_f[:, j] for k, j in F.items()}
-    i = {k: out_i[:, j] for k, j in I.items()}
+    f = {k: out_f[:, j] for k, j in FLOAT_ROW.items()}
+    i = {k: out_i[:, j] for k, j in INT_ROW.items()}
     steps = i["steps"]
     final = jnp.stack([f["q_r"], f["q_c"]], axis=-1)
     rows = record_rows(config)

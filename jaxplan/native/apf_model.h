@@ -245,7 +245,7 @@ inline void TriangleWave(const float* m, float t, float* p_r, float* p_c) {
   *p_c = m[kMovAc] + o_c;
 }
 
-// One problem in flight: its lane rows (engine._F, engine._I), its data and its stall ring.
+// One problem in flight: its lane rows (LANE_FLOATS, LANE_INTS of apf/_engine.py), its data and its stall ring.
 struct Run {
   int64_t n = -1;  // problem index, -1: slot free
   float f[kNF];
