@@ -19,6 +19,7 @@ import pytest
 from jaxplan.sweep import SweepSpec, load_results, main, run_sweep
 from jaxplan.sweep import _distributed as distributed
 from jaxplan.sweep import _runner as runner
+from jaxplan.sweep import _store as store
 
 ARGS = ["--kind", "astar", "--maps", "48", "--size", "10", "--chunk", "4", "--param", "w=0.5,1"]
 ARGS += ["--no-progress"]
@@ -35,12 +36,12 @@ SLOW = """
 import sys, time
 from jaxplan.sweep import _distributed as distributed
 distributed.join_from_argv(sys.argv[1:])
-from jaxplan.sweep import _command as command, _runner as runner
-real = runner._write_atomic
+from jaxplan.sweep import _command as command, _runner as runner, _store as store
+real = store._write_atomic
 def slow(path, arrays):
     real(path, arrays)
     time.sleep(1.0)
-runner._write_atomic = slow
+store._write_atomic = slow
 sys.exit(command.main(sys.argv[1:]))
 """
 
@@ -121,7 +122,7 @@ def test_two_processes_give_the_rows_of_one(tmp_path, reference):
     assert out0.startswith("48 maps x 2 combinations") and f"-> {out / 'results.csv'} (96 rows)" in out0
     assert "process 1 of 2: its 6 of the 12 chunks" in out1
     _assert_same_rows(load_results(str(out)), reference)
-    runner.write_csv(reference, str(tmp_path / "one.csv"))
+    store.write_csv(reference, str(tmp_path / "one.csv"))
     assert (out / "results.csv").read_text() == (tmp_path / "one.csv").read_text()
 
 
@@ -243,6 +244,10 @@ def test_resolve_options_then_variables_in_order():
     ],
 )
 def test_cli_refuses_bad_process_options_before_writing(tmp_path, capsys, monkeypatch, argv, env, match):
+    if match == "fresh process":  # the case needs JAX started here, whatever ran before in this worker
+        import jax
+
+        jax.devices()
     for k, v in env.items():
         monkeypatch.setenv(k, v)
     out = tmp_path / "run"

@@ -183,9 +183,9 @@ def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypa
     out = tmp_path / "run"
     argv = ["--kind", "apf", "--maps", "16", "--size", "10", "--chunk", "8", "--param", "rho0=1,3.5"]
     argv += ["--static", '{"rho0_max": 4, "max_steps": 200}', "--out", str(out), "--no-progress"]
-    from jaxplan.sweep import _runner as runner
+    from jaxplan.sweep import _store as store
 
-    real = runner._write_atomic
+    real = store._write_atomic
     calls = []
 
     def interrupt_second(path, arrays):
@@ -194,10 +194,10 @@ def test_sweep_cli_static_rho0_max_and_resume_message(tmp_path, capsys, monkeypa
             raise KeyboardInterrupt
         real(path, arrays)
 
-    monkeypatch.setattr(runner, "_write_atomic", interrupt_second)
+    monkeypatch.setattr(store, "_write_atomic", interrupt_second)
     assert main(argv) == 130
     assert "rerun the same command to resume" in capsys.readouterr().out
-    monkeypatch.setattr(runner, "_write_atomic", real)
+    monkeypatch.setattr(store, "_write_atomic", real)
     assert main(argv) == 0  # resumes: one chunk was kept
     res = load_results(str(out))
     assert res["complete"] and res["status"].shape == (16, 2)

@@ -17,7 +17,8 @@ import pytest
 from jaxplan.sweep import _distributed as distributed
 from jaxplan.sweep import _records
 from jaxplan.sweep import _runner as runner
-from jaxplan.sweep._runner import ChunkFailedError, SweepSpec, failed_chunks, run_sweep
+from jaxplan.sweep._runner import ChunkFailedError, failed_chunks, run_sweep
+from jaxplan.sweep._spec import SweepSpec
 
 SPEC = SweepSpec("astar", n_maps=10, size=12, density=0.2, seed=3, params={"w": [0.0, 0.5]}, chunk=4)
 TIMEOUT = 300
@@ -105,7 +106,7 @@ CRASHING = textwrap.dedent(
         return run
 
     runner._compile = compile_
-    spec = runner.SweepSpec(**{spec!r})
+    spec = runner.SweepSpec(**{spec!r})  # the runner module imports the spec class
     runner.run_sweep(spec, {out!r}, progress=False, process_index=1, process_count=2, wait=60)
     """
 )

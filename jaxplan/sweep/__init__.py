@@ -1,5 +1,5 @@
-"""Parameter sweeps: spec, chunked resumable runner, storage, CLI (``jaxplan sweep``), and the
-replay of one row (:mod:`jaxplan.sweep`, ``jaxplan replay``).
+"""Parameter sweeps: the spec and its maps, the chunked resumable runner, the sweep folder and
+its export, the command (``jaxplan sweep``), and the replay of one row (``jaxplan replay``).
 
 The names below are loaded on first use (PEP 562), so that :func:`main` can join a process
 group (:mod:`jaxplan.sweep`) before the planners are imported: some of their
@@ -15,41 +15,17 @@ if TYPE_CHECKING:
     from jaxplan.sweep._distributed import ProcessGroup, join, missing_chunks, wait_for_chunks
     from jaxplan.sweep._kinds import KINDS, Kind, check_spec, get_kind
     from jaxplan.sweep._replay import Replay, animate, draw, replay, replay_rows, rerun_row, summary
-    from jaxplan.sweep._runner import (
-        ChunkFailedError,
-        SweepSpec,
-        check,
-        chunk_fn,
-        failed_chunks,
-        load_frame,
-        load_results,
-        problems_for,
-        provenance,
-        read_manifest,
-        run_sweep,
-        write_csv,
-    )
+    from jaxplan.sweep._runner import ChunkFailedError, chunk_fn, failed_chunks, run_sweep
+    from jaxplan.sweep._spec import SweepSpec, check, check_generator, problems_for
+    from jaxplan.sweep._store import load_frame, load_results, provenance, read_manifest, write_csv
 
 #: exported name -> the module that defines it
 _LAZY = {
     **dict.fromkeys(("KINDS", "Kind", "check_spec", "get_kind"), "jaxplan.sweep._kinds"),
+    **dict.fromkeys(("ChunkFailedError", "chunk_fn", "failed_chunks", "run_sweep"), "jaxplan.sweep._runner"),
+    **dict.fromkeys(("SweepSpec", "check", "check_generator", "problems_for"), "jaxplan.sweep._spec"),
     **dict.fromkeys(
-        (
-            "SweepSpec",
-            "check",
-            "chunk_fn",
-            "load_frame",
-            "load_results",
-            "problems_for",
-            "read_manifest",
-            "run_sweep",
-            "write_csv",
-            "ChunkFailedError",
-            "check_generator",
-            "failed_chunks",
-            "provenance",
-        ),
-        "jaxplan.sweep._runner",
+        ("load_frame", "load_results", "provenance", "read_manifest", "write_csv"), "jaxplan.sweep._store"
     ),
     **dict.fromkeys(
         ("ProcessGroup", "join", "missing_chunks", "wait_for_chunks"), "jaxplan.sweep._distributed"

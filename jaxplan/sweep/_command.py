@@ -16,7 +16,9 @@ from jaxplan import presets
 from jaxplan._argparse import OneLineParser
 from jaxplan.sweep import _distributed as distributed
 from jaxplan.sweep._kinds import KINDS
-from jaxplan.sweep._runner import ChunkFailedError, SweepSpec, check, my_chunks, run_sweep, write_csv
+from jaxplan.sweep._runner import ChunkFailedError, my_chunks, run_sweep
+from jaxplan.sweep._spec import SweepSpec, check
+from jaxplan.sweep._store import write_csv
 
 
 def parse_param(text: str) -> tuple[str, list[float]]:

@@ -11,7 +11,7 @@ host or many, run the whole sweep. The design:
   devices (``jax.local_devices()``, see :func:`jaxplan.sweep.run_sweep`); no array
   crosses a process boundary and no collective runs.
 * **Who writes the manifest, and how the chunk size is agreed.** Process 0 alone plans the
-  chunk size (:func:`jaxplan.sweep._runner.plan_chunk`) and writes ``manifest.json``; every
+  chunk size (``plan_chunk`` of ``jaxplan/sweep/_runner.py``) and writes ``manifest.json``; every
   other process waits for that file (at most ``--wait`` seconds) and takes its
   ``chunk_maps``; if the folder already has a manifest (a resumed sweep), everyone uses it,
   process 0 included. The manifest is the agreement rather than jax.distributed's key-value
@@ -235,7 +235,7 @@ def missing_chunks(out_dir: str, n_chunks: int) -> list[int]:
     Returns:
         The indices in ``[0, n_chunks)`` without a ``chunk_XXXXX.npz`` file, ascending.
     """
-    from jaxplan.sweep._runner import chunk_path
+    from jaxplan.sweep._store import chunk_path
 
     present = set(os.listdir(out_dir)) if os.path.isdir(out_dir) else set()
     return [i for i in range(n_chunks) if os.path.basename(chunk_path(out_dir, i)) not in present]

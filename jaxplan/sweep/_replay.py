@@ -30,7 +30,9 @@ import numpy as np
 from jaxplan import hybrid
 from jaxplan.status import status_name
 from jaxplan.sweep._kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
-from jaxplan.sweep._runner import SweepSpec, chunk_fn, load_results, metric_names, problems_for
+from jaxplan.sweep._runner import chunk_fn
+from jaxplan.sweep._spec import SweepSpec, problems_for
+from jaxplan.sweep._store import load_results, metric_names
 
 if TYPE_CHECKING:
     from collections.abc import Iterable

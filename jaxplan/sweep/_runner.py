@@ -27,28 +27,21 @@ the chunks (see :mod:`jaxplan.sweep`).
 
 from __future__ import annotations
 
-import csv
-import functools
-import inspect
-import itertools
-import json
 import os
 import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Int
+from jaxtyping import Array
 
-from jaxplan import maps as structured
-from jaxplan.maps import random_problem
 from jaxplan.memory import named_oom
-from jaxplan.status import Status
-from jaxplan.sweep._kinds import check_spec, get_kind
+from jaxplan.sweep import _store
+from jaxplan.sweep._kinds import get_kind
 from jaxplan.sweep._records import (
     FAILED,
     chunk_record,
@@ -64,187 +57,17 @@ from jaxplan.sweep._records import (
     this_process,
     write_json,
 )
+from jaxplan.sweep._spec import SweepSpec, _param_arrays, _problems, check
+from jaxplan.sweep._store import chunk_path, load_results
 
 if TYPE_CHECKING:
-    import pandas
+    pass
+
 
 CHUNK_QUANTUM = 8
 """Maps per chunk are a multiple of this (and at most the sweep's map count)."""
 MAX_RUNS_PER_CHUNK = 2**16
 """Runs (maps x combinations) per chunk unless the memory budget asks for fewer."""
-
-
-class SweepSpec(NamedTuple):
-    """What a sweep runs (all plain Python values, saved in the manifest)."""
-
-    kind: str  # a key of jaxplan.sweep.KINDS ("astar", "hybrid", "apf")
-    n_maps: int  # number of random problems
-    size: int  # maps are size x size
-    density: float  # obstacle probability per cell
-    seed: int  # root seed; map i uses fold_in(key(seed), i)
-    params: dict  # parameter name -> list of values (cartesian product)
-    chunk: int | None = None  # maps per compiled call; None: from memory_gib
-    static: dict = {}  # static options of the kind (heuristic, max_steps, rho0_max, ...)
-    memory_gib: float = 2.0  # memory budget of the run (sets the chunk when chunk is None)
-    generator: str = "clutter"  # map generator: "clutter" or a key of jaxplan.maps.GENERATORS
-    generator_params: dict = {}  # its keyword arguments (and PLACEMENT's for the start / goal placement)
-
-    def split(self) -> tuple[list[str], list[str]]:
-        """Swept names of the kind's outer (shared) and inner stages, each sorted."""
-        kind = get_kind(self.kind)
-        outer = sorted(n for n in self.params if n in kind.outer)
-        inner = sorted(n for n in self.params if n in kind.inner)
-        return outer, inner
-
-    def combos(self) -> list[dict]:
-        """Every parameter combination, outer-major (the order of the result columns)."""
-        outer, inner = self.split()
-        o = list(itertools.product(*(self.params[n] for n in outer)))
-        i = list(itertools.product(*(self.params[n] for n in inner)))
-        return [dict(zip(outer + inner, a + b)) for a in o for b in i]
-
-    def to_json(self) -> dict:
-        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self._asdict().items()}
-
-
-def check(spec: SweepSpec) -> None:
-    """Validate a whole spec before anything runs or is written.
-
-    Args:
-        spec: the sweep: kind, counts, parameter names and values, static options, generator.
-
-    Raises:
-        ValueError: the first bad field, named.
-    """
-    if not isinstance(spec.n_maps, int) or spec.n_maps < 1:
-        raise ValueError(f"n_maps must be an integer >= 1, got {spec.n_maps!r}")
-    if not isinstance(spec.size, int) or spec.size < 2:
-        raise ValueError(f"size must be an integer >= 2, got {spec.size!r}")
-    if not (isinstance(spec.density, (int, float)) and 0.0 <= spec.density < 1.0):
-        raise ValueError(f"density must be in [0, 1), got {spec.density!r}")
-    if not isinstance(spec.seed, int) or spec.seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {spec.seed!r}")
-    if spec.chunk is not None and (not isinstance(spec.chunk, int) or spec.chunk < 1):
-        raise ValueError(f"chunk must be an integer >= 1 (or None), got {spec.chunk!r}")
-    if not (isinstance(spec.memory_gib, (int, float)) and spec.memory_gib > 0):
-        raise ValueError(f"memory_gib must be > 0, got {spec.memory_gib!r}")
-    if not isinstance(spec.params, dict) or not isinstance(spec.static, dict):
-        raise ValueError("params and static must be dicts")
-    check_spec(spec.kind, spec.params, spec.static)
-    check_generator(spec)
-
-
-PLACEMENT = ("min_sep", "goal_at_wall")
-"""``generator_params`` of the start / goal placement (``place`` of :func:`jaxplan.maps.problem`),
-valid with every structured generator."""
-
-
-def check_generator(spec: SweepSpec) -> None:
-    """Validate ``generator`` and ``generator_params`` (names, then one traced map).
-
-    Args:
-        spec: the sweep; its ``generator``, ``generator_params`` and ``size`` are checked (a
-            traced map of ``size`` x ``size`` is built with ``jax.eval_shape``, so no map is
-            computed).
-
-    Raises:
-        ValueError: ``generator`` not in :data:`jaxplan.maps.GENERATORS`,
-            ``generator_params`` not a dict, any ``generator_params`` for ``clutter``, an
-            option the generator (for ``mixture``: also its base) and the placement
-            (``min_sep``, ``goal_at_wall``) do not take, or options with which the
-            generator fails (its message included).
-    """
-    if spec.generator not in structured.GENERATORS:
-        raise ValueError(f"generator must be one of {sorted(structured.GENERATORS)}, got {spec.generator!r}")
-    if not isinstance(spec.generator_params, dict):
-        raise ValueError(f"generator_params must be a dict, got {spec.generator_params!r}")
-    if spec.generator == "clutter" and spec.generator_params:
-        raise ValueError("generator clutter takes its density from --density, no generator_params")
-    names = set(inspect.signature(structured.GENERATORS[spec.generator]).parameters) - {"key", "shape"}
-    if spec.generator == "mixture":
-        base = spec.generator_params.get("base", "traps")
-        if base in structured.GENERATORS:
-            names |= set(inspect.signature(structured.GENERATORS[base]).parameters) - {"key", "shape"}
-    for name in spec.generator_params:
-        if name not in names | set(PLACEMENT):
-            raise ValueError(
-                f"generator_params: unknown option {name!r} for generator {spec.generator}; "
-                f"choose from {', '.join(sorted(names | set(PLACEMENT)))}"
-            )
-    if spec.generator != "clutter":
-        try:
-            jax.eval_shape(
-                lambda k: _generated(spec.size, spec.generator, spec.generator_params, k), jax.random.key(0)
-            )
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"generator_params: {spec.generator_params} fails: {e}") from e
-
-
-def _generated(size: int, generator: str, generator_params: dict, key):
-    """One structured problem; the PLACEMENT options go to the placement, the rest to the
-    generator."""
-    p = dict(generator_params)
-    placement = {name: p.pop(name) for name in PLACEMENT if name in p}
-    return structured.problem(key, (size, size), generator, p, **placement)
-
-
-def problems_for(
-    spec: SweepSpec, indices: np.ndarray
-) -> tuple[Bool[Array, "n S S"], Int[Array, "n 2"], Int[Array, "n 2"]]:
-    """The sweep's problems with the given map indices (a row of ``results.csv`` names its
-    ``map_index``: this rebuilds its map).
-
-    Args:
-        spec: the sweep.
-        indices: ``(n,)`` map indices.
-
-    Returns:
-        ``(occ, start, goal)``: ``(n, S, S)`` bool maps (``S = spec.size``) and ``(n, 2)``
-        int32 cells.
-    """
-    return _problems(spec, indices)[:3]
-
-
-def _problems(spec: SweepSpec, indices: np.ndarray):
-    """``(occ, start, goal, ok)`` of the given map indices (``ok``: start and goal placed as
-    asked; always True for clutter, whose goal may be unreachable: the search says so)."""
-    draw = _drawer(
-        spec.seed,
-        spec.size,
-        float(spec.density),
-        spec.generator,
-        json.dumps(spec.generator_params, sort_keys=True),
-    )
-    return draw(jnp.asarray(indices, jnp.uint32))
-
-
-@functools.cache
-def _drawer(seed: int, size: int, density: float, generator: str, generator_params: str):
-    """The jitted draw of a sweep's maps by index (one program per map count, instead of
-    one per operation: a replayed row or a chunk compiles it once)."""
-    params = json.loads(generator_params)
-    shape = (size, size)
-
-    def draw(indices):
-        root = jax.random.key(seed)
-        keys = jax.vmap(lambda i: jax.random.fold_in(root, i))(indices)
-        if generator == "clutter":
-            occ, start, goal = jax.vmap(lambda k: random_problem(k, shape, density))(keys)
-            return occ, start, goal, jnp.ones(indices.shape, bool)
-        pb = jax.vmap(lambda k: _generated(size, generator, params, k))(keys)
-        return pb.occ, pb.start, pb.goal, pb.ok
-
-    return jax.jit(draw)
-
-
-def _param_arrays(spec: SweepSpec) -> tuple[dict, dict]:
-    """Outer arrays ``(C_out,)`` and inner arrays ``(C_in,)`` of the combination grid."""
-    outer, inner = spec.split()
-    o = list(itertools.product(*(spec.params[n] for n in outer)))
-    i = list(itertools.product(*(spec.params[n] for n in inner)))
-    oa = {n: jnp.asarray([c[k] for c in o], jnp.float32) for k, n in enumerate(outer)}
-    ia = {n: jnp.asarray([c[k] for c in i], jnp.float32) for k, n in enumerate(inner)}
-    return oa, ia
 
 
 def chunk_fn(spec: SweepSpec) -> Callable[..., dict[str, Array]]:
@@ -317,99 +140,6 @@ def _quantize(c: int, n_maps: int) -> int:
     return max(min(c // CHUNK_QUANTUM * CHUNK_QUANTUM, n_maps), min(CHUNK_QUANTUM, n_maps))
 
 
-def _write_atomic(path: str, arrays: dict) -> None:
-    tmp = path + ".tmp.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
-
-
-def chunk_path(out_dir: str, i: int) -> str:
-    return os.path.join(out_dir, f"chunk_{i:05d}.npz")
-
-
-def _manifest(spec: SweepSpec, chunk: int) -> dict:
-    return {
-        "spec": spec.to_json(),
-        "chunk_maps": chunk,
-        "n_chunks": -(-spec.n_maps // chunk),
-        "combos": spec.combos(),
-        "jax": jax.__version__,
-        "jaxplan": _jaxplan_version(),
-        "backend": jax.default_backend(),
-        "devices": [str(d) for d in jax.local_devices()],
-        "kernels": _kernels(spec),
-    }
-
-
-def _kernels(spec: SweepSpec) -> dict:
-    """Which implementation ran each stage (``"native"`` or ``"jax"``): the static ``backend``
-    option (default ``"auto"``) as resolved on this machine (:func:`jaxplan.backend.resolve`;
-    both give the same rows bit for bit, a row still says which one computed it)."""
-    from jaxplan import backend
-
-    want = (spec.static or {}).get("backend", "auto")
-    out = {"search": backend.resolve(want, "A*")}
-    if spec.kind != "astar":
-        out["rollouts"] = backend.resolve(want, "APF")
-    return out
-
-
-def _jaxplan_version() -> str:
-    from jaxplan import __version__
-
-    return __version__
-
-
-PROVENANCE = ("kind", "generator", "generator_params", "size", "density", "seed", "jax", "jaxplan", "kernels")
-"""Columns every CSV row carries before its parameters: where the row's map came from and what
-computed it (``map_index`` i is the map of ``fold_in(key(seed), i)`` of the generator)."""
-
-
-def provenance(manifest: dict) -> dict:
-    """The :data:`PROVENANCE` values of a sweep folder's manifest (JSON for the generator's
-    parameters; ``"unknown"`` for versions a manifest written before they were recorded lacks).
-
-    Args:
-        manifest: the manifest (:func:`jaxplan.sweep.read_manifest`): its ``spec`` and,
-            where recorded, ``jax``, ``jaxplan`` and ``kernels``.
-
-    Returns:
-        Column -> value for ``kind``, ``generator`` (``"clutter"`` when absent),
-        ``generator_params`` (sorted-key JSON), ``size``, ``density``, ``seed``, ``jax``,
-        ``jaxplan`` and ``kernels`` (``"kernel=impl;..."`` sorted by kernel), in that order.
-
-    Raises:
-        KeyError: the manifest has no ``spec``, or its spec lacks ``kind``, ``size``,
-            ``density`` or ``seed``.
-    """
-    spec = manifest["spec"]
-    return {
-        "kind": spec["kind"],
-        "generator": spec.get("generator", "clutter"),
-        "generator_params": json.dumps(spec.get("generator_params", {}), sort_keys=True),
-        "size": spec["size"],
-        "density": spec["density"],
-        "seed": spec["seed"],
-        "jax": manifest.get("jax", "unknown"),
-        "jaxplan": manifest.get("jaxplan", "unknown"),
-        "kernels": ";".join(f"{k}={v}" for k, v in sorted(manifest["kernels"].items()))
-        if "kernels" in manifest
-        else "unknown",
-    }
-
-
-def _open_folder(spec: SweepSpec, out_dir: str):
-    """The manifest of ``out_dir`` if it holds this sweep (None if new); raises if another."""
-    path = os.path.join(out_dir, "manifest.json")
-    if not os.path.exists(path):
-        return None
-    with open(path) as fh:
-        old = json.load(fh)
-    if SweepSpec(**old["spec"]).to_json() != spec.to_json():  # fields added later take defaults
-        raise ValueError(f"{out_dir} holds a different sweep ({old['spec']}); use another --out")
-    return old
-
-
 def my_chunks(n_chunks: int, process_index: int, process_count: int) -> list[int]:
     """The chunks a process runs: ``i % process_count == process_index``."""
     return [i for i in range(n_chunks) if i % process_count == process_index]
@@ -473,9 +203,9 @@ def run_sweep(
     check(spec)
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
-    old = _open_folder(spec, out_dir)
+    old = _store._open_folder(spec, out_dir)
     if old is None and pi != 0:
-        old = _await_manifest(spec, out_dir, wait)
+        old = _store._await_manifest(spec, out_dir, wait)
     t_compile = time.perf_counter()
 
     def compiling():
@@ -503,7 +233,7 @@ def run_sweep(
         todo = todo[:max_chunks]
     os.makedirs(out_dir, exist_ok=True)
     if old is None and pi == 0:
-        _write_atomic_json(os.path.join(out_dir, "manifest.json"), _manifest(spec, chunk))
+        _store._write_atomic_json(os.path.join(out_dir, "manifest.json"), _store._manifest(spec, chunk))
     devs = list(jax.local_devices() if devices is None else devices)
     if todo and compiled is None and len(devs) == 1:
         with compiling():
@@ -589,7 +319,7 @@ def run_sweep(
         arrays["goal"] = np.asarray(goal)[: hi - lo]
         arrays["placed"] = np.asarray(ok)[: hi - lo]
         arrays["wall_s"] = np.float64(time.perf_counter() - t0)
-        _write_atomic(chunk_path(out_dir, ci), arrays)
+        _store._write_atomic(chunk_path(out_dir, ci), arrays)
         remove(running_path(out_dir, ci))
         marked.discard(ci)
         if ci in earlier:  # retried: it worked this time
@@ -686,208 +416,14 @@ def failed_chunks(out_dir: str) -> list[dict]:
     return [rec for _, rec in sorted(failed_records(out_dir).items())]
 
 
-def _await_manifest(spec: SweepSpec, out_dir: str, wait: float) -> dict:
-    """The manifest of ``out_dir`` once process 0 has written it (at most ``wait`` seconds)."""
-    deadline = time.monotonic() + wait
-    while (old := _open_folder(spec, out_dir)) is None:
-        if time.monotonic() > deadline:
-            raise TimeoutError(
-                f"no manifest.json in {out_dir} after {wait:g} s: process 0 plans the sweep and writes "
-                "it first; is process 0 running, with the same --out?"
-            )
-        time.sleep(0.2)
-    return old
-
-
-def _write_atomic_json(path: str, obj) -> None:
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(obj, fh, indent=1)
-    os.replace(tmp, path)
-
-
-def _chunk_files(out_dir: str) -> list[str]:
-    return sorted(
-        f for f in os.listdir(out_dir) if f.startswith("chunk_") and f.endswith(".npz") and ".tmp" not in f
-    )
-
-
-def read_manifest(out_dir: str) -> dict:
-    """The ``manifest.json`` of a sweep folder.
-
-    Args:
-        out_dir: the sweep folder.
-
-    Returns:
-        The manifest: the spec, the parameter combinations, the chunk size and count, the
-        versions and kernels.
-
-    Raises:
-        FileNotFoundError: the folder holds no manifest (not a sweep folder).
-    """
-    path = os.path.join(out_dir, "manifest.json")
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{out_dir} has no manifest.json: not a sweep folder")
-    with open(path) as fh:
-        return json.load(fh)
-
-
-def load_results(out_dir: str) -> dict:
-    """All finished chunks of a sweep folder, concatenated along the map axis.
-
-    Args:
-        out_dir: the sweep folder.
-
-    Returns:
-        A dict: every metric as ``(n, C)`` for the ``n`` maps done and ``C`` combinations,
-        ``map_index`` ``(n,)``, ``combos`` (the list of parameter dicts), ``spec``,
-        ``manifest``, ``complete`` (all chunks present), ``missing`` (indices of absent
-        chunks) and ``failed`` (those of them recorded as failed, :func:`failed_chunks`).
-    """
-    manifest = read_manifest(out_dir)
-    spec = SweepSpec(**manifest["spec"])
-    n_chunks = manifest["n_chunks"]
-    files = _chunk_files(out_dir)
-    present = {int(f[6:11]) for f in files}
-    missing = [i for i in range(n_chunks) if i not in present]
-    parts = [dict(np.load(os.path.join(out_dir, f))) for f in files]
-    out: dict = {
-        "combos": manifest["combos"],
-        "spec": spec,
-        "manifest": manifest,
-        "complete": not missing,
-        "missing": missing,
-        "failed": sorted(failed_records(out_dir)),
-    }
-    if parts:
-        for k in parts[0]:
-            if k == "wall_s":
-                out[k] = np.array([p[k] for p in parts])
-            else:
-                out[k] = np.concatenate([p[k] for p in parts])
-    return out
-
-
-#: per-map arrays of a chunk that are not metrics (``start`` / ``goal`` are ``(maps, 2)``,
-#: which a sweep of two combinations would otherwise take for a metric)
-PER_MAP = ("map_index", "start", "goal", "placed", "wall_s")
-
-
-def metric_names(part: dict, n_combos: int) -> list[str]:
-    """The metrics of a chunk (or of :func:`load_results`): its ``(maps, combinations)`` arrays."""
-    return [
-        k
-        for k, v in part.items()
-        if k not in PER_MAP and isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == n_combos
-    ]
-
-
-def write_csv(source: str | os.PathLike | dict, path: str) -> int:
-    """Long-format CSV, one row per (map, parameter combination).
-
-    Each row holds the :data:`PROVENANCE` columns (kind, generator and its parameters, size,
-    density, seed, jax and jaxplan versions, the kernels that ran: native or jax),
-    ``map_index``, the combination's parameters and the metrics, so a row read alone says
-    how to regenerate its map and rerun it.
-
-    Args:
-        source: a sweep folder (streamed chunk by chunk, memory bounded) or a dict from
-            :func:`load_results`.
-        path: the CSV file to write.
-
-    Returns:
-        The number of rows written.
-    """
-    if isinstance(source, (str, os.PathLike)):
-        manifest = read_manifest(str(source))
-        parts = (dict(np.load(os.path.join(source, f))) for f in _chunk_files(str(source)))
-    else:
-        manifest = source["manifest"]
-        parts = iter([source])
-    combos = manifest["combos"]
-    const = list(provenance(manifest).values())
-    names = list(combos[0]) if combos else []
-    rows = 0
-    with open(path, "w", newline="") as fh:
-        wr = csv.writer(fh)
-        header = None
-        for part in parts:
-            metrics = metric_names(part, len(combos))
-            if header is None:
-                header = metrics
-                wr.writerow([*PROVENANCE, "map_index", *names, *_with_status_names(metrics)])
-            for i, mi in enumerate(part.get("map_index", [])):
-                for j, c in enumerate(combos):
-                    values = []
-                    for m in header:
-                        v = part[m][i, j].item()
-                        values += [v, _STATUS_NAMES[v]] if _is_status(m) else [v]
-                    wr.writerow([*const, int(mi), *[c[n] for n in names], *values])
-                    rows += 1
-    return rows
-
-
-_STATUS_NAMES = tuple(s.name for s in sorted(Status))  # by code: the codes are 0, 1, ...
-
-
-def _is_status(metric: str) -> bool:
-    """``status``, ``rollout_status``, ``search_status``: codes that get a name column."""
-    return metric == "status" or metric.endswith("_status")
-
-
-def _with_status_names(metrics: list[str]) -> list[str]:
-    """The metric columns with ``<status>_name`` after each status code column."""
-    out = []
-    for m in metrics:
-        out += [m, f"{m}_name"] if _is_status(m) else [m]
-    return out
-
-
-def load_frame(out_dir: str) -> pandas.DataFrame:
-    """A sweep folder as a pandas DataFrame (the ``analysis`` extra:
-    ``pip install "jaxplan[analysis]"``).
-
-    Args:
-        out_dir: the sweep folder.
-
-    Returns:
-        One row per (map, combination), the columns of :func:`write_csv`.
-    """
-    from jaxplan._optional import require
-
-    pd = require("pandas", "sweep tables as DataFrames")
-    res = load_results(str(out_dir))
-    manifest, combos = res["manifest"], res["combos"]
-    n = len(res.get("map_index", []))
-    cols: dict = {k: np.repeat(v, n * len(combos)) for k, v in provenance(manifest).items()}
-    cols["map_index"] = np.repeat(np.asarray(res.get("map_index", []), np.int64), len(combos))
-    for name in combos[0] if combos else []:
-        cols[name] = np.tile(np.array([c[name] for c in combos]), n)
-    for k in metric_names(res, len(combos)):
-        cols[k] = res[k].reshape(-1)
-        if _is_status(k):  # the code's name, as a categorical of every status
-            cols[f"{k}_name"] = pd.Categorical.from_codes(cols[k], categories=_STATUS_NAMES)
-    return pd.DataFrame(cols)
-
-
 __all__ = [
     "CHUNK_QUANTUM",
     "MAX_RUNS_PER_CHUNK",
     "ChunkFailedError",
-    "SweepSpec",
-    "check",
     "chunk_fn",
     "compiled_bytes",
     "failed_chunks",
-    "PROVENANCE",
-    "load_frame",
-    "load_results",
-    "metric_names",
-    "provenance",
     "my_chunks",
     "plan_chunk",
-    "problems_for",
-    "read_manifest",
     "run_sweep",
-    "write_csv",
 ]
