@@ -1,6 +1,6 @@
 // APF / hybrid rollouts as an XLA FFI handler (CPU), batched over problems.
 //
-// The model is that of the JAX engine (jaxplan/apf/engine.py), step for step and in the same
+// The model is that of the JAX engine (jaxplan/apf/_engine.py), step for step and in the same
 // float32 operations: the closed-form force over the packed window cells, the moving
 // squares, the sub-goal advance of the fusion, the goal / collision / stall / cap checks, the
 // online metrics and the recorded rows. Its arithmetic is written once, in apf_model.h, as

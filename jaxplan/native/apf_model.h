@@ -195,7 +195,7 @@ inline void ForceTail(const Config& cfg, const Gains<V>& g, V q_r, V q_c, V a_r,
   *o_c = f_c + u_c;
 }
 
-// The move of a step that did not end (the second half of engine._make_runner.step): the new
+// The move of a step that did not end (engine._move and engine._lane_update): the new
 // position, the step's length, turning angle and curvature, and whether it moved.
 template <class V>
 struct Move {
@@ -343,7 +343,7 @@ inline void SubGoal(const Inputs& in, const Run& run, float q_r, float q_c, int3
   *final = s >= n_traj - 1;
 }
 
-// The checks of a step at q after the force (the first half of engine._make_runner.step):
+// The checks of a step at q after the force (engine._here, engine._stall and engine._end_status):
 // goal, stall ring, cap; records the row; updates the clearances and the sub-goal. Returns
 // whether the problem ends here (then its status is set, and it is finished).
 inline bool EndChecks(const Config& cfg, const Outputs& out, Run& run, float q_r, float q_c, bool hit, float clr_s,

@@ -1,6 +1,6 @@
 // Exact weighted A* on 8-connected grids as an XLA FFI handler (CPU), batched over lanes.
 //
-// The semantics are those of the JAX search (jaxplan/search/astar.py), bit for bit:
+// The semantics are those of the JAX search (jaxplan/search/_astar.py), bit for bit:
 //   * float32 throughout; g accumulates moves of cost 1 and float32(sqrt 2); the priority is
 //     fl(fl(w * g) + fl((1 - w) * h)) (built with -ffp-contract=off, so never an FMA);
 //   * the open node with the smallest (priority, h, flat index) is expanded first;
@@ -375,7 +375,7 @@ inline float Priority(float w, float one_minus_w, float g, float h) {
   return a + b;
 }
 
-// float32 of n_straight + n_diag * float32(sqrt 2), rounded once (jaxplan.search.common.count_cost)
+// float32 of n_straight + n_diag * float32(sqrt 2), rounded once (count_cost of jaxplan/search/_common.py)
 inline float CountCost(int64_t n_straight, int64_t n_diag) {
   const int64_t m = n_straight * (int64_t{1} << 23) + n_diag * kSqrt2Numerator;
   return static_cast<float>(m) * 0x1p-23f;
