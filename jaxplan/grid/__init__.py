@@ -52,10 +52,10 @@ from jaxplan.grid._coords import (
     in_bounds,
     paper_to_rc,
     rc_to_paper,
+    rc_to_world,
     to_flat,
+    world_to_rc,
 )
-from jaxplan.grid._coords import rc_to_world as rc_to_world
-from jaxplan.grid._coords import world_to_rc as world_to_rc
 from jaxplan.grid._moves import (
     DIAGONAL_RULES,
     HEURISTICS,
@@ -110,10 +110,12 @@ __all__ = [
     "neighbour_moves",
     "paper_to_rc",
     "rc_to_paper",
+    "rc_to_world",
     "rounded",
     "shift",
     "square_distance",
     "square_gap",
     "to_flat",
     "weighted_priority",
+    "world_to_rc",
 ]

@@ -49,13 +49,29 @@ def rc_to_paper(
     return col + 1, height - row
 
 
-def world_to_rc(x, y, origin, resolution: float, height: int):
+def world_to_rc(
+    x: Real[ArrayLike, "..."] | float,
+    y: Real[ArrayLike, "..."] | float,
+    origin: tuple[float, ...],
+    resolution: float,
+    height: int,
+) -> tuple:
     """World ``(x, y)`` in metres (a ROS map's frame) to continuous ``(row, col)``.
 
     ``origin`` is the world ``(x, y)`` of the lower-left corner of the lower-left cell (the
     ROS ``map_server`` convention; yaw 0), ``resolution`` the cell side in metres. Cell
     centres map to integers: ``row = height - 1 - ((y - oy) / res - 0.5)``,
     ``col = (x - ox) / res - 0.5``. Round (:func:`cell_of`) for the cell.
+
+    Args:
+        x: world x in metres (a number or an array).
+        y: world y in metres, broadcast against ``x``.
+        origin: the map's origin ``(x, y)`` or ``(x, y, yaw)`` (yaw is not read: 0).
+        resolution: the cell side in metres.
+        height: the map's number of rows.
+
+    Returns:
+        ``(row, col)``, floats or arrays of ``x``'s shape.
 
     >>> world_to_rc(0.25, 0.25, (0.0, 0.0), 0.5, 10)
     (9.0, 0.0)
@@ -65,8 +81,24 @@ def world_to_rc(x, y, origin, resolution: float, height: int):
     return row, col
 
 
-def rc_to_world(row, col, origin, resolution: float, height: int):
+def rc_to_world(
+    row: Real[ArrayLike, "..."] | float,
+    col: Real[ArrayLike, "..."] | float,
+    origin: tuple[float, ...],
+    resolution: float,
+    height: int,
+) -> tuple:
     """``(row, col)`` to world ``(x, y)`` in metres; inverse of :func:`world_to_rc`.
+
+    Args:
+        row: the row (a number or an array; continuous rows are fine).
+        col: the column, broadcast against ``row``.
+        origin: the map's origin ``(x, y)`` or ``(x, y, yaw)`` (yaw is not read: 0).
+        resolution: the cell side in metres.
+        height: the map's number of rows.
+
+    Returns:
+        ``(x, y)`` in metres, floats or arrays of ``row``'s shape.
 
     >>> rc_to_world(9, 0, (0.0, 0.0), 0.5, 10)
     (0.25, 0.25)
