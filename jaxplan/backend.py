@@ -154,10 +154,32 @@ def describe(backend: str = "auto", platform: str | None = None) -> dict[str, st
     return {"search": resolve(backend, "A*", platform), "rollouts": resolve(backend, "APF", platform)}
 
 
+def library() -> tuple[bool, str]:
+    """Whether the native kernels' library loads here, and its path or why not
+    (:func:`jaxplan.native.availability`): what a cache of compiled programs keys on, since
+    a program calls the library's kernels where it loaded.
+
+    Returns:
+        ``(True, path)`` or ``(False, reason)``.
+    """
+    return _native.availability()
+
+
 def resolved() -> dict[str, str]:
     """The implementation each kernel's latest resolution in this process chose (``{}``
     before any), e.g. ``{"A*": "native", "APF": "native"}``."""
     return dict(_chosen)
 
 
-__all__ = ["BACKENDS", "KERNELS", "SUPPORTED", "Support", "check", "describe", "pick", "resolve", "resolved"]
+__all__ = [
+    "BACKENDS",
+    "KERNELS",
+    "SUPPORTED",
+    "Support",
+    "check",
+    "describe",
+    "library",
+    "pick",
+    "resolve",
+    "resolved",
+]

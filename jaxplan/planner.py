@@ -163,7 +163,7 @@ def _environment_key() -> str:
 
     import jaxlib
 
-    from jaxplan import native
+    from jaxplan import backend
 
     digest = hashlib.sha256()
     root = os.path.dirname(os.path.abspath(__file__))
@@ -184,7 +184,7 @@ def _environment_key() -> str:
         dev.platform,
         dev.device_kind,
         os.environ.get("XLA_FLAGS", ""),
-        repr(native.availability()),
+        repr(backend.library()),
         bool(jax.config.jax_enable_x64),
         digest.hexdigest(),
     )

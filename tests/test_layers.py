@@ -158,3 +158,14 @@ def test_the_checks_see_an_upward_import_and_a_circle():
     assert layer("search._astar") == 3 and layer("path._native") == 4 and layer("native") == 0
     assert "grid" in imports("search._astar") and "status" in imports("cli")
     assert layer("hybrid") > layer("apf") > layer("path")
+
+
+#: the modules that call the native kernels' loader: the kernel wrappers, beside their JAX
+#: twins, and the one backend decision (the generated layout, ``native.layout``, is the two
+#: sides' contract: any module may read it)
+LOADER_USERS = {"backend", "search._native", "apf._native", "grid._native", "path._native"}
+
+
+def test_only_the_wrappers_and_the_backend_import_the_native_loader():
+    users = {m for m in MODULES if "native" in imports(m) and not (m == "native" or m.startswith("native."))}
+    assert users == LOADER_USERS
