@@ -313,7 +313,7 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
     if native:  # compile the call shape plan_batch will use
         from jaxplan.search import _native as search_native
 
-        b = search_native.plan_chunk(q, occ.shape[-2:], pcap, shared)
+        b = search_native.queries_per_call(q, occ.shape[-2:], pcap, shared)
         fn = search_native.plan_fn(heuristic, "no_corner_cutting", None, pcap)
         args = (
             jnp.asarray(occ if shared else occ[:b]),

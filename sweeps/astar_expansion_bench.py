@@ -71,7 +71,7 @@ def contenders(occ, s, g, peer: bool = True) -> dict:
     fns = {}
     if occ.ndim == 3:
         user = jax.jit(jax.vmap(lambda o, a, b, x: jaxplan.astar(o, a, b, x, backend="native", **opts)))
-        kern = jax.jit(lambda o, a, b, x: native.search_batched(o, a, b, x, masks=False, **opts))
+        kern = jax.jit(lambda o, a, b, x: native.native_search_batched(o, a, b, x, masks=False, **opts))
         args = jax.device_put((occ, s, g, w))
 
         def run(fn):

@@ -50,7 +50,7 @@ def parts(n_maps: int):
     fns = {"inflate + close_concave": (close, (occ, st, gl))}
     if backend.pick(cfg.backend, "closing") == "native":
         close_native = jv(
-            lambda o, s, g: native_closing.close_concave(
+            lambda o, s, g: native_closing.native_close_concave(
                 grid.inflate(o, cfg.robot_radius), s, g, max_pocket=cfg.max_pocket
             )
         )

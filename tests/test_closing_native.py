@@ -32,7 +32,7 @@ def pair(max_sweeps=None):
     def make(close):
         return jax.jit(jax.vmap(lambda o, s, g, m: close(o, s, g, max_pocket=m, max_sweeps=max_sweeps)))
 
-    return make(grid.close_concave), make(closing.close_concave)
+    return make(grid.close_concave), make(closing.native_close_concave)
 
 
 def assert_same(occ, start, goal, max_pocket=8, max_sweeps=None):
@@ -132,11 +132,11 @@ def test_one_map_and_nested_vmap():
     occ, start, goal = random_problems(12, N, (20, 20), 0.3)
     shared = np.broadcast_to(occ[0], occ.shape)
     ref = assert_same(shared, start, goal)  # the JAX closing of one map for N starts and goals
-    one = np.asarray(jax.jit(closing.close_concave)(occ[0], start[0], goal[0]))
+    one = np.asarray(jax.jit(closing.native_close_concave)(occ[0], start[0], goal[0]))
     assert np.array_equal(one, ref[0])
-    assert np.array_equal(np.asarray(closing.close_concave(occ[0], start[1], goal[1])), ref[1])
+    assert np.array_equal(np.asarray(closing.native_close_concave(occ[0], start[1], goal[1])), ref[1])
     # the shared map passed once (broadcast by the kernel) for an (8, 12) grid of starts and goals
-    inner = jax.vmap(lambda o, s, g: closing.close_concave(o, s, g), in_axes=(None, 0, 0))
+    inner = jax.vmap(lambda o, s, g: closing.native_close_concave(o, s, g), in_axes=(None, 0, 0))
     nested = jax.jit(jax.vmap(inner, in_axes=(None, 0, 0)))
     out = np.asarray(nested(occ[0], start.reshape(8, 12, 2), goal.reshape(8, 12, 2)))
     assert out.shape == (8, 12, 20, 20) and np.array_equal(out.reshape(ref.shape), ref)
@@ -148,7 +148,7 @@ def test_traced_and_float_max_pocket():
     occ, start, goal = random_problems(13, N, (20, 20), 0.3)
     ref = assert_same(occ, start, goal, max_pocket=3)
     # one traced max_pocket for the batch (not mapped: broadcast by the kernel)
-    fn = jax.jit(lambda o, s, g, m: jax.vmap(lambda *a: closing.close_concave(*a, max_pocket=m))(o, s, g))
+    fn = jax.jit(lambda o, s, g, m: jax.vmap(lambda *a: closing.native_close_concave(*a, max_pocket=m))(o, s, g))
     assert np.array_equal(np.asarray(fn(occ, start, goal, jnp.int32(3))), ref)
     # a float max_pocket is floored (NaN fills nothing), as the JAX comparison reads it
     floats = np.resize(np.array([2.5, np.nan, -3.0, 7.9, 0.5, 1e12], np.float32), N)
@@ -159,20 +159,20 @@ def test_traced_and_float_max_pocket():
         f = jax.jit(jax.vmap(lambda o, s, g, m: close(o, s, g, max_pocket=m)))
         return np.asarray(f(occ, start, goal, floats))
 
-    assert np.array_equal(run(closing.close_concave), run(grid.close_concave))
+    assert np.array_equal(run(closing.native_close_concave), run(grid.close_concave))
 
 
 def test_wrong_shapes_raise():
     with pytest.raises(ValueError, match="occ must be"):
-        closing.close_concave(np.zeros((3,), bool), np.zeros(2, np.int32), np.zeros(2, np.int32))
+        closing.native_close_concave(np.zeros((3,), bool), np.zeros(2, np.int32), np.zeros(2, np.int32))
     with pytest.raises(ValueError, match="start must be"):
-        closing.close_concave(np.zeros((3, 3), bool), np.zeros(3, np.int32), np.zeros(2, np.int32))
+        closing.native_close_concave(np.zeros((3, 3), bool), np.zeros(3, np.int32), np.zeros(2, np.int32))
 
 
 def test_prepare_runs_the_closing_its_backend_selects(monkeypatch):
     calls = []
-    native_close = closing.close_concave
-    monkeypatch.setattr(closing, "close_concave", lambda *a, **k: calls.append(1) or native_close(*a, **k))
+    native_close = closing.native_close_concave
+    monkeypatch.setattr(closing, "native_close_concave", lambda *a, **k: calls.append(1) or native_close(*a, **k))
     occ, start, goal = random_problems(15, 1, (12, 12), 0.25)
     params = hybrid.default_params()
     for b in ("jax", "native"):  # traced only (nothing compiled)

@@ -258,7 +258,7 @@ def test_vmap_arrangements():
     direct = [one(occ[0], s[i], g[i]) for i in range(len(s))]
     assert [int(x) for x in shared.status] == [int(d.status) for d in direct]
     assert [int(x) for x in shared.expanded] == [int(d.expanded) for d in direct]
-    single = jax.jit(lambda o, a, b: search_native.search_core(o, a, b, 0.5, heuristic="octile"))(
+    single = jax.jit(lambda o, a, b: search_native.native_search_core(o, a, b, 0.5, heuristic="octile"))(
         occ[1], s[1], g[1]
     )
     assert int(single.expanded) == int(one(occ[1], s[1], g[1]).expanded)
@@ -287,7 +287,7 @@ def test_bad_input_raises_like_the_jax_path_and_never_crashes():
         (jnp.zeros((6, 0), bool), jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5),
     ]:
         with pytest.raises(ValueError):
-            jax.jit(search_native.search_core)(o, a, b, w)
+            jax.jit(search_native.native_search_core)(o, a, b, w)
     # shapes that bypass the wrapper: the kernel refuses them with an error, the process lives
     call = search_native._call((2,), (6, 6), 10, True)
     attrs = dict(heuristic="octile", diagonal="allow", max_steps=np.int64(-1), max_path=np.int64(10))
@@ -400,7 +400,7 @@ def test_resolve_backend_and_fallback(monkeypatch, tmp_path):
     with pytest.raises(native_lib.NativeUnavailableError, match="missing.so"):
         jaxplan.astar(occ, (0, 0), (4, 4), backend="native")
     with pytest.raises(native_lib.NativeUnavailableError):
-        search_native.search_core(occ, jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5)
+        search_native.native_search_core(occ, jnp.zeros(2, jnp.int32), jnp.zeros(2, jnp.int32), 0.5)
 
 
 def test_import_has_no_side_effects():

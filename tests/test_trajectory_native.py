@@ -76,7 +76,7 @@ def searched(seed, n, shape, density):
     cfg = cfg._replace(max_path=cfg.path_capacity(shape))
 
     def one(o, s, g):
-        c = closing.close_concave(o, s, g, max_pocket=8)
+        c = closing.native_close_concave(o, s, g, max_pocket=8)
         r = search_core(c, s, g, 0.5, config=cfg)
         return c, r.path, r.path_len
 
@@ -269,7 +269,7 @@ def test_min_clearance_equals_the_path_metrics():
         def both(o_, p_, n_, clear_cap=clear_cap):
             return (
                 metrics.path_metrics(o_, p_, n_, clear_cap=clear_cap).min_clearance,
-                trajectory.min_clearance(o_, p_, n_, clear_cap),
+                trajectory.native_min_clearance(o_, p_, n_, clear_cap),
             )
 
         a, b = jax.jit(jax.vmap(both))(o, pts, np.asarray(n) * (np.arange(64) % 7 != 0))  # n = 0 too

@@ -9,7 +9,7 @@ whole-array scans that, under ``vmap``, runs until the slowest map of the batch 
 the kernel walks each map's runs with plain loops and stops each map on its own; the maps
 of a batch are spread over the CPU cores (the lane pool shared with the other kernels).
 
-JAX adaptation. :func:`close_concave` is one :func:`jax.ffi.ffi_call` with
+JAX adaptation. :func:`native_close_concave` is one :func:`jax.ffi.ffi_call` with
 ``vmap_method="expand_dims"``: under ``vmap`` (nested too) every argument gets a leading
 axis, of size 1 where it is not mapped, and the kernel broadcasts those axes itself (one
 shared map closed for many starts is passed once). ``max_pocket`` is an input array, so it
@@ -67,7 +67,7 @@ def pocket_limit(max_pocket: Real[ArrayLike, ""] | int) -> Int[Array, ""]:
     return m.astype(jnp.int32)
 
 
-def close_concave(
+def native_close_concave(
     occ: Bool[Array, "H W"],
     start: Int[Array, "2"],
     goal: Int[Array, "2"],
@@ -130,8 +130,8 @@ def closed_map(
         ``(H, W)`` bool: the map with its pockets filled.
     """
     if _backend.pick(backend, "closing") == "native":
-        return close_concave(occ, start, goal, max_pocket=max_pocket)
+        return native_close_concave(occ, start, goal, max_pocket=max_pocket)
     return _jax_close_concave(occ, start, goal, max_pocket=max_pocket)
 
 
-__all__ = ["POCKET_CLIP", "close_concave", "closed_map", "pocket_limit"]
+__all__ = ["POCKET_CLIP", "closed_map", "native_close_concave", "pocket_limit"]

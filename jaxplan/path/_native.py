@@ -10,7 +10,7 @@ The JAX functions pay for their buffers' capacities under ``vmap`` (the dense cu
 longest path is done); the kernel's work per lane grows with its own path, and the lanes of a
 batch are spread over the CPU cores.
 
-:func:`min_clearance` gives the least clearance of a trajectory's points
+:func:`native_min_clearance` gives the least clearance of a trajectory's points
 (:func:`jaxplan.metrics.path_metrics`' ``min_clearance``, which :func:`jaxplan.metrics.plan_metrics`
 takes from it on the native backend), the same value.
 
@@ -153,7 +153,7 @@ def _clearance_call():
     )
 
 
-def min_clearance(
+def native_min_clearance(
     occ: Bool[Array, "H W"],
     points: Float[Array, "N 2"],
     n: Int[ArrayLike, ""],
@@ -253,14 +253,14 @@ def trajectory_clearance(
         ``()`` float32 distance in cells.
     """
     if _native_runs(backend):
-        return min_clearance(occ, points, n, clear_cap)
+        return native_min_clearance(occ, points, n, clear_cap)
     return _jax_min_clearance(occ, fill_tail(points, jnp.asarray(n, jnp.int32)), clear_cap)
 
 
 __all__ = [
     "MODES",
     "PathStage",
-    "min_clearance",
+    "native_min_clearance",
     "path_stage",
     "trajectory",
     "trajectory_clearance",

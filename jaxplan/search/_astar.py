@@ -378,7 +378,7 @@ def search_core(
     """
     cfg = search_config(config, **options)
     if _backend.pick(cfg.backend, "A*") == "native":
-        return native.search_core(occ, start, goal, w, **native_options(cfg))
+        return native.native_search_core(occ, start, goal, w, **native_options(cfg))
     single, _ = _searches(cfg)
     return single(
         jnp.asarray(occ, bool),
@@ -417,7 +417,7 @@ def search_batched(
     cfg = search_config(config, **options)
     b = query_batch(occ, start, goal, w)
     if _backend.pick(cfg.backend, "A*") == "native":
-        return native.search_batched(occ, start, goal, w, **native_options(cfg))
+        return native.native_search_batched(occ, start, goal, w, **native_options(cfg))
     _, batched = _searches(cfg)
     occ = jnp.asarray(occ, bool)
     occ = jnp.broadcast_to(occ, (b,) + occ.shape[-2:])

@@ -9,7 +9,7 @@ the ``closed`` / ``opened`` masks). Where the JAX search replaces the heap by a 
 priority array and per-row minima (about 0.4 us of gathers and scatters per expansion), the
 kernel pops a 4-ary heap (55-85 ns per expansion on one thread, docs/benchmarks/2026-12-17-astar-scratch.md).
 
-JAX adaptation. :func:`search_core` is one :func:`jax.ffi.ffi_call` with
+JAX adaptation. :func:`native_search_core` is one :func:`jax.ffi.ffi_call` with
 ``vmap_method="expand_dims"``: under ``vmap`` (nested too) every argument gets a leading
 axis, of size 1 where it is not mapped, and the kernel broadcasts those axes itself, so a
 weight sweep on one shared map passes the map once instead of once per lane. The batch is
@@ -87,7 +87,7 @@ def _result(outputs) -> AStarResult:
     return AStarResult(*outputs)
 
 
-def search_core(
+def native_search_core(
     occ,
     start,
     goal,
@@ -114,7 +114,7 @@ def search_core(
     return _result(_call((), shape, pcap, True)(occ, start, goal, w, **attrs))
 
 
-def search_batched(
+def native_search_batched(
     occ,
     start,
     goal,
@@ -126,7 +126,7 @@ def search_batched(
     max_path: int | None = None,
     masks: bool = True,
 ) -> AStarResult:
-    """:func:`search_core` on an explicit leading batch axis ``B``; ``occ`` is ``(B, H, W)``
+    """:func:`native_search_core` on an explicit leading batch axis ``B``; ``occ`` is ``(B, H, W)``
     or one shared ``(H, W)`` map (passed once, not copied per lane), ``w`` a scalar or
     ``(B,)``. ``masks=False`` skips the ``(B, H, W)`` closed / opened masks (returned as
     ``(B, 0, 0)``: no per-lane map-sized output)."""
@@ -157,7 +157,7 @@ def supports(mode: str) -> _backend.Support:
 PLAN_CALL_BYTES = 1 << 26
 
 
-def plan_chunk(q: int, shape, max_path: int, shared: bool) -> int:
+def queries_per_call(q: int, shape, max_path: int, shared: bool) -> int:
     """Queries per kernel call of :func:`plan_queries`: :data:`PLAN_CALL_BYTES` of per-query
     buffers (the path output, and the map when each query has its own), at most ``q``."""
     per_query = 8 * int(max_path) + (0 if shared else int(shape[0]) * int(shape[1]))
@@ -170,7 +170,7 @@ def plan_fn(heuristic, diagonal, max_steps, max_path):
     ``fn(occ, starts, goals, w)`` returns the result fields as a tuple."""
 
     def run(o, s, g, w):
-        r = search_batched(
+        r = native_search_batched(
             o,
             s,
             g,
@@ -216,7 +216,7 @@ def plan_queries(
     q = len(starts)
     shared = occ.ndim == 2
     h, wd = occ.shape[-2:]
-    b = max(1, min(int(chunk), q)) if chunk is not None else plan_chunk(q, (h, wd), max_path, shared)
+    b = max(1, min(int(chunk), q)) if chunk is not None else queries_per_call(q, (h, wd), max_path, shared)
     fn = plan_fn(heuristic, diagonal, max_steps, max_path)
     names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
     out = {}
@@ -260,6 +260,6 @@ __all__ = [
     "supports",
     "plan_fn",
     "plan_queries",
-    "search_batched",
-    "search_core",
+    "native_search_batched",
+    "native_search_core",
 ]

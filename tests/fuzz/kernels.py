@@ -127,7 +127,7 @@ def _clearance_fns(clear_cap):
     from jaxplan.path import _native as trajectory
 
     jx = jax.jit(jax.vmap(lambda o, p, n: metrics.path_metrics(o, p, n, clear_cap=clear_cap).min_clearance))
-    nat = jax.jit(jax.vmap(lambda o, p, n: trajectory.min_clearance(o, p, n, clear_cap)))
+    nat = jax.jit(jax.vmap(lambda o, p, n: trajectory.native_min_clearance(o, p, n, clear_cap)))
     return jx, nat
 
 
