@@ -4,7 +4,6 @@ outputs go."""
 from __future__ import annotations
 
 import pathlib
-import statistics
 import time
 
 import jax
@@ -24,17 +23,15 @@ OUT_HELP = (
 )
 
 
-def median_time(call, repeats: int, warmup=None) -> tuple[float, list[float]]:
+def median_time(call, repeats: int, warmup=None, *, name: str | None = None) -> tuple[float, list[float]]:
     """``(median seconds, all times)`` of ``repeats`` calls of ``call()`` after one warm-up
     call (``warmup()`` if given, else ``call()``; it compiles on first use). ``call`` must
-    block until its results are ready."""
-    (warmup or call)()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        call()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), ts
+    block until its results are ready. :func:`jaxplan_experiments.timing.measure` times it
+    (under an active ``timing.Suite`` the measurement joins it, as ``name``)."""
+    from jaxplan_experiments import timing
+
+    m = timing.measure(call, name=name, repeats=repeats, warmup=warmup)
+    return m.median, m.values
 
 
 SHOW_TIMES = [False]

@@ -1,6 +1,6 @@
 """The native exact A* per expansion against pyastar2d, interleaved rounds (docs/benchmarks).
 
-    python sweeps/astar_expansion_bench.py --out runs/astar_expansion.json
+    python sweeps/astar_expansion_bench.py --out runs/astar_expansion.json [--json PATH]
 
 The A* speed comparisons, each timed in interleaved rounds (every round runs every contender on
 the same queries, so load drift hits all of them; ratios are medians of per-round ratios):
@@ -23,18 +23,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
-import time
 
 import jax
 import numpy as np
 
+from jaxplan_experiments import timing
 from jaxplan_experiments.bench import PEER_FACTORY, environment, finish, movingai_set, random_set
-
-
-def _cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def corner_set(size: int, n: int):
@@ -96,18 +90,12 @@ def contenders(occ, s, g, peer: bool = True) -> dict:
 
 def compare(name, occ, s, g, rounds: int, peer: bool = True) -> dict:
     fns = contenders(occ, s, g, peer)
-    expanded = None
-    for f in fns.values():  # warm-up: compile, caches
-        e = f()
-        expanded = e if e is not None else expanded
-    wall = {k: [] for k in fns}
-    cpu = {k: [] for k in fns}
-    for _ in range(rounds):
-        for k, f in fns.items():
-            c0, t0 = _cpu(), time.perf_counter()
-            f()
-            wall[k].append(time.perf_counter() - t0)
-            cpu[k].append(_cpu() - c0)
+    # one warm-up round (compile, caches), then interleaved rounds: wall and process CPU time
+    m = timing.interleave({f"{name} {k}": f for k, f in fns.items()}, repeats=rounds, cpu=True)
+    m = {k: m[f"{name} {k}"] for k in fns}
+    expanded = next(x.result for x in m.values() if x.result is not None)
+    wall = {k: x.values for k, x in m.items()}
+    cpu = {k: x.cpu for k, x in m.items()}
     q = len(s)
     n_exp = float(np.sum(expanded))
     out = {
@@ -119,25 +107,21 @@ def compare(name, occ, s, g, rounds: int, peer: bool = True) -> dict:
         "ns_per_expansion": {},
     }
     for k in fns:
-        out["ms"][k] = float(np.median(wall[k])) / q * 1e3
-        out["cpu_ms"][k] = float(np.median(cpu[k])) / q * 1e3
+        out["ms"][k] = m[k].median / q * 1e3
+        out["cpu_ms"][k] = m[k].cpu_median / q * 1e3
         if k != "pyastar2d":
-            out["ns_per_expansion"][k] = float(np.median(cpu[k])) / n_exp * 1e9
+            out["ns_per_expansion"][k] = m[k].cpu_median / n_exp * 1e9
     if peer:
-        pw, pc = np.array(wall["pyastar2d"]), np.array(cpu["pyastar2d"])
-        out["vs_pyastar2d_wall"] = {
-            k: float(np.median(pw / np.array(wall[k]))) for k in fns if k != "pyastar2d"
-        }
-        out["vs_pyastar2d_cpu"] = {
-            k: float(np.median(pc / np.array(cpu[k]))) for k in fns if k != "pyastar2d"
-        }
+        pw, pc = wall["pyastar2d"], cpu["pyastar2d"]
+        out["vs_pyastar2d_wall"] = {k: timing.ratio(pw, wall[k]) for k in fns if k != "pyastar2d"}
+        out["vs_pyastar2d_cpu"] = {k: timing.ratio(pc, cpu[k]) for k in fns if k != "pyastar2d"}
     return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None)
-    ap.add_argument("--rounds", type=int, default=7)
+    timing.add_options(ap, repeats=7, aliases=("--rounds",))
     ap.add_argument("--only", default="corner20,corner64,movingai")
     ap.add_argument("--small", action="store_true", help="tiny sets, one round (a smoke test)")
     ap.add_argument("--no-peer", action="store_true", help="skip pyastar2d (kernel timing only)")
@@ -146,7 +130,7 @@ def main(argv=None) -> int:
     parts = set(args.only.split(","))
     env = environment()
     res = {"env": env, "load_start": os.getloadavg(), "compare": []}
-    print(f"# {env['cpu']} x {env['cores']}, jax {env['jax']}, load {res['load_start']}", flush=True)
+    print(f"# {env['cpu']} x {env['cores']}, load {res['load_start']}", flush=True)
     sets = []
     n20, n64 = (64, 16) if args.small else (4096, 1024)
     if "corner20" in parts:
@@ -171,9 +155,16 @@ def main(argv=None) -> int:
             )
         print(f"# wrote {len(sets)} query sets to {args.dump}")
         return 0
-    rounds = 1 if args.small else args.rounds
+    rounds = 1 if args.small else args.repeats
+    with timing.Suite.from_args(args, "astar_expansion_bench"):
+        _run(sets, rounds, not args.no_peer, res)
+    finish(res, args.out)
+    return 0
+
+
+def _run(sets: list, rounds: int, peer: bool, res: dict) -> None:
     for name, occ, s, g in sets:
-        r = compare(name, occ, s, g, rounds if len(s) < 1780 else max(3, rounds // 2), peer=not args.no_peer)
+        r = compare(name, occ, s, g, rounds if len(s) < 1780 else max(3, rounds // 2), peer=peer)
         res["compare"].append(r)
         ms = ", ".join(f"{k} {v:.4f} (cpu {r['cpu_ms'][k]:.4f})" for k, v in r["ms"].items())
         ns = ", ".join(f"{k} {v:.0f}" for k, v in r["ns_per_expansion"].items())
@@ -187,8 +178,6 @@ def main(argv=None) -> int:
             f"{name}: ms/query {ms}; expanded {r['expanded_mean']:.0f}, cpu ns/expansion {ns}{ratio}",
             flush=True,
         )
-    finish(res, args.out)
-    return 0
 
 
 if __name__ == "__main__":

@@ -16,13 +16,13 @@ warm calls after one compiling call:
   lane-step is one slot of the engine's lanes for one step (``BatchStats.slots``: a finished
   lane idles until the next refill), and the fraction of slots that did useful work.
 
-Prints one line per size and writes the JSON with the device, the versions and every run.
+Prints one line per size and writes the JSON with the device, the versions and every run
+(``--out``); ``--json PATH`` writes the timings as a pyperf file (jaxplan_experiments.timing).
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 
@@ -34,19 +34,12 @@ from sweep_bench import engine_problems, machine, save_json
 from jaxplan import apf, hybrid
 from jaxplan.apf import _engine as engine
 from jaxplan.maps import random_problems
+from jaxplan_experiments import timing
 
 
-def timed(fn, *args, reps: int) -> tuple[float, list[float]]:
-    """Seconds of the compiling call, and of ``reps`` warm calls."""
-    t = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t
-    runs = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        runs.append(time.perf_counter() - t)
-    return first, runs
+def timed(fn, *args, reps: int, name: str) -> timing.Measurement:
+    """The compiling call (``first``) and ``reps`` warm calls."""
+    return timing.measure(lambda: jax.block_until_ready(fn(*args)), name=name, repeats=reps)
 
 
 def one_size(n: int, reps: int) -> dict:
@@ -54,23 +47,23 @@ def one_size(n: int, reps: int) -> dict:
     p = hybrid.default_params()
     cfg = apf.APFConfig(record="none", backend="jax")
     plan = jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg)))
-    first_plan, t_plan = timed(plan, occ, st, gl, reps=reps)
+    m_plan = timed(plan, occ, st, gl, reps=reps, name=f"jit(vmap(apf_plan)) N={n}")
     steps = np.asarray(plan(occ, st, gl).steps)
     pb = engine_problems(st, gl, p.apf)
     run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
     _, stats = run(occ, pb)
-    first_eng, t_eng = timed(run, occ, pb, reps=reps)
-    med_plan, med_eng = statistics.median(t_plan), statistics.median(t_eng)
+    m_eng = timed(run, occ, pb, reps=reps, name=f"run_batch N={n}")
+    med_plan, med_eng = m_plan.median, m_eng.median
     slots, useful = int(stats.slots), int(stats.useful)
     return {
         "problems": n,
         "lanes": int(stats.lanes),
         "mean_steps": float(steps.mean()),
-        "plan_compile_s": first_plan,
-        "plan_s": t_plan,
+        "plan_compile_s": m_plan.first,
+        "plan_s": m_plan.values,
         "rollouts_per_s": n / med_plan,
-        "engine_compile_s": first_eng,
-        "engine_s": t_eng,
+        "engine_compile_s": m_eng.first,
+        "engine_s": m_eng.values,
         "slots": slots,
         "useful_fraction": useful / slots,
         "lane_steps_per_s": slots / med_eng,
@@ -78,26 +71,26 @@ def one_size(n: int, reps: int) -> dict:
     }
 
 
+def _print(r: dict) -> dict:
+    print(
+        f"N={r['problems']:7d} lanes={r['lanes']:5d}  {r['rollouts_per_s']:12.0f} rollouts/s  "
+        f"{r['lane_steps_per_s'] / 1e6:8.2f} M lane-steps/s ({r['us_per_lane_step']:.3f} us each, "
+        f"useful {r['useful_fraction']:.2f})  compile {r['plan_compile_s']:.1f} + {r['engine_compile_s']:.1f} s",
+        flush=True,
+    )
+    return r
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[4096, 16384, 65536, 262144])
-    ap.add_argument("--reps", type=int, default=5)
+    timing.add_options(ap, repeats=5, aliases=("--reps",))
     ap.add_argument("--out", default=None, help="JSON file to write (default: print only)")
     args = ap.parse_args(argv)
     dev = jax.devices()[0]
-    print(
-        f"device: {dev.platform} {dev.device_kind} x{jax.device_count()}; jax {jax.__version__}", flush=True
-    )
-    rows = []
-    for n in args.sizes:
-        r = one_size(n, args.reps)
-        rows.append(r)
-        print(
-            f"N={n:7d} lanes={r['lanes']:5d}  {r['rollouts_per_s']:12.0f} rollouts/s  "
-            f"{r['lane_steps_per_s'] / 1e6:8.2f} M lane-steps/s ({r['us_per_lane_step']:.3f} us each, "
-            f"useful {r['useful_fraction']:.2f})  compile {r['plan_compile_s']:.1f} + {r['engine_compile_s']:.1f} s",
-            flush=True,
-        )
+    print(f"device: {dev.platform} {dev.device_kind} x{jax.device_count()}", flush=True)
+    with timing.Suite.from_args(args, "engine_scale"):
+        rows = [_print(one_size(n, args.repeats)) for n in args.sizes]
     if args.out:
         doc = {
             "device": {"platform": dev.platform, "kind": dev.device_kind, "count": jax.device_count()},

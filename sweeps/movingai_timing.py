@@ -9,8 +9,9 @@ of the one-query function (``jit(...).lower(...).compile()``), then the median o
   all buckets), per query = total / queries;
 * unbatched: ``--single`` queries (a spread sample), one query per call, per query = median.
 
-Prints a markdown table with the machine, device and versions. Usage:
-``python sweeps/movingai_timing.py [--repeats 5] [--batch 64] [--single 20]``.
+Prints a markdown table after a one-line summary of the machine (the pyperf file of
+``--json PATH`` records the machine and the versions in full). Usage:
+``python sweeps/movingai_timing.py [--repeats 5] [--batch 64] [--single 20] [--json PATH]``.
 """
 
 from __future__ import annotations
@@ -27,15 +28,12 @@ import numpy as np
 
 import jaxplan
 from jaxplan.maps import find, read_map, read_scen
+from jaxplan_experiments import timing
 
 
-def median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def median_time(fn, repeats, name):
+    """Median seconds of ``repeats`` calls of ``fn()`` (no warm-up: the function is compiled)."""
+    return timing.measure(lambda: jax.block_until_ready(fn()), name=name, repeats=repeats, warmups=0).median
 
 
 def one(o, s, g, w, max_path):
@@ -62,14 +60,19 @@ def time_map(name, batch, n_queries, n_single, repeats, max_path):
     res = [cb(occ, s_pad[k], g_pad[k], w) for k in range(n_chunks)]
     statuses = np.concatenate([np.asarray(r.status) for r in res])[:q]
     assert (statuses == 0).all(), np.unique(statuses, return_counts=True)
-    t_batched = median_time(lambda: [cb(occ, s_pad[k], g_pad[k], w).cost for k in range(n_chunks)], repeats)
+    t_batched = median_time(
+        lambda: [cb(occ, s_pad[k], g_pad[k], w).cost for k in range(n_chunks)], repeats, f"{name} batched"
+    )
 
     fs = jax.jit(lambda o, s, g, w: one(o, s, g, w, max_path))
     t0 = time.perf_counter()
     cs = fs.lower(occ, starts[0], goals[0], w).compile()
     compile_s = time.perf_counter() - t0
     sidx = np.linspace(0, q - 1, min(n_single, q)).round().astype(int)
-    per = [median_time(lambda i=i: cs(occ, starts[i], goals[i], w).cost, repeats) for i in sidx]
+    per = [
+        median_time(lambda i=i: cs(occ, starts[i], goals[i], w).cost, repeats, f"{name} unbatched")
+        for i in sidx
+    ]
     return dict(
         name=name,
         shape=tuple(occ.shape),
@@ -87,22 +90,22 @@ def time_map(name, batch, n_queries, n_single, repeats, max_path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
+    timing.add_options(ap, repeats=5)
     ap.add_argument("--batch", type=int, default=320, help="chunk size (arena, den312d: all in one)")
     ap.add_argument("--r512-batch", type=int, default=64)
     ap.add_argument("--r512-queries", type=int, default=256)
     ap.add_argument("--single", type=int, default=20, help="queries timed one per call")
     args = ap.parse_args(argv)
-    rows = [
-        time_map("arena", args.batch, None, args.single, args.repeats, None),
-        time_map("den312d", args.batch, None, args.single, args.repeats, None),
-        time_map("random512-10-0", args.r512_batch, args.r512_queries, args.single, args.repeats, 2048),
-    ]
+    with timing.Suite.from_args(args, "movingai_timing"):
+        rows = [
+            time_map("arena", args.batch, None, args.single, args.repeats, None),
+            time_map("den312d", args.batch, None, args.single, args.repeats, None),
+            time_map("random512-10-0", args.r512_batch, args.r512_queries, args.single, args.repeats, 2048),
+        ]
     dev = jax.devices()[0]
     print(
-        f"Machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, {platform.processor() or ''}; "
-        f"device {dev.platform}:{dev.device_kind}; jax {jax.__version__}, jaxlib {jax.lib.__version__ if hasattr(jax.lib, '__version__') else jax.__version__}, "
-        f"numpy {np.__version__}; w=0.5, octile, no_corner_cutting; median of {args.repeats}\n"
+        f"Machine: {platform.machine()}, {os.cpu_count()} CPUs; device {dev.platform}:{dev.device_kind}; "
+        f"jax {jax.__version__}; w=0.5, octile, no_corner_cutting; median of {args.repeats}\n"
     )
     print(
         "| map | size (H x W) | queries timed | batch | compile batched (s) | compile single (s) "

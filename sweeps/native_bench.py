@@ -1,7 +1,7 @@
 """Native A* kernel vs pyastar2d, interleaved in one process, and the hybrid pre-rollout stage
 on each A* backend (docs/benchmarks).
 
-    python sweeps/native_bench.py --out runs/native_bench.json
+    python sweeps/native_bench.py --out runs/native_bench.json [--json runs/native_bench.pyperf.json]
 
 The harness (``jaxplan bench --modes native``) times each planner in its own block of
 repeats; on a shared machine whose load drifts, that moves the ratio by 2x between runs. Here
@@ -17,24 +17,11 @@ maps at 25 %) and all 1780 random512-10-0 queries; octile, w = 0.5, no corner cu
 from __future__ import annotations
 
 import argparse
-import resource
-import time
 
 import jax
-import numpy as np
 
+from jaxplan_experiments import timing
 from jaxplan_experiments.bench import PEER_FACTORY, environment, finish, movingai_set, random_set
-
-
-def _cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
-
-
-def _timed(fn):
-    c0, t0 = _cpu(), time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t0, _cpu() - c0
 
 
 def compare(name, occ, s, g, rounds: int) -> dict:
@@ -51,24 +38,20 @@ def compare(name, occ, s, g, rounds: int) -> dict:
         for i in range(len(s)):
             query(ctx if shared else prep(occ[i]), s[i], g[i])
 
-    res = native()  # warm-up (compile)
-    peer()
-    rows = []
-    for _ in range(rounds):
-        _, tn, cn = _timed(native)
-        _, tp, cp = _timed(peer)
-        rows.append((tn, cn, tp, cp))
-    a = np.array(rows) / len(s) * 1e3  # ms per query
+    # one warm-up round (compile), then interleaved rounds: wall and process CPU time
+    m = timing.interleave({f"{name} native": native, f"{name} pyastar2d": peer}, repeats=rounds, cpu=True)
+    mn, mp = m[f"{name} native"], m[f"{name} pyastar2d"]
+    ms = 1e3 / len(s)  # ms per query
     return {
         "set": name,
         "queries": len(s),
-        "native_ms": float(np.median(a[:, 0])),
-        "native_cpu_ms": float(np.median(a[:, 1])),
-        "pyastar2d_ms": float(np.median(a[:, 2])),
-        "pyastar2d_cpu_ms": float(np.median(a[:, 3])),
-        "ratio_wall": float(np.median(a[:, 2] / a[:, 0])),  # > 1: native faster
-        "ratio_cpu": float(np.median(a[:, 3] / a[:, 1])),
-        "expanded_mean": float(res.expanded.mean()),
+        "native_ms": mn.median * ms,
+        "native_cpu_ms": mn.cpu_median * ms,
+        "pyastar2d_ms": mp.median * ms,
+        "pyastar2d_cpu_ms": mp.cpu_median * ms,
+        "ratio_wall": timing.ratio(mp.values, mn.values),  # > 1: native faster
+        "ratio_cpu": timing.ratio(mp.cpu, mn.cpu),
+        "expanded_mean": float(mn.result.expanded.mean()),
     }
 
 
@@ -83,26 +66,29 @@ def prestage(n_maps: int, repeats: int) -> dict:
         cfg = hybrid.HybridConfig(apf=apf.APFConfig(record="none"), backend=backend)
         fns[backend] = jax.jit(jax.vmap(lambda o, s, g, c=cfg: hybrid.prepare(o, s, g, p, config=c)))
         jax.block_until_ready(fns[backend](occ, st, gl))
-    ts = {b: [] for b in fns}
-    for _ in range(repeats):  # alternating, so load drift hits both
-        for b, fn in fns.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(occ, st, gl))
-            ts[b].append(time.perf_counter() - t0)
-    out = {b: float(np.median(t)) / n_maps * 1e3 for b, t in ts.items()}
+    calls = {f"prepare {b}": (lambda fn=fn: jax.block_until_ready(fn(occ, st, gl))) for b, fn in fns.items()}
+    ts = timing.interleave(calls, repeats=repeats, warmups=0)  # alternating, so load drift hits both
+    out = {b: ts[f"prepare {b}"].median / n_maps * 1e3 for b in fns}
     return {"maps": n_maps, "ms_per_problem": out, "speedup": out["jax"] / out["native"]}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None)
-    ap.add_argument("--rounds", type=int, default=7)
+    timing.add_options(ap, repeats=7, aliases=("--rounds",))
     ap.add_argument("--only", default="random,movingai,hybrid")
     args = ap.parse_args(argv)
     parts = set(args.only.split(","))
     env = environment()
     res = {"env": env, "compare": []}
-    print(f"# {env['cpu']} x {env['cores']}, jax {env['jax']}, load {env['load_avg']}", flush=True)
+    print(f"# {env['cpu']} x {env['cores']}, load {env['load_avg']}", flush=True)
+    with timing.Suite.from_args(args, "native_bench"):
+        _run(args, parts, res)
+    finish(res, args.out)
+    return 0
+
+
+def _run(args, parts: set, res: dict) -> None:
     sets = []
     if "random" in parts:
         for size, n in ((20, 4096), (64, 1024), (256, 64)):
@@ -112,7 +98,7 @@ def main(argv=None) -> int:
         occ, sc = movingai_set("random512-10-0")
         sets.append(("random512-10-0 all", occ, sc.start_rc, sc.goal_rc))
     for name, occ, s, g in sets:
-        r = compare(name, occ, s, g, args.rounds if len(s) < 1780 else max(3, args.rounds // 2))
+        r = compare(name, occ, s, g, args.repeats if len(s) < 1780 else max(3, args.repeats // 2))
         res["compare"].append(r)
         print(
             f"{name:>22}: native {r['native_ms']:.4f} ms/q (cpu {r['native_cpu_ms']:.4f}), pyastar2d "
@@ -121,12 +107,10 @@ def main(argv=None) -> int:
             flush=True,
         )
     if "hybrid" in parts:
-        res["prestage"] = h = prestage(1024, args.rounds)
+        res["prestage"] = h = prestage(1024, args.repeats)
         print(
             f"hybrid pre-rollout stage, {h['maps']} maps 20x20: {h['ms_per_problem']} ms/problem, {h['speedup']:.1f}x"
         )
-    finish(res, args.out)
-    return 0
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ For each size: compile ``search_batched`` for one lane (w = 1, octile, expansion
 divided by the steps, and count the copies of a whole per-cell ``float32`` buffer in the
 optimised HLO (a copy inside the loop body would make each expansion O(H * W)). Usage::
 
-    python sweeps/profile_step.py [--sizes 64 256 512] [--cap 20000] [--w 1.0]
+    python sweeps/profile_step.py [--sizes 64 256 512] [--cap 20000] [--w 1.0] [--json PATH]
 
 Run it under ``taskset -c 0`` to see the cost without XLA:CPU's thread-pool task split.
 
@@ -21,13 +21,12 @@ from __future__ import annotations
 import argparse
 import functools
 import re
-import statistics
-import time
 
 import jax
 import jax.numpy as jnp
 
 from jaxplan.search import search_batched
+from jaxplan_experiments import timing
 
 
 def main(argv=None) -> int:
@@ -35,11 +34,14 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", type=int, nargs="*", default=[64, 256, 512])
     ap.add_argument("--cap", type=int, default=20000)
     ap.add_argument("--w", type=float, default=1.0)
-    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--lanes", type=int, nargs="*", default=None, help="random maps, B lanes each")
+    timing.add_options(ap, repeats=3)
     args = ap.parse_args(argv)
-    if args.lanes:
-        return _lanes(args)
+    with timing.Suite.from_args(args, "profile_step"):
+        return _lanes(args) if args.lanes else _one_lane(args)
+
+
+def _one_lane(args) -> int:
     print("| map | steps | us per expansion | f32[H*W] copies in the HLO (whole program) |")
     print("|---|---:|---:|---:|")
     for n in args.sizes:
@@ -51,32 +53,22 @@ def main(argv=None) -> int:
         fn = jax.jit(functools.partial(search_batched, heuristic="octile", max_steps=cap, backend="jax"))
         compiled = fn.lower(occ, start, goal, w).compile()
         copies = len(re.findall(rf"= f32\[{n * n}\]\{{0\}} copy\(", compiled.as_text()))
-        jax.block_until_ready(compiled(occ, start, goal, w))
-        times = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            res = jax.block_until_ready(compiled(occ, start, goal, w))
-            times.append(time.perf_counter() - t0)
-        steps = int(res.steps[0])
-        print(
-            f"| {n} x {n} | {steps} | {statistics.median(times) / steps * 1e6:.2f} | {copies} |", flush=True
-        )
+        call = functools.partial(compiled, occ, start, goal, w)
+        m = timing.measure(lambda c=call: jax.block_until_ready(c()), name=f"{n}x{n}", repeats=args.repeats)
+        steps = int(m.result.steps[0])
+        print(f"| {n} x {n} | {steps} | {m.median / steps * 1e6:.2f} | {copies} |", flush=True)
     return 0
 
 
 def _lanes(args) -> int:
     from jaxplan.maps import random_problems
 
-    def timed(occ, start, goal, w, cap):
+    def timed(occ, start, goal, w, cap, name):
         fn = jax.jit(functools.partial(search_batched, heuristic="octile", max_steps=cap, backend="jax"))
         compiled = fn.lower(occ, start, goal, w).compile()
-        jax.block_until_ready(compiled(occ, start, goal, w))
-        times = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            res = jax.block_until_ready(compiled(occ, start, goal, w))
-            times.append(time.perf_counter() - t0)
-        return statistics.median(times), res, compiled.as_text()
+        call = lambda: jax.block_until_ready(compiled(occ, start, goal, w))  # noqa: E731
+        m = timing.measure(call, name=name, repeats=args.repeats)
+        return m.median, m.result, compiled.as_text()
 
     print("| map | lanes | steps | busy slots | us per step | ns per lane-slot | fusions in the loop body |")
     print("|---|---:|---:|---:|---:|---:|---:|")
@@ -84,8 +76,8 @@ def _lanes(args) -> int:
         for b in args.lanes:
             occ, start, goal = random_problems(jax.random.key(0), b, (n, n), 0.25)
             w = jnp.full((b,), 0.5, jnp.float32)
-            t1, _, _ = timed(occ, start, goal, w, 1)  # setup, one step, path read-back
-            tc, res, hlo = timed(occ, start, goal, w, args.cap)
+            t1, _, _ = timed(occ, start, goal, w, 1, f"{n}x{n} B={b} one step")  # setup, path read-back
+            tc, res, hlo = timed(occ, start, goal, w, args.cap, f"{n}x{n} B={b} cap {args.cap}")
             bodies = [c for c in re.split(r"\n(?=%)", hlo) if c.startswith("%wide.region")]
             fusions = len(re.findall(r" fusion\(", max(bodies, key=len))) if bodies else 0
             steps = int(res.steps.max())

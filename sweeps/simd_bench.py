@@ -2,6 +2,7 @@
 
     python sweeps/simd_bench.py --out runs/simd_bench.json           # ~3 min
     python sweeps/simd_bench.py --quick                              # a smoke test
+    python sweeps/simd_bench.py --quick --json runs/simd.pyperf.json # the timings as a pyperf file
 
 Each round times, on one and on two threads (``$JAXPLAN_NATIVE_THREADS``, read by the kernel
 at every call), the scalar kernel and then the 8-lane one (:func:`jaxplan.native.rollout_lanes`)
@@ -23,7 +24,6 @@ from __future__ import annotations
 import argparse
 import os
 import runpy
-import time
 from pathlib import Path
 
 import jax
@@ -32,6 +32,7 @@ import numpy as np
 from jaxplan import apf, hybrid
 from jaxplan import native as jn
 from jaxplan.maps import random_problems
+from jaxplan_experiments import timing
 from jaxplan_experiments.bench import environment, finish
 
 FORMS = {"scalar": False, "simd": True}
@@ -41,13 +42,15 @@ def _load() -> str:
     return "load " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def _time(fn, args, cpu: list | None = None) -> float:
-    """Wall seconds of one call (its process CPU seconds appended to ``cpu``)."""
-    c0, t0 = time.process_time(), time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    if cpu is not None:
-        cpu.append(time.process_time() - c0)
-    return time.perf_counter() - t0
+def _blocking(fn, args, simd: bool | None = None):
+    """A call of ``fn(*args)`` that blocks on its results (on the kernel form ``simd``)."""
+
+    def call():
+        if simd is not None:
+            jn.rollout_lanes(simd)
+        return jax.block_until_ready(fn(*args))
+
+    return call
 
 
 def _case(name: str, make, args, rounds: int) -> dict:
@@ -72,17 +75,18 @@ def _case(name: str, make, args, rounds: int) -> dict:
     old = os.environ.get("JAXPLAN_NATIVE_THREADS")
     for threads in (1, 2):
         os.environ["JAXPLAN_NATIVE_THREADS"] = str(threads)
-        t = {form: [] for form in FORMS}
-        cpu = {form: [] for form in FORMS}
-        around = []
-        for _ in range(rounds):
-            for form, simd in FORMS.items():
-                jn.rollout_lanes(simd)
-                t[form].append(_time(full, args, cpu[form]))
-            around.append(_time(capped, args))
-        med = {form: float(np.median(v)) for form, v in t.items()}
-        ar = float(np.median(around))
-        ratio = float(np.median(np.array(t["scalar"]) / np.array(t["simd"])))
+        calls = {
+            f"{name}, {threads} thread(s), {form}": _blocking(full, args, simd)
+            for form, simd in FORMS.items()
+        }
+        calls[f"{name}, {threads} thread(s), one step"] = _blocking(capped, args)
+        m = timing.interleave(calls, repeats=rounds, warmups=0, cpu=True)
+        m = {k.rsplit(", ", 1)[1]: v for k, v in m.items()}
+        t = {form: m[form].values for form in FORMS}
+        cpu = {form: m[form].cpu for form in FORMS}
+        med = {form: m[form].median for form in FORMS}
+        ar = m["one step"].median
+        ratio = timing.ratio(t["scalar"], t["simd"])
         kern = {form: max(med[form] - ar, 1e-9) for form in FORMS}
         res[f"threads_{threads}"] = {
             "batch_s": med,
@@ -91,8 +95,8 @@ def _case(name: str, make, args, rounds: int) -> dict:
             "kernel_us_per_problem_step": {form: kern[form] / steps * 1e6 for form in FORMS},
             "ratio_batch": ratio,
             "ratio_kernel": kern["scalar"] / kern["simd"],
-            "cpu_s": {form: float(np.median(v)) for form, v in cpu.items()},
-            "ratio_cpu": float(np.median(np.array(cpu["scalar"]) / np.array(cpu["simd"]))),
+            "cpu_s": {form: m[form].cpu_median for form in FORMS},
+            "ratio_cpu": timing.ratio(cpu["scalar"], cpu["simd"]),
             "load": os.getloadavg(),
         }
         r = res[f"threads_{threads}"]
@@ -186,13 +190,17 @@ def sweep_case(maps: int, rounds: int, quick: bool) -> dict:
         os.environ.pop(jn.SIMD_ENV, None)
     else:
         os.environ[jn.SIMD_ENV] = old
-    run_s = {form: [s["run_s"] for s in v] for form, v in out.items()}
+    # the sweeps' own run_s (after compilation, one fresh process each)
+    rec = {
+        form: timing.record(f"sweep {maps} maps, {form}", [s["run_s"] for s in v]) for form, v in out.items()
+    }
+    run_s = {form: m.values for form, m in rec.items()}
     return {
         "capped_run_s": capped,
         "maps": maps,
         "combos": out["simd"][0]["combos"],
         "run_s": run_s,
-        "median_run_s": {form: float(np.median(v)) for form, v in run_s.items()},
+        "median_run_s": {form: m.median for form, m in rec.items()},
         "load": os.getloadavg(),
     }
 
@@ -205,8 +213,7 @@ def matmul_case(n: int, rounds: int) -> dict:
     a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
     b = jax.random.normal(jax.random.key(1), (n, n), jnp.float32)
     mm = jax.jit(jnp.matmul)
-    jax.block_until_ready(mm(a, b))
-    t = float(np.median([_time(mm, (a, b)) for _ in range(rounds)]))
+    t = timing.measure(_blocking(mm, (a, b)), name=f"matmul {n}x{n}", repeats=rounds).median
     res = {"n": n, "s": t, "gflops": 2.0 * n**3 / t / 1e9, "load": os.getloadavg()}
     print(f"matmul {n} x {n} float32: {res['gflops']:.1f} GFLOP/s; {_load()}", flush=True)
     return res
@@ -230,7 +237,7 @@ def against_matmul(res: dict) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None)
-    ap.add_argument("--rounds", type=int, default=5)
+    timing.add_options(ap, repeats=5, aliases=("--rounds",))
     ap.add_argument("--sweep-rounds", type=int, default=2)
     ap.add_argument("--only", default="matmul,apf,fusion,sweep")
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test)")
@@ -239,9 +246,16 @@ def main(argv=None) -> int:
     env = environment()
     lanes = jn.rollout_lanes()
     res = {"env": env, "lanes": lanes, "command": "python sweeps/simd_bench.py " + " ".join(argv or [])}
-    print(f"# {env['cpu']} x {env['cores']}, jax {env['jax']}, rollout lanes {lanes}; {_load()}", flush=True)
+    print(f"# {env['cpu']} x {env['cores']}, rollout lanes {lanes}; {_load()}", flush=True)
+    with timing.Suite.from_args(args, "simd_bench"):
+        _run(args, parts, res)
+    finish(res, args.out)
+    return 0
+
+
+def _run(args, parts: set, res: dict) -> None:
     n_apf, n_fus, n_sweep = (256, 128, 16) if args.quick else (4096, 1024, 1000)
-    rounds = 2 if args.quick else args.rounds
+    rounds = 2 if args.quick else args.repeats
     if "matmul" in parts:
         res["matmul"] = matmul_case(256 if args.quick else 2048, rounds)
     if "apf" in parts:
@@ -252,8 +266,6 @@ def main(argv=None) -> int:
         against_matmul(res)
     if "sweep" in parts:
         res["sweep"] = sweep_case(n_sweep, 1 if args.quick else args.sweep_rounds, args.quick)
-    finish(res, args.out)
-    return 0
 
 
 if __name__ == "__main__":
