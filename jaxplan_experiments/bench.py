@@ -391,7 +391,9 @@ def run_jaxplan(occ, starts, goals, mode, *, chunk, repeats, delta, heuristic="o
         )
 
     # refill: the queue length is part of the compiled shape, so the warm-up is a full call
-    med, ts = median_time(call, repeats, warm if light_warmup and not refill else None)
+    med, ts = median_time(
+        call, repeats, warm if light_warmup and not refill else None, name=f"jaxplan {mode}"
+    )
     res = _last["res"]
     return {
         "mode": mode,

@@ -141,12 +141,14 @@ def interleave(
     repeats: int = 5,
     warmups: int = 1,
     cpu: bool = False,
+    names: dict[str, str] | None = None,
     suite: Suite | None = None,
 ) -> dict[str, Measurement]:
     """Time several callables in interleaved rounds: ``warmups`` rounds untimed (compilation,
     caches), then ``repeats`` rounds, each calling every one of ``calls`` once in order, so
-    that drift of the machine falls on all alike. ``{name: Measurement}``, the values of one
-    round at the same index (:func:`ratio`)."""
+    that drift of the machine falls on all alike. ``{key: Measurement}``, the values of one
+    round at the same index (:func:`ratio`). A measurement's benchmark is named by its key,
+    or by ``names[key]`` (several keys of one name: one benchmark, a run per key)."""
     w = {k: [] for k in calls}
     for _ in range(warmups):
         for k, f in calls.items():
@@ -164,7 +166,11 @@ def interleave(
             values[k].append(timer() - t0)
             if cpu:
                 cpus[k].append(cpu_timer() - c0)
-    return {k: _finish(k, values[k], w[k], cpus[k] if cpu else None, results[k], suite) for k in calls}
+    names = names or {}
+    return {
+        k: _finish(names.get(k, k), values[k], w[k], cpus[k] if cpu else None, results[k], suite)
+        for k in calls
+    }
 
 
 def record(

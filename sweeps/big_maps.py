@@ -18,6 +18,9 @@ signal or went above 2 GiB, else 0.
         --out runs/floor_plans.json
     python sweeps/big_maps.py --plot runs/big_maps.json docs/figures/big_maps.png
     python sweeps/big_maps.py --table runs/floor_plans.json
+
+``--json PATH`` also writes the runs' wall times as one pyperf file (jaxplan_experiments.timing:
+one benchmark per map, planner and run, the machine and versions as its metadata).
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+from jaxplan_experiments.timing import Suite, add_options, record
 
 LAYOUTS = ("rooms", "walls")
 """The floor plans of :func:`floor_plan`."""
@@ -121,6 +126,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", default=None, help="folder for the maps (default: a temporary one)")
     ap.add_argument("--plot", nargs=2, metavar=("JSON", "PNG"), help="draw the peak memory of a results file")
     ap.add_argument("--table", metavar="JSON", help="print a results file as a Markdown table")
+    add_options(ap, repeats=None)
     args = ap.parse_args(argv)
     if args.plot:
         plot(*args.plot)
@@ -136,7 +142,7 @@ def main(argv=None) -> int:
     importable = dict(
         os.environ, PYTHONPATH=os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))
     )
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, Suite.from_args(args, "big_maps"):
         maps = args.maps or tmp
         for n in args.sizes:
             for layout in args.layouts:
@@ -156,6 +162,7 @@ def main(argv=None) -> int:
                             r.update(size=n, layout=layout, clutter_pct=pct, planner=planner, run=run)
                             r["stages_compiled"] = len(stored(cache) - before)
                             rows.append(r)
+                            record(f"{name} {planner} {run}", [r["wall_s"]])  # the intermediary's clock
                             print(
                                 f"{n:5d} {layout:5s} {pct:4g}% {planner:6s} {run}: rc={r['rc']}"
                                 f" peak_rss={r['peak_rss_mib']:.0f} MiB wall={r['wall_s']:.1f}s"

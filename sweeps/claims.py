@@ -42,6 +42,7 @@ from jaxplan import path as jpath
 from jaxplan.backend import BACKENDS
 from jaxplan.backend import resolve as resolve_backend
 from jaxplan.status import Status
+from jaxplan_experiments import timing
 
 SIZE = (20, 20)
 CHUNK = 2048
@@ -134,19 +135,21 @@ def claim_preprocessing(n: int, lines: list, out: str) -> list[str]:
         for m in (occ, closed):
             jax.block_until_ready(batch(m, s, g))
             jax.block_until_ready(one(m[0], s[0], g[0]))
-        per_query = np.zeros((5, 2, n_one))  # repeat, (raw, closed), query
-        batch_t = np.zeros((5, 2))
-        for r in range(5):
-            for i in range(n_one):  # raw and closed back to back per query: drift cancels
-                for k, m in enumerate((occ, closed)):
-                    t0 = time.perf_counter()
-                    jax.block_until_ready(one(m[i], s[i], g[i]))
-                    per_query[r, k, i] = time.perf_counter() - t0
-            for k, m in enumerate((occ, closed)):
-                t0 = time.perf_counter()
-                jax.block_until_ready(batch(m, s, g))
-                batch_t[r, k] = time.perf_counter() - t0
-        med = np.median(per_query, axis=0)  # (2, n_one): each query's median time
+        # 5 rounds, each: raw and closed back to back per query (drift cancels), then the batches
+        calls, names = {}, {}
+        for i in range(n_one):
+            for kind, m in (("raw", occ), ("closed", closed)):
+                calls[f"{i} {kind}"] = lambda m=m, i=i, f=one, s=s, g=g: jax.block_until_ready(
+                    f(m[i], s[i], g[i])
+                )
+                names[f"{i} {kind}"] = f"{name}: one query, {kind} map"
+        for kind, m in (("raw", occ), ("closed", closed)):
+            calls[f"batch {kind}"] = lambda m=m, f=batch, s=s, g=g: jax.block_until_ready(f(m, s, g))
+            names[f"batch {kind}"] = f"{name}: batch of {len(s)}, {kind} map"
+        t = timing.interleave(calls, repeats=5, warmups=0, names=names)
+        # (2, n_one): each query's median time
+        med = np.array([[t[f"{i} {kind}"].median for i in range(n_one)] for kind in ("raw", "closed")])
+        batch_t = np.array([t["batch raw"].values, t["batch closed"].values]).T
         t_one = metrics.mean_interval(1.0 - med[1] / med[0])  # per-map reduction, mean [CI]
         t_red = 1.0 - np.median(batch_t[:, 1]) / np.median(batch_t[:, 0])
         t_med = float(np.median(1.0 - med[1] / med[0]))
@@ -475,6 +478,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="128 maps per claim")
     ap.add_argument("--only", default=",".join(CLAIMS), help="comma list of " + ", ".join(CLAIMS))
     ap.add_argument("--backend", default="auto", choices=BACKENDS, help="A* backend")
+    timing.add_options(ap, repeats=None)
     args = ap.parse_args(argv)
     n = 128 if args.quick else args.maps
     OPTIONS["backend"] = args.backend
@@ -495,6 +499,7 @@ def main(argv=None) -> int:
     path = os.path.join(args.out, "findings.md")
     files = []
     t0 = time.perf_counter()
+    suite = timing.Suite.from_args(args, "claims").__enter__()  # the search timings of "preprocessing"
     for i, name in enumerate(names):
         t = time.perf_counter()
         files += CLAIMS[name](n, lines, args.out)
@@ -502,6 +507,7 @@ def main(argv=None) -> int:
         # findings so far, rewritten after every claim: an interrupted run keeps what it finished
         with open(path, "w") as fh:
             fh.write("\n".join([*lines, f"Time so far: {time.perf_counter() - t0:.0f} s."]) + "\n")
+    suite.__exit__(None, None, None)
     lines.append(f"Total time: {time.perf_counter() - t0:.0f} s.")
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")

@@ -6,7 +6,10 @@ source tree (e.g. an older commit checked out with `git worktree add DIR REV`, i
 library copied or built into `DIR/jaxplan/native/`), the runs of both interleaved. The load
 average is recorded before and after: time it on a quiet machine.
 
-    python sweeps/eager_calls.py --out runs/eager_calls.json [--runs 5] [--compare DIR]
+    python sweeps/eager_calls.py --out runs/eager_calls.json [--runs 5] [--compare DIR] [--json PATH]
+
+The three wall times of each child (one fresh process per value) go to the timing suite
+(jaxplan_experiments.timing; ``--json`` writes them as a pyperf file).
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import subprocess
 import sys
 
 from sweep_bench import save_run
+
+from jaxplan_experiments import timing
 
 # the child: the three calls, timed, with JAX's compile log counted
 CHILD = r"""
@@ -76,7 +81,7 @@ def run_once(src: str) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=5, help="fresh processes per source (default 5)")
+    timing.add_options(ap, repeats=5, aliases=("--runs",))
     ap.add_argument("--compare", default=None, help="another jaxplan source tree to time beside")
     ap.add_argument("--out", default="runs/eager_calls.json")
     args = ap.parse_args(argv)
@@ -85,18 +90,24 @@ def main(argv=None) -> int:
         sources["compare"] = os.path.abspath(args.compare)
     load_before = os.getloadavg()
     rows = []
-    for i in range(args.runs):
-        for name, src in sources.items():  # interleaved: a drifting load hits both alike
-            r = run_once(src)
-            r.update(source=name, run=i)
-            rows.append(r)
-            print(name, {k: round(r[k], 3) for k in FIELDS}, {k: r[k] for k in COUNTS}, flush=True)
+
+    def run(name, src):
+        r = run_once(src)
+        r.update(source=name, run=len(rows) // len(sources))
+        rows.append(r)
+        print(name, {k: round(r[k], 3) for k in FIELDS}, {k: r[k] for k in COUNTS}, flush=True)
+
+    calls = {name: (lambda name=name, src=src: run(name, src)) for name, src in sources.items()}
     summary = {}
-    for name in sources:
-        mine = [r for r in rows if r["source"] == name]
-        summary[name] = {k: statistics.median(r[k] for r in mine) for k in FIELDS + COUNTS}
-        summary[name]["jaxplan"] = mine[0]["jaxplan"]
-        print(name, summary[name])
+    with timing.Suite.from_args(args, "eager_calls"):
+        # interleaved: a drifting load hits both alike (the parent's clock: each whole child)
+        timing.interleave({f"{n} process": c for n, c in calls.items()}, repeats=args.repeats, warmups=0)
+        for name in sources:
+            mine = [r for r in rows if r["source"] == name]
+            med = {k: timing.record(f"{name} {k}", [r[k] for r in mine]).median for k in FIELDS}
+            summary[name] = {**med, **{k: statistics.median(r[k] for r in mine) for k in COUNTS}}
+            summary[name]["jaxplan"] = mine[0]["jaxplan"]
+            print(name, summary[name])
     save_run(args.out, load_before, sources=sources, rows=rows, summary=summary)
     return 0
 

@@ -1,7 +1,7 @@
 """The fusion's pre-rollout stage per part: `jit(vmap(...))` of each part of `hybrid.prepare`
 on the previous part's outputs, and of the whole stage, on the same maps (docs/benchmarks).
 
-    python sweeps/prestage_profile.py --out runs/prestage_profile.json [--maps 1024] [--rounds 7]
+    python sweeps/prestage_profile.py --out runs/prestage_profile.json [--maps 1024] [--rounds 7] [--json PATH]
 
 Maps: random 20 x 20 at 15 % (`jaxplan.maps.random_problems(key(1), ...)`, the sweep
 benchmark's), the default `HybridConfig` (A*, the concave closing and the path stage on the
@@ -16,11 +16,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 import jax
-import numpy as np
 from sweep_bench import save_run
+
+from jaxplan_experiments import timing
 
 
 def parts(n_maps: int):
@@ -115,25 +115,21 @@ def parts(n_maps: int):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maps", type=int, default=1024)
-    ap.add_argument("--rounds", type=int, default=7)
+    timing.add_options(ap, repeats=7, aliases=("--rounds",))
     ap.add_argument("--out", default="runs/prestage_profile.json")
     args = ap.parse_args(argv)
     load_before = os.getloadavg()
     fns, backend = parts(args.maps)
-    for fn, a in fns.values():  # compiled before timing
-        jax.block_until_ready(fn(*a))
-    times = {name: [] for name in fns}
-    for _ in range(args.rounds):
-        for name, (fn, a) in fns.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*a))
-            times[name].append(time.perf_counter() - t0)
-    ms = {name: float(np.median(t)) / args.maps * 1e3 for name, t in times.items()}
-    total = ms["whole prepare"]
-    for name, v in ms.items():
-        print(f"{name:34s} {v:.4f} ms/problem ({v / total:.0%} of the whole stage)")
+    calls = {name: (lambda fn=fn, a=a: jax.block_until_ready(fn(*a))) for name, (fn, a) in fns.items()}
+    with timing.Suite.from_args(args, "prestage_profile"):
+        # one untimed round compiles every part, then interleaved rounds
+        times = timing.interleave(calls, repeats=args.repeats)
+        ms = {name: m.median / args.maps * 1e3 for name, m in times.items()}
+        total = ms["whole prepare"]
+        for name, v in ms.items():
+            print(f"{name:34s} {v:.4f} ms/problem ({v / total:.0%} of the whole stage)")
     save_run(
-        args.out, load_before, maps=args.maps, rounds=args.rounds, search_backend=backend, ms_per_problem=ms
+        args.out, load_before, maps=args.maps, rounds=args.repeats, search_backend=backend, ms_per_problem=ms
     )
     return 0
 

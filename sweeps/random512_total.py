@@ -9,7 +9,7 @@ the optimum of the peer's own movement rule (peers). Prints a markdown table and
 ``--out``, writes JSON. Usage::
 
     python sweeps/random512_total.py [--peers pathfinding] [--modes exact refill]
-        [--chunk 256] [--repeats 1] [--out r512.json]
+        [--chunk 256] [--repeats 1] [--out r512.json] [--json r512.pyperf.json]
 
 A pathfinding pass takes about 4-5 minutes on a 2-core CPU; ``--limit N`` runs the first N
 queries of a spread sample instead (for a quick check).
@@ -21,13 +21,12 @@ import argparse
 import json
 import os
 import platform
-import time
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from jaxplan.search import path_cost64
-from jaxplan_experiments import bench
+from jaxplan_experiments import bench, timing
 
 
 def main(argv=None) -> int:
@@ -35,7 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", nargs="*", default=["exact", "refill"])
     ap.add_argument("--peers", nargs="*", default=["pathfinding"])
     ap.add_argument("--chunk", type=int, default=256)
-    ap.add_argument("--repeats", type=int, default=1)
+    timing.add_options(ap, repeats=1)
     ap.add_argument("--limit", type=int, default=None, help="spread sample of N queries")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
@@ -47,10 +46,20 @@ def main(argv=None) -> int:
         idx = np.linspace(0, len(s) - 1, args.limit).round().astype(int)
     s, g = s[idx], g[idx]
     opt, tol = sc.optimal[idx], sc.tolerance[idx]
-    rows = []
     env = bench.environment()
-    print(f"# random512-10-0, {len(idx)} queries; {env}", flush=True)
+    print(f"# random512-10-0, {len(idx)} queries; {env['cpu']} x {env['cores']}", flush=True)
+    with timing.Suite.from_args(args, "random512_total"):
+        rows = _run(args, occ, s, g, opt, tol, idx)
+    print(f"\n# {platform.node()} load {os.getloadavg()}")
+    _print_table(rows, idx)
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(dict(env=env, queries=len(idx), rows=rows), f, indent=1)
+    return 0
 
+
+def _run(args, occ, s, g, opt, tol, idx) -> list[dict]:
+    rows = []
     for mode in args.modes:
         rec = bench.run_jaxplan(
             occ,
@@ -80,11 +89,12 @@ def main(argv=None) -> int:
     for peer in args.peers:
         prep, query = bench.PEER_FACTORY[peer]()
         ctx = prep(occ)
-        paths = []
-        t0 = time.perf_counter()
-        for i in tqdm(range(len(idx)), desc=peer, mininterval=5):
-            paths.append(query(ctx, s[i], g[i]))
-        total = time.perf_counter() - t0
+
+        def one_pass(query=query, ctx=ctx, peer=peer):
+            return [query(ctx, s[i], g[i]) for i in tqdm(range(len(idx)), desc=peer, mininterval=5)]
+
+        m = timing.measure(one_pass, name=peer, repeats=1, warmups=0)  # one pass over all queries
+        paths, total = m.result, m.median
         ok, n = bench.validate_peer(peer, occ, s, g, paths)
         row = dict(
             planner=peer,
@@ -97,8 +107,10 @@ def main(argv=None) -> int:
         )
         rows.append(row)
         print(row, flush=True)
+    return rows
 
-    print(f"\n# {platform.node()} load {os.getloadavg()}")
+
+def _print_table(rows, idx):
     print("| planner | queries | total (s) | per query (ms) | compile (s) | useful slots | valid |")
     print("|---|---:|---:|---:|---:|---:|---|")
     for r in rows:
@@ -107,10 +119,6 @@ def main(argv=None) -> int:
         print(
             f"| {r['planner']} | {len(idx)} | {r['total_s']:.1f} | {r['per_query_ms']:.2f} | {comp} | {use} | {r['valid']} |"
         )
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(dict(env=env, queries=len(idx), rows=rows), f, indent=1)
-    return 0
 
 
 if __name__ == "__main__":

@@ -39,20 +39,16 @@ import numpy as np
 from jaxplan import apf, hybrid
 from jaxplan.apf import _engine as engine
 from jaxplan.maps import random_problems
+from jaxplan_experiments import timing
 
 DENSITY = 0.15
 FULL_GRID = {"w": [0.5, 0.6, 0.8, 1.0], "k_att": [10.0, 20.0, 30.0, 40.0], "k_rep": [5.0, 10.0, 20.0, 40.0]}
 FULL_GRID["rho0"] = [1.0, 1.5, 2.0, 3.0]
 
 
-def _median_time(fn, *args, repeats: int):
-    jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return out, float(np.median(times)), [round(t, 4) for t in times]
+def _median_time(fn, *args, repeats: int, name: str):
+    m = timing.measure(lambda: jax.block_until_ready(fn(*args)), name=name, repeats=repeats)
+    return m.result, m.median, [round(t, 4) for t in m.values]
 
 
 def _compile_time(jitted, *args) -> float:
@@ -61,22 +57,21 @@ def _compile_time(jitted, *args) -> float:
     return time.perf_counter() - t0
 
 
-def _interleaved(batched, single, args, n_loop: int, rounds: int):
+def _interleaved(batched, single, args, n_loop: int, rounds: int, name: str):
     """Median seconds of one batched call and of a Python loop of single calls over the first
-    ``n_loop`` problems, measured in alternation (this machine's speed drifts by tens of
+    ``n_loop`` problems (per call), measured in alternation (this machine's speed drifts by tens of
     percent between minutes; alternating keeps the ratio honest). Returns the last outputs."""
     jax.block_until_ready(batched(*args))
     jax.block_until_ready(single(*(a[0] for a in args)))
-    t_b, t_l = [], []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(batched(*args))
-        t_b.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        res = [single(*(a[i] for a in args)) for i in range(n_loop)]
-        jax.block_until_ready(res)
-        t_l.append((time.perf_counter() - t0) / n_loop)
-    return out, res, float(np.median(t_b)), float(np.median(t_l)), [round(t, 4) for t in t_b]
+    calls = {
+        f"{name} batched": lambda: jax.block_until_ready(batched(*args)),
+        f"{name} loop of {n_loop}": lambda: jax.block_until_ready(
+            [single(*(a[i] for a in args)) for i in range(n_loop)]
+        ),
+    }
+    m = timing.interleave(calls, repeats=rounds, warmups=0)
+    b, lp = m[f"{name} batched"], m[f"{name} loop of {n_loop}"]
+    return b.result, lp.result, b.median, lp.median / n_loop, [round(t, 4) for t in b.values]
 
 
 def engine_problems(st, gl, apf_params) -> engine.Problems:
@@ -102,12 +97,13 @@ def bench_apf(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") -> 
     batched = jax.jit(jax.vmap(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg)))
     single = jax.jit(lambda o, s, g: hybrid.apf_plan(o, s, g, p, config=cfg))
     compile_s = _compile_time(batched, occ, st, gl)
-    out, res, t_batch, t_loop, times = _interleaved(batched, single, (occ, st, gl), n_loop, repeats)
+    name = f"apf {backend}"
+    out, res, t_batch, t_loop, times = _interleaved(batched, single, (occ, st, gl), n_loop, repeats, name)
     steps = np.asarray(out.steps)
     # the engine's own counters for the same call
     pb = engine_problems(st, gl, p.apf)
     run = jax.jit(lambda o, pb: engine.run_batch(o, jnp.zeros((1, 1, 2)), pb, config=cfg, use_traj=False))
-    (_, stats), t_engine, _ = _median_time(run, occ, pb, repeats=repeats)
+    (_, stats), t_engine, _ = _median_time(run, occ, pb, repeats=repeats, name=f"{name} run_batch")
     lanes = int(stats.lanes)
     slots = int(stats.slots)
     loop_steps = np.asarray([int(r.steps) for r in res])
@@ -139,8 +135,9 @@ def bench_hybrid(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") 
     pre = jax.jit(jax.vmap(lambda o, s, g: hybrid.prepare(o, s, g, p, config=cfg)))
     single = jax.jit(lambda o, s, g: hybrid.hybrid_plan(o, s, g, p, config=cfg))
     compile_s = _compile_time(full, occ, st, gl)
-    out, _, t_full, t_loop, _ = _interleaved(full, single, (occ, st, gl), n_loop, max(1, repeats // 2))
-    _, t_pre, _ = _median_time(pre, occ, st, gl, repeats=repeats)
+    name = f"hybrid {backend}"
+    out, _, t_full, t_loop, _ = _interleaved(full, single, (occ, st, gl), n_loop, max(1, repeats // 2), name)
+    _, t_pre, _ = _median_time(pre, occ, st, gl, repeats=repeats, name=f"{name} prepare")
     # the pre-rollout stage on each A* backend (same maps, same run; BENCHMARKS.md)
     from jaxplan import backend as backends
 
@@ -152,7 +149,8 @@ def bench_hybrid(n_maps: int, n_loop: int, repeats: int, backend: str = "auto") 
             continue
         c = cfg._replace(backend=search)
         fn = jax.jit(jax.vmap(lambda o, s, g, c=c: hybrid.prepare(o, s, g, p, config=c)))
-        pre_by[search] = _median_time(fn, occ, st, gl, repeats=repeats)[1] / n_maps * 1e3
+        t = _median_time(fn, occ, st, gl, repeats=repeats, name=f"{name} prepare, A* {search}")[1]
+        pre_by[search] = t / n_maps * 1e3
     return {
         "backend": backend,
         "maps": n_maps,
@@ -289,7 +287,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     ap.add_argument("--only", default="apf,hybrid,sweep", help="comma list of apf, hybrid, sweep")
-    ap.add_argument("--repeats", type=int, default=5)
+    timing.add_options(ap, repeats=5)
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test)")
     ap.add_argument(
         "--backends", default="native,jax", help="comma list of rollout backends to time (auto, native, jax)"
@@ -304,15 +302,20 @@ def main(argv=None) -> int:
         sizes = dict(apf=(4096, 256), hybrid=(1024, 64))
         sweeps = [(1000, 20, FULL_GRID), (100, 64, FULL_GRID), (10000, 20, FULL_GRID)]
     backends = args.backends.split(",")
-    if "apf" in parts:
-        res["apf"] = [bench_apf(*sizes["apf"], repeats=args.repeats, backend=b) for b in backends]
-    if "hybrid" in parts:
-        res["hybrid"] = [bench_hybrid(*sizes["hybrid"], repeats=args.repeats, backend=b) for b in backends]
-    if "sweep" in parts:
-        res["sweep"] = [bench_sweep(m, s, p, backend=b) for b in backends for m, s, p in sweeps]
-    res["machine"]["load_average_end"] = os.getloadavg()
-    res["maxrss_mib_this_process"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(render(res))
+    with timing.Suite.from_args(args, "sweep_bench"):
+        if "apf" in parts:
+            res["apf"] = [bench_apf(*sizes["apf"], repeats=args.repeats, backend=b) for b in backends]
+        if "hybrid" in parts:
+            res["hybrid"] = [
+                bench_hybrid(*sizes["hybrid"], repeats=args.repeats, backend=b) for b in backends
+            ]
+        if "sweep" in parts:
+            res["sweep"] = [bench_sweep(m, s, p, backend=b) for b in backends for m, s, p in sweeps]
+            for r in res["sweep"]:  # the sweep's own run_s (after compilation, a fresh process)
+                timing.record(f"sweep {r['backend']} {r['maps']} maps {r['size']}x{r['size']}", [r["run_s"]])
+        res["machine"]["load_average_end"] = os.getloadavg()
+        res["maxrss_mib_this_process"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(render(res))
     if args.out:
         save_json(args.out, res)
     return 0

@@ -8,7 +8,8 @@ editable, ...) so that drift of the machine falls on both alike: ``run_sweep`` o
 4 w x 4 k_att x 4 k_rep x 4 rho0 on 1,000 random 20 x 20 maps (sweeps/sweep_bench.py's first
 sweep) with the rollout and search backends ``auto`` (native on a CPU). Reported per
 interpreter: the median sweep time after compilation, the median compile time, and the ratio
-wheel / editable. Each child runs from a temporary folder, so it imports the jaxplan its own
+wheel / editable. ``--json PATH`` writes the sweep times as one pyperf file
+(jaxplan_experiments.timing), the machine and versions as its metadata. Each child runs from a temporary folder, so it imports the jaxplan its own
 interpreter has installed; the kernels each one loaded are printed.
 """
 
@@ -20,8 +21,9 @@ import platform
 import subprocess
 import sys
 
-import numpy as np
 from sweep_bench import FULL_GRID, bench_sweep, machine, save_json
+
+from jaxplan_experiments import timing
 
 WHICH = "import jaxplan, jaxplan.native as n; print(jaxplan.__file__); print(n.availability()[1])"
 
@@ -35,7 +37,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--wheel-python", required=True, help="interpreter of a venv holding the installed wheel")
     ap.add_argument("--editable-python", default=sys.executable, help="default: this interpreter")
-    ap.add_argument("--rounds", type=int, default=3, help="pairs of runs (default 3)")
+    timing.add_options(ap, repeats=3, aliases=("--rounds",))
     ap.add_argument("--maps", type=int, default=1000)
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -49,13 +51,15 @@ def main(argv=None) -> int:
     }
     for k, (pkg, lib) in res["installs"].items():
         print(f"{k}: {pkg} with {lib}", flush=True)
-    for r in range(args.rounds):
+    suite = timing.Suite.from_args(args, "wheel_bench").__enter__()
+    for r in range(args.repeats):
         order = ("editable", "wheel") if r % 2 == 0 else ("wheel", "editable")
         for k in order:
             s = bench_sweep(args.maps, 20, FULL_GRID, backend="auto", python=pythons[k])
             res["runs"][k].append({"run_s": s["run_s"], "compile_s": s.get("compile_s")})
             print(f"round {r + 1} {k:9s} sweep {s['run_s']:.2f} s  compile {s.get('compile_s')}", flush=True)
-    med = {k: float(np.median([x["run_s"] for x in v])) for k, v in res["runs"].items()}
+    # the sweeps' own run_s (after compilation, one fresh process each)
+    med = {k: timing.record(f"sweep {k}", [x["run_s"] for x in v]).median for k, v in res["runs"].items()}
     res["median_run_s"] = med
     res["ratio_wheel_over_editable"] = med["wheel"] / med["editable"]
     res["load_average_end"] = os.getloadavg()
@@ -63,6 +67,7 @@ def main(argv=None) -> int:
         f"median sweep: editable {med['editable']:.2f} s, wheel {med['wheel']:.2f} s, "
         f"wheel / editable {res['ratio_wheel_over_editable']:.3f}"
     )
+    suite.__exit__(None, None, None)
     if args.out:
         save_json(args.out, res)
     return 0
