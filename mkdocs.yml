@@ -112,6 +112,7 @@ nav:
       - Tune the gains and use them: how-to/tuning.md
       - Choose a backend: how-to/backends.md
       - Run on a GPU: how-to/gpu.md
+      - Time a change with the benchmark scripts: how-to/benchmarks.md
   - Concepts:
       - concepts/index.md
       - Conventions: concepts/conventions.md
