@@ -148,7 +148,9 @@ def test_traced_and_float_max_pocket():
     occ, start, goal = random_problems(13, N, (20, 20), 0.3)
     ref = assert_same(occ, start, goal, max_pocket=3)
     # one traced max_pocket for the batch (not mapped: broadcast by the kernel)
-    fn = jax.jit(lambda o, s, g, m: jax.vmap(lambda *a: closing.native_close_concave(*a, max_pocket=m))(o, s, g))
+    fn = jax.jit(
+        lambda o, s, g, m: jax.vmap(lambda *a: closing.native_close_concave(*a, max_pocket=m))(o, s, g)
+    )
     assert np.array_equal(np.asarray(fn(occ, start, goal, jnp.int32(3))), ref)
     # a float max_pocket is floored (NaN fills nothing), as the JAX comparison reads it
     floats = np.resize(np.array([2.5, np.nan, -3.0, 7.9, 0.5, 1e12], np.float32), N)
@@ -172,7 +174,9 @@ def test_wrong_shapes_raise():
 def test_prepare_runs_the_closing_its_backend_selects(monkeypatch):
     calls = []
     native_close = closing.native_close_concave
-    monkeypatch.setattr(closing, "native_close_concave", lambda *a, **k: calls.append(1) or native_close(*a, **k))
+    monkeypatch.setattr(
+        closing, "native_close_concave", lambda *a, **k: calls.append(1) or native_close(*a, **k)
+    )
     occ, start, goal = random_problems(15, 1, (12, 12), 0.25)
     params = hybrid.default_params()
     for b in ("jax", "native"):  # traced only (nothing compiled)
