@@ -57,7 +57,9 @@ def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: 
     return jax.ffi.ffi_call(_native.target("astar"), out, vmap_method="expand_dims")
 
 
-def _statics(shape, heuristic, diagonal, max_expansions, max_path):
+def _statics(shape, heuristic="euclidean", diagonal="no_corner_cutting", max_expansions=None, max_path=None):
+    """The kernel's static attributes from the search options (the keywords of
+    :func:`native_search_batched` but ``masks``), checked; returns ``(path rows, attrs)``."""
     grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
     grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
     pcap = default_max_path(shape) if max_path is None else int(max_path)
@@ -87,21 +89,13 @@ def _result(outputs) -> AStarResult:
     return AStarResult(*outputs)
 
 
-def native_search_core(
-    occ,
-    start,
-    goal,
-    w,
-    *,
-    heuristic: str = "euclidean",
-    diagonal: str = "no_corner_cutting",
-    max_expansions: int | None = None,
-    max_path: int | None = None,
-) -> AStarResult:
+def native_search_core(occ, start, goal, w, **options) -> AStarResult:
     """:func:`jaxplan.search.search_core` on the native kernel (one map; ``vmap`` it).
 
-    Same arguments, same :class:`~jaxplan.search.AStarResult`, bit for bit. Invalid
-    cells and weights give ``INVALID_INPUT`` per lane; wrong shapes a ``ValueError``.
+    Same arguments, same :class:`~jaxplan.search.AStarResult`, bit for bit; ``options`` are the
+    static keywords of :func:`native_search_batched` but ``masks`` (``heuristic``,
+    ``diagonal``, ``max_expansions``, ``max_path``). Invalid cells and weights give
+    ``INVALID_INPUT`` per lane; wrong shapes a ``ValueError``.
     """
     _native.ensure_loaded()
     occ = jnp.asarray(occ, bool)
@@ -110,7 +104,7 @@ def native_search_core(
     w = jnp.asarray(w, jnp.float32)
     _check_shapes(occ, start, goal, w, 0)
     shape = tuple(occ.shape)
-    pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
+    pcap, attrs = _statics(shape, **options)
     return _result(_call((), shape, pcap, True)(occ, start, goal, w, **attrs))
 
 
