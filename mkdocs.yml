@@ -141,6 +141,7 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-25: the layout's redesign, before and after": benchmarks/2026-12-25-redesign.md
       - "2026-12-25: the default test suite's time": benchmarks/2026-12-25-test-suite.md
       - "2026-12-25: the kernels fuzzed": benchmarks/2026-12-25-fuzz.md
       - "2026-12-25: floor plans, every planner": benchmarks/2026-12-25-floor-plans.md
