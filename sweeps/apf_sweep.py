@@ -76,7 +76,7 @@ def main(argv=None) -> int:
             "",
         ]
     fig, axes = plot.new_figure(2, size=3.8)
-    fig.subplots_adjust(wspace=0.45)
+    fig.get_layout_engine().set(wspace=0.12)  # room between the left colorbar and the right panel's label
     for ax, kind in zip(axes, ("hybrid", "apf")):
         plot.sweep_heatmap(
             ax,

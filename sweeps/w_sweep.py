@@ -76,7 +76,6 @@ def main(argv=None) -> int:
     print("\n".join(lines))
 
     fig, (a1, a2) = plot.new_figure(2, size=3.6)
-    fig.subplots_adjust(wspace=0.35)
     ws = [r["w"] for r in rows]
     a1.plot(ws, [r["expanded_mean"] for r in rows], "o-", label="mean")
     a1.plot(ws, [r["expanded_median"] for r in rows], "s--", label="median")
