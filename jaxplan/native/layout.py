@@ -5,8 +5,8 @@ exports, the status codes, the move
 order of the grid, the order of the APF parameters, of the rollout lanes' float and int rows
 and of a problem's packed floats, the codes of the static options passed as attributes, the
 kernels' fixed buffer limits, and the constants of the shared turning-angle polynomial. The
-Python side imports them (:mod:`jaxplan.status`, :mod:`jaxplan.grid`,
-:mod:`jaxplan.apf`, :mod:`jaxplan.apf`, :mod:`jaxplan.apf`); the build
+Python side imports them (:mod:`jaxplan.status`, :mod:`jaxplan.grid`, :mod:`jaxplan.search`,
+:mod:`jaxplan.apf` and its kernel wrapper, the float32 formulas of ``jaxplan/_f32.py``); the build
 runs this file as a script to write the C++ header ``jaxplan_layout.h`` that the kernels
 include (``CMakeLists.txt``), so the C++ never spells an index, a code or a limit itself.
 

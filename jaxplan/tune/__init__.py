@@ -7,25 +7,27 @@ the first three for APF alone; ``rho0_tra`` and ``step_apf`` on request, see
 rollout's outcome, averaged over minibatches of random maps, and the best iterate is picked
 by the *real* planner's success rate on held-out validation maps.
 
-One job per module:
+What it holds:
 
-* :mod:`jaxplan.tune`: the differentiable, fixed-horizon surrogate of the rollout
-  (what it differentiates, relaxes and holds fixed; the loss);
-* :mod:`jaxplan.tune`: the settings of a run, the default grid, the map splits and
-  the parametrisation of the tuned gains;
-* :mod:`jaxplan.tune`: train, validation and test problems (maps of the sweep
-  runner's draw with their fixed search and smoothing stage);
-* :mod:`jaxplan.tune`: the real planner on a problem set, its summary and the
-  comparison of gain sets;
-* :mod:`jaxplan.tune`: the optax loop and the grid baseline;
-* :mod:`jaxplan.tune`: random search and an evolution strategy on the real planner;
-* :mod:`jaxplan.tune`: the surrogate's gradient against central differences of the
-  smoothed real objective;
-* :mod:`jaxplan.tune`: ``params.json`` (gains, settings, versions), written and read;
-* :mod:`jaxplan.tune`: the learning curve and ``summary.md``;
-* :mod:`jaxplan.tune`: a whole run with one of the methods (``--method``), writing
-  its files as it goes;
-* :mod:`jaxplan.tune`: the ``jaxplan tune`` command.
+* the differentiable, fixed-horizon surrogate of the rollout (:func:`surrogate_rollout`,
+  :func:`surrogate_batch`, :class:`SurrogateConfig`: what it differentiates, relaxes and
+  holds fixed; the loss);
+* the settings of a run (:class:`TuneSettings`), the default grid, the map splits and the
+  parametrisation of the tuned gains (:func:`to_raw`, :func:`from_raw`);
+* train, validation and test problems (:func:`make_problems`: maps of the sweep's draw with
+  their fixed search and smoothing stage);
+* the real planner on a problem set, its summary and the comparison of gain sets
+  (:func:`evaluate`, :func:`summarize`, :func:`compare`);
+* the optax loop and the grid baseline (:func:`tune`, :func:`grid_baseline`);
+* random search and an evolution strategy on the real planner (:func:`random_search`,
+  :func:`evolution_strategy`);
+* the surrogate's gradient against central differences of the smoothed real objective
+  (:func:`gradient_check`);
+* ``params.json`` (gains, settings, versions), written and read (:func:`save_params`,
+  :func:`load_params`); the learning curve and ``summary.md`` (:func:`plot_curve`,
+  :func:`save_curve`);
+* a whole run with one of the methods (:func:`run`, ``--method``), writing its files as it
+  goes, and the ``jaxplan tune`` command (:func:`main`).
 
 JAX adaptation: one compiled training step (fixed minibatch size, trajectory points trimmed
 to the longest of the training set), one compiled evaluation (problems in fixed-size chunks,
