@@ -214,20 +214,6 @@ def check_number(name: str, value: object, r: Range) -> None:
         raise ValueError(f"{name} must be {range_text(r)}, got {value!r}")
 
 
-__all__ = [
-    "Bound",
-    "Range",
-    "check_number",
-    "check_ranges",
-    "float32_ends",
-    "holds",
-    "is_traced",
-    "number_text",
-    "range_text",
-    "ranges_valid",
-]
-
-
 # --------------------------------------------------------------------------------------
 # Inputs at the Python boundary (before jit): maps, cells, batch sizes, choices
 # --------------------------------------------------------------------------------------
@@ -405,3 +391,23 @@ def check_unit_interval(value: Float[ArrayLike, ""] | float, name: str) -> float
     if not (0.0 <= v <= 1.0):  # False for NaN too
         raise ValueError(f"{name} must be in [0, 1], got {value!r}")
     return v
+
+
+__all__ = [
+    "OCCUPANCY_CONVENTION",
+    "Bound",
+    "Range",
+    "as_occupancy",
+    "batch_size",
+    "check_cell",
+    "check_choice",
+    "check_number",
+    "check_ranges",
+    "check_unit_interval",
+    "float32_ends",
+    "holds",
+    "is_traced",
+    "number_text",
+    "range_text",
+    "ranges_valid",
+]

@@ -32,6 +32,7 @@ import warnings
 from typing import NamedTuple
 
 from jaxplan import native as _native
+from jaxplan._checks import check_choice
 
 BACKENDS = ("auto", "native", "jax")
 """The values of every config's ``backend`` field: ``"auto"`` picks the native kernel when
@@ -50,9 +51,7 @@ _chosen: dict[str, str] = {}  # kernel -> what its last resolution chose
 
 def check(backend: str) -> str:
     """``backend`` if it is one of :data:`BACKENDS`, else ``ValueError``."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    return backend
+    return check_choice(backend, BACKENDS, "backend")
 
 
 def resolve(backend: str = "auto", kernel: str = "A*", platform: str | None = None) -> str:

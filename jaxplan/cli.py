@@ -247,14 +247,14 @@ def input_path(name: str, kind: str = "map") -> str:
     >>> os.path.basename(input_path("sample:arena", "scen"))
     'arena.map.scen'
     """
-    from jaxplan import maps as movingai
+    from jaxplan import maps
 
-    if not name.startswith(movingai.SAMPLE_PREFIX):
+    if not name.startswith(maps.SAMPLE_PREFIX):
         return name
-    base = name[len(movingai.SAMPLE_PREFIX) :]
+    base = name[len(maps.SAMPLE_PREFIX) :]
     if kind == "scen" and not base.endswith(".scen"):
         base = (base if base.endswith(".map") else base + ".map") + ".scen"
-    return movingai.sample_path(base)
+    return maps.sample_path(base)
 
 
 #: The names the API's checks give in their messages -> the options of the commands that set
@@ -356,8 +356,7 @@ def write_path(path: str, cells, *, status: str, cost: float, start, goal, world
 
 
 def _cmd_plan(args) -> int:
-    from jaxplan import grid
-    from jaxplan import maps as files
+    from jaxplan import grid, maps
     from jaxplan.planner import draw_report, plan_one, read_moving
     from jaxplan.status import Status, status_name
 
@@ -375,13 +374,13 @@ def _cmd_plan(args) -> int:
     ext = os.path.splitext(map_path)[1].lower()
     world = None
     if ext in (".yaml", ".yml"):
-        ros = files.read_ros(map_path, unknown_free=args.unknown_free, memory=memory)
+        ros = maps.read_ros(map_path, unknown_free=args.unknown_free, memory=memory)
         occ = ros.occ
         world = (ros.origin, ros.resolution, occ.shape[0])
     else:
         if args.world:
             raise ValueError("--world needs a ROS .yaml map (it carries the resolution and the origin)")
-        occ = files.load_map(map_path, threshold=args.threshold, invert=args.invert, memory=memory)
+        occ = maps.load_map(map_path, threshold=args.threshold, invert=args.invert, memory=memory)
     start, goal = np.asarray(args.start, np.float64), np.asarray(args.goal, np.float64)
     if args.world:  # metres: the cell that holds the point (the grid planners take cells)
         start = np.asarray(grid.world_to_rc(start[0], start[1], *world))
@@ -459,17 +458,16 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_scen(args) -> int:
-    from jaxplan import maps as movingai
-    from jaxplan import status_counts
+    from jaxplan import maps, status_counts
     from jaxplan.search import default_chunk, path_cost64, plan_batch, search_config
 
     _check_plan_numbers(args)
     if args.batch is not None and args.batch < 1:
         raise ValueError(f"--batch must be an integer >= 1, got {args.batch}")
-    occ = movingai.read_map(input_path(args.map))
+    occ = maps.read_map(input_path(args.map))
     scen_path = input_path(args.scen, "scen")
-    scen = movingai.read_scen(scen_path)
-    movingai.check_scen_map(scen, occ, scen_path)
+    scen = maps.read_scen(scen_path)
+    maps.check_scen_map(scen, occ, scen_path)
     q = len(scen.bucket)
     config = search_config(heuristic=args.heuristic, diagonal=args.diagonal, max_path=args.max_path)
     chunk = args.batch or default_chunk("exact", occ.shape)
@@ -519,7 +517,7 @@ def _cmd_scen(args) -> int:
 
 
 def _cmd_replay(args) -> int:
-    from jaxplan import sweep as rp
+    from jaxplan import sweep
 
     ext = os.path.splitext(args.out)[1].lower() if args.out else None
     if ext not in (None, ".png", ".pdf", ".gif"):
@@ -534,13 +532,15 @@ def _cmd_replay(args) -> int:
         check_frames(args.frames)
     if not os.path.exists(os.path.join(args.run_dir, "manifest.json")):
         raise ValueError(f"{args.run_dir}: no manifest.json (not a sweep folder)")
-    result = rp.replay(args.run_dir, args.row, backend=args.backend, trajectory=args.out is not None)
-    print(rp.summary(result))
+    result = sweep.replay(args.run_dir, args.row, backend=args.backend, trajectory=args.out is not None)
+    print(sweep.summary(result))
     for name in result.mismatched:
         print(f"  {name}: stored {result.stored[name]!r}, rerun {result.rerun.get(name)!r}", file=sys.stderr)
     if args.out is not None:
         files = (
-            rp.animate(result, args.out, frames=args.frames) if ext == ".gif" else rp.draw(result, args.out)
+            sweep.animate(result, args.out, frames=args.frames)
+            if ext == ".gif"
+            else sweep.draw(result, args.out)
         )
         print("wrote " + " ".join(files))
     return 0 if result.reproduced else 1

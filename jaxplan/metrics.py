@@ -67,8 +67,8 @@ def path_metrics(
         turn_tol: heading changes above this (radians) count as turns.
         clear_cap: static bound of the clearance, or ``None``.
         with_clearance: static; ``False`` skips the clearance (``min_clearance`` is then NaN),
-            for a caller that computes it elsewhere (:func:`plan_metrics` on
-            the native backend).
+            for a caller that computes it elsewhere (:func:`plan_metrics`, on either backend
+            through :func:`jaxplan.path.trajectory_clearance`).
 
     Returns:
         The :class:`PathMetrics` (``()`` fields).

@@ -280,10 +280,10 @@ def random_set(size: int, n: int, seed: int, density: float = 0.25):
 
 
 def movingai_set(name: str):
-    from jaxplan import maps as movingai
+    from jaxplan import maps
 
-    occ = movingai.read_map(movingai.find(f"{name}.map"))
-    sc = movingai.read_scen(movingai.find(f"{name}.map.scen"))
+    occ = maps.read_map(maps.find(f"{name}.map"))
+    sc = maps.read_scen(maps.find(f"{name}.map.scen"))
     return occ, sc
 
 
@@ -677,7 +677,7 @@ def _chunk(arg, mode, shape) -> int:
     """``--chunk`` if given, else ``plan_batch``'s ``default_chunk`` (refill: its lane count)."""
     if arg is not None:
         return int(arg)
-    from jaxplan.search._batched import default_chunk
+    from jaxplan.search import default_chunk
 
     return default_chunk("exact" if mode in ("refill", "native") else mode, tuple(shape))
 

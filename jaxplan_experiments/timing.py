@@ -49,14 +49,19 @@ class Measurement:
     """The timings of one callable: ``values`` (seconds of the timed calls, in order),
     ``warmups`` (seconds of the warm-up calls; the first one compiles), ``cpu`` (process CPU
     seconds per timed call, when asked), ``result`` (what the last timed call returned) and
-    ``benchmark`` (the values as a ``pyperf.Benchmark``)."""
+    ``metadata`` (its suite's, for :attr:`benchmark`)."""
 
     name: str
     values: list[float]
     warmups: list[float]
     cpu: list[float] | None
     result: Any
-    benchmark: pyperf.Benchmark
+    metadata: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def benchmark(self) -> pyperf.Benchmark:
+        """The values as a ``pyperf.Benchmark`` of one run."""
+        return pyperf.Benchmark([_pyperf_run(self.name, self.values, self.warmups, self.metadata)])
 
     @property
     def median(self) -> float:
@@ -97,11 +102,27 @@ def _finish(name, values, warmups, cpu, result, suite) -> Measurement:
     if name is None:
         name = suite._unnamed() if suite is not None else "timing"
     meta = suite.metadata if suite is not None else {}
-    bench = pyperf.Benchmark([_pyperf_run(name, values, warmups, meta)])
-    m = Measurement(name, list(values), list(warmups), cpu, result, bench)
+    m = Measurement(name, list(values), list(warmups), cpu, result, meta)
     if suite is not None:
         suite.add(m)
     return m
+
+
+def _rounds(calls: dict[str, Callable[[], Any]], n: int, cpu: bool):
+    """``n`` rounds, each calling every one of ``calls`` once in order: ``(seconds, CPU seconds,
+    last results)``, each by key (the CPU lists empty unless ``cpu``)."""
+    values = {k: [] for k in calls}
+    cpus = {k: [] for k in calls}
+    results = dict.fromkeys(calls)
+    for _ in range(n):
+        for k, f in calls.items():
+            c0 = cpu_timer() if cpu else 0.0
+            t0 = timer()
+            results[k] = f()
+            values[k].append(timer() - t0)
+            if cpu:
+                cpus[k].append(cpu_timer() - c0)
+    return values, cpus, results
 
 
 def measure(
@@ -118,20 +139,9 @@ def measure(
     if given, else of ``call()``). ``call`` must block until its results are ready (wrap JAX
     calls in ``jax.block_until_ready``). The measurement joins ``suite`` (default: the
     innermost active :class:`Suite`, if any) as the benchmark ``name``."""
-    warm = warmup or call
-    w = []
-    for _ in range(warmups):
-        t0 = timer()
-        warm()
-        w.append(timer() - t0)
-    values, cpus, result = [], [] if cpu else None, None
-    for _ in range(repeats):
-        c0 = cpu_timer() if cpu else 0.0
-        t0 = timer()
-        result = call()
-        values.append(timer() - t0)
-        if cpu:
-            cpus.append(cpu_timer() - c0)
+    w = _rounds({"warm": warmup or call}, warmups, False)[0]["warm"]
+    values, cpus, results = _rounds({"call": call}, repeats, cpu)
+    values, cpus, result = values["call"], (cpus["call"] if cpu else None), results["call"]
     return _finish(name, values, w, cpus, result, suite)
 
 
@@ -149,23 +159,8 @@ def interleave(
     that drift of the machine falls on all alike. ``{key: Measurement}``, the values of one
     round at the same index (:func:`ratio`). A measurement's benchmark is named by its key,
     or by ``names[key]`` (several keys of one name: one benchmark, a run per key)."""
-    w = {k: [] for k in calls}
-    for _ in range(warmups):
-        for k, f in calls.items():
-            t0 = timer()
-            f()
-            w[k].append(timer() - t0)
-    values = {k: [] for k in calls}
-    cpus = {k: [] for k in calls}
-    results = dict.fromkeys(calls)
-    for _ in range(repeats):
-        for k, f in calls.items():
-            c0 = cpu_timer() if cpu else 0.0
-            t0 = timer()
-            results[k] = f()
-            values[k].append(timer() - t0)
-            if cpu:
-                cpus[k].append(cpu_timer() - c0)
+    w = _rounds(calls, warmups, False)[0]
+    values, cpus, results = _rounds(calls, repeats, cpu)
     names = names or {}
     return {
         k: _finish(names.get(k, k), values[k], w[k], cpus[k] if cpu else None, results[k], suite)

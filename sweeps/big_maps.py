@@ -66,15 +66,15 @@ def floor_plan(n: int, layout: str = "rooms", clutter: float = 0.0, seed: int = 
     import jax
     import numpy as np
 
-    from jaxplan import maps as structured
+    from jaxplan import maps
     from jaxplan.maps import random_map
 
     k_walls, k_clutter = jax.random.split(jax.random.key(seed))
     door = max(n // 40, 6)
     if layout == "rooms":
-        occ = structured.rooms(k_walls, (n, n), room=max(n // 8, 16), door=door)
+        occ = maps.rooms(k_walls, (n, n), room=max(n // 8, 16), door=door)
     elif layout == "walls":
-        occ = structured.passages(k_walls, (n, n), n=3, gap=door, vertical=True)
+        occ = maps.passages(k_walls, (n, n), n=3, gap=door, vertical=True)
     else:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
     occ = np.array(occ)
@@ -88,9 +88,9 @@ def floor_plan(n: int, layout: str = "rooms", clutter: float = 0.0, seed: int = 
 
 def write_floor_plan(n: int, path: str, layout: str = "rooms", clutter: float = 0.0) -> None:
     """:func:`floor_plan` as a ROS map at ``path`` (5 cm cells; run in a child process)."""
-    from jaxplan import maps as files
+    from jaxplan import maps
 
-    files.write_ros(path, floor_plan(n, layout, clutter), resolution=0.05, origin=(0.0, 0.0, 0.0))
+    maps.write_ros(path, floor_plan(n, layout, clutter), resolution=0.05, origin=(0.0, 0.0, 0.0))
 
 
 def plan_command(path: str, n: int, layout: str, planner: str, *extra: str) -> list[str]:

@@ -36,8 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxplan
-from jaxplan import apf, grid, hybrid, metrics, plot
-from jaxplan import maps as structured
+from jaxplan import apf, grid, hybrid, maps, metrics, plot
 from jaxplan import path as jpath
 from jaxplan.backend import BACKENDS
 from jaxplan.backend import resolve as resolve_backend
@@ -56,7 +55,7 @@ def _problems(seed: int, n: int, generator: str = "mixture", params=None, n_movi
     params = MIX if params is None and generator == "mixture" else (params or {})
     keys = jax.random.split(jax.random.key(seed), n)
     make = jax.jit(
-        jax.vmap(lambda k: structured.problem(k, SIZE, generator, params, min_sep=8.0, n_moving=n_moving))
+        jax.vmap(lambda k: maps.problem(k, SIZE, generator, params, min_sep=8.0, n_moving=n_moving))
     )
     return jax.tree.map(np.asarray, make(keys))
 

@@ -89,7 +89,7 @@ def _face(dotted: str) -> str | None:
     return None
 
 
-def _private_uses(path: pathlib.Path, root: pathlib.Path) -> list[tuple[int, str]]:
+def _private_uses(path: pathlib.Path) -> list[tuple[int, str]]:
     """``(line, dotted name)`` of every private jaxplan name a file reaches: ``from m import _x``,
     ``import m._x`` and ``alias._x`` on an imported jaxplan module."""
     import ast
@@ -106,7 +106,7 @@ def _private_uses(path: pathlib.Path, root: pathlib.Path) -> list[tuple[int, str
             for a in node.names:
                 if a.name.startswith("jaxplan"):
                     uses.append((node.lineno, a.name))
-                    modules[a.asname or a.name.split(".")[0]] = a.asname and a.name or a.name.split(".")[0]
+                    modules[a.asname or a.name.split(".")[0]] = a.name if a.asname else a.name.split(".")[0]
     for node in ast.walk(tree):
         if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
             base, chain = node.value, [node.attr]
@@ -129,7 +129,7 @@ def test_private_names_stay_inside_their_package():
         for p in sorted((root / folder).rglob("*.py")):
             rel = p.relative_to(root)
             package = ".".join(rel.parent.parts) if folder == "jaxplan" else None
-            for line, name in _private_uses(p, root):
+            for line, name in _private_uses(p):
                 face = _face(name)
                 inside = package is not None and (package == face or package.startswith(face + "."))
                 timed = package is None and any(
@@ -151,6 +151,6 @@ def test_the_private_name_check_sees_a_leak(tmp_path):
         "from jaxplan import _checks\n"
         "x = grid._moves.OFFSETS\n"
     )
-    names = [n for _, n in _private_uses(src, tmp_path)]
+    names = [n for _, n in _private_uses(src)]
     assert names == ["jaxplan.search._common", "jaxplan._checks", "jaxplan.grid._moves"]
     assert [n for n in names if _face(n) != "jaxplan"] == ["jaxplan.search._common", "jaxplan.grid._moves"]

@@ -35,7 +35,7 @@ multiply-add contracted in one fusion and not in another changes the last bit.
 Backends. :func:`run_batch` packs the problems (window words, problem rows, in the order of
 :mod:`jaxplan.native.layout`) the same way for both backends of ``config.backend`` and then
 runs either the XLA loop below (``"jax"``) or the native C++ kernel on the packed arrays
-(``"native"``, :mod:`jaxplan.apf`: problems independent on the CPU threads; ``"auto"``
+(``"native"``, ``apf/_native.py``: problems independent on the CPU threads; ``"auto"``
 picks it on a CPU when installed, :mod:`jaxplan.backend`). Both give the same bits: the
 rounding that makes a problem's bits independent of the lane count (every product that
 feeds an add, and every square root a division reads, rounded on its own: XLA would
@@ -767,7 +767,7 @@ def run_batch(
     valid = _problems_valid(pb, occ_table, config)
     m = pb.moving_ends.shape[1]
     pf, pi = _pack(pb, h * w, t_cap)
-    if _backend.pick(config.backend, "APF", apf_native.supports(config, m, len(cells))) == "native":
+    if _backend.pick(config.backend, "APF", apf_native.supports(m, len(cells))) == "native":
         out_f, out_i, rec = apf_native.run(
             bits, cells, traj_flat, pb.start, pf, pi, valid, shape=(h, w), config=config, use_traj=use_traj,
             n_moving=m, rows=record_rows(config), n_f=len(LANE_FLOATS), n_i=len(LANE_INTS),
@@ -831,7 +831,7 @@ def force_at(occ, q, goal, params, moving_ends, moving_speed, t, traj_pt, final,
     par = as_f32(params)
     goal = jnp.asarray(goal, jnp.float32)
     t = jnp.asarray(t, jnp.float32)
-    if _backend.pick(config.backend, "APF", apf_native.supports(config, me.shape[0], len(cells))) == "native":
+    if _backend.pick(config.backend, "APF", apf_native.supports(me.shape[0], len(cells))) == "native":
         one = jnp.zeros((1,), jnp.int32)
         pb = Problems(
             one, one, one, q[None], goal[None], APFParams(*(v[None] for v in par)), me[None], ms[None]

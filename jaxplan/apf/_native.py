@@ -39,10 +39,10 @@ MAX_MOVING = layout.MAX_MOVING
 MAX_WINDOW_CELLS = layout.MAX_WINDOW_CELLS
 
 
-def supports(config: APFConfig, n_moving: int = 0, n_cells: int = 0) -> _backend.Support:
+def supports(n_moving: int = 0, n_cells: int = 0) -> _backend.Support:
     """Whether the kernel runs rollouts with ``n_moving`` moving obstacles and a repulsion
     window of ``n_cells`` cells (the kernel's fixed buffers: :data:`MAX_MOVING`,
-    :data:`MAX_WINDOW_CELLS`, i.e. ``rho0_max`` up to 7.5); ``config`` takes no other limit."""
+    :data:`MAX_WINDOW_CELLS`, i.e. ``rho0_max`` up to 7.5); every ``APFConfig`` option runs."""
     if n_moving > MAX_MOVING or n_cells > MAX_WINDOW_CELLS:
         why = f"{n_moving} moving obstacles (at most {MAX_MOVING}), {n_cells} window cells (at most {MAX_WINDOW_CELLS})"
         return _backend.Support(False, why)

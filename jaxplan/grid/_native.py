@@ -15,8 +15,8 @@ axis, of size 1 where it is not mapped, and the kernel broadcasts those axes its
 shared map closed for many starts is passed once). ``max_pocket`` is an input array, so it
 may be traced (and mapped) as in the JAX closing; ``max_sweeps`` is static (an attribute).
 
-:func:`jaxplan.hybrid.prepare` runs it where ``HybridConfig.backend`` resolves to the native
-kernels (:func:`jaxplan.backend.resolve` with kernel ``"closing"``).
+:func:`closed_map` runs it or the JAX closing, as :func:`jaxplan.backend.pick` decides for
+kernel ``"closing"``; :func:`jaxplan.hybrid.prepare` calls it with ``HybridConfig.backend``.
 """
 
 from __future__ import annotations

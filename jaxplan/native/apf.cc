@@ -315,16 +315,15 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   };
   Config cfg;
   SetModel(&cfg, o);
-  const int64_t max_steps = o.max_steps, stall_window = o.stall_window, record = o.record;
-  const int64_t record_every = o.record_every, n_moving = o.n_moving;
   if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
   // the step cap, stall window and recording period size buffers and rows: bounded far above
   // any rollout, so no size computed from them overflows
   constexpr int64_t kMaxCount = int64_t{1} << 40;
-  if (max_steps < 0 || stall_window < 1 || record_every < 1 || max_steps > kMaxCount || stall_window > kMaxCount ||
-      record_every > kMaxCount)
+  if (cfg.max_steps < 0 || cfg.stall_window < 1 || cfg.record_every < 1 || cfg.max_steps > kMaxCount ||
+      cfg.stall_window > kMaxCount || cfg.record_every > kMaxCount)
     return bad("bad config (max_steps, stall_window, record_every)");
-  if (record != kRecordNone && record != kRecordEveryK && record != kRecordFull) return bad("bad record code");
+  if (cfg.record != kRecordNone && cfg.record != kRecordEveryK && cfg.record != kRecordFull)
+    return bad("bad record code");
   const auto sd = start.dimensions();
   if (!Shape(sd, {-1, 2})) return bad("start must be (N, 2)");
   const int64_t n = sd[0];
@@ -332,14 +331,15 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   const auto td = traj.dimensions();
   if (!Shape(td, {-1, 2}) || td[0] < 1) return bad("traj must be (T, 2) with T >= 1");
   const auto pd = pf.dimensions();
-  if (!Shape(pd, {n, kFirstMoving + kNumMovingFloats * n_moving}))
+  if (!Shape(pd, {n, kFirstMoving + kNumMovingFloats * cfg.n_moving}))
     return bad("pf must be (N, goal + parameters + 5 per moving obstacle)");
   cfg.n_pf = pd[1];
   if (!Shape(pi.dimensions(), {n, kNumProblemInts})) return bad("pi must be (N, 3)");
   if (!Shape(valid.dimensions(), {n})) return bad("valid must be (N,)");
   if (!Shape(out_f->dimensions(), {n, kNF}) || !Shape(out_i->dimensions(), {n, kNI})) return bad("output shapes");
-  if (record != kRecordNone) {
-    cfg.rows = record == kRecordFull ? max_steps + 1 : (max_steps + record_every - 1) / record_every + 1;
+  if (cfg.record != kRecordNone) {
+    cfg.rows = cfg.record == kRecordFull ? cfg.max_steps + 1
+                                         : (cfg.max_steps + cfg.record_every - 1) / cfg.record_every + 1;
     if (!Shape(rec->dimensions(), {n * cfg.rows + 1, 2})) return bad("rec must be (N * rows + 1, 2)");
     rec->typed_data()[2 * n * cfg.rows] = 0.0f;
     rec->typed_data()[2 * n * cfg.rows + 1] = 0.0f;
@@ -388,13 +388,12 @@ ffi::Error ForceImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ff
   };
   Config cfg;
   SetModel(&cfg, o);
-  const int64_t n_moving = o.n_moving;
   if (const std::string why = CheckTables(&cfg, bits, cells); !why.empty()) return bad(why);
   const auto qd = q.dimensions();
   if (!Shape(qd, {-1, 2})) return bad("q must be (N, 2)");
   const int64_t n = qd[0];
   const auto bd = bits.dimensions();
-  if (!Shape(pf.dimensions(), {n, kFirstMoving + kNumMovingFloats * n_moving})) return bad("pf shape");
+  if (!Shape(pf.dimensions(), {n, kFirstMoving + kNumMovingFloats * cfg.n_moving})) return bad("pf shape");
   cfg.n_pf = pf.dimensions()[1];
   if (!Shape(t.dimensions(), {n}) || !Shape(final.dimensions(), {n})) return bad("t and final must be (N,)");
   if (!Shape(pi.dimensions(), {n, kNumProblemInts}) || !Shape(traj_pt.dimensions(), {n, 2})) return bad("pi / traj_pt shape");

@@ -23,8 +23,8 @@ JAX adaptation. :func:`trajectory` is one :func:`jax.ffi.ffi_call` with
 closing's does); ``clearance``, ``trim`` and ``spacing`` may be traced and mapped, the
 capacities, ``samples``, ``clear_cap`` and ``mode`` are static.
 :func:`path_stage` picks the kernel or the JAX functions for a backend;
-:func:`jaxplan.hybrid.prepare` calls it with ``HybridConfig.backend`` (the kernel where that
-resolves to the native kernels: :func:`jaxplan.backend.resolve` with kernel ``"trajectory"``).
+:func:`jaxplan.hybrid.prepare` calls it with ``HybridConfig.backend`` (the kernel where
+:func:`jaxplan.backend.pick` picks it for kernel ``"trajectory"``).
 """
 
 from __future__ import annotations

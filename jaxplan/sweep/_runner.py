@@ -1,29 +1,6 @@
-"""Parameter sweeps over thousands of random maps: chunked, resumable, bounded memory.
-
-A sweep is the cartesian product of a set of random problems (``n_maps`` maps of one size,
-drawn from ``jax.random.fold_in(key(seed), i)`` so any map can be regenerated alone: uniform
-clutter of a density with a free start and goal by default, or a structured generator of
-:mod:`jaxplan.maps` with its start and goal in one free component) and a grid of parameter values. Each chunk of maps runs
-as one compiled call: ``vmap`` over the maps, ``vmap`` over the combinations of the kind's
-outer parameters (the shared stage, e.g. the fusion's search and smoothing for each ``w``),
-and inside it every combination of the inner ones (the APF rollouts, which ``vmap`` hands to
-the batch engine of :mod:`jaxplan.apf` as one queue of problems). Changing the values
-never recompiles.
-
-Storage. Results are written chunk by chunk as ``chunk_XXXXX.npz`` (atomic rename) under the
-output folder, beside a ``manifest.json`` holding the spec, the chunk size, the versions and
-the root seed; rerunning the same command skips finished chunks, so an interrupted run loses
-at most the chunks in flight. Nothing accumulates in memory across chunks (a sweep of 10,000
-maps has the peak memory of one of 1,000); :func:`load_results` reads a folder back and
-:func:`write_csv` streams it to CSV chunk by chunk.
-
-Memory. A chunk holds at most ``MAX_RUNS_PER_CHUNK`` runs, fewer if the memory budget
-(``memory_gib``, default 2) asks: the compiled chunk's own estimate (XLA's
-``memory_analysis``: arguments, outputs and temporaries) must fit in half the budget, the
-other half being left to the process (JAX, NumPy, the compiler). Several local devices (e.g. ``--xla_force_host_platform_device_count``
-on a multi-core CPU) each take whole chunks, dispatched side by side. Several processes split
-the chunks (see :mod:`jaxplan.sweep`).
-"""
+"""The sweep's executor: chunk sizing from the compiled chunk's memory estimate, the chunked,
+resumable run over the local devices and processes, and the failure records of chunks that
+raised or crashed. How a sweep runs, is stored and is sized: :mod:`jaxplan.sweep`."""
 
 from __future__ import annotations
 

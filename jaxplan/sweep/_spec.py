@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Int
 
-from jaxplan import maps as structured
+from jaxplan import maps
 from jaxplan.maps import random_problem
 from jaxplan.sweep._kinds import check_spec, get_kind
 
@@ -103,17 +103,17 @@ def check_generator(spec: SweepSpec) -> None:
             (``min_sep``, ``goal_at_wall``) do not take, or options with which the
             generator fails (its message included).
     """
-    if spec.generator not in structured.GENERATORS:
-        raise ValueError(f"generator must be one of {sorted(structured.GENERATORS)}, got {spec.generator!r}")
+    if spec.generator not in maps.GENERATORS:
+        raise ValueError(f"generator must be one of {sorted(maps.GENERATORS)}, got {spec.generator!r}")
     if not isinstance(spec.generator_params, dict):
         raise ValueError(f"generator_params must be a dict, got {spec.generator_params!r}")
     if spec.generator == "clutter" and spec.generator_params:
         raise ValueError("generator clutter takes its density from --density, no generator_params")
-    names = set(inspect.signature(structured.GENERATORS[spec.generator]).parameters) - {"key", "shape"}
+    names = set(inspect.signature(maps.GENERATORS[spec.generator]).parameters) - {"key", "shape"}
     if spec.generator == "mixture":
         base = spec.generator_params.get("base", "traps")
-        if base in structured.GENERATORS:
-            names |= set(inspect.signature(structured.GENERATORS[base]).parameters) - {"key", "shape"}
+        if base in maps.GENERATORS:
+            names |= set(inspect.signature(maps.GENERATORS[base]).parameters) - {"key", "shape"}
     for name in spec.generator_params:
         if name not in names | set(PLACEMENT):
             raise ValueError(
@@ -134,7 +134,7 @@ def _generated(size: int, generator: str, generator_params: dict, key):
     generator."""
     p = dict(generator_params)
     placement = {name: p.pop(name) for name in PLACEMENT if name in p}
-    return structured.problem(key, (size, size), generator, p, **placement)
+    return maps.problem(key, (size, size), generator, p, **placement)
 
 
 def problems_for(

@@ -194,7 +194,6 @@ def surrogate_rollout(
     import jax.numpy as jnp
     from jax import lax
 
-    from jaxplan import apf as pot
     from jaxplan.apf import window_half
 
     sc = surrogate
@@ -208,7 +207,7 @@ def surrogate_rollout(
     if use_traj:
         traj = jnp.asarray(traj, dt)
         n_traj = jnp.asarray(traj.shape[0] if n_traj is None else n_traj, jnp.int32)
-    env = pot.make_env(occ, g, moving_ends, moving_speed, traj=traj, n_traj=n_traj, config=config)
+    env = apf.make_env(occ, g, moving_ends, moving_speed, traj=traj, n_traj=n_traj, config=config)
     n_moving = env.moving_ends.shape[0]
     dt_step = par.step_apf / par.robot_speed  # the real rollout's time per step
     k = window_half(config)
@@ -216,7 +215,7 @@ def surrogate_rollout(
     # the real unit step depends on their ratios only, and so does the surrogate
     gains = (par.k_att, par.k_rep, par.k_att_tra) if use_traj else (par.k_att, par.k_rep)
     delta = sc.delta * jnp.exp(jnp.mean(jnp.log(jnp.maximum(jnp.stack(gains), 1e-6))))
-    d_start = pot.goal_distance(q0, g, par.eps)
+    d_start = apf.goal_distance(q0, g, par.eps)
     l0 = jnp.maximum(d_start, 1.0)
     final_gated = use_traj and config.goal_attraction == "final"
     if use_traj:
@@ -230,12 +229,12 @@ def surrogate_rollout(
             p = par._replace(k_att=par.k_att * p_last) if final_gated else par
         else:
             e, p = env, par
-        return -jax.grad(pot.total_potential)(q, t, jnp.int32(0), e, p, config, shape, use_traj)
+        return -jax.grad(apf.total_potential)(q, t, jnp.int32(0), e, p, config, shape, use_traj)
 
     def step(carry, i):
         q, passed, reached, u_prev, acc = carry
         if use_traj:
-            d_pts = pot.clamped_norm(q[None] - traj, par.eps)
+            d_pts = apf.clamped_norm(q[None] - traj, par.eps)
             near = jax.nn.sigmoid((par.rho0_tra - d_pts) / sc.tau_sub)
             passed = jnp.maximum(passed, jnp.where(inner, near, 1.0))
             incl = jnp.cumprod(passed)
@@ -245,7 +244,7 @@ def surrogate_rollout(
             target = weight @ traj + p_last * last
         else:
             target, p_last = g, jnp.ones((), dt)
-        d_goal = pot.goal_distance(q, g, par.eps)
+        d_goal = apf.goal_distance(q, g, par.eps)
         reached = jnp.maximum(reached, jax.nn.sigmoid((par.goal_tol - d_goal) / sc.tau_goal))
         live = 1.0 - reached
         t = i.astype(dt) * dt_step
@@ -253,18 +252,18 @@ def surrogate_rollout(
         move = live * par.step_apf * u
         clear = _clearance(q, env.occ_pad, k, shape, par.eps, sc.margin)
         if n_moving:
-            pos = pot.moving_positions(env.moving_ends, env.moving_speed, t)
-            clear = jnp.minimum(clear, jnp.min(pot.obstacle_distance(q, pos, par.eps)))
+            pos = apf.moving_positions(env.moving_ends, env.moving_speed, t)
+            clear = jnp.minimum(clear, jnp.min(apf.obstacle_distance(q, pos, par.eps)))
         gap = jnp.maximum(sc.margin - clear, 0.0) / sc.margin
         terms = jnp.stack(
             [
-                pot.clamped_norm(move, 1e-6 * par.step_apf),  # step length
+                apf.clamped_norm(move, 1e-6 * par.step_apf),  # step length
                 jnp.where(i > 0, live * 0.5 * jnp.sum((u - u_prev) ** 2), 0.0),  # turning
                 live * gap * gap,  # clearance
             ]
         )
         q1 = q + move
-        d1 = pot.goal_distance(q1, g, par.eps)
+        d1 = apf.goal_distance(q1, g, par.eps)
         acc = acc + jnp.concatenate([d1[None], terms])
         return (q1, passed, reached, u, acc), q1
 
@@ -273,7 +272,7 @@ def surrogate_rollout(
     carry = (q0, jnp.zeros((n_pts,), dt), jnp.zeros((), dt), u0, jnp.zeros((4,), dt))
     (q_t, _, reached, _, acc), qs = lax.scan(step, carry, jnp.arange(sc.horizon))
     n = jnp.asarray(sc.horizon, dt)
-    d_final = pot.goal_distance(q_t, g, par.eps)
+    d_final = apf.goal_distance(q_t, g, par.eps)
     final = d_final / l0
     mean = acc[0] / n / l0
     excess = (acc[1] - (d_start - d_final)) / l0
