@@ -17,6 +17,12 @@ again from the documented semantics (``jaxplan.search`` module docstring), so a 
   :func:`f32_sum_tolerance` bounds how far a float32 running sum (the search's ``g``) may be
   from it.
 * :func:`legal_moves`: the move graph itself (cells, neighbours, costs) per diagonal rule.
+
+Cost maps (``cost=``, documented in ``jaxplan/grid/_costs.py``): cells of infinite cost are
+obstacles; a move from ``a`` to ``b`` of length ``len`` (1 or ``float32(sqrt 2)``) costs
+``fl32(len * fl32(fl32(cost[a] + cost[b]) * 0.5))`` (rule ``"mean"``) or
+``fl32(len * cost[b])`` (``"entered"``); the heuristic is multiplied by the least free-cell
+cost. :func:`dijkstra_ref` takes the same costs in float64.
 """
 
 from __future__ import annotations
@@ -117,17 +123,49 @@ def heuristic_grid(goal, shape, kind: str) -> np.ndarray:
     raise ValueError(kind)
 
 
-def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corner_cutting") -> RefResult:
-    """Plain heapq weighted A* with jaxplan's documented semantics (see module docstring)."""
+def with_lethal(occ, cost):
+    """The obstacles of a cost map: ``occ`` or infinite cost."""
     occ = np.asarray(occ, bool)
+    return occ if cost is None else occ | np.isinf(np.asarray(cost, np.float32))
+
+
+def least_free_cost(occ, cost) -> np.float32:
+    """The least cost of a free cell (1 if none is free)."""
+    free = np.asarray(cost, np.float32)[~with_lethal(occ, cost)]
+    return F32(free.min()) if free.size else F32(1.0)
+
+
+def move_cost_f32(length, c_from, c_to, rule: str) -> np.float32:
+    """The float32 cost of one move on a cost map (module docstring)."""
+    if rule == "mean":
+        return F32(F32(length) * F32(F32(F32(c_from) + F32(c_to)) * F32(0.5)))
+    if rule == "entered":
+        return F32(F32(length) * F32(c_to))
+    raise ValueError(rule)
+
+
+def astar_ref(
+    occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corner_cutting", cost=None, cost_rule="mean"
+) -> RefResult:
+    """Plain heapq weighted A* with jaxplan's documented semantics (see module docstring);
+    ``cost`` a cost map (``RefResult.cost`` is then the goal's float32 g)."""
+    occ = with_lethal(occ, cost)
     hgt, wid = occ.shape
     sr, sc = int(start[0]), int(start[1])
     gr, gc = int(goal[0]), int(goal[1])
     w = F32(w)
     one_minus_w = F32(F32(1.0) - w)
     hmap = heuristic_grid((gr, gc), (hgt, wid), heuristic)
+    if cost is not None:
+        cells = np.asarray(cost, np.float32)
+        hmap = (hmap * least_free_cost(occ, cost)).astype(F32)
     zero = F32(0.0)
     cost_of = {False: F32(1.0), True: SQRT2_F32}
+
+    def step_cost(r, c, nr, nc, diag):
+        if cost is None:
+            return cost_of[diag]
+        return move_cost_f32(cost_of[diag], cells[r, c], cells[nr, nc], cost_rule)
 
     def key_of(g, h):
         return F32(F32(w * g) + F32(one_minus_w * h))
@@ -160,7 +198,7 @@ def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corne
             nf = nr * wid + nc
             if nf in closed:
                 continue
-            g_new = F32(g_cur + cost_of[diag])
+            g_new = F32(g_cur + step_cost(r, c, nr, nc, diag))
             old = g.get(nf)
             if old is not None and not (g_new < old):
                 continue
@@ -178,17 +216,19 @@ def astar_ref(occ, start, goal, w=0.5, heuristic="euclidean", diagonal="no_corne
     return RefResult(True, float(g[g_flat]), path, expanded, len(seen), path_length_f32(path))
 
 
-def move_graph(occ, diagonal: str = "no_corner_cutting") -> scipy.sparse.csr_matrix:
-    """Sparse ``(H*W, H*W)`` float64 adjacency of the legal moves (cost 1 / sqrt 2).
+def move_graph(occ, diagonal: str = "no_corner_cutting", cost=None, cost_rule="mean") -> scipy.sparse.csr_matrix:
+    """Sparse ``(H*W, H*W)`` float64 adjacency of the legal moves (cost 1 / sqrt 2, times the
+    cell-cost rule in float64 on a cost map).
 
     Vectorised with NumPy slicing of a padded free mask (a second, independent encoding of
     the rules in :func:`legal_moves`; ``tests/test_grid.py`` checks that they agree).
     """
     if diagonal not in DIAGONAL_RULES:
         raise ValueError(diagonal)
-    occ = np.asarray(occ, bool)
+    occ = with_lethal(occ, cost)
     hgt, wid = occ.shape
     free = np.pad(~occ, 1, constant_values=False)
+    cells = None if cost is None else np.asarray(cost, np.float64)
 
     def view(dr, dc):
         return free[1 + dr : 1 + dr + hgt, 1 + dc : 1 + dc + wid]
@@ -205,18 +245,24 @@ def move_graph(occ, diagonal: str = "no_corner_cutting") -> scipy.sparse.csr_mat
         r, c = np.nonzero(ok)
         rows.append(r * wid + c)
         cols.append((r + dr) * wid + (c + dc))
-        vals.append(np.full(r.size, math.sqrt(2.0) if dr and dc else 1.0))
+        length = np.full(r.size, math.sqrt(2.0) if dr and dc else 1.0)
+        if cells is not None:
+            to = cells[r + dr, c + dc]
+            length = length * ((cells[r, c] + to) / 2.0 if cost_rule == "mean" else to)
+        vals.append(length)
     n = hgt * wid
     return scipy.sparse.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
     )
 
 
-def dijkstra_ref(occ, start, diagonal: str = "no_corner_cutting", graph=None) -> np.ndarray:
+def dijkstra_ref(
+    occ, start, diagonal: str = "no_corner_cutting", graph=None, cost=None, cost_rule="mean"
+) -> np.ndarray:
     """float64 optimal costs ``d[row, col]`` from ``start`` (inf where unreachable)."""
     occ = np.asarray(occ, bool)
     hgt, wid = occ.shape
-    graph = move_graph(occ, diagonal) if graph is None else graph
+    graph = move_graph(occ, diagonal, cost, cost_rule) if graph is None else graph
     d = scipy.sparse.csgraph.dijkstra(graph, directed=True, indices=int(start[0]) * wid + int(start[1]))
     return d.reshape(hgt, wid)
 

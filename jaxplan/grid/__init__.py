@@ -30,7 +30,11 @@ table-driven rule applied in nine interleaved phases, so every sweep is a handfu
 whole-array shifts and one gather, and it is exact (it provably keeps every shortest
 distance between the cells it keeps).
 
-The public face of the package; its modules (``_coords``, ``_moves``, ``_preprocess`` and the
+Weighted grids (cost maps, :func:`edge_costs`): a move costs its length times a cell-cost rule
+(``"mean"`` of the two cells, default, or the cost of the cell ``"entered"``); cells of
+infinite cost are obstacles; the heuristics are scaled by the least free-cell cost.
+
+The public face of the package; its modules (``_coords``, ``_moves``, ``_costs``, ``_preprocess`` and the
 native closing ``_native``) are private.
 """
 
@@ -55,6 +59,14 @@ from jaxplan.grid._coords import (
     rc_to_world,
     to_flat,
     world_to_rc,
+)
+from jaxplan.grid._costs import (
+    COST_RULES,
+    as_costs,
+    cost_obstacles,
+    costs_valid,
+    edge_costs,
+    heuristic_scale,
 )
 from jaxplan.grid._moves import (
     DIAGONAL_RULES,
@@ -82,12 +94,14 @@ from jaxplan.grid._preprocess import (
 )
 
 __all__ = [
+    "COST_RULES",
     "DIAGONAL_RULES",
     "HEURISTICS",
     "MOVE_COST",
     "OFFSETS",
     "SQRT2",
     "OCCUPANCY_CONVENTION",
+    "as_costs",
     "as_occupancy",
     "batch_size",
     "cell_of",
@@ -97,10 +111,14 @@ __all__ = [
     "close_concave",
     "closed_map",
     "component_labels",
+    "cost_obstacles",
+    "costs_valid",
     "disc_profile",
     "disc_offsets",
+    "edge_costs",
     "from_flat",
     "heuristic_map",
+    "heuristic_scale",
     "heuristic_value",
     "in_bounds",
     "inflate",

@@ -10,6 +10,9 @@
 //     expansion, plus the one that finds the open list empty), capped at max_steps;
 //   * cost is n_straight + n_diag * float32(sqrt 2) of the returned path rounded once (exact
 //     in int64, one int64 -> float32 conversion), or the goal's float32 g on PATH_OVERFLOW.
+//   * on cost maps (the handler JaxplanAStarCost): a move costs len * ((c_a + c_b) * 0.5) (rule
+//     "mean") or len * c_b ("entered"), each operation rounded to float32 (jaxplan/grid/_costs.py),
+//     the heuristic is multiplied by the lane's h_scale, and cost is the goal's float32 g.
 //
 // Here the open list is a 4-ary heap of (priority, h, flat) entries, one per open node: the
 // heap keeps each node's position, so an improved node's entry is lowered in place
@@ -70,6 +73,8 @@ using jaxplan_native::kSqrt2Numerator;
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
 enum class Heuristic { kEuclidean, kManhattan, kChebyshev, kOctile };
+// how a move is costed: binary maps (1 or sqrt 2), or on a cost map (jaxplan/grid/_costs.py)
+enum class CostRule { kNone, kMean, kEntered };
 enum class Diagonal { kNoCornerCutting, kNoSqueeze, kAllow };
 
 // kDr / kDc: grid.OFFSETS (N, E, S, W, NE, SE, SW, NW); kSideRow / kSideCol: for each
@@ -277,11 +282,14 @@ struct Config {
   bool masks = false;
   float octile_k = 0.0f;  // fl32(fl32(sqrt 2) - 1)
   float sqrt2 = 0.0f;
+  CostRule rule = CostRule::kNone;
 };
 
 // One lane's inputs and outputs (pointers into the batch buffers).
 struct Lane {
   const uint8_t* occ;
+  const float* cells;  // (H, W) cell costs on a cost map, else null
+  float h_scale;      // the heuristic's factor on a cost map (< 0 or NaN: invalid costs)
   const int32_t* start;
   const int32_t* goal;
   float w;
@@ -315,15 +323,17 @@ enum class Move : uint8_t {};
 struct Scratch {
   std::vector<uint8_t> free;  // padded: 1 = free cell of the current map
   std::vector<float> g;       // padded, and one more: a row of four reads one cell past the last
+  std::vector<float> cost;    // padded like g, +inf on the ring: the cell costs of a cost map
   std::vector<Move> move;  // padded
   std::vector<int32_t> touched;  // the cells the current lane opened
   std::vector<int32_t> pos;      // padded: the heap slot of an open cell's entry
   Heap heap;
   std::vector<int32_t> rev;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
+  const float* cost_map = nullptr;  // the costs `cost` was built from
   int64_t h = -1, w = -1;        // the map shape the buffers are laid out for
 
-  void Prepare(const Config& cfg, const uint8_t* occ) {
+  void Prepare(const Config& cfg, const uint8_t* occ, const float* costs) {
     const int64_t pw = cfg.w + 2, pn = (cfg.h + 2) * pw;
     // laid out anew for every other shape, also one with as many padded cells (6 x 1 after
     // 1 x 6): `free` keeps its padding ring only for the shape it was built for
@@ -336,6 +346,8 @@ struct Scratch {
       pos.assign(pn, 0);
       touched.resize(cfg.h * cfg.w);
       map = nullptr;
+      cost.clear();
+      cost_map = nullptr;
     }
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
     heap.clear();
@@ -343,6 +355,13 @@ struct Scratch {
     if (occ != map) {
       for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
+    }
+    if (costs != nullptr && costs != cost_map) {
+      if (cost.empty()) cost.assign(pn + 1, kInf);
+      for (int64_t r = 0; r < cfg.h; ++r) {
+        std::memcpy(cost.data() + (r + 1) * pw + 1, costs + r * cfg.w, static_cast<size_t>(cfg.w) * sizeof(float));
+      }
+      cost_map = costs;
     }
   }
 
@@ -450,6 +469,61 @@ inline void LowerMasks(const float* g, int32_t cur, int32_t pw, float g_cur, flo
 #endif
 }
 
+// The cost of the move to spatial position p (len = 1 or float32 sqrt 2) on a cost map: the
+// float32 operations of jaxplan.grid.edge_costs, in its order (no contraction in this build)
+template <CostRule kRule>
+inline float EdgeCost(float len, float c_from, float c_to) {
+  if constexpr (kRule == CostRule::kMean) {
+    return len * ((c_from + c_to) * 0.5f);
+  } else {
+    return len * c_to;
+  }
+}
+
+// LowerMasks on a cost map: g_cur + EdgeCost(len, cost[cur], cost[cell]) < g of the cell. The
+// costs are read like g (three rows of four, padded with +inf: a move off the map costs +inf).
+template <CostRule kRule>
+inline void LowerMasksCost(const float* g, const float* cost, int32_t cur, int32_t pw, float g_cur, float sqrt2,
+                           unsigned* lower, unsigned* unseen) {
+#if defined(__SSE2__) && !defined(JAXPLAN_ASTAR_SCALAR)
+  const __m128 base = _mm_set1_ps(g_cur);
+  const __m128 len_edge = _mm_setr_ps(sqrt2, 1.0f, sqrt2, 0.0f);
+  const __m128 len_mid = _mm_setr_ps(1.0f, 0.0f, 1.0f, 0.0f);
+  const __m128 c_cur = _mm_set1_ps(cost[cur]);
+  const __m128 half = _mm_set1_ps(0.5f);
+  const auto g_new = [&](__m128 len, const float* c) {
+    const __m128 per_len = kRule == CostRule::kMean ? _mm_mul_ps(_mm_add_ps(c_cur, _mm_loadu_ps(c)), half)
+                                                    : _mm_loadu_ps(c);
+    return _mm_add_ps(base, _mm_mul_ps(len, per_len));
+  };
+  const __m128 inf = _mm_set1_ps(kInf);
+  const __m128 up = _mm_loadu_ps(g + cur - pw - 1);
+  const __m128 row = _mm_loadu_ps(g + cur - 1);
+  const __m128 down = _mm_loadu_ps(g + cur + pw - 1);
+  *lower = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(g_new(len_edge, cost + cur - pw - 1), up)) |
+                                 _mm_movemask_ps(_mm_cmplt_ps(g_new(len_mid, cost + cur - 1), row)) << 4 |
+                                 _mm_movemask_ps(_mm_cmplt_ps(g_new(len_edge, cost + cur + pw - 1), down)) << 8);
+  *unseen = static_cast<unsigned>(_mm_movemask_ps(_mm_cmpeq_ps(up, inf)) |
+                                  _mm_movemask_ps(_mm_cmpeq_ps(row, inf)) << 4 |
+                                  _mm_movemask_ps(_mm_cmpeq_ps(down, inf)) << 8);
+#else
+  unsigned lo = 0, un = 0;
+  for (int r = 0; r < 3; ++r) {
+    const float* q = g + cur + (r - 1) * pw - 1;
+    const float* c = cost + cur + (r - 1) * pw - 1;
+    for (int k = 0; k < 4; ++k) {
+      const bool diag = r != 1 && k != 1;
+      const float len = k == 3 || (r == 1 && k == 1) ? 0.0f : diag ? sqrt2 : 1.0f;
+      const float g_new = g_cur + EdgeCost<kRule>(len, cost[cur], c[k]);
+      lo |= static_cast<unsigned>(g_new < q[k]) << (4 * r + k);
+      un |= static_cast<unsigned>(q[k] == kInf) << (4 * r + k);
+    }
+  }
+  *lower = lo;
+  *unseen = un;
+#endif
+}
+
 // The closed (g = -inf) and opened (g != +inf) masks of a lane. A search that opened more than
 // an eighth of the map is read off g row by row (sixteen cells at a time on x86-64); a smaller
 // one clears the masks and marks the cells it opened.
@@ -500,20 +574,31 @@ inline void WriteMasks(const float* g, int64_t H, int64_t W, const int32_t* touc
   }
 }
 
-template <Heuristic kHeur>
+template <Heuristic kHeur, CostRule kRule>
 void Search(const Config& cfg, const Lane& ln, Scratch& s) {
+  constexpr bool kWeighted = kRule != CostRule::kNone;
   const int64_t H = cfg.h, W = cfg.w, P = cfg.max_path;
   const int64_t PW = W + 2;
   const int64_t sr = ln.start[0], sc = ln.start[1], gr = ln.goal[0], gc = ln.goal[1];
   const float w = ln.w;
-  s.Prepare(cfg, ln.occ);
+  s.Prepare(cfg, ln.occ, kWeighted ? ln.cells : nullptr);
   const uint8_t* fr = s.free.data();
+  const float* cp = kWeighted ? s.cost.data() : nullptr;
+  const float h_scale = ln.h_scale;
+  // the heuristic of a cell from its |row| and |col| differences (exact small integers)
+  const auto heuristic = [&](int32_t dr, int32_t dc) {
+    const float h = HeuristicOfDiff<kHeur>(static_cast<float>(dr), static_cast<float>(dc), cfg.octile_k);
+    if constexpr (kWeighted) {
+      return h * h_scale;
+    } else {
+      return h;
+    }
+  };
   float* g = s.g.data();
   Move* mv = s.move.data();
   int32_t* touched = s.touched.data();
   Heap& heap = s.heap;
   const float one_minus_w = 1.0f - w;
-  const float octile_k = cfg.octile_k;
   const float sqrt2 = cfg.sqrt2;
   const int32_t pw32 = static_cast<int32_t>(PW);
   const int32_t gr32 = static_cast<int32_t>(gr), gc32 = static_cast<int32_t>(gc);
@@ -545,8 +630,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   bool have_held = true;
   {
     // |differences| are exact small integers in float32 (maps are far below 2**24 cells a side)
-    const float h0 = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(static_cast<int32_t>(sr) - gr32)),
-                                            static_cast<float>(std::abs(static_cast<int32_t>(sc) - gc32)), octile_k);
+    const float h0 = heuristic(std::abs(static_cast<int32_t>(sr) - gr32), std::abs(static_cast<int32_t>(sc) - gc32));
     held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
   const RowDivider div(pw32);
@@ -579,7 +663,11 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     // the legal moves that improve their cell (an unseen cell always does, a closed one never;
     // typically two of eight): only these are written and get an entry
     unsigned lower, unseen;
-    LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
+    if constexpr (kWeighted) {
+      LowerMasksCost<kRule>(g, cp, cur, pw32, g_cur, sqrt2, &lower, &unseen);
+    } else {
+      LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
+    }
     // closed only now: the middle row's 16-byte load covers g[cur], and a load wider than a
     // store still in flight cannot take its value from it; it waits for the store to reach
     // the cache (7-10 % faster on 20 x 20 and 64 x 64 maps in this order:
@@ -593,12 +681,15 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     // a cell reached by the move at spatial position p: its g and move written, its entry made
     const auto improve = [&](int p) {
       const int32_t idx = cur + d_sp[p];
-      const float g_new = g_cur + cost_sp[p];
+      float g_new;
+      if constexpr (kWeighted) {
+        g_new = g_cur + EdgeCost<kRule>(cost_sp[p], cp[cur], cp[idx]);
+      } else {
+        g_new = g_cur + cost_sp[p];
+      }
       g[idx] = g_new;
       mv[idx] = static_cast<Move>(p);
-      // |differences| are exact small integers in float32
-      const float hn = HeuristicOfDiff<kHeur>(static_cast<float>(std::abs(dr + (p >> 2))),
-                                              static_cast<float>(std::abs(dc + (p & 3))), octile_k);
+      const float hn = heuristic(std::abs(dr + (p >> 2)), std::abs(dc + (p & 3)));
       return MakeEntry(Priority(w, one_minus_w, g_new, hn), hn, idx);
     };
     // open cells reached more cheaply: their entries are lowered where they are in the heap
@@ -671,7 +762,21 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   }
   *ln.path_len = static_cast<int32_t>(n_cells);
   *ln.status = overflow ? kPathOverflow : kOk;
-  *ln.cost = overflow ? g_goal : CountCost(n_straight, n_diag);
+  *ln.cost = overflow || kWeighted ? g_goal : CountCost(n_straight, n_diag);
+}
+
+template <CostRule kRule>
+void SearchWith(const Config& cfg, const Lane& ln, Scratch& s) {
+  switch (cfg.heuristic) {
+    case Heuristic::kEuclidean:
+      return Search<Heuristic::kEuclidean, kRule>(cfg, ln, s);
+    case Heuristic::kManhattan:
+      return Search<Heuristic::kManhattan, kRule>(cfg, ln, s);
+    case Heuristic::kChebyshev:
+      return Search<Heuristic::kChebyshev, kRule>(cfg, ln, s);
+    case Heuristic::kOctile:
+      return Search<Heuristic::kOctile, kRule>(cfg, ln, s);
+  }
 }
 
 // Kept a function of its own: inlined into the thread pool's lambda (with the lane's set-up
@@ -691,7 +796,8 @@ __attribute__((noinline)) void SolveLane(const Config& cfg, const Lane& ln, Scra
   const auto inside = [&](int64_t r, int64_t c) { return r >= 0 && r < H && c >= 0 && c < W; };
   const float w = ln.w;
   const bool valid = inside(sr, sc) && inside(gr, gc) && ln.occ[sr * W + sc] == 0 &&
-                     ln.occ[gr * W + gc] == 0 && w >= 0.0f && w <= 1.0f;  // false for NaN
+                     ln.occ[gr * W + gc] == 0 && w >= 0.0f && w <= 1.0f &&  // false for NaN
+                     (ln.cells == nullptr || ln.h_scale >= 0.0f);  // a cost map's costs checked
   if (!valid) {
     *ln.status = kInvalidInput;
     if (ln.closed != nullptr) {
@@ -700,30 +806,37 @@ __attribute__((noinline)) void SolveLane(const Config& cfg, const Lane& ln, Scra
     }
     return;
   }
-  switch (cfg.heuristic) {
-    case Heuristic::kEuclidean:
-      return Search<Heuristic::kEuclidean>(cfg, ln, s);
-    case Heuristic::kManhattan:
-      return Search<Heuristic::kManhattan>(cfg, ln, s);
-    case Heuristic::kChebyshev:
-      return Search<Heuristic::kChebyshev>(cfg, ln, s);
-    case Heuristic::kOctile:
-      return Search<Heuristic::kOctile>(cfg, ln, s);
+  switch (cfg.rule) {
+    case CostRule::kNone:
+      return SearchWith<CostRule::kNone>(cfg, ln, s);
+    case CostRule::kMean:
+      return SearchWith<CostRule::kMean>(cfg, ln, s);
+    case CostRule::kEntered:
+      return SearchWith<CostRule::kEntered>(cfg, ln, s);
   }
 }
 
 using jaxplan_native::Broadcast;
 using jaxplan_native::Offset;
 
-ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
-                     ffi::Buffer<ffi::F32> w, std::string_view heuristic, std::string_view diagonal,
-                     int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
-                     ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
-                     ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
-                     ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
-                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
-                     ffi::ResultBuffer<ffi::PRED> opened) {
+// A cost map's inputs (the handler JaxplanAStarCost): cell costs (..., H, W) and the heuristic's
+// factor (...) of each lane
+struct CostInputs {
+  ffi::Buffer<ffi::F32>* cells;
+  ffi::Buffer<ffi::F32>* h_scale;
+  CostRule rule;
+};
+
+ffi::Error AStarRun(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
+                    ffi::Buffer<ffi::F32> w, const CostInputs* costs, std::string_view heuristic,
+                    std::string_view diagonal, int64_t max_steps, int64_t max_path,
+                    ffi::ResultBuffer<ffi::PRED> found, ffi::ResultBuffer<ffi::S32> status,
+                    ffi::ResultBuffer<ffi::F32> cost, ffi::ResultBuffer<ffi::S32> path,
+                    ffi::ResultBuffer<ffi::S32> path_len, ffi::ResultBuffer<ffi::S32> expanded,
+                    ffi::ResultBuffer<ffi::S32> generated, ffi::ResultBuffer<ffi::S32> steps,
+                    ffi::ResultBuffer<ffi::PRED> closed, ffi::ResultBuffer<ffi::PRED> opened) {
   Config cfg;
+  if (costs != nullptr) cfg.rule = costs->rule;
   if (heuristic == "euclidean") cfg.heuristic = Heuristic::kEuclidean;
   else if (heuristic == "manhattan") cfg.heuristic = Heuristic::kManhattan;
   else if (heuristic == "chebyshev") cfg.heuristic = Heuristic::kChebyshev;
@@ -770,6 +883,13 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   if (e.failure()) return e;
   e = jaxplan_native::MakeBroadcast("astar", "w", w.dimensions(), r, batch, none, &b_w);
   if (e.failure()) return e;
+  Broadcast b_cost, b_scale;
+  if (costs != nullptr) {
+    e = jaxplan_native::MakeBroadcast("astar", "cost", costs->cells->dimensions(), r + 2, batch, map, &b_cost);
+    if (e.failure()) return e;
+    e = jaxplan_native::MakeBroadcast("astar", "h_scale", costs->h_scale->dimensions(), r, batch, none, &b_scale);
+    if (e.failure()) return e;
+  }
   // outputs must have exactly the batch shape (no broadcasting)
   const int64_t lanes = jaxplan_native::Lanes(batch);
   const auto exact = [&](std::string_view name, ffi::AnyBuffer::Dimensions dims, const std::vector<int64_t>& tr) {
@@ -803,9 +923,13 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
   const int32_t* start_data = start.typed_data();
   const int32_t* goal_data = goal.typed_data();
   const float* w_data = w.typed_data();
+  const float* cost_data = costs != nullptr ? costs->cells->typed_data() : nullptr;
+  const float* scale_data = costs != nullptr ? costs->h_scale->typed_data() : nullptr;
   const auto lane_at = [&](int64_t i) {
     Lane ln;
     ln.occ = occ_data + Offset(b_occ, batch, i);
+    ln.cells = cost_data != nullptr ? cost_data + Offset(b_cost, batch, i) : nullptr;
+    ln.h_scale = scale_data != nullptr ? scale_data[Offset(b_scale, batch, i)] : 1.0f;
     ln.start = start_data + Offset(b_start, batch, i);
     ln.goal = goal_data + Offset(b_goal, batch, i);
     ln.w = w_data[Offset(b_w, batch, i)];
@@ -832,12 +956,42 @@ ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffe
         thread_local uint64_t last_call = 0;
         if (last_call != call) {
           scratch.map = nullptr;  // a new call may reuse the address of an earlier call's map
+          scratch.cost_map = nullptr;
           last_call = call;
         }
         SolveLane(cfg, lane_at(i), scratch);
       });
   if (!err.empty()) return ffi::Error(ffi::ErrorCode::kResourceExhausted, err);
   return ffi::Error::Success();
+}
+
+ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
+                     ffi::Buffer<ffi::F32> w, std::string_view heuristic, std::string_view diagonal,
+                     int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
+                     ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
+                     ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
+                     ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
+                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
+                     ffi::ResultBuffer<ffi::PRED> opened) {
+  return AStarRun(occ, start, goal, w, nullptr, heuristic, diagonal, max_steps, max_path, found, status, cost, path,
+                  path_len, expanded, generated, steps, closed, opened);
+}
+
+ffi::Error AStarCostImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
+                         ffi::Buffer<ffi::F32> w, ffi::Buffer<ffi::F32> cells, ffi::Buffer<ffi::F32> h_scale,
+                         std::string_view heuristic, std::string_view diagonal, std::string_view cost_rule,
+                         int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
+                         ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
+                         ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
+                         ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
+                         ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
+                         ffi::ResultBuffer<ffi::PRED> opened) {
+  CostInputs costs{&cells, &h_scale, CostRule::kMean};
+  if (cost_rule == "mean") costs.rule = CostRule::kMean;
+  else if (cost_rule == "entered") costs.rule = CostRule::kEntered;
+  else return ffi::Error::InvalidArgument("jaxplan native astar: unknown cost rule " + std::string(cost_rule));
+  return AStarRun(occ, start, goal, w, &costs, heuristic, diagonal, max_steps, max_path, found, status, cost, path,
+                  path_len, expanded, generated, steps, closed, opened);
 }
 
 }  // namespace
@@ -850,6 +1004,30 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStar, AStarImpl,
                                   .Arg<ffi::Buffer<ffi::F32>>()        // w (...)
                                   .Attr<std::string_view>("heuristic")
                                   .Attr<std::string_view>("diagonal")
+                                  .Attr<int64_t>("max_steps")          // < 0: H * W
+                                  .Attr<int64_t>("max_path")
+                                  .Ret<ffi::Buffer<ffi::PRED>>()       // found (...)
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // status
+                                  .Ret<ffi::Buffer<ffi::F32>>()        // cost
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // path (..., P, 2)
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // path_len
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // expanded
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // generated
+                                  .Ret<ffi::Buffer<ffi::S32>>()        // steps
+                                  .Ret<ffi::Buffer<ffi::PRED>>()       // closed (..., H, W) or empty
+                                  .Ret<ffi::Buffer<ffi::PRED>>());     // opened (..., H, W) or empty
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStarCost, AStarCostImpl,
+                              ffi::Ffi::Bind()
+                                  .Arg<ffi::AnyBuffer>()               // occ (..., H, W) bool / uint8, lethal cells set
+                                  .Arg<ffi::Buffer<ffi::S32>>()        // start (..., 2)
+                                  .Arg<ffi::Buffer<ffi::S32>>()        // goal (..., 2)
+                                  .Arg<ffi::Buffer<ffi::F32>>()        // w (...)
+                                  .Arg<ffi::Buffer<ffi::F32>>()        // cost (..., H, W)
+                                  .Arg<ffi::Buffer<ffi::F32>>()        // h_scale (...), < 0: invalid costs
+                                  .Attr<std::string_view>("heuristic")
+                                  .Attr<std::string_view>("diagonal")
+                                  .Attr<std::string_view>("cost_rule")
                                   .Attr<int64_t>("max_steps")          // < 0: H * W
                                   .Attr<int64_t>("max_path")
                                   .Ret<ffi::Buffer<ffi::PRED>>()       // found (...)

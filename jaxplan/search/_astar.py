@@ -157,15 +157,22 @@ def _lex_min(priorities, hs, cols):
 
 
 def expand_step(
-    arrays: SearchArrays, lanes: LaneQuery, moves: Int[Array, "MN"], h: Float[Array, "LN"], shape
+    arrays: SearchArrays,
+    lanes: LaneQuery,
+    moves: Int[Array, "MN"],
+    h: Float[Array, "LN"],
+    shape,
+    edges: Float[Array, "MN8"] | None = None,
 ) -> Expansion:
     """One exact A* expansion for every active lane (the step of :func:`search_batched` and
     of :func:`jaxplan.search.search_refill`).
 
     ``moves`` holds the packed legal moves (:func:`jaxplan.search._common.pack_moves`) of the
     lanes' maps, ``h`` the heuristic of each lane's goal, flat like ``arrays.g``; ``shape``
-    is the static map shape ``(H, W)``. Inactive lanes do masked no-op updates (scatters to
-    a dropped index).
+    is the static map shape ``(H, W)``; ``edges``, on weighted maps, the moves' costs of the
+    lanes' maps (:func:`jaxplan.grid.edge_costs`, flat like ``moves`` times 8), ``None`` for
+    the costs of :data:`jaxplan.grid.MOVE_COST`. Inactive lanes do masked no-op updates
+    (scatters to a dropped index).
     """
     g0, parent0, prio0, row_prio, row_h, row_col = arrays
     n_lanes, ht = row_prio.shape
@@ -194,7 +201,10 @@ def expand_step(
     ok = unpack_moves(moves, lanes.move_base + cur_flat)  # (L, 8)
     nbr_glob = grid.to_flat(nbr, wd, offset=base[:, None])  # (L, 8); see to_flat on the order
     g_cur = g0[cur_glob]
-    g_new = g_cur[:, None] + move_cost[None]
+    if edges is None:
+        g_new = g_cur[:, None] + move_cost[None]
+    else:  # a gathered cost: nothing to contract into a fused multiply-add
+        g_new = g_cur[:, None] + edges.reshape(-1, 8)[lanes.move_base + cur_flat]
     expand = popped & ~is_goal
     g_nbr = g0[nbr_glob]
     closed_nbr = (g_nbr < INF) & (prio0[nbr_glob] == INF)
@@ -268,8 +278,9 @@ class _State(NamedTuple):
     found: Bool[Array, "B"]  # (B,), bool
 
 
-def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarResult:
-    """The search on an explicit batch: ``occ (B, H, W)``, ``start, goal (B, 2)``, ``w (B,)``.
+def _search_batched_impl(occ, start, goal, w, cost=None, *, config: SearchConfig) -> AStarResult:
+    """The search on an explicit batch: ``occ (B, H, W)``, ``start, goal (B, 2)``, ``w (B,)``,
+    on weighted maps ``cost (B, H, W)`` (:mod:`jaxplan.grid`'s cost model).
 
     The loop condition is the scalar ``any(active)``, so no per-step select over the whole
     state is needed (a ``vmap``-ped ``while_loop`` would add one); inactive lanes do masked,
@@ -282,8 +293,16 @@ def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarR
     pcap = config.path_capacity((ht, wd))
     w = jnp.asarray(w, jnp.float32)
     base = jnp.arange(b, dtype=jnp.int32) * n  # (B,) offset of each map in the flat arrays
+    edges = None
+    if cost is not None:
+        cost = jnp.asarray(cost, jnp.float32)
+        occ = grid.cost_obstacles(occ, cost)
+        edges = grid.edge_costs(cost, config.cost_rule).reshape(-1)
     valid, start, goal = valid_queries(occ, start, goal, w)
     hmap = jax.vmap(lambda gl: grid.heuristic_map(gl, (ht, wd), config.heuristic))(goal)  # (B, H, W)
+    if cost is not None:
+        valid = valid & grid.costs_valid(cost)
+        hmap = hmap * grid.heuristic_scale(occ, cost)[:, None, None]
     h_flat = hmap.reshape(-1)
     s_flat = grid.to_flat(start, wd)
     g_flat = grid.to_flat(goal, wd)
@@ -314,7 +333,7 @@ def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarR
 
     def body(s: _State) -> _State:
         active = ~s.done & (s.steps < cap)
-        ex = expand_step(s.arrays, LaneQuery(active, g_flat, w, base, base), moves, h_flat, (ht, wd))
+        ex = expand_step(s.arrays, LaneQuery(active, g_flat, w, base, base), moves, h_flat, (ht, wd), edges)
         return _State(
             arrays=ex.arrays,
             expanded=s.expanded + ex.popped.astype(jnp.int32),
@@ -330,7 +349,7 @@ def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarR
     return AStarResult(
         found=s.found,
         status=search_status(valid, s.found, overflow, s.done),
-        cost=reported_cost(s.found, overflow, g[base + g_flat], path, path_len),
+        cost=reported_cost(s.found, overflow, g[base + g_flat], path, path_len, weighted=cost is not None),
         path=path,
         path_len=path_len,
         expanded=s.expanded,
@@ -342,9 +361,12 @@ def _search_batched_impl(occ, start, goal, w, *, config: SearchConfig) -> AStarR
 
 
 @functools.cache
-def _searches(config: SearchConfig):
+def _searches(config: SearchConfig, weighted: bool = False):
     """``(single, batched)`` searches: ``batched(occ[B,H,W], start[B,2], goal[B,2], w[B])``
-    and its one-map version (see :func:`jaxplan.search._common.batched_pair`)."""
+    (``weighted``: and ``cost[B,H,W]``) and its one-map version (see
+    :func:`jaxplan.search._common.batched_pair`)."""
+    if weighted:
+        return batched_pair(lambda o, s, g, w, c: _search_batched_impl(o, s, g, w, c, config=config))
     return batched_pair(functools.partial(_search_batched_impl, config=config))
 
 
@@ -354,6 +376,7 @@ def search_core(
     goal: Int[Array, "2"],
     w: Float[Array, ""] | float = 0.5,
     *,
+    cost: Float[Array, "H W"] | None = None,
     config: SearchConfig | None = None,
     **options: object,
 ) -> AStarResult:
@@ -368,6 +391,8 @@ def search_core(
         start: ``(2,)`` int ``(row, col)`` cell.
         goal: ``(2,)`` int ``(row, col)`` cell.
         w: the weight of eq. (8), ``()`` float in [0, 1].
+        cost: ``(H, W)`` float32 cell costs (:mod:`jaxplan.grid`'s cost model; a NaN or
+            negative cost gives ``INVALID_INPUT``), or ``None`` for a binary map.
         config: the static options (:class:`~jaxplan.search.SearchConfig`).
         **options: :class:`~jaxplan.search.SearchConfig` fields as keywords
             (``heuristic=...``), replacing the config's.
@@ -378,14 +403,17 @@ def search_core(
     """
     cfg = search_config(config, **options)
     if _backend.pick(cfg.backend, "A*") == "native":
-        return native.native_search_core(occ, start, goal, w, **native_options(cfg))
-    single, _ = _searches(cfg)
-    return single(
+        return native.native_search_core(occ, start, goal, w, cost=cost, **native_options(cfg))
+    single, _ = _searches(cfg, cost is not None)
+    args = [
         jnp.asarray(occ, bool),
         jnp.asarray(start, jnp.int32),
         jnp.asarray(goal, jnp.int32),
         jnp.asarray(w, jnp.float32),
-    )
+    ]
+    if cost is not None:
+        args.append(jnp.broadcast_to(jnp.asarray(cost, jnp.float32), args[0].shape))
+    return single(*args)
 
 
 def search_batched(
@@ -394,6 +422,7 @@ def search_batched(
     goal: Int[Array, "B 2"],
     w: Float[Array, "B"] | float = 0.5,
     *,
+    cost: Float[Array, "B H W"] | Float[Array, "H W"] | None = None,
     config: SearchConfig | None = None,
     **options: object,
 ) -> AStarResult:
@@ -404,6 +433,8 @@ def search_batched(
         start: ``(B, 2)`` int ``(row, col)`` cells.
         goal: ``(B, 2)`` int ``(row, col)`` cells.
         w: the weight, ``()`` or ``(B,)`` float in [0, 1].
+        cost: ``(B, H, W)`` or one ``(H, W)`` float32 cost map for all, or ``None``
+            (binary maps).
         config: the static options (:class:`~jaxplan.search.SearchConfig`).
         **options: its fields as keywords, replacing the config's.
 
@@ -416,23 +447,43 @@ def search_batched(
     """
     cfg = search_config(config, **options)
     b = query_batch(occ, start, goal, w)
+    if cost is not None:
+        check_cost_batch(occ, cost, b)
     if _backend.pick(cfg.backend, "A*") == "native":
-        return native.native_search_batched(occ, start, goal, w, **native_options(cfg))
-    _, batched = _searches(cfg)
+        return native.native_search_batched(occ, start, goal, w, cost=cost, **native_options(cfg))
+    _, batched = _searches(cfg, cost is not None)
     occ = jnp.asarray(occ, bool)
     occ = jnp.broadcast_to(occ, (b,) + occ.shape[-2:])
     w = jnp.broadcast_to(jnp.asarray(w, jnp.float32), (b,))
     start = jnp.asarray(start, jnp.int32).reshape(b, 2)
-    return batched(occ, start, jnp.asarray(goal, jnp.int32).reshape(b, 2), w)
+    args = [occ, start, jnp.asarray(goal, jnp.int32).reshape(b, 2), w]
+    if cost is not None:
+        args.append(jnp.broadcast_to(jnp.asarray(cost, jnp.float32), occ.shape))
+    return batched(*args)
 
 
 _search_jit = jax.jit(search_core, static_argnames=("config",))
 
 
+def check_cost_batch(occ, cost, b: int) -> None:
+    """A batched search's ``cost`` shape: one ``(H, W)`` map for all queries or ``(B, H, W)``
+    of the maps' ``(H, W)``, else ``ValueError`` (shapes only, so traced arrays too)."""
+    c, o = np.shape(cost), np.shape(occ)
+    if len(c) not in (2, 3) or c[-2:] != o[-2:] or (len(c) == 3 and c[0] != b):
+        raise ValueError(
+            f"cost must be one (H, W) cost map for all queries or (Q, H, W) with the maps' (H, W) "
+            f"{tuple(o[-2:])} and Q = {b}, got shape {c}"
+        )
+
+
 def native_options(cfg: SearchConfig) -> dict:
     """The static options of :mod:`jaxplan.search`'s searches, from a config."""
     return dict(
-        heuristic=cfg.heuristic, diagonal=cfg.diagonal, max_expansions=cfg.max_steps, max_path=cfg.max_path
+        heuristic=cfg.heuristic,
+        diagonal=cfg.diagonal,
+        max_expansions=cfg.max_steps,
+        max_path=cfg.max_path,
+        cost_rule=cfg.cost_rule,
     )
 
 
@@ -442,6 +493,7 @@ def astar(
     goal: Int[ArrayLike, "2"] | tuple[int, int],
     w: Float[ArrayLike, ""] | float = 0.5,
     *,
+    cost: Float[ArrayLike, "H W"] | None = None,
     config: SearchConfig | None = None,
     **options: object,
 ) -> AStarResult:
@@ -454,13 +506,19 @@ def astar(
       goal: the goal cell, ``(2,)`` int ``(row, col)``.
       w: weight in [0, 1], ``()``; 0.5 is A*, 1 Dijkstra, 0 greedy best-first. A traced
         array under ``vmap``, so sweeping it never recompiles.
+      cost: a cost map, ``(H, W)`` float32 costs per unit of length (``+inf`` = obstacle,
+        every other cost ``>= 0``), or ``None`` (default) for the binary map; a move costs
+        its length times the mean of its two cells' costs (``cost_rule="mean"``) or the
+        cost of the cell entered (``"entered"``), see :mod:`jaxplan.grid`. ``cost`` is
+        then the path's summed move costs. Traced under ``vmap`` (batched like the map).
       config: static options, :class:`~jaxplan.search.SearchConfig`.
       **options: its fields as keywords, replacing the config's: ``heuristic``
         (``"euclidean"``, the paper's default, ``"manhattan"``, ``"chebyshev"``,
         ``"octile"``), ``diagonal`` (``"no_corner_cutting"``, default, ``"no_squeeze"``,
         ``"allow"``), ``max_steps`` (cap on expansions, default H * W, never hit),
         ``max_path`` (path buffer length, default
-        :func:`~jaxplan.search.default_max_path`), ``backend`` (``"auto"``, default:
+        :func:`~jaxplan.search.default_max_path`), ``cost_rule`` (``"mean"``, default, or
+        ``"entered"``; read only with ``cost``), ``backend`` (``"auto"``, default:
         the native C++ kernel when it is built and JAX runs on the CPU, else the JAX search;
         ``"native"`` or ``"jax"``; both give the same results, bit for bit,
         :mod:`jaxplan.search`); ``max_expansions`` is accepted as the former name of
@@ -474,7 +532,8 @@ def astar(
 
     Raises:
       ValueError: concrete inputs that are not a map, a cell outside the map or on an
-        obstacle, ``w`` outside [0, 1], naming the argument.
+        obstacle (a cell of infinite cost included), ``w`` outside [0, 1], a cost map of
+        another shape or with a NaN or negative cost, naming the argument.
 
     Called with concrete arrays, the inputs are validated first (``ValueError`` naming the
     argument) and a cached jitted search runs. Called on tracers (inside ``jit`` / ``vmap``),
@@ -493,13 +552,20 @@ def astar(
       (2,)
     """
     cfg = search_config(config, **options)
-    if grid.is_traced(occ, start, goal, w):
-        return search_core(occ, start, goal, w, config=cfg)
+    if grid.is_traced(occ, start, goal, w, cost):
+        return search_core(occ, start, goal, w, cost=cost, config=cfg)
     occ_np = grid.as_occupancy(occ)
-    s = grid.check_cell(occ_np, start, "start")
-    g = grid.check_cell(occ_np, goal, "goal")
+    cost_np = None
+    if cost is not None:
+        cost_np = grid.as_costs(cost, occ_np.shape)
+        occ_check = occ_np | np.isinf(cost_np)
+    else:
+        occ_check = occ_np
+    s = grid.check_cell(occ_check, start, "start")
+    g = grid.check_cell(occ_check, goal, "goal")
     wv = grid.check_unit_interval(w, "w")
-    return _search_jit(jnp.asarray(occ_np), jnp.asarray(s), jnp.asarray(g), jnp.float32(wv), config=cfg)
+    args = (jnp.asarray(occ_np), jnp.asarray(s), jnp.asarray(g), jnp.float32(wv))
+    return _search_jit(*args, cost=None if cost_np is None else jnp.asarray(cost_np), config=cfg)
 
 
 __all__ = [

@@ -64,7 +64,7 @@ class AStarResult(NamedTuple):
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding); inf if not found
+    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding; on cost maps the summed move costs); inf if not found
     path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) from start to goal, -1 padded
     path_len: Int[Array, ""]  # (), int32: number of valid rows of `path` (0 if not found)
     expanded: Int[Array, ""]  # (), int32: nodes moved to the closed list (start, goal included)
@@ -95,6 +95,7 @@ class SearchConfig(NamedTuple):
     max_steps: int | None = None  # cap on `steps` (loop iterations); None: the engine's default
     max_path: int | None = None  # path buffer length P; None: default_max_path((H, W))
     backend: str = "auto"  # exact A* only: "auto" (native CPU kernel when built), "native", "jax"
+    cost_rule: str = "mean"  # grid.COST_RULES: a move's cost on a cost map (exact A* only)
 
     def step_cap(self, default: int) -> int:
         """``max_steps``, or ``default`` (the engine's own, e.g. ``H * W``) if unset."""
@@ -127,7 +128,7 @@ def search_config(config: SearchConfig | None = None, **options: object) -> Sear
     Args:
         config: the base configuration (default ``SearchConfig()``).
         **options: fields to replace (``heuristic``, ``diagonal``, ``max_steps``,
-            ``max_path``, ``backend``); ``None`` leaves a field as it is; ``max_expansions``
+            ``max_path``, ``backend``, ``cost_rule``); ``None`` leaves a field as it is; ``max_expansions``
             is accepted as the former name of ``max_steps``.
 
     Returns:
@@ -138,7 +139,7 @@ def search_config(config: SearchConfig | None = None, **options: object) -> Sear
         ValueError: a bad value.
 
     >>> search_config(SearchConfig(max_path=64), heuristic="octile", max_steps=10.0)
-    SearchConfig(heuristic='octile', diagonal='no_corner_cutting', max_steps=10, max_path=64, backend='auto')
+    SearchConfig(heuristic='octile', diagonal='no_corner_cutting', max_steps=10, max_path=64, backend='auto', cost_rule='mean')
     """
     cfg = SearchConfig() if config is None else config
     if not isinstance(cfg, SearchConfig):
@@ -156,6 +157,7 @@ def search_config(config: SearchConfig | None = None, **options: object) -> Sear
     grid.check_choice(cfg.heuristic, grid.HEURISTICS, "heuristic")
     grid.check_choice(cfg.diagonal, grid.DIAGONAL_RULES, "diagonal")
     grid.check_choice(cfg.backend, BACKENDS, "backend")
+    grid.check_choice(cfg.cost_rule, grid.COST_RULES, "cost_rule")
     caps = {}
     for name in ("max_steps", "max_path"):
         v = getattr(cfg, name)
@@ -183,7 +185,7 @@ class SearchResult(NamedTuple):
 
     found: Bool[Array, "..."]  # (), bool: a path to the goal was found
     status: Int[Array, "..."]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, "..."]  # (), float32: path_cost of `path` (one rounding); inf if not found
+    cost: Float[Array, "..."]  # (), float32: path_cost of `path` (one rounding; on cost maps the summed move costs); inf if not found
     path: Int[Array, "... P 2"]  # (max_path, 2), int32: (row, col) start -> goal, -1 padded
     path_len: Int[Array, "..."]  # (), int32: valid rows of `path` (0 if not found)
     expanded: Int[Array, "..."]  # (), int32: nodes expanded (engine docstring), 0 if invalid
@@ -212,10 +214,13 @@ def search_status(valid, found, overflow, finished) -> Int[Array, "..."]:
     ).astype(jnp.int32)
 
 
-def reported_cost(found, overflow, g_goal, path, path_len) -> Float[Array, "..."]:
+def reported_cost(found, overflow, g_goal, path, path_len, weighted: bool = False) -> Float[Array, "..."]:
     """The ``cost`` field: :func:`path_cost` of the returned path where it was ``found``,
     the search's own ``g_goal`` where the buffer ``overflow``-ed (it then holds only part of
-    the path), ``inf`` where not found."""
+    the path), ``inf`` where not found. On a cost map (``weighted``, static) it is ``g_goal``
+    wherever found: the float32 sum of the path's move costs from the start, in path order."""
+    if weighted:
+        return jnp.where(found, g_goal, INF)
     return jnp.where(found, jnp.where(overflow, g_goal, path_cost(path, path_len)), INF)
 
 

@@ -37,7 +37,7 @@ from jaxplan.search._common import BACKENDS, AStarResult, default_max_path, quer
 
 
 @functools.cache
-def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: bool):
+def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: bool, weighted: bool = False):
     """The ``ffi_call`` for a batch shape (``()`` for one map); results in AStarResult order
     (``found`` .. ``closed``, ``opened``), the masks ``(0, 0)`` per lane without ``masks``."""
     b = tuple(batch)
@@ -54,21 +54,46 @@ def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: 
         s(b + (shape if masks else (0, 0)), jnp.bool_),  # closed
         s(b + (shape if masks else (0, 0)), jnp.bool_),  # opened
     )
-    return jax.ffi.ffi_call(_native.target("astar"), out, vmap_method="expand_dims")
+    kernel = "astar_cost" if weighted else "astar"
+    return jax.ffi.ffi_call(_native.target(kernel), out, vmap_method="expand_dims")
 
 
-def _statics(shape, heuristic="euclidean", diagonal="no_corner_cutting", max_expansions=None, max_path=None):
+def _statics(
+    shape,
+    heuristic="euclidean",
+    diagonal="no_corner_cutting",
+    max_expansions=None,
+    max_path=None,
+    cost_rule=None,
+):
     """The kernel's static attributes from the search options (the keywords of
-    :func:`native_search_batched` but ``masks``), checked; returns ``(path rows, attrs)``."""
+    :func:`native_search_batched` but ``masks``), checked; returns ``(path rows, attrs)``;
+    ``cost_rule`` only for the cost-map kernel (``None``: the binary one)."""
     grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
     grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
+    extra = {}
+    if cost_rule is not None:
+        grid.check_choice(cost_rule, grid.COST_RULES, "cost_rule")
+        extra["cost_rule"] = cost_rule
     pcap = default_max_path(shape) if max_path is None else int(max_path)
     if pcap < 1:
         raise ValueError(f"max_path must be >= 1, got {max_path!r}")
     cap = -1 if max_expansions is None else max(0, int(max_expansions))
     return pcap, dict(
-        heuristic=heuristic, diagonal=diagonal, max_steps=np.int64(cap), max_path=np.int64(pcap)
+        heuristic=heuristic, diagonal=diagonal, max_steps=np.int64(cap), max_path=np.int64(pcap), **extra
     )
+
+
+def _cost_inputs(occ, cost):
+    """``(occ, cost, h_scale)`` of the cost-map kernel: the lethal cells added to the
+    occupancy, the costs float32 of its shape, and each map's heuristic factor
+    (:func:`jaxplan.grid.heuristic_scale`), ``-1`` where a cost is NaN or negative (the
+    kernel's ``INVALID_INPUT``). The kernel reads no cost rule of its own but its
+    :func:`jaxplan.grid.edge_costs` entries."""
+    cost = jnp.broadcast_to(jnp.asarray(cost, jnp.float32), occ.shape)
+    obstacles = grid.cost_obstacles(occ, cost)
+    scale = jnp.where(grid.costs_valid(cost), grid.heuristic_scale(obstacles, cost), jnp.float32(-1.0))
+    return obstacles, cost, scale
 
 
 def _check_shapes(occ, start, goal, w, lead: int):
@@ -89,12 +114,13 @@ def _result(outputs) -> AStarResult:
     return AStarResult(*outputs)
 
 
-def native_search_core(occ, start, goal, w, **options) -> AStarResult:
+def native_search_core(occ, start, goal, w, *, cost=None, cost_rule="mean", **options) -> AStarResult:
     """:func:`jaxplan.search.search_core` on the native kernel (one map; ``vmap`` it).
 
-    Same arguments, same :class:`~jaxplan.search.AStarResult`, bit for bit; ``options`` are the
-    static keywords of :func:`native_search_batched` but ``masks`` (``heuristic``,
-    ``diagonal``, ``max_expansions``, ``max_path``). Invalid cells and weights give
+    Same arguments, same :class:`~jaxplan.search.AStarResult`, bit for bit; ``cost`` an
+    ``(H, W)`` cost map or ``None``; ``options`` are the static keywords of
+    :func:`native_search_batched` but ``masks`` (``heuristic``, ``diagonal``,
+    ``max_expansions``, ``max_path``). Invalid cells, weights and costs give
     ``INVALID_INPUT`` per lane; wrong shapes a ``ValueError``.
     """
     _native.ensure_loaded()
@@ -104,8 +130,14 @@ def native_search_core(occ, start, goal, w, **options) -> AStarResult:
     w = jnp.asarray(w, jnp.float32)
     _check_shapes(occ, start, goal, w, 0)
     shape = tuple(occ.shape)
-    pcap, attrs = _statics(shape, **options)
-    return _result(_call((), shape, pcap, True)(occ, start, goal, w, **attrs))
+    if cost is None:
+        pcap, attrs = _statics(shape, **options)
+        return _result(_call((), shape, pcap, True)(occ, start, goal, w, **attrs))
+    if np.shape(cost) != shape:
+        raise ValueError(f"cost must have the map's shape {shape}, got {np.shape(cost)}")
+    pcap, attrs = _statics(shape, cost_rule=cost_rule, **options)
+    occ, cost, scale = _cost_inputs(occ, cost)
+    return _result(_call((), shape, pcap, True, True)(occ, start, goal, w, cost, scale, **attrs))
 
 
 def native_search_batched(
@@ -119,11 +151,14 @@ def native_search_batched(
     max_expansions: int | None = None,
     max_path: int | None = None,
     masks: bool = True,
+    cost=None,
+    cost_rule: str = "mean",
 ) -> AStarResult:
     """:func:`native_search_core` on an explicit leading batch axis ``B``; ``occ`` is ``(B, H, W)``
     or one shared ``(H, W)`` map (passed once, not copied per lane), ``w`` a scalar or
-    ``(B,)``. ``masks=False`` skips the ``(B, H, W)`` closed / opened masks (returned as
-    ``(B, 0, 0)``: no per-lane map-sized output)."""
+    ``(B,)``, ``cost`` ``None``, one ``(H, W)`` cost map or ``(B, H, W)``. ``masks=False``
+    skips the ``(B, H, W)`` closed / opened masks (returned as ``(B, 0, 0)``: no per-lane
+    map-sized output)."""
     _native.ensure_loaded()
     occ = jnp.asarray(occ, bool)
     b = query_batch(occ, start, goal, w)
@@ -134,8 +169,19 @@ def native_search_batched(
         occ = occ[None]  # broadcast by the kernel
     _check_shapes(occ, start, goal, w, 1)
     shape = tuple(occ.shape[-2:])
-    pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
-    return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, **attrs))
+    if cost is None:
+        pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
+        return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, **attrs))
+    cost = jnp.asarray(cost, jnp.float32)
+    if cost.ndim == 2:
+        cost = cost[None]
+    if cost.ndim != 3 or cost.shape[1:] != shape or cost.shape[0] not in (1, b):
+        raise ValueError(f"cost must be (H, W) or (B, H, W) with (H, W) = {shape} and B = {b}, got {cost.shape}")
+    if cost.shape[0] != occ.shape[0]:  # one of them per query: both per query
+        occ, cost = (jnp.broadcast_to(a, (b,) + shape) for a in (occ, cost))
+    pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path, cost_rule)
+    occ, cost, scale = _cost_inputs(occ, cost)
+    return _result(_call((b,), shape, pcap, masks, True)(occ, start, goal, w, cost, scale, **attrs))
 
 
 def supports(mode: str) -> _backend.Support:

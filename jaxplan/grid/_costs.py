@@ -1,0 +1,165 @@
+"""The cost model of weighted grids: what a move costs on a cost map.
+
+A cost map is a float32 array ``cost[row, col]`` beside the occupancy: the cost per unit of
+length of crossing the cell. Cells whose cost is ``+inf`` are obstacles (lethal), as are the
+occupancy's; every other cost must be ``>= 0`` (a negative or NaN cost is an invalid input).
+A binary map is the cost map of ones, and gives the unweighted search bit for bit.
+
+A legal move from cell ``a`` to its neighbour ``b`` (the diagonal rule as on binary maps,
+applied to the obstacles above) costs its length times a cell-cost rule, in float32:
+
+* ``"mean"`` (default): ``len * ((cost[a] + cost[b]) * 0.5)``, each operation rounded to
+  float32, the rule of scikit-image's ``MCP_Geometric``: half of each cell is crossed, so a
+  path costs the same in both directions (the paper's path-symmetry metric stays
+  meaningful) and the start and goal cells count half each;
+* ``"entered"``: ``len * cost[b]``, the cost of the cell entered (pyastar2d's rule): the
+  start cell is free of charge and the goal cell paid in full.
+
+``len`` is 1 for a straight move and ``float32(sqrt 2)`` for a diagonal one
+(:data:`jaxplan.grid.MOVE_COST`). The heuristics are scaled by the least cost of a free
+cell (:func:`heuristic_scale`): each move costs at least ``len`` times that, so the scaled
+heuristics stay admissible and consistent and ``w = 0.5`` stays exact.
+
+JAX adaptation. :func:`edge_costs` tabulates the eight moves' costs of every cell once,
+before a search, in the layout the searches gather from (eight floats per cell): the
+search loop adds a gathered value to ``g`` and never multiplies, so no fused multiply-add
+can change its bits, and the native kernel computes the same table entries with the same
+float32 operations (``jaxplan/native/astar.cc``, built without contraction).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Shaped
+
+from jaxplan._checks import check_choice
+from jaxplan.grid._moves import MOVE_COST, OFFSETS, shift
+
+COST_RULES = ("mean", "entered")
+"""The cell-cost rules of a move (see the module docstring): ``"mean"`` (default) and ``"entered"``."""
+
+CostRule = Literal["mean", "entered"]
+
+
+def cost_obstacles(occ: Bool[Array, "*B H W"], cost: Float[Array, "*B H W"]) -> Bool[Array, "*B H W"]:
+    """The obstacles of a weighted map: the occupancy's and the cells of infinite cost.
+
+    Args:
+        occ: ``(..., H, W)`` bool, ``True`` = obstacle.
+        cost: ``(..., H, W)`` float32 cell costs (broadcast against ``occ``).
+
+    Returns:
+        ``(..., H, W)`` bool.
+
+    >>> cost_obstacles(jnp.array([[False, True, False]]), jnp.array([[1.0, 1.0, jnp.inf]])).tolist()
+    [[False, True, True]]
+    """
+    return jnp.asarray(occ, bool) | (jnp.asarray(cost, jnp.float32) == jnp.inf)
+
+
+def costs_valid(cost: Float[Array, "*B H W"]) -> Bool[Array, "*B"]:
+    """Whether every cell cost of each map is ``>= 0`` or ``+inf`` (``False`` for NaN or a
+    negative cost): the lanes whose search may run.
+
+    Args:
+        cost: ``(..., H, W)`` float32 cell costs.
+
+    Returns:
+        ``(...)`` bool.
+    """
+    return jnp.all(jnp.asarray(cost, jnp.float32) >= 0.0, axis=(-2, -1))
+
+
+def heuristic_scale(obstacles: Bool[Array, "*B H W"], cost: Float[Array, "*B H W"]) -> Float[Array, "*B"]:
+    """The least cost of a free cell of each map (1 where no cell is free): the factor of the
+    heuristics on that map, so that they stay admissible.
+
+    Args:
+        obstacles: ``(..., H, W)`` bool, the weighted map's obstacles (:func:`cost_obstacles`).
+        cost: ``(..., H, W)`` float32 cell costs.
+
+    Returns:
+        ``(...)`` float32.
+
+    >>> float(heuristic_scale(jnp.array([[True, False, False]]), jnp.array([[0.5, 3.0, 2.0]])))
+    2.0
+    """
+    c = jnp.where(obstacles, jnp.inf, jnp.asarray(cost, jnp.float32))
+    m = jnp.min(c, axis=(-2, -1))
+    return jnp.where(m == jnp.inf, jnp.float32(1.0), m)
+
+
+def edge_costs(cost: Float[Array, "*B H W"], rule: str = "mean") -> Float[Array, "*B H W 8"]:
+    """The cost of each of the eight moves (:data:`jaxplan.grid.OFFSETS`) out of every cell.
+
+    Entries of moves that leave the map are ``inf``; a move's legality (obstacles, the
+    diagonal rule) is not decided here but by :func:`jaxplan.grid.move_mask` on
+    :func:`cost_obstacles`.
+
+    Args:
+        cost: ``(..., H, W)`` float32 cell costs.
+        rule: ``"mean"`` or ``"entered"`` (:data:`COST_RULES`, static).
+
+    Returns:
+        ``(..., H, W, 8)`` float32: entry ``[r, c, k]`` is the cost of the move ``OFFSETS[k]``
+        from ``(r, c)``.
+
+    >>> e = edge_costs(jnp.array([[1.0, 3.0]]))
+    >>> float(e[0, 0, 1]), float(e[0, 1, 3])  # east from (0, 0), west from (0, 1)
+    (2.0, 2.0)
+    >>> float(edge_costs(jnp.array([[1.0, 3.0]]), "entered")[0, 0, 1])
+    3.0
+    """
+    check_choice(rule, COST_RULES, "cost_rule")
+    c = jnp.asarray(cost, jnp.float32)
+    out = []
+    for k, (dr, dc) in enumerate(OFFSETS.tolist()):
+        nb = shift(c, dr, dc, fill=jnp.inf)
+        per_len = (c + nb) * jnp.float32(0.5) if rule == "mean" else nb
+        out.append(jnp.float32(MOVE_COST[k]) * per_len)
+    return jnp.stack(out, axis=-1)
+
+
+def as_costs(cost: Shaped[ArrayLike, "H W"], shape: tuple[int, ...], name: str = "cost") -> np.ndarray:
+    """A concrete cost map checked at a public door: float32 of the map's ``shape``, every
+    cost ``>= 0`` or ``+inf``.
+
+    Args:
+        cost: the cell costs (any real dtype).
+        shape: the shape the costs must have (the map's).
+        name: the argument's name, for the message.
+
+    Returns:
+        The float32 NumPy array.
+
+    Raises:
+        ValueError: a shape that is not the map's, a NaN or a negative cost, naming ``name``.
+    """
+    a = np.asarray(cost)
+    if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)) or a.dtype == bool:
+        raise ValueError(f"{name} must be real numbers (float32 cell costs), got dtype {a.dtype}")
+    if a.shape != tuple(shape):
+        raise ValueError(f"{name} must have the map's shape {tuple(shape)}, got {a.shape}")
+    a = a.astype(np.float32)
+    bad = ~(a >= 0.0)
+    if bad.any():
+        r, c = np.argwhere(bad)[0][-2:]
+        raise ValueError(
+            f"{name} must be >= 0 or +inf (an obstacle) in every cell, got {a[..., r, c].ravel()[0]} "
+            f"at (row {r}, col {c}) ({int(bad.sum())} such cells)"
+        )
+    return a
+
+
+__all__ = [
+    "COST_RULES",
+    "CostRule",
+    "as_costs",
+    "cost_obstacles",
+    "costs_valid",
+    "edge_costs",
+    "heuristic_scale",
+]
