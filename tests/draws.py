@@ -29,3 +29,51 @@ def random_problems(
     top = np.argsort(-scores, axis=1, kind="stable")[:, :2]
     cells = np.stack([top // w, top % w], axis=-1).astype(np.int32)
     return occ, cells[:, 0], cells[:, 1]
+
+
+COST_KINDS = ("uniform", "terrain", "inflated")
+"""The cost-map draws of :func:`random_costs`."""
+
+
+def random_costs(seed: int, occ: np.ndarray, kind: str, lethal: float = 0.05) -> np.ndarray:
+    """float32 cost maps ``(n, H, W)`` for the maps ``occ (n, H, W)``, costs in [1, 100] and
+    a fraction ``lethal`` of cells ``+inf``:
+
+    * ``"uniform"``: each cell's cost uniform in [1, 100];
+    * ``"terrain"``: white noise smoothed by repeated 3 x 3 box filters, scaled to [1, 100];
+    * ``"inflated"``: ``1 + 99 * exp(-d / 2)`` of the Chebyshev distance ``d`` (cells) to the
+      nearest obstacle, as an inflation layer (costs near walls high).
+    """
+    rng = np.random.default_rng(seed)
+    n, h, w = occ.shape
+    if kind == "uniform":
+        c = 1.0 + 99.0 * rng.random((n, h, w))
+    elif kind == "terrain":
+        x = rng.random((n, h, w))
+        for _ in range(4):
+            p = np.pad(x, ((0, 0), (1, 1), (1, 1)), mode="edge")
+            x = (
+                sum(p[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] for dr in (-1, 0, 1) for dc in (-1, 0, 1))
+                / 9.0
+            )
+        lo = x.min(axis=(1, 2), keepdims=True)
+        hi = x.max(axis=(1, 2), keepdims=True)
+        c = 1.0 + 99.0 * (x - lo) / np.maximum(hi - lo, 1e-12)
+    elif kind == "inflated":
+        d = np.where(occ, 0, h + w).astype(np.int64)
+        for _ in range(h + w):  # Chebyshev distance by relaxation
+            p = np.pad(d, ((0, 0), (1, 1), (1, 1)), constant_values=h + w)
+            nb = np.min(
+                [p[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] for dr in (-1, 0, 1) for dc in (-1, 0, 1)],
+                axis=0,
+            )
+            new = np.minimum(d, nb + 1)
+            if np.array_equal(new, d):
+                break
+            d = new
+        c = 1.0 + 99.0 * np.exp(-d / 2.0)
+    else:
+        raise ValueError(kind)
+    c = c.astype(np.float32)
+    c[rng.random((n, h, w)) < lethal] = np.inf
+    return c

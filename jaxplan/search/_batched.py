@@ -154,6 +154,20 @@ def chunk_search(mode: str, shared: bool, config: SearchConfig):
     return jax.jit(one)
 
 
+@functools.cache
+def cost_chunk_search(config: SearchConfig):
+    """The jitted exact search of one chunk on cost maps, ``f(occ, starts, goals, w, cost)
+    -> SearchResult`` (``occ`` and ``cost`` each ``(H, W)`` shared or ``(B, H, W)``)."""
+
+    def one(o, s, g, w, c):
+        b = s.shape[0]
+        o = jnp.broadcast_to(o, (b,) + o.shape[-2:])
+        c = jnp.broadcast_to(c, (b,) + c.shape[-2:])
+        return search_fields(search_batched(o, s, g, w, cost=c, config=config))
+
+    return jax.jit(one)
+
+
 def refill_split(todo, lanes: int, n_dev: int):
     """``(parts, lanes, npad)``: the queue ``todo`` split over ``n_dev`` devices (interleaved,
     so each part stays hardest-first), the lane count and one padded queue length for all
@@ -268,6 +282,7 @@ def plan_batch(
     refill: bool = False,
     devices: Sequence[jax.Device] | None = None,
     progress: bool = False,
+    cost: Float[ArrayLike, "H W"] | Float[ArrayLike, "Q H W"] | None = None,
     config: SearchConfig | None = None,
     **options: object,
 ) -> BatchResult:
@@ -296,6 +311,10 @@ def plan_batch(
         ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` to get N CPU devices.
       progress: a progress bar (stderr) over the searched queries, advanced as each chunk
         (with ``refill``: each device's queue) comes back.
+      cost: cost maps (:mod:`jaxplan.grid`'s cost model), ``(H, W)`` shared by all queries or
+        ``(Q, H, W)``, float32 costs ``>= 0`` or ``+inf`` (an obstacle); ``None`` (default):
+        binary maps. Mode ``"exact"`` without ``refill`` only; ``cost`` is then each path's
+        summed move costs.
       config: the static search options (:class:`~jaxplan.search.SearchConfig`).
       **options: its fields as keywords, replacing the config's:
         ``heuristic``, ``diagonal``, ``max_steps``, the loop cap of the mode (expansions /
@@ -334,6 +353,13 @@ def plan_batch(
     occ = np.asarray(occ, bool)
     starts, goals, w = np.asarray(starts), np.asarray(goals), np.asarray(w, np.float32)
     q = query_batch(occ, starts, goals, w, names=("occ", "starts", "goals", "w"))
+    if cost is not None:
+        if mode != "exact" or refill:
+            raise ValueError("cost maps need mode 'exact' without refill")
+        from jaxplan.search._astar import check_cost_batch
+
+        check_cost_batch(occ, cost, q)
+        cost = grid.as_costs(cost, np.shape(cost))
     starts = starts.astype(np.int32).reshape(q, 2)
     goals = goals.astype(np.int32).reshape(q, 2)
     shared = occ.ndim == 2
@@ -350,6 +376,8 @@ def plan_batch(
         kw = dict(
             heuristic=config.heuristic, diagonal=config.diagonal, max_steps=config.max_steps, max_path=pcap
         )
+        if cost is not None:
+            kw.update(cost=cost, cost_rule=config.cost_rule)
         fields, n_calls = native.plan_queries(
             occ, starts, goals, wq, **kw, chunk=chunk, progress=progress, device=devs[0]
         )
@@ -358,6 +386,10 @@ def plan_batch(
             **fields, useful_fraction=1.0, n_chunks=n_calls, n_screened=n_invalid, backend="native"
         )
     config = config._replace(backend="jax")  # the chunks below run the JAX search
+    cost_maps = cost
+    if cost is not None:  # screened on the obstacles of the cost maps (lethal cells added)
+        occ = occ | np.isinf(cost)
+        shared = occ.ndim == 2
 
     if screen_unreachable:
         valid, reach = screen(occ, starts, goals, config.diagonal, method=screen_method)
@@ -365,6 +397,8 @@ def plan_batch(
         valid = np.ones(q, bool)
         reach = np.ones(q, bool)
     valid = valid & weight_ok(wq)
+    if cost_maps is not None and cost_maps.ndim == 3:  # as_costs refused every bad value
+        valid = valid & np.all(cost_maps >= 0, axis=(1, 2))
     todo = np.flatnonzero(valid & reach)
     if group:
         d = difficulty(starts[todo], goals[todo])
@@ -408,8 +442,10 @@ def plan_batch(
         for part, res in runs:
             store(part, search_fields(res), int(res.iterations) * lanes)
     elif b:
-        fn = chunk_search(mode, shared, config)
+        fn = chunk_search(mode, shared, config) if cost_maps is None else cost_chunk_search(config)
         occ_dev = [jax.device_put(occ, d) for d in devs] if shared else None
+        cost_shared = cost_maps is not None and cost_maps.ndim == 2
+        cost_dev = [jax.device_put(cost_maps, d) for d in devs] if cost_shared else None
         pending = []
 
         def collect():
@@ -422,7 +458,11 @@ def plan_batch(
             idx = todo[lo : lo + b]
             pad = np.concatenate([idx, np.full(b - len(idx), idx[-1])])
             o = occ_dev[k] if shared else occ[pad]
-            args = jax.device_put((o, starts[pad], goals[pad], wq[pad], np.float32(delta)), devs[k])
+            if cost_maps is None:
+                extra = np.float32(delta)
+            else:
+                extra = cost_dev[k] if cost_shared else cost_maps[pad]
+            args = jax.device_put((o, starts[pad], goals[pad], wq[pad], extra), devs[k])
             pending.append((idx, fn(*args)))  # asynchronous: one chunk in flight per device
             if len(pending) == len(devs):
                 collect()
@@ -441,6 +481,7 @@ __all__ = [
     "MODES",
     "BatchResult",
     "chunk_search",
+    "cost_chunk_search",
     "default_chunk",
     "difficulty",
     "enclosed",

@@ -64,7 +64,9 @@ class AStarResult(NamedTuple):
 
     found: Bool[Array, ""]  # (), bool: a path to the goal was found
     status: Int[Array, ""]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, ""]  # (), float32: path_cost of `path` (one rounding; on cost maps the summed move costs); inf if not found
+    cost: Float[
+        Array, ""
+    ]  # (), float32: path_cost of `path` (one rounding; on cost maps the summed move costs); inf if not found
     path: Int[Array, "P 2"]  # (max_path, 2), int32: (row, col) from start to goal, -1 padded
     path_len: Int[Array, ""]  # (), int32: number of valid rows of `path` (0 if not found)
     expanded: Int[Array, ""]  # (), int32: nodes moved to the closed list (start, goal included)
@@ -185,7 +187,9 @@ class SearchResult(NamedTuple):
 
     found: Bool[Array, "..."]  # (), bool: a path to the goal was found
     status: Int[Array, "..."]  # (), int32: a jaxplan.Status code
-    cost: Float[Array, "..."]  # (), float32: path_cost of `path` (one rounding; on cost maps the summed move costs); inf if not found
+    cost: Float[
+        Array, "..."
+    ]  # (), float32: path_cost of `path` (one rounding; on cost maps the summed move costs); inf if not found
     path: Int[Array, "... P 2"]  # (max_path, 2), int32: (row, col) start -> goal, -1 padded
     path_len: Int[Array, "..."]  # (), int32: valid rows of `path` (0 if not found)
     expanded: Int[Array, "..."]  # (), int32: nodes expanded (engine docstring), 0 if invalid

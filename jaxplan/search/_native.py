@@ -176,7 +176,9 @@ def native_search_batched(
     if cost.ndim == 2:
         cost = cost[None]
     if cost.ndim != 3 or cost.shape[1:] != shape or cost.shape[0] not in (1, b):
-        raise ValueError(f"cost must be (H, W) or (B, H, W) with (H, W) = {shape} and B = {b}, got {cost.shape}")
+        raise ValueError(
+            f"cost must be (H, W) or (B, H, W) with (H, W) = {shape} and B = {b}, got {cost.shape}"
+        )
     if cost.shape[0] != occ.shape[0]:  # one of them per query: both per query
         occ, cost = (jnp.broadcast_to(a, (b,) + shape) for a in (occ, cost))
     pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path, cost_rule)
@@ -197,19 +199,22 @@ def supports(mode: str) -> _backend.Support:
 PLAN_CALL_BYTES = 1 << 26
 
 
-def queries_per_call(q: int, shape, max_path: int, shared: bool) -> int:
+def queries_per_call(q: int, shape, max_path: int, shared: bool, cost_per_query: bool = False) -> int:
     """Queries per kernel call of :func:`plan_queries`: :data:`PLAN_CALL_BYTES` of per-query
-    buffers (the path output, and the map when each query has its own), at most ``q``."""
-    per_query = 8 * int(max_path) + (0 if shared else int(shape[0]) * int(shape[1]))
+    buffers (the path output, the map when each query has its own, and with
+    ``cost_per_query`` its float32 cost map and its map of obstacles), at most ``q``."""
+    cells = int(shape[0]) * int(shape[1])
+    per_query = 8 * int(max_path) + (0 if shared else cells) + (5 * cells if cost_per_query else 0)
     return max(1, min(int(q), PLAN_CALL_BYTES // per_query))
 
 
 @functools.cache
-def plan_fn(heuristic, diagonal, max_steps, max_path):
+def plan_fn(heuristic, diagonal, max_steps, max_path, cost_rule=None):
     """The jitted batched call :func:`plan_queries` makes (cached per static options):
-    ``fn(occ, starts, goals, w)`` returns the result fields as a tuple."""
+    ``fn(occ, starts, goals, w)`` (with a ``cost_rule``: ``fn(occ, starts, goals, w, cost)``)
+    returns the result fields as a tuple."""
 
-    def run(o, s, g, w):
+    def run(o, s, g, w, c=None):
         r = native_search_batched(
             o,
             s,
@@ -220,6 +225,8 @@ def plan_fn(heuristic, diagonal, max_steps, max_path):
             max_expansions=max_steps,
             max_path=max_path,
             masks=False,
+            cost=c,
+            cost_rule=cost_rule or "mean",
         )
         return r.found, r.status, r.cost, r.path, r.path_len, r.expanded, r.generated, r.steps
 
@@ -239,6 +246,8 @@ def plan_queries(
     chunk=None,
     progress=False,
     device=None,
+    cost=None,
+    cost_rule="mean",
 ):
     """All queries of :func:`~jaxplan.search.plan_batch` on the kernel, in input order.
 
@@ -248,7 +257,8 @@ def plan_queries(
     counts of the search that proved it (the JAX driver reports 0 for a screened query);
     invalid queries get ``INVALID_INPUT`` from the kernel. Queries go in calls of ``chunk``
     (default: :data:`PLAN_CALL_BYTES` of per-query buffers), the last one padded so that one
-    compilation serves all. Returns ``(fields, n_calls)``, ``fields`` a dict of NumPy arrays.
+    compilation serves all; ``cost`` (NumPy ``(H, W)`` or ``(Q, H, W)``, or ``None``) goes
+    likewise. Returns ``(fields, n_calls)``, ``fields`` a dict of NumPy arrays.
     """
     from jaxplan._progress import bar as tqdm
 
@@ -257,11 +267,15 @@ def plan_queries(
     shared = occ.ndim == 2
     h, wd = occ.shape[-2:]
     b = max(1, min(int(chunk), q)) if chunk is not None else queries_per_call(q, (h, wd), max_path, shared)
-    fn = plan_fn(heuristic, diagonal, max_steps, max_path)
+    fn = plan_fn(heuristic, diagonal, max_steps, max_path, None if cost is None else cost_rule)
+    cost_shared = cost is not None and np.ndim(cost) == 2
+    if cost is not None and not cost_shared and chunk is None:
+        b = queries_per_call(q, (h, wd), max_path, shared, cost_per_query=True)
     names = ("found", "status", "cost", "path", "path_len", "expanded", "generated", "steps")
     out = {}
     n_calls = 0
     o_dev = jax.device_put(occ, device) if shared else None
+    c_dev = jax.device_put(np.asarray(cost, np.float32), device) if cost_shared else None
     bar = tqdm(total=q, disable=not progress, desc="plan_batch exact (native)", unit="query")
 
     def part(a, lo, hi):
@@ -272,7 +286,10 @@ def plan_queries(
     for lo in range(0, q, b):
         hi = min(q, lo + b)
         o = o_dev if shared else part(occ, lo, hi)
-        args = jax.device_put((o, *(part(a, lo, hi) for a in (starts, goals, w))), device)
+        args = [o, *(part(a, lo, hi) for a in (starts, goals, w))]
+        if cost is not None:
+            args.append(c_dev if cost_shared else part(cost, lo, hi))
+        args = jax.device_put(tuple(args), device)
         for name, val in zip(names, fn(*args)):
             val = np.asarray(val)
             if name not in out:
