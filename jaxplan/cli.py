@@ -38,6 +38,7 @@ import argparse
 import csv
 import importlib
 import json
+import math
 import os
 import shlex
 import sys
@@ -167,6 +168,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--invert", action="store_true", help="images: light cells are obstacles")
     p.add_argument(
         "--unknown-free", action="store_true", help="ROS maps: unknown cells are free (default obstacle)"
+    )
+    p.add_argument(
+        "--costs",
+        action="store_true",
+        help="read the map file's values as costs (jaxplan.maps.read_costmap: nav2 costmaps with mode raw,"
+        " map_server scale / trinary, images, float .npy layers) and plan on them (astar)",
+    )
+    p.add_argument(
+        "--cost-scale",
+        type=float,
+        default=4.0,
+        help="with --costs: a cell costs 1 + SCALE * layer per unit of length (layer 0 free .. 1 most"
+        " costly); default 4",
+    )
+    p.add_argument(
+        "--cost-rule",
+        default="mean",
+        choices=("mean", "entered"),
+        help="with --costs: a move costs its length times the mean of its two cells' costs (default) or"
+        " the cost of the cell entered",
     )
     p.add_argument(
         "--out",
@@ -373,7 +394,20 @@ def _cmd_plan(args) -> int:
     map_path = input_path(args.map)
     ext = os.path.splitext(map_path)[1].lower()
     world = None
-    if ext in (".yaml", ".yml"):
+    cost = None
+    if args.costs:
+        if args.planner != "astar":
+            raise ValueError(f"--costs plans with --planner astar only, not {args.planner!r}")
+        if not (math.isfinite(args.cost_scale) and args.cost_scale >= 0):
+            raise ValueError(f"--cost-scale must be a number >= 0, got {args.cost_scale!r}")
+        cm = maps.read_costmap(map_path, unknown="free" if args.unknown_free else "lethal", memory=memory)
+        cost = np.asarray(maps.cell_costs(cm.layer, args.cost_scale))
+        occ = np.isinf(cost)
+        if ext in (".yaml", ".yml"):
+            world = (cm.origin, cm.resolution, occ.shape[0])
+        elif args.world:
+            raise ValueError("--world needs a ROS .yaml map (it carries the resolution and the origin)")
+    elif ext in (".yaml", ".yml"):
         ros = maps.read_ros(map_path, unknown_free=args.unknown_free, memory=memory)
         occ = ros.occ
         world = (ros.origin, ros.resolution, occ.shape[0])
@@ -411,6 +445,8 @@ def _cmd_plan(args) -> int:
         max_steps=args.max_steps,
         max_path=args.max_path,
         memory=memory,
+        cost=cost,
+        cost_rule=args.cost_rule,
     )
     dt = time.perf_counter() - t0
     name = status_name(rep.status)

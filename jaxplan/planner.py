@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from jaxplan import apf, grid, hybrid, metrics
 from jaxplan.maps import read_document
 from jaxplan.memory import check_budget, named_oom, plan_bytes
-from jaxplan.search import astar, default_max_path
+from jaxplan.search import astar, default_max_path, path_cost
 from jaxplan.status import Status, status_name
 
 PLANNERS = ("astar", "apf", "hybrid")
@@ -43,6 +43,7 @@ class PlanReport(NamedTuple):
     metrics: dict  # name -> float / int (run_metrics for apf / hybrid, search counts for astar)
     occ: np.ndarray  # (H, W) bool: the map the planner used (inflated by the robot radius)
     max_steps: int = 0  # the rollout cap the run had (apf, hybrid; 0 for astar)
+    costs: np.ndarray | None = None  # (H, W) float32: the cell costs searched on (cost maps), else None
 
 
 def read_moving(path) -> tuple[np.ndarray, np.ndarray]:
@@ -329,6 +330,15 @@ def _compiled(kind: str, config) -> _Stage:
             lambda o, s, g, w: astar(o, s, g, w=w, heuristic=heuristic, diagonal=diagonal, max_path=cap),
             named=False,
         )
+    if kind == "astar_cost":
+        heuristic, diagonal, cap, rule = config
+        return _Stage(
+            key,
+            lambda o, s, g, w, c: astar(
+                o, s, g, w=w, cost=c, heuristic=heuristic, diagonal=diagonal, max_path=cap, cost_rule=rule
+            ),
+            named=False,
+        )
     if kind == "prepare":
         return _Stage(key, lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), named=False)
     if kind == "follow":
@@ -366,6 +376,8 @@ def plan_one(
     max_path: int | None = None,
     memory: int | None = None,
     params: hybrid.HybridParams | None = None,
+    cost: ArrayLike | None = None,
+    cost_rule: str = "mean",
 ) -> PlanReport:
     """Plan one query (see the module docstring).
 
@@ -394,6 +406,13 @@ def plan_one(
             (:func:`jaxplan.memory.available_bytes`).
         params: the gains and the search / smoothing values (apf, hybrid; default Table 3,
             e.g. :func:`jaxplan.presets.load`); ``w`` replaces its ``w``.
+        cost: a cost map, ``(H, W)`` float32 cell costs (``+inf`` lethal; e.g.
+            :func:`jaxplan.maps.cell_costs` of a layer read by :func:`jaxplan.maps.read_costmap`),
+            or ``None``. The ``"astar"`` planner only (``ValueError`` for the others): the
+            search runs on the costs (the robot radius grows the lethal cells too), the
+            report's ``cost`` and ``metrics["integrated_cost"]`` are the path's summed move costs and
+            ``metrics["length"]`` its length.
+        cost_rule: the cost model's rule, ``"mean"`` or ``"entered"`` (:mod:`jaxplan.grid`).
 
     Returns:
         The :class:`PlanReport`.
@@ -416,6 +435,12 @@ def plan_one(
         raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
     occ = grid.as_occupancy(occ)
     h, w_ = occ.shape
+    if cost is not None:
+        if planner != "astar":
+            raise ValueError(f"cost maps are planned by the astar planner only, not {planner!r}")
+        grid.check_choice(cost_rule, grid.COST_RULES, "cost_rule")
+        cost = grid.as_costs(cost, occ.shape)
+        occ = occ | np.isinf(cost)  # lethal cells are obstacles, grown by the robot radius
     cap_path = default_max_path(occ.shape) if max_path is None else int(max_path)
     what = f"{planner} plan on a {h} x {w_} map"
     hint = "plan on a smaller or coarser map, or raise the budget (--memory / memory=)"
@@ -432,7 +457,17 @@ def plan_one(
             if params is not None:
                 raise ValueError("params (gains) apply to the apf and hybrid planners")
             return _plan_astar(
-                used, start, goal, w, heuristic, diagonal, moving_ends, cap_path, max_path is None
+                used,
+                start,
+                goal,
+                w,
+                heuristic,
+                diagonal,
+                moving_ends,
+                cap_path,
+                max_path is None,
+                cost,
+                cost_rule,
             )
         params = (hybrid.default_params() if params is None else params)._replace(w=np.float32(w))
         cfg = hybrid.HybridConfig(
@@ -478,26 +513,38 @@ def plan_one(
         )
 
 
-def _plan_astar(used, start, goal, w, heuristic, diagonal, moving_ends, cap, grow) -> PlanReport:
+def _plan_astar(
+    used, start, goal, w, heuristic, diagonal, moving_ends, cap, grow, cost=None, cost_rule="mean"
+) -> PlanReport:
     """A* on the inflated map ``used`` with a path buffer of ``cap`` cells (``grow``: once
-    more with ``H * W`` if the path does not fit)."""
+    more with ``H * W`` if the path does not fit), on the cell costs ``cost`` if given."""
     if moving_ends is not None:
         raise ValueError("moving obstacles need the apf or hybrid planner")
     s = grid.check_cell(used, np.asarray(start), "start")
     g = grid.check_cell(used, np.asarray(goal), "goal")
-    res = _compiled("astar", (heuristic, diagonal, cap))(used, s, g, np.float32(w))
+
+    def run(path_cells):
+        if cost is None:
+            return _compiled("astar", (heuristic, diagonal, path_cells))(used, s, g, np.float32(w))
+        key = (heuristic, diagonal, path_cells, cost_rule)
+        return _compiled("astar_cost", key)(used, s, g, np.float32(w), cost)
+
+    res = run(cap)
     if int(res.status) == Status.PATH_OVERFLOW and grow and cap < used.size:
-        res = _compiled("astar", (heuristic, diagonal, used.size))(used, s, g, np.float32(w))
+        res = run(used.size)
     n = int(res.path_len)
     ok = int(res.status) == Status.OK
     m = {
         "path_len": n,
         "expanded": int(res.expanded),
         "generated": int(res.generated),
-        "length": float(res.cost) if ok else float("inf"),
+        "length": float(path_cost(res.path, res.path_len)) if ok else float("inf"),
     }
+    if cost is not None:
+        m["integrated_cost"] = float(res.cost) if ok else float("inf")
     pts = np.asarray(res.path)[:n] if ok else np.zeros((0, 2), np.int32)
-    return PlanReport("astar", int(res.status), m["length"], pts, np.zeros((0, 2)), m, used)
+    total = m.get("integrated_cost", m["length"])
+    return PlanReport("astar", int(res.status), total, pts, np.zeros((0, 2)), m, used, costs=cost)
 
 
 def _py(v):
@@ -518,6 +565,8 @@ def draw_report(
     fig = matplotlib_figure.Figure(figsize=(5, 5))
     ax = fig.add_subplot()
     plot.draw_map(ax, report.occ, paper_ticks=False)
+    if report.costs is not None:  # the cost layer under the path
+        plot.draw_costs(ax, report.costs, report.occ)
     if len(report.plan_points):
         plot.draw_path(ax, report.plan_points, color="#7b2cbf", label="trajectory points", lw=1.0, ls="--")
     color = plot.COLORS["path"] if report.planner == "astar" else plot.COLORS["traj"]

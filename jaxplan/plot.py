@@ -76,6 +76,31 @@ def draw_map(ax, occ, *, virtual=None, paper_ticks: bool = True, grid_lines: boo
     return ax
 
 
+def draw_costs(ax, costs, occ=None, *, cmap: str = "YlOrBr", colorbar: bool = True):
+    """The finite cell costs of a cost map as a colour layer over :func:`draw_map` (free cells of
+    the least cost transparent, obstacles and lethal cells left to the map), with a colour bar."""
+    c = _np(costs).astype(np.float32)
+    h, w = c.shape
+    hide = ~np.isfinite(c) if occ is None else (~np.isfinite(c) | _np(occ).astype(bool))
+    finite = c[~hide]
+    lo = float(finite.min()) if finite.size else 0.0
+    hi = float(finite.max()) if finite.size else 1.0
+    shown = np.ma.masked_where(hide | (c <= lo), c)
+    im = ax.imshow(
+        shown,
+        cmap=cmap,
+        vmin=lo,
+        vmax=max(hi, lo + 1e-6),
+        alpha=0.8,
+        extent=(-0.5, w - 0.5, h - 0.5, -0.5),
+        interpolation="nearest",
+        interpolation_stage="data",
+    )
+    if colorbar:
+        ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="cell cost")
+    return im
+
+
 def draw_search(ax, closed=None, opened=None, *, size: float = 14):
     """Expanded nodes (green) and generated-but-not-expanded nodes (yellow) as dots."""
     if opened is not None:
@@ -195,6 +220,7 @@ def sweep_heatmap(
 __all__ = [
     "COLORS",
     "draw_endpoints",
+    "draw_costs",
     "draw_map",
     "draw_moving",
     "draw_path",

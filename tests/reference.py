@@ -216,7 +216,9 @@ def astar_ref(
     return RefResult(True, float(g[g_flat]), path, expanded, len(seen), path_length_f32(path))
 
 
-def move_graph(occ, diagonal: str = "no_corner_cutting", cost=None, cost_rule="mean") -> scipy.sparse.csr_matrix:
+def move_graph(
+    occ, diagonal: str = "no_corner_cutting", cost=None, cost_rule="mean"
+) -> scipy.sparse.csr_matrix:
     """Sparse ``(H*W, H*W)`` float64 adjacency of the legal moves (cost 1 / sqrt 2, times the
     cell-cost rule in float64 on a cost map).
 

@@ -1,10 +1,28 @@
 """Maps: keyed random generators (uniform clutter and the structured shapes of
 :data:`GENERATORS`), the paper's scenario and the APF failure cases, map files (images,
-``.npy``, ROS map documents) and the MovingAI benchmark format.
+``.npy``, ROS map documents) and the MovingAI benchmark format; cost maps (cost layers, the
+nav2 costmap convention, the inflation layer and random terrain, cost-map files).
 
 The public face of the package; its modules (``_structured``, ``_files``, ...) are private."""
 
 from jaxplan.maps._cases import Case, goal_near_obstacle, u_trap
+from jaxplan.maps._costmaps import (
+    NAV2_INSCRIBED,
+    NAV2_LETHAL,
+    NAV2_MAX_GRADED,
+    NAV2_UNKNOWN,
+    CostMap,
+    CostProblem,
+    cell_costs,
+    from_nav2,
+    inflation,
+    obstacle_distance,
+    read_costmap,
+    terrain,
+    terrain_clutter,
+    to_nav2,
+    write_costmap,
+)
 from jaxplan.maps._files import (
     MAP_FORMATS,
     ROS_MODES,
@@ -55,6 +73,21 @@ from jaxplan.maps._structured import (
 )
 
 __all__ = [
+    "NAV2_INSCRIBED",
+    "NAV2_LETHAL",
+    "NAV2_MAX_GRADED",
+    "NAV2_UNKNOWN",
+    "CostMap",
+    "CostProblem",
+    "cell_costs",
+    "from_nav2",
+    "inflation",
+    "obstacle_distance",
+    "read_costmap",
+    "terrain",
+    "terrain_clutter",
+    "to_nav2",
+    "write_costmap",
     "GENERATORS",
     "GOAL_XY",
     "MAP_FORMATS",
