@@ -243,3 +243,51 @@ def test_edge_costs_table():
     entered = np.asarray(grid.edge_costs(cost, "entered"))
     assert entered[1, 0, 0] == np.float32(1.0)  # north from (1, 0) enters (0, 0)
     assert entered[0, 1, 6] == np.float32(4.0) * np.float32(grid.SQRT2)  # south-west enters (1, 0)
+
+
+def test_sweep_over_cost_parameters(tmp_path):
+    from jaxplan.maps import cell_costs, inflation
+    from jaxplan.sweep import SweepSpec, problems_for, run_sweep
+
+    spec = SweepSpec(
+        "astar",
+        n_maps=6,
+        size=16,
+        density=0.2,
+        seed=5,
+        params={"cost_scale": [0.0, 2.0, 8.0], "inflation_radius": [1.5, 4.0]},
+        static={"costs": "inflation", "max_inflation": 6},
+        chunk=3,
+    )
+    out = run_sweep(spec, str(tmp_path / "s"), progress=False)
+    assert out["complete"] and out["cost"].shape == (6, 6) and "length" in out
+    occ, start, goal = problems_for(spec, np.arange(6))
+    for i in range(6):
+        for j, combo in enumerate(out["combos"]):
+            layer = inflation(occ[i], combo["inflation_radius"], 0.5, 0.0, max_radius=6)
+            res = jaxplan.astar(occ[i], start[i], goal[i], cost=cell_costs(layer, combo["cost_scale"]))
+            assert int(res.status) == out["status"][i, j] and int(res.expanded) == out["expanded"][i, j]
+            if bool(res.found):
+                assert np.float32(res.cost) == np.float32(out["cost"][i, j])
+    found = out["found"].all(axis=1)
+    assert found.any()
+    # a higher cost scale never lowers the optimal cost (same radius)
+    c = out["cost"][found]
+    assert np.all(c[:, 2:4] >= c[:, 0:2] - 1e-4) and np.all(c[:, 4:6] >= c[:, 2:4] - 1e-4)
+
+
+def test_sweep_cost_options_checked():
+    from jaxplan.sweep import SweepSpec, run_sweep
+
+    def spec(params, static):
+        return SweepSpec("astar", n_maps=2, size=8, density=0.2, seed=0, params=params, static=static)
+
+    with pytest.raises(ValueError, match="need the static option costs"):
+        run_sweep(spec({"cost_scale": [1.0]}, {}), "/nonexistent/never", progress=False)
+    with pytest.raises(ValueError, match=r"inflation_radius must be in \[0, max_inflation = 3\]"):
+        run_sweep(
+            spec({"inflation_radius": [4.0]}, {"costs": "inflation", "max_inflation": 3}),
+            "/nonexistent/never",
+        )
+    with pytest.raises(ValueError, match="costs must be one of"):
+        run_sweep(spec({"w": [0.5]}, {"costs": "terrain"}), "/nonexistent/never")

@@ -132,6 +132,12 @@ def to_nav2(layer: ArrayLike) -> np.ndarray:
     """``nav2`` costmap bytes of a cost layer: ``round(252 * layer)``, lethal 254 (the inverse
     of :func:`from_nav2` up to the rounding to 253 levels).
 
+    Args:
+        layer: ``(H, W)`` cost layer (``[0, 1]``, ``+inf`` lethal).
+
+    Returns:
+        ``(H, W)`` uint8 bytes.
+
     >>> to_nav2(np.array([[0.0, 0.5, 1.0, np.inf]])).tolist()
     [[0, 126, 252, 254]]
     """
@@ -283,7 +289,11 @@ class CostMap(NamedTuple):
 
 
 def read_costmap(
-    path, *, inscribed: str = "lethal", unknown: str | float = "lethal", memory: int | None = None
+    path: str | os.PathLike,
+    *,
+    inscribed: str = "lethal",
+    unknown: str | float = "lethal",
+    memory: int | None = None,
 ) -> CostMap:
     """A cost layer from a file (module docstring for each format's rule).
 
@@ -366,7 +376,9 @@ def _scale_layer(p: np.ndarray, occupied_thresh: float, free_thresh: float, trin
     return layer, unknown
 
 
-def write_costmap(path, layer: ArrayLike, resolution: float, origin: tuple[float, ...] = (0.0, 0.0)) -> None:
+def write_costmap(
+    path: str | os.PathLike, layer: ArrayLike, resolution: float, origin: tuple[float, ...] = (0.0, 0.0)
+) -> None:
     """Write a cost layer as a nav2-style costmap: a PGM of cost bytes (:func:`to_nav2`) and a
     ``map_server`` YAML beside it with ``mode: raw``, which :func:`read_costmap` reads back
     (to the 253 levels of the bytes).

@@ -8,6 +8,14 @@ the *inner* ones drive the stage run on top of it (the APF rollout: ``k_att``, `
 stage once per (map, outer combination) and every inner combination on its result, so a
 sweep of 4 ``w`` x 64 APF settings runs 4 searches per map, not 256.
 
+The ``astar`` kind also sweeps cost maps: with the static option ``"costs": "inflation"`` each
+map gets nav2's inflation layer around its obstacles (:func:`jaxplan.maps.inflation`, static
+bound ``"max_inflation"`` cells, default 10) and the search runs on the cell costs ``1 +
+cost_scale * layer`` (:func:`jaxplan.maps.cell_costs`); ``cost_scale``, ``inflation_radius``,
+``inflation_decay`` and ``inscribed_radius`` are outer parameters (traced: new values never
+recompile). The concave closing is off on cost maps (it keeps shortest distances on binary
+maps, not costs), and the metrics add the path's ``length`` beside its summed move ``cost``.
+
 ``kind.build(static)`` returns ``fn(occ, start, goal, outer, inner) -> dict``: one map, one
 outer combination (``outer`` maps names to scalars), every inner combination (``inner``
 maps names to ``(C_in,)`` arrays); each value of the dict is a ``(C_in,)`` metric.
@@ -26,7 +34,8 @@ import numpy as np
 
 from jaxplan import apf, hybrid, metrics
 from jaxplan.grid import closed_map
-from jaxplan.search import search_config, search_core
+from jaxplan.maps import cell_costs, inflation
+from jaxplan.search import path_cost, search_config, search_core
 
 APF_FIELDS = tuple(apf.APFParams._fields)
 """The rollout parameters a sweep can vary: every :class:`jaxplan.apf.APFParams` field."""
@@ -55,24 +64,45 @@ class Kind(NamedTuple):
 # astar
 # --------------------------------------------------------------------------------------
 
-_ASTAR_STATIC = ("heuristic", "diagonal", "preprocess", "backend")
+_ASTAR_STATIC = ("heuristic", "diagonal", "preprocess", "backend", "costs", "max_inflation", "cost_rule")
+COST_FIELDS = ("cost_scale", "inflation_radius", "inflation_decay", "inscribed_radius")
+"""The cost-map parameters an ``astar`` sweep with ``"costs": "inflation"`` can vary."""
+COST_DEFAULTS = {"cost_scale": 4.0, "inflation_radius": 5.0, "inflation_decay": 0.5, "inscribed_radius": 0.0}
+COST_LAYERS = ("inflation",)
+"""The cost layers of the static option ``costs``."""
 
 
 def search_options(static: dict):
     """The sweep's :class:`~jaxplan.search.SearchConfig` (ValueError on a bad option)."""
     return search_config(
-        heuristic=static.get("heuristic"), diagonal=static.get("diagonal"), backend=static.get("backend")
+        heuristic=static.get("heuristic"),
+        diagonal=static.get("diagonal"),
+        backend=static.get("backend"),
+        cost_rule=static.get("cost_rule"),
     )
 
 
 def _astar_build(static: dict, params: dict):
     config = search_options(static)
-    preprocess = bool(static.get("preprocess", True))
+    costs = static.get("costs")
+    preprocess = bool(static.get("preprocess", costs is None))
+    max_inflation = int(static.get("max_inflation", 10))
 
     def fn(occ, start, goal, outer, inner):
         w = outer.get("w", jnp.float32(0.5))
         occ_s = closed_map(occ, start, goal, backend=config.backend) if preprocess else occ
-        res = search_core(occ_s, start, goal, w=w, config=config)
+        cost = None
+        if costs is not None:
+            v = {k: outer.get(k, jnp.float32(d)) for k, d in COST_DEFAULTS.items()}
+            layer = inflation(
+                occ,
+                v["inflation_radius"],
+                v["inflation_decay"],
+                v["inscribed_radius"],
+                max_radius=max_inflation,
+            )
+            cost = cell_costs(layer, v["cost_scale"])
+        res = search_core(occ_s, start, goal, w=w, cost=cost, config=config)
         out = dict(
             status=res.status,
             found=res.found,
@@ -82,6 +112,8 @@ def _astar_build(static: dict, params: dict):
             steps=res.steps,
             path_len=res.path_len,
         )
+        if costs is not None:
+            out["length"] = path_cost(res.path, res.path_len)
         return {k: v[None] for k, v in out.items()}
 
     return fn
@@ -94,6 +126,28 @@ def _astar_check(params: dict, static: dict) -> None:
     for v in params.get("w", []):
         if not (math.isfinite(v) and 0.0 <= v <= 1.0):
             raise ValueError(f"w must be in [0, 1], got {v!r}")
+    costs = static.get("costs")
+    swept = sorted(set(params) & set(COST_FIELDS))
+    if costs is None:
+        if swept or "max_inflation" in static:
+            raise ValueError(
+                f'{", ".join(swept) or "max_inflation"} need the static option costs: "inflation"'
+            )
+        return
+    if costs not in COST_LAYERS:
+        raise ValueError(f"static option costs must be one of {list(COST_LAYERS)}, got {costs!r}")
+    if static.get("preprocess"):
+        raise ValueError(
+            "the concave closing (preprocess) is off on cost maps: it keeps distances, not costs"
+        )
+    cap = static.get("max_inflation", 10)
+    if isinstance(cap, bool) or not isinstance(cap, int) or not 0 <= cap <= 64:
+        raise ValueError(f"static option max_inflation must be an integer in [0, 64], got {cap!r}")
+    for name in swept:
+        for v in params[name]:
+            if v < 0 or (name == "inflation_radius" and v > cap):
+                bound = f"in [0, max_inflation = {cap}]" if name == "inflation_radius" else ">= 0"
+                raise ValueError(f"{name} must be {bound}, got {v!r}")
 
 
 # --------------------------------------------------------------------------------------
@@ -190,7 +244,15 @@ def _defaults(names) -> Callable[[], dict]:
 
 
 KINDS = {
-    "astar": Kind("astar", ("w",), (), _ASTAR_STATIC, lambda: {"w": 0.5}, _astar_build, _astar_check),
+    "astar": Kind(
+        "astar",
+        ("w",) + COST_FIELDS,
+        (),
+        _ASTAR_STATIC,
+        lambda: {"w": 0.5, **COST_DEFAULTS},
+        _astar_build,
+        _astar_check,
+    ),
     "hybrid": Kind(
         "hybrid",
         PLAN_FIELDS,
@@ -273,6 +335,8 @@ def check_spec(kind_name: str, params: dict, static: dict) -> Kind:
 
 __all__ = [
     "APF_FIELDS",
+    "COST_FIELDS",
+    "COST_LAYERS",
     "KINDS",
     "PLAN_FIELDS",
     "Kind",
