@@ -104,9 +104,11 @@ nav:
       - Your own map: tutorials/own_map.ipynb
       - Sweep analysis: tutorials/sweep_analysis.ipynb
       - Tuning the gains: tutorials/tuning.ipynb
+      - Cost maps: tutorials/cost_maps.ipynb
   - How-to guides:
       - how-to/index.md
       - Plan on your own map: how-to/own-map.md
+      - Plan on cost maps: how-to/cost-maps.md
       - Run, resume and analyse a sweep: how-to/sweeps.md
       - Sweeps on several processes and SLURM: how-to/distributed.md
       - Tune the gains and use them: how-to/tuning.md
