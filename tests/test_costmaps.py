@@ -58,7 +58,9 @@ def test_read_costmap_modes(tmp_path):
     raw = _write_yaml(d, "raw", [[0, 126, 252, 253, 254, 255]], "raw")
     cm = maps.read_costmap(raw)
     assert cm.layer[0, :3].tolist() == [0.0, 0.5, 1.0] and np.all(np.isinf(cm.layer[0, 3:]))
-    assert cm.unknown.tolist() == [[False] * 5 + [True]] and cm.resolution == 0.1 and cm.origin[:2] == (1.0, 2.0)
+    assert (
+        cm.unknown.tolist() == [[False] * 5 + [True]] and cm.resolution == 0.1 and cm.origin[:2] == (1.0, 2.0)
+    )
     assert maps.read_costmap(raw, unknown="free").layer[0, 5] == 0.0
     # scale: p = (255 - v) / 255; lethal above 0.65, free below 0.196, graded between
     v = np.array([[255, 230, 153, 100, 0]])
@@ -152,7 +154,23 @@ def test_cli_plan_costs(tmp_path, capsys):
     path = str(tmp_path / "office.yaml")
     maps.write_costmap(path, layer, 0.05)
     fig = str(tmp_path / "plan.png")
-    rc = main(["plan", path, "--start", "12", "3", "--goal", "12", "28", "--costs", "--cost-scale", "6", "--out", fig])
+    rc = main(
+        [
+            "plan",
+            path,
+            "--start",
+            "12",
+            "3",
+            "--goal",
+            "12",
+            "28",
+            "--costs",
+            "--cost-scale",
+            "6",
+            "--out",
+            fig,
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0 and "status=OK" in out and "integrated_cost=" in out and os.path.getsize(fig) > 0
     cost = np.asarray(maps.cell_costs(maps.read_costmap(path).layer, 6.0))

@@ -273,3 +273,18 @@ def test_astar_expansion_bench_small(tmp_path):
     assert set(row["ms"]) == {"vmap(astar)", "kernel"} and all(
         v > 0 for v in row["ns_per_expansion"].values()
     )
+
+
+@needs_native
+def test_cost_bench_small(tmp_path, monkeypatch):
+    pytest.importorskip("pyastar2d")  # a benchmark extra
+    out = tmp_path / "cost.json"
+    argv = ["cost_bench.py", "--small", "--sweep", "--sizes", "64", "--repeats", "1", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / "cost_bench.py"), run_name="__main__")
+    assert e.value.code == 0
+    res = json.loads(out.read_text())
+    row = res["compare"][0]
+    assert row["entered"]["found"] == row["mean"]["found"] > 0  # the rules do not change reachability
+    assert res["sweep"]["monotone"] is True and res["sweep"]["searches"] == 400

@@ -32,6 +32,7 @@ PORTED = [
     "big_maps.py",
     "wheel_bench.py",
     "claims.py",
+    "cost_bench.py",
 ]
 
 
