@@ -62,7 +62,10 @@ from jaxplan.grid._coords import (
 )
 from jaxplan.grid._costs import (
     COST_RULES,
+    SMALLEST_COST,
+    CostInputs,
     as_costs,
+    cost_inputs,
     cost_obstacles,
     costs_valid,
     edge_costs,
@@ -96,6 +99,8 @@ from jaxplan.grid._preprocess import (
 __all__ = [
     "COST_RULES",
     "DIAGONAL_RULES",
+    "SMALLEST_COST",
+    "CostInputs",
     "HEURISTICS",
     "MOVE_COST",
     "OFFSETS",
@@ -111,6 +116,7 @@ __all__ = [
     "close_concave",
     "closed_map",
     "component_labels",
+    "cost_inputs",
     "cost_obstacles",
     "costs_valid",
     "disc_profile",

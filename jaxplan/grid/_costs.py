@@ -3,7 +3,10 @@
 A cost map is a float32 array ``cost[row, col]`` beside the occupancy: the cost per unit of
 length of crossing the cell. Cells whose cost is ``+inf`` are obstacles (lethal), as are the
 occupancy's; every other cost must be ``>= 0`` (a negative or NaN cost is an invalid input).
-A binary map is the cost map of ones, and gives the unweighted search bit for bit.
+Costs below the smallest normal float32 (``2**-126``, subnormals and ``-0``) count as ``+0``
+on every backend, and a map whose least free-cell cost times ``H + W`` overflows float32 is
+an invalid input (its heuristic would overflow). A binary map is the cost map of ones, and
+gives the unweighted search bit for bit.
 
 A legal move from cell ``a`` to its neighbour ``b`` (the diagonal rule as on binary maps,
 applied to the obstacles above) costs its length times a cell-cost rule, in float32:
@@ -29,7 +32,7 @@ float32 operations (``jaxplan/native/astar.cc``, built without contraction).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -62,7 +65,7 @@ def cost_obstacles(occ: Bool[Array, "*B H W"], cost: Float[Array, "*B H W"]) -> 
 
 def costs_valid(cost: Float[Array, "*B H W"]) -> Bool[Array, "*B"]:
     """Whether every cell cost of each map is ``>= 0`` or ``+inf`` (``False`` for NaN or a
-    negative cost): the lanes whose search may run.
+    negative cost).
 
     Args:
         cost: ``(..., H, W)`` float32 cell costs.
@@ -71,6 +74,43 @@ def costs_valid(cost: Float[Array, "*B H W"]) -> Bool[Array, "*B"]:
         ``(...)`` bool.
     """
     return jnp.all(jnp.asarray(cost, jnp.float32) >= 0.0, axis=(-2, -1))
+
+
+SMALLEST_COST = np.float32(2.0**-126)
+"""The least positive cell cost a search uses as it is; smaller ones (subnormals) count as 0."""
+
+
+class CostInputs(NamedTuple):
+    """What a search on cost maps reads (:func:`cost_inputs`; leading batch axes ``*B``)."""
+
+    obstacles: Bool[Array, "*B H W"]  # the occupancy's obstacles and the lethal cells
+    cost: Float[Array, "*B H W"]  # the costs, those below SMALLEST_COST (and -0) as +0
+    scale: Float[Array, "*B"]  # the heuristics' factor (heuristic_scale)
+    valid: Bool[Array, "*B"]  # costs_valid, and the scaled heuristic stays finite
+
+
+def cost_inputs(occ: Bool[Array, "*B H W"], cost: Float[Array, "*B H W"]) -> CostInputs:
+    """The one reading of a cost map that every search backend shares (module docstring).
+
+    Args:
+        occ: ``(..., H, W)`` bool, ``True`` = obstacle.
+        cost: ``(..., H, W)`` float32 cell costs.
+
+    Returns:
+        A :class:`CostInputs`.
+
+    >>> ci = cost_inputs(jnp.zeros((1, 3), bool), jnp.array([[1e-45, 2.0, jnp.inf]]))
+    >>> ci.cost.tolist(), ci.obstacles.tolist(), float(ci.scale), bool(ci.valid)
+    ([[0.0, 2.0, inf]], [[False, False, True]], 0.0, True)
+    """
+    cost = jnp.asarray(cost, jnp.float32)
+    valid = costs_valid(cost)
+    cost = jnp.where(cost < SMALLEST_COST, jnp.float32(0.0), cost)  # subnormals, -0 (and invalid) as +0
+    obstacles = cost_obstacles(occ, cost)
+    scale = heuristic_scale(obstacles, cost)
+    h, w = cost.shape[-2:]
+    valid = valid & (scale * jnp.float32(h + w) < jnp.inf)
+    return CostInputs(obstacles, cost, scale, valid)
 
 
 def heuristic_scale(obstacles: Bool[Array, "*B H W"], cost: Float[Array, "*B H W"]) -> Float[Array, "*B"]:
@@ -156,8 +196,11 @@ def as_costs(cost: Shaped[ArrayLike, "H W"], shape: tuple[int, ...], name: str =
 
 __all__ = [
     "COST_RULES",
+    "SMALLEST_COST",
+    "CostInputs",
     "CostRule",
     "as_costs",
+    "cost_inputs",
     "cost_obstacles",
     "costs_valid",
     "edge_costs",

@@ -295,14 +295,14 @@ def _search_batched_impl(occ, start, goal, w, cost=None, *, config: SearchConfig
     base = jnp.arange(b, dtype=jnp.int32) * n  # (B,) offset of each map in the flat arrays
     edges = None
     if cost is not None:
-        cost = jnp.asarray(cost, jnp.float32)
-        occ = grid.cost_obstacles(occ, cost)
-        edges = grid.edge_costs(cost, config.cost_rule).reshape(-1)
+        costs = grid.cost_inputs(occ, cost)
+        occ = costs.obstacles
+        edges = grid.edge_costs(costs.cost, config.cost_rule).reshape(-1)
     valid, start, goal = valid_queries(occ, start, goal, w)
     hmap = jax.vmap(lambda gl: grid.heuristic_map(gl, (ht, wd), config.heuristic))(goal)  # (B, H, W)
     if cost is not None:
-        valid = valid & grid.costs_valid(cost)
-        hmap = hmap * grid.heuristic_scale(occ, cost)[:, None, None]
+        valid = valid & costs.valid
+        hmap = hmap * costs.scale[:, None, None]
     h_flat = hmap.reshape(-1)
     s_flat = grid.to_flat(start, wd)
     g_flat = grid.to_flat(goal, wd)

@@ -85,15 +85,13 @@ def _statics(
 
 
 def _cost_inputs(occ, cost):
-    """``(occ, cost, h_scale)`` of the cost-map kernel: the lethal cells added to the
-    occupancy, the costs float32 of its shape, and each map's heuristic factor
-    (:func:`jaxplan.grid.heuristic_scale`), ``-1`` where a cost is NaN or negative (the
-    kernel's ``INVALID_INPUT``). The kernel reads no cost rule of its own but its
-    :func:`jaxplan.grid.edge_costs` entries."""
-    cost = jnp.broadcast_to(jnp.asarray(cost, jnp.float32), occ.shape)
-    obstacles = grid.cost_obstacles(occ, cost)
-    scale = jnp.where(grid.costs_valid(cost), grid.heuristic_scale(obstacles, cost), jnp.float32(-1.0))
-    return obstacles, cost, scale
+    """``(occ, cost, h_scale)`` of the cost-map kernel from :func:`jaxplan.grid.cost_inputs`
+    (the reading the JAX search makes): the lethal cells added to the occupancy, the costs,
+    and each map's heuristic factor, ``-1`` where the map is invalid (the kernel's
+    ``INVALID_INPUT``); the kernel costs each move with the float32 operations of
+    :func:`jaxplan.grid.edge_costs`."""
+    c = grid.cost_inputs(occ, jnp.broadcast_to(jnp.asarray(cost, jnp.float32), occ.shape))
+    return c.obstacles, c.cost, jnp.where(c.valid, c.scale, jnp.float32(-1.0))
 
 
 def _check_shapes(occ, start, goal, w, lead: int):

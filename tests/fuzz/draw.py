@@ -260,6 +260,49 @@ def astar_case(draw, layer_name="fast"):
     return Case("astar", cfg, arrays, note)
 
 
+COST_VALUES = (
+    0.0, -0.0, 1.0, 1.5, 100.0, 1e-45, 1e-38, 1e-30, 1e30, 3.4e38, np.inf, np.nan, -1.0, 2.0**-126,
+)  # fmt: skip
+"""Cell costs a cost map may hold at the edges of the model: zero (and -0), subnormal and
+tiny ones (counted as 0 below 2**-126), sums that overflow, lethal (inf), invalid (NaN, < 0)."""
+
+
+def cost_grid(draw, shape, n):
+    """``(n, H, W)`` float32 cell costs: per map a mix of a uniform range, a constant, or a
+    draw from :data:`COST_VALUES` with some lethal cells."""
+    out = []
+    for _ in range(n):
+        rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+        kind = draw(st.sampled_from(("uniform", "uniform", "constant", "extremes", "lethal")))
+        if kind == "uniform":
+            c = 1.0 + 99.0 * rng.random(shape)
+        elif kind == "constant":
+            c = np.full(shape, draw(st.sampled_from(COST_VALUES)))
+        elif kind == "extremes":
+            c = rng.choice(np.array(COST_VALUES, np.float64), size=shape)
+        else:
+            c = 1.0 + 9.0 * rng.random(shape)
+            c[rng.random(shape) < 0.2] = np.inf
+        out.append(c.astype(np.float32))
+    return np.stack(out)
+
+
+@st.composite
+def astar_cost_case(draw, layer_name="fast"):
+    """An A* case on cost maps: :func:`astar_case`'s problems with drawn costs and rule."""
+    case = draw(astar_case(layer_name))
+    a = dict(case.arrays)
+    occ = a.get("occ", a.get("table_occ"))
+    shape = occ.shape[-2:]
+    n = len(a["start"])
+    if case.config["shared"]:
+        a["table_cost"] = cost_grid(draw, shape, 1)[0]
+    else:
+        a["cost"] = cost_grid(draw, shape, n)
+    cfg = dict(case.config, cost_rule=draw(st.sampled_from(("mean", "entered"))))
+    return Case("astar_cost", cfg, a, case.note)
+
+
 # ---------------------------------------------------------------------------------------
 # the closing
 # ---------------------------------------------------------------------------------------
@@ -780,6 +823,7 @@ def hybrid_case(draw, layer_name="fast"):
 
 STRATEGIES = {
     "astar": astar_case,
+    "astar_cost": astar_cost_case,
     "closing": closing_case,
     "path_stage": path_stage_case,
     "clearance": clearance_case,

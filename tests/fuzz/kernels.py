@@ -17,9 +17,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-KERNELS = ("astar", "closing", "path_stage", "clearance", "apf", "hybrid")
-"""The kernels the suite fuzzes (the native side: astar.cc, close.cc, trajectory.cc twice,
-apf.cc / apf_avx2.cc, and all of them through the hybrid planner)."""
+KERNELS = ("astar", "astar_cost", "closing", "path_stage", "clearance", "apf", "hybrid")
+"""The kernels the suite fuzzes (the native side: astar.cc on binary and on cost maps,
+close.cc, trajectory.cc twice, apf.cc / apf_avx2.cc, and all of them through the hybrid
+planner)."""
 
 
 def same(a, b) -> np.ndarray:
@@ -80,6 +81,27 @@ def run_astar(case):
         else:
             r = batched_astar(*opts, backend)(a["occ"], a["start"], a["goal"], a["w"])
         out[backend] = _fields(r)
+    return out, None, (), out["jax"]["status"]
+
+
+@functools.cache
+def _cost_astar(backend, heuristic, diagonal, max_path, max_expansions, rule, shared):
+    import jaxplan
+
+    def one(o, c, s, g, w):
+        return jaxplan.astar(o, s, g, w=w, cost=c, heuristic=heuristic, diagonal=diagonal, max_path=max_path,
+                             max_expansions=max_expansions, cost_rule=rule, backend=backend)  # fmt: skip
+
+    return jax.jit(jax.vmap(one, (None, None, 0, 0, 0) if shared else (0, 0, 0, 0, 0)))
+
+
+def run_astar_cost(case):
+    c, a = case.config, case.arrays
+    opts = (c["heuristic"], c["diagonal"], c["max_path"], c["max_expansions"], c["cost_rule"], c["shared"])
+    occ, cost = (a["table_occ"], a["table_cost"]) if c["shared"] else (a["occ"], a["cost"])
+    out = {}
+    for backend in ("jax", "native"):
+        out[backend] = _fields(_np(_cost_astar(backend, *opts)(occ, cost, a["start"], a["goal"], a["w"])))
     return out, None, (), out["jax"]["status"]
 
 
@@ -245,6 +267,7 @@ def run_hybrid(case):
 
 RUNNERS = {
     "astar": run_astar,
+    "astar_cost": run_astar_cost,
     "closing": run_closing,
     "path_stage": run_path_stage,
     "clearance": run_clearance,
