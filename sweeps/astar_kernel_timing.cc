@@ -13,7 +13,9 @@
 // (ASTAR_SRC is found relative to this file; `git show main:jaxplan/native/astar.cc >
 // build/astar_main.cc` and "../build/astar_main.cc" build the other version.)
 //
-// Octile, w = 0.5, no corner cutting, max_path and max_steps as plan_batch sets them.
+// Octile, w = 0.5, no corner cutting, max_path and max_steps as plan_batch sets them. A third
+// argument "mean" or "entered" searches a cost map of that rule instead (cell k of every map
+// costs 1 + (k * 2654435761 mod 2**32) / 2**16 mod 100, heuristic factor 1).
 
 #include ASTAR_SRC
 
@@ -23,7 +25,7 @@
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: %s QUERIES.bin [passes]\n", argv[0]);
+    std::fprintf(stderr, "usage: %s QUERIES.bin [passes] [none|mean|entered]\n", argv[0]);
     return 2;
   }
   std::ifstream f(argv[1], std::ios::binary);
@@ -49,6 +51,11 @@ int main(int argc, char** argv) {
   cfg.max_path = std::min<int64_t>(h * w, 4 * (h + w));
   cfg.sqrt2 = static_cast<float>(std::sqrt(2.0));
   cfg.octile_k = cfg.sqrt2 - 1.0f;
+  const std::string rule = argc > 3 ? argv[3] : "none";
+  cfg.rule = rule == "mean" ? CostRule::kMean : rule == "entered" ? CostRule::kEntered : CostRule::kNone;
+  std::vector<float> costs(h * w);
+  for (int64_t k = 0; k < h * w; ++k) costs[k] = 1.0f + static_cast<float>((static_cast<uint32_t>(k) * 2654435761u >> 16) % 100);
+  const float* cells = cfg.rule == CostRule::kNone ? nullptr : costs.data();
   Scratch scratch;
   std::vector<int32_t> path(2 * cfg.max_path);
   bool found;
@@ -61,7 +68,7 @@ int main(int argc, char** argv) {
     n_expanded = 0;
     const auto t0 = std::chrono::steady_clock::now();
     for (int64_t i = 0; i < q; ++i) {
-      const Lane ln{occ.data() + (m == 1 ? 0 : i * h * w), &s[2 * i], &g[2 * i], 0.5f, &found, &status, &cost,
+      const Lane ln{occ.data() + (m == 1 ? 0 : i * h * w), cells, 1.0f, &s[2 * i], &g[2 * i], 0.5f, &found, &status, &cost,
                     path.data(), &path_len, &expanded, &generated, &steps, nullptr};
       SolveLane(cfg, ln, scratch);
       check = check * 1000003 + Bits(cost) + 7 * expanded + 13 * generated + 17 * path_len + status;

@@ -40,7 +40,9 @@ def cost_set(size: int, n: int, seed: int):
 
     keys = jax.random.split(jax.random.key(seed), n)
     p = jax.jit(jax.vmap(lambda k: maps.terrain_clutter(k, (size, size), 0.1, 8)))(keys)
-    cells = jax.jit(jax.vmap(lambda k, o: maps.random_free_cells(k, o, 2)))(jax.random.split(keys[0], n), p.occ)
+    cells = jax.jit(jax.vmap(lambda k, o: maps.random_free_cells(k, o, 2)))(
+        jax.random.split(keys[0], n), p.occ
+    )
     cost = np.asarray(maps.cell_costs(p.layer, 99.0))
     cells = np.asarray(cells)
     return np.asarray(p.occ), cost, cells[:, 0], cells[:, 1]
@@ -54,10 +56,15 @@ def compare(name, occ, cost, s, g, rounds: int) -> dict:
     weights = [np.ascontiguousarray(c, np.float32) for c in cost]  # built before timing
 
     def ours(rule):
-        return lambda: plan_batch(occ, s, g, 0.5, cost=cost, heuristic="octile", cost_rule=rule, backend="native")
+        return lambda: plan_batch(
+            occ, s, g, 0.5, cost=cost, heuristic="octile", cost_rule=rule, backend="native"
+        )
 
     def peer():
-        return [pyastar2d.astar_path(weights[i], tuple(s[i]), tuple(g[i]), allow_diagonal=True) for i in range(len(s))]
+        return [
+            pyastar2d.astar_path(weights[i], tuple(s[i]), tuple(g[i]), allow_diagonal=True)
+            for i in range(len(s))
+        ]
 
     calls = {f"{name} entered": ours("entered"), f"{name} mean": ours("mean"), f"{name} pyastar2d": peer}
     m = timing.interleave(calls, repeats=rounds, cpu=True)

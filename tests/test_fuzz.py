@@ -41,8 +41,24 @@ FAST = settings(
     phases=(Phase.explicit, Phase.generate),
 )
 #: examples per kernel in the fast slice (the rollouts and the planner cost most per example)
-FAST_EXAMPLES = {"astar": 5, "astar_cost": 4, "closing": 5, "path_stage": 4, "clearance": 4, "apf": 2, "hybrid": 2}
-SLOW_EXAMPLES = {"astar": 40, "astar_cost": 30, "closing": 30, "path_stage": 30, "clearance": 30, "apf": 20, "hybrid": 15}
+FAST_EXAMPLES = {
+    "astar": 5,
+    "astar_cost": 4,
+    "closing": 5,
+    "path_stage": 4,
+    "clearance": 4,
+    "apf": 2,
+    "hybrid": 2,
+}
+SLOW_EXAMPLES = {
+    "astar": 40,
+    "astar_cost": 30,
+    "closing": 30,
+    "path_stage": 30,
+    "clearance": 30,
+    "apf": 20,
+    "hybrid": 15,
+}
 
 
 @pytest.fixture(scope="module")

@@ -290,38 +290,34 @@ def test_bad_input_raises_like_the_jax_path_and_never_crashes():
             jax.jit(search_native.native_search_core)(o, a, b, w)
     # shapes that bypass the wrapper: the kernel refuses them with an error, the process lives
     call = search_native._call((2,), (6, 6), 10, True)
-    attrs = dict(heuristic="octile", diagonal="allow", max_steps=np.int64(-1), max_path=np.int64(10))
-    bad = [
-        (
-            jnp.zeros((3, 6, 6), bool),
-            jnp.zeros((2, 2), jnp.int32),
-            jnp.zeros((2, 2), jnp.int32),
-            jnp.zeros(2),
-        ),
-        (
-            jnp.zeros((2, 6, 5), bool),
-            jnp.zeros((2, 2), jnp.int32),
-            jnp.zeros((2, 2), jnp.int32),
-            jnp.zeros(2),
-        ),
-        (
-            jnp.zeros((2, 6, 6), bool),
-            jnp.zeros((2, 3), jnp.int32),
-            jnp.zeros((2, 2), jnp.int32),
-            jnp.zeros(2),
-        ),
-    ]
-    for args in bad:
-        with pytest.raises(Exception, match="jaxplan native astar"):
-            jax.block_until_ready(call(*args, **attrs))
-    good = (
-        jnp.zeros((2, 6, 6), bool),
-        jnp.zeros((2, 2), jnp.int32),
-        jnp.zeros((2, 2), jnp.int32),
-        jnp.zeros(2),
+    attrs = dict(
+        heuristic="octile", diagonal="allow", cost_rule="none", max_steps=np.int64(-1), max_path=np.int64(10)
     )
+    none = (jnp.zeros((1, 0, 0)), jnp.zeros(1))  # a binary map's (unread) cost inputs
+    cells = (jnp.ones((2, 6, 6)), jnp.ones(2))
+    z2 = jnp.zeros((2, 2), jnp.int32)
+    bad = [
+        ((jnp.zeros((3, 6, 6), bool), z2, z2, jnp.zeros(2), *none), attrs),
+        ((jnp.zeros((2, 6, 5), bool), z2, z2, jnp.zeros(2), *none), attrs),
+        ((jnp.zeros((2, 6, 6), bool), jnp.zeros((2, 3), jnp.int32), z2, jnp.zeros(2), *none), attrs),
+        # cost maps: costs of another shape, heuristic factors of another batch
+        (
+            (jnp.zeros((2, 6, 6), bool), z2, z2, jnp.zeros(2), jnp.ones((2, 6, 5)), jnp.ones(2)),
+            {**attrs, "cost_rule": "mean"},
+        ),
+        (
+            (jnp.zeros((2, 6, 6), bool), z2, z2, jnp.zeros(2), jnp.ones((2, 6, 6)), jnp.ones(3)),
+            {**attrs, "cost_rule": "mean"},
+        ),
+        ((jnp.zeros((2, 6, 6), bool), z2, z2, jnp.zeros(2), *cells), {**attrs, "cost_rule": "max"}),
+    ]
+    for args, kw in bad:
+        with pytest.raises(Exception, match="jaxplan native astar"):
+            jax.block_until_ready(call(*args, **kw))
+    good = (jnp.zeros((2, 6, 6), bool), z2, z2, jnp.zeros(2), *none)
     with pytest.raises(Exception, match="unknown heuristic"):
         jax.block_until_ready(call(*good, **{**attrs, "heuristic": "l3"}))
+    assert int(call(*good[:4], *cells, **{**attrs, "cost_rule": "entered"})[1][0]) == Status.OK
     assert int(call(*good, **attrs)[1][0]) == Status.OK  # and the kernel still works
     # far out-of-map cells inside vmap: INVALID_INPUT (the kernel bounds-checks every lane)
     huge = np.array([[2**31 - 1, 0], [-(2**31), 5], [0, 0]], np.int32)
@@ -421,7 +417,8 @@ def test_the_scalar_and_sse_neighbourhood_tests_search_alike(tmp_path):
     """The kernel compares an expansion's neighbourhood with SSE on x86-64 and in a scalar loop
     on other CPUs (or with ``-DJAXPLAN_ASTAR_SCALAR``). Both forms built into the one-thread
     timing program (``sweeps/astar_kernel_timing.cc``) print the same checksum of every lane's
-    cost bits, counts and path on the same queries."""
+    cost bits, counts and path on the same queries, on binary maps and on cost maps of both
+    rules."""
     root = pathlib.Path(__file__).resolve().parent.parent
     gen = tmp_path / "generated"
     gen.mkdir()
@@ -441,11 +438,13 @@ def test_the_scalar_and_sse_neighbourhood_tests_search_alike(tmp_path):
         cmd += ['-DASTAR_SRC="../jaxplan/native/astar.cc"', str(root / "sweeps" / "astar_kernel_timing.cc")]
         subprocess.run([*cmd, "-o", str(exe)], check=True)
         outs = [
-            subprocess.run([str(exe), str(p), "1"], check=True, capture_output=True, text=True).stdout
+            subprocess.run([str(exe), str(p), "1", rule], check=True, capture_output=True, text=True).stdout
             for p in sets
+            for rule in ("none", "mean", "entered")
         ]
         sums[form] = [o.split("checksum ")[1].strip() for o in outs]
     assert sums["sse"] == sums["scalar"], sums
+    assert len(set(sums["sse"])) == len(sums["sse"])  # the rules search differently
 
 
 def test_a_search_after_one_on_another_shape_with_as_many_cells():

@@ -10,7 +10,7 @@
 //     expansion, plus the one that finds the open list empty), capped at max_steps;
 //   * cost is n_straight + n_diag * float32(sqrt 2) of the returned path rounded once (exact
 //     in int64, one int64 -> float32 conversion), or the goal's float32 g on PATH_OVERFLOW.
-//   * on cost maps (the handler JaxplanAStarCost): a move costs len * ((c_a + c_b) * 0.5) (rule
+//   * on cost maps (cost_rule "mean" / "entered"; "none" leaves the cost inputs unread): a move costs len * ((c_a + c_b) * 0.5) (rule
 //     "mean") or len * c_b ("entered"), each operation rounded to float32 (jaxplan/grid/_costs.py),
 //     the heuristic is multiplied by the lane's h_scale, and cost is the goal's float32 g.
 //
@@ -819,24 +819,22 @@ __attribute__((noinline)) void SolveLane(const Config& cfg, const Lane& ln, Scra
 using jaxplan_native::Broadcast;
 using jaxplan_native::Offset;
 
-// A cost map's inputs (the handler JaxplanAStarCost): cell costs (..., H, W) and the heuristic's
-// factor (...) of each lane
-struct CostInputs {
-  ffi::Buffer<ffi::F32>* cells;
-  ffi::Buffer<ffi::F32>* h_scale;
-  CostRule rule;
-};
-
-ffi::Error AStarRun(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
-                    ffi::Buffer<ffi::F32> w, const CostInputs* costs, std::string_view heuristic,
-                    std::string_view diagonal, int64_t max_steps, int64_t max_path,
-                    ffi::ResultBuffer<ffi::PRED> found, ffi::ResultBuffer<ffi::S32> status,
-                    ffi::ResultBuffer<ffi::F32> cost, ffi::ResultBuffer<ffi::S32> path,
-                    ffi::ResultBuffer<ffi::S32> path_len, ffi::ResultBuffer<ffi::S32> expanded,
-                    ffi::ResultBuffer<ffi::S32> generated, ffi::ResultBuffer<ffi::S32> steps,
-                    ffi::ResultBuffer<ffi::PRED> closed, ffi::ResultBuffer<ffi::PRED> opened) {
+ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
+                     ffi::Buffer<ffi::F32> w, ffi::Buffer<ffi::F32> cells, ffi::Buffer<ffi::F32> h_scale,
+                     std::string_view heuristic, std::string_view diagonal, std::string_view cost_rule,
+                     int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
+                     ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
+                     ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
+                     ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
+                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
+                     ffi::ResultBuffer<ffi::PRED> opened) {
   Config cfg;
-  if (costs != nullptr) cfg.rule = costs->rule;
+  // "none": a binary map (the cost inputs are not read); "mean" / "entered": a cost map
+  if (cost_rule == "none") cfg.rule = CostRule::kNone;
+  else if (cost_rule == "mean") cfg.rule = CostRule::kMean;
+  else if (cost_rule == "entered") cfg.rule = CostRule::kEntered;
+  else return ffi::Error::InvalidArgument("jaxplan native astar: unknown cost rule " + std::string(cost_rule));
+  const bool weighted = cfg.rule != CostRule::kNone;
   if (heuristic == "euclidean") cfg.heuristic = Heuristic::kEuclidean;
   else if (heuristic == "manhattan") cfg.heuristic = Heuristic::kManhattan;
   else if (heuristic == "chebyshev") cfg.heuristic = Heuristic::kChebyshev;
@@ -884,10 +882,10 @@ ffi::Error AStarRun(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer
   e = jaxplan_native::MakeBroadcast("astar", "w", w.dimensions(), r, batch, none, &b_w);
   if (e.failure()) return e;
   Broadcast b_cost, b_scale;
-  if (costs != nullptr) {
-    e = jaxplan_native::MakeBroadcast("astar", "cost", costs->cells->dimensions(), r + 2, batch, map, &b_cost);
+  if (weighted) {
+    e = jaxplan_native::MakeBroadcast("astar", "cost", cells.dimensions(), r + 2, batch, map, &b_cost);
     if (e.failure()) return e;
-    e = jaxplan_native::MakeBroadcast("astar", "h_scale", costs->h_scale->dimensions(), r, batch, none, &b_scale);
+    e = jaxplan_native::MakeBroadcast("astar", "h_scale", h_scale.dimensions(), r, batch, none, &b_scale);
     if (e.failure()) return e;
   }
   // outputs must have exactly the batch shape (no broadcasting)
@@ -923,8 +921,8 @@ ffi::Error AStarRun(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer
   const int32_t* start_data = start.typed_data();
   const int32_t* goal_data = goal.typed_data();
   const float* w_data = w.typed_data();
-  const float* cost_data = costs != nullptr ? costs->cells->typed_data() : nullptr;
-  const float* scale_data = costs != nullptr ? costs->h_scale->typed_data() : nullptr;
+  const float* cost_data = weighted ? cells.typed_data() : nullptr;
+  const float* scale_data = weighted ? h_scale.typed_data() : nullptr;
   const auto lane_at = [&](int64_t i) {
     Lane ln;
     ln.occ = occ_data + Offset(b_occ, batch, i);
@@ -965,35 +963,6 @@ ffi::Error AStarRun(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer
   return ffi::Error::Success();
 }
 
-ffi::Error AStarImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
-                     ffi::Buffer<ffi::F32> w, std::string_view heuristic, std::string_view diagonal,
-                     int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
-                     ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
-                     ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
-                     ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
-                     ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
-                     ffi::ResultBuffer<ffi::PRED> opened) {
-  return AStarRun(occ, start, goal, w, nullptr, heuristic, diagonal, max_steps, max_path, found, status, cost, path,
-                  path_len, expanded, generated, steps, closed, opened);
-}
-
-ffi::Error AStarCostImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> start, ffi::Buffer<ffi::S32> goal,
-                         ffi::Buffer<ffi::F32> w, ffi::Buffer<ffi::F32> cells, ffi::Buffer<ffi::F32> h_scale,
-                         std::string_view heuristic, std::string_view diagonal, std::string_view cost_rule,
-                         int64_t max_steps, int64_t max_path, ffi::ResultBuffer<ffi::PRED> found,
-                         ffi::ResultBuffer<ffi::S32> status, ffi::ResultBuffer<ffi::F32> cost,
-                         ffi::ResultBuffer<ffi::S32> path, ffi::ResultBuffer<ffi::S32> path_len,
-                         ffi::ResultBuffer<ffi::S32> expanded, ffi::ResultBuffer<ffi::S32> generated,
-                         ffi::ResultBuffer<ffi::S32> steps, ffi::ResultBuffer<ffi::PRED> closed,
-                         ffi::ResultBuffer<ffi::PRED> opened) {
-  CostInputs costs{&cells, &h_scale, CostRule::kMean};
-  if (cost_rule == "mean") costs.rule = CostRule::kMean;
-  else if (cost_rule == "entered") costs.rule = CostRule::kEntered;
-  else return ffi::Error::InvalidArgument("jaxplan native astar: unknown cost rule " + std::string(cost_rule));
-  return AStarRun(occ, start, goal, w, &costs, heuristic, diagonal, max_steps, max_path, found, status, cost, path,
-                  path_len, expanded, generated, steps, closed, opened);
-}
-
 }  // namespace
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStar, AStarImpl,
@@ -1002,8 +971,11 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStar, AStarImpl,
                                   .Arg<ffi::Buffer<ffi::S32>>()        // start (..., 2)
                                   .Arg<ffi::Buffer<ffi::S32>>()        // goal (..., 2)
                                   .Arg<ffi::Buffer<ffi::F32>>()        // w (...)
+                                  .Arg<ffi::Buffer<ffi::F32>>()        // cost (..., H, W); unread when binary
+                                  .Arg<ffi::Buffer<ffi::F32>>()        // h_scale (...), < 0: invalid costs
                                   .Attr<std::string_view>("heuristic")
                                   .Attr<std::string_view>("diagonal")
+                                  .Attr<std::string_view>("cost_rule")  // "none", "mean", "entered"
                                   .Attr<int64_t>("max_steps")          // < 0: H * W
                                   .Attr<int64_t>("max_path")
                                   .Ret<ffi::Buffer<ffi::PRED>>()       // found (...)
@@ -1017,26 +989,3 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStar, AStarImpl,
                                   .Ret<ffi::Buffer<ffi::PRED>>()       // closed (..., H, W) or empty
                                   .Ret<ffi::Buffer<ffi::PRED>>());     // opened (..., H, W) or empty
 
-XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanAStarCost, AStarCostImpl,
-                              ffi::Ffi::Bind()
-                                  .Arg<ffi::AnyBuffer>()               // occ (..., H, W) bool / uint8, lethal cells set
-                                  .Arg<ffi::Buffer<ffi::S32>>()        // start (..., 2)
-                                  .Arg<ffi::Buffer<ffi::S32>>()        // goal (..., 2)
-                                  .Arg<ffi::Buffer<ffi::F32>>()        // w (...)
-                                  .Arg<ffi::Buffer<ffi::F32>>()        // cost (..., H, W)
-                                  .Arg<ffi::Buffer<ffi::F32>>()        // h_scale (...), < 0: invalid costs
-                                  .Attr<std::string_view>("heuristic")
-                                  .Attr<std::string_view>("diagonal")
-                                  .Attr<std::string_view>("cost_rule")
-                                  .Attr<int64_t>("max_steps")          // < 0: H * W
-                                  .Attr<int64_t>("max_path")
-                                  .Ret<ffi::Buffer<ffi::PRED>>()       // found (...)
-                                  .Ret<ffi::Buffer<ffi::S32>>()        // status
-                                  .Ret<ffi::Buffer<ffi::F32>>()        // cost
-                                  .Ret<ffi::Buffer<ffi::S32>>()        // path (..., P, 2)
-                                  .Ret<ffi::Buffer<ffi::S32>>()        // path_len
-                                  .Ret<ffi::Buffer<ffi::S32>>()        // expanded
-                                  .Ret<ffi::Buffer<ffi::S32>>()        // generated
-                                  .Ret<ffi::Buffer<ffi::S32>>()        // steps
-                                  .Ret<ffi::Buffer<ffi::PRED>>()       // closed (..., H, W) or empty
-                                  .Ret<ffi::Buffer<ffi::PRED>>());     // opened (..., H, W) or empty

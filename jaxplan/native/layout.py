@@ -50,8 +50,7 @@ __all__ = [
 ]
 
 HANDLERS = (
-    ("astar", "JaxplanAStar", "the exact A* search (astar.cc)"),
-    ("astar_cost", "JaxplanAStarCost", "the exact A* search on cost maps (astar.cc)"),
+    ("astar", "JaxplanAStar", "the exact A* search, on binary and cost maps (astar.cc)"),
     ("apf", "JaxplanApf", "the APF / fusion rollouts (apf.cc, apf_avx2.cc)"),
     ("apf_force", "JaxplanApfForce", "the rollouts' force at given points (apf.cc)"),
     ("close", "JaxplanClose", "the concave closing of the fusion's search map (close.cc)"),

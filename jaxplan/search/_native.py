@@ -37,7 +37,7 @@ from jaxplan.search._common import BACKENDS, AStarResult, default_max_path, quer
 
 
 @functools.cache
-def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: bool, weighted: bool = False):
+def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: bool):
     """The ``ffi_call`` for a batch shape (``()`` for one map); results in AStarResult order
     (``found`` .. ``closed``, ``opened``), the masks ``(0, 0)`` per lane without ``masks``."""
     b = tuple(batch)
@@ -54,8 +54,12 @@ def _call(batch: tuple[int, ...], shape: tuple[int, int], max_path: int, masks: 
         s(b + (shape if masks else (0, 0)), jnp.bool_),  # closed
         s(b + (shape if masks else (0, 0)), jnp.bool_),  # opened
     )
-    kernel = "astar_cost" if weighted else "astar"
-    return jax.ffi.ffi_call(_native.target(kernel), out, vmap_method="expand_dims")
+    return jax.ffi.ffi_call(_native.target("astar"), out, vmap_method="expand_dims")
+
+
+def _binary(lead: tuple[int, ...]):
+    """The kernel's cost inputs on a binary map: empty (not read with ``cost_rule="none"``)."""
+    return jnp.zeros(lead + (0, 0), jnp.float32), jnp.zeros(lead, jnp.float32)
 
 
 def _statics(
@@ -68,19 +72,21 @@ def _statics(
 ):
     """The kernel's static attributes from the search options (the keywords of
     :func:`native_search_batched` but ``masks``), checked; returns ``(path rows, attrs)``;
-    ``cost_rule`` only for the cost-map kernel (``None``: the binary one)."""
+    ``cost_rule`` only on cost maps (``None``: a binary map)."""
     grid.check_choice(heuristic, grid.HEURISTICS, "heuristic")
     grid.check_choice(diagonal, grid.DIAGONAL_RULES, "diagonal")
-    extra = {}
     if cost_rule is not None:
         grid.check_choice(cost_rule, grid.COST_RULES, "cost_rule")
-        extra["cost_rule"] = cost_rule
     pcap = default_max_path(shape) if max_path is None else int(max_path)
     if pcap < 1:
         raise ValueError(f"max_path must be >= 1, got {max_path!r}")
     cap = -1 if max_expansions is None else max(0, int(max_expansions))
     return pcap, dict(
-        heuristic=heuristic, diagonal=diagonal, max_steps=np.int64(cap), max_path=np.int64(pcap), **extra
+        heuristic=heuristic,
+        diagonal=diagonal,
+        cost_rule="none" if cost_rule is None else cost_rule,
+        max_steps=np.int64(cap),
+        max_path=np.int64(pcap),
     )
 
 
@@ -130,12 +136,12 @@ def native_search_core(occ, start, goal, w, *, cost=None, cost_rule="mean", **op
     shape = tuple(occ.shape)
     if cost is None:
         pcap, attrs = _statics(shape, **options)
-        return _result(_call((), shape, pcap, True)(occ, start, goal, w, **attrs))
+        return _result(_call((), shape, pcap, True)(occ, start, goal, w, *_binary(()), **attrs))
     if np.shape(cost) != shape:
         raise ValueError(f"cost must have the map's shape {shape}, got {np.shape(cost)}")
     pcap, attrs = _statics(shape, cost_rule=cost_rule, **options)
     occ, cost, scale = _cost_inputs(occ, cost)
-    return _result(_call((), shape, pcap, True, True)(occ, start, goal, w, cost, scale, **attrs))
+    return _result(_call((), shape, pcap, True)(occ, start, goal, w, cost, scale, **attrs))
 
 
 def native_search_batched(
@@ -169,7 +175,7 @@ def native_search_batched(
     shape = tuple(occ.shape[-2:])
     if cost is None:
         pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path)
-        return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, **attrs))
+        return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, *_binary((1,)), **attrs))
     cost = jnp.asarray(cost, jnp.float32)
     if cost.ndim == 2:
         cost = cost[None]
@@ -181,7 +187,7 @@ def native_search_batched(
         occ, cost = (jnp.broadcast_to(a, (b,) + shape) for a in (occ, cost))
     pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path, cost_rule)
     occ, cost, scale = _cost_inputs(occ, cost)
-    return _result(_call((b,), shape, pcap, masks, True)(occ, start, goal, w, cost, scale, **attrs))
+    return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, cost, scale, **attrs))
 
 
 def supports(mode: str) -> _backend.Support:
