@@ -430,45 +430,6 @@ struct RowDivider {
   int32_t Row(int32_t n) const { return static_cast<int32_t>((static_cast<uint64_t>(n) * m) >> shift); }
 };
 
-// Which of the twelve cells of the three rows of four around `cur` (spatial order, see
-// SpatialTable) a move from `cur` would improve: bit p of *lower is set where
-// g_cur + (1 or float32 sqrt 2) < g of that cell, bit p of *unseen where the cell is unseen.
-// The four cells of a row are compared at once where the CPU has SSE (every x86-64); the
-// float32 additions and comparisons are the same IEEE operations either way. Bits of
-// positions that are not moves are garbage: the legal mask clears them. (-DJAXPLAN_ASTAR_SCALAR
-// builds the scalar form on x86-64 too, to check that both search alike.)
-inline void LowerMasks(const float* g, int32_t cur, int32_t pw, float g_cur, float sqrt2, unsigned* lower,
-                       unsigned* unseen) {
-#if defined(__SSE2__) && !defined(JAXPLAN_ASTAR_SCALAR)
-  const __m128 base = _mm_set1_ps(g_cur);
-  const __m128 edge = _mm_add_ps(base, _mm_setr_ps(sqrt2, 1.0f, sqrt2, 0.0f));  // rows above and below
-  const __m128 mid = _mm_add_ps(base, _mm_setr_ps(1.0f, 0.0f, 1.0f, 0.0f));
-  const __m128 inf = _mm_set1_ps(kInf);
-  const __m128 up = _mm_loadu_ps(g + cur - pw - 1);
-  const __m128 row = _mm_loadu_ps(g + cur - 1);
-  const __m128 down = _mm_loadu_ps(g + cur + pw - 1);
-  *lower = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(edge, up)) |
-                                 _mm_movemask_ps(_mm_cmplt_ps(mid, row)) << 4 |
-                                 _mm_movemask_ps(_mm_cmplt_ps(edge, down)) << 8);
-  *unseen = static_cast<unsigned>(_mm_movemask_ps(_mm_cmpeq_ps(up, inf)) |
-                                  _mm_movemask_ps(_mm_cmpeq_ps(row, inf)) << 4 |
-                                  _mm_movemask_ps(_mm_cmpeq_ps(down, inf)) << 8);
-#else
-  unsigned lo = 0, un = 0;
-  for (int r = 0; r < 3; ++r) {
-    const float* q = g + cur + (r - 1) * pw - 1;
-    for (int c = 0; c < 4; ++c) {
-      const bool diag = r != 1 && c != 1;
-      const float g_new = g_cur + (diag ? sqrt2 : 1.0f);
-      lo |= static_cast<unsigned>(g_new < q[c]) << (4 * r + c);
-      un |= static_cast<unsigned>(q[c] == kInf) << (4 * r + c);
-    }
-  }
-  *lower = lo;
-  *unseen = un;
-#endif
-}
-
 // The cost of the move to spatial position p (len = 1 or float32 sqrt 2) on a cost map: the
 // float32 operations of jaxplan.grid.edge_costs, in its order (no contraction in this build)
 template <CostRule kRule>
@@ -480,29 +441,41 @@ inline float EdgeCost(float len, float c_from, float c_to) {
   }
 }
 
-// LowerMasks on a cost map: g_cur + EdgeCost(len, cost[cur], cost[cell]) < g of the cell. The
-// costs are read like g (three rows of four, padded with +inf: a move off the map costs +inf).
+// Which of the twelve cells of the three rows of four around `cur` (spatial order, see
+// SpatialTable) a move from `cur` would improve: bit p of *lower is set where g_cur + the move's
+// cost (1 or float32 sqrt 2; on a cost map times the rule's cell cost, EdgeCost, with `cost`
+// padded like g with +inf) < g of that cell, bit p of *unseen where the cell is unseen.
+// The four cells of a row are compared at once where the CPU has SSE (every x86-64); the
+// float32 additions and comparisons are the same IEEE operations either way. Bits of
+// positions that are not moves are garbage: the legal mask clears them. (-DJAXPLAN_ASTAR_SCALAR
+// builds the scalar form on x86-64 too, to check that both search alike.)
 template <CostRule kRule>
-inline void LowerMasksCost(const float* g, const float* cost, int32_t cur, int32_t pw, float g_cur, float sqrt2,
-                           unsigned* lower, unsigned* unseen) {
+inline void LowerMasks(const float* g, const float* cost, int32_t cur, int32_t pw, float g_cur, float sqrt2,
+                       unsigned* lower, unsigned* unseen) {
 #if defined(__SSE2__) && !defined(JAXPLAN_ASTAR_SCALAR)
   const __m128 base = _mm_set1_ps(g_cur);
-  const __m128 len_edge = _mm_setr_ps(sqrt2, 1.0f, sqrt2, 0.0f);
-  const __m128 len_mid = _mm_setr_ps(1.0f, 0.0f, 1.0f, 0.0f);
-  const __m128 c_cur = _mm_set1_ps(cost[cur]);
-  const __m128 half = _mm_set1_ps(0.5f);
-  const auto g_new = [&](__m128 len, const float* c) {
-    const __m128 per_len = kRule == CostRule::kMean ? _mm_mul_ps(_mm_add_ps(c_cur, _mm_loadu_ps(c)), half)
-                                                    : _mm_loadu_ps(c);
-    return _mm_add_ps(base, _mm_mul_ps(len, per_len));
+  // g_cur + the moves' costs to the row of four cells from cur + off (binary maps: `cost` is
+  // null and never offset)
+  const auto g_new = [&](__m128 len, int32_t off) {
+    if constexpr (kRule == CostRule::kNone) {
+      (void)off;
+      return _mm_add_ps(base, len);
+    } else {
+      const __m128 to = _mm_loadu_ps(cost + cur + off);
+      const __m128 per_len =
+          kRule == CostRule::kMean ? _mm_mul_ps(_mm_add_ps(_mm_set1_ps(cost[cur]), to), _mm_set1_ps(0.5f)) : to;
+      return _mm_add_ps(base, _mm_mul_ps(len, per_len));
+    }
   };
+  const __m128 len_edge = _mm_setr_ps(sqrt2, 1.0f, sqrt2, 0.0f);  // rows above and below
+  const __m128 len_mid = _mm_setr_ps(1.0f, 0.0f, 1.0f, 0.0f);
   const __m128 inf = _mm_set1_ps(kInf);
   const __m128 up = _mm_loadu_ps(g + cur - pw - 1);
   const __m128 row = _mm_loadu_ps(g + cur - 1);
   const __m128 down = _mm_loadu_ps(g + cur + pw - 1);
-  *lower = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(g_new(len_edge, cost + cur - pw - 1), up)) |
-                                 _mm_movemask_ps(_mm_cmplt_ps(g_new(len_mid, cost + cur - 1), row)) << 4 |
-                                 _mm_movemask_ps(_mm_cmplt_ps(g_new(len_edge, cost + cur + pw - 1), down)) << 8);
+  *lower = static_cast<unsigned>(_mm_movemask_ps(_mm_cmplt_ps(g_new(len_edge, -pw - 1), up)) |
+                                 _mm_movemask_ps(_mm_cmplt_ps(g_new(len_mid, -1), row)) << 4 |
+                                 _mm_movemask_ps(_mm_cmplt_ps(g_new(len_edge, pw - 1), down)) << 8);
   *unseen = static_cast<unsigned>(_mm_movemask_ps(_mm_cmpeq_ps(up, inf)) |
                                   _mm_movemask_ps(_mm_cmpeq_ps(row, inf)) << 4 |
                                   _mm_movemask_ps(_mm_cmpeq_ps(down, inf)) << 8);
@@ -510,13 +483,17 @@ inline void LowerMasksCost(const float* g, const float* cost, int32_t cur, int32
   unsigned lo = 0, un = 0;
   for (int r = 0; r < 3; ++r) {
     const float* q = g + cur + (r - 1) * pw - 1;
-    const float* c = cost + cur + (r - 1) * pw - 1;
-    for (int k = 0; k < 4; ++k) {
-      const bool diag = r != 1 && k != 1;
-      const float len = k == 3 || (r == 1 && k == 1) ? 0.0f : diag ? sqrt2 : 1.0f;
-      const float g_new = g_cur + EdgeCost<kRule>(len, cost[cur], c[k]);
-      lo |= static_cast<unsigned>(g_new < q[k]) << (4 * r + k);
-      un |= static_cast<unsigned>(q[k] == kInf) << (4 * r + k);
+    for (int c = 0; c < 4; ++c) {
+      const bool diag = r != 1 && c != 1;
+      const float len = diag ? sqrt2 : 1.0f;
+      float g_new;
+      if constexpr (kRule == CostRule::kNone) {
+        g_new = g_cur + len;
+      } else {
+        g_new = g_cur + EdgeCost<kRule>(len, cost[cur], cost[cur + (r - 1) * pw - 1 + c]);
+      }
+      lo |= static_cast<unsigned>(g_new < q[c]) << (4 * r + c);
+      un |= static_cast<unsigned>(q[c] == kInf) << (4 * r + c);
     }
   }
   *lower = lo;
@@ -663,11 +640,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     // the legal moves that improve their cell (an unseen cell always does, a closed one never;
     // typically two of eight): only these are written and get an entry
     unsigned lower, unseen;
-    if constexpr (kWeighted) {
-      LowerMasksCost<kRule>(g, cp, cur, pw32, g_cur, sqrt2, &lower, &unseen);
-    } else {
-      LowerMasks(g, cur, pw32, g_cur, sqrt2, &lower, &unseen);
-    }
+    LowerMasks<kRule>(g, cp, cur, pw32, g_cur, sqrt2, &lower, &unseen);
     // closed only now: the middle row's 16-byte load covers g[cur], and a load wider than a
     // store still in flight cannot take its value from it; it waits for the store to reach
     // the cache (7-10 % faster on 20 x 20 and 64 x 64 maps in this order:
