@@ -130,6 +130,7 @@ nav:
       - jaxplan.apf: api/apf.md
       - jaxplan.hybrid: api/hybrid.md
       - jaxplan.metrics: api/metrics.md
+      - jaxplan.baselines: api/baselines.md
       - jaxplan.maps: api/maps.md
       - jaxplan.planner: api/planner.md
       - jaxplan.sweep: api/sweep.md

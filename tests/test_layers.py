@@ -34,7 +34,7 @@ LAYERS = {
     "path": 4,
     "apf": 5,
     "plot": 6,
-    **dict.fromkeys(("hybrid", "metrics", "planner"), 7),
+    **dict.fromkeys(("hybrid", "metrics", "baselines", "planner"), 7),
     **dict.fromkeys(("presets", "sweep", "tune"), 8),
     **dict.fromkeys(("cli", "__main__"), 9),
     "": 10,  # jaxplan/__init__.py, the face over everything (its names load on first use)

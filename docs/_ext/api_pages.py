@@ -48,6 +48,11 @@ PAGES: dict[str, tuple[str, str, list[str]]] = {
         ],
     ),
     "hybrid": ("jaxplan.hybrid", "The A* + APF fusion planner (eq. 25) and APF alone.", ["jaxplan.hybrid"]),
+    "baselines": (
+        "jaxplan.baselines",
+        "The baselines beside the fusion: A* with replanning and the dynamic window follower.",
+        ["jaxplan.baselines"],
+    ),
     "metrics": (
         "jaxplan.metrics",
         "Symmetry, Frechet distance, per-run metrics, intervals.",

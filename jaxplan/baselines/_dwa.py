@@ -1,0 +1,475 @@
+"""The dynamic window approach (Fox, Burgard and Thrun 1997) following the A* path.
+
+The robot is a unicycle: a point ``(row, col)`` with heading ``theta`` (its direction is
+``(cos theta, sin theta)`` in ``(row, col)``), forward speed ``v`` in ``[0, v_max]`` cells per
+time unit and turn rate ``omega`` in ``[-omega_max, omega_max]`` radians per time unit, whose
+changes per control period ``dt`` are limited by the accelerations ``acc_v`` and ``acc_omega``.
+It starts at rest (``v = omega = 0``) facing its first sub-goal. One step of the model is
+Euler's: ``theta += omega * dt``, then the position moves ``v * dt`` along the new heading.
+
+Every control period (one step of the run, time ``t_n = n * dt``):
+
+1. the reference: an exact A* path on the static map inflated by ``config.robot_radius``
+   (:func:`jaxplan.search.search_core`, weight ``w``, searched once); the sub-goal is the
+   first path cell not yet passed that lies at least ``lookahead`` from the robot (the goal
+   cell last; the index never goes back), the fusion's sub-goal rule;
+2. the dynamic window: ``config.n_v`` speeds evenly from ``max(0, v - acc_v dt)`` to
+   ``min(v_max, v + acc_v dt)`` and ``config.n_omega`` turn rates likewise around
+   ``omega``; each pair is simulated for ``config.sim_steps`` periods of ``dt`` (the
+   horizon), the moving obstacles moved on at their current velocity (a constant-velocity
+   prediction from their last two positions, ``dt`` apart; zero at ``t = 0``);
+3. each sample's clearance is the least distance over its simulated positions to a static
+   obstacle square (capped at ``config.clear_cap``, the cells outside the map counting as
+   obstacles) and to the predicted moving squares; a sample is admissible when that
+   clearance exceeds ``safety`` and ``v <= sqrt(2 * clearance * acc_v)`` (it can brake in
+   time);
+4. the score of an admissible sample is ``heading * H + clearance_gain * C + velocity * V``:
+   ``H = 1 - angle / pi`` for the angle between its final heading and the direction from its
+   final position to the sub-goal, ``C = min(clearance, clear_cap) / clear_cap``,
+   ``V = v / v_max``; the best one is applied for one period (the first of equal scores, in
+   the order speeds then turn rates). If none is admissible the robot brakes
+   (``v`` down by ``acc_v dt``, ``omega = 0``);
+5. the checks before the robot moves on are the rollouts' (:mod:`jaxplan.apf`): collision
+   (static cell, outside the map, inside a moving square), the goal within ``goal_tol``, a
+   stall (less than ``stall_ratio * stall_window * v_max * dt`` travelled over the last
+   ``stall_window`` periods), the step cap.
+
+JAX adaptation. A run is one ``lax.while_loop`` over control periods, the samples a static
+``(n_v * n_omega,)`` axis simulated together (``sim_steps`` unrolled), so a period costs
+``n_v * n_omega * sim_steps`` clearance look-ups of ``(2 ceil(clear_cap) + 1)^2`` cells each.
+Under ``vmap`` a batch runs until its longest run ends (finished lanes masked). Every product
+that feeds an add is rounded on its own (:func:`jaxplan.grid.rounded`), so a problem alone
+gives its row of a batch bit for bit; every gain and limit is a traced value (a sweep never
+recompiles). The run is recorded (``max_steps + 1`` rows) and measured after the loop like
+the replanning baseline's (:mod:`jaxplan.baselines`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
+
+from jaxplan import apf, grid
+from jaxplan import path as jpath
+from jaxplan._checks import Range, check_ranges, is_traced, ranges_valid
+from jaxplan._f32 import mul, norm, turn_atan2
+from jaxplan.baselines import _world
+from jaxplan.search import SearchConfig, search_config, search_core
+from jaxplan.status import Status
+
+_SEARCH = SearchConfig()
+
+
+class DWAParams(NamedTuple):
+    """Traced parameters of the dynamic window follower (a pytree; ``vmap`` over any leaf)."""
+
+    w: Float[Array, ""] | float = 0.5  # (), float32: A* weight of the reference path, in [0, 1]
+    v_max: Float[Array, ""] | float = 1.0  # (), float32: top speed, cells per time unit (the fusion's)
+    omega_max: Float[Array, ""] | float = 3.0  # (), float32: top turn rate, rad per time unit
+    acc_v: Float[Array, ""] | float = 3.0  # (), float32: speed change per time unit
+    acc_omega: Float[Array, ""] | float = 8.0  # (), float32: turn rate change per time unit
+    dt: Float[Array, ""] | float = 0.1  # (), float32: control period (time units)
+    heading: Float[Array, ""] | float = 1.0  # (), float32: gain of the heading score
+    clearance: Float[Array, ""] | float = 0.2  # (), float32: gain of the clearance score
+    velocity: Float[Array, ""] | float = 0.3  # (), float32: gain of the speed score
+    safety: Float[Array, ""] | float = 0.1  # (), float32: least admissible predicted clearance
+    lookahead: Float[Array, ""] | float = 1.0  # (), float32: sub-goal distance (cells)
+    goal_tol: Float[Array, ""] | float = 0.25  # (), float32: reached within this of the goal
+    stall_ratio: Float[Array, ""] | float = 0.1  # (), float32: the rollouts' stall rule
+
+
+class DWAConfig(NamedTuple):
+    """Static configuration of the dynamic window follower (hashable)."""
+
+    max_steps: int = 1000  # control periods (the record has max_steps + 1 rows)
+    n_v: int = 5  # speed samples of the window
+    n_omega: int = 9  # turn rate samples of the window
+    sim_steps: int = 10  # periods each sample is simulated (the horizon is sim_steps * dt)
+    stall_window: int = 80  # periods over which net progress is measured
+    robot_radius: float = 0.0  # grid.inflate radius (cells)
+    heuristic: str = _SEARCH.heuristic  # SearchConfig.heuristic
+    diagonal: str = _SEARCH.diagonal  # SearchConfig.diagonal
+    max_path: int | None = _SEARCH.max_path  # A* path capacity (None: search.default_max_path)
+    backend: str = _SEARCH.backend  # the search's backend
+    turn_tol: float = 1e-3  # heading changes above this (radians) count as turns
+    clear_cap: float = 2.0  # clearance cap of the scores and of the metric
+    record: bool = True  # keep the positions in the result (else the final one only)
+
+    @property
+    def search(self) -> SearchConfig:
+        """The A* options as a checked :class:`~jaxplan.search.SearchConfig`."""
+        return search_config(
+            heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path, backend=self.backend
+        )
+
+
+DWA_CONFIG = DWAConfig()
+"""``DWAConfig()``: the defaults."""
+
+
+class DWAResult(NamedTuple):
+    """Result of :func:`dwa_plan` (add a leading batch axis under ``vmap``)."""
+
+    status: Int[Array, ""]  # (), int32: the search's status if not OK, else the run's
+    search_status: Int[Array, ""]  # (), int32: the reference A*
+    search_cost: Float[Array, ""]  # (), float32: its path cost, inf if none
+    expanded: Int[Array, ""]  # (), int32: its closed-list count
+    path: Int[Array, "P 2"]  # (P, 2), int32: the reference path, -1 padded
+    path_len: Int[Array, ""]  # (), int32: its cells
+    braked: Int[Array, ""]  # (), int32: periods without an admissible sample
+    heading: Float[Array, ""]  # (), float32: final heading (radians)
+    rollout: apf.Rollout  # the run (subgoal: the final sub-goal's path index)
+
+
+def dwa_defaults(**overrides: float | Array) -> DWAParams:
+    """The defaults of :class:`DWAParams` as float32 arrays.
+
+    Args:
+        **overrides: fields to set instead (``heading=2.0``).
+
+    Returns:
+        The :class:`DWAParams`, every field a float32 array.
+
+    >>> float(dwa_defaults(dt=0.25).dt)
+    0.25
+    """
+    return DWAParams(*(jnp.float32(v) for v in DWAParams()._replace(**overrides)))
+
+
+DWA_RANGES = {
+    "w": Range(0.0, 1.0),
+    "v_max": Range(1e-6, 1e6),
+    "omega_max": Range(0.0, 1e6),
+    "acc_v": Range(1e-6, 1e6),
+    "acc_omega": Range(0.0, 1e6),
+    "dt": Range(1e-6, 1e6),
+    "heading": Range(0.0, 1e6),
+    "clearance": Range(0.0, 1e6),
+    "velocity": Range(0.0, 1e6),
+    "safety": Range(0.0, 1e6),
+    "lookahead": Range(0.0, 1e6),
+    "goal_tol": Range(0.0, 1e6),
+    "stall_ratio": Range(0.0, 1e6),
+}
+"""Field of :class:`DWAParams` -> its range (:func:`check_dwa_params`; traced lanes out of range
+end at step 0 with ``INVALID_INPUT``)."""
+
+
+def check_dwa_params(params: DWAParams) -> None:
+    """Raise ``ValueError`` naming the first field of ``params`` out of range (concrete only).
+
+    Args:
+        params: the parameters.
+
+    Raises:
+        ValueError: naming the field.
+
+    >>> check_dwa_params(DWAParams(dt=0.0))
+    Traceback (most recent call last):
+    ...
+    ValueError: DWAParams.dt must be a finite number in [1e-6, 1e6] (got 0.0)
+    """
+    check_ranges("DWAParams", DWA_RANGES, params)
+
+
+def check_dwa_config(config: DWAConfig) -> None:
+    """Raise ``ValueError`` for an unusable static configuration.
+
+    Args:
+        config: the configuration.
+
+    Raises:
+        ValueError: a bad search option, a count below its least value (``max_steps`` 0,
+            the others 1) or ``clear_cap`` not > 0.
+    """
+    _ = config.search
+    for name in ("max_steps", "n_v", "n_omega", "sim_steps", "stall_window"):
+        v, low = getattr(config, name), 0 if name == "max_steps" else 1
+        if int(v) != v or v < low:
+            raise ValueError(f"DWAConfig.{name} must be an integer >= {low}, got {v!r}")
+    if not config.clear_cap > 0:
+        raise ValueError(f"DWAConfig.clear_cap must be > 0, got {config.clear_cap!r}")
+
+
+def check_dwa_problem(
+    occ, start, goal, params, moving_ends=None, moving_speed=None, config=DWA_CONFIG
+) -> None:
+    """Validate the concrete inputs of :func:`dwa_plan` (traced ones are left to the status).
+
+    Args:
+        occ: the map.
+        start: the start cell.
+        goal: the goal cell.
+        params: the parameters.
+        moving_ends: the moving obstacles' segments, or ``None``.
+        moving_speed: their speeds, or ``None``.
+        config: the static configuration.
+
+    Raises:
+        ValueError: naming the argument out of range.
+    """
+    check_dwa_config(config)
+    check_dwa_params(params)
+    if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
+        apf.check_moving(moving_ends, moving_speed)
+    if grid.is_traced(occ, start, goal):
+        return
+    occ_np = grid.as_occupancy(occ)
+    used = (
+        grid.inflate_checked(occ_np, config.robot_radius, "robot_radius")
+        if config.robot_radius >= 1
+        else occ_np
+    )
+    grid.check_cell(used, start, "start")
+    grid.check_cell(used, goal, "goal")
+
+
+def _unit(theta):
+    return jnp.cos(theta), jnp.sin(theta)
+
+
+def _advance(path, n_path, j, q, lookahead):
+    """The sub-goal rule: from index ``j``, past every cell nearer than ``lookahead``."""
+    last = jnp.maximum(n_path - 1, 0)
+
+    def near(i):
+        p = path[i].astype(jnp.float32) - q
+        return (i < last) & (norm(p[0], p[1]) < lookahead)
+
+    return lax.while_loop(near, lambda i: i + 1, j)
+
+
+class _State(NamedTuple):
+    q: Array  # (2,)
+    theta: Array  # ()
+    v: Array  # ()
+    omega: Array  # ()
+    j: Array  # () sub-goal index
+    steps: Array  # ()
+    braked: Array  # ()
+    status: Array  # ()
+    done: Array  # ()
+    traj: Array  # (R, 2)
+
+
+def dwa_rollout(
+    occ: Bool[Array, "H W"],
+    start: Int[Array, "2"],
+    goal: Int[Array, "2"],
+    params: DWAParams,
+    moving_ends: Float[Array, "M 2 2"],
+    moving_speed: Float[Array, "M"],
+    *,
+    config: DWAConfig = DWA_CONFIG,
+) -> DWAResult:
+    """The run of the module docstring on one problem; traced inputs, no validation (use
+    :func:`dwa_plan` for concrete ones). ``jax.vmap`` it for batches.
+
+    Args:
+        occ: the map, ``(H, W)`` bool (inflated here by ``config.robot_radius``).
+        start: ``(2,)`` int ``(row, col)`` cell.
+        goal: ``(2,)`` int ``(row, col)`` cell.
+        params: the parameters.
+        moving_ends: ``(M, 2, 2)`` float32 segment endpoints (``M`` may be 0).
+        moving_speed: ``(M,)`` float32 speeds.
+        config: the static configuration.
+
+    Returns:
+        The :class:`DWAResult`.
+    """
+    occ = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    me = jnp.asarray(moving_ends, jnp.float32)
+    ms = jnp.asarray(moving_speed, jnp.float32)
+    par = DWAParams(*(jnp.asarray(v, jnp.float32) for v in params))
+    scfg = config.search
+    scfg = scfg._replace(max_path=scfg.path_capacity(occ.shape))
+    valid = ranges_valid(DWA_RANGES, par)
+    if me.shape[0]:
+        valid = valid & jnp.all(jnp.isfinite(me)) & jnp.all(jnp.isfinite(ms) & (ms >= 0))
+    res = search_core(occ, start, goal, w=par.w, config=scfg)
+    status0 = jnp.where(valid, res.status, Status.INVALID_INPUT).astype(jnp.int32)
+    go = status0 == Status.OK
+    path, n_path = res.path, jnp.where(go, res.path_len, 1)
+    goal_f = goal.astype(jnp.float32)
+    cap, win, cap_c = int(config.max_steps), int(config.stall_window), float(config.clear_cap)
+    pad = int(math.ceil(cap_c)) + 1
+    walled = jnp.pad(occ, pad, constant_values=True)
+    q0 = start.astype(jnp.float32)
+    j0 = _advance(path, n_path, jnp.int32(0), q0, par.lookahead)
+    s0 = path[j0].astype(jnp.float32) - q0
+    theta0 = jnp.where(norm(s0[0], s0[1]) > 0, jnp.arctan2(s0[1], s0[0]), 0.0)
+    n_v, n_w, n_sim = int(config.n_v), int(config.n_omega), int(config.sim_steps)
+    frac_v = jnp.linspace(0.0, 1.0, n_v) if n_v > 1 else jnp.zeros((1,))
+    frac_w = jnp.linspace(0.0, 1.0, n_w) if n_w > 1 else jnp.full((1,), 0.5)
+    frac_v = jnp.repeat(frac_v, n_w)  # (S,): speeds major, turn rates minor
+    frac_w = jnp.tile(frac_w, n_v)
+
+    def window(s: _State):
+        dv, dw = mul(par.acc_v, par.dt), mul(par.acc_omega, par.dt)
+        v_lo, v_hi = jnp.maximum(s.v - dv, 0.0), jnp.minimum(s.v + dv, par.v_max)
+        v_hi = jnp.maximum(v_hi, v_lo)
+        w_lo = jnp.maximum(s.omega - dw, -par.omega_max)
+        w_hi = jnp.maximum(jnp.minimum(s.omega + dw, par.omega_max), w_lo)
+        return v_lo + mul(frac_v, v_hi - v_lo), w_lo + mul(frac_w, w_hi - w_lo)
+
+    def unicycle(q_r, q_c, theta, v, omega):
+        theta = theta + mul(omega, par.dt)
+        c, s = _unit(theta)
+        step = mul(v, par.dt)
+        return q_r + mul(step, c), q_c + mul(step, s), theta
+
+    def clearance_of(p_r, p_c, mov_pos):
+        """(S,) least distance of the points to static squares (capped) and moving ones."""
+        pts = jnp.stack([p_r, p_c], -1) + jnp.float32(pad)
+        d = jax.vmap(lambda p: jpath.point_clearance(walled, p, cap_c))(pts)
+        if me.shape[0]:
+            dm = grid.square_distance(jnp.stack([p_r, p_c], -1)[:, None, :], mov_pos[None])
+            d = jnp.minimum(d, jnp.min(dm, axis=-1))
+        return d
+
+    def choose(s: _State, t, sub):
+        vs, ws = window(s)
+        if me.shape[0]:
+            now = apf.moving_positions(me, ms, t)
+            before = apf.moving_positions(me, ms, jnp.maximum(t - par.dt, 0.0))
+            vel = jnp.where(t > 0, 1.0, 0.0) * (now - before) / par.dt
+        p_r = jnp.broadcast_to(s.q[0], vs.shape)
+        p_c = jnp.broadcast_to(s.q[1], vs.shape)
+        th = jnp.broadcast_to(s.theta, vs.shape)
+        low = jnp.full(vs.shape, jnp.inf, jnp.float32)
+        for i in range(n_sim):
+            p_r, p_c, th = unicycle(p_r, p_c, th, vs, ws)
+            pos = now + mul(jnp.float32(i + 1) * par.dt, vel) if me.shape[0] else None
+            low = jnp.minimum(low, clearance_of(p_r, p_c, pos))
+        h_r, h_c = _unit(th)
+        g_r, g_c = sub[0] - p_r, sub[1] - p_c
+        ang = turn_atan2(jnp.abs(mul(h_r, g_c) - mul(h_c, g_r)), mul(h_r, g_r) + mul(h_c, g_c))
+        head = 1.0 - ang / jnp.float32(math.pi)
+        clear = jnp.minimum(low, cap_c) / jnp.float32(cap_c)
+        speed = vs / par.v_max
+        score = mul(par.heading, head) + mul(par.clearance, clear) + mul(par.velocity, speed)
+        ok = (low > par.safety) & (mul(vs, vs) <= mul(2.0 * jnp.minimum(low, cap_c), par.acc_v))
+        best = jnp.argmax(jnp.where(ok, score, -jnp.inf))
+        any_ok = jnp.any(ok)
+        v = jnp.where(any_ok, vs[best], jnp.maximum(s.v - mul(par.acc_v, par.dt), 0.0))
+        omega = jnp.where(any_ok, ws[best], 0.0)
+        return v, omega, ~any_ok
+
+    def body(s: _State) -> _State:
+        t = _world.clock(s.steps, par.dt)
+        hit = _world.hits(occ, s.q, t, me, ms)
+        e = s.q - goal_f
+        reached = norm(e[0], e[1]) <= par.goal_tol
+        stall = _world.stalled(s.traj, s.q, s.steps, win, par.stall_ratio, mul(par.v_max, par.dt))
+        end = hit | reached | stall | (s.steps >= cap)
+        j = _advance(path, n_path, s.j, s.q, par.lookahead)
+        sub = path[j].astype(jnp.float32)
+        v, omega, braked = choose(s, t, sub)
+        q_r, q_c, theta = unicycle(s.q[0], s.q[1], s.theta, v, omega)
+        q1 = jnp.stack([q_r, q_c])
+        move = ~end
+        steps1 = s.steps + 1
+        return _State(
+            q=jnp.where(move, q1, s.q),
+            theta=jnp.where(move, theta, s.theta),
+            v=jnp.where(move, v, s.v),
+            omega=jnp.where(move, omega, s.omega),
+            j=j,
+            steps=jnp.where(move, steps1, s.steps),
+            braked=s.braked + (move & braked).astype(jnp.int32),
+            status=jnp.where(end, _world.end_status(hit, reached, stall), s.status),
+            done=end,
+            traj=jnp.where(move, s.traj.at[jnp.minimum(steps1, cap)].set(q1), s.traj),
+        )
+
+    z = jnp.int32(0)
+    s0 = _State(
+        q=q0, theta=jnp.asarray(theta0, jnp.float32), v=jnp.float32(0), omega=jnp.float32(0), j=j0,
+        steps=z, braked=z, status=jnp.where(go, Status.OUT_OF_STEPS, status0).astype(jnp.int32),
+        done=~go, traj=jnp.broadcast_to(q0, (cap + 1, 2)),
+    )  # fmt: skip
+    s = lax.while_loop(lambda s: ~s.done, body, s0)
+    ro = _world.measured(
+        occ, s.traj, s.steps, s.status, par.dt, me, ms, s.j,
+        turn_tol=config.turn_tol, clear_cap=cap_c, record=config.record,
+    )  # fmt: skip
+    return DWAResult(
+        status=s.status,
+        search_status=status0,
+        search_cost=res.cost,
+        expanded=res.expanded,
+        path=path,
+        path_len=jnp.where(go, res.path_len, 0),
+        braked=s.braked,
+        heading=s.theta,
+        rollout=ro,
+    )
+
+
+def dwa_plan(
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"] | tuple[int, int],
+    goal: Int[ArrayLike, "2"] | tuple[int, int],
+    params: DWAParams | None = None,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
+    *,
+    config: DWAConfig = DWA_CONFIG,
+) -> DWAResult:
+    """The dynamic window follower on one map (the model of this module).
+
+    Args:
+        occ: the static obstacles, ``(H, W)`` bool (``True`` = obstacle) or 0/1 integers.
+        start: the start cell, ``(2,)`` int ``(row, col)``.
+        goal: the goal cell, ``(2,)`` int ``(row, col)``.
+        params: :class:`DWAParams` (traced), ``None`` for :func:`dwa_defaults`.
+        moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
+        moving_speed: ``(M,)`` their speeds in cells per time unit.
+        config: :class:`DWAConfig` (static).
+
+    Returns:
+        A :class:`DWAResult`. Concrete inputs are validated first; inside ``jit`` / ``vmap``
+        a bad lane gets ``Status.INVALID_INPUT``.
+
+    Raises:
+        ValueError: concrete inputs out of range, naming the argument.
+
+    Example:
+        >>> import jax.numpy as jnp
+        >>> occ = jnp.zeros((10, 10), bool).at[2:8, 5].set(True)
+        >>> r = dwa_plan(occ, (5, 2), (5, 8), config=DWAConfig(max_steps=300))
+        >>> int(r.status)
+        0
+    """
+    params = dwa_defaults() if params is None else params
+    check_dwa_problem(occ, start, goal, params, moving_ends, moving_speed, config)
+    me, ms = apf.no_moving(moving_ends, moving_speed)
+    args = (jnp.asarray(occ, bool), jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32))
+    par = DWAParams(*(jnp.asarray(v, jnp.float32) for v in params))
+    if is_traced((args, par, me, ms)):
+        return dwa_rollout(*args, par, me, ms, config=config)
+    return _dwa_jit(*args, par, me, ms, config=config)
+
+
+_dwa_jit = jax.jit(dwa_rollout, static_argnames="config")
+
+__all__ = [
+    "DWA_CONFIG",
+    "DWA_RANGES",
+    "DWAConfig",
+    "DWAParams",
+    "DWAResult",
+    "check_dwa_config",
+    "check_dwa_params",
+    "check_dwa_problem",
+    "dwa_defaults",
+    "dwa_plan",
+    "dwa_rollout",
+]

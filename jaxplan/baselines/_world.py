@@ -1,0 +1,123 @@
+"""The world both baselines move in and how a run is measured: the fusion's moving obstacles,
+its collision rule, the stall rule and the metrics of a recorded run (the model is
+described in :mod:`jaxplan.baselines`)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxplan import apf, grid, metrics
+from jaxplan import path as jpath
+from jaxplan._f32 import mul, norm
+from jaxplan.status import Status
+
+
+def clock(steps: Int[Array, ""], dt: Float[Array, ""]) -> Float[Array, ""]:
+    """The time of step ``steps``: ``steps * dt`` (no running sum, so any step's time is exact
+    to one rounding and the metrics recompute it)."""
+    return mul(steps.astype(jnp.float32), dt)
+
+
+def hits(occ: Bool[Array, "H W"], q: Float[Array, "2"], t, moving_ends, moving_speed) -> Bool[Array, ""]:
+    """Whether ``q`` collides at time ``t`` (see the module docstring)."""
+    cell = grid.cell_of(q)
+    h, w = occ.shape
+    inside = grid.in_bounds(cell, occ.shape)
+    hit = ~inside | occ[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)]
+    if moving_ends.shape[0]:
+        pos = apf.moving_positions(moving_ends, moving_speed, t)
+        hit = hit | jnp.any(jnp.all(jnp.abs(q[None] - pos) <= 0.5, axis=-1))
+    return hit
+
+
+def moving_mask(shape: tuple[int, int], moving_ends, moving_speed, t, margin, horizon) -> Bool[Array, "H W"]:
+    """Cells whose centre lies within ``margin + speed * horizon`` of a moving obstacle's
+    square at time ``t`` (:func:`jaxplan.grid.square_distance`; margin 0 marks exactly the
+    cells whose centre is on or inside a square)."""
+    if not moving_ends.shape[0]:
+        return jnp.zeros(shape, bool)
+    pos = apf.moving_positions(moving_ends, moving_speed, t)  # (M, 2)
+    reach = jnp.asarray(margin, jnp.float32) + mul(moving_speed, horizon)  # (M,)
+    rows, cols = jnp.meshgrid(jnp.arange(shape[0]), jnp.arange(shape[1]), indexing="ij")
+    centres = jnp.stack([rows, cols], -1).astype(jnp.float32)  # (H, W, 2)
+    d = grid.square_distance(centres[:, :, None, :], pos[None, None])  # (H, W, M)
+    return jnp.any(d <= reach, axis=-1)
+
+
+def cells_marked(cells: Int[Array, "P 2"], moving_ends, moving_speed, t, margin, horizon) -> Bool[Array, "P"]:
+    """:func:`moving_mask` at the given cells only, ``(P,)`` (a path's check, without the map)."""
+    if not moving_ends.shape[0]:
+        return jnp.zeros(cells.shape[:1], bool)
+    pos = apf.moving_positions(moving_ends, moving_speed, t)
+    reach = jnp.asarray(margin, jnp.float32) + mul(moving_speed, horizon)
+    d = grid.square_distance(cells.astype(jnp.float32)[:, None, :], pos[None])  # (P, M)
+    return jnp.any(d <= reach[None], axis=-1)
+
+
+def stalled(traj, q, steps, window: int, ratio, step) -> Bool[Array, ""]:
+    """The rollouts' stall rule on the record: at least ``window`` steps taken and less than
+    ``ratio * window * step`` travelled (net) over the last ``window``."""
+    back = traj[jnp.maximum(steps - window, 0)]
+    d = q - back
+    return (steps >= window) & (norm(d[0], d[1]) < mul(ratio, mul(jnp.float32(window), step)))
+
+
+def end_status(hit, reached, stall) -> Int[Array, ""]:
+    """Collision before goal before stall before the step cap (the rollouts' order)."""
+    return jnp.where(
+        hit,
+        Status.COLLISION,
+        jnp.where(reached, Status.OK, jnp.where(stall, Status.STALLED, Status.OUT_OF_STEPS)),
+    ).astype(jnp.int32)
+
+
+def measured(
+    occ: Bool[Array, "H W"],
+    traj: Float[Array, "R 2"],
+    steps: Int[Array, ""],
+    status: Int[Array, ""],
+    dt,
+    moving_ends,
+    moving_speed,
+    subgoal: Int[Array, ""],
+    *,
+    turn_tol: float,
+    clear_cap: float,
+    record: bool,
+) -> apf.Rollout:
+    """The :class:`jaxplan.apf.Rollout` of a recorded run (metrics as the module docstring says).
+
+    ``traj`` rows ``0 .. steps`` are the checked positions; ``record=False`` keeps only the
+    final one (``traj`` then ``(1, 2)``), the metrics are the same."""
+    n = steps + 1
+    pts = jpath.fill_tail(traj, n)
+    pad = int(math.ceil(clear_cap)) + 1
+    walled = jnp.pad(occ, pad, constant_values=True)
+    pm = metrics.path_metrics(occ, pts, n, turn_tol, with_clearance=False)
+    clr_s = jpath.min_clearance(walled, pts + jnp.float32(pad), clear_cap)
+    if moving_ends.shape[0]:
+        times = jax.vmap(lambda i: clock(i, dt))(jnp.arange(traj.shape[0], dtype=jnp.int32))
+        pos = jax.vmap(lambda t: apf.moving_positions(moving_ends, moving_speed, t))(times)  # (R, M, 2)
+        d = jnp.min(grid.square_distance(pts[:, None, :], pos), axis=-1)
+        clr_m = jnp.min(jnp.where(jnp.arange(traj.shape[0]) < n, d, jnp.inf))
+    else:
+        clr_m = jnp.float32(jnp.inf)
+    final = pts[-1]
+    return apf.Rollout(
+        traj=pts if record else final[None],
+        n_points=n if record else jnp.int32(1),
+        steps=steps,
+        status=status,
+        final=final,
+        length=pm.length,
+        turn_angle=pm.total_turn,
+        n_turns=pm.n_turns,
+        max_curvature=pm.max_curvature,
+        min_clear_static=clr_s,
+        min_clear_moving=clr_m,
+        subgoal=subgoal,
+    )
