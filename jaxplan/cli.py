@@ -9,7 +9,7 @@
   its last printed digit plus ``1e-5`` of the length (the files print float32 sums:
   :attr:`jaxplan.maps.ScenQueries.tolerance`). The ``cost`` column is that
   float64 path length. Exit code 1 if there are mismatches.
-* ``jaxplan plan MAP --start A B --goal A B [--planner astar|apf|hybrid]`` plans one query
+* ``jaxplan plan MAP --start A B --goal A B [--planner astar|apf|hybrid|replan|dwa]`` plans one query
   on a map file of any supported format (:func:`jaxplan.maps.load_map`; ``(row, col)``
   cells, or metres with ``--world`` for ROS maps) with :func:`jaxplan.planner.plan_one` and
   prints a one-line result with the metrics; ``--print-path`` adds the path as ``row,col``
@@ -142,7 +142,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("A", "B"),
         help="goal: ROW COL cells (or X Y metres with --world)",
     )
-    p.add_argument("--planner", default="astar", choices=("astar", "apf", "hybrid"), help="default astar")
+    p.add_argument(
+        "--planner",
+        default="astar",
+        choices=("astar", "apf", "hybrid", "replan", "dwa"),
+        help="default astar",
+    )
     p.add_argument("--world", action="store_true", help="--start / --goal in metres (ROS .yaml maps)")
     p.add_argument("--robot-radius", type=float, default=0.0, help="inflate obstacles by this radius (cells)")
     p.add_argument(

@@ -109,7 +109,7 @@ def available_bytes() -> int:
 # (190-450 MiB measured), each planner's buffers the slope (hybrid 36, astar 16, apf 13 bytes
 # per cell measured). The estimate stays above every measurement.
 _BASE = 600 * 2**20
-_PER_CELL = {"astar": 20, "apf": 20, "hybrid": 44}
+_PER_CELL = {"astar": 20, "apf": 20, "hybrid": 44, "replan": 48, "dwa": 24}
 _PER_STEP = 48  # the recorded rollout and its metrics, per rollout step
 _PER_PATH = 64  # the path and trajectory buffers, per path cell
 
@@ -119,9 +119,9 @@ def plan_bytes(shape: tuple[int, int], planner: str, *, max_path: int, max_steps
 
     Args:
         shape: the map's ``(H, W)``.
-        planner: ``"astar"``, ``"apf"`` or ``"hybrid"``.
+        planner: ``"astar"``, ``"apf"``, ``"hybrid"``, ``"replan"`` or ``"dwa"``.
         max_path: the path buffer (cells).
-        max_steps: the rollout cap (apf, hybrid).
+        max_steps: the rollout cap (apf, hybrid, replan, dwa).
 
     Returns:
         Bytes.

@@ -228,3 +228,40 @@ def test_new_parameter_values_do_not_recompile(replan_batch, dwa_batch):
     before = DWA._cache_size()
     DWA(occ, s, g, p._replace(clearance=p.clearance + 0.1, dt=p.dt * 0.9), me, ms)
     assert DWA._cache_size() == before == 1
+
+
+# --------------------------------------------------------------------------------------
+# the doors: plan_one and jaxplan plan
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("planner", ["replan", "dwa"])
+def test_plan_one_and_the_command_line(planner, tmp_path, capsys):
+    from jaxplan import cli, hybrid
+    from jaxplan.planner import PLANNERS, baseline_params, plan_one
+
+    assert planner in PLANNERS
+    occ = np.zeros((10, 10), bool)
+    occ[2:8, 5] = True
+    rep = plan_one(occ, (5, 2), (5, 8), planner=planner)
+    assert rep.status == Status.OK and rep.metrics["status"] == Status.OK
+    assert rep.points.shape[1] == 2 and np.allclose(rep.points[0], (5, 2))
+    assert abs(float(np.hypot(*(rep.points[-1] - (5, 8))))) <= 0.25
+    assert "length" in rep.metrics and "min_clear_static" in rep.metrics
+    # the fusion's parameters give the fusion's speed
+    p = baseline_params(planner, hybrid.default_params(robot_speed=2.0), 0.5)
+    assert float(p.robot_speed if planner == "replan" else p.v_max) == 2.0
+    with pytest.raises(ValueError, match="params"):
+        plan_one(
+            occ,
+            (5, 2),
+            (5, 8),
+            planner=planner,
+            params=replan_defaults() if planner == "dwa" else dwa_defaults(),
+        )
+    np.save(tmp_path / "m.npy", occ)
+    rc = cli.main(
+        ["plan", str(tmp_path / "m.npy"), "--start", "5", "2", "--goal", "5", "8", "--planner", planner]
+    )
+    assert rc == 0
+    assert f"status=OK planner={planner}" in capsys.readouterr().out

@@ -3,7 +3,7 @@
 The public face of the package (its modules are private). Both planners run in the fusion's
 world (:mod:`jaxplan.apf`'s moving obstacles, collision rule, status codes) and return an
 :class:`jaxplan.apf.Rollout`, so :func:`jaxplan.metrics.rollout_metrics` measures them like the
-fusion:
+fusion (:func:`baseline_metrics` adds their own counts):
 
 * :func:`replan_plan` (``planner="replan"``): exact A* on the static map plus the moving
   obstacles' inflated cells, again every ``k`` steps or when the path is blocked, followed at
@@ -46,6 +46,7 @@ from jaxplan.baselines._dwa import (
     dwa_plan,
     dwa_rollout,
 )
+from jaxplan.baselines._measure import baseline_metrics
 from jaxplan.baselines._replan import (
     REPLAN_CONFIG,
     REPLAN_RANGES,
@@ -71,6 +72,7 @@ __all__ = [
     "ReplanConfig",
     "ReplanParams",
     "ReplanResult",
+    "baseline_metrics",
     "check_dwa_config",
     "check_dwa_params",
     "check_dwa_problem",
