@@ -265,3 +265,34 @@ def test_plan_one_and_the_command_line(planner, tmp_path, capsys):
     )
     assert rc == 0
     assert f"status=OK planner={planner}" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------
+# sweeps and replay
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kind,params,static",
+    [
+        ("replan", {"k": [5.0, 30.0], "margin": [0.0, 1.0]}, {"max_steps": 400}),
+        ("dwa", {"heading": [0.5, 1.0], "clearance": [0.2]}, {"max_steps": 200, "n_v": 3, "n_omega": 5}),
+    ],
+)
+def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_path):
+    from jaxplan.sweep import SweepSpec, check_spec, load_results, replay, replay_rows, run_sweep
+
+    spec = SweepSpec(kind, 4, 10, 0.15, 2, params, static=static)
+    run_sweep(spec, str(tmp_path), progress=False, load=False)
+    res = load_results(str(tmp_path))
+    assert {"status", "length", "min_clear_static", "search_cost"} <= set(res)
+    assert ("replans" in res) == (kind == "replan")
+    rows = len(res["map_index"]) * len(res["combos"])
+    assert rows == 4 * int(np.prod([len(v) for v in params.values()]))
+    assert replay_rows(str(tmp_path), range(0, rows, 3)).all()
+    one = replay(str(tmp_path), 1)
+    assert one.reproduced and len(one.traj) == one.rerun["steps"] + 1
+    with pytest.raises(ValueError, match="k must be"):
+        check_spec("replan", {"k": [0.0]}, {})
+    with pytest.raises(ValueError, match="unknown static option"):
+        check_spec("dwa", {"dt": [0.1]}, {"rho0_max": 3.0})

@@ -1,4 +1,5 @@
-"""What a sweep can run: one :class:`Kind` per planner (``astar``, ``hybrid``, ``apf``).
+"""What a sweep can run: one :class:`Kind` per planner (``astar``, ``hybrid``, ``apf``, and the
+baselines ``replan`` and ``dwa`` of :mod:`jaxplan.baselines`).
 
 A kind splits its swept parameters into two stages. The *outer* parameters drive the
 stage that is shared (for the fusion: preprocessing, A*, pruning, smoothing and the
@@ -24,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import apf, hybrid, metrics
+from jaxplan import apf, baselines, hybrid, metrics
 from jaxplan.grid import closed_map
 from jaxplan.search import search_config, search_core
 
@@ -189,6 +190,89 @@ def _defaults(names) -> Callable[[], dict]:
     return defaults
 
 
+# --------------------------------------------------------------------------------------
+# the baselines (jaxplan.baselines): every parameter inner (no stage to share: the replans
+# and the dynamic window's reference search read the swept w)
+# --------------------------------------------------------------------------------------
+
+_BASELINE = {
+    "replan": (
+        baselines.ReplanParams,
+        baselines.ReplanConfig,
+        baselines.replan_defaults,
+        baselines.replan_rollout,
+    ),
+    "dwa": (baselines.DWAParams, baselines.DWAConfig, baselines.dwa_defaults, baselines.dwa_rollout),
+}
+
+
+def baseline_config(kind: str, static: dict):
+    """The :class:`~jaxplan.baselines.ReplanConfig` or :class:`~jaxplan.baselines.DWAConfig` of
+    a sweep: its static options, the sweep's step cap unless set, no recorded positions.
+
+    Args:
+        kind: ``"replan"`` or ``"dwa"``.
+        static: the sweep's static options.
+
+    Returns:
+        The configuration.
+    """
+    cls = _BASELINE[kind][1]
+    opts = {k: v for k, v in static.items() if k in cls._fields}
+    opts.setdefault("max_steps", SWEEP_MAX_STEPS)
+    return cls(**{**opts, "record": False})
+
+
+def _baseline_build(kind: str):
+    _, _, defaults, rollout = _BASELINE[kind]
+
+    def build(static: dict, params: dict):
+        cfg = baseline_config(kind, static)
+        me, ms = apf.no_moving()
+
+        def fn(occ, start, goal, outer, inner):
+            def one(values):
+                p = defaults()._replace(**values)
+                return baselines.baseline_metrics(rollout(occ, start, goal, p, me, ms, config=cfg))
+
+            return jax.vmap(one)(inner) if inner else jax.tree.map(lambda x: x[None], one({}))
+
+        return fn
+
+    return build
+
+
+def _baseline_check(kind: str):
+    cls, _, defaults, _ = _BASELINE[kind]
+    check_config = baselines.check_replan_config if kind == "replan" else baselines.check_dwa_config
+    check_params = baselines.check_replan_params if kind == "replan" else baselines.check_dwa_params
+
+    def check(params: dict, static: dict) -> None:
+        try:
+            cfg = baseline_config(kind, static)
+        except TypeError as e:
+            raise ValueError(f"bad static options {static}: {e}") from e
+        check_config(cfg)
+        check_params(defaults()._replace(**{k: np.asarray(v, np.float32) for k, v in params.items()}))
+
+    return check
+
+
+def _baseline_kind(kind: str) -> Kind:
+    cls, config_cls = _BASELINE[kind][:2]
+    fields = tuple(cls._fields)
+    static = tuple(f for f in config_cls._fields if f != "record")
+    return Kind(
+        kind,
+        (),
+        fields,
+        static,
+        lambda: {k: float(v) for k, v in cls()._asdict().items()},
+        _baseline_build(kind),
+        _baseline_check(kind),
+    )
+
+
 KINDS = {
     "astar": Kind("astar", ("w",), (), _ASTAR_STATIC, lambda: {"w": 0.5}, _astar_build, _astar_check),
     "hybrid": Kind(
@@ -209,15 +293,17 @@ KINDS = {
         _apf_build,
         _planner_check("apf"),
     ),
+    "replan": _baseline_kind("replan"),
+    "dwa": _baseline_kind("dwa"),
 }
-"""The sweep kinds by name: ``astar``, ``hybrid`` and ``apf``."""
+"""The sweep kinds by name: ``astar``, ``hybrid``, ``apf``, ``replan`` and ``dwa``."""
 
 
 def get_kind(name: str) -> Kind:
     """The sweep kind of a name.
 
     Args:
-        name: ``"astar"``, ``"hybrid"`` or ``"apf"`` (:data:`KINDS`).
+        name: ``"astar"``, ``"hybrid"``, ``"apf"``, ``"replan"`` or ``"dwa"`` (:data:`KINDS`).
 
     Returns:
         The :class:`Kind`.
@@ -276,6 +362,7 @@ __all__ = [
     "KINDS",
     "PLAN_FIELDS",
     "Kind",
+    "baseline_config",
     "check_spec",
     "get_kind",
     "planner_configs",

@@ -27,9 +27,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import hybrid
+from jaxplan import apf, baselines, hybrid
 from jaxplan.status import status_name
-from jaxplan.sweep._kinds import APF_FIELDS, PLAN_FIELDS, planner_configs, search_options
+from jaxplan.sweep._kinds import APF_FIELDS, PLAN_FIELDS, baseline_config, planner_configs, search_options
 from jaxplan.sweep._runner import chunk_fn
 from jaxplan.sweep._spec import SweepSpec, problems_for
 from jaxplan.sweep._store import load_results, metric_names
@@ -157,6 +157,8 @@ def replay_rows(out_dir: str, rows: Iterable[int], *, backend: str | None = None
 # compiled once per configuration (the parameters are arguments: every row of a sweep reuses it)
 _apf_plan = jax.jit(hybrid.apf_plan, static_argnames="config")
 _hybrid_plan = jax.jit(hybrid.hybrid_plan, static_argnames="config")
+_replan_rollout = jax.jit(baselines.replan_rollout, static_argnames="config")
+_dwa_rollout = jax.jit(baselines.dwa_rollout, static_argnames="config")
 
 
 def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
@@ -171,6 +173,8 @@ def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
         occ_s = closed_map(occ, start, goal, backend=config.backend) if pre else occ
         res = search_core(occ_s, start, goal, w=combo.get("w", 0.5), config=config)
         return empty_f, empty_f, np.asarray(res.path)[: int(res.path_len)]
+    if spec.kind in ("replan", "dwa"):
+        return _baseline_trajectory(spec, occ, start, goal, combo)
     _, cfg = planner_configs(dict(spec.static), spec.params)
     cfg = cfg._replace(apf=cfg.apf._replace(record="full"))
     p = hybrid.default_params()
@@ -187,6 +191,18 @@ def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
         np.asarray(r.traj_points)[: int(r.n_traj)],
         np.asarray(r.search_path)[: int(r.search_path_len)],
     )
+
+
+def _baseline_trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
+    """A baseline's row once more with its positions recorded (and its last or reference path)."""
+    cfg = baseline_config(spec.kind, dict(spec.static))._replace(record=True)
+    if spec.kind == "replan":
+        p, run = baselines.replan_defaults(**combo), _replan_rollout
+    else:
+        p, run = baselines.dwa_defaults(**combo), _dwa_rollout
+    r = run(occ, start, goal, p, *apf.no_moving(), config=cfg)
+    traj = np.asarray(r.rollout.traj)[: int(r.rollout.n_points)]
+    return traj, np.zeros((0, 2), np.float32), np.asarray(r.path)[: int(r.path_len)]
 
 
 def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bool = True) -> Replay:

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 class SweepSpec(NamedTuple):
     """What a sweep runs (all plain Python values, saved in the manifest)."""
 
-    kind: str  # a key of jaxplan.sweep.KINDS ("astar", "hybrid", "apf")
+    kind: str  # a key of jaxplan.sweep.KINDS ("astar", "hybrid", "apf", "replan", "dwa")
     n_maps: int  # number of random problems
     size: int  # maps are size x size
     density: float  # obstacle probability per cell
