@@ -99,7 +99,8 @@ def replan_ref(occ, start, goal, p: dict, moving, max_steps: int, stall_window: 
             stall = _stalled(traj, q, n, stall_window, p["stall_ratio"], p["step"])
             if hit or reached or stall or n >= max_steps:
                 return dict(status=_end(hit, reached, stall), steps=n, replans=replans, traj=traj)
-            blocked = any(_marked(c, moving, t, p["margin"], p["horizon"]) for c in path[j:])
+            ahead = path[j : j + math.ceil(p["ahead"])]
+            blocked = any(_marked(c, moving, t, p["margin"], p["horizon"]) for c in ahead)
             if since >= 1 and (since >= p["k"] or blocked or not path):
                 break
             if path:

@@ -77,7 +77,13 @@ def _batch_params(defaults, n, **values):
 def replan_batch():
     n = 8
     occ, s, g, me, ms = _problems(3, n)
-    p = _batch_params(replan_defaults, n, k=np.linspace(5, 40, n), margin=np.linspace(0, 1.5, n))
+    p = _batch_params(
+        replan_defaults,
+        n,
+        k=np.linspace(5, 40, n),
+        margin=np.linspace(0, 1.5, n),
+        ahead=np.linspace(2, 30, n),
+    )
     return (occ, s, g, p, me, ms), REPLAN(occ, s, g, p, me, ms)
 
 

@@ -22,8 +22,8 @@ The model, for one problem:
    the goal within ``goal_tol``, a stall (less than ``stall_ratio * stall_window * step``
    travelled over the last ``stall_window`` steps: a robot that keeps waiting), the step cap;
    otherwise it replans when ``k`` steps have passed since the last replan, when one of the
-   path's cells still ahead is marked by the moving obstacles now (rule 2), or after a
-   failed replan (the next step), and moves.
+   next ``ahead`` cells of the path (from the target cell on) is marked by the moving
+   obstacles now (rule 2), or after a failed replan (the next step), and moves.
 
 JAX adaptation. The run is two nested ``lax.while_loop``s: the outer one replans (one A*
 call per iteration), the inner one follows until the lane needs a replan or ends. Under
@@ -63,6 +63,7 @@ class ReplanParams(NamedTuple):
     w: Float[Array, ""] | float = 0.5  # (), float32: A* weight of eq. (8), in [0, 1]
     k: Float[Array, ""] | float = 20.0  # (), float32: steps between two replans, in [1, 1e9]
     margin: Float[Array, ""] | float = 1.0  # (), float32: cells marked around a moving square, in [0, 1e6]
+    ahead: Float[Array, ""] | float = 10.0  # (), float32: path cells ahead checked for blocking, in [1, 1e9]
     horizon: Float[Array, ""] | float = (
         0.0  # (), float32: the mark grows by speed * horizon (time), in [0, 1e6]
     )
@@ -134,6 +135,7 @@ REPLAN_RANGES = {
     "w": Range(0.0, 1.0),
     "k": Range(1.0, 1e9),
     "margin": Range(0.0, 1e6),
+    "ahead": Range(1.0, 1e9),
     "horizon": Range(0.0, 1e6),
     "step": Range(1e-6, 1e6),
     "robot_speed": Range(1e-6, 1e6),
@@ -281,9 +283,10 @@ def replan_rollout(
             reached = norm(e[0], e[1]) <= par.goal_tol
             stall = _world.stalled(r.traj, r.q, r.steps, win, par.stall_ratio, par.step)
             end = hit | reached | stall | (r.steps >= cap)
-            ahead = jnp.arange(path.shape[0]) >= r.j
+            idx = jnp.arange(path.shape[0])
+            ahead = (idx >= r.j) & (idx.astype(jnp.float32) < r.j.astype(jnp.float32) + par.ahead)
             marked = _world.cells_marked(path, me, ms, t, par.margin, par.horizon)
-            blocked = jnp.any(marked & ahead & (jnp.arange(path.shape[0]) < n_path))
+            blocked = jnp.any(marked & ahead & (idx < n_path))
             again = (r.since >= 1) & ((r.since.astype(jnp.float32) >= par.k) | blocked | (n_path == 0))
             move = ~end & ~again
             target = path[jnp.clip(r.j, 0, path.shape[0] - 1)].astype(jnp.float32)
@@ -314,10 +317,12 @@ def replan_rollout(
         t = _world.clock(run.steps, dt)
         # from the cell the robot is heading to (it goes on along its edge), or its own cell
         h, w = occ.shape
-        ahead = path[jnp.clip(run.j, 0, path.shape[0] - 1)]
+        next_cell = path[jnp.clip(run.j, 0, path.shape[0] - 1)]
         moving_mark = _world.moving_mask(occ.shape, me, ms, t, par.margin, par.horizon)
-        use_ahead = (n_path > 0) & ~moving_mark[jnp.clip(ahead[0], 0, h - 1), jnp.clip(ahead[1], 0, w - 1)]
-        cell = jnp.where(use_ahead, ahead, grid.cell_of(run.q))
+        use_ahead = (n_path > 0) & ~moving_mark[
+            jnp.clip(next_cell[0], 0, h - 1), jnp.clip(next_cell[1], 0, w - 1)
+        ]
+        cell = jnp.where(use_ahead, next_cell, grid.cell_of(run.q))
         dyn = occ | moving_mark
         dyn = dyn.at[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)].set(False)
         res = search_core(dyn, cell, goal, w=par.w, config=scfg)
