@@ -119,6 +119,7 @@ nav:
       - Status codes: concepts/status.md
       - Exactness: concepts/exactness.md
       - "Eq. 25: the fusion": concepts/fusion.md
+      - The baselines: concepts/baselines.md
       - The JAX adaptation: concepts/jax-adaptation.md
       - Architecture: concepts/architecture.md
   - API reference:

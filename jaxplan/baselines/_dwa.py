@@ -197,7 +197,13 @@ def check_dwa_config(config: DWAConfig) -> None:
 
 
 def check_dwa_problem(
-    occ, start, goal, params, moving_ends=None, moving_speed=None, config=DWA_CONFIG
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"] | tuple[int, int],
+    goal: Int[ArrayLike, "2"] | tuple[int, int],
+    params: DWAParams,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
+    config: DWAConfig = DWA_CONFIG,
 ) -> None:
     """Validate the concrete inputs of :func:`dwa_plan` (traced ones are left to the status).
 

@@ -183,7 +183,13 @@ def check_replan_config(config: ReplanConfig) -> None:
 
 
 def check_replan_problem(
-    occ, start, goal, params, moving_ends=None, moving_speed=None, config=REPLAN_CONFIG
+    occ: Shaped[ArrayLike, "H W"],
+    start: Int[ArrayLike, "2"] | tuple[int, int],
+    goal: Int[ArrayLike, "2"] | tuple[int, int],
+    params: ReplanParams,
+    moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
+    moving_speed: Real[ArrayLike, "M"] | None = None,
+    config: ReplanConfig = REPLAN_CONFIG,
 ) -> None:
     """Validate the concrete inputs of :func:`replan_plan` (traced ones are left to the status).
 
