@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from backends import needs_native
 from baseline_reference import dwa_ref, replan_ref
 from draws import random_problems
 
@@ -302,3 +303,27 @@ def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_pat
         check_spec("replan", {"k": [0.0]}, {})
     with pytest.raises(ValueError, match="unknown static option"):
         check_spec("dwa", {"dt": [0.1]}, {"rho0_max": 3.0})
+
+
+@needs_native
+def test_both_search_backends_give_the_same_runs(replan_batch, dwa_batch):
+    for batch, rollout, cfg in ((replan_batch, replan_rollout, RCFG), (dwa_batch, dwa_rollout, DCFG)):
+        args, out = batch
+        other = cfg._replace(backend="jax" if cfg.backend == "native" else "native")
+        f = jax.jit(jax.vmap(lambda o, s, g, p, me, ms, c=other, r=rollout: r(o, s, g, p, me, ms, config=c)))
+        _assert_same(f(*args), out)
+
+
+def test_dwa_reference_on_a_collision_and_a_stall():
+    cfg = dict(DCFG._asdict())
+    me = np.array([[[4.0, 8.0], [4.0, 0.0]]], np.float32)
+    cases = [(dwa_defaults(), me, np.array([6.0], np.float32)), (dwa_defaults(safety=5.0), NO_ME, NO_MS)]
+    for p, m_e, m_s in cases:
+        r = dwa_plan(
+            OPEN, (4, 1), (4, 7), p, m_e if len(m_e) else None, m_s if len(m_s) else None, config=DCFG
+        )
+        pd = {k: float(v) for k, v in p._asdict().items()}
+        ref = dwa_ref(OPEN, (4, 1), (4, 7), pd, _moving_list(m_e, m_s), cfg)
+        assert int(r.status) == ref["status"] and int(r.rollout.steps) == ref["steps"]
+        n = ref["steps"] + 1
+        np.testing.assert_allclose(np.asarray(r.rollout.traj[:n]), np.asarray(ref["traj"]), atol=1e-4)
