@@ -16,8 +16,8 @@ from :func:`jaxplan.maps.moving`):
 
 The fusion, APF alone and A* + classic APF run with each preset of ``--presets`` (default
 ``table3,general``: the paper's Table 3 gains and the tuned ``general`` preset,
-:mod:`jaxplan.presets`); the baselines with their own defaults (their gains are not tuned
-yet) at the fusion's speed. Each family's rollout cap is the tuning's (:func:`jaxplan.tune.resolve_max_steps`,
+:mod:`jaxplan.presets`); the baselines with their own defaults at the fusion's speed, or with ``--tune N`` the best point of a small grid
+(:data:`TUNE_GRID`) on ``N`` maps of the family's train split. Each family's rollout cap is the tuning's (:func:`jaxplan.tune.resolve_max_steps`,
 from the longest plan at the fusion's step); the dynamic window gets the same travel time
 (``cap * step_apf / dt`` periods). The paired test on the same maps is McNemar's exact test
 (two-sided binomial on the discordant pairs) of each planner against the fusion with the
@@ -69,11 +69,12 @@ def mcnemar_p(a_ok: np.ndarray, b_ok: np.ndarray) -> float:
     return min(1.0, 2.0 * tail)
 
 
-def _chunked(fn, arrays, n):
+def _chunked(fn, arrays, n, *extra):
+    """``fn(*arrays[chunk], *extra)`` over chunks of the leading axis, as NumPy dicts."""
     parts, size = [], min(CHUNK, n)
     for lo in range(0, n, size):
         idx = np.minimum(np.arange(lo, lo + size), n - 1)
-        out = fn(*jax.tree.map(lambda a, i=idx: a[i], tuple(arrays)))
+        out = fn(*jax.tree.map(lambda a, i=idx: a[i], tuple(arrays)), *extra)
         parts.append({k: np.asarray(v)[: min(size, n - lo)] for k, v in out.items()})
     return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
 
@@ -95,17 +96,53 @@ def _classic_follow(cfg: hybrid.HybridConfig, params: apf.APFParams):
     return jax.jit(jax.vmap(one))
 
 
-def _baseline(kind: str, cfg, params):
+def _baseline(kind: str, cfg):
+    """``fn(occ, start, goal, moving_ends, moving_speed, params)`` of a baseline, batched over
+    the problems (the parameters shared: every grid point reuses the compiled program)."""
     run = baselines.replan_rollout if kind == "replan" else baselines.dwa_rollout
 
-    def one(o, s, g, me, ms):
-        r = run(o, s, g, params, me, ms, config=cfg)
+    def one(o, s, g, me, ms, p):
+        r = run(o, s, g, p, me, ms, config=cfg)
         return dict(status=r.status, steps=r.rollout.steps, length=r.rollout.length)
 
-    return jax.jit(jax.vmap(one))
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None)))
 
 
-def run_family(name: str, n_maps: int, presets_used: dict, quick: bool) -> dict:
+#: the grids the baselines are tuned on (``--tune``): every combination, the best success on
+#: the train split wins (ties: the first)
+TUNE_GRID = {
+    "replan": {
+        "k": [5.0, 20.0, 80.0],
+        "margin": [0.5, 1.0, 2.0],
+        "horizon": [0.0, 1.0],
+        "ahead": [5.0, 20.0],
+    },
+    "dwa": {
+        "heading": [0.5, 1.0, 2.0],
+        "clearance": [0.1, 0.2, 0.5],
+        "velocity": [0.1, 0.3, 0.6],
+        "lookahead": [1.0, 2.0],
+    },
+}
+
+
+def tune_baseline(kind: str, fn, base, train) -> tuple[object, float]:
+    """The best grid point of :data:`TUNE_GRID` on the ``train`` problems: ``(params, rate)``."""
+    import itertools
+
+    grid = TUNE_GRID[kind]
+    best, best_rate = base, -1.0
+    n = int(train.occ.shape[0])
+    for values in itertools.product(*grid.values()):
+        p = base._replace(**{k: np.float32(v) for k, v in zip(grid, values)})
+        ev = _chunked(fn, (train.occ, train.start, train.goal, train.moving_ends, train.moving_speed), n, p)
+        rate = float(np.mean(ev["status"] == Status.OK))
+        if rate > best_rate:
+            best, best_rate = p, rate
+    return best, best_rate
+
+
+def run_family(name: str, n_maps: int, presets_used: dict, quick: bool, n_tune: int = 0) -> dict:
     over = (
         dict(size=16, moving={"n": 3, "min_len": 3, "max_len": 6, "speed": (0.5, 1.0), "clear": 3.0})
         if quick
@@ -126,9 +163,19 @@ def run_family(name: str, n_maps: int, presets_used: dict, quick: bool) -> dict:
     travel = settings.max_steps * float(a.step_apf) / float(a.robot_speed)  # time units
     rcfg = baselines.ReplanConfig(max_steps=settings.max_steps, record=False)
     dcfg = baselines.DWAConfig(max_steps=int(math.ceil(travel / float(dwa_p.dt))), record=False)
+    fns = {"replan": _baseline("replan", rcfg), "dwa": _baseline("dwa", dcfg)}
+    chosen = {"replan": replan_p, "dwa": dwa_p}
+    tuned = {}
+    if n_tune:  # the baselines' gains from a grid on the train split (not the test maps)
+        train = tune.make_problems(settings, "train", n_tune)
+        for kind in BASELINES:
+            t0 = time.perf_counter()
+            chosen[kind], rate = tune_baseline(kind, fns[kind], chosen[kind], train)
+            values = {k: float(getattr(chosen[kind], k)) for k in TUNE_GRID[kind]}
+            tuned[kind] = dict(params=values, train_rate=rate, seconds=time.perf_counter() - t0)
     out, times = {}, {}
     runs = [(f"{pl} ({pre})", pl, p.apf) for pre, p in presets_used.items() for pl in APF_PLANNERS]
-    runs += [(pl, pl, None) for pl in BASELINES]
+    runs += [(f"{pl} (tuned)" if n_tune else pl, pl, None) for pl in BASELINES]
     for label, planner, gains in runs:
         t0 = time.perf_counter()
         if planner in ("fusion", "apf"):
@@ -140,10 +187,9 @@ def run_family(name: str, n_maps: int, presets_used: dict, quick: bool) -> dict:
                 n,
             )
         else:
-            fn = _baseline(
-                planner, rcfg if planner == "replan" else dcfg, replan_p if planner == "replan" else dwa_p
+            ev = _chunked(
+                fns[planner], (pb.occ, pb.start, pb.goal, pb.moving_ends, pb.moving_speed), n, chosen[planner]
             )
-            ev = _chunked(fn, (pb.occ, pb.start, pb.goal, pb.moving_ends, pb.moving_speed), n)
         times[label] = time.perf_counter() - t0  # compile included (one program per planner)
         out[label] = {k: np.asarray(ev[k]) for k in ("status", "steps", "length")}
     reference = f"fusion ({list(presets_used)[-1]})"
@@ -193,6 +239,9 @@ def _table(res: dict) -> list[str]:
             f"| {planner} | {r['rate']:.3f} | {r['ci95'][0]:.3f}-{r['ci95'][1]:.3f} | {r['collisions']} | "
             f"{r['stalled']} | {r['out_of_steps']} | {wl} | {p} | {r['length_both']:.2f} | {r['ms_per_problem']:.2f} |"
         )
+    for kind, t in res.get("tuned", {}).items():
+        values = ", ".join(f"{k}={v:g}" for k, v in t["params"].items())
+        lines.append(f"{kind} tuned on the train split: {values} (train success {t['train_rate']:.3f}).")
     return lines + [""]
 
 
@@ -226,19 +275,25 @@ def main(argv=None) -> int:
         help="comma-separated gains of the fusion and the APFs (jaxplan.presets.load); the last is the reference",
     )
     ap.add_argument("--out", required=True)
+    ap.add_argument(
+        "--tune",
+        type=int,
+        default=0,
+        help="train maps per family for the baselines' grid (0: their defaults)",
+    )
     ap.add_argument("--quick", action="store_true", help="16 x 16 versions of two families, 12 maps")
     args = ap.parse_args(argv)
     fams = ["moving-64", "clutter25-64"] if args.quick else args.families.split(",")
     n_maps = 12 if args.quick else args.maps
     used = {name: presets.load(name) for name in args.presets.split(",")}
     os.makedirs(args.out, exist_ok=True)
-    results = [run_family(f, n_maps, used, args.quick) for f in fams]
+    results = [run_family(f, n_maps, used, args.quick, args.tune) for f in fams]
     lines = [
         "# Fusion against the baselines",
         "",
         f"Presets {', '.join(f'`{p}`' for p in used)} for the fusion and the APFs; the baselines at their "
-        "defaults. "
-        f"Devices: {jax.devices()}; jax {jax.__version__}. Times include each planner's compilation "
+        + ("grid-tuned (see below). " if args.tune else "defaults. ")
+        + f"Devices: {jax.devices()}; jax {jax.__version__}. Times include each planner's compilation "
         "and were taken on whatever else the machine ran.",
         "",
     ]
