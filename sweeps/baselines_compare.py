@@ -220,6 +220,7 @@ def run_family(name: str, n_maps: int, presets_used: dict, quick: bool, n_tune: 
         reference=reference,
         max_steps=settings.max_steps,
         dwa_periods=dcfg.max_steps,
+        tuned=tuned,
         planners=rows,
     )
 

@@ -278,16 +278,26 @@ def test_astar_expansion_bench_small(tmp_path):
 @pytest.mark.slow
 def test_baselines_compare_quick(tmp_path, monkeypatch):
     """The fusion-against-baselines comparison on 16 x 16 versions of two families."""
-    monkeypatch.setattr(sys, "argv", ["baselines_compare.py", "--quick", "--out", str(tmp_path)])
+    monkeypatch.setattr(
+        sys, "argv", ["baselines_compare.py", "--quick", "--tune", "2", "--out", str(tmp_path)]
+    )
     with pytest.raises(SystemExit) as e:
         runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"), run_name="__main__")
     assert e.value.code == 0
     res = json.loads((tmp_path / "results.json").read_text())
     assert [r["family"] for r in res] == ["moving-64", "clutter25-64"]
     rows = res[0]["planners"]
-    assert {"fusion (general)", "apf (table3)", "astar+classic (general)", "replan", "dwa"} <= set(rows)
+    assert {
+        "fusion (general)",
+        "apf (table3)",
+        "astar+classic (general)",
+        "replan (tuned)",
+        "dwa (tuned)",
+    } <= set(rows)
+    assert set(res[0]["tuned"]["replan"]["params"]) == {"k", "margin", "horizon", "ahead"}
     for r in rows.values():
         assert 0.0 <= r["ci95"][0] <= r["rate"] <= r["ci95"][1] <= 1.0
         assert r["success"] + r["collisions"] + r["stalled"] + r["out_of_steps"] <= r["n"]
-    assert "McNemar p" in (tmp_path / "summary.md").read_text()
+    summary = (tmp_path / "summary.md").read_text()
+    assert "McNemar p" in summary and "replan tuned on the train split" in summary
     assert (tmp_path / "success.png").stat().st_size > 10_000
