@@ -286,7 +286,7 @@ def test_plan_one_and_the_command_line(planner, tmp_path, capsys):
         ("dwa", {"heading": [0.5, 1.0], "clearance": [0.2]}, {"max_steps": 200, "n_v": 3, "n_omega": 5}),
     ],
 )
-def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_path):
+def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_path, monkeypatch):
     from jaxplan.sweep import SweepSpec, check_spec, load_results, replay, replay_rows, run_sweep
 
     spec = SweepSpec(kind, 4, 10, 0.15, 2, params, static=static)
@@ -298,7 +298,18 @@ def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_pat
     assert rows == 4 * int(np.prod([len(v) for v in params.values()]))
     assert replay_rows(str(tmp_path), range(0, rows, 3)).all()
     one = replay(str(tmp_path), 1)
-    assert one.reproduced and len(one.traj) == one.rerun["steps"] + 1
+    assert one.reproduced and len(one.traj) == one.rerun["steps"] + 1 and one.kind == kind
+    assert len(one.path) > 0 and np.array_equal(one.traj[0], one.start)
+    if kind == "dwa":  # a figure and an animation of the row (its steps are dt = 0.1 long)
+        from jaxplan.sweep import animate, draw
+
+        assert draw(one, str(tmp_path / "row.png"))
+        import jaxplan.plot
+
+        seen = {}
+        monkeypatch.setattr(jaxplan.plot, "animate_rollout", lambda path, *a, **kw: seen.update(kw) or [path])
+        animate(one, str(tmp_path / "row.gif"), frames=3)
+        assert abs(seen["dt"] - 0.1) < 1e-6
     with pytest.raises(ValueError, match="k must be"):
         check_spec("replan", {"k": [0.0]}, {})
     with pytest.raises(ValueError, match="unknown static option"):

@@ -53,7 +53,8 @@ class Replay(NamedTuple):
     mismatched: tuple  # metrics whose bits differ (empty: the row is reproduced)
     traj: np.ndarray  # (n, 2) float32: the executed trajectory (apf / hybrid; empty for astar)
     plan_points: np.ndarray  # (m, 2) float32: the fusion's trajectory points (hybrid; else empty)
-    path: np.ndarray  # (k, 2) int32: the A* path (astar, hybrid; else empty)
+    path: np.ndarray  # (k, 2) int32: the A* path (astar, hybrid), the last or reference path (replan, dwa)
+    kind: str = ""  # the sweep's kind
 
     @property
     def reproduced(self) -> bool:
@@ -259,6 +260,7 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
         traj=traj,
         plan_points=points,
         path=path,
+        kind=spec.kind,
     )
 
 
@@ -345,7 +347,8 @@ def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None 
         path: the GIF file to write (an MP4 beside it too when ``ffmpeg`` is on the PATH).
         frames: the number of frames.
         step_apf: the step length, the time of one step in the animation's time stamps
-            (the animation's ``dt``), used when the row does not sweep ``step_apf``;
+            (the animation's ``dt``), used when the row does not sweep ``step_apf``
+            (a baseline's row: its own step time, ``step / robot_speed`` or ``dt``);
             ``None``: that of :func:`jaxplan.hybrid.default_params`.
 
     Returns:
@@ -363,6 +366,9 @@ def animate(rp: Replay, path: str, *, frames: int = 120, step_apf: float | None 
         raise ValueError("an A* row has no rollout to animate: use a .png or .pdf figure")
     defaults = hybrid.default_params().apf  # what the replayed run started from (_trajectory)
     step = rp.combo.get("step_apf", float(defaults.step_apf) if step_apf is None else step_apf)
+    if rp.kind in ("replan", "dwa"):  # the time of one of their steps
+        p = (baselines.replan_defaults if rp.kind == "replan" else baselines.dwa_defaults)(**rp.combo)
+        step = float(p.step / p.robot_speed) if rp.kind == "replan" else float(p.dt)
     rho0_tra = rp.combo.get("rho0_tra", float(defaults.rho0_tra))
     return plot.animate_rollout(
         path,
