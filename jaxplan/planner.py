@@ -42,8 +42,10 @@ class PlanReport(NamedTuple):
     status: int  # jaxplan.Status
     cost: float  # A* path cost (astar, hybrid), the rollout length (apf); inf if none
     points: np.ndarray  # (n, 2): the grid path (astar) or the executed trajectory (apf, hybrid)
-    plan_points: np.ndarray  # (m, 2): the fusion's trajectory points (hybrid; else empty)
-    metrics: dict  # name -> float / int (run_metrics for apf / hybrid, search counts for astar)
+    plan_points: np.ndarray  # (m, 2): the fusion's trajectory points (hybrid), the last A* path
+    #   (replan) or the reference path (dwa); else empty
+    metrics: dict  # name -> float / int (run_metrics for apf / hybrid, search counts for astar,
+    #   baselines.baseline_metrics for replan / dwa)
     occ: np.ndarray  # (H, W) bool: the map the planner used (inflated by the robot radius)
     max_steps: int = 0  # the rollout cap the run had (apf, hybrid; 0 for astar)
 
@@ -605,7 +607,8 @@ def draw_report(
     ax = fig.add_subplot()
     plot.draw_map(ax, report.occ, paper_ticks=False)
     if len(report.plan_points):
-        plot.draw_path(ax, report.plan_points, color="#7b2cbf", label="trajectory points", lw=1.0, ls="--")
+        label = "A* path" if report.planner in BASELINES else "trajectory points"
+        plot.draw_path(ax, report.plan_points, color="#7b2cbf", label=label, lw=1.0, ls="--")
     color = plot.COLORS["path"] if report.planner == "astar" else plot.COLORS["traj"]
     plot.draw_path(ax, report.points, color=color, label="path" if report.planner == "astar" else "robot")
     if start is not None and goal is not None:
