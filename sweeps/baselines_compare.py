@@ -257,7 +257,7 @@ def _figure(results: list[dict], path: str) -> None:
         x = np.arange(len(results)) + (j - (len(labels) - 1) / 2) * width
         r = [res["planners"][planner] for res in results]
         rate = np.array([v["rate"] for v in r])
-        err = np.array([[v["rate"] - v["ci95"][0] for v in r], [v["ci95"][1] - v["rate"] for v in r]])
+        err = np.clip([[v["rate"] - v["ci95"][0] for v in r], [v["ci95"][1] - v["rate"] for v in r]], 0.0, None)
         ax.bar(x, rate, width, yerr=err, capsize=2, label=planner)
     ax.set_xticks(np.arange(len(results)), [res["family"] for res in results], rotation=20, fontsize=7)
     ax.set_ylabel("success (95 % interval)")

@@ -15,7 +15,9 @@ The model, for one problem:
    free, from the robot's cell to the goal;
 3. the follower walks the path's cells in order at the fusion's speed: each step moves
    ``step`` cells straight toward the next cell centre, or lands on it when it is nearer than
-   ``step`` (then the next cell is the target). After a failed replan (the goal cut off by
+   ``step`` (then the next cell is the target). It tracks the grid path exactly (neither a
+   pure pursuit, which cuts corners, nor the fusion's APF tracking, whose repulsion the
+   replanning replaces), so a path that is free stays free of static obstacles. After a failed replan (the goal cut off by
    the inflated obstacles) the robot waits where it is;
 4. each position is checked before the robot moves on, in the rollouts' order
    (:mod:`jaxplan.apf`): a collision (static cell, outside the map, inside a moving square),
