@@ -61,7 +61,9 @@ def _end(hit, reached, stall):
     return STATUS["STALLED"] if stall else STATUS["OUT_OF_STEPS"]
 
 
-def replan_ref(occ, start, goal, p: dict, moving, max_steps: int, stall_window: int = 160):
+def replan_ref(
+    occ, start, goal, p: dict, moving, max_steps: int, stall_window: int = 160, max_ahead: int = 32
+):
     """Replanning A* (``jaxplan.baselines`` module docstring of ``_replan``).
 
     ``moving``: ``[((a, b), speed), ...]``. Returns ``dict(status, steps, replans, traj)``.
@@ -99,7 +101,7 @@ def replan_ref(occ, start, goal, p: dict, moving, max_steps: int, stall_window: 
             stall = _stalled(traj, q, n, stall_window, p["stall_ratio"], p["step"])
             if hit or reached or stall or n >= max_steps:
                 return dict(status=_end(hit, reached, stall), steps=n, replans=replans, traj=traj)
-            ahead = path[j : j + math.ceil(p["ahead"])]
+            ahead = path[j : j + min(math.ceil(p["ahead"]), max_ahead)]
             blocked = any(_marked(c, moving, t, p["margin"], p["horizon"]) for c in ahead)
             if since >= 1 and (since >= p["k"] or blocked or not path):
                 break

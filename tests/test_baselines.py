@@ -83,7 +83,7 @@ def replan_batch():
         n,
         k=np.linspace(5, 40, n),
         margin=np.linspace(0, 1.5, n),
-        ahead=np.linspace(2, 30, n),
+        ahead=np.linspace(2, 40, n),
     )
     return (occ, s, g, p, me, ms), REPLAN(occ, s, g, p, me, ms)
 

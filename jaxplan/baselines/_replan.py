@@ -24,8 +24,8 @@ The model, for one problem:
    the goal within ``goal_tol``, a stall (less than ``stall_ratio * stall_window * step``
    travelled over the last ``stall_window`` steps: a robot that keeps waiting), the step cap;
    otherwise it replans when ``k`` steps have passed since the last replan, when one of the
-   next ``ahead`` cells of the path (from the target cell on) is marked by the moving
-   obstacles now (rule 2), or after a failed replan (the next step), and moves.
+   next ``ahead`` cells of the path (from the target cell on; at most ``config.max_ahead``)
+   is marked by the moving obstacles now (rule 2), or after a failed replan (the next step), and moves.
 
 JAX adaptation. The run is two nested ``lax.while_loop``s: the outer one replans (one A*
 call per iteration), the inner one follows until the lane needs a replan or ends. Under
@@ -90,6 +90,7 @@ class ReplanConfig(NamedTuple):
     turn_tol: float = 1e-3  # heading changes above this (radians) count as turns
     clear_cap: float = 2.0  # the static clearance metric is capped here (the rollouts' rho0_max)
     record: bool = True  # keep the positions in the result (else the final one only)
+    max_ahead: int = 32  # most path cells a step checks for blocking (ReplanParams.ahead is capped here)
 
     @property
     def search(self) -> SearchConfig:
@@ -173,11 +174,13 @@ def check_replan_config(config: ReplanConfig) -> None:
 
     Raises:
         ValueError: a bad search option, ``max_steps`` not an integer >= 0,
-            ``stall_window`` not >= 1, or ``clear_cap`` not > 0.
+            ``stall_window`` or ``max_ahead`` not >= 1, or ``clear_cap`` not > 0.
     """
     _ = config.search
     if int(config.max_steps) != config.max_steps or config.max_steps < 0:
         raise ValueError(f"max_steps must be an integer >= 0, got {config.max_steps!r}")
+    if int(config.max_ahead) != config.max_ahead or config.max_ahead < 1:
+        raise ValueError(f"max_ahead must be an integer >= 1, got {config.max_ahead!r}")
     if int(config.stall_window) != config.stall_window or config.stall_window < 1:
         raise ValueError(f"stall_window must be an integer >= 1, got {config.stall_window!r}")
     if not config.clear_cap > 0:
@@ -281,8 +284,11 @@ def replan_rollout(
     q0 = start.astype(jnp.float32)
     traj0 = jnp.broadcast_to(q0, (rows, 2))
 
+    n_check = int(config.max_ahead)
+
     def follow(path, n_path, run: _Run) -> _Run:
         """Steps until the lane ends or needs a replan."""
+        padded = jnp.concatenate([path, jnp.full((n_check, 2), -1, path.dtype)])
 
         def body(r: _Run) -> _Run:
             t = _world.clock(r.steps, dt)
@@ -291,10 +297,11 @@ def replan_rollout(
             reached = norm(e[0], e[1]) <= par.goal_tol
             stall = _world.stalled(r.traj, r.q, r.steps, win, par.stall_ratio, par.step)
             end = hit | reached | stall | (r.steps >= cap)
-            idx = jnp.arange(path.shape[0])
-            ahead = (idx >= r.j) & (idx.astype(jnp.float32) < r.j.astype(jnp.float32) + par.ahead)
-            marked = _world.cells_marked(path, me, ms, t, par.margin, par.horizon)
-            blocked = jnp.any(marked & ahead & (idx < n_path))
+            window = lax.dynamic_slice(padded, (r.j, 0), (n_check, 2))  # cells j, j + 1, ...
+            rank = jnp.arange(n_check)
+            ahead = (rank.astype(jnp.float32) < par.ahead) & (r.j + rank < n_path)
+            marked = _world.cells_marked(window, me, ms, t, par.margin, par.horizon)
+            blocked = jnp.any(marked & ahead)
             again = (r.since >= 1) & ((r.since.astype(jnp.float32) >= par.k) | blocked | (n_path == 0))
             move = ~end & ~again
             target = path[jnp.clip(r.j, 0, path.shape[0] - 1)].astype(jnp.float32)
@@ -331,6 +338,9 @@ def replan_rollout(
             jnp.clip(next_cell[0], 0, h - 1), jnp.clip(next_cell[1], 0, w - 1)
         ]
         cell = jnp.where(use_ahead, next_cell, grid.cell_of(run.q))
+        # a lane that has ended (it runs this body only inside a batch) searches from its goal:
+        # an empty search, which the native kernel skips
+        cell = jnp.where(run.done, goal, cell)
         dyn = occ | moving_mark
         dyn = dyn.at[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)].set(False)
         res = search_core(dyn, cell, goal, w=par.w, config=scfg)
