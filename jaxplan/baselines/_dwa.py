@@ -56,10 +56,10 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
 from jaxplan import path as jpath
-from jaxplan._checks import Range, check_ranges, is_traced, ranges_valid
+from jaxplan._checks import Range, check_ranges
 from jaxplan._f32 import mul, norm, turn_atan2
 from jaxplan.baselines import _world
-from jaxplan.search import SearchConfig, search_config, search_core
+from jaxplan.search import SearchConfig
 from jaxplan.status import Status
 
 _SEARCH = SearchConfig()
@@ -103,9 +103,7 @@ class DWAConfig(NamedTuple):
     @property
     def search(self) -> SearchConfig:
         """The A* options as a checked :class:`~jaxplan.search.SearchConfig`."""
-        return search_config(
-            heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path, backend=self.backend
-        )
+        return _world.search_of(self)
 
 
 DWA_CONFIG = DWAConfig()
@@ -138,7 +136,7 @@ def dwa_defaults(**overrides: float | Array) -> DWAParams:
     >>> float(dwa_defaults(dt=0.25).dt)
     0.25
     """
-    return DWAParams(*(jnp.float32(v) for v in DWAParams()._replace(**overrides)))
+    return _world.as_params(DWAParams, **overrides)
 
 
 DWA_RANGES = {
@@ -221,18 +219,7 @@ def check_dwa_problem(
     """
     check_dwa_config(config)
     check_dwa_params(params)
-    if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
-        apf.check_moving(moving_ends, moving_speed)
-    if grid.is_traced(occ, start, goal):
-        return
-    occ_np = grid.as_occupancy(occ)
-    used = (
-        grid.inflate_checked(occ_np, config.robot_radius, "robot_radius")
-        if config.robot_radius >= 1
-        else occ_np
-    )
-    grid.check_cell(used, start, "start")
-    grid.check_cell(used, goal, "goal")
+    _world.check_cells(occ, start, goal, moving_ends, moving_speed, config.robot_radius)
 
 
 def _unit(theta):
@@ -288,18 +275,9 @@ def dwa_rollout(
     Returns:
         The :class:`DWAResult`.
     """
-    occ = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
-    start = jnp.asarray(start, jnp.int32)
-    goal = jnp.asarray(goal, jnp.int32)
-    me = jnp.asarray(moving_ends, jnp.float32)
-    ms = jnp.asarray(moving_speed, jnp.float32)
-    par = DWAParams(*(jnp.asarray(v, jnp.float32) for v in params))
-    scfg = config.search
-    scfg = scfg._replace(max_path=scfg.path_capacity(occ.shape))
-    valid = ranges_valid(DWA_RANGES, par)
-    if me.shape[0]:
-        valid = valid & jnp.all(jnp.isfinite(me)) & jnp.all(jnp.isfinite(ms) & (ms >= 0))
-    res = search_core(occ, start, goal, w=par.w, config=scfg)
+    su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, DWA_RANGES, config)
+    occ, start, goal, me, ms, par, scfg, valid = su[:8]
+    res = su.first
     status0 = jnp.where(valid, res.status, Status.INVALID_INPUT).astype(jnp.int32)
     go = status0 == Status.OK
     path, n_path = res.path, jnp.where(go, res.path_len, 1)
@@ -456,12 +434,7 @@ def dwa_plan(
     """
     params = dwa_defaults() if params is None else params
     check_dwa_problem(occ, start, goal, params, moving_ends, moving_speed, config)
-    me, ms = apf.no_moving(moving_ends, moving_speed)
-    args = (jnp.asarray(occ, bool), jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32))
-    par = DWAParams(*(jnp.asarray(v, jnp.float32) for v in params))
-    if is_traced((args, par, me, ms)):
-        return dwa_rollout(*args, par, me, ms, config=config)
-    return _dwa_jit(*args, par, me, ms, config=config)
+    return _world.door(dwa_rollout, _dwa_jit, occ, start, goal, params, moving_ends, moving_speed, config)
 
 
 _dwa_jit = jax.jit(dwa_rollout, static_argnames="config")

@@ -50,10 +50,10 @@ from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int, Real, Shaped
 
 from jaxplan import apf, grid
-from jaxplan._checks import Range, check_ranges, is_traced, ranges_valid
+from jaxplan._checks import Range, check_ranges
 from jaxplan._f32 import mul, norm
 from jaxplan.baselines import _world
-from jaxplan.search import SearchConfig, search_config, search_core
+from jaxplan.search import SearchConfig, search_core
 from jaxplan.status import Status
 
 _SEARCH = SearchConfig()
@@ -95,9 +95,7 @@ class ReplanConfig(NamedTuple):
     @property
     def search(self) -> SearchConfig:
         """The A* options as a checked :class:`~jaxplan.search.SearchConfig`."""
-        return search_config(
-            heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path, backend=self.backend
-        )
+        return _world.search_of(self)
 
 
 REPLAN_CONFIG = ReplanConfig()
@@ -131,7 +129,7 @@ def replan_defaults(**overrides: float | Array) -> ReplanParams:
     >>> float(replan_defaults(k=5.0).k)
     5.0
     """
-    return ReplanParams(*(jnp.float32(v) for v in ReplanParams()._replace(**overrides)))
+    return _world.as_params(ReplanParams, **overrides)
 
 
 REPLAN_RANGES = {
@@ -212,18 +210,7 @@ def check_replan_problem(
     """
     check_replan_config(config)
     check_replan_params(params)
-    if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
-        apf.check_moving(moving_ends, moving_speed)
-    if grid.is_traced(occ, start, goal):
-        return
-    occ_np = grid.as_occupancy(occ)
-    used = (
-        grid.inflate_checked(occ_np, config.robot_radius, "robot_radius")
-        if config.robot_radius >= 1
-        else occ_np
-    )
-    grid.check_cell(used, start, "start")
-    grid.check_cell(used, goal, "goal")
+    _world.check_cells(occ, start, goal, moving_ends, moving_speed, config.robot_radius)
 
 
 class _Run(NamedTuple):
@@ -262,19 +249,9 @@ def replan_rollout(
     Returns:
         The :class:`ReplanResult`.
     """
-    occ = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
-    start = jnp.asarray(start, jnp.int32)
-    goal = jnp.asarray(goal, jnp.int32)
-    me = jnp.asarray(moving_ends, jnp.float32)
-    ms = jnp.asarray(moving_speed, jnp.float32)
-    par = ReplanParams(*(jnp.asarray(v, jnp.float32) for v in params))
-    scfg = config.search
-    scfg = scfg._replace(max_path=scfg.path_capacity(occ.shape))
-    valid = ranges_valid(REPLAN_RANGES, par)
-    if me.shape[0]:
-        # finite ends and speeds >= 0 (the concrete door applies apf.check_moving's ranges)
-        valid = valid & jnp.all(jnp.isfinite(me)) & jnp.all(jnp.isfinite(ms) & (ms >= 0))
-    first = search_core(occ, start, goal, w=par.w, config=scfg)
+    su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, REPLAN_RANGES, config)
+    occ, start, goal, me, ms, par, scfg, valid = su[:8]
+    first = su.first
     status0 = jnp.where(valid, first.status, Status.INVALID_INPUT).astype(jnp.int32)
     go = status0 == Status.OK
     dt = par.step / par.robot_speed
@@ -427,12 +404,9 @@ def replan_plan(
     """
     params = replan_defaults() if params is None else params
     check_replan_problem(occ, start, goal, params, moving_ends, moving_speed, config)
-    me, ms = apf.no_moving(moving_ends, moving_speed)
-    args = (jnp.asarray(occ, bool), jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32))
-    par = ReplanParams(*(jnp.asarray(v, jnp.float32) for v in params))
-    if is_traced((args, par, me, ms)):
-        return replan_rollout(*args, par, me, ms, config=config)
-    return _replan_jit(*args, par, me, ms, config=config)
+    return _world.door(
+        replan_rollout, _replan_jit, occ, start, goal, params, moving_ends, moving_speed, config
+    )
 
 
 _replan_jit = jax.jit(replan_rollout, static_argnames="config")

@@ -5,6 +5,7 @@ described in :mod:`jaxplan.baselines`)."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -12,7 +13,9 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import apf, grid, metrics
 from jaxplan import path as jpath
+from jaxplan._checks import is_traced, ranges_valid
 from jaxplan._f32 import mul, norm
+from jaxplan.search import SearchConfig, search_config, search_core
 from jaxplan.status import Status
 
 
@@ -121,3 +124,77 @@ def measured(
         min_clear_moving=clr_m,
         subgoal=subgoal,
     )
+
+
+# --------------------------------------------------------------------------------------
+# what both planners' doors and set-ups share
+# --------------------------------------------------------------------------------------
+
+
+def search_of(config) -> SearchConfig:
+    """A baseline config's A* options (``heuristic``, ``diagonal``, ``max_path``, ``backend``)
+    as a checked :class:`~jaxplan.search.SearchConfig`."""
+    return search_config(
+        heuristic=config.heuristic, diagonal=config.diagonal, max_path=config.max_path, backend=config.backend
+    )
+
+
+def as_params(cls, params=None, **overrides):
+    """``params`` (default ``cls()`` with ``overrides``) with every field a float32 array."""
+    base = cls()._replace(**overrides) if params is None else params
+    return cls(*(jnp.asarray(v, jnp.float32) for v in base))
+
+
+def check_cells(occ, start, goal, moving_ends, moving_speed, robot_radius: float) -> None:
+    """The concrete door's checks of a problem: the moving obstacles' ranges
+    (:func:`jaxplan.apf.check_moving`), the map, and start and goal free cells of the map
+    inflated by ``robot_radius``; traced inputs are left to the run's status."""
+    if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
+        apf.check_moving(moving_ends, moving_speed)
+    if grid.is_traced(occ, start, goal):
+        return
+    occ_np = grid.as_occupancy(occ)
+    used = grid.inflate_checked(occ_np, robot_radius, "robot_radius") if robot_radius >= 1 else occ_np
+    grid.check_cell(used, start, "start")
+    grid.check_cell(used, goal, "goal")
+
+
+class Setup(NamedTuple):
+    """One problem as both runs take it."""
+
+    occ: Array  # (H, W) bool: the map inflated by the robot radius
+    start: Array  # (2,) int32
+    goal: Array  # (2,) int32
+    moving_ends: Array  # (M, 2, 2) float32
+    moving_speed: Array  # (M,) float32
+    params: NamedTuple  # float32 fields
+    search: SearchConfig  # the A* options, path capacity resolved for the map
+    valid: Array  # () bool: parameters in range and moving obstacles finite (speeds >= 0)
+    first: NamedTuple  # the A* on the (inflated) static map
+
+
+def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config) -> Setup:
+    """Inputs as arrays, the map inflated, the lane's validity and the first A* (static map)."""
+    occ = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
+    start = jnp.asarray(start, jnp.int32)
+    goal = jnp.asarray(goal, jnp.int32)
+    me = jnp.asarray(moving_ends, jnp.float32)
+    ms = jnp.asarray(moving_speed, jnp.float32)
+    par = as_params(type(params), params)
+    scfg = search_of(config)
+    scfg = scfg._replace(max_path=scfg.path_capacity(occ.shape))
+    valid = ranges_valid(ranges, par)
+    if me.shape[0]:  # finite ends and speeds >= 0 (the concrete door applies apf.check_moving's ranges)
+        valid = valid & jnp.all(jnp.isfinite(me)) & jnp.all(jnp.isfinite(ms) & (ms >= 0))
+    first = search_core(occ, start, goal, w=par.w, config=scfg)
+    return Setup(occ, start, goal, me, ms, par, scfg, valid, first)
+
+
+def door(rollout, jitted, occ, start, goal, params, moving_ends, moving_speed, config):
+    """A public entry point's call after its checks: traced inputs trace ``rollout`` into
+    the caller's program, concrete ones run the one compiled program ``jitted``."""
+    me, ms = apf.no_moving(moving_ends, moving_speed)
+    args = (jnp.asarray(occ, bool), jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32))
+    par = as_params(type(params), params)
+    run = rollout if is_traced((args, par, me, ms)) else jitted
+    return run(*args, par, me, ms, config=config)
