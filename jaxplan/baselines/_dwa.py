@@ -4,7 +4,8 @@ The robot is a unicycle: a point ``(row, col)`` with heading ``theta`` (its dire
 ``(cos theta, sin theta)`` in ``(row, col)``), forward speed ``v`` in ``[0, v_max]`` cells per
 time unit and turn rate ``omega`` in ``[-omega_max, omega_max]`` radians per time unit, whose
 changes per control period ``dt`` are limited by the accelerations ``acc_v`` and ``acc_omega``.
-It starts at rest (``v = omega = 0``) facing its first sub-goal. One step of the model is
+Its size enters only through ``config.robot_radius``, which inflates the map (as for the
+fusion). It starts at rest (``v = omega = 0``) facing its first sub-goal. One step of the model is
 Euler's: ``theta += omega * dt``, then the position moves ``v * dt`` along the new heading.
 
 Every control period (one step of the run, time ``t_n = n * dt``):
@@ -23,7 +24,7 @@ Every control period (one step of the run, time ``t_n = n * dt``):
    obstacles) and to the predicted moving squares; a sample is admissible when that
    clearance exceeds ``safety`` and ``v <= sqrt(2 * clearance * acc_v)`` (it can brake in
    time);
-4. the score of an admissible sample is ``heading * H + clearance_gain * C + velocity * V``:
+4. the score of an admissible sample is ``heading * H + clearance * C + velocity * V`` (the three gains):
    ``H = 1 - angle / pi`` for the angle between its final heading and the direction from its
    final position to the sub-goal, ``C = min(clearance, clear_cap) / clear_cap``,
    ``V = v / v_max``; the best one is applied for one period (the first of equal scores, in
