@@ -257,7 +257,9 @@ def _figure(results: list[dict], path: str) -> None:
         x = np.arange(len(results)) + (j - (len(labels) - 1) / 2) * width
         r = [res["planners"][planner] for res in results]
         rate = np.array([v["rate"] for v in r])
-        err = np.clip([[v["rate"] - v["ci95"][0] for v in r], [v["ci95"][1] - v["rate"] for v in r]], 0.0, None)
+        err = np.clip(
+            [[v["rate"] - v["ci95"][0] for v in r], [v["ci95"][1] - v["rate"] for v in r]], 0.0, None
+        )
         ax.bar(x, rate, width, yerr=err, capsize=2, label=planner)
     ax.set_xticks(np.arange(len(results)), [res["family"] for res in results], rotation=20, fontsize=7)
     ax.set_ylabel("success (95 % interval)")
@@ -292,8 +294,8 @@ def main(argv=None) -> int:
     lines = [
         "# Fusion against the baselines",
         "",
-        f"Presets {', '.join(f'`{p}`' for p in used)} for the fusion and the APFs; the baselines at their "
-        + ("grid-tuned (see below). " if args.tune else "defaults. ")
+        f"Presets {', '.join(f'`{p}`' for p in used)} for the fusion and the APFs; the baselines "
+        + ("grid-tuned on the train split (see below). " if args.tune else "at their defaults. ")
         + f"Devices: {jax.devices()}; jax {jax.__version__}. Times include each planner's compilation "
         "and were taken on whatever else the machine ran.",
         "",

@@ -6,6 +6,7 @@ import pathlib
 import runpy
 import sys
 
+import numpy as np
 import pytest
 from backends import NATIVE_OK, needs_native
 
@@ -301,3 +302,17 @@ def test_baselines_compare_quick(tmp_path, monkeypatch):
     summary = (tmp_path / "summary.md").read_text()
     assert "McNemar p" in summary and "replan tuned on the train split" in summary
     assert (tmp_path / "success.png").stat().st_size > 10_000
+
+
+def test_baselines_compare_mcnemar_matches_scipy():
+    """The comparison's paired test: McNemar's exact test is a two-sided binomial test of the
+    discordant pairs (scipy's binomtest as the reference)."""
+    from scipy.stats import binomtest
+
+    mcnemar_p = runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"))["mcnemar_p"]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a, b = rng.random(60) < rng.random(), rng.random(60) < rng.random()
+        n01, n10 = int(np.sum(a & ~b)), int(np.sum(~a & b))
+        want = binomtest(n01, n01 + n10, 0.5).pvalue if n01 + n10 else 1.0
+        assert abs(mcnemar_p(a, b) - want) < 1e-12
