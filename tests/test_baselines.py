@@ -243,6 +243,7 @@ def test_new_parameter_values_do_not_recompile(replan_batch, dwa_batch):
 
 
 @pytest.mark.parametrize("planner", ["replan", "dwa"])
+@pytest.mark.slow_ids("dwa")
 def test_plan_one_and_the_command_line(planner, tmp_path, capsys):
     from jaxplan import cli, hybrid
     from jaxplan.planner import PLANNERS, baseline_params, plan_one
@@ -286,6 +287,7 @@ def test_plan_one_and_the_command_line(planner, tmp_path, capsys):
         ("dwa", {"heading": [0.5, 1.0], "clearance": [0.2]}, {"max_steps": 200, "n_v": 3, "n_omega": 5}),
     ],
 )
+@pytest.mark.slow_ids("dwa-params1-static1")
 def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_path, monkeypatch):
     from jaxplan.sweep import SweepSpec, check_spec, load_results, replay, replay_rows, run_sweep
 
