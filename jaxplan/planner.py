@@ -91,6 +91,74 @@ def step_cap(length: float, step: float) -> int:
     return max(2048, 1 << max(0, math.ceil(math.log2(need))))
 
 
+def baseline_params(
+    planner: str, params: hybrid.HybridParams | baselines.ReplanParams | baselines.DWAParams | None, w: float
+) -> baselines.ReplanParams | baselines.DWAParams:
+    """The parameters a baseline runs with in :func:`plan_one`.
+
+    Args:
+        planner: ``"replan"`` or ``"dwa"``.
+        params: the baseline's own parameters, or the fusion's (:class:`jaxplan.hybrid.HybridParams`:
+            the baseline then moves at the fusion's speed and stops within its goal tolerance:
+            ``step`` / ``robot_speed`` / ``goal_tol`` / ``stall_ratio`` of replanning A*,
+            ``v_max = robot_speed`` of the dynamic window), or ``None`` for the defaults.
+        w: the A* weight (replaces the parameters' ``w``).
+
+    Returns:
+        The :class:`jaxplan.baselines.ReplanParams` or :class:`jaxplan.baselines.DWAParams`.
+
+    >>> float(baseline_params("replan", hybrid.default_params(step_apf=0.1), 0.5).step)
+    0.10000000149011612
+    """
+    own = baselines.ReplanParams if planner == "replan" else baselines.DWAParams
+    defaults = baselines.replan_defaults if planner == "replan" else baselines.dwa_defaults
+    if isinstance(params, own):
+        return params._replace(w=np.float32(w))
+    if isinstance(params, hybrid.HybridParams):
+        a = params.apf
+        if planner == "replan":
+            speed = dict(
+                step=a.step_apf, robot_speed=a.robot_speed, goal_tol=a.goal_tol, stall_ratio=a.stall_ratio
+            )
+        else:
+            speed = dict(v_max=a.robot_speed)
+        return defaults(w=w, **{k: float(v) for k, v in speed.items()})
+    if params is not None:
+        raise ValueError(f"params for the {planner} planner must be {own.__name__} or HybridParams")
+    return defaults(w=w)
+
+
+def _plan_baseline(
+    occ, start, goal, planner, w, heuristic, diagonal, robot_radius, moving_ends, moving_speed, max_steps,
+    cap_path, params, within_budget,
+) -> PlanReport:  # fmt: skip
+    """:func:`plan_one` for the baselines (``jaxplan.baselines``)."""
+    p = baseline_params(planner, params, w)
+    s, g = np.asarray(start), np.asarray(goal)
+    if planner == "replan":
+        step = float(p.step)
+        cfg = baselines.ReplanConfig(robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal)
+        check = baselines.check_replan_problem
+    else:
+        step = float(p.v_max) * float(p.dt)
+        cfg = baselines.DWAConfig(robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal)
+        check = baselines.check_dwa_problem
+    cfg = cfg._replace(max_path=cap_path)
+    check(occ, s, g, p, moving_ends, moving_speed, cfg)
+    # the path is not known yet: room for twice the octile distance (or max_steps)
+    d = np.abs(np.asarray(g, np.float64) - np.asarray(s, np.float64))
+    steps = max_steps or step_cap(2.0 * (d.max() + (math.sqrt(2.0) - 1.0) * d.min()), step)
+    within_budget(cap_path, steps)
+    cfg = cfg._replace(max_steps=int(steps))
+    me, ms = apf.no_moving(moving_ends, moving_speed)
+    res, m = _compiled(planner, cfg)(occ, s, g, p, me, ms)
+    m = {k: _py(v) for k, v in m.items()}
+    used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
+    pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
+    ref = np.asarray(res.path)[: int(res.path_len)].astype(np.float64)
+    return PlanReport(planner, int(res.status), float(res.search_cost), pts, ref, m, used, int(steps))
+
+
 _STORE: list = [None]  # (folder, root) of the compiled stages on disk (set_executable_cache), or None
 
 
@@ -395,7 +463,8 @@ def plan_one(
         start: the start cell (astar, hybrid) or point (apf), ``(row, col)``.
         goal: the goal, the same way.
         planner: ``"astar"``, ``"apf"``, ``"hybrid"``, ``"replan"`` or ``"dwa"``
-            (:mod:`jaxplan.baselines`; their start and goal are cells).
+            (:mod:`jaxplan.baselines`: start and goal cells, ``params`` their own or the
+            fusion's, :func:`baseline_params`).
         w: the weight of eq. (8) (astar, hybrid).
         heuristic: the A* heuristic.
         diagonal: the diagonal rule.
@@ -407,8 +476,7 @@ def plan_one(
         memory: the memory budget in bytes, or ``None`` for what the system has available
             (:func:`jaxplan.memory.available_bytes`).
         params: the gains and the search / smoothing values (apf, hybrid; default Table 3,
-            e.g. :func:`jaxplan.presets.load`); ``w`` replaces its ``w``. For replan and dwa
-            their own parameters or the fusion's (:func:`baseline_params`).
+            e.g. :func:`jaxplan.presets.load`); ``w`` replaces its ``w``.
 
     Returns:
         The :class:`PlanReport`.
@@ -496,74 +564,6 @@ def plan_one(
         return PlanReport(
             planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used, int(steps)
         )
-
-
-def baseline_params(
-    planner: str, params: hybrid.HybridParams | baselines.ReplanParams | baselines.DWAParams | None, w: float
-) -> baselines.ReplanParams | baselines.DWAParams:
-    """The parameters a baseline runs with in :func:`plan_one`.
-
-    Args:
-        planner: ``"replan"`` or ``"dwa"``.
-        params: the baseline's own parameters, or the fusion's (:class:`jaxplan.hybrid.HybridParams`:
-            the baseline then moves at the fusion's speed and stops within its goal tolerance:
-            ``step`` / ``robot_speed`` / ``goal_tol`` / ``stall_ratio`` of replanning A*,
-            ``v_max = robot_speed`` of the dynamic window), or ``None`` for the defaults.
-        w: the A* weight (replaces the parameters' ``w``).
-
-    Returns:
-        The :class:`jaxplan.baselines.ReplanParams` or :class:`jaxplan.baselines.DWAParams`.
-
-    >>> float(baseline_params("replan", hybrid.default_params(step_apf=0.1), 0.5).step)
-    0.10000000149011612
-    """
-    own = baselines.ReplanParams if planner == "replan" else baselines.DWAParams
-    defaults = baselines.replan_defaults if planner == "replan" else baselines.dwa_defaults
-    if isinstance(params, own):
-        return params._replace(w=np.float32(w))
-    if isinstance(params, hybrid.HybridParams):
-        a = params.apf
-        if planner == "replan":
-            speed = dict(
-                step=a.step_apf, robot_speed=a.robot_speed, goal_tol=a.goal_tol, stall_ratio=a.stall_ratio
-            )
-        else:
-            speed = dict(v_max=a.robot_speed)
-        return defaults(w=w, **{k: float(v) for k, v in speed.items()})
-    if params is not None:
-        raise ValueError(f"params for the {planner} planner must be {own.__name__} or HybridParams")
-    return defaults(w=w)
-
-
-def _plan_baseline(
-    occ, start, goal, planner, w, heuristic, diagonal, robot_radius, moving_ends, moving_speed, max_steps,
-    cap_path, params, within_budget,
-) -> PlanReport:  # fmt: skip
-    """:func:`plan_one` for the baselines (``jaxplan.baselines``)."""
-    p = baseline_params(planner, params, w)
-    s, g = np.asarray(start), np.asarray(goal)
-    if planner == "replan":
-        step = float(p.step)
-        cfg = baselines.ReplanConfig(robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal)
-        check = baselines.check_replan_problem
-    else:
-        step = float(p.v_max) * float(p.dt)
-        cfg = baselines.DWAConfig(robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal)
-        check = baselines.check_dwa_problem
-    cfg = cfg._replace(max_path=cap_path)
-    check(occ, s, g, p, moving_ends, moving_speed, cfg)
-    # the path is not known yet: room for twice the octile distance (or max_steps)
-    d = np.abs(np.asarray(g, np.float64) - np.asarray(s, np.float64))
-    steps = max_steps or step_cap(2.0 * (d.max() + (math.sqrt(2.0) - 1.0) * d.min()), step)
-    within_budget(cap_path, steps)
-    cfg = cfg._replace(max_steps=int(steps))
-    me, ms = apf.no_moving(moving_ends, moving_speed)
-    res, m = _compiled(planner, cfg)(occ, s, g, p, me, ms)
-    m = {k: _py(v) for k, v in m.items()}
-    used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
-    pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
-    ref = np.asarray(res.path)[: int(res.path_len)].astype(np.float64)
-    return PlanReport(planner, int(res.status), float(res.search_cost), pts, ref, m, used, int(steps))
 
 
 def _plan_astar(used, start, goal, w, heuristic, diagonal, moving_ends, cap, grow) -> PlanReport:

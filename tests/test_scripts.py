@@ -54,6 +54,48 @@ def test_apf_sweep_quick(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
+def test_baselines_compare_quick(tmp_path, monkeypatch):
+    """The fusion-against-baselines comparison on 16 x 16 versions of two families."""
+    monkeypatch.setattr(
+        sys, "argv", ["baselines_compare.py", "--quick", "--tune", "2", "--out", str(tmp_path)]
+    )
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"), run_name="__main__")
+    assert e.value.code == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert [r["family"] for r in res] == ["moving-64", "clutter25-64"]
+    rows = res[0]["planners"]
+    assert {
+        "fusion (general)",
+        "apf (table3)",
+        "astar+classic (general)",
+        "replan (tuned)",
+        "dwa (tuned)",
+    } <= set(rows)
+    assert set(res[0]["tuned"]["replan"]["params"]) == {"k", "margin", "horizon", "ahead"}
+    for r in rows.values():
+        assert 0.0 <= r["ci95"][0] <= r["rate"] <= r["ci95"][1] <= 1.0
+        assert r["success"] + r["collisions"] + r["stalled"] + r["out_of_steps"] <= r["n"]
+    summary = (tmp_path / "summary.md").read_text()
+    assert "McNemar p" in summary and "replan tuned on the train split" in summary
+    assert (tmp_path / "success.png").stat().st_size > 10_000
+
+
+def test_baselines_compare_mcnemar_matches_scipy():
+    """The comparison's paired test: McNemar's exact test is a two-sided binomial test of the
+    discordant pairs (scipy's binomtest as the reference)."""
+    from scipy.stats import binomtest
+
+    mcnemar_p = runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"))["mcnemar_p"]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a, b = rng.random(60) < rng.random(), rng.random(60) < rng.random()
+        n01, n10 = int(np.sum(a & ~b)), int(np.sum(~a & b))
+        want = binomtest(n01, n01 + n10, 0.5).pvalue if n01 + n10 else 1.0
+        assert abs(mcnemar_p(a, b) - want) < 1e-12
+
+
+@pytest.mark.slow
 def test_random512_total_small(tmp_path, monkeypatch, capsys):
     """The all-queries comparison script on a 4-query spread sample, no peers."""
     import json
@@ -274,45 +316,3 @@ def test_astar_expansion_bench_small(tmp_path):
     assert set(row["ms"]) == {"vmap(astar)", "kernel"} and all(
         v > 0 for v in row["ns_per_expansion"].values()
     )
-
-
-@pytest.mark.slow
-def test_baselines_compare_quick(tmp_path, monkeypatch):
-    """The fusion-against-baselines comparison on 16 x 16 versions of two families."""
-    monkeypatch.setattr(
-        sys, "argv", ["baselines_compare.py", "--quick", "--tune", "2", "--out", str(tmp_path)]
-    )
-    with pytest.raises(SystemExit) as e:
-        runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"), run_name="__main__")
-    assert e.value.code == 0
-    res = json.loads((tmp_path / "results.json").read_text())
-    assert [r["family"] for r in res] == ["moving-64", "clutter25-64"]
-    rows = res[0]["planners"]
-    assert {
-        "fusion (general)",
-        "apf (table3)",
-        "astar+classic (general)",
-        "replan (tuned)",
-        "dwa (tuned)",
-    } <= set(rows)
-    assert set(res[0]["tuned"]["replan"]["params"]) == {"k", "margin", "horizon", "ahead"}
-    for r in rows.values():
-        assert 0.0 <= r["ci95"][0] <= r["rate"] <= r["ci95"][1] <= 1.0
-        assert r["success"] + r["collisions"] + r["stalled"] + r["out_of_steps"] <= r["n"]
-    summary = (tmp_path / "summary.md").read_text()
-    assert "McNemar p" in summary and "replan tuned on the train split" in summary
-    assert (tmp_path / "success.png").stat().st_size > 10_000
-
-
-def test_baselines_compare_mcnemar_matches_scipy():
-    """The comparison's paired test: McNemar's exact test is a two-sided binomial test of the
-    discordant pairs (scipy's binomtest as the reference)."""
-    from scipy.stats import binomtest
-
-    mcnemar_p = runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"))["mcnemar_p"]
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        a, b = rng.random(60) < rng.random(), rng.random(60) < rng.random()
-        n01, n10 = int(np.sum(a & ~b)), int(np.sum(~a & b))
-        want = binomtest(n01, n01 + n10, 0.5).pvalue if n01 + n10 else 1.0
-        assert abs(mcnemar_p(a, b) - want) < 1e-12
