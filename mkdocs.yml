@@ -121,6 +121,7 @@ nav:
       - Status codes: concepts/status.md
       - Exactness: concepts/exactness.md
       - "Eq. 25: the fusion": concepts/fusion.md
+      - The baselines: concepts/baselines.md
       - The JAX adaptation: concepts/jax-adaptation.md
       - Architecture: concepts/architecture.md
   - API reference:
@@ -132,6 +133,7 @@ nav:
       - jaxplan.apf: api/apf.md
       - jaxplan.hybrid: api/hybrid.md
       - jaxplan.metrics: api/metrics.md
+      - jaxplan.baselines: api/baselines.md
       - jaxplan.maps: api/maps.md
       - jaxplan.planner: api/planner.md
       - jaxplan.sweep: api/sweep.md
