@@ -33,6 +33,7 @@ from jaxplan.apf._params import (
     check_params,
     check_point,
     default_params,
+    moving_valid,
     window_half,
 )
 from jaxplan.apf._potentials import (
@@ -243,6 +244,7 @@ __all__ = [
     "Env",
     "goal_distance",
     "improved_repulsive",
+    "moving_valid",
     "make_env",
     "moving_positions",
     "no_moving",

@@ -12,11 +12,11 @@ evaluates :func:`params_valid`, the same rules on traced values, so a bad lane i
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan._checks import Bound, Range, check_ranges, holds, number_text, ranges_valid
 from jaxplan.backend import BACKENDS
@@ -279,11 +279,22 @@ def params_valid(params: APFParams, config: APFConfig) -> Bool[Array, "..."]:
     return ranges_valid(RANGES, params, _bounds(config))
 
 
-def moving_valid(moving_ends, moving_speed, xp=jnp):
+def moving_valid(
+    moving_ends: Float[ArrayLike, "*B M 2 2"], moving_speed: Float[ArrayLike, "*B M"], xp: Any = jnp
+) -> tuple[Bool[Array, "*B"], Bool[Array, "*B"]]:
     """Per problem, whether every moving obstacle is in range: segment ends ``(..., M, 2, 2)``
     within ``[-MOVING_COORD_MAX, MOVING_COORD_MAX]``, speeds ``(..., M)`` in ``[0, GAIN_MAX]``
-    (float32 values, NaN and inf out). ``xp``: ``numpy`` (concrete, :func:`check_moving`) or
-    ``jax.numpy`` (the engine's ``INVALID_INPUT`` lanes, both backends): one rule for both."""
+    (float32 values, NaN and inf out). One rule for every door and lane: :func:`check_moving`
+    (concrete), the engine's ``INVALID_INPUT`` lanes (both backends) and the baselines'.
+
+    Args:
+        moving_ends: ``(..., M, 2, 2)`` float32 segment ends.
+        moving_speed: ``(..., M)`` float32 speeds.
+        xp: ``numpy`` (concrete values) or ``jax.numpy`` (traced).
+
+    Returns:
+        ``(ends_ok, speed_ok)``, ``(...)`` bool each.
+    """
     c = xp.float32(MOVING_COORD_MAX)
     ends_ok = xp.all(holds(moving_ends, -c, c), axis=(-3, -2, -1))
     speed_ok = xp.all(holds(moving_speed, xp.float32(0.0), xp.float32(GAIN_MAX)), axis=-1)

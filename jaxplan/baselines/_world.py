@@ -184,8 +184,9 @@ def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config) -
     scfg = search_of(config)
     scfg = scfg._replace(max_path=scfg.path_capacity(occ.shape))
     valid = ranges_valid(ranges, par)
-    if me.shape[0]:  # finite ends and speeds >= 0 (the concrete door applies apf.check_moving's ranges)
-        valid = valid & jnp.all(jnp.isfinite(me)) & jnp.all(jnp.isfinite(ms) & (ms >= 0))
+    if me.shape[0]:  # the fusion's ranges (apf.check_moving at the concrete door)
+        ends_ok, speed_ok = apf.moving_valid(me, ms)
+        valid = valid & ends_ok & speed_ok
     first = search_core(occ, start, goal, w=par.w, config=scfg)
     return Setup(occ, start, goal, me, ms, par, scfg, valid, first)
 
