@@ -50,7 +50,7 @@ add_custom_command(
 
 find_package(Threads REQUIRED)
 add_library(jaxplan_native MODULE jaxplan/native/astar.cc jaxplan/native/apf.cc jaxplan/native/apf_avx2.cc
-            jaxplan/native/close.cc jaxplan/native/trajectory.cc
+            jaxplan/native/apf_avx512.cc jaxplan/native/close.cc jaxplan/native/trajectory.cc
             "${JAXPLAN_GENERATED}/jaxplan_layout.h")
 target_include_directories(jaxplan_native PRIVATE "${JAXPLAN_GENERATED}")
 set_target_properties(jaxplan_native PROPERTIES PREFIX "lib" SUFFIX ".so" OUTPUT_NAME jaxplan_native)
@@ -65,10 +65,17 @@ if(MSVC)
   target_compile_options(jaxplan_native PRIVATE /O2 /fp:precise)
 else()
   target_compile_options(jaxplan_native PRIVATE -O2 -ffp-contract=off)
-  # the rollouts' 8-lane form alone may use AVX2 (chosen at run time, never FMA); elsewhere
-  # that file compiles to a stub
+  # the rollouts' vector forms alone may use AVX2 (8 lanes) and AVX-512 (16 lanes), each chosen
+  # at run time, never FMA (-ffp-contract=off above; no -mfma); elsewhere, or with a compiler
+  # that lacks the flags, those files compile to stubs
   if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64|i[3-6]86)$")
     set_source_files_properties(jaxplan/native/apf_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2")
+    include(CheckCXXCompilerFlag)
+    check_cxx_compiler_flag("-mavx512f -mavx512dq -mavx512bw -mavx512vl" JAXPLAN_HAVE_AVX512_FLAGS)
+    if(JAXPLAN_HAVE_AVX512_FLAGS)
+      set_source_files_properties(jaxplan/native/apf_avx512.cc PROPERTIES
+                                  COMPILE_OPTIONS "-mavx512f;-mavx512dq;-mavx512bw;-mavx512vl")
+    endif()
   endif()
 endif()
 # JAXPLAN_SANITIZE=ON (make test-sanitize): AddressSanitizer and UndefinedBehaviorSanitizer, every

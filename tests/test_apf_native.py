@@ -91,6 +91,31 @@ def test_invalid_problems_match_bit_for_bit():
         )
 
 
+def test_a_large_recorded_output_is_the_jax_engines():
+    """Every row of a recorded output of 8.6 MB (1,200 problems x 901 rows, beyond which the
+    kernel asks for huge pages over it), the tails the kernel fills once included, and of the
+    same problems every 4th step, is the JAX engine's."""
+    occ, st, gl, _, _ = _problems(1200, moving=False)
+    p = apf.default_params()
+    out = {}
+    for rec in ("full", "every_k"):
+        for backend in ("jax", "native"):
+            cfg = apf.APFConfig(max_steps=900, record=rec, record_every=4, backend=backend)
+            fn = jax.jit(jax.vmap(lambda o, s, g, cfg=cfg: apf.rollout(o, s, g, p, config=cfg)))
+            out[rec, backend] = jax.tree.map(np.asarray, fn(occ, st, gl))
+        a, b = out[rec, "jax"], out[rec, "native"]
+        for f in a._fields:
+            x, y = getattr(a, f), getattr(b, f)
+            if x.dtype == np.float32:
+                x, y = x.view(np.int32), y.view(np.int32)
+            np.testing.assert_array_equal(x, y, err_msg=f)
+    full = out["full", "native"]
+    assert full.traj.shape == (1200, 901, 2) and np.ptp(full.steps) > 100  # tails of many lengths
+    i = int(np.argmin(full.steps))
+    tail = full.traj[i, full.steps[i] :]
+    np.testing.assert_array_equal(tail, np.broadcast_to(full.final[i], tail.shape))
+
+
 @pytest.mark.slow
 def test_batch_stats_count_only_useful_steps():
     occ, st, gl, _, _ = _problems(32, moving=False)

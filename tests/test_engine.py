@@ -183,6 +183,10 @@ def test_record_modes_agree_and_online_metrics_match_the_trajectory(backend):
         rows = list(range(0, n + 1, 7)) + ([n] if n % 7 else [])
         assert int(every.n_points[i]) == len(rows)
         np.testing.assert_array_equal(np.asarray(every.traj[i, : len(rows)]), tr[rows])
+        e = np.asarray(every.traj[i])
+        np.testing.assert_array_equal(
+            e[len(rows) :], np.broadcast_to(tr[n], e[len(rows) :].shape)
+        )  # its tail
         # border="wall" (default): the cells outside the map are obstacles, so the reference
         # clearance is taken on the map framed by 3 obstacle cells (more than rho0_max = 2)
         framed = jnp.pad(occ[i], 3, constant_values=True)

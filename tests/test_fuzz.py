@@ -143,6 +143,15 @@ def test_fuzz_finding_4_overflowing_speed(child):
     _refused_alike(check(child, draw.apf_problems([((6, 3), (6, 12), {})], np.zeros((13, 17), bool), moving)))
 
 
+def test_the_rollouts_are_fuzzed_in_every_form_the_cpu_has(child):
+    """An APF case runs the JAX engine, the native scalar form and each vector form that this
+    CPU has (8 and 16 lanes), every native one compared with the JAX engine."""
+    import jaxplan.native as jn
+
+    rep = check(child, draw.apf_problems([((7, 6), (12, 11), {})], np.zeros((13, 17), bool)))
+    assert rep["backends"] == sorted(["jax", *(f"native{k}" for k in jn.rollout_forms())])
+
+
 @pytest.mark.slow
 def test_the_night_script_runs_and_resumes(tmp_path):
     """sweeps/fuzz_night.py: counts per kernel, one JSON line per case, and a second call with

@@ -773,9 +773,11 @@ def run_batch(
             n_moving=m, rows=record_rows(config), n_f=len(LANE_FLOATS), n_i=len(LANE_INTS),
         )  # fmt: skip
         slots, lanes = jnp.sum(out_i[:, INT_ROW["steps"]] + 1), 1  # counted per problem: its useful steps
+        tail_filled = True  # rec is (N, rows, 2), each tail filled by the kernel
     else:
         run = _make_runner((h, w), t_cap, n, config, use_traj, m)
         out_f, out_i, rec, slots, lanes = run(bits, traj_flat, pb.start, pf, pi, valid)
+        tail_filled = False
     f = {k: out_f[:, j] for k, j in FLOAT_ROW.items()}
     i = {k: out_i[:, j] for k, j in INT_ROW.items()}
     steps = i["steps"]
@@ -787,10 +789,14 @@ def run_batch(
     else:
         kk = 1 if config.record == "full" else int(config.record_every)
         n_points = steps // kk + 1 + ((steps % kk) != 0).astype(jnp.int32)
-        traj = rec[: n * rows].reshape(n, rows, 2)
-        r = jnp.arange(rows)[None, :]
-        idx = jnp.minimum(r, n_points[:, None] - 1)
-        traj = jnp.take_along_axis(traj, idx[..., None], axis=1)
+        if tail_filled:
+            traj = rec
+        else:
+            # the tail repeats each problem's last recorded row: one row gathered per problem,
+            # then one select over the rows (no per-row index)
+            traj = rec[: n * rows].reshape(n, rows, 2)
+            last = jnp.take_along_axis(traj, (n_points - 1)[:, None, None], axis=1)  # (N, 1, 2)
+            traj = jnp.where(jnp.arange(rows)[None, :, None] < n_points[:, None, None], traj, last)
     ro = Rollout(
         traj=traj,
         n_points=n_points,

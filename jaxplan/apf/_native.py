@@ -3,10 +3,13 @@
 The kernel (``jaxplan/native/apf.cc``, loaded by :mod:`jaxplan.native`) runs the model of
 :mod:`jaxplan.apf` (same force, checks, sub-goal rule, metrics and recorded rows, the
 same float32 operations in the same order), problems independent of each other on the CPU
-threads: where the CPU has AVX2 (checked at run time) each thread steps eight problems at
-once in vector lanes and refills a lane as soon as its problem ends, else each problem runs
-alone on a thread from start to end; both forms give the same bits
-(:func:`jaxplan.native.rollout_lanes`, ``$JAXPLAN_NATIVE_SIMD``). It is called by
+threads: where the CPU has AVX-512 (checked at run time) each thread steps sixteen problems
+at once in vector lanes, where it has AVX2 eight, and refills a lane as soon as its problem
+ends, else each problem runs alone on a thread from start to end; every form gives the same
+bits (:func:`jaxplan.native.rollout_lanes`, ``$JAXPLAN_NATIVE_SIMD``). A recorded trajectory
+is written as the problem runs, one row per recorded step, and its tail (the rows past the
+last point, which repeat it) once when the problem ends, so the output is returned as
+:attr:`jaxplan.apf.Rollout.traj` without a pass over it. It is called by
 :func:`jaxplan.apf._engine.run_batch` with the engine's own packed inputs, so every public
 entry point (``jax.jit(jax.vmap(apf_plan))``, ``hybrid_plan``, the sweeps) reaches it through
 ``APFConfig.backend`` (``"auto"``: native on CPU when built).
@@ -50,9 +53,9 @@ def supports(n_moving: int = 0, n_cells: int = 0) -> _backend.Support:
 
 
 @functools.cache
-def _call(n: int, n_f: int, n_i: int, rec_rows: int):
+def _call(n: int, n_f: int, n_i: int, rec_shape: tuple[int, ...]):
     s = jax.ShapeDtypeStruct
-    out = (s((n, n_f), jnp.float32), s((n, n_i), jnp.int32), s((rec_rows, 2), jnp.float32))
+    out = (s((n, n_f), jnp.float32), s((n, n_i), jnp.int32), s(rec_shape, jnp.float32))
     return jax.ffi.ffi_call(_native.target("apf"), out)
 
 
@@ -75,11 +78,12 @@ def run(
 ):
     """The kernel on the engine's packed problem arrays (see :func:`jaxplan.apf._engine.run_batch`):
     returns ``(out_f (N, n_f), out_i (N, n_i), rec)``, the engine's lane rows per problem and
-    the recorded positions (``(N * rows + 1, 2)``, or ``(1, 2)`` with ``record="none"``)."""
+    the recorded positions: ``(N, rows, 2)``, :attr:`jaxplan.apf.Rollout.traj` as returned (the
+    kernel fills each problem's tail once, when it ends), or ``(1, 2)`` with ``record="none"``."""
     _native.ensure_loaded()
     n = int(start.shape[0])
-    rec_rows = n * rows + 1 if config.record != "none" else 1
-    return _call(n, n_f, n_i, rec_rows)(
+    rec_shape = (n, rows, 2) if config.record != "none" else (1, 2)
+    return _call(n, n_f, n_i, rec_shape)(
         jnp.asarray(bits, jnp.uint32),
         jnp.asarray(np.asarray(cells, np.int32)),
         jnp.asarray(traj_flat, jnp.float32),

@@ -69,8 +69,8 @@ class APFConfig(NamedTuple):
     ``lanes`` and ``refill_every`` only tune the JAX batch engine (how many problems run side
     by side and how often finished lanes take new ones); results do not depend on them.
     ``backend`` picks the implementation of the rollouts: ``"native"`` (the C++ kernel of
-    :mod:`jaxplan.apf`: problems run independently on the CPU threads, eight at a
-    time in vector lanes where the CPU has AVX2), ``"jax"`` (the XLA
+    :mod:`jaxplan.apf`: problems run independently on the CPU threads, sixteen at a
+    time in vector lanes where the CPU has AVX-512, eight where it has AVX2), ``"jax"`` (the XLA
     engine of :mod:`jaxplan.apf`, any device) or ``"auto"`` (native on a CPU when the
     kernel is built, else JAX; :mod:`jaxplan.backend`). Both run the same model in the same
     float32 operations and give the same results bit for bit, batched or alone (see

@@ -160,33 +160,63 @@ def ensure_loaded() -> str:
 
 
 SIMD_ENV = "JAXPLAN_NATIVE_SIMD"
-"""Environment variable: ``0`` makes the rollout kernel step one problem at a time even where
-the CPU has AVX2 (read at the kernel's first call; :func:`rollout_lanes` changes it later)."""
+"""Environment variable: the widest form of the rollout kernel a process may use, read at the
+kernel's first call (:func:`rollout_lanes` changes it later): ``0`` steps one problem at a time
+(the scalar form) even where the CPU has vector units, ``8`` at most eight (AVX2), ``16`` or
+unset (or any other value) the widest form the CPU has. All forms give the same bits."""
+
+#: the rollout kernel's forms, by the problems each steps at once per thread: the scalar form,
+#: eight AVX2 lanes, sixteen AVX-512 lanes (F, DQ, BW and VL)
+ROLLOUT_FORMS = (1, 8, 16)
 
 
-def rollout_lanes(simd: bool | None = None) -> int:
-    """Problems the native rollout kernel steps at once: 8 where the CPU has AVX2 (chosen at
-    run time; the wheel assumes no more than its baseline), else 1. Both forms give the same
-    bits; forcing the scalar one is for comparisons and benchmarks.
+def _simd_fn(name: str):
+    fn = getattr(ctypes.cdll.LoadLibrary(ensure_loaded()), name)
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_int] if name == "JaxplanApfSimd" else []
+    return fn
+
+
+def rollout_lanes(simd: bool | int | None = None) -> int:
+    """Problems the native rollout kernel steps at once per thread: 16 where the CPU has
+    AVX-512 (F, DQ, BW, VL), 8 where it has AVX2, else 1 (chosen at run time; the wheel assumes
+    no more than its baseline). Every form gives the same bits; choosing a narrower one is for
+    comparisons and benchmarks.
 
     Args:
         simd: ``False`` forces the scalar kernel for the next calls of this process, ``True``
-            allows the 8-lane one again, ``None`` (default) only asks.
+            allows the widest form again, an integer ``n >= 1`` the widest form of at most ``n``
+            lanes (``1``: scalar, ``8``: AVX2 even where AVX-512 is there), ``None`` (default)
+            only asks.
 
     Returns:
-        8 or 1, what the next rollout call uses.
+        16, 8 or 1, what the next rollout call uses (narrower than asked where the CPU or the
+        build lacks the form; :func:`rollout_forms` lists those it has).
     """
-    lib = ctypes.cdll.LoadLibrary(ensure_loaded())
-    fn = lib.JaxplanApfSimd
-    fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_int]
-    return int(fn(-1 if simd is None else int(bool(simd))))
+    if simd is None:
+        want = -1
+    elif isinstance(simd, bool):
+        want = int(simd)  # the library's codes: 0 scalar, 1 the widest form
+    elif isinstance(simd, int) and simd >= 1:
+        want = 0 if simd == 1 else simd
+    else:
+        raise ValueError(f"simd must be None, a bool or an integer >= 1, got {simd!r}")
+    return int(_simd_fn("JaxplanApfSimd")(want))
+
+
+def rollout_forms() -> tuple[int, ...]:
+    """The forms of the native rollout kernel this CPU and build can run, by their lanes (a
+    subset of :data:`ROLLOUT_FORMS`, the scalar form always): e.g. ``(1, 8, 16)`` on a CPU with
+    AVX-512, ``(1, 8)`` on one with AVX2 only."""
+    mask = int(_simd_fn("JaxplanApfForms")())
+    return tuple(k for k in ROLLOUT_FORMS if mask & k)
 
 
 __all__ = [
     "LIB_ENV",
     "LIB_NAMES",
     "PURE_ENV",
+    "ROLLOUT_FORMS",
     "SIMD_ENV",
     "NativeUnavailableError",
     "availability",
@@ -194,6 +224,7 @@ __all__ = [
     "library_layout",
     "library_path",
     "pure_install",
+    "rollout_forms",
     "rollout_lanes",
     "target",
     "TARGET_PREFIX",

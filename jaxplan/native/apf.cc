@@ -10,13 +10,15 @@
 // polynomial (jaxplan._f32.turn_atan2, f32.h). The layout (rows, parameter order, codes, limits) is
 // generated from jaxplan/native/layout.py.
 //
-// Two forms, the same bits. Where the CPU has AVX2 (checked at run time: the library's
-// baseline flags assume none) each thread steps eight problems at once in vector lanes
-// (apf_avx2.cc), refilling a lane from the call's queue as soon as its problem ends; masked
-// folds keep every lane's sums in its own order, so each lane gives the scalar bits.
-// Elsewhere, or with $JAXPLAN_NATIVE_SIMD=0 (or JaxplanApfSimd(0)), each problem runs alone
-// on a thread from start to end (blocks of 16 problems over the pool): the scalar form, which
-// is also the force at given points (JaxplanApfForce).
+// Three forms, the same bits. Where the CPU has AVX-512 (F, DQ, BW, VL; checked at run time:
+// the library's baseline flags assume none) each thread steps sixteen problems at once in
+// vector lanes (apf_avx512.cc), where it has AVX2 eight (apf_avx2.cc): one kernel source,
+// apf_lanes.h, at two widths, refilling a lane from the call's queue as soon as its problem
+// ends; masked folds keep every lane's sums in its own order, so each lane gives the scalar
+// bits. Elsewhere, or with $JAXPLAN_NATIVE_SIMD=0 (or JaxplanApfSimd(0)), each problem runs
+// alone on a thread from start to end (blocks of 16 problems over the pool): the scalar form,
+// which is also the force at given points (JaxplanApfForce). $JAXPLAN_NATIVE_SIMD=8 caps the
+// width at eight lanes.
 //
 // Inputs (leading axis N problems; the tables are shared):
 //   bits  (M, n_words) uint32: packed window flags of every map cell of every map
@@ -26,7 +28,9 @@
 //   obstacle (a_r, a_c, b_r, b_c, speed); pi (N, 3) int32: map cell base, trajectory base,
 //   trajectory point count; valid (N,) bool
 // Outputs: out_f (N, 12) float32 and out_i (N, 7) int32, the engine's lane rows (_F, _I), and
-// rec (N * rows + 1, 2) float32 (or (1, 2) without recording): recorded positions.
+// rec (N, rows, 2) float32 (or (1, 2) without recording): the recorded positions, the tail past
+// a problem's last point repeating it (Rollout.traj as it is returned; a problem writes the rows
+// of its steps as it runs and fills its tail once when it ends).
 
 #include <algorithm>
 #include <atomic>
@@ -39,7 +43,11 @@
 #include <string>
 #include <vector>
 
-#include "apf_model.h"  // the step model shared with the 8-lane form (apf_avx2.cc)
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
+#include "apf_model.h"  // the step model shared with the vector forms (apf_lanes.h)
 #include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
 #include "pool.h"
 #include "xla/ffi/api/ffi.h"
@@ -80,54 +88,103 @@ extern "C" __attribute__((visibility("default"))) const char* JaxplanLayoutFinge
 
 namespace {
 
-// Whether this process steps rollouts 8 problems at a time: the CPU has AVX2, the library
-// was built with the 8-lane form, and $JAXPLAN_NATIVE_SIMD is not "0" (read at the first
-// call; JaxplanApfSimd below changes it).
-std::atomic<int> g_simd{-1};  // -1 not decided yet, 0 scalar, 1 8 lanes
+// The rollouts' vector forms: 16 lanes where the CPU has AVX-512 (F, DQ, BW, VL), 8 where it
+// has AVX2, each only if the library was built with it (checked once, at run time: the
+// library's baseline flags assume neither). g_cap caps the lanes a call uses: read from
+// $JAXPLAN_NATIVE_SIMD at the first call ("0": 1, the scalar form; "8": at most 8 lanes; "16"
+// or anything else: the widest form), changed by JaxplanApfSimd below.
+constexpr int kWidest = 1 << 30;
+std::atomic<int> g_cap{-1};  // -1 not decided yet, else the most lanes a call may use
 
-bool CpuHasAvx2() {
+bool CpuHas(const char* what) {
 #if defined(__x86_64__) || defined(__i386__)
   __builtin_cpu_init();
-  return __builtin_cpu_supports("avx2");
+  if (std::strcmp(what, "avx2") == 0) return __builtin_cpu_supports("avx2");
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+         __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
 #else
+  (void)what;
   return false;
 #endif
 }
 
+using RunFn = bool (*)(const Config&, const Inputs&, const Outputs&, int64_t, int64_t*, float*);
+
+// Whether the form `run` can step here: the CPU has its instruction set and the build holds
+// it (a call with no problems returns true only where it does).
+bool Have(const char* isa, RunFn run) {
+  if (!CpuHas(isa)) return false;
+  int64_t next = 0;
+  Config cfg;
+  return run(cfg, Inputs{}, Outputs{}, 0, &next, nullptr);
+}
+
 bool HaveLanes8() {
-  static const bool have = [] {
-    if (!CpuHasAvx2()) return false;
-    int64_t next = 0;
-    Config cfg;
-    // a call with no problems: true only where the build holds the AVX2 form
-    return jaxplan_apf::RunLanes8(cfg, Inputs{}, Outputs{}, 0, &next, nullptr);
-  }();
+  static const bool have = Have("avx2", jaxplan_apf::RunLanes8);
   return have;
 }
 
-bool UseLanes8() {
-  int mode = g_simd.load(std::memory_order_relaxed);
-  if (mode < 0) {
+bool HaveLanes16() {
+  static const bool have = Have("avx512", jaxplan_apf::RunLanes16);
+  return have;
+}
+
+int LaneCap() {
+  int cap = g_cap.load(std::memory_order_relaxed);
+  if (cap < 0) {
     const char* env = std::getenv("JAXPLAN_NATIVE_SIMD");
-    mode = (env && std::strcmp(env, "0") == 0) ? 0 : 1;
+    cap = !env ? kWidest : std::strcmp(env, "0") == 0 ? 1 : std::strcmp(env, "8") == 0 ? 8 : kWidest;
     int expected = -1;
-    g_simd.compare_exchange_strong(expected, mode);
-    mode = g_simd.load(std::memory_order_relaxed);
+    g_cap.compare_exchange_strong(expected, cap);
+    cap = g_cap.load(std::memory_order_relaxed);
   }
-  return mode == 1 && HaveLanes8();
+  return cap;
+}
+
+// The lanes the next call steps at once: 16, 8 or 1 (the scalar form).
+int Lanes() {
+  const int cap = LaneCap();
+  if (cap >= 16 && HaveLanes16()) return 16;
+  if (cap >= 8 && HaveLanes8()) return 8;
+  return 1;
 }
 
 }  // namespace
 
 // The rollouts' lane width for this process and a way to set it (for the tests and the
-// benchmarks): want 0 forces the scalar kernel, 1 allows the 8-lane one, -1 only asks.
-// Returns the lanes the next call uses: 8 or 1.
+// benchmarks): want 0 forces the scalar kernel, 1 allows the widest form, 8 or 16 allow at
+// most that many lanes, -1 only asks. Returns the lanes the next call uses: 16, 8 or 1.
 extern "C" __attribute__((visibility("default"))) int JaxplanApfSimd(int want) {
-  if (want == 0 || want == 1) g_simd.store(want);
-  return UseLanes8() ? 8 : 1;
+  if (want == 0) g_cap.store(1);
+  if (want == 1) g_cap.store(kWidest);
+  if (want >= 2) g_cap.store(want);
+  return Lanes();
+}
+
+// The forms this CPU and build can run, each as its lane count's bit: 1 (the scalar form,
+// always) | 8 (AVX2) | 16 (AVX-512).
+extern "C" __attribute__((visibility("default"))) int JaxplanApfForms() {
+  return 1 | (HaveLanes8() ? 8 : 0) | (HaveLanes16() ? 16 : 0);
 }
 
 namespace {
+
+// A large recorded output is written once, page by page, right after XLA allocated it: asking
+// for transparent huge pages over it (where the system allows them) turns some 500 page faults
+// per MiB into one per 2 MiB. The advice changes no byte; the whole 2 MiB pages inside the
+// buffer are advised, nothing outside it.
+void AdviseHugePages(void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr uintptr_t kHuge = uintptr_t{1} << 21;
+  if (bytes < 4 * kHuge) return;
+  const uintptr_t lo = (reinterpret_cast<uintptr_t>(p) + kHuge - 1) & ~(kHuge - 1);
+  const uintptr_t hi = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kHuge - 1);
+  if (hi > lo) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_HUGEPAGE);  // a hint: its result is not needed
+#else
+  (void)p;
+  (void)bytes;
+#endif
+}
 
 // force and checks at a position (engine._here)
 struct Here {
@@ -338,17 +395,16 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   if (!Shape(valid.dimensions(), {n})) return bad("valid must be (N,)");
   if (!Shape(out_f->dimensions(), {n, kNF}) || !Shape(out_i->dimensions(), {n, kNI})) return bad("output shapes");
   if (cfg.record != kRecordNone) {
-    cfg.rows = cfg.record == kRecordFull ? cfg.max_steps + 1
-                                         : (cfg.max_steps + cfg.record_every - 1) / cfg.record_every + 1;
-    if (!Shape(rec->dimensions(), {n * cfg.rows + 1, 2})) return bad("rec must be (N * rows + 1, 2)");
-    rec->typed_data()[2 * n * cfg.rows] = 0.0f;
-    rec->typed_data()[2 * n * cfg.rows + 1] = 0.0f;
+    cfg.rec_k = cfg.record == kRecordFull ? 1 : cfg.record_every;
+    cfg.rows = (cfg.max_steps + cfg.rec_k - 1) / cfg.rec_k + 1;  // apf.record_rows
+    if (!Shape(rec->dimensions(), {n, cfg.rows, 2})) return bad("rec must be (N, rows, 2)");
   } else {
     if (!Shape(rec->dimensions(), {1, 2})) return bad("rec must be (1, 2) without recording");
     rec->typed_data()[0] = 0.0f;
     rec->typed_data()[1] = 0.0f;
   }
   if (n == 0) return ffi::Error::Success();
+  if (cfg.record != kRecordNone) AdviseHugePages(rec->typed_data(), sizeof(float) * 2 * n * cfg.rows);
   const int32_t* c = cells.typed_data();
   Inputs in{bits.typed_data(), c,         traj.typed_data(), td[0],   start.typed_data(),
             pf.typed_data(),   pi.typed_data(), valid.typed_data(), bd[0]};
@@ -358,13 +414,15 @@ ffi::Error ApfImpl(ffi::Buffer<ffi::U32> bits, ffi::Buffer<ffi::S32> cells, ffi:
   const int64_t blocks = (n + kBlock - 1) / kBlock;
   const int threads = jaxplan_native::NumThreads(blocks, n * 1024);
   std::string err;
-  if (UseLanes8()) {
-    // 8 problems at a time per thread, each thread refilling its lanes from one shared count
+  if (const int lanes = Lanes(); lanes > 1) {
+    // 16 or 8 problems at a time per thread, each thread refilling its lanes from one shared count
+    const RunFn run = lanes == 16 ? jaxplan_apf::RunLanes16 : jaxplan_apf::RunLanes8;
     int64_t next = 0;
     err = jaxplan_native::RunLanes("apf", threads, 1, threads, [&](int64_t) {
-      std::vector<float>& ring = jaxplan_native::ThreadScratch<std::vector<float>, struct Lanes8Ring>();
-      if (static_cast<int64_t>(ring.size()) < 16 * cfg.stall_window) ring.resize(16 * cfg.stall_window);
-      jaxplan_apf::RunLanes8(cfg, in, out, n, &next, ring.data());
+      std::vector<float>& ring = jaxplan_native::ThreadScratch<std::vector<float>, struct LanesRing>();
+      const int64_t size = 2 * lanes * cfg.stall_window;
+      if (static_cast<int64_t>(ring.size()) < size) ring.resize(size);
+      run(cfg, in, out, n, &next, ring.data());
     });
   } else {
     err = jaxplan_native::RunLanes("apf", blocks, 1, threads, [&](int64_t b) {

@@ -1,17 +1,18 @@
-// The APF / hybrid step model shared by the scalar rollout kernel (apf.cc) and its 8-lane
-// AVX2 form (apf_avx2.cc): the data of a call, the per-problem state, and the step's float32
-// arithmetic written once as templates over the lane type V (float, one problem; or an 8-lane
-// vector, eight problems at once) and its mask type (bool; or an 8-lane int32 mask).
+// The APF / hybrid step model shared by the scalar rollout kernel (apf.cc) and its vector
+// forms (apf_lanes.h, at 8 lanes in apf_avx2.cc and 16 in apf_avx512.cc): the data of a call,
+// the per-problem state, and the step's float32 arithmetic written once as templates over the
+// lane type V (float, one problem; or a vector of kLanes floats, that many problems at once)
+// and its mask type (bool; or a vector of int32 masks).
 //
 // Every operation is IEEE-exact per lane (+, -, *, /, sqrt, min, max, abs, select), in the
-// same order for both lane types, so a problem's bits do not depend on which form steps it.
+// same order for every lane type, so a problem's bits do not depend on which form steps it.
 // min / max keep std::min / std::max's operand order (what they return for NaN or signed
 // zeros), and a masked update keeps the old value where the mask is off (never adds +0.0).
 //
-// This header is compiled into two translation units with different instruction sets: every
-// function here has internal linkage (an unnamed namespace) and nothing uses the standard
-// library's inline templates, so no out-of-line copy built for AVX2 can be shared with the
-// baseline code by the linker.
+// This header is compiled into three translation units with different instruction sets:
+// every function here has internal linkage (an unnamed namespace) and nothing uses the
+// standard library's inline templates, so no out-of-line copy built for AVX2 or AVX-512 can be
+// shared with the baseline code by the linker.
 
 #ifndef JAXPLAN_NATIVE_APF_MODEL_H_
 #define JAXPLAN_NATIVE_APF_MODEL_H_
@@ -29,6 +30,7 @@ namespace jaxplan_apf {
 struct Config {
   int64_t h = 0, w = 0, n_words = 0, n_cells = 0, n_pf = 0, n_moving = 0;
   int64_t max_steps = 0, stall_window = 1, record = 0, record_every = 1, rows = 1;
+  int64_t rec_k = 1;  // the recorded rows' period: 1 for record="full", record_every for "every_k"
   bool nearest = false, improved = true, goal_final = true, goal_scaled = true, rep_subgoal = false;
   bool use_traj = false;
   float turn_tol = 1e-3f, rho0_max = 2.0f;
@@ -59,11 +61,13 @@ struct Outputs {
   float* rec;
 };
 
-// The 8-lane form (apf_avx2.cc): runs problems from the shared counter `*next` (claimed one
-// at a time, atomically) until there are none below `n`, eight at a time, refilling a lane
-// as soon as its problem ends. `ring` holds 8 * 2 * stall_window floats. Returns false if
-// this build has no AVX2 form (then nothing was run).
+// The vector forms (apf_lanes.h): RunLanes8 (apf_avx2.cc) and RunLanes16 (apf_avx512.cc) run
+// problems from the shared counter `*next` (claimed one at a time, atomically) until there are
+// none below `n`, 8 or 16 at a time, refilling a lane as soon as its problem ends. `ring` holds
+// lanes * 2 * stall_window floats. Each returns false if this build has no such form (then
+// nothing was run).
 bool RunLanes8(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next, float* ring);
+bool RunLanes16(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next, float* ring);
 
 }  // namespace jaxplan_apf
 
@@ -255,11 +259,42 @@ struct Run {
   float stall_dist = 0.0f, dt = 0.0f;
   float* ring = nullptr;  // 2 * stall_window floats
   int64_t ring_at = 0;    // steps % stall_window, kept without a division
+  float* rec_at = nullptr;  // the recorded row of step rec_k * (steps / rec_k)
+  int64_t rec_phase = 0;    // steps % rec_k, kept without a division
 };
 
-inline void Finish(const Outputs& out, Run& run) {
+// count (r, c) pairs at dst, all equal: four pairs per store
+inline void FillPairs(float* dst, int64_t count, float r, float c) {
+  typedef float Pairs4 __attribute__((vector_size(32)));
+  const Pairs4 v = {r, c, r, c, r, c, r, c};
+  int64_t k = 0;
+  for (; k + 4 <= count; k += 4) std::memcpy(dst + 2 * k, &v, sizeof(v));
+  for (; k < count; ++k) {
+    dst[2 * k] = r;
+    dst[2 * k + 1] = c;
+  }
+}
+
+// The recorded rows past a problem's last point, filled once when it ends: each repeats that
+// point (the rows of an invalid problem, which recorded none, are all 0). During the run only
+// the rows of its steps are written (EndChecks).
+inline void FillTail(const Config& cfg, const Outputs& out, const Run& run) {
+  if (cfg.record == kRecordNone) return;
+  float* rows = out.rec + 2 * run.n * cfg.rows;
+  if (run.iv[kStatus] == kInvalidInput) {
+    FillPairs(rows, cfg.rows, 0.0f, 0.0f);
+    return;
+  }
+  const int64_t steps = run.iv[kSteps];
+  const int64_t n_points = steps / cfg.rec_k + 1 + (steps % cfg.rec_k != 0 ? 1 : 0);  // engine.run_batch's
+  const float* last = rows + 2 * (n_points - 1);
+  FillPairs(rows + 2 * n_points, cfg.rows - n_points, last[0], last[1]);
+}
+
+inline void Finish(const Config& cfg, const Outputs& out, Run& run) {
   std::memcpy(out.f + run.n * kNF, run.f, sizeof(run.f));
   std::memcpy(out.i + run.n * kNI, run.iv, sizeof(run.iv));
+  FillTail(cfg, out, run);
   run.n = -1;
 }
 
@@ -302,12 +337,12 @@ inline void Start(const Config& cfg, const Inputs& in, const Outputs& out, int64
   run.iv[kProb] = static_cast<int32_t>(n);
   run.iv[kStatus] = kOutOfSteps;
   run.ring_at = 0;
-  if (cfg.record != kRecordNone)
-    for (int64_t k = 2 * n * cfg.rows; k < 2 * (n + 1) * cfg.rows; ++k) out.rec[k] = 0.0f;
+  run.rec_at = cfg.record != kRecordNone ? out.rec + 2 * n * cfg.rows : nullptr;
+  run.rec_phase = 0;
   if (!in.valid[n]) {
     run.iv[kDone] = 1;
     run.iv[kStatus] = kInvalidInput;
-    Finish(out, run);
+    Finish(cfg, out, run);
     return;
   }
   Problem& pb = run.pb;
@@ -362,13 +397,17 @@ inline bool EndChecks(const Config& cfg, const Outputs& out, Run& run, float q_r
   run.ring_at = run.ring_at + 1 == win ? 0 : run.ring_at + 1;
   const bool end = hit || reached || stalled || steps >= cap;
   if (cfg.record != kRecordNone) {
-    const int64_t rec_k = cfg.record == kRecordFull ? 1 : cfg.record_every;
-    const bool on_row = steps % rec_k == 0;
+    // every rec_k-th step's row and the last one (the row after, between two periods); the
+    // rows past it are filled when the problem ends (FillTail)
+    const bool on_row = run.rec_phase == 0;
     if (on_row || end) {
-      const int64_t r = steps / rec_k + (on_row ? 0 : 1);
-      float* dst = out.rec + 2 * (run.n * cfg.rows + r);
+      float* dst = run.rec_at + (on_row ? 0 : 2);
       dst[0] = q_r;
       dst[1] = q_c;
+    }
+    if (!end && ++run.rec_phase == cfg.rec_k) {
+      run.rec_phase = 0;
+      run.rec_at += 2;
     }
   }
   f[kClrS] = Min(f[kClrS], clr_s);
@@ -377,7 +416,7 @@ inline bool EndChecks(const Config& cfg, const Outputs& out, Run& run, float q_r
   if (end) {
     iv[kDone] = 1;
     iv[kStatus] = hit ? kCollision : reached ? kOk : stalled ? kStalled : kOutOfSteps;
-    Finish(out, run);
+    Finish(cfg, out, run);
   }
   return end;
 }

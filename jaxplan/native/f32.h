@@ -4,17 +4,21 @@
 // is never fused into one rounding).
 //
 // The formulas are templates over a lane type V: float (one value, with bool masks) or, in a
-// translation unit that defines JAXPLAN_APF_LANES8 (apf_avx2.cc), an 8-lane vector of floats
-// with int32 masks. Every operation is IEEE-exact per lane (+, -, *, /, sqrt, min, max, abs,
+// translation unit that defines JAXPLAN_APF_LANES (apf_avx2.cc: 8, apf_avx512.cc: 16), a vector
+// of that many floats with int32 masks. Every operation is IEEE-exact per lane (+, -, *, /, sqrt, min, max, abs,
 // select); min / max keep std::min / std::max's operand order (what they return for NaN or
 // signed zeros). Everything has internal linkage (an unnamed namespace) and nothing uses the
-// standard library's inline templates, so no out-of-line copy built for AVX2 can be shared
-// with the baseline code by the linker.
+// standard library's inline templates, so no out-of-line copy built for AVX2 or AVX-512 can
+// be shared with the baseline code by the linker.
 
 #ifndef JAXPLAN_NATIVE_F32_H_
 #define JAXPLAN_NATIVE_F32_H_
 
 #include <cstdint>
+
+#if defined(JAXPLAN_APF_LANES) && JAXPLAN_APF_LANES == 16
+#include <immintrin.h>  // _mm512_sqrt_ps (always inlined: no out-of-line copy)
+#endif
 
 #include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
 
@@ -42,24 +46,38 @@ struct Lane<float> {
   static float K(float c) { return c; }
 };
 
-#ifdef JAXPLAN_APF_LANES8
-// ---- eight problems (GCC / Clang vector extensions; compiled with AVX2 only) ----
-typedef float F8 __attribute__((vector_size(32)));
-typedef int32_t I8 __attribute__((vector_size(32)));
+#ifdef JAXPLAN_APF_LANES
+// ---- JAXPLAN_APF_LANES problems at once (GCC / Clang vector extensions), only in the
+// translation unit of that width, compiled for its instruction set (apf_lanes.h) ----
+#if JAXPLAN_APF_LANES != 8 && JAXPLAN_APF_LANES != 16
+#error "JAXPLAN_APF_LANES must be 8 (AVX2) or 16 (AVX-512)"
+#endif
 
-inline F8 Min(F8 a, F8 b) { return b < a ? b : a; }
-inline F8 Max(F8 a, F8 b) { return a < b ? b : a; }
-inline F8 Sqrt(F8 x) { return __builtin_ia32_sqrtps256(x); }
-inline F8 Abs(F8 x) { return reinterpret_cast<F8>(reinterpret_cast<I8>(x) & 0x7fffffff); }
-inline F8 Sel(I8 m, F8 a, F8 b) { return m ? a : b; }
-inline I8 And(I8 a, I8 b) { return a & b; }
-inline I8 Or(I8 a, I8 b) { return a | b; }
-inline I8 Not(I8 a) { return ~a; }
+constexpr int kLanes = JAXPLAN_APF_LANES;
+typedef float FV __attribute__((vector_size(4 * JAXPLAN_APF_LANES)));
+typedef int32_t IV __attribute__((vector_size(4 * JAXPLAN_APF_LANES)));
+
+inline FV Min(FV a, FV b) { return b < a ? b : a; }
+inline FV Max(FV a, FV b) { return a < b ? b : a; }
+#if JAXPLAN_APF_LANES == 16
+inline FV Sqrt(FV x) { return _mm512_sqrt_ps(x); }
+#else
+inline FV Sqrt(FV x) { return __builtin_ia32_sqrtps256(x); }
+#endif
+inline FV Abs(FV x) { return reinterpret_cast<FV>(reinterpret_cast<IV>(x) & 0x7fffffff); }
+inline FV Sel(IV m, FV a, FV b) { return m ? a : b; }
+inline IV And(IV a, IV b) { return a & b; }
+inline IV Or(IV a, IV b) { return a | b; }
+inline IV Not(IV a) { return ~a; }
 
 template <>
-struct Lane<F8> {
-  using Mask = I8;
-  static F8 K(float c) { return F8{c, c, c, c, c, c, c, c}; }
+struct Lane<FV> {
+  using Mask = IV;
+  static FV K(float c) {
+    FV v = {};
+    for (int i = 0; i < kLanes; ++i) v[i] = c;  // every lane exactly c (-0.0 and NaN included)
+    return v;
+  }
 };
 #endif
 

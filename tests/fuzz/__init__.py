@@ -1,8 +1,8 @@
 """A property-based fuzz suite of the native kernels against their pure-JAX twins.
 
 Every kernel of ``jaxplan/native`` (exact A*, the concave closing, the fusion's path stage,
-the least clearance, the APF / fusion rollouts in their scalar and 8-lane forms, and the
-hybrid planner end to end) runs on the same drawn inputs on both backends, and every output
+the least clearance, the APF / fusion rollouts in their scalar form and each vector form the
+CPU has (8 and 16 lanes), and the hybrid planner end to end) runs on the same drawn inputs on both backends, and every output
 field must have the same bits (NaN-aware), or, where the docs allow the buffers to differ
 (path-stage parameters that ``hybrid.prepare`` refuses), the same status.
 

@@ -633,7 +633,7 @@ def apf_config(draw, layer: Layer, fusion: bool):
 @st.composite
 def apf_case(draw, layer_name="fast"):
     """The rollout kernel on the engine's packed problems (``engine.run_batch``): the JAX loop,
-    the native scalar form and the native 8-lane form."""
+    the native scalar form and each vector form the CPU has (8 and 16 lanes)."""
     layer = LAYERS[layer_name]
     shape, n = _shape(draw, layer, "apf")
     use_traj = False if layer.configs == "fast" else draw(st.booleans())  # fast: the fusion in `hybrid`

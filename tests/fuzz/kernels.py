@@ -19,7 +19,7 @@ import numpy as np
 
 KERNELS = ("astar", "closing", "path_stage", "clearance", "apf", "hybrid")
 """The kernels the suite fuzzes (the native side: astar.cc, close.cc, trajectory.cc twice,
-apf.cc / apf_avx2.cc, and all of them through the hybrid planner)."""
+apf.cc and its vector forms (apf_lanes.h at 8 and 16 lanes), and all of them through the hybrid planner)."""
 
 
 def same(a, b) -> np.ndarray:
@@ -181,10 +181,8 @@ def run_apf(case):
     out = {"jax": _fields(_np(_engine_fn(_apf_config(c["apf"], "jax"), c["use_traj"])(occ, traj, pb)))}
     fn = _engine_fn(_apf_config(c["apf"], "native"), c["use_traj"])
     try:
-        for simd in (False, True):
-            lanes = jn.rollout_lanes(simd)
-            if simd and lanes == 1:
-                break  # no AVX2 here: the scalar form only
+        for lanes in jn.rollout_forms():  # the scalar form and each vector form this CPU has
+            assert jn.rollout_lanes(lanes) == lanes
             out[f"native{lanes}"] = _fields(_np(fn(occ, traj, pb)))
     finally:
         jn.rollout_lanes(True)

@@ -1,0 +1,293 @@
+// The vector form of the rollout kernel (apf.cc), written once for any lane width: kL problems
+// stepped together in vector registers, one problem per lane, with the same model
+// (apf_model.h) and so the same bits as the scalar form.
+//
+// Each width is its own translation unit, which defines JAXPLAN_APF_RUN (the entry's name) and,
+// where the compiler targets the instruction set, JAXPLAN_APF_LANES (the width), then includes
+// this file: apf_avx2.cc (8 lanes, compiled with -mavx2) and apf_avx512.cc (16 lanes, compiled
+// with -mavx512f -mavx512dq -mavx512bw -mavx512vl). Never -mfma, and -ffp-contract=off as
+// everywhere: no product is fused into an add. apf.cc calls a form only where the CPU reports
+// its instruction set at run time; a translation unit built without it holds a stub that says so.
+//
+// A step of the kL lanes has three parts. Per lane, in scalar code: the map cell and its
+// window words, the sub-goal advance (a per-lane trip count), the list of the window's
+// obstacle cells (each lane's own count, in window order; made again only when the lane's
+// cell changes) and the moving obstacles' centres (fmod). Then in vectors: the force over the
+// listed cells, lane j-th cell by j-th cell up to the largest count, masked beyond a lane's
+// own count (a masked fold keeps its sums, so each lane's sums start at its first cell, as
+// the scalar kernel's), the moving squares, the trajectory and goal terms, and the move
+// (norm, turning angle, curvature). Per lane again: the goal / stall / cap checks, the
+// recorded row and the metrics. A lane whose problem ends is refilled with the next problem of
+// the call before the next step.
+
+#ifndef JAXPLAN_NATIVE_APF_LANES_H_
+#define JAXPLAN_NATIVE_APF_LANES_H_
+
+#ifndef JAXPLAN_APF_RUN
+#error "define JAXPLAN_APF_RUN (the entry's name) before including apf_lanes.h"
+#endif
+
+#include "apf_model.h"
+
+#ifndef JAXPLAN_APF_LANES
+
+bool jaxplan_apf::JAXPLAN_APF_RUN(const Config&, const Inputs&, const Outputs&, int64_t, int64_t*, float*) {
+  return false;
+}
+
+#else
+
+namespace {
+
+constexpr int kL = JAXPLAN_APF_LANES;
+
+// The kL lanes of one thread: the problems (authoritative state, as the scalar kernel's
+// Run) and the per-step lane vectors.
+struct Lanes {
+  Run run[kL];
+  Gains<FV> gains;  // the lanes' goals and parameters (set when a lane is filled)
+  FV q_r, q_c, base_r, base_c, tp_r, tp_c;
+  IV final, hit0, count, sub;
+  FV cell_r[kMaxWindowCells], cell_c[kMaxWindowCells];  // j-th obstacle cell of each lane
+  float off_r[kMaxWindowCells], off_c[kMaxWindowCells];  // the window offsets as floats
+  const uint32_t* words[kL];                             // each lane's window words
+  const uint32_t* listed[kL];                            // the words its list was made from
+  bool own[kL];                                          // its own cell is an obstacle
+  FV mov_r[kMaxMoving], mov_c[kMaxMoving];               // moving obstacles' centres
+  // the Nearest repulsion's per-square terms
+  IV on[kMaxWindowCells + kMaxMoving];
+  FV g_r[kMaxWindowCells + kMaxMoving], g_c[kMaxWindowCells + kMaxMoving], d2[kMaxWindowCells + kMaxMoving];
+};
+
+// Per lane: the map cell, the sub-goal and the moving centres, and the window words (their
+// loads, often cache misses, are issued for all lanes before any is used).
+inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
+  Run& run = L.run[l];
+  if (run.n < 0) {
+    L.count[l] = 0;
+    L.words[l] = L.listed[l] = nullptr;
+    return;
+  }
+  const float q_r = run.f[kQR], q_c = run.f[kQC];
+  int32_t cl_r, cl_c;
+  bool inside;
+  const uint32_t* words = WordsAt(cfg, in.bits, in.n_bits_rows, run.cell_base, q_r, q_c, &cl_r, &cl_c, &inside);
+  if (words != L.listed[l]) __builtin_prefetch(words);
+  L.words[l] = words;
+  int32_t sub = run.iv[kSub];
+  float tp_r = 0.0f, tp_c = 0.0f;
+  bool final = false;
+  if (cfg.use_traj) SubGoal(in, run, q_r, q_c, &sub, &tp_r, &tp_c, &final);
+  L.q_r[l] = q_r;
+  L.q_c[l] = q_c;
+  L.base_r[l] = q_r - static_cast<float>(cl_r);
+  L.base_c[l] = q_c - static_cast<float>(cl_c);
+  L.tp_r[l] = tp_r;
+  L.tp_c[l] = tp_c;
+  L.final[l] = final ? -1 : 0;
+  L.hit0[l] = inside ? 0 : -1;
+  L.sub[l] = sub;
+  for (int64_t m = 0; m < cfg.n_moving; ++m) {
+    float pr, pc;
+    TriangleWave(run.pb.mov[m], run.f[kT], &pr, &pc);
+    L.mov_r[m][l] = pr;
+    L.mov_c[m][l] = pc;
+  }
+}
+
+// Per lane: the list of the window's obstacle cells, in window order. The robot stays in a
+// cell for several steps: the list is made again only when its cell (its words) changes.
+inline void ListCells(const Config& cfg, Lanes& L, int l) {
+  const uint32_t* words = L.words[l];
+  if (!words) return;
+  if (words == L.listed[l]) {
+    if (L.own[l]) L.hit0[l] = -1;
+    return;
+  }
+  L.listed[l] = words;
+  L.own[l] = words[0] & 1u;  // cell 0 of the window is the robot's own
+  if (L.own[l]) L.hit0[l] = -1;
+  int k = 0;
+  for (int64_t wd = 0; wd < cfg.n_words; ++wd) {
+    uint32_t bits = WindowWord(cfg, words, wd);
+    const int base = static_cast<int>(32 * wd);
+    while (bits) {
+      const int s = base + __builtin_ctz(bits);
+      bits &= bits - 1;
+      L.cell_r[k][l] = L.off_r[s];
+      L.cell_c[k][l] = L.off_c[s];
+      ++k;
+    }
+  }
+  L.count[l] = k;
+}
+
+// The force and checks of the kL lanes at their positions (Force of apf.cc, in lanes).
+inline void ForceLanes(const Config& cfg, Lanes& L, FV* f_r, FV* f_c, FV* clr_s, FV* clr_m, IV* hit) {
+  const FV* p = L.gains.p;
+  const FV eps2 = p[kEps] * p[kEps];
+  const FV rho0 = p[kRho0];
+  const FV inv_rho = K<FV>(1.0f) / rho0;
+  const int M = static_cast<int>(cfg.n_moving);
+  int top = 0;  // the largest count of the lanes
+  for (int l = 0; l < kL; ++l) top = L.count[l] > top ? L.count[l] : top;
+  const IV all = IV{} - 1;
+  FV m_static = K<FV>(kBig);
+  Fold<FV> acc;
+  for (int j = 0; j < top; ++j) {
+    const IV on = (IV{} + j) < L.count;
+    const FV g_r = SquareGap(L.base_r - L.cell_r[j]);
+    const FV g_c = SquareGap(L.base_c - L.cell_c[j]);
+    const FV a = g_r * g_r, b = g_c * g_c;
+    const FV d2 = a + b;
+    m_static = Sel(on, Min(m_static, d2), m_static);
+    if (!cfg.nearest) {
+      CellTerms(on, g_r, g_c, d2, rho0, inv_rho, eps2, &acc);
+    } else {
+      L.on[j] = on;
+      L.g_r[j] = g_r;
+      L.g_c[j] = g_c;
+      L.d2[j] = d2;
+    }
+  }
+  IV h = L.hit0;
+  FV cm = K<FV>(kInf);
+  for (int m = 0; m < M; ++m) {
+    const FV x_r = L.q_r - L.mov_r[m], x_c = L.q_c - L.mov_c[m];
+    const FV g_r = SquareGap(x_r);
+    const FV g_c = SquareGap(x_c);
+    const FV a = g_r * g_r, b = g_c * g_c;
+    const FV d2 = a + b;
+    cm = Min(cm, Sqrt(d2));
+    h = Or(h, And(Abs(x_r) <= K<FV>(0.5f), Abs(x_c) <= K<FV>(0.5f)));
+    if (!cfg.nearest) {
+      CellTerms(all, g_r, g_c, d2, rho0, inv_rho, eps2, &acc);
+    } else {
+      const int j = top + m;
+      L.on[j] = all;
+      L.g_r[j] = g_r;
+      L.g_c[j] = g_c;
+      L.d2[j] = d2;
+    }
+  }
+  FV a_r, a_c, b;
+  if (!cfg.nearest) {
+    a_r = acc.a_r;
+    a_c = acc.a_c;
+    b = acc.b;
+  } else {
+    Nearest(top, L.on, L.g_r, L.g_c, L.d2, rho0, inv_rho, eps2, &a_r, &a_c, &b);
+    if (M) {
+      FV n_r, n_c, n_b;
+      Nearest(M, L.on + top, L.g_r + top, L.g_c + top, L.d2 + top, rho0, inv_rho, eps2, &n_r, &n_c, &n_b);
+      a_r = a_r + n_r;
+      a_c = a_c + n_c;
+      b = b + n_b;
+    }
+  }
+  *clr_s = Min(Sqrt(m_static), K<FV>(cfg.rho0_max));
+  *clr_m = cm;
+  *hit = h;
+  ForceTail(cfg, L.gains, L.q_r, L.q_c, a_r, a_c, b, cfg.use_traj, L.tp_r, L.tp_c, L.final, f_r, f_c);
+}
+
+// Fills lane l with the next valid problem of the call, if any is left (invalid ones are
+// finished on the way). Returns whether the lane holds a problem.
+inline bool Fill(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next, Lanes& L,
+                 int l) {
+  Run& run = L.run[l];
+  L.listed[l] = nullptr;  // a new problem: a new list
+  while (run.n < 0) {
+    const int64_t k = __atomic_fetch_add(next, 1, __ATOMIC_RELAXED);
+    if (k >= n) return false;
+    Start(cfg, in, out, k, run);
+  }
+  L.gains.goal_r[l] = run.pb.goal_r;
+  L.gains.goal_c[l] = run.pb.goal_c;
+  for (int i = 0; i < kNP; ++i) L.gains.p[i][l] = run.pb.p[i];
+  return true;
+}
+
+}  // namespace
+
+bool jaxplan_apf::JAXPLAN_APF_RUN(const Config& cfg, const Inputs& in, const Outputs& out, int64_t n, int64_t* next,
+                                  float* ring) {
+  if (n <= 0) return true;
+  Lanes* lanes = new Lanes;  // ~70 kB (8 lanes) or ~140 kB (16): off the stack
+  Lanes& L = *lanes;
+  for (int64_t s = 0; s < cfg.n_cells; ++s) {
+    L.off_r[s] = static_cast<float>(in.cells[2 * s]);
+    L.off_c[s] = static_cast<float>(in.cells[2 * s + 1]);
+  }
+  for (int l = 0; l < kL; ++l) {
+    L.listed[l] = L.words[l] = nullptr;
+    L.count[l] = 0;
+    L.run[l].n = -1;
+    L.run[l].ring = ring ? ring + 2 * cfg.stall_window * l : nullptr;
+  }
+  for (int i = 0; i < kNP; ++i) L.gains.p[i] = K<FV>(1.0f);  // idle lanes: harmless numbers
+  L.gains.goal_r = L.gains.goal_c = K<FV>(0.0f);
+  for (int j = 0; j < kMaxWindowCells; ++j) L.cell_r[j] = L.cell_c[j] = K<FV>(0.0f);
+  for (int m = 0; m < kMaxMoving; ++m) L.mov_r[m] = L.mov_c[m] = K<FV>(0.0f);
+  L.q_r = L.q_c = L.base_r = L.base_c = L.tp_r = L.tp_c = K<FV>(0.0f);
+  bool more = true;  // problems may be left to claim
+  for (;;) {
+    int live = 0;
+    for (int l = 0; l < kL; ++l) {
+      if (L.run[l].n < 0 && more) more = Fill(cfg, in, out, n, next, L, l);
+      live += L.run[l].n >= 0 ? 1 : 0;
+    }
+    if (live == 0) break;
+    for (int l = 0; l < kL; ++l) Gather(cfg, in, L, l);
+    for (int l = 0; l < kL; ++l) ListCells(cfg, L, l);
+    FV f_r, f_c, clr_s, clr_m;
+    IV hit;
+    ForceLanes(cfg, L, &f_r, &f_c, &clr_s, &clr_m, &hit);
+    // the checks per lane; the lanes that go on move
+    IV going = IV{};
+    FV prev_r = K<FV>(0.0f), prev_c = prev_r, head_r = prev_r, head_c = prev_r;
+    IV has_head = IV{}, past_first = IV{};
+    for (int l = 0; l < kL; ++l) {
+      Run& run = L.run[l];
+      if (run.n < 0) continue;
+      const int32_t steps = run.iv[kSteps];
+      if (EndChecks(cfg, out, run, L.q_r[l], L.q_c[l], hit[l] != 0, clr_s[l], clr_m[l], L.sub[l])) continue;
+      going[l] = -1;
+      prev_r[l] = run.f[kPrevR];
+      prev_c[l] = run.f[kPrevC];
+      head_r[l] = run.f[kHeadR];
+      head_c[l] = run.f[kHeadC];
+      has_head[l] = run.iv[kHasHead] == 1 ? -1 : 0;
+      past_first[l] = steps >= 1 ? -1 : 0;
+    }
+    const Move<FV> mv =
+        MoveStep(L.gains.p[kStepApf], f_r, f_c, L.q_r, L.q_c, prev_r, prev_c, head_r, head_c, has_head, past_first);
+    for (int l = 0; l < kL; ++l) {
+      if (!going[l]) continue;
+      Run& run = L.run[l];
+      float* f = run.f;
+      int32_t* iv = run.iv;
+      f[kQR] = mv.q1_r[l];
+      f[kQC] = mv.q1_c[l];
+      f[kT] = f[kT] + run.dt;
+      f[kLength] = f[kLength] + mv.seg[l];
+      f[kTurn] = f[kTurn] + mv.dth[l];
+      f[kMaxCurv] = Max(f[kMaxCurv], mv.curv[l]);
+      f[kPrevR] = L.q_r[l];
+      f[kPrevC] = L.q_c[l];
+      if (mv.moved[l]) {
+        f[kHeadR] = mv.v_r[l];
+        f[kHeadC] = mv.v_c[l];
+      }
+      iv[kSteps] = iv[kSteps] + 1;
+      iv[kNTurns] += mv.dth[l] > cfg.turn_tol ? 1 : 0;
+      iv[kHasHead] = (iv[kHasHead] == 1 || mv.moved[l]) ? 1 : 0;
+    }
+  }
+  delete lanes;
+  return true;
+}
+
+#endif  // JAXPLAN_APF_LANES
+
+#endif  // JAXPLAN_NATIVE_APF_LANES_H_
