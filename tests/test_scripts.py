@@ -234,11 +234,18 @@ def test_engine_scale_small(tmp_path, capsys, monkeypatch):
 def test_simd_bench_small(tmp_path, capsys):
     out = tmp_path / "simd.json"
     mod = runpy.run_path(str(ROOT / "sweeps" / "simd_bench.py"))
-    assert mod["main"](["--only", "apf", "--quick", "--out", str(out)]) == 0
-    r = json.loads(out.read_text())["apf"]
+    assert mod["main"](["--only", "apf,matmul,targets", "--quick", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    r = res["apf"]
     assert r["bit_equal"] and r["problems"] == 256
-    assert all(r[f"threads_{t}"]["us_per_problem_step"]["simd"] > 0 for t in (1, 2))
-    assert "us per problem-step" in capsys.readouterr().out
+    assert all(r[f"threads_{t}"]["us_per_problem_step"][f] > 0 for t in (1, 2) for f in res["forms"])
+    t = res["targets"]
+    assert t["bit_equal"] and t["problems"] == 256 and "scalar" in res["forms"]
+    for form in res["forms"]:
+        assert 0 < t["rows"][f"{form}, record=none"]["fraction_of_matmul"] < 1
+        assert t["rows"][f"{form}, full / none"]["ratio"] > 0
+    text = capsys.readouterr().out
+    assert "us per problem-step" in text and "| scalar, full / none |" in text
 
 
 @pytest.mark.slow
