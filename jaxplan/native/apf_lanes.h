@@ -41,12 +41,18 @@ namespace {
 
 constexpr int kL = JAXPLAN_APF_LANES;
 
-// The kL lanes of one thread: the problems (authoritative state, as the scalar kernel's
-// Run) and the per-step lane vectors.
+// The kL lanes of one thread: the problems (their data, stall rings and recorded rows, as the
+// scalar kernel's Run) and, in vectors, the lanes' state rows (LANE_FLOATS, LANE_INTS: the
+// authoritative state while a problem runs, copied to its Run when it ends) and the per-step
+// values.
 struct Lanes {
   Run run[kL];
+  FV lf[kNF];       // the lane float rows (kQR, kT, kLength, ...), lane l's problem in element l
+  IV li[kNI];       // the lane int rows (kSteps, kNTurns, kHasHead 0 / 1, ...)
+  IV active;        // -1 where the lane holds a problem
+  FV dt, stall_dist;
   Gains<FV> gains;  // the lanes' goals and parameters (set when a lane is filled)
-  FV q_r, q_c, base_r, base_c, tp_r, tp_c;
+  FV base_r, base_c, tp_r, tp_c;
   IV final, hit0, count, sub;
   FV cell_r[kMaxWindowCells], cell_c[kMaxWindowCells];  // j-th obstacle cell of each lane
   float off_r[kMaxWindowCells], off_c[kMaxWindowCells];  // the window offsets as floats
@@ -68,18 +74,16 @@ inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
     L.words[l] = L.listed[l] = nullptr;
     return;
   }
-  const float q_r = run.f[kQR], q_c = run.f[kQC];
+  const float q_r = L.lf[kQR][l], q_c = L.lf[kQC][l];
   int32_t cl_r, cl_c;
   bool inside;
   const uint32_t* words = WordsAt(cfg, in.bits, in.n_bits_rows, run.cell_base, q_r, q_c, &cl_r, &cl_c, &inside);
   if (words != L.listed[l]) __builtin_prefetch(words);
   L.words[l] = words;
-  int32_t sub = run.iv[kSub];
+  int32_t sub = L.li[kSub][l];
   float tp_r = 0.0f, tp_c = 0.0f;
   bool final = false;
   if (cfg.use_traj) SubGoal(in, run, q_r, q_c, &sub, &tp_r, &tp_c, &final);
-  L.q_r[l] = q_r;
-  L.q_c[l] = q_c;
   L.base_r[l] = q_r - static_cast<float>(cl_r);
   L.base_c[l] = q_c - static_cast<float>(cl_c);
   L.tp_r[l] = tp_r;
@@ -89,7 +93,7 @@ inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
   L.sub[l] = sub;
   for (int64_t m = 0; m < cfg.n_moving; ++m) {
     float pr, pc;
-    TriangleWave(run.pb.mov[m], run.f[kT], &pr, &pc);
+    TriangleWave(run.pb.mov[m], L.lf[kT][l], &pr, &pc);
     L.mov_r[m][l] = pr;
     L.mov_c[m][l] = pc;
   }
@@ -153,7 +157,7 @@ inline void ForceLanes(const Config& cfg, Lanes& L, FV* f_r, FV* f_c, FV* clr_s,
   IV h = L.hit0;
   FV cm = K<FV>(kInf);
   for (int m = 0; m < M; ++m) {
-    const FV x_r = L.q_r - L.mov_r[m], x_c = L.q_c - L.mov_c[m];
+    const FV x_r = L.lf[kQR] - L.mov_r[m], x_c = L.lf[kQC] - L.mov_c[m];
     const FV g_r = SquareGap(x_r);
     const FV g_c = SquareGap(x_c);
     const FV a = g_r * g_r, b = g_c * g_c;
@@ -188,7 +192,7 @@ inline void ForceLanes(const Config& cfg, Lanes& L, FV* f_r, FV* f_c, FV* clr_s,
   *clr_s = Min(Sqrt(m_static), K<FV>(cfg.rho0_max));
   *clr_m = cm;
   *hit = h;
-  ForceTail(cfg, L.gains, L.q_r, L.q_c, a_r, a_c, b, cfg.use_traj, L.tp_r, L.tp_c, L.final, f_r, f_c);
+  ForceTail(cfg, L.gains, L.lf[kQR], L.lf[kQC], a_r, a_c, b, cfg.use_traj, L.tp_r, L.tp_c, L.final, f_r, f_c);
 }
 
 // Fills lane l with the next valid problem of the call, if any is left (invalid ones are
@@ -205,7 +209,24 @@ inline bool Fill(const Config& cfg, const Inputs& in, const Outputs& out, int64_
   L.gains.goal_r[l] = run.pb.goal_r;
   L.gains.goal_c[l] = run.pb.goal_c;
   for (int i = 0; i < kNP; ++i) L.gains.p[i][l] = run.pb.p[i];
+  for (int k = 0; k < kNF; ++k) L.lf[k][l] = run.f[k];
+  for (int k = 0; k < kNI; ++k) L.li[k][l] = run.iv[k];
+  L.dt[l] = run.dt;
+  L.stall_dist[l] = run.stall_dist;
+  L.active[l] = -1;
   return true;
+}
+
+// Lane l's problem ends at this step with `status`: its rows go back to its Run, which is
+// finished (its results and its recorded tail written).
+inline void End(const Config& cfg, const Outputs& out, Lanes& L, int l, int32_t status) {
+  Run& run = L.run[l];
+  for (int k = 0; k < kNF; ++k) run.f[k] = L.lf[k][l];
+  for (int k = 0; k < kNI; ++k) run.iv[k] = L.li[k][l];
+  run.iv[kDone] = 1;
+  run.iv[kStatus] = status;
+  L.active[l] = 0;
+  Finish(cfg, out, run);
 }
 
 }  // namespace
@@ -229,7 +250,16 @@ bool jaxplan_apf::JAXPLAN_APF_RUN(const Config& cfg, const Inputs& in, const Out
   L.gains.goal_r = L.gains.goal_c = K<FV>(0.0f);
   for (int j = 0; j < kMaxWindowCells; ++j) L.cell_r[j] = L.cell_c[j] = K<FV>(0.0f);
   for (int m = 0; m < kMaxMoving; ++m) L.mov_r[m] = L.mov_c[m] = K<FV>(0.0f);
-  L.q_r = L.q_c = L.base_r = L.base_c = L.tp_r = L.tp_c = K<FV>(0.0f);
+  for (int k = 0; k < kNF; ++k) L.lf[k] = K<FV>(0.0f);
+  for (int k = 0; k < kNI; ++k) L.li[k] = IV{};
+  L.active = IV{};
+  L.dt = L.stall_dist = K<FV>(0.0f);
+  L.base_r = L.base_c = L.tp_r = L.tp_c = K<FV>(0.0f);
+  const int32_t kMaxI = 2147483647;
+  const IV cap = IV{} + static_cast<int32_t>(cfg.max_steps < kMaxI ? cfg.max_steps : kMaxI);
+  const IV win = IV{} + static_cast<int32_t>(cfg.stall_window < kMaxI ? cfg.stall_window : kMaxI);
+  const FV turn_tol = K<FV>(cfg.turn_tol);
+  FV back_r = K<FV>(0.0f), back_c = back_r;
   bool more = true;  // problems may be left to claim
   for (;;) {
     int live = 0;
@@ -243,46 +273,53 @@ bool jaxplan_apf::JAXPLAN_APF_RUN(const Config& cfg, const Inputs& in, const Out
     FV f_r, f_c, clr_s, clr_m;
     IV hit;
     ForceLanes(cfg, L, &f_r, &f_c, &clr_s, &clr_m, &hit);
-    // the checks per lane; the lanes that go on move
-    IV going = IV{};
-    FV prev_r = K<FV>(0.0f), prev_c = prev_r, head_r = prev_r, head_c = prev_r;
-    IV has_head = IV{}, past_first = IV{};
+    // the checks of EndChecks (apf_model.h), in vectors: goal, stall ring, cap
+    FV* lf = L.lf;
+    IV* li = L.li;
+    const FV q_r = lf[kQR], q_c = lf[kQC];
+    const IV steps = li[kSteps];
+    const IV act = L.active;
+    const IV reached = Norm(q_r - L.gains.goal_r, q_c - L.gains.goal_c) <= L.gains.p[kGoalTol];
     for (int l = 0; l < kL; ++l) {
       Run& run = L.run[l];
       if (run.n < 0) continue;
-      const int32_t steps = run.iv[kSteps];
-      if (EndChecks(cfg, out, run, L.q_r[l], L.q_c[l], hit[l] != 0, clr_s[l], clr_m[l], L.sub[l])) continue;
-      going[l] = -1;
-      prev_r[l] = run.f[kPrevR];
-      prev_c[l] = run.f[kPrevC];
-      head_r[l] = run.f[kHeadR];
-      head_c[l] = run.f[kHeadC];
-      has_head[l] = run.iv[kHasHead] == 1 ? -1 : 0;
-      past_first[l] = steps >= 1 ? -1 : 0;
+      float* back = run.ring + 2 * run.ring_at;
+      back_r[l] = back[0];
+      back_c[l] = back[1];
+      back[0] = q_r[l];
+      back[1] = q_c[l];
+      run.ring_at = run.ring_at + 1 == cfg.stall_window ? 0 : run.ring_at + 1;
     }
-    const Move<FV> mv =
-        MoveStep(L.gains.p[kStepApf], f_r, f_c, L.q_r, L.q_c, prev_r, prev_c, head_r, head_c, has_head, past_first);
+    const FV disp = Norm(q_r - back_r, q_c - back_c);
+    const IV stalled = And(steps >= win, disp < L.stall_dist);
+    const IV end = And(act, Or(Or(hit, reached), Or(stalled, steps >= cap)));
+    lf[kClrS] = Sel(act, Min(lf[kClrS], clr_s), lf[kClrS]);
+    lf[kClrM] = Sel(act, Min(lf[kClrM], clr_m), lf[kClrM]);
+    li[kSub] = act ? L.sub : li[kSub];
     for (int l = 0; l < kL; ++l) {
-      if (!going[l]) continue;
-      Run& run = L.run[l];
-      float* f = run.f;
-      int32_t* iv = run.iv;
-      f[kQR] = mv.q1_r[l];
-      f[kQC] = mv.q1_c[l];
-      f[kT] = f[kT] + run.dt;
-      f[kLength] = f[kLength] + mv.seg[l];
-      f[kTurn] = f[kTurn] + mv.dth[l];
-      f[kMaxCurv] = Max(f[kMaxCurv], mv.curv[l]);
-      f[kPrevR] = L.q_r[l];
-      f[kPrevC] = L.q_c[l];
-      if (mv.moved[l]) {
-        f[kHeadR] = mv.v_r[l];
-        f[kHeadC] = mv.v_c[l];
-      }
-      iv[kSteps] = iv[kSteps] + 1;
-      iv[kNTurns] += mv.dth[l] > cfg.turn_tol ? 1 : 0;
-      iv[kHasHead] = (iv[kHasHead] == 1 || mv.moved[l]) ? 1 : 0;
+      if (!act[l]) continue;
+      RecordRow(cfg, L.run[l], q_r[l], q_c[l], end[l] != 0);
+      if (end[l]) End(cfg, out, L, l, hit[l] ? kCollision : reached[l] ? kOk : stalled[l] ? kStalled : kOutOfSteps);
     }
+    // the lanes that go on move (Step of apf.cc, in vectors)
+    const IV going = And(act, Not(end));
+    const IV has_head = li[kHasHead] == 1;
+    const Move<FV> mv = MoveStep(L.gains.p[kStepApf], f_r, f_c, q_r, q_c, lf[kPrevR], lf[kPrevC], lf[kHeadR],
+                                 lf[kHeadC], has_head, steps >= 1);
+    const IV turned = And(going, mv.moved);
+    lf[kQR] = Sel(going, mv.q1_r, q_r);
+    lf[kQC] = Sel(going, mv.q1_c, q_c);
+    lf[kT] = Sel(going, lf[kT] + L.dt, lf[kT]);
+    lf[kLength] = Sel(going, lf[kLength] + mv.seg, lf[kLength]);
+    lf[kTurn] = Sel(going, lf[kTurn] + mv.dth, lf[kTurn]);
+    lf[kMaxCurv] = Sel(going, Max(lf[kMaxCurv], mv.curv), lf[kMaxCurv]);
+    lf[kPrevR] = Sel(going, q_r, lf[kPrevR]);
+    lf[kPrevC] = Sel(going, q_c, lf[kPrevC]);
+    lf[kHeadR] = Sel(turned, mv.v_r, lf[kHeadR]);
+    lf[kHeadC] = Sel(turned, mv.v_c, lf[kHeadC]);
+    li[kSteps] = steps - going;  // a mask is -1
+    li[kNTurns] = li[kNTurns] - And(going, mv.dth > turn_tol);
+    li[kHasHead] = going ? (Or(has_head, mv.moved) & 1) : li[kHasHead];
   }
   delete lanes;
   return true;

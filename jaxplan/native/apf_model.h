@@ -378,6 +378,23 @@ inline void SubGoal(const Inputs& in, const Run& run, float q_r, float q_c, int3
   *final = s >= n_traj - 1;
 }
 
+// The recorded row of a step at q (engine._record): every rec_k-th step's row and the last one
+// (the row after, between two periods); the rows past it are filled when the problem ends
+// (FillTail).
+inline void RecordRow(const Config& cfg, Run& run, float q_r, float q_c, bool end) {
+  if (cfg.record == kRecordNone) return;
+  const bool on_row = run.rec_phase == 0;
+  if (on_row || end) {
+    float* dst = run.rec_at + (on_row ? 0 : 2);
+    dst[0] = q_r;
+    dst[1] = q_c;
+  }
+  if (!end && ++run.rec_phase == cfg.rec_k) {
+    run.rec_phase = 0;
+    run.rec_at += 2;
+  }
+}
+
 // The checks of a step at q after the force (engine._here, engine._stall and engine._end_status):
 // goal, stall ring, cap; records the row; updates the clearances and the sub-goal. Returns
 // whether the problem ends here (then its status is set, and it is finished).
@@ -396,20 +413,7 @@ inline bool EndChecks(const Config& cfg, const Outputs& out, Run& run, float q_r
   back[1] = q_c;
   run.ring_at = run.ring_at + 1 == win ? 0 : run.ring_at + 1;
   const bool end = hit || reached || stalled || steps >= cap;
-  if (cfg.record != kRecordNone) {
-    // every rec_k-th step's row and the last one (the row after, between two periods); the
-    // rows past it are filled when the problem ends (FillTail)
-    const bool on_row = run.rec_phase == 0;
-    if (on_row || end) {
-      float* dst = run.rec_at + (on_row ? 0 : 2);
-      dst[0] = q_r;
-      dst[1] = q_c;
-    }
-    if (!end && ++run.rec_phase == cfg.rec_k) {
-      run.rec_phase = 0;
-      run.rec_at += 2;
-    }
-  }
+  RecordRow(cfg, run, q_r, q_c, end);
   f[kClrS] = Min(f[kClrS], clr_s);
   f[kClrM] = Min(f[kClrM], clr_m);
   iv[kSub] = sub;

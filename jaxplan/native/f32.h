@@ -59,16 +59,25 @@ typedef int32_t IV __attribute__((vector_size(4 * JAXPLAN_APF_LANES)));
 
 inline FV Min(FV a, FV b) { return b < a ? b : a; }
 inline FV Max(FV a, FV b) { return a < b ? b : a; }
+inline FV Abs(FV x) { return reinterpret_cast<FV>(reinterpret_cast<IV>(x) & 0x7fffffff); }
 #if JAXPLAN_APF_LANES == 16
+// AVX-512 keeps masks in mask registers: the selects and the masks' logic through intrinsics,
+// so that the compiler never rebuilds a mask bit by bit from a vector (measured: GCC 12 did
+// that for `m ? a : b` on the result of `&`)
 inline FV Sqrt(FV x) { return _mm512_sqrt_ps(x); }
+inline __mmask16 MaskBits(IV m) { return _mm512_movepi32_mask(reinterpret_cast<__m512i>(m)); }
+inline IV MaskVec(__mmask16 k) { return reinterpret_cast<IV>(_mm512_movm_epi32(k)); }
+inline FV Sel(IV m, FV a, FV b) { return _mm512_mask_blend_ps(MaskBits(m), b, a); }
+inline IV And(IV a, IV b) { return MaskVec(_kand_mask16(MaskBits(a), MaskBits(b))); }
+inline IV Or(IV a, IV b) { return MaskVec(_kor_mask16(MaskBits(a), MaskBits(b))); }
+inline IV Not(IV a) { return MaskVec(_knot_mask16(MaskBits(a))); }
 #else
 inline FV Sqrt(FV x) { return __builtin_ia32_sqrtps256(x); }
-#endif
-inline FV Abs(FV x) { return reinterpret_cast<FV>(reinterpret_cast<IV>(x) & 0x7fffffff); }
 inline FV Sel(IV m, FV a, FV b) { return m ? a : b; }
 inline IV And(IV a, IV b) { return a & b; }
 inline IV Or(IV a, IV b) { return a | b; }
 inline IV Not(IV a) { return ~a; }
+#endif
 
 template <>
 struct Lane<FV> {
