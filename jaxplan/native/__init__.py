@@ -165,9 +165,9 @@ kernel's first call (:func:`rollout_lanes` changes it later): ``0`` steps one pr
 (the scalar form) even where the CPU has vector units, ``8`` at most eight (AVX2), ``16`` or
 unset (or any other value) the widest form the CPU has. All forms give the same bits."""
 
-#: the rollout kernel's forms, by the problems each steps at once per thread: the scalar form,
-#: eight AVX2 lanes, sixteen AVX-512 lanes (F, DQ, BW and VL)
 ROLLOUT_FORMS = (1, 8, 16)
+"""The rollout kernel's forms, by the problems each steps at once per thread: the scalar form,
+eight AVX2 lanes, sixteen AVX-512 lanes (F, DQ, BW and VL)."""
 
 
 def _simd_fn(name: str):
