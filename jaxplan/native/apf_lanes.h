@@ -54,6 +54,7 @@ struct Lanes {
   Gains<FV> gains;  // the lanes' goals and parameters (set when a lane is filled)
   FV base_r, base_c, tp_r, tp_c;
   IV final, hit0, count, sub;
+  IV cl_r, cl_c;  // the lanes' map cells, clamped into the map (WordsAt)
   FV cell_r[kMaxWindowCells], cell_c[kMaxWindowCells];  // j-th obstacle cell of each lane
   float off_r[kMaxWindowCells], off_c[kMaxWindowCells];  // the window offsets as floats
   const uint32_t* words[kL];                             // each lane's window words
@@ -65,6 +66,22 @@ struct Lanes {
   FV g_r[kMaxWindowCells + kMaxMoving], g_c[kMaxWindowCells + kMaxMoving], d2[kMaxWindowCells + kMaxMoving];
 };
 
+// The lanes' map cells (WordsAt's arithmetic, in vectors): the cell holding q, clamped into the
+// map as the engine's gather clamps, q's offset from it, and whether q lies outside the map.
+inline void Cells(const Config& cfg, Lanes& L) {
+  const FV q_r = L.lf[kQR], q_c = L.lf[kQC];
+  const IV cell_r = ToInt32Lanes(Floor(q_r + K<FV>(0.5f)));  // the engine's astype(int32)
+  const IV cell_c = ToInt32Lanes(Floor(q_c + K<FV>(0.5f)));
+  const IV h = IV{} + static_cast<int32_t>(cfg.h), w = IV{} + static_cast<int32_t>(cfg.w), zero = IV{};
+  const IV inside = And(And(cell_r >= zero, cell_r < h), And(cell_c >= zero, cell_c < w));
+  const IV one = IV{} + 1;
+  L.cl_r = SelI(cell_r < zero, zero, SelI(h - one < cell_r, h - one, cell_r));  // ClampI
+  L.cl_c = SelI(cell_c < zero, zero, SelI(w - one < cell_c, w - one, cell_c));
+  L.base_r = q_r - ToFloat(L.cl_r);
+  L.base_c = q_c - ToFloat(L.cl_c);
+  L.hit0 = Not(inside);
+}
+
 // Per lane: the map cell, the sub-goal and the moving centres, and the window words (their
 // loads, often cache misses, are issued for all lanes before any is used).
 inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
@@ -75,21 +92,19 @@ inline void Gather(const Config& cfg, const Inputs& in, Lanes& L, int l) {
     return;
   }
   const float q_r = L.lf[kQR][l], q_c = L.lf[kQC][l];
-  int32_t cl_r, cl_c;
-  bool inside;
-  const uint32_t* words = WordsAt(cfg, in.bits, in.n_bits_rows, run.cell_base, q_r, q_c, &cl_r, &cl_c, &inside);
+  // WordsAt's row of the cell (Cells computed the cell in vectors)
+  int64_t row = int64_t{run.cell_base} + int64_t{L.cl_r[l]} * cfg.w + L.cl_c[l];
+  row = ClampL(row, 0, in.n_bits_rows - 1);
+  const uint32_t* words = in.bits + row * cfg.n_words;
   if (words != L.listed[l]) __builtin_prefetch(words);
   L.words[l] = words;
   int32_t sub = L.li[kSub][l];
   float tp_r = 0.0f, tp_c = 0.0f;
   bool final = false;
   if (cfg.use_traj) SubGoal(in, run, q_r, q_c, &sub, &tp_r, &tp_c, &final);
-  L.base_r[l] = q_r - static_cast<float>(cl_r);
-  L.base_c[l] = q_c - static_cast<float>(cl_c);
   L.tp_r[l] = tp_r;
   L.tp_c[l] = tp_c;
   L.final[l] = final ? -1 : 0;
-  L.hit0[l] = inside ? 0 : -1;
   L.sub[l] = sub;
   for (int64_t m = 0; m < cfg.n_moving; ++m) {
     float pr, pc;
@@ -268,6 +283,7 @@ bool jaxplan_apf::JAXPLAN_APF_RUN(const Config& cfg, const Inputs& in, const Out
       live += L.run[l].n >= 0 ? 1 : 0;
     }
     if (live == 0) break;
+    Cells(cfg, L);
     for (int l = 0; l < kL; ++l) Gather(cfg, in, L, l);
     for (int l = 0; l < kL; ++l) ListCells(cfg, L, l);
     FV f_r, f_c, clr_s, clr_m;

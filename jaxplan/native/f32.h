@@ -16,8 +16,8 @@
 
 #include <cstdint>
 
-#if defined(JAXPLAN_APF_LANES) && JAXPLAN_APF_LANES == 16
-#include <immintrin.h>  // _mm512_sqrt_ps (always inlined: no out-of-line copy)
+#if defined(JAXPLAN_APF_LANES)
+#include <immintrin.h>  // the vector forms' intrinsics (always inlined: no out-of-line copy)
 #endif
 
 #include "jaxplan_layout.h"  // generated from jaxplan/native/layout.py by the build
@@ -71,13 +71,25 @@ inline FV Sel(IV m, FV a, FV b) { return _mm512_mask_blend_ps(MaskBits(m), b, a)
 inline IV And(IV a, IV b) { return MaskVec(_kand_mask16(MaskBits(a), MaskBits(b))); }
 inline IV Or(IV a, IV b) { return MaskVec(_kor_mask16(MaskBits(a), MaskBits(b))); }
 inline IV Not(IV a) { return MaskVec(_knot_mask16(MaskBits(a))); }
+inline FV Floor(FV x) { return _mm512_floor_ps(x); }
+inline IV Trunc(FV x) { return reinterpret_cast<IV>(_mm512_cvttps_epi32(x)); }  // INT32_MIN if out of range
 #else
 inline FV Sqrt(FV x) { return __builtin_ia32_sqrtps256(x); }
 inline FV Sel(IV m, FV a, FV b) { return m ? a : b; }
 inline IV And(IV a, IV b) { return a & b; }
 inline IV Or(IV a, IV b) { return a | b; }
 inline IV Not(IV a) { return ~a; }
+inline FV Floor(FV x) { return _mm256_floor_ps(x); }
+inline IV Trunc(FV x) { return reinterpret_cast<IV>(_mm256_cvttps_epi32(x)); }  // INT32_MIN if out of range
 #endif
+inline IV SelI(IV m, IV a, IV b) { return (m & a) | (~m & b); }
+// convert.h's ToInt32 in lanes: XLA's float -> int32 (NaN -> 0, saturated)
+inline IV ToInt32Lanes(FV x) {
+  const IV big = x >= FV{} + 2147483648.0f;  // (-2^31 and below: Trunc gives INT32_MIN)
+  const IV nan = x != x;
+  return SelI(nan, IV{}, SelI(big, IV{} + 2147483647, Trunc(x)));
+}
+inline FV ToFloat(IV x) { return __builtin_convertvector(x, FV); }
 
 template <>
 struct Lane<FV> {
