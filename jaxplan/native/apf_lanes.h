@@ -9,16 +9,18 @@
 // everywhere: no product is fused into an add. apf.cc calls a form only where the CPU reports
 // its instruction set at run time; a translation unit built without it holds a stub that says so.
 //
-// A step of the kL lanes has three parts. Per lane, in scalar code: the map cell and its
-// window words, the sub-goal advance (a per-lane trip count), the list of the window's
-// obstacle cells (each lane's own count, in window order; made again only when the lane's
-// cell changes) and the moving obstacles' centres (fmod). Then in vectors: the force over the
-// listed cells, lane j-th cell by j-th cell up to the largest count, masked beyond a lane's
-// own count (a masked fold keeps its sums, so each lane's sums start at its first cell, as
-// the scalar kernel's), the moving squares, the trajectory and goal terms, and the move
-// (norm, turning angle, curvature). Per lane again: the goal / stall / cap checks, the
-// recorded row and the metrics. A lane whose problem ends is refilled with the next problem of
-// the call before the next step.
+// The lanes' state rows (position, clock, metrics, counters) live in vectors while their
+// problems run and go back to a problem's Run when it ends. A step of the kL lanes: in vectors,
+// the lanes' map cells; per lane, in scalar code: the cell's window words, the sub-goal
+// advance (a per-lane trip count), the list of the window's obstacle cells (each lane's own
+// count, in window order; made again only when the lane's cell changes) and the moving
+// obstacles' centres (fmod). Then in vectors: the force over the listed cells, lane j-th cell
+// by j-th cell up to the largest count, masked beyond a lane's own count (a masked fold keeps
+// its sums, so each lane's sums start at its first cell, as the scalar kernel's), the moving
+// squares, the trajectory and goal terms, the goal / stall / cap checks (the stall ring read
+// and written per lane), the move (norm, turning angle, curvature) and the metrics. Per lane
+// again: the recorded row, and the end of a lane whose problem ends, which is refilled with the
+// next problem of the call before the next step.
 
 #ifndef JAXPLAN_NATIVE_APF_LANES_H_
 #define JAXPLAN_NATIVE_APF_LANES_H_
