@@ -91,6 +91,7 @@ def test_invalid_problems_match_bit_for_bit():
         )
 
 
+@pytest.mark.slow
 def test_a_large_recorded_output_is_the_jax_engines():
     """Every row of a recorded output of 8.6 MB (1,200 problems x 901 rows, beyond which the
     kernel asks for huge pages over it), the tails the kernel fills once included, and of the

@@ -175,6 +175,7 @@ def test_replan_waits_and_stalls_when_the_goal_stays_cut_off():
     assert int(r.failed_replans) > 0
 
 
+@pytest.mark.slow
 def test_replan_out_of_steps_no_path_and_invalid():
     r = replan_plan(OPEN, (4, 1), (4, 7), config=ReplanConfig(max_steps=10))
     assert int(r.status) == Status.OUT_OF_STEPS and int(r.rollout.steps) == 10
@@ -204,6 +205,7 @@ def test_dwa_reaches_the_goal_around_a_wall():
     assert float(r.rollout.min_clear_static) > 0
 
 
+@pytest.mark.slow
 def test_dwa_collision_stall_steps_no_path_invalid():
     me = np.array([[[4.0, 8.0], [4.0, 0.0]]], np.float32)  # too fast to dodge
     r = dwa_plan(OPEN, (4, 1), (4, 7), None, me, np.array([6.0], np.float32), config=DCFG)

@@ -48,6 +48,7 @@ def _vmapped(backend, rule="mean", heuristic="euclidean"):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("rule", grid.COST_RULES)
+@pytest.mark.slow_ids("entered-jax", "entered-native")
 def test_matches_heapq_reference(backend, rule):
     cases = [
         ("uniform", (17, 23), "euclidean"),
