@@ -289,7 +289,7 @@ def test_plan_one_and_the_command_line(planner, tmp_path, capsys):
         ("dwa", {"heading": [0.5, 1.0], "clearance": [0.2]}, {"max_steps": 200, "n_v": 3, "n_omega": 5}),
     ],
 )
-@pytest.mark.slow_ids("dwa-params1-static1")
+@pytest.mark.slow_ids("dwa-params1-static1", "replan-params0-static0")
 def test_a_sweep_of_a_baseline_replays_bit_for_bit(kind, params, static, tmp_path, monkeypatch):
     from jaxplan.sweep import SweepSpec, check_spec, load_results, replay, replay_rows, run_sweep
 

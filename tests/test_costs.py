@@ -46,16 +46,28 @@ def _vmapped(backend, rule="mean", heuristic="euclidean"):
     return jax.jit(jax.vmap(one))
 
 
+HEAPQ_CASES = [
+    ("uniform", (17, 23), "euclidean"),
+    ("terrain", (12, 9), "octile"),
+    ("inflated", (20, 14), "manhattan"),
+    ("uniform", (8, 26), "chebyshev"),
+]
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("rule", grid.COST_RULES)
-@pytest.mark.slow_ids("entered-jax", "entered-native")
-def test_matches_heapq_reference(backend, rule):
-    cases = [
-        ("uniform", (17, 23), "euclidean"),
-        ("terrain", (12, 9), "octile"),
-        ("inflated", (20, 14), "manhattan"),
-        ("uniform", (8, 26), "chebyshev"),
-    ]
+@pytest.mark.parametrize(
+    "cases", [HEAPQ_CASES[:2], HEAPQ_CASES[2:]], ids=["euclid-octile", "manhattan-chebyshev"]
+)
+@pytest.mark.slow_ids(
+    "euclid-octile-entered-jax",
+    "euclid-octile-entered-native",
+    "manhattan-chebyshev-mean-jax",
+    "manhattan-chebyshev-entered-jax",
+    "manhattan-chebyshev-mean-native",
+    "manhattan-chebyshev-entered-native",
+)
+def test_matches_heapq_reference(backend, rule, cases):
     w = np.array([0.5, 0.8, 1.0, 0.3], np.float32)
     for i, (kind, shape, heur) in enumerate(cases):
         occ, cost, s, g = _problems(100 + i, 4, shape, kind)
@@ -106,13 +118,12 @@ def _dijkstra_case(seed, n, shape, kind, rule, heuristic):
 def test_dijkstra_optimal_both_backends(kind):
     rule = "mean" if kind != "terrain" else "entered"
     _dijkstra_case(11, 24, (20, 20), kind, rule, "euclidean")
-    _dijkstra_case(12, 6, (48, 64), kind, rule, "octile")
 
 
 @pytest.mark.slow
 def test_dijkstra_thousand_maps():
     """1,000 random weighted maps, 20 x 20 to 256 x 256, three kinds, both rules."""
-    sizes = [((20, 20), 400), ((64, 64), 300), ((128, 128), 200), ((256, 256), 100)]
+    sizes = [((20, 20), 400), ((48, 64), 300), ((128, 128), 200), ((256, 256), 100)]
     seed = 1000
     for shape, n in sizes:
         for k, kind in enumerate(COST_KINDS):
@@ -263,10 +274,14 @@ def test_sweep_over_cost_parameters(tmp_path):
     out = run_sweep(spec, str(tmp_path / "s"), progress=False)
     assert out["complete"] and out["cost"].shape == (6, 6) and "length" in out
     occ, start, goal = problems_for(spec, np.arange(6))
+
+    @jax.jit
+    def direct(o, s, g, radius, scale):  # the sweep's row, written out independently of the runner
+        return jaxplan.astar(o, s, g, cost=cell_costs(inflation(o, radius, 0.5, 0.0, max_radius=6), scale))
+
     for i in range(6):
         for j, combo in enumerate(out["combos"]):
-            layer = inflation(occ[i], combo["inflation_radius"], 0.5, 0.0, max_radius=6)
-            res = jaxplan.astar(occ[i], start[i], goal[i], cost=cell_costs(layer, combo["cost_scale"]))
+            res = direct(occ[i], start[i], goal[i], combo["inflation_radius"], combo["cost_scale"])
             assert int(res.status) == out["status"][i, j] and int(res.expanded) == out["expanded"][i, j]
             if bool(res.found):
                 assert np.float32(res.cost) == np.float32(out["cost"][i, j])

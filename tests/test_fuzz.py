@@ -43,7 +43,7 @@ FAST = settings(
 #: examples per kernel in the fast slice (the rollouts and the planner cost most per example)
 FAST_EXAMPLES = {
     "astar": 5,
-    "astar_cost": 4,
+    "astar_cost": 2,
     "closing": 5,
     "path_stage": 4,
     "clearance": 4,
