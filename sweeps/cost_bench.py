@@ -34,8 +34,9 @@ from jaxplan_experiments.bench import environment, finish
 
 
 def cost_set(size: int, n: int, seed: int):
-    """``(occ, cost, start, goal)`` NumPy: terrain with clutter, costs 1-100, two cells of
-    finite cost per map (``jaxplan.maps.random_free_cells`` on the lethal cells)."""
+    """``(occ, cost, start, goal, layer)`` NumPy: terrain with clutter, costs 1-100 (from the
+    cost ``layer``), two cells of finite cost per map (``jaxplan.maps.random_free_cells`` on
+    the lethal cells)."""
     from jaxplan import maps
 
     keys = jax.random.split(jax.random.key(seed), n)
@@ -45,7 +46,7 @@ def cost_set(size: int, n: int, seed: int):
     )
     cost = np.asarray(maps.cell_costs(p.layer, 99.0))
     cells = np.asarray(cells)
-    return np.asarray(p.occ), cost, cells[:, 0], cells[:, 1]
+    return np.asarray(p.occ), cost, cells[:, 0], cells[:, 1], np.asarray(p.layer)
 
 
 def compare(name, occ, cost, s, g, rounds: int) -> dict:
@@ -92,8 +93,7 @@ def sweep(n_maps: int, n_scales: int, repeats: int) -> dict:
     """The cost-scale sweep: ``n_maps`` x ``n_scales`` searches in one call (after compiling)."""
     import jaxplan
 
-    occ, cost, s, g = cost_set(32, n_maps, 7)
-    layer = np.where(np.isinf(cost), np.inf, (cost - 1.0) / 99.0).astype(np.float32)
+    occ, _, s, g, layer = cost_set(32, n_maps, 7)
     alphas = jnp.linspace(0.0, 50.0, n_scales)
     from jaxplan.maps import cell_costs
 
@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     with timing.Suite.from_args(args, "cost_bench"):
         for size in (int(x) for x in args.sizes.split(",")):
             n = 16 if args.small else counts.get(size, 64)
-            occ, cost, s, g = cost_set(size, n, size)
+            occ, cost, s, g, _ = cost_set(size, n, size)
             r = compare(f"{size}x{size} B={n}", occ, cost, s, g, args.repeats)
             res["compare"].append(r)
             p = r["pyastar2d"]

@@ -186,13 +186,7 @@ def check_dwa_config(config: DWAConfig) -> None:
         ValueError: a bad search option, a count below its least value (``max_steps`` 0,
             the others 1) or ``clear_cap`` not > 0.
     """
-    _ = config.search
-    for name in ("max_steps", "n_v", "n_omega", "sim_steps", "stall_window"):
-        v, low = getattr(config, name), 0 if name == "max_steps" else 1
-        if int(v) != v or v < low:
-            raise ValueError(f"DWAConfig.{name} must be an integer >= {low}, got {v!r}")
-    if not config.clear_cap > 0:
-        raise ValueError(f"DWAConfig.clear_cap must be > 0, got {config.clear_cap!r}")
+    _world.check_config(config, {"max_steps": 0, "n_v": 1, "n_omega": 1, "sim_steps": 1, "stall_window": 1})
 
 
 def check_dwa_problem(

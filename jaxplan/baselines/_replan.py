@@ -174,15 +174,7 @@ def check_replan_config(config: ReplanConfig) -> None:
         ValueError: a bad search option, ``max_steps`` not an integer >= 0,
             ``stall_window`` or ``max_ahead`` not >= 1, or ``clear_cap`` not > 0.
     """
-    _ = config.search
-    if int(config.max_steps) != config.max_steps or config.max_steps < 0:
-        raise ValueError(f"max_steps must be an integer >= 0, got {config.max_steps!r}")
-    if int(config.max_ahead) != config.max_ahead or config.max_ahead < 1:
-        raise ValueError(f"max_ahead must be an integer >= 1, got {config.max_ahead!r}")
-    if int(config.stall_window) != config.stall_window or config.stall_window < 1:
-        raise ValueError(f"stall_window must be an integer >= 1, got {config.stall_window!r}")
-    if not config.clear_cap > 0:
-        raise ValueError(f"clear_cap must be > 0, got {config.clear_cap!r}")
+    _world.check_config(config, {"max_steps": 0, "max_ahead": 1, "stall_window": 1})
 
 
 def check_replan_problem(

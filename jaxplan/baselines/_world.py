@@ -131,6 +131,20 @@ def measured(
 # --------------------------------------------------------------------------------------
 
 
+def check_config(config, counts: dict[str, int]) -> None:
+    """A baseline config's checks: its search options (:func:`search_of`), each count of
+    ``counts`` (name -> least value) a whole number, ``clear_cap > 0``; ``ValueError`` naming
+    the field as ``ReplanConfig.k`` / ``DWAConfig.k``."""
+    search_of(config)
+    kind = type(config).__name__
+    for name, low in counts.items():
+        v = getattr(config, name)
+        if int(v) != v or v < low:
+            raise ValueError(f"{kind}.{name} must be an integer >= {low}, got {v!r}")
+    if not config.clear_cap > 0:
+        raise ValueError(f"{kind}.clear_cap must be > 0, got {config.clear_cap!r}")
+
+
 def search_of(config) -> SearchConfig:
     """A baseline config's A* options (``heuristic``, ``diagonal``, ``max_path``, ``backend``)
     as a checked :class:`~jaxplan.search.SearchConfig`."""

@@ -397,8 +397,6 @@ def plan_batch(
         valid = np.ones(q, bool)
         reach = np.ones(q, bool)
     valid = valid & weight_ok(wq)
-    if cost_maps is not None and cost_maps.ndim == 3:  # as_costs refused every bad value
-        valid = valid & np.all(cost_maps >= 0, axis=(1, 2))
     todo = np.flatnonzero(valid & reach)
     if group:
         d = difficulty(starts[todo], goals[todo])

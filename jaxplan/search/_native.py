@@ -96,7 +96,7 @@ def _cost_inputs(occ, cost):
     and each map's heuristic factor, ``-1`` where the map is invalid (the kernel's
     ``INVALID_INPUT``); the kernel costs each move with the float32 operations of
     :func:`jaxplan.grid.edge_costs`."""
-    c = grid.cost_inputs(occ, jnp.broadcast_to(jnp.asarray(cost, jnp.float32), occ.shape))
+    c = grid.cost_inputs(occ, jnp.asarray(cost, jnp.float32))  # leading axes broadcast (one map shared)
     return c.obstacles, c.cost, jnp.where(c.valid, c.scale, jnp.float32(-1.0))
 
 
@@ -183,8 +183,6 @@ def native_search_batched(
         raise ValueError(
             f"cost must be (H, W) or (B, H, W) with (H, W) = {shape} and B = {b}, got {cost.shape}"
         )
-    if cost.shape[0] != occ.shape[0]:  # one of them per query: both per query
-        occ, cost = (jnp.broadcast_to(a, (b,) + shape) for a in (occ, cost))
     pcap, attrs = _statics(shape, heuristic, diagonal, max_expansions, max_path, cost_rule)
     occ, cost, scale = _cost_inputs(occ, cost)
     return _result(_call((b,), shape, pcap, masks)(occ, start, goal, w, cost, scale, **attrs))
