@@ -273,7 +273,7 @@ def dwa_rollout(
     su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, DWA_RANGES, config)
     occ, start, goal, me, ms, par, scfg, valid = su[:8]
     res = su.first
-    status0 = jnp.where(valid, res.status, Status.INVALID_INPUT).astype(jnp.int32)
+    status0 = su.status
     go = status0 == Status.OK
     path, n_path = res.path, jnp.where(go, res.path_len, 1)
     goal_f = goal.astype(jnp.float32)

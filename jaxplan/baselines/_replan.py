@@ -244,7 +244,7 @@ def replan_rollout(
     su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, REPLAN_RANGES, config)
     occ, start, goal, me, ms, par, scfg, valid = su[:8]
     first = su.first
-    status0 = jnp.where(valid, first.status, Status.INVALID_INPUT).astype(jnp.int32)
+    status0 = su.status
     go = status0 == Status.OK
     dt = par.step / par.robot_speed
     goal_f = goal.astype(jnp.float32)

@@ -185,6 +185,7 @@ class Setup(NamedTuple):
     search: SearchConfig  # the A* options, path capacity resolved for the map
     valid: Array  # () bool: parameters in range and moving obstacles finite (speeds >= 0)
     first: NamedTuple  # the A* on the (inflated) static map
+    status: Array  # () int32: the first A*'s status, INVALID_INPUT where not valid
 
 
 def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config) -> Setup:
@@ -202,7 +203,8 @@ def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config) -
         ends_ok, speed_ok = apf.moving_valid(me, ms)
         valid = valid & ends_ok & speed_ok
     first = search_core(occ, start, goal, w=par.w, config=scfg)
-    return Setup(occ, start, goal, me, ms, par, scfg, valid, first)
+    status = jnp.where(valid, first.status, Status.INVALID_INPUT).astype(jnp.int32)
+    return Setup(occ, start, goal, me, ms, par, scfg, valid, first, status)
 
 
 def door(rollout, jitted, occ, start, goal, params, moving_ends, moving_speed, config):
