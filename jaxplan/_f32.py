@@ -1,7 +1,8 @@
 """The float32 formulas shared by every stage, written once: a product rounded on its own
 (:func:`rounded`, :func:`mul`), a norm with each square rounded (:func:`norm`), the gap and the
 distance to a unit square (:func:`square_gap`, :func:`square_distance`), the turning angle
-(:func:`turn_atan2`) and the three-point curvature (:func:`menger`).
+(:func:`turn_atan2`), the three-point curvature (:func:`menger`) and the fixed order of a
+running sum (:func:`prefix_sums`).
 
 The native kernels include their C++ twin, ``jaxplan/native/f32.h``: the same operations in the
 same order (compiled with ``-ffp-contract=off``), so both sides give the same bits. A formula
@@ -190,3 +191,72 @@ def menger(a_r: Array, a_c: Array, b_r: Array, b_c: Array, c_r: Array, c_c: Arra
     den = norm(ab_r, ab_c) * norm(bc_r, bc_c)
     den = den * norm(ca_r, ca_c)
     return jnp.where(den > 1e-12, 2.0 * cross / jnp.where(den > 1e-12, den, 1.0), 0.0)
+
+
+PREFIX_BLOCK = 16
+"""Block length of :func:`prefix_sums`' summation order."""
+
+
+def prefix_sums(x: Float[Array, "*B N"]) -> Float[Array, "*B N"]:
+    """Inclusive prefix sums along the last axis, in one fixed order of float32 additions.
+
+    The order: blocks of :data:`PREFIX_BLOCK` elements are summed left to right on their own;
+    the blocks' totals get the same prefix sums (recursively, until at most one block is
+    left); each element's sum is the sum of the blocks before its own plus its running sum in
+    its block (``0 + s`` in the first block). It is written out as array operations, so every
+    device and the native path kernel add in this order, whatever ``jnp.cumsum`` lowers to
+    (about half its time on XLA's CPU backend).
+
+    Args:
+        x: ``(..., N)`` float32 values.
+
+    Returns:
+        ``(..., N)`` float32 prefix sums.
+
+    >>> import jax.numpy as jnp
+    >>> prefix_sums(jnp.arange(20.0))[-3:].tolist()
+    [153.0, 171.0, 190.0]
+    """
+    x = jnp.asarray(x, jnp.float32)
+    n = x.shape[-1]
+    k = PREFIX_BLOCK
+    if n <= k:
+        out = [x[..., 0]]
+        for i in range(1, n):
+            out.append(out[-1] + x[..., i])
+        return jnp.stack(out, axis=-1)
+    nb = -(-n // k)
+    pad = [(0, 0)] * (x.ndim - 1) + [(0, nb * k - n)]
+    run = prefix_sums(jnp.pad(x, pad).reshape(*x.shape[:-1], nb, k))  # within each block
+    before = prefix_sums(run[..., -1])
+    before = jnp.concatenate([jnp.zeros_like(before[..., :1]), before[..., :-1]], axis=-1)
+    return (before[..., None] + run).reshape(*x.shape[:-1], nb * k)[..., :n]
+
+
+def block_sum(x: Float[Array, "*B N"]) -> Float[Array, "*B"]:
+    """The sum along the last axis in one fixed order of float32 additions: for at most
+    :data:`PREFIX_BLOCK` elements, left to right; for more, each block of
+    :data:`PREFIX_BLOCK` elements (the last one padded with zeros) left to right, then the
+    blocks' totals in the same way. Trailing zeros change nothing, so the native kernels sum
+    only the valid elements in this order (``BlockSum`` in ``jaxplan/native/trajectory.cc``).
+
+    Args:
+        x: ``(..., N)`` float32 values, ``N >= 1``.
+
+    Returns:
+        ``(...)`` float32 sums.
+
+    >>> float(block_sum(jnp.arange(40.0)))
+    780.0
+    """
+    x = jnp.asarray(x, jnp.float32)
+    n = x.shape[-1]
+    k = PREFIX_BLOCK
+    if n <= k:
+        total = x[..., 0]
+        for i in range(1, n):
+            total = total + x[..., i]
+        return total
+    nb = -(-n // k)
+    pad = [(0, 0)] * (x.ndim - 1) + [(0, nb * k - n)]
+    return block_sum(block_sum(jnp.pad(x, pad).reshape(*x.shape[:-1], nb, k)))

@@ -57,7 +57,7 @@ HANDLERS = (
     (
         "trajectory",
         "JaxplanTrajectory",
-        "the fusion's pruning, smoothing and trajectory points (trajectory.cc)",
+        "the fusion's pruning, smoothing and trajectory points, on binary and cost maps (trajectory.cc)",
     ),
     ("min_clearance", "JaxplanMinClearance", "a point set's least clearance (trajectory.cc)"),
 )

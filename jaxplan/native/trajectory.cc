@@ -18,6 +18,12 @@
 // Work per lane grows with the path (its cells, key nodes, turns and trajectory points), not
 // with the buffers' capacities, where the JAX code pays for the capacities under vmap.
 //
+// On a cost map (a cost input of the map's shape; an empty (0, 0) one on binary maps) the
+// shortcuts and turn curves are also held to jaxplan.path's costs (jaxplan/path/_costs.py): a
+// segment's integrated cost from its crossings with the cell boundaries, sorted, the pieces'
+// length * cost summed in jaxplan.path.block_sum's order (BlockSum), the grid path's costs from
+// its start in prefix_sums' order; the same parameters, pieces and sums as the JAX code.
+//
 // Batching: as close.cc (broadcast.h); every input has the batch's R leading axes. Lanes are
 // spread over the lane pool (pool.h).
 //
@@ -217,11 +223,97 @@ void PrefixSums(const float* x, int64_t len, int64_t k, float* out, size_t depth
   }
 }
 
+// jaxplan.path.block_sum of n values, of which x holds the first x.size() (the rest are zeros,
+// which add nothing); x is overwritten.
+float BlockSum(std::vector<float>& x, int64_t n) {
+  int64_t k = static_cast<int64_t>(x.size());
+  while (n > kPrefixBlock) {  // each block's total into x[b] (block b reads from x[16 b] on)
+    const int64_t kb = (k + kPrefixBlock - 1) / kPrefixBlock;
+    for (int64_t b = 0; b < kb; ++b) {
+      const int64_t i0 = b * kPrefixBlock, i1 = std::min(k, i0 + kPrefixBlock);
+      float total = x[i0];
+      for (int64_t i = i0 + 1; i < i1; ++i) total = total + x[i];
+      x[b] = total;
+    }
+    k = kb;
+    n = (n + kPrefixBlock - 1) / kPrefixBlock;
+  }
+  if (k == 0) return 0.0f;
+  float total = x[0];
+  for (int64_t i = 1; i < k; ++i) total = total + x[i];
+  return total;
+}
+
+// A cost map (cost == nullptr: a binary map) and the factor 1 + tolerance of its checks.
+struct Costs {
+  const float* cost;
+  int64_t h, w;
+  float factor;
+};
+
+// jaxplan.path._costs._crossings on one axis: appends to t the parameters in (0, 1) of the
+// first `lines` boundaries k + 0.5 from floor(min(p0, p1) + 0.5) on; returns whether the next
+// one is crossed too. Boundaries more than a cell beyond max(p0, p1) cannot be crossed.
+bool Crossings(float p0, float p1, int64_t lines, std::vector<float>& t) {
+  const float d = p1 - p0;
+  if (!(d != 0.0f)) return false;
+  const float inv = 1.0f / d, k0 = std::floor(Min(p0, p1) + 0.5f), hi = Max(p0, p1) + 1.0f;
+  for (int64_t j = 0; j <= lines; ++j) {
+    const float v = (k0 + static_cast<float>(j)) + 0.5f;
+    if (v > hi) break;
+    const float tj = (v - p0) * inv;
+    if (tj > 0.0f && tj < 1.0f) {
+      if (j == lines) return true;
+      t.push_back(tj);
+    }
+  }
+  return false;
+}
+
+struct CostScratch {
+  std::vector<float> t, part;
+};
+
+// jaxplan.path.segment_cost_checked: the integrated cost of a -> b, *over set when an axis
+// crosses more than `lines` boundaries.
+float SegmentCost(const Costs& cm, Pt a, Pt b, int64_t lines, CostScratch& cs, bool* over) {
+  std::vector<float>& t = cs.t;
+  t.clear();
+  t.push_back(0.0f);
+  const bool over_r = Crossings(a.r, b.r, lines, t);
+  const bool over_c = Crossings(a.c, b.c, lines, t);
+  *over = over_r || over_c;
+  std::sort(t.begin() + 1, t.end());
+  t.push_back(1.0f);
+  const float dr = b.r - a.r, dc = b.c - a.c, len = Norm(dr, dc);
+  std::vector<float>& part = cs.part;
+  part.clear();
+  for (size_t i = 0; i + 1 < t.size(); ++i) {
+    const float piece = (t[i + 1] - t[i]) * len;
+    const float tm = (t[i] + t[i + 1]) * 0.5f;
+    const float fr = std::floor((a.r + tm * dr) + 0.5f), fc = std::floor((a.c + tm * dc) + 0.5f);
+    const int64_t r = static_cast<int64_t>(Min(Max(fr, 0.0f), static_cast<float>(cm.h - 1)));
+    const int64_t c = static_cast<int64_t>(Min(Max(fc, 0.0f), static_cast<float>(cm.w - 1)));
+    part.push_back(piece > 0.0f ? piece * cm.cost[r * cm.w + c] : 0.0f);
+  }
+  return BlockSum(part, 2 * lines + 1);
+}
+
+// jaxplan.path.segment_cost: inf where the segment crosses more than `lines` boundaries.
+float SegmentCostOrInf(const Costs& cm, Pt a, Pt b, int64_t lines, CostScratch& cs) {
+  bool over = false;
+  const float v = SegmentCost(cm, a, b, lines, cs, &over);
+  return over ? kInf : v;
+}
+
 struct Scratch {
   std::vector<int32_t> cells;  // the grid path after remove_collinear, (row, col) pairs
+  std::vector<float> along;    // on a cost map: the grid path's cost from its start to each of those cells
+  std::vector<float> moves, moves_sum;
   std::vector<Pt> curve, dense, out;
-  std::vector<float> seg, s;
+  std::vector<float> seg, s, curve_cost;
   std::vector<std::vector<float>> tmp;
+  CostScratch cs;
 };
 
 struct Result {
@@ -236,12 +328,29 @@ struct Result {
 };
 
 // prune_path: remove_collinear, then shortcut. Writes the key nodes (-1 padded) and their count.
-int64_t Prune(const Map& m, const Settings& st, const int32_t* path, int64_t n, float clearance, Scratch& s,
-              int32_t* nodes_out) {
+// On a cost map a shortcut also costs at most cm.factor times the grid path it replaces.
+int64_t Prune(const Map& m, const Costs& cm, const Settings& st, const int32_t* path, int64_t n, float clearance,
+              Scratch& s, int32_t* nodes_out) {
   const int64_t p = st.p;
   n = std::clamp<int64_t>(n, 0, p);
+  const bool weighted = cm.cost != nullptr;
+  if (weighted && p > 1) {  // jaxplan.path.move_costs: the moves' costs, then their prefix sums
+    std::vector<float>& moves = s.moves;
+    const int64_t k = std::max<int64_t>(n - 1, 0);
+    moves.assign(std::max<int64_t>(k, 1), 0.0f);
+    for (int64_t i = 0; i < k; ++i) {
+      const Pt a{static_cast<float>(path[2 * i]), static_cast<float>(path[2 * i + 1])};
+      const Pt b{static_cast<float>(path[2 * i + 2]), static_cast<float>(path[2 * i + 3])};
+      bool over = false;
+      moves[i] = SegmentCost(cm, a, b, 1, s.cs, &over);
+    }
+    s.moves_sum.assign(std::max<int64_t>(k, 1), 0.0f);
+    PrefixSums(moves.data(), p - 1, k, s.moves_sum.data(), 0, s.tmp);
+  }
+  auto cost_to = [&](int64_t i) { return i == 0 ? 0.0f : s.moves_sum[i - 1]; };
   std::vector<int32_t>& cells = s.cells;
   cells.clear();
+  s.along.clear();
   for (int64_t i = 0; i < n; ++i) {
     bool keep = true;
     if (i > 0 && i < n - 1) {
@@ -253,6 +362,7 @@ int64_t Prune(const Map& m, const Settings& st, const int32_t* path, int64_t n, 
     if (keep) {
       cells.push_back(path[2 * i]);
       cells.push_back(path[2 * i + 1]);
+      if (weighted) s.along.push_back(cost_to(i));
     }
   }
   const int64_t n1 = static_cast<int64_t>(cells.size()) / 2;
@@ -264,6 +374,10 @@ int64_t Prune(const Map& m, const Settings& st, const int32_t* path, int64_t n, 
       const Pt a{static_cast<float>(cells[2 * last]), static_cast<float>(cells[2 * last + 1])};
       const Pt b{static_cast<float>(cells[2 * (i + 1)]), static_cast<float>(cells[2 * (i + 1) + 1])};
       keep = !SegmentFree(m, a, b, half);
+      if (!keep && weighted) {
+        const float budget = cm.factor * (s.along[i + 1] - s.along[last]);
+        keep = !(SegmentCostOrInf(cm, a, b, std::max(cm.h, cm.w), s.cs) <= budget);
+      }
       if (keep) last = i;
     }
     if (keep) {
@@ -278,8 +392,9 @@ int64_t Prune(const Map& m, const Settings& st, const int32_t* path, int64_t n, 
 
 // smooth_path: the dense polyline's valid points into s.dense (the JAX buffer's first
 // n_points rows); returns n_points, the turns kept sharp in *n_sharp.
-int64_t Smooth(const Map& m, const Settings& st, const int32_t* nodes, int64_t n, float clearance, float trim,
-               const float* tt, Scratch& s, int32_t* n_sharp) {
+// On a cost map a turn's curve also costs at most cm.factor times the straight A -> node -> C.
+int64_t Smooth(const Map& m, const Costs& cm, const Settings& st, const int32_t* nodes, int64_t n, float clearance,
+               float trim, const float* tt, Scratch& s, int32_t* n_sharp) {
   // key = fill_tail(nodes, n): rows past n repeat row n - 1 (row 0, -1 padded, when n = 0)
   auto key = [&](int64_t i) {
     const int64_t j = std::min(i, std::max<int64_t>(n - 1, 0));
@@ -316,6 +431,15 @@ int64_t Smooth(const Map& m, const Settings& st, const int32_t* nodes, int64_t n
     const float need = clearance + 0.5f * gmax;
     bool ok = true;
     for (int64_t i = 0; i < S && ok; ++i) ok = st.clear(m, curve[i]) > need;
+    if (ok && cm.cost != nullptr) {  // jaxplan.path._smooth._curve_cheap
+      const int64_t lines = std::max(cm.h, cm.w);
+      const float straight = SegmentCostOrInf(cm, pa, k, lines, s.cs) + SegmentCostOrInf(cm, k, pc, lines, s.cs);
+      std::vector<float>& cc = s.curve_cost;
+      cc.clear();
+      bool over = false;
+      for (int64_t i = 0; i + 1 < S && !over; ++i) cc.push_back(SegmentCost(cm, curve[i], curve[i + 1], 2, s.cs, &over));
+      ok = !over && BlockSum(cc, std::max<int64_t>(S - 1, 1)) <= cm.factor * straight;
+    }
     if (ok) {
       dense.insert(dense.end(), curve.begin(), curve.end());
     } else {
@@ -399,7 +523,8 @@ using jaxplan_native::Offset;
 
 ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::Buffer<ffi::S32> path_len,
                           ffi::Buffer<ffi::F32> clearance, ffi::Buffer<ffi::F32> trim, ffi::Buffer<ffi::F32> spacing,
-                          ffi::Buffer<ffi::F32> samples_t, int64_t mode, float clear_cap,
+                          ffi::Buffer<ffi::F32> samples_t, ffi::Buffer<ffi::F32> cost,
+                          ffi::Buffer<ffi::F32> tolerance, int64_t mode, float clear_cap,
                           ffi::ResultBuffer<ffi::S32> nodes, ffi::ResultBuffer<ffi::S32> n_nodes,
                           ffi::ResultBuffer<ffi::F32> traj, ffi::ResultBuffer<ffi::S32> n_traj,
                           ffi::ResultBuffer<ffi::F32> length, ffi::ResultBuffer<ffi::F32> curvature,
@@ -426,7 +551,7 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
     return ffi::Error::InvalidArgument(std::string(kName) + "empty node, sample or trajectory buffers");
   }
   const int64_t h = idims[r], w = idims[r + 1];
-  Broadcast b_occ, b_path, b_len, b_clear, b_trim, b_spacing, b_t;
+  Broadcast b_occ, b_path, b_len, b_clear, b_trim, b_spacing, b_t, b_cost, b_tol;
   const std::vector<int64_t> none, map{h, w}, pair{st.p, 2}, ts{st.samples};
   const char* k = "trajectory";
   ffi::Error e = jaxplan_native::MakeBroadcast(k, "occ", idims, r + 2, batch, map, &b_occ);
@@ -443,6 +568,13 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
   if (e.failure()) return e;
   e = jaxplan_native::MakeBroadcast(k, "samples", samples_t.dimensions(), r + 1, batch, ts, &b_t);
   if (e.failure()) return e;
+  const auto cdims = cost.dimensions();
+  const bool weighted = cdims.size() == r + 2 && !(cdims[r] == 0 && cdims[r + 1] == 0);
+  const std::vector<int64_t> empty{0, 0};
+  e = jaxplan_native::MakeBroadcast(k, "cost", cdims, r + 2, batch, weighted ? map : empty, &b_cost);
+  if (e.failure()) return e;
+  e = jaxplan_native::MakeBroadcast(k, "tolerance", tolerance.dimensions(), r, batch, none, &b_tol);
+  if (e.failure()) return e;
   const int64_t lanes = jaxplan_native::Lanes(batch);
   if (lanes == 0) return ffi::Error::Success();
   if (h < 1 || w < 1) return ffi::Error::InvalidArgument(std::string(kName) + "empty map");
@@ -456,12 +588,14 @@ ffi::Error TrajectoryImpl(ffi::AnyBuffer occ, ffi::Buffer<ffi::S32> path, ffi::B
       "trajectory", lanes, 16, jaxplan_native::NumThreads(lanes, work), [&](int64_t i) {
         Scratch& s = jaxplan_native::ThreadScratch<Scratch>();
         const Map m{occ_data + Offset(b_occ, batch, i), h, w};
+        const Costs cm{weighted ? cost.typed_data() + Offset(b_cost, batch, i) : nullptr, h, w,
+                       1.0f + tolerance.typed_data()[Offset(b_tol, batch, i)]};
         const float clr = clearance.typed_data()[Offset(b_clear, batch, i)];
         int32_t* nodes_out = res.nodes + i * 2 * st.p;
-        const int64_t n = Prune(m, st, path.typed_data() + Offset(b_path, batch, i),
+        const int64_t n = Prune(m, cm, st, path.typed_data() + Offset(b_path, batch, i),
                                 path_len.typed_data()[Offset(b_len, batch, i)], clr, s, nodes_out);
         res.n_nodes[i] = static_cast<int32_t>(n);
-        const int64_t n_dense = Smooth(m, st, nodes_out, n, clr, trim.typed_data()[Offset(b_trim, batch, i)],
+        const int64_t n_dense = Smooth(m, cm, st, nodes_out, n, clr, trim.typed_data()[Offset(b_trim, batch, i)],
                                        samples_t.typed_data() + Offset(b_t, batch, i), s, res.n_sharp + i);
         Resample(st, n_dense, spacing.typed_data()[Offset(b_spacing, batch, i)], s, res, i);
       });
@@ -532,6 +666,8 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxplanTrajectory, TrajectoryImpl,
                                   .Arg<ffi::Buffer<ffi::F32>>()  // corner trim (...)
                                   .Arg<ffi::Buffer<ffi::F32>>()  // spacing (...)
                                   .Arg<ffi::Buffer<ffi::F32>>()  // the turn curves' t (..., S)
+                                  .Arg<ffi::Buffer<ffi::F32>>()  // cell costs (..., H, W), (..., 0, 0) on binary maps
+                                  .Arg<ffi::Buffer<ffi::F32>>()  // cost tolerance (...)
                                   .Attr<int64_t>("mode")         // 0 "segmented", 1 "none"
                                   .Attr<float>("clear_cap")      // < 0: exact clearance
                                   .Ret<ffi::Buffer<ffi::S32>>()  // key nodes (..., P, 2)

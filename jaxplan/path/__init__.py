@@ -65,19 +65,18 @@ native path stage ``_native``) are private.
 
 from __future__ import annotations
 
-from jaxplan._f32 import square_distance
+from jaxplan._f32 import PREFIX_BLOCK, block_sum, prefix_sums, square_distance
 from jaxplan.path._clearance import fill_tail, min_clearance, point_clearance, segment_free
+from jaxplan.path._costs import move_costs, polyline_cost, segment_cost
 from jaxplan.path._native import PathStage, path_stage, trajectory_clearance
 from jaxplan.path._prune import PrunedPath, prune_path, remove_collinear, shortcut
 from jaxplan.path._smooth import (
-    PREFIX_BLOCK,
     SmoothPath,
     Trajectory,
     bernstein,
     bezier,
     default_traj_capacity,
     menger_curvature,
-    prefix_sums,
     quadratic_bezier,
     resample,
     search_right,
@@ -91,19 +90,23 @@ __all__ = [
     "SmoothPath",
     "Trajectory",
     "bernstein",
+    "block_sum",
     "bezier",
     "default_traj_capacity",
     "fill_tail",
     "menger_curvature",
+    "move_costs",
     "path_stage",
     "min_clearance",
     "point_clearance",
+    "polyline_cost",
     "prefix_sums",
     "prune_path",
     "quadratic_bezier",
     "remove_collinear",
     "resample",
     "search_right",
+    "segment_cost",
     "segment_free",
     "shortcut",
     "smooth_path",

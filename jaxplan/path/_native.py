@@ -96,13 +96,15 @@ def trajectory(
     samples: int = 16,
     clear_cap: float | None = None,
     mode: str = "segmented",
+    cost: Float[Array, "H W"] | None = None,
+    tolerance: Float[ArrayLike, ""] | float = 0.0,
 ) -> PathStage:
     """Pruning, smoothing and trajectory points of one grid path on the native kernel.
 
     The results of ``prune_path(occ, path, path_len, clearance, clear_cap)``, then
     ``smooth_path(occ, nodes, n_nodes, clearance, trim, mode=mode, samples=samples,
     clear_cap=clear_cap)`` and ``resample(points, n_points, spacing, capacity)``, bit for bit
-    (``vmap`` it). Needs the kernel library
+    (``vmap`` it), with ``cost`` and ``tolerance`` passed to the first two on a cost map. Needs the kernel library
     (:class:`jaxplan.native.NativeUnavailableError` otherwise) and runs on the CPU.
 
     Args:
@@ -116,6 +118,8 @@ def trajectory(
         samples: points per turn curve, static.
         clear_cap: static bound of the clearance checks, or ``None`` (exact).
         mode: ``"segmented"`` or ``"none"``, static.
+        cost: ``(H, W)`` float32 cell costs (:func:`path_stage`), or ``None``.
+        tolerance: ``()`` the cost a shortcut or curve may add, as a fraction (may be traced).
 
     Returns:
         A :class:`PathStage`.
@@ -131,6 +135,10 @@ def trajectory(
     occ, path = _checked(occ, path, jnp.int32, "path", "P")
     f32 = functools.partial(jnp.asarray, dtype=jnp.float32)
     t = jnp.linspace(0.0, 1.0, samples)  # smooth_path's curve parameters
+    if cost is None:
+        cost = jnp.zeros((0, 0), jnp.float32)  # a binary map: the kernel reads no costs
+    elif jnp.shape(cost) != occ.shape:
+        raise ValueError(f"cost must have the map's shape {occ.shape}, got {jnp.shape(cost)}")
     out = _call(path.shape[0], int(capacity))(
         occ,
         path,
@@ -139,6 +147,8 @@ def trajectory(
         f32(trim),
         f32(spacing),
         t,
+        f32(cost),
+        f32(tolerance),
         mode=np.int64(MODES.index(mode)),
         clear_cap=np.float32(-1.0 if clear_cap is None else clear_cap),
     )
@@ -193,6 +203,8 @@ def path_stage(
     clear_cap: float | None = None,
     mode: str = "segmented",
     backend: str = "auto",
+    cost: Float[Array, "H W"] | None = None,
+    tolerance: Float[ArrayLike, ""] | float = 0.0,
 ) -> PathStage:
     """The path stage that ``backend`` selects (:func:`jaxplan.backend.pick`): :func:`trajectory` or
     :func:`jaxplan.path.prune_path`, :func:`jaxplan.path.smooth_path` and
@@ -208,17 +220,27 @@ def path_stage(
         capacity: trajectory rows, static.
         samples: points per turn curve, static.
         clear_cap: static bound of the clearance checks, or ``None`` (exact).
-        mode: ``"segmented"``, ``"global"`` (the JAX code whatever ``backend``) or ``"none"``.
+        mode: ``"segmented"``, ``"global"`` (the JAX code whatever ``backend``; not on cost
+            maps) or ``"none"``.
         backend: ``"auto"``, ``"native"`` or ``"jax"``.
+        cost: ``(H, W)`` float32 cell costs (``inf`` lethal, which ``occ`` must hold as
+            obstacles; values below ``2**-126`` as ``0``, :func:`jaxplan.grid.cost_inputs`),
+            or ``None`` for a binary map: shortcuts and turn curves then cost at most
+            ``1 + tolerance`` times what they replace (:func:`jaxplan.path.prune_path`,
+            :func:`jaxplan.path.smooth_path`).
+        tolerance: ``()`` that fraction (may be traced).
 
     Returns:
         A :class:`PathStage`.
     """
     kw = dict(samples=samples, clear_cap=clear_cap, mode=mode)
     if _native_runs(backend, mode):
-        return trajectory(occ, path, path_len, clearance, trim, spacing, capacity=capacity, **kw)
-    pr = prune_path(occ, path, path_len, clearance, clear_cap)
-    sm = smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw)
+        return trajectory(
+            occ, path, path_len, clearance, trim, spacing, capacity=capacity, cost=cost, tolerance=tolerance, **kw
+        )
+    ckw = {} if cost is None else dict(cost=cost, tolerance=tolerance)
+    pr = prune_path(occ, path, path_len, clearance, clear_cap, **ckw)
+    sm = smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw, **ckw)
     return PathStage(pr, sm.n_fallback, resample(sm.points, sm.n_points, spacing, capacity))
 
 

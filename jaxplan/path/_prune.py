@@ -10,7 +10,9 @@ import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from jaxplan._f32 import rounded
 from jaxplan.path._clearance import segment_free
+from jaxplan.path._costs import move_costs, segment_cost
 
 
 class PrunedPath(NamedTuple):
@@ -34,6 +36,17 @@ def _compact(points: Int[Array, "P 2"], keep: Bool[Array, "P"]):
     return out, jnp.sum(keep).astype(jnp.int32)
 
 
+def _collinear_keep(path: Int[Array, "P 2"], n: Int[Array, ""]) -> Bool[Array, "P"]:
+    """The rows of a grid path that :func:`remove_collinear` keeps."""
+    p = path.shape[0]
+    i = jnp.arange(p)
+    prev = path[jnp.clip(i - 1, 0, p - 1)]
+    nxt = path[jnp.clip(i + 1, 0, p - 1)]
+    straight = jnp.all((path - prev) == (nxt - path), axis=-1)
+    interior = (i > 0) & (i < n - 1)
+    return (i < n) & ~(interior & straight)
+
+
 @jax.jit
 def remove_collinear(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> PrunedPath:
     """Drop interior nodes where the grid path goes straight on (same move in and out).
@@ -52,15 +65,7 @@ def remove_collinear(path: Int[Array, "P 2"], path_len: Int[Array, ""]) -> Prune
     [[0, 0], [0, 2], [1, 3]]
     """
     path = jnp.asarray(path, jnp.int32)
-    n = jnp.asarray(path_len, jnp.int32)
-    p = path.shape[0]
-    i = jnp.arange(p)
-    prev = path[jnp.clip(i - 1, 0, p - 1)]
-    nxt = path[jnp.clip(i + 1, 0, p - 1)]
-    straight = jnp.all((path - prev) == (nxt - path), axis=-1)
-    interior = (i > 0) & (i < n - 1)
-    keep = (i < n) & ~(interior & straight)
-    out, cnt = _compact(path, keep)
+    out, cnt = _compact(path, _collinear_keep(path, jnp.asarray(path_len, jnp.int32)))
     return PrunedPath(out, cnt)
 
 
@@ -70,6 +75,10 @@ def shortcut(
     n_nodes: Int[Array, ""],
     clearance: Float[ArrayLike, ""] | float = 0.0,
     clear_cap: float | None = None,
+    *,
+    cost: Float[Array, "H W"] | None = None,
+    node_costs: Float[Array, "P"] | None = None,
+    tolerance: Float[ArrayLike, ""] | float = 0.0,
 ) -> PrunedPath:
     """Greedy line-of-sight shortcutting: drop node ``i`` when the last kept node sees ``i + 1``.
 
@@ -77,12 +86,21 @@ def shortcut(
     ``lax.while_loop``, each iteration one :func:`segment_free` test; under ``vmap`` the
     batch runs until its longest path is done, not for the whole capacity ``P``).
 
+    On a cost map (``cost`` and ``node_costs`` given) a shortcut must also cost no more than
+    ``(1 + tolerance)`` times the path it replaces: ``segment_cost(last, i + 1) <=
+    (1 + tolerance) * (node_costs[i + 1] - node_costs[last])``, so the pruned path costs at
+    most ``1 + tolerance`` times the path it prunes.
+
     Args:
         occ: the map used for line of sight, ``(H, W)`` bool.
         nodes: ``(P, 2)`` int nodes, -1 padded.
         n_nodes: ``()`` the number of valid nodes.
         clearance: ``()`` distance a shortcut keeps from every obstacle square.
         clear_cap: static bound above ``clearance`` (:func:`segment_free`), or ``None``.
+        cost: ``(H, W)`` float32 cell costs, or ``None`` (line of sight only).
+        node_costs: ``(P,)`` the path's integrated cost from its start to each node (for
+            the nodes of a grid path, its :func:`move_costs` at their cells).
+        tolerance: ``()`` the cost a shortcut may add, as a fraction of what it replaces.
 
     Returns:
         A :class:`PrunedPath` of capacity ``P``.
@@ -91,11 +109,17 @@ def shortcut(
     n = jnp.asarray(n_nodes, jnp.int32)
     p = nodes.shape[0]
     pts = nodes.astype(jnp.float32)
+    if cost is not None:
+        factor = jnp.float32(1.0) + jnp.asarray(tolerance, jnp.float32)
 
     def body(i, carry):
         keep, last = carry
         interior = (i > 0) & (i < n - 1)
-        sees = segment_free(occ, pts[last], pts[jnp.minimum(i + 1, p - 1)], clearance, clear_cap)
+        j = jnp.minimum(i + 1, p - 1)
+        sees = segment_free(occ, pts[last], pts[j], clearance, clear_cap)
+        if cost is not None:
+            budget = rounded(factor * (node_costs[j] - node_costs[last]))
+            sees = sees & (segment_cost(cost, pts[last], pts[j]) <= budget)
         drop = interior & sees
         keep = keep.at[i].set((i < n) & ~drop)
         last = jnp.where(interior & ~drop, i, last)
@@ -120,8 +144,16 @@ def prune_path(
     path_len: Int[Array, ""],
     clearance: Float[ArrayLike, ""] | float = 0.0,
     clear_cap: float | None = None,
+    *,
+    cost: Float[Array, "H W"] | None = None,
+    tolerance: Float[ArrayLike, ""] | float = 0.0,
 ) -> PrunedPath:
     """Redundant-node removal: :func:`remove_collinear`, then :func:`shortcut`.
+
+    On a cost map (``cost``) a shortcut is taken only where it costs at most
+    ``1 + tolerance`` times the part of the grid path it replaces (integrated costs,
+    :func:`segment_cost`); the pruned path then costs at most ``1 + tolerance`` times the
+    grid path's integrated cost (:func:`move_costs`).
 
     Args:
       occ: ``bool[H, W]`` map used for line of sight (the preprocessed search map).
@@ -131,6 +163,9 @@ def prune_path(
         traced). Edges of the original path are kept whatever their clearance.
       clear_cap: static bound above ``clearance``: line of sight is then tested near each
         segment only (:func:`segment_free`), or ``None``.
+      cost: ``(H, W)`` float32 cell costs (``inf`` lethal, which ``occ`` must hold as
+        obstacles), or ``None`` for a binary map.
+      tolerance: ``()`` the cost a shortcut may add, as a fraction of what it replaces.
 
     Returns:
       :class:`PrunedPath` with the same capacity ``P``.
@@ -143,5 +178,14 @@ def prune_path(
       >>> r.nodes[: int(r.n_nodes)].tolist()
       [[0, 0], [0, 2], [3, 3]]
     """
-    r = remove_collinear(path, path_len)
-    return shortcut(occ, r.nodes, r.n_nodes, clearance, clear_cap)
+    if cost is None:
+        r = remove_collinear(path, path_len)
+        return shortcut(occ, r.nodes, r.n_nodes, clearance, clear_cap)
+    path = jnp.asarray(path, jnp.int32)
+    n = jnp.asarray(path_len, jnp.int32)
+    keep = _collinear_keep(path, n)
+    nodes, cnt = _compact(path, keep)
+    along, _ = _compact(move_costs(cost, path, n)[:, None], keep)
+    return shortcut(
+        occ, nodes, cnt, clearance, clear_cap, cost=cost, node_costs=along[:, 0], tolerance=tolerance
+    )

@@ -12,8 +12,9 @@ from jax import lax
 from jax.scipy.special import gammaln, xlogy
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxplan._f32 import menger, norm, rounded
+from jaxplan._f32 import menger, norm, prefix_sums, rounded
 from jaxplan.path._clearance import _clearances, fill_tail
+from jaxplan.path._costs import polyline_cost, segment_cost
 
 
 class SmoothPath(NamedTuple):
@@ -123,46 +124,6 @@ def _gaps(pts: Float[Array, "N 2"]) -> Float[Array, "M"]:
     return _norms(jnp.diff(pts, axis=0))
 
 
-PREFIX_BLOCK = 16
-"""Block length of :func:`prefix_sums`' summation order."""
-
-
-def prefix_sums(x: Float[Array, "*B N"]) -> Float[Array, "*B N"]:
-    """Inclusive prefix sums along the last axis, in one fixed order of float32 additions.
-
-    The order: blocks of :data:`PREFIX_BLOCK` elements are summed left to right on their own;
-    the blocks' totals get the same prefix sums (recursively, until at most one block is
-    left); each element's sum is the sum of the blocks before its own plus its running sum in
-    its block (``0 + s`` in the first block). It is written out as array operations, so every
-    device and the native path kernel add in this order, whatever ``jnp.cumsum`` lowers to
-    (about half its time on XLA's CPU backend).
-
-    Args:
-        x: ``(..., N)`` float32 values.
-
-    Returns:
-        ``(..., N)`` float32 prefix sums.
-
-    >>> import jax.numpy as jnp
-    >>> prefix_sums(jnp.arange(20.0))[-3:].tolist()
-    [153.0, 171.0, 190.0]
-    """
-    x = jnp.asarray(x, jnp.float32)
-    n = x.shape[-1]
-    k = PREFIX_BLOCK
-    if n <= k:
-        out = [x[..., 0]]
-        for i in range(1, n):
-            out.append(out[-1] + x[..., i])
-        return jnp.stack(out, axis=-1)
-    nb = -(-n // k)
-    pad = [(0, 0)] * (x.ndim - 1) + [(0, nb * k - n)]
-    run = prefix_sums(jnp.pad(x, pad).reshape(*x.shape[:-1], nb, k))  # within each block
-    before = prefix_sums(run[..., -1])
-    before = jnp.concatenate([jnp.zeros_like(before[..., :1]), before[..., :-1]], axis=-1)
-    return (before[..., None] + run).reshape(*x.shape[:-1], nb * k)[..., :n]
-
-
 def search_right(s: Float[Array, "Q"], q: Float[Array, "T"]) -> Int[Array, "T"]:
     """``numpy.searchsorted(s, q, side="right")`` by one fixed binary search (for a sorted
     ``s`` the same index; for an ``s`` not quite sorted, as prefix sums of non-negative
@@ -198,7 +159,13 @@ def _curve_clear(occ, pts, clearance, cap):
     return jnp.all(_clearances(occ, pts, cap) > clearance + margin)
 
 
-def _segmented(occ, key, n, clearance, trim, samples, cap):
+def _curve_cheap(cost, curve, pa, node, pc, factor):
+    """The sampled turn curve costs at most ``factor`` times the straight A -> node -> C."""
+    straight = segment_cost(cost, pa, node) + segment_cost(cost, node, pc)
+    return polyline_cost(cost, curve, curve.shape[0]) <= rounded(factor * straight)
+
+
+def _segmented(occ, key, n, clearance, trim, samples, cap, cost=None, tolerance=0.0):
     p = key.shape[0]
     i = jnp.arange(p)
     prev = key[jnp.clip(i - 1, 0, p - 1)]
@@ -221,9 +188,14 @@ def _segmented(occ, key, n, clearance, trim, samples, cap):
     interior = (i > 0) & (i < n - 1)
 
     # only the n - 2 real turns are checked (under vmap: until the longest path is done)
+    factor = jnp.float32(1.0) + jnp.asarray(tolerance, jnp.float32)
+
     def check(c):
         j, ok = c
-        return j + 1, ok.at[j].set(_curve_clear(occ, curve[j], clearance, cap))
+        ok_j = _curve_clear(occ, curve[j], clearance, cap)
+        if cost is not None:
+            ok_j = ok_j & _curve_cheap(cost, curve[j], pa[j], key[j], pc[j], factor)
+        return j + 1, ok.at[j].set(ok_j)
 
     _, ok = lax.while_loop(lambda c: c[0] < n - 1, check, (jnp.int32(1), jnp.zeros((p,), bool)))
     ok = ok & interior
@@ -245,8 +217,16 @@ def smooth_path(
     mode: str = "segmented",
     samples: int = 16,
     clear_cap: float | None = None,
+    cost: Float[Array, "H W"] | None = None,
+    tolerance: Float[ArrayLike, ""] | float = 0.0,
 ) -> SmoothPath:
     """Smooth key nodes into a dense polyline (see the module docstring for the checks).
+
+    On a cost map (``cost``) a turn's curve must also cost no more than ``1 + tolerance``
+    times the straight ``A -> node -> C`` it replaces: the integrated cost of the polyline
+    through its samples (:func:`polyline_cost`, which measures steps up to a cell in each
+    axis: a turn whose samples lie further apart stays sharp) against that of the two
+    straight legs (:func:`segment_cost`).
 
     Args:
       occ: ``bool[H, W]`` map whose obstacle squares the curve must keep clear of.
@@ -263,6 +243,9 @@ def smooth_path(
         which gives the same answer whenever ``clearance + trim / (samples - 1)`` (the
         threshold plus the largest half gap between samples) is below it, and otherwise
         keeps the turn sharp (never accepts a curve the exact check would refuse).
+      cost: ``(H, W)`` float32 cell costs (``inf`` lethal, which ``occ`` must hold as
+        obstacles), or ``None`` for a binary map; modes ``"segmented"`` and ``"none"``.
+      tolerance: ``()`` the cost a turn's curve may add, as a fraction of what it replaces.
 
     Returns:
       :class:`SmoothPath` with ``Q = 2 + (P - 2) * samples`` points.
@@ -277,6 +260,8 @@ def smooth_path(
     """
     if mode not in ("segmented", "global", "none"):
         raise ValueError(f"mode must be 'segmented', 'global' or 'none', got {mode!r}")
+    if cost is not None and mode == "global":
+        raise ValueError("the global curve is not checked against costs: use mode 'segmented' on cost maps")
     occ = jnp.asarray(occ, bool)
     n = jnp.asarray(n_nodes, jnp.int32)
     key = fill_tail(nodes, n)
@@ -288,7 +273,9 @@ def smooth_path(
         dense = jnp.concatenate([key, jnp.broadcast_to(key[-1:], (q - p, 2))], axis=0)
         no = jnp.zeros((p,), bool)
         return SmoothPath(fill_tail(dense, n), n, no, jnp.int32(0), jnp.bool_(False))
-    dense, n_dense, ok, n_fail = _segmented(occ, key, n, clearance, trim, samples, clear_cap)
+    if cost is not None:
+        cost = jnp.asarray(cost, jnp.float32)
+    dense, n_dense, ok, n_fail = _segmented(occ, key, n, clearance, trim, samples, clear_cap, cost, tolerance)
     if mode == "segmented":
         return SmoothPath(fill_tail(dense, n_dense), n_dense, ok, n_fail, jnp.bool_(False))
     q = dense.shape[0]
