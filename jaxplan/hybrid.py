@@ -93,7 +93,7 @@ _SEARCH_DEFAULTS = SearchConfig()
 class HybridConfig(NamedTuple):
     """Static configuration of the fusion planner (hashable).
 
-    ``heuristic``, ``diagonal``, ``max_path`` and ``backend`` are the A* options of
+    ``heuristic``, ``diagonal``, ``max_path``, ``backend`` and ``cost_rule`` are the A* options of
     :class:`~jaxplan.search.SearchConfig` (same defaults); :attr:`search` is that
     config, which :func:`prepare` passes to the search. ``backend`` is the fusion's for both
     stages (:mod:`jaxplan.backend`): the search's, and the rollouts' unless ``apf.backend``
@@ -114,6 +114,9 @@ class HybridConfig(NamedTuple):
     clear_cap: float = 2.0  # smoothing checks clearance within this distance (path.smooth_path)
     backend: str = _SEARCH_DEFAULTS.backend  # "auto" (the native CPU kernels when installed),
     #   "native" or "jax": the search's, and the rollouts' unless apf.backend is not "auto"
+    cost_rule: str = _SEARCH_DEFAULTS.cost_rule  # SearchConfig.cost_rule: a move's cost on cost maps
+    cost_tolerance: float = 0.0  # cost maps: shortcuts and turn curves cost at most
+    #   1 + this times what they replace (jaxplan.path.path_stage)
 
     @property
     def search(self) -> SearchConfig:
@@ -123,7 +126,11 @@ class HybridConfig(NamedTuple):
         'octile'
         """
         return search_config(
-            heuristic=self.heuristic, diagonal=self.diagonal, max_path=self.max_path, backend=self.backend
+            heuristic=self.heuristic,
+            diagonal=self.diagonal,
+            max_path=self.max_path,
+            backend=self.backend,
+            cost_rule=self.cost_rule,
         )
 
     def traj_capacity(self, shape: tuple[int, int]) -> int:
@@ -264,6 +271,12 @@ def _moving(moving_ends, moving_speed):
     return apf.no_moving(moving_ends, moving_speed)
 
 
+def _obstacles(occ, cost):
+    """The static obstacles: the map's, and on a cost map its lethal cells."""
+    occ = jnp.asarray(occ, bool)
+    return occ if cost is None else grid.cost_obstacles(occ, cost)
+
+
 def trajectory_stage(
     search_occ: Bool[Array, "H W"],
     path: Int[Array, "P 2"],
@@ -272,6 +285,7 @@ def trajectory_stage(
     config: HybridConfig = DEFAULT_CONFIG,
     *,
     backend: str | None = None,
+    cost: Float[Array, "H W"] | None = None,
 ) -> jpath.PathStage:
     """The part of :func:`prepare` after the search: pruning, smoothing and trajectory points
     of one grid path (:func:`jaxplan.path.path_stage` with the config's options;
@@ -284,6 +298,8 @@ def trajectory_stage(
         params: the parameters (``clearance``, ``corner_trim`` and ``spacing`` are read).
         config: the static configuration.
         backend: the stage's backend, or ``None`` for ``config.backend``.
+        cost: ``(H, W)`` float32 cell costs as :func:`jaxplan.grid.cost_inputs` reads them
+            (shortcuts and curves held to ``config.cost_tolerance``), or ``None``.
 
     Returns:
         A :class:`jaxplan.path.PathStage` with
@@ -301,6 +317,8 @@ def trajectory_stage(
         clear_cap=config.clear_cap,
         mode=config.smoothing,
         backend=config.backend if backend is None else backend,
+        cost=cost,
+        tolerance=config.cost_tolerance,
     )
 
 
@@ -311,6 +329,7 @@ def prepare(
     params: HybridParams,
     *,
     config: HybridConfig = DEFAULT_CONFIG,
+    cost: Float[Array, "H W"] | None = None,
 ) -> HybridPlan:
     """Stages 1-5 of the pipeline (preprocessing, A*, pruning, smoothing, trajectory points).
 
@@ -323,6 +342,7 @@ def prepare(
         goal: ``(2,)`` int ``(row, col)``.
         params: the parameters (its search and smoothing fields).
         config: the static configuration.
+        cost: ``(H, W)`` float32 cell costs (a cost map, :func:`hybrid_plan`), or ``None``.
 
     Returns:
         The :class:`HybridPlan`: search status and path ``(max_path, 2)``, key nodes,
@@ -333,17 +353,21 @@ def prepare(
     goal = jnp.asarray(goal, jnp.int32)
     scfg = config.search
     cap_path = scfg.path_capacity(occ.shape)
-    occ_inf = grid.inflate(occ, config.robot_radius)
-    if not config.close_concave:
+    costs = None if cost is None else grid.cost_inputs(occ, cost)
+    occ_inf = grid.inflate(occ if costs is None else costs.obstacles, config.robot_radius)
+    if not config.close_concave or costs is not None:  # no closing on cost maps
         search_occ = occ_inf
     else:  # the same mask from the native kernel or the JAX closing
         search_occ = grid.closed_map(
             occ_inf, start, goal, max_pocket=config.max_pocket, backend=config.backend
         )
-    res = search_core(search_occ, start, goal, w=params.w, config=scfg._replace(max_path=cap_path))
-    pr, n_sharp, tr = trajectory_stage(search_occ, res.path, res.path_len, params, config)
+    c = None if costs is None else costs.cost
+    res = search_core(search_occ, start, goal, w=params.w, cost=c, config=scfg._replace(max_path=cap_path))
+    pr, n_sharp, tr = trajectory_stage(search_occ, res.path, res.path_len, params, config, cost=c)
     valid = ranges_valid(RANGES, params, finite=True)
     valid = valid & (jnp.asarray(params.clearance, jnp.float32) < config.clear_cap)
+    if costs is not None:
+        valid = valid & costs.valid
     return HybridPlan(
         search_status=jnp.where(valid, res.status, Status.INVALID_INPUT).astype(jnp.int32),
         search_cost=res.cost,
@@ -390,8 +414,10 @@ def follow(
     moving_speed: Float[Array, "M"] | None = None,
     *,
     config: HybridConfig = DEFAULT_CONFIG,
+    cost: Float[Array, "H W"] | None = None,
 ) -> apf.Rollout:
-    """Stage 6: the APF rollout along ``plan``'s trajectory points, on the inflated map.
+    """Stage 6: the APF rollout along ``plan``'s trajectory points, on the inflated map
+    (on a cost map, its lethal cells are obstacles too).
 
     A failed search (or an overflowing trajectory) starts the rollout at the goal, so the
     lane ends at step 0; :func:`plan_status` then reports the failure. ``vmap`` over the
@@ -406,12 +432,13 @@ def follow(
         moving_ends: ``(M, 2, 2)`` segment endpoints of moving obstacles, or ``None``.
         moving_speed: ``(M,)`` their speeds, or ``None``.
         config: the static configuration.
+        cost: ``(H, W)`` float32 cell costs (the plan's), or ``None``.
 
     Returns:
         The :class:`~jaxplan.apf.Rollout`.
     """
     moving_ends, moving_speed = _moving(moving_ends, moving_speed)
-    occ_inf = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
+    occ_inf = grid.inflate(_obstacles(occ, cost), config.robot_radius)
     ok = (plan.search_status == Status.OK) & ~plan.traj_overflow
     q0 = jnp.where(ok, jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32)).astype(jnp.float32)
     return apf.rollout_one(
@@ -436,6 +463,7 @@ def check_problem(
     moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
     moving_speed: Real[ArrayLike, "M"] | None = None,
     config: HybridConfig = DEFAULT_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> None:
     """Validate the concrete inputs of :func:`hybrid_plan` (nothing is checked for traced ones).
 
@@ -447,6 +475,7 @@ def check_problem(
         moving_ends: the moving obstacles' segments, or ``None``.
         moving_speed: their speeds, or ``None``.
         config: the static configuration.
+        cost: the cell costs, or ``None``.
 
     Raises:
         ValueError: an input out of range, naming the argument, or a ``robot_radius`` that
@@ -455,9 +484,13 @@ def check_problem(
     apf.check_config(config.apf)
     _ = config.search  # checks the search options (ValueError naming the bad one)
     check_params(params, config)
-    if grid.is_traced(occ, start, goal):
+    if cost is not None:
+        check_cost_options(config)
+    if grid.is_traced(occ, start, goal, cost):
         return
     occ_np = grid.as_occupancy(occ)
+    if cost is not None:  # the lethal cells are obstacles (the start and goal must be free)
+        occ_np = occ_np | np.isinf(grid.as_costs(cost, occ_np.shape))
     grid.check_cell(occ_np, start, "start")
     grid.check_cell(occ_np, goal, "goal")
     if config.robot_radius >= 1:
@@ -465,6 +498,26 @@ def check_problem(
     apf.check_inputs(
         occ_np, np.asarray(start), np.asarray(goal), params.apf, moving_ends, moving_speed, config.apf
     )
+
+
+def check_cost_options(config: HybridConfig) -> None:
+    """Raise ``ValueError`` for options the fusion does not run on cost maps: a negative or
+    non-finite ``cost_tolerance``, or ``smoothing="global"`` (its curve is not checked
+    against costs).
+
+    Args:
+        config: the static configuration.
+
+    Raises:
+        ValueError: naming the option.
+    """
+    tol = config.cost_tolerance
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (0.0 <= float(tol) < float("inf")):
+        raise ValueError(f"HybridConfig.cost_tolerance must be a finite number >= 0, got {tol!r}")
+    if config.smoothing == "global":
+        raise ValueError(
+            "smoothing 'global' is not checked against costs: use 'segmented' or 'none' on cost maps"
+        )
 
 
 def hybrid_plan(
@@ -476,6 +529,7 @@ def hybrid_plan(
     moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: HybridConfig = DEFAULT_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> HybridResult:
     """A* + pruning + Bezier + trajectory points + APF rollout (the paper's fusion) on one map.
 
@@ -490,6 +544,15 @@ def hybrid_plan(
         obstacles, park the unused ones far off the map.
       moving_speed: ``(M,)`` their speeds in cells per time unit.
       config: :class:`HybridConfig` (static).
+      cost: a cost map, ``(H, W)`` float32 cell costs (:mod:`jaxplan.grid`'s cost model:
+        ``+inf`` lethal, every other cost ``>= 0``; batched like ``occ`` under ``vmap``), or
+        ``None`` for a binary map. The lethal cells are obstacles of every stage (grown by
+        ``robot_radius``); the search runs on the costs (``config.cost_rule``) without the
+        concave closing; shortcuts and turn curves cost at most ``1 + config.cost_tolerance``
+        times what they replace (:func:`jaxplan.path.path_stage`); the rollout is the same
+        APF, repelled by the lethal cells as by obstacles. ``search_cost`` is then the A*
+        path's summed move costs; :func:`jaxplan.path.polyline_cost` gives the trajectory's
+        integrated cost (:func:`jaxplan.metrics.plan_metrics` reports it).
 
     Returns:
       A :class:`HybridResult`: the overall ``status`` and the search's, the A* path
@@ -512,9 +575,9 @@ def hybrid_plan(
       >>> int(res.status), int(res.search_status)
       (0, 0)
     """
-    check_problem(occ, start, goal, params, moving_ends, moving_speed, config)
-    if grid.is_traced(occ, start, goal, params, moving_ends, moving_speed):
-        return _hybrid(occ, start, goal, params, moving_ends, moving_speed, config=config)
+    check_problem(occ, start, goal, params, moving_ends, moving_speed, config, cost)
+    if grid.is_traced(occ, start, goal, params, moving_ends, moving_speed, cost):
+        return _hybrid(occ, start, goal, params, moving_ends, moving_speed, cost, config=config)
     # concrete inputs run one compiled program (op by op, each operation would compile its
     # own), with fixed dtypes (a Python float and a float32 array are one input type)
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
@@ -523,14 +586,14 @@ def hybrid_plan(
         jnp.asarray(start, jnp.int32),
         jnp.asarray(goal, jnp.int32),
         jax.tree.map(f32, params),
-        *jax.tree.map(f32, (moving_ends, moving_speed)),
+        *jax.tree.map(f32, (moving_ends, moving_speed, cost)),
         config=config,
     )
 
 
-def _hybrid(occ, start, goal, params, moving_ends, moving_speed, *, config):
-    pl = prepare(occ, start, goal, params, config=config)
-    ro = follow(occ, start, goal, pl, params.apf, moving_ends, moving_speed, config=config)
+def _hybrid(occ, start, goal, params, moving_ends, moving_speed, cost=None, *, config):
+    pl = prepare(occ, start, goal, params, config=config, cost=cost)
+    ro = follow(occ, start, goal, pl, params.apf, moving_ends, moving_speed, config=config, cost=cost)
     return combine(pl, ro)
 
 
@@ -576,6 +639,7 @@ def apf_plan(
     moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: HybridConfig | apf.APFConfig = DEFAULT_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> apf.Rollout:
     """APF alone (no search, no trajectory points) on the inflated map.
 
@@ -591,6 +655,9 @@ def apf_plan(
       moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
       moving_speed: ``(M,)`` their speeds, or ``None``.
       config: :class:`HybridConfig` (its ``apf`` part and ``robot_radius``) or an APF config.
+      cost: a cost map, ``(H, W)`` float32 cell costs (:func:`hybrid_plan`), or ``None``: the
+        APF reads its lethal cells as obstacles and nothing else of it (it has no path cost
+        to weigh; :func:`jaxplan.path.polyline_cost` measures the run's integrated cost).
 
     Returns:
       The :class:`~jaxplan.apf.Rollout` of the run.
@@ -610,10 +677,13 @@ def apf_plan(
         acfg, radius = config.rollouts, config.robot_radius
     else:
         acfg, radius = config, 0.0
-    if grid.is_traced(occ):
-        occ_inf = grid.inflate(jnp.asarray(occ, bool), radius)
+    if grid.is_traced(occ, cost):
+        occ_inf = grid.inflate(_obstacles(occ, cost), radius)
     else:  # refuses ambiguous maps (e.g. an image) and a radius leaving no free cell at the door
-        occ_inf = grid.inflate_checked(grid.as_occupancy(occ), radius, "robot_radius")
+        occ_np = grid.as_occupancy(occ)
+        if cost is not None:
+            occ_np = occ_np | np.isinf(grid.as_costs(cost, occ_np.shape))
+        occ_inf = grid.inflate_checked(occ_np, radius, "robot_radius")
     return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)
 
 
@@ -623,6 +693,7 @@ __all__ = [
     "HybridPlan",
     "HybridResult",
     "apf_plan",
+    "check_cost_options",
     "check_params",
     "check_problem",
     "combine",

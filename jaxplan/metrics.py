@@ -28,7 +28,7 @@ import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxplan import apf
+from jaxplan import apf, grid
 from jaxplan import path as jpath
 from jaxplan.hybrid import HybridPlan, HybridResult
 
@@ -225,6 +225,7 @@ def plan_metrics(
     turn_tol: float = 1e-3,
     clear_cap: float | None = None,
     backend: str = "auto",
+    cost: Float[Array, "H W"] | None = None,
 ) -> dict[str, Array]:
     """Metrics of the stage before the rollout.
 
@@ -236,12 +237,16 @@ def plan_metrics(
         backend: where the trajectory's clearance is computed (:data:`jaxplan.backend.BACKENDS`,
             kernel ``"trajectory"``): the native kernel
             or the JAX code (:func:`jaxplan.path.trajectory_clearance`), the same value.
+        cost: the cell costs the plan was made on (a cost map), or ``None``.
 
     Returns:
-        ``{name: ()}``: ``search_status``, ``search_cost`` (A* path length), ``expanded``,
-        ``generated``, ``grid_nodes``, ``key_nodes``, ``traj_nodes`` and the geometry of the
-        trajectory points (``traj_length``, ``traj_turns``, ``traj_turn_angle``,
-        ``traj_max_curvature``, ``traj_min_clearance``).
+        ``{name: ()}``: ``search_status``, ``search_cost`` (A* path length; on a cost map its
+        summed move costs), ``expanded``, ``generated``, ``grid_nodes``, ``key_nodes``,
+        ``traj_nodes`` and the geometry of the trajectory points (``traj_length``,
+        ``traj_turns``, ``traj_turn_angle``, ``traj_max_curvature``, ``traj_min_clearance``);
+        on a cost map also ``traj_cost``, the trajectory's integrated cost
+        (:func:`jaxplan.path.polyline_cost` of the points; ``nan`` if their spacing exceeds a
+        cell).
     """
     m_tr = path_metrics(occ, plan.traj_points, plan.n_traj, turn_tol, clear_cap, with_clearance=False)
     clear = jpath.trajectory_clearance(occ, plan.traj_points, plan.n_traj, clear_cap, backend=backend)
@@ -259,7 +264,13 @@ def plan_metrics(
         traj_turn_angle=m_tr.total_turn,
         traj_max_curvature=m_tr.max_curvature,
         traj_min_clearance=m_tr.min_clearance,
+        **({} if cost is None else {"traj_cost": _traj_cost(occ, cost, plan)}),
     )
+
+
+def _traj_cost(occ, cost, plan):
+    c = grid.cost_inputs(occ, cost).cost  # the reading the plan was made with
+    return jpath.polyline_cost(c, plan.traj_points, plan.n_traj)
 
 
 def rollout_metrics(ro: apf.Rollout) -> dict[str, Array]:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from jaxplan import apf, baselines, grid, hybrid, metrics
+from jaxplan import path as jpath
 from jaxplan.maps import read_document
 from jaxplan.memory import check_budget, named_oom, plan_bytes
 from jaxplan.search import astar, default_max_path, path_cost
@@ -414,6 +415,12 @@ def _compiled(kind: str, config) -> _Stage:
         )
     if kind == "prepare":
         return _Stage(key, lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), named=False)
+    if kind == "prepare_cost":
+        return _Stage(
+            key, lambda o, s, g, p, c: hybrid.prepare(o, s, g, p, config=config, cost=c), named=False
+        )
+    if kind == "polyline_cost":
+        return _Stage(key, lambda c, pts, n: jpath.polyline_cost(c, pts, n), named=False)
     if kind == "follow":
 
         def follow(o, s, g, pl, p, me, ms):  # the inflated map too: one program less to load
@@ -491,10 +498,14 @@ def plan_one(
             e.g. :func:`jaxplan.presets.load`); ``w`` replaces its ``w``.
         cost: a cost map, ``(H, W)`` float32 cell costs (``+inf`` lethal; e.g.
             :func:`jaxplan.maps.cell_costs` of a layer read by :func:`jaxplan.maps.read_costmap`),
-            or ``None``. The ``"astar"`` planner only (``ValueError`` for the others): the
-            search runs on the costs (the robot radius grows the lethal cells too), the
-            report's ``cost`` and ``metrics["integrated_cost"]`` are the path's summed move costs and
-            ``metrics["length"]`` its length.
+            or ``None``. The lethal cells are obstacles for every planner (grown by the robot
+            radius). ``"astar"``: the search runs on the costs, the report's ``cost`` and
+            ``metrics["integrated_cost"]`` are the path's summed move costs and
+            ``metrics["length"]`` its length. ``"hybrid"``: the fusion on the costs
+            (:func:`jaxplan.hybrid.hybrid_plan`'s ``cost``); ``"apf"``: the APF, which reads only
+            the lethal cells. For both, ``metrics["integrated_cost"]`` is the executed
+            trajectory's integrated cost (:func:`jaxplan.path.polyline_cost`), beside the
+            plan's ``traj_cost`` (hybrid). The baselines do not plan on costs (``ValueError``).
         cost_rule: the cost model's rule, ``"mean"`` or ``"entered"`` (:mod:`jaxplan.grid`).
 
     Returns:
@@ -519,8 +530,8 @@ def plan_one(
     occ = grid.as_occupancy(occ)
     h, w_ = occ.shape
     if cost is not None:
-        if planner != "astar":
-            raise ValueError(f"cost maps are planned by the astar planner only, not {planner!r}")
+        if planner in BASELINES:
+            raise ValueError(f"the {planner} baseline does not plan on cost maps; use astar, hybrid or apf")
         grid.check_choice(cost_rule, grid.COST_RULES, "cost_rule")
         cost = grid.as_costs(cost, occ.shape)
         occ = occ | np.isinf(cost)  # lethal cells are obstacles, grown by the robot radius
@@ -575,30 +586,49 @@ def plan_one(
             acfg = cfg.apf._replace(max_steps=int(steps))
             ro, m = _compiled("apf", acfg)(used, s, g, params.apf, me, ms)
             m = {k: _py(v) for k, v in m.items()}
+            if cost is not None:
+                m["integrated_cost"] = _integrated(cost, ro.traj, ro.n_points)
             pts = np.asarray(ro.traj)[: int(ro.n_points)]
             return PlanReport(
-                planner, int(ro.status), m["length"], pts, np.zeros((0, 2)), m, used, int(steps)
+                planner, int(ro.status), m["length"], pts, np.zeros((0, 2)), m, used, int(steps), costs=cost
             )
         s, g = np.asarray(start), np.asarray(goal)
-        hybrid.check_problem(occ, s, g, params, moving_ends, moving_speed, cfg)
+        if cost is not None:
+            cfg = cfg._replace(cost_rule=cost_rule)
+        hybrid.check_problem(occ, s, g, params, moving_ends, moving_speed, cfg, cost)
         me, ms = apf.no_moving(moving_ends, moving_speed)
-        pl = _compiled("prepare", cfg)(occ, s, g, params)
+
+        def prepare(cfg):
+            if cost is None:
+                return _compiled("prepare", cfg)(occ, s, g, params)
+            return _compiled("prepare_cost", cfg)(occ, s, g, params, cost)
+
+        pl = prepare(cfg)
         if int(pl.search_status) == Status.PATH_OVERFLOW and max_path is None and cap_path < h * w_:
             cap_path = h * w_  # the path did not fit the default buffer: once more, with room for any
             within_budget(cap_path, 0)
             cfg = cfg._replace(max_path=cap_path)
-            pl = _compiled("prepare", cfg)(occ, s, g, params)
+            pl = prepare(cfg)
         steps = max_steps or step_cap(float(pl.traj_length), step)
         within_budget(cap_path, steps)
         cfg = cfg._replace(apf=cfg.apf._replace(max_steps=int(steps)))
         (res, used), m = _compiled("follow", cfg)(occ, s, g, pl, params.apf, me, ms)
         used = np.asarray(used)
         m = {k: _py(v) for k, v in m.items()}
+        if cost is not None:  # the lethal cells are in occ: the rollout needs no costs
+            m["traj_cost"] = _integrated(cost, res.traj_points, res.n_traj)
+            m["integrated_cost"] = _integrated(cost, res.rollout.traj, res.rollout.n_points)
         pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
         plan_pts = np.asarray(res.traj_points)[: int(res.n_traj)]
         return PlanReport(
-            planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used, int(steps)
+            planner, int(res.status), float(res.search_cost), pts, plan_pts, m, used, int(steps), costs=cost
         )
+
+
+def _integrated(cost, points, n) -> float:
+    """The integrated cost of the first ``n`` points (:func:`jaxplan.path.polyline_cost`)."""
+    c = np.where(cost < grid.SMALLEST_COST, np.float32(0.0), cost)  # grid.cost_inputs' reading
+    return float(_compiled("polyline_cost", None)(c, points, np.int32(n)))
 
 
 def _plan_astar(

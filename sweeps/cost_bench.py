@@ -19,6 +19,10 @@ Each round times every planner on all the maps, interleaved; medians of the roun
 ratio is the median of the per-round ratios (> 1: jaxplan faster), wall and process CPU time.
 ``--sweep`` adds the cost-scale sweep: 1,000 maps of 32 x 32 x 64 scales ``alpha`` in
 ``cost = 1 + alpha * layer``, one ``jit(vmap(vmap(astar)))`` call on the native kernel.
+``--fusion-sweep`` the same sweep of the fusion (``jit(vmap(vmap(hybrid_plan)))`` with
+``cost=``: A*, pruning and smoothing on the costs, the APF rollout; Table 3 gains, rollouts
+capped at 1,500 steps, nothing recorded, the native kernels), with its success rate and the
+trajectories' integrated cost and length per scale.
 """
 
 from __future__ import annotations
@@ -115,11 +119,58 @@ def sweep(n_maps: int, n_scales: int, repeats: int) -> dict:
     }
 
 
+def fusion_sweep(n_maps: int, n_scales: int, repeats: int, size: int = 32) -> dict:
+    """The cost-scale sweep of the fusion: ``n_maps`` x ``n_scales`` plans in one call."""
+    from jaxplan import apf, hybrid, metrics
+    from jaxplan.maps import cell_costs
+
+    occ, _, s, g, layer = cost_set(size, n_maps, 7)
+    alphas = jnp.linspace(0.0, 50.0, n_scales)
+    cfg = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=1500, record="none"), backend="native")
+    params = hybrid.default_params()
+
+    def one(o, lay, st, gl, a):
+        c = cell_costs(lay, a)
+        r = hybrid.hybrid_plan(o, st, gl, params, config=cfg, cost=c)
+        m = metrics.plan_metrics(o, r, backend="native", cost=c)
+        return r.status, m["traj_cost"], m["traj_length"]
+
+    fn = jax.jit(jax.vmap(lambda o, lay, st, gl: jax.vmap(lambda a: one(o, lay, st, gl, a))(alphas)))
+    args = (occ, layer, s, g)
+    jax.block_until_ready(fn(*args))  # compile
+    t = timing.measure(lambda: jax.block_until_ready(fn(*args)), repeats=repeats, warmups=0)
+    status, tcost, tlen = (np.asarray(x) for x in fn(*args))
+    ok = status == 0
+    pick = [0, n_scales // 2, n_scales - 1]
+    return {
+        "maps": n_maps,
+        "size": size,
+        "scales": n_scales,
+        "plans": n_maps * n_scales,
+        "seconds": t.median,
+        "seconds_all": list(t.values),
+        "ms_per_plan": t.median / (n_maps * n_scales) * 1e3,
+        "success": float(ok.mean()),
+        "by_scale": [
+            {
+                "alpha": float(alphas[i]),
+                "success": float(ok[:, i].mean()),
+                "traj_length_mean": float(np.mean(tlen[ok[:, i], i])) if ok[:, i].any() else None,
+                "traj_cost_mean": float(np.mean(tcost[ok[:, i], i])) if ok[:, i].any() else None,
+            }
+            for i in pick
+        ],
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None)
     ap.add_argument("--sizes", default="64,256")
     ap.add_argument("--sweep", action="store_true", help="also time the cost-scale sweep")
+    ap.add_argument(
+        "--fusion-sweep", action="store_true", help="also time the cost-scale sweep of the fusion"
+    )
     ap.add_argument("--small", action="store_true", help="tiny sets (a check that it runs)")
     timing.add_options(ap, repeats=7, aliases=("--rounds",))
     args = ap.parse_args(argv)
@@ -149,6 +200,16 @@ def main(argv=None) -> int:
                 f"cost-scale sweep: {sw['maps']} maps 32x32 x {sw['scales']} scales = {sw['searches']} searches"
                 f" in {sw['seconds']:.3f} s ({sw['us_per_search']:.2f} us each); costs monotone in the scale:"
                 f" {sw['monotone']}",
+                flush=True,
+            )
+        if args.fusion_sweep:
+            res["fusion_sweep"] = fw = fusion_sweep(
+                50 if args.small else 1000, 8 if args.small else 64, args.repeats
+            )
+            print(
+                f"fusion cost-scale sweep: {fw['maps']} maps {fw['size']}x{fw['size']} x {fw['scales']} scales ="
+                f" {fw['plans']} plans in {fw['seconds']:.2f} s ({fw['ms_per_plan']:.3f} ms each), success"
+                f" {fw['success']:.3f}; by scale: {fw['by_scale']}",
                 flush=True,
             )
     finish(res, args.out)

@@ -32,22 +32,28 @@ FIELDS = ("nodes", "n_nodes", "n_sharp", "points", "n_points", "length", "curvat
 
 
 @functools.cache
-def stages(capacity, samples=16, clear_cap=2.0, mode="segmented", shared=False):
+def stages(capacity, samples=16, clear_cap=2.0, mode="segmented", shared=False, costs=False):
     """``(jax, native)``: ``jit(vmap(...))`` of the two stages over (occ, path, path_len,
     clearance, trim, spacing), each returning the :data:`FIELDS`; ``shared``: the three
-    parameters are not mapped."""
+    parameters are not mapped; ``costs``: two more arguments, the cell costs (mapped) and the
+    tolerance (mapped unless ``shared``)."""
 
     kw = dict(capacity=capacity, samples=samples, clear_cap=clear_cap, mode=mode)
 
-    def jax_stage(o, path, n, clearance, trim, spacing):  # prune_path, smooth_path, resample
-        r = trajectory.path_stage(o, path, n, clearance, trim, spacing, backend="jax", **kw)
+    def on_costs(c):
+        return dict(cost=c[0], tolerance=c[1]) if c else {}
+
+    def jax_stage(o, path, n, clearance, trim, spacing, *c):  # prune_path, smooth_path, resample
+        r = trajectory.path_stage(o, path, n, clearance, trim, spacing, backend="jax", **kw, **on_costs(c))
         return r.pruned.nodes, r.pruned.n_nodes, r.n_sharp, *r.trajectory
 
-    def native_stage(o, path, n, clearance, trim, spacing):
-        r = trajectory.trajectory(o, path, n, clearance, trim, spacing, **kw)
+    def native_stage(o, path, n, clearance, trim, spacing, *c):
+        r = trajectory.trajectory(o, path, n, clearance, trim, spacing, **kw, **on_costs(c))
         return r.pruned.nodes, r.pruned.n_nodes, r.n_sharp, *r.trajectory
 
     axes = (0, 0, 0) + ((None,) * 3 if shared else (0,) * 3)
+    if costs:
+        axes += (0, None if shared else 0)
     return tuple(jax.jit(jax.vmap(f, in_axes=axes)) for f in (jax_stage, native_stage))
 
 

@@ -102,7 +102,9 @@ def segment_cost(
     return jnp.where(over, jnp.inf, value)
 
 
-def move_costs(cost: Float[Array, "H W"], path: Int[Array, "P 2"], path_len: Int[ArrayLike, ""]) -> Float[Array, "P"]:
+def move_costs(
+    cost: Float[Array, "H W"], path: Int[Array, "P 2"], path_len: Int[ArrayLike, ""]
+) -> Float[Array, "P"]:
     """The integrated cost of a grid path from its start to each of its cells: the prefix sums
     (:func:`jaxplan.path.prefix_sums`' order) of its moves' :func:`segment_cost`, ``0`` at the
     start; cells past ``path_len`` repeat the total.
@@ -145,6 +147,8 @@ def polyline_cost(
     2.0
     """
     cost = jnp.asarray(cost, jnp.float32)
+    if points.shape[0] < 2:
+        return jnp.float32(0.0)
     pts = fill_tail(points, jnp.asarray(n, jnp.int32))
     value, over = jax.vmap(lambda a, b: segment_cost_checked(cost, a, b, int(lines)))(pts[:-1], pts[1:])
     return jnp.where(jnp.any(over), jnp.nan, block_sum(value))

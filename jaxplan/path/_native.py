@@ -236,7 +236,16 @@ def path_stage(
     kw = dict(samples=samples, clear_cap=clear_cap, mode=mode)
     if _native_runs(backend, mode):
         return trajectory(
-            occ, path, path_len, clearance, trim, spacing, capacity=capacity, cost=cost, tolerance=tolerance, **kw
+            occ,
+            path,
+            path_len,
+            clearance,
+            trim,
+            spacing,
+            capacity=capacity,
+            cost=cost,
+            tolerance=tolerance,
+            **kw,
         )
     ckw = {} if cost is None else dict(cost=cost, tolerance=tolerance)
     pr = prune_path(occ, path, path_len, clearance, clear_cap, **ckw)

@@ -9,13 +9,15 @@ the *inner* ones drive the stage run on top of it (the APF rollout: ``k_att``, `
 stage once per (map, outer combination) and every inner combination on its result, so a
 sweep of 4 ``w`` x 64 APF settings runs 4 searches per map, not 256.
 
-The ``astar`` kind also sweeps cost maps: with the static option ``"costs": "inflation"`` each
+The ``astar`` and ``hybrid`` kinds also sweep cost maps: with the static option ``"costs": "inflation"`` each
 map gets nav2's inflation layer around its obstacles (:func:`jaxplan.maps.inflation`, static
 bound ``"max_inflation"`` cells, default 10) and the search runs on the cell costs ``1 +
 cost_scale * layer`` (:func:`jaxplan.maps.cell_costs`); ``cost_scale``, ``inflation_radius``,
 ``inflation_decay`` and ``inscribed_radius`` are outer parameters (traced: new values never
 recompile). The concave closing is off on cost maps (it keeps shortest distances on binary
-maps, not costs), and the metrics add the path's ``length`` beside its summed move ``cost``.
+maps, not costs); the ``astar`` rows add the path's ``length`` beside its summed move ``cost``,
+the ``hybrid`` rows the trajectory's integrated cost ``traj_cost`` (the fusion's shortcuts and
+turn curves held to ``1 + cost_tolerance`` of what they replace, a static option).
 
 ``kind.build(static)`` returns ``fn(occ, start, goal, outer, inner) -> dict``: one map, one
 outer combination (``outer`` maps names to scalars), every inner combination (``inner``
@@ -83,26 +85,32 @@ def search_options(static: dict):
     )
 
 
+def sweep_costs(static: dict, occ, outer: dict):
+    """The cell costs of a sweep's map for one outer combination (``None`` without the static
+    option ``costs``): nav2's inflation layer around ``occ``'s obstacles
+    (:func:`jaxplan.maps.inflation`, bound ``max_inflation``) as ``1 + cost_scale * layer``."""
+    if static.get("costs") is None:
+        return None
+    v = {k: outer.get(k, jnp.float32(d)) for k, d in COST_DEFAULTS.items()}
+    layer = inflation(
+        occ,
+        v["inflation_radius"],
+        v["inflation_decay"],
+        v["inscribed_radius"],
+        max_radius=int(static.get("max_inflation", 10)),
+    )
+    return cell_costs(layer, v["cost_scale"])
+
+
 def _astar_build(static: dict, params: dict):
     config = search_options(static)
     costs = static.get("costs")
     preprocess = bool(static.get("preprocess", costs is None))
-    max_inflation = int(static.get("max_inflation", 10))
 
     def fn(occ, start, goal, outer, inner):
         w = outer.get("w", jnp.float32(0.5))
         occ_s = closed_map(occ, start, goal, backend=config.backend) if preprocess else occ
-        cost = None
-        if costs is not None:
-            v = {k: outer.get(k, jnp.float32(d)) for k, d in COST_DEFAULTS.items()}
-            layer = inflation(
-                occ,
-                v["inflation_radius"],
-                v["inflation_decay"],
-                v["inscribed_radius"],
-                max_radius=max_inflation,
-            )
-            cost = cell_costs(layer, v["cost_scale"])
+        cost = sweep_costs(static, occ, outer)
         res = search_core(occ_s, start, goal, w=w, cost=cost, config=config)
         out = dict(
             status=res.status,
@@ -127,6 +135,12 @@ def _astar_check(params: dict, static: dict) -> None:
     for v in params.get("w", []):
         if not (math.isfinite(v) and 0.0 <= v <= 1.0):
             raise ValueError(f"w must be in [0, 1], got {v!r}")
+    _cost_check(params, static, "preprocess")
+
+
+def _cost_check(params: dict, static: dict, closing: str) -> None:
+    """The cost-map options of a sweep (``closing``: the static option of the concave closing,
+    which cost maps leave off)."""
     costs = static.get("costs")
     swept = sorted(set(params) & set(COST_FIELDS))
     if costs is None:
@@ -137,9 +151,9 @@ def _astar_check(params: dict, static: dict) -> None:
         return
     if costs not in COST_LAYERS:
         raise ValueError(f"static option costs must be one of {list(COST_LAYERS)}, got {costs!r}")
-    if static.get("preprocess"):
+    if static.get(closing):
         raise ValueError(
-            "the concave closing (preprocess) is off on cost maps: it keeps distances, not costs"
+            f"the concave closing ({closing}) is off on cost maps: it keeps distances, not costs"
         )
     cap = static.get("max_inflation", 10)
     if isinstance(cap, bool) or not isinstance(cap, int) or not 0 <= cap <= 64:
@@ -179,12 +193,13 @@ def _hybrid_build(static: dict, params: dict):
     def fn(occ, start, goal, outer, inner):
         base = hybrid.default_params()
         p = base._replace(**{k: v for k, v in outer.items() if k in PLAN_FIELDS})
-        plan = hybrid.prepare(occ, start, goal, p, config=cfg)
-        pm = metrics.plan_metrics(occ, plan, clear_cap=acfg.rho0_max, backend=cfg.backend)
+        cost = sweep_costs(static, occ, outer)
+        plan = hybrid.prepare(occ, start, goal, p, config=cfg, cost=cost)
+        pm = metrics.plan_metrics(occ, plan, clear_cap=acfg.rho0_max, backend=cfg.backend, cost=cost)
         n_in = next(iter(inner.values())).shape[0] if inner else 1
 
         def one(values):
-            ro = hybrid.follow(occ, start, goal, plan, _apf_values(values), config=cfg)
+            ro = hybrid.follow(occ, start, goal, plan, _apf_values(values), config=cfg, cost=cost)
             return dict(status=hybrid.plan_status(plan, ro.status), **metrics.rollout_metrics(ro))
 
         rm = jax.vmap(one)(inner) if inner else jax.tree.map(lambda x: x[None], one({}))
@@ -226,6 +241,9 @@ def _planner_check(kind: str):
         top = {k: np.asarray(v, np.float32) for k, v in params.items() if k in PLAN_FIELDS}
         if kind == "hybrid":
             hybrid.check_params(p._replace(apf=ap, **top), cfg)
+            _cost_check(params, static, "close_concave")
+            if static.get("costs") is not None:
+                hybrid.check_cost_options(cfg)
         else:
             apf.check_params(ap, acfg)
 
@@ -339,10 +357,10 @@ KINDS = {
     ),
     "hybrid": Kind(
         "hybrid",
-        PLAN_FIELDS,
+        PLAN_FIELDS + COST_FIELDS,
         APF_FIELDS,
-        APF_STATIC + HYBRID_STATIC,
-        _defaults(PLAN_FIELDS + APF_FIELDS),
+        APF_STATIC + HYBRID_STATIC + ("costs", "max_inflation"),
+        lambda: {**_defaults(PLAN_FIELDS + APF_FIELDS)(), **COST_DEFAULTS},
         _hybrid_build,
         _planner_check("hybrid"),
     ),
@@ -431,4 +449,5 @@ __all__ = [
     "get_kind",
     "planner_configs",
     "search_options",
+    "sweep_costs",
 ]
