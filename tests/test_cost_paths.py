@@ -112,9 +112,10 @@ def test_lines_overflow_and_polyline_cost():
 # ---------------------------------------------------------------------------------------
 
 
-def cost_problems(seed: int, n: int, shape, kind: str, density: float = 0.15):
+def cost_problems(seed: int, n: int, shape, kind: str, density: float = 0.15, lanes: int = 64):
     """Random maps with costs (lethal cells among them), the searched obstacles (the map's and
-    the lethal cells), the costs as the searches read them and the A* paths on them."""
+    the lethal cells), the costs as the searches read them and the A* paths on them: the
+    first ``lanes`` of ``n`` problems whose search found a path (one batch shape, one program)."""
     occ, start, goal = random_problems(seed, n, shape, density)
     cost = random_costs(seed, occ, kind, lethal=0.03)
     ci = grid.cost_inputs(occ, cost)
@@ -125,7 +126,8 @@ def cost_problems(seed: int, n: int, shape, kind: str, density: float = 0.15):
     res = jax.jit(jax.vmap(lambda o, s, g, c: search_core(o, s, g, 0.5, cost=c, config=cfg)))(
         obst, start, goal, ci.cost
     )
-    keep = free & np.asarray(res.found)
+    keep = np.nonzero(free & np.asarray(res.found))[0][:lanes]
+    assert keep.size == lanes
     return (
         obst[keep],
         np.asarray(ci.cost)[keep],
@@ -190,6 +192,7 @@ def test_stage_never_costs_more_than_its_tolerance(problems, tolerance):
     assert (traj[fine] <= factor * pruned[fine] * (1 + 1e-3)).all()
 
 
+@pytest.mark.slow
 def test_binary_costs_give_the_binary_stage(problems):
     obst, cost, path, plen = problems["uniform"]
     args = stage_args(obst, np.ones_like(cost), path, plen, 0.0)
@@ -219,6 +222,7 @@ def fusion_set(n=24, shape=(20, 26)):
 FUSION = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=600), cost_tolerance=0.05)
 
 
+@pytest.mark.slow
 @needs_native
 def test_hybrid_on_costs_backends_and_batches_agree():
     occ, start, goal, cost = fusion_set()
@@ -268,6 +272,7 @@ def test_hybrid_on_costs_door_and_traced_errors():
     assert int(r.status) == Status.INVALID_INPUT and int(r.rollout.steps) == 0
 
 
+@pytest.mark.slow
 def test_cost_of_ones_gives_the_binary_fusion():
     occ, start, goal, _ = fusion_set(12)
     p = hybrid.default_params()
@@ -281,6 +286,7 @@ def test_cost_of_ones_gives_the_binary_fusion():
     np.testing.assert_allclose(np.asarray(a.search_cost), np.asarray(b.search_cost), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_plan_metrics_report_the_trajectory_cost():
     occ, start, goal, cost = fusion_set(6)
     p = hybrid.default_params()
@@ -291,7 +297,7 @@ def test_plan_metrics_report_the_trajectory_cost():
     assert "traj_cost" not in metrics.plan_metrics(occ[1], r)
 
 
-@pytest.mark.parametrize("planner", ("hybrid", "apf"))
+@pytest.mark.parametrize("planner", (pytest.param("hybrid", marks=pytest.mark.slow), "apf"))
 def test_plan_one_on_costs(planner):
     occ = np.zeros((24, 32), bool)
     occ[4:20, 14] = True
@@ -327,6 +333,7 @@ def test_cli_plan_costs_with_the_fusion(tmp_path, capsys):
     assert "--costs plans with --planner astar, hybrid or apf" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_hybrid_sweep_kind_on_costs():
     from jaxplan.sweep._kinds import check_spec
 

@@ -408,6 +408,7 @@ def _path_cells(rng, occ, kind, p):
 
 CLEARANCES = (0.0, 0.25, 0.5, 1.0, 1.9999999, 2.0, -0.1, np.nan)
 TRIMS = (0.0, 0.5, 2.0, 3.5, 1e6, 1e30, np.inf, -1.0)
+TOLERANCES = (0.0, 0.05, 1e-7, 1.0, 1e30, -0.5, np.nan)
 SPACINGS = (0.3, 0.5, 0.5, 1.0, 1e-3, 1e-30, 1e30, 0.0, -1.0, np.nan)
 
 
@@ -486,6 +487,21 @@ def path_stage_case(draw, layer_name="fast"):
     else:
         arrays.update(clearance=clr, trim=trim, spacing=sp)
     return Case("path_stage", cfg, arrays, "; ".join(x[3] for x in lanes))
+
+
+@st.composite
+def path_stage_cost_case(draw, layer_name="fast"):
+    """A path-stage case on cost maps: :func:`path_stage_case`'s paths with drawn costs (their
+    lethal cells added to the map, as the fusion searches it) and cost tolerances."""
+    case = draw(path_stage_case(layer_name))
+    a = dict(case.arrays)
+    n = len(a["path_len"])
+    a["cost"] = cost_grid(draw, a["occ"].shape[-2:], n)
+    tol = np.array(
+        [draw(st.sampled_from(TOLERANCES)) for _ in range(1 if case.config["shared"] else n)], np.float32
+    )
+    a["table_tolerance" if case.config["shared"] else "tolerance"] = tol[0] if case.config["shared"] else tol
+    return Case("path_stage_cost", case.config, a, case.note)
 
 
 @st.composite
@@ -826,6 +842,7 @@ STRATEGIES = {
     "astar_cost": astar_cost_case,
     "closing": closing_case,
     "path_stage": path_stage_case,
+    "path_stage_cost": path_stage_cost_case,
     "clearance": clearance_case,
     "apf": apf_case,
     "hybrid": hybrid_case,

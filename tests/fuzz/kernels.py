@@ -17,10 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-KERNELS = ("astar", "astar_cost", "closing", "path_stage", "clearance", "apf", "hybrid")
+KERNELS = ("astar", "astar_cost", "closing", "path_stage", "path_stage_cost", "clearance", "apf", "hybrid")
 """The kernels the suite fuzzes (the native side: astar.cc on binary and on cost maps,
-close.cc, trajectory.cc twice, apf.cc and its vector forms (apf_lanes.h at 8 and 16 lanes),
-and all of them through the hybrid planner)."""
+close.cc, trajectory.cc's path stage on binary and on cost maps and its clearance, apf.cc
+and its vector forms (apf_lanes.h at 8 and 16 lanes), and all of them through the hybrid
+planner)."""
 
 
 def same(a, b) -> np.ndarray:
@@ -131,13 +132,23 @@ def run_path_stage(case):
     from fuzz.draw import path_params_valid
 
     c, a = case.config, case.arrays
-    jx, nat = stages(c["capacity"], c["samples"], c["clear_cap"], c["mode"], c["shared"])
+    costs = case.kernel == "path_stage_cost"
+    jx, nat = stages(c["capacity"], c["samples"], c["clear_cap"], c["mode"], c["shared"], costs)
     p = (
         ("table_clearance", "table_trim", "table_spacing")
         if c["shared"]
         else ("clearance", "trim", "spacing")
     )
-    args = (a["occ"], a["path"], a["path_len"], *(a[k] for k in p))
+    occ, extra = a["occ"], ()
+    if costs:  # the reading the fusion makes: lethal cells added to the map, subnormals as 0
+        from jaxplan import grid
+
+        ci = grid.cost_inputs(occ, a["cost"])
+        occ, extra = (
+            np.asarray(ci.obstacles),
+            (np.asarray(ci.cost), a["table_tolerance" if c["shared"] else "tolerance"]),
+        )
+    args = (occ, a["path"], a["path_len"], *(a[k] for k in p), *extra)
     out = {name: dict(zip(FIELDS, _np(fn(*args)))) for name, fn in (("jax", jx), ("native", nat))}
     valid = np.broadcast_to(path_params_valid(*(a[k] for k in p), c["clear_cap"]), a["path_len"].shape)
     return out, valid, (), None
@@ -268,6 +279,7 @@ RUNNERS = {
     "astar_cost": run_astar_cost,
     "closing": run_closing,
     "path_stage": run_path_stage,
+    "path_stage_cost": run_path_stage,
     "clearance": run_clearance,
     "apf": run_apf,
     "hybrid": run_hybrid,
