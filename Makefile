@@ -66,7 +66,7 @@ test-all: $(STAMP)
 SAN_BUILD := build/sanitize
 SAN_LIB := $(SAN_BUILD)/libjaxplan_native.so
 SAN_TESTS := tests/test_native.py tests/test_closing_native.py tests/test_trajectory_native.py \
-	tests/test_apf_native.py tests/test_apf_simd.py tests/test_costs.py $(wildcard tests/test_fuzz*.py)
+	tests/test_apf_native.py tests/test_apf_simd.py tests/test_costs.py tests/test_cost_paths.py $(wildcard tests/test_fuzz*.py)
 SAN_ENV := LD_PRELOAD="$$($(CXX) -print-file-name=libasan.so) $$($(CXX) -print-file-name=libstdc++.so)" JAXPLAN_NATIVE_LIB=$(abspath $(SAN_LIB)) \
 	ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:detect_stack_use_after_return=0 \
 	UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1

@@ -178,8 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--costs",
         action="store_true",
         help="read the map file's values as costs (jaxplan.maps.read_costmap: nav2 costmaps with mode raw,"
-        " map_server scale / trinary, images, float .npy layers) and plan on them (astar, hybrid; apf reads"
-        " the lethal cells)",
+        " map_server scale / trinary, images, float .npy layers) and plan on them (every planner; apf reads"
+        " only the lethal cells)",
     )
     p.add_argument(
         "--cost-scale",
@@ -402,8 +402,6 @@ def _cmd_plan(args) -> int:
     world = None
     cost = None
     if args.costs:
-        if args.planner in ("replan", "dwa"):
-            raise ValueError(f"--costs plans with --planner astar, hybrid or apf, not {args.planner!r}")
         if not (math.isfinite(args.cost_scale) and args.cost_scale >= 0):
             raise ValueError(f"--cost-scale must be a number >= 0, got {args.cost_scale!r}")
         cm = maps.read_costmap(map_path, unknown="free" if args.unknown_free else "lethal", memory=memory)

@@ -132,7 +132,7 @@ def baseline_params(
 
 def _plan_baseline(
     occ, start, goal, planner, w, heuristic, diagonal, robot_radius, moving_ends, moving_speed, max_steps,
-    cap_path, params, within_budget,
+    cap_path, params, within_budget, cost=None,
 ) -> PlanReport:  # fmt: skip
     """:func:`plan_one` for the baselines (``jaxplan.baselines``)."""
     p = baseline_params(planner, params, w)
@@ -146,19 +146,23 @@ def _plan_baseline(
         cfg = baselines.DWAConfig(robot_radius=float(robot_radius), heuristic=heuristic, diagonal=diagonal)
         check = baselines.check_dwa_problem
     cfg = cfg._replace(max_path=cap_path)
-    check(occ, s, g, p, moving_ends, moving_speed, cfg)
+    check(occ, s, g, p, moving_ends, moving_speed, cfg, cost)
     # the path is not known yet: room for twice the octile distance (or max_steps)
     d = np.abs(np.asarray(g, np.float64) - np.asarray(s, np.float64))
     steps = max_steps or step_cap(2.0 * (d.max() + (math.sqrt(2.0) - 1.0) * d.min()), step)
     within_budget(cap_path, steps)
     cfg = cfg._replace(max_steps=int(steps))
     me, ms = apf.no_moving(moving_ends, moving_speed)
-    res, m = _compiled(planner, cfg)(occ, s, g, p, me, ms)
+    res, m = _compiled(planner, cfg)(occ, s, g, p, me, ms, cost)
     m = {k: _py(v) for k, v in m.items()}
+    if cost is not None:
+        m["integrated_cost"] = _integrated(cost, res.rollout.traj, res.rollout.n_points)
     used = np.asarray(_compiled("inflate", float(robot_radius))(occ))
     pts = np.asarray(res.rollout.traj)[: int(res.rollout.n_points)]
     ref = np.asarray(res.path)[: int(res.path_len)].astype(np.float64)
-    return PlanReport(planner, int(res.status), float(res.search_cost), pts, ref, m, used, int(steps))
+    return PlanReport(
+        planner, int(res.status), float(res.search_cost), pts, ref, m, used, int(steps), costs=cost
+    )
 
 
 _STORE: list = [None]  # (folder, root) of the compiled stages on disk (set_executable_cache), or None
@@ -433,8 +437,8 @@ def _compiled(kind: str, config) -> _Stage:
     if kind in BASELINES:
         rollout = baselines.replan_rollout if kind == "replan" else baselines.dwa_rollout
 
-        def run_baseline(o, s, g, p, me, ms):
-            res = rollout(o, s, g, p, me, ms, config=config)
+        def run_baseline(o, s, g, p, me, ms, c):
+            res = rollout(o, s, g, p, me, ms, config=config, cost=c)
             return res, baselines.baseline_metrics(res)
 
         return _Stage(key, run_baseline, named=True)
@@ -505,7 +509,9 @@ def plan_one(
             (:func:`jaxplan.hybrid.hybrid_plan`'s ``cost``); ``"apf"``: the APF, which reads only
             the lethal cells. For both, ``metrics["integrated_cost"]`` is the executed
             trajectory's integrated cost (:func:`jaxplan.path.polyline_cost`), beside the
-            plan's ``traj_cost`` (hybrid). The baselines do not plan on costs (``ValueError``).
+            plan's ``traj_cost`` (hybrid). The baselines replan (``"replan"``) or follow
+            (``"dwa"``) A* paths on the costs (rule ``"mean"``), with the same
+            ``metrics["integrated_cost"]``.
         cost_rule: the cost model's rule, ``"mean"`` or ``"entered"`` (:mod:`jaxplan.grid`).
 
     Returns:
@@ -530,9 +536,9 @@ def plan_one(
     occ = grid.as_occupancy(occ)
     h, w_ = occ.shape
     if cost is not None:
-        if planner in BASELINES:
-            raise ValueError(f"the {planner} baseline does not plan on cost maps; use astar, hybrid or apf")
         grid.check_choice(cost_rule, grid.COST_RULES, "cost_rule")
+        if planner in BASELINES and cost_rule != "mean":
+            raise ValueError(f"the {planner} baseline searches costs with the 'mean' rule, not {cost_rule!r}")
         cost = grid.as_costs(cost, occ.shape)
         occ = occ | np.isinf(cost)  # lethal cells are obstacles, grown by the robot radius
     cap_path = default_max_path(occ.shape) if max_path is None else int(max_path)
@@ -547,7 +553,7 @@ def plan_one(
         if planner in BASELINES:
             return _plan_baseline(
                 occ, start, goal, planner, w, heuristic, diagonal, robot_radius, moving_ends, moving_speed,
-                max_steps, cap_path, params, within_budget,
+                max_steps, cap_path, params, within_budget, cost,
             )  # fmt: skip
         if planner != "hybrid":
             used = np.asarray(_compiled("inflate", float(robot_radius))(occ))

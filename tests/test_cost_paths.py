@@ -314,8 +314,8 @@ def test_plan_one_on_costs(planner):
             np.isinf(cost) | occ, jnp.array(start), jnp.array(goal), 0.5, cost=cost,
             config=SearchConfig(max_path=FUSION.search.path_capacity(occ.shape)),
         ).cost)()))  # fmt: skip
-    with pytest.raises(ValueError, match="baseline"):
-        plan_one(occ, (12, 3), (12, 28), planner="replan", cost=cost)
+    with pytest.raises(ValueError, match="'mean' rule"):
+        plan_one(occ, (12, 3), (12, 28), planner="replan", cost=cost, cost_rule="entered")
 
 
 def test_cli_plan_costs_with_the_fusion(tmp_path, capsys):
@@ -329,8 +329,9 @@ def test_cli_plan_costs_with_the_fusion(tmp_path, capsys):
     assert main([*args, "--planner", "hybrid", "--out", fig]) == 0
     out = capsys.readouterr().out
     assert "status=OK planner=hybrid" in out and "traj_cost=" in out and "integrated_cost=" in out
-    assert main([*args, "--planner", "dwa"]) == 2
-    assert "--costs plans with --planner astar, hybrid or apf" in capsys.readouterr().err
+    assert main([*args, "--planner", "dwa"]) == 0
+    out = capsys.readouterr().out
+    assert "status=OK planner=dwa" in out and "integrated_cost=" in out
 
 
 @pytest.mark.slow
@@ -363,3 +364,35 @@ def test_hybrid_sweep_kind_on_costs():
         check_spec("hybrid", {"cost_scale": [1.0]}, {"costs": "inflation", "close_concave": True})
     with pytest.raises(ValueError, match="need the static option costs"):
         check_spec("hybrid", {"cost_scale": [1.0]}, {})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", ("replan", "dwa"))
+def test_baselines_on_costs(planner):
+    from jaxplan import baselines
+
+    occ, start, goal, cost = fusion_set(10)
+    if planner == "replan":
+        p, cfg, run = (
+            baselines.replan_defaults(),
+            baselines.ReplanConfig(max_steps=500),
+            baselines.replan_rollout,
+        )
+    else:
+        p, cfg, run = baselines.dwa_defaults(), baselines.DWAConfig(max_steps=500), baselines.dwa_rollout
+    me, ms = apf.no_moving()
+    f = jax.jit(jax.vmap(lambda o, s, g, c: run(o, s, g, p, me, ms, config=cfg, cost=c)))
+    r = f(occ, start, goal, cost)
+    assert (np.asarray(r.search_status) == Status.OK).all()
+    want = jax.vmap(lambda o, s, g, c: search_core(
+        o | jnp.isinf(c), s, g, 0.5, cost=c, config=SearchConfig(max_path=cfg.max_path or 4 * sum(occ.shape[1:]))
+    ).cost)(occ, start, goal, cost)  # fmt: skip
+    np.testing.assert_array_equal(np.asarray(r.search_cost), np.asarray(want))  # the first A* on the costs
+    single = (baselines.replan_plan if planner == "replan" else baselines.dwa_plan)(
+        occ[2], start[2], goal[2], p, config=cfg, cost=cost[2]
+    )
+    for x, y in zip(jax.tree.leaves(single), jax.tree.leaves(r)):
+        assert np.array_equal(np.asarray(x), np.asarray(y)[2], equal_nan=True)
+    ones = f(occ, start, goal, np.ones_like(cost))
+    binary = jax.jit(jax.vmap(lambda o, s, g: run(o, s, g, p, me, ms, config=cfg)))(occ, start, goal)
+    assert np.array_equal(np.asarray(ones.rollout.traj), np.asarray(binary.rollout.traj))

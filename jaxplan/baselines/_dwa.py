@@ -197,6 +197,7 @@ def check_dwa_problem(
     moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
     moving_speed: Real[ArrayLike, "M"] | None = None,
     config: DWAConfig = DWA_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> None:
     """Validate the concrete inputs of :func:`dwa_plan` (traced ones are left to the status).
 
@@ -208,13 +209,14 @@ def check_dwa_problem(
         moving_ends: the moving obstacles' segments, or ``None``.
         moving_speed: their speeds, or ``None``.
         config: the static configuration.
+        cost: the cell costs, or ``None``.
 
     Raises:
         ValueError: naming the argument out of range.
     """
     check_dwa_config(config)
     check_dwa_params(params)
-    _world.check_cells(occ, start, goal, moving_ends, moving_speed, config.robot_radius)
+    _world.check_cells(occ, start, goal, moving_ends, moving_speed, config.robot_radius, cost)
 
 
 def _unit(theta):
@@ -254,6 +256,7 @@ def dwa_rollout(
     moving_speed: Float[Array, "M"],
     *,
     config: DWAConfig = DWA_CONFIG,
+    cost: Float[Array, "H W"] | None = None,
 ) -> DWAResult:
     """The run of the module docstring on one problem; traced inputs, no validation (use
     :func:`dwa_plan` for concrete ones). ``jax.vmap`` it for batches.
@@ -266,11 +269,14 @@ def dwa_rollout(
         moving_ends: ``(M, 2, 2)`` float32 segment endpoints (``M`` may be 0).
         moving_speed: ``(M,)`` float32 speeds.
         config: the static configuration.
+        cost: ``(H, W)`` float32 cell costs (a cost map, :func:`jaxplan.hybrid.hybrid_plan`'s
+            reading: lethal cells are obstacles, the searches run on the costs with the
+            ``"mean"`` rule), or ``None``.
 
     Returns:
         The :class:`DWAResult`.
     """
-    su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, DWA_RANGES, config)
+    su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, DWA_RANGES, config, cost)
     occ, start, goal, me, ms, par, scfg, valid = su[:8]
     res = su.first
     status0 = su.status
@@ -401,6 +407,7 @@ def dwa_plan(
     moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: DWAConfig = DWA_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> DWAResult:
     """The dynamic window follower on one map (the model of this module).
 
@@ -412,6 +419,8 @@ def dwa_plan(
         moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
         moving_speed: ``(M,)`` their speeds in cells per time unit.
         config: :class:`DWAConfig` (static).
+        cost: a cost map, ``(H, W)`` float32 cell costs (``+inf`` lethal; the searches run
+            on the costs with the ``"mean"`` rule, lethal cells are obstacles), or ``None``.
 
     Returns:
         A :class:`DWAResult`. Concrete inputs are validated first; inside ``jit`` / ``vmap``
@@ -428,8 +437,10 @@ def dwa_plan(
         0
     """
     params = dwa_defaults() if params is None else params
-    check_dwa_problem(occ, start, goal, params, moving_ends, moving_speed, config)
-    return _world.door(dwa_rollout, _dwa_jit, occ, start, goal, params, moving_ends, moving_speed, config)
+    check_dwa_problem(occ, start, goal, params, moving_ends, moving_speed, config, cost)
+    return _world.door(
+        dwa_rollout, _dwa_jit, occ, start, goal, params, moving_ends, moving_speed, config, cost
+    )
 
 
 _dwa_jit = jax.jit(dwa_rollout, static_argnames="config")

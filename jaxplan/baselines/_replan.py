@@ -185,6 +185,7 @@ def check_replan_problem(
     moving_ends: Real[ArrayLike, "M 2 2"] | None = None,
     moving_speed: Real[ArrayLike, "M"] | None = None,
     config: ReplanConfig = REPLAN_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> None:
     """Validate the concrete inputs of :func:`replan_plan` (traced ones are left to the status).
 
@@ -196,13 +197,14 @@ def check_replan_problem(
         moving_ends: the moving obstacles' segments, or ``None``.
         moving_speed: their speeds, or ``None``.
         config: the static configuration.
+        cost: the cell costs, or ``None``.
 
     Raises:
         ValueError: naming the argument out of range.
     """
     check_replan_config(config)
     check_replan_params(params)
-    _world.check_cells(occ, start, goal, moving_ends, moving_speed, config.robot_radius)
+    _world.check_cells(occ, start, goal, moving_ends, moving_speed, config.robot_radius, cost)
 
 
 class _Run(NamedTuple):
@@ -225,6 +227,7 @@ def replan_rollout(
     moving_speed: Float[Array, "M"],
     *,
     config: ReplanConfig = REPLAN_CONFIG,
+    cost: Float[Array, "H W"] | None = None,
 ) -> ReplanResult:
     """The run of the module docstring on one problem; traced inputs, no validation (use
     :func:`replan_plan` for concrete ones). ``jax.vmap`` it for batches.
@@ -237,11 +240,14 @@ def replan_rollout(
         moving_ends: ``(M, 2, 2)`` float32 segment endpoints (``M`` may be 0).
         moving_speed: ``(M,)`` float32 speeds.
         config: the static configuration.
+        cost: ``(H, W)`` float32 cell costs (a cost map, :func:`jaxplan.hybrid.hybrid_plan`'s
+            reading: lethal cells are obstacles, the searches run on the costs with the
+            ``"mean"`` rule), or ``None``.
 
     Returns:
         The :class:`ReplanResult`.
     """
-    su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, REPLAN_RANGES, config)
+    su = _world.setup(occ, start, goal, params, moving_ends, moving_speed, REPLAN_RANGES, config, cost)
     occ, start, goal, me, ms, par, scfg, valid = su[:8]
     first = su.first
     status0 = su.status
@@ -312,7 +318,7 @@ def replan_rollout(
         cell = jnp.where(run.done, goal, cell)
         dyn = occ | moving_mark
         dyn = dyn.at[jnp.clip(cell[0], 0, h - 1), jnp.clip(cell[1], 0, w - 1)].set(False)
-        res = search_core(dyn, cell, goal, w=par.w, config=scfg)
+        res = search_core(dyn, cell, goal, w=par.w, cost=su.cost, config=scfg)
         ok = res.status == Status.OK
         n_new = jnp.where(ok, res.path_len, 0)
         at_first = jnp.all(res.path[0].astype(jnp.float32) == run.q)  # (the first replan)
@@ -368,6 +374,7 @@ def replan_plan(
     moving_speed: Real[ArrayLike, "M"] | None = None,
     *,
     config: ReplanConfig = REPLAN_CONFIG,
+    cost: Real[ArrayLike, "H W"] | None = None,
 ) -> ReplanResult:
     """A* with replanning on one map (the model of :mod:`jaxplan.baselines`).
 
@@ -379,6 +386,8 @@ def replan_plan(
         moving_ends: ``(M, 2, 2)`` segment endpoints of the moving obstacles, or ``None``.
         moving_speed: ``(M,)`` their speeds in cells per time unit.
         config: :class:`ReplanConfig` (static).
+        cost: a cost map, ``(H, W)`` float32 cell costs (``+inf`` lethal; the searches run
+            on the costs with the ``"mean"`` rule, lethal cells are obstacles), or ``None``.
 
     Returns:
         A :class:`ReplanResult`. Concrete inputs are validated first; inside ``jit`` /
@@ -395,9 +404,9 @@ def replan_plan(
         (0, 10)
     """
     params = replan_defaults() if params is None else params
-    check_replan_problem(occ, start, goal, params, moving_ends, moving_speed, config)
+    check_replan_problem(occ, start, goal, params, moving_ends, moving_speed, config, cost)
     return _world.door(
-        replan_rollout, _replan_jit, occ, start, goal, params, moving_ends, moving_speed, config
+        replan_rollout, _replan_jit, occ, start, goal, params, moving_ends, moving_speed, config, cost
     )
 
 

@@ -9,6 +9,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import apf, grid, metrics
@@ -159,15 +160,18 @@ def as_params(cls, params=None, **overrides):
     return cls(*(jnp.asarray(v, jnp.float32) for v in base))
 
 
-def check_cells(occ, start, goal, moving_ends, moving_speed, robot_radius: float) -> None:
+def check_cells(occ, start, goal, moving_ends, moving_speed, robot_radius: float, cost=None) -> None:
     """The concrete door's checks of a problem: the moving obstacles' ranges
-    (:func:`jaxplan.apf.check_moving`), the map, and start and goal free cells of the map
-    inflated by ``robot_radius``; traced inputs are left to the run's status."""
+    (:func:`jaxplan.apf.check_moving`), the map (and its cell costs, whose lethal cells are
+    obstacles), and start and goal free cells of the map inflated by ``robot_radius``; traced
+    inputs are left to the run's status."""
     if moving_ends is not None and not grid.is_traced(moving_ends, moving_speed):
         apf.check_moving(moving_ends, moving_speed)
-    if grid.is_traced(occ, start, goal):
+    if grid.is_traced(occ, start, goal, cost):
         return
     occ_np = grid.as_occupancy(occ)
+    if cost is not None:
+        occ_np = occ_np | np.isinf(grid.as_costs(cost, occ_np.shape))
     used = grid.inflate_checked(occ_np, robot_radius, "robot_radius") if robot_radius >= 1 else occ_np
     grid.check_cell(used, start, "start")
     grid.check_cell(used, goal, "goal")
@@ -186,11 +190,16 @@ class Setup(NamedTuple):
     valid: Array  # () bool: parameters in range and moving obstacles finite (speeds >= 0)
     first: NamedTuple  # the A* on the (inflated) static map
     status: Array  # () int32: the first A*'s status, INVALID_INPUT where not valid
+    cost: Array | None  # (H, W) float32: the cell costs as the searches read them, or None
 
 
-def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config) -> Setup:
-    """Inputs as arrays, the map inflated, the lane's validity and the first A* (static map)."""
-    occ = grid.inflate(jnp.asarray(occ, bool), config.robot_radius)
+def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config, cost=None) -> Setup:
+    """Inputs as arrays, the map inflated, the lane's validity and the first A* (static map;
+    on a cost map its lethal cells are obstacles and the searches run on its costs)."""
+    occ = jnp.asarray(occ, bool)
+    costs = None if cost is None else grid.cost_inputs(occ, cost)
+    occ = grid.inflate(occ if costs is None else costs.obstacles, config.robot_radius)
+    cost = None if costs is None else costs.cost
     start = jnp.asarray(start, jnp.int32)
     goal = jnp.asarray(goal, jnp.int32)
     me = jnp.asarray(moving_ends, jnp.float32)
@@ -202,16 +211,19 @@ def setup(occ, start, goal, params, moving_ends, moving_speed, ranges, config) -
     if me.shape[0]:  # the fusion's ranges (apf.check_moving at the concrete door)
         ends_ok, speed_ok = apf.moving_valid(me, ms)
         valid = valid & ends_ok & speed_ok
-    first = search_core(occ, start, goal, w=par.w, config=scfg)
+    if costs is not None:
+        valid = valid & costs.valid
+    first = search_core(occ, start, goal, w=par.w, cost=cost, config=scfg)
     status = jnp.where(valid, first.status, Status.INVALID_INPUT).astype(jnp.int32)
-    return Setup(occ, start, goal, me, ms, par, scfg, valid, first, status)
+    return Setup(occ, start, goal, me, ms, par, scfg, valid, first, status, cost)
 
 
-def door(rollout, jitted, occ, start, goal, params, moving_ends, moving_speed, config):
+def door(rollout, jitted, occ, start, goal, params, moving_ends, moving_speed, config, cost=None):
     """A public entry point's call after its checks: traced inputs trace ``rollout`` into
     the caller's program, concrete ones run the one compiled program ``jitted``."""
     me, ms = apf.no_moving(moving_ends, moving_speed)
     args = (jnp.asarray(occ, bool), jnp.asarray(start, jnp.int32), jnp.asarray(goal, jnp.int32))
     par = as_params(type(params), params)
-    run = rollout if is_traced((args, par, me, ms)) else jitted
-    return run(*args, par, me, ms, config=config)
+    cost = None if cost is None else jnp.asarray(cost, jnp.float32)
+    run = rollout if is_traced((args, par, me, ms, cost)) else jitted
+    return run(*args, par, me, ms, config=config, cost=cost)
