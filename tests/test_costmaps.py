@@ -176,9 +176,10 @@ def test_cli_plan_costs(tmp_path, capsys):
     cost = np.asarray(maps.cell_costs(maps.read_costmap(path).layer, 6.0))
     want = jaxplan.astar(np.isinf(cost), (12, 3), (12, 28), cost=cost)
     assert f"cost={float(want.cost):.6f}" in out
-    rc = main(["plan", path, "--start", "12", "3", "--goal", "12", "28", "--costs", "--planner", "hybrid"])
+    rc = main(["plan", path, "--start", "12", "3", "--goal", "12", "28", "--costs", "--planner", "dwa",
+               "--cost-rule", "entered"])  # fmt: skip
     err = capsys.readouterr().err
-    assert rc == 2 and "--costs plans with --planner astar only" in err
+    assert rc == 2 and "'mean' rule" in err
 
 
 def test_cli_plan_bad_costmap(tmp_path, capsys):
