@@ -47,6 +47,13 @@ The force is ``-grad`` of the sum of these potentials (in closed form, held agai
 ``step_apf`` along the resultant's unit vector, as in plain APF (:func:`apf_plan` is the same
 rollout without trajectory points).
 
+Cost maps (``cost=``, :mod:`jaxplan.grid`'s cost model): the lethal cells are obstacles of
+every stage (grown by the robot radius); the search runs on the costs
+(``HybridConfig.cost_rule``) without the concave closing; pruning and smoothing take a
+shortcut or a turn curve only where its integrated cost is at most ``1 +
+HybridConfig.cost_tolerance`` times that of what it replaces
+(:func:`jaxplan.path.path_stage`); the rollout is the same APF, repelled by the lethal cells.
+
 JAX adaptation: every stage has static capacities (path ``P``, dense curve
 ``2 + (P - 2) * samples``, trajectory ``T``) and a count, so the whole pipeline is one traced
 function; ``jax.jit(jax.vmap(hybrid_plan, ...))`` batches maps, starts, goals and
