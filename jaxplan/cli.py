@@ -8,7 +8,11 @@
   length of the returned path differs from the printed optimal length by more than half
   its last printed digit plus ``1e-5`` of the length (the files print float32 sums:
   :attr:`jaxplan.maps.ScenQueries.tolerance`). The ``cost`` column is that
-  float64 path length. Exit code 1 if there are mismatches.
+  float64 path length. Exit code 1 if there are mismatches. With ``--costs`` the map file is
+  read as a cost layer (:func:`jaxplan.maps.read_costmap`, as ``plan --costs``; a ``.map``
+  gives costs of 1), the queries are planned on its costs (no lane refill), the ``cost``
+  column holds each path's summed move costs, and a mismatch is a query not solved (the
+  printed optima, binary lengths, are kept in the ``optimal`` column but not compared).
 * ``jaxplan plan MAP --start A B --goal A B [--planner astar|apf|hybrid|replan|dwa]`` plans one query
   on a map file of any supported format (:func:`jaxplan.maps.load_map`; ``(row, col)``
   cells, or metres with ``--world`` for ROS maps) with :func:`jaxplan.planner.plan_one` and
@@ -85,6 +89,34 @@ PLAN_EXIT_CODES = {
 MEMORY_EXIT = 5
 PATH_FORMATS = (".csv", ".json")
 CSV_COLUMNS = ("start_x", "start_y", "goal_x", "goal_y", "found", "cost", "optimal", "expanded", "generated")
+
+
+def _add_cost_options(p) -> None:
+    """``--unknown-free`` and the cost-map options of ``plan`` and ``scen``."""
+    p.add_argument(
+        "--unknown-free", action="store_true", help="ROS maps: unknown cells are free (default obstacle)"
+    )
+    p.add_argument(
+        "--costs",
+        action="store_true",
+        help="read the map file's values as costs (jaxplan.maps.read_costmap: nav2 costmaps with mode raw,"
+        " map_server scale / trinary, images, float .npy layers, MovingAI .map) and plan on them (every"
+        " planner; apf reads only the lethal cells)",
+    )
+    p.add_argument(
+        "--cost-scale",
+        type=float,
+        default=4.0,
+        help="with --costs: a cell costs 1 + SCALE * layer per unit of length (layer 0 free .. 1 most"
+        " costly); default 4",
+    )
+    p.add_argument(
+        "--cost-rule",
+        default="mean",
+        choices=("mean", "entered"),
+        help="with --costs: a move costs its length times the mean of its two cells' costs (default) or"
+        " the cost of the cell entered",
+    )
 
 
 def _add_search_options(p: argparse.ArgumentParser, heuristic: str) -> None:
@@ -171,30 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--threshold", type=float, default=0.5, help="images: gray level below it is an obstacle")
     p.add_argument("--invert", action="store_true", help="images: light cells are obstacles")
-    p.add_argument(
-        "--unknown-free", action="store_true", help="ROS maps: unknown cells are free (default obstacle)"
-    )
-    p.add_argument(
-        "--costs",
-        action="store_true",
-        help="read the map file's values as costs (jaxplan.maps.read_costmap: nav2 costmaps with mode raw,"
-        " map_server scale / trinary, images, float .npy layers) and plan on them (every planner; apf reads"
-        " only the lethal cells)",
-    )
-    p.add_argument(
-        "--cost-scale",
-        type=float,
-        default=4.0,
-        help="with --costs: a cell costs 1 + SCALE * layer per unit of length (layer 0 free .. 1 most"
-        " costly); default 4",
-    )
-    p.add_argument(
-        "--cost-rule",
-        default="mean",
-        choices=("mean", "entered"),
-        help="with --costs: a move costs its length times the mean of its two cells' costs (default) or"
-        " the cost of the cell entered",
-    )
+    _add_cost_options(p)
     p.add_argument(
         "--out",
         metavar="FIG",
@@ -236,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="lane refill (plan_batch(refill=True)); auto: on when there are more queries than --batch",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_cost_options(p)
     _add_search_options(p, "octile")
 
     p = sub.add_parser(
@@ -402,10 +412,7 @@ def _cmd_plan(args) -> int:
     world = None
     cost = None
     if args.costs:
-        if not (math.isfinite(args.cost_scale) and args.cost_scale >= 0):
-            raise ValueError(f"--cost-scale must be a number >= 0, got {args.cost_scale!r}")
-        cm = maps.read_costmap(map_path, unknown="free" if args.unknown_free else "lethal", memory=memory)
-        cost = np.asarray(maps.cell_costs(cm.layer, args.cost_scale))
+        cm, cost = _read_costs(args, map_path, memory)
         occ = np.isinf(cost)
         if ext in (".yaml", ".yml"):
             world = (cm.origin, cm.resolution, occ.shape[0])
@@ -497,6 +504,17 @@ def _cmd_plan(args) -> int:
     return 4
 
 
+def _read_costs(args, map_path: str, memory=None):
+    """``(costmap, cell costs)`` of ``--costs``: the map file read as a cost layer
+    (:func:`jaxplan.maps.read_costmap`) and ``1 + --cost-scale * layer``."""
+    from jaxplan import maps
+
+    if not (math.isfinite(args.cost_scale) and args.cost_scale >= 0):
+        raise ValueError(f"--cost-scale must be a number >= 0, got {args.cost_scale!r}")
+    cm = maps.read_costmap(map_path, unknown="free" if args.unknown_free else "lethal", memory=memory)
+    return cm, np.asarray(maps.cell_costs(cm.layer, args.cost_scale))
+
+
 def _cmd_scen(args) -> int:
     from jaxplan import maps, status_counts
     from jaxplan.search import default_chunk, path_cost64, plan_batch, search_config
@@ -504,14 +522,23 @@ def _cmd_scen(args) -> int:
     _check_plan_numbers(args)
     if args.batch is not None and args.batch < 1:
         raise ValueError(f"--batch must be an integer >= 1, got {args.batch}")
-    occ = maps.read_map(input_path(args.map))
+    cost = None
+    if args.costs:
+        _, cost = _read_costs(args, input_path(args.map))
+        occ = np.isinf(cost)
+        if args.refill == "on":
+            raise ValueError("--refill on does not plan on cost maps (--costs): use --refill off or auto")
+    else:
+        occ = maps.read_map(input_path(args.map))
     scen_path = input_path(args.scen, "scen")
     scen = maps.read_scen(scen_path)
     maps.check_scen_map(scen, occ, scen_path)
     q = len(scen.bucket)
-    config = search_config(heuristic=args.heuristic, diagonal=args.diagonal, max_path=args.max_path)
+    config = search_config(
+        heuristic=args.heuristic, diagonal=args.diagonal, max_path=args.max_path, cost_rule=args.cost_rule
+    )
     chunk = args.batch or default_chunk("exact", occ.shape)
-    refill = {"auto": q > chunk, "on": True, "off": False}[args.refill]
+    refill = cost is None and {"auto": q > chunk, "on": True, "off": False}[args.refill]
     t0 = time.perf_counter()
     res = plan_batch(
         occ,
@@ -522,11 +549,16 @@ def _cmd_scen(args) -> int:
         refill=refill,
         progress=not args.quiet,
         config=config,
+        cost=cost,
     )
-    length = path_cost64(res.path, res.path_len)  # float64: compared with the printed optima
-    wall = time.perf_counter() - t0
     ok = res.status == 0
-    mismatch = ~ok | (np.abs(length - scen.optimal) > scen.tolerance)
+    if cost is None:
+        length = path_cost64(res.path, res.path_len)  # float64: compared with the printed optima
+        mismatch = ~ok | (np.abs(length - scen.optimal) > scen.tolerance)
+    else:  # the summed move costs; the printed optima are the binary map's lengths
+        length = np.asarray(res.cost, np.float64)
+        mismatch = ~ok
+    wall = time.perf_counter() - t0
     with open(args.out, "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(CSV_COLUMNS)

@@ -396,3 +396,31 @@ def test_baselines_on_costs(planner):
     ones = f(occ, start, goal, np.ones_like(cost))
     binary = jax.jit(jax.vmap(lambda o, s, g: run(o, s, g, p, me, ms, config=cfg)))(occ, start, goal)
     assert np.array_equal(np.asarray(ones.rollout.traj), np.asarray(binary.rollout.traj))
+
+
+def test_cli_scen_costs(tmp_path, capsys):
+    from jaxplan.cli import input_path
+
+    occ = maps.read_map(input_path("sample:arena"))
+    layer = np.asarray(maps.inflation(jnp.asarray(occ), 4.0, 0.5, 0.0))
+    costmap = str(tmp_path / "arena.yaml")
+    maps.write_costmap(costmap, layer, 1.0)
+    out_csv = tmp_path / "c.csv"
+    args = ["scen", costmap, "sample:arena", "--out", str(out_csv), "--quiet", "--costs", "--cost-scale", "8"]
+    assert main(args) == 0
+    assert "mismatches=0" in capsys.readouterr().out
+    rows = np.genfromtxt(out_csv, delimiter=",", names=True)
+    scen = maps.read_scen(input_path("sample:arena", "scen"))
+    cost = np.asarray(maps.cell_costs(maps.read_costmap(costmap).layer, 8.0))
+    for i in (0, 37, 159):  # the column holds each query's A* cost on the costs
+        want = jaxplan_astar_cost(cost, scen.start_rc[i], scen.goal_rc[i])
+        assert rows["cost"][i] == pytest.approx(want, rel=1e-7)
+    assert (rows["cost"] >= rows["optimal"] - 1e-4).all()  # every cell costs at least 1
+    assert main([*args[:-2], "--refill", "on"]) == 2
+    assert "--refill on" in capsys.readouterr().err
+
+
+def jaxplan_astar_cost(cost, start, goal) -> float:
+    import jaxplan
+
+    return float(jaxplan.astar(np.isinf(cost), tuple(start), tuple(goal), cost=cost, heuristic="octile").cost)
