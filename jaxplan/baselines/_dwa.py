@@ -371,7 +371,7 @@ def dwa_rollout(
             braked=s.braked + (move & braked).astype(jnp.int32),
             status=jnp.where(end, _world.end_status(hit, reached, stall), s.status),
             done=end,
-            traj=jnp.where(move, s.traj.at[jnp.minimum(steps1, cap)].set(q1), s.traj),
+            traj=_world.recorded(s.traj, steps1, q1, move),
         )
 
     z = jnp.int32(0)

@@ -288,7 +288,7 @@ def replan_rollout(
             q1 = jnp.where(n_path == 0, r.q, jnp.where(land, target, step_to))
             j1 = jnp.where(land & (n_path > 0), jnp.minimum(r.j + 1, n_path - 1), r.j)
             steps1 = r.steps + 1
-            traj = jnp.where(move, r.traj.at[jnp.minimum(steps1, cap)].set(q1), r.traj)
+            traj = _world.recorded(r.traj, steps1, q1, move)
             return _Run(
                 q=jnp.where(move, q1, r.q),
                 steps=jnp.where(move, steps1, r.steps),

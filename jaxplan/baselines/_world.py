@@ -70,6 +70,14 @@ def stalled(traj, q, steps, window: int, ratio, step) -> Bool[Array, ""]:
     return (steps >= window) & (norm(d[0], d[1]) < mul(ratio, mul(jnp.float32(window), step)))
 
 
+def recorded(traj: Float[Array, "R 2"], steps: Int[Array, ""], q: Float[Array, "2"], move) -> Float[Array, "R 2"]:
+    """The record with row ``min(steps, R - 1)`` set to ``q`` where ``move`` (else as it was):
+    one row written, not a select over the whole record (under ``vmap``, a scatter of one row
+    per lane)."""
+    i = jnp.minimum(steps, traj.shape[0] - 1)
+    return traj.at[i].set(jnp.where(move, q, traj[i]))
+
+
 def end_status(hit, reached, stall) -> Int[Array, ""]:
     """Collision before goal before stall before the step cap (the rollouts' order)."""
     return jnp.where(
