@@ -245,6 +245,7 @@ class _State(NamedTuple):
     status: Array  # ()
     done: Array  # ()
     traj: Array  # (R, 2)
+    ring: Array  # (stall_window + 1, 2): the last positions (_world.ring_of)
 
 
 def dwa_rollout(
@@ -352,7 +353,7 @@ def dwa_rollout(
         hit = _world.hits(occ, s.q, t, me, ms)
         e = s.q - goal_f
         reached = norm(e[0], e[1]) <= par.goal_tol
-        stall = _world.stalled(s.traj, s.q, s.steps, win, par.stall_ratio, mul(par.v_max, par.dt))
+        stall = _world.stalled(s.ring, s.q, s.steps, win, par.stall_ratio, mul(par.v_max, par.dt))
         end = hit | reached | stall | (s.steps >= cap)
         j = _advance(path, n_path, s.j, s.q, par.lookahead)
         sub = path[j].astype(jnp.float32)
@@ -371,14 +372,15 @@ def dwa_rollout(
             braked=s.braked + (move & braked).astype(jnp.int32),
             status=jnp.where(end, _world.end_status(hit, reached, stall), s.status),
             done=end,
-            traj=_world.recorded(s.traj, steps1, q1, move),
+            traj=_world.recorded(s.traj, steps1, jnp.where(move, q1, s.q)),
+            ring=_world.ring_moved(s.ring, steps1, q1, move),
         )
 
     z = jnp.int32(0)
     s0 = _State(
         q=q0, theta=jnp.asarray(theta0, jnp.float32), v=jnp.float32(0), omega=jnp.float32(0), j=j0,
         steps=z, braked=z, status=jnp.where(go, Status.OUT_OF_STEPS, status0).astype(jnp.int32),
-        done=~go, traj=jnp.broadcast_to(q0, (cap + 1, 2)),
+        done=~go, traj=jnp.broadcast_to(q0, (cap + 1, 2)), ring=_world.ring_of(q0, win),
     )  # fmt: skip
     s = lax.while_loop(lambda s: ~s.done, body, s0)
     ro = _world.measured(

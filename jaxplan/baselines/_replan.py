@@ -216,6 +216,7 @@ class _Run(NamedTuple):
     done: Array  # () bool
     stop: Array  # () bool: the inner loop hands over to a replan
     traj: Array  # (R, 2) float32 record
+    ring: Array  # (stall_window + 1, 2) float32: the last positions (_world.ring_of)
 
 
 def replan_rollout(
@@ -270,7 +271,7 @@ def replan_rollout(
             hit = _world.hits(occ, r.q, t, me, ms)
             e = r.q - goal_f
             reached = norm(e[0], e[1]) <= par.goal_tol
-            stall = _world.stalled(r.traj, r.q, r.steps, win, par.stall_ratio, par.step)
+            stall = _world.stalled(r.ring, r.q, r.steps, win, par.stall_ratio, par.step)
             end = hit | reached | stall | (r.steps >= cap)
             window = lax.dynamic_slice(padded, (r.j, 0), (n_check, 2))  # cells j, j + 1, ...
             rank = jnp.arange(n_check)
@@ -288,9 +289,10 @@ def replan_rollout(
             q1 = jnp.where(n_path == 0, r.q, jnp.where(land, target, step_to))
             j1 = jnp.where(land & (n_path > 0), jnp.minimum(r.j + 1, n_path - 1), r.j)
             steps1 = r.steps + 1
-            traj = _world.recorded(r.traj, steps1, q1, move)
+            q = jnp.where(move, q1, r.q)
+            traj = _world.recorded(r.traj, steps1, q)
             return _Run(
-                q=jnp.where(move, q1, r.q),
+                q=q,
                 steps=jnp.where(move, steps1, r.steps),
                 since=jnp.where(move, r.since + 1, r.since),
                 j=jnp.where(move, j1, r.j),
@@ -298,6 +300,7 @@ def replan_rollout(
                 done=r.done | end,
                 stop=again & ~end,
                 traj=traj,
+                ring=_world.ring_moved(r.ring, steps1, q1, move),
             )
 
         return lax.while_loop(lambda r: ~r.done & ~r.stop, body, run._replace(stop=jnp.bool_(False)))
@@ -343,6 +346,7 @@ def replan_rollout(
         done=~go,
         stop=jnp.bool_(False),
         traj=traj0,
+        ring=_world.ring_of(q0, win),
     )
     z = jnp.int32(0)
     init = (run0, jnp.full_like(first.path, -1), z, z, z, first.expanded)

@@ -62,20 +62,34 @@ def cells_marked(cells: Int[Array, "P 2"], moving_ends, moving_speed, t, margin,
     return jnp.any(d <= reach[None], axis=-1)
 
 
-def stalled(traj, q, steps, window: int, ratio, step) -> Bool[Array, ""]:
-    """The rollouts' stall rule on the record: at least ``window`` steps taken and less than
-    ``ratio * window * step`` travelled (net) over the last ``window``."""
-    back = traj[jnp.maximum(steps - window, 0)]
+def stalled(ring, q, steps, window: int, ratio, step) -> Bool[Array, ""]:
+    """The rollouts' stall rule: at least ``window`` steps taken and less than
+    ``ratio * window * step`` travelled (net) over the last ``window``, the position
+    ``window`` steps back read from the run's ring (:func:`ring_of`, :func:`ring_moved`)."""
+    back = ring[(steps + 1) % (window + 1)]  # row steps - window (steps >= window)
     d = q - back
     return (steps >= window) & (norm(d[0], d[1]) < mul(ratio, mul(jnp.float32(window), step)))
 
 
-def recorded(traj: Float[Array, "R 2"], steps: Int[Array, ""], q: Float[Array, "2"], move) -> Float[Array, "R 2"]:
-    """The record with row ``min(steps, R - 1)`` set to ``q`` where ``move`` (else as it was):
-    one row written, not a select over the whole record (under ``vmap``, a scatter of one row
-    per lane)."""
-    i = jnp.minimum(steps, traj.shape[0] - 1)
-    return traj.at[i].set(jnp.where(move, q, traj[i]))
+def ring_of(q0: Float[Array, "2"], window: int) -> Float[Array, "W 2"]:
+    """The last ``window + 1`` recorded positions, row ``s`` of the record at ``s % (window +
+    1)``; the start fills it. A ring, not the record itself: a loop that reads the buffer it
+    writes copies it at every step, and the ring is small."""
+    return jnp.broadcast_to(q0, (window + 1, 2))
+
+
+def ring_moved(ring, steps, q, move) -> Float[Array, "W 2"]:
+    """The ring with record row ``steps`` set to ``q`` where ``move``."""
+    i = steps % ring.shape[0]
+    return ring.at[i].set(jnp.where(move, q, ring[i]))
+
+
+def recorded(traj: Float[Array, "R 2"], steps: Int[Array, ""], q: Float[Array, "2"]) -> Float[Array, "R 2"]:
+    """The record with row ``min(steps, R - 1)`` set to ``q``: one row written, nothing of
+    the record read (so the loop that carries it writes in place; under ``vmap`` a scatter of
+    one row per lane). A lane that does not move writes its position one row past its last (a
+    row :func:`measured` never reads, and the next move overwrites)."""
+    return traj.at[jnp.minimum(steps, traj.shape[0] - 1)].set(q)
 
 
 def end_status(hit, reached, stall) -> Int[Array, ""]:
