@@ -165,13 +165,6 @@ inline Entry MakeEntry(float key, float h, int32_t idx) {
 
 inline int32_t EntryIndex(Entry e) { return static_cast<int32_t>(static_cast<uint64_t>(e)); }
 
-inline float EntryH(Entry e) {
-  const uint32_t u = static_cast<uint32_t>(static_cast<uint64_t>(e >> 64));
-  float h;
-  std::memcpy(&h, &u, sizeof(h));
-  return h;
-}
-
 // 4-ary min-heap of entries, at most one per cell; pos[cell] is the slot of the cell's entry
 // (kept up to date by every move, valid while the cell is in the heap).
 // Four children per node halve the depth of a binary heap; the smallest of the four is found
@@ -280,119 +273,6 @@ struct Heap {
   }
 };
 
-// The entries above the heap's range, in buckets by the high bits of their priority (bucket
-// b = priority bits >> shift: a bucket holds a range of priorities, and a lower bucket only
-// lower ones). The heap holds the open entries of buckets <= cur, these the ones above, so
-// the heap's top is the smallest open entry. Buckets cur + 1 .. cur + kRing - 1 sit in a ring
-// of unsorted arrays (slot b % kRing, `nonempty` a bit per slot), the ones further up in
-// `beyond`. pos[cell] = -1 - (the entry's index in its array) for a cell here. When the heap
-// runs empty, the lowest non-empty bucket becomes cur and its entries go into the heap.
-#ifndef JAXPLAN_BUCKET_SHIFT
-#define JAXPLAN_BUCKET_SHIFT 17
-#endif
-constexpr int kBucketShift = JAXPLAN_BUCKET_SHIFT;
-struct Buckets {
-  static constexpr uint32_t kRing = 64;
-  std::vector<Entry> ring[kRing];
-  std::vector<Entry> beyond;
-  uint64_t nonempty = 0;
-  uint32_t beyond_min = 0;  // no larger than any bucket in `beyond`
-  uint32_t cur = 0;
-  int shift = 0;
-  int32_t* pos = nullptr;  // the heap's
-
-  uint32_t Of(Entry e) const { return static_cast<uint32_t>(static_cast<uint64_t>(e >> 64) >> 32) >> shift; }
-  bool empty() const { return nonempty == 0 && beyond.empty(); }
-
-  // empty, the heap's range ending with the bucket of `first` (the start's entry)
-  void Reset(Entry first, int bucket_shift) {
-    for (uint64_t m = nonempty; m != 0; m &= m - 1) ring[__builtin_ctzll(m)].clear();
-    nonempty = 0;
-    beyond.clear();
-    shift = bucket_shift;
-    cur = Of(first);
-  }
-
-  std::vector<Entry>& ArrayOf(uint32_t b) { return b - cur < kRing ? ring[b % kRing] : beyond; }
-
-  // e, of bucket b > cur
-  void Add(Entry e, uint32_t b) {
-    std::vector<Entry>& v = ArrayOf(b);
-    pos[EntryIndex(e)] = -1 - static_cast<int32_t>(v.size());
-    v.push_back(e);
-    if (b - cur < kRing) {
-      nonempty |= uint64_t{1} << (b % kRing);
-    } else {
-      beyond_min = v.size() == 1 ? b : std::min(beyond_min, b);
-    }
-  }
-
-  // e, no larger than its cell's entry here, of bucket `from`, replaces it
-  void Decrease(Heap& heap, Entry e, uint32_t from) {
-    const uint32_t b = Of(e);
-    std::vector<Entry>& v = ArrayOf(from);
-    const int32_t i = -1 - pos[EntryIndex(e)];
-    if (b == from) {
-      v[i] = e;
-      return;
-    }
-    const Entry last = v.back();
-    v[i] = last;
-    pos[EntryIndex(last)] = -1 - i;
-    v.pop_back();
-    if (v.empty() && from - cur < kRing) nonempty &= ~(uint64_t{1} << (from % kRing));
-    if (b <= cur) {
-      heap.push(e);
-    } else {
-      Add(e, b);
-    }
-  }
-
-  // the lowest bucket here (not empty)
-  uint32_t Lowest() const {
-    uint32_t low = beyond.empty() ? std::numeric_limits<uint32_t>::max() : beyond_min;
-    if (nonempty != 0) {
-      const unsigned r = (cur + 1) % kRing;  // the slot of bucket cur + 1, the ring's lowest
-      const uint64_t rot = nonempty >> r | (r == 0 ? 0 : nonempty << (kRing - r));
-      low = std::min(low, cur + 1 + static_cast<uint32_t>(__builtin_ctzll(rot)));
-    }
-    return low;
-  }
-
-  // cur moves up to b (<= Lowest()): the entries of `beyond` that the ring now spans join it
-  void MoveTo(uint32_t b) {
-    cur = b;
-    if (beyond.empty() || beyond_min - cur >= kRing) return;
-    size_t kept = 0;
-    uint32_t kept_min = std::numeric_limits<uint32_t>::max();
-    for (size_t j = 0; j < beyond.size(); ++j) {
-      const Entry e = beyond[j];
-      const uint32_t be = Of(e);
-      if (be - cur < kRing) {
-        std::vector<Entry>& v = ring[be % kRing];
-        pos[EntryIndex(e)] = -1 - static_cast<int32_t>(v.size());
-        v.push_back(e);
-        nonempty |= uint64_t{1} << (be % kRing);
-      } else {
-        pos[EntryIndex(e)] = -1 - static_cast<int32_t>(kept);
-        beyond[kept++] = e;
-        kept_min = std::min(kept_min, be);
-      }
-    }
-    beyond.resize(kept);
-    beyond_min = kept_min;
-  }
-
-  // the (empty) heap takes the lowest bucket
-  void Refill(Heap& heap) {
-    MoveTo(Lowest());
-    std::vector<Entry>& v = ring[cur % kRing];
-    nonempty &= ~(uint64_t{1} << (cur % kRing));
-    for (const Entry e : v) heap.push(e);
-    v.clear();
-  }
-};
-
 struct Config {
   int64_t h = 0, w = 0;
   Heuristic heuristic = Heuristic::kEuclidean;
@@ -448,7 +328,6 @@ struct Scratch {
   std::vector<int32_t> touched;  // the cells the current lane opened
   std::vector<int32_t> pos;      // padded: the heap slot of an open cell's entry
   Heap heap;
-  Buckets far;
   std::vector<int32_t> rev;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
   const float* cost_map = nullptr;  // the costs `cost` was built from
@@ -473,7 +352,6 @@ struct Scratch {
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
     heap.clear();
     heap.pos = pos.data();
-    far.pos = pos.data();
     if (occ != map) {
       for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
@@ -697,8 +575,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   Move* mv = s.move.data();
   int32_t* touched = s.touched.data();
   Heap& heap = s.heap;
-  Buckets& far = s.far;
-  const int32_t* pos = s.pos.data();
   const float one_minus_w = 1.0f - w;
   const float sqrt2 = cfg.sqrt2;
   const int32_t pw32 = static_cast<int32_t>(PW);
@@ -734,16 +610,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     const float h0 = heuristic(std::abs(static_cast<int32_t>(sr) - gr32), std::abs(static_cast<int32_t>(sc) - gc32));
     held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
-  far.Reset(held, kBucketShift);
-  // a new entry into the heap when its bucket is in the heap's range, else into `far`
-  const auto add = [&](Entry e) {
-    const uint32_t b = far.Of(e);
-    if (b <= far.cur) {
-      heap.push(e);
-    } else {
-      far.Add(e, b);
-    }
-  };
   const RowDivider div(pw32);
   int64_t steps = 0;
   bool found = false, empty = false;
@@ -755,9 +621,8 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     if (have_held) {  // the smallest open node: every entry is one (no stale duplicates)
       cur = EntryIndex(held);
       have_held = false;
-    } else {
-      while (heap.empty() && !far.empty()) far.Refill(heap);
-      if (!heap.empty()) cur = EntryIndex(heap.pop());
+    } else if (!heap.empty()) {
+      cur = EntryIndex(heap.pop());
     }
     if (cur < 0) {
       empty = true;
@@ -802,14 +667,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     };
     // open cells reached more cheaply: their entries are lowered where they are in the heap
     for (unsigned again = improved & ~unseen; again != 0; again &= again - 1) {
-      const int p = __builtin_ctz(again);
-      const float g_old = g[cur + d_sp[p]];
-      const Entry e = improve(p);
-      if (pos[EntryIndex(e)] >= 0) {
-        heap.decrease(e);
-      } else {
-        far.Decrease(heap, e, far.Of(MakeEntry(Priority(w, one_minus_w, g_old, EntryH(e)), 0.0f, 0)));
-      }
+      heap.decrease(improve(__builtin_ctz(again)));
     }
     // the new cells' entries: the smallest goes through pushpop (straight back as the next
     // cell when it is below the heap's top), the others are pushed. The minimum is kept while the entries are made (the
@@ -833,17 +691,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       rest[n_rest++] = lower_entry ? best : e;
       best = lower_entry ? e : best;
     }
-    for (int i = 0; i < n_rest; ++i) add(rest[i]);
-    // the best new entry is the next cell when it is below the heap's top and every bucket of
-    // `far` (the heap's range then moves up to its bucket)
-    const uint32_t b = far.Of(best);
-    if (b > far.cur && heap.empty() && b < far.Lowest()) far.MoveTo(b);
-    if (b <= far.cur) {
-      held = heap.pushpop(best);
-      have_held = true;
-    } else {
-      far.Add(best, b);
-    }
+    for (int i = 0; i < n_rest; ++i) heap.push(rest[i]);
+    held = heap.pushpop(best);
+    have_held = true;
   }
 
   *ln.expanded = static_cast<int32_t>(empty ? steps - 1 : steps);  // every other step expanded a node
