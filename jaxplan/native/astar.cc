@@ -174,8 +174,7 @@ inline int32_t EntryIndex(Entry e) { return static_cast<int32_t>(static_cast<uin
 // Every slot past the last entry holds kMaxEntry, so a node's four child slots can always be
 // compared, full group or not (no branch on the group's size), and an empty heap's top is
 // above any entry.
-template <int32_t kTag>
-struct HeapOf {
+struct Heap {
   std::vector<Entry> buf;  // capacity, 4 filler slots past it and slack for the alignment
   Entry* a = nullptr;      // entry 0
   size_t n = 0, cap = 0;
@@ -198,11 +197,11 @@ struct HeapOf {
     cap = new_cap;
   }
 
-  int32_t* pos = nullptr;  // per padded cell, the lane's scratch; pos[cell] = slot ^ kTag
+  int32_t* pos = nullptr;  // per padded cell, the lane's scratch
 
   void Put(size_t i, Entry e) {
     a[i] = e;
-    pos[EntryIndex(e)] = static_cast<int32_t>(i) ^ kTag;
+    pos[EntryIndex(e)] = static_cast<int32_t>(i);
   }
 
   // e moves up from slot i (a hole) to where it belongs
@@ -223,7 +222,7 @@ struct HeapOf {
 
   // e, no larger than the entry of its cell in the heap, replaces it (its priority fell; h and
   // the index are the cell's)
-  void decrease(Entry e) { SiftUp(static_cast<size_t>(pos[EntryIndex(e)] ^ kTag), e); }
+  void decrease(Entry e) { SiftUp(static_cast<size_t>(pos[EntryIndex(e)]), e); }
 
   // the index of the smallest child of i (c = 4i + 1 < n; slots past n hold kMaxEntry)
   size_t MinChild(size_t c) const {
@@ -273,14 +272,6 @@ struct HeapOf {
     return top;
   }
 };
-
-using Heap = HeapOf<0>;
-
-#ifndef JAXPLAN_PLATEAU_SLACK
-#define JAXPLAN_PLATEAU_SLACK 12
-#endif
-// entries within 2**slack priority bits of the expanded one go to the lower heap
-constexpr uint32_t kPlateauSlack = uint32_t{1} << JAXPLAN_PLATEAU_SLACK;
 
 struct Config {
   int64_t h = 0, w = 0;
@@ -337,7 +328,6 @@ struct Scratch {
   std::vector<int32_t> touched;  // the cells the current lane opened
   std::vector<int32_t> pos;      // padded: the heap slot of an open cell's entry
   Heap heap;
-  HeapOf<-1> above;
   std::vector<int32_t> rev;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
   const float* cost_map = nullptr;  // the costs `cost` was built from
@@ -362,8 +352,6 @@ struct Scratch {
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
     heap.clear();
     heap.pos = pos.data();
-    above.clear();
-    above.pos = pos.data();
     if (occ != map) {
       for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
@@ -587,16 +575,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   Move* mv = s.move.data();
   int32_t* touched = s.touched.data();
   Heap& heap = s.heap;
-  HeapOf<-1>& above = s.above;
-  const int32_t* pos = s.pos.data();
-  uint32_t plateau = 0;
-  const auto add = [&](Entry e) {
-    if (static_cast<uint32_t>(static_cast<uint64_t>(e >> 64) >> 32) <= plateau) {
-      heap.push(e);
-    } else {
-      above.push(e);
-    }
-  };
   const float one_minus_w = 1.0f - w;
   const float sqrt2 = cfg.sqrt2;
   const int32_t pw32 = static_cast<int32_t>(PW);
@@ -640,20 +618,11 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   while (steps < cap) {
     ++steps;
     int32_t cur = -1;
-    Entry next;
     if (have_held) {  // the smallest open node: every entry is one (no stale duplicates)
-      next = held;
+      cur = EntryIndex(held);
       have_held = false;
-    } else if (heap.a[0] < above.a[0]) {
-      next = heap.pop();
-    } else if (!above.empty()) {
-      next = above.pop();
-    } else {
-      next = kMaxEntry;
-    }
-    if (next != kMaxEntry) {
-      cur = EntryIndex(next);
-      plateau = static_cast<uint32_t>(static_cast<uint64_t>(next >> 64) >> 32) + kPlateauSlack;
+    } else if (!heap.empty()) {
+      cur = EntryIndex(heap.pop());
     }
     if (cur < 0) {
       empty = true;
@@ -698,12 +667,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     };
     // open cells reached more cheaply: their entries are lowered where they are in the heap
     for (unsigned again = improved & ~unseen; again != 0; again &= again - 1) {
-      const Entry e = improve(__builtin_ctz(again));
-      if (pos[EntryIndex(e)] >= 0) {
-        heap.decrease(e);
-      } else {
-        above.decrease(e);
-      }
+      heap.decrease(improve(__builtin_ctz(again)));
     }
     // the new cells' entries: the smallest goes through pushpop (straight back as the next
     // cell when it is below the heap's top), the others are pushed. The minimum is kept while the entries are made (the
@@ -727,13 +691,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       rest[n_rest++] = lower_entry ? best : e;
       best = lower_entry ? e : best;
     }
-    for (int i = 0; i < n_rest; ++i) add(rest[i]);
-    if (best < above.a[0]) {
-      held = heap.pushpop(best);
-      have_held = true;
-    } else {
-      add(best);
-    }
+    for (int i = 0; i < n_rest; ++i) heap.push(rest[i]);
+    held = heap.pushpop(best);
+    have_held = true;
   }
 
   *ln.expanded = static_cast<int32_t>(empty ? steps - 1 : steps);  // every other step expanded a node
