@@ -273,66 +273,6 @@ struct Heap {
   }
 };
 
-#ifndef JAXPLAN_BUCKET_SHIFT
-#define JAXPLAN_BUCKET_SHIFT 13
-#endif
-// The open entries just above the heap's range, unsorted, in buckets by the high bits of their
-// priority: bucket b = priority bits >> kShift holds a range of priorities, and a lower bucket
-// only lower ones. Buckets cur + 1 .. cur + kRing - 1 sit in a ring of arrays (slot b % kRing,
-// `nonempty` a bit per slot); every other entry is in the heap. The heap's top is the next node
-// when its bucket is below `lowest` (the lowest bucket here), else that bucket joins the heap
-// first (Refill). An entry here stays where it is when its cell improves (the cell's new entry
-// is added anew); pos[cell] = -1 - (its index in its array) for the entry that is the cell's,
-// so the others are dropped when their bucket joins the heap.
-struct Ring {
-  static constexpr int kShift = JAXPLAN_BUCKET_SHIFT;  // >= 1: the heap's filler is in no bucket
-  static constexpr uint32_t kRing = 64;
-  std::vector<Entry> bucket[kRing];
-  uint64_t nonempty = 0;
-  uint32_t cur = 0;
-  uint32_t lowest = std::numeric_limits<uint32_t>::max();  // no bucket while empty
-  int32_t* pos = nullptr;  // the heap's
-
-  static uint32_t Of(Entry e) { return static_cast<uint32_t>(static_cast<uint64_t>(e >> 64) >> 32) >> kShift; }
-
-  // empty, the heap's range ending with bucket b
-  void Reset(uint32_t b) {
-    for (uint64_t m = nonempty; m != 0; m &= m - 1) bucket[__builtin_ctzll(m)].clear();
-    nonempty = 0;
-    cur = b;
-    lowest = std::numeric_limits<uint32_t>::max();
-  }
-
-  // whether bucket b is one of the ring's
-  bool Holds(uint32_t b) const { return b - cur - 1 < kRing - 1; }
-
-  // e, of bucket b (Holds(b))
-  void Add(Entry e, uint32_t b) {
-    std::vector<Entry>& v = bucket[b % kRing];
-    pos[EntryIndex(e)] = -1 - static_cast<int32_t>(v.size());
-    v.push_back(e);
-    nonempty |= uint64_t{1} << (b % kRing);
-    lowest = std::min(lowest, b);
-  }
-
-  // the lowest bucket's entries (those still their cells') into the heap, which now ends with it
-  void Refill(Heap& heap) {
-    cur = lowest;
-    std::vector<Entry>& v = bucket[cur % kRing];
-    for (size_t j = 0; j < v.size(); ++j)
-      if (pos[EntryIndex(v[j])] == -1 - static_cast<int32_t>(j)) heap.push(v[j]);
-    v.clear();
-    nonempty &= ~(uint64_t{1} << (cur % kRing));
-    if (nonempty == 0) {
-      lowest = std::numeric_limits<uint32_t>::max();
-    } else {
-      const unsigned r = (cur + 1) % kRing;  // the slot of bucket cur + 1, the ring's lowest
-      const uint64_t rot = nonempty >> r | (r == 0 ? 0 : nonempty << (kRing - r));
-      lowest = cur + 1 + static_cast<uint32_t>(__builtin_ctzll(rot));
-    }
-  }
-};
-
 struct Config {
   int64_t h = 0, w = 0;
   Heuristic heuristic = Heuristic::kEuclidean;
@@ -388,7 +328,6 @@ struct Scratch {
   std::vector<int32_t> touched;  // the cells the current lane opened
   std::vector<int32_t> pos;      // padded: the heap slot of an open cell's entry
   Heap heap;
-  Ring ring;
   std::vector<int32_t> rev;
   const uint8_t* map = nullptr;  // the map `free` was built from (shared maps are built once)
   const float* cost_map = nullptr;  // the costs `cost` was built from
@@ -413,7 +352,6 @@ struct Scratch {
     if (static_cast<int64_t>(rev.size()) < cfg.max_path) rev.resize(cfg.max_path);
     heap.clear();
     heap.pos = pos.data();
-    ring.pos = pos.data();
     if (occ != map) {
       for (int64_t r = 0; r < cfg.h; ++r) FreeRow(occ + r * cfg.w, free.data() + (r + 1) * pw + 1, cfg.w);
       map = occ;
@@ -637,17 +575,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
   Move* mv = s.move.data();
   int32_t* touched = s.touched.data();
   Heap& heap = s.heap;
-  Ring& ring = s.ring;
-  const int32_t* pos = s.pos.data();
-  // a new entry into the ring when its bucket is one of the ring's, else into the heap
-  const auto add = [&](Entry e) {
-    const uint32_t b = Ring::Of(e);
-    if (ring.Holds(b)) {
-      ring.Add(e, b);
-    } else {
-      heap.push(e);
-    }
-  };
   const float one_minus_w = 1.0f - w;
   const float sqrt2 = cfg.sqrt2;
   const int32_t pw32 = static_cast<int32_t>(PW);
@@ -683,7 +610,6 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     const float h0 = heuristic(std::abs(static_cast<int32_t>(sr) - gr32), std::abs(static_cast<int32_t>(sc) - gc32));
     held = MakeEntry(Priority(w, one_minus_w, 0.0f, h0), h0, s_pad);
   }
-  ring.Reset(Ring::Of(held));
   const RowDivider div(pw32);
   int64_t steps = 0;
   bool found = false, empty = false;
@@ -695,9 +621,8 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     if (have_held) {  // the smallest open node: every entry is one (no stale duplicates)
       cur = EntryIndex(held);
       have_held = false;
-    } else {
-      while (Ring::Of(heap.a[0]) >= ring.lowest) ring.Refill(heap);
-      if (!heap.empty()) cur = EntryIndex(heap.pop());
+    } else if (!heap.empty()) {
+      cur = EntryIndex(heap.pop());
     }
     if (cur < 0) {
       empty = true;
@@ -742,12 +667,7 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
     };
     // open cells reached more cheaply: their entries are lowered where they are in the heap
     for (unsigned again = improved & ~unseen; again != 0; again &= again - 1) {
-      const Entry e = improve(__builtin_ctz(again));
-      if (pos[EntryIndex(e)] >= 0) {
-        heap.decrease(e);
-      } else {
-        add(e);
-      }
+      heap.decrease(improve(__builtin_ctz(again)));
     }
     // the new cells' entries: the smallest goes through pushpop (straight back as the next
     // cell when it is below the heap's top), the others are pushed. The minimum is kept while the entries are made (the
@@ -771,15 +691,9 @@ void Search(const Config& cfg, const Lane& ln, Scratch& s) {
       rest[n_rest++] = lower_entry ? best : e;
       best = lower_entry ? e : best;
     }
-    for (int i = 0; i < n_rest; ++i) add(rest[i]);
-    const uint32_t b = Ring::Of(best);
-    if (b < ring.lowest) {
-      held = heap.pushpop(best);
-      have_held = true;
-      ring.cur = std::max(ring.cur, b);
-    } else {
-      add(best);
-    }
+    for (int i = 0; i < n_rest; ++i) heap.push(rest[i]);
+    held = heap.pushpop(best);
+    have_held = true;
   }
 
   *ln.expanded = static_cast<int32_t>(empty ? steps - 1 : steps);  // every other step expanded a node
