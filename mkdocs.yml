@@ -152,6 +152,7 @@ nav:
       - "2026-12-25: the default test suite's time": benchmarks/2026-12-25-test-suite.md
       - "2026-12-25: the kernels fuzzed": benchmarks/2026-12-25-fuzz.md
       - "2026-12-25: floor plans, every planner": benchmarks/2026-12-25-floor-plans.md
+      - "2026-12-25: bucket queues for the A* open list": benchmarks/2026-12-25-astar-queue.md
       - "2026-12-18: the A* open list": benchmarks/2026-12-18-astar-open-list.md
       - "2026-12-17: rollouts in AVX2 lanes": benchmarks/2026-12-17-simd-rollouts.md
       - "2026-12-17: every planner, the harness": benchmarks/2026-12-17-harness.md
