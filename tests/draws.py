@@ -10,6 +10,8 @@ cells drawn uniformly (obstacle cells only where a map has fewer than two free c
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 
@@ -77,3 +79,18 @@ def random_costs(seed: int, occ: np.ndarray, kind: str, lethal: float = 0.05) ->
     c = c.astype(np.float32)
     c[rng.random((n, h, w)) < lethal] = np.inf
     return c
+
+
+def office_costmap(folder) -> tuple[np.ndarray, str]:
+    """A 24 x 32 room with a wall in its middle, and its nav2-style costmap (the inflation
+    layer, radius 6, decay 0.5, inscribed radius 1) written as ``office.yaml`` in ``folder``:
+    ``(occupancy, path of the YAML)``."""
+    import jax.numpy as jnp
+
+    from jaxplan import maps
+
+    occ = np.zeros((24, 32), bool)
+    occ[4:20, 14] = True
+    path = os.path.join(str(folder), "office.yaml")
+    maps.write_costmap(path, np.asarray(maps.inflation(jnp.asarray(occ), 6.0, 0.5, 1.0)), 0.05)
+    return occ, path

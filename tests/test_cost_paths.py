@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from backends import NATIVE_OK, needs_native
-from draws import random_costs, random_problems
+from draws import office_costmap, random_costs, random_problems
 from test_trajectory_native import FIELDS, bits, stages
 
 from jaxplan import apf, grid, hybrid, maps, metrics
@@ -319,11 +319,7 @@ def test_plan_one_on_costs(planner):
 
 
 def test_cli_plan_costs_with_the_fusion(tmp_path, capsys):
-    occ = np.zeros((24, 32), bool)
-    occ[4:20, 14] = True
-    layer = np.asarray(maps.inflation(jnp.asarray(occ), 6.0, 0.5, 1.0))
-    path = str(tmp_path / "office.yaml")
-    maps.write_costmap(path, layer, 0.05)
+    _, path = office_costmap(tmp_path)
     args = ["plan", path, "--start", "12", "3", "--goal", "12", "28", "--costs", "--cost-scale", "6"]
     fig = str(tmp_path / "hybrid.png")
     assert main([*args, "--planner", "hybrid", "--out", fig]) == 0

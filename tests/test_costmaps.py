@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from draws import office_costmap
 from PIL import Image
 
 import jaxplan
@@ -148,11 +149,7 @@ def test_terrain_fields():
 
 
 def test_cli_plan_costs(tmp_path, capsys):
-    occ = np.zeros((24, 32), bool)
-    occ[4:20, 14] = True
-    layer = np.asarray(maps.inflation(jnp.asarray(occ), 6.0, 0.5, 1.0))
-    path = str(tmp_path / "office.yaml")
-    maps.write_costmap(path, layer, 0.05)
+    _, path = office_costmap(tmp_path)
     fig = str(tmp_path / "plan.png")
     rc = main(
         [
