@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import math
+import os
 from fractions import Fraction
 
 import jax
@@ -420,3 +421,21 @@ def jaxplan_astar_cost(cost, start, goal) -> float:
     import jaxplan
 
     return float(jaxplan.astar(np.isinf(cost), tuple(start), tuple(goal), cost=cost, heuristic="octile").cost)
+
+
+@pytest.mark.slow
+def test_a_cost_sweep_row_replays_on_its_costs(tmp_path):
+    from jaxplan import sweep
+
+    spec = sweep.SweepSpec(
+        "hybrid", 3, 16, 0.15, 2, {"cost_scale": [0.0, 6.0]}, static={"costs": "inflation", "max_steps": 300}
+    )
+    sweep.run_sweep(spec, str(tmp_path), progress=False, load=False)
+    rp = sweep.replay(str(tmp_path), 3)  # map 1, cost_scale 6
+    assert rp.reproduced and rp.costs is not None
+    cfg = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=300, record="none"))
+    pl = hybrid.prepare(rp.occ, rp.start, rp.goal, hybrid.default_params(), config=cfg, cost=rp.costs)
+    np.testing.assert_array_equal(rp.path, np.asarray(pl.search_path)[: int(pl.search_path_len)])
+    assert float(rp.rerun["traj_cost"]) == float(jpath.polyline_cost(rp.costs, pl.traj_points, pl.n_traj))
+    files = sweep.draw(rp, str(tmp_path / "row.png"))
+    assert os.path.getsize(files[0]) > 0

@@ -29,7 +29,15 @@ import numpy as np
 
 from jaxplan import apf, baselines, hybrid
 from jaxplan.status import status_name
-from jaxplan.sweep._kinds import APF_FIELDS, PLAN_FIELDS, baseline_config, planner_configs, search_options
+from jaxplan.sweep._kinds import (
+    APF_FIELDS,
+    COST_FIELDS,
+    PLAN_FIELDS,
+    baseline_config,
+    planner_configs,
+    search_options,
+    sweep_costs,
+)
 from jaxplan.sweep._runner import chunk_fn
 from jaxplan.sweep._spec import SweepSpec, problems_for
 from jaxplan.sweep._store import load_results, metric_names
@@ -55,6 +63,7 @@ class Replay(NamedTuple):
     plan_points: np.ndarray  # (m, 2) float32: the fusion's trajectory points (hybrid; else empty)
     path: np.ndarray  # (k, 2) int32: the A* path (astar, hybrid), the last or reference path (replan, dwa)
     kind: str = ""  # the sweep's kind
+    costs: np.ndarray | None = None  # (S, S) float32: the row's cell costs (a cost sweep), else None
 
     @property
     def reproduced(self) -> bool:
@@ -162,17 +171,25 @@ _replan_rollout = jax.jit(baselines.replan_rollout, static_argnames="config")
 _dwa_rollout = jax.jit(baselines.dwa_rollout, static_argnames="config")
 
 
-def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
-    """The row's run once more, recording its whole trajectory (for the figures)."""
+def _row_costs(spec: SweepSpec, occ, combo: dict):
+    """The row's cell costs (:func:`jaxplan.sweep.sweep_costs`), or ``None`` on binary maps."""
+    outer = {k: jnp.float32(v) for k, v in combo.items() if k in COST_FIELDS}
+    cost = sweep_costs(dict(spec.static), jnp.asarray(occ, bool), outer)
+    return None if cost is None else np.asarray(cost)
+
+
+def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict, cost=None):
+    """The row's run once more (on its cell costs, if any), recording its whole trajectory
+    (for the figures)."""
     empty_f, empty_i = np.zeros((0, 2), np.float32), np.zeros((0, 2), np.int32)
     if spec.kind == "astar":  # the path the sweep's search found (on the closed map, by default)
         from jaxplan.grid import closed_map
         from jaxplan.search import search_core
 
         config = search_options(spec.static)
-        pre = spec.static.get("preprocess", True)
+        pre = spec.static.get("preprocess", cost is None)
         occ_s = closed_map(occ, start, goal, backend=config.backend) if pre else occ
-        res = search_core(occ_s, start, goal, w=combo.get("w", 0.5), config=config)
+        res = search_core(occ_s, start, goal, w=combo.get("w", 0.5), cost=cost, config=config)
         return empty_f, empty_f, np.asarray(res.path)[: int(res.path_len)]
     if spec.kind in ("replan", "dwa"):
         return _baseline_trajectory(spec, occ, start, goal, combo)
@@ -186,7 +203,7 @@ def _trajectory(spec: SweepSpec, occ, start, goal, combo: dict):
     if spec.kind == "apf":
         ro = _apf_plan(occ, start, goal, p, config=cfg)
         return np.asarray(ro.traj)[: int(ro.n_points)], empty_f, empty_i
-    r = _hybrid_plan(occ, start, goal, p, config=cfg)
+    r = _hybrid_plan(occ, start, goal, p, config=cfg, cost=cost)
     return (
         np.asarray(r.rollout.traj)[: int(r.rollout.n_points)],
         np.asarray(r.traj_points)[: int(r.n_traj)],
@@ -243,8 +260,9 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
     bad = _mismatched(res, i, j, rerun, metrics)
     occ, start, goal = (np.asarray(a[0]) for a in problem)
     empty_f = np.zeros((0, 2), np.float32)
+    cost = _row_costs(spec, occ, combo)
     traj, points, path = (
-        _trajectory(spec, occ, start, goal, combo) if trajectory else (empty_f, empty_f, empty_f)
+        _trajectory(spec, occ, start, goal, combo, cost) if trajectory else (empty_f, empty_f, empty_f)
     )
     return Replay(
         row=int(row),
@@ -261,6 +279,7 @@ def replay(out_dir: str, row: int, *, backend: str | None = None, trajectory: bo
         plan_points=points,
         path=path,
         kind=spec.kind,
+        costs=cost,
     )
 
 
@@ -303,8 +322,8 @@ def _title(rp: Replay) -> str:
 
 
 def draw(rp: Replay, path: str) -> list[str]:
-    """A figure of the replayed row: the map, the A* path, the trajectory points and the
-    executed trajectory (PNG, or PDF by the extension).
+    """A figure of the replayed row: the map (with its cost layer on a cost sweep), the A*
+    path, the trajectory points and the executed trajectory (PNG, or PDF by the extension).
 
     Args:
         rp: the replay (:func:`jaxplan.sweep.replay`); one replayed with
@@ -324,6 +343,8 @@ def draw(rp: Replay, path: str) -> list[str]:
     fig = figure.Figure(figsize=(5, 5.4))
     ax = fig.add_subplot()
     plot.draw_map(ax, rp.occ, paper_ticks=False)
+    if rp.costs is not None:  # the cost layer under the paths
+        plot.draw_costs(ax, rp.costs, rp.occ)
     if len(rp.path):
         plot.draw_path(ax, rp.path, color=plot.COLORS["path"], label="A* path", lw=1.0)
     if len(rp.plan_points):
