@@ -229,7 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="exit status:\n  0  every query optimal\n  1  mismatches\n  2  invalid input or usage",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("map", help="MovingAI .map file")
+    p.add_argument(
+        "map", help="MovingAI .map file (with --costs: any costmap of its size, e.g. a nav2 .yaml)"
+    )
     p.add_argument("scen", help="MovingAI .scen file for that map")
     p.add_argument("--out", required=True, help="output CSV, one row per query")
     p.add_argument(
