@@ -195,8 +195,11 @@ def test_stage_never_costs_more_than_its_tolerance(problems, tolerance):
 
 @pytest.mark.slow
 def test_binary_costs_give_the_binary_stage(problems):
+    """On a cost map of ones the cost tests never refuse what the binary stage takes, once the
+    tolerance is above the rounding of the integrals (at 0, a turn whose sampled curve costs
+    its straight legs to within rounding may stay sharp: one of these 64 lanes)."""
     obst, cost, path, plen = problems["uniform"]
-    args = stage_args(obst, np.ones_like(cost), path, plen, 0.0)
+    args = stage_args(obst, np.ones_like(cost), path, plen, 1e-4)
     cap = 2 * path.shape[1] + 2
     for k in (0, 1) if NATIVE_OK else (0,):  # the JAX stage, the kernel where installed
         a = jax.tree.map(np.asarray, stages(cap, costs=True)[k](*args))
