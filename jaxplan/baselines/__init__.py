@@ -23,14 +23,16 @@ What the two share with the fusion and how a run is measured:
   an obstacle of the map inflated by the robot radius, or it lies inside or on a moving
   obstacle's square; each position is checked before the robot moves on, in the rollouts'
   order (collision, goal, stall, step cap);
-* a run records every position it checks (``max_steps + 1`` rows), and its metrics come from
-  that record after the loop: length, turns, turning angle and curvature from
-  :func:`jaxplan.metrics.path_metrics`, the static clearance from
-  :func:`jaxplan.path.min_clearance` on the map walled by obstacle cells (capped at
-  ``clear_cap``, like the rollouts' ``min_clear_static`` with ``border="wall"``), the moving
-  clearance the least distance from each recorded position to the moving squares at its
-  time. The record is the run's state, so a batch holds ``8 * (max_steps + 1)`` bytes a
-  problem for it.
+* a run's metrics are those of the positions it checks (row 0 the start, then one per move):
+  length, turns, turning angle and curvature as :func:`jaxplan.metrics.path_metrics` counts
+  them, the static clearance as :func:`jaxplan.path.min_clearance` on the map walled by
+  obstacle cells (capped at ``clear_cap``, like the rollouts' ``min_clear_static`` with
+  ``border="wall"``), the moving clearance the least distance from each position to the moving
+  squares at its time. They are accumulated while the run goes, so a run
+  keeps its positions (``max_steps + 1`` rows, ``8 * (max_steps + 1)`` bytes a problem) only
+  with ``record=True``: under ``vmap`` a loop whose lanes end at different iterations selects
+  its whole state at every iteration, and a record in that state would be copied once a
+  step.
 """
 
 from jaxplan.baselines._dwa import (

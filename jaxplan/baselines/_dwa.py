@@ -41,8 +41,8 @@ JAX adaptation. A run is one ``lax.while_loop`` over control periods, the sample
 Under ``vmap`` a batch runs until its longest run ends (finished lanes masked). Every product
 that feeds an add is rounded on its own (:func:`jaxplan.grid.rounded`), so a problem alone
 gives its row of a batch bit for bit; every gain and limit is a traced value (a sweep never
-recompiles). The run is recorded (``max_steps + 1`` rows) and measured after the loop like
-the replanning baseline's (:mod:`jaxplan.baselines`).
+recompiles). The run is measured while it goes, its positions kept only with ``record=True``,
+like the replanning baseline's (:mod:`jaxplan.baselines`).
 """
 
 from __future__ import annotations
@@ -246,6 +246,7 @@ class _State(NamedTuple):
     done: Array  # ()
     traj: Array  # (R, 2)
     ring: Array  # (stall_window + 1, 2): the last positions (_world.ring_of)
+    track: _world.Track  # the metrics so far
 
 
 def dwa_rollout(
@@ -285,8 +286,7 @@ def dwa_rollout(
     path, n_path = res.path, jnp.where(go, res.path_len, 1)
     goal_f = goal.astype(jnp.float32)
     cap, win, cap_c = int(config.max_steps), int(config.stall_window), float(config.clear_cap)
-    pad = int(math.ceil(cap_c)) + 1
-    walled = jnp.pad(occ, pad, constant_values=True)
+    wall = _world.wall_of(occ, cap_c)
     q0 = start.astype(jnp.float32)
     j0 = _advance(path, n_path, jnp.int32(0), q0, par.lookahead)
     s0 = path[j0].astype(jnp.float32) - q0
@@ -313,8 +313,8 @@ def dwa_rollout(
 
     def clearance_of(p_r, p_c, mov_pos):
         """(S,) least distance of the points to static squares (capped) and moving ones."""
-        pts = jnp.stack([p_r, p_c], -1) + jnp.float32(pad)
-        d = jax.vmap(lambda p: jpath.point_clearance(walled, p, cap_c))(pts)
+        pts = jnp.stack([p_r, p_c], -1) + jnp.float32(wall.pad)
+        d = jax.vmap(lambda p: jpath.point_clearance(wall.walled, p, cap_c))(pts)
         if me.shape[0]:
             dm = grid.square_distance(jnp.stack([p_r, p_c], -1)[:, None, :], mov_pos[None])
             d = jnp.minimum(d, jnp.min(dm, axis=-1))
@@ -374,19 +374,20 @@ def dwa_rollout(
             done=end,
             traj=_world.recorded(s.traj, steps1, jnp.where(move, q1, s.q)),
             ring=_world.ring_moved(s.ring, steps1, q1, move),
+            track=_world.track_move(
+                s.track, wall, q1, move, s.steps, par.dt, me, ms, turn_tol=config.turn_tol, clear_cap=cap_c
+            ),
         )
 
     z = jnp.int32(0)
     s0 = _State(
         q=q0, theta=jnp.asarray(theta0, jnp.float32), v=jnp.float32(0), omega=jnp.float32(0), j=j0,
         steps=z, braked=z, status=jnp.where(go, Status.OUT_OF_STEPS, status0).astype(jnp.int32),
-        done=~go, traj=jnp.broadcast_to(q0, (cap + 1, 2)), ring=_world.ring_of(q0, win),
+        done=~go, traj=jnp.broadcast_to(q0, (cap + 1 if config.record else 1, 2)), ring=_world.ring_of(q0, win),
+        track=_world.track_start(wall, q0, par.dt, me, ms, clear_cap=cap_c),
     )  # fmt: skip
     s = lax.while_loop(lambda s: ~s.done, body, s0)
-    ro = _world.measured(
-        occ, s.traj, s.steps, s.status, par.dt, me, ms, s.j,
-        turn_tol=config.turn_tol, clear_cap=cap_c, record=config.record,
-    )  # fmt: skip
+    ro = _world.tracked(s.track, s.traj, s.steps, s.status, s.j, record=config.record)
     return DWAResult(
         status=s.status,
         search_status=status0,

@@ -35,9 +35,8 @@ and a lane that needs its replan early simply idles, frozen with its clock, unti
 inner loop ends, so every lane computes what it computes alone, bit for bit (every product
 that feeds an add rounded on its own, :func:`jaxplan.grid.rounded`). The iterations are those
 of the lane with the most replans. Every parameter (``k``, ``margin``, ``horizon``, the weight,
-the speed) is a traced value: a sweep over them never recompiles. The record of positions
-(``max_steps + 1`` rows) is the run's state, so a batch holds ``8 * (max_steps + 1)`` bytes a
-problem for it; the metrics come from it after the loop (:mod:`jaxplan.baselines`).
+the speed) is a traced value: a sweep over them never recompiles. The metrics are accumulated
+while the run goes and the positions kept only with ``record=True`` (:mod:`jaxplan.baselines`).
 """
 
 from __future__ import annotations
@@ -215,8 +214,9 @@ class _Run(NamedTuple):
     status: Array  # () int32
     done: Array  # () bool
     stop: Array  # () bool: the inner loop hands over to a replan
-    traj: Array  # (R, 2) float32 record
+    traj: Array  # (R, 2) float32 record (R = 1 without config.record)
     ring: Array  # (stall_window + 1, 2) float32: the last positions (_world.ring_of)
+    track: _world.Track  # the metrics so far
 
 
 def replan_rollout(
@@ -256,7 +256,9 @@ def replan_rollout(
     dt = par.step / par.robot_speed
     goal_f = goal.astype(jnp.float32)
     cap, win = int(config.max_steps), int(config.stall_window)
-    rows = cap + 1
+    rows = cap + 1 if config.record else 1
+    track = dict(turn_tol=config.turn_tol, clear_cap=config.clear_cap)
+    wall = _world.wall_of(occ, config.clear_cap)
     q0 = start.astype(jnp.float32)
     traj0 = jnp.broadcast_to(q0, (rows, 2))
 
@@ -301,6 +303,7 @@ def replan_rollout(
                 stop=again & ~end,
                 traj=traj,
                 ring=_world.ring_moved(r.ring, steps1, q1, move),
+                track=_world.track_move(r.track, wall, q1, move, r.steps, dt, me, ms, **track),
             )
 
         return lax.while_loop(lambda r: ~r.done & ~r.stop, body, run._replace(stop=jnp.bool_(False)))
@@ -347,14 +350,12 @@ def replan_rollout(
         stop=jnp.bool_(False),
         traj=traj0,
         ring=_world.ring_of(q0, win),
+        track=_world.track_start(wall, q0, dt, me, ms, clear_cap=config.clear_cap),
     )
     z = jnp.int32(0)
     init = (run0, jnp.full_like(first.path, -1), z, z, z, first.expanded)
     run, path, n_path, replans, failed, expanded = lax.while_loop(lambda c: ~c[0].done, outer, init)
-    ro = _world.measured(
-        occ, run.traj, run.steps, run.status, dt, me, ms, run.j,
-        turn_tol=config.turn_tol, clear_cap=config.clear_cap, record=config.record,
-    )  # fmt: skip
+    ro = _world.tracked(run.track, run.traj, run.steps, run.status, run.j, record=config.record)
     return ReplanResult(
         status=run.status,
         search_status=status0,

@@ -12,10 +12,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxplan import apf, grid, metrics
+from jaxplan import apf, grid
 from jaxplan import path as jpath
 from jaxplan._checks import is_traced, ranges_valid
-from jaxplan._f32 import mul, norm
+from jaxplan._f32 import menger, mul, norm
 from jaxplan.search import SearchConfig, search_config, search_core
 from jaxplan.status import Status
 
@@ -101,57 +101,115 @@ def end_status(hit, reached, stall) -> Int[Array, ""]:
     ).astype(jnp.int32)
 
 
-def measured(
-    occ: Bool[Array, "H W"],
-    traj: Float[Array, "R 2"],
-    steps: Int[Array, ""],
-    status: Int[Array, ""],
-    dt,
-    moving_ends,
-    moving_speed,
-    subgoal: Int[Array, ""],
-    *,
-    turn_tol: float,
-    clear_cap: float,
-    record: bool,
-) -> apf.Rollout:
-    """The :class:`jaxplan.apf.Rollout` of a recorded run (metrics as the module docstring says).
+class Track(NamedTuple):
+    """A run's metrics, accumulated as it moves (:func:`track_start`, :func:`track_move`):
+    what :func:`jaxplan.metrics.path_metrics` and the clearances compute from the record,
+    without a record."""
 
-    ``traj`` rows ``0 .. steps`` are the checked positions; ``record=False`` keeps only the
-    final one (``traj`` then ``(1, 2)``), the metrics are the same."""
-    n = steps + 1
-    pts = jpath.fill_tail(traj, n)
+    prev: Array  # (2,) float32: the position before the last one
+    last: Array  # (2,) float32: the last recorded position
+    has_heading: Array  # () bool: a segment longer than 1e-6 seen
+    heading: Array  # () float32: its heading
+    length: Array  # () float32
+    total_turn: Array  # () float32
+    n_turns: Array  # () int32
+    max_curvature: Array  # () float32
+    clear_static: Array  # () float32: capped at clear_cap
+    clear_moving: Array  # () float32
+
+
+def walled(occ, clear_cap: float):
+    """``(map, pad)``: the map padded with obstacles by ``pad`` cells (a border that counts as
+    walls for the clearance), made once before a run's loop."""
     pad = int(math.ceil(clear_cap)) + 1
-    walled = jnp.pad(occ, pad, constant_values=True)
-    pm = metrics.path_metrics(occ, pts, n, turn_tol, with_clearance=False)
-    clr_s = jpath.min_clearance(walled, pts + jnp.float32(pad), clear_cap)
+    return jnp.pad(occ, pad, constant_values=True), pad
+
+
+class Wall(NamedTuple):
+    """The padded maps a run's clearances read, made once before its loop (:func:`wall_of`)."""
+
+    walled: Array  # the map with a wall border of `pad` cells (walled)
+    pad: int
+    window: tuple  # path.capped_window of `walled` for the clearance cap
+
+
+def wall_of(occ, clear_cap: float) -> Wall:
+    """:class:`Wall` of a map for the clearance cap ``clear_cap``."""
+    w, pad = walled(occ, clear_cap)
+    return Wall(w, pad, jpath.capped_window(w, clear_cap))
+
+
+def _clearances(wall: Wall, q, t, moving_ends, moving_speed, clear_cap):
+    """The static clearance (capped) and the moving one of position ``q`` at time ``t``."""
+    c_s = jpath.capped_clearance(wall.window, q + jnp.float32(wall.pad), clear_cap)
     if moving_ends.shape[0]:
-        times = jax.vmap(lambda i: clock(i, dt))(jnp.arange(traj.shape[0], dtype=jnp.int32))
-        pos = jax.vmap(lambda t: apf.moving_positions(moving_ends, moving_speed, t))(times)  # (R, M, 2)
-        d = jnp.min(grid.square_distance(pts[:, None, :], pos), axis=-1)
-        clr_m = jnp.min(jnp.where(jnp.arange(traj.shape[0]) < n, d, jnp.inf))
+        pos = apf.moving_positions(moving_ends, moving_speed, t)
+        c_m = jnp.min(grid.square_distance(q[None, :], pos))
     else:
-        clr_m = jnp.float32(jnp.inf)
-    final = pts[-1]
+        c_m = jnp.float32(jnp.inf)
+    return c_s, c_m
+
+
+def track_start(wall, q0, dt, moving_ends, moving_speed, *, clear_cap: float) -> Track:
+    """The metrics of a run at its start (the record's row 0); ``wall``: :func:`wall_of`."""
+    c_s, c_m = _clearances(wall, q0, clock(jnp.int32(0), dt), moving_ends, moving_speed, clear_cap)
+    z = jnp.float32(0.0)
+    return Track(q0, q0, jnp.bool_(False), z, z, z, jnp.int32(0), z, c_s, c_m)
+
+
+def track_move(
+    tr: Track, wall, q1, move, steps, dt, moving_ends, moving_speed, *, turn_tol: float, clear_cap: float
+) -> Track:
+    """The metrics with record row ``steps + 1`` (position ``q1``) added where ``move``: the
+    segment's length (:func:`jaxplan._f32.norm`) and heading change (as
+    :func:`jaxplan.metrics.path_metrics` counts them), the curvature at the last row (from row 1
+    on), the clearances of ``q1`` at its time; ``wall``: :func:`wall_of`."""
+    d = q1 - tr.last
+    seg = norm(d[0], d[1])
+    moving = seg > 1e-6
+    a = jnp.arctan2(d[1], d[0])
+    dth = jnp.abs(jnp.arctan2(jnp.sin(a - tr.heading), jnp.cos(a - tr.heading)))
+    turn = jnp.where(moving & tr.has_heading, dth, 0.0)
+    k = jnp.where(
+        steps >= 1,
+        menger(tr.prev[0], tr.prev[1], tr.last[0], tr.last[1], q1[0], q1[1]),
+        jnp.float32(0.0),
+    )
+    c_s, c_m = _clearances(wall, q1, clock(steps + 1, dt), moving_ends, moving_speed, clear_cap)
+    new = Track(
+        prev=tr.last,
+        last=q1,
+        has_heading=tr.has_heading | moving,
+        heading=jnp.where(moving, a, tr.heading),
+        length=tr.length + seg,
+        total_turn=tr.total_turn + turn,
+        n_turns=tr.n_turns + (turn > turn_tol).astype(jnp.int32),
+        max_curvature=jnp.maximum(tr.max_curvature, k),
+        clear_static=jnp.minimum(tr.clear_static, c_s),
+        clear_moving=jnp.minimum(tr.clear_moving, c_m),
+    )
+    return jax.tree.map(lambda x, y: jnp.where(move, x, y), new, tr)
+
+
+def tracked(tr: Track, traj, steps, status, subgoal, *, record: bool) -> apf.Rollout:
+    """The :class:`jaxplan.apf.Rollout` of a run from its metrics (:class:`Track`) and, with
+    ``record``, its record (rows ``0 .. steps``; the rows after repeat the last)."""
+    n = steps + 1
+    final = tr.last
     return apf.Rollout(
-        traj=pts if record else final[None],
+        traj=jpath.fill_tail(traj, n) if record else final[None],
         n_points=n if record else jnp.int32(1),
         steps=steps,
         status=status,
         final=final,
-        length=pm.length,
-        turn_angle=pm.total_turn,
-        n_turns=pm.n_turns,
-        max_curvature=pm.max_curvature,
-        min_clear_static=clr_s,
-        min_clear_moving=clr_m,
+        length=tr.length,
+        turn_angle=tr.total_turn,
+        n_turns=tr.n_turns,
+        max_curvature=tr.max_curvature,
+        min_clear_static=tr.clear_static,
+        min_clear_moving=tr.clear_moving,
         subgoal=subgoal,
     )
-
-
-# --------------------------------------------------------------------------------------
-# what both planners' doors and set-ups share
-# --------------------------------------------------------------------------------------
 
 
 def check_config(config, counts: dict[str, int]) -> None:

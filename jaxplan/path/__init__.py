@@ -66,7 +66,14 @@ native path stage ``_native``) are private.
 from __future__ import annotations
 
 from jaxplan._f32 import PREFIX_BLOCK, block_sum, prefix_sums, square_distance
-from jaxplan.path._clearance import fill_tail, min_clearance, point_clearance, segment_free
+from jaxplan.path._clearance import (
+    capped_clearance,
+    capped_window,
+    fill_tail,
+    min_clearance,
+    point_clearance,
+    segment_free,
+)
 from jaxplan.path._costs import move_costs, polyline_cost, segment_cost
 from jaxplan.path._native import PathStage, path_stage, trajectory_clearance
 from jaxplan.path._prune import PrunedPath, prune_path, remove_collinear, shortcut
@@ -91,6 +98,8 @@ __all__ = [
     "Trajectory",
     "bernstein",
     "block_sum",
+    "capped_clearance",
+    "capped_window",
     "bezier",
     "default_traj_capacity",
     "fill_tail",

@@ -170,14 +170,46 @@ def min_clearance(
     return _searched_clearance(*_in_blocks(occ), pts)
 
 
+def capped_window(occ: Bool[Array, "H W"], cap: float) -> tuple[Bool[Array, "Hp Wp"], int]:
+    """``(padded, m)``: the map padded by ``m = max(ceil(cap), 1)`` free cells, what
+    :func:`capped_clearance` reads (pad once, read at every step of a loop).
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        cap: the static bound of the clearances.
+
+    Returns:
+        The padded map and ``m``.
+    """
+    m = max(int(math.ceil(cap)), 1)
+    return jnp.pad(jnp.asarray(occ, bool), m, constant_values=False), m
+
+
+def capped_clearance(
+    window: tuple[Bool[Array, "Hp Wp"], int], p: Float[Array, "2"], cap: float
+) -> Float[Array, ""]:
+    """``point_clearance(occ, p, cap)`` from the map padded once (:func:`capped_window`), the
+    same value.
+
+    Args:
+        window: :func:`capped_window` of the map with this ``cap``.
+        p: the point, ``(2,)`` float ``(row, col)``.
+        cap: the static bound of the clearance.
+
+    Returns:
+        ``()`` float32 ``min(distance, cap)``.
+    """
+    padded, m = window
+    return _capped_clearance(padded, p, m, cap)
+
+
 def _clearances(occ, pts, cap):
     """:func:`point_clearance` of every row of ``pts`` (the map padded once)."""
     occ = jnp.asarray(occ, bool)
     pts = jnp.asarray(pts, jnp.float32)
     if cap is not None:
-        m = max(int(math.ceil(cap)), 1)
-        pad = jnp.pad(occ, m, constant_values=False)
-        return jax.vmap(lambda q: _capped_clearance(pad, q, m, cap))(pts)
+        window = capped_window(occ, cap)
+        return jax.vmap(lambda q: capped_clearance(window, q, cap))(pts)
     h, w = occ.shape
     if h * w <= _FULL_CELLS:
         centres = _cell_centres(occ.shape)
