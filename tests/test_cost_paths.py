@@ -167,6 +167,7 @@ def test_native_stage_equals_the_jax_stage_on_costs(problems, kind, tolerance):
     assert (a["n_sharp"] > 0).any() and (a["n_sharp"] < turns).any()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tolerance", (0.0, 0.1))
 def test_stage_never_costs_more_than_its_tolerance(problems, tolerance):
     obst, cost, path, plen = problems["inflated"]
@@ -398,6 +399,7 @@ def test_baselines_on_costs(planner):
     assert np.array_equal(np.asarray(ones.rollout.traj), np.asarray(binary.rollout.traj))
 
 
+@pytest.mark.slow
 def test_cli_scen_costs(tmp_path, capsys):
     from jaxplan.cli import input_path
 
