@@ -102,6 +102,7 @@ def test_replan_batched_equals_single(replan_batch):
         _assert_same(REPLAN_ONE(*_row(args, i)), _row(out, i))
 
 
+@pytest.mark.slow  # the default suite's time: DWA_ONE compiles a second program
 def test_dwa_batched_equals_single(dwa_batch):
     args, out = dwa_batch
     for i in (0, 5):

@@ -152,8 +152,11 @@ def stage_args(obst, cost, path, plen, tolerance):
 
 
 @needs_native
-@pytest.mark.parametrize("tolerance", (0.0, 0.1))
-@pytest.mark.parametrize("kind", ("uniform", "inflated"))
+@pytest.mark.parametrize(
+    "kind, tolerance",
+    [("uniform", 0.0), ("inflated", 0.1)]
+    + [pytest.param(*c, marks=pytest.mark.slow) for c in (("uniform", 0.1), ("inflated", 0.0))],
+)
 def test_native_stage_equals_the_jax_stage_on_costs(problems, kind, tolerance):
     args = stage_args(*problems[kind], tolerance)
     cap = 2 * args[1].shape[1] + 2

@@ -46,7 +46,7 @@ FAST_EXAMPLES = {
     "astar_cost": 2,
     "closing": 5,
     "path_stage": 4,
-    "path_stage_cost": 2,
+    "path_stage_cost": 1,
     "clearance": 4,
     "apf": 2,
     "hybrid": 2,
