@@ -338,3 +338,27 @@ def test_cost_bench_small(tmp_path, monkeypatch):
     row = res["compare"][0]
     assert row["entered"]["found"] == row["mean"]["found"] > 0  # the rules do not change reachability
     assert res["sweep"]["monotone"] is True and res["sweep"]["searches"] == 400
+
+
+@needs_native
+@pytest.mark.slow
+def test_cost_bench_fusion_sweep_small(tmp_path, monkeypatch):
+    pytest.importorskip("pyastar2d")  # a benchmark extra
+    out = tmp_path / "cost.json"
+    argv = [
+        "cost_bench.py",
+        "--small",
+        "--fusion-sweep",
+        "--sizes",
+        "64",
+        "--repeats",
+        "1",
+        "--out",
+        str(out),
+    ]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / "cost_bench.py"), run_name="__main__")
+    assert e.value.code == 0
+    fused = json.loads(out.read_text())["fusion_sweep"]
+    assert fused["plans"] == 400 and 0.0 <= fused["success"] <= 1.0 and len(fused["by_scale"]) == 3
