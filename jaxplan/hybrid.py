@@ -497,7 +497,7 @@ def check_problem(
         return
     occ_np = grid.as_occupancy(occ)
     if cost is not None:  # the lethal cells are obstacles (the start and goal must be free)
-        occ_np = occ_np | np.isinf(grid.as_costs(cost, occ_np.shape))
+        occ_np = grid.with_lethal(occ_np, cost)
     grid.check_cell(occ_np, start, "start")
     grid.check_cell(occ_np, goal, "goal")
     if config.robot_radius >= 1:
@@ -689,7 +689,7 @@ def apf_plan(
     else:  # refuses ambiguous maps (e.g. an image) and a radius leaving no free cell at the door
         occ_np = grid.as_occupancy(occ)
         if cost is not None:
-            occ_np = occ_np | np.isinf(grid.as_costs(cost, occ_np.shape))
+            occ_np = grid.with_lethal(occ_np, cost)
         occ_inf = grid.inflate_checked(occ_np, radius, "robot_radius")
     return apf.rollout(occ_inf, start, goal, p, moving_ends, moving_speed, config=acfg)
 

@@ -264,13 +264,28 @@ def plan_metrics(
         traj_turn_angle=m_tr.total_turn,
         traj_max_curvature=m_tr.max_curvature,
         traj_min_clearance=m_tr.min_clearance,
-        **({} if cost is None else {"traj_cost": _traj_cost(occ, cost, plan)}),
+        **({} if cost is None else {"traj_cost": trajectory_cost(cost, plan.traj_points, plan.n_traj)}),
     )
 
 
-def _traj_cost(occ, cost, plan):
-    c = grid.cost_inputs(occ, cost).cost  # the reading the plan was made with
-    return jpath.polyline_cost(c, plan.traj_points, plan.n_traj)
+def trajectory_cost(
+    cost: Float[ArrayLike, "H W"], points: Float[Array, "N 2"], n: Int[ArrayLike, ""]
+) -> Float[Array, ""]:
+    """The integrated cost of the first ``n`` points (a trajectory) on the cell costs as the
+    searches read them (:func:`jaxplan.grid.cost_inputs`: costs below ``2**-126`` as ``0``):
+    :func:`jaxplan.path.polyline_cost` (``nan`` for a step over a cell in an axis).
+
+    Args:
+        cost: ``(H, W)`` float32 cell costs.
+        points: ``(N, 2)`` float ``(row, col)`` points.
+        n: ``()`` the number of valid points.
+
+    Returns:
+        ``()`` float32.
+    """
+    cost = jnp.asarray(cost, jnp.float32)
+    read = grid.cost_inputs(jnp.zeros(cost.shape, bool), cost).cost
+    return jpath.polyline_cost(read, points, n)
 
 
 def rollout_metrics(ro: apf.Rollout) -> dict[str, Array]:
@@ -398,5 +413,6 @@ __all__ = [
     "path_symmetric",
     "reverse_padded",
     "run_metrics",
+    "trajectory_cost",
     "trajectory_symmetry",
 ]

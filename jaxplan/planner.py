@@ -23,7 +23,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from jaxplan import apf, baselines, grid, hybrid, metrics
-from jaxplan import path as jpath
 from jaxplan.maps import read_document
 from jaxplan.memory import check_budget, named_oom, plan_bytes
 from jaxplan.search import astar, default_max_path, path_cost
@@ -417,14 +416,12 @@ def _compiled(kind: str, config) -> _Stage:
             ),
             named=False,
         )
-    if kind == "prepare":
-        return _Stage(key, lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), named=False)
-    if kind == "prepare_cost":
+    if kind == "prepare":  # on a cost map, or binary (c is None)
         return _Stage(
             key, lambda o, s, g, p, c: hybrid.prepare(o, s, g, p, config=config, cost=c), named=False
         )
-    if kind == "polyline_cost":
-        return _Stage(key, lambda c, pts, n: jpath.polyline_cost(c, pts, n), named=False)
+    if kind == "trajectory_cost":
+        return _Stage(key, metrics.trajectory_cost, named=False)
     if kind == "follow":
 
         def follow(o, s, g, pl, p, me, ms):  # the inflated map too: one program less to load
@@ -603,18 +600,12 @@ def plan_one(
             cfg = cfg._replace(cost_rule=cost_rule)
         hybrid.check_problem(occ, s, g, params, moving_ends, moving_speed, cfg, cost)
         me, ms = apf.no_moving(moving_ends, moving_speed)
-
-        def prepare(cfg):
-            if cost is None:
-                return _compiled("prepare", cfg)(occ, s, g, params)
-            return _compiled("prepare_cost", cfg)(occ, s, g, params, cost)
-
-        pl = prepare(cfg)
+        pl = _compiled("prepare", cfg)(occ, s, g, params, cost)
         if int(pl.search_status) == Status.PATH_OVERFLOW and max_path is None and cap_path < h * w_:
             cap_path = h * w_  # the path did not fit the default buffer: once more, with room for any
             within_budget(cap_path, 0)
             cfg = cfg._replace(max_path=cap_path)
-            pl = prepare(cfg)
+            pl = _compiled("prepare", cfg)(occ, s, g, params, cost)
         steps = max_steps or step_cap(float(pl.traj_length), step)
         within_budget(cap_path, steps)
         cfg = cfg._replace(apf=cfg.apf._replace(max_steps=int(steps)))
@@ -632,9 +623,8 @@ def plan_one(
 
 
 def _integrated(cost, points, n) -> float:
-    """The integrated cost of the first ``n`` points (:func:`jaxplan.path.polyline_cost`)."""
-    c = np.where(cost < grid.SMALLEST_COST, np.float32(0.0), cost)  # grid.cost_inputs' reading
-    return float(_compiled("polyline_cost", None)(c, points, np.int32(n)))
+    """The integrated cost of the first ``n`` points (:func:`jaxplan.metrics.trajectory_cost`)."""
+    return float(_compiled("trajectory_cost", None)(cost, points, np.int32(n)))
 
 
 def _plan_astar(

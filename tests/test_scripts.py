@@ -342,23 +342,7 @@ def test_cost_bench_small(tmp_path, monkeypatch):
 
 @needs_native
 @pytest.mark.slow
-def test_cost_bench_fusion_sweep_small(tmp_path, monkeypatch):
-    pytest.importorskip("pyastar2d")  # a benchmark extra
-    out = tmp_path / "cost.json"
-    argv = [
-        "cost_bench.py",
-        "--small",
-        "--fusion-sweep",
-        "--sizes",
-        "64",
-        "--repeats",
-        "1",
-        "--out",
-        str(out),
-    ]
-    monkeypatch.setattr(sys, "argv", argv)
-    with pytest.raises(SystemExit) as e:
-        runpy.run_path(str(ROOT / "sweeps" / "cost_bench.py"), run_name="__main__")
-    assert e.value.code == 0
-    fused = json.loads(out.read_text())["fusion_sweep"]
+def test_cost_bench_fusion_sweep_small():
+    fusion_sweep = runpy.run_path(str(ROOT / "sweeps" / "cost_bench.py"))["fusion_sweep"]
+    fused = fusion_sweep(50, 8, 1)  # the --small --fusion-sweep run
     assert fused["plans"] == 400 and 0.0 <= fused["success"] <= 1.0 and len(fused["by_scale"]) == 3

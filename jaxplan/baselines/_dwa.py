@@ -287,6 +287,7 @@ def dwa_rollout(
     goal_f = goal.astype(jnp.float32)
     cap, win, cap_c = int(config.max_steps), int(config.stall_window), float(config.clear_cap)
     wall = _world.wall_of(occ, cap_c)
+    track = dict(turn_tol=config.turn_tol, clear_cap=cap_c)
     q0 = start.astype(jnp.float32)
     j0 = _advance(path, n_path, jnp.int32(0), q0, par.lookahead)
     s0 = path[j0].astype(jnp.float32) - q0
@@ -362,8 +363,9 @@ def dwa_rollout(
         q1 = jnp.stack([q_r, q_c])
         move = ~end
         steps1 = s.steps + 1
+        q = jnp.where(move, q1, s.q)
         return _State(
-            q=jnp.where(move, q1, s.q),
+            q=q,
             theta=jnp.where(move, theta, s.theta),
             v=jnp.where(move, v, s.v),
             omega=jnp.where(move, omega, s.omega),
@@ -372,11 +374,9 @@ def dwa_rollout(
             braked=s.braked + (move & braked).astype(jnp.int32),
             status=jnp.where(end, _world.end_status(hit, reached, stall), s.status),
             done=end,
-            traj=_world.recorded(s.traj, steps1, jnp.where(move, q1, s.q)),
+            traj=_world.recorded(s.traj, steps1, q),
             ring=_world.ring_moved(s.ring, steps1, q1, move),
-            track=_world.track_move(
-                s.track, wall, q1, move, s.steps, par.dt, me, ms, turn_tol=config.turn_tol, clear_cap=cap_c
-            ),
+            track=_world.track_move(s.track, wall, s.q, q1, move, s.steps, par.dt, me, ms, **track),
         )
 
     z = jnp.int32(0)
@@ -387,7 +387,7 @@ def dwa_rollout(
         track=_world.track_start(wall, q0, par.dt, me, ms, clear_cap=cap_c),
     )  # fmt: skip
     s = lax.while_loop(lambda s: ~s.done, body, s0)
-    ro = _world.tracked(s.track, s.traj, s.steps, s.status, s.j, record=config.record)
+    ro = _world.tracked(s.track, s.traj, s.q, s.steps, s.status, s.j, record=config.record)
     return DWAResult(
         status=s.status,
         search_status=status0,

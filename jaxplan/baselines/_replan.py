@@ -303,7 +303,7 @@ def replan_rollout(
                 stop=again & ~end,
                 traj=traj,
                 ring=_world.ring_moved(r.ring, steps1, q1, move),
-                track=_world.track_move(r.track, wall, q1, move, r.steps, dt, me, ms, **track),
+                track=_world.track_move(r.track, wall, r.q, q1, move, r.steps, dt, me, ms, **track),
             )
 
         return lax.while_loop(lambda r: ~r.done & ~r.stop, body, run._replace(stop=jnp.bool_(False)))
@@ -355,7 +355,7 @@ def replan_rollout(
     z = jnp.int32(0)
     init = (run0, jnp.full_like(first.path, -1), z, z, z, first.expanded)
     run, path, n_path, replans, failed, expanded = lax.while_loop(lambda c: ~c[0].done, outer, init)
-    ro = _world.tracked(run.track, run.traj, run.steps, run.status, run.j, record=config.record)
+    ro = _world.tracked(run.track, run.traj, run.q, run.steps, run.status, run.j, record=config.record)
     return ReplanResult(
         status=run.status,
         search_status=status0,

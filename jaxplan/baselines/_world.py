@@ -9,7 +9,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxplan import apf, grid
@@ -88,7 +87,7 @@ def recorded(traj: Float[Array, "R 2"], steps: Int[Array, ""], q: Float[Array, "
     """The record with row ``min(steps, R - 1)`` set to ``q``: one row written, nothing of
     the record read (so the loop that carries it writes in place; under ``vmap`` a scatter of
     one row per lane). A lane that does not move writes its position one row past its last (a
-    row :func:`measured` never reads, and the next move overwrites)."""
+    row :func:`tracked` never reads, and the next move overwrites)."""
     return traj.at[jnp.minimum(steps, traj.shape[0] - 1)].set(q)
 
 
@@ -106,8 +105,7 @@ class Track(NamedTuple):
     what :func:`jaxplan.metrics.path_metrics` and the clearances compute from the record,
     without a record."""
 
-    prev: Array  # (2,) float32: the position before the last one
-    last: Array  # (2,) float32: the last recorded position
+    prev: Array  # (2,) float32: the position before the run's current one
     has_heading: Array  # () bool: a segment longer than 1e-6 seen
     heading: Array  # () float32: its heading
     length: Array  # () float32
@@ -116,13 +114,6 @@ class Track(NamedTuple):
     max_curvature: Array  # () float32
     clear_static: Array  # () float32: capped at clear_cap
     clear_moving: Array  # () float32
-
-
-def walled(occ, clear_cap: float):
-    """``(map, pad)``: the map padded with obstacles by ``pad`` cells (a border that counts as
-    walls for the clearance), made once before a run's loop."""
-    pad = int(math.ceil(clear_cap)) + 1
-    return jnp.pad(occ, pad, constant_values=True), pad
 
 
 class Wall(NamedTuple):
@@ -134,8 +125,10 @@ class Wall(NamedTuple):
 
 
 def wall_of(occ, clear_cap: float) -> Wall:
-    """:class:`Wall` of a map for the clearance cap ``clear_cap``."""
-    w, pad = walled(occ, clear_cap)
+    """:class:`Wall` of a map for the clearance cap ``clear_cap``: the map padded with obstacles
+    by ``ceil(clear_cap) + 1`` cells (a border that counts as walls for the clearance)."""
+    pad = int(math.ceil(clear_cap)) + 1
+    w = jnp.pad(occ, pad, constant_values=True)
     return Wall(w, pad, jpath.capped_window(w, clear_cap))
 
 
@@ -154,17 +147,18 @@ def track_start(wall, q0, dt, moving_ends, moving_speed, *, clear_cap: float) ->
     """The metrics of a run at its start (the record's row 0); ``wall``: :func:`wall_of`."""
     c_s, c_m = _clearances(wall, q0, clock(jnp.int32(0), dt), moving_ends, moving_speed, clear_cap)
     z = jnp.float32(0.0)
-    return Track(q0, q0, jnp.bool_(False), z, z, z, jnp.int32(0), z, c_s, c_m)
+    return Track(q0, jnp.bool_(False), z, z, z, jnp.int32(0), z, c_s, c_m)
 
 
 def track_move(
-    tr: Track, wall, q1, move, steps, dt, moving_ends, moving_speed, *, turn_tol: float, clear_cap: float
+    tr: Track, wall, q, q1, move, steps, dt, moving_ends, moving_speed, *, turn_tol: float, clear_cap: float
 ) -> Track:
-    """The metrics with record row ``steps + 1`` (position ``q1``) added where ``move``: the
-    segment's length (:func:`jaxplan._f32.norm`) and heading change (as
-    :func:`jaxplan.metrics.path_metrics` counts them), the curvature at the last row (from row 1
-    on), the clearances of ``q1`` at its time; ``wall``: :func:`wall_of`."""
-    d = q1 - tr.last
+    """The metrics with record row ``steps + 1`` (position ``q1``, after row ``steps`` at the
+    run's current position ``q``) added where ``move``: the segment's length
+    (:func:`jaxplan._f32.norm`) and heading change (as :func:`jaxplan.metrics.path_metrics`
+    counts them), the curvature at ``q`` (from row 1 on), the clearances of ``q1`` at its time;
+    ``wall``: :func:`wall_of`."""
+    d = q1 - q
     seg = norm(d[0], d[1])
     moving = seg > 1e-6
     a = jnp.arctan2(d[1], d[0])
@@ -172,13 +166,12 @@ def track_move(
     turn = jnp.where(moving & tr.has_heading, dth, 0.0)
     k = jnp.where(
         steps >= 1,
-        menger(tr.prev[0], tr.prev[1], tr.last[0], tr.last[1], q1[0], q1[1]),
+        menger(tr.prev[0], tr.prev[1], q[0], q[1], q1[0], q1[1]),
         jnp.float32(0.0),
     )
     c_s, c_m = _clearances(wall, q1, clock(steps + 1, dt), moving_ends, moving_speed, clear_cap)
     new = Track(
-        prev=tr.last,
-        last=q1,
+        prev=q,
         has_heading=tr.has_heading | moving,
         heading=jnp.where(moving, a, tr.heading),
         length=tr.length + seg,
@@ -191,11 +184,11 @@ def track_move(
     return jax.tree.map(lambda x, y: jnp.where(move, x, y), new, tr)
 
 
-def tracked(tr: Track, traj, steps, status, subgoal, *, record: bool) -> apf.Rollout:
-    """The :class:`jaxplan.apf.Rollout` of a run from its metrics (:class:`Track`) and, with
-    ``record``, its record (rows ``0 .. steps``; the rows after repeat the last)."""
+def tracked(tr: Track, traj, final, steps, status, subgoal, *, record: bool) -> apf.Rollout:
+    """The :class:`jaxplan.apf.Rollout` of a run from its metrics (:class:`Track`), its final
+    position and, with ``record``, its record (rows ``0 .. steps``; the rows after repeat the
+    last)."""
     n = steps + 1
-    final = tr.last
     return apf.Rollout(
         traj=jpath.fill_tail(traj, n) if record else final[None],
         n_points=n if record else jnp.int32(1),
@@ -251,7 +244,7 @@ def check_cells(occ, start, goal, moving_ends, moving_speed, robot_radius: float
         return
     occ_np = grid.as_occupancy(occ)
     if cost is not None:
-        occ_np = occ_np | np.isinf(grid.as_costs(cost, occ_np.shape))
+        occ_np = grid.with_lethal(occ_np, cost)
     used = grid.inflate_checked(occ_np, robot_radius, "robot_radius") if robot_radius >= 1 else occ_np
     grid.check_cell(used, start, "start")
     grid.check_cell(used, goal, "goal")

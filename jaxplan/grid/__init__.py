@@ -70,6 +70,7 @@ from jaxplan.grid._costs import (
     costs_valid,
     edge_costs,
     heuristic_scale,
+    with_lethal,
 )
 from jaxplan.grid._moves import (
     DIAGONAL_RULES,
@@ -141,5 +142,6 @@ __all__ = [
     "square_gap",
     "to_flat",
     "weighted_priority",
+    "with_lethal",
     "world_to_rc",
 ]

@@ -194,6 +194,27 @@ def as_costs(cost: Shaped[ArrayLike, "H W"], shape: tuple[int, ...], name: str =
     return a
 
 
+def with_lethal(occ: np.ndarray, cost: Shaped[ArrayLike, "H W"], name: str = "cost") -> np.ndarray:
+    """A concrete map with the lethal cells of its cost map added, at a public door: ``occ``
+    (bool, NumPy) or'ed with the ``+inf`` cells of :func:`as_costs` (which checks ``cost``).
+
+    Args:
+        occ: ``(H, W)`` bool NumPy map.
+        cost: its cell costs.
+        name: the costs' argument name, for the messages.
+
+    Returns:
+        ``(H, W)`` bool NumPy array.
+
+    Raises:
+        ValueError: as :func:`as_costs`.
+
+    >>> with_lethal(np.zeros((1, 2), bool), [[1.0, np.inf]]).tolist()
+    [[False, True]]
+    """
+    return occ | np.isinf(as_costs(cost, occ.shape, name))
+
+
 __all__ = [
     "COST_RULES",
     "SMALLEST_COST",
@@ -205,4 +226,5 @@ __all__ = [
     "costs_valid",
     "edge_costs",
     "heuristic_scale",
+    "with_lethal",
 ]

@@ -233,23 +233,11 @@ def path_stage(
     Returns:
         A :class:`PathStage`.
     """
-    kw = dict(samples=samples, clear_cap=clear_cap, mode=mode)
+    kw = dict(samples=samples, clear_cap=clear_cap, mode=mode, cost=cost, tolerance=tolerance)
     if _native_runs(backend, mode):
-        return trajectory(
-            occ,
-            path,
-            path_len,
-            clearance,
-            trim,
-            spacing,
-            capacity=capacity,
-            cost=cost,
-            tolerance=tolerance,
-            **kw,
-        )
-    ckw = {} if cost is None else dict(cost=cost, tolerance=tolerance)
-    pr = prune_path(occ, path, path_len, clearance, clear_cap, **ckw)
-    sm = smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw, **ckw)
+        return trajectory(occ, path, path_len, clearance, trim, spacing, capacity=capacity, **kw)
+    pr = prune_path(occ, path, path_len, clearance, clear_cap, cost=cost, tolerance=tolerance)
+    sm = smooth_path(occ, pr.nodes, pr.n_nodes, clearance, trim, **kw)
     return PathStage(pr, sm.n_fallback, resample(sm.points, sm.n_points, spacing, capacity))
 
 
