@@ -367,6 +367,33 @@ def wilson_interval(successes: int | float, n: int | float, z: float = 1.96) -> 
     return max(0.0, mid - half), min(1.0, mid + half)
 
 
+def mcnemar_p(a_ok: ArrayLike, b_ok: ArrayLike) -> float:
+    """McNemar's exact test of paired successes (two planners on the same problems): the
+    two-sided binomial p-value of the discordant pairs.
+
+    Args:
+        a_ok: ``(N,)`` bool, the first planner's successes.
+        b_ok: ``(N,)`` bool, the second's on the same problems.
+
+    Returns:
+        The p-value (1 when no pair is discordant).
+
+    >>> round(mcnemar_p([True] * 9 + [False], [False] * 9 + [True]), 4)
+    0.0215
+    """
+    import math
+
+    import numpy as np
+
+    a, b = np.asarray(a_ok, bool), np.asarray(b_ok, bool)
+    n01, n10 = int(np.sum(a & ~b)), int(np.sum(~a & b))
+    n = n01 + n10
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(n01, n10) + 1)) / 2.0**n
+    return min(1.0, 2.0 * tail)
+
+
 def mean_interval(x: ArrayLike, z: float = 1.96) -> tuple[float, float, float]:
     """The mean and its normal-approximation interval.
 
@@ -405,6 +432,7 @@ __all__ = [
     "PathMetrics",
     "batch_run_metrics",
     "path_metrics",
+    "mcnemar_p",
     "mean_interval",
     "wilson_interval",
     "plan_metrics",

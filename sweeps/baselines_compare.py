@@ -57,18 +57,6 @@ BASELINES = ("replan", "dwa")
 CHUNK = 256
 
 
-def mcnemar_p(a_ok: np.ndarray, b_ok: np.ndarray) -> float:
-    """Two-sided exact McNemar p-value of paired successes (binomial on the discordant pairs)."""
-    b = int(np.sum(a_ok & ~b_ok))
-    c = int(np.sum(~a_ok & b_ok))
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
-
-
 def _chunked(fn, arrays, n, *extra):
     """``fn(*arrays[chunk], *extra)`` over chunks of the leading axis, as NumPy dicts."""
     parts, size = [], min(CHUNK, n)
@@ -210,7 +198,7 @@ def run_family(name: str, n_maps: int, presets_used: dict, quick: bool, n_tune: 
             out_of_steps=int((st == Status.OUT_OF_STEPS).sum()),
             wins_vs_fusion=int((ok & ~fusion_ok).sum()),
             losses_vs_fusion=int((~ok & fusion_ok).sum()),
-            p_vs_fusion=mcnemar_p(ok, fusion_ok) if planner != reference else float("nan"),
+            p_vs_fusion=metrics.mcnemar_p(ok, fusion_ok) if planner != reference else float("nan"),
             length_both=float(ev["length"][both].mean()) if both.any() else float("nan"),
             seconds=times[planner],
             ms_per_problem=1e3 * times[planner] / n,

@@ -81,12 +81,13 @@ def test_baselines_compare_quick(tmp_path, monkeypatch):
     assert (tmp_path / "success.png").stat().st_size > 10_000
 
 
-def test_baselines_compare_mcnemar_matches_scipy():
-    """The comparison's paired test: McNemar's exact test is a two-sided binomial test of the
-    discordant pairs (scipy's binomtest as the reference)."""
+def test_mcnemar_matches_scipy():
+    """The comparisons' paired test (jaxplan.metrics.mcnemar_p): McNemar's exact test is a
+    two-sided binomial test of the discordant pairs (scipy's binomtest as the reference)."""
     from scipy.stats import binomtest
 
-    mcnemar_p = runpy.run_path(str(ROOT / "sweeps" / "baselines_compare.py"))["mcnemar_p"]
+    from jaxplan.metrics import mcnemar_p
+
     rng = np.random.default_rng(0)
     for _ in range(20):
         a, b = rng.random(60) < rng.random(), rng.random(60) < rng.random()
@@ -346,3 +347,22 @@ def test_cost_bench_fusion_sweep_small():
     fusion_sweep = runpy.run_path(str(ROOT / "sweeps" / "cost_bench.py"))["fusion_sweep"]
     fused = fusion_sweep(50, 8, 1)  # the --small --fusion-sweep run
     assert fused["plans"] == 400 and 0.0 <= fused["success"] <= 1.0 and len(fused["by_scale"]) == 3
+
+
+@pytest.mark.slow
+def test_tune_costs_quick(tmp_path, monkeypatch):
+    """Length-ranked against cost-ranked tuning on small cost maps: the files and their fields."""
+    monkeypatch.setattr(sys, "argv", ["tune_costs.py", "--quick", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / "tune_costs.py"), run_name="__main__")
+    assert e.value.code == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert set(res["rows"]) == {"table3", "length", "cost"}
+    assert (
+        res["settings"]["cost"]["objective"] == "cost"
+        and res["settings"]["length"]["surrogate"]["w_cost"] == 0
+    )
+    for r in res["rows"].values():
+        assert 0.0 <= r["ci95"][0] <= r["rate"] <= r["ci95"][1] <= 1.0
+    assert "integrated cost" in (tmp_path / "summary.md").read_text()
+    assert (tmp_path / "costs.png").stat().st_size > 10_000

@@ -18,6 +18,10 @@ What it holds:
   their fixed search and smoothing stage);
 * the real planner on a problem set, its summary and the comparison of gain sets
   (:func:`evaluate`, :func:`summarize`, :func:`compare`);
+* cost maps (``TuneSettings.costs``: nav2's inflation layer around every map's obstacles,
+  :func:`map_costs`): the plans and rollouts on the costs, the executed trajectories'
+  integrated cost in every evaluation, ``TuneSettings.objective="cost"`` ranking equal
+  success rates by it (every method), and the surrogate's excess-cost term (``w_cost``);
 * the optax loop and the grid baseline (:func:`tune`, :func:`grid_baseline`);
 * random search and an evolution strategy on the real planner (:func:`random_search`,
   :func:`evolution_strategy`);
@@ -38,7 +42,7 @@ from __future__ import annotations
 
 from jaxplan.tune._cli import main, max_steps_arg
 from jaxplan.tune._evaluation import EVAL_FIELDS as EVAL_FIELDS
-from jaxplan.tune._evaluation import compare, evaluate, summarize
+from jaxplan.tune._evaluation import compare, evaluate, objective_value, summarize
 from jaxplan.tune._gradcheck import OBJECTIVES, gradient_check
 from jaxplan.tune._io import load_params, params_doc, preset_doc, save_params
 from jaxplan.tune._io import versions as versions
@@ -49,6 +53,7 @@ from jaxplan.tune._problems import (
     Problems,
     concat_problems,
     make_problems,
+    map_costs,
     problem_sets,
     resolve_max_steps,
     sweep_spec,
@@ -57,13 +62,12 @@ from jaxplan.tune._report import fmt_rate as fmt_rate
 from jaxplan.tune._report import plot_curve, save_curve
 from jaxplan.tune._search import BOX, evolution_strategy, random_search
 from jaxplan.tune._settings import (
-    DEFAULT_SETTINGS as DEFAULT_SETTINGS,
-)
-from jaxplan.tune._settings import (
+    COST_OPTIONS,
     DEFAULT_TUNED,
     FAMILIES,
     GENERATORS,
     GRID,
+    OBJECTIVE_VALUES,
     PLANNERS,
     SPLIT_OFFSETS,
     TUNABLE,
@@ -75,6 +79,9 @@ from jaxplan.tune._settings import (
     from_raw,
     to_raw,
 )
+from jaxplan.tune._settings import (
+    DEFAULT_SETTINGS as DEFAULT_SETTINGS,
+)
 from jaxplan.tune._settings import PLAN_FIELDS as PLAN_FIELDS
 from jaxplan.tune._settings import RHO0_START_FRACTION as RHO0_START_FRACTION
 from jaxplan.tune._settings import hybrid_config as hybrid_config
@@ -83,6 +90,8 @@ from jaxplan.tune._surrogate import DEFAULT_SURROGATE as DEFAULT_SURROGATE
 from jaxplan.tune._surrogate import (
     SurrogateConfig,
     SurrogateRollout,
+    bilinear,
+    smooth_costs,
     smooth_unit,
     surrogate_batch,
     surrogate_rollout,
@@ -90,12 +99,14 @@ from jaxplan.tune._surrogate import (
 
 __all__ = [
     "BOX",
+    "COST_OPTIONS",
     "DEFAULT_TUNED",
     "FAMILIES",
     "GENERATORS",
     "GRID",
     "METHODS",
     "OBJECTIVES",
+    "OBJECTIVE_VALUES",
     "PLANNERS",
     "SPLIT_OFFSETS",
     "TUNABLE",
@@ -115,7 +126,9 @@ __all__ = [
     "main",
     "make_optimizer",
     "make_problems",
+    "map_costs",
     "max_steps_arg",
+    "objective_value",
     "params_doc",
     "plot_curve",
     "preset_doc",
@@ -127,6 +140,8 @@ __all__ = [
     "run_method",
     "save_curve",
     "save_params",
+    "bilinear",
+    "smooth_costs",
     "smooth_unit",
     "Space",
     "summarize",

@@ -38,6 +38,29 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help='JSON keyword arguments of the generator, e.g. {"n": 4, "min_sep": 8}',
     )
+    ap.add_argument(
+        "--costs",
+        nargs="?",
+        const="{}",
+        default=None,
+        metavar="JSON",
+        help="tune on cost maps: every map's cells cost 1 + cost_scale x its nav2 inflation layer; the "
+        "optional JSON sets cost_scale, inflation_radius, inflation_decay, inscribed_radius, max_inflation "
+        '(e.g. {"cost_scale": 8}; default the sweep\'s 4, 5, 0.5, 0, 10)',
+    )
+    ap.add_argument(
+        "--objective",
+        default=d.objective,
+        help="what ranks gains of equal success: length (mean length of the successes, default) or cost "
+        "(their mean integrated cost; needs --costs)",
+    )
+    ap.add_argument(
+        "--w-cost",
+        type=float,
+        default=d.surrogate.w_cost,
+        help="weight of the surrogate's excess-cost term on cost maps (default 1; 0: the surrogate ignores "
+        "the costs)",
+    )
     ap.add_argument("--size", type=int, default=d.size, help="maps are SIZE x SIZE (default 20)")
     ap.add_argument("--density", type=float, default=d.density, help="obstacle probability (default 0.15)")
     ap.add_argument("--maps", type=int, default=d.n_train, help="training maps drawn (default 256)")
@@ -113,6 +136,9 @@ _OPTIONS = {
     "tuned": "--tune",
     "tuned gain": "--tune: gain",
     "seed": "--seed",
+    "costs": "--costs",
+    "objective": "--objective",
+    "surrogate weight w_cost": "--w-cost",
 }
 
 
@@ -150,6 +176,18 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
             gen_params = json.loads(args.generator_params)
         except json.JSONDecodeError as e:
             ap.error(f"--generator-params is not valid JSON: {e}")
+    costs = {}
+    if args.costs is not None:
+        try:
+            costs = json.loads(args.costs)
+        except json.JSONDecodeError as e:
+            ap.error(f"--costs is not valid JSON: {e}")
+        if not isinstance(costs, dict):
+            ap.error(f"--costs must be a JSON object, got {args.costs!r}")
+        if not costs:  # the defaults: an empty dict would mean binary maps
+            from jaxplan.sweep._kinds import COST_DEFAULTS
+
+            costs = {"cost_scale": COST_DEFAULTS["cost_scale"]}
     s = TuneSettings(
         planner=args.planner,
         generator=args.generator,
@@ -168,7 +206,9 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
         patience=args.patience,
         tuned=tuned,
         max_steps=args.max_steps,
-        surrogate=DEFAULT_SURROGATE._replace(horizon=args.horizon),
+        surrogate=DEFAULT_SURROGATE._replace(horizon=args.horizon, w_cost=args.w_cost),
+        costs=costs,
+        objective=args.objective,
     )
     try:
         check_settings(s)

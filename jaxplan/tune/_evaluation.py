@@ -12,18 +12,31 @@ from jaxplan.status import Status
 from jaxplan.tune._problems import Problems, cached, chunks, take
 from jaxplan.tune._settings import PLANNERS, TuneSettings, hybrid_config
 
-#: metrics of :func:`evaluate`, each ``(N,)``
+#: metrics of :func:`evaluate`, each ``(N,)`` (on cost maps also ``"cost"``)
 EVAL_FIELDS = ("status", "steps", "length", "turn_angle", "n_turns", "min_clear_static", "traj_length")
 
 
-def real_rollout(o, s, g, pl, me, ms, p, *, planner: str, config: hybrid.HybridConfig):
+def real_rollout(o, s, g, pl, me, ms, p, *, planner: str, config: hybrid.HybridConfig, cost=None):
     """One problem through the real planner: ``(rollout, status)`` (the fusion follows the
-    prepared trajectory points ``pl``; APF alone ignores them)."""
+    prepared trajectory points ``pl``; APF alone ignores them). ``cost``: the map's cell
+    costs (their lethal cells are obstacles), or ``None``."""
     if planner == "hybrid":
-        ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config)
+        ro = hybrid.follow(o, s, g, pl, p, me, ms, config=config, cost=cost)
         return ro, hybrid.plan_status(pl, ro.status)
-    ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config)
+    ro = hybrid.apf_plan(o, s, g, p, me, ms, config=config, cost=cost)
     return ro, ro.status
+
+
+def cost_config(config: hybrid.HybridConfig, on_costs: bool) -> hybrid.HybridConfig:
+    """The rollouts' configuration on cost maps: the trajectory recorded (``record="full"``),
+    since its integrated cost is measured from it (:func:`jaxplan.metrics.trajectory_cost`;
+    the rollouts accumulate length, turns and clearance while they run, not costs)."""
+    return config._replace(apf=config.apf._replace(record="full")) if on_costs else config
+
+
+def executed_cost(cost, ro):
+    """The integrated cost of a rollout's executed trajectory (its recorded points)."""
+    return metrics.trajectory_cost(cost, ro.traj, ro.n_points)
 
 
 def evaluate(
@@ -35,9 +48,14 @@ def evaluate(
     Moving obstacles of the problems (``Problems.moving_ends``) move in the real rollout; a
     collision with one ends it with ``COLLISION`` (a failure).
 
+    On cost maps (``problems.has_costs``) the rollouts run on the costs (lethal cells are
+    obstacles) with their trajectory recorded (:func:`cost_config`), and ``cost`` is the
+    executed trajectory's integrated cost (:func:`jaxplan.metrics.trajectory_cost`).
+
     Returns NumPy arrays ``(N,)``: ``status`` (:class:`jaxplan.Status`), ``steps``,
-    ``length``, ``turn_angle`` (radians), ``n_turns``, ``min_clear_static`` and the plan's
-    ``traj_length``. Problems run in chunks of ``CHUNK`` (one compilation for any N).
+    ``length``, ``turn_angle`` (radians), ``n_turns``, ``min_clear_static``, the plan's
+    ``traj_length`` and, on cost maps, ``cost``. Problems run in chunks of ``CHUNK`` (one
+    compilation for any N).
     """
     import jax
 
@@ -45,11 +63,14 @@ def evaluate(
         raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
     config = hybrid.HybridConfig(apf=APFConfig(record="none")) if config is None else config
     apf.check_params(params, config.apf)
+    on_costs = problems.has_costs
+    config = cost_config(config, on_costs)
 
     def build():
-        def one(o, s, g, pl, me, ms, p):
-            ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config)
-            return dict(
+        def one(o, s, g, pl, me, ms, c, p):
+            cost = c if on_costs else None
+            ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config, cost=cost)
+            out = dict(
                 status=status,
                 steps=ro.steps,
                 length=ro.length,
@@ -58,8 +79,9 @@ def evaluate(
                 min_clear_static=ro.min_clear_static,
                 traj_length=pl.traj_length,
             )
+            return out | (dict(cost=executed_cost(c, ro)) if on_costs else {})
 
-        return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None)))
+        return jax.jit(jax.vmap(one, in_axes=(0,) * 7 + (None,)))
 
     fn = cached(f"eval-{planner}", config, build)
     p = apf.as_f32(params)
@@ -67,15 +89,17 @@ def evaluate(
     parts = []
     for lo, hi, idx in chunks(n):
         pb = take(problems, idx)
-        out = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, p)
+        out = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, pb.cost, p)
         parts.append({k: np.asarray(v)[: hi - lo] for k, v in out.items()})
-    return {k: np.concatenate([q[k] for q in parts]) for k in EVAL_FIELDS}
+    fields = EVAL_FIELDS + (("cost",) if on_costs else ())
+    return {k: np.concatenate([q[k] for q in parts]) for k in fields}
 
 
 def summarize(ev: dict, among=None) -> dict:
     """Success rate (with its Wilson 95 % interval), outcome counts and the mean length,
-    turning angle, turns and clearance of the successful runs (``among``: a boolean mask of
-    the problems to average over, e.g. those every compared method solved)."""
+    turning angle, turns, clearance (and on cost maps integrated ``cost``) of the successful
+    runs (``among``: a boolean mask of the problems to average over, e.g. those every compared
+    method solved)."""
     st = np.asarray(ev["status"])
     ok = st == Status.OK
     n, k = int(st.size), int(ok.sum())
@@ -87,7 +111,8 @@ def summarize(ev: dict, among=None) -> dict:
         return float(v.mean()) if v.size else float("nan")
 
     ratio = np.asarray(ev["length"], np.float64)[sel] / np.maximum(np.asarray(ev["traj_length"])[sel], 1e-9)
-    return dict(
+    extra = dict(cost=mean("cost")) if "cost" in ev else {}
+    return extra | dict(
         n=n,
         success=k,
         rate=k / n if n else float("nan"),
@@ -127,8 +152,27 @@ def compare(test: Problems, methods: dict, settings: TuneSettings) -> dict:
     return out
 
 
+def objective_value(summary: dict, objective: str) -> float:
+    """What ranks equal success rates (``TuneSettings.objective``): the mean length or the mean
+    integrated cost of a :func:`summarize` result's successes.
+
+    >>> objective_value({"length": 30.0, "cost": 41.5}, "cost")
+    41.5
+    """
+    return summary["cost" if objective == "cost" else "length"]
+
+
+def successes_mean(ev: dict, objective: str) -> float:
+    """The mean objective (length or integrated cost) of an :func:`evaluate` result's successful
+    runs (``inf`` if none)."""
+    ok = np.asarray(ev["status"]) == Status.OK
+    v = np.asarray(ev["cost" if objective == "cost" else "length"], np.float64)[ok]
+    return float(v.mean()) if v.size else float("inf")
+
+
 __all__ = [
     "compare",
+    "objective_value",
     "evaluate",
     "summarize",
 ]

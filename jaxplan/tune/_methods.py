@@ -5,7 +5,8 @@ The loop (:func:`tune`): Adam (optax) with a warm-up + cosine learning-rate sche
 global-norm gradient clipping, minibatches drawn from the training maps, every
 ``eval_every`` steps the real planner (``jax.jit(jax.vmap(follow))`` on the stored plans, i.e.
 exactly :func:`jaxplan.hybrid.hybrid_plan`'s rollout) on the validation maps; the best
-validation iterate (success rate, then shorter mean length) is kept and the loop stops after
+validation iterate (success rate, then a shorter mean length, or with ``objective="cost"`` a
+lower mean integrated cost of the successes) is kept and the loop stops after
 ``patience`` evaluations without improvement. Every rollout is counted: one surrogate
 rollout per map of a minibatch, one real rollout per validation map and evaluation.
 """
@@ -21,7 +22,14 @@ from jaxtyping import Array
 from jaxplan import apf
 from jaxplan.apf import APFParams
 from jaxplan.status import Status
-from jaxplan.tune._evaluation import evaluate, real_rollout, summarize
+from jaxplan.tune._evaluation import (
+    cost_config,
+    evaluate,
+    executed_cost,
+    objective_value,
+    real_rollout,
+    summarize,
+)
 from jaxplan.tune._problems import Problems, sweep_spec
 from jaxplan.tune._settings import (
     DEFAULT_SETTINGS,
@@ -72,27 +80,32 @@ def make_optimizer(settings: TuneSettings):
     return opt, schedule
 
 
-def better(rate, length, best) -> bool:
-    """Higher validation success, or the same and a mean length shorter by 0.1 %."""
+def better(rate, value, best) -> bool:
+    """Higher validation success, or the same and a mean objective (length or integrated cost)
+    lower by 0.1 %."""
     if best is None:
         return True
-    b_rate, b_len = best
+    b_rate, b_val = best
     if rate > b_rate + 1e-12:
         return True
-    return abs(rate - b_rate) <= 1e-12 and np.isfinite(length) and length < b_len * (1 - 1e-3)
+    return abs(rate - b_rate) <= 1e-12 and np.isfinite(value) and value < b_val * (1 - 1e-3)
 
 
-def new_history(names) -> dict:
-    """An empty learning history: the optimiser's columns, the validations', one per gain."""
+def new_history(names, costs: bool = False) -> dict:
+    """An empty learning history: the optimiser's columns, the validations' (their mean
+    integrated cost too on cost maps), one per gain."""
     h = {"loss": [], "grad_norm": [], "lr": [], "eval_step": [], "val_rate": [], "val_length": []}
-    return h | {n: [] for n in names}
+    return h | ({"val_cost": []} if costs else {}) | {n: [] for n in names}
 
 
 def record_validation(hist: dict, names, step: int, params: APFParams, summary: dict) -> None:
-    """Append one validation to the history: its step, success rate, mean length and gains."""
+    """Append one validation to the history: its step, success rate, mean length (and cost)
+    and gains."""
     hist["eval_step"].append(step)
     hist["val_rate"].append(summary["rate"])
     hist["val_length"].append(summary["length"])
+    if "val_cost" in hist:
+        hist["val_cost"].append(summary["cost"])
     for n in names:
         hist[n].append(float(getattr(params, n)))
 
@@ -146,10 +159,12 @@ def tune(
         train.plan.n_traj,
         train.moving_ends,
         train.moving_speed,
+        train.cost,
     )
     use_traj = settings.planner == "hybrid"
+    on_costs = train.has_costs
 
-    def loss_fn(raw, occ, start, goal, traj, n_traj, moving_ends, moving_speed):
+    def loss_fn(raw, occ, start, goal, traj, n_traj, moving_ends, moving_speed, cost):
         p = from_raw(raw, base, space)
         out = surrogate_batch(
             p,
@@ -160,6 +175,7 @@ def tune(
             n_traj if use_traj else None,
             moving_ends=moving_ends if settings.surrogate.moving else None,
             moving_speed=moving_speed if settings.surrogate.moving else None,
+            cost=cost if on_costs else None,
             config=acfg,
             surrogate=settings.surrogate,
         )
@@ -177,7 +193,7 @@ def tune(
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
         return keep(new_raw, raw), keep(new_state, opt_state), loss, norm, finite
 
-    hist = new_history(space.names)
+    hist = new_history(space.names, val.has_costs)
     best, best_raw, best_step, since, skipped, evals = None, raw, 0, 0, 0, 0
     stopped = False
     bar = tqdm(total=settings.steps, disable=not progress, desc=f"tune {settings.planner}", unit="step")
@@ -189,8 +205,9 @@ def tune(
         s = summarize(ev)
         evals += 1
         record_validation(hist, space.names, step, p, s)
-        if better(s["rate"], s["length"], best):
-            best, best_raw, best_step, since = (s["rate"], s["length"]), raw, step, 0
+        value = objective_value(s, settings.objective)
+        if better(s["rate"], value, best):
+            best, best_raw, best_step, since = (s["rate"], value), raw, step, 0
         else:
             since += 1
         bar.set_postfix(val=f"{s['rate']:.3f}", best=f"{best[0]:.3f}@{best_step}")
@@ -269,6 +286,10 @@ def grid_baseline(
         raise ValueError(f"the grid baseline sweeps one generator, got {settings.generator!r} (grid_maps=0)")
     if settings.moving:
         raise ValueError("the sweep runner has no moving obstacles: use grid_rollouts for a moving family")
+    if settings.costs:
+        raise ValueError(
+            "the sweep runner's rows have no executed trajectory's cost: use grid_rollouts on cost maps"
+        )
     grid = GRID[settings.planner] if grid is None else grid
     spec = sweep_spec(settings, n_maps, {k: [float(v) for v in vs] for k, vs in grid.items()})
     t0 = time.perf_counter()
@@ -306,10 +327,11 @@ def grid_rollouts(
     cells_per_call: int = 64,
 ) -> dict:
     """The best cell of a grid of the tuned gains on the first ``n_maps`` training problems,
-    run by the tuner's own real rollouts (moving obstacles included) instead of the sweep
-    runner: ``jax.jit(jax.vmap(jax.vmap(follow)))`` over problems x ``cells_per_call`` cells.
-    Same pick as :func:`grid_baseline` (most successes, ties: the shorter mean length) and
-    the same returned dict (``runs`` = ``rollouts``)."""
+    run by the tuner's own real rollouts (moving obstacles and cost maps included) instead of
+    the sweep runner: ``jax.jit(jax.vmap(jax.vmap(follow)))`` over problems x
+    ``cells_per_call`` cells. Same pick as :func:`grid_baseline` (most successes, ties: the
+    shorter mean length, or with ``settings.objective="cost"`` the lower mean integrated cost
+    of the successes) and the same returned dict (``runs`` = ``rollouts``)."""
     import itertools
 
     import jax
@@ -320,14 +342,17 @@ def grid_rollouts(
     names = list(grid)
     combos = [dict(zip(names, map(float, c))) for c in itertools.product(*(grid[n] for n in names))]
     pb = take(train, np.arange(min(n_maps, int(train.occ.shape[0]))))
-    config = hybrid_config(settings)
+    on_costs = pb.has_costs
+    by_cost = settings.objective == "cost"
+    config = cost_config(hybrid_config(settings), by_cost)  # recorded only to measure its cost
     planner = settings.planner
 
-    def one(o, s, g, pl, me, ms, p):
-        ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config)
-        return status, ro.length
+    def one(o, s, g, pl, me, ms, c, p):
+        cost = c if on_costs else None
+        ro, status = real_rollout(o, s, g, pl, me, ms, p, planner=planner, config=config, cost=cost)
+        return status, executed_cost(c, ro) if by_cost else ro.length
 
-    fn = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None,) * 6 + (0,)), in_axes=(0,) * 6 + (None,)))
+    fn = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None,) * 7 + (0,)), in_axes=(0,) * 7 + (None,)))
     t0 = time.perf_counter()
     ok_all, len_all = [], []
     for lo in range(0, len(combos), cells_per_call):
@@ -335,7 +360,7 @@ def grid_rollouts(
         part = part + [part[-1]] * (cells_per_call - len(part))  # one compilation
         p = apf.default_params(**{n: np.asarray([c[n] for c in part], np.float32) for n in names})
         p = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (cells_per_call,)), p)  # every field (C,)
-        st, ln = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, p)
+        st, ln = fn(pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed, pb.cost, p)
         m = min(cells_per_call, len(combos) - lo)
         ok_all.append(np.asarray(st)[:, :m] == Status.OK)
         len_all.append(np.asarray(ln)[:, :m])

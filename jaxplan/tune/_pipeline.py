@@ -9,7 +9,14 @@ import time
 
 from jaxplan import apf
 from jaxplan.tune._evaluation import compare, evaluate, summarize
-from jaxplan.tune._methods import TuneResult, grid_baseline, new_history, record_validation, tune
+from jaxplan.tune._methods import (
+    TuneResult,
+    grid_baseline,
+    grid_rollouts,
+    new_history,
+    record_validation,
+    tune,
+)
 from jaxplan.tune._problems import Problems, problem_sets, resolve_max_steps
 from jaxplan.tune._report import save_curve, write_outputs
 from jaxplan.tune._search import evolution_strategy, random_search
@@ -79,7 +86,7 @@ def grid_result(g: dict, val: Problems, settings: TuneSettings) -> TuneResult:
     t0 = time.perf_counter()
     s = summarize(evaluate(val, g["params"], planner=settings.planner, config=hybrid_config(settings)))
     names = settings.names()
-    hist = new_history(names)
+    hist = new_history(names, val.has_costs)
     record_validation(hist, names, 0, g["params"], s)
     n_val = int(val.occ.shape[0])
     rollouts = {"search": g["rollouts"], "validation": n_val, "total": g["rollouts"] + n_val}
@@ -116,7 +123,8 @@ def run(
     1. the train / validation / test problems (:func:`problem_sets`);
     2. :func:`tune`, then ``params.json``, ``summary.md`` and ``learning_curve.png/.pdf``;
     3. (``grid_maps > 0``) the grid baseline (:func:`grid_baseline`, sweep folder
-       ``out_dir/grid_sweep``);
+       ``out_dir/grid_sweep``; with moving obstacles or cost maps :func:`grid_rollouts`, the
+       tuner's own rollouts, not resumable);
     4. (``n_test > 0``) :func:`compare` on the held-out test maps: tuned, Table 3 and the
        best grid cell; ``params.json`` and ``summary.md`` are rewritten after 3 and 4.
 
@@ -159,6 +167,8 @@ def run(
     }
 
     def run_grid():
+        if settings.moving or settings.costs:  # the tuner's own rollouts (the sweep rows lack them)
+            return grid_rollouts(settings, train, grid=grid, n_maps=grid_maps)
         folder = os.path.join(out_dir, "grid_sweep")
         return grid_baseline(settings, train, folder, grid=grid, n_maps=grid_maps, progress=progress)
 

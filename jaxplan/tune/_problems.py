@@ -33,6 +33,13 @@ class Problems(NamedTuple):
     index: Int[Array, "N"]  # (N,), int32: map index in the sweep runner's draw (SPLIT_OFFSETS)
     moving_ends: Float[Array, "N M 2 2"]  # (N, M, 2, 2), float32: moving obstacles' segments (M = 0: none)
     moving_speed: Float[Array, "N M"]  # (N, M), float32: their speeds (cells per time unit)
+    cost: Float[Array, "N C D"]  # (N, H, W), float32: cell costs (TuneSettings.costs), lethal +inf;
+    #   (N, 0, 0) on binary maps
+
+    @property
+    def has_costs(self) -> bool:
+        """Whether the problems are on cost maps."""
+        return self.cost.shape[-1] > 0
 
 
 def take(problems: Problems, idx) -> Problems:
@@ -90,13 +97,36 @@ def concat_problems(parts: list[Problems]) -> Problems:
         index=jnp.concatenate([p.index for p in parts]),
         moving_ends=jnp.concatenate([p.moving_ends for p in parts]),
         moving_speed=jnp.concatenate([p.moving_speed for p in parts]),
+        cost=jnp.concatenate([p.cost for p in parts]),
     )
+
+
+def map_costs(settings: TuneSettings, occ):
+    """The cell costs of maps ``occ`` ``(N, H, W)`` under ``settings.costs`` (the sweep's
+    inflation costs, :func:`jaxplan.sweep.sweep_costs`): ``(N, H, W)`` float32, ``(N, 0, 0)``
+    without costs."""
+    import jax.numpy as jnp
+
+    from jaxplan.sweep._kinds import COST_FIELDS, sweep_costs
+
+    opts = settings.cost_options()
+    if not opts:
+        return jnp.zeros((occ.shape[0], 0, 0), jnp.float32)
+    static = {"costs": "inflation", "max_inflation": int(opts["max_inflation"])}
+    outer = {k: jnp.float32(opts[k]) for k in COST_FIELDS}
+    fn = cached(
+        "costs",
+        static["max_inflation"],
+        lambda: jax.jit(jax.vmap(lambda o, v: sweep_costs(static, o, v), (0, None))),
+    )
+    return fn(jnp.asarray(occ), outer)
 
 
 def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) -> Problems:
     """Draw the ``n`` maps of ``split`` ("train", "val" or "test": maps ``SPLIT_OFFSETS[split]
     + i`` of the sweep runner's draw, :func:`jaxplan.sweep.problems_for`), run
-    :func:`jaxplan.hybrid.prepare` (Table 3 search and smoothing) on each, and keep those
+    :func:`jaxplan.hybrid.prepare` (Table 3 search and smoothing; on the maps' costs with
+    ``settings.costs``, :func:`map_costs`) on each, and keep those
     whose search found a path and whose start is not the goal (the others cannot be reached
     by any gain; success rates are over the kept ones). With several families
     (``generator="clutter+traps"``) ``n // k`` maps are drawn from each (the first ``n % k``
@@ -129,16 +159,21 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
     config = prepare_config(settings) if config is None else config
     occ, start, goal = problems_for(sweep_spec(settings, n), drawn)
     base = hybrid.default_params()
+    cost = map_costs(settings, occ)
+    on_costs = cost.shape[-1] > 0
     prep = cached(
         "prepare",
-        (config, size),
+        (config, size, on_costs),
         lambda: jax.jit(
-            jax.vmap(lambda o, s, g, p: hybrid.prepare(o, s, g, p, config=config), (0, 0, 0, None))
+            jax.vmap(
+                lambda o, s, g, c, p: hybrid.prepare(o, s, g, p, config=config, cost=c if on_costs else None),
+                (0, 0, 0, 0, None),
+            )
         ),
     )
     parts = []
     for lo, hi, idx in chunks(n):
-        out = prep(occ[idx], start[idx], goal[idx], base)
+        out = prep(occ[idx], start[idx], goal[idx], cost[idx], base)
         parts.append(jax.tree.map(lambda x, m=hi - lo: x[:m], out))
     plan = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
     keep = (plan.search_status == Status.OK) & ~plan.traj_overflow & (plan.n_traj >= 2)
@@ -161,6 +196,7 @@ def make_problems(settings: TuneSettings, split: str, n: int, *, config=None) ->
         index=jnp.asarray(drawn[keep], jnp.int32),
         moving_ends=ends,
         moving_speed=speed,
+        cost=cost[keep],
     )
 
 
@@ -232,6 +268,7 @@ __all__ = [
     "Problems",
     "concat_problems",
     "make_problems",
+    "map_costs",
     "moving_obstacles",
     "problem_sets",
     "resolve_max_steps",

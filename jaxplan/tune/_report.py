@@ -81,6 +81,15 @@ def _summary_lines(settings, result, doc) -> list[str]:
     lines = [
         f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} {gen} maps{dens}",
         "",
+        *(
+            [
+                "- cost maps: 1 + cost_scale x the nav2 inflation layer, "
+                + ", ".join(f"{k} {v:g}" for k, v in settings.cost_options().items())
+                + f"; objective {settings.objective}"
+            ]
+            if settings.costs
+            else []
+        ),
         f"- method {method}: training problems {result.n_train}, validation {result.n_val}; "
         f"{result.steps_run} {STEPS[method]} (best at {result.best_step}"
         f"{', stopped early' if result.stopped_early else ''}"
@@ -113,28 +122,34 @@ def _summary_lines(settings, result, doc) -> list[str]:
             ),
             "",
             "| gains | success [95 % CI] | collisions | stalled | out of steps | length | length / traj "
-            "| turning (rad) | min clearance | rollouts spent |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            + ("| integrated cost " if settings.costs else "")
+            + "| turning (rad) | min clearance | rollouts spent |",
+            "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if settings.costs else ""),
         ]
         for k, s in t["summary"].items():
             c = t["common"][k]
             lines.append(
                 f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {s['out_of_steps']} | "
-                f"{num(c['length'])} | {num(c['length_ratio'], 3)} | {num(c['turn_angle'])} | "
-                f"{num(c['min_clear_static'])} | {t['rollouts'][k]} |"
+                f"{num(c['length'])} | {num(c['length_ratio'], 3)} | "
+                + (f"{num(c['cost'])} | " if settings.costs else "")
+                + f"{num(c['turn_angle'])} | {num(c['min_clear_static'])} | {t['rollouts'][k]} |"
             )
         if "pair" in t:
             lines += [
                 "",
                 f"Tuned against the best grid cell on the {t['n_pair']} problems both solved:",
                 "",
-                "| gains | length | length / traj | turning (rad) | turns | min clearance | steps |",
-                "|---|---|---|---|---|---|---|",
+                "| gains | length | length / traj "
+                + ("| integrated cost " if settings.costs else "")
+                + "| turning (rad) | turns | min clearance | steps |",
+                "|---|---|---|---|---|---|---|" + ("---|" if settings.costs else ""),
             ]
             for k, c in t["pair"].items():
                 lines.append(
-                    f"| {k} | {num(c['length'])} | {num(c['length_ratio'], 3)} | {num(c['turn_angle'])} | "
-                    f"{num(c['n_turns'], 1)} | {num(c['min_clear_static'])} | {num(c['steps'], 0)} |"
+                    f"| {k} | {num(c['length'])} | {num(c['length_ratio'], 3)} | "
+                    + (f"{num(c['cost'])} | " if settings.costs else "")
+                    + f"{num(c['turn_angle'])} | {num(c['n_turns'], 1)} | {num(c['min_clear_static'])} | "
+                    f"{num(c['steps'], 0)} |"
                 )
     if "interrupted" in doc:
         lines += ["", f"Interrupted (Ctrl-C) during {doc['interrupted']}: the results above are partial."]

@@ -10,11 +10,12 @@ counts its surrogate and validation rollouts the same way) and the grid at equal
   drawn uniformly in the unconstrained space of :class:`~jaxplan.tune.Space` inside
   :data:`BOX` (log-uniform for the positive gains, uniform in the ``rho0`` logit); every
   candidate runs on the same ``maps_per_eval`` training maps; the best (success, then the
-  shorter mean length) is validated once.
+  shorter mean length, or the lower mean integrated cost with ``objective="cost"``) is
+  validated once.
 * :func:`evolution_strategy`: an antithetic evolution strategy (the estimator of Salimans et
   al., 2017) in the same unconstrained space: each generation draws ``population / 2``
   directions ``e_i`` and runs ``mean +- sigma * e_i`` on one minibatch of training maps; the
-  centred ranks of their fitness (success rate, ties broken by a shorter mean length; equal
+  centred ranks of their fitness (success rate, ties broken by the objective; equal
   fitness, equal rank) give a search-gradient estimate that optax's Adam follows (ascent).
   Where no candidate of a generation reaches a goal, the ranks carry no information and the
   mean stays put: started from gains that stall everywhere (Table 3 on mazes), it does not
@@ -39,7 +40,7 @@ from jaxtyping import Array
 from jaxplan import apf
 from jaxplan.apf import APFParams
 from jaxplan.status import Status
-from jaxplan.tune._evaluation import evaluate, summarize
+from jaxplan.tune._evaluation import evaluate, objective_value, successes_mean, summarize
 from jaxplan.tune._methods import TuneResult, better, new_history, record_validation
 from jaxplan.tune._problems import Problems, take
 from jaxplan.tune._settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
@@ -57,16 +58,23 @@ ends, :data:`jaxplan.tune.GRID`; ``rho0`` the whole range of the parametrisation
 
 
 def _fitness(problems: Problems, p: APFParams, settings: TuneSettings, config) -> tuple[float, float]:
-    """Success rate of the real planner on ``problems`` and the mean length of its successes."""
+    """Success rate of the real planner on ``problems`` and the mean objective (length, or
+    integrated cost with ``settings.objective="cost"``) of its successes."""
     ev = evaluate(problems, p, planner=settings.planner, config=config)
     ok = ev["status"] == Status.OK
-    length = float(np.mean(ev["length"][ok])) if ok.any() else math.inf
-    return float(ok.mean()), length
+    return float(ok.mean()), successes_mean(ev, settings.objective)
 
 
-def _score(rate: float, length: float) -> float:
-    """One number per candidate for ranking: success first, a shorter length breaks ties."""
-    return rate - 1e-6 * (length if math.isfinite(length) else 1e6)
+def _score(rate: float, value: float) -> tuple[float, float]:
+    """The ranking key of a candidate: success first, a lower mean objective breaks ties (a
+    candidate without successes, or a non-finite mean, last among equal rates)."""
+    return rate, -(value if math.isfinite(value) else math.inf)
+
+
+def _ranks(scores: list) -> np.ndarray:
+    """Dense ranks of ranking keys (equal keys, equal ranks), for :func:`centred_ranks`."""
+    order = sorted(set(scores))
+    return np.asarray([order.index(k) for k in scores], np.float64)
 
 
 def _raw_box(space, name: str) -> tuple[float, float]:
@@ -143,7 +151,7 @@ def random_search(
     cands = [to_raw(base, space)] + [
         {n: np.float32(a + (b - a) * x) for n, a, b, x in zip(space.names, lo, hi, row)} for row in u[1:]
     ]
-    hist = new_history(space.names)
+    hist = new_history(space.names, val.has_costs)
     best, best_i = None, 0
     bar = tqdm(total=len(cands), disable=not progress, desc="random search", unit="cand")
     for i, raw in enumerate(cands):
@@ -155,11 +163,7 @@ def random_search(
     bar.close()
     p = from_raw(cands[best_i], base, space)
     s = summarize(evaluate(val, p, planner=settings.planner, config=config))
-    hist["eval_step"].append(best_i)
-    hist["val_rate"].append(s["rate"])
-    hist["val_length"].append(s["length"])
-    for n in space.names:
-        hist[n].append(float(getattr(p, n)))
+    record_validation(hist, space.names, best_i, p, s)
     rollouts = {"search": len(cands) * n_eval, "validation": n_val}
     rollouts["total"] = rollouts["search"] + rollouts["validation"]
     return TuneResult(
@@ -230,7 +234,7 @@ def evolution_strategy(
     raw = {n: jnp.float32(v) for n, v in to_raw(base, space).items()}
     opt = optax.adam(lr)
     state = opt.init(raw)
-    hist = new_history(space.names)
+    hist = new_history(space.names, val.has_costs)
     spent, gen, since = 0, 0, 0
     best, best_raw, best_gen = None, raw, 0
     stopped = False
@@ -241,8 +245,9 @@ def evolution_strategy(
         s = summarize(evaluate(val, p, planner=settings.planner, config=config))
         spent += n_val
         record_validation(hist, space.names, g, p, s)
-        if better(s["rate"], s["length"], best):
-            best, best_raw, best_gen, since = (s["rate"], s["length"]), raw, g, 0
+        value = objective_value(s, settings.objective)
+        if better(s["rate"], value, best):
+            best, best_raw, best_gen, since = (s["rate"], value), raw, g, 0
         else:
             since += 1
 
@@ -262,7 +267,7 @@ def evolution_strategy(
             scores.append(_score(rate, length))
             rates.append(rate)
         spent += per_gen
-        shaped = centred_ranks(np.asarray(scores)) if len(set(scores)) > 1 else np.zeros(population)
+        shaped = centred_ranks(_ranks(scores)) if len(set(scores)) > 1 else np.zeros(population)
         grad = -(shaped @ eps) / (population * sigma)  # ascent on the fitness: optax minimises
         grads = {n: jnp.float32(g) for n, g in zip(space.names, grad)}
         updates, state = opt.update(grads, state, raw)

@@ -196,6 +196,12 @@ class TuneSettings(NamedTuple):
     moving: dict = {}  # moving obstacles of the real rollouts: jaxplan.maps.moving's keyword
     #   arguments (n, min_len, max_len, speed, clear); {}: none. The surrogate sees them with
     #   surrogate.moving (off by default).
+    costs: dict = {}  # cost maps: every map's cells cost 1 + cost_scale * its nav2 inflation layer
+    #   (the sweep's static option costs "inflation"; keys COST_OPTIONS, missing ones at the
+    #   sweep's defaults); {}: binary maps
+    objective: str = "length"  # what ranks gains of equal success (OBJECTIVE_VALUES): "length", the mean
+    #   length of the successful runs, or "cost", the mean integrated cost of their executed
+    #   trajectories (needs costs)
 
     def names(self) -> tuple[str, ...]:
         return tuple(self.tuned) if self.tuned else DEFAULT_TUNED[self.planner]
@@ -206,10 +212,30 @@ class TuneSettings(NamedTuple):
         d["surrogate"] = self.surrogate._asdict()
         d["generator_params"] = dict(self.generator_params)
         d["moving"] = dict(self.moving)
+        d["costs"] = dict(self.costs)
         return d
+
+    def cost_options(self) -> dict:
+        """``costs`` with the missing parameters at their defaults (empty for binary maps).
+
+        >>> TuneSettings(costs={"cost_scale": 8}).cost_options()["cost_scale"]
+        8.0
+        """
+        if not self.costs:
+            return {}
+        from jaxplan.sweep._kinds import COST_DEFAULTS
+
+        return {k: float(v) for k, v in ({**COST_DEFAULTS, "max_inflation": 10} | dict(self.costs)).items()}
 
 
 DEFAULT_SETTINGS = TuneSettings()
+
+OBJECTIVE_VALUES = ("length", "cost")
+"""The values of ``TuneSettings.objective``."""
+COST_OPTIONS = ("cost_scale", "inflation_radius", "inflation_decay", "inscribed_radius", "max_inflation")
+"""The keys of ``TuneSettings.costs``: the cost parameters of the sweep's inflation costs
+(``jaxplan.sweep._kinds.COST_FIELDS``, at the sweep's defaults unless given) and the layer's radius
+bound ``max_inflation`` (cells, default 10)."""
 
 #: the numeric settings -> their ranges (check_settings, in this order)
 SETTINGS_RANGES = {
@@ -233,7 +259,7 @@ SETTINGS_RANGES = {
 SURROGATE_RANGES = {
     "horizon": Range(1, integer=True),
     **dict.fromkeys(("delta", "tau_sub", "tau_goal", "margin"), Range(0.0, low_open=True)),
-    **dict.fromkeys(("w_final", "w_mean", "w_excess", "w_turn", "w_clear"), Range(0.0)),
+    **dict.fromkeys(("w_final", "w_mean", "w_excess", "w_turn", "w_clear", "w_cost"), Range(0.0)),
 }
 
 
@@ -267,6 +293,7 @@ def check_settings(s: TuneSettings) -> None:
         for name in s.moving:
             if name not in allowed:
                 raise ValueError(f"moving: unknown option {name!r}; choose from {', '.join(sorted(allowed))}")
+    check_costs(s)
     names = s.names()
     if not names or len(set(names)) != len(names):
         raise ValueError(f"tuned must name distinct gains of {', '.join(TUNABLE)}, got {list(names)}")
@@ -285,6 +312,24 @@ def check_settings(s: TuneSettings) -> None:
         if name != "horizon":
             what = "surrogate weight" if name.startswith("w_") else "surrogate"
             check_number(f"{what} {name}", getattr(sc, name), r)
+
+
+def check_costs(s: TuneSettings) -> None:
+    """Raise ``ValueError`` for unusable ``costs`` / ``objective`` settings."""
+    if not isinstance(s.costs, dict):
+        raise ValueError(f"costs must be a dict, got {s.costs!r}")
+    for name, v in s.costs.items():
+        if name not in COST_OPTIONS:
+            raise ValueError(f"costs: unknown option {name!r}; choose from {', '.join(COST_OPTIONS)}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"costs: {name} must be a finite number >= 0, got {v!r}")
+    m = s.costs.get("max_inflation", 10)
+    if s.costs and (float(m) != int(m) or int(m) < 1):
+        raise ValueError(f"costs: max_inflation must be an integer >= 1, got {m!r}")
+    if s.objective not in OBJECTIVE_VALUES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVE_VALUES)}, got {s.objective!r}")
+    if s.objective == "cost" and not s.costs:
+        raise ValueError("objective 'cost' needs cost maps (costs)")
 
 
 def sweep_spec(settings: TuneSettings, n_maps: int, params: dict | None = None):
@@ -391,6 +436,8 @@ __all__ = [
     "Space",
     "TuneSettings",
     "check_settings",
+    "COST_OPTIONS",
+    "OBJECTIVE_VALUES",
     "families",
     "to_raw",
     "from_raw",

@@ -55,10 +55,14 @@ goal (progress: a stall early in the run costs the rest of the horizon), the exc
 heading change for unit vectors), and a clearance penalty ``mean(relu(margin -
 clearance)^2) / margin^2`` (the clearance to the nearest obstacle square, border wall
 included, from the same ``eps``-clamped distances), the last two counted until the goal is
-reached (weighted by ``1 - r``). In full::
+reached (weighted by ``1 - r``), and on cost maps (``cost`` given) the excess integrated
+cost ``sum_n |q_(n+1) - q_n| * (c(q_(n+1)) - c_min)``, ``c`` the cell costs interpolated
+bilinearly between the cell centres (the real metric integrates the piecewise-constant cells,
+whose derivative in ``q`` is zero almost everywhere; lethal cells read as the map's largest
+finite cost, ``c_min`` its least). In full::
 
-    loss = w_final * final + w_mean * mean + r_T * (w_excess * excess + w_turn * turn)
-           + w_clear * clearance            (r_T: the arrival gate, held fixed)
+    loss = w_final * final + w_mean * mean + r_T * (w_excess * excess + w_turn * turn
+           + w_cost * excess_cost) + w_clear * clearance      (r_T: the arrival gate, held fixed)
 
 The gradient is finite everywhere, including rollouts that collide (inside an obstacle
 the clamped distances are constant, the force and its derivatives finite) or stall (the
@@ -94,6 +98,7 @@ class SurrogateConfig(NamedTuple):
     w_excess: float = 0.2  # weight of the excess length
     w_turn: float = 0.5  # weight of the turning term
     w_clear: float = 1.0  # weight of the clearance penalty
+    w_cost: float = 1.0  # weight of the excess integrated cost (cost maps only)
     dtype: str = "float32"  # arithmetic of the rollout ("float64" under jax.enable_x64: the tests'
     #   finite differences)
     moving: bool = False  # whether the training loss sees the problems' moving obstacles (repulsion
@@ -113,6 +118,7 @@ class SurrogateRollout(NamedTuple):
     excess_length: Float[Array, ""]  # (), float32: (length - progress) / L0
     turn: Float[Array, ""]  # (), float32: mean 0.5 |u_n - u_(n-1)|^2 before the goal
     clearance: Float[Array, ""]  # (), float32: mean relu(margin - clearance)^2 / margin^2
+    excess_cost: Float[Array, ""]  # (), float32: sum |step| * (c(q) - c_min) / L0 (0 without costs)
     reached: Float[Array, ""]  # (), float32: soft "goal reached" in [0, 1]
     path: Float[Array, "S 2"]  # (horizon + 1, 2), float32: positions q_0 .. q_T
 
@@ -150,6 +156,46 @@ def _clearance(q, occ_pad, k: int, shape, eps, cap: float):
     return jnp.min(jnp.where(sub, d, jnp.float32(cap)))
 
 
+def smooth_costs(cost: Float[Array, "H W"]):
+    """``(read, c_min)``: a cost map with its non-finite (lethal) cells at the largest finite
+    cost, and its least cost, as the surrogate's cost term reads them.
+
+    >>> import jax.numpy as jnp
+    >>> read, low = smooth_costs(jnp.array([[1.0, 3.0], [jnp.inf, 2.0]]))
+    >>> read.tolist(), float(low)
+    ([[1.0, 3.0], [3.0, 2.0]], 1.0)
+    """
+    import jax.numpy as jnp
+
+    fin = jnp.isfinite(cost)
+    high = jnp.max(jnp.where(fin, cost, -jnp.inf))
+    low = jnp.min(jnp.where(fin, cost, jnp.inf))
+    return jnp.where(fin, cost, high), low
+
+
+def bilinear(c: Float[Array, "H W"], q: Float[Array, "2"]) -> Float[Array, ""]:
+    """``c`` interpolated bilinearly at ``q`` between the cell centres (``(row, col)`` integers;
+    clamped to the map), differentiable in ``q`` inside each square of four centres.
+
+    >>> import jax.numpy as jnp
+    >>> float(bilinear(jnp.array([[0.0, 2.0], [4.0, 6.0]]), jnp.array([0.5, 0.25])))
+    2.5
+    """
+    import jax.numpy as jnp
+    from jax import lax
+
+    h, w = c.shape
+    qc = jnp.clip(q, 0.0, jnp.array([h - 1, w - 1], q.dtype))
+    i0 = jnp.clip(
+        jnp.floor(lax.stop_gradient(qc)).astype(jnp.int32), 0, jnp.array([max(h - 2, 0), max(w - 2, 0)])
+    )
+    i1 = jnp.minimum(i0 + 1, jnp.array([h - 1, w - 1]))
+    f = qc - i0.astype(q.dtype)
+    top = c[i0[0], i0[1]] * (1 - f[1]) + c[i0[0], i1[1]] * f[1]
+    bottom = c[i1[0], i0[1]] * (1 - f[1]) + c[i1[0], i1[1]] * f[1]
+    return top * (1 - f[0]) + bottom * f[0]
+
+
 def surrogate_rollout(
     occ: Bool[Array, "H W"],
     start: Float[Array, "2"],
@@ -160,6 +206,7 @@ def surrogate_rollout(
     *,
     moving_ends: Float[Array, "M 2 2"] | None = None,
     moving_speed: Float[Array, "M"] | None = None,
+    cost: Float[Array, "H W"] | None = None,
     config: APFConfig = apf.DEFAULT_CONFIG,
     surrogate: SurrogateConfig = DEFAULT_SURROGATE,
 ) -> SurrogateRollout:
@@ -176,6 +223,8 @@ def surrogate_rollout(
         move as in the real rollout (time ``step_apf / robot_speed`` per step), repel
         through the same potential and count in the clearance penalty.
       moving_speed: ``(M,)`` their speeds (cells per time unit).
+      cost: ``(H, W)`` cell costs (fixed; a cost map, whose lethal cells ``occ`` must hold as
+        obstacles), or ``None``: no cost term.
       config: :class:`APFConfig` (static: window, border, repulsion, the eq. 25 options).
       surrogate: :class:`SurrogateConfig` (static: horizon, temperatures, weights).
 
@@ -208,6 +257,9 @@ def surrogate_rollout(
         traj = jnp.asarray(traj, dt)
         n_traj = jnp.asarray(traj.shape[0] if n_traj is None else n_traj, jnp.int32)
     env = apf.make_env(occ, g, moving_ends, moving_speed, traj=traj, n_traj=n_traj, config=config)
+    on_costs = cost is not None
+    if on_costs:
+        c_read, c_min = smooth_costs(jnp.asarray(cost, dt))
     n_moving = env.moving_ends.shape[0]
     dt_step = par.step_apf / par.robot_speed  # the real rollout's time per step
     k = window_half(config)
@@ -264,12 +316,16 @@ def surrogate_rollout(
         )
         q1 = q + move
         d1 = apf.goal_distance(q1, g, par.eps)
+        if on_costs:  # the step's length times the cost above the least, at its end
+            terms = jnp.concatenate([terms, (terms[0] * (bilinear(c_read, q1) - c_min))[None]])
+        else:
+            terms = jnp.concatenate([terms, jnp.zeros((1,), dt)])
         acc = acc + jnp.concatenate([d1[None], terms])
         return (q1, passed, reached, u, acc), q1
 
     n_pts = traj.shape[0] if use_traj else 1
     u0 = jnp.zeros((2,), dt)
-    carry = (q0, jnp.zeros((n_pts,), dt), jnp.zeros((), dt), u0, jnp.zeros((4,), dt))
+    carry = (q0, jnp.zeros((n_pts,), dt), jnp.zeros((), dt), u0, jnp.zeros((5,), dt))
     (q_t, _, reached, _, acc), qs = lax.scan(step, carry, jnp.arange(sc.horizon))
     n = jnp.asarray(sc.horizon, dt)
     d_final = apf.goal_distance(q_t, g, par.eps)
@@ -278,15 +334,14 @@ def surrogate_rollout(
     excess = (acc[1] - (d_start - d_final)) / l0
     turn = acc[2] / n
     clear = acc[3] / n
-    done = lax.stop_gradient(reached)  # length and turning count for runs that arrive
-    loss = (
-        sc.w_final * final
-        + sc.w_mean * mean
-        + done * (sc.w_excess * excess + sc.w_turn * turn)
-        + sc.w_clear * clear
-    )
+    excess_cost = acc[4] / l0
+    done = lax.stop_gradient(reached)  # length, turning and cost count for runs that arrive
+    gated = sc.w_excess * excess + sc.w_turn * turn
+    if on_costs:
+        gated = gated + sc.w_cost * excess_cost
+    loss = sc.w_final * final + sc.w_mean * mean + done * gated + sc.w_clear * clear
     path = jnp.concatenate([q0[None], qs], axis=0)
-    return SurrogateRollout(loss, final, mean, excess, turn, clear, reached, path)
+    return SurrogateRollout(loss, final, mean, excess, turn, clear, excess_cost, reached, path)
 
 
 def surrogate_batch(
@@ -299,32 +354,45 @@ def surrogate_batch(
     *,
     moving_ends: Float[Array, "N M 2 2"] | None = None,
     moving_speed: Float[Array, "N M"] | None = None,
+    cost: Float[Array, "N H W"] | None = None,
     config: APFConfig = apf.DEFAULT_CONFIG,
     surrogate: SurrogateConfig = DEFAULT_SURROGATE,
 ) -> SurrogateRollout:
     """:func:`surrogate_rollout` of N problems with one set of gains (fields ``(N,)``);
-    ``traj=None``: plain APF; ``moving_ends=None``: no moving obstacles."""
+    ``traj=None``: plain APF; ``moving_ends=None``: no moving obstacles; ``cost=None``: binary
+    maps (else the maps' cell costs, whose lethal cells become obstacles of ``occ``)."""
     import jax
     import jax.numpy as jnp
 
+    from jaxplan import grid
+
     kw = dict(config=config, surrogate=surrogate)
     n = occ.shape[0]
+    plain = traj is None
     if moving_ends is None:
         moving_ends, moving_speed = jnp.zeros((n, 0, 2, 2), jnp.float32), jnp.zeros((n, 0), jnp.float32)
-    if traj is None:
-        return jax.vmap(
-            lambda o, s, g, me, ms: surrogate_rollout(o, s, g, params, moving_ends=me, moving_speed=ms, **kw)
-        )(occ, start, goal, moving_ends, moving_speed)
-    return jax.vmap(
-        lambda o, s, g, t, c, me, ms: surrogate_rollout(
-            o, s, g, params, t, c, moving_ends=me, moving_speed=ms, **kw
+    on_costs = cost is not None
+    if on_costs:
+        occ = jax.vmap(grid.cost_obstacles)(occ, cost)
+    else:
+        cost = jnp.zeros((n, 0, 0), jnp.float32)
+    if plain:
+        traj, n_traj = jnp.zeros((n, 1, 2), jnp.float32), jnp.ones((n,), jnp.int32)
+
+    def one(o, s, g, t, nt, me, ms, c):
+        t, nt = (None, None) if plain else (t, nt)
+        return surrogate_rollout(
+            o, s, g, params, t, nt, moving_ends=me, moving_speed=ms, cost=c if on_costs else None, **kw
         )
-    )(occ, start, goal, traj, n_traj, moving_ends, moving_speed)
+
+    return jax.vmap(one)(occ, start, goal, traj, n_traj, moving_ends, moving_speed, cost)
 
 
 __all__ = [
     "SurrogateConfig",
     "SurrogateRollout",
+    "bilinear",
+    "smooth_costs",
     "smooth_unit",
     "surrogate_rollout",
     "surrogate_batch",
