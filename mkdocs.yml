@@ -145,6 +145,7 @@ nav:
       - jaxplan.cli: api/cli.md
   - Benchmarks:
       - benchmarks/index.md
+      - "2026-12-25: tuning on cost maps": benchmarks/2026-12-25-tune-costs.md
       - "2026-12-25: the start-up of a later plan": benchmarks/2026-12-25-start-up.md
       - "2026-12-25: the fusion on cost maps": benchmarks/2026-12-25-cost-fusion.md
       - "2026-12-25: exact A* on cost maps": benchmarks/2026-12-25-cost-maps.md

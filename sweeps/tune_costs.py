@@ -172,7 +172,12 @@ def main(argv=None) -> int:
         f"{paired['length_diff'][0]:+.3f} [{paired['length_diff'][1]:+.3f}, {paired['length_diff'][2]:+.3f}]. "
         f"McNemar (success, cost vs length tuned): p = {paired['mcnemar_p']:.3g}.",
         "",
-        "Executed integrated cost above the followed plan's (successful runs, mean and 95 % interval): "
+        (
+            "Executed integrated cost above the followed plan's"
+            if args.planner == "hybrid"
+            else "Executed integrated cost above the fusion's plan for the same problem"
+        )
+        + " (successful runs, mean and 95 % interval): "
         + "; ".join(
             f"{k} {100 * v[0]:+.2f} % [{100 * v[1]:+.2f}, {100 * v[2]:+.2f}]" for k, v in excess.items()
         )
@@ -207,16 +212,14 @@ def plot(out, test, gains, evs, both, settings):
     a.set_title(f"paired difference, mean {100 * rel.mean():+.2f} %" if rel.size else "no common success")
     idx = np.nonzero(both)[0]
     if idx.size:
-        i = int(idx[np.argmin(diff[both])])
+        i = int(idx[np.argmax(np.abs(diff[both]))])
         c = np.asarray(test.cost[i], np.float64)
-        shown = np.where(np.isfinite(c), c, np.nan)
-        b.imshow(shown, cmap="magma_r", origin="upper")
-        b.imshow(
-            np.where(np.asarray(test.occ[i]), 1.0, np.nan), cmap="gray_r", vmin=0, vmax=1.2, origin="upper"
-        )
+        im = b.imshow(np.where(np.isfinite(c), c, np.nan), cmap="Blues", vmin=1.0, origin="upper")
+        b.imshow(np.where(np.isfinite(c), np.nan, 1.0), cmap="gray_r", vmin=0, vmax=1, origin="upper")
+        fig.colorbar(im, ax=b, fraction=0.046, pad=0.02, label="cell cost (lethal: black)")
         cfg = hybrid.HybridConfig(apf=apf.APFConfig(max_steps=settings.max_steps, record="full"))
         plan = jax.tree.map(lambda x: x[i], test.plan)
-        for k, color in (("length", "tab:cyan"), ("cost", "tab:green")):
+        for k, color in (("length", "tab:orange"), ("cost", "tab:red")):
             args = (test.occ[i], test.start[i], test.goal[i], plan, test.moving_ends[i], test.moving_speed[i])
             ro, _ = real_rollout(*args, gains[k], planner=settings.planner, config=cfg, cost=test.cost[i])
             pts = np.asarray(ro.traj)[: int(ro.n_points)]
@@ -224,14 +227,15 @@ def plot(out, test, gains, evs, both, settings):
                 pts[:, 1],
                 pts[:, 0],
                 color=color,
-                lw=1.6,
+                lw=1.8 if k == "length" else 1.2,
+                ls="-" if k == "length" else "--",
                 label=f"{k}-tuned: cost {float(evs[k]['cost'][i]):.1f}",
             )
         s, g = np.asarray(test.start[i]), np.asarray(test.goal[i])
         b.plot(s[1], s[0], "o", color="white", mec="k")
         b.plot(g[1], g[0], "*", color="white", mec="k", ms=12)
-        b.legend(loc="lower left", fontsize=8)
-        b.set_title(f"test problem {i}: the largest saving")
+        b.legend(loc="upper center", bbox_to_anchor=(0.5, -0.02), fontsize=8, ncol=2, frameon=False)
+        b.set_title(f"test problem {i}: the largest difference")
         b.set_xticks([])
         b.set_yticks([])
     fig.tight_layout()
