@@ -16,12 +16,14 @@ from :func:`jaxplan.maps.moving`):
 
 The fusion, APF alone and A* + classic APF run with each preset of ``--presets`` (default
 ``table3,general``: the paper's Table 3 gains and the tuned ``general`` preset,
-:mod:`jaxplan.presets`); the baselines with their own defaults at the fusion's speed, or with ``--tune N`` the best point of a small grid
-(:data:`TUNE_GRID`) on ``N`` maps of the family's train split. Each family's rollout cap is the tuning's (:func:`jaxplan.tune.resolve_max_steps`,
+:mod:`jaxplan.presets`); the baselines with their own defaults at the fusion's speed. With
+``--tune N`` every planner is also tuned the same way: the best of a grid of 36 cells
+(:data:`TUNE_GRID`, most successes on ``N`` maps of the family's train split), the "(tuned)"
+rows. Each family's rollout cap is the tuning's (:func:`jaxplan.tune.resolve_max_steps`,
 from the longest plan at the fusion's step); the dynamic window gets the same travel time
 (``cap * step_apf / dt`` periods). The paired test on the same maps is McNemar's exact test
-(two-sided binomial on the discordant pairs) of each planner against the fusion with the
-last preset.
+(two-sided binomial on the discordant pairs) of each planner against the reference fusion:
+the tuned one with ``--tune``, else the one with the last preset.
 
 ``python sweeps/baselines_compare.py --maps 10000 --out OUT`` writes ``OUT/summary.md``,
 ``OUT/results.json`` and ``OUT/success.png``; ``--quick`` runs 16 x 16 versions of two
@@ -40,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxplan import apf, baselines, hybrid, metrics, presets, tune
+from jaxplan import baselines, hybrid, metrics, presets, tune
 from jaxplan import path as jpath
 from jaxplan.status import Status
 
@@ -67,11 +69,12 @@ def _chunked(fn, arrays, n, *extra):
     return {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
 
 
-def _classic_follow(cfg: hybrid.HybridConfig, params: apf.APFParams):
-    """A* + classic APF: the plan's A* cells as trajectory points, eq. 17 repulsion."""
+def _classic_follow(cfg: hybrid.HybridConfig):
+    """A* + classic APF: the plan's A* cells as trajectory points, eq. 17 repulsion;
+    ``fn(occ, start, goal, plan, moving_ends, moving_speed, params)`` batched over the problems."""
     classic = cfg._replace(apf=cfg.apf._replace(improved=False))
 
-    def one(o, s, g, pl, me, ms):
+    def one(o, s, g, pl, me, ms, params):
         t_cap = pl.traj_points.shape[0]
         cells = jpath.fill_tail(pl.search_path.astype(jnp.float32), pl.search_path_len)
         pts = jnp.concatenate([cells, jnp.broadcast_to(cells[-1], (max(t_cap - cells.shape[0], 0), 2))])[
@@ -81,7 +84,7 @@ def _classic_follow(cfg: hybrid.HybridConfig, params: apf.APFParams):
         ro = hybrid.follow(o, s, g, plain, params, me, ms, config=classic)
         return dict(status=hybrid.plan_status(plain, ro.status), steps=ro.steps, length=ro.length)
 
-    return jax.jit(jax.vmap(one))
+    return jax.jit(jax.vmap(one, in_axes=(0,) * 6 + (None,)))
 
 
 def _baseline(kind: str, cfg):
@@ -96,9 +99,23 @@ def _baseline(kind: str, cfg):
     return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None)))
 
 
-#: the grids the baselines are tuned on (``--tune``): every combination, the best success on
-#: the train split wins (ties: the first)
+#: the grids every planner is tuned on (``--tune``), 36 cells each: every combination, the best
+#: success on the train split wins (ties: the first); the APF planners' cells replace those
+#: gains of Table 3
 TUNE_GRID = {
+    "fusion": {
+        "k_att": [20.0, 40.0, 80.0],
+        "k_rep": [2.5, 5.0, 10.0],
+        "rho0": [1.0, 2.0],
+        "k_att_tra": [3.0, 12.0],
+    },
+    "apf": {"k_att": [10.0, 20.0, 40.0, 80.0], "k_rep": [2.5, 5.0, 10.0], "rho0": [0.5, 1.0, 2.0]},
+    "astar+classic": {
+        "k_att": [20.0, 40.0, 80.0],
+        "k_rep": [2.5, 5.0, 10.0],
+        "rho0": [1.0, 2.0],
+        "k_att_tra": [3.0, 12.0],
+    },
     "replan": {
         "k": [5.0, 20.0, 80.0],
         "margin": [0.5, 1.0, 2.0],
@@ -114,20 +131,31 @@ TUNE_GRID = {
 }
 
 
-def tune_baseline(kind: str, fn, base, train) -> tuple[object, float]:
-    """The best grid point of :data:`TUNE_GRID` on the ``train`` problems: ``(params, rate)``."""
+def tune_grid(kind: str, status_of, base) -> tuple[object, float]:
+    """The best grid point of :data:`TUNE_GRID` (``status_of(params)``: the planner's statuses
+    on the train problems): ``(params, rate)``."""
     import itertools
 
     grid = TUNE_GRID[kind]
     best, best_rate = base, -1.0
-    n = int(train.occ.shape[0])
     for values in itertools.product(*grid.values()):
         p = base._replace(**{k: np.float32(v) for k, v in zip(grid, values)})
-        ev = _chunked(fn, (train.occ, train.start, train.goal, train.moving_ends, train.moving_speed), n, p)
-        rate = float(np.mean(ev["status"] == Status.OK))
+        rate = float(np.mean(status_of(p) == Status.OK))
         if rate > best_rate:
             best, best_rate = p, rate
     return best, best_rate
+
+
+def _runner(planner: str, fns: dict, cfg, pb):
+    """``params -> {status, steps, length}`` of ``planner`` on the problems ``pb``."""
+    n = int(pb.occ.shape[0])
+    if planner in ("fusion", "apf"):
+        return lambda p: tune.evaluate(pb, p, planner="hybrid" if planner == "fusion" else "apf", config=cfg)
+    if planner == "astar+classic":
+        arrays = (pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed)
+        return lambda p: _chunked(fns[planner], arrays, n, p)
+    arrays = (pb.occ, pb.start, pb.goal, pb.moving_ends, pb.moving_speed)
+    return lambda p: _chunked(fns[planner], arrays, n, p)
 
 
 def run_family(name: str, n_maps: int, presets_used: dict, quick: bool, n_tune: int = 0) -> dict:
@@ -151,36 +179,32 @@ def run_family(name: str, n_maps: int, presets_used: dict, quick: bool, n_tune: 
     travel = settings.max_steps * float(a.step_apf) / float(a.robot_speed)  # time units
     rcfg = baselines.ReplanConfig(max_steps=settings.max_steps, record=False)
     dcfg = baselines.DWAConfig(max_steps=int(math.ceil(travel / float(dwa_p.dt))), record=False)
-    fns = {"replan": _baseline("replan", rcfg), "dwa": _baseline("dwa", dcfg)}
+    fns = {
+        "replan": _baseline("replan", rcfg),
+        "dwa": _baseline("dwa", dcfg),
+        "astar+classic": _classic_follow(cfg),
+    }
     chosen = {"replan": replan_p, "dwa": dwa_p}
     tuned = {}
-    if n_tune:  # the baselines' gains from a grid on the train split (not the test maps)
+    if n_tune:  # every planner's gains from a grid of 36 cells on the train split (not the test maps)
         train = tune.make_problems(settings, "train", n_tune)
-        for kind in BASELINES:
+        for kind in (*APF_PLANNERS, *BASELINES):
             t0 = time.perf_counter()
-            chosen[kind], rate = tune_baseline(kind, fns[kind], chosen[kind], train)
+            run = _runner(kind, fns, cfg, train)
+            chosen[kind], rate = tune_grid(kind, lambda p, r=run: r(p)["status"], chosen.get(kind, a))
             values = {k: float(getattr(chosen[kind], k)) for k in TUNE_GRID[kind]}
             tuned[kind] = dict(params=values, train_rate=rate, seconds=time.perf_counter() - t0)
     out, times = {}, {}
     runs = [(f"{pl} ({pre})", pl, p.apf) for pre, p in presets_used.items() for pl in APF_PLANNERS]
-    runs += [(f"{pl} (tuned)" if n_tune else pl, pl, None) for pl in BASELINES]
+    if n_tune:
+        runs += [(f"{pl} (tuned)", pl, chosen[pl]) for pl in APF_PLANNERS]
+    runs += [(f"{pl} (tuned)" if n_tune else pl, pl, chosen[pl]) for pl in BASELINES]
     for label, planner, gains in runs:
         t0 = time.perf_counter()
-        if planner in ("fusion", "apf"):
-            ev = tune.evaluate(pb, gains, planner="hybrid" if planner == "fusion" else "apf", config=cfg)
-        elif planner == "astar+classic":
-            ev = _chunked(
-                _classic_follow(cfg, gains),
-                (pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed),
-                n,
-            )
-        else:
-            ev = _chunked(
-                fns[planner], (pb.occ, pb.start, pb.goal, pb.moving_ends, pb.moving_speed), n, chosen[planner]
-            )
+        ev = _runner(planner, fns, cfg, pb)(gains)
         times[label] = time.perf_counter() - t0  # compile included (one program per planner)
         out[label] = {k: np.asarray(ev[k]) for k in ("status", "steps", "length")}
-    reference = f"fusion ({list(presets_used)[-1]})"
+    reference = "fusion (tuned)" if n_tune else f"fusion ({list(presets_used)[-1]})"
     fusion_ok = out[reference]["status"] == Status.OK
     rows = {}
     for planner, ev in out.items():
@@ -270,7 +294,8 @@ def main(argv=None) -> int:
         "--tune",
         type=int,
         default=0,
-        help="train maps per family for the baselines' grid (0: their defaults)",
+        help="train maps per family for every planner's grid of 36 cells (0: the presets for the fusion and "
+        "the APFs, the baselines' defaults)",
     )
     ap.add_argument("--quick", action="store_true", help="16 x 16 versions of two families, 12 maps")
     args = ap.parse_args(argv)
@@ -282,8 +307,12 @@ def main(argv=None) -> int:
     lines = [
         "# Fusion against the baselines",
         "",
-        f"Presets {', '.join(f'`{p}`' for p in used)} for the fusion and the APFs; the baselines "
-        + ("grid-tuned on the train split (see below). " if args.tune else "at their defaults. ")
+        f"Presets {', '.join(f'`{p}`' for p in used)} for the fusion and the APFs"
+        + (
+            "; every planner also grid-tuned on the train split, 36 cells each (see below). "
+            if args.tune
+            else "; the baselines at their defaults. "
+        )
         + f"Devices: {jax.devices()}; jax {jax.__version__}. Times include each planner's compilation "
         "and were taken on whatever else the machine ran.",
         "",

@@ -71,13 +71,19 @@ def test_baselines_compare_quick(tmp_path, monkeypatch):
         "astar+classic (general)",
         "replan (tuned)",
         "dwa (tuned)",
+        "fusion (tuned)",
+        "apf (tuned)",
+        "astar+classic (tuned)",
     } <= set(rows)
+    assert res[0]["reference"] == "fusion (tuned)"
     assert set(res[0]["tuned"]["replan"]["params"]) == {"k", "margin", "horizon", "ahead"}
+    assert set(res[0]["tuned"]["fusion"]["params"]) == {"k_att", "k_rep", "rho0", "k_att_tra"}
     for r in rows.values():
         assert 0.0 <= r["ci95"][0] <= r["rate"] <= r["ci95"][1] <= 1.0
         assert r["success"] + r["collisions"] + r["stalled"] + r["out_of_steps"] <= r["n"]
     summary = (tmp_path / "summary.md").read_text()
     assert "McNemar p" in summary and "replan tuned on the train split" in summary
+    assert "fusion tuned on the train split" in summary
     assert (tmp_path / "success.png").stat().st_size > 10_000
 
 
