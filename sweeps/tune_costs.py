@@ -200,7 +200,7 @@ def plot(out, test, gains, evs, both, settings):
     import matplotlib.pyplot as plt
 
     from jaxplan import apf, hybrid
-    from jaxplan.tune._evaluation import real_rollout
+    from jaxplan.tune import real_rollout
 
     diff = evs["cost"]["cost"].astype(np.float64) - evs["length"]["cost"]
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.4))

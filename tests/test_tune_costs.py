@@ -84,7 +84,7 @@ def test_settings_errors():
         check(tune.TuneSettings(costs={"cost_scale": -1.0}))
     with pytest.raises(ValueError, match="max_inflation must be an integer >= 1"):
         check(tune.TuneSettings(costs={"max_inflation": 2.5}))
-    from jaxplan.sweep._kinds import COST_FIELDS
+    from jaxplan.sweep import COST_FIELDS
 
     assert set(tune.COST_OPTIONS) == set(COST_FIELDS) | {"max_inflation"}
 

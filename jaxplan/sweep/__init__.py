@@ -38,7 +38,15 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from jaxplan.sweep._distributed import ProcessGroup, join, missing_chunks, wait_for_chunks
-    from jaxplan.sweep._kinds import KINDS, Kind, check_spec, get_kind
+    from jaxplan.sweep._kinds import (
+        COST_DEFAULTS,
+        COST_FIELDS,
+        KINDS,
+        Kind,
+        check_spec,
+        get_kind,
+        sweep_costs,
+    )
     from jaxplan.sweep._replay import Replay, animate, draw, replay, replay_rows, rerun_row, summary
     from jaxplan.sweep._runner import ChunkFailedError, chunk_fn, failed_chunks, run_sweep
     from jaxplan.sweep._spec import SweepSpec, check, check_generator, problems_for
@@ -46,7 +54,10 @@ if TYPE_CHECKING:
 
 #: exported name -> the module that defines it
 _LAZY = {
-    **dict.fromkeys(("KINDS", "Kind", "check_spec", "get_kind"), "jaxplan.sweep._kinds"),
+    **dict.fromkeys(
+        ("COST_DEFAULTS", "COST_FIELDS", "KINDS", "Kind", "check_spec", "get_kind", "sweep_costs"),
+        "jaxplan.sweep._kinds",
+    ),
     **dict.fromkeys(("ChunkFailedError", "chunk_fn", "failed_chunks", "run_sweep"), "jaxplan.sweep._runner"),
     **dict.fromkeys(("SweepSpec", "check", "check_generator", "problems_for"), "jaxplan.sweep._spec"),
     **dict.fromkeys(
@@ -62,6 +73,8 @@ _LAZY = {
 }
 
 __all__ = [
+    "COST_DEFAULTS",
+    "COST_FIELDS",
     "KINDS",
     "animate",
     "check",
@@ -89,6 +102,7 @@ __all__ = [
     "run_sweep",
     "summary",
     "SweepSpec",
+    "sweep_costs",
     "wait_for_chunks",
     "write_csv",
 ]

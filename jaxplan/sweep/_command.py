@@ -6,14 +6,13 @@ the chunks; process 0 then waits for the others' and writes ``results.csv``."""
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
 import numpy as np
 
 from jaxplan import presets
-from jaxplan._argparse import OneLineParser
+from jaxplan._argparse import OneLineParser, json_object
 from jaxplan.sweep import _distributed as distributed
 from jaxplan.sweep._kinds import KINDS
 from jaxplan.sweep._runner import ChunkFailedError, my_chunks, run_sweep
@@ -102,16 +101,8 @@ def spec_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> Swe
     params = {**fixed, **dict(args.param)}
     if not params:  # a one-combination sweep of the kind's first parameter at its default
         params = {"k_rep": [20.0]} if args.kind == "apf" else {"w": [0.5]}
-    try:
-        static = json.loads(args.static)
-    except json.JSONDecodeError as e:
-        ap.error(f"--static is not valid JSON: {e}")
-    if not isinstance(static, dict):
-        ap.error(f"--static must be a JSON object, got {args.static!r}")
-    try:
-        gen_params = json.loads(args.generator_params)
-    except json.JSONDecodeError as e:
-        ap.error(f"--generator-params is not valid JSON: {e}")
+    static = json_object(ap, "--static", args.static)
+    gen_params = json_object(ap, "--generator-params", args.generator_params)
     spec = SweepSpec(
         args.kind,
         args.maps,

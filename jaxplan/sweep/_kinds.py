@@ -34,6 +34,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Bool, Float
 
 from jaxplan import apf, baselines, hybrid, metrics
 from jaxplan.grid import closed_map
@@ -71,6 +72,7 @@ _ASTAR_STATIC = ("heuristic", "diagonal", "preprocess", "backend", "costs", "max
 COST_FIELDS = ("cost_scale", "inflation_radius", "inflation_decay", "inscribed_radius")
 """The cost-map parameters an ``astar`` sweep with ``"costs": "inflation"`` can vary."""
 COST_DEFAULTS = {"cost_scale": 4.0, "inflation_radius": 5.0, "inflation_decay": 0.5, "inscribed_radius": 0.0}
+"""The values of the :data:`COST_FIELDS` a cost sweep does not vary."""
 COST_LAYERS = ("inflation",)
 """The cost layers of the static option ``costs``."""
 
@@ -85,10 +87,21 @@ def search_options(static: dict):
     )
 
 
-def sweep_costs(static: dict, occ, outer: dict):
-    """The cell costs of a sweep's map for one outer combination (``None`` without the static
-    option ``costs``): nav2's inflation layer around ``occ``'s obstacles
-    (:func:`jaxplan.maps.inflation`, bound ``max_inflation``) as ``1 + cost_scale * layer``."""
+def sweep_costs(static: dict, occ: Bool[Array, "H W"], outer: dict) -> Float[Array, "H W"] | None:
+    """The cell costs of a sweep's map for one outer combination: nav2's inflation layer
+    around ``occ``'s obstacles (:func:`jaxplan.maps.inflation`, bound ``max_inflation``) as
+    ``1 + cost_scale * layer``.
+
+    Args:
+        static: the sweep's static options (``costs``: ``"inflation"`` or absent;
+            ``max_inflation``: the layer's radius bound, default 10).
+        occ: ``(H, W)`` bool obstacles.
+        outer: values of :data:`COST_FIELDS` (traced scalars; the missing ones at
+            :data:`COST_DEFAULTS`).
+
+    Returns:
+        ``(H, W)`` float32 costs (lethal ``+inf``), or ``None`` without the option ``costs``.
+    """
     if static.get("costs") is None:
         return None
     v = {k: outer.get(k, jnp.float32(d)) for k, d in COST_DEFAULTS.items()}

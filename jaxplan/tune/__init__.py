@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from jaxplan.tune._cli import main, max_steps_arg
 from jaxplan.tune._evaluation import EVAL_FIELDS as EVAL_FIELDS
-from jaxplan.tune._evaluation import compare, evaluate, objective_value, summarize
+from jaxplan.tune._evaluation import compare, evaluate, objective_value, real_rollout, summarize
 from jaxplan.tune._gradcheck import OBJECTIVES, gradient_check
 from jaxplan.tune._io import load_params, params_doc, preset_doc, save_params
 from jaxplan.tune._io import versions as versions
@@ -135,6 +135,7 @@ __all__ = [
     "problem_sets",
     "Problems",
     "random_search",
+    "real_rollout",
     "resolve_max_steps",
     "run",
     "run_method",

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shlex
 import sys
 
-from jaxplan._argparse import OneLineParser
+from jaxplan._argparse import OneLineParser, json_object
 from jaxplan.tune._pipeline import METHODS, run
 from jaxplan.tune._report import fmt_rate
 from jaxplan.tune._settings import DEFAULT_SETTINGS, TuneSettings, check_settings, families
@@ -172,20 +171,12 @@ def settings_from_args(ap: argparse.ArgumentParser, args) -> TuneSettings:
         ap.error("--tune needs at least one gain")
     gen_params = {}
     if args.generator_params is not None:
-        try:
-            gen_params = json.loads(args.generator_params)
-        except json.JSONDecodeError as e:
-            ap.error(f"--generator-params is not valid JSON: {e}")
+        gen_params = json_object(ap, "--generator-params", args.generator_params)
     costs = {}
     if args.costs is not None:
-        try:
-            costs = json.loads(args.costs)
-        except json.JSONDecodeError as e:
-            ap.error(f"--costs is not valid JSON: {e}")
-        if not isinstance(costs, dict):
-            ap.error(f"--costs must be a JSON object, got {args.costs!r}")
+        costs = json_object(ap, "--costs", args.costs)
         if not costs:  # the defaults: an empty dict would mean binary maps
-            from jaxplan.sweep._kinds import COST_DEFAULTS
+            from jaxplan.sweep import COST_DEFAULTS
 
             costs = {"cost_scale": COST_DEFAULTS["cost_scale"]}
     s = TuneSettings(

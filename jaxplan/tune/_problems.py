@@ -107,7 +107,7 @@ def map_costs(settings: TuneSettings, occ):
     without costs."""
     import jax.numpy as jnp
 
-    from jaxplan.sweep._kinds import COST_FIELDS, sweep_costs
+    from jaxplan.sweep import COST_FIELDS, sweep_costs
 
     opts = settings.cost_options()
     if not opts:

@@ -223,7 +223,7 @@ class TuneSettings(NamedTuple):
         """
         if not self.costs:
             return {}
-        from jaxplan.sweep._kinds import COST_DEFAULTS
+        from jaxplan.sweep import COST_DEFAULTS
 
         return {k: float(v) for k, v in ({**COST_DEFAULTS, "max_inflation": 10} | dict(self.costs)).items()}
 
@@ -234,7 +234,7 @@ OBJECTIVE_VALUES = ("length", "cost")
 """The values of ``TuneSettings.objective``."""
 COST_OPTIONS = ("cost_scale", "inflation_radius", "inflation_decay", "inscribed_radius", "max_inflation")
 """The keys of ``TuneSettings.costs``: the cost parameters of the sweep's inflation costs
-(``jaxplan.sweep._kinds.COST_FIELDS``, at the sweep's defaults unless given) and the layer's radius
+(``jaxplan.sweep.COST_FIELDS``, at the sweep's defaults unless given) and the layer's radius
 bound ``max_inflation`` (cells, default 10)."""
 
 #: the numeric settings -> their ranges (check_settings, in this order)
