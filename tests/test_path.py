@@ -178,6 +178,33 @@ def test_exact_clearance_on_large_maps_searches_blocks_with_the_same_result():
     assert got[0] == pytest.approx(np.hypot(68.5, 95.5), rel=1e-6)
 
 
+@pytest.mark.parametrize("cap", [0.5, 2.0, 2.5, 3.0])
+def test_table_clearance_equals_the_capped_clearance_bit_for_bit(cap):
+    # the dynamic window's clearance: one chosen column per window row (capped_table) must give
+    # point_clearance(occ, q, cap) exactly: inside and outside the map, far away, on cell edges
+    # and half cells, a float step either side of them, on empty, sparse and dense maps
+    rng = np.random.default_rng(11)
+    shape = (13, 17)  # one shape per cap: one compilation
+    ref_f = jax.jit(lambda o, p: jax.vmap(lambda q: jpath.point_clearance(o, q, cap))(p))
+    got_f = jax.jit(lambda o, p: jpath.table_clearance(jpath.capped_table(o, cap), p, cap))
+    for density in (0.0, 0.05, 0.3, 0.7):
+        occ = rng.random(shape) < density
+        edges = np.round(rng.uniform(-5, 22, (400, 2)) * 2).astype(np.float32) / 2
+        step = rng.choice([-np.inf, np.inf], (400, 2)).astype(np.float32)
+        pts = np.concatenate(
+            [
+                rng.uniform(-5, 22, (600, 2)),
+                edges,
+                np.nextafter(edges, step),
+                rng.uniform(-1e6, 1e6, (40, 2)),
+            ]
+        ).astype(np.float32)
+        got, ref = np.asarray(got_f(occ, pts)), np.asarray(ref_f(occ, pts))
+        assert np.array_equal(got.view(np.uint32), ref.view(np.uint32))
+        assert (ref < min(cap, 1.0)).any() or density == 0.0
+    assert jpath.capped_table(occ, cap).m == max(int(np.ceil(cap)), 1)
+
+
 def test_line_of_sight_near_the_segment_matches_the_whole_map_test():
     # above 64 x 64 cells, with a static clear_cap, segment_free tests windows along the
     # segment only: the same answers as the test against every cell, on random segments

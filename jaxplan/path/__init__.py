@@ -67,12 +67,15 @@ from __future__ import annotations
 
 from jaxplan._f32 import PREFIX_BLOCK, block_sum, prefix_sums, square_distance
 from jaxplan.path._clearance import (
+    CappedTable,
     capped_clearance,
+    capped_table,
     capped_window,
     fill_tail,
     min_clearance,
     point_clearance,
     segment_free,
+    table_clearance,
 )
 from jaxplan.path._costs import move_costs, polyline_cost, segment_cost
 from jaxplan.path._native import PathStage, path_stage, trajectory_clearance
@@ -91,6 +94,7 @@ from jaxplan.path._smooth import (
 )
 
 __all__ = [
+    "CappedTable",
     "PREFIX_BLOCK",
     "PathStage",
     "PrunedPath",
@@ -99,6 +103,7 @@ __all__ = [
     "bernstein",
     "block_sum",
     "capped_clearance",
+    "capped_table",
     "capped_window",
     "bezier",
     "default_traj_capacity",
@@ -119,6 +124,7 @@ __all__ = [
     "segment_free",
     "shortcut",
     "smooth_path",
+    "table_clearance",
     "square_distance",
     "trajectory_clearance",
 ]

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from jaxplan._f32 import rounded
 from jaxplan.grid import square_distance
 
 # --------------------------------------------------------------------------------------
@@ -201,6 +203,107 @@ def capped_clearance(
     """
     padded, m = window
     return _capped_clearance(padded, p, m, cap)
+
+
+class CappedTable(NamedTuple):
+    """What :func:`table_clearance` reads: for every map cell and every half-cell split of the
+    point's column, the nearest obstacle column of each row of the cell's window, made once
+    per map (:func:`capped_table`)."""
+
+    words: Int[Array, "H W D K"]  # (H, W, 4m + 4, K), int32: the packed column choices
+
+    @property
+    def m(self) -> int:
+        """The window's half-side, ``max(ceil(cap), 1)`` (from the shape: static)."""
+        return self.words.shape[-2] // 4 - 1
+
+
+def _table_layout(m: int) -> tuple[int, int, int]:
+    """``(n, bits, per_word)``: the window side, the bits of one choice (``0 .. n``, ``n``
+    for none) and the choices one int32 word holds."""
+    n = 2 * m + 1
+    bits = n.bit_length()
+    return n, bits, 31 // bits
+
+
+def capped_table(occ: Bool[Array, "H W"], cap: float) -> CappedTable:
+    """The table of :func:`table_clearance` for the map ``occ`` and the static ``cap``.
+
+    :func:`point_clearance` with a cap reads the ``(2m+1)^2`` window of cells around the point's
+    cell. Along one row of the window the distance to a square grows with the column gap on
+    each side of the point, so the row's nearest square is its last obstacle column at or left
+    of the point's column (``floor`` of it) or its first one right of it; of the two, the one
+    fewer columns away, and at an equal count the one on the side of the half cell the point
+    lies in (``floor(2 * col)``). That choice depends on the cell and on the half-cell split
+    only, so it is made here for every cell and every split the window allows (``4m + 4``,
+    points outside the map included), and a point then needs one distance per window row.
+
+    Args:
+        occ: the map, ``(H, W)`` bool.
+        cap: the static bound of the clearances.
+
+    Returns:
+        The :class:`CappedTable`.
+    """
+    occ = jnp.asarray(occ, bool)
+    m = max(int(math.ceil(cap)), 1)
+    n, bits, per_word = _table_layout(m)
+    h, w = occ.shape
+    pad = jnp.pad(occ, m)  # the window of capped_window: free cells around the map
+    win = jnp.stack([jnp.stack([pad[k : k + h, j : j + w] for j in range(n)], -1) for k in range(n)], -2)
+    cols = jnp.arange(n)  # window column j is map column c - m + j
+    choices = []
+    for split in range(2 * n + 2):  # floor(2 * col) = 2 * (c - m - 1) + split
+        last, half = split // 2 - 1, split % 2  # the point's column floor(col) is window column `last`
+        left = jnp.max(jnp.where(win & (cols <= last), cols, -1), axis=-1)  # (H, W, n), -1: none
+        right = jnp.min(jnp.where(win & (cols > last), cols, n), axis=-1)  # n: none
+        a, b = last - left, right - last - 1  # columns between the point's and each
+        use_left = (left >= 0) & ((right >= n) | (a < b) | ((a == b) & (half == 0)))
+        choices.append(jnp.where(use_left, left, right))
+    choice = jnp.stack(choices, axis=-2).astype(jnp.int32)  # (H, W, 2n + 2, n): 0 .. n
+    n_words = -(-n // per_word)
+    choice = jnp.pad(choice, ((0, 0),) * 3 + ((0, n_words * per_word - n),))
+    choice = choice.reshape(h, w, 2 * n + 2, n_words, per_word)
+    shifts = bits * jnp.arange(per_word, dtype=jnp.int32)
+    return CappedTable(jnp.sum(choice << shifts, axis=-1, dtype=jnp.int32))
+
+
+def table_clearance(table: CappedTable, p: Float[Array, "... 2"], cap: float) -> Float[Array, "..."]:
+    """``point_clearance(occ, q, cap)`` of every point ``q`` of ``p``, from :func:`capped_table`
+    of ``occ`` and ``cap``: the same value bit for bit (the same float32 formula on the window
+    cells that can be the nearest), for finite points, inside the map or not.
+
+    Args:
+        table: :func:`capped_table` of the map with this ``cap``.
+        p: ``(..., 2)`` float ``(row, col)`` points.
+        cap: the static bound of the clearance.
+
+    Returns:
+        ``(...)`` float32 ``min(distance, cap)``.
+
+    >>> import jax.numpy as jnp
+    >>> occ = jnp.zeros((5, 5), bool).at[2, 2].set(True)
+    >>> table_clearance(capped_table(occ, 2.0), jnp.array([[2.0, 0.0], [0.0, 0.0]]), 2.0).tolist()
+    [1.5, 2.0]
+    """
+    words, m = table.words, table.m
+    n, bits, per_word = _table_layout(m)
+    h, w = words.shape[:2]
+    p = jnp.asarray(p, jnp.float32)
+    # the window's cell, as _capped_clearance takes it
+    c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), 0, jnp.array([h - 1, w - 1]))
+    lo = (2 * (c[..., 1] - m - 1)).astype(jnp.float32)
+    split = (jnp.clip(jnp.floor(p[..., 1] * 2.0), lo, lo + (2 * n + 1)) - lo).astype(jnp.int32)
+    word = words[c[..., 0], c[..., 1], split]  # (..., K)
+    best = jnp.full(p.shape[:-1], jnp.inf, jnp.float32)
+    for k in range(n):  # window row k: its chosen column j (n: none), square_gap's formula per axis
+        j = (word[..., k // per_word] >> (bits * (k % per_word))) & ((1 << bits) - 1)
+        g_r = p[..., 0] - (c[..., 0] - m + k).astype(jnp.float32)
+        g_c = p[..., 1] - (c[..., 1] - m + j).astype(jnp.float32)
+        g_r, g_c = g_r - jnp.clip(g_r, -0.5, 0.5), g_c - jnp.clip(g_c, -0.5, 0.5)
+        d2 = rounded(g_r * g_r) + rounded(g_c * g_c)
+        best = jnp.minimum(best, jnp.where(j < n, d2, jnp.inf))
+    return jnp.minimum(jnp.sqrt(best), jnp.float32(cap))
 
 
 def _clearances(occ, pts, cap):
