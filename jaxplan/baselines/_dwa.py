@@ -287,6 +287,7 @@ def dwa_rollout(
     goal_f = goal.astype(jnp.float32)
     cap, win, cap_c = int(config.max_steps), int(config.stall_window), float(config.clear_cap)
     wall = _world.wall_of(occ, cap_c)
+    table = jpath.capped_table(wall.walled, cap_c)
     track = dict(turn_tol=config.turn_tol, clear_cap=cap_c)
     q0 = start.astype(jnp.float32)
     j0 = _advance(path, n_path, jnp.int32(0), q0, par.lookahead)
@@ -295,10 +296,9 @@ def dwa_rollout(
     n_v, n_w, n_sim = int(config.n_v), int(config.n_omega), int(config.sim_steps)
     frac_v = jnp.linspace(0.0, 1.0, n_v) if n_v > 1 else jnp.zeros((1,))
     frac_w = jnp.linspace(0.0, 1.0, n_w) if n_w > 1 else jnp.full((1,), 0.5)
-    frac_v = jnp.repeat(frac_v, n_w)  # (S,): speeds major, turn rates minor
-    frac_w = jnp.tile(frac_w, n_v)
 
     def window(s: _State):
+        """The ``(n_v,)`` speeds and ``(n_omega,)`` turn rates of the window."""
         dv, dw = mul(par.acc_v, par.dt), mul(par.acc_omega, par.dt)
         v_lo, v_hi = jnp.maximum(s.v - dv, 0.0), jnp.minimum(s.v + dv, par.v_max)
         v_hi = jnp.maximum(v_hi, v_lo)
@@ -313,29 +313,43 @@ def dwa_rollout(
         return q_r + mul(step, c), q_c + mul(step, s), theta
 
     def clearance_of(p_r, p_c, mov_pos):
-        """(S,) least distance of the points to static squares (capped) and moving ones."""
-        pts = jnp.stack([p_r, p_c], -1) + jnp.float32(wall.pad)
-        d = jax.vmap(lambda p: jpath.point_clearance(wall.walled, p, cap_c))(pts)
+        """Least distance of the points to static squares (capped) and moving ones."""
+        pts = jnp.stack([p_r, p_c], -1)
+        d = jpath.table_clearance(table, pts + jnp.float32(wall.pad), cap_c)
         if me.shape[0]:
-            dm = grid.square_distance(jnp.stack([p_r, p_c], -1)[:, None, :], mov_pos[None])
+            dm = grid.square_distance(pts[..., None, :], mov_pos[:, None])
             d = jnp.minimum(d, jnp.min(dm, axis=-1))
         return d
 
     def choose(s: _State, t, sub):
-        vs, ws = window(s)
+        v_s, w_s = window(s)
         if me.shape[0]:
             now = apf.moving_positions(me, ms, t)
             before = apf.moving_positions(me, ms, jnp.maximum(t - par.dt, 0.0))
             vel = jnp.where(t > 0, 1.0, 0.0) * (now - before) / par.dt
-        p_r = jnp.broadcast_to(s.q[0], vs.shape)
-        p_c = jnp.broadcast_to(s.q[1], vs.shape)
-        th = jnp.broadcast_to(s.theta, vs.shape)
-        low = jnp.full(vs.shape, jnp.inf, jnp.float32)
-        for i in range(n_sim):
-            p_r, p_c, th = unicycle(p_r, p_c, th, vs, ws)
-            pos = now + mul(jnp.float32(i + 1) * par.dt, vel) if me.shape[0] else None
-            low = jnp.minimum(low, clearance_of(p_r, p_c, pos))
-        h_r, h_c = _unit(th)
+
+        # a sample's headings depend on its turn rate only: the sine and cosine of the
+        # (sim_steps, n_omega) headings once, then the (n_v, n_omega) positions period by
+        # period; two loops, so that XLA computes neither again in each fusion that reads it
+        def turned(th, _):
+            th = th + mul(w_s, par.dt)
+            return th, _unit(th)
+
+        cos, sin = lax.scan(turned, jnp.broadcast_to(s.theta, w_s.shape), length=n_sim)[1]
+        step = mul(v_s, par.dt)[:, None]
+
+        def moved(p, unit):
+            p = (p[0] + mul(step, unit[0]), p[1] + mul(step, unit[1]))
+            return p, p
+
+        p0 = (jnp.broadcast_to(s.q[0], (n_v, n_w)), jnp.broadcast_to(s.q[1], (n_v, n_w)))
+        rows, cols = (x.reshape(n_sim, -1) for x in lax.scan(moved, p0, (cos, sin))[1])  # (sim_steps, S)
+        p_r, p_c = rows[-1], cols[-1]  # (S,): speeds major, turn rates minor
+        vs, ws = jnp.repeat(v_s, n_w), jnp.tile(w_s, n_v)
+        ahead = jnp.arange(1, n_sim + 1, dtype=jnp.float32)[:, None, None] * par.dt
+        pos = now + mul(ahead, vel) if me.shape[0] else None  # (sim_steps, M, 2)
+        low = jnp.min(clearance_of(rows, cols, pos), axis=0)
+        h_r, h_c = jnp.tile(cos[-1], n_v), jnp.tile(sin[-1], n_v)
         g_r, g_c = sub[0] - p_r, sub[1] - p_c
         ang = turn_atan2(jnp.abs(mul(h_r, g_c) - mul(h_c, g_r)), mul(h_r, g_r) + mul(h_c, g_c))
         head = 1.0 - ang / jnp.float32(math.pi)
