@@ -29,6 +29,10 @@ with Bezier curves and is discretised into trajectory points for the APF.
   at the goal, with a discrete (Menger, three-point) curvature per point.
 * :func:`min_clearance`: the least distance from a path's points to the obstacle squares
   (:func:`jaxplan.metrics.path_metrics` measures a path with it).
+* :func:`capped_table` / :func:`table_clearance`: the capped clearance of many points of one
+  map (the dynamic window's samples, :mod:`jaxplan.baselines`), from a table of the nearest
+  obstacle column of each window row made once per map: ``2m + 1`` distances a point, the
+  same bits as :func:`point_clearance`.
 
 JAX adaptation. Everything is a fixed-capacity buffer with a count: pruned nodes keep the
 A* path capacity ``P`` (``-1`` padded like :class:`jaxplan.AStarResult`), the dense curve has
@@ -76,6 +80,7 @@ from jaxplan.path._clearance import (
     point_clearance,
     segment_free,
     table_clearance,
+    table_entry,
 )
 from jaxplan.path._costs import move_costs, polyline_cost, segment_cost
 from jaxplan.path._native import PathStage, path_stage, trajectory_clearance
@@ -125,6 +130,7 @@ __all__ = [
     "shortcut",
     "smooth_path",
     "table_clearance",
+    "table_entry",
     "square_distance",
     "trajectory_clearance",
 ]

@@ -268,7 +268,34 @@ def capped_table(occ: Bool[Array, "H W"], cap: float) -> CappedTable:
     return CappedTable(jnp.sum(choice << shifts, axis=-1, dtype=jnp.int32))
 
 
-def table_clearance(table: CappedTable, p: Float[Array, "... 2"], cap: float) -> Float[Array, "..."]:
+def table_entry(table: CappedTable, p: Float[Array, "... 2"]) -> Int[Array, "... 3"]:
+    """The entry of :func:`capped_table` that each point of ``p`` reads: the window's cell
+    ``(row, col)``, as :func:`point_clearance` takes it (the map cell nearest the point's
+    cell), and the point's half-cell split of the column.
+
+    A loop that makes the points can make their entries too and hand them to
+    :func:`table_clearance` (XLA:CPU computes a gather's indices inside the gather's own
+    loop, one point at a time, unless they come out of a loop).
+
+    Args:
+        table: :func:`capped_table` of the map.
+        p: ``(..., 2)`` float ``(row, col)`` points.
+
+    Returns:
+        ``(..., 3)`` int32 ``(row, col, split)``.
+    """
+    m = table.m
+    h, w = table.words.shape[:2]
+    p = jnp.asarray(p, jnp.float32)
+    c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), 0, jnp.array([h - 1, w - 1]))
+    lo = (2 * (c[..., 1] - m - 1)).astype(jnp.float32)
+    split = (jnp.clip(jnp.floor(p[..., 1] * 2.0), lo, lo + (4 * m + 3)) - lo).astype(jnp.int32)
+    return jnp.concatenate([c, split[..., None]], axis=-1)
+
+
+def table_clearance(
+    table: CappedTable, p: Float[Array, "... 2"], cap: float, entry: Int[Array, "... 3"] | None = None
+) -> Float[Array, "..."]:
     """``point_clearance(occ, q, cap)`` of every point ``q`` of ``p``, from :func:`capped_table`
     of ``occ`` and ``cap``: the same value bit for bit (the same float32 formula on the window
     cells that can be the nearest), for finite points, inside the map or not.
@@ -277,6 +304,7 @@ def table_clearance(table: CappedTable, p: Float[Array, "... 2"], cap: float) ->
         table: :func:`capped_table` of the map with this ``cap``.
         p: ``(..., 2)`` float ``(row, col)`` points.
         cap: the static bound of the clearance.
+        entry: :func:`table_entry` of ``p``, or ``None`` (computed here).
 
     Returns:
         ``(...)`` float32 ``min(distance, cap)``.
@@ -286,20 +314,18 @@ def table_clearance(table: CappedTable, p: Float[Array, "... 2"], cap: float) ->
     >>> table_clearance(capped_table(occ, 2.0), jnp.array([[2.0, 0.0], [0.0, 0.0]]), 2.0).tolist()
     [1.5, 2.0]
     """
-    words, m = table.words, table.m
+    m = table.m
     n, bits, per_word = _table_layout(m)
-    h, w = words.shape[:2]
     p = jnp.asarray(p, jnp.float32)
-    # the window's cell, as _capped_clearance takes it
-    c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), 0, jnp.array([h - 1, w - 1]))
-    lo = (2 * (c[..., 1] - m - 1)).astype(jnp.float32)
-    split = (jnp.clip(jnp.floor(p[..., 1] * 2.0), lo, lo + (2 * n + 1)) - lo).astype(jnp.int32)
-    word = words[c[..., 0], c[..., 1], split]  # (..., K)
+    entry = table_entry(table, p) if entry is None else entry
+    # in bounds by construction: no index wrapping or clamping in the gather's loop
+    at = table.words.at[entry[..., 0], entry[..., 1], entry[..., 2]]
+    word = at.get(mode="promise_in_bounds", wrap_negative_indices=False)  # (..., K)
     best = jnp.full(p.shape[:-1], jnp.inf, jnp.float32)
     for k in range(n):  # window row k: its chosen column j (n: none), square_gap's formula per axis
         j = (word[..., k // per_word] >> (bits * (k % per_word))) & ((1 << bits) - 1)
-        g_r = p[..., 0] - (c[..., 0] - m + k).astype(jnp.float32)
-        g_c = p[..., 1] - (c[..., 1] - m + j).astype(jnp.float32)
+        g_r = p[..., 0] - (entry[..., 0] - m + k).astype(jnp.float32)
+        g_c = p[..., 1] - (entry[..., 1] - m + j).astype(jnp.float32)
         g_r, g_c = g_r - jnp.clip(g_r, -0.5, 0.5), g_c - jnp.clip(g_c, -0.5, 0.5)
         d2 = rounded(g_r * g_r) + rounded(g_c * g_c)
         best = jnp.minimum(best, jnp.where(j < n, d2, jnp.inf))
