@@ -36,9 +36,15 @@ Every control period (one step of the run, time ``t_n = n * dt``):
    ``stall_window`` periods), the step cap.
 
 JAX adaptation. A run is one ``lax.while_loop`` over control periods, the samples a static
-``(n_v * n_omega,)`` axis simulated together (``sim_steps`` unrolled), so a period costs
-``n_v * n_omega * sim_steps`` clearance look-ups of ``(2 ceil(clear_cap) + 1)^2`` cells each.
-Under ``vmap`` a batch runs until its longest run ends (finished lanes masked). Every product
+``(n_v * n_omega,)`` axis simulated together. A sample's headings depend on its turn rate
+only, so a period takes the sine and cosine of ``sim_steps * n_omega`` headings (one short
+``lax.scan``) and moves the ``n_v * n_omega`` positions ``sim_steps`` times (a second one).
+Its ``n_v * n_omega * sim_steps`` clearance look-ups read a table made once per run
+(:func:`jaxplan.path.capped_table`): for each cell and half-cell split of a point's column,
+the nearest obstacle column of each row of the ``(2m + 1)^2`` window (``m = ceil(clear_cap)``),
+so a look-up is one gather and ``2m + 1`` square distances instead of ``(2m + 1)^2``, the same
+value bit for bit as :func:`jaxplan.path.point_clearance`. Under ``vmap`` a batch runs until
+its longest run ends (finished lanes masked). Every product
 that feeds an add is rounded on its own (:func:`jaxplan.grid.rounded`), so a problem alone
 gives its row of a batch bit for bit; every gain and limit is a traced value (a sweep never
 recompiles). The run is measured while it goes, its positions kept only with ``record=True``,
@@ -312,10 +318,10 @@ def dwa_rollout(
         step = mul(v, par.dt)
         return q_r + mul(step, c), q_c + mul(step, s), theta
 
-    def clearance_of(p_r, p_c, mov_pos):
+    def clearance_of(p_r, p_c, entry, mov_pos):
         """Least distance of the points to static squares (capped) and moving ones."""
         pts = jnp.stack([p_r, p_c], -1)
-        d = jpath.table_clearance(table, pts + jnp.float32(wall.pad), cap_c)
+        d = jpath.table_clearance(table, pts + jnp.float32(wall.pad), cap_c, entry)
         if me.shape[0]:
             dm = grid.square_distance(pts[..., None, :], mov_pos[:, None])
             d = jnp.minimum(d, jnp.min(dm, axis=-1))
@@ -338,17 +344,18 @@ def dwa_rollout(
         cos, sin = lax.scan(turned, jnp.broadcast_to(s.theta, w_s.shape), length=n_sim)[1]
         step = mul(v_s, par.dt)[:, None]
 
-        def moved(p, unit):
+        def moved(p, unit):  # the positions and the clearance table entries they read
             p = (p[0] + mul(step, unit[0]), p[1] + mul(step, unit[1]))
-            return p, p
+            return p, (*p, jpath.table_entry(table, jnp.stack(p, -1) + jnp.float32(wall.pad)))
 
         p0 = (jnp.broadcast_to(s.q[0], (n_v, n_w)), jnp.broadcast_to(s.q[1], (n_v, n_w)))
-        rows, cols = (x.reshape(n_sim, -1) for x in lax.scan(moved, p0, (cos, sin))[1])  # (sim_steps, S)
+        rows, cols, entry = (x.reshape(n_sim, n_v * n_w, -1) for x in lax.scan(moved, p0, (cos, sin))[1])
+        rows, cols = rows[..., 0], cols[..., 0]  # (sim_steps, S)
         p_r, p_c = rows[-1], cols[-1]  # (S,): speeds major, turn rates minor
         vs, ws = jnp.repeat(v_s, n_w), jnp.tile(w_s, n_v)
         ahead = jnp.arange(1, n_sim + 1, dtype=jnp.float32)[:, None, None] * par.dt
         pos = now + mul(ahead, vel) if me.shape[0] else None  # (sim_steps, M, 2)
-        low = jnp.min(clearance_of(rows, cols, pos), axis=0)
+        low = jnp.min(clearance_of(rows, cols, entry, pos), axis=0)
         h_r, h_c = jnp.tile(cos[-1], n_v), jnp.tile(sin[-1], n_v)
         g_r, g_c = sub[0] - p_r, sub[1] - p_c
         ang = turn_atan2(jnp.abs(mul(h_r, g_c) - mul(h_c, g_r)), mul(h_r, g_r) + mul(h_c, g_c))
