@@ -202,8 +202,11 @@ def ab(args) -> int:
             out = os.path.join(args.out, f"{code}_{r}")
             subprocess.run(["rm", "-rf", out], check=True)
             cmd = [sys.executable, os.path.abspath(__file__), "sweep", "--code", code, "--rev", args.rev]
-            cmd += _sweep_argv(args, out)[:-2] + ["--out", out]
-            res = subprocess.run(cmd, check=True, capture_output=True, text=True)
+            cmd += ["--maps", str(args.maps), "--size", str(args.size), "--density", str(args.density)]
+            cmd += [f"--param={p}" for p in args.param] + ["--out", out]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode:
+                sys.exit(f"{' '.join(cmd)} failed:\n{res.stderr}")
             row = json.loads(res.stdout.strip().splitlines()[-1])
             row["round"] = r
             rows.append(row)
