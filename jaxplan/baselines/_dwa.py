@@ -318,9 +318,10 @@ def dwa_rollout(
         step = mul(v, par.dt)
         return q_r + mul(step, c), q_c + mul(step, s), theta
 
-    def clearance_of(pts, walled, entry, mov_pos):
+    def clearance_of(p_r, p_c, entry, mov_pos):
         """Least distance of the points to static squares (capped) and moving ones."""
-        d = jpath.table_clearance(table, walled, cap_c, entry)
+        pts = jnp.stack([p_r, p_c], -1)
+        d = jpath.table_clearance(table, pts + jnp.float32(wall.pad), cap_c, entry)
         if me.shape[0]:
             dm = grid.square_distance(pts[..., None, :], mov_pos[:, None])
             d = jnp.minimum(d, jnp.min(dm, axis=-1))
@@ -343,20 +344,18 @@ def dwa_rollout(
         cos, sin = lax.scan(turned, jnp.broadcast_to(s.theta, w_s.shape), length=n_sim)[1]
         step = mul(v_s, par.dt)[:, None]
 
-        def moved(p, unit):  # the positions, in the walled map, and the table entries they read
+        def moved(p, unit):  # the positions and the clearance table entries they read
             p = (p[0] + mul(step, unit[0]), p[1] + mul(step, unit[1]))
-            q = jnp.stack(p, -1)
-            w = q + jnp.float32(wall.pad)
-            return p, (q, w, jpath.table_entry(table, w))
+            return p, (*p, jpath.table_entry(table, jnp.stack(p, -1) + jnp.float32(wall.pad)))
 
         p0 = (jnp.broadcast_to(s.q[0], (n_v, n_w)), jnp.broadcast_to(s.q[1], (n_v, n_w)))
-        ys = lax.scan(moved, p0, (cos, sin))[1]
-        pts, walled, entry = (x.reshape(n_sim, n_v * n_w, x.shape[-1]) for x in ys)  # (sim_steps, S, .)
-        p_r, p_c = pts[-1, :, 0], pts[-1, :, 1]  # (S,): speeds major, turn rates minor
+        rows, cols, entry = (x.reshape(n_sim, n_v * n_w, -1) for x in lax.scan(moved, p0, (cos, sin))[1])
+        rows, cols = rows[..., 0], cols[..., 0]  # (sim_steps, S)
+        p_r, p_c = rows[-1], cols[-1]  # (S,): speeds major, turn rates minor
         vs, ws = jnp.repeat(v_s, n_w), jnp.tile(w_s, n_v)
         ahead = jnp.arange(1, n_sim + 1, dtype=jnp.float32)[:, None, None] * par.dt
         pos = now + mul(ahead, vel) if me.shape[0] else None  # (sim_steps, M, 2)
-        low = jnp.min(clearance_of(pts, walled, entry, pos), axis=0)
+        low = jnp.min(clearance_of(rows, cols, entry, pos), axis=0)
         h_r, h_c = jnp.tile(cos[-1], n_v), jnp.tile(sin[-1], n_v)
         g_r, g_c = sub[0] - p_r, sub[1] - p_c
         ang = turn_atan2(jnp.abs(mul(h_r, g_c) - mul(h_c, g_r)), mul(h_r, g_r) + mul(h_c, g_c))

@@ -13,7 +13,7 @@ from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from jaxplan._f32 import rounded
-from jaxplan.grid import square_distance, to_flat
+from jaxplan.grid import square_distance
 
 # --------------------------------------------------------------------------------------
 # Geometry helpers
@@ -271,7 +271,7 @@ def capped_table(occ: Bool[Array, "H W"], cap: float) -> CappedTable:
 def table_entry(table: CappedTable, p: Float[Array, "... 2"]) -> Int[Array, "... 3"]:
     """The entry of :func:`capped_table` that each point of ``p`` reads: the window's cell
     ``(row, col)``, as :func:`point_clearance` takes it (the map cell nearest the point's
-    cell), and the row of the table for that cell and the point's half-cell split of the column.
+    cell), and the point's half-cell split of the column.
 
     A loop that makes the points can make their entries too and hand them to
     :func:`table_clearance` (XLA:CPU computes a gather's indices inside the gather's own
@@ -282,8 +282,7 @@ def table_entry(table: CappedTable, p: Float[Array, "... 2"]) -> Int[Array, "...
         p: ``(..., 2)`` float ``(row, col)`` points.
 
     Returns:
-        ``(..., 3)`` int32: the window's cell ``(row, col)`` and the entry's row of the table
-        flattened to ``(H * W * (4m + 4), K)``.
+        ``(..., 3)`` int32 ``(row, col, split)``.
     """
     m = table.m
     h, w = table.words.shape[:2]
@@ -291,9 +290,7 @@ def table_entry(table: CappedTable, p: Float[Array, "... 2"]) -> Int[Array, "...
     c = jnp.clip(jnp.floor(p + 0.5).astype(jnp.int32), 0, jnp.array([h - 1, w - 1]))
     lo = (2 * (c[..., 1] - m - 1)).astype(jnp.float32)
     split = (jnp.clip(jnp.floor(p[..., 1] * 2.0), lo, lo + (4 * m + 3)) - lo).astype(jnp.int32)
-    # the entry's row of the table as one (H * W * (4m + 4), K) array: one index, one gather dim
-    flat = to_flat(c, w) * (4 * m + 4) + split
-    return jnp.concatenate([c, flat[..., None]], axis=-1)
+    return jnp.concatenate([c, split[..., None]], axis=-1)
 
 
 def table_clearance(
@@ -322,7 +319,7 @@ def table_clearance(
     p = jnp.asarray(p, jnp.float32)
     entry = table_entry(table, p) if entry is None else entry
     # in bounds by construction: no index wrapping or clamping in the gather's loop
-    at = table.words.reshape(-1, table.words.shape[-1]).at[entry[..., 2]]
+    at = table.words.at[entry[..., 0], entry[..., 1], entry[..., 2]]
     word = at.get(mode="promise_in_bounds", wrap_negative_indices=False)  # (..., K)
     best = jnp.full(p.shape[:-1], jnp.inf, jnp.float32)
     for k in range(n):  # window row k: its chosen column j (n: none), square_gap's formula per axis
