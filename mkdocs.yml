@@ -149,6 +149,7 @@ nav:
       - "2026-12-25: the fusion on cost maps": benchmarks/2026-12-25-cost-fusion.md
       - "2026-12-25: exact A* on cost maps": benchmarks/2026-12-25-cost-maps.md
       - "2026-12-25: sixteen-lane rollouts": benchmarks/2026-12-25-rollout-lanes.md
+      - "2026-12-25: what the dynamic window costs": benchmarks/2026-12-25-dwa-speed.md
       - "2026-12-25: the baselines": benchmarks/2026-12-25-baselines.md
       - "2026-12-25: the layout's redesign, before and after": benchmarks/2026-12-25-redesign.md
       - "2026-12-25: the default test suite's time": benchmarks/2026-12-25-test-suite.md
