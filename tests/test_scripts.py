@@ -31,12 +31,17 @@ def test_demo_writes_figures_and_tables(tmp_path):
     assert "Total demo wall time: - s." in tables  # no timings unless --times: the same file every run
 
 
+def run_script(monkeypatch, name: str, *args: str) -> None:
+    """``python sweeps/NAME args``, in this process; it must exit 0."""
+    monkeypatch.setattr(sys, "argv", [name, *args])
+    with pytest.raises(SystemExit) as e:
+        runpy.run_path(str(ROOT / "sweeps" / name), run_name="__main__")
+    assert e.value.code == 0
+
+
 @pytest.mark.slow
 def test_w_sweep_quick(tmp_path, monkeypatch):
-    monkeypatch.setattr(sys, "argv", ["w_sweep.py", "--quick", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit) as e:
-        runpy.run_path(str(ROOT / "sweeps" / "w_sweep.py"), run_name="__main__")
-    assert e.value.code == 0
+    run_script(monkeypatch, "w_sweep.py", "--quick", "--out", str(tmp_path))
     summary = (tmp_path / "summary.md").read_text()
     assert "| 0.5 |" in summary and "False" not in summary  # the (1-w)/w bound holds at every w
     assert (tmp_path / "w_sweep.png").exists()
@@ -358,10 +363,7 @@ def test_cost_bench_fusion_sweep_small():
 @pytest.mark.slow
 def test_tune_costs_quick(tmp_path, monkeypatch):
     """Length-ranked against cost-ranked tuning on small cost maps: the files and their fields."""
-    monkeypatch.setattr(sys, "argv", ["tune_costs.py", "--quick", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit) as e:
-        runpy.run_path(str(ROOT / "sweeps" / "tune_costs.py"), run_name="__main__")
-    assert e.value.code == 0
+    run_script(monkeypatch, "tune_costs.py", "--quick", "--out", str(tmp_path))
     res = json.loads((tmp_path / "results.json").read_text())
     assert set(res["rows"]) == {"table3", "length", "cost"}
     assert (
