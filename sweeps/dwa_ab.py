@@ -83,8 +83,8 @@ def check(args) -> int:
     import jax.numpy as jnp
     import numpy as np
 
+    import jaxplan.baselines as new
     from jaxplan.baselines import DWAConfig, dwa_defaults
-    from jaxplan.baselines import _dwa as new
 
     old = old_module(args.rev)
     configs = [

@@ -127,6 +127,7 @@ def test_replan_matches_numpy_reference(replan_batch):
         np.testing.assert_allclose(np.asarray(out.rollout.traj[i, :n]), np.asarray(ref["traj"]), atol=1e-5)
 
 
+@pytest.mark.slow  # the default suite's time: the collision / stall reference below stays in it
 def test_dwa_matches_numpy_reference(dwa_batch):
     (occ, s, g, p, me, ms), out = dwa_batch
     cfg = dict(DCFG._asdict())

@@ -76,6 +76,8 @@ TIMED_INTERNALS = {
     "jaxplan.search._batched": "the batch driver's stages (screen, refill split) one by one",
     "jaxplan.grid._native": "the native concave closing alone, beside the JAX one",
     "jaxplan.path._native": "the native path stage alone, beside the JAX functions",
+    "jaxplan.sweep._kinds": "a sweep kind re-pointed at another revision's rollout (sweeps/dwa_ab.py)",
+    "jaxplan.sweep._command": "the sweep command's own parser, so a timed sweep is the command's",
 }
 
 

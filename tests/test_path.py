@@ -178,6 +178,7 @@ def test_exact_clearance_on_large_maps_searches_blocks_with_the_same_result():
     assert got[0] == pytest.approx(np.hypot(68.5, 95.5), rel=1e-6)
 
 
+@pytest.mark.slow_unless("2.0")  # the dynamic window's default cap
 @pytest.mark.parametrize("cap", [0.5, 2.0, 2.5, 3.0])
 def test_table_clearance_equals_the_capped_clearance_bit_for_bit(cap):
     # the dynamic window's clearance: one chosen column per window row (capped_table) must give

@@ -47,6 +47,7 @@ def test_problems_carry_the_sweeps_inflation_costs(problems):
     assert binary.cost.shape == (binary.occ.shape[0], 0, 0) and not binary.has_costs
 
 
+@pytest.mark.slow  # the default suite's time: the CLI, settings and surrogate tests stay in it
 def test_evaluation_measures_the_executed_trajectorys_cost(problems):
     """On cost maps the evaluation's ``cost`` is the integrated cost of the trajectory the
     fusion executed (the recorded rollout of hybrid.follow on the costs), and recording it
