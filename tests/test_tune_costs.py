@@ -79,9 +79,9 @@ def test_settings_errors():
         check(tune.TuneSettings(objective="cost"))
     with pytest.raises(ValueError, match="objective must be one of length, cost"):
         check(tune.TuneSettings(objective="time"))
-    with pytest.raises(ValueError, match="costs: unknown option 'scale'"):
+    with pytest.raises(ValueError, match="costs option 'scale' is unknown"):
         check(tune.TuneSettings(costs={"scale": 2.0}))
-    with pytest.raises(ValueError, match="costs: cost_scale must be a finite number >= 0"):
+    with pytest.raises(ValueError, match="costs option cost_scale must be a finite number >= 0"):
         check(tune.TuneSettings(costs={"cost_scale": -1.0}))
     with pytest.raises(ValueError, match="max_inflation must be an integer >= 1"):
         check(tune.TuneSettings(costs={"max_inflation": 2.5}))
@@ -243,7 +243,7 @@ def test_cli_tunes_on_cost_maps_with_the_cost_objective(tmp_path):
         (["--objective", "cost"], "--objective 'cost' needs cost maps"),
         (["--costs", "[1]"], "--costs must be a JSON object"),
         (["--costs", "{bad"], "--costs is not valid JSON"),
-        (["--costs", '{"radius": 2}'], "costs: unknown option 'radius'"),
+        (["--costs", '{"radius": 2}'], "--costs option 'radius' is unknown"),
     ],
 )
 def test_cli_cost_errors_are_one_line_exit_2(tmp_path, capsys, args, message):

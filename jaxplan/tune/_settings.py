@@ -320,12 +320,12 @@ def check_costs(s: TuneSettings) -> None:
         raise ValueError(f"costs must be a dict, got {s.costs!r}")
     for name, v in s.costs.items():
         if name not in COST_OPTIONS:
-            raise ValueError(f"costs: unknown option {name!r}; choose from {', '.join(COST_OPTIONS)}")
+            raise ValueError(f"costs option {name!r} is unknown; choose from {', '.join(COST_OPTIONS)}")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"costs: {name} must be a finite number >= 0, got {v!r}")
+            raise ValueError(f"costs option {name} must be a finite number >= 0, got {v!r}")
     m = s.costs.get("max_inflation", 10)
     if s.costs and (float(m) != int(m) or int(m) < 1):
-        raise ValueError(f"costs: max_inflation must be an integer >= 1, got {m!r}")
+        raise ValueError(f"costs option max_inflation must be an integer >= 1, got {m!r}")
     if s.objective not in OBJECTIVE_VALUES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVE_VALUES)}, got {s.objective!r}")
     if s.objective == "cost" and not s.costs:
