@@ -344,3 +344,36 @@ def test_dwa_reference_on_a_collision_and_a_stall():
         assert int(r.status) == ref["status"] and int(r.rollout.steps) == ref["steps"]
         n = ref["steps"] + 1
         np.testing.assert_allclose(np.asarray(r.rollout.traj[:n]), np.asarray(ref["traj"]), atol=1e-4)
+
+
+def test_moving_mask_equals_the_distance_of_every_cell():
+    """The replans' map of moving cells (one pass per obstacle over per-row and per-column
+    squares) marks exactly the cells whose square distance to an obstacle, computed cell by
+    cell (grid.square_distance), is within its reach: random positions, half-cell positions,
+    margins 0 to 2.5, horizons 0 and 1, shapes of 1 x 1 to 13 x 17, with and without obstacles."""
+    from jaxplan import apf, grid
+    from jaxplan.baselines import _world
+
+    rng = np.random.default_rng(7)
+
+    def per_cell(shape, ends, speed, t, margin, horizon):
+        pos = apf.moving_positions(ends, speed, t)
+        reach = jnp.float32(margin) + jnp.asarray(speed, jnp.float32) * jnp.float32(horizon)
+        rows, cols = jnp.meshgrid(jnp.arange(shape[0]), jnp.arange(shape[1]), indexing="ij")
+        centres = jnp.stack([rows, cols], -1).astype(jnp.float32)
+        d = grid.square_distance(centres[:, :, None, :], pos[None, None])
+        return jnp.any(d <= reach, axis=-1)
+
+    for shape in ((1, 1), (13, 17), (8, 5)):
+        for m in (0, 1, 6):
+            ends = np.round(rng.uniform(-2, max(shape) + 2, (m, 2, 2)) * 2) / 2
+            ends[: m // 2] = rng.uniform(-2, max(shape) + 2, (m // 2, 2, 2))
+            ends, speed = jnp.asarray(ends, jnp.float32), jnp.asarray(rng.uniform(0.0, 2.0, m), jnp.float32)
+            for margin, horizon, t in ((0.0, 0.0, 0.0), (1.0, 0.0, 2.5), (0.5, 1.0, 7.25), (2.5, 1.0, 1.0)):
+                got = _world.moving_mask(shape, ends, speed, jnp.float32(t), margin, horizon)
+                want = (
+                    per_cell(shape, ends, speed, jnp.float32(t), margin, horizon)
+                    if m
+                    else np.zeros(shape, bool)
+                )
+                np.testing.assert_array_equal(np.asarray(got), np.asarray(want))

@@ -14,7 +14,7 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplan import apf, grid
 from jaxplan import path as jpath
 from jaxplan._checks import is_traced, ranges_valid
-from jaxplan._f32 import menger, mul, norm
+from jaxplan._f32 import menger, mul, norm, rounded
 from jaxplan.search import SearchConfig, search_config, search_core
 from jaxplan.status import Status
 
@@ -45,10 +45,22 @@ def moving_mask(shape: tuple[int, int], moving_ends, moving_speed, t, margin, ho
         return jnp.zeros(shape, bool)
     pos = apf.moving_positions(moving_ends, moving_speed, t)  # (M, 2)
     reach = jnp.asarray(margin, jnp.float32) + mul(moving_speed, horizon)  # (M,)
-    rows, cols = jnp.meshgrid(jnp.arange(shape[0]), jnp.arange(shape[1]), indexing="ij")
-    centres = jnp.stack([rows, cols], -1).astype(jnp.float32)  # (H, W, 2)
-    d = grid.square_distance(centres[:, :, None, :], pos[None, None])  # (H, W, M)
-    return jnp.any(d <= reach, axis=-1)
+
+    # grid.square_distance of every cell centre, its two rounded squares computed per row and
+    # per column (they depend on one axis each) and added per cell: the same bits
+    def squares(n: int, c):  # (M, n): the rounded square of the axis gap, centres 0 .. n - 1
+        x = jnp.arange(n, dtype=jnp.float32)[None, :] - c[:, None]
+        gap = x - jnp.clip(x, -0.5, 0.5)
+        return rounded(gap * gap)
+
+    # the per-axis squares made once, then one pass over the map per obstacle (a loop: fused
+    # into one (M, H, W) loop, XLA would redo the positions and the squares for every cell)
+    rows, cols = squares(shape[0], pos[:, 0]), squares(shape[1], pos[:, 1])
+
+    def one(m, marked):
+        return marked | (jnp.sqrt(rows[m][:, None] + cols[m][None, :]) <= reach[m])
+
+    return jax.lax.fori_loop(0, moving_ends.shape[0], one, jnp.zeros(shape, bool))
 
 
 def cells_marked(cells: Int[Array, "P 2"], moving_ends, moving_speed, t, margin, horizon) -> Bool[Array, "P"]:
