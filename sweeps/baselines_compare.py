@@ -154,8 +154,14 @@ def _runner(planner: str, fns: dict, cfg, pb):
     if planner == "astar+classic":
         arrays = (pb.occ, pb.start, pb.goal, pb.plan, pb.moving_ends, pb.moving_speed)
         return lambda p: _chunked(fns[planner], arrays, n, p)
-    arrays = (pb.occ, pb.start, pb.goal, pb.moving_ends, pb.moving_speed)
-    return lambda p: _chunked(fns[planner], arrays, n, p)
+    # the baselines' chunks hold problems of similar plan length (a chunk runs until its
+    # longest run ends); every run's result is its own, so only the time changes
+    order = np.argsort(np.asarray(pb.plan.traj_length), kind="stable")
+    back = np.argsort(order)
+    arrays = tuple(
+        jnp.asarray(x)[order] for x in (pb.occ, pb.start, pb.goal, pb.moving_ends, pb.moving_speed)
+    )
+    return lambda p: {k: v[back] for k, v in _chunked(fns[planner], arrays, n, p).items()}
 
 
 def run_family(name: str, n_maps: int, presets_used: dict, quick: bool, n_tune: int = 0) -> dict:
