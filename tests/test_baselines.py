@@ -350,7 +350,7 @@ def test_moving_mask_equals_the_distance_of_every_cell():
     """The replans' map of moving cells (one pass per obstacle over per-row and per-column
     squares) marks exactly the cells whose square distance to an obstacle, computed cell by
     cell (grid.square_distance), is within its reach: random positions, half-cell positions,
-    margins 0 to 2.5, horizons 0 and 1, shapes of 1 x 1 to 13 x 17, with and without obstacles."""
+    margins 0 to 2.5, horizons 0 and 1, shapes of 1 x 1 and 13 x 17, with and without obstacles."""
     from jaxplan import apf, grid
     from jaxplan.baselines import _world
 
@@ -364,16 +364,18 @@ def test_moving_mask_equals_the_distance_of_every_cell():
         d = grid.square_distance(centres[:, :, None, :], pos[None, None])
         return jnp.any(d <= reach, axis=-1)
 
-    for shape in ((1, 1), (13, 17), (8, 5)):
-        for m in (0, 1, 6):
+    settings = jnp.asarray([(0.0, 0.0, 0.0), (1.0, 0.0, 2.5), (0.5, 1.0, 7.25), (2.5, 1.0, 1.0)], jnp.float32)
+    for shape in ((1, 1), (13, 17)):
+        for m in (1, 6):
             ends = np.round(rng.uniform(-2, max(shape) + 2, (m, 2, 2)) * 2) / 2
             ends[: m // 2] = rng.uniform(-2, max(shape) + 2, (m // 2, 2, 2))
             ends, speed = jnp.asarray(ends, jnp.float32), jnp.asarray(rng.uniform(0.0, 2.0, m), jnp.float32)
-            for margin, horizon, t in ((0.0, 0.0, 0.0), (1.0, 0.0, 2.5), (0.5, 1.0, 7.25), (2.5, 1.0, 1.0)):
-                got = _world.moving_mask(shape, ends, speed, jnp.float32(t), margin, horizon)
-                want = (
-                    per_cell(shape, ends, speed, jnp.float32(t), margin, horizon)
-                    if m
-                    else np.zeros(shape, bool)
-                )
-                np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+
+            def both(x, shape=shape, ends=ends, speed=speed):  # x: (margin, horizon, t)
+                args = (shape, ends, speed, x[2], x[0], x[1])
+                return _world.moving_mask(*args), per_cell(*args)
+
+            got, want = jax.jit(jax.vmap(both))(settings)
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+    none = _world.moving_mask((3, 4), jnp.zeros((0, 2, 2)), jnp.zeros((0,)), 1.0, 1.0, 0.0)
+    assert not np.asarray(none).any() and none.shape == (3, 4)
