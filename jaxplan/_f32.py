@@ -83,10 +83,21 @@ def square_distance(p: Float[Array, "... 2"], centres: Float[Array, "... 2"]) ->
     >>> float(square_distance(jnp.array([2.0, 0.0]), jnp.array([0.0, 0.0])))
     1.5
     """
-    d = square_gap(p, centres)
-    # each square rounded on its own: XLA versions differ in whether a reduce over the pair
-    # fuses a multiply-add (the native path kernel computes these bits too)
-    return jnp.sqrt(rounded(d[..., 0] * d[..., 0]) + rounded(d[..., 1] * d[..., 1]))
+    s = gap_square(p, centres)
+    return jnp.sqrt(s[..., 0] + s[..., 1])
+
+
+def gap_square(q: Float[Array, "..."], centres: Float[Array, "..."] | float = 0.0) -> Float[Array, "..."]:
+    """The square of :func:`square_gap`, element by element, each rounded on its own: one
+    axis's term of :func:`square_distance` (XLA versions differ in whether a reduce over the
+    pair fuses a multiply-add; the native path kernel computes these bits too). Offsets of one
+    axis alone (``centres = 0``) give the terms a separable computation adds per point.
+
+    >>> gap_square(jnp.array([2.0, 0.2, -1.0])).tolist()
+    [2.25, 0.0, 0.25]
+    """
+    d = square_gap(q, centres)
+    return rounded(d * d)
 
 
 def mul(a: Float[ArrayLike, "..."], b: Float[ArrayLike, "..."]) -> Float[Array, "..."]:

@@ -85,6 +85,10 @@ def test_settings_errors():
         check(tune.TuneSettings(costs={"cost_scale": -1.0}))
     with pytest.raises(ValueError, match="max_inflation must be an integer >= 1"):
         check(tune.TuneSettings(costs={"max_inflation": 2.5}))
+    with pytest.raises(
+        ValueError, match=r"costs option inflation_radius must be in \[0, max_inflation = 3\]"
+    ):
+        check(tune.TuneSettings(costs={"inflation_radius": 4.0, "max_inflation": 3}))
     from jaxplan.sweep import COST_FIELDS
 
     assert set(tune.COST_OPTIONS) == set(COST_FIELDS) | {"max_inflation"}

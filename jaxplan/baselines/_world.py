@@ -14,7 +14,7 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxplan import apf, grid
 from jaxplan import path as jpath
 from jaxplan._checks import is_traced, ranges_valid
-from jaxplan._f32 import menger, mul, norm, rounded
+from jaxplan._f32 import gap_square, menger, mul, norm
 from jaxplan.search import SearchConfig, search_config, search_core
 from jaxplan.status import Status
 
@@ -48,10 +48,8 @@ def moving_mask(shape: tuple[int, int], moving_ends, moving_speed, t, margin, ho
 
     # grid.square_distance of every cell centre, its two rounded squares computed per row and
     # per column (they depend on one axis each) and added per cell: the same bits
-    def squares(n: int, c):  # (M, n): the rounded square of the axis gap, centres 0 .. n - 1
-        x = jnp.arange(n, dtype=jnp.float32)[None, :] - c[:, None]
-        gap = x - jnp.clip(x, -0.5, 0.5)
-        return rounded(gap * gap)
+    def squares(n: int, c):  # (M, n): the axis's term for the centres 0 .. n - 1
+        return gap_square(jnp.arange(n, dtype=jnp.float32)[None, :] - c[:, None])
 
     # the per-axis squares made once, then one pass over the map per obstacle (a loop: fused
     # into one (M, H, W) loop, XLA would redo the positions and the squares for every cell)

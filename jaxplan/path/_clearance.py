@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxplan._f32 import rounded
+from jaxplan._f32 import gap_square
 from jaxplan.grid import square_distance
 
 # --------------------------------------------------------------------------------------
@@ -326,8 +326,7 @@ def table_clearance(
         j = (word[..., k // per_word] >> (bits * (k % per_word))) & ((1 << bits) - 1)
         g_r = p[..., 0] - (entry[..., 0] - m + k).astype(jnp.float32)
         g_c = p[..., 1] - (entry[..., 1] - m + j).astype(jnp.float32)
-        g_r, g_c = g_r - jnp.clip(g_r, -0.5, 0.5), g_c - jnp.clip(g_c, -0.5, 0.5)
-        d2 = rounded(g_r * g_r) + rounded(g_c * g_c)
+        d2 = gap_square(g_r) + gap_square(g_c)
         best = jnp.minimum(best, jnp.where(j < n, d2, jnp.inf))
     return jnp.minimum(jnp.sqrt(best), jnp.float32(cap))
 

@@ -55,7 +55,16 @@ if TYPE_CHECKING:
 #: exported name -> the module that defines it
 _LAZY = {
     **dict.fromkeys(
-        ("COST_DEFAULTS", "COST_FIELDS", "KINDS", "Kind", "check_spec", "get_kind", "sweep_costs"),
+        (
+            "COST_DEFAULTS",
+            "COST_FIELDS",
+            "KINDS",
+            "MAX_INFLATION",
+            "Kind",
+            "check_spec",
+            "get_kind",
+            "sweep_costs",
+        ),
         "jaxplan.sweep._kinds",
     ),
     **dict.fromkeys(("ChunkFailedError", "chunk_fn", "failed_chunks", "run_sweep"), "jaxplan.sweep._runner"),
@@ -90,6 +99,7 @@ __all__ = [
     "load_frame",
     "load_results",
     "main",
+    "MAX_INFLATION",
     "missing_chunks",
     "problems_for",
     "ProcessGroup",

@@ -73,6 +73,8 @@ COST_FIELDS = ("cost_scale", "inflation_radius", "inflation_decay", "inscribed_r
 """The cost-map parameters an ``astar`` sweep with ``"costs": "inflation"`` can vary."""
 COST_DEFAULTS = {"cost_scale": 4.0, "inflation_radius": 5.0, "inflation_decay": 0.5, "inscribed_radius": 0.0}
 """The values of the :data:`COST_FIELDS` a cost sweep does not vary."""
+MAX_INFLATION = 10
+"""The default of the static option ``max_inflation``: the inflation layer's radius bound (cells)."""
 COST_LAYERS = ("inflation",)
 """The cost layers of the static option ``costs``."""
 
@@ -110,7 +112,7 @@ def sweep_costs(static: dict, occ: Bool[Array, "H W"], outer: dict) -> Float[Arr
         v["inflation_radius"],
         v["inflation_decay"],
         v["inscribed_radius"],
-        max_radius=int(static.get("max_inflation", 10)),
+        max_radius=int(static.get("max_inflation", MAX_INFLATION)),
     )
     return cell_costs(layer, v["cost_scale"])
 
@@ -168,7 +170,7 @@ def _cost_check(params: dict, static: dict, closing: str) -> None:
         raise ValueError(
             f"the concave closing ({closing}) is off on cost maps: it keeps distances, not costs"
         )
-    cap = static.get("max_inflation", 10)
+    cap = static.get("max_inflation", MAX_INFLATION)
     if isinstance(cap, bool) or not isinstance(cap, int) or not 0 <= cap <= 64:
         raise ValueError(f"static option max_inflation must be an integer in [0, 64], got {cap!r}")
     for name in swept:
@@ -453,6 +455,7 @@ def check_spec(kind_name: str, params: dict, static: dict) -> Kind:
 __all__ = [
     "APF_FIELDS",
     "COST_FIELDS",
+    "MAX_INFLATION",
     "COST_LAYERS",
     "KINDS",
     "PLAN_FIELDS",

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from jaxplan.tune._cli import main, max_steps_arg
 from jaxplan.tune._evaluation import EVAL_FIELDS as EVAL_FIELDS
-from jaxplan.tune._evaluation import compare, evaluate, objective_value, real_rollout, summarize
+from jaxplan.tune._evaluation import compare, evaluate, real_rollout, summarize
 from jaxplan.tune._gradcheck import OBJECTIVES, gradient_check
 from jaxplan.tune._io import load_params, params_doc, preset_doc, save_params
 from jaxplan.tune._io import versions as versions
@@ -128,7 +128,6 @@ __all__ = [
     "make_problems",
     "map_costs",
     "max_steps_arg",
-    "objective_value",
     "params_doc",
     "plot_curve",
     "preset_doc",

@@ -152,27 +152,16 @@ def compare(test: Problems, methods: dict, settings: TuneSettings) -> dict:
     return out
 
 
-def objective_value(summary: dict, objective: str) -> float:
-    """What ranks equal success rates (``TuneSettings.objective``): the mean length or the mean
-    integrated cost of a :func:`summarize` result's successes.
-
-    >>> objective_value({"length": 30.0, "cost": 41.5}, "cost")
-    41.5
-    """
-    return summary["cost" if objective == "cost" else "length"]
-
-
 def successes_mean(ev: dict, objective: str) -> float:
-    """The mean objective (length or integrated cost) of an :func:`evaluate` result's successful
-    runs (``inf`` if none)."""
+    """The mean objective (``TuneSettings.objective``, ``"length"`` or ``"cost"``: the name of
+    the metric it ranks by) of an :func:`evaluate` result's successful runs (``inf`` if none)."""
     ok = np.asarray(ev["status"]) == Status.OK
-    v = np.asarray(ev["cost" if objective == "cost" else "length"], np.float64)[ok]
+    v = np.asarray(ev[objective], np.float64)[ok]
     return float(v.mean()) if v.size else float("inf")
 
 
 __all__ = [
     "compare",
-    "objective_value",
     "evaluate",
     "summarize",
 ]

@@ -26,7 +26,6 @@ from jaxplan.tune._evaluation import (
     cost_config,
     evaluate,
     executed_cost,
-    objective_value,
     real_rollout,
     summarize,
 )
@@ -205,7 +204,7 @@ def tune(
         s = summarize(ev)
         evals += 1
         record_validation(hist, space.names, step, p, s)
-        value = objective_value(s, settings.objective)
+        value = s[settings.objective]  # the mean length or integrated cost of the successes
         if better(s["rate"], value, best):
             best, best_raw, best_step, since = (s["rate"], value), raw, step, 0
         else:

@@ -78,6 +78,13 @@ def _summary_lines(settings, result, doc) -> list[str]:
     dens = f", density {settings.density}" if {"clutter", "mixture"} & set(families(settings)) else ""
     r = doc["result"]
     method = doc.get("method", {}).get("name", "surrogate")
+
+    def cost_col(header: str = "", row: dict | None = None) -> str:
+        """The integrated-cost column of cost maps' tables: its header text, or a row's cell."""
+        if not settings.costs:
+            return ""
+        return header if row is None else f"{num(row['cost'])} | "
+
     lines = [
         f"# jaxplan tune: {settings.planner} on {settings.size} x {settings.size} {gen} maps{dens}",
         "",
@@ -122,16 +129,16 @@ def _summary_lines(settings, result, doc) -> list[str]:
             ),
             "",
             "| gains | success [95 % CI] | collisions | stalled | out of steps | length | length / traj "
-            + ("| integrated cost " if settings.costs else "")
+            + cost_col("| integrated cost ")
             + "| turning (rad) | min clearance | rollouts spent |",
-            "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if settings.costs else ""),
+            "|---|---|---|---|---|---|---|---|---|---|" + cost_col("---|"),
         ]
         for k, s in t["summary"].items():
             c = t["common"][k]
             lines.append(
                 f"| {k} | {fmt_rate(s)} | {s['collisions']} | {s['stalled']} | {s['out_of_steps']} | "
                 f"{num(c['length'])} | {num(c['length_ratio'], 3)} | "
-                + (f"{num(c['cost'])} | " if settings.costs else "")
+                + cost_col(row=c)
                 + f"{num(c['turn_angle'])} | {num(c['min_clear_static'])} | {t['rollouts'][k]} |"
             )
         if "pair" in t:
@@ -140,14 +147,14 @@ def _summary_lines(settings, result, doc) -> list[str]:
                 f"Tuned against the best grid cell on the {t['n_pair']} problems both solved:",
                 "",
                 "| gains | length | length / traj "
-                + ("| integrated cost " if settings.costs else "")
+                + cost_col("| integrated cost ")
                 + "| turning (rad) | turns | min clearance | steps |",
-                "|---|---|---|---|---|---|---|" + ("---|" if settings.costs else ""),
+                "|---|---|---|---|---|---|---|" + cost_col("---|"),
             ]
             for k, c in t["pair"].items():
                 lines.append(
                     f"| {k} | {num(c['length'])} | {num(c['length_ratio'], 3)} | "
-                    + (f"{num(c['cost'])} | " if settings.costs else "")
+                    + cost_col(row=c)
                     + f"{num(c['turn_angle'])} | {num(c['n_turns'], 1)} | {num(c['min_clear_static'])} | "
                     f"{num(c['steps'], 0)} |"
                 )

@@ -40,7 +40,7 @@ from jaxtyping import Array
 from jaxplan import apf
 from jaxplan.apf import APFParams
 from jaxplan.status import Status
-from jaxplan.tune._evaluation import evaluate, objective_value, successes_mean, summarize
+from jaxplan.tune._evaluation import evaluate, successes_mean, summarize
 from jaxplan.tune._methods import TuneResult, better, new_history, record_validation
 from jaxplan.tune._problems import Problems, take
 from jaxplan.tune._settings import TuneSettings, check_settings, from_raw, hybrid_config, space_of, to_raw
@@ -245,7 +245,7 @@ def evolution_strategy(
         s = summarize(evaluate(val, p, planner=settings.planner, config=config))
         spent += n_val
         record_validation(hist, space.names, g, p, s)
-        value = objective_value(s, settings.objective)
+        value = s[settings.objective]  # the mean length or integrated cost of the successes
         if better(s["rate"], value, best):
             best, best_raw, best_gen, since = (s["rate"], value), raw, g, 0
         else:

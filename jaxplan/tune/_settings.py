@@ -223,15 +223,17 @@ class TuneSettings(NamedTuple):
         """
         if not self.costs:
             return {}
-        from jaxplan.sweep import COST_DEFAULTS
+        from jaxplan.sweep import COST_DEFAULTS, MAX_INFLATION
 
-        return {k: float(v) for k, v in ({**COST_DEFAULTS, "max_inflation": 10} | dict(self.costs)).items()}
+        given = {**COST_DEFAULTS, "max_inflation": MAX_INFLATION} | dict(self.costs)
+        return {k: float(v) for k, v in given.items()}
 
 
 DEFAULT_SETTINGS = TuneSettings()
 
 OBJECTIVE_VALUES = ("length", "cost")
-"""The values of ``TuneSettings.objective``."""
+"""The values of ``TuneSettings.objective``: each the name of the metric it ranks by (the keys
+of :func:`jaxplan.tune.summarize` and of :func:`jaxplan.tune.evaluate` on cost maps)."""
 COST_OPTIONS = ("cost_scale", "inflation_radius", "inflation_decay", "inscribed_radius", "max_inflation")
 """The keys of ``TuneSettings.costs``: the cost parameters of the sweep's inflation costs
 (``jaxplan.sweep.COST_FIELDS``, at the sweep's defaults unless given) and the layer's radius
@@ -323,9 +325,21 @@ def check_costs(s: TuneSettings) -> None:
             raise ValueError(f"costs option {name!r} is unknown; choose from {', '.join(COST_OPTIONS)}")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise ValueError(f"costs option {name} must be a finite number >= 0, got {v!r}")
-    m = s.costs.get("max_inflation", 10)
-    if s.costs and (float(m) != int(m) or int(m) < 1):
-        raise ValueError(f"costs option max_inflation must be an integer >= 1, got {m!r}")
+    if s.costs:
+        from jaxplan.sweep import COST_FIELDS, check_spec
+
+        opts = s.cost_options()
+        m = opts["max_inflation"]
+        if m != int(m) or m < 1:
+            raise ValueError(
+                f"costs option max_inflation must be an integer >= 1, got {s.costs['max_inflation']!r}"
+            )
+        try:  # the rest of the sweep's checks of its inflation costs (the radius within the bound)
+            check_spec(
+                "hybrid", {k: [opts[k]] for k in COST_FIELDS}, {"costs": "inflation", "max_inflation": int(m)}
+            )
+        except ValueError as e:
+            raise ValueError(f"costs option {str(e).removeprefix('static option ')}") from None
     if s.objective not in OBJECTIVE_VALUES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVE_VALUES)}, got {s.objective!r}")
     if s.objective == "cost" and not s.costs:
